@@ -1,0 +1,28 @@
+# Quickstart: `make test` (set up and pass the tests). `make run` (the paper reproduction) comes with the
+# reproduction issue; until then `make train` runs the supervised drive.
+PYTHON ?= python3
+VENV   ?= .venv
+PY      = $(VENV)/bin/python
+STAMP   = $(VENV)/.installed
+
+.PHONY: setup test lint clean bench
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check wmr_sim controllers tests benchmarks
+
+bench: $(STAMP)
+	$(PY) benchmarks/bench_plant.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache

@@ -1,0 +1,189 @@
+"""The simplified Lagrange model of the WMR inside the VNC: eqs. (7), (9)-(11) of the paper.
+
+Eq. (1) without the unknown friction, gravity and disturbance terms (F, G, τ_d) gives eq. (7):
+
+    Ṙ = −M⁻¹ C(q, q̇) R + M⁻¹ B u,   R = [v, ω],  u = [τ_l, τ_r],
+
+with M = diag(M11, M22), C = [[0, −ω m_c d], [ω m_c d, 0]], so
+
+    f₁(R, u) = ( m_c d ω²   + k (τ_l + τ_r) / r ) / M11
+    f₂(R, u) = (−m_c d ω v  + k b (τ_r − τ_l) / r ) / M22
+
+where k = 1 for the physical input matrix B = (1/r)[[1, 1], [−b, b]] (our default) and k = 2 for the
+paper's literal B = (2/r)[[1, 1], [−b, b]] (DESIGN.md section 2: with friction off MuJoCo agrees with 1/r).
+
+Eq. (9) linearises f at (R_n, u_n); eq. (10) discretises it exactly with a zero-order hold over Δ:
+Ā = e^{AΔ}, B̄ = Γ B, D̄ = Γ D with Γ = ∫₀^Δ e^{At} dt. Because D = f(R_n, u_n) − A R_n − B u_n, the
+one-step prediction at the operating point is simply R(n+1) = R_n + Γ f(R_n, u_n). Eq. (11): the
+Jacobians ∂R(n+1)/∂R(n) = Ā and ∂R(n+1)/∂u(n) = B̄.
+
+The 2x2 exponential and Γ are computed in closed arithmetic (a Taylor series after scaling, then
+squaring), in plain floats: it agrees with `scipy.linalg.expm` of the augmented matrix to ~1e-15 and
+costs a few microseconds instead of ~28 µs. This module never imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from wmr_sim.params import TABLE1, RobotParams
+
+BConvention = Literal["physical", "paper"]
+
+_TAYLOR_TERMS = 12  # ||AΔ|| <= 0.5 after scaling: 0.5**13/13! ~ 2e-14 relative, far below 1e-9
+
+
+def zoh_2x2(a11: float, a12: float, a21: float, a22: float, dt: float):
+    """Exact zero-order hold of a 2x2 system matrix A over dt (eq. (10)).
+
+    Returns (Ā, Γ) as two 4-tuples in row-major order: Ā = e^{A dt}, Γ = ∫₀^dt e^{At} dt.
+    A Taylor series of e^{X} and of φ₁(X) = Σ X^k/(k+1)! on X = A dt / 2^s, with s chosen so that
+    ||X||_∞ <= 0.5, then s doublings: e^{2X} = (e^X)², Γ(2h) = (I + e^{Ah}) Γ(h).
+    """
+    x11, x12, x21, x22 = a11 * dt, a12 * dt, a21 * dt, a22 * dt
+    norm = max(abs(x11) + abs(x12), abs(x21) + abs(x22))
+    s = 0
+    h = dt
+    if norm > 0.5:
+        s = int(math.ceil(math.log2(norm / 0.5)))
+        scale = 0.5**s
+        x11, x12, x21, x22 = x11 * scale, x12 * scale, x21 * scale, x22 * scale
+        h = dt * scale
+    # Horner: e^X = I + X(I + X/2(I + X/3(...))), φ₁(X) = I + X/2(I + X/3(I + ...))
+    e11, e12, e21, e22 = 1.0, 0.0, 0.0, 1.0  # innermost term for exp
+    p11, p12, p21, p22 = 1.0, 0.0, 0.0, 1.0  # innermost term for φ₁
+    for k in range(_TAYLOR_TERMS, 0, -1):
+        c = 1.0 / k
+        # exp: T <- I + (X T)/k
+        e11, e12, e21, e22 = (
+            1.0 + c * (x11 * e11 + x12 * e21),
+            c * (x11 * e12 + x12 * e22),
+            c * (x21 * e11 + x22 * e21),
+            1.0 + c * (x21 * e12 + x22 * e22),
+        )
+        # φ₁: T <- I + (X T)/(k+1)
+        c1 = 1.0 / (k + 1)
+        p11, p12, p21, p22 = (
+            1.0 + c1 * (x11 * p11 + x12 * p21),
+            c1 * (x11 * p12 + x12 * p22),
+            c1 * (x21 * p11 + x22 * p21),
+            1.0 + c1 * (x21 * p12 + x22 * p22),
+        )
+    g11, g12, g21, g22 = h * p11, h * p12, h * p21, h * p22
+    for _ in range(s):
+        # Γ <- (I + E) Γ, then E <- E E
+        g11, g12, g21, g22 = (
+            g11 + e11 * g11 + e12 * g21,
+            g12 + e11 * g12 + e12 * g22,
+            g21 + e21 * g11 + e22 * g21,
+            g22 + e21 * g12 + e22 * g22,
+        )
+        e11, e12, e21, e22 = (
+            e11 * e11 + e12 * e21,
+            e11 * e12 + e12 * e22,
+            e21 * e11 + e22 * e21,
+            e21 * e12 + e22 * e22,
+        )
+    return (e11, e12, e21, e22), (g11, g12, g21, g22)
+
+
+@dataclass(frozen=True)
+class NominalModel:
+    """The VNC's plant model: eq. (7) linearised (eq. (9)) and discretised (eqs. (10), (11)).
+
+    Args:
+        params: Table 1 parameters the model assumes (they may differ from the plant's: a mismatch study).
+        dt: sampling period Δ [s].
+        b_convention: "physical" (B = (1/r)[[1, 1], [−b, b]], default) or "paper" (the literal 2/r).
+    """
+
+    params: RobotParams = TABLE1
+    dt: float = 0.02
+    b_convention: BConvention = "physical"
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.dt, int | float) and math.isfinite(self.dt) and 0 < self.dt <= 1.0):
+            raise ValueError(f"NominalModel.dt must be a finite number in (0, 1] s, got {self.dt!r}")
+        if self.b_convention not in ("physical", "paper"):
+            raise ValueError(
+                f"NominalModel.b_convention must be 'physical' or 'paper', got {self.b_convention!r}"
+            )
+        p = self.params
+        k = 1.0 if self.b_convention == "physical" else 2.0
+        # constants of f (kept as plain floats: the control step calls this millions of times)
+        object.__setattr__(self, "_cv", p.mc * p.d / p.M11)  # m_c d / M11
+        object.__setattr__(self, "_cw", p.mc * p.d / p.M22)  # m_c d / M22
+        bu = k / (p.r * p.M11)
+        bw = k * p.b / (p.r * p.M22)
+        object.__setattr__(self, "_bu", bu)
+        object.__setattr__(self, "_bw", bw)
+
+    # ------------------------------------------------------------------------------- continuous time
+    @property
+    def B(self) -> np.ndarray:
+        """The input matrix B of eq. (1) (2x2), physical or the paper's literal one."""
+        p = self.params
+        k = 1.0 if self.b_convention == "physical" else 2.0
+        return (k / p.r) * np.array([[1.0, 1.0], [-p.b, p.b]])
+
+    @property
+    def M_inv_B(self) -> np.ndarray:
+        """M⁻¹ B: the (constant) ∂f/∂u of eq. (9)."""
+        return np.array([[self._bu, self._bu], [-self._bw, self._bw]])
+
+    def f(self, R, u) -> np.ndarray:
+        """Eq. (7): Ṙ = f(R, u) = −M⁻¹ C R + M⁻¹ B u, for R = (v, ω) [m/s, rad/s], u = (τ_l, τ_r) [N m]."""
+        v, w = float(R[0]), float(R[1])
+        tl, tr = float(u[0]), float(u[1])
+        return np.array(self._f(v, w, tl, tr))
+
+    def _f(self, v: float, w: float, tl: float, tr: float) -> tuple[float, float]:
+        return (self._cv * w * w + self._bu * (tl + tr), -self._cw * w * v + self._bw * (tr - tl))
+
+    def jacobians(self, R) -> tuple[np.ndarray, np.ndarray]:
+        """Eq. (9): A = ∂f/∂R and B(n) = ∂f/∂u at R (B(n) = M⁻¹B does not depend on the operating point)."""
+        v, w = float(R[0]), float(R[1])
+        A = np.array([[0.0, 2.0 * self._cv * w], [-self._cw * w, -self._cw * v]])
+        return A, self.M_inv_B
+
+    # --------------------------------------------------------------------------------- discrete time
+    def discretize(self, R, u) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Eq. (10): (Ā, B̄, D̄) at the operating point (R, u), with Ā = e^{AΔ}, B̄ = ΓB, D̄ = ΓD."""
+        v, w = float(R[0]), float(R[1])
+        tl, tr = float(u[0]), float(u[1])
+        a12, a21, a22 = 2.0 * self._cv * w, -self._cw * w, -self._cw * v
+        (e11, e12, e21, e22), (g11, g12, g21, g22) = zoh_2x2(0.0, a12, a21, a22, self.dt)
+        Abar = np.array([[e11, e12], [e21, e22]])
+        G = np.array([[g11, g12], [g21, g22]])
+        f1, f2 = self._f(v, w, tl, tr)
+        D = np.array([f1 - a12 * w, f2 - a21 * v - a22 * w]) - self.M_inv_B @ np.array([tl, tr])
+        return Abar, G @ self.M_inv_B, G @ D
+
+    def predict(self, R, u) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One-step prediction R(n+1) of eq. (10) and the Jacobians of eq. (11).
+
+        Returns (R_next, Ā = ∂R(n+1)/∂R(n), B̄ = ∂R(n+1)/∂u(n)). Uses R(n+1) = R(n) + Γ f(R(n), u(n)),
+        which equals Ā R + B̄ u + D̄ exactly.
+        """
+        v, w = float(R[0]), float(R[1])
+        rn, abar, bbar = self.predict_floats(v, w, float(u[0]), float(u[1]))
+        return np.array(rn), np.array(abar).reshape(2, 2), np.array(bbar).reshape(2, 2)
+
+    def predict_floats(self, v: float, w: float, tl: float, tr: float):
+        """`predict` in plain floats: ((v', ω'), Ā row-major 4-tuple, B̄ row-major 4-tuple)."""
+        cw = self._cw
+        (e11, e12, e21, e22), (g11, g12, g21, g22) = zoh_2x2(0.0, 2.0 * self._cv * w, -cw * w, -cw * v, self.dt)
+        f1, f2 = self._f(v, w, tl, tr)
+        bu, bw = self._bu, self._bw
+        # B̄ = Γ M⁻¹B with M⁻¹B = [[bu, bu], [−bw, bw]]
+        bbar = (
+            g11 * bu - g12 * bw,
+            g11 * bu + g12 * bw,
+            g21 * bu - g22 * bw,
+            g21 * bu + g22 * bw,
+        )
+        return (v + g11 * f1 + g12 * f2, w + g21 * f1 + g22 * f2), (e11, e12, e21, e22), bbar

@@ -1,0 +1,27 @@
+<!-- Scene for the WMR of Lin & Yang (2008): floor and light; includes the robot (models/wmr.xml). -->
+<mujoco model="wmr scene">
+  <include file="wmr.xml"/>
+
+  <statistic center="0.3 0 0.2" extent="2"/>
+
+  <visual>
+    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
+    <global azimuth="120" elevation="-20"/>
+  </visual>
+
+  <asset>
+    <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3"
+             markrgb="0.8 0.8 0.8" width="300" height="300"/>
+    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0.2"/>
+  </asset>
+
+  <worldbody>
+    <light name="sun" pos="0 0 3" dir="0 0 -1" directional="true"/>
+    <!-- Floor contact. priority="1": the floor's friction and condim decide every wheel-floor contact, so
+         one number (wmr_sim.plant.PlantConfig.floor_friction) sets it. condim 3: sliding friction only,
+         no torsional or rolling friction at the wheels. solref 0.004 (2 x timestep):
+         a stiff contact, so the wheels do not creep on the floor (one-step prediction error: models/README.md). -->
+    <geom name="floor" type="plane" size="0 0 0.05" material="groundplane" contype="1" conaffinity="1"
+          priority="1" friction="1 0.005 0.0001" condim="3" solref="0.004 1"/>
+  </worldbody>
+</mujoco>

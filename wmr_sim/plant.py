@@ -1,0 +1,318 @@
+"""The MuJoCo plant: the "real" robot of the paper, eq. (1) with friction F, gravity G and disturbances.
+
+The plant owns MuJoCo. It loads the scene, resets the robot at rest to a planar pose, applies the two
+wheel torques, advances one sampling period Δ (a whole number of physics steps), and reads
+
+- the encoders (wheel rates) and the (v, ω) of P they imply (what the paper's robot measures),
+- the odometry pose integrated from the encoder angles,
+- ground truth: the pose and twist of P from the simulator (for metrics).
+
+State is read by name; ids are looked up once. It never imports a controller.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from wmr_sim.params import TABLE1, RobotParams
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+"""The folder holding `wmr.xml` and `scene.xml`."""
+
+DEFAULT_SCENE = MODELS_DIR / "scene.xml"
+
+_TORQUE_LIMIT_NAME = ("left_motor", "right_motor")
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Settings of the MuJoCo plant. Defaults are the nominal robot of models/README.md.
+
+    The friction terms are what the nominal model of eq. (7) leaves out (F in eq. (1)); slope brings in
+    G; payload changes the mass and inertia the controller's model assumes.
+    """
+
+    dt: float = 0.02
+    """Sampling period Δ [s]; must be a whole multiple of the physics timestep (2 ms)."""
+    floor_friction: float = 1.0
+    """Sliding friction coefficient of every wheel-floor contact (the floor has contact priority)."""
+    wheel_damping: float = 0.02
+    """Viscous damping of each rear-wheel bearing [N m s/rad]."""
+    wheel_frictionloss: float = 0.05
+    """Coulomb friction (MuJoCo frictionloss) of each rear-wheel bearing [N m]."""
+    caster_swivel_damping: float = 0.01
+    """Viscous damping of each caster's swivel hinge [N m s/rad]."""
+    caster_wheel_damping: float = 0.001
+    """Viscous damping of each caster wheel's axle [N m s/rad]."""
+    payload_mass: float = 0.0
+    """Extra mass carried on the chassis [kg] (0: none)."""
+    payload_pos: tuple[float, float, float] = (0.1, 0.0, 0.2)
+    """Payload centre of mass in P's frame (x forward, y left, z up) [m]."""
+    slope: float = 0.0
+    """Floor slope [rad]: the floor rises toward world +x (gravity tilted, the floor stays the plane z=0)."""
+    torque_limit: float = 40.0
+    """Saturation of each wheel motor [N m] (actuator ctrlrange)."""
+
+    def __post_init__(self) -> None:
+        _check_finite_range("dt", self.dt, 1e-4, 1.0)
+        _check_finite_range("floor_friction", self.floor_friction, 0.0, 10.0)
+        _check_finite_range("wheel_damping", self.wheel_damping, 0.0, 100.0)
+        _check_finite_range("wheel_frictionloss", self.wheel_frictionloss, 0.0, 100.0)
+        _check_finite_range("caster_swivel_damping", self.caster_swivel_damping, 0.0, 100.0)
+        _check_finite_range("caster_wheel_damping", self.caster_wheel_damping, 0.0, 100.0)
+        _check_finite_range("payload_mass", self.payload_mass, 0.0, 1000.0)
+        _check_finite_range("slope", self.slope, -0.5, 0.5)
+        _check_finite_range("torque_limit", self.torque_limit, 0.0, 1000.0)
+        if len(self.payload_pos) != 3:
+            raise ValueError(f"PlantConfig.payload_pos must have 3 entries (x, y, z), got {self.payload_pos!r}")
+        for i, value in enumerate(self.payload_pos):
+            _check_finite_range(f"payload_pos[{i}]", value, -2.0, 2.0)
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["payload_pos"] = list(self.payload_pos)
+        return out
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+
+def _check_finite_range(name: str, value: float, lo: float, hi: float) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"PlantConfig.{name} must be a finite number, got {value!r}")
+    if not lo <= value <= hi:
+        raise ValueError(f"PlantConfig.{name} = {value!r} is outside the allowed range [{lo}, {hi}]")
+
+
+def substeps_for(dt: float, timestep: float) -> int:
+    """Number of physics steps in one sampling period; raises if Δ is not a whole multiple of the timestep."""
+    k = round(dt / timestep)
+    if k < 1 or abs(k * timestep - dt) > 1e-9 * max(1.0, dt):
+        raise ValueError(
+            f"sampling period dt = {dt!r} s is not a whole multiple of the physics timestep {timestep!r} s "
+            f"(allowed: k x {timestep} s for an integer k >= 1)"
+        )
+    return k
+
+
+class Plant:
+    """The four-wheel WMR simulated by MuJoCo.
+
+    Args:
+        config: plant settings (friction, payload, slope, Δ).
+        params: the robot's Table 1 parameters that the *encoders* assume (wheel radius r, half-track b).
+        model_path: the scene MJCF (default `models/scene.xml`).
+    """
+
+    def __init__(
+        self,
+        config: PlantConfig | None = None,
+        *,
+        params: RobotParams = TABLE1,
+        model_path: str | Path | None = None,
+    ) -> None:
+        self.config = config if config is not None else PlantConfig()
+        self.params = params
+        path = Path(model_path) if model_path is not None else DEFAULT_SCENE
+        if not path.is_file():
+            raise FileNotFoundError(f"MJCF model file not found: {str(path)!r}")
+        self.model = mujoco.MjModel.from_xml_path(str(path))
+        self.data = mujoco.MjData(self.model)
+        self.n_substeps = substeps_for(self.config.dt, self.model.opt.timestep)
+        self.dt = self.n_substeps * self.model.opt.timestep
+        self._lookup_ids()
+        self._apply_config()
+        self._settle()
+        self.reset()
+
+    # ----------------------------------------------------------------------------------------- set-up
+    def _lookup_ids(self) -> None:
+        m = self.model
+        name = mujoco.mjtObj
+
+        def jid(n: str) -> int:
+            i = mujoco.mj_name2id(m, name.mjOBJ_JOINT, n)
+            if i < 0:
+                raise ValueError(f"the MJCF model has no joint named {n!r}")
+            return i
+
+        self._root = jid("root")
+        self._root_qpos = int(m.jnt_qposadr[self._root])
+        self._root_dof = int(m.jnt_dofadr[self._root])
+        self._wheel_joints = (jid("left_wheel"), jid("right_wheel"))
+        self._wheel_qpos = np.array([m.jnt_qposadr[j] for j in self._wheel_joints])
+        self._wheel_dof = np.array([m.jnt_dofadr[j] for j in self._wheel_joints])
+        self._swivel_dof = np.array([m.jnt_dofadr[jid(f"{s}_caster_swivel")] for s in ("left", "right")])
+        self._caster_wheel_dof = np.array([m.jnt_dofadr[jid(f"{s}_caster_wheel")] for s in ("left", "right")])
+        self._actuators = []
+        for n in _TORQUE_LIMIT_NAME:
+            i = mujoco.mj_name2id(m, name.mjOBJ_ACTUATOR, n)
+            if i < 0:
+                raise ValueError(f"the MJCF model has no actuator named {n!r}")
+            self._actuators.append(i)
+        self._floor = mujoco.mj_name2id(m, name.mjOBJ_GEOM, "floor")
+        self._payload = mujoco.mj_name2id(m, name.mjOBJ_BODY, "payload")
+        self._chassis = mujoco.mj_name2id(m, name.mjOBJ_BODY, "chassis")
+        if min(self._floor, self._payload, self._chassis) < 0:
+            raise ValueError("the MJCF model must name a geom 'floor' and bodies 'chassis' and 'payload'")
+
+    def _apply_config(self) -> None:
+        """Write the settings into model fields (no XML editing)."""
+        m, c = self.model, self.config
+        m.geom_friction[self._floor, 0] = c.floor_friction
+        m.dof_damping[self._wheel_dof] = c.wheel_damping
+        m.dof_frictionloss[self._wheel_dof] = c.wheel_frictionloss
+        m.dof_damping[self._swivel_dof] = c.caster_swivel_damping
+        m.dof_damping[self._caster_wheel_dof] = c.caster_wheel_damping
+        for a in self._actuators:
+            m.actuator_ctrlrange[a] = (-c.torque_limit, c.torque_limit)
+        # Payload: a point-like box of 0.2 m side at payload_pos (its own inertia keeps MuJoCo's checks happy).
+        mp = c.payload_mass
+        m.body_pos[self._payload] = c.payload_pos
+        m.body_mass[self._payload] = mp
+        m.body_inertia[self._payload] = (mp * 0.04 / 6.0,) * 3
+        g = float(np.linalg.norm(m.opt.gravity))
+        m.opt.gravity[:] = (-g * math.sin(c.slope), 0.0, -g * math.cos(c.slope))
+        mujoco.mj_setConst(m, self.data)
+
+    def _settle(self) -> None:
+        """Let the robot come to rest on its wheels once, so every reset starts at a true equilibrium."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        g = m.opt.gravity.copy()
+        m.opt.gravity[:] = (0.0, 0.0, -float(np.linalg.norm(g)))  # settle on a level floor
+        mujoco.mj_step(m, d, nstep=int(round(0.5 / m.opt.timestep)))
+        m.opt.gravity[:] = g
+        q = d.qpos.copy()
+        self._rest_z = float(q[self._root_qpos + 2])
+        # keep the settled pitch/roll, drop any yaw so reset() can impose its own heading
+        w, x, y, z = q[self._root_qpos + 3 : self._root_qpos + 7]
+        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        self._rest_quat = _quat_mul(_yaw_quat(-yaw), (w, x, y, z))
+        self._rest_qpos = q
+
+    # ------------------------------------------------------------------------------------- interface
+    def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        """Put the robot at rest with P at (x, y) and heading θ [rad]; odometry starts from this pose."""
+        x, y, theta = (float(p) for p in pose)
+        if not all(math.isfinite(p) for p in (x, y, theta)):
+            raise ValueError(f"reset pose must be finite (x, y, theta), got {pose!r}")
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = self._rest_qpos
+        a = self._root_qpos
+        d.qpos[a : a + 3] = (x, y, self._rest_z)
+        d.qpos[a + 3 : a + 7] = _quat_mul(_yaw_quat(theta), self._rest_quat)
+        d.qpos[self._wheel_qpos] = 0.0
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        self._odom = [x, y, theta]
+        self._last_wheel_angle = d.qpos[self._wheel_qpos].copy()
+        self._applied = np.zeros(2)
+        self.n_steps = 0
+
+    def step(self, torques) -> None:
+        """Apply wheel torques (τ_l, τ_r) [N m] for one sampling period Δ.
+
+        Torques beyond ±torque_limit saturate (as a real motor does); `applied_torques` tells what was applied.
+        """
+        tl, tr = float(torques[0]), float(torques[1])
+        if not (math.isfinite(tl) and math.isfinite(tr)):
+            raise ValueError(f"wheel torques must be finite, got (tau_l, tau_r) = ({tl!r}, {tr!r})")
+        lim = self.config.torque_limit
+        tl = min(max(tl, -lim), lim)
+        tr = min(max(tr, -lim), lim)
+        d = self.data
+        d.ctrl[self._actuators[0]] = tl
+        d.ctrl[self._actuators[1]] = tr
+        self._applied = np.array((tl, tr))
+        mujoco.mj_step(self.model, d, nstep=self.n_substeps)
+        self.n_steps += 1
+        self._update_odometry()
+
+    def _update_odometry(self) -> None:
+        """Dead reckoning from the encoder angles over one period (exact for a constant-curvature arc)."""
+        r, b = self.params.r, self.params.b
+        ang = self.data.qpos[self._wheel_qpos]
+        dphi_l, dphi_r = ang - self._last_wheel_angle
+        self._last_wheel_angle = ang.copy()
+        ds = 0.5 * r * (dphi_r + dphi_l)
+        dth = 0.5 * r * (dphi_r - dphi_l) / b
+        x, y, th = self._odom
+        mid = th + 0.5 * dth
+        self._odom = [x + ds * math.cos(mid), y + ds * math.sin(mid), th + dth]
+
+    # --------------------------------------------------------------------------------------- reading
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def applied_torques(self) -> np.ndarray:
+        """The torques applied in the last step, after saturation [N m]."""
+        return self._applied.copy()
+
+    def wheel_rates(self) -> tuple[float, float]:
+        """Encoder reading: (φ̇_l, φ̇_r) [rad/s], positive forward."""
+        q = self.data.qvel
+        return float(q[self._wheel_dof[0]]), float(q[self._wheel_dof[1]])
+
+    def encoder_velocity(self) -> tuple[float, float]:
+        """(v, ω) of P implied by the encoders: v = r(φ̇_r + φ̇_l)/2, ω = r(φ̇_r − φ̇_l)/(2b)."""
+        wl, wr = self.wheel_rates()
+        r, b = self.params.r, self.params.b
+        return 0.5 * r * (wr + wl), 0.5 * r * (wr - wl) / b
+
+    def odometry_pose(self) -> tuple[float, float, float]:
+        """Pose (x, y, θ) of P dead-reckoned from the encoders since the last reset."""
+        return tuple(self._odom)
+
+    def true_pose(self) -> tuple[float, float, float]:
+        """Ground truth (x, y, θ) of P; θ is the yaw of the chassis (unwrapped only within (−π, π])."""
+        a = self._root_qpos
+        q = self.data.qpos
+        w, x, y, z = q[a + 3 : a + 7]
+        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        return float(q[a]), float(q[a + 1]), yaw
+
+    def true_velocity(self) -> tuple[float, float]:
+        """Ground truth (v, ω) of P: forward speed along the chassis x axis, yaw rate about its z axis."""
+        a = self._root_dof
+        qv = self.data.qvel
+        xm = self.data.xmat[self._chassis]  # row-major 3x3 body-to-world rotation
+        v = xm[0] * qv[a] + xm[3] * qv[a + 1] + xm[6] * qv[a + 2]
+        return float(v), float(qv[a + 5])  # free-joint angular velocity is in the body frame
+
+    def tilt(self) -> float:
+        """Angle between the chassis z axis and the floor normal (world z) [rad]; tipping over shows here."""
+        zz = float(self.data.xmat[self._chassis][8])
+        return math.acos(max(-1.0, min(1.0, zz)))
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warnings raised since the last reset, by name (empty when all is well)."""
+        out = {}
+        for i, w in enumerate(self.data.warning):
+            if w.number:
+                out[mujoco.mjtWarning(i).name] = int(w.number)
+        return out
+
+
+def _yaw_quat(theta: float) -> tuple[float, float, float, float]:
+    return (math.cos(0.5 * theta), 0.0, 0.0, math.sin(0.5 * theta))
+
+
+def _quat_mul(p, q) -> tuple[float, float, float, float]:
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+    )
