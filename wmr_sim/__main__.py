@@ -1,0 +1,7 @@
+"""`python -m wmr_sim` runs the `wmr` command."""
+
+import sys
+
+from wmr_sim.cli import main
+
+sys.exit(main())

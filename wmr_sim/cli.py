@@ -1,0 +1,125 @@
+"""The `wmr` command (also `python -m wmr_sim`).
+
+    wmr train            supervised drive (eq. 27) → a run directory with the trained VNC
+    wmr velocity-test    eq. (28) with a trained VNC, learning on or --frozen
+
+Settings: defaults reproduce the paper; `--config FILE.toml` overrides them ([train], [plant], [vnc]);
+command-line options override the file. Bad input exits with status 2 and a message naming the field.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+EXIT_FAILED = 1
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE.toml", help="settings file ([train], [plant], [vnc] tables)")
+    p.add_argument("--seed", type=int, help="seed of the initial weights (default 0)")
+    p.add_argument("--out", metavar="DIR", help="run directory (default runs/<command>-<UTC time>); must be new or empty")
+    p.add_argument("--plant", choices=("mujoco", "nominal"), help="plant: MuJoCo (default) or the nominal model itself")
+    p.add_argument("--model-b", choices=("physical", "paper"), dest="model_b",
+                   help="input matrix B of the VNC's model: physical 1/r (default) or the paper's literal 2/r")
+    p.add_argument("--feedback", choices=("encoder", "truth"), help="what the VNC measures (default: encoder)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="wmr",
+        description="DHP adaptive-critic motion control of a wheeled mobile robot (Lin & Yang 2008) on MuJoCo.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    t = sub.add_parser("train", help="supervised drive (eq. 27): train the VNC, write a run directory",
+                       description="Train the DHP velocity neuro-controller by supervised drive (eq. 27).")
+    _add_common(t)
+    t.add_argument("--cycles", type=int, help="training cycles (default 500)")
+    t.add_argument("--checkpoint-every", type=int, dest="checkpoint_every", help="cycles between checkpoints (default 50)")
+
+    v = sub.add_parser("velocity-test", help="eq. (28) with a trained VNC (learning on, or --frozen)",
+                       description="Run the eq. (28) velocity test with the VNC of a training run.")
+    _add_common(v)
+    v.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
+    v.add_argument("--frozen", action="store_true", help="keep the weights fixed (default: learning on)")
+    v.add_argument("--pattern", choices=("eq28", "eq27"), default="eq28", help="command pattern (default eq28)")
+    return parser
+
+
+def _settings(args, *, base_file: Path | None = None):
+    from wmr_sim.settings import build, load_toml
+
+    overrides: dict[str, dict] = {}
+    if base_file is not None and base_file.is_file():
+        for k, v in load_toml(base_file).items():
+            if k in ("train", "plant", "vnc"):
+                overrides[k] = dict(v)
+    if args.config:
+        for k, v in load_toml(args.config).items():
+            overrides.setdefault(k, {}).update(v)
+    cli_train = {"seed": args.seed, "plant": args.plant, "feedback": args.feedback,
+                 "cycles": getattr(args, "cycles", None), "checkpoint_every": getattr(args, "checkpoint_every", None)}
+    cli_vnc = {"model_b": args.model_b}
+    if getattr(args, "frozen", False):
+        cli_vnc["learning"] = False
+    for section, vals in (("train", cli_train), ("vnc", cli_vnc)):
+        for k, v in vals.items():
+            if v is not None:
+                overrides.setdefault(section, {})[k] = v
+    if getattr(args, "command", None) == "velocity-test" and not getattr(args, "frozen", False):
+        overrides.setdefault("vnc", {})["learning"] = True
+    return build(overrides)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    # heavy imports after parsing, so `wmr --help` is instant
+    from wmr_sim import runs
+    from wmr_sim.episodes import PlantFault, TrainingDiverged
+    from wmr_sim.settings import ConfigError
+
+    def fail(code: int, msg: str) -> int:
+        print(f"wmr {args.command}: error: {msg}", file=sys.stderr)
+        return code
+
+    try:
+        if args.command == "train":
+            settings = _settings(args)
+            out = Path(args.out) if args.out else runs.default_out("train")
+            runs.check_out_dir(out)
+            from wmr_sim.experiments import train
+
+            metrics = train(settings, out, progress=not args.quiet)
+            n = metrics["train.cycles_done"]
+            print(f"trained {n} cycles in {metrics['timing.train_wall_s']:.1f} s; last cycle RMS "
+                  f"v {metrics['train.rms_v_by_cycle'][-1]:.4f} m/s, w {metrics['train.rms_w_by_cycle'][-1]:.4f} rad/s "
+                  f"(floor {metrics['train.floor_rms_v']:.4f}, {metrics['train.floor_rms_w']:.4f}) → {out}")
+        elif args.command == "velocity-test":
+            ckpt = Path(args.checkpoint)
+            if not ckpt.is_dir():
+                return fail(EXIT_BAD_INPUT, f"--checkpoint {str(ckpt)!r} is not a run directory")
+            settings = _settings(args, base_file=ckpt / "config.toml")
+            out = Path(args.out) if args.out else runs.default_out("velocity-test")
+            runs.check_out_dir(out)
+            from wmr_sim.experiments import velocity_test
+
+            m = velocity_test(settings, ckpt, out, pattern=args.pattern)
+            mode = "learning on" if settings.vnc.learning else "frozen"
+            print(f"velocity test {args.pattern} ({mode}): RMS v {m['velocity_test.rms_v']:.4f} m/s, "
+                  f"w {m['velocity_test.rms_w']:.4f} rad/s; settled v {m['velocity_test.rms_v_settled']:.4f}, "
+                  f"w {m['velocity_test.rms_w_settled']:.4f} → {out}")
+    except (ConfigError, runs.RunDirError, runs.CheckpointError) as exc:
+        return fail(EXIT_BAD_INPUT, str(exc))
+    except (TrainingDiverged, PlantFault) as exc:
+        return fail(EXIT_FAILED, f"{exc} (the last good checkpoint is kept)")
+    except KeyboardInterrupt:
+        return fail(130, "interrupted (finished files are intact; the checkpoint is the last one written)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

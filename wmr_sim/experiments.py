@@ -1,0 +1,187 @@
+"""Experiments that wire a plant and the VNC together and write run directories.
+
+- `train`: the supervised drive (eq. (27), 500 cycles) → config.toml, metrics.json, checkpoint/, trajectories.npz
+- `velocity_test`: eq. (28) with a trained VNC, learning on or frozen → metrics.json, trajectories.npz
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from controllers.nominal import NominalModel
+from controllers.vnc import VNC
+from wmr_sim import commands as cmd
+from wmr_sim import runs
+from wmr_sim.episodes import TrainingDiverged, VelocityEpisode, run_velocity_episode, supervised_drive
+from wmr_sim.metrics import one_step_lag_floor, rms_tracking, settled_mask
+from wmr_sim.settings import Settings, dump_toml
+
+SETTLE_SKIP = 20
+"""Steps left out after each jump of eq. (28) for the settled RMS (DESIGN.md section 4)."""
+
+
+def make_plant(settings: Settings, kind: str | None = None):
+    """The plant a run drives: MuJoCo (default) or the nominal model itself."""
+    kind = kind or settings.train.plant
+    if kind == "nominal":
+        from wmr_sim.nominal_plant import NominalPlant
+
+        return NominalPlant(dt=settings.plant.dt, torque_limit=settings.plant.torque_limit)
+    from wmr_sim.plant import Plant
+
+    return Plant(settings.plant)
+
+
+def make_vnc(settings: Settings, *, seed: int | None = None) -> VNC:
+    seed = settings.train.seed if seed is None else seed
+    model = NominalModel(dt=settings.plant.dt, b_convention=settings.vnc.model_b)
+    return VNC(settings.vnc, model=model, rng=np.random.default_rng(seed))
+
+
+def checkpoint_meta(settings: Settings, cycles_done: int) -> dict:
+    return {"vnc": settings.vnc.to_dict(), "dt": settings.plant.dt, "cycles_done": cycles_done,
+            "seed": settings.train.seed}
+
+
+class Progress:
+    """One line on stderr: the cycle, its RMS errors, elapsed time and ETA (a bar when stderr is a tty)."""
+
+    def __init__(self, total: int, *, stream=None, enabled: bool = True) -> None:
+        self.total, self.stream, self.enabled = total, stream or sys.stderr, enabled
+        self.t0 = time.perf_counter()
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.every = 1 if self.tty else max(1, total // 20)
+
+    def update(self, k: int, text: str) -> None:
+        if not self.enabled or (k % self.every and k != self.total):
+            return
+        el = time.perf_counter() - self.t0
+        eta = el / k * (self.total - k)
+        width = 24
+        fill = int(width * k / self.total)
+        bar = "#" * fill + "-" * (width - fill)
+        line = f"[{bar}] {k}/{self.total} {text} {el:.0f}s elapsed, ~{eta:.0f}s left"
+        if self.tty:
+            self.stream.write("\r" + line + ("\n" if k == self.total else ""))
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def train(settings: Settings, out: str | Path, *, progress: bool = True,
+          log: Callable[[str], None] | None = None) -> dict:
+    """Run the supervised drive and write the run directory `out`. Returns the metrics.
+
+    On divergence the last good checkpoint stays in place, metrics.json records the failure, and
+    TrainingDiverged is raised.
+    """
+    out = runs.prepare_out_dir(out)
+    runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
+    plant = make_plant(settings)
+    vnc = make_vnc(settings)
+    commands = cmd.supervised_drive()
+    cycles = settings.train.cycles
+    keep = {1, min(50, cycles), cycles}  # Fig. 8a (cycle 50) and 8b (the last) in full
+    kept: dict[str, np.ndarray] = {}
+    bar = Progress(cycles, enabled=progress)
+    rms_v: list[float] = []
+    rms_w: list[float] = []
+    floor_v, floor_w = one_step_lag_floor(commands)
+
+    def on_cycle(cycle: int, ep: VelocityEpisode) -> None:
+        ev, ew = ep.rms
+        rms_v.append(ev)
+        rms_w.append(ew)
+        if cycle in keep:
+            kept.update(ep.arrays(prefix=f"cycle{cycle}."))
+        if cycle % settings.train.checkpoint_every == 0 or cycle == cycles:
+            runs.save_checkpoint(out, vnc.state_dict(), checkpoint_meta(settings, cycle))
+        bar.update(cycle, f"cycle RMS v {ev:.4f} m/s, w {ew:.4f} rad/s")
+
+    t0 = time.perf_counter()
+    metrics: dict = {}
+    try:
+        supervised_drive(plant, vnc, commands, cycles=cycles, feedback=settings.train.feedback, on_cycle=on_cycle)
+    except TrainingDiverged as exc:
+        metrics["error"] = str(exc)
+        raise
+    finally:
+        wall = time.perf_counter() - t0
+        metrics.update({
+            "train.rms_v_by_cycle": rms_v,
+            "train.rms_w_by_cycle": rms_w,
+            "train.floor_rms_v": floor_v,
+            "train.floor_rms_w": floor_w,
+            "train.cycles_done": len(rms_v),
+            "timing.train_wall_s": wall,
+            "timing.us_per_step": wall / max(1, len(rms_v) * len(commands)) * 1e6,
+        })
+        runs.write_json(out / "metrics.json", metrics)
+        if kept:
+            runs.save_npz(out / "trajectories.npz", kept)
+    return metrics
+
+
+def load_trained(run_dir: str | Path, settings: Settings) -> VNC:
+    """A VNC with the weights of a training run's checkpoint (its network shape from the checkpoint)."""
+    state, meta = runs.load_checkpoint(run_dir)
+    try:
+        vnc_settings = dataclasses.replace(settings.vnc, **{
+            k: meta["vnc"][k] for k in ("hidden_action", "hidden_critic", "torque_scale", "a", "b", "c")
+        })
+    except (KeyError, TypeError) as exc:
+        raise runs.CheckpointError(f"checkpoint metadata lacks VNC settings: {exc}") from None
+    if abs(float(meta.get("dt", settings.plant.dt)) - settings.plant.dt) > 1e-12:
+        raise runs.CheckpointError(
+            f"checkpoint was trained with dt = {meta.get('dt')!r} s but this run uses plant.dt = {settings.plant.dt!r}"
+        )
+    vnc = make_vnc(dataclasses.replace(settings, vnc=vnc_settings))
+    try:
+        vnc.load_state_dict(state)
+    except ValueError as exc:
+        raise runs.CheckpointError(str(exc)) from None
+    return vnc
+
+
+def velocity_metrics(ep: VelocityEpisode, prefix: str) -> dict:
+    """RMS, settled RMS (20 steps after each jump left out) and the one-step-lag floors of an episode."""
+    ev, ew = ep.rms
+    mask = settled_mask(ep.R_d, skip=SETTLE_SKIP)
+    sv, sw = rms_tracking(ep.R_true[mask], ep.R_d[mask])
+    fv, fw = one_step_lag_floor(ep.R_d)
+    return {
+        f"{prefix}.rms_v": ev,
+        f"{prefix}.rms_w": ew,
+        f"{prefix}.rms_v_settled": sv,
+        f"{prefix}.rms_w_settled": sw,
+        f"{prefix}.floor_rms_v": fv,
+        f"{prefix}.floor_rms_w": fw,
+        f"{prefix}.peak_torque_nm": float(np.abs(ep.torque).max()),
+        f"{prefix}.max_tilt_rad": ep.max_tilt,
+    }
+
+
+def velocity_test(settings: Settings, checkpoint: str | Path, out: str | Path, *, pattern: str = "eq28") -> dict:
+    """Eq. (28) (or another pattern) with a trained VNC; `settings.vnc.learning` says learning on or frozen."""
+    vnc = load_trained(checkpoint, settings)
+    out = runs.prepare_out_dir(out)
+    runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(),
+                                                    "velocity_test": {"checkpoint": str(checkpoint),
+                                                                      "pattern": pattern}}))
+    plant = make_plant(settings)
+    t0 = time.perf_counter()
+    ep = run_velocity_episode(plant, vnc, cmd.PATTERNS[pattern](), feedback=settings.train.feedback)
+    metrics = velocity_metrics(ep, "velocity_test")
+    metrics["velocity_test.learning"] = settings.vnc.learning
+    metrics["timing.velocity_test_wall_s"] = time.perf_counter() - t0
+    runs.write_json(out / "metrics.json", metrics)
+    runs.save_npz(out / "trajectories.npz", ep.arrays())
+    if settings.vnc.learning:
+        runs.save_checkpoint(out, vnc.state_dict(), checkpoint_meta(settings, -1))
+    return metrics

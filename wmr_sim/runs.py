@@ -1,0 +1,129 @@
+"""Run directories, atomic writes and checkpoints (DESIGN.md section 4).
+
+A run directory holds `config.toml` (every resolved setting), `metrics.json`, `trajectories.npz` and
+`checkpoint/`. Every file is written to a temporary name and renamed into place, so a crash or an
+interrupt never leaves a half-written file where a finished one stood.
+
+Checkpoints are `.npz` files loaded with ``allow_pickle=False`` (nothing loaded can execute code). They
+carry a format version and the VNC settings they were trained with, as a JSON string.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+CHECKPOINT_FORMAT = 1
+CHECKPOINT_FILE = "vnc.npz"
+
+
+class RunDirError(ValueError):
+    """An output directory that cannot be used (exists and is not empty, or is a file)."""
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, corrupt, of another format version or of another network shape."""
+
+
+def default_out(command: str, root: str | Path = "runs") -> Path:
+    """runs/<command>-<UTC timestamp>, e.g. runs/train-20261214T173000Z."""
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S%fZ")
+    return Path(root) / f"{command}-{stamp}"
+
+
+def check_out_dir(path: str | Path) -> Path:
+    """Refuse an existing non-empty directory (never overwrite a run) or a file; does not create it."""
+    p = Path(path)
+    if p.exists():
+        if not p.is_dir():
+            raise RunDirError(f"--out {str(p)!r} exists and is not a directory")
+        if any(p.iterdir()):
+            raise RunDirError(f"--out {str(p)!r} exists and is not empty; choose another directory")
+    return p
+
+
+def prepare_out_dir(path: str | Path) -> Path:
+    p = check_out_dir(path)
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_text(path: str | Path, text: str) -> None:
+    _atomic_write_bytes(Path(path), text.encode("utf-8"))
+
+
+def write_json(path: str | Path, data: Any) -> None:
+    write_text(path, json.dumps(data, indent=2, sort_keys=False, allow_nan=True) + "\n")
+
+
+def save_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """np.savez to a temporary file, then rename: the previous file stays intact until the new one is whole."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_checkpoint(run_dir: str | Path, state: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
+    """Write checkpoint/vnc.npz: the VNC state arrays plus `__meta__` (JSON: format version, settings)."""
+    meta = {"format": CHECKPOINT_FORMAT, **meta}
+    arrays = dict(state)
+    arrays["__meta__"] = np.array(json.dumps(meta))
+    path = Path(run_dir) / "checkpoint" / CHECKPOINT_FILE
+    save_npz(path, arrays)
+    return path
+
+
+def load_checkpoint(run_dir: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read a run directory's checkpoint (or a path to the .npz itself); refuses anything doubtful."""
+    p = Path(run_dir)
+    path = p if p.suffix == ".npz" else p / "checkpoint" / CHECKPOINT_FILE
+    if not path.is_file():
+        raise CheckpointError(f"no checkpoint at {str(path)!r} (expected RUN_DIR/checkpoint/{CHECKPOINT_FILE})")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except Exception as exc:  # zipfile.BadZipFile, ValueError, OSError, EOFError...
+        raise CheckpointError(f"checkpoint {str(path)!r} is corrupt or truncated: {exc}") from None
+    if "__meta__" not in arrays:
+        raise CheckpointError(f"checkpoint {str(path)!r} has no metadata (not written by wmr?)")
+    try:
+        meta = json.loads(str(arrays.pop("__meta__")))
+    except json.JSONDecodeError as exc:
+        raise CheckpointError(f"checkpoint {str(path)!r} has unreadable metadata: {exc}") from None
+    if meta.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} has format version {meta.get('format')!r}; this wmr reads {CHECKPOINT_FORMAT}"
+        )
+    return arrays, meta

@@ -1,0 +1,170 @@
+"""Typed settings of the `wmr` commands, read from TOML and overridden by the CLI.
+
+A settings file has one table per part: ``[plant]`` (`PlantConfig`), ``[vnc]`` (`VNCConfig`) and
+``[train]`` (`TrainSettings`). Unknown tables or keys are an error that names them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, get_args, get_origin, get_type_hints
+
+from controllers.vnc import VNCConfig
+from wmr_sim.plant import PlantConfig
+
+
+class ConfigError(ValueError):
+    """A setting is unknown, of the wrong type or out of range; the message names it."""
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """Settings of the supervised drive (paper section 4, eq. (27))."""
+
+    cycles: int = 500
+    """Training cycles ("trials"); the paper: 500."""
+    seed: int = 0
+    """Seed of the networks' initial weights; one seed reproduces a run bit for bit."""
+    plant: Literal["mujoco", "nominal"] = "mujoco"
+    """The plant trained against: MuJoCo (the "real" robot) or the nominal model itself (fast)."""
+    feedback: Literal["encoder", "truth"] = "encoder"
+    """What the VNC measures: (v, ω) from the wheel encoders (the paper's robot) or MuJoCo ground truth."""
+    checkpoint_every: int = 50
+    """Write the checkpoint every this many cycles (and at the end)."""
+
+    def __post_init__(self) -> None:
+        _int_range("train.cycles", self.cycles, 1, 1_000_000)
+        _int_range("train.seed", self.seed, 0, 2**63 - 1)
+        _int_range("train.checkpoint_every", self.checkpoint_every, 1, 1_000_000)
+        if self.plant not in ("mujoco", "nominal"):
+            raise ConfigError(f"train.plant must be 'mujoco' or 'nominal', got {self.plant!r}")
+        if self.feedback not in ("encoder", "truth"):
+            raise ConfigError(f"train.feedback must be 'encoder' or 'truth', got {self.feedback!r}")
+
+
+def _int_range(name: str, value, lo: int, hi: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise ConfigError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything a run needs; `config.toml` of a run directory holds exactly this."""
+
+    train: TrainSettings = TrainSettings()
+    plant: PlantConfig = PlantConfig()
+    vnc: VNCConfig = VNCConfig()
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        return {
+            "train": dataclasses.asdict(self.train),
+            "plant": self.plant.to_dict(),
+            "vnc": self.vnc.to_dict(),
+        }
+
+
+_SECTIONS = {"train": TrainSettings, "plant": PlantConfig, "vnc": VNCConfig}
+
+
+def _coerce(section: str, cls, key: str, value):
+    """Check a TOML value against the field's annotation (ints stay ints; a float field accepts an int)."""
+    hint = get_type_hints(cls)[key]
+    where = f"{section}.{key}"
+    if get_origin(hint) is Literal:
+        allowed = get_args(hint)
+        if value not in allowed:
+            raise ConfigError(f"{where} must be one of {list(allowed)}, got {value!r}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} must be an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise ConfigError(f"{where} must be a finite number, got {value!r}")
+        return float(value)
+    if get_origin(hint) is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{where} must be a list, got {value!r}")
+        return tuple(_coerce_number(where, v) for v in value)
+    return value
+
+
+def _coerce_number(where: str, v):
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise ConfigError(f"{where} entries must be finite numbers, got {v!r}")
+    return float(v)
+
+
+def build(overrides: dict[str, dict[str, Any]] | None = None, base: Settings | None = None) -> Settings:
+    """Settings from `base` (default: the paper's defaults) with per-section overrides applied."""
+    base = base if base is not None else Settings()
+    overrides = overrides or {}
+    parts = {}
+    for section, cls in _SECTIONS.items():
+        given = dict(overrides.get(section, {}))
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(given) - names)
+        if unknown:
+            raise ConfigError(f"unknown setting(s) {', '.join(section + '.' + k for k in unknown)}; "
+                              f"allowed in [{section}]: {', '.join(sorted(names))}")
+        values = {k: _coerce(section, cls, k, v) for k, v in given.items()}
+        try:
+            parts[section] = dataclasses.replace(getattr(base, section), **values)
+        except ConfigError:
+            raise
+        except ValueError as exc:  # the dataclass's own range checks
+            raise ConfigError(str(exc)) from None
+    extra = sorted(set(overrides) - set(_SECTIONS))
+    if extra:
+        raise ConfigError(f"unknown settings table(s) {extra}; allowed: {sorted(_SECTIONS)}")
+    return Settings(**parts)
+
+
+def load_toml(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Read a settings file (tomllib: parsing executes nothing)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"settings file not found: {str(p)!r}")
+    try:
+        with p.open("rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"settings file {str(p)!r} is not valid TOML: {exc}") from None
+    for k, v in data.items():
+        if not isinstance(v, dict):
+            raise ConfigError(f"settings file {str(p)!r}: top-level key {k!r} must be a table like [{k}]")
+    return data
+
+
+def dump_toml(data: dict[str, dict[str, Any]]) -> str:
+    """Write nested tables of scalars and lists as TOML (what `config.toml` holds)."""
+    lines = []
+    for section, table in data.items():
+        lines.append(f"[{section}]")
+        for key, value in table.items():
+            lines.append(f"{key} = {_toml_value(value)}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
