@@ -44,6 +44,10 @@ from controllers.mlp import MLP
 from controllers.nominal import NominalModel
 
 
+_WEIGHT_CHECK_EVERY = 25
+"""Learning steps between full weight checks (the torques and λ are checked every step)."""
+
+
 class DivergenceError(RuntimeError):
     """Learning produced a non-finite or exploding quantity; `quantity` names it."""
 
@@ -132,6 +136,33 @@ def _in_range(name: str, value, lo: float, hi: float, *, lo_open: bool = False) 
         raise ValueError(f"VNCConfig.{name} = {value!r} is outside the allowed range {bracket}{lo}, {hi}]")
 
 
+def utility(R, R_d) -> float:
+    """Eq. (12): U(n) = 0.25 (v − v_d)² + 0.25 (ω − ω_d)²."""
+    e0, e1 = R[0] - R_d[0], R[1] - R_d[1]
+    return 0.25 * (e0 * e0 + e1 * e1)
+
+
+def action_gradient(lam_next: np.ndarray, Bbar: np.ndarray, eta: float) -> np.ndarray:
+    """Eq. (14): ∂J(n)/∂u_k(n) = ∂U(n)/∂u_k(n) + η Σ_s λ°_s(n+1) ∂R_s(n+1)/∂u_k(n) = η (B̄ᵀ λ°(n+1))_k.
+
+    ∂U/∂u = 0 because U of eq. (12) does not depend on u(n).
+    """
+    return eta * (Bbar.T @ lam_next)
+
+
+def critic_target(e: np.ndarray, lam_next: np.ndarray, Abar: np.ndarray, Bbar: np.ndarray,
+                  du_dR: np.ndarray, eta: float) -> np.ndarray:
+    """Eq. (18): λ°_s(n) = ∂U/∂R_s + η Σ_s' λ°_s'(n+1) (Ā_s's + Σ_k B̄_s'k ∂u_k/∂R_s).
+
+    Args:
+        e: R(n) − R_d(n), so that ∂U/∂R = 0.5 e (eq. (12)).
+        lam_next: λ°(n+1), the critic's output.
+        Abar, Bbar: the model Jacobians of eq. (11).
+        du_dR: (K, S) ∂u_k(n)/∂R_s(n), the action network's Jacobian (eq. (6)) in torque units.
+    """
+    return 0.5 * e + eta * (Abar.T @ lam_next + du_dR.T @ (Bbar.T @ lam_next))
+
+
 class VNC:
     """The DHP velocity neuro-controller (Fig. 3). Call `act` once per sampling period.
 
@@ -185,6 +216,8 @@ class VNC:
         u = np.clip(self.config.torque_scale * z, -lim, lim)
         if not (math.isfinite(u[0]) and math.isfinite(u[1])):
             raise DivergenceError("torque u(n)", u.tolist())
+        if self.learning and self.n_updates % _WEIGHT_CHECK_EVERY == 0:
+            self.check_weights()
         if self.learning:
             self._prev = (x, xbar, ybar, u)
         return u
@@ -201,7 +234,7 @@ class VNC:
         else:
             R_next = R_next_pred
         e = R - Rd
-        self.last_utility = 0.25 * float(e @ e)  # eq. (12)
+        self.last_utility = utility(R, Rd)
 
         # λ°(n+1) from the critic at [R(n+1), R_d(n)], eq. (16)
         x_c = np.array((R_next[0], R_next[1], Rd[0], Rd[1]))
@@ -210,8 +243,7 @@ class VNC:
             raise DivergenceError("critic output lambda(n+1)", lam_next.tolist())
 
         # eq. (14): ∂J/∂u = η B̄ᵀ λ°(n+1); through the output scale, ∂J/∂z = torque_scale ∂J/∂u
-        BtL = Bbar.T @ lam_next
-        dJ_du = cfg.eta * BtL
+        dJ_du = action_gradient(lam_next, Bbar, cfg.eta)
         dJ_dz = cfg.torque_scale * dJ_du
         lim = cfg.torque_limit
         for k in range(2):  # no push beyond a saturated motor (descent moves u by −dJ_dz)
@@ -220,7 +252,7 @@ class VNC:
 
         # eq. (18), with ∂u/∂R(n) from the action network's Jacobian eq. (6) before its update
         du_dR = cfg.torque_scale * self.action.input_jacobian(ybar_a)[:, :2]  # (K, S)
-        lam_target = 0.5 * e + cfg.eta * (Abar.T @ lam_next + du_dR.T @ BtL)
+        lam_target = critic_target(e, lam_next, Abar, Bbar, du_dR, cfg.eta)
 
         # eq. (14) descent on the action network
         dW1, dW2 = self.action.gradients(dJ_dz, xbar_a, ybar_a)
@@ -237,8 +269,9 @@ class VNC:
         if self.n_updates % cfg.critic_sync_every == 0:
             self.critic.copy_weights_from(self.shadow_critic)
         self.last_lam, self.last_lam_target, self.last_lam_next = lam, lam_target, lam_next
-        if not np.isfinite(lam_target).all():
-            raise DivergenceError("critic target lambda°(n)", lam_target.tolist())
+        if not (np.abs(lam_target) < self.config.max_weight).all():  # also catches NaN
+            raise DivergenceError(f"critic target lambda°(n) (limit max_weight={self.config.max_weight})",
+                                  lam_target.tolist())
 
     def check_weights(self) -> None:
         """Raise DivergenceError if any weight is non-finite or larger than `max_weight`."""

@@ -1,0 +1,99 @@
+"""The `wmr train` and `wmr velocity-test` commands: run directories, metrics, checkpoints, bad input."""
+
+import json
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+from wmr_sim import runs
+from wmr_sim.cli import main
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "train"
+    rc = main(["train", "--plant", "nominal", "--cycles", "4", "--checkpoint-every", "2", "--seed", "3",
+               "--out", str(out), "--quiet"])
+    assert rc == 0
+    return out
+
+
+def test_train_writes_the_run_directory(trained):
+    m = json.loads((trained / "metrics.json").read_text())
+    assert len(m["train.rms_v_by_cycle"]) == 4 and len(m["train.rms_w_by_cycle"]) == 4
+    assert m["train.rms_v_by_cycle"][-1] < m["train.rms_v_by_cycle"][0]
+    np.testing.assert_allclose([m["train.floor_rms_v"], m["train.floor_rms_w"]], [0.00435, 0.02361], rtol=2e-3)
+    assert m["timing.train_wall_s"] > 0
+    cfg = tomllib.loads((trained / "config.toml").read_text())
+    assert cfg["train"]["cycles"] == 4 and cfg["train"]["seed"] == 3 and cfg["train"]["plant"] == "nominal"
+    assert cfg["vnc"]["alpha"] == 0.3 and cfg["plant"]["dt"] == 0.02
+    state, meta = runs.load_checkpoint(trained)
+    assert meta["format"] == runs.CHECKPOINT_FORMAT and meta["cycles_done"] == 4
+    assert state["action.W1"].shape == (10, 5)
+    traj = np.load(trained / "trajectories.npz", allow_pickle=False)
+    assert traj["cycle4.R_true"].shape == (1000, 2)
+
+
+def test_velocity_test_learning_and_frozen(trained, tmp_path):
+    out_l, out_f = tmp_path / "learn", tmp_path / "frozen"
+    assert main(["velocity-test", "--checkpoint", str(trained), "--out", str(out_l), "--quiet"]) == 0
+    assert main(["velocity-test", "--checkpoint", str(trained), "--frozen", "--out", str(out_f), "--quiet"]) == 0
+    ml = json.loads((out_l / "metrics.json").read_text())
+    mf = json.loads((out_f / "metrics.json").read_text())
+    for key in ("rms_v", "rms_w", "rms_v_settled", "rms_w_settled", "floor_rms_v", "floor_rms_w"):
+        assert np.isfinite(ml[f"velocity_test.{key}"]) and np.isfinite(mf[f"velocity_test.{key}"])
+    assert ml["velocity_test.learning"] is True and mf["velocity_test.learning"] is False
+    assert ml["velocity_test.rms_v"] != mf["velocity_test.rms_v"]
+    # eq. (28) floor: the one jump (0.6 → 1.0 at i = 601) dominates
+    assert 0.01 < ml["velocity_test.floor_rms_v"] < 0.02
+    assert ml["velocity_test.rms_v_settled"] <= ml["velocity_test.rms_v"]
+
+
+def _run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "wmr_sim", *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["train", "--cycles", "0"], "train.cycles"),
+        (["train", "--seed", "-1"], "train.seed"),
+        (["train", "--plant", "moon"], "--plant"),
+        (["velocity-test", "--checkpoint", "/nonexistent/run"], "--checkpoint"),
+    ],
+)
+def test_bad_input_exits_2_with_a_message(args, needle, tmp_path):
+    r = _run_cli(*args, "--out", str(tmp_path / "o"))
+    assert r.returncode == 2, r.stderr
+    assert needle in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_unknown_toml_key_and_nonempty_out_are_refused(tmp_path, trained):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[vnc]\nalpah = 0.3\n")
+    r = _run_cli("train", "--config", str(bad), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "vnc.alpah" in r.stderr and "Traceback" not in r.stderr
+    r = _run_cli("train", "--plant", "nominal", "--cycles", "1", "--out", str(trained))
+    assert r.returncode == 2 and "not empty" in r.stderr
+    assert json.loads((trained / "metrics.json").read_text())["train.cycles_done"] == 4  # untouched
+
+
+def test_corrupt_checkpoint_is_refused(tmp_path, trained):
+    import shutil
+
+    broken = tmp_path / "broken"
+    shutil.copytree(trained, broken)
+    ck = broken / "checkpoint" / runs.CHECKPOINT_FILE
+    ck.write_bytes(ck.read_bytes()[:200])  # truncated
+    r = _run_cli("velocity-test", "--checkpoint", str(broken), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "corrupt or truncated" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_help_lists_only_working_commands():
+    r = _run_cli("--help")
+    assert r.returncode == 0
+    assert "train" in r.stdout and "velocity-test" in r.stdout
