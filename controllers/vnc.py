@@ -65,8 +65,9 @@ class VNCConfig:
     """Hidden units J of the action network ("chosen by experience" in the paper)."""
     hidden_critic: int = 10
     """Hidden units J of the critic and shadow critic."""
-    alpha: float = 0.3
-    """Learning rate α of the action network, eq. (14). α = 1 diverged for 4 of 5 seeds in tests."""
+    alpha: float = 0.6
+    """Learning rate α of the action network, eq. (14). Measured on MuJoCo (seed 0, cycle 150): α = 0.3 reached
+    RMS v 0.0173, α = 0.6 0.0143; α = 1.0 still learned for seeds 0-4 but seed 0 lagged (README)."""
     beta: float = 0.01
     """Learning rate β of the shadow critic, eq. (20)."""
     eta: float = 0.9

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from wmr_sim.params import TABLE1
-from wmr_sim.plant import Plant
+from wmr_sim.plant import DEFAULT_SCENE, Plant, PlantConfig
 
 REL = 0.01  # 1 %: the promise of models/README.md for every Table 1 number
 
@@ -23,6 +23,12 @@ REAR_WHEELS = ("left_wheel", "right_wheel")
 @pytest.fixture(scope="module")
 def plant() -> Plant:
     return Plant()
+
+
+@pytest.fixture(scope="module")
+def mjcf() -> mujoco.MjModel:
+    """The model exactly as compiled from the XML (Plant overwrites friction and limits from PlantConfig)."""
+    return mujoco.MjModel.from_xml_path(str(DEFAULT_SCENE))
 
 
 def _id(model, kind, name: str) -> int:
@@ -59,8 +65,8 @@ def _chassis_frame(plant: Plant):
 
 
 # ---------------------------------------------------------------------------------------------- names
-def test_named_elements_that_code_relies_on(plant):
-    m = plant.model
+def test_named_elements_that_code_relies_on(mjcf):
+    m = mjcf
     J = mujoco.mjtObj.mjOBJ_JOINT
     chassis = _id(m, mujoco.mjtObj.mjOBJ_BODY, "chassis")
     root = _id(m, J, "root")
@@ -95,6 +101,30 @@ def test_named_elements_that_code_relies_on(plant):
         assert m.body_parentid[m.jnt_bodyid[wh]] == m.jnt_bodyid[sw]
     # free joint (7) + 2 rear wheels + 2 x (swivel + wheel)
     assert m.njnt == 7 and m.nq == 13 and m.nv == 12
+
+
+def test_xml_friction_and_limits_are_the_plant_config_defaults(mjcf):
+    """PlantConfig's defaults describe the nominal robot, so they must equal what the XML says."""
+    m, c = mjcf, PlantConfig()
+
+    def dof(name):
+        return m.jnt_dofadr[_id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]
+
+    for side in ("left", "right"):
+        assert m.dof_damping[dof(f"{side}_wheel")] == c.wheel_damping
+        assert m.dof_frictionloss[dof(f"{side}_wheel")] == c.wheel_frictionloss
+        assert m.dof_damping[dof(f"{side}_caster_swivel")] == c.caster_swivel_damping
+        assert m.dof_damping[dof(f"{side}_caster_wheel")] == c.caster_wheel_damping
+        assert m.dof_frictionloss[dof(f"{side}_caster_swivel")] == 0.0
+    floor = _id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    assert m.geom_friction[floor, 0] == c.floor_friction
+    assert m.geom_priority[floor] == 1 and m.geom_condim[floor] == 3
+    np.testing.assert_array_equal(m.actuator_ctrlrange, [(-c.torque_limit, c.torque_limit)] * 2)
+    payload = _id(m, mujoco.mjtObj.mjOBJ_BODY, "payload")
+    assert m.body_mass[payload] == c.payload_mass
+    np.testing.assert_allclose(m.body_pos[payload], c.payload_pos)
+    assert m.opt.timestep == 0.002
+    assert c.dt / m.opt.timestep == pytest.approx(10)
 
 
 # ----------------------------------------------------------------------------------------- masses
@@ -160,10 +190,9 @@ def test_rear_wheels_radius_track_and_inertias(plant):
     assert p[2] == pytest.approx(TABLE1.r, abs=1e-4)
 
 
-def test_physics_timestep_and_gravity(plant):
-    m = plant.model
-    assert m.opt.timestep == 0.002
-    np.testing.assert_allclose(m.opt.gravity, (0.0, 0.0, -9.81))
+def test_physics_timestep_and_gravity(mjcf):
+    assert mjcf.opt.timestep == 0.002
+    np.testing.assert_allclose(mjcf.opt.gravity, (0.0, 0.0, -9.81))
 
 
 # ------------------------------------------------------------------------------------- robustness

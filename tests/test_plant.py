@@ -12,7 +12,9 @@ import pytest
 from wmr_sim.params import TABLE1
 from wmr_sim.plant import Plant, PlantConfig
 
-FRICTIONLESS = dict(wheel_damping=0.0, wheel_frictionloss=0.0, caster_swivel_damping=0.0, caster_wheel_damping=0.0)
+FRICTIONLESS = dict(
+    wheel_damping=0.0, wheel_frictionloss=0.0, caster_swivel_damping=0.0, caster_wheel_damping=0.0
+)
 G = 9.81
 
 
@@ -64,7 +66,8 @@ def test_positive_torques_drive_forward_at_the_rate_eq7_predicts():
     tau, t = 5.0, 1.0
     _drive(p, (tau, tau), int(round(t / p.dt)))
     v, w = p.true_velocity()
-    # 1 %: the only unmodelled terms left are contact creep and the casters' rolling (both ~1e-3)
+    # 1 %: what eq. (7) leaves out here is the caster wheels' spin inertia, 2 x 0.000375 / 0.05² = 0.3 kg
+    # of 120.5 kg (0.25 %, measured 0.25 % slow), and contact creep (~1e-4)
     assert v == pytest.approx(2 * tau / (TABLE1.r * TABLE1.M11) * t, rel=0.01)
     assert p.true_pose()[0] > 0
     p.reset()
@@ -95,10 +98,10 @@ def test_encoder_velocity_matches_ground_truth(plant):
     """Encoders see r φ̇; the ground rolls under the contact point at (r − δ) φ̇ plus creep.
 
     δ, the contact penetration, is ~3e-6 m at rest (δ/r ~ 3e-5); the stiff contact (solref 0.004,
-    impratio 10) keeps traction creep to ~1e-4 m/s at the wheel at these torques (measured max
-    ~9e-5 m/s in v and ~2.3e-4 rad/s in ω over this drive). Tolerance: 5e-4 m/s in v and
-    5e-4 / b·... expressed per wheel, the same 5e-4 m/s of rim speed difference gives 2e-3 rad/s in ω.
-    Relative to the speeds reached (v ~ 0.2 m/s, ω ~ 1.5 rad/s) that is 0.25 % and 0.13 %.
+    impratio 10) keeps traction creep to ~1e-4 m/s of rim speed at these torques (measured over this
+    drive: max 9e-5 m/s in v, 2.4e-4 rad/s in ω). Tolerance: 5e-4 m/s of rim-speed difference per
+    wheel, i.e. 5e-4 m/s in v and ~2e-3 rad/s in ω (5e-4 / b, doubled for the two wheels slipping in
+    opposite senses), 5-8x the measured worst case and 0.2 % of the speeds reached.
     """
     plant.reset()
     err_v, err_w, speed_v, speed_w = [], [], [], []
@@ -208,7 +211,7 @@ def test_slope_makes_a_robot_at_rest_roll_downhill_toward_minus_x():
         x, y, _ = p.true_pose()
         assert sign * x > 0.3 and sign * v > 0
         assert abs(y) < 1e-3
-        # 3 %: contact creep and caster rolling (measured 0.25 % off)
+        # 3 %: the caster wheels' unmodelled spin inertia makes it 0.25 % slow (measured), creep ~1e-4
         assert v == pytest.approx(sign * TABLE1.m * G * math.sin(s) / TABLE1.M11 * t, rel=0.03)
     np.testing.assert_allclose(p.model.opt.gravity, (G * math.sin(s), 0.0, -G * math.cos(s)))
 
@@ -223,7 +226,9 @@ def test_payload_mass_raises_total_mass_and_slows_acceleration():
     assert mujoco.mj_getTotalmass(light.model) == pytest.approx(TABLE1.m, rel=1e-9)
     # the payload sits where asked (P frame): its CoM pulls the robot's CoM toward it
     payload = mujoco.mj_name2id(heavy.model, mujoco.mjtObj.mjOBJ_BODY, "payload")
-    np.testing.assert_allclose(heavy.data.xipos[payload] - heavy.data.site_xpos[0], (0.1, 0.0, 0.0), atol=1e-3)
+    np.testing.assert_allclose(
+        heavy.data.xipos[payload] - heavy.data.site_xpos[0], (0.1, 0.0, 0.0), atol=1e-3
+    )
     for p in (light, heavy):
         _drive(p, (5.0, 5.0), 25)
     # same torque, more mass: v ∝ 1 / M11 (M11 grows by mp)
@@ -264,11 +269,21 @@ def test_dt_sets_the_number_of_physics_steps():
 
 
 def test_bearing_and_caster_damping_are_written_into_the_model():
-    cfg = PlantConfig(wheel_damping=0.3, wheel_frictionloss=0.4, caster_swivel_damping=0.5, caster_wheel_damping=0.6)
+    cfg = PlantConfig(
+        wheel_damping=0.3, wheel_frictionloss=0.4, caster_swivel_damping=0.5, caster_wheel_damping=0.6
+    )
     m = Plant(cfg).model
-    dof = {n: m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in (
-        "left_wheel", "right_wheel", "left_caster_swivel", "right_caster_swivel",
-        "left_caster_wheel", "right_caster_wheel")}
+    dof = {
+        n: m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
+        for n in (
+            "left_wheel",
+            "right_wheel",
+            "left_caster_swivel",
+            "right_caster_swivel",
+            "left_caster_wheel",
+            "right_caster_wheel",
+        )
+    }
     for side in ("left", "right"):
         assert m.dof_damping[dof[f"{side}_wheel"]] == 0.3
         assert m.dof_frictionloss[dof[f"{side}_wheel"]] == 0.4

@@ -147,6 +147,8 @@ class Plant:
         self._root_dof = int(m.jnt_dofadr[self._root])
         self._wheel_joints = (jid("left_wheel"), jid("right_wheel"))
         self._wheel_qpos = np.array([m.jnt_qposadr[j] for j in self._wheel_joints])
+        self._wql, self._wqr = (int(i) for i in self._wheel_qpos)
+        self._wdl, self._wdr = (int(m.jnt_dofadr[j]) for j in self._wheel_joints)
         self._wheel_dof = np.array([m.jnt_dofadr[j] for j in self._wheel_joints])
         self._swivel_dof = np.array([m.jnt_dofadr[jid(f"{s}_caster_swivel")] for s in ("left", "right")])
         self._caster_wheel_dof = np.array([m.jnt_dofadr[jid(f"{s}_caster_wheel")] for s in ("left", "right")])
@@ -212,9 +214,9 @@ class Plant:
         d.qpos[self._wheel_qpos] = 0.0
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
-        self._odom = [x, y, theta]
-        self._last_wheel_angle = d.qpos[self._wheel_qpos].copy()
-        self._applied = np.zeros(2)
+        self._odom = (x, y, theta)
+        self._last_wheel_angle = (0.0, 0.0)
+        self._applied = (0.0, 0.0)
         self.n_steps = 0
 
     def step(self, torques) -> None:
@@ -231,22 +233,23 @@ class Plant:
         d = self.data
         d.ctrl[self._actuators[0]] = tl
         d.ctrl[self._actuators[1]] = tr
-        self._applied = np.array((tl, tr))
+        self._applied = (tl, tr)
         mujoco.mj_step(self.model, d, nstep=self.n_substeps)
         self.n_steps += 1
         self._update_odometry()
 
     def _update_odometry(self) -> None:
         """Dead reckoning from the encoder angles over one period (exact for a constant-curvature arc)."""
+        q = self.data.qpos
+        al, ar = float(q[self._wql]), float(q[self._wqr])
+        dphi_l, dphi_r = al - self._last_wheel_angle[0], ar - self._last_wheel_angle[1]
+        self._last_wheel_angle = (al, ar)
         r, b = self.params.r, self.params.b
-        ang = self.data.qpos[self._wheel_qpos]
-        dphi_l, dphi_r = ang - self._last_wheel_angle
-        self._last_wheel_angle = ang.copy()
         ds = 0.5 * r * (dphi_r + dphi_l)
         dth = 0.5 * r * (dphi_r - dphi_l) / b
         x, y, th = self._odom
         mid = th + 0.5 * dth
-        self._odom = [x + ds * math.cos(mid), y + ds * math.sin(mid), th + dth]
+        self._odom = (x + ds * math.cos(mid), y + ds * math.sin(mid), th + dth)
 
     # --------------------------------------------------------------------------------------- reading
     @property
@@ -254,14 +257,14 @@ class Plant:
         return float(self.data.time)
 
     @property
-    def applied_torques(self) -> np.ndarray:
-        """The torques applied in the last step, after saturation [N m]."""
-        return self._applied.copy()
+    def applied_torques(self) -> tuple[float, float]:
+        """The torques (τ_l, τ_r) applied in the last step, after saturation [N m]."""
+        return self._applied
 
     def wheel_rates(self) -> tuple[float, float]:
         """Encoder reading: (φ̇_l, φ̇_r) [rad/s], positive forward."""
         q = self.data.qvel
-        return float(q[self._wheel_dof[0]]), float(q[self._wheel_dof[1]])
+        return float(q[self._wdl]), float(q[self._wdr])
 
     def encoder_velocity(self) -> tuple[float, float]:
         """(v, ω) of P implied by the encoders: v = r(φ̇_r + φ̇_l)/2, ω = r(φ̇_r − φ̇_l)/(2b)."""
@@ -271,7 +274,7 @@ class Plant:
 
     def odometry_pose(self) -> tuple[float, float, float]:
         """Pose (x, y, θ) of P dead-reckoned from the encoders since the last reset."""
-        return tuple(self._odom)
+        return self._odom
 
     def true_pose(self) -> tuple[float, float, float]:
         """Ground truth (x, y, θ) of P; θ is the yaw of the chassis (unwrapped only within (−π, π])."""
