@@ -1,11 +1,11 @@
 # Quickstart: `make test` (set up and pass the tests). `make run` (the paper reproduction) comes with the
-# reproduction issue; until then `make train` runs the supervised drive.
+# reproduction work; until then `make train` runs the supervised drive (eq. 27, 500 cycles).
 PYTHON ?= python3
 VENV   ?= .venv
 PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.installed
 
-.PHONY: setup test lint clean bench
+.PHONY: setup test lint clean bench train
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -23,6 +23,9 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_plant.py
+
+train: $(STAMP)
+	$(VENV)/bin/wmr train
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -98,9 +98,9 @@ class MLP:
         Returns:
             (dW1 of shape (J, I+1), dW2 of shape (K, J+1)).
         """
-        dW2 = np.outer(gz, self.sensitivity_output(ybar))
-        back = self.c * (gz @ self.W2[:, 1:]) * self._hidden_slope(ybar)  # (J,)
-        dW1 = np.outer(back, xbar)
+        dW2 = gz[:, None] * (self.c * ybar)[None, :]  # eq. (4), weighted by gz_k
+        back = self.c * (gz @ self.W2[:, 1:]) * self._hidden_slope(ybar)  # (J,), eq. (5) without x̄_i
+        dW1 = back[:, None] * xbar[None, :]
         return dW1, dW2
 
     # -------------------------------------------------------------------------------- persistence

@@ -34,7 +34,19 @@ from wmr_sim.params import TABLE1, RobotParams
 
 BConvention = Literal["physical", "paper"]
 
-_TAYLOR_TERMS = 12  # ||AΔ|| <= 0.5 after scaling: 0.5**13/13! ~ 2e-14 relative, far below 1e-9
+_TAYLOR_TERMS = 14
+"""Most Taylor terms: ||AΔ|| <= 0.5 after scaling, and 0.5**15/15! ~ 2e-17."""
+
+
+def _taylor_terms(norm: float) -> int:
+    """Fewest terms N with norm**(N+1)/(N+1)! < 1e-17 (the series' truncation error, relative)."""
+    term, n = 1.0, 0
+    while n < _TAYLOR_TERMS:
+        n += 1
+        term *= norm / n
+        if term * norm / (n + 1) < 1e-17:
+            break
+    return max(n, 2)
 
 
 def zoh_2x2(a11: float, a12: float, a21: float, a22: float, dt: float):
@@ -56,7 +68,7 @@ def zoh_2x2(a11: float, a12: float, a21: float, a22: float, dt: float):
     # Horner: e^X = I + X(I + X/2(I + X/3(...))), φ₁(X) = I + X/2(I + X/3(I + ...))
     e11, e12, e21, e22 = 1.0, 0.0, 0.0, 1.0  # innermost term for exp
     p11, p12, p21, p22 = 1.0, 0.0, 0.0, 1.0  # innermost term for φ₁
-    for k in range(_TAYLOR_TERMS, 0, -1):
+    for k in range(_taylor_terms(min(norm, 0.5)), 0, -1):
         c = 1.0 / k
         # exp: T <- I + (X T)/k
         e11, e12, e21, e22 = (

@@ -74,8 +74,13 @@ class VNCConfig:
     """Discount factor η of eq. (13), 0 < η ≤ 1."""
     critic_sync_every: int = 5
     """K: the critic copies the shadow critic every K learning steps (the paper: "typically five")."""
-    torque_scale: float = 10.0
-    """N m per unit of the action network's outputs."""
+    torque_scale: float = 20.0
+    """N m per unit of the action network's outputs (README: 10 → 20 cut cycle-150 RMS v 0.0143 → 0.0120)."""
+    input_scale: tuple[float, float, float, float] = (2.5, 1.0, 2.5, 1.0)
+    """Each network sees [v, ω, v_d, ω_d] multiplied by these (the paper: unscaled). Scaling the speeds lets
+    the action net reach the large gain that v needs (M11 r / 2Δ ≈ 376 N m per m/s per wheel, ten times
+    the ω gain) with small weights; with (2.5, 1, 2.5, 1) and torque_scale 20, cycle-150 RMS v fell from
+    0.0143 to 0.0081 (README)."""
     torque_limit: float = 40.0
     """The motors' saturation [N m]; the VNC clips its request to ±torque_limit."""
     a: float = 1.0
@@ -109,6 +114,10 @@ class VNCConfig:
         _in_range("c", self.c, 0.0, 100.0, lo_open=True)
         _in_range("init_range", self.init_range, 0.0, 10.0)
         _in_range("max_weight", self.max_weight, 0.0, 1e12, lo_open=True)
+        if len(self.input_scale) != 4:
+            raise ValueError(f"VNCConfig.input_scale must have 4 entries (v, ω, v_d, ω_d), got {self.input_scale!r}")
+        for i, val in enumerate(self.input_scale):
+            _in_range(f"input_scale[{i}]", val, 0.0, 1e6, lo_open=True)
         if self.critic_input not in ("measured", "predicted"):
             raise ValueError(f"VNCConfig.critic_input must be 'measured' or 'predicted', got {self.critic_input!r}")
         if self.model_b not in ("physical", "paper"):
@@ -186,6 +195,8 @@ class VNC:
                           c=config.c, init=0.0)
         self.critic.copy_weights_from(self.shadow_critic)
         self.learning = config.learning
+        self._xs = np.array(config.input_scale, dtype=float)
+        self._scaled = bool((self._xs != 1.0).any())
         self.n_updates = 0
         """Learning steps taken so far (the critic syncs when it is a multiple of K)."""
         self.last_utility = 0.0
@@ -210,6 +221,8 @@ class VNC:
         known, it is that step's R(n+1)).
         """
         x = np.array((R[0], R[1], R_d[0], R_d[1]), dtype=float)
+        if self._scaled:
+            x *= self._xs
         if self.learning and self._prev is not None:
             self._learn(x)
         z, xbar, ybar = self.action.forward(x)
@@ -228,10 +241,13 @@ class VNC:
         """One DHP step for the transition (R(n), u(n)) → R(n+1) = x_next[:2] (eqs. (12)-(20))."""
         cfg = self.config
         x, xbar_a, ybar_a, u = self._prev
-        R, Rd = x[:2], x[2:]
+        if self._scaled:  # x and x_next hold scaled inputs; the model and U need physical units
+            R, Rd = x[:2] / self._xs[:2], x[2:] / self._xs[2:]
+        else:
+            R, Rd = x[:2], x[2:]
         R_next_pred, Abar, Bbar = self.model.predict(R, u)  # eq. (10), (11)
         if cfg.critic_input == "measured":
-            R_next = x_next[:2]
+            R_next = x_next[:2] / self._xs[:2] if self._scaled else x_next[:2]
         else:
             R_next = R_next_pred
         e = R - Rd
@@ -239,6 +255,8 @@ class VNC:
 
         # λ°(n+1) from the critic at [R(n+1), R_d(n)], eq. (16)
         x_c = np.array((R_next[0], R_next[1], Rd[0], Rd[1]))
+        if self._scaled:
+            x_c *= self._xs
         lam_next, _, _ = self.critic.forward(x_c)
         if not np.isfinite(lam_next).all():
             raise DivergenceError("critic output lambda(n+1)", lam_next.tolist())
@@ -252,7 +270,7 @@ class VNC:
                 dJ_dz[k] = 0.0
 
         # eq. (18), with ∂u/∂R(n) from the action network's Jacobian eq. (6) before its update
-        du_dR = cfg.torque_scale * self.action.input_jacobian(ybar_a)[:, :2]  # (K, S)
+        du_dR = cfg.torque_scale * self.action.input_jacobian(ybar_a)[:, :2] * self._xs[:2]  # (K, S)
         lam_target = critic_target(e, lam_next, Abar, Bbar, du_dR, cfg.eta)
 
         # eq. (14) descent on the action network

@@ -48,8 +48,10 @@ def test_critic_target_eq18_matches_finite_differences_through_model_and_action(
     vnc = _vnc(seed=4, init_range=0.6)  # a non-trivial action network
     scale = vnc.config.torque_scale
 
+    xs = np.array(vnc.config.input_scale)
+
     def u_of(R_):
-        z, _, _ = vnc.action.forward(np.concatenate([R_, Rd]))
+        z, _, _ = vnc.action.forward(np.concatenate([R_, Rd]) * xs)
         return scale * z
 
     u0 = u_of(R)
@@ -60,8 +62,8 @@ def test_critic_target_eq18_matches_finite_differences_through_model_and_action(
 
     h = 1e-6
     fd = np.array([(h_of(R + h * e) - h_of(R - h * e)) / (2 * h) for e in np.eye(2)])
-    _, _, ybar = vnc.action.forward(np.concatenate([R, Rd]))
-    du_dR = scale * vnc.action.input_jacobian(ybar)[:, :2]
+    _, _, ybar = vnc.action.forward(np.concatenate([R, Rd]) * xs)
+    du_dR = scale * vnc.action.input_jacobian(ybar)[:, :2] * xs[:2]
     np.testing.assert_allclose(critic_target(R - Rd, lam, Abar, Bbar, du_dR, eta), fd, rtol=1e-6, atol=1e-10)
 
 
@@ -72,13 +74,14 @@ def test_one_learning_step_applies_eqs_14_and_20_by_descent():
     u0 = vnc.act(R0, Rd0)
     A1, A2 = vnc.action.W1.copy(), vnc.action.W2.copy()
     S1, S2 = vnc.shadow_critic.W1.copy(), vnc.shadow_critic.W2.copy()
-    x0 = np.concatenate([R0, Rd0])
+    xs = np.array(cfg.input_scale)  # every network sees scaled inputs
+    x0 = np.concatenate([R0, Rd0]) * xs
     _, xa, ya = vnc.action.forward(x0)
-    lam_next, _, _ = vnc.critic.forward(np.concatenate([R1, Rd0]))  # the measured R(n+1)
+    lam_next, _, _ = vnc.critic.forward(np.concatenate([R1, Rd0]) * xs)  # the measured R(n+1)
     _, Abar, Bbar = vnc.model.predict(R0, u0)
     dz = cfg.torque_scale * action_gradient(lam_next, Bbar, cfg.eta)
     gA1, gA2 = vnc.action.gradients(dz, xa, ya)
-    du_dR = cfg.torque_scale * vnc.action.input_jacobian(ya)[:, :2]
+    du_dR = cfg.torque_scale * vnc.action.input_jacobian(ya)[:, :2] * xs[:2]  # chain rule through the scale
     target = critic_target(R0 - Rd0, lam_next, Abar, Bbar, du_dR, cfg.eta)
     lam, xs, ys = vnc.shadow_critic.forward(x0)
     gS1, gS2 = vnc.shadow_critic.gradients(lam - target, xs, ys)
