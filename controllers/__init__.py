@@ -1,0 +1,7 @@
+"""controllers: the networks and learning rules of the paper. Never imports MuJoCo."""
+
+import os as _os
+
+# Small matrices only: no BLAS thread pool (see wmr_sim/__init__.py).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    _os.environ.setdefault(_var, "1")

@@ -75,12 +75,13 @@ class VNCConfig:
     critic_sync_every: int = 5
     """K: the critic copies the shadow critic every K learning steps (the paper: "typically five")."""
     torque_scale: float = 20.0
-    """N m per unit of the action network's outputs (README: 10 → 20 cut cycle-150 RMS v 0.0143 → 0.0120)."""
-    input_scale: tuple[float, float, float, float] = (2.5, 1.0, 2.5, 1.0)
-    """Each network sees [v, ω, v_d, ω_d] multiplied by these (the paper: unscaled). Scaling the speeds lets
-    the action net reach the large gain that v needs (M11 r / 2Δ ≈ 376 N m per m/s per wheel, ten times
-    the ω gain) with small weights; with (2.5, 1, 2.5, 1) and torque_scale 20, cycle-150 RMS v fell from
-    0.0143 to 0.0081 (README)."""
+    """N m per unit of the action network's outputs. Measured on MuJoCo (seed 0, cycle 150, RMS v): 10 → 0.0143,
+    20 → 0.0120; the v channel needs a gain ten times the ω channel's (M11 r / 2Δ ≈ 376 N m per m/s per
+    wheel), which a larger output scale reaches with smaller weights (README)."""
+    input_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    """Each network sees [v, ω, v_d, ω_d] multiplied by these (the paper: unscaled, our default). Scaling
+    the speeds by 2.5 sped up training (cycle-150 RMS v 0.0081) but made the eq. (28) jump ring in ω
+    (RMS ω 0.0256 for seed 0), so it stays an option (README)."""
     torque_limit: float = 40.0
     """The motors' saturation [N m]; the VNC clips its request to ±torque_limit."""
     a: float = 1.0

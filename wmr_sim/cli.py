@@ -1,7 +1,9 @@
 """The `wmr` command (also `python -m wmr_sim`).
 
-    wmr train            supervised drive (eq. 27) → a run directory with the trained VNC
+    wmr train            supervised drive (eq. 27) → a run directory with the trained VNC and PNC
     wmr velocity-test    eq. (28) with a trained VNC, learning on or --frozen
+    wmr drive            autonomous drive: planner → PNC (or fuzzy) → VNC → plant along a path
+    wmr reproduce        every experiment of the paper's section 4 → metrics, figures, report.md
 
 Settings: defaults reproduce the paper; `--config FILE.toml` overrides them ([train], [plant], [vnc]);
 command-line options override the file. Bad input exits with status 2 and a message naming the field.
@@ -47,7 +49,35 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
     v.add_argument("--frozen", action="store_true", help="keep the weights fixed (default: learning on)")
     v.add_argument("--pattern", choices=("eq28", "eq27"), default="eq28", help="command pattern (default eq28)")
+    d = sub.add_parser("drive", help="autonomous drive along a path: planner -> PNC/fuzzy -> VNC -> plant",
+                       description="Drive a trained robot along a path (VNC learning on, PNC frozen).")
+    _add_common(d)
+    d.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
+    d.add_argument("--path", help="cosine|eq29, decaying_sine|eq30, right_turn, or FILE.csv of x,y waypoints")
+    d.add_argument("--posture", choices=("pnc", "fuzzy"), help="posture controller (default pnc)")
+    d.add_argument("--arc-line", type=float, dest="arc_line", metavar="GAMMA",
+                   help="arc-line smoothing radius γ [m] (default 0: off; the paper uses 1.1)")
+    d.add_argument("--start-offset", dest="start_offset", metavar="DX,DY,DTHETA",
+                   help="start pose offset from the path's start [m, m, rad]")
+
+    r = sub.add_parser("reproduce", help="the paper's section 4: train, then every experiment; report.md",
+                       description="Supervised drive, then every experiment of section 4, into one run directory.")
+    _add_common(r)
+    r.add_argument("--cycles", type=int, help="training cycles (default 500; fewer for a quick look)")
     return parser
+
+
+def _parse_offset(text: str):
+    parts = text.split(",")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 3:
+        from wmr_sim.settings import ConfigError
+
+        raise ConfigError(f"--start-offset must be three numbers DX,DY,DTHETA, got {text!r}")
+    return vals
 
 
 def _settings(args, *, base_file: Path | None = None):
@@ -56,7 +86,7 @@ def _settings(args, *, base_file: Path | None = None):
     overrides: dict[str, dict] = {}
     if base_file is not None and base_file.is_file():
         for k, v in load_toml(base_file).items():
-            if k in ("train", "plant", "vnc"):
+            if k not in ("velocity_test", "drive_run"):  # what the run itself added
                 overrides[k] = dict(v)
     if args.config:
         for k, v in load_toml(args.config).items():
@@ -64,13 +94,17 @@ def _settings(args, *, base_file: Path | None = None):
     cli_train = {"seed": args.seed, "plant": args.plant, "feedback": args.feedback,
                  "cycles": getattr(args, "cycles", None), "checkpoint_every": getattr(args, "checkpoint_every", None)}
     cli_vnc = {"model_b": args.model_b}
+    cli_drive = {"path": getattr(args, "path", None), "posture": getattr(args, "posture", None)}
+    if getattr(args, "start_offset", None) is not None:
+        cli_drive["start_offset"] = _parse_offset(args.start_offset)
+    cli_planner = {"arc_gamma": getattr(args, "arc_line", None)}
     if getattr(args, "frozen", False):
         cli_vnc["learning"] = False
-    for section, vals in (("train", cli_train), ("vnc", cli_vnc)):
+    for section, vals in (("train", cli_train), ("vnc", cli_vnc), ("drive", cli_drive), ("planner", cli_planner)):
         for k, v in vals.items():
             if v is not None:
                 overrides.setdefault(section, {})[k] = v
-    if getattr(args, "command", None) == "velocity-test" and not getattr(args, "frozen", False):
+    if getattr(args, "command", None) in ("velocity-test", "drive") and not getattr(args, "frozen", False):
         overrides.setdefault("vnc", {})["learning"] = True
     return build(overrides)
 
@@ -112,6 +146,37 @@ def main(argv: list[str] | None = None) -> int:
             print(f"velocity test {args.pattern} ({mode}): RMS v {m['velocity_test.rms_v']:.4f} m/s, "
                   f"w {m['velocity_test.rms_w']:.4f} rad/s; settled v {m['velocity_test.rms_v_settled']:.4f}, "
                   f"w {m['velocity_test.rms_w_settled']:.4f} → {out}")
+        elif args.command == "drive":
+            ckpt = Path(args.checkpoint)
+            if not ckpt.is_dir():
+                return fail(EXIT_BAD_INPUT, f"--checkpoint {str(ckpt)!r} is not a run directory")
+            settings = _settings(args, base_file=ckpt / "config.toml")
+            from wmr_sim import paths
+
+            try:
+                paths.get(settings.drive.path)
+            except (ValueError, FileNotFoundError) as exc:
+                return fail(EXIT_BAD_INPUT, f"--path: {exc}")
+            out = Path(args.out) if args.out else runs.default_out("drive")
+            runs.check_out_dir(out)
+            from wmr_sim.experiments import drive
+
+            m = drive(settings, ckpt, out)
+            if not m["drive.reached_end"]:
+                return fail(EXIT_FAILED, f"the drive failed: {m.get('drive.failure', 'did not reach the end')} "
+                                         f"(metrics and trajectories are in {out})")
+            extra = f", overshoot {m['drive.overshoot_m']:.3f} m" if "drive.overshoot_m" in m else ""
+            print(f"drive {settings.drive.path} ({settings.drive.posture}): reached the end in "
+                  f"{m['drive.completion_s']:.1f} s; RMS cross-track {m['drive.rms_cross_track_m']:.4f} m, "
+                  f"max {m['drive.max_cross_track_m']:.4f} m{extra} → {out}")
+        elif args.command == "reproduce":
+            settings = _settings(args)
+            out = Path(args.out) if args.out else runs.default_out("reproduce")
+            runs.check_out_dir(out)
+            from wmr_sim.reproduce import reproduce
+
+            reproduce(settings, out, progress=not args.quiet)
+            print((out / "report.md").read_text())
     except (ConfigError, runs.RunDirError, runs.CheckpointError) as exc:
         return fail(EXIT_BAD_INPUT, str(exc))
     except (TrainingDiverged, PlantFault) as exc:

@@ -148,3 +148,93 @@ def supervised_drive(
         if on_cycle is not None:
             on_cycle(cycle, ep)
     return rms_v, rms_w
+
+
+@dataclass
+class DriveEpisode:
+    """An autonomous drive (planner → posture controller → VNC → plant); one row per control step."""
+
+    pose: np.ndarray
+    """(N, 3) ground-truth pose of P."""
+    pose_odom: np.ndarray
+    """(N, 3) odometry pose (what the planner and posture controller saw)."""
+    R_d: np.ndarray
+    """(N, 2) the posture controller's commands (v_d, ω_d)."""
+    R_true: np.ndarray
+    """(N, 2) ground-truth (v, ω)."""
+    torque: np.ndarray
+    """(N, 2) applied wheel torques."""
+    planned: np.ndarray
+    """(N, 2, 3) planned poses for n+1 and n+2 (eq. (26))."""
+    target: np.ndarray
+    """(N, 2) the planner's target point."""
+    R_d_shadow: np.ndarray
+    """(N, 2) a shadow posture controller's commands for the same inputs (NaN without one)."""
+    reached_end: bool
+    completion_s: float
+    """Time to reach the end [s] (NaN if it did not)."""
+    failure: str
+    """Why the drive failed ('' when it reached the end)."""
+
+
+def run_drive_episode(plant, vnc, posture, planner, *, start: tuple[float, float, float], time_limit_s: float,
+                      feedback: str = "encoder", shadow=None) -> DriveEpisode:
+    """Drive from `start` along the planner's path until its end (within the planner's goal tolerance),
+    the time limit, or a fault (tipping over, a simulator warning, divergence): those end the episode
+    with `failure` set instead of raising, so a study can record them.
+
+    `shadow`, another posture controller, sees the same poses and plans at every step; its commands are
+    recorded (`R_d_shadow`) but not used (the paper's Fig. 10 compares PNC with the fuzzy controller).
+    """
+    plant.reset(start)
+    vnc.reset()
+    posture.reset(start)
+    planner.reset()
+    if shadow is not None:
+        shadow.reset(start)
+    measure = plant.encoder_velocity if feedback == "encoder" else plant.true_velocity
+    dt = plant.dt
+    n_max = int(round(time_limit_s / dt))
+    rows: dict[str, list] = {k: [] for k in ("pose", "pose_odom", "R_d", "R_true", "torque", "planned", "target",
+                                             "R_d_shadow")}
+    reached, failure = False, ""
+    goal = planner.config.goal_tolerance
+    for n in range(n_max):
+        pose = plant.odometry_pose()
+        plan = planner.plan(pose)
+        true_pose = plant.true_pose()
+        if plan.remaining < goal and plan.s_robot > planner.smoothed.length - 2 * planner.config.target_distance:
+            reached = True
+            break
+        Rd = posture.command(pose, plan.planned)
+        rows["R_d_shadow"].append(shadow.command(pose, plan.planned) if shadow is not None else (np.nan, np.nan))
+        rows["pose"].append(true_pose)
+        rows["pose_odom"].append(pose)
+        rows["R_d"].append(Rd)
+        rows["R_true"].append(plant.true_velocity())
+        rows["planned"].append(plan.planned)
+        rows["target"].append(plan.target)
+        try:
+            u = vnc.act(measure(), Rd)
+        except DivergenceError as exc:
+            failure = f"VNC diverged at step {n + 1}: {exc}"
+            break
+        plant.step(u)
+        rows["torque"].append(plant.applied_torques)
+        if plant.tilt() > TIP_ANGLE:
+            failure = f"the robot tipped over at step {n + 1} (tilt {plant.tilt():.2f} rad)"
+            break
+        w = plant.warnings()
+        if w:
+            failure = f"MuJoCo warnings at step {n + 1}: {w}"
+            break
+    else:
+        failure = f"did not reach the end of the path within {time_limit_s:.1f} s"
+    k = len(rows["torque"])
+    arr = {key: np.array(val[:k]) for key, val in rows.items()}
+    if k == 0:
+        arr = {"pose": np.zeros((0, 3)), "pose_odom": np.zeros((0, 3)), "R_d": np.zeros((0, 2)),
+               "R_true": np.zeros((0, 2)), "torque": np.zeros((0, 2)), "planned": np.zeros((0, 2, 3)),
+               "target": np.zeros((0, 2)), "R_d_shadow": np.zeros((0, 2))}
+    return DriveEpisode(**arr, reached_end=reached, completion_s=k * dt if reached else float("nan"),
+                        failure=failure)

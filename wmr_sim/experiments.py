@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
 import time
 from collections.abc import Callable
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from controllers.inverse_model import InverseVelocityModel
 from controllers.nominal import NominalModel
 from controllers.vnc import VNC
 from wmr_sim import commands as cmd
@@ -89,6 +91,8 @@ def train(settings: Settings, out: str | Path, *, progress: bool = True,
     cycles = settings.train.cycles
     keep = {1, min(50, cycles), cycles}  # Fig. 8a (cycle 50) and 8b (the last) in full
     kept: dict[str, np.ndarray] = {}
+    inv_from = max(1, cycles - settings.train.inverse_cycles)  # these cycles feed the inverse model
+    drives: list[tuple[np.ndarray, np.ndarray]] = []
     bar = Progress(cycles, enabled=progress)
     rms_v: list[float] = []
     rms_w: list[float] = []
@@ -100,6 +104,8 @@ def train(settings: Settings, out: str | Path, *, progress: bool = True,
         rms_w.append(ew)
         if cycle in keep:
             kept.update(ep.arrays(prefix=f"cycle{cycle}."))
+        if cycle >= inv_from:
+            drives.append((ep.pose_odom if settings.train.feedback == "encoder" else ep.pose, ep.R_d))
         if cycle % settings.train.checkpoint_every == 0 or cycle == cycles:
             runs.save_checkpoint(out, vnc.state_dict(), checkpoint_meta(settings, cycle))
         bar.update(cycle, f"cycle RMS v {ev:.4f} m/s, w {ew:.4f} rad/s")
@@ -111,6 +117,8 @@ def train(settings: Settings, out: str | Path, *, progress: bool = True,
     except TrainingDiverged as exc:
         metrics["error"] = str(exc)
         raise
+    else:
+        metrics.update(fit_inverse_model(settings, out, drives))
     finally:
         wall = time.perf_counter() - t0
         metrics.update({
@@ -128,13 +136,68 @@ def train(settings: Settings, out: str | Path, *, progress: bool = True,
     return metrics
 
 
+def make_inverse_model(settings: Settings) -> InverseVelocityModel:
+    # its own stream, so the VNC's initial weights do not depend on the inverse model's settings
+    rng = np.random.default_rng([settings.train.seed, 1])
+    return InverseVelocityModel(settings.inverse, dt=settings.plant.dt, rng=rng)
+
+
+def fit_inverse_model(settings: Settings, out: Path, drives: list[tuple[np.ndarray, np.ndarray]]) -> dict:
+    """Levenberg–Marquardt on the last supervised cycles (eqs. (23)-(25)); the final cycle is held out.
+
+    Writes checkpoint/pnc.npz (the PNC copies these weights) and returns the fit metrics.
+    """
+    model = make_inverse_model(settings)
+    train_drives = drives[:-1] if len(drives) > 1 else drives
+    t0 = time.perf_counter()
+    results = model.fit(train_drives)
+    lm_wall = time.perf_counter() - t0
+    tv, tw = model.evaluate(*train_drives[-1])
+    hv, hw = model.evaluate(*drives[-1])
+    runs.save_npz(out / "checkpoint" / "pnc.npz", {
+        **model.state_dict(), "__meta__": np.array(json.dumps({"format": runs.CHECKPOINT_FORMAT,
+                                                               "inverse": settings.inverse.to_dict(),
+                                                               "dt": settings.plant.dt}))})
+    return {
+        "pnc.fit_rms_v": tv, "pnc.fit_rms_w": tw,
+        "pnc.heldout_rms_v": hv, "pnc.heldout_rms_w": hw,
+        "pnc.frame": settings.inverse.frame,
+        "pnc.lm_steps_accepted": int(sum(r.accepted for rs in results.values() for r in rs)),
+        "timing.lm_fit_s": lm_wall,
+    }
+
+
+def load_inverse_model(run_dir: str | Path, settings: Settings) -> InverseVelocityModel:
+    """The inverse velocity model a training run fitted (the PNC copies it)."""
+    path = Path(run_dir) / "checkpoint" / "pnc.npz"
+    if not path.is_file():
+        raise runs.CheckpointError(f"no PNC weights at {str(path)!r} (train with this version of wmr)")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        meta = json.loads(str(arrays.pop("__meta__")))
+    except Exception as exc:
+        raise runs.CheckpointError(f"PNC checkpoint {str(path)!r} is corrupt or truncated: {exc}") from None
+    if meta.get("format") != runs.CHECKPOINT_FORMAT:
+        raise runs.CheckpointError(f"PNC checkpoint {str(path)!r} has format {meta.get('format')!r}")
+    inv = dataclasses.replace(settings.inverse, hidden=int(meta["inverse"]["hidden"]),
+                              frame=meta["inverse"]["frame"])
+    model = InverseVelocityModel(inv, dt=float(meta["dt"]), rng=np.random.default_rng(0))
+    try:
+        model.load_state_dict(arrays)
+    except ValueError as exc:
+        raise runs.CheckpointError(str(exc)) from None
+    return model
+
+
 def load_trained(run_dir: str | Path, settings: Settings) -> VNC:
     """A VNC with the weights of a training run's checkpoint (its network shape from the checkpoint)."""
     state, meta = runs.load_checkpoint(run_dir)
     try:
-        vnc_settings = dataclasses.replace(settings.vnc, **{
-            k: meta["vnc"][k] for k in ("hidden_action", "hidden_critic", "torque_scale", "a", "b", "c")
-        })
+        # what defines the networks' meaning comes from the checkpoint, whatever the settings say
+        shape = {k: meta["vnc"][k] for k in ("hidden_action", "hidden_critic", "torque_scale", "a", "b", "c")}
+        shape["input_scale"] = tuple(float(x) for x in meta["vnc"]["input_scale"])
+        vnc_settings = dataclasses.replace(settings.vnc, **shape)
     except (KeyError, TypeError) as exc:
         raise runs.CheckpointError(f"checkpoint metadata lacks VNC settings: {exc}") from None
     if abs(float(meta.get("dt", settings.plant.dt)) - settings.plant.dt) > 1e-12:
@@ -184,4 +247,81 @@ def velocity_test(settings: Settings, checkpoint: str | Path, out: str | Path, *
     runs.save_npz(out / "trajectories.npz", ep.arrays())
     if settings.vnc.learning:
         runs.save_checkpoint(out, vnc.state_dict(), checkpoint_meta(settings, -1))
+    return metrics
+
+
+# ------------------------------------------------------------------------------------ autonomous drive
+def make_posture(kind: str, inverse: InverseVelocityModel | None, dt: float):
+    from controllers.fuzzy import FuzzyPostureController
+    from controllers.pnc import PNC
+
+    if kind == "pnc":
+        if inverse is None:
+            raise ValueError("the PNC needs a trained inverse velocity model")
+        return PNC(inverse)
+    return FuzzyPostureController(dt=dt)
+
+
+def drive_metrics(ep, path: np.ndarray, prefix: str) -> dict:
+    """Cross-track (RMS, max), overshoot after corners, completion (DESIGN.md section 4)."""
+    from wmr_sim.metrics import corners, cross_track, overshoot
+
+    xy = ep.pose[:, :2]
+    ct = cross_track(xy, path) if len(xy) else np.array([np.nan])
+    out = {
+        f"{prefix}.rms_cross_track_m": float(np.sqrt(np.mean(ct**2))),
+        f"{prefix}.max_cross_track_m": float(ct.max()),
+        f"{prefix}.completion_s": ep.completion_s,
+        f"{prefix}.reached_end": ep.reached_end,
+        f"{prefix}.peak_torque_nm": float(np.abs(ep.torque).max()) if len(ep.torque) else float("nan"),
+    }
+    if corners(path):
+        out[f"{prefix}.overshoot_m"] = overshoot(xy, path)
+    if ep.failure:
+        out[f"{prefix}.failure"] = ep.failure
+    return out
+
+
+def run_drive(settings: Settings, vnc: VNC, inverse: InverseVelocityModel | None, *, path_name: str | None = None,
+              posture: str | None = None, arc_gamma: float | None = None, start_heading: float | None = None,
+              shadow: str | None = None, plant=None):
+    """One autonomous drive; returns (episode, reference path, shadow commands or None)."""
+    from controllers.planner import Planner
+    from wmr_sim import paths
+    from wmr_sim.episodes import run_drive_episode
+
+    drive = settings.drive
+    path = paths.get(path_name or drive.path)
+    pcfg = settings.planner if arc_gamma is None else dataclasses.replace(settings.planner, arc_gamma=arc_gamma)
+    planner = Planner(path, pcfg, dt=settings.plant.dt)
+    x0, y0, th0 = paths.start_pose(path, heading=start_heading)
+    dx, dy, dth = drive.start_offset
+    start = (x0 + dx, y0 + dy, th0 + dth)
+    post = make_posture(posture or drive.posture, inverse, settings.plant.dt)
+    shadow_ctl = make_posture(shadow, inverse, settings.plant.dt) if shadow else None
+    limit = drive.time_limit_factor * planner.smoothed.length / pcfg.v_ref
+    plant = plant if plant is not None else make_plant(settings)
+    ep = run_drive_episode(plant, vnc, post, planner, start=start, time_limit_s=limit,
+                           feedback=settings.train.feedback, shadow=shadow_ctl)
+    return ep, path
+
+
+def drive(settings: Settings, checkpoint: str | Path, out: str | Path) -> dict:
+    """`wmr drive`: planner → posture controller (frozen PNC or fuzzy) → VNC (learning on) → plant."""
+    vnc = load_trained(checkpoint, settings)
+    inverse = load_inverse_model(checkpoint, settings) if settings.drive.posture == "pnc" else None
+    out = runs.prepare_out_dir(out)
+    runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(),
+                                                    "drive_run": {"checkpoint": str(checkpoint)}}))
+    t0 = time.perf_counter()
+    ep, path = run_drive(settings, vnc, inverse)
+    metrics = drive_metrics(ep, path, "drive")
+    metrics["timing.drive_wall_s"] = time.perf_counter() - t0
+    runs.write_json(out / "metrics.json", metrics)
+    runs.save_npz(out / "trajectories.npz", {"path": path, **{k: v for k, v in vars(ep).items()
+                                                               if isinstance(v, np.ndarray)}})
+    from wmr_sim import figures
+
+    figures.drive_figure({settings.drive.posture: ep}, path, out / "figures" / "drive.png",
+                         title=f"{settings.drive.path} ({settings.drive.posture})")
     return metrics

@@ -45,3 +45,61 @@ def settled_mask(R_d: np.ndarray, *, skip: int = 20) -> np.ndarray:
     for n in jump_steps(R_d):
         mask[n : n + skip] = False
     return mask
+
+
+def _segments(path: np.ndarray):
+    a = np.asarray(path, dtype=float)[:-1]
+    d = np.diff(np.asarray(path, dtype=float), axis=0)
+    return a, d, np.einsum("ij,ij->i", d, d)
+
+
+def cross_track(xy: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Distance from each point (N, 2) to the nearest point of the polyline `path` (M, 2) [m]."""
+    a, d, L2 = _segments(path)
+    L2 = np.where(L2 > 0, L2, 1.0)
+    out = np.empty(len(xy))
+    for k, p in enumerate(np.asarray(xy, dtype=float)):
+        t = np.clip(((p - a) * d).sum(1) / L2, 0.0, 1.0)
+        q = a + t[:, None] * d
+        out[k] = np.sqrt(((q - p) ** 2).sum(1).min())
+    return out
+
+
+def corners(path: np.ndarray, *, min_angle: float = np.radians(30.0)) -> list[tuple[int, float]]:
+    """The polyline's corners: (vertex index, signed turn angle) where |turn| ≥ min_angle (left > 0)."""
+    p = np.asarray(path, dtype=float)
+    out = []
+    for k in range(1, len(p) - 1):
+        h_in = np.arctan2(*(p[k] - p[k - 1])[::-1])
+        h_out = np.arctan2(*(p[k + 1] - p[k])[::-1])
+        turn = (h_out - h_in + np.pi) % (2 * np.pi) - np.pi
+        if abs(turn) >= min_angle:
+            out.append((k, float(turn)))
+    return out
+
+
+def overshoot(xy: np.ndarray, path: np.ndarray, *, min_angle: float = np.radians(30.0)) -> float:
+    """The largest excursion to the outside of a corner after it [m] (DESIGN.md section 4; 0 if none).
+
+    For each corner, the points whose nearest path point lies on the outgoing segment (past the corner)
+    are measured by their signed offset from that segment's line; the outside of a right turn is the
+    left of the outgoing direction, of a left turn the right.
+    """
+    p = np.asarray(path, dtype=float)
+    xy = np.asarray(xy, dtype=float)
+    worst = 0.0
+    for k, turn in corners(p, min_angle=min_angle):
+        a, b = p[k], p[k + 1]
+        d = b - a
+        L = float(np.hypot(*d))
+        u = d / L
+        n_left = np.array([-u[1], u[0]])
+        rel = xy - a
+        along = rel @ u
+        past = (along > 0.0) & (along < L)
+        if not past.any():
+            continue
+        offset = rel[past] @ n_left
+        outside = offset if turn < 0 else -offset
+        worst = max(worst, float(outside.max()))
+    return worst

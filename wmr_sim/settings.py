@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
+from controllers.inverse_model import InverseModelConfig
+from controllers.planner import PlannerConfig
 from controllers.vnc import VNCConfig
 from wmr_sim.plant import PlantConfig
 
@@ -35,11 +37,15 @@ class TrainSettings:
     """What the VNC measures: (v, ω) from the wheel encoders (the paper's robot) or MuJoCo ground truth."""
     checkpoint_every: int = 50
     """Write the checkpoint every this many cycles (and at the end)."""
+    inverse_cycles: int = 3
+    """The inverse velocity model learns (LM) from the drives of this many cycles before the last; the last
+    cycle is held out to measure its fit."""
 
     def __post_init__(self) -> None:
         _int_range("train.cycles", self.cycles, 1, 1_000_000)
         _int_range("train.seed", self.seed, 0, 2**63 - 1)
         _int_range("train.checkpoint_every", self.checkpoint_every, 1, 1_000_000)
+        _int_range("train.inverse_cycles", self.inverse_cycles, 1, 1000)
         if self.plant not in ("mujoco", "nominal"):
             raise ConfigError(f"train.plant must be 'mujoco' or 'nominal', got {self.plant!r}")
         if self.feedback not in ("encoder", "truth"):
@@ -52,22 +58,53 @@ def _int_range(name: str, value, lo: int, hi: int) -> None:
 
 
 @dataclass(frozen=True)
+class DriveSettings:
+    """Settings of an autonomous drive (paper sections 4.2, 4.3)."""
+
+    path: str = "right_turn"
+    """A built-in path (cosine/eq29, decaying_sine/eq30, right_turn) or a CSV file of x,y waypoints."""
+    posture: Literal["pnc", "fuzzy"] = "pnc"
+    """The posture controller: the PNC (learned) or the fuzzy baseline."""
+    time_limit_factor: float = 2.0
+    """The drive gives up after this × (path length / v_ref) seconds."""
+    start_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Start pose offset (dx, dy [m], dθ [rad]) from the path's first point and direction."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.path, str) or not self.path:
+            raise ConfigError(f"drive.path must be a path name or a CSV file, got {self.path!r}")
+        if self.posture not in ("pnc", "fuzzy"):
+            raise ConfigError(f"drive.posture must be 'pnc' or 'fuzzy', got {self.posture!r}")
+        v = self.time_limit_factor
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 1.0 <= v <= 100.0:
+            raise ConfigError(f"drive.time_limit_factor must be a number in [1, 100], got {v!r}")
+        if len(self.start_offset) != 3 or not all(isinstance(x, int | float) and math.isfinite(x)
+                                                  for x in self.start_offset):
+            raise ConfigError(f"drive.start_offset must be three finite numbers (dx, dy, dtheta), "
+                              f"got {self.start_offset!r}")
+
+
+@dataclass(frozen=True)
 class Settings:
     """Everything a run needs; `config.toml` of a run directory holds exactly this."""
 
     train: TrainSettings = TrainSettings()
     plant: PlantConfig = PlantConfig()
     vnc: VNCConfig = VNCConfig()
+    inverse: InverseModelConfig = InverseModelConfig()
+    planner: PlannerConfig = PlannerConfig()
+    drive: DriveSettings = DriveSettings()
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
-        return {
-            "train": dataclasses.asdict(self.train),
-            "plant": self.plant.to_dict(),
-            "vnc": self.vnc.to_dict(),
-        }
+        return {name: _as_toml_table(getattr(self, name)) for name in _SECTIONS}
 
 
-_SECTIONS = {"train": TrainSettings, "plant": PlantConfig, "vnc": VNCConfig}
+def _as_toml_table(obj) -> dict[str, Any]:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(obj).items()}
+
+
+_SECTIONS = {"train": TrainSettings, "plant": PlantConfig, "vnc": VNCConfig, "inverse": InverseModelConfig,
+             "planner": PlannerConfig, "drive": DriveSettings}
 
 
 def _coerce(section: str, cls, key: str, value):
@@ -86,6 +123,10 @@ def _coerce(section: str, cls, key: str, value):
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{where} must be an integer, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} must be a string, got {value!r}")
         return value
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):

@@ -1,0 +1,291 @@
+"""The specialised inverse velocity model (paper section 3.2, Fig. 5), learned by Levenberg–Marquardt.
+
+Two perceptrons (eqs. (2)-(6)):
+
+- the **linear** net, 12 inputs of eq. (21): the planned displacements (n+1 → n+2), (n → n+1) and the
+  past displacements (n → n−1), (n−1 → n−2), (n−2 → n−3), (n−3 → n−4) in x and y, in that order and with
+  the paper's signs; outputs v_d(n) (active) and v_d(n+1) (dummy);
+- the **angular** net, the 21 inputs listed in eq. (22) (the text says eighteen, the list has seven
+  (x, y, θ) triples; DESIGN.md section 2): the forward displacements (n+1 → n+2), (n → n+1), ...,
+  (n−5 → n−4); outputs ω_d(n) (active) and ω_d(n+1) (dummy).
+
+Input frame (departure, measured; README): the paper's displacements are in the global frame, so the
+linear net cannot infer speed at headings the supervised drive never visited. ``frame="body"`` (the
+default) rotates every (dx, dy) by −θ(n), the robot's heading at n, which makes the inputs independent
+of the heading; ``frame="global"`` is the paper's. Displacements are divided by Δ (units of m/s, rad/s).
+
+Training (eqs. (23)-(25)): from a drive's poses and commands, sample n has the inputs built around n
+and the targets (v_d(n), v_d(n+1)) (resp. ω_d); in the paper's indexing the window ends two steps in the
+past, e(n) = [v_d(n−1) − v_infer(n−1), v_d(n−2) − v_infer(n−2), ...] (eq. 23). Over m samples the residual
+vector E gives ε(W) = ½ EᵀE (eq. 24) and the step W ← W − (GᵀG + ξI)⁻¹ GᵀE (eq. 25) with G = ∂E/∂W, the
+Jacobian of the residual vector (DESIGN.md), ξ ÷10 after an accepted step and ×10 after a rejected one.
+This module never imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Literal
+
+import numpy as np
+
+from controllers.mlp import MLP
+
+N_PAST = 5
+"""Poses before n that the inputs need (eq. (22) reaches back to n−5)."""
+N_FUTURE = 2
+"""Planned poses after n that the inputs need (n+1, n+2)."""
+
+
+@dataclass(frozen=True)
+class InverseModelConfig:
+    """Settings of the specialised inverse velocity model and its Levenberg–Marquardt training."""
+
+    hidden: int = 10
+    """Hidden units of each net."""
+    frame: Literal["body", "global"] = "body"
+    """Displacements in the robot's frame at n ("body", default) or the paper's global frame."""
+    xi0: float = 1e-2
+    """Initial LM damping ξ of eq. (25)."""
+    xi_down: float = 0.1
+    """ξ is multiplied by this after an accepted step."""
+    xi_up: float = 10.0
+    """ξ is multiplied by this after a rejected step."""
+    iterations: int = 60
+    """LM iterations per window."""
+    window: int = 1000
+    """m: samples per LM window (eq. (24))."""
+    init_range: float = 0.1
+    """Initial weights U[−init_range, init_range]."""
+
+    def __post_init__(self) -> None:
+        if self.frame not in ("body", "global"):
+            raise ValueError(f"InverseModelConfig.frame must be 'body' or 'global', got {self.frame!r}")
+        for name, lo in (("hidden", 1), ("iterations", 1), ("window", 10)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise ValueError(f"InverseModelConfig.{name} must be an integer >= {lo}, got {v!r}")
+        for name in ("xi0", "xi_down", "xi_up", "init_range"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"InverseModelConfig.{name} must be a finite number > 0, got {v!r}")
+        if not self.xi_down < 1.0 < self.xi_up:
+            raise ValueError("InverseModelConfig needs xi_down < 1 < xi_up "
+                             f"(got xi_down={self.xi_down!r}, xi_up={self.xi_up!r})")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+# --------------------------------------------------------------------------------------------- inputs
+def _rotate(dx: np.ndarray, dy: np.ndarray, theta: np.ndarray):
+    c, s = np.cos(theta), np.sin(theta)
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def linear_inputs(poses: np.ndarray, frame: str, dt: float) -> np.ndarray:
+    """Eq. (21) for each n: `poses` (N, 8, 3) holds the poses n−5 … n+2 (index 5 is n). Returns (N, 12)."""
+    p = poses
+    n = N_PAST
+    # (a, b) pairs meaning p[b] − p[a] in the paper's order and signs
+    pairs = [(n + 1, n + 2), (n, n + 1), (n, n - 1), (n - 1, n - 2), (n - 2, n - 3), (n - 3, n - 4)]
+    out = np.empty((len(p), 12))
+    theta = p[:, n, 2]
+    for k, (a, b) in enumerate(pairs):
+        dx = p[:, b, 0] - p[:, a, 0]
+        dy = p[:, b, 1] - p[:, a, 1]
+        if frame == "body":
+            dx, dy = _rotate(dx, dy, theta)
+        out[:, 2 * k] = dx / dt
+        out[:, 2 * k + 1] = dy / dt
+    return out
+
+
+def angular_inputs(poses: np.ndarray, frame: str, dt: float) -> np.ndarray:
+    """Eq. (22) for each n: seven (dx, dy, dθ) forward displacements, (n+1 → n+2) first. Returns (N, 21)."""
+    p = poses
+    n = N_PAST
+    out = np.empty((len(p), 21))
+    theta = p[:, n, 2]
+    for k, b in enumerate(range(n + 2, n - 5, -1)):  # b = n+2, n+1, ..., n−4; a = b − 1
+        a = b - 1
+        dx = p[:, b, 0] - p[:, a, 0]
+        dy = p[:, b, 1] - p[:, a, 1]
+        if frame == "body":
+            dx, dy = _rotate(dx, dy, theta)
+        out[:, 3 * k] = dx / dt
+        out[:, 3 * k + 1] = dy / dt
+        dth = p[:, b, 2] - p[:, a, 2]
+        out[:, 3 * k + 2] = (np.mod(dth + np.pi, 2 * np.pi) - np.pi) / dt  # wrapped to (−π, π]
+    return out
+
+
+def pose_windows(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All (n−5 … n+2) windows of a pose sequence (T, 3): returns (windows (N, 8, 3), the indices n)."""
+    poses = np.asarray(poses, dtype=float)
+    T = len(poses)
+    idx = np.arange(N_PAST, T - N_FUTURE)
+    offsets = np.arange(-N_PAST, N_FUTURE + 1)
+    return poses[idx[:, None] + offsets[None, :]], idx
+
+
+# ------------------------------------------------------------------------------------ Levenberg–Marquardt
+def _pack(net: MLP) -> np.ndarray:
+    return np.concatenate([net.W1.ravel(), net.W2.ravel()])
+
+
+def _unpack(net: MLP, w: np.ndarray) -> None:
+    n1 = net.W1.size
+    net.W1[...] = w[:n1].reshape(net.W1.shape)
+    net.W2[...] = w[n1:].reshape(net.W2.shape)
+
+
+def batch_forward(net: MLP, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eqs. (2), (3) over a batch X (N, I). Returns (Z (N, K), X̄ (N, I+1), Ȳ (N, J+1))."""
+    Xb = np.hstack([np.ones((len(X), 1)), X])
+    Yb = np.hstack([np.ones((len(X), 1)), net.a * np.tanh(net.b * (Xb @ net.W1.T))])
+    return net.c * (Yb @ net.W2.T), Xb, Yb
+
+
+def output_jacobian(net: MLP, Xb: np.ndarray, Yb: np.ndarray) -> np.ndarray:
+    """∂z_k/∂W for every sample and output from eqs. (4), (5): shape (N, K, P), P = W1.size + W2.size."""
+    N = len(Xb)
+    J, I1 = net.W1.shape
+    K = net.W2.shape[0]
+    slope = (net.b / net.a) * (net.a - Yb[:, 1:]) * (net.a + Yb[:, 1:])  # (N, J)
+    g = net.c * net.W2[None, :, 1:] * slope[:, None, :]  # (N, K, J)
+    d1 = g[:, :, :, None] * Xb[:, None, None, :]  # (N, K, J, I+1), eq. (5)
+    d2 = np.zeros((N, K, K, J + 1))
+    for k in range(K):
+        d2[:, k, k, :] = net.c * Yb  # eq. (4)
+    return np.concatenate([d1.reshape(N, K, J * I1), d2.reshape(N, K, K * (J + 1))], axis=2)
+
+
+@dataclass
+class LMResult:
+    """What a Levenberg–Marquardt run did: ε after each accepted step, the final ξ, steps tried/accepted."""
+
+    eps_history: list[float]
+    xi: float
+    tried: int
+    accepted: int
+
+
+def levenberg_marquardt(net: MLP, X: np.ndarray, T: np.ndarray, *, iterations: int, xi0: float,
+                        xi_down: float = 0.1, xi_up: float = 10.0, xi_max: float = 1e10) -> LMResult:
+    """Eq. (25) on one window: W ← W − (GᵀG + ξI)⁻¹ GᵀE with E = T − Z(W) (eq. (23)) and G = ∂E/∂W.
+
+    A tentative step is accepted only if it lowers ε = ½ EᵀE (eq. (24)); ξ then shrinks by `xi_down`,
+    otherwise it grows by `xi_up` and the step is retried from the same W.
+    """
+    w = _pack(net)
+    Z, Xb, Yb = batch_forward(net, X)
+    E = (T - Z).ravel()
+    eps = 0.5 * float(E @ E)
+    history = [eps]
+    xi, tried, accepted = xi0, 0, 0
+    P = w.size
+    for _ in range(iterations):
+        G = -output_jacobian(net, Xb, Yb).reshape(-1, P)  # ∂E/∂W = −∂Z/∂W
+        GtG = G.T @ G
+        GtE = G.T @ E
+        improved = False
+        while xi <= xi_max:
+            tried += 1
+            step = np.linalg.solve(GtG + xi * np.eye(P), GtE)
+            w_new = w - step
+            _unpack(net, w_new)
+            Z_new, Xb_new, Yb_new = batch_forward(net, X)
+            E_new = (T - Z_new).ravel()
+            eps_new = 0.5 * float(E_new @ E_new)
+            if eps_new < eps:
+                w, E, eps, Xb, Yb = w_new, E_new, eps_new, Xb_new, Yb_new
+                xi *= xi_down
+                accepted += 1
+                improved = True
+                history.append(eps)
+                break
+            xi *= xi_up
+        _unpack(net, w)
+        if not improved:
+            break
+    return LMResult(history, xi, tried, accepted)
+
+
+# ------------------------------------------------------------------------------------------ the model
+class InverseVelocityModel:
+    """The specialised inverse velocity model: the linear and angular nets of eqs. (21), (22).
+
+    Args:
+        config: settings (hidden units, input frame, LM).
+        dt: sampling period Δ [s] (displacements are divided by it).
+        rng: numpy Generator for the initial weights (linear net, then angular net).
+    """
+
+    def __init__(self, config: InverseModelConfig, *, dt: float, rng: np.random.Generator) -> None:
+        self.config = config
+        self.dt = float(dt)
+        self.linear = MLP(12, config.hidden, 2, rng=rng, init=config.init_range)
+        self.angular = MLP(21, config.hidden, 2, rng=rng, init=config.init_range)
+        self.xi = {"linear": config.xi0, "angular": config.xi0}
+
+    # ------------------------------------------------------------------------------------ training
+    def training_set(self, poses: np.ndarray, commands: np.ndarray):
+        """Inputs and targets from one drive: poses (T, 3) at steps 0..T−1 and commands (T, 2) applied at them."""
+        windows, idx = pose_windows(poses)
+        commands = np.asarray(commands, dtype=float)
+        Xl = linear_inputs(windows, self.config.frame, self.dt)
+        Xa = angular_inputs(windows, self.config.frame, self.dt)
+        Tv = np.column_stack([commands[idx, 0], commands[idx + 1, 0]])  # v_d(n) active, v_d(n+1) dummy
+        Tw = np.column_stack([commands[idx, 1], commands[idx + 1, 1]])
+        return Xl, Tv, Xa, Tw
+
+    def fit(self, drives: list[tuple[np.ndarray, np.ndarray]], *, passes: int = 1) -> dict[str, list[LMResult]]:
+        """Levenberg–Marquardt over windows of m samples from each drive (poses, commands), `passes` times."""
+        results: dict[str, list[LMResult]] = {"linear": [], "angular": []}
+        cfg = self.config
+        for _ in range(passes):
+            for poses, commands in drives:
+                Xl, Tv, Xa, Tw = self.training_set(poses, commands)
+                for start in range(0, len(Xl), cfg.window):
+                    sl = slice(start, start + cfg.window)
+                    if len(Xl[sl]) < 10:
+                        continue
+                    for name, net, X, T in (("linear", self.linear, Xl, Tv), ("angular", self.angular, Xa, Tw)):
+                        r = levenberg_marquardt(net, X[sl], T[sl], iterations=cfg.iterations, xi0=self.xi[name],
+                                                xi_down=cfg.xi_down, xi_up=cfg.xi_up)
+                        self.xi[name] = max(r.xi, 1e-12)
+                        results[name].append(r)
+        return results
+
+    def evaluate(self, poses: np.ndarray, commands: np.ndarray) -> tuple[float, float]:
+        """RMS error of the active outputs v_infer(n), ω_infer(n) against the commands on a drive."""
+        Xl, Tv, Xa, Tw = self.training_set(poses, commands)
+        Zv, _, _ = batch_forward(self.linear, Xl)
+        Zw, _, _ = batch_forward(self.angular, Xa)
+        return float(np.sqrt(np.mean((Zv[:, 0] - Tv[:, 0]) ** 2))), float(np.sqrt(np.mean((Zw[:, 0] - Tw[:, 0]) ** 2)))
+
+    # ------------------------------------------------------------------------------------ inference
+    def infer(self, window: np.ndarray) -> tuple[float, float]:
+        """(v_d(n), ω_d(n)), the active outputs, for one pose window (8, 3): poses n−5 … n, planned n+1, n+2."""
+        w = np.asarray(window, dtype=float)[None]
+        zl, _, _ = self.linear.forward(linear_inputs(w, self.config.frame, self.dt)[0])
+        za, _, _ = self.angular.forward(angular_inputs(w, self.config.frame, self.dt)[0])
+        return float(zl[0]), float(za[0])
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        return {"linear.W1": self.linear.W1.copy(), "linear.W2": self.linear.W2.copy(),
+                "angular.W1": self.angular.W1.copy(), "angular.W2": self.angular.W2.copy()}
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        for name, net in (("linear", self.linear), ("angular", self.angular)):
+            for layer in ("W1", "W2"):
+                key = f"{name}.{layer}"
+                if key not in state:
+                    raise ValueError(f"inverse-model state is missing {key!r}")
+                arr = np.asarray(state[key], dtype=float)
+                if arr.shape != getattr(net, layer).shape:
+                    raise ValueError(f"inverse-model state {key!r} has shape {arr.shape}, "
+                                     f"expected {getattr(net, layer).shape}")
+                getattr(net, layer)[...] = arr

@@ -1,0 +1,82 @@
+"""Matplotlib figures of the paper's section 4 (PNG, headless Agg backend)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def velocity_figure(R_d: np.ndarray, R: np.ndarray, path: Path, *, title: str, channel: int = 0) -> Path:
+    """Desired against actual velocity (Figs. 8a, 8b: v; 9a: v, 9b: ω) over the steps of a pattern."""
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    n = np.arange(1, len(R_d) + 1)
+    label = ("v [m/s]", "ω [rad/s]")[channel]
+    ax.plot(n, R_d[:, channel], "-", color="k", lw=1.2, label="desired")
+    ax.plot(n, R[:, channel], "--", color="tab:red", lw=1.0, label="actual")
+    ax.set_xlabel("step i")
+    ax.set_ylabel(label)
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def commands_figure(t: np.ndarray, actual: np.ndarray, desired: np.ndarray, path: Path, *, title: str,
+                    channel: int) -> Path:
+    """PNC command (actual) against the fuzzy controller's (desired) for the same inputs (Figs. 10a, 10b)."""
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    label = ("v_d [m/s]", "ω_d [rad/s]")[channel]
+    ax.plot(t, desired[:, channel], "-", color="k", lw=1.2, label="fuzzy (desired)")
+    ax.plot(t, actual[:, channel], "--", color="tab:blue", lw=1.0, label="PNC (actual)")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(label)
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def drive_figure(episodes: dict, reference: np.ndarray, path: Path, *, title: str) -> Path:
+    """Driven paths of P (ground truth) against the reference path (Figs. 11, 12)."""
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.plot(reference[:, 0], reference[:, 1], "-", color="k", lw=1.5, label="reference path")
+    styles = [":", "--", "-.", "-"]
+    for k, (name, ep) in enumerate(episodes.items()):
+        ax.plot(ep.pose[:, 0], ep.pose[:, 1], styles[k % 4], lw=1.3, label=name)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def learning_curve(rms_v: list[float], rms_w: list[float], floor: tuple[float, float], path: Path) -> Path:
+    """RMS tracking error per supervised-drive cycle, beside the one-step-lag floor."""
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    c = np.arange(1, len(rms_v) + 1)
+    ax.semilogy(c, rms_v, label="RMS v [m/s]")
+    ax.semilogy(c, rms_w, label="RMS ω [rad/s]")
+    ax.axhline(floor[0], color="tab:blue", ls=":", lw=1, label="floor v")
+    ax.axhline(floor[1], color="tab:orange", ls=":", lw=1, label="floor ω")
+    ax.set_xlabel("cycle")
+    ax.set_title("supervised drive (eq. 27): tracking error per cycle")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    return _save(fig, path)

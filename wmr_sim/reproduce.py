@@ -1,0 +1,199 @@
+"""`wmr reproduce`: the paper's section 4 in one run directory.
+
+1. supervised drive (eq. (27), 500 cycles): the VNC by DHP, the inverse velocity model by LM → Fig. 8a/8b
+2. velocity test (eq. (28)), VNC still learning → Fig. 9a/9b
+3. autonomous drive on eq. (29) with PNC, the fuzzy controller shadowing it on the same inputs → Fig. 10a/10b
+4. the right turn without and with arc-line (γ = 1.1) → Fig. 11
+5. eq. (30) with PNC and with the fuzzy controller → Fig. 12
+
+Each experiment starts from the trained weights (a fresh copy), the VNC learning on, the PNC frozen.
+Writes metrics.json (DESIGN.md section 4 keys), figures/*.png, trajectories.npz and report.md.
+"""
+
+from __future__ import annotations
+
+import copy
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from wmr_sim import commands as cmd
+from wmr_sim import figures, runs
+from wmr_sim.episodes import run_velocity_episode
+from wmr_sim.experiments import (
+    drive_metrics,
+    load_inverse_model,
+    load_trained,
+    make_plant,
+    run_drive,
+    train,
+    velocity_metrics,
+)
+from wmr_sim.settings import Settings
+
+ARC_GAMMA = 1.1
+"""The arc-line curvature radius of the paper's Fig. 11."""
+
+
+def _log(msg: str, enabled: bool) -> None:
+    if enabled:
+        print(f"[reproduce] {msg}", file=sys.stderr, flush=True)
+
+
+def _plant_only_wall(settings: Settings, plant) -> float:
+    """Wall time of the supervised drive's plant steps alone (constant torques), one cycle × cycles."""
+
+    class Constant:
+        def reset(self):
+            pass
+
+        def act(self, R, R_d):
+            return (1.0, 1.0)
+
+    t0 = time.perf_counter()
+    run_velocity_episode(plant, Constant(), cmd.supervised_drive())
+    return (time.perf_counter() - t0) * settings.train.cycles
+
+
+def reproduce(settings: Settings, out: str | Path, *, progress: bool = True) -> dict:
+    out = Path(out)
+    t_start = time.perf_counter()
+    _log(f"supervised drive: {settings.train.cycles} cycles of eq. (27) on the {settings.train.plant} plant", progress)
+    metrics = dict(train(settings, out, progress=progress))
+    figs = out / "figures"
+    traj = dict(np.load(out / "trajectories.npz", allow_pickle=False))
+    last = settings.train.cycles
+    c50 = min(50, last)
+    for c, name in ((c50, "fig8a_cycle50_v.png"), (last, "fig8b_last_cycle_v.png")):
+        figures.velocity_figure(traj[f"cycle{c}.R_d"], traj[f"cycle{c}.R_true"], figs / name,
+                                title=f"linear velocity tracking, cycle {c} (Fig. 8{'a' if c == c50 else 'b'})")
+    figures.learning_curve(metrics["train.rms_v_by_cycle"], metrics["train.rms_w_by_cycle"],
+                           (metrics["train.floor_rms_v"], metrics["train.floor_rms_w"]), figs / "learning_curve.png")
+    metrics["train.rms_v_cycle50"] = metrics["train.rms_v_by_cycle"][c50 - 1]
+    metrics["train.rms_v_last"] = metrics["train.rms_v_by_cycle"][-1]
+
+    trained = load_trained(out, settings)
+    inverse = load_inverse_model(out, settings)
+    plant = make_plant(settings)
+    metrics["timing.plant_only_wall_s"] = _plant_only_wall(settings, plant)
+
+    _log("velocity test (eq. 28), learning on", progress)
+    ep = run_velocity_episode(plant, copy.deepcopy(trained), cmd.velocity_test(), feedback=settings.train.feedback)
+    metrics.update(velocity_metrics(ep, "velocity_test"))
+    traj.update(ep.arrays(prefix="velocity_test."))
+    figures.velocity_figure(ep.R_d, ep.R_true, figs / "fig9a_eq28_v.png", title="linear velocity tracking, eq. (28) (Fig. 9a)")
+    figures.velocity_figure(ep.R_d, ep.R_true, figs / "fig9b_eq28_w.png", title="angular velocity tracking, eq. (28) (Fig. 9b)",
+                            channel=1)
+
+    def drive(key: str, **kw):
+        e, path = run_drive(settings, copy.deepcopy(trained), inverse, plant=plant, **kw)
+        metrics.update(drive_metrics(e, path, key))
+        for name, arr in vars(e).items():
+            if isinstance(arr, np.ndarray):
+                traj[f"{key}.{name}"] = arr
+        traj[f"{key}.reference"] = path
+        status = "reached the end" if e.reached_end else f"FAILED: {e.failure}"
+        _log(f"  {key}: RMS cross-track {metrics[key + '.rms_cross_track_m']:.4f} m, {status}", progress)
+        return e, path
+
+    _log("eq. (29) with PNC, the fuzzy controller shadowing (Fig. 10)", progress)
+    e29, p29 = drive("cosine.pnc", path_name="cosine", posture="pnc", shadow="fuzzy")
+    d = e29.R_d - e29.R_d_shadow
+    metrics["pnc_vs_fuzzy.rms_dv"] = float(np.sqrt(np.mean(d[:, 0] ** 2)))
+    metrics["pnc_vs_fuzzy.rms_dw"] = float(np.sqrt(np.mean(d[:, 1] ** 2)))
+    metrics["pnc_vs_fuzzy.rms_v_d"] = float(np.sqrt(np.mean(e29.R_d[:, 0] ** 2)))
+    metrics["pnc_vs_fuzzy.rms_w_d"] = float(np.sqrt(np.mean(e29.R_d[:, 1] ** 2)))
+    t = np.arange(len(e29.R_d)) * settings.plant.dt
+    figures.commands_figure(t, e29.R_d, e29.R_d_shadow, figs / "fig10a_pnc_vs_fuzzy_v.png",
+                            title="linear PNC output vs fuzzy posture controller, eq. (29) (Fig. 10a)", channel=0)
+    figures.commands_figure(t, e29.R_d, e29.R_d_shadow, figs / "fig10b_pnc_vs_fuzzy_w.png",
+                            title="angular PNC output vs fuzzy posture controller, eq. (29) (Fig. 10b)", channel=1)
+
+    _log("right turn without and with arc-line (Fig. 11)", progress)
+    e_no, p_rt = drive("right_turn.no_arc_line", path_name="right_turn", posture="pnc", arc_gamma=0.0)
+    e_arc, _ = drive("right_turn.arc_line", path_name="right_turn", posture="pnc", arc_gamma=ARC_GAMMA)
+    figures.drive_figure({"without arc-line": e_no, f"arc-line γ = {ARC_GAMMA}": e_arc}, p_rt,
+                         figs / "fig11_right_turn.png", title="right turn (Fig. 11)")
+
+    _log("eq. (30) with PNC and with the fuzzy controller (Fig. 12)", progress)
+    e30, p30 = drive("decaying_sine.pnc", path_name="decaying_sine", posture="pnc")
+    e30f, _ = drive("decaying_sine.fuzzy", path_name="decaying_sine", posture="fuzzy")
+    drive("decaying_sine.pnc_heading0", path_name="decaying_sine", posture="pnc", start_heading=0.0)
+    figures.drive_figure({"PNC": e30, "fuzzy": e30f}, p30, figs / "fig12_decaying_sine.png",
+                         title="decaying sinusoidal path, eq. (30) (Fig. 12)")
+
+    metrics["timing.reproduce_wall_s"] = time.perf_counter() - t_start
+    runs.write_json(out / "metrics.json", metrics)
+    runs.save_npz(out / "trajectories.npz", traj)
+    runs.write_text(out / "report.md", report(metrics, settings))
+    _log(f"done in {metrics['timing.reproduce_wall_s']:.0f} s → {out}/report.md", progress)
+    return metrics
+
+
+def _row(claim: str, ours: str, holds: bool | None) -> str:
+    verdict = {True: "yes", False: "**no**", None: "—"}[holds]
+    return f"| {claim} | {ours} | {verdict} |"
+
+
+def report(m: dict, settings: Settings) -> str:
+    """report.md: each claim of the paper's section 4 beside our number, and whether it holds."""
+    r50, rlast = m["train.rms_v_cycle50"], m["train.rms_v_last"]
+    last = settings.train.cycles
+    vt = "velocity_test"
+    rows = [
+        _row(f"Fig. 8: the velocity error in cycle {last} is significantly smaller than in cycle 50",
+             f"RMS v {r50:.4f} → {rlast:.4f} m/s (ratio {rlast / r50:.2f}); floor {m['train.floor_rms_v']:.4f}",
+             rlast <= 0.6 * r50),
+        _row("Fig. 8 (text): the angular velocity result is similar",
+             f"RMS ω cycle 50 {m['train.rms_w_by_cycle'][min(50, last) - 1]:.4f} → {m['train.rms_w_by_cycle'][-1]:.4f} rad/s; "
+             f"floor {m['train.floor_rms_w']:.4f}", m["train.rms_w_by_cycle"][-1] <= 1.1 * m["train.floor_rms_w"]),
+        _row("Fig. 9: linear and angular velocity tracking of eq. (28) are accurate",
+             f"RMS v {m[vt + '.rms_v']:.4f} m/s, ω {m[vt + '.rms_w']:.4f} rad/s (floor {m[vt + '.floor_rms_v']:.4f}); "
+             f"settled v {m[vt + '.rms_v_settled']:.4f}, ω {m[vt + '.rms_w_settled']:.4f}",
+             m[vt + ".rms_v_settled"] <= 0.004 and m[vt + ".rms_w_settled"] <= 0.0025),
+        _row("Fig. 10: PNC performs as well as the fuzzy posture controller (eq. 29)",
+             f"PNC − fuzzy commands: RMS Δv {m['pnc_vs_fuzzy.rms_dv']:.4f} m/s (of {m['pnc_vs_fuzzy.rms_v_d']:.3f}), "
+             f"Δω {m['pnc_vs_fuzzy.rms_dw']:.4f} rad/s; PNC cross-track {m['cosine.pnc.rms_cross_track_m']:.4f} m",
+             m["pnc_vs_fuzzy.rms_dv"] <= 0.1 * m["pnc_vs_fuzzy.rms_v_d"] and m["cosine.pnc.reached_end"]),
+        _row("Fig. 11: without arc-line, a large overshoot around the right turn",
+             f"overshoot {m['right_turn.no_arc_line.overshoot_m']:.3f} m", m["right_turn.no_arc_line.overshoot_m"] >= 0.05),
+        _row(f"Fig. 11: with arc-line (γ = {ARC_GAMMA}) the overshoot disappears",
+             f"overshoot {m['right_turn.arc_line.overshoot_m']:.3f} m", m["right_turn.arc_line.overshoot_m"] <= 0.03),
+        _row("Fig. 12: tracking the decaying sinusoidal path (eq. 30) is accurate",
+             f"PNC RMS cross-track {m['decaying_sine.pnc.rms_cross_track_m']:.4f} m "
+             f"(from heading 0: {m['decaying_sine.pnc_heading0.rms_cross_track_m']:.4f} m)",
+             m["decaying_sine.pnc.rms_cross_track_m"] <= 0.01 and m["decaying_sine.pnc.reached_end"]),
+        _row("Fig. 12: the DHP design performs better than the fuzzy controller",
+             f"RMS cross-track PNC {m['decaying_sine.pnc.rms_cross_track_m']:.4f} m, fuzzy "
+             f"{m['decaying_sine.fuzzy.rms_cross_track_m']:.4f} m",
+             m["decaying_sine.pnc.rms_cross_track_m"] < m["decaying_sine.fuzzy.rms_cross_track_m"]),
+    ]
+    failures = [k for k in m if k.endswith(".failure")]
+    lines = [
+        "# Reproduction of Lin & Yang (Automatica 2008), section 4",
+        "",
+        f"Plant: {settings.train.plant} (Δ = {settings.plant.dt} s), {settings.train.cycles} supervised-drive "
+        f"cycles, seed {settings.train.seed}, feedback: {settings.train.feedback}. "
+        f"Wall time {m['timing.reproduce_wall_s']:.0f} s (training {m['timing.train_wall_s']:.0f} s; the plant alone "
+        f"would take {m['timing.plant_only_wall_s']:.0f} s).",
+        "",
+        "| the paper's claim | our measurement | holds |",
+        "| --- | --- | --- |",
+        *rows,
+        "",
+        f"Inverse velocity model ({m['pnc.frame']} frame), LM fit in {m['timing.lm_fit_s']:.1f} s; held-out supervised "
+        f"cycle: RMS v {m['pnc.heldout_rms_v']:.4f} m/s, ω {m['pnc.heldout_rms_w']:.4f} rad/s.",
+        "",
+        "The fuzzy controller is our reconstruction (the paper does not publish its rules; DESIGN.md). The fuzzy and PNC",
+        "commands in Fig. 10 are compared on the same inputs at each step of the PNC drive.",
+        "",
+        "Figures: " + ", ".join(f"`figures/{p}`" for p in (
+            "fig8a_cycle50_v.png", "fig8b_last_cycle_v.png", "fig9a_eq28_v.png", "fig9b_eq28_w.png",
+            "fig10a_pnc_vs_fuzzy_v.png", "fig10b_pnc_vs_fuzzy_w.png", "fig11_right_turn.png",
+            "fig12_decaying_sine.png", "learning_curve.png")),
+    ]
+    if failures:
+        lines += ["", "Failed episodes:", *[f"- `{k}`: {m[k]}" for k in failures]]
+    return "\n".join(lines) + "\n"
