@@ -1,11 +1,11 @@
-# Quickstart: `make test` (set up and pass the tests). `make run` (the paper reproduction) comes with the
-# reproduction work; until then `make train` runs the supervised drive (eq. 27, 500 cycles).
+# Quickstart: `make run` (set up and run the paper reproduction, `wmr reproduce`) and `make test`
+# (set up and pass the tests).
 PYTHON ?= python3
 VENV   ?= .venv
 PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.installed
 
-.PHONY: setup test lint clean bench train
+.PHONY: setup run test lint clean bench train
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -26,6 +26,9 @@ bench: $(STAMP)
 
 train: $(STAMP)
 	$(VENV)/bin/wmr train
+
+run: $(STAMP)
+	$(VENV)/bin/wmr reproduce
 
 clean:
 	rm -rf $(VENV) .pytest_cache

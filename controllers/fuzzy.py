@@ -89,7 +89,8 @@ class FuzzyPostureController:
         peaks = self.ERR_PEAKS
         phi_s = rule_table(memberships(e_b, peaks), memberships(e_h, peaks), self.steer_table)  # 1. steering
         v_p = dist / (2.0 * self.dt)
-        v_d = rule_table(memberships(v_p, self.SPEED_PEAKS), memberships(abs(phi_s), self.STEER_ABS_PEAKS),
-                         self.speed_table)  # 2. linear velocity
+        v_d = rule_table(
+            memberships(v_p, self.SPEED_PEAKS), memberships(abs(phi_s), self.STEER_ABS_PEAKS), self.speed_table
+        )  # 2. linear velocity
         w_d = rule_table(memberships(phi_s, peaks), memberships(v_d, self.MOVING_PEAKS), self.turn_table)  # 3.
         return min(self.v_max, max(0.0, v_d)), max(-self.w_max, min(self.w_max, w_d))

@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass
 from typing import Literal
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from controllers.mlp import MLP
 
@@ -244,6 +245,12 @@ class InverseVelocityModel:
     def fit(self, drives: list[tuple[np.ndarray, np.ndarray]], *, passes: int = 1) -> dict[str, list[LMResult]]:
         """Levenberg–Marquardt over windows of m samples from each drive (poses, commands), `passes` times."""
         results: dict[str, list[LMResult]] = {"linear": [], "angular": []}
+        # small matrices: one BLAS thread (a pool competing with other processes made a fit ~10x slower)
+        with threadpool_limits(limits=1, user_api="blas"):
+            self._fit(drives, passes, results)
+        return results
+
+    def _fit(self, drives, passes: int, results: dict[str, list[LMResult]]) -> None:
         cfg = self.config
         for _ in range(passes):
             for poses, commands in drives:
@@ -257,7 +264,6 @@ class InverseVelocityModel:
                                                 xi_down=cfg.xi_down, xi_up=cfg.xi_up)
                         self.xi[name] = max(r.xi, 1e-12)
                         results[name].append(r)
-        return results
 
     def evaluate(self, poses: np.ndarray, commands: np.ndarray) -> tuple[float, float]:
         """RMS error of the active outputs v_infer(n), ω_infer(n) against the commands on a drive."""

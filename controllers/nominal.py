@@ -121,9 +121,7 @@ class NominalModel:
         if not (isinstance(self.dt, int | float) and math.isfinite(self.dt) and 0 < self.dt <= 1.0):
             raise ValueError(f"NominalModel.dt must be a finite number in (0, 1] s, got {self.dt!r}")
         if self.b_convention not in ("physical", "paper"):
-            raise ValueError(
-                f"NominalModel.b_convention must be 'physical' or 'paper', got {self.b_convention!r}"
-            )
+            raise ValueError(f"NominalModel.b_convention must be 'physical' or 'paper', got {self.b_convention!r}")
         p = self.params
         k = 1.0 if self.b_convention == "physical" else 2.0
         # constants of f (kept as plain floats: the control step calls this millions of times)

@@ -130,6 +130,8 @@ class Polyline:
             pts = pts[keep]
             seg = np.diff(pts, axis=0)
             seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        if len(pts) < 2:
+            raise ValueError(f"a path needs at least 2 distinct (x, y) points, got {len(pts)} distinct")
         self.points = pts
         self.seg = seg
         self.seg_len = seg_len
@@ -139,8 +141,8 @@ class Polyline:
     def project(self, p, *, s_min: float = 0.0, s_max: float | None = None) -> tuple[float, float, np.ndarray]:
         """Nearest point of the path to p, searched on arc lengths [s_min, s_max]: (distance, s, point)."""
         s_max = self.length if s_max is None else s_max
-        i0 = max(0, int(np.searchsorted(self.s, s_min, side="right")) - 1)
-        i1 = min(len(self.seg), int(np.searchsorted(self.s, s_max, side="right")))
+        i0 = min(max(0, int(np.searchsorted(self.s, s_min, side="right")) - 1), len(self.seg) - 1)
+        i1 = max(min(len(self.seg), int(np.searchsorted(self.s, s_max, side="right"))), i0 + 1)
         seg, a = self.seg[i0:i1], self.points[i0:i1]
         L2 = self.seg_len[i0:i1] ** 2
         t = np.clip(((p[0] - a[:, 0]) * seg[:, 0] + (p[1] - a[:, 1]) * seg[:, 1]) / L2, 0.0, 1.0)

@@ -43,7 +43,6 @@ import numpy as np
 from controllers.mlp import MLP
 from controllers.nominal import NominalModel
 
-
 _WEIGHT_CHECK_EVERY = 25
 """Learning steps between full weight checks (the torques and λ are checked every step)."""
 
@@ -161,8 +160,9 @@ def action_gradient(lam_next: np.ndarray, Bbar: np.ndarray, eta: float) -> np.nd
     return eta * (Bbar.T @ lam_next)
 
 
-def critic_target(e: np.ndarray, lam_next: np.ndarray, Abar: np.ndarray, Bbar: np.ndarray,
-                  du_dR: np.ndarray, eta: float) -> np.ndarray:
+def critic_target(
+    e: np.ndarray, lam_next: np.ndarray, Abar: np.ndarray, Bbar: np.ndarray, du_dR: np.ndarray, eta: float
+) -> np.ndarray:
     """Eq. (18): λ°_s(n) = ∂U/∂R_s + η Σ_s' λ°_s'(n+1) (Ā_s's + Σ_k B̄_s'k ∂u_k/∂R_s).
 
     Args:
@@ -192,8 +192,9 @@ class VNC:
         kw = dict(rng=rng, a=config.a, b=config.b, c=config.c, init=config.init_range)
         self.action = MLP(self.N_IN, config.hidden_action, self.N_OUT, **kw)
         self.shadow_critic = MLP(self.N_IN, config.hidden_critic, self.N_OUT, **kw)
-        self.critic = MLP(self.N_IN, config.hidden_critic, self.N_OUT, rng=rng, a=config.a, b=config.b,
-                          c=config.c, init=0.0)
+        self.critic = MLP(
+            self.N_IN, config.hidden_critic, self.N_OUT, rng=rng, a=config.a, b=config.b, c=config.c, init=0.0
+        )
         self.critic.copy_weights_from(self.shadow_critic)
         self.learning = config.learning
         self._xs = np.array(config.input_scale, dtype=float)
@@ -290,8 +291,9 @@ class VNC:
             self.critic.copy_weights_from(self.shadow_critic)
         self.last_lam, self.last_lam_target, self.last_lam_next = lam, lam_target, lam_next
         if not (np.abs(lam_target) < self.config.max_weight).all():  # also catches NaN
-            raise DivergenceError(f"critic target lambda°(n) (limit max_weight={self.config.max_weight})",
-                                  lam_target.tolist())
+            raise DivergenceError(
+                f"critic target lambda°(n) (limit max_weight={self.config.max_weight})", lam_target.tolist()
+            )
 
     def check_weights(self) -> None:
         """Raise DivergenceError if any weight is non-finite or larger than `max_weight`."""

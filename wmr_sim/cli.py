@@ -22,10 +22,16 @@ EXIT_FAILED = 1
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE.toml", help="settings file ([train], [plant], [vnc] tables)")
     p.add_argument("--seed", type=int, help="seed of the initial weights (default 0)")
-    p.add_argument("--out", metavar="DIR", help="run directory (default runs/<command>-<UTC time>); must be new or empty")
+    p.add_argument(
+        "--out", metavar="DIR", help="run directory (default runs/<command>-<UTC time>); must be new or empty"
+    )
     p.add_argument("--plant", choices=("mujoco", "nominal"), help="plant: MuJoCo (default) or the nominal model itself")
-    p.add_argument("--model-b", choices=("physical", "paper"), dest="model_b",
-                   help="input matrix B of the VNC's model: physical 1/r (default) or the paper's literal 2/r")
+    p.add_argument(
+        "--model-b",
+        choices=("physical", "paper"),
+        dest="model_b",
+        help="input matrix B of the VNC's model: physical 1/r (default) or the paper's literal 2/r",
+    )
     p.add_argument("--feedback", choices=("encoder", "truth"), help="what the VNC measures (default: encoder)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
@@ -37,31 +43,54 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    t = sub.add_parser("train", help="supervised drive (eq. 27): train the VNC, write a run directory",
-                       description="Train the DHP velocity neuro-controller by supervised drive (eq. 27).")
+    t = sub.add_parser(
+        "train",
+        help="supervised drive (eq. 27): train the VNC, write a run directory",
+        description="Train the DHP velocity neuro-controller by supervised drive (eq. 27).",
+    )
     _add_common(t)
     t.add_argument("--cycles", type=int, help="training cycles (default 500)")
-    t.add_argument("--checkpoint-every", type=int, dest="checkpoint_every", help="cycles between checkpoints (default 50)")
+    t.add_argument(
+        "--checkpoint-every", type=int, dest="checkpoint_every", help="cycles between checkpoints (default 50)"
+    )
 
-    v = sub.add_parser("velocity-test", help="eq. (28) with a trained VNC (learning on, or --frozen)",
-                       description="Run the eq. (28) velocity test with the VNC of a training run.")
+    v = sub.add_parser(
+        "velocity-test",
+        help="eq. (28) with a trained VNC (learning on, or --frozen)",
+        description="Run the eq. (28) velocity test with the VNC of a training run.",
+    )
     _add_common(v)
     v.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
     v.add_argument("--frozen", action="store_true", help="keep the weights fixed (default: learning on)")
     v.add_argument("--pattern", choices=("eq28", "eq27"), default="eq28", help="command pattern (default eq28)")
-    d = sub.add_parser("drive", help="autonomous drive along a path: planner -> PNC/fuzzy -> VNC -> plant",
-                       description="Drive a trained robot along a path (VNC learning on, PNC frozen).")
+    d = sub.add_parser(
+        "drive",
+        help="autonomous drive along a path: planner -> PNC/fuzzy -> VNC -> plant",
+        description="Drive a trained robot along a path (VNC learning on, PNC frozen).",
+    )
     _add_common(d)
     d.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
     d.add_argument("--path", help="cosine|eq29, decaying_sine|eq30, right_turn, or FILE.csv of x,y waypoints")
     d.add_argument("--posture", choices=("pnc", "fuzzy"), help="posture controller (default pnc)")
-    d.add_argument("--arc-line", type=float, dest="arc_line", metavar="GAMMA",
-                   help="arc-line smoothing radius γ [m] (default 0: off; the paper uses 1.1)")
-    d.add_argument("--start-offset", dest="start_offset", metavar="DX,DY,DTHETA",
-                   help="start pose offset from the path's start [m, m, rad]")
+    d.add_argument(
+        "--arc-line",
+        type=float,
+        dest="arc_line",
+        metavar="GAMMA",
+        help="arc-line smoothing radius γ [m] (default 0: off; the paper uses 1.1)",
+    )
+    d.add_argument(
+        "--start-offset",
+        dest="start_offset",
+        metavar="DX,DY,DTHETA",
+        help="start pose offset from the path's start [m, m, rad]",
+    )
 
-    r = sub.add_parser("reproduce", help="the paper's section 4: train, then every experiment; report.md",
-                       description="Supervised drive, then every experiment of section 4, into one run directory.")
+    r = sub.add_parser(
+        "reproduce",
+        help="the paper's section 4: train, then every experiment; report.md",
+        description="Supervised drive, then every experiment of section 4, into one run directory.",
+    )
     _add_common(r)
     r.add_argument("--cycles", type=int, help="training cycles (default 500; fewer for a quick look)")
     return parser
@@ -91,8 +120,13 @@ def _settings(args, *, base_file: Path | None = None):
     if args.config:
         for k, v in load_toml(args.config).items():
             overrides.setdefault(k, {}).update(v)
-    cli_train = {"seed": args.seed, "plant": args.plant, "feedback": args.feedback,
-                 "cycles": getattr(args, "cycles", None), "checkpoint_every": getattr(args, "checkpoint_every", None)}
+    cli_train = {
+        "seed": args.seed,
+        "plant": args.plant,
+        "feedback": args.feedback,
+        "cycles": getattr(args, "cycles", None),
+        "checkpoint_every": getattr(args, "checkpoint_every", None),
+    }
     cli_vnc = {"model_b": args.model_b}
     cli_drive = {"path": getattr(args, "path", None), "posture": getattr(args, "posture", None)}
     if getattr(args, "start_offset", None) is not None:
@@ -129,9 +163,11 @@ def main(argv: list[str] | None = None) -> int:
 
             metrics = train(settings, out, progress=not args.quiet)
             n = metrics["train.cycles_done"]
-            print(f"trained {n} cycles in {metrics['timing.train_wall_s']:.1f} s; last cycle RMS "
-                  f"v {metrics['train.rms_v_by_cycle'][-1]:.4f} m/s, w {metrics['train.rms_w_by_cycle'][-1]:.4f} rad/s "
-                  f"(floor {metrics['train.floor_rms_v']:.4f}, {metrics['train.floor_rms_w']:.4f}) → {out}")
+            print(
+                f"trained {n} cycles in {metrics['timing.train_wall_s']:.1f} s; last cycle RMS "
+                f"v {metrics['train.rms_v_by_cycle'][-1]:.4f} m/s, w {metrics['train.rms_w_by_cycle'][-1]:.4f} rad/s "
+                f"(floor {metrics['train.floor_rms_v']:.4f}, {metrics['train.floor_rms_w']:.4f}) → {out}"
+            )
         elif args.command == "velocity-test":
             ckpt = Path(args.checkpoint)
             if not ckpt.is_dir():
@@ -143,9 +179,11 @@ def main(argv: list[str] | None = None) -> int:
 
             m = velocity_test(settings, ckpt, out, pattern=args.pattern)
             mode = "learning on" if settings.vnc.learning else "frozen"
-            print(f"velocity test {args.pattern} ({mode}): RMS v {m['velocity_test.rms_v']:.4f} m/s, "
-                  f"w {m['velocity_test.rms_w']:.4f} rad/s; settled v {m['velocity_test.rms_v_settled']:.4f}, "
-                  f"w {m['velocity_test.rms_w_settled']:.4f} → {out}")
+            print(
+                f"velocity test {args.pattern} ({mode}): RMS v {m['velocity_test.rms_v']:.4f} m/s, "
+                f"w {m['velocity_test.rms_w']:.4f} rad/s; settled v {m['velocity_test.rms_v_settled']:.4f}, "
+                f"w {m['velocity_test.rms_w_settled']:.4f} → {out}"
+            )
         elif args.command == "drive":
             ckpt = Path(args.checkpoint)
             if not ckpt.is_dir():
@@ -163,12 +201,17 @@ def main(argv: list[str] | None = None) -> int:
 
             m = drive(settings, ckpt, out)
             if not m["drive.reached_end"]:
-                return fail(EXIT_FAILED, f"the drive failed: {m.get('drive.failure', 'did not reach the end')} "
-                                         f"(metrics and trajectories are in {out})")
+                return fail(
+                    EXIT_FAILED,
+                    f"the drive failed: {m.get('drive.failure', 'did not reach the end')} "
+                    f"(metrics and trajectories are in {out})",
+                )
             extra = f", overshoot {m['drive.overshoot_m']:.3f} m" if "drive.overshoot_m" in m else ""
-            print(f"drive {settings.drive.path} ({settings.drive.posture}): reached the end in "
-                  f"{m['drive.completion_s']:.1f} s; RMS cross-track {m['drive.rms_cross_track_m']:.4f} m, "
-                  f"max {m['drive.max_cross_track_m']:.4f} m{extra} → {out}")
+            print(
+                f"drive {settings.drive.path} ({settings.drive.posture}): reached the end in "
+                f"{m['drive.completion_s']:.1f} s; RMS cross-track {m['drive.rms_cross_track_m']:.4f} m, "
+                f"max {m['drive.max_cross_track_m']:.4f} m{extra} → {out}"
+            )
         elif args.command == "reproduce":
             settings = _settings(args)
             out = Path(args.out) if args.out else runs.default_out("reproduce")

@@ -177,8 +177,17 @@ class DriveEpisode:
     """Why the drive failed ('' when it reached the end)."""
 
 
-def run_drive_episode(plant, vnc, posture, planner, *, start: tuple[float, float, float], time_limit_s: float,
-                      feedback: str = "encoder", shadow=None) -> DriveEpisode:
+def run_drive_episode(
+    plant,
+    vnc,
+    posture,
+    planner,
+    *,
+    start: tuple[float, float, float],
+    time_limit_s: float,
+    feedback: str = "encoder",
+    shadow=None,
+) -> DriveEpisode:
     """Drive from `start` along the planner's path until its end (within the planner's goal tolerance),
     the time limit, or a fault (tipping over, a simulator warning, divergence): those end the episode
     with `failure` set instead of raising, so a study can record them.
@@ -195,8 +204,9 @@ def run_drive_episode(plant, vnc, posture, planner, *, start: tuple[float, float
     measure = plant.encoder_velocity if feedback == "encoder" else plant.true_velocity
     dt = plant.dt
     n_max = int(round(time_limit_s / dt))
-    rows: dict[str, list] = {k: [] for k in ("pose", "pose_odom", "R_d", "R_true", "torque", "planned", "target",
-                                             "R_d_shadow")}
+    rows: dict[str, list] = {
+        k: [] for k in ("pose", "pose_odom", "R_d", "R_true", "torque", "planned", "target", "R_d_shadow")
+    }
     reached, failure = False, ""
     goal = planner.config.goal_tolerance
     for n in range(n_max):
@@ -233,8 +243,14 @@ def run_drive_episode(plant, vnc, posture, planner, *, start: tuple[float, float
     k = len(rows["torque"])
     arr = {key: np.array(val[:k]) for key, val in rows.items()}
     if k == 0:
-        arr = {"pose": np.zeros((0, 3)), "pose_odom": np.zeros((0, 3)), "R_d": np.zeros((0, 2)),
-               "R_true": np.zeros((0, 2)), "torque": np.zeros((0, 2)), "planned": np.zeros((0, 2, 3)),
-               "target": np.zeros((0, 2)), "R_d_shadow": np.zeros((0, 2))}
-    return DriveEpisode(**arr, reached_end=reached, completion_s=k * dt if reached else float("nan"),
-                        failure=failure)
+        arr = {
+            "pose": np.zeros((0, 3)),
+            "pose_odom": np.zeros((0, 3)),
+            "R_d": np.zeros((0, 2)),
+            "R_true": np.zeros((0, 2)),
+            "torque": np.zeros((0, 2)),
+            "planned": np.zeros((0, 2, 3)),
+            "target": np.zeros((0, 2)),
+            "R_d_shadow": np.zeros((0, 2)),
+        }
+    return DriveEpisode(**arr, reached_end=reached, completion_s=k * dt if reached else float("nan"), failure=failure)

@@ -47,8 +47,12 @@ def make_vnc(settings: Settings, *, seed: int | None = None) -> VNC:
 
 
 def checkpoint_meta(settings: Settings, cycles_done: int) -> dict:
-    return {"vnc": settings.vnc.to_dict(), "dt": settings.plant.dt, "cycles_done": cycles_done,
-            "seed": settings.train.seed}
+    return {
+        "vnc": settings.vnc.to_dict(),
+        "dt": settings.plant.dt,
+        "cycles_done": cycles_done,
+        "seed": settings.train.seed,
+    }
 
 
 class Progress:
@@ -76,8 +80,9 @@ class Progress:
         self.stream.flush()
 
 
-def train(settings: Settings, out: str | Path, *, progress: bool = True,
-          log: Callable[[str], None] | None = None) -> dict:
+def train(
+    settings: Settings, out: str | Path, *, progress: bool = True, log: Callable[[str], None] | None = None
+) -> dict:
     """Run the supervised drive and write the run directory `out`. Returns the metrics.
 
     On divergence the last good checkpoint stays in place, metrics.json records the failure, and
@@ -121,15 +126,17 @@ def train(settings: Settings, out: str | Path, *, progress: bool = True,
         metrics.update(fit_inverse_model(settings, out, drives))
     finally:
         wall = time.perf_counter() - t0
-        metrics.update({
-            "train.rms_v_by_cycle": rms_v,
-            "train.rms_w_by_cycle": rms_w,
-            "train.floor_rms_v": floor_v,
-            "train.floor_rms_w": floor_w,
-            "train.cycles_done": len(rms_v),
-            "timing.train_wall_s": wall,
-            "timing.us_per_step": wall / max(1, len(rms_v) * len(commands)) * 1e6,
-        })
+        metrics.update(
+            {
+                "train.rms_v_by_cycle": rms_v,
+                "train.rms_w_by_cycle": rms_w,
+                "train.floor_rms_v": floor_v,
+                "train.floor_rms_w": floor_w,
+                "train.cycles_done": len(rms_v),
+                "timing.train_wall_s": wall,
+                "timing.us_per_step": wall / max(1, len(rms_v) * len(commands)) * 1e6,
+            }
+        )
         runs.write_json(out / "metrics.json", metrics)
         if kept:
             runs.save_npz(out / "trajectories.npz", kept)
@@ -154,13 +161,22 @@ def fit_inverse_model(settings: Settings, out: Path, drives: list[tuple[np.ndarr
     lm_wall = time.perf_counter() - t0
     tv, tw = model.evaluate(*train_drives[-1])
     hv, hw = model.evaluate(*drives[-1])
-    runs.save_npz(out / "checkpoint" / "pnc.npz", {
-        **model.state_dict(), "__meta__": np.array(json.dumps({"format": runs.CHECKPOINT_FORMAT,
-                                                               "inverse": settings.inverse.to_dict(),
-                                                               "dt": settings.plant.dt}))})
+    runs.save_npz(
+        out / "checkpoint" / "pnc.npz",
+        {
+            **model.state_dict(),
+            "__meta__": np.array(
+                json.dumps(
+                    {"format": runs.CHECKPOINT_FORMAT, "inverse": settings.inverse.to_dict(), "dt": settings.plant.dt}
+                )
+            ),
+        },
+    )
     return {
-        "pnc.fit_rms_v": tv, "pnc.fit_rms_w": tw,
-        "pnc.heldout_rms_v": hv, "pnc.heldout_rms_w": hw,
+        "pnc.fit_rms_v": tv,
+        "pnc.fit_rms_w": tw,
+        "pnc.heldout_rms_v": hv,
+        "pnc.heldout_rms_w": hw,
         "pnc.frame": settings.inverse.frame,
         "pnc.lm_steps_accepted": int(sum(r.accepted for rs in results.values() for r in rs)),
         "timing.lm_fit_s": lm_wall,
@@ -180,8 +196,7 @@ def load_inverse_model(run_dir: str | Path, settings: Settings) -> InverseVeloci
         raise runs.CheckpointError(f"PNC checkpoint {str(path)!r} is corrupt or truncated: {exc}") from None
     if meta.get("format") != runs.CHECKPOINT_FORMAT:
         raise runs.CheckpointError(f"PNC checkpoint {str(path)!r} has format {meta.get('format')!r}")
-    inv = dataclasses.replace(settings.inverse, hidden=int(meta["inverse"]["hidden"]),
-                              frame=meta["inverse"]["frame"])
+    inv = dataclasses.replace(settings.inverse, hidden=int(meta["inverse"]["hidden"]), frame=meta["inverse"]["frame"])
     model = InverseVelocityModel(inv, dt=float(meta["dt"]), rng=np.random.default_rng(0))
     try:
         model.load_state_dict(arrays)
@@ -234,9 +249,10 @@ def velocity_test(settings: Settings, checkpoint: str | Path, out: str | Path, *
     """Eq. (28) (or another pattern) with a trained VNC; `settings.vnc.learning` says learning on or frozen."""
     vnc = load_trained(checkpoint, settings)
     out = runs.prepare_out_dir(out)
-    runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(),
-                                                    "velocity_test": {"checkpoint": str(checkpoint),
-                                                                      "pattern": pattern}}))
+    runs.write_text(
+        out / "config.toml",
+        dump_toml({**settings.to_dict(), "velocity_test": {"checkpoint": str(checkpoint), "pattern": pattern}}),
+    )
     plant = make_plant(settings)
     t0 = time.perf_counter()
     ep = run_velocity_episode(plant, vnc, cmd.PATTERNS[pattern](), feedback=settings.train.feedback)
@@ -282,9 +298,18 @@ def drive_metrics(ep, path: np.ndarray, prefix: str) -> dict:
     return out
 
 
-def run_drive(settings: Settings, vnc: VNC, inverse: InverseVelocityModel | None, *, path_name: str | None = None,
-              posture: str | None = None, arc_gamma: float | None = None, start_heading: float | None = None,
-              shadow: str | None = None, plant=None):
+def run_drive(
+    settings: Settings,
+    vnc: VNC,
+    inverse: InverseVelocityModel | None,
+    *,
+    path_name: str | None = None,
+    posture: str | None = None,
+    arc_gamma: float | None = None,
+    start_heading: float | None = None,
+    shadow: str | None = None,
+    plant=None,
+):
     """One autonomous drive; returns (episode, reference path, shadow commands or None)."""
     from controllers.planner import Planner
     from wmr_sim import paths
@@ -301,8 +326,9 @@ def run_drive(settings: Settings, vnc: VNC, inverse: InverseVelocityModel | None
     shadow_ctl = make_posture(shadow, inverse, settings.plant.dt) if shadow else None
     limit = drive.time_limit_factor * planner.smoothed.length / pcfg.v_ref
     plant = plant if plant is not None else make_plant(settings)
-    ep = run_drive_episode(plant, vnc, post, planner, start=start, time_limit_s=limit,
-                           feedback=settings.train.feedback, shadow=shadow_ctl)
+    ep = run_drive_episode(
+        plant, vnc, post, planner, start=start, time_limit_s=limit, feedback=settings.train.feedback, shadow=shadow_ctl
+    )
     return ep, path
 
 
@@ -311,17 +337,23 @@ def drive(settings: Settings, checkpoint: str | Path, out: str | Path) -> dict:
     vnc = load_trained(checkpoint, settings)
     inverse = load_inverse_model(checkpoint, settings) if settings.drive.posture == "pnc" else None
     out = runs.prepare_out_dir(out)
-    runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(),
-                                                    "drive_run": {"checkpoint": str(checkpoint)}}))
+    runs.write_text(
+        out / "config.toml", dump_toml({**settings.to_dict(), "drive_run": {"checkpoint": str(checkpoint)}})
+    )
     t0 = time.perf_counter()
     ep, path = run_drive(settings, vnc, inverse)
     metrics = drive_metrics(ep, path, "drive")
     metrics["timing.drive_wall_s"] = time.perf_counter() - t0
     runs.write_json(out / "metrics.json", metrics)
-    runs.save_npz(out / "trajectories.npz", {"path": path, **{k: v for k, v in vars(ep).items()
-                                                               if isinstance(v, np.ndarray)}})
+    runs.save_npz(
+        out / "trajectories.npz", {"path": path, **{k: v for k, v in vars(ep).items() if isinstance(v, np.ndarray)}}
+    )
     from wmr_sim import figures
 
-    figures.drive_figure({settings.drive.posture: ep}, path, out / "figures" / "drive.png",
-                         title=f"{settings.drive.path} ({settings.drive.posture})")
+    figures.drive_figure(
+        {settings.drive.posture: ep},
+        path,
+        out / "figures" / "drive.png",
+        title=f"{settings.drive.path} ({settings.drive.posture})",
+    )
     return metrics

@@ -36,8 +36,9 @@ def velocity_figure(R_d: np.ndarray, R: np.ndarray, path: Path, *, title: str, c
     return _save(fig, path)
 
 
-def commands_figure(t: np.ndarray, actual: np.ndarray, desired: np.ndarray, path: Path, *, title: str,
-                    channel: int) -> Path:
+def commands_figure(
+    t: np.ndarray, actual: np.ndarray, desired: np.ndarray, path: Path, *, title: str, channel: int
+) -> Path:
     """PNC command (actual) against the fuzzy controller's (desired) for the same inputs (Figs. 10a, 10b)."""
     fig, ax = plt.subplots(figsize=(7, 3.2))
     label = ("v_d [m/s]", "ω_d [rad/s]")[channel]

@@ -77,7 +77,10 @@ class NominalPlant:
             k2 = self._deriv([a + 0.5 * h * b for a, b in zip(s, k1, strict=True)], tl, tr)
             k3 = self._deriv([a + 0.5 * h * b for a, b in zip(s, k2, strict=True)], tl, tr)
             k4 = self._deriv([a + h * b for a, b in zip(s, k3, strict=True)], tl, tr)
-            s = [a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)]
+            s = [
+                a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)
+            ]
         self._s = s
         self.n_steps += 1
         self.time = self.n_steps * self.dt

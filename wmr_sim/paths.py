@@ -68,7 +68,11 @@ def load_csv(path: str | Path) -> np.ndarray:
         rows.append(vals)
     if len(rows) < 2:
         raise ValueError(f"{str(p)!r} holds {len(rows)} waypoint(s); a path needs at least 2")
-    return np.array(rows)
+    pts = np.array(rows)
+    if not (np.abs(pts - pts[0]) > 0).any():
+        raise ValueError(f"{str(p)!r}: all {len(rows)} waypoints are the same point; "
+                         "a path needs at least 2 distinct")
+    return pts
 
 
 def get(name_or_file: str) -> np.ndarray:
@@ -82,7 +86,9 @@ def get(name_or_file: str) -> np.ndarray:
 
 def start_pose(points: np.ndarray, *, heading: float | None = None) -> tuple[float, float, float]:
     """The pose at the path's first point, facing along its first segment (or `heading` if given)."""
-    p0, p1 = points[0], points[1]
+    p0 = points[0]
+    moved = np.flatnonzero((np.asarray(points) != p0).any(axis=1))  # the first point that differs from p0
+    p1 = points[moved[0]] if len(moved) else p0
     th = math.atan2(p1[1] - p0[1], p1[0] - p0[0]) if heading is None else heading
     return float(p0[0]), float(p0[1]), th
 

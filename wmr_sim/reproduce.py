@@ -67,10 +67,18 @@ def reproduce(settings: Settings, out: str | Path, *, progress: bool = True) -> 
     last = settings.train.cycles
     c50 = min(50, last)
     for c, name in ((c50, "fig8a_cycle50_v.png"), (last, "fig8b_last_cycle_v.png")):
-        figures.velocity_figure(traj[f"cycle{c}.R_d"], traj[f"cycle{c}.R_true"], figs / name,
-                                title=f"linear velocity tracking, cycle {c} (Fig. 8{'a' if c == c50 else 'b'})")
-    figures.learning_curve(metrics["train.rms_v_by_cycle"], metrics["train.rms_w_by_cycle"],
-                           (metrics["train.floor_rms_v"], metrics["train.floor_rms_w"]), figs / "learning_curve.png")
+        figures.velocity_figure(
+            traj[f"cycle{c}.R_d"],
+            traj[f"cycle{c}.R_true"],
+            figs / name,
+            title=f"linear velocity tracking, cycle {c} (Fig. 8{'a' if c == c50 else 'b'})",
+        )
+    figures.learning_curve(
+        metrics["train.rms_v_by_cycle"],
+        metrics["train.rms_w_by_cycle"],
+        (metrics["train.floor_rms_v"], metrics["train.floor_rms_w"]),
+        figs / "learning_curve.png",
+    )
     metrics["train.rms_v_cycle50"] = metrics["train.rms_v_by_cycle"][c50 - 1]
     metrics["train.rms_v_last"] = metrics["train.rms_v_by_cycle"][-1]
 
@@ -83,9 +91,12 @@ def reproduce(settings: Settings, out: str | Path, *, progress: bool = True) -> 
     ep = run_velocity_episode(plant, copy.deepcopy(trained), cmd.velocity_test(), feedback=settings.train.feedback)
     metrics.update(velocity_metrics(ep, "velocity_test"))
     traj.update(ep.arrays(prefix="velocity_test."))
-    figures.velocity_figure(ep.R_d, ep.R_true, figs / "fig9a_eq28_v.png", title="linear velocity tracking, eq. (28) (Fig. 9a)")
-    figures.velocity_figure(ep.R_d, ep.R_true, figs / "fig9b_eq28_w.png", title="angular velocity tracking, eq. (28) (Fig. 9b)",
-                            channel=1)
+    figures.velocity_figure(
+        ep.R_d, ep.R_true, figs / "fig9a_eq28_v.png", title="linear velocity tracking, eq. (28) (Fig. 9a)"
+    )
+    figures.velocity_figure(
+        ep.R_d, ep.R_true, figs / "fig9b_eq28_w.png", title="angular velocity tracking, eq. (28) (Fig. 9b)", channel=1
+    )
 
     def drive(key: str, **kw):
         e, path = run_drive(settings, copy.deepcopy(trained), inverse, plant=plant, **kw)
@@ -106,23 +117,43 @@ def reproduce(settings: Settings, out: str | Path, *, progress: bool = True) -> 
     metrics["pnc_vs_fuzzy.rms_v_d"] = float(np.sqrt(np.mean(e29.R_d[:, 0] ** 2)))
     metrics["pnc_vs_fuzzy.rms_w_d"] = float(np.sqrt(np.mean(e29.R_d[:, 1] ** 2)))
     t = np.arange(len(e29.R_d)) * settings.plant.dt
-    figures.commands_figure(t, e29.R_d, e29.R_d_shadow, figs / "fig10a_pnc_vs_fuzzy_v.png",
-                            title="linear PNC output vs fuzzy posture controller, eq. (29) (Fig. 10a)", channel=0)
-    figures.commands_figure(t, e29.R_d, e29.R_d_shadow, figs / "fig10b_pnc_vs_fuzzy_w.png",
-                            title="angular PNC output vs fuzzy posture controller, eq. (29) (Fig. 10b)", channel=1)
+    figures.commands_figure(
+        t,
+        e29.R_d,
+        e29.R_d_shadow,
+        figs / "fig10a_pnc_vs_fuzzy_v.png",
+        title="linear PNC output vs fuzzy posture controller, eq. (29) (Fig. 10a)",
+        channel=0,
+    )
+    figures.commands_figure(
+        t,
+        e29.R_d,
+        e29.R_d_shadow,
+        figs / "fig10b_pnc_vs_fuzzy_w.png",
+        title="angular PNC output vs fuzzy posture controller, eq. (29) (Fig. 10b)",
+        channel=1,
+    )
 
     _log("right turn without and with arc-line (Fig. 11)", progress)
     e_no, p_rt = drive("right_turn.no_arc_line", path_name="right_turn", posture="pnc", arc_gamma=0.0)
     e_arc, _ = drive("right_turn.arc_line", path_name="right_turn", posture="pnc", arc_gamma=ARC_GAMMA)
-    figures.drive_figure({"without arc-line": e_no, f"arc-line γ = {ARC_GAMMA}": e_arc}, p_rt,
-                         figs / "fig11_right_turn.png", title="right turn (Fig. 11)")
+    figures.drive_figure(
+        {"without arc-line": e_no, f"arc-line γ = {ARC_GAMMA}": e_arc},
+        p_rt,
+        figs / "fig11_right_turn.png",
+        title="right turn (Fig. 11)",
+    )
 
     _log("eq. (30) with PNC and with the fuzzy controller (Fig. 12)", progress)
     e30, p30 = drive("decaying_sine.pnc", path_name="decaying_sine", posture="pnc")
     e30f, _ = drive("decaying_sine.fuzzy", path_name="decaying_sine", posture="fuzzy")
     drive("decaying_sine.pnc_heading0", path_name="decaying_sine", posture="pnc", start_heading=0.0)
-    figures.drive_figure({"PNC": e30, "fuzzy": e30f}, p30, figs / "fig12_decaying_sine.png",
-                         title="decaying sinusoidal path, eq. (30) (Fig. 12)")
+    figures.drive_figure(
+        {"PNC": e30, "fuzzy": e30f},
+        p30,
+        figs / "fig12_decaying_sine.png",
+        title="decaying sinusoidal path, eq. (30) (Fig. 12)",
+    )
 
     metrics["timing.reproduce_wall_s"] = time.perf_counter() - t_start
     runs.write_json(out / "metrics.json", metrics)
@@ -143,32 +174,52 @@ def report(m: dict, settings: Settings) -> str:
     last = settings.train.cycles
     vt = "velocity_test"
     rows = [
-        _row(f"Fig. 8: the velocity error in cycle {last} is significantly smaller than in cycle 50",
-             f"RMS v {r50:.4f} → {rlast:.4f} m/s (ratio {rlast / r50:.2f}); floor {m['train.floor_rms_v']:.4f}",
-             rlast <= 0.6 * r50),
-        _row("Fig. 8 (text): the angular velocity result is similar",
-             f"RMS ω cycle 50 {m['train.rms_w_by_cycle'][min(50, last) - 1]:.4f} → {m['train.rms_w_by_cycle'][-1]:.4f} rad/s; "
-             f"floor {m['train.floor_rms_w']:.4f}", m["train.rms_w_by_cycle"][-1] <= 1.1 * m["train.floor_rms_w"]),
-        _row("Fig. 9: linear and angular velocity tracking of eq. (28) are accurate",
-             f"RMS v {m[vt + '.rms_v']:.4f} m/s, ω {m[vt + '.rms_w']:.4f} rad/s (floor {m[vt + '.floor_rms_v']:.4f}); "
-             f"settled v {m[vt + '.rms_v_settled']:.4f}, ω {m[vt + '.rms_w_settled']:.4f}",
-             m[vt + ".rms_v_settled"] <= 0.004 and m[vt + ".rms_w_settled"] <= 0.0025),
-        _row("Fig. 10: PNC performs as well as the fuzzy posture controller (eq. 29)",
-             f"PNC − fuzzy commands: RMS Δv {m['pnc_vs_fuzzy.rms_dv']:.4f} m/s (of {m['pnc_vs_fuzzy.rms_v_d']:.3f}), "
-             f"Δω {m['pnc_vs_fuzzy.rms_dw']:.4f} rad/s; PNC cross-track {m['cosine.pnc.rms_cross_track_m']:.4f} m",
-             m["pnc_vs_fuzzy.rms_dv"] <= 0.1 * m["pnc_vs_fuzzy.rms_v_d"] and m["cosine.pnc.reached_end"]),
-        _row("Fig. 11: without arc-line, a large overshoot around the right turn",
-             f"overshoot {m['right_turn.no_arc_line.overshoot_m']:.3f} m", m["right_turn.no_arc_line.overshoot_m"] >= 0.05),
-        _row(f"Fig. 11: with arc-line (γ = {ARC_GAMMA}) the overshoot disappears",
-             f"overshoot {m['right_turn.arc_line.overshoot_m']:.3f} m", m["right_turn.arc_line.overshoot_m"] <= 0.03),
-        _row("Fig. 12: tracking the decaying sinusoidal path (eq. 30) is accurate",
-             f"PNC RMS cross-track {m['decaying_sine.pnc.rms_cross_track_m']:.4f} m "
-             f"(from heading 0: {m['decaying_sine.pnc_heading0.rms_cross_track_m']:.4f} m)",
-             m["decaying_sine.pnc.rms_cross_track_m"] <= 0.01 and m["decaying_sine.pnc.reached_end"]),
-        _row("Fig. 12: the DHP design performs better than the fuzzy controller",
-             f"RMS cross-track PNC {m['decaying_sine.pnc.rms_cross_track_m']:.4f} m, fuzzy "
-             f"{m['decaying_sine.fuzzy.rms_cross_track_m']:.4f} m",
-             m["decaying_sine.pnc.rms_cross_track_m"] < m["decaying_sine.fuzzy.rms_cross_track_m"]),
+        _row(
+            f"Fig. 8: the velocity error in cycle {last} is significantly smaller than in cycle 50",
+            f"RMS v {r50:.4f} → {rlast:.4f} m/s (ratio {rlast / r50:.2f}); floor {m['train.floor_rms_v']:.4f}",
+            rlast <= 0.6 * r50,
+        ),
+        _row(
+            "Fig. 8 (text): the angular velocity result is similar",
+            f"RMS ω cycle 50 {m['train.rms_w_by_cycle'][min(50, last) - 1]:.4f} → "
+            f"{m['train.rms_w_by_cycle'][-1]:.4f} rad/s; "
+            f"floor {m['train.floor_rms_w']:.4f}",
+            m["train.rms_w_by_cycle"][-1] <= 1.1 * m["train.floor_rms_w"],
+        ),
+        _row(
+            "Fig. 9: linear and angular velocity tracking of eq. (28) are accurate",
+            f"RMS v {m[vt + '.rms_v']:.4f} m/s, ω {m[vt + '.rms_w']:.4f} rad/s (floor {m[vt + '.floor_rms_v']:.4f}); "
+            f"settled v {m[vt + '.rms_v_settled']:.4f}, ω {m[vt + '.rms_w_settled']:.4f}",
+            m[vt + ".rms_v_settled"] <= 0.004 and m[vt + ".rms_w_settled"] <= 0.0025,
+        ),
+        _row(
+            "Fig. 10: PNC performs as well as the fuzzy posture controller (eq. 29)",
+            f"PNC − fuzzy commands: RMS Δv {m['pnc_vs_fuzzy.rms_dv']:.4f} m/s (of {m['pnc_vs_fuzzy.rms_v_d']:.3f}), "
+            f"Δω {m['pnc_vs_fuzzy.rms_dw']:.4f} rad/s; PNC cross-track {m['cosine.pnc.rms_cross_track_m']:.4f} m",
+            m["pnc_vs_fuzzy.rms_dv"] <= 0.1 * m["pnc_vs_fuzzy.rms_v_d"] and m["cosine.pnc.reached_end"],
+        ),
+        _row(
+            "Fig. 11: without arc-line, a large overshoot around the right turn",
+            f"overshoot {m['right_turn.no_arc_line.overshoot_m']:.3f} m",
+            m["right_turn.no_arc_line.overshoot_m"] >= 0.05,
+        ),
+        _row(
+            f"Fig. 11: with arc-line (γ = {ARC_GAMMA}) the overshoot disappears",
+            f"overshoot {m['right_turn.arc_line.overshoot_m']:.3f} m",
+            m["right_turn.arc_line.overshoot_m"] <= 0.03,
+        ),
+        _row(
+            "Fig. 12: tracking the decaying sinusoidal path (eq. 30) is accurate",
+            f"PNC RMS cross-track {m['decaying_sine.pnc.rms_cross_track_m']:.4f} m "
+            f"(from heading 0: {m['decaying_sine.pnc_heading0.rms_cross_track_m']:.4f} m)",
+            m["decaying_sine.pnc.rms_cross_track_m"] <= 0.01 and m["decaying_sine.pnc.reached_end"],
+        ),
+        _row(
+            "Fig. 12: the DHP design performs better than the fuzzy controller",
+            f"RMS cross-track PNC {m['decaying_sine.pnc.rms_cross_track_m']:.4f} m, fuzzy "
+            f"{m['decaying_sine.fuzzy.rms_cross_track_m']:.4f} m",
+            m["decaying_sine.pnc.rms_cross_track_m"] < m["decaying_sine.fuzzy.rms_cross_track_m"],
+        ),
     ]
     failures = [k for k in m if k.endswith(".failure")]
     lines = [
@@ -186,13 +237,24 @@ def report(m: dict, settings: Settings) -> str:
         f"Inverse velocity model ({m['pnc.frame']} frame), LM fit in {m['timing.lm_fit_s']:.1f} s; held-out supervised "
         f"cycle: RMS v {m['pnc.heldout_rms_v']:.4f} m/s, ω {m['pnc.heldout_rms_w']:.4f} rad/s.",
         "",
-        "The fuzzy controller is our reconstruction (the paper does not publish its rules; DESIGN.md). The fuzzy and PNC",
-        "commands in Fig. 10 are compared on the same inputs at each step of the PNC drive.",
+        "The fuzzy controller is our reconstruction (the paper does not publish its rules; DESIGN.md).",
+        "The fuzzy and PNC commands in Fig. 10 are compared on the same inputs at each step of the PNC drive.",
         "",
-        "Figures: " + ", ".join(f"`figures/{p}`" for p in (
-            "fig8a_cycle50_v.png", "fig8b_last_cycle_v.png", "fig9a_eq28_v.png", "fig9b_eq28_w.png",
-            "fig10a_pnc_vs_fuzzy_v.png", "fig10b_pnc_vs_fuzzy_w.png", "fig11_right_turn.png",
-            "fig12_decaying_sine.png", "learning_curve.png")),
+        "Figures: "
+        + ", ".join(
+            f"`figures/{p}`"
+            for p in (
+                "fig8a_cycle50_v.png",
+                "fig8b_last_cycle_v.png",
+                "fig9a_eq28_v.png",
+                "fig9b_eq28_w.png",
+                "fig10a_pnc_vs_fuzzy_v.png",
+                "fig10b_pnc_vs_fuzzy_w.png",
+                "fig11_right_turn.png",
+                "fig12_decaying_sine.png",
+                "learning_curve.png",
+            )
+        ),
     ]
     if failures:
         lines += ["", "Failed episodes:", *[f"- `{k}`: {m[k]}" for k in failures]]

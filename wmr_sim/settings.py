@@ -78,10 +78,12 @@ class DriveSettings:
         v = self.time_limit_factor
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 1.0 <= v <= 100.0:
             raise ConfigError(f"drive.time_limit_factor must be a number in [1, 100], got {v!r}")
-        if len(self.start_offset) != 3 or not all(isinstance(x, int | float) and math.isfinite(x)
-                                                  for x in self.start_offset):
-            raise ConfigError(f"drive.start_offset must be three finite numbers (dx, dy, dtheta), "
-                              f"got {self.start_offset!r}")
+        if len(self.start_offset) != 3 or not all(
+            isinstance(x, int | float) and math.isfinite(x) for x in self.start_offset
+        ):
+            raise ConfigError(
+                f"drive.start_offset must be three finite numbers (dx, dy, dtheta), got {self.start_offset!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -103,8 +105,14 @@ def _as_toml_table(obj) -> dict[str, Any]:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(obj).items()}
 
 
-_SECTIONS = {"train": TrainSettings, "plant": PlantConfig, "vnc": VNCConfig, "inverse": InverseModelConfig,
-             "planner": PlannerConfig, "drive": DriveSettings}
+_SECTIONS = {
+    "train": TrainSettings,
+    "plant": PlantConfig,
+    "vnc": VNCConfig,
+    "inverse": InverseModelConfig,
+    "planner": PlannerConfig,
+    "drive": DriveSettings,
+}
 
 
 def _coerce(section: str, cls, key: str, value):
@@ -155,8 +163,10 @@ def build(overrides: dict[str, dict[str, Any]] | None = None, base: Settings | N
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(given) - names)
         if unknown:
-            raise ConfigError(f"unknown setting(s) {', '.join(section + '.' + k for k in unknown)}; "
-                              f"allowed in [{section}]: {', '.join(sorted(names))}")
+            raise ConfigError(
+                f"unknown setting(s) {', '.join(section + '.' + k for k in unknown)}; "
+                f"allowed in [{section}]: {', '.join(sorted(names))}"
+            )
         values = {k: _coerce(section, cls, k, v) for k, v in given.items()}
         try:
             parts[section] = dataclasses.replace(getattr(base, section), **values)
