@@ -183,7 +183,7 @@ def plan_step(pose, target, *, d_p_max: float, phi_max: float) -> tuple[float, f
         return x, y, th
     alpha = _wrap(math.atan2(dy, dx) - th)
     d_p = min(L, d_p_max)
-    if abs(alpha) > math.pi / 2:  # target behind: turn on the spot as hard as allowed, creep forward
+    if abs(alpha) > math.pi / 2:  # target behind: turn as hard as allowed while moving d_p
         phi_p = math.copysign(phi_max, alpha)
     else:
         kappa = 2.0 * math.sin(alpha) / L

@@ -181,7 +181,7 @@ def report(m: dict, settings: Settings) -> str:
         ),
         _row(
             "Fig. 8 (text): the angular velocity result is similar",
-            f"RMS ω cycle 50 {m['train.rms_w_by_cycle'][min(50, last) - 1]:.4f} → "
+            f"RMS ω cycle {min(50, last)} {m['train.rms_w_by_cycle'][min(50, last) - 1]:.4f} → "
             f"{m['train.rms_w_by_cycle'][-1]:.4f} rad/s; "
             f"floor {m['train.floor_rms_w']:.4f}",
             m["train.rms_w_by_cycle"][-1] <= 1.1 * m["train.floor_rms_w"],

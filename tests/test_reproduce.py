@@ -1,0 +1,141 @@
+"""`wmr reproduce` smoke test (5 cycles on the default MuJoCo plant) and `wmr drive` from its run directory.
+
+Five cycles do not train a usable controller, so this checks the contracts (DESIGN.md section 4: the
+metrics.json keys other programs read, the figures, report.md's claims table, exit codes), not the
+paper's numbers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import pytest
+
+from wmr_sim.cli import main
+
+CYCLES = 5
+REPRODUCE_KEYS = [
+    "train.rms_v_by_cycle", "train.rms_w_by_cycle", "train.floor_rms_v", "train.floor_rms_w",
+    "velocity_test.rms_v", "velocity_test.rms_w", "velocity_test.rms_v_settled",
+    "velocity_test.rms_w_settled", "velocity_test.floor_rms_v", "velocity_test.floor_rms_w",
+    "pnc_vs_fuzzy.rms_dv", "pnc_vs_fuzzy.rms_dw",
+    "right_turn.no_arc_line.overshoot_m", "right_turn.arc_line.overshoot_m",
+    "decaying_sine.pnc.rms_cross_track_m", "decaying_sine.fuzzy.rms_cross_track_m",
+    "timing.train_wall_s", "timing.plant_only_wall_s",
+]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce") / "r"
+    rc = main(["reproduce", "--cycles", str(CYCLES), "--out", str(out), "--quiet"])
+    return rc, out
+
+
+def _metrics(out):
+    return json.loads((out / "metrics.json").read_text())
+
+
+def test_reproduce_exits_0_and_writes_every_contract_key(run):
+    rc, out = run
+    assert rc == 0
+    m = _metrics(out)
+    missing = [k for k in REPRODUCE_KEYS if k not in m]
+    assert not missing, missing
+    for key in REPRODUCE_KEYS:
+        v = m[key]
+        if key.endswith("_by_cycle"):
+            assert isinstance(v, list) and len(v) == CYCLES, key
+            assert all(isinstance(x, float) and math.isfinite(x) and x >= 0 for x in v), key
+        else:
+            assert isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v), (key, v)
+            assert v >= 0, (key, v)  # RMS errors, overshoots and wall times are all non-negative
+    # the eq. (27) floor does not depend on the plant (the same numbers as the nominal-plant CLI test)
+    assert m["train.floor_rms_v"] == pytest.approx(0.00435, rel=2e-3)
+    assert m["train.floor_rms_w"] == pytest.approx(0.02361, rel=2e-3)
+    assert m["timing.train_wall_s"] > 0 and m["timing.plant_only_wall_s"] > 0
+    for name in ("config.toml", "trajectories.npz", "report.md", "checkpoint"):
+        assert (out / name).exists(), name
+
+
+def test_report_figures_exist_and_are_png(run):
+    _, out = run
+    report = (out / "report.md").read_text()
+    figures = re.findall(r"`(figures/[\w.-]+\.png)`", report)
+    # Figs. 8a, 8b, 9a, 9b, 10a, 10b, 11, 12 and the learning curve
+    assert len(figures) == 9 and len(set(figures)) == 9, figures
+    for rel in figures:
+        f = out / rel
+        assert f.is_file(), rel
+        data = f.read_bytes()
+        assert data[:8] == PNG_MAGIC and len(data) > 1000, rel
+
+
+def test_report_has_the_claims_table(run):
+    _, out = run
+    lines = (out / "report.md").read_text().splitlines()
+    header = lines.index("| the paper's claim | our measurement | holds |")
+    assert lines[header + 1] == "| --- | --- | --- |"
+    rows = []
+    for line in lines[header + 2:]:
+        if not line.startswith("|"):
+            break
+        rows.append(line)
+    # one row per claim of section 4: Fig. 8 (two), 9, 10, 11 (two), 12 (two)
+    assert len(rows) == 8
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert len(cells) == 3 and cells[0] and cells[1], row
+        assert cells[2] in ("yes", "**no**", "—"), row
+    for fig in ("Fig. 8", "Fig. 9", "Fig. 10", "Fig. 11", "Fig. 12"):
+        assert any(r.startswith(f"| {fig}") for r in rows), fig
+
+
+@pytest.mark.parametrize("args, overshoot", [(["--path", "right_turn"], True),
+                                             (["--path", "cosine", "--posture", "fuzzy"], False)])
+def test_drive_from_the_reproduce_run(run, tmp_path, capsys, args, overshoot):
+    _, ckpt = run
+    out = tmp_path / "drive"
+    rc = main(["drive", "--checkpoint", str(ckpt), *args, "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    # a 5-cycle model may fail to reach the end: that is exit 1 with a message, never a traceback
+    assert rc in (0, 1), err
+    if rc == 1:
+        assert "the drive failed" in err
+    m = _metrics(out)
+    for key in ("drive.rms_cross_track_m", "drive.max_cross_track_m", "drive.completion_s",
+                "drive.reached_end", "drive.peak_torque_nm", "timing.drive_wall_s"):
+        assert key in m, key
+    assert m["drive.reached_end"] is (rc == 0)
+    assert ("drive.failure" in m) is (rc == 1)
+    assert ("drive.overshoot_m" in m) is overshoot  # only a path with a corner has one
+    assert math.isfinite(m["drive.rms_cross_track_m"]) and m["drive.rms_cross_track_m"] >= 0
+    assert (out / "trajectories.npz").is_file()
+    assert (out / "figures" / "drive.png").read_bytes()[:8] == PNG_MAGIC
+
+
+def test_drive_bad_input_exits_2(run, tmp_path, capsys):
+    _, ckpt = run
+    one = tmp_path / "one.csv"
+    one.write_text("x,y\n1.0,2.0\n")
+    same = tmp_path / "same.csv"
+    same.write_text("x,y\n1.0,2.0\n1.0,2.0\n")
+    cases = [
+        (["--path", "nosuchpath"], "unknown path 'nosuchpath'"),
+        (["--path", "right_turn", "--start-offset", "1,2"], "--start-offset must be three numbers"),
+        (["--path", str(one)], "a path needs at least 2"),
+        (["--path", str(same)], "a path needs at least 2 distinct"),
+    ]
+    for k, (args, needle) in enumerate(cases):
+        out = tmp_path / f"o{k}"
+        rc = main(["drive", "--checkpoint", str(ckpt), *args, "--out", str(out), "--quiet"])
+        err = capsys.readouterr().err
+        assert rc == 2, (args, err)
+        assert needle in err and "Traceback" not in err, (args, err)
+        assert not out.exists()  # refused before anything is written
+    rc = main(["drive", "--checkpoint", str(tmp_path / "nope"), "--path", "right_turn",
+               "--out", str(tmp_path / "x")])
+    assert rc == 2 and "--checkpoint" in capsys.readouterr().err
