@@ -25,9 +25,7 @@ from controllers.nominal import NominalModel
 from wmr_sim.params import TABLE1
 from wmr_sim.plant import Plant, PlantConfig
 
-FRICTION_OFF = dict(
-    wheel_damping=0.0, wheel_frictionloss=0.0, caster_swivel_damping=0.0, caster_wheel_damping=0.0
-)
+FRICTION_OFF = dict(wheel_damping=0.0, wheel_frictionloss=0.0, caster_swivel_damping=0.0, caster_wheel_damping=0.0)
 
 
 def time_control_steps(steps: int, repeats: int, torques=(0.5, 0.5)) -> dict:

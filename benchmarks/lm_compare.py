@@ -43,6 +43,7 @@ def main(run: str) -> dict:
                 r = levenberg_marquardt(net, X, T, iterations=60, xi0=1e-2)
                 evals = r.tried
             else:
+
                 def fun(w):
                     _unpack(net, w)
                     return (T - batch_forward(net, X)[0]).ravel()
@@ -57,8 +58,12 @@ def main(run: str) -> dict:
                 evals = s.nfev
             wall = time.perf_counter() - t0
             E = (T - batch_forward(net, X)[0]).ravel()
-            res[method] = {"eps": 0.5 * float(E @ E), "wall_s": wall, "evaluations": int(evals),
-                           "rms_active": float(np.sqrt(np.mean((T[:, 0] - batch_forward(net, X)[0][:, 0]) ** 2)))}
+            res[method] = {
+                "eps": 0.5 * float(E @ E),
+                "wall_s": wall,
+                "evaluations": int(evals),
+                "rms_active": float(np.sqrt(np.mean((T[:, 0] - batch_forward(net, X)[0][:, 0]) ** 2))),
+            }
         out[name] = res
     return out
 

@@ -40,25 +40,42 @@ def main(run: str) -> dict:
         turned.append(plant.odometry_pose())
         plant.step(vnc.act(plant.encoder_velocity(), rd))
     turned = (np.array(turned), supervised_drive())
-    out = {"heading_coverage_deg": [float(np.degrees(eps[3].pose_odom[:, 2].min())),
-                                    float(np.degrees(eps[3].pose_odom[:, 2].max()))]}
+    out = {
+        "heading_coverage_deg": [
+            float(np.degrees(eps[3].pose_odom[:, 2].min())),
+            float(np.degrees(eps[3].pose_odom[:, 2].max())),
+        ]
+    }
     for frame in ("body", "global"):
-        model = InverseVelocityModel(dataclasses.replace(st.inverse, frame=frame), dt=st.plant.dt,
-                                     rng=np.random.default_rng(0))
+        model = InverseVelocityModel(
+            dataclasses.replace(st.inverse, frame=frame), dt=st.plant.dt, rng=np.random.default_rng(0)
+        )
         t0 = time.perf_counter()
         model.fit([(e.pose_odom, e.R_d) for e in eps[:3]])
-        res = {"lm_fit_s": time.perf_counter() - t0,
-               "heldout_rms_v_w": model.evaluate(eps[3].pose_odom, eps[3].R_d),
-               "heading90_rms_v_w": model.evaluate(*turned)}
+        res = {
+            "lm_fit_s": time.perf_counter() - t0,
+            "heldout_rms_v_w": model.evaluate(eps[3].pose_odom, eps[3].R_d),
+            "heading90_rms_v_w": model.evaluate(*turned),
+        }
         for deg in (0, 90, 180, 270):
             path = paths.rotate(paths.right_turn(), math.radians(deg))
             planner = Planner(path, dataclasses.replace(st.planner, arc_gamma=1.1), dt=st.plant.dt)
-            ep = run_drive_episode(plant, vnc, PNC(model), planner, start=paths.start_pose(path),
-                                   time_limit_s=2 * planner.smoothed.length / st.planner.v_ref)
+            ep = run_drive_episode(
+                plant,
+                vnc,
+                PNC(model),
+                planner,
+                start=paths.start_pose(path),
+                time_limit_s=2 * planner.smoothed.length / st.planner.v_ref,
+            )
             ct = cross_track(ep.pose[:, :2], path)
-            res[f"right_turn_{deg}"] = {"reached_end": ep.reached_end, "completion_s": ep.completion_s,
-                                        "rms_cross_track_m": float(np.sqrt(np.mean(ct**2))),
-                                        "overshoot_m": overshoot(ep.pose[:, :2], path), "failure": ep.failure}
+            res[f"right_turn_{deg}"] = {
+                "reached_end": ep.reached_end,
+                "completion_s": ep.completion_s,
+                "rms_cross_track_m": float(np.sqrt(np.mean(ct**2))),
+                "overshoot_m": overshoot(ep.pose[:, :2], path),
+                "failure": ep.failure,
+            }
         out[frame] = res
     return out
 

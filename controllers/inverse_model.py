@@ -72,8 +72,9 @@ class InverseModelConfig:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
                 raise ValueError(f"InverseModelConfig.{name} must be a finite number > 0, got {v!r}")
         if not self.xi_down < 1.0 < self.xi_up:
-            raise ValueError("InverseModelConfig needs xi_down < 1 < xi_up "
-                             f"(got xi_down={self.xi_down!r}, xi_up={self.xi_up!r})")
+            raise ValueError(
+                f"InverseModelConfig needs xi_down < 1 < xi_up (got xi_down={self.xi_down!r}, xi_up={self.xi_up!r})"
+            )
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -173,8 +174,17 @@ class LMResult:
     accepted: int
 
 
-def levenberg_marquardt(net: MLP, X: np.ndarray, T: np.ndarray, *, iterations: int, xi0: float,
-                        xi_down: float = 0.1, xi_up: float = 10.0, xi_max: float = 1e10) -> LMResult:
+def levenberg_marquardt(
+    net: MLP,
+    X: np.ndarray,
+    T: np.ndarray,
+    *,
+    iterations: int,
+    xi0: float,
+    xi_down: float = 0.1,
+    xi_up: float = 10.0,
+    xi_max: float = 1e10,
+) -> LMResult:
     """Eq. (25) on one window: W ← W − (GᵀG + ξI)⁻¹ GᵀE with E = T − Z(W) (eq. (23)) and G = ∂E/∂W.
 
     A tentative step is accepted only if it lowers ε = ½ EᵀE (eq. (24)); ξ then shrinks by `xi_down`,
@@ -260,8 +270,15 @@ class InverseVelocityModel:
                     if len(Xl[sl]) < 10:
                         continue
                     for name, net, X, T in (("linear", self.linear, Xl, Tv), ("angular", self.angular, Xa, Tw)):
-                        r = levenberg_marquardt(net, X[sl], T[sl], iterations=cfg.iterations, xi0=self.xi[name],
-                                                xi_down=cfg.xi_down, xi_up=cfg.xi_up)
+                        r = levenberg_marquardt(
+                            net,
+                            X[sl],
+                            T[sl],
+                            iterations=cfg.iterations,
+                            xi0=self.xi[name],
+                            xi_down=cfg.xi_down,
+                            xi_up=cfg.xi_up,
+                        )
                         self.xi[name] = max(r.xi, 1e-12)
                         results[name].append(r)
 
@@ -281,8 +298,12 @@ class InverseVelocityModel:
         return float(zl[0]), float(za[0])
 
     def state_dict(self) -> dict[str, np.ndarray]:
-        return {"linear.W1": self.linear.W1.copy(), "linear.W2": self.linear.W2.copy(),
-                "angular.W1": self.angular.W1.copy(), "angular.W2": self.angular.W2.copy()}
+        return {
+            "linear.W1": self.linear.W1.copy(),
+            "linear.W2": self.linear.W2.copy(),
+            "angular.W1": self.angular.W1.copy(),
+            "angular.W2": self.angular.W2.copy(),
+        }
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         for name, net in (("linear", self.linear), ("angular", self.angular)):
@@ -292,6 +313,7 @@ class InverseVelocityModel:
                     raise ValueError(f"inverse-model state is missing {key!r}")
                 arr = np.asarray(state[key], dtype=float)
                 if arr.shape != getattr(net, layer).shape:
-                    raise ValueError(f"inverse-model state {key!r} has shape {arr.shape}, "
-                                     f"expected {getattr(net, layer).shape}")
+                    raise ValueError(
+                        f"inverse-model state {key!r} has shape {arr.shape}, expected {getattr(net, layer).shape}"
+                    )
                 getattr(net, layer)[...] = arr

@@ -54,7 +54,8 @@ def zoh_2x2(a11: float, a12: float, a21: float, a22: float, dt: float):
 
     Returns (Ā, Γ) as two 4-tuples in row-major order: Ā = e^{A dt}, Γ = ∫₀^dt e^{At} dt.
     A Taylor series of e^{X} and of φ₁(X) = Σ X^k/(k+1)! on X = A dt / 2^s, with s chosen so that
-    ||X||_∞ <= 0.5, then s doublings: e^{2X} = (e^X)², Γ(2h) = (I + e^{Ah}) Γ(h).
+    ||X||_∞ <= 0.5, summed in scalars by Cayley–Hamilton, then s doublings: e^{2X} = (e^X)²,
+    Γ(2h) = (I + e^{Ah}) Γ(h).
     """
     x11, x12, x21, x22 = a11 * dt, a12 * dt, a21 * dt, a22 * dt
     norm = max(abs(x11) + abs(x12), abs(x21) + abs(x22))
@@ -65,26 +66,24 @@ def zoh_2x2(a11: float, a12: float, a21: float, a22: float, dt: float):
         scale = 0.5**s
         x11, x12, x21, x22 = x11 * scale, x12 * scale, x21 * scale, x22 * scale
         h = dt * scale
-    # Horner: e^X = I + X(I + X/2(I + X/3(...))), φ₁(X) = I + X/2(I + X/3(I + ...))
-    e11, e12, e21, e22 = 1.0, 0.0, 0.0, 1.0  # innermost term for exp
-    p11, p12, p21, p22 = 1.0, 0.0, 0.0, 1.0  # innermost term for φ₁
-    for k in range(_taylor_terms(min(norm, 0.5)), 0, -1):
-        c = 1.0 / k
-        # exp: T <- I + (X T)/k
-        e11, e12, e21, e22 = (
-            1.0 + c * (x11 * e11 + x12 * e21),
-            c * (x11 * e12 + x12 * e22),
-            c * (x21 * e11 + x22 * e21),
-            1.0 + c * (x21 * e12 + x22 * e22),
-        )
-        # φ₁: T <- I + (X T)/(k+1)
-        c1 = 1.0 / (k + 1)
-        p11, p12, p21, p22 = (
-            1.0 + c1 * (x11 * p11 + x12 * p21),
-            c1 * (x11 * p12 + x12 * p22),
-            c1 * (x21 * p11 + x22 * p21),
-            1.0 + c1 * (x21 * p12 + x22 * p22),
-        )
+    # Cayley–Hamilton: X² = t X − d I, so X^k = p_k I + q_k X with (p, q) ← (−d q, p + t q); the series
+    # of e^X (coefficients 1/k!) and φ₁(X) (1/(k+1)!) then need only scalar sums.
+    t = x11 + x22
+    d = x11 * x22 - x12 * x21
+    pk, qk = 1.0, 0.0
+    c = 1.0  # 1/k!
+    ep, eq = 1.0, 0.0  # e^X = ep I + eq X
+    fp, fq = 1.0, 0.0  # φ₁(X) = fp I + fq X
+    for k in range(1, _taylor_terms(min(norm, 0.5)) + 1):
+        pk, qk = -d * qk, pk + t * qk
+        c /= k
+        ep += c * pk
+        eq += c * qk
+        c1 = c / (k + 1)
+        fp += c1 * pk
+        fq += c1 * qk
+    e11, e12, e21, e22 = ep + eq * x11, eq * x12, eq * x21, ep + eq * x22
+    p11, p12, p21, p22 = fp + fq * x11, fq * x12, fq * x21, fp + fq * x22
     g11, g12, g21, g22 = h * p11, h * p12, h * p21, h * p22
     for _ in range(s):
         # Γ <- (I + E) Γ, then E <- E E
@@ -182,6 +181,18 @@ class NominalModel:
         v, w = float(R[0]), float(R[1])
         rn, abar, bbar = self.predict_floats(v, w, float(u[0]), float(u[1]))
         return np.array(rn), np.array(abar).reshape(2, 2), np.array(bbar).reshape(2, 2)
+
+    def jacobians_floats(self, v: float, w: float):
+        """Eq. (11) alone, in plain floats: (Ā, B̄) as row-major 4-tuples at R = (v, ω) (they do not depend on u)."""
+        cw = self._cw
+        (e11, e12, e21, e22), (g11, g12, g21, g22) = zoh_2x2(0.0, 2.0 * self._cv * w, -cw * w, -cw * v, self.dt)
+        bu, bw = self._bu, self._bw
+        return (e11, e12, e21, e22), (
+            g11 * bu - g12 * bw,
+            g11 * bu + g12 * bw,
+            g21 * bu - g22 * bw,
+            g21 * bu + g22 * bw,
+        )
 
     def predict_floats(self, v: float, w: float, tl: float, tr: float):
         """`predict` in plain floats: ((v', ω'), Ā row-major 4-tuple, B̄ row-major 4-tuple)."""

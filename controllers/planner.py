@@ -48,16 +48,24 @@ class PlannerConfig:
     """The path's end counts as reached within this distance [m]."""
 
     def __post_init__(self) -> None:
-        for name, lo, hi in (("d_max", 1e-6, 1.0), ("phi_max", 1e-6, math.pi), ("v_ref", 1e-3, 5.0),
-                             ("target_distance", 1e-3, 100.0), ("lookahead", 1e-3, 1000.0),
-                             ("arc_gamma", 0.0, 100.0), ("min_corner", 0.0, math.pi),
-                             ("goal_tolerance", 1e-4, 10.0)):
+        for name, lo, hi in (
+            ("d_max", 1e-6, 1.0),
+            ("phi_max", 1e-6, math.pi),
+            ("v_ref", 1e-3, 5.0),
+            ("target_distance", 1e-3, 100.0),
+            ("lookahead", 1e-3, 1000.0),
+            ("arc_gamma", 0.0, 100.0),
+            ("min_corner", 0.0, math.pi),
+            ("goal_tolerance", 1e-4, 10.0),
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not lo <= v <= hi:
                 raise ValueError(f"PlannerConfig.{name} must be a finite number in [{lo}, {hi}], got {v!r}")
         if self.lookahead < self.target_distance:
-            raise ValueError(f"PlannerConfig.lookahead ({self.lookahead}) must be >= target_distance "
-                             f"({self.target_distance}): the target must lie in the visible path")
+            raise ValueError(
+                f"PlannerConfig.lookahead ({self.lookahead}) must be >= target_distance "
+                f"({self.target_distance}): the target must lie in the visible path"
+            )
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -68,8 +76,9 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def arc_line(points: np.ndarray, gamma: float, *, min_corner: float = math.radians(5.0),
-             arc_step: float = 0.01) -> np.ndarray:
+def arc_line(
+    points: np.ndarray, gamma: float, *, min_corner: float = math.radians(5.0), arc_step: float = 0.01
+) -> np.ndarray:
     """Fig. 6: replace each corner of the polyline `points` (N, 2) by a tangent arc of radius γ.
 
     For the corner at I between the incoming direction θ_i and the outgoing θ_e, φ_d = θ_e − θ_i

@@ -199,6 +199,11 @@ class VNC:
         self.learning = config.learning
         self._xs = np.array(config.input_scale, dtype=float)
         self._scaled = bool((self._xs != 1.0).any())
+        # plain-float copies of the settings the control step reads
+        self._ts, self._lim, self._eta = config.torque_scale, config.torque_limit, config.eta
+        self._alpha, self._beta, self._sync_every = config.alpha, config.beta, config.critic_sync_every
+        self._max_weight = config.max_weight
+        self._predicted = config.critic_input == "predicted"
         self.n_updates = 0
         """Learning steps taken so far (the critic syncs when it is a multiple of K)."""
         self.last_utility = 0.0
@@ -222,78 +227,92 @@ class VNC:
         With learning on, first completes the learning step of the previous period (now that R(n) is
         known, it is that step's R(n+1)).
         """
-        x = np.array((R[0], R[1], R_d[0], R_d[1]), dtype=float)
+        r = (float(R[0]), float(R[1]), float(R_d[0]), float(R_d[1]))
+        x = np.array(r)
         if self._scaled:
             x *= self._xs
         if self.learning and self._prev is not None:
-            self._learn(x)
+            self._learn(r[0], r[1])
         z, xbar, ybar = self.action.forward(x)
-        lim = self.config.torque_limit
-        u = np.clip(self.config.torque_scale * z, -lim, lim)
-        if not (math.isfinite(u[0]) and math.isfinite(u[1])):
-            raise DivergenceError("torque u(n)", u.tolist())
-        if self.learning and self.n_updates % _WEIGHT_CHECK_EVERY == 0:
-            self.check_weights()
+        ts, lim = self._ts, self._lim
+        u0, u1 = ts * float(z[0]), ts * float(z[1])
+        if not (math.isfinite(u0) and math.isfinite(u1)):
+            raise DivergenceError("torque u(n)", [u0, u1])
+        u0, u1 = min(max(u0, -lim), lim), min(max(u1, -lim), lim)
         if self.learning:
-            self._prev = (x, xbar, ybar, u)
-        return u
+            if self.n_updates % _WEIGHT_CHECK_EVERY == 0:
+                self.check_weights()
+            self._prev = (r, x, xbar, ybar, u0, u1)
+        return np.array((u0, u1))
 
     # ------------------------------------------------------------------------------------ learning
-    def _learn(self, x_next: np.ndarray) -> None:
-        """One DHP step for the transition (R(n), u(n)) → R(n+1) = x_next[:2] (eqs. (12)-(20))."""
-        cfg = self.config
-        x, xbar_a, ybar_a, u = self._prev
-        if self._scaled:  # x and x_next hold scaled inputs; the model and U need physical units
-            R, Rd = x[:2] / self._xs[:2], x[2:] / self._xs[2:]
-        else:
-            R, Rd = x[:2], x[2:]
-        R_next_pred, Abar, Bbar = self.model.predict(R, u)  # eq. (10), (11)
-        if cfg.critic_input == "measured":
-            R_next = x_next[:2] / self._xs[:2] if self._scaled else x_next[:2]
-        else:
-            R_next = R_next_pred
-        e = R - Rd
-        self.last_utility = utility(R, Rd)
+    def _learn(self, v1: float, w1: float) -> None:
+        """One DHP step for the transition (R(n), u(n)) → R(n+1) = (v1, w1) measured (eqs. (12)-(20)).
+
+        The two-element quantities (R, λ, Ā, B̄, ∂J/∂u) are plain floats: the step runs millions of times
+        and numpy's per-call cost dominates at this size. `action_gradient` and `critic_target` are the
+        same equations on arrays; tests check this step against them.
+        """
+        (v, w, vd, wd), x, xbar_a, ybar_a, u0, u1 = self._prev
+        eta, ts = self._eta, self._ts
+        (a11, a12, a21, a22), (b11, b12, b21, b22) = self.model.jacobians_floats(v, w)  # eq. (11)
+        if self._predicted:  # the model's one-step prediction instead of the measurement (eq. (10))
+            (v1, w1), _, _ = self.model.predict_floats(v, w, u0, u1)
+        ev, ew = v - vd, w - wd
+        self.last_utility = 0.25 * (ev * ev + ew * ew)  # eq. (12)
 
         # λ°(n+1) from the critic at [R(n+1), R_d(n)], eq. (16)
-        x_c = np.array((R_next[0], R_next[1], Rd[0], Rd[1]))
+        x_c = np.array((v1, w1, vd, wd))
         if self._scaled:
             x_c *= self._xs
         lam_next, _, _ = self.critic.forward(x_c)
-        if not np.isfinite(lam_next).all():
-            raise DivergenceError("critic output lambda(n+1)", lam_next.tolist())
+        l1, l2 = float(lam_next[0]), float(lam_next[1])
+        if not (math.isfinite(l1) and math.isfinite(l2)):
+            raise DivergenceError("critic output lambda(n+1)", [l1, l2])
 
         # eq. (14): ∂J/∂u = η B̄ᵀ λ°(n+1); through the output scale, ∂J/∂z = torque_scale ∂J/∂u
-        dJ_du = action_gradient(lam_next, Bbar, cfg.eta)
-        dJ_dz = cfg.torque_scale * dJ_du
-        lim = cfg.torque_limit
-        for k in range(2):  # no push beyond a saturated motor (descent moves u by −dJ_dz)
-            if (u[k] >= lim and dJ_dz[k] < 0.0) or (u[k] <= -lim and dJ_dz[k] > 0.0):
-                dJ_dz[k] = 0.0
+        bl0, bl1 = b11 * l1 + b21 * l2, b12 * l1 + b22 * l2  # (B̄ᵀ λ°)_k
+        dz0, dz1 = ts * eta * bl0, ts * eta * bl1
+        lim = self._lim  # no push beyond a saturated motor (descent moves u by −dz)
+        if (u0 >= lim and dz0 < 0.0) or (u0 <= -lim and dz0 > 0.0):
+            dz0 = 0.0
+        if (u1 >= lim and dz1 < 0.0) or (u1 <= -lim and dz1 > 0.0):
+            dz1 = 0.0
 
         # eq. (18), with ∂u/∂R(n) from the action network's Jacobian eq. (6) before its update
-        du_dR = cfg.torque_scale * self.action.input_jacobian(ybar_a)[:, :2] * self._xs[:2]  # (K, S)
-        lam_target = critic_target(e, lam_next, Abar, Bbar, du_dR, cfg.eta)
+        act = self.action
+        g = act.c * act.W2[:, 1:] * act._hidden_slope(ybar_a)  # (K, J): the common factor of eqs. (5), (6)
+        jin = g @ act.W1[:, 1:3]  # ∂z_k/∂x_i for the inputs v, ω (eq. (6))
+        sv, sw = self._xs[0], self._xs[1]
+        d00, d01 = ts * sv * float(jin[0, 0]), ts * sw * float(jin[0, 1])  # ∂u_0/∂v, ∂u_0/∂ω
+        d10, d11 = ts * sv * float(jin[1, 0]), ts * sw * float(jin[1, 1])
+        t1 = 0.5 * ev + eta * (a11 * l1 + a21 * l2 + d00 * bl0 + d10 * bl1)
+        t2 = 0.5 * ew + eta * (a12 * l1 + a22 * l2 + d01 * bl0 + d11 * bl1)
 
-        # eq. (14) descent on the action network
-        dW1, dW2 = self.action.gradients(dJ_dz, xbar_a, ybar_a)
-        self.action.W1 -= cfg.alpha * dW1
-        self.action.W2 -= cfg.alpha * dW2
+        # eq. (14) descent on the action network (eqs. (4), (5) weighted by ∂J/∂z)
+        dz = np.array((dz0, dz1))
+        alpha = self._alpha
+        back = dz @ g
+        act.W1 -= (alpha * back)[:, None] * xbar_a[None, :]
+        act.W2 -= (alpha * act.c) * dz[:, None] * ybar_a[None, :]
 
         # eqs. (19), (20): the shadow critic at [R(n), R_d(n)] tracks λ°(n)
-        lam, xbar_s, ybar_s = self.shadow_critic.forward(x)
-        dW1, dW2 = self.shadow_critic.gradients(lam - lam_target, xbar_s, ybar_s)
-        self.shadow_critic.W1 -= cfg.beta * dW1
-        self.shadow_critic.W2 -= cfg.beta * dW2
+        sc = self.shadow_critic
+        lam, xbar_s, ybar_s = sc.forward(x)
+        diff = lam - np.array((t1, t2))
+        beta = self._beta
+        back = sc.c * (diff @ sc.W2[:, 1:]) * sc._hidden_slope(ybar_s)
+        sc.W1 -= (beta * back)[:, None] * xbar_s[None, :]
+        sc.W2 -= (beta * sc.c) * diff[:, None] * ybar_s[None, :]
 
         self.n_updates += 1
-        if self.n_updates % cfg.critic_sync_every == 0:
-            self.critic.copy_weights_from(self.shadow_critic)
-        self.last_lam, self.last_lam_target, self.last_lam_next = lam, lam_target, lam_next
-        if not (np.abs(lam_target) < self.config.max_weight).all():  # also catches NaN
-            raise DivergenceError(
-                f"critic target lambda°(n) (limit max_weight={self.config.max_weight})", lam_target.tolist()
-            )
+        if self.n_updates % self._sync_every == 0:
+            self.critic.copy_weights_from(sc)
+        self.last_lam, self.last_lam_next = lam, lam_next
+        self.last_lam_target = np.array((t1, t2))
+        mw = self._max_weight
+        if not (abs(t1) < mw and abs(t2) < mw):  # also catches NaN
+            raise DivergenceError(f"critic target lambda°(n) (limit max_weight={mw})", [t1, t2])
 
     def check_weights(self) -> None:
         """Raise DivergenceError if any weight is non-finite or larger than `max_weight`."""

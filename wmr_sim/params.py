@@ -79,4 +79,3 @@ class RobotParams:
 
 TABLE1 = RobotParams()
 """The experimental WMR of Table 1."""
-

@@ -41,8 +41,13 @@ def right_turn(leg: float = RIGHT_TURN_LEG) -> np.ndarray:
     return np.array([[0.0, 0.0], [leg, 0.0], [leg, -leg]])
 
 
-BUILTIN = {"cosine": cosine, "eq29": cosine, "decaying_sine": decaying_sine, "eq30": decaying_sine,
-           "right_turn": right_turn}
+BUILTIN = {
+    "cosine": cosine,
+    "eq29": cosine,
+    "decaying_sine": decaying_sine,
+    "eq30": decaying_sine,
+    "right_turn": right_turn,
+}
 """Built-in paths by name."""
 
 
@@ -70,8 +75,7 @@ def load_csv(path: str | Path) -> np.ndarray:
         raise ValueError(f"{str(p)!r} holds {len(rows)} waypoint(s); a path needs at least 2")
     pts = np.array(rows)
     if not (np.abs(pts - pts[0]) > 0).any():
-        raise ValueError(f"{str(p)!r}: all {len(rows)} waypoints are the same point; "
-                         "a path needs at least 2 distinct")
+        raise ValueError(f"{str(p)!r}: all {len(rows)} waypoints are the same point; a path needs at least 2 distinct")
     return pts
 
 
