@@ -204,3 +204,20 @@ def test_fuzzy_command_hand_cases():
     # at the same pose (nothing planned ahead): stop, and never spin on the spot backwards
     v, w = f.command((1.0, 1.0, 0.5), np.array([[1.0, 1.0, 0.5], [1.0, 1.0, 0.5]]))
     assert v == 0.0 and w == 0.0
+
+
+@pytest.mark.parametrize("name, gamma", [("cosine", 0.0), ("decaying_sine", 0.0), ("right_turn", 0.0),
+                                         ("right_turn", 1.1)])
+def test_pnc_reaches_the_end_of_every_built_in_path(pnc_model, name, gamma):
+    """Each built-in path of section 4 (eqs. 29, 30, the right turn with and without arc-line) is completed
+    within the issue's bound of 1.1 × length / v_ref, from a start on the path facing along it."""
+    path = paths.get(name)
+    planner = Planner(path, PlannerConfig(arc_gamma=gamma), dt=DT)
+    ep = run_drive_episode(NominalPlant(dt=DT), Deadbeat(), PNC(pnc_model), planner, start=paths.start_pose(path),
+                           time_limit_s=2.0 * planner.smoothed.length / planner.config.v_ref)
+    assert ep.reached_end, ep.failure
+    assert ep.completion_s <= 1.1 * planner.reference.length / planner.config.v_ref
+    ct = cross_track(ep.pose[:, :2], path)
+    # sampled curves: within a planned step of the path; the right turn cuts or overshoots its corner (the
+    # paper's Fig. 11), bounded by the arc's sagitta γ(1/cos(45°) − 1) ≈ 0.46 m at γ = 1.1
+    assert ct.max() < (0.02 if name != "right_turn" else 0.5)
