@@ -64,19 +64,18 @@ class VNCConfig:
     """Hidden units J of the action network ("chosen by experience" in the paper)."""
     hidden_critic: int = 10
     """Hidden units J of the critic and shadow critic."""
-    alpha: float = 0.6
-    """Learning rate α of the action network, eq. (14). Measured on MuJoCo (seed 0, cycle 150): α = 0.3 reached
-    RMS v 0.0173, α = 0.6 0.0143; α = 1.0 still learned for seeds 0-4 but seed 0 lagged (README)."""
+    alpha: float = 0.8
+    """Learning rate α of the action network, eq. (14). Measured on MuJoCo (README): cycle-150 RMS v 0.0173 at
+    α = 0.3, 0.0143 at 0.6; with torque_scale 10, α = 0.6 and 0.8 learned without divergence for seeds 0-19."""
     beta: float = 0.01
     """Learning rate β of the shadow critic, eq. (20)."""
     eta: float = 0.9
     """Discount factor η of eq. (13), 0 < η ≤ 1."""
     critic_sync_every: int = 5
     """K: the critic copies the shadow critic every K learning steps (the paper: "typically five")."""
-    torque_scale: float = 20.0
-    """N m per unit of the action network's outputs. Measured on MuJoCo (seed 0, cycle 150, RMS v): 10 → 0.0143,
-    20 → 0.0120; the v channel needs a gain ten times the ω channel's (M11 r / 2Δ ≈ 376 N m per m/s per
-    wheel), which a larger output scale reaches with smaller weights (README)."""
+    torque_scale: float = 10.0
+    """N m per unit of the action network's outputs (DESIGN.md: ~10 N m; without a scale learning was ~3× slower).
+    20 learned v faster (cycle-150 RMS v 0.0120 against 0.0143) but diverged in cycle 1 for 2 of 20 seeds."""
     input_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     """Each network sees [v, ω, v_d, ω_d] multiplied by these (the paper: unscaled, our default). Scaling
     the speeds by 2.5 sped up training (cycle-150 RMS v 0.0081) but made the eq. (28) jump ring in ω
@@ -283,7 +282,7 @@ class VNC:
         act = self.action
         g = act.c * act.W2[:, 1:] * act._hidden_slope(ybar_a)  # (K, J): the common factor of eqs. (5), (6)
         jin = g @ act.W1[:, 1:3]  # ∂z_k/∂x_i for the inputs v, ω (eq. (6))
-        sv, sw = self._xs[0], self._xs[1]
+        sv, sw = float(self._xs[0]), float(self._xs[1])
         d00, d01 = ts * sv * float(jin[0, 0]), ts * sw * float(jin[0, 1])  # ∂u_0/∂v, ∂u_0/∂ω
         d10, d11 = ts * sv * float(jin[1, 0]), ts * sw * float(jin[1, 1])
         t1 = 0.5 * ev + eta * (a11 * l1 + a21 * l2 + d00 * bl0 + d10 * bl1)

@@ -29,7 +29,7 @@ def test_train_writes_the_run_directory(trained):
     assert m["timing.train_wall_s"] > 0
     cfg = tomllib.loads((trained / "config.toml").read_text())
     assert cfg["train"]["cycles"] == 4 and cfg["train"]["seed"] == 3 and cfg["train"]["plant"] == "nominal"
-    assert cfg["vnc"]["alpha"] == 0.6 and cfg["plant"]["dt"] == 0.02
+    assert cfg["vnc"]["alpha"] == 0.8 and cfg["plant"]["dt"] == 0.02
     state, meta = runs.load_checkpoint(trained)
     assert meta["format"] == runs.CHECKPOINT_FORMAT and meta["cycles_done"] == 4
     assert state["action.W1"].shape == (10, 5)

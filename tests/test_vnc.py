@@ -178,3 +178,15 @@ def test_velocity_episode_records_one_row_per_step():
     ep = run_velocity_episode(NominalPlant(), _vnc(seed=0), eq27()[:50])
     assert ep.R_true.shape == (50, 2) and ep.torque.shape == (50, 2) and ep.pose.shape == (50, 3)
     assert np.abs(ep.torque).max() <= 40.0
+
+
+def test_defaults_survive_the_first_mujoco_cycles_for_ten_seeds():
+    """Divergence strikes in cycle 1, when a random policy meets an untrained critic (with torque_scale 20,
+    2 of 20 seeds diverged there). The defaults must learn through it for seeds 0-9, every seed."""
+    from wmr_sim.plant import Plant
+
+    plant = Plant()
+    for seed in range(10):
+        vnc = _vnc(seed=seed)
+        rv, rw = supervised_drive(plant, vnc, eq27(), cycles=2)
+        assert rv[1] < rv[0] and np.isfinite(rw).all(), (seed, rv, rw)
