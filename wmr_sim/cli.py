@@ -34,6 +34,27 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--feedback", choices=("encoder", "truth"), help="what the VNC measures (default: encoder)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "--no-rerun",
+        action="store_true",
+        dest="no_rerun",
+        help="write no Rerun recording (default: recording.rrd in the run directory)",
+    )
+    g.add_argument(
+        "--rerun-connect",
+        metavar="URL",
+        dest="rerun_connect",
+        nargs="?",
+        const="",
+        help="stream to a running Rerun viewer (default URL: the local viewer) instead of a file",
+    )
+    g.add_argument(
+        "--rerun-serve",
+        action="store_true",
+        dest="rerun_serve",
+        help="serve the recording over gRPC for a remote viewer instead of a file",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -94,6 +115,18 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(r)
     r.add_argument("--cycles", type=int, help="training cycles (default 500; fewer for a quick look)")
     return parser
+
+
+def _sink(args):
+    from wmr_sim.recording import RerunSink
+
+    if args.no_rerun:
+        return RerunSink("off")
+    if args.rerun_connect is not None:
+        return RerunSink("connect", args.rerun_connect or None)
+    if args.rerun_serve:
+        return RerunSink("serve")
+    return RerunSink("file")
 
 
 def _parse_offset(text: str):
@@ -161,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
             runs.check_out_dir(out)
             from wmr_sim.experiments import train
 
-            metrics = train(settings, out, progress=not args.quiet)
+            metrics = train(settings, out, progress=not args.quiet, sink=_sink(args))
             n = metrics["train.cycles_done"]
             print(
                 f"trained {n} cycles in {metrics['timing.train_wall_s']:.1f} s; last cycle RMS "
@@ -177,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             runs.check_out_dir(out)
             from wmr_sim.experiments import velocity_test
 
-            m = velocity_test(settings, ckpt, out, pattern=args.pattern)
+            m = velocity_test(settings, ckpt, out, pattern=args.pattern, sink=_sink(args))
             mode = "learning on" if settings.vnc.learning else "frozen"
             print(
                 f"velocity test {args.pattern} ({mode}): RMS v {m['velocity_test.rms_v']:.4f} m/s, "
@@ -199,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
             runs.check_out_dir(out)
             from wmr_sim.experiments import drive
 
-            m = drive(settings, ckpt, out)
+            m = drive(settings, ckpt, out, sink=_sink(args))
             if not m["drive.reached_end"]:
                 return fail(
                     EXIT_FAILED,
@@ -218,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
             runs.check_out_dir(out)
             from wmr_sim.reproduce import reproduce
 
-            reproduce(settings, out, progress=not args.quiet)
+            reproduce(settings, out, progress=not args.quiet, sink=_sink(args))
             print((out / "report.md").read_text())
     except (ConfigError, runs.RunDirError, runs.CheckpointError) as exc:
         return fail(EXIT_BAD_INPUT, str(exc))

@@ -11,7 +11,7 @@ A velocity controller is anything with ``reset()`` and ``act(R, R_d) -> (τ_l, �
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -29,6 +29,55 @@ class TrainingDiverged(RuntimeError):
     def __init__(self, cycle: int, step: int, quantity: str, value) -> None:
         self.cycle, self.step, self.quantity, self.value = cycle, step, quantity, value
         super().__init__(f"training diverged in cycle {cycle}, step {step}: {quantity} = {value!r}")
+
+
+class Detail:
+    """Per-step extras for the Rerun recording: the plant's body poses and the VNC's learning signals.
+
+    λ(n) and λ°(n) become known one step late (the learning step for n runs at n+1), so `learning(n)`,
+    called right after `act` at step n, stores them at row n−1.
+    """
+
+    def __init__(self, plant, controller, n: int) -> None:
+        self.plant, self.controller = plant, controller
+        nb = len(plant.body_names)
+        self.body_names = list(plant.body_names)
+        self.body_pos = np.full((n, nb, 3), np.nan)
+        self.body_quat = np.full((n, nb, 4), np.nan)
+        self.has_vnc = hasattr(controller, "last_lam") and hasattr(controller, "action")
+        self.U = np.full(n, np.nan)
+        self.lam = np.full((n, 2), np.nan)
+        self.lam_target = np.full((n, 2), np.nan)
+        self.w_action = np.full(n, np.nan)
+        self.w_critic = np.full(n, np.nan)
+        self._updates = getattr(controller, "n_updates", 0)
+
+    def bodies(self, n: int) -> None:
+        self.body_pos[n], self.body_quat[n] = self.plant.body_poses()
+
+    def learning(self, n: int) -> None:
+        c = self.controller
+        if not self.has_vnc:
+            return
+        self.w_action[n] = float(np.sqrt((c.action.W1**2).sum() + (c.action.W2**2).sum()))
+        self.w_critic[n] = float(np.sqrt((c.shadow_critic.W1**2).sum() + (c.shadow_critic.W2**2).sum()))
+        if n > 0 and c.n_updates != self._updates:  # a learning step for n−1 just ran
+            self.U[n - 1] = c.last_utility
+            self.lam[n - 1] = c.last_lam
+            self.lam_target[n - 1] = c.last_lam_target
+        self._updates = c.n_updates
+
+    def arrays(self) -> dict:
+        out = {"body_names": np.array(self.body_names), "body_pos": self.body_pos, "body_quat": self.body_quat}
+        if self.has_vnc:
+            out.update(
+                U=self.U,
+                lam=self.lam,
+                lam_target=self.lam_target,
+                weight_norm_action=self.w_action,
+                weight_norm_shadow_critic=self.w_critic,
+            )
+        return out
 
 
 TIP_ANGLE = 0.5
@@ -53,6 +102,8 @@ class VelocityEpisode:
     """(N, 3) odometry pose at n."""
     max_tilt: float
     """Largest chassis tilt over the episode [rad]."""
+    detail: dict = field(default_factory=dict)
+    """Per-step extras when recorded in detail (`Detail`): body poses, U, λ, λ°, weight norms."""
 
     @property
     def rms(self) -> tuple[float, float]:
@@ -76,10 +127,14 @@ class VelocityEpisode:
         }
 
 
-def run_velocity_episode(plant, controller, commands: np.ndarray, *, feedback: str = "encoder") -> VelocityEpisode:
+def run_velocity_episode(
+    plant, controller, commands: np.ndarray, *, feedback: str = "encoder", detail: bool = False
+) -> VelocityEpisode:
     """Drive `plant` with `controller` through `commands` (N, 2) from rest at the origin.
 
-    Raises DivergenceError (from the controller) or PlantFault (simulator warning, tipping over).
+    `detail=True` also records, per step, the bodies' poses and the controller's learning signals (for
+    the Rerun recording; `VelocityEpisode.detail`). Raises DivergenceError (from the controller) or
+    PlantFault (simulator warning, tipping over).
     """
     if feedback not in ("encoder", "truth"):
         raise ValueError(f"feedback must be 'encoder' or 'truth', got {feedback!r}")
@@ -96,13 +151,18 @@ def run_velocity_episode(plant, controller, commands: np.ndarray, *, feedback: s
     pose = np.empty((n_steps, 3))
     pose_odom = np.empty((n_steps, 3))
     max_tilt = 0.0
+    rec = Detail(plant, controller, n_steps) if detail else None
     for n in range(n_steps):
         R = measure()
         R_meas[n] = R
         R_true[n] = plant.true_velocity()
         pose[n] = plant.true_pose()
         pose_odom[n] = plant.odometry_pose()
+        if rec is not None:
+            rec.bodies(n)
         u = controller.act(R, commands[n])
+        if rec is not None:
+            rec.learning(n)
         plant.step(u)
         torque[n] = plant.applied_torques
         tilt = plant.tilt()
@@ -113,7 +173,9 @@ def run_velocity_episode(plant, controller, commands: np.ndarray, *, feedback: s
     warnings = plant.warnings()
     if warnings:
         raise PlantFault(f"MuJoCo warnings during the episode: {warnings}")
-    return VelocityEpisode(commands, R_meas, R_true, torque, pose, pose_odom, max_tilt)
+    return VelocityEpisode(
+        commands, R_meas, R_true, torque, pose, pose_odom, max_tilt, rec.arrays() if rec is not None else {}
+    )
 
 
 CycleCallback = Callable[[int, VelocityEpisode], None]
@@ -128,17 +190,19 @@ def supervised_drive(
     start_cycle: int = 1,
     feedback: str = "encoder",
     on_cycle: CycleCallback | None = None,
+    detail_cycles: frozenset[int] = frozenset(),
 ) -> tuple[list[float], list[float]]:
     """The paper's supervised drive: `cycles` passes of `commands` (eq. (27)), weights kept across cycles.
 
     Returns the per-cycle RMS errors (v, ω) from ground truth. `on_cycle(cycle, episode)` is called after
-    each cycle (progress, checkpoints). Cycles are numbered from `start_cycle`.
+    each cycle (progress, checkpoints). Cycles are numbered from `start_cycle`; those in `detail_cycles`
+    are recorded in detail (for Rerun).
     """
     rms_v: list[float] = []
     rms_w: list[float] = []
     for cycle in range(start_cycle, start_cycle + cycles):
         try:
-            ep = run_velocity_episode(plant, vnc, commands, feedback=feedback)
+            ep = run_velocity_episode(plant, vnc, commands, feedback=feedback, detail=cycle in detail_cycles)
             vnc.check_weights()
         except DivergenceError as exc:
             raise TrainingDiverged(cycle, plant.n_steps + 1, exc.quantity, exc.value) from None
@@ -175,6 +239,8 @@ class DriveEpisode:
     """Time to reach the end [s] (NaN if it did not)."""
     failure: str
     """Why the drive failed ('' when it reached the end)."""
+    detail: dict = field(default_factory=dict)
+    """Per-step extras when recorded in detail (`Detail`)."""
 
 
 def run_drive_episode(
@@ -187,6 +253,7 @@ def run_drive_episode(
     time_limit_s: float,
     feedback: str = "encoder",
     shadow=None,
+    detail: bool = False,
 ) -> DriveEpisode:
     """Drive from `start` along the planner's path until its end (within the planner's goal tolerance),
     the time limit, or a fault (tipping over, a simulator warning, divergence): those end the episode
@@ -209,6 +276,7 @@ def run_drive_episode(
     }
     reached, failure = False, ""
     goal = planner.config.goal_tolerance
+    rec = Detail(plant, vnc, n_max) if detail else None
     for n in range(n_max):
         pose = plant.odometry_pose()
         plan = planner.plan(pose)
@@ -224,11 +292,15 @@ def run_drive_episode(
         rows["R_true"].append(plant.true_velocity())
         rows["planned"].append(plan.planned)
         rows["target"].append(plan.target)
+        if rec is not None:
+            rec.bodies(n)
         try:
             u = vnc.act(measure(), Rd)
         except DivergenceError as exc:
             failure = f"VNC diverged at step {n + 1}: {exc}"
             break
+        if rec is not None:
+            rec.learning(n)
         plant.step(u)
         rows["torque"].append(plant.applied_torques)
         if plant.tilt() > TIP_ANGLE:

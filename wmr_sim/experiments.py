@@ -10,7 +10,6 @@ import dataclasses
 import json
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +21,7 @@ from wmr_sim import commands as cmd
 from wmr_sim import runs
 from wmr_sim.episodes import TrainingDiverged, VelocityEpisode, run_velocity_episode, supervised_drive
 from wmr_sim.metrics import one_step_lag_floor, rms_tracking, settled_mask
+from wmr_sim.recording import Recording, RerunSink
 from wmr_sim.settings import Settings, dump_toml
 
 SETTLE_SKIP = 20
@@ -80,15 +80,35 @@ class Progress:
         self.stream.flush()
 
 
+def open_recording(out: Path, sink: RerunSink | None, name: str) -> Recording:
+    return Recording(out, sink if sink is not None else RerunSink(), name=name)
+
+
 def train(
-    settings: Settings, out: str | Path, *, progress: bool = True, log: Callable[[str], None] | None = None
+    settings: Settings,
+    out: str | Path,
+    *,
+    progress: bool = True,
+    sink: RerunSink | None = None,
+    recording: Recording | None = None,
 ) -> dict:
     """Run the supervised drive and write the run directory `out`. Returns the metrics.
 
     On divergence the last good checkpoint stays in place, metrics.json records the failure, and
-    TrainingDiverged is raised.
+    TrainingDiverged is raised. The Rerun recording (cycles 1, 50, the middle and the last in full, the
+    per-cycle RMS) goes to `recording` if given, else to a new one on `sink` that is closed on return.
     """
-    out = runs.prepare_out_dir(out)
+    own = recording is None  # a caller that passes its recording has prepared `out` already
+    out = runs.prepare_out_dir(out) if own else Path(out)
+    rec = open_recording(out, sink, "train") if own else recording
+    try:
+        return _train(settings, out, progress, rec)
+    finally:
+        if own:
+            rec.close()
+
+
+def _train(settings: Settings, out: Path, progress: bool, rec: Recording) -> dict:
     runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
     plant = make_plant(settings)
     vnc = make_vnc(settings)
@@ -109,6 +129,8 @@ def train(
         rms_w.append(ew)
         if cycle in keep:
             kept.update(ep.arrays(prefix=f"cycle{cycle}."))
+        if ep.detail:
+            rec.velocity_episode(ep, f"train/cycle{cycle}", dt=plant.dt, model=getattr(plant, "model", None))
         if cycle >= inv_from:
             drives.append((ep.pose_odom if settings.train.feedback == "encoder" else ep.pose, ep.R_d))
         if cycle % settings.train.checkpoint_every == 0 or cycle == cycles:
@@ -118,7 +140,16 @@ def train(
     t0 = time.perf_counter()
     metrics: dict = {}
     try:
-        supervised_drive(plant, vnc, commands, cycles=cycles, feedback=settings.train.feedback, on_cycle=on_cycle)
+        detail = frozenset({1, min(50, cycles), max(1, cycles // 2), cycles}) if rec.enabled else frozenset()
+        supervised_drive(
+            plant,
+            vnc,
+            commands,
+            cycles=cycles,
+            feedback=settings.train.feedback,
+            on_cycle=on_cycle,
+            detail_cycles=detail,
+        )
     except TrainingDiverged as exc:
         metrics["error"] = str(exc)
         raise
@@ -140,6 +171,7 @@ def train(
         runs.write_json(out / "metrics.json", metrics)
         if kept:
             runs.save_npz(out / "trajectories.npz", kept)
+        rec.training_curve(rms_v, rms_w)
     return metrics
 
 
@@ -245,7 +277,9 @@ def velocity_metrics(ep: VelocityEpisode, prefix: str) -> dict:
     }
 
 
-def velocity_test(settings: Settings, checkpoint: str | Path, out: str | Path, *, pattern: str = "eq28") -> dict:
+def velocity_test(
+    settings: Settings, checkpoint: str | Path, out: str | Path, *, pattern: str = "eq28", sink: RerunSink | None = None
+) -> dict:
     """Eq. (28) (or another pattern) with a trained VNC; `settings.vnc.learning` says learning on or frozen."""
     vnc = load_trained(checkpoint, settings)
     out = runs.prepare_out_dir(out)
@@ -255,7 +289,11 @@ def velocity_test(settings: Settings, checkpoint: str | Path, out: str | Path, *
     )
     plant = make_plant(settings)
     t0 = time.perf_counter()
-    ep = run_velocity_episode(plant, vnc, cmd.PATTERNS[pattern](), feedback=settings.train.feedback)
+    with open_recording(out, sink, "velocity_test") as rec:
+        ep = run_velocity_episode(
+            plant, vnc, cmd.PATTERNS[pattern](), feedback=settings.train.feedback, detail=rec.enabled
+        )
+        rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
     metrics = velocity_metrics(ep, "velocity_test")
     metrics["velocity_test.learning"] = settings.vnc.learning
     metrics["timing.velocity_test_wall_s"] = time.perf_counter() - t0
@@ -298,6 +336,28 @@ def drive_metrics(ep, path: np.ndarray, prefix: str) -> dict:
     return out
 
 
+def record_drive(
+    rec: Recording, ep, path: np.ndarray, settings: Settings, prefix: str, plant, arc_gamma: float | None = None
+) -> None:
+    """A drive into the Rerun recording, with its smoothed path and cross-track error."""
+    if not rec.enabled:
+        return
+    from controllers.planner import arc_line
+    from wmr_sim.metrics import cross_track
+
+    gamma = settings.planner.arc_gamma if arc_gamma is None else arc_gamma
+    smoothed = arc_line(path, gamma, min_corner=settings.planner.min_corner) if gamma > 0 else None
+    rec.drive_episode(
+        ep,
+        prefix,
+        dt=plant.dt,
+        reference=path,
+        smoothed=smoothed,
+        cross_track=cross_track(ep.pose[:, :2], path),
+        model=getattr(plant, "model", None),
+    )
+
+
 def run_drive(
     settings: Settings,
     vnc: VNC,
@@ -309,8 +369,9 @@ def run_drive(
     start_heading: float | None = None,
     shadow: str | None = None,
     plant=None,
+    detail: bool = False,
 ):
-    """One autonomous drive; returns (episode, reference path, shadow commands or None)."""
+    """One autonomous drive; returns (episode, reference path). `detail` records per-step extras for Rerun."""
     from controllers.planner import Planner
     from wmr_sim import paths
     from wmr_sim.episodes import run_drive_episode
@@ -327,12 +388,20 @@ def run_drive(
     limit = drive.time_limit_factor * planner.smoothed.length / pcfg.v_ref
     plant = plant if plant is not None else make_plant(settings)
     ep = run_drive_episode(
-        plant, vnc, post, planner, start=start, time_limit_s=limit, feedback=settings.train.feedback, shadow=shadow_ctl
+        plant,
+        vnc,
+        post,
+        planner,
+        start=start,
+        time_limit_s=limit,
+        feedback=settings.train.feedback,
+        shadow=shadow_ctl,
+        detail=detail,
     )
     return ep, path
 
 
-def drive(settings: Settings, checkpoint: str | Path, out: str | Path) -> dict:
+def drive(settings: Settings, checkpoint: str | Path, out: str | Path, *, sink: RerunSink | None = None) -> dict:
     """`wmr drive`: planner → posture controller (frozen PNC or fuzzy) → VNC (learning on) → plant."""
     vnc = load_trained(checkpoint, settings)
     inverse = load_inverse_model(checkpoint, settings) if settings.drive.posture == "pnc" else None
@@ -341,7 +410,10 @@ def drive(settings: Settings, checkpoint: str | Path, out: str | Path) -> dict:
         out / "config.toml", dump_toml({**settings.to_dict(), "drive_run": {"checkpoint": str(checkpoint)}})
     )
     t0 = time.perf_counter()
-    ep, path = run_drive(settings, vnc, inverse)
+    with open_recording(out, sink, "drive") as rec:
+        plant = make_plant(settings)
+        ep, path = run_drive(settings, vnc, inverse, plant=plant, detail=rec.enabled)
+        record_drive(rec, ep, path, settings, "drive", plant)
     metrics = drive_metrics(ep, path, "drive")
     metrics["timing.drive_wall_s"] = time.perf_counter() - t0
     runs.write_json(out / "metrics.json", metrics)

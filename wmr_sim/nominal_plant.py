@@ -102,5 +102,15 @@ class NominalPlant:
     def tilt(self) -> float:
         return 0.0
 
+    body_names = ["chassis"]
+
+    def body_poses(self):
+        """The chassis frame (P at axle height r, heading θ) as the only body: positions (1, 3), quaternions (1, 4)."""
+        import numpy as np
+
+        x, y, th = self._s[2], self._s[3], self._s[4]
+        return (np.array([[x, y, self.params.r]]),
+                np.array([[math.cos(0.5 * th), 0.0, 0.0, math.sin(0.5 * th)]]))
+
     def warnings(self) -> dict[str, int]:
         return {}

@@ -297,6 +297,21 @@ class Plant:
         zz = float(self.data.xmat[self._chassis][8])
         return math.acos(max(-1.0, min(1.0, zz)))
 
+    @property
+    def body_names(self) -> list[str]:
+        """The robot's bodies (everything but the world), in `body_poses` order."""
+        m = self.model
+        return [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(1, m.nbody)]
+
+    def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (nbody−1, 3) and quaternions (nbody−1, 4; MuJoCo's w, x, y, z) of the robot's bodies.
+
+        After `mj_step`, xpos/xquat still describe the state one physics step back; `mj_kinematics` brings
+        them to the current qpos (it writes only position-derived fields, so the simulation is unchanged).
+        """
+        mujoco.mj_kinematics(self.model, self.data)
+        return self.data.xpos[1:].copy(), self.data.xquat[1:].copy()
+
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised since the last reset, by name (empty when all is well)."""
         out = {}

@@ -27,10 +27,12 @@ from wmr_sim.experiments import (
     load_inverse_model,
     load_trained,
     make_plant,
+    record_drive,
     run_drive,
     train,
     velocity_metrics,
 )
+from wmr_sim.recording import Recording, RerunSink
 from wmr_sim.settings import Settings
 
 ARC_GAMMA = 1.1
@@ -57,11 +59,21 @@ def _plant_only_wall(settings: Settings, plant) -> float:
     return (time.perf_counter() - t0) * settings.train.cycles
 
 
-def reproduce(settings: Settings, out: str | Path, *, progress: bool = True) -> dict:
+def reproduce(settings: Settings, out: str | Path, *, progress: bool = True, sink: RerunSink | None = None) -> dict:
+    """Every experiment of section 4 into `out` (see the module docstring); one Rerun recording for all."""
+    out = runs.prepare_out_dir(out)
+    rec = Recording(out, sink if sink is not None else RerunSink(), name="reproduce")
+    try:
+        return _reproduce(settings, out, progress, rec)
+    finally:
+        rec.close()
+
+
+def _reproduce(settings: Settings, out: Path, progress: bool, rec: Recording) -> dict:
     out = Path(out)
     t_start = time.perf_counter()
     _log(f"supervised drive: {settings.train.cycles} cycles of eq. (27) on the {settings.train.plant} plant", progress)
-    metrics = dict(train(settings, out, progress=progress))
+    metrics = dict(train(settings, out, progress=progress, recording=rec))
     figs = out / "figures"
     traj = dict(np.load(out / "trajectories.npz", allow_pickle=False))
     last = settings.train.cycles
@@ -88,7 +100,10 @@ def reproduce(settings: Settings, out: str | Path, *, progress: bool = True) -> 
     metrics["timing.plant_only_wall_s"] = _plant_only_wall(settings, plant)
 
     _log("velocity test (eq. 28), learning on", progress)
-    ep = run_velocity_episode(plant, copy.deepcopy(trained), cmd.velocity_test(), feedback=settings.train.feedback)
+    ep = run_velocity_episode(
+        plant, copy.deepcopy(trained), cmd.velocity_test(), feedback=settings.train.feedback, detail=rec.enabled
+    )
+    rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
     metrics.update(velocity_metrics(ep, "velocity_test"))
     traj.update(ep.arrays(prefix="velocity_test."))
     figures.velocity_figure(
@@ -99,7 +114,8 @@ def reproduce(settings: Settings, out: str | Path, *, progress: bool = True) -> 
     )
 
     def drive(key: str, **kw):
-        e, path = run_drive(settings, copy.deepcopy(trained), inverse, plant=plant, **kw)
+        e, path = run_drive(settings, copy.deepcopy(trained), inverse, plant=plant, detail=rec.enabled, **kw)
+        record_drive(rec, e, path, settings, key, plant, arc_gamma=kw.get("arc_gamma"))
         metrics.update(drive_metrics(e, path, key))
         for name, arr in vars(e).items():
             if isinstance(arr, np.ndarray):

@@ -1,0 +1,168 @@
+"""Rerun recordings: written, read back, blueprint present, poses equal to the episode's, closed cleanly."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun.chunk as rrc
+
+from controllers.nominal import NominalModel
+from controllers.vnc import VNC, VNCConfig
+from wmr_sim.cli import main
+from wmr_sim.commands import supervised_drive
+from wmr_sim.episodes import run_velocity_episode
+from wmr_sim.plant import Plant
+from wmr_sim.recording import RECORDING_FILE, Recording, RerunSink
+
+N = 120  # steps of the short episode
+
+
+def _rerun_cli() -> str:
+    exe = Path(sys.executable).with_name("rerun")
+    return str(exe) if exe.exists() else shutil.which("rerun")
+
+
+def _verify(path: Path) -> None:
+    r = subprocess.run(
+        [_rerun_cli(), "rrd", "verify", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "RERUN_ANALYTICS": "0"},
+    )
+    assert r.returncode == 0, r.stderr
+
+
+def _chunks(path: Path) -> dict[str, list]:
+    out: dict[str, list] = {}
+    for ch in rrc.RrdReader(str(path)).store().stream():
+        out.setdefault(str(ch.entity_path).strip("/"), []).append(ch)
+    return out
+
+
+@pytest.fixture(scope="module")
+def episode_recording(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rec")
+    plant = Plant()
+    vnc = VNC(VNCConfig(), model=NominalModel(), rng=np.random.default_rng(0))
+    ep = run_velocity_episode(plant, vnc, supervised_drive()[:N], detail=True)
+    with Recording(d) as rec:
+        rec.velocity_episode(ep, "ep", dt=plant.dt, model=plant.model)
+        rec.training_curve([0.5, 0.2, 0.1], [0.4, 0.1, 0.05])
+    return d / RECORDING_FILE, ep
+
+
+def test_recording_verifies_and_has_the_entities(episode_recording):
+    path, ep = episode_recording
+    _verify(path)
+    chunks = _chunks(path)
+    for entity in (
+        "ep/world/robot/chassis",
+        "ep/world/robot/left_wheel",
+        "ep/world/robot/right_caster_wheel",
+        "ep/world/robot/chassis/chassis_visual",
+        "ep/world/floor",
+        "ep/world/trajectory/true",
+        "ep/signals/velocity/v",
+        "ep/signals/velocity/v_d",
+        "ep/signals/velocity/w",
+        "ep/signals/velocity/w_d",
+        "ep/signals/torque/tau_l",
+        "ep/signals/torque/tau_r",
+        "ep/signals/dhp/U",
+        "ep/signals/dhp/lambda1",
+        "ep/signals/dhp/lambda2_target",
+        "ep/signals/dhp/weight_norm/action",
+        "training/rms_v",
+    ):
+        assert entity in chunks, entity
+
+
+def test_each_time_series_has_one_row_per_step(episode_recording):
+    path, ep = episode_recording
+    chunks = _chunks(path)
+    for entity in ("ep/signals/velocity/v", "ep/signals/torque/tau_r", "ep/signals/dhp/lambda1"):
+        rows = sum(ch.num_rows for ch in chunks[entity])
+        assert rows == N, entity
+        rb = chunks[entity][0].to_record_batch()
+        assert list(rb.column("step").to_pylist()) == list(range(N))
+    v = np.concatenate(
+        [
+            np.asarray(ch.to_record_batch().column("Scalars:scalars").to_pylist()).ravel()
+            for ch in chunks["ep/signals/velocity/v"]
+        ]
+    )
+    np.testing.assert_allclose(v, ep.R_true[:, 0], rtol=0, atol=1e-12)
+
+
+def test_poses_match_the_episode_and_quaternions_are_xyzw(episode_recording):
+    path, ep = episode_recording
+    rb = _chunks(path)["ep/world/robot/chassis"][0].to_record_batch()
+    trans = np.array([row[0] for row in rb.column("Transform3D:translation").to_pylist()])
+    quat = np.array([row[0] for row in rb.column("Transform3D:quaternion").to_pylist()])
+    assert trans.shape == (N, 3)
+    np.testing.assert_allclose(trans[:, :2], ep.pose[:, :2], atol=1e-6)  # P is the chassis origin
+    yaw = np.arctan2(
+        2 * (quat[:, 3] * quat[:, 2] + quat[:, 0] * quat[:, 1]), 1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2)
+    )
+    np.testing.assert_allclose(yaw, ep.pose[:, 2], atol=1e-6)  # x, y, z, w order (w last)
+
+
+def test_blueprint_is_sent(episode_recording):
+    path, _ = episode_recording
+    assert len(rrc.RrdReader(str(path)).blueprints()) >= 1
+
+
+def test_a_failed_run_leaves_a_complete_recording(tmp_path):
+    plant = Plant()
+    vnc = VNC(VNCConfig(), model=NominalModel(), rng=np.random.default_rng(0))
+    with pytest.raises(RuntimeError, match="boom"):
+        with Recording(tmp_path) as rec:
+            ep = run_velocity_episode(plant, vnc, supervised_drive()[:20], detail=True)
+            rec.velocity_episode(ep, "ep", dt=plant.dt)
+            raise RuntimeError("boom")
+    _verify(tmp_path / RECORDING_FILE)
+    assert not list(tmp_path.glob(".*.tmp"))  # no temporary left behind
+
+
+def test_off_sink_writes_nothing(tmp_path):
+    with Recording(tmp_path, RerunSink("off")) as rec:
+        assert not rec.enabled
+        rec.training_curve([0.1], [0.1])
+    assert not (tmp_path / RECORDING_FILE).exists()
+    with pytest.raises(ValueError, match="rerun sink"):
+        RerunSink("printer")
+
+
+def test_commands_leave_a_recording_and_no_rerun_turns_it_off(tmp_path):
+    run = tmp_path / "train"
+    assert main(["train", "--plant", "nominal", "--cycles", "2", "--out", str(run), "--quiet"]) == 0
+    _verify(run / RECORDING_FILE)
+    assert "train/cycle2/signals/velocity/v" in _chunks(run / RECORDING_FILE)
+    vt = tmp_path / "vt"
+    assert main(["velocity-test", "--checkpoint", str(run), "--out", str(vt), "--quiet"]) == 0
+    _verify(vt / RECORDING_FILE)
+    dr = tmp_path / "drive"
+    rc = main(["drive", "--checkpoint", str(run), "--path", "right_turn", "--out", str(dr), "--quiet"])
+    assert rc in (0, 1)  # a 2-cycle model may fail the drive; the recording must be whole either way
+    _verify(dr / RECORDING_FILE)
+    assert "drive/world/path/reference" in _chunks(dr / RECORDING_FILE)
+    off = tmp_path / "off"
+    assert main(["velocity-test", "--checkpoint", str(run), "--out", str(off), "--no-rerun", "--quiet"]) == 0
+    assert not (off / RECORDING_FILE).exists()
+    assert json.loads((off / "metrics.json").read_text())["velocity_test.rms_v"] > 0
+
+
+def test_recording_in_detail_does_not_change_the_simulation():
+    def run(detail):
+        plant = Plant()
+        vnc = VNC(VNCConfig(), model=NominalModel(), rng=np.random.default_rng(1))
+        return run_velocity_episode(plant, vnc, supervised_drive()[:60], detail=detail)
+
+    a, b = run(False), run(True)
+    assert np.array_equal(a.R_true, b.R_true) and np.array_equal(a.torque, b.torque)

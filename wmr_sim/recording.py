@@ -1,0 +1,262 @@
+"""Rerun recordings of episodes: a room of its own (the control loops emit plain arrays; this turns them into Rerun).
+
+Every entity of an episode lives under ``episodes/<name>/``:
+
+- ``world/robot/<body>``: the MuJoCo bodies posed every step (Transform3D, quaternion x, y, z, w), each
+  with its visual geoms from the MJCF as static children (boxes, cylinders, spheres);
+- ``world/floor``; for drives ``world/path/reference`` and ``world/path/smoothed`` (static),
+  ``world/planned`` (the planned positions n+1, n+2), ``world/trajectory/true`` and ``.../odometry``;
+- ``signals/velocity/{v, v_d, w, w_d}``, ``signals/torque/{tau_l, tau_r}``,
+  ``signals/dhp/{U, lambda1, lambda2, lambda1_target, lambda2_target}``,
+  ``signals/dhp/weight_norm/{action, shadow_critic}``, ``signals/path/cross_track`` — on the
+  timelines ``step`` and ``sim_time``;
+- training: ``training/rms_v``, ``training/rms_w`` on the timeline ``cycle``.
+
+Everything is buffered and sent whole with `send_columns` (per-step `log` calls cost more than a control
+step). A blueprint (3D view beside grouped time series, one tab per episode) goes with the recording.
+Files are written to a temporary name and renamed once closed with their footer, so a crash never
+leaves a truncated `recording.rrd`.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+RECORDING_FILE = "recording.rrd"
+
+
+@dataclass(frozen=True)
+class RerunSink:
+    """Where a recording goes: a file in the run directory (default), a running viewer, a served stream, or nowhere."""
+
+    mode: str = "file"
+    """"file", "connect", "serve" or "off"."""
+    url: str | None = None
+    """For "connect": the viewer's gRPC URL (None: Rerun's default local viewer)."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("file", "connect", "serve", "off"):
+            raise ValueError(f"rerun sink must be file, connect, serve or off, got {self.mode!r}")
+
+
+class Recording:
+    """One Rerun recording for a command; add episodes, then `close()` (or use as a context manager)."""
+
+    def __init__(self, run_dir: str | Path, sink: RerunSink = RerunSink(), *, name: str = "wmr") -> None:
+        self.sink = sink
+        self.path = Path(run_dir) / RECORDING_FILE
+        self._tmp = self.path.with_name(f".{RECORDING_FILE}.tmp")
+        self._tabs: list = []
+        self.rec = None
+        self.serve_url: str | None = None
+        if sink.mode == "off":
+            return
+        self.rec = rr.RecordingStream(f"wmr_dhp_{name}")
+        if sink.mode == "file":
+            self._tmp.parent.mkdir(parents=True, exist_ok=True)
+            self.rec.save(self._tmp)
+        elif sink.mode == "connect":
+            self.rec.connect_grpc(sink.url)
+        else:
+            self.serve_url = self.rec.serve_grpc()
+
+    @property
+    def enabled(self) -> bool:
+        return self.rec is not None
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ----------------------------------------------------------------------------------------- scene
+    def robot_geometry(self, model, prefix: str) -> None:
+        """The MJCF's visual geoms (group 2) as static geometry under each body's entity."""
+        import mujoco
+
+        if not self.enabled:
+            return
+        for g in range(model.ngeom):
+            body = int(model.geom_bodyid[g])
+            if body == 0 or int(model.geom_group[g]) != 2:
+                continue
+            bname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)
+            gname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+            path = f"{prefix}/world/robot/{bname}/{gname}"
+            w, x, y, z = model.geom_quat[g]
+            self.rec.log(path, rr.Transform3D(translation=model.geom_pos[g], quaternion=[x, y, z, w]), static=True)
+            size, rgba = model.geom_size[g], (np.asarray(model.geom_rgba[g]) * 255).astype(np.uint8)
+            kind = int(model.geom_type[g])
+            if kind == mujoco.mjtGeom.mjGEOM_BOX:
+                self.rec.log(path, rr.Boxes3D(half_sizes=[size], colors=[rgba]), static=True)
+            elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:  # MuJoCo: radius, half-length along the geom's z
+                self.rec.log(path, rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=[rgba]), static=True)
+            elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+                self.rec.log(path, rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[rgba]), static=True)
+
+    def floor(self, prefix: str, extent: float = 6.0) -> None:
+        if self.enabled:
+            floor = rr.Boxes3D(
+                centers=[[0, 0, -0.001]], half_sizes=[[extent, extent, 0.001]], colors=[[90, 100, 110, 120]]
+            )
+            self.rec.log(f"{prefix}/world/floor", floor, static=True)
+
+    # ------------------------------------------------------------------------------------ episodes
+    def _times(self, n: int, dt: float, start: int = 0):
+        steps = np.arange(start, start + n)
+        return [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=steps * dt)]
+
+    def _scalars(self, path: str, values: np.ndarray, times) -> None:
+        self.rec.send_columns(path, indexes=times, columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+
+    def _bodies(self, prefix: str, detail: dict, times) -> None:
+        if "body_pos" not in detail:
+            return
+        for k, name in enumerate(detail["body_names"]):
+            pos = detail["body_pos"][:, k]
+            wxyz = detail["body_quat"][:, k]
+            xyzw = np.column_stack([wxyz[:, 1], wxyz[:, 2], wxyz[:, 3], wxyz[:, 0]])  # Rerun: x, y, z, w
+            self.rec.send_columns(
+                f"{prefix}/world/robot/{name}",
+                indexes=times,
+                columns=rr.Transform3D.columns(translation=pos, quaternion=xyzw),
+            )
+
+    def velocity_episode(self, ep, prefix: str, *, dt: float, model=None) -> None:
+        """One velocity-loop episode (eq. (27) or (28)): robot poses, velocities, torques, DHP signals."""
+        if not self.enabled:
+            return
+        n = len(ep.R_d)
+        t = self._times(n, dt)
+        if model is not None:
+            self.robot_geometry(model, prefix)
+        self.floor(prefix)
+        self._bodies(prefix, ep.detail, t)
+        sig = f"{prefix}/signals"
+        for i, ch in enumerate(("v", "w")):
+            self._scalars(f"{sig}/velocity/{ch}", ep.R_true[:, i], t)
+            self._scalars(f"{sig}/velocity/{ch}_d", ep.R_d[:, i], t)
+        self._scalars(f"{sig}/torque/tau_l", ep.torque[:, 0], t)
+        self._scalars(f"{sig}/torque/tau_r", ep.torque[:, 1], t)
+        self._dhp(sig, ep.detail, t)
+        self.rec.log(
+            f"{prefix}/world/trajectory/true", rr.LineStrips3D([_xyz(ep.pose)], colors=[[220, 60, 60]]), static=True
+        )
+        self._tabs.append((prefix, False))
+
+    def drive_episode(
+        self,
+        ep,
+        prefix: str,
+        *,
+        dt: float,
+        reference: np.ndarray,
+        smoothed: np.ndarray | None = None,
+        cross_track: np.ndarray | None = None,
+        model=None,
+    ) -> None:
+        """One autonomous drive: the paths, planned positions, the driven and odometry trajectories, signals."""
+        if not self.enabled:
+            return
+        n = len(ep.R_d)
+        t = self._times(n, dt)
+        if model is not None:
+            self.robot_geometry(model, prefix)
+        self.floor(prefix, extent=float(np.abs(reference).max()) + 2.0)
+        w = f"{prefix}/world"
+        self.rec.log(f"{w}/path/reference", rr.LineStrips3D([_xyz(reference)], colors=[[20, 20, 20]]), static=True)
+        if smoothed is not None:
+            self.rec.log(f"{w}/path/smoothed", rr.LineStrips3D([_xyz(smoothed)], colors=[[40, 120, 220]]), static=True)
+        self.rec.log(f"{w}/trajectory/true", rr.LineStrips3D([_xyz(ep.pose)], colors=[[220, 60, 60]]), static=True)
+        self.rec.log(
+            f"{w}/trajectory/odometry", rr.LineStrips3D([_xyz(ep.pose_odom)], colors=[[240, 170, 40]]), static=True
+        )
+        if n:
+            planned = np.concatenate([ep.planned[:, :, :2], np.zeros((n, 2, 1))], axis=2).reshape(-1, 3)
+            self.rec.send_columns(
+                f"{w}/planned", indexes=t, columns=rr.Points3D.columns(positions=planned).partition(np.full(n, 2))
+            )
+        self._bodies(prefix, ep.detail, t)
+        sig = f"{prefix}/signals"
+        for i, ch in enumerate(("v", "w")):
+            self._scalars(f"{sig}/velocity/{ch}", ep.R_true[:, i], t)
+            self._scalars(f"{sig}/velocity/{ch}_d", ep.R_d[:, i], t)
+        self._scalars(f"{sig}/torque/tau_l", ep.torque[:, 0], t)
+        self._scalars(f"{sig}/torque/tau_r", ep.torque[:, 1], t)
+        if cross_track is not None:
+            self._scalars(f"{sig}/path/cross_track", cross_track, t)
+        self._dhp(sig, ep.detail, t)
+        self._tabs.append((prefix, True))
+
+    def _dhp(self, sig: str, detail: dict, t) -> None:
+        if "U" not in detail:
+            return
+        self._scalars(f"{sig}/dhp/U", detail["U"], t)
+        for i in range(2):
+            self._scalars(f"{sig}/dhp/lambda{i + 1}", detail["lam"][:, i], t)
+            self._scalars(f"{sig}/dhp/lambda{i + 1}_target", detail["lam_target"][:, i], t)
+        self._scalars(f"{sig}/dhp/weight_norm/action", detail["weight_norm_action"], t)
+        self._scalars(f"{sig}/dhp/weight_norm/shadow_critic", detail["weight_norm_shadow_critic"], t)
+
+    def training_curve(self, rms_v: list[float], rms_w: list[float]) -> None:
+        """Per-cycle RMS errors of the supervised drive on the timeline `cycle`."""
+        if not self.enabled or not rms_v:
+            return
+        t = [rr.TimeColumn("cycle", sequence=np.arange(1, len(rms_v) + 1))]
+        self._scalars("training/rms_v", rms_v, t)
+        self._scalars("training/rms_w", rms_w, t)
+        self._tabs.append(("training", None))
+
+    # ------------------------------------------------------------------------------------- closing
+    def blueprint(self) -> rrb.Blueprint:
+        tabs = []
+        for prefix, is_drive in self._tabs:
+            if is_drive is None:
+                tabs.append(rrb.TimeSeriesView(origin=prefix, name="training: RMS per cycle"))
+                continue
+            sig = f"{prefix}/signals"
+            panels = [
+                rrb.TimeSeriesView(origin=f"{sig}/velocity", name="v, ω and commands"),
+                rrb.TimeSeriesView(origin=f"{sig}/torque", name="wheel torques"),
+            ]
+            panels.append(rrb.TimeSeriesView(origin=f"{sig}/dhp", name="DHP: U, λ, λ°, weight norms"))
+            if is_drive:
+                panels.append(rrb.TimeSeriesView(origin=f"{sig}/path", name="cross-track error"))
+            tabs.append(
+                rrb.Horizontal(
+                    rrb.Spatial3DView(origin=f"{prefix}/world", name="robot"),
+                    rrb.Vertical(*panels),
+                    column_shares=[3, 2],
+                    name=prefix,
+                )
+            )
+        return rrb.Blueprint(rrb.Tabs(*tabs) if tabs else rrb.Spatial3DView(origin="/"), collapse_panels=True)
+
+    def close(self) -> Path | None:
+        """Send the blueprint, flush, write the footer and move the file into place. Safe to call twice."""
+        if self.rec is None:
+            return None
+        rec, self.rec = self.rec, None
+        try:
+            rec.send_blueprint(self.blueprint())
+            rec.flush()
+        finally:
+            rec.disconnect()
+        if self.sink.mode == "file" and self._tmp.exists():
+            os.replace(self._tmp, self.path)
+            return self.path
+        return None
+
+
+def _xyz(pose: np.ndarray) -> np.ndarray:
+    pose = np.asarray(pose, dtype=float)
+    if len(pose) == 0:
+        return np.zeros((0, 3))
+    return np.column_stack([pose[:, 0], pose[:, 1], np.full(len(pose), 0.005)])
