@@ -10,6 +10,7 @@ A velocity controller is anything with ``reset()`` and ``act(R, R_d) -> (τ_l, �
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -59,8 +60,9 @@ class Detail:
         c = self.controller
         if not self.has_vnc:
             return
-        self.w_action[n] = float(np.sqrt((c.action.W1**2).sum() + (c.action.W2**2).sum()))
-        self.w_critic[n] = float(np.sqrt((c.shadow_critic.W1**2).sum() + (c.shadow_critic.W2**2).sum()))
+        a, s = c.action, c.shadow_critic
+        self.w_action[n] = math.sqrt(np.vdot(a.W1, a.W1) + np.vdot(a.W2, a.W2))
+        self.w_critic[n] = math.sqrt(np.vdot(s.W1, s.W1) + np.vdot(s.W2, s.W2))
         if n > 0 and c.n_updates != self._updates:  # a learning step for n−1 just ran
             self.U[n - 1] = c.last_utility
             self.lam[n - 1] = c.last_lam
