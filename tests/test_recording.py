@@ -166,3 +166,11 @@ def test_recording_in_detail_does_not_change_the_simulation():
 
     a, b = run(False), run(True)
     assert np.array_equal(a.R_true, b.R_true) and np.array_equal(a.torque, b.torque)
+
+
+def test_serve_sink_serves_and_closes(tmp_path):
+    rec = Recording(tmp_path, RerunSink("serve"), keep_serving=False)
+    assert rec.serve_url and rec.serve_url.startswith("rerun")
+    rec.training_curve([0.2, 0.1], [0.3, 0.2])
+    assert rec.close() is None  # nothing written to disk when serving
+    assert not (tmp_path / RECORDING_FILE).exists()

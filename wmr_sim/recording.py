@@ -21,6 +21,8 @@ leaves a truncated `recording.rrd`.
 from __future__ import annotations
 
 import os
+import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,8 +50,11 @@ class RerunSink:
 class Recording:
     """One Rerun recording for a command; add episodes, then `close()` (or use as a context manager)."""
 
-    def __init__(self, run_dir: str | Path, sink: RerunSink = RerunSink(), *, name: str = "wmr") -> None:
+    def __init__(self, run_dir: str | Path, sink: RerunSink = RerunSink(), *, name: str = "wmr",
+                 keep_serving: bool = True) -> None:
         self.sink = sink
+        self.keep_serving = keep_serving
+        """With the "serve" sink, `close()` keeps the server up until Ctrl-C so a remote viewer can read it all."""
         self.path = Path(run_dir) / RECORDING_FILE
         self._tmp = self.path.with_name(f".{RECORDING_FILE}.tmp")
         self._tabs: list = []
@@ -65,6 +70,8 @@ class Recording:
             self.rec.connect_grpc(sink.url)
         else:
             self.serve_url = self.rec.serve_grpc()
+            print(f"rerun: serving at {self.serve_url} (open it with: rerun --connect {self.serve_url})",
+                  file=sys.stderr, flush=True)
 
     @property
     def enabled(self) -> bool:
@@ -247,12 +254,24 @@ class Recording:
         try:
             rec.send_blueprint(self.blueprint())
             rec.flush()
+            if self.sink.mode == "serve" and self.keep_serving:
+                _serve_until_interrupted(self.serve_url)
         finally:
             rec.disconnect()
         if self.sink.mode == "file" and self._tmp.exists():
             os.replace(self._tmp, self.path)
             return self.path
         return None
+
+
+def _serve_until_interrupted(url: str | None) -> None:
+    print(f"rerun: the recording is complete; still serving at {url}. Press Ctrl-C to stop.", file=sys.stderr,
+          flush=True)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
 
 
 def _xyz(pose: np.ndarray) -> np.ndarray:
