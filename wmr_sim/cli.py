@@ -12,6 +12,7 @@ command-line options override the file. Bad input exits with status 2 and a mess
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -71,6 +72,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_common(t)
     t.add_argument("--cycles", type=int, help="training cycles (default 500)")
+    t.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        help="continue an interrupted `wmr train` run in RUN_DIR with its own settings; the result is "
+        "bit-identical to an uninterrupted run",
+    )
     t.add_argument(
         "--checkpoint-every", type=int, dest="checkpoint_every", help="cycles between checkpoints (default 50)"
     )
@@ -181,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     # heavy imports after parsing, so `wmr --help` is instant
     from wmr_sim import runs
     from wmr_sim.episodes import PlantFault, TrainingDiverged
+    from wmr_sim.experiments import TrainingInterrupted
     from wmr_sim.settings import ConfigError
 
     def fail(code: int, msg: str) -> int:
@@ -189,12 +197,31 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         if args.command == "train":
-            settings = _settings(args)
-            out = Path(args.out) if args.out else runs.default_out("train")
-            runs.check_out_dir(out)
             from wmr_sim.experiments import train
 
-            metrics = train(settings, out, progress=not args.quiet, sink=_sink(args))
+            signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops like Ctrl-C: checkpoint first
+            if args.resume:
+                out = Path(args.resume)
+                given = [
+                    f"--{k.replace('_', '-')}"
+                    for k in ("config", "seed", "out", "plant", "model_b", "feedback", "cycles", "checkpoint_every")
+                    if getattr(args, k) is not None
+                ]
+                if given:
+                    return fail(
+                        EXIT_BAD_INPUT, f"--resume continues with the run's own settings; drop {', '.join(given)}"
+                    )
+                if not (out / "config.toml").is_file():
+                    return fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a `wmr train` run directory")
+                from wmr_sim.settings import build, load_toml
+
+                settings = build(load_toml(out / "config.toml"))
+                runs.load_checkpoint(out)  # refuse a missing or corrupt checkpoint before anything runs
+            else:
+                settings = _settings(args)
+                out = Path(args.out) if args.out else runs.default_out("train")
+                runs.check_out_dir(out)
+            metrics = train(settings, out, progress=not args.quiet, sink=_sink(args), resume=bool(args.resume))
             n = metrics["train.cycles_done"]
             print(
                 f"trained {n} cycles in {metrics['timing.train_wall_s']:.1f} s; last cycle RMS "
@@ -257,6 +284,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail(EXIT_BAD_INPUT, str(exc))
     except (TrainingDiverged, PlantFault) as exc:
         return fail(EXIT_FAILED, f"{exc} (the last good checkpoint is kept)")
+    except TrainingInterrupted as exc:
+        return fail(130, str(exc))
     except KeyboardInterrupt:
         return fail(130, "interrupted (finished files are intact; the checkpoint is the last one written)")
     return 0

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -21,7 +22,7 @@ from wmr_sim import commands as cmd
 from wmr_sim import runs
 from wmr_sim.episodes import TrainingDiverged, VelocityEpisode, run_velocity_episode, supervised_drive
 from wmr_sim.metrics import one_step_lag_floor, rms_tracking, settled_mask
-from wmr_sim.recording import Recording, RerunSink
+from wmr_sim.recording import RECORDING_FILE, Recording, RerunSink
 from wmr_sim.settings import Settings, dump_toml
 
 SETTLE_SKIP = 20
@@ -91,6 +92,7 @@ def train(
     progress: bool = True,
     sink: RerunSink | None = None,
     recording: Recording | None = None,
+    resume: bool = False,
 ) -> dict:
     """Run the supervised drive and write the run directory `out`. Returns the metrics.
 
@@ -99,29 +101,78 @@ def train(
     per-cycle RMS) goes to `recording` if given, else to a new one on `sink` that is closed on return.
     """
     own = recording is None  # a caller that passes its recording has prepared `out` already
-    out = runs.prepare_out_dir(out) if own else Path(out)
+    out = Path(out) if (resume or not own) else runs.prepare_out_dir(out)
+    if resume and (out / RECORDING_FILE).exists():  # keep the first part's recording beside the new one
+        done = runs.load_checkpoint(out)[1].get("cycles_done", 0)
+        os.replace(out / RECORDING_FILE, out / f"recording-until-cycle{done}.rrd")
     rec = open_recording(out, sink, "train") if own else recording
     try:
-        return _train(settings, out, progress, rec)
+        return _train(settings, out, progress, rec, resume=resume)
     finally:
         if own:
             rec.close()
 
 
-def _train(settings: Settings, out: Path, progress: bool, rec: Recording) -> dict:
-    runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
+class TrainingInterrupted(RuntimeError):
+    """SIGINT or SIGTERM during training; the checkpoint holds the last completed cycle."""
+
+    def __init__(self, cycles_done: int, out: Path) -> None:
+        self.cycles_done, self.out = cycles_done, out
+        super().__init__(f"interrupted after cycle {cycles_done}; continue with: wmr train --resume {out}")
+
+
+def _progress_arrays(rms_v, rms_w, kept, drives) -> dict[str, np.ndarray]:
+    """What a resumed run needs besides the weights: the per-cycle RMS, the kept trajectories, the drives
+    collected for the inverse model (the run uses no random numbers after the initial weights)."""
+    out = {"progress.rms_v": np.array(rms_v, dtype=float), "progress.rms_w": np.array(rms_w, dtype=float)}
+    out.update({f"kept.{k}": v for k, v in kept.items()})
+    for i, (poses, commands) in enumerate(drives):
+        out[f"drive{i}.poses"] = poses
+        out[f"drive{i}.commands"] = commands
+    return out
+
+
+def _restore_progress(arrays: dict[str, np.ndarray]):
+    rms_v = [float(x) for x in arrays.get("progress.rms_v", [])]
+    rms_w = [float(x) for x in arrays.get("progress.rms_w", [])]
+    kept = {k[len("kept."):]: v for k, v in arrays.items() if k.startswith("kept.")}
+    drives = []
+    i = 0
+    while f"drive{i}.poses" in arrays:
+        drives.append((arrays[f"drive{i}.poses"], arrays[f"drive{i}.commands"]))
+        i += 1
+    return rms_v, rms_w, kept, drives
+
+
+def _train(settings: Settings, out: Path, progress: bool, rec: Recording, resume: bool = False) -> dict:
     plant = make_plant(settings)
     vnc = make_vnc(settings)
     commands = cmd.supervised_drive()
     cycles = settings.train.cycles
     keep = {1, min(50, cycles), cycles}  # Fig. 8a (cycle 50) and 8b (the last) in full
-    kept: dict[str, np.ndarray] = {}
     inv_from = max(1, cycles - settings.train.inverse_cycles)  # these cycles feed the inverse model
-    drives: list[tuple[np.ndarray, np.ndarray]] = []
-    bar = Progress(cycles, enabled=progress)
     rms_v: list[float] = []
     rms_w: list[float] = []
+    kept: dict[str, np.ndarray] = {}
+    drives: list[tuple[np.ndarray, np.ndarray]] = []
+    start = 1
+    if resume:
+        state, meta = runs.load_checkpoint(out)
+        vnc.load_state_dict(state)
+        rms_v, rms_w, kept, drives = _restore_progress(state)
+        start = int(meta["cycles_done"]) + 1
+        if len(rms_v) != start - 1:
+            raise runs.CheckpointError(f"checkpoint in {str(out)!r} holds {len(rms_v)} cycles of metrics "
+                                       f"but says {start - 1} were done")
+    else:
+        runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
+    bar = Progress(cycles, enabled=progress)
     floor_v, floor_w = one_step_lag_floor(commands)
+    snapshot = {"cycle": start - 1, "state": vnc.state_dict()}
+
+    def checkpoint(cycle: int, state: dict) -> None:
+        runs.save_checkpoint(out, {**state, **_progress_arrays(rms_v[:cycle], rms_w[:cycle], kept, drives)},
+                             checkpoint_meta(settings, cycle))
 
     def on_cycle(cycle: int, ep: VelocityEpisode) -> None:
         ev, ew = ep.rms
@@ -133,41 +184,44 @@ def _train(settings: Settings, out: Path, progress: bool, rec: Recording) -> dic
             rec.velocity_episode(ep, f"train/cycle{cycle}", dt=plant.dt, model=getattr(plant, "model", None))
         if cycle >= inv_from:
             drives.append((ep.pose_odom if settings.train.feedback == "encoder" else ep.pose, ep.R_d))
+        snapshot["cycle"], snapshot["state"] = cycle, vnc.state_dict()
         if cycle % settings.train.checkpoint_every == 0 or cycle == cycles:
-            runs.save_checkpoint(out, vnc.state_dict(), checkpoint_meta(settings, cycle))
+            checkpoint(cycle, snapshot["state"])
         bar.update(cycle, f"cycle RMS v {ev:.4f} m/s, w {ew:.4f} rad/s")
 
     t0 = time.perf_counter()
     metrics: dict = {}
     try:
         detail = frozenset({1, min(50, cycles), max(1, cycles // 2), cycles}) if rec.enabled else frozenset()
-        supervised_drive(
-            plant,
-            vnc,
-            commands,
-            cycles=cycles,
-            feedback=settings.train.feedback,
-            on_cycle=on_cycle,
-            detail_cycles=detail,
-        )
+        if start <= cycles:
+            supervised_drive(plant, vnc, commands, cycles=cycles - start + 1, start_cycle=start,
+                             feedback=settings.train.feedback, on_cycle=on_cycle, detail_cycles=detail)
     except TrainingDiverged as exc:
         metrics["error"] = str(exc)
         raise
+    except KeyboardInterrupt:
+        done = snapshot["cycle"]
+        if done >= start:  # keep what finished: the state at the end of the last whole cycle
+            checkpoint(done, snapshot["state"])
+        metrics["interrupted_after_cycle"] = done
+        raise TrainingInterrupted(done, out) from None
     else:
         metrics.update(fit_inverse_model(settings, out, drives))
     finally:
         wall = time.perf_counter() - t0
         metrics.update(
             {
-                "train.rms_v_by_cycle": rms_v,
-                "train.rms_w_by_cycle": rms_w,
+                "train.rms_v_by_cycle": rms_v[: snapshot["cycle"]],
+                "train.rms_w_by_cycle": rms_w[: snapshot["cycle"]],
                 "train.floor_rms_v": floor_v,
                 "train.floor_rms_w": floor_w,
-                "train.cycles_done": len(rms_v),
+                "train.cycles_done": snapshot["cycle"],
                 "timing.train_wall_s": wall,
-                "timing.us_per_step": wall / max(1, len(rms_v) * len(commands)) * 1e6,
+                "timing.us_per_step": wall / max(1, (snapshot["cycle"] - start + 1) * len(commands)) * 1e6,
             }
         )
+        if resume:
+            metrics["train.resumed_at_cycle"] = start
         runs.write_json(out / "metrics.json", metrics)
         if kept:
             runs.save_npz(out / "trajectories.npz", kept)

@@ -1,0 +1,86 @@
+"""Interruption and resume: SIGINT during `wmr train`, then `--resume`, bit for bit against an uninterrupted run."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from wmr_sim import runs
+from wmr_sim.cli import main
+
+CYCLES = 6
+ARGS = ["--cycles", str(CYCLES), "--seed", "4", "--checkpoint-every", "100", "--no-rerun"]
+
+
+def _weights(run) -> dict:
+    state, meta = runs.load_checkpoint(run)
+    keys = [k for k in state if k.startswith(("action.", "critic.", "shadow_critic.")) or k == "n_updates"]
+    with np.load(run / "checkpoint" / "pnc.npz", allow_pickle=False) as npz:
+        pnc = {f"pnc.{k}": npz[k] for k in npz.files if k != "__meta__"}
+    return {**{k: state[k] for k in keys}, **pnc, "cycles_done": meta["cycles_done"]}
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("r") / "full"
+    assert main(["train", *ARGS, "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+def test_sigint_then_resume_is_bit_identical(tmp_path, uninterrupted):
+    out = tmp_path / "part"
+    proc = subprocess.Popen([sys.executable, "-m", "wmr_sim", "train", *ARGS, "--out", str(out)],
+                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    for line in proc.stderr:  # progress: one line per cycle when stderr is not a terminal
+        if f"2/{CYCLES}" in line:
+            proc.send_signal(signal.SIGINT)
+            break
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "--resume" in err and "Traceback" not in err
+    partial = json.loads((out / "metrics.json").read_text())
+    done = partial["train.cycles_done"]
+    assert 2 <= done < CYCLES and partial["interrupted_after_cycle"] == done
+    assert runs.load_checkpoint(out)[1]["cycles_done"] == done
+
+    assert main(["train", "--resume", str(out), "--quiet", "--no-rerun"]) == 0
+    a, b = _weights(uninterrupted), _weights(out)
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+    ma = json.loads((uninterrupted / "metrics.json").read_text())
+    mb = json.loads((out / "metrics.json").read_text())
+    assert ma["train.rms_v_by_cycle"] == mb["train.rms_v_by_cycle"]
+    assert ma["train.rms_w_by_cycle"] == mb["train.rms_w_by_cycle"]
+    assert ma["pnc.heldout_rms_v"] == mb["pnc.heldout_rms_v"]
+    ta = np.load(uninterrupted / "trajectories.npz")
+    tb = np.load(out / "trajectories.npz")
+    assert sorted(ta.files) == sorted(tb.files)
+    assert all(np.array_equal(ta[k], tb[k]) for k in ta.files)
+
+
+def test_resume_refuses_changed_settings_and_non_runs(tmp_path, uninterrupted):
+    r = subprocess.run([sys.executable, "-m", "wmr_sim", "train", "--resume", str(uninterrupted), "--seed", "1"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--seed" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "wmr_sim", "train", "--resume", str(tmp_path)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "not a `wmr train` run directory" in r.stderr
+
+
+def test_sigterm_also_checkpoints(tmp_path):
+    out = tmp_path / "term"
+    proc = subprocess.Popen([sys.executable, "-m", "wmr_sim", "train", *ARGS, "--out", str(out)],
+                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    for line in proc.stderr:
+        if f"1/{CYCLES}" in line:
+            proc.send_signal(signal.SIGTERM)
+            break
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert runs.load_checkpoint(out)[1]["cycles_done"] >= 1
