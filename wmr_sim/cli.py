@@ -81,6 +81,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--checkpoint-every", type=int, dest="checkpoint_every", help="cycles between checkpoints (default 50)"
     )
+    t.add_argument(
+        "--retries",
+        type=int,
+        help="after a divergence, retry from the last good checkpoint with "
+        "halved learning rates, at most this many times (default 0)",
+    )
 
     v = sub.add_parser(
         "velocity-test",
@@ -166,6 +172,7 @@ def _settings(args, *, base_file: Path | None = None):
         "feedback": args.feedback,
         "cycles": getattr(args, "cycles", None),
         "checkpoint_every": getattr(args, "checkpoint_every", None),
+        "retries": getattr(args, "retries", None),
     }
     cli_vnc = {"model_b": args.model_b}
     cli_drive = {"path": getattr(args, "path", None), "posture": getattr(args, "posture", None)}
@@ -204,7 +211,17 @@ def main(argv: list[str] | None = None) -> int:
                 out = Path(args.resume)
                 given = [
                     f"--{k.replace('_', '-')}"
-                    for k in ("config", "seed", "out", "plant", "model_b", "feedback", "cycles", "checkpoint_every")
+                    for k in (
+                        "config",
+                        "seed",
+                        "out",
+                        "plant",
+                        "model_b",
+                        "feedback",
+                        "cycles",
+                        "checkpoint_every",
+                        "retries",
+                    )
                     if getattr(args, k) is not None
                 ]
                 if given:

@@ -18,6 +18,7 @@ import numpy as np
 
 from controllers.vnc import DivergenceError
 from wmr_sim.metrics import rms_tracking
+from wmr_sim.plant import PlantWarning
 
 
 class PlantFault(RuntimeError):
@@ -165,7 +166,10 @@ def run_velocity_episode(
         u = controller.act(R, commands[n])
         if rec is not None:
             rec.learning(n)
-        plant.step(u)
+        try:
+            plant.step(u)
+        except PlantWarning as exc:
+            raise PlantFault(str(exc)) from None
         torque[n] = plant.applied_torques
         tilt = plant.tilt()
         if tilt > max_tilt:
@@ -208,6 +212,8 @@ def supervised_drive(
             vnc.check_weights()
         except DivergenceError as exc:
             raise TrainingDiverged(cycle, plant.n_steps + 1, exc.quantity, exc.value) from None
+        except PlantFault as exc:
+            raise TrainingDiverged(cycle, plant.n_steps, "plant", str(exc)) from None
         ev, ew = ep.rms
         rms_v.append(ev)
         rms_w.append(ew)
@@ -303,14 +309,17 @@ def run_drive_episode(
             break
         if rec is not None:
             rec.learning(n)
-        plant.step(u)
+        try:
+            plant.step(u)
+        except PlantWarning as exc:
+            failure = str(exc)
+            break
         rows["torque"].append(plant.applied_torques)
         if plant.tilt() > TIP_ANGLE:
             failure = f"the robot tipped over at step {n + 1} (tilt {plant.tilt():.2f} rad)"
             break
-        w = plant.warnings()
-        if w:
-            failure = f"MuJoCo warnings at step {n + 1}: {w}"
+        if plant.warnings():
+            failure = f"MuJoCo warnings at step {n + 1}: {plant.warnings()}"
             break
     else:
         failure = f"did not reach the end of the path within {time_limit_s:.1f} s"

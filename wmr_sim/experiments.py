@@ -107,7 +107,29 @@ def train(
         os.replace(out / RECORDING_FILE, out / f"recording-until-cycle{done}.rrd")
     rec = open_recording(out, sink, "train") if own else recording
     try:
-        return _train(settings, out, progress, rec, resume=resume)
+        attempt = 0
+        while True:
+            try:
+                metrics = _train(settings, out, progress, rec, resume=resume)
+                if attempt:
+                    metrics["train.retries_used"] = attempt
+                    runs.write_json(out / "metrics.json", metrics)
+                return metrics
+            except TrainingDiverged as exc:
+                if attempt >= settings.train.retries:
+                    raise
+                attempt += 1
+                vnc_cfg = dataclasses.replace(settings.vnc, alpha=settings.vnc.alpha / 2, beta=settings.vnc.beta / 2)
+                settings = dataclasses.replace(settings, vnc=vnc_cfg)
+                resume = (out / "checkpoint" / runs.CHECKPOINT_FILE).is_file()
+                where = f"cycle {runs.load_checkpoint(out)[1]['cycles_done'] + 1}" if resume else "the start"
+                print(
+                    f"wmr train: {exc}; retry {attempt}/{settings.train.retries} from {where} with "
+                    f"alpha = {vnc_cfg.alpha:g}, beta = {vnc_cfg.beta:g}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
     finally:
         if own:
             rec.close()
@@ -135,7 +157,7 @@ def _progress_arrays(rms_v, rms_w, kept, drives) -> dict[str, np.ndarray]:
 def _restore_progress(arrays: dict[str, np.ndarray]):
     rms_v = [float(x) for x in arrays.get("progress.rms_v", [])]
     rms_w = [float(x) for x in arrays.get("progress.rms_w", [])]
-    kept = {k[len("kept."):]: v for k, v in arrays.items() if k.startswith("kept.")}
+    kept = {k[len("kept.") :]: v for k, v in arrays.items() if k.startswith("kept.")}
     drives = []
     i = 0
     while f"drive{i}.poses" in arrays:
@@ -162,8 +184,9 @@ def _train(settings: Settings, out: Path, progress: bool, rec: Recording, resume
         rms_v, rms_w, kept, drives = _restore_progress(state)
         start = int(meta["cycles_done"]) + 1
         if len(rms_v) != start - 1:
-            raise runs.CheckpointError(f"checkpoint in {str(out)!r} holds {len(rms_v)} cycles of metrics "
-                                       f"but says {start - 1} were done")
+            raise runs.CheckpointError(
+                f"checkpoint in {str(out)!r} holds {len(rms_v)} cycles of metrics but says {start - 1} were done"
+            )
     else:
         runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
     bar = Progress(cycles, enabled=progress)
@@ -171,8 +194,11 @@ def _train(settings: Settings, out: Path, progress: bool, rec: Recording, resume
     snapshot = {"cycle": start - 1, "state": vnc.state_dict()}
 
     def checkpoint(cycle: int, state: dict) -> None:
-        runs.save_checkpoint(out, {**state, **_progress_arrays(rms_v[:cycle], rms_w[:cycle], kept, drives)},
-                             checkpoint_meta(settings, cycle))
+        runs.save_checkpoint(
+            out,
+            {**state, **_progress_arrays(rms_v[:cycle], rms_w[:cycle], kept, drives)},
+            checkpoint_meta(settings, cycle),
+        )
 
     def on_cycle(cycle: int, ep: VelocityEpisode) -> None:
         ev, ew = ep.rms
@@ -194,8 +220,16 @@ def _train(settings: Settings, out: Path, progress: bool, rec: Recording, resume
     try:
         detail = frozenset({1, min(50, cycles), max(1, cycles // 2), cycles}) if rec.enabled else frozenset()
         if start <= cycles:
-            supervised_drive(plant, vnc, commands, cycles=cycles - start + 1, start_cycle=start,
-                             feedback=settings.train.feedback, on_cycle=on_cycle, detail_cycles=detail)
+            supervised_drive(
+                plant,
+                vnc,
+                commands,
+                cycles=cycles - start + 1,
+                start_cycle=start,
+                feedback=settings.train.feedback,
+                on_cycle=on_cycle,
+                detail_cycles=detail,
+            )
     except TrainingDiverged as exc:
         metrics["error"] = str(exc)
         raise

@@ -109,8 +109,7 @@ class NominalPlant:
         import numpy as np
 
         x, y, th = self._s[2], self._s[3], self._s[4]
-        return (np.array([[x, y, self.params.r]]),
-                np.array([[math.cos(0.5 * th), 0.0, 0.0, math.sin(0.5 * th)]]))
+        return (np.array([[x, y, self.params.r]]), np.array([[math.cos(0.5 * th), 0.0, 0.0, math.sin(0.5 * th)]]))
 
     def warnings(self) -> dict[str, int]:
         return {}

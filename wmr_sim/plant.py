@@ -28,6 +28,9 @@ DEFAULT_SCENE = MODELS_DIR / "scene.xml"
 
 _TORQUE_LIMIT_NAME = ("left_motor", "right_motor")
 
+PHYSICS_TIMESTEP = 0.002
+"""The MJCF's `<option timestep>` [s]; `Plant` checks Δ against the loaded model's own value as well."""
+
 
 @dataclass(frozen=True)
 class PlantConfig:
@@ -38,7 +41,7 @@ class PlantConfig:
     """
 
     dt: float = 0.02
-    """Sampling period Δ [s]; must be a whole multiple of the physics timestep (2 ms)."""
+    """Sampling period Δ [s]; must be a whole multiple of the physics timestep (2 ms, `PHYSICS_TIMESTEP`)."""
     floor_friction: float = 1.0
     """Sliding friction coefficient of every wheel-floor contact (the floor has contact priority)."""
     wheel_damping: float = 0.02
@@ -60,6 +63,7 @@ class PlantConfig:
 
     def __post_init__(self) -> None:
         _check_finite_range("dt", self.dt, 1e-4, 1.0)
+        substeps_for(self.dt, PHYSICS_TIMESTEP)  # checked here too, so bad settings fail before any work
         _check_finite_range("floor_friction", self.floor_friction, 0.0, 10.0)
         _check_finite_range("wheel_damping", self.wheel_damping, 0.0, 100.0)
         _check_finite_range("wheel_frictionloss", self.wheel_frictionloss, 0.0, 100.0)
@@ -81,6 +85,14 @@ class PlantConfig:
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in fields(cls))
+
+
+class PlantWarning(RuntimeError):
+    """MuJoCo raised a warning (an unstable or invalid simulation) during a control step."""
+
+    def __init__(self, step: int, warnings: dict[str, int]) -> None:
+        self.step, self.warnings = step, warnings
+        super().__init__(f"MuJoCo warning in control step {step}: {warnings}")
 
 
 def _check_finite_range(name: str, value: float, lo: float, hi: float) -> None:
@@ -236,6 +248,8 @@ class Plant:
         self._applied = (tl, tr)
         mujoco.mj_step(self.model, d, nstep=self.n_substeps)
         self.n_steps += 1
+        if d.warning.number.any():  # detected within the step: an unstable simulation stops here
+            raise PlantWarning(self.n_steps, self.warnings())
         self._update_odometry()
 
     def _update_odometry(self) -> None:

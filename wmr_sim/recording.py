@@ -50,8 +50,9 @@ class RerunSink:
 class Recording:
     """One Rerun recording for a command; add episodes, then `close()` (or use as a context manager)."""
 
-    def __init__(self, run_dir: str | Path, sink: RerunSink = RerunSink(), *, name: str = "wmr",
-                 keep_serving: bool = True) -> None:
+    def __init__(
+        self, run_dir: str | Path, sink: RerunSink = RerunSink(), *, name: str = "wmr", keep_serving: bool = True
+    ) -> None:
         self.sink = sink
         self.keep_serving = keep_serving
         """With the "serve" sink, `close()` keeps the server up until Ctrl-C so a remote viewer can read it all."""
@@ -70,8 +71,11 @@ class Recording:
             self.rec.connect_grpc(sink.url)
         else:
             self.serve_url = self.rec.serve_grpc()
-            print(f"rerun: serving at {self.serve_url} (open it with: rerun --connect {self.serve_url})",
-                  file=sys.stderr, flush=True)
+            print(
+                f"rerun: serving at {self.serve_url} (open it with: rerun --connect {self.serve_url})",
+                file=sys.stderr,
+                flush=True,
+            )
 
     @property
     def enabled(self) -> bool:
@@ -265,8 +269,9 @@ class Recording:
 
 
 def _serve_until_interrupted(url: str | None) -> None:
-    print(f"rerun: the recording is complete; still serving at {url}. Press Ctrl-C to stop.", file=sys.stderr,
-          flush=True)
+    print(
+        f"rerun: the recording is complete; still serving at {url}. Press Ctrl-C to stop.", file=sys.stderr, flush=True
+    )
     try:
         while True:
             time.sleep(0.5)

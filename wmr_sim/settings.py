@@ -37,6 +37,8 @@ class TrainSettings:
     """What the VNC measures: (v, ω) from the wheel encoders (the paper's robot) or MuJoCo ground truth."""
     checkpoint_every: int = 50
     """Write the checkpoint every this many cycles (and at the end)."""
+    retries: int = 0
+    """After a divergence, retry from the last good checkpoint with α and β halved, at most this many times."""
     inverse_cycles: int = 3
     """The inverse velocity model learns (LM) from the drives of this many cycles before the last; the last
     cycle is held out to measure its fit."""
@@ -46,6 +48,7 @@ class TrainSettings:
         _int_range("train.seed", self.seed, 0, 2**63 - 1)
         _int_range("train.checkpoint_every", self.checkpoint_every, 1, 1_000_000)
         _int_range("train.inverse_cycles", self.inverse_cycles, 1, 1000)
+        _int_range("train.retries", self.retries, 0, 20)
         if self.plant not in ("mujoco", "nominal"):
             raise ConfigError(f"train.plant must be 'mujoco' or 'nominal', got {self.plant!r}")
         if self.feedback not in ("encoder", "truth"):

@@ -1,0 +1,184 @@
+"""Bad input across the commands: exit status 2, a message naming the field, no traceback, nothing written."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from wmr_sim import runs
+from wmr_sim.cli import main
+
+
+def _run(args, capsys):
+    try:
+        code = main(args)
+    except SystemExit as exc:  # argparse's own errors (unknown choice, missing value)
+        code = exc.code
+    err = capsys.readouterr().err
+    return code, err
+
+
+def _snapshot(path):
+    return sorted((p.relative_to(path).as_posix(), p.stat().st_size, p.stat().st_mtime_ns)
+                  for p in path.rglob("*"))
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("good") / "train"
+    assert main(["train", "--plant", "nominal", "--cycles", "2", "--out", str(out), "--quiet", "--no-rerun"]) == 0
+    return out
+
+
+def _write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+def _bad_checkpoint(tmp_path, run_dir, how):
+    bad = tmp_path / f"ck_{how}"
+    shutil.copytree(run_dir, bad)
+    ck = bad / "checkpoint" / runs.CHECKPOINT_FILE
+    if how == "truncated":
+        ck.write_bytes(ck.read_bytes()[:100])
+    elif how == "garbage":
+        ck.write_bytes(b"not a zip file at all")
+    elif how == "version":
+        state, meta = runs.load_checkpoint(bad)
+        meta["format"] = 99
+        arrays = dict(state)
+        arrays["__meta__"] = np.array(json.dumps(meta))
+        runs.save_npz(ck, arrays)
+    elif how == "shape":
+        state, meta = runs.load_checkpoint(bad)
+        state["action.W1"] = np.zeros((3, 5))
+        runs.save_checkpoint(bad, state, {k: v for k, v in meta.items() if k != "format"})
+    elif how == "missing":
+        ck.unlink()
+    return str(bad)
+
+
+# (arguments, a piece of the message). {tmp} is the test's folder, {run} a good training run.
+CASES = [
+    (["train", "--cycles", "0"], "train.cycles"),
+    (["train", "--cycles", "-3"], "train.cycles"),
+    (["train", "--cycles", "abc"], "--cycles"),
+    (["train", "--seed", "-1"], "train.seed"),
+    (["train", "--checkpoint-every", "0"], "train.checkpoint_every"),
+    (["train", "--plant", "moon"], "--plant"),
+    (["train", "--model-b", "triple"], "--model-b"),
+    (["train", "--feedback", "gps"], "--feedback"),
+    (["train", "--config", "{tmp}/nope.toml"], "not found"),
+    (["train", "--config", "@notoml"], "not valid TOML"),
+    (["train", "--config", "@unknown_key"], "vnc.alpah"),
+    (["train", "--config", "@unknown_table"], "unknown settings table"),
+    (["train", "--config", "@dt_not_multiple"], "not a whole multiple"),
+    (["train", "--config", "@nan_friction"], "floor_friction"),
+    (["train", "--config", "@negative_damping"], "wheel_damping"),
+    (["train", "--config", "@eta_range"], "VNCConfig.eta"),
+    (["train", "--config", "@hidden_float"], "vnc.hidden_action"),
+    (["train", "--config", "@string_for_float"], "vnc.alpha"),
+    (["train", "--config", "@bool_for_int"], "train.cycles"),
+    (["train", "--config", "@bad_frame"], "inverse.frame"),
+    (["train", "--config", "@planner_range"], "PlannerConfig.d_max"),
+    (["train", "--config", "@input_scale_len"], "input_scale"),
+    (["train", "--out", "{run}"], "not empty"),
+    (["velocity-test", "--checkpoint", "{tmp}/none"], "--checkpoint"),
+    (["velocity-test", "--checkpoint", "!truncated"], "corrupt or truncated"),
+    (["velocity-test", "--checkpoint", "!garbage"], "corrupt or truncated"),
+    (["velocity-test", "--checkpoint", "!version"], "format version 99"),
+    (["velocity-test", "--checkpoint", "!shape"], "action.W1"),
+    (["velocity-test", "--checkpoint", "!missing"], "no checkpoint"),
+    (["velocity-test", "--checkpoint", "{run}", "--pattern", "eq99"], "--pattern"),
+    (["drive", "--checkpoint", "{run}", "--path", "nosuchpath"], "unknown path"),
+    (["drive", "--checkpoint", "{run}", "--path", "{tmp}/missing.csv"], "not found"),
+    (["drive", "--checkpoint", "{run}", "--start-offset", "1,2"], "--start-offset"),
+    (["drive", "--checkpoint", "{run}", "--arc-line", "-1"], "arc_gamma"),
+    (["drive", "--checkpoint", "{run}", "--posture", "joystick"], "--posture"),
+    (["train", "--resume", "{run}", "--cycles", "9"], "--cycles"),
+]
+
+CONFIGS = {
+    "notoml": "this is = = not toml [",
+    "unknown_key": "[vnc]\nalpah = 0.3\n",
+    "unknown_table": "[vcn]\nalpha = 0.3\n",
+    "dt_not_multiple": "[plant]\ndt = 0.015\n",
+    "nan_friction": "[plant]\nfloor_friction = nan\n",
+    "negative_damping": "[plant]\nwheel_damping = -0.5\n",
+    "eta_range": "[vnc]\neta = 1.5\n",
+    "hidden_float": "[vnc]\nhidden_action = 10.5\n",
+    "string_for_float": "[vnc]\nalpha = \"fast\"\n",
+    "bool_for_int": "[train]\ncycles = true\n",
+    "bad_frame": "[inverse]\nframe = \"polar\"\n",
+    "planner_range": "[planner]\nd_max = 5.0\n",
+    "input_scale_len": "[vnc]\ninput_scale = [1.0, 2.0]\n",
+}
+
+
+def test_at_least_25_cases():
+    assert len(CASES) >= 25
+
+
+@pytest.mark.parametrize("args, needle", CASES, ids=[" ".join(a)[:60] for a, _ in CASES])
+def test_bad_input_is_refused_cleanly(args, needle, tmp_path, run_dir, capsys):
+    before = _snapshot(run_dir)
+    resolved = []
+    for a in args:
+        if a.startswith("@"):
+            a = _write(tmp_path, "bad.toml", CONFIGS[a[1:]])
+        elif a.startswith("!"):
+            a = _bad_checkpoint(tmp_path, run_dir, a[1:])
+        resolved.append(a.replace("{tmp}", str(tmp_path)).replace("{run}", str(run_dir)))
+    out = tmp_path / "out"
+    if "--out" not in resolved and "--resume" not in resolved:
+        resolved += ["--out", str(out)]
+    listing = sorted(p.name for p in tmp_path.iterdir())
+    code, err = _run(resolved + ["--quiet"], capsys)
+    assert code == 2, err
+    assert needle in err, err
+    assert "Traceback" not in err
+    assert not out.exists()  # nothing written
+    assert sorted(p.name for p in tmp_path.iterdir()) == listing
+    assert _snapshot(run_dir) == before  # the good run is untouched
+
+
+def test_injected_nan_mid_training_stops_cleanly_keeping_the_last_checkpoint(tmp_path, capsys, monkeypatch):
+    from wmr_sim.nominal_plant import NominalPlant
+
+    real = NominalPlant.encoder_velocity
+    calls = {"n": 0}
+
+    def faulty(self):
+        calls["n"] += 1
+        v, w = real(self)
+        return (float("nan"), w) if calls["n"] == 2500 else (v, w)  # cycle 3, step 500
+
+    monkeypatch.setattr(NominalPlant, "encoder_velocity", faulty)
+    out = tmp_path / "nan"
+    code, err = _run(["train", "--plant", "nominal", "--cycles", "5", "--checkpoint-every", "2", "--out", str(out),
+                      "--quiet", "--no-rerun"], capsys)
+    assert code == 1, err
+    assert "cycle 3" in err and "step 50" in err and "Traceback" not in err
+    state, meta = runs.load_checkpoint(out)  # the cycle-2 checkpoint, whole
+    assert meta["cycles_done"] == 2 and np.isfinite(state["action.W1"]).all()
+    m = json.loads((out / "metrics.json").read_text())
+    assert "diverged" in m["error"] and m["train.cycles_done"] == 2
+
+
+def test_retries_halve_the_learning_rates_from_the_last_checkpoint(tmp_path, capsys):
+    import tomllib
+
+    cfg = _write(tmp_path, "hot.toml", "[vnc]\nalpha = 80.0\nbeta = 5.0\nmax_weight = 20.0\n")
+    out = tmp_path / "hot"
+    code, err = _run(["train", "--plant", "nominal", "--cycles", "3", "--config", cfg, "--retries", "2",
+                      "--out", str(out), "--quiet", "--no-rerun"], capsys)
+    assert err.count("retry ") == 2, err
+    assert "retry 1/2" in err and "alpha = 40" in err and "retry 2/2" in err and "alpha = 20" in err
+    vnc = tomllib.loads((out / "config.toml").read_text())["vnc"]
+    assert vnc["alpha"] == 20.0 and vnc["beta"] == 1.25  # what the last attempt ran with
+    if code == 0:  # the halved rates may have rescued it; then the run is complete
+        assert json.loads((out / "metrics.json").read_text())["train.retries_used"] == 2
+    else:
+        assert code == 1 and "diverged" in err
