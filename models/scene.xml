@@ -23,5 +23,9 @@
          a stiff contact, so the wheels do not creep on the floor (one-step prediction error: models/README.md). -->
     <geom name="floor" type="plane" size="0 0 0.05" material="groundplane" contype="1" conaffinity="1"
           priority="1" friction="1 0.005 0.0001" condim="3" solref="0.004 1"/>
+    <!-- A low-friction patch for fault studies (PlantConfig.slip_patch): parked far away until a study places
+         it. Its top sits 0.5 mm above the floor, so a wheel on it touches the patch, not the floor. -->
+    <geom name="slip_patch" type="box" pos="1000 1000 -0.0495" size="0.01 0.01 0.05" rgba="0.8 0.3 0.2 0.5"
+          contype="1" conaffinity="1" priority="2" friction="0.1 0.005 0.0001" condim="3" solref="0.004 1"/>
   </worldbody>
 </mujoco>

@@ -20,8 +20,7 @@ def _run(args, capsys):
 
 
 def _snapshot(path):
-    return sorted((p.relative_to(path).as_posix(), p.stat().st_size, p.stat().st_mtime_ns)
-                  for p in path.rglob("*"))
+    return sorted((p.relative_to(path).as_posix(), p.stat().st_size, p.stat().st_mtime_ns) for p in path.rglob("*"))
 
 
 @pytest.fixture(scope="module")
@@ -109,9 +108,9 @@ CONFIGS = {
     "negative_damping": "[plant]\nwheel_damping = -0.5\n",
     "eta_range": "[vnc]\neta = 1.5\n",
     "hidden_float": "[vnc]\nhidden_action = 10.5\n",
-    "string_for_float": "[vnc]\nalpha = \"fast\"\n",
+    "string_for_float": '[vnc]\nalpha = "fast"\n',
     "bool_for_int": "[train]\ncycles = true\n",
-    "bad_frame": "[inverse]\nframe = \"polar\"\n",
+    "bad_frame": '[inverse]\nframe = "polar"\n',
     "planner_range": "[planner]\nd_max = 5.0\n",
     "input_scale_len": "[vnc]\ninput_scale = [1.0, 2.0]\n",
 }
@@ -157,8 +156,22 @@ def test_injected_nan_mid_training_stops_cleanly_keeping_the_last_checkpoint(tmp
 
     monkeypatch.setattr(NominalPlant, "encoder_velocity", faulty)
     out = tmp_path / "nan"
-    code, err = _run(["train", "--plant", "nominal", "--cycles", "5", "--checkpoint-every", "2", "--out", str(out),
-                      "--quiet", "--no-rerun"], capsys)
+    code, err = _run(
+        [
+            "train",
+            "--plant",
+            "nominal",
+            "--cycles",
+            "5",
+            "--checkpoint-every",
+            "2",
+            "--out",
+            str(out),
+            "--quiet",
+            "--no-rerun",
+        ],
+        capsys,
+    )
     assert code == 1, err
     assert "cycle 3" in err and "step 50" in err and "Traceback" not in err
     state, meta = runs.load_checkpoint(out)  # the cycle-2 checkpoint, whole
@@ -172,8 +185,24 @@ def test_retries_halve_the_learning_rates_from_the_last_checkpoint(tmp_path, cap
 
     cfg = _write(tmp_path, "hot.toml", "[vnc]\nalpha = 80.0\nbeta = 5.0\nmax_weight = 20.0\n")
     out = tmp_path / "hot"
-    code, err = _run(["train", "--plant", "nominal", "--cycles", "3", "--config", cfg, "--retries", "2",
-                      "--out", str(out), "--quiet", "--no-rerun"], capsys)
+    code, err = _run(
+        [
+            "train",
+            "--plant",
+            "nominal",
+            "--cycles",
+            "3",
+            "--config",
+            cfg,
+            "--retries",
+            "2",
+            "--out",
+            str(out),
+            "--quiet",
+            "--no-rerun",
+        ],
+        capsys,
+    )
     assert err.count("retry ") == 2, err
     assert "retry 1/2" in err and "alpha = 40" in err and "retry 2/2" in err and "alpha = 20" in err
     vnc = tomllib.loads((out / "config.toml").read_text())["vnc"]

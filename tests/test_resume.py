@@ -33,8 +33,12 @@ def uninterrupted(tmp_path_factory):
 
 def test_sigint_then_resume_is_bit_identical(tmp_path, uninterrupted):
     out = tmp_path / "part"
-    proc = subprocess.Popen([sys.executable, "-m", "wmr_sim", "train", *ARGS, "--out", str(out)],
-                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wmr_sim", "train", *ARGS, "--out", str(out)],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     for line in proc.stderr:  # progress: one line per cycle when stderr is not a terminal
         if f"2/{CYCLES}" in line:
             proc.send_signal(signal.SIGINT)
@@ -64,19 +68,31 @@ def test_sigint_then_resume_is_bit_identical(tmp_path, uninterrupted):
 
 
 def test_resume_refuses_changed_settings_and_non_runs(tmp_path, uninterrupted):
-    r = subprocess.run([sys.executable, "-m", "wmr_sim", "train", "--resume", str(uninterrupted), "--seed", "1"],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "wmr_sim", "train", "--resume", str(uninterrupted), "--seed", "1"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "--seed" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "wmr_sim", "train", "--resume", str(tmp_path)],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "wmr_sim", "train", "--resume", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "not a `wmr train` run directory" in r.stderr
 
 
 def test_sigterm_also_checkpoints(tmp_path):
     out = tmp_path / "term"
-    proc = subprocess.Popen([sys.executable, "-m", "wmr_sim", "train", *ARGS, "--out", str(out)],
-                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wmr_sim", "train", *ARGS, "--out", str(out)],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     for line in proc.stderr:
         if f"1/{CYCLES}" in line:
             proc.send_signal(signal.SIGTERM)

@@ -347,6 +347,25 @@ def load_trained(run_dir: str | Path, settings: Settings) -> VNC:
     return vnc
 
 
+def fault_metrics(ep, plant_cfg, prefix: str, dt: float) -> dict:
+    """The transient and the recovery after a timed fault (push, payload change) of the plant settings."""
+    from wmr_sim.metrics import recovery
+
+    out = {}
+    t = np.arange(len(ep.R_d)) * dt
+    for name, t_fault in (("push", plant_cfg.push[0]), ("payload_change", plant_cfg.payload_change[0])):
+        if t_fault >= 0:
+            pv, pw, rec = recovery(t, ep.R_true, ep.R_d, t_fault)
+            out.update(
+                {
+                    f"{prefix}.{name}.peak_error_v": pv,
+                    f"{prefix}.{name}.peak_error_w": pw,
+                    f"{prefix}.{name}.recovery_s": rec,
+                }
+            )
+    return out
+
+
 def velocity_metrics(ep: VelocityEpisode, prefix: str) -> dict:
     """RMS, settled RMS (20 steps after each jump left out) and the one-step-lag floors of an episode."""
     ev, ew = ep.rms
@@ -383,6 +402,7 @@ def velocity_test(
         )
         rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
     metrics = velocity_metrics(ep, "velocity_test")
+    metrics.update(fault_metrics(ep, settings.plant, "velocity_test", settings.plant.dt))
     metrics["velocity_test.learning"] = settings.vnc.learning
     metrics["timing.velocity_test_wall_s"] = time.perf_counter() - t0
     runs.write_json(out / "metrics.json", metrics)

@@ -103,3 +103,29 @@ def overshoot(xy: np.ndarray, path: np.ndarray, *, min_angle: float = np.radians
         outside = offset if turn < 0 else -offset
         worst = max(worst, float(outside.max()))
     return worst
+
+
+RECOVERY_BAND = (0.02, 0.05)
+"""|v − v_d| [m/s] and |ω − ω_d| [rad/s] within which tracking counts as recovered after a fault."""
+RECOVERY_HOLD_S = 0.5
+"""...and must stay for this long [s]."""
+
+
+def recovery(t: np.ndarray, R: np.ndarray, R_d: np.ndarray, t_fault: float) -> tuple[float, float, float]:
+    """After a fault at `t_fault`: (peak |v error|, peak |ω error|, seconds until both errors stay inside
+    `RECOVERY_BAND` for `RECOVERY_HOLD_S`; NaN if they never do)."""
+    t = np.asarray(t, dtype=float)
+    e = np.abs(np.asarray(R, dtype=float) - np.asarray(R_d, dtype=float))
+    after = t >= t_fault - 1e-12
+    if not after.any():
+        return float("nan"), float("nan"), float("nan")
+    ta, ea = t[after], e[after]
+    inside = (ea[:, 0] <= RECOVERY_BAND[0]) & (ea[:, 1] <= RECOVERY_BAND[1])
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    hold = max(1, int(round(RECOVERY_HOLD_S / dt)))
+    rec = float("nan")
+    for k in range(len(ta) - hold + 1):
+        if inside[k : k + hold].all():
+            rec = float(ta[k] - t_fault)
+            break
+    return float(ea[:, 0].max()), float(ea[:, 1].max()), rec

@@ -60,6 +60,20 @@ class PlantConfig:
     """Floor slope [rad]: the floor rises toward world +x (gravity tilted, the floor stays the plane z=0)."""
     torque_limit: float = 40.0
     """Saturation of each wheel motor [N m] (actuator ctrlrange)."""
+    # ---- faults (issue 9; all off by default) ----
+    encoder_noise: float = 0.0
+    """Standard deviation of Gaussian noise on each wheel-rate reading [rad/s]."""
+    encoder_dropout: float = 0.0
+    """Probability per reading that an encoder repeats its previous value (a missed sample)."""
+    fault_seed: int = 0
+    """Seed of the encoder faults' random numbers (re-seeded at every reset, so episodes repeat exactly)."""
+    slip_patch: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.1)
+    """A low-friction floor patch (centre x, centre y, half length x, half width y [m], friction); no patch
+    while the half sizes are 0."""
+    payload_change: tuple[float, float] = (-1.0, 0.0)
+    """(time [s], mass [kg]): the payload mass jumps to `mass` at `time` (off while time < 0)."""
+    push: tuple[float, float, float, float, float] = (-1.0, 0.0, 0.0, 0.0, 0.0)
+    """(time [s], duration [s], force x, force y [N, world], yaw torque [N m]) on the chassis (off while time < 0)."""
 
     def __post_init__(self) -> None:
         _check_finite_range("dt", self.dt, 1e-4, 1.0)
@@ -72,15 +86,26 @@ class PlantConfig:
         _check_finite_range("payload_mass", self.payload_mass, 0.0, 1000.0)
         _check_finite_range("slope", self.slope, -0.5, 0.5)
         _check_finite_range("torque_limit", self.torque_limit, 0.0, 1000.0)
+        _check_finite_range("encoder_noise", self.encoder_noise, 0.0, 100.0)
+        _check_finite_range("encoder_dropout", self.encoder_dropout, 0.0, 1.0)
+        if isinstance(self.fault_seed, bool) or not isinstance(self.fault_seed, int) or self.fault_seed < 0:
+            raise ValueError(f"PlantConfig.fault_seed must be an integer >= 0, got {self.fault_seed!r}")
+        for name, n in (("slip_patch", 5), ("payload_change", 2), ("push", 5)):
+            vals = getattr(self, name)
+            if len(vals) != n:
+                raise ValueError(f"PlantConfig.{name} must have {n} entries, got {vals!r}")
+            for i, v in enumerate(vals):
+                _check_finite_range(f"{name}[{i}]", v, -1e4, 1e4)
+        _check_finite_range("slip_patch[4] (friction)", self.slip_patch[4], 0.0, 10.0)
+        _check_finite_range("payload_change[1] (mass)", self.payload_change[1], 0.0, 1000.0)
+        _check_finite_range("push[1] (duration)", self.push[1], 0.0, 1e4)
         if len(self.payload_pos) != 3:
             raise ValueError(f"PlantConfig.payload_pos must have 3 entries (x, y, z), got {self.payload_pos!r}")
         for i, value in enumerate(self.payload_pos):
             _check_finite_range(f"payload_pos[{i}]", value, -2.0, 2.0)
 
     def to_dict(self) -> dict:
-        out = asdict(self)
-        out["payload_pos"] = list(self.payload_pos)
-        return out
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
@@ -171,6 +196,7 @@ class Plant:
                 raise ValueError(f"the MJCF model has no actuator named {n!r}")
             self._actuators.append(i)
         self._floor = mujoco.mj_name2id(m, name.mjOBJ_GEOM, "floor")
+        self._patch = mujoco.mj_name2id(m, name.mjOBJ_GEOM, "slip_patch")
         self._payload = mujoco.mj_name2id(m, name.mjOBJ_BODY, "payload")
         self._chassis = mujoco.mj_name2id(m, name.mjOBJ_BODY, "chassis")
         if min(self._floor, self._payload, self._chassis) < 0:
@@ -193,6 +219,14 @@ class Plant:
         m.body_inertia[self._payload] = (mp * 0.04 / 6.0,) * 3
         g = float(np.linalg.norm(m.opt.gravity))
         m.opt.gravity[:] = (-g * math.sin(c.slope), 0.0, -g * math.cos(c.slope))
+        cx, cy, hx, hy, mu = c.slip_patch
+        if hx > 0 and hy > 0:
+            if self._patch < 0:
+                raise ValueError("PlantConfig.slip_patch needs a geom named 'slip_patch' in the scene")
+            half_h = float(m.geom_size[self._patch, 2])
+            m.geom_pos[self._patch] = (cx, cy, 0.0005 - half_h)  # top 0.5 mm above the floor
+            m.geom_size[self._patch, :2] = (hx, hy)
+            m.geom_friction[self._patch, 0] = mu
         mujoco.mj_setConst(m, self.data)
 
     def _settle(self) -> None:
@@ -229,6 +263,12 @@ class Plant:
         self._odom = (x, y, theta)
         self._last_wheel_angle = (0.0, 0.0)
         self._applied = (0.0, 0.0)
+        c = self.config
+        self._faulty_encoders = c.encoder_noise > 0 or c.encoder_dropout > 0
+        self._rng = np.random.default_rng(c.fault_seed)
+        self._last_rates = (0.0, 0.0)
+        self._timed_faults = c.payload_change[0] >= 0 or c.push[0] >= 0
+        self._set_payload(c.payload_mass)
         self.n_steps = 0
 
     def step(self, torques) -> None:
@@ -246,11 +286,28 @@ class Plant:
         d.ctrl[self._actuators[0]] = tl
         d.ctrl[self._actuators[1]] = tr
         self._applied = (tl, tr)
+        if self._timed_faults:
+            self._timed_fault_updates()
         mujoco.mj_step(self.model, d, nstep=self.n_substeps)
         self.n_steps += 1
         if d.warning.number.any():  # detected within the step: an unstable simulation stops here
             raise PlantWarning(self.n_steps, self.warnings())
         self._update_odometry()
+
+    def _set_payload(self, mass: float) -> None:
+        m = self.model
+        m.body_mass[self._payload] = mass
+        m.body_inertia[self._payload] = (mass * 0.04 / 6.0,) * 3  # a 0.2 m cube
+
+    def _timed_fault_updates(self) -> None:
+        """Faults that start at a time: the payload change (a step in mass) and the push (a force pulse)."""
+        c, t = self.config, float(self.data.time)
+        tc, mass = c.payload_change
+        if 0 <= tc <= t + 1e-12 and self.model.body_mass[self._payload] != mass:
+            self._set_payload(mass)
+        t0, dur, fx, fy, tz = c.push
+        on = 0 <= t0 <= t + 1e-12 and t < t0 + dur - 1e-12
+        self.data.xfrc_applied[self._chassis] = (fx, fy, 0.0, 0.0, 0.0, tz) if on else (0.0,) * 6
 
     def _update_odometry(self) -> None:
         """Dead reckoning from the encoder angles over one period (exact for a constant-curvature arc)."""
@@ -276,9 +333,16 @@ class Plant:
         return self._applied
 
     def wheel_rates(self) -> tuple[float, float]:
-        """Encoder reading: (φ̇_l, φ̇_r) [rad/s], positive forward."""
+        """Encoder reading: (φ̇_l, φ̇_r) [rad/s], positive forward (with the configured encoder faults)."""
         q = self.data.qvel
-        return float(q[self._wdl]), float(q[self._wdr])
+        rates = float(q[self._wdl]), float(q[self._wdr])
+        if self._faulty_encoders:
+            c = self.config
+            noise = self._rng.normal(0.0, c.encoder_noise, 2) if c.encoder_noise > 0 else (0.0, 0.0)
+            drop = self._rng.random(2) < c.encoder_dropout if c.encoder_dropout > 0 else (False, False)
+            rates = tuple(self._last_rates[i] if drop[i] else rates[i] + float(noise[i]) for i in range(2))
+            self._last_rates = rates
+        return rates
 
     def encoder_velocity(self) -> tuple[float, float]:
         """(v, ω) of P implied by the encoders: v = r(φ̇_r + φ̇_l)/2, ω = r(φ̇_r − φ̇_l)/(2b)."""
