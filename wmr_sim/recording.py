@@ -151,11 +151,7 @@ class Recording:
         self.floor(prefix)
         self._bodies(prefix, ep.detail, t)
         sig = f"{prefix}/signals"
-        for i, ch in enumerate(("v", "w")):
-            self._scalars(f"{sig}/velocity/{ch}", ep.R_true[:, i], t)
-            self._scalars(f"{sig}/velocity/{ch}_d", ep.R_d[:, i], t)
-        self._scalars(f"{sig}/torque/tau_l", ep.torque[:, 0], t)
-        self._scalars(f"{sig}/torque/tau_r", ep.torque[:, 1], t)
+        self._tracking(sig, ep, t)
         self._dhp(sig, ep.detail, t)
         self.rec.log(
             f"{prefix}/world/trajectory/true", rr.LineStrips3D([_xyz(ep.pose)], colors=[[220, 60, 60]]), static=True
@@ -196,15 +192,19 @@ class Recording:
             )
         self._bodies(prefix, ep.detail, t)
         sig = f"{prefix}/signals"
+        self._tracking(sig, ep, t)
+        if cross_track is not None:
+            self._scalars(f"{sig}/path/cross_track", cross_track, t)
+        self._dhp(sig, ep.detail, t)
+        self._tabs.append((prefix, True))
+
+    def _tracking(self, sig: str, ep, t) -> None:
+        """v, ω against their commands, and the applied wheel torques."""
         for i, ch in enumerate(("v", "w")):
             self._scalars(f"{sig}/velocity/{ch}", ep.R_true[:, i], t)
             self._scalars(f"{sig}/velocity/{ch}_d", ep.R_d[:, i], t)
         self._scalars(f"{sig}/torque/tau_l", ep.torque[:, 0], t)
         self._scalars(f"{sig}/torque/tau_r", ep.torque[:, 1], t)
-        if cross_track is not None:
-            self._scalars(f"{sig}/path/cross_track", cross_track, t)
-        self._dhp(sig, ep.detail, t)
-        self._tabs.append((prefix, True))
 
     def _dhp(self, sig: str, detail: dict, t) -> None:
         if "U" not in detail:

@@ -62,12 +62,13 @@ def _publish(tmp: str, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
+def _atomic_write(path: Path, write) -> None:
+    """Call write(file) on a temporary file beside `path`, fsync, then rename it into place (or remove it)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+            write(fh)
             fh.flush()
             os.fsync(fh.fileno())
         _publish(tmp, path)
@@ -78,7 +79,8 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 def write_text(path: str | Path, text: str) -> None:
-    _atomic_write_bytes(Path(path), text.encode("utf-8"))
+    data = text.encode("utf-8")
+    _atomic_write(Path(path), lambda fh: fh.write(data))
 
 
 def write_json(path: str | Path, data: Any) -> None:
@@ -87,20 +89,7 @@ def write_json(path: str | Path, data: Any) -> None:
 
 def save_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     """np.savez to a temporary file, then rename: the previous file stays intact until the new one is whole."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        _publish(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    _atomic_write(Path(path), lambda fh: np.savez(fh, **arrays))
 
 
 def save_checkpoint(run_dir: str | Path, state: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
