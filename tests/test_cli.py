@@ -97,3 +97,12 @@ def test_help_lists_only_working_commands():
     r = _run_cli("--help")
     assert r.returncode == 0
     assert "train" in r.stdout and "velocity-test" in r.stdout
+
+
+def test_bench_prints_the_four_costs_and_ratios(capsys):
+    assert main(["bench", "--steps", "20", "--repeats", "1"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["us_per_step"]) == {"a_plant", "b_plant_vnc_acting", "c_plant_vnc_learning", "d_autonomous_drive"}
+    assert all(v > 0 for v in out["us_per_step"].values())
+    assert out["ratio_c_over_a"] > 0 and out["supervised_drive_500_cycles_s"] > 0
+    assert main(["bench", "--steps", "0"]) == 2

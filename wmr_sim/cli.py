@@ -4,6 +4,7 @@
     wmr velocity-test    eq. (28) with a trained VNC, learning on or --frozen
     wmr drive            autonomous drive: planner → PNC (or fuzzy) → VNC → plant along a path
     wmr reproduce        every experiment of the paper's section 4 → metrics, figures, report.md
+    wmr bench            the per-control-step cost of the loops (plant, VNC acting/learning, drive)
 
 Settings: defaults reproduce the paper; `--config FILE.toml` overrides them ([train], [plant], [vnc]);
 command-line options override the file. Bad input exits with status 2 and a message naming the field.
@@ -127,6 +128,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_common(r)
     r.add_argument("--cycles", type=int, help="training cycles (default 500; fewer for a quick look)")
+    b = sub.add_parser(
+        "bench",
+        help="per-control-step cost: plant, +VNC acting, +VNC learning, autonomous drive",
+        description="Time the control loops in one process; prints JSON with the ratios.",
+    )
+    b.add_argument("--steps", type=int, default=1000, help="control steps per measurement (default 1000)")
+    b.add_argument("--repeats", type=int, default=5, help="repeats; the median is reported (default 5)")
     return parser
 
 
@@ -203,6 +211,17 @@ def main(argv: list[str] | None = None) -> int:
         return code
 
     try:
+        if args.command == "bench":
+            if args.steps < 10 or args.repeats < 1:
+                return fail(
+                    EXIT_BAD_INPUT, f"--steps must be >= 10 and --repeats >= 1, got {args.steps}, {args.repeats}"
+                )
+            import json
+
+            from wmr_sim.bench import run
+
+            print(json.dumps(run(steps=args.steps, repeats=args.repeats), indent=1))
+            return 0
         if args.command == "train":
             from wmr_sim.experiments import train
 
