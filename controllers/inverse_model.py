@@ -81,46 +81,38 @@ class InverseModelConfig:
 
 
 # --------------------------------------------------------------------------------------------- inputs
-def _rotate(dx: np.ndarray, dy: np.ndarray, theta: np.ndarray):
-    c, s = np.cos(theta), np.sin(theta)
-    return c * dx + s * dy, -s * dx + c * dy
+def _displacements(poses: np.ndarray, frame: str) -> np.ndarray:
+    """Forward displacements d[:, j] = pose(j+1) − pose(j) of each window (N, 8, 3) → (N, 7, 3), index 5 = n.
+
+    (dx, dy) rotated by −θ(n) in the body frame; dθ wrapped to (−π, π].
+    """
+    d = poses[:, 1:, :] - poses[:, :-1, :]
+    if frame == "body":
+        theta = poses[:, N_PAST, 2][:, None]
+        c, s = np.cos(theta), np.sin(theta)
+        dx, dy = d[:, :, 0].copy(), d[:, :, 1].copy()
+        d[:, :, 0] = c * dx + s * dy
+        d[:, :, 1] = -s * dx + c * dy
+    d[:, :, 2] = np.mod(d[:, :, 2] + np.pi, 2 * np.pi) - np.pi
+    return d
 
 
-def linear_inputs(poses: np.ndarray, frame: str, dt: float) -> np.ndarray:
-    """Eq. (21) for each n: `poses` (N, 8, 3) holds the poses n−5 … n+2 (index 5 is n). Returns (N, 12)."""
-    p = poses
+def linear_inputs(poses: np.ndarray, frame: str, dt: float, *, d: np.ndarray | None = None) -> np.ndarray:
+    """Eq. (21) for each n: `poses` (N, 8, 3) holds the poses n−5 … n+2 (index 5 is n). Returns (N, 12).
+
+    In the paper's order and signs: the planned (n+1 → n+2), (n → n+1), then the backward (n → n−1),
+    (n−1 → n−2), (n−2 → n−3), (n−3 → n−4), each (dx, dy), divided by Δ.
+    """
+    d = _displacements(poses, frame) if d is None else d
     n = N_PAST
-    # (a, b) pairs meaning p[b] − p[a] in the paper's order and signs
-    pairs = [(n + 1, n + 2), (n, n + 1), (n, n - 1), (n - 1, n - 2), (n - 2, n - 3), (n - 3, n - 4)]
-    out = np.empty((len(p), 12))
-    theta = p[:, n, 2]
-    for k, (a, b) in enumerate(pairs):
-        dx = p[:, b, 0] - p[:, a, 0]
-        dy = p[:, b, 1] - p[:, a, 1]
-        if frame == "body":
-            dx, dy = _rotate(dx, dy, theta)
-        out[:, 2 * k] = dx / dt
-        out[:, 2 * k + 1] = dy / dt
-    return out
+    cols = np.concatenate([d[:, n + 1 : n - 1 : -1, :2], -d[:, n - 1 : n - 5 : -1, :2]], axis=1)  # (N, 6, 2)
+    return cols.reshape(len(d), 12) / dt
 
 
-def angular_inputs(poses: np.ndarray, frame: str, dt: float) -> np.ndarray:
+def angular_inputs(poses: np.ndarray, frame: str, dt: float, *, d: np.ndarray | None = None) -> np.ndarray:
     """Eq. (22) for each n: seven (dx, dy, dθ) forward displacements, (n+1 → n+2) first. Returns (N, 21)."""
-    p = poses
-    n = N_PAST
-    out = np.empty((len(p), 21))
-    theta = p[:, n, 2]
-    for k, b in enumerate(range(n + 2, n - 5, -1)):  # b = n+2, n+1, ..., n−4; a = b − 1
-        a = b - 1
-        dx = p[:, b, 0] - p[:, a, 0]
-        dy = p[:, b, 1] - p[:, a, 1]
-        if frame == "body":
-            dx, dy = _rotate(dx, dy, theta)
-        out[:, 3 * k] = dx / dt
-        out[:, 3 * k + 1] = dy / dt
-        dth = p[:, b, 2] - p[:, a, 2]
-        out[:, 3 * k + 2] = (np.mod(dth + np.pi, 2 * np.pi) - np.pi) / dt  # wrapped to (−π, π]
-    return out
+    d = _displacements(poses, frame) if d is None else d
+    return d[:, ::-1, :].reshape(len(d), 21) / dt
 
 
 def pose_windows(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -293,8 +285,9 @@ class InverseVelocityModel:
     def infer(self, window: np.ndarray) -> tuple[float, float]:
         """(v_d(n), ω_d(n)), the active outputs, for one pose window (8, 3): poses n−5 … n, planned n+1, n+2."""
         w = np.asarray(window, dtype=float)[None]
-        zl, _, _ = self.linear.forward(linear_inputs(w, self.config.frame, self.dt)[0])
-        za, _, _ = self.angular.forward(angular_inputs(w, self.config.frame, self.dt)[0])
+        d = _displacements(w, self.config.frame)
+        zl, _, _ = self.linear.forward(linear_inputs(w, self.config.frame, self.dt, d=d)[0])
+        za, _, _ = self.angular.forward(angular_inputs(w, self.config.frame, self.dt, d=d)[0])
         return float(zl[0]), float(za[0])
 
     def state_dict(self) -> dict[str, np.ndarray]:
