@@ -138,6 +138,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _from_checkpoint(args):
+    """The training run named by --checkpoint and the settings it ran with (overridden by the options)."""
+    from wmr_sim.settings import ConfigError
+
+    ckpt = Path(args.checkpoint)
+    if not ckpt.is_dir():
+        raise ConfigError(f"--checkpoint {str(ckpt)!r} is not a run directory")
+    return ckpt, _settings(args, base_file=ckpt / "config.toml")
+
+
+def _new_out(args, command: str) -> Path:
+    """--out, or runs/<command>-<UTC time>; refused if it exists and is not empty."""
+    from wmr_sim import runs
+
+    out = Path(args.out) if args.out else runs.default_out(command)
+    runs.check_out_dir(out)
+    return out
+
+
 def _sink(args):
     from wmr_sim.recording import RerunSink
 
@@ -255,8 +274,7 @@ def main(argv: list[str] | None = None) -> int:
                 runs.load_checkpoint(out)  # refuse a missing or corrupt checkpoint before anything runs
             else:
                 settings = _settings(args)
-                out = Path(args.out) if args.out else runs.default_out("train")
-                runs.check_out_dir(out)
+                out = _new_out(args, "train")
             metrics = train(settings, out, progress=not args.quiet, sink=_sink(args), resume=bool(args.resume))
             n = metrics["train.cycles_done"]
             print(
@@ -265,12 +283,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"(floor {metrics['train.floor_rms_v']:.4f}, {metrics['train.floor_rms_w']:.4f}) → {out}"
             )
         elif args.command == "velocity-test":
-            ckpt = Path(args.checkpoint)
-            if not ckpt.is_dir():
-                return fail(EXIT_BAD_INPUT, f"--checkpoint {str(ckpt)!r} is not a run directory")
-            settings = _settings(args, base_file=ckpt / "config.toml")
-            out = Path(args.out) if args.out else runs.default_out("velocity-test")
-            runs.check_out_dir(out)
+            ckpt, settings = _from_checkpoint(args)
+            out = _new_out(args, "velocity-test")
             from wmr_sim.experiments import velocity_test
 
             m = velocity_test(settings, ckpt, out, pattern=args.pattern, sink=_sink(args))
@@ -281,18 +295,14 @@ def main(argv: list[str] | None = None) -> int:
                 f"w {m['velocity_test.rms_w_settled']:.4f} → {out}"
             )
         elif args.command == "drive":
-            ckpt = Path(args.checkpoint)
-            if not ckpt.is_dir():
-                return fail(EXIT_BAD_INPUT, f"--checkpoint {str(ckpt)!r} is not a run directory")
-            settings = _settings(args, base_file=ckpt / "config.toml")
+            ckpt, settings = _from_checkpoint(args)
             from wmr_sim import paths
 
             try:
                 paths.get(settings.drive.path)
             except (ValueError, FileNotFoundError) as exc:
                 return fail(EXIT_BAD_INPUT, f"--path: {exc}")
-            out = Path(args.out) if args.out else runs.default_out("drive")
-            runs.check_out_dir(out)
+            out = _new_out(args, "drive")
             from wmr_sim.experiments import drive
 
             m = drive(settings, ckpt, out, sink=_sink(args))
@@ -310,8 +320,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         elif args.command == "reproduce":
             settings = _settings(args)
-            out = Path(args.out) if args.out else runs.default_out("reproduce")
-            runs.check_out_dir(out)
+            out = _new_out(args, "reproduce")
             from wmr_sim.reproduce import reproduce
 
             reproduce(settings, out, progress=not args.quiet, sink=_sink(args))
