@@ -537,3 +537,28 @@ def drive(settings: Settings, checkpoint: str | Path, out: str | Path, *, sink: 
         title=f"{settings.drive.path} ({settings.drive.posture})",
     )
     return metrics
+
+
+# ------------------------------------------------------------------------------------ classic baselines
+def tune_velocity_baseline(settings: Settings, kind: str, plant=None):
+    """Tune PI or computed torque on the eq. (27) pattern only (`controllers.baselines.tune`).
+
+    Score: RMS v / floor v + RMS ω / floor ω on one eq. (27) pass (the floors of DESIGN.md section 4).
+    Returns (best gains, [(gains, score), ...]).
+    """
+    from controllers.baselines import ComputedTorqueLoop, PIVelocityLoop, tune
+
+    cls = {"pi": PIVelocityLoop, "computed_torque": ComputedTorqueLoop}[kind]
+    plant = plant if plant is not None else make_plant(settings)
+    commands = cmd.supervised_drive()
+    fv, fw = one_step_lag_floor(commands)
+
+    def score(c, gains):
+        loop = c(gains, dt=settings.plant.dt, torque_limit=settings.plant.torque_limit)
+        try:
+            ev, ew = run_velocity_episode(plant, loop, commands, feedback=settings.train.feedback).rms
+        except Exception:  # a gain that tips the robot or trips the simulator simply loses
+            return float("inf")
+        return ev / fv + ew / fw
+
+    return tune(cls, score)

@@ -1,0 +1,56 @@
+"""Classic velocity loops (issue 5, part 1): PI through B⁻¹ and computed torque, tuned on eq. (27) only."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from controllers.baselines import KI_RATIO_GRID, KP_GRID, ComputedTorqueLoop, PIGains, PIVelocityLoop
+from wmr_sim import commands as cmd
+from wmr_sim.episodes import run_velocity_episode
+from wmr_sim.experiments import tune_velocity_baseline
+from wmr_sim.metrics import one_step_lag_floor
+from wmr_sim.nominal_plant import NominalPlant
+from wmr_sim.params import TABLE1
+from wmr_sim.settings import Settings
+
+
+def test_pi_maps_force_and_yaw_torque_through_the_inverse_of_b():
+    loop = PIVelocityLoop(PIGains(kp=10.0, ki=0.0))
+    tl, tr = loop.act((0.0, 0.0), (0.1, 0.0))  # pure v error → equal torques r F / 2
+    F = TABLE1.M11 * 10.0 * 0.1
+    assert tl == pytest.approx(tr) and tl == pytest.approx(TABLE1.r * F / 2)
+    tl, tr = loop.act((0.0, 0.0), (0.0, 0.2))  # pure ω error → opposite torques ± r T / (2b)
+    T = TABLE1.M22 * 10.0 * 0.2
+    assert tl == pytest.approx(-tr) and tr == pytest.approx(TABLE1.r * T / (2 * TABLE1.b))
+
+
+def test_anti_windup_stops_the_integral_while_a_motor_saturates():
+    loop = PIVelocityLoop(PIGains(kp=50.0, ki=500.0), torque_limit=5.0)
+    for _ in range(50):
+        tl, tr = loop.act((0.0, 0.0), (1.0, 0.0))  # far beyond what 5 N m can fix in one step
+        assert max(abs(tl), abs(tr)) <= 5.0
+    assert loop._iv == 0.0  # never integrated while saturated
+    unsat = PIVelocityLoop(PIGains(kp=1.0, ki=1.0))
+    unsat.act((0.0, 0.0), (0.01, 0.0))
+    assert unsat._iv == pytest.approx(0.01 * 0.02)
+
+
+def test_tuning_uses_eq27_only_and_picks_the_best_of_the_grid():
+    st = dataclasses.replace(Settings(), train=dataclasses.replace(Settings().train, plant="nominal"))
+    best, tried = tune_velocity_baseline(st, "pi", NominalPlant())
+    assert len(tried) == len(KP_GRID) * len(KI_RATIO_GRID)
+    scores = [s for _, s in tried]
+    assert min(scores) == dict((g, s) for g, s in tried)[best]
+    assert np.isfinite(min(scores))
+
+
+def test_computed_torque_on_the_exact_model_beats_the_one_step_floor():
+    """With the nominal plant = the model, inverse dynamics plus the command's change as feedforward
+    extrapolates R_d(n+1): the error is the command's second difference, far below the one-step-lag floor
+    R_d(n) − R_d(n−1) that a memoryless controller (like the VNC) cannot beat."""
+    commands = cmd.supervised_drive()
+    ep = run_velocity_episode(NominalPlant(), ComputedTorqueLoop(PIGains(kp=50.0, ki=0.0)), commands)
+    fv, fw = one_step_lag_floor(commands)
+    ev, ew = ep.rms
+    assert ev < 0.1 * fv and ew < 0.1 * fw, (ev, ew, fv, fw)
