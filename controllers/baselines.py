@@ -118,3 +118,79 @@ def tune(cls, score) -> tuple[PIGains, list[tuple[PIGains, float]]]:
             tried.append((g, float(score(cls, g))))
     best = min(tried, key=lambda t: t[1] if math.isfinite(t[1]) else math.inf)
     return best[0], tried
+
+
+# ------------------------------------------------------------------------------------ posture controllers
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class PurePursuit:
+    """Pure pursuit (Coulter 1992): drive the circular arc through the planner's target point.
+
+    The target lies L ahead along the path at bearing α from the heading; the arc's curvature is
+    κ = 2 sin α / L, so ω_d = v_d κ with v_d the reference speed (slowed near the path's end, where the
+    target is closer than the look-ahead distance). Interface as PNC: ``reset(pose)``,
+    ``command(pose, planned, target=...)``.
+    """
+
+    name = "pure_pursuit"
+
+    def __init__(self, *, v_ref: float = 0.5, lookahead: float = 0.5, w_max: float = 2.0) -> None:
+        self.v_ref, self.lookahead, self.w_max = float(v_ref), float(lookahead), float(w_max)
+
+    def reset(self, pose) -> None:
+        """Stateless."""
+
+    def command(self, pose, planned, *, target=None) -> tuple[float, float]:
+        x, y, th = (float(q) for q in pose)
+        tx, ty = (float(q) for q in (target if target is not None else planned[1][:2]))
+        L = math.hypot(tx - x, ty - y)
+        if L < 1e-9:
+            return 0.0, 0.0
+        alpha = _wrap(math.atan2(ty - y, tx - x) - th)
+        v = self.v_ref * min(1.0, L / self.lookahead) * max(0.0, math.cos(alpha))
+        w = max(-self.w_max, min(self.w_max, 2.0 * self.v_ref * math.sin(alpha) / L))
+        return v, w
+
+
+class Kanayama:
+    """The Kanayama et al. (1990) tracking law about the planner's reference pose.
+
+    Reference: the planned pose n+2 (eq. (26)) with v_r, ω_r its planned speed and turn rate over the two
+    steps. With the error in the robot's frame (e_x, e_y) = R(−θ)(p_r − p), e_θ = θ_r − θ:
+        v_d = v_r cos e_θ + K_x e_x,   ω_d = ω_r + v_r (K_y e_y + K_θ sin e_θ).
+    Gains K_x = 2, K_y = 16, K_θ = 8 (MEASUREMENTS.md: 10/64/16 saturated the wheels from an offset start
+    and online DHP learning then diverged on the slip).
+    """
+
+    name = "kanayama"
+
+    def __init__(
+        self,
+        *,
+        dt: float = 0.02,
+        kx: float = 2.0,
+        ky: float = 16.0,
+        kth: float = 8.0,
+        v_max: float = 1.0,
+        w_max: float = 2.0,
+    ) -> None:
+        self.dt, self.kx, self.ky, self.kth = float(dt), float(kx), float(ky), float(kth)
+        self.v_max, self.w_max = float(v_max), float(w_max)
+
+    def reset(self, pose) -> None:
+        """Stateless."""
+
+    def command(self, pose, planned, *, target=None) -> tuple[float, float]:
+        x, y, th = (float(q) for q in pose)
+        xr, yr, thr = (float(q) for q in planned[1])
+        horizon = 2.0 * self.dt
+        v_r = math.hypot(xr - x, yr - y) / horizon
+        w_r = _wrap(thr - th) / horizon
+        c, s = math.cos(th), math.sin(th)
+        ex, ey = c * (xr - x) + s * (yr - y), -s * (xr - x) + c * (yr - y)
+        eth = _wrap(thr - th)
+        v = v_r * math.cos(eth) + self.kx * ex
+        w = w_r + v_r * (self.ky * ey + self.kth * math.sin(eth))
+        return max(0.0, min(self.v_max, v)), max(-self.w_max, min(self.w_max, w))

@@ -54,3 +54,37 @@ def test_computed_torque_on_the_exact_model_beats_the_one_step_floor():
     fv, fw = one_step_lag_floor(commands)
     ev, ew = ep.rms
     assert ev < 0.1 * fv and ew < 0.1 * fw, (ev, ew, fv, fw)
+
+
+# ---- posture baselines in the closed loop of tests/test_pnc_fuzzy.py (nominal plant, deadbeat velocity loop)
+from controllers.baselines import Kanayama, PurePursuit  # noqa: E402
+from controllers.planner import Planner, PlannerConfig  # noqa: E402
+from wmr_sim import paths  # noqa: E402
+from wmr_sim.episodes import run_drive_episode  # noqa: E402
+from wmr_sim.metrics import cross_track, overshoot  # noqa: E402
+
+
+class _Deadbeat:
+    def reset(self):
+        pass
+
+    def act(self, R, R_d):
+        p, dt = TABLE1, 0.02
+        s = p.r * (p.M11 * (R_d[0] - R[0]) / dt - p.mc * p.d * R[1] ** 2)
+        d = p.r / p.b * (p.M22 * (R_d[1] - R[1]) / dt + p.mc * p.d * R[1] * R[0])
+        return min(max(0.5 * (s - d), -40.0), 40.0), min(max(0.5 * (s + d), -40.0), 40.0)
+
+
+@pytest.mark.parametrize("posture", [PurePursuit(), Kanayama()], ids=["pure_pursuit", "kanayama"])
+@pytest.mark.parametrize("name", ["cosine", "decaying_sine", "right_turn"])
+def test_posture_baselines_reach_the_end_of_every_built_in_path(posture, name):
+    path = paths.get(name)
+    planner = Planner(path, PlannerConfig(), dt=0.02)
+    ep = run_drive_episode(NominalPlant(), _Deadbeat(), posture, planner, start=paths.start_pose(path),
+                           time_limit_s=2.0 * planner.smoothed.length / 0.5)
+    assert ep.reached_end, ep.failure
+    ct = cross_track(ep.pose[:, :2], path)
+    # smooth curves: within 3 cm; the right turn is cut by the 0.5 m look-ahead (sagitta-sized excursions)
+    assert ct.max() < (0.03 if name != "right_turn" else 0.5), ct.max()
+    if name == "right_turn":
+        assert overshoot(ep.pose[:, :2], path) < 0.2

@@ -106,7 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(d)
     d.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
     d.add_argument("--path", help="cosine|eq29, decaying_sine|eq30, right_turn, or FILE.csv of x,y waypoints")
-    d.add_argument("--posture", choices=("pnc", "fuzzy"), help="posture controller (default pnc)")
+    d.add_argument(
+        "--posture", choices=("pnc", "fuzzy", "pure_pursuit", "kanayama"), help="posture controller (default pnc)"
+    )
     d.add_argument(
         "--arc-line",
         type=float,

@@ -222,6 +222,13 @@ def supervised_drive(
     return rms_v, rms_w
 
 
+def _command(posture, pose, plan):
+    """A posture controller's (v_d, ω_d); pure pursuit also takes the planner's target point."""
+    if getattr(posture, "name", "") == "pure_pursuit":
+        return posture.command(pose, plan.planned, target=plan.target)
+    return posture.command(pose, plan.planned)
+
+
 @dataclass
 class DriveEpisode:
     """An autonomous drive (planner → posture controller → VNC → plant); one row per control step."""
@@ -292,8 +299,8 @@ def run_drive_episode(
         if plan.remaining < goal and plan.s_robot > planner.smoothed.length - 2 * planner.config.target_distance:
             reached = True
             break
-        Rd = posture.command(pose, plan.planned)
-        rows["R_d_shadow"].append(shadow.command(pose, plan.planned) if shadow is not None else (np.nan, np.nan))
+        Rd = _command(posture, pose, plan)
+        rows["R_d_shadow"].append(_command(shadow, pose, plan) if shadow is not None else (np.nan, np.nan))
         rows["pose"].append(true_pose)
         rows["pose_odom"].append(pose)
         rows["R_d"].append(Rd)

@@ -414,6 +414,7 @@ def velocity_test(
 
 # ------------------------------------------------------------------------------------ autonomous drive
 def make_posture(kind: str, inverse: InverseVelocityModel | None, dt: float):
+    from controllers.baselines import Kanayama, PurePursuit
     from controllers.fuzzy import FuzzyPostureController
     from controllers.pnc import PNC
 
@@ -421,6 +422,10 @@ def make_posture(kind: str, inverse: InverseVelocityModel | None, dt: float):
         if inverse is None:
             raise ValueError("the PNC needs a trained inverse velocity model")
         return PNC(inverse)
+    if kind == "pure_pursuit":
+        return PurePursuit()
+    if kind == "kanayama":
+        return Kanayama(dt=dt)
     return FuzzyPostureController(dt=dt)
 
 

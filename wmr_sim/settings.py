@@ -66,8 +66,8 @@ class DriveSettings:
 
     path: str = "right_turn"
     """A built-in path (cosine/eq29, decaying_sine/eq30, right_turn) or a CSV file of x,y waypoints."""
-    posture: Literal["pnc", "fuzzy"] = "pnc"
-    """The posture controller: the PNC (learned) or the fuzzy baseline."""
+    posture: Literal["pnc", "fuzzy", "pure_pursuit", "kanayama"] = "pnc"
+    """The posture controller: the PNC (learned), or a baseline: fuzzy, pure pursuit, Kanayama."""
     time_limit_factor: float = 2.0
     """The drive gives up after this × (path length / v_ref) seconds."""
     start_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -76,8 +76,8 @@ class DriveSettings:
     def __post_init__(self) -> None:
         if not isinstance(self.path, str) or not self.path:
             raise ConfigError(f"drive.path must be a path name or a CSV file, got {self.path!r}")
-        if self.posture not in ("pnc", "fuzzy"):
-            raise ConfigError(f"drive.posture must be 'pnc' or 'fuzzy', got {self.posture!r}")
+        if self.posture not in ("pnc", "fuzzy", "pure_pursuit", "kanayama"):
+            raise ConfigError(f"drive.posture must be pnc, fuzzy, pure_pursuit or kanayama, got {self.posture!r}")
         v = self.time_limit_factor
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 1.0 <= v <= 100.0:
             raise ConfigError(f"drive.time_limit_factor must be a number in [1, 100], got {v!r}")
