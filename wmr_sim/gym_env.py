@@ -1,0 +1,75 @@
+"""A Gymnasium environment over the plant, for model-free RL baselines (issue 5): ``WMR-Velocity-v0``.
+
+- observation: [v, ω, v_d, ω_d] — the encoder (v, ω) and the command the next action should reach;
+- action: the two wheel torques scaled to [−1, 1] (× `action_scale` N m, default the ±40 N m limit);
+- reward: −U of eq. (12), 0.25 (v − v_d)² + 0.25 (ω − ω_d)², of the state the action produced against
+  the command it was given (what the VNC minimises);
+- an episode follows a command pattern (eq. (27) by default) from rest, 1000 steps; it terminates early
+  if the robot tips over or the simulator warns.
+
+Needs the optional extra ``rl`` (gymnasium); the core never imports this module.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from wmr_sim import commands as cmd
+from wmr_sim.episodes import TIP_ANGLE
+from wmr_sim.plant import Plant, PlantConfig, PlantWarning
+
+ENV_ID = "WMR-Velocity-v0"
+OBS_BOUND = 20.0
+"""Observations are clipped to ±20 (m/s, rad/s): far beyond anything the robot reaches on its wheels."""
+
+
+class WMRVelocityEnv(gym.Env):
+    """The velocity loop as an RL task. Args: plant_config, pattern ("eq27" or "eq28"), action_scale [N m]."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self, plant_config: PlantConfig | None = None, *, pattern: str = "eq27", action_scale: float = 40.0
+    ) -> None:
+        if pattern not in cmd.PATTERNS:
+            raise ValueError(f"pattern must be one of {sorted(cmd.PATTERNS)}, got {pattern!r}")
+        if not (np.isfinite(action_scale) and 0 < action_scale <= 1000):
+            raise ValueError(f"action_scale must be in (0, 1000] N m, got {action_scale!r}")
+        self.plant = Plant(plant_config)
+        self.commands = cmd.PATTERNS[pattern]()
+        self.action_scale = float(action_scale)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(4,), dtype=np.float64)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._n = 0
+
+    def _obs(self) -> np.ndarray:
+        v, w = self.plant.encoder_velocity()
+        vd, wd = self.commands[min(self._n, len(self.commands) - 1)]
+        return np.clip(np.array([v, w, vd, wd], dtype=np.float64), -OBS_BOUND, OBS_BOUND)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.plant.reset()
+        self._n = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        target = self.commands[self._n]
+        terminated = False
+        try:
+            self.plant.step(a * self.action_scale)
+        except PlantWarning:
+            terminated = True
+        self._n += 1
+        v, w = self.plant.true_velocity()
+        U = 0.25 * ((v - target[0]) ** 2 + (w - target[1]) ** 2)  # eq. (12)
+        terminated = terminated or self.plant.tilt() > TIP_ANGLE
+        truncated = self._n >= len(self.commands)
+        return self._obs(), -float(U), terminated, truncated, {"utility": U}
+
+
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="wmr_sim.gym_env:WMRVelocityEnv", max_episode_steps=1000)
