@@ -19,10 +19,8 @@ import statistics
 import time
 
 import mujoco
-import numpy as np
 
-from controllers.nominal import NominalModel
-from wmr_sim.params import TABLE1
+from wmr_sim import fidelity
 from wmr_sim.plant import Plant, PlantConfig
 
 FRICTION_OFF = dict(wheel_damping=0.0, wheel_frictionloss=0.0, caster_swivel_damping=0.0, caster_wheel_damping=0.0)
@@ -63,33 +61,12 @@ def time_control_steps(steps: int, repeats: int, torques=(0.5, 0.5)) -> dict:
     }
 
 
-def one_step_errors(config: PlantConfig, seeds=(0, 1, 2, 3), n_steps: int = 500) -> dict:
-    """The drive of tests/test_nominal.py: u ← 0.9u + N(0, 2²) − 2[v − bω, v + bω], pooled over seeds."""
-    plant = Plant(config)
-    models = {c: NominalModel(dt=config.dt, b_convention=c) for c in ("physical", "paper")}
-    b = TABLE1.b
-    errs = {c: [] for c in models}
-    steps = []
-    for seed in seeds:
-        rng = np.random.default_rng(seed)
-        plant.reset()
-        u = np.zeros(2)
-        for _ in range(n_steps):
-            v, w = plant.encoder_velocity()
-            u = 0.9 * u + rng.normal(0.0, 2.0, 2) - 2.0 * np.array([v - b * w, v + b * w])
-            plant.step(u)
-            R1 = np.array(plant.encoder_velocity())
-            for c, m in models.items():
-                errs[c].append(R1 - m.predict((v, w), plant.applied_torques)[0])
-            steps.append(R1 - (v, w))
-
-    def rms(a):
-        return np.sqrt(np.mean(np.square(a), axis=0))
-
-    step = rms(steps)
+def one_step_errors(config: PlantConfig) -> dict:
+    """The random-torque drive of tests/test_nominal.py (`wmr_sim.fidelity`), as JSON-ready numbers."""
+    res = fidelity.one_step_errors(config)
+    step = res["physical"][1]
     out = {"rms_step_v": float(step[0]), "rms_step_w": float(step[1])}
-    for c in models:
-        e = rms(errs[c])
+    for c, (e, _) in res.items():
         out[c] = {
             "rms_err_v": float(e[0]),
             "rms_err_w": float(e[1]),

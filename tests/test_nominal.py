@@ -255,35 +255,10 @@ SEEDS = (0, 1, 2, 3)
 
 
 def one_step_errors(config, seeds=SEEDS, n_steps=500):
-    """Drive the plant with random torques; compare NominalModel.predict(R(n), u(n)) with the encoder R(n+1).
+    """The random-torque drive of `wmr_sim.fidelity.one_step_errors` (the MuJoCo user of this file)."""
+    from wmr_sim.fidelity import one_step_errors as drive
 
-    Torques: u ← 0.9 u + N(0, 2²) − 2 [v − bω, v + bω] (a random walk with a weak speed feedback so the
-    speeds stay moderate, |v| ≲ 0.5 m/s, |ω| ≲ 2 rad/s), Δ = 0.02 s, saturation as applied by the plant.
-    Returns {convention: (rms_err[v, ω], rms_step[v, ω])}, pooled over the seeds.
-    """
-    from wmr_sim.plant import Plant  # the one MuJoCo user in this file
-
-    models = {c: NominalModel(dt=config.dt, b_convention=c) for c in CONVENTIONS}
-    plant = Plant(config)
-    b = TABLE1.b
-    errs = {c: [] for c in CONVENTIONS}
-    steps = []
-    for seed in seeds:
-        rng = np.random.default_rng(seed)
-        plant.reset()
-        u = np.zeros(2)
-        for _ in range(n_steps):
-            v, w = plant.encoder_velocity()
-            u = 0.9 * u + rng.normal(0.0, 2.0, 2) - 2.0 * np.array([v - b * w, v + b * w])
-            plant.step(u)
-            R1 = np.array(plant.encoder_velocity())
-            applied = plant.applied_torques
-            for c, m in models.items():
-                errs[c].append(R1 - m.predict((v, w), applied)[0])
-            steps.append(R1 - (v, w))
-        assert plant.warnings() == {}
-    rms = lambda a: np.sqrt(np.mean(np.square(a), axis=0))  # noqa: E731
-    return {c: (rms(errs[c]), rms(steps)) for c in CONVENTIONS}
+    return drive(config, seeds, n_steps)
 
 
 def test_nominal_model_predicts_the_frictionless_plant_one_step_ahead():
