@@ -98,6 +98,10 @@ class VNCConfig:
     """Whether the networks learn (False: frozen weights, the controller only acts)."""
     max_weight: float = 1.0e3
     """A weight whose magnitude exceeds this stops learning with a DivergenceError."""
+    kernel: Literal["compiled", "reference"] = "compiled"
+    """The implementation of the control step: "compiled" (`controllers.vnc_kernel`, numba, the default) or
+    "reference" (`VNC._learn` in Python and numpy, the readable one). They agree to rounding (1e-12 over a
+    training run, tests/test_vnc_kernel.py); the compiled one makes learning cost a few µs per step."""
 
     def __post_init__(self) -> None:
         _positive_int("hidden_action", self.hidden_action, 1, 1000)
@@ -123,6 +127,8 @@ class VNCConfig:
             raise ValueError(f"VNCConfig.model_b must be 'physical' or 'paper', got {self.model_b!r}")
         if not isinstance(self.learning, bool):
             raise ValueError(f"VNCConfig.learning must be true or false, got {self.learning!r}")
+        if self.kernel not in ("compiled", "reference"):
+            raise ValueError(f"VNCConfig.kernel must be 'compiled' or 'reference', got {self.kernel!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -173,6 +179,18 @@ def critic_target(
     return 0.5 * e + eta * (Abar.T @ lam_next + du_dR.T @ (Bbar.T @ lam_next))
 
 
+def _load_kernel():
+    """`controllers.vnc_kernel` (imports numba, compiles or loads the cached step on first use)."""
+    try:
+        from controllers import vnc_kernel
+    except ImportError as exc:  # numba is a dependency; a broken install should say what to do
+        raise ImportError(
+            f"VNCConfig.kernel = 'compiled' needs numba ({exc}); install it (pip install numba) "
+            "or set kernel = 'reference' in the [vnc] settings"
+        ) from exc
+    return vnc_kernel
+
+
 class VNC:
     """The DHP velocity neuro-controller (Fig. 3). Call `act` once per sampling period.
 
@@ -205,15 +223,56 @@ class VNC:
         self._predicted = config.critic_input == "predicted"
         self.n_updates = 0
         """Learning steps taken so far (the critic syncs when it is a multiple of K)."""
-        self.last_utility = 0.0
-        """U(n) of the last learning step, eq. (12)."""
-        self.last_lam = np.zeros(2)
-        """λ(n): the shadow critic's output in the last learning step."""
-        self.last_lam_target = np.zeros(2)
-        """λ°(n): the critic target of eq. (18) in the last learning step."""
-        self.last_lam_next = np.zeros(2)
-        """λ°(n+1): the critic's output at R(n+1) in the last learning step."""
+        self._compiled = config.kernel == "compiled"
+        self._kernel = None
+        if self._compiled:
+            self._kernel = _load_kernel()
+            self._prm = self._kernel.pack_params(config, model)
+            self._prev_buf = np.zeros(self._kernel.PREV_HEAD + self.action.W2.shape[1])
+            self._diag = np.zeros(self._kernel.N_DIAG)
+            self._out = np.zeros(2)
+            self._scratch = np.zeros((2, 1 + max(config.hidden_action, config.hidden_critic)))
+        else:
+            self._diag = np.zeros(9)  # the last_* values (the kernel's diag layout: U, λ, λ°(n), λ°(n+1))
         self.reset()
+
+    # the last learning step's signals (the Rerun recording reads them): views of one buffer, which
+    # the compiled step writes in place; reading one returns a copy, so a stored value never changes
+    @property
+    def last_utility(self) -> float:
+        """U(n) of the last learning step, eq. (12)."""
+        return float(self._diag[0])
+
+    @last_utility.setter
+    def last_utility(self, value: float) -> None:
+        self._diag[0] = value
+
+    @property
+    def last_lam(self) -> np.ndarray:
+        """λ(n): the shadow critic's output in the last learning step."""
+        return self._diag[1:3].copy()
+
+    @last_lam.setter
+    def last_lam(self, value) -> None:
+        self._diag[1:3] = value
+
+    @property
+    def last_lam_target(self) -> np.ndarray:
+        """λ°(n): the critic target of eq. (18) in the last learning step."""
+        return self._diag[3:5].copy()
+
+    @last_lam_target.setter
+    def last_lam_target(self, value) -> None:
+        self._diag[3:5] = value
+
+    @property
+    def last_lam_next(self) -> np.ndarray:
+        """λ°(n+1): the critic's output at R(n+1) in the last learning step."""
+        return self._diag[5:7].copy()
+
+    @last_lam_next.setter
+    def last_lam_next(self, value) -> None:
+        self._diag[5:7] = value
 
     def reset(self) -> None:
         """Start a new episode: forget the previous transition (the weights are kept)."""
@@ -226,6 +285,8 @@ class VNC:
         With learning on, first completes the learning step of the previous period (now that R(n) is
         known, it is that step's R(n+1)).
         """
+        if self._compiled:
+            return self._act_compiled(float(R[0]), float(R[1]), float(R_d[0]), float(R_d[1]))
         r = (float(R[0]), float(R[1]), float(R_d[0]), float(R_d[1]))
         x = np.array(r)
         if self._scaled:
@@ -243,6 +304,55 @@ class VNC:
                 self.check_weights()
             self._prev = (r, x, xbar, ybar, u0, u1)
         return np.array((u0, u1))
+
+    def _act_compiled(self, v: float, w: float, vd: float, wd: float) -> np.ndarray:
+        """`act` (with `_learn`) as one call of the compiled kernel, `controllers.vnc_kernel.step`."""
+        learning = self.learning
+        learn_prev = learning and self._prev is not None
+        n1 = self.n_updates + 1 if learn_prev else self.n_updates
+        a, s, c = self.action, self.shadow_critic, self.critic
+        k = self._kernel
+        st = k.step(
+            a.W1,
+            a.W2,
+            s.W1,
+            s.W2,
+            c.W1,
+            c.W2,
+            self._prm,
+            self._prev_buf,
+            self._diag,
+            self._out,
+            self._scratch,
+            v,
+            w,
+            vd,
+            wd,
+            learn_prev,
+            learning,
+            learn_prev and n1 % self._sync_every == 0,
+            learning and n1 % _WEIGHT_CHECK_EVERY == 0,
+        )
+        if st:
+            self._raise(st, n1)
+        self.n_updates = n1
+        if learning:
+            self._prev = self._prev_buf
+        return self._out.copy()
+
+    def _raise(self, status: int, n1: int) -> None:
+        """The DivergenceError of the reference path for a kernel status (n_updates as the reference leaves it)."""
+        k = self._kernel
+        fail = [float(self._diag[k.D_FAIL]), float(self._diag[k.D_FAIL + 1])]
+        if status == k.BAD_LAMBDA_NEXT:
+            raise DivergenceError("critic output lambda(n+1)", fail)
+        self.n_updates = n1  # the learning step completed before the other failures
+        if status == k.BAD_TARGET:
+            raise DivergenceError(f"critic target lambda°(n) (limit max_weight={self._max_weight})", fail)
+        if status == k.BAD_TORQUE:
+            raise DivergenceError("torque u(n)", fail)
+        self.check_weights()  # BAD_WEIGHTS: raises, naming the network and the quantity
+        raise AssertionError(f"the compiled VNC step returned status {status} but the weights check passes")
 
     # ------------------------------------------------------------------------------------ learning
     def _learn(self, v1: float, w1: float) -> None:
