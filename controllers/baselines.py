@@ -105,15 +105,17 @@ KI_RATIO_GRID = (0.0, 1.0, 2.0, 5.0, 10.0)
 """Ki / Kp ratios tried by `tune` [1/s]."""
 
 
-def tune(cls, score) -> tuple[PIGains, list[tuple[PIGains, float]]]:
+def tune(
+    cls, score, *, kp_grid=KP_GRID, ratio_grid=KI_RATIO_GRID
+) -> tuple[PIGains, list[tuple[PIGains, float]]]:
     """The documented automatic tuning: every (Kp, Ki = ratio · Kp) of the grids, scored by `score(gains)`
     (the caller runs the eq. (27) pattern and returns RMS v / floor v + RMS ω / floor ω); the lowest wins.
 
     Returns the best gains and every (gains, score) tried, so a report can show the landscape.
     """
     tried = []
-    for kp in KP_GRID:
-        for ratio in KI_RATIO_GRID:
+    for kp in kp_grid:
+        for ratio in ratio_grid:
             g = PIGains(kp, ratio * kp)
             tried.append((g, float(score(cls, g))))
     best = min(tried, key=lambda t: t[1] if math.isfinite(t[1]) else math.inf)

@@ -88,3 +88,40 @@ def test_posture_baselines_reach_the_end_of_every_built_in_path(posture, name):
     assert ct.max() < (0.03 if name != "right_turn" else 0.5), ct.max()
     if name == "right_turn":
         assert overshoot(ep.pose[:, :2], path) < 0.2
+
+
+def test_pi_removes_a_constant_velocity_error_that_p_alone_leaves():
+    """Unmodelled wheel damping b on MuJoCo: a P loop settles where its force balances the damping,
+    F = 2 b v / r² (both wheels, ω = 0), i.e. e = 2 b v / (r² M11 Kp); the integral removes it."""
+    from wmr_sim.plant import Plant, PlantConfig
+
+    b, v, kp = 0.5, 0.4, 20.0
+    plant = Plant(PlantConfig(wheel_damping=b))
+    commands = np.tile([v, 0.0], (150, 1))
+    e_p = v - run_velocity_episode(plant, PIVelocityLoop(PIGains(kp, 0.0)), commands).R_true[-1, 0]
+    e_pi = v - run_velocity_episode(plant, PIVelocityLoop(PIGains(kp, 5.0 * kp)), commands).R_true[-1, 0]
+    expected = 2 * b * v / (TABLE1.r**2 * TABLE1.M11 * kp)
+    assert e_p == pytest.approx(expected, rel=0.3), (e_p, expected)  # rolling and caster losses add a little
+    assert abs(e_pi) < 0.05 * expected, (e_pi, expected)
+
+
+def _circle(radius: float = 2.0, n: int = 200) -> np.ndarray:
+    t = np.linspace(0.0, 2.0 * np.pi, n)
+    return np.column_stack([radius * np.sin(t), radius * (1.0 - np.cos(t))])  # starts at 0, heading +x
+
+
+@pytest.mark.parametrize("posture", [PurePursuit, Kanayama], ids=["pure_pursuit", "kanayama"])
+@pytest.mark.parametrize("shape", ["line", "circle"])
+def test_posture_baselines_reach_the_end_from_offset_starts(posture, shape):
+    """A straight line and a circle (radius 2 m), from every start offset of a grid: ±0.3 m sideways and
+    ±0.5 rad in heading. The planner steers back; each drive must end within 5 cm of the path."""
+    path = np.array([[0.0, 0.0], [6.0, 0.0]]) if shape == "line" else _circle()
+    for dy in (-0.3, 0.0, 0.3):
+        for dth in (-0.5, 0.0, 0.5):
+            planner = Planner(path, PlannerConfig(), dt=0.02)
+            ctl = posture() if posture is PurePursuit else posture(dt=0.02)
+            ep = run_drive_episode(NominalPlant(), _Deadbeat(), ctl, planner, start=(0.0, dy, dth),
+                                   time_limit_s=3.0 * planner.smoothed.length / 0.5)
+            assert ep.reached_end, (dy, dth, ep.failure)
+            ct = cross_track(ep.pose[:, :2], path)
+            assert ct[-20:].max() < 0.05, (dy, dth, ct[-20:].max())

@@ -4,6 +4,7 @@
     wmr velocity-test    eq. (28) with a trained VNC, learning on or --frozen
     wmr drive            autonomous drive: planner → PNC (or fuzzy) → VNC → plant along a path
     wmr reproduce        every experiment of the paper's section 4 → metrics, figures, report.md
+    wmr compare          every velocity loop and posture controller on the same tests → table, figures
     wmr bench            the per-control-step cost of the loops (plant, VNC acting/learning, drive)
 
 Settings: defaults reproduce the paper; `--config FILE.toml` overrides them ([train], [plant], [vnc]);
@@ -130,6 +131,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_common(r)
     r.add_argument("--cycles", type=int, help="training cycles (default 500; fewer for a quick look)")
+    c = sub.add_parser(
+        "compare",
+        help="DHP against PI, computed torque, SAC, pure pursuit, Kanayama, fuzzy: one table",
+        description="Every velocity loop × eqs. (27)/(28) and every posture controller (with the DHP loop and "
+        "the best classic loop) × every path, same seed and plant; metrics.json, report.md, figures.",
+    )
+    _add_common(c)
+    c.add_argument("--checkpoint", metavar="RUN_DIR", help="use this `wmr train` run's DHP (default: train one)")
+    c.add_argument("--cycles", type=int, help="DHP training cycles when no --checkpoint (default 500)")
+    c.add_argument("--sac-steps", type=int, dest="sac_steps", help="SAC steps per seed (default 30000; 0: no SAC)")
+    c.add_argument("--sac-seeds", type=int, dest="sac_seeds", help="SAC seeds (default 3)")
+    c.add_argument("--sac-setup", choices=("tuned", "defaults"), dest="sac_setup", help="SAC setup (default tuned)")
+    c.add_argument("--workers", type=int, help="processes for the SAC seeds (default: one per core)")
+    c.add_argument(
+        "--quick",
+        action="store_true",
+        help="a smoke run: 5 DHP cycles, a 2x2 tuning grid, one SAC seed of 300 steps (checks the plumbing)",
+    )
     b = sub.add_parser(
         "bench",
         help="per-control-step cost: plant, +VNC acting, +VNC learning, autonomous drive",
@@ -190,7 +209,7 @@ def _settings(args, *, base_file: Path | None = None):
     overrides: dict[str, dict] = {}
     if base_file is not None and base_file.is_file():
         for k, v in load_toml(base_file).items():
-            if k not in ("velocity_test", "drive_run"):  # what the run itself added
+            if k not in ("velocity_test", "drive_run", "compare_run"):  # what the run itself added
                 overrides[k] = dict(v)
     if args.config:
         for k, v in load_toml(args.config).items():
@@ -210,7 +229,15 @@ def _settings(args, *, base_file: Path | None = None):
     cli_planner = {"arc_gamma": getattr(args, "arc_line", None)}
     if getattr(args, "frozen", False):
         cli_vnc["learning"] = False
-    for section, vals in (("train", cli_train), ("vnc", cli_vnc), ("drive", cli_drive), ("planner", cli_planner)):
+    cli_compare = {k: getattr(args, k, None) for k in ("sac_steps", "sac_seeds", "sac_setup", "workers")}
+    sections = (
+        ("train", cli_train),
+        ("vnc", cli_vnc),
+        ("drive", cli_drive),
+        ("planner", cli_planner),
+        ("compare", cli_compare),
+    )
+    for section, vals in sections:
         for k, v in vals.items():
             if v is not None:
                 overrides.setdefault(section, {})[k] = v
@@ -326,6 +353,16 @@ def main(argv: list[str] | None = None) -> int:
             from wmr_sim.reproduce import reproduce
 
             reproduce(settings, out, progress=not args.quiet, sink=_sink(args))
+            print((out / "report.md").read_text())
+        elif args.command == "compare":
+            if args.checkpoint:
+                ckpt, settings = _from_checkpoint(args)
+            else:
+                ckpt, settings = None, _settings(args)
+            out = _new_out(args, "compare")
+            from wmr_sim.compare import compare
+
+            compare(settings, out, checkpoint=ckpt, quick=args.quick, progress=not args.quiet, sink=_sink(args))
             print((out / "report.md").read_text())
     except (ConfigError, runs.RunDirError, runs.CheckpointError) as exc:
         return fail(EXIT_BAD_INPUT, str(exc))

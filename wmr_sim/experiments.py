@@ -545,7 +545,7 @@ def drive(settings: Settings, checkpoint: str | Path, out: str | Path, *, sink: 
 
 
 # ------------------------------------------------------------------------------------ classic baselines
-def tune_velocity_baseline(settings: Settings, kind: str, plant=None):
+def tune_velocity_baseline(settings: Settings, kind: str, plant=None, **grids):
     """Tune PI or computed torque on the eq. (27) pattern only (`controllers.baselines.tune`).
 
     Score: RMS v / floor v + RMS ω / floor ω on one eq. (27) pass (the floors of DESIGN.md section 4).
@@ -566,4 +566,4 @@ def tune_velocity_baseline(settings: Settings, kind: str, plant=None):
             return float("inf")
         return ev / fv + ew / fw
 
-    return tune(cls, score)
+    return tune(cls, score, **grids)

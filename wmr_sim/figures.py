@@ -81,3 +81,22 @@ def learning_curve(rms_v: list[float], rms_w: list[float], floor: tuple[float, f
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
     return _save(fig, path)
+
+
+def comparison_figure(rows: dict, metrics, path: Path, *, title: str, ylabel: str) -> Path:
+    """Grouped bars: one group per controller, one bar per metric (log scale: errors span decades)."""
+    names = list(rows)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.7 * len(names) + 2), 3.6))
+    width = 0.8 / max(len(metrics), 1)
+    x = np.arange(len(names))
+    for i, m in enumerate(metrics):
+        vals = np.array([rows[n].get(m, np.nan) for n in names], dtype=float)
+        vals = np.where(np.isfinite(vals) & (vals > 0), vals, np.nan)
+        ax.bar(x + (i - (len(metrics) - 1) / 2) * width, vals, width, label=m)
+    ax.set_xticks(x, names, rotation=35, ha="right", fontsize=8)
+    ax.set_yscale("log")
+    ax.set_ylabel(ylabel)
+    ax.set_title(f"comparison: {title}")
+    ax.legend(fontsize=7, loc="best")
+    ax.grid(alpha=0.3, axis="y")
+    return _save(fig, path)

@@ -7,6 +7,12 @@
 - an episode follows a command pattern (eq. (27) by default) from rest, 1000 steps; it terminates early
   if the robot tips over or the simulator warns.
 
+Options for a fair model-free baseline (MEASUREMENTS.md: at the defaults above SAC never tracked; the
+±40 N m range is ~20× the torque tracking needs and the unbounded quadratic reward lets runaways
+dominate): ``observe_error=True`` appends the tracking errors (v_d − v, ω_d − ω) to the observation,
+``reward="bounded"`` gives −(1 − exp(−U/U_REF)) ∈ (−1, 0] instead of −U, and a smaller ``action_scale``.
+The registered id keeps the defaults of the issue (observation [v, ω, v_d, ω_d], reward −U, ±40 N m).
+
 Needs the optional extra ``rl`` (gymnasium); the core never imports this module.
 """
 
@@ -23,31 +29,50 @@ from wmr_sim.plant import Plant, PlantConfig, PlantWarning
 ENV_ID = "WMR-Velocity-v0"
 OBS_BOUND = 20.0
 """Observations are clipped to ±20 (m/s, rad/s): far beyond anything the robot reaches on its wheels."""
+U_REF = 0.01
+"""Scale of the bounded reward: U = 0.01 is a 0.2 m/s (or rad/s) error in one channel, eq. (12)."""
+REWARDS = ("utility", "bounded")
 
 
 class WMRVelocityEnv(gym.Env):
-    """The velocity loop as an RL task. Args: plant_config, pattern ("eq27" or "eq28"), action_scale [N m]."""
+    """The velocity loop as an RL task.
+
+    Args: plant_config, pattern ("eq27" or "eq28"), action_scale [N m] (the torque of action ±1),
+    observe_error (append v_d − v, ω_d − ω to the observation), reward ("utility": −U of eq. (12);
+    "bounded": −(1 − exp(−U/U_REF))).
+    """
 
     metadata = {"render_modes": []}
 
     def __init__(
-        self, plant_config: PlantConfig | None = None, *, pattern: str = "eq27", action_scale: float = 40.0
+        self,
+        plant_config: PlantConfig | None = None,
+        *,
+        pattern: str = "eq27",
+        action_scale: float = 40.0,
+        observe_error: bool = False,
+        reward: str = "utility",
     ) -> None:
         if pattern not in cmd.PATTERNS:
             raise ValueError(f"pattern must be one of {sorted(cmd.PATTERNS)}, got {pattern!r}")
         if not (np.isfinite(action_scale) and 0 < action_scale <= 1000):
             raise ValueError(f"action_scale must be in (0, 1000] N m, got {action_scale!r}")
+        if reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
         self.plant = Plant(plant_config)
         self.commands = cmd.PATTERNS[pattern]()
         self.action_scale = float(action_scale)
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(4,), dtype=np.float64)
+        self.observe_error = bool(observe_error)
+        self.reward_kind = reward
+        n_obs = 6 if self.observe_error else 4
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n_obs,), dtype=np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._n = 0
 
     def _obs(self) -> np.ndarray:
         v, w = self.plant.encoder_velocity()
         vd, wd = self.commands[min(self._n, len(self.commands) - 1)]
-        return np.clip(np.array([v, w, vd, wd], dtype=np.float64), -OBS_BOUND, OBS_BOUND)
+        return observation(v, w, vd, wd, self.observe_error)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -66,9 +91,16 @@ class WMRVelocityEnv(gym.Env):
         self._n += 1
         v, w = self.plant.true_velocity()
         U = 0.25 * ((v - target[0]) ** 2 + (w - target[1]) ** 2)  # eq. (12)
+        reward = -float(U) if self.reward_kind == "utility" else -float(-np.expm1(-U / U_REF))
         terminated = terminated or self.plant.tilt() > TIP_ANGLE
         truncated = self._n >= len(self.commands)
-        return self._obs(), -float(U), terminated, truncated, {"utility": U}
+        return self._obs(), reward, terminated, truncated, {"utility": U}
+
+
+def observation(v: float, w: float, vd: float, wd: float, observe_error: bool) -> np.ndarray:
+    """The environment's observation of (v, ω) measured and the command (v_d, ω_d), clipped to ±OBS_BOUND."""
+    obs = [v, w, vd, wd, vd - v, wd - w] if observe_error else [v, w, vd, wd]
+    return np.clip(np.array(obs, dtype=np.float64), -OBS_BOUND, OBS_BOUND)
 
 
 if ENV_ID not in gym.registry:

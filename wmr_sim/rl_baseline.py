@@ -5,43 +5,167 @@ interface (``reset()``, ``act(R, R_d)``) so the same episodes and metrics apply.
 saved as a plain `.npz` (`save_actor` / `load_actor`, ``allow_pickle=False``): stable-baselines3's own
 `.zip` carries pickled objects, which this project never loads.
 
+Two setups (`SACSetup`):
+- ``DEFAULTS``: the environment as the issue defines it (observation [v, ω, v_d, ω_d], reward −U,
+  actions ±40 N m) and SAC at stable-baselines3's defaults — what a user gets out of the box;
+- ``TUNED``: what a reasonable user would try next, chosen by `benchmarks/sac_tuning.py` on eq. (27)
+  evaluations only (never on eq. (28)): the tracking errors in the observation, the bounded reward,
+  a smaller action scale, smaller networks and a shorter horizon (README, "Baselines").
+
 Needs the optional extra ``rl`` (gymnasium, stable-baselines3).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 from stable_baselines3 import SAC
+from stable_baselines3.common.callbacks import BaseCallback
 
+from wmr_sim import commands as cmd
 from wmr_sim import runs
-from wmr_sim.gym_env import WMRVelocityEnv
-from wmr_sim.plant import PlantConfig
+from wmr_sim.gym_env import REWARDS, WMRVelocityEnv, observation
+from wmr_sim.plant import Plant, PlantConfig
+
+
+@dataclass(frozen=True)
+class SACSetup:
+    """The environment options and the SAC hyper-parameters of one baseline configuration."""
+
+    action_scale: float = 40.0
+    """N m of an action ±1."""
+    observe_error: bool = False
+    """Append v_d − v, ω_d − ω to the observation."""
+    reward: str = "utility"
+    """"utility" (−U of eq. (12)) or "bounded" (−(1 − exp(−U/U_REF)))."""
+    net: int = 256
+    """Hidden units per layer of actor and critics (two layers; stable-baselines3's default 256)."""
+    gamma: float = 0.99
+    """Discount (stable-baselines3's default 0.99; the VNC's η is 0.9)."""
+    learning_rate: float = 3e-4
+    learning_starts: int = 100
+    batch_size: int = 256
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.action_scale) and 0 < self.action_scale <= 1000):
+            raise ValueError(f"SACSetup.action_scale must be in (0, 1000] N m, got {self.action_scale!r}")
+        if self.reward not in REWARDS:
+            raise ValueError(f"SACSetup.reward must be one of {REWARDS}, got {self.reward!r}")
+        if not (isinstance(self.net, int) and 1 <= self.net <= 4096):
+            raise ValueError(f"SACSetup.net must be an integer in [1, 4096], got {self.net!r}")
+        if not 0 < self.gamma <= 1:
+            raise ValueError(f"SACSetup.gamma must be in (0, 1], got {self.gamma!r}")
+
+    def env(self, plant_config: PlantConfig | None = None, pattern: str = "eq27") -> WMRVelocityEnv:
+        return WMRVelocityEnv(
+            plant_config,
+            pattern=pattern,
+            action_scale=self.action_scale,
+            observe_error=self.observe_error,
+            reward=self.reward,
+        )
+
+    def sac_kwargs(self) -> dict:
+        return dict(
+            gamma=self.gamma,
+            learning_rate=self.learning_rate,
+            learning_starts=self.learning_starts,
+            batch_size=self.batch_size,
+            policy_kwargs=dict(net_arch=[self.net, self.net]),
+        )
+
+
+DEFAULTS = SACSetup()
+TUNED = SACSetup(action_scale=20.0, observe_error=True, reward="bounded", net=64, gamma=0.9, learning_starts=1000)
+"""Chosen by benchmarks/sac_tuning.py (eq. (27) evaluations; the grid and its scores are in the README)."""
+SETUPS = {"defaults": DEFAULTS, "tuned": TUNED}
 
 
 def make_sac(env: WMRVelocityEnv, *, seed: int = 0, **kwargs) -> SAC:
-    """SAC at stable-baselines3's defaults (MlpPolicy), CPU, seeded; `kwargs` override them."""
+    """SAC (MlpPolicy), CPU, seeded; `kwargs` override stable-baselines3's defaults."""
     opts = dict(seed=seed, device="cpu", verbose=0)
     opts.update(kwargs)
     return SAC("MlpPolicy", env, **opts)
 
 
+class _EvalCallback(BaseCallback):
+    """Every `every` steps: one deterministic eq. (27) episode → (steps, training wall s, RMS v, RMS ω)."""
+
+    def __init__(self, setup: SACSetup, plant_config: PlantConfig | None, every: int, progress=None) -> None:
+        super().__init__()
+        self.setup, self.every, self.progress = setup, int(every), progress
+        self.plant = Plant(plant_config)
+        self.history: list[tuple[int, float, float, float]] = []
+        self._t0 = time.perf_counter()
+        self._eval_s = 0.0
+
+    def _on_step(self) -> bool:
+        if self.every > 0 and self.num_timesteps % self.every == 0:
+            t = time.perf_counter()
+            loop = SACVelocityLoop(self.model, setup=self.setup)
+            ev, ew = evaluate(self.plant, loop, "eq27")
+            self._eval_s += time.perf_counter() - t
+            self.history.append((self.num_timesteps, self.train_wall_s, ev, ew))
+            if self.progress is not None:
+                self.progress(self.num_timesteps, ev, ew)
+        return True
+
+    @property
+    def train_wall_s(self) -> float:
+        return time.perf_counter() - self._t0 - self._eval_s
+
+
+def evaluate(plant: Plant, loop, pattern: str) -> tuple[float, float]:
+    """RMS (v, ω) of one episode of `pattern` (inf for an episode the plant ends early)."""
+    from wmr_sim.episodes import run_velocity_episode
+
+    try:
+        return run_velocity_episode(plant, loop, cmd.PATTERNS[pattern]()).rms
+    except Exception:  # a runaway (tip-over, simulator warning) scores worst
+        return float("inf"), float("inf")
+
+
 def train_sac(
-    steps: int, *, seed: int = 0, plant_config: PlantConfig | None = None, action_scale: float = 40.0, **kwargs
-) -> SAC:
-    """Train SAC for `steps` environment steps on eq. (27) episodes."""
-    env = WMRVelocityEnv(plant_config, pattern="eq27", action_scale=action_scale)
-    model = make_sac(env, seed=seed, **kwargs)
-    model.learn(total_timesteps=int(steps))
+    steps: int,
+    *,
+    seed: int = 0,
+    plant_config: PlantConfig | None = None,
+    setup: SACSetup = DEFAULTS,
+    eval_every: int = 0,
+    progress=None,
+    **kwargs,
+):
+    """Train SAC for `steps` environment steps on eq. (27) episodes.
+
+    Returns the model; with `eval_every` > 0 also records `model.wmr_history`, a list of
+    (steps, training wall s, eq. (27) RMS v, RMS ω) and `model.wmr_train_wall_s`.
+    `kwargs` override the setup's SAC hyper-parameters.
+    """
+    env = setup.env(plant_config)
+    opts = setup.sac_kwargs()
+    opts.update(kwargs)
+    model = make_sac(env, seed=seed, **opts)
+    cb = _EvalCallback(setup, plant_config, eval_every, progress)
+    model.learn(total_timesteps=int(steps), callback=cb)
+    model.wmr_history = cb.history
+    model.wmr_train_wall_s = cb.train_wall_s
+    model.wmr_setup = setup
     return model
 
 
-def save_actor(model: SAC, path: str | Path, *, action_scale: float) -> None:
-    """The actor's parameters as arrays (no pickle), with the action scale."""
+def save_actor(model: SAC, path: str | Path, *, setup: SACSetup | None = None, action_scale: float | None = None):
+    """The actor's parameters as arrays (no pickle), with the setup's environment options."""
+    setup = setup or getattr(model, "wmr_setup", DEFAULTS)
+    if action_scale is not None:
+        setup = dataclasses.replace(setup, action_scale=float(action_scale))
     arrays = {f"actor.{k}": v.detach().cpu().numpy() for k, v in model.policy.actor.state_dict().items()}
-    arrays["action_scale"] = np.array(float(action_scale))
+    arrays["action_scale"] = np.array(float(setup.action_scale))
+    arrays["observe_error"] = np.array(bool(setup.observe_error))
     runs.save_npz(path, arrays)
 
 
@@ -55,18 +179,21 @@ def load_actor(model: SAC, path: str | Path) -> float:
 
 
 class SACVelocityLoop:
-    """The SAC actor as a velocity loop: [v, ω, v_d, ω_d] → deterministic action × action_scale [N m]."""
+    """The SAC actor as a velocity loop: the environment's observation → deterministic action × action_scale."""
 
     name = "sac"
 
-    def __init__(self, model: SAC, *, action_scale: float = 40.0) -> None:
-        self.model, self.action_scale = model, float(action_scale)
+    def __init__(self, model: SAC, *, action_scale: float | None = None, setup: SACSetup | None = None) -> None:
+        setup = setup or getattr(model, "wmr_setup", DEFAULTS)
+        self.model = model
+        self.action_scale = float(setup.action_scale if action_scale is None else action_scale)
+        self.observe_error = setup.observe_error
 
     def reset(self) -> None:
         """Stateless (the actor is a feed-forward net)."""
 
     def act(self, R, R_d):
-        obs = np.array([R[0], R[1], R_d[0], R_d[1]], dtype=np.float64)
+        obs = observation(float(R[0]), float(R[1]), float(R_d[0]), float(R_d[1]), self.observe_error)
         action, _ = self.model.predict(obs, deterministic=True)
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         return float(a[0] * self.action_scale), float(a[1] * self.action_scale)

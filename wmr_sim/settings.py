@@ -1,7 +1,8 @@
 """Typed settings of the `wmr` commands, read from TOML and overridden by the CLI.
 
-A settings file has one table per part: ``[plant]`` (`PlantConfig`), ``[vnc]`` (`VNCConfig`) and
-``[train]`` (`TrainSettings`). Unknown tables or keys are an error that names them.
+A settings file has one table per part: ``[plant]`` (`PlantConfig`), ``[vnc]`` (`VNCConfig`),
+``[train]`` (`TrainSettings`), ``[inverse]``, ``[planner]``, ``[drive]`` and ``[compare]``. Unknown tables
+or keys are an error that names them.
 """
 
 from __future__ import annotations
@@ -89,6 +90,39 @@ class DriveSettings:
             )
 
 
+SAC_SETUPS = ("tuned", "defaults")
+
+
+@dataclass(frozen=True)
+class CompareSettings:
+    """Settings of `wmr compare` (issue 5): the model-free baseline's budget and the tracking levels."""
+
+    sac_steps: int = 30000
+    """Environment steps SAC trains for, per seed (0: leave SAC out)."""
+    sac_seeds: int = 3
+    """SAC seeds (train.seed, train.seed + 1, ...); the table reports their mean, the report each."""
+    sac_setup: Literal["tuned", "defaults"] = "tuned"
+    """`wmr_sim.rl_baseline.TUNED` (the documented tuning) or stable-baselines3's defaults."""
+    sac_eval_every: int = 2500
+    """Steps between SAC's eq. (27) evaluations (steps and wall time to reach each tracking level)."""
+    workers: int = 0
+    """Processes training SAC seeds side by side (0: one per core, at most sac_seeds)."""
+    levels: tuple[float, ...] = (0.05, 0.03, 0.02, 0.01)
+    """Eq. (27) RMS v levels [m/s] for the steps-and-wall-time-to-reach table."""
+
+    def __post_init__(self) -> None:
+        _int_range("compare.sac_steps", self.sac_steps, 0, 100_000_000)
+        _int_range("compare.sac_seeds", self.sac_seeds, 1, 100)
+        _int_range("compare.sac_eval_every", self.sac_eval_every, 1, 100_000_000)
+        _int_range("compare.workers", self.workers, 0, 1024)
+        if self.sac_setup not in SAC_SETUPS:
+            raise ConfigError(f"compare.sac_setup must be one of {list(SAC_SETUPS)}, got {self.sac_setup!r}")
+        if not self.levels or not all(
+            isinstance(x, int | float) and math.isfinite(x) and x > 0 for x in self.levels
+        ):
+            raise ConfigError(f"compare.levels must be positive numbers [m/s], got {self.levels!r}")
+
+
 @dataclass(frozen=True)
 class Settings:
     """Everything a run needs; `config.toml` of a run directory holds exactly this."""
@@ -99,6 +133,7 @@ class Settings:
     inverse: InverseModelConfig = InverseModelConfig()
     planner: PlannerConfig = PlannerConfig()
     drive: DriveSettings = DriveSettings()
+    compare: CompareSettings = CompareSettings()
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return {name: _as_toml_table(getattr(self, name)) for name in _SECTIONS}
@@ -115,6 +150,7 @@ _SECTIONS = {
     "inverse": InverseModelConfig,
     "planner": PlannerConfig,
     "drive": DriveSettings,
+    "compare": CompareSettings,
 }
 
 

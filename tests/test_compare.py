@@ -1,0 +1,88 @@
+"""`wmr compare` (issue 5): every controller × experiment key, the report's tables, the figures."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from wmr_sim.cli import main
+from wmr_sim.compare import (
+    DRIVE_EXPERIMENTS,
+    DRIVE_METRICS,
+    LEARNED_METRICS,
+    POSTURES,
+    VELOCITY_EXPERIMENTS,
+    VELOCITY_METRICS,
+    levels_reached,
+    torque_rate_rms,
+)
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("compare") / "c"
+    rc = main(["compare", "--quick", "--out", str(out), "--quiet", "--no-rerun"])
+    return rc, out
+
+
+def test_quick_compare_writes_every_key(run):
+    rc, out = run
+    assert rc == 0
+    m = json.loads((out / "metrics.json").read_text())
+    best = m["comparison.best_classic_velocity_loop"]
+    assert best in ("pi", "computed_torque")
+    missing = []
+    for exp in VELOCITY_EXPERIMENTS:
+        for ctrl in ("dhp", "dhp_frozen", "pi", "computed_torque", "sac"):
+            keys = list(VELOCITY_METRICS) + (list(LEARNED_METRICS) if ctrl in ("dhp", "dhp_frozen", "sac") else [])
+            missing += [f"comparison.{exp}.{ctrl}.{k}" for k in keys if f"comparison.{exp}.{ctrl}.{k}" not in m]
+    for exp in DRIVE_EXPERIMENTS:
+        for posture in POSTURES:
+            for loop in ("dhp", best):
+                for k in DRIVE_METRICS:
+                    if k == "overshoot_m" and "right_turn" not in exp:
+                        continue  # only paths with a corner have an overshoot
+                    key = f"comparison.{exp}.{posture}+{loop}.{k}"
+                    if key not in m:
+                        missing.append(key)
+    assert not missing, missing
+    # the classic loops track the training pattern far below the one-step-lag floor (they see R_d's change)
+    assert m["comparison.eq27.computed_torque.rms_v"] < 0.0044
+    assert m["comparison.eq28.sac.training_steps"] == 300
+    assert m["comparison.eq28.dhp.training_steps"] == 5 * 1000
+    for ctrl in ("pi", "computed_torque"):
+        assert math.isfinite(m[f"comparison.eq28.{ctrl}.rms_v"])
+        assert m[f"comparison.eq28.{ctrl}.peak_torque_nm"] <= 40.0 + 1e-9
+
+
+def test_quick_compare_writes_the_report_and_a_figure_per_experiment(run):
+    _, out = run
+    text = (out / "report.md").read_text()
+    for title in ("Eq. (27)", "Eq. (28)", "Eq. (29)", "Right turn, no arc-line", "arc-line γ", "Eq. (30)"):
+        assert title in text, title
+    assert "| sac |" in text and "| kanayama+dhp |" in text and "Steps (and training wall seconds)" in text
+    for exp in (*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS):
+        assert (out / "figures" / f"compare_{exp}.png").read_bytes()[:8] == PNG_MAGIC
+    assert (out / "sac" / "actor_seed0.npz").is_file()
+    assert (out / "dhp" / "checkpoint" / "vnc.npz").is_file()
+
+
+def test_levels_and_torque_rate():
+    hist = [(1000, 1.0, 0.2), (2000, 2.0, 0.04), (3000, 3.0, 0.015)]
+    got = levels_reached(hist, (0.05, 0.02, 0.01))
+    assert [g["steps"] for g in got] == [2000, 3000, None]
+    assert got[0]["wall_s"] == 2.0 and got[2]["wall_s"] is None
+    tau = np.array([[0.0, 0.0], [1.0, -1.0], [1.0, -1.0]])
+    assert torque_rate_rms(tau) == pytest.approx(math.sqrt(0.5))
+
+
+def test_bad_compare_settings_exit_2(tmp_path, capsys):
+    assert main(["compare", "--sac-steps", "-1", "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    assert "compare.sac_steps" in capsys.readouterr().err
+    assert main(["compare", "--workers", "-3", "--out", str(tmp_path / "y"), "--quiet"]) == 2
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()

@@ -1,0 +1,435 @@
+"""`wmr compare`: every controller on the same plant, commands, paths, seed and metrics (issue 5).
+
+Velocity loops (measurements and (v_d, ω_d) in, wheel torques out) × the velocity tests:
+
+- ``dhp``: the trained VNC, learning on (as in the paper's tests); ``dhp_frozen``: its weights frozen;
+- ``pi`` and ``computed_torque`` (`controllers.baselines`), each tuned automatically on eq. (27) only
+  (`wmr_sim.experiments.tune_velocity_baseline`);
+- ``sac``: stable-baselines3 SAC (`wmr_sim.rl_baseline`), `compare.sac_seeds` seeds of
+  `compare.sac_steps` steps each on eq. (27); its row is the mean over seeds.
+
+on ``eq27`` (the training pattern; for DHP one more cycle after training) and ``eq28`` (the test).
+
+Posture controllers (pose, path and planner data in, (v_d, ω_d) out) — ``pnc``, ``fuzzy``,
+``pure_pursuit``, ``kanayama`` — each with the DHP velocity loop and with the best classic loop (the
+lower eq. (27) tuning score, so the choice never sees a test), × the paths ``cosine`` (eq. (29)),
+``right_turn`` (no arc-line), ``right_turn_arc_line`` (γ = 1.1) and ``decaying_sine`` (eq. (30)).
+A drive's controller is named ``<posture>+<velocity loop>``.
+
+metrics.json holds ``comparison.<experiment>.<controller>.<metric>``; report.md a table per experiment
+and the steps and wall time each learned controller needed to reach eq. (27) tracking levels;
+figures/compare_<experiment>.png a bar chart per experiment.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from wmr_sim import commands as cmd
+from wmr_sim import runs
+from wmr_sim.episodes import PlantFault, run_velocity_episode
+from wmr_sim.settings import Settings, dump_toml
+
+VELOCITY_EXPERIMENTS = {"eq27": cmd.supervised_drive, "eq28": cmd.velocity_test}
+ARC_GAMMA = 1.1
+"""The arc-line radius of the paper's Fig. 11 (as `wmr reproduce`)."""
+DRIVE_EXPERIMENTS = {  # experiment → (path, arc-line γ; None: the planner settings')
+    "cosine": ("cosine", None),
+    "right_turn": ("right_turn", 0.0),
+    "right_turn_arc_line": ("right_turn", ARC_GAMMA),
+    "decaying_sine": ("decaying_sine", None),
+}
+POSTURES = ("pnc", "fuzzy", "pure_pursuit", "kanayama")
+CLASSIC = ("pi", "computed_torque")
+VELOCITY_METRICS = (
+    "rms_v",
+    "rms_w",
+    "rms_v_settled",
+    "rms_w_settled",
+    "peak_torque_nm",
+    "torque_rate_rms",
+)
+DRIVE_METRICS = (
+    "rms_cross_track_m",
+    "max_cross_track_m",
+    "overshoot_m",
+    "completion_s",
+    "peak_torque_nm",
+    "torque_rate_rms",
+)
+LEARNED_METRICS = ("training_steps", "training_wall_s")
+QUICK_GRIDS = dict(kp_grid=(20.0, 50.0), ratio_grid=(0.0, 10.0))
+"""`--quick`: a 2 × 2 tuning grid instead of 6 × 5 (checks the plumbing, not the gains)."""
+QUICK_SAC_STEPS = 300
+
+
+def torque_rate_rms(torque: np.ndarray) -> float:
+    """RMS of the per-step torque change over both wheels [N m per step] (how hard a loop works the motors)."""
+    if len(torque) < 2:
+        return float("nan")
+    return float(np.sqrt(np.mean(np.diff(torque, axis=0) ** 2)))
+
+
+def velocity_row(plant, loop, commands: np.ndarray, feedback: str) -> dict:
+    """The velocity metrics of one episode; a fault (divergence, tip-over) gives NaNs and `failure`."""
+    from controllers.vnc import DivergenceError
+    from wmr_sim.experiments import velocity_metrics
+
+    try:
+        ep = run_velocity_episode(plant, loop, commands, feedback=feedback)
+    except (PlantFault, DivergenceError) as exc:
+        return {**{k: float("nan") for k in VELOCITY_METRICS}, "failure": str(exc)}
+    row = {k.split(".", 1)[1]: v for k, v in velocity_metrics(ep, "x").items()}
+    row["torque_rate_rms"] = torque_rate_rms(ep.torque)
+    return {k: row[k] for k in VELOCITY_METRICS}
+
+
+def _log(msg: str, enabled: bool) -> None:
+    if enabled:
+        print(f"wmr compare: {msg}", file=sys.stderr, flush=True)
+
+
+def _sac_job(seed: int, steps: int, setup_name: str, plant_cfg, eval_every: int, feedback: str, actor: str) -> dict:
+    """Train one SAC seed and test it (a process-pool task: imports torch/SB3 only here)."""
+    import torch
+
+    from wmr_sim import rl_baseline as rl
+    from wmr_sim.plant import Plant
+
+    torch.set_num_threads(1)
+    setup = rl.SETUPS[setup_name]
+    if steps < 4 * setup.learning_starts:  # a tiny budget (tests, --quick) still has updates to do
+        setup = dataclasses.replace(setup, learning_starts=max(1, steps // 4), batch_size=min(setup.batch_size, 64))
+    model = rl.train_sac(steps, seed=seed, plant_config=plant_cfg, setup=setup, eval_every=eval_every)
+    rl.save_actor(model, actor, setup=setup)
+    plant = Plant(plant_cfg)
+    rows = {
+        exp: velocity_row(plant, rl.SACVelocityLoop(model, setup=setup), pattern(), feedback)
+        for exp, pattern in VELOCITY_EXPERIMENTS.items()
+    }
+    return {"seed": seed, "rows": rows, "history": model.wmr_history, "wall_s": model.wmr_train_wall_s}
+
+
+def _run_sac(settings: Settings, out: Path, *, steps: int, seeds: int, progress: bool) -> list[dict]:
+    c = settings.compare
+    workers = c.workers or (os.cpu_count() or 1)
+    workers = max(1, min(workers, seeds))
+    (out / "sac").mkdir(parents=True, exist_ok=True)
+    jobs = [
+        (
+            settings.train.seed + k,
+            steps,
+            c.sac_setup,
+            settings.plant,
+            min(c.sac_eval_every, steps),
+            settings.train.feedback,
+            str(out / "sac" / f"actor_seed{settings.train.seed + k}.npz"),
+        )
+        for k in range(seeds)
+    ]
+    _log(f"SAC ({c.sac_setup}): {seeds} seed(s) × {steps} steps on {workers} process(es)", progress)
+    if workers == 1:
+        results = [_sac_job(*j) for j in jobs]
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            results = list(pool.map(_sac_job, *zip(*jobs, strict=True)))
+    for r in results:
+        e = r["rows"]["eq28"]
+        _log(
+            f"  SAC seed {r['seed']}: {r['wall_s']:.0f} s, eq. (28) RMS v {e['rms_v']:.4f} ω {e['rms_w']:.4f}", progress
+        )
+    return results
+
+
+def _mean_rows(rows: list[dict]) -> dict:
+    out = {}
+    for k in VELOCITY_METRICS:
+        vals = np.array([r[k] for r in rows], dtype=float)
+        ok = vals[np.isfinite(vals)]
+        out[k] = float(ok.mean()) if len(ok) else float("nan")
+        if k in ("rms_v", "rms_w"):
+            out[k + "_std"] = float(ok.std()) if len(ok) else float("nan")
+    out["seeds"] = len(rows)
+    out["failed_seeds"] = sum(1 for r in rows if "failure" in r)
+    return out
+
+
+def levels_reached(history: list[tuple[int, float, float]], levels) -> list[dict]:
+    """For each RMS v level, the first (steps, wall s) of `history` [(steps, wall_s, rms_v), ...] at or below it."""
+    out = []
+    for level in levels:
+        hit = next(((s, w) for s, w, v in history if v <= level), None)
+        out.append({"level": float(level), "steps": hit[0] if hit else None, "wall_s": hit[1] if hit else None})
+    return out
+
+
+def dhp_history(train_metrics: dict, steps_per_cycle: int) -> list[tuple[int, float, float]]:
+    """DHP's learning curve as (steps, wall s, eq. (27) RMS v of that cycle); wall spread evenly over cycles."""
+    by_cycle = train_metrics.get("train.rms_v_by_cycle", [])
+    wall = float(train_metrics.get("timing.train_wall_s", float("nan")))
+    n = max(len(by_cycle), 1)
+    return [((c + 1) * steps_per_cycle, wall * (c + 1) / n, float(v)) for c, v in enumerate(by_cycle)]
+
+
+def run_comparison(
+    settings: Settings,
+    vnc,
+    inverse,
+    *,
+    train_metrics: dict,
+    out: Path,
+    sac_steps: int,
+    quick: bool = False,
+    progress: bool = True,
+) -> tuple[dict, dict]:
+    """Run every controller × experiment; returns (metrics ``comparison.*``, details for the report)."""
+    from controllers.baselines import ComputedTorqueLoop, PIVelocityLoop
+    from wmr_sim.experiments import drive_metrics, make_plant, make_vnc, run_drive, tune_velocity_baseline
+
+    plant = make_plant(settings)
+    dt, lim, feedback = settings.plant.dt, settings.plant.torque_limit, settings.train.feedback
+    table: dict[str, dict[str, dict]] = {}
+    details: dict = {"tuning": {}}
+    steps_per_cycle = len(cmd.supervised_drive())
+    dhp_steps = len(train_metrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle
+    dhp_wall = float(train_metrics.get("timing.train_wall_s", float("nan")))
+
+    state = vnc.state_dict()
+
+    def fresh_vnc(learning: bool = True):  # the trained weights in a new controller for every episode
+        v = make_vnc(settings)
+        v.load_state_dict(state)
+        v.learning = learning
+        return v
+
+    loops = {"dhp": fresh_vnc, "dhp_frozen": lambda: fresh_vnc(False)}
+    scores = {}
+    for kind, cls in (("pi", PIVelocityLoop), ("computed_torque", ComputedTorqueLoop)):
+        t0 = time.perf_counter()
+        gains, tried = tune_velocity_baseline(settings, kind, plant=plant, **(QUICK_GRIDS if quick else {}))
+        scores[kind] = min(s for _, s in tried)
+        details["tuning"][kind] = {
+            "kp": gains.kp,
+            "ki": gains.ki,
+            "score": scores[kind],
+            "grid_points": len(tried),
+            "wall_s": time.perf_counter() - t0,
+        }
+        loops[kind] = lambda c=cls, g=gains: c(g, dt=dt, torque_limit=lim)
+        _log(f"{kind} tuned on eq. (27): Kp {gains.kp:g}/s, Ki {gains.ki:g}/s² (score {scores[kind]:.2f})", progress)
+    best = min(CLASSIC, key=lambda k: scores[k])
+    details["best_classic"] = best
+
+    for exp, pattern in VELOCITY_EXPERIMENTS.items():
+        commands = pattern()
+        table[exp] = {}
+        for name, make in loops.items():
+            table[exp][name] = velocity_row(plant, make(), commands, feedback)
+            if name.startswith("dhp"):
+                table[exp][name].update(training_steps=dhp_steps, training_wall_s=dhp_wall)
+        _log(f"{exp}: " + ", ".join(f"{n} v {r['rms_v']:.4f}" for n, r in table[exp].items()), progress)
+
+    histories = {"dhp": dhp_history(train_metrics, steps_per_cycle)}
+    if sac_steps > 0 and settings.train.plant != "mujoco":
+        details["sac_skipped"] = "SAC trains on the MuJoCo plant only (train.plant is not 'mujoco')"
+    elif sac_steps > 0:
+        seeds = 1 if quick else settings.compare.sac_seeds
+        results = _run_sac(settings, out, steps=sac_steps, seeds=seeds, progress=progress)
+        details["sac"] = [
+            {
+                "seed": r["seed"],
+                "wall_s": r["wall_s"],
+                **{f"{e}.{k}": v for e in r["rows"] for k, v in r["rows"][e].items()},
+            }
+            for r in results
+        ]
+        for exp in VELOCITY_EXPERIMENTS:
+            table[exp]["sac"] = _mean_rows([r["rows"][exp] for r in results])
+            table[exp]["sac"].update(
+                training_steps=sac_steps, training_wall_s=float(np.mean([r["wall_s"] for r in results]))
+            )
+        for r in results:
+            histories[f"sac_seed{r['seed']}"] = [(s, w, v) for s, w, v, _ in r["history"]]
+        details["sac_setup"] = settings.compare.sac_setup
+        details["sac_steps"] = sac_steps
+    details["levels"] = {name: levels_reached(h, settings.compare.levels) for name, h in histories.items()}
+
+    for exp, (path_name, gamma) in DRIVE_EXPERIMENTS.items():
+        table[exp] = {}
+        for posture in POSTURES:
+            for loop_name in ("dhp", best):
+                ep, ref = run_drive(
+                    settings,
+                    loops[loop_name](),
+                    inverse,
+                    path_name=path_name,
+                    posture=posture,
+                    arc_gamma=gamma,
+                    start_heading=None,
+                    plant=plant,
+                )
+                row = {k.split(".", 1)[1]: v for k, v in drive_metrics(ep, ref, "x").items()}
+                row["torque_rate_rms"] = torque_rate_rms(ep.torque)
+                table[exp][f"{posture}+{loop_name}"] = row
+        _log(f"{exp}: " + ", ".join(f"{n} {r['rms_cross_track_m']:.4f} m" for n, r in table[exp].items()), progress)
+
+    metrics = {
+        f"comparison.{exp}.{ctrl}.{k}": v
+        for exp, rows in table.items()
+        for ctrl, row in rows.items()
+        for k, v in row.items()
+    }
+    metrics["comparison.best_classic_velocity_loop"] = best
+    for name, rows in details["levels"].items():
+        metrics[f"comparison.levels.{name}"] = rows
+    details["table"] = table
+    return metrics, details
+
+
+def compare(
+    settings: Settings,
+    out: str | Path,
+    *,
+    checkpoint: str | Path | None = None,
+    quick: bool = False,
+    progress: bool = True,
+    sink=None,
+) -> dict:
+    """`wmr compare`: train DHP (or load `checkpoint`), then `run_comparison`; writes the run directory."""
+    from wmr_sim.experiments import load_inverse_model, load_trained, train
+
+    out = runs.prepare_out_dir(out)
+    if quick:
+        settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, cycles=5))
+    sac_steps = QUICK_SAC_STEPS if quick and settings.compare.sac_steps else settings.compare.sac_steps
+    runs.write_text(
+        out / "config.toml",
+        dump_toml({**settings.to_dict(), "compare_run": {"checkpoint": str(checkpoint or ""), "quick": quick}}),
+    )
+    t0 = time.perf_counter()
+    if checkpoint is None:
+        _log(f"training DHP: {settings.train.cycles} cycles of eq. (27) → {out / 'dhp'}", progress)
+        train_metrics = train(settings, out / "dhp", progress=progress, sink=sink)
+        checkpoint = out / "dhp"
+    else:
+        mfile = Path(checkpoint) / "metrics.json"
+        import json
+
+        train_metrics = json.loads(mfile.read_text()) if mfile.is_file() else {}
+    vnc = load_trained(checkpoint, settings)
+    inverse = load_inverse_model(checkpoint, settings)
+    metrics, details = run_comparison(
+        settings,
+        vnc,
+        inverse,
+        train_metrics=train_metrics,
+        out=out,
+        sac_steps=sac_steps,
+        quick=quick,
+        progress=progress,
+    )
+    metrics["timing.compare_wall_s"] = time.perf_counter() - t0
+    runs.write_json(out / "metrics.json", metrics)
+    runs.write_json(out / "details.json", {k: v for k, v in details.items() if k != "table"})
+    figures(details["table"], out / "figures")
+    runs.write_text(out / "report.md", "# Controller comparison (`wmr compare`)\n\n" + report(details, settings))
+    _log(f"done in {metrics['timing.compare_wall_s']:.0f} s → {out}/report.md", progress)
+    return metrics
+
+
+# ------------------------------------------------------------------------------------------- outputs
+def figures(table: dict, figs: Path) -> list[Path]:
+    """A bar chart per experiment: RMS v and ω (velocity tests) or RMS and max cross-track (drives)."""
+    from wmr_sim.figures import comparison_figure
+
+    made = []
+    for exp, rows in table.items():
+        if exp in VELOCITY_EXPERIMENTS:
+            metrics = ("rms_v", "rms_w", "rms_v_settled", "rms_w_settled")
+            ylabel = "RMS error [m/s, rad/s]"
+        else:
+            metrics = ("rms_cross_track_m", "max_cross_track_m") + (("overshoot_m",) if "right_turn" in exp else ())
+            ylabel = "cross-track error [m]"
+        made.append(comparison_figure(rows, metrics, figs / f"compare_{exp}.png", title=exp, ylabel=ylabel))
+    return made
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "—"
+        return f"{v:.4f}" if abs(v) < 100 else f"{v:.0f}"
+    return str(v)
+
+
+_TITLES = {
+    "eq27": "Eq. (27), the training pattern (DHP: one more cycle after training; classic loops: their tuning run)",
+    "eq28": "Eq. (28), the velocity test",
+    "cosine": "Eq. (29) cosine path",
+    "right_turn": "Right turn, no arc-line",
+    "right_turn_arc_line": f"Right turn, arc-line γ = {ARC_GAMMA}",
+    "decaying_sine": "Eq. (30) decaying sinusoid",
+}
+
+
+def report(details: dict, settings: Settings) -> str:
+    """The comparison as Markdown: tuned gains, a table per experiment, tracking levels reached."""
+    table = details["table"]
+    lines = []
+    t = details["tuning"]
+    lines.append(
+        "Classic loops tuned on eq. (27) only (grid of Kp × Ki/Kp, score RMS v/floor + RMS ω/floor): "
+        + "; ".join(f"{k} Kp {v['kp']:g}/s, Ki {v['ki']:g}/s² (score {v['score']:.2f})" for k, v in t.items())
+        + f". Best classic loop (used under the posture controllers): **{details['best_classic']}**."
+    )
+    if "sac" in details:
+        seeds = ", ".join(
+            f"seed {r['seed']}: eq28 v {r['eq28.rms_v']:.4f} ω {r['eq28.rms_w']:.4f} ({r['wall_s']:.0f} s)"
+            for r in details["sac"]
+        )
+        lines.append(
+            f"\nSAC: setup `{details['sac_setup']}` (`wmr_sim.rl_baseline`), {details['sac_steps']} steps per seed; "
+            f"the row is the mean over {len(details['sac'])} seed(s) ({seeds})."
+        )
+    elif "sac_skipped" in details:
+        lines.append(f"\nSAC left out: {details['sac_skipped']}.")
+    else:
+        lines.append("\nSAC left out (compare.sac_steps = 0; `wmr compare` trains it).")
+    for exp, rows in table.items():
+        cols = VELOCITY_METRICS if exp in VELOCITY_EXPERIMENTS else DRIVE_METRICS
+        cols = [c for c in cols if any(c in r for r in rows.values())]
+        extra = [c for c in LEARNED_METRICS if any(c in r for r in rows.values())]
+        lines += ["", f"### {_TITLES.get(exp, exp)}", "", "| controller | " + " | ".join(cols + extra) + " |"]
+        lines.append("|" + " --- |" * (1 + len(cols) + len(extra)))
+        for name, r in rows.items():
+            cells = [_fmt(r.get(c, float("nan"))) for c in cols + extra]
+            note = f" ({r['failure']})" if r.get("failure") else ""
+            lines.append(f"| {name}{note} | " + " | ".join(cells) + " |")
+    lv = details.get("levels", {})
+    if lv:
+        levels = [x["level"] for x in next(iter(lv.values()))]
+        lines += ["", "### Steps (and training wall seconds) to reach an eq. (27) RMS v level", ""]
+        lines.append(
+            "DHP: the RMS of each training cycle (learning on); SAC: a deterministic eq. (27) episode every "
+            f"{settings.compare.sac_eval_every} steps. — : not reached within the budget."
+        )
+        lines += ["", "| controller | " + " | ".join(f"≤ {x:g} m/s" for x in levels) + " |"]
+        lines.append("|" + " --- |" * (1 + len(levels)))
+        for name, rows in lv.items():
+            cells = [f"{r['steps']} ({r['wall_s']:.0f} s)" if r["steps"] is not None else "—" for r in rows]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
