@@ -194,7 +194,7 @@ def run_comparison(
 ) -> tuple[dict, dict]:
     """Run every controller × experiment; returns (metrics ``comparison.*``, details for the report)."""
     from controllers.baselines import ComputedTorqueLoop, PIVelocityLoop
-    from wmr_sim.experiments import drive_metrics, make_plant, make_vnc, run_drive, tune_velocity_baseline
+    from wmr_sim.experiments import clone_vnc, drive_metrics, make_plant, run_drive, tune_velocity_baseline
 
     plant = make_plant(settings)
     dt, lim, feedback = settings.plant.dt, settings.plant.torque_limit, settings.train.feedback
@@ -204,15 +204,10 @@ def run_comparison(
     dhp_steps = len(train_metrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle
     dhp_wall = float(train_metrics.get("timing.train_wall_s", float("nan")))
 
-    state = vnc.state_dict()
-
-    def fresh_vnc(learning: bool = True):  # the trained weights in a new controller for every episode
-        v = make_vnc(settings)
-        v.load_state_dict(state)
-        v.learning = learning
-        return v
-
-    loops = {"dhp": fresh_vnc, "dhp_frozen": lambda: fresh_vnc(False)}
+    loops = {  # the trained weights in a new controller for every episode
+        "dhp": lambda: clone_vnc(vnc, learning=True),
+        "dhp_frozen": lambda: clone_vnc(vnc, learning=False),
+    }
     scores = {}
     for kind, cls in (("pi", PIVelocityLoop), ("computed_torque", ComputedTorqueLoop)):
         t0 = time.perf_counter()

@@ -47,6 +47,14 @@ def make_vnc(settings: Settings, *, seed: int | None = None) -> VNC:
     return VNC(settings.vnc, model=model, rng=np.random.default_rng(seed))
 
 
+def clone_vnc(vnc: VNC, *, learning: bool | None = None) -> VNC:
+    """A new VNC with `vnc`'s settings, model and learned state (each experiment starts from the trained weights)."""
+    new = VNC(vnc.config, model=vnc.model, rng=np.random.default_rng(0))
+    new.load_state_dict(vnc.state_dict())
+    new.learning = vnc.learning if learning is None else learning
+    return new
+
+
 def checkpoint_meta(settings: Settings, cycles_done: int) -> dict:
     return {
         "vnc": settings.vnc.to_dict(),

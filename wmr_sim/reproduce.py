@@ -5,6 +5,8 @@
 3. autonomous drive on eq. (29) with PNC, the fuzzy controller shadowing it on the same inputs → Fig. 10a/10b
 4. the right turn without and with arc-line (γ = 1.1) → Fig. 11
 5. eq. (30) with PNC and with the fuzzy controller → Fig. 12
+6. a summary of `wmr compare` with the trained VNC and PNC (every classic velocity loop and posture
+   controller; SAC, which needs minutes of training per seed, is left to `wmr compare`)
 
 Each experiment starts from the trained weights (a fresh copy), the VNC learning on, the PNC frozen.
 Writes metrics.json (DESIGN.md section 4 keys), figures/*.png, trajectories.npz and report.md.
@@ -12,7 +14,6 @@ Writes metrics.json (DESIGN.md section 4 keys), figures/*.png, trajectories.npz 
 
 from __future__ import annotations
 
-import copy
 import sys
 import time
 from pathlib import Path
@@ -23,6 +24,7 @@ from wmr_sim import commands as cmd
 from wmr_sim import figures, runs
 from wmr_sim.episodes import run_velocity_episode
 from wmr_sim.experiments import (
+    clone_vnc,
     drive_metrics,
     load_inverse_model,
     load_trained,
@@ -101,7 +103,7 @@ def _reproduce(settings: Settings, out: Path, progress: bool, rec: Recording) ->
 
     _log("velocity test (eq. 28), learning on", progress)
     ep = run_velocity_episode(
-        plant, copy.deepcopy(trained), cmd.velocity_test(), feedback=settings.train.feedback, detail=rec.enabled
+        plant, clone_vnc(trained), cmd.velocity_test(), feedback=settings.train.feedback, detail=rec.enabled
     )
     rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
     metrics.update(velocity_metrics(ep, "velocity_test"))
@@ -114,7 +116,7 @@ def _reproduce(settings: Settings, out: Path, progress: bool, rec: Recording) ->
     )
 
     def drive(key: str, **kw):
-        e, path = run_drive(settings, copy.deepcopy(trained), inverse, plant=plant, detail=rec.enabled, **kw)
+        e, path = run_drive(settings, clone_vnc(trained), inverse, plant=plant, detail=rec.enabled, **kw)
         record_drive(rec, e, path, settings, key, plant, arc_gamma=kw.get("arc_gamma"))
         metrics.update(drive_metrics(e, path, key))
         for name, arr in vars(e).items():
@@ -171,10 +173,19 @@ def _reproduce(settings: Settings, out: Path, progress: bool, rec: Recording) ->
         title="decaying sinusoidal path, eq. (30) (Fig. 12)",
     )
 
+    _log("the baselines: wmr compare without SAC", progress)
+    from wmr_sim import compare
+
+    cm, details = compare.run_comparison(
+        settings, trained, inverse, train_metrics=metrics, out=out, sac_steps=0, progress=progress
+    )
+    metrics.update(cm)
+    compare.figures(details["table"], figs)
+
     metrics["timing.reproduce_wall_s"] = time.perf_counter() - t_start
     runs.write_json(out / "metrics.json", metrics)
     runs.save_npz(out / "trajectories.npz", traj)
-    runs.write_text(out / "report.md", report(metrics, settings))
+    runs.write_text(out / "report.md", report(metrics, settings, comparison=details))
     _log(f"done in {metrics['timing.reproduce_wall_s']:.0f} s → {out}/report.md", progress)
     return metrics
 
@@ -184,8 +195,9 @@ def _row(claim: str, ours: str, holds: bool | None) -> str:
     return f"| {claim} | {ours} | {verdict} |"
 
 
-def report(m: dict, settings: Settings) -> str:
-    """report.md: each claim of the paper's section 4 beside our number, and whether it holds."""
+def report(m: dict, settings: Settings, comparison: dict | None = None) -> str:
+    """report.md: each claim of the paper's section 4 beside our number, and whether it holds; then the
+    comparison with the baselines (`wmr_sim.compare.report`) when given."""
     r50, rlast = m["train.rms_v_cycle50"], m["train.rms_v_last"]
     last = settings.train.cycles
     vt = "velocity_test"
@@ -237,7 +249,7 @@ def report(m: dict, settings: Settings) -> str:
             m["decaying_sine.pnc.rms_cross_track_m"] < m["decaying_sine.fuzzy.rms_cross_track_m"],
         ),
     ]
-    failures = [k for k in m if k.endswith(".failure")]
+    failures = [k for k in m if k.endswith(".failure") and not k.startswith("comparison.")]
     lines = [
         "# Reproduction of Lin & Yang (Automatica 2008), section 4",
         "",
@@ -274,4 +286,13 @@ def report(m: dict, settings: Settings) -> str:
     ]
     if failures:
         lines += ["", "Failed episodes:", *[f"- `{k}`: {m[k]}" for k in failures]]
+    if comparison is not None:
+        from wmr_sim.compare import report as compare_report
+
+        lines += [
+            "",
+            "## The baselines (`wmr compare`, SAC left out; figures `figures/compare_*.png`)",
+            "",
+            compare_report(comparison, settings),
+        ]
     return "\n".join(lines) + "\n"
