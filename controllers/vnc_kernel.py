@@ -48,7 +48,8 @@ P_TS, P_LIM, P_ETA, P_ALPHA, P_BETA, P_MAXW, P_A, P_B, P_C = range(9)
 P_XS = 9  # four input scales, 9..12
 P_PRED = 13  # 1.0: critic_input = "predicted"
 P_DT, P_CV, P_CW, P_BU, P_BW = 14, 15, 16, 17, 18
-N_PRM = 19
+P_K = 19  # critic_sync_every (read by step_batch; the single step gets its sync flag from VNC)
+N_PRM = 20
 
 # ---- diag layout
 D_U, D_LAM, D_TARGET, D_LAM_NEXT, D_FAIL = 0, 1, 3, 5, 7
@@ -69,6 +70,7 @@ def pack_params(config, model) -> np.ndarray:
     p[P_XS : P_XS + 4] = config.input_scale
     p[P_PRED] = 1.0 if config.critic_input == "predicted" else 0.0
     p[P_DT], p[P_CV], p[P_CW], p[P_BU], p[P_BW] = model.dt, model._cv, model._cw, model._bu, model._bw
+    p[P_K] = config.critic_sync_every
     return p
 
 
@@ -316,17 +318,22 @@ def step(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, prev, diag, out, scratch, v, w, vd, 
 
 @njit(cache=True)
 def step_batch(
-    Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, prev, diag, out, status, R, Rd, active, learn_prev, learning, sync, check
+    Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, prev, diag, out, status, n_updates, R, Rd, active, learn_prev, learning, every
 ):
-    """N controllers' steps: every array has a leading batch axis (prm (N, N_PRM), R and R_d (N, 2));
-    `active[i]` False skips member i (a diverged robot). Writes `status[i]`, returns the number of failures.
-    All members share the step count, hence learn_prev, sync and check."""
+    """N controllers' steps: every array has a leading batch axis (prm (N, N_PRM), R and R_d (N, 2)).
+
+    Member i is skipped unless `active[i]` (a diverged robot). As `VNC.act` does for one controller, the
+    kernel decides each member's critic sync (every K = prm[i, P_K] learning steps) and weight check (every
+    `every`), and counts its learning steps in `n_updates[i]`. Writes `status[i]`; returns the number of
+    failures in this call.
+    """
     n_fail = 0
     ya = np.empty(Wa2.shape[2])
     yc = np.empty(Ws2.shape[2])
     for i in range(Wa1.shape[0]):
         if not active[i]:
             continue
+        n1 = n_updates[i] + 1 if learn_prev else n_updates[i]
         st = _step_one(
             Wa1[i],
             Wa2[i],
@@ -346,10 +353,12 @@ def step_batch(
             Rd[i, 1],
             learn_prev,
             learning,
-            sync,
-            check,
+            learn_prev and n1 % int(prm[i, P_K]) == 0,
+            learning and n1 % every == 0,
         )
         status[i] = st
+        if st != BAD_LAMBDA_NEXT:  # every other outcome completed the learning step (as VNC._raise counts)
+            n_updates[i] = n1
         if st != OK:
             n_fail += 1
     return n_fail

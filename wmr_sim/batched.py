@@ -1,0 +1,471 @@
+"""Many robots in one process: N independent VNCs trained against N plants, stepped together (issue 8).
+
+For seeds and sweeps. Each robot is the paper's closed loop of section 4 (the VNC of section 3.1
+learning through eqs. (12)-(20) while it drives eq. (27)); the batch only changes how the loops are run:
+
+- `BatchedVNC`: the N controllers' weights in (N, ...) arrays, one compiled call
+  (`controllers.vnc_kernel.step_batch`) per control step for all of them. Each member runs the same
+  compiled `_step_one` as a single `VNC` (kernel "compiled"), so a member's weights and torques equal
+  that VNC's bit for bit; members may differ in seed and in any setting but the network sizes.
+- `NominalBatch`: N copies of `wmr_sim.nominal_plant.NominalPlant` (eq. (7) integrated by RK4 with the
+  torques held over Δ), vectorised over the batch: numpy (``backend="numpy"``) or a compiled loop
+  (``"numba"``, the default: at N ≤ 64 numpy's per-call cost outweighs the arithmetic). The velocities
+  follow the same arithmetic as `NominalPlant`, so they agree to rounding of cos/sin in the pose only.
+- `MujocoBatch`: N MuJoCo robots sharing one `MjModel` (set up by `wmr_sim.plant.Plant`, so the same
+  physics, friction and slope), one `MjData` each, stepped by `mj_step` in a loop: the same calls as
+  `Plant.step`, so a member's trajectory equals a single `Plant`'s bit for bit. (`mujoco.rollout` was
+  measured as well: no faster per robot at N = 64 with one thread, slower with two on a shared 2-core
+  machine, and it restarts the solver's warm start at every call, which changes the trajectory.)
+- `supervised_drive_batch`: the eq. (27) training of `wmr_sim.episodes.supervised_drive` for all N.
+
+A member that diverges (or whose MuJoCo robot faults) is recorded in `BatchResult.failures` and drops out;
+the others go on. Encoder faults and timed faults of `PlantConfig` are not supported in a batch.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from controllers import vnc_kernel as K
+from controllers.nominal import NominalModel
+from controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig
+from wmr_sim.metrics import rms_tracking
+from wmr_sim.params import TABLE1, RobotParams
+
+_QUANTITY = {
+    K.BAD_TORQUE: "torque u(n)",
+    K.BAD_LAMBDA_NEXT: "critic output lambda(n+1)",
+}
+
+
+class BatchedVNC:
+    """N DHP velocity neuro-controllers (Fig. 3) stepped in one call; member i is `VNC(configs[i], seed=seeds[i])`.
+
+    Args:
+        configs: one `VNCConfig` for all members or one per member (equal hidden sizes and `learning`).
+        seeds: the members' seeds (their initial weights are those of `VNC(..., rng=default_rng(seed))`).
+        model: the nominal model of eqs. (7)-(11) (default: Table 1, Δ = 0.02 s, B from each config's model_b).
+    """
+
+    def __init__(
+        self,
+        configs: VNCConfig | Sequence[VNCConfig],
+        *,
+        seeds: Sequence[int],
+        dt: float = 0.02,
+        params: RobotParams = TABLE1,
+    ) -> None:
+        seeds = [int(s) for s in seeds]
+        if not seeds:
+            raise ValueError("BatchedVNC needs at least one seed")
+        if isinstance(configs, VNCConfig):
+            configs = [configs] * len(seeds)
+        configs = list(configs)
+        if len(configs) != len(seeds):
+            raise ValueError(f"BatchedVNC got {len(configs)} configs for {len(seeds)} seeds")
+        shape = {(c.hidden_action, c.hidden_critic, c.learning) for c in configs}
+        if len(shape) != 1:
+            raise ValueError(f"BatchedVNC members must share hidden_action, hidden_critic and learning, got {shape}")
+        vncs = []
+        for c, s in zip(configs, seeds, strict=True):
+            model = NominalModel(params=params, dt=dt, b_convention=c.model_b)
+            vncs.append(VNC(c, model=model, rng=np.random.default_rng(s)))
+        self._init_from(vncs)
+        self.configs, self.seeds = configs, seeds
+
+    @classmethod
+    def from_vncs(cls, vncs: Sequence[VNC]) -> BatchedVNC:
+        """A batch holding copies of existing controllers' weights and learning-step counts."""
+        self = cls.__new__(cls)
+        self._init_from(list(vncs))
+        self.configs, self.seeds = [v.config for v in vncs], [None] * len(vncs)
+        return self
+
+    def _init_from(self, vncs: list[VNC]) -> None:
+        self.n = n = len(vncs)
+        self.learning = vncs[0].learning
+        nets = ("action", "shadow_critic", "critic")
+        self.W = {
+            f"{net}.{L}": np.stack([getattr(getattr(v, net), L) for v in vncs]) for net in nets for L in "W1 W2".split()
+        }
+        self._Wa1, self._Wa2 = self.W["action.W1"], self.W["action.W2"]
+        self._Ws1, self._Ws2 = self.W["shadow_critic.W1"], self.W["shadow_critic.W2"]
+        self._Wc1, self._Wc2 = self.W["critic.W1"], self.W["critic.W2"]
+        self._prm = np.stack([K.pack_params(v.config, v.model) for v in vncs])
+        self._models = [v.model for v in vncs]
+        self.n_updates = np.array([v.n_updates for v in vncs], dtype=np.int64)
+        """Learning steps taken by each member."""
+        self._prev = np.zeros((n, K.PREV_HEAD + self._Wa2.shape[2]))
+        self._diag = np.zeros((n, K.N_DIAG))
+        """Per member: U(n), λ(n), λ°(n), λ°(n+1) of its last learning step (`controllers.vnc_kernel` layout)."""
+        self._out = np.zeros((n, 2))
+        self._status = np.zeros(n, dtype=np.int64)
+        self.active = np.ones(n, dtype=np.bool_)
+        """Members still running (False once a member has diverged)."""
+        self.failures: dict[int, tuple[str, object]] = {}
+        """Member → (quantity, value) of its DivergenceError, named as `VNC` names them."""
+        self._has_prev = False
+
+    def reset(self) -> None:
+        """Start a new episode for every member (weights kept)."""
+        self._has_prev = False
+
+    def act(self, R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
+        """Torques (N, 2) [N m] for measurements R (N, 2) and commands R_d (N, 2): `VNC.act` for each member.
+
+        A member that fails here is recorded in `failures`, set inactive, and gets zero torques.
+        Returns an internal buffer, valid until the next call.
+        """
+        learning = self.learning
+        n_fail = K.step_batch(
+            self._Wa1,
+            self._Wa2,
+            self._Ws1,
+            self._Ws2,
+            self._Wc1,
+            self._Wc2,
+            self._prm,
+            self._prev,
+            self._diag,
+            self._out,
+            self._status,
+            self.n_updates,
+            R,
+            R_d,
+            self.active,
+            learning and self._has_prev,
+            learning,
+            _WEIGHT_CHECK_EVERY,
+        )
+        if n_fail:
+            self._record_failures()
+        if learning:
+            self._has_prev = True
+        return self._out
+
+    def _record_failures(self) -> None:
+        for i in np.flatnonzero(self.active & (self._status != K.OK)):
+            st = int(self._status[i])
+            fail = [float(self._diag[i, K.D_FAIL]), float(self._diag[i, K.D_FAIL + 1])]
+            if st == K.BAD_TARGET:
+                mw = self.configs[i].max_weight
+                self.failures[int(i)] = (f"critic target lambda°(n) (limit max_weight={mw})", fail)
+            elif st == K.BAD_WEIGHTS:
+                try:
+                    self.member(int(i)).check_weights()
+                    raise AssertionError(f"member {i}: weight check failed in the kernel but not in VNC")
+                except DivergenceError as exc:
+                    self.failures[int(i)] = (exc.quantity, exc.value)
+            else:
+                self.failures[int(i)] = (_QUANTITY[st], fail)
+            self.active[i] = False
+            self._out[i] = 0.0
+
+    def check_weights(self) -> list[int]:
+        """`VNC.check_weights` for every active member; those that fail are recorded and stopped (returned)."""
+        bad = np.zeros(self.n, dtype=np.bool_)
+        mw = np.array([c.max_weight for c in self.configs])
+        for W in self.W.values():
+            if W is self._Wc1 or W is self._Wc2:
+                continue  # VNC.check_weights looks at the action network and the shadow critic
+            flat = W.reshape(self.n, -1)
+            bad |= ~np.isfinite(flat).all(axis=1) | (np.abs(flat).max(axis=1) > mw)
+        out = []
+        for i in np.flatnonzero(bad & self.active):
+            try:
+                self.member(int(i)).check_weights()
+                raise AssertionError(f"member {i}: the batch's weight check failed but VNC.check_weights passed")
+            except DivergenceError as exc:
+                self.failures[int(i)] = (exc.quantity, exc.value)
+            self.active[i] = False
+            out.append(int(i))
+        return out
+
+    # ---------------------------------------------------------------------------------- members
+    def state_dict(self, i: int) -> dict[str, np.ndarray]:
+        """Member i's `VNC.state_dict`."""
+        out = {k: w[i].copy() for k, w in self.W.items()}
+        out["n_updates"] = np.array(self.n_updates[i], dtype=np.int64)
+        return out
+
+    def member(self, i: int) -> VNC:
+        """A `VNC` holding a copy of member i's state (to save, test or keep training alone)."""
+        vnc = VNC(self.configs[i], model=self._models[i], rng=np.random.default_rng(0))
+        vnc.load_state_dict(self.state_dict(i))
+        return vnc
+
+    def last_signals(self, i: int) -> dict[str, object]:
+        """Member i's U(n), λ(n), λ°(n), λ°(n+1) of its last learning step (`VNC.last_*`)."""
+        d = self._diag[i]
+        return {
+            "last_utility": float(d[K.D_U]),
+            "last_lam": d[K.D_LAM : K.D_LAM + 2].copy(),
+            "last_lam_target": d[K.D_TARGET : K.D_TARGET + 2].copy(),
+            "last_lam_next": d[K.D_LAM_NEXT : K.D_LAM_NEXT + 2].copy(),
+        }
+
+
+# ------------------------------------------------------------------------------------ nominal plants
+@njit(cache=True)
+def _rk4_batch(s, tl, tr, active, dt, substeps, cv, cw, bu, bw):
+    """`NominalPlant.step` for each active row of s (N, 5) = (v, ω, x, y, θ): eq. (7) and the pose, RK4."""
+    h = dt / substeps
+    k = np.empty((4, 5))
+    y = np.empty(5)
+    for i in range(s.shape[0]):
+        if not active[i]:
+            continue
+        a, b = tl[i], tr[i]
+        for _ in range(substeps):
+            for st in range(4):
+                if st == 0:
+                    for q in range(5):
+                        y[q] = s[i, q]
+                elif st < 3:
+                    for q in range(5):
+                        y[q] = s[i, q] + 0.5 * h * k[st - 1, q]
+                else:
+                    for q in range(5):
+                        y[q] = s[i, q] + h * k[2, q]
+                v, w, th = y[0], y[1], y[4]
+                k[st, 0] = cv * w * w + bu * (a + b)
+                k[st, 1] = -cw * w * v + bw * (b - a)
+                k[st, 2] = v * math.cos(th)
+                k[st, 3] = v * math.sin(th)
+                k[st, 4] = w
+            for q in range(5):
+                s[i, q] = s[i, q] + (h / 6.0) * (k[0, q] + 2.0 * k[1, q] + 2.0 * k[2, q] + k[3, q])
+
+
+class NominalBatch:
+    """N plants that are the simplified Lagrange model, eq. (7) (`NominalPlant`), vectorised over the batch.
+
+    Args: n robots, dt (Δ [s]), params (Table 1), torque_limit [N m], substeps of RK4 per Δ, backend
+    "numba" (a compiled loop, default) or "numpy" (array operations over the batch).
+    """
+
+    def __init__(
+        self,
+        n: int,
+        *,
+        dt: float = 0.02,
+        params: RobotParams = TABLE1,
+        torque_limit: float = 40.0,
+        substeps: int = 4,
+        backend: str = "numba",
+    ) -> None:
+        if backend not in ("numba", "numpy"):
+            raise ValueError(f"NominalBatch backend must be 'numba' or 'numpy', got {backend!r}")
+        if not (isinstance(substeps, int) and substeps >= 1):
+            raise ValueError(f"NominalBatch substeps must be a positive integer, got {substeps!r}")
+        self.n, self.dt, self.params, self.backend = n, float(dt), params, backend
+        self.torque_limit, self.substeps = float(torque_limit), substeps
+        p = params
+        self._c = (p.mc * p.d / p.M11, p.mc * p.d / p.M22, 1.0 / (p.r * p.M11), p.b / (p.r * p.M22))
+        self.s = np.zeros((n, 5))
+        """The states (N, 5): v, ω, x, y, θ."""
+        self.applied = np.zeros((n, 2))
+        self._R = np.zeros((n, 2))
+        self.reset()
+
+    def reset(self) -> None:
+        """Every robot at rest at the origin, heading 0."""
+        self.s[:] = 0.0
+        self.applied[:] = 0.0
+        self._R[:] = 0.0
+        self.n_steps = 0
+
+    def step(self, torques: np.ndarray, active: np.ndarray | None = None) -> None:
+        """Apply torques (N, 2) (clipped to ±torque_limit) for one Δ; rows with active False stand still."""
+        np.clip(torques, -self.torque_limit, self.torque_limit, out=self.applied)
+        if not np.isfinite(self.applied).all():
+            raise ValueError("wheel torques must be finite")
+        if active is None:
+            active = np.ones(self.n, dtype=np.bool_)
+        cv, cw, bu, bw = self._c
+        if self.backend == "numba":
+            _rk4_batch(self.s, self.applied[:, 0], self.applied[:, 1], active, self.dt, self.substeps, cv, cw, bu, bw)
+        else:
+            self._rk4_numpy(active)
+        self._R[:] = self.s[:, :2]
+        self.n_steps += 1
+
+    def _rk4_numpy(self, active: np.ndarray) -> None:
+        cv, cw, bu, bw = self._c
+        tl, tr = self.applied[:, 0], self.applied[:, 1]
+        h = self.dt / self.substeps
+
+        def deriv(y):
+            v, w, th = y[:, 0], y[:, 1], y[:, 4]
+            return np.stack(
+                (cv * w * w + bu * (tl + tr), -cw * w * v + bw * (tr - tl), v * np.cos(th), v * np.sin(th), w),
+                axis=1,
+            )
+
+        s = self.s
+        for _ in range(self.substeps):
+            k1 = deriv(s)
+            k2 = deriv(s + 0.5 * h * k1)
+            k3 = deriv(s + 0.5 * h * k2)
+            k4 = deriv(s + h * k3)
+            s = s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        self.s[active] = s[active]
+
+    def encoder_velocity(self) -> np.ndarray:
+        """(N, 2) the measured (v, ω): the model's state (no encoder); a buffer, valid until the next step."""
+        return self._R
+
+    true_velocity = encoder_velocity
+
+    def faults(self) -> dict[int, str]:
+        return {}
+
+
+# ------------------------------------------------------------------------------------- MuJoCo plants
+class MujocoBatch:
+    """N MuJoCo robots of one `PlantConfig`: one shared model, one MjData each, the calls of `Plant.step`."""
+
+    def __init__(self, n: int, config=None, *, params: RobotParams = TABLE1, model_path=None) -> None:
+        import mujoco
+
+        from wmr_sim.plant import Plant, PlantConfig
+
+        config = config if config is not None else PlantConfig()
+        if (
+            config.encoder_noise > 0
+            or config.encoder_dropout > 0
+            or config.payload_change[0] >= 0
+            or config.push[0] >= 0
+        ):
+            raise ValueError("MujocoBatch does not support encoder or timed faults (PlantConfig issue 9 fields)")
+        self._mj = mujoco
+        self.plant = Plant(config, params=params, model_path=model_path)  # sets up the model, settles the robot
+        self.n, self.config, self.params = n, config, params
+        self.model = self.plant.model
+        self.dt, self.n_substeps = self.plant.dt, self.plant.n_substeps
+        self.datas = [mujoco.MjData(self.model) for _ in range(n)]
+        p = self.plant
+        self._ids = (p._wdl, p._wdr, p._actuators[0], p._actuators[1], p._chassis, p._root_dof)
+        self._R = np.zeros((n, 2))
+        self._R_true = np.zeros((n, 2))
+        self._faults: dict[int, str] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        """Every robot at rest at the origin (as `Plant.reset()`: same qpos, then mj_forward)."""
+        mj, m = self._mj, self.model
+        self.plant.reset()
+        q0 = self.plant.data.qpos
+        for d in self.datas:
+            mj.mj_resetData(m, d)
+            d.qpos[:] = q0
+            d.qvel[:] = 0.0
+            mj.mj_forward(m, d)
+        self._faults = {}
+        self.n_steps = 0
+        self._read()
+
+    def _read(self) -> None:
+        wdl, wdr, _, _, ch, a = self._ids
+        r, b = self.params.r, self.params.b
+        for i, d in enumerate(self.datas):
+            qv = d.qvel
+            wl, wr = float(qv[wdl]), float(qv[wdr])
+            self._R[i, 0], self._R[i, 1] = 0.5 * r * (wr + wl), 0.5 * r * (wr - wl) / b
+            xm = d.xmat[ch]
+            self._R_true[i, 0] = xm[0] * qv[a] + xm[3] * qv[a + 1] + xm[6] * qv[a + 2]
+            self._R_true[i, 1] = qv[a + 5]
+
+    def step(self, torques: np.ndarray, active: np.ndarray | None = None) -> None:
+        """Apply torques (N, 2) for one Δ to each active robot; a robot that warns or tips over is recorded in
+        `faults()` and stops."""
+        from wmr_sim.episodes import TIP_ANGLE
+
+        mj, m, k = self._mj, self.model, self.n_substeps
+        lim = self.config.torque_limit
+        _, _, al, ar, ch, _ = self._ids
+        u = np.clip(torques, -lim, lim)
+        if not np.isfinite(u).all():
+            raise ValueError("wheel torques must be finite")
+        for i, d in enumerate(self.datas):
+            if (active is not None and not active[i]) or i in self._faults:
+                continue
+            d.ctrl[al] = u[i, 0]
+            d.ctrl[ar] = u[i, 1]
+            mj.mj_step(m, d, nstep=k)
+            if d.warning.number.any():
+                self._faults[i] = f"MuJoCo warning in control step {self.n_steps + 1}"
+            elif math.acos(max(-1.0, min(1.0, float(d.xmat[ch][8])))) > TIP_ANGLE:
+                self._faults[i] = f"the robot tipped over at step {self.n_steps + 1}"
+        self.n_steps += 1
+        self._read()
+
+    def encoder_velocity(self) -> np.ndarray:
+        """(N, 2) (v, ω) from the encoders (`Plant.encoder_velocity`)."""
+        return self._R
+
+    def true_velocity(self) -> np.ndarray:
+        """(N, 2) ground-truth (v, ω) (`Plant.true_velocity`)."""
+        return self._R_true
+
+    def faults(self) -> dict[int, str]:
+        """Robot → why it stopped (a simulator warning or tipping over) since the last reset."""
+        return self._faults
+
+
+# ---------------------------------------------------------------------------------------- training
+@dataclass
+class BatchResult:
+    """What `supervised_drive_batch` measured: per cycle and member, RMS errors from ground truth."""
+
+    rms_v: np.ndarray
+    """(cycles, N); NaN from a member's failed cycle on."""
+    rms_w: np.ndarray
+    failures: dict[int, tuple[int, int, str, object]] = field(default_factory=dict)
+    """Member → (cycle, step, quantity, value), as `TrainingDiverged` names them."""
+
+
+def supervised_drive_batch(
+    plants, vnc: BatchedVNC, commands: np.ndarray, *, cycles: int, feedback: str = "encoder"
+) -> BatchResult:
+    """`wmr_sim.episodes.supervised_drive` for N robots at once: `cycles` passes of `commands` (eq. (27)),
+    each member's plant reset to rest at the start of each cycle, weights kept across cycles."""
+    if feedback not in ("encoder", "truth"):
+        raise ValueError(f"feedback must be 'encoder' or 'truth', got {feedback!r}")
+    commands = np.asarray(commands, dtype=float)
+    n, T = vnc.n, len(commands)
+    if plants.n != n:
+        raise ValueError(f"{plants.n} plants for {n} controllers")
+    Rd = np.ascontiguousarray(np.broadcast_to(commands[:, None, :], (T, n, 2)))
+    R_true = np.empty((T, n, 2))
+    rms_v = np.full((cycles, n), np.nan)
+    rms_w = np.full((cycles, n), np.nan)
+    failures: dict[int, tuple[int, int, str, object]] = {}
+    measure = plants.encoder_velocity if feedback == "encoder" else plants.true_velocity
+    for c in range(1, cycles + 1):
+        plants.reset()
+        vnc.reset()
+        for t in range(T):
+            R_true[t] = plants.true_velocity()
+            u = vnc.act(measure(), Rd[t])
+            if len(vnc.failures) > len(failures):  # diverged in this step (TrainingDiverged's step: t + 1)
+                for i, (q, val) in vnc.failures.items():
+                    failures.setdefault(i, (c, t + 1, q, val))
+            plants.step(u, vnc.active)
+            for i, why in plants.faults().items():
+                if vnc.active[i]:
+                    vnc.active[i] = False
+                    vnc.failures[i] = ("plant", why)
+                    failures[i] = (c, t + 1, "plant", why)
+        for i in vnc.check_weights():  # as supervised_drive checks every weight after each cycle
+            failures[i] = (c, T + 1, *vnc.failures[i])
+        for i in np.flatnonzero(vnc.active):
+            rms_v[c - 1, i], rms_w[c - 1, i] = rms_tracking(R_true[:, i], commands)
+        if not vnc.active.any():
+            break
+    return BatchResult(rms_v, rms_w, failures)
