@@ -91,3 +91,42 @@ def test_fault_settings_are_validated():
         PlantConfig(slip_patch=(0.0, 0.0, 1.0))
     with pytest.raises(ValueError, match="push"):
         PlantConfig(push=(1.0, -0.2, 0.0, 0.0, 0.0))
+
+
+# ---- sensing and geometry errors, random pushes (issue 7's perturbations)
+def _roll(plant, torques=(6.0, 6.0), steps=100):
+    plant.reset()
+    for _ in range(steps):
+        plant.step(torques)
+    return plant
+
+
+def test_wheel_radius_error_scales_true_speed_against_the_encoders():
+    """The encoders assume r; a wheel of radius r (1 + e) rolling without slip moves P (1 + e) times faster."""
+    for e in (-0.05, 0.08):
+        p = _roll(Plant(PlantConfig(wheel_radius_error=e)))
+        ratio = p.true_velocity()[0] / p.encoder_velocity()[0]
+        assert ratio == pytest.approx(1.0 + e, abs=0.01), (e, ratio)
+
+
+def test_encoder_resolution_quantises_rates_and_odometry():
+    counts = 256
+    p = _roll(Plant(PlantConfig(encoder_resolution=counts)), torques=(5.0, 7.0))
+    quantum = 2 * np.pi / counts
+    wl, wr = p.wheel_rates()
+    for rate in (wl, wr):  # whole counts per period
+        assert rate * p.dt / quantum == pytest.approx(round(rate * p.dt / quantum), abs=1e-9)
+    ideal = _roll(Plant(), torques=(5.0, 7.0))
+    assert p.odometry_pose() != ideal.odometry_pose()  # quantised angles: odometry differs ...
+    assert np.allclose(p.odometry_pose(), ideal.odometry_pose(), atol=0.05)  # ... by at most a few counts' worth
+
+
+def test_random_pushes_are_seeded_and_disturb_the_yaw():
+    cfg = PlantConfig(random_push=(2.0, 0.1, 150.0, 40.0), fault_seed=3)
+    a = _roll(Plant(cfg), steps=200).true_pose()
+    b = _roll(Plant(cfg), steps=200).true_pose()
+    calm = _roll(Plant(), steps=200).true_pose()
+    assert a == b  # same seed, same pushes
+    assert abs(a[2] - calm[2]) > 0.01 and abs(a[1] - calm[1]) > 0.005
+    other = _roll(Plant(PlantConfig(random_push=(2.0, 0.1, 150.0, 40.0), fault_seed=4)), steps=200).true_pose()
+    assert other != a

@@ -220,7 +220,7 @@ def run_comparison(
             "grid_points": len(tried),
             "wall_s": time.perf_counter() - t0,
         }
-        loops[kind] = lambda c=cls, g=gains: c(g, dt=dt, torque_limit=lim)
+        loops[kind] = lambda c=cls, g=gains: c(g, dt=dt, torque_limit=lim, params=settings.model.params())
         _log(f"{kind} tuned on eq. (27): Kp {gains.kp:g}/s, Ki {gains.ki:g}/s² (score {scores[kind]:.2f})", progress)
     best = min(CLASSIC, key=lambda k: scores[k])
     details["best_classic"] = best

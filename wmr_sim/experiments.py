@@ -43,7 +43,7 @@ def make_plant(settings: Settings, kind: str | None = None):
 
 def make_vnc(settings: Settings, *, seed: int | None = None) -> VNC:
     seed = settings.train.seed if seed is None else seed
-    model = NominalModel(dt=settings.plant.dt, b_convention=settings.vnc.model_b)
+    model = NominalModel(params=settings.model.params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
     return VNC(settings.vnc, model=model, rng=np.random.default_rng(seed))
 
 
@@ -567,7 +567,7 @@ def tune_velocity_baseline(settings: Settings, kind: str, plant=None, **grids):
     fv, fw = one_step_lag_floor(commands)
 
     def score(c, gains):
-        loop = c(gains, dt=settings.plant.dt, torque_limit=settings.plant.torque_limit)
+        loop = c(gains, dt=settings.plant.dt, torque_limit=settings.plant.torque_limit, params=settings.model.params())
         try:
             ev, ew = run_velocity_episode(plant, loop, commands, feedback=settings.train.feedback).rms
         except Exception:  # a gain that tips the robot or trips the simulator simply loses

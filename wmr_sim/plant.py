@@ -74,6 +74,17 @@ class PlantConfig:
     """(time [s], mass [kg]): the payload mass jumps to `mass` at `time` (off while time < 0)."""
     push: tuple[float, float, float, float, float] = (-1.0, 0.0, 0.0, 0.0, 0.0)
     """(time [s], duration [s], force x, force y [N, world], yaw torque [N m]) on the chassis (off while time < 0)."""
+    random_push: tuple[float, float, float, float] = (0.0, 0.1, 0.0, 0.0)
+    """Random impulses (τ_d of eq. (1)): (rate [1/s], duration [s], max lateral force [N], max yaw torque [N m]).
+    Pushes start at random control steps (probability rate·Δ each), sideways in the chassis frame with a force
+    and a yaw torque drawn uniformly from ±max; seeded by `fault_seed`. Off while the rate is 0."""
+    # ---- sensing and geometry errors (issue 7) ----
+    encoder_resolution: int = 0
+    """Encoder counts per wheel revolution (0: ideal). Rates and odometry then come from whole counts over
+    each period (quantisation: odometry drifts)."""
+    wheel_radius_error: float = 0.0
+    """Relative error of the physical rear-wheel radius: the collision spheres have radius r (1 + error) while
+    the encoders, odometry and every controller's model assume r of Table 1."""
 
     def __post_init__(self) -> None:
         _check_finite_range("dt", self.dt, 1e-4, 1.0)
@@ -88,6 +99,16 @@ class PlantConfig:
         _check_finite_range("torque_limit", self.torque_limit, 0.0, 1000.0)
         _check_finite_range("encoder_noise", self.encoder_noise, 0.0, 100.0)
         _check_finite_range("encoder_dropout", self.encoder_dropout, 0.0, 1.0)
+        _check_finite_range("wheel_radius_error", self.wheel_radius_error, -0.2, 0.2)
+        res = self.encoder_resolution
+        if isinstance(res, bool) or not isinstance(res, int) or not 0 <= res <= 10_000_000:
+            raise ValueError(
+                f"PlantConfig.encoder_resolution must be an integer in [0, 10000000] counts/rev, got {res!r}"
+            )
+        if len(self.random_push) != 4:
+            raise ValueError(f"PlantConfig.random_push must have 4 entries, got {self.random_push!r}")
+        for i, (v, hi) in enumerate(zip(self.random_push, (1000.0, 100.0, 1e5, 1e5), strict=True)):
+            _check_finite_range(f"random_push[{i}]", v, 0.0, hi)
         if isinstance(self.fault_seed, bool) or not isinstance(self.fault_seed, int) or self.fault_seed < 0:
             raise ValueError(f"PlantConfig.fault_seed must be an integer >= 0, got {self.fault_seed!r}")
         for name, n in (("slip_patch", 5), ("payload_change", 2), ("push", 5)):
@@ -201,6 +222,7 @@ class Plant:
         self._chassis = mujoco.mj_name2id(m, name.mjOBJ_BODY, "chassis")
         if min(self._floor, self._payload, self._chassis) < 0:
             raise ValueError("the MJCF model must name a geom 'floor' and bodies 'chassis' and 'payload'")
+        self._wheel_geoms = [mujoco.mj_name2id(m, name.mjOBJ_GEOM, f"{s}_wheel_collision") for s in ("left", "right")]
 
     def _apply_config(self) -> None:
         """Write the settings into model fields (no XML editing)."""
@@ -219,6 +241,13 @@ class Plant:
         m.body_inertia[self._payload] = (mp * 0.04 / 6.0,) * 3
         g = float(np.linalg.norm(m.opt.gravity))
         m.opt.gravity[:] = (-g * math.sin(c.slope), 0.0, -g * math.cos(c.slope))
+        if c.wheel_radius_error != 0.0:
+            if min(self._wheel_geoms) < 0:
+                raise ValueError("PlantConfig.wheel_radius_error needs geoms 'left/right_wheel_collision'")
+            radius = self.params.r * (1.0 + c.wheel_radius_error)
+            for g_id in self._wheel_geoms:
+                m.geom_size[g_id, 0] = radius
+                m.geom_rbound[g_id] = radius
         cx, cy, hx, hy, mu = c.slip_patch
         if hx > 0 and hy > 0:
             if self._patch < 0:
@@ -264,10 +293,13 @@ class Plant:
         self._last_wheel_angle = (0.0, 0.0)
         self._applied = (0.0, 0.0)
         c = self.config
-        self._faulty_encoders = c.encoder_noise > 0 or c.encoder_dropout > 0
+        self._faulty_encoders = c.encoder_noise > 0 or c.encoder_dropout > 0 or c.encoder_resolution > 0
         self._rng = np.random.default_rng(c.fault_seed)
+        self._push_rng = np.random.default_rng([c.fault_seed, 1])  # its own stream: pushes never shift the noise
+        self._push_until, self._push_wrench = -1.0, (0.0,) * 6
         self._last_rates = (0.0, 0.0)
-        self._timed_faults = c.payload_change[0] >= 0 or c.push[0] >= 0
+        self._count_rates = (0.0, 0.0)
+        self._timed_faults = c.payload_change[0] >= 0 or c.push[0] >= 0 or c.random_push[0] > 0
         self._set_payload(c.payload_mass)
         self.n_steps = 0
 
@@ -307,14 +339,29 @@ class Plant:
             self._set_payload(mass)
         t0, dur, fx, fy, tz = c.push
         on = 0 <= t0 <= t + 1e-12 and t < t0 + dur - 1e-12
-        self.data.xfrc_applied[self._chassis] = (fx, fy, 0.0, 0.0, 0.0, tz) if on else (0.0,) * 6
+        wrench = (fx, fy, 0.0, 0.0, 0.0, tz) if on else (0.0,) * 6
+        rate, rdur, fmax, tmax = c.random_push
+        if rate > 0:
+            if t >= self._push_until - 1e-12 and self._push_rng.random() < rate * self.dt:
+                f, tq = self._push_rng.uniform(-1.0, 1.0, 2) * (fmax, tmax)
+                xm = self.data.xmat[self._chassis]  # the chassis y axis in world: column 1 of the rotation
+                self._push_until = t + rdur
+                self._push_wrench = (f * xm[1], f * xm[4], 0.0, 0.0, 0.0, tq)
+            if t < self._push_until - 1e-12:
+                wrench = tuple(a + b for a, b in zip(wrench, self._push_wrench, strict=True))
+        self.data.xfrc_applied[self._chassis] = wrench
 
     def _update_odometry(self) -> None:
         """Dead reckoning from the encoder angles over one period (exact for a constant-curvature arc)."""
         q = self.data.qpos
         al, ar = float(q[self._wql]), float(q[self._wqr])
+        counts = self.config.encoder_resolution
+        if counts > 0:  # whole encoder counts: the angle the encoder reports
+            quantum = 2.0 * math.pi / counts
+            al, ar = math.floor(al / quantum) * quantum, math.floor(ar / quantum) * quantum
         dphi_l, dphi_r = al - self._last_wheel_angle[0], ar - self._last_wheel_angle[1]
         self._last_wheel_angle = (al, ar)
+        self._count_rates = (dphi_l / self.dt, dphi_r / self.dt)
         r, b = self.params.r, self.params.b
         ds = 0.5 * r * (dphi_r + dphi_l)
         dth = 0.5 * r * (dphi_r - dphi_l) / b
@@ -338,6 +385,8 @@ class Plant:
         rates = float(q[self._wdl]), float(q[self._wdr])
         if self._faulty_encoders:
             c = self.config
+            if c.encoder_resolution > 0:  # counts over the last period instead of the instantaneous rate
+                rates = self._count_rates
             noise = self._rng.normal(0.0, c.encoder_noise, 2) if c.encoder_noise > 0 else (0.0, 0.0)
             drop = self._rng.random(2) < c.encoder_dropout if c.encoder_dropout > 0 else (False, False)
             rates = tuple(self._last_rates[i] if drop[i] else rates[i] + float(noise[i]) for i in range(2))

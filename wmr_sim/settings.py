@@ -1,7 +1,7 @@
 """Typed settings of the `wmr` commands, read from TOML and overridden by the CLI.
 
 A settings file has one table per part: ``[plant]`` (`PlantConfig`), ``[vnc]`` (`VNCConfig`),
-``[train]`` (`TrainSettings`), ``[inverse]``, ``[planner]``, ``[drive]`` and ``[compare]``. Unknown tables
+``[train]`` (`TrainSettings`), ``[inverse]``, ``[planner]``, ``[drive]``, ``[compare]`` and ``[model]``. Unknown tables
 or keys are an error that names them.
 """
 
@@ -90,6 +90,37 @@ class DriveSettings:
             )
 
 
+@dataclass(frozen=True)
+class ModelSettings:
+    """The nominal model the controllers assume (eq. (7)): Table 1, or scaled to study a model that is wrong.
+
+    Used by the VNC's plant model (eqs. (9)-(11)) and the classic loops (B⁻¹, M11, M22, inverse dynamics);
+    the MuJoCo plant keeps the true values. 1.0 reproduces the paper.
+    """
+
+    mass_scale: float = 1.0
+    """The model's masses (m_c, m_w) × this."""
+    inertia_scale: float = 1.0
+    """The model's inertias (I_c, I_w, I_m) × this."""
+
+    def __post_init__(self) -> None:
+        for name in ("mass_scale", "inertia_scale"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 0.1 <= v <= 10:
+                raise ConfigError(f"model.{name} must be a number in [0.1, 10], got {v!r}")
+
+    def params(self):
+        """Table 1 with the scales applied (`wmr_sim.params.RobotParams`)."""
+        from wmr_sim.params import TABLE1
+
+        if self.mass_scale == 1.0 and self.inertia_scale == 1.0:
+            return TABLE1
+        ms, js = self.mass_scale, self.inertia_scale
+        return dataclasses.replace(
+            TABLE1, mc=TABLE1.mc * ms, mw=TABLE1.mw * ms, Ic=TABLE1.Ic * js, Iw=TABLE1.Iw * js, Im=TABLE1.Im * js
+        )
+
+
 SAC_SETUPS = ("tuned", "defaults")
 
 
@@ -134,6 +165,7 @@ class Settings:
     planner: PlannerConfig = PlannerConfig()
     drive: DriveSettings = DriveSettings()
     compare: CompareSettings = CompareSettings()
+    model: ModelSettings = ModelSettings()
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return {name: _as_toml_table(getattr(self, name)) for name in _SECTIONS}
@@ -151,6 +183,7 @@ _SECTIONS = {
     "planner": PlannerConfig,
     "drive": DriveSettings,
     "compare": CompareSettings,
+    "model": ModelSettings,
 }
 
 
