@@ -7,7 +7,16 @@
 
 Each is the median over `repeats` of `steps` control steps, the four interleaved repeat by repeat so a
 machine whose speed drifts affects them alike; the ratios (c)/(a) and (d)/(a) are what to compare
-across machines. Timings only: nothing here asserts anything.
+across machines. Interleaved with them (key ``more_us_per_step``): (c) with the reference VNC step
+(`VNCConfig.kernel = "reference"`, Python and numpy) instead of the compiled one, and both VNC steps
+alone, fed a recorded drive without a plant (what learning itself costs: (a) depends on the state the
+robot is driven through, so (c) − (a) mixes the controller's cost with the plant's).
+
+``batched`` (`run_batched`): throughput in control steps per second (robot-steps: N robots × steps) of
+N robots trained in one process (`wmr_sim.batched`) for N = 1, 4, 16, 64 against the nominal plant
+and MuJoCo, and its ratio to the single-robot path (`wmr_sim.episodes.supervised_drive`, one VNC, one
+plant). Everything runs in one thread, so the ratio is per core. Timings only: nothing here asserts
+anything.
 """
 
 from __future__ import annotations
@@ -52,13 +61,29 @@ def _loop_drive(plant: Plant, vnc: VNC, pnc: PNC, planner: Planner, steps: int) 
         plant.step(vnc.act(plant.encoder_velocity(), Rd))
 
 
-def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0) -> dict:
-    """Measure (a)-(d); returns µs per control step for each, their ratios and a 500-cycle estimate."""
+def _loop_vnc_alone(vnc: VNC, measured: np.ndarray, commands: np.ndarray, steps: int) -> None:
+    vnc.reset()
+    for n in range(steps):
+        vnc.act(measured[n % len(measured)], commands[n % len(commands)])
+
+
+def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = True) -> dict:
+    """Measure (a)-(d); returns µs per control step for each, their ratios and a 500-cycle estimate.
+
+    Also the reference VNC step in (c) and both VNC steps alone (``more_us_per_step``), the compiled
+    step's first call (numba compiles it once per machine, then loads it from its cache), and, with
+    `batched`, `run_batched` with as many nominal steps as `steps` and a tenth of them on MuJoCo.
+    """
     plant = Plant()
     commands = supervised_drive()
     model = NominalModel(dt=plant.dt)
-    frozen = VNC(VNCConfig(learning=False), model=model, rng=np.random.default_rng(seed))
+    t0 = time.perf_counter()
     learning = VNC(VNCConfig(), model=model, rng=np.random.default_rng(seed))
+    learning.act((0.0, 0.0), (0.0, 0.0))
+    first_call_s = time.perf_counter() - t0
+    learning.reset()
+    frozen = VNC(VNCConfig(learning=False), model=model, rng=np.random.default_rng(seed))
+    reference = VNC(VNCConfig(kernel="reference"), model=model, rng=np.random.default_rng(seed))
     driving = VNC(VNCConfig(), model=model, rng=np.random.default_rng(seed))
     inverse = InverseVelocityModel(InverseModelConfig(), dt=plant.dt, rng=np.random.default_rng(seed))
     pnc = PNC(inverse)  # untrained weights: the cost is the same
@@ -69,6 +94,21 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0) -> dict:
         "c_plant_vnc_learning": lambda: _loop_vnc(plant, learning, commands, steps),
         "d_autonomous_drive": lambda: _loop_drive(plant, driving, pnc, planner, steps),
     }
+    # the measurements the VNCs see in (c): replayed without a plant
+    measured = np.empty((steps, 2))
+    plant.reset()
+    probe = VNC(VNCConfig(), model=model, rng=np.random.default_rng(seed))
+    for n in range(steps):
+        measured[n] = plant.encoder_velocity()
+        plant.step(probe.act(measured[n], commands[n % len(commands)]))
+    alone_fast = VNC(VNCConfig(), model=model, rng=np.random.default_rng(seed))
+    alone_ref = VNC(VNCConfig(kernel="reference"), model=model, rng=np.random.default_rng(seed))
+    more = {
+        "c_reference_kernel": lambda: _loop_vnc(plant, reference, commands, steps),
+        "vnc_learning_alone": lambda: _loop_vnc_alone(alone_fast, measured, commands, steps),
+        "vnc_learning_alone_reference": lambda: _loop_vnc_alone(alone_ref, measured, commands, steps),
+    }
+    loops.update(more)
     for fn in loops.values():  # warm-up
         fn()
     times: dict[str, list[float]] = {k: [] for k in loops}
@@ -77,12 +117,97 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0) -> dict:
             t0 = time.perf_counter()
             fn()
             times[name].append((time.perf_counter() - t0) / steps * 1e6)
-    us = {k: statistics.median(v) for k, v in times.items()}
-    return {
+    med = {k: statistics.median(v) for k, v in times.items()}
+    us = {k: med[k] for k in loops if k not in more}
+    extra = {k: med[k] for k in more}
+    a = us["a_plant"]
+    out = {
         "us_per_step": us,
-        "ratio_c_over_a": us["c_plant_vnc_learning"] / us["a_plant"],
-        "ratio_d_over_a": us["d_autonomous_drive"] / us["a_plant"],
+        "ratio_c_over_a": us["c_plant_vnc_learning"] / a,
+        "ratio_d_over_a": us["d_autonomous_drive"] / a,
         "supervised_drive_500_cycles_s": us["c_plant_vnc_learning"] * 500 * len(commands) / 1e6,
+        "more_us_per_step": extra,
+        "ratio_c_reference_kernel_over_a": extra["c_reference_kernel"] / a,
+        "ratio_vnc_learning_alone_over_a": extra["vnc_learning_alone"] / a,
+        "vnc_kernel_first_call_s": first_call_s,
         "steps": steps,
         "repeats": repeats,
     }
+    if batched:
+        out["batched"] = run_batched(
+            steps_nominal=steps, steps_mujoco=max(10, steps // 10), repeats=min(repeats, 3), seed=seed
+        )
+    return out
+
+
+def _time(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def run_batched(
+    *,
+    ns: tuple[int, ...] = (1, 4, 16, 64),
+    steps_nominal: int = 1000,
+    steps_mujoco: int = 100,
+    repeats: int = 3,
+    seed: int = 0,
+    numpy_backend: bool = True,
+) -> dict:
+    """Throughput (robot control steps per second) of eq. (27) training, N robots at once against one.
+
+    For each plant ("nominal": eq. (7) by RK4; "mujoco"), the single-robot path (`supervised_drive` with
+    one compiled VNC and one `NominalPlant` or `Plant`) and `supervised_drive_batch` for each N in `ns`
+    run `steps_*` control steps (one cycle of the eq. (27) commands, truncated), interleaved repeat by
+    repeat; the median time is reported. ``per_core_ratio`` = batched / single throughput (one thread).
+    """
+    from wmr_sim.batched import BatchedVNC, MujocoBatch, NominalBatch, supervised_drive_batch
+    from wmr_sim.episodes import supervised_drive as drive
+    from wmr_sim.nominal_plant import NominalPlant
+
+    cfg = VNCConfig()
+    model = NominalModel()
+    cases: dict[str, tuple[int, int, object]] = {}  # name -> (robots, steps, fn)
+    for plant_name, steps in (("nominal", steps_nominal), ("mujoco", steps_mujoco)):
+        cmd = supervised_drive()[:steps]
+        single_plant = NominalPlant() if plant_name == "nominal" else Plant()
+        single_vnc = VNC(cfg, model=model, rng=np.random.default_rng(seed))
+        cases[f"{plant_name}/single"] = (1, steps, lambda p=single_plant, v=single_vnc, c=cmd: drive(p, v, c, cycles=1))
+        backends: tuple = ("numba", "numpy") if numpy_backend else ("numba",)
+        if plant_name == "mujoco":
+            backends = (None,)
+        for backend in backends:
+            for n in ns:
+                plants = NominalBatch(n, backend=backend) if plant_name == "nominal" else MujocoBatch(n)
+                vnc = BatchedVNC(cfg, seeds=range(seed, seed + n))
+                tag = f"{plant_name}/batched" if backend in (None, "numba") else f"{plant_name}/batched_numpy"
+                cases[f"{tag}/{n}"] = (
+                    n,
+                    steps,
+                    lambda p=plants, v=vnc, c=cmd: supervised_drive_batch(p, v, c, cycles=1),
+                )
+    for _, _, fn in cases.values():  # warm-up (and compilation, once per machine)
+        fn()
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(repeats):
+        for k, (_, _, fn) in cases.items():
+            times[k].append(_time(fn))
+    rate = {k: cases[k][0] * cases[k][1] / statistics.median(v) for k, v in times.items()}
+    out: dict = {"steps": {"nominal": steps_nominal, "mujoco": steps_mujoco}, "repeats": repeats}
+    for plant_name in ("nominal", "mujoco"):
+        single = rate[f"{plant_name}/single"]
+        res: dict = {"single_steps_per_s": single}
+        for tag in ("batched", "batched_numpy"):
+            rows = {
+                str(n): {
+                    "steps_per_s": rate[f"{plant_name}/{tag}/{n}"],
+                    "per_core_ratio": rate[f"{plant_name}/{tag}/{n}"] / single,
+                }
+                for n in ns
+                if f"{plant_name}/{tag}/{n}" in rate
+            }
+            if rows:
+                res[tag] = rows
+        out[plant_name] = res
+    return out
