@@ -261,9 +261,13 @@ def _step_one(
         for j in range(Ws1.shape[0] + 1):
             Ws2[0, j] -= bc * e0 * ys[j]
             Ws2[1, j] -= bc * e1 * ys[j]
-        if sync:  # every K steps: critic ← shadow critic
-            Wc1[:, :] = Ws1
-            Wc2[:, :] = Ws2
+        if sync:  # every K steps: critic ← shadow critic (loops: slice assignment costs seconds to compile)
+            for j in range(Ws1.shape[0]):
+                for i in range(Ws1.shape[1]):
+                    Wc1[j, i] = Ws1[j, i]
+            for k in range(Ws2.shape[0]):
+                for j in range(Ws2.shape[1]):
+                    Wc2[k, j] = Ws2[k, j]
         diag[D_LAM], diag[D_LAM + 1] = lam0, lam1
         diag[D_TARGET], diag[D_TARGET + 1] = t1, t2
         diag[D_LAM_NEXT], diag[D_LAM_NEXT + 1] = l1, l2
@@ -285,7 +289,8 @@ def _step_one(
         if check and (_weights_bad(Wa1, Wa2, prm[P_MAXW]) or _weights_bad(Ws1, Ws2, prm[P_MAXW])):
             return BAD_WEIGHTS
         prev[0], prev[1], prev[2], prev[3], prev[4], prev[5] = v, w, vd, wd, u0, u1
-        prev[PREV_HEAD:] = yb
+        for j in range(yb.shape[0]):
+            prev[PREV_HEAD + j] = yb[j]
     return OK
 
 
