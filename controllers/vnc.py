@@ -29,6 +29,11 @@ Departures from the paper (DESIGN.md section 2 and below):
 - the VNC knows its motors saturate at ±`torque_limit`: it clips its request, and an output already at
   the limit is not pushed further by eq. (14) (no wind-up of the weights against a saturated motor).
 
+Two implementations of the step (`VNCConfig.kernel`): by default the whole control step (this learning
+step, the action network's forward pass, the clip, the periodic weight check) is one call of a numba
+kernel, `controllers.vnc_kernel` (a few µs instead of ~65 µs); `_learn` below is the reference, in
+Python and numpy, which tests/test_vnc_kernel.py holds the kernel to (1e-12 over training runs).
+
 The controller sees measurements and returns torques; it never imports MuJoCo.
 """
 

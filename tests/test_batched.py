@@ -126,5 +126,20 @@ def test_batch_settings_are_checked():
         NominalBatch(2, backend="torch")
     from wmr_sim.plant import PlantConfig
 
-    with pytest.raises(ValueError, match="faults"):
+    with pytest.raises(ValueError, match="encoder_noise"):
         MujocoBatch(2, PlantConfig(encoder_noise=0.01))
+    with pytest.raises(ValueError, match="encoder_resolution"):
+        MujocoBatch(2, PlantConfig(encoder_resolution=1024))
+
+
+def test_mujoco_batch_with_model_level_settings_equals_plant():
+    """Friction, slope, payload and wheel-radius error live in the shared MjModel: supported, same physics."""
+    from wmr_sim.plant import Plant, PlantConfig
+
+    cfg = PlantConfig(floor_friction=0.6, slope=0.05, payload_mass=2.0, wheel_radius_error=0.02)
+    cmd = eq27()[:150]
+    batch = BatchedVNC(VNCConfig(), seeds=[1])
+    res = supervised_drive_batch(MujocoBatch(1, cfg), batch, cmd, cycles=1)
+    vnc, rv, _ = _single(VNCConfig(), 1, Plant(cfg), cmd, 1)
+    _assert_equal_states(batch.state_dict(0), vnc.state_dict())
+    np.testing.assert_array_equal(res.rms_v[:, 0], rv)

@@ -19,7 +19,8 @@ learning through eqs. (12)-(20) while it drives eq. (27)); the batch only change
 - `supervised_drive_batch`: the eq. (27) training of `wmr_sim.episodes.supervised_drive` for all N.
 
 A member that diverges (or whose MuJoCo robot faults) is recorded in `BatchResult.failures` and drops out;
-the others go on. Encoder faults and timed faults of `PlantConfig` are not supported in a batch.
+the others go on. The `PlantConfig` settings that act in `Plant`'s Python step (encoder faults and
+resolution, timed and random pushes, payload changes) are not supported in a batch.
 """
 
 from __future__ import annotations
@@ -327,6 +328,27 @@ class NominalBatch:
 
 
 # ------------------------------------------------------------------------------------- MuJoCo plants
+_MODEL_LEVEL = frozenset(
+    (
+        "dt",
+        "floor_friction",
+        "wheel_damping",
+        "wheel_frictionloss",
+        "caster_swivel_damping",
+        "caster_wheel_damping",
+        "payload_mass",
+        "payload_pos",
+        "slope",
+        "torque_limit",
+        "slip_patch",
+        "wheel_radius_error",
+        "fault_seed",
+    )
+)
+"""PlantConfig fields that `Plant` writes into the shared MjModel (or that do nothing without faults): a
+batch supports these; any other field away from its default acts per step in `Plant`'s Python code."""
+
+
 class MujocoBatch:
     """N MuJoCo robots of one `PlantConfig`: one shared model, one MjData each, the calls of `Plant.step`."""
 
@@ -336,13 +358,15 @@ class MujocoBatch:
         from wmr_sim.plant import Plant, PlantConfig
 
         config = config if config is not None else PlantConfig()
-        if (
-            config.encoder_noise > 0
-            or config.encoder_dropout > 0
-            or config.payload_change[0] >= 0
-            or config.push[0] >= 0
-        ):
-            raise ValueError("MujocoBatch does not support encoder or timed faults (PlantConfig issue 9 fields)")
+        default = PlantConfig()
+        per_step = [
+            f for f in PlantConfig.field_names() if f not in _MODEL_LEVEL and getattr(config, f) != getattr(default, f)
+        ]
+        if per_step:
+            raise ValueError(
+                f"MujocoBatch does not support these PlantConfig settings (encoder, timed or random faults, "
+                f"which act in Plant's Python step): {', '.join(per_step)}"
+            )
         self._mj = mujoco
         self.plant = Plant(config, params=params, model_path=model_path)  # sets up the model, settles the robot
         self.n, self.config, self.params = n, config, params
