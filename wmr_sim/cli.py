@@ -5,6 +5,7 @@
     wmr drive            autonomous drive: planner → PNC (or fuzzy) → VNC → plant along a path
     wmr reproduce        every experiment of the paper's section 4 → metrics, figures, report.md
     wmr compare          every velocity loop and posture controller on the same tests → table, figures
+    wmr sweep            a mismatch study: every cell of a sweep file → results.parquet, figures, report.md
     wmr bench            the per-control-step cost of the loops (plant, VNC acting/learning, drive)
 
 Settings: defaults reproduce the paper; `--config FILE.toml` overrides them ([train], [plant], [vnc]);
@@ -149,6 +150,20 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="a smoke run: 5 DHP cycles, a 2x2 tuning grid, one SAC seed of 300 steps (checks the plumbing)",
     )
+    s = sub.add_parser(
+        "sweep",
+        help="sim-to-model mismatch study: every cell of a sweep file (sweeps/*.toml)",
+        description="Run a sweep file's cells (axis value × controller × experiment × seed) on local processes "
+        "or Ray; results.parquet/.csv, per-effect figures, report.md. Interrupted sweeps resume with --resume.",
+    )
+    g = s.add_mutually_exclusive_group(required=True)
+    g.add_argument("--config", metavar="SWEEP.toml", help="the sweep file (see sweeps/)")
+    g.add_argument("--resume", metavar="SWEEP_DIR", help="finish an interrupted sweep; finished cells are kept")
+    s.add_argument("--out", metavar="DIR", help="sweep directory (default runs/sweep-<name>-<UTC time>)")
+    s.add_argument("--workers", type=int, help="parallel workers (default: one per core)")
+    s.add_argument("--backend", choices=("local", "ray"), default="local", help="local processes or Ray tasks")
+    s.add_argument("--ray-address", dest="ray_address", help="a Ray cluster to join (default: start a local Ray)")
+    s.add_argument("--quiet", action="store_true", help="no progress output")
     b = sub.add_parser(
         "bench",
         help="per-control-step cost: plant, +VNC acting, +VNC learning, autonomous drive",
@@ -269,6 +284,41 @@ def main(argv: list[str] | None = None) -> int:
             from wmr_sim.bench import run
 
             print(json.dumps(run(steps=args.steps, repeats=args.repeats), indent=1))
+            return 0
+        if args.command == "sweep":
+            from wmr_sim import sweep
+
+            if args.workers is not None and args.workers < 1:
+                return fail(EXIT_BAD_INPUT, f"--workers must be >= 1, got {args.workers}")
+            if args.resume:
+                if args.out:
+                    return fail(EXIT_BAD_INPUT, "--resume continues in its own directory; drop --out")
+                out = Path(args.resume)
+                f = out / sweep.SWEEP_FILE
+                if not f.is_file():
+                    return fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a sweep directory (no sweep.toml)")
+                spec = sweep.load_sweep(f)
+            else:
+                spec = sweep.load_sweep(args.config)
+                out = Path(args.out) if args.out else runs.default_out(f"sweep-{spec.name}")
+                runs.check_out_dir(out)
+            signal.signal(signal.SIGTERM, signal.default_int_handler)
+            try:
+                m = sweep.run_sweep(
+                    spec,
+                    out,
+                    workers=args.workers,
+                    backend=args.backend,
+                    ray_address=args.ray_address,
+                    resume=bool(args.resume),
+                    progress=not args.quiet,
+                )
+            except KeyboardInterrupt:
+                return fail(130, f"interrupted; finished cells are kept: wmr sweep --resume {out}")
+            print(
+                f"sweep {spec.name}: {m['sweep.cells']} cells ({m['sweep.failed_cells']} failed) in "
+                f"{m['timing.sweep_wall_s']:.0f} s → {out}/report.md"
+            )
             return 0
         if args.command == "train":
             from wmr_sim.experiments import train

@@ -1,0 +1,147 @@
+"""`wmr sweep` (issue 7): local and Ray backends agree, resume recomputes nothing, bad files are refused."""
+
+from __future__ import annotations
+
+import math
+
+import pyarrow.parquet as pq
+import pytest
+
+from wmr_sim import sweep
+from wmr_sim.cli import main
+from wmr_sim.settings import ConfigError
+
+TINY = """
+[sweep]
+name = "tiny"
+controllers = ["dhp", "pi"]
+experiments = ["eq28"]
+seeds = [0, 1]
+train_cycles = 4
+tuning = "quick"
+
+[[axis]]
+field = "plant.wheel_damping"
+values = [0.02, 0.5]
+"""
+
+
+def _rows(out):
+    return pq.read_table(out / "results.parquet").to_pylist()
+
+
+def _same(a, b) -> list[str]:
+    def eq(x, y):
+        return x == y or (isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y))
+
+    return [k for k in a if k != "wall_s" and not eq(a[k], b[k])]
+
+
+def test_cells_dedupe_identical_settings_and_cover_every_combination():
+    spec = sweep.parse_sweep(TINY)
+    cs = sweep.cells(spec)
+    assert len(cs) == 2 * 2 * 2  # values × controllers × seeds
+    assert len({c.key for c in cs}) == 8
+    two = sweep.parse_sweep(TINY + '\n[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.05]\n')
+    cs2 = sweep.cells(two)
+    assert len(cs2) == 16 and len({c.key for c in cs2}) == 12  # slope 0.0 is the base: same work as damping 0.02
+    prod = sweep.parse_sweep(TINY.replace('tuning = "quick"', 'tuning = "quick"\nmode = "product"')
+                             + '\n[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.05]\n')
+    assert len(sweep.cells(prod)) == 2 * 2 * 2 * 2
+
+
+def test_local_and_ray_backends_give_identical_rows(tmp_path):
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY)
+    assert main(["sweep", "--config", str(f), "--out", str(tmp_path / "local"), "--workers", "2", "--quiet"]) == 0
+    assert main(["sweep", "--config", str(f), "--out", str(tmp_path / "ray"), "--workers", "2",
+                 "--backend", "ray", "--quiet"]) == 0
+    a, b = _rows(tmp_path / "local"), _rows(tmp_path / "ray")
+    assert len(a) == len(b) == 8
+    for x, y in zip(a, b, strict=True):
+        assert not _same(x, y), _same(x, y)
+        assert x["status"] == "ok" and 0 < x["rms_v"] < 1.0
+    # the damping is felt: PI tracks eq. (28) worse on the heavily damped wheels (same gains, more load)
+    pi = {r["value"]: r["rms_w"] for r in a if r["controller"] == "pi" and r["seed"] == 0}
+    assert pi[0.5] > pi[0.02]
+    out = tmp_path / "local"
+    assert (out / "results.csv").is_file() and (out / "report.md").read_text().startswith("# Sweep `tiny`")
+    assert (out / "figures" / "plant.wheel_damping__eq28.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_interrupt_and_resume_recompute_nothing_done(tmp_path, monkeypatch):
+    spec = sweep.parse_sweep(TINY)
+    out = tmp_path / "s"
+    real = sweep.run_cell
+    calls = []
+
+    def interrupted(task):
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        calls.append(task)
+        return real(task)
+
+    monkeypatch.setattr(sweep, "run_cell", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_sweep(spec, out, workers=1, progress=False)
+    assert len(list((out / "cells").glob("*.json"))) == 3  # the finished cells are on disk
+
+    again = []
+
+    def counting(task):
+        again.append(task)
+        if task["controller"] == "pi" and task["settings"]["plant"]["wheel_damping"] == 0.5:
+            raise RuntimeError("the unlucky cell")  # raised inside the worker: recorded, the sweep goes on
+        return real(task)
+
+    monkeypatch.setattr(sweep, "run_cell", lambda task: _recording_errors(counting, task))
+    summary = sweep.run_sweep(spec, out, workers=1, resume=True, progress=False)
+    assert len(again) == 8 - 3  # only the cells not finished before the interrupt
+    rows = _rows(out)
+    assert len(rows) == 8 and summary["sweep.cells"] == 8
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert failed and all("the unlucky cell" in r["error"] for r in failed)
+    assert all(r["status"] == "ok" for r in rows if r not in failed)
+    # a third run has nothing left to do
+    monkeypatch.setattr(sweep, "run_cell", lambda task: pytest.fail("recomputed a finished cell"))
+    sweep.run_sweep(spec, out, workers=1, resume=True, progress=False)
+
+
+def _recording_errors(fn, task):
+    try:
+        return fn(task)
+    except RuntimeError as exc:
+        return {"status": "failed", "error": str(exc), "wall_s": 0.0}
+
+
+@pytest.mark.parametrize(
+    "change, needle",
+    [
+        (('field = "plant.wheel_damping"', 'field = "plant.wheel_dampin"'), "plant.wheel_dampin"),
+        (('field = "plant.wheel_damping"', 'field = "robot.mass"'), "robot.mass"),
+        (("values = [0.02, 0.5]", "values = []"), "empty"),
+        (("values = [0.02, 0.5]", "range = [0.1, 0.1]\ncount = 3"), "empty range"),
+        (("values = [0.02, 0.5]", "range = [0.5, 0.1]\ncount = 3"), "low <= high"),
+        (('controllers = ["dhp", "pi"]', 'controllers = ["dhp", "lqr"]'), "'lqr'"),
+        (('experiments = ["eq28"]', 'experiments = ["eq31"]'), "'eq31'"),
+        (("values = [0.02, 0.5]", "values = [0.02, -1.0]"), "wheel_damping"),
+        (("seeds = [0, 1]", "seeds = []"), "seeds"),
+        (("train_cycles = 4", "train_cycle = 4"), "train_cycle"),
+    ],
+)
+def test_malformed_sweep_files_are_refused_before_any_cell_runs(tmp_path, capsys, change, needle):
+    text = TINY.replace(*change)
+    assert text != TINY
+    with pytest.raises(ConfigError, match=None) as info:
+        sweep.parse_sweep(text)
+    assert needle in str(info.value), str(info.value)
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    assert main(["sweep", "--config", str(f), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    assert needle in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_resume_needs_a_sweep_directory(tmp_path, capsys):
+    assert main(["sweep", "--resume", str(tmp_path)]) == 2
+    assert "not a sweep directory" in capsys.readouterr().err
