@@ -184,16 +184,23 @@ def critic_target(
     return 0.5 * e + eta * (Abar.T @ lam_next + du_dR.T @ (Bbar.T @ lam_next))
 
 
+_vk = None
+"""`controllers.vnc_kernel` once a compiled VNC exists (a module global, not an attribute: a VNC pickles)."""
+
+
 def _load_kernel():
-    """`controllers.vnc_kernel` (imports numba, compiles or loads the cached step on first use)."""
-    try:
-        from controllers import vnc_kernel
-    except ImportError as exc:  # numba is a dependency; a broken install should say what to do
-        raise ImportError(
-            f"VNCConfig.kernel = 'compiled' needs numba ({exc}); install it (pip install numba) "
-            "or set kernel = 'reference' in the [vnc] settings"
-        ) from exc
-    return vnc_kernel
+    """`controllers.vnc_kernel` (imports numba; the step compiles, or loads from numba's cache, on first use)."""
+    global _vk
+    if _vk is None:
+        try:
+            from controllers import vnc_kernel
+        except ImportError as exc:  # numba is a dependency; a broken install should say what to do
+            raise ImportError(
+                f"VNCConfig.kernel = 'compiled' needs numba ({exc}); install it (pip install numba) "
+                "or set kernel = 'reference' in the [vnc] settings"
+            ) from exc
+        _vk = vnc_kernel
+    return _vk
 
 
 class VNC:
@@ -229,12 +236,11 @@ class VNC:
         self.n_updates = 0
         """Learning steps taken so far (the critic syncs when it is a multiple of K)."""
         self._compiled = config.kernel == "compiled"
-        self._kernel = None
         if self._compiled:
-            self._kernel = _load_kernel()
-            self._prm = self._kernel.pack_params(config, model)
-            self._prev_buf = np.zeros(self._kernel.PREV_HEAD + self.action.W2.shape[1])
-            self._diag = np.zeros(self._kernel.N_DIAG)
+            k = _load_kernel()
+            self._prm = k.pack_params(config, model)
+            self._prev_buf = np.zeros(k.PREV_HEAD + self.action.W2.shape[1])
+            self._diag = np.zeros(k.N_DIAG)
             self._out = np.zeros(2)
             self._scratch = np.zeros((2, 1 + max(config.hidden_action, config.hidden_critic)))
         else:
@@ -316,8 +322,7 @@ class VNC:
         learn_prev = learning and self._prev is not None
         n1 = self.n_updates + 1 if learn_prev else self.n_updates
         a, s, c = self.action, self.shadow_critic, self.critic
-        k = self._kernel
-        st = k.step(
+        st = _vk.step(
             a.W1,
             a.W2,
             s.W1,
@@ -347,7 +352,7 @@ class VNC:
 
     def _raise(self, status: int, n1: int) -> None:
         """The DivergenceError of the reference path for a kernel status (n_updates as the reference leaves it)."""
-        k = self._kernel
+        k = _vk
         fail = [float(self._diag[k.D_FAIL]), float(self._diag[k.D_FAIL + 1])]
         if status == k.BAD_LAMBDA_NEXT:
             raise DivergenceError("critic output lambda(n+1)", fail)

@@ -205,3 +205,16 @@ def test_shadow_critic_weight_check_after_25_updates():
 def test_kernel_setting_is_validated():
     with pytest.raises(ValueError, match="VNCConfig.kernel"):
         VNCConfig(kernel="gpu")
+
+
+def test_a_compiled_vnc_pickles_and_deep_copies():
+    import copy
+    import pickle
+
+    fast, _ = _pair(seed=2)
+    _lockstep(fast, _pair(seed=2)[1], (NominalPlant(), NominalPlant()), eq27()[:50], cycles=1)
+    for how in (copy.deepcopy, lambda v: pickle.loads(pickle.dumps(v))):
+        clone = how(fast)
+        _assert_same_state(clone, fast, tol=0.0)
+        np.testing.assert_array_equal(clone.act((0.1, 0.0), (0.2, 0.0)), fast.act((0.1, 0.0), (0.2, 0.0)))
+        _assert_same_state(clone, fast, tol=0.0)
