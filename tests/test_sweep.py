@@ -145,3 +145,22 @@ def test_malformed_sweep_files_are_refused_before_any_cell_runs(tmp_path, capsys
 def test_resume_needs_a_sweep_directory(tmp_path, capsys):
     assert main(["sweep", "--resume", str(tmp_path)]) == 2
     assert "not a sweep directory" in capsys.readouterr().err
+
+
+def test_every_sweep_file_in_the_repo_is_valid_and_the_atlas_covers_every_effect():
+    from pathlib import Path
+
+    files = sorted((Path(__file__).resolve().parent.parent / "sweeps").glob("*.toml"))
+    assert len(files) >= 7
+    for f in files:
+        spec = sweep.load_sweep(f)
+        assert sweep.cells(spec), f
+    atlas = sweep.load_sweep(files[0].parent / "atlas.toml")
+    fields = {a.field for a in atlas.axes}
+    for needed in ("plant.floor_friction", "plant.wheel_damping", "plant.wheel_frictionloss",
+                   "plant.caster_swivel_damping", "plant.payload_mass", "plant.payload_pos", "plant.slope",
+                   "plant.push", "plant.random_push", "plant.wheel_radius_error", "plant.encoder_noise",
+                   "plant.encoder_resolution", "vnc.model_b", "model.mass_scale", "model.inertia_scale"):
+        assert needed in fields, needed
+    assert set(atlas.controllers) == {"dhp", "dhp_frozen", "pi", "computed_torque"} and len(atlas.seeds) == 5
+    assert set(atlas.experiments) == {"eq28", "decaying_sine"}

@@ -72,7 +72,7 @@ from wmr_sim.settings import _SECTIONS, ConfigError, Settings, build
 CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque")
 SWEEP_FILE = "sweep.toml"
 SWEEP_KEYS = {"name", "controllers", "experiments", "seeds", "train_cycles", "mode", "posture", "tuning"}
-AXIS_KEYS = {"name", "field", "values", "range", "count", "template"}
+AXIS_KEYS = {"name", "field", "values", "range", "count", "template", "with"}
 METRICS = (
     "rms_v",
     "rms_w",
@@ -103,6 +103,9 @@ class Axis:
     field: str
     values: tuple
     template: tuple | None = None
+    extra: tuple = ()
+    """("section.key", value) pairs set in every cell of this axis (its `with` table), e.g. a payload mass for a
+    centre-of-mass axis."""
 
     def setting(self, value) -> Any:
         """The setting's value for one axis value (the template with "$" replaced, or the value itself)."""
@@ -174,12 +177,19 @@ def _axis(i: int, raw: dict, where: str) -> Axis:
         values = [float(x) for x in np.linspace(rng[0], rng[1], count)] if count > 1 else [float(rng[0])]
     if len(set(map(repr, values))) != len(values):
         raise _err(label, f"axis {name!r} repeats a value: {values!r}")
+    extra = raw.get("with", {})
+    if not isinstance(extra, dict):
+        raise _err(label, f"axis {name!r}: 'with' must be a table of \"section.key\" = value, got {extra!r}")
+    for k in extra:
+        sec, _, sk = k.partition(".")
+        if sec not in _SECTIONS or sk not in {f.name for f in dataclasses.fields(_SECTIONS[sec])}:
+            raise _err(label, f"axis {name!r}: unknown setting {k!r} in 'with'")
     template = raw.get("template")
     if template is not None:
         if not isinstance(template, list) or sum(1 for t in template if t == "$") != 1:
             raise _err(label, f'axis {name!r}: template must be a list with exactly one "$", got {template!r}')
         template = tuple(template)
-    return Axis(name=name, field=fld, values=tuple(values), template=template)
+    return Axis(name=name, field=fld, values=tuple(values), template=template, extra=tuple(sorted(extra.items())))
 
 
 def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
@@ -291,6 +301,9 @@ def _overrides(spec: SweepSpec, seed: int, point=()) -> dict:
     ov.setdefault("train", {}).update(seed=seed, cycles=spec.train_cycles)
     ov.setdefault("plant", {}).setdefault("fault_seed", seed)
     for axis, value in point:
+        for k, v in axis.extra:
+            sec, sk = k.split(".", 1)
+            ov.setdefault(sec, {})[sk] = v
         section, key = axis.field.split(".")
         ov.setdefault(section, {})[key] = axis.setting(value)
     return ov
