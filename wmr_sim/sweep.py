@@ -67,24 +67,15 @@ from typing import Any
 import numpy as np
 
 from wmr_sim import runs
+from wmr_sim.compare import DRIVE_METRICS, VELOCITY_METRICS
 from wmr_sim.settings import _SECTIONS, ConfigError, Settings, build
 
 CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque")
 SWEEP_FILE = "sweep.toml"
 SWEEP_KEYS = {"name", "controllers", "experiments", "seeds", "train_cycles", "mode", "posture", "tuning"}
 AXIS_KEYS = {"name", "field", "values", "range", "count", "template", "with"}
-METRICS = (
-    "rms_v",
-    "rms_w",
-    "rms_v_settled",
-    "rms_w_settled",
-    "rms_cross_track_m",
-    "max_cross_track_m",
-    "overshoot_m",
-    "completion_s",
-    "peak_torque_nm",
-    "torque_rate_rms",
-)
+METRICS = tuple(dict.fromkeys(VELOCITY_METRICS + DRIVE_METRICS))
+"""Every metric column of a row (NaN where it does not apply: cross-track on a velocity test, ...)."""
 MAIN_METRIC = {"velocity": ("rms_v", "rms_w"), "drive": ("rms_cross_track_m",)}
 
 
