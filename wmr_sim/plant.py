@@ -182,6 +182,7 @@ class Plant:
             raise FileNotFoundError(f"MJCF model file not found: {str(path)!r}")
         self.model = mujoco.MjModel.from_xml_path(str(path))
         self.data = mujoco.MjData(self.model)
+        self._warning_counts = self.data.warning.number  # a live view: read each step without rebuilding it
         self.n_substeps = substeps_for(self.config.dt, self.model.opt.timestep)
         self.dt = self.n_substeps * self.model.opt.timestep
         self._lookup_ids()
@@ -322,7 +323,7 @@ class Plant:
             self._timed_fault_updates()
         mujoco.mj_step(self.model, d, nstep=self.n_substeps)
         self.n_steps += 1
-        if d.warning.number.any():  # detected within the step: an unstable simulation stops here
+        if self._warning_counts.any():  # detected within the step: an unstable simulation stops here
             raise PlantWarning(self.n_steps, self.warnings())
         self._update_odometry()
 
