@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/bench_sweep.py [SWEEP.toml]
 
 Default sweep: sweeps/slope.toml cut to 2 seeds and 20 training cycles (pretraining included, as a user
-would run it). Prints JSON with both wall times and the speed-up; nothing asserts.
+would run it). Runs 1, 2, 2, 1 workers (so a machine whose speed drifts affects both alike) and prints
+JSON with the wall times and the speed-up of the means; nothing asserts.
 """
 
 import json
@@ -25,9 +26,11 @@ if __name__ == "__main__":
     spec = sweep.parse_sweep(text)
     out = {"cells": len(sweep.cells(spec))}
     with tempfile.TemporaryDirectory() as tmp:
-        for workers in (1, 2):
+        walls = {1: [], 2: []}
+        for k, workers in enumerate((1, 2, 2, 1)):
             t0 = time.perf_counter()
-            sweep.run_sweep(spec, Path(tmp) / f"w{workers}", workers=workers, progress=False)
-            out[f"wall_s_{workers}_worker"] = time.perf_counter() - t0
-    out["speedup_2_over_1"] = out["wall_s_1_worker"] / out["wall_s_2_worker"]
+            sweep.run_sweep(spec, Path(tmp) / f"run{k}", workers=workers, progress=False)
+            walls[workers].append(time.perf_counter() - t0)
+    out["wall_s_1_worker"], out["wall_s_2_workers"] = walls[1], walls[2]
+    out["speedup_2_over_1"] = sum(walls[1]) / sum(walls[2])
     print(json.dumps(out, indent=1))
