@@ -96,7 +96,9 @@ def _log(msg: str, enabled: bool) -> None:
         print(f"wmr compare: {msg}", file=sys.stderr, flush=True)
 
 
-def _sac_job(seed: int, steps: int, setup_name: str, plant_cfg, eval_every: int, feedback: str, actor: str) -> dict:
+def _sac_job(
+    seed: int, steps: int, setup_name: str, plant_cfg, eval_every: int, feedback: str, actor: str, progress: bool
+) -> dict:
     """Train one SAC seed and test it (a process-pool task: imports torch/SB3 only here)."""
     import torch
 
@@ -107,7 +109,11 @@ def _sac_job(seed: int, steps: int, setup_name: str, plant_cfg, eval_every: int,
     setup = rl.SETUPS[setup_name]
     if steps < 4 * setup.learning_starts:  # a tiny budget (tests, --quick) still has updates to do
         setup = dataclasses.replace(setup, learning_starts=max(1, steps // 4), batch_size=min(setup.batch_size, 64))
-    model = rl.train_sac(steps, seed=seed, plant_config=plant_cfg, setup=setup, eval_every=eval_every)
+
+    def tell(n: int, ev: float, ew: float) -> None:
+        _log(f"  SAC seed {seed}: {n}/{steps} steps, eq. (27) RMS v {ev:.4f} ω {ew:.4f}", progress)
+
+    model = rl.train_sac(steps, seed=seed, plant_config=plant_cfg, setup=setup, eval_every=eval_every, progress=tell)
     rl.save_actor(model, actor, setup=setup)
     plant = Plant(plant_cfg)
     rows = {
@@ -131,6 +137,7 @@ def _run_sac(settings: Settings, out: Path, *, steps: int, seeds: int, progress:
             min(c.sac_eval_every, steps),
             settings.train.feedback,
             str(out / "sac" / f"actor_seed{settings.train.seed + k}.npz"),
+            progress,
         )
         for k in range(seeds)
     ]
