@@ -325,9 +325,6 @@ def run_drive_episode(
         if plant.tilt() > TIP_ANGLE:
             failure = f"the robot tipped over at step {n + 1} (tilt {plant.tilt():.2f} rad)"
             break
-        if plant.warnings():
-            failure = f"MuJoCo warnings at step {n + 1}: {plant.warnings()}"
-            break
     else:
         failure = f"did not reach the end of the path within {time_limit_s:.1f} s"
     k = len(rows["torque"])

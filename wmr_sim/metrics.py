@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 
@@ -56,12 +57,25 @@ def _segments(path: np.ndarray):
 def cross_track(xy: np.ndarray, path: np.ndarray) -> np.ndarray:
     """Distance from each point (N, 2) to the nearest point of the polyline `path` (M, 2) [m]."""
     a, d, L2 = _segments(path)
-    L2 = np.where(L2 > 0, L2, 1.0)
-    out = np.empty(len(xy))
-    for k, p in enumerate(np.asarray(xy, dtype=float)):
-        t = np.clip(((p - a) * d).sum(1) / L2, 0.0, 1.0)
-        q = a + t[:, None] * d
-        out[k] = np.sqrt(((q - p) ** 2).sum(1).min())
+    pts = np.ascontiguousarray(np.asarray(xy, dtype=float).reshape(-1, 2))
+    return _cross_track(pts, np.ascontiguousarray(a), np.ascontiguousarray(d), L2)
+
+
+@numba.njit(cache=True)
+def _cross_track(pts, a, d, L2):  # every point against every segment, compiled: a drive is ~1e6 pairs
+    out = np.empty(len(pts))
+    for k in range(len(pts)):
+        px, py = pts[k, 0], pts[k, 1]
+        best = np.inf
+        for i in range(len(a)):
+            ex, ey = px - a[i, 0], py - a[i, 1]
+            t = (ex * d[i, 0] + ey * d[i, 1]) / L2[i] if L2[i] > 0 else 0.0
+            t = min(max(t, 0.0), 1.0)
+            qx, qy = ex - t * d[i, 0], ey - t * d[i, 1]
+            s = qx * qx + qy * qy
+            if s < best:
+                best = s
+        out[k] = np.sqrt(best)
     return out
 
 

@@ -8,6 +8,7 @@ or keys are an error that names them.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 from dataclasses import dataclass
@@ -187,9 +188,14 @@ _SECTIONS = {
 }
 
 
+@functools.cache
+def _hints(cls) -> dict:
+    return get_type_hints(cls)  # ~1 ms a call: a sweep builds settings for every cell
+
+
 def _coerce(section: str, cls, key: str, value):
     """Check a TOML value against the field's annotation (ints stay ints; a float field accepts an int)."""
-    hint = get_type_hints(cls)[key]
+    hint = _hints(cls)[key]
     where = f"{section}.{key}"
     if get_origin(hint) is Literal:
         allowed = get_args(hint)

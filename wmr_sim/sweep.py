@@ -559,11 +559,12 @@ def run_sweep(
         ]
         keys = list(todo_keys)
         done = 0
+        t_cells = time.perf_counter()
         for i, row in ex.map_unordered(run_cell, tasks):
             runs.write_json(out / "cells" / f"{keys[i]}.json", row)
             done += 1
             if progress and (done == len(tasks) or done % max(1, len(tasks) // 20) == 0):
-                el = time.perf_counter() - t0
+                el = time.perf_counter() - t_cells
                 _log(
                     f"{done}/{len(tasks)} cells ({el:.0f} s elapsed, ~{el / done * (len(tasks) - done):.0f} s left)",
                     True,
