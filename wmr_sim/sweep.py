@@ -328,6 +328,7 @@ class Cell:
 
 
 def cells(spec: SweepSpec) -> list[Cell]:
+    velocity, _ = _experiments()
     out = []
     for point in _points(spec):
         axis = "+".join(a.name for a, _ in point) or "base"
@@ -336,7 +337,10 @@ def cells(spec: SweepSpec) -> list[Cell]:
             st = _cell_settings(spec, point, seed).to_dict()
             for ctrl in spec.controllers:
                 for exp in spec.experiments:
-                    key = _key({"settings": st, "controller": ctrl, "experiment": exp, "posture": spec.posture})
+                    work = {"settings": st, "controller": ctrl, "experiment": exp}
+                    if exp not in velocity:  # the posture controller only matters on a path
+                        work["posture"] = spec.posture
+                    key = _key(work)
                     out.append(Cell(axis, value, tuple((a.name, v) for a, v in point), ctrl, exp, seed, st, key))
     return out
 
