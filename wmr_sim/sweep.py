@@ -76,7 +76,9 @@ SWEEP_KEYS = {"name", "controllers", "experiments", "seeds", "train_cycles", "mo
 AXIS_KEYS = {"name", "field", "values", "range", "count", "template", "with"}
 METRICS = tuple(dict.fromkeys(VELOCITY_METRICS + DRIVE_METRICS))
 """Every metric column of a row (NaN where it does not apply: cross-track on a velocity test, ...)."""
-MAIN_METRIC = {"velocity": ("rms_v", "rms_w"), "drive": ("rms_cross_track_m",)}
+MAIN_METRIC = {"velocity": ("rms_v_settled", "rms_w_settled", "rms_v", "rms_w"), "drive": ("rms_cross_track_m",)}
+"""What the figures and report show; the first one in the overview. Settled errors first: eq. (28)'s total RMS
+is dominated by its saturated jumps, which no controller can shorten."""
 
 
 def _experiments():
@@ -735,7 +737,7 @@ def figures(spec: SweepSpec, rows: list[dict], figs: Path) -> list[Path]:
     groups = _groups(spec, rows)
     for (axis, exp), by_ctrl in groups.items():
         metrics = _metric_names(exp)
-        fig, axes = plt.subplots(1, len(metrics), figsize=(5.2 * len(metrics), 3.4), squeeze=False)
+        fig, axes = plt.subplots(1, len(metrics), figsize=(4.4 * len(metrics), 3.2), squeeze=False)
         for ax, metric in zip(axes[0], metrics, strict=True):
             _panel(ax, by_ctrl, metric, axis)
             ax.set_ylabel(metric)
