@@ -65,13 +65,17 @@ def checkpoint_meta(settings: Settings, cycles_done: int) -> dict:
 
 
 class Progress:
-    """One line on stderr: the cycle, its RMS errors, elapsed time and ETA (a bar when stderr is a tty)."""
+    """One line on stderr: the cycle, its RMS errors, elapsed time and ETA (a bar when stderr is a tty).
 
-    def __init__(self, total: int, *, stream=None, enabled: bool = True) -> None:
-        self.total, self.stream, self.enabled = total, stream or sys.stderr, enabled
+    With a `label` (several processes sharing one terminal, e.g. a sweep's trainings): plain lines that
+    start with the label, every tenth of the way.
+    """
+
+    def __init__(self, total: int, *, stream=None, enabled: bool = True, label: str = "") -> None:
+        self.total, self.stream, self.enabled, self.label = total, stream or sys.stderr, enabled, label
         self.t0 = time.perf_counter()
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.every = 1 if self.tty else max(1, total // 20)
+        self.tty = not label and bool(getattr(self.stream, "isatty", lambda: False)())
+        self.every = 1 if self.tty else max(1, total // (10 if label else 20))
 
     def update(self, k: int, text: str) -> None:
         if not self.enabled or (k % self.every and k != self.total):
@@ -82,6 +86,8 @@ class Progress:
         fill = int(width * k / self.total)
         bar = "#" * fill + "-" * (width - fill)
         line = f"[{bar}] {k}/{self.total} {text} {el:.0f}s elapsed, ~{eta:.0f}s left"
+        if self.label:
+            line = f"{self.label}: {k}/{self.total} {text} ({el:.0f} s elapsed, ~{eta:.0f} s left)"
         if self.tty:
             self.stream.write("\r" + line + ("\n" if k == self.total else ""))
         else:
@@ -97,12 +103,14 @@ def train(
     settings: Settings,
     out: str | Path,
     *,
-    progress: bool = True,
+    progress: bool | str = True,
     sink: RerunSink | None = None,
     recording: Recording | None = None,
     resume: bool = False,
 ) -> dict:
     """Run the supervised drive and write the run directory `out`. Returns the metrics.
+
+    `progress`: True for a progress line on stderr, a string for labelled plain lines (`Progress`), False for none.
 
     On divergence the last good checkpoint stays in place, metrics.json records the failure, and
     TrainingDiverged is raised. The Rerun recording (cycles 1, 50, the middle and the last in full, the
@@ -174,7 +182,7 @@ def _restore_progress(arrays: dict[str, np.ndarray]):
     return rms_v, rms_w, kept, drives
 
 
-def _train(settings: Settings, out: Path, progress: bool, rec: Recording, resume: bool = False) -> dict:
+def _train(settings: Settings, out: Path, progress: bool | str, rec: Recording, resume: bool = False) -> dict:
     plant = make_plant(settings)
     vnc = make_vnc(settings)
     commands = cmd.supervised_drive()
@@ -197,7 +205,7 @@ def _train(settings: Settings, out: Path, progress: bool, rec: Recording, resume
             )
     else:
         runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
-    bar = Progress(cycles, enabled=progress)
+    bar = Progress(cycles, enabled=bool(progress), label=progress if isinstance(progress, str) else "")
     floor_v, floor_w = one_step_lag_floor(commands)
     snapshot = {"cycle": start - 1, "state": vnc.state_dict()}
 

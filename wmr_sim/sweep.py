@@ -348,7 +348,7 @@ def cells(spec: SweepSpec) -> list[Cell]:
 
 
 # ------------------------------------------------------------------------------------- running work
-def pretrain(settings_dict: dict, out_dir: str) -> dict:
+def pretrain(settings_dict: dict, out_dir: str, progress: bool = False) -> dict:
     """DHP's supervised drive (and the PNC's LM fit) on the base settings of one seed (a pool task)."""
     from wmr_sim.experiments import train
 
@@ -365,7 +365,8 @@ def pretrain(settings_dict: dict, out_dir: str) -> dict:
     from wmr_sim.recording import RerunSink
 
     try:
-        m = train(build(settings_dict), out, progress=False, sink=RerunSink("off"))
+        label = f"wmr sweep:   DHP seed {settings_dict['train']['seed']}" if progress else False
+        m = train(build(settings_dict), out, progress=label, sink=RerunSink("off"))
     except Exception as exc:  # a diverged training fails the cells that need it, not the sweep
         return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
     return {"ok": True, "reused": False, "wall_s": m.get("timing.train_wall_s")}
@@ -593,7 +594,9 @@ def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict
     gains_file = out / "tuned_gains.json"
     gains = json.loads(gains_file.read_text()) if gains_file.is_file() else {}
     kinds = sorted({c.controller for c in todo if c.controller in ("pi", "computed_torque")} - set(gains))
-    items = [("pretrain", s, (base_settings(spec, s).to_dict(), str(out / "trained" / f"seed{s}"))) for s in seeds]
+    items = [
+        ("pretrain", s, (base_settings(spec, s).to_dict(), str(out / "trained" / f"seed{s}"), progress)) for s in seeds
+    ]
     items += [("tune", k, (base_settings(spec, spec.seeds[0]).to_dict(), k, spec.tuning)) for k in kinds]
     errors: dict[int, str] = {}
     if items:
