@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numba.extending import register_jitable
 
 from wmr_sim.params import TABLE1, RobotParams
 
@@ -38,6 +39,7 @@ _TAYLOR_TERMS = 14
 """Most Taylor terms: ||AΔ|| <= 0.5 after scaling, and 0.5**15/15! ~ 2e-17."""
 
 
+@register_jitable  # plain Python when called from Python; compiled into `controllers.vnc_kernel`'s step
 def _taylor_terms(norm: float) -> int:
     """Fewest terms N with norm**(N+1)/(N+1)! < 1e-17 (the series' truncation error, relative)."""
     term, n = 1.0, 0
@@ -49,8 +51,13 @@ def _taylor_terms(norm: float) -> int:
     return max(n, 2)
 
 
+@register_jitable
 def zoh_2x2(a11: float, a12: float, a21: float, a22: float, dt: float):
     """Exact zero-order hold of a 2x2 system matrix A over dt (eq. (10)).
+
+    One implementation for both paths: called from Python by `NominalModel`, compiled by numba into
+    `controllers.vnc_kernel` (numba's cache does not follow this file: after editing it, delete
+    ``controllers/__pycache__/*.nbi``/``*.nbc`` or tests/test_vnc_kernel.py will report the stale kernel).
 
     Returns (Ā, Γ) as two 4-tuples in row-major order: Ā = e^{A dt}, Γ = ∫₀^dt e^{At} dt.
     A Taylor series of e^{X} and of φ₁(X) = Σ X^k/(k+1)! on X = A dt / 2^s, with s chosen so that

@@ -31,6 +31,8 @@ import math
 import numpy as np
 from numba import njit
 
+from controllers.nominal import zoh_2x2  # eq. (10), the reference model's own ZOH, compiled in here
+
 # ---- status codes returned by the kernels
 OK = 0
 BAD_TORQUE = 1
@@ -58,9 +60,6 @@ N_DIAG = 9
 PREV_HEAD = 6
 """prev[0:6] = v, ω, v_d, ω_d, u_l, u_r; prev[6:] = ȳ of the action network."""
 
-_TAYLOR_TERMS = 14  # as controllers.nominal
-
-
 def pack_params(config, model) -> np.ndarray:
     """The `prm` vector of a `VNCConfig` and a `NominalModel` (its constants of eq. (7) and Δ)."""
     p = np.zeros(N_PRM)
@@ -72,64 +71,6 @@ def pack_params(config, model) -> np.ndarray:
     p[P_DT], p[P_CV], p[P_CW], p[P_BU], p[P_BW] = model.dt, model._cv, model._cw, model._bu, model._bw
     p[P_K] = config.critic_sync_every
     return p
-
-
-@njit(cache=True)
-def _taylor_terms(norm):
-    """`controllers.nominal._taylor_terms`: fewest Taylor terms for a 1e-17 truncation error."""
-    term, n = 1.0, 0
-    while n < _TAYLOR_TERMS:
-        n += 1
-        term *= norm / n
-        if term * norm / (n + 1) < 1e-17:
-            break
-    return max(n, 2)
-
-
-@njit(cache=True)
-def zoh_2x2(a11, a12, a21, a22, dt):
-    """Eq. (10): Ā = e^{A dt} and Γ = ∫₀^dt e^{At} dt of a 2x2 A, as `controllers.nominal.zoh_2x2` (same
-    arithmetic: scaling, Cayley–Hamilton Taylor sums, squaring). Returns 8 floats, Ā then Γ, row-major."""
-    x11, x12, x21, x22 = a11 * dt, a12 * dt, a21 * dt, a22 * dt
-    norm = max(abs(x11) + abs(x12), abs(x21) + abs(x22))
-    s = 0
-    h = dt
-    if norm > 0.5:
-        s = int(math.ceil(math.log2(norm / 0.5)))
-        scale = 0.5**s
-        x11, x12, x21, x22 = x11 * scale, x12 * scale, x21 * scale, x22 * scale
-        h = dt * scale
-    t = x11 + x22
-    d = x11 * x22 - x12 * x21
-    pk, qk = 1.0, 0.0
-    c = 1.0
-    ep, eq = 1.0, 0.0
-    fp, fq = 1.0, 0.0
-    for k in range(1, _taylor_terms(min(norm, 0.5)) + 1):
-        pk, qk = -d * qk, pk + t * qk
-        c /= k
-        ep += c * pk
-        eq += c * qk
-        c1 = c / (k + 1)
-        fp += c1 * pk
-        fq += c1 * qk
-    e11, e12, e21, e22 = ep + eq * x11, eq * x12, eq * x21, ep + eq * x22
-    p11, p12, p21, p22 = fp + fq * x11, fq * x12, fq * x21, fp + fq * x22
-    g11, g12, g21, g22 = h * p11, h * p12, h * p21, h * p22
-    for _ in range(s):
-        g11, g12, g21, g22 = (
-            g11 + e11 * g11 + e12 * g21,
-            g12 + e11 * g12 + e12 * g22,
-            g21 + e21 * g11 + e22 * g21,
-            g22 + e21 * g12 + e22 * g22,
-        )
-        e11, e12, e21, e22 = (
-            e11 * e11 + e12 * e21,
-            e11 * e12 + e12 * e22,
-            e21 * e11 + e22 * e21,
-            e21 * e12 + e22 * e22,
-        )
-    return e11, e12, e21, e22, g11, g12, g21, g22
 
 
 @njit(cache=True)
@@ -181,7 +122,7 @@ def _step_one(
         ybar_a = prev[PREV_HEAD:]
         # eq. (11): Ā = e^{AΔ}, B̄ = Γ M⁻¹B at R(n), A = ∂f/∂R of eq. (9)
         cv, cw, bu, bw = prm[P_CV], prm[P_CW], prm[P_BU], prm[P_BW]
-        a11, a12, a21, a22, g11, g12, g21, g22 = zoh_2x2(0.0, 2.0 * cv * w0, -cw * w0, -cw * v0, prm[P_DT])
+        (a11, a12, a21, a22), (g11, g12, g21, g22) = zoh_2x2(0.0, 2.0 * cv * w0, -cw * w0, -cw * v0, prm[P_DT])
         b11, b12 = g11 * bu - g12 * bw, g11 * bu + g12 * bw
         b21, b22 = g21 * bu - g22 * bw, g21 * bu + g22 * bw
         v1, w1 = v, w
