@@ -91,6 +91,15 @@ def velocity_row(plant, loop, commands: np.ndarray, feedback: str) -> dict:
     return {k: row[k] for k in VELOCITY_METRICS}
 
 
+def drive_row(ep, path: np.ndarray) -> dict:
+    """The drive metrics of one episode (`wmr_sim.experiments.drive_metrics`, unprefixed) and its torque rate."""
+    from wmr_sim.experiments import drive_metrics
+
+    row = {k.split(".", 1)[1]: v for k, v in drive_metrics(ep, path, "x").items()}
+    row["torque_rate_rms"] = torque_rate_rms(ep.torque)
+    return row
+
+
 def _log(msg: str, enabled: bool) -> None:
     if enabled:
         print(f"wmr compare: {msg}", file=sys.stderr, flush=True)
@@ -200,11 +209,10 @@ def run_comparison(
     progress: bool = True,
 ) -> tuple[dict, dict]:
     """Run every controller × experiment; returns (metrics ``comparison.*``, details for the report)."""
-    from controllers.baselines import ComputedTorqueLoop, PIVelocityLoop
-    from wmr_sim.experiments import clone_vnc, drive_metrics, make_plant, run_drive, tune_velocity_baseline
+    from wmr_sim.experiments import classic_loop, clone_vnc, make_plant, run_drive, tune_velocity_baseline
 
     plant = make_plant(settings)
-    dt, lim, feedback = settings.plant.dt, settings.plant.torque_limit, settings.train.feedback
+    feedback = settings.train.feedback
     table: dict[str, dict[str, dict]] = {}
     details: dict = {"tuning": {}}
     steps_per_cycle = len(cmd.supervised_drive())
@@ -216,7 +224,7 @@ def run_comparison(
         "dhp_frozen": lambda: clone_vnc(vnc, learning=False),
     }
     scores = {}
-    for kind, cls in (("pi", PIVelocityLoop), ("computed_torque", ComputedTorqueLoop)):
+    for kind in CLASSIC:
         t0 = time.perf_counter()
         gains, tried = tune_velocity_baseline(settings, kind, plant=plant, **(QUICK_GRIDS if quick else {}))
         scores[kind] = min(s for _, s in tried)
@@ -227,7 +235,7 @@ def run_comparison(
             "grid_points": len(tried),
             "wall_s": time.perf_counter() - t0,
         }
-        loops[kind] = lambda c=cls, g=gains: c(g, dt=dt, torque_limit=lim, params=settings.model.params())
+        loops[kind] = lambda k=kind, g=gains: classic_loop(settings, k, g)
         _log(f"{kind} tuned on eq. (27): Kp {gains.kp:g}/s, Ki {gains.ki:g}/s² (score {scores[kind]:.2f})", progress)
     best = min(CLASSIC, key=lambda k: scores[k])
     details["best_classic"] = best
@@ -280,9 +288,7 @@ def run_comparison(
                     start_heading=None,
                     plant=plant,
                 )
-                row = {k.split(".", 1)[1]: v for k, v in drive_metrics(ep, ref, "x").items()}
-                row["torque_rate_rms"] = torque_rate_rms(ep.torque)
-                table[exp][f"{posture}+{loop_name}"] = row
+                table[exp][f"{posture}+{loop_name}"] = drive_row(ep, ref)
         _log(f"{exp}: " + ", ".join(f"{n} {r['rms_cross_track_m']:.4f} m" for n, r in table[exp].items()), progress)
 
     metrics = {

@@ -567,19 +567,32 @@ def tune_velocity_baseline(settings: Settings, kind: str, plant=None, **grids):
     Score: RMS v / floor v + RMS ω / floor ω on one eq. (27) pass (the floors of DESIGN.md section 4).
     Returns (best gains, [(gains, score), ...]).
     """
-    from controllers.baselines import ComputedTorqueLoop, PIVelocityLoop, tune
+    from controllers.baselines import tune
 
-    cls = {"pi": PIVelocityLoop, "computed_torque": ComputedTorqueLoop}[kind]
     plant = plant if plant is not None else make_plant(settings)
     commands = cmd.supervised_drive()
     fv, fw = one_step_lag_floor(commands)
 
-    def score(c, gains):
-        loop = c(gains, dt=settings.plant.dt, torque_limit=settings.plant.torque_limit, params=settings.model.params())
+    def score(_cls, gains):
+        loop = classic_loop(settings, kind, gains)
         try:
             ev, ew = run_velocity_episode(plant, loop, commands, feedback=settings.train.feedback).rms
         except Exception:  # a gain that tips the robot or trips the simulator simply loses
             return float("inf")
         return ev / fv + ew / fw
 
-    return tune(cls, score, **grids)
+    return tune(_classic_class(kind), score, **grids)
+
+
+def _classic_class(kind: str):
+    from controllers.baselines import ComputedTorqueLoop, PIVelocityLoop
+
+    return {"pi": PIVelocityLoop, "computed_torque": ComputedTorqueLoop}[kind]
+
+
+def classic_loop(settings: Settings, kind: str, gains):
+    """A PI ("pi") or computed-torque ("computed_torque") loop with `gains` (`PIGains`) for this plant's Δ and
+    torque limit, through the controllers' nominal model (`settings.model`)."""
+    return _classic_class(kind)(
+        gains, dt=settings.plant.dt, torque_limit=settings.plant.torque_limit, params=settings.model.params()
+    )

@@ -362,7 +362,8 @@ class Plant:
             al, ar = math.floor(al / quantum) * quantum, math.floor(ar / quantum) * quantum
         dphi_l, dphi_r = al - self._last_wheel_angle[0], ar - self._last_wheel_angle[1]
         self._last_wheel_angle = (al, ar)
-        self._count_rates = (dphi_l / self.dt, dphi_r / self.dt)
+        if counts > 0:  # the rates such an encoder reports: counts over the last period
+            self._count_rates = (dphi_l / self.dt, dphi_r / self.dt)
         r, b = self.params.r, self.params.b
         ds = 0.5 * r * (dphi_r + dphi_l)
         dth = 0.5 * r * (dphi_r - dphi_l) / b

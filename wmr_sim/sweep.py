@@ -67,7 +67,7 @@ from typing import Any
 import numpy as np
 
 from wmr_sim import runs
-from wmr_sim.compare import DRIVE_METRICS, VELOCITY_METRICS
+from wmr_sim.compare import DRIVE_EXPERIMENTS, DRIVE_METRICS, VELOCITY_EXPERIMENTS, VELOCITY_METRICS
 from wmr_sim.settings import _SECTIONS, ConfigError, Settings, build
 
 CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque")
@@ -79,12 +79,6 @@ METRICS = tuple(dict.fromkeys(VELOCITY_METRICS + DRIVE_METRICS))
 MAIN_METRIC = {"velocity": ("rms_v_settled", "rms_w_settled", "rms_v", "rms_w"), "drive": ("rms_cross_track_m",)}
 """What the figures and report show; the first one in the overview. Settled errors first: eq. (28)'s total RMS
 is dominated by its saturated jumps, which no controller can shorten."""
-
-
-def _experiments():
-    from wmr_sim.compare import DRIVE_EXPERIMENTS, VELOCITY_EXPERIMENTS
-
-    return VELOCITY_EXPERIMENTS, DRIVE_EXPERIMENTS
 
 
 # ----------------------------------------------------------------------------------------- the file
@@ -200,7 +194,6 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
     bad = sorted(set(sw) - SWEEP_KEYS)
     if bad:
         raise _err(where, f"unknown [sweep] key(s) {bad}; allowed: {sorted(SWEEP_KEYS)}")
-    velocity, drives = _experiments()
     controllers = sw.get("controllers", list(CONTROLLERS))
     if not isinstance(controllers, list) or not controllers:
         raise _err(where, f"[sweep] controllers must be a non-empty list, got {controllers!r}")
@@ -208,7 +201,7 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
         if c not in CONTROLLERS:
             raise _err(where, f"unknown controller {c!r}; allowed: {list(CONTROLLERS)}")
     experiments = sw.get("experiments", ["eq28"])
-    allowed = [*velocity, *drives]
+    allowed = [*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS]
     if not isinstance(experiments, list) or not experiments:
         raise _err(where, f"[sweep] experiments must be a non-empty list, got {experiments!r}")
     for e in experiments:
@@ -330,7 +323,6 @@ class Cell:
 
 
 def cells(spec: SweepSpec) -> list[Cell]:
-    velocity, _ = _experiments()
     out = []
     for point in _points(spec):
         axis = "+".join(a.name for a, _ in point) or "base"
@@ -340,7 +332,7 @@ def cells(spec: SweepSpec) -> list[Cell]:
             for ctrl in spec.controllers:
                 for exp in spec.experiments:
                     work = {"settings": st, "controller": ctrl, "experiment": exp}
-                    if exp not in velocity:  # the posture controller only matters on a path
+                    if exp not in VELOCITY_EXPERIMENTS:  # the posture controller only matters on a path
                         work["posture"] = spec.posture
                     key = _key(work)
                     out.append(Cell(axis, value, tuple((a.name, v) for a, v in point), ctrl, exp, seed, st, key))
@@ -400,9 +392,9 @@ def run_cell(task: dict) -> dict:
 def _run_cell(task: dict) -> dict:
     import threadpoolctl
 
-    from controllers.baselines import ComputedTorqueLoop, PIGains, PIVelocityLoop
-    from wmr_sim.compare import DRIVE_EXPERIMENTS, VELOCITY_EXPERIMENTS, torque_rate_rms, velocity_row
-    from wmr_sim.experiments import drive_metrics, load_inverse_model, load_trained, make_plant, run_drive
+    from controllers.baselines import PIGains
+    from wmr_sim.compare import drive_row, velocity_row
+    from wmr_sim.experiments import classic_loop, load_inverse_model, load_trained, make_plant, run_drive
 
     if task.get("pretrain_error"):
         raise RuntimeError(f"DHP pretraining for this seed failed: {task['pretrain_error']}")
@@ -413,14 +405,8 @@ def _run_cell(task: dict) -> dict:
             vnc_cfg = dataclasses.replace(settings.vnc, learning=ctrl == "dhp")
             loop = load_trained(task["trained"], dataclasses.replace(settings, vnc=vnc_cfg))
         else:
-            cls = {"pi": PIVelocityLoop, "computed_torque": ComputedTorqueLoop}[ctrl]
             g = task["gains"][ctrl]
-            loop = cls(
-                PIGains(g["kp"], g["ki"]),
-                dt=settings.plant.dt,
-                torque_limit=settings.plant.torque_limit,
-                params=settings.model.params(),
-            )
+            loop = classic_loop(settings, ctrl, PIGains(g["kp"], g["ki"]))
         plant = make_plant(settings)
         if exp in VELOCITY_EXPERIMENTS:
             row = velocity_row(plant, loop, VELOCITY_EXPERIMENTS[exp](), settings.train.feedback)
@@ -431,9 +417,8 @@ def _run_cell(task: dict) -> dict:
         posture = task["posture"]
         inverse = load_inverse_model(task["trained"], settings) if posture == "pnc" else None
         ep, ref = run_drive(settings, loop, inverse, path_name=path_name, posture=posture, arc_gamma=gamma, plant=plant)
-        m = {k.split(".", 1)[1]: v for k, v in drive_metrics(ep, ref, "x").items()}
+        m = drive_row(ep, ref)
         row = {k: m[k] for k in METRICS if k in m}
-        row["torque_rate_rms"] = torque_rate_rms(ep.torque)
         if ep.failure:
             row.update(status="failed", error=ep.failure)
         return row
@@ -578,7 +563,7 @@ def run_sweep(
                 )
     finally:
         ex.close()
-    rows = collect(spec, out)
+    rows = collect(spec, out, all_cells)
     summary = write_outputs(spec, out, rows)
     summary["timing.sweep_wall_s"] = time.perf_counter() - t0
     summary["sweep.workers"], summary["sweep.backend"] = workers, backend
@@ -624,8 +609,7 @@ def _prereq_item(item):
 
 
 def _needs_pnc(spec: SweepSpec, c: Cell) -> bool:
-    velocity, _ = _experiments()
-    return c.experiment not in velocity and spec.posture == "pnc"
+    return c.experiment not in VELOCITY_EXPERIMENTS and spec.posture == "pnc"
 
 
 # ------------------------------------------------------------------------------------------ outputs
@@ -637,14 +621,16 @@ def _flat_settings(st: dict) -> dict:
     return out
 
 
-def collect(spec: SweepSpec, out: Path) -> list[dict]:
+def collect(spec: SweepSpec, out: Path, cells_: list[Cell] | None = None) -> list[dict]:
     """One row per cell (finished ones): its identity, settings and the metrics of its work."""
-    rows = []
-    for c in cells(spec):
-        f = out / "cells" / f"{c.key}.json"
-        if not f.is_file():
+    rows, results = [], {}
+    for c in cells_ if cells_ is not None else cells(spec):
+        if c.key not in results:  # cells with the same work share one file
+            f = out / "cells" / f"{c.key}.json"
+            results[c.key] = json.loads(f.read_text()) if f.is_file() else None
+        res = results[c.key]
+        if res is None:
             continue
-        res = json.loads(f.read_text())
         value = c.value
         row = {
             "sweep": spec.name,
@@ -695,8 +681,7 @@ def _groups(spec: SweepSpec, rows: list[dict]):
 
 
 def _metric_names(experiment: str) -> tuple[str, ...]:
-    velocity, _ = _experiments()
-    return MAIN_METRIC["velocity" if experiment in velocity else "drive"]
+    return MAIN_METRIC["velocity" if experiment in VELOCITY_EXPERIMENTS else "drive"]
 
 
 def _panel(ax, by_ctrl: dict, metric: str, axis: str, *, small: bool = False) -> None:
