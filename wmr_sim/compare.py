@@ -24,6 +24,7 @@ figures/compare_<experiment>.png a bar chart per experiment.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import sys
@@ -331,8 +332,6 @@ def compare(
         checkpoint = out / "dhp"
     else:
         mfile = Path(checkpoint) / "metrics.json"
-        import json
-
         train_metrics = json.loads(mfile.read_text()) if mfile.is_file() else {}
     vnc = load_trained(checkpoint, settings)
     inverse = load_inverse_model(checkpoint, settings)
