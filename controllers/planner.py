@@ -76,50 +76,164 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def arc_line(
-    points: np.ndarray, gamma: float, *, min_corner: float = math.radians(5.0), arc_step: float = 0.01
-) -> np.ndarray:
-    """Fig. 6: replace each corner of the polyline `points` (N, 2) by a tangent arc of radius γ.
+CORNER_SCALE = 0.2
+"""The length scale h [m] at which a path's corners are found (`find_corners`): tangents are chords of
+this length, so waypoint noise of a millimetre turns them by ~0.01 rad, and corners closer than about
+2h merge into one."""
 
-    For the corner at I between the incoming direction θ_i and the outgoing θ_e, φ_d = θ_e − θ_i
-    (wrapped); the transition point T lies γ·tan(|φ_d|/2) before I on the first line, the arc's centre C
-    at distance γ from T perpendicular to the first line (on the inside of the turn), and the arc ends
-    the same distance past I on the second line. Returns the smoothed polyline (arc sampled every
-    `arc_step` metres).
+
+@dataclass(frozen=True)
+class Corner:
+    """A corner of a path, found from its geometry (`find_corners`), not from one vertex of its sampling."""
+
+    point: np.ndarray
+    """(2,) the intersection I of the incoming and outgoing legs (Fig. 6)."""
+    turn: float
+    """Signed turn angle φ_d from the incoming to the outgoing leg [rad] (left > 0)."""
+    u_in: np.ndarray
+    """(2,) unit direction of the incoming leg."""
+    u_out: np.ndarray
+    """(2,) unit direction of the outgoing leg."""
+    s_start: float
+    """Arc length along the given path where its turning at the corner begins [m]."""
+    s_end: float
+    """... and where it ends [m]."""
+
+
+def _fit_line(pl: Polyline, s0: float, s1: float) -> tuple[np.ndarray, np.ndarray]:
+    """Total-least-squares line through the path between arc lengths s0 < s1: (a point, unit direction along s)."""
+    pts = pl.sub(s0, s1)
+    centre = pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(pts - centre, full_matrices=False)
+    u = vt[0]
+    if float(u @ (pts[-1] - pts[0])) < 0.0:
+        u = -u
+    return centre, u / float(np.hypot(*u))
+
+
+def _turns(pl: Polyline, s: np.ndarray, h: float) -> np.ndarray:
+    """The heading change between the chords (s − h → s) and (s → s + h) at each arc length s."""
+    back = np.array([pl.point_at(x - h) for x in s])
+    here = np.array([pl.point_at(x) for x in s])
+    ahead = np.array([pl.point_at(x + h) for x in s])
+    a_in = np.arctan2(here[:, 1] - back[:, 1], here[:, 0] - back[:, 0])
+    a_out = np.arctan2(ahead[:, 1] - here[:, 1], ahead[:, 0] - here[:, 0])
+    return (a_out - a_in + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def find_corners(
+    points: np.ndarray, *, min_turn: float, scale: float = CORNER_SCALE, max_curvature: float = 0.0
+) -> list[Corner]:
+    """The corners of a path however it is sampled (three vertices, a waypoint every centimetre, noisy).
+
+    At every vertex and every `scale`/10 of arc length, the heading change between the chords of length
+    h = `scale` before and after the point is measured; a corner is a run of points (no gap wider than h)
+    where it exceeds max(`min_turn`, h·`max_curvature`) with one sign. A smooth curve of curvature κ turns
+    its chords by κh, so one whose curvature stays below `max_curvature` has no corners. Each corner's
+    legs are straight lines fitted (total least squares) to the path over 2h before and after the run
+    (or up to the neighbouring corner or the path's end); I is their intersection and φ_d the angle
+    between them. Returns the corners in path order.
+    """
+    pl = Polyline(points)
+    h = float(scale)
+    if pl.length <= 2.0 * h * 1e-3:
+        return []
+    grid = np.unique(np.concatenate([pl.s[1:-1], np.arange(h / 10.0, pl.length, h / 10.0)]))
+    grid = grid[(grid > 1e-9) & (grid < pl.length - 1e-9)]
+    if len(grid) == 0:
+        return []
+    turn = _turns(pl, grid, h)
+    threshold = max(float(min_turn), h * float(max_curvature))
+    hot = np.flatnonzero(np.abs(turn) >= threshold)
+    runs: list[list[int]] = []
+    for i in hot:
+        if runs and grid[i] - grid[runs[-1][-1]] <= h and np.sign(turn[i]) == np.sign(turn[runs[-1][-1]]):
+            runs[-1].append(i)
+        else:
+            runs.append([i])
+    bounds = [(float(grid[r[0]]), float(grid[r[-1]])) for r in runs]
+    corners = []
+    for k, (sa, sb) in enumerate(bounds):
+        lo = bounds[k - 1][1] if k else 0.0
+        hi = bounds[k + 1][0] if k + 1 < len(bounds) else pl.length
+        s_in0, s_out1 = max(lo, sa - 2.0 * h), min(hi, sb + 2.0 * h)
+        if sa - s_in0 < 1e-9 or s_out1 - sb < 1e-9:
+            continue  # a turn at the path's very end has no leg to fit
+        p_in, u_in = _fit_line(pl, s_in0, sa)
+        p_out, u_out = _fit_line(pl, sb, s_out1)
+        cross = float(u_in[0] * u_out[1] - u_in[1] * u_out[0])
+        phi = math.atan2(cross, float(u_in @ u_out))
+        if abs(phi) < threshold or abs(cross) < 1e-9:
+            continue
+        d = p_out - p_in
+        t = float(d[0] * u_out[1] - d[1] * u_out[0]) / cross  # p_in + t u_in lies on the outgoing line
+        corners.append(Corner(p_in + t * u_in, phi, u_in, u_out, sa, sb))
+    return corners
+
+
+def arc_line(
+    points: np.ndarray,
+    gamma: float,
+    *,
+    min_corner: float = math.radians(5.0),
+    arc_step: float = 0.01,
+    scale: float = CORNER_SCALE,
+) -> np.ndarray:
+    """Fig. 6: replace each corner of the path `points` (N, 2) by a tangent arc of radius γ.
+
+    The corners are found from the path's geometry (`find_corners` at length scale `scale`), so the same
+    corner given as three vertices or as a waypoint every centimetre gets the same arc: turns sharper than
+    the arc itself (heading change over h above max(`min_corner`, h/γ)) are corners; a smooth stretch whose
+    curvature stays below 1/γ is left as given. For the corner at I between the incoming direction θ_i
+    and the outgoing θ_e, φ_d = θ_e − θ_i (wrapped); the transition point T lies γ·tan(|φ_d|/2) before I on
+    the first line, the arc's centre C at distance γ from T perpendicular to the first line (on the inside
+    of the turn), and the arc ends the same distance past I on the second line. (If the legs are too short
+    for that, γ is reduced at that corner so the arc fits: at most half of a leg shared with another corner,
+    all of an end leg.) The given points before T and after the arc's end are kept; the arc is sampled
+    every `arc_step` metres. A corner left alone (below the threshold) differs from its arc by at most
+    γ(1/cos(φ_d/2) − 1) ≈ h²/(8γ): 4.5 mm at h = 0.2 m, γ = 1.1 m.
     """
     pts = np.asarray(points, dtype=float)
     if gamma <= 0.0 or len(pts) < 3:
         return pts.copy()
-    out = [pts[0]]
-    for k in range(1, len(pts) - 1):
-        a, corner, b = pts[k - 1], pts[k], pts[k + 1]
-        d_in, d_out = corner - a, b - corner
-        l_in, l_out = float(np.hypot(*d_in)), float(np.hypot(*d_out))
-        if l_in < 1e-12 or l_out < 1e-12:
-            continue
-        th_i, th_e = math.atan2(d_in[1], d_in[0]), math.atan2(d_out[1], d_out[0])
-        phi_d = _wrap(th_e - th_i)
-        if abs(phi_d) < min_corner or abs(abs(phi_d) - math.pi) < 1e-9:
-            out.append(corner)
-            continue
-        # the arc must fit: at most half of a segment shared with another corner, all of an end segment
-        limit = min(l_in if k == 1 else 0.5 * l_in, l_out if k == len(pts) - 2 else 0.5 * l_out)
-        t_len = gamma * math.tan(abs(phi_d) / 2.0)
+    corners = [
+        c
+        for c in find_corners(pts, min_turn=min_corner, scale=scale, max_curvature=1.0 / gamma)
+        if abs(abs(c.turn) - math.pi) > 1e-9
+    ]
+    if not corners:
+        return pts.copy()
+    pl = Polyline(pts)
+    out = [pl.points[:1]]
+    s_done = 0.0
+    for k, c in enumerate(corners):
+        prev_i = corners[k - 1].point if k else pl.points[0]
+        next_i = corners[k + 1].point if k + 1 < len(corners) else pl.points[-1]
+        l_in, l_out = float(np.hypot(*(c.point - prev_i))), float(np.hypot(*(next_i - c.point)))
+        limit = min(l_in if k == 0 else 0.5 * l_in, l_out if k == len(corners) - 1 else 0.5 * l_out)
+        half = abs(c.turn) / 2.0
+        t_len = gamma * math.tan(half)
         g = gamma
         if t_len > limit:
             t_len = limit
-            g = t_len / math.tan(abs(phi_d) / 2.0)
-        u_in = d_in / l_in
-        T = corner - t_len * u_in
-        side = 1.0 if phi_d > 0 else -1.0  # +1: left turn (centre to the left of the first line)
-        normal = np.array([-u_in[1], u_in[0]]) * side
-        C = T + g * normal
-        n_arc = max(2, int(math.ceil(g * abs(phi_d) / arc_step)) + 1)
+            g = t_len / math.tan(half)
+        T = c.point - t_len * c.u_in
+        E = c.point + t_len * c.u_out
+        s_hi = corners[k + 1].s_start if k + 1 < len(corners) else pl.length
+        _, s_T, _ = pl.project(T, s_min=s_done, s_max=c.s_end)
+        _, s_E, _ = pl.project(E, s_min=c.s_start, s_max=s_hi)
+        out.append(pl.points[(pl.s > s_done) & (pl.s < s_T)])
+        side = 1.0 if c.turn > 0 else -1.0  # +1: left turn (centre to the left of the first line)
+        C = T + g * np.array([-c.u_in[1], c.u_in[0]]) * side
+        n_arc = max(2, int(math.ceil(g * abs(c.turn) / arc_step)) + 1)
         start = math.atan2(T[1] - C[1], T[0] - C[0])
-        for s in np.linspace(0.0, phi_d, n_arc):
-            out.append(C + g * np.array([math.cos(start + s), math.sin(start + s)]))
-    out.append(pts[-1])
-    res = np.array(out)
+        s_arc = np.linspace(0.0, c.turn, n_arc)
+        out.append(C + g * np.column_stack([np.cos(start + s_arc), np.sin(start + s_arc)]))
+        s_done = max(s_done, s_E)
+    out.append(pl.points[pl.s > s_done])
+    if not np.array_equal(out[-1][-1:] if len(out[-1]) else out[-2][-1:], pl.points[-1:]):
+        out.append(pl.points[-1:])
+    res = np.vstack(out)
     keep = np.ones(len(res), dtype=bool)
     keep[1:] = np.hypot(*(res[1:] - res[:-1]).T) > 1e-9
     return res[keep]

@@ -37,8 +37,9 @@ def test_right_turn_is_3m_a_90_degree_right_corner_3m():
     p = paths.right_turn()
     np.testing.assert_array_equal(p, [[0.0, 0.0], [3.0, 0.0], [3.0, -3.0]])
     np.testing.assert_allclose(np.hypot(*np.diff(p, axis=0).T), [3.0, 3.0])
-    (k, turn), = metrics.corners(p)
-    assert k == 1 and turn == pytest.approx(-math.pi / 2)  # right: clockwise, negative
+    (c,) = metrics.corners(p)
+    np.testing.assert_allclose(c.point, [3.0, 0.0], atol=1e-12)
+    assert c.turn == pytest.approx(-math.pi / 2)  # right: clockwise, negative
 
 
 def test_builtin_names_and_aliases():
@@ -109,12 +110,14 @@ def test_cross_track_hand_cases():
 
 def test_corners_hand_cases():
     square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)  # two left turns of 90°
-    assert [(k, round(t, 12)) for k, t in metrics.corners(square)] == [(1, round(math.pi / 2, 12)),
-                                                                      (2, round(math.pi / 2, 12))]
+    found = metrics.corners(square)
+    np.testing.assert_allclose([c.point for c in found], [[1, 0], [1, 1]], atol=1e-12)
+    np.testing.assert_allclose([c.turn for c in found], [math.pi / 2, math.pi / 2], atol=1e-12)
     bend = np.array([[0, 0], [1, 0], [2, math.tan(math.radians(20))]])  # a 20° bend
     assert metrics.corners(bend) == []  # below the default 30°
-    (k, t), = metrics.corners(bend, min_angle=math.radians(10))
-    assert k == 1 and t == pytest.approx(math.radians(20))
+    (c,) = metrics.corners(bend, min_angle=math.radians(10))
+    np.testing.assert_allclose(c.point, [1, 0], atol=1e-12)
+    assert c.turn == pytest.approx(math.radians(20))
     assert metrics.corners(paths.cosine()) == []  # a sampled smooth curve has no corners
 
 

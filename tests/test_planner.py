@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.planner import Planner, PlannerConfig, Polyline, arc_line, plan_step
+from controllers.planner import CORNER_SCALE, Planner, PlannerConfig, Polyline, arc_line, plan_step
 
 GAMMA = 1.1  # the paper's Fig. 11
 ARC_STEP = 0.01  # arc_line's default sampling [m]
@@ -88,14 +88,18 @@ def test_arc_line_gamma_zero_and_small_corners_leave_the_polyline_alone():
     out = arc_line(pts, 0.0)
     np.testing.assert_array_equal(out, pts)
     assert out is not pts  # a copy
-    # a 3° corner is below min_corner = 5°: kept as a corner even with γ > 0
+    # a 3° corner is below min_corner = 5°: kept as a corner even with γ > 0 (γ = 5 m: h/γ = 2.3° < 3°)
     shallow = np.array([[0.0, 0.0], [3.0, 0.0], [6.0, 3.0 * math.tan(math.radians(3.0))]])
-    np.testing.assert_array_equal(arc_line(shallow, GAMMA, min_corner=math.radians(5.0)), shallow)
+    np.testing.assert_array_equal(arc_line(shallow, 5.0, min_corner=math.radians(5.0)), shallow)
     # ... and smoothed when min_corner is lowered below it
-    assert len(arc_line(shallow, GAMMA, min_corner=math.radians(1.0))) > 3
-    # a sampled smooth curve (1.8° per vertex) passes through unchanged
+    assert len(arc_line(shallow, 5.0, min_corner=math.radians(1.0))) > 3
+    # at γ = 1.1 m a turn below h/γ = 10.4° (h = CORNER_SCALE) is not sharper than the arc: left alone,
+    # which moves the path by at most γ (1/cos(φ/2) − 1) = 1.1 (1/cos(1.5°) − 1) = 0.4 mm
+    np.testing.assert_array_equal(arc_line(shallow, GAMMA, min_corner=math.radians(1.0)), shallow)
+    assert CORNER_SCALE / GAMMA == pytest.approx(math.radians(10.42), rel=1e-3)
+    # a sampled smooth curve (1.8° per vertex) of radius 2 m > γ passes through unchanged
     th = np.linspace(0.0, math.pi, 101)
-    curve = np.column_stack([np.cos(th), np.sin(th)])
+    curve = 2.0 * np.column_stack([np.cos(th), np.sin(th)])
     np.testing.assert_array_equal(arc_line(curve, GAMMA), curve)
 
 

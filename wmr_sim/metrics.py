@@ -79,34 +79,31 @@ def _cross_track(pts, a, d, L2):  # every point against every segment, compiled:
     return out
 
 
-def corners(path: np.ndarray, *, min_angle: float = np.radians(30.0)) -> list[tuple[int, float]]:
-    """The polyline's corners: (vertex index, signed turn angle) where |turn| ≥ min_angle (left > 0)."""
-    p = np.asarray(path, dtype=float)
-    out = []
-    for k in range(1, len(p) - 1):
-        h_in = np.arctan2(*(p[k] - p[k - 1])[::-1])
-        h_out = np.arctan2(*(p[k + 1] - p[k])[::-1])
-        turn = (h_out - h_in + np.pi) % (2 * np.pi) - np.pi
-        if abs(turn) >= min_angle:
-            out.append((k, float(turn)))
-    return out
+def corners(path: np.ndarray, *, min_angle: float = np.radians(30.0)):
+    """The path's corners turning at least `min_angle` (`controllers.planner.Corner`: I, signed turn (left > 0),
+    the legs' directions), found from its geometry, so a corner sampled every centimetre is the same corner
+    as one given by three vertices (`controllers.planner.find_corners`)."""
+    from controllers.planner import find_corners
+
+    return find_corners(path, min_turn=float(min_angle))
 
 
 def overshoot(xy: np.ndarray, path: np.ndarray, *, min_angle: float = np.radians(30.0)) -> float:
     """The largest excursion to the outside of a corner after it [m] (DESIGN.md section 4; 0 if none).
 
-    For each corner, the points whose nearest path point lies on the outgoing segment (past the corner)
-    are measured by their signed offset from that segment's line; the outside of a right turn is the
-    left of the outgoing direction, of a left turn the right.
+    Measured on the path's geometry: for each corner (`corners`), the points that lie along its outgoing
+    leg — the line from I in the outgoing direction, up to the next corner or the path's end — are measured
+    by their signed offset from that line; the outside of a right turn is the left of the outgoing
+    direction, of a left turn the right.
     """
     p = np.asarray(path, dtype=float)
     xy = np.asarray(xy, dtype=float)
+    found = corners(p, min_angle=min_angle)
     worst = 0.0
-    for k, turn in corners(p, min_angle=min_angle):
-        a, b = p[k], p[k + 1]
-        d = b - a
-        L = float(np.hypot(*d))
-        u = d / L
+    for k, c in enumerate(found):
+        a, u = c.point, c.u_out
+        end = found[k + 1].point if k + 1 < len(found) else p[-1]
+        L = float((end - a) @ u)
         n_left = np.array([-u[1], u[0]])
         rel = xy - a
         along = rel @ u
@@ -114,7 +111,7 @@ def overshoot(xy: np.ndarray, path: np.ndarray, *, min_angle: float = np.radians
         if not past.any():
             continue
         offset = rel[past] @ n_left
-        outside = offset if turn < 0 else -offset
+        outside = offset if c.turn < 0 else -offset
         worst = max(worst, float(outside.max()))
     return worst
 
