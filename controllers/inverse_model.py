@@ -59,6 +59,13 @@ class InverseModelConfig:
     """m: samples per LM window (eq. (24))."""
     init_range: float = 0.1
     """Initial weights U[−init_range, init_range]."""
+    weight_decay: float = 1e-3
+    """λ of the regularised LM objective ε(W) = ½ EᵀE + ½ λ ‖W‖² per window of m samples (0: the paper's
+    eq. (24)). A departure (README "Departures"): without it the fit leaves the weights along the input
+    directions the supervised drive never excites at their random initial values, and the PNC fails from
+    rest for half the seeds. 1e-3 is the geometric middle of the range (1e-4 to 1e-2) where every seed 0–9
+    drives every validation path and the held-out error stays within 2× of the unregularised fit's
+    (`benchmarks/pnc_weight_decay.py`)."""
 
     def __post_init__(self) -> None:
         if self.frame not in ("body", "global"):
@@ -71,6 +78,9 @@ class InverseModelConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
                 raise ValueError(f"InverseModelConfig.{name} must be a finite number > 0, got {v!r}")
+        v = self.weight_decay
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 0 <= v <= 1e3:
+            raise ValueError(f"InverseModelConfig.weight_decay must be a finite number in [0, 1000], got {v!r}")
         if not self.xi_down < 1.0 < self.xi_up:
             raise ValueError(
                 f"InverseModelConfig needs xi_down < 1 < xi_up (got xi_down={self.xi_down!r}, xi_up={self.xi_up!r})"
@@ -176,23 +186,30 @@ def levenberg_marquardt(
     xi_down: float = 0.1,
     xi_up: float = 10.0,
     xi_max: float = 1e10,
+    weight_decay: float = 0.0,
 ) -> LMResult:
     """Eq. (25) on one window: W ← W − (GᵀG + ξI)⁻¹ GᵀE with E = T − Z(W) (eq. (23)) and G = ∂E/∂W.
 
     A tentative step is accepted only if it lowers ε = ½ EᵀE (eq. (24)); ξ then shrinks by `xi_down`,
     otherwise it grows by `xi_up` and the step is retried from the same W.
+
+    With `weight_decay` λ > 0 (a departure, README) the objective is ε = ½ EᵀE + ½ λ ‖W‖²: the residual
+    vector gains √λ W, so the step becomes W ← W − (GᵀG + λI + ξI)⁻¹ (GᵀE + λW). It pins the weights
+    along the input directions the supervised drive never excites, where ½ EᵀE alone leaves them
+    wherever the initial weights put them.
     """
+    lam = float(weight_decay)
     w = _pack(net)
     Z, Xb, Yb = batch_forward(net, X)
     E = (T - Z).ravel()
-    eps = 0.5 * float(E @ E)
+    eps = 0.5 * float(E @ E) + 0.5 * lam * float(w @ w)
     history = [eps]
     xi, tried, accepted = xi0, 0, 0
     P = w.size
     for _ in range(iterations):
         G = -output_jacobian(net, Xb, Yb).reshape(-1, P)  # ∂E/∂W = −∂Z/∂W
-        GtG = G.T @ G
-        GtE = G.T @ E
+        GtG = G.T @ G + lam * np.eye(P)
+        GtE = G.T @ E + lam * w
         improved = False
         while xi <= xi_max:
             tried += 1
@@ -201,7 +218,7 @@ def levenberg_marquardt(
             _unpack(net, w_new)
             Z_new, Xb_new, Yb_new = batch_forward(net, X)
             E_new = (T - Z_new).ravel()
-            eps_new = 0.5 * float(E_new @ E_new)
+            eps_new = 0.5 * float(E_new @ E_new) + 0.5 * lam * float(w_new @ w_new)
             if eps_new < eps:
                 w, E, eps, Xb, Yb = w_new, E_new, eps_new, Xb_new, Yb_new
                 xi *= xi_down
@@ -270,6 +287,7 @@ class InverseVelocityModel:
                             xi0=self.xi[name],
                             xi_down=cfg.xi_down,
                             xi_up=cfg.xi_up,
+                            weight_decay=cfg.weight_decay,
                         )
                         self.xi[name] = max(r.xi, 1e-12)
                         results[name].append(r)

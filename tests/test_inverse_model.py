@@ -182,6 +182,31 @@ def test_lm_eps_decreases_strictly_and_xi_follows_the_schedule():
     assert r1.eps_history[1] < r1.eps_history[0]
 
 
+def test_lm_with_weight_decay_converges_to_a_stationary_point_of_the_regularised_objective():
+    # ε(W) = ½ EᵀE + ½ λ ‖W‖²: at LM's fixed point its gradient, GᵀE + λW (E = T − Z, G = ∂E/∂W), vanishes.
+    # Checked against torch autograd of the same objective, which also checks eq. (25)'s regularised step.
+    lam = 1e-2
+    student, X, T = _teacher_problem(1)
+    r = levenberg_marquardt(student, X, T, iterations=300, xi0=1e-2, weight_decay=lam)
+    assert (np.diff(r.eps_history) < 0).all()
+    W1 = torch.tensor(student.W1, requires_grad=True)
+    W2 = torch.tensor(student.W2, requires_grad=True)
+    Xb = torch.cat([torch.ones(len(X), 1, dtype=torch.float64), torch.tensor(X)], dim=1)
+    Y = torch.cat([torch.ones(len(X), 1, dtype=torch.float64), torch.tanh(Xb @ W1.T)], dim=1)
+    E = torch.tensor(T) - Y @ W2.T
+    eps = 0.5 * (E**2).sum() + 0.5 * lam * ((W1**2).sum() + (W2**2).sum())
+    assert float(eps.detach()) == pytest.approx(r.eps_history[-1], rel=1e-12)
+    eps.backward()
+    grad = np.concatenate([W1.grad.numpy().ravel(), W2.grad.numpy().ravel()])
+    w = np.concatenate([student.W1.ravel(), student.W2.ravel()])
+    # the gradient is ~0 relative to either of its two parts (each of size λ‖W‖ at the optimum)
+    assert np.linalg.norm(grad) < 1e-6 * lam * np.linalg.norm(w)
+    # the penalty shrinks the weights against the exact (λ = 0) fit from the same start
+    s0, X0, T0 = _teacher_problem(1)
+    levenberg_marquardt(s0, X0, T0, iterations=300, xi0=1e-2)
+    assert np.linalg.norm(w) < np.linalg.norm(np.concatenate([s0.W1.ravel(), s0.W2.ravel()]))
+
+
 def test_lm_keeps_the_weights_when_no_step_helps():
     student, X, _ = _teacher_problem(2)
     T, _, _ = batch_forward(student, X)  # already exact: ε = 0, nothing can lower it
@@ -249,7 +274,9 @@ def test_fit_on_a_drive_infers_held_out_commands(fitted):
     commands = 0.8 * eq27()
     fv, fw = one_step_lag_floor(commands)
     ev, ew = model.evaluate(*_drive(commands))
-    assert ev < 0.1 * fv and ew < 0.25 * fw  # measured: 0.01 and 0.13 of the floors
+    # measured: 0.14 and 0.13 of the floors (0.01 and 0.13 without the weight decay, which trades a little
+    # fit for bounded answers off the data: test_weight_decay_pins_the_directions_the_data_never_excite)
+    assert ev < 0.2 * fv and ew < 0.25 * fw
     # infer() on one window is the same net as the batch evaluation
     poses, cmds = drive
     win, idx = pose_windows(poses)
@@ -291,10 +318,40 @@ def test_state_dict_round_trip_and_wrong_shapes(fitted):
         fresh.load_state_dict(missing)
 
 
+def _off_data_response(net, X: np.ndarray) -> float:
+    """Mean |Δ output| when the input leaves the data's mean by 0.5 (m/s) along the half of the input
+    directions with the least variance in X, the directions the supervised drive hardly excites."""
+    mu = X.mean(axis=0)
+    _, V = np.linalg.eigh(np.cov(X, rowvar=False))  # eigenvalues ascending
+    low = V[:, : X.shape[1] // 2]
+    probe = mu + 0.5 * np.random.default_rng(0).standard_normal((200, low.shape[1])) @ low.T
+    z0, _, _ = batch_forward(net, mu[None])
+    z, _, _ = batch_forward(net, probe)
+    return float(np.abs(z[:, 0] - z0[0, 0]).mean())
+
+
+def test_weight_decay_pins_the_directions_the_data_never_excite():
+    """The cause of the PNC's seed failures: eq. (27)'s drive excites a few of the 12 / 21 input directions,
+    so ε = ½ EᵀE (eq. (24)) leaves the weights along the others at their random initial values, and what
+    the net answers off the data (a drive from rest) is a draw of the initial weights. ½ λ ‖W‖² pulls them
+    to zero: the answer along those directions shrinks (measured 0.09–0.24 → 0.001 for the linear net,
+    0.14–0.22 → 0.02–0.03 for the angular), whatever the initial weights."""
+    drive = _drive(eq27())
+    for seed in (0, 1, 2):
+        resp = {}
+        for lam in (0.0, 1e-3):
+            model = InverseVelocityModel(InverseModelConfig(weight_decay=lam), dt=DT, rng=np.random.default_rng(seed))
+            model.fit([drive], passes=3)  # three passes, as over the three supervised cycles of `wmr train`
+            Xl, _, Xa, _ = model.training_set(*drive)
+            resp[lam] = (_off_data_response(model.linear, Xl), _off_data_response(model.angular, Xa))
+        assert resp[0.0][0] > 0.05 and resp[0.0][1] > 0.05, resp  # unregularised: set by the initial weights
+        assert resp[1e-3][0] < 0.1 * resp[0.0][0] and resp[1e-3][1] < 0.3 * resp[0.0][1], (seed, resp)
+
+
 @pytest.mark.parametrize(
     "field, value",
-    [("hidden", 0), ("frame", "world"), ("iterations", 2.5), ("window", 5), ("xi0", 0.0), ("xi_down", 2.0),
-     ("init_range", float("nan"))],
+    [("hidden", 0), ("weight_decay", -1e-3), ("weight_decay", float("inf")), ("frame", "world"),
+     ("iterations", 2.5), ("window", 5), ("xi0", 0.0), ("xi_down", 2.0), ("init_range", float("nan"))],
 )
 def test_inverse_model_config_bad_values(field, value):
     with pytest.raises(ValueError, match="InverseModelConfig"):

@@ -132,6 +132,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_common(r)
     r.add_argument("--cycles", type=int, help="training cycles (default 500; fewer for a quick look)")
+    r.add_argument(
+        "--seeds",
+        metavar="LIST",
+        help="reproduce for every seed of LIST ('0-9', '0,2,5'), each claim over the seeds: value per seed, mean, "
+        "95%% CI, holds for k/n (the baselines' comparison is left out; each seed under seeds/seed<k>/)",
+    )
+    r.add_argument("--workers", type=int, help="with --seeds: processes running seeds at once (default: 2)")
+    r.add_argument(
+        "--resume", metavar="RUN_DIR", help="with --seeds: finish an interrupted multi-seed run in RUN_DIR"
+    )
     c = sub.add_parser(
         "compare",
         help="DHP against PI, computed torque, SAC, pure pursuit, Kanayama, fuzzy: one table",
@@ -259,6 +269,42 @@ def _settings(args, *, base_file: Path | None = None):
     if getattr(args, "command", None) in ("velocity-test", "drive") and not getattr(args, "frozen", False):
         overrides.setdefault("vnc", {})["learning"] = True
     return build(overrides)
+
+
+def _reproduce_seeds(args, fail) -> int:
+    """`wmr reproduce --seeds LIST [--workers N]` or `--resume RUN_DIR` (`wmr_sim.seeds`)."""
+    from wmr_sim import seeds
+
+    if args.seed is not None:
+        return fail(EXIT_BAD_INPUT, "give --seed or --seeds, not both")
+    if args.rerun_connect is not None or args.rerun_serve:
+        return fail(EXIT_BAD_INPUT, "--seeds writes one recording per seed: use the default file or --no-rerun")
+    if args.workers is not None and not 1 <= args.workers <= 64:
+        return fail(EXIT_BAD_INPUT, f"--workers must be an integer in [1, 64], got {args.workers}")
+    if args.resume is not None:
+        given = [f"--{k}" for k in ("config", "seeds", "out", "plant", "model_b", "feedback", "cycles")
+                 if getattr(args, k) is not None]
+        if given:
+            return fail(EXIT_BAD_INPUT, f"--resume continues with the run's own settings; drop {', '.join(given)}")
+        out = Path(args.resume)
+        settings, seed_list, workers = seeds.resume_settings(out)
+    else:
+        seed_list = seeds.parse_seeds(args.seeds)
+        settings = _settings(args)
+        out = _new_out(args, "reproduce")
+        workers = 2
+    workers = args.workers or workers
+    sink_mode = "off" if args.no_rerun else "file"
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        seeds.reproduce_seeds(
+            settings, out, seed_list, workers=workers, progress=not args.quiet, sink_mode=sink_mode,
+            resume=args.resume is not None,
+        )
+    except KeyboardInterrupt:
+        return fail(130, f"interrupted; finished seeds are kept: wmr reproduce --resume {out}")
+    print((out / "report.md").read_text())
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -398,6 +444,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"max {m['drive.max_cross_track_m']:.4f} m{extra} → {out}"
             )
         elif args.command == "reproduce":
+            if args.seeds is not None or args.resume is not None:
+                return _reproduce_seeds(args, fail)
+            if args.workers is not None:
+                return fail(EXIT_BAD_INPUT, "--workers runs seeds in parallel: it needs --seeds")
             settings = _settings(args)
             out = _new_out(args, "reproduce")
             from wmr_sim.reproduce import reproduce

@@ -100,3 +100,56 @@ def comparison_figure(rows: dict, metrics, path: Path, *, title: str, ylabel: st
     ax.legend(fontsize=7, loc="best")
     ax.grid(alpha=0.3, axis="y")
     return _save(fig, path)
+
+
+def learning_band(
+    rms_v: dict[int, list[float]], rms_w: dict[int, list[float]], floor: tuple[float, float], path: Path
+) -> Path:
+    """Fig. 8's learning curve over seeds: the median per cycle, and the band between the lowest and highest seed."""
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    for curves, label, color, fl in (
+        (rms_v, "RMS v [m/s]", "tab:blue", floor[0]),
+        (rms_w, "RMS ω [rad/s]", "tab:orange", floor[1]),
+    ):
+        n = min(len(c) for c in curves.values())
+        a = np.array([c[:n] for c in curves.values()], dtype=float)
+        c = np.arange(1, n + 1)
+        ax.fill_between(c, a.min(axis=0), a.max(axis=0), color=color, alpha=0.25, lw=0)
+        ax.plot(
+            c, np.median(a, axis=0), color=color, lw=1.2, label=f"{label}, median of {len(a)} seeds (band: min–max)"
+        )
+        ax.axhline(fl, color=color, ls=":", lw=1)
+    ax.set_yscale("log")
+    ax.set_xlabel("cycle")
+    ax.set_title("supervised drive (eq. 27) over seeds; dotted: the one-step-lag floors")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, which="both")
+    return _save(fig, path)
+
+
+def seeds_drive_figure(
+    drives: dict[str, dict[int, np.ndarray]], reference: np.ndarray, path: Path, *, title: str
+) -> Path:
+    """Every seed's driven path of P (ground-truth poses (N, 3)) for each named drive, against the reference."""
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.plot(reference[:, 0], reference[:, 1], "-", color="k", lw=1.5, label="reference path")
+    colors = ["tab:red", "tab:blue", "tab:green", "tab:purple"]
+    for k, (name, by_seed) in enumerate(drives.items()):
+        for j, (_seed, pose) in enumerate(sorted(by_seed.items())):
+            if len(pose):
+                ax.plot(
+                    pose[:, 0],
+                    pose[:, 1],
+                    "-",
+                    color=colors[k % 4],
+                    lw=0.8,
+                    alpha=0.6,
+                    label=f"{name} ({len(by_seed)} seeds)" if j == 0 else None,
+                )
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -41,9 +43,11 @@ ARC_GAMMA = 1.1
 """The arc-line curvature radius of the paper's Fig. 11."""
 
 
-def _log(msg: str, enabled: bool) -> None:
+def _log(msg: str, enabled: bool | str) -> None:
+    """A progress line on stderr; `enabled` may be a label (a seed's worker) that replaces "reproduce"."""
     if enabled:
-        print(f"[reproduce] {msg}", file=sys.stderr, flush=True)
+        label = enabled if isinstance(enabled, str) else "reproduce"
+        print(f"[{label}] {msg}", file=sys.stderr, flush=True)
 
 
 def _plant_only_wall(settings: Settings, plant) -> float:
@@ -61,17 +65,28 @@ def _plant_only_wall(settings: Settings, plant) -> float:
     return (time.perf_counter() - t0) * settings.train.cycles
 
 
-def reproduce(settings: Settings, out: str | Path, *, progress: bool = True, sink: RerunSink | None = None) -> dict:
-    """Every experiment of section 4 into `out` (see the module docstring); one Rerun recording for all."""
+def reproduce(
+    settings: Settings,
+    out: str | Path,
+    *,
+    progress: bool | str = True,
+    sink: RerunSink | None = None,
+    comparison: bool = True,
+) -> dict:
+    """Every experiment of section 4 into `out` (see the module docstring); one Rerun recording for all.
+
+    `progress`: True for progress lines, a string to label them (one seed of several), False for none.
+    `comparison`: end with the classic baselines (step 6); a multi-seed run (`wmr_sim.seeds`) leaves it out.
+    """
     out = runs.prepare_out_dir(out)
     rec = Recording(out, sink if sink is not None else RerunSink(), name="reproduce")
     try:
-        return _reproduce(settings, out, progress, rec)
+        return _reproduce(settings, out, progress, rec, comparison)
     finally:
         rec.close()
 
 
-def _reproduce(settings: Settings, out: Path, progress: bool, rec: Recording) -> dict:
+def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recording, comparison: bool) -> dict:
     out = Path(out)
     t_start = time.perf_counter()
     _log(f"supervised drive: {settings.train.cycles} cycles of eq. (27) on the {settings.train.plant} plant", progress)
@@ -173,14 +188,16 @@ def _reproduce(settings: Settings, out: Path, progress: bool, rec: Recording) ->
         title="decaying sinusoidal path, eq. (30) (Fig. 12)",
     )
 
-    _log("the baselines: wmr compare without SAC", progress)
-    from wmr_sim import compare
+    details = None
+    if comparison:
+        _log("the baselines: wmr compare without SAC", progress)
+        from wmr_sim import compare
 
-    cm, details = compare.run_comparison(
-        settings, trained, inverse, train_metrics=metrics, out=out, sac_steps=0, progress=progress
-    )
-    metrics.update(cm)
-    compare.figures(details["table"], figs)
+        cm, details = compare.run_comparison(
+            settings, trained, inverse, train_metrics=metrics, out=out, sac_steps=0, progress=bool(progress)
+        )
+        metrics.update(cm)
+        compare.figures(details["table"], figs)
 
     metrics["timing.reproduce_wall_s"] = time.perf_counter() - t_start
     runs.write_json(out / "metrics.json", metrics)
@@ -188,6 +205,187 @@ def _reproduce(settings: Settings, out: Path, progress: bool, rec: Recording) ->
     runs.write_text(out / "report.md", report(metrics, settings, comparison=details))
     _log(f"done in {metrics['timing.reproduce_wall_s']:.0f} s → {out}/report.md", progress)
     return metrics
+
+
+@dataclass(frozen=True)
+class Measure:
+    """One number that decides a claim: `value(m)` from a run's metrics, and whether it `holds(m)`."""
+
+    key: str
+    """Its name under ``seeds.`` in a multi-seed metrics.json."""
+    value: Callable[[dict], float]
+    holds: Callable[[dict], bool]
+    rule: str
+    """The test it must pass, as text (the report shows it)."""
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A claim of the paper's section 4, our measurement as text, and the measures that decide it."""
+
+    claim: str
+    ours: Callable[[dict], str]
+    measures: tuple[Measure, ...]
+
+    def holds(self, m: dict) -> bool:
+        return all(x.holds(m) for x in self.measures)
+
+
+def _reached(m: dict, *keys: str) -> bool:
+    return all(bool(m[f"{k}.reached_end"]) for k in keys)
+
+
+VT = "velocity_test"
+CLAIMS = (
+    Claim(
+        "Fig. 8: the velocity error in the last cycle is significantly smaller than in cycle 50",
+        lambda m: (
+            f"RMS v {m['train.rms_v_cycle50']:.4f} → {m['train.rms_v_last']:.4f} m/s (ratio "
+            f"{m['train.rms_v_last'] / m['train.rms_v_cycle50']:.2f}); floor {m['train.floor_rms_v']:.4f}"
+        ),
+        (
+            Measure(
+                "fig8.rms_v_last_over_cycle50",
+                lambda m: m["train.rms_v_last"] / m["train.rms_v_cycle50"],
+                lambda m: m["train.rms_v_last"] <= 0.6 * m["train.rms_v_cycle50"],
+                "≤ 0.6",
+            ),
+        ),
+    ),
+    Claim(
+        "Fig. 8 (text): the angular velocity result is similar",
+        lambda m: (
+            f"RMS ω cycle {min(50, len(m['train.rms_w_by_cycle']))} "
+            f"{m['train.rms_w_by_cycle'][min(50, len(m['train.rms_w_by_cycle'])) - 1]:.4f} → "
+            f"{m['train.rms_w_by_cycle'][-1]:.4f} rad/s; floor {m['train.floor_rms_w']:.4f}"
+        ),
+        (
+            Measure(
+                "fig8.rms_w_last_over_floor",
+                lambda m: m["train.rms_w_by_cycle"][-1] / m["train.floor_rms_w"],
+                lambda m: m["train.rms_w_by_cycle"][-1] <= 1.1 * m["train.floor_rms_w"],
+                "≤ 1.1",
+            ),
+        ),
+    ),
+    Claim(
+        "Fig. 9: linear and angular velocity tracking of eq. (28) are accurate",
+        lambda m: (
+            f"RMS v {m[VT + '.rms_v']:.4f} m/s, ω {m[VT + '.rms_w']:.4f} rad/s (floor "
+            f"{m[VT + '.floor_rms_v']:.4f}); settled v {m[VT + '.rms_v_settled']:.4f}, ω {m[VT + '.rms_w_settled']:.4f}"
+        ),
+        (
+            Measure(
+                "fig9.rms_v_settled",
+                lambda m: m[VT + ".rms_v_settled"],
+                lambda m: m[VT + ".rms_v_settled"] <= 0.004,
+                "≤ 0.004 m/s",
+            ),
+            Measure(
+                "fig9.rms_w_settled",
+                lambda m: m[VT + ".rms_w_settled"],
+                lambda m: m[VT + ".rms_w_settled"] <= 0.0025,
+                "≤ 0.0025 rad/s",
+            ),
+        ),
+    ),
+    Claim(
+        "Fig. 10: PNC performs as well as the fuzzy posture controller (eq. 29)",
+        lambda m: (
+            f"PNC − fuzzy commands: RMS Δv {m['pnc_vs_fuzzy.rms_dv']:.4f} m/s (of {m['pnc_vs_fuzzy.rms_v_d']:.3f}), "
+            f"Δω {m['pnc_vs_fuzzy.rms_dw']:.4f} rad/s; PNC cross-track {m['cosine.pnc.rms_cross_track_m']:.4f} m"
+        ),
+        (
+            Measure(
+                "fig10.rms_dv_over_rms_v_d",
+                lambda m: m["pnc_vs_fuzzy.rms_dv"] / m["pnc_vs_fuzzy.rms_v_d"],
+                lambda m: m["pnc_vs_fuzzy.rms_dv"] <= 0.1 * m["pnc_vs_fuzzy.rms_v_d"],
+                "≤ 0.1",
+            ),
+            Measure(
+                "fig10.eq29_rms_cross_track_m",
+                lambda m: m["cosine.pnc.rms_cross_track_m"],
+                lambda m: _reached(m, "cosine.pnc") and m["cosine.pnc.rms_cross_track_m"] <= 0.005,
+                "≤ 0.005 m, reaches the end",
+            ),
+        ),
+    ),
+    Claim(
+        "Fig. 11: without arc-line, a large overshoot around the right turn",
+        lambda m: f"overshoot {m['right_turn.no_arc_line.overshoot_m']:.3f} m",
+        (
+            Measure(
+                "fig11.no_arc_line_overshoot_m",
+                lambda m: m["right_turn.no_arc_line.overshoot_m"],
+                lambda m: _reached(m, "right_turn.no_arc_line") and m["right_turn.no_arc_line.overshoot_m"] >= 0.05,
+                "≥ 0.05 m, reaches the end",
+            ),
+        ),
+    ),
+    Claim(
+        f"Fig. 11: with arc-line (γ = {ARC_GAMMA}) the overshoot disappears",
+        lambda m: f"overshoot {m['right_turn.arc_line.overshoot_m']:.3f} m",
+        (
+            Measure(
+                "fig11.arc_line_overshoot_m",
+                lambda m: m["right_turn.arc_line.overshoot_m"],
+                lambda m: (
+                    _reached(m, "right_turn.arc_line")
+                    and m["right_turn.arc_line.overshoot_m"] <= 0.03
+                    and m["right_turn.arc_line.overshoot_m"] < m["right_turn.no_arc_line.overshoot_m"]
+                ),
+                "≤ 0.03 m and below the overshoot without arc-line, reaches the end",
+            ),
+        ),
+    ),
+    Claim(
+        "Fig. 12: tracking the decaying sinusoidal path (eq. 30) is accurate",
+        lambda m: (
+            f"PNC RMS cross-track {m['decaying_sine.pnc.rms_cross_track_m']:.4f} m "
+            f"(from heading 0: {m['decaying_sine.pnc_heading0.rms_cross_track_m']:.4f} m)"
+        ),
+        (
+            Measure(
+                "fig12.eq30_rms_cross_track_m",
+                lambda m: m["decaying_sine.pnc.rms_cross_track_m"],
+                lambda m: _reached(m, "decaying_sine.pnc") and m["decaying_sine.pnc.rms_cross_track_m"] <= 0.01,
+                "≤ 0.01 m, reaches the end",
+            ),
+            Measure(
+                "fig12.eq30_heading0_rms_cross_track_m",
+                lambda m: m["decaying_sine.pnc_heading0.rms_cross_track_m"],
+                lambda m: _reached(m, "decaying_sine.pnc_heading0"),
+                "reaches the end",
+            ),
+        ),
+    ),
+    Claim(
+        "Fig. 12: the DHP design performs better than the fuzzy controller",
+        lambda m: (
+            f"RMS cross-track PNC {m['decaying_sine.pnc.rms_cross_track_m']:.4f} m, fuzzy "
+            f"{m['decaying_sine.fuzzy.rms_cross_track_m']:.4f} m"
+        ),
+        (
+            Measure(
+                "fig12.pnc_minus_fuzzy_rms_cross_track_m",
+                lambda m: m["decaying_sine.pnc.rms_cross_track_m"] - m["decaying_sine.fuzzy.rms_cross_track_m"],
+                lambda m: m["decaying_sine.pnc.rms_cross_track_m"] < m["decaying_sine.fuzzy.rms_cross_track_m"],
+                "< 0",
+            ),
+        ),
+    ),
+)
+"""The claims of section 4 that `report` sets against our numbers, one row each (the multi-seed report,
+`wmr_sim.seeds`, aggregates each measure over seeds)."""
+
+PNC_DRIVES = (
+    "cosine.pnc",
+    "right_turn.no_arc_line",
+    "right_turn.arc_line",
+    "decaying_sine.pnc",
+    "decaying_sine.pnc_heading0",
+)
+"""The PNC drives of a reproduction: each built-in path (eq. (30) also from heading 0)."""
 
 
 def _row(claim: str, ours: str, holds: bool | None) -> str:
@@ -198,57 +396,7 @@ def _row(claim: str, ours: str, holds: bool | None) -> str:
 def report(m: dict, settings: Settings, comparison: dict | None = None) -> str:
     """report.md: each claim of the paper's section 4 beside our number, and whether it holds; then the
     comparison with the baselines (`wmr_sim.compare.report`) when given."""
-    r50, rlast = m["train.rms_v_cycle50"], m["train.rms_v_last"]
-    last = settings.train.cycles
-    vt = "velocity_test"
-    rows = [
-        _row(
-            f"Fig. 8: the velocity error in cycle {last} is significantly smaller than in cycle 50",
-            f"RMS v {r50:.4f} → {rlast:.4f} m/s (ratio {rlast / r50:.2f}); floor {m['train.floor_rms_v']:.4f}",
-            rlast <= 0.6 * r50,
-        ),
-        _row(
-            "Fig. 8 (text): the angular velocity result is similar",
-            f"RMS ω cycle {min(50, last)} {m['train.rms_w_by_cycle'][min(50, last) - 1]:.4f} → "
-            f"{m['train.rms_w_by_cycle'][-1]:.4f} rad/s; "
-            f"floor {m['train.floor_rms_w']:.4f}",
-            m["train.rms_w_by_cycle"][-1] <= 1.1 * m["train.floor_rms_w"],
-        ),
-        _row(
-            "Fig. 9: linear and angular velocity tracking of eq. (28) are accurate",
-            f"RMS v {m[vt + '.rms_v']:.4f} m/s, ω {m[vt + '.rms_w']:.4f} rad/s (floor {m[vt + '.floor_rms_v']:.4f}); "
-            f"settled v {m[vt + '.rms_v_settled']:.4f}, ω {m[vt + '.rms_w_settled']:.4f}",
-            m[vt + ".rms_v_settled"] <= 0.004 and m[vt + ".rms_w_settled"] <= 0.0025,
-        ),
-        _row(
-            "Fig. 10: PNC performs as well as the fuzzy posture controller (eq. 29)",
-            f"PNC − fuzzy commands: RMS Δv {m['pnc_vs_fuzzy.rms_dv']:.4f} m/s (of {m['pnc_vs_fuzzy.rms_v_d']:.3f}), "
-            f"Δω {m['pnc_vs_fuzzy.rms_dw']:.4f} rad/s; PNC cross-track {m['cosine.pnc.rms_cross_track_m']:.4f} m",
-            m["pnc_vs_fuzzy.rms_dv"] <= 0.1 * m["pnc_vs_fuzzy.rms_v_d"] and m["cosine.pnc.reached_end"],
-        ),
-        _row(
-            "Fig. 11: without arc-line, a large overshoot around the right turn",
-            f"overshoot {m['right_turn.no_arc_line.overshoot_m']:.3f} m",
-            m["right_turn.no_arc_line.overshoot_m"] >= 0.05,
-        ),
-        _row(
-            f"Fig. 11: with arc-line (γ = {ARC_GAMMA}) the overshoot disappears",
-            f"overshoot {m['right_turn.arc_line.overshoot_m']:.3f} m",
-            m["right_turn.arc_line.overshoot_m"] <= 0.03,
-        ),
-        _row(
-            "Fig. 12: tracking the decaying sinusoidal path (eq. 30) is accurate",
-            f"PNC RMS cross-track {m['decaying_sine.pnc.rms_cross_track_m']:.4f} m "
-            f"(from heading 0: {m['decaying_sine.pnc_heading0.rms_cross_track_m']:.4f} m)",
-            m["decaying_sine.pnc.rms_cross_track_m"] <= 0.01 and m["decaying_sine.pnc.reached_end"],
-        ),
-        _row(
-            "Fig. 12: the DHP design performs better than the fuzzy controller",
-            f"RMS cross-track PNC {m['decaying_sine.pnc.rms_cross_track_m']:.4f} m, fuzzy "
-            f"{m['decaying_sine.fuzzy.rms_cross_track_m']:.4f} m",
-            m["decaying_sine.pnc.rms_cross_track_m"] < m["decaying_sine.fuzzy.rms_cross_track_m"],
-        ),
-    ]
+    rows = [_row(c.claim, c.ours(m), c.holds(m)) for c in CLAIMS]
     failures = [k for k in m if k.endswith(".failure") and not k.startswith("comparison.")]
     lines = [
         "# Reproduction of Lin & Yang (Automatica 2008), section 4",
