@@ -128,7 +128,8 @@ def find_corners(
 
     At every vertex and every `scale`/10 of arc length, the heading change between the chords of length
     h = `scale` before and after the point is measured; a corner is a run of points (no gap wider than h)
-    where it exceeds max(`min_turn`, h·`max_curvature`) with one sign. A smooth curve of curvature κ turns
+    where it exceeds max(`min_turn`, h·`max_curvature`) with one sign (a turn within h of an end of the path
+    is not a corner). A smooth curve of curvature κ turns
     its chords by κh, so one whose curvature stays below `max_curvature` has no corners. Each corner's
     legs are straight lines fitted (total least squares) to the path over 2h before and after the run
     (or up to the neighbouring corner or the path's end); I is their intersection and φ_d the angle
@@ -136,10 +137,11 @@ def find_corners(
     """
     pl = Polyline(points)
     h = float(scale)
-    if pl.length <= 2.0 * h * 1e-3:
+    if pl.length < 2.0 * h:
         return []
     grid = np.unique(np.concatenate([pl.s[1:-1], np.arange(h / 10.0, pl.length, h / 10.0)]))
-    grid = grid[(grid > 1e-9) & (grid < pl.length - 1e-9)]
+    grid = grid[(grid >= h - 1e-9) & (grid <= pl.length - h + 1e-9)]  # both chords whole: a turn nearer an
+    # end than h is measured on a chord too short to tell the path's direction from its waypoints' noise
     if len(grid) == 0:
         return []
     turn = _turns(pl, grid, h)
