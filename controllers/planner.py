@@ -1,9 +1,12 @@
 """The path planner of paper section 3.3: arc-line smoothing (Fig. 6) and feasible planned positions (eq. (26), Fig. 7).
 
-- **Arc-line** (Nelson 1989): each corner of a polyline whose turn angle φ_d exceeds `min_corner` is
+- **Arc-line** (Nelson 1989): each corner of the path whose turn angle φ_d exceeds `min_corner` is
   replaced by a circular arc of radius γ tangent to both lines; the arc starts at the transition point
-  T, γ·tan(φ_d/2) before the intersection I, and ends as far past it. (If a segment is too short for
-  that, γ is reduced at that corner so the arc fits.)
+  T, γ·tan(φ_d/2) before the intersection I, and ends as far past it. (If a leg is too short for
+  that, γ is reduced at that corner so the arc fits.) Corners are found from the path's geometry
+  (`find_corners`), so a corner given by three vertices and the same corner sampled every centimetre,
+  irregularly or with millimetre noise get the same arc, and smooth stretches whose curvature stays
+  below 1/γ (eqs. (29), (30)) are left as given.
 - **Look-ahead window**: the "stereovision" reveals the path only within `lookahead` metres (along the
   path) ahead of the robot's projection onto it; the planner works on that visible part.
 - **Planned positions** (eq. (26)): a target point `target_distance` ahead of the robot's projection on
@@ -43,7 +46,8 @@ class PlannerConfig:
     arc_gamma: float = 0.0
     """Arc-line radius γ [m]; 0 turns arc-line smoothing off (the paper's Fig. 11 uses 1.1)."""
     min_corner: float = math.radians(5.0)
-    """Corners that turn less than this [rad] are left alone by arc-line (sampled curves)."""
+    """Corners that turn less than this [rad] (or less than `CORNER_SCALE`/γ, a turn no sharper than the arc)
+    are left alone by arc-line; corners are found from the path's geometry, however it is sampled."""
     goal_tolerance: float = 0.05
     """The path's end counts as reached within this distance [m]."""
 
