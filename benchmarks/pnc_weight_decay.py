@@ -128,14 +128,14 @@ def _diagnosis(model, train_drives, heldout) -> dict:
 
 def evaluate(task: tuple[str, float]) -> dict:
     from wmr_sim import paths, runs
-    from wmr_sim.experiments import _restore_progress, load_trained, make_inverse_model
+    from wmr_sim.experiments import load_trained, make_inverse_model
     from wmr_sim.settings import build, load_toml
 
     run, lam = task
     st = build(load_toml(f"{run}/config.toml"))
     st = dataclasses.replace(st, inverse=dataclasses.replace(st.inverse, weight_decay=float(lam)))
     vnc = load_trained(run, st)
-    drives = _restore_progress(runs.load_checkpoint(run)[0])[3]
+    drives = runs.restore_progress(runs.load_checkpoint(run)[0])[3]
     model = make_inverse_model(st)
     t0 = time.perf_counter()
     model.fit(drives[:-1])

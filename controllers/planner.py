@@ -80,6 +80,9 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+ARC_GAMMA_FIG11 = 1.1
+"""The arc-line radius γ [m] of the paper's Fig. 11 (section 4.3, Case 1)."""
+
 CORNER_SCALE = 0.2
 """The length scale h [m] at which a path's corners are found (`find_corners`): tangents are chords of
 this length, so waypoint noise of a millimetre turns them by ~0.01 rad, and corners closer than about

@@ -17,8 +17,8 @@ from wmr_sim.compare import (
     VELOCITY_EXPERIMENTS,
     VELOCITY_METRICS,
     levels_reached,
-    torque_rate_rms,
 )
+from wmr_sim.metrics import torque_rate_rms
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -19,6 +19,8 @@ import signal
 import sys
 from pathlib import Path
 
+from controllers import POSTURES
+
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
 
@@ -109,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
     d.add_argument("--path", help="cosine|eq29, decaying_sine|eq30, right_turn, or FILE.csv of x,y waypoints")
     d.add_argument(
-        "--posture", choices=("pnc", "fuzzy", "pure_pursuit", "kanayama"), help="posture controller (default pnc)"
+        "--posture", choices=POSTURES, help="posture controller (default pnc)"
     )
     d.add_argument(
         "--arc-line",

@@ -33,13 +33,16 @@ from pathlib import Path
 
 import numpy as np
 
+from controllers import POSTURES
+from controllers.planner import ARC_GAMMA_FIG11 as ARC_GAMMA
 from wmr_sim import commands as cmd
 from wmr_sim import runs
 from wmr_sim.episodes import PlantFault, run_velocity_episode
+from wmr_sim.metrics import drive_metrics, torque_rate_rms, velocity_metrics
 from wmr_sim.settings import Settings, dump_toml
 
-VELOCITY_EXPERIMENTS = {"eq27": cmd.supervised_drive, "eq28": cmd.velocity_test}
-ARC_GAMMA = 1.1
+VELOCITY_EXPERIMENTS = cmd.PATTERNS
+"""The velocity-loop experiments: the command patterns by name."""
 """The arc-line radius of the paper's Fig. 11 (as `wmr reproduce`)."""
 DRIVE_EXPERIMENTS = {  # experiment → (path, arc-line γ; None: the planner settings')
     "cosine": ("cosine", None),
@@ -47,7 +50,6 @@ DRIVE_EXPERIMENTS = {  # experiment → (path, arc-line γ; None: the planner se
     "right_turn_arc_line": ("right_turn", ARC_GAMMA),
     "decaying_sine": ("decaying_sine", None),
 }
-POSTURES = ("pnc", "fuzzy", "pure_pursuit", "kanayama")
 CLASSIC = ("pi", "computed_torque")
 VELOCITY_METRICS = (
     "rms_v",
@@ -71,32 +73,22 @@ QUICK_GRIDS = dict(kp_grid=(20.0, 50.0), ratio_grid=(0.0, 10.0))
 QUICK_SAC_STEPS = 300
 
 
-def torque_rate_rms(torque: np.ndarray) -> float:
-    """RMS of the per-step torque change over both wheels [N m per step] (how hard a loop works the motors)."""
-    if len(torque) < 2:
-        return float("nan")
-    return float(np.sqrt(np.mean(np.diff(torque, axis=0) ** 2)))
-
-
 def velocity_row(plant, loop, commands: np.ndarray, feedback: str) -> dict:
     """The velocity metrics of one episode; a fault (divergence, tip-over) gives NaNs and `failure`."""
     from controllers.vnc import DivergenceError
-    from wmr_sim.experiments import velocity_metrics
 
     try:
         ep = run_velocity_episode(plant, loop, commands, feedback=feedback)
     except (PlantFault, DivergenceError) as exc:
         return {**{k: float("nan") for k in VELOCITY_METRICS}, "failure": str(exc)}
-    row = {k.split(".", 1)[1]: v for k, v in velocity_metrics(ep, "x").items()}
+    row = velocity_metrics(ep)
     row["torque_rate_rms"] = torque_rate_rms(ep.torque)
     return {k: row[k] for k in VELOCITY_METRICS}
 
 
 def drive_row(ep, path: np.ndarray) -> dict:
-    """The drive metrics of one episode (`wmr_sim.experiments.drive_metrics`, unprefixed) and its torque rate."""
-    from wmr_sim.experiments import drive_metrics
-
-    row = {k.split(".", 1)[1]: v for k, v in drive_metrics(ep, path, "x").items()}
+    """The drive metrics of one episode (`wmr_sim.metrics.drive_metrics`) and its torque rate."""
+    row = drive_metrics(ep, path)
     row["torque_rate_rms"] = torque_rate_rms(ep.torque)
     return row
 

@@ -7,7 +7,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import sys
 import time
@@ -21,12 +20,9 @@ from controllers.vnc import VNC
 from wmr_sim import commands as cmd
 from wmr_sim import runs
 from wmr_sim.episodes import TrainingDiverged, VelocityEpisode, run_velocity_episode, supervised_drive
-from wmr_sim.metrics import one_step_lag_floor, rms_tracking, settled_mask
+from wmr_sim.metrics import drive_metrics, fault_metrics, one_step_lag_floor, prefixed, velocity_metrics
 from wmr_sim.recording import RECORDING_FILE, Recording, RerunSink
 from wmr_sim.settings import Settings, dump_toml
-
-SETTLE_SKIP = 20
-"""Steps left out after each jump of eq. (28) for the settled RMS (DESIGN.md section 4)."""
 
 
 def make_plant(settings: Settings, kind: str | None = None):
@@ -53,15 +49,6 @@ def clone_vnc(vnc: VNC, *, learning: bool | None = None) -> VNC:
     new.load_state_dict(vnc.state_dict())
     new.learning = vnc.learning if learning is None else learning
     return new
-
-
-def checkpoint_meta(settings: Settings, cycles_done: int) -> dict:
-    return {
-        "vnc": settings.vnc.to_dict(),
-        "dt": settings.plant.dt,
-        "cycles_done": cycles_done,
-        "seed": settings.train.seed,
-    }
 
 
 class Progress:
@@ -159,29 +146,6 @@ class TrainingInterrupted(RuntimeError):
         super().__init__(f"interrupted after cycle {cycles_done}; continue with: wmr train --resume {out}")
 
 
-def _progress_arrays(rms_v, rms_w, kept, drives) -> dict[str, np.ndarray]:
-    """What a resumed run needs besides the weights: the per-cycle RMS, the kept trajectories, the drives
-    collected for the inverse model (the run uses no random numbers after the initial weights)."""
-    out = {"progress.rms_v": np.array(rms_v, dtype=float), "progress.rms_w": np.array(rms_w, dtype=float)}
-    out.update({f"kept.{k}": v for k, v in kept.items()})
-    for i, (poses, commands) in enumerate(drives):
-        out[f"drive{i}.poses"] = poses
-        out[f"drive{i}.commands"] = commands
-    return out
-
-
-def _restore_progress(arrays: dict[str, np.ndarray]):
-    rms_v = [float(x) for x in arrays.get("progress.rms_v", [])]
-    rms_w = [float(x) for x in arrays.get("progress.rms_w", [])]
-    kept = {k[len("kept.") :]: v for k, v in arrays.items() if k.startswith("kept.")}
-    drives = []
-    i = 0
-    while f"drive{i}.poses" in arrays:
-        drives.append((arrays[f"drive{i}.poses"], arrays[f"drive{i}.commands"]))
-        i += 1
-    return rms_v, rms_w, kept, drives
-
-
 def _train(settings: Settings, out: Path, progress: bool | str, rec: Recording, resume: bool = False) -> dict:
     plant = make_plant(settings)
     vnc = make_vnc(settings)
@@ -197,7 +161,7 @@ def _train(settings: Settings, out: Path, progress: bool | str, rec: Recording, 
     if resume:
         state, meta = runs.load_checkpoint(out)
         vnc.load_state_dict(state)
-        rms_v, rms_w, kept, drives = _restore_progress(state)
+        rms_v, rms_w, kept, drives = runs.restore_progress(state)
         start = int(meta["cycles_done"]) + 1
         if len(rms_v) != start - 1:
             raise runs.CheckpointError(
@@ -212,8 +176,8 @@ def _train(settings: Settings, out: Path, progress: bool | str, rec: Recording, 
     def checkpoint(cycle: int, state: dict) -> None:
         runs.save_checkpoint(
             out,
-            {**state, **_progress_arrays(rms_v[:cycle], rms_w[:cycle], kept, drives)},
-            checkpoint_meta(settings, cycle),
+            {**state, **runs.progress_arrays(rms_v[:cycle], rms_w[:cycle], kept, drives)},
+            runs.checkpoint_meta(settings, cycle),
         )
 
     def on_cycle(cycle: int, ep: VelocityEpisode) -> None:
@@ -297,16 +261,8 @@ def fit_inverse_model(settings: Settings, out: Path, drives: list[tuple[np.ndarr
     lm_wall = time.perf_counter() - t0
     tv, tw = model.evaluate(*train_drives[-1])
     hv, hw = model.evaluate(*drives[-1])
-    runs.save_npz(
-        out / "checkpoint" / "pnc.npz",
-        {
-            **model.state_dict(),
-            "__meta__": np.array(
-                json.dumps(
-                    {"format": runs.CHECKPOINT_FORMAT, "inverse": settings.inverse.to_dict(), "dt": settings.plant.dt}
-                )
-            ),
-        },
+    runs.save_checkpoint(
+        out, model.state_dict(), {"inverse": settings.inverse.to_dict(), "dt": settings.plant.dt}, name=runs.PNC_FILE
     )
     return {
         "pnc.fit_rms_v": tv,
@@ -321,19 +277,13 @@ def fit_inverse_model(settings: Settings, out: Path, drives: list[tuple[np.ndarr
 
 def load_inverse_model(run_dir: str | Path, settings: Settings) -> InverseVelocityModel:
     """The inverse velocity model a training run fitted (the PNC copies it)."""
-    path = Path(run_dir) / "checkpoint" / "pnc.npz"
-    if not path.is_file():
-        raise runs.CheckpointError(f"no PNC weights at {str(path)!r} (train with this version of wmr)")
+    arrays, meta = runs.load_checkpoint(run_dir, name=runs.PNC_FILE)
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-        meta = json.loads(str(arrays.pop("__meta__")))
-    except Exception as exc:
-        raise runs.CheckpointError(f"PNC checkpoint {str(path)!r} is corrupt or truncated: {exc}") from None
-    if meta.get("format") != runs.CHECKPOINT_FORMAT:
-        raise runs.CheckpointError(f"PNC checkpoint {str(path)!r} has format {meta.get('format')!r}")
-    inv = dataclasses.replace(settings.inverse, hidden=int(meta["inverse"]["hidden"]), frame=meta["inverse"]["frame"])
-    model = InverseVelocityModel(inv, dt=float(meta["dt"]), rng=np.random.default_rng(0))
+        shape = {"hidden": int(meta["inverse"]["hidden"]), "frame": meta["inverse"]["frame"]}
+        dt = float(meta["dt"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise runs.CheckpointError(f"PNC checkpoint metadata lacks the inverse model's settings: {exc}") from None
+    model = InverseVelocityModel(dataclasses.replace(settings.inverse, **shape), dt=dt, rng=np.random.default_rng(0))
     try:
         model.load_state_dict(arrays)
     except ValueError as exc:
@@ -363,43 +313,6 @@ def load_trained(run_dir: str | Path, settings: Settings) -> VNC:
     return vnc
 
 
-def fault_metrics(ep, plant_cfg, prefix: str, dt: float) -> dict:
-    """The transient and the recovery after a timed fault (push, payload change) of the plant settings."""
-    from wmr_sim.metrics import recovery
-
-    out = {}
-    t = np.arange(len(ep.R_d)) * dt
-    for name, t_fault in (("push", plant_cfg.push[0]), ("payload_change", plant_cfg.payload_change[0])):
-        if t_fault >= 0:
-            pv, pw, rec = recovery(t, ep.R_true, ep.R_d, t_fault)
-            out.update(
-                {
-                    f"{prefix}.{name}.peak_error_v": pv,
-                    f"{prefix}.{name}.peak_error_w": pw,
-                    f"{prefix}.{name}.recovery_s": rec,
-                }
-            )
-    return out
-
-
-def velocity_metrics(ep: VelocityEpisode, prefix: str) -> dict:
-    """RMS, settled RMS (20 steps after each jump left out) and the one-step-lag floors of an episode."""
-    ev, ew = ep.rms
-    mask = settled_mask(ep.R_d, skip=SETTLE_SKIP)
-    sv, sw = rms_tracking(ep.R_true[mask], ep.R_d[mask])
-    fv, fw = one_step_lag_floor(ep.R_d)
-    return {
-        f"{prefix}.rms_v": ev,
-        f"{prefix}.rms_w": ew,
-        f"{prefix}.rms_v_settled": sv,
-        f"{prefix}.rms_w_settled": sw,
-        f"{prefix}.floor_rms_v": fv,
-        f"{prefix}.floor_rms_w": fw,
-        f"{prefix}.peak_torque_nm": float(np.abs(ep.torque).max()),
-        f"{prefix}.max_tilt_rad": ep.max_tilt,
-    }
-
-
 def velocity_test(
     settings: Settings, checkpoint: str | Path, out: str | Path, *, pattern: str = "eq28", sink: RerunSink | None = None
 ) -> dict:
@@ -417,14 +330,14 @@ def velocity_test(
             plant, vnc, cmd.PATTERNS[pattern](), feedback=settings.train.feedback, detail=rec.enabled
         )
         rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
-    metrics = velocity_metrics(ep, "velocity_test")
-    metrics.update(fault_metrics(ep, settings.plant, "velocity_test", settings.plant.dt))
+    metrics = prefixed("velocity_test", velocity_metrics(ep))
+    metrics.update(prefixed("velocity_test", fault_metrics(ep, settings.plant, settings.plant.dt)))
     metrics["velocity_test.learning"] = settings.vnc.learning
     metrics["timing.velocity_test_wall_s"] = time.perf_counter() - t0
     runs.write_json(out / "metrics.json", metrics)
     runs.save_npz(out / "trajectories.npz", ep.arrays())
     if settings.vnc.learning:
-        runs.save_checkpoint(out, vnc.state_dict(), checkpoint_meta(settings, -1))
+        runs.save_checkpoint(out, vnc.state_dict(), runs.checkpoint_meta(settings, -1))
     return metrics
 
 
@@ -443,26 +356,6 @@ def make_posture(kind: str, inverse: InverseVelocityModel | None, dt: float):
     if kind == "kanayama":
         return Kanayama(dt=dt)
     return FuzzyPostureController(dt=dt)
-
-
-def drive_metrics(ep, path: np.ndarray, prefix: str) -> dict:
-    """Cross-track (RMS, max), overshoot after corners, completion (DESIGN.md section 4)."""
-    from wmr_sim.metrics import corners, cross_track, overshoot
-
-    xy = ep.pose[:, :2]
-    ct = cross_track(xy, path) if len(xy) else np.array([np.nan])
-    out = {
-        f"{prefix}.rms_cross_track_m": float(np.sqrt(np.mean(ct**2))),
-        f"{prefix}.max_cross_track_m": float(ct.max()),
-        f"{prefix}.completion_s": ep.completion_s,
-        f"{prefix}.reached_end": ep.reached_end,
-        f"{prefix}.peak_torque_nm": float(np.abs(ep.torque).max()) if len(ep.torque) else float("nan"),
-    }
-    if corners(path):
-        out[f"{prefix}.overshoot_m"] = overshoot(xy, path)
-    if ep.failure:
-        out[f"{prefix}.failure"] = ep.failure
-    return out
 
 
 def record_drive(
@@ -543,7 +436,7 @@ def drive(settings: Settings, checkpoint: str | Path, out: str | Path, *, sink: 
         plant = make_plant(settings)
         ep, path = run_drive(settings, vnc, inverse, plant=plant, detail=rec.enabled)
         record_drive(rec, ep, path, settings, "drive", plant)
-    metrics = drive_metrics(ep, path, "drive")
+    metrics = prefixed("drive", drive_metrics(ep, path))
     metrics["timing.drive_wall_s"] = time.perf_counter() - t0
     runs.write_json(out / "metrics.json", metrics)
     runs.save_npz(

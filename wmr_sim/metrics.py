@@ -1,4 +1,5 @@
-"""Tracking metrics (DESIGN.md section 4): RMS error, the one-step-lag floor, settled RMS."""
+"""Tracking and path metrics (docs/design.md §4): RMS error, the one-step-lag floor, settled RMS, cross-track,
+corners and overshoot, and the metrics of a whole episode as plain dicts."""
 
 from __future__ import annotations
 
@@ -140,3 +141,70 @@ def recovery(t: np.ndarray, R: np.ndarray, R_d: np.ndarray, t_fault: float) -> t
             rec = float(ta[k] - t_fault)
             break
     return float(ea[:, 0].max()), float(ea[:, 1].max()), rec
+
+
+# ------------------------------------------------------------------------------------ episode metrics
+SETTLE_SKIP = 20
+"""Steps left out after each jump of eq. (28) for the settled RMS (docs/design.md §4)."""
+
+
+def prefixed(prefix: str, metrics: dict) -> dict:
+    """`metrics` with keys `<prefix>.<key>` (how metrics.json names an experiment's numbers)."""
+    return {f"{prefix}.{k}": v for k, v in metrics.items()}
+
+
+def torque_rate_rms(torque: np.ndarray) -> float:
+    """RMS of the per-step torque change over both wheels [N m per step] (how hard a loop works the motors)."""
+    if len(torque) < 2:
+        return float("nan")
+    return rms(np.diff(torque, axis=0))
+
+
+def velocity_metrics(ep) -> dict:
+    """RMS, settled RMS (SETTLE_SKIP steps after each jump left out), the one-step-lag floors, the peak torque
+    and the largest tilt of a velocity episode (`wmr_sim.episodes.VelocityEpisode`)."""
+    ev, ew = ep.rms
+    mask = settled_mask(ep.R_d, skip=SETTLE_SKIP)
+    sv, sw = rms_tracking(ep.R_true[mask], ep.R_d[mask])
+    fv, fw = one_step_lag_floor(ep.R_d)
+    return {
+        "rms_v": ev,
+        "rms_w": ew,
+        "rms_v_settled": sv,
+        "rms_w_settled": sw,
+        "floor_rms_v": fv,
+        "floor_rms_w": fw,
+        "peak_torque_nm": float(np.abs(ep.torque).max()),
+        "max_tilt_rad": ep.max_tilt,
+    }
+
+
+def fault_metrics(ep, plant_cfg, dt: float) -> dict:
+    """The transient and the recovery after a timed fault (push, payload change) of the plant settings:
+    `<fault>.peak_error_v`, `<fault>.peak_error_w`, `<fault>.recovery_s` for each fault that is set."""
+    out = {}
+    t = np.arange(len(ep.R_d)) * dt
+    for name, t_fault in (("push", plant_cfg.push[0]), ("payload_change", plant_cfg.payload_change[0])):
+        if t_fault >= 0:
+            pv, pw, rec = recovery(t, ep.R_true, ep.R_d, t_fault)
+            out.update({f"{name}.peak_error_v": pv, f"{name}.peak_error_w": pw, f"{name}.recovery_s": rec})
+    return out
+
+
+def drive_metrics(ep, path: np.ndarray) -> dict:
+    """Cross-track (RMS, max), overshoot after corners (only for a path with one), completion, peak torque
+    and the failure, if any, of a drive (`wmr_sim.episodes.DriveEpisode`) on the reference `path`."""
+    xy = ep.pose[:, :2]
+    ct = cross_track(xy, path) if len(xy) else np.array([np.nan])
+    out = {
+        "rms_cross_track_m": rms(ct),
+        "max_cross_track_m": float(ct.max()),
+        "completion_s": ep.completion_s,
+        "reached_end": ep.reached_end,
+        "peak_torque_nm": float(np.abs(ep.torque).max()) if len(ep.torque) else float("nan"),
+    }
+    if corners(path):
+        out["overshoot_m"] = overshoot(xy, path)
+    if ep.failure:
+        out["failure"] = ep.failure
+    return out

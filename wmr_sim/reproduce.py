@@ -22,25 +22,22 @@ from pathlib import Path
 
 import numpy as np
 
+from controllers.planner import ARC_GAMMA_FIG11 as ARC_GAMMA
 from wmr_sim import commands as cmd
 from wmr_sim import figures, runs
 from wmr_sim.episodes import run_velocity_episode
 from wmr_sim.experiments import (
     clone_vnc,
-    drive_metrics,
     load_inverse_model,
     load_trained,
     make_plant,
     record_drive,
     run_drive,
     train,
-    velocity_metrics,
 )
+from wmr_sim.metrics import drive_metrics, prefixed, rms, velocity_metrics
 from wmr_sim.recording import Recording, RerunSink
 from wmr_sim.settings import Settings
-
-ARC_GAMMA = 1.1
-"""The arc-line curvature radius of the paper's Fig. 11."""
 
 
 def _log(msg: str, enabled: bool | str) -> None:
@@ -121,7 +118,7 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
         plant, clone_vnc(trained), cmd.velocity_test(), feedback=settings.train.feedback, detail=rec.enabled
     )
     rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
-    metrics.update(velocity_metrics(ep, "velocity_test"))
+    metrics.update(prefixed("velocity_test", velocity_metrics(ep)))
     traj.update(ep.arrays(prefix="velocity_test."))
     figures.velocity_figure(
         ep.R_d, ep.R_true, figs / "fig9a_eq28_v.png", title="linear velocity tracking, eq. (28) (Fig. 9a)"
@@ -133,7 +130,7 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
     def drive(key: str, **kw):
         e, path = run_drive(settings, clone_vnc(trained), inverse, plant=plant, detail=rec.enabled, **kw)
         record_drive(rec, e, path, settings, key, plant, arc_gamma=kw.get("arc_gamma"))
-        metrics.update(drive_metrics(e, path, key))
+        metrics.update(prefixed(key, drive_metrics(e, path)))
         for name, arr in vars(e).items():
             if isinstance(arr, np.ndarray):
                 traj[f"{key}.{name}"] = arr
@@ -145,10 +142,10 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
     _log("eq. (29) with PNC, the fuzzy controller shadowing (Fig. 10)", progress)
     e29, p29 = drive("cosine.pnc", path_name="cosine", posture="pnc", shadow="fuzzy")
     d = e29.R_d - e29.R_d_shadow
-    metrics["pnc_vs_fuzzy.rms_dv"] = float(np.sqrt(np.mean(d[:, 0] ** 2)))
-    metrics["pnc_vs_fuzzy.rms_dw"] = float(np.sqrt(np.mean(d[:, 1] ** 2)))
-    metrics["pnc_vs_fuzzy.rms_v_d"] = float(np.sqrt(np.mean(e29.R_d[:, 0] ** 2)))
-    metrics["pnc_vs_fuzzy.rms_w_d"] = float(np.sqrt(np.mean(e29.R_d[:, 1] ** 2)))
+    metrics["pnc_vs_fuzzy.rms_dv"] = rms(d[:, 0])
+    metrics["pnc_vs_fuzzy.rms_dw"] = rms(d[:, 1])
+    metrics["pnc_vs_fuzzy.rms_v_d"] = rms(e29.R_d[:, 0])
+    metrics["pnc_vs_fuzzy.rms_w_d"] = rms(e29.R_d[:, 1])
     t = np.arange(len(e29.R_d)) * settings.plant.dt
     figures.commands_figure(
         t,

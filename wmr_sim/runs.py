@@ -1,4 +1,4 @@
-"""Run directories, atomic writes and checkpoints (DESIGN.md section 4).
+"""Run directories, atomic writes and checkpoints (docs/design.md §5).
 
 A run directory holds `config.toml` (every resolved setting), `metrics.json`, `trajectories.npz` and
 `checkpoint/`. Every file is written to a temporary name and renamed into place, so a crash or an
@@ -62,7 +62,7 @@ def _publish(tmp: str, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def _atomic_write(path: Path, write) -> None:
+def atomic_write(path: Path, write) -> None:
     """Call write(file) on a temporary file beside `path`, fsync, then rename it into place (or remove it)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -80,7 +80,7 @@ def _atomic_write(path: Path, write) -> None:
 
 def write_text(path: str | Path, text: str) -> None:
     data = text.encode("utf-8")
-    _atomic_write(Path(path), lambda fh: fh.write(data))
+    atomic_write(Path(path), lambda fh: fh.write(data))
 
 
 def write_json(path: str | Path, data: Any) -> None:
@@ -89,25 +89,35 @@ def write_json(path: str | Path, data: Any) -> None:
 
 def save_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     """np.savez to a temporary file, then rename: the previous file stays intact until the new one is whole."""
-    _atomic_write(Path(path), lambda fh: np.savez(fh, **arrays))
+    atomic_write(Path(path), lambda fh: np.savez(fh, **arrays))
 
 
-def save_checkpoint(run_dir: str | Path, state: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
-    """Write checkpoint/vnc.npz: the VNC state arrays plus `__meta__` (JSON: format version, settings)."""
+PNC_FILE = "pnc.npz"
+"""The PNC's weights (a copy of the inverse velocity model's) beside the VNC's checkpoint."""
+
+
+def save_checkpoint(
+    run_dir: str | Path, state: dict[str, np.ndarray], meta: dict[str, Any], *, name: str = CHECKPOINT_FILE
+) -> Path:
+    """Write checkpoint/<name> (vnc.npz, or pnc.npz): the state arrays plus `__meta__` (JSON: format version,
+    settings). The one writer of a checkpoint file."""
     meta = {"format": CHECKPOINT_FORMAT, **meta}
     arrays = dict(state)
     arrays["__meta__"] = np.array(json.dumps(meta))
-    path = Path(run_dir) / "checkpoint" / CHECKPOINT_FILE
+    path = Path(run_dir) / "checkpoint" / name
     save_npz(path, arrays)
     return path
 
 
-def load_checkpoint(run_dir: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Read a run directory's checkpoint (or a path to the .npz itself); refuses anything doubtful."""
+def load_checkpoint(
+    run_dir: str | Path, *, name: str = CHECKPOINT_FILE
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read a run directory's checkpoint/<name> (or a path to the .npz itself); refuses anything doubtful.
+    The one loader of a checkpoint file."""
     p = Path(run_dir)
-    path = p if p.suffix == ".npz" else p / "checkpoint" / CHECKPOINT_FILE
+    path = p if p.suffix == ".npz" else p / "checkpoint" / name
     if not path.is_file():
-        raise CheckpointError(f"no checkpoint at {str(path)!r} (expected RUN_DIR/checkpoint/{CHECKPOINT_FILE})")
+        raise CheckpointError(f"no checkpoint at {str(path)!r} (expected RUN_DIR/checkpoint/{name})")
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
@@ -124,3 +134,38 @@ def load_checkpoint(run_dir: str | Path) -> tuple[dict[str, np.ndarray], dict[st
             f"checkpoint {str(path)!r} has format version {meta.get('format')!r}; this wmr reads {CHECKPOINT_FORMAT}"
         )
     return arrays, meta
+
+
+def checkpoint_meta(settings, cycles_done: int) -> dict:
+    """What a VNC checkpoint records besides its arrays: the VNC settings, Δ, the cycles done, the seed."""
+    return {
+        "vnc": settings.vnc.to_dict(),
+        "dt": settings.plant.dt,
+        "cycles_done": cycles_done,
+        "seed": settings.train.seed,
+    }
+
+
+def progress_arrays(rms_v, rms_w, kept: dict[str, np.ndarray], drives) -> dict[str, np.ndarray]:
+    """What a resumed training run needs besides the weights: the per-cycle RMS, the kept trajectories and
+    the (poses, commands) drives collected for the inverse model (no random numbers are drawn after the
+    initial weights, so these make a resumed run bit-identical)."""
+    out = {"progress.rms_v": np.array(rms_v, dtype=float), "progress.rms_w": np.array(rms_w, dtype=float)}
+    out.update({f"kept.{k}": v for k, v in kept.items()})
+    for i, (poses, commands) in enumerate(drives):
+        out[f"drive{i}.poses"] = poses
+        out[f"drive{i}.commands"] = commands
+    return out
+
+
+def restore_progress(arrays: dict[str, np.ndarray]):
+    """`progress_arrays` read back from a checkpoint: (rms_v, rms_w, kept, drives)."""
+    rms_v = [float(x) for x in arrays.get("progress.rms_v", [])]
+    rms_w = [float(x) for x in arrays.get("progress.rms_w", [])]
+    kept = {k[len("kept.") :]: v for k, v in arrays.items() if k.startswith("kept.")}
+    drives = []
+    i = 0
+    while f"drive{i}.poses" in arrays:
+        drives.append((arrays[f"drive{i}.poses"], arrays[f"drive{i}.commands"]))
+        i += 1
+    return rms_v, rms_w, kept, drives

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
+from controllers import POSTURES, PostureName
 from controllers.inverse_model import InverseModelConfig
 from controllers.planner import PlannerConfig
 from controllers.vnc import VNCConfig
@@ -68,7 +69,7 @@ class DriveSettings:
 
     path: str = "right_turn"
     """A built-in path (cosine/eq29, decaying_sine/eq30, right_turn) or a CSV file of x,y waypoints."""
-    posture: Literal["pnc", "fuzzy", "pure_pursuit", "kanayama"] = "pnc"
+    posture: PostureName = "pnc"
     """The posture controller: the PNC (learned), or a baseline: fuzzy, pure pursuit, Kanayama."""
     time_limit_factor: float = 2.0
     """The drive gives up after this × (path length / v_ref) seconds."""
@@ -78,7 +79,7 @@ class DriveSettings:
     def __post_init__(self) -> None:
         if not isinstance(self.path, str) or not self.path:
             raise ConfigError(f"drive.path must be a path name or a CSV file, got {self.path!r}")
-        if self.posture not in ("pnc", "fuzzy", "pure_pursuit", "kanayama"):
+        if self.posture not in POSTURES:
             raise ConfigError(f"drive.posture must be pnc, fuzzy, pure_pursuit or kanayama, got {self.posture!r}")
         v = self.time_limit_factor
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 1.0 <= v <= 100.0:

@@ -66,6 +66,7 @@ from typing import Any
 
 import numpy as np
 
+from controllers import POSTURES
 from wmr_sim import runs
 from wmr_sim.compare import DRIVE_EXPERIMENTS, DRIVE_METRICS, VELOCITY_EXPERIMENTS, VELOCITY_METRICS
 from wmr_sim.settings import _SECTIONS, ConfigError, Settings, build
@@ -222,8 +223,8 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
     if mode not in ("separate", "product"):
         raise _err(where, f"[sweep] mode must be 'separate' or 'product', got {mode!r}")
     posture = sw.get("posture", "pnc")
-    if posture not in ("pnc", "fuzzy", "pure_pursuit", "kanayama"):
-        raise _err(where, f"[sweep] posture must be pnc, fuzzy, pure_pursuit or kanayama, got {posture!r}")
+    if posture not in POSTURES:
+        raise _err(where, f"[sweep] posture must be one of {', '.join(POSTURES)}, got {posture!r}")
     tuning = sw.get("tuning", "grid")
     if tuning not in ("grid", "quick"):
         raise _err(where, f"[sweep] tuning must be 'grid' or 'quick', got {tuning!r}")
@@ -658,8 +659,8 @@ def write_outputs(spec: SweepSpec, out: Path, rows: list[dict]) -> dict:
     import pyarrow.parquet as pq
 
     table = pa.Table.from_pylist(rows) if rows else pa.table({"sweep": pa.array([], pa.string())})
-    runs._atomic_write(out / "results.parquet", lambda fh: pq.write_table(table, fh))
-    runs._atomic_write(out / "results.csv", lambda fh: pacsv.write_csv(table, fh))
+    runs.atomic_write(out / "results.parquet", lambda fh: pq.write_table(table, fh))
+    runs.atomic_write(out / "results.csv", lambda fh: pacsv.write_csv(table, fh))
     made = figures(spec, rows, out / "figures")
     runs.write_text(out / "report.md", report(spec, rows, made))
     failed = [r for r in rows if r["status"] != "ok"]
