@@ -13,7 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from wmr_sim import sweep
+from wmr_sim import sweep, sweep_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -23,8 +23,8 @@ if __name__ == "__main__":
     else:
         text = (ROOT / "sweeps" / "slope.toml").read_text()
         text = text.replace("seeds = [0, 1, 2]", "seeds = [0, 1]").replace("train_cycles = 500", "train_cycles = 20")
-    spec = sweep.parse_sweep(text)
-    out = {"cells": len(sweep.cells(spec))}
+    spec = sweep_spec.parse_sweep(text)
+    out = {"cells": len(sweep_spec.cells(spec))}
     with tempfile.TemporaryDirectory() as tmp:
         walls = {1: [], 2: []}
         for k, workers in enumerate((1, 2, 2, 1)):

@@ -7,7 +7,7 @@ import math
 import pyarrow.parquet as pq
 import pytest
 
-from wmr_sim import sweep
+from wmr_sim import sweep, sweep_spec
 from wmr_sim.cli import main
 from wmr_sim.settings import ConfigError
 
@@ -38,16 +38,16 @@ def _same(a, b) -> list[str]:
 
 
 def test_cells_dedupe_identical_settings_and_cover_every_combination():
-    spec = sweep.parse_sweep(TINY)
-    cs = sweep.cells(spec)
+    spec = sweep_spec.parse_sweep(TINY)
+    cs = sweep_spec.cells(spec)
     assert len(cs) == 2 * 2 * 2  # values × controllers × seeds
     assert len({c.key for c in cs}) == 8
-    two = sweep.parse_sweep(TINY + '\n[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.05]\n')
-    cs2 = sweep.cells(two)
+    two = sweep_spec.parse_sweep(TINY + '\n[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.05]\n')
+    cs2 = sweep_spec.cells(two)
     assert len(cs2) == 16 and len({c.key for c in cs2}) == 12  # slope 0.0 is the base: same work as damping 0.02
-    prod = sweep.parse_sweep(TINY.replace('tuning = "quick"', 'tuning = "quick"\nmode = "product"')
+    prod = sweep_spec.parse_sweep(TINY.replace('tuning = "quick"', 'tuning = "quick"\nmode = "product"')
                              + '\n[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.05]\n')
-    assert len(sweep.cells(prod)) == 2 * 2 * 2 * 2
+    assert len(sweep_spec.cells(prod)) == 2 * 2 * 2 * 2
 
 
 def test_local_and_ray_backends_give_identical_rows(tmp_path):
@@ -70,7 +70,7 @@ def test_local_and_ray_backends_give_identical_rows(tmp_path):
 
 
 def test_interrupt_and_resume_recompute_nothing_done(tmp_path, monkeypatch):
-    spec = sweep.parse_sweep(TINY)
+    spec = sweep_spec.parse_sweep(TINY)
     out = tmp_path / "s"
     real = sweep.run_cell
     calls = []
@@ -133,7 +133,7 @@ def test_malformed_sweep_files_are_refused_before_any_cell_runs(tmp_path, capsys
     text = TINY.replace(*change)
     assert text != TINY
     with pytest.raises(ConfigError, match=None) as info:
-        sweep.parse_sweep(text)
+        sweep_spec.parse_sweep(text)
     assert needle in str(info.value), str(info.value)
     f = tmp_path / "bad.toml"
     f.write_text(text)
@@ -153,9 +153,9 @@ def test_every_sweep_file_in_the_repo_is_valid_and_the_atlas_covers_every_effect
     files = sorted((Path(__file__).resolve().parent.parent / "sweeps").glob("*.toml"))
     assert len(files) >= 7
     for f in files:
-        spec = sweep.load_sweep(f)
-        assert sweep.cells(spec), f
-    atlas = sweep.load_sweep(files[0].parent / "atlas.toml")
+        spec = sweep_spec.load_sweep(f)
+        assert sweep_spec.cells(spec), f
+    atlas = sweep_spec.load_sweep(files[0].parent / "atlas.toml")
     fields = {a.field for a in atlas.axes}
     for needed in ("plant.floor_friction", "plant.wheel_damping", "plant.wheel_frictionloss",
                    "plant.caster_swivel_damping", "plant.payload_mass", "plant.payload_pos", "plant.slope",

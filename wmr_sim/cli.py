@@ -334,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps(run(steps=args.steps, repeats=args.repeats), indent=1))
             return 0
         if args.command == "sweep":
-            from wmr_sim import sweep
+            from wmr_sim import sweep, sweep_spec
 
             if args.workers is not None and args.workers < 1:
                 return fail(EXIT_BAD_INPUT, f"--workers must be >= 1, got {args.workers}")
@@ -342,12 +342,12 @@ def main(argv: list[str] | None = None) -> int:
                 if args.out:
                     return fail(EXIT_BAD_INPUT, "--resume continues in its own directory; drop --out")
                 out = Path(args.resume)
-                f = out / sweep.SWEEP_FILE
+                f = out / sweep_spec.SWEEP_FILE
                 if not f.is_file():
                     return fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a sweep directory (no sweep.toml)")
-                spec = sweep.load_sweep(f)
+                spec = sweep_spec.load_sweep(f)
             else:
-                spec = sweep.load_sweep(args.config)
+                spec = sweep_spec.load_sweep(args.config)
                 out = Path(args.out) if args.out else runs.default_out(f"sweep-{spec.name}")
                 runs.check_out_dir(out)
             signal.signal(signal.SIGTERM, signal.default_int_handler)

@@ -170,14 +170,14 @@ class Settings:
     model: ModelSettings = ModelSettings()
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
-        return {name: _as_toml_table(getattr(self, name)) for name in _SECTIONS}
+        return {name: _as_toml_table(getattr(self, name)) for name in SECTIONS}
 
 
 def _as_toml_table(obj) -> dict[str, Any]:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(obj).items()}
 
 
-_SECTIONS = {
+SECTIONS = {
     "train": TrainSettings,
     "plant": PlantConfig,
     "vnc": VNCConfig,
@@ -237,7 +237,7 @@ def build(overrides: dict[str, dict[str, Any]] | None = None, base: Settings | N
     base = base if base is not None else Settings()
     overrides = overrides or {}
     parts = {}
-    for section, cls in _SECTIONS.items():
+    for section, cls in SECTIONS.items():
         given = dict(overrides.get(section, {}))
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(given) - names)
@@ -253,9 +253,9 @@ def build(overrides: dict[str, dict[str, Any]] | None = None, base: Settings | N
             raise
         except ValueError as exc:  # the dataclass's own range checks
             raise ConfigError(str(exc)) from None
-    extra = sorted(set(overrides) - set(_SECTIONS))
+    extra = sorted(set(overrides) - set(SECTIONS))
     if extra:
-        raise ConfigError(f"unknown settings table(s) {extra}; allowed: {sorted(_SECTIONS)}")
+        raise ConfigError(f"unknown settings table(s) {extra}; allowed: {sorted(SECTIONS)}")
     return Settings(**parts)
 
 

@@ -1,0 +1,322 @@
+"""Sweep files of `wmr sweep`: parsing, validation and the cells a sweep file defines.
+
+
+A sweep file (TOML) names the axes — each a setting of the plant (`[plant]`, what the real robot does) or
+of the controllers' model (`[model]`, `[vnc] model_b`) with its values — the controllers, the experiments
+and the seeds:
+
+    [sweep]
+    name = "friction"
+    controllers = ["dhp", "dhp_frozen", "pi", "computed_torque"]
+    experiments = ["eq28", "decaying_sine"]
+    seeds = [0, 1, 2, 3, 4]
+    train_cycles = 500          # DHP's supervised drive per seed, on the unperturbed base plant
+    mode = "separate"           # each axis alone around the base ("product": every combination)
+
+    [base.plant]                # settings every cell starts from (tables as in a settings file)
+    wheel_damping = 0.02
+
+    [[axis]]
+    field = "plant.floor_friction"
+    values = [0.6, 0.8, 1.0, 1.5]
+
+    [[axis]]
+    name = "lateral_push_N"     # a label (default: the field)
+    field = "plant.push"
+    template = [2.0, 0.2, 0.0, "$", 0.0]   # "$" takes each value
+    range = [0.0, 150.0]        # or values = [...]
+    count = 4
+
+What a cell is: one (axis value, controller, experiment, seed). DHP is trained once per seed on the base
+settings (the robot the designer had) and then *tested* on the perturbed plant, learning on (``dhp``) or
+frozen (``dhp_frozen``); PI and computed torque are tuned once on eq. (27) of the base plant
+(`wmr_sim.experiments.tune_velocity_baseline`). Path experiments drive with the PNC of the same seed's
+training run in front of each velocity loop. Model perturbations (``model.mass_scale``, ``vnc.model_b``)
+change what the controllers assume, at test time; the plant keeps the truth.
+
+A sweep file is checked whole before any cell runs: an unknown key, axis, controller or experiment, an
+empty range or an out-of-range value raises `ConfigError` naming it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers import POSTURES
+from wmr_sim.compare import DRIVE_EXPERIMENTS, DRIVE_METRICS, VELOCITY_EXPERIMENTS, VELOCITY_METRICS
+from wmr_sim.settings import SECTIONS, ConfigError, Settings, build
+
+CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque")
+SWEEP_FILE = "sweep.toml"
+SWEEP_KEYS = {"name", "controllers", "experiments", "seeds", "train_cycles", "mode", "posture", "tuning"}
+AXIS_KEYS = {"name", "field", "values", "range", "count", "template", "with"}
+METRICS = tuple(dict.fromkeys(VELOCITY_METRICS + DRIVE_METRICS))
+"""Every metric column of a row (NaN where it does not apply: cross-track on a velocity test, ...)."""
+
+
+# ----------------------------------------------------------------------------------------- the file
+@dataclass(frozen=True)
+class Axis:
+    """One perturbation: a setting ``section.key`` and the values it takes (each through `template`)."""
+
+    name: str
+    field: str
+    values: tuple
+    template: tuple | None = None
+    extra: tuple = ()
+    """("section.key", value) pairs set in every cell of this axis (its `with` table), e.g. a payload mass for a
+    centre-of-mass axis."""
+
+    def setting(self, value) -> Any:
+        """The setting's value for one axis value (the template with "$" replaced, or the value itself)."""
+        if self.template is None:
+            return value
+        return [value if t == "$" else t for t in self.template]
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    name: str
+    controllers: tuple[str, ...]
+    experiments: tuple[str, ...]
+    seeds: tuple[int, ...]
+    train_cycles: int = 500
+    mode: str = "separate"
+    posture: str = "pnc"
+    tuning: str = "grid"
+    """The classic loops' tuning: "grid" (6 × 5, `controllers.baselines.tune`) or "quick" (2 × 2, for tests)."""
+    base: dict = field(default_factory=dict)
+    axes: tuple[Axis, ...] = ()
+    source: str = ""
+    """The sweep file's text (copied into the sweep directory for --resume)."""
+
+
+def _err(where: str, msg: str) -> ConfigError:
+    return ConfigError(f"sweep file {where}: {msg}")
+
+
+def _axis(i: int, raw: dict, where: str) -> Axis:
+    label = f"{where} [[axis]] #{i + 1}"
+    if not isinstance(raw, dict):
+        raise _err(label, "must be a table")
+    unknown = sorted(set(raw) - AXIS_KEYS)
+    if unknown:
+        raise _err(label, f"unknown key(s) {unknown}; allowed: {sorted(AXIS_KEYS)}")
+    fld = raw.get("field")
+    if not isinstance(fld, str) or fld.count(".") != 1:
+        raise _err(label, f"field must be 'section.key' (e.g. 'plant.floor_friction'), got {fld!r}")
+    section, key = fld.split(".")
+    if section not in SECTIONS:
+        raise _err(label, f"unknown axis {fld!r}: no settings table [{section}]; allowed: {sorted(SECTIONS)}")
+    names = {f.name for f in dataclasses.fields(SECTIONS[section])}
+    if key not in names:
+        raise _err(label, f"unknown axis {fld!r}: [{section}] has no setting {key!r}; allowed: {sorted(names)}")
+    name = raw.get("name", fld)
+    if not isinstance(name, str) or not name or "/" in name:
+        raise _err(label, f"name must be a non-empty string without '/', got {name!r}")
+    has_values, has_range = "values" in raw, "range" in raw
+    if has_values == has_range:
+        raise _err(label, f"axis {name!r} needs exactly one of 'values' or 'range' + 'count'")
+    if has_values:
+        values = raw["values"]
+        if not isinstance(values, list) or not values:
+            raise _err(label, f"axis {name!r} has an empty or invalid 'values' list: {values!r}")
+    else:
+        rng, count = raw["range"], raw.get("count")
+        if (
+            not isinstance(rng, list)
+            or len(rng) != 2
+            or not all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in rng)
+            or rng[0] > rng[1]
+        ):
+            raise _err(label, f"axis {name!r}: range must be [low, high] with low <= high, got {rng!r}")
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise _err(label, f"axis {name!r}: count must be an integer >= 1 (empty range), got {count!r}")
+        if count > 1 and rng[0] == rng[1]:
+            raise _err(label, f"axis {name!r}: an empty range {rng!r} cannot hold {count} values")
+        values = [float(x) for x in np.linspace(rng[0], rng[1], count)] if count > 1 else [float(rng[0])]
+    if len(set(map(repr, values))) != len(values):
+        raise _err(label, f"axis {name!r} repeats a value: {values!r}")
+    extra = raw.get("with", {})
+    if not isinstance(extra, dict):
+        raise _err(label, f"axis {name!r}: 'with' must be a table of \"section.key\" = value, got {extra!r}")
+    for k in extra:
+        sec, _, sk = k.partition(".")
+        if sec not in SECTIONS or sk not in {f.name for f in dataclasses.fields(SECTIONS[sec])}:
+            raise _err(label, f"axis {name!r}: unknown setting {k!r} in 'with'")
+    template = raw.get("template")
+    if template is not None:
+        if not isinstance(template, list) or sum(1 for t in template if t == "$") != 1:
+            raise _err(label, f'axis {name!r}: template must be a list with exactly one "$", got {template!r}')
+        template = tuple(template)
+    return Axis(name=name, field=fld, values=tuple(values), template=template, extra=tuple(sorted(extra.items())))
+
+
+def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
+    """Parse and validate a sweep file; every cell's settings are built here, before anything runs."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise _err(where, f"is not valid TOML: {exc}") from None
+    unknown = sorted(set(data) - {"sweep", "base", "axis"})
+    if unknown:
+        raise _err(where, f"unknown table(s) {unknown}; allowed: [sweep], [base.*], [[axis]]")
+    sw = data.get("sweep")
+    if not isinstance(sw, dict):
+        raise _err(where, "needs a [sweep] table (name, controllers, experiments, seeds)")
+    bad = sorted(set(sw) - SWEEP_KEYS)
+    if bad:
+        raise _err(where, f"unknown [sweep] key(s) {bad}; allowed: {sorted(SWEEP_KEYS)}")
+    controllers = sw.get("controllers", list(CONTROLLERS))
+    if not isinstance(controllers, list) or not controllers:
+        raise _err(where, f"[sweep] controllers must be a non-empty list, got {controllers!r}")
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise _err(where, f"unknown controller {c!r}; allowed: {list(CONTROLLERS)}")
+    experiments = sw.get("experiments", ["eq28"])
+    allowed = [*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS]
+    if not isinstance(experiments, list) or not experiments:
+        raise _err(where, f"[sweep] experiments must be a non-empty list, got {experiments!r}")
+    for e in experiments:
+        if e not in allowed:
+            raise _err(where, f"unknown experiment {e!r}; allowed: {allowed}")
+    seeds = sw.get("seeds", [0])
+    if (
+        not isinstance(seeds, list)
+        or not seeds
+        or not all(isinstance(s, int) and not isinstance(s, bool) and 0 <= s < 2**31 for s in seeds)
+        or len(set(seeds)) != len(seeds)
+    ):
+        raise _err(where, f"[sweep] seeds must be a non-empty list of distinct integers >= 0, got {seeds!r}")
+    cycles = sw.get("train_cycles", 500)
+    if isinstance(cycles, bool) or not isinstance(cycles, int) or not 4 <= cycles <= 1_000_000:
+        raise _err(where, f"[sweep] train_cycles must be an integer in [4, 1000000], got {cycles!r}")
+    mode = sw.get("mode", "separate")
+    if mode not in ("separate", "product"):
+        raise _err(where, f"[sweep] mode must be 'separate' or 'product', got {mode!r}")
+    posture = sw.get("posture", "pnc")
+    if posture not in POSTURES:
+        raise _err(where, f"[sweep] posture must be one of {', '.join(POSTURES)}, got {posture!r}")
+    tuning = sw.get("tuning", "grid")
+    if tuning not in ("grid", "quick"):
+        raise _err(where, f"[sweep] tuning must be 'grid' or 'quick', got {tuning!r}")
+    name = sw.get("name", Path(where).stem)
+    if not isinstance(name, str) or not name:
+        raise _err(where, f"[sweep] name must be a non-empty string, got {name!r}")
+    base = data.get("base", {})
+    if not isinstance(base, dict) or not all(isinstance(v, dict) for v in base.values()):
+        raise _err(where, "[base] must hold settings tables like [base.plant]")
+    raw_axes = data.get("axis", [])
+    if not isinstance(raw_axes, list):
+        raise _err(where, "axes are written [[axis]] (an array of tables)")
+    axes = tuple(_axis(i, a, where) for i, a in enumerate(raw_axes))
+    if len({a.name for a in axes}) != len(axes):
+        raise _err(where, f"axis names repeat: {[a.name for a in axes]}")
+    spec = SweepSpec(
+        name=name,
+        controllers=tuple(controllers),
+        experiments=tuple(experiments),
+        seeds=tuple(seeds),
+        train_cycles=cycles,
+        mode=mode,
+        posture=posture,
+        tuning=tuning,
+        base=base,
+        axes=axes,
+        source=text,
+    )
+    try:
+        base_settings(spec, spec.seeds[0])
+    except ConfigError as exc:
+        raise _err(where, f"[base]: {exc}") from None
+    for point in _points(spec):  # every cell's settings, checked now
+        try:
+            _cell_settings(spec, point, spec.seeds[0])
+        except ConfigError as exc:
+            label = ", ".join(f"{a.name} = {v!r}" for a, v in point)
+            raise _err(where, f"axis value {label}: {exc}") from None
+    return spec
+
+
+def load_sweep(path: str | Path) -> SweepSpec:
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"sweep file not found: {str(p)!r}")
+    return parse_sweep(p.read_text(), str(p))
+
+
+# ---------------------------------------------------------------------------------------- the cells
+def _points(spec: SweepSpec) -> list[tuple[tuple[Axis, Any], ...]]:
+    """The perturbation points: each axis value alone ("separate"), or every combination ("product")."""
+    if not spec.axes:
+        return [()]
+    if spec.mode == "product":
+        return [tuple(zip(spec.axes, vals, strict=True)) for vals in itertools.product(*(a.values for a in spec.axes))]
+    return [((a, v),) for a in spec.axes for v in a.values]
+
+
+def _overrides(spec: SweepSpec, seed: int, point=()) -> dict:
+    ov = {k: dict(v) for k, v in spec.base.items()}
+    ov.setdefault("train", {}).update(seed=seed, cycles=spec.train_cycles)
+    ov.setdefault("plant", {}).setdefault("fault_seed", seed)
+    for axis, value in point:
+        for k, v in axis.extra:
+            sec, sk = k.split(".", 1)
+            ov.setdefault(sec, {})[sk] = v
+        section, key = axis.field.split(".")
+        ov.setdefault(section, {})[key] = axis.setting(value)
+    return ov
+
+
+def base_settings(spec: SweepSpec, seed: int) -> Settings:
+    """The unperturbed settings of one seed: what DHP is trained on and the classic loops are tuned on."""
+    return build(_overrides(spec, seed))
+
+
+def _cell_settings(spec: SweepSpec, point, seed: int) -> Settings:
+    return build(_overrides(spec, seed, point))
+
+
+def _key(payload: dict) -> str:
+    return hashlib.sha1(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One row of the results: its point, controller, experiment, seed and the key of its work."""
+
+    axis: str
+    value: Any
+    point: tuple
+    controller: str
+    experiment: str
+    seed: int
+    settings: dict
+    key: str
+
+
+def cells(spec: SweepSpec) -> list[Cell]:
+    out = []
+    for point in _points(spec):
+        axis = "+".join(a.name for a, _ in point) or "base"
+        value = point[0][1] if len(point) == 1 else (json.dumps([v for _, v in point]) if point else "")
+        for seed in spec.seeds:
+            st = _cell_settings(spec, point, seed).to_dict()
+            for ctrl in spec.controllers:
+                for exp in spec.experiments:
+                    work = {"settings": st, "controller": ctrl, "experiment": exp}
+                    if exp not in VELOCITY_EXPERIMENTS:  # the posture controller only matters on a path
+                        work["posture"] = spec.posture
+                    key = _key(work)
+                    out.append(Cell(axis, value, tuple((a.name, v) for a, v in point), ctrl, exp, seed, st, key))
+    return out
