@@ -1,0 +1,169 @@
+"""The `wmr` command line: every command's options (argparse). Imports nothing heavy, so `wmr --help` is instant;
+`wmr_sim.cli` runs the commands."""
+
+from __future__ import annotations
+
+import argparse
+
+from controllers import POSTURES
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE.toml", help="settings file ([train], [plant], [vnc] tables)")
+    p.add_argument("--seed", type=int, help="seed of the initial weights (default 0)")
+    p.add_argument(
+        "--out", metavar="DIR", help="run directory (default runs/<command>-<UTC time>); must be new or empty"
+    )
+    p.add_argument("--plant", choices=("mujoco", "nominal"), help="plant: MuJoCo (default) or the nominal model itself")
+    p.add_argument(
+        "--model-b",
+        choices=("physical", "paper"),
+        dest="model_b",
+        help="input matrix B of the VNC's model: physical 1/r (default) or the paper's literal 2/r",
+    )
+    p.add_argument("--feedback", choices=("encoder", "truth"), help="what the VNC measures (default: encoder)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "--no-rerun",
+        action="store_true",
+        dest="no_rerun",
+        help="write no Rerun recording (default: recording.rrd in the run directory)",
+    )
+    g.add_argument(
+        "--rerun-connect",
+        metavar="URL",
+        dest="rerun_connect",
+        nargs="?",
+        const="",
+        help="stream to a running Rerun viewer (default URL: the local viewer) instead of a file",
+    )
+    g.add_argument(
+        "--rerun-serve",
+        action="store_true",
+        dest="rerun_serve",
+        help="serve the recording over gRPC for a remote viewer instead of a file",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="wmr",
+        description="DHP adaptive-critic motion control of a wheeled mobile robot (Lin & Yang 2008) on MuJoCo.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    t = sub.add_parser(
+        "train",
+        help="supervised drive (eq. 27): train the VNC, write a run directory",
+        description="Train the DHP velocity neuro-controller by supervised drive (eq. 27).",
+    )
+    _add_common(t)
+    t.add_argument("--cycles", type=int, help="training cycles (default 500)")
+    t.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        help="continue an interrupted `wmr train` run in RUN_DIR with its own settings; the result is "
+        "bit-identical to an uninterrupted run",
+    )
+    t.add_argument(
+        "--checkpoint-every", type=int, dest="checkpoint_every", help="cycles between checkpoints (default 50)"
+    )
+    t.add_argument(
+        "--retries",
+        type=int,
+        help="after a divergence, retry from the last good checkpoint with "
+        "halved learning rates, at most this many times (default 0)",
+    )
+
+    v = sub.add_parser(
+        "velocity-test",
+        help="eq. (28) with a trained VNC (learning on, or --frozen)",
+        description="Run the eq. (28) velocity test with the VNC of a training run.",
+    )
+    _add_common(v)
+    v.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
+    v.add_argument("--frozen", action="store_true", help="keep the weights fixed (default: learning on)")
+    v.add_argument("--pattern", choices=("eq28", "eq27"), default="eq28", help="command pattern (default eq28)")
+    d = sub.add_parser(
+        "drive",
+        help="autonomous drive along a path: planner -> PNC/fuzzy -> VNC -> plant",
+        description="Drive a trained robot along a path (VNC learning on, PNC frozen).",
+    )
+    _add_common(d)
+    d.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
+    d.add_argument("--path", help="cosine|eq29, decaying_sine|eq30, right_turn, or FILE.csv of x,y waypoints")
+    d.add_argument(
+        "--posture", choices=POSTURES, help="posture controller (default pnc)"
+    )
+    d.add_argument(
+        "--arc-line",
+        type=float,
+        dest="arc_line",
+        metavar="GAMMA",
+        help="arc-line smoothing radius γ [m] (default 0: off; the paper uses 1.1)",
+    )
+    d.add_argument(
+        "--start-offset",
+        dest="start_offset",
+        metavar="DX,DY,DTHETA",
+        help="start pose offset from the path's start [m, m, rad]",
+    )
+
+    r = sub.add_parser(
+        "reproduce",
+        help="the paper's section 4: train, then every experiment; report.md",
+        description="Supervised drive, then every experiment of section 4, into one run directory.",
+    )
+    _add_common(r)
+    r.add_argument("--cycles", type=int, help="training cycles (default 500; fewer for a quick look)")
+    r.add_argument(
+        "--seeds",
+        metavar="LIST",
+        help="reproduce for every seed of LIST ('0-9', '0,2,5'), each claim over the seeds: value per seed, mean, "
+        "95%% CI, holds for k/n (the baselines' comparison is left out; each seed under seeds/seed<k>/)",
+    )
+    r.add_argument("--workers", type=int, help="with --seeds: processes running seeds at once (default: 2)")
+    r.add_argument(
+        "--resume", metavar="RUN_DIR", help="with --seeds: finish an interrupted multi-seed run in RUN_DIR"
+    )
+    c = sub.add_parser(
+        "compare",
+        help="DHP against PI, computed torque, SAC, pure pursuit, Kanayama, fuzzy: one table",
+        description="Every velocity loop × eqs. (27)/(28) and every posture controller (with the DHP loop and "
+        "the best classic loop) × every path, same seed and plant; metrics.json, report.md, figures.",
+    )
+    _add_common(c)
+    c.add_argument("--checkpoint", metavar="RUN_DIR", help="use this `wmr train` run's DHP (default: train one)")
+    c.add_argument("--cycles", type=int, help="DHP training cycles when no --checkpoint (default 500)")
+    c.add_argument("--sac-steps", type=int, dest="sac_steps", help="SAC steps per seed (default 30000; 0: no SAC)")
+    c.add_argument("--sac-seeds", type=int, dest="sac_seeds", help="SAC seeds (default 3)")
+    c.add_argument("--sac-setup", choices=("tuned", "defaults"), dest="sac_setup", help="SAC setup (default tuned)")
+    c.add_argument("--workers", type=int, help="processes for the SAC seeds (default: one per core)")
+    c.add_argument(
+        "--quick",
+        action="store_true",
+        help="a smoke run: 5 DHP cycles, a 2x2 tuning grid, one SAC seed of 300 steps (checks the plumbing)",
+    )
+    s = sub.add_parser(
+        "sweep",
+        help="sim-to-model mismatch study: every cell of a sweep file (sweeps/*.toml)",
+        description="Run a sweep file's cells (axis value × controller × experiment × seed) on local processes "
+        "or Ray; results.parquet/.csv, per-effect figures, report.md. Interrupted sweeps resume with --resume.",
+    )
+    g = s.add_mutually_exclusive_group(required=True)
+    g.add_argument("--config", metavar="SWEEP.toml", help="the sweep file (see sweeps/)")
+    g.add_argument("--resume", metavar="SWEEP_DIR", help="finish an interrupted sweep; finished cells are kept")
+    s.add_argument("--out", metavar="DIR", help="sweep directory (default runs/sweep-<name>-<UTC time>)")
+    s.add_argument("--workers", type=int, help="parallel workers (default: one per core)")
+    s.add_argument("--backend", choices=("local", "ray"), default="local", help="local processes or Ray tasks")
+    s.add_argument("--ray-address", dest="ray_address", help="a Ray cluster to join (default: start a local Ray)")
+    s.add_argument("--quiet", action="store_true", help="no progress output")
+    b = sub.add_parser(
+        "bench",
+        help="per-control-step cost: plant, +VNC acting, +VNC learning, autonomous drive",
+        description="Time the control loops in one process; prints JSON with the ratios.",
+    )
+    b.add_argument("--steps", type=int, default=1000, help="control steps per measurement (default 1000)")
+    b.add_argument("--repeats", type=int, default=5, help="repeats; the median is reported (default 5)")
+    return parser
