@@ -1,6 +1,6 @@
 """How the SAC baseline's TUNED setup was chosen: .venv/bin/python benchmarks/sac_tuning.py [STEPS] [SEED]
 
-A cumulative ladder of the changes MEASUREMENTS.md suggested, each trained for STEPS (15000) environment
+A cumulative ladder of the changes a fair model-free baseline needs (README), each trained for STEPS (15000) environment
 steps on eq. (27) with one seed, scored like the classic loops (`tune_velocity_baseline`) on eq. (27)
 only: RMS v / floor v + RMS ω / floor ω, the mean of the last two evaluations (every 2500 steps). The
 lowest score is `wmr_sim.rl_baseline.TUNED`. Prints JSON (and writes runs/sac_tuning.json).

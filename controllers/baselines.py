@@ -1,4 +1,4 @@
-"""Classic velocity loops to measure the VNC against (issue 5): PI through the inverse of B, and computed torque.
+"""Classic velocity loops to measure the VNC against: PI through the inverse of B, and computed torque.
 
 Both have the VNC's interface: ``reset()`` and ``act(R, R_d) -> (τ_l, τ_r)``, measured (v, ω) and the
 command in, wheel torques out. Both go through the nominal model's input matrix (physical B, eq. (1)):
@@ -162,7 +162,7 @@ class Kanayama:
     Reference: the planned pose n+2 (eq. (26)) with v_r, ω_r its planned speed and turn rate over the two
     steps. With the error in the robot's frame (e_x, e_y) = R(−θ)(p_r − p), e_θ = θ_r − θ:
         v_d = v_r cos e_θ + K_x e_x,   ω_d = ω_r + v_r (K_y e_y + K_θ sin e_θ).
-    Gains K_x = 2, K_y = 16, K_θ = 8 (MEASUREMENTS.md: 10/64/16 saturated the wheels from an offset start
+    Gains K_x = 2, K_y = 16, K_θ = 8 (10/64/16 saturated the wheels from an offset start
     and online DHP learning then diverged on the slip).
     """
 

@@ -1,7 +1,7 @@
 """A hierarchical fuzzy posture controller: our reconstruction of the paper's baseline (Figs. 10, 12).
 
 The paper compares PNC with the fuzzy posture controller of Lin, Huang & Chuang (2005), whose rules it
-does not publish (DESIGN.md section 2). This is our own zero-order Sugeno reconstruction with the
+does not publish (docs/design.md §2). This is our own zero-order Sugeno reconstruction with the
 three subsystems that work names, each a rule table over triangular membership functions that form a
 partition of unity (so the output interpolates the table between the sets' peaks):
 

@@ -6,7 +6,7 @@ Two perceptrons (eqs. (2)-(6)):
   past displacements (n → n−1), (n−1 → n−2), (n−2 → n−3), (n−3 → n−4) in x and y, in that order and with
   the paper's signs; outputs v_d(n) (active) and v_d(n+1) (dummy);
 - the **angular** net, the 21 inputs listed in eq. (22) (the text says eighteen, the list has seven
-  (x, y, θ) triples; DESIGN.md section 2): the forward displacements (n+1 → n+2), (n → n+1), ...,
+  (x, y, θ) triples; docs/design.md §2): the forward displacements (n+1 → n+2), (n → n+1), ...,
   (n−5 → n−4); outputs ω_d(n) (active) and ω_d(n+1) (dummy).
 
 Input frame (departure, measured; README): the paper's displacements are in the global frame, so the
@@ -18,7 +18,7 @@ Training (eqs. (23)-(25)): from a drive's poses and commands, sample n has the i
 and the targets (v_d(n), v_d(n+1)) (resp. ω_d); in the paper's indexing the window ends two steps in the
 past, e(n) = [v_d(n−1) − v_infer(n−1), v_d(n−2) − v_infer(n−2), ...] (eq. 23). Over m samples the residual
 vector E gives ε(W) = ½ EᵀE (eq. 24) and the step W ← W − (GᵀG + ξI)⁻¹ GᵀE (eq. 25) with G = ∂E/∂W, the
-Jacobian of the residual vector (DESIGN.md), ξ ÷10 after an accepted step and ×10 after a rejected one.
+Jacobian of the residual vector (docs/design.md §2), ξ ÷10 after an accepted step and ×10 after a rejected one.
 This module never imports MuJoCo.
 """
 

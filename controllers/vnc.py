@@ -20,12 +20,12 @@ One learning step, done when R(n+1) is known (at the next call of `act`):
     w_shadow ← w_shadow − β (λ − λ°) ∂λ/∂w_shadow                                           (20)
     every K steps: critic ← shadow critic
 
-Departures from the paper (DESIGN.md section 2 and below):
+Departures from the paper (docs/design.md §2 and §6):
 - the updates descend (w ← w − α ∂J/∂w): minimising J is the stated goal; the paper writes "+".
 - R(n+1) fed to the critic is, by default, the *measured* state after the plant has stepped
   (`critic_input="measured"`); the model's one-step prediction is the option `"predicted"`. With the
   measured state, learning sees the real plant (friction, slope) and acts as integral action.
-- the action net's outputs are torques in units of `torque_scale` N m (DESIGN.md: ~3× faster learning);
+- the action net's outputs are torques in units of `torque_scale` N m (docs/design.md §2: ~3× faster learning);
 - the VNC knows its motors saturate at ±`torque_limit`: it clips its request, and an output already at
   the limit is not pushed further by eq. (14) (no wind-up of the weights against a saturated motor).
 
@@ -79,7 +79,7 @@ class VNCConfig:
     critic_sync_every: int = 5
     """K: the critic copies the shadow critic every K learning steps (the paper: "typically five")."""
     torque_scale: float = 10.0
-    """N m per unit of the action network's outputs (DESIGN.md: ~10 N m; without a scale learning was ~3× slower).
+    """N m per unit of the action network's outputs (docs/design.md §2: without a scale learning was ~3× slower).
     20 learned v faster (cycle-150 RMS v 0.0120 against 0.0143) but diverged in cycle 1 for 2 of 20 seeds."""
     input_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     """Each network sees [v, ω, v_d, ω_d] multiplied by these (the paper: unscaled, our default). Scaling

@@ -26,7 +26,7 @@
         <joint type="hinge" axis="0 1 0" damping="0.02" frictionloss="0.05"/>
         <default class="rear_wheel_collision">
           <!-- A sphere, not a cylinder: a cylinder-on-plane contact spreads across the tread and scrubs
-               when turning (DESIGN.md section 3). condim 3: no torsional friction at the contact. -->
+               when turning (docs/design.md §3). condim 3: no torsional friction at the contact. -->
           <geom type="sphere" size="0.125" contype="2" conaffinity="1" group="3"/>
         </default>
         <default class="rear_wheel_visual">
@@ -50,7 +50,7 @@
         </default>
       </default>
       <default class="motor">
-        <!-- Torque actuators [N m], saturating at +-40 N m (DESIGN.md section 2). -->
+        <!-- Torque actuators [N m], saturating at +-40 N m (docs/design.md §2). -->
         <motor gear="1" ctrlrange="-40 40" ctrllimited="true"/>
       </default>
     </default>

@@ -1,4 +1,4 @@
-"""Classic velocity loops (issue 5, part 1): PI through B⁻¹ and computed torque, tuned on eq. (27) only."""
+"""Classic velocity loops: PI through B⁻¹ and computed torque, tuned on eq. (27) only."""
 
 import dataclasses
 

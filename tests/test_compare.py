@@ -1,4 +1,4 @@
-"""`wmr compare` (issue 5): every controller × experiment key, the report's tables, the figures."""
+"""`wmr compare`: every controller × experiment key, the report's tables, the figures."""
 
 from __future__ import annotations
 

@@ -93,7 +93,7 @@ def test_fault_settings_are_validated():
         PlantConfig(push=(1.0, -0.2, 0.0, 0.0, 0.0))
 
 
-# ---- sensing and geometry errors, random pushes (issue 7's perturbations)
+# ---- sensing and geometry errors, random pushes (the mismatch studies' perturbations)
 def _roll(plant, torques=(6.0, 6.0), steps=100):
     plant.reset()
     for _ in range(steps):

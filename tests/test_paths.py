@@ -1,6 +1,6 @@
 """wmr_sim.paths (eqs. 29, 30, the right turn, CSV waypoints) and the path metrics of wmr_sim.metrics.
 
-The built-ins are checked against the paper's formulas written out here with x(i) = 0.01 i (DESIGN.md
+The built-ins are checked against the paper's formulas written out here with x(i) = 0.01 i (docs/design.md §2
 section 2); the metrics against hand cases whose answers are plain geometry.
 """
 

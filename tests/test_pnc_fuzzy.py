@@ -210,7 +210,7 @@ def test_fuzzy_command_hand_cases():
                                          ("right_turn", 1.1)])
 def test_pnc_reaches_the_end_of_every_built_in_path(pnc_model, name, gamma):
     """Each built-in path of section 4 (eqs. 29, 30, the right turn with and without arc-line) is completed
-    within the issue's bound of 1.1 × length / v_ref, from a start on the path facing along it."""
+    within 1.1 × length / v_ref (10 % over the planner's reference speed), from a start on the path facing along it."""
     path = paths.get(name)
     planner = Planner(path, PlannerConfig(arc_gamma=gamma), dt=DT)
     ep = run_drive_episode(NominalPlant(dt=DT), Deadbeat(), PNC(pnc_model), planner, start=paths.start_pose(path),

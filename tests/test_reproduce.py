@@ -1,6 +1,6 @@
 """`wmr reproduce` smoke test (5 cycles on the default MuJoCo plant) and `wmr drive` from its run directory.
 
-Five cycles do not train a usable controller, so this checks the contracts (DESIGN.md section 4: the
+Five cycles do not train a usable controller, so this checks the contracts (docs/design.md §5: the
 metrics.json keys other programs read, the figures, report.md's claims table, exit codes), not the
 paper's numbers.
 """

@@ -1,4 +1,4 @@
-"""`wmr sweep` (issue 7): local and Ray backends agree, resume recomputes nothing, bad files are refused."""
+"""`wmr sweep`: local and Ray backends agree, resume recomputes nothing, bad files are refused."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`wmr compare`: every controller on the same plant, commands, paths, seed and metrics (issue 5).
+"""`wmr compare`: every controller on the same plant, commands, paths, seed and metrics.
 
 Velocity loops (measurements and (v_d, ω_d) in, wheel torques out) × the velocity tests:
 

@@ -110,7 +110,7 @@ class VelocityEpisode:
 
     @property
     def rms(self) -> tuple[float, float]:
-        """RMS tracking error of v and ω against ground truth (DESIGN.md section 4)."""
+        """RMS tracking error of v and ω against ground truth (docs/design.md §4)."""
         return rms_tracking(self.R_true, self.R_d)
 
     @property

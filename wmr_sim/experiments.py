@@ -457,7 +457,7 @@ def drive(settings: Settings, checkpoint: str | Path, out: str | Path, *, sink: 
 def tune_velocity_baseline(settings: Settings, kind: str, plant=None, **grids):
     """Tune PI or computed torque on the eq. (27) pattern only (`controllers.baselines.tune`).
 
-    Score: RMS v / floor v + RMS ω / floor ω on one eq. (27) pass (the floors of DESIGN.md section 4).
+    Score: RMS v / floor v + RMS ω / floor ω on one eq. (27) pass (the floors of docs/design.md §4).
     Returns (best gains, [(gains, score), ...]).
     """
     from controllers.baselines import tune

@@ -1,4 +1,4 @@
-"""A Gymnasium environment over the plant, for model-free RL baselines (issue 5): ``WMR-Velocity-v0``.
+"""A Gymnasium environment over the plant, for model-free RL baselines: ``WMR-Velocity-v0``.
 
 - observation: [v, ω, v_d, ω_d] — the encoder (v, ω) and the command the next action should reach;
 - action: the two wheel torques scaled to [−1, 1] (× `action_scale` N m, default the ±40 N m limit);
@@ -7,11 +7,11 @@
 - an episode follows a command pattern (eq. (27) by default) from rest, 1000 steps; it terminates early
   if the robot tips over or the simulator warns.
 
-Options for a fair model-free baseline (MEASUREMENTS.md: at the defaults above SAC never tracked; the
+Options for a fair model-free baseline (at the defaults above SAC tracked 3–4× worse, README; the
 ±40 N m range is ~20× the torque tracking needs and the unbounded quadratic reward lets runaways
 dominate): ``observe_error=True`` appends the tracking errors (v_d − v, ω_d − ω) to the observation,
 ``reward="bounded"`` gives −(1 − exp(−U/U_REF)) ∈ (−1, 0] instead of −U, and a smaller ``action_scale``.
-The registered id keeps the defaults of the issue (observation [v, ω, v_d, ω_d], reward −U, ±40 N m).
+The registered id keeps the plain defaults (observation [v, ω, v_d, ω_d], reward −U, ±40 N m).
 
 Needs the optional extra ``rl`` (gymnasium); the core never imports this module.
 """

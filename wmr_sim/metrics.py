@@ -90,7 +90,7 @@ def corners(path: np.ndarray, *, min_angle: float = np.radians(30.0)):
 
 
 def overshoot(xy: np.ndarray, path: np.ndarray, *, min_angle: float = np.radians(30.0)) -> float:
-    """The largest excursion to the outside of a corner after it [m] (DESIGN.md section 4; 0 if none).
+    """The largest excursion to the outside of a corner after it [m] (docs/design.md §4; 0 if none).
 
     Measured on the path's geometry: for each corner (`corners`), the points that lie along its outgoing
     leg — the line from I in the outgoing direction, up to the next corner or the path's end — are measured

@@ -1,6 +1,6 @@
 """Reference paths of the paper's section 4 and paths from CSV files.
 
-Sampling (DESIGN.md section 2: the paper gives i = 1..1000 without units): x(i) = 0.01·i m, so each
+Sampling (docs/design.md §2: the paper gives i = 1..1000 without units): x(i) = 0.01·i m, so each
 sampled path spans 10 m of x in 1000 points.
 
 - ``cosine``  eq. (29): y(i) = cos(33π x(i) / 1000)

@@ -9,7 +9,7 @@
    controller; SAC, which needs minutes of training per seed, is left to `wmr compare`)
 
 Each experiment starts from the trained weights (a fresh copy), the VNC learning on, the PNC frozen.
-Writes metrics.json (DESIGN.md section 4 keys), figures/*.png, trajectories.npz and report.md.
+Writes metrics.json (the keys of docs/design.md §5), figures/*.png, trajectories.npz and report.md.
 """
 
 from __future__ import annotations
@@ -410,7 +410,7 @@ def report(m: dict, settings: Settings, comparison: dict | None = None) -> str:
         f"Inverse velocity model ({m['pnc.frame']} frame), LM fit in {m['timing.lm_fit_s']:.1f} s; held-out supervised "
         f"cycle: RMS v {m['pnc.heldout_rms_v']:.4f} m/s, ω {m['pnc.heldout_rms_w']:.4f} rad/s.",
         "",
-        "The fuzzy controller is our reconstruction (the paper does not publish its rules; DESIGN.md).",
+        "The fuzzy controller is our reconstruction (the paper does not publish its rules; docs/design.md §2).",
         "The fuzzy and PNC commands in Fig. 10 are compared on the same inputs at each step of the PNC drive.",
         "",
         "Figures: "

@@ -1,4 +1,4 @@
-"""A model-free RL velocity loop: SAC (stable-baselines3) on `WMR-Velocity-v0` (issue 5, part 4).
+"""A model-free RL velocity loop: SAC (stable-baselines3) on `WMR-Velocity-v0`.
 
 `train_sac` learns on the eq. (27) pattern; `SACVelocityLoop` wraps the learned actor in the VNC's
 interface (``reset()``, ``act(R, R_d)``) so the same episodes and metrics apply. The actor's weights are
@@ -6,7 +6,7 @@ saved as a plain `.npz` (`save_actor` / `load_actor`, ``allow_pickle=False``): s
 `.zip` carries pickled objects, which this project never loads.
 
 Two setups (`SACSetup`):
-- ``DEFAULTS``: the environment as the issue defines it (observation [v, ω, v_d, ω_d], reward −U,
+- ``DEFAULTS``: the plain environment (observation [v, ω, v_d, ω_d], reward −U,
   actions ±40 N m) and SAC at stable-baselines3's defaults — what a user gets out of the box;
 - ``TUNED``: what a reasonable user would try next, chosen by `benchmarks/sac_tuning.py` on eq. (27)
   evaluations only (never on eq. (28)): the tracking errors in the observation, the bounded reward,

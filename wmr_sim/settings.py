@@ -128,7 +128,7 @@ SAC_SETUPS = ("tuned", "defaults")
 
 @dataclass(frozen=True)
 class CompareSettings:
-    """Settings of `wmr compare` (issue 5): the model-free baseline's budget and the tracking levels."""
+    """Settings of `wmr compare`: the model-free baseline's budget and the tracking levels."""
 
     sac_steps: int = 30000
     """Environment steps SAC trains for, per seed (0: leave SAC out)."""
