@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from controllers.planner import wrap_angle
 from wmr_sim.params import TABLE1, RobotParams
 
 
@@ -123,10 +124,6 @@ def tune(
 
 
 # ------------------------------------------------------------------------------------ posture controllers
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 class PurePursuit:
     """Pure pursuit (Coulter 1992): drive the circular arc through the planner's target point.
 
@@ -150,7 +147,7 @@ class PurePursuit:
         L = math.hypot(tx - x, ty - y)
         if L < 1e-9:
             return 0.0, 0.0
-        alpha = _wrap(math.atan2(ty - y, tx - x) - th)
+        alpha = wrap_angle(math.atan2(ty - y, tx - x) - th)
         v = self.v_ref * min(1.0, L / self.lookahead) * max(0.0, math.cos(alpha))
         w = max(-self.w_max, min(self.w_max, 2.0 * self.v_ref * math.sin(alpha) / L))
         return v, w
@@ -189,10 +186,10 @@ class Kanayama:
         xr, yr, thr = (float(q) for q in planned[1])
         horizon = 2.0 * self.dt
         v_r = math.hypot(xr - x, yr - y) / horizon
-        w_r = _wrap(thr - th) / horizon
+        w_r = wrap_angle(thr - th) / horizon
         c, s = math.cos(th), math.sin(th)
         ex, ey = c * (xr - x) + s * (yr - y), -s * (xr - x) + c * (yr - y)
-        eth = _wrap(thr - th)
+        eth = wrap_angle(thr - th)
         v = v_r * math.cos(eth) + self.kx * ex
         w = w_r + v_r * (self.ky * ey + self.kth * math.sin(eth))
         return max(0.0, min(self.v_max, v)), max(-self.w_max, min(self.w_max, w))

@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from controllers.planner import wrap_angle
+
 
 def memberships(x: float, peaks: tuple[float, ...]) -> np.ndarray:
     """Triangular memberships of x in sets peaked at `peaks` (ascending), shoulders at both ends.
@@ -46,10 +48,6 @@ def rule_table(mu_a: np.ndarray, mu_b: np.ndarray, table: np.ndarray) -> float:
     """Zero-order Sugeno inference: Σ_ij μ_a,i μ_b,j table_ij / Σ_ij μ_a,i μ_b,j (product AND)."""
     w = np.outer(mu_a, mu_b)
     return float((w * table).sum() / w.sum())
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class FuzzyPostureController:
@@ -84,8 +82,8 @@ class FuzzyPostureController:
         x, y, th = (float(q) for q in pose)
         px, py, pth = (float(q) for q in planned[1])
         dist = math.hypot(px - x, py - y)
-        e_b = _wrap(math.atan2(py - y, px - x) - th) if dist > 1e-9 else 0.0
-        e_h = _wrap(pth - th)
+        e_b = wrap_angle(math.atan2(py - y, px - x) - th) if dist > 1e-9 else 0.0
+        e_h = wrap_angle(pth - th)
         peaks = self.ERR_PEAKS
         phi_s = rule_table(memberships(e_b, peaks), memberships(e_h, peaks), self.steer_table)  # 1. steering
         v_p = dist / (2.0 * self.dt)

@@ -76,7 +76,8 @@ class PlannerConfig:
 
 
 # --------------------------------------------------------------------------------------- geometry
-def _wrap(a: float) -> float:
+def wrap_angle(a: float) -> float:
+    """An angle wrapped to [−π, π) [rad]."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
@@ -313,7 +314,7 @@ def plan_step(pose, target, *, d_p_max: float, phi_max: float) -> tuple[float, f
     L = math.hypot(dx, dy)
     if L < 1e-12:
         return x, y, th
-    alpha = _wrap(math.atan2(dy, dx) - th)
+    alpha = wrap_angle(math.atan2(dy, dx) - th)
     d_p = min(L, d_p_max)
     if abs(alpha) > math.pi / 2:  # target behind: turn as hard as allowed while moving d_p
         phi_p = math.copysign(phi_max, alpha)

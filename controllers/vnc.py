@@ -40,7 +40,7 @@ The controller sees measurements and returns torques; it never imports MuJoCo.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Literal
 
 import numpy as np
@@ -137,10 +137,6 @@ class VNCConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in fields(cls))
 
 
 def _positive_int(name: str, value, lo: int, hi: int) -> None:

@@ -27,7 +27,6 @@ import dataclasses
 import json
 import math
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -39,6 +38,7 @@ from wmr_sim import commands as cmd
 from wmr_sim import runs
 from wmr_sim.episodes import PlantFault, run_velocity_episode
 from wmr_sim.metrics import drive_metrics, torque_rate_rms, velocity_metrics
+from wmr_sim.progress import log
 from wmr_sim.settings import Settings, dump_toml
 
 VELOCITY_EXPERIMENTS = cmd.PATTERNS
@@ -93,11 +93,6 @@ def drive_row(ep, path: np.ndarray) -> dict:
     return row
 
 
-def _log(msg: str, enabled: bool) -> None:
-    if enabled:
-        print(f"wmr compare: {msg}", file=sys.stderr, flush=True)
-
-
 def _sac_job(
     seed: int, steps: int, setup_name: str, plant_cfg, eval_every: int, feedback: str, actor: str, progress: bool
 ) -> dict:
@@ -113,7 +108,7 @@ def _sac_job(
         setup = dataclasses.replace(setup, learning_starts=max(1, steps // 4), batch_size=min(setup.batch_size, 64))
 
     def tell(n: int, ev: float, ew: float) -> None:
-        _log(f"  SAC seed {seed}: {n}/{steps} steps, eq. (27) RMS v {ev:.4f} ω {ew:.4f}", progress)
+        log("compare", f"  SAC seed {seed}: {n}/{steps} steps, eq. (27) RMS v {ev:.4f} ω {ew:.4f}", progress)
 
     model = rl.train_sac(steps, seed=seed, plant_config=plant_cfg, setup=setup, eval_every=eval_every, progress=tell)
     rl.save_actor(model, actor, setup=setup)
@@ -143,7 +138,7 @@ def _run_sac(settings: Settings, out: Path, *, steps: int, seeds: int, progress:
         )
         for k in range(seeds)
     ]
-    _log(f"SAC ({c.sac_setup}): {seeds} seed(s) × {steps} steps on {workers} process(es)", progress)
+    log("compare", f"SAC ({c.sac_setup}): {seeds} seed(s) × {steps} steps on {workers} process(es)", progress)
     if workers == 1:
         results = [_sac_job(*j) for j in jobs]
     else:
@@ -154,8 +149,10 @@ def _run_sac(settings: Settings, out: Path, *, steps: int, seeds: int, progress:
             results = list(pool.map(_sac_job, *zip(*jobs, strict=True)))
     for r in results:
         e = r["rows"]["eq28"]
-        _log(
-            f"  SAC seed {r['seed']}: {r['wall_s']:.0f} s, eq. (28) RMS v {e['rms_v']:.4f} ω {e['rms_w']:.4f}", progress
+        log(
+            "compare",
+            f"  SAC seed {r['seed']}: {r['wall_s']:.0f} s, eq. (28) RMS v {e['rms_v']:.4f} ω {e['rms_w']:.4f}",
+            progress,
         )
     return results
 
@@ -229,7 +226,11 @@ def run_comparison(
             "wall_s": time.perf_counter() - t0,
         }
         loops[kind] = lambda k=kind, g=gains: classic_loop(settings, k, g)
-        _log(f"{kind} tuned on eq. (27): Kp {gains.kp:g}/s, Ki {gains.ki:g}/s² (score {scores[kind]:.2f})", progress)
+        log(
+            "compare",
+            f"{kind} tuned on eq. (27): Kp {gains.kp:g}/s, Ki {gains.ki:g}/s² (score {scores[kind]:.2f})",
+            progress,
+        )
     best = min(CLASSIC, key=lambda k: scores[k])
     details["best_classic"] = best
 
@@ -240,7 +241,7 @@ def run_comparison(
             table[exp][name] = velocity_row(plant, make(), commands, feedback)
             if name.startswith("dhp"):
                 table[exp][name].update(training_steps=dhp_steps, training_wall_s=dhp_wall)
-        _log(f"{exp}: " + ", ".join(f"{n} v {r['rms_v']:.4f}" for n, r in table[exp].items()), progress)
+        log("compare", f"{exp}: " + ", ".join(f"{n} v {r['rms_v']:.4f}" for n, r in table[exp].items()), progress)
 
     histories = {"dhp": dhp_history(train_metrics, steps_per_cycle)}
     if sac_steps > 0 and settings.train.plant != "mujoco":
@@ -282,7 +283,11 @@ def run_comparison(
                     plant=plant,
                 )
                 table[exp][f"{posture}+{loop_name}"] = drive_row(ep, ref)
-        _log(f"{exp}: " + ", ".join(f"{n} {r['rms_cross_track_m']:.4f} m" for n, r in table[exp].items()), progress)
+        log(
+            "compare",
+            f"{exp}: " + ", ".join(f"{n} {r['rms_cross_track_m']:.4f} m" for n, r in table[exp].items()),
+            progress,
+        )
 
     metrics = {
         f"comparison.{exp}.{ctrl}.{k}": v
@@ -319,7 +324,7 @@ def compare(
     )
     t0 = time.perf_counter()
     if checkpoint is None:
-        _log(f"training DHP: {settings.train.cycles} cycles of eq. (27) → {out / 'dhp'}", progress)
+        log("compare", f"training DHP: {settings.train.cycles} cycles of eq. (27) → {out / 'dhp'}", progress)
         train_metrics = train(settings, out / "dhp", progress=progress, sink=sink)
         checkpoint = out / "dhp"
     else:
@@ -342,7 +347,7 @@ def compare(
     runs.write_json(out / "details.json", {k: v for k, v in details.items() if k != "table"})
     figures(details["table"], out / "figures")
     runs.write_text(out / "report.md", "# Controller comparison (`wmr compare`)\n\n" + report(details, settings))
-    _log(f"done in {metrics['timing.compare_wall_s']:.0f} s → {out}/report.md", progress)
+    log("compare", f"done in {metrics['timing.compare_wall_s']:.0f} s → {out}/report.md", progress)
     return metrics
 
 

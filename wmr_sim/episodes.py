@@ -113,12 +113,6 @@ class VelocityEpisode:
         """RMS tracking error of v and ω against ground truth (docs/design.md §4)."""
         return rms_tracking(self.R_true, self.R_d)
 
-    @property
-    def utility(self) -> np.ndarray:
-        """U(n) of eq. (12) from ground truth."""
-        e = self.R_true - self.R_d
-        return 0.25 * (e[:, 0] ** 2 + e[:, 1] ** 2)
-
     def arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
         return {
             f"{prefix}R_d": self.R_d,

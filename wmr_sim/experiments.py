@@ -21,6 +21,7 @@ from wmr_sim import commands as cmd
 from wmr_sim import runs
 from wmr_sim.episodes import TrainingDiverged, VelocityEpisode, run_velocity_episode, supervised_drive
 from wmr_sim.metrics import drive_metrics, fault_metrics, one_step_lag_floor, prefixed, velocity_metrics
+from wmr_sim.progress import Progress
 from wmr_sim.recording import RECORDING_FILE, Recording, RerunSink
 from wmr_sim.settings import Settings, dump_toml
 
@@ -49,37 +50,6 @@ def clone_vnc(vnc: VNC, *, learning: bool | None = None) -> VNC:
     new.load_state_dict(vnc.state_dict())
     new.learning = vnc.learning if learning is None else learning
     return new
-
-
-class Progress:
-    """One line on stderr: the cycle, its RMS errors, elapsed time and ETA (a bar when stderr is a tty).
-
-    With a `label` (several processes sharing one terminal, e.g. a sweep's trainings): plain lines that
-    start with the label, every tenth of the way.
-    """
-
-    def __init__(self, total: int, *, stream=None, enabled: bool = True, label: str = "") -> None:
-        self.total, self.stream, self.enabled, self.label = total, stream or sys.stderr, enabled, label
-        self.t0 = time.perf_counter()
-        self.tty = not label and bool(getattr(self.stream, "isatty", lambda: False)())
-        self.every = 1 if self.tty else max(1, total // (10 if label else 20))
-
-    def update(self, k: int, text: str) -> None:
-        if not self.enabled or (k % self.every and k != self.total):
-            return
-        el = time.perf_counter() - self.t0
-        eta = el / k * (self.total - k)
-        width = 24
-        fill = int(width * k / self.total)
-        bar = "#" * fill + "-" * (width - fill)
-        line = f"[{bar}] {k}/{self.total} {text} {el:.0f}s elapsed, ~{eta:.0f}s left"
-        if self.label:
-            line = f"{self.label}: {k}/{self.total} {text} ({el:.0f} s elapsed, ~{eta:.0f} s left)"
-        if self.tty:
-            self.stream.write("\r" + line + ("\n" if k == self.total else ""))
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
 
 
 def open_recording(out: Path, sink: RerunSink | None, name: str) -> Recording:

@@ -14,7 +14,6 @@ Writes metrics.json (the keys of docs/design.md §5), figures/*.png, trajectorie
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,15 +35,9 @@ from wmr_sim.experiments import (
     train,
 )
 from wmr_sim.metrics import drive_metrics, prefixed, rms, velocity_metrics
+from wmr_sim.progress import log
 from wmr_sim.recording import Recording, RerunSink
 from wmr_sim.settings import Settings
-
-
-def _log(msg: str, enabled: bool | str) -> None:
-    """A progress line on stderr; `enabled` may be a label (a seed's worker) that replaces "reproduce"."""
-    if enabled:
-        label = enabled if isinstance(enabled, str) else "reproduce"
-        print(f"[{label}] {msg}", file=sys.stderr, flush=True)
 
 
 def _plant_only_wall(settings: Settings, plant) -> float:
@@ -86,7 +79,11 @@ def reproduce(
 def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recording, comparison: bool) -> dict:
     out = Path(out)
     t_start = time.perf_counter()
-    _log(f"supervised drive: {settings.train.cycles} cycles of eq. (27) on the {settings.train.plant} plant", progress)
+    log(
+        "reproduce",
+        f"supervised drive: {settings.train.cycles} cycles of eq. (27) on the {settings.train.plant} plant",
+        progress,
+    )
     metrics = dict(train(settings, out, progress=progress, recording=rec))
     figs = out / "figures"
     traj = dict(np.load(out / "trajectories.npz", allow_pickle=False))
@@ -113,7 +110,7 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
     plant = make_plant(settings)
     metrics["timing.plant_only_wall_s"] = _plant_only_wall(settings, plant)
 
-    _log("velocity test (eq. 28), learning on", progress)
+    log("reproduce", "velocity test (eq. 28), learning on", progress)
     ep = run_velocity_episode(
         plant, clone_vnc(trained), cmd.velocity_test(), feedback=settings.train.feedback, detail=rec.enabled
     )
@@ -136,10 +133,10 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
                 traj[f"{key}.{name}"] = arr
         traj[f"{key}.reference"] = path
         status = "reached the end" if e.reached_end else f"FAILED: {e.failure}"
-        _log(f"  {key}: RMS cross-track {metrics[key + '.rms_cross_track_m']:.4f} m, {status}", progress)
+        log("reproduce", f"  {key}: RMS cross-track {metrics[key + '.rms_cross_track_m']:.4f} m, {status}", progress)
         return e, path
 
-    _log("eq. (29) with PNC, the fuzzy controller shadowing (Fig. 10)", progress)
+    log("reproduce", "eq. (29) with PNC, the fuzzy controller shadowing (Fig. 10)", progress)
     e29, p29 = drive("cosine.pnc", path_name="cosine", posture="pnc", shadow="fuzzy")
     d = e29.R_d - e29.R_d_shadow
     metrics["pnc_vs_fuzzy.rms_dv"] = rms(d[:, 0])
@@ -164,7 +161,7 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
         channel=1,
     )
 
-    _log("right turn without and with arc-line (Fig. 11)", progress)
+    log("reproduce", "right turn without and with arc-line (Fig. 11)", progress)
     e_no, p_rt = drive("right_turn.no_arc_line", path_name="right_turn", posture="pnc", arc_gamma=0.0)
     e_arc, _ = drive("right_turn.arc_line", path_name="right_turn", posture="pnc", arc_gamma=ARC_GAMMA)
     figures.drive_figure(
@@ -174,7 +171,7 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
         title="right turn (Fig. 11)",
     )
 
-    _log("eq. (30) with PNC and with the fuzzy controller (Fig. 12)", progress)
+    log("reproduce", "eq. (30) with PNC and with the fuzzy controller (Fig. 12)", progress)
     e30, p30 = drive("decaying_sine.pnc", path_name="decaying_sine", posture="pnc")
     e30f, _ = drive("decaying_sine.fuzzy", path_name="decaying_sine", posture="fuzzy")
     drive("decaying_sine.pnc_heading0", path_name="decaying_sine", posture="pnc", start_heading=0.0)
@@ -187,7 +184,7 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
 
     details = None
     if comparison:
-        _log("the baselines: wmr compare without SAC", progress)
+        log("reproduce", "the baselines: wmr compare without SAC", progress)
         from wmr_sim import compare
 
         cm, details = compare.run_comparison(
@@ -200,7 +197,7 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
     runs.write_json(out / "metrics.json", metrics)
     runs.save_npz(out / "trajectories.npz", traj)
     runs.write_text(out / "report.md", report(metrics, settings, comparison=details))
-    _log(f"done in {metrics['timing.reproduce_wall_s']:.0f} s → {out}/report.md", progress)
+    log("reproduce", f"done in {metrics['timing.reproduce_wall_s']:.0f} s → {out}/report.md", progress)
     return metrics
 
 

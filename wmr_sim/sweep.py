@@ -30,13 +30,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from wmr_sim import runs
 from wmr_sim.compare import DRIVE_EXPERIMENTS, VELOCITY_EXPERIMENTS
+from wmr_sim.progress import log
 from wmr_sim.settings import ConfigError, build
 from wmr_sim.sweep_report import write_outputs
 from wmr_sim.sweep_spec import (
@@ -206,11 +206,6 @@ def make_backend(backend: str, workers: int, ray_address: str | None = None):
     raise ConfigError(f"--backend must be 'local' or 'ray', got {backend!r}")
 
 
-def _log(msg: str, enabled: bool) -> None:
-    if enabled:
-        print(f"wmr sweep: {msg}", file=sys.stderr, flush=True)
-
-
 def run_sweep(
     spec: SweepSpec,
     out: str | Path,
@@ -238,7 +233,8 @@ def run_sweep(
         if not (out / "cells" / f"{c.key}.json").is_file():
             todo_keys.setdefault(c.key, c)
     n_unique = len({c.key for c in all_cells})
-    _log(
+    log(
+        "sweep",
         f"{spec.name}: {len(all_cells)} cells ({n_unique} distinct), {len(todo_keys)} to run, "
         f"{backend} backend, {workers} worker(s)",
         progress,
@@ -267,7 +263,8 @@ def run_sweep(
             done += 1
             if progress and (done == len(tasks) or done % max(1, len(tasks) // 20) == 0):
                 el = time.perf_counter() - t_cells
-                _log(
+                log(
+                    "sweep",
                     f"{done}/{len(tasks)} cells ({el:.0f} s elapsed, ~{el / done * (len(tasks) - done):.0f} s left)",
                     True,
                 )
@@ -278,7 +275,7 @@ def run_sweep(
     summary["timing.sweep_wall_s"] = time.perf_counter() - t0
     summary["sweep.workers"], summary["sweep.backend"] = workers, backend
     runs.write_json(out / "metrics.json", summary)
-    _log(f"done in {summary['timing.sweep_wall_s']:.0f} s → {out}/report.md", progress)
+    log("sweep", f"done in {summary['timing.sweep_wall_s']:.0f} s → {out}/report.md", progress)
     return summary
 
 
@@ -295,19 +292,23 @@ def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict
     items += [("tune", k, (base_settings(spec, spec.seeds[0]).to_dict(), k, spec.tuning)) for k in kinds]
     errors: dict[int, str] = {}
     if items:
-        _log(f"prerequisites: DHP training for seed(s) {seeds} ({spec.train_cycles} cycles), tuning {kinds}", progress)
+        log(
+            "sweep",
+            f"prerequisites: DHP training for seed(s) {seeds} ({spec.train_cycles} cycles), tuning {kinds}",
+            progress,
+        )
     for i, res in ex.map_unordered(_prereq_item, items):
         what, which, _ = items[i]
         if what == "pretrain":
             seed = which
             if not res["ok"]:
                 errors[seed] = res["error"]
-                _log(f"  DHP training for seed {seed} FAILED: {res['error']}", progress)
+                log("sweep", f"  DHP training for seed {seed} FAILED: {res['error']}", progress)
             else:
-                _log(f"  DHP seed {seed} trained" + (" (reused)" if res.get("reused") else ""), progress)
+                log("sweep", f"  DHP seed {seed} trained" + (" (reused)" if res.get("reused") else ""), progress)
         else:
             gains[which] = res
-            _log(f"  {which} tuned: Kp {res['kp']:g}, Ki {res['ki']:g}", progress)
+            log("sweep", f"  {which} tuned: Kp {res['kp']:g}, Ki {res['ki']:g}", progress)
     if kinds:
         runs.write_json(gains_file, gains)
     return {"pretrain_errors": errors, "gains": gains}
