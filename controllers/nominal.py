@@ -10,7 +10,7 @@ with M = diag(M11, M22), C = [[0, −ω m_c d], [ω m_c d, 0]], so
     f₂(R, u) = (−m_c d ω v  + k b (τ_r − τ_l) / r ) / M22
 
 where k = 1 for the physical input matrix B = (1/r)[[1, 1], [−b, b]] (our default) and k = 2 for the
-paper's literal B = (2/r)[[1, 1], [−b, b]] (DESIGN.md section 2: with friction off MuJoCo agrees with 1/r).
+paper's literal B = (2/r)[[1, 1], [−b, b]] (docs/design.md §2: with friction off MuJoCo agrees with 1/r).
 
 Eq. (9) linearises f at (R_n, u_n); eq. (10) discretises it exactly with a zero-order hold over Δ:
 Ā = e^{AΔ}, B̄ = Γ B, D̄ = Γ D with Γ = ∫₀^Δ e^{At} dt. Because D = f(R_n, u_n) − A R_n − B u_n, the
@@ -20,6 +20,11 @@ Jacobians ∂R(n+1)/∂R(n) = Ā and ∂R(n+1)/∂u(n) = B̄.
 The 2x2 exponential and Γ are computed in closed arithmetic (a Taylor series after scaling, then
 squaring), in plain floats: it agrees with `scipy.linalg.expm` of the augmented matrix to ~1e-15 and
 costs a few microseconds instead of ~28 µs. This module never imports MuJoCo.
+
+Each formula is written once, as a scalar function marked ``register_jitable``: plain Python when
+`NominalModel` calls it, compiled into `controllers.vnc_kernel`'s step by numba. numba's cache does not
+follow this file: after editing one of them, delete ``controllers/__pycache__/*.nbi``/``*.nbc`` or
+tests/test_vnc_kernel.py will report the stale kernel.
 """
 
 from __future__ import annotations
@@ -34,6 +39,9 @@ from numba.extending import register_jitable
 from wmr_sim.params import TABLE1, RobotParams
 
 BConvention = Literal["physical", "paper"]
+
+_B_SCALE = {"physical": 1.0, "paper": 2.0}
+"""k of B = (k/r)[[1, 1], [−b, b]] for each input-matrix convention."""
 
 _TAYLOR_TERMS = 14
 """Most Taylor terms: ||AΔ|| <= 0.5 after scaling, and 0.5**15/15! ~ 2e-17."""
@@ -54,10 +62,6 @@ def _taylor_terms(norm: float) -> int:
 @register_jitable
 def zoh_2x2(a11: float, a12: float, a21: float, a22: float, dt: float):
     """Exact zero-order hold of a 2x2 system matrix A over dt (eq. (10)).
-
-    One implementation for both paths: called from Python by `NominalModel`, compiled by numba into
-    `controllers.vnc_kernel` (numba's cache does not follow this file: after editing it, delete
-    ``controllers/__pycache__/*.nbi``/``*.nbc`` or tests/test_vnc_kernel.py will report the stale kernel).
 
     Returns (Ā, Γ) as two 4-tuples in row-major order: Ā = e^{A dt}, Γ = ∫₀^dt e^{At} dt.
     A Taylor series of e^{X} and of φ₁(X) = Σ X^k/(k+1)! on X = A dt / 2^s, with s chosen so that
@@ -109,6 +113,43 @@ def zoh_2x2(a11: float, a12: float, a21: float, a22: float, dt: float):
     return (e11, e12, e21, e22), (g11, g12, g21, g22)
 
 
+@register_jitable
+def model_rates(v: float, w: float, tl: float, tr: float, cv: float, cw: float, bu: float, bw: float):
+    """Eq. (7): f(R, u) = (v̇, ω̇) at R = (v, ω), u = (τ_l, τ_r), with the constants (cv, cw, bu, bw) of
+    `NominalModel.coefficients`."""
+    return cv * w * w + bu * (tl + tr), -cw * w * v + bw * (tr - tl)
+
+
+@register_jitable
+def state_jacobian(v: float, w: float, cv: float, cw: float):
+    """Eq. (9): A = ∂f/∂R at R = (v, ω), as a row-major 4-tuple."""
+    return 0.0, 2.0 * cv * w, -cw * w, -cw * v
+
+
+@register_jitable
+def input_jacobian(gamma, bu: float, bw: float):
+    """Eqs. (10), (11): B̄ = Γ M⁻¹B, with M⁻¹B = [[bu, bu], [−bw, bw]]; Γ and B̄ as row-major 4-tuples."""
+    g11, g12, g21, g22 = gamma
+    return g11 * bu - g12 * bw, g11 * bu + g12 * bw, g21 * bu - g22 * bw, g21 * bu + g22 * bw
+
+
+@register_jitable
+def discrete_jacobians(v: float, w: float, dt: float, cv: float, cw: float, bu: float, bw: float):
+    """Eq. (11) at R = (v, ω): (Ā, Γ, B̄) as row-major 4-tuples, Ā = e^{AΔ} and B̄ = Γ M⁻¹B (they do not
+    depend on u)."""
+    a11, a12, a21, a22 = state_jacobian(v, w, cv, cw)
+    abar, gamma = zoh_2x2(a11, a12, a21, a22, dt)
+    return abar, gamma, input_jacobian(gamma, bu, bw)
+
+
+@register_jitable
+def predict_next(v: float, w: float, tl: float, tr: float, gamma, cv: float, cw: float, bu: float, bw: float):
+    """Eq. (10) at its own operating point: R(n+1) = R(n) + Γ f(R(n), u(n)), Γ a row-major 4-tuple."""
+    f1, f2 = model_rates(v, w, tl, tr, cv, cw, bu, bw)
+    g11, g12, g21, g22 = gamma
+    return v + g11 * f1 + g12 * f2, w + g21 * f1 + g22 * f2
+
+
 @dataclass(frozen=True)
 class NominalModel:
     """The VNC's plant model: eq. (7) linearised (eq. (9)) and discretised (eqs. (10), (11)).
@@ -128,56 +169,55 @@ class NominalModel:
             raise ValueError(f"NominalModel.dt must be a finite number in (0, 1] s, got {self.dt!r}")
         if self.b_convention not in ("physical", "paper"):
             raise ValueError(f"NominalModel.b_convention must be 'physical' or 'paper', got {self.b_convention!r}")
-        p = self.params
-        k = 1.0 if self.b_convention == "physical" else 2.0
-        # constants of f (kept as plain floats: the control step calls this millions of times)
-        object.__setattr__(self, "_cv", p.mc * p.d / p.M11)  # m_c d / M11
-        object.__setattr__(self, "_cw", p.mc * p.d / p.M22)  # m_c d / M22
-        bu = k / (p.r * p.M11)
-        bw = k * p.b / (p.r * p.M22)
-        object.__setattr__(self, "_bu", bu)
-        object.__setattr__(self, "_bw", bw)
+        # plain floats, computed once: the control step reads them every call
+        object.__setattr__(self, "_coefficients", self.params.eq7_coefficients(_B_SCALE[self.b_convention]))
+
+    @property
+    def coefficients(self) -> tuple[float, float, float, float]:
+        """(cv, cw, bu, bw) = (m_c d / M11, m_c d / M22, k / (r M11), k b / (r M22)): the constants of eq. (7)
+        for this model's B (`RobotParams.eq7_coefficients`), as `model_rates` and the compiled step take them."""
+        return self._coefficients
 
     # ------------------------------------------------------------------------------- continuous time
     @property
     def B(self) -> np.ndarray:
         """The input matrix B of eq. (1) (2x2), physical or the paper's literal one."""
         p = self.params
-        k = 1.0 if self.b_convention == "physical" else 2.0
-        return (k / p.r) * np.array([[1.0, 1.0], [-p.b, p.b]])
+        return (_B_SCALE[self.b_convention] / p.r) * np.array([[1.0, 1.0], [-p.b, p.b]])
 
     @property
     def M_inv_B(self) -> np.ndarray:
         """M⁻¹ B: the (constant) ∂f/∂u of eq. (9)."""
-        return np.array([[self._bu, self._bu], [-self._bw, self._bw]])
+        _, _, bu, bw = self._coefficients
+        return np.array([[bu, bu], [-bw, bw]])
 
     def f(self, R, u) -> np.ndarray:
         """Eq. (7): Ṙ = f(R, u) = −M⁻¹ C R + M⁻¹ B u, for R = (v, ω) [m/s, rad/s], u = (τ_l, τ_r) [N m]."""
-        v, w = float(R[0]), float(R[1])
-        tl, tr = float(u[0]), float(u[1])
-        return np.array(self._f(v, w, tl, tr))
-
-    def _f(self, v: float, w: float, tl: float, tr: float) -> tuple[float, float]:
-        return (self._cv * w * w + self._bu * (tl + tr), -self._cw * w * v + self._bw * (tr - tl))
+        return np.array(model_rates(float(R[0]), float(R[1]), float(u[0]), float(u[1]), *self._coefficients))
 
     def jacobians(self, R) -> tuple[np.ndarray, np.ndarray]:
         """Eq. (9): A = ∂f/∂R and B(n) = ∂f/∂u at R (B(n) = M⁻¹B does not depend on the operating point)."""
-        v, w = float(R[0]), float(R[1])
-        A = np.array([[0.0, 2.0 * self._cv * w], [-self._cw * w, -self._cw * v]])
+        cv, cw, _, _ = self._coefficients
+        A = np.array(state_jacobian(float(R[0]), float(R[1]), cv, cw)).reshape(2, 2)
         return A, self.M_inv_B
 
     # --------------------------------------------------------------------------------- discrete time
     def discretize(self, R, u) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Eq. (10): (Ā, B̄, D̄) at the operating point (R, u), with Ā = e^{AΔ}, B̄ = ΓB, D̄ = ΓD."""
+        """Eq. (10): (Ā, B̄, D̄) at the operating point (R, u), with Ā = e^{AΔ}, B̄ = ΓB, D̄ = ΓD.
+
+        The array form: B̄ = Γ M⁻¹B and D̄ are numpy matrix products, which may round differently (in the last
+        bit) from the scalar `input_jacobian` that `predict_floats` and the compiled step use.
+        """
         v, w = float(R[0]), float(R[1])
         tl, tr = float(u[0]), float(u[1])
-        a12, a21, a22 = 2.0 * self._cv * w, -self._cw * w, -self._cw * v
-        (e11, e12, e21, e22), (g11, g12, g21, g22) = zoh_2x2(0.0, a12, a21, a22, self.dt)
-        Abar = np.array([[e11, e12], [e21, e22]])
-        G = np.array([[g11, g12], [g21, g22]])
-        f1, f2 = self._f(v, w, tl, tr)
-        D = np.array([f1 - a12 * w, f2 - a21 * v - a22 * w]) - self.M_inv_B @ np.array([tl, tr])
-        return Abar, G @ self.M_inv_B, G @ D
+        cv, cw, bu, bw = self._coefficients
+        a11, a12, a21, a22 = state_jacobian(v, w, cv, cw)
+        abar, gamma = zoh_2x2(a11, a12, a21, a22, self.dt)
+        f1, f2 = model_rates(v, w, tl, tr, cv, cw, bu, bw)
+        M_inv_B = self.M_inv_B
+        D = np.array([f1 - a12 * w, f2 - a21 * v - a22 * w]) - M_inv_B @ np.array([tl, tr])
+        G = np.array(gamma).reshape(2, 2)
+        return np.array(abar).reshape(2, 2), G @ M_inv_B, G @ D
 
     def predict(self, R, u) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One-step prediction R(n+1) of eq. (10) and the Jacobians of eq. (11).
@@ -191,27 +231,11 @@ class NominalModel:
 
     def jacobians_floats(self, v: float, w: float):
         """Eq. (11) alone, in plain floats: (Ā, B̄) as row-major 4-tuples at R = (v, ω) (they do not depend on u)."""
-        cw = self._cw
-        (e11, e12, e21, e22), (g11, g12, g21, g22) = zoh_2x2(0.0, 2.0 * self._cv * w, -cw * w, -cw * v, self.dt)
-        bu, bw = self._bu, self._bw
-        return (e11, e12, e21, e22), (
-            g11 * bu - g12 * bw,
-            g11 * bu + g12 * bw,
-            g21 * bu - g22 * bw,
-            g21 * bu + g22 * bw,
-        )
+        abar, _, bbar = discrete_jacobians(v, w, self.dt, *self._coefficients)
+        return abar, bbar
 
     def predict_floats(self, v: float, w: float, tl: float, tr: float):
         """`predict` in plain floats: ((v', ω'), Ā row-major 4-tuple, B̄ row-major 4-tuple)."""
-        cw = self._cw
-        (e11, e12, e21, e22), (g11, g12, g21, g22) = zoh_2x2(0.0, 2.0 * self._cv * w, -cw * w, -cw * v, self.dt)
-        f1, f2 = self._f(v, w, tl, tr)
-        bu, bw = self._bu, self._bw
-        # B̄ = Γ M⁻¹B with M⁻¹B = [[bu, bu], [−bw, bw]]
-        bbar = (
-            g11 * bu - g12 * bw,
-            g11 * bu + g12 * bw,
-            g21 * bu - g22 * bw,
-            g21 * bu + g22 * bw,
-        )
-        return (v + g11 * f1 + g12 * f2, w + g21 * f1 + g22 * f2), (e11, e12, e21, e22), bbar
+        cv, cw, bu, bw = self._coefficients
+        abar, gamma, bbar = discrete_jacobians(v, w, self.dt, cv, cw, bu, bw)
+        return predict_next(v, w, tl, tr, gamma, cv, cw, bu, bw), abar, bbar

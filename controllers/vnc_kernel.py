@@ -31,7 +31,7 @@ import math
 import numpy as np
 from numba import njit
 
-from controllers.nominal import zoh_2x2  # eq. (10), the reference model's own ZOH, compiled in here
+from controllers.nominal import discrete_jacobians, predict_next  # the reference model's eqs. (10), (11)
 
 # ---- status codes returned by the kernels
 OK = 0
@@ -60,6 +60,7 @@ N_DIAG = 9
 PREV_HEAD = 6
 """prev[0:6] = v, ω, v_d, ω_d, u_l, u_r; prev[6:] = ȳ of the action network."""
 
+
 def pack_params(config, model) -> np.ndarray:
     """The `prm` vector of a `VNCConfig` and a `NominalModel` (its constants of eq. (7) and Δ)."""
     p = np.zeros(N_PRM)
@@ -68,7 +69,8 @@ def pack_params(config, model) -> np.ndarray:
     p[P_A], p[P_B], p[P_C] = config.a, config.b, config.c
     p[P_XS : P_XS + 4] = config.input_scale
     p[P_PRED] = 1.0 if config.critic_input == "predicted" else 0.0
-    p[P_DT], p[P_CV], p[P_CW], p[P_BU], p[P_BW] = model.dt, model._cv, model._cw, model._bu, model._bw
+    p[P_DT] = model.dt
+    p[P_CV], p[P_CW], p[P_BU], p[P_BW] = model.coefficients
     p[P_K] = config.critic_sync_every
     return p
 
@@ -122,14 +124,10 @@ def _step_one(
         ybar_a = prev[PREV_HEAD:]
         # eq. (11): Ā = e^{AΔ}, B̄ = Γ M⁻¹B at R(n), A = ∂f/∂R of eq. (9)
         cv, cw, bu, bw = prm[P_CV], prm[P_CW], prm[P_BU], prm[P_BW]
-        (a11, a12, a21, a22), (g11, g12, g21, g22) = zoh_2x2(0.0, 2.0 * cv * w0, -cw * w0, -cw * v0, prm[P_DT])
-        b11, b12 = g11 * bu - g12 * bw, g11 * bu + g12 * bw
-        b21, b22 = g21 * bu - g22 * bw, g21 * bu + g22 * bw
+        (a11, a12, a21, a22), gamma, (b11, b12, b21, b22) = discrete_jacobians(v0, w0, prm[P_DT], cv, cw, bu, bw)
         v1, w1 = v, w
         if prm[P_PRED] != 0.0:  # eq. (10): R(n+1) = R(n) + Γ f(R(n), u(n)) instead of the measurement
-            f1 = cv * w0 * w0 + bu * (u0 + u1)
-            f2 = -cw * w0 * v0 + bw * (u1 - u0)
-            v1, w1 = v0 + g11 * f1 + g12 * f2, w0 + g21 * f1 + g22 * f2
+            v1, w1 = predict_next(v0, w0, u0, u1, gamma, cv, cw, bu, bw)
         ev, ew = v0 - vd0, w0 - wd0
         diag[D_U] = 0.25 * (ev * ev + ew * ew)  # eq. (12)
 

@@ -97,6 +97,13 @@ CASES = [
     (["drive", "--checkpoint", "{run}", "--arc-line", "-1"], "arc_gamma"),
     (["drive", "--checkpoint", "{run}", "--posture", "joystick"], "--posture"),
     (["train", "--resume", "{run}", "--cycles", "9"], "--cycles"),
+    (["reproduce", "--cycles", "0"], "train.cycles"),
+    (["reproduce", "--seeds", "9-1"], "--seeds"),
+    (["reproduce", "--config", "@eta_range"], "VNCConfig.eta"),
+    (["compare", "--checkpoint", "{tmp}/none"], "--checkpoint"),
+    (["compare", "--sac-setup", "best"], "--sac-setup"),
+    (["sweep", "--config", "{tmp}/nope.toml"], "sweep file not found"),
+    (["sweep", "--config", "@notoml"], "not valid TOML"),
 ]
 
 CONFIGS = {
@@ -116,8 +123,14 @@ CONFIGS = {
 }
 
 
-def test_at_least_25_cases():
-    assert len(CASES) >= 25
+def test_every_command_and_every_settings_table_has_bad_input_cases():
+    from wmr_sim.cli import COMMANDS
+    from wmr_sim.settings import SECTIONS
+
+    assert {args[0] for args, _ in CASES} == set(COMMANDS) - {"bench"}  # bench's: tests/test_cli.py
+    tables = {text.split("]")[0].lstrip("[") for text in CONFIGS.values() if text.startswith("[")}
+    assert {"train", "plant", "vnc", "inverse", "planner"} <= tables & set(SECTIONS)
+    assert tables - set(SECTIONS) == {"vcn"}  # the one misspelt table, refused by name
 
 
 @pytest.mark.parametrize("args, needle", CASES, ids=[" ".join(a)[:60] for a, _ in CASES])

@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import Deadbeat
 
 from controllers.baselines import KI_RATIO_GRID, KP_GRID, ComputedTorqueLoop, PIGains, PIVelocityLoop
 from wmr_sim import commands as cmd
@@ -64,23 +65,12 @@ from wmr_sim.episodes import run_drive_episode  # noqa: E402
 from wmr_sim.metrics import cross_track, overshoot  # noqa: E402
 
 
-class _Deadbeat:
-    def reset(self):
-        pass
-
-    def act(self, R, R_d):
-        p, dt = TABLE1, 0.02
-        s = p.r * (p.M11 * (R_d[0] - R[0]) / dt - p.mc * p.d * R[1] ** 2)
-        d = p.r / p.b * (p.M22 * (R_d[1] - R[1]) / dt + p.mc * p.d * R[1] * R[0])
-        return min(max(0.5 * (s - d), -40.0), 40.0), min(max(0.5 * (s + d), -40.0), 40.0)
-
-
 @pytest.mark.parametrize("posture", [PurePursuit(), Kanayama()], ids=["pure_pursuit", "kanayama"])
 @pytest.mark.parametrize("name", ["cosine", "decaying_sine", "right_turn"])
 def test_posture_baselines_reach_the_end_of_every_built_in_path(posture, name):
     path = paths.get(name)
     planner = Planner(path, PlannerConfig(), dt=0.02)
-    ep = run_drive_episode(NominalPlant(), _Deadbeat(), posture, planner, start=paths.start_pose(path),
+    ep = run_drive_episode(NominalPlant(), Deadbeat(), posture, planner, start=paths.start_pose(path),
                            time_limit_s=2.0 * planner.smoothed.length / 0.5)
     assert ep.reached_end, ep.failure
     ct = cross_track(ep.pose[:, :2], path)
@@ -120,7 +110,7 @@ def test_posture_baselines_reach_the_end_from_offset_starts(posture, shape):
         for dth in (-0.5, 0.0, 0.5):
             planner = Planner(path, PlannerConfig(), dt=0.02)
             ctl = posture() if posture is PurePursuit else posture(dt=0.02)
-            ep = run_drive_episode(NominalPlant(), _Deadbeat(), ctl, planner, start=(0.0, dy, dth),
+            ep = run_drive_episode(NominalPlant(), Deadbeat(), ctl, planner, start=(0.0, dy, dth),
                                    time_limit_s=3.0 * planner.smoothed.length / 0.5)
             assert ep.reached_end, (dy, dth, ep.failure)
             ct = cross_track(ep.pose[:, :2], path)

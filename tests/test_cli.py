@@ -93,10 +93,18 @@ def test_corrupt_checkpoint_is_refused(tmp_path, trained):
     assert r.returncode == 2 and "corrupt or truncated" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_help_lists_only_working_commands():
+def test_help_lists_exactly_the_commands_and_each_has_help():
+    from wmr_sim.cli import COMMANDS
+
     r = _run_cli("--help")
     assert r.returncode == 0
-    assert "train" in r.stdout and "velocity-test" in r.stdout
+    # argparse lists each command at the start of an indented line under "COMMAND"
+    section = r.stdout.split("COMMAND\n", 1)[1]
+    listed = [ln.split()[0] for ln in section.splitlines() if ln.startswith("    ") and not ln.startswith("     ")]
+    assert sorted(listed) == sorted(COMMANDS)
+    for name in COMMANDS:
+        sub = _run_cli(name, "--help")
+        assert sub.returncode == 0 and f"usage: wmr {name}" in sub.stdout, name
 
 
 def test_bench_prints_the_four_costs_and_ratios(capsys):

@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from conftest import Deadbeat
 
 from controllers.inverse_model import (
     N_FUTURE,
@@ -30,7 +31,6 @@ from wmr_sim.commands import supervised_drive as eq27
 from wmr_sim.episodes import run_velocity_episode
 from wmr_sim.metrics import one_step_lag_floor
 from wmr_sim.nominal_plant import NominalPlant
-from wmr_sim.params import TABLE1
 
 DT = 0.02
 
@@ -218,28 +218,6 @@ def test_lm_keeps_the_weights_when_no_step_helps():
 
 
 # ------------------------------------------------------------------------------- fit on closed-loop drives
-class Deadbeat:
-    """Inverts the nominal model (Table 1) over one Δ: torques that take (v, ω) to R_d in one step.
-
-    M11 (v_d − v)/Δ − m_c d ω² = (τ_l + τ_r)/r,   M22 (ω_d − ω)/Δ + m_c d ω v = b (τ_r − τ_l)/r,
-    clipped to ±40 N m.
-    """
-
-    def __init__(self, dt: float = DT, limit: float = 40.0) -> None:
-        self.dt, self.limit = dt, limit
-
-    def reset(self) -> None:
-        pass
-
-    def act(self, R, R_d):
-        p = TABLE1
-        v, w = R
-        s = p.r * (p.M11 * (R_d[0] - v) / self.dt - p.mc * p.d * w * w)  # τ_l + τ_r
-        d = p.r / p.b * (p.M22 * (R_d[1] - w) / self.dt + p.mc * p.d * w * v)  # τ_r − τ_l
-        lim = self.limit
-        return min(max(0.5 * (s - d), -lim), lim), min(max(0.5 * (s + d), -lim), lim)
-
-
 def _drive(commands: np.ndarray):
     ep = run_velocity_episode(NominalPlant(dt=DT), Deadbeat(), commands)
     return ep.pose_odom, ep.R_d

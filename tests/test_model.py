@@ -170,7 +170,7 @@ def test_rear_wheels_radius_track_and_inertias(plant):
         body = _id(m, mujoco.mjtObj.mjOBJ_BODY, name)
         joint = _id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
         geom = _id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{name}_collision")
-        # collision: a sphere of radius r (DESIGN.md section 3: a cylinder scrubs when turning)
+        # collision: a sphere of radius r (docs/design.md §3: a cylinder scrubs when turning)
         assert m.geom_type[geom] == mujoco.mjtGeom.mjGEOM_SPHERE
         assert m.geom_bodyid[geom] == body
         assert m.geom_size[geom, 0] == pytest.approx(TABLE1.r, rel=REL)

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import Deadbeat
 
 from controllers.fuzzy import FuzzyPostureController, memberships, rule_table
 from controllers.inverse_model import InverseModelConfig, InverseVelocityModel
@@ -22,7 +23,6 @@ from wmr_sim.commands import supervised_drive as eq27
 from wmr_sim.episodes import run_drive_episode, run_velocity_episode
 from wmr_sim.metrics import cross_track
 from wmr_sim.nominal_plant import NominalPlant
-from wmr_sim.params import TABLE1
 
 DT = 0.02
 STEP = 0.5 * DT  # the planner's d_p = min(d_max, v_ref Δ) = 0.01 m with the defaults
@@ -33,23 +33,6 @@ STEP = 0.5 * DT  # the planner's d_p = min(d_max, v_ref Δ) = 0.01 m with the de
 # to the target.
 TOL_PNC = 0.5 * STEP
 TOL_FUZZY = 0.02
-
-
-class Deadbeat:
-    """Torques that take (v, ω) to R_d in one Δ by the nominal model (Table 1), clipped to ±40 N m:
-
-    M11 (v_d − v)/Δ − m_c d ω² = (τ_l + τ_r)/r,   M22 (ω_d − ω)/Δ + m_c d ω v = b (τ_r − τ_l)/r.
-    """
-
-    def reset(self) -> None:
-        pass
-
-    def act(self, R, R_d):
-        p = TABLE1
-        v, w = R
-        s = p.r * (p.M11 * (R_d[0] - v) / DT - p.mc * p.d * w * w)  # τ_l + τ_r
-        d = p.r / p.b * (p.M22 * (R_d[1] - w) / DT + p.mc * p.d * w * v)  # τ_r − τ_l
-        return min(max(0.5 * (s - d), -40.0), 40.0), min(max(0.5 * (s + d), -40.0), 40.0)
 
 
 @pytest.fixture(scope="module")

@@ -149,7 +149,8 @@ def test_commands_leave_a_recording_and_no_rerun_turns_it_off(tmp_path):
     _verify(vt / RECORDING_FILE)
     dr = tmp_path / "drive"
     rc = main(["drive", "--checkpoint", str(run), "--path", "right_turn", "--out", str(dr), "--quiet"])
-    assert rc in (0, 1)  # a 2-cycle model may fail the drive; the recording must be whole either way
+    # a 2-cycle model may fail the drive (exit 1, the metrics say why); the recording must be whole either way
+    assert rc == (0 if json.loads((dr / "metrics.json").read_text())["drive.reached_end"] else 1)
     _verify(dr / RECORDING_FILE)
     assert "drive/world/path/reference" in _chunks(dr / RECORDING_FILE)
     off = tmp_path / "off"
@@ -172,5 +173,6 @@ def test_serve_sink_serves_and_closes(tmp_path):
     rec = Recording(tmp_path, RerunSink("serve"), keep_serving=False)
     assert rec.serve_url and rec.serve_url.startswith("rerun")
     rec.training_curve([0.2, 0.1], [0.3, 0.2])
-    assert rec.close() is None  # nothing written to disk when serving
-    assert not (tmp_path / RECORDING_FILE).exists()
+    assert rec.close() is None  # served, not written: no file to return
+    assert rec.rec is None and rec.close() is None  # disconnected; a second close is harmless
+    assert not (tmp_path / RECORDING_FILE).exists() and not any(tmp_path.iterdir())

@@ -102,10 +102,9 @@ def test_drive_from_the_reproduce_run(run, tmp_path, capsys, args, overshoot):
     rc = main(["drive", "--checkpoint", str(ckpt), *args, "--out", str(out), "--quiet"])
     err = capsys.readouterr().err
     # a 5-cycle model may fail to reach the end: that is exit 1 with a message, never a traceback
-    assert rc in (0, 1), err
-    if rc == 1:
-        assert "the drive failed" in err
     m = _metrics(out)
+    assert rc == (0 if m["drive.reached_end"] else 1), err
+    assert ("the drive failed" in err) is (rc == 1) and "Traceback" not in err
     for key in ("drive.rms_cross_track_m", "drive.max_cross_track_m", "drive.completion_s",
                 "drive.reached_end", "drive.peak_torque_nm", "timing.drive_wall_s"):
         assert key in m, key

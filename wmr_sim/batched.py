@@ -1,4 +1,4 @@
-"""Many robots in one process: N independent VNCs trained against N plants, stepped together (issue 8).
+"""Many robots in one process: N independent VNCs trained against N plants, stepped together.
 
 For seeds and sweeps. Each robot is the paper's closed loop of section 4 (the VNC of section 3.1
 learning through eqs. (12)-(20) while it drives eq. (27)); the batch only changes how the loops are run:
@@ -8,9 +8,10 @@ learning through eqs. (12)-(20) while it drives eq. (27)); the batch only change
   compiled `_step_one` as a single `VNC` (kernel "compiled"), so a member's weights and torques equal
   that VNC's bit for bit; members may differ in seed and in any setting but the network sizes.
 - `NominalBatch`: N copies of `wmr_sim.nominal_plant.NominalPlant` (eq. (7) integrated by RK4 with the
-  torques held over Δ), vectorised over the batch: numpy (``backend="numpy"``) or a compiled loop
-  (``"numba"``, the default: at N ≤ 64 numpy's per-call cost outweighs the arithmetic). The velocities
-  follow the same arithmetic as `NominalPlant`, so they agree to rounding of cos/sin in the pose only.
+  torques held over Δ), vectorised over the batch: numpy (``backend="numpy"``, `rk4_step_arrays`) or a
+  compiled loop (``"numba"``, the default: at N ≤ 64 numpy's per-call cost outweighs the arithmetic; it
+  compiles `NominalPlant`'s own `rk4_step`). Both run `NominalPlant`'s arithmetic, so the velocities agree
+  with it bit for bit; the pose may differ by the rounding of numpy's cos/sin against the math library's.
 - `MujocoBatch`: N MuJoCo robots sharing one `MjModel` (set up by `wmr_sim.plant.Plant`, so the same
   physics, friction and slope), one `MjData` each, stepped by `mj_step` in a loop: the same calls as
   `Plant.step`, so a member's trajectory equals a single `Plant`'s bit for bit. (`mujoco.rollout` was
@@ -25,7 +26,6 @@ resolution, timed and random pushes, payload changes) are not supported in a bat
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -36,6 +36,7 @@ from controllers import vnc_kernel as K
 from controllers.nominal import NominalModel
 from controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig
 from wmr_sim.metrics import rms_tracking
+from wmr_sim.nominal_plant import rk4_step, rk4_step_arrays
 from wmr_sim.params import TABLE1, RobotParams
 
 _QUANTITY = {
@@ -50,7 +51,8 @@ class BatchedVNC:
     Args:
         configs: one `VNCConfig` for all members or one per member (equal hidden sizes and `learning`).
         seeds: the members' seeds (their initial weights are those of `VNC(..., rng=default_rng(seed))`).
-        model: the nominal model of eqs. (7)-(11) (default: Table 1, Δ = 0.02 s, B from each config's model_b).
+        dt, params: Δ [s] and the Table 1 parameters of each member's nominal model (eqs. (7)-(11)), whose B
+            follows its config's model_b.
     """
 
     def __init__(
@@ -214,33 +216,15 @@ class BatchedVNC:
 # ------------------------------------------------------------------------------------ nominal plants
 @njit(cache=True)
 def _rk4_batch(s, tl, tr, active, dt, substeps, cv, cw, bu, bw):
-    """`NominalPlant.step` for each active row of s (N, 5) = (v, ω, x, y, θ): eq. (7) and the pose, RK4."""
+    """`NominalPlant.step` for each active row of s (N, 5) = (v, ω, x, y, θ): its `rk4_step`, compiled."""
     h = dt / substeps
-    k = np.empty((4, 5))
-    y = np.empty(5)
     for i in range(s.shape[0]):
         if not active[i]:
             continue
-        a, b = tl[i], tr[i]
+        v, w, x, y, th = s[i, 0], s[i, 1], s[i, 2], s[i, 3], s[i, 4]
         for _ in range(substeps):
-            for st in range(4):
-                if st == 0:
-                    for q in range(5):
-                        y[q] = s[i, q]
-                elif st < 3:
-                    for q in range(5):
-                        y[q] = s[i, q] + 0.5 * h * k[st - 1, q]
-                else:
-                    for q in range(5):
-                        y[q] = s[i, q] + h * k[2, q]
-                v, w, th = y[0], y[1], y[4]
-                k[st, 0] = cv * w * w + bu * (a + b)
-                k[st, 1] = -cw * w * v + bw * (b - a)
-                k[st, 2] = v * math.cos(th)
-                k[st, 3] = v * math.sin(th)
-                k[st, 4] = w
-            for q in range(5):
-                s[i, q] = s[i, q] + (h / 6.0) * (k[0, q] + 2.0 * k[1, q] + 2.0 * k[2, q] + k[3, q])
+            v, w, x, y, th = rk4_step(v, w, x, y, th, tl[i], tr[i], h, cv, cw, bu, bw)
+        s[i, 0], s[i, 1], s[i, 2], s[i, 3], s[i, 4] = v, w, x, y, th
 
 
 class NominalBatch:
@@ -266,8 +250,7 @@ class NominalBatch:
             raise ValueError(f"NominalBatch substeps must be a positive integer, got {substeps!r}")
         self.n, self.dt, self.params, self.backend = n, float(dt), params, backend
         self.torque_limit, self.substeps = float(torque_limit), substeps
-        p = params
-        self._c = (p.mc * p.d / p.M11, p.mc * p.d / p.M22, 1.0 / (p.r * p.M11), p.b / (p.r * p.M22))
+        self._c = params.eq7_coefficients()
         self.s = np.zeros((n, 5))
         """The states (N, 5): v, ω, x, y, θ."""
         self.applied = np.zeros((n, 2))
@@ -300,21 +283,10 @@ class NominalBatch:
         cv, cw, bu, bw = self._c
         tl, tr = self.applied[:, 0], self.applied[:, 1]
         h = self.dt / self.substeps
-
-        def deriv(y):
-            v, w, th = y[:, 0], y[:, 1], y[:, 4]
-            return np.stack(
-                (cv * w * w + bu * (tl + tr), -cw * w * v + bw * (tr - tl), v * np.cos(th), v * np.sin(th), w),
-                axis=1,
-            )
-
-        s = self.s
+        v, w, x, y, th = self.s.T
         for _ in range(self.substeps):
-            k1 = deriv(s)
-            k2 = deriv(s + 0.5 * h * k1)
-            k3 = deriv(s + 0.5 * h * k2)
-            k4 = deriv(s + h * k3)
-            s = s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            v, w, x, y, th = rk4_step_arrays(v, w, x, y, th, tl, tr, h, cv, cw, bu, bw)
+        s = np.stack((v, w, x, y, th), axis=1)
         self.s[active] = s[active]
 
     def encoder_velocity(self) -> np.ndarray:
@@ -350,7 +322,11 @@ batch supports these; any other field away from its default acts per step in `Pl
 
 
 class MujocoBatch:
-    """N MuJoCo robots of one `PlantConfig`: one shared model, one MjData each, the calls of `Plant.step`."""
+    """N MuJoCo robots of one `PlantConfig`: one shared model, one MjData each, the calls of `Plant.step`.
+
+    The readings are `wmr_sim.plant`'s readers (`read_wheel_rates`, `read_true_velocity`, `read_tilt`) on each
+    MjData, with the ids of the `Plant` that set the model up, so they are `Plant`'s readings.
+    """
 
     def __init__(self, n: int, config=None, *, params: RobotParams = TABLE1, model_path=None) -> None:
         import mujoco
@@ -373,8 +349,7 @@ class MujocoBatch:
         self.model = self.plant.model
         self.dt, self.n_substeps = self.plant.dt, self.plant.n_substeps
         self.datas = [mujoco.MjData(self.model) for _ in range(n)]
-        p = self.plant
-        self._ids = (p._wdl, p._wdr, p._actuators[0], p._actuators[1], p._chassis, p._root_dof)
+        self.ids = self.plant.ids
         self._R = np.zeros((n, 2))
         self._R_true = np.zeros((n, 2))
         self._faults: dict[int, str] = {}
@@ -395,24 +370,24 @@ class MujocoBatch:
         self._read()
 
     def _read(self) -> None:
-        wdl, wdr, _, _, ch, a = self._ids
-        r, b = self.params.r, self.params.b
+        from wmr_sim.plant import read_true_velocity, read_wheel_rates, wheel_twist
+
+        ids, r, b = self.ids, self.params.r, self.params.b
         for i, d in enumerate(self.datas):
-            qv = d.qvel
-            wl, wr = float(qv[wdl]), float(qv[wdr])
-            self._R[i, 0], self._R[i, 1] = 0.5 * r * (wr + wl), 0.5 * r * (wr - wl) / b
-            xm = d.xmat[ch]
-            self._R_true[i, 0] = xm[0] * qv[a] + xm[3] * qv[a + 1] + xm[6] * qv[a + 2]
-            self._R_true[i, 1] = qv[a + 5]
+            wl, wr = read_wheel_rates(d, ids)
+            self._R[i] = wheel_twist(wl, wr, r, b)
+            self._R_true[i] = read_true_velocity(d, ids)
 
     def step(self, torques: np.ndarray, active: np.ndarray | None = None) -> None:
         """Apply torques (N, 2) for one Δ to each active robot; a robot that warns or tips over is recorded in
         `faults()` and stops."""
         from wmr_sim.episodes import TIP_ANGLE
+        from wmr_sim.plant import read_tilt
 
         mj, m, k = self._mj, self.model, self.n_substeps
         lim = self.config.torque_limit
-        _, _, al, ar, ch, _ = self._ids
+        ids = self.ids
+        al, ar = ids.actuators
         u = np.clip(torques, -lim, lim)
         if not np.isfinite(u).all():
             raise ValueError("wheel torques must be finite")
@@ -424,7 +399,7 @@ class MujocoBatch:
             mj.mj_step(m, d, nstep=k)
             if d.warning.number.any():
                 self._faults[i] = f"MuJoCo warning in control step {self.n_steps + 1}"
-            elif math.acos(max(-1.0, min(1.0, float(d.xmat[ch][8])))) > TIP_ANGLE:
+            elif read_tilt(d, ids) > TIP_ANGLE:
                 self._faults[i] = f"the robot tipped over at step {self.n_steps + 1}"
         self.n_steps += 1
         self._read()

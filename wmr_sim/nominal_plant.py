@@ -3,19 +3,68 @@
 The paper allows training against the model itself; it is fast and free of friction, contact and
 caster effects, so it isolates the learning algorithm from sim-to-model mismatch. It integrates
 
-    v̇ = ( m_c d ω²  + (τ_l + τ_r)/r ) / M11,    ω̇ = (−m_c d ω v + b (τ_r − τ_l)/r ) / M22,
+    v̇ = cv ω² + bu (τ_l + τ_r),    ω̇ = −cw ω v + bw (τ_r − τ_l),    (eq. (7), `eq7_rates`)
     ẋ = v cos θ,  ẏ = v sin θ,  θ̇ = ω
 
-with classical Runge-Kutta (RK4) over `substeps` sub-intervals of Δ, the torques held constant (a
-zero-order hold, as a motor driver does). It offers the same reading interface as `wmr_sim.plant.Plant`.
-It does not import the controllers' copy of the model: the two are independent implementations.
+with the constants of `RobotParams.eq7_coefficients`, by classical Runge-Kutta (RK4, `rk4_step`) over
+`substeps` sub-intervals of Δ, the torques held constant (a zero-order hold, as a motor driver does). It
+offers the same reading interface as `wmr_sim.plant.Plant`.
+
+Eq. (7) itself is the controllers' `controllers.nominal.model_rates` (one copy of the formula: this plant is
+the model the VNC assumes, integrated in continuous time instead of linearised and discretised); `rk4_step`
+is the one copy of the integration: plain Python here, compiled by numba into `wmr_sim.batched`'s loop over
+N robots, and `rk4_step_arrays` (the same source with numpy's cos and sin) steps N robots as arrays.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+from numba.extending import register_jitable
+
+from controllers.nominal import model_rates as eq7_rates
 from wmr_sim.params import TABLE1, RobotParams
+
+
+def _rk4_with(cos, sin):
+    """`rk4_step` written once for any cos and sin: math's for floats (and numba), numpy's for arrays."""
+
+    def rk4_step(v, w, x, y, th, tl, tr, h, cv, cw, bu, bw):
+        """One classical RK4 step of length h of eq. (7) and the pose (ẋ, ẏ, θ̇) = (v cos θ, v sin θ, ω).
+
+        The torques (τ_l, τ_r) are held over the step. Returns the new (v, ω, x, y, θ).
+        """
+        hh = 0.5 * h
+        dv1, dw1 = eq7_rates(v, w, tl, tr, cv, cw, bu, bw)
+        dx1, dy1 = v * cos(th), v * sin(th)
+        v2, w2, th2 = v + hh * dv1, w + hh * dw1, th + hh * w
+        dv2, dw2 = eq7_rates(v2, w2, tl, tr, cv, cw, bu, bw)
+        dx2, dy2 = v2 * cos(th2), v2 * sin(th2)
+        v3, w3, th3 = v + hh * dv2, w + hh * dw2, th + hh * w2
+        dv3, dw3 = eq7_rates(v3, w3, tl, tr, cv, cw, bu, bw)
+        dx3, dy3 = v3 * cos(th3), v3 * sin(th3)
+        v4, w4, th4 = v + h * dv3, w + h * dw3, th + h * w3
+        dv4, dw4 = eq7_rates(v4, w4, tl, tr, cv, cw, bu, bw)
+        dx4, dy4 = v4 * cos(th4), v4 * sin(th4)
+        h6 = h / 6.0
+        return (
+            v + h6 * (dv1 + 2.0 * dv2 + 2.0 * dv3 + dv4),
+            w + h6 * (dw1 + 2.0 * dw2 + 2.0 * dw3 + dw4),
+            x + h6 * (dx1 + 2.0 * dx2 + 2.0 * dx3 + dx4),
+            y + h6 * (dy1 + 2.0 * dy2 + 2.0 * dy3 + dy4),
+            th + h6 * (w + 2.0 * w2 + 2.0 * w3 + w4),
+        )
+
+    return rk4_step
+
+
+rk4_step = register_jitable(_rk4_with(math.cos, math.sin))
+"""`_rk4_with`'s step on floats: called from Python by `NominalPlant`, compiled by numba into `wmr_sim.batched`
+(numba's cache does not follow this file: after editing it, delete ``wmr_sim/__pycache__/*.nbi``/``*.nbc``)."""
+
+rk4_step_arrays = _rk4_with(np.cos, np.sin)
+"""The same step on numpy arrays of N robots (elementwise; cos and sin from numpy)."""
 
 
 class NominalPlant:
@@ -37,11 +86,7 @@ class NominalPlant:
         self.params = params
         self.torque_limit = float(torque_limit)
         self.substeps = substeps
-        p = params
-        self._cv = p.mc * p.d / p.M11
-        self._cw = p.mc * p.d / p.M22
-        self._bu = 1.0 / (p.r * p.M11)
-        self._bw = p.b / (p.r * p.M22)
+        self._coefficients = params.eq7_coefficients()
         self.reset()
 
     def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
@@ -53,16 +98,6 @@ class NominalPlant:
         self.n_steps = 0
         self.time = 0.0
 
-    def _deriv(self, s, tl: float, tr: float):
-        v, w, _, _, th = s
-        return (
-            self._cv * w * w + self._bu * (tl + tr),
-            -self._cw * w * v + self._bw * (tr - tl),
-            v * math.cos(th),
-            v * math.sin(th),
-            w,
-        )
-
     def step(self, torques) -> None:
         tl, tr = float(torques[0]), float(torques[1])
         if not (math.isfinite(tl) and math.isfinite(tr)):
@@ -71,17 +106,11 @@ class NominalPlant:
         tl, tr = min(max(tl, -lim), lim), min(max(tr, -lim), lim)
         self._applied = (tl, tr)
         h = self.dt / self.substeps
-        s = self._s
+        cv, cw, bu, bw = self._coefficients
+        v, w, x, y, th = self._s
         for _ in range(self.substeps):
-            k1 = self._deriv(s, tl, tr)
-            k2 = self._deriv([a + 0.5 * h * b for a, b in zip(s, k1, strict=True)], tl, tr)
-            k3 = self._deriv([a + 0.5 * h * b for a, b in zip(s, k2, strict=True)], tl, tr)
-            k4 = self._deriv([a + h * b for a, b in zip(s, k3, strict=True)], tl, tr)
-            s = [
-                a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)
-            ]
-        self._s = s
+            v, w, x, y, th = rk4_step(v, w, x, y, th, tl, tr, h, cv, cw, bu, bw)
+        self._s = [v, w, x, y, th]
         self.n_steps += 1
         self.time = self.n_steps * self.dt
 
@@ -106,8 +135,6 @@ class NominalPlant:
 
     def body_poses(self):
         """The chassis frame (P at axle height r, heading θ) as the only body: positions (1, 3), quaternions (1, 4)."""
-        import numpy as np
-
         x, y, th = self._s[2], self._s[3], self._s[4]
         return (np.array([[x, y, self.params.r]]), np.array([[math.cos(0.5 * th), 0.0, 0.0, math.sin(0.5 * th)]]))
 

@@ -4,7 +4,7 @@ This module imports nothing heavy (no mujoco, no numpy) so that both the simulat
 controllers (`controllers`, which must never import MuJoCo) can share one source for each number.
 
 Symbols follow the paper (Lin & Yang, Automatica 2008, Table 1 and eq. (1)); the yaw inertia ``I``
-that eq. (1) uses but never defines is settled in DESIGN.md section 2.
+that eq. (1) uses but never defines is settled in docs/design.md §2.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ class RobotParams:
     def I(self) -> float:  # noqa: E743  (the paper's symbol)
         """Total yaw inertia about P used in M22: I = Ic + mc d^2 + 2 mw b^2 + 2 Im [kg m^2].
 
-        The paper uses ``I`` in M(q) of eq. (1) without defining it; DESIGN.md section 2 settles it by the
+        The paper uses ``I`` in M(q) of eq. (1) without defining it; docs/design.md §2 settles it by the
         convention of Yun & Yamamoto (1993).
         """
         return self.Ic + self.mc * self.d**2 + 2.0 * self.mw * self.b**2 + 2.0 * self.Im
@@ -71,10 +71,20 @@ class RobotParams:
         """M22 = I + 2 b^2 Iw / r^2 [kg m^2], the (2,2) entry of M of eq. (1)."""
         return self.I + 2.0 * self.b**2 * self.Iw / self.r**2
 
-    @property
-    def M(self) -> tuple[tuple[float, float], tuple[float, float]]:
-        """The (constant, diagonal) inertia matrix M of eq. (1), as nested tuples."""
-        return ((self.M11, 0.0), (0.0, self.M22))
+    def eq7_coefficients(self, b_scale: float = 1.0) -> tuple[float, float, float, float]:
+        """The four constants of eq. (7), Ṙ = −M⁻¹C R + M⁻¹B u, for B = (b_scale/r)[[1, 1], [−b, b]].
+
+        Returns (cv, cw, bu, bw) = (m_c d / M11, m_c d / M22, b_scale / (r M11), b_scale b / (r M22)), so that
+        v̇ = cv ω² + bu (τ_l + τ_r) and ω̇ = −cw ω v + bw (τ_r − τ_l). b_scale is 1 for the physical input
+        matrix and 2 for the paper's literal one (docs/design.md §2). The nominal plant and the controllers'
+        model both take their constants from here.
+        """
+        return (
+            self.mc * self.d / self.M11,
+            self.mc * self.d / self.M22,
+            b_scale / (self.r * self.M11),
+            b_scale * self.b / (self.r * self.M22),
+        )
 
 
 TABLE1 = RobotParams()

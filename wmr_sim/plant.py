@@ -13,13 +13,14 @@ State is read by name; ids are looked up once. It never imports a controller.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from wmr_sim.params import TABLE1, RobotParams
+from wmr_sim.plant_config import PlantConfig, substeps_for
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 """The folder holding `wmr.xml` and `scene.xml`."""
@@ -28,109 +29,59 @@ DEFAULT_SCENE = MODELS_DIR / "scene.xml"
 
 _TORQUE_LIMIT_NAME = ("left_motor", "right_motor")
 
-PHYSICS_TIMESTEP = 0.002
-"""The MJCF's `<option timestep>` [s]; `Plant` checks Δ against the loaded model's own value as well."""
-
 
 @dataclass(frozen=True)
-class PlantConfig:
-    """Settings of the MuJoCo plant. Defaults are the nominal robot of models/README.md.
+class RobotIds:
+    """Where the robot's state lives in MuJoCo's arrays, looked up by name once (`Plant.ids`)."""
 
-    The friction terms are what the nominal model of eq. (7) leaves out (F in eq. (1)); slope brings in
-    G; payload changes the mass and inertia the controller's model assumes.
+    root_qpos: int
+    """qpos address of the free joint "root": P's position (x, y, z), then the quaternion (w, x, y, z)."""
+    root_dof: int
+    """qvel address of "root": the linear velocity (world frame), then the angular velocity (body frame)."""
+    wheel_dof: tuple[int, int]
+    """qvel addresses of the left and right rear-wheel hinges."""
+    actuators: tuple[int, int]
+    """The left and right wheel motors."""
+    chassis: int
+    """The chassis body."""
+
+
+# ------------------------------------------------------------------------------ readers of (data, ids)
+# One copy of each reading, shared by `Plant` and `wmr_sim.batched.MujocoBatch` (N MjData of one model).
+def read_wheel_rates(data, ids: RobotIds) -> tuple[float, float]:
+    """(φ̇_l, φ̇_r) [rad/s] of the rear wheels as simulated: what an ideal encoder reads."""
+    qv = data.qvel
+    return float(qv[ids.wheel_dof[0]]), float(qv[ids.wheel_dof[1]])
+
+
+def wheel_twist(phi_l: float, phi_r: float, r: float, b: float) -> tuple[float, float]:
+    """(v, ω) of P from the rear wheels: v = r(φ̇_r + φ̇_l)/2, ω = r(φ̇_r − φ̇_l)/(2b).
+
+    The same map turns the wheels' angle increments over a period into P's distance and heading change.
     """
+    return 0.5 * r * (phi_r + phi_l), 0.5 * r * (phi_r - phi_l) / b
 
-    dt: float = 0.02
-    """Sampling period Δ [s]; must be a whole multiple of the physics timestep (2 ms, `PHYSICS_TIMESTEP`)."""
-    floor_friction: float = 1.0
-    """Sliding friction coefficient of every wheel-floor contact (the floor has contact priority)."""
-    wheel_damping: float = 0.02
-    """Viscous damping of each rear-wheel bearing [N m s/rad]."""
-    wheel_frictionloss: float = 0.05
-    """Coulomb friction (MuJoCo frictionloss) of each rear-wheel bearing [N m]."""
-    caster_swivel_damping: float = 0.01
-    """Viscous damping of each caster's swivel hinge [N m s/rad]."""
-    caster_wheel_damping: float = 0.001
-    """Viscous damping of each caster wheel's axle [N m s/rad]."""
-    payload_mass: float = 0.0
-    """Extra mass carried on the chassis [kg] (0: none)."""
-    payload_pos: tuple[float, float, float] = (0.1, 0.0, 0.2)
-    """Payload centre of mass in P's frame (x forward, y left, z up) [m]."""
-    slope: float = 0.0
-    """Floor slope [rad]: the floor rises toward world +x (gravity tilted, the floor stays the plane z=0)."""
-    torque_limit: float = 40.0
-    """Saturation of each wheel motor [N m] (actuator ctrlrange)."""
-    # ---- faults (issue 9; all off by default) ----
-    encoder_noise: float = 0.0
-    """Standard deviation of Gaussian noise on each wheel-rate reading [rad/s]."""
-    encoder_dropout: float = 0.0
-    """Probability per reading that an encoder repeats its previous value (a missed sample)."""
-    fault_seed: int = 0
-    """Seed of the encoder faults' random numbers (re-seeded at every reset, so episodes repeat exactly)."""
-    slip_patch: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.1)
-    """A low-friction floor patch (centre x, centre y, half length x, half width y [m], friction); no patch
-    while the half sizes are 0."""
-    payload_change: tuple[float, float] = (-1.0, 0.0)
-    """(time [s], mass [kg]): the payload mass jumps to `mass` at `time` (off while time < 0)."""
-    push: tuple[float, float, float, float, float] = (-1.0, 0.0, 0.0, 0.0, 0.0)
-    """(time [s], duration [s], force x, force y [N, world], yaw torque [N m]) on the chassis (off while time < 0)."""
-    random_push: tuple[float, float, float, float] = (0.0, 0.1, 0.0, 0.0)
-    """Random impulses (τ_d of eq. (1)): (rate [1/s], duration [s], max lateral force [N], max yaw torque [N m]).
-    Pushes start at random control steps (probability rate·Δ each), sideways in the chassis frame with a force
-    and a yaw torque drawn uniformly from ±max; seeded by `fault_seed`. Off while the rate is 0."""
-    # ---- sensing and geometry errors (issue 7) ----
-    encoder_resolution: int = 0
-    """Encoder counts per wheel revolution (0: ideal). Rates and odometry then come from whole counts over
-    each period (quantisation: odometry drifts)."""
-    wheel_radius_error: float = 0.0
-    """Relative error of the physical rear-wheel radius: the collision spheres have radius r (1 + error) while
-    the encoders, odometry and every controller's model assume r of Table 1."""
 
-    def __post_init__(self) -> None:
-        _check_finite_range("dt", self.dt, 1e-4, 1.0)
-        substeps_for(self.dt, PHYSICS_TIMESTEP)  # checked here too, so bad settings fail before any work
-        _check_finite_range("floor_friction", self.floor_friction, 0.0, 10.0)
-        _check_finite_range("wheel_damping", self.wheel_damping, 0.0, 100.0)
-        _check_finite_range("wheel_frictionloss", self.wheel_frictionloss, 0.0, 100.0)
-        _check_finite_range("caster_swivel_damping", self.caster_swivel_damping, 0.0, 100.0)
-        _check_finite_range("caster_wheel_damping", self.caster_wheel_damping, 0.0, 100.0)
-        _check_finite_range("payload_mass", self.payload_mass, 0.0, 1000.0)
-        _check_finite_range("slope", self.slope, -0.5, 0.5)
-        _check_finite_range("torque_limit", self.torque_limit, 0.0, 1000.0)
-        _check_finite_range("encoder_noise", self.encoder_noise, 0.0, 100.0)
-        _check_finite_range("encoder_dropout", self.encoder_dropout, 0.0, 1.0)
-        _check_finite_range("wheel_radius_error", self.wheel_radius_error, -0.2, 0.2)
-        res = self.encoder_resolution
-        if isinstance(res, bool) or not isinstance(res, int) or not 0 <= res <= 10_000_000:
-            raise ValueError(
-                f"PlantConfig.encoder_resolution must be an integer in [0, 10000000] counts/rev, got {res!r}"
-            )
-        if len(self.random_push) != 4:
-            raise ValueError(f"PlantConfig.random_push must have 4 entries, got {self.random_push!r}")
-        for i, (v, hi) in enumerate(zip(self.random_push, (1000.0, 100.0, 1e5, 1e5), strict=True)):
-            _check_finite_range(f"random_push[{i}]", v, 0.0, hi)
-        if isinstance(self.fault_seed, bool) or not isinstance(self.fault_seed, int) or self.fault_seed < 0:
-            raise ValueError(f"PlantConfig.fault_seed must be an integer >= 0, got {self.fault_seed!r}")
-        for name, n in (("slip_patch", 5), ("payload_change", 2), ("push", 5)):
-            vals = getattr(self, name)
-            if len(vals) != n:
-                raise ValueError(f"PlantConfig.{name} must have {n} entries, got {vals!r}")
-            for i, v in enumerate(vals):
-                _check_finite_range(f"{name}[{i}]", v, -1e4, 1e4)
-        _check_finite_range("slip_patch[4] (friction)", self.slip_patch[4], 0.0, 10.0)
-        _check_finite_range("payload_change[1] (mass)", self.payload_change[1], 0.0, 1000.0)
-        _check_finite_range("push[1] (duration)", self.push[1], 0.0, 1e4)
-        if len(self.payload_pos) != 3:
-            raise ValueError(f"PlantConfig.payload_pos must have 3 entries (x, y, z), got {self.payload_pos!r}")
-        for i, value in enumerate(self.payload_pos):
-            _check_finite_range(f"payload_pos[{i}]", value, -2.0, 2.0)
+def read_true_velocity(data, ids: RobotIds) -> tuple[float, float]:
+    """Ground truth (v, ω) of P: forward speed along the chassis x axis, yaw rate about its z axis."""
+    a = ids.root_dof
+    qv = data.qvel
+    xm = data.xmat[ids.chassis]  # row-major 3x3 body-to-world rotation
+    v = xm[0] * qv[a] + xm[3] * qv[a + 1] + xm[6] * qv[a + 2]
+    return float(v), float(qv[a + 5])  # free-joint angular velocity is in the body frame
 
-    def to_dict(self) -> dict:
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in fields(cls))
+def read_true_pose(data, ids: RobotIds) -> tuple[float, float, float]:
+    """Ground truth (x, y, θ) of P; θ is the yaw of the chassis, in (−π, π]."""
+    a = ids.root_qpos
+    q = data.qpos
+    return float(q[a]), float(q[a + 1]), _yaw(*q[a + 3 : a + 7])
+
+
+def read_tilt(data, ids: RobotIds) -> float:
+    """Angle between the chassis z axis and the floor normal (world z) [rad]; tipping over shows here."""
+    zz = float(data.xmat[ids.chassis][8])
+    return math.acos(max(-1.0, min(1.0, zz)))
 
 
 class PlantWarning(RuntimeError):
@@ -139,24 +90,6 @@ class PlantWarning(RuntimeError):
     def __init__(self, step: int, warnings: dict[str, int]) -> None:
         self.step, self.warnings = step, warnings
         super().__init__(f"MuJoCo warning in control step {step}: {warnings}")
-
-
-def _check_finite_range(name: str, value: float, lo: float, hi: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ValueError(f"PlantConfig.{name} must be a finite number, got {value!r}")
-    if not lo <= value <= hi:
-        raise ValueError(f"PlantConfig.{name} = {value!r} is outside the allowed range [{lo}, {hi}]")
-
-
-def substeps_for(dt: float, timestep: float) -> int:
-    """Number of physics steps in one sampling period; raises if Δ is not a whole multiple of the timestep."""
-    k = round(dt / timestep)
-    if k < 1 or abs(k * timestep - dt) > 1e-9 * max(1.0, dt):
-        raise ValueError(
-            f"sampling period dt = {dt!r} s is not a whole multiple of the physics timestep {timestep!r} s "
-            f"(allowed: k x {timestep} s for an integer k >= 1)"
-        )
-    return k
 
 
 class Plant:
@@ -201,28 +134,33 @@ class Plant:
                 raise ValueError(f"the MJCF model has no joint named {n!r}")
             return i
 
-        self._root = jid("root")
-        self._root_qpos = int(m.jnt_qposadr[self._root])
-        self._root_dof = int(m.jnt_dofadr[self._root])
-        self._wheel_joints = (jid("left_wheel"), jid("right_wheel"))
-        self._wheel_qpos = np.array([m.jnt_qposadr[j] for j in self._wheel_joints])
+        root = jid("root")
+        wheel_joints = (jid("left_wheel"), jid("right_wheel"))
+        self._wheel_qpos = np.array([m.jnt_qposadr[j] for j in wheel_joints])
         self._wql, self._wqr = (int(i) for i in self._wheel_qpos)
-        self._wdl, self._wdr = (int(m.jnt_dofadr[j]) for j in self._wheel_joints)
-        self._wheel_dof = np.array([m.jnt_dofadr[j] for j in self._wheel_joints])
+        self._wheel_dof = np.array([m.jnt_dofadr[j] for j in wheel_joints])
         self._swivel_dof = np.array([m.jnt_dofadr[jid(f"{s}_caster_swivel")] for s in ("left", "right")])
         self._caster_wheel_dof = np.array([m.jnt_dofadr[jid(f"{s}_caster_wheel")] for s in ("left", "right")])
-        self._actuators = []
+        actuators = []
         for n in _TORQUE_LIMIT_NAME:
             i = mujoco.mj_name2id(m, name.mjOBJ_ACTUATOR, n)
             if i < 0:
                 raise ValueError(f"the MJCF model has no actuator named {n!r}")
-            self._actuators.append(i)
+            actuators.append(i)
         self._floor = mujoco.mj_name2id(m, name.mjOBJ_GEOM, "floor")
         self._patch = mujoco.mj_name2id(m, name.mjOBJ_GEOM, "slip_patch")
         self._payload = mujoco.mj_name2id(m, name.mjOBJ_BODY, "payload")
-        self._chassis = mujoco.mj_name2id(m, name.mjOBJ_BODY, "chassis")
-        if min(self._floor, self._payload, self._chassis) < 0:
+        chassis = mujoco.mj_name2id(m, name.mjOBJ_BODY, "chassis")
+        if min(self._floor, self._payload, chassis) < 0:
             raise ValueError("the MJCF model must name a geom 'floor' and bodies 'chassis' and 'payload'")
+        self.ids = RobotIds(
+            root_qpos=int(m.jnt_qposadr[root]),
+            root_dof=int(m.jnt_dofadr[root]),
+            wheel_dof=(int(m.jnt_dofadr[wheel_joints[0]]), int(m.jnt_dofadr[wheel_joints[1]])),
+            actuators=(actuators[0], actuators[1]),
+            chassis=chassis,
+        )
+        """The ids the readers (`read_true_velocity`, ...) and `wmr_sim.batched.MujocoBatch` use."""
         self._wheel_geoms = [mujoco.mj_name2id(m, name.mjOBJ_GEOM, f"{s}_wheel_collision") for s in ("left", "right")]
 
     def _apply_config(self) -> None:
@@ -233,7 +171,7 @@ class Plant:
         m.dof_frictionloss[self._wheel_dof] = c.wheel_frictionloss
         m.dof_damping[self._swivel_dof] = c.caster_swivel_damping
         m.dof_damping[self._caster_wheel_dof] = c.caster_wheel_damping
-        for a in self._actuators:
+        for a in self.ids.actuators:
             m.actuator_ctrlrange[a] = (-c.torque_limit, c.torque_limit)
         # Payload: a point-like box of 0.2 m side at payload_pos (its own inertia keeps MuJoCo's checks happy).
         mp = c.payload_mass
@@ -268,11 +206,11 @@ class Plant:
         mujoco.mj_step(m, d, nstep=int(round(0.5 / m.opt.timestep)))
         m.opt.gravity[:] = g
         q = d.qpos.copy()
-        self._rest_z = float(q[self._root_qpos + 2])
+        a = self.ids.root_qpos
+        self._rest_z = float(q[a + 2])
         # keep the settled pitch/roll, drop any yaw so reset() can impose its own heading
-        w, x, y, z = q[self._root_qpos + 3 : self._root_qpos + 7]
-        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        self._rest_quat = _quat_mul(_yaw_quat(-yaw), (w, x, y, z))
+        w, x, y, z = q[a + 3 : a + 7]
+        self._rest_quat = _quat_mul(_yaw_quat(-_yaw(w, x, y, z)), (w, x, y, z))
         self._rest_qpos = q
 
     # ------------------------------------------------------------------------------------- interface
@@ -284,7 +222,7 @@ class Plant:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         d.qpos[:] = self._rest_qpos
-        a = self._root_qpos
+        a = self.ids.root_qpos
         d.qpos[a : a + 3] = (x, y, self._rest_z)
         d.qpos[a + 3 : a + 7] = _quat_mul(_yaw_quat(theta), self._rest_quat)
         d.qpos[self._wheel_qpos] = 0.0
@@ -316,8 +254,9 @@ class Plant:
         tl = min(max(tl, -lim), lim)
         tr = min(max(tr, -lim), lim)
         d = self.data
-        d.ctrl[self._actuators[0]] = tl
-        d.ctrl[self._actuators[1]] = tr
+        al, ar = self.ids.actuators
+        d.ctrl[al] = tl
+        d.ctrl[ar] = tr
         self._applied = (tl, tr)
         if self._timed_faults:
             self._timed_fault_updates()
@@ -345,12 +284,12 @@ class Plant:
         if rate > 0:
             if t >= self._push_until - 1e-12 and self._push_rng.random() < rate * self.dt:
                 f, tq = self._push_rng.uniform(-1.0, 1.0, 2) * (fmax, tmax)
-                xm = self.data.xmat[self._chassis]  # the chassis y axis in world: column 1 of the rotation
+                xm = self.data.xmat[self.ids.chassis]  # the chassis y axis in world: column 1 of the rotation
                 self._push_until = t + rdur
                 self._push_wrench = (f * xm[1], f * xm[4], 0.0, 0.0, 0.0, tq)
             if t < self._push_until - 1e-12:
                 wrench = tuple(a + b for a, b in zip(wrench, self._push_wrench, strict=True))
-        self.data.xfrc_applied[self._chassis] = wrench
+        self.data.xfrc_applied[self.ids.chassis] = wrench
 
     def _update_odometry(self) -> None:
         """Dead reckoning from the encoder angles over one period (exact for a constant-curvature arc)."""
@@ -364,9 +303,7 @@ class Plant:
         self._last_wheel_angle = (al, ar)
         if counts > 0:  # the rates such an encoder reports: counts over the last period
             self._count_rates = (dphi_l / self.dt, dphi_r / self.dt)
-        r, b = self.params.r, self.params.b
-        ds = 0.5 * r * (dphi_r + dphi_l)
-        dth = 0.5 * r * (dphi_r - dphi_l) / b
+        ds, dth = wheel_twist(dphi_l, dphi_r, self.params.r, self.params.b)
         x, y, th = self._odom
         mid = th + 0.5 * dth
         self._odom = (x + ds * math.cos(mid), y + ds * math.sin(mid), th + dth)
@@ -383,8 +320,7 @@ class Plant:
 
     def wheel_rates(self) -> tuple[float, float]:
         """Encoder reading: (φ̇_l, φ̇_r) [rad/s], positive forward (with the configured encoder faults)."""
-        q = self.data.qvel
-        rates = float(q[self._wdl]), float(q[self._wdr])
+        rates = read_wheel_rates(self.data, self.ids)
         if self._faulty_encoders:
             c = self.config
             if c.encoder_resolution > 0:  # counts over the last period instead of the instantaneous rate
@@ -398,8 +334,7 @@ class Plant:
     def encoder_velocity(self) -> tuple[float, float]:
         """(v, ω) of P implied by the encoders: v = r(φ̇_r + φ̇_l)/2, ω = r(φ̇_r − φ̇_l)/(2b)."""
         wl, wr = self.wheel_rates()
-        r, b = self.params.r, self.params.b
-        return 0.5 * r * (wr + wl), 0.5 * r * (wr - wl) / b
+        return wheel_twist(wl, wr, self.params.r, self.params.b)
 
     def odometry_pose(self) -> tuple[float, float, float]:
         """Pose (x, y, θ) of P dead-reckoned from the encoders since the last reset."""
@@ -407,24 +342,15 @@ class Plant:
 
     def true_pose(self) -> tuple[float, float, float]:
         """Ground truth (x, y, θ) of P; θ is the yaw of the chassis (unwrapped only within (−π, π])."""
-        a = self._root_qpos
-        q = self.data.qpos
-        w, x, y, z = q[a + 3 : a + 7]
-        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        return float(q[a]), float(q[a + 1]), yaw
+        return read_true_pose(self.data, self.ids)
 
     def true_velocity(self) -> tuple[float, float]:
         """Ground truth (v, ω) of P: forward speed along the chassis x axis, yaw rate about its z axis."""
-        a = self._root_dof
-        qv = self.data.qvel
-        xm = self.data.xmat[self._chassis]  # row-major 3x3 body-to-world rotation
-        v = xm[0] * qv[a] + xm[3] * qv[a + 1] + xm[6] * qv[a + 2]
-        return float(v), float(qv[a + 5])  # free-joint angular velocity is in the body frame
+        return read_true_velocity(self.data, self.ids)
 
     def tilt(self) -> float:
         """Angle between the chassis z axis and the floor normal (world z) [rad]; tipping over shows here."""
-        zz = float(self.data.xmat[self._chassis][8])
-        return math.acos(max(-1.0, min(1.0, zz)))
+        return read_tilt(self.data, self.ids)
 
     @property
     def body_names(self) -> list[str]:
@@ -448,6 +374,11 @@ class Plant:
             if w.number:
                 out[mujoco.mjtWarning(i).name] = int(w.number)
         return out
+
+
+def _yaw(w: float, x: float, y: float, z: float) -> float:
+    """Yaw [rad] of the unit quaternion (w, x, y, z): the heading of its x axis in the world x-y plane."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def _yaw_quat(theta: float) -> tuple[float, float, float, float]:

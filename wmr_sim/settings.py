@@ -19,7 +19,7 @@ from controllers import POSTURES, PostureName
 from controllers.inverse_model import InverseModelConfig
 from controllers.planner import PlannerConfig
 from controllers.vnc import VNCConfig
-from wmr_sim.plant import PlantConfig
+from wmr_sim.plant_config import PlantConfig
 
 
 class ConfigError(ValueError):

@@ -1,0 +1,28 @@
+"""Shared test helpers: a deadbeat velocity loop on the nominal model (import with `from conftest import ...`)."""
+
+from __future__ import annotations
+
+from wmr_sim.params import TABLE1
+
+
+class Deadbeat:
+    """Inverts the nominal model (Table 1, eq. (7)) over one Δ: the torques that take (v, ω) to R_d in one step,
+
+    M11 (v_d − v)/Δ − m_c d ω² = (τ_l + τ_r)/r,   M22 (ω_d − ω)/Δ + m_c d ω v = b (τ_r − τ_l)/r,
+
+    clipped to ±`limit` N m. On the nominal plant it tracks at the one-step-lag floor (R(n) ≈ R_d(n−1)).
+    """
+
+    def __init__(self, dt: float = 0.02, limit: float = 40.0) -> None:
+        self.dt, self.limit = dt, limit
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, R, R_d):
+        p = TABLE1
+        v, w = R
+        s = p.r * (p.M11 * (R_d[0] - v) / self.dt - p.mc * p.d * w * w)  # τ_l + τ_r
+        d = p.r / p.b * (p.M22 * (R_d[1] - w) / self.dt + p.mc * p.d * w * v)  # τ_r − τ_l
+        lim = self.limit
+        return min(max(0.5 * (s - d), -lim), lim), min(max(0.5 * (s + d), -lim), lim)
