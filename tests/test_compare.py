@@ -20,6 +20,7 @@ from wmr_sim.compare import (
 )
 from wmr_sim.metrics import torque_rate_rms
 
+pytestmark = pytest.mark.slow  # a whole command per module (tens of seconds)
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 

@@ -308,6 +308,7 @@ def _off_data_response(net, X: np.ndarray) -> float:
     return float(np.abs(z[:, 0] - z0[0, 0]).mean())
 
 
+@pytest.mark.slow
 def test_weight_decay_pins_the_directions_the_data_never_excite():
     """The cause of the PNC's seed failures: eq. (27)'s drive excites a few of the 12 / 21 input directions,
     so ε = ½ EᵀE (eq. (24)) leaves the weights along the others at their random initial values, and what

@@ -25,6 +25,7 @@ REPRODUCE_KEYS = [
     "decaying_sine.pnc.rms_cross_track_m", "decaying_sine.fuzzy.rms_cross_track_m",
     "timing.train_wall_s", "timing.plant_only_wall_s",
 ]
+pytestmark = pytest.mark.slow  # a whole command per module (tens of seconds)
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 

@@ -55,6 +55,7 @@ def run(tmp_path_factory):
     return rc, out
 
 
+@pytest.mark.slow
 def test_multi_seed_run_writes_every_claim_over_the_seeds(run):
     rc, out = run
     assert rc == 0
@@ -83,6 +84,7 @@ def test_multi_seed_run_writes_every_claim_over_the_seeds(run):
         assert (out / "figures" / name).read_bytes()[:8] == PNG_MAGIC, name
 
 
+@pytest.mark.slow
 def test_multi_seed_report_has_a_row_per_measure_and_the_verdicts(run):
     _, out = run
     report = (out / "report.md").read_text()
@@ -96,6 +98,7 @@ def test_multi_seed_report_has_a_row_per_measure_and_the_verdicts(run):
     assert report.count("**the claim holds**") == len(CLAIMS)
 
 
+@pytest.mark.slow
 def test_resume_reruns_only_the_unfinished_seed(run, capsys):
     rc, out = run
     before = json.loads((out / "metrics.json").read_text())

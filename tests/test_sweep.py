@@ -50,6 +50,7 @@ def test_cells_dedupe_identical_settings_and_cover_every_combination():
     assert len(sweep_spec.cells(prod)) == 2 * 2 * 2 * 2
 
 
+@pytest.mark.slow
 def test_local_and_ray_backends_give_identical_rows(tmp_path):
     f = tmp_path / "tiny.toml"
     f.write_text(TINY)
@@ -69,6 +70,7 @@ def test_local_and_ray_backends_give_identical_rows(tmp_path):
     assert (out / "figures" / "plant.wheel_damping__eq28.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_interrupt_and_resume_recompute_nothing_done(tmp_path, monkeypatch):
     spec = sweep_spec.parse_sweep(TINY)
     out = tmp_path / "s"
