@@ -279,26 +279,20 @@ def test_nominal_model_predicts_the_frictionless_plant_one_step_ahead():
     res = one_step_errors(PlantConfig(**FRICTION_OFF))
     err, step = res["physical"]
     err_paper, _ = res["paper"]
-    print(
-        f"\nfriction off: step RMS v {step[0]:.3g} m/s, ω {step[1]:.3g} rad/s; "
-        f"physical B error/step {err / step}; paper B {err_paper / step}"
-    )
     assert step[0] > 3e-3 and step[1] > 3e-2  # the drive really excited both velocities
     assert np.all(err < 0.05 * step)
     assert np.all(err_paper > 0.5 * step)  # the literal B: no better than predicting "no change" / 2
 
 
-def test_nominal_model_with_default_friction_is_reported():
-    """Default friction on (F of eq. (1), unmodelled): reported, asserted only loosely.
-
-    Measured ~4 % in v and ~10 % in ω of the step change (the caster swivel damping resists turning),
-    still far better than the paper's B.
+def test_nominal_model_with_default_friction_stays_well_below_the_step_and_the_papers_b():
+    """Default friction on (F of eq. (1), unmodelled): the one-step error stays under a quarter of the step
+    change (measured ~4 % in v and ~10 % in ω: the caster swivel damping resists turning) and under half of
+    the paper's literal B's error — friction is a small term next to the factor 2 of that B.
     """
     from wmr_sim.plant import PlantConfig
 
     res = one_step_errors(PlantConfig())
     err, step = res["physical"]
     err_paper, _ = res["paper"]
-    print(f"\nfriction on: physical B error/step {err / step}; paper B {err_paper / step}")
     assert np.all(err < 0.25 * step)
     assert np.all(err < 0.5 * err_paper)

@@ -21,19 +21,23 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def velocity_figure(R_d: np.ndarray, R: np.ndarray, path: Path, *, title: str, channel: int = 0) -> Path:
-    """Desired against actual velocity (Figs. 8a, 8b: v; 9a: v, 9b: ω) over the steps of a pattern."""
-    fig, ax = plt.subplots(figsize=(7, 3.2))
-    n = np.arange(1, len(R_d) + 1)
-    label = ("v [m/s]", "ω [rad/s]")[channel]
-    ax.plot(n, R_d[:, channel], "-", color="k", lw=1.2, label="desired")
-    ax.plot(n, R[:, channel], "--", color="tab:red", lw=1.0, label="actual")
-    ax.set_xlabel("step i")
-    ax.set_ylabel(label)
+def _finish(fig, ax, path: Path, *, xlabel: str, ylabel: str, title: str) -> Path:
+    """Labels, legend and grid of a time-series panel, then save it."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     return _save(fig, path)
+
+
+def velocity_figure(R_d: np.ndarray, R: np.ndarray, path: Path, *, title: str, channel: int = 0) -> Path:
+    """Desired against actual velocity (Figs. 8a, 8b: v; 9a: v, 9b: ω) over the steps of a pattern."""
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    n = np.arange(1, len(R_d) + 1)
+    ax.plot(n, R_d[:, channel], "-", color="k", lw=1.2, label="desired")
+    ax.plot(n, R[:, channel], "--", color="tab:red", lw=1.0, label="actual")
+    return _finish(fig, ax, path, xlabel="step i", ylabel=("v [m/s]", "ω [rad/s]")[channel], title=title)
 
 
 def commands_figure(
@@ -41,15 +45,9 @@ def commands_figure(
 ) -> Path:
     """PNC command (actual) against the fuzzy controller's (desired) for the same inputs (Figs. 10a, 10b)."""
     fig, ax = plt.subplots(figsize=(7, 3.2))
-    label = ("v_d [m/s]", "ω_d [rad/s]")[channel]
     ax.plot(t, desired[:, channel], "-", color="k", lw=1.2, label="fuzzy (desired)")
     ax.plot(t, actual[:, channel], "--", color="tab:blue", lw=1.0, label="PNC (actual)")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel(label)
-    ax.set_title(title)
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return _finish(fig, ax, path, xlabel="time [s]", ylabel=("v_d [m/s]", "ω_d [rad/s]")[channel], title=title)
 
 
 def drive_figure(episodes: dict, reference: np.ndarray, path: Path, *, title: str) -> Path:

@@ -140,14 +140,18 @@ class Recording:
                 columns=rr.Transform3D.columns(translation=pos, quaternion=xyzw),
             )
 
+    def _episode_start(self, ep, prefix: str, dt: float, model) -> list:
+        """The episode's time columns (step, sim_time), after logging the robot's geometry if a model is given."""
+        t = self._times(len(ep.R_d), dt)
+        if model is not None:
+            self.robot_geometry(model, prefix)
+        return t
+
     def velocity_episode(self, ep, prefix: str, *, dt: float, model=None) -> None:
         """One velocity-loop episode (eq. (27) or (28)): robot poses, velocities, torques, DHP signals."""
         if not self.enabled:
             return
-        n = len(ep.R_d)
-        t = self._times(n, dt)
-        if model is not None:
-            self.robot_geometry(model, prefix)
+        t = self._episode_start(ep, prefix, dt, model)
         self.floor(prefix)
         self._bodies(prefix, ep.detail, t)
         sig = f"{prefix}/signals"
@@ -172,10 +176,8 @@ class Recording:
         """One autonomous drive: the paths, planned positions, the driven and odometry trajectories, signals."""
         if not self.enabled:
             return
+        t = self._episode_start(ep, prefix, dt, model)
         n = len(ep.R_d)
-        t = self._times(n, dt)
-        if model is not None:
-            self.robot_geometry(model, prefix)
         self.floor(prefix, extent=float(np.abs(reference).max()) + 2.0)
         w = f"{prefix}/world"
         self.rec.log(f"{w}/path/reference", rr.LineStrips3D([_xyz(reference)], colors=[[20, 20, 20]]), static=True)
