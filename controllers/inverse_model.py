@@ -157,7 +157,7 @@ def output_jacobian(net: MLP, Xb: np.ndarray, Yb: np.ndarray) -> np.ndarray:
     N = len(Xb)
     J, I1 = net.W1.shape
     K = net.W2.shape[0]
-    slope = (net.b / net.a) * (net.a - Yb[:, 1:]) * (net.a + Yb[:, 1:])  # (N, J)
+    slope = net.hidden_slope(Yb[:, 1:])  # (N, J), the common factor of eqs. (5), (6)
     g = net.c * net.W2[None, :, 1:] * slope[:, None, :]  # (N, K, J)
     d1 = g[:, :, :, None] * Xb[:, None, None, :]  # (N, K, J, I+1), eq. (5)
     d2 = np.zeros((N, K, K, J + 1))

@@ -71,9 +71,9 @@ class MLP:
         return z, xbar, ybar
 
     # -------------------------------------------------------------------------------- sensitivities
-    def _hidden_slope(self, ybar: np.ndarray) -> np.ndarray:
-        """(b/a)(a − ȳ_j)(a + ȳ_j) for j = 1..J: the tanh unit's derivative, the common factor of (5), (6)."""
-        y = ybar[1:]
+    def hidden_slope(self, y: np.ndarray) -> np.ndarray:
+        """(b/a)(a − ȳ_j)(a + ȳ_j) for the hidden outputs ȳ_j (any shape, the bias left out): the tanh unit's
+        derivative, the common factor of eqs. (5), (6)."""
         return (self.b / self.a) * (self.a - y) * (self.a + y)
 
     def sensitivity_output(self, ybar: np.ndarray) -> np.ndarray:
@@ -82,12 +82,12 @@ class MLP:
 
     def sensitivity_hidden(self, xbar: np.ndarray, ybar: np.ndarray) -> np.ndarray:
         """Eq. (5): ∂z̄_k/∂w_ji = (bc/a) w_kj (a − ȳ_j)(a + ȳ_j) x̄_i, shape (K, J, I+1)."""
-        g = self.c * self.W2[:, 1:] * self._hidden_slope(ybar)  # (K, J)
+        g = self.c * self.W2[:, 1:] * self.hidden_slope(ybar[1:])  # (K, J)
         return g[:, :, None] * xbar[None, None, :]
 
     def input_jacobian(self, ybar: np.ndarray) -> np.ndarray:
         """Eq. (6): ∂z̄_k/∂x̄_i for the inputs i = 1..I (the bias left out), shape (K, I)."""
-        g = self.c * self.W2[:, 1:] * self._hidden_slope(ybar)  # (K, J)
+        g = self.c * self.W2[:, 1:] * self.hidden_slope(ybar[1:])  # (K, J)
         return g @ self.W1[:, 1:]
 
     def gradients(self, gz: np.ndarray, xbar: np.ndarray, ybar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -99,7 +99,7 @@ class MLP:
             (dW1 of shape (J, I+1), dW2 of shape (K, J+1)).
         """
         dW2 = gz[:, None] * (self.c * ybar)[None, :]  # eq. (4), weighted by gz_k
-        back = self.c * (gz @ self.W2[:, 1:]) * self._hidden_slope(ybar)  # (J,), eq. (5) without x̄_i
+        back = self.c * (gz @ self.W2[:, 1:]) * self.hidden_slope(ybar[1:])  # (J,), eq. (5) without x̄_i
         dW1 = back[:, None] * xbar[None, :]
         return dW1, dW2
 

@@ -396,8 +396,7 @@ class VNC:
 
         # eq. (18), with ∂u/∂R(n) from the action network's Jacobian eq. (6) before its update
         act = self.action
-        g = act.c * act.W2[:, 1:] * act._hidden_slope(ybar_a)  # (K, J): the common factor of eqs. (5), (6)
-        jin = g @ act.W1[:, 1:3]  # ∂z_k/∂x_i for the inputs v, ω (eq. (6))
+        jin = act.input_jacobian(ybar_a)  # ∂z_k/∂x_i, eq. (6); the inputs v, ω are its first two columns
         sv, sw = float(self._xs[0]), float(self._xs[1])
         d00, d01 = ts * sv * float(jin[0, 0]), ts * sw * float(jin[0, 1])  # ∂u_0/∂v, ∂u_0/∂ω
         d10, d11 = ts * sv * float(jin[1, 0]), ts * sw * float(jin[1, 1])
@@ -405,20 +404,16 @@ class VNC:
         t2 = 0.5 * ew + eta * (a12 * l1 + a22 * l2 + d01 * bl0 + d11 * bl1)
 
         # eq. (14) descent on the action network (eqs. (4), (5) weighted by ∂J/∂z)
-        dz = np.array((dz0, dz1))
-        alpha = self._alpha
-        back = dz @ g
-        act.W1 -= (alpha * back)[:, None] * xbar_a[None, :]
-        act.W2 -= (alpha * act.c) * dz[:, None] * ybar_a[None, :]
+        dW1, dW2 = act.gradients(np.array((dz0, dz1)), xbar_a, ybar_a)
+        act.W1 -= self._alpha * dW1
+        act.W2 -= self._alpha * dW2
 
         # eqs. (19), (20): the shadow critic at [R(n), R_d(n)] tracks λ°(n)
         sc = self.shadow_critic
         lam, xbar_s, ybar_s = sc.forward(x)
-        diff = lam - np.array((t1, t2))
-        beta = self._beta
-        back = sc.c * (diff @ sc.W2[:, 1:]) * sc._hidden_slope(ybar_s)
-        sc.W1 -= (beta * back)[:, None] * xbar_s[None, :]
-        sc.W2 -= (beta * sc.c) * diff[:, None] * ybar_s[None, :]
+        dW1, dW2 = sc.gradients(lam - np.array((t1, t2)), xbar_s, ybar_s)  # eq. (20): (λ − λ°) ∂λ/∂w
+        sc.W1 -= self._beta * dW1
+        sc.W2 -= self._beta * dW2
 
         self.n_updates += 1
         if self.n_updates % self._sync_every == 0:
