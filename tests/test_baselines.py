@@ -8,8 +8,8 @@ from conftest import Deadbeat
 
 from controllers.baselines import KI_RATIO_GRID, KP_GRID, ComputedTorqueLoop, PIGains, PIVelocityLoop
 from wmr_sim import commands as cmd
+from wmr_sim.classic import tune_velocity_baseline
 from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.experiments import tune_velocity_baseline
 from wmr_sim.metrics import one_step_lag_floor
 from wmr_sim.nominal_plant import NominalPlant
 from wmr_sim.params import TABLE1

@@ -4,7 +4,7 @@ Velocity loops (measurements and (v_d, ω_d) in, wheel torques out) × the veloc
 
 - ``dhp``: the trained VNC, learning on (as in the paper's tests); ``dhp_frozen``: its weights frozen;
 - ``pi`` and ``computed_torque`` (`controllers.baselines`), each tuned automatically on eq. (27) only
-  (`wmr_sim.experiments.tune_velocity_baseline`);
+  (`wmr_sim.classic.tune_velocity_baseline`);
 - ``sac``: stable-baselines3 SAC (`wmr_sim.rl_baseline`), `compare.sac_seeds` seeds of
   `compare.sac_steps` steps each on eq. (27); its row is the mean over seeds.
 
@@ -199,7 +199,8 @@ def run_comparison(
     progress: bool = True,
 ) -> tuple[dict, dict]:
     """Run every controller × experiment; returns (metrics ``comparison.*``, details for the report)."""
-    from wmr_sim.experiments import classic_loop, clone_vnc, make_plant, run_drive, tune_velocity_baseline
+    from wmr_sim.classic import classic_loop, tune_velocity_baseline
+    from wmr_sim.experiments import clone_vnc, make_plant, run_drive
 
     plant = make_plant(settings)
     feedback = settings.train.feedback

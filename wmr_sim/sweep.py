@@ -4,7 +4,7 @@ outputs: `wmr_sim.sweep_report`).
 What a cell is: one (axis value, controller, experiment, seed). DHP is trained once per seed on the base
 settings (the robot the designer had) and then *tested* on the perturbed plant, learning on (``dhp``) or
 frozen (``dhp_frozen``); PI and computed torque are tuned once on eq. (27) of the base plant
-(`wmr_sim.experiments.tune_velocity_baseline`). Path experiments drive with the sweep's posture controller
+(`wmr_sim.classic.tune_velocity_baseline`). Path experiments drive with the sweep's posture controller
 (the PNC of the same seed's training run by default) in front of each velocity loop. Model perturbations
 (``model.mass_scale``, ``vnc.model_b``) change what the controllers assume, at test time; the plant keeps
 the truth.
@@ -76,8 +76,8 @@ def pretrain(settings_dict: dict, out_dir: str, progress: bool = False) -> dict:
 
 def tune_classic(settings_dict: dict, kind: str, tuning: str = "grid") -> dict:
     """PI or computed-torque gains tuned on eq. (27) of the base plant (a pool task)."""
+    from wmr_sim.classic import tune_velocity_baseline
     from wmr_sim.compare import QUICK_GRIDS
-    from wmr_sim.experiments import tune_velocity_baseline
 
     gains, tried = tune_velocity_baseline(build(settings_dict), kind, **(QUICK_GRIDS if tuning == "quick" else {}))
     return {"kp": gains.kp, "ki": gains.ki, "score": min(s for _, s in tried)}
@@ -103,8 +103,9 @@ def _run_cell(task: dict) -> dict:
     import threadpoolctl
 
     from controllers.baselines import PIGains
+    from wmr_sim.classic import classic_loop
     from wmr_sim.compare import drive_row, velocity_row
-    from wmr_sim.experiments import classic_loop, load_inverse_model, load_trained, make_plant, run_drive
+    from wmr_sim.experiments import load_inverse_model, load_trained, make_plant, run_drive
 
     if task.get("pretrain_error"):
         raise RuntimeError(f"DHP pretraining for this seed failed: {task['pretrain_error']}")

@@ -30,7 +30,7 @@ and the seeds:
 What a cell is: one (axis value, controller, experiment, seed). DHP is trained once per seed on the base
 settings (the robot the designer had) and then *tested* on the perturbed plant, learning on (``dhp``) or
 frozen (``dhp_frozen``); PI and computed torque are tuned once on eq. (27) of the base plant
-(`wmr_sim.experiments.tune_velocity_baseline`). Path experiments drive with the PNC of the same seed's
+(`wmr_sim.classic.tune_velocity_baseline`). Path experiments drive with the PNC of the same seed's
 training run in front of each velocity loop. Model perturbations (``model.mass_scale``, ``vnc.model_b``)
 change what the controllers assume, at test time; the plant keeps the truth.
 
