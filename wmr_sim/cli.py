@@ -35,12 +35,28 @@ def _from_checkpoint(args):
 
 
 def _new_out(args, command: str) -> Path:
-    """--out, or runs/<command>-<UTC time>; refused if it exists and is not empty."""
+    """--out, or runs/<command>-<UTC time>; refused if it exists and is not empty. Remembered in `args`, so a
+    run that fails before it has a result leaves nothing behind (`_discard_unfinished`)."""
     from wmr_sim import runs
 
     out = Path(args.out) if args.out else runs.default_out(command)
     runs.check_out_dir(out)
+    args.new_outs = [*getattr(args, "new_outs", []), out]
     return out
+
+
+NO_RESULT = {"config.toml", "recording.rrd", ".recording.rrd.tmp"}
+"""What a run directory holds before it has any result: its settings and the start of its recording."""
+
+
+def _discard_unfinished(args) -> None:
+    """Remove the output directories this command created that hold no result yet (no metrics, no checkpoint,
+    no finished seed), so the same command can run again once the cause of the failure is fixed."""
+    import shutil
+
+    for out in getattr(args, "new_outs", []):
+        if out.is_dir() and {p.name for p in out.iterdir()} <= NO_RESULT:
+            shutil.rmtree(out, ignore_errors=True)
 
 
 def _sink(args):
@@ -332,7 +348,11 @@ def main(argv: list[str] | None = None) -> int:
         return code
 
     try:
-        return COMMANDS[args.command](args)
+        try:
+            return COMMANDS[args.command](args)
+        except BaseException:
+            _discard_unfinished(args)
+            raise
     except _Fail as exc:
         return fail(exc.code, str(exc))
     except (ConfigError, runs.RunDirError, runs.CheckpointError) as exc:

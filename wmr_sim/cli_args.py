@@ -46,11 +46,22 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _version() -> str:
+    """The installed wmr-dhp's version (package metadata), or the source tree's when not installed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("wmr-dhp")
+    except PackageNotFoundError:
+        return "0+unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="wmr",
         description="DHP adaptive-critic motion control of a wheeled mobile robot (Lin & Yang 2008) on MuJoCo.",
     )
+    parser.add_argument("--version", action="version", version=f"wmr {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     t = sub.add_parser(
@@ -152,7 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
         "or Ray; results.parquet/.csv, per-effect figures, report.md. Interrupted sweeps resume with --resume.",
     )
     g = s.add_mutually_exclusive_group(required=True)
-    g.add_argument("--config", metavar="SWEEP.toml", help="the sweep file (see sweeps/)")
+    g.add_argument(
+        "--config", metavar="SWEEP", help="a sweep file, or an example sweep by name (atlas, friction, payload, ...)"
+    )
     g.add_argument("--resume", metavar="SWEEP_DIR", help="finish an interrupted sweep; finished cells are kept")
     s.add_argument("--out", metavar="DIR", help="sweep directory (default runs/sweep-<name>-<UTC time>)")
     s.add_argument("--workers", type=int, help="parallel workers (default: one per core)")

@@ -39,7 +39,7 @@ from wmr_sim import runs
 from wmr_sim.episodes import PlantFault, run_velocity_episode
 from wmr_sim.metrics import drive_metrics, torque_rate_rms, velocity_metrics
 from wmr_sim.progress import log
-from wmr_sim.settings import Settings, dump_toml
+from wmr_sim.settings import ConfigError, Settings, dump_toml
 
 VELOCITY_EXPERIMENTS = cmd.PATTERNS
 """The velocity-loop experiments: the command patterns by name."""
@@ -303,6 +303,23 @@ def run_comparison(
     return metrics, details
 
 
+RL_PACKAGES = ("gymnasium", "stable_baselines3")
+"""What the SAC baseline needs: the `rl` extra."""
+
+
+def check_rl_extra() -> None:
+    """Refuse, before any work, a comparison with SAC when the `rl` extra is not installed; say how to get it."""
+    import importlib.util
+
+    missing = [m for m in RL_PACKAGES if importlib.util.find_spec(m) is None]
+    if missing:
+        raise ConfigError(
+            f"wmr compare trains SAC (compare.sac_steps > 0), which needs {', '.join(missing)}: install the rl "
+            "extra with the project's torch pin, e.g. pip install 'wmr-dhp[rl]' (in a checkout: "
+            "pip install -e '.[rl]'), or pass --sac-steps 0"
+        )
+
+
 def compare(
     settings: Settings,
     out: str | Path,
@@ -315,6 +332,8 @@ def compare(
     """`wmr compare`: train DHP (or load `checkpoint`), then `run_comparison`; writes the run directory."""
     from wmr_sim.experiments import load_inverse_model, load_trained, train
 
+    if settings.compare.sac_steps:
+        check_rl_extra()
     out = runs.prepare_out_dir(out)
     if quick:
         settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, cycles=5))

@@ -21,9 +21,10 @@ import numpy as np
 
 from wmr_sim.params import TABLE1, RobotParams
 from wmr_sim.plant_config import PlantConfig, substeps_for
+from wmr_sim.resources import models_dir
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
-"""The folder holding `wmr.xml` and `scene.xml`."""
+MODELS_DIR = models_dir()
+"""The folder holding `wmr.xml` and `scene.xml` (the checkout's `models/`, or the installed package data)."""
 
 DEFAULT_SCENE = MODELS_DIR / "scene.xml"
 

@@ -249,9 +249,13 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"sweep file not found: {str(p)!r}")
+    """A sweep file by path, or one of the example sweeps by name (`wmr_sim.resources.find_sweep`)."""
+    from wmr_sim.resources import find_sweep
+
+    try:
+        p = find_sweep(path)
+    except FileNotFoundError as exc:
+        raise ConfigError(str(exc)) from None
     return parse_sweep(p.read_text(), str(p))
 
 

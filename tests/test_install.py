@@ -1,0 +1,138 @@
+"""wmr as users install it: a built wheel in a fresh environment, run from outside the checkout; package data
+(the MJCF, the example sweeps) found through importlib.resources; `--version`; a failed run leaves nothing
+that blocks the same command; `wmr compare` says how to get the `rl` extra before any work."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from wmr_sim import resources
+from wmr_sim.cli import main
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def test_models_and_sweeps_are_found_as_package_data():
+    assert (resources.models_dir() / "scene.xml").is_file() and (resources.models_dir() / "wmr.xml").is_file()
+    assert {"atlas", "friction", "payload", "slope", "sensing", "disturbances", "model"} <= set(resources.sweep_names())
+    assert resources.find_sweep("atlas") == resources.sweeps_dir() / "atlas.toml"
+    assert resources.find_sweep("friction.toml") == resources.sweeps_dir() / "friction.toml"
+    with pytest.raises(FileNotFoundError, match="an example sweep: atlas, "):
+        resources.find_sweep("nosuchsweep")
+
+
+def test_sweep_by_name_from_another_directory(tmp_path, monkeypatch):
+    from wmr_sim.sweep_spec import load_sweep
+
+    monkeypatch.chdir(tmp_path)
+    assert load_sweep("friction").name == "friction"
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    from importlib.metadata import version
+
+    assert capsys.readouterr().out.strip() == f"wmr {version('wmr-dhp')}"
+
+
+def test_a_run_that_fails_before_a_result_leaves_nothing_behind(tmp_path, monkeypatch):
+    from wmr_sim import experiments
+
+    def broken(*_a, **_k):
+        raise FileNotFoundError("MJCF model file not found: nowhere/scene.xml")
+
+    monkeypatch.setattr(experiments, "make_plant", broken)
+    out = tmp_path / "train"
+    with pytest.raises(FileNotFoundError):
+        main(["train", "--cycles", "1", "--out", str(out), "--quiet"])  # the recording was already open
+    assert not out.exists()
+    monkeypatch.undo()
+    # once the cause is fixed, the same command runs
+    assert main(["train", "--plant", "nominal", "--cycles", "1", "--out", str(out), "--quiet"]) == 0
+    assert (out / "metrics.json").is_file() and (out / "recording.rrd").is_file()
+
+
+def test_compare_without_the_rl_extra_says_how_to_install_it_before_any_work(tmp_path, monkeypatch, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+
+    def without_sb3(name, *a):
+        return None if name == "stable_baselines3" else real(name, *a)
+
+    monkeypatch.setattr(importlib.util, "find_spec", without_sb3)
+    out = tmp_path / "c"
+    assert main(["compare", "--quick", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "stable_baselines3" in err and "pip install" in err and "[rl]" in err and "--sac-steps 0" in err
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_the_wheel_runs_every_command_from_outside_the_checkout(tmp_path):
+    """Build the wheel, install it (no dependencies: those of this environment are put on the path, without its
+    editable install of wmr) into a fresh venv, and run train (MuJoCo), velocity-test and drive from /tmp."""
+    dist = tmp_path / "dist"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(REPO)], check=True, timeout=600
+    )
+    (wheel,) = dist.glob("wmr_dhp-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    for f in ("wmr_sim/models/scene.xml", "wmr_sim/models/wmr.xml", "wmr_sim/sweeps/atlas.toml"):
+        assert f in names, f
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    py = venv / "bin" / "python"
+    site = subprocess.run(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        check=True, capture_output=True, text=True,
+    ).stdout.strip()
+    # this environment's packages (mujoco, numpy, numba, ...) as a plain path: its .pth files, among them the
+    # editable install that would point back at the checkout, are not processed
+    Path(site, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "-q", str(wheel)], check=True, timeout=300)
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    # an install directory numba cannot write to (a *file* where its __pycache__ would go: as root, permissions
+    # would not stop it): the compiled kernel must fall back to the user's cache directory
+    for pkg in ("controllers", "wmr_sim"):
+        shutil.rmtree(Path(site, pkg, "__pycache__"), ignore_errors=True)  # pip's byte-compiled files
+        Path(site, pkg, "__pycache__").write_text("")
+    cache = tmp_path / "user-cache"
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
+    env["XDG_CACHE_HOME"] = str(cache)
+    wmr = str(venv / "bin" / "wmr")
+
+    def run(*args):
+        r = subprocess.run([wmr, *args], cwd=work, env=env, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, (args, r.stderr[-2000:])
+        return r
+
+    where = subprocess.run(
+        [str(py), "-c", "import wmr_sim.plant as p; print(p.__file__); print(p.MODELS_DIR)"],
+        cwd=work, env=env, capture_output=True, text=True, check=True,
+    ).stdout.split()
+    assert all(str(REPO) not in w for w in where), where  # the wheel's files, not the checkout's
+    run("train", "--cycles", "1", "--out", "t", "--quiet")
+    assert json.loads((work / "t" / "metrics.json").read_text())["train.cycles_done"] == 1
+    assert list(cache.rglob("vnc_kernel.step-*.nbi")), "the kernel was not cached in the user's cache directory"
+    run("velocity-test", "--checkpoint", "t", "--out", "v", "--quiet", "--no-rerun")
+    r = subprocess.run(
+        [wmr, "drive", "--checkpoint", "t", "--path", "right_turn", "--posture", "kanayama", "--out", "d", "--quiet"],
+        cwd=work, env=env, capture_output=True, text=True, timeout=600,
+    )
+    assert "Traceback" not in r.stderr, r.stderr[-2000:]
+    m = json.loads((work / "d" / "metrics.json").read_text())
+    assert r.returncode == (0 if m["drive.reached_end"] else 1), r.stderr[-2000:]  # 1: a 1-cycle VNC may fail
+    assert run("--version").stdout.startswith("wmr ")
