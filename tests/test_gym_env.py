@@ -2,6 +2,7 @@
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from gymnasium.utils.env_checker import check_env
 
 import wmr_sim.gym_env  # noqa: F401  (registers the id)
@@ -35,3 +36,65 @@ def test_actions_are_scaled_torques():
     env.reset(seed=0)
     env.step(np.array([0.5, 1.0], dtype=np.float32))
     assert env.plant.applied_torques == (10.0, 20.0)
+
+
+# ------------------------------------------------------------------------------ Gymnasium conventions
+def test_make_after_import_wmr_sim_alone():
+    import subprocess
+    import sys
+
+    code = (
+        "import gymnasium, wmr_sim\n"
+        "e = gymnasium.make('WMR-Velocity-v0')\n"
+        "print(e.spec.id, e.spec.max_episode_steps)"
+    )
+    # (nothing imports wmr_sim.gym_env: `import wmr_sim` registers the id)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["WMR-Velocity-v0", "1000"]
+
+
+def test_rgb_array_render_shows_the_robot_from_the_chase_camera():
+    env = gym.make("WMR-Velocity-v0", render_mode="rgb_array", width=160, height=120)
+    assert env.metadata["render_fps"] == 50  # 1 / Δ
+    env.reset(seed=0)
+    img = env.render()
+    assert img.shape == (120, 160, 3) and img.dtype == np.uint8
+    # the chassis (rgba 0.2 0.45 0.75, lit: bright blue, unlike the dark checkered floor) fills the middle
+    body = (img[..., 2] > 170) & (img[..., 0] < 90)
+    assert body[30:90, 30:130].sum() > 200 and body[:15].sum() == 0, body.sum()
+    a = img.copy()
+    for _ in range(25):
+        env.step(np.array([1.0, 1.0], dtype=np.float32))
+    assert env.render().shape == a.shape
+    env.close()
+
+
+def test_bad_render_modes_are_refused():
+    import os
+
+    with pytest.raises(ValueError, match="render_mode must be None or one of"):
+        gym.make("WMR-Velocity-v0", render_mode="ascii")
+    if not os.environ.get("DISPLAY"):
+        with pytest.raises(ValueError, match="needs a display"):
+            gym.make("WMR-Velocity-v0", render_mode="human")
+
+
+def test_reset_seed_seeds_the_plants_faults():
+    from wmr_sim.plant import PlantConfig
+
+    def obs(seed, episodes=1):
+        env = gym.make("WMR-Velocity-v0", plant_config=PlantConfig(encoder_noise=0.05, encoder_dropout=0.1))
+        out = []
+        for k in range(episodes):
+            o, _ = env.reset(seed=seed if k == 0 else None)
+            out.append(o)
+            for _ in range(10):
+                out.append(env.step(np.zeros(2, dtype=np.float32))[0])
+        return np.array(out)
+
+    np.testing.assert_array_equal(obs(3), obs(3))  # the same seed, the same noise
+    assert not np.array_equal(obs(3), obs(4))
+    two = obs(3, episodes=2)
+    assert not np.array_equal(two[:11], two[11:])  # a reset without a seed draws new faults ...
+    np.testing.assert_array_equal(two, obs(3, episodes=2))  # ... from the seeded stream

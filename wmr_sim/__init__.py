@@ -11,3 +11,24 @@ import os as _os
 # an explicit setting in the environment wins.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     _os.environ.setdefault(_var, "1")
+
+# MuJoCo's offscreen renderer (Gymnasium's render_mode="rgb_array") without a display: EGL. Read by mujoco
+# when it is first imported; an explicit setting wins.
+if not (_os.environ.get("DISPLAY") or _os.environ.get("WAYLAND_DISPLAY")):
+    _os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def _register_gym_envs() -> None:
+    """`gymnasium.make("WMR-Velocity-v0")` after `import wmr_sim`, when the `rl` extra is installed. The entry
+    point is a string: nothing of the simulator is imported until an environment is made."""
+    import importlib.util
+
+    if importlib.util.find_spec("gymnasium") is None:
+        return
+    import gymnasium
+
+    if "WMR-Velocity-v0" not in gymnasium.registry:
+        gymnasium.register(id="WMR-Velocity-v0", entry_point="wmr_sim.gym_env:WMRVelocityEnv", max_episode_steps=1000)
+
+
+_register_gym_envs()

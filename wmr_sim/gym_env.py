@@ -13,16 +13,24 @@ dominate): ``observe_error=True`` appends the tracking errors (v_d − v, ω_d �
 ``reward="bounded"`` gives −(1 − exp(−U/U_REF)) ∈ (−1, 0] instead of −U, and a smaller ``action_scale``.
 The registered id keeps the plain defaults (observation [v, ω, v_d, ω_d], reward −U, ±40 N m).
 
+Gymnasium conventions: ``gymnasium.make("WMR-Velocity-v0")`` after ``import wmr_sim`` (which registers the id
+when gymnasium is installed); ``render_mode="rgb_array"`` gives chase-camera frames (`wmr_sim.camera`, headless
+through EGL), ``"human"`` MuJoCo's viewer where a display exists; ``metadata["render_fps"]`` is 1/Δ;
+``reset(seed=…)`` seeds everything random in the episode (encoder noise and dropout, random pushes).
+
 Needs the optional extra ``rl`` (gymnasium); the core never imports this module.
 """
 
 from __future__ import annotations
+
+import os
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from wmr_sim import commands as cmd
+from wmr_sim.camera import ChaseCamera
 from wmr_sim.episodes import TIP_ANGLE
 from wmr_sim.plant import Plant, PlantConfig, PlantWarning
 
@@ -42,7 +50,7 @@ class WMRVelocityEnv(gym.Env):
     "bounded": −(1 − exp(−U/U_REF))).
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
 
     def __init__(
         self,
@@ -52,7 +60,14 @@ class WMRVelocityEnv(gym.Env):
         action_scale: float = 40.0,
         observe_error: bool = False,
         reward: str = "utility",
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 360,
     ) -> None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        if render_mode == "human" and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise ValueError("render_mode='human' needs a display (DISPLAY is not set); use 'rgb_array'")
         if pattern not in cmd.PATTERNS:
             raise ValueError(f"pattern must be one of {sorted(cmd.PATTERNS)}, got {pattern!r}")
         if not (np.isfinite(action_scale) and 0 < action_scale <= 1000):
@@ -60,6 +75,9 @@ class WMRVelocityEnv(gym.Env):
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
         self.plant = Plant(plant_config)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.plant.dt)}
+        self.render_mode = render_mode
+        self._camera = ChaseCamera(self.plant, width=width, height=height) if render_mode else None
         self.commands = cmd.PATTERNS[pattern]()
         self.action_scale = float(action_scale)
         self.observe_error = bool(observe_error)
@@ -75,10 +93,30 @@ class WMRVelocityEnv(gym.Env):
         return observation(v, w, vd, wd, self.observe_error)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """A new episode from rest. `seed` seeds everything random in it (the plant's encoder noise and dropout,
+        random pushes) through Gymnasium's `np_random`: the same seed, the same episode; later resets without a
+        seed draw new faults from that stream."""
         super().reset(seed=seed)
-        self.plant.reset()
+        self.plant.reset(seed=int(self.np_random.integers(2**63)))
         self._n = 0
+        if self.render_mode == "human":
+            self._camera.show()
         return self._obs(), {}
+
+    def render(self):
+        """The robot from a chase camera: an (height, width, 3) uint8 image ("rgb_array"), or the viewer window
+        brought up to date ("human")."""
+        if self._camera is None:
+            return None
+        if self.render_mode == "human":
+            self._camera.show()
+            return None
+        return self._camera.frame()
+
+    def close(self) -> None:
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
 
     def step(self, action):
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
@@ -94,6 +132,8 @@ class WMRVelocityEnv(gym.Env):
         reward = -float(U) if self.reward_kind == "utility" else -float(-np.expm1(-U / U_REF))
         terminated = terminated or self.plant.tilt() > TIP_ANGLE
         truncated = self._n >= len(self.commands)
+        if self.render_mode == "human":
+            self._camera.show()
         return self._obs(), reward, terminated, truncated, {"utility": U}
 
 
@@ -103,5 +143,5 @@ def observation(v: float, w: float, vd: float, wd: float, observe_error: bool) -
     return np.clip(np.array(obs, dtype=np.float64), -OBS_BOUND, OBS_BOUND)
 
 
-if ENV_ID not in gym.registry:
+if ENV_ID not in gym.registry:  # registered by `import wmr_sim` already when gymnasium is installed
     gym.register(id=ENV_ID, entry_point="wmr_sim.gym_env:WMRVelocityEnv", max_episode_steps=1000)

@@ -215,8 +215,11 @@ class Plant:
         self._rest_qpos = q
 
     # ------------------------------------------------------------------------------------- interface
-    def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
-        """Put the robot at rest with P at (x, y) and heading θ [rad]; odometry starts from this pose."""
+    def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0), *, seed: int | None = None) -> None:
+        """Put the robot at rest with P at (x, y) and heading θ [rad]; odometry starts from this pose.
+
+        The faults' random numbers (encoder noise and dropout, random pushes) restart from `seed`, or from
+        `PlantConfig.fault_seed` when none is given (so episodes repeat exactly)."""
         x, y, theta = (float(p) for p in pose)
         if not all(math.isfinite(p) for p in (x, y, theta)):
             raise ValueError(f"reset pose must be finite (x, y, theta), got {pose!r}")
@@ -234,8 +237,9 @@ class Plant:
         self._applied = (0.0, 0.0)
         c = self.config
         self._faulty_encoders = c.encoder_noise > 0 or c.encoder_dropout > 0 or c.encoder_resolution > 0
-        self._rng = np.random.default_rng(c.fault_seed)
-        self._push_rng = np.random.default_rng([c.fault_seed, 1])  # its own stream: pushes never shift the noise
+        s = c.fault_seed if seed is None else int(seed)
+        self._rng = np.random.default_rng(s)
+        self._push_rng = np.random.default_rng([s, 1])  # its own stream: pushes never shift the noise
         self._push_until, self._push_wrench = -1.0, (0.0,) * 6
         self._last_rates = (0.0, 0.0)
         self._count_rates = (0.0, 0.0)
