@@ -176,3 +176,62 @@ def test_serve_sink_serves_and_closes(tmp_path):
     assert rec.close() is None  # served, not written: no file to return
     assert rec.rec is None and rec.close() is None  # disconnected; a second close is harmless
     assert not (tmp_path / RECORDING_FILE).exists() and not any(tmp_path.iterdir())
+
+
+# ---------------------------------------------------------------------------------- serving, the web viewer
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_serve_port_in_use_is_refused_before_any_work(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("0.0.0.0", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        out = tmp_path / "t"
+        rc = main(["train", "--plant", "nominal", "--cycles", "1", "--out", str(out), "--rerun-serve", str(port)])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"port {port} is already in use" in err and "Traceback" not in err
+    assert not out.exists()  # refused before the run directory was made
+
+
+def test_view_serves_the_recording_to_the_web_viewer(tmp_path):
+    import subprocess
+    import sys
+    import time
+    import urllib.request
+
+    run = tmp_path / "r"
+    assert main(["train", "--plant", "nominal", "--cycles", "1", "--out", str(run), "--quiet"]) == 0
+    web, grpc = _free_port(), _free_port()
+    p = subprocess.Popen(
+        [sys.executable, "-m", "wmr_sim", "view", str(run), "--port", str(web), "--grpc-port", str(grpc),
+         "--seconds", "30"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        lines = [p.stdout.readline() for _ in range(2)]
+        assert lines[1].startswith(f"open http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}"), lines
+        for _ in range(50):  # the HTTP server comes up within a moment
+            try:
+                html = urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=2).read().decode()
+                break
+            except OSError:
+                time.sleep(0.2)
+        assert "Rerun" in html and "<html" in html
+        # the same ports again: a clear error, exit 2
+        again = subprocess.run(
+            [sys.executable, "-m", "wmr_sim", "view", str(run), "--port", str(web), "--seconds", "1"],
+            capture_output=True, text=True, timeout=60,
+        )
+        assert again.returncode == 2 and f"port {web} is already in use" in again.stderr
+    finally:
+        p.terminate()
+        p.wait(timeout=30)
+    assert main(["view", str(tmp_path / "nothing")]) == 2

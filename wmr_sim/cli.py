@@ -66,8 +66,11 @@ def _sink(args):
         return RerunSink("off")
     if args.rerun_connect is not None:
         return RerunSink("connect", args.rerun_connect or None)
-    if args.rerun_serve:
-        return RerunSink("serve")
+    if args.rerun_serve is not None:
+        try:
+            return RerunSink("serve", port=args.rerun_serve)
+        except ValueError as exc:
+            raise _Fail(EXIT_BAD_INPUT, str(exc)) from None
     return RerunSink("file")
 
 
@@ -135,7 +138,7 @@ def _reproduce_seeds(args) -> int:
 
     if args.seed is not None:
         raise _Fail(EXIT_BAD_INPUT, "give --seed or --seeds, not both")
-    if args.rerun_connect is not None or args.rerun_serve:
+    if args.rerun_connect is not None or args.rerun_serve is not None:
         raise _Fail(EXIT_BAD_INPUT, "--seeds writes one recording per seed: use the default file or --no-rerun")
     if args.workers is not None and not 1 <= args.workers <= 64:
         raise _Fail(EXIT_BAD_INPUT, f"--workers must be an integer in [1, 64], got {args.workers}")
@@ -323,6 +326,31 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_view(args) -> int:
+    import time
+
+    from wmr_sim.recording import RECORDING_FILE, serve_web
+
+    path = Path(args.run)
+    rrd = path if path.suffix == ".rrd" else path / RECORDING_FILE
+    if not rrd.is_file():
+        raise _Fail(EXIT_BAD_INPUT, f"no recording at {str(rrd)!r} (a run directory with {RECORDING_FILE}, or an .rrd)")
+    if args.seconds is not None and not args.seconds > 0:
+        raise _Fail(EXIT_BAD_INPUT, f"--seconds must be > 0, got {args.seconds}")
+    try:
+        url, grpc_url = serve_web(rrd, web_port=args.port, grpc_port=args.grpc_port)
+    except ValueError as exc:
+        raise _Fail(EXIT_BAD_INPUT, str(exc)) from None
+    print(f"serving {rrd}\nopen {url}\n(gRPC {grpc_url}; Ctrl-C stops)", flush=True)
+    t_end = time.monotonic() + args.seconds if args.seconds else float("inf")
+    try:
+        while time.monotonic() < t_end:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
 COMMANDS = {
     "bench": _cmd_bench,
     "sweep": _cmd_sweep,
@@ -331,6 +359,7 @@ COMMANDS = {
     "drive": _cmd_drive,
     "reproduce": _cmd_reproduce,
     "compare": _cmd_compare,
+    "view": _cmd_view,
 }
 """Each `wmr` command's function: parsed arguments in, exit status out (a clean failure raises `_Fail`)."""
 

@@ -40,9 +40,13 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--rerun-serve",
-        action="store_true",
+        metavar="PORT",
         dest="rerun_serve",
-        help="serve the recording over gRPC for a remote viewer instead of a file",
+        nargs="?",
+        type=int,
+        const=9876,
+        help="serve the recording over gRPC on PORT (default 9876) for a remote viewer instead of a file; "
+        "a port in use is refused before any work",
     )
 
 
@@ -172,6 +176,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--backend", choices=("local", "ray"), default="local", help="local processes or Ray tasks")
     s.add_argument("--ray-address", dest="ray_address", help="a Ray cluster to join (default: start a local Ray)")
     s.add_argument("--quiet", action="store_true", help="no progress output")
+    w = sub.add_parser(
+        "view",
+        help="serve a run's recording in the Rerun web viewer and print the URL to open",
+        description="Serve RUN_DIR/recording.rrd (or an .rrd file) to Rerun's web viewer over HTTP, with a gRPC "
+        "server holding the recording; prints the URL to open in a browser. Ports in use are refused.",
+    )
+    w.add_argument("run", metavar="RUN_DIR", help="a run directory (its recording.rrd) or an .rrd file")
+    w.add_argument("--port", type=int, default=9090, help="the web viewer's HTTP port (default 9090)")
+    w.add_argument("--grpc-port", type=int, default=9876, dest="grpc_port", help="the gRPC port (default 9876)")
+    w.add_argument("--seconds", type=float, help="serve this long, then exit (default: until Ctrl-C)")
     b = sub.add_parser(
         "bench",
         help="per-control-step cost: plant, +VNC acting, +VNC learning, autonomous drive",

@@ -33,6 +33,43 @@ import rerun.blueprint as rrb
 RECORDING_FILE = "recording.rrd"
 
 
+DEFAULT_GRPC_PORT = 9876
+"""Rerun's usual gRPC port."""
+DEFAULT_WEB_PORT = 9090
+"""Rerun's usual web-viewer port."""
+
+
+def check_port_free(port: int, *, what: str) -> None:
+    """Raise ValueError naming `what` unless `port` is an integer in [1, 65535] that nothing listens on yet (so a
+    served run fails before any work, not after it)."""
+    import socket
+
+    if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
+        raise ValueError(f"{what} port must be an integer in [1, 65535], got {port!r}")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        try:
+            s.bind(("0.0.0.0", port))
+        except OSError:
+            raise ValueError(
+                f"{what}: port {port} is already in use; choose another (e.g. {what} {port + 1})"
+            ) from None
+
+
+def serve_web(rrd: Path, *, web_port: int = DEFAULT_WEB_PORT, grpc_port: int = DEFAULT_GRPC_PORT) -> tuple[str, str]:
+    """Serve a recording file to Rerun's web viewer: a gRPC server holding the recording, and the viewer over
+    HTTP connected to it. Returns (the URL to open in a browser, the gRPC URL); serves until the process ends."""
+    from urllib.parse import quote
+
+    check_port_free(web_port, what="--port")
+    check_port_free(grpc_port, what="--grpc-port")
+    rec = rr.RecordingStream("wmr_dhp_view")
+    grpc_url = rec.serve_grpc(grpc_port=grpc_port)
+    rec.log_file_from_path(rrd)
+    rec.flush()
+    rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=grpc_url)
+    return f"http://127.0.0.1:{web_port}/?url={quote(grpc_url, safe='')}", grpc_url
+
+
 @dataclass(frozen=True)
 class RerunSink:
     """Where a recording goes: a file in the run directory (default), a running viewer, a served stream, or nowhere."""
@@ -41,10 +78,14 @@ class RerunSink:
     """"file", "connect", "serve" or "off"."""
     url: str | None = None
     """For "connect": the viewer's gRPC URL (None: Rerun's default local viewer)."""
+    port: int = DEFAULT_GRPC_PORT
+    """For "serve": the gRPC port to serve on."""
 
     def __post_init__(self) -> None:
         if self.mode not in ("file", "connect", "serve", "off"):
             raise ValueError(f"rerun sink must be file, connect, serve or off, got {self.mode!r}")
+        if self.mode == "serve":
+            check_port_free(self.port, what="--rerun-serve")
 
 
 class Recording:
@@ -70,7 +111,7 @@ class Recording:
         elif sink.mode == "connect":
             self.rec.connect_grpc(sink.url)
         else:
-            self.serve_url = self.rec.serve_grpc()
+            self.serve_url = self.rec.serve_grpc(grpc_port=self.sink.port)
             print(
                 f"rerun: serving at {self.serve_url} (open it with: rerun --connect {self.serve_url})",
                 file=sys.stderr,
