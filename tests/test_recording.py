@@ -235,3 +235,41 @@ def test_view_serves_the_recording_to_the_web_viewer(tmp_path):
         p.terminate()
         p.wait(timeout=30)
     assert main(["view", str(tmp_path / "nothing")]) == 2
+
+
+# --------------------------------------------------------------------------------------------- the camera
+@pytest.fixture(scope="module")
+def mujoco_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("cam") / "train"
+    assert main(["train", "--cycles", "2", "--out", str(run), "--quiet", "--no-rerun"]) == 0
+    return run
+
+
+def test_video_and_rerun_camera_of_a_velocity_test(mujoco_run, tmp_path):
+    import imageio.v2 as imageio
+
+    video, out = tmp_path / "vt.mp4", tmp_path / "vt"
+    rc = main(["velocity-test", "--checkpoint", str(mujoco_run), "--out", str(out), "--quiet",
+               "--video", str(video), "--rerun-camera", "50"])
+    assert rc == 0
+    reader = imageio.get_reader(str(video))
+    assert reader.count_frames() == 1000 // 50 and reader.get_meta_data()["fps"] == pytest.approx(1.0)  # 1/(50 Δ)
+    frame = reader.get_data(0)
+    assert frame.shape == (360, 480, 3) and frame.std() > 10  # a scene, not a blank frame
+    _verify(out / RECORDING_FILE)
+    assert len(_chunks(out / RECORDING_FILE).get("velocity_test/camera", [])) >= 1
+
+
+def test_camera_options_are_checked_before_any_work(mujoco_run, tmp_path, capsys):
+    cases = [
+        (["--video", str(tmp_path / "v.avi")], "must name an .mp4 file"),
+        (["--video", str(tmp_path / "no" / "v.mp4")], "does not exist"),
+        (["--rerun-camera", "5", "--no-rerun"], "drop --no-rerun"),
+        (["--rerun-camera", "0"], "must be an integer >= 1"),
+    ]
+    for args, needle in cases:
+        out = tmp_path / "o"
+        assert main(["velocity-test", "--checkpoint", str(mujoco_run), "--out", str(out), "--quiet", *args]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and "Traceback" not in err, (args, err)
+        assert not out.exists()

@@ -66,3 +66,77 @@ class ChaseCamera:
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
+
+
+VIDEO_EVERY = 2
+"""Frames are taken every this many control steps by default (25 frames/s at Δ = 0.02 s)."""
+
+
+class EpisodeCamera:
+    """The chase camera over an episode, as the `on_step` hook of `wmr_sim.episodes`: every `every`-th control
+    step a frame goes to an MP4 file (`video`, through imageio's ffmpeg; the `video` extra) and/or into the Rerun
+    recording (`rerun`: JPEG images under `<prefix>/camera`, on the episode's step and sim_time timelines).
+
+    Args:
+        plant: the MuJoCo plant of the episode.
+        video: an .mp4 path, or None.
+        rerun: a `wmr_sim.recording.Recording` to stream frames into, or None.
+        prefix: the episode's entity path in the recording.
+        every: frame every this many steps (≥ 1).
+    """
+
+    def __init__(
+        self,
+        plant,
+        *,
+        video=None,
+        rerun=None,
+        prefix: str = "episode",
+        every: int = VIDEO_EVERY,
+        width: int = 480,
+        height: int = 360,
+    ) -> None:
+        if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+            raise ValueError(f"camera frame interval must be an integer >= 1 step, got {every!r}")
+        self.camera = ChaseCamera(plant, width=width, height=height)
+        self.every, self.prefix, self.dt = every, prefix, plant.dt
+        self.rerun = rerun if rerun is not None and rerun.enabled else None
+        self.frames = 0
+        self._writer = None
+        if video is not None:
+            self._writer = open_video(video, fps=1.0 / (plant.dt * every))
+
+    def __call__(self, n: int) -> None:
+        if n % self.every:
+            return
+        img = self.camera.frame()
+        self.frames += 1
+        if self._writer is not None:
+            self._writer.append_data(img)
+        if self.rerun is not None:
+            self.rerun.camera_frame(self.prefix, n, n * self.dt, img)
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+        self.camera.close()
+
+
+def check_video_extra() -> None:
+    """Refuse, before any work, a video without the `video` extra; say how to install it."""
+    import importlib.util
+
+    missing = [m for m in ("imageio", "imageio_ffmpeg") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise ValueError(
+            f"--video needs {', '.join(missing)}: install the video extra, e.g. pip install 'wmr-dhp[video]' "
+            "(in a checkout: pip install -e '.[video]')"
+        )
+
+
+def open_video(path, *, fps: float):
+    """An MP4 writer (H.264 through imageio-ffmpeg) for frames of one size."""
+    import imageio.v2 as imageio
+
+    return imageio.get_writer(str(path), fps=fps, codec="libx264", quality=7, macro_block_size=8)

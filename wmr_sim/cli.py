@@ -74,6 +74,31 @@ def _sink(args):
     return RerunSink("file")
 
 
+def _camera_args(args, settings) -> tuple[Path | None, int | None]:
+    """--video and --rerun-camera, checked before any work (the video extra, the file, the interval)."""
+    video, every = args.video, args.rerun_camera
+    if every is not None:
+        if every < 1:
+            raise _Fail(EXIT_BAD_INPUT, f"--rerun-camera K must be an integer >= 1 step, got {every}")
+        if args.no_rerun:
+            raise _Fail(EXIT_BAD_INPUT, "--rerun-camera streams into the recording: drop --no-rerun")
+    if settings.train.plant == "nominal" and (video is not None or every is not None):
+        raise _Fail(EXIT_BAD_INPUT, "a camera (--video, --rerun-camera) needs the MuJoCo plant, not --plant nominal")
+    if video is not None:
+        from wmr_sim.camera import check_video_extra
+
+        video = Path(video)
+        if video.suffix.lower() != ".mp4":
+            raise _Fail(EXIT_BAD_INPUT, f"--video must name an .mp4 file, got {str(video)!r}")
+        if not video.parent.is_dir():
+            raise _Fail(EXIT_BAD_INPUT, f"--video: folder {str(video.parent)!r} does not exist")
+        try:
+            check_video_extra()
+        except ValueError as exc:
+            raise _Fail(EXIT_BAD_INPUT, str(exc)) from None
+    return video, every
+
+
 def _parse_offset(text: str):
     parts = text.split(",")
     try:
@@ -262,7 +287,8 @@ def _cmd_velocity_test(args) -> int:
     out = _new_out(args, "velocity-test")
     from wmr_sim.experiments import velocity_test
 
-    m = velocity_test(settings, ckpt, out, pattern=args.pattern, sink=_sink(args))
+    video, every = _camera_args(args, settings)
+    m = velocity_test(settings, ckpt, out, pattern=args.pattern, sink=_sink(args), video=video, rerun_camera=every)
     mode = "learning on" if settings.vnc.learning else "frozen"
     print(
         f"velocity test {args.pattern} ({mode}): RMS v {m['velocity_test.rms_v']:.4f} m/s, "
@@ -283,7 +309,8 @@ def _cmd_drive(args) -> int:
     out = _new_out(args, "drive")
     from wmr_sim.experiments import drive
 
-    m = drive(settings, ckpt, out, sink=_sink(args))
+    video, every = _camera_args(args, settings)
+    m = drive(settings, ckpt, out, sink=_sink(args), video=video, rerun_camera=every)
     if not m["drive.reached_end"]:
         raise _Fail(
             EXIT_FAILED,

@@ -50,6 +50,19 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_camera(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--video", metavar="FILE.mp4", help="render the episode from a chase camera into an MP4 file")
+    p.add_argument(
+        "--rerun-camera",
+        metavar="K",
+        dest="rerun_camera",
+        nargs="?",
+        type=int,
+        const=2,
+        help="stream the chase camera into the recording every K-th step (default 2); off unless given",
+    )
+
+
 def _version() -> str:
     """The installed wmr-dhp's version (package metadata), or the source tree's when not installed."""
     from importlib.metadata import PackageNotFoundError, version
@@ -97,6 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run the eq. (28) velocity test with the VNC of a training run.",
     )
     _add_common(v)
+    _add_camera(v)
     v.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
     v.add_argument("--frozen", action="store_true", help="keep the weights fixed (default: learning on)")
     v.add_argument("--pattern", choices=("eq28", "eq27"), default="eq28", help="command pattern (default eq28)")
@@ -106,6 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Drive a trained robot along a path (VNC learning on, PNC frozen).",
     )
     _add_common(d)
+    _add_camera(d)
     d.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
     d.add_argument("--path", help="cosine|eq29, decaying_sine|eq30, right_turn, or FILE.csv of x,y waypoints")
     d.add_argument(

@@ -125,13 +125,20 @@ class VelocityEpisode:
 
 
 def run_velocity_episode(
-    plant, controller, commands: np.ndarray, *, feedback: str = "encoder", detail: bool = False
+    plant,
+    controller,
+    commands: np.ndarray,
+    *,
+    feedback: str = "encoder",
+    detail: bool = False,
+    on_step: Callable[[int], None] | None = None,
 ) -> VelocityEpisode:
     """Drive `plant` with `controller` through `commands` (N, 2) from rest at the origin.
 
     `detail=True` also records, per step, the bodies' poses and the controller's learning signals (for
-    the Rerun recording; `VelocityEpisode.detail`). Raises DivergenceError (from the controller) or
-    PlantFault (simulator warning, tipping over).
+    the Rerun recording; `VelocityEpisode.detail`). `on_step(n)` is called after each plant step (a camera,
+    `wmr_sim.camera.EpisodeCamera`). Raises DivergenceError (from the controller) or PlantFault (simulator
+    warning, tipping over).
     """
     if feedback not in ("encoder", "truth"):
         raise ValueError(f"feedback must be 'encoder' or 'truth', got {feedback!r}")
@@ -165,6 +172,8 @@ def run_velocity_episode(
         except PlantWarning as exc:
             raise PlantFault(str(exc)) from None
         torque[n] = plant.applied_torques
+        if on_step is not None:
+            on_step(n)
         tilt = plant.tilt()
         if tilt > max_tilt:
             max_tilt = tilt
@@ -263,6 +272,7 @@ def run_drive_episode(
     feedback: str = "encoder",
     shadow=None,
     detail: bool = False,
+    on_step: Callable[[int], None] | None = None,
 ) -> DriveEpisode:
     """Drive from `start` along the planner's path until its end (within the planner's goal tolerance),
     the time limit, or a fault (tipping over, a simulator warning, divergence): those end the episode
@@ -316,6 +326,8 @@ def run_drive_episode(
             failure = str(exc)
             break
         rows["torque"].append(plant.applied_torques)
+        if on_step is not None:
+            on_step(n)
         if plant.tilt() > TIP_ANGLE:
             failure = f"the robot tipped over at step {n + 1} (tilt {plant.tilt():.2f} rad)"
             break

@@ -283,10 +283,33 @@ def load_trained(run_dir: str | Path, settings: Settings) -> VNC:
     return vnc
 
 
+def episode_camera(plant, rec: Recording, prefix: str, video: str | Path | None, rerun_camera: int | None):
+    """The chase camera an episode was asked for (`wmr_sim.camera.EpisodeCamera`): frames to `video` (.mp4)
+    and/or into the recording every `rerun_camera` steps; None when neither (nothing is rendered then)."""
+    if video is None and rerun_camera is None:
+        return None
+    if getattr(plant, "model", None) is None:
+        raise ValueError("a camera (--video, --rerun-camera) needs the MuJoCo plant, not --plant nominal")
+    from wmr_sim.camera import VIDEO_EVERY, EpisodeCamera
+
+    every = rerun_camera if rerun_camera is not None else VIDEO_EVERY
+    return EpisodeCamera(
+        plant, video=video, rerun=rec if rerun_camera is not None else None, prefix=prefix, every=every
+    )
+
+
 def velocity_test(
-    settings: Settings, checkpoint: str | Path, out: str | Path, *, pattern: str = "eq28", sink: RerunSink | None = None
+    settings: Settings,
+    checkpoint: str | Path,
+    out: str | Path,
+    *,
+    pattern: str = "eq28",
+    sink: RerunSink | None = None,
+    video: str | Path | None = None,
+    rerun_camera: int | None = None,
 ) -> dict:
-    """Eq. (28) (or another pattern) with a trained VNC; `settings.vnc.learning` says learning on or frozen."""
+    """Eq. (28) (or another pattern) with a trained VNC; `settings.vnc.learning` says learning on or frozen.
+    `video` (.mp4) and `rerun_camera` (every k-th step into the recording) add the chase camera."""
     vnc = load_trained(checkpoint, settings)
     out = runs.prepare_out_dir(out)
     runs.write_text(
@@ -296,9 +319,14 @@ def velocity_test(
     plant = make_plant(settings)
     t0 = time.perf_counter()
     with open_recording(out, sink, "velocity_test") as rec:
-        ep = run_velocity_episode(
-            plant, vnc, cmd.PATTERNS[pattern](), feedback=settings.train.feedback, detail=rec.enabled
-        )
+        cam = episode_camera(plant, rec, "velocity_test", video, rerun_camera)
+        try:
+            ep = run_velocity_episode(
+                plant, vnc, cmd.PATTERNS[pattern](), feedback=settings.train.feedback, detail=rec.enabled, on_step=cam
+            )
+        finally:
+            if cam is not None:
+                cam.close()
         rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
     metrics = prefixed("velocity_test", velocity_metrics(ep))
     metrics.update(prefixed("velocity_test", fault_metrics(ep, settings.plant, settings.plant.dt)))
@@ -362,8 +390,10 @@ def run_drive(
     shadow: str | None = None,
     plant=None,
     detail: bool = False,
+    on_step=None,
 ):
-    """One autonomous drive; returns (episode, reference path). `detail` records per-step extras for Rerun."""
+    """One autonomous drive; returns (episode, reference path). `detail` records per-step extras for Rerun;
+    `on_step(n)` runs after each plant step (a camera)."""
     from controllers.planner import Planner
     from wmr_sim import paths
     from wmr_sim.episodes import run_drive_episode
@@ -389,12 +419,22 @@ def run_drive(
         feedback=settings.train.feedback,
         shadow=shadow_ctl,
         detail=detail,
+        on_step=on_step,
     )
     return ep, path
 
 
-def drive(settings: Settings, checkpoint: str | Path, out: str | Path, *, sink: RerunSink | None = None) -> dict:
-    """`wmr drive`: planner → posture controller (frozen PNC or fuzzy) → VNC (learning on) → plant."""
+def drive(
+    settings: Settings,
+    checkpoint: str | Path,
+    out: str | Path,
+    *,
+    sink: RerunSink | None = None,
+    video: str | Path | None = None,
+    rerun_camera: int | None = None,
+) -> dict:
+    """`wmr drive`: planner → posture controller (frozen PNC or fuzzy) → VNC (learning on) → plant; `video` and
+    `rerun_camera` add the chase camera (`episode_camera`)."""
     vnc = load_trained(checkpoint, settings)
     inverse = load_inverse_model(checkpoint, settings) if settings.drive.posture == "pnc" else None
     out = runs.prepare_out_dir(out)
@@ -404,7 +444,12 @@ def drive(settings: Settings, checkpoint: str | Path, out: str | Path, *, sink: 
     t0 = time.perf_counter()
     with open_recording(out, sink, "drive") as rec:
         plant = make_plant(settings)
-        ep, path = run_drive(settings, vnc, inverse, plant=plant, detail=rec.enabled)
+        cam = episode_camera(plant, rec, "drive", video, rerun_camera)
+        try:
+            ep, path = run_drive(settings, vnc, inverse, plant=plant, detail=rec.enabled, on_step=cam)
+        finally:
+            if cam is not None:
+                cam.close()
         record_drive(rec, ep, path, settings, "drive", plant)
     metrics = prefixed("drive", drive_metrics(ep, path))
     metrics["timing.drive_wall_s"] = time.perf_counter() - t0

@@ -100,6 +100,7 @@ class Recording:
         self.path = Path(run_dir) / RECORDING_FILE
         self._tmp = self.path.with_name(f".{RECORDING_FILE}.tmp")
         self._tabs: list = []
+        self._cameras: set[str] = set()
         self.rec = None
         self.serve_url: str | None = None
         if sink.mode == "off":
@@ -187,6 +188,16 @@ class Recording:
         if model is not None:
             self.robot_geometry(model, prefix)
         return t
+
+    def camera_frame(self, prefix: str, step: int, sim_time: float, image: np.ndarray) -> None:
+        """One chase-camera frame (H, W, 3) uint8 at `step` under `<prefix>/camera`, JPEG-compressed."""
+        if not self.enabled:
+            return
+        self.rec.set_time("step", sequence=step)
+        self.rec.set_time("sim_time", duration=sim_time)
+        self.rec.log(f"{prefix}/camera", rr.Image(image).compress(jpeg_quality=80))
+        self.rec.reset_time()
+        self._cameras.add(prefix)
 
     def velocity_episode(self, ep, prefix: str, *, dt: float, model=None) -> None:
         """One velocity-loop episode (eq. (27) or (28)): robot poses, velocities, torques, DHP signals."""
@@ -283,9 +294,12 @@ class Recording:
             panels.append(rrb.TimeSeriesView(origin=f"{sig}/dhp", name="DHP: U, λ, λ°, weight norms"))
             if is_drive:
                 panels.append(rrb.TimeSeriesView(origin=f"{sig}/path", name="cross-track error"))
+            view = rrb.Spatial3DView(origin=f"{prefix}/world", name="robot")
+            if prefix in self._cameras:
+                view = rrb.Vertical(view, rrb.Spatial2DView(origin=f"{prefix}/camera", name="chase camera"))
             tabs.append(
                 rrb.Horizontal(
-                    rrb.Spatial3DView(origin=f"{prefix}/world", name="robot"),
+                    view,
                     rrb.Vertical(*panels),
                     column_shares=[3, 2],
                     name=prefix,
