@@ -43,7 +43,7 @@ def test_quick_compare_writes_every_key(run):
             keys = list(VELOCITY_METRICS) + (list(LEARNED_METRICS) if ctrl in ("dhp", "dhp_frozen", "sac") else [])
             missing += [f"comparison.{exp}.{ctrl}.{k}" for k in keys if f"comparison.{exp}.{ctrl}.{k}" not in m]
     for exp in DRIVE_EXPERIMENTS:
-        for posture in POSTURES:
+        for posture in (*POSTURES, "sac"):  # "sac": SAC on WMR-Path-v0 as a posture controller
             for loop in ("dhp", best):
                 for k in DRIVE_METRICS:
                     if k == "overshoot_m" and "right_turn" not in exp:

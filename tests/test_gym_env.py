@@ -98,3 +98,61 @@ def test_reset_seed_seeds_the_plants_faults():
     two = obs(3, episodes=2)
     assert not np.array_equal(two[:11], two[11:])  # a reset without a seed draws new faults ...
     np.testing.assert_array_equal(two, obs(3, episodes=2))  # ... from the seeded stream
+
+
+# ------------------------------------------------------------------------------------------ WMR-Path-v0
+def test_path_env_passes_the_checkers():
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make("WMR-Path-v0")
+    check_env(env.unwrapped)
+    sb3_check_env(env.unwrapped)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (9,) and env.action_space.shape == (2,)
+
+
+def _steer(obs):
+    """A scripted policy from the observation alone: the planned step's speed and heading change (what the
+    planner asks for, as a command) — a crude posture controller, enough to show the task is well posed."""
+    v = float(np.hypot(obs[0], obs[1]))
+    return np.array([v / 1.0, obs[2] / 2.0], dtype=np.float32)  # (V_SCALE, W_SCALE)
+
+
+def test_path_env_rewards_progress_and_a_sensible_policy_reaches_the_end():
+    env = gym.make("WMR-Path-v0", path="right_turn")
+    obs, _ = env.reset(seed=0)
+    total, info = 0.0, {}
+    for _ in range(2000):
+        obs, r, terminated, truncated, info = env.step(_steer(obs))
+        total += r
+        if terminated or truncated:
+            break
+    assert terminated and info["reached_end"] and total > 300  # ~1 per step of progress at v_ref
+    # standing still earns nothing and is truncated at the time limit
+    obs, _ = env.reset(seed=0)
+    rewards = [env.step(np.zeros(2, dtype=np.float32))[1] for _ in range(50)]
+    assert abs(sum(rewards)) < 1.0
+
+
+def test_a_path_policy_drives_the_same_as_a_posture_controller_in_a_drive_episode():
+    """`PolicyPostureController` sees what the environment's observation shows: the same policy, the same loop
+    and plant give the same trajectory in the environment and in `wmr_sim.episodes.run_drive_episode`."""
+    from controllers.planner import Planner, PlannerConfig
+    from wmr_sim import paths
+    from wmr_sim.episodes import run_drive_episode
+    from wmr_sim.gym_path import PolicyPostureController, WMRPathEnv, default_velocity_loop
+    from wmr_sim.plant import Plant
+
+    env = WMRPathEnv("right_turn")
+    obs, _ = env.reset(seed=0)
+    poses = [env.plant.true_pose()]
+    for _ in range(200):
+        obs, _, terminated, truncated, _ = env.step(_steer(obs))
+        poses.append(env.plant.true_pose())
+    plant = Plant()
+    ep = run_drive_episode(
+        plant, default_velocity_loop(plant.dt), PolicyPostureController(_steer, dt=plant.dt),
+        Planner(paths.right_turn(), PlannerConfig(), dt=plant.dt), start=paths.start_pose(paths.right_turn()),
+        time_limit_s=200 * plant.dt,
+    )
+    np.testing.assert_allclose(ep.pose[:200], np.array(poses)[:200], atol=1e-12)

@@ -19,7 +19,8 @@ if not (_os.environ.get("DISPLAY") or _os.environ.get("WAYLAND_DISPLAY")):
 
 
 def _register_gym_envs() -> None:
-    """`gymnasium.make("WMR-Velocity-v0")` after `import wmr_sim`, when the `rl` extra is installed. The entry
+    """`gymnasium.make("WMR-Velocity-v0")` and `("WMR-Path-v0")` after `import wmr_sim`, when the `rl` extra is
+    installed. The entry
     point is a string: nothing of the simulator is imported until an environment is made."""
     import importlib.util
 
@@ -29,6 +30,8 @@ def _register_gym_envs() -> None:
 
     if "WMR-Velocity-v0" not in gymnasium.registry:
         gymnasium.register(id="WMR-Velocity-v0", entry_point="wmr_sim.gym_env:WMRVelocityEnv", max_episode_steps=1000)
+    if "WMR-Path-v0" not in gymnasium.registry:
+        gymnasium.register(id="WMR-Path-v0", entry_point="wmr_sim.gym_path:WMRPathEnv")
 
 
 _register_gym_envs()

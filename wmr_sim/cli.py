@@ -140,7 +140,9 @@ def _settings(args, *, base_file: Path | None = None):
     cli_planner = {"arc_gamma": getattr(args, "arc_line", None)}
     if getattr(args, "frozen", False):
         cli_vnc["learning"] = False
-    cli_compare = {k: getattr(args, k, None) for k in ("sac_steps", "sac_seeds", "sac_setup", "workers")}
+    cli_compare = {
+        k: getattr(args, k, None) for k in ("sac_steps", "sac_seeds", "sac_setup", "workers", "sac_path_steps")
+    }
     sections = (
         ("train", cli_train),
         ("vnc", cli_vnc),

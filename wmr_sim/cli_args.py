@@ -167,6 +167,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--checkpoint", metavar="RUN_DIR", help="use this `wmr train` run's DHP (default: train one)")
     c.add_argument("--cycles", type=int, help="DHP training cycles when no --checkpoint (default 500)")
     c.add_argument("--sac-steps", type=int, dest="sac_steps", help="SAC steps per seed (default 30000; 0: no SAC)")
+    c.add_argument(
+        "--sac-path-steps",
+        type=int,
+        dest="sac_path_steps",
+        help="SAC steps on WMR-Path-v0 as a posture controller (default 30000; 0: leave it out)",
+    )
     c.add_argument("--sac-seeds", type=int, dest="sac_seeds", help="SAC seeds (default 3)")
     c.add_argument("--sac-setup", choices=("tuned", "defaults"), dest="sac_setup", help="SAC setup (default tuned)")
     c.add_argument("--workers", type=int, help="processes for the SAC seeds (default: one per core)")

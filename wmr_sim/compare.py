@@ -195,10 +195,12 @@ def run_comparison(
     train_metrics: dict,
     out: Path,
     sac_steps: int,
+    sac_path_steps: int = 0,
     quick: bool = False,
     progress: bool = True,
 ) -> tuple[dict, dict]:
-    """Run every controller × experiment; returns (metrics ``comparison.*``, details for the report)."""
+    """Run every controller × experiment; returns (metrics ``comparison.*``, details for the report).
+    `sac_path_steps` > 0 trains SAC on `WMR-Path-v0` and adds it as a posture controller ("sac") to the paths."""
     from wmr_sim.classic import classic_loop, tune_velocity_baseline
     from wmr_sim.experiments import clone_vnc, make_plant, run_drive
 
@@ -269,21 +271,33 @@ def run_comparison(
         details["sac_steps"] = sac_steps
     details["levels"] = {name: levels_reached(h, settings.compare.levels) for name, h in histories.items()}
 
+    postures: dict = {p: p for p in POSTURES}
+    if sac_path_steps > 0 and settings.train.plant == "mujoco":
+        from wmr_sim.rl_baseline import sac_posture_controller, train_path_sac
+
+        log(
+            "compare",
+            f"SAC on WMR-Path-v0: {sac_path_steps} steps on random paths (seed {settings.train.seed})",
+            progress,
+        )
+        path_model = train_path_sac(sac_path_steps, seed=settings.train.seed, plant_config=settings.plant)
+        postures["sac"] = lambda: sac_posture_controller(path_model, dt=settings.plant.dt)
+        details["sac_path"] = {"steps": sac_path_steps, "train_wall_s": path_model.wmr_train_wall_s}
     for exp, (path_name, gamma) in DRIVE_EXPERIMENTS.items():
         table[exp] = {}
-        for posture in POSTURES:
+        for name, posture in postures.items():
             for loop_name in ("dhp", best):
                 ep, ref = run_drive(
                     settings,
                     loops[loop_name](),
                     inverse,
                     path_name=path_name,
-                    posture=posture,
+                    posture=posture() if callable(posture) else posture,
                     arc_gamma=gamma,
                     start_heading=None,
                     plant=plant,
                 )
-                table[exp][f"{posture}+{loop_name}"] = drive_row(ep, ref)
+                table[exp][f"{name}+{loop_name}"] = drive_row(ep, ref)
         log(
             "compare",
             f"{exp}: " + ", ".join(f"{n} {r['rms_cross_track_m']:.4f} m" for n, r in table[exp].items()),
@@ -314,9 +328,9 @@ def check_rl_extra() -> None:
     missing = [m for m in RL_PACKAGES if importlib.util.find_spec(m) is None]
     if missing:
         raise ConfigError(
-            f"wmr compare trains SAC (compare.sac_steps > 0), which needs {', '.join(missing)}: install the rl "
-            "extra with the project's torch pin, e.g. pip install 'wmr-dhp[rl]' (in a checkout: "
-            "pip install -e '.[rl]'), or pass --sac-steps 0"
+            f"wmr compare trains SAC (compare.sac_steps, sac_path_steps > 0), which needs {', '.join(missing)}: "
+            "install the rl extra with the project's torch pin, e.g. pip install 'wmr-dhp[rl]' (in a checkout: "
+            "pip install -e '.[rl]'), or pass --sac-steps 0 --sac-path-steps 0"
         )
 
 
@@ -332,12 +346,14 @@ def compare(
     """`wmr compare`: train DHP (or load `checkpoint`), then `run_comparison`; writes the run directory."""
     from wmr_sim.experiments import load_inverse_model, load_trained, train
 
-    if settings.compare.sac_steps:
+    if settings.compare.sac_steps or settings.compare.sac_path_steps:
         check_rl_extra()
     out = runs.prepare_out_dir(out)
     if quick:
         settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, cycles=5))
     sac_steps = QUICK_SAC_STEPS if quick and settings.compare.sac_steps else settings.compare.sac_steps
+    c = settings.compare
+    sac_path_steps = QUICK_SAC_STEPS * 4 if quick and c.sac_path_steps else c.sac_path_steps
     runs.write_text(
         out / "config.toml",
         dump_toml({**settings.to_dict(), "compare_run": {"checkpoint": str(checkpoint or ""), "quick": quick}}),
@@ -359,6 +375,7 @@ def compare(
         train_metrics=train_metrics,
         out=out,
         sac_steps=sac_steps,
+        sac_path_steps=sac_path_steps,
         quick=quick,
         progress=progress,
     )
@@ -433,6 +450,12 @@ def report(details: dict, settings: Settings) -> str:
         lines.append(f"\nSAC left out: {details['sac_skipped']}.")
     else:
         lines.append("\nSAC left out (compare.sac_steps = 0; `wmr compare` trains it).")
+    if "sac_path" in details:
+        sp = details["sac_path"]
+        lines.append(
+            f"\nSAC as a posture controller (rows `sac+…` of the path tables): {sp['steps']} steps on `WMR-Path-v0` "
+            f"with random paths (none of the test paths) over the computed-torque loop, {sp['train_wall_s']:.0f} s."
+        )
     for exp, rows in table.items():
         cols = VELOCITY_METRICS if exp in VELOCITY_EXPERIMENTS else DRIVE_METRICS
         cols = [c for c in cols if any(c in r for r in rows.values())]

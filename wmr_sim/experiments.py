@@ -405,7 +405,9 @@ def run_drive(
     x0, y0, th0 = paths.start_pose(path, heading=start_heading)
     dx, dy, dth = drive.start_offset
     start = (x0 + dx, y0 + dy, th0 + dth)
-    post = make_posture(posture or drive.posture, inverse, settings.plant.dt)
+    post = (
+        posture if hasattr(posture, "command") else make_posture(posture or drive.posture, inverse, settings.plant.dt)
+    )
     shadow_ctl = make_posture(shadow, inverse, settings.plant.dt) if shadow else None
     limit = drive.time_limit_factor * planner.smoothed.length / pcfg.v_ref
     plant = plant if plant is not None else make_plant(settings)

@@ -197,3 +197,39 @@ class SACVelocityLoop:
         action, _ = self.model.predict(obs, deterministic=True)
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         return float(a[0] * self.action_scale), float(a[1] * self.action_scale)
+
+
+# ------------------------------------------------------------------------------------ the posture layer
+PATH_SAC = dict(
+    learning_rate=3e-4, gamma=0.98, batch_size=256, learning_starts=1000, policy_kwargs={"net_arch": [64, 64]}
+)
+"""SAC on `WMR-Path-v0`: the velocity task's tuned network size (64 × 64) with a horizon of ~50 steps (1 s)."""
+
+
+def train_path_sac(steps: int, *, seed: int = 0, plant_config: PlantConfig | None = None, progress=None, **kwargs):
+    """SAC on `WMR-Path-v0` with a random path each episode (`gym_path.random_path`: none of the paper's test
+    paths), for `steps` environment steps. Returns the model, with `model.wmr_train_wall_s`."""
+    from wmr_sim.gym_path import WMRPathEnv
+
+    env = WMRPathEnv(plant_config=plant_config)
+    opts = dict(PATH_SAC)
+    opts.update(kwargs)
+    model = make_sac(env, seed=seed, **opts)
+
+    class _Progress(BaseCallback):
+        def _on_step(self) -> bool:
+            if progress is not None and self.num_timesteps % max(1, steps // 10) == 0:
+                progress(self.num_timesteps)
+            return True
+
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=int(steps), callback=_Progress())
+    model.wmr_train_wall_s = time.perf_counter() - t0
+    return model
+
+
+def sac_posture_controller(model: SAC, *, dt: float):
+    """The deterministic SAC policy of `train_path_sac` as a posture controller (like the PNC)."""
+    from wmr_sim.gym_path import PolicyPostureController
+
+    return PolicyPostureController(lambda obs: model.predict(obs, deterministic=True)[0], dt=dt)

@@ -142,9 +142,13 @@ class CompareSettings:
     """Processes training SAC seeds side by side (0: one per core, at most sac_seeds)."""
     levels: tuple[float, ...] = (0.05, 0.03, 0.02, 0.01)
     """Eq. (27) RMS v levels [m/s] for the steps-and-wall-time-to-reach table."""
+    sac_path_steps: int = 30000
+    """Environment steps SAC trains for on `WMR-Path-v0` (random paths), one seed, as a posture controller beside
+    the PNC in the path tables (0: leave it out)."""
 
     def __post_init__(self) -> None:
         _int_range("compare.sac_steps", self.sac_steps, 0, 100_000_000)
+        _int_range("compare.sac_path_steps", self.sac_path_steps, 0, 100_000_000)
         _int_range("compare.sac_seeds", self.sac_seeds, 1, 100)
         _int_range("compare.sac_eval_every", self.sac_eval_every, 1, 100_000_000)
         _int_range("compare.workers", self.workers, 0, 1024)

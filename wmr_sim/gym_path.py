@@ -1,0 +1,197 @@
+"""A Gymnasium environment for the posture layer: ``WMR-Path-v0`` — follow a path by choosing velocity commands.
+
+The loop of the paper's Fig. 2 with the posture controller replaced by the agent: the planner (arc-line and
+eq. (26)) gives the planned positions for n+1 and n+2, the agent answers with (v_d, ω_d), and a velocity loop
+(a computed-torque loop through the nominal model by default; any object with ``reset()`` / ``act(R, R_d)``,
+e.g. a trained VNC) drives the MuJoCo plant.
+
+- observation (9): the planned displacements (n → n+1), (n+1 → n+2) and the last driven one (n−1 → n), each
+  (dx, dy, dθ) in the robot's frame at n and divided by Δ — what the PNC's inputs (eqs. (21), (22)) are made
+  of, so the learned posture controller sees what the PNC sees (`PathObservation`);
+- action: (v_d, ω_d) = (a₀ · V_SCALE, a₁ · W_SCALE) for a ∈ [−1, 1]², the eq. (27) domain;
+- reward: the progress along the path in units of the planner's step (≈ 1 at v_ref), minus the squared
+  cross-track error in units of CT_SCALE (capped at 1), so each term is O(1);
+- an episode ends when the path's end is reached (terminated), the robot tips or the simulator warns
+  (terminated), or after the drive's time limit (truncated).
+
+Paths: a built-in name or an (N, 2) array; by default (`path=None`) each reset draws a random path from
+`random_path` — polylines with corners and smooth bends that none of the paper's tests uses, so a policy
+learned here can be tested on eqs. (29), (30) and the right turn like every posture controller.
+
+Needs the optional extra ``rl`` (gymnasium).
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from controllers.planner import Planner, PlannerConfig
+from wmr_sim import paths
+from wmr_sim.episodes import TIP_ANGLE
+from wmr_sim.plant import Plant, PlantConfig, PlantWarning
+
+ENV_ID = "WMR-Path-v0"
+V_SCALE = 1.0
+"""v_d of an action a₀ = 1 [m/s] (eq. (27) commands reach 1 m/s)."""
+W_SCALE = 2.0
+"""ω_d of an action a₁ = 1 [rad/s] (eq. (27) commands reach 2 rad/s)."""
+CT_SCALE = 0.1
+"""Cross-track error [m] that costs as much reward as one step of progress earns."""
+OBS_BOUND = 20.0
+
+
+class PathObservation:
+    """The agent's observation from the fed-back poses and the planner's planned poses (`reset`, `__call__`)."""
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self._prev = None
+
+    def reset(self, pose) -> None:
+        self._prev = np.asarray(pose, dtype=float)
+
+    def __call__(self, pose, planned: np.ndarray) -> np.ndarray:
+        pose = np.asarray(pose, dtype=float)
+        pts = np.vstack([self._prev, pose, planned])  # n−1, n, n+1, n+2
+        self._prev = pose
+        d = np.diff(pts, axis=0)  # (n−1 → n), (n → n+1), (n+1 → n+2)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        body = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
+        body[:, 2] = (body[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        return np.clip(body[[1, 2, 0]].ravel() / self.dt, -OBS_BOUND, OBS_BOUND)
+
+
+def random_path(rng: np.random.Generator) -> np.ndarray:
+    """A path for training: half the time a polyline of 2–4 legs (1.5–3 m) with corners of ±20–100°, half the
+    time a sampled bend y = A sin(2π x / λ) e^{−x/L} (A ≤ 1 m, λ 4–10 m, 6–9 m long)."""
+    if rng.random() < 0.5:
+        pts, heading = [np.zeros(2)], 0.0
+        for k in range(int(rng.integers(2, 5))):
+            if k:
+                heading += math.radians(rng.uniform(20.0, 100.0)) * rng.choice((-1.0, 1.0))
+            leg = rng.uniform(1.5, 3.0)
+            pts.append(pts[-1] + leg * np.array([math.cos(heading), math.sin(heading)]))
+        return np.array(pts)
+    x = np.arange(0.0, rng.uniform(6.0, 9.0), 0.01)
+    amp, lam, decay = rng.uniform(0.2, 1.0), rng.uniform(4.0, 10.0), rng.uniform(3.0, 20.0)
+    return np.column_stack([x, amp * np.sin(2 * np.pi * x / lam) * np.exp(-x / decay)])
+
+
+def default_velocity_loop(dt: float):
+    """Computed torque through the nominal model with the gains `wmr compare` tunes (Kp 50/s, Ki 500/s²)."""
+    from controllers.baselines import ComputedTorqueLoop, PIGains
+
+    return ComputedTorqueLoop(PIGains(50.0, 500.0), dt=dt)
+
+
+class WMRPathEnv(gym.Env):
+    """Path following as an RL task (module docstring).
+
+    Args: path (a built-in name, an (N, 2) array, or None for a random path per episode), plant_config,
+    planner (`PlannerConfig`, e.g. arc_gamma), velocity_loop (default `default_velocity_loop`),
+    time_limit_factor (the drive gives up after this × length / v_ref), render_mode ("rgb_array").
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        path: str | np.ndarray | None = None,
+        *,
+        plant_config: PlantConfig | None = None,
+        planner: PlannerConfig | None = None,
+        velocity_loop=None,
+        time_limit_factor: float = 2.0,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.fixed_path = paths.get(path) if isinstance(path, str) else (None if path is None else np.asarray(path))
+        self.plant = Plant(plant_config)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.plant.dt)}
+        self.planner_config = planner or PlannerConfig()
+        self.loop = velocity_loop if velocity_loop is not None else default_velocity_loop(self.plant.dt)
+        self.time_limit_factor = float(time_limit_factor)
+        self.observe = PathObservation(self.plant.dt)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(9,), dtype=np.float64)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.render_mode = render_mode
+        self._camera = None
+        if render_mode:
+            from wmr_sim.camera import ChaseCamera
+
+            self._camera = ChaseCamera(self.plant)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        path = self.fixed_path if self.fixed_path is not None else random_path(self.np_random)
+        self.path = path
+        self.planner = Planner(path, self.planner_config, dt=self.plant.dt)
+        start = paths.start_pose(path)
+        self.plant.reset(start, seed=int(self.np_random.integers(2**63)))
+        self.loop.reset()
+        self.observe.reset(start)
+        self._n, self._s = 0, 0.0
+        self._n_max = int(
+            round(self.time_limit_factor * self.planner.smoothed.length / self.planner_config.v_ref / self.plant.dt)
+        )
+        self._plan = self.planner.plan(self.plant.odometry_pose())
+        return self.observe(self.plant.odometry_pose(), self._plan.planned), {}
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        R_d = (float(a[0]) * V_SCALE, float(a[1]) * W_SCALE)
+        terminated = False
+        try:
+            self.plant.step(self.loop.act(self.plant.encoder_velocity(), R_d))
+        except PlantWarning:
+            terminated = True
+        self._n += 1
+        pose = self.plant.odometry_pose()
+        self._plan = self.planner.plan(pose)
+        step_len = self.planner.d_p_max
+        progress = (self._plan.s_robot - self._s) / step_len
+        self._s = self._plan.s_robot
+        d, _, _ = self.planner.reference.project(self.plant.true_pose()[:2])
+        reward = float(progress - min(1.0, (d / CT_SCALE) ** 2))
+        reached = self._plan.remaining < self.planner_config.goal_tolerance and (
+            self._plan.s_robot > self.planner.smoothed.length - 2 * self.planner_config.target_distance
+        )
+        terminated = terminated or reached or self.plant.tilt() > TIP_ANGLE
+        truncated = not terminated and self._n >= self._n_max
+        info = {"cross_track": d, "reached_end": bool(reached)}
+        return self.observe(pose, self._plan.planned), reward, terminated, truncated, info
+
+    def render(self):
+        return self._camera.frame() if self._camera is not None else None
+
+    def close(self) -> None:
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
+
+
+class PolicyPostureController:
+    """A learned policy for `WMR-Path-v0` as a posture controller (``reset(pose)``, ``command(pose, planned)``),
+    so it drives the same episodes and metrics as the PNC and the baselines. `policy(obs) -> action`."""
+
+    name = "sac"
+
+    def __init__(self, policy, *, dt: float) -> None:
+        self.policy = policy
+        self.observe = PathObservation(dt)
+
+    def reset(self, pose) -> None:
+        self.observe.reset(pose)
+
+    def command(self, pose, planned: np.ndarray) -> tuple[float, float]:
+        a = np.clip(np.asarray(self.policy(self.observe(pose, planned)), dtype=float), -1.0, 1.0)
+        return float(a[0]) * V_SCALE, float(a[1]) * W_SCALE
+
+
+if ENV_ID not in gym.registry:  # registered by `import wmr_sim` already when gymnasium is installed
+    gym.register(id=ENV_ID, entry_point="wmr_sim.gym_path:WMRPathEnv")
