@@ -367,16 +367,21 @@ def _cmd_view(args) -> int:
     if args.seconds is not None and not args.seconds > 0:
         raise _Fail(EXIT_BAD_INPUT, f"--seconds must be > 0, got {args.seconds}")
     try:
-        url, grpc_url = serve_web(rrd, web_port=args.port, grpc_port=args.grpc_port)
+        url, grpc_url, server = serve_web(rrd, web_port=args.port, grpc_port=args.grpc_port)
     except ValueError as exc:
         raise _Fail(EXIT_BAD_INPUT, str(exc)) from None
     print(f"serving {rrd}\nopen {url}\n(gRPC {grpc_url}; Ctrl-C stops)", flush=True)
     t_end = time.monotonic() + args.seconds if args.seconds else float("inf")
     try:
-        while time.monotonic() < t_end:
+        while time.monotonic() < t_end and server.poll() is None:
             time.sleep(0.2)
     except KeyboardInterrupt:
         pass
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+    if server.returncode not in (0, -15) and time.monotonic() < t_end:
+        raise _Fail(EXIT_FAILED, f"the Rerun server stopped (exit {server.returncode})")
     return 0
 
 

@@ -55,19 +55,34 @@ def check_port_free(port: int, *, what: str) -> None:
             ) from None
 
 
-def serve_web(rrd: Path, *, web_port: int = DEFAULT_WEB_PORT, grpc_port: int = DEFAULT_GRPC_PORT) -> tuple[str, str]:
-    """Serve a recording file to Rerun's web viewer: a gRPC server holding the recording, and the viewer over
-    HTTP connected to it. Returns (the URL to open in a browser, the gRPC URL); serves until the process ends."""
+def rerun_cli() -> str:
+    """The `rerun` executable that comes with rerun-sdk (beside this Python, else on PATH)."""
+    import shutil
+
+    exe = Path(sys.executable).with_name("rerun")
+    found = str(exe) if exe.exists() else shutil.which("rerun")
+    if not found:
+        raise FileNotFoundError("the rerun executable of rerun-sdk was not found beside this Python or on PATH")
+    return found
+
+
+def serve_web(rrd: Path, *, web_port: int = DEFAULT_WEB_PORT, grpc_port: int = DEFAULT_GRPC_PORT):
+    """Serve a recording file to Rerun's web viewer: rerun-sdk's own server (`rerun --serve-web`) holds the
+    recording on a gRPC port and hosts the viewer over HTTP. Returns (the URL to open in a browser, the gRPC URL,
+    the server process, to be terminated by the caller)."""
+    import subprocess
     from urllib.parse import quote
 
     check_port_free(web_port, what="--port")
     check_port_free(grpc_port, what="--grpc-port")
-    rec = rr.RecordingStream("wmr_dhp_view")
-    grpc_url = rec.serve_grpc(grpc_port=grpc_port)
-    rec.log_file_from_path(rrd)
-    rec.flush()
-    rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=grpc_url)
-    return f"http://127.0.0.1:{web_port}/?url={quote(grpc_url, safe='')}", grpc_url
+    proc = subprocess.Popen(
+        [rerun_cli(), "--serve-web", "--web-viewer-port", str(web_port), "--port", str(grpc_port), str(rrd)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "RERUN_ANALYTICS": "0"},
+    )
+    grpc_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+    return f"http://127.0.0.1:{web_port}/?url={quote(grpc_url, safe='')}", grpc_url, proc
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,77 @@
+"""`wmr view` in a browser: headless Chromium (Debian's package, driven by playwright, WebGL through the
+SwiftShader software rasteriser) opens the served Rerun web viewer, and a screenshot must show the recording —
+the robot's driven trajectory (red, rgb 220 60 60) in the 3D view and the time-series panels — not a blank,
+loading or welcome page. The viewer's ~43 MB bundle takes tens of seconds to start here, so the test waits for
+its canvas and then for the recording to appear, up to a deadline, instead of a fixed moment."""
+
+from __future__ import annotations
+
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wmr_sim.cli import main
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (.ci/run installs it when it can)"),
+]
+TRAJECTORY_RGB = np.array([220, 60, 60])
+"""`world/trajectory/true`'s colour in the recording (wmr_sim/recording.py)."""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _shows_the_recording(png: Path) -> tuple[bool, int, int]:
+    from PIL import Image
+
+    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    red = int((np.abs(img - TRAJECTORY_RGB).max(axis=2) < 30).sum())
+    colours = len(np.unique(img.reshape(-1, 3) // 16, axis=0))  # plots and 3D shading: many colours
+    return red > 300 and colours > 100, red, colours
+
+
+def test_the_served_viewer_shows_the_recording(tmp_path):
+    playwright = pytest.importorskip("playwright.sync_api")
+    run = tmp_path / "r"
+    assert main(["train", "--plant", "nominal", "--cycles", "2", "--out", str(run), "--quiet"]) == 0
+    web, grpc = _free_port(), _free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "wmr_sim", "view", str(run), "--port", str(web), "--grpc-port", str(grpc),
+         "--seconds", "300"],
+        stdout=subprocess.PIPE, text=True,
+    )
+    shot = tmp_path / "viewer.png"
+    try:
+        server.stdout.readline()
+        url = server.stdout.readline().split()[1]
+        with playwright.sync_playwright() as pw:
+            browser = pw.chromium.launch(
+                executable_path=CHROMIUM,
+                headless=True,
+                args=["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"],
+            )
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.goto(url)
+            page.wait_for_selector("canvas", timeout=180_000)
+            deadline, ok, red, colours = time.monotonic() + 180, False, 0, 0
+            while not ok and time.monotonic() < deadline:
+                time.sleep(3)
+                page.screenshot(path=str(shot))
+                ok, red, colours = _shows_the_recording(shot)
+            browser.close()
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+    assert ok, f"the viewer did not show the recording: {red} trajectory pixels, {colours} colours ({shot})"
