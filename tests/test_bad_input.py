@@ -104,6 +104,7 @@ CASES = [
     (["compare", "--sac-setup", "best"], "--sac-setup"),
     (["sweep", "--config", "{tmp}/nope.toml"], "sweep file not found"),
     (["sweep", "--config", "@notoml"], "not valid TOML"),
+    (["view", "{tmp}/none"], "no recording at"),
 ]
 
 CONFIGS = {
@@ -144,10 +145,11 @@ def test_bad_input_is_refused_cleanly(args, needle, tmp_path, run_dir, capsys):
             a = _bad_checkpoint(tmp_path, run_dir, a[1:])
         resolved.append(a.replace("{tmp}", str(tmp_path)).replace("{run}", str(run_dir)))
     out = tmp_path / "out"
-    if "--out" not in resolved and "--resume" not in resolved:
+    writes = resolved[0] != "view"  # `wmr view` writes nothing and has no --out or --quiet
+    if writes and "--out" not in resolved and "--resume" not in resolved:
         resolved += ["--out", str(out)]
     listing = sorted(p.name for p in tmp_path.iterdir())
-    code, err = _run(resolved + ["--quiet"], capsys)
+    code, err = _run(resolved + (["--quiet"] if writes else []), capsys)
     assert code == 2, err
     assert needle in err, err
     assert "Traceback" not in err
