@@ -234,6 +234,18 @@ def test_view_serves_the_recording_to_the_web_viewer(tmp_path):
     finally:
         p.terminate()
         p.wait(timeout=30)
+    # stopping `wmr view` stops the Rerun server it started: both ports are free again
+    from wmr_sim.recording import check_port_free
+
+    for _ in range(50):
+        try:
+            check_port_free(web, what="--port")
+            check_port_free(grpc, what="--grpc-port")
+            break
+        except ValueError:
+            time.sleep(0.2)
+    else:
+        raise AssertionError("the Rerun server outlived `wmr view`")
     assert main(["view", str(tmp_path / "nothing")]) == 2
 
 

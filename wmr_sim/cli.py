@@ -371,6 +371,7 @@ def _cmd_view(args) -> int:
     except ValueError as exc:
         raise _Fail(EXIT_BAD_INPUT, str(exc)) from None
     print(f"serving {rrd}\nopen {url}\n(gRPC {grpc_url}; Ctrl-C stops)", flush=True)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops like Ctrl-C: the server too
     t_end = time.monotonic() + args.seconds if args.seconds else float("inf")
     try:
         while time.monotonic() < t_end and server.poll() is None:
@@ -378,7 +379,12 @@ def _cmd_view(args) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        server.terminate()
+        import os
+
+        try:
+            os.killpg(server.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
         server.wait(timeout=30)
     if server.returncode not in (0, -15) and time.monotonic() < t_end:
         raise _Fail(EXIT_FAILED, f"the Rerun server stopped (exit {server.returncode})")

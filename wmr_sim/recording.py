@@ -80,6 +80,7 @@ def serve_web(rrd: Path, *, web_port: int = DEFAULT_WEB_PORT, grpc_port: int = D
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         env={**os.environ, "RERUN_ANALYTICS": "0"},
+        start_new_session=True,  # its own process group: stopping it stops the viewer binary the wrapper starts
     )
     grpc_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
     return f"http://127.0.0.1:{web_port}/?url={quote(grpc_url, safe='')}", grpc_url, proc
