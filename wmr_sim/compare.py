@@ -236,12 +236,23 @@ def run_comparison(
         )
     best = min(CLASSIC, key=lambda k: scores[k])
     details["best_classic"] = best
+    # the model-based loops on the controllers' own a-priori model (no tuning grid: their documented weights)
+    from controllers.model_based import LQRVelocityLoop, MPCSettings, MPCVelocityLoop
+    from controllers.nominal import NominalModel
+
+    model = NominalModel(params=settings.model.params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
+    lim = settings.plant.torque_limit
+    loops["lqr"] = lambda: LQRVelocityLoop(model=model, torque_limit=lim)
+    loops["mpc"] = lambda: MPCVelocityLoop(MPCSettings(torque_limit=lim), model=model)
 
     for exp, pattern in VELOCITY_EXPERIMENTS.items():
         commands = pattern()
         table[exp] = {}
         for name, make in loops.items():
+            t0 = time.perf_counter()
             table[exp][name] = velocity_row(plant, make(), commands, feedback)
+            # the wall per control step, plant and loop together (the plant alone: `wmr bench`)
+            table[exp][name]["us_per_step"] = (time.perf_counter() - t0) / len(commands) * 1e6
             if name.startswith("dhp"):
                 table[exp][name].update(training_steps=dhp_steps, training_wall_s=dhp_wall)
         log("compare", f"{exp}: " + ", ".join(f"{n} v {r['rms_v']:.4f}" for n, r in table[exp].items()), progress)
@@ -459,7 +470,7 @@ def report(details: dict, settings: Settings) -> str:
     for exp, rows in table.items():
         cols = VELOCITY_METRICS if exp in VELOCITY_EXPERIMENTS else DRIVE_METRICS
         cols = [c for c in cols if any(c in r for r in rows.values())]
-        extra = [c for c in LEARNED_METRICS if any(c in r for r in rows.values())]
+        extra = [c for c in (*LEARNED_METRICS, "us_per_step") if any(c in r for r in rows.values())]
         lines += ["", f"### {_TITLES.get(exp, exp)}", "", "| controller | " + " | ".join(cols + extra) + " |"]
         lines.append("|" + " --- |" * (1 + len(cols) + len(extra)))
         for name, r in rows.items():

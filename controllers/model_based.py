@@ -1,0 +1,248 @@
+"""Model-based velocity loops on the VNC's own a-priori model: LQR with integral action, and constrained MPC.
+
+Both use what a control engineer would: the nominal Lagrange model of eq. (7), linearised and discretised at
+the present operating point exactly as the VNC's plant model is (eqs. (9)-(11), `controllers.nominal`):
+
+    R(n+1) = Ā R(n) + B̄ u(n) + D̄,     Ā, B̄, D̄ at (R(n), ·)  (B̄ = Γ M⁻¹B does not depend on u)
+
+and the same velocity-loop interface as the VNC and the classic loops (``reset()``, ``act(R, R_d) -> (τ_l, τ_r)``).
+
+- **LQR** (`LQRVelocityLoop`): the feedforward torque u_ff that holds R_d at the operating point,
+  Ā R_d + B̄ u_ff + D̄ = R_d, plus the discrete LQR feedback on the augmented state x = [R − R_d, z], z the
+  integral of the error (integral action: a constant disturbance — friction, a slope — leaves no steady
+  error): u = u_ff − K x, K from the discrete algebraic Riccati equation (`scipy.linalg.solve_discrete_are`)
+  of (A_aug, B_aug, Q, R) recomputed at each operating point. The integral is frozen while a motor saturates.
+- **MPC** (`MPCVelocityLoop`): over a horizon of N steps with R_d held (no preview: the loop sees R_d(n) only,
+  like the VNC), minimise Σ_{k=1}^{N} (R(k) − R_d)ᵀ Q (R(k) − R_d) + Σ_{k=0}^{N−1} δu(k)ᵀ R_u δu(k)
+  + Σ Δu(k)ᵀ S Δu(k) (δu = u − u_ff, Δu the change from the previous torque), with the torque limits
+  |u| ≤ u_max as constraints and optionally |Δu| ≤ du_max; the terminal weight is the Riccati solution P of
+  (Ā, B̄, Q, R_u), so with no constraint active and S = 0 the first move is the LQR's. Solved by OSQP
+  (a well-kept QP solver) on the condensed problem in 2N torques, warm-started from the previous solution.
+
+Never imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from controllers.nominal import NominalModel
+
+
+def _check_positive(cls: str, **values) -> None:
+    for name, v in values.items():
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+            raise ValueError(f"{cls}.{name} must be a finite number > 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class LQRWeights:
+    """Weights of the LQR cost Σ xᵀQx + δuᵀRδu (x = [e_v, e_ω, z_v, z_ω]); per unit of the states' units."""
+
+    q_v: float = 1.0e4
+    """On the v error [(m/s)⁻²]."""
+    q_w: float = 1.0e3
+    """On the ω error [(rad/s)⁻²]."""
+    q_int: float = 1.0e4
+    """On the error integrals [(m)⁻², (rad)⁻²] (integral action; 0 is refused — use `integral=False`)."""
+    r: float = 1.0e-2
+    """On the torque deviation from the feedforward [(N m)⁻²]."""
+
+    def __post_init__(self) -> None:
+        _check_positive("LQRWeights", q_v=self.q_v, q_w=self.q_w, q_int=self.q_int, r=self.r)
+
+
+def feedforward(model: NominalModel, R, R_d) -> np.ndarray:
+    """u_ff with Ā R_d + B̄ u_ff + D̄ = R_d at the operating point R (eq. (10) held at R_d)."""
+    A, B, D = model.discretize(R, (0.0, 0.0))
+    R_d = np.asarray(R_d, dtype=float)
+    return np.linalg.solve(B, R_d - A @ R_d - D)
+
+
+def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete LQR: (K, P) with P the DARE solution and K = (R + BᵀPB)⁻¹ BᵀPA, u = −K x."""
+    P = solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    return K, P
+
+
+class LQRVelocityLoop:
+    """LQR on the linearised eq. (9)-(10) model at the present operating point, with integral action."""
+
+    name = "lqr"
+
+    def __init__(
+        self,
+        weights: LQRWeights = LQRWeights(),
+        *,
+        model: NominalModel | None = None,
+        torque_limit: float = 40.0,
+        integral: bool = True,
+    ) -> None:
+        _check_positive("LQRVelocityLoop", torque_limit=torque_limit)
+        self.weights, self.model, self.lim, self.integral = (
+            weights,
+            model or NominalModel(),
+            float(torque_limit),
+            integral,
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        self._z = np.zeros(2)
+
+    def gain(self, R) -> np.ndarray:
+        """K (2 × 4, or 2 × 2 without integral action) at the operating point R."""
+        w, dt = self.weights, self.model.dt
+        A, B, _ = self.model.discretize(R, (0.0, 0.0))
+        if not self.integral:
+            return lqr_gain(A, B, np.diag([w.q_v, w.q_w]), w.r * np.eye(2))[0]
+        A_aug = np.block([[A, np.zeros((2, 2))], [dt * np.eye(2), np.eye(2)]])
+        B_aug = np.vstack([B, np.zeros((2, 2))])
+        return lqr_gain(A_aug, B_aug, np.diag([w.q_v, w.q_w, w.q_int, w.q_int]), w.r * np.eye(2))[0]
+
+    def act(self, R, R_d):
+        R, R_d = np.asarray(R, dtype=float), np.asarray(R_d, dtype=float)
+        e = R - R_d
+        x = np.concatenate([e, self._z]) if self.integral else e
+        u = feedforward(self.model, R, R_d) - self.gain(R) @ x
+        if np.all(np.abs(u) <= self.lim):  # anti-windup: integrate only while the motors can follow
+            self._z = self._z + self.model.dt * e
+        u = np.clip(u, -self.lim, self.lim)
+        return float(u[0]), float(u[1])
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Horizon, weights and constraints of `MPCVelocityLoop`."""
+
+    horizon: int = 10
+    """N: steps predicted (10: 0.2 s at Δ = 0.02 s)."""
+    q_v: float = 1.0e4
+    q_w: float = 1.0e3
+    r: float = 1.0e-2
+    """On the torque deviation from the feedforward [(N m)⁻²]."""
+    s: float = 0.0
+    """On the torque change per step [(N m)⁻²] (smoother torques)."""
+    torque_limit: float = 40.0
+    """|u| ≤ this [N m], a constraint."""
+    torque_rate_limit: float = 0.0
+    """|u(k) − u(k−1)| ≤ this [N m per step], a constraint (0: none)."""
+    tolerance: float = 1e-6
+    """OSQP's absolute and relative tolerance."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or not 1 <= self.horizon <= 200:
+            raise ValueError(f"MPCSettings.horizon must be an integer in [1, 200], got {self.horizon!r}")
+        _check_positive(
+            "MPCSettings",
+            q_v=self.q_v,
+            q_w=self.q_w,
+            r=self.r,
+            torque_limit=self.torque_limit,
+            tolerance=self.tolerance,
+        )
+        for name in ("s", "torque_rate_limit"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"MPCSettings.{name} must be a finite number >= 0, got {v!r}")
+
+
+class MPCVelocityLoop:
+    """Constrained linear MPC on the linearised eq. (9)-(10) model (module docstring); OSQP, warm-started."""
+
+    name = "mpc"
+
+    def __init__(self, settings: MPCSettings = MPCSettings(), *, model: NominalModel | None = None) -> None:
+        import osqp
+        from scipy import sparse
+
+        self.cfg, self.model = settings, model or NominalModel()
+        n = settings.horizon
+        self._n = n
+        self._Qbar = np.kron(np.eye(n), np.diag([settings.q_v, settings.q_w]))
+        # Δu(k) = u(k) − u(k−1): U ↦ D U − [u(−1), 0, ...]
+        self._D = np.eye(2 * n) - np.eye(2 * n, k=-2)
+        rows = [np.eye(2 * n)] + ([self._D] if settings.torque_rate_limit > 0 else [])
+        self._A = sparse.csc_matrix(np.vstack(rows))
+        rows, cols = np.triu_indices(2 * n)
+        order = np.lexsort((rows, cols))  # CSC order: by column, then row — how OSQP takes P's values
+        self._px = (rows[order], cols[order])
+        self._P_pattern = sparse.csc_matrix((np.ones(len(order)), self._px), shape=(2 * n, 2 * n))
+        self._osqp = osqp.OSQP()
+        lo, hi = self._bounds(np.zeros(2))
+        self._osqp.setup(
+            self._P_pattern,
+            np.zeros(2 * n),
+            self._A,
+            lo,
+            hi,
+            warm_starting=True,
+            verbose=False,
+            eps_abs=settings.tolerance,
+            eps_rel=settings.tolerance,
+            polishing=False,
+        )
+        self.last_status = ""
+        self.reset()
+
+    def reset(self) -> None:
+        self._u_prev = np.zeros(2)
+
+    def _bounds(self, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c, n = self.cfg, self._n
+        lo, hi = [np.full(2 * n, -c.torque_limit)], [np.full(2 * n, c.torque_limit)]
+        if c.torque_rate_limit > 0:
+            shift = np.zeros(2 * n)
+            shift[:2] = u_prev
+            lo.append(shift - c.torque_rate_limit)
+            hi.append(shift + c.torque_rate_limit)
+        return np.concatenate(lo), np.concatenate(hi)
+
+    def qp(self, R, R_d) -> tuple[np.ndarray, np.ndarray]:
+        """The condensed QP ½ UᵀHU + gᵀU of the horizon at (R, R_d): (H dense, g)."""
+        c, n = self.cfg, self._n
+        R, R_d = np.asarray(R, dtype=float), np.asarray(R_d, dtype=float)
+        A, B, D = self.model.discretize(R, (0.0, 0.0))
+        u_ff = np.linalg.solve(B, R_d - A @ R_d - D)
+        # E(k) = R(k) − R_d obeys E(k+1) = A E(k) + B δu(k) (the feedforward holds R_d)
+        powers = [np.eye(2)]
+        for _ in range(n):
+            powers.append(A @ powers[-1])
+        Phi = np.vstack(powers[1:])  # (2n, 2)
+        G = np.zeros((2 * n, 2 * n))
+        for i in range(n):
+            for j in range(i + 1):
+                G[2 * i : 2 * i + 2, 2 * j : 2 * j + 2] = powers[i - j] @ B
+        Q = np.diag([c.q_v, c.q_w])
+        _, P = lqr_gain(A, B, Q, c.r * np.eye(2))
+        Qbar = self._Qbar.copy()
+        Qbar[-2:, -2:] = P  # the terminal weight: the infinite-horizon cost-to-go
+        e0 = R - R_d
+        H = G.T @ Qbar @ G + c.r * np.eye(2 * n)
+        # δu = u − u_ff:  the cost in U = u stacked
+        uff = np.tile(u_ff, n)
+        g = G.T @ Qbar @ (Phi @ e0) - H @ uff
+        if c.s > 0:
+            prev = np.zeros(2 * n)
+            prev[:2] = self._u_prev
+            H = H + c.s * self._D.T @ self._D
+            g = g - c.s * self._D.T @ prev
+        return H, g
+
+    def act(self, R, R_d):
+        H, g = self.qp(R, R_d)
+        lo, hi = self._bounds(self._u_prev)
+        self._osqp.update(Px=H[self._px], q=g, l=lo, u=hi)
+        res = self._osqp.solve()
+        self.last_status = str(res.info.status)
+        ok = res.x is not None and np.all(np.isfinite(res.x[:2])) and "solved" in self.last_status.lower()
+        # a failed solve (it should not happen on this small, strictly convex QP): the unconstrained optimum
+        u = res.x[:2] if ok else np.linalg.solve(H, -g)[:2]
+        u = np.clip(u, -self.cfg.torque_limit, self.cfg.torque_limit)
+        self._u_prev = u
+        return float(u[0]), float(u[1])

@@ -1,0 +1,82 @@
+"""LQR and constrained MPC on the nominal model (controllers/model_based.py): the Riccati gain against an
+independent value iteration, the MPC's first move equal to the LQR's when no constraint is active, the
+constraints honoured when active, and integral action removing a steady error the model does not know of."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.model_based import LQRVelocityLoop, LQRWeights, MPCSettings, MPCVelocityLoop, feedforward, lqr_gain
+from controllers.nominal import NominalModel
+from wmr_sim import commands as cmd
+from wmr_sim.episodes import run_velocity_episode
+from wmr_sim.nominal_plant import NominalPlant
+
+MODEL = NominalModel()
+
+
+def test_lqr_gain_is_the_riccati_fixed_point():
+    A, B, _ = MODEL.discretize((0.6, -0.6), (0.0, 0.0))
+    dt = MODEL.dt
+    A_aug = np.block([[A, np.zeros((2, 2))], [dt * np.eye(2), np.eye(2)]])
+    B_aug = np.vstack([B, np.zeros((2, 2))])
+    Q, R = np.diag([1e4, 1e3, 1e4, 1e4]), 1e-2 * np.eye(2)
+    K, P = lqr_gain(A_aug, B_aug, Q, R)
+    # value iteration of the finite-horizon Riccati recursion, independent of scipy, converges to the same P, K
+    Pk = Q.copy()
+    for _ in range(20000):
+        Kk = np.linalg.solve(R + B_aug.T @ Pk @ B_aug, B_aug.T @ Pk @ A_aug)
+        Pn = Q + A_aug.T @ Pk @ (A_aug - B_aug @ Kk)
+        if np.allclose(Pn, Pk, rtol=1e-13, atol=0):
+            break
+        Pk = Pn
+    np.testing.assert_allclose(P, Pk, rtol=1e-8)
+    np.testing.assert_allclose(K, Kk, rtol=1e-8)
+    assert max(abs(np.linalg.eigvals(A_aug - B_aug @ K))) < 1.0  # the closed loop is stable
+
+
+def test_feedforward_holds_the_command():
+    R, R_d = np.array([0.3, 0.2]), np.array([0.6, -0.5])
+    u = feedforward(MODEL, R, R_d)
+    A, B, D = MODEL.discretize(R, (0.0, 0.0))
+    np.testing.assert_allclose(A @ R_d + B @ u + D, R_d, atol=1e-12)
+
+
+def test_mpc_first_move_is_the_lqr_move_when_no_constraint_is_active():
+    mpc = MPCVelocityLoop(MPCSettings(horizon=8, tolerance=1e-9))
+    lqr = LQRVelocityLoop(LQRWeights(q_v=1e4, q_w=1e3, r=1e-2), integral=False)
+    for R, R_d in (((0.50, -0.40), (0.52, -0.45)), ((0.0, 0.0), (0.02, 0.05)), ((0.9, 0.5), (0.88, 0.55))):
+        mpc.reset()
+        u_mpc, u_lqr = np.array(mpc.act(R, R_d)), np.array(lqr.act(R, R_d))
+        assert np.abs(u_lqr).max() < 40.0  # no constraint active
+        np.testing.assert_allclose(u_mpc, u_lqr, atol=1e-4, rtol=1e-6)
+
+
+def test_mpc_honours_the_torque_and_torque_rate_limits():
+    ep = run_velocity_episode(NominalPlant(), MPCVelocityLoop(MPCSettings(torque_rate_limit=2.0)), cmd.velocity_test())
+    tau = ep.torque
+    assert np.abs(tau).max() <= 40.0 + 1e-9
+    assert np.abs(np.diff(np.vstack([np.zeros((1, 2)), tau]), axis=0)).max() <= 2.0 + 1e-4
+    # and the torque limit binds on eq. (28)'s jump without a rate limit
+    ep = run_velocity_episode(NominalPlant(), MPCVelocityLoop(), cmd.velocity_test())
+    assert np.abs(ep.torque).max() == pytest.approx(40.0)
+
+
+class _Damped(NominalPlant):
+    """The nominal plant with an unmodelled viscous wheel-bearing torque 2 N m s/rad · φ̇ on each wheel."""
+
+    def step(self, u):
+        v, w = self.true_velocity()
+        r, b = 0.125, 0.265
+        rates = np.array([(v - b * w) / r, (v + b * w) / r])
+        return super().step(np.asarray(u, dtype=float) - 2.0 * rates)
+
+
+def test_integral_action_removes_the_steady_error_the_model_leaves_out():
+    hold = np.tile([0.5, 0.3], (300, 1))
+    with_i = run_velocity_episode(_Damped(), LQRVelocityLoop(), hold)
+    without = run_velocity_episode(_Damped(), LQRVelocityLoop(integral=False), hold)
+    e_i = np.abs(with_i.R_true[-50:] - hold[-50:]).max()
+    e_p = np.abs(without.R_true[-50:] - hold[-50:]).max()
+    assert e_p > 1e-3 and e_i < 0.05 * e_p, (e_i, e_p)
