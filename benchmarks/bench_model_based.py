@@ -4,20 +4,38 @@ the wall per control step, beside the tuned computed-torque loop and the plant a
 Usage: .venv/bin/python benchmarks/bench_model_based.py
 """
 
-import time, numpy as np
-from controllers.model_based import LQRVelocityLoop, MPCVelocityLoop, MPCSettings
+import time
+
 from controllers.baselines import PIGains
-from wmr_sim.classic import classic_loop
-from wmr_sim.settings import Settings
-from wmr_sim.experiments import make_plant
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.metrics import velocity_metrics, torque_rate_rms
+from controllers.model_based import LQRVelocityLoop, MPCSettings, MPCVelocityLoop
 from wmr_sim import commands as cmd
-st = Settings(); plant = make_plant(st)
-for name, make in (("ct", lambda: classic_loop(st, "computed_torque", PIGains(50, 500))), ("lqr", LQRVelocityLoop), ("mpc", MPCVelocityLoop),
-                   ("mpc_rate2", lambda: MPCVelocityLoop(MPCSettings(torque_rate_limit=2.0)))):
+from wmr_sim.classic import classic_loop
+from wmr_sim.episodes import run_velocity_episode
+from wmr_sim.experiments import make_plant
+from wmr_sim.metrics import torque_rate_rms, velocity_metrics
+from wmr_sim.settings import Settings
+
+st = Settings()
+plant = make_plant(st)
+for name, make in (
+    ("ct", lambda: classic_loop(st, "computed_torque", PIGains(50, 500))),
+    ("lqr", LQRVelocityLoop),
+    ("mpc", MPCVelocityLoop),
+    ("mpc_rate2", lambda: MPCVelocityLoop(MPCSettings(torque_rate_limit=2.0))),
+):
     for pat in ("eq27", "eq28"):
-        t = time.perf_counter(); ep = run_velocity_episode(plant, make(), cmd.PATTERNS[pat]()); us = (time.perf_counter()-t)/1000*1e6
+        t = time.perf_counter()
+        ep = run_velocity_episode(plant, make(), cmd.PATTERNS[pat]())
+        us = (time.perf_counter() - t) / 1000 * 1e6
         m = velocity_metrics(ep)
-        print(name, pat, f"rms v {m['rms_v']:.4f} w {m['rms_w']:.4f} settled v {m['rms_v_settled']:.4f} w {m['rms_w_settled']:.4f} torque rate {torque_rate_rms(ep.torque):.2f} {us:.0f} us/step", flush=True)
-t = time.perf_counter(); run_velocity_episode(plant, type("C", (), {"reset": lambda s: None, "act": lambda s, R, Rd: (1.0, 1.0)})(), cmd.velocity_test()); print("plant alone", (time.perf_counter()-t)/1000*1e6, "us/step")
+        print(
+            name,
+            pat,
+            f"rms v {m['rms_v']:.4f} w {m['rms_w']:.4f} settled v {m['rms_v_settled']:.4f} w {m['rms_w_settled']:.4f} torque rate {torque_rate_rms(ep.torque):.2f} {us:.0f} us/step",
+            flush=True,
+        )
+t = time.perf_counter()
+run_velocity_episode(
+    plant, type("C", (), {"reset": lambda s: None, "act": lambda s, R, Rd: (1.0, 1.0)})(), cmd.velocity_test()
+)
+print("plant alone", (time.perf_counter() - t) / 1000 * 1e6, "us/step")
