@@ -31,7 +31,8 @@ for name, make in (
         print(
             name,
             pat,
-            f"rms v {m['rms_v']:.4f} w {m['rms_w']:.4f} settled v {m['rms_v_settled']:.4f} w {m['rms_w_settled']:.4f} torque rate {torque_rate_rms(ep.torque):.2f} {us:.0f} us/step",
+            f"rms v {m['rms_v']:.4f} w {m['rms_w']:.4f} settled v {m['rms_v_settled']:.4f} "
+            f"w {m['rms_w_settled']:.4f} torque rate {torque_rate_rms(ep.torque):.2f} {us:.0f} us/step",
             flush=True,
         )
 t = time.perf_counter()
