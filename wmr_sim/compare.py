@@ -37,7 +37,7 @@ from controllers.planner import ARC_GAMMA_FIG11 as ARC_GAMMA
 from wmr_sim import commands as cmd
 from wmr_sim import runs
 from wmr_sim.episodes import PlantFault, run_velocity_episode
-from wmr_sim.metrics import drive_metrics, torque_rate_rms, velocity_metrics
+from wmr_sim.metrics import CONSTRAINT_METRICS, constraint_metrics, drive_metrics, torque_rate_rms, velocity_metrics
 from wmr_sim.progress import log
 from wmr_sim.settings import ConfigError, Settings, dump_toml
 
@@ -58,6 +58,7 @@ VELOCITY_METRICS = (
     "rms_w_settled",
     "peak_torque_nm",
     "torque_rate_rms",
+    *CONSTRAINT_METRICS,
 )
 DRIVE_METRICS = (
     "rms_cross_track_m",
@@ -66,6 +67,7 @@ DRIVE_METRICS = (
     "completion_s",
     "peak_torque_nm",
     "torque_rate_rms",
+    *CONSTRAINT_METRICS,
 )
 LEARNED_METRICS = ("training_steps", "training_wall_s")
 QUICK_GRIDS = dict(kp_grid=(20.0, 50.0), ratio_grid=(0.0, 10.0))
@@ -73,7 +75,7 @@ QUICK_GRIDS = dict(kp_grid=(20.0, 50.0), ratio_grid=(0.0, 10.0))
 QUICK_SAC_STEPS = 300
 
 
-def velocity_row(plant, loop, commands: np.ndarray, feedback: str) -> dict:
+def velocity_row(plant, loop, commands: np.ndarray, feedback: str, limits=None) -> dict:
     """The velocity metrics of one episode; a fault (divergence, tip-over) gives NaNs and `failure`."""
     from controllers.vnc import DivergenceError
 
@@ -83,13 +85,22 @@ def velocity_row(plant, loop, commands: np.ndarray, feedback: str) -> dict:
         return {**{k: float("nan") for k in VELOCITY_METRICS}, "failure": str(exc)}
     row = velocity_metrics(ep)
     row["torque_rate_rms"] = torque_rate_rms(ep.torque)
+    row.update(_constraints(ep, limits))
     return {k: row[k] for k in VELOCITY_METRICS}
 
 
-def drive_row(ep, path: np.ndarray) -> dict:
+def _constraints(ep, limits) -> dict:
+    from wmr_sim.params import TABLE1
+    from wmr_sim.settings import ConstraintSettings
+
+    return constraint_metrics(ep, limits or ConstraintSettings(), r=TABLE1.r, b=TABLE1.b)
+
+
+def drive_row(ep, path: np.ndarray, limits=None) -> dict:
     """The drive metrics of one episode (`wmr_sim.metrics.drive_metrics`) and its torque rate."""
     row = drive_metrics(ep, path)
     row["torque_rate_rms"] = torque_rate_rms(ep.torque)
+    row.update(_constraints(ep, limits))
     return row
 
 
@@ -250,7 +261,7 @@ def run_comparison(
         table[exp] = {}
         for name, make in loops.items():
             t0 = time.perf_counter()
-            table[exp][name] = velocity_row(plant, make(), commands, feedback)
+            table[exp][name] = velocity_row(plant, make(), commands, feedback, settings.constraints)
             # the wall per control step, plant and loop together (the plant alone: `wmr bench`)
             table[exp][name]["us_per_step"] = (time.perf_counter() - t0) / len(commands) * 1e6
             if name.startswith("dhp"):
@@ -308,7 +319,7 @@ def run_comparison(
                     start_heading=None,
                     plant=plant,
                 )
-                table[exp][f"{name}+{loop_name}"] = drive_row(ep, ref)
+                table[exp][f"{name}+{loop_name}"] = drive_row(ep, ref, settings.constraints)
         log(
             "compare",
             f"{exp}: " + ", ".join(f"{n} {r['rms_cross_track_m']:.4f} m" for n, r in table[exp].items()),
@@ -469,7 +480,8 @@ def report(details: dict, settings: Settings) -> str:
         )
     for exp, rows in table.items():
         cols = VELOCITY_METRICS if exp in VELOCITY_EXPERIMENTS else DRIVE_METRICS
-        cols = [c for c in cols if any(c in r for r in rows.values())]
+        # the constraint counts stay in metrics.json; the report shows their time fractions
+        cols = [c for c in cols if any(c in r for r in rows.values()) and not c.endswith("_violations")]
         extra = [c for c in (*LEARNED_METRICS, "us_per_step") if any(c in r for r in rows.values())]
         lines += ["", f"### {_TITLES.get(exp, exp)}", "", "| controller | " + " | ".join(cols + extra) + " |"]
         lines.append("|" + " --- |" * (1 + len(cols) + len(extra)))

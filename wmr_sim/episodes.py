@@ -107,6 +107,8 @@ class VelocityEpisode:
     """Largest chassis tilt over the episode [rad]."""
     detail: dict = field(default_factory=dict)
     """Per-step extras when recorded in detail (`Detail`): body poses, U, λ, λ°, weight norms."""
+    torque_requested: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """(N, 2) the torques the controller asked for at n, before the motors saturate [N m]."""
 
     @property
     def rms(self) -> tuple[float, float]:
@@ -119,6 +121,7 @@ class VelocityEpisode:
             f"{prefix}R_meas": self.R_meas,
             f"{prefix}R_true": self.R_true,
             f"{prefix}torque": self.torque,
+            f"{prefix}torque_requested": self.torque_requested,
             f"{prefix}pose": self.pose,
             f"{prefix}pose_odom": self.pose_odom,
         }
@@ -152,6 +155,7 @@ def run_velocity_episode(
     R_meas = np.empty((n_steps, 2))
     R_true = np.empty((n_steps, 2))
     torque = np.empty((n_steps, 2))
+    torque_req = np.empty((n_steps, 2))
     pose = np.empty((n_steps, 3))
     pose_odom = np.empty((n_steps, 3))
     max_tilt = 0.0
@@ -172,6 +176,7 @@ def run_velocity_episode(
         except PlantWarning as exc:
             raise PlantFault(str(exc)) from None
         torque[n] = plant.applied_torques
+        torque_req[n] = u
         if on_step is not None:
             on_step(n)
         tilt = plant.tilt()
@@ -183,7 +188,15 @@ def run_velocity_episode(
     if warnings:
         raise PlantFault(f"MuJoCo warnings during the episode: {warnings}")
     return VelocityEpisode(
-        commands, R_meas, R_true, torque, pose, pose_odom, max_tilt, rec.arrays() if rec is not None else {}
+        commands,
+        R_meas,
+        R_true,
+        torque,
+        pose,
+        pose_odom,
+        max_tilt,
+        rec.arrays() if rec is not None else {},
+        torque_requested=torque_req,
     )
 
 
@@ -259,6 +272,8 @@ class DriveEpisode:
     """Why the drive failed ('' when it reached the end)."""
     detail: dict = field(default_factory=dict)
     """Per-step extras when recorded in detail (`Detail`)."""
+    torque_requested: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """(N, 2) the torques the velocity loop asked for, before the motors saturate [N m]."""
 
 
 def run_drive_episode(
@@ -291,7 +306,8 @@ def run_drive_episode(
     dt = plant.dt
     n_max = int(round(time_limit_s / dt))
     rows: dict[str, list] = {
-        k: [] for k in ("pose", "pose_odom", "R_d", "R_true", "torque", "planned", "target", "R_d_shadow")
+        k: []
+        for k in ("pose", "pose_odom", "R_d", "R_true", "torque", "torque_requested", "planned", "target", "R_d_shadow")
     }
     reached, failure = False, ""
     goal = planner.config.goal_tolerance
@@ -326,6 +342,7 @@ def run_drive_episode(
             failure = str(exc)
             break
         rows["torque"].append(plant.applied_torques)
+        rows["torque_requested"].append(u)
         if on_step is not None:
             on_step(n)
         if plant.tilt() > TIP_ANGLE:
@@ -342,6 +359,7 @@ def run_drive_episode(
             "R_d": np.zeros((0, 2)),
             "R_true": np.zeros((0, 2)),
             "torque": np.zeros((0, 2)),
+            "torque_requested": np.zeros((0, 2)),
             "planned": np.zeros((0, 2, 3)),
             "target": np.zeros((0, 2)),
             "R_d_shadow": np.zeros((0, 2)),

@@ -208,3 +208,34 @@ def drive_metrics(ep, path: np.ndarray) -> dict:
     if ep.failure:
         out["failure"] = ep.failure
     return out
+
+
+CONSTRAINT_METRICS = (
+    "torque_limit_violations",
+    "torque_limit_fraction",
+    "wheel_speed_violations",
+    "wheel_speed_fraction",
+    "lateral_accel_violations",
+    "lateral_accel_fraction",
+)
+"""What `constraint_metrics` returns: steps that break each limit, and their share of the episode."""
+
+
+def constraint_metrics(ep, limits, *, r: float, b: float) -> dict:
+    """Steps of an episode that break each limit of `limits` (`wmr_sim.settings.ConstraintSettings`): a torque
+    requested beyond the limit (before the motors saturate), a rear wheel faster than the wheel-speed limit
+    (φ̇ = (v ∓ bω)/r from ground truth), a lateral acceleration |v ω| beyond its limit. Counts and fractions."""
+    R = np.asarray(ep.R_true, dtype=float).reshape(-1, 2)
+    req = np.asarray(getattr(ep, "torque_requested", np.zeros((0, 2))), dtype=float).reshape(-1, 2)
+    n = max(1, len(R))
+    v, w = R[:, 0], R[:, 1]
+    checks = {
+        "torque_limit": np.abs(req).max(axis=1) > limits.torque_limit + 1e-9 if len(req) else np.zeros(0, bool),
+        "wheel_speed": np.maximum(np.abs(v - b * w), np.abs(v + b * w)) / r > limits.wheel_speed_limit,
+        "lateral_accel": np.abs(v * w) > limits.lateral_accel_limit,
+    }
+    out = {}
+    for name, bad in checks.items():
+        out[f"{name}_violations"] = int(np.count_nonzero(bad))
+        out[f"{name}_fraction"] = float(np.count_nonzero(bad)) / n
+    return out

@@ -161,6 +161,25 @@ class CompareSettings:
 
 
 @dataclass(frozen=True)
+class ConstraintSettings:
+    """Limits an episode is checked against (`wmr_sim.metrics.constraint_metrics`): violations are counted, never
+    enforced — how often a controller asks for more than the robot should give."""
+
+    torque_limit: float = 40.0
+    """|τ| a controller may request per wheel [N m] (the motors' saturation; a request beyond it is a violation)."""
+    wheel_speed_limit: float = 12.0
+    """|φ̇| per rear wheel [rad/s] (12 rad/s: 1.5 m/s at r = 0.125 m)."""
+    lateral_accel_limit: float = 1.0
+    """|v ω| [m/s²] (comfort and the tip-over margin in turns)."""
+
+    def __post_init__(self) -> None:
+        for name in ("torque_limit", "wheel_speed_limit", "lateral_accel_limit"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 0 < v <= 1e6:
+                raise ConfigError(f"constraints.{name} must be a number in (0, 1e6], got {v!r}")
+
+
+@dataclass(frozen=True)
 class Settings:
     """Everything a run needs; `config.toml` of a run directory holds exactly this."""
 
@@ -172,6 +191,7 @@ class Settings:
     drive: DriveSettings = DriveSettings()
     compare: CompareSettings = CompareSettings()
     model: ModelSettings = ModelSettings()
+    constraints: ConstraintSettings = ConstraintSettings()
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return {name: _as_toml_table(getattr(self, name)) for name in SECTIONS}
@@ -190,6 +210,7 @@ SECTIONS = {
     "drive": DriveSettings,
     "compare": CompareSettings,
     "model": ModelSettings,
+    "constraints": ConstraintSettings,
 }
 
 

@@ -120,7 +120,7 @@ def _run_cell(task: dict) -> dict:
             loop = classic_loop(settings, ctrl, PIGains(g["kp"], g["ki"]))
         plant = make_plant(settings)
         if exp in VELOCITY_EXPERIMENTS:
-            row = velocity_row(plant, loop, VELOCITY_EXPERIMENTS[exp](), settings.train.feedback)
+            row = velocity_row(plant, loop, VELOCITY_EXPERIMENTS[exp](), settings.train.feedback, settings.constraints)
             if "failure" in row:
                 return {**{k: v for k, v in row.items() if k != "failure"}, "status": "failed", "error": row["failure"]}
             return row
@@ -128,7 +128,7 @@ def _run_cell(task: dict) -> dict:
         posture = task["posture"]
         inverse = load_inverse_model(task["trained"], settings) if posture == "pnc" else None
         ep, ref = run_drive(settings, loop, inverse, path_name=path_name, posture=posture, arc_gamma=gamma, plant=plant)
-        m = drive_row(ep, ref)
+        m = drive_row(ep, ref, settings.constraints)
         row = {k: m[k] for k in METRICS if k in m}
         if ep.failure:
             row.update(status="failed", error=ep.failure)
