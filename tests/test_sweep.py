@@ -166,3 +166,28 @@ def test_every_sweep_file_in_the_repo_is_valid_and_the_atlas_covers_every_effect
         assert needed in fields, needed
     assert set(atlas.controllers) == {"dhp", "dhp_frozen", "pi", "computed_torque"} and len(atlas.seeds) == 5
     assert set(atlas.experiments) == {"eq28", "decaying_sine"}
+
+
+def test_model_based_loops_run_in_a_sweep_on_the_cells_model(tmp_path):
+    """lqr and mpc cells need no training and no tuning; they use the cell's [model] (here a model 30 % too
+    heavy), which is where a model-based loop and a learning one should differ."""
+    text = """
+[sweep]
+name = "mb"
+controllers = ["lqr", "mpc"]
+experiments = ["eq28"]
+seeds = [0]
+train_cycles = 4
+
+[[axis]]
+field = "model.mass_scale"
+values = [1.0, 1.3]
+"""
+    summary = sweep.run_sweep(sweep_spec.parse_sweep(text), tmp_path / "s", workers=1, progress=False)
+    rows = _rows(tmp_path / "s")
+    assert summary["sweep.cells"] == 4 and summary["sweep.failed_cells"] == 0
+    by = {(r["controller"], r["value"]): r for r in rows}
+    for ctrl in ("lqr", "mpc"):
+        assert by[(ctrl, 1.0)]["rms_v_settled"] < 0.01 and by[(ctrl, 1.3)]["rms_v_settled"] < 0.05
+        assert by[(ctrl, 1.0)]["rms_v_settled"] != by[(ctrl, 1.3)]["rms_v_settled"]  # the model did change
+        assert by[(ctrl, 1.0)]["torque_limit_violations"] == 0  # both clip their requests to the limits

@@ -45,3 +45,19 @@ def classic_loop(settings: Settings, kind: str, gains):
     return _classic_class(kind)(
         gains, dt=settings.plant.dt, torque_limit=settings.plant.torque_limit, params=settings.model.params()
     )
+
+
+def model_based_loop(settings: Settings, kind: str):
+    """An LQR ("lqr") or constrained MPC ("mpc") loop (`controllers.model_based`) on the controllers' nominal
+    model as the settings define it (`settings.model`: a wrong mass or inertia is theirs too), with its
+    documented default weights."""
+    from controllers.model_based import LQRVelocityLoop, MPCSettings, MPCVelocityLoop
+    from controllers.nominal import NominalModel
+
+    model = NominalModel(params=settings.model.params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
+    lim = settings.plant.torque_limit
+    if kind == "lqr":
+        return LQRVelocityLoop(model=model, torque_limit=lim)
+    if kind == "mpc":
+        return MPCVelocityLoop(MPCSettings(torque_limit=lim), model=model)
+    raise ValueError(f"model-based loop must be 'lqr' or 'mpc', got {kind!r}")

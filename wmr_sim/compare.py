@@ -212,7 +212,7 @@ def run_comparison(
 ) -> tuple[dict, dict]:
     """Run every controller × experiment; returns (metrics ``comparison.*``, details for the report).
     `sac_path_steps` > 0 trains SAC on `WMR-Path-v0` and adds it as a posture controller ("sac") to the paths."""
-    from wmr_sim.classic import classic_loop, tune_velocity_baseline
+    from wmr_sim.classic import classic_loop, model_based_loop, tune_velocity_baseline
     from wmr_sim.experiments import clone_vnc, make_plant, run_drive
 
     plant = make_plant(settings)
@@ -248,13 +248,8 @@ def run_comparison(
     best = min(CLASSIC, key=lambda k: scores[k])
     details["best_classic"] = best
     # the model-based loops on the controllers' own a-priori model (no tuning grid: their documented weights)
-    from controllers.model_based import LQRVelocityLoop, MPCSettings, MPCVelocityLoop
-    from controllers.nominal import NominalModel
-
-    model = NominalModel(params=settings.model.params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
-    lim = settings.plant.torque_limit
-    loops["lqr"] = lambda: LQRVelocityLoop(model=model, torque_limit=lim)
-    loops["mpc"] = lambda: MPCVelocityLoop(MPCSettings(torque_limit=lim), model=model)
+    loops["lqr"] = lambda: model_based_loop(settings, "lqr")
+    loops["mpc"] = lambda: model_based_loop(settings, "mpc")
 
     for exp, pattern in VELOCITY_EXPERIMENTS.items():
         commands = pattern()

@@ -103,7 +103,7 @@ def _run_cell(task: dict) -> dict:
     import threadpoolctl
 
     from controllers.baselines import PIGains
-    from wmr_sim.classic import classic_loop
+    from wmr_sim.classic import classic_loop, model_based_loop
     from wmr_sim.compare import drive_row, velocity_row
     from wmr_sim.experiments import load_inverse_model, load_trained, make_plant, run_drive
 
@@ -115,6 +115,8 @@ def _run_cell(task: dict) -> dict:
         if ctrl in ("dhp", "dhp_frozen"):
             vnc_cfg = dataclasses.replace(settings.vnc, learning=ctrl == "dhp")
             loop = load_trained(task["trained"], dataclasses.replace(settings, vnc=vnc_cfg))
+        elif ctrl in ("lqr", "mpc"):
+            loop = model_based_loop(settings, ctrl)
         else:
             g = task["gains"][ctrl]
             loop = classic_loop(settings, ctrl, PIGains(g["kp"], g["ki"]))

@@ -56,7 +56,10 @@ from controllers import POSTURES
 from wmr_sim.compare import DRIVE_EXPERIMENTS, DRIVE_METRICS, VELOCITY_EXPERIMENTS, VELOCITY_METRICS
 from wmr_sim.settings import SECTIONS, ConfigError, Settings, build
 
-CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque")
+CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc")
+"""Every velocity loop a sweep can test (lqr, mpc: `controllers.model_based`, on the cell's `[model]`)."""
+DEFAULT_CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque")
+"""The controllers of a sweep file that names none."""
 SWEEP_FILE = "sweep.toml"
 SWEEP_KEYS = {"name", "controllers", "experiments", "seeds", "train_cycles", "mode", "posture", "tuning"}
 AXIS_KEYS = {"name", "field", "values", "range", "count", "template", "with"}
@@ -177,7 +180,7 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
     bad = sorted(set(sw) - SWEEP_KEYS)
     if bad:
         raise _err(where, f"unknown [sweep] key(s) {bad}; allowed: {sorted(SWEEP_KEYS)}")
-    controllers = sw.get("controllers", list(CONTROLLERS))
+    controllers = sw.get("controllers", list(DEFAULT_CONTROLLERS))
     if not isinstance(controllers, list) or not controllers:
         raise _err(where, f"[sweep] controllers must be a non-empty list, got {controllers!r}")
     for c in controllers:
