@@ -124,7 +124,7 @@ def _recording_errors(fn, task):
         (("values = [0.02, 0.5]", "values = []"), "empty"),
         (("values = [0.02, 0.5]", "range = [0.1, 0.1]\ncount = 3"), "empty range"),
         (("values = [0.02, 0.5]", "range = [0.5, 0.1]\ncount = 3"), "low <= high"),
-        (('controllers = ["dhp", "pi"]', 'controllers = ["dhp", "lqr"]'), "'lqr'"),
+        (('controllers = ["dhp", "pi"]', 'controllers = ["dhp", "ilqr"]'), "'ilqr'"),
         (('experiments = ["eq28"]', 'experiments = ["eq31"]'), "'eq31'"),
         (("values = [0.02, 0.5]", "values = [0.02, -1.0]"), "wheel_damping"),
         (("seeds = [0, 1]", "seeds = []"), "seeds"),
