@@ -238,7 +238,7 @@ class MPCVelocityLoop:
         H, g = self.qp(R, R_d)
         lo, hi = self._bounds(self._u_prev)
         self._osqp.update(Px=H[self._px], q=g, l=lo, u=hi)
-        res = self._osqp.solve()
+        res = self._osqp.solve(raise_error=False)
         self.last_status = str(res.info.status)
         ok = res.x is not None and np.all(np.isfinite(res.x[:2])) and "solved" in self.last_status.lower()
         # a failed solve (it should not happen on this small, strictly convex QP): the unconstrained optimum
