@@ -12,9 +12,10 @@ and the same velocity-loop interface as the VNC and the classic loops (``reset()
   integral of the error (integral action: a constant disturbance — friction, a slope — leaves no steady
   error): u = u_ff − K x, K from the discrete algebraic Riccati equation (`scipy.linalg.solve_discrete_are`)
   of (A_aug, B_aug, Q, R) recomputed at each operating point. The integral is frozen while a motor saturates.
-- **MPC** (`MPCVelocityLoop`): over a horizon of N steps with R_d held (no preview: the loop sees R_d(n) only,
-  like the VNC), minimise Σ_{k=1}^{N} (R(k) − R_d)ᵀ Q (R(k) − R_d) + Σ_{k=0}^{N−1} δu(k)ᵀ R_u δu(k)
-  + Σ Δu(k)ᵀ S Δu(k) (δu = u − u_ff, Δu the change from the previous torque), with the torque limits
+- **MPC** (`MPCVelocityLoop`): over a horizon of N steps with R_d held (by default no preview: the loop sees
+  R_d(n) only, like the VNC; `MPCSettings.preview` uses the commands known ahead), minimise
+  Σ_{k=1}^{N} (R(k) − R_d)ᵀ Q (R(k) − R_d) + Σ_{k=0}^{N−1} δu(k)ᵀ R_u δu(k) + Σ Δu(k)ᵀ S Δu(k)
+  (δu = u − u_ff, Δu the change from the previous torque), with the torque limits
   |u| ≤ u_max as constraints and optionally |Δu| ≤ du_max; the terminal weight is the Riccati solution P of
   (Ā, B̄, Q, R_u), so with no constraint active and S = 0 the first move is the LQR's. Solved by OSQP
   (a well-kept QP solver) on the condensed problem in 2N torques, warm-started from the previous solution.
@@ -134,6 +135,9 @@ class MPCSettings:
     """|u(k) − u(k−1)| ≤ this [N m per step], a constraint (0: none)."""
     tolerance: float = 1e-6
     """OSQP's absolute and relative tolerance."""
+    preview: bool = False
+    """Use the commands known ahead (the supervised drive's eq. (27), a velocity test's pattern): R(n+k) is asked
+    to meet R_d(n+k) instead of the present R_d(n) held over the horizon."""
 
     def __post_init__(self) -> None:
         if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or not 1 <= self.horizon <= 200:
@@ -192,6 +196,23 @@ class MPCVelocityLoop:
 
     def reset(self) -> None:
         self._u_prev = np.zeros(2)
+        self._preview = None
+
+    @property
+    def wants_preview(self) -> bool:
+        """Whether the episode should pass the coming commands (`set_preview`) before each `act`."""
+        return self.cfg.preview
+
+    def set_preview(self, commands: np.ndarray) -> None:
+        """The commands R_d(n+1), R_d(n+2), … known ahead (at most the horizon; the last is held beyond)."""
+        self._preview = np.asarray(commands, dtype=float).reshape(-1, 2)
+
+    def _targets(self, R_d: np.ndarray) -> np.ndarray:
+        n = self._n
+        if not self.cfg.preview or self._preview is None or len(self._preview) == 0:
+            return np.tile(R_d, (n, 1))
+        ahead = self._preview[:n]
+        return np.vstack([ahead, np.tile(ahead[-1], (n - len(ahead), 1))])
 
     def _bounds(self, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c, n = self.cfg, self._n
@@ -204,29 +225,32 @@ class MPCVelocityLoop:
         return np.concatenate(lo), np.concatenate(hi)
 
     def qp(self, R, R_d) -> tuple[np.ndarray, np.ndarray]:
-        """The condensed QP ½ UᵀHU + gᵀU of the horizon at (R, R_d): (H dense, g)."""
+        """The condensed QP ½ UᵀHU + gᵀU of the horizon at (R, R_d): (H dense, g). `R_d` is the command held over
+        the horizon, or with a preview (`set_preview`) the known commands R_d(n+1) … R_d(n+N) that R(n+1) …
+        R(n+N) should meet."""
         c, n = self.cfg, self._n
-        R, R_d = np.asarray(R, dtype=float), np.asarray(R_d, dtype=float)
+        R = np.asarray(R, dtype=float)
+        targets = self._targets(np.asarray(R_d, dtype=float))  # (n, 2): what R(k+1) should be
         A, B, D = self.model.discretize(R, (0.0, 0.0))
-        u_ff = np.linalg.solve(B, R_d - A @ R_d - D)
-        # E(k) = R(k) − R_d obeys E(k+1) = A E(k) + B δu(k) (the feedforward holds R_d)
         powers = [np.eye(2)]
         for _ in range(n):
             powers.append(A @ powers[-1])
-        Phi = np.vstack(powers[1:])  # (2n, 2)
         G = np.zeros((2 * n, 2 * n))
+        free = np.zeros((n, 2))  # R(k+1) with U = 0: A^{k+1} R + Σ_{j≤k} A^j D
+        acc = np.zeros(2)
         for i in range(n):
+            acc = acc + powers[i] @ D
+            free[i] = powers[i + 1] @ R + acc
             for j in range(i + 1):
                 G[2 * i : 2 * i + 2, 2 * j : 2 * j + 2] = powers[i - j] @ B
+        # the feedforward that holds each target (Ā R_d + B̄ u_ff + D̄ = R_d): what δu = u − u_ff is measured from
+        uff = np.linalg.solve(B, (targets - targets @ A.T - D).T).T.ravel()
         Q = np.diag([c.q_v, c.q_w])
         _, P = lqr_gain(A, B, Q, c.r * np.eye(2))
         Qbar = self._Qbar.copy()
         Qbar[-2:, -2:] = P  # the terminal weight: the infinite-horizon cost-to-go
-        e0 = R - R_d
         H = G.T @ Qbar @ G + c.r * np.eye(2 * n)
-        # δu = u − u_ff:  the cost in U = u stacked
-        uff = np.tile(u_ff, n)
-        g = G.T @ Qbar @ (Phi @ e0) - H @ uff
+        g = G.T @ Qbar @ (free - targets).ravel() - c.r * uff
         if c.s > 0:
             prev = np.zeros(2 * n)
             prev[:2] = self._u_prev

@@ -39,7 +39,7 @@ def test_quick_compare_writes_every_key(run):
     assert best in ("pi", "computed_torque")
     missing = []
     for exp in VELOCITY_EXPERIMENTS:
-        for ctrl in ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc", "sac"):
+        for ctrl in ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc", "mpc_preview", "sac"):
             keys = list(VELOCITY_METRICS) + (list(LEARNED_METRICS) if ctrl in ("dhp", "dhp_frozen", "sac") else [])
             missing += [f"comparison.{exp}.{ctrl}.{k}" for k in keys if f"comparison.{exp}.{ctrl}.{k}" not in m]
     for exp in DRIVE_EXPERIMENTS:

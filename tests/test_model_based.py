@@ -80,3 +80,16 @@ def test_integral_action_removes_the_steady_error_the_model_leaves_out():
     e_i = np.abs(with_i.R_true[-50:] - hold[-50:]).max()
     e_p = np.abs(without.R_true[-50:] - hold[-50:]).max()
     assert e_p > 1e-3 and e_i < 0.05 * e_p, (e_i, e_p)
+
+
+def test_mpc_with_preview_beats_the_one_step_lag_floor():
+    """A loop that sees only R_d(n) cannot beat the floor (its torque at n first shows at n+1); with the coming
+    commands known (the supervised drive's) the MPC acts ahead of them."""
+    from wmr_sim.metrics import one_step_lag_floor
+
+    commands = cmd.supervised_drive()
+    fv, fw = one_step_lag_floor(commands)
+    held = run_velocity_episode(NominalPlant(), MPCVelocityLoop(), commands).rms
+    ahead = run_velocity_episode(NominalPlant(), MPCVelocityLoop(MPCSettings(preview=True)), commands).rms
+    assert held[0] > 0.5 * fv  # without preview: on the order of the floor
+    assert ahead[0] < 0.25 * fv and ahead[1] < 0.25 * fw, (ahead, (fv, fw))

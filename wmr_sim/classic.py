@@ -47,10 +47,10 @@ def classic_loop(settings: Settings, kind: str, gains):
     )
 
 
-def model_based_loop(settings: Settings, kind: str):
+def model_based_loop(settings: Settings, kind: str, *, preview: bool = False):
     """An LQR ("lqr") or constrained MPC ("mpc") loop (`controllers.model_based`) on the controllers' nominal
     model as the settings define it (`settings.model`: a wrong mass or inertia is theirs too), with its
-    documented default weights."""
+    documented default weights. `preview`: the MPC uses the commands known ahead."""
     from controllers.model_based import LQRVelocityLoop, MPCSettings, MPCVelocityLoop
     from controllers.nominal import NominalModel
 
@@ -59,5 +59,5 @@ def model_based_loop(settings: Settings, kind: str):
     if kind == "lqr":
         return LQRVelocityLoop(model=model, torque_limit=lim)
     if kind == "mpc":
-        return MPCVelocityLoop(MPCSettings(torque_limit=lim), model=model)
+        return MPCVelocityLoop(MPCSettings(torque_limit=lim, preview=preview), model=model)
     raise ValueError(f"model-based loop must be 'lqr' or 'mpc', got {kind!r}")

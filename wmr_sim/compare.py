@@ -250,6 +250,7 @@ def run_comparison(
     # the model-based loops on the controllers' own a-priori model (no tuning grid: their documented weights)
     loops["lqr"] = lambda: model_based_loop(settings, "lqr")
     loops["mpc"] = lambda: model_based_loop(settings, "mpc")
+    loops["mpc_preview"] = lambda: model_based_loop(settings, "mpc", preview=True)  # the commands known ahead
 
     for exp, pattern in VELOCITY_EXPERIMENTS.items():
         commands = pattern()

@@ -152,6 +152,7 @@ def run_velocity_episode(
     plant.reset()
     controller.reset()
     measure = plant.encoder_velocity if feedback == "encoder" else plant.true_velocity
+    preview = bool(getattr(controller, "wants_preview", False))
     R_meas = np.empty((n_steps, 2))
     R_true = np.empty((n_steps, 2))
     torque = np.empty((n_steps, 2))
@@ -168,6 +169,8 @@ def run_velocity_episode(
         pose_odom[n] = plant.odometry_pose()
         if rec is not None:
             rec.bodies(n)
+        if preview:  # a loop that uses the commands known ahead (`controllers.model_based.MPCVelocityLoop`)
+            controller.set_preview(commands[n + 1 :])
         u = controller.act(R, commands[n])
         if rec is not None:
             rec.learning(n)
