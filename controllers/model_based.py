@@ -57,9 +57,10 @@ class LQRWeights:
         _check_positive("LQRWeights", q_v=self.q_v, q_w=self.q_w, q_int=self.q_int, r=self.r)
 
 
-def feedforward(model: NominalModel, R, R_d) -> np.ndarray:
-    """u_ff with Ā R_d + B̄ u_ff + D̄ = R_d at the operating point R (eq. (10) held at R_d)."""
-    A, B, D = model.discretize(R, (0.0, 0.0))
+def feedforward(model: NominalModel, R, R_d, *, linearised=None) -> np.ndarray:
+    """u_ff with Ā R_d + B̄ u_ff + D̄ = R_d at the operating point R (eq. (10) held at R_d); `linearised`: the
+    (Ā, B̄, D̄) of `model.discretize` at R, when the caller has them already."""
+    A, B, D = linearised if linearised is not None else model.discretize(R, (0.0, 0.0))
     R_d = np.asarray(R_d, dtype=float)
     return np.linalg.solve(B, R_d - A @ R_d - D)
 
@@ -96,10 +97,11 @@ class LQRVelocityLoop:
     def reset(self) -> None:
         self._z = np.zeros(2)
 
-    def gain(self, R) -> np.ndarray:
-        """K (2 × 4, or 2 × 2 without integral action) at the operating point R."""
+    def gain(self, R, *, linearised=None) -> np.ndarray:
+        """K (2 × 4, or 2 × 2 without integral action) at the operating point R (`linearised`: as in
+        `feedforward`)."""
         w, dt = self.weights, self.model.dt
-        A, B, _ = self.model.discretize(R, (0.0, 0.0))
+        A, B, _ = linearised if linearised is not None else self.model.discretize(R, (0.0, 0.0))
         if not self.integral:
             return lqr_gain(A, B, np.diag([w.q_v, w.q_w]), w.r * np.eye(2))[0]
         A_aug = np.block([[A, np.zeros((2, 2))], [dt * np.eye(2), np.eye(2)]])
@@ -110,7 +112,8 @@ class LQRVelocityLoop:
         R, R_d = np.asarray(R, dtype=float), np.asarray(R_d, dtype=float)
         e = R - R_d
         x = np.concatenate([e, self._z]) if self.integral else e
-        u = feedforward(self.model, R, R_d) - self.gain(R) @ x
+        lin = self.model.discretize(R, (0.0, 0.0))  # eqs. (9)-(10) once, for the feedforward and the gain
+        u = feedforward(self.model, R, R_d, linearised=lin) - self.gain(R, linearised=lin) @ x
         if np.all(np.abs(u) <= self.lim):  # anti-windup: integrate only while the motors can follow
             self._z = self._z + self.model.dt * e
         u = np.clip(u, -self.lim, self.lim)

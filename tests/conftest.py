@@ -1,6 +1,9 @@
-"""Shared test helpers: a deadbeat velocity loop on the nominal model (import with `from conftest import ...`)."""
+"""Shared test helpers: a deadbeat velocity loop on the nominal model, a free TCP port (import with
+`from conftest import ...`)."""
 
 from __future__ import annotations
+
+import socket
 
 from wmr_sim.params import TABLE1
 
@@ -26,3 +29,10 @@ class Deadbeat:
         d = p.r / p.b * (p.M22 * (R_d[1] - w) / self.dt + p.mc * p.d * w * v)  # τ_r − τ_l
         lim = self.limit
         return min(max(0.5 * (s - d), -lim), lim), min(max(0.5 * (s + d), -lim), lim)
+
+
+def free_port() -> int:
+    """A TCP port nothing listens on right now (the OS picks it)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

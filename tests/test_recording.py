@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rerun.chunk as rrc
+from conftest import free_port
 
 from controllers.nominal import NominalModel
 from controllers.vnc import VNC, VNCConfig
@@ -179,14 +180,6 @@ def test_serve_sink_serves_and_closes(tmp_path):
 
 
 # ---------------------------------------------------------------------------------- serving, the web viewer
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_a_serve_port_in_use_is_refused_before_any_work(tmp_path, capsys):
     import socket
 
@@ -209,7 +202,7 @@ def test_view_serves_the_recording_to_the_web_viewer(tmp_path):
 
     run = tmp_path / "r"
     assert main(["train", "--plant", "nominal", "--cycles", "1", "--out", str(run), "--quiet"]) == 0
-    web, grpc = _free_port(), _free_port()
+    web, grpc = free_port(), free_port()
     p = subprocess.Popen(
         [sys.executable, "-m", "wmr_sim", "view", str(run), "--port", str(web), "--grpc-port", str(grpc),
          "--seconds", "30"],

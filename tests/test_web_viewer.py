@@ -7,7 +7,6 @@ its canvas and then for the recording to appear, up to a deadline, instead of a 
 from __future__ import annotations
 
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -15,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import free_port
 
 from wmr_sim.cli import main
 
@@ -25,12 +25,6 @@ pytestmark = [
 ]
 TRAJECTORY_RGB = np.array([220, 60, 60])
 """`world/trajectory/true`'s colour in the recording (wmr_sim/recording.py)."""
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _shows_the_recording(png: Path) -> tuple[bool, int, int]:
@@ -46,7 +40,7 @@ def test_the_served_viewer_shows_the_recording(tmp_path):
     playwright = pytest.importorskip("playwright.sync_api")
     run = tmp_path / "r"
     assert main(["train", "--plant", "nominal", "--cycles", "2", "--out", str(run), "--quiet"]) == 0
-    web, grpc = _free_port(), _free_port()
+    web, grpc = free_port(), free_port()
     server = subprocess.Popen(
         [sys.executable, "-m", "wmr_sim", "view", str(run), "--port", str(web), "--grpc-port", str(grpc),
          "--seconds", "300"],

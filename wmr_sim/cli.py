@@ -14,6 +14,7 @@ command-line options override the file. Bad input exits with status 2 and a mess
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from pathlib import Path
@@ -379,8 +380,6 @@ def _cmd_view(args) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        import os
-
         try:
             os.killpg(server.pid, signal.SIGTERM)
         except ProcessLookupError:

@@ -11,7 +11,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def _save(fig, path: Path) -> Path:
+def save(fig, path: Path) -> Path:
+    """Write a figure atomically (a temporary name, then renamed) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.png")
@@ -28,7 +29,7 @@ def _finish(fig, ax, path: Path, *, xlabel: str, ylabel: str, title: str) -> Pat
     ax.set_title(title)
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def velocity_figure(R_d: np.ndarray, R: np.ndarray, path: Path, *, title: str, channel: int = 0) -> Path:
@@ -58,12 +59,7 @@ def drive_figure(episodes: dict, reference: np.ndarray, path: Path, *, title: st
     for k, (name, ep) in enumerate(episodes.items()):
         ax.plot(ep.pose[:, 0], ep.pose[:, 1], styles[k % 4], lw=1.3, label=name)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(title)
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return _finish(fig, ax, path, xlabel="x [m]", ylabel="y [m]", title=title)
 
 
 def learning_curve(rms_v: list[float], rms_w: list[float], floor: tuple[float, float], path: Path) -> Path:
@@ -78,7 +74,7 @@ def learning_curve(rms_v: list[float], rms_w: list[float], floor: tuple[float, f
     ax.set_title("supervised drive (eq. 27): tracking error per cycle")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def comparison_figure(rows: dict, metrics, path: Path, *, title: str, ylabel: str) -> Path:
@@ -97,7 +93,7 @@ def comparison_figure(rows: dict, metrics, path: Path, *, title: str, ylabel: st
     ax.set_title(f"comparison: {title}")
     ax.legend(fontsize=7, loc="best")
     ax.grid(alpha=0.3, axis="y")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def learning_band(
@@ -122,7 +118,7 @@ def learning_band(
     ax.set_title("supervised drive (eq. 27) over seeds; dotted: the one-step-lag floors")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3, which="both")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def seeds_drive_figure(
@@ -145,9 +141,4 @@ def seeds_drive_figure(
                     label=f"{name} ({len(by_seed)} seeds)" if j == 0 else None,
                 )
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(title)
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return _finish(fig, ax, path, xlabel="x [m]", ylabel="y [m]", title=title)

@@ -89,17 +89,17 @@ def corners(path: np.ndarray, *, min_angle: float = np.radians(30.0)):
     return find_corners(path, min_turn=float(min_angle))
 
 
-def overshoot(xy: np.ndarray, path: np.ndarray, *, min_angle: float = np.radians(30.0)) -> float:
+def overshoot(xy: np.ndarray, path: np.ndarray, *, min_angle: float = np.radians(30.0), found=None) -> float:
     """The largest excursion to the outside of a corner after it [m] (docs/design.md §4; 0 if none).
 
     Measured on the path's geometry: for each corner (`corners`), the points that lie along its outgoing
     leg — the line from I in the outgoing direction, up to the next corner or the path's end — are measured
     by their signed offset from that line; the outside of a right turn is the left of the outgoing
-    direction, of a left turn the right.
+    direction, of a left turn the right. `found`: the path's `corners`, when the caller has them already.
     """
     p = np.asarray(path, dtype=float)
     xy = np.asarray(xy, dtype=float)
-    found = corners(p, min_angle=min_angle)
+    found = corners(p, min_angle=min_angle) if found is None else found
     worst = 0.0
     for k, c in enumerate(found):
         a, u = c.point, c.u_out
@@ -203,8 +203,9 @@ def drive_metrics(ep, path: np.ndarray) -> dict:
         "reached_end": ep.reached_end,
         "peak_torque_nm": float(np.abs(ep.torque).max()) if len(ep.torque) else float("nan"),
     }
-    if corners(path):
-        out["overshoot_m"] = overshoot(xy, path)
+    found = corners(path)
+    if found:
+        out["overshoot_m"] = overshoot(xy, path, found=found)
     if ep.failure:
         out["failure"] = ep.failure
     return out

@@ -29,7 +29,7 @@ import numpy as np
 
 from wmr_sim import runs
 from wmr_sim.reproduce import CLAIMS, PNC_DRIVES
-from wmr_sim.settings import ConfigError, Settings, build
+from wmr_sim.settings import ConfigError, Settings, build, dump_toml
 
 MAX_SEEDS = 1000
 
@@ -130,7 +130,7 @@ def aggregate(per_seed: dict[int, dict]) -> dict:
     return out
 
 
-def _fmt(v, rule_unit: str = "") -> str:
+def _fmt(v) -> str:
     if v is None or not math.isfinite(v):
         return "—"
     return f"{v:.4f}" if abs(v) < 10 else f"{v:.1f}"
@@ -226,7 +226,7 @@ def reproduce_seeds(
     t0 = time.perf_counter()
     base = settings.to_dict()
     if not resume:
-        runs.write_text(out / "config.toml", _dump({**base, "seeds": {"list": seeds, "workers": workers}}))
+        runs.write_text(out / "config.toml", dump_toml({**base, "seeds": {"list": seeds, "workers": workers}}))
     tasks = []
     for s in seeds:
         d = dict(base)
@@ -272,12 +272,6 @@ def reproduce_seeds(
     runs.write_json(out / "metrics.json", agg)
     runs.write_text(out / "report.md", report(agg, settings, wall_s=wall, workers=workers))
     return agg
-
-
-def _dump(d: dict) -> str:
-    from wmr_sim.settings import dump_toml
-
-    return dump_toml(d)
 
 
 def resume_settings(out: Path) -> tuple[Settings, list[int], int]:

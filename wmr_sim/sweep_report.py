@@ -85,7 +85,7 @@ def figures(spec: SweepSpec, rows: list[dict], figs: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from wmr_sim.figures import _save
+    from wmr_sim.figures import save
 
     made = []
     groups = _groups(spec, rows)
@@ -98,7 +98,7 @@ def figures(spec: SweepSpec, rows: list[dict], figs: Path) -> list[Path]:
         axes[0][0].set_title(f"{spec.name}: {exp} (band: min-max over seeds; x: a failed cell)", fontsize=9)
         axes[0][-1].legend(fontsize=7)
         safe = "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in f"{axis}__{exp}")
-        made.append(_save(fig, figs / f"{safe}.png"))
+        made.append(save(fig, figs / f"{safe}.png"))
     for exp in spec.experiments:
         panels = [(axis, by_ctrl) for (axis, e), by_ctrl in groups.items() if e == exp]
         if len(panels) < 2:
@@ -114,7 +114,7 @@ def figures(spec: SweepSpec, rows: list[dict], figs: Path) -> list[Path]:
         axes[0][0].legend(fontsize=6)
         fig.suptitle(f"{spec.name}: {exp}, {metric} (mean over seeds, band min-max, x failed)", fontsize=10)
         fig.tight_layout()
-        made.append(_save(fig, figs / f"overview__{exp}.png"))
+        made.append(save(fig, figs / f"overview__{exp}.png"))
     return made
 
 
