@@ -19,6 +19,10 @@ and the same velocity-loop interface as the VNC and the classic loops (``reset()
   |u| ≤ u_max as constraints and optionally |Δu| ≤ du_max; the terminal weight is the Riccati solution P of
   (Ā, B̄, Q, R_u), so with no constraint active and S = 0 the first move is the LQR's. Solved by OSQP
   (a well-kept QP solver) on the condensed problem in 2N torques, warm-started from the previous solution.
+  Offset-free (`MPCSettings.disturbance_filter` α > 0): the model's one-step prediction error
+  d(n) = R(n) − (Ā R(n−1) + B̄ u(n−1) + D̄) is low-pass filtered, d̂ ← (1 − α) d̂ + α d, and added to D̄ over the
+  horizon and in the feedforward — the standard disturbance-model way to give an MPC integral action, so a
+  constant friction or slope leaves no steady error.
 
 Never imports MuJoCo.
 """
@@ -48,8 +52,9 @@ class LQRWeights:
     """On the v error [(m/s)⁻²]."""
     q_w: float = 1.0e3
     """On the ω error [(rad/s)⁻²]."""
-    q_int: float = 1.0e4
-    """On the error integrals [(m)⁻², (rad)⁻²] (integral action; 0 is refused — use `integral=False`)."""
+    q_int: float = 1.0e9
+    """On the error integrals [(m)⁻², (rad)⁻²] (integral action; 0 is refused — use `integral=False`). The
+    defaults (r, q_int) are the eq. (27) tuning grid's choice (`benchmarks/model_based_weights.py`)."""
     r: float = 1.0e-2
     """On the torque deviation from the feedforward [(N m)⁻²]."""
 
@@ -128,8 +133,9 @@ class MPCSettings:
     """N: steps predicted (10: 0.2 s at Δ = 0.02 s)."""
     q_v: float = 1.0e4
     q_w: float = 1.0e3
-    r: float = 1.0e-2
-    """On the torque deviation from the feedforward [(N m)⁻²]."""
+    r: float = 1.0e-3
+    """On the torque deviation from the feedforward [(N m)⁻²]. The defaults (r, disturbance_filter) are the eq. (27)
+    tuning grid's choice (`benchmarks/model_based_weights.py`)."""
     s: float = 0.0
     """On the torque change per step [(N m)⁻²] (smoother torques)."""
     torque_limit: float = 40.0
@@ -138,6 +144,8 @@ class MPCSettings:
     """|u(k) − u(k−1)| ≤ this [N m per step], a constraint (0: none)."""
     tolerance: float = 1e-6
     """OSQP's absolute and relative tolerance."""
+    disturbance_filter: float = 1.0
+    """α ∈ [0, 1] of the offset-free disturbance estimate (module docstring; 0: none, the plain MPC)."""
     preview: bool = False
     """Use the commands known ahead (the supervised drive's eq. (27), a velocity test's pattern): R(n+k) is asked
     to meet R_d(n+k) instead of the present R_d(n) held over the horizon."""
@@ -157,6 +165,9 @@ class MPCSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
                 raise ValueError(f"MPCSettings.{name} must be a finite number >= 0, got {v!r}")
+        a = self.disturbance_filter
+        if isinstance(a, bool) or not isinstance(a, int | float) or not 0 <= a <= 1:
+            raise ValueError(f"MPCSettings.disturbance_filter must be a number in [0, 1], got {a!r}")
 
 
 class MPCVelocityLoop:
@@ -200,6 +211,9 @@ class MPCVelocityLoop:
     def reset(self) -> None:
         self._u_prev = np.zeros(2)
         self._preview = None
+        self._d_hat = np.zeros(2)  # the offset-free disturbance estimate
+        self._predicted = None  # what the model predicted for this step's R (Ā R + B̄ u + D̄ of the last step)
+        self._lin = None
 
     @property
     def wants_preview(self) -> bool:
@@ -235,6 +249,8 @@ class MPCVelocityLoop:
         R = np.asarray(R, dtype=float)
         targets = self._targets(np.asarray(R_d, dtype=float))  # (n, 2): what R(k+1) should be
         A, B, D = self.model.discretize(R, (0.0, 0.0))
+        self._lin = (A, B, D)
+        D = D + self._d_hat  # offset-free: the estimated unmodelled part (zero unless disturbance_filter > 0)
         powers = [np.eye(2)]
         for _ in range(n):
             powers.append(A @ powers[-1])
@@ -262,6 +278,9 @@ class MPCVelocityLoop:
         return H, g
 
     def act(self, R, R_d):
+        alpha = self.cfg.disturbance_filter
+        if alpha > 0 and self._predicted is not None:
+            self._d_hat = (1.0 - alpha) * self._d_hat + alpha * (np.asarray(R, dtype=float) - self._predicted)
         H, g = self.qp(R, R_d)
         lo, hi = self._bounds(self._u_prev)
         self._osqp.update(Px=H[self._px], q=g, l=lo, u=hi)
@@ -272,4 +291,7 @@ class MPCVelocityLoop:
         u = res.x[:2] if ok else np.linalg.solve(H, -g)[:2]
         u = np.clip(u, -self.cfg.torque_limit, self.cfg.torque_limit)
         self._u_prev = u
+        if alpha > 0:
+            A, B, D = self._lin
+            self._predicted = A @ np.asarray(R, dtype=float) + B @ u + D
         return float(u[0]), float(u[1])

@@ -45,7 +45,7 @@ def test_feedforward_holds_the_command():
 
 def test_mpc_first_move_is_the_lqr_move_when_no_constraint_is_active():
     mpc = MPCVelocityLoop(MPCSettings(horizon=8, tolerance=1e-9))
-    lqr = LQRVelocityLoop(LQRWeights(q_v=1e4, q_w=1e3, r=1e-2), integral=False)
+    lqr = LQRVelocityLoop(LQRWeights(q_v=1e4, q_w=1e3, r=mpc.cfg.r), integral=False)
     for R, R_d in (((0.50, -0.40), (0.52, -0.45)), ((0.0, 0.0), (0.02, 0.05)), ((0.9, 0.5), (0.88, 0.55))):
         mpc.reset()
         u_mpc, u_lqr = np.array(mpc.act(R, R_d)), np.array(lqr.act(R, R_d))
@@ -93,3 +93,20 @@ def test_mpc_with_preview_beats_the_one_step_lag_floor():
     ahead = run_velocity_episode(NominalPlant(), MPCVelocityLoop(MPCSettings(preview=True)), commands).rms
     assert held[0] > 0.5 * fv  # without preview: on the order of the floor
     assert ahead[0] < 0.25 * fv and ahead[1] < 0.25 * fw, (ahead, (fv, fw))
+
+
+def test_offset_free_mpc_removes_the_steady_error_the_model_leaves_out():
+    """The disturbance estimate (MPCSettings.disturbance_filter) is the MPC's integral action: on the damped plant
+    the plain MPC keeps the error the model leaves out (≈ 2 N m s/rad · φ̇ over the torque weight), the offset-free
+    one removes it."""
+    hold = np.tile([0.5, 0.3], (300, 1))
+    plain = run_velocity_episode(_Damped(), MPCVelocityLoop(MPCSettings(disturbance_filter=0.0)), hold)
+    free = run_velocity_episode(_Damped(), MPCVelocityLoop(MPCSettings(disturbance_filter=0.5)), hold)
+    e_f = np.abs(free.R_true[-50:] - hold[-50:]).max()
+    e_p = np.abs(plain.R_true[-50:] - hold[-50:]).max()
+    assert e_p > 1e-3 and e_f < 0.05 * e_p, (e_f, e_p)
+
+
+def test_mpc_settings_refuse_a_disturbance_filter_outside_0_1():
+    with pytest.raises(ValueError, match="disturbance_filter"):
+        MPCSettings(disturbance_filter=1.5)

@@ -1,0 +1,83 @@
+"""How the model-based loops' default weights were chosen: .venv/bin/python benchmarks/model_based_weights.py
+
+The same rule as the classic loops' automatic tuning (`wmr_sim.classic.tune_velocity_baseline`): one eq. (27)
+pass on MuJoCo per grid point, scored RMS v / floor v + RMS ω / floor ω (never eq. (28)); the lowest score is
+the default (`controllers.model_based.LQRWeights`, `MPCSettings`). q_v = 1e4, q_w = 1e3 stay fixed: only the
+ratios matter, and the torque weight r sets them against the states.
+- LQR: r ∈ {1e-5 … 1} × q_int ∈ {1e3 … 1e9};
+- MPC (horizon 10, no preview, no rate limit): r ∈ {1e-5 … 1} × the offset-free disturbance filter
+  α ∈ {0, 0.1, 0.3, 1}. (The horizon is not a knob here: with the Riccati terminal weight and no constraint
+  active the first move is the infinite-horizon LQR's whatever N; N ∈ {5, 10, 20} gave equal scores.)
+Ties: among the points within 5 % of the lowest score, the largest r (the gentlest torques), then the lowest score.
+eq. (28) is printed beside each point for information only. Prints a table; writes runs/model_based_weights.json.
+"""
+
+import json
+import time
+from pathlib import Path
+
+from controllers.model_based import LQRVelocityLoop, LQRWeights, MPCSettings, MPCVelocityLoop
+from controllers.nominal import NominalModel
+from wmr_sim import commands as cmd
+from wmr_sim.episodes import run_velocity_episode
+from wmr_sim.experiments import make_plant
+from wmr_sim.metrics import one_step_lag_floor, velocity_metrics
+from wmr_sim.settings import Settings
+
+R_GRID = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+QINT_GRID = (1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9)
+ALPHA_GRID = (0.0, 0.1, 0.3, 1.0)
+
+st = Settings()
+plant = make_plant(st)
+model = NominalModel(params=st.model.params(), dt=st.plant.dt)
+eq27 = cmd.supervised_drive()
+fv, fw = one_step_lag_floor(eq27)
+
+
+def measure(make) -> dict:
+    out = {}
+    for pat, commands in (("eq27", eq27), ("eq28", cmd.velocity_test())):
+        try:
+            m = velocity_metrics(run_velocity_episode(plant, make(), commands))
+        except Exception as exc:  # a weight that trips the simulator loses
+            out[pat] = {"failure": str(exc)}
+            continue
+        out[pat] = {k: m[k] for k in ("rms_v", "rms_w", "rms_v_settled", "rms_w_settled")}
+    e = out["eq27"]
+    out["score"] = e["rms_v"] / fv + e["rms_w"] / fw if "rms_v" in e else float("inf")
+    return out
+
+
+rows = []
+for r in R_GRID:
+    for q_int in QINT_GRID:
+        w = LQRWeights(r=r, q_int=q_int)
+        t = time.perf_counter()
+        res = measure(lambda w=w: LQRVelocityLoop(w, model=model))
+        rows.append({"loop": "lqr", "r": r, "q_int": q_int, **res, "wall_s": time.perf_counter() - t})
+    for alpha in ALPHA_GRID:
+        s = MPCSettings(r=r, disturbance_filter=alpha)
+        t = time.perf_counter()
+        res = measure(lambda s=s: MPCVelocityLoop(s, model=model))
+        rows.append({"loop": "mpc", "r": r, "alpha": alpha, **res, "wall_s": time.perf_counter() - t})
+for row in rows:
+    knob = f"q_int {row['q_int']:g}" if row["loop"] == "lqr" else f"α {row['alpha']:g}"
+    e27, e28 = row["eq27"], row["eq28"]
+    print(
+        f"{row['loop']:4s} r {row['r']:<7g} {knob:12s} score {row['score']:7.2f}  eq27 v {e27.get('rms_v', float('nan')):.4f} "
+        f"ω {e27.get('rms_w', float('nan')):.4f}  eq28 settled v {e28.get('rms_v_settled', float('nan')):.4f} "
+        f"ω {e28.get('rms_w_settled', float('nan')):.4f}",
+        flush=True,
+    )
+def pick(loop: str) -> dict:
+    mine = [r for r in rows if r["loop"] == loop]
+    low = min(r["score"] for r in mine)
+    return min((r for r in mine if r["score"] <= 1.05 * low), key=lambda r: (-r["r"], r["score"]))
+
+
+best = {"lqr": pick("lqr"), "mpc": pick("mpc")}
+Path("runs").mkdir(exist_ok=True)
+Path("runs/model_based_weights.json").write_text(json.dumps({"floors": [fv, fw], "rows": rows, "best": best}, indent=1))
+for loop, b in best.items():
+    print(f"best {loop}: r {b['r']:g}, " + (f"q_int {b['q_int']:g}" if loop == "lqr" else f"α {b['alpha']:g}") + f", score {b['score']:.3f}")
