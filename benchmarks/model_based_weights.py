@@ -63,13 +63,15 @@ for r in R_GRID:
         rows.append({"loop": "mpc", "r": r, "alpha": alpha, **res, "wall_s": time.perf_counter() - t})
 for row in rows:
     knob = f"q_int {row['q_int']:g}" if row["loop"] == "lqr" else f"α {row['alpha']:g}"
-    e27, e28 = row["eq27"], row["eq28"]
+    e27, e28, nan = row["eq27"], row["eq28"], float("nan")
     print(
-        f"{row['loop']:4s} r {row['r']:<7g} {knob:12s} score {row['score']:7.2f}  eq27 v {e27.get('rms_v', float('nan')):.4f} "
-        f"ω {e27.get('rms_w', float('nan')):.4f}  eq28 settled v {e28.get('rms_v_settled', float('nan')):.4f} "
-        f"ω {e28.get('rms_w_settled', float('nan')):.4f}",
+        f"{row['loop']:4s} r {row['r']:<7g} {knob:12s} score {row['score']:7.2f}  "
+        f"eq27 v {e27.get('rms_v', nan):.4f} ω {e27.get('rms_w', nan):.4f}  "
+        f"eq28 settled v {e28.get('rms_v_settled', nan):.4f} ω {e28.get('rms_w_settled', nan):.4f}",
         flush=True,
     )
+
+
 def pick(loop: str) -> dict:
     mine = [r for r in rows if r["loop"] == loop]
     low = min(r["score"] for r in mine)
@@ -80,4 +82,5 @@ best = {"lqr": pick("lqr"), "mpc": pick("mpc")}
 Path("runs").mkdir(exist_ok=True)
 Path("runs/model_based_weights.json").write_text(json.dumps({"floors": [fv, fw], "rows": rows, "best": best}, indent=1))
 for loop, b in best.items():
-    print(f"best {loop}: r {b['r']:g}, " + (f"q_int {b['q_int']:g}" if loop == "lqr" else f"α {b['alpha']:g}") + f", score {b['score']:.3f}")
+    knob = f"q_int {b['q_int']:g}" if loop == "lqr" else f"α {b['alpha']:g}"
+    print(f"best {loop}: r {b['r']:g}, {knob}, score {b['score']:.3f}")
