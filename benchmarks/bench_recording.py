@@ -49,8 +49,17 @@ def main() -> None:
             wall, size = once(plant, True, folder)
             on.append(wall)
     m_off, m_on = statistics.median(off), statistics.median(on)
-    print(json.dumps({"steps": 1000, "wall_s_off": m_off, "wall_s_on": m_on, "ratio_on_off": m_on / m_off,
-                      "recording_bytes": size}))
+    print(
+        json.dumps(
+            {
+                "steps": 1000,
+                "wall_s_off": m_off,
+                "wall_s_on": m_on,
+                "ratio_on_off": m_on / m_off,
+                "recording_bytes": size,
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

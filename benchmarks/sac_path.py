@@ -39,4 +39,4 @@ def main(steps: int, seed: int) -> dict:
 
 if __name__ == "__main__":
     args = [int(a) for a in sys.argv[1:3]]
-    print(json.dumps(main(*(args + [30000, 0][len(args):]))))
+    print(json.dumps(main(*(args + [30000, 0][len(args) :]))))

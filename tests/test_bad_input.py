@@ -102,6 +102,8 @@ CASES = [
     (["reproduce", "--config", "@eta_range"], "VNCConfig.eta"),
     (["compare", "--checkpoint", "{tmp}/none"], "--checkpoint"),
     (["compare", "--sac-setup", "best"], "--sac-setup"),
+    (["compare", "--ppo-setup", "best"], "--ppo-setup"),
+    (["compare", "--ppo-steps", "-1"], "compare.ppo_steps"),
     (["sweep", "--config", "{tmp}/nope.toml"], "sweep file not found"),
     (["sweep", "--config", "@notoml"], "not valid TOML"),
     (["view", "{tmp}/none"], "no recording at"),

@@ -70,8 +70,14 @@ from wmr_sim.metrics import cross_track, overshoot  # noqa: E402
 def test_posture_baselines_reach_the_end_of_every_built_in_path(posture, name):
     path = paths.get(name)
     planner = Planner(path, PlannerConfig(), dt=0.02)
-    ep = run_drive_episode(NominalPlant(), Deadbeat(), posture, planner, start=paths.start_pose(path),
-                           time_limit_s=2.0 * planner.smoothed.length / 0.5)
+    ep = run_drive_episode(
+        NominalPlant(),
+        Deadbeat(),
+        posture,
+        planner,
+        start=paths.start_pose(path),
+        time_limit_s=2.0 * planner.smoothed.length / 0.5,
+    )
     assert ep.reached_end, ep.failure
     ct = cross_track(ep.pose[:, :2], path)
     # smooth curves: within 3 cm; the right turn is cut by the 0.5 m look-ahead (sagitta-sized excursions)
@@ -110,8 +116,14 @@ def test_posture_baselines_reach_the_end_from_offset_starts(posture, shape):
         for dth in (-0.5, 0.0, 0.5):
             planner = Planner(path, PlannerConfig(), dt=0.02)
             ctl = posture() if posture is PurePursuit else posture(dt=0.02)
-            ep = run_drive_episode(NominalPlant(), Deadbeat(), ctl, planner, start=(0.0, dy, dth),
-                                   time_limit_s=3.0 * planner.smoothed.length / 0.5)
+            ep = run_drive_episode(
+                NominalPlant(),
+                Deadbeat(),
+                ctl,
+                planner,
+                start=(0.0, dy, dth),
+                time_limit_s=3.0 * planner.smoothed.length / 0.5,
+            )
             assert ep.reached_end, (dy, dth, ep.failure)
             ct = cross_track(ep.pose[:, :2], path)
             assert ct[-20:].max() < 0.05, (dy, dth, ct[-20:].max())

@@ -15,8 +15,22 @@ from wmr_sim.cli import main
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "train"
-    rc = main(["train", "--plant", "nominal", "--cycles", "4", "--checkpoint-every", "2", "--seed", "3",
-               "--out", str(out), "--quiet"])
+    rc = main(
+        [
+            "train",
+            "--plant",
+            "nominal",
+            "--cycles",
+            "4",
+            "--checkpoint-every",
+            "2",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert rc == 0
     return out
 

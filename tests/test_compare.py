@@ -39,12 +39,13 @@ def test_quick_compare_writes_every_key(run):
     assert best in ("pi", "computed_torque")
     missing = []
     for exp in VELOCITY_EXPERIMENTS:
-        for ctrl in ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc", "mpc_preview", "sac"):
-            keys = list(VELOCITY_METRICS) + (list(LEARNED_METRICS) if ctrl in ("dhp", "dhp_frozen", "sac") else [])
+        for ctrl in ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc", "mpc_preview", "sac", "ppo"):
+            learned = ctrl in ("dhp", "dhp_frozen", "sac", "ppo")
+            keys = list(VELOCITY_METRICS) + (list(LEARNED_METRICS) if learned else [])
             missing += [f"comparison.{exp}.{ctrl}.{k}" for k in keys if f"comparison.{exp}.{ctrl}.{k}" not in m]
     for exp in DRIVE_EXPERIMENTS:
         for posture in (*POSTURES, "sac"):  # "sac": SAC on WMR-Path-v0 as a posture controller
-            for loop in ("dhp", best):
+            for loop in ("dhp", best, "lqr", "mpc"):
                 for k in DRIVE_METRICS:
                     if k == "overshoot_m" and "right_turn" not in exp:
                         continue  # only paths with a corner have an overshoot
@@ -55,6 +56,7 @@ def test_quick_compare_writes_every_key(run):
     # the classic loops track the training pattern far below the one-step-lag floor (they see R_d's change)
     assert m["comparison.eq27.computed_torque.rms_v"] < 0.0044
     assert m["comparison.eq28.sac.training_steps"] == 300
+    assert m["comparison.eq28.ppo.training_steps"] == 300
     assert m["comparison.eq28.dhp.training_steps"] == 5 * 1000
     for ctrl in ("pi", "computed_torque"):
         assert math.isfinite(m[f"comparison.eq28.{ctrl}.rms_v"])
@@ -66,10 +68,17 @@ def test_quick_compare_writes_the_report_and_a_figure_per_experiment(run):
     text = (out / "report.md").read_text()
     for title in ("Eq. (27)", "Eq. (28)", "Eq. (29)", "Right turn, no arc-line", "arc-line γ", "Eq. (30)"):
         assert title in text, title
-    assert "| sac |" in text and "| kanayama+dhp |" in text and "Steps (and training wall seconds)" in text
+    assert (
+        "| sac |" in text
+        and "| ppo |" in text
+        and "| kanayama+dhp |" in text
+        and "| pnc+mpc |" in text
+        and "Steps (and training wall seconds)" in text
+    )
     for exp in (*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS):
         assert (out / "figures" / f"compare_{exp}.png").read_bytes()[:8] == PNG_MAGIC
     assert (out / "sac" / "actor_seed0.npz").is_file()
+    assert (out / "ppo" / "actor_seed0.npz").is_file()
     assert (out / "dhp" / "checkpoint" / "vnc.npz").is_file()
 
 

@@ -44,9 +44,7 @@ def test_make_after_import_wmr_sim_alone():
     import sys
 
     code = (
-        "import gymnasium, wmr_sim\n"
-        "e = gymnasium.make('WMR-Velocity-v0')\n"
-        "print(e.spec.id, e.spec.max_episode_steps)"
+        "import gymnasium, wmr_sim\ne = gymnasium.make('WMR-Velocity-v0')\nprint(e.spec.id, e.spec.max_episode_steps)"
     )
     # (nothing imports wmr_sim.gym_env: `import wmr_sim` registers the id)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
@@ -151,8 +149,11 @@ def test_a_path_policy_drives_the_same_as_a_posture_controller_in_a_drive_episod
         poses.append(env.plant.true_pose())
     plant = Plant()
     ep = run_drive_episode(
-        plant, default_velocity_loop(plant.dt), PolicyPostureController(_steer, dt=plant.dt),
-        Planner(paths.right_turn(), PlannerConfig(), dt=plant.dt), start=paths.start_pose(paths.right_turn()),
+        plant,
+        default_velocity_loop(plant.dt),
+        PolicyPostureController(_steer, dt=plant.dt),
+        Planner(paths.right_turn(), PlannerConfig(), dt=plant.dt),
+        start=paths.start_pose(paths.right_turn()),
         time_limit_s=200 * plant.dt,
     )
     np.testing.assert_allclose(ep.pose[:200], np.array(poses)[:200], atol=1e-12)

@@ -96,7 +96,9 @@ def test_the_wheel_runs_every_command_from_outside_the_checkout(tmp_path):
     py = venv / "bin" / "python"
     site = subprocess.run(
         [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-        check=True, capture_output=True, text=True,
+        check=True,
+        capture_output=True,
+        text=True,
     ).stdout.strip()
     # this environment's packages (mujoco, numpy, numba, ...) as a plain path: its .pth files, among them the
     # editable install that would point back at the checkout, are not processed
@@ -121,7 +123,11 @@ def test_the_wheel_runs_every_command_from_outside_the_checkout(tmp_path):
 
     where = subprocess.run(
         [str(py), "-c", "import wmr_sim.plant as p; print(p.__file__); print(p.MODELS_DIR)"],
-        cwd=work, env=env, capture_output=True, text=True, check=True,
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
     ).stdout.split()
     assert all(str(REPO) not in w for w in where), where  # the wheel's files, not the checkout's
     run("train", "--cycles", "1", "--out", "t", "--quiet")
@@ -130,7 +136,11 @@ def test_the_wheel_runs_every_command_from_outside_the_checkout(tmp_path):
     run("velocity-test", "--checkpoint", "t", "--out", "v", "--quiet", "--no-rerun")
     r = subprocess.run(
         [wmr, "drive", "--checkpoint", "t", "--path", "right_turn", "--posture", "kanayama", "--out", "d", "--quiet"],
-        cwd=work, env=env, capture_output=True, text=True, timeout=600,
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert "Traceback" not in r.stderr, r.stderr[-2000:]
     m = json.loads((work / "d" / "metrics.json").read_text())

@@ -52,9 +52,20 @@ def test_linear_inputs_follow_eq21_order_and_signs():
     assert X.shape == (1, 12)
     x, y = w[:, 0], w[:, 1]
     n = N_PAST
-    expected = [x[n + 2] - x[n + 1], y[n + 2] - y[n + 1], x[n + 1] - x[n], y[n + 1] - y[n],  # planned
-                x[n - 1] - x[n], y[n - 1] - y[n], x[n - 2] - x[n - 1], y[n - 2] - y[n - 1],  # past, backward
-                x[n - 3] - x[n - 2], y[n - 3] - y[n - 2], x[n - 4] - x[n - 3], y[n - 4] - y[n - 3]]
+    expected = [
+        x[n + 2] - x[n + 1],
+        y[n + 2] - y[n + 1],
+        x[n + 1] - x[n],
+        y[n + 1] - y[n],  # planned
+        x[n - 1] - x[n],
+        y[n - 1] - y[n],
+        x[n - 2] - x[n - 1],
+        y[n - 2] - y[n - 1],  # past, backward
+        x[n - 3] - x[n - 2],
+        y[n - 3] - y[n - 2],
+        x[n - 4] - x[n - 3],
+        y[n - 4] - y[n - 3],
+    ]
     np.testing.assert_allclose(X[0], np.array(expected) / 0.5, rtol=0, atol=1e-12)
     # a few entries by hand: x(n+2) − x(n+1) = 28 − 21, y(n−1) − y(n) = −16 + 25, y(n−4) − y(n−3) = −1 + 4
     assert X[0, 0] == 7 / 0.5 and X[0, 5] == 9 / 0.5 and X[0, 11] == 3 / 0.5
@@ -279,8 +290,12 @@ def test_body_frame_model_is_heading_invariant(fitted):
 def test_state_dict_round_trip_and_wrong_shapes(fitted):
     model = fitted[0]
     state = model.state_dict()
-    assert {k: v.shape for k, v in state.items()} == {"linear.W1": (10, 13), "linear.W2": (2, 11),
-                                                      "angular.W1": (10, 22), "angular.W2": (2, 11)}
+    assert {k: v.shape for k, v in state.items()} == {
+        "linear.W1": (10, 13),
+        "linear.W2": (2, 11),
+        "angular.W1": (10, 22),
+        "angular.W2": (2, 11),
+    }
     fresh = InverseVelocityModel(InverseModelConfig(), dt=DT, rng=np.random.default_rng(9))
     w = _hand_window()
     assert fresh.infer(w) != model.infer(w)
@@ -329,8 +344,17 @@ def test_weight_decay_pins_the_directions_the_data_never_excite():
 
 @pytest.mark.parametrize(
     "field, value",
-    [("hidden", 0), ("weight_decay", -1e-3), ("weight_decay", float("inf")), ("frame", "world"),
-     ("iterations", 2.5), ("window", 5), ("xi0", 0.0), ("xi_down", 2.0), ("init_range", float("nan"))],
+    [
+        ("hidden", 0),
+        ("weight_decay", -1e-3),
+        ("weight_decay", float("inf")),
+        ("frame", "world"),
+        ("iterations", 2.5),
+        ("window", 5),
+        ("xi0", 0.0),
+        ("xi_down", 2.0),
+        ("init_range", float("nan")),
+    ],
 )
 def test_inverse_model_config_bad_values(field, value):
     with pytest.raises(ValueError, match="InverseModelConfig"):

@@ -100,9 +100,7 @@ def test_input_matrix_conventions():
     np.testing.assert_allclose(NominalModel(b_convention="paper").B, 2 * np.array([[1, 1], [-b, b]]) / r)
     M = np.diag([TABLE1.M11, TABLE1.M22])
     np.testing.assert_allclose(NominalModel().M_inv_B, np.linalg.solve(M, NominalModel().B), rtol=1e-14)
-    np.testing.assert_allclose(
-        NominalModel(b_convention="paper").M_inv_B, 2 * NominalModel().M_inv_B, rtol=1e-14
-    )
+    np.testing.assert_allclose(NominalModel(b_convention="paper").M_inv_B, 2 * NominalModel().M_inv_B, rtol=1e-14)
 
 
 # -------------------------------------------------------------------------------------- discretisation
@@ -144,9 +142,7 @@ def test_zoh_2x2_matches_expm_for_general_matrices(scale):
         ref = expm(M * dt)  # [[e^{AΔ}, Γ], [0, I]]
         for got, want in ((E, ref[:2, :2]), (G, ref[:2, 2:])):
             # relative to the matrix's size: e^{AΔ} can reach e^{±30}; only norm-relative error is meaningful
-            np.testing.assert_allclose(
-                np.reshape(got, (2, 2)), want, rtol=0, atol=TOL * max(1.0, np.abs(want).max())
-            )
+            np.testing.assert_allclose(np.reshape(got, (2, 2)), want, rtol=0, atol=TOL * max(1.0, np.abs(want).max()))
 
 
 def test_zoh_2x2_of_zero_is_identity_and_dt():
@@ -210,9 +206,7 @@ def test_abar_is_the_derivative_of_the_prediction_with_respect_to_R_only_to_firs
             def gamma(x, model=model):
                 return np.reshape(zoh_2x2(*model.jacobians(x)[0].ravel(), model.dt)[1], (2, 2))
 
-            dGamma_f = np.column_stack(
-                [(gamma(R + h * e) - gamma(R - h * e)) @ f / (2 * h) for e in np.eye(2)]
-            )
+            dGamma_f = np.column_stack([(gamma(R + h * e) - gamma(R - h * e)) @ f / (2 * h) for e in np.eye(2)])
             _close(J, Abar + dGamma_f, 1e-7)  # (a)  central differences: O(h²) + round-off
             lead = 0.5 * dt**2 * np.column_stack([dA[j] @ f for j in range(2)])
             bound = dt**3 * np.abs(A).sum(1).max() * max(np.abs(d).sum(1).max() for d in dA) * np.abs(f).max()
@@ -248,9 +242,7 @@ def test_controllers_never_import_mujoco():
 
 
 # -------------------------------------------------------------------------- against the MuJoCo plant
-FRICTION_OFF = dict(
-    wheel_damping=0.0, wheel_frictionloss=0.0, caster_swivel_damping=0.0, caster_wheel_damping=0.0
-)
+FRICTION_OFF = dict(wheel_damping=0.0, wheel_frictionloss=0.0, caster_swivel_damping=0.0, caster_wheel_damping=0.0)
 SEEDS = (0, 1, 2, 3)
 
 

@@ -71,8 +71,15 @@ def test_arc_line_45_degree_corner():
     pts = np.array([[0.0, 0.0], [3.0, 0.0], [3.0 + 3.0 * c45, 3.0 * c45]])
     out = arc_line(pts, GAMMA)
     t = GAMMA * math.tan(math.pi / 8)  # γ tan(φ_d / 2) ≈ 0.4556 m
-    _check_arc(out, T=(3.0 - t, 0.0), end=(3.0 + t * c45, t * c45), C=(3.0 - t, GAMMA), radius=GAMMA,
-               d_in=(1, 0), d_out=(c45, c45))
+    _check_arc(
+        out,
+        T=(3.0 - t, 0.0),
+        end=(3.0 + t * c45, t * c45),
+        C=(3.0 - t, GAMMA),
+        radius=GAMMA,
+        d_in=(1, 0),
+        d_out=(c45, c45),
+    )
 
 
 def test_arc_line_rotated_and_shifted_corner_is_the_same_arc():
@@ -136,8 +143,9 @@ def _eq26(pose, d, phi):
 def test_plan_step_target_straight_ahead():
     pose = (1.0, 2.0, 0.3)
     far = (1.0 + 5.0 * math.cos(0.3), 2.0 + 5.0 * math.sin(0.3))
-    np.testing.assert_allclose(plan_step(pose, far, d_p_max=D_MAX, phi_max=PHI_MAX), _eq26(pose, D_MAX, 0.0),
-                               atol=EXACT)
+    np.testing.assert_allclose(
+        plan_step(pose, far, d_p_max=D_MAX, phi_max=PHI_MAX), _eq26(pose, D_MAX, 0.0), atol=EXACT
+    )
     near = (1.0 + 0.02 * math.cos(0.3), 2.0 + 0.02 * math.sin(0.3))  # closer than d_max: lands on it
     out = plan_step(pose, near, d_p_max=D_MAX, phi_max=PHI_MAX)
     np.testing.assert_allclose(out[:2], near, atol=EXACT)
@@ -193,8 +201,10 @@ def _follow(planner: Planner, start, steps: int):
         plan = planner.plan(pose)
         plans.append(plan)
         poses.append(pose)
-        if plan.remaining < planner.config.goal_tolerance and \
-                plan.s_robot > planner.smoothed.length - 2 * planner.config.target_distance:
+        if (
+            plan.remaining < planner.config.goal_tolerance
+            and plan.s_robot > planner.smoothed.length - 2 * planner.config.target_distance
+        ):
             break
         pose = tuple(plan.planned[0])
     return plans, poses
@@ -269,8 +279,12 @@ def test_polyline_project_and_point_at_are_consistent():
 
 
 def test_polyline_refuses_degenerate_paths():
-    for bad in (np.zeros((1, 2)), np.zeros((3, 3)), np.array([[0.0, 0.0], [np.nan, 1.0]]),
-                np.array([[1.0, 1.0], [1.0, 1.0]])):  # the last: two points, but no length
+    for bad in (
+        np.zeros((1, 2)),
+        np.zeros((3, 3)),
+        np.array([[0.0, 0.0], [np.nan, 1.0]]),
+        np.array([[1.0, 1.0], [1.0, 1.0]]),
+    ):  # the last: two points, but no length
         with pytest.raises(ValueError, match="path"):
             Polyline(bad)
     # repeated points inside a path are dropped
@@ -280,9 +294,17 @@ def test_polyline_refuses_degenerate_paths():
 
 @pytest.mark.parametrize(
     "field, value",
-    [("d_max", 0.0), ("phi_max", -0.1), ("v_ref", float("nan")), ("target_distance", True),
-     ("lookahead", 0.0), ("arc_gamma", -1.0), ("min_corner", 4.0), ("goal_tolerance", "0.05"),
-     ("d_max", float("inf"))],
+    [
+        ("d_max", 0.0),
+        ("phi_max", -0.1),
+        ("v_ref", float("nan")),
+        ("target_distance", True),
+        ("lookahead", 0.0),
+        ("arc_gamma", -1.0),
+        ("min_corner", 4.0),
+        ("goal_tolerance", "0.05"),
+        ("d_max", float("inf")),
+    ],
 )
 def test_planner_config_bad_values_name_the_field(field, value):
     with pytest.raises(ValueError, match=f"PlannerConfig.{field}"):

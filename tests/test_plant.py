@@ -12,9 +12,7 @@ import pytest
 from wmr_sim.params import TABLE1
 from wmr_sim.plant import Plant, PlantConfig
 
-FRICTIONLESS = dict(
-    wheel_damping=0.0, wheel_frictionloss=0.0, caster_swivel_damping=0.0, caster_wheel_damping=0.0
-)
+FRICTIONLESS = dict(wheel_damping=0.0, wheel_frictionloss=0.0, caster_swivel_damping=0.0, caster_wheel_damping=0.0)
 G = 9.81
 
 
@@ -226,9 +224,7 @@ def test_payload_mass_raises_total_mass_and_slows_acceleration():
     assert mujoco.mj_getTotalmass(light.model) == pytest.approx(TABLE1.m, rel=1e-9)
     # the payload sits where asked (P frame): its CoM pulls the robot's CoM toward it
     payload = mujoco.mj_name2id(heavy.model, mujoco.mjtObj.mjOBJ_BODY, "payload")
-    np.testing.assert_allclose(
-        heavy.data.xipos[payload] - heavy.data.site_xpos[0], (0.1, 0.0, 0.0), atol=1e-3
-    )
+    np.testing.assert_allclose(heavy.data.xipos[payload] - heavy.data.site_xpos[0], (0.1, 0.0, 0.0), atol=1e-3)
     for p in (light, heavy):
         _drive(p, (5.0, 5.0), 25)
     # same torque, more mass: v ∝ 1 / M11 (M11 grows by mp)
@@ -269,9 +265,7 @@ def test_dt_sets_the_number_of_physics_steps():
 
 
 def test_bearing_and_caster_damping_are_written_into_the_model():
-    cfg = PlantConfig(
-        wheel_damping=0.3, wheel_frictionloss=0.4, caster_swivel_damping=0.5, caster_wheel_damping=0.6
-    )
+    cfg = PlantConfig(wheel_damping=0.3, wheel_frictionloss=0.4, caster_swivel_damping=0.5, caster_wheel_damping=0.6)
     m = Plant(cfg).model
     dof = {
         n: m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]

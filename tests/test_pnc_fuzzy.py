@@ -48,8 +48,15 @@ def pnc_model():
 
 def _drive(path: np.ndarray, posture, *, shadow=None):
     planner = Planner(path, PlannerConfig(), dt=DT)
-    ep = run_drive_episode(NominalPlant(dt=DT), Deadbeat(), posture, planner, start=paths.start_pose(path),
-                           time_limit_s=2.0 * planner.smoothed.length / planner.config.v_ref, shadow=shadow)
+    ep = run_drive_episode(
+        NominalPlant(dt=DT),
+        Deadbeat(),
+        posture,
+        planner,
+        start=paths.start_pose(path),
+        time_limit_s=2.0 * planner.smoothed.length / planner.config.v_ref,
+        shadow=shadow,
+    )
     ct = cross_track(ep.pose[:, :2], path)
     return ep, float(np.sqrt(np.mean(ct**2)))
 
@@ -110,8 +117,7 @@ def test_pnc_commands_do_not_chatter_on_the_straight_line(pnc_model):
     np.testing.assert_allclose(np.median(ep.R_d[:, 0]), 0.5, rtol=0.01)
 
 
-@pytest.mark.parametrize("name, path", [("line", LINE), ("circle", CIRCLE),
-                                        ("line_180", paths.rotate(LINE, math.pi))])
+@pytest.mark.parametrize("name, path", [("line", LINE), ("circle", CIRCLE), ("line_180", paths.rotate(LINE, math.pi))])
 def test_fuzzy_controller_reaches_the_end(name, path):
     ep, rms_ct = _drive(path, FuzzyPostureController(dt=DT))
     _check_reached(ep, path)
@@ -189,15 +195,22 @@ def test_fuzzy_command_hand_cases():
     assert v == 0.0 and w == 0.0
 
 
-@pytest.mark.parametrize("name, gamma", [("cosine", 0.0), ("decaying_sine", 0.0), ("right_turn", 0.0),
-                                         ("right_turn", 1.1)])
+@pytest.mark.parametrize(
+    "name, gamma", [("cosine", 0.0), ("decaying_sine", 0.0), ("right_turn", 0.0), ("right_turn", 1.1)]
+)
 def test_pnc_reaches_the_end_of_every_built_in_path(pnc_model, name, gamma):
     """Each built-in path of section 4 (eqs. 29, 30, the right turn with and without arc-line) is completed
     within 1.1 × length / v_ref (10 % over the planner's reference speed), from a start on the path facing along it."""
     path = paths.get(name)
     planner = Planner(path, PlannerConfig(arc_gamma=gamma), dt=DT)
-    ep = run_drive_episode(NominalPlant(dt=DT), Deadbeat(), PNC(pnc_model), planner, start=paths.start_pose(path),
-                           time_limit_s=2.0 * planner.smoothed.length / planner.config.v_ref)
+    ep = run_drive_episode(
+        NominalPlant(dt=DT),
+        Deadbeat(),
+        PNC(pnc_model),
+        planner,
+        start=paths.start_pose(path),
+        time_limit_s=2.0 * planner.smoothed.length / planner.config.v_ref,
+    )
     assert ep.reached_end, ep.failure
     assert ep.completion_s <= 1.1 * planner.reference.length / planner.config.v_ref
     ct = cross_track(ep.pose[:, :2], path)

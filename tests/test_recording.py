@@ -204,9 +204,22 @@ def test_view_serves_the_recording_to_the_web_viewer(tmp_path):
     assert main(["train", "--plant", "nominal", "--cycles", "1", "--out", str(run), "--quiet"]) == 0
     web, grpc = free_port(), free_port()
     p = subprocess.Popen(
-        [sys.executable, "-m", "wmr_sim", "view", str(run), "--port", str(web), "--grpc-port", str(grpc),
-         "--seconds", "30"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "wmr_sim",
+            "view",
+            str(run),
+            "--port",
+            str(web),
+            "--grpc-port",
+            str(grpc),
+            "--seconds",
+            "30",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         lines = [p.stdout.readline() for _ in range(2)]
@@ -221,7 +234,9 @@ def test_view_serves_the_recording_to_the_web_viewer(tmp_path):
         # the same ports again: a clear error, exit 2
         again = subprocess.run(
             [sys.executable, "-m", "wmr_sim", "view", str(run), "--port", str(web), "--seconds", "1"],
-            capture_output=True, text=True, timeout=60,
+            capture_output=True,
+            text=True,
+            timeout=60,
         )
         assert again.returncode == 2 and f"port {web} is already in use" in again.stderr
     finally:
@@ -254,8 +269,20 @@ def test_video_and_rerun_camera_of_a_velocity_test(mujoco_run, tmp_path):
     import imageio.v2 as imageio
 
     video, out = tmp_path / "vt.mp4", tmp_path / "vt"
-    rc = main(["velocity-test", "--checkpoint", str(mujoco_run), "--out", str(out), "--quiet",
-               "--video", str(video), "--rerun-camera", "50"])
+    rc = main(
+        [
+            "velocity-test",
+            "--checkpoint",
+            str(mujoco_run),
+            "--out",
+            str(out),
+            "--quiet",
+            "--video",
+            str(video),
+            "--rerun-camera",
+            "50",
+        ]
+    )
     assert rc == 0
     reader = imageio.get_reader(str(video))
     assert reader.count_frames() == 1000 // 50 and reader.get_meta_data()["fps"] == pytest.approx(1.0)  # 1/(50 Δ)

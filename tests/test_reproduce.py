@@ -17,13 +17,24 @@ from wmr_sim.cli import main
 
 CYCLES = 5
 REPRODUCE_KEYS = [
-    "train.rms_v_by_cycle", "train.rms_w_by_cycle", "train.floor_rms_v", "train.floor_rms_w",
-    "velocity_test.rms_v", "velocity_test.rms_w", "velocity_test.rms_v_settled",
-    "velocity_test.rms_w_settled", "velocity_test.floor_rms_v", "velocity_test.floor_rms_w",
-    "pnc_vs_fuzzy.rms_dv", "pnc_vs_fuzzy.rms_dw",
-    "right_turn.no_arc_line.overshoot_m", "right_turn.arc_line.overshoot_m",
-    "decaying_sine.pnc.rms_cross_track_m", "decaying_sine.fuzzy.rms_cross_track_m",
-    "timing.train_wall_s", "timing.plant_only_wall_s",
+    "train.rms_v_by_cycle",
+    "train.rms_w_by_cycle",
+    "train.floor_rms_v",
+    "train.floor_rms_w",
+    "velocity_test.rms_v",
+    "velocity_test.rms_w",
+    "velocity_test.rms_v_settled",
+    "velocity_test.rms_w_settled",
+    "velocity_test.floor_rms_v",
+    "velocity_test.floor_rms_w",
+    "pnc_vs_fuzzy.rms_dv",
+    "pnc_vs_fuzzy.rms_dw",
+    "right_turn.no_arc_line.overshoot_m",
+    "right_turn.arc_line.overshoot_m",
+    "decaying_sine.pnc.rms_cross_track_m",
+    "decaying_sine.fuzzy.rms_cross_track_m",
+    "timing.train_wall_s",
+    "timing.plant_only_wall_s",
 ]
 pytestmark = pytest.mark.slow  # a whole command per module (tens of seconds)
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -81,7 +92,7 @@ def test_report_has_the_claims_table(run):
     header = lines.index("| the paper's claim | our measurement | holds |")
     assert lines[header + 1] == "| --- | --- | --- |"
     rows = []
-    for line in lines[header + 2:]:
+    for line in lines[header + 2 :]:
         if not line.startswith("|"):
             break
         rows.append(line)
@@ -95,8 +106,9 @@ def test_report_has_the_claims_table(run):
         assert any(r.startswith(f"| {fig}") for r in rows), fig
 
 
-@pytest.mark.parametrize("args, overshoot", [(["--path", "right_turn"], True),
-                                             (["--path", "cosine", "--posture", "fuzzy"], False)])
+@pytest.mark.parametrize(
+    "args, overshoot", [(["--path", "right_turn"], True), (["--path", "cosine", "--posture", "fuzzy"], False)]
+)
 def test_drive_from_the_reproduce_run(run, tmp_path, capsys, args, overshoot):
     _, ckpt = run
     out = tmp_path / "drive"
@@ -106,8 +118,14 @@ def test_drive_from_the_reproduce_run(run, tmp_path, capsys, args, overshoot):
     m = _metrics(out)
     assert rc == (0 if m["drive.reached_end"] else 1), err
     assert ("the drive failed" in err) is (rc == 1) and "Traceback" not in err
-    for key in ("drive.rms_cross_track_m", "drive.max_cross_track_m", "drive.completion_s",
-                "drive.reached_end", "drive.peak_torque_nm", "timing.drive_wall_s"):
+    for key in (
+        "drive.rms_cross_track_m",
+        "drive.max_cross_track_m",
+        "drive.completion_s",
+        "drive.reached_end",
+        "drive.peak_torque_nm",
+        "timing.drive_wall_s",
+    ):
         assert key in m, key
     assert m["drive.reached_end"] is (rc == 0)
     assert ("drive.failure" in m) is (rc == 1)
@@ -136,6 +154,5 @@ def test_drive_bad_input_exits_2(run, tmp_path, capsys):
         assert rc == 2, (args, err)
         assert needle in err and "Traceback" not in err, (args, err)
         assert not out.exists()  # refused before anything is written
-    rc = main(["drive", "--checkpoint", str(tmp_path / "nope"), "--path", "right_turn",
-               "--out", str(tmp_path / "x")])
+    rc = main(["drive", "--checkpoint", str(tmp_path / "nope"), "--path", "right_turn", "--out", str(tmp_path / "x")])
     assert rc == 2 and "--checkpoint" in capsys.readouterr().err

@@ -1,17 +1,28 @@
-"""SAC on WMR-Velocity-v0: trains (briefly), acts through the velocity-loop interface, saves without pickle."""
+"""SAC and PPO on WMR-Velocity-v0: train (briefly), act through the velocity-loop interface, save without pickle."""
 
 import numpy as np
+import pytest
 
 from wmr_sim.commands import velocity_test
 from wmr_sim.episodes import run_velocity_episode
 from wmr_sim.gym_env import WMRVelocityEnv
 from wmr_sim.plant import Plant
-from wmr_sim.rl_baseline import SACVelocityLoop, load_actor, make_sac, save_actor, train_sac
+from wmr_sim.rl_baseline import (
+    PPO_TUNED,
+    PPOSetup,
+    RLVelocityLoop,
+    load_actor,
+    make_model,
+    make_sac,
+    save_actor,
+    train_ppo,
+    train_sac,
+)
 
 
 def test_sac_trains_acts_and_round_trips_its_actor(tmp_path):
     model = train_sac(300, seed=0, learning_starts=100, batch_size=64, buffer_size=1000)
-    loop = SACVelocityLoop(model)
+    loop = RLVelocityLoop(model)
     ep = run_velocity_episode(Plant(), loop, velocity_test()[:60])
     assert np.isfinite(ep.torque).all() and np.abs(ep.torque).max() <= 40.0
 
@@ -20,6 +31,31 @@ def test_sac_trains_acts_and_round_trips_its_actor(tmp_path):
     fresh = make_sac(WMRVelocityEnv(), seed=1)
     assert load_actor(fresh, path) == 40.0
     for R, Rd in [((0.0, 0.0), (0.3, 0.1)), ((0.5, -0.2), (0.6, -0.3))]:
-        assert loop.act(R, Rd) == SACVelocityLoop(fresh).act(R, Rd)
+        assert loop.act(R, Rd) == RLVelocityLoop(fresh).act(R, Rd)
     with np.load(path, allow_pickle=False) as npz:  # plain arrays only
         assert all(npz[k].dtype != object for k in npz.files)
+
+
+def test_ppo_trains_acts_and_round_trips_its_policy(tmp_path):
+    setup = PPO_TUNED.small_budget(256)
+    assert setup.n_steps == 128  # a tiny budget still makes two rollouts (two updates)
+    model = train_ppo(256, setup=setup, seed=0, eval_every=128)
+    assert [h[0] for h in model.wmr_history] == [128, 256]
+    loop = RLVelocityLoop(model)
+    assert loop.name == "ppo"
+    ep = run_velocity_episode(Plant(), loop, velocity_test()[:60])
+    assert np.isfinite(ep.torque).all() and np.abs(ep.torque).max() <= PPO_TUNED.action_scale + 1e-9
+
+    path = tmp_path / "ppo_policy.npz"
+    save_actor(model, path)
+    fresh = make_model("ppo", PPO_TUNED.env(), seed=1, **PPO_TUNED.kwargs())
+    assert load_actor(fresh, path) == PPO_TUNED.action_scale
+    for R, Rd in [((0.0, 0.0), (0.3, 0.1)), ((0.5, -0.2), (0.6, -0.3))]:
+        assert loop.act(R, Rd) == RLVelocityLoop(fresh, setup=PPO_TUNED).act(R, Rd)
+
+
+def test_rl_setups_refuse_bad_values():
+    with pytest.raises(ValueError, match="PPOSetup.n_steps"):
+        PPOSetup(n_steps=1)
+    with pytest.raises(ValueError, match="PPOSetup.gamma"):
+        PPOSetup(gamma=0.0)

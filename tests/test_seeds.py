@@ -40,8 +40,10 @@ def test_t_confidence_interval_hand_case():
     x = np.arange(10.0)
     x = (x - x.mean()) / x.std(ddof=1) + 5.0
     mean, lo, hi = seeds.t_ci95(x)
-    assert mean == pytest.approx(5.0) and hi - mean == pytest.approx(0.7154, abs=1e-4) and mean - lo == pytest.approx(
-        0.7154, abs=1e-4
+    assert (
+        mean == pytest.approx(5.0)
+        and hi - mean == pytest.approx(0.7154, abs=1e-4)
+        and mean - lo == pytest.approx(0.7154, abs=1e-4)
     )
     m1, lo1, hi1 = seeds.t_ci95([2.0])
     assert m1 == 2.0 and math.isnan(lo1) and math.isnan(hi1)
@@ -50,8 +52,9 @@ def test_t_confidence_interval_hand_case():
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("seeds") / "r"
-    rc = main(["reproduce", "--seeds", "0,1", "--cycles", "3", "--workers", "2", "--out", str(out), "--quiet",
-               "--no-rerun"])
+    rc = main(
+        ["reproduce", "--seeds", "0,1", "--cycles", "3", "--workers", "2", "--out", str(out), "--quiet", "--no-rerun"]
+    )
     return rc, out
 
 

@@ -45,8 +45,10 @@ def test_cells_dedupe_identical_settings_and_cover_every_combination():
     two = sweep_spec.parse_sweep(TINY + '\n[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.05]\n')
     cs2 = sweep_spec.cells(two)
     assert len(cs2) == 16 and len({c.key for c in cs2}) == 12  # slope 0.0 is the base: same work as damping 0.02
-    prod = sweep_spec.parse_sweep(TINY.replace('tuning = "quick"', 'tuning = "quick"\nmode = "product"')
-                             + '\n[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.05]\n')
+    prod = sweep_spec.parse_sweep(
+        TINY.replace('tuning = "quick"', 'tuning = "quick"\nmode = "product"')
+        + '\n[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.05]\n'
+    )
     assert len(sweep_spec.cells(prod)) == 2 * 2 * 2 * 2
 
 
@@ -55,8 +57,23 @@ def test_local_and_ray_backends_give_identical_rows(tmp_path):
     f = tmp_path / "tiny.toml"
     f.write_text(TINY)
     assert main(["sweep", "--config", str(f), "--out", str(tmp_path / "local"), "--workers", "2", "--quiet"]) == 0
-    assert main(["sweep", "--config", str(f), "--out", str(tmp_path / "ray"), "--workers", "2",
-                 "--backend", "ray", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "--config",
+                str(f),
+                "--out",
+                str(tmp_path / "ray"),
+                "--workers",
+                "2",
+                "--backend",
+                "ray",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     a, b = _rows(tmp_path / "local"), _rows(tmp_path / "ray")
     assert len(a) == len(b) == 8
     for x, y in zip(a, b, strict=True):
@@ -159,10 +176,23 @@ def test_every_sweep_file_in_the_repo_is_valid_and_the_atlas_covers_every_effect
         assert sweep_spec.cells(spec), f
     atlas = sweep_spec.load_sweep(files[0].parent / "atlas.toml")
     fields = {a.field for a in atlas.axes}
-    for needed in ("plant.floor_friction", "plant.wheel_damping", "plant.wheel_frictionloss",
-                   "plant.caster_swivel_damping", "plant.payload_mass", "plant.payload_pos", "plant.slope",
-                   "plant.push", "plant.random_push", "plant.wheel_radius_error", "plant.encoder_noise",
-                   "plant.encoder_resolution", "vnc.model_b", "model.mass_scale", "model.inertia_scale"):
+    for needed in (
+        "plant.floor_friction",
+        "plant.wheel_damping",
+        "plant.wheel_frictionloss",
+        "plant.caster_swivel_damping",
+        "plant.payload_mass",
+        "plant.payload_pos",
+        "plant.slope",
+        "plant.push",
+        "plant.random_push",
+        "plant.wheel_radius_error",
+        "plant.encoder_noise",
+        "plant.encoder_resolution",
+        "vnc.model_b",
+        "model.mass_scale",
+        "model.inertia_scale",
+    ):
         assert needed in fields, needed
     assert set(atlas.controllers) == {"dhp", "dhp_frozen", "pi", "computed_torque"} and len(atlas.seeds) == 5
     assert set(atlas.experiments) == {"eq28", "decaying_sine"}

@@ -42,9 +42,21 @@ def test_the_served_viewer_shows_the_recording(tmp_path):
     assert main(["train", "--plant", "nominal", "--cycles", "2", "--out", str(run), "--quiet"]) == 0
     web, grpc = free_port(), free_port()
     server = subprocess.Popen(
-        [sys.executable, "-m", "wmr_sim", "view", str(run), "--port", str(web), "--grpc-port", str(grpc),
-         "--seconds", "300"],
-        stdout=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "wmr_sim",
+            "view",
+            str(run),
+            "--port",
+            str(web),
+            "--grpc-port",
+            str(grpc),
+            "--seconds",
+            "300",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
     )
     shot = tmp_path / "viewer.png"
     try:

@@ -142,7 +142,17 @@ def _settings(args, *, base_file: Path | None = None):
     if getattr(args, "frozen", False):
         cli_vnc["learning"] = False
     cli_compare = {
-        k: getattr(args, k, None) for k in ("sac_steps", "sac_seeds", "sac_setup", "workers", "sac_path_steps")
+        k: getattr(args, k, None)
+        for k in (
+            "sac_steps",
+            "sac_seeds",
+            "sac_setup",
+            "workers",
+            "sac_path_steps",
+            "ppo_steps",
+            "ppo_seeds",
+            "ppo_setup",
+        )
     }
     sections = (
         ("train", cli_train),
@@ -171,8 +181,11 @@ def _reproduce_seeds(args) -> int:
     if args.workers is not None and not 1 <= args.workers <= 64:
         raise _Fail(EXIT_BAD_INPUT, f"--workers must be an integer in [1, 64], got {args.workers}")
     if args.resume is not None:
-        given = [f"--{k}" for k in ("config", "seeds", "out", "plant", "model_b", "feedback", "cycles")
-                 if getattr(args, k) is not None]
+        given = [
+            f"--{k}"
+            for k in ("config", "seeds", "out", "plant", "model_b", "feedback", "cycles")
+            if getattr(args, k) is not None
+        ]
         if given:
             raise _Fail(EXIT_BAD_INPUT, f"--resume continues with the run's own settings; drop {', '.join(given)}")
         out = Path(args.resume)
@@ -187,7 +200,12 @@ def _reproduce_seeds(args) -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         seeds.reproduce_seeds(
-            settings, out, seed_list, workers=workers, progress=not args.quiet, sink_mode=sink_mode,
+            settings,
+            out,
+            seed_list,
+            workers=workers,
+            progress=not args.quiet,
+            sink_mode=sink_mode,
             resume=args.resume is not None,
         )
     except KeyboardInterrupt:

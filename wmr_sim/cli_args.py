@@ -123,9 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_camera(d)
     d.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
     d.add_argument("--path", help="cosine|eq29, decaying_sine|eq30, right_turn, or FILE.csv of x,y waypoints")
-    d.add_argument(
-        "--posture", choices=POSTURES, help="posture controller (default pnc)"
-    )
+    d.add_argument("--posture", choices=POSTURES, help="posture controller (default pnc)")
     d.add_argument(
         "--arc-line",
         type=float,
@@ -154,14 +152,12 @@ def build_parser() -> argparse.ArgumentParser:
         "95%% CI, holds for k/n (the baselines' comparison is left out; each seed under seeds/seed<k>/)",
     )
     r.add_argument("--workers", type=int, help="with --seeds: processes running seeds at once (default: 2)")
-    r.add_argument(
-        "--resume", metavar="RUN_DIR", help="with --seeds: finish an interrupted multi-seed run in RUN_DIR"
-    )
+    r.add_argument("--resume", metavar="RUN_DIR", help="with --seeds: finish an interrupted multi-seed run in RUN_DIR")
     c = sub.add_parser(
         "compare",
-        help="DHP against PI, computed torque, SAC, pure pursuit, Kanayama, fuzzy: one table",
-        description="Every velocity loop × eqs. (27)/(28) and every posture controller (with the DHP loop and "
-        "the best classic loop) × every path, same seed and plant; metrics.json, report.md, figures.",
+        help="DHP against PI, computed torque, LQR, MPC, SAC, PPO, pure pursuit, Kanayama, fuzzy: one table",
+        description="Every velocity loop × eqs. (27)/(28) and every posture controller (with the DHP loop, "
+        "the best classic loop, LQR and MPC) × every path, same seed and plant; metrics.json, report.md, figures.",
     )
     _add_common(c)
     c.add_argument("--checkpoint", metavar="RUN_DIR", help="use this `wmr train` run's DHP (default: train one)")
@@ -175,11 +171,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("--sac-seeds", type=int, dest="sac_seeds", help="SAC seeds (default 3)")
     c.add_argument("--sac-setup", choices=("tuned", "defaults"), dest="sac_setup", help="SAC setup (default tuned)")
-    c.add_argument("--workers", type=int, help="processes for the SAC seeds (default: one per core)")
+    c.add_argument("--ppo-steps", type=int, dest="ppo_steps", help="PPO steps per seed (default 150000; 0: no PPO)")
+    c.add_argument("--ppo-seeds", type=int, dest="ppo_seeds", help="PPO seeds (default 3)")
+    c.add_argument("--ppo-setup", choices=("tuned", "defaults"), dest="ppo_setup", help="PPO setup (default tuned)")
+    c.add_argument("--workers", type=int, help="processes for the SAC and PPO seeds (default: one per core)")
     c.add_argument(
         "--quick",
         action="store_true",
-        help="a smoke run: 5 DHP cycles, a 2x2 tuning grid, one SAC seed of 300 steps (checks the plumbing)",
+        help="a smoke run: 5 DHP cycles, a 2x2 tuning grid, one SAC and one PPO seed of 300 steps (checks the "
+        "plumbing)",
     )
     s = sub.add_parser(
         "sweep",

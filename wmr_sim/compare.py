@@ -5,8 +5,11 @@ Velocity loops (measurements and (v_d, ω_d) in, wheel torques out) × the veloc
 - ``dhp``: the trained VNC, learning on (as in the paper's tests); ``dhp_frozen``: its weights frozen;
 - ``pi`` and ``computed_torque`` (`controllers.baselines`), each tuned automatically on eq. (27) only
   (`wmr_sim.classic.tune_velocity_baseline`);
-- ``sac``: stable-baselines3 SAC (`wmr_sim.rl_baseline`), `compare.sac_seeds` seeds of
-  `compare.sac_steps` steps each on eq. (27); its row is the mean over seeds.
+- ``lqr``, ``mpc``, ``mpc_preview``: the model-based loops on the controllers' nominal model
+  (`controllers.model_based`, weights from `benchmarks/model_based_weights.py`; ``mpc_preview`` knows the
+  coming commands);
+- ``sac``, ``ppo``: stable-baselines3 SAC and PPO (`wmr_sim.rl_baseline`), `compare.sac_seeds` (`ppo_seeds`)
+  seeds of `compare.sac_steps` (`ppo_steps`) steps each on eq. (27); each row is the mean over seeds.
 
 on ``eq27`` (the training pattern; for DHP one more cycle after training) and ``eq28`` (the test).
 
@@ -104,65 +107,76 @@ def drive_row(ep, path: np.ndarray, limits=None) -> dict:
     return row
 
 
-def _sac_job(
-    seed: int, steps: int, setup_name: str, plant_cfg, eval_every: int, feedback: str, actor: str, progress: bool
+def _rl_job(
+    algo: str,
+    seed: int,
+    steps: int,
+    setup_name: str,
+    plant_cfg,
+    eval_every: int,
+    feedback: str,
+    actor: str,
+    progress: bool,
 ) -> dict:
-    """Train one SAC seed and test it (a process-pool task: imports torch/SB3 only here)."""
+    """Train one seed of an RL baseline (SAC or PPO) and test it (a process-pool task: imports torch/SB3 only
+    here)."""
     import torch
 
     from wmr_sim import rl_baseline as rl
     from wmr_sim.plant import Plant
 
     torch.set_num_threads(1)
-    setup = rl.SETUPS[setup_name]
-    if steps < 4 * setup.learning_starts:  # a tiny budget (tests, --quick) still has updates to do
-        setup = dataclasses.replace(setup, learning_starts=max(1, steps // 4), batch_size=min(setup.batch_size, 64))
+    setup = rl.ALGOS[algo][1][setup_name].small_budget(steps)  # a tiny budget (tests, --quick) still updates
+    label = algo.upper()
 
     def tell(n: int, ev: float, ew: float) -> None:
-        log("compare", f"  SAC seed {seed}: {n}/{steps} steps, eq. (27) RMS v {ev:.4f} ω {ew:.4f}", progress)
+        log("compare", f"  {label} seed {seed}: {n}/{steps} steps, eq. (27) RMS v {ev:.4f} ω {ew:.4f}", progress)
 
-    model = rl.train_sac(steps, seed=seed, plant_config=plant_cfg, setup=setup, eval_every=eval_every, progress=tell)
+    model = rl.train(steps, setup=setup, seed=seed, plant_config=plant_cfg, eval_every=eval_every, progress=tell)
     rl.save_actor(model, actor, setup=setup)
     plant = Plant(plant_cfg)
     rows = {
-        exp: velocity_row(plant, rl.SACVelocityLoop(model, setup=setup), pattern(), feedback)
+        exp: velocity_row(plant, rl.RLVelocityLoop(model, setup=setup), pattern(), feedback)
         for exp, pattern in VELOCITY_EXPERIMENTS.items()
     }
     return {"seed": seed, "rows": rows, "history": model.wmr_history, "wall_s": model.wmr_train_wall_s}
 
 
-def _run_sac(settings: Settings, out: Path, *, steps: int, seeds: int, progress: bool) -> list[dict]:
+def _run_rl(algo: str, settings: Settings, out: Path, *, steps: int, seeds: int, progress: bool) -> list[dict]:
     c = settings.compare
+    setup_name, eval_every = getattr(c, f"{algo}_setup"), getattr(c, f"{algo}_eval_every")
     workers = c.workers or (os.cpu_count() or 1)
     workers = max(1, min(workers, seeds))
-    (out / "sac").mkdir(parents=True, exist_ok=True)
+    (out / algo).mkdir(parents=True, exist_ok=True)
     jobs = [
         (
+            algo,
             settings.train.seed + k,
             steps,
-            c.sac_setup,
+            setup_name,
             settings.plant,
-            min(c.sac_eval_every, steps),
+            min(eval_every, steps),
             settings.train.feedback,
-            str(out / "sac" / f"actor_seed{settings.train.seed + k}.npz"),
+            str(out / algo / f"actor_seed{settings.train.seed + k}.npz"),
             progress,
         )
         for k in range(seeds)
     ]
-    log("compare", f"SAC ({c.sac_setup}): {seeds} seed(s) × {steps} steps on {workers} process(es)", progress)
+    label = algo.upper()
+    log("compare", f"{label} ({setup_name}): {seeds} seed(s) × {steps} steps on {workers} process(es)", progress)
     if workers == 1:
-        results = [_sac_job(*j) for j in jobs]
+        results = [_rl_job(*j) for j in jobs]
     else:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            results = list(pool.map(_sac_job, *zip(*jobs, strict=True)))
+            results = list(pool.map(_rl_job, *zip(*jobs, strict=True)))
     for r in results:
         e = r["rows"]["eq28"]
         log(
             "compare",
-            f"  SAC seed {r['seed']}: {r['wall_s']:.0f} s, eq. (28) RMS v {e['rms_v']:.4f} ω {e['rms_w']:.4f}",
+            f"  {label} seed {r['seed']}: {r['wall_s']:.0f} s, eq. (28) RMS v {e['rms_v']:.4f} ω {e['rms_w']:.4f}",
             progress,
         )
     return results
@@ -207,11 +221,13 @@ def run_comparison(
     out: Path,
     sac_steps: int,
     sac_path_steps: int = 0,
+    ppo_steps: int = 0,
     quick: bool = False,
     progress: bool = True,
 ) -> tuple[dict, dict]:
     """Run every controller × experiment; returns (metrics ``comparison.*``, details for the report).
-    `sac_path_steps` > 0 trains SAC on `WMR-Path-v0` and adds it as a posture controller ("sac") to the paths."""
+    `sac_path_steps` > 0 trains SAC on `WMR-Path-v0` and adds it as a posture controller ("sac") to the paths;
+    `ppo_steps` > 0 adds PPO beside SAC on the velocity tests."""
     from wmr_sim.classic import classic_loop, model_based_loop, tune_velocity_baseline
     from wmr_sim.experiments import clone_vnc, make_plant, run_drive
 
@@ -265,12 +281,15 @@ def run_comparison(
         log("compare", f"{exp}: " + ", ".join(f"{n} v {r['rms_v']:.4f}" for n, r in table[exp].items()), progress)
 
     histories = {"dhp": dhp_history(train_metrics, steps_per_cycle)}
-    if sac_steps > 0 and settings.train.plant != "mujoco":
-        details["sac_skipped"] = "SAC trains on the MuJoCo plant only (train.plant is not 'mujoco')"
-    elif sac_steps > 0:
-        seeds = 1 if quick else settings.compare.sac_seeds
-        results = _run_sac(settings, out, steps=sac_steps, seeds=seeds, progress=progress)
-        details["sac"] = [
+    for algo, steps in (("sac", sac_steps), ("ppo", ppo_steps)):
+        if steps <= 0:
+            continue
+        if settings.train.plant != "mujoco":
+            details[f"{algo}_skipped"] = f"{algo.upper()} trains on the MuJoCo plant only (train.plant is not 'mujoco')"
+            continue
+        seeds = 1 if quick else getattr(settings.compare, f"{algo}_seeds")
+        results = _run_rl(algo, settings, out, steps=steps, seeds=seeds, progress=progress)
+        details[algo] = [
             {
                 "seed": r["seed"],
                 "wall_s": r["wall_s"],
@@ -279,14 +298,14 @@ def run_comparison(
             for r in results
         ]
         for exp in VELOCITY_EXPERIMENTS:
-            table[exp]["sac"] = _mean_rows([r["rows"][exp] for r in results])
-            table[exp]["sac"].update(
-                training_steps=sac_steps, training_wall_s=float(np.mean([r["wall_s"] for r in results]))
+            table[exp][algo] = _mean_rows([r["rows"][exp] for r in results])
+            table[exp][algo].update(
+                training_steps=steps, training_wall_s=float(np.mean([r["wall_s"] for r in results]))
             )
         for r in results:
-            histories[f"sac_seed{r['seed']}"] = [(s, w, v) for s, w, v, _ in r["history"]]
-        details["sac_setup"] = settings.compare.sac_setup
-        details["sac_steps"] = sac_steps
+            histories[f"{algo}_seed{r['seed']}"] = [(s, w, v) for s, w, v, _ in r["history"]]
+        details[f"{algo}_setup"] = getattr(settings.compare, f"{algo}_setup")
+        details[f"{algo}_steps"] = steps
     details["levels"] = {name: levels_reached(h, settings.compare.levels) for name, h in histories.items()}
 
     postures: dict = {p: p for p in POSTURES}
@@ -304,7 +323,7 @@ def run_comparison(
     for exp, (path_name, gamma) in DRIVE_EXPERIMENTS.items():
         table[exp] = {}
         for name, posture in postures.items():
-            for loop_name in ("dhp", best):
+            for loop_name in ("dhp", best, "lqr", "mpc"):  # the learned, the best classic, the model-based loops
                 ep, ref = run_drive(
                     settings,
                     loops[loop_name](),
@@ -336,7 +355,7 @@ def run_comparison(
 
 
 RL_PACKAGES = ("gymnasium", "stable_baselines3")
-"""What the SAC baseline needs: the `rl` extra."""
+"""What the SAC and PPO baselines need: the `rl` extra."""
 
 
 def check_rl_extra() -> None:
@@ -346,9 +365,10 @@ def check_rl_extra() -> None:
     missing = [m for m in RL_PACKAGES if importlib.util.find_spec(m) is None]
     if missing:
         raise ConfigError(
-            f"wmr compare trains SAC (compare.sac_steps, sac_path_steps > 0), which needs {', '.join(missing)}: "
-            "install the rl extra with the project's torch pin, e.g. pip install 'wmr-dhp[rl]' (in a checkout: "
-            "pip install -e '.[rl]'), or pass --sac-steps 0 --sac-path-steps 0"
+            f"wmr compare trains SAC and PPO (compare.sac_steps, sac_path_steps, ppo_steps > 0), which needs "
+            f"{', '.join(missing)}: install the rl extra with the project's torch pin, e.g. pip install "
+            "'wmr-dhp[rl]' (in a checkout: pip install -e '.[rl]'), or pass --sac-steps 0 --sac-path-steps 0 "
+            "--ppo-steps 0"
         )
 
 
@@ -364,7 +384,7 @@ def compare(
     """`wmr compare`: train DHP (or load `checkpoint`), then `run_comparison`; writes the run directory."""
     from wmr_sim.experiments import load_inverse_model, load_trained, train
 
-    if settings.compare.sac_steps or settings.compare.sac_path_steps:
+    if settings.compare.sac_steps or settings.compare.sac_path_steps or settings.compare.ppo_steps:
         check_rl_extra()
     out = runs.prepare_out_dir(out)
     if quick:
@@ -372,6 +392,7 @@ def compare(
     sac_steps = QUICK_SAC_STEPS if quick and settings.compare.sac_steps else settings.compare.sac_steps
     c = settings.compare
     sac_path_steps = QUICK_SAC_STEPS * 4 if quick and c.sac_path_steps else c.sac_path_steps
+    ppo_steps = QUICK_SAC_STEPS if quick and c.ppo_steps else c.ppo_steps
     runs.write_text(
         out / "config.toml",
         dump_toml({**settings.to_dict(), "compare_run": {"checkpoint": str(checkpoint or ""), "quick": quick}}),
@@ -394,6 +415,7 @@ def compare(
         out=out,
         sac_steps=sac_steps,
         sac_path_steps=sac_path_steps,
+        ppo_steps=ppo_steps,
         quick=quick,
         progress=progress,
     )
@@ -455,19 +477,21 @@ def report(details: dict, settings: Settings) -> str:
         + "; ".join(f"{k} Kp {v['kp']:g}/s, Ki {v['ki']:g}/s² (score {v['score']:.2f})" for k, v in t.items())
         + f". Best classic loop (used under the posture controllers): **{details['best_classic']}**."
     )
-    if "sac" in details:
-        seeds = ", ".join(
-            f"seed {r['seed']}: eq28 v {r['eq28.rms_v']:.4f} ω {r['eq28.rms_w']:.4f} ({r['wall_s']:.0f} s)"
-            for r in details["sac"]
-        )
-        lines.append(
-            f"\nSAC: setup `{details['sac_setup']}` (`wmr_sim.rl_baseline`), {details['sac_steps']} steps per seed; "
-            f"the row is the mean over {len(details['sac'])} seed(s) ({seeds})."
-        )
-    elif "sac_skipped" in details:
-        lines.append(f"\nSAC left out: {details['sac_skipped']}.")
-    else:
-        lines.append("\nSAC left out (compare.sac_steps = 0; `wmr compare` trains it).")
+    for algo in ("sac", "ppo"):
+        label = algo.upper()
+        if algo in details:
+            seeds = ", ".join(
+                f"seed {r['seed']}: eq28 v {r['eq28.rms_v']:.4f} ω {r['eq28.rms_w']:.4f} ({r['wall_s']:.0f} s)"
+                for r in details[algo]
+            )
+            lines.append(
+                f"\n{label}: setup `{details[f'{algo}_setup']}` (`wmr_sim.rl_baseline`), {details[f'{algo}_steps']} "
+                f"steps per seed; the row is the mean over {len(details[algo])} seed(s) ({seeds})."
+            )
+        elif f"{algo}_skipped" in details:
+            lines.append(f"\n{label} left out: {details[f'{algo}_skipped']}.")
+        else:
+            lines.append(f"\n{label} left out (compare.{algo}_steps = 0; `wmr compare` trains it).")
     if "sac_path" in details:
         sp = details["sac_path"]
         lines.append(
@@ -490,8 +514,9 @@ def report(details: dict, settings: Settings) -> str:
         levels = [x["level"] for x in next(iter(lv.values()))]
         lines += ["", "### Steps (and training wall seconds) to reach an eq. (27) RMS v level", ""]
         lines.append(
-            "DHP: the RMS of each training cycle (learning on); SAC: a deterministic eq. (27) episode every "
-            f"{settings.compare.sac_eval_every} steps. — : not reached within the budget."
+            "DHP: the RMS of each training cycle (learning on); SAC, PPO: a deterministic eq. (27) episode every "
+            f"{settings.compare.sac_eval_every} / {settings.compare.ppo_eval_every} steps. — : not reached within "
+            "the budget."
         )
         lines += ["", "| controller | " + " | ".join(f"≤ {x:g} m/s" for x in levels) + " |"]
         lines.append("|" + " --- |" * (1 + len(levels)))

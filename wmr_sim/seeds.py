@@ -164,9 +164,7 @@ def report(agg: dict, settings: Settings, *, wall_s: float, workers: int) -> str
             head = claim.claim if j == 0 else ""
             lines.append(f"| {head} | `{meas.key}` ({meas.rule}) | {vals} | {ci} | {a['holds']}/{a['n']} |")
         c = agg[f"seeds.claim{i + 1}.holds"]
-        lines.append(
-            "| | **the claim holds** | " + " | ".join("" for _ in seeds) + f" | | **{c['holds']}/{c['n']}** |"
-        )
+        lines.append("| | **the claim holds** | " + " | ".join("" for _ in seeds) + f" | | **{c['holds']}/{c['n']}** |")
     a = agg["seeds.drives.reached_end"]
     lines += [
         "",

@@ -124,6 +124,7 @@ class ModelSettings:
 
 
 SAC_SETUPS = ("tuned", "defaults")
+"""The setups of each RL baseline (SAC's and PPO's alike)."""
 
 
 @dataclass(frozen=True)
@@ -139,24 +140,34 @@ class CompareSettings:
     sac_eval_every: int = 2500
     """Steps between SAC's eq. (27) evaluations (steps and wall time to reach each tracking level)."""
     workers: int = 0
-    """Processes training SAC seeds side by side (0: one per core, at most sac_seeds)."""
+    """Processes training SAC (PPO) seeds side by side (0: one per core, at most sac_seeds / ppo_seeds)."""
     levels: tuple[float, ...] = (0.05, 0.03, 0.02, 0.01)
     """Eq. (27) RMS v levels [m/s] for the steps-and-wall-time-to-reach table."""
     sac_path_steps: int = 30000
     """Environment steps SAC trains for on `WMR-Path-v0` (random paths), one seed, as a posture controller beside
     the PNC in the path tables (0: leave it out)."""
+    ppo_steps: int = 150000
+    """Environment steps PPO trains for, per seed (0: leave PPO out)."""
+    ppo_seeds: int = 3
+    """PPO seeds (train.seed, train.seed + 1, ...); the table reports their mean, the report each."""
+    ppo_setup: Literal["tuned", "defaults"] = "tuned"
+    """`wmr_sim.rl_baseline.PPO_TUNED` (the same documented ladder as SAC's) or stable-baselines3's defaults."""
+    ppo_eval_every: int = 10000
+    """Steps between PPO's eq. (27) evaluations."""
 
     def __post_init__(self) -> None:
         _int_range("compare.sac_steps", self.sac_steps, 0, 100_000_000)
         _int_range("compare.sac_path_steps", self.sac_path_steps, 0, 100_000_000)
         _int_range("compare.sac_seeds", self.sac_seeds, 1, 100)
         _int_range("compare.sac_eval_every", self.sac_eval_every, 1, 100_000_000)
+        _int_range("compare.ppo_steps", self.ppo_steps, 0, 100_000_000)
+        _int_range("compare.ppo_seeds", self.ppo_seeds, 1, 100)
+        _int_range("compare.ppo_eval_every", self.ppo_eval_every, 1, 100_000_000)
         _int_range("compare.workers", self.workers, 0, 1024)
-        if self.sac_setup not in SAC_SETUPS:
-            raise ConfigError(f"compare.sac_setup must be one of {list(SAC_SETUPS)}, got {self.sac_setup!r}")
-        if not self.levels or not all(
-            isinstance(x, int | float) and math.isfinite(x) and x > 0 for x in self.levels
-        ):
+        for name in ("sac_setup", "ppo_setup"):
+            if getattr(self, name) not in SAC_SETUPS:
+                raise ConfigError(f"compare.{name} must be one of {list(SAC_SETUPS)}, got {getattr(self, name)!r}")
+        if not self.levels or not all(isinstance(x, int | float) and math.isfinite(x) and x > 0 for x in self.levels):
             raise ConfigError(f"compare.levels must be positive numbers [m/s], got {self.levels!r}")
 
 
