@@ -21,7 +21,9 @@ for name, make in (
     ("ct", lambda: classic_loop(st, "computed_torque", PIGains(50, 500))),
     ("lqr", LQRVelocityLoop),
     ("mpc", MPCVelocityLoop),
+    ("mpc_offset_free", lambda: MPCVelocityLoop(MPCSettings(disturbance_filter=1.0))),
     ("mpc_rate2", lambda: MPCVelocityLoop(MPCSettings(torque_rate_limit=2.0))),
+    ("mpc_preview", lambda: MPCVelocityLoop(MPCSettings(preview=True))),
 ):
     for pat in ("eq27", "eq28"):
         t = time.perf_counter()

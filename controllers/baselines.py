@@ -106,9 +106,7 @@ KI_RATIO_GRID = (0.0, 1.0, 2.0, 5.0, 10.0)
 """Ki / Kp ratios tried by `tune` [1/s]."""
 
 
-def tune(
-    cls, score, *, kp_grid=KP_GRID, ratio_grid=KI_RATIO_GRID
-) -> tuple[PIGains, list[tuple[PIGains, float]]]:
+def tune(cls, score, *, kp_grid=KP_GRID, ratio_grid=KI_RATIO_GRID) -> tuple[PIGains, list[tuple[PIGains, float]]]:
     """The documented automatic tuning: every (Kp, Ki = ratio · Kp) of the grids, scored by `score(gains)`
     (the caller runs the eq. (27) pattern and returns RMS v / floor v + RMS ω / floor ω); the lowest wins.
 

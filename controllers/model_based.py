@@ -52,10 +52,10 @@ class LQRWeights:
     """On the v error [(m/s)⁻²]."""
     q_w: float = 1.0e3
     """On the ω error [(rad/s)⁻²]."""
-    q_int: float = 1.0e9
+    q_int: float = 1.0e7
     """On the error integrals [(m)⁻², (rad)⁻²] (integral action; 0 is refused — use `integral=False`). The
     defaults (r, q_int) are the eq. (27) tuning grid's choice (`benchmarks/model_based_weights.py`)."""
-    r: float = 1.0e-2
+    r: float = 1.0
     """On the torque deviation from the feedforward [(N m)⁻²]."""
 
     def __post_init__(self) -> None:
@@ -144,8 +144,9 @@ class MPCSettings:
     """|u(k) − u(k−1)| ≤ this [N m per step], a constraint (0: none)."""
     tolerance: float = 1e-6
     """OSQP's absolute and relative tolerance."""
-    disturbance_filter: float = 1.0
-    """α ∈ [0, 1] of the offset-free disturbance estimate (module docstring; 0: none, the plain MPC)."""
+    disturbance_filter: float = 0.0
+    """α ∈ [0, 1] of the offset-free disturbance estimate (module docstring; 0: none, the plain MPC — the grid's
+    choice: every α > 0 that tracks eq. (27) as well loses the gain margin of 2 the grid asks for)."""
     preview: bool = False
     """Use the commands known ahead (the supervised drive's eq. (27), a velocity test's pattern): R(n+k) is asked
     to meet R_d(n+k) instead of the present R_d(n) held over the horizon."""

@@ -340,7 +340,8 @@ def velocity_test(
 
 
 # ------------------------------------------------------------------------------------ autonomous drive
-def make_posture(kind: str, inverse: InverseVelocityModel | None, dt: float):
+def make_posture(kind: str, inverse: InverseVelocityModel | None, dt: float, phi_max: float | None = None):
+    """A posture controller by name (`controllers.POSTURES`); `phi_max` the planner's, for the posture MPC."""
     from controllers.baselines import Kanayama, PurePursuit
     from controllers.fuzzy import FuzzyPostureController
     from controllers.pnc import PNC
@@ -353,6 +354,10 @@ def make_posture(kind: str, inverse: InverseVelocityModel | None, dt: float):
         return PurePursuit()
     if kind == "kanayama":
         return Kanayama(dt=dt)
+    if kind == "posture_mpc":
+        from controllers.posture_mpc import PostureMPC
+
+        return PostureMPC(dt=dt, phi_max=phi_max)
     return FuzzyPostureController(dt=dt)
 
 
@@ -406,9 +411,11 @@ def run_drive(
     dx, dy, dth = drive.start_offset
     start = (x0 + dx, y0 + dy, th0 + dth)
     post = (
-        posture if hasattr(posture, "command") else make_posture(posture or drive.posture, inverse, settings.plant.dt)
+        posture
+        if hasattr(posture, "command")
+        else make_posture(posture or drive.posture, inverse, settings.plant.dt, pcfg.phi_max)
     )
-    shadow_ctl = make_posture(shadow, inverse, settings.plant.dt) if shadow else None
+    shadow_ctl = make_posture(shadow, inverse, settings.plant.dt, pcfg.phi_max) if shadow else None
     limit = drive.time_limit_factor * planner.smoothed.length / pcfg.v_ref
     plant = plant if plant is not None else make_plant(settings)
     ep = run_drive_episode(
