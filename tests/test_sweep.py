@@ -194,7 +194,7 @@ def test_every_sweep_file_in_the_repo_is_valid_and_the_atlas_covers_every_effect
         "model.inertia_scale",
     ):
         assert needed in fields, needed
-    assert set(atlas.controllers) == {"dhp", "dhp_frozen", "pi", "computed_torque"} and len(atlas.seeds) == 5
+    assert set(atlas.controllers) == set(sweep_spec.CONTROLLERS) and len(atlas.seeds) == 5  # every velocity loop
     assert set(atlas.experiments) == {"eq28", "decaying_sine"}
 
 
