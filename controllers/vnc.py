@@ -48,6 +48,9 @@ import numpy as np
 from controllers.mlp import MLP
 from controllers.nominal import NominalModel
 
+DESIGNS = ("dhp", "hdp", "gdhp", "adhdp", "idhp")
+"""The adaptive-critic designs `VNCConfig.design` names (`controllers.adp`)."""
+
 _WEIGHT_CHECK_EVERY = 25
 """Learning steps between full weight checks (the torques and λ are checked every step)."""
 
@@ -103,6 +106,21 @@ class VNCConfig:
     """Whether the networks learn (False: frozen weights, the controller only acts)."""
     max_weight: float = 1.0e3
     """A weight whose magnitude exceeds this stops learning with a DivergenceError."""
+    design: Literal["dhp", "hdp", "gdhp", "adhdp", "idhp"] = "dhp"
+    """The adaptive-critic design (`controllers.adp`): "dhp" (the paper's, this class), "hdp" (the critic estimates
+    J), "gdhp" (J and λ), "adhdp" (the action-dependent critic Q(R, R_d, u): no model in the action update) or
+    "idhp" (DHP with the model identified online by recursive least squares: no Table-1 parameters)."""
+    gdhp_weight: float = 0.5
+    """GDHP: the weight of the J error in the critic's training, 1 − it that of the λ error (0: DHP-like, 1:
+    HDP-like)."""
+    rls_forgetting: float = 0.995
+    """IDHP: the forgetting factor of the recursive least squares (1: none)."""
+    rls_covariance: float = 1.0e3
+    """IDHP: the initial covariance P(0) = this × I of the recursive least squares."""
+    excitation: float = 0.0
+    """HDP, GDHP, ADHDP, IDHP: the standard deviation [N m] of a white torque added to each request while learning
+    (persistent excitation: what lets IDHP identify G and ADHDP learn Q's dependence on u); seeded from the
+    controller's generator. DHP ignores it (its step is the paper's)."""
     kernel: Literal["compiled", "reference"] = "compiled"
     """The implementation of the control step: "compiled" (`controllers.vnc_kernel`, numba, the default) or
     "reference" (`VNC._learn` in Python and numpy, the readable one). They agree to rounding (1e-12 over a
@@ -132,6 +150,16 @@ class VNCConfig:
             raise ValueError(f"VNCConfig.model_b must be 'physical' or 'paper', got {self.model_b!r}")
         if not isinstance(self.learning, bool):
             raise ValueError(f"VNCConfig.learning must be true or false, got {self.learning!r}")
+        if self.design not in DESIGNS:
+            raise ValueError(f"VNCConfig.design must be one of {list(DESIGNS)}, got {self.design!r}")
+        _in_range("gdhp_weight", self.gdhp_weight, 0.0, 1.0)
+        _in_range("rls_forgetting", self.rls_forgetting, 0.0, 1.0, lo_open=True)
+        _in_range("rls_covariance", self.rls_covariance, 0.0, 1e12, lo_open=True)
+        _in_range("excitation", self.excitation, 0.0, 1000.0)
+        if self.design == "idhp" and self.critic_input != "measured":
+            raise ValueError(
+                "VNCConfig.critic_input must be 'measured' for design 'idhp' (it has no model to predict with)"
+            )
         if self.kernel not in ("compiled", "reference"):
             raise ValueError(f"VNCConfig.kernel must be 'compiled' or 'reference', got {self.kernel!r}")
 
@@ -210,15 +238,21 @@ class VNC:
 
     N_IN = 4  # [v, ω, v_d, ω_d]
     N_OUT = 2
+    CRITIC_IN = 4
+    """Inputs of the critics (DHP: [R, R_d]; ADHDP also u)."""
+    CRITIC_OUT = 2
+    """Outputs of the critics (DHP: λ; HDP: J; GDHP: J and λ)."""
+    HAS_KERNEL = True
+    """Whether `VNCConfig.kernel = "compiled"` has a compiled step for this design (DHP only, for now)."""
 
     def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
         self.config = config
         self.model = model
         kw = dict(rng=rng, a=config.a, b=config.b, c=config.c, init=config.init_range)
         self.action = MLP(self.N_IN, config.hidden_action, self.N_OUT, **kw)
-        self.shadow_critic = MLP(self.N_IN, config.hidden_critic, self.N_OUT, **kw)
+        self.shadow_critic = MLP(self.CRITIC_IN, config.hidden_critic, self.CRITIC_OUT, **kw)
         self.critic = MLP(
-            self.N_IN, config.hidden_critic, self.N_OUT, rng=rng, a=config.a, b=config.b, c=config.c, init=0.0
+            self.CRITIC_IN, config.hidden_critic, self.CRITIC_OUT, rng=rng, a=config.a, b=config.b, c=config.c, init=0.0
         )
         self.critic.copy_weights_from(self.shadow_critic)
         self.learning = config.learning
@@ -231,7 +265,7 @@ class VNC:
         self._predicted = config.critic_input == "predicted"
         self.n_updates = 0
         """Learning steps taken so far (the critic syncs when it is a multiple of K)."""
-        self._compiled = config.kernel == "compiled"
+        self._compiled = config.kernel == "compiled" and self.HAS_KERNEL
         if self._compiled:
             k = _load_kernel()
             self._prm = k.pack_params(config, model)
@@ -307,6 +341,7 @@ class VNC:
             raise DivergenceError("torque u(n)", [u0, u1])
         u0, u1 = min(max(u0, -lim), lim), min(max(u1, -lim), lim)
         if self.learning:
+            u0, u1 = self._excite(u0, u1)
             if self.n_updates % _WEIGHT_CHECK_EVERY == 0:
                 self.check_weights()
             self._prev = (r, x, xbar, ybar, u0, u1)
@@ -370,7 +405,7 @@ class VNC:
         """
         (v, w, vd, wd), x, xbar_a, ybar_a, u0, u1 = self._prev
         eta, ts = self._eta, self._ts
-        (a11, a12, a21, a22), (b11, b12, b21, b22) = self.model.jacobians_floats(v, w)  # eq. (11)
+        (a11, a12, a21, a22), (b11, b12, b21, b22) = self._jacobians(v, w, v1, w1, u0, u1)  # eq. (11)
         if self._predicted:  # the model's one-step prediction instead of the measurement (eq. (10))
             (v1, w1), _, _ = self.model.predict_floats(v, w, u0, u1)
         ev, ew = v - vd, w - wd
@@ -423,6 +458,14 @@ class VNC:
         mw = self._max_weight
         if not (abs(t1) < mw and abs(t2) < mw):  # also catches NaN
             raise DivergenceError(f"critic target lambda°(n) (limit max_weight={mw})", [t1, t2])
+
+    def _excite(self, u0: float, u1: float) -> tuple[float, float]:
+        """The torque applied while learning: the request itself (the other designs add `excitation`)."""
+        return u0, u1
+
+    def _jacobians(self, v: float, w: float, v1: float, w1: float, u0: float, u1: float):
+        """Ā(n), B̄(n) of eq. (11) as float tuples: the nominal model's at R(n) (IDHP: identified online)."""
+        return self.model.jacobians_floats(v, w)
 
     def check_weights(self) -> None:
         """Raise DivergenceError if any weight is non-finite or larger than `max_weight`."""

@@ -69,6 +69,11 @@ class BatchedVNC:
         if isinstance(configs, VNCConfig):
             configs = [configs] * len(seeds)
         configs = list(configs)
+        if any(c.design != "dhp" for c in configs):
+            raise ValueError(
+                "BatchedVNC steps the compiled DHP kernel only; VNCConfig.design "
+                f"{sorted({c.design for c in configs})} runs one controller at a time"
+            )
         if len(configs) != len(seeds):
             raise ValueError(f"BatchedVNC got {len(configs)} configs for {len(seeds)} seeds")
         shape = {(c.hidden_action, c.hidden_critic, c.learning) for c in configs}

@@ -361,7 +361,53 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _compare_designs(args) -> int:
+    """`wmr compare --designs [LIST] [--seeds LIST] [--workers N]` or `--resume RUN_DIR` (`wmr_sim.designs`)."""
+    from controllers.vnc import DESIGNS
+    from wmr_sim import designs, seeds
+
+    if args.checkpoint or args.quick:
+        raise _Fail(EXIT_BAD_INPUT, "--designs trains every design itself: drop --checkpoint / --quick")
+    if args.workers is not None and not 1 <= args.workers <= 64:
+        raise _Fail(EXIT_BAD_INPUT, f"--workers must be an integer in [1, 64], got {args.workers}")
+    if args.resume is not None:
+        out = Path(args.resume)
+        cfg = out / "config.toml"
+        if not cfg.is_file():
+            raise _Fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} holds no config.toml of a designs comparison")
+        from wmr_sim.settings import build, load_toml
+
+        raw = load_toml(cfg)
+        meta = raw.pop("designs", None)
+        if meta is None:
+            raise _Fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a designs comparison (no [designs] table)")
+        settings, names, seed_list = build(raw), list(meta["list"]), list(meta["seeds"])
+    else:
+        names = list(DESIGNS) if args.designs in (None, "all") else [d.strip() for d in args.designs.split(",")]
+        bad = [d for d in names if d not in DESIGNS]
+        if bad or not names:
+            raise _Fail(EXIT_BAD_INPUT, f"--designs: unknown design(s) {bad}; choose from {', '.join(DESIGNS)}")
+        seed_list = seeds.parse_seeds(args.seeds or "0-9")
+        settings = _settings(args)
+        out = _new_out(args, "designs")
+    designs.compare_designs(
+        settings,
+        out,
+        names,
+        seed_list,
+        workers=args.workers or 2,
+        progress=not args.quiet,
+        resume=args.resume is not None,
+    )
+    print((out / "report.md").read_text())
+    return 0
+
+
 def _cmd_compare(args) -> int:
+    if args.designs is not None or args.resume is not None:
+        return _compare_designs(args)
+    if args.seeds is not None:
+        raise _Fail(EXIT_BAD_INPUT, "--seeds goes with --designs")
     if args.checkpoint:
         ckpt, settings = _from_checkpoint(args)
     else:

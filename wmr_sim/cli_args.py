@@ -176,6 +176,16 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--ppo-setup", choices=("tuned", "defaults"), dest="ppo_setup", help="PPO setup (default tuned)")
     c.add_argument("--workers", type=int, help="processes for the SAC and PPO seeds (default: one per core)")
     c.add_argument(
+        "--designs",
+        nargs="?",
+        const="all",
+        metavar="LIST",
+        help="instead: the adaptive-critic designs (dhp,hdp,gdhp,adhdp,idhp; default all) × --seeds, each with its "
+        "tuned rates: steps to each level, RMS and settled errors, torque rate, divergences, 95%% CIs",
+    )
+    c.add_argument("--seeds", metavar="LIST", help="with --designs: the seeds ('0-9', '0,2,5'; default 0-9)")
+    c.add_argument("--resume", metavar="RUN_DIR", help="with --designs: finish an interrupted designs comparison")
+    c.add_argument(
         "--quick",
         action="store_true",
         help="a smoke run: 5 DHP cycles, a 2x2 tuning grid, one SAC and one PPO seed of 300 steps (checks the "

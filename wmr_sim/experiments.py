@@ -40,13 +40,15 @@ def make_plant(settings: Settings, kind: str | None = None):
 
 def make_vnc(settings: Settings, *, seed: int | None = None) -> VNC:
     seed = settings.train.seed if seed is None else seed
+    from controllers.adp import make_vnc as make_design
+
     model = NominalModel(params=settings.model.params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
-    return VNC(settings.vnc, model=model, rng=np.random.default_rng(seed))
+    return make_design(settings.vnc, model=model, rng=np.random.default_rng(seed))
 
 
 def clone_vnc(vnc: VNC, *, learning: bool | None = None) -> VNC:
     """A new VNC with `vnc`'s settings, model and learned state (each experiment starts from the trained weights)."""
-    new = VNC(vnc.config, model=vnc.model, rng=np.random.default_rng(0))
+    new = type(vnc)(vnc.config, model=vnc.model, rng=np.random.default_rng(0))
     new.load_state_dict(vnc.state_dict())
     new.learning = vnc.learning if learning is None else learning
     return new
@@ -267,6 +269,7 @@ def load_trained(run_dir: str | Path, settings: Settings) -> VNC:
     try:
         # what defines the networks' meaning comes from the checkpoint, whatever the settings say
         shape = {k: meta["vnc"][k] for k in ("hidden_action", "hidden_critic", "torque_scale", "a", "b", "c")}
+        shape["design"] = meta["vnc"].get("design", "dhp")  # checkpoints from before the designs are DHP
         shape["input_scale"] = tuple(float(x) for x in meta["vnc"]["input_scale"])
         vnc_settings = dataclasses.replace(settings.vnc, **shape)
     except (KeyError, TypeError) as exc:

@@ -1,0 +1,298 @@
+"""The adaptive-critic family on one interface: HDP, GDHP, ADHDP and IDHP beside the paper's DHP (`controllers.vnc`).
+
+Every design keeps the VNC's action network [v, ω, v_d, ω_d] → (τ_l, τ_r), its acting (the clip at the torque
+limit, the divergence checks), its critic/shadow-critic pair (the critic a copy of the shadow critic every K
+steps, eq. (16)), checkpoints and resume; only the critic's meaning and the learning step differ. In the paper's
+notation (U of eq. (12), η, B̄ and Ā of eq. (11), x = [R(n), R_d(n)], x⁺ = [R(n+1), R_d(n)]):
+
+- **HDP** (`HDP`): the critic estimates J: Ĵ(x). Action: descend ∂(U(n) + η Ĵ(x⁺))/∂u(n) = η B̄ᵀ ∂Ĵ/∂R(n+1)
+  (U does not depend on u); critic target J°(n) = U(n) + η Ĵ(x⁺), shadow-critic error ½ (Ĵ(x) − J°)².
+- **GDHP** (`GDHP`): one critic with outputs [Ĵ, λ_v, λ_ω], trained on both targets (Prokhorov & Wunsch 1997):
+  J° as HDP's, λ° as DHP's eq. (18) from the critic's λ outputs; error ½ w (Ĵ − J°)² + ½ (1 − w) ‖λ − λ°‖²,
+  w = `VNCConfig.gdhp_weight`. Action: DHP's eq. (14) through the λ outputs.
+- **ADHDP** (`ADHDP`): the critic is action-dependent, Q̂(x, u/τ_s) (τ_s = `torque_scale`, so its inputs are
+  O(1)); action: descend ∂Q̂(x, u(n))/∂u(n) from the shadow critic — no plant model anywhere in the action
+  update; target Q°(n) = U(n) + η Q̂(x⁺, u⁺) with u⁺ the action network's (clipped) answer at x⁺.
+- **IDHP** (`IDHP`): DHP with Ā, B̄ taken from an incremental model identified online by recursive least squares
+  (Zhou, van Kampen & Chu 2018): R(n+1) − R(n) ≈ F (R(n) − R(n−1)) + G (u(n) − u(n−1)), the first-order
+  expansion of the plant about the previous step, so Ā ≈ F, B̄ ≈ G. θ = [F G]ᵀ is updated before each learning
+  step with forgetting γ (`rls_forgetting`) from P(0) = δ I (`rls_covariance`), θ(0) = [I 0]ᵀ. It needs no
+  Table-1 parameter at all.
+
+`make_vnc` builds the design a `VNCConfig` names. These designs learn in Python and numpy (`VNCConfig.kernel`
+has no compiled step for them yet). Never imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controllers.nominal import NominalModel
+from controllers.vnc import VNC, DivergenceError, VNCConfig
+
+
+def _finite(*vals: float) -> bool:
+    return all(math.isfinite(v) for v in vals)
+
+
+class _Excited(VNC):
+    """A design that adds the white torque `VNCConfig.excitation` to its requests while learning (the
+    generator is drawn from the controller's own, after the initial weights: seeds stay reproducible)."""
+
+    HAS_KERNEL = False
+
+    def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
+        super().__init__(config, model=model, rng=rng)
+        self._noise = np.random.default_rng(rng.integers(2**63))
+
+    def _excite(self, u0: float, u1: float) -> tuple[float, float]:
+        sd = self.config.excitation
+        if sd <= 0.0:
+            return u0, u1
+        lim = self._lim
+        n0, n1 = self._noise.normal(0.0, sd, 2)
+        return min(max(u0 + n0, -lim), lim), min(max(u1 + n1, -lim), lim)
+
+
+class _ScalarCritic(_Excited):
+    """Shared by the designs whose critic has a scalar output (HDP, ADHDP): the bookkeeping after an update."""
+
+    CRITIC_OUT = 1
+    HAS_KERNEL = False
+
+    def _finish(self, target: float, estimate: float, lam=(0.0, 0.0)) -> None:
+        self.n_updates += 1
+        if self.n_updates % self._sync_every == 0:
+            self.critic.copy_weights_from(self.shadow_critic)
+        self.last_lam = np.asarray(lam, dtype=float)
+        self.last_lam_target = np.array((target, estimate))
+        mw = self._max_weight
+        if not abs(target) < mw:
+            raise DivergenceError(f"critic target (limit max_weight={mw})", [target])
+
+    def _descend_action(self, dz0: float, dz1: float, u0: float, u1: float, xbar_a, ybar_a) -> None:
+        """The action network's step −α ∂/∂w for an output gradient dz (no push beyond a saturated motor)."""
+        lim = self._lim
+        if (u0 >= lim and dz0 < 0.0) or (u0 <= -lim and dz0 > 0.0):
+            dz0 = 0.0
+        if (u1 >= lim and dz1 < 0.0) or (u1 <= -lim and dz1 > 0.0):
+            dz1 = 0.0
+        act = self.action
+        dW1, dW2 = act.gradients(np.array((dz0, dz1)), xbar_a, ybar_a)
+        act.W1 -= self._alpha * dW1
+        act.W2 -= self._alpha * dW2
+
+    def _predict(self, v, w, v1, w1, u0, u1):
+        if self._predicted:
+            (v1, w1), _, _ = self.model.predict_floats(v, w, u0, u1)
+        return v1, w1
+
+
+class HDP(_ScalarCritic):
+    """Heuristic dynamic programming: the critic estimates J (module docstring)."""
+
+    def _learn(self, v1: float, w1: float) -> None:
+        (v, w, vd, wd), x, xbar_a, ybar_a, u0, u1 = self._prev
+        eta, ts = self._eta, self._ts
+        _, (b11, b12, b21, b22) = self.model.jacobians_floats(v, w)  # B̄ of eq. (11)
+        v1, w1 = self._predict(v, w, v1, w1, u0, u1)
+        ev, ew = v - vd, w - wd
+        U = 0.25 * (ev * ev + ew * ew)  # eq. (12)
+        self.last_utility = U
+        x_c = np.array((v1, w1, vd, wd)) * self._xs
+        J1, _, ybar_c = self.critic.forward(x_c)
+        J1 = float(J1[0])
+        jin = self.critic.input_jacobian(ybar_c)
+        g0, g1 = float(jin[0, 0]) * self._xs[0], float(jin[0, 1]) * self._xs[1]  # ∂Ĵ(n+1)/∂R(n+1)
+        if not _finite(J1, g0, g1):
+            raise DivergenceError("critic output J(n+1)", [J1, g0, g1])
+        # ∂(U + η Ĵ(n+1))/∂u = η B̄ᵀ ∂Ĵ/∂R(n+1); through the output scale ∂/∂z = torque_scale ∂/∂u
+        dz0 = ts * eta * (b11 * g0 + b21 * g1)
+        dz1 = ts * eta * (b12 * g0 + b22 * g1)
+        self._descend_action(dz0, dz1, u0, u1, xbar_a, ybar_a)
+        target = U + eta * J1
+        sc = self.shadow_critic
+        Jn, xbar_s, ybar_s = sc.forward(x)
+        dW1, dW2 = sc.gradients(np.array((float(Jn[0]) - target,)), xbar_s, ybar_s)
+        sc.W1 -= self._beta * dW1
+        sc.W2 -= self._beta * dW2
+        self.last_lam_next = np.array((g0, g1))
+        self._finish(target, float(Jn[0]), lam=(g0, g1))
+
+
+class ADHDP(_ScalarCritic):
+    """Action-dependent HDP: the critic Q̂(R, R_d, u) (module docstring); no model in the action update."""
+
+    CRITIC_IN = 6
+
+    def _q_input(self, x: np.ndarray, u0: float, u1: float) -> np.ndarray:
+        return np.concatenate([x, (u0 / self._ts, u1 / self._ts)])
+
+    def _learn(self, v1: float, w1: float) -> None:
+        (v, w, vd, wd), x, xbar_a, ybar_a, u0, u1 = self._prev
+        eta, ts, lim = self._eta, self._ts, self._lim
+        v1, w1 = self._predict(v, w, v1, w1, u0, u1)
+        ev, ew = v - vd, w - wd
+        U = 0.25 * (ev * ev + ew * ew)  # eq. (12)
+        self.last_utility = U
+        x1 = np.array((v1, w1, vd, wd)) * self._xs
+        z1, _, _ = self.action.forward(x1)  # u⁺: what the action network would do at R(n+1)
+        n0 = min(max(ts * float(z1[0]), -lim), lim)
+        n1 = min(max(ts * float(z1[1]), -lim), lim)
+        Q1 = float(self.critic.forward(self._q_input(x1, n0, n1))[0][0])
+        if not _finite(Q1):
+            raise DivergenceError("critic output Q(n+1)", [Q1])
+        sc = self.shadow_critic
+        Qn, xbar_s, ybar_s = sc.forward(self._q_input(x, u0, u1))
+        jin = sc.input_jacobian(ybar_s)  # ∂Q̂/∂(u/τ_s) in columns 4, 5 = ∂Q̂/∂z of the action network
+        dz0, dz1 = float(jin[0, 4]), float(jin[0, 5])
+        self._descend_action(dz0, dz1, u0, u1, xbar_a, ybar_a)
+        target = U + eta * Q1
+        dW1, dW2 = sc.gradients(np.array((float(Qn[0]) - target,)), xbar_s, ybar_s)
+        sc.W1 -= self._beta * dW1
+        sc.W2 -= self._beta * dW2
+        self.last_lam_next = np.array((dz0, dz1))
+        self._finish(target, float(Qn[0]), lam=(dz0, dz1))
+
+
+class GDHP(_Excited):
+    """Globalized DHP: one critic with outputs [Ĵ, λ_v, λ_ω] trained on both targets (module docstring)."""
+
+    CRITIC_OUT = 3
+    HAS_KERNEL = False
+
+    def _learn(self, v1: float, w1: float) -> None:
+        (v, w, vd, wd), x, xbar_a, ybar_a, u0, u1 = self._prev
+        eta, ts, wJ = self._eta, self._ts, self.config.gdhp_weight
+        (a11, a12, a21, a22), (b11, b12, b21, b22) = self.model.jacobians_floats(v, w)  # eq. (11)
+        if self._predicted:
+            (v1, w1), _, _ = self.model.predict_floats(v, w, u0, u1)
+        ev, ew = v - vd, w - wd
+        U = 0.25 * (ev * ev + ew * ew)  # eq. (12)
+        self.last_utility = U
+        out1, _, _ = self.critic.forward(np.array((v1, w1, vd, wd)) * self._xs)
+        J1, l1, l2 = float(out1[0]), float(out1[1]), float(out1[2])
+        if not _finite(J1, l1, l2):
+            raise DivergenceError("critic output (J, lambda)(n+1)", [J1, l1, l2])
+        bl0, bl1 = b11 * l1 + b21 * l2, b12 * l1 + b22 * l2  # (B̄ᵀ λ°(n+1))_k, eq. (14)
+        dz0, dz1 = ts * eta * bl0, ts * eta * bl1
+        lim = self._lim
+        if (u0 >= lim and dz0 < 0.0) or (u0 <= -lim and dz0 > 0.0):
+            dz0 = 0.0
+        if (u1 >= lim and dz1 < 0.0) or (u1 <= -lim and dz1 > 0.0):
+            dz1 = 0.0
+        act = self.action
+        jin = act.input_jacobian(ybar_a)  # eq. (6), for ∂u/∂R(n) in eq. (18)
+        sv, sw = float(self._xs[0]), float(self._xs[1])
+        d00, d01 = ts * sv * float(jin[0, 0]), ts * sw * float(jin[0, 1])
+        d10, d11 = ts * sv * float(jin[1, 0]), ts * sw * float(jin[1, 1])
+        t1 = 0.5 * ev + eta * (a11 * l1 + a21 * l2 + d00 * bl0 + d10 * bl1)  # eq. (18)
+        t2 = 0.5 * ew + eta * (a12 * l1 + a22 * l2 + d01 * bl0 + d11 * bl1)
+        tJ = U + eta * J1
+        dW1, dW2 = act.gradients(np.array((dz0, dz1)), xbar_a, ybar_a)
+        act.W1 -= self._alpha * dW1
+        act.W2 -= self._alpha * dW2
+        sc = self.shadow_critic
+        out, xbar_s, ybar_s = sc.forward(x)
+        err = np.array(
+            (wJ * (float(out[0]) - tJ), (1.0 - wJ) * (float(out[1]) - t1), (1.0 - wJ) * (float(out[2]) - t2))
+        )
+        dW1, dW2 = sc.gradients(err, xbar_s, ybar_s)
+        sc.W1 -= self._beta * dW1
+        sc.W2 -= self._beta * dW2
+        self.n_updates += 1
+        if self.n_updates % self._sync_every == 0:
+            self.critic.copy_weights_from(sc)
+        self.last_lam, self.last_lam_next = out[1:3].copy(), np.array((l1, l2))
+        self.last_lam_target = np.array((t1, t2))
+        mw = self._max_weight
+        if not (abs(t1) < mw and abs(t2) < mw and abs(tJ) < mw):
+            raise DivergenceError(f"critic target (J, lambda)°(n) (limit max_weight={mw})", [tJ, t1, t2])
+
+
+class IDHP(_Excited):
+    """DHP on an incremental model identified online by recursive least squares (module docstring)."""
+
+    HAS_KERNEL = False
+
+    def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
+        super().__init__(config, model=model, rng=rng)
+        self.theta = np.vstack([np.eye(2), np.zeros((2, 2))])  # [F G]ᵀ: ΔR(n+1)ᵀ ≈ [ΔR(n)ᵀ Δu(n)ᵀ] θ
+        self.P = config.rls_covariance * np.eye(4)
+
+    def reset(self) -> None:
+        super().reset()
+        self._last = None  # (R(n−1), u(n−1)) of the previous learning step in this episode
+
+    def rls_update(self, dR: np.ndarray, du: np.ndarray, dR_next: np.ndarray) -> None:
+        """One recursive-least-squares step with forgetting for ΔR(n+1) ≈ F ΔR(n) + G Δu(n)."""
+        phi = np.concatenate([dR, du])
+        gam = self.config.rls_forgetting
+        Pphi = self.P @ phi
+        k = Pphi / (gam + phi @ Pphi)
+        err = dR_next - self.theta.T @ phi
+        self.theta = self.theta + np.outer(k, err)
+        self.P = (self.P - np.outer(k, Pphi)) / gam
+
+    @property
+    def F(self) -> np.ndarray:
+        """The identified ∂R(n+1)/∂R(n) (Ā)."""
+        return self.theta[:2].T
+
+    @property
+    def G(self) -> np.ndarray:
+        """The identified ∂R(n+1)/∂u(n) (B̄)."""
+        return self.theta[2:].T
+
+    def _jacobians(self, v, w, v1, w1, u0, u1):
+        R, u, R1 = np.array((v, w)), np.array((u0, u1)), np.array((v1, w1))
+        if self._last is not None:
+            R_prev, u_prev = self._last
+            self.rls_update(R - R_prev, u - u_prev, R1 - R)
+        self._last = (R, u)
+        if not (np.isfinite(self.theta).all() and np.isfinite(self.P).all()):
+            raise DivergenceError("IDHP incremental model (RLS)", "non-finite")
+        F, G = self.F, self.G
+        return (F[0, 0], F[0, 1], F[1, 0], F[1, 1]), (G[0, 0], G[0, 1], G[1, 0], G[1, 1])
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        out = super().state_dict()
+        out["idhp.theta"], out["idhp.P"] = self.theta.copy(), self.P.copy()
+        return out
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        super().load_state_dict(state)
+        if "idhp.theta" in state:
+            self.theta = np.array(state["idhp.theta"], dtype=float).reshape(4, 2)
+            self.P = np.array(state["idhp.P"], dtype=float).reshape(4, 4)
+
+
+CLASSES = {"dhp": VNC, "hdp": HDP, "gdhp": GDHP, "adhdp": ADHDP, "idhp": IDHP}
+"""`VNCConfig.design` → the class."""
+
+
+def make_vnc(config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> VNC:
+    """The velocity neuro-controller of the design `config.design` names (DHP: `controllers.vnc.VNC` itself)."""
+    return CLASSES[config.design](config, model=model, rng=rng)
+
+
+TUNED: dict[str, dict] = {
+    "dhp": {},
+    "hdp": {},
+    "gdhp": {},
+    "adhdp": {},
+    "idhp": {},
+}
+"""Each design's learning rates as chosen by `benchmarks/design_grid.py` (α × β, eq. (27) on the nominal plant);
+DHP keeps the paper-tested defaults of `VNCConfig`."""
+
+
+def tuned_config(base: VNCConfig, design: str) -> VNCConfig:
+    """`base` with `design` and that design's tuned rates (`TUNED`)."""
+    import dataclasses
+
+    if design not in TUNED:
+        raise ValueError(f"unknown design {design!r}; choose from {list(TUNED)}")
+    return dataclasses.replace(base, design=design, **TUNED[design])

@@ -1,0 +1,181 @@
+"""The adaptive-critic family (controllers/adp.py): each design's learning step against finite differences of the
+objective it descends, the IDHP's least squares against a known incremental system, and the designs' plumbing
+(checkpoints, DHP unchanged, refusals)."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from controllers.adp import ADHDP, GDHP, HDP, IDHP, make_vnc
+from controllers.nominal import NominalModel
+from controllers.vnc import VNC, VNCConfig
+
+R, RD, R1 = (0.31, -0.12), (0.36, -0.05), (0.33, -0.10)
+H = 1e-6
+
+
+def _primed(design: str, **kw):
+    """A controller of `design` with a stored transition (R(n), u(n)) at R, R_d, not saturated."""
+    cfg = VNCConfig(design=design, kernel="reference", init_range=0.5, **kw)
+    vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(3))
+    u = vnc.act(R, RD)
+    assert np.abs(u).max() < cfg.torque_limit
+    return vnc
+
+
+def _fd(f, W: np.ndarray) -> np.ndarray:
+    """Central differences of the scalar f() with respect to every entry of W (in place)."""
+    g = np.zeros_like(W)
+    for idx in np.ndindex(W.shape):
+        w0 = W[idx]
+        W[idx] = w0 + H
+        fp = f()
+        W[idx] = w0 - H
+        fm = f()
+        W[idx] = w0
+        g[idx] = (fp - fm) / (2 * H)
+    return g
+
+
+def _step(vnc):
+    """The weight changes of one learning step for the transition to R1 (on a copy)."""
+    after = copy.deepcopy(vnc)
+    after._learn(*R1)
+    return after
+
+
+def _u(vnc, W1, W2):
+    """The action network's torques at R, R_d for weights (W1, W2) (unclipped: the test keeps them inside)."""
+    net = copy.copy(vnc.action)
+    net.W1, net.W2 = W1, W2
+    z, _, _ = net.forward(np.array((*R, *RD)))
+    return vnc.config.torque_scale * z
+
+
+def test_hdp_descends_eta_J_of_the_next_state_through_the_model():
+    vnc = _primed("hdp")
+    after = _step(vnc)
+    (b11, b12, b21, b22) = vnc.model.jacobians_floats(*R)[1]
+    B = np.array([[b11, b12], [b21, b22]])
+    u0 = np.array(vnc._prev[4:6])
+    W1, W2 = vnc.action.W1.copy(), vnc.action.W2.copy()
+
+    def objective():  # U(n) does not depend on u; η Ĵ(R(n+1) + B̄ (u − u(n)), R_d(n)) with the critic held
+        r1 = np.array(R1) + B @ (_u(vnc, W1, W2) - u0)
+        return vnc.config.eta * float(vnc.critic.forward(np.array((*r1, *RD)))[0][0])
+
+    for W, new in ((W1, after.action.W1), (W2, after.action.W2)):
+        np.testing.assert_allclose((W - new) / vnc.config.alpha, _fd(objective, W), rtol=1e-5, atol=1e-10)
+    # the critic: −β ∂/∂w ½ (Ĵ(x) − J°)², J° = U(n) + η Ĵ(x⁺) held
+    U = 0.25 * ((R[0] - RD[0]) ** 2 + (R[1] - RD[1]) ** 2)
+    target = U + vnc.config.eta * float(vnc.critic.forward(np.array((*R1, *RD)))[0][0])
+    sc = vnc.shadow_critic
+    for W, new in ((sc.W1, after.shadow_critic.W1), (sc.W2, after.shadow_critic.W2)):
+        g = _fd(lambda: 0.5 * (float(sc.forward(np.array((*R, *RD)))[0][0]) - target) ** 2, W)
+        np.testing.assert_allclose((W - new) / vnc.config.beta, g, rtol=1e-5, atol=1e-10)
+
+
+def test_adhdp_descends_its_critics_q_in_u_with_no_model():
+    vnc = _primed("adhdp")
+    after = _step(vnc)
+    W1, W2 = vnc.action.W1.copy(), vnc.action.W2.copy()
+    ts = vnc.config.torque_scale
+
+    def objective():  # Q̂(x, u/τ_s) of the shadow critic (before its update)
+        u = _u(vnc, W1, W2)
+        return float(vnc.shadow_critic.forward(np.array((*R, *RD, *(u / ts))))[0][0])
+
+    for W, new in ((W1, after.action.W1), (W2, after.action.W2)):
+        np.testing.assert_allclose((W - new) / vnc.config.alpha, _fd(objective, W), rtol=1e-5, atol=1e-10)
+    # nothing of the model is used: the same step with a model twice as heavy moves the weights identically
+    heavy = copy.deepcopy(vnc)
+    heavy.model = NominalModel(params=__import__("dataclasses").replace(vnc.model.params, mc=2 * vnc.model.params.mc))
+    np.testing.assert_array_equal(_step(heavy).action.W1, after.action.W1)
+
+
+def test_gdhp_trains_both_outputs_on_their_targets_and_acts_through_lambda():
+    vnc = _primed("gdhp", gdhp_weight=0.3)
+    after = _step(vnc)
+    sc = vnc.shadow_critic
+    t_lam = after.last_lam_target  # eq. (18) from the critic's λ outputs
+    out1 = vnc.critic.forward(np.array((*R1, *RD)))[0]
+    U = 0.25 * ((R[0] - RD[0]) ** 2 + (R[1] - RD[1]) ** 2)
+    tJ = U + vnc.config.eta * float(out1[0])
+
+    def err():
+        o = sc.forward(np.array((*R, *RD)))[0]
+        return 0.5 * 0.3 * (o[0] - tJ) ** 2 + 0.5 * 0.7 * ((o[1] - t_lam[0]) ** 2 + (o[2] - t_lam[1]) ** 2)
+
+    for W, new in ((sc.W1, after.shadow_critic.W1), (sc.W2, after.shadow_critic.W2)):
+        np.testing.assert_allclose((W - new) / vnc.config.beta, _fd(err, W), rtol=1e-5, atol=1e-10)
+    # the action update is DHP's eq. (14) with λ°(n+1) = the critic's λ outputs: η λᵀ B̄ u, λ held
+    (b11, b12, b21, b22) = vnc.model.jacobians_floats(*R)[1]
+    B = np.array([[b11, b12], [b21, b22]])
+    W1, W2 = vnc.action.W1.copy(), vnc.action.W2.copy()
+    lam = np.array(out1[1:3])
+    for W, new in ((W1, after.action.W1), (W2, after.action.W2)):
+        g = _fd(lambda: vnc.config.eta * float(lam @ B @ _u(vnc, W1, W2)), W)
+        np.testing.assert_allclose((W - new) / vnc.config.alpha, g, rtol=1e-5, atol=1e-10)
+
+
+def test_idhp_least_squares_recovers_a_known_incremental_model():
+    # a nearly flat prior (P(0) = 1e8 I): least squares of the data alone
+    cfg = VNCConfig(design="idhp", rls_forgetting=1.0, rls_covariance=1e8)
+    vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(0))
+    F = np.array([[0.9, 0.05], [-0.02, 0.8]])
+    G = np.array([[0.002, 0.002], [-0.01, 0.01]])
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        dR, du = rng.normal(0, 0.05, 2), rng.normal(0, 5.0, 2)
+        vnc.rls_update(dR, du, F @ dR + G @ du)
+    np.testing.assert_allclose(vnc.F, F, atol=1e-6)
+    np.testing.assert_allclose(vnc.G, G, atol=1e-8)
+
+
+def test_idhp_identifies_the_nominal_models_input_matrix_on_the_nominal_plant():
+    """On the eq. (7) plant the identified G approaches the model's B̄ (what DHP is given), without Table 1, in the
+    directions eq. (27) excites: both torques together (v) and against each other (ω). The wheels' torques move
+    together through most of eq. (27), so G's columns one by one are poorly excited; their sum and difference
+    are what the data show (within 30 %)."""
+    from wmr_sim import commands as cmd
+    from wmr_sim.episodes import run_velocity_episode
+    from wmr_sim.nominal_plant import NominalPlant
+
+    vnc = make_vnc(VNCConfig(design="idhp"), model=NominalModel(), rng=np.random.default_rng(0))
+    run_velocity_episode(NominalPlant(), vnc, cmd.supervised_drive())
+    B = np.array(vnc.model.jacobians_floats(0.5, 0.0)[1]).reshape(2, 2)
+    common, differential = np.array([1.0, 1.0]), np.array([-1.0, 1.0])
+    assert (vnc.G @ common)[0] == pytest.approx((B @ common)[0], rel=0.3)  # v per common torque
+    assert (vnc.G @ differential)[1] == pytest.approx((B @ differential)[1], rel=0.3)  # ω per differential torque
+
+
+@pytest.mark.parametrize("design,cls", [("dhp", VNC), ("hdp", HDP), ("gdhp", GDHP), ("adhdp", ADHDP), ("idhp", IDHP)])
+def test_every_design_round_trips_its_state(design, cls):
+    from wmr_sim import commands as cmd
+    from wmr_sim.episodes import run_velocity_episode
+    from wmr_sim.nominal_plant import NominalPlant
+
+    cfg = VNCConfig(design=design, alpha=0.01)
+    vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(0))
+    assert type(vnc) is cls
+    run_velocity_episode(NominalPlant(), vnc, cmd.supervised_drive()[:200])
+    fresh = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(5))
+    fresh.load_state_dict(vnc.state_dict())
+    for k, v in vnc.state_dict().items():
+        np.testing.assert_array_equal(fresh.state_dict()[k], v, err_msg=k)
+    probe = [((0.2, 0.1), (0.3, 0.0)), ((0.6, -0.3), (0.5, -0.2))]
+    vnc.learning = fresh.learning = False
+    for r, rd in probe:
+        np.testing.assert_array_equal(vnc.act(r, rd), fresh.act(r, rd))
+
+
+def test_bad_design_settings_name_the_field():
+    with pytest.raises(ValueError, match="VNCConfig.design"):
+        VNCConfig(design="qdhp")
+    with pytest.raises(ValueError, match="gdhp_weight"):
+        VNCConfig(gdhp_weight=1.5)
+    with pytest.raises(ValueError, match="rls_forgetting"):
+        VNCConfig(rls_forgetting=0.0)
+    with pytest.raises(ValueError, match="critic_input"):
+        VNCConfig(design="idhp", critic_input="predicted")
