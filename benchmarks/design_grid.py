@@ -6,7 +6,7 @@ excitation, `VNCConfig.excitation`: without it IDHP cannot identify G from a ran
 diverged within the first cycle on MuJoCo); each point trains one seed (0) for CYCLES (100) eq. (27) cycles
 on MuJoCo, as `wmr train` does, and is scored by the mean eq. (27) RMS v/floor + RMS ω/floor of its last 10
 cycles (a divergence: inf). The lowest score per design is `controllers.adp.TUNED`. Prints a line per point;
-writes runs/design_grid_<designs>.json. Usage: design_grid.py [CYCLES] [DESIGN,DESIGN,...].
+writes runs/design_grid_<designs>.json. Usage: design_grid.py [CYCLES] [DESIGN,DESIGN,...] [ALPHA,ALPHA,...].
 """
 
 import json
@@ -20,7 +20,7 @@ from controllers.adp import make_vnc
 from controllers.nominal import NominalModel
 from controllers.vnc import DESIGNS, DivergenceError, VNCConfig
 from wmr_sim import commands as cmd
-from wmr_sim.episodes import run_velocity_episode
+from wmr_sim.episodes import PlantFault, run_velocity_episode
 from wmr_sim.experiments import make_plant
 from wmr_sim.metrics import one_step_lag_floor
 from wmr_sim.settings import Settings
@@ -31,6 +31,8 @@ EXCITATION = {"adhdp": 1.0, "idhp": 1.0}
 
 cycles = int(sys.argv[1]) if len(sys.argv) > 1 else 100
 designs = sys.argv[2].split(",") if len(sys.argv) > 2 else DESIGNS
+if len(sys.argv) > 3:  # other action rates, e.g. 0.001,0.01 for the designs that diverge at every default one
+    ALPHA = tuple(float(a) for a in sys.argv[3].split(","))
 eq27 = cmd.supervised_drive()
 fv, fw = one_step_lag_floor(eq27)
 rows = []
@@ -45,7 +47,7 @@ for design in designs:
                     ev, ew = run_velocity_episode(plant, vnc, eq27).rms
                     scores.append(ev / fv + ew / fw if np.isfinite(ev + ew) else float("inf"))
                 score = float(np.mean(scores[-10:]))
-            except DivergenceError:
+            except (DivergenceError, PlantFault):
                 score = float("inf")
             rows.append(dict(design=design, alpha=alpha, beta=beta, score=score, wall_s=time.perf_counter() - t0))
             print(f"{design:6s} α {alpha:<4g} β {beta:<6g} score {score:9.2f}", flush=True)

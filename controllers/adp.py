@@ -16,8 +16,9 @@ notation (U of eq. (12), η, B̄ and Ā of eq. (11), x = [R(n), R_d(n)], x⁺ = 
 - **IDHP** (`IDHP`): DHP with Ā, B̄ taken from an incremental model identified online by recursive least squares
   (Zhou, van Kampen & Chu 2018): R(n+1) − R(n) ≈ F (R(n) − R(n−1)) + G (u(n) − u(n−1)), the first-order
   expansion of the plant about the previous step, so Ā ≈ F, B̄ ≈ G. θ = [F G]ᵀ is updated before each learning
-  step with forgetting γ (`rls_forgetting`) from P(0) = δ I (`rls_covariance`), θ(0) = [I 0]ᵀ. It needs no
-  Table-1 parameter at all.
+  step with forgetting γ (`rls_forgetting`) from P(0) = δ I (`rls_covariance`), θ(0) = [I 0]ᵀ, the trace of P
+  capped at 4 δ (bounded covariance against wind-up when the loop settles). It needs no Table-1 parameter at
+  all; it needs excitation (`VNCConfig.excitation`) to identify G from a random initial action.
 
 `make_vnc` builds the design a `VNCConfig` names. These designs learn in Python and numpy (`VNCConfig.kernel`
 has no compiled step for them yet). Never imports MuJoCo.
@@ -221,6 +222,19 @@ class IDHP(_Excited):
         super().__init__(config, model=model, rng=rng)
         self.theta = np.vstack([np.eye(2), np.zeros((2, 2))])  # [F G]ᵀ: ΔR(n+1)ᵀ ≈ [ΔR(n)ᵀ Δu(n)ᵀ] θ
         self.P = config.rls_covariance * np.eye(4)
+        self.rls_steps = 0
+        """Least-squares updates so far (the networks learn after `WARMUP` of them)."""
+
+    WARMUP = 50
+    """RLS updates (1 s of excited driving) before the networks learn on the identified model: the first few
+    estimates from a random action can have G's signs wrong (measured: seed 1 diverged in its first cycle)."""
+
+    def _learn(self, v1: float, w1: float) -> None:
+        if self.rls_steps < self.WARMUP:
+            (v, w, _, _), _, _, _, u0, u1 = self._prev
+            self._jacobians(v, w, v1, w1, u0, u1)  # identify only
+            return
+        super()._learn(v1, w1)
 
     def reset(self) -> None:
         super().reset()
@@ -234,7 +248,14 @@ class IDHP(_Excited):
         k = Pphi / (gam + phi @ Pphi)
         err = dR_next - self.theta.T @ phi
         self.theta = self.theta + np.outer(k, err)
-        self.P = (self.P - np.outer(k, Pphi)) / gam
+        P = (self.P - np.outer(k, Pphi)) / gam
+        P = 0.5 * (P + P.T)
+        # bounded covariance: with forgetting and a settled loop (ΔR, Δu → 0) P grows without bound ("covariance
+        # wind-up": measured 1e16 and indefinite after 12 cycles on MuJoCo, then θ is garbage); cap its trace at
+        # the initial one
+        cap = 4.0 * self.config.rls_covariance
+        tr = float(np.trace(P))
+        self.P = P * (cap / tr) if tr > cap else P
 
     @property
     def F(self) -> np.ndarray:
@@ -251,6 +272,7 @@ class IDHP(_Excited):
         if self._last is not None:
             R_prev, u_prev = self._last
             self.rls_update(R - R_prev, u - u_prev, R1 - R)
+            self.rls_steps += 1
         self._last = (R, u)
         if not (np.isfinite(self.theta).all() and np.isfinite(self.P).all()):
             raise DivergenceError("IDHP incremental model (RLS)", "non-finite")
@@ -260,6 +282,7 @@ class IDHP(_Excited):
     def state_dict(self) -> dict[str, np.ndarray]:
         out = super().state_dict()
         out["idhp.theta"], out["idhp.P"] = self.theta.copy(), self.P.copy()
+        out["idhp.rls_steps"] = np.array(self.rls_steps, dtype=np.int64)
         return out
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
@@ -267,6 +290,7 @@ class IDHP(_Excited):
         if "idhp.theta" in state:
             self.theta = np.array(state["idhp.theta"], dtype=float).reshape(4, 2)
             self.P = np.array(state["idhp.P"], dtype=float).reshape(4, 4)
+            self.rls_steps = int(state.get("idhp.rls_steps", self.WARMUP))
 
 
 CLASSES = {"dhp": VNC, "hdp": HDP, "gdhp": GDHP, "adhdp": ADHDP, "idhp": IDHP}
@@ -282,8 +306,8 @@ TUNED: dict[str, dict] = {
     "dhp": {},
     "hdp": {},
     "gdhp": {},
-    "adhdp": {},
-    "idhp": {},
+    "adhdp": {"excitation": 1.0},
+    "idhp": {"excitation": 1.0},
 }
 """Each design's learning rates as chosen by `benchmarks/design_grid.py` (α × β, eq. (27) on the nominal plant);
 DHP keeps the paper-tested defaults of `VNCConfig`."""

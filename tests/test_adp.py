@@ -179,3 +179,35 @@ def test_bad_design_settings_name_the_field():
         VNCConfig(rls_forgetting=0.0)
     with pytest.raises(ValueError, match="critic_input"):
         VNCConfig(design="idhp", critic_input="predicted")
+
+
+def test_compare_designs_writes_the_table_with_cis_and_resumes(tmp_path):
+    """`wmr compare --designs` (2 cycles, 2 seeds): every design's row and keys; --resume recomputes nothing."""
+    import json
+
+    from wmr_sim.cli import main
+
+    out = tmp_path / "d"
+    args = ["compare", "--designs", "dhp,idhp", "--seeds", "0,1", "--cycles", "2", "--out", str(out), "--quiet"]
+    assert main([*args, "--no-rerun", "--workers", "1"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    a = m["designs.dhp.eq28_rms_v"]
+    assert len(a["values"]) == 2 and a["ci95_low"] <= a["mean"] <= a["ci95_high"]
+    assert m["designs.dhp.diverged"] == 0 and m["designs.idhp.seeds"] == [0, 1]
+    # a design's divergences are a result, counted from its jobs, its other measures over the rest
+    jobs = [json.loads((out / "designs" / "idhp" / f"seed{s}" / "design_job.json").read_text()) for s in (0, 1)]
+    k = sum(j["diverged"] for j in jobs)
+    assert m["designs.idhp.diverged"] == k and m["designs.idhp.eq28_rms_v"]["n"] == 2 - k
+    assert f"| idhp | {k}/2 |" in (out / "report.md").read_text()
+    assert (out / "figures" / "designs_learning.png").is_file()
+    assert (out / "designs" / "dhp" / "seed1" / "checkpoint" / "vnc.npz").is_file()
+    before = (out / "designs" / "dhp" / "seed0" / "design_job.json").stat().st_mtime_ns
+    assert main(["compare", "--resume", str(out), "--quiet", "--workers", "1"]) == 0
+    assert (out / "designs" / "dhp" / "seed0" / "design_job.json").stat().st_mtime_ns == before
+
+
+def test_compare_designs_refuses_an_unknown_design(tmp_path, capsys):
+    from wmr_sim.cli import main
+
+    assert main(["compare", "--designs", "dhp,qdhp", "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    assert "qdhp" in capsys.readouterr().err
