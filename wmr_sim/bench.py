@@ -10,7 +10,8 @@ machine whose speed drifts affects them alike; the ratios (c)/(a) and (d)/(a) ar
 across machines. Interleaved with them (key ``more_us_per_step``): (c) with the reference VNC step
 (`VNCConfig.kernel = "reference"`, Python and numpy) instead of the compiled one, and both VNC steps
 alone, fed a recorded drive without a plant (what learning itself costs: (a) depends on the state the
-robot is driven through, so (c) − (a) mixes the controller's cost with the plant's).
+robot is driven through, so (c) − (a) mixes the controller's cost with the plant's), and the same for each
+other adaptive-critic design (HDP, GDHP, ADHDP, IDHP: Python and numpy; they have no compiled step yet).
 
 ``batched`` (`run_batched`): throughput in control steps per second (robot-steps: N robots × steps) of
 N robots trained in one process (`wmr_sim.batched`) for N = 1, 4, 16, 64 against the nominal plant
@@ -108,6 +109,11 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
         "vnc_learning_alone": lambda: _loop_vnc_alone(alone_fast, measured, commands, steps),
         "vnc_learning_alone_reference": lambda: _loop_vnc_alone(alone_ref, measured, commands, steps),
     }
+    from controllers.adp import make_vnc, tuned_config
+
+    for design in ("hdp", "gdhp", "adhdp", "idhp"):  # the other adaptive-critic designs (`controllers.adp`)
+        other = make_vnc(tuned_config(VNCConfig(), design), model=model, rng=np.random.default_rng(seed))
+        more[f"{design}_learning_alone"] = lambda o=other: _loop_vnc_alone(o, measured, commands, steps)
     loops.update(more)
     for fn in loops.values():  # warm-up
         fn()
@@ -129,6 +135,9 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
         "more_us_per_step": extra,
         "ratio_c_reference_kernel_over_a": extra["c_reference_kernel"] / a,
         "ratio_vnc_learning_alone_over_a": extra["vnc_learning_alone"] / a,
+        "ratio_design_learning_alone_over_a": {
+            d: extra[f"{d}_learning_alone"] / a for d in ("hdp", "gdhp", "adhdp", "idhp")
+        },
         "vnc_kernel_first_call_s": first_call_s,
         "steps": steps,
         "repeats": repeats,
