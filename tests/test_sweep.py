@@ -146,6 +146,10 @@ def _recording_errors(fn, task):
         (("values = [0.02, 0.5]", "values = [0.02, -1.0]"), "wheel_damping"),
         (("seeds = [0, 1]", "seeds = []"), "seeds"),
         (("train_cycles = 4", "train_cycle = 4"), "train_cycle"),
+        (
+            ('field = "plant.wheel_damping"\nvalues = [0.02, 0.5]', 'field = "vnc.design"\nvalues = ["dhp", "hdp"]'),
+            "compare --designs",
+        ),
     ],
 )
 def test_malformed_sweep_files_are_refused_before_any_cell_runs(tmp_path, capsys, change, needle):

@@ -63,6 +63,10 @@ DEFAULT_CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque")
 SWEEP_FILE = "sweep.toml"
 SWEEP_KEYS = {"name", "controllers", "experiments", "seeds", "train_cycles", "mode", "posture", "tuning"}
 AXIS_KEYS = {"name", "field", "values", "range", "count", "template", "with"}
+TRAINED_ONCE = {
+    "vnc.design": "compare the adaptive-critic designs with `wmr compare --designs`, which trains each one",
+}
+"""Settings that change what training produces, refused as axes (a cell would test the base design's weights)."""
 METRICS = tuple(dict.fromkeys(VELOCITY_METRICS + DRIVE_METRICS))
 """Every metric column of a row (NaN where it does not apply: cross-track on a velocity test, ...)."""
 
@@ -124,6 +128,12 @@ def _axis(i: int, raw: dict, where: str) -> Axis:
     names = {f.name for f in dataclasses.fields(SECTIONS[section])}
     if key not in names:
         raise _err(label, f"unknown axis {fld!r}: [{section}] has no setting {key!r}; allowed: {sorted(names)}")
+    if fld in TRAINED_ONCE:
+        raise _err(
+            label,
+            f"{fld!r} cannot be an axis: DHP is trained once per seed on the base settings and only tested on each "
+            f"cell; {TRAINED_ONCE[fld]}",
+        )
     name = raw.get("name", fld)
     if not isinstance(name, str) or not name or "/" in name:
         raise _err(label, f"name must be a non-empty string without '/', got {name!r}")
