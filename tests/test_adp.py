@@ -194,6 +194,12 @@ def test_compare_designs_writes_the_table_with_cis_and_resumes(tmp_path):
     a = m["designs.dhp.eq28_rms_v"]
     assert len(a["values"]) == 2 and a["ci95_low"] <= a["mean"] <= a["ci95_high"]
     assert m["designs.dhp.diverged"] == 0 and m["designs.idhp.seeds"] == [0, 1]
+    assert 0 <= m["designs.dhp.drives_failed"] <= 2  # the eq. (30) drive ran for every trained seed
+    assert all(
+        "reached_end"
+        in json.loads((out / "designs" / "dhp" / f"seed{s}" / "design_job.json").read_text())["eq30_kanayama"]
+        for s in (0, 1)
+    )
     # a design's divergences are a result, counted from its jobs, its other measures over the rest
     jobs = [json.loads((out / "designs" / "idhp" / f"seed{s}" / "design_job.json").read_text()) for s in (0, 1)]
     k = sum(j["diverged"] for j in jobs)

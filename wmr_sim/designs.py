@@ -2,11 +2,12 @@
 
 Every design × seed trains on the supervised drive (eq. (27), `train.cycles` cycles, the design's tuned rates
 `controllers.adp.TUNED`) as `wmr train` does — its own run directory ``designs/<design>/seed<k>/`` with
-checkpoints — then runs eq. (27) and eq. (28) with learning on (and without the training's excitation). Per
-design and seed: the steps until the training cycle's RMS v first reaches each `compare.levels` level, the last
-cycle's RMS, the eq. (28) total and settled RMS, the torque rate, and whether training diverged. Per design:
-the mean over seeds with a Student t 95 % confidence interval (NaN-free seeds only; a diverged seed counts in
-``diverged``).
+checkpoints — then runs eq. (27), eq. (28) and the eq. (30) path (Kanayama in front) with learning on (and
+without the training's excitation). Per design and seed: the steps until the training cycle's RMS v first
+reaches each `compare.levels` level, the last cycle's RMS, the eq. (28) total and settled RMS, the torque
+rate, the eq. (30) RMS cross-track, and whether training diverged. Per design: the mean over seeds with a
+Student t 95 % confidence interval (NaN-free seeds only; a diverged seed counts in ``diverged``, a drive that
+never reached the end in ``drives_failed``).
 
 Outputs: metrics.json ``designs.<design>.<measure>.{values, mean, ci95_low, ci95_high}`` and
 ``designs.<design>.diverged``; report.md (the designs × measures table); figures/designs_learning.png (the
@@ -35,8 +36,11 @@ MEASURES = (
     "eq28_rms_v_settled",
     "eq28_rms_w_settled",
     "eq28_torque_rate",
+    "eq30_rms_cross_track_m",
 )
 JOB_FILE = "design_job.json"
+DRIVE = "eq30_kanayama"
+"""The job's drive: eq. (30) with Kanayama in front (one posture controller for every design)."""
 
 
 def job_dir(out: Path, design: str, seed: int) -> Path:
@@ -53,9 +57,14 @@ def _run_job(task: dict) -> dict:
     from wmr_sim.recording import RerunSink
 
     d = Path(task["dir"])
-    if (d / JOB_FILE).is_file():
-        return {**json.loads((d / JOB_FILE).read_text()), "reused": True}
     settings = build(task["settings"])
+    if (d / JOB_FILE).is_file():
+        done = json.loads((d / JOB_FILE).read_text())
+        if done.get("diverged") or DRIVE in done:
+            return {**done, "reused": True}
+        done[DRIVE] = _drive(d, settings)  # a job from before the drive was measured: add it, no retraining
+        runs.write_json(d / JOB_FILE, done)
+        return {**done, "reused": True}
     result = {"design": task["design"], "seed": task["seed"]}
     try:
         m = train(settings, d, progress=False, sink=RerunSink("off"))
@@ -69,6 +78,7 @@ def _run_job(task: dict) -> dict:
         for exp in ("eq27", "eq28"):
             row = velocity_row(plant, clone_vnc(vnc, learning=True), cmd.PATTERNS[exp](), settings.train.feedback)
             result[exp] = row
+        result[DRIVE] = _drive(d, settings)
         result["diverged"] = False
     except (TrainingDiverged, DivergenceError) as exc:
         result.update(diverged=True, error=str(exc))
@@ -79,6 +89,32 @@ def _run_job(task: dict) -> dict:
             result["rms_w_by_cycle"] = m.get("train.rms_w_by_cycle", [])
     runs.write_json(d / JOB_FILE, result)
     return {**result, "reused": False}
+
+
+def _drive(d: Path, settings: Settings) -> dict:
+    """The eq. (30) drive with Kanayama in front of the trained loop (learning on, no excitation)."""
+    from controllers.vnc import DivergenceError
+    from wmr_sim.compare import drive_row
+    from wmr_sim.episodes import PlantFault
+    from wmr_sim.experiments import clone_vnc, load_trained, make_plant, run_drive
+
+    quiet = dataclasses.replace(settings, vnc=dataclasses.replace(settings.vnc, excitation=0.0))
+    loop = clone_vnc(load_trained(d, quiet), learning=True)
+    try:
+        ep, ref = run_drive(
+            quiet,
+            loop,
+            None,
+            path_name="decaying_sine",
+            posture="kanayama",
+            arc_gamma=None,
+            start_heading=None,
+            plant=make_plant(quiet),
+        )
+    except (DivergenceError, PlantFault) as exc:
+        return {"reached_end": False, "failure": str(exc)}
+    row = drive_row(ep, ref)
+    return {"reached_end": not ep.failure, "rms_cross_track_m": row["rms_cross_track_m"], "failure": ep.failure}
 
 
 def _measures(r: dict, levels, steps_per_cycle: int) -> dict:
@@ -100,6 +136,8 @@ def _measures(r: dict, levels, steps_per_cycle: int) -> dict:
         eq28_rms_w_settled=e28["rms_w_settled"],
         eq28_torque_rate=e28["torque_rate_rms"],
     )
+    drive = r.get(DRIVE, {})
+    out["eq30_rms_cross_track_m"] = drive.get("rms_cross_track_m", nan) if drive.get("reached_end") else nan
     return out
 
 
@@ -122,6 +160,9 @@ def aggregate(results: list[dict], designs: list[str], levels, steps_per_cycle: 
                 "n": int(np.isfinite(values).sum()),
             }
         agg[f"designs.{design}.diverged"] = sum(1 for r in mine if r.get("diverged"))
+        agg[f"designs.{design}.drives_failed"] = sum(
+            1 for r in mine if not r.get("diverged") and not r.get(DRIVE, {}).get("reached_end", False)
+        )
         agg[f"designs.{design}.seeds"] = [r["seed"] for r in mine]
     return agg
 
@@ -145,13 +186,14 @@ def report(agg: dict, designs: list[str], settings: Settings, *, wall_s: float) 
         "with its tuned rates (`controllers.adp.TUNED`); then eq. (27) and eq. (28) with learning on. Mean over the "
         f"seeds that did not diverge [Student t 95 % CI]. Wall {wall_s:.0f} s.",
         "",
-        "| design | diverged | " + " | ".join(keys) + " |",
-        "|" + " --- |" * (2 + len(keys)),
+        "| design | diverged | drives failed | " + " | ".join(keys) + " |",
+        "|" + " --- |" * (3 + len(keys)),
     ]
     for d in designs:
         n = len(agg.get(f"designs.{d}.seeds", []))
         cells = [_cell(agg[f"designs.{d}.{k}"]) if f"designs.{d}.{k}" in agg else "—" for k in keys]
-        lines.append(f"| {d} | {agg.get(f'designs.{d}.diverged', 0)}/{n} | " + " | ".join(cells) + " |")
+        failed = agg.get(f"designs.{d}.drives_failed", 0)
+        lines.append(f"| {d} | {agg.get(f'designs.{d}.diverged', 0)}/{n} | {failed} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
