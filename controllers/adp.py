@@ -20,8 +20,9 @@ notation (U of eq. (12), η, B̄ and Ā of eq. (11), x = [R(n), R_d(n)], x⁺ = 
   capped at 4 δ (bounded covariance against wind-up when the loop settles). It needs no Table-1 parameter at
   all; it needs excitation (`VNCConfig.excitation`) to identify G from a random initial action.
 
-`make_vnc` builds the design a `VNCConfig` names. These designs learn in Python and numpy (`VNCConfig.kernel`
-has no compiled step for them yet). Never imports MuJoCo.
+`make_vnc` builds the design a `VNCConfig` names. IDHP runs in DHP's compiled step (`controllers.vnc_kernel`,
+with its identified Ā, B̄); HDP, GDHP and ADHDP learn in Python and numpy (no compiled step for them yet).
+Never imports MuJoCo.
 """
 
 from __future__ import annotations
@@ -214,9 +215,10 @@ class GDHP(_Excited):
 
 
 class IDHP(_Excited):
-    """DHP on an incremental model identified online by recursive least squares (module docstring)."""
+    """DHP on an incremental model identified online by recursive least squares (module docstring). Compiled like
+    DHP (`VNCConfig.kernel`): the least squares run in numpy, the DHP step in the kernel with Ā, B̄ = F, G."""
 
-    HAS_KERNEL = False
+    HAS_KERNEL = True
 
     def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
         super().__init__(config, model=model, rng=rng)
@@ -266,6 +268,27 @@ class IDHP(_Excited):
     def G(self) -> np.ndarray:
         """The identified ∂R(n+1)/∂u(n) (B̄)."""
         return self.theta[2:].T
+
+    def _act_compiled(self, v: float, w: float, vd: float, wd: float) -> np.ndarray:
+        """`VNC._act_compiled` with the identified model: the least-squares step for the transition the kernel
+        is about to learn, F and G written into its parameters, the excitation added after it acts."""
+        from controllers import vnc_kernel as k
+
+        held = self._prev
+        if self.learning and held is not None:
+            pb = self._prev_buf
+            warm = self.rls_steps < self.WARMUP
+            (a11, a12, a21, a22), (b11, b12, b21, b22) = self._jacobians(pb[0], pb[1], v, w, pb[4], pb[5])
+            self._prm[k.P_USE_JAC] = 1.0
+            self._prm[k.P_JAC : k.P_JAC + 8] = (a11, a12, a21, a22, b11, b12, b21, b22)
+            if warm:  # identify only, as `_learn` during the warm-up
+                self._prev = None
+        out = super()._act_compiled(v, w, vd, wd)
+        if self.learning:
+            u0, u1 = self._excite(float(out[0]), float(out[1]))
+            self._prev_buf[4], self._prev_buf[5] = u0, u1
+            out = np.array((u0, u1))
+        return out
 
     def _jacobians(self, v, w, v1, w1, u0, u1):
         R, u, R1 = np.array((v, w)), np.array((u0, u1)), np.array((v1, w1))

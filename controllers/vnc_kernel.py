@@ -14,7 +14,8 @@ single compiled VNC gives.
 
 Layouts (float64 arrays):
 
-- ``prm`` (`N_PRM`): the settings and the nominal model's constants, `pack_params`;
+- ``prm`` (`N_PRM`): the settings and the nominal model's constants, `pack_params`; with ``prm[P_USE_JAC]``
+  set, Ā and B̄ come from ``prm[P_JAC:P_JAC + 8]`` instead (IDHP's identified model, `controllers.adp.IDHP`);
 - ``prev`` (6 + 1 + J_action): the previous transition: v, ω, v_d, ω_d, u_l, u_r (after the clip) and the
   action network's ȳ (eq. (2)) at that step;
 - ``diag`` (`N_DIAG`): U(n), λ(n), λ°(n), λ°(n+1) of the last learning step and two values of a failure;
@@ -51,7 +52,9 @@ P_XS = 9  # four input scales, 9..12
 P_PRED = 13  # 1.0: critic_input = "predicted"
 P_DT, P_CV, P_CW, P_BU, P_BW = 14, 15, 16, 17, 18
 P_K = 19  # critic_sync_every (read by step_batch; the single step gets its sync flag from VNC)
-N_PRM = 20
+P_USE_JAC = 20  # 1.0: take Ā, B̄ from P_JAC instead of the nominal model (IDHP writes its identified F, G there)
+P_JAC = 21  # a11, a12, a21, a22, b11, b12, b21, b22: 21..28
+N_PRM = 29
 
 # ---- diag layout
 D_U, D_LAM, D_TARGET, D_LAM_NEXT, D_FAIL = 0, 1, 3, 5, 7
@@ -125,6 +128,9 @@ def _step_one(
         # eq. (11): Ā = e^{AΔ}, B̄ = Γ M⁻¹B at R(n), A = ∂f/∂R of eq. (9)
         cv, cw, bu, bw = prm[P_CV], prm[P_CW], prm[P_BU], prm[P_BW]
         (a11, a12, a21, a22), gamma, (b11, b12, b21, b22) = discrete_jacobians(v0, w0, prm[P_DT], cv, cw, bu, bw)
+        if prm[P_USE_JAC] != 0.0:  # an identified model (IDHP, `controllers.adp`): Ā ≈ F, B̄ ≈ G
+            a11, a12, a21, a22 = prm[P_JAC], prm[P_JAC + 1], prm[P_JAC + 2], prm[P_JAC + 3]
+            b11, b12, b21, b22 = prm[P_JAC + 4], prm[P_JAC + 5], prm[P_JAC + 6], prm[P_JAC + 7]
         v1, w1 = v, w
         if prm[P_PRED] != 0.0:  # eq. (10): R(n+1) = R(n) + Γ f(R(n), u(n)) instead of the measurement
             v1, w1 = predict_next(v0, w0, u0, u1, gamma, cv, cw, bu, bw)

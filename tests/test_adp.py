@@ -217,3 +217,25 @@ def test_compare_designs_refuses_an_unknown_design(tmp_path, capsys):
 
     assert main(["compare", "--designs", "dhp,qdhp", "--out", str(tmp_path / "x"), "--quiet"]) == 2
     assert "qdhp" in capsys.readouterr().err
+
+
+def test_idhp_compiled_step_matches_its_reference_over_training():
+    """IDHP in DHP's compiled kernel (its identified F, G as Ā, B̄) against the Python reference: the same torques
+    and weights to rounding over three eq. (27) cycles with excitation, warm-up included."""
+    from wmr_sim import commands as cmd
+    from wmr_sim.episodes import run_velocity_episode
+    from wmr_sim.nominal_plant import NominalPlant
+
+    eps = {}
+    nets = {}
+    for kernel in ("compiled", "reference"):
+        cfg = VNCConfig(design="idhp", excitation=1.0, kernel=kernel)
+        vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(2))
+        assert vnc._compiled == (kernel == "compiled")
+        plant = NominalPlant()
+        eps[kernel] = [run_velocity_episode(plant, vnc, cmd.supervised_drive()).torque for _ in range(3)]
+        nets[kernel] = vnc.state_dict()
+    for a, b in zip(eps["compiled"], eps["reference"], strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+    for key, val in nets["reference"].items():
+        np.testing.assert_allclose(nets["compiled"][key], val, rtol=0, atol=1e-9, err_msg=key)
