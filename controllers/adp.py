@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from controllers.nominal import NominalModel
 from controllers.vnc import VNC, DivergenceError, VNCConfig
@@ -214,6 +215,38 @@ class GDHP(_Excited):
             raise DivergenceError(f"critic target (J, lambda)°(n) (limit max_weight={mw})", [tJ, t1, t2])
 
 
+@njit(cache=True)
+def _rls_step(theta, P, d0, d1, du0, du1, y0, y1, gam, cap):
+    """One least-squares step with forgetting γ, in place: θ (4, 2), P (4, 4), φ = [ΔR; Δu], y = ΔR(n+1); the
+    trace of P capped at `cap`. Loops (numba): the numpy form cost ~40 µs a step, more than the DHP step."""
+    phi = np.empty(4)
+    phi[0], phi[1], phi[2], phi[3] = d0, d1, du0, du1
+    Pphi = P @ phi
+    den = gam + phi @ Pphi
+    e0, e1 = y0, y1
+    for i in range(4):
+        e0 -= theta[i, 0] * phi[i]
+        e1 -= theta[i, 1] * phi[i]
+    for i in range(4):
+        ki = Pphi[i] / den
+        theta[i, 0] += ki * e0
+        theta[i, 1] += ki * e1
+    tr = 0.0
+    for i in range(4):
+        for j in range(4):
+            P[i, j] = (P[i, j] - Pphi[i] * Pphi[j] / den) / gam
+    for i in range(4):
+        for j in range(i + 1, 4):
+            m = 0.5 * (P[i, j] + P[j, i])
+            P[i, j], P[j, i] = m, m
+        tr += P[i, i]
+    if tr > cap:
+        f = cap / tr
+        for i in range(4):
+            for j in range(4):
+                P[i, j] *= f
+
+
 class IDHP(_Excited):
     """DHP on an incremental model identified online by recursive least squares (module docstring). Compiled like
     DHP (`VNCConfig.kernel`): the least squares run in numpy, the DHP step in the kernel with Ā, B̄ = F, G."""
@@ -242,22 +275,23 @@ class IDHP(_Excited):
         super().reset()
         self._last = None  # (R(n−1), u(n−1)) of the previous learning step in this episode
 
-    def rls_update(self, dR: np.ndarray, du: np.ndarray, dR_next: np.ndarray) -> None:
-        """One recursive-least-squares step with forgetting for ΔR(n+1) ≈ F ΔR(n) + G Δu(n)."""
-        phi = np.concatenate([dR, du])
-        gam = self.config.rls_forgetting
-        Pphi = self.P @ phi
-        k = Pphi / (gam + phi @ Pphi)
-        err = dR_next - self.theta.T @ phi
-        self.theta = self.theta + np.outer(k, err)
-        P = (self.P - np.outer(k, Pphi)) / gam
-        P = 0.5 * (P + P.T)
-        # bounded covariance: with forgetting and a settled loop (ΔR, Δu → 0) P grows without bound ("covariance
-        # wind-up": measured 1e16 and indefinite after 12 cycles on MuJoCo, then θ is garbage); cap its trace at
-        # the initial one
-        cap = 4.0 * self.config.rls_covariance
-        tr = float(np.trace(P))
-        self.P = P * (cap / tr) if tr > cap else P
+    def rls_update(self, dR, du, dR_next) -> None:
+        """One recursive-least-squares step with forgetting for ΔR(n+1) ≈ F ΔR(n) + G Δu(n) (`_rls_step`).
+        Bounded covariance: with forgetting and a settled loop (ΔR, Δu → 0) P grows without bound ("covariance
+        wind-up": measured 1e16 and indefinite after 12 cycles on MuJoCo, then θ is garbage); its trace is
+        capped at 4 × the initial covariance."""
+        _rls_step(
+            self.theta,
+            self.P,
+            float(dR[0]),
+            float(dR[1]),
+            float(du[0]),
+            float(du[1]),
+            float(dR_next[0]),
+            float(dR_next[1]),
+            self.config.rls_forgetting,
+            4.0 * self.config.rls_covariance,
+        )
 
     @property
     def F(self) -> np.ndarray:
@@ -291,16 +325,28 @@ class IDHP(_Excited):
         return out
 
     def _jacobians(self, v, w, v1, w1, u0, u1):
-        R, u, R1 = np.array((v, w)), np.array((u0, u1)), np.array((v1, w1))
         if self._last is not None:
-            R_prev, u_prev = self._last
-            self.rls_update(R - R_prev, u - u_prev, R1 - R)
+            vp, wp, up0, up1 = self._last
+            c = self.config
+            _rls_step(
+                self.theta,
+                self.P,
+                v - vp,
+                w - wp,
+                u0 - up0,
+                u1 - up1,
+                v1 - v,
+                w1 - w,
+                c.rls_forgetting,
+                4.0 * c.rls_covariance,
+            )
             self.rls_steps += 1
-        self._last = (R, u)
-        if not (np.isfinite(self.theta).all() and np.isfinite(self.P).all()):
+        self._last = (v, w, u0, u1)
+        t = self.theta  # [F G]ᵀ: F[i, j] = t[j, i], G[i, j] = t[2 + j, i]
+        out = (t[0, 0], t[1, 0], t[0, 1], t[1, 1]), (t[2, 0], t[3, 0], t[2, 1], t[3, 1])
+        if not (math.isfinite(sum(out[0])) and math.isfinite(sum(out[1])) and math.isfinite(self.P[0, 0])):
             raise DivergenceError("IDHP incremental model (RLS)", "non-finite")
-        F, G = self.F, self.G
-        return (F[0, 0], F[0, 1], F[1, 0], F[1, 1]), (G[0, 0], G[0, 1], G[1, 0], G[1, 1])
+        return out
 
     def state_dict(self) -> dict[str, np.ndarray]:
         out = super().state_dict()
