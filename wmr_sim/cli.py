@@ -382,6 +382,7 @@ def _compare_designs(args) -> int:
         if meta is None:
             raise _Fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a designs comparison (no [designs] table)")
         settings, names, seed_list = build(raw), list(meta["list"]), list(meta["seeds"])
+        rates = meta.get("rates", "tuned")
     else:
         names = list(DESIGNS) if args.designs in (None, "all") else [d.strip() for d in args.designs.split(",")]
         bad = [d for d in names if d not in DESIGNS]
@@ -390,6 +391,7 @@ def _compare_designs(args) -> int:
         seed_list = seeds.parse_seeds(args.seeds or "0-9")
         settings = _settings(args)
         out = _new_out(args, "designs")
+        rates = args.design_rates or "tuned"
     designs.compare_designs(
         settings,
         out,
@@ -398,6 +400,7 @@ def _compare_designs(args) -> int:
         workers=args.workers or 2,
         progress=not args.quiet,
         resume=args.resume is not None,
+        rates=rates,
     )
     print((out / "report.md").read_text())
     return 0

@@ -184,6 +184,12 @@ def build_parser() -> argparse.ArgumentParser:
         "tuned rates: steps to each level, RMS and settled errors, torque rate, divergences, 95%% CIs",
     )
     c.add_argument("--seeds", metavar="LIST", help="with --designs: the seeds ('0-9', '0,2,5'; default 0-9)")
+    c.add_argument(
+        "--design-rates",
+        choices=("tuned", "settings"),
+        dest="design_rates",
+        help="with --designs: each design's tuned α, β (default) or the [vnc] settings' for all",
+    )
     c.add_argument("--resume", metavar="RUN_DIR", help="with --designs: finish an interrupted designs comparison")
     c.add_argument(
         "--quick",

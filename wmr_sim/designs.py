@@ -177,13 +177,18 @@ def _cell(a: dict) -> str:
     return f"{f(m)}{ci}{miss}"
 
 
-def report(agg: dict, designs: list[str], settings: Settings, *, wall_s: float) -> str:
+def report(agg: dict, designs: list[str], settings: Settings, *, wall_s: float, rates: str = "tuned") -> str:
     keys = [k for k in next((list(_keys(agg, d)) for d in designs), [])]
     lines = [
         "# The adaptive-critic designs (`wmr compare --designs`)",
         "",
-        f"{settings.train.cycles} eq. (27) cycles per design and seed on the {settings.train.plant} plant, each design "
-        "with its tuned rates (`controllers.adp.TUNED`); then eq. (27) and eq. (28) with learning on. Mean over the "
+        f"{settings.train.cycles} eq. (27) cycles per design and seed on the {settings.train.plant} plant, "
+        + (
+            "each design with its tuned rates (`controllers.adp.TUNED`)"
+            if rates == "tuned"
+            else f"every design at the settings' rates α {settings.vnc.alpha:g}, β {settings.vnc.beta:g}"
+        )
+        + "; then eq. (27), eq. (28) and the eq. (30) path (Kanayama in front) with learning on. Mean over the "
         f"seeds that did not diverge [Student t 95 % CI]. Wall {wall_s:.0f} s.",
         "",
         "| design | diverged | drives failed | " + " | ".join(keys) + " |",
@@ -241,19 +246,28 @@ def compare_designs(
     workers: int = 2,
     progress: bool = True,
     resume: bool = False,
+    rates: str = "tuned",
 ) -> dict:
-    """Train and test every design × seed (module docstring); writes the run directory, returns the metrics."""
+    """Train and test every design × seed (module docstring); writes the run directory, returns the metrics.
+    `rates`: "tuned" (each design's `controllers.adp.TUNED`) or "settings" (the `[vnc]` settings' α and β for
+    every design; each design's tuned excitation kept) — how much a result owes to its tuning."""
     from controllers.adp import tuned_config
     from wmr_sim import commands as cmd
 
     out = Path(out) if resume else runs.prepare_out_dir(out)
     t0 = time.perf_counter()
     base = settings.to_dict()
+    if rates not in ("tuned", "settings"):
+        raise ValueError(f"rates must be 'tuned' or 'settings', got {rates!r}")
     if not resume:
-        runs.write_text(out / "config.toml", dump_toml({**base, "designs": {"list": designs, "seeds": seeds}}))
+        meta = {"list": designs, "seeds": seeds, "rates": rates}
+        runs.write_text(out / "config.toml", dump_toml({**base, "designs": meta}))
     tasks = []
     for design in designs:
-        vnc = dataclasses.asdict(tuned_config(settings.vnc, design))
+        cfg = tuned_config(settings.vnc, design)
+        if rates == "settings":
+            cfg = dataclasses.replace(cfg, alpha=settings.vnc.alpha, beta=settings.vnc.beta)
+        vnc = dataclasses.asdict(cfg)
         for s in seeds:
             d = {**base, "vnc": vnc, "train": {**base["train"], "seed": s}}
             tasks.append({"design": design, "seed": s, "settings": d, "dir": str(job_dir(out, design, s))})
@@ -294,5 +308,5 @@ def compare_designs(
     agg["timing.designs_wall_s"] = wall
     figure(results, designs, out / "figures" / "designs_learning.png")
     runs.write_json(out / "metrics.json", agg)
-    runs.write_text(out / "report.md", report(agg, designs, settings, wall_s=wall))
+    runs.write_text(out / "report.md", report(agg, designs, settings, wall_s=wall, rates=rates))
     return agg
