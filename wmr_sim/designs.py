@@ -222,12 +222,16 @@ def figure(results: list[dict], designs: list[str], path: Path) -> Path:
         curves = [r["rms_v_by_cycle"] for r in results if r["design"] == d and r.get("rms_v_by_cycle")]
         if not curves:
             continue
-        n = min(len(c) for c in curves)
-        a = np.array([c[:n] for c in curves], dtype=float)
+        n = max(len(c) for c in curves)  # a diverged seed's curve ends where it diverged
+        a = np.full((len(curves), n), np.nan)
+        for i, c in enumerate(curves):
+            a[i, : len(c)] = c
         x = np.arange(1, n + 1)
         color = f"C{k}"
         ax.fill_between(x, np.nanmin(a, axis=0), np.nanmax(a, axis=0), color=color, alpha=0.2, lw=0)
-        ax.plot(x, np.nanmedian(a, axis=0), color=color, lw=1.2, label=f"{d} (median of {len(a)} seeds)")
+        alive = np.isfinite(a).sum(axis=0)
+        label = f"{d} (median of the seeds still learning; {int(alive[-1])} of {len(a)} at the end)"
+        ax.plot(x, np.nanmedian(a, axis=0), color=color, lw=1.2, label=label)
     ax.set_yscale("log")
     ax.set_xlabel("eq. (27) cycle")
     ax.set_ylabel("RMS v [m/s]")
