@@ -65,7 +65,14 @@ class _ScalarCritic(_Excited):
     CRITIC_OUT = 1
     HAS_KERNEL = False
 
-    def _finish(self, target: float, estimate: float, lam=(0.0, 0.0)) -> None:
+    def _finish(self, target: float, estimate, xbar_s, ybar_s, lam) -> None:
+        """The shadow critic's step −β (Ĵ − J°) ∂Ĵ/∂w at its last forward pass, the sync, the diagnostics."""
+        sc = self.shadow_critic
+        dW1, dW2 = sc.gradients(np.array((float(estimate[0]) - target,)), xbar_s, ybar_s)
+        sc.W1 -= self._beta * dW1
+        sc.W2 -= self._beta * dW2
+        estimate = float(estimate[0])
+        self.last_lam_next = np.asarray(lam, dtype=float)
         self.n_updates += 1
         if self.n_updates % self._sync_every == 0:
             self.critic.copy_weights_from(self.shadow_critic)
@@ -115,14 +122,8 @@ class HDP(_ScalarCritic):
         dz0 = ts * eta * (b11 * g0 + b21 * g1)
         dz1 = ts * eta * (b12 * g0 + b22 * g1)
         self._descend_action(dz0, dz1, u0, u1, xbar_a, ybar_a)
-        target = U + eta * J1
-        sc = self.shadow_critic
-        Jn, xbar_s, ybar_s = sc.forward(x)
-        dW1, dW2 = sc.gradients(np.array((float(Jn[0]) - target,)), xbar_s, ybar_s)
-        sc.W1 -= self._beta * dW1
-        sc.W2 -= self._beta * dW2
-        self.last_lam_next = np.array((g0, g1))
-        self._finish(target, float(Jn[0]), lam=(g0, g1))
+        Jn, xbar_s, ybar_s = self.shadow_critic.forward(x)
+        self._finish(U + eta * J1, Jn, xbar_s, ybar_s, lam=(g0, g1))
 
 
 class ADHDP(_ScalarCritic):
@@ -152,12 +153,7 @@ class ADHDP(_ScalarCritic):
         jin = sc.input_jacobian(ybar_s)  # ∂Q̂/∂(u/τ_s) in columns 4, 5 = ∂Q̂/∂z of the action network
         dz0, dz1 = float(jin[0, 4]), float(jin[0, 5])
         self._descend_action(dz0, dz1, u0, u1, xbar_a, ybar_a)
-        target = U + eta * Q1
-        dW1, dW2 = sc.gradients(np.array((float(Qn[0]) - target,)), xbar_s, ybar_s)
-        sc.W1 -= self._beta * dW1
-        sc.W2 -= self._beta * dW2
-        self.last_lam_next = np.array((dz0, dz1))
-        self._finish(target, float(Qn[0]), lam=(dz0, dz1))
+        self._finish(U + eta * Q1, Qn, xbar_s, ybar_s, lam=(dz0, dz1))
 
 
 class GDHP(_Excited):

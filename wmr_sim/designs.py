@@ -290,23 +290,10 @@ def compare_designs(
                 flush=True,
             )
 
-    workers = max(1, min(workers, len(tasks)))
-    if workers == 1:
-        for t in tasks:
-            done(_run_job(t))
-    else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+    from wmr_sim.pool import run_tasks
 
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
-            futures = [ex.submit(_run_job, t) for t in tasks]
-            try:
-                for f in as_completed(futures):
-                    done(f.result())
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
+    workers = max(1, min(workers, len(tasks)))
+    run_tasks(_run_job, tasks, workers, done)
     wall = time.perf_counter() - t0
     agg = aggregate(results, designs, settings.compare.levels, len(cmd.supervised_drive()))
     agg["timing.designs_wall_s"] = wall

@@ -245,23 +245,10 @@ def reproduce_seeds(
                 flush=True,
             )
 
-    workers = max(1, min(workers, len(seeds)))
-    if workers == 1:
-        for t in tasks:
-            done(_run_seed(t))
-    else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+    from wmr_sim.pool import run_tasks
 
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
-            futures = [ex.submit(_run_seed, t) for t in tasks]
-            try:
-                for f in as_completed(futures):
-                    done(f.result())
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
+    workers = max(1, min(workers, len(seeds)))
+    run_tasks(_run_seed, tasks, workers, done)
     wall = time.perf_counter() - t0
     agg = aggregate(per_seed)
     agg["timing.seeds_wall_s"] = wall
