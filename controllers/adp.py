@@ -58,6 +58,18 @@ class _Excited(VNC):
         n0, n1 = self._noise.normal(0.0, sd, 2)
         return min(max(u0 + n0, -lim), lim), min(max(u1 + n1, -lim), lim)
 
+    def _descend_action(self, dz0: float, dz1: float, u0: float, u1: float, xbar_a, ybar_a) -> None:
+        """The action network's step −α ∂/∂w for an output gradient dz (no push beyond a saturated motor)."""
+        lim = self._lim
+        if (u0 >= lim and dz0 < 0.0) or (u0 <= -lim and dz0 > 0.0):
+            dz0 = 0.0
+        if (u1 >= lim and dz1 < 0.0) or (u1 <= -lim and dz1 > 0.0):
+            dz1 = 0.0
+        act = self.action
+        dW1, dW2 = act.gradients(np.array((dz0, dz1)), xbar_a, ybar_a)
+        act.W1 -= self._alpha * dW1
+        act.W2 -= self._alpha * dW2
+
 
 class _ScalarCritic(_Excited):
     """Shared by the designs whose critic has a scalar output (HDP, ADHDP): the bookkeeping after an update."""
@@ -81,18 +93,6 @@ class _ScalarCritic(_Excited):
         mw = self._max_weight
         if not abs(target) < mw:
             raise DivergenceError(f"critic target (limit max_weight={mw})", [target])
-
-    def _descend_action(self, dz0: float, dz1: float, u0: float, u1: float, xbar_a, ybar_a) -> None:
-        """The action network's step −α ∂/∂w for an output gradient dz (no push beyond a saturated motor)."""
-        lim = self._lim
-        if (u0 >= lim and dz0 < 0.0) or (u0 <= -lim and dz0 > 0.0):
-            dz0 = 0.0
-        if (u1 >= lim and dz1 < 0.0) or (u1 <= -lim and dz1 > 0.0):
-            dz1 = 0.0
-        act = self.action
-        dW1, dW2 = act.gradients(np.array((dz0, dz1)), xbar_a, ybar_a)
-        act.W1 -= self._alpha * dW1
-        act.W2 -= self._alpha * dW2
 
     def _predict(self, v, w, v1, w1, u0, u1):
         if self._predicted:
@@ -177,22 +177,15 @@ class GDHP(_Excited):
             raise DivergenceError("critic output (J, lambda)(n+1)", [J1, l1, l2])
         bl0, bl1 = b11 * l1 + b21 * l2, b12 * l1 + b22 * l2  # (B̄ᵀ λ°(n+1))_k, eq. (14)
         dz0, dz1 = ts * eta * bl0, ts * eta * bl1
-        lim = self._lim
-        if (u0 >= lim and dz0 < 0.0) or (u0 <= -lim and dz0 > 0.0):
-            dz0 = 0.0
-        if (u1 >= lim and dz1 < 0.0) or (u1 <= -lim and dz1 > 0.0):
-            dz1 = 0.0
         act = self.action
-        jin = act.input_jacobian(ybar_a)  # eq. (6), for ∂u/∂R(n) in eq. (18)
+        jin = act.input_jacobian(ybar_a)  # eq. (6), for ∂u/∂R(n) in eq. (18), before the action's update
         sv, sw = float(self._xs[0]), float(self._xs[1])
         d00, d01 = ts * sv * float(jin[0, 0]), ts * sw * float(jin[0, 1])
         d10, d11 = ts * sv * float(jin[1, 0]), ts * sw * float(jin[1, 1])
         t1 = 0.5 * ev + eta * (a11 * l1 + a21 * l2 + d00 * bl0 + d10 * bl1)  # eq. (18)
         t2 = 0.5 * ew + eta * (a12 * l1 + a22 * l2 + d01 * bl0 + d11 * bl1)
         tJ = U + eta * J1
-        dW1, dW2 = act.gradients(np.array((dz0, dz1)), xbar_a, ybar_a)
-        act.W1 -= self._alpha * dW1
-        act.W2 -= self._alpha * dW2
+        self._descend_action(dz0, dz1, u0, u1, xbar_a, ybar_a)
         sc = self.shadow_critic
         out, xbar_s, ybar_s = sc.forward(x)
         err = np.array(
