@@ -208,8 +208,10 @@ def test_compare_designs_writes_the_table_with_cis_and_resumes(tmp_path):
     assert (out / "figures" / "designs_learning.png").is_file()
     assert (out / "designs" / "dhp" / "seed1" / "checkpoint" / "vnc.npz").is_file()
     before = (out / "designs" / "dhp" / "seed0" / "design_job.json").stat().st_mtime_ns
+    (out / "designs" / "dhp" / "seed1" / "design_job.json").unlink()  # as if interrupted in its tests
     assert main(["compare", "--resume", str(out), "--quiet", "--workers", "1"]) == 0
     assert (out / "designs" / "dhp" / "seed0" / "design_job.json").stat().st_mtime_ns == before
+    assert (out / "designs" / "dhp" / "seed1" / "design_job.json").is_file()  # retrained
 
 
 def test_compare_designs_refuses_an_unknown_design(tmp_path, capsys):

@@ -65,6 +65,10 @@ def _run_job(task: dict) -> dict:
         done[DRIVE] = _drive(d, settings)  # a job from before the drive was measured: add it, no retraining
         runs.write_json(d / JOB_FILE, done)
         return {**done, "reused": True}
+    if d.exists():  # an interrupted job: train it again from scratch
+        import shutil
+
+        shutil.rmtree(d)
     result = {"design": task["design"], "seed": task["seed"]}
     try:
         m = train(settings, d, progress=False, sink=RerunSink("off"))
