@@ -248,6 +248,10 @@ class IDHP(_Excited):
         self.P = config.rls_covariance * np.eye(4)
         self.rls_steps = 0
         """Least-squares updates so far (the networks learn after `WARMUP` of them)."""
+        if self._compiled:  # the kernel takes Ā, B̄ from prm[P_JAC:], written before each learning step
+            from controllers import vnc_kernel as k
+
+            self._prm[k.P_USE_JAC] = 1.0
 
     WARMUP = 50
     """RLS updates (1 s of excited driving) before the networks learn on the identified model: the first few
@@ -302,7 +306,6 @@ class IDHP(_Excited):
             pb = self._prev_buf
             warm = self.rls_steps < self.WARMUP
             (a11, a12, a21, a22), (b11, b12, b21, b22) = self._jacobians(pb[0], pb[1], v, w, pb[4], pb[5])
-            self._prm[k.P_USE_JAC] = 1.0
             self._prm[k.P_JAC : k.P_JAC + 8] = (a11, a12, a21, a22, b11, b12, b21, b22)
             if warm:  # identify only, as `_learn` during the warm-up
                 self._prev = None

@@ -73,6 +73,15 @@ class PostureMPC:
     ) -> None:
         self.cfg, self.dt = settings, float(dt)
         self.phi_max = PlannerConfig().phi_max if phi_max is None else float(phi_max)
+        c, n = settings, settings.horizon
+        # what does not change from step to step: step k is driven by ū(k) = (u(k−1) + u(k)) / 2, Ū = M U + c;
+        # ΔU = D U − [u(−1), 0, …]; the weights; the bounds
+        self._M = 0.5 * (np.eye(2 * n) + np.eye(2 * n, k=-2))
+        self._D = np.eye(2 * n) - np.eye(2 * n, k=-2)
+        self._sDtD = c.s * self._D.T @ self._D
+        self._Q = np.kron(np.eye(n), np.diag([c.q_pos, c.q_pos, c.q_heading]))
+        self._R = np.kron(np.eye(n), np.diag([c.r_v, c.r_w]))
+        self._lo, self._hi = np.tile([0.0, -c.w_max], n), np.tile([c.v_max, c.w_max], n)
         self.reset(None)
 
     def reset(self, pose) -> None:
@@ -99,8 +108,8 @@ class PostureMPC:
         ref = np.vstack([q0, self.reference(q0, planned, target)[:n]])  # (n + 1, 3): q_r(0) = q(0) … q_r(n)
         steps = np.diff(ref, axis=0)
         u_r = np.column_stack([np.hypot(steps[:, 0], steps[:, 1]) / dt, [wrap_angle(a) / dt for a in steps[:, 2]]])
-        # step k is driven by ū(k) = (u(k−1) + u(k)) / 2: Ū = M U + c, with u(−1) the command already issued
-        M = 0.5 * (np.eye(2 * n) + np.eye(2 * n, k=-2))
+        # Ū = M U + c, with u(−1) the command already issued
+        M, Q, R, lo, hi = self._M, self._Q, self._R, self._lo, self._hi
         cvec = np.zeros(2 * n)
         cvec[:2] = 0.5 * self._u_prev
         # E = [e(1) … e(n)] = G (Ū − Ū_r)   (e(0) = 0: the reference starts at the robot)
@@ -118,14 +127,10 @@ class PostureMPC:
                 G[3 * i : 3 * i + 3, 2 * j : 2 * j + 2] = blk
         Ur = u_r.ravel()
         GM, off = G @ M, G @ (cvec - Ur)
-        Q = np.kron(np.eye(n), np.diag([c.q_pos, c.q_pos, c.q_heading]))
-        R = np.kron(np.eye(n), np.diag([c.r_v, c.r_w]))
-        D = np.eye(2 * n) - np.eye(2 * n, k=-2)  # ΔU = D U − [u(−1), 0, …]
         prev = np.zeros(2 * n)
         prev[:2] = self._u_prev
-        H = GM.T @ Q @ GM + R + c.s * D.T @ D
-        g = GM.T @ Q @ off - R @ Ur - c.s * D.T @ prev
-        lo, hi = np.tile([0.0, -c.w_max], n), np.tile([c.v_max, c.w_max], n)
+        H = GM.T @ Q @ GM + R + self._sDtD
+        g = GM.T @ Q @ off - R @ Ur - c.s * self._D.T @ prev
         solver = osqp.OSQP()
         solver.setup(
             sparse.csc_matrix(np.triu(H)), g, sparse.eye(2 * n, format="csc"), lo, hi, verbose=False, polishing=False

@@ -41,14 +41,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 
 from controllers.mlp import MLP
 from controllers.nominal import NominalModel
 
-DESIGNS = ("dhp", "hdp", "gdhp", "adhdp", "idhp")
+DesignName = Literal["dhp", "hdp", "gdhp", "adhdp", "idhp"]
+DESIGNS: tuple[str, ...] = get_args(DesignName)
 """The adaptive-critic designs `VNCConfig.design` names (`controllers.adp`)."""
 
 _WEIGHT_CHECK_EVERY = 25
@@ -106,7 +107,7 @@ class VNCConfig:
     """Whether the networks learn (False: frozen weights, the controller only acts)."""
     max_weight: float = 1.0e3
     """A weight whose magnitude exceeds this stops learning with a DivergenceError."""
-    design: Literal["dhp", "hdp", "gdhp", "adhdp", "idhp"] = "dhp"
+    design: DesignName = "dhp"
     """The adaptive-critic design (`controllers.adp`): "dhp" (the paper's, this class), "hdp" (the critic estimates
     J), "gdhp" (J and λ), "adhdp" (the action-dependent critic Q(R, R_d, u): no model in the action update) or
     "idhp" (DHP with the model identified online by recursive least squares: no Table-1 parameters)."""

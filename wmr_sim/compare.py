@@ -41,6 +41,7 @@ from wmr_sim import commands as cmd
 from wmr_sim import runs
 from wmr_sim.episodes import PlantFault, run_velocity_episode
 from wmr_sim.metrics import CONSTRAINT_METRICS, constraint_metrics, drive_metrics, torque_rate_rms, velocity_metrics
+from wmr_sim.pool import run_tasks
 from wmr_sim.progress import log
 from wmr_sim.settings import ConfigError, Settings, dump_toml
 
@@ -107,24 +108,15 @@ def drive_row(ep, path: np.ndarray, limits=None) -> dict:
     return row
 
 
-def _rl_job(
-    algo: str,
-    seed: int,
-    steps: int,
-    setup_name: str,
-    plant_cfg,
-    eval_every: int,
-    feedback: str,
-    actor: str,
-    progress: bool,
-) -> dict:
+def _rl_job(job: tuple) -> dict:
     """Train one seed of an RL baseline (SAC or PPO) and test it (a process-pool task: imports torch/SB3 only
-    here)."""
+    here). `job`: (algo, seed, steps, setup name, plant config, eval every, feedback, actor file, progress)."""
     import torch
 
     from wmr_sim import rl_baseline as rl
     from wmr_sim.plant import Plant
 
+    algo, seed, steps, setup_name, plant_cfg, eval_every, feedback, actor, progress = job
     torch.set_num_threads(1)
     setup = rl.ALGOS[algo][1][setup_name].small_budget(steps)  # a tiny budget (tests, --quick) still updates
     label = algo.upper()
@@ -164,14 +156,9 @@ def _run_rl(algo: str, settings: Settings, out: Path, *, steps: int, seeds: int,
     ]
     label = algo.upper()
     log("compare", f"{label} ({setup_name}): {seeds} seed(s) × {steps} steps on {workers} process(es)", progress)
-    if workers == 1:
-        results = [_rl_job(*j) for j in jobs]
-    else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            results = list(pool.map(_rl_job, *zip(*jobs, strict=True)))
+    results: list[dict] = []
+    run_tasks(_rl_job, jobs, workers, results.append)
+    results.sort(key=lambda r: r["seed"])  # they finish in any order
     for r in results:
         e = r["rows"]["eq28"]
         log(

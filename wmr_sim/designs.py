@@ -19,13 +19,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from wmr_sim import runs
+from wmr_sim.pool import run_tasks
 from wmr_sim.settings import Settings, build, dump_toml
 
 MEASURES = (
@@ -47,6 +47,11 @@ def job_dir(out: Path, design: str, seed: int) -> Path:
     return Path(out) / "designs" / design / f"seed{seed}"
 
 
+def _quiet(settings: Settings) -> Settings:
+    """The settings for a job's tests: the training's excitation off (learning stays on, as in the paper's tests)."""
+    return dataclasses.replace(settings, vnc=dataclasses.replace(settings.vnc, excitation=0.0))
+
+
 def _run_job(task: dict) -> dict:
     """Train one design for one seed and test it (a process-pool task); a finished job is read back."""
     from controllers.vnc import DivergenceError
@@ -60,10 +65,9 @@ def _run_job(task: dict) -> dict:
     settings = build(task["settings"])
     if (d / JOB_FILE).is_file():
         done = json.loads((d / JOB_FILE).read_text())
-        if done.get("diverged") or DRIVE in done:
-            return {**done, "reused": True}
-        done[DRIVE] = _drive(d, settings)  # a job from before the drive was measured: add it, no retraining
-        runs.write_json(d / JOB_FILE, done)
+        if not done.get("diverged") and DRIVE not in done:  # a job from before the drive was measured: add it
+            done[DRIVE] = _drive(load_trained(d, _quiet(settings)), _quiet(settings), make_plant(settings))
+            runs.write_json(d / JOB_FILE, done)
         return {**done, "reused": True}
     if d.exists():  # an interrupted job: train it again from scratch
         import shutil
@@ -75,14 +79,13 @@ def _run_job(task: dict) -> dict:
         result["rms_v_by_cycle"] = m["train.rms_v_by_cycle"]
         result["rms_w_by_cycle"] = m["train.rms_w_by_cycle"]
         result["train_wall_s"] = m.get("timing.train_wall_s", float("nan"))
-        # the tests without the training's excitation (learning stays on, as in the paper's tests)
-        quiet = dataclasses.replace(settings, vnc=dataclasses.replace(settings.vnc, excitation=0.0))
+        quiet = _quiet(settings)
         vnc = load_trained(d, quiet)
         plant = make_plant(settings)
         for exp in ("eq27", "eq28"):
             row = velocity_row(plant, clone_vnc(vnc, learning=True), cmd.PATTERNS[exp](), settings.train.feedback)
             result[exp] = row
-        result[DRIVE] = _drive(d, settings)
+        result[DRIVE] = _drive(vnc, quiet, plant)
         result["diverged"] = False
     except (TrainingDiverged, DivergenceError) as exc:
         result.update(diverged=True, error=str(exc))
@@ -95,25 +98,23 @@ def _run_job(task: dict) -> dict:
     return {**result, "reused": False}
 
 
-def _drive(d: Path, settings: Settings) -> dict:
-    """The eq. (30) drive with Kanayama in front of the trained loop (learning on, no excitation)."""
+def _drive(trained, quiet: Settings, plant) -> dict:
+    """The eq. (30) drive with Kanayama in front of (a copy of) the trained loop, learning on, no excitation."""
     from controllers.vnc import DivergenceError
     from wmr_sim.compare import drive_row
     from wmr_sim.episodes import PlantFault
-    from wmr_sim.experiments import clone_vnc, load_trained, make_plant, run_drive
+    from wmr_sim.experiments import clone_vnc, run_drive
 
-    quiet = dataclasses.replace(settings, vnc=dataclasses.replace(settings.vnc, excitation=0.0))
-    loop = clone_vnc(load_trained(d, quiet), learning=True)
     try:
         ep, ref = run_drive(
             quiet,
-            loop,
+            clone_vnc(trained, learning=True),
             None,
             path_name="decaying_sine",
             posture="kanayama",
             arc_gamma=None,
             start_heading=None,
-            plant=make_plant(quiet),
+            plant=plant,
         )
     except (DivergenceError, PlantFault) as exc:
         return {"reached_end": False, "failure": str(exc)}
@@ -281,23 +282,12 @@ def compare_designs(
             tasks.append({"design": design, "seed": s, "settings": d, "dir": str(job_dir(out, design, s))})
     results: list[dict] = []
 
-    def done(r: dict) -> None:
+    def done(r: dict) -> str:
         results.append(r)
-        if progress:
-            el = time.perf_counter() - t0
-            left = el / len(results) * (len(tasks) - len(results))
-            what = "read back" if r["reused"] else ("diverged" if r.get("diverged") else "done")
-            print(
-                f"[designs] {r['design']} seed {r['seed']} {what} ({len(results)}/{len(tasks)}, {el:.0f} s elapsed, "
-                f"~{left:.0f} s left)",
-                file=sys.stderr,
-                flush=True,
-            )
+        what = "read back" if r["reused"] else ("diverged" if r.get("diverged") else "done")
+        return f"{r['design']} seed {r['seed']} {what}"
 
-    from wmr_sim.pool import run_tasks
-
-    workers = max(1, min(workers, len(tasks)))
-    run_tasks(_run_job, tasks, workers, done)
+    run_tasks(_run_job, tasks, workers, done, tag="designs" if progress else None)
     wall = time.perf_counter() - t0
     agg = aggregate(results, designs, settings.compare.levels, len(cmd.supervised_drive()))
     agg["timing.designs_wall_s"] = wall

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from controllers.adp import make_vnc as make_design
 from controllers.inverse_model import InverseVelocityModel
 from controllers.nominal import NominalModel
 from controllers.vnc import VNC
@@ -40,8 +41,6 @@ def make_plant(settings: Settings, kind: str | None = None):
 
 def make_vnc(settings: Settings, *, seed: int | None = None) -> VNC:
     seed = settings.train.seed if seed is None else seed
-    from controllers.adp import make_vnc as make_design
-
     model = NominalModel(params=settings.model.params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
     return make_design(settings.vnc, model=model, rng=np.random.default_rng(seed))
 

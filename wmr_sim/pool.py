@@ -3,14 +3,34 @@ each result handed back as it finishes; Ctrl-C or a failure cancels the jobs not
 
 from __future__ import annotations
 
+import sys
+import time
 
-def run_tasks(fn, tasks: list, workers: int, on_done) -> None:
-    """`on_done(fn(task))` for every task, on `workers` processes (1: in this process, in order). `fn` must be a
-    module-level function (it is pickled by name)."""
-    if workers <= 1:
+
+def run_tasks(fn, tasks: list, workers: int, on_done, *, tag: str | None = None) -> int:
+    """`on_done(fn(task))` for every task, on up to `workers` processes (1: in this process, in order); returns
+    the number of processes used. `fn` must be a module-level function (it is pickled by name). With `tag`,
+    what `on_done` returns is printed to stderr as ``[tag] <it> (k/n, E s elapsed, ~L s left)``."""
+    t0, n_done = time.perf_counter(), 0
+
+    def finish(result) -> None:
+        nonlocal n_done
+        said = on_done(result)
+        n_done += 1
+        if tag is not None:
+            el = time.perf_counter() - t0
+            left = el / n_done * (len(tasks) - n_done)
+            print(
+                f"[{tag}] {said} ({n_done}/{len(tasks)}, {el:.0f} s elapsed, ~{left:.0f} s left)",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    workers = max(1, min(workers, len(tasks)))
+    if workers == 1:
         for t in tasks:
-            on_done(fn(t))
-        return
+            finish(fn(t))
+        return workers
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -18,8 +38,9 @@ def run_tasks(fn, tasks: list, workers: int, on_done) -> None:
         futures = [ex.submit(fn, t) for t in tasks]
         try:
             for f in as_completed(futures):
-                on_done(f.result())
+                finish(f.result())
         except BaseException:
             for f in futures:
                 f.cancel()
             raise
+    return workers

@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from wmr_sim import runs
+from wmr_sim.pool import run_tasks
 from wmr_sim.reproduce import CLAIMS, PNC_DRIVES
 from wmr_sim.settings import ConfigError, Settings, build, dump_toml
 
@@ -232,23 +232,12 @@ def reproduce_seeds(
         tasks.append({"seed": s, "settings": d, "dir": str(seed_dir(out, s)), "progress": progress, "sink": sink_mode})
     per_seed: dict[int, dict] = {}
 
-    def done(r: dict) -> None:
+    def done(r: dict) -> str:
         per_seed[r["seed"]] = r["metrics"]
-        if progress:
-            what = "read back" if r["reused"] else f"done in {r['metrics'].get('timing.reproduce_wall_s', 0):.0f} s"
-            el = time.perf_counter() - t0
-            left = el / len(per_seed) * (len(seeds) - len(per_seed))
-            print(
-                f"[seeds] seed {r['seed']} {what} ({len(per_seed)}/{len(seeds)}, "
-                f"{el:.0f} s elapsed, ~{left:.0f} s left)",
-                file=sys.stderr,
-                flush=True,
-            )
+        what = "read back" if r["reused"] else f"done in {r['metrics'].get('timing.reproduce_wall_s', 0):.0f} s"
+        return f"seed {r['seed']} {what}"
 
-    from wmr_sim.pool import run_tasks
-
-    workers = max(1, min(workers, len(seeds)))
-    run_tasks(_run_seed, tasks, workers, done)
+    workers = run_tasks(_run_seed, tasks, workers, done, tag="seeds" if progress else None)
     wall = time.perf_counter() - t0
     agg = aggregate(per_seed)
     agg["timing.seeds_wall_s"] = wall
