@@ -20,8 +20,9 @@ notation (U of eq. (12), η, B̄ and Ā of eq. (11), x = [R(n), R_d(n)], x⁺ = 
   capped at 4 δ (bounded covariance against wind-up when the loop settles). It needs no Table-1 parameter at
   all; it needs excitation (`VNCConfig.excitation`) to identify G from a random initial action.
 
-`make_vnc` builds the design a `VNCConfig` names. IDHP runs in DHP's compiled step (`controllers.vnc_kernel`,
-with its identified Ā, B̄); HDP, GDHP and ADHDP learn in Python and numpy (no compiled step for them yet).
+`make_vnc` builds the design a `VNCConfig` names. Every design has a compiled step (`VNCConfig.kernel`, the
+default): IDHP runs in DHP's (`controllers.vnc_kernel`, with its identified Ā, B̄), HDP, GDHP and ADHDP in
+`controllers.adp_kernel`; each class's `_learn` is the readable reference the kernels are tested against.
 Never imports MuJoCo.
 """
 
@@ -32,6 +33,8 @@ import math
 import numpy as np
 from numba import njit
 
+from controllers import adp_kernel
+from controllers import vnc_kernel as _k
 from controllers.nominal import NominalModel
 from controllers.vnc import VNC, DivergenceError, VNCConfig
 
@@ -43,8 +46,6 @@ def _finite(*vals: float) -> bool:
 class _Excited(VNC):
     """A design that adds the white torque `VNCConfig.excitation` to its requests while learning (the
     generator is drawn from the controller's own, after the initial weights: seeds stay reproducible)."""
-
-    HAS_KERNEL = False
 
     def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
         super().__init__(config, model=model, rng=rng)
@@ -70,12 +71,70 @@ class _Excited(VNC):
         act.W1 -= self._alpha * dW1
         act.W2 -= self._alpha * dW2
 
+    def _act_compiled(self, v: float, w: float, vd: float, wd: float) -> np.ndarray:
+        """The compiled step, then the excitation (stored as the transition's u(n), as the reference does)."""
+        out = super()._act_compiled(v, w, vd, wd)
+        if self.learning and self.config.excitation > 0.0:
+            u0, u1 = self._excite(float(out[0]), float(out[1]))
+            self._prev_buf[4], self._prev_buf[5] = u0, u1
+            out = np.array((u0, u1))
+        return out
 
-class _ScalarCritic(_Excited):
+
+class _Compiled(_Excited):
+    """The designs whose compiled step is `controllers.adp_kernel.step` (HDP, GDHP, ADHDP); `_FAILS` names each
+    failure status as the reference `_learn` does: (quantity, number of values)."""
+
+    HAS_KERNEL = True
+    _FAILS: dict[int, tuple[str, int]] = {}
+
+    def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
+        super().__init__(config, model=model, rng=rng)
+        if self._compiled:
+            self._code = adp_kernel.CODES[config.design]
+            self._diag = np.zeros(adp_kernel.N_DIAG)
+            self._wJ = float(config.gdhp_weight)
+
+    def _kernel_step(self, v, w, vd, wd, learn_prev, learning, sync, check) -> int:
+        a, s, c = self.action, self.shadow_critic, self.critic
+        return adp_kernel.step(
+            self._code,
+            a.W1,
+            a.W2,
+            s.W1,
+            s.W2,
+            c.W1,
+            c.W2,
+            self._prm,
+            self._wJ,
+            self._prev_buf,
+            self._diag,
+            self._out,
+            v,
+            w,
+            vd,
+            wd,
+            learn_prev,
+            learning,
+            sync,
+            check,
+        )
+
+    def _raise(self, status: int, n1: int) -> None:
+        if status in self._FAILS:
+            name, n = self._FAILS[status]
+            fail = [float(x) for x in self._diag[adp_kernel.D_FAIL : adp_kernel.D_FAIL + n]]
+            if status == _k.BAD_TARGET:
+                self.n_updates = n1  # the learning step completed
+                name = f"{name} (limit max_weight={self._max_weight})"
+            raise DivergenceError(name, fail)
+        super()._raise(status, n1)
+
+
+class _ScalarCritic(_Compiled):
     """Shared by the designs whose critic has a scalar output (HDP, ADHDP): the bookkeeping after an update."""
 
     CRITIC_OUT = 1
-    HAS_KERNEL = False
 
     def _finish(self, target: float, estimate, xbar_s, ybar_s, lam) -> None:
         """The shadow critic's step −β (Ĵ − J°) ∂Ĵ/∂w at its last forward pass, the sync, the diagnostics."""
@@ -92,7 +151,7 @@ class _ScalarCritic(_Excited):
         self.last_lam_target = np.array((target, estimate))
         mw = self._max_weight
         if not abs(target) < mw:
-            raise DivergenceError(f"critic target (limit max_weight={mw})", [target])
+            raise DivergenceError(f"critic target (limit max_weight={mw})", [target])  # as `_FAILS`
 
     def _predict(self, v, w, v1, w1, u0, u1):
         if self._predicted:
@@ -102,6 +161,8 @@ class _ScalarCritic(_Excited):
 
 class HDP(_ScalarCritic):
     """Heuristic dynamic programming: the critic estimates J (module docstring)."""
+
+    _FAILS = {_k.BAD_LAMBDA_NEXT: ("critic output J(n+1)", 3), _k.BAD_TARGET: ("critic target", 1)}
 
     def _learn(self, v1: float, w1: float) -> None:
         (v, w, vd, wd), x, xbar_a, ybar_a, u0, u1 = self._prev
@@ -130,6 +191,7 @@ class ADHDP(_ScalarCritic):
     """Action-dependent HDP: the critic Q̂(R, R_d, u) (module docstring); no model in the action update."""
 
     CRITIC_IN = 6
+    _FAILS = {_k.BAD_LAMBDA_NEXT: ("critic output Q(n+1)", 1), _k.BAD_TARGET: ("critic target", 1)}
 
     def _q_input(self, x: np.ndarray, u0: float, u1: float) -> np.ndarray:
         return np.concatenate([x, (u0 / self._ts, u1 / self._ts)])
@@ -156,11 +218,14 @@ class ADHDP(_ScalarCritic):
         self._finish(U + eta * Q1, Qn, xbar_s, ybar_s, lam=(dz0, dz1))
 
 
-class GDHP(_Excited):
+class GDHP(_Compiled):
     """Globalized DHP: one critic with outputs [Ĵ, λ_v, λ_ω] trained on both targets (module docstring)."""
 
     CRITIC_OUT = 3
-    HAS_KERNEL = False
+    _FAILS = {
+        _k.BAD_LAMBDA_NEXT: ("critic output (J, lambda)(n+1)", 3),
+        _k.BAD_TARGET: ("critic target (J, lambda)°(n)", 3),
+    }
 
     def _learn(self, v1: float, w1: float) -> None:
         (v, w, vd, wd), x, xbar_a, ybar_a, u0, u1 = self._prev
@@ -249,9 +314,7 @@ class IDHP(_Excited):
         self.rls_steps = 0
         """Least-squares updates so far (the networks learn after `WARMUP` of them)."""
         if self._compiled:  # the kernel takes Ā, B̄ from prm[P_JAC:], written before each learning step
-            from controllers import vnc_kernel as k
-
-            self._prm[k.P_USE_JAC] = 1.0
+            self._prm[_k.P_USE_JAC] = 1.0
 
     WARMUP = 50
     """RLS updates (1 s of excited driving) before the networks learn on the identified model: the first few
@@ -299,22 +362,15 @@ class IDHP(_Excited):
     def _act_compiled(self, v: float, w: float, vd: float, wd: float) -> np.ndarray:
         """`VNC._act_compiled` with the identified model: the least-squares step for the transition the kernel
         is about to learn, F and G written into its parameters, the excitation added after it acts."""
-        from controllers import vnc_kernel as k
-
         held = self._prev
         if self.learning and held is not None:
             pb = self._prev_buf
             warm = self.rls_steps < self.WARMUP
             (a11, a12, a21, a22), (b11, b12, b21, b22) = self._jacobians(pb[0], pb[1], v, w, pb[4], pb[5])
-            self._prm[k.P_JAC : k.P_JAC + 8] = (a11, a12, a21, a22, b11, b12, b21, b22)
+            self._prm[_k.P_JAC : _k.P_JAC + 8] = (a11, a12, a21, a22, b11, b12, b21, b22)
             if warm:  # identify only, as `_learn` during the warm-up
                 self._prev = None
-        out = super()._act_compiled(v, w, vd, wd)
-        if self.learning:
-            u0, u1 = self._excite(float(out[0]), float(out[1]))
-            self._prev_buf[4], self._prev_buf[5] = u0, u1
-            out = np.array((u0, u1))
-        return out
+        return super()._act_compiled(v, w, vd, wd)  # the excitation added after it acts (`_Excited`)
 
     def _jacobians(self, v, w, v1, w1, u0, u1):
         if self._last is not None:

@@ -244,7 +244,7 @@ class VNC:
     CRITIC_OUT = 2
     """Outputs of the critics (DHP: λ; HDP: J; GDHP: J and λ)."""
     HAS_KERNEL = True
-    """Whether `VNCConfig.kernel = "compiled"` has a compiled step for this design (DHP only, for now)."""
+    """Whether `VNCConfig.kernel = "compiled"` has a compiled step for this design (every design has one)."""
 
     def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
         self.config = config
@@ -353,8 +353,27 @@ class VNC:
         learning = self.learning
         learn_prev = learning and self._prev is not None
         n1 = self.n_updates + 1 if learn_prev else self.n_updates
+        st = self._kernel_step(
+            v,
+            w,
+            vd,
+            wd,
+            learn_prev,
+            learning,
+            learn_prev and n1 % self._sync_every == 0,
+            learning and n1 % _WEIGHT_CHECK_EVERY == 0,
+        )
+        if st:
+            self._raise(st, n1)
+        self.n_updates = n1
+        if learning:
+            self._prev = self._prev_buf
+        return self._out.copy()
+
+    def _kernel_step(self, v, w, vd, wd, learn_prev, learning, sync, check) -> int:
+        """One call of the compiled step (`controllers.vnc_kernel.step`); returns its status."""
         a, s, c = self.action, self.shadow_critic, self.critic
-        st = _vk.step(
+        return _vk.step(
             a.W1,
             a.W2,
             s.W1,
@@ -372,15 +391,9 @@ class VNC:
             wd,
             learn_prev,
             learning,
-            learn_prev and n1 % self._sync_every == 0,
-            learning and n1 % _WEIGHT_CHECK_EVERY == 0,
+            sync,
+            check,
         )
-        if st:
-            self._raise(st, n1)
-        self.n_updates = n1
-        if learning:
-            self._prev = self._prev_buf
-        return self._out.copy()
 
     def _raise(self, status: int, n1: int) -> None:
         """The DivergenceError of the reference path for a kernel status (n_updates as the reference leaves it)."""

@@ -221,23 +221,67 @@ def test_compare_designs_refuses_an_unknown_design(tmp_path, capsys):
     assert "qdhp" in capsys.readouterr().err
 
 
-def test_idhp_compiled_step_matches_its_reference_over_training():
-    """IDHP in DHP's compiled kernel (its identified F, G as Ā, B̄) against the Python reference: the same torques
-    and weights to rounding over three eq. (27) cycles with excitation, warm-up included."""
+@pytest.mark.parametrize(
+    "design, kw",
+    [
+        ("idhp", {}),
+        ("hdp", {}),
+        ("hdp", {"critic_input": "predicted", "input_scale": (2.0, 1.5, 2.0, 1.5)}),
+        ("gdhp", {}),
+        ("gdhp", {"gdhp_weight": 0.2, "critic_input": "predicted"}),
+        ("adhdp", {"alpha": 1e-4, "beta": 0.01}),
+    ],
+)
+def test_compiled_step_matches_its_reference_over_training(design, kw):
+    """Each design's compiled step (IDHP: DHP's kernel on its identified F, G; HDP, GDHP, ADHDP:
+    `controllers.adp_kernel`) against its Python reference: the same torques and weights to rounding over three
+    eq. (27) cycles with excitation (IDHP: warm-up included), and the same diagnostics."""
     from wmr_sim import commands as cmd
     from wmr_sim.episodes import run_velocity_episode
     from wmr_sim.nominal_plant import NominalPlant
 
     eps = {}
     nets = {}
+    diags = {}
     for kernel in ("compiled", "reference"):
-        cfg = VNCConfig(design="idhp", excitation=1.0, kernel=kernel)
+        cfg = VNCConfig(design=design, excitation=1.0, kernel=kernel, **kw)
         vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(2))
         assert vnc._compiled == (kernel == "compiled")
         plant = NominalPlant()
         eps[kernel] = [run_velocity_episode(plant, vnc, cmd.supervised_drive()).torque for _ in range(3)]
         nets[kernel] = vnc.state_dict()
+        diags[kernel] = (vnc.last_utility, vnc.last_lam, vnc.last_lam_target, vnc.last_lam_next, vnc.n_updates)
+    assert nets["compiled"]["n_updates"] > 0
     for a, b in zip(eps["compiled"], eps["reference"], strict=True):
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9)
+    for a, b in zip(diags["compiled"], diags["reference"], strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9)
     for key, val in nets["reference"].items():
-        np.testing.assert_allclose(nets["compiled"][key], val, rtol=0, atol=1e-9, err_msg=key)
+        # rounding grows with the weights (HDP's reach ~50 in three cycles): relative to rounding
+        np.testing.assert_allclose(nets["compiled"][key], val, rtol=1e-8, atol=1e-9, err_msg=key)
+
+
+@pytest.mark.parametrize("design, kw", [("adhdp", {"alpha": 0.01}), ("hdp", {"beta": 3.0}), ("gdhp", {"beta": 5.0})])
+def test_compiled_step_reports_a_divergence_as_its_reference(design, kw):
+    """Rates that diverge on the nominal plant: both steps stop at the same step, naming the same quantity with the
+    same values (to rounding), with the same count of completed learning steps."""
+    from controllers.vnc import DivergenceError
+    from wmr_sim import commands as cmd
+    from wmr_sim.episodes import run_velocity_episode
+    from wmr_sim.nominal_plant import NominalPlant
+
+    errs = {}
+    for kernel in ("compiled", "reference"):
+        vnc = make_vnc(
+            VNCConfig(design=design, excitation=1.0, kernel=kernel, **kw),
+            model=NominalModel(),
+            rng=np.random.default_rng(2),
+        )
+        plant = NominalPlant()
+        with pytest.raises(DivergenceError) as exc:
+            for _ in range(20):
+                run_velocity_episode(plant, vnc, cmd.supervised_drive())
+        errs[kernel] = (exc.value.quantity, np.asarray(exc.value.value, dtype=float), vnc.n_updates)
+    assert errs["compiled"][0] == errs["reference"][0]
+    assert errs["compiled"][2] == errs["reference"][2]
+    np.testing.assert_allclose(errs["compiled"][1], errs["reference"][1], rtol=1e-6)

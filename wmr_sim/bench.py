@@ -11,7 +11,7 @@ across machines. Interleaved with them (key ``more_us_per_step``): (c) with the 
 (`VNCConfig.kernel = "reference"`, Python and numpy) instead of the compiled one, and both VNC steps
 alone, fed a recorded drive without a plant (what learning itself costs: (a) depends on the state the
 robot is driven through, so (c) − (a) mixes the controller's cost with the plant's), and the same for each
-other adaptive-critic design (HDP, GDHP, ADHDP, IDHP: Python and numpy; they have no compiled step yet).
+other adaptive-critic design (HDP, GDHP, ADHDP, IDHP, each in its compiled step at its tuned rates).
 
 ``batched`` (`run_batched`): throughput in control steps per second (robot-steps: N robots × steps) of
 N robots trained in one process (`wmr_sim.batched`) for N = 1, 4, 16, 64 against the nominal plant
