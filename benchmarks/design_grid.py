@@ -1,12 +1,17 @@
-"""How each adaptive-critic design's learning rates were chosen: .venv/bin/python benchmarks/design_grid.py [CYCLES]
+"""How each adaptive-critic design's learning rates were chosen:
+.venv/bin/python benchmarks/design_grid.py [CYCLES] [DESIGN,...] [SEED,...] [WORKERS]
 
-For each design of `controllers.adp` (DHP included, for reference), a grid of the action rate α ∈ {0.01, 0.1, 0.3, 0.8}
-× the critic rate β ∈ {0.001, 0.01, 0.1}, everything else at the defaults (ADHDP and IDHP with a 1 N m
-excitation, `VNCConfig.excitation`: without it IDHP cannot identify G from a random initial action, and
-diverged within the first cycle on MuJoCo); each point trains one seed (0) for CYCLES (100) eq. (27) cycles
-on MuJoCo, as `wmr train` does, and is scored by the mean eq. (27) RMS v/floor + RMS ω/floor of its last 10
-cycles (a divergence: inf). The lowest score per design is `controllers.adp.TUNED`. Prints a line per point;
-writes runs/design_grid_<designs>.json. Usage: design_grid.py [CYCLES] [DESIGN,DESIGN,...] [ALPHA,ALPHA,...].
+For each design of `controllers.adp` (DHP included, by the same rule), a grid of the action rate
+α ∈ {1e-4, 1e-3, 0.01, 0.1, 0.3, 0.8} × the critic rate β ∈ {0.001, 0.01, 0.1}, everything else at the defaults
+(ADHDP and IDHP with a 1 N m excitation, `VNCConfig.excitation`: without it IDHP cannot identify G from a random
+initial action). Each point trains every seed (default 0, 1, 2) for CYCLES (100) eq. (27) cycles on MuJoCo, as
+`wmr train` does; a seed's score is the mean eq. (27) RMS v/floor + RMS ω/floor of its last 10 cycles.
+
+The rule: the point with the lowest mean score among those where **no seed diverged**; if every point lost a
+seed, the fewest divergences, then the lowest mean over the seeds that survived. (One seed was the first rule,
+and it chose rates at which DHP lost 1 of 10 seeds and IDHP 7 of 10 in their first cycle: a point must survive
+several initial weight draws to be chosen.) The choice per design is `controllers.adp.TUNED`. Prints a line per
+point; writes runs/design_grid_<designs>.json.
 """
 
 import json
@@ -16,44 +21,106 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.adp import make_vnc
-from controllers.nominal import NominalModel
-from controllers.vnc import DESIGNS, DivergenceError, VNCConfig
-from wmr_sim import commands as cmd
-from wmr_sim.episodes import PlantFault, run_velocity_episode
-from wmr_sim.experiments import make_plant
-from wmr_sim.metrics import one_step_lag_floor
-from wmr_sim.settings import Settings
-
-ALPHA = (0.01, 0.1, 0.3, 0.8)
+ALPHA = (1e-4, 1e-3, 0.01, 0.1, 0.3, 0.8)
 BETA = (0.001, 0.01, 0.1)
 EXCITATION = {"adhdp": 1.0, "idhp": 1.0}
 
-cycles = int(sys.argv[1]) if len(sys.argv) > 1 else 100
-designs = sys.argv[2].split(",") if len(sys.argv) > 2 else DESIGNS
-if len(sys.argv) > 3:  # other action rates, e.g. 0.001,0.01 for the designs that diverge at every default one
-    ALPHA = tuple(float(a) for a in sys.argv[3].split(","))
-eq27 = cmd.supervised_drive()
-fv, fw = one_step_lag_floor(eq27)
-rows = []
-for design in designs:
-    for alpha in ALPHA:
-        for beta in BETA:
-            cfg = VNCConfig(design=design, alpha=alpha, beta=beta, excitation=EXCITATION.get(design, 0.0))
-            vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(0))
-            plant, scores, t0 = make_plant(Settings()), [], time.perf_counter()
-            try:
-                for _ in range(cycles):
-                    ev, ew = run_velocity_episode(plant, vnc, eq27).rms
-                    scores.append(ev / fv + ew / fw if np.isfinite(ev + ew) else float("inf"))
-                score = float(np.mean(scores[-10:]))
-            except (DivergenceError, PlantFault):
-                score = float("inf")
-            rows.append(dict(design=design, alpha=alpha, beta=beta, score=score, wall_s=time.perf_counter() - t0))
-            print(f"{design:6s} α {alpha:<4g} β {beta:<6g} score {score:9.2f}", flush=True)
-best = {d: min((r for r in rows if r["design"] == d), key=lambda r: r["score"]) for d in designs}
-Path("runs").mkdir(exist_ok=True)
-out = Path(f"runs/design_grid_{'_'.join(designs)}.json")
-out.write_text(json.dumps({"cycles": cycles, "rows": rows, "best": best}, indent=1))
-for d, b in best.items():
-    print(f"best {d}: α {b['alpha']:g}, β {b['beta']:g}, score {b['score']:.2f}")
+
+def run_point(task: dict) -> dict:
+    """Train one (design, α, β, seed) for `cycles` cycles; its score (inf: diverged)."""
+    from controllers.adp import make_vnc
+    from controllers.nominal import NominalModel
+    from controllers.vnc import DivergenceError, VNCConfig
+    from wmr_sim import commands as cmd
+    from wmr_sim.episodes import PlantFault, run_velocity_episode
+    from wmr_sim.experiments import make_plant
+    from wmr_sim.metrics import one_step_lag_floor
+    from wmr_sim.settings import Settings
+
+    eq27 = cmd.supervised_drive()
+    fv, fw = one_step_lag_floor(eq27)
+    d = task["design"]
+    cfg = VNCConfig(design=d, alpha=task["alpha"], beta=task["beta"], excitation=EXCITATION.get(d, 0.0))
+    plant = make_plant(Settings())
+    vnc = make_vnc(cfg, model=NominalModel(dt=plant.dt), rng=np.random.default_rng(task["seed"]))
+    scores, t0, cycle = [], time.perf_counter(), 0
+    try:
+        for cycle in range(task["cycles"]):
+            ev, ew = run_velocity_episode(plant, vnc, eq27).rms
+            scores.append(ev / fv + ew / fw if np.isfinite(ev + ew) else float("inf"))
+        score = float(np.mean(scores[-10:]))
+    except (DivergenceError, PlantFault):
+        score = float("inf")
+    return dict(task, score=score, last_cycle=cycle + 1, wall_s=time.perf_counter() - t0)
+
+
+def choose(points: list[dict]) -> dict:
+    """The rule of the module docstring over one design's points (each with `scores` per seed)."""
+
+    def key(p):
+        fin = [s for s in p["scores"] if np.isfinite(s)]
+        return (len(p["scores"]) - len(fin), float(np.mean(fin)) if fin else float("inf"))
+
+    return min(points, key=key)
+
+
+def main() -> None:
+    from controllers.vnc import DESIGNS
+    from wmr_sim.pool import run_tasks
+
+    cycles = int(sys.argv[1]) if len(sys.argv) > 1 else 100
+    designs = sys.argv[2].split(",") if len(sys.argv) > 2 else DESIGNS
+    seeds = [int(s) for s in sys.argv[3].split(",")] if len(sys.argv) > 3 else [0, 1, 2]
+    workers = int(sys.argv[4]) if len(sys.argv) > 4 else 2
+    tasks = [
+        dict(design=d, alpha=a, beta=b, seed=s, cycles=cycles)
+        for d in designs
+        for a in ALPHA
+        for b in BETA
+        for s in seeds
+    ]
+    results: list[dict] = []
+
+    def done(r: dict) -> str:
+        results.append(r)
+        return f"{r['design']:6s} α {r['alpha']:<6g} β {r['beta']:<6g} seed {r['seed']} score {r['score']:9.2f}"
+
+    run_tasks(run_point, tasks, workers, done, tag="grid")
+    points = []
+    for d in designs:
+        for a in ALPHA:
+            for b in BETA:
+                rs = sorted(
+                    (r for r in results if (r["design"], r["alpha"], r["beta"]) == (d, a, b)), key=lambda r: r["seed"]
+                )
+                fin = [r["score"] for r in rs if np.isfinite(r["score"])]
+                points.append(
+                    dict(
+                        design=d,
+                        alpha=a,
+                        beta=b,
+                        seeds=[r["seed"] for r in rs],
+                        scores=[r["score"] for r in rs],
+                        diverged=len(rs) - len(fin),
+                        mean_score=float(np.mean(fin)) if fin else float("inf"),
+                    )
+                )
+    best = {d: choose([p for p in points if p["design"] == d]) for d in designs}
+    Path("runs").mkdir(exist_ok=True)
+    out = Path(f"runs/design_grid_{'_'.join(designs)}.json")
+    out.write_text(json.dumps({"cycles": cycles, "seeds": seeds, "points": points, "best": best}, indent=1))
+    for p in points:
+        print(
+            f"{p['design']:6s} α {p['alpha']:<6g} β {p['beta']:<6g} diverged {p['diverged']}/{len(p['seeds'])} "
+            f"mean score {p['mean_score']:9.2f}"
+        )
+    for d, b in best.items():
+        print(
+            f"best {d}: α {b['alpha']:g}, β {b['beta']:g}, diverged {b['diverged']}/{len(b['seeds'])}, "
+            f"mean score {b['mean_score']:.2f}"
+        )
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
