@@ -198,7 +198,12 @@ def test_every_sweep_file_in_the_repo_is_valid_and_the_atlas_covers_every_effect
         "model.inertia_scale",
     ):
         assert needed in fields, needed
-    assert set(atlas.controllers) == set(sweep_spec.CONTROLLERS) and len(atlas.seeds) == 5  # every velocity loop
+    assert set(atlas.controllers) == set(sweep_spec.VELOCITY_LOOPS) and len(atlas.seeds) == 5  # every velocity loop
+    designs = sweep_spec.load_sweep("designs")  # the adaptive-critic family on the model-error axes
+    assert set(designs.controllers) == {"dhp", *sweep_spec.DESIGN_CONTROLLERS}
+    assert {"vnc.model_b", "model.mass_scale", "model.inertia_scale", "plant.floor_friction", "plant.slope"} <= {
+        a.field for a in designs.axes
+    }
     assert set(atlas.experiments) == {"eq28", "decaying_sine"}
 
 
@@ -225,3 +230,41 @@ values = [1.0, 1.3]
         assert by[(ctrl, 1.0)]["rms_v_settled"] < 0.01 and by[(ctrl, 1.3)]["rms_v_settled"] < 0.05
         assert by[(ctrl, 1.0)]["rms_v_settled"] != by[(ctrl, 1.3)]["rms_v_settled"]  # the model did change
         assert by[(ctrl, 1.0)]["torque_limit_violations"] == 0  # both clip their requests to the limits
+
+
+def test_designs_are_controllers_of_a_sweep_trained_once_per_seed(tmp_path):
+    """The adaptive-critic designs in a sweep: each trained once per seed at its tuned rates in its own directory,
+    tested learning on. IDHP identifies its model, so a wrong [model] in the controllers changes nothing of its
+    cells (bit for bit), where DHP's learning runs through that model; resume retrains nothing."""
+    text = """
+[sweep]
+name = "designs"
+controllers = ["dhp", "idhp", "gdhp"]
+experiments = ["eq28"]
+seeds = [3]
+train_cycles = 4
+
+[[axis]]
+field = "model.mass_scale"
+values = [1.0, 1.3]
+"""
+    from controllers.adp import TUNED
+    from wmr_sim import runs
+
+    spec = sweep_spec.parse_sweep(text)
+    summary = sweep.run_sweep(spec, tmp_path / "s", workers=1, progress=False)
+    assert summary["sweep.cells"] == 6 and summary["sweep.failed_cells"] == 0
+    for design in ("idhp", "gdhp"):
+        _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / design / "seed3")
+        assert meta["vnc"]["design"] == design and meta["vnc"]["alpha"] == TUNED[design]["alpha"]
+    _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / "seed3")
+    assert meta["vnc"]["design"] == "dhp"
+    by = {(r["controller"], r["value"]): r for r in _rows(tmp_path / "s")}
+    assert by[("idhp", 1.0)]["rms_v"] == by[("idhp", 1.3)]["rms_v"]  # no Table-1 parameter inside IDHP
+    assert by[("dhp", 1.0)]["rms_v"] != by[("dhp", 1.3)]["rms_v"]
+    assert by[("gdhp", 1.0)]["rms_v"] != by[("gdhp", 1.3)]["rms_v"]
+    for r in by.values():
+        assert r["rms_v_settled"] < 0.2, r  # four training cycles: tracking, not yet learned
+    trained = sorted(p.stat().st_mtime_ns for p in (tmp_path / "s" / "trained").rglob("checkpoint*"))
+    sweep.run_sweep(spec, tmp_path / "s", workers=1, progress=False, resume=True)
+    assert sorted(p.stat().st_mtime_ns for p in (tmp_path / "s" / "trained").rglob("checkpoint*")) == trained

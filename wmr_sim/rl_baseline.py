@@ -152,9 +152,15 @@ ALGOS = {"sac": (SAC, SETUPS), "ppo": (PPO, PPO_SETUPS)}
 
 def make_model(algo: str, env, *, seed: int = 0, **kwargs) -> BaseAlgorithm:
     """SAC or PPO (MlpPolicy), CPU, seeded; `kwargs` override stable-baselines3's defaults."""
+    from stable_baselines3.common.logger import Logger
+
     opts = dict(seed=seed, device="cpu", verbose=0)
     opts.update(kwargs)
-    return ALGOS[algo][0]("MlpPolicy", env, **opts)
+    model = ALGOS[algo][0]("MlpPolicy", env, **opts)
+    if not opts.get("verbose") and opts.get("tensorboard_log") is None:
+        # a logger with no outputs: stable-baselines3's default one makes an empty /tmp/SB3-<date> per training
+        model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 def make_sac(env: WMRVelocityEnv, *, seed: int = 0, **kwargs) -> SAC:

@@ -3,7 +3,9 @@ outputs: `wmr_sim.sweep_report`).
 
 What a cell is: one (axis value, controller, experiment, seed). DHP is trained once per seed on the base
 settings (the robot the designer had) and then *tested* on the perturbed plant, learning on (``dhp``) or
-frozen (``dhp_frozen``); PI and computed torque are tuned once on eq. (27) of the base plant
+frozen (``dhp_frozen``); so is each other adaptive-critic design a sweep names as a controller (``hdp``,
+``gdhp``, ``adhdp``, ``idhp``; `wmr_sim.sweep_spec.DESIGN_CONTROLLERS`);
+PI and computed torque are tuned once on eq. (27) of the base plant
 (`wmr_sim.classic.tune_velocity_baseline`). Path experiments drive with the sweep's posture controller
 (the PNC of the same seed's training run by default) in front of each velocity loop. Model perturbations
 (``model.mass_scale``, ``vnc.model_b``) change what the controllers assume, at test time; the plant keeps
@@ -40,23 +42,27 @@ from wmr_sim.progress import log
 from wmr_sim.settings import ConfigError, build
 from wmr_sim.sweep_report import write_outputs
 from wmr_sim.sweep_spec import (
+    DESIGN_CONTROLLERS,
     METRICS,
     SWEEP_FILE,
     Cell,
     SweepSpec,
     base_settings,
     cells,
+    design_of,
+    trained_dir,
+    training_settings,
 )
 
 
 # ------------------------------------------------------------------------------------- running work
 def pretrain(settings_dict: dict, out_dir: str, progress: bool = False) -> dict:
-    """DHP's supervised drive (and the PNC's LM fit) on the base settings of one seed (a pool task)."""
+    """A design's supervised drive (and the PNC's LM fit) on the base settings of one seed (a pool task)."""
     from wmr_sim.experiments import train
 
     out = Path(out_dir)
     done = out / "metrics.json"
-    if done.is_file():
+    if done.is_file() and _same_settings(out / "config.toml", settings_dict):
         m = json.loads(done.read_text())
         if m.get("train.cycles_done") == settings_dict["train"]["cycles"]:
             return {"ok": True, "reused": True}
@@ -67,11 +73,22 @@ def pretrain(settings_dict: dict, out_dir: str, progress: bool = False) -> dict:
     from wmr_sim.recording import RerunSink
 
     try:
-        label = f"wmr sweep:   DHP seed {settings_dict['train']['seed']}" if progress else False
+        who = settings_dict["vnc"].get("design", "dhp").upper()
+        label = f"wmr sweep:   {who} seed {settings_dict['train']['seed']}" if progress else False
         m = train(build(settings_dict), out, progress=label, sink=RerunSink("off"))
     except Exception as exc:  # a diverged training fails the cells that need it, not the sweep
         return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
     return {"ok": True, "reused": False, "wall_s": m.get("timing.train_wall_s")}
+
+
+def _same_settings(config_file: Path, settings_dict: dict) -> bool:
+    """Whether a training run was made with these settings (a design's tuned rates may have changed since)."""
+    import tomllib
+
+    try:
+        return build(tomllib.loads(config_file.read_text())).to_dict() == build(settings_dict).to_dict()
+    except (OSError, ValueError, ConfigError):
+        return False
 
 
 def tune_classic(settings_dict: dict, kind: str, tuning: str = "grid") -> dict:
@@ -108,12 +125,18 @@ def _run_cell(task: dict) -> dict:
     from wmr_sim.experiments import load_inverse_model, load_trained, make_plant, run_drive
 
     if task.get("pretrain_error"):
-        raise RuntimeError(f"DHP pretraining for this seed failed: {task['pretrain_error']}")
+        who = "DHP" if design_of(task["controller"]) == "dhp" else task["controller"].upper()
+        raise RuntimeError(f"{who} pretraining for this seed failed: {task['pretrain_error']}")
     settings = build(task["settings"])
     ctrl, exp = task["controller"], task["experiment"]
     with threadpoolctl.threadpool_limits(1):
         if ctrl in ("dhp", "dhp_frozen"):
             vnc_cfg = dataclasses.replace(settings.vnc, learning=ctrl == "dhp")
+            loop = load_trained(task["trained"], dataclasses.replace(settings, vnc=vnc_cfg))
+        elif ctrl in DESIGN_CONTROLLERS:  # its tuned rates, learning on, the training's excitation off
+            from controllers.adp import tuned_config
+
+            vnc_cfg = dataclasses.replace(tuned_config(settings.vnc, ctrl), learning=True, excitation=0.0)
             loop = load_trained(task["trained"], dataclasses.replace(settings, vnc=vnc_cfg))
         elif ctrl in ("lqr", "mpc"):
             loop = model_based_loop(settings, ctrl)
@@ -252,8 +275,8 @@ def run_sweep(
                 "controller": c.controller,
                 "experiment": c.experiment,
                 "posture": spec.posture,
-                "trained": str(out / "trained" / f"seed{c.seed}"),
-                "pretrain_error": prereq["pretrain_errors"].get(c.seed, ""),
+                "trained": str(trained_dir(out, design_of(c.controller), c.seed)),
+                "pretrain_error": prereq["pretrain_errors"].get((design_of(c.controller), c.seed), ""),
                 "gains": prereq["gains"],
             }
             for c in todo_keys.values()
@@ -283,32 +306,42 @@ def run_sweep(
 
 
 def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict:
-    """Train DHP per seed and tune the classic loops, as needed by the cells still to run (kept on disk)."""
+    """Train each design per seed and tune the classic loops, as needed by the cells still to run (kept on disk)."""
     todo = list(todo)
-    seeds = sorted({c.seed for c in todo if c.controller.startswith("dhp") or _needs_pnc(spec, c)})
+    jobs = sorted(
+        {
+            (design_of(c.controller), c.seed)
+            for c in todo
+            if c.controller.startswith("dhp") or c.controller in DESIGN_CONTROLLERS or _needs_pnc(spec, c)
+        }
+    )
     gains_file = out / "tuned_gains.json"
     gains = json.loads(gains_file.read_text()) if gains_file.is_file() else {}
     kinds = sorted({c.controller for c in todo if c.controller in ("pi", "computed_torque")} - set(gains))
     items = [
-        ("pretrain", s, (base_settings(spec, s).to_dict(), str(out / "trained" / f"seed{s}"), progress)) for s in seeds
+        ("pretrain", (d, s), (training_settings(spec, d, s).to_dict(), str(trained_dir(out, d, s)), progress))
+        for d, s in jobs
     ]
     items += [("tune", k, (base_settings(spec, spec.seeds[0]).to_dict(), k, spec.tuning)) for k in kinds]
-    errors: dict[int, str] = {}
+    errors: dict[tuple[str, int], str] = {}
     if items:
-        log(
-            "sweep",
-            f"prerequisites: DHP training for seed(s) {seeds} ({spec.train_cycles} cycles), tuning {kinds}",
-            progress,
+        what = ", ".join(
+            f"{d.upper()} seed(s) {[s for dd, s in jobs if dd == d]}" for d in dict.fromkeys(d for d, _ in jobs)
         )
+        log("sweep", f"prerequisites: training {what or 'none'} ({spec.train_cycles} cycles), tuning {kinds}", progress)
     for i, res in ex.map_unordered(_prereq_item, items):
         what, which, _ = items[i]
         if what == "pretrain":
-            seed = which
+            design, seed = which
             if not res["ok"]:
-                errors[seed] = res["error"]
-                log("sweep", f"  DHP training for seed {seed} FAILED: {res['error']}", progress)
+                errors[which] = res["error"]
+                log("sweep", f"  {design.upper()} training for seed {seed} FAILED: {res['error']}", progress)
             else:
-                log("sweep", f"  DHP seed {seed} trained" + (" (reused)" if res.get("reused") else ""), progress)
+                log(
+                    "sweep",
+                    f"  {design.upper()} seed {seed} trained" + (" (reused)" if res.get("reused") else ""),
+                    progress,
+                )
         else:
             gains[which] = res
             log("sweep", f"  {which} tuned: Kp {res['kp']:g}, Ki {res['ki']:g}", progress)

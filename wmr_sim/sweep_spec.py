@@ -29,7 +29,9 @@ and the seeds:
 
 What a cell is: one (axis value, controller, experiment, seed). DHP is trained once per seed on the base
 settings (the robot the designer had) and then *tested* on the perturbed plant, learning on (``dhp``) or
-frozen (``dhp_frozen``); PI and computed torque are tuned once on eq. (27) of the base plant
+frozen (``dhp_frozen``); so is each other adaptive-critic design named as a controller (``hdp``, ``gdhp``,
+``adhdp``, ``idhp``: at its tuned rates, `controllers.adp.TUNED`, tested learning on);
+PI and computed torque are tuned once on eq. (27) of the base plant
 (`wmr_sim.classic.tune_velocity_baseline`). Path experiments drive with the PNC of the same seed's
 training run in front of each velocity loop. Model perturbations (``model.mass_scale``, ``vnc.model_b``)
 change what the controllers assume, at test time; the plant keeps the truth.
@@ -56,15 +58,21 @@ from controllers import POSTURES
 from wmr_sim.compare import DRIVE_EXPERIMENTS, DRIVE_METRICS, VELOCITY_EXPERIMENTS, VELOCITY_METRICS
 from wmr_sim.settings import SECTIONS, ConfigError, Settings, build
 
-CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc")
-"""Every velocity loop a sweep can test (lqr, mpc: `controllers.model_based`, on the cell's `[model]`)."""
+VELOCITY_LOOPS = ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc")
+"""The paper's VNC and the baselines (lqr, mpc: `controllers.model_based`, on the cell's `[model]`)."""
+DESIGN_CONTROLLERS = ("hdp", "gdhp", "adhdp", "idhp")
+"""The other adaptive-critic designs (`controllers.adp`), each trained once per seed on the base settings at its
+tuned rates (`controllers.adp.TUNED`) and tested learning on, without the training's excitation."""
+CONTROLLERS = VELOCITY_LOOPS + DESIGN_CONTROLLERS
+"""Every velocity loop a sweep can test."""
 DEFAULT_CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque")
 """The controllers of a sweep file that names none."""
 SWEEP_FILE = "sweep.toml"
 SWEEP_KEYS = {"name", "controllers", "experiments", "seeds", "train_cycles", "mode", "posture", "tuning"}
 AXIS_KEYS = {"name", "field", "values", "range", "count", "template", "with"}
 TRAINED_ONCE = {
-    "vnc.design": "compare the adaptive-critic designs with `wmr compare --designs`, which trains each one",
+    "vnc.design": 'name the designs as controllers instead (controllers = ["dhp", "idhp", ...]: each is '
+    "trained once per seed), or compare them with `wmr compare --designs`",
 }
 """Settings that change what training produces, refused as axes (a cell would test the base design's weights)."""
 METRICS = tuple(dict.fromkeys(VELOCITY_METRICS + DRIVE_METRICS))
@@ -300,6 +308,28 @@ def base_settings(spec: SweepSpec, seed: int) -> Settings:
     return build(_overrides(spec, seed))
 
 
+def design_of(controller: str) -> str:
+    """The adaptive-critic design whose training a controller's cells use ("dhp" for DHP and the non-learned loops,
+    whose path cells drive behind DHP's PNC)."""
+    return controller if controller in DESIGN_CONTROLLERS else "dhp"
+
+
+def training_settings(spec: SweepSpec, design: str, seed: int) -> Settings:
+    """What `design` is trained on for one seed: the base settings, with the design's tuned rates for the designs
+    other than DHP (DHP keeps the sweep's `[vnc]`, the paper-tested defaults unless the file sets them)."""
+    base = base_settings(spec, seed)
+    if design == "dhp":
+        return base
+    from controllers.adp import tuned_config
+
+    return dataclasses.replace(base, vnc=tuned_config(base.vnc, design))
+
+
+def trained_dir(out: Path, design: str, seed: int) -> Path:
+    """Where a sweep keeps one design's training for one seed (DHP's where it always was)."""
+    return Path(out) / "trained" / (f"seed{seed}" if design == "dhp" else f"{design}/seed{seed}")
+
+
 def _cell_settings(spec: SweepSpec, point, seed: int) -> Settings:
     return build(_overrides(spec, seed, point))
 
@@ -332,6 +362,10 @@ def cells(spec: SweepSpec) -> list[Cell]:
             for ctrl in spec.controllers:
                 for exp in spec.experiments:
                     work = {"settings": st, "controller": ctrl, "experiment": exp}
+                    if ctrl in DESIGN_CONTROLLERS:  # its rates come from `controllers.adp.TUNED`, not the file
+                        from controllers.adp import TUNED
+
+                        work["design_rates"] = TUNED[ctrl]
                     if exp not in VELOCITY_EXPERIMENTS:  # the posture controller only matters on a path
                         work["posture"] = spec.posture
                     key = _key(work)
