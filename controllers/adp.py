@@ -415,7 +415,12 @@ CLASSES = {"dhp": VNC, "hdp": HDP, "gdhp": GDHP, "adhdp": ADHDP, "idhp": IDHP}
 
 
 def make_vnc(config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> VNC:
-    """The velocity neuro-controller of the design `config.design` names (DHP: `controllers.vnc.VNC` itself)."""
+    """The velocity neuro-controller of the design `config.design` names (DHP: `controllers.vnc.VNC` itself; with
+    any of the options preview, memory, effort: `controllers.vnc_plus.DHPPlus`)."""
+    if config.has_options:
+        from controllers.vnc_plus import DHPPlus
+
+        return DHPPlus(config, model=model, rng=rng)
     return CLASSES[config.design](config, model=model, rng=rng)
 
 

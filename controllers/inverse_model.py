@@ -302,11 +302,15 @@ class InverseVelocityModel:
     # ------------------------------------------------------------------------------------ inference
     def infer(self, window: np.ndarray) -> tuple[float, float]:
         """(v_d(n), ω_d(n)), the active outputs, for one pose window (8, 3): poses n−5 … n, planned n+1, n+2."""
+        return self.infer_both(window)[0]
+
+    def infer_both(self, window: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The active outputs (v_d(n), ω_d(n)) and the dummy ones (v_d(n+1), ω_d(n+1)) for one pose window."""
         w = np.asarray(window, dtype=float)[None]
         d = _displacements(w, self.config.frame)
         zl, _, _ = self.linear.forward(linear_inputs(w, self.config.frame, self.dt, d=d)[0])
         za, _, _ = self.angular.forward(angular_inputs(w, self.config.frame, self.dt, d=d)[0])
-        return float(zl[0]), float(za[0])
+        return (float(zl[0]), float(za[0])), (float(zl[1]), float(za[1]))
 
     def state_dict(self) -> dict[str, np.ndarray]:
         return {

@@ -24,9 +24,13 @@ class PNC:
     def __init__(self, model: InverseVelocityModel) -> None:
         self.model = copy.deepcopy(model)  # "PNC duplicates the neural weights"; frozen from here on
         self._history: deque = deque(maxlen=N_PAST + 1)
+        self.next_command: tuple[float, float] | None = None
+        """The dummy outputs (v_d(n+1), ω_d(n+1)) of the last `command`: the preview a VNC with
+        `VNCConfig.preview` is given in autonomous drive."""
 
     def reset(self, pose) -> None:
         """Start an episode at rest at `pose`: the past poses all equal it (as at a supervised cycle's start)."""
+        self.next_command = None
         self._history.clear()
         for _ in range(N_PAST + 1):
             self._history.append(tuple(float(q) for q in pose))
@@ -36,4 +40,5 @@ class PNC:
         self._history.append(tuple(float(q) for q in pose))
         window = np.vstack([np.array(self._history), np.asarray(planned, dtype=float)])
         # planned headings continue the fed-back (unwrapped) heading, so dθ stays small
-        return self.model.infer(window)
+        now, self.next_command = self.model.infer_both(window)
+        return now

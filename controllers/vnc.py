@@ -122,6 +122,22 @@ class VNCConfig:
     """HDP, GDHP, ADHDP, IDHP: the standard deviation [N m] of a white torque added to each request while learning
     (persistent excitation: what lets IDHP identify G and ADHDP learn Q's dependence on u); seeded from the
     controller's generator. DHP ignores it (its step is the paper's)."""
+    preview: bool = False
+    """Preview (`controllers.vnc_plus`): the action network and the critics also see the next command R_d(n+1) (the
+    supervised drive knows it; in the autonomous drive the PNC's dummy output, or R_d(n) held). Only DHP takes it."""
+    memory: bool = False
+    """Memory (`controllers.vnc_plus`): the leaky tracking-error integral z(n+1) = ρ z(n) + (R(n) − R_d(n)) is an
+    extra input of the networks and an extra state of the critic's λ (integral action for the learned loop)."""
+    memory_leak: float = 0.98
+    """Memory: the leak ρ of the error integral, 0 ≤ ρ ≤ 1 (1: a pure sum)."""
+    memory_weight: float = 1.0e-4
+    """Memory: q_z of the utility term ½ q_z ‖z‖² (without it the integral earns the critic nothing). z sums
+    ~1/(1 − ρ) errors, so ½ q_z ‖z‖² ≈ ½ q_z/(1 − ρ)² ‖e‖²: 1e-4 at ρ 0.98 weighs the integral ~0.05 × eq. (12)."""
+    memory_scale: float = 0.02
+    """Memory: the networks see z × this (0.02 ≈ 1 − ρ: the leaky mean error, of the size of R − R_d)."""
+    effort: float = 0.0
+    """Effort (`controllers.vnc_plus`): ρ_u [1/(N m)²] of the utility term ρ_u ‖u(n) − u(n−1)‖², for smooth
+    torques (0: off, the paper's eq. (12))."""
     kernel: Literal["compiled", "reference"] = "compiled"
     """The implementation of the control step: "compiled" (`controllers.vnc_kernel`, numba, the default) or
     "reference" (`VNC._learn` in Python and numpy, the readable one). They agree to rounding (1e-12 over a
@@ -161,8 +177,25 @@ class VNCConfig:
             raise ValueError(
                 "VNCConfig.critic_input must be 'measured' for design 'idhp' (it has no model to predict with)"
             )
+        for name in ("preview", "memory"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"VNCConfig.{name} must be true or false, got {getattr(self, name)!r}")
+        _in_range("memory_leak", self.memory_leak, 0.0, 1.0)
+        _in_range("memory_weight", self.memory_weight, 0.0, 1e6)
+        _in_range("memory_scale", self.memory_scale, 0.0, 1e6, lo_open=True)
+        _in_range("effort", self.effort, 0.0, 1e6)
+        if self.has_options and self.design != "dhp":
+            raise ValueError(
+                f"VNCConfig.preview, memory and effort apply to design 'dhp' only, not {self.design!r} "
+                "(set them false / 0, or design = 'dhp')"
+            )
         if self.kernel not in ("compiled", "reference"):
             raise ValueError(f"VNCConfig.kernel must be 'compiled' or 'reference', got {self.kernel!r}")
+
+    @property
+    def has_options(self) -> bool:
+        """Whether any of the options preview, memory, effort is on (`controllers.vnc_plus.DHPPlus`)."""
+        return self.preview or self.memory or self.effort > 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)

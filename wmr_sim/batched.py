@@ -74,6 +74,11 @@ class BatchedVNC:
                 "BatchedVNC steps the compiled DHP kernel only; VNCConfig.design "
                 f"{sorted({c.design for c in configs})} runs one controller at a time"
             )
+        if any(c.has_options for c in configs):
+            raise ValueError(
+                "BatchedVNC steps the paper's DHP only; VNCConfig.preview, memory and effort run one controller "
+                "at a time"
+            )
         if len(configs) != len(seeds):
             raise ValueError(f"BatchedVNC got {len(configs)} configs for {len(seeds)} seeds")
         shape = {(c.hidden_action, c.hidden_critic, c.learning) for c in configs}

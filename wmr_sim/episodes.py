@@ -306,6 +306,7 @@ def run_drive_episode(
     if shadow is not None:
         shadow.reset(start)
     measure = plant.encoder_velocity if feedback == "encoder" else plant.true_velocity
+    preview = bool(getattr(vnc, "wants_preview", False))
     dt = plant.dt
     n_max = int(round(time_limit_s / dt))
     rows: dict[str, list] = {
@@ -332,6 +333,9 @@ def run_drive_episode(
         rows["target"].append(plan.target)
         if rec is not None:
             rec.bodies(n)
+        if preview:  # R_d(n+1) for a VNC with preview: the PNC's dummy output; other posture controllers: none
+            nxt = getattr(posture, "next_command", None)
+            vnc.set_preview(np.array([nxt]) if nxt is not None else np.zeros((0, 2)))
         try:
             u = vnc.act(measure(), Rd)
         except DivergenceError as exc:

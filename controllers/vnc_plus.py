@@ -1,0 +1,265 @@
+"""DHP with preview, memory and effort: the VNC's options beyond the paper (`VNCConfig.preview`, `memory`, `effort`).
+
+The paper's VNC (`controllers.vnc.VNC`) is memoryless and sees R_d(n) only, so it cannot beat the one-step lag of
+its plant (u(n) acts on R(n+1)) and has no integral action but what learning supplies. Each option is off by
+default (then `make_vnc` builds the paper's `VNC`, bit for bit); `DHPPlus` takes any combination:
+
+- **preview**: the action network and the critics also see the next command R_d(n+1), exogenous like R_d(n):
+  it changes the networks' inputs, not the Jacobians of eq. (18). The critic at n+1 then sees the state of the
+  augmented system at n+1, [R(n+1), R_d(n+1), R_d(n+2)] (without preview, the paper's [R(n+1), R_d(n)]).
+- **memory**: the state gains the leaky tracking-error integral z(n+1) = ρ z(n) + (R(n) − R_d(n)), 0 ≤ ρ ≤ 1
+  (`memory_leak`), an extra input of the networks; λ gains its two components, λ = [λ_R, λ_z]. The augmented
+  model: ∂[R, z](n+1)/∂[R, z](n) = [[Ā, 0], [I, ρ I]], ∂[R, z](n+1)/∂u(n) = [B̄; 0]; the utility gains
+  ½ q_z ‖z(n)‖² (`memory_weight`), or the integral would earn the critic nothing.
+- **effort**: U(n) = eq. (12) + ρ_u ‖u(n) − u(n−1)‖² (`effort`). Now ∂U/∂u ≠ 0, so eq. (14) gains 2 ρ_u Δu(n)
+  and the critic target is eq. (17), whose (∂u/∂R)ᵀ ∂U/∂u term eq. (18) drops. u(n−1) is treated as exogenous
+  (strictly it is a state: the simple choice; what u(n) costs in U(n+1) is left out of the gradient).
+
+One learning step, for the transition n → n+1 (s = [R, z], x the networks' inputs at n, g = ∂J/∂u):
+
+    U(n)     = ¼ ‖R(n) − R_d(n)‖² + ½ q_z ‖z(n)‖² + ρ_u ‖u(n) − u(n−1)‖²                    (12) + options
+    g        = ∂U/∂u + η B̄ᵀ λ_R°(n+1),   ∂U/∂u = 2 ρ_u (u(n) − u(n−1))                      (14) + effort
+    λ_R°(n)  = ½ (R(n) − R_d(n)) + η Āᵀ λ_R°(n+1) + η λ_z°(n+1) + (∂u/∂R(n))ᵀ g              (17)
+    λ_z°(n)  = q_z z(n) + η ρ λ_z°(n+1) + (∂u/∂z(n))ᵀ g                                       (17), memory
+    the action network descends g (no push beyond a saturated motor), the shadow critic eq. (20).
+
+`_learn` is the reference in numpy; `controllers.vnc_plus_kernel` compiles the same step (the default,
+`VNCConfig.kernel`), tested against it. Never imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controllers.nominal import NominalModel
+from controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig
+
+
+class DHPPlus(VNC):
+    """DHP with the options `VNCConfig.preview`, `memory`, `effort` (module docstring)."""
+
+    HAS_KERNEL = True
+
+    def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
+        self._pv, self._mem = bool(config.preview), bool(config.memory)
+        self.N_IN = 4 + 2 * self._pv + 2 * self._mem
+        self.CRITIC_IN = self.N_IN
+        self.CRITIC_OUT = 2 + 2 * self._mem
+        self._rho, self._qz, self._rho_u = config.memory_leak, config.memory_weight, config.effort
+        self._plus_compiled = config.kernel == "compiled"
+        super().__init__(dataclasses_replace_kernel(config), model=model, rng=rng)
+        self.config = config
+        xs = np.array(config.input_scale, dtype=float)
+        scales = [xs[0], xs[1], xs[2], xs[3]]
+        if self._pv:
+            scales += [xs[2], xs[3]]
+        if self._mem:
+            scales += [config.memory_scale, config.memory_scale]
+        self._xs_all = np.array(scales)
+        """The networks' input scales: R and R_d as `input_scale`, R_d(n+1) as R_d, z × `memory_scale`."""
+        self._zcol = 4 + 2 * self._pv
+        if self._plus_compiled:
+            from controllers import vnc_kernel as k
+            from controllers import vnc_plus_kernel as pk
+
+            self._pk = pk
+            self._prm = k.pack_params(config, model)
+            self._opt = np.array((self._rho, self._qz, self._rho_u, float(self._pv), float(self._mem)))
+            self._state = np.zeros(pk.N_STATE)
+            self._prev_buf = np.zeros(pk.PREV_HEAD + self.action.W2.shape[1])
+            self._diag = np.zeros(pk.N_DIAG)
+            self._out = np.zeros(2)
+        else:
+            self._diag = np.zeros(9 + 4)
+        self.reset()
+
+    # the options' extra diagnostics: λ has four components with memory
+    @property
+    def wants_preview(self) -> bool:
+        """Whether the episode should pass the coming commands (`set_preview`) before each `act`."""
+        return self._pv
+
+    def set_preview(self, commands) -> None:
+        """The commands known ahead, R_d(n+1), … (only the first is used); none: R_d(n) is held."""
+        c = np.asarray(commands, dtype=float).reshape(-1, 2)
+        self._next = (float(c[0, 0]), float(c[0, 1])) if len(c) else None
+
+    def reset(self) -> None:
+        super().reset()
+        self._next = None
+        self._z = np.zeros(2)
+        """z(n), the error integral (memory)."""
+        self._u_prev = None
+        """u(n−1), the torque of the previous step in this episode (effort); None at an episode's start."""
+        if getattr(self, "_plus_compiled", False) and hasattr(self, "_state"):
+            self._state[:] = 0.0
+
+    @property
+    def z(self) -> np.ndarray:
+        """The present error integral z(n) (memory)."""
+        if self._plus_compiled:
+            return self._state[0:2].copy()
+        return self._z.copy()
+
+    # -------------------------------------------------------------------------------------- acting
+    def _inputs(self, v, w, vd, wd, nxt, z) -> np.ndarray:
+        x = [v, w, vd, wd]
+        if self._pv:
+            x += [nxt[0], nxt[1]]
+        if self._mem:
+            x += [float(z[0]), float(z[1])]
+        return np.array(x) * self._xs_all
+
+    def act(self, R, R_d) -> np.ndarray:
+        """Wheel torques for R(n), R_d(n) (and R_d(n+1) from `set_preview` with preview); learns the previous
+        transition first, as `VNC.act`."""
+        v, w, vd, wd = float(R[0]), float(R[1]), float(R_d[0]), float(R_d[1])
+        nxt = self._next if (self._pv and self._next is not None) else (vd, wd)
+        self._next = None
+        if self._plus_compiled:
+            return self._act_plus_compiled(v, w, vd, wd, nxt)
+        if self.learning and self._prev is not None:
+            self._learn(v, w, vd, wd, nxt)
+        x = self._inputs(v, w, vd, wd, nxt, self._z)
+        zo, xbar, ybar = self.action.forward(x)
+        ts, lim = self._ts, self._lim
+        u0, u1 = ts * float(zo[0]), ts * float(zo[1])
+        if not (math.isfinite(u0) and math.isfinite(u1)):
+            raise DivergenceError("torque u(n)", [u0, u1])
+        u0, u1 = min(max(u0, -lim), lim), min(max(u1, -lim), lim)
+        if self.learning:
+            if self.n_updates % _WEIGHT_CHECK_EVERY == 0:
+                self.check_weights()
+            self._prev = ((v, w, vd, wd), self._z.copy(), x, xbar, ybar, u0, u1, self._u_prev)
+        if self._mem:  # z(n+1) = ρ z(n) + (R(n) − R_d(n))
+            self._z = self._rho * self._z + np.array((v - vd, w - wd))
+        self._u_prev = (u0, u1)
+        return np.array((u0, u1))
+
+    def _act_plus_compiled(self, v, w, vd, wd, nxt) -> np.ndarray:
+        learning = self.learning
+        learn_prev = learning and self._prev is not None
+        n1 = self.n_updates + 1 if learn_prev else self.n_updates
+        a, s, c = self.action, self.shadow_critic, self.critic
+        st = self._pk.step(
+            a.W1,
+            a.W2,
+            s.W1,
+            s.W2,
+            c.W1,
+            c.W2,
+            self._prm,
+            self._opt,
+            self._xs_all,
+            self._state,
+            self._prev_buf,
+            self._diag,
+            self._out,
+            v,
+            w,
+            vd,
+            wd,
+            nxt[0],
+            nxt[1],
+            learn_prev,
+            learning,
+            learn_prev and n1 % self._sync_every == 0,
+            learning and n1 % _WEIGHT_CHECK_EVERY == 0,
+        )
+        if st:
+            self._raise(st, n1)
+        self.n_updates = n1
+        if learning:
+            self._prev = self._prev_buf
+        return self._out.copy()
+
+    def _raise(self, status: int, n1: int) -> None:
+        from controllers import vnc_kernel as k
+
+        pk = self._pk
+        if status == k.BAD_LAMBDA_NEXT:
+            raise DivergenceError(
+                "critic output lambda(n+1)", [float(x) for x in self._diag[pk.D_FAIL : pk.D_FAIL + 4]]
+            )
+        self.n_updates = n1
+        if status == k.BAD_TARGET:
+            raise DivergenceError(
+                f"critic target lambda°(n) (limit max_weight={self._max_weight})",
+                [float(x) for x in self._diag[pk.D_FAIL : pk.D_FAIL + 4]],
+            )
+        if status == k.BAD_TORQUE:
+            raise DivergenceError("torque u(n)", [float(x) for x in self._diag[pk.D_FAIL : pk.D_FAIL + 2]])
+        self.check_weights()
+        raise AssertionError(f"the compiled step returned status {status} but the weights check passes")
+
+    # ------------------------------------------------------------------------------------ learning
+    def signals(self, v1: float, w1: float, vd1: float, wd1: float, nxt1):
+        """For the transition held in `_prev` and R(n+1) = (v1, ω1): U(n), λ°(n+1) (the critic's output), g = ∂J/∂u
+        (eq. (14) + effort) and the critic target [λ_R°(n), λ_z°(n)] (eq. (17)); nothing is updated."""
+        (v, w, vd, wd), z, _, _, ybar_a, u0, u1, u_prev = self._prev
+        eta, ts = self._eta, self._ts
+        (a11, a12, a21, a22), (b11, b12, b21, b22) = self.model.jacobians_floats(v, w)  # eq. (11)
+        A = np.array(((a11, a12), (a21, a22)))
+        B = np.array(((b11, b12), (b21, b22)))
+        if self._predicted:
+            (v1, w1), _, _ = self.model.predict_floats(v, w, u0, u1)
+        e = np.array((v - vd, w - wd))
+        du = np.zeros(2) if u_prev is None else np.array((u0 - u_prev[0], u1 - u_prev[1]))
+        U = 0.25 * float(e @ e) + 0.5 * self._qz * float(z @ z) * self._mem + self._rho_u * float(du @ du)
+        z1 = self._rho * z + e  # z(n+1)
+        if self._pv:  # the critic at the augmented state of n+1
+            x_c = self._inputs(v1, w1, vd1, wd1, nxt1, z1)
+        else:
+            x_c = self._inputs(v1, w1, vd, wd, None, z1)
+        lam_next, _, _ = self.critic.forward(x_c)
+        if not np.isfinite(lam_next).all():
+            raise DivergenceError("critic output lambda(n+1)", [float(q) for q in lam_next])
+        lR = lam_next[:2]
+        g = 2.0 * self._rho_u * du + eta * (B.T @ lR)  # ∂J/∂u, eq. (14) + effort
+        D = ts * self.action.input_jacobian(ybar_a) * self._xs_all[None, :]  # ∂u/∂(unscaled inputs), eq. (6)
+        target = 0.5 * e + eta * (A.T @ lR) + D[:, 0:2].T @ g  # eq. (17)
+        if self._mem:
+            lz = lam_next[2:4]
+            target = target + eta * lz
+            tz = self._qz * z + eta * self._rho * lz + D[:, self._zcol : self._zcol + 2].T @ g
+            target = np.concatenate([target, tz])
+        return U, lam_next, g, target
+
+    def _learn(self, v1: float, w1: float, vd1: float, wd1: float, nxt1) -> None:
+        """One learning step for the transition held in `_prev` (module docstring), R(n+1) = (v1, ω1) measured,
+        R_d(n+1) = (vd1, wd1) and R_d(n+2) = nxt1 known now."""
+        _, _, x, xbar_a, ybar_a, u0, u1, _ = self._prev
+        U, lam_next, g, target = self.signals(v1, w1, vd1, wd1, nxt1)
+        self.last_utility = U
+        dz = self._ts * g
+        lim = self._lim
+        if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
+            dz[0] = 0.0
+        if (u1 >= lim and dz[1] < 0.0) or (u1 <= -lim and dz[1] > 0.0):
+            dz[1] = 0.0
+        act = self.action
+        dW1, dW2 = act.gradients(dz, xbar_a, ybar_a)
+        act.W1 -= self._alpha * dW1
+        act.W2 -= self._alpha * dW2
+        sc = self.shadow_critic
+        lam, xbar_s, ybar_s = sc.forward(x)
+        dW1, dW2 = sc.gradients(lam - target, xbar_s, ybar_s)
+        sc.W1 -= self._beta * dW1
+        sc.W2 -= self._beta * dW2
+        self.n_updates += 1
+        if self.n_updates % self._sync_every == 0:
+            self.critic.copy_weights_from(sc)
+        self.last_lam, self.last_lam_next = lam[:2], lam_next[:2]
+        self.last_lam_target = target[:2]
+        mw = self._max_weight
+        if not (np.abs(target) < mw).all():
+            raise DivergenceError(f"critic target lambda°(n) (limit max_weight={mw})", [float(t) for t in target])
+
+
+def dataclasses_replace_kernel(config: VNCConfig) -> VNCConfig:
+    """`config` for `VNC.__init__`: the DHP kernel's buffers are not this class's (it has its own compiled step)."""
+    import dataclasses
+
+    return dataclasses.replace(config, kernel="reference")

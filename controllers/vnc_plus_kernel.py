@@ -1,0 +1,231 @@
+"""The compiled control step of DHP with preview, memory and effort (`controllers.vnc_plus.DHPPlus`, whose `_learn`
+is the reference: the same equations, tested against this to rounding).
+
+Buffers (float64), beside `controllers.vnc_kernel`'s ``prm`` (the settings and the nominal model's constants):
+
+- ``opt`` (5): ρ (memory_leak), q_z (memory_weight), ρ_u (effort), preview (1.0/0.0), memory (1.0/0.0);
+- ``xs`` (N_IN): the networks' input scales;
+- ``state`` (`N_STATE`): z(n) (2), u(n−1) (2), whether u(n−1) exists — the controller's own memory, which
+  runs whether or not it learns;
+- ``prev`` (`PREV_HEAD` + 1 + J_action): the transition: v, ω, v_d, ω_d, R_d(n+1) (2), u (2), z(n) (2),
+  u(n−1) (2), whether u(n−1) exists; then the action network's ȳ at n;
+- ``diag`` (`N_DIAG`): U(n), λ(n), λ°(n), λ°(n+1) (two components each) and four values of a failure.
+
+Status codes are `controllers.vnc_kernel`'s. Never imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from controllers.adp_kernel import _descend, _forward, _input_jacobian
+from controllers.nominal import discrete_jacobians, predict_next
+from controllers.vnc_kernel import (
+    BAD_LAMBDA_NEXT,
+    BAD_TARGET,
+    BAD_TORQUE,
+    BAD_WEIGHTS,
+    OK,
+    P_A,
+    P_ALPHA,
+    P_B,
+    P_BETA,
+    P_BU,
+    P_BW,
+    P_C,
+    P_CV,
+    P_CW,
+    P_DT,
+    P_ETA,
+    P_LIM,
+    P_MAXW,
+    P_PRED,
+    P_TS,
+    _weights_bad,
+)
+
+N_STATE = 5
+PREV_HEAD = 13
+D_FAIL = 7
+N_DIAG = 11
+
+
+@njit(cache=True)
+def _inputs(x, xs, v, w, vd, wd, nv, nw, z0, z1, pv, mem):
+    """The networks' input vector [v, ω, v_d, ω_d, (R_d(n+1)), (z)] × the scales, into `x`."""
+    x[0], x[1], x[2], x[3] = v * xs[0], w * xs[1], vd * xs[2], wd * xs[3]
+    i = 4
+    if pv:
+        x[4], x[5] = nv * xs[4], nw * xs[5]
+        i = 6
+    if mem:
+        x[i], x[i + 1] = z0 * xs[i], z1 * xs[i + 1]
+
+
+@njit(cache=True)
+def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, opt, xs, prev, diag, v, w, vd, wd, nv, nw, sync):
+    ts, lim, eta = prm[P_TS], prm[P_LIM], prm[P_ETA]
+    a, b, c = prm[P_A], prm[P_B], prm[P_C]
+    rho, qz, rho_u = opt[0], opt[1], opt[2]
+    pv, mem = opt[3] != 0.0, opt[4] != 0.0
+    v0, w0, vd0, wd0, nv0, nw0 = prev[0], prev[1], prev[2], prev[3], prev[4], prev[5]
+    u0, u1, z0, z1, up0, up1, hasup = prev[6], prev[7], prev[8], prev[9], prev[10], prev[11], prev[12]
+    ybar_a = prev[PREV_HEAD:]
+    cv, cw, bu, bw = prm[P_CV], prm[P_CW], prm[P_BU], prm[P_BW]
+    (a11, a12, a21, a22), gamma, (b11, b12, b21, b22) = discrete_jacobians(v0, w0, prm[P_DT], cv, cw, bu, bw)
+    v1, w1 = v, w
+    if prm[P_PRED] != 0.0:
+        v1, w1 = predict_next(v0, w0, u0, u1, gamma, cv, cw, bu, bw)
+    ev, ew = v0 - vd0, w0 - wd0
+    du0, du1 = 0.0, 0.0
+    if hasup != 0.0:
+        du0, du1 = u0 - up0, u1 - up1
+    U = 0.25 * (ev * ev + ew * ew) + rho_u * (du0 * du0 + du1 * du1)
+    if mem:
+        U += 0.5 * qz * (z0 * z0 + z1 * z1)
+    diag[0] = U
+    n_in = xs.shape[0]
+    x_c = np.empty(n_in)
+    zn0, zn1 = rho * z0 + ev, rho * z1 + ew  # z(n+1)
+    if pv:  # the augmented state at n+1
+        _inputs(x_c, xs, v1, w1, vd, wd, nv, nw, zn0, zn1, pv, mem)
+    else:
+        _inputs(x_c, xs, v1, w1, vd0, wd0, 0.0, 0.0, zn0, zn1, pv, mem)
+    ko = Wc2.shape[0]
+    yc = np.empty(Wc2.shape[1])
+    lam_next = np.empty(ko)
+    _forward(Wc1, Wc2, x_c, a, b, c, yc, lam_next)
+    for k in range(ko):
+        if not math.isfinite(lam_next[k]):
+            for q in range(ko):
+                diag[D_FAIL + q] = lam_next[q]
+            return BAD_LAMBDA_NEXT
+    l0, l1 = lam_next[0], lam_next[1]
+    g0 = 2.0 * rho_u * du0 + eta * (b11 * l0 + b21 * l1)  # eq. (14) + effort
+    g1 = 2.0 * rho_u * du1 + eta * (b12 * l0 + b22 * l1)
+    dz = np.empty(2)
+    dz[0], dz[1] = ts * g0, ts * g1
+    if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
+        dz[0] = 0.0
+    if (u1 >= lim and dz[1] < 0.0) or (u1 <= -lim and dz[1] > 0.0):
+        dz[1] = 0.0
+    # eq. (17): ∂u/∂(inputs) from eq. (6) before the action's update, in torque units per unscaled input
+    t = np.empty(ko)
+    t[0] = 0.5 * ev + eta * (a11 * l0 + a21 * l1)
+    t[1] = 0.5 * ew + eta * (a12 * l0 + a22 * l1)
+    for i in range(2):
+        t[i] += (
+            ts
+            * xs[i]
+            * (
+                _input_jacobian(Wa1, Wa2, ybar_a, a, b, c, 0, i) * g0
+                + _input_jacobian(Wa1, Wa2, ybar_a, a, b, c, 1, i) * g1
+            )
+        )
+    if mem:
+        zc = 6 if pv else 4
+        t[0] += eta * lam_next[2]
+        t[1] += eta * lam_next[3]
+        t[2] = qz * z0 + eta * rho * lam_next[2]
+        t[3] = qz * z1 + eta * rho * lam_next[3]
+        for i in range(2):
+            j = zc + i
+            t[2 + i] += (
+                ts
+                * xs[j]
+                * (
+                    _input_jacobian(Wa1, Wa2, ybar_a, a, b, c, 0, j) * g0
+                    + _input_jacobian(Wa1, Wa2, ybar_a, a, b, c, 1, j) * g1
+                )
+            )
+    x = np.empty(n_in)  # the inputs at n
+    _inputs(x, xs, v0, w0, vd0, wd0, nv0, nw0, z0, z1, pv, mem)
+    _descend(Wa1, Wa2, x, ybar_a, dz, a, b, c, prm[P_ALPHA])
+    ys = np.empty(Ws2.shape[1])
+    lam = np.empty(ko)
+    _forward(Ws1, Ws2, x, a, b, c, ys, lam)
+    err = np.empty(ko)
+    for k in range(ko):
+        err[k] = lam[k] - t[k]
+    _descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA])
+    if sync:
+        for j in range(Ws1.shape[0]):
+            for i in range(Ws1.shape[1]):
+                Wc1[j, i] = Ws1[j, i]
+        for k in range(Ws2.shape[0]):
+            for j in range(Ws2.shape[1]):
+                Wc2[k, j] = Ws2[k, j]
+    diag[1], diag[2], diag[3], diag[4], diag[5], diag[6] = lam[0], lam[1], t[0], t[1], l0, l1
+    mw = prm[P_MAXW]
+    for k in range(ko):
+        if not abs(t[k]) < mw:
+            for q in range(ko):
+                diag[D_FAIL + q] = t[q]
+            return BAD_TARGET
+    return OK
+
+
+@njit(cache=True)
+def step(
+    Wa1,
+    Wa2,
+    Ws1,
+    Ws2,
+    Wc1,
+    Wc2,
+    prm,
+    opt,
+    xs,
+    state,
+    prev,
+    diag,
+    out,
+    v,
+    w,
+    vd,
+    wd,
+    nv,
+    nw,
+    learn_prev,
+    learning,
+    sync,
+    check,
+):
+    """One control step (`DHPPlus.act`): the learning step of the transition in `prev` if `learn_prev`, then the
+    action network acts at [R(n), R_d(n), R_d(n+1), z(n)]; the transition is stored with `learning`; z and u(n−1)
+    move on. Flags and status codes as `controllers.vnc_kernel.step`."""
+    if learn_prev:
+        st = _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, opt, xs, prev, diag, v, w, vd, wd, nv, nw, sync)
+        if st != OK:
+            return st
+    ts, lim = prm[P_TS], prm[P_LIM]
+    a, b, c = prm[P_A], prm[P_B], prm[P_C]
+    pv, mem = opt[3] != 0.0, opt[4] != 0.0
+    x = np.empty(xs.shape[0])
+    _inputs(x, xs, v, w, vd, wd, nv, nw, state[0], state[1], pv, mem)
+    yb = np.empty(Wa2.shape[1])
+    zo = np.empty(2)
+    _forward(Wa1, Wa2, x, a, b, c, yb, zo)
+    u0, u1 = ts * zo[0], ts * zo[1]
+    if not (math.isfinite(u0) and math.isfinite(u1)):
+        diag[D_FAIL], diag[D_FAIL + 1] = u0, u1
+        return BAD_TORQUE
+    u0, u1 = min(max(u0, -lim), lim), min(max(u1, -lim), lim)
+    out[0], out[1] = u0, u1
+    if learning:
+        if check and (_weights_bad(Wa1, Wa2, prm[P_MAXW]) or _weights_bad(Ws1, Ws2, prm[P_MAXW])):
+            return BAD_WEIGHTS
+        prev[0], prev[1], prev[2], prev[3], prev[4], prev[5] = v, w, vd, wd, nv, nw
+        prev[6], prev[7], prev[8], prev[9] = u0, u1, state[0], state[1]
+        prev[10], prev[11], prev[12] = state[2], state[3], state[4]
+        for j in range(yb.shape[0]):
+            prev[PREV_HEAD + j] = yb[j]
+    if mem:  # z(n+1) = ρ z(n) + (R(n) − R_d(n))
+        rho = opt[0]
+        state[0] = rho * state[0] + (v - vd)
+        state[1] = rho * state[1] + (w - wd)
+    state[2], state[3], state[4] = u0, u1, 1.0
+    return OK

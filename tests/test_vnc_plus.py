@@ -1,0 +1,233 @@
+"""DHP with preview, memory and effort (controllers/vnc_plus.py): the learning step against finite differences of
+the objectives it descends (eqs. (14) and (17) with the options), the compiled step against the reference, and the
+plumbing (the paper's VNC when every option is off, checkpoints, the drive's preview, bad settings)."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from controllers.adp import make_vnc
+from controllers.nominal import NominalModel
+from controllers.vnc import VNC, DivergenceError, VNCConfig
+from controllers.vnc_plus import DHPPlus
+
+H = 1e-6
+CMDS = np.array([(0.30, -0.10), (0.34, -0.06), (0.37, -0.02), (0.39, 0.01), (0.40, 0.03)])
+MEAS = np.array([(0.28, -0.12), (0.31, -0.09), (0.33, -0.04), (0.36, -0.01)])
+ALL = dict(preview=True, memory=True, effort=2e-3, memory_weight=0.02, memory_scale=0.5, memory_leak=0.9)
+
+
+def _primed(**kw) -> DHPPlus:
+    """A controller that has acted three times (so u(n−1) and z(n) exist), holding the third transition."""
+    cfg = VNCConfig(kernel="reference", init_range=0.5, **{**ALL, **kw})
+    vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(5))
+    assert isinstance(vnc, DHPPlus)
+    vnc.learning = False
+    for n in range(2):
+        vnc.set_preview(CMDS[n + 1 :])
+        vnc.act(MEAS[n], CMDS[n])
+    vnc.learning = True
+    vnc.set_preview(CMDS[3:])
+    u = vnc.act(MEAS[2], CMDS[2])
+    assert np.abs(u).max() < cfg.torque_limit and vnc._prev[7] is not None
+    return vnc
+
+
+def _fd(f, x: np.ndarray) -> np.ndarray:
+    g = np.zeros_like(x)
+    for idx in np.ndindex(x.shape):
+        x0 = x[idx]
+        x[idx] = x0 + H
+        fp = f()
+        x[idx] = x0 - H
+        fm = f()
+        x[idx] = x0
+        g[idx] = (fp - fm) / (2 * H)
+    return g
+
+
+def _parts(vnc: DHPPlus):
+    (v, w, vd, wd), z, x, _, _, u0, u1, u_prev = vnc._prev
+    A, B = (np.array(m).reshape(2, 2) for m in vnc.model.jacobians_floats(v, w))
+    return np.array((v, w)), np.array((vd, wd)), z.copy(), np.array((u0, u1)), np.array(u_prev), A, B
+
+
+def _utility(vnc, R, Rd, z, u, u_prev) -> float:
+    c = vnc.config
+    e = R - Rd
+    return 0.25 * e @ e + 0.5 * c.memory_weight * z @ z * c.memory + c.effort * (u - u_prev) @ (u - u_prev)
+
+
+@pytest.mark.parametrize("kw", [{}, {"memory": False}, {"preview": False}, {"effort": 0.0}])
+def test_action_step_descends_utility_plus_eta_lambda_B_u(kw):
+    """g = ∂/∂u [U(n) + η λ_R°(n+1)ᵀ B̄ u] (effort makes U depend on u), and the action's weight change is
+    −α ∂/∂w of that objective through the network (eqs. (4), (5))."""
+    vnc = _primed(**kw)
+    R, Rd, z, u, u_prev, A, B = _parts(vnc)
+    nxt = (0.41, 0.04)
+    U, lam_next, g, _ = vnc.signals(0.38, 0.0, *CMDS[3], nxt)
+    lR = lam_next[:2]
+    eta = vnc.config.eta
+
+    def objective(uu):
+        return _utility(vnc, R, Rd, z, uu, u_prev) + eta * lR @ (B @ uu)
+
+    uu = u.copy()
+    np.testing.assert_allclose(g, _fd(lambda: objective(uu), uu), rtol=1e-6, atol=1e-10)
+    assert U == pytest.approx(_utility(vnc, R, Rd, z, u, u_prev), rel=1e-12)
+
+    after = copy.deepcopy(vnc)
+    after._learn(0.38, 0.0, *CMDS[3], nxt)
+    x = vnc._prev[2]
+    net = copy.deepcopy(vnc.action)
+
+    def through_weights():
+        zz, _, _ = net.forward(x)
+        return objective(vnc.config.torque_scale * zz)
+
+    for layer in ("W1", "W2"):
+        grad = _fd(through_weights, getattr(net, layer))
+        step = getattr(after.action, layer) - getattr(vnc.action, layer)
+        np.testing.assert_allclose(step, -vnc.config.alpha * grad, rtol=1e-5, atol=1e-10, err_msg=layer)
+
+
+@pytest.mark.parametrize("kw", [{}, {"memory": False}, {"effort": 0.0}, {"preview": False, "memory_leak": 1.0}])
+def test_critic_target_is_the_gradient_of_the_one_step_objective_in_the_augmented_state(kw):
+    """Eq. (17) with the options: λ°(n) = ∂/∂s [U(s, u(s)) + η λ°(n+1)ᵀ s(n+1)] over s = [R, z], with
+    s(n+1) = [Ā R + B̄ u(s), ρ z + (R − R_d)] (Ā, B̄ at the linearisation point) and u(s) the action network."""
+    vnc = _primed(**kw)
+    R, Rd, z, u, u_prev, A, B = _parts(vnc)
+    c = vnc.config
+    nxt_n = vnc._prev[2][4:6] / np.array(c.input_scale[2:4]) if c.preview else None
+    _, lam_next, _, target = vnc.signals(0.38, 0.0, *CMDS[3], (0.41, 0.04))
+
+    def objective(s):
+        RR, zz = s[:2], s[2:]
+        x = vnc._inputs(RR[0], RR[1], Rd[0], Rd[1], nxt_n, zz)
+        uu = c.torque_scale * vnc.action.forward(x)[0]
+        nxt_state = A @ RR + B @ uu
+        val = _utility(vnc, RR, Rd, zz, uu, u_prev) + c.eta * lam_next[:2] @ nxt_state
+        if c.memory:
+            val += c.eta * lam_next[2:4] @ (c.memory_leak * zz + (RR - Rd))
+        return val
+
+    s = np.concatenate([R, z])
+    grad = _fd(lambda: objective(s), s)
+    np.testing.assert_allclose(target, grad[: len(target)], rtol=1e-6, atol=1e-10)
+    assert len(target) == (4 if c.memory else 2)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"preview": True},
+        {"memory": True},
+        {"effort": 1e-4},
+        {"preview": True, "memory": True, "effort": 1e-5},
+        {"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.0, 2.0, 1.0)},
+    ],
+)
+def test_compiled_step_matches_the_reference_over_training(kw):
+    from wmr_sim import commands as cmd
+    from wmr_sim.episodes import run_velocity_episode
+    from wmr_sim.nominal_plant import NominalPlant
+
+    out = {}
+    for kernel in ("compiled", "reference"):
+        vnc = make_vnc(VNCConfig(kernel=kernel, **kw), model=NominalModel(), rng=np.random.default_rng(2))
+        plant = NominalPlant()
+        eps = [run_velocity_episode(plant, vnc, cmd.supervised_drive()).torque for _ in range(3)]
+        out[kernel] = (eps, vnc.state_dict(), vnc.last_lam_target, vnc.z, vnc.n_updates)
+    assert out["compiled"][4] == out["reference"][4] > 2900
+    for a, b in zip(out["compiled"][0], out["reference"][0], strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9)
+    for key, val in out["reference"][1].items():
+        np.testing.assert_allclose(out["compiled"][1][key], val, rtol=1e-8, atol=1e-9, err_msg=key)
+    np.testing.assert_allclose(out["compiled"][2], out["reference"][2], rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(out["compiled"][3], out["reference"][3], rtol=1e-8, atol=1e-9)
+
+
+def test_every_option_off_is_the_papers_vnc():
+    vnc = make_vnc(VNCConfig(), model=NominalModel(), rng=np.random.default_rng(0))
+    assert type(vnc) is VNC and not VNCConfig().has_options
+    plus = make_vnc(VNCConfig(preview=True, memory=True), model=NominalModel(), rng=np.random.default_rng(0))
+    assert plus.action.W1.shape == (10, 1 + 8) and plus.critic.W2.shape == (4, 11)
+
+
+def test_memory_integrates_the_error_whether_or_not_it_learns():
+    vnc = make_vnc(
+        VNCConfig(memory=True, memory_leak=0.5, learning=False), model=NominalModel(), rng=np.random.default_rng(0)
+    )
+    vnc.act((0.1, 0.0), (0.3, 0.2))
+    vnc.act((0.2, 0.1), (0.3, 0.2))
+    np.testing.assert_allclose(vnc.z, 0.5 * np.array((-0.2, -0.2)) + np.array((-0.1, -0.1)))
+    vnc.reset()
+    np.testing.assert_array_equal(vnc.z, 0.0)
+
+
+def test_divergence_is_reported_alike_by_both_steps():
+    from wmr_sim import commands as cmd
+    from wmr_sim.episodes import run_velocity_episode
+    from wmr_sim.nominal_plant import NominalPlant
+
+    errs = {}
+    for kernel in ("compiled", "reference"):
+        cfg = VNCConfig(kernel=kernel, preview=True, memory=True, beta=5.0)
+        vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(2))
+        with pytest.raises(DivergenceError) as exc:
+            for _ in range(20):
+                run_velocity_episode(NominalPlant(), vnc, cmd.supervised_drive())
+        errs[kernel] = (exc.value.quantity, vnc.n_updates)
+    assert errs["compiled"] == errs["reference"]
+
+
+@pytest.mark.parametrize(
+    "kw, needle",
+    [
+        ({"preview": True, "design": "hdp"}, "design 'dhp' only"),
+        ({"memory": "yes"}, "VNCConfig.memory"),
+        ({"memory_leak": 1.5}, "memory_leak"),
+        ({"effort": -1.0}, "effort"),
+        ({"memory_scale": 0.0}, "memory_scale"),
+    ],
+)
+def test_bad_option_settings_name_the_field(kw, needle):
+    with pytest.raises(ValueError, match=needle):
+        VNCConfig(**kw)
+
+
+def test_a_checkpoint_brings_its_options_and_the_drive_passes_the_pncs_preview(tmp_path):
+    """A run trained with preview and memory loads as such whatever the settings say (its networks' inputs depend on
+    them), and in autonomous drive the VNC is given the PNC's dummy output R_d(n+1) before each step."""
+    import dataclasses
+
+    from wmr_sim.experiments import load_trained, train
+    from wmr_sim.recording import RerunSink
+    from wmr_sim.settings import Settings, build
+
+    s = build({"train": {"cycles": 4, "plant": "nominal"}, "vnc": {"preview": True, "memory": True}})
+    train(s, tmp_path / "r", progress=False, sink=RerunSink("off"))
+    vnc = load_trained(tmp_path / "r", dataclasses.replace(Settings(), train=s.train))
+    assert isinstance(vnc, DHPPlus) and vnc.config.preview and vnc.config.memory
+
+    from controllers.pnc import PNC
+    from wmr_sim.episodes import run_drive_episode
+    from wmr_sim.experiments import load_inverse_model, make_plant
+    from controllers.planner import Planner, PlannerConfig
+
+    seen = []
+    orig = vnc.set_preview
+
+    def spy(c):
+        seen.append(np.array(c, dtype=float).reshape(-1, 2))
+        orig(c)
+
+    vnc.set_preview = spy
+    pnc = PNC(load_inverse_model(tmp_path / "r", s))
+    plant = make_plant(s)
+    planner = Planner(np.array([[0.0, 0.0], [3.0, 0.0]]), PlannerConfig(), dt=plant.dt)
+    ep = run_drive_episode(plant, vnc, pnc, planner, start=(0.0, 0.0, 0.0), time_limit_s=1.0)
+    assert len(seen) == len(ep.R_d) > 10
+    assert all(p.shape == (1, 2) and np.isfinite(p).all() for p in seen)
+    assert not all(np.allclose(p[0], rd) for p, rd in zip(seen, ep.R_d, strict=True))  # not R_d(n) held
