@@ -211,10 +211,10 @@ def test_a_checkpoint_brings_its_options_and_the_drive_passes_the_pncs_preview(t
     vnc = load_trained(tmp_path / "r", dataclasses.replace(Settings(), train=s.train))
     assert isinstance(vnc, DHPPlus) and vnc.config.preview and vnc.config.memory
 
+    from controllers.planner import Planner, PlannerConfig
     from controllers.pnc import PNC
     from wmr_sim.episodes import run_drive_episode
     from wmr_sim.experiments import load_inverse_model, make_plant
-    from controllers.planner import Planner, PlannerConfig
 
     seen = []
     orig = vnc.set_preview
