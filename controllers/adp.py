@@ -426,14 +426,15 @@ def make_vnc(config: VNCConfig, *, model: NominalModel, rng: np.random.Generator
 
 TUNED: dict[str, dict] = {
     "dhp": {"alpha": 0.8, "beta": 0.1},
-    "hdp": {"alpha": 0.01, "beta": 0.1},
+    "hdp": {"alpha": 0.001, "beta": 0.1},
     "gdhp": {"alpha": 0.8, "beta": 0.1},
     "adhdp": {"alpha": 0.0001, "beta": 0.01, "excitation": 1.0},
-    "idhp": {"alpha": 0.8, "beta": 0.1, "excitation": 1.0},
+    "idhp": {"alpha": 0.3, "beta": 0.01, "excitation": 1.0},
 }
 """Each design's learning rates as `benchmarks/design_grid.py` chose them (α × β, 100 eq. (27) cycles on MuJoCo,
-seed 0; scores in the README), for `wmr compare --designs`. The same rule for DHP picks β 0.1 over its default
-0.01 (score 4.31 against 4.64); `VNCConfig`'s defaults — what `wmr train` uses — stay the paper-tested ones."""
+seeds 0–2, the lowest mean score among the points where no seed diverged; scores in the README), for
+`wmr compare --designs` and the designs of a sweep. The same rule for DHP picks β 0.1 over its default 0.01 (mean
+score 4.34 against 4.66); `VNCConfig`'s defaults — what `wmr train` uses — stay the paper-tested ones."""
 
 
 def tuned_config(base: VNCConfig, design: str) -> VNCConfig:

@@ -241,7 +241,7 @@ def test_designs_are_controllers_of_a_sweep_trained_once_per_seed(tmp_path):
 name = "designs"
 controllers = ["dhp", "idhp", "gdhp"]
 experiments = ["eq28"]
-seeds = [3]
+seeds = [0]
 train_cycles = 4
 
 [[axis]]
@@ -255,9 +255,9 @@ values = [1.0, 1.3]
     summary = sweep.run_sweep(spec, tmp_path / "s", workers=1, progress=False)
     assert summary["sweep.cells"] == 6 and summary["sweep.failed_cells"] == 0
     for design in ("idhp", "gdhp"):
-        _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / design / "seed3")
+        _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / design / "seed0")
         assert meta["vnc"]["design"] == design and meta["vnc"]["alpha"] == TUNED[design]["alpha"]
-    _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / "seed3")
+    _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / "seed0")
     assert meta["vnc"]["design"] == "dhp"
     by = {(r["controller"], r["value"]): r for r in _rows(tmp_path / "s")}
     assert by[("idhp", 1.0)]["rms_v"] == by[("idhp", 1.3)]["rms_v"]  # no Table-1 parameter inside IDHP

@@ -63,13 +63,13 @@ def _run_job(task: dict) -> dict:
 
     d = Path(task["dir"])
     settings = build(task["settings"])
-    if (d / JOB_FILE).is_file():
+    if (d / JOB_FILE).is_file() and runs.trained_with(d, task["settings"]):  # settings changed: train again
         done = json.loads((d / JOB_FILE).read_text())
         if not done.get("diverged") and DRIVE not in done:  # a job from before the drive was measured: add it
             done[DRIVE] = _drive(load_trained(d, _quiet(settings)), _quiet(settings), make_plant(settings))
             runs.write_json(d / JOB_FILE, done)
         return {**done, "reused": True}
-    if d.exists():  # an interrupted job: train it again from scratch
+    if d.exists():  # an interrupted job, or one made with other settings: train it again from scratch
         import shutil
 
         shutil.rmtree(d)

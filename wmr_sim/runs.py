@@ -169,3 +169,20 @@ def restore_progress(arrays: dict[str, np.ndarray]):
         drives.append((arrays[f"drive{i}.poses"], arrays[f"drive{i}.commands"]))
         i += 1
     return rms_v, rms_w, kept, drives
+
+
+def trained_with(run_dir: str | Path, settings_dict: dict) -> bool:
+    """Whether the training run in `run_dir` was made with these settings (its config.toml, as `wmr train` writes
+    it): what a resumed study checks before it reuses a run, since the code's defaults (a design's tuned rates,
+    say) may have changed since."""
+    import tomllib
+
+    from wmr_sim.settings import ConfigError, build
+
+    try:
+        return (
+            build(tomllib.loads((Path(run_dir) / "config.toml").read_text())).to_dict()
+            == build(settings_dict).to_dict()
+        )
+    except (OSError, ValueError, ConfigError, tomllib.TOMLDecodeError):
+        return False

@@ -62,7 +62,7 @@ def pretrain(settings_dict: dict, out_dir: str, progress: bool = False) -> dict:
 
     out = Path(out_dir)
     done = out / "metrics.json"
-    if done.is_file() and _same_settings(out / "config.toml", settings_dict):
+    if done.is_file() and runs.trained_with(out, settings_dict):
         m = json.loads(done.read_text())
         if m.get("train.cycles_done") == settings_dict["train"]["cycles"]:
             return {"ok": True, "reused": True}
@@ -79,16 +79,6 @@ def pretrain(settings_dict: dict, out_dir: str, progress: bool = False) -> dict:
     except Exception as exc:  # a diverged training fails the cells that need it, not the sweep
         return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
     return {"ok": True, "reused": False, "wall_s": m.get("timing.train_wall_s")}
-
-
-def _same_settings(config_file: Path, settings_dict: dict) -> bool:
-    """Whether a training run was made with these settings (a design's tuned rates may have changed since)."""
-    import tomllib
-
-    try:
-        return build(tomllib.loads(config_file.read_text())).to_dict() == build(settings_dict).to_dict()
-    except (OSError, ValueError, ConfigError):
-        return False
 
 
 def tune_classic(settings_dict: dict, kind: str, tuning: str = "grid") -> dict:

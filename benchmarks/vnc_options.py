@@ -1,0 +1,107 @@
+"""How the VNC's options (preview, memory, effort; `controllers.vnc_plus`) were chosen for configs/dhp-plus.toml:
+.venv/bin/python benchmarks/vnc_options.py [CYCLES] [SEED,...] [VARIANT,...] [WORKERS]
+
+Each variant trains every seed for CYCLES (500) eq. (27) cycles on MuJoCo as `wmr train` does, then is tested as
+`wmr compare` tests DHP (learning on): eq. (27) RMS v, ω of the last training cycle, eq. (28) total and settled RMS
+and torque rate, and eq. (28) with the 256-count encoder of the atlas' sensing axis. Prints a line per variant
+and seed and the means; writes runs/vnc_options.json. The targets (issue 16): eq. (27) RMS v ≤ 0.002 m/s and
+ω ≤ 0.007 rad/s; eq. (28) settled v, ω ≤ 0.001 with a torque rate no higher than PI's.
+"""
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+VARIANTS: dict[str, dict] = {
+    "dhp": {},
+    "preview": {"preview": True},
+    "preview_a1.6": {"preview": True, "alpha": 1.6},
+    "memory": {"memory": True},
+    "effort": {"effort": 1e-5},
+    "preview_memory": {"preview": True, "memory": True},
+    "preview_memory_a1.6": {"preview": True, "memory": True, "alpha": 1.6},
+    "preview_memory_effort": {"preview": True, "memory": True, "effort": 1e-5},
+}
+
+
+def run(task: dict) -> dict:
+    import dataclasses
+
+    from controllers.vnc import DivergenceError
+    from wmr_sim import commands as cmd
+    from wmr_sim.compare import velocity_row
+    from wmr_sim.episodes import PlantFault, run_velocity_episode
+    from wmr_sim.experiments import clone_vnc, make_plant, make_vnc
+    from wmr_sim.settings import Settings
+
+    s = Settings()
+    s = dataclasses.replace(s, vnc=dataclasses.replace(s.vnc, **VARIANTS[task["variant"]]))
+    plant = make_plant(s)
+    vnc = make_vnc(s, seed=task["seed"])
+    eq27 = cmd.supervised_drive()
+    t0 = time.perf_counter()
+    out = dict(task)
+    try:
+        for _ in range(task["cycles"]):
+            ep = run_velocity_episode(plant, vnc, eq27)
+        out["eq27_rms_v"], out["eq27_rms_w"] = (float(x) for x in ep.rms)
+    except (DivergenceError, PlantFault) as exc:
+        return {**out, "diverged": str(exc)[:200], "wall_s": time.perf_counter() - t0}
+    row = velocity_row(plant, clone_vnc(vnc, learning=True), cmd.PATTERNS["eq28"](), "encoder")
+    for k in ("rms_v", "rms_w", "rms_v_settled", "rms_w_settled", "torque_rate_rms"):
+        out[f"eq28_{k}"] = row[k]
+    coarse = make_plant(dataclasses.replace(s, plant=dataclasses.replace(s.plant, encoder_resolution=256)))
+    row = velocity_row(coarse, clone_vnc(vnc, learning=True), cmd.PATTERNS["eq28"](), "encoder")
+    out["eq28_256_rms_v_settled"], out["eq28_256_rms_w_settled"] = row["rms_v_settled"], row["rms_w_settled"]
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def main() -> None:
+    from wmr_sim.pool import run_tasks
+
+    cycles = int(sys.argv[1]) if len(sys.argv) > 1 else 500
+    seeds = [int(x) for x in sys.argv[2].split(",")] if len(sys.argv) > 2 else [0, 1, 2]
+    names = sys.argv[3].split(",") if len(sys.argv) > 3 else list(VARIANTS)
+    workers = int(sys.argv[4]) if len(sys.argv) > 4 else 2
+    tasks = [dict(variant=v, seed=s, cycles=cycles) for v in names for s in seeds]
+    rows: list[dict] = []
+
+    def done(r):
+        rows.append(r)
+        if "diverged" in r:
+            return f"{r['variant']} seed {r['seed']}: DIVERGED {r['diverged'][:80]}"
+        return (
+            f"{r['variant']} seed {r['seed']}: eq27 {r['eq27_rms_v']:.4f}/{r['eq27_rms_w']:.4f} eq28 settled "
+            f"{r['eq28_rms_v_settled']:.4f}/{r['eq28_rms_w_settled']:.4f} rate {r['eq28_torque_rate_rms']:.2f} "
+            f"256: {r['eq28_256_rms_v_settled']:.4f}/{r['eq28_256_rms_w_settled']:.4f}"
+        )
+
+    run_tasks(run, tasks, workers, done, tag="options")
+    keys = [k for k in rows[0] if k.startswith("eq")] if rows else []
+    summary = {}
+    for v in names:
+        ok = [r for r in rows if r["variant"] == v and "diverged" not in r]
+        summary[v] = {"diverged": sum(1 for r in rows if r["variant"] == v and "diverged" in r)}
+        for k in keys:
+            vals = [r[k] for r in ok if k in r]
+            summary[v][k] = float(np.mean(vals)) if vals else float("nan")
+        s = summary[v]
+        print(
+            f"{v:24s} diverged {s['diverged']}/{len(seeds)}  eq27 {s.get('eq27_rms_v', np.nan):.4f}/"
+            f"{s.get('eq27_rms_w', np.nan):.4f}  eq28 {s.get('eq28_rms_v', np.nan):.4f}/{s.get('eq28_rms_w', np.nan):.4f}"
+            f" settled {s.get('eq28_rms_v_settled', np.nan):.4f}/{s.get('eq28_rms_w_settled', np.nan):.4f}  rate "
+            f"{s.get('eq28_torque_rate_rms', np.nan):.2f}  256-count settled {s.get('eq28_256_rms_v_settled', np.nan):.4f}/"
+            f"{s.get('eq28_256_rms_w_settled', np.nan):.4f}"
+        )
+    Path("runs").mkdir(exist_ok=True)
+    Path("runs/vnc_options.json").write_text(
+        json.dumps({"cycles": cycles, "seeds": seeds, "rows": rows, "summary": summary}, indent=1)
+    )
+
+
+if __name__ == "__main__":
+    main()
