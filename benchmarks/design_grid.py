@@ -43,15 +43,15 @@ def run_point(task: dict) -> dict:
     cfg = VNCConfig(design=d, alpha=task["alpha"], beta=task["beta"], excitation=EXCITATION.get(d, 0.0))
     plant = make_plant(Settings())
     vnc = make_vnc(cfg, model=NominalModel(dt=plant.dt), rng=np.random.default_rng(task["seed"]))
-    scores, t0, cycle = [], time.perf_counter(), 0
+    scores, t0 = [], time.perf_counter()
     try:
-        for cycle in range(task["cycles"]):
+        for _ in range(task["cycles"]):
             ev, ew = run_velocity_episode(plant, vnc, eq27).rms
             scores.append(ev / fv + ew / fw if np.isfinite(ev + ew) else float("inf"))
         score = float(np.mean(scores[-10:]))
     except (DivergenceError, PlantFault):
         score = float("inf")
-    return dict(task, score=score, last_cycle=cycle + 1, wall_s=time.perf_counter() - t0)
+    return dict(task, score=score, cycles_run=len(scores), wall_s=time.perf_counter() - t0)
 
 
 def choose(points: list[dict]) -> dict:

@@ -90,12 +90,12 @@ def main() -> None:
             vals = [r[k] for r in ok if k in r]
             summary[v][k] = float(np.mean(vals)) if vals else float("nan")
         s = summary[v]
+        g = lambda k: s.get(k, np.nan)  # noqa: E731
         print(
-            f"{v:24s} diverged {s['diverged']}/{len(seeds)}  eq27 {s.get('eq27_rms_v', np.nan):.4f}/"
-            f"{s.get('eq27_rms_w', np.nan):.4f}  eq28 {s.get('eq28_rms_v', np.nan):.4f}/{s.get('eq28_rms_w', np.nan):.4f}"
-            f" settled {s.get('eq28_rms_v_settled', np.nan):.4f}/{s.get('eq28_rms_w_settled', np.nan):.4f}  rate "
-            f"{s.get('eq28_torque_rate_rms', np.nan):.2f}  256-count settled {s.get('eq28_256_rms_v_settled', np.nan):.4f}/"
-            f"{s.get('eq28_256_rms_w_settled', np.nan):.4f}"
+            f"{v:24s} diverged {s['diverged']}/{len(seeds)}  eq27 {g('eq27_rms_v'):.4f}/{g('eq27_rms_w'):.4f}  "
+            f"eq28 {g('eq28_rms_v'):.4f}/{g('eq28_rms_w'):.4f} settled {g('eq28_rms_v_settled'):.4f}/"
+            f"{g('eq28_rms_w_settled'):.4f}  rate {g('eq28_torque_rate_rms'):.2f}  256-count settled "
+            f"{g('eq28_256_rms_v_settled'):.4f}/{g('eq28_256_rms_w_settled'):.4f}"
         )
     Path("runs").mkdir(exist_ok=True)
     Path("runs/vnc_options.json").write_text(
