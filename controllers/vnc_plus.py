@@ -37,6 +37,16 @@ from controllers.nominal import NominalModel
 from controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig
 
 
+VARIANTS: dict[str, dict] = {
+    "preview": {"preview": True},
+    "memory": {"memory": True},
+    "effort": {"effort": 1e-5},
+    "plus": {"preview": True, "memory": True},
+}
+"""Named option sets (`wmr compare` rows ``dhp_<name>``, `compare.dhp_variants`); "plus" is configs/dhp-plus.toml's
+(benchmarks/vnc_options.py)."""
+
+
 class DHPPlus(VNC):
     """DHP with the options `VNCConfig.preview`, `memory`, `effort` (module docstring)."""
 

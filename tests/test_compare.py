@@ -39,8 +39,8 @@ def test_quick_compare_writes_every_key(run):
     assert best in ("pi", "computed_torque")
     missing = []
     for exp in VELOCITY_EXPERIMENTS:
-        for ctrl in ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc", "mpc_preview", "sac", "ppo"):
-            learned = ctrl in ("dhp", "dhp_frozen", "sac", "ppo")
+        for ctrl in ("dhp", "dhp_frozen", "dhp_plus", "pi", "computed_torque", "lqr", "mpc", "mpc_preview", "sac", "ppo"):
+            learned = ctrl in ("dhp", "dhp_frozen", "dhp_plus", "sac", "ppo")
             keys = list(VELOCITY_METRICS) + (list(LEARNED_METRICS) if learned else [])
             missing += [f"comparison.{exp}.{ctrl}.{k}" for k in keys if f"comparison.{exp}.{ctrl}.{k}" not in m]
     for exp in DRIVE_EXPERIMENTS:
@@ -58,6 +58,7 @@ def test_quick_compare_writes_every_key(run):
     assert m["comparison.eq28.sac.training_steps"] == 300
     assert m["comparison.eq28.ppo.training_steps"] == 300
     assert m["comparison.eq28.dhp.training_steps"] == 5 * 1000
+    assert m["comparison.eq28.dhp_plus.training_steps"] == 5 * 1000  # the VNC's options, trained as DHP
     for ctrl in ("pi", "computed_torque"):
         assert math.isfinite(m[f"comparison.eq28.{ctrl}.rms_v"])
         assert m[f"comparison.eq28.{ctrl}.peak_torque_nm"] <= 40.0 + 1e-9
@@ -80,6 +81,7 @@ def test_quick_compare_writes_the_report_and_a_figure_per_experiment(run):
     assert (out / "sac" / "actor_seed0.npz").is_file()
     assert (out / "ppo" / "actor_seed0.npz").is_file()
     assert (out / "dhp" / "checkpoint" / "vnc.npz").is_file()
+    assert (out / "dhp_plus" / "checkpoint" / "vnc.npz").is_file() and "| dhp_plus |" in text
 
 
 def test_levels_and_torque_rate():
@@ -95,4 +97,6 @@ def test_bad_compare_settings_exit_2(tmp_path, capsys):
     assert main(["compare", "--sac-steps", "-1", "--out", str(tmp_path / "x"), "--quiet"]) == 2
     assert "compare.sac_steps" in capsys.readouterr().err
     assert main(["compare", "--workers", "-3", "--out", str(tmp_path / "y"), "--quiet"]) == 2
+    assert main(["compare", "--dhp-variants", "preview,foresight", "--out", str(tmp_path / "z"), "--quiet"]) == 2
+    assert "compare.dhp_variants" in capsys.readouterr().err and not (tmp_path / "z").exists()
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()

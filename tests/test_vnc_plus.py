@@ -231,3 +231,18 @@ def test_a_checkpoint_brings_its_options_and_the_drive_passes_the_pncs_preview(t
     assert len(seen) == len(ep.R_d) > 10
     assert all(p.shape == (1, 2) and np.isfinite(p).all() for p in seen)
     assert not all(np.allclose(p[0], rd) for p, rd in zip(seen, ep.R_d, strict=True))  # not R_d(n) held
+
+
+def test_the_dhp_plus_settings_file_is_the_plus_variant():
+    """configs/dhp-plus.toml (what `wmr train --config configs/dhp-plus.toml` trains) and the `wmr compare` row
+    dhp_plus are the same option set."""
+    import dataclasses
+    import tomllib
+    from pathlib import Path
+
+    from controllers.vnc_plus import VARIANTS
+    from wmr_sim.settings import Settings, build
+
+    text = (Path(__file__).resolve().parent.parent / "configs" / "dhp-plus.toml").read_text()
+    got = build(tomllib.loads(text)).vnc
+    assert got == dataclasses.replace(Settings().vnc, **VARIANTS["plus"]) and got.has_options

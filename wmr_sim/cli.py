@@ -154,6 +154,8 @@ def _settings(args, *, base_file: Path | None = None):
             "ppo_setup",
         )
     }
+    if getattr(args, "dhp_variants", None) is not None:  # "preview,memory" → a list; "" → none
+        cli_compare["dhp_variants"] = [v for v in args.dhp_variants.split(",") if v]
     sections = (
         ("train", cli_train),
         ("vnc", cli_vnc),

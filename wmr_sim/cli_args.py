@@ -174,6 +174,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--ppo-steps", type=int, dest="ppo_steps", help="PPO steps per seed (default 150000; 0: no PPO)")
     c.add_argument("--ppo-seeds", type=int, dest="ppo_seeds", help="PPO seeds (default 3)")
     c.add_argument("--ppo-setup", choices=("tuned", "defaults"), dest="ppo_setup", help="PPO setup (default tuned)")
+    c.add_argument(
+        "--dhp-variants",
+        dest="dhp_variants",
+        metavar="LIST",
+        help="the VNC's options trained beside DHP, rows dhp_<name> (preview,memory,effort,plus; default plus; '' none)",
+    )
     c.add_argument("--workers", type=int, help="processes for the SAC and PPO seeds (default: one per core)")
     c.add_argument(
         "--designs",

@@ -3,6 +3,8 @@
 Velocity loops (measurements and (v_d, ω_d) in, wheel torques out) × the velocity tests:
 
 - ``dhp``: the trained VNC, learning on (as in the paper's tests); ``dhp_frozen``: its weights frozen;
+- ``dhp_<variant>``: the VNC with its options (`controllers.vnc_plus.VARIANTS`, `compare.dhp_variants`), each
+  trained as DHP is, learning on;
 - ``pi`` and ``computed_torque`` (`controllers.baselines`), each tuned automatically on eq. (27) only
   (`wmr_sim.classic.tune_velocity_baseline`);
 - ``lqr``, ``mpc``, ``mpc_preview``: the model-based loops on the controllers' nominal model
@@ -211,10 +213,12 @@ def run_comparison(
     ppo_steps: int = 0,
     quick: bool = False,
     progress: bool = True,
+    variants: dict | None = None,
 ) -> tuple[dict, dict]:
     """Run every controller × experiment; returns (metrics ``comparison.*``, details for the report).
     `sac_path_steps` > 0 trains SAC on `WMR-Path-v0` and adds it as a posture controller ("sac") to the paths;
-    `ppo_steps` > 0 adds PPO beside SAC on the velocity tests."""
+    `ppo_steps` > 0 adds PPO beside SAC on the velocity tests; `variants` (name → (trained VNC, its training's
+    metrics)) adds the VNC's options (`controllers.vnc_plus.VARIANTS`) as rows ``dhp_<name>``, learning on."""
     from wmr_sim.classic import classic_loop, model_based_loop, tune_velocity_baseline
     from wmr_sim.experiments import clone_vnc, make_plant, run_drive
 
@@ -230,6 +234,15 @@ def run_comparison(
         "dhp": lambda: clone_vnc(vnc, learning=True),
         "dhp_frozen": lambda: clone_vnc(vnc, learning=False),
     }
+    learned = {"dhp": (dhp_steps, dhp_wall), "dhp_frozen": (dhp_steps, dhp_wall)}
+    histories = {"dhp": dhp_history(train_metrics, steps_per_cycle)}
+    for vname, (vvnc, vmetrics) in (variants or {}).items():
+        loops[f"dhp_{vname}"] = lambda v=vvnc: clone_vnc(v, learning=True)
+        learned[f"dhp_{vname}"] = (
+            len(vmetrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle,
+            float(vmetrics.get("timing.train_wall_s", float("nan"))),
+        )
+        histories[f"dhp_{vname}"] = dhp_history(vmetrics, steps_per_cycle)
     scores = {}
     for kind in CLASSIC:
         t0 = time.perf_counter()
@@ -263,11 +276,10 @@ def run_comparison(
             table[exp][name] = velocity_row(plant, make(), commands, feedback, settings.constraints)
             # the wall per control step, plant and loop together (the plant alone: `wmr bench`)
             table[exp][name]["us_per_step"] = (time.perf_counter() - t0) / len(commands) * 1e6
-            if name.startswith("dhp"):
-                table[exp][name].update(training_steps=dhp_steps, training_wall_s=dhp_wall)
+            if name in learned:
+                table[exp][name].update(training_steps=learned[name][0], training_wall_s=learned[name][1])
         log("compare", f"{exp}: " + ", ".join(f"{n} v {r['rms_v']:.4f}" for n, r in table[exp].items()), progress)
 
-    histories = {"dhp": dhp_history(train_metrics, steps_per_cycle)}
     for algo, steps in (("sac", sac_steps), ("ppo", ppo_steps)):
         if steps <= 0:
             continue
@@ -394,6 +406,14 @@ def compare(
         train_metrics = json.loads(mfile.read_text()) if mfile.is_file() else {}
     vnc = load_trained(checkpoint, settings)
     inverse = load_inverse_model(checkpoint, settings)
+    variants = {}
+    for name in settings.compare.dhp_variants:  # the VNC's options, each trained as DHP was
+        from controllers.vnc_plus import VARIANTS
+
+        vs = dataclasses.replace(settings, vnc=dataclasses.replace(settings.vnc, **VARIANTS[name]))
+        log("compare", f"training DHP with {name} ({VARIANTS[name]}) → {out / f'dhp_{name}'}", progress)
+        vm = train(vs, out / f"dhp_{name}", progress=progress, sink=sink)
+        variants[name] = (load_trained(out / f"dhp_{name}", vs), vm)
     metrics, details = run_comparison(
         settings,
         vnc,
@@ -405,6 +425,7 @@ def compare(
         ppo_steps=ppo_steps,
         quick=quick,
         progress=progress,
+        variants=variants,
     )
     metrics["timing.compare_wall_s"] = time.perf_counter() - t0
     runs.write_json(out / "metrics.json", metrics)

@@ -154,6 +154,9 @@ class CompareSettings:
     """`wmr_sim.rl_baseline.PPO_TUNED` (the same documented ladder as SAC's) or stable-baselines3's defaults."""
     ppo_eval_every: int = 10000
     """Steps between PPO's eq. (27) evaluations."""
+    dhp_variants: tuple[str, ...] = ("plus",)
+    """The VNC's options trained and compared beside DHP, rows ``dhp_<name>`` (`controllers.vnc_plus.VARIANTS`:
+    "preview", "memory", "effort", "plus" — configs/dhp-plus.toml); () leaves them out."""
 
     def __post_init__(self) -> None:
         _int_range("compare.sac_steps", self.sac_steps, 0, 100_000_000)
@@ -167,6 +170,11 @@ class CompareSettings:
         for name in ("sac_setup", "ppo_setup"):
             if getattr(self, name) not in SAC_SETUPS:
                 raise ConfigError(f"compare.{name} must be one of {list(SAC_SETUPS)}, got {getattr(self, name)!r}")
+        from controllers.vnc_plus import VARIANTS
+
+        for name in self.dhp_variants:
+            if name not in VARIANTS:
+                raise ConfigError(f"compare.dhp_variants: unknown variant {name!r}; choose from {list(VARIANTS)}")
         if not self.levels or not all(isinstance(x, int | float) and math.isfinite(x) and x > 0 for x in self.levels):
             raise ConfigError(f"compare.levels must be positive numbers [m/s], got {self.levels!r}")
 
@@ -258,6 +266,10 @@ def _coerce(section: str, cls, key: str, value):
     if get_origin(hint) is tuple:
         if not isinstance(value, list | tuple):
             raise ConfigError(f"{where} must be a list, got {value!r}")
+        if get_args(hint)[:1] == (str,):
+            if not all(isinstance(v, str) for v in value):
+                raise ConfigError(f"{where} must be a list of strings, got {value!r}")
+            return tuple(value)
         return tuple(_coerce_number(where, v) for v in value)
     return value
 
