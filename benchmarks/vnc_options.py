@@ -4,7 +4,7 @@
 Each variant trains every seed for CYCLES (500) eq. (27) cycles on MuJoCo as `wmr train` does, then is tested as
 `wmr compare` tests DHP (learning on): eq. (27) RMS v, ω of the last training cycle, eq. (28) total and settled RMS
 and torque rate, and eq. (28) with the 256-count encoder of the atlas' sensing axis. Prints a line per variant
-and seed and the means; writes runs/vnc_options.json. The targets (issue 16): eq. (27) RMS v ≤ 0.002 m/s and
+and seed and the means; writes runs/vnc_options_<variants>.json. The targets (issue 16): eq. (27) RMS v ≤ 0.002 m/s and
 ω ≤ 0.007 rad/s; eq. (28) settled v, ω ≤ 0.001 with a torque rate no higher than PI's.
 """
 
@@ -24,6 +24,11 @@ VARIANTS: dict[str, dict] = {
     "preview_memory": {"preview": True, "memory": True},
     "preview_memory_a1.6": {"preview": True, "memory": True, "alpha": 1.6},
     "preview_memory_effort": {"preview": True, "memory": True, "effort": 1e-5},
+    "pm_a1.6": {"preview": True, "memory": True, "alpha": 1.6},
+    "pm_xs2.5": {"preview": True, "memory": True, "input_scale": (2.5, 1.0, 2.5, 1.0)},
+    "pm_e3e-5": {"preview": True, "memory": True, "effort": 3e-5},
+    "pm_e1e-4": {"preview": True, "memory": True, "effort": 1e-4},
+    "pm_a1.6_e3e-5": {"preview": True, "memory": True, "alpha": 1.6, "effort": 3e-5},
 }
 
 
@@ -98,7 +103,7 @@ def main() -> None:
             f"{g('eq28_256_rms_v_settled'):.4f}/{g('eq28_256_rms_w_settled'):.4f}"
         )
     Path("runs").mkdir(exist_ok=True)
-    Path("runs/vnc_options.json").write_text(
+    Path(f"runs/vnc_options_{'_'.join(names)}.json").write_text(
         json.dumps({"cycles": cycles, "seeds": seeds, "rows": rows, "summary": summary}, indent=1)
     )
 

@@ -39,7 +39,18 @@ def test_quick_compare_writes_every_key(run):
     assert best in ("pi", "computed_torque")
     missing = []
     for exp in VELOCITY_EXPERIMENTS:
-        for ctrl in ("dhp", "dhp_frozen", "dhp_plus", "pi", "computed_torque", "lqr", "mpc", "mpc_preview", "sac", "ppo"):
+        for ctrl in (
+            "dhp",
+            "dhp_frozen",
+            "dhp_plus",
+            "pi",
+            "computed_torque",
+            "lqr",
+            "mpc",
+            "mpc_preview",
+            "sac",
+            "ppo",
+        ):
             learned = ctrl in ("dhp", "dhp_frozen", "dhp_plus", "sac", "ppo")
             keys = list(VELOCITY_METRICS) + (list(LEARNED_METRICS) if learned else [])
             missing += [f"comparison.{exp}.{ctrl}.{k}" for k in keys if f"comparison.{exp}.{ctrl}.{k}" not in m]

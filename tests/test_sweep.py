@@ -200,7 +200,7 @@ def test_every_sweep_file_in_the_repo_is_valid_and_the_atlas_covers_every_effect
         assert needed in fields, needed
     assert set(atlas.controllers) == set(sweep_spec.VELOCITY_LOOPS) and len(atlas.seeds) == 5  # every velocity loop
     designs = sweep_spec.load_sweep("designs")  # the adaptive-critic family on the model-error axes
-    assert set(designs.controllers) == {"dhp", *sweep_spec.DESIGN_CONTROLLERS}
+    assert {"dhp", *sweep_spec.DESIGN_CONTROLLERS} <= set(designs.controllers)
     assert {"vnc.model_b", "model.mass_scale", "model.inertia_scale", "plant.floor_friction", "plant.slope"} <= {
         a.field for a in designs.axes
     }
@@ -239,7 +239,7 @@ def test_designs_are_controllers_of_a_sweep_trained_once_per_seed(tmp_path):
     text = """
 [sweep]
 name = "designs"
-controllers = ["dhp", "idhp", "gdhp"]
+controllers = ["dhp", "idhp", "gdhp", "dhp_plus"]
 experiments = ["eq28"]
 seeds = [0]
 train_cycles = 4
@@ -253,12 +253,14 @@ values = [1.0, 1.3]
 
     spec = sweep_spec.parse_sweep(text)
     summary = sweep.run_sweep(spec, tmp_path / "s", workers=1, progress=False)
-    assert summary["sweep.cells"] == 6 and summary["sweep.failed_cells"] == 0
+    assert summary["sweep.cells"] == 8 and summary["sweep.failed_cells"] == 0
     for design in ("idhp", "gdhp"):
         _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / design / "seed0")
         assert meta["vnc"]["design"] == design and meta["vnc"]["alpha"] == TUNED[design]["alpha"]
     _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / "seed0")
-    assert meta["vnc"]["design"] == "dhp"
+    assert meta["vnc"]["design"] == "dhp" and not meta["vnc"]["preview"]
+    _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / "dhp_plus" / "seed0")  # configs/dhp-plus.toml's
+    assert meta["vnc"]["preview"] and meta["vnc"]["memory"]
     by = {(r["controller"], r["value"]): r for r in _rows(tmp_path / "s")}
     assert by[("idhp", 1.0)]["rms_v"] == by[("idhp", 1.3)]["rms_v"]  # no Table-1 parameter inside IDHP
     assert by[("dhp", 1.0)]["rms_v"] != by[("dhp", 1.3)]["rms_v"]

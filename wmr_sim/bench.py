@@ -11,7 +11,8 @@ across machines. Interleaved with them (key ``more_us_per_step``): (c) with the 
 (`VNCConfig.kernel = "reference"`, Python and numpy) instead of the compiled one, and both VNC steps
 alone, fed a recorded drive without a plant (what learning itself costs: (a) depends on the state the
 robot is driven through, so (c) − (a) mixes the controller's cost with the plant's), and the same for each
-other adaptive-critic design (HDP, GDHP, ADHDP, IDHP, each in its compiled step at its tuned rates).
+other adaptive-critic design (HDP, GDHP, ADHDP, IDHP, each in its compiled step at its tuned rates); and (c)
+with each of the VNC's option sets (`controllers.vnc_plus.VARIANTS`, key ``ratio_c_variant_over_a``).
 
 ``batched`` (`run_batched`): throughput in control steps per second (robot-steps: N robots × steps) of
 N robots trained in one process (`wmr_sim.batched`) for N = 1, 4, 16, 64 against the nominal plant
@@ -46,7 +47,10 @@ def _loop_plant(plant: Plant, steps: int) -> None:
 def _loop_vnc(plant: Plant, vnc: VNC, commands: np.ndarray, steps: int) -> None:
     plant.reset()
     vnc.reset()
+    preview = getattr(vnc, "wants_preview", False)  # as `run_velocity_episode` feeds a VNC with preview
     for n in range(steps):
+        if preview:
+            vnc.set_preview(commands[(n + 1) % len(commands) :])
         plant.step(vnc.act(plant.encoder_velocity(), commands[n % len(commands)]))
 
 
@@ -114,6 +118,11 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
     for design in ("hdp", "gdhp", "adhdp", "idhp"):  # the other adaptive-critic designs (`controllers.adp`)
         other = make_vnc(tuned_config(VNCConfig(), design), model=model, rng=np.random.default_rng(seed))
         more[f"{design}_learning_alone"] = lambda o=other: _loop_vnc_alone(o, measured, commands, steps)
+    from controllers.vnc_plus import VARIANTS
+
+    for name, opts in VARIANTS.items():  # the VNC's options (`controllers.vnc_plus`): (c) with each
+        plus = make_vnc(VNCConfig(**opts), model=model, rng=np.random.default_rng(seed))
+        more[f"c_dhp_{name}"] = lambda p=plus: _loop_vnc(plant, p, commands, steps)
     loops.update(more)
     for fn in loops.values():  # warm-up
         fn()
@@ -138,6 +147,7 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
         "ratio_design_learning_alone_over_a": {
             d: extra[f"{d}_learning_alone"] / a for d in ("hdp", "gdhp", "adhdp", "idhp")
         },
+        "ratio_c_variant_over_a": {name: extra[f"c_dhp_{name}"] / a for name in VARIANTS},
         "vnc_kernel_first_call_s": first_call_s,
         "steps": steps,
         "repeats": repeats,

@@ -4,7 +4,8 @@ outputs: `wmr_sim.sweep_report`).
 What a cell is: one (axis value, controller, experiment, seed). DHP is trained once per seed on the base
 settings (the robot the designer had) and then *tested* on the perturbed plant, learning on (``dhp``) or
 frozen (``dhp_frozen``); so is each other adaptive-critic design a sweep names as a controller (``hdp``,
-``gdhp``, ``adhdp``, ``idhp``; `wmr_sim.sweep_spec.DESIGN_CONTROLLERS`);
+``gdhp``, ``adhdp``, ``idhp``; `wmr_sim.sweep_spec.DESIGN_CONTROLLERS`) and DHP with the VNC's options
+(``dhp_plus``, ...; `wmr_sim.sweep_spec.VARIANT_CONTROLLERS`);
 PI and computed torque are tuned once on eq. (27) of the base plant
 (`wmr_sim.classic.tune_velocity_baseline`). Path experiments drive with the sweep's posture controller
 (the PNC of the same seed's training run by default) in front of each velocity loop. Model perturbations
@@ -42,14 +43,15 @@ from wmr_sim.progress import log
 from wmr_sim.settings import ConfigError, build
 from wmr_sim.sweep_report import write_outputs
 from wmr_sim.sweep_spec import (
-    DESIGN_CONTROLLERS,
+    TRAINED,
     METRICS,
     SWEEP_FILE,
     Cell,
     SweepSpec,
     base_settings,
     cells,
-    design_of,
+    learner_vnc,
+    training_of,
     trained_dir,
     training_settings,
 )
@@ -115,7 +117,7 @@ def _run_cell(task: dict) -> dict:
     from wmr_sim.experiments import load_inverse_model, load_trained, make_plant, run_drive
 
     if task.get("pretrain_error"):
-        who = "DHP" if design_of(task["controller"]) == "dhp" else task["controller"].upper()
+        who = "DHP" if training_of(task["controller"]) == "dhp" else task["controller"].upper()
         raise RuntimeError(f"{who} pretraining for this seed failed: {task['pretrain_error']}")
     settings = build(task["settings"])
     ctrl, exp = task["controller"], task["experiment"]
@@ -123,10 +125,8 @@ def _run_cell(task: dict) -> dict:
         if ctrl in ("dhp", "dhp_frozen"):
             vnc_cfg = dataclasses.replace(settings.vnc, learning=ctrl == "dhp")
             loop = load_trained(task["trained"], dataclasses.replace(settings, vnc=vnc_cfg))
-        elif ctrl in DESIGN_CONTROLLERS:  # its tuned rates, learning on, the training's excitation off
-            from controllers.adp import tuned_config
-
-            vnc_cfg = dataclasses.replace(tuned_config(settings.vnc, ctrl), learning=True, excitation=0.0)
+        elif ctrl in TRAINED:  # a design (its tuned rates) or DHP with options; learning on, no excitation
+            vnc_cfg = dataclasses.replace(learner_vnc(settings.vnc, ctrl), learning=True, excitation=0.0)
             loop = load_trained(task["trained"], dataclasses.replace(settings, vnc=vnc_cfg))
         elif ctrl in ("lqr", "mpc"):
             loop = model_based_loop(settings, ctrl)
@@ -265,8 +265,8 @@ def run_sweep(
                 "controller": c.controller,
                 "experiment": c.experiment,
                 "posture": spec.posture,
-                "trained": str(trained_dir(out, design_of(c.controller), c.seed)),
-                "pretrain_error": prereq["pretrain_errors"].get((design_of(c.controller), c.seed), ""),
+                "trained": str(trained_dir(out, training_of(c.controller), c.seed)),
+                "pretrain_error": prereq["pretrain_errors"].get((training_of(c.controller), c.seed), ""),
                 "gains": prereq["gains"],
             }
             for c in todo_keys.values()
@@ -298,13 +298,7 @@ def run_sweep(
 def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict:
     """Train each design per seed and tune the classic loops, as needed by the cells still to run (kept on disk)."""
     todo = list(todo)
-    jobs = sorted(
-        {
-            (design_of(c.controller), c.seed)
-            for c in todo
-            if c.controller.startswith("dhp") or c.controller in DESIGN_CONTROLLERS or _needs_pnc(spec, c)
-        }
-    )
+    jobs = sorted({(training_of(c.controller), c.seed) for c in todo if c.controller in TRAINED or _needs_pnc(spec, c)})
     gains_file = out / "tuned_gains.json"
     gains = json.loads(gains_file.read_text()) if gains_file.is_file() else {}
     kinds = sorted({c.controller for c in todo if c.controller in ("pi", "computed_torque")} - set(gains))

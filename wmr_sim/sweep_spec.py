@@ -30,7 +30,8 @@ and the seeds:
 What a cell is: one (axis value, controller, experiment, seed). DHP is trained once per seed on the base
 settings (the robot the designer had) and then *tested* on the perturbed plant, learning on (``dhp``) or
 frozen (``dhp_frozen``); so is each other adaptive-critic design named as a controller (``hdp``, ``gdhp``,
-``adhdp``, ``idhp``: at its tuned rates, `controllers.adp.TUNED`, tested learning on);
+``adhdp``, ``idhp``: at its tuned rates, `controllers.adp.TUNED`, tested learning on), and DHP with the VNC's
+options (``dhp_preview``, ``dhp_memory``, ``dhp_effort``, ``dhp_plus``: `controllers.vnc_plus.VARIANTS`);
 PI and computed torque are tuned once on eq. (27) of the base plant
 (`wmr_sim.classic.tune_velocity_baseline`). Path experiments drive with the PNC of the same seed's
 training run in front of each velocity loop. Model perturbations (``model.mass_scale``, ``vnc.model_b``)
@@ -63,8 +64,13 @@ VELOCITY_LOOPS = ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc")
 DESIGN_CONTROLLERS = ("hdp", "gdhp", "adhdp", "idhp")
 """The other adaptive-critic designs (`controllers.adp`), each trained once per seed on the base settings at its
 tuned rates (`controllers.adp.TUNED`) and tested learning on, without the training's excitation."""
-CONTROLLERS = VELOCITY_LOOPS + DESIGN_CONTROLLERS
+VARIANT_CONTROLLERS = ("dhp_preview", "dhp_memory", "dhp_effort", "dhp_plus")
+"""DHP with the VNC's options (`controllers.vnc_plus.VARIANTS`, "dhp_plus": configs/dhp-plus.toml), each trained
+once per seed on the base settings and tested learning on."""
+CONTROLLERS = VELOCITY_LOOPS + DESIGN_CONTROLLERS + VARIANT_CONTROLLERS
 """Every velocity loop a sweep can test."""
+TRAINED = ("dhp", "dhp_frozen", *DESIGN_CONTROLLERS, *VARIANT_CONTROLLERS)
+"""The controllers a sweep trains (once per seed) before it tests them."""
 DEFAULT_CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque")
 """The controllers of a sweep file that names none."""
 SWEEP_FILE = "sweep.toml"
@@ -308,26 +314,36 @@ def base_settings(spec: SweepSpec, seed: int) -> Settings:
     return build(_overrides(spec, seed))
 
 
-def design_of(controller: str) -> str:
-    """The adaptive-critic design whose training a controller's cells use ("dhp" for DHP and the non-learned loops,
-    whose path cells drive behind DHP's PNC)."""
-    return controller if controller in DESIGN_CONTROLLERS else "dhp"
+def training_of(controller: str) -> str:
+    """The training a controller's cells use: "dhp" for DHP and the non-learned loops (whose path cells drive
+    behind DHP's PNC), the design's name for the other designs, the controller's for DHP with options."""
+    return controller if controller in DESIGN_CONTROLLERS or controller in VARIANT_CONTROLLERS else "dhp"
 
 
-def training_settings(spec: SweepSpec, design: str, seed: int) -> Settings:
-    """What `design` is trained on for one seed: the base settings, with the design's tuned rates for the designs
-    other than DHP (DHP keeps the sweep's `[vnc]`, the paper-tested defaults unless the file sets them)."""
+def learner_vnc(vnc, training: str):
+    """A `VNCConfig` `vnc` as a training's controller learns with: a design's tuned rates (`controllers.adp.TUNED`),
+    a variant's options (`controllers.vnc_plus.VARIANTS`), DHP's as given."""
+    if training in DESIGN_CONTROLLERS:
+        from controllers.adp import tuned_config
+
+        return tuned_config(vnc, training)
+    if training in VARIANT_CONTROLLERS:
+        from controllers.vnc_plus import VARIANTS
+
+        return dataclasses.replace(vnc, **VARIANTS[training.removeprefix("dhp_")])
+    return vnc
+
+
+def training_settings(spec: SweepSpec, training: str, seed: int) -> Settings:
+    """What a training (`training_of`) learns on for one seed: the base settings, with a design's tuned rates or a
+    variant's options (DHP keeps the sweep's `[vnc]`, the paper-tested defaults unless the file sets them)."""
     base = base_settings(spec, seed)
-    if design == "dhp":
-        return base
-    from controllers.adp import tuned_config
-
-    return dataclasses.replace(base, vnc=tuned_config(base.vnc, design))
+    return dataclasses.replace(base, vnc=learner_vnc(base.vnc, training))
 
 
-def trained_dir(out: Path, design: str, seed: int) -> Path:
-    """Where a sweep keeps one design's training for one seed (DHP's where it always was)."""
-    return Path(out) / "trained" / (f"seed{seed}" if design == "dhp" else f"{design}/seed{seed}")
+def trained_dir(out: Path, training: str, seed: int) -> Path:
+    """Where a sweep keeps one training for one seed (DHP's where it always was)."""
+    return Path(out) / "trained" / (f"seed{seed}" if training == "dhp" else f"{training}/seed{seed}")
 
 
 def _cell_settings(spec: SweepSpec, point, seed: int) -> Settings:
@@ -366,6 +382,10 @@ def cells(spec: SweepSpec) -> list[Cell]:
                         from controllers.adp import TUNED
 
                         work["design_rates"] = TUNED[ctrl]
+                    if ctrl in VARIANT_CONTROLLERS:  # its options from `controllers.vnc_plus.VARIANTS`
+                        from controllers.vnc_plus import VARIANTS
+
+                        work["variant_options"] = VARIANTS[ctrl.removeprefix("dhp_")]
                     if exp not in VELOCITY_EXPERIMENTS:  # the posture controller only matters on a path
                         work["posture"] = spec.posture
                     key = _key(work)
