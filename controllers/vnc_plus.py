@@ -36,7 +36,6 @@ import numpy as np
 from controllers.nominal import NominalModel
 from controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig
 
-
 VARIANTS: dict[str, dict] = {
     "preview": {"preview": True},
     "memory": {"memory": True},

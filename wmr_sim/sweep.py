@@ -43,16 +43,16 @@ from wmr_sim.progress import log
 from wmr_sim.settings import ConfigError, build
 from wmr_sim.sweep_report import write_outputs
 from wmr_sim.sweep_spec import (
-    TRAINED,
     METRICS,
     SWEEP_FILE,
+    TRAINED,
     Cell,
     SweepSpec,
     base_settings,
     cells,
     learner_vnc,
-    training_of,
     trained_dir,
+    training_of,
     training_settings,
 )
 
