@@ -29,6 +29,10 @@ VARIANTS: dict[str, dict] = {
     "pm_e3e-5": {"preview": True, "memory": True, "effort": 3e-5},
     "pm_e1e-4": {"preview": True, "memory": True, "effort": 1e-4},
     "pm_a1.6_e3e-5": {"preview": True, "memory": True, "alpha": 1.6, "effort": 3e-5},
+    "pm_xs2.5_a0.5": {"preview": True, "memory": True, "input_scale": (2.5, 1.0, 2.5, 1.0), "alpha": 0.5},
+    "pm_xs2_a0.6": {"preview": True, "memory": True, "input_scale": (2.0, 1.0, 2.0, 1.0), "alpha": 0.6},
+    "pm_xs2.5_b0.1": {"preview": True, "memory": True, "input_scale": (2.5, 1.0, 2.5, 1.0), "beta": 0.1},
+    "p_xs2.5": {"preview": True, "input_scale": (2.5, 1.0, 2.5, 1.0)},
 }
 
 

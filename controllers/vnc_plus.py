@@ -41,9 +41,12 @@ VARIANTS: dict[str, dict] = {
     "memory": {"memory": True},
     "effort": {"effort": 1e-5},
     "plus": {"preview": True, "memory": True},
+    "fast": {"preview": True, "memory": True, "input_scale": (2.5, 1.0, 2.5, 1.0)},
 }
-"""Named option sets (`wmr compare` rows ``dhp_<name>``, `compare.dhp_variants`); "plus" is configs/dhp-plus.toml's
-(benchmarks/vnc_options.py)."""
+"""Named option sets (`wmr compare` rows ``dhp_<name>``, `compare.dhp_variants`), from benchmarks/vnc_options.py
+(README): "plus" (configs/dhp-plus.toml) came closest to the classic loops' targets with the torque rate kept
+below PI's; "fast" (v and v_d seen × 2.5: the v channel learns ~(b̄_v/b̄_ω)² ≈ 1/120 as fast as ω through B̄ᵀλ)
+tracks eq. (27) below 0.002 m/s at a higher torque rate."""
 
 
 class DHPPlus(VNC):

@@ -178,7 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--dhp-variants",
         dest="dhp_variants",
         metavar="LIST",
-        help="the VNC's options trained beside DHP, rows dhp_<name> (preview,memory,effort,plus; default plus; '' none)",
+        help="the VNC's option sets trained beside DHP, rows dhp_<name> (preview,memory,effort,plus,fast; "
+        "default plus; '' none)",
     )
     c.add_argument("--workers", type=int, help="processes for the SAC and PPO seeds (default: one per core)")
     c.add_argument(

@@ -156,7 +156,7 @@ class CompareSettings:
     """Steps between PPO's eq. (27) evaluations."""
     dhp_variants: tuple[str, ...] = ("plus",)
     """The VNC's options trained and compared beside DHP, rows ``dhp_<name>`` (`controllers.vnc_plus.VARIANTS`:
-    "preview", "memory", "effort", "plus" — configs/dhp-plus.toml); () leaves them out."""
+    "preview", "memory", "effort", "plus" — configs/dhp-plus.toml —, "fast"); () leaves them out."""
 
     def __post_init__(self) -> None:
         _int_range("compare.sac_steps", self.sac_steps, 0, 100_000_000)

@@ -64,7 +64,7 @@ VELOCITY_LOOPS = ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc")
 DESIGN_CONTROLLERS = ("hdp", "gdhp", "adhdp", "idhp")
 """The other adaptive-critic designs (`controllers.adp`), each trained once per seed on the base settings at its
 tuned rates (`controllers.adp.TUNED`) and tested learning on, without the training's excitation."""
-VARIANT_CONTROLLERS = ("dhp_preview", "dhp_memory", "dhp_effort", "dhp_plus")
+VARIANT_CONTROLLERS = ("dhp_preview", "dhp_memory", "dhp_effort", "dhp_plus", "dhp_fast")
 """DHP with the VNC's options (`controllers.vnc_plus.VARIANTS`, "dhp_plus": configs/dhp-plus.toml), each trained
 once per seed on the base settings and tested learning on."""
 CONTROLLERS = VELOCITY_LOOPS + DESIGN_CONTROLLERS + VARIANT_CONTROLLERS
