@@ -128,3 +128,23 @@ def test_bench_prints_the_four_costs_and_ratios(capsys):
     assert all(v > 0 for v in out["us_per_step"].values())
     assert out["ratio_c_over_a"] > 0 and out["supervised_drive_500_cycles_s"] > 0
     assert main(["bench", "--steps", "0"]) == 2
+
+
+def test_train_with_the_dhp_plus_settings_then_velocity_test_shows_it(tmp_path):
+    """`wmr train --config configs/dhp-plus.toml` then `wmr velocity-test --checkpoint RUN`: the run trains DHP with
+    preview and memory, and the test, with no settings file, runs that controller (its options from the
+    checkpoint; the preview fed from the commands known ahead)."""
+    from pathlib import Path
+
+    cfg = Path(__file__).resolve().parent.parent / "configs" / "dhp-plus.toml"
+    run = tmp_path / "plus"
+    args = ["train", "--config", str(cfg), "--plant", "nominal", "--cycles", "4", "--out", str(run), "--quiet"]
+    assert main(args) == 0
+    _, meta = runs.load_checkpoint(run)
+    assert meta["vnc"]["preview"] and meta["vnc"]["memory"]
+    state, _ = runs.load_checkpoint(run)
+    assert state["action.W1"].shape == (10, 1 + 8) and state["critic.W2"].shape == (4, 11)
+    out = tmp_path / "vt"
+    assert main(["velocity-test", "--checkpoint", str(run), "--plant", "nominal", "--out", str(out), "--quiet"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert np.isfinite(m["velocity_test.rms_v"]) and m["velocity_test.rms_v"] < 0.2
