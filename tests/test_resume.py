@@ -100,3 +100,32 @@ def test_sigterm_also_checkpoints(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert runs.load_checkpoint(out)[1]["cycles_done"] >= 1
+
+
+def test_dhp_plus_resumes_bit_identically(tmp_path):
+    """The VNC with preview and memory (configs/dhp-plus.toml): interrupted after cycle 2, resumed, the same
+    weights as an uninterrupted run (its memory and previous torque start afresh every cycle)."""
+    from pathlib import Path
+
+    cfg = str(Path(__file__).resolve().parent.parent / "configs" / "dhp-plus.toml")
+    args = ["--config", cfg, "--plant", "nominal", "--cycles", "5", "--seed", "1", "--no-rerun"]
+    full = tmp_path / "full"
+    assert main(["train", *args, "--out", str(full), "--quiet"]) == 0
+    out = tmp_path / "part"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wmr_sim", "train", *args, "--out", str(out)],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    for line in proc.stderr:
+        if "2/5" in line:
+            proc.send_signal(signal.SIGINT)
+            break
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert main(["train", "--resume", str(out), "--quiet", "--no-rerun"]) == 0
+    a, b = runs.load_checkpoint(full)[0], runs.load_checkpoint(out)[0]
+    assert a["action.W1"].shape == (10, 9)
+    for k in ("action.W1", "action.W2", "shadow_critic.W1", "critic.W2", "n_updates"):
+        assert np.array_equal(a[k], b[k]), k
