@@ -103,6 +103,17 @@ def _descend(W1, W2, x, ybar, gz, a, b, c, rate):
 
 
 @njit(cache=True)
+def _sync_critic(Ws1, Ws2, Wc1, Wc2):
+    """Critic ← shadow critic (every K steps, eq. (16)); loops: slice assignment costs seconds to compile."""
+    for j in range(Ws1.shape[0]):
+        for i in range(Ws1.shape[1]):
+            Wc1[j, i] = Ws1[j, i]
+    for k in range(Ws2.shape[0]):
+        for j in range(Ws2.shape[1]):
+            Wc2[k, j] = Ws2[k, j]
+
+
+@njit(cache=True)
 def _unsaturated(dz, u0, u1, lim):
     """No push beyond a saturated motor (descent moves u by −dz), as `controllers.adp._Excited._descend_action`."""
     if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
@@ -209,13 +220,8 @@ def _learn(design, Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, wJ, prev, diag, v, w, sync
         mw = prm[P_MAXW]
         bad = not (abs(t1) < mw and abs(t2) < mw and abs(tJ) < mw)
         diag[D_FAIL], diag[D_FAIL + 1], diag[D_FAIL + 2] = tJ, t1, t2
-    if sync:  # every K steps: critic ← shadow critic
-        for j in range(Ws1.shape[0]):
-            for i in range(Ws1.shape[1]):
-                Wc1[j, i] = Ws1[j, i]
-        for k in range(Ws2.shape[0]):
-            for j in range(Ws2.shape[1]):
-                Wc2[k, j] = Ws2[k, j]
+    if sync:
+        _sync_critic(Ws1, Ws2, Wc1, Wc2)
     return BAD_TARGET if bad else OK
 
 

@@ -151,11 +151,12 @@ class DHPPlus(VNC):
         return np.array((u0, u1))
 
     def _act_plus_compiled(self, v, w, vd, wd, nxt) -> np.ndarray:
-        learning = self.learning
-        learn_prev = learning and self._prev is not None
-        n1 = self.n_updates + 1 if learn_prev else self.n_updates
+        self._nxt = nxt  # R_d(n+1) for `_kernel_step`, which `VNC._act_compiled` calls
+        return self._act_compiled(v, w, vd, wd)
+
+    def _kernel_step(self, v, w, vd, wd, learn_prev, learning, sync, check) -> int:
         a, s, c = self.action, self.shadow_critic, self.critic
-        st = self._pk.step(
+        return self._pk.step(
             a.W1,
             a.W2,
             s.W1,
@@ -173,19 +174,13 @@ class DHPPlus(VNC):
             w,
             vd,
             wd,
-            nxt[0],
-            nxt[1],
+            self._nxt[0],
+            self._nxt[1],
             learn_prev,
             learning,
-            learn_prev and n1 % self._sync_every == 0,
-            learning and n1 % _WEIGHT_CHECK_EVERY == 0,
+            sync,
+            check,
         )
-        if st:
-            self._raise(st, n1)
-        self.n_updates = n1
-        if learning:
-            self._prev = self._prev_buf
-        return self._out.copy()
 
     def _raise(self, status: int, n1: int) -> None:
         from controllers import vnc_kernel as k

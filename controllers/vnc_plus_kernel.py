@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from controllers.adp_kernel import _descend, _forward, _input_jacobian
+from controllers.adp_kernel import _descend, _forward, _input_jacobian, _sync_critic, _unsaturated
 from controllers.nominal import discrete_jacobians, predict_next
 from controllers.vnc_kernel import (
     BAD_LAMBDA_NEXT,
@@ -108,10 +108,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, opt, xs, prev, diag, v, w, vd, wd,
     g1 = 2.0 * rho_u * du1 + eta * (b12 * l0 + b22 * l1)
     dz = np.empty(2)
     dz[0], dz[1] = ts * g0, ts * g1
-    if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
-        dz[0] = 0.0
-    if (u1 >= lim and dz[1] < 0.0) or (u1 <= -lim and dz[1] > 0.0):
-        dz[1] = 0.0
+    _unsaturated(dz, u0, u1, lim)
     # eq. (17): ∂u/∂(inputs) from eq. (6) before the action's update, in torque units per unscaled input
     t = np.empty(ko)
     t[0] = 0.5 * ev + eta * (a11 * l0 + a21 * l1)
@@ -152,12 +149,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, opt, xs, prev, diag, v, w, vd, wd,
         err[k] = lam[k] - t[k]
     _descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA])
     if sync:
-        for j in range(Ws1.shape[0]):
-            for i in range(Ws1.shape[1]):
-                Wc1[j, i] = Ws1[j, i]
-        for k in range(Ws2.shape[0]):
-            for j in range(Ws2.shape[1]):
-                Wc2[k, j] = Ws2[k, j]
+        _sync_critic(Ws1, Ws2, Wc1, Wc2)
     diag[1], diag[2], diag[3], diag[4], diag[5], diag[6] = lam[0], lam[1], t[0], t[1], l0, l1
     mw = prm[P_MAXW]
     for k in range(ko):

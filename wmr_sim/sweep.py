@@ -75,7 +75,10 @@ def pretrain(settings_dict: dict, out_dir: str, progress: bool = False) -> dict:
     from wmr_sim.recording import RerunSink
 
     try:
-        who = settings_dict["vnc"].get("design", "dhp").upper()
+        v = settings_dict["vnc"]
+        who = v.get("design", "dhp").upper() + (
+            "+options" if v.get("preview") or v.get("memory") or v.get("effort") else ""
+        )
         label = f"wmr sweep:   {who} seed {settings_dict['train']['seed']}" if progress else False
         m = train(build(settings_dict), out, progress=label, sink=RerunSink("off"))
     except Exception as exc:  # a diverged training fails the cells that need it, not the sweep
