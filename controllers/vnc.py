@@ -138,6 +138,10 @@ class VNCConfig:
     effort: float = 0.0
     """Effort (`controllers.vnc_plus`): ρ_u [1/(N m)²] of the utility term ρ_u ‖u(n) − u(n−1)‖², for smooth
     torques (0: off, the paper's eq. (12))."""
+    effort_state: bool = True
+    """Effort: u(n−1) is a state — an input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true),
+    or exogenous, the simple choice, with no term at an episode's first step (false). Measured (README): exogenous,
+    the memoryless action cannot represent "stay near u(n−1)" and the penalty fights the tracking gradient."""
     kernel: Literal["compiled", "reference"] = "compiled"
     """The implementation of the control step: "compiled" (`controllers.vnc_kernel`, numba, the default) or
     "reference" (`VNC._learn` in Python and numpy, the readable one). They agree to rounding (1e-12 over a
@@ -177,7 +181,7 @@ class VNCConfig:
             raise ValueError(
                 "VNCConfig.critic_input must be 'measured' for design 'idhp' (it has no model to predict with)"
             )
-        for name in ("preview", "memory"):
+        for name in ("preview", "memory", "effort_state"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"VNCConfig.{name} must be true or false, got {getattr(self, name)!r}")
         _in_range("memory_leak", self.memory_leak, 0.0, 1.0)

@@ -56,9 +56,10 @@ class DHPPlus(VNC):
 
     def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
         self._pv, self._mem = bool(config.preview), bool(config.memory)
-        self.N_IN = 4 + 2 * self._pv + 2 * self._mem
+        self._eff = config.effort > 0.0 and config.effort_state  # u(n−1) a state: an input and a λ component
+        self.N_IN = 4 + 2 * self._pv + 2 * self._mem + 2 * self._eff
         self.CRITIC_IN = self.N_IN
-        self.CRITIC_OUT = 2 + 2 * self._mem
+        self.CRITIC_OUT = 2 + 2 * self._mem + 2 * self._eff
         self._rho, self._qz, self._rho_u = config.memory_leak, config.memory_weight, config.effort
         self._plus_compiled = config.kernel == "compiled"
         super().__init__(dataclasses_replace_kernel(config), model=model, rng=rng)
@@ -69,16 +70,29 @@ class DHPPlus(VNC):
             scales += [xs[2], xs[3]]
         if self._mem:
             scales += [config.memory_scale, config.memory_scale]
+        if self._eff:
+            scales += [1.0 / config.torque_scale, 1.0 / config.torque_scale]
         self._xs_all = np.array(scales)
-        """The networks' input scales: R and R_d as `input_scale`, R_d(n+1) as R_d, z × `memory_scale`."""
+        """The networks' input scales: R and R_d as `input_scale`, R_d(n+1) as R_d, z × `memory_scale`, u(n−1) in
+        units of `torque_scale`."""
         self._zcol = 4 + 2 * self._pv
+        self._pcol = self._zcol + 2 * self._mem
+        self._plam = 2 + 2 * self._mem  # λ_p's place among the critic's outputs
+        self._cp = 2.0 * config.effort * config.torque_scale
+        """λ_p's unit: the critic outputs λ_p / (2 ρ_u τ_s), ∂U/∂p's size for a change of τ_s (else its random
+        initial outputs, ~0.1 J per N m, would swamp η B̄ᵀλ_R ~ 1e-3 in ∂J/∂u: measured bang-bang and divergence)."""
+        self._out_scale = np.ones(self.CRITIC_OUT)
+        if self._eff:
+            self._out_scale[self._plam : self._plam + 2] = self._cp
         if self._plus_compiled:
             from controllers import vnc_kernel as k
             from controllers import vnc_plus_kernel as pk
 
             self._pk = pk
             self._prm = k.pack_params(config, model)
-            self._opt = np.array((self._rho, self._qz, self._rho_u, float(self._pv), float(self._mem)))
+            self._opt = np.array(
+                (self._rho, self._qz, self._rho_u, float(self._pv), float(self._mem), float(self._eff), self._cp)
+            )
             self._state = np.zeros(pk.N_STATE)
             self._prev_buf = np.zeros(pk.PREV_HEAD + self.action.W2.shape[1])
             self._diag = np.zeros(pk.N_DIAG)
@@ -103,8 +117,9 @@ class DHPPlus(VNC):
         self._next = None
         self._z = np.zeros(2)
         """z(n), the error integral (memory)."""
-        self._u_prev = None
-        """u(n−1), the torque of the previous step in this episode (effort); None at an episode's start."""
+        self._u_prev = (0.0, 0.0) if self._eff else None
+        """u(n−1), the torque of the previous step in this episode (effort); at an episode's start 0 as a state
+        (`effort_state`), None (no term) when exogenous."""
         if getattr(self, "_plus_compiled", False) and hasattr(self, "_state"):
             self._state[:] = 0.0
 
@@ -116,12 +131,14 @@ class DHPPlus(VNC):
         return self._z.copy()
 
     # -------------------------------------------------------------------------------------- acting
-    def _inputs(self, v, w, vd, wd, nxt, z) -> np.ndarray:
+    def _inputs(self, v, w, vd, wd, nxt, z, up=None) -> np.ndarray:
         x = [v, w, vd, wd]
         if self._pv:
             x += [nxt[0], nxt[1]]
         if self._mem:
             x += [float(z[0]), float(z[1])]
+        if self._eff:
+            x += [float(up[0]), float(up[1])]
         return np.array(x) * self._xs_all
 
     def act(self, R, R_d) -> np.ndarray:
@@ -134,7 +151,7 @@ class DHPPlus(VNC):
             return self._act_plus_compiled(v, w, vd, wd, nxt)
         if self.learning and self._prev is not None:
             self._learn(v, w, vd, wd, nxt)
-        x = self._inputs(v, w, vd, wd, nxt, self._z)
+        x = self._inputs(v, w, vd, wd, nxt, self._z, self._u_prev)
         zo, xbar, ybar = self.action.forward(x)
         ts, lim = self._ts, self._lim
         u0, u1 = ts * float(zo[0]), ts * float(zo[1])
@@ -216,15 +233,19 @@ class DHPPlus(VNC):
         du = np.zeros(2) if u_prev is None else np.array((u0 - u_prev[0], u1 - u_prev[1]))
         U = 0.25 * float(e @ e) + 0.5 * self._qz * float(z @ z) * self._mem + self._rho_u * float(du @ du)
         z1 = self._rho * z + e  # z(n+1)
-        if self._pv:  # the critic at the augmented state of n+1
-            x_c = self._inputs(v1, w1, vd1, wd1, nxt1, z1)
+        if self._pv:  # the critic at the augmented state of n+1 (u(n) is u(n+1 − 1))
+            x_c = self._inputs(v1, w1, vd1, wd1, nxt1, z1, (u0, u1))
         else:
-            x_c = self._inputs(v1, w1, vd, wd, None, z1)
+            x_c = self._inputs(v1, w1, vd, wd, None, z1, (u0, u1))
         lam_next, _, _ = self.critic.forward(x_c)
         if not np.isfinite(lam_next).all():
             raise DivergenceError("critic output lambda(n+1)", [float(q) for q in lam_next])
+        if self._eff:  # the critic's λ_p outputs are in units of `_cp` (`_out_scale`)
+            lam_next = lam_next * self._out_scale
         lR = lam_next[:2]
         g = 2.0 * self._rho_u * du + eta * (B.T @ lR)  # ∂J/∂u, eq. (14) + effort
+        if self._eff:  # u(n) is the state p(n+1): ∂p(n+1)/∂u(n) = I
+            g = g + eta * lam_next[self._plam : self._plam + 2]
         D = ts * self.action.input_jacobian(ybar_a) * self._xs_all[None, :]  # ∂u/∂(unscaled inputs), eq. (6)
         target = 0.5 * e + eta * (A.T @ lR) + D[:, 0:2].T @ g  # eq. (17)
         if self._mem:
@@ -232,6 +253,9 @@ class DHPPlus(VNC):
             target = target + eta * lz
             tz = self._qz * z + eta * self._rho * lz + D[:, self._zcol : self._zcol + 2].T @ g
             target = np.concatenate([target, tz])
+        if self._eff:  # λ_p°(n) = ∂U/∂p(n) + (∂u/∂p(n))ᵀ g, ∂U/∂p = −2 ρ_u (u(n) − p(n))
+            tp = -2.0 * self._rho_u * du + D[:, self._pcol : self._pcol + 2].T @ g
+            target = np.concatenate([target, tp])
         return U, lam_next, g, target
 
     def _learn(self, v1: float, w1: float, vd1: float, wd1: float, nxt1) -> None:
@@ -252,7 +276,7 @@ class DHPPlus(VNC):
         act.W2 -= self._alpha * dW2
         sc = self.shadow_critic
         lam, xbar_s, ybar_s = sc.forward(x)
-        dW1, dW2 = sc.gradients(lam - target, xbar_s, ybar_s)
+        dW1, dW2 = sc.gradients(lam - target / self._out_scale, xbar_s, ybar_s)  # eq. (20), in output units
         sc.W1 -= self._beta * dW1
         sc.W2 -= self._beta * dW2
         self.n_updates += 1

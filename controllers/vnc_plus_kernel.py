@@ -3,10 +3,11 @@ is the reference: the same equations, tested against this to rounding).
 
 Buffers (float64), beside `controllers.vnc_kernel`'s ``prm`` (the settings and the nominal model's constants):
 
-- ``opt`` (5): ρ (memory_leak), q_z (memory_weight), ρ_u (effort), preview (1.0/0.0), memory (1.0/0.0);
+- ``opt`` (7): ρ (memory_leak), q_z (memory_weight), ρ_u (effort), preview, memory, u(n−1) as a state (1.0/0.0),
+  the unit of the critic's λ_p outputs (2 ρ_u τ_s);
 - ``xs`` (N_IN): the networks' input scales;
-- ``state`` (`N_STATE`): z(n) (2), u(n−1) (2), whether u(n−1) exists — the controller's own memory, which
-  runs whether or not it learns;
+- ``state`` (`N_STATE`): z(n) (2), u(n−1) (2, 0 at an episode's start), whether u(n−1) exists — the
+  controller's own memory, which runs whether or not it learns;
 - ``prev`` (`PREV_HEAD` + 1 + J_action): the transition: v, ω, v_d, ω_d, R_d(n+1) (2), u (2), z(n) (2),
   u(n−1) (2), whether u(n−1) exists; then the action network's ȳ at n;
 - ``diag`` (`N_DIAG`): U(n), λ(n), λ°(n), λ°(n+1) (two components each) and four values of a failure.
@@ -54,8 +55,8 @@ N_DIAG = 11
 
 
 @njit(cache=True)
-def _inputs(x, xs, v, w, vd, wd, nv, nw, z0, z1, pv, mem):
-    """The networks' input vector [v, ω, v_d, ω_d, (R_d(n+1)), (z)] × the scales, into `x`."""
+def _inputs(x, xs, v, w, vd, wd, nv, nw, z0, z1, p0, p1, pv, mem, eff):
+    """The networks' input vector [v, ω, v_d, ω_d, (R_d(n+1)), (z), (u(n−1))] × the scales, into `x`."""
     x[0], x[1], x[2], x[3] = v * xs[0], w * xs[1], vd * xs[2], wd * xs[3]
     i = 4
     if pv:
@@ -63,6 +64,9 @@ def _inputs(x, xs, v, w, vd, wd, nv, nw, z0, z1, pv, mem):
         i = 6
     if mem:
         x[i], x[i + 1] = z0 * xs[i], z1 * xs[i + 1]
+        i += 2
+    if eff:
+        x[i], x[i + 1] = p0 * xs[i], p1 * xs[i + 1]
 
 
 @njit(cache=True)
@@ -70,7 +74,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, opt, xs, prev, diag, v, w, vd, wd,
     ts, lim, eta = prm[P_TS], prm[P_LIM], prm[P_ETA]
     a, b, c = prm[P_A], prm[P_B], prm[P_C]
     rho, qz, rho_u = opt[0], opt[1], opt[2]
-    pv, mem = opt[3] != 0.0, opt[4] != 0.0
+    pv, mem, eff = opt[3] != 0.0, opt[4] != 0.0, opt[5] != 0.0
     v0, w0, vd0, wd0, nv0, nw0 = prev[0], prev[1], prev[2], prev[3], prev[4], prev[5]
     u0, u1, z0, z1, up0, up1, hasup = prev[6], prev[7], prev[8], prev[9], prev[10], prev[11], prev[12]
     ybar_a = prev[PREV_HEAD:]
@@ -81,7 +85,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, opt, xs, prev, diag, v, w, vd, wd,
         v1, w1 = predict_next(v0, w0, u0, u1, gamma, cv, cw, bu, bw)
     ev, ew = v0 - vd0, w0 - wd0
     du0, du1 = 0.0, 0.0
-    if hasup != 0.0:
+    if hasup != 0.0 or eff:  # as a state, u(−1) = 0
         du0, du1 = u0 - up0, u1 - up1
     U = 0.25 * (ev * ev + ew * ew) + rho_u * (du0 * du0 + du1 * du1)
     if mem:
@@ -90,10 +94,10 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, opt, xs, prev, diag, v, w, vd, wd,
     n_in = xs.shape[0]
     x_c = np.empty(n_in)
     zn0, zn1 = rho * z0 + ev, rho * z1 + ew  # z(n+1)
-    if pv:  # the augmented state at n+1
-        _inputs(x_c, xs, v1, w1, vd, wd, nv, nw, zn0, zn1, pv, mem)
+    if pv:  # the augmented state at n+1 (its u(n+1 − 1) is u(n))
+        _inputs(x_c, xs, v1, w1, vd, wd, nv, nw, zn0, zn1, u0, u1, pv, mem, eff)
     else:
-        _inputs(x_c, xs, v1, w1, vd0, wd0, 0.0, 0.0, zn0, zn1, pv, mem)
+        _inputs(x_c, xs, v1, w1, vd0, wd0, 0.0, 0.0, zn0, zn1, u0, u1, pv, mem, eff)
     ko = Wc2.shape[0]
     yc = np.empty(Wc2.shape[1])
     lam_next = np.empty(ko)
@@ -106,6 +110,13 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, opt, xs, prev, diag, v, w, vd, wd,
     l0, l1 = lam_next[0], lam_next[1]
     g0 = 2.0 * rho_u * du0 + eta * (b11 * l0 + b21 * l1)  # eq. (14) + effort
     g1 = 2.0 * rho_u * du1 + eta * (b12 * l0 + b22 * l1)
+    pl = 4 if mem else 2  # λ_p's place among the outputs
+    cp = opt[6]  # λ_p's unit among the critic's outputs
+    if eff:  # u(n) is the state p(n+1)
+        lam_next[pl] *= cp
+        lam_next[pl + 1] *= cp
+        g0 += eta * lam_next[pl]
+        g1 += eta * lam_next[pl + 1]
     dz = np.empty(2)
     dz[0], dz[1] = ts * g0, ts * g1
     _unsaturated(dz, u0, u1, lim)
@@ -138,8 +149,16 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, opt, xs, prev, diag, v, w, vd, wd,
                     + _input_jacobian(Wa1, Wa2, ybar_a, a, b, c, 1, j) * g1
                 )
             )
+    if eff:  # λ_p°(n) = −2 ρ_u (u(n) − p(n)) + (∂u/∂p(n))ᵀ g
+        pc = 4 + (2 if pv else 0) + (2 if mem else 0)
+        for i in range(2):
+            j = pc + i
+            t[pl + i] = -2.0 * rho_u * (du0 if i == 0 else du1) + ts * xs[j] * (
+                _input_jacobian(Wa1, Wa2, ybar_a, a, b, c, 0, j) * g0
+                + _input_jacobian(Wa1, Wa2, ybar_a, a, b, c, 1, j) * g1
+            )
     x = np.empty(n_in)  # the inputs at n
-    _inputs(x, xs, v0, w0, vd0, wd0, nv0, nw0, z0, z1, pv, mem)
+    _inputs(x, xs, v0, w0, vd0, wd0, nv0, nw0, z0, z1, up0, up1, pv, mem, eff)
     _descend(Wa1, Wa2, x, ybar_a, dz, a, b, c, prm[P_ALPHA])
     ys = np.empty(Ws2.shape[1])
     lam = np.empty(ko)
@@ -147,6 +166,9 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, opt, xs, prev, diag, v, w, vd, wd,
     err = np.empty(ko)
     for k in range(ko):
         err[k] = lam[k] - t[k]
+    if eff:  # eq. (20) in the critic's output units
+        err[pl] = lam[pl] - t[pl] / cp
+        err[pl + 1] = lam[pl + 1] - t[pl + 1] / cp
     _descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA])
     if sync:
         _sync_critic(Ws1, Ws2, Wc1, Wc2)
@@ -195,9 +217,9 @@ def step(
             return st
     ts, lim = prm[P_TS], prm[P_LIM]
     a, b, c = prm[P_A], prm[P_B], prm[P_C]
-    pv, mem = opt[3] != 0.0, opt[4] != 0.0
+    pv, mem, eff = opt[3] != 0.0, opt[4] != 0.0, opt[5] != 0.0
     x = np.empty(xs.shape[0])
-    _inputs(x, xs, v, w, vd, wd, nv, nw, state[0], state[1], pv, mem)
+    _inputs(x, xs, v, w, vd, wd, nv, nw, state[0], state[1], state[2], state[3], pv, mem, eff)
     yb = np.empty(Wa2.shape[1])
     zo = np.empty(2)
     _forward(Wa1, Wa2, x, a, b, c, yb, zo)

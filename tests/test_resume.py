@@ -108,7 +108,8 @@ def test_dhp_plus_resumes_bit_identically(tmp_path):
     from pathlib import Path
 
     cfg = str(Path(__file__).resolve().parent.parent / "configs" / "dhp-plus.toml")
-    args = ["--config", cfg, "--plant", "nominal", "--cycles", "5", "--seed", "1", "--no-rerun"]
+    # MuJoCo, 8 cycles: on the nominal plant the run can end before the parent has read "2/8" under load
+    args = ["--config", cfg, "--cycles", "8", "--seed", "1", "--checkpoint-every", "100", "--no-rerun"]
     full = tmp_path / "full"
     assert main(["train", *args, "--out", str(full), "--quiet"]) == 0
     out = tmp_path / "part"
@@ -119,7 +120,7 @@ def test_dhp_plus_resumes_bit_identically(tmp_path):
         text=True,
     )
     for line in proc.stderr:
-        if "2/5" in line:
+        if "2/8" in line:
             proc.send_signal(signal.SIGINT)
             break
     _, err = proc.communicate(timeout=120)
