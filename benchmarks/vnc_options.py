@@ -33,7 +33,13 @@ VARIANTS: dict[str, dict] = {
     "pm_xs2_a0.6": {"preview": True, "memory": True, "input_scale": (2.0, 1.0, 2.0, 1.0), "alpha": 0.6},
     "pm_xs2.5_b0.1": {"preview": True, "memory": True, "input_scale": (2.5, 1.0, 2.5, 1.0), "beta": 0.1},
     "p_xs2.5": {"preview": True, "input_scale": (2.5, 1.0, 2.5, 1.0)},
+    # effort with u(n−1) as a state (`effort_state`, the default since); the effort rows above are exogenous
+    "pm_es1e-5": {"preview": True, "memory": True, "effort": 1e-5},
+    "pm_es1e-6": {"preview": True, "memory": True, "effort": 1e-6},
+    "fast_es1e-5": {"preview": True, "memory": True, "effort": 1e-5, "input_scale": (2.5, 1.0, 2.5, 1.0)},
 }
+for _v in ("effort", "preview_memory_effort", "pm_e3e-5", "pm_e1e-4", "pm_a1.6_e3e-5"):  # measured exogenous
+    VARIANTS[_v]["effort_state"] = False
 
 
 def run(task: dict) -> dict:

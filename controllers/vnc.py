@@ -138,10 +138,11 @@ class VNCConfig:
     effort: float = 0.0
     """Effort (`controllers.vnc_plus`): ρ_u [1/(N m)²] of the utility term ρ_u ‖u(n) − u(n−1)‖², for smooth
     torques (0: off, the paper's eq. (12))."""
-    effort_state: bool = True
-    """Effort: u(n−1) is a state — an input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true),
-    or exogenous, the simple choice, with no term at an episode's first step (false). Measured (README): exogenous,
-    the memoryless action cannot represent "stay near u(n−1)" and the penalty fights the tracking gradient."""
+    effort_state: bool = False
+    """Effort: u(n−1) exogenous, the simple choice, with no term at an episode's first step (false), or a state — an
+    input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true). Measured (README): exogenous, the
+    memoryless action cannot represent "stay near u(n−1)" and the penalty fights the tracking gradient; as a state,
+    learning diverged on MuJoCo within the first cycles for 7 of 9 trainings (ρ_u 1e-6 and 1e-5)."""
     kernel: Literal["compiled", "reference"] = "compiled"
     """The implementation of the control step: "compiled" (`controllers.vnc_kernel`, numba, the default) or
     "reference" (`VNC._learn` in Python and numpy, the readable one). They agree to rounding (1e-12 over a

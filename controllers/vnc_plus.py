@@ -12,8 +12,12 @@ default (then `make_vnc` builds the paper's `VNC`, bit for bit); `DHPPlus` takes
   model: ∂[R, z](n+1)/∂[R, z](n) = [[Ā, 0], [I, ρ I]], ∂[R, z](n+1)/∂u(n) = [B̄; 0]; the utility gains
   ½ q_z ‖z(n)‖² (`memory_weight`), or the integral would earn the critic nothing.
 - **effort**: U(n) = eq. (12) + ρ_u ‖u(n) − u(n−1)‖² (`effort`). Now ∂U/∂u ≠ 0, so eq. (14) gains 2 ρ_u Δu(n)
-  and the critic target is eq. (17), whose (∂u/∂R)ᵀ ∂U/∂u term eq. (18) drops. u(n−1) is treated as exogenous
-  (strictly it is a state: the simple choice; what u(n) costs in U(n+1) is left out of the gradient).
+  and the critic target is eq. (17), whose (∂u/∂R)ᵀ ∂U/∂u term eq. (18) drops. By default u(n−1) is treated as
+  exogenous (the simple choice: no input, no λ_p, no term at an episode's first step). With `effort_state` it is
+  a state p(n) (u(−1) = 0): an input of the networks (÷ τ_s) and a λ component λ_p, with p(n+1) = u(n), so
+  ∂J/∂u gains η λ_p°(n+1) (what u(n) costs in U(n+1)) and λ_p°(n) = −2 ρ_u Δu(n) + (∂u/∂p(n))ᵀ g; the critic
+  outputs λ_p in units of 2 ρ_u τ_s. (Measured on MuJoCo: as a state it diverged in the first cycles for 7 of 9
+  trainings, README; exogenous it trains but does not smooth the torques.)
 
 One learning step, for the transition n → n+1 (s = [R, z], x the networks' inputs at n, g = ∂J/∂u):
 
@@ -21,6 +25,7 @@ One learning step, for the transition n → n+1 (s = [R, z], x the networks' inp
     g        = ∂U/∂u + η B̄ᵀ λ_R°(n+1),   ∂U/∂u = 2 ρ_u (u(n) − u(n−1))                      (14) + effort
     λ_R°(n)  = ½ (R(n) − R_d(n)) + η Āᵀ λ_R°(n+1) + η λ_z°(n+1) + (∂u/∂R(n))ᵀ g              (17)
     λ_z°(n)  = q_z z(n) + η ρ λ_z°(n+1) + (∂u/∂z(n))ᵀ g                                       (17), memory
+    λ_p°(n)  = −2 ρ_u (u(n) − p(n)) + (∂u/∂p(n))ᵀ g,  g += η λ_p°(n+1)                (17), effort as a state
     the action network descends g (no push beyond a saturated motor), the shadow critic eq. (20).
 
 `_learn` is the reference in numpy; `controllers.vnc_plus_kernel` compiles the same step (the default,
@@ -39,7 +44,7 @@ from controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig
 VARIANTS: dict[str, dict] = {
     "preview": {"preview": True},
     "memory": {"memory": True},
-    "effort": {"effort": 1e-5},
+    "effort": {"effort": 1e-5, "effort_state": False},
     "plus": {"preview": True, "memory": True},
     "fast": {"preview": True, "memory": True, "input_scale": (2.5, 1.0, 2.5, 1.0)},
 }
@@ -220,8 +225,9 @@ class DHPPlus(VNC):
 
     # ------------------------------------------------------------------------------------ learning
     def signals(self, v1: float, w1: float, vd1: float, wd1: float, nxt1):
-        """For the transition held in `_prev` and R(n+1) = (v1, ω1): U(n), λ°(n+1) (the critic's output), g = ∂J/∂u
-        (eq. (14) + effort) and the critic target [λ_R°(n), λ_z°(n)] (eq. (17)); nothing is updated."""
+        """For the transition held in `_prev` and R(n+1) = (v1, ω1): U(n), λ°(n+1) (the critic's output, λ_p in
+        physical units), g = ∂J/∂u (eq. (14) + effort) and the critic target [λ_R°(n), λ_z°(n), λ_p°(n)] (eq. (17),
+        the blocks its options have); nothing is updated."""
         (v, w, vd, wd), z, _, _, ybar_a, u0, u1, u_prev = self._prev
         eta, ts = self._eta, self._ts
         (a11, a12, a21, a22), (b11, b12, b21, b22) = self.model.jacobians_floats(v, w)  # eq. (11)

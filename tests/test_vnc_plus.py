@@ -15,7 +15,9 @@ from controllers.vnc_plus import DHPPlus
 H = 1e-6
 CMDS = np.array([(0.30, -0.10), (0.34, -0.06), (0.37, -0.02), (0.39, 0.01), (0.40, 0.03)])
 MEAS = np.array([(0.28, -0.12), (0.31, -0.09), (0.33, -0.04), (0.36, -0.01)])
-ALL = dict(preview=True, memory=True, effort=2e-3, memory_weight=0.02, memory_scale=0.5, memory_leak=0.9)
+ALL = dict(
+    preview=True, memory=True, effort=2e-3, effort_state=True, memory_weight=0.02, memory_scale=0.5, memory_leak=0.9
+)
 
 
 def _primed(**kw) -> DHPPlus:
@@ -139,9 +141,9 @@ def test_critic_target_is_the_gradient_of_the_one_step_objective_in_the_augmente
         ({"memory": True}, 3000),
         # u(n−1) as a state: early learning is chaotic — rounding grows smoothly from 1e-16 at step 2 to 1e-11 at
         # 200 and 1e-7 at 400 (the same in both steps: no term differs), so only its first 250 steps are compared
-        ({"effort": 1e-5}, 250),
-        ({"effort": 1e-4, "effort_state": False}, 3000),
-        ({"preview": True, "memory": True, "effort": 1e-5}, 250),
+        ({"effort": 1e-5, "effort_state": True}, 250),
+        ({"effort": 1e-4}, 3000),
+        ({"preview": True, "memory": True, "effort": 1e-5, "effort_state": True}, 250),
         ({"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.0, 2.0, 1.0)}, 3000),
     ],
 )
@@ -173,7 +175,9 @@ def test_every_option_off_is_the_papers_vnc():
     plus = make_vnc(VNCConfig(preview=True, memory=True), model=NominalModel(), rng=np.random.default_rng(0))
     assert plus.action.W1.shape == (10, 1 + 8) and plus.critic.W2.shape == (4, 11)
     every = make_vnc(
-        VNCConfig(preview=True, memory=True, effort=1e-5), model=NominalModel(), rng=np.random.default_rng(0)
+        VNCConfig(preview=True, memory=True, effort=1e-5, effort_state=True),
+        model=NominalModel(),
+        rng=np.random.default_rng(0),
     )
     assert every.action.W1.shape == (10, 1 + 10) and every.critic.W2.shape == (6, 11)  # u(n−1): input and state
 
