@@ -12,7 +12,9 @@ across machines. Interleaved with them (key ``more_us_per_step``): (c) with the 
 alone, fed a recorded drive without a plant (what learning itself costs: (a) depends on the state the
 robot is driven through, so (c) − (a) mixes the controller's cost with the plant's), and the same for each
 other adaptive-critic design (HDP, GDHP, ADHDP, IDHP, each in its compiled step at its tuned rates); and (c)
-with each of the VNC's option sets (`controllers.vnc_plus.VARIANTS`, key ``ratio_c_variant_over_a``).
+with each of the VNC's option sets (`controllers.vnc_plus.VARIANTS`, key ``ratio_c_variant_over_a``; their
+learning step alone ``ratio_variant_learning_alone_over_a``: (c) also moves with the states the untrained
+controller drives the plant through).
 
 ``batched`` (`run_batched`): throughput in control steps per second (robot-steps: N robots × steps) of
 N robots trained in one process (`wmr_sim.batched`) for N = 1, 4, 16, 64 against the nominal plant
@@ -68,7 +70,10 @@ def _loop_drive(plant: Plant, vnc: VNC, pnc: PNC, planner: Planner, steps: int) 
 
 def _loop_vnc_alone(vnc: VNC, measured: np.ndarray, commands: np.ndarray, steps: int) -> None:
     vnc.reset()
+    preview = getattr(vnc, "wants_preview", False)
     for n in range(steps):
+        if preview:
+            vnc.set_preview(commands[(n + 1) % len(commands) :])
         vnc.act(measured[n % len(measured)], commands[n % len(commands)])
 
 
@@ -123,6 +128,8 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
     for name, opts in VARIANTS.items():  # the VNC's options (`controllers.vnc_plus`): (c) with each
         plus = make_vnc(VNCConfig(**opts), model=model, rng=np.random.default_rng(seed))
         more[f"c_dhp_{name}"] = lambda p=plus: _loop_vnc(plant, p, commands, steps)
+        alone = make_vnc(VNCConfig(**opts), model=model, rng=np.random.default_rng(seed))
+        more[f"dhp_{name}_learning_alone"] = lambda p=alone: _loop_vnc_alone(p, measured, commands, steps)
     loops.update(more)
     for fn in loops.values():  # warm-up
         fn()
@@ -148,6 +155,7 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
             d: extra[f"{d}_learning_alone"] / a for d in ("hdp", "gdhp", "adhdp", "idhp")
         },
         "ratio_c_variant_over_a": {name: extra[f"c_dhp_{name}"] / a for name in VARIANTS},
+        "ratio_variant_learning_alone_over_a": {name: extra[f"dhp_{name}_learning_alone"] / a for name in VARIANTS},
         "vnc_kernel_first_call_s": first_call_s,
         "steps": steps,
         "repeats": repeats,
