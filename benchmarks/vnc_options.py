@@ -38,6 +38,8 @@ VARIANTS: dict[str, dict] = {
     "pm_es1e-6": {"preview": True, "memory": True, "effort": 1e-6},
     "fast_es1e-5": {"preview": True, "memory": True, "effort": 1e-5, "input_scale": (2.5, 1.0, 2.5, 1.0)},
 }
+VARIANTS["idhp"] = {"design": "idhp", "alpha": 0.3, "beta": 0.01, "excitation": 1.0}  # controllers.adp.TUNED
+VARIANTS["idhp_plus"] = {**VARIANTS["idhp"], "preview": True, "memory": True}  # IDHP takes the options too
 for _v in ("effort", "preview_memory_effort", "pm_e3e-5", "pm_e1e-4", "pm_a1.6_e3e-5"):  # measured exogenous
     VARIANTS[_v]["effort_state"] = False
 

@@ -37,6 +37,7 @@ from controllers import adp_kernel
 from controllers import vnc_kernel as _k
 from controllers.nominal import NominalModel
 from controllers.vnc import VNC, DivergenceError, VNCConfig
+from controllers.vnc_plus import DHPPlus
 
 
 def _finite(*vals: float) -> bool:
@@ -410,17 +411,87 @@ class IDHP(_Excited):
             self.rls_steps = int(state.get("idhp.rls_steps", self.WARMUP))
 
 
+class IDHPPlus(DHPPlus):
+    """IDHP with the VNC's options (`controllers.vnc_plus`): DHPPlus's step on the incremental model IDHP identifies
+    (the same least squares, warm-up and excitation as `IDHP`), compiled like it (Ā, B̄ written into the step's
+    options before each learning step)."""
+
+    WARMUP = IDHP.WARMUP
+
+    def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
+        super().__init__(config, model=model, rng=rng)
+        self._noise = np.random.default_rng(rng.integers(2**63))  # as `_Excited`: after the initial weights
+        self.theta = np.vstack([np.eye(2), np.zeros((2, 2))])
+        self.P = config.rls_covariance * np.eye(4)
+        self.rls_steps = 0
+        self._jac = None
+
+    def reset(self) -> None:
+        super().reset()
+        self._last = None
+
+    _jacobians = IDHP._jacobians  # one least-squares step, returns the identified Ā ≈ F, B̄ ≈ G
+    _excite = _Excited._excite
+    F = IDHP.F
+    G = IDHP.G
+
+    def _before_learn(self, v: float, w: float) -> None:
+        """The least-squares step for the held transition (IDHP's), its F, G for this learning step; during the
+        warm-up the step only identifies."""
+        if self._plus_compiled:
+            pb = self._prev_buf
+            v0, w0, u0, u1 = pb[0], pb[1], pb[6], pb[7]
+        else:
+            (v0, w0, _, _), _, _, _, _, u0, u1, _ = self._prev
+        warm = self.rls_steps < self.WARMUP
+        self._jac = self._jacobians(v0, w0, v, w, u0, u1)
+        if self._plus_compiled:
+            self._opt[7] = 1.0
+            self._opt[8:16] = (*self._jac[0], *self._jac[1])
+        if warm:
+            self._prev = None
+
+    def _model_jacobians(self, v: float, w: float):
+        return self._jac
+
+    def act(self, R, R_d) -> np.ndarray:
+        """`DHPPlus.act`, then the excitation while learning (stored as the transition's u(n) and as u(n−1))."""
+        out = super().act(R, R_d)
+        if not (self.learning and self.config.excitation > 0.0):
+            return out
+        u0, u1 = self._excite(float(out[0]), float(out[1]))
+        if self._plus_compiled:
+            self._prev_buf[6], self._prev_buf[7] = u0, u1
+            self._state[2], self._state[3] = u0, u1
+        else:
+            p = self._prev
+            self._prev = (*p[:5], u0, u1, p[7])
+            self._u_prev = (u0, u1)
+        return np.array((u0, u1))
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        out = super().state_dict()
+        out["idhp.theta"], out["idhp.P"] = self.theta.copy(), self.P.copy()
+        out["idhp.rls_steps"] = np.array(self.rls_steps, dtype=np.int64)
+        return out
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        super().load_state_dict(state)
+        if "idhp.theta" in state:
+            self.theta = np.array(state["idhp.theta"], dtype=float).reshape(4, 2)
+            self.P = np.array(state["idhp.P"], dtype=float).reshape(4, 4)
+            self.rls_steps = int(state.get("idhp.rls_steps", self.WARMUP))
+
+
 CLASSES = {"dhp": VNC, "hdp": HDP, "gdhp": GDHP, "adhdp": ADHDP, "idhp": IDHP}
 """`VNCConfig.design` → the class."""
 
 
 def make_vnc(config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> VNC:
     """The velocity neuro-controller of the design `config.design` names (DHP: `controllers.vnc.VNC` itself; with
-    any of the options preview, memory, effort: `controllers.vnc_plus.DHPPlus`)."""
+    any of the options preview, memory, effort: `controllers.vnc_plus.DHPPlus`, or `IDHPPlus` for IDHP)."""
     if config.has_options:
-        from controllers.vnc_plus import DHPPlus
-
-        return DHPPlus(config, model=model, rng=rng)
+        return (IDHPPlus if config.design == "idhp" else DHPPlus)(config, model=model, rng=rng)
     return CLASSES[config.design](config, model=model, rng=rng)
 
 

@@ -124,7 +124,8 @@ class VNCConfig:
     controller's generator. DHP ignores it (its step is the paper's)."""
     preview: bool = False
     """Preview (`controllers.vnc_plus`): the action network and the critics also see the next command R_d(n+1) (the
-    supervised drive knows it; in the autonomous drive the PNC's dummy output, or R_d(n) held). Only DHP takes it."""
+    supervised drive knows it; in the autonomous drive the PNC's dummy output, or R_d(n) held). DHP and IDHP take
+    the options."""
     memory: bool = False
     """Memory (`controllers.vnc_plus`): the leaky tracking-error integral z(n+1) = ρ z(n) + (R(n) − R_d(n)) is an
     extra input of the networks and an extra state of the critic's λ (integral action for the learned loop)."""
@@ -189,10 +190,10 @@ class VNCConfig:
         _in_range("memory_weight", self.memory_weight, 0.0, 1e6)
         _in_range("memory_scale", self.memory_scale, 0.0, 1e6, lo_open=True)
         _in_range("effort", self.effort, 0.0, 1e6)
-        if self.has_options and self.design != "dhp":
+        if self.has_options and self.design not in ("dhp", "idhp"):
             raise ValueError(
-                f"VNCConfig.preview, memory and effort apply to design 'dhp' only, not {self.design!r} "
-                "(set them false / 0, or design = 'dhp')"
+                f"VNCConfig.preview, memory and effort apply to designs 'dhp' and 'idhp' only, not {self.design!r} "
+                "(set them false / 0, or design = 'dhp' or 'idhp')"
             )
         if self.kernel not in ("compiled", "reference"):
             raise ValueError(f"VNCConfig.kernel must be 'compiled' or 'reference', got {self.kernel!r}")

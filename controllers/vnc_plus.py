@@ -97,6 +97,7 @@ class DHPPlus(VNC):
             self._prm = k.pack_params(config, model)
             self._opt = np.array(
                 (self._rho, self._qz, self._rho_u, float(self._pv), float(self._mem), float(self._eff), self._cp)
+                + (0.0,) * 9  # [7]: 1.0 to take Ā, B̄ from [8:16] (IDHP's identified model)
             )
             self._state = np.zeros(pk.N_STATE)
             self._prev_buf = np.zeros(pk.PREV_HEAD + self.action.W2.shape[1])
@@ -152,6 +153,8 @@ class DHPPlus(VNC):
         v, w, vd, wd = float(R[0]), float(R[1]), float(R_d[0]), float(R_d[1])
         nxt = self._next if (self._pv and self._next is not None) else (vd, wd)
         self._next = None
+        if self.learning and self._prev is not None:
+            self._before_learn(v, w)
         if self._plus_compiled:
             return self._act_plus_compiled(v, w, vd, wd, nxt)
         if self.learning and self._prev is not None:
@@ -171,6 +174,13 @@ class DHPPlus(VNC):
             self._z = self._rho * self._z + np.array((v - vd, w - wd))
         self._u_prev = (u0, u1)
         return np.array((u0, u1))
+
+    def _before_learn(self, v: float, w: float) -> None:
+        """Called before the learning step of the held transition, R(n+1) = (v, ω) measured (IDHP identifies here)."""
+
+    def _model_jacobians(self, v: float, w: float):
+        """Ā(n), B̄(n) of eq. (11) as float tuples: the nominal model's at R(n) (IDHP: identified online)."""
+        return self.model.jacobians_floats(v, w)
 
     def _act_plus_compiled(self, v, w, vd, wd, nxt) -> np.ndarray:
         self._nxt = nxt  # R_d(n+1) for `_kernel_step`, which `VNC._act_compiled` calls
@@ -230,7 +240,7 @@ class DHPPlus(VNC):
         the blocks its options have); nothing is updated."""
         (v, w, vd, wd), z, _, _, ybar_a, u0, u1, u_prev = self._prev
         eta, ts = self._eta, self._ts
-        (a11, a12, a21, a22), (b11, b12, b21, b22) = self.model.jacobians_floats(v, w)  # eq. (11)
+        (a11, a12, a21, a22), (b11, b12, b21, b22) = self._model_jacobians(v, w)  # eq. (11)
         A = np.array(((a11, a12), (a21, a22)))
         B = np.array(((b11, b12), (b21, b22)))
         if self._predicted:

@@ -4,7 +4,8 @@ is the reference: the same equations, tested against this to rounding).
 Buffers (float64), beside `controllers.vnc_kernel`'s ``prm`` (the settings and the nominal model's constants):
 
 - ``opt`` (7): ρ (memory_leak), q_z (memory_weight), ρ_u (effort), preview, memory, u(n−1) as a state (1.0/0.0),
-  the unit of the critic's λ_p outputs (2 ρ_u τ_s);
+  the unit of the critic's λ_p outputs (2 ρ_u τ_s); [7] 1.0: Ā, B̄ from [8:16] (a11, a12, a21, a22, b11, … b22:
+  IDHP's identified model);
 - ``xs`` (N_IN): the networks' input scales;
 - ``state`` (`N_STATE`): z(n) (2), u(n−1) (2, 0 at an episode's start), whether u(n−1) exists — the
   controller's own memory, which runs whether or not it learns;
@@ -80,6 +81,9 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, opt, xs, prev, diag, v, w, vd, wd,
     ybar_a = prev[PREV_HEAD:]
     cv, cw, bu, bw = prm[P_CV], prm[P_CW], prm[P_BU], prm[P_BW]
     (a11, a12, a21, a22), gamma, (b11, b12, b21, b22) = discrete_jacobians(v0, w0, prm[P_DT], cv, cw, bu, bw)
+    if opt[7] != 0.0:  # an identified model (IDHP with options, `controllers.adp.IDHPPlus`)
+        a11, a12, a21, a22 = opt[8], opt[9], opt[10], opt[11]
+        b11, b12, b21, b22 = opt[12], opt[13], opt[14], opt[15]
     v1, w1 = v, w
     if prm[P_PRED] != 0.0:
         v1, w1 = predict_next(v0, w0, u0, u1, gamma, cv, cw, bu, bw)

@@ -212,7 +212,7 @@ def test_divergence_is_reported_alike_by_both_steps():
 @pytest.mark.parametrize(
     "kw, needle",
     [
-        ({"preview": True, "design": "hdp"}, "design 'dhp' only"),
+        ({"preview": True, "design": "hdp"}, "designs 'dhp' and 'idhp' only"),
         ({"memory": "yes"}, "VNCConfig.memory"),
         ({"memory_leak": 1.5}, "memory_leak"),
         ({"effort": -1.0}, "effort"),
@@ -273,3 +273,36 @@ def test_the_dhp_plus_settings_file_is_the_plus_variant():
     text = (Path(__file__).resolve().parent.parent / "configs" / "dhp-plus.toml").read_text()
     got = build(tomllib.loads(text)).vnc
     assert got == dataclasses.replace(Settings().vnc, **VARIANTS["plus"]) and got.has_options
+
+
+def test_idhp_takes_the_options_on_its_identified_model():
+    """IDHP with preview and memory: the options' step on the incremental model it identifies (no Table-1
+    parameter), compiled = reference over three cycles with excitation and the identification warm-up; G within
+    10 % of the nominal model's B̄ on the nominal plant; its identification state round-trips."""
+    from controllers.adp import IDHPPlus
+    from wmr_sim import commands as cmd
+    from wmr_sim.episodes import run_velocity_episode
+    from wmr_sim.nominal_plant import NominalPlant
+
+    out = {}
+    for kernel in ("compiled", "reference"):
+        cfg = VNCConfig(kernel=kernel, design="idhp", excitation=1.0, alpha=0.3, preview=True, memory=True)
+        vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(2))
+        assert isinstance(vnc, IDHPPlus) and vnc.action.W1.shape == (10, 9)
+        plant = NominalPlant()
+        eps = [run_velocity_episode(plant, vnc, cmd.supervised_drive()).torque for _ in range(3)]
+        out[kernel] = (eps, vnc.state_dict(), vnc.n_updates, vnc.rls_steps)
+    # 999 transitions a cycle; the least squares need the one before (998 a cycle); the first 51 only identify
+    assert out["compiled"][3] == out["reference"][3] == 3 * 998
+    assert out["compiled"][2] == out["reference"][2] == 3 * 999 - (IDHPPlus.WARMUP + 1)
+    for a, b in zip(out["compiled"][0], out["reference"][0], strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9)
+    for key, val in out["reference"][1].items():
+        np.testing.assert_allclose(out["compiled"][1][key], val, rtol=1e-8, atol=1e-9, err_msg=key)
+    G = out["compiled"][1]["idhp.theta"][2:].T
+    B = np.array(NominalModel().jacobians_floats(0.3, 0.0)[1]).reshape(2, 2)
+    np.testing.assert_allclose(G, B, rtol=0.1)
+    again = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(9))
+    again.load_state_dict(out["reference"][1])
+    np.testing.assert_array_equal(again.theta, vnc.theta)
+    assert again.rls_steps == vnc.rls_steps
