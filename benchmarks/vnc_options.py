@@ -51,7 +51,7 @@ def run(task: dict) -> dict:
     from wmr_sim import commands as cmd
     from wmr_sim.compare import velocity_row
     from wmr_sim.episodes import PlantFault, run_velocity_episode
-    from wmr_sim.experiments import clone_vnc, make_plant, make_vnc
+    from wmr_sim.experiments import make_plant, make_vnc
     from wmr_sim.settings import Settings
 
     s = Settings()
@@ -67,11 +67,18 @@ def run(task: dict) -> dict:
         out["eq27_rms_v"], out["eq27_rms_w"] = (float(x) for x in ep.rms)
     except (DivergenceError, PlantFault) as exc:
         return {**out, "diverged": str(exc)[:200], "wall_s": time.perf_counter() - t0}
-    row = velocity_row(plant, clone_vnc(vnc, learning=True), cmd.PATTERNS["eq28"](), "encoder")
+    def tester():  # the trained controller, learning on, without the training's excitation (IDHP's)
+        import numpy as np
+
+        t = type(vnc)(dataclasses.replace(vnc.config, excitation=0.0), model=vnc.model, rng=np.random.default_rng(0))
+        t.load_state_dict(vnc.state_dict())
+        return t
+
+    row = velocity_row(plant, tester(), cmd.PATTERNS["eq28"](), "encoder")
     for k in ("rms_v", "rms_w", "rms_v_settled", "rms_w_settled", "torque_rate_rms"):
         out[f"eq28_{k}"] = row[k]
     coarse = make_plant(dataclasses.replace(s, plant=dataclasses.replace(s.plant, encoder_resolution=256)))
-    row = velocity_row(coarse, clone_vnc(vnc, learning=True), cmd.PATTERNS["eq28"](), "encoder")
+    row = velocity_row(coarse, tester(), cmd.PATTERNS["eq28"](), "encoder")
     out["eq28_256_rms_v_settled"], out["eq28_256_rms_w_settled"] = row["rms_v_settled"], row["rms_w_settled"]
     out["wall_s"] = time.perf_counter() - t0
     return out
