@@ -4,8 +4,8 @@
 Each variant trains every seed for CYCLES (500) eq. (27) cycles on MuJoCo as `wmr train` does, then is tested as
 `wmr compare` tests DHP (learning on): eq. (27) RMS v, ω of the last training cycle, eq. (28) total and settled RMS
 and torque rate, and eq. (28) with the 256-count encoder of the atlas' sensing axis. Prints a line per variant
-and seed and the means; writes runs/vnc_options_<variants>.json. The targets (issue 16): eq. (27) RMS v ≤ 0.002 m/s and
-ω ≤ 0.007 rad/s; eq. (28) settled v, ω ≤ 0.001 with a torque rate no higher than PI's.
+and seed and the means; writes runs/vnc_options_<variants>.json. The targets it was run against: eq. (27) RMS v
+≤ 0.002 m/s and ω ≤ 0.007 rad/s; eq. (28) settled v, ω ≤ 0.001 with a torque rate no higher than PI's.
 """
 
 import json
@@ -20,28 +20,32 @@ VARIANTS: dict[str, dict] = {
     "preview": {"preview": True},
     "preview_a1.6": {"preview": True, "alpha": 1.6},
     "memory": {"memory": True},
-    "effort": {"effort": 1e-5},
+    "effort": {"effort": 1e-5, "effort_state": False},
     "preview_memory": {"preview": True, "memory": True},
     "preview_memory_a1.6": {"preview": True, "memory": True, "alpha": 1.6},
-    "preview_memory_effort": {"preview": True, "memory": True, "effort": 1e-5},
+    "preview_memory_effort": {"preview": True, "memory": True, "effort": 1e-5, "effort_state": False},
     "pm_a1.6": {"preview": True, "memory": True, "alpha": 1.6},
     "pm_xs2.5": {"preview": True, "memory": True, "input_scale": (2.5, 1.0, 2.5, 1.0)},
-    "pm_e3e-5": {"preview": True, "memory": True, "effort": 3e-5},
-    "pm_e1e-4": {"preview": True, "memory": True, "effort": 1e-4},
-    "pm_a1.6_e3e-5": {"preview": True, "memory": True, "alpha": 1.6, "effort": 3e-5},
+    "pm_e3e-5": {"preview": True, "memory": True, "effort": 3e-5, "effort_state": False},
+    "pm_e1e-4": {"preview": True, "memory": True, "effort": 1e-4, "effort_state": False},
+    "pm_a1.6_e3e-5": {"preview": True, "memory": True, "alpha": 1.6, "effort": 3e-5, "effort_state": False},
     "pm_xs2.5_a0.5": {"preview": True, "memory": True, "input_scale": (2.5, 1.0, 2.5, 1.0), "alpha": 0.5},
     "pm_xs2_a0.6": {"preview": True, "memory": True, "input_scale": (2.0, 1.0, 2.0, 1.0), "alpha": 0.6},
     "pm_xs2.5_b0.1": {"preview": True, "memory": True, "input_scale": (2.5, 1.0, 2.5, 1.0), "beta": 0.1},
     "p_xs2.5": {"preview": True, "input_scale": (2.5, 1.0, 2.5, 1.0)},
-    # effort with u(n−1) as a state (`effort_state`, the default since); the effort rows above are exogenous
-    "pm_es1e-5": {"preview": True, "memory": True, "effort": 1e-5},
-    "pm_es1e-6": {"preview": True, "memory": True, "effort": 1e-6},
-    "fast_es1e-5": {"preview": True, "memory": True, "effort": 1e-5, "input_scale": (2.5, 1.0, 2.5, 1.0)},
+    # effort with u(n−1) as a state (`effort_state`); the effort rows above treat it as exogenous
+    "pm_es1e-5": {"preview": True, "memory": True, "effort": 1e-5, "effort_state": True},
+    "pm_es1e-6": {"preview": True, "memory": True, "effort": 1e-6, "effort_state": True},
+    "fast_es1e-5": {
+        "preview": True,
+        "memory": True,
+        "effort": 1e-5,
+        "effort_state": True,
+        "input_scale": (2.5, 1.0, 2.5, 1.0),
+    },
 }
 VARIANTS["idhp"] = {"design": "idhp", "alpha": 0.3, "beta": 0.01, "excitation": 1.0}  # controllers.adp.TUNED
 VARIANTS["idhp_plus"] = {**VARIANTS["idhp"], "preview": True, "memory": True}  # IDHP takes the options too
-for _v in ("effort", "preview_memory_effort", "pm_e3e-5", "pm_e1e-4", "pm_a1.6_e3e-5"):  # measured exogenous
-    VARIANTS[_v]["effort_state"] = False
 
 
 def run(task: dict) -> dict:
@@ -67,6 +71,7 @@ def run(task: dict) -> dict:
         out["eq27_rms_v"], out["eq27_rms_w"] = (float(x) for x in ep.rms)
     except (DivergenceError, PlantFault) as exc:
         return {**out, "diverged": str(exc)[:200], "wall_s": time.perf_counter() - t0}
+
     def tester():  # the trained controller, learning on, without the training's excitation (IDHP's)
         import numpy as np
 

@@ -302,11 +302,13 @@ def _rls_step(theta, P, d0, d1, du0, du1, y0, y1, gam, cap):
                 P[i, j] *= f
 
 
-class IDHP(_Excited):
-    """DHP on an incremental model identified online by recursive least squares (module docstring). Compiled like
-    DHP (`VNCConfig.kernel`): the least squares run in numpy, the DHP step in the kernel with Ā, B̄ = F, G."""
+class _Identified:
+    """The incremental model IDHP identifies online (module docstring), shared by `IDHP` and `IDHPPlus`: θ = [F G]ᵀ,
+    P, the least-squares steps so far, the warm-up, checkpoints. Mixed in before a VNC class."""
 
-    HAS_KERNEL = True
+    WARMUP = 50
+    """RLS updates (1 s of excited driving) before the networks learn on the identified model: the first few
+    estimates from a random action can have G's signs wrong (measured: seed 1 diverged in its first cycle)."""
 
     def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
         super().__init__(config, model=model, rng=rng)
@@ -314,19 +316,6 @@ class IDHP(_Excited):
         self.P = config.rls_covariance * np.eye(4)
         self.rls_steps = 0
         """Least-squares updates so far (the networks learn after `WARMUP` of them)."""
-        if self._compiled:  # the kernel takes Ā, B̄ from prm[P_JAC:], written before each learning step
-            self._prm[_k.P_USE_JAC] = 1.0
-
-    WARMUP = 50
-    """RLS updates (1 s of excited driving) before the networks learn on the identified model: the first few
-    estimates from a random action can have G's signs wrong (measured: seed 1 diverged in its first cycle)."""
-
-    def _learn(self, v1: float, w1: float) -> None:
-        if self.rls_steps < self.WARMUP:
-            (v, w, _, _), _, _, _, u0, u1 = self._prev
-            self._jacobians(v, w, v1, w1, u0, u1)  # identify only
-            return
-        super()._learn(v1, w1)
 
     def reset(self) -> None:
         super().reset()
@@ -360,35 +349,12 @@ class IDHP(_Excited):
         """The identified ∂R(n+1)/∂u(n) (B̄)."""
         return self.theta[2:].T
 
-    def _act_compiled(self, v: float, w: float, vd: float, wd: float) -> np.ndarray:
-        """`VNC._act_compiled` with the identified model: the least-squares step for the transition the kernel
-        is about to learn, F and G written into its parameters, the excitation added after it acts."""
-        held = self._prev
-        if self.learning and held is not None:
-            pb = self._prev_buf
-            warm = self.rls_steps < self.WARMUP
-            (a11, a12, a21, a22), (b11, b12, b21, b22) = self._jacobians(pb[0], pb[1], v, w, pb[4], pb[5])
-            self._prm[_k.P_JAC : _k.P_JAC + 8] = (a11, a12, a21, a22, b11, b12, b21, b22)
-            if warm:  # identify only, as `_learn` during the warm-up
-                self._prev = None
-        return super()._act_compiled(v, w, vd, wd)  # the excitation added after it acts (`_Excited`)
-
     def _jacobians(self, v, w, v1, w1, u0, u1):
+        """One least-squares step for the transition (R(n), u(n)) → R(n+1) = (v1, ω1) (after the first of an
+        episode); returns the identified Ā ≈ F, B̄ ≈ G as float tuples (eq. (11)'s layout)."""
         if self._last is not None:
             vp, wp, up0, up1 = self._last
-            c = self.config
-            _rls_step(
-                self.theta,
-                self.P,
-                v - vp,
-                w - wp,
-                u0 - up0,
-                u1 - up1,
-                v1 - v,
-                w1 - w,
-                c.rls_forgetting,
-                4.0 * c.rls_covariance,
-            )
+            self.rls_update((v - vp, w - wp), (u0 - up0, u1 - up1), (v1 - v, w1 - w))
             self.rls_steps += 1
         self._last = (v, w, u0, u1)
         t = self.theta  # [F G]ᵀ: F[i, j] = t[j, i], G[i, j] = t[2 + j, i]
@@ -411,29 +377,49 @@ class IDHP(_Excited):
             self.rls_steps = int(state.get("idhp.rls_steps", self.WARMUP))
 
 
-class IDHPPlus(DHPPlus):
+class IDHP(_Identified, _Excited):
+    """DHP on an incremental model identified online by recursive least squares (module docstring). Compiled like
+    DHP (`VNCConfig.kernel`): the least squares in `_rls_step`, the DHP step in the kernel with Ā, B̄ = F, G."""
+
+    HAS_KERNEL = True
+
+    def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
+        super().__init__(config, model=model, rng=rng)
+        if self._compiled:  # the kernel takes Ā, B̄ from prm[P_JAC:], written before each learning step
+            self._prm[_k.P_USE_JAC] = 1.0
+
+    def _learn(self, v1: float, w1: float) -> None:
+        if self.rls_steps < self.WARMUP:
+            (v, w, _, _), _, _, _, u0, u1 = self._prev
+            self._jacobians(v, w, v1, w1, u0, u1)  # identify only
+            return
+        super()._learn(v1, w1)
+
+    def _act_compiled(self, v: float, w: float, vd: float, wd: float) -> np.ndarray:
+        """`VNC._act_compiled` with the identified model: the least-squares step for the transition the kernel
+        is about to learn, F and G written into its parameters, the excitation added after it acts."""
+        held = self._prev
+        if self.learning and held is not None:
+            pb = self._prev_buf
+            warm = self.rls_steps < self.WARMUP
+            (a11, a12, a21, a22), (b11, b12, b21, b22) = self._jacobians(pb[0], pb[1], v, w, pb[4], pb[5])
+            self._prm[_k.P_JAC : _k.P_JAC + 8] = (a11, a12, a21, a22, b11, b12, b21, b22)
+            if warm:  # identify only, as `_learn` during the warm-up
+                self._prev = None
+        return super()._act_compiled(v, w, vd, wd)  # the excitation added after it acts (`_Excited`)
+
+
+class IDHPPlus(_Identified, DHPPlus):
     """IDHP with the VNC's options (`controllers.vnc_plus`): DHPPlus's step on the incremental model IDHP identifies
     (the same least squares, warm-up and excitation as `IDHP`), compiled like it (Ā, B̄ written into the step's
     options before each learning step)."""
 
-    WARMUP = IDHP.WARMUP
-
     def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
         super().__init__(config, model=model, rng=rng)
         self._noise = np.random.default_rng(rng.integers(2**63))  # as `_Excited`: after the initial weights
-        self.theta = np.vstack([np.eye(2), np.zeros((2, 2))])
-        self.P = config.rls_covariance * np.eye(4)
-        self.rls_steps = 0
         self._jac = None
 
-    def reset(self) -> None:
-        super().reset()
-        self._last = None
-
-    _jacobians = IDHP._jacobians  # one least-squares step, returns the identified Ā ≈ F, B̄ ≈ G
     _excite = _Excited._excite
-    F = IDHP.F
-    G = IDHP.G
 
     def _before_learn(self, v: float, w: float) -> None:
         """The least-squares step for the held transition (IDHP's), its F, G for this learning step; during the
@@ -468,19 +454,6 @@ class IDHPPlus(DHPPlus):
             self._prev = (*p[:5], u0, u1, p[7])
             self._u_prev = (u0, u1)
         return np.array((u0, u1))
-
-    def state_dict(self) -> dict[str, np.ndarray]:
-        out = super().state_dict()
-        out["idhp.theta"], out["idhp.P"] = self.theta.copy(), self.P.copy()
-        out["idhp.rls_steps"] = np.array(self.rls_steps, dtype=np.int64)
-        return out
-
-    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
-        super().load_state_dict(state)
-        if "idhp.theta" in state:
-            self.theta = np.array(state["idhp.theta"], dtype=float).reshape(4, 2)
-            self.P = np.array(state["idhp.P"], dtype=float).reshape(4, 4)
-            self.rls_steps = int(state.get("idhp.rls_steps", self.WARMUP))
 
 
 CLASSES = {"dhp": VNC, "hdp": HDP, "gdhp": GDHP, "adhdp": ADHDP, "idhp": IDHP}

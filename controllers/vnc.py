@@ -375,17 +375,21 @@ class VNC:
         if self.learning and self._prev is not None:
             self._learn(r[0], r[1])
         z, xbar, ybar = self.action.forward(x)
-        ts, lim = self._ts, self._lim
-        u0, u1 = ts * float(z[0]), ts * float(z[1])
-        if not (math.isfinite(u0) and math.isfinite(u1)):
-            raise DivergenceError("torque u(n)", [u0, u1])
-        u0, u1 = min(max(u0, -lim), lim), min(max(u1, -lim), lim)
+        u0, u1 = self._torques(z)
         if self.learning:
             u0, u1 = self._excite(u0, u1)
             if self.n_updates % _WEIGHT_CHECK_EVERY == 0:
                 self.check_weights()
             self._prev = (r, x, xbar, ybar, u0, u1)
         return np.array((u0, u1))
+
+    def _torques(self, z) -> tuple[float, float]:
+        """The action network's outputs z as the torques requested: × torque_scale, checked, clipped at the limit."""
+        ts, lim = self._ts, self._lim
+        u0, u1 = ts * float(z[0]), ts * float(z[1])
+        if not (math.isfinite(u0) and math.isfinite(u1)):
+            raise DivergenceError("torque u(n)", [u0, u1])
+        return min(max(u0, -lim), lim), min(max(u1, -lim), lim)
 
     def _act_compiled(self, v: float, w: float, vd: float, wd: float) -> np.ndarray:
         """`act` (with `_learn`) as one call of the compiled kernel, `controllers.vnc_kernel.step`."""

@@ -34,8 +34,6 @@ One learning step, for the transition n → n+1 (s = [R, z], x the networks' inp
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from controllers.nominal import NominalModel
@@ -161,11 +159,7 @@ class DHPPlus(VNC):
             self._learn(v, w, vd, wd, nxt)
         x = self._inputs(v, w, vd, wd, nxt, self._z, self._u_prev)
         zo, xbar, ybar = self.action.forward(x)
-        ts, lim = self._ts, self._lim
-        u0, u1 = ts * float(zo[0]), ts * float(zo[1])
-        if not (math.isfinite(u0) and math.isfinite(u1)):
-            raise DivergenceError("torque u(n)", [u0, u1])
-        u0, u1 = min(max(u0, -lim), lim), min(max(u1, -lim), lim)
+        u0, u1 = self._torques(zo)
         if self.learning:
             if self.n_updates % _WEIGHT_CHECK_EVERY == 0:
                 self.check_weights()
