@@ -44,8 +44,27 @@ VARIANTS: dict[str, dict] = {
         "input_scale": (2.5, 1.0, 2.5, 1.0),
     },
 }
-VARIANTS["idhp"] = {"design": "idhp", "alpha": 0.3, "beta": 0.01, "excitation": 1.0}  # controllers.adp.TUNED
-VARIANTS["idhp_plus"] = {**VARIANTS["idhp"], "preview": True, "memory": True}  # IDHP takes the options too
+
+
+def _designs() -> None:
+    """Every design at its tuned rates (`controllers.adp.TUNED`), without and with preview + memory (<design>_plus)."""
+    from controllers.adp import TUNED
+
+    for design in ("idhp", "gdhp", "hdp", "adhdp"):
+        VARIANTS[design] = {"design": design, **TUNED[design]}
+        VARIANTS[f"{design}_plus"] = {**VARIANTS[design], "preview": True, "memory": True}
+
+    # with the options at DHP-plus's critic rate β 0.01 (the designs' tuned β diverged with them: GDHP's J target
+    # passed max_weight in the first cycle for 2 of 3 seeds at β 0.1)
+    VARIANTS["gdhp_plus_b0.01"] = {**VARIANTS["gdhp_plus"], "beta": 0.01}
+    VARIANTS["hdp_plus_b0.01"] = {**VARIANTS["hdp_plus"], "beta": 0.01}
+    VARIANTS["adhdp_plus_b0.001"] = {**VARIANTS["adhdp_plus"], "beta": 0.001}
+
+
+_designs()
+# the v error weighed q_v in U (`utility_weights`): the v channel learns ~1/120 as fast as ω through B̄ᵀλ
+for _qv in (3.0, 10.0, 30.0):
+    VARIANTS[f"pm_qv{_qv:g}"] = {"preview": True, "memory": True, "utility_weights": (_qv, 1.0)}
 
 
 def run(task: dict) -> dict:

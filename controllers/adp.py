@@ -36,8 +36,8 @@ from numba import njit
 from controllers import adp_kernel
 from controllers import vnc_kernel as _k
 from controllers.nominal import NominalModel
-from controllers.vnc import VNC, DivergenceError, VNCConfig
-from controllers.vnc_plus import DHPPlus
+from controllers.vnc import VNC, DivergenceError, VNCConfig, excite
+from controllers.vnc_plus import PLUS_CLASSES, DHPPlus
 
 
 def _finite(*vals: float) -> bool:
@@ -53,12 +53,7 @@ class _Excited(VNC):
         self._noise = np.random.default_rng(rng.integers(2**63))
 
     def _excite(self, u0: float, u1: float) -> tuple[float, float]:
-        sd = self.config.excitation
-        if sd <= 0.0:
-            return u0, u1
-        lim = self._lim
-        n0, n1 = self._noise.normal(0.0, sd, 2)
-        return min(max(u0 + n0, -lim), lim), min(max(u1 + n1, -lim), lim)
+        return excite(self._noise, self.config.excitation, self._lim, u0, u1)
 
     def _descend_action(self, dz0: float, dz1: float, u0: float, u1: float, xbar_a, ybar_a) -> None:
         """The action network's step −α ∂/∂w for an output gradient dz (no push beyond a saturated motor)."""
@@ -416,10 +411,7 @@ class IDHPPlus(_Identified, DHPPlus):
 
     def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
         super().__init__(config, model=model, rng=rng)
-        self._noise = np.random.default_rng(rng.integers(2**63))  # as `_Excited`: after the initial weights
         self._jac = None
-
-    _excite = _Excited._excite
 
     def _before_learn(self, v: float, w: float) -> None:
         """The least-squares step for the held transition (IDHP's), its F, G for this learning step; during the
@@ -440,21 +432,6 @@ class IDHPPlus(_Identified, DHPPlus):
     def _model_jacobians(self, v: float, w: float):
         return self._jac
 
-    def act(self, R, R_d) -> np.ndarray:
-        """`DHPPlus.act`, then the excitation while learning (stored as the transition's u(n) and as u(n−1))."""
-        out = super().act(R, R_d)
-        if not (self.learning and self.config.excitation > 0.0):
-            return out
-        u0, u1 = self._excite(float(out[0]), float(out[1]))
-        if self._plus_compiled:
-            self._prev_buf[6], self._prev_buf[7] = u0, u1
-            self._state[2], self._state[3] = u0, u1
-        else:
-            p = self._prev
-            self._prev = (*p[:5], u0, u1, p[7])
-            self._u_prev = (u0, u1)
-        return np.array((u0, u1))
-
 
 CLASSES = {"dhp": VNC, "hdp": HDP, "gdhp": GDHP, "adhdp": ADHDP, "idhp": IDHP}
 """`VNCConfig.design` → the class."""
@@ -462,9 +439,11 @@ CLASSES = {"dhp": VNC, "hdp": HDP, "gdhp": GDHP, "adhdp": ADHDP, "idhp": IDHP}
 
 def make_vnc(config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> VNC:
     """The velocity neuro-controller of the design `config.design` names (DHP: `controllers.vnc.VNC` itself; with
-    any of the options preview, memory, effort: `controllers.vnc_plus.DHPPlus`, or `IDHPPlus` for IDHP)."""
+    any of the options preview, memory, effort: `controllers.vnc_plus.DHPPlus` or its HDP, GDHP, ADHDP siblings
+    (`PLUS_CLASSES`), `IDHPPlus` for IDHP)."""
     if config.has_options:
-        return (IDHPPlus if config.design == "idhp" else DHPPlus)(config, model=model, rng=rng)
+        cls = IDHPPlus if config.design == "idhp" else PLUS_CLASSES[config.design]
+        return cls(config, model=model, rng=rng)
     return CLASSES[config.design](config, model=model, rng=rng)
 
 

@@ -124,7 +124,7 @@ class VNCConfig:
     controller's generator. DHP ignores it (its step is the paper's)."""
     preview: bool = False
     """Preview (`controllers.vnc_plus`): the action network and the critics also see the next command R_d(n+1) (the
-    supervised drive knows it; in the autonomous drive the PNC's dummy output, or R_d(n) held). DHP and IDHP take
+    supervised drive knows it; in the autonomous drive the PNC's dummy output, or R_d(n) held). Every design takes
     the options."""
     memory: bool = False
     """Memory (`controllers.vnc_plus`): the leaky tracking-error integral z(n+1) = ρ z(n) + (R(n) − R_d(n)) is an
@@ -139,6 +139,10 @@ class VNCConfig:
     effort: float = 0.0
     """Effort (`controllers.vnc_plus`): ρ_u [1/(N m)²] of the utility term ρ_u ‖u(n) − u(n−1)‖², for smooth
     torques (0: off, the paper's eq. (12))."""
+    utility_weights: tuple[float, float] = (1.0, 1.0)
+    """(q_v, q_ω) of U(n) = ¼ (q_v (v − v_d)² + q_ω (ω − ω_d)²) (`controllers.vnc_plus`; (1, 1): eq. (12)). The v
+    channel learns slowly through B̄ᵀλ (B̄'s common direction is ~11× weaker than its differential one); q_v > 1
+    scales λ_v and with it the action's v gradient."""
     effort_state: bool = False
     """Effort: u(n−1) exogenous, the simple choice, with no term at an episode's first step (false), or a state — an
     input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true). Measured (README): exogenous, the
@@ -190,18 +194,17 @@ class VNCConfig:
         _in_range("memory_weight", self.memory_weight, 0.0, 1e6)
         _in_range("memory_scale", self.memory_scale, 0.0, 1e6, lo_open=True)
         _in_range("effort", self.effort, 0.0, 1e6)
-        if self.has_options and self.design not in ("dhp", "idhp"):
-            raise ValueError(
-                f"VNCConfig.preview, memory and effort apply to designs 'dhp' and 'idhp' only, not {self.design!r} "
-                "(set them false / 0, or design = 'dhp' or 'idhp')"
-            )
+        if len(self.utility_weights) != 2:
+            raise ValueError(f"VNCConfig.utility_weights must have 2 entries (q_v, q_ω), got {self.utility_weights!r}")
+        for i, val in enumerate(self.utility_weights):
+            _in_range(f"utility_weights[{i}]", val, 0.0, 1e6, lo_open=True)
         if self.kernel not in ("compiled", "reference"):
             raise ValueError(f"VNCConfig.kernel must be 'compiled' or 'reference', got {self.kernel!r}")
 
     @property
     def has_options(self) -> bool:
-        """Whether any of the options preview, memory, effort is on (`controllers.vnc_plus.DHPPlus`)."""
-        return self.preview or self.memory or self.effort > 0.0
+        """Whether any of the options preview, memory, effort, utility_weights is on (`controllers.vnc_plus`)."""
+        return self.preview or self.memory or self.effort > 0.0 or tuple(self.utility_weights) != (1.0, 1.0)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -265,6 +268,15 @@ def _load_kernel():
             ) from exc
         _vk = vnc_kernel
     return _vk
+
+
+def excite(noise: np.random.Generator, sd: float, lim: float, u0: float, u1: float) -> tuple[float, float]:
+    """The torques (u0, u1) with white noise of standard deviation `sd` added (`VNCConfig.excitation`), clipped at
+    ±`lim`; the request itself when `sd` is 0 (no draw)."""
+    if sd <= 0.0:
+        return u0, u1
+    n0, n1 = noise.normal(0.0, sd, 2)
+    return min(max(u0 + n0, -lim), lim), min(max(u1 + n1, -lim), lim)
 
 
 class VNC:

@@ -19,17 +19,25 @@ default (then `make_vnc` builds the paper's `VNC`, bit for bit); `DHPPlus` takes
   outputs λ_p in units of 2 ρ_u τ_s. (Measured on MuJoCo: as a state it diverged in the first cycles for 7 of 9
   trainings, README; exogenous it trains but does not smooth the torques.)
 
-One learning step, for the transition n → n+1 (s = [R, z], x the networks' inputs at n, g = ∂J/∂u):
+One learning step, for the transition n → n+1 (s = [R, z], x the networks' inputs at n, g = ∂J/∂u, Q =
+diag(`utility_weights`), the identity in eq. (12)):
 
-    U(n)     = ¼ ‖R(n) − R_d(n)‖² + ½ q_z ‖z(n)‖² + ρ_u ‖u(n) − u(n−1)‖²                    (12) + options
+    U(n)     = ¼ (R − R_d)ᵀ Q (R − R_d) + ½ q_z ‖z(n)‖² + ρ_u ‖u(n) − u(n−1)‖²                (12) + options
     g        = ∂U/∂u + η B̄ᵀ λ_R°(n+1),   ∂U/∂u = 2 ρ_u (u(n) − u(n−1))                      (14) + effort
-    λ_R°(n)  = ½ (R(n) − R_d(n)) + η Āᵀ λ_R°(n+1) + η λ_z°(n+1) + (∂u/∂R(n))ᵀ g              (17)
+    λ_R°(n)  = ½ Q (R(n) − R_d(n)) + η Āᵀ λ_R°(n+1) + η λ_z°(n+1) + (∂u/∂R(n))ᵀ g            (17)
     λ_z°(n)  = q_z z(n) + η ρ λ_z°(n+1) + (∂u/∂z(n))ᵀ g                                       (17), memory
     λ_p°(n)  = −2 ρ_u (u(n) − p(n)) + (∂u/∂p(n))ᵀ g,  g += η λ_p°(n+1)                (17), effort as a state
     the action network descends g (no push beyond a saturated motor), the shadow critic eq. (20).
 
-`_learn` is the reference in numpy; `controllers.vnc_plus_kernel` compiles the same step (the default,
-`VNCConfig.kernel`), tested against it. Never imports MuJoCo.
+The other designs take the options on the same augmented state and inputs (`PLUS_CLASSES`; the critic's meaning
+as in `controllers.adp`): **HDP** (`HDPPlus`) with λ(n+1) = ∂Ĵ/∂s(n+1) through its critic (eq. (6)) in g and
+J°(n) = U(n) + η Ĵ(n+1) as its target; **GDHP** (`GDHPPlus`) with outputs [Ĵ, λ], λ used as DHP's, trained on J°
+and the λ° above (weights `gdhp_weight`, 1 − it); **ADHDP** (`ADHDPPlus`) with Q̂(x, u/τ_s), g = ∂Q̂/∂u(n) from the
+shadow critic, Q°(n) = U(n) + η Q̂(x(n+1), u⁺) (u⁺ the action network's clipped answer at n+1); **IDHP**
+(`controllers.adp.IDHPPlus`) as DHP on its identified Ā, B̄. Every design but DHP adds `excitation` while learning.
+
+`_learn` is the reference in numpy; `controllers.vnc_plus_kernel` compiles the same step for every design (the
+default, `VNCConfig.kernel`), tested against it. Never imports MuJoCo.
 """
 
 from __future__ import annotations
@@ -37,7 +45,7 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.nominal import NominalModel
-from controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig
+from controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig, excite
 
 VARIANTS: dict[str, dict] = {
     "preview": {"preview": True},
@@ -53,17 +61,24 @@ tracks eq. (27) below 0.002 m/s at a higher torque rate."""
 
 
 class DHPPlus(VNC):
-    """DHP with the options `VNCConfig.preview`, `memory`, `effort` (module docstring)."""
+    """DHP with the options `VNCConfig.preview`, `memory`, `effort` (module docstring); the base of the other designs'
+    classes with them (`PLUS_CLASSES`), which differ by `VNCConfig.design` only."""
 
     HAS_KERNEL = True
 
     def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
+        from controllers import vnc_plus_kernel as pk
+
         self._pv, self._mem = bool(config.preview), bool(config.memory)
         self._eff = config.effort > 0.0 and config.effort_state  # u(n−1) a state: an input and a λ component
+        self._code = pk.CODES[config.design]
         self.N_IN = 4 + 2 * self._pv + 2 * self._mem + 2 * self._eff
-        self.CRITIC_IN = self.N_IN
-        self.CRITIC_OUT = 2 + 2 * self._mem + 2 * self._eff
+        self._nst = 2 + 2 * self._mem + 2 * self._eff
+        """The state's size, s = [R, z, p]."""
+        self.CRITIC_IN = self.N_IN + 2 * (self._code == pk.ADHDP)  # ADHDP's critic also sees u(n)/τ_s
+        self.CRITIC_OUT = {pk.DHP: self._nst, pk.HDP: 1, pk.GDHP: 1 + self._nst, pk.ADHDP: 1}[self._code]
         self._rho, self._qz, self._rho_u = config.memory_leak, config.memory_weight, config.effort
+        self._q = np.array(config.utility_weights, dtype=float)
         self._plus_compiled = config.kernel == "compiled"
         super().__init__(dataclasses_replace_kernel(config), model=model, rng=rng)
         self.config = config
@@ -80,29 +95,38 @@ class DHPPlus(VNC):
         units of `torque_scale`."""
         self._zcol = 4 + 2 * self._pv
         self._pcol = self._zcol + 2 * self._mem
-        self._plam = 2 + 2 * self._mem  # λ_p's place among the critic's outputs
+        self._states = np.array(
+            [0, 1] + [self._zcol, self._zcol + 1] * self._mem + [self._pcol, self._pcol + 1] * self._eff
+        )
+        """The inputs that are the state s (the others, R_d(n) and R_d(n+1), are exogenous)."""
+        self._plam = 2 + 2 * self._mem  # λ_p's place in λ
         self._cp = 2.0 * config.effort * config.torque_scale
         """λ_p's unit: the critic outputs λ_p / (2 ρ_u τ_s), ∂U/∂p's size for a change of τ_s (else its random
         initial outputs, ~0.1 J per N m, would swamp η B̄ᵀλ_R ~ 1e-3 in ∂J/∂u: measured bang-bang and divergence)."""
-        self._out_scale = np.ones(self.CRITIC_OUT)
-        if self._eff:
-            self._out_scale[self._plam : self._plam + 2] = self._cp
+        self._lam_scale = np.ones(self._nst)
+        if self._eff and self._code in (pk.DHP, pk.GDHP):
+            self._lam_scale[self._plam : self._plam + 2] = self._cp
+        self._excited = config.design != "dhp"
+        """Every design but the paper's adds `excitation` while learning (as `controllers.adp`)."""
+        if self._excited:  # drawn after the initial weights, as `controllers.adp._Excited`: seeds stay reproducible
+            self._noise = np.random.default_rng(rng.integers(2**63))
         if self._plus_compiled:
             from controllers import vnc_kernel as k
-            from controllers import vnc_plus_kernel as pk
 
             self._pk = pk
             self._prm = k.pack_params(config, model)
-            self._opt = np.array(
-                (self._rho, self._qz, self._rho_u, float(self._pv), float(self._mem), float(self._eff), self._cp)
-                + (0.0,) * 9  # [7]: 1.0 to take Ā, B̄ from [8:16] (IDHP's identified model)
-            )
+            self._opt = np.zeros(pk.N_OPT)
+            self._opt[:6] = (self._rho, self._qz, self._rho_u, float(self._pv), float(self._mem), float(self._eff))
+            self._opt[6] = self._cp
+            self._opt[pk.O_DESIGN], self._opt[pk.O_GDHP_WEIGHT] = self._code, config.gdhp_weight
+            self._opt[pk.O_Q : pk.O_Q + 2] = self._q
+            # [7]: 1.0 to take Ā, B̄ from [8:16] (IDHP's identified model)
             self._state = np.zeros(pk.N_STATE)
             self._prev_buf = np.zeros(pk.PREV_HEAD + self.action.W2.shape[1])
             self._diag = np.zeros(pk.N_DIAG)
             self._out = np.zeros(2)
         else:
-            self._diag = np.zeros(9 + 4)
+            self._diag = np.zeros(pk.N_DIAG)
         self.reset()
 
     # the options' extra diagnostics: λ has four components with memory
@@ -147,7 +171,25 @@ class DHPPlus(VNC):
 
     def act(self, R, R_d) -> np.ndarray:
         """Wheel torques for R(n), R_d(n) (and R_d(n+1) from `set_preview` with preview); learns the previous
-        transition first, as `VNC.act`."""
+        transition first, as `VNC.act`. While learning, every design but DHP adds `excitation` (stored as the
+        transition's u(n) and as u(n−1))."""
+        out = self._act_plus(R, R_d)
+        if not (self._excited and self.learning and self.config.excitation > 0.0):
+            return out
+        u0, u1 = self._excite(float(out[0]), float(out[1]))
+        if self._plus_compiled:
+            self._prev_buf[6], self._prev_buf[7] = u0, u1
+            self._state[2], self._state[3] = u0, u1
+        else:
+            p = self._prev
+            self._prev = (*p[:5], u0, u1, p[7])
+            self._u_prev = (u0, u1)
+        return np.array((u0, u1))
+
+    def _excite(self, u0: float, u1: float) -> tuple[float, float]:
+        return excite(self._noise, self.config.excitation, self._lim, u0, u1)
+
+    def _act_plus(self, R, R_d) -> np.ndarray:
         v, w, vd, wd = float(R[0]), float(R[1]), float(R_d[0]), float(R_d[1])
         nxt = self._next if (self._pv and self._next is not None) else (vd, wd)
         self._next = None
@@ -212,28 +254,43 @@ class DHPPlus(VNC):
         from controllers import vnc_kernel as k
 
         pk = self._pk
+        name_out, name_target, n_out, n_target = self._failures()
         if status == k.BAD_LAMBDA_NEXT:
-            raise DivergenceError(
-                "critic output lambda(n+1)", [float(x) for x in self._diag[pk.D_FAIL : pk.D_FAIL + 4]]
-            )
+            raise DivergenceError(name_out, [float(x) for x in self._diag[pk.D_FAIL : pk.D_FAIL + n_out]])
         self.n_updates = n1
         if status == k.BAD_TARGET:
             raise DivergenceError(
-                f"critic target lambda°(n) (limit max_weight={self._max_weight})",
-                [float(x) for x in self._diag[pk.D_FAIL : pk.D_FAIL + 4]],
+                f"{name_target} (limit max_weight={self._max_weight})",
+                [float(x) for x in self._diag[pk.D_FAIL : pk.D_FAIL + n_target]],
             )
         if status == k.BAD_TORQUE:
             raise DivergenceError("torque u(n)", [float(x) for x in self._diag[pk.D_FAIL : pk.D_FAIL + 2]])
         self.check_weights()
         raise AssertionError(f"the compiled step returned status {status} but the weights check passes")
 
+    def _failures(self) -> tuple[str, str, int, int]:
+        """The design's names of a non-finite critic output and of a critic target beyond `max_weight`, and how
+        many values each failure reports (the reference and the compiled step alike)."""
+        from controllers import vnc_plus_kernel as pk
+
+        n = self._nst
+        return {
+            pk.DHP: ("critic output lambda(n+1)", "critic target lambda°(n)", n, n),
+            pk.HDP: ("critic output J(n+1)", "critic target", 1 + n, 1),
+            pk.GDHP: ("critic output (J, lambda)(n+1)", "critic target (J, lambda)°(n)", 1 + n, 1 + n),
+            pk.ADHDP: ("critic output Q(n+1)", "critic target", 1, 1),
+        }[self._code]
+
     # ------------------------------------------------------------------------------------ learning
     def signals(self, v1: float, w1: float, vd1: float, wd1: float, nxt1):
-        """For the transition held in `_prev` and R(n+1) = (v1, ω1): U(n), λ°(n+1) (the critic's output, λ_p in
-        physical units), g = ∂J/∂u (eq. (14) + effort) and the critic target [λ_R°(n), λ_z°(n), λ_p°(n)] (eq. (17),
-        the blocks its options have); nothing is updated."""
-        (v, w, vd, wd), z, _, _, ybar_a, u0, u1, u_prev = self._prev
-        eta, ts = self._eta, self._ts
+        """For the transition held in `_prev` and R(n+1) = (v1, ω1): U(n), λ(n+1) (in physical units: DHP's critic
+        outputs, GDHP's λ outputs, HDP's ∂Ĵ/∂s(n+1); ADHDP: ∂Q̂/∂u(n)), g = ∂J/∂u (eq. (14) + effort; ADHDP's
+        ∂Q̂/∂u) and the critic's target: DHP [λ_R°(n), λ_z°(n), λ_p°(n)] (eq. (17), the blocks its options have),
+        HDP and ADHDP [J°(n)] = [U(n) + η Ĵ(n+1)], GDHP [J°(n), λ°(n)]; nothing is updated."""
+        from controllers import vnc_plus_kernel as pk
+
+        (v, w, vd, wd), z, x, _, ybar_a, u0, u1, u_prev = self._prev
+        eta, ts, code = self._eta, self._ts, self._code
         (a11, a12, a21, a22), (b11, b12, b21, b22) = self._model_jacobians(v, w)  # eq. (11)
         A = np.array(((a11, a12), (a21, a22)))
         B = np.array(((b11, b12), (b21, b22)))
@@ -241,23 +298,45 @@ class DHPPlus(VNC):
             (v1, w1), _, _ = self.model.predict_floats(v, w, u0, u1)
         e = np.array((v - vd, w - wd))
         du = np.zeros(2) if u_prev is None else np.array((u0 - u_prev[0], u1 - u_prev[1]))
-        U = 0.25 * float(e @ e) + 0.5 * self._qz * float(z @ z) * self._mem + self._rho_u * float(du @ du)
+        qe = self._q * e  # ∂U/∂R × 2: eq. (12) with `utility_weights`
+        U = 0.25 * float(e @ qe) + 0.5 * self._qz * float(z @ z) * self._mem + self._rho_u * float(du @ du)
         z1 = self._rho * z + e  # z(n+1)
         if self._pv:  # the critic at the augmented state of n+1 (u(n) is u(n+1 − 1))
             x_c = self._inputs(v1, w1, vd1, wd1, nxt1, z1, (u0, u1))
         else:
             x_c = self._inputs(v1, w1, vd, wd, None, z1, (u0, u1))
-        lam_next, _, _ = self.critic.forward(x_c)
-        if not np.isfinite(lam_next).all():
-            raise DivergenceError("critic output lambda(n+1)", [float(q) for q in lam_next])
-        if self._eff:  # the critic's λ_p outputs are in units of `_cp` (`_out_scale`)
-            lam_next = lam_next * self._out_scale
+        name_out = self._failures()[0]
+        if code == pk.ADHDP:  # Q̂(n+1) at u⁺, the action network's (clipped) answer there; g from the shadow critic
+            za1, _, _ = self.action.forward(x_c)
+            up = np.clip(ts * za1, -self._lim, self._lim)
+            Q1 = float(self.critic.forward(np.concatenate([x_c, up / ts]))[0][0])
+            if not np.isfinite(Q1):
+                raise DivergenceError(name_out, [Q1])
+            _, _, ybar_s = self.shadow_critic.forward(np.concatenate([x, (u0 / ts, u1 / ts)]))
+            jin = self.shadow_critic.input_jacobian(ybar_s)  # ∂Q̂/∂(u/τ_s) in the last two columns
+            g = np.array((float(jin[0, self.N_IN]) / ts, float(jin[0, self.N_IN + 1]) / ts))
+            return U, g, g, np.array((U + eta * Q1,))
+        out1, _, ybar_c = self.critic.forward(x_c)
+        J1 = float(out1[0])
+        if code == pk.HDP:  # λ(n+1) = ∂Ĵ/∂s(n+1) through the critic (eq. (6)), per unscaled input
+            lam_next = self.critic.input_jacobian(ybar_c)[0, self._states] * self._xs_all[self._states]
+            if not (np.isfinite(J1) and np.isfinite(lam_next).all()):
+                raise DivergenceError(name_out, [J1, *(float(q) for q in lam_next)])
+        else:
+            if not np.isfinite(out1).all():
+                raise DivergenceError(name_out, [float(q) for q in out1])
+            lam_next = out1[1:] if code == pk.GDHP else out1
+            if self._eff:  # the critic's λ_p outputs are in units of `_cp` (`_lam_scale`)
+                lam_next = lam_next * self._lam_scale
         lR = lam_next[:2]
         g = 2.0 * self._rho_u * du + eta * (B.T @ lR)  # ∂J/∂u, eq. (14) + effort
         if self._eff:  # u(n) is the state p(n+1): ∂p(n+1)/∂u(n) = I
             g = g + eta * lam_next[self._plam : self._plam + 2]
+        tJ = U + eta * J1  # HDP's and GDHP's J°(n)
+        if code == pk.HDP:
+            return U, lam_next, g, np.array((tJ,))
         D = ts * self.action.input_jacobian(ybar_a) * self._xs_all[None, :]  # ∂u/∂(unscaled inputs), eq. (6)
-        target = 0.5 * e + eta * (A.T @ lR) + D[:, 0:2].T @ g  # eq. (17)
+        target = 0.5 * qe + eta * (A.T @ lR) + D[:, 0:2].T @ g  # eq. (17)
         if self._mem:
             lz = lam_next[2:4]
             target = target + eta * lz
@@ -266,11 +345,15 @@ class DHPPlus(VNC):
         if self._eff:  # λ_p°(n) = ∂U/∂p(n) + (∂u/∂p(n))ᵀ g, ∂U/∂p = −2 ρ_u (u(n) − p(n))
             tp = -2.0 * self._rho_u * du + D[:, self._pcol : self._pcol + 2].T @ g
             target = np.concatenate([target, tp])
+        if code == pk.GDHP:
+            target = np.concatenate([(tJ,), target])
         return U, lam_next, g, target
 
     def _learn(self, v1: float, w1: float, vd1: float, wd1: float, nxt1) -> None:
         """One learning step for the transition held in `_prev` (module docstring), R(n+1) = (v1, ω1) measured,
         R_d(n+1) = (vd1, wd1) and R_d(n+2) = nxt1 known now."""
+        from controllers import vnc_plus_kernel as pk
+
         _, _, x, xbar_a, ybar_a, u0, u1, _ = self._prev
         U, lam_next, g, target = self.signals(v1, w1, vd1, wd1, nxt1)
         self.last_utility = U
@@ -285,18 +368,52 @@ class DHPPlus(VNC):
         act.W1 -= self._alpha * dW1
         act.W2 -= self._alpha * dW2
         sc = self.shadow_critic
-        lam, xbar_s, ybar_s = sc.forward(x)
-        dW1, dW2 = sc.gradients(lam - target / self._out_scale, xbar_s, ybar_s)  # eq. (20), in output units
+        code = self._code
+        if code == pk.ADHDP:
+            x = np.concatenate([x, (u0 / self._ts, u1 / self._ts)])
+        out, xbar_s, ybar_s = sc.forward(x)
+        if code == pk.DHP:  # eq. (20), in output units
+            err = out - target / self._lam_scale
+        elif code == pk.GDHP:
+            wJ = self.config.gdhp_weight
+            err = np.concatenate([(wJ * (out[0] - target[0]),), (1.0 - wJ) * (out[1:] - target[1:] / self._lam_scale)])
+        else:
+            err = out - target
+        dW1, dW2 = sc.gradients(err, xbar_s, ybar_s)
         sc.W1 -= self._beta * dW1
         sc.W2 -= self._beta * dW2
         self.n_updates += 1
         if self.n_updates % self._sync_every == 0:
             self.critic.copy_weights_from(sc)
-        self.last_lam, self.last_lam_next = lam[:2], lam_next[:2]
-        self.last_lam_target = target[:2]
+        if code == pk.DHP:
+            self.last_lam, self.last_lam_next, self.last_lam_target = out[:2], lam_next[:2], target[:2]
+        elif code == pk.GDHP:
+            self.last_lam, self.last_lam_next, self.last_lam_target = out[1:3], lam_next[:2], target[1:3]
+        else:  # the scalar critics: λ(n) = λ(n+1) = the action's gradient signal, "target" = (J°, Ĵ)
+            self.last_lam, self.last_lam_next = lam_next[:2], lam_next[:2]
+            self.last_lam_target = np.array((float(target[0]), float(out[0])))
         mw = self._max_weight
         if not (np.abs(target) < mw).all():
-            raise DivergenceError(f"critic target lambda°(n) (limit max_weight={mw})", [float(t) for t in target])
+            raise DivergenceError(f"{self._failures()[1]} (limit max_weight={mw})", [float(t) for t in target])
+
+
+class HDPPlus(DHPPlus):
+    """HDP (`controllers.adp.HDP`) with the options: the critic estimates J over the augmented inputs; the action
+    descends ∂U/∂u + η (B̄ᵀ ∂Ĵ/∂R(n+1) + ∂Ĵ/∂p(n+1)), ∂Ĵ/∂s through the critic; target J° = U(n) + η Ĵ(n+1)."""
+
+
+class GDHPPlus(DHPPlus):
+    """GDHP (`controllers.adp.GDHP`) with the options: the critic's outputs are [Ĵ, λ] over the augmented state,
+    trained on J° as `HDPPlus` and λ° as `DHPPlus` (eq. (17)), weighted by `gdhp_weight`; the action as DHP's."""
+
+
+class ADHDPPlus(DHPPlus):
+    """ADHDP (`controllers.adp.ADHDP`) with the options: Q̂(x, u/τ_s) over the augmented inputs x; the action descends
+    ∂Q̂/∂u from the shadow critic; target Q° = U(n) + η Q̂(x(n+1), u⁺). No model anywhere."""
+
+
+PLUS_CLASSES: dict[str, type[DHPPlus]] = {"dhp": DHPPlus, "hdp": HDPPlus, "gdhp": GDHPPlus, "adhdp": ADHDPPlus}
+"""`VNCConfig.design` → its class with the options (IDHP's is `controllers.adp.IDHPPlus`, which identifies Ā, B̄)."""
 
 
 def dataclasses_replace_kernel(config: VNCConfig) -> VNCConfig:

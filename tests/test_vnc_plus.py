@@ -58,10 +58,33 @@ def _parts(vnc: DHPPlus):
 def _utility(vnc, R, Rd, z, u, u_prev) -> float:
     c = vnc.config
     e = R - Rd
-    return 0.25 * e @ e + 0.5 * c.memory_weight * z @ z * c.memory + c.effort * (u - u_prev) @ (u - u_prev)
+    return (
+        0.25 * e @ (np.array(c.utility_weights) * e)
+        + 0.5 * c.memory_weight * z @ z * c.memory
+        + c.effort * (u - u_prev) @ (u - u_prev)
+    )
 
 
-OPTION_SETS = [{}, {"memory": False}, {"preview": False}, {"effort": 0.0}, {"effort_state": False}]
+OPTION_SETS = [
+    {},
+    {"memory": False},
+    {"preview": False},
+    {"effort": 0.0},
+    {"effort_state": False},
+    {"utility_weights": (3.0, 0.5)},
+]
+
+
+def _next_inputs(vnc, v1, w1, nxt, s1=None):
+    """The critic's inputs at n+1 (`_primed`'s transition, R(n+1) = (v1, ω1), R_d(n+2) = nxt): the state
+    s(n+1) = [R(n+1), z(n+1), u(n)] (or `s1`), R_d(n+1) = CMDS[3] with preview, else R_d(n)."""
+    (_, _, vd, wd), z, _, _, _, u0, u1, _ = vnc._prev
+    R, Rd, z, u, _, _, _ = _parts(vnc)
+    if s1 is None:
+        s1 = np.concatenate([(v1, w1), vnc.config.memory_leak * z + (R - Rd), u])
+    if vnc.config.preview:
+        return vnc._inputs(s1[0], s1[1], *CMDS[3], nxt, s1[2:4], s1[4:6])
+    return vnc._inputs(s1[0], s1[1], vd, wd, None, s1[2:4], s1[4:6])
 
 
 def _lam_p(vnc, lam_next):
@@ -72,10 +95,20 @@ def _lam_p(vnc, lam_next):
     return lam_next[k : k + 2]
 
 
-@pytest.mark.parametrize("kw", OPTION_SETS)
+@pytest.mark.parametrize(
+    "kw",
+    [
+        *OPTION_SETS,
+        {"design": "hdp"},
+        {"design": "hdp", "effort": 0.0},
+        {"design": "gdhp"},
+        {"design": "gdhp", "memory": False, "utility_weights": (3.0, 0.5)},
+    ],
+)
 def test_action_step_descends_utility_plus_eta_lambda_B_u(kw):
-    """g = ∂/∂u [U(n) + η λ_R°(n+1)ᵀ B̄ u + η λ_p°(n+1)ᵀ u] (effort makes U depend on u; with u(n−1) a state, u(n)
-    is the next state's p), and the action's weight change is −α ∂/∂w of that objective through the network."""
+    """g = ∂/∂u [U(n) + η λ_R(n+1)ᵀ B̄ u + η λ_p(n+1)ᵀ u] (effort makes U depend on u; with u(n−1) a state, u(n)
+    is the next state's p), and the action's weight change is −α ∂/∂w of that objective through the network; λ(n+1)
+    is DHP's and GDHP's critic output, HDP's ∂Ĵ/∂s(n+1) (checked in its own test)."""
     vnc = _primed(**kw)
     R, Rd, z, u, u_prev, A, B = _parts(vnc)
     nxt = (0.41, 0.04)
@@ -105,7 +138,9 @@ def test_action_step_descends_utility_plus_eta_lambda_B_u(kw):
         np.testing.assert_allclose(step, -vnc.config.alpha * grad, rtol=1e-5, atol=1e-10, err_msg=layer)
 
 
-@pytest.mark.parametrize("kw", [*OPTION_SETS, {"preview": False, "memory_leak": 1.0}])
+@pytest.mark.parametrize(
+    "kw", [*OPTION_SETS, {"preview": False, "memory_leak": 1.0}, {"design": "gdhp"}, {"design": "gdhp", "effort": 0.0}]
+)
 def test_critic_target_is_the_gradient_of_the_one_step_objective_in_the_augmented_state(kw):
     """Eq. (17) with the options: λ°(n) = ∂/∂s [U(s, u(s)) + η λ°(n+1)ᵀ s(n+1)] over s = [R, z, p] (p = u(n−1) when
     it is a state), with s(n+1) = [Ā R + B̄ u(s), ρ z + (R − R_d), u(s)] (Ā, B̄ at the linearisation point) and u(s)
@@ -114,8 +149,15 @@ def test_critic_target_is_the_gradient_of_the_one_step_objective_in_the_augmente
     R, Rd, z, u, u_prev, A, B = _parts(vnc)
     c = vnc.config
     nxt_n = vnc._prev[2][4:6] / np.array(c.input_scale[2:4]) if c.preview else None
-    _, lam_next, _, target = vnc.signals(0.38, 0.0, *CMDS[3], (0.41, 0.04))
+    U, lam_next, _, target = vnc.signals(0.38, 0.0, *CMDS[3], (0.41, 0.04))
     lp = _lam_p(vnc, lam_next)
+    if c.design == "gdhp":  # [J°(n), λ°(n)]: J° = U(n) + η Ĵ(n+1) beside DHP's λ°
+        J1 = vnc.critic.forward(_next_inputs(vnc, 0.38, 0.0, (0.41, 0.04)))[0][0]
+        assert target[0] == pytest.approx(U + c.eta * J1, rel=1e-12)
+        np.testing.assert_allclose(
+            lam_next, vnc.critic.forward(_next_inputs(vnc, 0.38, 0.0, (0.41, 0.04)))[0][1:] * vnc._lam_scale, rtol=1e-12
+        )
+        target = target[1:]
 
     def objective(s):
         RR, zz, pp = s[:2], s[2:4], s[4:6]
@@ -145,6 +187,7 @@ def test_critic_target_is_the_gradient_of_the_one_step_objective_in_the_augmente
         ({"effort": 1e-4}, 3000),
         ({"preview": True, "memory": True, "effort": 1e-5, "effort_state": True}, 250),
         ({"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.0, 2.0, 1.0)}, 3000),
+        ({"utility_weights": (4.0, 1.0)}, 2000),
     ],
 )
 def test_compiled_step_matches_the_reference_over_training(kw, steps):
@@ -212,11 +255,12 @@ def test_divergence_is_reported_alike_by_both_steps():
 @pytest.mark.parametrize(
     "kw, needle",
     [
-        ({"preview": True, "design": "hdp"}, "designs 'dhp' and 'idhp' only"),
         ({"memory": "yes"}, "VNCConfig.memory"),
         ({"memory_leak": 1.5}, "memory_leak"),
         ({"effort": -1.0}, "effort"),
         ({"memory_scale": 0.0}, "memory_scale"),
+        ({"utility_weights": (1.0, 0.0)}, r"utility_weights\[1\]"),
+        ({"utility_weights": (1.0,)}, "utility_weights must have 2 entries"),
     ],
 )
 def test_bad_option_settings_name_the_field(kw, needle):
@@ -306,3 +350,112 @@ def test_idhp_takes_the_options_on_its_identified_model():
     again.load_state_dict(out["reference"][1])
     np.testing.assert_array_equal(again.theta, vnc.theta)
     assert again.rls_steps == vnc.rls_steps
+
+
+@pytest.mark.parametrize("kw", [{}, {"effort": 0.0}, {"memory": False, "effort_state": False}])
+def test_hdp_with_the_options_differentiates_its_critic_in_the_augmented_state(kw):
+    """HDP: λ(n+1) = ∂Ĵ/∂s(n+1) over s = [R, z, p] (finite differences of the critic at the inputs of n+1), which
+    the action step uses as DHP uses its critic's λ (`test_action_step_…`), and the target J° = U(n) + η Ĵ(n+1)."""
+    vnc = _primed(design="hdp", **kw)
+    c = vnc.config
+    nxt = (0.41, 0.04)
+    U, lam_next, _, target = vnc.signals(0.38, 0.0, *CMDS[3], nxt)
+    R, Rd, z, u, _, _, _ = _parts(vnc)
+    s1 = np.concatenate([(0.38, 0.0), c.memory_leak * z + (R - Rd), u])
+    grad = _fd(lambda: vnc.critic.forward(_next_inputs(vnc, 0, 0, nxt, s1))[0][0], s1)
+    want = np.concatenate([grad[:2], grad[2:4] if c.memory else [], grad[4:6] if vnc._eff else []])
+    np.testing.assert_allclose(lam_next, want, rtol=1e-6, atol=1e-10)
+    J1 = vnc.critic.forward(_next_inputs(vnc, 0.38, 0.0, nxt))[0][0]
+    np.testing.assert_allclose(target, [U + c.eta * J1], rtol=1e-12)
+
+
+@pytest.mark.parametrize("kw", [{}, {"effort": 0.0, "preview": False}])
+def test_adhdp_with_the_options_descends_its_q_in_u_and_targets_u_plus_eta_q_next(kw):
+    """ADHDP: g = ∂Q̂(x(n), u)/∂u at u(n) (finite differences of the shadow critic over the augmented inputs), the
+    action's weight change −α ∂Q̂/∂w through the network; target Q° = U(n) + η Q̂(x(n+1), u⁺), u⁺ the action
+    network's clipped answer at x(n+1)."""
+    vnc = _primed(design="adhdp", **kw)
+    c = vnc.config
+    ts = c.torque_scale
+    nxt = (0.41, 0.04)
+    U, _, g, target = vnc.signals(0.38, 0.0, *CMDS[3], nxt)
+    x, u = vnc._prev[2], np.array(vnc._prev[5:7])
+    assert vnc.shadow_critic.W1.shape[1] == 1 + len(x) + 2
+
+    def q(uu):
+        return vnc.shadow_critic.forward(np.concatenate([x, uu / ts]))[0][0]
+
+    uu = u.copy()
+    np.testing.assert_allclose(g, _fd(lambda: q(uu), uu), rtol=1e-6, atol=1e-12)
+    x1 = _next_inputs(vnc, 0.38, 0.0, nxt)
+    up = np.clip(ts * vnc.action.forward(x1)[0], -c.torque_limit, c.torque_limit)
+    Q1 = vnc.critic.forward(np.concatenate([x1, up / ts]))[0][0]
+    np.testing.assert_allclose(target, [U + c.eta * Q1], rtol=1e-12)
+
+    after = copy.deepcopy(vnc)
+    after._learn(0.38, 0.0, *CMDS[3], nxt)
+    net = copy.deepcopy(vnc.action)
+
+    def through_weights():
+        return q(np.clip(ts * net.forward(x)[0], -c.torque_limit, c.torque_limit))
+
+    for layer in ("W1", "W2"):
+        grad = _fd(through_weights, getattr(net, layer))
+        step = getattr(after.action, layer) - getattr(vnc.action, layer)
+        np.testing.assert_allclose(step, -c.alpha * grad, rtol=1e-5, atol=1e-10, err_msg=layer)
+
+
+@pytest.mark.parametrize(
+    "design, kw",
+    [
+        ("hdp", {"preview": True, "memory": True}),
+        ("hdp", {"memory": True, "effort": 1e-5, "effort_state": True}),
+        ("gdhp", {"preview": True, "memory": True, "effort": 1e-5}),
+        ("adhdp", {"preview": True, "memory": True, "effort": 1e-5, "effort_state": True}),
+    ],
+)
+def test_every_design_takes_the_options_compiled_as_its_reference(design, kw):
+    """HDP, GDHP and ADHDP with the options (at their tuned rates, with their excitation): networks over the augmented
+    inputs, and the compiled step = the reference to rounding over two training cycles."""
+    from controllers.adp import TUNED
+    from controllers.vnc_plus import PLUS_CLASSES
+    from wmr_sim import commands as cmd
+    from wmr_sim.episodes import run_velocity_episode
+    from wmr_sim.nominal_plant import NominalPlant
+
+    out = {}
+    for kernel in ("compiled", "reference"):
+        cfg = VNCConfig(kernel=kernel, design=design, **TUNED[design], **kw)
+        vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(2))
+        assert type(vnc) is PLUS_CLASSES[design]
+        n_in = 4 + 2 * cfg.preview + 2 * cfg.memory + 2 * cfg.effort_state
+        n_state = 2 + 2 * cfg.memory + 2 * cfg.effort_state
+        shapes = {"hdp": (n_in, 1), "gdhp": (n_in, 1 + n_state), "adhdp": (n_in + 2, 1)}[design]
+        assert vnc.action.W1.shape[1] == 1 + n_in
+        assert (vnc.critic.W1.shape[1] - 1, vnc.critic.W2.shape[0]) == shapes
+        eps = [run_velocity_episode(NominalPlant(), vnc, cmd.supervised_drive()).torque for _ in range(2)]
+        out[kernel] = (eps, vnc.state_dict(), vnc.n_updates, vnc.last_lam_target)
+    assert out["compiled"][2] == out["reference"][2] == 2 * 999
+    for a, b in zip(out["compiled"][0], out["reference"][0], strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9)
+        assert np.abs(a).max() > 0.01
+    for key, val in out["reference"][1].items():
+        np.testing.assert_allclose(out["compiled"][1][key], val, rtol=1e-8, atol=1e-9, err_msg=key)
+    np.testing.assert_allclose(out["compiled"][3], out["reference"][3], rtol=1e-8, atol=1e-9)
+
+
+@pytest.mark.parametrize("design", ["hdp", "gdhp", "adhdp"])
+def test_the_designs_divergence_with_options_is_reported_alike_by_both_steps(design):
+    from wmr_sim import commands as cmd
+    from wmr_sim.episodes import run_velocity_episode
+    from wmr_sim.nominal_plant import NominalPlant
+
+    errs = {}
+    for kernel in ("compiled", "reference"):
+        cfg = VNCConfig(kernel=kernel, design=design, preview=True, memory=True, alpha=5.0, beta=5.0, max_weight=50.0)
+        vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(2))
+        with pytest.raises(DivergenceError) as exc:
+            for _ in range(20):
+                run_velocity_episode(NominalPlant(), vnc, cmd.supervised_drive())
+        errs[kernel] = (exc.value.quantity, vnc.n_updates)
+    assert errs["compiled"] == errs["reference"]

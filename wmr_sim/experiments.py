@@ -269,9 +269,12 @@ def load_trained(run_dir: str | Path, settings: Settings) -> VNC:
         # what defines the networks' meaning comes from the checkpoint, whatever the settings say
         shape = {k: meta["vnc"][k] for k in ("hidden_action", "hidden_critic", "torque_scale", "a", "b", "c")}
         shape["design"] = meta["vnc"].get("design", "dhp")  # checkpoints from before the designs are DHP
-        for key in ("preview", "memory", "memory_leak", "memory_scale"):  # the options that shape the inputs
+        # the options that shape the inputs, and those that define U (what the critic's outputs estimate)
+        for key in ("preview", "memory", "memory_leak", "memory_scale", "effort", "effort_state", "memory_weight"):
             if key in meta["vnc"]:
                 shape[key] = meta["vnc"][key]
+        if "utility_weights" in meta["vnc"]:
+            shape["utility_weights"] = tuple(float(x) for x in meta["vnc"]["utility_weights"])
         shape["input_scale"] = tuple(float(x) for x in meta["vnc"]["input_scale"])
         vnc_settings = dataclasses.replace(settings.vnc, **shape)
     except (KeyError, TypeError) as exc:
