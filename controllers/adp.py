@@ -467,3 +467,39 @@ def tuned_config(base: VNCConfig, design: str) -> VNCConfig:
     if design not in TUNED:
         raise ValueError(f"unknown design {design!r}; choose from {list(TUNED)}")
     return dataclasses.replace(base, design=design, **TUNED[design])
+
+
+PLUS_TUNED: dict[str, dict] = {
+    "dhp": {"beta": 0.01},
+    "gdhp": {"beta": 0.01},
+    "idhp": {},
+    "hdp": {"beta": 0.01},
+    "adhdp": {"beta": 0.001},
+}
+"""Each design's rates with the options preview + memory, over its `TUNED` ones (benchmarks/vnc_options.py,
+README): DHP and GDHP learn with the paper-tested β 0.01 (at β 0.1 GDHP's J target passed `max_weight` in the
+first cycle for 2 of 3 seeds); "dhp_plus" is then configs/dhp-plus.toml exactly."""
+
+PLUS_DESIGNS = tuple(f"{d}_plus" for d in TUNED)
+"""The designs with the options, as `wmr compare --designs` and sweeps name them."""
+
+
+def design_overrides(name: str) -> dict:
+    """The settings the design `name` learns with over `[vnc]` (beside ``design``): a design of `TUNED`, its tuned
+    rates; ``<design>_plus``, those with preview and memory (`controllers.vnc_plus.VARIANTS["plus"]`) and its
+    `PLUS_TUNED` rates."""
+    from controllers.vnc_plus import VARIANTS
+
+    if name in PLUS_DESIGNS:
+        design = name.removesuffix("_plus")
+        return {**TUNED[design], **VARIANTS["plus"], **PLUS_TUNED[design]}
+    if name not in TUNED:
+        raise ValueError(f"unknown design {name!r}; choose from {list(TUNED) + list(PLUS_DESIGNS)}")
+    return TUNED[name]
+
+
+def design_config(base: VNCConfig, name: str) -> VNCConfig:
+    """`base` as the design `name` (a design of `TUNED` or ``<design>_plus``) learns: `design_overrides`."""
+    import dataclasses
+
+    return dataclasses.replace(base, design=name.removesuffix("_plus"), **design_overrides(name))

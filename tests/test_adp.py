@@ -188,9 +188,14 @@ def test_compare_designs_writes_the_table_with_cis_and_resumes(tmp_path):
     from wmr_sim.cli import main
 
     out = tmp_path / "d"
-    args = ["compare", "--designs", "dhp,idhp", "--seeds", "0,1", "--cycles", "2", "--out", str(out), "--quiet"]
-    assert main([*args, "--no-rerun", "--workers", "1"]) == 0
+    args = ["compare", "--designs", "dhp,idhp,gdhp_plus", "--seeds", "0,1", "--cycles", "2", "--out", str(out)]
+    assert main([*args, "--quiet", "--no-rerun", "--workers", "1"]) == 0
     m = json.loads((out / "metrics.json").read_text())
+    from wmr_sim.settings import load_toml
+
+    plus = load_toml(out / "designs" / "gdhp_plus" / "seed1" / "config.toml")["vnc"]  # GDHP with the options
+    assert (plus["design"], plus["preview"], plus["memory"], plus["beta"]) == ("gdhp", True, True, 0.01)
+    assert m["designs.gdhp_plus.seeds"] == [0, 1] and "| gdhp_plus |" in (out / "report.md").read_text()
     a = m["designs.dhp.eq28_rms_v"]
     assert len(a["values"]) == 2 and a["ci95_low"] <= a["mean"] <= a["ci95_high"]
     assert m["designs.dhp.diverged"] == 0 and m["designs.idhp.seeds"] == [0, 1]
@@ -218,7 +223,8 @@ def test_compare_designs_refuses_an_unknown_design(tmp_path, capsys):
     from wmr_sim.cli import main
 
     assert main(["compare", "--designs", "dhp,qdhp", "--out", str(tmp_path / "x"), "--quiet"]) == 2
-    assert "qdhp" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "qdhp" in err and "gdhp_plus" in err  # the designs with the options are named too
 
 
 @pytest.mark.parametrize(
@@ -285,3 +291,30 @@ def test_compiled_step_reports_a_divergence_as_its_reference(design, kw):
     assert errs["compiled"][0] == errs["reference"][0]
     assert errs["compiled"][2] == errs["reference"][2]
     np.testing.assert_allclose(errs["compiled"][1], errs["reference"][1], rtol=1e-6)
+
+
+def test_each_design_with_the_options_learns_at_its_plus_rates():
+    """`design_config`: a design's tuned rates; ``<design>_plus`` that design with preview + memory at its
+    `PLUS_TUNED` rates — ``dhp_plus`` is configs/dhp-plus.toml's VNC exactly."""
+    import dataclasses
+    import tomllib
+    from pathlib import Path
+
+    from controllers.adp import PLUS_DESIGNS, PLUS_TUNED, TUNED, design_config
+    from controllers.nominal import NominalModel
+    from controllers.vnc_plus import PLUS_CLASSES
+    from wmr_sim.settings import Settings, build
+
+    base = Settings().vnc
+    text = (Path(__file__).resolve().parent.parent / "configs" / "dhp-plus.toml").read_text()
+    assert design_config(base, "dhp_plus") == build(tomllib.loads(text)).vnc
+    for name in PLUS_DESIGNS:
+        d = name.removesuffix("_plus")
+        cfg = design_config(base, name)
+        assert cfg.design == d and cfg.preview and cfg.memory
+        assert cfg == dataclasses.replace(base, design=d, preview=True, memory=True, **{**TUNED[d], **PLUS_TUNED[d]})
+        vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(0))
+        assert type(vnc).__name__ == ("IDHPPlus" if d == "idhp" else PLUS_CLASSES[d].__name__)
+    assert design_config(base, "gdhp") == dataclasses.replace(base, design="gdhp", **TUNED["gdhp"])
+    with pytest.raises(ValueError, match="gdhp_plus"):
+        design_config(base, "qdhp")

@@ -234,12 +234,13 @@ values = [1.0, 1.3]
 
 def test_designs_are_controllers_of_a_sweep_trained_once_per_seed(tmp_path):
     """The adaptive-critic designs in a sweep: each trained once per seed at its tuned rates in its own directory,
-    tested learning on. IDHP identifies its model, so a wrong [model] in the controllers changes nothing of its
-    cells (bit for bit), where DHP's learning runs through that model; resume retrains nothing."""
+    tested learning on (``idhp_plus``: IDHP with preview and memory). IDHP identifies its model, so a wrong [model]
+    in the controllers changes nothing of its cells (bit for bit), where DHP's learning runs through that model;
+    resume retrains nothing."""
     text = """
 [sweep]
 name = "designs"
-controllers = ["dhp", "idhp", "gdhp", "dhp_plus"]
+controllers = ["dhp", "idhp", "gdhp", "dhp_plus", "idhp_plus"]
 experiments = ["eq28"]
 seeds = [0]
 train_cycles = 4
@@ -253,7 +254,7 @@ values = [1.0, 1.3]
 
     spec = sweep_spec.parse_sweep(text)
     summary = sweep.run_sweep(spec, tmp_path / "s", workers=1, progress=False)
-    assert summary["sweep.cells"] == 8 and summary["sweep.failed_cells"] == 0
+    assert summary["sweep.cells"] == 10 and summary["sweep.failed_cells"] == 0
     for design in ("idhp", "gdhp"):
         _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / design / "seed0")
         assert meta["vnc"]["design"] == design and meta["vnc"]["alpha"] == TUNED[design]["alpha"]
@@ -261,8 +262,12 @@ values = [1.0, 1.3]
     assert meta["vnc"]["design"] == "dhp" and not meta["vnc"]["preview"]
     _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / "dhp_plus" / "seed0")  # configs/dhp-plus.toml's
     assert meta["vnc"]["preview"] and meta["vnc"]["memory"]
+    _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / "idhp_plus" / "seed0")  # IDHP with the options
+    assert meta["vnc"]["design"] == "idhp" and meta["vnc"]["preview"] and meta["vnc"]["memory"]
     by = {(r["controller"], r["value"]): r for r in _rows(tmp_path / "s")}
     assert by[("idhp", 1.0)]["rms_v"] == by[("idhp", 1.3)]["rms_v"]  # no Table-1 parameter inside IDHP
+    assert by[("idhp_plus", 1.0)]["rms_v"] == by[("idhp_plus", 1.3)]["rms_v"]
+    assert by[("idhp_plus", 1.0)]["rms_v"] != by[("idhp", 1.0)]["rms_v"]
     assert by[("dhp", 1.0)]["rms_v"] != by[("dhp", 1.3)]["rms_v"]
     assert by[("gdhp", 1.0)]["rms_v"] != by[("gdhp", 1.3)]["rms_v"]
     for r in by.values():

@@ -386,10 +386,13 @@ def _compare_designs(args) -> int:
         settings, names, seed_list = build(raw), list(meta["list"]), list(meta["seeds"])
         rates = meta.get("rates", "tuned")
     else:
+        from controllers.adp import PLUS_DESIGNS
+
         names = list(DESIGNS) if args.designs in (None, "all") else [d.strip() for d in args.designs.split(",")]
-        bad = [d for d in names if d not in DESIGNS]
+        known = (*DESIGNS, *PLUS_DESIGNS)
+        bad = [d for d in names if d not in known]
         if bad or not names:
-            raise _Fail(EXIT_BAD_INPUT, f"--designs: unknown design(s) {bad}; choose from {', '.join(DESIGNS)}")
+            raise _Fail(EXIT_BAD_INPUT, f"--designs: unknown design(s) {bad}; choose from {', '.join(known)}")
         seed_list = seeds.parse_seeds(args.seeds or "0-9")
         settings = _settings(args)
         out = _new_out(args, "designs")

@@ -258,9 +258,11 @@ def compare_designs(
     rates: str = "tuned",
 ) -> dict:
     """Train and test every design × seed (module docstring); writes the run directory, returns the metrics.
-    `rates`: "tuned" (each design's `controllers.adp.TUNED`) or "settings" (the `[vnc]` settings' α and β for
-    every design; each design's tuned excitation kept) — how much a result owes to its tuning."""
-    from controllers.adp import tuned_config
+    `designs`: names of `controllers.adp.TUNED` or ``<design>_plus`` (that design with preview and memory,
+    `controllers.adp.design_config`). `rates`: "tuned" (each design's `controllers.adp.TUNED`, `PLUS_TUNED` with the
+    options) or "settings" (the `[vnc]` settings' α and β for every design; each design's tuned excitation kept) —
+    how much a result owes to its tuning."""
+    from controllers.adp import design_config
     from wmr_sim import commands as cmd
 
     out = Path(out) if resume else runs.prepare_out_dir(out)
@@ -273,7 +275,7 @@ def compare_designs(
         runs.write_text(out / "config.toml", dump_toml({**base, "designs": meta}))
     tasks = []
     for design in designs:
-        cfg = tuned_config(settings.vnc, design)
+        cfg = design_config(settings.vnc, design)
         if rates == "settings":
             cfg = dataclasses.replace(cfg, alpha=settings.vnc.alpha, beta=settings.vnc.beta)
         vnc = dataclasses.asdict(cfg)

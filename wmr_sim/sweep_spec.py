@@ -30,7 +30,8 @@ and the seeds:
 What a cell is: one (axis value, controller, experiment, seed). DHP is trained once per seed on the base
 settings (the robot the designer had) and then *tested* on the perturbed plant, learning on (``dhp``) or
 frozen (``dhp_frozen``); so is each other adaptive-critic design named as a controller (``hdp``, ``gdhp``,
-``adhdp``, ``idhp``: at its tuned rates, `controllers.adp.TUNED`, tested learning on), and DHP with the VNC's
+``adhdp``, ``idhp``: at its tuned rates, `controllers.adp.TUNED`, tested learning on; ``<design>_plus`` with
+preview and memory, `controllers.adp.design_config`), and DHP with the VNC's
 options (``dhp_preview``, ``dhp_memory``, ``dhp_effort``, ``dhp_plus``: `controllers.vnc_plus.VARIANTS`);
 PI and computed torque are tuned once on eq. (27) of the base plant
 (`wmr_sim.classic.tune_velocity_baseline`). Path experiments drive with the PNC of the same seed's
@@ -61,9 +62,10 @@ from wmr_sim.settings import SECTIONS, ConfigError, Settings, build
 
 VELOCITY_LOOPS = ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc")
 """The paper's VNC and the baselines (lqr, mpc: `controllers.model_based`, on the cell's `[model]`)."""
-DESIGN_CONTROLLERS = ("hdp", "gdhp", "adhdp", "idhp")
+DESIGN_CONTROLLERS = ("hdp", "gdhp", "adhdp", "idhp", "hdp_plus", "gdhp_plus", "adhdp_plus", "idhp_plus")
 """The other adaptive-critic designs (`controllers.adp`), each trained once per seed on the base settings at its
-tuned rates (`controllers.adp.TUNED`) and tested learning on, without the training's excitation."""
+tuned rates (`controllers.adp.TUNED`) and tested learning on, without the training's excitation; ``<design>_plus``
+with preview and memory (`controllers.adp.design_config`; DHP's is ``dhp_plus``)."""
 VARIANT_CONTROLLERS = ("dhp_preview", "dhp_memory", "dhp_effort", "dhp_plus", "dhp_fast")
 """DHP with the VNC's options (`controllers.vnc_plus.VARIANTS`, "dhp_plus": configs/dhp-plus.toml), each trained
 once per seed on the base settings and tested learning on."""
@@ -324,9 +326,9 @@ def learner_vnc(vnc, training: str):
     """A `VNCConfig` `vnc` as a training's controller learns with: a design's tuned rates (`controllers.adp.TUNED`),
     a variant's options (`controllers.vnc_plus.VARIANTS`), DHP's as given."""
     if training in DESIGN_CONTROLLERS:
-        from controllers.adp import tuned_config
+        from controllers.adp import design_config
 
-        return tuned_config(vnc, training)
+        return design_config(vnc, training)
     if training in VARIANT_CONTROLLERS:
         from controllers.vnc_plus import VARIANTS
 
@@ -379,9 +381,9 @@ def cells(spec: SweepSpec) -> list[Cell]:
                 for exp in spec.experiments:
                     work = {"settings": st, "controller": ctrl, "experiment": exp}
                     if ctrl in DESIGN_CONTROLLERS:  # its rates come from `controllers.adp.TUNED`, not the file
-                        from controllers.adp import TUNED
+                        from controllers.adp import design_overrides
 
-                        work["design_rates"] = TUNED[ctrl]
+                        work["design_rates"] = design_overrides(ctrl)
                     if ctrl in VARIANT_CONTROLLERS:  # its options from `controllers.vnc_plus.VARIANTS`
                         from controllers.vnc_plus import VARIANTS
 
