@@ -36,6 +36,9 @@ VARIANTS: dict[str, dict] = {
     # effort with u(n−1) as a state (`effort_state`); the effort rows above treat it as exogenous
     "pm_es1e-5": {"preview": True, "memory": True, "effort": 1e-5, "effort_state": True},
     "pm_es1e-6": {"preview": True, "memory": True, "effort": 1e-6, "effort_state": True},
+    "pm_es3e-5": {"preview": True, "memory": True, "effort": 3e-5, "effort_state": True},
+    "pm_es1e-4": {"preview": True, "memory": True, "effort": 1e-4, "effort_state": True},
+    "pm_es1e-3": {"preview": True, "memory": True, "effort": 1e-3, "effort_state": True},
     "fast_es1e-5": {
         "preview": True,
         "memory": True,
@@ -63,8 +66,22 @@ def _designs() -> None:
 
 _designs()
 # the v error weighed q_v in U (`utility_weights`): the v channel learns ~1/120 as fast as ω through B̄ᵀλ
-for _qv in (3.0, 10.0, 30.0):
+for _qv in (2.0, 3.0, 10.0, 30.0):
     VARIANTS[f"pm_qv{_qv:g}"] = {"preview": True, "memory": True, "utility_weights": (_qv, 1.0)}
+VARIANTS["pm_qv3_a0.4"] = {**VARIANTS["pm_qv3"], "alpha": 0.4}
+VARIANTS["pm_qw0.5"] = {"preview": True, "memory": True, "utility_weights": (1.0, 0.5)}
+VARIANTS["pm_qw2"] = {"preview": True, "memory": True, "utility_weights": (1.0, 2.0)}
+# u(n−1) as a state (the λ_p unit of B̄'s size), with the v channel helped
+_ES = {"preview": True, "memory": True, "effort": 1e-6, "effort_state": True}
+VARIANTS["pm_es1e-7"] = {**_ES, "effort": 1e-7}
+VARIANTS["es_qv3"] = {**_ES, "utility_weights": (3.0, 1.0)}
+VARIANTS["es_qv10"] = {**_ES, "utility_weights": (10.0, 1.0)}
+VARIANTS["es_xs2.5"] = {**_ES, "input_scale": (2.5, 1.0, 2.5, 1.0)}
+VARIANTS["es_qz1e-3"] = {**_ES, "memory_weight": 1e-3}
+VARIANTS["es_a1.6"] = {**_ES, "alpha": 1.6}
+VARIANTS["pm_qv3_qw0.5"] = {"preview": True, "memory": True, "utility_weights": (3.0, 0.5)}
+VARIANTS["gdhp_plus_b0.02"] = {**VARIANTS["gdhp_plus"], "beta": 0.02}
+VARIANTS["gdhp_plus_w0.2"] = {**VARIANTS["gdhp_plus"], "beta": 0.01, "gdhp_weight": 0.2}
 
 
 def run(task: dict) -> dict:

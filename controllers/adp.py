@@ -471,14 +471,17 @@ def tuned_config(base: VNCConfig, design: str) -> VNCConfig:
 
 PLUS_TUNED: dict[str, dict] = {
     "dhp": {"beta": 0.01},
-    "gdhp": {"beta": 0.01},
+    "gdhp": {"beta": 0.01, "gdhp_weight": 0.2},
     "idhp": {},
     "hdp": {"beta": 0.01},
-    "adhdp": {"beta": 0.001},
+    "adhdp": {},
 }
-"""Each design's rates with the options preview + memory, over its `TUNED` ones (benchmarks/vnc_options.py,
-README): DHP and GDHP learn with the paper-tested β 0.01 (at β 0.1 GDHP's J target passed `max_weight` in the
-first cycle for 2 of 3 seeds); "dhp_plus" is then configs/dhp-plus.toml exactly."""
+"""Each design's rates with the options preview + memory, over its `TUNED` ones (benchmarks/vnc_options.py, seeds
+0–2, 500 cycles on MuJoCo; README): DHP learns with the paper-tested β 0.01 ("dhp_plus" is then configs/dhp-plus.toml
+exactly); GDHP with β 0.01 and the J error weighed 0.2 (at its β 0.1 the J target passed `max_weight` in the first
+cycle for 2 of 3 seeds; β 0.01 at weight 0.5 settled eq. (28) at 0.0070 m/s, at 0.2 0.0010); HDP with β 0.01 (2 of
+3 seeds diverged at β 0.1, none at 0.01); ADHDP keeps its rates (with the options its Q target diverged for 2 of 3
+seeds, for 3 of 3 at β 0.001); IDHP its own."""
 
 PLUS_DESIGNS = tuple(f"{d}_plus" for d in TUNED)
 """The designs with the options, as `wmr compare --designs` and sweeps name them."""

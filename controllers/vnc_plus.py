@@ -100,9 +100,14 @@ class DHPPlus(VNC):
         )
         """The inputs that are the state s (the others, R_d(n) and R_d(n+1), are exogenous)."""
         self._plam = 2 + 2 * self._mem  # λ_p's place in λ
-        self._cp = 2.0 * config.effort * config.torque_scale
-        """λ_p's unit: the critic outputs λ_p / (2 ρ_u τ_s), ∂U/∂p's size for a change of τ_s (else its random
-        initial outputs, ~0.1 J per N m, would swamp η B̄ᵀλ_R ~ 1e-3 in ∂J/∂u: measured bang-bang and divergence)."""
+        _, b = model.jacobians_floats(0.0, 0.0)
+        self._cp = max(2.0 * config.effort * config.torque_scale, max(abs(x) for x in b))
+        """λ_p's unit: the critic outputs λ_p / this. λ_p°(n) = ∂U/∂p + (∂u/∂p)ᵀ g is of the size of g = ∂J/∂u ~
+        η B̄ᵀλ_R, so the unit is the nominal B̄'s largest entry (the torque's effect on R in one step, ~0.015 per N m;
+        a scale only: IDHP's learning never uses it), or ∂U/∂p's 2 ρ_u τ_s if larger. In units of 1 the critic's
+        random initial outputs (~0.1) would swamp ηB̄ᵀλ_R ~ 1e-3 in ∂J/∂u (measured: bang-bang and divergence); in
+        units of 2 ρ_u τ_s (2e-4 at ρ_u 1e-5) the targets were ~40 and the critic's weights passed max_weight
+        within two cycles on MuJoCo."""
         self._lam_scale = np.ones(self._nst)
         if self._eff and self._code in (pk.DHP, pk.GDHP):
             self._lam_scale[self._plam : self._plam + 2] = self._cp

@@ -181,11 +181,9 @@ def test_critic_target_is_the_gradient_of_the_one_step_objective_in_the_augmente
     [
         ({"preview": True}, 3000),
         ({"memory": True}, 3000),
-        # u(n−1) as a state: early learning is chaotic — rounding grows smoothly from 1e-16 at step 2 to 1e-11 at
-        # 200 and 1e-7 at 400 (the same in both steps: no term differs), so only its first 250 steps are compared
-        ({"effort": 1e-5, "effort_state": True}, 250),
+        ({"effort": 1e-5, "effort_state": True}, 3000),
         ({"effort": 1e-4}, 3000),
-        ({"preview": True, "memory": True, "effort": 1e-5, "effort_state": True}, 250),
+        ({"preview": True, "memory": True, "effort": 1e-5, "effort_state": True}, 3000),
         ({"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.0, 2.0, 1.0)}, 3000),
         ({"utility_weights": (4.0, 1.0)}, 2000),
     ],

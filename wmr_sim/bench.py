@@ -11,7 +11,8 @@ across machines. Interleaved with them (key ``more_us_per_step``): (c) with the 
 (`VNCConfig.kernel = "reference"`, Python and numpy) instead of the compiled one, and both VNC steps
 alone, fed a recorded drive without a plant (what learning itself costs: (a) depends on the state the
 robot is driven through, so (c) − (a) mixes the controller's cost with the plant's), and the same for each
-other adaptive-critic design (HDP, GDHP, ADHDP, IDHP, each in its compiled step at its tuned rates); and (c)
+other adaptive-critic design (HDP, GDHP, ADHDP, IDHP, each in its compiled step at its tuned rates; and with
+preview + memory, `controllers.adp.design_config`: ``ratio_c_design_plus_over_a``, ``…_learning_alone…``); and (c)
 with each of the VNC's option sets (`controllers.vnc_plus.VARIANTS`, key ``ratio_c_variant_over_a``; their
 learning step alone ``ratio_variant_learning_alone_over_a``: (c) also moves with the states the untrained
 controller drives the plant through).
@@ -118,11 +119,16 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
         "vnc_learning_alone": lambda: _loop_vnc_alone(alone_fast, measured, commands, steps),
         "vnc_learning_alone_reference": lambda: _loop_vnc_alone(alone_ref, measured, commands, steps),
     }
-    from controllers.adp import make_vnc, tuned_config
+    from controllers.adp import design_config, make_vnc, tuned_config
 
     for design in ("hdp", "gdhp", "adhdp", "idhp"):  # the other adaptive-critic designs (`controllers.adp`)
         other = make_vnc(tuned_config(VNCConfig(), design), model=model, rng=np.random.default_rng(seed))
         more[f"{design}_learning_alone"] = lambda o=other: _loop_vnc_alone(o, measured, commands, steps)
+        cfg = design_config(VNCConfig(), f"{design}_plus")  # with preview + memory, at its plus rates
+        plus = make_vnc(cfg, model=model, rng=np.random.default_rng(seed))
+        more[f"c_{design}_plus"] = lambda p=plus: _loop_vnc(plant, p, commands, steps)
+        alone = make_vnc(cfg, model=model, rng=np.random.default_rng(seed))
+        more[f"{design}_plus_learning_alone"] = lambda p=alone: _loop_vnc_alone(p, measured, commands, steps)
     from controllers.vnc_plus import VARIANTS
 
     for name, opts in VARIANTS.items():  # the VNC's options (`controllers.vnc_plus`): (c) with each
@@ -153,6 +159,10 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
         "ratio_vnc_learning_alone_over_a": extra["vnc_learning_alone"] / a,
         "ratio_design_learning_alone_over_a": {
             d: extra[f"{d}_learning_alone"] / a for d in ("hdp", "gdhp", "adhdp", "idhp")
+        },
+        "ratio_c_design_plus_over_a": {d: extra[f"c_{d}_plus"] / a for d in ("hdp", "gdhp", "adhdp", "idhp")},
+        "ratio_design_plus_learning_alone_over_a": {
+            d: extra[f"{d}_plus_learning_alone"] / a for d in ("hdp", "gdhp", "adhdp", "idhp")
         },
         "ratio_c_variant_over_a": {name: extra[f"c_dhp_{name}"] / a for name in VARIANTS},
         "ratio_variant_learning_alone_over_a": {name: extra[f"dhp_{name}_learning_alone"] / a for name in VARIANTS},
