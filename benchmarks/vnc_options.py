@@ -79,6 +79,22 @@ VARIANTS["es_qv10"] = {**_ES, "utility_weights": (10.0, 1.0)}
 VARIANTS["es_xs2.5"] = {**_ES, "input_scale": (2.5, 1.0, 2.5, 1.0)}
 VARIANTS["es_qz1e-3"] = {**_ES, "memory_weight": 1e-3}
 VARIANTS["es_a1.6"] = {**_ES, "alpha": 1.6}
+# v seen × 2.5 with u(n−1) a state: eq. (27) below 0.002, but eq. (28) rings in v while it learns: slower rates
+_ESX = {**_ES, "input_scale": (2.5, 1.0, 2.5, 1.0)}
+VARIANTS["es_xs2.5_a0.4"] = {**_ESX, "alpha": 0.4}
+VARIANTS["es_xs2.5_a0.2"] = {**_ESX, "alpha": 0.2}
+VARIANTS["es_xs2.5_b0.001"] = {**_ESX, "beta": 0.001}
+VARIANTS["es_xs2.5_e1e-5"] = {**_ESX, "effort": 1e-5}
+VARIANTS["es_a0.4"] = {**_ES, "alpha": 0.4}
+VARIANTS["es_xs2.5_qz0"] = {**_ESX, "memory_weight": 0.0}
+# u(n−1) a state without the error integral (a second integrator beside the one u(n) ≈ u(n−1) + … makes)
+_PES = {"preview": True, "effort": 1e-6, "effort_state": True}
+VARIANTS["p_es"] = _PES
+VARIANTS["p_es_xs2.5"] = {**_PES, "input_scale": (2.5, 1.0, 2.5, 1.0)}
+VARIANTS["p_es1e-5_xs2.5"] = {**_PES, "effort": 1e-5, "input_scale": (2.5, 1.0, 2.5, 1.0)}
+VARIANTS["p_es_qv3"] = {**_PES, "utility_weights": (3.0, 1.0)}
+VARIANTS["es_only"] = {"effort": 1e-6, "effort_state": True}
+VARIANTS["pm_qw2_qv2"] = {"preview": True, "memory": True, "utility_weights": (2.0, 2.0)}
 VARIANTS["pm_qv3_qw0.5"] = {"preview": True, "memory": True, "utility_weights": (3.0, 0.5)}
 VARIANTS["gdhp_plus_b0.02"] = {**VARIANTS["gdhp_plus"], "beta": 0.02}
 VARIANTS["gdhp_plus_w0.2"] = {**VARIANTS["gdhp_plus"], "beta": 0.01, "gdhp_weight": 0.2}
