@@ -146,8 +146,9 @@ class VNCConfig:
     effort_state: bool = False
     """Effort: u(n−1) exogenous, the simple choice, with no term at an episode's first step (false), or a state — an
     input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true). Measured (README): exogenous, the
-    memoryless action cannot represent "stay near u(n−1)" and the penalty fights the tracking gradient; as a state,
-    learning diverged on MuJoCo within the first cycles for 7 of 9 trainings (ρ_u 1e-6 and 1e-5)."""
+    memoryless action cannot represent "stay near u(n−1)" and the penalty fights the tracking gradient; as a state
+    the action learns smooth torques (eq. (28) torque rate 0.9–1.1 against 1.5) and halves the coarse encoder's
+    jitter, but settles eq. (28) 2–3× worse while learning (configs/dhp-smooth.toml)."""
     kernel: Literal["compiled", "reference"] = "compiled"
     """The implementation of the control step: "compiled" (`controllers.vnc_kernel`, numba, the default) or
     "reference" (`VNC._learn` in Python and numpy, the readable one). They agree to rounding (1e-12 over a

@@ -53,11 +53,14 @@ VARIANTS: dict[str, dict] = {
     "effort": {"effort": 1e-5, "effort_state": False},
     "plus": {"preview": True, "memory": True},
     "fast": {"preview": True, "memory": True, "input_scale": (2.5, 1.0, 2.5, 1.0)},
+    "smooth": {"preview": True, "effort": 1e-6, "effort_state": True, "utility_weights": (3.0, 1.0)},
 }
 """Named option sets (`wmr compare` rows ``dhp_<name>``, `compare.dhp_variants`), from benchmarks/vnc_options.py
 (README): "plus" (configs/dhp-plus.toml) came closest to the classic loops' targets with the torque rate kept
 below PI's; "fast" (v and v_d seen × 2.5: the v channel learns ~(b̄_v/b̄_ω)² ≈ 1/120 as fast as ω through B̄ᵀλ)
-tracks eq. (27) below 0.002 m/s at a higher torque rate."""
+tracks eq. (27) below 0.002 m/s at a higher torque rate; "smooth" (configs/dhp-smooth.toml: preview, u(n−1) as a
+state, the v error weighed 3 in U) tracks eq. (27) below 0.002 m/s with smooth torques and a coarse encoder's
+jitter halved, but settles eq. (28) 2–3× worse than "plus" while it learns."""
 
 
 class DHPPlus(VNC):

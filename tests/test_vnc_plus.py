@@ -302,9 +302,10 @@ def test_a_checkpoint_brings_its_options_and_the_drive_passes_the_pncs_preview(t
     assert not all(np.allclose(p[0], rd) for p, rd in zip(seen, ep.R_d, strict=True))  # not R_d(n) held
 
 
-def test_the_dhp_plus_settings_file_is_the_plus_variant():
+@pytest.mark.parametrize("file, variant", [("dhp-plus.toml", "plus"), ("dhp-smooth.toml", "smooth")])
+def test_the_settings_files_are_their_variants(file, variant):
     """configs/dhp-plus.toml (what `wmr train --config configs/dhp-plus.toml` trains) and the `wmr compare` row
-    dhp_plus are the same option set."""
+    dhp_plus are the same option set; so are configs/dhp-smooth.toml and dhp_smooth."""
     import dataclasses
     import tomllib
     from pathlib import Path
@@ -312,9 +313,9 @@ def test_the_dhp_plus_settings_file_is_the_plus_variant():
     from controllers.vnc_plus import VARIANTS
     from wmr_sim.settings import Settings, build
 
-    text = (Path(__file__).resolve().parent.parent / "configs" / "dhp-plus.toml").read_text()
+    text = (Path(__file__).resolve().parent.parent / "configs" / file).read_text()
     got = build(tomllib.loads(text)).vnc
-    assert got == dataclasses.replace(Settings().vnc, **VARIANTS["plus"]) and got.has_options
+    assert got == dataclasses.replace(Settings().vnc, **VARIANTS[variant]) and got.has_options
 
 
 def test_idhp_takes_the_options_on_its_identified_model():
@@ -457,3 +458,33 @@ def test_the_designs_divergence_with_options_is_reported_alike_by_both_steps(des
                 run_velocity_episode(NominalPlant(), vnc, cmd.supervised_drive())
         errs[kernel] = (exc.value.quantity, vnc.n_updates)
     assert errs["compiled"] == errs["reference"]
+
+
+def test_a_checkpoint_brings_what_defines_its_critic(tmp_path):
+    """u(n−1) as a state shapes the networks' inputs and λ; effort, memory_weight and utility_weights define U, what
+    the critic's outputs estimate: a run loads with its own, whatever the settings say, and continues bit for bit."""
+    import dataclasses
+
+    from controllers.vnc_plus import VARIANTS
+    from wmr_sim import commands as cmd
+    from wmr_sim.episodes import run_velocity_episode
+    from wmr_sim.experiments import load_trained, make_plant, train
+    from wmr_sim.recording import RerunSink
+    from wmr_sim.settings import Settings, build
+
+    opts = {**VARIANTS["smooth"], "memory": True, "memory_weight": 3e-4}
+    s = build(
+        {
+            "train": {"cycles": 2, "plant": "nominal"},
+            "vnc": {k: list(v) if isinstance(v, tuple) else v for k, v in opts.items()},
+        }
+    )
+    train(s, tmp_path / "r", progress=False, sink=RerunSink("off"))
+    vnc = load_trained(tmp_path / "r", dataclasses.replace(Settings(), train=s.train))
+    for key, val in opts.items():
+        assert getattr(vnc.config, key) == val, key
+    same = load_trained(tmp_path / "r", s)
+    pat = cmd.PATTERNS["eq28"]()
+    a = run_velocity_episode(make_plant(s), vnc, pat).torque
+    b = run_velocity_episode(make_plant(s), same, pat).torque
+    np.testing.assert_array_equal(a, b)

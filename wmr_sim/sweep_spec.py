@@ -66,7 +66,7 @@ DESIGN_CONTROLLERS = ("hdp", "gdhp", "adhdp", "idhp", "hdp_plus", "gdhp_plus", "
 """The other adaptive-critic designs (`controllers.adp`), each trained once per seed on the base settings at its
 tuned rates (`controllers.adp.TUNED`) and tested learning on, without the training's excitation; ``<design>_plus``
 with preview and memory (`controllers.adp.design_config`; DHP's is ``dhp_plus``)."""
-VARIANT_CONTROLLERS = ("dhp_preview", "dhp_memory", "dhp_effort", "dhp_plus", "dhp_fast")
+VARIANT_CONTROLLERS = ("dhp_preview", "dhp_memory", "dhp_effort", "dhp_plus", "dhp_fast", "dhp_smooth")
 """DHP with the VNC's options (`controllers.vnc_plus.VARIANTS`, "dhp_plus": configs/dhp-plus.toml), each trained
 once per seed on the base settings and tested learning on."""
 CONTROLLERS = VELOCITY_LOOPS + DESIGN_CONTROLLERS + VARIANT_CONTROLLERS
