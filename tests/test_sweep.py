@@ -198,7 +198,7 @@ def test_every_sweep_file_in_the_repo_is_valid_and_the_atlas_covers_every_effect
         "model.inertia_scale",
     ):
         assert needed in fields, needed
-    assert set(atlas.controllers) == {*sweep_spec.VELOCITY_LOOPS, "dhp_plus"} and len(atlas.seeds) == 5
+    assert set(atlas.controllers) == {*sweep_spec.VELOCITY_LOOPS, "dhp_plus", "dhp_smooth"} and len(atlas.seeds) == 5
     designs = sweep_spec.load_sweep("designs")  # the adaptive-critic family on the model-error axes
     assert {"dhp", *sweep_spec.DESIGN_CONTROLLERS} <= set(designs.controllers)
     assert {"vnc.model_b", "model.mass_scale", "model.inertia_scale", "plant.floor_friction", "plant.slope"} <= {

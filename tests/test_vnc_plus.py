@@ -234,14 +234,21 @@ def test_memory_integrates_the_error_whether_or_not_it_learns():
     np.testing.assert_array_equal(vnc.z, 0.0)
 
 
-def test_divergence_is_reported_alike_by_both_steps():
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"beta": 5.0},
+        *({"design": d, "alpha": 5.0, "beta": 5.0, "max_weight": 50.0} for d in ("hdp", "gdhp", "adhdp")),
+    ],
+)
+def test_divergence_is_reported_alike_by_both_steps(kw):
     from wmr_sim import commands as cmd
     from wmr_sim.episodes import run_velocity_episode
     from wmr_sim.nominal_plant import NominalPlant
 
     errs = {}
     for kernel in ("compiled", "reference"):
-        cfg = VNCConfig(kernel=kernel, preview=True, memory=True, beta=5.0)
+        cfg = VNCConfig(kernel=kernel, preview=True, memory=True, **kw)
         vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(2))
         with pytest.raises(DivergenceError) as exc:
             for _ in range(20):
@@ -441,23 +448,6 @@ def test_every_design_takes_the_options_compiled_as_its_reference(design, kw):
     for key, val in out["reference"][1].items():
         np.testing.assert_allclose(out["compiled"][1][key], val, rtol=1e-8, atol=1e-9, err_msg=key)
     np.testing.assert_allclose(out["compiled"][3], out["reference"][3], rtol=1e-8, atol=1e-9)
-
-
-@pytest.mark.parametrize("design", ["hdp", "gdhp", "adhdp"])
-def test_the_designs_divergence_with_options_is_reported_alike_by_both_steps(design):
-    from wmr_sim import commands as cmd
-    from wmr_sim.episodes import run_velocity_episode
-    from wmr_sim.nominal_plant import NominalPlant
-
-    errs = {}
-    for kernel in ("compiled", "reference"):
-        cfg = VNCConfig(kernel=kernel, design=design, preview=True, memory=True, alpha=5.0, beta=5.0, max_weight=50.0)
-        vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(2))
-        with pytest.raises(DivergenceError) as exc:
-            for _ in range(20):
-                run_velocity_episode(NominalPlant(), vnc, cmd.supervised_drive())
-        errs[kernel] = (exc.value.quantity, vnc.n_updates)
-    assert errs["compiled"] == errs["reference"]
 
 
 def test_a_checkpoint_brings_what_defines_its_critic(tmp_path):
