@@ -1,4 +1,5 @@
-"""How the VNC's options (preview, memory, effort; `controllers.vnc_plus`) were chosen for configs/dhp-plus.toml:
+"""How the VNC's options (preview, memory, effort, utility weights; `controllers.vnc_plus`) were chosen for
+configs/dhp-plus.toml and configs/dhp-smooth.toml, and each design's rates with them (`controllers.adp.PLUS_TUNED`):
 .venv/bin/python benchmarks/vnc_options.py [CYCLES] [SEED,...] [VARIANT,...] [WORKERS]
 
 Each variant trains every seed for CYCLES (500) eq. (27) cycles on MuJoCo as `wmr train` does, then is tested as
