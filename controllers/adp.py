@@ -37,7 +37,7 @@ from controllers import adp_kernel
 from controllers import vnc_kernel as _k
 from controllers.nominal import NominalModel
 from controllers.vnc import VNC, DivergenceError, VNCConfig, excite
-from controllers.vnc_plus import PLUS_CLASSES, DHPPlus
+from controllers.vnc_plus import PLUS_CLASSES, VARIANTS, DHPPlus
 
 
 def _finite(*vals: float) -> bool:
@@ -491,8 +491,6 @@ def design_overrides(name: str) -> dict:
     """The settings the design `name` learns with over `[vnc]` (beside ``design``): a design of `TUNED`, its tuned
     rates; ``<design>_plus``, those with preview and memory (`controllers.vnc_plus.VARIANTS["plus"]`) and its
     `PLUS_TUNED` rates."""
-    from controllers.vnc_plus import VARIANTS
-
     if name in PLUS_DESIGNS:
         design = name.removesuffix("_plus")
         return {**TUNED[design], **VARIANTS["plus"], **PLUS_TUNED[design]}

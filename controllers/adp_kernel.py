@@ -44,6 +44,7 @@ from controllers.vnc_kernel import (
     PREV_HEAD,
     _hidden,
     _output,
+    _sync_critic,
     _weights_bad,
 )
 
@@ -100,17 +101,6 @@ def _descend(W1, W2, x, ybar, gz, a, b, c, rate):
         rc = rate * c * gz[k]
         for j in range(W2.shape[1]):
             W2[k, j] -= rc * ybar[j]
-
-
-@njit(cache=True)
-def _sync_critic(Ws1, Ws2, Wc1, Wc2):
-    """Critic ← shadow critic (every K steps, eq. (16)); loops: slice assignment costs seconds to compile."""
-    for j in range(Ws1.shape[0]):
-        for i in range(Ws1.shape[1]):
-            Wc1[j, i] = Ws1[j, i]
-    for k in range(Ws2.shape[0]):
-        for j in range(Ws2.shape[1]):
-            Wc2[k, j] = Ws2[k, j]
 
 
 @njit(cache=True)

@@ -109,6 +109,17 @@ def _weights_bad(W1, W2, mw):
 
 
 @njit(cache=True)
+def _sync_critic(Ws1, Ws2, Wc1, Wc2):
+    """Critic ← shadow critic (every K steps, eq. (16)); loops: slice assignment costs seconds to compile."""
+    for j in range(Ws1.shape[0]):
+        for i in range(Ws1.shape[1]):
+            Wc1[j, i] = Ws1[j, i]
+    for k in range(Ws2.shape[0]):
+        for j in range(Ws2.shape[1]):
+            Wc2[k, j] = Ws2[k, j]
+
+
+@njit(cache=True)
 def _step_one(
     Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, prev, diag, out, yb, ys, v, w, vd, wd, learn_prev, learning, sync, check
 ):
@@ -206,13 +217,8 @@ def _step_one(
         for j in range(Ws1.shape[0] + 1):
             Ws2[0, j] -= bc * e0 * ys[j]
             Ws2[1, j] -= bc * e1 * ys[j]
-        if sync:  # every K steps: critic ← shadow critic (loops: slice assignment costs seconds to compile)
-            for j in range(Ws1.shape[0]):
-                for i in range(Ws1.shape[1]):
-                    Wc1[j, i] = Ws1[j, i]
-            for k in range(Ws2.shape[0]):
-                for j in range(Ws2.shape[1]):
-                    Wc2[k, j] = Ws2[k, j]
+        if sync:  # every K steps: critic ← shadow critic
+            _sync_critic(Ws1, Ws2, Wc1, Wc2)
         diag[D_LAM], diag[D_LAM + 1] = lam0, lam1
         diag[D_TARGET], diag[D_TARGET + 1] = t1, t2
         diag[D_LAM_NEXT], diag[D_LAM_NEXT + 1] = l1, l2

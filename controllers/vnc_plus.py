@@ -44,6 +44,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from controllers import vnc_kernel as k
+from controllers import vnc_plus_kernel as pk
 from controllers.nominal import NominalModel
 from controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig, excite
 
@@ -70,8 +72,6 @@ class DHPPlus(VNC):
     HAS_KERNEL = True
 
     def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
-        from controllers import vnc_plus_kernel as pk
-
         self._pv, self._mem = bool(config.preview), bool(config.memory)
         self._eff = config.effort > 0.0 and config.effort_state  # u(n−1) a state: an input and a λ component
         self._code = pk.CODES[config.design]
@@ -82,6 +82,15 @@ class DHPPlus(VNC):
         self.CRITIC_OUT = {pk.DHP: self._nst, pk.HDP: 1, pk.GDHP: 1 + self._nst, pk.ADHDP: 1}[self._code]
         self._rho, self._qz, self._rho_u = config.memory_leak, config.memory_weight, config.effort
         self._q = np.array(config.utility_weights, dtype=float)
+        n = self._nst
+        self._failures = {
+            pk.DHP: ("critic output lambda(n+1)", "critic target lambda°(n)", n, n),
+            pk.HDP: ("critic output J(n+1)", "critic target", 1 + n, 1),
+            pk.GDHP: ("critic output (J, lambda)(n+1)", "critic target (J, lambda)°(n)", 1 + n, 1 + n),
+            pk.ADHDP: ("critic output Q(n+1)", "critic target", 1, 1),
+        }[self._code]
+        """The design's names of a non-finite critic output and of a critic target beyond `max_weight`, and how many
+        values each failure reports (the reference and the compiled step alike)."""
         self._plus_compiled = config.kernel == "compiled"
         super().__init__(dataclasses_replace_kernel(config), model=model, rng=rng)
         self.config = config
@@ -119,9 +128,6 @@ class DHPPlus(VNC):
         if self._excited:  # drawn after the initial weights, as `controllers.adp._Excited`: seeds stay reproducible
             self._noise = np.random.default_rng(rng.integers(2**63))
         if self._plus_compiled:
-            from controllers import vnc_kernel as k
-
-            self._pk = pk
             self._prm = k.pack_params(config, model)
             self._opt = np.zeros(pk.N_OPT)
             self._opt[:6] = (self._rho, self._qz, self._rho_u, float(self._pv), float(self._mem), float(self._eff))
@@ -232,7 +238,7 @@ class DHPPlus(VNC):
 
     def _kernel_step(self, v, w, vd, wd, learn_prev, learning, sync, check) -> int:
         a, s, c = self.action, self.shadow_critic, self.critic
-        return self._pk.step(
+        return pk.step(
             a.W1,
             a.W2,
             s.W1,
@@ -259,10 +265,7 @@ class DHPPlus(VNC):
         )
 
     def _raise(self, status: int, n1: int) -> None:
-        from controllers import vnc_kernel as k
-
-        pk = self._pk
-        name_out, name_target, n_out, n_target = self._failures()
+        name_out, name_target, n_out, n_target = self._failures
         if status == k.BAD_LAMBDA_NEXT:
             raise DivergenceError(name_out, [float(x) for x in self._diag[pk.D_FAIL : pk.D_FAIL + n_out]])
         self.n_updates = n1
@@ -276,27 +279,12 @@ class DHPPlus(VNC):
         self.check_weights()
         raise AssertionError(f"the compiled step returned status {status} but the weights check passes")
 
-    def _failures(self) -> tuple[str, str, int, int]:
-        """The design's names of a non-finite critic output and of a critic target beyond `max_weight`, and how
-        many values each failure reports (the reference and the compiled step alike)."""
-        from controllers import vnc_plus_kernel as pk
-
-        n = self._nst
-        return {
-            pk.DHP: ("critic output lambda(n+1)", "critic target lambda°(n)", n, n),
-            pk.HDP: ("critic output J(n+1)", "critic target", 1 + n, 1),
-            pk.GDHP: ("critic output (J, lambda)(n+1)", "critic target (J, lambda)°(n)", 1 + n, 1 + n),
-            pk.ADHDP: ("critic output Q(n+1)", "critic target", 1, 1),
-        }[self._code]
-
     # ------------------------------------------------------------------------------------ learning
     def signals(self, v1: float, w1: float, vd1: float, wd1: float, nxt1):
         """For the transition held in `_prev` and R(n+1) = (v1, ω1): U(n), λ(n+1) (in physical units: DHP's critic
         outputs, GDHP's λ outputs, HDP's ∂Ĵ/∂s(n+1); ADHDP: ∂Q̂/∂u(n)), g = ∂J/∂u (eq. (14) + effort; ADHDP's
         ∂Q̂/∂u) and the critic's target: DHP [λ_R°(n), λ_z°(n), λ_p°(n)] (eq. (17), the blocks its options have),
         HDP and ADHDP [J°(n)] = [U(n) + η Ĵ(n+1)], GDHP [J°(n), λ°(n)]; nothing is updated."""
-        from controllers import vnc_plus_kernel as pk
-
         (v, w, vd, wd), z, x, _, ybar_a, u0, u1, u_prev = self._prev
         eta, ts, code = self._eta, self._ts, self._code
         (a11, a12, a21, a22), (b11, b12, b21, b22) = self._model_jacobians(v, w)  # eq. (11)
@@ -313,7 +301,7 @@ class DHPPlus(VNC):
             x_c = self._inputs(v1, w1, vd1, wd1, nxt1, z1, (u0, u1))
         else:
             x_c = self._inputs(v1, w1, vd, wd, None, z1, (u0, u1))
-        name_out = self._failures()[0]
+        name_out = self._failures[0]
         if code == pk.ADHDP:  # Q̂(n+1) at u⁺, the action network's (clipped) answer there; g from the shadow critic
             za1, _, _ = self.action.forward(x_c)
             up = np.clip(ts * za1, -self._lim, self._lim)
@@ -360,8 +348,6 @@ class DHPPlus(VNC):
     def _learn(self, v1: float, w1: float, vd1: float, wd1: float, nxt1) -> None:
         """One learning step for the transition held in `_prev` (module docstring), R(n+1) = (v1, ω1) measured,
         R_d(n+1) = (vd1, wd1) and R_d(n+2) = nxt1 known now."""
-        from controllers import vnc_plus_kernel as pk
-
         _, _, x, xbar_a, ybar_a, u0, u1, _ = self._prev
         U, lam_next, g, target = self.signals(v1, w1, vd1, wd1, nxt1)
         self.last_utility = U
@@ -402,7 +388,7 @@ class DHPPlus(VNC):
             self.last_lam_target = np.array((float(target[0]), float(out[0])))
         mw = self._max_weight
         if not (np.abs(target) < mw).all():
-            raise DivergenceError(f"{self._failures()[1]} (limit max_weight={mw})", [float(t) for t in target])
+            raise DivergenceError(f"{self._failures[1]} (limit max_weight={mw})", [float(t) for t in target])
 
 
 class HDPPlus(DHPPlus):

@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numba import njit
 
-from controllers.adp_kernel import _descend, _forward, _input_jacobian, _sync_critic, _unsaturated
+from controllers.adp_kernel import _descend, _forward, _input_jacobian, _unsaturated
 from controllers.nominal import discrete_jacobians, predict_next
 from controllers.vnc_kernel import (
     BAD_LAMBDA_NEXT,
@@ -46,6 +46,7 @@ from controllers.vnc_kernel import (
     P_MAXW,
     P_PRED,
     P_TS,
+    _sync_critic,
     _weights_bad,
 )
 

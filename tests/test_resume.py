@@ -24,6 +24,24 @@ def _weights(run) -> dict:
     return {**{k: state[k] for k in keys}, **pnc, "cycles_done": meta["cycles_done"]}
 
 
+def _interrupted_train(args, out, marker: str, sig=signal.SIGINT, env=None):
+    """`wmr train ARGS --out OUT` in a child process, sent `sig` when its progress prints `marker`; returns
+    (return code, stderr)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wmr_sim", "train", *args, "--out", str(out)],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    for line in proc.stderr:  # progress: one line per cycle when stderr is not a terminal
+        if marker in line:
+            proc.send_signal(sig)
+            break
+    _, err = proc.communicate(timeout=120)
+    return proc.returncode, err
+
+
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
     out = tmp_path_factory.mktemp("r") / "full"
@@ -33,18 +51,8 @@ def uninterrupted(tmp_path_factory):
 
 def test_sigint_then_resume_is_bit_identical(tmp_path, uninterrupted):
     out = tmp_path / "part"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "wmr_sim", "train", *ARGS, "--out", str(out)],
-        stderr=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    for line in proc.stderr:  # progress: one line per cycle when stderr is not a terminal
-        if f"2/{CYCLES}" in line:
-            proc.send_signal(signal.SIGINT)
-            break
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    rc, err = _interrupted_train(ARGS, out, f"2/{CYCLES}")
+    assert rc == 130, err
     assert "--resume" in err and "Traceback" not in err
     partial = json.loads((out / "metrics.json").read_text())
     done = partial["train.cycles_done"]
@@ -86,19 +94,10 @@ def test_resume_refuses_changed_settings_and_non_runs(tmp_path, uninterrupted):
 
 def test_sigterm_also_checkpoints(tmp_path):
     out = tmp_path / "term"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "wmr_sim", "train", *ARGS, "--out", str(out)],
-        stderr=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    rc, err = _interrupted_train(
+        ARGS, out, f"1/{CYCLES}", sig=signal.SIGTERM, env={**os.environ, "PYTHONUNBUFFERED": "1"}
     )
-    for line in proc.stderr:
-        if f"1/{CYCLES}" in line:
-            proc.send_signal(signal.SIGTERM)
-            break
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    assert rc == 130, err
     assert runs.load_checkpoint(out)[1]["cycles_done"] >= 1
 
 
@@ -113,18 +112,8 @@ def test_dhp_plus_resumes_bit_identically(tmp_path):
     full = tmp_path / "full"
     assert main(["train", *args, "--out", str(full), "--quiet"]) == 0
     out = tmp_path / "part"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "wmr_sim", "train", *args, "--out", str(out)],
-        stderr=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    for line in proc.stderr:
-        if "2/8" in line:
-            proc.send_signal(signal.SIGINT)
-            break
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    rc, err = _interrupted_train(args, out, "2/8")
+    assert rc == 130, err
     assert main(["train", "--resume", str(out), "--quiet", "--no-rerun"]) == 0
     a, b = runs.load_checkpoint(full)[0], runs.load_checkpoint(out)[0]
     assert a["action.W1"].shape == (10, 9)

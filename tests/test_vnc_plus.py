@@ -78,13 +78,12 @@ OPTION_SETS = [
 def _next_inputs(vnc, v1, w1, nxt, s1=None):
     """The critic's inputs at n+1 (`_primed`'s transition, R(n+1) = (v1, ω1), R_d(n+2) = nxt): the state
     s(n+1) = [R(n+1), z(n+1), u(n)] (or `s1`), R_d(n+1) = CMDS[3] with preview, else R_d(n)."""
-    (_, _, vd, wd), z, _, _, _, u0, u1, _ = vnc._prev
     R, Rd, z, u, _, _, _ = _parts(vnc)
     if s1 is None:
         s1 = np.concatenate([(v1, w1), vnc.config.memory_leak * z + (R - Rd), u])
     if vnc.config.preview:
         return vnc._inputs(s1[0], s1[1], *CMDS[3], nxt, s1[2:4], s1[4:6])
-    return vnc._inputs(s1[0], s1[1], vd, wd, None, s1[2:4], s1[4:6])
+    return vnc._inputs(s1[0], s1[1], Rd[0], Rd[1], None, s1[2:4], s1[4:6])
 
 
 def _lam_p(vnc, lam_next):
