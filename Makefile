@@ -19,7 +19,7 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check wmr_sim controllers tests benchmarks
+	$(VENV)/bin/ruff check wmr_sim controllers tests benchmarks examples
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_plant.py

@@ -6,8 +6,9 @@ Usage: .venv/bin/python benchmarks/bench_model_based.py
 
 import time
 
-from controllers.baselines import PIGains
-from controllers.model_based import LQRVelocityLoop, MPCSettings, MPCVelocityLoop
+from wmr_sim.controllers.baselines import PIGains
+from wmr_sim.controllers.model_based import LQRVelocityLoop, MPCSettings, MPCVelocityLoop
+
 from wmr_sim import commands as cmd
 from wmr_sim.classic import classic_loop
 from wmr_sim.episodes import run_velocity_episode

@@ -13,9 +13,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC, VNCConfig
 
-from controllers.nominal import NominalModel
-from controllers.vnc import VNC, VNCConfig
 from wmr_sim.commands import velocity_test
 from wmr_sim.episodes import run_velocity_episode
 from wmr_sim.plant import Plant

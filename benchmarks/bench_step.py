@@ -13,9 +13,9 @@ import pstats
 import sys
 
 import numpy as np
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC, VNCConfig
 
-from controllers.nominal import NominalModel
-from controllers.vnc import VNC, VNCConfig
 from wmr_sim import bench
 from wmr_sim.commands import supervised_drive
 from wmr_sim.plant import Plant

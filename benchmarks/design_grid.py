@@ -28,9 +28,10 @@ EXCITATION = {"adhdp": 1.0, "idhp": 1.0}
 
 def run_point(task: dict) -> dict:
     """Train one (design, α, β, seed) for `cycles` cycles; its score (inf: diverged)."""
-    from controllers.adp import make_vnc
-    from controllers.nominal import NominalModel
-    from controllers.vnc import DivergenceError, VNCConfig
+    from wmr_sim.controllers.adp import make_vnc
+    from wmr_sim.controllers.nominal import NominalModel
+    from wmr_sim.controllers.vnc import DivergenceError, VNCConfig
+
     from wmr_sim import commands as cmd
     from wmr_sim.episodes import PlantFault, run_velocity_episode
     from wmr_sim.experiments import make_plant
@@ -65,7 +66,8 @@ def choose(points: list[dict]) -> dict:
 
 
 def main() -> None:
-    from controllers.vnc import DESIGNS
+    from wmr_sim.controllers.vnc import DESIGNS
+
     from wmr_sim.pool import run_tasks
 
     cycles = int(sys.argv[1]) if len(sys.argv) > 1 else 100

@@ -14,8 +14,7 @@ import time
 import numpy as np
 from scipy.optimize import least_squares
 from threadpoolctl import threadpool_limits
-
-from controllers.inverse_model import (
+from wmr_sim.controllers.inverse_model import (
     InverseModelConfig,
     InverseVelocityModel,
     _pack,

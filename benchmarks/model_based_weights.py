@@ -23,8 +23,9 @@ import json
 import time
 from pathlib import Path
 
-from controllers.model_based import LQRVelocityLoop, LQRWeights, MPCSettings, MPCVelocityLoop
-from controllers.nominal import NominalModel
+from wmr_sim.controllers.model_based import LQRVelocityLoop, LQRWeights, MPCSettings, MPCVelocityLoop
+from wmr_sim.controllers.nominal import NominalModel
+
 from wmr_sim import commands as cmd
 from wmr_sim.episodes import run_velocity_episode
 from wmr_sim.experiments import make_plant

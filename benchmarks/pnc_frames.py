@@ -15,10 +15,10 @@ import sys
 import time
 
 import numpy as np
+from wmr_sim.controllers.inverse_model import InverseVelocityModel
+from wmr_sim.controllers.planner import Planner
+from wmr_sim.controllers.pnc import PNC
 
-from controllers.inverse_model import InverseVelocityModel
-from controllers.planner import Planner
-from controllers.pnc import PNC
 from wmr_sim import paths
 from wmr_sim.commands import supervised_drive
 from wmr_sim.episodes import run_drive_episode, run_velocity_episode

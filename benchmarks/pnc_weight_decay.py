@@ -57,8 +57,9 @@ def validation_paths() -> dict[str, np.ndarray]:
 
 
 def _drive(st, vnc, model, path, *, gamma: float = 0.0, heading=None) -> tuple[bool, float, float]:
-    from controllers.planner import Planner
-    from controllers.pnc import PNC
+    from wmr_sim.controllers.planner import Planner
+    from wmr_sim.controllers.pnc import PNC
+
     from wmr_sim import paths
     from wmr_sim.episodes import run_drive_episode
     from wmr_sim.experiments import clone_vnc, make_plant
@@ -80,7 +81,7 @@ def _drive(st, vnc, model, path, *, gamma: float = 0.0, heading=None) -> tuple[b
 
 def _first_window(start) -> np.ndarray:
     """The PNC's pose window at the first step of a drive from rest at `start` (planner at v_ref)."""
-    from controllers.planner import plan_step
+    from wmr_sim.controllers.planner import plan_step
 
     x, y, th = start
     rest = np.tile([x, y, th], (6, 1))
@@ -91,7 +92,7 @@ def _first_window(start) -> np.ndarray:
 
 
 def _diagnosis(model, train_drives, heldout) -> dict:
-    from controllers.inverse_model import _displacements, angular_inputs, batch_forward, linear_inputs
+    from wmr_sim.controllers.inverse_model import _displacements, angular_inputs, batch_forward, linear_inputs
 
     Xl, _, Xa, _ = (np.vstack(a) for a in zip(*[model.training_set(*d) for d in train_drives], strict=True))
     w = _first_window((0.0, 0.0, 0.0))[None]

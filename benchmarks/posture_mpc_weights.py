@@ -17,9 +17,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from pnc_weight_decay import validation_paths  # noqa: E402
+from wmr_sim.controllers.baselines import PIGains  # noqa: E402
+from wmr_sim.controllers.posture_mpc import PostureMPC, PostureMPCSettings  # noqa: E402
 
-from controllers.baselines import PIGains  # noqa: E402
-from controllers.posture_mpc import PostureMPC, PostureMPCSettings  # noqa: E402
 from wmr_sim.classic import classic_loop  # noqa: E402
 from wmr_sim.compare import drive_row  # noqa: E402
 from wmr_sim.experiments import make_plant, run_drive  # noqa: E402

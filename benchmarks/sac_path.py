@@ -11,7 +11,8 @@ import json
 import sys
 import time
 
-from controllers.baselines import PIGains
+from wmr_sim.controllers.baselines import PIGains
+
 from wmr_sim.classic import classic_loop
 from wmr_sim.experiments import make_plant, run_drive
 from wmr_sim.metrics import drive_metrics

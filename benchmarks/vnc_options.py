@@ -52,7 +52,7 @@ VARIANTS: dict[str, dict] = {
 
 def _designs() -> None:
     """Every design at its tuned rates (`controllers.adp.TUNED`), without and with preview + memory (<design>_plus)."""
-    from controllers.adp import TUNED
+    from wmr_sim.controllers.adp import TUNED
 
     for design in ("idhp", "gdhp", "hdp", "adhdp"):
         VARIANTS[design] = {"design": design, **TUNED[design]}
@@ -106,7 +106,8 @@ VARIANTS["gdhp_plus_w0.2"] = {**VARIANTS["gdhp_plus"], "beta": 0.01, "gdhp_weigh
 def run(task: dict) -> dict:
     import dataclasses
 
-    from controllers.vnc import DivergenceError
+    from wmr_sim.controllers.vnc import DivergenceError
+
     from wmr_sim import commands as cmd
     from wmr_sim.compare import velocity_row
     from wmr_sim.episodes import PlantFault, run_velocity_episode

@@ -32,12 +32,11 @@ import math
 
 import numpy as np
 from numba import njit
-
-from controllers import adp_kernel
-from controllers import vnc_kernel as _k
-from controllers.nominal import NominalModel
-from controllers.vnc import VNC, DivergenceError, VNCConfig, excite
-from controllers.vnc_plus import PLUS_CLASSES, VARIANTS, DHPPlus
+from wmr_sim.controllers import adp_kernel
+from wmr_sim.controllers import vnc_kernel as _k
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC, DivergenceError, VNCConfig, excite
+from wmr_sim.controllers.vnc_plus import PLUS_CLASSES, VARIANTS, DHPPlus
 
 
 def _finite(*vals: float) -> bool:

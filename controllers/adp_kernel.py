@@ -17,9 +17,8 @@ import math
 
 import numpy as np
 from numba import njit
-
-from controllers.nominal import discrete_jacobians, predict_next
-from controllers.vnc_kernel import (
+from wmr_sim.controllers.nominal import discrete_jacobians, predict_next
+from wmr_sim.controllers.vnc_kernel import (
     BAD_LAMBDA_NEXT,
     BAD_TARGET,
     BAD_TORQUE,

@@ -20,7 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from controllers.planner import wrap_angle
+from wmr_sim.controllers.planner import wrap_angle
+
 from wmr_sim.params import TABLE1, RobotParams
 
 
@@ -139,7 +140,9 @@ class PurePursuit:
     def reset(self, pose) -> None:
         """Stateless."""
 
-    def command(self, pose, planned, *, target=None) -> tuple[float, float]:
+    def command(self, pose, planned, context=None, *, target=None) -> tuple[float, float]:
+        if target is None and context is not None:  # in a drive: the planner's target point
+            target = context.target
         x, y, th = (float(q) for q in pose)
         tx, ty = (float(q) for q in (target if target is not None else planned[1][:2]))
         L = math.hypot(tx - x, ty - y)
@@ -179,7 +182,7 @@ class Kanayama:
     def reset(self, pose) -> None:
         """Stateless."""
 
-    def command(self, pose, planned, *, target=None) -> tuple[float, float]:
+    def command(self, pose, planned, context=None, *, target=None) -> tuple[float, float]:
         x, y, th = (float(q) for q in pose)
         xr, yr, thr = (float(q) for q in planned[1])
         horizon = 2.0 * self.dt

@@ -22,8 +22,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from controllers.planner import wrap_angle
+from wmr_sim.controllers.planner import wrap_angle
 
 
 def memberships(x: float, peaks: tuple[float, ...]) -> np.ndarray:
@@ -78,7 +77,7 @@ class FuzzyPostureController:
     def reset(self, pose) -> None:
         """Stateless: nothing to reset."""
 
-    def command(self, pose, planned: np.ndarray) -> tuple[float, float]:
+    def command(self, pose, planned: np.ndarray, context=None) -> tuple[float, float]:
         x, y, th = (float(q) for q in pose)
         px, py, pth = (float(q) for q in planned[1])
         dist = math.hypot(px - x, py - y)

@@ -30,8 +30,7 @@ from typing import Literal
 
 import numpy as np
 from threadpoolctl import threadpool_limits
-
-from controllers.mlp import MLP
+from wmr_sim.controllers.mlp import MLP
 
 N_PAST = 5
 """Poses before n that the inputs need (eq. (22) reaches back to n−5)."""

@@ -34,8 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solve_discrete_are
-
-from controllers.nominal import NominalModel
+from wmr_sim.controllers.nominal import NominalModel
 
 
 def _check_positive(cls: str, **values) -> None:

@@ -12,8 +12,7 @@ import copy
 from collections import deque
 
 import numpy as np
-
-from controllers.inverse_model import N_PAST, InverseVelocityModel
+from wmr_sim.controllers.inverse_model import N_PAST, InverseVelocityModel
 
 
 class PNC:
@@ -35,7 +34,7 @@ class PNC:
         for _ in range(N_PAST + 1):
             self._history.append(tuple(float(q) for q in pose))
 
-    def command(self, pose, planned: np.ndarray) -> tuple[float, float]:
+    def command(self, pose, planned: np.ndarray, context=None) -> tuple[float, float]:
         """(v_d(n), ω_d(n)) from the present pose (x, y, θ), and planned (2, 3) poses for n+1, n+2."""
         self._history.append(tuple(float(q) for q in pose))
         window = np.vstack([np.array(self._history), np.asarray(planned, dtype=float)])

@@ -23,8 +23,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from controllers.planner import PlannerConfig, plan_step, wrap_angle
+from wmr_sim.controllers.planner import PlannerConfig, plan_step, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -99,7 +98,9 @@ class PostureMPC:
             ref.append(np.array(plan_step(tuple(ref[-1]), target, d_p_max=d_p, phi_max=self.phi_max)))
         return np.array(ref[: self.cfg.horizon + 1])
 
-    def command(self, pose, planned, *, target=None) -> tuple[float, float]:
+    def command(self, pose, planned, context=None, *, target=None) -> tuple[float, float]:
+        """(v_d, ω_d) at `pose`. Its reference continues `planned` (eq. (26)); `target` (a point) only when given
+        explicitly: in a drive the planner's target point (`context.target`) is not used, as it never was."""
         import osqp
         from scipy import sparse
 

@@ -44,9 +44,8 @@ from dataclasses import asdict, dataclass
 from typing import Literal, get_args
 
 import numpy as np
-
-from controllers.mlp import MLP
-from controllers.nominal import NominalModel
+from wmr_sim.controllers.mlp import MLP
+from wmr_sim.controllers.nominal import NominalModel
 
 DesignName = Literal["dhp", "hdp", "gdhp", "adhdp", "idhp"]
 DESIGNS: tuple[str, ...] = get_args(DesignName)
@@ -261,7 +260,7 @@ def _load_kernel():
     global _vk
     if _vk is None:
         try:
-            from controllers import vnc_kernel
+            from wmr_sim.controllers import vnc_kernel
         except ImportError as exc:  # numba is a dependency; a broken install should say what to do
             raise ImportError(
                 f"VNCConfig.kernel = 'compiled' needs numba ({exc}); install it (pip install numba) "

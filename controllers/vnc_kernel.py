@@ -31,8 +31,7 @@ import math
 
 import numpy as np
 from numba import njit
-
-from controllers.nominal import discrete_jacobians, predict_next  # the reference model's eqs. (10), (11)
+from wmr_sim.controllers.nominal import discrete_jacobians, predict_next  # the reference model's eqs. (10), (11)
 
 # ---- status codes returned by the kernels
 OK = 0

@@ -43,11 +43,10 @@ default, `VNCConfig.kernel`), tested against it. Never imports MuJoCo.
 from __future__ import annotations
 
 import numpy as np
-
-from controllers import vnc_kernel as k
-from controllers import vnc_plus_kernel as pk
-from controllers.nominal import NominalModel
-from controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig, excite
+from wmr_sim.controllers import vnc_kernel as k
+from wmr_sim.controllers import vnc_plus_kernel as pk
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig, excite
 
 VARIANTS: dict[str, dict] = {
     "preview": {"preview": True},
@@ -280,7 +279,7 @@ class DHPPlus(VNC):
         raise AssertionError(f"the compiled step returned status {status} but the weights check passes")
 
     # ------------------------------------------------------------------------------------ learning
-    def signals(self, v1: float, w1: float, vd1: float, wd1: float, nxt1):
+    def learning_signals(self, v1: float, w1: float, vd1: float, wd1: float, nxt1):
         """For the transition held in `_prev` and R(n+1) = (v1, ω1): U(n), λ(n+1) (in physical units: DHP's critic
         outputs, GDHP's λ outputs, HDP's ∂Ĵ/∂s(n+1); ADHDP: ∂Q̂/∂u(n)), g = ∂J/∂u (eq. (14) + effort; ADHDP's
         ∂Q̂/∂u) and the critic's target: DHP [λ_R°(n), λ_z°(n), λ_p°(n)] (eq. (17), the blocks its options have),
@@ -349,7 +348,7 @@ class DHPPlus(VNC):
         """One learning step for the transition held in `_prev` (module docstring), R(n+1) = (v1, ω1) measured,
         R_d(n+1) = (vd1, wd1) and R_d(n+2) = nxt1 known now."""
         _, _, x, xbar_a, ybar_a, u0, u1, _ = self._prev
-        U, lam_next, g, target = self.signals(v1, w1, vd1, wd1, nxt1)
+        U, lam_next, g, target = self.learning_signals(v1, w1, vd1, wd1, nxt1)
         self.last_utility = U
         dz = self._ts * g
         lim = self._lim

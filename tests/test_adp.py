@@ -6,10 +6,9 @@ import copy
 
 import numpy as np
 import pytest
-
-from controllers.adp import ADHDP, GDHP, HDP, IDHP, make_vnc
-from controllers.nominal import NominalModel
-from controllers.vnc import VNC, VNCConfig
+from wmr_sim.controllers.adp import ADHDP, GDHP, HDP, IDHP, make_vnc
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC, VNCConfig
 
 R, RD, R1 = (0.31, -0.12), (0.36, -0.05), (0.33, -0.10)
 H = 1e-6
@@ -271,7 +270,8 @@ def test_compiled_step_matches_its_reference_over_training(design, kw):
 def test_compiled_step_reports_a_divergence_as_its_reference(design, kw):
     """Rates that diverge on the nominal plant: both steps stop at the same step, naming the same quantity with the
     same values (to rounding), with the same count of completed learning steps."""
-    from controllers.vnc import DivergenceError
+    from wmr_sim.controllers.vnc import DivergenceError
+
     from wmr_sim import commands as cmd
     from wmr_sim.episodes import run_velocity_episode
     from wmr_sim.nominal_plant import NominalPlant
@@ -300,9 +300,10 @@ def test_each_design_with_the_options_learns_at_its_plus_rates():
     import tomllib
     from pathlib import Path
 
-    from controllers.adp import PLUS_DESIGNS, PLUS_TUNED, TUNED, design_config
-    from controllers.nominal import NominalModel
-    from controllers.vnc_plus import PLUS_CLASSES
+    from wmr_sim.controllers.adp import PLUS_DESIGNS, PLUS_TUNED, TUNED, design_config
+    from wmr_sim.controllers.nominal import NominalModel
+    from wmr_sim.controllers.vnc_plus import PLUS_CLASSES
+
     from wmr_sim.settings import Settings, build
 
     base = Settings().vnc

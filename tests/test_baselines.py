@@ -5,8 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 from conftest import Deadbeat
+from wmr_sim.controllers.baselines import KI_RATIO_GRID, KP_GRID, ComputedTorqueLoop, PIGains, PIVelocityLoop
 
-from controllers.baselines import KI_RATIO_GRID, KP_GRID, ComputedTorqueLoop, PIGains, PIVelocityLoop
 from wmr_sim import commands as cmd
 from wmr_sim.classic import tune_velocity_baseline
 from wmr_sim.episodes import run_velocity_episode
@@ -58,8 +58,9 @@ def test_computed_torque_on_the_exact_model_beats_the_one_step_floor():
 
 
 # ---- posture baselines in the closed loop of tests/test_pnc_fuzzy.py (nominal plant, deadbeat velocity loop)
-from controllers.baselines import Kanayama, PurePursuit  # noqa: E402
-from controllers.planner import Planner, PlannerConfig  # noqa: E402
+from wmr_sim.controllers.baselines import Kanayama, PurePursuit  # noqa: E402
+from wmr_sim.controllers.planner import Planner, PlannerConfig  # noqa: E402
+
 from wmr_sim import paths  # noqa: E402
 from wmr_sim.episodes import run_drive_episode  # noqa: E402
 from wmr_sim.metrics import cross_track, overshoot  # noqa: E402

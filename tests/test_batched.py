@@ -8,9 +8,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC, VNCConfig
 
-from controllers.nominal import NominalModel
-from controllers.vnc import VNC, VNCConfig
 from wmr_sim.batched import BatchedVNC, MujocoBatch, NominalBatch, supervised_drive_batch
 from wmr_sim.commands import supervised_drive as eq27
 from wmr_sim.episodes import TrainingDiverged, supervised_drive

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC, VNCConfig
 
-from controllers.nominal import NominalModel
-from controllers.vnc import VNC, VNCConfig
 from wmr_sim.commands import supervised_drive
 from wmr_sim.episodes import run_velocity_episode
 from wmr_sim.episodes import supervised_drive as train

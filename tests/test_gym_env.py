@@ -135,7 +135,8 @@ def test_path_env_rewards_progress_and_a_sensible_policy_reaches_the_end():
 def test_a_path_policy_drives_the_same_as_a_posture_controller_in_a_drive_episode():
     """`PolicyPostureController` sees what the environment's observation shows: the same policy, the same loop
     and plant give the same trajectory in the environment and in `wmr_sim.episodes.run_drive_episode`."""
-    from controllers.planner import Planner, PlannerConfig
+    from wmr_sim.controllers.planner import Planner, PlannerConfig
+
     from wmr_sim import paths
     from wmr_sim.episodes import run_drive_episode
     from wmr_sim.gym_path import PolicyPostureController, WMRPathEnv, default_velocity_loop
@@ -157,3 +158,96 @@ def test_a_path_policy_drives_the_same_as_a_posture_controller_in_a_drive_episod
         time_limit_s=200 * plant.dt,
     )
     np.testing.assert_allclose(ep.pose[:200], np.array(poses)[:200], atol=1e-12)
+
+
+# ---------------------------------------------------------------------------- ground truth in `info`
+STATE_KEYS = {"R_d": (2,), "R_meas": (2,), "R_true": (2,), "pose": (3,), "pose_odom": (3,)}
+TORQUE_KEYS = {"torque": (2,), "torque_requested": (2,)}
+
+
+def test_velocity_info_carries_the_ground_truth_of_the_row():
+    from wmr_sim.gym_env import WMRVelocityEnv
+
+    env = WMRVelocityEnv(action_scale=80.0)  # action 1 asks for 80 N m: beyond the motors' 40 N m
+    obs, info = env.reset(seed=0)
+    for key, shape in {**STATE_KEYS, **TORQUE_KEYS}.items():
+        assert info[key].shape == shape and info[key].dtype == np.float64, key
+    assert info["step"] == 0 and np.isnan(info["torque"]).all()  # nothing applied yet
+    np.testing.assert_array_equal(info["R_d"], supervised_drive()[0])
+    np.testing.assert_array_equal(info["R_meas"], obs[:2])  # the reading the first action answers
+    np.testing.assert_allclose(info["pose"], [0.0, 0.0, 0.0], atol=1e-12)  # at rest at the origin
+    prev_obs = obs
+    for n in range(3):
+        obs, _, _, _, info = env.step(np.array([1.0, -0.25], dtype=np.float32))
+        assert info["step"] == n and info["dt"] == env.plant.dt
+        np.testing.assert_array_equal(info["R_d"], supervised_drive()[n])
+        np.testing.assert_array_equal(info["R_meas"], prev_obs[:2])  # measured at n, before the step
+        np.testing.assert_array_equal(info["torque_requested"], [80.0, -20.0])
+        np.testing.assert_array_equal(info["torque"], [40.0, -20.0])  # saturated at the limit
+        assert info["failure"] == "" and info["plant_warning"] is False and "utility" in info
+        prev_obs = obs
+    # R_true and pose of row n are the state before step n: the next row's are the state after it
+    v_after, pose_after = env.plant.true_velocity(), env.plant.true_pose()
+    _, _, _, _, nxt = env.step(np.zeros(2, dtype=np.float32))
+    np.testing.assert_array_equal(nxt["R_true"], v_after)
+    np.testing.assert_array_equal(nxt["pose"], pose_after)
+    assert nxt["pose"][0] > 0.0  # 3 steps of a forward torque moved P forward
+
+
+def test_path_info_carries_the_ground_truth_of_the_row():
+    from wmr_sim.gym_path import WMRPathEnv
+
+    env = WMRPathEnv("right_turn")
+    obs, info = env.reset(seed=0)
+    assert info["step"] == 0 and np.isnan(info["R_d"]).all() and np.isnan(info["torque"]).all()
+    np.testing.assert_array_equal(info["path"], paths_right_turn())
+    pose0 = info["pose_odom"]
+    for n in range(3):
+        obs, _, _, _, info = env.step(np.array([0.4, 0.1], dtype=np.float32))
+        for key, shape in {**STATE_KEYS, **TORQUE_KEYS, "planned": (2, 3), "target": (2,)}.items():
+            assert info[key].shape == shape and info[key].dtype == np.float64, key
+        assert info["step"] == n and info["failure"] == ""
+        np.testing.assert_allclose(info["R_d"], [0.4, 0.2], rtol=1e-7)  # (a₀ V_SCALE, a₁ W_SCALE), float32 actions
+        assert np.isfinite(info["torque"]).all() and np.abs(info["torque"]).max() <= 40.0
+    np.testing.assert_array_equal(pose0, [0.0, 0.0, 0.0])
+
+
+def paths_right_turn():
+    from wmr_sim import paths
+
+    return paths.right_turn()
+
+
+def test_a_custom_pattern_array_drives_its_commands():
+    cmds = np.column_stack([np.linspace(0.0, 0.3, 20), np.full(20, -0.5)])
+    env = gym.make("WMR-Velocity-v0", pattern=cmds)
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(obs[2:], cmds[0])
+    for n in range(20):
+        obs, _, terminated, truncated, info = env.step(np.zeros(2, dtype=np.float32))
+        np.testing.assert_array_equal(info["R_d"], cmds[n])
+        assert truncated == (n == 19) and not terminated
+    cmds[:] = 9.0  # the environment keeps its own copy
+    assert env.unwrapped.commands[0, 0] == 0.0
+    # a list of rows is an array too
+    assert gym.make("WMR-Velocity-v0", pattern=[[0.1, 0.0]] * 3).unwrapped.commands.shape == (3, 2)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        "eq99",
+        np.zeros((10, 3)),
+        np.zeros(10),
+        np.zeros((0, 2)),
+        np.array([[0.1, 0.0], [np.nan, 0.0]]),
+        np.array([[0.1, np.inf]]),
+        [["a", "b"]],
+        {"v": 1.0},
+    ],
+)
+def test_a_bad_pattern_is_refused_naming_the_allowed_forms(bad):
+    from wmr_sim.gym_env import WMRVelocityEnv
+
+    with pytest.raises(ValueError, match=r"pattern must be one of \['eq27', 'eq28'\] or a finite \(N, 2\) array"):
+        WMRVelocityEnv(pattern=bad)

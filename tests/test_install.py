@@ -108,7 +108,7 @@ def test_the_wheel_runs_every_command_from_outside_the_checkout(tmp_path):
     work.mkdir()
     # an install directory numba cannot write to (a *file* where its __pycache__ would go: as root, permissions
     # would not stop it): the compiled kernel must fall back to the user's cache directory
-    for pkg in ("controllers", "wmr_sim"):
+    for pkg in ("wmr_sim/controllers", "wmr_sim"):
         shutil.rmtree(Path(site, pkg, "__pycache__"), ignore_errors=True)  # pip's byte-compiled files
         Path(site, pkg, "__pycache__").write_text("")
     cache = tmp_path / "user-cache"

@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import Deadbeat
-
-from controllers.inverse_model import (
+from wmr_sim.controllers.inverse_model import (
     N_FUTURE,
     N_PAST,
     InverseModelConfig,
@@ -26,7 +25,8 @@ from controllers.inverse_model import (
     output_jacobian,
     pose_windows,
 )
-from controllers.mlp import MLP
+from wmr_sim.controllers.mlp import MLP
+
 from wmr_sim.commands import supervised_drive as eq27
 from wmr_sim.episodes import run_velocity_episode
 from wmr_sim.metrics import one_step_lag_floor

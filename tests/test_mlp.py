@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 import torch
-
-from controllers.mlp import MLP
+from wmr_sim.controllers.mlp import MLP
 
 
 def _torch_forward(W1, W2, x, a, b, c):

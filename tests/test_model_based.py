@@ -6,9 +6,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from wmr_sim.controllers.model_based import (
+    LQRVelocityLoop,
+    LQRWeights,
+    MPCSettings,
+    MPCVelocityLoop,
+    feedforward,
+    lqr_gain,
+)
+from wmr_sim.controllers.nominal import NominalModel
 
-from controllers.model_based import LQRVelocityLoop, LQRWeights, MPCSettings, MPCVelocityLoop, feedforward, lqr_gain
-from controllers.nominal import NominalModel
 from wmr_sim import commands as cmd
 from wmr_sim.episodes import run_velocity_episode
 from wmr_sim.nominal_plant import NominalPlant

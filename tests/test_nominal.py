@@ -13,8 +13,8 @@ import sys
 import numpy as np
 import pytest
 from scipy.linalg import expm
+from wmr_sim.controllers.nominal import NominalModel, zoh_2x2
 
-from controllers.nominal import NominalModel, zoh_2x2
 from wmr_sim.params import TABLE1, RobotParams
 
 DTS = (0.02, 0.05, 0.5, 1.0)
@@ -237,7 +237,7 @@ def test_bad_settings_are_refused():
 
 
 def test_controllers_never_import_mujoco():
-    code = "import sys, controllers.nominal; sys.exit('mujoco' in sys.modules)"
+    code = "import sys, wmr_sim.controllers.nominal; sys.exit('mujoco' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 

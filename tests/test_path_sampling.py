@@ -13,9 +13,9 @@ import math
 
 import numpy as np
 import pytest
+from wmr_sim.controllers.baselines import ComputedTorqueLoop, Kanayama, PIGains
+from wmr_sim.controllers.planner import Planner, PlannerConfig, Polyline, arc_line, find_corners
 
-from controllers.baselines import ComputedTorqueLoop, Kanayama, PIGains
-from controllers.planner import Planner, PlannerConfig, Polyline, arc_line, find_corners
 from wmr_sim import metrics, paths
 from wmr_sim.episodes import run_drive_episode
 from wmr_sim.nominal_plant import NominalPlant

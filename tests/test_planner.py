@@ -12,8 +12,7 @@ import math
 
 import numpy as np
 import pytest
-
-from controllers.planner import CORNER_SCALE, Planner, PlannerConfig, Polyline, arc_line, plan_step
+from wmr_sim.controllers.planner import CORNER_SCALE, Planner, PlannerConfig, Polyline, arc_line, plan_step
 
 GAMMA = 1.1  # the paper's Fig. 11
 ARC_STEP = 0.01  # arc_line's default sampling [m]

@@ -13,11 +13,11 @@ import math
 import numpy as np
 import pytest
 from conftest import Deadbeat
+from wmr_sim.controllers.fuzzy import FuzzyPostureController, memberships, rule_table
+from wmr_sim.controllers.inverse_model import InverseModelConfig, InverseVelocityModel
+from wmr_sim.controllers.planner import Planner, PlannerConfig
+from wmr_sim.controllers.pnc import PNC
 
-from controllers.fuzzy import FuzzyPostureController, memberships, rule_table
-from controllers.inverse_model import InverseModelConfig, InverseVelocityModel
-from controllers.planner import Planner, PlannerConfig
-from controllers.pnc import PNC
 from wmr_sim import paths
 from wmr_sim.commands import supervised_drive as eq27
 from wmr_sim.episodes import run_drive_episode, run_velocity_episode

@@ -5,9 +5,8 @@ import math
 
 import numpy as np
 import pytest
-
-from controllers.planner import Planner, PlannerConfig, plan_step
-from controllers.posture_mpc import PostureMPC, PostureMPCSettings, _unicycle
+from wmr_sim.controllers.planner import Planner, PlannerConfig, plan_step
+from wmr_sim.controllers.posture_mpc import PostureMPC, PostureMPCSettings, _unicycle
 
 DT = 0.02
 

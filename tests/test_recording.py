@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import rerun.chunk as rrc
 from conftest import free_port
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC, VNCConfig
 
-from controllers.nominal import NominalModel
-from controllers.vnc import VNC, VNCConfig
 from wmr_sim.cli import main
 from wmr_sim.commands import supervised_drive
 from wmr_sim.episodes import run_velocity_episode

@@ -249,7 +249,8 @@ train_cycles = 4
 field = "model.mass_scale"
 values = [1.0, 1.3]
 """
-    from controllers.adp import TUNED
+    from wmr_sim.controllers.adp import TUNED
+
     from wmr_sim import runs
 
     spec = sweep_spec.parse_sweep(text)

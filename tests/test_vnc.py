@@ -4,9 +4,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC, DivergenceError, VNCConfig, action_gradient, critic_target, utility
 
-from controllers.nominal import NominalModel
-from controllers.vnc import VNC, DivergenceError, VNCConfig, action_gradient, critic_target, utility
 from wmr_sim.commands import supervised_drive as eq27
 from wmr_sim.episodes import TrainingDiverged, run_velocity_episode, supervised_drive
 from wmr_sim.nominal_plant import NominalPlant

@@ -7,9 +7,9 @@ torques are ~10 N m: 1e-11 relative) after thousands of learning steps.
 
 import numpy as np
 import pytest
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC, DivergenceError, VNCConfig
 
-from controllers.nominal import NominalModel
-from controllers.vnc import VNC, DivergenceError, VNCConfig
 from wmr_sim.commands import supervised_drive as eq27
 from wmr_sim.commands import velocity_test as eq28
 from wmr_sim.episodes import run_velocity_episode

@@ -6,11 +6,10 @@ import copy
 
 import numpy as np
 import pytest
-
-from controllers.adp import make_vnc
-from controllers.nominal import NominalModel
-from controllers.vnc import VNC, DivergenceError, VNCConfig
-from controllers.vnc_plus import DHPPlus
+from wmr_sim.controllers.adp import make_vnc
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC, DivergenceError, VNCConfig
+from wmr_sim.controllers.vnc_plus import DHPPlus
 
 H = 1e-6
 CMDS = np.array([(0.30, -0.10), (0.34, -0.06), (0.37, -0.02), (0.39, 0.01), (0.40, 0.03)])
@@ -111,7 +110,7 @@ def test_action_step_descends_utility_plus_eta_lambda_B_u(kw):
     vnc = _primed(**kw)
     R, Rd, z, u, u_prev, A, B = _parts(vnc)
     nxt = (0.41, 0.04)
-    U, lam_next, g, _ = vnc.signals(0.38, 0.0, *CMDS[3], nxt)
+    U, lam_next, g, _ = vnc.learning_signals(0.38, 0.0, *CMDS[3], nxt)
     lR, lp = lam_next[:2], _lam_p(vnc, lam_next)
     eta = vnc.config.eta
 
@@ -148,7 +147,7 @@ def test_critic_target_is_the_gradient_of_the_one_step_objective_in_the_augmente
     R, Rd, z, u, u_prev, A, B = _parts(vnc)
     c = vnc.config
     nxt_n = vnc._prev[2][4:6] / np.array(c.input_scale[2:4]) if c.preview else None
-    U, lam_next, _, target = vnc.signals(0.38, 0.0, *CMDS[3], (0.41, 0.04))
+    U, lam_next, _, target = vnc.learning_signals(0.38, 0.0, *CMDS[3], (0.41, 0.04))
     lp = _lam_p(vnc, lam_next)
     if c.design == "gdhp":  # [J°(n), λ°(n)]: J° = U(n) + η Ĵ(n+1) beside DHP's λ°
         J1 = vnc.critic.forward(_next_inputs(vnc, 0.38, 0.0, (0.41, 0.04)))[0][0]
@@ -286,8 +285,9 @@ def test_a_checkpoint_brings_its_options_and_the_drive_passes_the_pncs_preview(t
     vnc = load_trained(tmp_path / "r", dataclasses.replace(Settings(), train=s.train))
     assert isinstance(vnc, DHPPlus) and vnc.config.preview and vnc.config.memory
 
-    from controllers.planner import Planner, PlannerConfig
-    from controllers.pnc import PNC
+    from wmr_sim.controllers.planner import Planner, PlannerConfig
+    from wmr_sim.controllers.pnc import PNC
+
     from wmr_sim.episodes import run_drive_episode
     from wmr_sim.experiments import load_inverse_model, make_plant
 
@@ -316,7 +316,8 @@ def test_the_settings_files_are_their_variants(file, variant):
     import tomllib
     from pathlib import Path
 
-    from controllers.vnc_plus import VARIANTS
+    from wmr_sim.controllers.vnc_plus import VARIANTS
+
     from wmr_sim.settings import Settings, build
 
     text = (Path(__file__).resolve().parent.parent / "configs" / file).read_text()
@@ -328,7 +329,8 @@ def test_idhp_takes_the_options_on_its_identified_model():
     """IDHP with preview and memory: the options' step on the incremental model it identifies (no Table-1
     parameter), compiled = reference over three cycles with excitation and the identification warm-up; G within
     10 % of the nominal model's B̄ on the nominal plant; its identification state round-trips."""
-    from controllers.adp import IDHPPlus
+    from wmr_sim.controllers.adp import IDHPPlus
+
     from wmr_sim import commands as cmd
     from wmr_sim.episodes import run_velocity_episode
     from wmr_sim.nominal_plant import NominalPlant
@@ -364,7 +366,7 @@ def test_hdp_with_the_options_differentiates_its_critic_in_the_augmented_state(k
     vnc = _primed(design="hdp", **kw)
     c = vnc.config
     nxt = (0.41, 0.04)
-    U, lam_next, _, target = vnc.signals(0.38, 0.0, *CMDS[3], nxt)
+    U, lam_next, _, target = vnc.learning_signals(0.38, 0.0, *CMDS[3], nxt)
     R, Rd, z, u, _, _, _ = _parts(vnc)
     s1 = np.concatenate([(0.38, 0.0), c.memory_leak * z + (R - Rd), u])
     grad = _fd(lambda: vnc.critic.forward(_next_inputs(vnc, 0, 0, nxt, s1))[0][0], s1)
@@ -383,7 +385,7 @@ def test_adhdp_with_the_options_descends_its_q_in_u_and_targets_u_plus_eta_q_nex
     c = vnc.config
     ts = c.torque_scale
     nxt = (0.41, 0.04)
-    U, _, g, target = vnc.signals(0.38, 0.0, *CMDS[3], nxt)
+    U, _, g, target = vnc.learning_signals(0.38, 0.0, *CMDS[3], nxt)
     x, u = vnc._prev[2], np.array(vnc._prev[5:7])
     assert vnc.shadow_critic.W1.shape[1] == 1 + len(x) + 2
 
@@ -422,8 +424,9 @@ def test_adhdp_with_the_options_descends_its_q_in_u_and_targets_u_plus_eta_q_nex
 def test_every_design_takes_the_options_compiled_as_its_reference(design, kw):
     """HDP, GDHP and ADHDP with the options (at their tuned rates, with their excitation): networks over the augmented
     inputs, and the compiled step = the reference to rounding over two training cycles."""
-    from controllers.adp import TUNED
-    from controllers.vnc_plus import PLUS_CLASSES
+    from wmr_sim.controllers.adp import TUNED
+    from wmr_sim.controllers.vnc_plus import PLUS_CLASSES
+
     from wmr_sim import commands as cmd
     from wmr_sim.episodes import run_velocity_episode
     from wmr_sim.nominal_plant import NominalPlant
@@ -454,7 +457,8 @@ def test_a_checkpoint_brings_what_defines_its_critic(tmp_path):
     the critic's outputs estimate: a run loads with its own, whatever the settings say, and continues bit for bit."""
     import dataclasses
 
-    from controllers.vnc_plus import VARIANTS
+    from wmr_sim.controllers.vnc_plus import VARIANTS
+
     from wmr_sim import commands as cmd
     from wmr_sim.episodes import run_velocity_episode
     from wmr_sim.experiments import load_trained, make_plant, train

@@ -32,9 +32,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from controllers import vnc_kernel as K
-from controllers.nominal import NominalModel
-from controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig
+from wmr_sim.controllers import vnc_kernel as K
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig
 from wmr_sim.metrics import rms_tracking
 from wmr_sim.nominal_plant import rk4_step, rk4_step_arrays
 from wmr_sim.params import TABLE1, RobotParams

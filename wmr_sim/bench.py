@@ -31,12 +31,12 @@ import time
 
 import numpy as np
 
-from controllers.inverse_model import InverseModelConfig, InverseVelocityModel
-from controllers.nominal import NominalModel
-from controllers.planner import Planner, PlannerConfig
-from controllers.pnc import PNC
-from controllers.vnc import VNC, VNCConfig
 from wmr_sim.commands import supervised_drive
+from wmr_sim.controllers.inverse_model import InverseModelConfig, InverseVelocityModel
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.planner import Planner, PlannerConfig
+from wmr_sim.controllers.pnc import PNC
+from wmr_sim.controllers.vnc import VNC, VNCConfig
 from wmr_sim.plant import Plant
 
 
@@ -119,7 +119,7 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
         "vnc_learning_alone": lambda: _loop_vnc_alone(alone_fast, measured, commands, steps),
         "vnc_learning_alone_reference": lambda: _loop_vnc_alone(alone_ref, measured, commands, steps),
     }
-    from controllers.adp import design_config, make_vnc, tuned_config
+    from wmr_sim.controllers.adp import design_config, make_vnc, tuned_config
 
     for design in ("hdp", "gdhp", "adhdp", "idhp"):  # the other adaptive-critic designs (`controllers.adp`)
         other = make_vnc(tuned_config(VNCConfig(), design), model=model, rng=np.random.default_rng(seed))
@@ -129,7 +129,7 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
         more[f"c_{design}_plus"] = lambda p=plus: _loop_vnc(plant, p, commands, steps)
         alone = make_vnc(cfg, model=model, rng=np.random.default_rng(seed))
         more[f"{design}_plus_learning_alone"] = lambda p=alone: _loop_vnc_alone(p, measured, commands, steps)
-    from controllers.vnc_plus import VARIANTS
+    from wmr_sim.controllers.vnc_plus import VARIANTS
 
     for name, opts in VARIANTS.items():  # the VNC's options (`controllers.vnc_plus`): (c) with each
         plus = make_vnc(VNCConfig(**opts), model=model, rng=np.random.default_rng(seed))

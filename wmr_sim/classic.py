@@ -16,7 +16,7 @@ def tune_velocity_baseline(settings: Settings, kind: str, plant=None, **grids):
     Score: RMS v / floor v + RMS ω / floor ω on one eq. (27) pass (the floors of docs/design.md §4).
     Returns (best gains, [(gains, score), ...]).
     """
-    from controllers.baselines import tune
+    from wmr_sim.controllers.baselines import tune
 
     plant = plant if plant is not None else make_plant(settings)
     commands = cmd.supervised_drive()
@@ -34,7 +34,7 @@ def tune_velocity_baseline(settings: Settings, kind: str, plant=None, **grids):
 
 
 def _classic_class(kind: str):
-    from controllers.baselines import ComputedTorqueLoop, PIVelocityLoop
+    from wmr_sim.controllers.baselines import ComputedTorqueLoop, PIVelocityLoop
 
     return {"pi": PIVelocityLoop, "computed_torque": ComputedTorqueLoop}[kind]
 
@@ -51,8 +51,8 @@ def model_based_loop(settings: Settings, kind: str, *, preview: bool = False):
     """An LQR ("lqr") or constrained MPC ("mpc") loop (`controllers.model_based`) on the controllers' nominal
     model as the settings define it (`settings.model`: a wrong mass or inertia is theirs too), with its
     documented default weights. `preview`: the MPC uses the commands known ahead."""
-    from controllers.model_based import LQRVelocityLoop, MPCSettings, MPCVelocityLoop
-    from controllers.nominal import NominalModel
+    from wmr_sim.controllers.model_based import LQRVelocityLoop, MPCSettings, MPCVelocityLoop
+    from wmr_sim.controllers.nominal import NominalModel
 
     model = NominalModel(params=settings.model.params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
     lim = settings.plant.torque_limit

@@ -365,8 +365,8 @@ def _cmd_reproduce(args) -> int:
 
 def _compare_designs(args) -> int:
     """`wmr compare --designs [LIST] [--seeds LIST] [--workers N]` or `--resume RUN_DIR` (`wmr_sim.designs`)."""
-    from controllers.vnc import DESIGNS
     from wmr_sim import designs, seeds
+    from wmr_sim.controllers.vnc import DESIGNS
 
     if args.checkpoint or args.quick:
         raise _Fail(EXIT_BAD_INPUT, "--designs trains every design itself: drop --checkpoint / --quick")
@@ -386,7 +386,7 @@ def _compare_designs(args) -> int:
         settings, names, seed_list = build(raw), list(meta["list"]), list(meta["seeds"])
         rates = meta.get("rates", "tuned")
     else:
-        from controllers.adp import PLUS_DESIGNS
+        from wmr_sim.controllers.adp import PLUS_DESIGNS
 
         names = list(DESIGNS) if args.designs in (None, "all") else [d.strip() for d in args.designs.split(",")]
         known = (*DESIGNS, *PLUS_DESIGNS)

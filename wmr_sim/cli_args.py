@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from controllers import POSTURES
+from wmr_sim.controllers import POSTURES
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:

@@ -37,10 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers import POSTURES
-from controllers.planner import ARC_GAMMA_FIG11 as ARC_GAMMA
 from wmr_sim import commands as cmd
 from wmr_sim import runs
+from wmr_sim.controllers import POSTURES
+from wmr_sim.controllers.planner import ARC_GAMMA_FIG11 as ARC_GAMMA
 from wmr_sim.episodes import PlantFault, run_velocity_episode
 from wmr_sim.metrics import CONSTRAINT_METRICS, constraint_metrics, drive_metrics, torque_rate_rms, velocity_metrics
 from wmr_sim.pool import run_tasks
@@ -83,7 +83,7 @@ QUICK_SAC_STEPS = 300
 
 def velocity_row(plant, loop, commands: np.ndarray, feedback: str, limits=None) -> dict:
     """The velocity metrics of one episode; a fault (divergence, tip-over) gives NaNs and `failure`."""
-    from controllers.vnc import DivergenceError
+    from wmr_sim.controllers.vnc import DivergenceError
 
     try:
         ep = run_velocity_episode(plant, loop, commands, feedback=feedback)
@@ -408,7 +408,7 @@ def compare(
     inverse = load_inverse_model(checkpoint, settings)
     variants = {}
     for name in settings.compare.dhp_variants:  # the VNC's options, each trained as DHP was
-        from controllers.vnc_plus import VARIANTS
+        from wmr_sim.controllers.vnc_plus import VARIANTS
 
         vs = dataclasses.replace(settings, vnc=dataclasses.replace(settings.vnc, **VARIANTS[name]))
         log("compare", f"training DHP with {name} ({VARIANTS[name]}) → {out / f'dhp_{name}'}", progress)

@@ -54,9 +54,9 @@ def _quiet(settings: Settings) -> Settings:
 
 def _run_job(task: dict) -> dict:
     """Train one design for one seed and test it (a process-pool task); a finished job is read back."""
-    from controllers.vnc import DivergenceError
     from wmr_sim import commands as cmd
     from wmr_sim.compare import velocity_row
+    from wmr_sim.controllers.vnc import DivergenceError
     from wmr_sim.episodes import TrainingDiverged
     from wmr_sim.experiments import clone_vnc, load_trained, make_plant, train
     from wmr_sim.recording import RerunSink
@@ -100,8 +100,8 @@ def _run_job(task: dict) -> dict:
 
 def _drive(trained, quiet: Settings, plant) -> dict:
     """The eq. (30) drive with Kanayama in front of (a copy of) the trained loop, learning on, no excitation."""
-    from controllers.vnc import DivergenceError
     from wmr_sim.compare import drive_row
+    from wmr_sim.controllers.vnc import DivergenceError
     from wmr_sim.episodes import PlantFault
     from wmr_sim.experiments import clone_vnc, run_drive
 
@@ -262,8 +262,8 @@ def compare_designs(
     `controllers.adp.design_config`). `rates`: "tuned" (each design's `controllers.adp.TUNED`, `PLUS_TUNED` with the
     options) or "settings" (the `[vnc]` settings' α and β for every design; each design's tuned excitation kept) —
     how much a result owes to its tuning."""
-    from controllers.adp import design_config
     from wmr_sim import commands as cmd
+    from wmr_sim.controllers.adp import design_config
 
     out = Path(out) if resume else runs.prepare_out_dir(out)
     t0 = time.perf_counter()

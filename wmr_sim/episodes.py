@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controllers.vnc import DivergenceError
+from wmr_sim.controllers.protocols import DriveContext
+from wmr_sim.controllers.vnc import DivergenceError
 from wmr_sim.metrics import rms_tracking
 from wmr_sim.plant import PlantWarning
 
@@ -53,12 +54,20 @@ class Detail:
         self.w_action = np.full(n, np.nan)
         self.w_critic = np.full(n, np.nan)
         self._updates = getattr(controller, "n_updates", 0)
+        self._signals = controller.signals if callable(getattr(controller, "signals", None)) else None
+        self.signals: dict[str, np.ndarray] = {}
+        self._n = n
 
     def bodies(self, n: int) -> None:
         self.body_pos[n], self.body_quat[n] = self.plant.body_poses()
 
     def learning(self, n: int) -> None:
         c = self.controller
+        if self._signals is not None:  # a loop's own signals (`controllers.protocols.VelocityLoop.signals`)
+            for k, v in self._signals().items():
+                if k not in self.signals:
+                    self.signals[k] = np.full(self._n, np.nan)
+                self.signals[k][n] = v
         if not self.has_vnc:
             return
         a, s = c.action, c.shadow_critic
@@ -72,6 +81,8 @@ class Detail:
 
     def arrays(self) -> dict:
         out = {"body_names": np.array(self.body_names), "body_pos": self.body_pos, "body_quat": self.body_quat}
+        if self.signals:
+            out["signals"] = dict(self.signals)
         if self.has_vnc:
             out.update(
                 U=self.U,
@@ -241,11 +252,6 @@ def supervised_drive(
     return rms_v, rms_w
 
 
-def _command(posture, pose, plan):
-    """A posture controller's (v_d, ω_d); pure pursuit also takes the planner's target point."""
-    if getattr(posture, "name", "") == "pure_pursuit":
-        return posture.command(pose, plan.planned, target=plan.target)
-    return posture.command(pose, plan.planned)
 
 
 @dataclass
@@ -316,6 +322,9 @@ def run_drive_episode(
     reached, failure = False, ""
     goal = planner.config.goal_tolerance
     rec = Detail(plant, vnc, n_max) if detail else None
+    ctx = DriveContext(
+        planner.reference.points, planner.smoothed.points, dt=dt, v_ref=planner.config.v_ref, time_limit_s=time_limit_s
+    )
     for n in range(n_max):
         pose = plant.odometry_pose()
         plan = planner.plan(pose)
@@ -323,8 +332,9 @@ def run_drive_episode(
         if plan.remaining < goal and plan.s_robot > planner.smoothed.length - 2 * planner.config.target_distance:
             reached = True
             break
-        Rd = _command(posture, pose, plan)
-        rows["R_d_shadow"].append(_command(shadow, pose, plan) if shadow is not None else (np.nan, np.nan))
+        ctx.update(n, plan)
+        Rd = posture.command(pose, plan.planned, ctx)
+        rows["R_d_shadow"].append(shadow.command(pose, plan.planned, ctx) if shadow is not None else (np.nan, np.nan))
         rows["pose"].append(true_pose)
         rows["pose_odom"].append(pose)
         rows["R_d"].append(Rd)
@@ -371,4 +381,20 @@ def run_drive_episode(
             "target": np.zeros((0, 2)),
             "R_d_shadow": np.zeros((0, 2)),
         }
-    return DriveEpisode(**arr, reached_end=reached, completion_s=k * dt if reached else float("nan"), failure=failure)
+    extras = _trim(rec.arrays(), k) if rec is not None else {}
+    return DriveEpisode(
+        **arr, reached_end=reached, completion_s=k * dt if reached else float("nan"), failure=failure, detail=extras
+    )
+
+
+def _trim(detail: dict, k: int) -> dict:
+    """The per-step extras of the first `k` steps (a drive's are sized for its time limit)."""
+    out = {}
+    for key, v in detail.items():
+        if isinstance(v, dict):
+            out[key] = _trim(v, k)
+        elif key == "body_names":
+            out[key] = v
+        else:
+            out[key] = v[:k]
+    return out

@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.adp import make_vnc as make_design
-from controllers.inverse_model import InverseVelocityModel
-from controllers.nominal import NominalModel
-from controllers.vnc import VNC
 from wmr_sim import commands as cmd
 from wmr_sim import runs
+from wmr_sim.controllers.adp import make_vnc as make_design
+from wmr_sim.controllers.inverse_model import InverseVelocityModel
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC
 from wmr_sim.episodes import TrainingDiverged, VelocityEpisode, run_velocity_episode, supervised_drive
 from wmr_sim.metrics import drive_metrics, fault_metrics, one_step_lag_floor, prefixed, velocity_metrics
 from wmr_sim.progress import Progress
@@ -308,29 +308,35 @@ def episode_camera(plant, rec: Recording, prefix: str, video: str | Path | None,
 
 def velocity_test(
     settings: Settings,
-    checkpoint: str | Path,
+    checkpoint: str | Path | None,
     out: str | Path,
     *,
-    pattern: str = "eq28",
+    pattern: str | np.ndarray = "eq28",
+    loop: str = "dhp",
     sink: RerunSink | None = None,
     video: str | Path | None = None,
     rerun_camera: int | None = None,
 ) -> dict:
-    """Eq. (28) (or another pattern) with a trained VNC; `settings.vnc.learning` says learning on or frozen.
-    `video` (.mp4) and `rerun_camera` (every k-th step into the recording) add the chase camera."""
-    vnc = load_trained(checkpoint, settings)
+    """Eq. (28) (or another pattern, or an (N, 2) command array) with the velocity loop `loop` (`wmr_sim.registry`:
+    a built-in or yours); "dhp" is the trained VNC of `checkpoint`, `settings.vnc.learning` saying learning on or
+    frozen. `video` (.mp4) and `rerun_camera` (every k-th step into the recording) add the chase camera."""
+    from wmr_sim import registry
+
+    if loop in ("dhp", "dhp_frozen"):  # the checkpoint's VNC, learning as the settings say
+        loop = "dhp" if settings.vnc.learning else "dhp_frozen"
+    commands = pattern_commands(pattern)
+    controller = registry.make(loop, registry.ControllerContext(settings=settings, trained=checkpoint), kind="velocity")
     out = runs.prepare_out_dir(out)
-    runs.write_text(
-        out / "config.toml",
-        dump_toml({**settings.to_dict(), "velocity_test": {"checkpoint": str(checkpoint), "pattern": pattern}}),
-    )
+    name = pattern if isinstance(pattern, str) else f"array ({len(commands)} steps)"
+    run_table = {"checkpoint": str(checkpoint or ""), "pattern": name, "loop": loop}
+    runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "velocity_test": run_table}))
     plant = make_plant(settings)
     t0 = time.perf_counter()
     with open_recording(out, sink, "velocity_test") as rec:
         cam = episode_camera(plant, rec, "velocity_test", video, rerun_camera)
         try:
             ep = run_velocity_episode(
-                plant, vnc, cmd.PATTERNS[pattern](), feedback=settings.train.feedback, detail=rec.enabled, on_step=cam
+                plant, controller, commands, feedback=settings.train.feedback, detail=rec.enabled, on_step=cam
             )
         finally:
             if cam is not None:
@@ -338,35 +344,43 @@ def velocity_test(
         rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
     metrics = prefixed("velocity_test", velocity_metrics(ep))
     metrics.update(prefixed("velocity_test", fault_metrics(ep, settings.plant, settings.plant.dt)))
-    metrics["velocity_test.learning"] = settings.vnc.learning
+    learning = getattr(controller, "learning", None)
+    metrics["velocity_test.learning"] = settings.vnc.learning if learning is None else bool(learning)
+    metrics["velocity_test.loop"] = loop
     metrics["timing.velocity_test_wall_s"] = time.perf_counter() - t0
     runs.write_json(out / "metrics.json", metrics)
     runs.save_npz(out / "trajectories.npz", ep.arrays())
-    if settings.vnc.learning:
-        runs.save_checkpoint(out, vnc.state_dict(), runs.checkpoint_meta(settings, -1))
+    if loop == "dhp" and settings.vnc.learning:
+        runs.save_checkpoint(out, controller.state_dict(), runs.checkpoint_meta(settings, -1))
     return metrics
+
+
+def pattern_commands(pattern: str | np.ndarray) -> np.ndarray:
+    """A command pattern by name (`wmr_sim.commands.PATTERNS`) or an (N, 2) array of (v_d, ω_d) as given."""
+    if isinstance(pattern, str):
+        if pattern not in cmd.PATTERNS:
+            from wmr_sim.settings import ConfigError
+
+            raise ConfigError(f"pattern must be one of {list(cmd.PATTERNS)} or an (N, 2) array, got {pattern!r}")
+        return cmd.PATTERNS[pattern]()
+    arr = np.asarray(pattern, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 1 or not np.isfinite(arr).all():
+        from wmr_sim.settings import ConfigError
+
+        raise ConfigError(f"pattern must be a finite (N, 2) array of (v_d, ω_d), got shape {arr.shape}")
+    return arr
 
 
 # ------------------------------------------------------------------------------------ autonomous drive
 def make_posture(kind: str, inverse: InverseVelocityModel | None, dt: float, phi_max: float | None = None):
-    """A posture controller by name (`controllers.POSTURES`); `phi_max` the planner's, for the posture MPC."""
-    from controllers.baselines import Kanayama, PurePursuit
-    from controllers.fuzzy import FuzzyPostureController
-    from controllers.pnc import PNC
+    """A built-in posture controller by name with the paper's settings (`wmr_sim.registry`; any registered or
+    entry-point name works too). Prefer `wmr_sim.registry.make` with a context."""
+    from wmr_sim import registry
+    from wmr_sim.settings import build
 
-    if kind == "pnc":
-        if inverse is None:
-            raise ValueError("the PNC needs a trained inverse velocity model")
-        return PNC(inverse)
-    if kind == "pure_pursuit":
-        return PurePursuit()
-    if kind == "kanayama":
-        return Kanayama(dt=dt)
-    if kind == "posture_mpc":
-        from controllers.posture_mpc import PostureMPC
-
-        return PostureMPC(dt=dt, phi_max=phi_max)
-    return FuzzyPostureController(dt=dt)
+    over = {"plant": {"dt": dt}} | ({"planner": {"phi_max": phi_max}} if phi_max is not None else {})
+    ctx = registry.ControllerContext(settings=build(over), inverse=inverse)
+    return registry.make(kind, ctx, kind="posture")
 
 
 def record_drive(
@@ -375,7 +389,7 @@ def record_drive(
     """A drive into the Rerun recording, with its smoothed path and cross-track error."""
     if not rec.enabled:
         return
-    from controllers.planner import arc_line
+    from wmr_sim.controllers.planner import arc_line
     from wmr_sim.metrics import cross_track
 
     gamma = settings.planner.arc_gamma if arc_gamma is None else arc_gamma
@@ -393,22 +407,26 @@ def record_drive(
 
 def run_drive(
     settings: Settings,
-    vnc: VNC,
+    vnc,
     inverse: InverseVelocityModel | None,
     *,
     path_name: str | None = None,
-    posture: str | None = None,
+    posture=None,
     arc_gamma: float | None = None,
     start_heading: float | None = None,
     shadow: str | None = None,
     plant=None,
     detail: bool = False,
     on_step=None,
+    trained=None,
 ):
-    """One autonomous drive; returns (episode, reference path). `detail` records per-step extras for Rerun;
-    `on_step(n)` runs after each plant step (a camera)."""
-    from controllers.planner import Planner
-    from wmr_sim import paths
+    """One autonomous drive of the velocity loop `vnc` (any `VelocityLoop`) behind `posture` — a posture controller,
+    or a name (`wmr_sim.registry`: built-in, registered or an entry point; default ``drive.posture``) made here with
+    the planner's context (the path, its smoothing) and `inverse` / `trained` (the PNC's). Returns (episode,
+    reference path). `detail` records per-step extras for Rerun; `on_step(n)` runs after each plant step (a camera).
+    The time limit is ``drive.time_limit_factor`` × the smoothed path's length / ``planner.v_ref``."""
+    from wmr_sim import paths, registry
+    from wmr_sim.controllers.planner import Planner
     from wmr_sim.episodes import run_drive_episode
 
     drive = settings.drive
@@ -418,12 +436,11 @@ def run_drive(
     x0, y0, th0 = paths.start_pose(path, heading=start_heading)
     dx, dy, dth = drive.start_offset
     start = (x0 + dx, y0 + dy, th0 + dth)
-    post = (
-        posture
-        if hasattr(posture, "command")
-        else make_posture(posture or drive.posture, inverse, settings.plant.dt, pcfg.phi_max)
+    ctx = registry.ControllerContext(
+        settings=settings, inverse=inverse, trained=trained, path=path, smoothed=planner.smoothed.points
     )
-    shadow_ctl = make_posture(shadow, inverse, settings.plant.dt, pcfg.phi_max) if shadow else None
+    post = posture if hasattr(posture, "command") else registry.make(posture or drive.posture, ctx, kind="posture")
+    shadow_ctl = registry.make(shadow, ctx, kind="posture") if shadow else None
     limit = drive.time_limit_factor * planner.smoothed.length / pcfg.v_ref
     plant = plant if plant is not None else make_plant(settings)
     ep = run_drive_episode(
@@ -443,32 +460,42 @@ def run_drive(
 
 def drive(
     settings: Settings,
-    checkpoint: str | Path,
+    checkpoint: str | Path | None,
     out: str | Path,
     *,
+    loop: str = "dhp",
     sink: RerunSink | None = None,
     video: str | Path | None = None,
     rerun_camera: int | None = None,
 ) -> dict:
-    """`wmr drive`: planner → posture controller (frozen PNC or fuzzy) → VNC (learning on) → plant; `video` and
+    """`wmr drive`: planner → posture controller (``drive.posture``: the frozen PNC, a baseline, yours) → velocity
+    loop `loop` (the trained VNC, learning on, by default; any registered or entry-point loop) → plant; `video` and
     `rerun_camera` add the chase camera (`episode_camera`)."""
-    vnc = load_trained(checkpoint, settings)
-    inverse = load_inverse_model(checkpoint, settings) if settings.drive.posture == "pnc" else None
+    from wmr_sim import registry
+
+    if loop in ("dhp", "dhp_frozen"):
+        loop = "dhp" if settings.vnc.learning else "dhp_frozen"
+    posture = settings.drive.posture
+    ctx = registry.ControllerContext(settings=settings, trained=checkpoint)
+    controller = registry.make(loop, ctx, kind="velocity")
+    inverse = load_inverse_model(checkpoint, settings) if posture == "pnc" and checkpoint is not None else None
     out = runs.prepare_out_dir(out)
-    runs.write_text(
-        out / "config.toml", dump_toml({**settings.to_dict(), "drive_run": {"checkpoint": str(checkpoint)}})
-    )
+    run_table = {"checkpoint": str(checkpoint or ""), "loop": loop, "posture": posture}
+    runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "drive_run": run_table}))
     t0 = time.perf_counter()
     with open_recording(out, sink, "drive") as rec:
         plant = make_plant(settings)
         cam = episode_camera(plant, rec, "drive", video, rerun_camera)
         try:
-            ep, path = run_drive(settings, vnc, inverse, plant=plant, detail=rec.enabled, on_step=cam)
+            ep, path = run_drive(
+                settings, controller, inverse, plant=plant, detail=rec.enabled, on_step=cam, trained=checkpoint
+            )
         finally:
             if cam is not None:
                 cam.close()
         record_drive(rec, ep, path, settings, "drive", plant)
     metrics = prefixed("drive", drive_metrics(ep, path))
+    metrics["drive.loop"], metrics["drive.posture"] = loop, posture
     metrics["timing.drive_wall_s"] = time.perf_counter() - t0
     runs.write_json(out / "metrics.json", metrics)
     runs.save_npz(
@@ -477,9 +504,9 @@ def drive(
     from wmr_sim import figures
 
     figures.drive_figure(
-        {settings.drive.posture: ep},
+        {posture: ep},
         path,
         out / "figures" / "drive.png",
-        title=f"{settings.drive.path} ({settings.drive.posture})",
+        title=f"{settings.drive.path} ({posture} + {loop})",
     )
     return metrics

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.nominal import NominalModel
+from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.params import TABLE1
 from wmr_sim.plant import Plant, PlantConfig
 

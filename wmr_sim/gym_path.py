@@ -18,6 +18,27 @@ Paths: a built-in name or an (N, 2) array; by default (`path=None`) each reset d
 `random_path` — polylines with corners and smooth bends that none of the paper's tests uses, so a policy
 learned here can be tested on eqs. (29), (30) and the right turn like every posture controller.
 
+Ground truth in ``info`` (score a rollout with ``wmr_sim.evaluate.evaluate(infos, kind="drive", path=…)``): the
+step that takes the plant from control instant n to n+1 returns the row n of the testbed's
+`wmr_sim.episodes.run_drive_episode`:
+
+- ``"step"``: n;  ``"dt"``: Δ [s];
+- ``"pose_odom"`` (3,): the odometry pose at n (what the planner and the observation saw); ``"planned"`` (2, 3)
+  and ``"target"`` (2,): the planner's poses for n+1, n+2 and its target point, planned from it;
+- ``"R_d"`` (2,): the agent's command (v_d, ω_d) of this step; ``"R_meas"`` (2,): the encoder (v, ω) at n, what
+  the velocity loop was given;
+- ``"R_true"`` (2,), ``"pose"`` (3,): ground-truth (v, ω) and pose (x, y, θ) at n, before the step;
+- ``"torque"`` (2,): the wheel torques applied during n → n+1, after saturation [N m]; ``"torque_requested"``
+  (2,): those the velocity loop asked for;
+- after the step, at n+1: ``"tilt"`` [rad], ``"cross_track"`` (the true position's distance to the path, as in
+  the reward [m]), ``"reached_end"`` (the planner's end test on the new plan);
+- ``"failure"``: why the drive failed at this step, in the words of `run_drive_episode` (a simulator warning,
+  tipping over, the time limit), '' otherwise; ``"plant_warning"``: True when the simulator warned (the state
+  after is unsound; the drive episode keeps no row for that step).
+
+The reset's info describes instant 0 the same way, with NaN for the command and the torques (none yet), and
+carries the episode's reference path, ``"path"`` (M, 2) (drawn anew each reset by default).
+
 Needs the optional extra ``rl`` (gymnasium).
 """
 
@@ -29,8 +50,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from controllers.planner import Planner, PlannerConfig
 from wmr_sim import paths
+from wmr_sim.controllers.planner import Planner, PlannerConfig
 from wmr_sim.episodes import TIP_ANGLE
 from wmr_sim.plant import Plant, PlantConfig, PlantWarning
 
@@ -83,7 +104,7 @@ def random_path(rng: np.random.Generator) -> np.ndarray:
 
 def default_velocity_loop(dt: float):
     """Computed torque through the nominal model with the gains `wmr compare` tunes (Kp 50/s, Ki 500/s²)."""
-    from controllers.baselines import ComputedTorqueLoop, PIGains
+    from wmr_sim.controllers.baselines import ComputedTorqueLoop, PIGains
 
     return ComputedTorqueLoop(PIGains(50.0, 500.0), dt=dt)
 
@@ -136,34 +157,75 @@ class WMRPathEnv(gym.Env):
         self.loop.reset()
         self.observe.reset(start)
         self._n, self._s = 0, 0.0
-        self._n_max = int(
-            round(self.time_limit_factor * self.planner.smoothed.length / self.planner_config.v_ref / self.plant.dt)
-        )
-        self._plan = self.planner.plan(self.plant.odometry_pose())
-        return self.observe(self.plant.odometry_pose(), self._plan.planned), {}
+        self._time_limit_s = self.time_limit_factor * self.planner.smoothed.length / self.planner_config.v_ref
+        self._n_max = int(round(self._time_limit_s / self.plant.dt))
+        self._pose = self.plant.odometry_pose()
+        self._plan = self.planner.plan(self._pose)
+        self._measure()
+        obs = self.observe(self._pose, self._plan.planned)
+        d, _, _ = self.planner.reference.project(self._truth[1][:2])
+        nan = (float("nan"), float("nan"))
+        info = self._info(0, self._pose, self._plan, nan, self._meas, self._truth, nan, nan)
+        info.update(cross_track=d, reached_end=False, path=np.array(path, dtype=np.float64))
+        return obs, info
+
+    def _measure(self) -> None:
+        """The encoder reading and the ground truth of the current instant, for the next step (one encoder read
+        per instant, as in `run_drive_episode`)."""
+        p = self.plant
+        self._meas = p.encoder_velocity()
+        self._truth = (p.true_velocity(), p.true_pose())
+
+    def _info(self, n, pose_odom, plan, R_d, meas, truth, torque, requested, failure="", warned=False) -> dict:
+        f64 = np.float64
+        return {
+            "step": n,
+            "dt": self.plant.dt,
+            "R_d": np.array(R_d, dtype=f64),
+            "R_meas": np.array(meas, dtype=f64),
+            "R_true": np.array(truth[0], dtype=f64),
+            "pose": np.array(truth[1], dtype=f64),
+            "pose_odom": np.array(pose_odom, dtype=f64),
+            "planned": np.array(plan.planned, dtype=f64),
+            "target": np.array(plan.target, dtype=f64),
+            "torque": np.array(torque, dtype=f64),
+            "torque_requested": np.array(requested, dtype=f64),
+            "tilt": self.plant.tilt(),
+            "failure": failure,
+            "plant_warning": warned,
+        }
 
     def step(self, action):
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         R_d = (float(a[0]) * V_SCALE, float(a[1]) * W_SCALE)
-        terminated = False
+        n, pose_n, plan_n, meas, truth = self._n, self._pose, self._plan, self._meas, self._truth  # instant n
+        failure, warned = "", False
+        u = self.loop.act(meas, R_d)
         try:
-            self.plant.step(self.loop.act(self.plant.encoder_velocity(), R_d))
-        except PlantWarning:
-            terminated = True
+            self.plant.step(u)
+        except PlantWarning as exc:
+            failure, warned = str(exc), True
         self._n += 1
-        pose = self.plant.odometry_pose()
+        pose = self._pose = self.plant.odometry_pose()
         self._plan = self.planner.plan(pose)
+        self._measure()
         step_len = self.planner.d_p_max
         progress = (self._plan.s_robot - self._s) / step_len
         self._s = self._plan.s_robot
-        d, _, _ = self.planner.reference.project(self.plant.true_pose()[:2])
+        d, _, _ = self.planner.reference.project(self._truth[1][:2])
         reward = float(progress - min(1.0, (d / CT_SCALE) ** 2))
         reached = self._plan.remaining < self.planner_config.goal_tolerance and (
             self._plan.s_robot > self.planner.smoothed.length - 2 * self.planner_config.target_distance
         )
-        terminated = terminated or reached or self.plant.tilt() > TIP_ANGLE
+        tilt = self.plant.tilt()
+        if not failure and tilt > TIP_ANGLE:
+            failure = f"the robot tipped over at step {n + 1} (tilt {tilt:.2f} rad)"
+        terminated = bool(failure) or reached
         truncated = not terminated and self._n >= self._n_max
-        info = {"cross_track": d, "reached_end": bool(reached)}
+        if truncated:
+            failure = f"did not reach the end of the path within {self._time_limit_s:.1f} s"
+        info = self._info(n, pose_n, plan_n, R_d, meas, truth, self.plant.applied_torques, u, failure, warned)
+        info.update(cross_track=d, reached_end=bool(reached))
         return self.observe(pose, self._plan.planned), reward, terminated, truncated, info
 
     def render(self):
@@ -188,7 +250,9 @@ class PolicyPostureController:
     def reset(self, pose) -> None:
         self.observe.reset(pose)
 
-    def command(self, pose, planned: np.ndarray) -> tuple[float, float]:
+    def command(self, pose, planned: np.ndarray, context=None) -> tuple[float, float]:
+        """(v_d, ω_d) of the policy; `context` (`controllers.protocols.DriveContext`) is not used: the environment's
+        observation is made of the poses alone."""
         a = np.clip(np.asarray(self.policy(self.observe(pose, planned)), dtype=float), -1.0, 1.0)
         return float(a[0]) * V_SCALE, float(a[1]) * W_SCALE
 

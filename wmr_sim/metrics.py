@@ -84,7 +84,7 @@ def corners(path: np.ndarray, *, min_angle: float = np.radians(30.0)):
     """The path's corners turning at least `min_angle` (`controllers.planner.Corner`: I, signed turn (left > 0),
     the legs' directions), found from its geometry, so a corner sampled every centimetre is the same corner
     as one given by three vertices (`controllers.planner.find_corners`)."""
-    from controllers.planner import find_corners
+    from wmr_sim.controllers.planner import find_corners
 
     return find_corners(path, min_turn=float(min_angle))
 

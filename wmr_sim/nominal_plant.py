@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numba.extending import register_jitable
 
-from controllers.nominal import model_rates as eq7_rates
+from wmr_sim.controllers.nominal import model_rates as eq7_rates
 from wmr_sim.params import TABLE1, RobotParams
 
 

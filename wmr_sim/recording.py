@@ -119,6 +119,7 @@ class Recording:
         self._tmp = self.path.with_name(f".{RECORDING_FILE}.tmp")
         self._tabs: list = []
         self._cameras: set[str] = set()
+        self._loop_panels: set[str] = set()
         self.rec = None
         self.serve_url: str | None = None
         if sink.mode == "off":
@@ -227,6 +228,7 @@ class Recording:
         sig = f"{prefix}/signals"
         self._tracking(sig, ep, t)
         self._dhp(sig, ep.detail, t)
+        self._loop_signals(sig, ep.detail, t, prefix)
         self.rec.log(
             f"{prefix}/world/trajectory/true", rr.LineStrips3D([_xyz(ep.pose)], colors=[[220, 60, 60]]), static=True
         )
@@ -268,6 +270,7 @@ class Recording:
         if cross_track is not None:
             self._scalars(f"{sig}/path/cross_track", cross_track, t)
         self._dhp(sig, ep.detail, t)
+        self._loop_signals(sig, ep.detail, t, prefix)
         self._tabs.append((prefix, True))
 
     def _tracking(self, sig: str, ep, t) -> None:
@@ -277,6 +280,13 @@ class Recording:
             self._scalars(f"{sig}/velocity/{ch}_d", ep.R_d[:, i], t)
         self._scalars(f"{sig}/torque/tau_l", ep.torque[:, 0], t)
         self._scalars(f"{sig}/torque/tau_r", ep.torque[:, 1], t)
+
+    def _loop_signals(self, sig: str, detail: dict, t, prefix: str) -> None:
+        """A velocity loop's own signals (its ``signals()``), each under ``<sig>/loop/<name>``."""
+        for k, v in detail.get("signals", {}).items():
+            self._scalars(f"{sig}/loop/{k}", v, t)
+        if detail.get("signals"):
+            self._loop_panels.add(prefix)
 
     def _dhp(self, sig: str, detail: dict, t) -> None:
         if "U" not in detail:
@@ -310,6 +320,8 @@ class Recording:
                 rrb.TimeSeriesView(origin=f"{sig}/torque", name="wheel torques"),
             ]
             panels.append(rrb.TimeSeriesView(origin=f"{sig}/dhp", name="DHP: U, λ, λ°, weight norms"))
+            if prefix in self._loop_panels:
+                panels.append(rrb.TimeSeriesView(origin=f"{sig}/loop", name="the velocity loop's signals"))
             if is_drive:
                 panels.append(rrb.TimeSeriesView(origin=f"{sig}/path", name="cross-track error"))
             view = rrb.Spatial3DView(origin=f"{prefix}/world", name="robot")

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.planner import ARC_GAMMA_FIG11 as ARC_GAMMA
 from wmr_sim import commands as cmd
 from wmr_sim import figures, runs
+from wmr_sim.controllers.planner import ARC_GAMMA_FIG11 as ARC_GAMMA
 from wmr_sim.episodes import run_velocity_episode
 from wmr_sim.experiments import (
     clone_vnc,

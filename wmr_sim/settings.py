@@ -11,14 +11,14 @@ import dataclasses
 import functools
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
-from controllers import POSTURES, PostureName
-from controllers.inverse_model import InverseModelConfig
-from controllers.planner import PlannerConfig
-from controllers.vnc import VNCConfig
+from wmr_sim.controllers import POSTURES
+from wmr_sim.controllers.inverse_model import InverseModelConfig
+from wmr_sim.controllers.planner import PlannerConfig
+from wmr_sim.controllers.vnc import VNCConfig
 from wmr_sim.plant_config import PlantConfig
 
 
@@ -69,8 +69,9 @@ class DriveSettings:
 
     path: str = "right_turn"
     """A built-in path (cosine/eq29, decaying_sine/eq30, right_turn) or a CSV file of x,y waypoints."""
-    posture: PostureName = "pnc"
-    """The posture controller: the PNC (learned), or a baseline: fuzzy, pure pursuit, Kanayama."""
+    posture: str = "pnc"
+    """The posture controller (`wmr_sim.registry`): the PNC (learned), a baseline (fuzzy, pure_pursuit, kanayama,
+    posture_mpc), or yours (a registered name or an entry point ``package.module:factory``)."""
     time_limit_factor: float = 2.0
     """The drive gives up after this × (path length / v_ref) seconds."""
     start_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -79,8 +80,13 @@ class DriveSettings:
     def __post_init__(self) -> None:
         if not isinstance(self.path, str) or not self.path:
             raise ConfigError(f"drive.path must be a path name or a CSV file, got {self.path!r}")
-        if self.posture not in POSTURES:
-            raise ConfigError(f"drive.posture must be pnc, fuzzy, pure_pursuit or kanayama, got {self.posture!r}")
+        if self.posture not in POSTURES:  # yours: resolved now, so a bad name stops before any work
+            from wmr_sim import registry
+
+            try:
+                registry.entry(self.posture, "posture")
+            except ConfigError as exc:
+                raise ConfigError(f"drive.posture: {exc}") from None
         v = self.time_limit_factor
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 1.0 <= v <= 100.0:
             raise ConfigError(f"drive.time_limit_factor must be a number in [1, 100], got {v!r}")
@@ -170,7 +176,7 @@ class CompareSettings:
         for name in ("sac_setup", "ppo_setup"):
             if getattr(self, name) not in SAC_SETUPS:
                 raise ConfigError(f"compare.{name} must be one of {list(SAC_SETUPS)}, got {getattr(self, name)!r}")
-        from controllers.vnc_plus import VARIANTS
+        from wmr_sim.controllers.vnc_plus import VARIANTS
 
         for name in self.dhp_variants:
             if name not in VARIANTS:
@@ -211,15 +217,23 @@ class Settings:
     compare: CompareSettings = CompareSettings()
     model: ModelSettings = ModelSettings()
     constraints: ConstraintSettings = ConstraintSettings()
+    controllers: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Each controller's options, ``[controllers.<name>]`` tables (name → options), passed to its factory
+    (`wmr_sim.registry.ControllerContext.options`); written to config.toml only when there are some."""
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
-        return {name: _as_toml_table(getattr(self, name)) for name in SECTIONS}
+        d = {name: _as_toml_table(getattr(self, name)) for name in SECTIONS}
+        if self.controllers:
+            d[CONTROLLERS] = {k: dict(v) for k, v in self.controllers.items()}
+        return d
 
 
 def _as_toml_table(obj) -> dict[str, Any]:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(obj).items()}
 
 
+CONTROLLERS = "controllers"
+"""The table of controller options, ``[controllers.<name>]`` (beside the `SECTIONS`)."""
 SECTIONS = {
     "train": TrainSettings,
     "plant": PlantConfig,
@@ -231,6 +245,20 @@ SECTIONS = {
     "model": ModelSettings,
     "constraints": ConstraintSettings,
 }
+
+
+def _controllers_table(given, base: dict) -> dict:
+    """``[controllers.<name>]`` tables over `base`'s: a table of tables, each of TOML values."""
+    if not isinstance(given, dict) or not all(isinstance(v, dict) for v in given.values()):
+        raise ConfigError(
+            f"[controllers] must hold one table per controller, [controllers.<name>] with its options, got {given!r}"
+        )
+    out = {k: dict(v) for k, v in base.items()}
+    for name, opts in given.items():
+        if not name:
+            raise ConfigError("[controllers.<name>]: the name is empty")
+        out.setdefault(name, {}).update(opts)
+    return out
 
 
 @functools.cache
@@ -301,10 +329,11 @@ def build(overrides: dict[str, dict[str, Any]] | None = None, base: Settings | N
             raise
         except ValueError as exc:  # the dataclass's own range checks
             raise ConfigError(str(exc)) from None
-    extra = sorted(set(overrides) - set(SECTIONS))
+    ctrl = _controllers_table(overrides[CONTROLLERS], base.controllers) if CONTROLLERS in overrides else base.controllers
+    extra = sorted(set(overrides) - set(SECTIONS) - {CONTROLLERS})
     if extra:
-        raise ConfigError(f"unknown settings table(s) {extra}; allowed: {sorted(SECTIONS)}")
-    return Settings(**parts)
+        raise ConfigError(f"unknown settings table(s) {extra}; allowed: {sorted(SECTIONS) + [CONTROLLERS]}")
+    return Settings(**parts, controllers=ctrl)
 
 
 def load_toml(path: str | Path) -> dict[str, dict[str, Any]]:
@@ -327,11 +356,21 @@ def dump_toml(data: dict[str, dict[str, Any]]) -> str:
     """Write nested tables of scalars and lists as TOML (what `config.toml` holds)."""
     lines = []
     for section, table in data.items():
+        sub = {k: v for k, v in table.items() if isinstance(v, dict)}
         lines.append(f"[{section}]")
         for key, value in table.items():
-            lines.append(f"{key} = {_toml_value(value)}")
+            if key not in sub:
+                lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
         lines.append("")
+        for key, value in sub.items():  # [controllers."mine:make_smc"]
+            lines.append(f"[{section}.{_toml_key(key)}]")
+            lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()]
+            lines.append("")
     return "\n".join(lines)
+
+
+def _toml_key(k: str) -> str:
+    return k if k and all(c.isalnum() or c in "_-" for c in k) else _toml_value(k)
 
 
 def _toml_value(v) -> str:

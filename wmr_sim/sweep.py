@@ -114,9 +114,9 @@ def run_cell(task: dict) -> dict:
 def _run_cell(task: dict) -> dict:
     import threadpoolctl
 
-    from controllers.baselines import PIGains
     from wmr_sim.classic import classic_loop, model_based_loop
     from wmr_sim.compare import drive_row, velocity_row
+    from wmr_sim.controllers.baselines import PIGains
     from wmr_sim.experiments import load_inverse_model, load_trained, make_plant, run_drive
 
     if task.get("pretrain_error"):

@@ -56,8 +56,8 @@ from typing import Any
 
 import numpy as np
 
-from controllers import POSTURES
 from wmr_sim.compare import DRIVE_EXPERIMENTS, DRIVE_METRICS, VELOCITY_EXPERIMENTS, VELOCITY_METRICS
+from wmr_sim.controllers import POSTURES
 from wmr_sim.settings import SECTIONS, ConfigError, Settings, build
 
 VELOCITY_LOOPS = ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc")
@@ -326,11 +326,11 @@ def learner_vnc(vnc, training: str):
     """A `VNCConfig` `vnc` as a training's controller learns with: a design's tuned rates (`controllers.adp.TUNED`),
     a variant's options (`controllers.vnc_plus.VARIANTS`), DHP's as given."""
     if training in DESIGN_CONTROLLERS:
-        from controllers.adp import design_config
+        from wmr_sim.controllers.adp import design_config
 
         return design_config(vnc, training)
     if training in VARIANT_CONTROLLERS:
-        from controllers.vnc_plus import VARIANTS
+        from wmr_sim.controllers.vnc_plus import VARIANTS
 
         return dataclasses.replace(vnc, **VARIANTS[training.removeprefix("dhp_")])
     return vnc
@@ -381,11 +381,11 @@ def cells(spec: SweepSpec) -> list[Cell]:
                 for exp in spec.experiments:
                     work = {"settings": st, "controller": ctrl, "experiment": exp}
                     if ctrl in DESIGN_CONTROLLERS:  # its rates come from `controllers.adp.TUNED`, not the file
-                        from controllers.adp import design_overrides
+                        from wmr_sim.controllers.adp import design_overrides
 
                         work["design_rates"] = design_overrides(ctrl)
                     if ctrl in VARIANT_CONTROLLERS:  # its options from `controllers.vnc_plus.VARIANTS`
-                        from controllers.vnc_plus import VARIANTS
+                        from wmr_sim.controllers.vnc_plus import VARIANTS
 
                         work["variant_options"] = VARIANTS[ctrl.removeprefix("dhp_")]
                     if exp not in VELOCITY_EXPERIMENTS:  # the posture controller only matters on a path
