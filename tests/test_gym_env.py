@@ -117,15 +117,22 @@ def _steer(obs):
 
 
 def test_path_env_rewards_progress_and_a_sensible_policy_reaches_the_end():
+    from wmr_sim.evaluate import evaluate
+
     env = gym.make("WMR-Path-v0", path="right_turn")
-    obs, _ = env.reset(seed=0)
-    total, info = 0.0, {}
+    obs, info = env.reset(seed=0)
+    total, infos = 0.0, [info]
     for _ in range(2000):
         obs, r, terminated, truncated, info = env.step(_steer(obs))
+        infos.append(info)
         total += r
         if terminated or truncated:
             break
     assert terminated and info["reached_end"] and total > 300  # ~1 per step of progress at v_ref
+    row = evaluate(infos, kind="drive")  # the testbed's drive metrics of the rollout
+    assert row["reached_end"] and "failure" not in row
+    assert row["completion_s"] == pytest.approx((len(infos) - 1) * 0.02)  # the steps it took × Δ
+    assert 0 < row["rms_cross_track_m"] <= row["max_cross_track_m"] < 0.5 and row["overshoot_m"] >= 0.0
     # standing still earns nothing and is truncated at the time limit
     obs, _ = env.reset(seed=0)
     rewards = [env.step(np.zeros(2, dtype=np.float32))[1] for _ in range(50)]

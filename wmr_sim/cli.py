@@ -305,16 +305,67 @@ def _cmd_train(args) -> int:
     return 0
 
 
+def _loop_and_checkpoint(args, default_posture_needs: bool = False):
+    """--loop (default dhp) and --checkpoint: the settings from the checkpoint's run when one is given (else the
+    defaults, --config and the options); a loop or posture that copies a training's weights needs one."""
+    from wmr_sim import registry
+
+    loop = args.loop or "dhp"
+    if getattr(args, "frozen", False) and loop not in ("dhp", "dhp_frozen"):
+        raise _Fail(EXIT_BAD_INPUT, f"--frozen freezes the VNC's weights; --loop {loop} is not the VNC")
+    try:
+        registry.entry(loop, "velocity")
+    except Exception as exc:
+        raise _Fail(EXIT_BAD_INPUT, f"--loop: {exc}") from None
+    if args.checkpoint:
+        ckpt, settings = _from_checkpoint(args)
+    else:
+        ckpt, settings = None, _settings(args)
+    needs = [n for n in (loop, settings.drive.posture if default_posture_needs else None) if n]
+    missing = [n for n in needs if registry.needs_checkpoint(n)]
+    if missing and ckpt is None:
+        raise _Fail(
+            EXIT_BAD_INPUT,
+            f"{' and '.join(missing)} copies a trained run's weights: give --checkpoint RUN_DIR (a `wmr train` run)",
+        )
+    return loop, ckpt, settings
+
+
+def _pattern_arg(text: str):
+    """--pattern: a pattern's name, or a CSV / .npy file of (v_d, ω_d) rows."""
+    from wmr_sim import commands as cmd
+
+    if text in cmd.PATTERNS:
+        return text
+    p = Path(text)
+    if p.suffix.lower() not in (".csv", ".npy"):
+        raise _Fail(EXIT_BAD_INPUT, f"--pattern must be one of {list(cmd.PATTERNS)} or a .csv/.npy file, got {text!r}")
+    if not p.is_file():
+        raise _Fail(EXIT_BAD_INPUT, f"--pattern: no such file {text!r}")
+    import numpy as np
+
+    try:
+        arr = np.load(p, allow_pickle=False) if p.suffix.lower() == ".npy" else np.loadtxt(p, delimiter=",", ndmin=2)
+    except ValueError as exc:
+        raise _Fail(EXIT_BAD_INPUT, f"--pattern {text!r}: not numbers in two columns v_d,w_d: {exc}") from None
+    from wmr_sim.experiments import pattern_commands
+
+    return pattern_commands(arr)
+
+
 def _cmd_velocity_test(args) -> int:
-    ckpt, settings = _from_checkpoint(args)
+    loop, ckpt, settings = _loop_and_checkpoint(args)
+    pattern = _pattern_arg(args.pattern)
     out = _new_out(args, "velocity-test")
     from wmr_sim.experiments import velocity_test
 
     video, every = _camera_args(args, settings)
-    m = velocity_test(settings, ckpt, out, pattern=args.pattern, sink=_sink(args), video=video, rerun_camera=every)
-    mode = "learning on" if settings.vnc.learning else "frozen"
+    m = velocity_test(
+        settings, ckpt, out, pattern=pattern, loop=loop, sink=_sink(args), video=video, rerun_camera=every
+    )
+    mode = "learning on" if m["velocity_test.learning"] else "frozen"
     print(
-        f"velocity test {args.pattern} ({mode}): RMS v {m['velocity_test.rms_v']:.4f} m/s, "
+        f"velocity test {args.pattern} ({m['velocity_test.loop']}, {mode}): RMS v {m['velocity_test.rms_v']:.4f} m/s, "
         f"w {m['velocity_test.rms_w']:.4f} rad/s; settled v {m['velocity_test.rms_v_settled']:.4f}, "
         f"w {m['velocity_test.rms_w_settled']:.4f} → {out}"
     )
@@ -322,7 +373,7 @@ def _cmd_velocity_test(args) -> int:
 
 
 def _cmd_drive(args) -> int:
-    ckpt, settings = _from_checkpoint(args)
+    loop, ckpt, settings = _loop_and_checkpoint(args, default_posture_needs=True)
     from wmr_sim import paths
 
     try:
@@ -333,7 +384,7 @@ def _cmd_drive(args) -> int:
     from wmr_sim.experiments import drive
 
     video, every = _camera_args(args, settings)
-    m = drive(settings, ckpt, out, sink=_sink(args), video=video, rerun_camera=every)
+    m = drive(settings, ckpt, out, loop=loop, sink=_sink(args), video=video, rerun_camera=every)
     if not m["drive.reached_end"]:
         raise _Fail(
             EXIT_FAILED,
@@ -342,7 +393,7 @@ def _cmd_drive(args) -> int:
         )
     extra = f", overshoot {m['drive.overshoot_m']:.3f} m" if "drive.overshoot_m" in m else ""
     print(
-        f"drive {settings.drive.path} ({settings.drive.posture}): reached the end in "
+        f"drive {settings.drive.path} ({settings.drive.posture} + {loop}): reached the end in "
         f"{m['drive.completion_s']:.1f} s; RMS cross-track {m['drive.rms_cross_track_m']:.4f} m, "
         f"max {m['drive.max_cross_track_m']:.4f} m{extra} → {out}"
     )
@@ -411,20 +462,61 @@ def _compare_designs(args) -> int:
     return 0
 
 
+def _list_arg(text: str | None, flag: str) -> list[str] | None:
+    if text is None:
+        return None
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    if not names:
+        raise _Fail(EXIT_BAD_INPUT, f"{flag} needs at least one controller name, got {text!r}")
+    return names
+
+
 def _cmd_compare(args) -> int:
+    if args.merge:
+        given = [f"--{k}" for k in ("controllers", "add", "checkpoint", "designs", "resume") if getattr(args, k)]
+        if given:
+            raise _Fail(EXIT_BAD_INPUT, f"--merge joins finished comparisons; drop {', '.join(given)}")
+        from wmr_sim import compare as cmp
+
+        out = _new_out(args, "compare-merged")
+        cmp.merge(args.merge, out)
+        print((out / "report.md").read_text())
+        return 0
     if args.designs is not None or args.resume is not None:
+        if args.controllers or args.add:
+            raise _Fail(EXIT_BAD_INPUT, "--controllers / --add select a comparison's controllers; not with --designs")
         return _compare_designs(args)
     if args.seeds is not None:
         raise _Fail(EXIT_BAD_INPUT, "--seeds goes with --designs")
+    if args.controllers is not None and args.add is not None:
+        raise _Fail(EXIT_BAD_INPUT, "give --controllers (only these) or --add (the defaults plus these), not both")
+    controllers, add = _list_arg(args.controllers, "--controllers"), _list_arg(args.add, "--add") or []
     if args.checkpoint:
         ckpt, settings = _from_checkpoint(args)
     else:
         ckpt, settings = None, _settings(args)
-    out = _new_out(args, "compare")
-    from wmr_sim.compare import compare
+    from wmr_sim.compare import compare, select
 
-    compare(settings, out, checkpoint=ckpt, quick=args.quick, progress=not args.quiet, sink=_sink(args))
+    c = settings.compare
+    select(settings, controllers, add, sac=c.sac_steps > 0, ppo=c.ppo_steps > 0)  # refuse bad names before any work
+    out = _new_out(args, "compare")
+    m = compare(
+        settings,
+        out,
+        checkpoint=ckpt,
+        quick=args.quick,
+        progress=not args.quiet,
+        sink=_sink(args),
+        controllers=controllers,
+        add=add,
+    )
     print((out / "report.md").read_text())
+    if m.get("comparison.controller_errors"):
+        raise _Fail(
+            EXIT_FAILED,
+            f"{m['comparison.controller_errors']} row(s) failed with an exception of their controller; the other "
+            f"rows are in {out}/report.md, the tracebacks in {out}/errors.log",
+        )
     return 0
 
 
@@ -481,6 +573,7 @@ def main(argv: list[str] | None = None) -> int:
     from wmr_sim import runs
     from wmr_sim.episodes import PlantFault, TrainingDiverged
     from wmr_sim.experiments import TrainingInterrupted
+    from wmr_sim.registry import ControllerError
     from wmr_sim.settings import ConfigError
 
     def fail(code: int, msg: str) -> int:
@@ -495,7 +588,7 @@ def main(argv: list[str] | None = None) -> int:
             raise
     except _Fail as exc:
         return fail(exc.code, str(exc))
-    except (ConfigError, runs.RunDirError, runs.CheckpointError) as exc:
+    except (ConfigError, runs.RunDirError, runs.CheckpointError, ControllerError) as exc:
         return fail(EXIT_BAD_INPUT, str(exc))
     except (TrainingDiverged, PlantFault) as exc:
         return fail(EXIT_FAILED, f"{exc} (the last good checkpoint is kept)")

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import argparse
 
-from wmr_sim.controllers import POSTURES
-
 
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE.toml", help="settings file ([train], [plant], [vnc] tables)")
@@ -111,9 +109,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_common(v)
     _add_camera(v)
-    v.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
-    v.add_argument("--frozen", action="store_true", help="keep the weights fixed (default: learning on)")
-    v.add_argument("--pattern", choices=("eq28", "eq27"), default="eq28", help="command pattern (default eq28)")
+    v.add_argument(
+        "--checkpoint", metavar="RUN_DIR", help="a `wmr train` run directory (needed by the VNC and the designs)"
+    )
+    v.add_argument(
+        "--loop",
+        metavar="NAME",
+        help="the velocity loop (default dhp: the checkpoint's VNC): a built-in (pi, computed_torque, lqr, mpc, "
+        "mpc_preview, hdp, ...), a registered name or an entry point package.module:factory / file.py:factory; "
+        "options from the --config file's [controllers.NAME] table",
+    )
+    v.add_argument("--frozen", action="store_true", help="keep the VNC's weights fixed (default: learning on)")
+    v.add_argument(
+        "--pattern",
+        default="eq28",
+        metavar="PATTERN",
+        help="eq28 (default), eq27, or FILE.csv / FILE.npy of v_d,w_d rows (one per step)",
+    )
     d = sub.add_parser(
         "drive",
         help="autonomous drive along a path: planner -> PNC/fuzzy -> VNC -> plant",
@@ -121,9 +133,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_common(d)
     _add_camera(d)
-    d.add_argument("--checkpoint", required=True, metavar="RUN_DIR", help="a `wmr train` run directory")
+    d.add_argument(
+        "--checkpoint", metavar="RUN_DIR", help="a `wmr train` run directory (needed by the VNC and the PNC)"
+    )
+    d.add_argument(
+        "--loop",
+        metavar="NAME",
+        help="the velocity loop (default dhp: the checkpoint's VNC), any name as for velocity-test",
+    )
     d.add_argument("--path", help="cosine|eq29, decaying_sine|eq30, right_turn, or FILE.csv of x,y waypoints")
-    d.add_argument("--posture", choices=POSTURES, help="posture controller (default pnc)")
+    d.add_argument(
+        "--posture",
+        metavar="NAME",
+        help="posture controller (default pnc): pnc, fuzzy, pure_pursuit, kanayama, posture_mpc, a registered name "
+        "or an entry point package.module:factory / file.py:factory",
+    )
     d.add_argument(
         "--arc-line",
         type=float,
@@ -182,6 +206,25 @@ def build_parser() -> argparse.ArgumentParser:
         "default plus; '' none)",
     )
     c.add_argument("--workers", type=int, help="processes for the SAC and PPO seeds (default: one per core)")
+    c.add_argument(
+        "--controllers",
+        metavar="LIST",
+        help="only these controllers (velocity loops and posture controllers, comma-separated; built-in names, "
+        "registered names or entry points package.module:factory): the drive tables pair each posture controller "
+        "with the listed loops among dhp, the best classic, lqr, mpc and every loop not built in",
+    )
+    c.add_argument(
+        "--add",
+        metavar="LIST",
+        help="the default controllers plus these (e.g. --add my_pkg.loops:make_smc,my_pkg.paths:make_stanley); an "
+        "added velocity loop also drives behind every posture controller",
+    )
+    c.add_argument(
+        "--merge",
+        nargs="+",
+        metavar="RUN_DIR",
+        help="instead: join earlier comparisons (their table.csv) into one report in --out",
+    )
     c.add_argument(
         "--designs",
         nargs="?",

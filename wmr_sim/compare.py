@@ -201,6 +201,102 @@ def dhp_history(train_metrics: dict, steps_per_cycle: int) -> list[tuple[int, fl
     return [((c + 1) * steps_per_cycle, wall * (c + 1) / n, float(v)) for c, v in enumerate(by_cycle)]
 
 
+DRIVE_LOOPS = ("dhp", "<best classic>", "lqr", "mpc")
+"""The velocity loops behind every posture controller by default: the learned, the best classic, the model-based."""
+
+
+def default_velocity_loops(settings: Settings, *, sac: bool = False, ppo: bool = False) -> list[str]:
+    """The velocity rows of a comparison without --controllers."""
+    names = ["dhp", "dhp_frozen", *(f"dhp_{v}" for v in settings.compare.dhp_variants)]
+    names += [*CLASSIC, "lqr", "mpc", "mpc_preview"]
+    return names + (["sac"] if sac else []) + (["ppo"] if ppo else [])
+
+
+@dataclasses.dataclass
+class Selection:
+    """Which controllers a comparison runs: velocity loops (rows of the velocity tables), posture controllers and
+    the loops behind them (the drive tables' ``<posture>+<loop>`` rows). `select` builds it from --controllers
+    and --add; the default is every built-in (`default_velocity_loops`, `controllers.POSTURES`)."""
+
+    loops: list[str]
+    postures: list[str]
+    drive_loops: list[str] | None = None
+    """None: `DRIVE_LOOPS` (the best classic resolved after tuning) among `loops`, and every loop not built in."""
+    sac_path: bool = True
+    """SAC on WMR-Path-v0 as a posture controller (when compare.sac_path_steps > 0)."""
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _kind(name: str, settings: Settings) -> str:
+    """A controller's kind: the entry's, or what its factory makes (probed with the eq. (29) path's context)."""
+    from wmr_sim import paths, registry
+
+    e = registry.entry(name)
+    if e.kind is not None:
+        return e.kind
+    path = paths.get("cosine")
+    ctx = registry.ControllerContext(settings=settings, path=path, smoothed=path)
+    try:
+        k = registry.kind_of(e.factory(ctx.with_(name=name, options=dict(settings.controllers.get(name, {})))))
+    except Exception as exc:
+        raise ConfigError(
+            f"{name!r}: its factory raised {type(exc).__name__}: {exc} when asked what it makes; declare "
+            "`kind = 'velocity'` or `'posture'` on the factory"
+        ) from None
+    if k is None:
+        raise ConfigError(f"{name!r} makes neither a velocity loop (act) nor a posture controller (command)")
+    return k
+
+
+def select(settings: Settings, controllers=None, add=(), *, sac: bool = False, ppo: bool = False) -> Selection:
+    """The `Selection` of --controllers LIST (only these) or --add LIST (the defaults plus these). Each name is
+    resolved now (`wmr_sim.registry`): an unknown one is refused with the known ones, a repeated one too."""
+    from wmr_sim import registry
+
+    if controllers is not None and add:
+        raise ConfigError("give --controllers (only these) or --add (the defaults plus these), not both")
+    given = list(controllers if controllers is not None else add)
+    where = "--controllers" if controllers is not None else "--add"
+    registry.check_names(given, where)
+    kinds = {n: _kind(n, settings) for n in given}
+    mine = [n for n in given if kinds[n] == "velocity"]
+    posts = [n for n in given if kinds[n] == "posture"]
+    if controllers is not None:
+        if "sac" in mine and not sac or "ppo" in mine and not ppo:
+            raise ConfigError(f"{where}: sac and ppo are trained here: set --sac-steps / --ppo-steps > 0")
+        return Selection(loops=mine, postures=posts, sac_path=False)
+    loops = default_velocity_loops(settings, sac=sac, ppo=ppo)
+    dup = [n for n in given if n in loops or n in POSTURES]
+    if dup:
+        raise ConfigError(f"--add: {dup} already among the defaults")
+    return Selection(loops=loops + mine, postures=[*POSTURES, *posts])
+
+
+class _Errors:
+    """Controllers' exceptions: each row it spoils is marked failed with the message; the traceback goes to
+    ``errors.log`` in the run directory."""
+
+    def __init__(self, out: Path | None) -> None:
+        self.out, self.count = out, 0
+
+    def __call__(self, where: str, exc: BaseException) -> str:
+        import traceback
+
+        self.count += 1
+        msg = f"{type(exc).__name__}: {exc}"
+        if self.out is not None:
+            self.out.mkdir(parents=True, exist_ok=True)
+            with open(self.out / "errors.log", "a", encoding="utf-8") as fh:
+                fh.write(f"--- {where}\n{''.join(traceback.format_exception(exc))}\n")
+        return msg
+
+
+def _failed_row(metrics, msg: str) -> dict:
+    return {**{k: float("nan") for k in metrics}, "failure": msg}
+
+
 def run_comparison(
     settings: Settings,
     vnc,
@@ -214,66 +310,82 @@ def run_comparison(
     quick: bool = False,
     progress: bool = True,
     variants: dict | None = None,
+    selection: Selection | None = None,
+    checkpoint: Path | None = None,
 ) -> tuple[dict, dict]:
-    """Run every controller × experiment; returns (metrics ``comparison.*``, details for the report).
+    """Run every selected controller × experiment; returns (metrics ``comparison.*``, details for the report).
+    Every controller is made through `wmr_sim.registry` (the trained VNC `vnc` and `inverse` in its context).
     `sac_path_steps` > 0 trains SAC on `WMR-Path-v0` and adds it as a posture controller ("sac") to the paths;
     `ppo_steps` > 0 adds PPO beside SAC on the velocity tests; `variants` (name → (trained VNC, its training's
-    metrics)) adds the VNC's options (`controllers.vnc_plus.VARIANTS`) as rows ``dhp_<name>``, learning on."""
-    from wmr_sim.classic import classic_loop, model_based_loop, tune_velocity_baseline
-    from wmr_sim.experiments import clone_vnc, make_plant, run_drive
+    metrics)) are the trained learners other than DHP (``dhp_<variant>``, the designs), by their loop's name (a
+    variant's bare name, as `compare.dhp_variants` gives it, also works). `selection`: which controllers (default:
+    every built-in). An exception from a controller fails its rows (``failure``; details["errors"] counts them)."""
+    from wmr_sim import registry
+    from wmr_sim.classic import tune_velocity_baseline
+    from wmr_sim.experiments import make_plant, run_drive
 
+    variants = {(k if k in registry.names("velocity") else f"dhp_{k}"): v for k, v in (variants or {}).items()}
+    sel = selection or Selection(default_velocity_loops(settings, sac=sac_steps > 0, ppo=ppo_steps > 0), list(POSTURES))
     plant = make_plant(settings)
     feedback = settings.train.feedback
     table: dict[str, dict[str, dict]] = {}
-    details: dict = {"tuning": {}}
+    details: dict = {"tuning": {}, "selection": sel.to_dict()}
+    errors = _Errors(out)
     steps_per_cycle = len(cmd.supervised_drive())
     dhp_steps = len(train_metrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle
     dhp_wall = float(train_metrics.get("timing.train_wall_s", float("nan")))
+    base = registry.ControllerContext(settings=settings, inverse=inverse, trained=vnc)
 
-    loops = {  # the trained weights in a new controller for every episode
-        "dhp": lambda: clone_vnc(vnc, learning=True),
-        "dhp_frozen": lambda: clone_vnc(vnc, learning=False),
-    }
     learned = {"dhp": (dhp_steps, dhp_wall), "dhp_frozen": (dhp_steps, dhp_wall)}
-    histories = {"dhp": dhp_history(train_metrics, steps_per_cycle)}
-    for vname, (vvnc, vmetrics) in (variants or {}).items():
-        loops[f"dhp_{vname}"] = lambda v=vvnc: clone_vnc(v, learning=True)
-        learned[f"dhp_{vname}"] = (
-            len(vmetrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle,
-            float(vmetrics.get("timing.train_wall_s", float("nan"))),
-        )
-        histories[f"dhp_{vname}"] = dhp_history(vmetrics, steps_per_cycle)
+    histories = {"dhp": dhp_history(train_metrics, steps_per_cycle)} if "dhp" in sel.loops else {}
+    contexts = {}
+    for name in sel.loops:
+        if name in variants:  # the trained weights of its own training
+            vvnc, vmetrics = variants[name]
+            contexts[name] = base.with_(trained=vvnc)
+            learned[name] = (
+                len(vmetrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle,
+                float(vmetrics.get("timing.train_wall_s", float("nan"))),
+            )
+            histories[name] = dhp_history(vmetrics, steps_per_cycle)
+        elif name in ("sac", "ppo"):  # trained here, per seed (below)
+            continue
+        elif registry.entry(name).training not in (None, "dhp"):  # a learner whose training was not given
+            details.setdefault("untrained", []).append(name)
+        else:
+            contexts[name] = base
     scores = {}
-    for kind in CLASSIC:
+    gains = {}
+    for kind in [k for k in CLASSIC if k in sel.loops and not settings.controllers.get(k)]:
         t0 = time.perf_counter()
-        gains, tried = tune_velocity_baseline(settings, kind, plant=plant, **(QUICK_GRIDS if quick else {}))
-        scores[kind] = min(s for _, s in tried)
+        g, tried = tune_velocity_baseline(settings, kind, plant=plant, **(QUICK_GRIDS if quick else {}))
+        gains[kind], scores[kind] = g, min(s for _, s in tried)
         details["tuning"][kind] = {
-            "kp": gains.kp,
-            "ki": gains.ki,
+            "kp": g.kp,
+            "ki": g.ki,
             "score": scores[kind],
             "grid_points": len(tried),
             "wall_s": time.perf_counter() - t0,
         }
-        loops[kind] = lambda k=kind, g=gains: classic_loop(settings, k, g)
-        log(
-            "compare",
-            f"{kind} tuned on eq. (27): Kp {gains.kp:g}/s, Ki {gains.ki:g}/s² (score {scores[kind]:.2f})",
-            progress,
-        )
-    best = min(CLASSIC, key=lambda k: scores[k])
+        log("compare", f"{kind} tuned on eq. (27): Kp {g.kp:g}/s, Ki {g.ki:g}/s² (score {scores[kind]:.2f})", progress)
+    base = base.with_(gains=gains)
+    contexts = {n: c.with_(gains=gains) for n, c in contexts.items()}
+    best = min(scores, key=lambda k: scores[k]) if scores else None
     details["best_classic"] = best
-    # the model-based loops on the controllers' own a-priori model (no tuning grid: their documented weights)
-    loops["lqr"] = lambda: model_based_loop(settings, "lqr")
-    loops["mpc"] = lambda: model_based_loop(settings, "mpc")
-    loops["mpc_preview"] = lambda: model_based_loop(settings, "mpc", preview=True)  # the commands known ahead
+
+    def make_loop(name: str):
+        return registry.make(name, contexts[name], kind="velocity")
 
     for exp, pattern in VELOCITY_EXPERIMENTS.items():
         commands = pattern()
         table[exp] = {}
-        for name, make in loops.items():
+        for name in contexts:
             t0 = time.perf_counter()
-            table[exp][name] = velocity_row(plant, make(), commands, feedback, settings.constraints)
+            try:
+                row = velocity_row(plant, make_loop(name), commands, feedback, settings.constraints)
+            except Exception as exc:  # the controller's own fault: this row fails, the comparison goes on
+                row = _failed_row(VELOCITY_METRICS, errors(f"{exp} / {name}", exc))
+            table[exp][name] = row
             # the wall per control step, plant and loop together (the plant alone: `wmr bench`)
             table[exp][name]["us_per_step"] = (time.perf_counter() - t0) / len(commands) * 1e6
             if name in learned:
@@ -281,7 +393,7 @@ def run_comparison(
         log("compare", f"{exp}: " + ", ".join(f"{n} v {r['rms_v']:.4f}" for n, r in table[exp].items()), progress)
 
     for algo, steps in (("sac", sac_steps), ("ppo", ppo_steps)):
-        if steps <= 0:
+        if steps <= 0 or algo not in sel.loops:
             continue
         if settings.train.plant != "mujoco":
             details[f"{algo}_skipped"] = f"{algo.upper()} trains on the MuJoCo plant only (train.plant is not 'mujoco')"
@@ -307,8 +419,8 @@ def run_comparison(
         details[f"{algo}_steps"] = steps
     details["levels"] = {name: levels_reached(h, settings.compare.levels) for name, h in histories.items()}
 
-    postures: dict = {p: p for p in POSTURES}
-    if sac_path_steps > 0 and settings.train.plant == "mujoco":
+    postures: dict = {p: p for p in sel.postures}
+    if sac_path_steps > 0 and settings.train.plant == "mujoco" and sel.sac_path:
         from wmr_sim.rl_baseline import sac_posture_controller, train_path_sac
 
         log(
@@ -319,21 +431,35 @@ def run_comparison(
         path_model = train_path_sac(sac_path_steps, seed=settings.train.seed, plant_config=settings.plant)
         postures["sac"] = lambda: sac_posture_controller(path_model, dt=settings.plant.dt)
         details["sac_path"] = {"steps": sac_path_steps, "train_wall_s": path_model.wmr_train_wall_s}
+    if sel.drive_loops is not None:
+        drive_loops = [n for n in sel.drive_loops if n in contexts]
+    else:
+        defaults = set(default_velocity_loops(settings, sac=True, ppo=True))
+        drive_loops = [n for n in ("dhp", best, "lqr", "mpc") if n in contexts]
+        drive_loops += [n for n in contexts if n not in defaults and n not in drive_loops]
+    details["drive_loops"] = drive_loops
     for exp, (path_name, gamma) in DRIVE_EXPERIMENTS.items():
+        if not postures or not drive_loops:
+            break
         table[exp] = {}
         for name, posture in postures.items():
-            for loop_name in ("dhp", best, "lqr", "mpc"):  # the learned, the best classic, the model-based loops
-                ep, ref = run_drive(
-                    settings,
-                    loops[loop_name](),
-                    inverse,
-                    path_name=path_name,
-                    posture=posture() if callable(posture) else posture,
-                    arc_gamma=gamma,
-                    start_heading=None,
-                    plant=plant,
-                )
-                table[exp][f"{name}+{loop_name}"] = drive_row(ep, ref, settings.constraints)
+            for loop_name in drive_loops:
+                try:
+                    ep, ref = run_drive(
+                        settings,
+                        make_loop(loop_name),
+                        inverse,
+                        path_name=path_name,
+                        posture=posture() if callable(posture) else posture,
+                        arc_gamma=gamma,
+                        start_heading=None,
+                        plant=plant,
+                        trained=checkpoint,
+                    )
+                    row = drive_row(ep, ref, settings.constraints)
+                except Exception as exc:  # the controller's own fault: this row fails, the comparison goes on
+                    row = _failed_row(DRIVE_METRICS, errors(f"{exp} / {name}+{loop_name}", exc))
+                table[exp][f"{name}+{loop_name}"] = row
         log(
             "compare",
             f"{exp}: " + ", ".join(f"{n} {r['rms_cross_track_m']:.4f} m" for n, r in table[exp].items()),
@@ -349,6 +475,8 @@ def run_comparison(
     metrics["comparison.best_classic_velocity_loop"] = best
     for name, rows in details["levels"].items():
         metrics[f"comparison.levels.{name}"] = rows
+    details["errors"] = errors.count
+    metrics["comparison.controller_errors"] = errors.count
     details["table"] = table
     return metrics, details
 
@@ -379,23 +507,28 @@ def compare(
     quick: bool = False,
     progress: bool = True,
     sink=None,
+    controllers: list[str] | None = None,
+    add: list[str] = (),
 ) -> dict:
-    """`wmr compare`: train DHP (or load `checkpoint`), then `run_comparison`; writes the run directory."""
+    """`wmr compare`: train DHP (or load `checkpoint`) and every other learner selected, then `run_comparison`;
+    writes the run directory (metrics.json, table.csv, report.md, figures/, errors.log when a controller raised).
+    `controllers` (only these) or `add` (the defaults plus these): names of `wmr_sim.registry`."""
+    from wmr_sim import registry
     from wmr_sim.experiments import load_inverse_model, load_trained, train
 
-    if settings.compare.sac_steps or settings.compare.sac_path_steps or settings.compare.ppo_steps:
+    c = settings.compare
+    wants_rl = controllers is None or any(n in ("sac", "ppo") for n in controllers)
+    if wants_rl and (c.sac_steps or c.sac_path_steps or c.ppo_steps):
         check_rl_extra()
+    sel = select(settings, controllers, add, sac=c.sac_steps > 0, ppo=c.ppo_steps > 0)
     out = runs.prepare_out_dir(out)
     if quick:
         settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, cycles=5))
-    sac_steps = QUICK_SAC_STEPS if quick and settings.compare.sac_steps else settings.compare.sac_steps
-    c = settings.compare
+    sac_steps = QUICK_SAC_STEPS if quick and c.sac_steps else c.sac_steps
     sac_path_steps = QUICK_SAC_STEPS * 4 if quick and c.sac_path_steps else c.sac_path_steps
     ppo_steps = QUICK_SAC_STEPS if quick and c.ppo_steps else c.ppo_steps
-    runs.write_text(
-        out / "config.toml",
-        dump_toml({**settings.to_dict(), "compare_run": {"checkpoint": str(checkpoint or ""), "quick": quick}}),
-    )
+    run_table = {"checkpoint": str(checkpoint or ""), "quick": quick, "loops": sel.loops, "postures": sel.postures}
+    runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "compare_run": run_table}))
     t0 = time.perf_counter()
     if checkpoint is None:
         log("compare", f"training DHP: {settings.train.cycles} cycles of eq. (27) → {out / 'dhp'}", progress)
@@ -406,14 +539,17 @@ def compare(
         train_metrics = json.loads(mfile.read_text()) if mfile.is_file() else {}
     vnc = load_trained(checkpoint, settings)
     inverse = load_inverse_model(checkpoint, settings)
-    variants = {}
-    for name in settings.compare.dhp_variants:  # the VNC's options, each trained as DHP was
-        from wmr_sim.controllers.vnc_plus import VARIANTS
-
-        vs = dataclasses.replace(settings, vnc=dataclasses.replace(settings.vnc, **VARIANTS[name]))
-        log("compare", f"training DHP with {name} ({VARIANTS[name]}) → {out / f'dhp_{name}'}", progress)
-        vm = train(vs, out / f"dhp_{name}", progress=progress, sink=sink)
-        variants[name] = (load_trained(out / f"dhp_{name}", vs), vm)
+    trained = {}
+    for name in sel.loops:  # the other learners (the VNC's options, the designs), each trained as DHP was
+        training = registry.entry(name).training
+        if training in (None, "dhp"):
+            continue
+        vs = dataclasses.replace(settings, vnc=registry.learner_vnc(settings.vnc, training))
+        log("compare", f"training {name} → {out / name}", progress)
+        vm = train(vs, out / name, progress=progress, sink=sink)
+        if not name.startswith("dhp_"):  # a design is tested without its training's excitation
+            vs = dataclasses.replace(vs, vnc=dataclasses.replace(vs.vnc, excitation=0.0))
+        trained[name] = (load_trained(out / name, vs), vm)
     metrics, details = run_comparison(
         settings,
         vnc,
@@ -425,14 +561,98 @@ def compare(
         ppo_steps=ppo_steps,
         quick=quick,
         progress=progress,
-        variants=variants,
+        variants=trained,
+        selection=sel,
+        checkpoint=Path(checkpoint),
     )
     metrics["timing.compare_wall_s"] = time.perf_counter() - t0
+    write_outputs(out, metrics, details, settings)
+    log("compare", f"done in {metrics['timing.compare_wall_s']:.0f} s → {out}/report.md", progress)
+    return metrics
+
+
+def write_outputs(out: Path, metrics: dict, details: dict, settings: Settings | None) -> None:
+    """metrics.json, details.json, table.csv, figures/ and report.md of a comparison."""
     runs.write_json(out / "metrics.json", metrics)
     runs.write_json(out / "details.json", {k: v for k, v in details.items() if k != "table"})
+    write_table_csv(details["table"], out / TABLE_FILE)
     figures(details["table"], out / "figures")
-    runs.write_text(out / "report.md", "# Controller comparison (`wmr compare`)\n\n" + report(details, settings))
-    log("compare", f"done in {metrics['timing.compare_wall_s']:.0f} s → {out}/report.md", progress)
+    head = "# Controller comparison (`wmr compare`)\n\n"
+    runs.write_text(out / "report.md", head + (report(details, settings) if settings else tables_md(details["table"])))
+
+
+TABLE_FILE = "table.csv"
+"""The comparison as one machine-readable table: a row per (experiment, controller), a column per metric."""
+
+
+def write_table_csv(table: dict, path: Path) -> None:
+    import csv
+    import io
+
+    cols: list[str] = []
+    for rows in table.values():
+        for r in rows.values():
+            cols += [k for k in r if k not in cols]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, ["experiment", "controller", *cols], lineterminator="\n")
+    w.writeheader()
+    for exp, rows in table.items():
+        for name, r in rows.items():
+            w.writerow({"experiment": exp, "controller": name, **{k: _csv(r.get(k)) for k in cols}})
+    runs.write_text(path, buf.getvalue())
+
+
+def _csv(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)  # every digit: a merged report equals the original
+    return v
+
+
+def read_table_csv(path: Path) -> dict:
+    """A `write_table_csv` file back as {experiment: {controller: row}} (numbers as floats, exactly)."""
+    import csv
+
+    table: dict = {}
+    with open(path, newline="", encoding="utf-8") as fh:
+        for r in csv.DictReader(fh):
+            exp, name = r.pop("experiment"), r.pop("controller")
+            row = {}
+            for k, v in r.items():
+                if v == "":
+                    continue
+                try:
+                    row[k] = int(v) if v.lstrip("-").isdigit() else float(v)
+                except ValueError:
+                    row[k] = v
+            table.setdefault(exp, {})[name] = row
+    return table
+
+
+def merge(run_dirs: list[str | Path], out: str | Path) -> dict:
+    """`wmr compare --merge RUN_DIR…`: the tables of earlier comparisons joined into one report in `out`. A
+    controller in several runs keeps the first run's name and gets ``@<run folder>`` in the others."""
+    dirs = [Path(d) for d in run_dirs]
+    for d in dirs:
+        if not (d / TABLE_FILE).is_file():
+            raise ConfigError(f"--merge {str(d)!r} holds no {TABLE_FILE} (not a `wmr compare` run directory)")
+    if len({d.resolve() for d in dirs}) != len(dirs):
+        raise ConfigError("--merge: a run directory is given twice")
+    out = runs.prepare_out_dir(out)
+    table: dict = {}
+    for d in dirs:
+        for exp, rows in read_table_csv(d / TABLE_FILE).items():
+            merged = table.setdefault(exp, {})
+            for name, row in rows.items():
+                merged[name if name not in merged else f"{name}@{d.name}"] = row
+    order = [*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS]
+    table = {e: table[e] for e in sorted(table, key=lambda e: order.index(e) if e in order else len(order))}
+    metrics = {
+        f"comparison.{e}.{c}.{k}": v for e, rows in table.items() for c, row in rows.items() for k, v in row.items()
+    }
+    metrics["comparison.merged_from"] = [str(d) for d in dirs]
+    write_outputs(out, metrics, {"table": table, "merged_from": [str(d) for d in dirs]}, None)
     return metrics
 
 
@@ -506,6 +726,18 @@ def report(details: dict, settings: Settings) -> str:
             f"\nSAC as a posture controller (rows `sac+…` of the path tables): {sp['steps']} steps on `WMR-Path-v0` "
             f"with random paths (none of the test paths) over the computed-torque loop, {sp['train_wall_s']:.0f} s."
         )
+    lines.append(tables_md(table))
+    if details.get("errors"):
+        lines.append(f"\n{details['errors']} row(s) failed with an exception of their controller (errors.log).")
+    lv = details.get("levels", {})
+    if lv:
+        lines.append(_levels_md(lv, settings))
+    return "\n".join(lines) + "\n"
+
+
+def tables_md(table: dict) -> str:
+    """A Markdown table per experiment."""
+    lines = []
     for exp, rows in table.items():
         cols = VELOCITY_METRICS if exp in VELOCITY_EXPERIMENTS else DRIVE_METRICS
         # the constraint counts stay in metrics.json; the report shows their time fractions
@@ -517,7 +749,11 @@ def report(details: dict, settings: Settings) -> str:
             cells = [_fmt(r.get(c, float("nan"))) for c in cols + extra]
             note = f" ({r['failure']})" if r.get("failure") else ""
             lines.append(f"| {name}{note} | " + " | ".join(cells) + " |")
-    lv = details.get("levels", {})
+    return "\n".join(lines)
+
+
+def _levels_md(lv: dict, settings: Settings) -> str:
+    lines = []
     if lv:
         levels = [x["level"] for x in next(iter(lv.values()))]
         lines += ["", "### Steps (and training wall seconds) to reach an eq. (27) RMS v level", ""]

@@ -252,8 +252,6 @@ def supervised_drive(
     return rms_v, rms_w
 
 
-
-
 @dataclass
 class DriveEpisode:
     """An autonomous drive (planner → posture controller → VNC → plant); one row per control step."""

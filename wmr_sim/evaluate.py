@@ -59,6 +59,7 @@ def evaluate(rollout, *, kind: str = "velocity", path=None, limits=None) -> dict
             over: a non-empty ``failure``) gives NaNs and ``failure``, as velocity_row does.
             "drive" (``WMR-Path-v0``): `wmr_sim.compare.drive_row` — cross-track RMS and max, overshoot after
             corners, completion time, peak torque, torque rate, constraints (and ``failure``, if any).
+            A rollout stopped before its episode ended is scored over the steps it has.
         path: the reference path (M, 2) of a drive (the ``"path"`` of WMR-Path-v0's reset info; taken from the
             rollout when it has one).
         limits: `wmr_sim.settings.ConstraintSettings` for the constraint metrics (default: its defaults).
@@ -142,6 +143,8 @@ def _stack(rollout, kind: str) -> tuple[dict, np.ndarray | None]:
             path = infos[0]["path"]
         if infos and not np.isfinite(np.asarray(infos[0].get("torque", 0.0), dtype=float)).all():
             infos = infos[1:]  # the reset's info: the state at 0, no torque applied yet
+        if not infos:
+            raise ValueError("rollout has no steps (a list of the info dicts env.step returned)")
         raw = {}
         for key in {k for i in infos for k in i}:
             if key != "path":

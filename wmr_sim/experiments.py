@@ -344,8 +344,7 @@ def velocity_test(
         rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
     metrics = prefixed("velocity_test", velocity_metrics(ep))
     metrics.update(prefixed("velocity_test", fault_metrics(ep, settings.plant, settings.plant.dt)))
-    learning = getattr(controller, "learning", None)
-    metrics["velocity_test.learning"] = settings.vnc.learning if learning is None else bool(learning)
+    metrics["velocity_test.learning"] = bool(getattr(controller, "learning", False))
     metrics["velocity_test.loop"] = loop
     metrics["timing.velocity_test_wall_s"] = time.perf_counter() - t0
     runs.write_json(out / "metrics.json", metrics)

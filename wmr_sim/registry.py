@@ -125,8 +125,14 @@ _REGISTRY: dict[str, Entry] = {}
 _RESOLVED: dict[str, Entry] = {}
 
 
-def register(name: str, factory: Callable[[ControllerContext], Any], *, kind: str | None = None, summary: str = "",
-             replace: bool = False) -> Entry:
+def register(
+    name: str,
+    factory: Callable[[ControllerContext], Any],
+    *,
+    kind: str | None = None,
+    summary: str = "",
+    replace: bool = False,
+) -> Entry:
     """Add `factory` under `name` in this process (a built-in's name is refused unless `replace`).
 
     Spawned workers do not see it: for sweeps and ``--resume`` use an entry point (``pkg.mod:factory``)."""
@@ -207,8 +213,9 @@ def load_object(spec: str):
     except ModuleNotFoundError as exc:
         raise ConfigError(f"controller entry point {spec!r}: cannot import {mod_part!r} ({exc})") from None
     except Exception as exc:
-        raise ConfigError(f"controller entry point {spec!r}: importing {mod_part!r} failed: "
-                          f"{type(exc).__name__}: {exc}") from None
+        raise ConfigError(
+            f"controller entry point {spec!r}: importing {mod_part!r} failed: {type(exc).__name__}: {exc}"
+        ) from None
     obj = mod
     for part in attr.split("."):
         try:
@@ -244,7 +251,9 @@ def entry(name: str, kind: str | None = None) -> Entry:
             try:
                 obj = ep.load()
             except Exception as exc:
-                raise ConfigError(f"controller {name!r} (entry point {ep.value}): {type(exc).__name__}: {exc}") from None
+                raise ConfigError(
+                    f"controller {name!r} (entry point {ep.value}): {type(exc).__name__}: {exc}"
+                ) from None
             dist = getattr(getattr(ep, "dist", None), "name", "?")
             e = Entry(name, getattr(obj, "kind", None), obj, _doc(obj), source=f"{dist}: {ep.value}")
         elif ":" in name:
@@ -275,7 +284,7 @@ REQUIRED = {"velocity": ("reset", "act"), "posture": ("reset", "command")}
 
 
 def kind_of(obj) -> str | None:
-    """"velocity" for an object with ``act``, "posture" for one with ``command``, else None."""
+    """ "velocity" for an object with ``act``, "posture" for one with ``command``, else None."""
     if callable(getattr(obj, "act", None)):
         return "velocity"
     if callable(getattr(obj, "command", None)):
@@ -378,7 +387,9 @@ def _trained(ctx: ControllerContext, training: str, learning: bool):
 _builtin("dhp", "velocity", "the paper's DHP VNC of a training run, learning on", "dhp")(
     lambda ctx: _trained(ctx, "dhp", True)
 )
-_builtin("dhp_frozen", "velocity", "the trained DHP VNC, weights frozen", "dhp")(lambda ctx: _trained(ctx, "dhp", False))
+_builtin("dhp_frozen", "velocity", "the trained DHP VNC, weights frozen", "dhp")(
+    lambda ctx: _trained(ctx, "dhp", False)
+)
 
 
 def _register_learners() -> None:

@@ -329,7 +329,9 @@ def build(overrides: dict[str, dict[str, Any]] | None = None, base: Settings | N
             raise
         except ValueError as exc:  # the dataclass's own range checks
             raise ConfigError(str(exc)) from None
-    ctrl = _controllers_table(overrides[CONTROLLERS], base.controllers) if CONTROLLERS in overrides else base.controllers
+    ctrl = (
+        _controllers_table(overrides[CONTROLLERS], base.controllers) if CONTROLLERS in overrides else base.controllers
+    )
     extra = sorted(set(overrides) - set(SECTIONS) - {CONTROLLERS})
     if extra:
         raise ConfigError(f"unknown settings table(s) {extra}; allowed: {sorted(SECTIONS) + [CONTROLLERS]}")

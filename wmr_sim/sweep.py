@@ -30,7 +30,6 @@ identical for the same seeds (wall seconds aside).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import time
@@ -45,12 +44,10 @@ from wmr_sim.sweep_report import write_outputs
 from wmr_sim.sweep_spec import (
     METRICS,
     SWEEP_FILE,
-    TRAINED,
     Cell,
     SweepSpec,
     base_settings,
     cells,
-    learner_vnc,
     trained_dir,
     training_of,
     training_settings,
@@ -105,8 +102,10 @@ def run_cell(task: dict) -> dict:
     row.update(status="ok", error="")
     try:
         row.update(_run_cell(task))
-    except Exception as exc:  # an unstable plant, a divergence, a bad checkpoint: recorded, the sweep goes on
-        row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
+    except Exception as exc:  # an unstable plant, a divergence, a bad checkpoint, a controller's exception: recorded
+        import traceback
+
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
     row["wall_s"] = time.perf_counter() - t0
     return row
 
@@ -114,28 +113,22 @@ def run_cell(task: dict) -> dict:
 def _run_cell(task: dict) -> dict:
     import threadpoolctl
 
-    from wmr_sim.classic import classic_loop, model_based_loop
+    from wmr_sim import registry
     from wmr_sim.compare import drive_row, velocity_row
-    from wmr_sim.controllers.baselines import PIGains
-    from wmr_sim.experiments import load_inverse_model, load_trained, make_plant, run_drive
+    from wmr_sim.experiments import make_plant, run_drive
 
     if task.get("pretrain_error"):
         who = "DHP" if training_of(task["controller"]) == "dhp" else task["controller"].upper()
         raise RuntimeError(f"{who} pretraining for this seed failed: {task['pretrain_error']}")
     settings = build(task["settings"])
     ctrl, exp = task["controller"], task["experiment"]
+    options = task.get("options", {})
+    ctx = registry.ControllerContext(settings=settings, trained=task["trained"], gains=task["gains"])
     with threadpoolctl.threadpool_limits(1):
-        if ctrl in ("dhp", "dhp_frozen"):
-            vnc_cfg = dataclasses.replace(settings.vnc, learning=ctrl == "dhp")
-            loop = load_trained(task["trained"], dataclasses.replace(settings, vnc=vnc_cfg))
-        elif ctrl in TRAINED:  # a design (its tuned rates) or DHP with options; learning on, no excitation
-            vnc_cfg = dataclasses.replace(learner_vnc(settings.vnc, ctrl), learning=True, excitation=0.0)
-            loop = load_trained(task["trained"], dataclasses.replace(settings, vnc=vnc_cfg))
-        elif ctrl in ("lqr", "mpc"):
-            loop = model_based_loop(settings, ctrl)
-        else:
-            g = task["gains"][ctrl]
-            loop = classic_loop(settings, ctrl, PIGains(g["kp"], g["ki"]))
+        # every loop through the registry: the VNC and the designs load the seed's training (learning on, the
+        # designs without their training's excitation), PI the tuned gains, yours its factory with the cell's
+        # settings (its perturbed [model]) and its [controllers.<name>] options
+        loop = registry.make(ctrl, ctx.with_(options=options.get(ctrl, {})), kind="velocity")
         plant = make_plant(settings)
         if exp in VELOCITY_EXPERIMENTS:
             row = velocity_row(plant, loop, VELOCITY_EXPERIMENTS[exp](), settings.train.feedback, settings.constraints)
@@ -144,8 +137,18 @@ def _run_cell(task: dict) -> dict:
             return row
         path_name, gamma = DRIVE_EXPERIMENTS[exp]
         posture = task["posture"]
-        inverse = load_inverse_model(task["trained"], settings) if posture == "pnc" else None
-        ep, ref = run_drive(settings, loop, inverse, path_name=path_name, posture=posture, arc_gamma=gamma, plant=plant)
+        if options.get(posture):
+            settings = build({**task["settings"], "controllers": {posture: options[posture]}})
+        ep, ref = run_drive(
+            settings,
+            loop,
+            None,
+            path_name=path_name,
+            posture=posture,
+            arc_gamma=gamma,
+            plant=plant,
+            trained=task["trained"],
+        )
         m = drive_row(ep, ref, settings.constraints)
         row = {k: m[k] for k in METRICS if k in m}
         if ep.failure:
@@ -199,7 +202,8 @@ class _Ray:
         self._own = not ray.is_initialized()
         if self._own:
             root = str(Path(__file__).resolve().parent.parent)
-            env = {"env_vars": {"PYTHONPATH": root, "OMP_NUM_THREADS": "1"}}
+            # the current directory too: a controller named as an entry point in it resolves on the workers
+            env = {"env_vars": {"PYTHONPATH": os.pathsep.join([root, os.getcwd()]), "OMP_NUM_THREADS": "1"}}
             kw = dict(address=address) if address else dict(num_cpus=workers, include_dashboard=False)
             ray.init(runtime_env=env, log_to_driver=False, configure_logging=False, **kw)
 
@@ -271,6 +275,7 @@ def run_sweep(
                 "trained": str(trained_dir(out, training_of(c.controller), c.seed)),
                 "pretrain_error": prereq["pretrain_errors"].get((training_of(c.controller), c.seed), ""),
                 "gains": prereq["gains"],
+                "options": spec.options,
             }
             for c in todo_keys.values()
         ]
@@ -301,7 +306,7 @@ def run_sweep(
 def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict:
     """Train each design per seed and tune the classic loops, as needed by the cells still to run (kept on disk)."""
     todo = list(todo)
-    jobs = sorted({(training_of(c.controller), c.seed) for c in todo if c.controller in TRAINED or _needs_pnc(spec, c)})
+    jobs = sorted({(training_of(c.controller), c.seed) for c in todo if _trained(c.controller) or _needs_pnc(spec, c)})
     gains_file = out / "tuned_gains.json"
     gains = json.loads(gains_file.read_text()) if gains_file.is_file() else {}
     kinds = sorted({c.controller for c in todo if c.controller in ("pi", "computed_torque")} - set(gains))
@@ -335,6 +340,12 @@ def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict
     if kinds:
         runs.write_json(gains_file, gains)
     return {"pretrain_errors": errors, "gains": gains}
+
+
+def _trained(controller: str) -> bool:
+    from wmr_sim import registry
+
+    return registry.entry(controller).training is not None
 
 
 def _prereq_item(item):

@@ -56,8 +56,8 @@ from typing import Any
 
 import numpy as np
 
+from wmr_sim import registry
 from wmr_sim.compare import DRIVE_EXPERIMENTS, DRIVE_METRICS, VELOCITY_EXPERIMENTS, VELOCITY_METRICS
-from wmr_sim.controllers import POSTURES
 from wmr_sim.settings import SECTIONS, ConfigError, Settings, build
 
 VELOCITY_LOOPS = ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc")
@@ -77,6 +77,9 @@ DEFAULT_CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque")
 """The controllers of a sweep file that names none."""
 SWEEP_FILE = "sweep.toml"
 SWEEP_KEYS = {"name", "controllers", "experiments", "seeds", "train_cycles", "mode", "posture", "tuning"}
+OPTIONS_TABLE = "controllers"
+"""``[controllers.<name>]`` tables of a sweep file: the options of each controller (its factory's
+`wmr_sim.registry.ControllerContext.options`); part of the cell key of that controller's cells only."""
 AXIS_KEYS = {"name", "field", "values", "range", "count", "template", "with"}
 TRAINED_ONCE = {
     "vnc.design": 'name the designs as controllers instead (controllers = ["dhp", "idhp", ...]: each is '
@@ -122,6 +125,8 @@ class SweepSpec:
     axes: tuple[Axis, ...] = ()
     source: str = ""
     """The sweep file's text (copied into the sweep directory for --resume)."""
+    options: dict = field(default_factory=dict)
+    """``[controllers.<name>]``: each controller's (or posture controller's) options."""
 
 
 def _err(where: str, msg: str) -> ConfigError:
@@ -197,9 +202,9 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise _err(where, f"is not valid TOML: {exc}") from None
-    unknown = sorted(set(data) - {"sweep", "base", "axis"})
+    unknown = sorted(set(data) - {"sweep", "base", "axis", OPTIONS_TABLE})
     if unknown:
-        raise _err(where, f"unknown table(s) {unknown}; allowed: [sweep], [base.*], [[axis]]")
+        raise _err(where, f"unknown table(s) {unknown}; allowed: [sweep], [base.*], [[axis]], [controllers.<name>]")
     sw = data.get("sweep")
     if not isinstance(sw, dict):
         raise _err(where, "needs a [sweep] table (name, controllers, experiments, seeds)")
@@ -210,8 +215,20 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
     if not isinstance(controllers, list) or not controllers:
         raise _err(where, f"[sweep] controllers must be a non-empty list, got {controllers!r}")
     for c in controllers:
-        if c not in CONTROLLERS:
-            raise _err(where, f"unknown controller {c!r}; allowed: {list(CONTROLLERS)}")
+        if not isinstance(c, str):
+            raise _err(where, f"[sweep] controllers must be names, got {c!r}")
+        try:
+            registry.entry(c, "velocity")
+        except ConfigError as exc:
+            raise _err(where, f"[sweep] controllers: {exc}") from None
+        if c in ("sac", "ppo"):
+            raise _err(
+                where,
+                f"[sweep] controllers: {c!r} is trained by `wmr compare`, not by a sweep; allowed built-ins: "
+                f"{list(CONTROLLERS)}, or your own (an entry point)",
+            )
+    if len(set(controllers)) != len(controllers):
+        raise _err(where, f"[sweep] controllers repeat a name: {controllers!r}")
     experiments = sw.get("experiments", ["eq28"])
     allowed = [*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS]
     if not isinstance(experiments, list) or not experiments:
@@ -234,8 +251,16 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
     if mode not in ("separate", "product"):
         raise _err(where, f"[sweep] mode must be 'separate' or 'product', got {mode!r}")
     posture = sw.get("posture", "pnc")
-    if posture not in POSTURES:
-        raise _err(where, f"[sweep] posture must be one of {', '.join(POSTURES)}, got {posture!r}")
+    try:
+        registry.entry(posture, "posture")
+    except ConfigError as exc:
+        raise _err(where, f"[sweep] posture: {exc}") from None
+    options = data.get(OPTIONS_TABLE, {})
+    if not isinstance(options, dict) or not all(isinstance(v, dict) for v in options.values()):
+        raise _err(where, "[controllers] must hold one table per controller: [controllers.<name>] with its options")
+    stray = sorted(set(options) - set(controllers) - {posture})
+    if stray:
+        raise _err(where, f"[controllers.<name>] for {stray}, which the sweep does not run (controllers, posture)")
     tuning = sw.get("tuning", "grid")
     if tuning not in ("grid", "quick"):
         raise _err(where, f"[sweep] tuning must be 'grid' or 'quick', got {tuning!r}")
@@ -263,6 +288,7 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
         base=base,
         axes=axes,
         source=text,
+        options={k: dict(v) for k, v in options.items()},
     )
     try:
         base_settings(spec, spec.seeds[0])
@@ -317,23 +343,15 @@ def base_settings(spec: SweepSpec, seed: int) -> Settings:
 
 
 def training_of(controller: str) -> str:
-    """The training a controller's cells use: "dhp" for DHP and the non-learned loops (whose path cells drive
-    behind DHP's PNC), the design's name for the other designs, the controller's for DHP with options."""
-    return controller if controller in DESIGN_CONTROLLERS or controller in VARIANT_CONTROLLERS else "dhp"
+    """The training a controller's cells use: "dhp" for DHP and the loops that copy no weights (whose path cells
+    drive behind DHP's PNC), the design's name for the other designs, the controller's for DHP with options."""
+    training = registry.entry(controller).training
+    return training if training is not None else "dhp"
 
 
 def learner_vnc(vnc, training: str):
-    """A `VNCConfig` `vnc` as a training's controller learns with: a design's tuned rates (`controllers.adp.TUNED`),
-    a variant's options (`controllers.vnc_plus.VARIANTS`), DHP's as given."""
-    if training in DESIGN_CONTROLLERS:
-        from wmr_sim.controllers.adp import design_config
-
-        return design_config(vnc, training)
-    if training in VARIANT_CONTROLLERS:
-        from wmr_sim.controllers.vnc_plus import VARIANTS
-
-        return dataclasses.replace(vnc, **VARIANTS[training.removeprefix("dhp_")])
-    return vnc
+    """A `VNCConfig` as a training's controller learns with (`wmr_sim.registry.learner_vnc`)."""
+    return registry.learner_vnc(vnc, training)
 
 
 def training_settings(spec: SweepSpec, training: str, seed: int) -> Settings:
@@ -380,6 +398,8 @@ def cells(spec: SweepSpec) -> list[Cell]:
             for ctrl in spec.controllers:
                 for exp in spec.experiments:
                     work = {"settings": st, "controller": ctrl, "experiment": exp}
+                    if not registry.entry(ctrl).builtin or spec.options.get(ctrl):
+                        work["controller_identity"] = registry.identity(ctrl, spec.options.get(ctrl))
                     if ctrl in DESIGN_CONTROLLERS:  # its rates come from `controllers.adp.TUNED`, not the file
                         from wmr_sim.controllers.adp import design_overrides
 
@@ -390,6 +410,8 @@ def cells(spec: SweepSpec) -> list[Cell]:
                         work["variant_options"] = VARIANTS[ctrl.removeprefix("dhp_")]
                     if exp not in VELOCITY_EXPERIMENTS:  # the posture controller only matters on a path
                         work["posture"] = spec.posture
+                        if not registry.entry(spec.posture).builtin or spec.options.get(spec.posture):
+                            work["posture_identity"] = registry.identity(spec.posture, spec.options.get(spec.posture))
                     key = _key(work)
                     out.append(Cell(axis, value, tuple((a.name, v) for a, v in point), ctrl, exp, seed, st, key))
     return out
