@@ -14,6 +14,7 @@ from wmr_sim import commands as cmd
 from wmr_sim.classic import classic_loop, model_based_loop
 from wmr_sim.episodes import run_velocity_episode
 from wmr_sim.experiments import load_inverse_model, load_trained, make_plant, run_drive, train
+from wmr_sim.recording import RerunSink
 from wmr_sim.settings import build
 
 try:
@@ -29,7 +30,6 @@ def h(a):
 tmp = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp())
 s = build({"train": {"cycles": 4}})
 out = {}
-from wmr_sim.recording import RerunSink
 
 trained = {}
 try:

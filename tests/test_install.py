@@ -5,6 +5,7 @@ that blocks the same command; `wmr compare` says how to get the `rl` extra befor
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -79,10 +80,11 @@ def test_compare_without_the_rl_extra_says_how_to_install_it_before_any_work(tmp
     assert not out.exists()
 
 
-@pytest.mark.slow
-def test_the_wheel_runs_every_command_from_outside_the_checkout(tmp_path):
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
     """Build the wheel, install it (no dependencies: those of this environment are put on the path, without its
-    editable install of wmr) into a fresh venv, and run train (MuJoCo), velocity-test and drive from /tmp."""
+    editable install of wmr) into a fresh venv; (venv python, wmr, environment, site-packages)."""
+    tmp_path = tmp_path_factory.mktemp("wheel")
     dist = tmp_path / "dist"
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(REPO)], check=True, timeout=600
@@ -91,6 +93,7 @@ def test_the_wheel_runs_every_command_from_outside_the_checkout(tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     for f in ("wmr_sim/models/scene.xml", "wmr_sim/models/wmr.xml", "wmr_sim/sweeps/atlas.toml"):
         assert f in names, f
+    assert "wmr_sim/controllers/vnc.py" in names and not any(n.startswith("controllers/") for n in names)
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     py = venv / "bin" / "python"
@@ -104,8 +107,6 @@ def test_the_wheel_runs_every_command_from_outside_the_checkout(tmp_path):
     # editable install that would point back at the checkout, are not processed
     Path(site, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "-q", str(wheel)], check=True, timeout=300)
-    work = tmp_path / "elsewhere"
-    work.mkdir()
     # an install directory numba cannot write to (a *file* where its __pycache__ would go: as root, permissions
     # would not stop it): the compiled kernel must fall back to the user's cache directory
     for pkg in ("wmr_sim/controllers", "wmr_sim"):
@@ -114,7 +115,15 @@ def test_the_wheel_runs_every_command_from_outside_the_checkout(tmp_path):
     cache = tmp_path / "user-cache"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
     env["XDG_CACHE_HOME"] = str(cache)
-    wmr = str(venv / "bin" / "wmr")
+    return py, str(venv / "bin" / "wmr"), env, cache
+
+
+@pytest.mark.slow
+def test_the_wheel_runs_every_command_from_outside_the_checkout(tmp_path, installed):
+    """train (MuJoCo), velocity-test and drive from the installed wheel, in a folder outside the checkout."""
+    py, wmr, env, cache = installed
+    work = tmp_path / "elsewhere"
+    work.mkdir()
 
     def run(*args):
         r = subprocess.run([wmr, *args], cwd=work, env=env, capture_output=True, text=True, timeout=600)
@@ -146,3 +155,117 @@ def test_the_wheel_runs_every_command_from_outside_the_checkout(tmp_path):
     m = json.loads((work / "d" / "metrics.json").read_text())
     assert r.returncode == (0 if m["drive.reached_end"] else 1), r.stderr[-2000:]  # 1: a 1-cycle VNC may fail
     assert run("--version").stdout.startswith("wmr ")
+
+
+EXAMPLE_SWEEP = """
+[sweep]
+name = "mine"
+controllers = ["lqr", "my_controllers:make_smc"]
+experiments = ["eq28", "decaying_sine"]
+seeds = [0]
+train_cycles = 4
+posture = "my_controllers:make_stanley"
+
+[controllers."my_controllers:make_smc"]
+rate = 6.0
+
+[[axis]]
+field = "model.mass_scale"
+values = [0.8, 1.2]
+"""
+
+API_CHECK = """
+import json, sys
+import wmr_sim as wmr
+assert "/elsewhere/" not in wmr.__file__, wmr.__file__   # the wheel's, not the folder named wmr_sim beside us
+ep, row = wmr.velocity("my_controllers:make_smc")
+_, _, drow = wmr.drive("my_controllers:make_smc", "my_controllers:make_stanley", path="decaying_sine")
+ep28, lrow = wmr.velocity("lqr")
+print(json.dumps({"velocity": row, "drive": drow, "lqr": lrow}))
+"""
+
+
+@pytest.mark.slow
+def test_the_example_controllers_run_through_every_command_from_the_wheel(tmp_path, installed):
+    """examples/my_controllers.py, outside the checkout and the packages, beside a package of the user's named
+    `controllers` and a folder named `wmr_sim`: velocity-test, drive, compare --quick --controllers, a 2-worker
+    sweep that resumes; the CLI's numbers equal the API's to the last digit."""
+    import csv
+
+    py, wmr, env, _ = installed
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    shutil.copy(REPO / "examples" / "my_controllers.py", work)
+    (work / "controllers").mkdir()  # the user's own package of that name
+    (work / "controllers" / "__init__.py").write_text("MINE = True\n")
+    (work / "wmr_sim").mkdir()  # and a folder (of outputs, say) named like ours
+    (work / "sweep.toml").write_text(EXAMPLE_SWEEP)
+
+    def run(*args, rc=0):
+        r = subprocess.run([wmr, *args], cwd=work, env=env, capture_output=True, text=True, timeout=900)
+        assert r.returncode == rc, (args, r.stderr[-3000:])
+        return r
+
+    run("velocity-test", "--loop", "my_controllers:make_smc", "--out", "v", "--quiet", "--no-rerun")
+    run(
+        "drive",
+        "--loop",
+        "my_controllers:make_smc",
+        "--posture",
+        "my_controllers:make_stanley",
+        "--path",
+        "decaying_sine",
+        "--out",
+        "d",
+        "--quiet",
+        "--no-rerun",
+    )
+    names = "dhp,lqr,my_controllers:make_smc,kanayama,my_controllers:make_stanley"
+    run(
+        "compare",
+        "--quick",
+        "--controllers",
+        names,
+        "--sac-steps",
+        "0",
+        "--ppo-steps",
+        "0",
+        "--sac-path-steps",
+        "0",
+        "--out",
+        "c",
+        "--quiet",
+        "--no-rerun",
+    )
+    run("sweep", "--config", "sweep.toml", "--workers", "2", "--out", "s", "--quiet")
+    first = (work / "s" / "results.csv").read_text()
+    cells = sorted((work / "s" / "cells").glob("*.json"))
+    assert len(cells) == 8
+    for c in cells[:3]:  # as if interrupted: these cells were not finished
+        c.unlink()
+    run("sweep", "--resume", "s", "--workers", "2", "--quiet")
+    rows = list(csv.DictReader(open(work / "s" / "results.csv")))
+    assert {r["status"] for r in rows} == {"ok"}, [r["error"] for r in rows]
+    assert {r["controller"] for r in rows} == {"lqr", "my_controllers:make_smc"}
+    strip = [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(first.splitlines())]
+    assert strip == [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # the resumed cells, identical
+
+    api = json.loads(
+        subprocess.run(
+            [str(py), "-c", API_CHECK], cwd=work, env=env, capture_output=True, text=True, check=True, timeout=600
+        ).stdout
+    )
+    vt = json.loads((work / "v" / "metrics.json").read_text())
+    assert (
+        vt["velocity_test.rms_v"] == api["velocity"]["rms_v"] and vt["velocity_test.rms_w"] == api["velocity"]["rms_w"]
+    )
+    dr = json.loads((work / "d" / "metrics.json").read_text())
+    assert dr["drive.rms_cross_track_m"] == api["drive"]["rms_cross_track_m"]
+    table = {(r["experiment"], r["controller"]): r for r in csv.DictReader(open(work / "c" / "table.csv"))}
+    for ctrl, key in (("my_controllers:make_smc", "velocity"), ("lqr", "lqr")):
+        row = table[("eq28", ctrl)]
+        for k, v in api[key].items():  # every metric, every digit
+            assert float(row[k]) == v or (math.isnan(v) and row[k] == "nan"), (ctrl, k, row[k], v)
+    drive_row = table[("decaying_sine", "my_controllers:make_stanley+my_controllers:make_smc")]
+    assert float(drive_row["rms_cross_track_m"]) == api["drive"]["rms_cross_track_m"]
+    assert ("eq28", "dhp") in table and ("decaying_sine", "kanayama+my_controllers:make_smc") in table

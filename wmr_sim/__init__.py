@@ -1,6 +1,17 @@
-"""wmr_sim: the MuJoCo plant, experiments, run directories and the `wmr` command.
+"""wmr_sim: the MuJoCo plant, experiments, run directories and the `wmr` command — and a small public API
+(`__all__`) for running your own controllers beside the built-ins:
 
-Kept light: importing it does not import MuJoCo (controllers import `wmr_sim.params`).
+- controllers: `register`, `make_controller`, `controller_names`, `ControllerContext` (what a factory receives),
+  the protocols `VelocityLoop`, `PostureController` and the drive's `DriveContext` (`wmr_sim.registry`,
+  `wmr_sim.controllers.protocols`);
+- episodes: `make_plant`, `velocity` (one velocity episode and its table row), `drive` (one drive, its path and
+  row) (`wmr_sim.api`); scoring episodes you ran yourself: `velocity_row` (runs and scores), `drive_row`,
+  `evaluate` (a recorded Gymnasium rollout);
+- recording: `record` (episodes into a Rerun .rrd file);
+- settings: `Settings`, `build_settings` (a dict of tables, as a settings file holds), `ConfigError`.
+
+Kept light: importing it does not import MuJoCo (controllers import `wmr_sim.params`); each name is imported
+when first used.
 """
 
 import os as _os
@@ -35,3 +46,39 @@ def _register_gym_envs() -> None:
 
 
 _register_gym_envs()
+
+
+_API = {
+    "register": "wmr_sim.registry",
+    "ControllerContext": "wmr_sim.registry",
+    "make_controller": "wmr_sim.api",
+    "VelocityLoop": "wmr_sim.controllers.protocols",
+    "PostureController": "wmr_sim.controllers.protocols",
+    "DriveContext": "wmr_sim.controllers.protocols",
+    "make_plant": "wmr_sim.api",
+    "velocity": "wmr_sim.api",
+    "drive": "wmr_sim.api",
+    "record": "wmr_sim.api",
+    "velocity_row": "wmr_sim.compare",
+    "drive_row": "wmr_sim.compare",
+    "evaluate": "wmr_sim.evaluate",
+    "Settings": "wmr_sim.settings",
+    "ConfigError": "wmr_sim.settings",
+}
+_RENAMED = {"controller_names": ("wmr_sim.registry", "names"), "build_settings": ("wmr_sim.settings", "build")}
+__all__ = sorted([*_API, *_RENAMED])
+
+
+def __getattr__(name: str):
+    import importlib
+
+    if name in _API:
+        return getattr(importlib.import_module(_API[name]), name)
+    if name in _RENAMED:
+        mod, attr = _RENAMED[name]
+        return getattr(importlib.import_module(mod), attr)
+    raise AttributeError(f"module 'wmr_sim' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])

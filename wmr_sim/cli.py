@@ -269,6 +269,12 @@ def _cmd_sweep(args) -> int:
         f"sweep {spec.name}: {m['sweep.cells']} cells ({m['sweep.failed_cells']} failed) in "
         f"{m['timing.sweep_wall_s']:.0f} s → {out}/report.md"
     )
+    if m.get("sweep.error_cells"):
+        raise _Fail(
+            EXIT_FAILED,
+            f"{m['sweep.error_cells']} cell(s) failed with an exception of their controller (tracebacks in "
+            f"{out}/errors.log); the other cells are in {out}/results.parquet",
+        )
     return 0
 
 
@@ -317,6 +323,11 @@ def _loop_and_checkpoint(args, default_posture_needs: bool = False):
         registry.entry(loop, "velocity")
     except Exception as exc:
         raise _Fail(EXIT_BAD_INPUT, f"--loop: {exc}") from None
+    if getattr(args, "posture", None):
+        try:
+            registry.entry(args.posture, "posture")
+        except Exception as exc:
+            raise _Fail(EXIT_BAD_INPUT, f"--posture: {exc}") from None
     if args.checkpoint:
         ckpt, settings = _from_checkpoint(args)
     else:

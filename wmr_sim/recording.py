@@ -110,13 +110,19 @@ class Recording:
     """One Rerun recording for a command; add episodes, then `close()` (or use as a context manager)."""
 
     def __init__(
-        self, run_dir: str | Path, sink: RerunSink = RerunSink(), *, name: str = "wmr", keep_serving: bool = True
+        self,
+        run_dir: str | Path,
+        sink: RerunSink = RerunSink(),
+        *,
+        name: str = "wmr",
+        keep_serving: bool = True,
+        file_name: str = RECORDING_FILE,
     ) -> None:
         self.sink = sink
         self.keep_serving = keep_serving
         """With the "serve" sink, `close()` keeps the server up until Ctrl-C so a remote viewer can read it all."""
-        self.path = Path(run_dir) / RECORDING_FILE
-        self._tmp = self.path.with_name(f".{RECORDING_FILE}.tmp")
+        self.path = Path(run_dir) / file_name
+        self._tmp = self.path.with_name(f".{file_name}.tmp")
         self._tabs: list = []
         self._cameras: set[str] = set()
         self._loop_panels: set[str] = set()

@@ -92,6 +92,10 @@ def tune_classic(settings_dict: dict, kind: str, tuning: str = "grid") -> dict:
     return {"kp": gains.kp, "ki": gains.ki, "score": min(s for _, s in tried)}
 
 
+class PretrainFailed(RuntimeError):
+    """The training a cell copies its weights from diverged (recorded in the cell; not a controller's bug)."""
+
+
 def run_cell(task: dict) -> dict:
     """One cell: build the plant and controller from the settings, run the experiment, return the metrics.
 
@@ -103,9 +107,14 @@ def run_cell(task: dict) -> dict:
     try:
         row.update(_run_cell(task))
     except Exception as exc:  # an unstable plant, a divergence, a bad checkpoint, a controller's exception: recorded
-        import traceback
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
+        from wmr_sim.controllers.vnc import DivergenceError
+        from wmr_sim.episodes import PlantFault
 
-        row.update(status="failed", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
+        if not isinstance(exc, PlantFault | DivergenceError | PretrainFailed | runs.CheckpointError):
+            import traceback  # a controller's (or the testbed's) own exception: the sweep says so at the end
+
+            row["traceback"] = traceback.format_exc()
     row["wall_s"] = time.perf_counter() - t0
     return row
 
@@ -119,7 +128,7 @@ def _run_cell(task: dict) -> dict:
 
     if task.get("pretrain_error"):
         who = "DHP" if training_of(task["controller"]) == "dhp" else task["controller"].upper()
-        raise RuntimeError(f"{who} pretraining for this seed failed: {task['pretrain_error']}")
+        raise PretrainFailed(f"{who} pretraining for this seed failed: {task['pretrain_error']}")
     settings = build(task["settings"])
     ctrl, exp = task["controller"], task["experiment"]
     options = task.get("options", {})
@@ -284,6 +293,12 @@ def run_sweep(
         t_cells = time.perf_counter()
         for i, row in ex.map_unordered(run_cell, tasks):
             runs.write_json(out / "cells" / f"{keys[i]}.json", row)
+            if row.get("traceback"):
+                c = todo_keys[keys[i]]
+                with open(out / "errors.log", "a", encoding="utf-8") as fh:
+                    fh.write(
+                        f"--- cell {keys[i]}: {c.controller} / {c.experiment} / seed {c.seed}\n{row['traceback']}\n"
+                    )
             done += 1
             if progress and (done == len(tasks) or done % max(1, len(tasks) // 20) == 0):
                 el = time.perf_counter() - t_cells
@@ -298,6 +313,7 @@ def run_sweep(
     summary = write_outputs(spec, out, rows)
     summary["timing.sweep_wall_s"] = time.perf_counter() - t0
     summary["sweep.workers"], summary["sweep.backend"] = workers, backend
+    summary["sweep.error_cells"] = sum(1 for r in rows if r.get("raised"))
     runs.write_json(out / "metrics.json", summary)
     log("sweep", f"done in {summary['timing.sweep_wall_s']:.0f} s → {out}/report.md", progress)
     return summary
@@ -388,6 +404,7 @@ def collect(spec: SweepSpec, out: Path, cells_: list[Cell] | None = None) -> lis
             "key": c.key,
             **{k: res.get(k, float("nan")) for k in METRICS},
             "status": res.get("status", "failed"),
+            "raised": bool(res.get("traceback")),
             "error": res.get("error", ""),
             "wall_s": res.get("wall_s", float("nan")),
             **_flat_settings(c.settings),

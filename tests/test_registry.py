@@ -1,0 +1,239 @@
+"""The controller registry (wmr_sim.registry): built-ins satisfy the protocols and are made as before, names from
+outside the repo resolve (module:factory, file.py:factory, a distribution's entry point), bad names are refused,
+options reach the factory, and the identity a sweep keys cells on changes with options and versions."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+import numpy as np
+import pytest
+from wmr_sim.controllers.protocols import DriveContext, PostureController, VelocityLoop
+
+import wmr_sim
+from wmr_sim import commands as cmd
+from wmr_sim import registry
+from wmr_sim.episodes import run_velocity_episode
+from wmr_sim.nominal_plant import NominalPlant
+from wmr_sim.settings import ConfigError, build
+
+SMC = """
+class Loop:
+    def __init__(self, ctx):
+        self.gain = float(ctx.options.get("gain", 1.0))
+        self.limit = ctx.torque_limit
+        self.mass = ctx.model_params.m
+    def reset(self):
+        self.n = 0
+    def act(self, R, R_d):
+        self.n += 1
+        return self.gain * (R_d[0] - R[0]), self.gain * (R_d[0] - R[0])
+    def signals(self):
+        return {"n": float(self.n)}
+
+def make(ctx):
+    return Loop(ctx)
+
+make.version = "{version}"
+
+class Post:
+    def __init__(self, ctx):
+        self.path = ctx.path
+        self.seen = []
+    def reset(self, pose):
+        pass
+    def command(self, pose, planned, context):
+        self.seen.append((context.step, tuple(context.target)))
+        return 0.3, 0.0
+
+def make_post(ctx):
+    return Post(ctx)
+
+def make_nothing(ctx):
+    return object()
+"""
+
+
+@pytest.fixture
+def user_dir(tmp_path, monkeypatch):
+    """A folder of a user's: their controllers in mine.py, beside folders named like the project's packages."""
+    (tmp_path / "mine.py").write_text(SMC.replace("{version}", "1"))
+    for pkg in ("controllers", "wmr_sim"):  # these must not shadow the project's packages
+        (tmp_path / pkg).mkdir()
+        (tmp_path / pkg / "__init__.py").write_text("raise ImportError('the user folder shadowed the project')\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
+    for key in list(registry._RESOLVED):
+        registry._RESOLVED.pop(key)
+    sys.modules.pop("mine", None)
+    yield tmp_path
+    sys.modules.pop("mine", None)
+    registry._RESOLVED.clear()
+
+
+def _ctx(**kw):
+    return registry.ControllerContext(settings=build({"train": {"plant": "nominal"}}), **kw)
+
+
+def test_every_builtin_satisfies_its_protocol():
+    from wmr_sim.experiments import make_vnc
+
+    s = build({"train": {"plant": "nominal"}})
+    for name in registry.names("velocity"):
+        if name in ("sac", "ppo"):  # they need a trained actor (tests/test_rl_baseline.py)
+            continue
+        e = registry.entry(name)
+        trained = None
+        if e.training is not None:
+            trained = make_vnc(dataclasses.replace(s, vnc=registry.learner_vnc(s.vnc, e.training)))
+        gains = {"pi": {"kp": 20.0, "ki": 200.0}, "computed_torque": {"kp": 20.0, "ki": 0.0}}
+        loop = registry.make(name, registry.ControllerContext(settings=s, trained=trained, gains=gains))
+        assert isinstance(loop, VelocityLoop), name
+    from wmr_sim.controllers.inverse_model import InverseVelocityModel
+
+    inverse = InverseVelocityModel(s.inverse, dt=s.plant.dt, rng=np.random.default_rng(0))
+    for name in registry.names("posture"):
+        post = registry.make(name, registry.ControllerContext(settings=s, inverse=inverse))
+        assert isinstance(post, PostureController), name
+
+
+def test_a_registry_made_builtin_drives_exactly_as_its_constructor():
+    """The registry adds nothing to a built-in: the same torques, bit for bit, as the loop built directly."""
+    from wmr_sim.classic import model_based_loop
+
+    s = build({"train": {"plant": "nominal"}})
+    commands = cmd.velocity_test()[:200]
+    direct = run_velocity_episode(NominalPlant(), model_based_loop(s, "mpc"), commands).torque
+    made = run_velocity_episode(NominalPlant(), registry.make("mpc", _ctx()), commands).torque
+    assert np.array_equal(direct, made)
+
+
+def test_unknown_names_are_refused_with_the_known_ones():
+    with pytest.raises(ConfigError, match="unknown posture controller 'stanley'.*kanayama"):
+        registry.entry("stanley", "posture")
+    with pytest.raises(ConfigError, match="'kanayama' is a posture controller, not a velocity loop"):
+        registry.entry("kanayama", "velocity")
+    with pytest.raises(ConfigError, match="drive.posture.*'stanley'"):  # never the fuzzy controller instead
+        build({"drive": {"posture": "stanley"}})
+    with pytest.raises(ConfigError, match="cannot import 'no_such_module_xyz'"):
+        registry.entry("no_such_module_xyz:make")
+
+
+def test_an_entry_point_resolves_from_the_current_folder_without_shadowing_the_project(user_dir):
+    e = registry.entry("mine:make")
+    assert e.source == "mine:make" and e.version == "1"
+    loop = registry.make("mine:make", _ctx(options={"gain": 3.0}), kind="velocity")
+    assert loop.gain == 3.0 and loop.limit == 40.0
+    assert sys.path[-1] == str(user_dir)  # appended: the project's packages come first
+    import wmr_sim.controllers.vnc  # noqa: F401  (still the project's, not the user's folder)
+
+    assert "shadowed" not in repr(sys.modules["wmr_sim.controllers"])
+    file_loop = registry.make(f"{user_dir / 'mine.py'}:make", _ctx(), kind="velocity")
+    assert type(file_loop).__name__ == "Loop"
+    with pytest.raises(registry.ControllerError, match="without reset, act"):
+        registry.make("mine:make_nothing", _ctx(), kind="velocity")
+    with pytest.raises(ConfigError, match="has no 'missing'"):
+        registry.entry("mine:missing")
+
+
+def test_a_distribution_entry_point_resolves_by_its_name(tmp_path, monkeypatch):
+    pkg = tmp_path / "site"
+    (pkg / "wmr_fake_loops").mkdir(parents=True)
+    (pkg / "wmr_fake_loops" / "__init__.py").write_text(SMC.replace("{version}", "7"))
+    info = pkg / "wmr_fake_loops-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: wmr-fake-loops\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[wmr_sim.controllers]\nfake_loop = wmr_fake_loops:make\n")
+    monkeypatch.syspath_prepend(str(pkg))
+    registry._RESOLVED.pop("fake_loop", None)
+    e = registry.entry("fake_loop", "velocity")
+    assert e.source == "wmr-fake-loops: wmr_fake_loops:make" and e.version == "7"
+    assert isinstance(registry.make("fake_loop", _ctx()), VelocityLoop)
+    registry._RESOLVED.pop("fake_loop", None)
+
+
+def test_options_reach_a_builtin_and_unknown_options_are_refused():
+    s = build({"controllers": {"kanayama": {"kx": 3.0}}})
+    assert registry.make("kanayama", registry.ControllerContext(settings=s)).kx == 3.0
+    with pytest.raises(ConfigError, match=r"\[controllers.kanayama\]: unknown option\(s\) \['kz'\]"):
+        registry.make("kanayama", registry.ControllerContext(settings=build({"controllers": {"kanayama": {"kz": 1}}})))
+    with pytest.raises(ConfigError, match="lqr takes no options"):
+        registry.make("lqr", _ctx(options={"q": 1}))
+    with pytest.raises(ConfigError, match=r"\[controllers\] must hold one table per controller"):
+        build({"controllers": {"kanayama": 3}})
+
+
+def test_register_adds_a_name_and_refuses_a_builtin():
+    registry.register("test_zero_loop", lambda ctx: _Zero(), kind="velocity", replace=True)
+    assert "test_zero_loop" in registry.names("velocity")
+    assert isinstance(wmr_sim.make_controller("test_zero_loop"), _Zero)
+    with pytest.raises(ConfigError, match="already registered"):
+        registry.register("lqr", lambda ctx: _Zero())
+
+
+class _Zero:
+    def reset(self):
+        pass
+
+    def act(self, R, R_d):
+        return 0.0, 0.0
+
+
+def test_identity_changes_with_options_and_version(user_dir):
+    a = registry.identity("mine:make", {"gain": 1.0})
+    assert a != registry.identity("mine:make", {"gain": 2.0})
+    (user_dir / "mine.py").write_text(SMC.replace("{version}", "2"))
+    sys.modules.pop("mine", None)
+    registry._RESOLVED.pop("mine:make", None)
+    assert registry.identity("mine:make", {"gain": 1.0})["version"] == "2"
+
+
+def test_a_builtin_cells_key_is_what_it_was(tmp_path):
+    """Built-ins add nothing to a sweep cell's key (an existing sweep resumes without rerunning)."""
+    from wmr_sim import sweep_spec
+
+    spec = sweep_spec.parse_sweep('[sweep]\ncontrollers = ["lqr"]\nexperiments = ["eq28"]\ntrain_cycles = 4\n')
+    (cell,) = sweep_spec.cells(spec)
+    assert cell.key == sweep_spec._key({"settings": cell.settings, "controller": "lqr", "experiment": "eq28"})
+
+
+def test_a_posture_controller_gets_the_planners_context(user_dir):
+    from wmr_sim.experiments import run_drive
+
+    s = build({"train": {"plant": "nominal"}, "drive": {"time_limit_factor": 1.0}})
+    post = registry.make("mine:make_post", _ctx(path=np.zeros((2, 2))), kind="posture")
+    ep, path = run_drive(s, _Zero(), None, path_name="cosine", posture=post, plant=NominalPlant())
+    assert len(post.seen) == len(ep.target) > 0
+    assert [n for n, _ in post.seen] == list(range(len(post.seen)))
+    assert np.array_equal(np.array([t for _, t in post.seen]), ep.target)  # the planner's target, every step
+    ctx = DriveContext(path, path, dt=0.02, v_ref=0.5, time_limit_s=10.0)
+    assert ctx.smoothed.shape == path.shape
+
+
+def test_a_loops_signals_are_recorded():
+    from wmr_sim.episodes import Detail
+
+    class Sig(_Zero):
+        k = 0
+
+        def act(self, R, R_d):
+            self.k += 1
+            return 0.0, 0.0
+
+        def signals(self):
+            return {"k": float(self.k)}
+
+    ep = run_velocity_episode(NominalPlant(), Sig(), cmd.velocity_test()[:5], detail=True)
+    assert np.array_equal(ep.detail["signals"]["k"], [1.0, 2.0, 3.0, 4.0, 5.0])
+    assert Detail  # the class that records them
+
+
+def test_the_public_api_is_lazy_and_listed():
+    import subprocess
+
+    code = "import sys, wmr_sim; print(len(wmr_sim.__all__), 'mujoco' in sys.modules, 'velocity' in dir(wmr_sim))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out[1:] == ["False", "True"] and int(out[0]) >= 15
+    for name in wmr_sim.__all__:
+        assert getattr(wmr_sim, name) is not None

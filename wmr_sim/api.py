@@ -1,0 +1,130 @@
+"""The testbed from Python: run a velocity episode or a drive with any controller, score it with the rows
+`wmr compare` writes, and record it for Rerun. The `wmr` commands are built on the same functions, so a result
+from here equals the command's to the last digit (tests/test_example.py checks it).
+
+    import wmr_sim as wmr
+
+    ep, row = wmr.velocity("my_pkg.loops:make_smc")                      # eq. (28) on MuJoCo
+    ep, row = wmr.drive("lqr", "kanayama", path="decaying_sine")          # eq. (30)
+    wmr.record("runs/mine.rrd", velocity={"smc": ep})                     # open with `wmr view runs/mine.rrd`
+
+Controllers are names of `wmr_sim.registry` (built-in, registered, entry points) or objects with the protocol's
+methods (`wmr_sim.controllers.protocols`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from wmr_sim.settings import Settings, build
+
+
+def _settings(settings) -> Settings:
+    if settings is None:
+        return Settings()
+    if isinstance(settings, Settings):
+        return settings
+    return build(settings)  # a dict of tables, as a settings file holds
+
+
+def make_plant(settings: Settings | dict | None = None):
+    """The plant a run drives (`wmr_sim.plant.Plant`, MuJoCo; ``train.plant = "nominal"``: the nominal model)."""
+    from wmr_sim.experiments import make_plant as _make
+
+    return _make(_settings(settings))
+
+
+def make_controller(
+    name: str, *, settings: Settings | dict | None = None, checkpoint=None, kind: str | None = None, **context
+):
+    """A controller by name (`wmr_sim.registry.make`) with the context of `settings` and a training run
+    `checkpoint` (the VNC's and the PNC's weights); more context fields (``path``, ``smoothed``, ...) as keywords."""
+    from wmr_sim import registry
+
+    ctx = registry.ControllerContext(settings=_settings(settings), trained=checkpoint, **context)
+    return registry.make(name, ctx, kind=kind)
+
+
+def velocity(
+    loop, pattern="eq28", *, settings: Settings | dict | None = None, checkpoint=None, plant=None, detail: bool = False
+):
+    """One velocity episode of `loop` (a name or a `VelocityLoop`) on `pattern` ("eq28", "eq27" or an (N, 2)
+    command array): (`wmr_sim.episodes.VelocityEpisode`, its row as `wmr compare` writes it). Raises the plant's
+    `PlantFault` and the loop's exceptions (a table records them as a failed row instead)."""
+    from wmr_sim.episodes import run_velocity_episode
+    from wmr_sim.evaluate import velocity_episode_row
+    from wmr_sim.experiments import pattern_commands
+
+    s = _settings(settings)
+    ctl = make_controller(loop, settings=s, checkpoint=checkpoint, kind="velocity") if isinstance(loop, str) else loop
+    plant = plant if plant is not None else make_plant(s)
+    ep = run_velocity_episode(plant, ctl, pattern_commands(pattern), feedback=s.train.feedback, detail=detail)
+    return ep, velocity_episode_row(ep, s.constraints)
+
+
+def drive(
+    loop,
+    posture,
+    *,
+    path: str | None = None,
+    arc_gamma: float | None = None,
+    settings: Settings | dict | None = None,
+    checkpoint=None,
+    plant=None,
+    detail: bool = False,
+):
+    """One autonomous drive of `posture` (a name or a `PostureController`) in front of `loop` along `path` (a
+    built-in path or a CSV file; default ``drive.path``) with arc-line radius `arc_gamma` (default
+    ``planner.arc_gamma``): (`wmr_sim.episodes.DriveEpisode`, the reference path, its row as `wmr compare` writes
+    it). A drive that fails (time limit, tip-over) returns with ``episode.failure`` set."""
+    from wmr_sim.compare import drive_row
+    from wmr_sim.experiments import run_drive
+
+    s = _settings(settings)
+    ctl = make_controller(loop, settings=s, checkpoint=checkpoint, kind="velocity") if isinstance(loop, str) else loop
+    inverse = None
+    if posture == "pnc" and checkpoint is not None:
+        from wmr_sim.experiments import load_inverse_model
+
+        inverse = load_inverse_model(checkpoint, s)
+    ep, ref = run_drive(
+        s,
+        ctl,
+        inverse,
+        path_name=path,
+        posture=posture,
+        arc_gamma=arc_gamma,
+        plant=plant,
+        detail=detail,
+        trained=checkpoint,
+    )
+    return ep, ref, drive_row(ep, ref, s.constraints)
+
+
+def record(
+    file: str | Path,
+    *,
+    velocity: dict | None = None,
+    drives: dict | None = None,
+    settings: Settings | dict | None = None,
+) -> Path:
+    """Write episodes into a Rerun recording `file` (.rrd): `velocity` {name: VelocityEpisode}, `drives`
+    {name: (DriveEpisode, reference path)}; each becomes a tab (episodes run with ``detail=True`` also show the
+    robot's bodies and the loop's ``signals()``). Returns the file."""
+    from wmr_sim.experiments import record_drive
+    from wmr_sim.recording import Recording, RerunSink
+
+    s = _settings(settings)
+    file = Path(file)
+    if file.suffix != ".rrd":
+        raise ValueError(f"record: the file must end in .rrd, got {str(file)!r}")
+    file.parent.mkdir(parents=True, exist_ok=True)
+    plant = make_plant(s)
+    with Recording(file.parent, RerunSink(), name=file.stem, file_name=file.name) as rec:
+        for name, ep in (velocity or {}).items():
+            rec.velocity_episode(ep, name, dt=s.plant.dt, model=getattr(plant, "model", None))
+        for name, (ep, ref) in (drives or {}).items():
+            record_drive(rec, ep, np.asarray(ref), s, name, plant)
+    return file
