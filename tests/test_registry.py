@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -28,7 +29,8 @@ class Loop:
         self.n = 0
     def act(self, R, R_d):
         self.n += 1
-        return self.gain * (R_d[0] - R[0]), self.gain * (R_d[0] - R[0])
+        u = self.gain * self.mass * (R_d[0] - R[0])
+        return u, u
     def signals(self):
         return {"n": float(self.n)}
 
@@ -237,3 +239,56 @@ def test_the_public_api_is_lazy_and_listed():
     assert out[1:] == ["False", "True"] and int(out[0]) >= 15
     for name in wmr_sim.__all__:
         assert getattr(wmr_sim, name) is not None
+
+
+def test_a_sweep_runs_an_outside_loop_on_each_cells_model_and_keys_it_by_identity(user_dir):
+    """A sweep names `mine:make`: its factory sees each cell's perturbed [model]; options and version are in the
+    cell key (a retuned loop reruns, an unchanged one is reused)."""
+    from wmr_sim import sweep, sweep_spec
+
+    text = textwrap.dedent(
+        """
+        [sweep]
+        controllers = ["mine:make", "lqr"]
+        experiments = ["eq28"]
+        train_cycles = 4
+        [base.train]
+        plant = "nominal"
+        [controllers."mine:make"]
+        gain = 0.05
+        [[axis]]
+        field = "model.mass_scale"
+        values = [0.5, 1.0]
+        """
+    )
+    spec = sweep_spec.parse_sweep(text)
+    summary = sweep.run_sweep(spec, user_dir / "s", workers=1, progress=False)
+    assert summary["sweep.failed_cells"] == 0 and summary["sweep.error_cells"] == 0
+    rows = {(r["controller"], r["value"]): r for r in sweep.collect(spec, user_dir / "s")}
+    mine = [rows[("mine:make", v)]["rms_v"] for v in (0.5, 1.0)]
+    assert mine[0] != mine[1]  # the loop's torques scale with the cell's model mass
+    from wmr_sim import api
+
+    s = build(
+        {"train": {"plant": "nominal"}, "model": {"mass_scale": 0.5}, "controllers": {"mine:make": {"gain": 0.05}}}
+    )
+    assert api.velocity("mine:make", settings=s)[1]["rms_v"] == mine[0]  # the API's number, every digit
+    keys = {c.key for c in sweep_spec.cells(spec) if c.controller == "mine:make"}
+    retuned = sweep_spec.parse_sweep(text.replace("gain = 0.05", "gain = 0.06"))
+    assert not keys & {c.key for c in sweep_spec.cells(retuned) if c.controller == "mine:make"}
+    lqr = {c.key for c in sweep_spec.cells(spec) if c.controller == "lqr"}
+    assert lqr == {c.key for c in sweep_spec.cells(retuned) if c.controller == "lqr"}  # the others are reused
+
+
+def test_a_sweep_records_a_raising_controller_and_goes_on(user_dir):
+    from wmr_sim import sweep, sweep_spec
+
+    (user_dir / "bad.py").write_text("def make(ctx):\n    raise RuntimeError('my bug')\n")
+    text = '[sweep]\ncontrollers = ["bad:make", "lqr"]\nexperiments = ["eq28"]\ntrain_cycles = 4\n'
+    text += '[base.train]\nplant = "nominal"\n'
+    with pytest.raises(ConfigError, match="'bad' has no 'nothing'"):  # refused before any cell runs
+        sweep_spec.parse_sweep(text.replace('"bad:make"', '"bad:nothing"'))
+    summary = sweep.run_sweep(sweep_spec.parse_sweep(text), user_dir / "s", workers=1, progress=False)
+    assert summary["sweep.error_cells"] == 1 and summary["sweep.failed_cells"] == 1
+    log = (user_dir / "s" / "errors.log").read_text()
+    assert "RuntimeError: my bug" in log and "Traceback" in log

@@ -59,3 +59,21 @@ def test_rl_setups_refuse_bad_values():
         PPOSetup(n_steps=1)
     with pytest.raises(ValueError, match="PPOSetup.gamma"):
         PPOSetup(gamma=0.0)
+
+
+def test_a_saved_actor_runs_through_the_registry_as_the_trained_model_does(tmp_path):
+    """`[controllers.sac] actor = FILE`: the registry's SAC acts exactly as the model that was trained."""
+    from wmr_sim import registry
+    from wmr_sim.rl_baseline import TUNED, train
+
+    setup = TUNED.small_budget(200)
+    model = train(200, setup=setup, seed=0, eval_every=200)
+    path = tmp_path / "actor.npz"
+    save_actor(model, path, setup=setup)
+    loop = registry.make("sac", registry.ControllerContext(options={"actor": str(path), "setup": "tuned"}))
+    commands = velocity_test()[:60]
+    a = run_velocity_episode(Plant(), RLVelocityLoop(model, setup=setup), commands).torque
+    b = run_velocity_episode(Plant(), loop, commands).torque
+    assert np.array_equal(a, b)
+    with pytest.raises(Exception, match="give its actor"):
+        registry.make("sac", registry.ControllerContext())

@@ -115,6 +115,7 @@ def _rl_job(job: tuple) -> dict:
     here). `job`: (algo, seed, steps, setup name, plant config, eval every, feedback, actor file, progress)."""
     import torch
 
+    from wmr_sim import registry
     from wmr_sim import rl_baseline as rl
     from wmr_sim.plant import Plant
 
@@ -129,8 +130,10 @@ def _rl_job(job: tuple) -> dict:
     model = rl.train(steps, setup=setup, seed=seed, plant_config=plant_cfg, eval_every=eval_every, progress=tell)
     rl.save_actor(model, actor, setup=setup)
     plant = Plant(plant_cfg)
+    # the saved actor through the registry, as any run names it ([controllers.sac] actor = ...)
+    ctx = registry.ControllerContext(settings=Settings(plant=plant_cfg), options={"actor": actor, "setup": setup_name})
     rows = {
-        exp: velocity_row(plant, rl.RLVelocityLoop(model, setup=setup), pattern(), feedback)
+        exp: velocity_row(plant, registry.make(algo, ctx, kind="velocity"), pattern(), feedback)
         for exp, pattern in VELOCITY_EXPERIMENTS.items()
     }
     return {"seed": seed, "rows": rows, "history": model.wmr_history, "wall_s": model.wmr_train_wall_s}

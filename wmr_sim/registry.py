@@ -449,18 +449,33 @@ _builtin("mpc_preview", "velocity", "constrained MPC that knows the coming comma
 
 
 def _rl(ctx: ControllerContext, algo: str):
+    """A trained SAC or PPO actor (`wmr_sim.rl_baseline.save_actor`'s file: ``actor``) as a velocity loop; its setup
+    (``setup``: "tuned", the default, or "defaults") gives the network's size, the file its action scale and
+    observation."""
     opts = _kwargs(ctx, ("actor", "setup"))
     if "actor" not in opts:
         raise ConfigError(
             f"{algo} is trained by `wmr compare` (compare.{algo}_steps); to run a trained one give its actor: "
             f'[controllers.{ctx.name}] actor = "RUN_DIR/{algo}/actor_seed0.npz"'
         )
+    import numpy as np
+
     from wmr_sim import rl_baseline as rl
 
-    setup = rl.ALGOS[algo][1][opts.get("setup", "tuned")]
+    setups = rl.ALGOS[algo][1]
+    name = opts.get("setup", "tuned")
+    if name not in setups:
+        raise ConfigError(f"[controllers.{ctx.name}] setup must be one of {list(setups)}, got {name!r}")
+    actor = Path(opts["actor"])
+    if not actor.is_file():
+        raise ConfigError(f"[controllers.{ctx.name}] actor: no such file {str(actor)!r}")
+    with np.load(actor, allow_pickle=False) as npz:
+        observe_error = bool(npz["observe_error"])
+        scale = float(npz["action_scale"])
+    setup = dataclasses.replace(setups[name], observe_error=observe_error, action_scale=scale)
     model = rl.make_model(algo, setup.env(ctx.settings.plant), seed=ctx.seed, **setup.kwargs())
-    scale = rl.load_actor(model, opts["actor"])
-    return rl.RLVelocityLoop(model, setup=setup, action_scale=scale)
+    rl.load_actor(model, actor)
+    return rl.RLVelocityLoop(model, setup=setup)
 
 
 _builtin("sac", "velocity", "stable-baselines3 SAC on WMR-Velocity-v0 (trained by wmr compare)")(
