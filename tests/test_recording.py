@@ -305,3 +305,37 @@ def test_camera_options_are_checked_before_any_work(mujoco_run, tmp_path, capsys
         err = capsys.readouterr().err
         assert needle in err and "Traceback" not in err, (args, err)
         assert not out.exists()
+
+
+LOOP_WITH_SIGNALS = """
+class Loop:
+    def reset(self):
+        self.n = 0
+    def act(self, R, R_d):
+        self.n += 1
+        e = 30.0 * (R_d[0] - R[0])
+        return e, e
+    def signals(self):
+        return {"steps": float(self.n), "half": self.n / 2.0}
+
+def make(ctx):
+    return Loop()
+"""
+
+
+def test_an_outside_loop_has_its_signals_video_and_camera_in_the_recording(tmp_path):
+    """--video and --rerun-camera for any loop, and its signals() as panels of the recording."""
+    (tmp_path / "sig.py").write_text(LOOP_WITH_SIGNALS)
+    video, out = tmp_path / "vt.mp4", tmp_path / "vt"
+    loop = f"{tmp_path / 'sig.py'}:make"
+    rc = main(
+        ["velocity-test", "--loop", loop, "--out", str(out), "--quiet", "--video", str(video), "--rerun-camera", "100"]
+    )
+    assert rc == 0 and video.stat().st_size > 0
+    _verify(out / RECORDING_FILE)
+    chunks = _chunks(out / RECORDING_FILE)
+    assert len(chunks.get("velocity_test/camera", [])) >= 1
+    for name in ("steps", "half"):
+        assert sum(ch.num_rows for ch in chunks[f"velocity_test/signals/loop/{name}"]) == 1000
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["velocity_test.loop"] == loop and m["velocity_test.learning"] is False

@@ -1,8 +1,8 @@
 """The `wmr` command (also `python -m wmr_sim`).
 
     wmr train            supervised drive (eq. 27) → a run directory with the trained VNC and PNC
-    wmr velocity-test    eq. (28) with a trained VNC, learning on or --frozen
-    wmr drive            autonomous drive: planner → PNC (or fuzzy) → VNC → plant along a path
+    wmr velocity-test    eq. (28) with any velocity loop (--loop; default the trained VNC, learning on or --frozen)
+    wmr drive            autonomous drive: planner → posture controller (--posture) → loop (--loop) → plant
     wmr reproduce        every experiment of the paper's section 4 → metrics, figures, report.md
     wmr compare          every velocity loop and posture controller on the same tests → table, figures
     wmr sweep            a mismatch study: every cell of a sweep file → results.parquet, figures, report.md

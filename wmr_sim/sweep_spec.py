@@ -38,6 +38,12 @@ PI and computed torque are tuned once on eq. (27) of the base plant
 training run in front of each velocity loop. Model perturbations (``model.mass_scale``, ``vnc.model_b``)
 change what the controllers assume, at test time; the plant keeps the truth.
 
+Controllers and the posture controller may also be yours, by any name of `wmr_sim.registry` (an entry point
+``"my_pkg.loops:make_smc"``, a file ``"loops.py:make_smc"``, a distribution's entry-point name), with options in
+``[controllers."<name>"]`` tables; such a loop copies no training and is made for every cell from the cell's
+settings (its perturbed ``[model]`` in ``ctx.model_params``). Its cells' keys hold its identity
+(`wmr_sim.registry.identity`: entry point, options, declared ``version``).
+
 A sweep file is checked whole before any cell runs: an unknown key, axis, controller or experiment, an
 empty range or an out-of-range value raises `ConfigError` naming it.
 """
