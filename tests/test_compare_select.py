@@ -66,7 +66,18 @@ def runs(tmp_path_factory):
             ]
         )
         rc_b = main(
-            ["compare", *QUICK, "--controllers", "mpc,mine:make,pure_pursuit", "--out", "b", "--quiet", "--no-rerun"]
+            [
+                "compare",
+                *QUICK,
+                "--controllers",
+                "mpc,mine:make,pure_pursuit",
+                "--out",
+                "b",
+                "--quiet",
+                "--no-rerun",
+                "--drive-loops",
+                "mpc",
+            ]
         )
         rc_m = main(["compare", "--merge", "a", "b", "--out", "m", "--quiet"])
         bad = main(["compare", *QUICK, "--controllers", "lqr,stanley", "--out", "x", "--quiet"])
@@ -119,6 +130,7 @@ def test_merge_joins_the_runs_with_their_numbers(runs):
     assert merged["eq28"]["lqr"] == a["eq28"]["lqr"] and merged["eq28"]["mpc"] == b["eq28"]["mpc"]
     assert merged["eq28"]["mine:make@b"] == b["eq28"]["mine:make"]  # the same name from the second run
     assert "pure_pursuit+mpc" in merged["cosine"] and "kanayama+lqr" in merged["cosine"]
+    assert "pure_pursuit+mine:make" not in merged["cosine"]  # b: --drive-loops mpc
     assert "mine:make@b" in (d / "m" / "report.md").read_text()
 
 

@@ -292,3 +292,22 @@ def test_a_sweep_records_a_raising_controller_and_goes_on(user_dir):
     assert summary["sweep.error_cells"] == 1 and summary["sweep.failed_cells"] == 1
     log = (user_dir / "s" / "errors.log").read_text()
     assert "RuntimeError: my bug" in log and "Traceback" in log
+
+
+def test_a_drive_in_detail_keeps_its_bodies_and_signals_for_the_recording():
+    """A drive's per-step extras (the bodies' poses, the loop's signals) come back with the episode, one row per
+    step driven (they were dropped before: a drive's recording showed no robot moving)."""
+    from wmr_sim.experiments import run_drive
+
+    class Sig(_Zero):
+        def act(self, R, R_d):
+            return 5.0, 5.0
+
+        def signals(self):
+            return {"one": 1.0}
+
+    s = build({"train": {"plant": "nominal"}, "drive": {"time_limit_factor": 1.0}})
+    ep, _ = run_drive(s, Sig(), None, path_name="cosine", posture="kanayama", plant=NominalPlant(), detail=True)
+    n = len(ep.torque)
+    assert n > 0 and ep.detail["body_pos"].shape[:2] == (n, 1) and np.isfinite(ep.detail["body_pos"]).all()
+    assert np.array_equal(ep.detail["signals"]["one"], np.ones(n))

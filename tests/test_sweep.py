@@ -52,10 +52,28 @@ def test_cells_dedupe_identical_settings_and_cover_every_combination():
     assert len(sweep_spec.cells(prod)) == 2 * 2 * 2 * 2
 
 
+OUTSIDE_LOOP = """
+class Loop:
+    def __init__(self, ctx):
+        self.k = ctx.options["k"] * ctx.model_params.m
+    def reset(self):
+        pass
+    def act(self, R, R_d):
+        return self.k * (R_d[0] - R[0]), self.k * (R_d[0] - R[0])
+
+def make(ctx):
+    return Loop(ctx)
+"""
+
+
 @pytest.mark.slow
-def test_local_and_ray_backends_give_identical_rows(tmp_path):
+def test_local_and_ray_backends_give_identical_rows(tmp_path, monkeypatch):
+    """...with a controller from outside the repo among them: spawned and Ray workers resolve it by its name."""
+    (tmp_path / "outside_loop.py").write_text(OUTSIDE_LOOP)
+    monkeypatch.chdir(tmp_path)
     f = tmp_path / "tiny.toml"
-    f.write_text(TINY)
+    text = TINY.replace('controllers = ["dhp", "pi"]', 'controllers = ["dhp", "pi", "outside_loop:make"]')
+    f.write_text(text + '\n[controllers."outside_loop:make"]\nk = 0.5\n')
     assert main(["sweep", "--config", str(f), "--out", str(tmp_path / "local"), "--workers", "2", "--quiet"]) == 0
     assert (
         main(
@@ -75,7 +93,8 @@ def test_local_and_ray_backends_give_identical_rows(tmp_path):
         == 0
     )
     a, b = _rows(tmp_path / "local"), _rows(tmp_path / "ray")
-    assert len(a) == len(b) == 8
+    assert len(a) == len(b) == 12
+    assert {r["controller"] for r in a} == {"dhp", "pi", "outside_loop:make"}
     for x, y in zip(a, b, strict=True):
         assert not _same(x, y), _same(x, y)
         assert x["status"] == "ok" and 0 < x["rms_v"] < 1.0

@@ -484,7 +484,8 @@ def _list_arg(text: str | None, flag: str) -> list[str] | None:
 
 def _cmd_compare(args) -> int:
     if args.merge:
-        given = [f"--{k}" for k in ("controllers", "add", "checkpoint", "designs", "resume") if getattr(args, k)]
+        keys = ("controllers", "add", "drive_loops", "checkpoint", "designs", "resume")
+        given = [f"--{k.replace('_', '-')}" for k in keys if getattr(args, k)]
         if given:
             raise _Fail(EXIT_BAD_INPUT, f"--merge joins finished comparisons; drop {', '.join(given)}")
         from wmr_sim import compare as cmp
@@ -494,14 +495,17 @@ def _cmd_compare(args) -> int:
         print((out / "report.md").read_text())
         return 0
     if args.designs is not None or args.resume is not None:
-        if args.controllers or args.add:
-            raise _Fail(EXIT_BAD_INPUT, "--controllers / --add select a comparison's controllers; not with --designs")
+        if args.controllers or args.add or args.drive_loops:
+            raise _Fail(
+                EXIT_BAD_INPUT, "--controllers / --add / --drive-loops select a comparison's controllers; not --designs"
+            )
         return _compare_designs(args)
     if args.seeds is not None:
         raise _Fail(EXIT_BAD_INPUT, "--seeds goes with --designs")
     if args.controllers is not None and args.add is not None:
         raise _Fail(EXIT_BAD_INPUT, "give --controllers (only these) or --add (the defaults plus these), not both")
     controllers, add = _list_arg(args.controllers, "--controllers"), _list_arg(args.add, "--add") or []
+    drive_loops = _list_arg(args.drive_loops, "--drive-loops")
     if args.checkpoint:
         ckpt, settings = _from_checkpoint(args)
     else:
@@ -509,7 +513,8 @@ def _cmd_compare(args) -> int:
     from wmr_sim.compare import compare, select
 
     c = settings.compare
-    select(settings, controllers, add, sac=c.sac_steps > 0, ppo=c.ppo_steps > 0)  # refuse bad names before any work
+    # refuse bad names before any work
+    select(settings, controllers, add, sac=c.sac_steps > 0, ppo=c.ppo_steps > 0, drive_loops=drive_loops)
     out = _new_out(args, "compare")
     m = compare(
         settings,
@@ -520,6 +525,7 @@ def _cmd_compare(args) -> int:
         sink=_sink(args),
         controllers=controllers,
         add=add,
+        drive_loops=drive_loops,
     )
     print((out / "report.md").read_text())
     if m.get("comparison.controller_errors"):

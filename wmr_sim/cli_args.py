@@ -220,6 +220,13 @@ def build_parser() -> argparse.ArgumentParser:
         "added velocity loop also drives behind every posture controller",
     )
     c.add_argument(
+        "--drive-loops",
+        dest="drive_loops",
+        metavar="LIST",
+        help="the velocity loops behind the posture controllers in the drive tables (default: dhp, the best classic "
+        "loop, lqr, mpc among the comparison's loops, and every loop not built in); each must be one of its loops",
+    )
+    c.add_argument(
         "--merge",
         nargs="+",
         metavar="RUN_DIR",

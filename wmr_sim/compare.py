@@ -253,9 +253,28 @@ def _kind(name: str, settings: Settings) -> str:
     return k
 
 
-def select(settings: Settings, controllers=None, add=(), *, sac: bool = False, ppo: bool = False) -> Selection:
-    """The `Selection` of --controllers LIST (only these) or --add LIST (the defaults plus these). Each name is
-    resolved now (`wmr_sim.registry`): an unknown one is refused with the known ones, a repeated one too."""
+def select(
+    settings: Settings, controllers=None, add=(), *, sac: bool = False, ppo: bool = False, drive_loops=None
+) -> Selection:
+    """The `Selection` of --controllers LIST (only these) or --add LIST (the defaults plus these), and --drive-loops
+    LIST (the loops behind the posture controllers, among the selected loops). Each name is resolved now
+    (`wmr_sim.registry`): an unknown one is refused with the known ones, a repeated one too."""
+    sel = _select(settings, controllers, add, sac=sac, ppo=ppo)
+    if drive_loops is not None:
+        from wmr_sim import registry
+
+        registry.check_names(drive_loops, "--drive-loops", "velocity")
+        missing = [n for n in drive_loops if n not in sel.loops or n in ("sac", "ppo")]
+        if missing:
+            raise ConfigError(
+                f"--drive-loops: {missing} not among the comparison's velocity loops {sel.loops} (sac and ppo are "
+                "averaged over seeds and drive no paths)"
+            )
+        sel.drive_loops = list(drive_loops)
+    return sel
+
+
+def _select(settings: Settings, controllers=None, add=(), *, sac: bool = False, ppo: bool = False) -> Selection:
     from wmr_sim import registry
 
     if controllers is not None and add:
@@ -512,6 +531,7 @@ def compare(
     sink=None,
     controllers: list[str] | None = None,
     add: list[str] = (),
+    drive_loops: list[str] | None = None,
 ) -> dict:
     """`wmr compare`: train DHP (or load `checkpoint`) and every other learner selected, then `run_comparison`;
     writes the run directory (metrics.json, table.csv, report.md, figures/, errors.log when a controller raised).
@@ -523,7 +543,7 @@ def compare(
     wants_rl = controllers is None or any(n in ("sac", "ppo") for n in controllers)
     if wants_rl and (c.sac_steps or c.sac_path_steps or c.ppo_steps):
         check_rl_extra()
-    sel = select(settings, controllers, add, sac=c.sac_steps > 0, ppo=c.ppo_steps > 0)
+    sel = select(settings, controllers, add, sac=c.sac_steps > 0, ppo=c.ppo_steps > 0, drive_loops=drive_loops)
     out = runs.prepare_out_dir(out)
     if quick:
         settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, cycles=5))
