@@ -44,11 +44,12 @@ QUICK = ["--quick", "--plant", "nominal", "--sac-steps", "0", "--ppo-steps", "0"
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     d = tmp_path_factory.mktemp("select")
-    (d / "mine.py").write_text(MINE)
-    (d / "opts.toml").write_text('[controllers."mine:make"]\nk = 20.0\n')
+    (d / "selmine.py").write_text(MINE)
+    (d / "opts.toml").write_text('[controllers."selmine:make"]\nk = 20.0\n')
     import os
+    import sys
 
-    cwd = os.getcwd()
+    cwd, path = os.getcwd(), list(sys.path)
     os.chdir(d)
     try:
         rc_a = main(
@@ -56,7 +57,7 @@ def runs(tmp_path_factory):
                 "compare",
                 *QUICK,
                 "--controllers",
-                "lqr,mine:make,mine:make_broken,kanayama",
+                "lqr,selmine:make,selmine:make_broken,kanayama",
                 "--out",
                 "a",
                 "--config",
@@ -70,7 +71,7 @@ def runs(tmp_path_factory):
                 "compare",
                 *QUICK,
                 "--controllers",
-                "mpc,mine:make,pure_pursuit",
+                "mpc,selmine:make,pure_pursuit",
                 "--out",
                 "b",
                 "--quiet",
@@ -84,6 +85,8 @@ def runs(tmp_path_factory):
         twice = main(["compare", *QUICK, "--controllers", "lqr,lqr", "--out", "y", "--quiet"])
     finally:
         os.chdir(cwd)
+        sys.path[:] = path  # the registry appended this folder to find selmine.py
+        sys.modules.pop("selmine", None)
     return d, (rc_a, rc_b, rc_m, bad, twice)
 
 
@@ -92,12 +95,12 @@ def test_only_the_named_controllers_run_and_a_raising_one_fails_its_rows_only(ru
     assert rc_a == 1 and rc_b == 0  # a: some rows failed with the controller's exception
     table = read_table_csv(d / "a" / "table.csv")
     assert set(table) == {*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS}
-    assert set(table["eq28"]) == {"lqr", "mine:make", "mine:make_broken", "dhp"} - {"dhp"}
-    broken = table["eq28"]["mine:make_broken"]
+    assert set(table["eq28"]) == {"lqr", "selmine:make", "selmine:make_broken", "dhp"} - {"dhp"}
+    broken = table["eq28"]["selmine:make_broken"]
     assert "ValueError: my loop's bug" in broken["failure"] and math.isnan(broken["rms_v"])
-    assert math.isfinite(table["eq28"]["mine:make"]["rms_v"]) and math.isfinite(table["eq28"]["lqr"]["rms_v"])
+    assert math.isfinite(table["eq28"]["selmine:make"]["rms_v"]) and math.isfinite(table["eq28"]["lqr"]["rms_v"])
     # the drive matrix: the one posture controller in front of the listed loops
-    assert set(table["decaying_sine"]) == {"kanayama+lqr", "kanayama+mine:make", "kanayama+mine:make_broken"}
+    assert set(table["decaying_sine"]) == {"kanayama+lqr", "kanayama+selmine:make", "kanayama+selmine:make_broken"}
     assert "my loop's bug" in (d / "a" / "errors.log").read_text()
     m = json.loads((d / "a" / "metrics.json").read_text())
     assert m["comparison.controller_errors"] == 2 + 4  # the velocity tests and the drives
@@ -106,8 +109,8 @@ def test_only_the_named_controllers_run_and_a_raising_one_fails_its_rows_only(ru
 
 def test_options_reach_the_outside_controller(runs):
     d, _ = runs
-    a = read_table_csv(d / "a" / "table.csv")["eq28"]["mine:make"]  # k = 20 from [controllers."mine:make"]
-    b = read_table_csv(d / "b" / "table.csv")["eq28"]["mine:make"]  # its default k = 30
+    a = read_table_csv(d / "a" / "table.csv")["eq28"]["selmine:make"]  # k = 20 from [controllers."selmine:make"]
+    b = read_table_csv(d / "b" / "table.csv")["eq28"]["selmine:make"]  # its default k = 30
     assert a["rms_v"] != b["rms_v"]
 
 
@@ -128,10 +131,10 @@ def test_merge_joins_the_runs_with_their_numbers(runs):
     merged = read_table_csv(d / "m" / "table.csv")
     a, b = read_table_csv(d / "a" / "table.csv"), read_table_csv(d / "b" / "table.csv")
     assert merged["eq28"]["lqr"] == a["eq28"]["lqr"] and merged["eq28"]["mpc"] == b["eq28"]["mpc"]
-    assert merged["eq28"]["mine:make@b"] == b["eq28"]["mine:make"]  # the same name from the second run
+    assert merged["eq28"]["selmine:make@b"] == b["eq28"]["selmine:make"]  # the same name from the second run
     assert "pure_pursuit+mpc" in merged["cosine"] and "kanayama+lqr" in merged["cosine"]
-    assert "pure_pursuit+mine:make" not in merged["cosine"]  # b: --drive-loops mpc
-    assert "mine:make@b" in (d / "m" / "report.md").read_text()
+    assert "pure_pursuit+selmine:make" not in merged["cosine"]  # b: --drive-loops mpc
+    assert "selmine:make@b" in (d / "m" / "report.md").read_text()
 
 
 def test_unknown_and_repeated_names_are_refused_before_any_work(runs):

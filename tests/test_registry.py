@@ -59,8 +59,8 @@ def make_nothing(ctx):
 
 @pytest.fixture
 def user_dir(tmp_path, monkeypatch):
-    """A folder of a user's: their controllers in mine.py, beside folders named like the project's packages."""
-    (tmp_path / "mine.py").write_text(SMC.replace("{version}", "1"))
+    """A folder of a user's: their controllers in regmine.py, beside folders named like the project's packages."""
+    (tmp_path / "regmine.py").write_text(SMC.replace("{version}", "1"))
     for pkg in ("controllers", "wmr_sim"):  # these must not shadow the project's packages
         (tmp_path / pkg).mkdir()
         (tmp_path / pkg / "__init__.py").write_text("raise ImportError('the user folder shadowed the project')\n")
@@ -68,9 +68,9 @@ def user_dir(tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
     for key in list(registry._RESOLVED):
         registry._RESOLVED.pop(key)
-    sys.modules.pop("mine", None)
+    sys.modules.pop("regmine", None)
     yield tmp_path
-    sys.modules.pop("mine", None)
+    sys.modules.pop("regmine", None)
     registry._RESOLVED.clear()
 
 
@@ -123,20 +123,20 @@ def test_unknown_names_are_refused_with_the_known_ones():
 
 
 def test_an_entry_point_resolves_from_the_current_folder_without_shadowing_the_project(user_dir):
-    e = registry.entry("mine:make")
-    assert e.source == "mine:make" and e.version == "1"
-    loop = registry.make("mine:make", _ctx(options={"gain": 3.0}), kind="velocity")
+    e = registry.entry("regmine:make")
+    assert e.source == "regmine:make" and e.version == "1"
+    loop = registry.make("regmine:make", _ctx(options={"gain": 3.0}), kind="velocity")
     assert loop.gain == 3.0 and loop.limit == 40.0
     assert sys.path[-1] == str(user_dir)  # appended: the project's packages come first
     import wmr_sim.controllers.vnc  # noqa: F401  (still the project's, not the user's folder)
 
     assert "shadowed" not in repr(sys.modules["wmr_sim.controllers"])
-    file_loop = registry.make(f"{user_dir / 'mine.py'}:make", _ctx(), kind="velocity")
+    file_loop = registry.make(f"{user_dir / 'regmine.py'}:make", _ctx(), kind="velocity")
     assert type(file_loop).__name__ == "Loop"
     with pytest.raises(registry.ControllerError, match="without reset, act"):
-        registry.make("mine:make_nothing", _ctx(), kind="velocity")
+        registry.make("regmine:make_nothing", _ctx(), kind="velocity")
     with pytest.raises(ConfigError, match="has no 'missing'"):
-        registry.entry("mine:missing")
+        registry.entry("regmine:missing")
 
 
 def test_a_distribution_entry_point_resolves_by_its_name(tmp_path, monkeypatch):
@@ -183,12 +183,12 @@ class _Zero:
 
 
 def test_identity_changes_with_options_and_version(user_dir):
-    a = registry.identity("mine:make", {"gain": 1.0})
-    assert a != registry.identity("mine:make", {"gain": 2.0})
-    (user_dir / "mine.py").write_text(SMC.replace("{version}", "2"))
-    sys.modules.pop("mine", None)
-    registry._RESOLVED.pop("mine:make", None)
-    assert registry.identity("mine:make", {"gain": 1.0})["version"] == "2"
+    a = registry.identity("regmine:make", {"gain": 1.0})
+    assert a != registry.identity("regmine:make", {"gain": 2.0})
+    (user_dir / "regmine.py").write_text(SMC.replace("{version}", "2"))
+    sys.modules.pop("regmine", None)
+    registry._RESOLVED.pop("regmine:make", None)
+    assert registry.identity("regmine:make", {"gain": 1.0})["version"] == "2"
 
 
 def test_a_builtin_cells_key_is_what_it_was(tmp_path):
@@ -204,7 +204,7 @@ def test_a_posture_controller_gets_the_planners_context(user_dir):
     from wmr_sim.experiments import run_drive
 
     s = build({"train": {"plant": "nominal"}, "drive": {"time_limit_factor": 1.0}})
-    post = registry.make("mine:make_post", _ctx(path=np.zeros((2, 2))), kind="posture")
+    post = registry.make("regmine:make_post", _ctx(path=np.zeros((2, 2))), kind="posture")
     ep, path = run_drive(s, _Zero(), None, path_name="cosine", posture=post, plant=NominalPlant())
     assert len(post.seen) == len(ep.target) > 0
     assert [n for n, _ in post.seen] == list(range(len(post.seen)))
@@ -242,19 +242,19 @@ def test_the_public_api_is_lazy_and_listed():
 
 
 def test_a_sweep_runs_an_outside_loop_on_each_cells_model_and_keys_it_by_identity(user_dir):
-    """A sweep names `mine:make`: its factory sees each cell's perturbed [model]; options and version are in the
+    """A sweep names `regmine:make`: its factory sees each cell's perturbed [model]; options and version are in the
     cell key (a retuned loop reruns, an unchanged one is reused)."""
     from wmr_sim import sweep, sweep_spec
 
     text = textwrap.dedent(
         """
         [sweep]
-        controllers = ["mine:make", "lqr"]
+        controllers = ["regmine:make", "lqr"]
         experiments = ["eq28"]
         train_cycles = 4
         [base.train]
         plant = "nominal"
-        [controllers."mine:make"]
+        [controllers."regmine:make"]
         gain = 0.05
         [[axis]]
         field = "model.mass_scale"
@@ -265,17 +265,17 @@ def test_a_sweep_runs_an_outside_loop_on_each_cells_model_and_keys_it_by_identit
     summary = sweep.run_sweep(spec, user_dir / "s", workers=1, progress=False)
     assert summary["sweep.failed_cells"] == 0 and summary["sweep.error_cells"] == 0
     rows = {(r["controller"], r["value"]): r for r in sweep.collect(spec, user_dir / "s")}
-    mine = [rows[("mine:make", v)]["rms_v"] for v in (0.5, 1.0)]
+    mine = [rows[("regmine:make", v)]["rms_v"] for v in (0.5, 1.0)]
     assert mine[0] != mine[1]  # the loop's torques scale with the cell's model mass
     from wmr_sim import api
 
     s = build(
-        {"train": {"plant": "nominal"}, "model": {"mass_scale": 0.5}, "controllers": {"mine:make": {"gain": 0.05}}}
+        {"train": {"plant": "nominal"}, "model": {"mass_scale": 0.5}, "controllers": {"regmine:make": {"gain": 0.05}}}
     )
-    assert api.velocity("mine:make", settings=s)[1]["rms_v"] == mine[0]  # the API's number, every digit
-    keys = {c.key for c in sweep_spec.cells(spec) if c.controller == "mine:make"}
+    assert api.velocity("regmine:make", settings=s)[1]["rms_v"] == mine[0]  # the API's number, every digit
+    keys = {c.key for c in sweep_spec.cells(spec) if c.controller == "regmine:make"}
     retuned = sweep_spec.parse_sweep(text.replace("gain = 0.05", "gain = 0.06"))
-    assert not keys & {c.key for c in sweep_spec.cells(retuned) if c.controller == "mine:make"}
+    assert not keys & {c.key for c in sweep_spec.cells(retuned) if c.controller == "regmine:make"}
     lqr = {c.key for c in sweep_spec.cells(spec) if c.controller == "lqr"}
     assert lqr == {c.key for c in sweep_spec.cells(retuned) if c.controller == "lqr"}  # the others are reused
 
