@@ -32,7 +32,7 @@ def run_dir(tmp_path_factory):
 
 def _write(tmp_path, name, text):
     p = tmp_path / name
-    p.write_text(text)
+    p.write_bytes(text) if isinstance(text, bytes) else p.write_text(text)
     return str(p)
 
 
@@ -110,6 +110,28 @@ CASES = [
     (["sweep", "--config", "{tmp}/nope.toml"], "sweep file not found"),
     (["sweep", "--config", "@notoml"], "not valid TOML"),
     (["view", "{tmp}/none"], "no recording at"),
+    (["train", "--config", "@latin1"], "not UTF-8 text (byte 13"),
+    (["sweep", "--config", "@latin1"], "not UTF-8 text"),
+    (["sweep", "--config", "@sweep_training_axis"], "'vnc.hidden_action' cannot be an axis"),
+    (["sweep", "--config", "@sweep_cycles_axis"], "[sweep] train_cycles"),
+    (["sweep", "--config", "@sweep_too_many"], "more than max_cells"),
+    (["sweep", "--config", "@sweep_repeat"], "controllers repeat"),
+    (["compare", "--designs", "dhp,dhp"], "--designs repeats 'dhp'"),
+    (["compare", "--designs", "dhp", "--seeds", "0,1,0"], "repeats 0"),
+    (["compare", "--dhp-variants", "plus,plus"], "compare.dhp_variants repeats 'plus'"),
+    (["compare", "--controllers", "lqr,lqr"], "'lqr' is given twice"),
+    (["compare", "--controllers", "stanley"], "unknown controller 'stanley'"),
+    (["compare", "--controllers", "lqr", "--add", "pi"], "not both"),
+    (["compare", "--controllers", "lqr,kanayama", "--drive-loops", "mpc"], "--drive-loops"),
+    (["compare", "--merge", "{tmp}"], "holds no table.csv"),
+    (["velocity-test", "--loop", "kanayama"], "not a velocity loop"),
+    (["velocity-test", "--loop", "no_such_mod:f"], "cannot import"),
+    (["velocity-test"], "give --checkpoint"),
+    (["velocity-test", "--loop", "lqr", "--frozen"], "--frozen"),
+    (["velocity-test", "--loop", "lqr", "--pattern", "{tmp}/none.csv"], "no such file"),
+    (["velocity-test", "--loop", "lqr", "--video", "/proc/wmr-test.mp4"], "cannot write into '/proc'"),
+    (["drive", "--loop", "lqr", "--posture", "pnc"], "give --checkpoint"),
+    (["view", "@notrrd.rrd"], "not a Rerun recording"),
 ]
 
 CONFIGS = {
@@ -126,6 +148,13 @@ CONFIGS = {
     "bad_frame": '[inverse]\nframe = "polar"\n',
     "planner_range": "[planner]\nd_max = 5.0\n",
     "input_scale_len": "[vnc]\ninput_scale = [1.0, 2.0]\n",
+    "latin1": b"[plant]\n# fri\xe7tion\nfloor_friction = 0.8\n",  # saved as Latin-1, not UTF-8
+    "sweep_training_axis": '[sweep]\ncontrollers = ["dhp"]\n[[axis]]\nfield = "vnc.hidden_action"\nvalues = [5, 20]\n',
+    "sweep_cycles_axis": '[sweep]\ncontrollers = ["dhp"]\n[[axis]]\nfield = "train.cycles"\nvalues = [5, 20]\n',
+    "sweep_too_many": '[sweep]\ncontrollers = ["lqr"]\n[[axis]]\nfield = "plant.slope"\nrange = [0.0, 0.1]\n'
+    "count = 30000\n",
+    "sweep_repeat": '[sweep]\ncontrollers = ["lqr", "lqr"]\n',
+    "notrrd.rrd": "this is not a recording",
 }
 
 
@@ -134,9 +163,10 @@ def test_every_command_and_every_settings_table_has_bad_input_cases():
     from wmr_sim.settings import SECTIONS
 
     assert {args[0] for args, _ in CASES} == set(COMMANDS) - {"bench"}  # bench's: tests/test_cli.py
-    tables = {text.split("]")[0].lstrip("[") for text in CONFIGS.values() if text.startswith("[")}
+    texts = [t for t in CONFIGS.values() if isinstance(t, str) and t.startswith("[")]
+    tables = {text.split("]")[0].lstrip("[") for text in texts}
     assert {"train", "plant", "vnc", "inverse", "planner"} <= tables & set(SECTIONS)
-    assert tables - set(SECTIONS) == {"vcn"}  # the one misspelt table, refused by name
+    assert tables - set(SECTIONS) == {"vcn", "sweep"}  # the one misspelt table, refused by name; sweep files
 
 
 @pytest.mark.parametrize("args, needle", CASES, ids=[" ".join(a)[:60] for a, _ in CASES])
@@ -145,7 +175,8 @@ def test_bad_input_is_refused_cleanly(args, needle, tmp_path, run_dir, capsys):
     resolved = []
     for a in args:
         if a.startswith("@"):
-            a = _write(tmp_path, "bad.toml", CONFIGS[a[1:]])
+            name = a[1:] if a.endswith(".rrd") else "bad.toml"
+            a = _write(tmp_path, name, CONFIGS[a[1:]])
         elif a.startswith("!"):
             a = _bad_checkpoint(tmp_path, run_dir, a[1:])
         resolved.append(a.replace("{tmp}", str(tmp_path)).replace("{run}", str(run_dir)))

@@ -258,3 +258,82 @@ def test_a_bad_pattern_is_refused_naming_the_allowed_forms(bad):
 
     with pytest.raises(ValueError, match=r"pattern must be one of \['eq27', 'eq28'\] or a finite \(N, 2\) array"):
         WMRVelocityEnv(pattern=bad)
+
+
+# ------------------------------------------------------------------------------- bad input to `step`
+def _short_env(kind):
+    """A fresh, short environment: WMR-Velocity-v0 over 3 commands, or WMR-Path-v0 with a 6-step time limit."""
+    from wmr_sim.gym_env import WMRVelocityEnv
+    from wmr_sim.gym_path import WMRPathEnv
+
+    if kind == "velocity":
+        return WMRVelocityEnv(pattern=np.full((3, 2), 0.1))
+    return WMRPathEnv("right_turn", time_limit_factor=0.01)
+
+
+ENV_KINDS = ("velocity", "path")
+ALLOWED = r"action must be a finite array of shape \(2,\) \(the action space: values in \[-1, 1\]"
+
+
+@pytest.mark.parametrize("kind", ENV_KINDS)
+@pytest.mark.parametrize(
+    ("bad", "got"),
+    [
+        (np.zeros(3), r"got shape \(3,\): \[0.0, 0.0, 0.0\]"),  # no longer a silently ignored third entry
+        (np.zeros(1), r"got shape \(1,\)"),
+        (np.zeros((2, 2)), r"got shape \(2, 2\)"),
+        (0.5, r"got shape \(\): 0.5"),
+        ([np.nan, 0.0], r"got non-finite values \[nan, 0.0\]"),
+        ((0.0, -np.inf), r"got non-finite values \[0.0, -inf\]"),
+        ("ab", r"got str 'ab'"),
+    ],
+    ids=["shape3", "shape1", "shape2x2", "scalar", "nan", "inf", "str"],
+)
+def test_a_bad_action_is_refused_naming_the_allowed_shape_and_range(kind, bad, got):
+    env = _short_env(kind)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=f"{ALLOWED}.*, {got}"):
+        env.step(bad)
+    assert env.step(np.zeros(2))[4]["step"] == 0  # the refused action took no step
+
+
+@pytest.mark.parametrize("kind", ENV_KINDS)
+def test_an_action_of_any_array_like_form_steps_as_a_float64_array(kind):
+    def rollout(form, actions):
+        env = _short_env(kind)
+        out = [env.reset(seed=0)]
+        out += [env.step(form(a)) for a in actions]
+        return out
+
+    actions = [[0.5, -0.25], [0.75, 0.125], [-1.0, 1.0]]  # exact in float32
+    ref = rollout(lambda a: np.array(a, dtype=np.float64), actions)
+    for form in (list, tuple, lambda a: np.array(a, dtype=np.float32)):
+        np.testing.assert_equal(rollout(form, actions), ref)
+    # finite values beyond ±1 are clipped to it, as before
+    np.testing.assert_equal(
+        rollout(np.array, [[1.5, -3.0], [0.75, 0.125], [-7.0, 2.0]]), rollout(np.array, [[1.0, -1.0], *actions[1:]])
+    )
+
+
+@pytest.mark.parametrize("kind", ENV_KINDS)
+def test_a_step_after_the_episode_ended_or_before_reset_is_refused(kind):
+    env = _short_env(kind)
+    with pytest.raises(RuntimeError, match=r"step\(\) was called before reset\(\): call reset\(\) before step\(\)"):
+        env.step(np.zeros(2))
+    env.reset(seed=0)
+    n = 3 if kind == "velocity" else 6
+    for k in range(n):
+        _, _, terminated, truncated, _ = env.step(np.zeros(2))
+        assert truncated == (k == n - 1) and not terminated
+    msg = rf"the episode ended \(truncated\) at step {n}: call reset\(\) before step\(\)"
+    with pytest.raises(RuntimeError, match=msg):
+        env.step(np.zeros(2))
+    # a terminated episode (tipped over) too; a reset starts a new one
+    env.reset(seed=0)
+    env.plant.tilt = lambda: 1.0  # past TIP_ANGLE
+    assert env.step(np.zeros(2))[2]
+    with pytest.raises(RuntimeError, match=r"the episode ended \(terminated\) at step 1: call reset\(\)"):
+        env.step(np.zeros(2))
+    del env.plant.tilt
+    env.reset(seed=0)
+    assert env.step(np.zeros(2))[4]["step"] == 0

@@ -73,10 +73,10 @@ def test_load_csv_with_and_without_a_header(tmp_path):
 @pytest.mark.parametrize(
     "text, needle",
     [
-        ("x,y\n0,0\nfoo,bar\n1,1\n", "line 3: expected 'x,y' numbers"),
-        ("x,y\n0,0\n1\n", "line 3: expected two finite numbers"),
+        ("x,y\n0,0\nfoo,bar\n1,1\n", "line 3: expected two numbers x,y, got 'foo,bar'"),
+        ("x,y\n0,0\n1\n", "line 3: 1 column(s) in '1'; expected exactly 2"),
         ("x,y\n0,0\nnan,1\n", "line 3: expected two finite numbers"),
-        ("x,y\n0,0\n", "holds 1 waypoint(s); a path needs at least 2"),
+        ("x,y\n0,0\n", "holds 1 waypoint(s) (header 'x,y' skipped); a path needs at least 2"),
         ("x,y\n", "holds 0 waypoint(s)"),
         ("x,y\n2,2\n2,2\n", "the same point"),
     ],

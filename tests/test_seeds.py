@@ -23,13 +23,13 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 @pytest.mark.parametrize(
     "text, expected",
-    [("0-9", list(range(10))), ("3", [3]), ("0,2,5", [0, 2, 5]), ("0-2,7,1", [0, 1, 2, 7]), (" 4 - 5 ", [4, 5])],
+    [("0-9", list(range(10))), ("3", [3]), ("0,2,5", [0, 2, 5]), ("0-2,7", [0, 1, 2, 7]), (" 4 - 5 ", [4, 5])],
 )
 def test_parse_seeds(text, expected):
     assert seeds.parse_seeds(text) == expected
 
 
-@pytest.mark.parametrize("text", ["", "a", "3-1", "-1", "1,,2", "0-x", "1.5"])
+@pytest.mark.parametrize("text", ["", "a", "3-1", "-1", "1,,2", "0-x", "1.5", "0-2,7,1", "3,3"])
 def test_parse_seeds_rejects_bad_lists(text):
     with pytest.raises(ConfigError, match="--seeds"):
         seeds.parse_seeds(text)

@@ -6,6 +6,9 @@ Nothing here runs unless asked for: a plant without a camera renders nothing and
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import mujoco
 import numpy as np
 
@@ -103,8 +106,10 @@ class EpisodeCamera:
         self.rerun = rerun if rerun is not None and rerun.enabled else None
         self.frames = 0
         self._writer = None
-        if video is not None:
-            self._writer = open_video(video, fps=1.0 / (plant.dt * every))
+        self.video = None if video is None else Path(video)
+        if self.video is not None:  # written beside it, moved into place whole: a finished file is never truncated
+            self._partial = self.video.with_name(f".{self.video.stem}.unfinished.mp4")
+            self._writer = open_video(self._partial, fps=1.0 / (plant.dt * every))
 
     def __call__(self, n: int) -> None:
         if n % self.every:
@@ -116,10 +121,18 @@ class EpisodeCamera:
         if self.rerun is not None:
             self.rerun.camera_frame(self.prefix, n, n * self.dt, img)
 
-    def close(self) -> None:
+    def close(self, finished: bool = True) -> None:
+        """Close the camera; the video goes into place only when the episode `finished` (else it is dropped and a
+        file already at that path stays as it was)."""
         if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+            writer, self._writer = self._writer, None
+            try:
+                writer.close()
+            finally:
+                if finished:
+                    os.replace(self._partial, self.video)
+                else:
+                    self._partial.unlink(missing_ok=True)
         self.camera.close()
 
 

@@ -50,14 +50,20 @@ NO_RESULT = {"config.toml", "recording.rrd", ".recording.rrd.tmp"}
 """What a run directory holds before it has any result: its settings and the start of its recording."""
 
 
-def _discard_unfinished(args) -> None:
+def _discard_unfinished(args) -> list[Path]:
     """Remove the output directories this command created that hold no result yet (no metrics, no checkpoint,
-    no finished seed), so the same command can run again once the cause of the failure is fixed."""
+    no finished seed), so the same command can run again once the cause of the failure is fixed; returns them."""
     import shutil
 
+    from wmr_sim import runs
+
+    gone = []
     for out in getattr(args, "new_outs", []):
-        if out.is_dir() and {p.name for p in out.iterdir()} <= NO_RESULT:
+        # only a directory this process claimed: a run that lost the claim to another leaves the winner's alone
+        if runs.claimed_by_this_process(out) and out.is_dir() and {p.name for p in out.iterdir()} <= NO_RESULT:
             shutil.rmtree(out, ignore_errors=True)
+            gone.append(out)
+    return gone
 
 
 def _sink(args):
@@ -93,6 +99,16 @@ def _camera_args(args, settings) -> tuple[Path | None, int | None]:
             raise _Fail(EXIT_BAD_INPUT, f"--video must name an .mp4 file, got {str(video)!r}")
         if not video.parent.is_dir():
             raise _Fail(EXIT_BAD_INPUT, f"--video: folder {str(video.parent)!r} does not exist")
+        if video.exists() and not args.force:
+            raise _Fail(EXIT_BAD_INPUT, f"--video {str(video)!r} exists: give --force to replace it, or another name")
+        if video.is_dir():
+            raise _Fail(EXIT_BAD_INPUT, f"--video {str(video)!r} is a directory")
+        import tempfile
+
+        try:  # a folder that cannot be written is refused now, not after the episode ran
+            tempfile.NamedTemporaryFile(dir=video.parent, prefix=".wmr-write-check-").close()
+        except OSError as exc:
+            raise _Fail(EXIT_BAD_INPUT, f"--video: cannot write into {str(video.parent)!r}: {exc.strerror}") from None
         try:
             check_video_extra()
         except ValueError as exc:
@@ -252,6 +268,7 @@ def _cmd_sweep(args) -> int:
         spec = sweep_spec.load_sweep(args.config)
         out = Path(args.out) if args.out else runs.default_out(f"sweep-{spec.name}")
         runs.check_out_dir(out)
+        args.new_outs = [out]  # removed if the sweep fails before its first file
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         m = sweep.run_sweep(
@@ -297,11 +314,24 @@ def _cmd_train(args) -> int:
         from wmr_sim.settings import build, load_toml
 
         settings = build(load_toml(out / "config.toml"))
+        if not (out / "checkpoint" / runs.CHECKPOINT_FILE).exists() and not (out / "metrics.json").exists():
+            # stopped (kill -9) before its first checkpoint: nothing to continue, so it starts over, same settings
+            import shutil
+
+            print(f"wmr train: {out} holds no checkpoint yet: training starts over with its settings", file=sys.stderr)
+            for p in out.iterdir():
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+            metrics = train(settings, out, progress=not args.quiet, sink=_sink(args))
+            return _trained_line(metrics, out)
         runs.load_checkpoint(out)  # refuse a missing or corrupt checkpoint before anything runs
     else:
         settings = _settings(args)
         out = _new_out(args, "train")
     metrics = train(settings, out, progress=not args.quiet, sink=_sink(args), resume=bool(args.resume))
+    return _trained_line(metrics, out)
+
+
+def _trained_line(metrics: dict, out: Path) -> int:
     n = metrics["train.cycles_done"]
     print(
         f"trained {n} cycles in {metrics['timing.train_wall_s']:.1f} s; last cycle RMS "
@@ -451,6 +481,9 @@ def _compare_designs(args) -> int:
         from wmr_sim.controllers.adp import PLUS_DESIGNS
 
         names = list(DESIGNS) if args.designs in (None, "all") else [d.strip() for d in args.designs.split(",")]
+        from wmr_sim.settings import repeated
+
+        repeated(names, "--designs")  # one design twice would count its seeds twice and train into one directory
         known = (*DESIGNS, *PLUS_DESIGNS)
         bad = [d for d in names if d not in known]
         if bad or not names:
@@ -584,8 +617,30 @@ COMMANDS = {
 """Each `wmr` command's function: parsed arguments in, exit status out (a clean failure raises `_Fail`)."""
 
 
+LIST_OPTIONS = ("--start-offset",)
+"""Options whose value may start with a minus (``--start-offset -0.5,0,0``), which argparse would take for an option."""
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    out = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in LIST_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-") and argv[i + 1][1:2].isdigit():
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     args = build_parser().parse_args(argv)
+    # SIGTERM stops every command as Ctrl-C does: what is finished is kept, the unfinished run directory removed
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, signal.default_int_handler)
     # heavy imports after parsing, so `wmr --help` is instant
     from wmr_sim import runs
     from wmr_sim.episodes import PlantFault, TrainingDiverged
@@ -597,22 +652,38 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wmr {args.command}: error: {msg}", file=sys.stderr)
         return code
 
+    gone: list[Path] = []
     try:
         try:
             return COMMANDS[args.command](args)
         except BaseException:
-            _discard_unfinished(args)
+            gone = _discard_unfinished(args)
             raise
     except _Fail as exc:
         return fail(exc.code, str(exc))
     except (ConfigError, runs.RunDirError, runs.CheckpointError, ControllerError) as exc:
         return fail(EXIT_BAD_INPUT, str(exc))
     except (TrainingDiverged, PlantFault) as exc:
-        return fail(EXIT_FAILED, f"{exc} (the last good checkpoint is kept)")
+        return fail(EXIT_FAILED, f"{exc} ({_kept(args, gone)})")
     except TrainingInterrupted as exc:
         return fail(130, str(exc))
     except KeyboardInterrupt:
-        return fail(130, "interrupted (finished files are intact; the checkpoint is the last one written)")
+        return fail(130, f"interrupted ({_kept(args, gone)})")
+
+
+def _kept(args, gone: list[Path]) -> str:
+    """What a failed or interrupted command left: its checkpoint, its unfinished directory removed, or nothing."""
+    from wmr_sim import runs
+
+    outs = [o for o in getattr(args, "new_outs", []) if o not in gone and o.is_dir()]
+    ckpt = [o for o in outs if (o / "checkpoint" / runs.CHECKPOINT_FILE).is_file()]
+    if ckpt:
+        return f"the last good checkpoint is kept in {ckpt[0]}; finished files are intact"
+    if gone:
+        return f"nothing was finished: {gone[0]} is removed, so the same command can run again"
+    if outs:
+        return f"no checkpoint had been written; what finished is in {outs[0]}"
+    return "no checkpoint had been written; finished files are intact"
 
 
 if __name__ == "__main__":

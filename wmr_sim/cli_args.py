@@ -49,7 +49,15 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 
 def _add_camera(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--video", metavar="FILE.mp4", help="render the episode from a chase camera into an MP4 file")
+    p.add_argument(
+        "--video",
+        metavar="FILE.mp4",
+        help="render the episode from a chase camera into an MP4 file (written whole at the end; an existing file is "
+        "refused unless --force)",
+    )
+    p.add_argument(
+        "--force", action="store_true", help="with --video: replace an existing file (kept until the new one is whole)"
+    )
     p.add_argument(
         "--rerun-camera",
         metavar="K",

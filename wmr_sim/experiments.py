@@ -338,9 +338,12 @@ def velocity_test(
             ep = run_velocity_episode(
                 plant, controller, commands, feedback=settings.train.feedback, detail=rec.enabled, on_step=cam
             )
-        finally:
+        except BaseException:
             if cam is not None:
-                cam.close()
+                cam.close(finished=False)  # an interrupted video is dropped; a file already there is kept
+            raise
+        if cam is not None:
+            cam.close()
         rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
     metrics = prefixed("velocity_test", velocity_metrics(ep))
     metrics.update(prefixed("velocity_test", fault_metrics(ep, settings.plant, settings.plant.dt)))
@@ -489,9 +492,12 @@ def drive(
             ep, path = run_drive(
                 settings, controller, inverse, plant=plant, detail=rec.enabled, on_step=cam, trained=checkpoint
             )
-        finally:
+        except BaseException:
             if cam is not None:
-                cam.close()
+                cam.close(finished=False)  # an interrupted video is dropped; a file already there is kept
+            raise
+        if cam is not None:
+            cam.close()
         record_drive(rec, ep, path, settings, "drive", plant)
     metrics = prefixed("drive", drive_metrics(ep, path))
     metrics["drive.loop"], metrics["drive.posture"] = loop, posture

@@ -1,7 +1,8 @@
 """A Gymnasium environment over the plant, for model-free RL baselines: ``WMR-Velocity-v0``.
 
 - observation: [v, ω, v_d, ω_d] — the encoder (v, ω) and the command the next action should reach;
-- action: the two wheel torques scaled to [−1, 1] (× `action_scale` N m, default the ±40 N m limit);
+- action: the two wheel torques scaled to [−1, 1] (× `action_scale` N m, default the ±40 N m limit): a finite
+  (2,) array (or list, tuple), values beyond ±1 clipped; any other is a ValueError (`check_action`);
 - reward: −U of eq. (12), 0.25 (v − v_d)² + 0.25 (ω − ω_d)², of the state the action produced against
   the command it was given (what the VNC minimises);
 - an episode follows a command pattern (eq. (27) by default) from rest, 1000 steps; it terminates early
@@ -16,7 +17,8 @@ The registered id keeps the plain defaults (observation [v, ω, v_d, ω_d], rewa
 Gymnasium conventions: ``gymnasium.make("WMR-Velocity-v0")`` after ``import wmr_sim`` (which registers the id
 when gymnasium is installed); ``render_mode="rgb_array"`` gives chase-camera frames (`wmr_sim.camera`, headless
 through EGL), ``"human"`` MuJoCo's viewer where a display exists; ``metadata["render_fps"]`` is 1/Δ;
-``reset(seed=…)`` seeds everything random in the episode (encoder noise and dropout, random pushes).
+``reset(seed=…)`` seeds everything random in the episode (encoder noise and dropout, random pushes); a ``step``
+before the first ``reset`` or after the episode ended (terminated or truncated) is a RuntimeError.
 
 Ground truth in ``info`` (every step's and reset's; score a rollout with `wmr_sim.evaluate.evaluate`). The step
 that takes the plant from control instant n to n+1 (n = 0, 1, …) returns the row n of the testbed's
@@ -63,6 +65,9 @@ OBS_BOUND = 20.0
 U_REF = 0.01
 """Scale of the bounded reward: U = 0.01 is a 0.2 m/s (or rad/s) error in one channel, eq. (12)."""
 REWARDS = ("utility", "bounded")
+ACTION_ALLOWED = "a finite array of shape (2,) (the action space: values in [-1, 1]; finite values beyond are clipped)"
+"""What `step` accepts as an action (`check_action`), in its ValueError."""
+NOT_RESET = "step() was called before reset()"
 
 
 class WMRVelocityEnv(gym.Env):
@@ -110,6 +115,7 @@ class WMRVelocityEnv(gym.Env):
         self._n = 0
         self._meas = (0.0, 0.0)
         self._truth = ((0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        self._ended = NOT_RESET
 
     def _obs(self) -> np.ndarray:
         """The observation at the current instant; it also keeps the encoder reading and the ground truth of
@@ -144,6 +150,7 @@ class WMRVelocityEnv(gym.Env):
         super().reset(seed=seed)
         self.plant.reset(seed=int(self.np_random.integers(2**63)))
         self._n = 0
+        self._ended = ""
         obs = self._obs()
         if self.render_mode == "human":
             self._camera.show()
@@ -166,7 +173,14 @@ class WMRVelocityEnv(gym.Env):
             self._camera = None
 
     def step(self, action):
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        """One control step n → n+1 with the wheel torques `action` × `action_scale`.
+
+        `action`: anything ``np.asarray(action, float)`` makes a finite array of shape (2,) (a list, a tuple, a
+        float32 or float64 array); finite values outside [−1, 1] are clipped to it. Any other shape, NaN or inf
+        is a ValueError (`check_action`); a step before `reset` or after the episode ended (terminated or
+        truncated) a RuntimeError."""
+        check_running(self._ended)
+        a = np.clip(check_action(action), -1.0, 1.0)
         n, meas, truth = self._n, self._meas, self._truth  # instant n, before the step
         target = self.commands[n]
         requested = a * self.action_scale
@@ -185,11 +199,40 @@ class WMRVelocityEnv(gym.Env):
             failure = f"the robot tipped over at step {n + 1} (tilt {tilt:.2f} rad)"
         terminated = bool(failure)
         truncated = self._n >= len(self.commands)
+        self._ended = episode_end(self._n, terminated, truncated)
         if self.render_mode == "human":
             self._camera.show()
         info = self._info(n, meas, truth, self.plant.applied_torques, requested, failure, warned)
         info["utility"] = U
         return obs, reward, terminated, truncated, info
+
+
+def check_action(action) -> np.ndarray:
+    """`action` as a float64 array of shape (2,): whatever ``np.asarray(action, float)`` makes a finite (2,) array
+    of (a list, a tuple, a float32 array, …); anything else is a ValueError that names the shape or values it got
+    and the allowed ones. Out-of-range values pass (the environments clip them to [−1, 1])."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action must be {ACTION_ALLOWED}, got {type(action).__name__} {action!r:.80}") from None
+    if a.shape != (2,):
+        raise ValueError(f"action must be {ACTION_ALLOWED}, got shape {a.shape}: {a.tolist()!r:.80}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"action must be {ACTION_ALLOWED}, got non-finite values {a.tolist()}")
+    return a
+
+
+def episode_end(n: int, terminated: bool, truncated: bool) -> str:
+    """Why a step at `n` steps into the episode was its last ('' if it was not), for `check_running`."""
+    if not (terminated or truncated):
+        return ""
+    return f"the episode ended ({'terminated' if terminated else 'truncated'}) at step {n}"
+
+
+def check_running(ended: str) -> None:
+    """A RuntimeError when the episode cannot step: before the first `reset`, or after it ended."""
+    if ended:
+        raise RuntimeError(f"{ended}: call reset() before step()")
 
 
 def command_pattern(pattern) -> np.ndarray:

@@ -8,7 +8,9 @@ e.g. a trained VNC) drives the MuJoCo plant.
 - observation (9): the planned displacements (n → n+1), (n+1 → n+2) and the last driven one (n−1 → n), each
   (dx, dy, dθ) in the robot's frame at n and divided by Δ — what the PNC's inputs (eqs. (21), (22)) are made
   of, so the learned posture controller sees what the PNC sees (`PathObservation`);
-- action: (v_d, ω_d) = (a₀ · V_SCALE, a₁ · W_SCALE) for a ∈ [−1, 1]², the eq. (27) domain;
+- action: (v_d, ω_d) = (a₀ · V_SCALE, a₁ · W_SCALE) for a ∈ [−1, 1]², the eq. (27) domain (a finite (2,)
+  array, values beyond ±1 clipped; any other is a ValueError; a step after the end or before `reset`, a
+  RuntimeError);
 - reward: the progress along the path in units of the planner's step (≈ 1 at v_ref), minus the squared
   cross-track error in units of CT_SCALE (capped at 1), so each term is O(1);
 - an episode ends when the path's end is reached (terminated), the robot tips or the simulator warns
@@ -53,6 +55,7 @@ from gymnasium import spaces
 from wmr_sim import paths
 from wmr_sim.controllers.planner import Planner, PlannerConfig
 from wmr_sim.episodes import TIP_ANGLE
+from wmr_sim.gym_env import NOT_RESET, check_action, check_running, episode_end
 from wmr_sim.plant import Plant, PlantConfig, PlantWarning
 
 ENV_ID = "WMR-Path-v0"
@@ -141,6 +144,7 @@ class WMRPathEnv(gym.Env):
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(9,), dtype=np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.render_mode = render_mode
+        self._ended = NOT_RESET
         self._camera = None
         if render_mode:
             from wmr_sim.camera import ChaseCamera
@@ -157,6 +161,7 @@ class WMRPathEnv(gym.Env):
         self.loop.reset()
         self.observe.reset(start)
         self._n, self._s = 0, 0.0
+        self._ended = ""
         self._time_limit_s = self.time_limit_factor * self.planner.smoothed.length / self.planner_config.v_ref
         self._n_max = int(round(self._time_limit_s / self.plant.dt))
         self._pose = self.plant.odometry_pose()
@@ -196,7 +201,14 @@ class WMRPathEnv(gym.Env):
         }
 
     def step(self, action):
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        """One control step n → n+1 with the command (v_d, ω_d) = (a₀ · V_SCALE, a₁ · W_SCALE) of `action` a.
+
+        `action`: anything ``np.asarray(action, float)`` makes a finite array of shape (2,) (a list, a tuple, a
+        float32 or float64 array); finite values outside [−1, 1] are clipped to it. Any other shape, NaN or inf
+        is a ValueError (`wmr_sim.gym_env.check_action`); a step before `reset` or after the episode ended
+        (terminated or truncated) a RuntimeError."""
+        check_running(self._ended)
+        a = np.clip(check_action(action), -1.0, 1.0)
         R_d = (float(a[0]) * V_SCALE, float(a[1]) * W_SCALE)
         n, pose_n, plan_n, meas, truth = self._n, self._pose, self._plan, self._meas, self._truth  # instant n
         failure, warned = "", False
@@ -224,6 +236,7 @@ class WMRPathEnv(gym.Env):
         truncated = not terminated and self._n >= self._n_max
         if truncated:
             failure = f"did not reach the end of the path within {self._time_limit_s:.1f} s"
+        self._ended = episode_end(self._n, terminated, truncated)
         info = self._info(n, pose_n, plan_n, R_d, meas, truth, self.plant.applied_torques, u, failure, warned)
         info.update(cross_track=d, reached_end=bool(reached))
         return self.observe(pose, self._plan.planned), reward, terminated, truncated, info

@@ -1,10 +1,49 @@
 """Independent jobs on worker processes (spawn: a fresh interpreter each, so numba, MuJoCo and torch start clean),
-each result handed back as it finishes; Ctrl-C or a failure cancels the jobs not yet started."""
+each result handed back as it finishes; Ctrl-C, SIGTERM or a failure stops the workers at once (a job half done
+is given up: what it wrote is atomic, and a resumed run redoes it), and workers whose parent died (kill -9) end
+themselves within a second."""
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+
+PARENT_POLL_S = 0.5
+"""How often a worker checks that the process that started it is alive."""
+
+
+def _die_with_parent(parent: int) -> None:
+    """A worker's initializer: a daemon thread ends the worker when its parent is gone (no orphans)."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="wmr-parent-watch").start()
+
+
+def spawn_pool(workers: int):
+    """A process pool of `workers` spawned interpreters that die with this process."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(
+        workers, mp_context=mp.get_context("spawn"), initializer=_die_with_parent, initargs=(os.getpid(),)
+    )
+
+
+def stop_pool(ex) -> None:
+    """Stop `ex` now: pending jobs cancelled, running workers terminated (not waited for)."""
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=10)
 
 
 def run_tasks(fn, tasks: list, workers: int, on_done, *, tag: str | None = None) -> int:
@@ -31,16 +70,15 @@ def run_tasks(fn, tasks: list, workers: int, on_done, *, tag: str | None = None)
         for t in tasks:
             finish(fn(t))
         return workers
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
 
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
-        futures = [ex.submit(fn, t) for t in tasks]
-        try:
-            for f in as_completed(futures):
-                finish(f.result())
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
+    ex = spawn_pool(workers)
+    futures = [ex.submit(fn, t) for t in tasks]
+    try:
+        for f in as_completed(futures):
+            finish(f.result())
+    except BaseException:
+        stop_pool(ex)
+        raise
+    ex.shutdown(wait=True)
     return workers

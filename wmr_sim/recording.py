@@ -68,6 +68,10 @@ def rerun_cli() -> str:
     return found
 
 
+RRD_MAGIC = b"RRF"
+"""The first bytes of a Rerun recording file (``RRF2`` for rerun-sdk 0.46)."""
+
+
 def serve_web(rrd: Path, *, web_port: int = DEFAULT_WEB_PORT, grpc_port: int = DEFAULT_GRPC_PORT):
     """Serve a recording file to Rerun's web viewer: rerun-sdk's own server (`rerun --serve-web`) holds the
     recording on a gRPC port and hosts the viewer over HTTP. Returns (the URL to open in a browser, the gRPC URL,
@@ -75,6 +79,16 @@ def serve_web(rrd: Path, *, web_port: int = DEFAULT_WEB_PORT, grpc_port: int = D
     import subprocess
     from urllib.parse import quote
 
+    if web_port == grpc_port:
+        raise ValueError(
+            f"--port and --grpc-port must differ (both {web_port}): the viewer and the recording each need one"
+        )
+    with open(rrd, "rb") as fh:
+        magic = fh.read(4)
+    if magic[:3] != RRD_MAGIC:
+        raise ValueError(
+            f"{str(rrd)!r} is not a Rerun recording (an .rrd file starts with {RRD_MAGIC!r}, got {magic!r})"
+        )
     check_port_free(web_port, what="--port")
     check_port_free(grpc_port, what="--grpc-port")
     proc = subprocess.Popen(

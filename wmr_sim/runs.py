@@ -19,6 +19,11 @@ from typing import Any
 
 import numpy as np
 
+try:
+    import fcntl
+except ImportError:  # Windows: no flock; a claim relies on the exclusive mkdir alone
+    fcntl = None
+
 CHECKPOINT_FORMAT = 1
 CHECKPOINT_FILE = "vnc.npz"
 
@@ -32,9 +37,17 @@ class CheckpointError(ValueError):
 
 
 def default_out(command: str, root: str | Path = "runs") -> Path:
-    """runs/<command>-<UTC timestamp>, e.g. runs/train-20261214T173000Z."""
+    """runs/<command>-<UTC timestamp>, e.g. runs/train-20261214T173000123456Z, claimed for this process (made
+    empty, as `prepare_out_dir` claims). Two commands that get the same timestamp cannot get the same directory:
+    the claim decides, and the loser takes the next of `-2`, `-3`, ..."""
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S%fZ")
-    return Path(root) / f"{command}-{stamp}"
+    base = Path(root) / f"{command}-{stamp}"
+    for n in range(1, MAX_SUFFIX + 1):
+        try:
+            return _claim(base if n == 1 else base.with_name(f"{base.name}-{n}"), fresh=True)
+        except RunDirError:
+            continue
+    raise RunDirError(f"{str(base)!r} and its suffixes -2 .. -{MAX_SUFFIX} are all taken; give --out")
 
 
 def check_out_dir(path: str | Path) -> Path:
@@ -49,9 +62,121 @@ def check_out_dir(path: str | Path) -> Path:
 
 
 def prepare_out_dir(path: str | Path) -> Path:
-    p = check_out_dir(path)
-    p.mkdir(parents=True, exist_ok=True)
+    """Claim `path` for this run: make it (and its parents), or take it if it is an empty directory. Atomic: of
+    several processes that claim one directory at the same moment, exactly one gets it and the others get
+    RunDirError. A directory this process has claimed already (`default_out`) is returned as it is."""
+    return _claim(check_out_dir(path))
+
+
+MAX_SUFFIX = 1000
+"""How many names (`-2`, `-3`, ...) `default_out` tries after its timestamp's own."""
+
+_claims: dict[tuple[int, int], tuple[Path, int | None]] = {}
+"""This process's claims: (st_dev, st_ino) of the directory → (its path, the descriptor that holds its lock, or
+None once released). A lock is held while its directory is empty: that is what tells a second claimer that the
+empty directory is taken; once the run has written a file there the directory speaks for itself."""
+
+
+def claimed_by_this_process(path: str | Path) -> bool:
+    """Whether `path` is the directory this process claimed (prepare_out_dir, default_out), not one that another
+    run claimed at the same moment: only such a directory may be removed when the run fails before a result."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return False
+    return (st.st_dev, st.st_ino) in _claims
+
+
+def _claimed_by_another(p: Path) -> RunDirError:
+    return RunDirError(
+        f"--out {str(p)!r} was claimed by another run started at the same time; choose another directory"
+    )
+
+
+def _claim(p: Path, *, fresh: bool = False) -> Path:
+    """The one claim. Make sure `p` is a directory (os.mkdir: its parents as needed, the leaf exclusively; with
+    `fresh`, only a directory this call makes will do), open it and take an exclusive, non-blocking flock on it
+    (the directory holds no file of ours, so nothing in it needs cleaning up), then check that it is still the
+    directory opened and that it is empty. The lock arbitrates whether this call made the directory or found
+    it: a lock held by another process, or a directory no longer empty, means another run has it."""
+    _release_settled()
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        st = None
+    if st is not None and (st.st_dev, st.st_ino) in _claims and not fresh:  # ours already (default_out)
+        if any(p.iterdir()):
+            raise RunDirError(f"--out {str(p)!r} exists and is not empty; choose another directory")
+        return p
+    p.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.mkdir(p)
+    except FileExistsError:
+        if not p.is_dir():
+            raise RunDirError(f"--out {str(p)!r} exists and is not a directory") from None
+        if fresh or st is None:  # taken since we looked, by whoever made it
+            raise _claimed_by_another(p) from None
+    fd = _open_dir(p)
+    try:
+        locked = _lock(fd) if fd is not None else None
+        if locked is False:
+            raise _claimed_by_another(p)
+        ours = os.fstat(fd) if fd is not None else os.stat(p)
+        now = os.stat(p)
+        if (now.st_dev, now.st_ino) != (ours.st_dev, ours.st_ino):  # removed and made again meanwhile
+            raise _claimed_by_another(p)
+        if any(p.iterdir()):  # empty when checked: another run has written there since
+            raise _claimed_by_another(p)
+    except BaseException:
+        if fd is not None:
+            os.close(fd)
+        raise
+    if not locked and fd is not None:  # no flock on this file system: only the exclusive mkdir arbitrated
+        os.close(fd)
+        fd = None
+    _claims[(ours.st_dev, ours.st_ino)] = (p, fd)
     return p
+
+
+def _open_dir(p: Path) -> int | None:
+    """A descriptor of the directory `p` to lock, or None where there is no flock (Windows)."""
+    if fcntl is None:
+        return None
+    try:
+        return os.open(p, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except FileNotFoundError:  # removed since it was made or found
+        raise _claimed_by_another(p) from None
+
+
+def _lock(fd: int) -> bool | None:
+    """Take an exclusive flock without waiting: True, False when another holds it, None when this file system
+    has no flock on a directory (some network file systems)."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    except OSError:
+        return None
+    return True
+
+
+def _release_settled() -> None:
+    """Let go of the locks no longer needed: a claimed directory that now holds a file is taken for good (every
+    claimer refuses it), and one removed (or replaced) is no longer this process's."""
+    for key, (p, fd) in list(_claims.items()):
+        if fd is None:
+            continue
+        try:
+            st = os.stat(p)
+            gone = (st.st_dev, st.st_ino) != key
+            settled = gone or any(p.iterdir())
+        except OSError:
+            gone = settled = True
+        if settled:
+            os.close(fd)
+            _claims[key] = (p, None)
+        if gone:
+            del _claims[key]
 
 
 def _publish(tmp: str, path: Path) -> None:

@@ -36,7 +36,7 @@ MAX_SEEDS = 1000
 
 def parse_seeds(text: str) -> list[int]:
     """'0-9', '0,2,5', '3' or a mix ('0-4,7') → the sorted distinct seeds; a clear error otherwise."""
-    seeds: set[int] = set()
+    seeds: list[int] = []
     for part in str(text).split(","):
         part = part.strip()
         try:
@@ -44,9 +44,9 @@ def parse_seeds(text: str) -> list[int]:
                 lo, hi = (int(x) for x in part.split("-", 1))
                 if hi < lo:
                     raise ValueError
-                seeds.update(range(lo, hi + 1))
+                seeds.extend(range(lo, hi + 1))
             else:
-                seeds.add(int(part))
+                seeds.append(int(part))
         except ValueError:
             raise ConfigError(
                 f"--seeds must be seeds or ranges like '0-9' or '0,2,5' (non-negative integers), got {text!r}"
@@ -55,6 +55,9 @@ def parse_seeds(text: str) -> list[int]:
         raise ConfigError(f"--seeds must be non-negative integers like '0-9' or '0,2,5', got {text!r}")
     if len(seeds) > MAX_SEEDS:
         raise ConfigError(f"--seeds gives {len(seeds)} seeds; at most {MAX_SEEDS}")
+    from wmr_sim.settings import repeated
+
+    repeated(seeds, f"--seeds {text!r}")  # a seed counted twice would narrow every confidence interval
     return sorted(seeds)
 
 

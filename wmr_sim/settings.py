@@ -58,6 +58,37 @@ class TrainSettings:
             raise ConfigError(f"train.feedback must be 'encoder' or 'truth', got {self.feedback!r}")
 
 
+def repeated(values, where: str) -> None:
+    """Refuse a user's list that names an item twice (a design, a variant, a seed, a controller): every list is
+    refused alike rather than silently de-duplicated."""
+    seen, twice = set(), []
+    for v in values:
+        if v in seen and v not in twice:
+            twice.append(v)
+        seen.add(v)
+    if twice:
+        raise ConfigError(f"{where} repeats {', '.join(map(repr, twice))}: give each once")
+
+
+def read_text(path: str | Path, what: str) -> str:
+    """A text file a user gives (settings, sweep, path): UTF-8, with or without a byte-order mark; anything else is
+    refused with the offset of the first bad byte."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"{what} not found: {str(p)!r}") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{what} {str(p)!r} is a directory, not a file") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{what} {str(p)!r} is not UTF-8 text (byte {exc.start}: {data[exc.start : exc.start + 1]!r}); save it "
+            "as UTF-8"
+        ) from None
+
+
 def _int_range(name: str, value, lo: int, hi: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
         raise ConfigError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
@@ -181,6 +212,7 @@ class CompareSettings:
         for name in self.dhp_variants:
             if name not in VARIANTS:
                 raise ConfigError(f"compare.dhp_variants: unknown variant {name!r}; choose from {list(VARIANTS)}")
+        repeated(self.dhp_variants, "compare.dhp_variants")
         if not self.levels or not all(isinstance(x, int | float) and math.isfinite(x) and x > 0 for x in self.levels):
             raise ConfigError(f"compare.levels must be positive numbers [m/s], got {self.levels!r}")
 
@@ -343,9 +375,9 @@ def load_toml(path: str | Path) -> dict[str, dict[str, Any]]:
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"settings file not found: {str(p)!r}")
+    text = read_text(p, "settings file")
     try:
-        with p.open("rb") as fh:
-            data = tomllib.load(fh)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"settings file {str(p)!r} is not valid TOML: {exc}") from None
     for k, v in data.items():

@@ -172,10 +172,9 @@ class _Local:
         self.workers = workers
         self.pool = None
         if workers > 1:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
+            from wmr_sim.pool import spawn_pool
 
-            self.pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+            self.pool = spawn_pool(workers)  # its workers die with this process (kill -9 leaves no orphans)
 
     def map_unordered(self, fn, items):
         """Yield (item index, result) as each finishes."""
@@ -189,10 +188,16 @@ class _Local:
         try:
             for f in as_completed(futures):
                 yield futures[f], f.result()
-        except BaseException:
-            for f in futures:
-                f.cancel()
+        except BaseException:  # Ctrl-C, SIGTERM: the workers stop now, not after their trainings
+            self.stop()
             raise
+
+    def stop(self) -> None:
+        from wmr_sim.pool import stop_pool
+
+        if self.pool is not None:
+            stop_pool(self.pool)
+            self.pool = None
 
     def close(self) -> None:
         if self.pool is not None:
@@ -228,6 +233,8 @@ class _Ray:
     def close(self) -> None:
         if self._own:
             self.ray.shutdown()
+
+    stop = close
 
 
 def make_backend(backend: str, workers: int, ray_address: str | None = None):
@@ -307,8 +314,10 @@ def run_sweep(
                     f"{done}/{len(tasks)} cells ({el:.0f} s elapsed, ~{el / done * (len(tasks) - done):.0f} s left)",
                     True,
                 )
-    finally:
-        ex.close()
+    except BaseException:  # an interrupt, a failure: the workers stop now
+        ex.stop()
+        raise
+    ex.close()
     rows = collect(spec, out, all_cells)
     summary = write_outputs(spec, out, rows)
     summary["timing.sweep_wall_s"] = time.perf_counter() - t0

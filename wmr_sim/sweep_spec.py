@@ -82,16 +82,53 @@ TRAINED = ("dhp", "dhp_frozen", *DESIGN_CONTROLLERS, *VARIANT_CONTROLLERS)
 DEFAULT_CONTROLLERS = ("dhp", "dhp_frozen", "pi", "computed_torque")
 """The controllers of a sweep file that names none."""
 SWEEP_FILE = "sweep.toml"
-SWEEP_KEYS = {"name", "controllers", "experiments", "seeds", "train_cycles", "mode", "posture", "tuning"}
+SWEEP_KEYS = {"name", "controllers", "experiments", "seeds", "train_cycles", "mode", "posture", "tuning", "max_cells"}
+MAX_CELLS = 20_000
+"""The most cells a sweep file may define unless its [sweep] max_cells says more (the atlas has ~600; a cell takes
+~1-20 s: 20 000 cells are a day on two cores)."""
 OPTIONS_TABLE = "controllers"
 """``[controllers.<name>]`` tables of a sweep file: the options of each controller (its factory's
 `wmr_sim.registry.ControllerContext.options`); part of the cell key of that controller's cells only."""
 AXIS_KEYS = {"name", "field", "values", "range", "count", "template", "with"}
+_FROM_CHECKPOINT = (
+    "the cells load the seed's trained weights, and this comes from the checkpoint; set it in [base.vnc] to train "
+    "every seed with it"
+)
+_TRAINING_ONLY = "it acts only while training (once per seed, on the base settings); set it in [base.*] instead"
 TRAINED_ONCE = {
     "vnc.design": 'name the designs as controllers instead (controllers = ["dhp", "idhp", ...]: each is '
     "trained once per seed), or compare them with `wmr compare --designs`",
+    "train.cycles": "the trainings' length is [sweep] train_cycles",
+    "train.seed": "the seeds are [sweep] seeds",
+    **{f"train.{k}": _TRAINING_ONLY for k in ("checkpoint_every", "retries", "inverse_cycles")},
+    **{
+        f"vnc.{k}": _FROM_CHECKPOINT
+        for k in (
+            "hidden_action",
+            "hidden_critic",
+            "torque_scale",
+            "input_scale",
+            "a",
+            "b",
+            "c",
+            "init_range",
+            "preview",
+            "memory",
+            "memory_leak",
+            "memory_scale",
+            "memory_weight",
+            "effort",
+            "effort_state",
+            "utility_weights",
+        )
+    },
+    **{
+        f"inverse.{k}": "the PNC copies the seed's trained inverse model: " + _TRAINING_ONLY
+        for k in ("hidden", "frame", "xi0", "xi_down", "xi_up", "iterations", "window", "init_range", "weight_decay")
+    },
 }
-"""Settings that change what training produces, refused as axes (a cell would test the base design's weights)."""
+"""Settings that act only in training (or that a trained controller takes from its checkpoint), refused as axes:
+every cell would test the same weights and record the setting as if it had been used."""
 METRICS = tuple(dict.fromkeys(VELOCITY_METRICS + DRIVE_METRICS))
 """Every metric column of a row (NaN where it does not apply: cross-track on a velocity test, ...)."""
 
@@ -194,6 +231,8 @@ def _axis(i: int, raw: dict, where: str) -> Axis:
         sec, _, sk = k.partition(".")
         if sec not in SECTIONS or sk not in {f.name for f in dataclasses.fields(SECTIONS[sec])}:
             raise _err(label, f"axis {name!r}: unknown setting {k!r} in 'with'")
+        if k in TRAINED_ONCE:
+            raise _err(label, f"axis {name!r}: {k!r} in 'with' changes nothing a cell runs: {TRAINED_ONCE[k]}")
     template = raw.get("template")
     if template is not None:
         if not isinstance(template, list) or sum(1 for t in template if t == "$") != 1:
@@ -235,6 +274,8 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
             )
     if len(set(controllers)) != len(controllers):
         raise _err(where, f"[sweep] controllers repeat a name: {controllers!r}")
+    if isinstance(sw.get("experiments"), list) and len(set(map(str, sw["experiments"]))) != len(sw["experiments"]):
+        raise _err(where, f"[sweep] experiments repeat a name: {sw['experiments']!r}")
     experiments = sw.get("experiments", ["eq28"])
     allowed = [*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS]
     if not isinstance(experiments, list) or not experiments:
@@ -270,6 +311,9 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
     tuning = sw.get("tuning", "grid")
     if tuning not in ("grid", "quick"):
         raise _err(where, f"[sweep] tuning must be 'grid' or 'quick', got {tuning!r}")
+    max_cells = sw.get("max_cells", MAX_CELLS)
+    if isinstance(max_cells, bool) or not isinstance(max_cells, int) or max_cells < 1:
+        raise _err(where, f"[sweep] max_cells must be an integer >= 1, got {max_cells!r}")
     name = sw.get("name", Path(where).stem)
     if not isinstance(name, str) or not name:
         raise _err(where, f"[sweep] name must be a non-empty string, got {name!r}")
@@ -300,6 +344,14 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
         base_settings(spec, spec.seeds[0])
     except ConfigError as exc:
         raise _err(where, f"[base]: {exc}") from None
+    n_points = math.prod(len(a.values) for a in axes) if mode == "product" else max(1, sum(len(a.values) for a in axes))
+    n_cells = n_points * len(seeds) * len(controllers) * len(experiments)
+    if n_cells > max_cells:  # counted before a single cell is built: a typo in a range must not run for hours
+        raise _err(
+            where,
+            f"defines {n_cells} cells ({n_points} points × {len(seeds)} seeds × {len(controllers)} controllers × "
+            f"{len(experiments)} experiments), more than max_cells = {max_cells}; set [sweep] max_cells to run it",
+        )
     for point in _points(spec):  # every cell's settings, checked now
         try:
             _cell_settings(spec, point, spec.seeds[0])
@@ -317,7 +369,9 @@ def load_sweep(path: str | Path) -> SweepSpec:
         p = find_sweep(path)
     except FileNotFoundError as exc:
         raise ConfigError(str(exc)) from None
-    return parse_sweep(p.read_text(), str(p))
+    from wmr_sim.settings import read_text
+
+    return parse_sweep(read_text(p, "sweep file"), str(p))
 
 
 # ---------------------------------------------------------------------------------------- the cells

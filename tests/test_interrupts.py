@@ -1,0 +1,124 @@
+"""Interrupts and faults of whole commands, as a user meets them: SIGTERM stops every command like Ctrl-C and says
+what it kept; an interrupted video never truncates a finished file; a sweep's workers stop with it (SIGTERM) and
+die with it (kill -9); a training killed before its first checkpoint resumes (starts over) instead of blocking."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from wmr_sim.cli import main
+
+pytestmark = pytest.mark.slow  # whole commands in subprocesses
+
+
+def _wmr(*args, cwd):
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    return subprocess.Popen(
+        [sys.executable, "-m", "wmr_sim", *args],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _children(pid: int) -> set[int]:
+    out = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        f = task / "children"
+        if f.is_file():
+            out |= {int(x) for x in f.read_text().split()}
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return False
+    return stat.split(")")[-1].split()[0] != "Z"  # a zombie has ended
+
+
+def _wait_for(cond, timeout: float) -> bool:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if cond():
+            return True
+        time.sleep(0.1)
+    return cond()
+
+
+def test_sigterm_during_a_video_keeps_the_finished_file_and_blocks_nothing(tmp_path):
+    video = tmp_path / "smc.mp4"
+    video.write_bytes(b"a finished video")
+    p = _wmr("velocity-test", "--loop", "lqr", "--out", "v", "--quiet", "--video", str(video), "--force", cwd=tmp_path)
+    assert _wait_for(lambda: any(tmp_path.glob(".smc.unfinished.mp4")), 60), p.communicate()
+    time.sleep(1.0)  # frames are being written
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "interrupted" in err and "removed, so the same command can run again" in err
+    assert video.read_bytes() == b"a finished video"  # untouched
+    assert not list(tmp_path.glob(".smc.unfinished*")) and not (tmp_path / "v").exists()
+
+
+def test_a_finished_video_is_refused_without_force(tmp_path, capsys):
+    video = tmp_path / "x.mp4"
+    video.write_bytes(b"keep me")
+    assert main(["velocity-test", "--loop", "lqr", "--out", str(tmp_path / "v"), "--video", str(video), "--quiet"]) == 2
+    assert "--force" in capsys.readouterr().err and video.read_bytes() == b"keep me"
+
+
+SLOW_SWEEP = """
+[sweep]
+name = "slow"
+controllers = ["dhp"]
+experiments = ["eq28"]
+seeds = [0, 1]
+train_cycles = 2000
+[base.train]
+plant = "nominal"
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_sweeps_workers_stop_with_it(tmp_path, sig):
+    """SIGTERM: the sweep stops its trainings now (not after them) and says how to resume; kill -9: its workers end
+    themselves (no orphans)."""
+    (tmp_path / "slow.toml").write_text(SLOW_SWEEP)
+    p = _wmr("sweep", "--config", "slow.toml", "--out", "s", "--workers", "2", cwd=tmp_path)
+    assert _wait_for(lambda: len(_children(p.pid)) >= 2 and (tmp_path / "s" / "trained").is_dir(), 120)
+    time.sleep(2.0)  # the workers are training
+    workers = _children(p.pid)
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=60)
+    assert _wait_for(lambda: not any(_alive(w) for w in workers), 10), "worker processes outlived the sweep"
+    if sig == signal.SIGTERM:
+        assert p.returncode == 130 and "wmr sweep --resume" in err, err
+    else:
+        assert p.returncode == -9
+
+
+def test_a_training_killed_before_its_first_checkpoint_resumes(tmp_path):
+    """kill -9 before the first checkpoint leaves the settings only: --resume starts over with them."""
+    good = tmp_path / "good"
+    assert main(["train", "--plant", "nominal", "--cycles", "2", "--out", str(good), "--quiet", "--no-rerun"]) == 0
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    shutil.copy(good / "config.toml", killed / "config.toml")
+    (killed / ".recording.rrd.tmp").write_bytes(b"RRF2")  # a recording cut short
+    assert main(["train", "--resume", str(killed), "--quiet", "--no-rerun"]) == 0
+    assert (killed / "checkpoint").is_dir() and (killed / "metrics.json").is_file()
+    import json
+
+    a, b = (json.loads((d / "metrics.json").read_text())["train.rms_v_by_cycle"] for d in (good, killed))
+    assert a == b  # the same training, bit for bit
