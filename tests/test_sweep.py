@@ -295,3 +295,20 @@ values = [1.0, 1.3]
     trained = sorted(p.stat().st_mtime_ns for p in (tmp_path / "s" / "trained").rglob("checkpoint*"))
     sweep.run_sweep(spec, tmp_path / "s", workers=1, progress=False, resume=True)
     assert sorted(p.stat().st_mtime_ns for p in (tmp_path / "s" / "trained").rglob("checkpoint*")) == trained
+
+
+@pytest.mark.slow
+def test_resume_after_the_base_changed_tunes_again_and_reruns_the_changed_cells(tmp_path):
+    text = '[sweep]\nname = "pi"\ncontrollers = ["pi"]\nexperiments = ["eq28"]\ntuning = "quick"\n'
+    text += '[base.train]\nplant = "nominal"\n[base.plant]\nwheel_damping = 0.02\n'
+    out = tmp_path / "s"
+    sweep.run_sweep(sweep_spec.parse_sweep(text), out, workers=1, progress=False)
+    import json
+
+    first = json.loads((out / "tuned_gains.json").read_text())["pi"]
+    changed = text.replace("wheel_damping = 0.02", "wheel_damping = 2.0")
+    (out / "sweep.toml").write_text(changed)  # the base edited in place, then resumed
+    sweep.run_sweep(sweep_spec.parse_sweep(changed), out, workers=1, resume=True, progress=False)
+    second = json.loads((out / "tuned_gains.json").read_text())["pi"]
+    assert second["tuned_on"] != first["tuned_on"]  # tuned again, on the new base
+    assert len(list((out / "cells").glob("*.json"))) == 2  # the cell of the new base ran; the old one is kept

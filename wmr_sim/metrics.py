@@ -101,6 +101,12 @@ def overshoot(xy: np.ndarray, path: np.ndarray, *, min_angle: float = np.radians
     xy = np.asarray(xy, dtype=float)
     found = corners(p, min_angle=min_angle) if found is None else found
     worst = 0.0
+    if not found or not len(xy):
+        return worst
+    # where along the path each point was driven (followed in time, as the planner does): a point is measured
+    # against a corner only near that corner's stretch of the path, so a leg that comes back close to an earlier
+    # one does not count the earlier leg against the later corner
+    s, s_c = progress(xy, p), _corner_arc_lengths(p, found)
     for k, c in enumerate(found):
         a, u = c.point, c.u_out
         end = found[k + 1].point if k + 1 < len(found) else p[-1]
@@ -108,7 +114,9 @@ def overshoot(xy: np.ndarray, path: np.ndarray, *, min_angle: float = np.radians
         n_left = np.array([-u[1], u[0]])
         rel = xy - a
         along = rel @ u
-        past = (along > 0.0) & (along < L)
+        s_next = s_c[k + 1] if k + 1 < len(found) else np.inf
+        near = (s > s_c[k] - PROGRESS_MARGIN) & (s < s_next + PROGRESS_MARGIN)
+        past = (along > 0.0) & (along < L) & near
         if not past.any():
             continue
         offset = rel[past] @ n_left
@@ -189,6 +197,39 @@ def fault_metrics(ep, plant_cfg, dt: float) -> dict:
             pv, pw, rec = recovery(t, ep.R_true, ep.R_d, t_fault)
             out.update({f"{name}.peak_error_v": pv, f"{name}.peak_error_w": pw, f"{name}.recovery_s": rec})
     return out
+
+
+PROGRESS_MARGIN = 1.0
+"""How far along the path [m] before a corner (and past the next) a point still counts for that corner's
+overshoot: generous for a robot cutting or overshooting a corner, far less than a leg that comes back."""
+
+
+def progress(xy: np.ndarray, path: np.ndarray, *, window: float = 1.0) -> np.ndarray:
+    """The arc length along `path` [m] of each point of a trajectory `xy` (N, 2), followed in time: each point is
+    projected onto the path only from a little behind the last projection to `window` ahead of it."""
+    from wmr_sim.controllers.planner import Polyline
+
+    pl = Polyline(path)
+    out = np.empty(len(xy))
+    last = 0.0
+    for i, q in enumerate(np.asarray(xy, dtype=float)):
+        _, s, _ = pl.project(q, s_min=max(0.0, last - 0.2), s_max=min(pl.length, last + window))
+        last = max(last, s)
+        out[i] = s
+    return out
+
+
+def _corner_arc_lengths(path: np.ndarray, found) -> np.ndarray:
+    """Each corner's arc length along `path`, in order (each searched from the previous one on)."""
+    from wmr_sim.controllers.planner import Polyline
+
+    pl = Polyline(path)
+    out, last = [], 0.0
+    for c in found:
+        _, s, _ = pl.project(np.asarray(c.point, dtype=float), s_min=last)
+        out.append(s)
+        last = s
+    return np.array(out)
 
 
 def drive_metrics(ep, path: np.ndarray) -> dict:

@@ -46,6 +46,7 @@ from wmr_sim.sweep_spec import (
     SWEEP_FILE,
     Cell,
     SweepSpec,
+    _key,
     base_settings,
     cells,
     trained_dir,
@@ -334,6 +335,12 @@ def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict
     jobs = sorted({(training_of(c.controller), c.seed) for c in todo if _trained(c.controller) or _needs_pnc(spec, c)})
     gains_file = out / "tuned_gains.json"
     gains = json.loads(gains_file.read_text()) if gains_file.is_file() else {}
+    # gains tuned on other base settings (the sweep file's [base] edited before --resume) are tuned again
+    tuned_on = _key({"base": base_settings(spec, spec.seeds[0]).to_dict(), "tuning": spec.tuning})
+    stale = sorted(k for k, g in gains.items() if g.get("tuned_on") != tuned_on)
+    if stale:
+        log("sweep", f"  tuned gains of {stale} were tuned on other base settings: tuning them again", progress)
+    gains = {k: g for k, g in gains.items() if k not in stale}
     kinds = sorted({c.controller for c in todo if c.controller in ("pi", "computed_torque")} - set(gains))
     items = [
         ("pretrain", (d, s), (training_settings(spec, d, s).to_dict(), str(trained_dir(out, d, s)), progress))
@@ -360,7 +367,7 @@ def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict
                     progress,
                 )
         else:
-            gains[which] = res
+            gains[which] = {**res, "tuned_on": tuned_on}
             log("sweep", f"  {which} tuned: Kp {res['kp']:g}, Ki {res['ki']:g}", progress)
     if kinds:
         runs.write_json(gains_file, gains)
