@@ -337,3 +337,11 @@ def test_a_step_after_the_episode_ended_or_before_reset_is_refused(kind):
     del env.plant.tilt
     env.reset(seed=0)
     assert env.step(np.zeros(2))[4]["step"] == 0
+
+
+def test_a_path_array_is_checked_as_a_path_file_is():
+    from wmr_sim.gym_path import WMRPathEnv
+
+    for bad, needle in (([[0.0, 0.0], [1e12, 0.0]], "10000 m"), ([[0.0, 0.0], [0.001, 0.0]], "0.1 m"), ([[0.0]], "")):
+        with pytest.raises(ValueError, match=needle):
+            WMRPathEnv(path=np.array(bad))

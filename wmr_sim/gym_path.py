@@ -134,7 +134,12 @@ class WMRPathEnv(gym.Env):
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.fixed_path = paths.get(path) if isinstance(path, str) else (None if path is None else np.asarray(path))
+        # an array is checked as a path file is (shape, finite, within the bounds, long enough to drive)
+        self.fixed_path = (
+            paths.get(path)
+            if isinstance(path, str)
+            else (None if path is None else paths.check_points(path, source="WMR-Path-v0 path"))
+        )
         self.plant = Plant(plant_config)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.plant.dt)}
         self.planner_config = planner or PlannerConfig()
