@@ -49,6 +49,7 @@ from wmr_sim.sweep_spec import (
     _key,
     base_settings,
     cells,
+    count_cells,
     trained_dir,
     training_of,
     training_settings,
@@ -267,6 +268,9 @@ def run_sweep(
     workers = workers or (os.cpu_count() or 1)
     if not isinstance(workers, int) or workers < 1:
         raise ConfigError(f"--workers must be an integer >= 1, got {workers!r}")
+    n_points = count_cells(spec)
+    if n_points > 2000:  # building and hashing each cell's settings takes ~0.2 ms: say so before a long wait
+        log("sweep", f"{spec.name}: preparing {n_points} cells ...", progress)
     all_cells = cells(spec)
     todo_keys: dict[str, Cell] = {}
     for c in all_cells:

@@ -344,8 +344,8 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
         base_settings(spec, spec.seeds[0])
     except ConfigError as exc:
         raise _err(where, f"[base]: {exc}") from None
-    n_points = math.prod(len(a.values) for a in axes) if mode == "product" else max(1, sum(len(a.values) for a in axes))
-    n_cells = n_points * len(seeds) * len(controllers) * len(experiments)
+    n_cells = count_cells(spec)
+    n_points = n_cells // (len(seeds) * len(controllers) * len(experiments))
     if n_cells > max_cells:  # counted before a single cell is built: a typo in a range must not run for hours
         raise _err(
             where,
@@ -375,6 +375,15 @@ def load_sweep(path: str | Path) -> SweepSpec:
 
 
 # ---------------------------------------------------------------------------------------- the cells
+def count_cells(spec: SweepSpec) -> int:
+    """How many cells `spec` defines, counted without building one."""
+    if spec.mode == "product":
+        points = math.prod(len(a.values) for a in spec.axes)
+    else:
+        points = max(1, sum(len(a.values) for a in spec.axes))
+    return points * len(spec.seeds) * len(spec.controllers) * len(spec.experiments)
+
+
 def _points(spec: SweepSpec) -> list[tuple[tuple[Axis, Any], ...]]:
     """The perturbation points: each axis value alone ("separate"), or every combination ("product")."""
     if not spec.axes:
