@@ -102,6 +102,7 @@ def test_only_the_named_controllers_run_and_a_raising_one_fails_its_rows_only(ru
     # the drive matrix: the one posture controller in front of the listed loops
     assert set(table["decaying_sine"]) == {"kanayama+lqr", "kanayama+selmine:make", "kanayama+selmine:make_broken"}
     assert "my loop's bug" in (d / "a" / "errors.log").read_text()
+    assert not (d / "a" / "dhp").exists()  # no controller of this comparison copies DHP's training: none ran
     m = json.loads((d / "a" / "metrics.json").read_text())
     assert m["comparison.controller_errors"] == 2 + 4  # the velocity tests and the drives
     assert "failed with an exception" in (d / "a" / "report.md").read_text()

@@ -553,15 +553,20 @@ def compare(
     run_table = {"checkpoint": str(checkpoint or ""), "quick": quick, "loops": sel.loops, "postures": sel.postures}
     runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "compare_run": run_table}))
     t0 = time.perf_counter()
-    if checkpoint is None:
+    # DHP's training (its VNC, the PNC's inverse model) only when a selected controller copies it
+    needs_dhp = any(registry.entry(n).training == "dhp" for n in sel.loops) or "pnc" in sel.postures
+    vnc = inverse = None
+    train_metrics: dict = {}
+    if needs_dhp and checkpoint is None:
         log("compare", f"training DHP: {settings.train.cycles} cycles of eq. (27) → {out / 'dhp'}", progress)
         train_metrics = train(settings, out / "dhp", progress=progress, sink=sink)
         checkpoint = out / "dhp"
-    else:
+    elif checkpoint is not None:
         mfile = Path(checkpoint) / "metrics.json"
         train_metrics = json.loads(mfile.read_text()) if mfile.is_file() else {}
-    vnc = load_trained(checkpoint, settings)
-    inverse = load_inverse_model(checkpoint, settings)
+    if checkpoint is not None:
+        vnc = load_trained(checkpoint, settings)
+        inverse = load_inverse_model(checkpoint, settings)
     trained = {}
     for name in sel.loops:  # the other learners (the VNC's options, the designs), each trained as DHP was
         training = registry.entry(name).training
@@ -586,7 +591,7 @@ def compare(
         progress=progress,
         variants=trained,
         selection=sel,
-        checkpoint=Path(checkpoint),
+        checkpoint=Path(checkpoint) if checkpoint is not None else None,
     )
     metrics["timing.compare_wall_s"] = time.perf_counter() - t0
     write_outputs(out, metrics, details, settings)
@@ -723,11 +728,19 @@ def report(details: dict, settings: Settings) -> str:
     table = details["table"]
     lines = []
     t = details["tuning"]
-    lines.append(
-        "Classic loops tuned on eq. (27) only (grid of Kp × Ki/Kp, score RMS v/floor + RMS ω/floor): "
-        + "; ".join(f"{k} Kp {v['kp']:g}/s, Ki {v['ki']:g}/s² (score {v['score']:.2f})" for k, v in t.items())
-        + f". Best classic loop (used under the posture controllers): **{details['best_classic']}**."
-    )
+    if t:
+        lines.append(
+            "Classic loops tuned on eq. (27) only (grid of Kp × Ki/Kp, score RMS v/floor + RMS ω/floor): "
+            + "; ".join(f"{k} Kp {v['kp']:g}/s, Ki {v['ki']:g}/s² (score {v['score']:.2f})" for k, v in t.items())
+            + f". Best classic loop (used under the posture controllers): **{details['best_classic']}**."
+        )
+    sel = details.get("selection")
+    if sel:
+        behind = ", ".join(details.get("drive_loops", [])) or "—"
+        lines.append(
+            f"\nVelocity loops: {', '.join(sel['loops']) or 'none'}; posture controllers: "
+            f"{', '.join(sel['postures']) or 'none'}, each in front of {behind}."
+        )
     for algo in ("sac", "ppo"):
         label = algo.upper()
         if algo in details:
