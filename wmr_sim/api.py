@@ -47,6 +47,15 @@ def make_controller(
     return registry.make(name, ctx, kind=kind)
 
 
+def _velocity_loop(loop, settings: Settings, checkpoint):
+    """`loop` itself, or the loop its name makes."""
+    return (
+        make_controller(loop, settings=settings, checkpoint=checkpoint, kind="velocity")
+        if isinstance(loop, str)
+        else loop
+    )
+
+
 def velocity(
     loop, pattern="eq28", *, settings: Settings | dict | None = None, checkpoint=None, plant=None, detail: bool = False
 ):
@@ -58,7 +67,7 @@ def velocity(
     from wmr_sim.experiments import pattern_commands
 
     s = _settings(settings)
-    ctl = make_controller(loop, settings=s, checkpoint=checkpoint, kind="velocity") if isinstance(loop, str) else loop
+    ctl = _velocity_loop(loop, s, checkpoint)
     plant = plant if plant is not None else make_plant(s)
     ep = run_velocity_episode(plant, ctl, pattern_commands(pattern), feedback=s.train.feedback, detail=detail)
     return ep, velocity_episode_row(ep, s.constraints)
@@ -83,16 +92,11 @@ def drive(
     from wmr_sim.experiments import run_drive
 
     s = _settings(settings)
-    ctl = make_controller(loop, settings=s, checkpoint=checkpoint, kind="velocity") if isinstance(loop, str) else loop
-    inverse = None
-    if posture == "pnc" and checkpoint is not None:
-        from wmr_sim.experiments import load_inverse_model
-
-        inverse = load_inverse_model(checkpoint, s)
-    ep, ref = run_drive(
+    ctl = _velocity_loop(loop, s, checkpoint)
+    ep, ref = run_drive(  # the PNC loads its inverse model from `checkpoint`
         s,
         ctl,
-        inverse,
+        None,
         path_name=path,
         posture=posture,
         arc_gamma=arc_gamma,

@@ -390,7 +390,6 @@ def run_comparison(
             "wall_s": time.perf_counter() - t0,
         }
         log("compare", f"{kind} tuned on eq. (27): Kp {g.kp:g}/s, Ki {g.ki:g}/s² (score {scores[kind]:.2f})", progress)
-    base = base.with_(gains=gains)
     contexts = {n: c.with_(gains=gains) for n, c in contexts.items()}
     best = min(scores, key=lambda k: scores[k]) if scores else None
     details["best_classic"] = best
@@ -488,12 +487,7 @@ def run_comparison(
             progress,
         )
 
-    metrics = {
-        f"comparison.{exp}.{ctrl}.{k}": v
-        for exp, rows in table.items()
-        for ctrl, row in rows.items()
-        for k, v in row.items()
-    }
+    metrics = flat_metrics(table)
     metrics["comparison.best_classic_velocity_loop"] = best
     for name, rows in details["levels"].items():
         metrics[f"comparison.levels.{name}"] = rows
@@ -609,6 +603,13 @@ def write_outputs(out: Path, metrics: dict, details: dict, settings: Settings | 
     runs.write_text(out / "report.md", head + (report(details, settings) if settings else tables_md(details["table"])))
 
 
+def flat_metrics(table: dict) -> dict:
+    """{experiment: {controller: row}} as metrics.json keys ``comparison.<experiment>.<controller>.<metric>``."""
+    return {
+        f"comparison.{e}.{c}.{k}": v for e, rows in table.items() for c, row in rows.items() for k, v in row.items()
+    }
+
+
 TABLE_FILE = "table.csv"
 """The comparison as one machine-readable table: a row per (experiment, controller), a column per metric."""
 
@@ -676,9 +677,7 @@ def merge(run_dirs: list[str | Path], out: str | Path) -> dict:
                 merged[name if name not in merged else f"{name}@{d.name}"] = row
     order = [*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS]
     table = {e: table[e] for e in sorted(table, key=lambda e: order.index(e) if e in order else len(order))}
-    metrics = {
-        f"comparison.{e}.{c}.{k}": v for e, rows in table.items() for c, row in rows.items() for k, v in row.items()
-    }
+    metrics = flat_metrics(table)
     metrics["comparison.merged_from"] = [str(d) for d in dirs]
     write_outputs(out, metrics, {"table": table, "merged_from": [str(d) for d in dirs]}, None)
     return metrics

@@ -322,8 +322,7 @@ def velocity_test(
     frozen. `video` (.mp4) and `rerun_camera` (every k-th step into the recording) add the chase camera."""
     from wmr_sim import registry
 
-    if loop in ("dhp", "dhp_frozen"):  # the checkpoint's VNC, learning as the settings say
-        loop = "dhp" if settings.vnc.learning else "dhp_frozen"
+    loop = vnc_loop_name(loop, settings)
     commands = pattern_commands(pattern)
     controller = registry.make(loop, registry.ControllerContext(settings=settings, trained=checkpoint), kind="velocity")
     out = runs.prepare_out_dir(out)
@@ -355,6 +354,14 @@ def velocity_test(
     if loop == "dhp" and settings.vnc.learning:
         runs.save_checkpoint(out, controller.state_dict(), runs.checkpoint_meta(settings, -1))
     return metrics
+
+
+def vnc_loop_name(loop: str, settings: Settings) -> str:
+    """ "dhp" or "dhp_frozen" as ``vnc.learning`` says (``--frozen``: the checkpoint's VNC, weights fixed); any other
+    loop as given."""
+    if loop in ("dhp", "dhp_frozen"):
+        return "dhp" if settings.vnc.learning else "dhp_frozen"
+    return loop
 
 
 def pattern_commands(pattern: str | np.ndarray) -> np.ndarray:
@@ -475,12 +482,10 @@ def drive(
     `rerun_camera` add the chase camera (`episode_camera`)."""
     from wmr_sim import registry
 
-    if loop in ("dhp", "dhp_frozen"):
-        loop = "dhp" if settings.vnc.learning else "dhp_frozen"
+    loop = vnc_loop_name(loop, settings)
     posture = settings.drive.posture
     ctx = registry.ControllerContext(settings=settings, trained=checkpoint)
     controller = registry.make(loop, ctx, kind="velocity")
-    inverse = load_inverse_model(checkpoint, settings) if posture == "pnc" and checkpoint is not None else None
     out = runs.prepare_out_dir(out)
     run_table = {"checkpoint": str(checkpoint or ""), "loop": loop, "posture": posture}
     runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "drive_run": run_table}))
@@ -489,8 +494,9 @@ def drive(
         plant = make_plant(settings)
         cam = episode_camera(plant, rec, "drive", video, rerun_camera)
         try:
+            # the PNC, when it is the posture controller, loads its inverse model from the checkpoint
             ep, path = run_drive(
-                settings, controller, inverse, plant=plant, detail=rec.enabled, on_step=cam, trained=checkpoint
+                settings, controller, None, plant=plant, detail=rec.enabled, on_step=cam, trained=checkpoint
             )
         except BaseException:
             if cam is not None:

@@ -457,8 +457,29 @@ class Cell:
     key: str
 
 
+def _controller_work(spec: SweepSpec, ctrl: str) -> dict:
+    """What a controller adds to its cells' keys beside the settings (the same for every cell of it): a non-built-in's
+    or an optioned one's identity, a design's tuned rates (`controllers.adp.TUNED`), a variant's options."""
+    work = {}
+    if not registry.entry(ctrl).builtin or spec.options.get(ctrl):
+        work["controller_identity"] = registry.identity(ctrl, spec.options.get(ctrl))
+    if ctrl in DESIGN_CONTROLLERS:
+        from wmr_sim.controllers.adp import design_overrides
+
+        work["design_rates"] = design_overrides(ctrl)
+    if ctrl in VARIANT_CONTROLLERS:
+        from wmr_sim.controllers.vnc_plus import VARIANTS
+
+        work["variant_options"] = VARIANTS[ctrl.removeprefix("dhp_")]
+    return work
+
+
 def cells(spec: SweepSpec) -> list[Cell]:
     out = []
+    per_controller = {ctrl: _controller_work(spec, ctrl) for ctrl in spec.controllers}
+    posture = {"posture": spec.posture}  # the posture controller only matters on a path
+    if not registry.entry(spec.posture).builtin or spec.options.get(spec.posture):
+        posture["posture_identity"] = registry.identity(spec.posture, spec.options.get(spec.posture))
     for point in _points(spec):
         axis = "+".join(a.name for a, _ in point) or "base"
         value = point[0][1] if len(point) == 1 else (json.dumps([v for _, v in point]) if point else "")
@@ -466,21 +487,9 @@ def cells(spec: SweepSpec) -> list[Cell]:
             st = _cell_settings(spec, point, seed).to_dict()
             for ctrl in spec.controllers:
                 for exp in spec.experiments:
-                    work = {"settings": st, "controller": ctrl, "experiment": exp}
-                    if not registry.entry(ctrl).builtin or spec.options.get(ctrl):
-                        work["controller_identity"] = registry.identity(ctrl, spec.options.get(ctrl))
-                    if ctrl in DESIGN_CONTROLLERS:  # its rates come from `controllers.adp.TUNED`, not the file
-                        from wmr_sim.controllers.adp import design_overrides
-
-                        work["design_rates"] = design_overrides(ctrl)
-                    if ctrl in VARIANT_CONTROLLERS:  # its options from `controllers.vnc_plus.VARIANTS`
-                        from wmr_sim.controllers.vnc_plus import VARIANTS
-
-                        work["variant_options"] = VARIANTS[ctrl.removeprefix("dhp_")]
-                    if exp not in VELOCITY_EXPERIMENTS:  # the posture controller only matters on a path
-                        work["posture"] = spec.posture
-                        if not registry.entry(spec.posture).builtin or spec.options.get(spec.posture):
-                            work["posture_identity"] = registry.identity(spec.posture, spec.options.get(spec.posture))
+                    work = {"settings": st, "controller": ctrl, "experiment": exp, **per_controller[ctrl]}
+                    if exp not in VELOCITY_EXPERIMENTS:
+                        work.update(posture)
                     key = _key(work)
                     out.append(Cell(axis, value, tuple((a.name, v) for a, v in point), ctrl, exp, seed, st, key))
     return out
