@@ -1,4 +1,4 @@
-"""Why the PNC fails for some seeds, and the weight decay λ of its LM fit that cures it (README "Departures").
+"""Why the PNC fails for some seeds, and the weight decay λ of its LM fit that cures it (docs/results.md "Departures").
 
 Usage: .venv/bin/python benchmarks/pnc_weight_decay.py RUN_DIR [RUN_DIR ...] [--lams 0,1e-4,...] [--workers 2]
 (RUN_DIRs: `wmr train` runs on MuJoCo, one per seed; the supervised drives the inverse model learns from

@@ -1,7 +1,7 @@
 """How the RL baselines' TUNED setups were chosen: .venv/bin/python benchmarks/rl_tuning.py ALGO [STEPS] [SEED]
 
-ALGO is sac or ppo. One cumulative ladder of the changes a fair model-free baseline needs (README), the same for
-both algorithms, each rung trained for STEPS environment steps (SAC 15000, PPO 100000 by default: PPO is
+ALGO is sac or ppo. One cumulative ladder of the changes a fair model-free baseline needs (docs/results.md), the
+same for both algorithms, each rung trained for STEPS environment steps (SAC 15000, PPO 100000 by default: PPO is
 on-policy and ~5× cheaper per step, so it gets ~7× the steps for a similar wall) on eq. (27) with one seed, scored
 like the classic loops (`tune_velocity_baseline`) on eq. (27) only: RMS v / floor v + RMS ω / floor ω, the
 mean of the last two evaluations (every STEPS/6 steps). The lowest score is `wmr_sim.rl_baseline.TUNED`

@@ -9,7 +9,7 @@ Two perceptrons (eqs. (2)-(6)):
   (x, y, θ) triples; docs/design.md §2): the forward displacements (n+1 → n+2), (n → n+1), ...,
   (n−5 → n−4); outputs ω_d(n) (active) and ω_d(n+1) (dummy).
 
-Input frame (departure, measured; README): the paper's displacements are in the global frame, so the
+Input frame (departure, measured; docs/results.md): the paper's displacements are in the global frame, so the
 linear net cannot infer speed at headings the supervised drive never visited. ``frame="body"`` (the
 default) rotates every (dx, dy) by −θ(n), the robot's heading at n, which makes the inputs independent
 of the heading; ``frame="global"`` is the paper's. Displacements are divided by Δ (units of m/s, rad/s).
@@ -60,7 +60,7 @@ class InverseModelConfig:
     """Initial weights U[−init_range, init_range]."""
     weight_decay: float = 1e-3
     """λ of the regularised LM objective ε(W) = ½ EᵀE + ½ λ ‖W‖² per window of m samples (0: the paper's
-    eq. (24)). A departure (README "Departures"): without it the fit leaves the weights along the input
+    eq. (24)). A departure (docs/results.md "Departures"): without it the fit leaves the weights along the input
     directions the supervised drive never excites at their random initial values, and the PNC fails from
     rest for half the seeds. 1e-3 is the geometric middle of the range (1e-4 to 1e-2) where every seed 0–9
     drives every validation path and the held-out error stays within 2× of the unregularised fit's
@@ -192,7 +192,7 @@ def levenberg_marquardt(
     A tentative step is accepted only if it lowers ε = ½ EᵀE (eq. (24)); ξ then shrinks by `xi_down`,
     otherwise it grows by `xi_up` and the step is retried from the same W.
 
-    With `weight_decay` λ > 0 (a departure, README) the objective is ε = ½ EᵀE + ½ λ ‖W‖²: the residual
+    With `weight_decay` λ > 0 (a departure, docs/results.md) the objective is ε = ½ EᵀE + ½ λ ‖W‖²: the residual
     vector gains √λ W, so the step becomes W ← W − (GᵀG + λI + ξI)⁻¹ (GᵀE + λW). It pins the weights
     along the input directions the supervised drive never excites, where ½ EᵀE alone leaves them
     wherever the initial weights put them.

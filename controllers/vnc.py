@@ -66,14 +66,14 @@ class DivergenceError(RuntimeError):
 
 @dataclass(frozen=True)
 class VNCConfig:
-    """Settings of the DHP velocity neuro-controller; the defaults are the tested ones (see README)."""
+    """Settings of the DHP velocity neuro-controller; the defaults are the tested ones (see docs/results.md)."""
 
     hidden_action: int = 10
     """Hidden units J of the action network ("chosen by experience" in the paper)."""
     hidden_critic: int = 10
     """Hidden units J of the critic and shadow critic."""
     alpha: float = 0.8
-    """Learning rate α of the action network, eq. (14). Measured on MuJoCo (README): cycle-150 RMS v 0.0173 at
+    """Learning rate α of the action network, eq. (14). Measured on MuJoCo (docs/results.md): cycle-150 RMS v 0.0173 at
     α = 0.3, 0.0143 at 0.6; with torque_scale 10, α = 0.6 and 0.8 learned without divergence for seeds 0-19."""
     beta: float = 0.01
     """Learning rate β of the shadow critic, eq. (20)."""
@@ -87,7 +87,7 @@ class VNCConfig:
     input_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     """Each network sees [v, ω, v_d, ω_d] multiplied by these (the paper: unscaled, our default). Scaling
     the speeds by 2.5 sped up training (cycle-150 RMS v 0.0081) but made the eq. (28) jump ring in ω
-    (RMS ω 0.0256 for seed 0), so it stays an option (README)."""
+    (RMS ω 0.0256 for seed 0), so it stays an option (docs/results.md)."""
     torque_limit: float = 40.0
     """The motors' saturation [N m]; the VNC clips its request to ±torque_limit."""
     a: float = 1.0
@@ -144,10 +144,10 @@ class VNCConfig:
     scales λ_v and with it the action's v gradient."""
     effort_state: bool = False
     """Effort: u(n−1) exogenous, the simple choice, with no term at an episode's first step (false), or a state — an
-    input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true). Measured (README): exogenous, the
-    memoryless action cannot represent "stay near u(n−1)" and the penalty fights the tracking gradient; as a state
-    the action learns smooth torques (eq. (28) torque rate 0.9–1.1 against 1.5) and halves the coarse encoder's
-    jitter, but settles eq. (28) 2–3× worse while learning (configs/dhp-smooth.toml)."""
+    input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true). Measured (docs/results.md):
+    exogenous, the memoryless action cannot represent "stay near u(n−1)" and the penalty fights the tracking gradient;
+    as a state the action learns smooth torques (eq. (28) torque rate 0.9–1.1 against 1.5) and halves the coarse
+    encoder's jitter, but settles eq. (28) 2–3× worse while learning (configs/dhp-smooth.toml)."""
     kernel: Literal["compiled", "reference"] = "compiled"
     """The implementation of the control step: "compiled" (`controllers.vnc_kernel`, numba, the default) or
     "reference" (`VNC._learn` in Python and numpy, the readable one). They agree to rounding (1e-12 over a

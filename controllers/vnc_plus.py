@@ -17,7 +17,7 @@ default (then `make_vnc` builds the paper's `VNC`, bit for bit); `DHPPlus` takes
   a state p(n) (u(−1) = 0): an input of the networks (÷ τ_s) and a λ component λ_p, with p(n+1) = u(n), so
   ∂J/∂u gains η λ_p°(n+1) (what u(n) costs in U(n+1)) and λ_p°(n) = −2 ρ_u Δu(n) + (∂u/∂p(n))ᵀ g; the critic
   outputs λ_p in units of 2 ρ_u τ_s. (Measured on MuJoCo: as a state it diverged in the first cycles for 7 of 9
-  trainings, README; exogenous it trains but does not smooth the torques.)
+  trainings, docs/results.md; exogenous it trains but does not smooth the torques.)
 
 One learning step, for the transition n → n+1 (s = [R, z], x the networks' inputs at n, g = ∂J/∂u, Q =
 diag(`utility_weights`), the identity in eq. (12)):
@@ -57,7 +57,7 @@ VARIANTS: dict[str, dict] = {
     "smooth": {"preview": True, "effort": 1e-6, "effort_state": True, "utility_weights": (3.0, 1.0)},
 }
 """Named option sets (`wmr compare` rows ``dhp_<name>``, `compare.dhp_variants`), from benchmarks/vnc_options.py
-(README): "plus" (configs/dhp-plus.toml) came closest to the classic loops' targets with the torque rate kept
+(docs/results.md): "plus" (configs/dhp-plus.toml) came closest to the classic loops' targets with the torque rate kept
 below PI's; "fast" (v and v_d seen × 2.5: the v channel learns ~(b̄_v/b̄_ω)² ≈ 1/120 as fast as ω through B̄ᵀλ)
 tracks eq. (27) below 0.002 m/s at a higher torque rate; "smooth" (configs/dhp-smooth.toml: preview, u(n−1) as a
 state, the v error weighed 3 in U) tracks eq. (27) below 0.002 m/s with smooth torques and a coarse encoder's

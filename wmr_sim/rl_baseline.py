@@ -11,7 +11,7 @@ Two setups per algorithm (`SACSetup`, `PPOSetup`):
 - ``TUNED`` / ``PPO_TUNED``: what a reasonable user would try next, chosen by the same cumulative ladder
   (`benchmarks/rl_tuning.py`) on eq. (27) evaluations only (never on eq. (28)): the tracking errors in the
   observation, the bounded reward, a smaller action scale, smaller networks and a shorter horizon
-  (README, "Model-free RL environment").
+  (docs/results.md, "Model-free RL environment").
 
 Needs the optional extra ``rl`` (gymnasium, stable-baselines3).
 """
@@ -140,10 +140,10 @@ class PPOSetup(EnvSetup):
 
 DEFAULTS = SACSetup()
 TUNED = SACSetup(action_scale=20.0, observe_error=True, reward="bounded", net=64, gamma=0.9, learning_starts=1000)
-"""Chosen by benchmarks/rl_tuning.py sac (eq. (27) evaluations; the grid and its scores are in the README)."""
+"""Chosen by benchmarks/rl_tuning.py sac (eq. (27) evaluations; the grid and its scores are in docs/results.md)."""
 PPO_DEFAULTS = PPOSetup()
 PPO_TUNED = PPOSetup(action_scale=20.0, observe_error=True, reward="bounded", net=64, gamma=0.9)
-"""Chosen by benchmarks/rl_tuning.py ppo (the same ladder as SAC's; README)."""
+"""Chosen by benchmarks/rl_tuning.py ppo (the same ladder as SAC's; docs/results.md)."""
 SETUPS = {"defaults": DEFAULTS, "tuned": TUNED}
 PPO_SETUPS = {"defaults": PPO_DEFAULTS, "tuned": PPO_TUNED}
 ALGOS = {"sac": (SAC, SETUPS), "ppo": (PPO, PPO_SETUPS)}
