@@ -22,6 +22,17 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 
+class DivergenceError(RuntimeError):
+    """Learning produced a non-finite or exploding quantity; `quantity` names it (the adaptive critics raise it; an
+    episode stops on it and reports a failure). Here, beside the protocols, so that the episode loops need not
+    import any controller to catch it; `wmr_sim.controllers.vnc.DivergenceError` is this class."""
+
+    def __init__(self, quantity: str, value) -> None:
+        self.quantity = quantity
+        self.value = value
+        super().__init__(f"VNC learning diverged: {quantity} = {value!r}")
+
+
 @runtime_checkable
 class VelocityLoop(Protocol):
     """Measurements and commands in, wheel torques out — the paper's VNC, PI, LQR, MPC, an RL policy, yours.

@@ -46,6 +46,7 @@ from typing import Literal, get_args
 import numpy as np
 from wmr_sim.controllers.mlp import MLP
 from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.protocols import DivergenceError
 
 DesignName = Literal["dhp", "hdp", "gdhp", "adhdp", "idhp"]
 DESIGNS: tuple[str, ...] = get_args(DesignName)
@@ -53,15 +54,6 @@ DESIGNS: tuple[str, ...] = get_args(DesignName)
 
 _WEIGHT_CHECK_EVERY = 25
 """Learning steps between full weight checks (the torques and λ are checked every step)."""
-
-
-class DivergenceError(RuntimeError):
-    """Learning produced a non-finite or exploding quantity; `quantity` names it."""
-
-    def __init__(self, quantity: str, value) -> None:
-        self.quantity = quantity
-        self.value = value
-        super().__init__(f"VNC learning diverged: {quantity} = {value!r}")
 
 
 @dataclass(frozen=True)

@@ -122,3 +122,65 @@ def test_a_training_killed_before_its_first_checkpoint_resumes(tmp_path):
 
     a, b = (json.loads((d / "metrics.json").read_text())["train.rms_v_by_cycle"] for d in (good, killed))
     assert a == b  # the same training, bit for bit
+
+
+def _without_timing(d: dict) -> dict:
+    return {k: v for k, v in d.items() if not k.startswith("timing.") and "wall" not in k}
+
+
+def _metrics(d: Path) -> dict:
+    import json
+
+    return _without_timing(json.loads((d / "metrics.json").read_text()))
+
+
+def _interrupt_at_a_random_point(args, cwd, ref_wall: float, sig) -> tuple[int, str, float]:
+    import random
+
+    seed = time.time_ns() % 10_000
+    delay = random.Random(seed).uniform(0.2, 0.8) * ref_wall
+    p = _wmr(*args, cwd=cwd)
+    time.sleep(delay)
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=120)
+    return p.returncode, err, delay
+
+
+@pytest.mark.parametrize(
+    ("command", "sig"),
+    [
+        (["reproduce", "--seeds", "0-1", "--cycles", "6", "--no-rerun", "--workers", "2"], signal.SIGTERM),
+        (["compare", "--designs", "dhp,hdp", "--seeds", "0-1", "--cycles", "6"], signal.SIGINT),
+    ],
+    ids=["reproduce-seeds", "compare-designs"],
+)
+def test_a_long_command_interrupted_anywhere_resumes_to_the_same_result(tmp_path, command, sig):
+    """Stopped at a random point (a share of an uninterrupted run's time), the command exits 130 naming --resume,
+    and ``--resume`` ends with every number of the uninterrupted run (wall times aside)."""
+    common = [*command, "--plant", "nominal", "--quiet"]
+    t0 = time.monotonic()
+    ref = subprocess.run(
+        [sys.executable, "-m", "wmr_sim", *common, "--out", "ref"], cwd=tmp_path, capture_output=True, text=True
+    )
+    ref_wall = time.monotonic() - t0
+    assert ref.returncode == 0, ref.stderr
+    rc, err, delay = _interrupt_at_a_random_point([*common, "--out", "cut"], tmp_path, ref_wall, sig)
+    where = f"interrupted after {delay:.1f} s of {ref_wall:.1f} s"
+    if rc == 0:  # it finished first (a slow machine's start-up): nothing to resume
+        assert _metrics(tmp_path / "cut") == _metrics(tmp_path / "ref"), where
+        return
+    assert rc == 130, f"{where}: {err}"
+    assert "--resume" in err, f"{where}: {err}"
+    resumed = subprocess.run(
+        [sys.executable, "-m", "wmr_sim", command[0], "--resume", "cut", "--quiet"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
+    assert resumed.returncode == 0, f"{where}: {resumed.stderr}"
+    assert _metrics(tmp_path / "cut") == _metrics(tmp_path / "ref"), where
+    per_job = sorted((tmp_path / "ref").glob("*/**/metrics.json"))  # each seed's, each design × seed's
+    assert per_job
+    for sub in per_job:
+        rel = sub.relative_to(tmp_path / "ref").parent
+        assert _metrics(tmp_path / "cut" / rel) == _metrics(sub.parent), f"{where}: {rel}"

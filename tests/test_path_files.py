@@ -29,7 +29,8 @@ CASES = {
     "windows_line_endings": (b"x,y\r\n0,0\r\n1,1\r\n", [[0, 0], [1, 1]]),
     "old_mac_line_endings": (b"0,0\r1,1\r", [[0, 0], [1, 1]]),
     "no_final_newline": (b"0,0\n1,1", [[0, 0], [1, 1]]),
-    "at_the_bound": (b"-10000,0\n10000,10000\n", [[-1e4, 0], [1e4, 1e4]]),
+    "at_the_bound": (b"-10000,0\n-10000,10000\n", [[-1e4, 0], [-1e4, 1e4]]),
+    "too_long": (b"-10000,0\n10000,10000\n", "the path is 2.236e+04 m long; a path may be at most 10000 m"),
     "typo_in_the_first_line": (b"0,0o\n1,1\n2,2\n", "line 1: expected two numbers x,y, got '0,0o' (only a first"),
     "typo_later": (b"x,y\n0,0\n1,l\n2,2\n", "line 3: expected two numbers x,y, got '1,l'"),
     "header_after_data": (b"0,0\nx,y\n1,1\n", "line 2: expected two numbers x,y, got 'x,y'"),
@@ -102,6 +103,8 @@ def test_check_points_refuses_arrays_as_files_are():
         "waypoint 1 (1000000000000.0, 0.0) lies beyond \u00b110000 m": [[0, 0], [1e12, 0]],
         "all 2 waypoints are the same point": [[3, 3], [3, 3]],
         "the path is 0.001 m long; a path needs at least 0.1 m": [[0, 0], [0, 0.001]],
+        "the path is 2e+04 m long; a path may be at most 10000 m": [[-1e4, 0], [1e4, 0]],
+        "holds 200001 waypoints; a path may have at most 200000": np.c_[np.arange(200_001) * 1e-3, np.zeros(200_001)],
     }
     for needle, pts in bad.items():
         with pytest.raises(ValueError) as exc:
@@ -114,7 +117,11 @@ def test_check_points_refuses_arrays_as_files_are():
 
 
 def test_the_bounds_are_module_constants():
-    assert paths.MAX_COORD == 1e4 and paths.MIN_LENGTH == 0.1
+    assert paths.MAX_COORD == 1e4 and paths.MIN_LENGTH == 0.1 and paths.MAX_LENGTH == 1e4
+    # a path just at the maximum length is read; one just over it is refused
+    paths.check_points([[0, 0], [1e4, 0]])
+    with pytest.raises(ValueError, match="at most 10000 m"):
+        paths.check_points([[0, 0], [1e4, 0], [1e4, 1e-3]])
     # a path just at the minimum length is read; one just under it is refused
     np.testing.assert_array_equal(paths.check_points([[0, 0], [0.1, 0]]), [[0, 0], [0.1, 0]])
     with pytest.raises(ValueError, match="m long"):
@@ -139,7 +146,7 @@ def _length(pts: np.ndarray) -> float:
 @given(points=POINTS, header=st.booleans(), bom=st.booleans(), eol=st.sampled_from(["\n", "\r\n"]))
 def test_any_valid_path_reads_back_bit_for_bit(tmp_path_factory, points, header, bom, eol):
     expected = np.array(points, dtype=float)
-    assume(_length(expected) >= paths.MIN_LENGTH)
+    assume(paths.MIN_LENGTH <= _length(expected) <= paths.MAX_LENGTH)
     lines = (["x,y"] if header else []) + [f"{x!r},{y!r}" for x, y in points]
     f = tmp_path_factory.mktemp("roundtrip") / "p.csv"
     f.write_bytes((BOM if bom else b"") + (eol.join(lines) + eol).encode())
@@ -181,4 +188,4 @@ def _read_or_refuse(f):
         return
     assert pts.ndim == 2 and pts.shape[1] == 2 and len(pts) >= 2
     assert np.isfinite(pts).all() and (np.abs(pts) <= paths.MAX_COORD).all()
-    assert _length(pts) >= paths.MIN_LENGTH
+    assert paths.MIN_LENGTH <= _length(pts) <= paths.MAX_LENGTH

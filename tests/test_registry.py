@@ -191,15 +191,6 @@ def test_identity_changes_with_options_and_version(user_dir):
     assert registry.identity("regmine:make", {"gain": 1.0})["version"] == "2"
 
 
-def test_a_builtin_cells_key_is_what_it_was(tmp_path):
-    """Built-ins add nothing to a sweep cell's key (an existing sweep resumes without rerunning)."""
-    from wmr_sim import sweep_spec
-
-    spec = sweep_spec.parse_sweep('[sweep]\ncontrollers = ["lqr"]\nexperiments = ["eq28"]\ntrain_cycles = 4\n')
-    (cell,) = sweep_spec.cells(spec)
-    assert cell.key == sweep_spec._key({"settings": cell.settings, "controller": "lqr", "experiment": "eq28"})
-
-
 def test_a_posture_controller_gets_the_planners_context(user_dir):
     from wmr_sim.experiments import run_drive
 

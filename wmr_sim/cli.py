@@ -66,6 +66,14 @@ def _discard_unfinished(args) -> list[Path]:
     return gone
 
 
+def _interrupted(args, out: Path, kept: str, resume: str) -> _Fail:
+    """The exit of a resumable command stopped by Ctrl-C or SIGTERM: how to finish it, or — stopped before anything
+    was finished, its directory removed — that the same command can simply run again."""
+    if out in _discard_unfinished(args) or not out.exists():
+        return _Fail(130, f"interrupted before anything finished: {out} is removed, so the same command can run again")
+    return _Fail(130, f"interrupted; {kept}: {resume}")
+
+
 def _sink(args):
     from wmr_sim.recording import RerunSink
 
@@ -227,7 +235,7 @@ def _reproduce_seeds(args) -> int:
             resume=args.resume is not None,
         )
     except KeyboardInterrupt:
-        raise _Fail(130, f"interrupted; finished seeds are kept: wmr reproduce --resume {out}") from None
+        raise _interrupted(args, out, "finished seeds are kept", f"wmr reproduce --resume {out}") from None
     print((out / "report.md").read_text())
     return 0
 
@@ -281,7 +289,7 @@ def _cmd_sweep(args) -> int:
             progress=not args.quiet,
         )
     except KeyboardInterrupt:
-        raise _Fail(130, f"interrupted; finished cells are kept: wmr sweep --resume {out}") from None
+        raise _interrupted(args, out, "finished cells are kept", f"wmr sweep --resume {out}") from None
     print(
         f"sweep {spec.name}: {m['sweep.cells']} cells ({m['sweep.failed_cells']} failed) in "
         f"{m['timing.sweep_wall_s']:.0f} s → {out}/report.md"
@@ -465,6 +473,13 @@ def _compare_designs(args) -> int:
     if args.workers is not None and not 1 <= args.workers <= 64:
         raise _Fail(EXIT_BAD_INPUT, f"--workers must be an integer in [1, 64], got {args.workers}")
     if args.resume is not None:
+        given = [
+            f"--{k.replace('_', '-')}"
+            for k in ("config", "designs", "seeds", "out", "plant", "model_b", "feedback", "cycles", "design_rates")
+            if getattr(args, k, None) is not None
+        ]
+        if given:
+            raise _Fail(EXIT_BAD_INPUT, f"--resume continues with the run's own settings; drop {', '.join(given)}")
         out = Path(args.resume)
         cfg = out / "config.toml"
         if not cfg.is_file():
@@ -492,16 +507,20 @@ def _compare_designs(args) -> int:
         settings = _settings(args)
         out = _new_out(args, "designs")
         rates = args.design_rates or "tuned"
-    designs.compare_designs(
-        settings,
-        out,
-        names,
-        seed_list,
-        workers=args.workers or 2,
-        progress=not args.quiet,
-        resume=args.resume is not None,
-        rates=rates,
-    )
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        designs.compare_designs(
+            settings,
+            out,
+            names,
+            seed_list,
+            workers=args.workers or 2,
+            progress=not args.quiet,
+            resume=args.resume is not None,
+            rates=rates,
+        )
+    except KeyboardInterrupt:
+        raise _interrupted(args, out, "finished design × seed jobs are kept", f"wmr compare --resume {out}") from None
     print((out / "report.md").read_text())
     return 0
 

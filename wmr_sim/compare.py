@@ -83,7 +83,7 @@ QUICK_SAC_STEPS = 300
 
 def velocity_row(plant, loop, commands: np.ndarray, feedback: str, limits=None) -> dict:
     """The velocity metrics of one episode; a fault (divergence, tip-over) gives NaNs and `failure`."""
-    from wmr_sim.controllers.vnc import DivergenceError
+    from wmr_sim.controllers.protocols import DivergenceError
 
     try:
         ep = run_velocity_episode(plant, loop, commands, feedback=feedback)

@@ -16,8 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from wmr_sim.controllers.protocols import DriveContext
-from wmr_sim.controllers.vnc import DivergenceError
+from wmr_sim.controllers.protocols import DivergenceError, DriveContext
 from wmr_sim.metrics import rms_tracking
 from wmr_sim.plant import PlantWarning
 

@@ -8,7 +8,7 @@ sampled path spans 10 m of x in 1000 points.
 - ``right_turn``: 3 m straight along +x, a 90° right corner, 3 m straight along −y (Fig. 11; the paper
   draws it without giving lengths)
 - any CSV of ``x,y`` waypoints (`load_csv`: UTF-8, an optional header line; exactly two numbers a row;
-  within ±`MAX_COORD` m and at least `MIN_LENGTH` m long — anything else is refused, never misread)
+  within ±`MAX_COORD` m, `MIN_LENGTH` to `MAX_LENGTH` m long — anything else is refused, never misread)
 """
 
 from __future__ import annotations
@@ -29,6 +29,11 @@ MAX_COORD = 1e4
 """Largest |x| or |y| of a waypoint [m]: 10 km, generous for this robot (a path beyond it would run for days)."""
 MIN_LENGTH = 0.1
 """Shortest path that can be driven [m] (its time limit is proportional to its length)."""
+MAX_LENGTH = 1e4
+"""Longest path [m]: 10 km, at planner.v_ref 0.3 m/s ~9 h of simulated driving (~1.7 M control steps, hours of wall
+time and GBs of per-step arrays); the built-in paths are ~10 m. A longer study is several paths."""
+MAX_WAYPOINTS = 200_000
+"""Most waypoints of a path (the built-ins have 1000; the planner works on every segment)."""
 
 
 def cosine() -> np.ndarray:
@@ -89,7 +94,8 @@ def _number(cell: str) -> float | None:
 
 def check_points(points, *, source: str = "the path") -> np.ndarray:
     """`points` as an (N, 2) float array of waypoints, or a ValueError naming `source`: at least 2 finite
-    points, all within ±`MAX_COORD` m, not all the same, and at least `MIN_LENGTH` m long."""
+    points (at most `MAX_WAYPOINTS`), all within ±`MAX_COORD` m, not all the same, and `MIN_LENGTH` to
+    `MAX_LENGTH` m long."""
     try:
         pts = np.asarray(points, dtype=float)
     except (TypeError, ValueError):
@@ -98,6 +104,8 @@ def check_points(points, *, source: str = "the path") -> np.ndarray:
         raise ValueError(f"{source}: expected an (N, 2) array of x,y waypoints, got shape {pts.shape}")
     if len(pts) < 2:
         raise ValueError(f"{source} holds {len(pts)} waypoint(s); a path needs at least 2")
+    if len(pts) > MAX_WAYPOINTS:
+        raise ValueError(f"{source} holds {len(pts)} waypoints; a path may have at most {MAX_WAYPOINTS}")
     bad = np.flatnonzero(~np.isfinite(pts).all(axis=1))
     if len(bad):
         raise ValueError(f"{source}: waypoint {bad[0]} {tuple(pts[bad[0]].tolist())} is not finite")
@@ -112,6 +120,11 @@ def check_points(points, *, source: str = "the path") -> np.ndarray:
     length = float(np.hypot(*np.diff(pts, axis=0).T).sum())
     if length < MIN_LENGTH:
         raise ValueError(f"{source}: the path is {length:.3g} m long; a path needs at least {MIN_LENGTH:g} m to drive")
+    if length > MAX_LENGTH:
+        raise ValueError(
+            f"{source}: the path is {length:.4g} m long; a path may be at most {MAX_LENGTH:g} m (split a longer study "
+            "into several paths)"
+        )
     return pts
 
 
@@ -122,7 +135,8 @@ def load_csv(path: str | Path) -> np.ndarray:
     starting with ``#`` are skipped. The first other line is a header, and skipped, if none of its cells is a
     number (e.g. ``x,y``; a header ``y,x`` is refused: the columns are read as x, y). Every other line holds
     exactly two comma-separated numbers, x and y [m] (spaces around them allowed); the points then pass
-    `check_points` (at least 2, finite, within ±`MAX_COORD` m, not all the same, at least `MIN_LENGTH` m long).
+    `check_points` (2 to `MAX_WAYPOINTS`, finite, within ±`MAX_COORD` m, not all the same, `MIN_LENGTH` to
+    `MAX_LENGTH` m long).
     """
     p = Path(path)
     src = repr(str(p))
@@ -173,6 +187,10 @@ def load_csv(path: str | Path) -> np.ndarray:
             )
         rows.append([x, y])
         first = False
+        if len(rows) > MAX_WAYPOINTS:  # refused while reading: a huge file is not read whole first
+            raise ValueError(
+                f"{src} holds more than {MAX_WAYPOINTS} waypoints; a path may have at most {MAX_WAYPOINTS}"
+            )
     if len(rows) < 2:
         skipped = f" (header {_show(header)} skipped)" if header is not None else ""
         raise ValueError(f"{src} holds {len(rows)} waypoint(s){skipped}; a path needs at least 2")

@@ -106,6 +106,11 @@ class Entry:
     """The supervised-drive training it copies its weights from ("dhp", a design, "dhp_<variant>"); None: none."""
     source: str = "builtin"
     """"builtin", "register", or the entry point ("pkg.mod:factory", "file.py:factory", "dist: pkg.mod:f")."""
+    reads: tuple[str, ...] | None = None
+    """The settings its factory and the controller read ("section" or "section.key"; the plant, the constraints and
+    the seed are every cell's anyway): a sweep cell's key hashes only these. None: every section (but ``compare``)."""
+    code: tuple[str, ...] = ()
+    """A built-in's code (`wmr_sim.provenance` targets): a sweep cell's key carries its hash."""
 
     @property
     def builtin(self) -> bool:
@@ -132,9 +137,12 @@ def register(
     kind: str | None = None,
     summary: str = "",
     replace: bool = False,
+    reads: tuple[str, ...] | None = None,
 ) -> Entry:
     """Add `factory` under `name` in this process (a built-in's name is refused unless `replace`).
 
+    `reads`: the settings it reads ("section" or "section.key", e.g. ``("model", "vnc.model_b")``), if you want a
+    sweep to reuse its cells when other settings change (default: any setting but ``[compare]`` reruns them).
     Spawned workers do not see it: for sweeps and ``--resume`` use an entry point (``pkg.mod:factory``)."""
     if not isinstance(name, str) or not name or ":" in name or "/" in name:
         raise ConfigError(f"controller name must be a non-empty string without ':' or '/', got {name!r}")
@@ -142,15 +150,40 @@ def register(
         raise ConfigError(f"controller kind must be one of {list(KINDS)}, got {kind!r}")
     if name in _REGISTRY and not replace:
         raise ConfigError(f"controller {name!r} is already registered ({_REGISTRY[name].source}); pass replace=True")
-    e = Entry(name, kind, factory, summary or (factory.__doc__ or "").strip().split("\n")[0], source="register")
+    if reads is not None:
+        reads = _check_reads(reads, f"register({name!r}) reads")
+    e = Entry(
+        name, kind, factory, summary or (factory.__doc__ or "").strip().split("\n")[0], source="register", reads=reads
+    )
     _REGISTRY[name] = e
     _RESOLVED.pop(name, None)
     return e
 
 
-def _builtin(name: str, kind: str, summary: str, training: str | None = None):
+def _check_reads(reads, where: str) -> tuple[str, ...]:
+    from wmr_sim.settings import CONTROLLERS, SECTIONS
+
+    if isinstance(reads, str) or not all(isinstance(r, str) for r in reads):
+        raise ConfigError(f"{where} must be a tuple of setting names ('section' or 'section.key'), got {reads!r}")
+    for r in reads:
+        section, _, key = r.partition(".")
+        cls = SECTIONS.get(section)
+        if section == CONTROLLERS or cls is None or (key and key not in {f.name for f in dataclasses.fields(cls)}):
+            raise ConfigError(f"{where}: {r!r} is not a setting (sections: {sorted(SECTIONS)})")
+    return tuple(reads)
+
+
+def _builtin(
+    name: str,
+    kind: str,
+    summary: str,
+    training: str | None = None,
+    *,
+    reads: tuple[str, ...] = (),
+    code: tuple[str, ...] = (),
+):
     def deco(fn):
-        _REGISTRY[name] = Entry(name, kind, fn, summary, training)
+        _REGISTRY[name] = Entry(name, kind, fn, summary, training, reads=reads, code=code)
         return fn
 
     return deco
@@ -320,6 +353,19 @@ def identity(name: str, options: Mapping | None = None) -> dict:
     return {"name": name, "source": e.source, "options": dict(options or {}), "version": e.version}
 
 
+def code_version(name: str) -> str:
+    """A hash of the code a controller runs (`wmr_sim.provenance`): a built-in's modules, an outside controller's
+    module file (a package of several files: declare a ``version`` too)."""
+    from wmr_sim import provenance
+
+    e = entry(name)
+    if e.builtin:
+        return provenance.code_hash(e.code)
+    mod = sys.modules.get(getattr(e.factory, "__module__", "") or "")
+    f = getattr(mod, "__file__", None)
+    return provenance.file_hash(f) if f and Path(f).is_file() else "unknown"
+
+
 def check_names(values, where: str, kind: str | None = None) -> list[str]:
     """Each name of a user's list resolved (refused with `ConfigError` naming `where`); repeats refused."""
     out = []
@@ -384,10 +430,23 @@ def _trained(ctx: ControllerContext, training: str, learning: bool):
     return load_trained(ctx.trained, dataclasses.replace(s, vnc=vnc_cfg))
 
 
-_builtin("dhp", "velocity", "the paper's DHP VNC of a training run, learning on", "dhp")(
+_LEARNER = {
+    "reads": ("vnc", "model"),
+    "code": (
+        "wmr_sim.controllers.adp",
+        "wmr_sim.registry:_trained",
+        "wmr_sim.registry:learner_vnc",
+        "wmr_sim.experiments:load_trained",
+        "wmr_sim.experiments:clone_vnc",
+        "wmr_sim.experiments:make_vnc",
+    ),
+}
+"""What the VNC and every design read (beside the training they copy, which a sweep cell's key carries too)."""
+
+_builtin("dhp", "velocity", "the paper's DHP VNC of a training run, learning on", "dhp", **_LEARNER)(
     lambda ctx: _trained(ctx, "dhp", True)
 )
-_builtin("dhp_frozen", "velocity", "the trained DHP VNC, weights frozen", "dhp")(
+_builtin("dhp_frozen", "velocity", "the trained DHP VNC, weights frozen", "dhp", **_LEARNER)(
     lambda ctx: _trained(ctx, "dhp", False)
 )
 
@@ -399,11 +458,10 @@ def _register_learners() -> None:
     for d in (*TUNED, *PLUS_DESIGNS):
         if d in ("dhp", "dhp_plus"):  # DHP's own and DHP with the options (a variant, below)
             continue
-        _builtin(d, "velocity", f"the {d.upper()} design at its tuned rates, trained as DHP, learning on", d)(
-            lambda ctx, d=d: _trained(ctx, d, True)
-        )
+        summary = f"the {d.upper()} design at its tuned rates, trained as DHP, learning on"
+        _builtin(d, "velocity", summary, d, **_LEARNER)(lambda ctx, d=d: _trained(ctx, d, True))
     for v in VARIANTS:
-        _builtin(f"dhp_{v}", "velocity", f"DHP with the VNC's option set {v!r}, learning on", f"dhp_{v}")(
+        _builtin(f"dhp_{v}", "velocity", f"DHP with the VNC's option set {v!r}, learning on", f"dhp_{v}", **_LEARNER)(
             lambda ctx, v=v: _trained(ctx, f"dhp_{v}", True)
         )
 
@@ -428,8 +486,19 @@ def _classic(ctx: ControllerContext, kind: str):
     return classic_loop(ctx.settings, kind, gains)
 
 
-_builtin("pi", "velocity", "PI through the nominal B⁻¹, gains tuned on eq. (27)")(lambda ctx: _classic(ctx, "pi"))
-_builtin("computed_torque", "velocity", "computed torque on the nominal model, gains tuned on eq. (27)")(
+_CLASSIC = {
+    "reads": ("model",),
+    "code": (
+        "wmr_sim.registry:_classic",
+        "wmr_sim.classic:classic_loop",
+        "wmr_sim.classic:_classic_class",
+        "wmr_sim.controllers.baselines",
+    ),
+}
+_builtin("pi", "velocity", "PI through the nominal B⁻¹, gains tuned on eq. (27)", **_CLASSIC)(
+    lambda ctx: _classic(ctx, "pi")
+)
+_builtin("computed_torque", "velocity", "computed torque on the nominal model, gains tuned on eq. (27)", **_CLASSIC)(
     lambda ctx: _classic(ctx, "computed_torque")
 )
 
@@ -441,9 +510,17 @@ def _model_based(ctx: ControllerContext, kind: str, preview: bool = False):
     return model_based_loop(ctx.settings, kind, preview=preview)
 
 
-_builtin("lqr", "velocity", "LQR on the nominal model (eq. (9)-(11) linearised)")(lambda ctx: _model_based(ctx, "lqr"))
-_builtin("mpc", "velocity", "constrained MPC (OSQP) on the nominal model")(lambda ctx: _model_based(ctx, "mpc"))
-_builtin("mpc_preview", "velocity", "constrained MPC that knows the coming commands")(
+_MODEL_BASED = {
+    "reads": ("model", "vnc.model_b"),
+    "code": ("wmr_sim.registry:_model_based", "wmr_sim.classic:model_based_loop", "wmr_sim.controllers.model_based"),
+}
+_builtin("lqr", "velocity", "LQR on the nominal model (eq. (9)-(11) linearised)", **_MODEL_BASED)(
+    lambda ctx: _model_based(ctx, "lqr")
+)
+_builtin("mpc", "velocity", "constrained MPC (OSQP) on the nominal model", **_MODEL_BASED)(
+    lambda ctx: _model_based(ctx, "mpc")
+)
+_builtin("mpc_preview", "velocity", "constrained MPC that knows the coming commands", **_MODEL_BASED)(
     lambda ctx: _model_based(ctx, "mpc", preview=True)
 )
 
@@ -478,15 +555,44 @@ def _rl(ctx: ControllerContext, algo: str):
     return rl.RLVelocityLoop(model, setup=setup)
 
 
-_builtin("sac", "velocity", "stable-baselines3 SAC on WMR-Velocity-v0 (trained by wmr compare)")(
+_RL = {
+    "code": (
+        "wmr_sim.registry:_rl",
+        "wmr_sim.gym_env",
+        *(
+            f"wmr_sim.rl_baseline:{d}"
+            for d in (
+                "EnvSetup",
+                "SACSetup",
+                "PPOSetup",
+                "DEFAULTS",
+                "TUNED",
+                "PPO_DEFAULTS",
+                "PPO_TUNED",
+                "make_model",
+                "load_actor",
+                "_policy_module",
+                "RLVelocityLoop",
+            )
+        ),
+    )
+}
+"""A trained actor's code (its file's content is part of its options' hash in a sweep cell's key)."""
+_builtin("sac", "velocity", "stable-baselines3 SAC on WMR-Velocity-v0 (trained by wmr compare)", **_RL)(
     lambda ctx: _rl(ctx, "sac")
 )
-_builtin("ppo", "velocity", "stable-baselines3 PPO on WMR-Velocity-v0 (trained by wmr compare)")(
+_builtin("ppo", "velocity", "stable-baselines3 PPO on WMR-Velocity-v0 (trained by wmr compare)", **_RL)(
     lambda ctx: _rl(ctx, "ppo")
 )
 
 
-@_builtin("pnc", "posture", "the paper's posture neuro-controller (the training run's inverse model, frozen)")
+@_builtin(
+    "pnc",
+    "posture",
+    "the paper's posture neuro-controller (the training run's inverse model, frozen)",
+    reads=("inverse",),
+    code=("wmr_sim.registry:_pnc", "wmr_sim.controllers.pnc", "wmr_sim.experiments:load_inverse_model"),
+)
 def _pnc(ctx: ControllerContext):
     from wmr_sim.controllers.pnc import PNC
 
@@ -501,7 +607,12 @@ def _pnc(ctx: ControllerContext):
     return PNC(inverse)
 
 
-@_builtin("fuzzy", "posture", "the fuzzy posture controller of the paper's comparison")
+@_builtin(
+    "fuzzy",
+    "posture",
+    "the fuzzy posture controller of the paper's comparison",
+    code=("wmr_sim.registry:_fuzzy", "wmr_sim.controllers.fuzzy"),
+)
 def _fuzzy(ctx: ControllerContext):
     from wmr_sim.controllers.fuzzy import FuzzyPostureController
 
@@ -509,21 +620,36 @@ def _fuzzy(ctx: ControllerContext):
     return FuzzyPostureController(dt=ctx.dt)
 
 
-@_builtin("pure_pursuit", "posture", "pure pursuit of the planner's target point")
+@_builtin(
+    "pure_pursuit",
+    "posture",
+    "pure pursuit of the planner's target point",
+    code=("wmr_sim.registry:_pure_pursuit", "wmr_sim.controllers.baselines"),
+)
 def _pure_pursuit(ctx: ControllerContext):
     from wmr_sim.controllers.baselines import PurePursuit
 
     return PurePursuit(**_kwargs(ctx, ("v_ref", "lookahead", "w_max")))
 
 
-@_builtin("kanayama", "posture", "Kanayama's tracking law about the planned pose")
+@_builtin(
+    "kanayama",
+    "posture",
+    "Kanayama's tracking law about the planned pose",
+    code=("wmr_sim.registry:_kanayama", "wmr_sim.controllers.baselines"),
+)
 def _kanayama(ctx: ControllerContext):
     from wmr_sim.controllers.baselines import Kanayama
 
     return Kanayama(dt=ctx.dt, **_kwargs(ctx, ("kx", "ky", "kth", "v_max", "w_max")))
 
 
-@_builtin("posture_mpc", "posture", "kinematic posture MPC over the planned poses")
+@_builtin(
+    "posture_mpc",
+    "posture",
+    "kinematic posture MPC over the planned poses",
+    code=("wmr_sim.registry:_posture_mpc", "wmr_sim.controllers.posture_mpc"),
+)
 def _posture_mpc(ctx: ControllerContext):
     from wmr_sim.controllers.posture_mpc import PostureMPC
 

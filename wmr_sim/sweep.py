@@ -46,24 +46,30 @@ from wmr_sim.sweep_spec import (
     SWEEP_FILE,
     Cell,
     SweepSpec,
-    _key,
     base_settings,
     cells,
     count_cells,
     trained_dir,
+    training_key,
     training_of,
     training_settings,
+    tuning_key,
 )
 
-
 # ------------------------------------------------------------------------------------- running work
-def pretrain(settings_dict: dict, out_dir: str, progress: bool = False) -> dict:
-    """A design's supervised drive (and the PNC's LM fit) on the base settings of one seed (a pool task)."""
+TRAINING_KEY_FILE = "sweep_training.json"
+"""In a sweep's training directory: the `wmr_sim.sweep_spec.training_key` it was trained for (its settings and
+code); a training whose key differs is trained again."""
+
+
+def pretrain(settings_dict: dict, out_dir: str, progress: bool = False, key: str = "") -> dict:
+    """A design's supervised drive (and the PNC's LM fit) on the base settings of one seed (a pool task); one that is
+    done with the same settings and code (`key`) is reused."""
     from wmr_sim.experiments import train
 
     out = Path(out_dir)
     done = out / "metrics.json"
-    if done.is_file() and runs.trained_with(out, settings_dict):
+    if done.is_file() and _training_key(out) == key:  # the key is written once the training is whole
         m = json.loads(done.read_text())
         if m.get("train.cycles_done") == settings_dict["train"]["cycles"]:
             return {"ok": True, "reused": True}
@@ -82,7 +88,15 @@ def pretrain(settings_dict: dict, out_dir: str, progress: bool = False) -> dict:
         m = train(build(settings_dict), out, progress=label, sink=RerunSink("off"))
     except Exception as exc:  # a diverged training fails the cells that need it, not the sweep
         return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+    runs.write_json(out / TRAINING_KEY_FILE, {"key": key})
     return {"ok": True, "reused": False, "wall_s": m.get("timing.train_wall_s")}
+
+
+def _training_key(out: Path) -> str | None:
+    try:
+        return json.loads((out / TRAINING_KEY_FILE).read_text()).get("key")
+    except (OSError, ValueError, AttributeError):
+        return None
 
 
 def tune_classic(settings_dict: dict, kind: str, tuning: str = "grid") -> dict:
@@ -110,7 +124,7 @@ def run_cell(task: dict) -> dict:
         row.update(_run_cell(task))
     except Exception as exc:  # an unstable plant, a divergence, a bad checkpoint, a controller's exception: recorded
         row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
-        from wmr_sim.controllers.vnc import DivergenceError
+        from wmr_sim.controllers.protocols import DivergenceError
         from wmr_sim.episodes import PlantFault
 
         if not isinstance(exc, PlantFault | DivergenceError | PretrainFailed | runs.CheckpointError):
@@ -269,9 +283,18 @@ def run_sweep(
     if not isinstance(workers, int) or workers < 1:
         raise ConfigError(f"--workers must be an integer >= 1, got {workers!r}")
     n_points = count_cells(spec)
+    on_progress = None
     if n_points > 2000:  # building and hashing each cell's settings takes ~0.2 ms: say so before a long wait
         log("sweep", f"{spec.name}: preparing {n_points} cells ...", progress)
-    all_cells = cells(spec)
+        shown = [0]
+
+        def on_progress(done: int, total: int) -> None:
+            if done - shown[0] >= max(total // 10, 1) and done < total:
+                shown[0] = done
+                log("sweep", f"  {done}/{total} cells prepared", progress)
+
+    all_cells = cells(spec, on_progress)
+    _record_keys(spec, out, all_cells, progress)
     todo_keys: dict[str, Cell] = {}
     for c in all_cells:
         if not (out / "cells" / f"{c.key}.json").is_file():
@@ -333,21 +356,85 @@ def run_sweep(
     return summary
 
 
+KEYS_FILE = "keys.json"
+"""Each cell's key (by `Cell.ident`), the base settings and the code versions of the last run: what ``--resume``
+compares with, to say which finished cells run again and why."""
+
+
+def _what_defines(spec: SweepSpec) -> tuple[dict, dict]:
+    """The sweep-wide settings (the first seed's base, [sweep] train_cycles and tuning, the controllers' options) and
+    code versions (`wmr_sim.provenance`) that cells' keys are made of, flat, for a reader."""
+    from wmr_sim import provenance
+    from wmr_sim.sweep_spec import CELL_CODE, EXPERIMENT_CODE, TRAINING_CODE, TUNING_CODE, code_version
+
+    settings = _flat_settings(base_settings(spec, spec.seeds[0]).to_dict())
+    settings.update({"sweep.train_cycles": spec.train_cycles, "sweep.tuning": spec.tuning})
+    settings.update(
+        {f"controllers.{n}.{k}": json.dumps(v) for n, opts in spec.options.items() for k, v in dict(opts).items()}
+    )
+    code = {"every cell": provenance.code_hash(CELL_CODE), "training": provenance.code_hash(TRAINING_CODE)}
+    code["tuning"] = provenance.code_hash(TUNING_CODE)
+    code.update({f"{kind} experiments": provenance.code_hash(c) for kind, c in EXPERIMENT_CODE.items()})
+    code.update({f"controller {c}": code_version(c) for c in (*spec.controllers, spec.posture)})
+    return settings, code
+
+
+def _record_keys(spec: SweepSpec, out: Path, all_cells: list[Cell], progress: bool) -> None:
+    """Say which finished cells of an earlier run of this directory run again, and why (the settings or code that
+    changed since); then record this run's keys (`KEYS_FILE`)."""
+    f = out / KEYS_FILE
+    try:
+        old = json.loads(f.read_text()) if f.is_file() else None
+    except ValueError:
+        old = None
+    settings, code = _what_defines(spec)
+    new = {"cells": {c.ident: c.key for c in all_cells}, "settings": settings, "code": code}
+    if old:
+        before = old.get("cells", {})
+        changed = [
+            i
+            for i, k in new["cells"].items()
+            if i in before and before[i] != k and (out / "cells" / f"{before[i]}.json").is_file()
+        ]
+        if changed:
+            was = old.get("settings", {})
+            diffs = [f"{k} {was.get(k, '(unset)')} → {v}" for k, v in settings.items() if was.get(k) != v]
+            diffs += [f"{k} {v} → (unset)" for k, v in was.items() if k not in settings]
+            code_diffs = [k for k, v in code.items() if old.get("code", {}).get(k) != v]
+            why = "; ".join(
+                ([f"settings: {', '.join(diffs[:8])}" + (f" and {len(diffs) - 8} more" if len(diffs) > 8 else "")])
+                * bool(diffs)
+                + [f"code of {', '.join(code_diffs)}"] * bool(code_diffs)
+            )
+            log(
+                "sweep",
+                f"{len(changed)} finished cell(s) changed since the last run and run again ({why or 'their keys'}); "
+                "their earlier results stay in cells/, out of the tables",
+                progress,
+            )
+    runs.write_json(f, new)
+
+
 def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict:
     """Train each design per seed and tune the classic loops, as needed by the cells still to run (kept on disk)."""
     todo = list(todo)
     jobs = sorted({(training_of(c.controller), c.seed) for c in todo if _trained(c.controller) or _needs_pnc(spec, c)})
     gains_file = out / "tuned_gains.json"
     gains = json.loads(gains_file.read_text()) if gains_file.is_file() else {}
-    # gains tuned on other base settings (the sweep file's [base] edited before --resume) are tuned again
-    tuned_on = _key({"base": base_settings(spec, spec.seeds[0]).to_dict(), "tuning": spec.tuning})
-    stale = sorted(k for k, g in gains.items() if g.get("tuned_on") != tuned_on)
+    # gains tuned on other base settings, another grid or other code (the sweep file's [base] edited before --resume,
+    # the code updated) are tuned again
+    tuned_on = {k: tuning_key(spec, k) for k in ("pi", "computed_torque")}
+    stale = sorted(k for k, g in gains.items() if g.get("tuned_on") != tuned_on.get(k))
     if stale:
-        log("sweep", f"  tuned gains of {stale} were tuned on other base settings: tuning them again", progress)
+        log("sweep", f"  tuned gains of {stale} were tuned on other settings or code: tuning them again", progress)
     gains = {k: g for k, g in gains.items() if k not in stale}
     kinds = sorted({c.controller for c in todo if c.controller in ("pi", "computed_torque")} - set(gains))
     items = [
-        ("pretrain", (d, s), (training_settings(spec, d, s).to_dict(), str(trained_dir(out, d, s)), progress))
+        (
+            "pretrain",
+            (d, s),
+            (training_settings(spec, d, s).to_dict(), str(trained_dir(out, d, s)), progress, training_key(spec, d, s)),
+        )
         for d, s in jobs
     ]
     items += [("tune", k, (base_settings(spec, spec.seeds[0]).to_dict(), k, spec.tuning)) for k in kinds]
@@ -371,7 +458,7 @@ def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict
                     progress,
                 )
         else:
-            gains[which] = {**res, "tuned_on": tuned_on}
+            gains[which] = {**res, "tuned_on": tuned_on[which]}
             log("sweep", f"  {which} tuned: Kp {res['kp']:g}, Ki {res['ki']:g}", progress)
     if kinds:
         runs.write_json(gains_file, gains)

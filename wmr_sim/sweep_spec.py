@@ -443,6 +443,119 @@ def _key(payload: dict) -> str:
     return hashlib.sha1(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+# ------------------------------------------------------------------------------------ what a cell uses
+EVERY_CELL_READS = ("plant", "constraints", "train.seed", "train.plant", "train.feedback")
+"""The settings every cell reads: the plant it runs on (and which: MuJoCo or nominal), what the loop feeds back, the
+limits its metrics count, the seed. A cell's key hashes these, what its experiment and controller read
+(`wmr_sim.registry.Entry.reads`), its trainings' and tunings' keys and the code it runs — nothing else: a setting no
+cell reads (``[compare]``, ``train.checkpoint_every``, ``[drive]`` in a velocity cell) reruns nothing."""
+DRIVE_READS = ("drive.time_limit_factor", "drive.start_offset", "planner")
+"""What a path cell reads beside (its path is the experiment's, its posture controller [sweep] posture's)."""
+CELL_CODE = (
+    "models",
+    "wmr_sim.plant",
+    "wmr_sim.nominal_plant",
+    "wmr_sim.episodes",
+    "wmr_sim.metrics",
+    "wmr_sim.experiments:make_plant",
+    "wmr_sim.sweep:run_cell",
+    "wmr_sim.sweep:_run_cell",
+    "wmr_sim.compare:_constraints",
+)
+"""The code every cell runs (`wmr_sim.provenance` targets): a change reruns every cell on ``--resume``."""
+EXPERIMENT_CODE = {
+    "velocity": ("wmr_sim.commands", "wmr_sim.compare:velocity_row", "wmr_sim.compare:VELOCITY_METRICS"),
+    "drive": (
+        "wmr_sim.paths",
+        "wmr_sim.controllers.planner",
+        "wmr_sim.experiments:run_drive",
+        "wmr_sim.compare:drive_row",
+        "wmr_sim.compare:DRIVE_EXPERIMENTS",
+    ),
+}
+TRAINING_CODE = (
+    "models",
+    "wmr_sim.plant",
+    "wmr_sim.nominal_plant",
+    "wmr_sim.episodes",
+    "wmr_sim.commands",
+    "wmr_sim.controllers.adp",
+    "wmr_sim.controllers.inverse_model",
+    "wmr_sim.experiments:make_plant",
+    "wmr_sim.experiments:make_vnc",
+    "wmr_sim.experiments:train",
+    "wmr_sim.experiments:_train",
+    "wmr_sim.experiments:make_inverse_model",
+    "wmr_sim.experiments:fit_inverse_model",
+    "wmr_sim.registry:learner_vnc",
+    "wmr_sim.sweep:pretrain",
+)
+"""The code of a sweep's training (a change trains again and reruns the cells that copy it)."""
+TRAINING_READS = ("train", "plant", "vnc", "inverse", "model")
+"""What a training reads (`wmr_sim.experiments.train`: the supervised drive on the plant, the VNC on the nominal
+model, the PNC's LM fit), less ``train.checkpoint_every`` (when it saves, not what it learns)."""
+TUNING_CODE = (
+    *CELL_CODE,
+    "wmr_sim.commands",
+    "wmr_sim.classic:tune_velocity_baseline",
+    "wmr_sim.classic:classic_loop",
+    "wmr_sim.classic:_classic_class",
+    "wmr_sim.controllers.baselines",
+    "wmr_sim.compare:QUICK_GRIDS",
+    "wmr_sim.sweep:tune_classic",
+)
+_NOT_READ = ("compare", "controllers")
+"""Never part of a cell's settings: `wmr compare`'s, and the options (a controller's own are in its identity)."""
+
+
+def select(settings: dict, reads) -> dict:
+    """The part of a settings dict (`Settings.to_dict`) that `reads` names ("section" or "section.key"); None: every
+    section but `wmr compare`'s and the controllers' options."""
+    if reads is None:
+        return {k: v for k, v in settings.items() if k not in _NOT_READ}
+    out: dict = {}
+    for r in reads:
+        section, _, key = r.partition(".")
+        if key:
+            out.setdefault(section, {})[key] = settings[section][key]
+        else:
+            out[section] = settings[section]
+    return out
+
+
+def controller_reads(name: str):
+    """What controller `name` reads beside `EVERY_CELL_READS` (None: everything)."""
+    reads = registry.entry(name).reads
+    return None if reads is None else (*EVERY_CELL_READS, *reads)
+
+
+def code_version(name: str) -> str:
+    return registry.code_version(name)
+
+
+def training_key(spec: SweepSpec, training: str, seed: int, part: str = "whole") -> str:
+    """What one training (`training_of`) is: its settings (`TRAINING_READS`) and its code (`TRAINING_CODE`);
+    `wmr_sim.sweep.pretrain` trains again when the whole key changes. ``part="vnc"``: what its VNC's weights depend
+    on (not the PNC's LM fit that follows the drive), the key a velocity cell that copies the VNC carries."""
+    from wmr_sim.provenance import code_hash
+
+    st = select(training_settings(spec, training, seed).to_dict(), TRAINING_READS)
+    skip = {"checkpoint_every"} | ({"inverse_cycles"} if part == "vnc" else set())  # when it saves; the PNC's
+    st["train"] = {k: v for k, v in st["train"].items() if k not in skip}
+    if part == "vnc":
+        st.pop("inverse")
+    return _key({"settings": st, "code": code_hash(TRAINING_CODE), "part": part})
+
+
+def tuning_key(spec: SweepSpec, kind: str) -> str:
+    """What the gains of a classic loop (`kind`) are tuned on: the base settings of the first seed that the tuning
+    reads, the grid (`[sweep] tuning`) and the code (`TUNING_CODE`)."""
+    from wmr_sim.provenance import code_hash
+
+    st = base_settings(spec, spec.seeds[0]).to_dict()
+    return _key({"settings": select(st, controller_reads(kind)), "tuning": spec.tuning, "code": code_hash(TUNING_CODE)})
+
+
 @dataclass(frozen=True)
 class Cell:
     """One row of the results: its point, controller, experiment, seed and the key of its work."""
@@ -456,13 +569,33 @@ class Cell:
     settings: dict
     key: str
 
+    @property
+    def ident(self) -> str:
+        """The cell's place in the sweep (its axis value, controller, experiment and seed), whatever its work."""
+        label = self.value if isinstance(self.value, str) else json.dumps(self.value)
+        return f"{self.axis}={label}/{self.controller}/{self.experiment}/seed{self.seed}"
+
+
+def _options_identity(name: str, options: dict | None) -> dict:
+    """A controller's identity (`wmr_sim.registry.identity`) and, for an option naming a file (an actor), the file's
+    content: retraining it in place reruns its cells."""
+    from wmr_sim.provenance import file_hash
+
+    ident = registry.identity(name, options)
+    files = {
+        k: file_hash(v)
+        for k, v in (options or {}).items()
+        if isinstance(v, str) and len(v) < 4096 and Path(v).is_file()
+    }
+    return {**ident, "files": files} if files else ident
+
 
 def _controller_work(spec: SweepSpec, ctrl: str) -> dict:
-    """What a controller adds to its cells' keys beside the settings (the same for every cell of it): a non-built-in's
-    or an optioned one's identity, a design's tuned rates (`controllers.adp.TUNED`), a variant's options."""
-    work = {}
+    """What a controller adds to its cells' keys (the same for every cell of it): its code, its identity and
+    options, a design's tuned rates (`controllers.adp.TUNED`), a variant's options."""
+    work = {"controller_code": code_version(ctrl)}
     if not registry.entry(ctrl).builtin or spec.options.get(ctrl):
-        work["controller_identity"] = registry.identity(ctrl, spec.options.get(ctrl))
+        work["controller_identity"] = _options_identity(ctrl, spec.options.get(ctrl))
     if ctrl in DESIGN_CONTROLLERS:
         from wmr_sim.controllers.adp import design_overrides
 
@@ -471,25 +604,62 @@ def _controller_work(spec: SweepSpec, ctrl: str) -> dict:
         from wmr_sim.controllers.vnc_plus import VARIANTS
 
         work["variant_options"] = VARIANTS[ctrl.removeprefix("dhp_")]
+    if ctrl in ("pi", "computed_torque") and not spec.options.get(ctrl):
+        work["tuned_on"] = tuning_key(spec, ctrl)
     return work
 
 
-def cells(spec: SweepSpec) -> list[Cell]:
+def cells(spec: SweepSpec, on_progress=None) -> list[Cell]:
+    """Every cell of `spec`, each with the key of its work (what it reads, runs and copies; see `EVERY_CELL_READS`):
+    cells with the same key are computed once, and ``--resume`` reruns exactly the cells whose key changed.
+    `on_progress(done, total)` is called as cells are made (~5 000 a second)."""
+    from wmr_sim.provenance import code_hash
+
     out = []
     per_controller = {ctrl: _controller_work(spec, ctrl) for ctrl in spec.controllers}
-    posture = {"posture": spec.posture}  # the posture controller only matters on a path
+    reads = {ctrl: controller_reads(ctrl) for ctrl in spec.controllers}
+    code = {kind: code_hash((*CELL_CODE, *EXPERIMENT_CODE[kind])) for kind in EXPERIMENT_CODE}
+    posture = {"posture": spec.posture, "posture_code": code_version(spec.posture)}
     if not registry.entry(spec.posture).builtin or spec.options.get(spec.posture):
-        posture["posture_identity"] = registry.identity(spec.posture, spec.options.get(spec.posture))
+        posture["posture_identity"] = _options_identity(spec.posture, spec.options.get(spec.posture))
+    posture_reads = registry.entry(spec.posture).reads
+    trainings: dict[tuple[str, int, str], str] = {}
+    total = count_cells(spec) if on_progress is not None else 0
+
+    def training(name: str, seed: int, part: str) -> str:
+        if (name, seed, part) not in trainings:
+            trainings[name, seed, part] = training_key(spec, name, seed, part)
+        return trainings[name, seed, part]
+
     for point in _points(spec):
         axis = "+".join(a.name for a, _ in point) or "base"
         value = point[0][1] if len(point) == 1 else (json.dumps([v for _, v in point]) if point else "")
         for seed in spec.seeds:
             st = _cell_settings(spec, point, seed).to_dict()
             for ctrl in spec.controllers:
+                copies = registry.entry(ctrl).training is not None
                 for exp in spec.experiments:
-                    work = {"settings": st, "controller": ctrl, "experiment": exp, **per_controller[ctrl]}
-                    if exp not in VELOCITY_EXPERIMENTS:
+                    is_drive = exp not in VELOCITY_EXPERIMENTS
+                    kind = "drive" if is_drive else "velocity"
+                    used = reads[ctrl]
+                    if used is not None and is_drive:
+                        used = (*used, *DRIVE_READS, *(posture_reads or ()))
+                    if is_drive and posture_reads is None:
+                        used = None
+                    work = {
+                        "controller": ctrl,
+                        "experiment": exp,
+                        "settings": select(st, used),
+                        "code": code[kind],
+                        **per_controller[ctrl],
+                    }
+                    if is_drive and spec.posture == "pnc":  # the VNC's weights (if it copies them), the PNC's
+                        work["training"] = training(training_of(ctrl), seed, "whole")
+                    elif copies:
+                        work["training"] = training(training_of(ctrl), seed, "vnc")
+                    if is_drive:
                         work.update(posture)
-                    key = _key(work)
-                    out.append(Cell(axis, value, tuple((a.name, v) for a, v in point), ctrl, exp, seed, st, key))
+                    out.append(Cell(axis, value, tuple((a.name, v) for a, v in point), ctrl, exp, seed, st, _key(work)))
+            if on_progress is not None:
+                on_progress(len(out), total)
     return out

@@ -1,0 +1,212 @@
+"""A sweep cell's key hashes exactly what the cell uses (issue 26): the settings its experiment and controller read,
+the trainings and tunings it copies, and the code it runs (`wmr_sim.provenance`). A setting no cell reads reruns
+nothing; one that some cells read reruns those; an edit of one controller's code reruns that controller's cells;
+``--resume`` says which finished cells run again and why."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from wmr_sim import provenance, registry, sweep, sweep_spec
+from wmr_sim.settings import ConfigError
+
+SWEEP = """
+[sweep]
+name = "keys"
+controllers = ["dhp", "pi", "lqr"]
+experiments = ["eq28", "cosine"]
+seeds = [0, 1]
+train_cycles = 4
+tuning = "quick"
+posture = "pnc"
+{base}
+[[axis]]
+field = "plant.wheel_damping"
+values = [0.02, 0.5]
+"""
+
+
+def _keys(base: str = "", **replace) -> dict[str, str]:
+    text = SWEEP.format(base=base)
+    for a, b in replace.items():
+        text = text.replace(a, b)
+    return {c.ident: c.key for c in sweep_spec.cells(sweep_spec.parse_sweep(text))}
+
+
+def _changed(a: dict, b: dict) -> set[tuple[str, str]]:
+    """(controller, experiment) of the cells whose key differs."""
+    return {tuple(i.split("/")[1:3]) for i in a if a[i] != b[i]}
+
+
+
+
+@pytest.mark.parametrize(
+    "base",
+    [
+        "[base.compare]\nsac_steps = 10\n",  # wmr compare's own
+        "[base.train]\ncheckpoint_every = 7\n",  # training bookkeeping
+        "[base.compare]\nppo_seeds = 1\n",
+    ],
+)
+def test_a_setting_no_cell_reads_reruns_nothing(base):
+    assert _changed(_keys(), _keys(base)) == set()
+
+
+@pytest.mark.parametrize(
+    ("base", "expected"),
+    [
+        # the plant: every cell
+        (
+            "[base.plant]\nfloor_friction = 0.7\n",
+            {(c, e) for c in ("dhp", "pi", "lqr") for e in ("eq28", "cosine")},
+        ),
+        # a drive setting: the path cells only
+        ("[base.drive]\ntime_limit_factor = 3.0\n", {("dhp", "cosine"), ("pi", "cosine"), ("lqr", "cosine")}),
+        ("[base.planner]\nv_ref = 0.25\n", {("dhp", "cosine"), ("pi", "cosine"), ("lqr", "cosine")}),
+        # DHP's learning rate: DHP's cells, and the path cells that drive behind the PNC of DHP's training
+        ("[base.vnc]\nalpha = 0.01\n", {("dhp", "eq28"), ("dhp", "cosine"), ("pi", "cosine"), ("lqr", "cosine")}),
+        # the PNC's inverse model: trained with DHP (every path cell), read by no velocity cell
+        ("[base.inverse]\nxi0 = 0.5\n", {("dhp", "cosine"), ("pi", "cosine"), ("lqr", "cosine")}),
+    ],
+)
+def test_a_setting_reruns_exactly_the_cells_that_read_it(base, expected):
+    assert _changed(_keys(), _keys(base)) == expected
+
+
+def test_the_model_b_convention_reruns_the_loops_that_use_it_and_not_pi():
+    """PI reads the nominal model's parameters but not its B convention (`wmr_sim.classic.classic_loop`)."""
+    a = _keys()
+    b = _keys("[base.vnc]\nmodel_b = 'paper'\n")
+    changed = _changed(a, b)
+    assert ("lqr", "eq28") in changed and ("dhp", "eq28") in changed
+    assert ("pi", "eq28") not in changed
+
+
+def test_the_tuning_grid_reruns_the_tuned_loops_only():
+    assert _changed(_keys(), _keys(**{'tuning = "quick"': 'tuning = "grid"'})) == {("pi", "eq28"), ("pi", "cosine")}
+
+
+def test_the_training_length_reruns_what_copies_a_training():
+    changed = _changed(_keys(), _keys(**{"train_cycles = 4": "train_cycles = 5"}))
+    assert changed == {("dhp", "eq28"), ("dhp", "cosine"), ("pi", "cosine"), ("lqr", "cosine")}
+
+
+def test_identical_work_shares_one_key_across_axis_values():
+    """Cells whose only difference is a setting their controller does not read are computed once."""
+    keys = _keys(**{'field = "plant.wheel_damping"\nvalues = [0.02, 0.5]': 'field = "vnc.alpha"\nvalues = [0.1, 0.2]'})
+    pi = {k for i, k in keys.items() if "/pi/eq28/" in i}
+    dhp = {k for i, k in keys.items() if "/dhp/eq28/" in i}
+    assert len(pi) == 2  # one per seed: PI never reads the VNC's rate
+    assert len(dhp) == 4  # per seed and rate
+
+
+@pytest.fixture
+def edited_controllers(tmp_path, monkeypatch):
+    """A copy of the controllers package whose files a test may edit; the provenance hashes read the copy."""
+    src = provenance._ROOTS["wmr_sim.controllers"]
+    copy = tmp_path / "controllers"
+    shutil.copytree(src, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setitem(provenance._ROOTS, "wmr_sim.controllers", copy)
+    provenance.closure.cache_clear()
+    provenance._target_hash.cache_clear()
+    yield copy
+    provenance.closure.cache_clear()
+    provenance._target_hash.cache_clear()
+
+
+def test_an_edit_of_one_controllers_code_reruns_its_cells_only(edited_controllers):
+    before = _keys()
+    f = edited_controllers / "model_based.py"
+    f.write_text(f.read_text() + "\n# an edit\n")
+    provenance._target_hash.cache_clear()
+    assert _changed(before, _keys()) == {("lqr", "eq28"), ("lqr", "cosine")}
+
+
+def test_an_edit_of_the_posture_controller_reruns_the_path_cells(edited_controllers):
+    fuzzy = {'posture = "pnc"': 'posture = "fuzzy"'}
+    before = _keys(**fuzzy)
+    f = edited_controllers / "fuzzy.py"
+    f.write_text(f.read_text() + "\n# an edit\n")
+    provenance._target_hash.cache_clear()
+    assert _changed(before, _keys(**fuzzy)) == {(c, "cosine") for c in ("dhp", "pi", "lqr")}
+
+
+def test_an_edit_of_the_adaptive_critic_reruns_its_trainings_and_cells(edited_controllers):
+    before = _keys()
+    f = edited_controllers / "vnc.py"
+    f.write_text(f.read_text() + "\n# an edit\n")
+    provenance._target_hash.cache_clear()
+    # DHP's own cells, and every path cell (the PNC comes from DHP's training); PI and LQR's velocity cells stay
+    assert _changed(before, _keys()) == {("dhp", "eq28"), ("dhp", "cosine"), ("pi", "cosine"), ("lqr", "cosine")}
+
+
+def test_the_closure_follows_imports_inside_functions_too():
+    assert "wmr_sim.controllers.vnc_kernel" in provenance.closure("wmr_sim.controllers.vnc")
+    assert "wmr_sim.plant_config" in provenance.closure("wmr_sim.plant")
+    assert "wmr_sim.plant" not in provenance.closure("wmr_sim.controllers.vnc")  # controllers never import MuJoCo
+
+
+def test_every_code_target_of_the_sweep_and_the_registry_exists():
+    """A renamed function would otherwise drop out of every key silently."""
+    for targets in (
+        sweep_spec.CELL_CODE,
+        sweep_spec.TRAINING_CODE,
+        sweep_spec.TUNING_CODE,
+        *sweep_spec.EXPERIMENT_CODE.values(),
+    ):
+        provenance.code_hash(targets)
+    for name in registry.names():
+        e = registry.entry(name)
+        if not e.builtin:  # registered by another test
+            continue
+        assert e.code, name
+        registry.code_version(name)
+        registry._check_reads(e.reads, name)
+    with pytest.raises(ValueError, match="no such definition"):
+        provenance.code_hash(["wmr_sim.sweep:no_such_function"])
+
+
+def test_register_refuses_reads_that_are_not_settings():
+    with pytest.raises(ConfigError, match="'vnc.nope' is not a setting"):
+        registry.register("keys_test_bad", lambda ctx: None, reads=("vnc.nope",))
+    with pytest.raises(ConfigError, match="tuple of setting names"):
+        registry.register("keys_test_bad", lambda ctx: None, reads="model")
+
+
+def test_an_outside_controller_that_declares_what_it_reads_is_reused_when_other_settings_change():
+    registry.register("keys_test_mine", lambda ctx: None, kind="velocity", reads=("model",), replace=True)
+    try:
+        text = SWEEP.replace('controllers = ["dhp", "pi", "lqr"]', 'controllers = ["keys_test_mine"]')
+        spec_a = sweep_spec.parse_sweep(text.format(base=""))
+        spec_b = sweep_spec.parse_sweep(text.format(base="[base.vnc]\nalpha = 0.01\n"))
+        spec_c = sweep_spec.parse_sweep(text.format(base="[base.model]\nmass_scale = 1.2\n"))
+        a, b, c = ([x.key for x in sweep_spec.cells(s) if x.experiment == "eq28"] for s in (spec_a, spec_b, spec_c))
+        assert a == b and not set(a) & set(c)
+    finally:
+        registry._REGISTRY.pop("keys_test_mine", None)
+        registry._RESOLVED.pop("keys_test_mine", None)
+
+
+def test_resume_says_which_finished_cells_run_again_and_why(tmp_path, capsys):
+    out = tmp_path / "sw"
+    (out / "cells").mkdir(parents=True)
+    spec = sweep_spec.parse_sweep(SWEEP.format(base=""))
+    cs = sweep_spec.cells(spec)
+    sweep._record_keys(spec, out, cs, progress=True)
+    for c in cs:  # every cell finished
+        (out / "cells" / f"{c.key}.json").write_text("{}")
+    assert "changed" not in capsys.readouterr().err
+    edited = sweep_spec.parse_sweep(SWEEP.format(base="[base.drive]\ntime_limit_factor = 3.0\n"))
+    sweep._record_keys(edited, out, sweep_spec.cells(edited), progress=True)
+    err = capsys.readouterr().err
+    n_path = sum(1 for c in cs if c.experiment == "cosine")
+    assert f"{n_path} finished cell(s) changed since the last run" in err
+    assert "drive.time_limit_factor 2.0 → 3.0" in err
+    recorded = json.loads((out / sweep.KEYS_FILE).read_text())
+    assert recorded["settings"]["drive.time_limit_factor"] == 3.0
+    # nothing changed since: nothing said
+    sweep._record_keys(edited, out, sweep_spec.cells(edited), progress=True)
+    assert "changed" not in capsys.readouterr().err
