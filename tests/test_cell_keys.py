@@ -41,8 +41,6 @@ def _changed(a: dict, b: dict) -> set[tuple[str, str]]:
     return {tuple(i.split("/")[1:3]) for i in a if a[i] != b[i]}
 
 
-
-
 @pytest.mark.parametrize(
     "base",
     [
