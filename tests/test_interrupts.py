@@ -184,3 +184,44 @@ def test_a_long_command_interrupted_anywhere_resumes_to_the_same_result(tmp_path
     for sub in per_job:
         rel = sub.relative_to(tmp_path / "ref").parent
         assert _metrics(tmp_path / "cut" / rel) == _metrics(sub.parent), f"{where}: {rel}"
+
+
+RESUMABLE_SWEEP = """
+[sweep]
+name = "cut"
+controllers = ["dhp", "pi", "lqr"]
+experiments = ["eq28", "cosine"]
+seeds = [0, 1]
+train_cycles = 6
+tuning = "quick"
+[base.train]
+plant = "nominal"
+[[axis]]
+field = "plant.wheel_damping"
+values = [0.02, 0.5]
+"""
+
+
+def _rows(d: Path) -> list[dict]:
+    import csv
+
+    with open(d / "results.csv", newline="") as fh:
+        return sorted(({k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(fh)), key=str)
+
+
+def test_a_sweep_interrupted_anywhere_resumes_to_the_same_rows(tmp_path):
+    (tmp_path / "cut.toml").write_text(RESUMABLE_SWEEP)
+    common = ["sweep", "--config", "cut.toml", "--workers", "2", "--quiet"]
+    t0 = time.monotonic()
+    ref = subprocess.run([sys.executable, "-m", "wmr_sim", *common, "--out", "ref"], cwd=tmp_path, capture_output=True)
+    ref_wall = time.monotonic() - t0
+    assert ref.returncode == 0, ref.stderr
+    rc, err, delay = _interrupt_at_a_random_point([*common, "--out", "cut"], tmp_path, ref_wall, signal.SIGTERM)
+    where = f"interrupted after {delay:.1f} s of {ref_wall:.1f} s"
+    if rc != 0:
+        assert rc == 130 and "wmr sweep --resume" in err, f"{where}: {err}"
+        resumed = subprocess.run(
+            [sys.executable, "-m", "wmr_sim", "sweep", "--resume", "cut", "--quiet"], cwd=tmp_path, capture_output=True
+        )
+        assert resumed.returncode == 0, f"{where}: {resumed.stderr}"
+    assert _rows(tmp_path / "cut") == _rows(tmp_path / "ref"), where
