@@ -208,3 +208,27 @@ def test_resume_says_which_finished_cells_run_again_and_why(tmp_path, capsys):
     # nothing changed since: nothing said
     sweep._record_keys(edited, out, sweep_spec.cells(edited), progress=True)
     assert "changed" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("controllers", "experiments", "field", "values", "refused"),
+    [
+        ('["dhp", "pi"]', '["eq28"]', "drive.time_limit_factor", "[2.0, 3.0]", True),  # velocity cells drive nothing
+        ('["dhp", "pi"]', '["eq28", "cosine"]', "drive.time_limit_factor", "[2.0, 3.0]", False),
+        ('["pi", "computed_torque"]', '["eq28"]', "vnc.alpha", "[0.1, 0.2]", True),  # PI reads no VNC setting
+        ('["pi", "dhp"]', '["eq28"]', "vnc.alpha", "[0.1, 0.2]", False),
+        ('["pi"]', '["eq28"]', "vnc.model_b", '["physical", "paper"]', True),
+        ('["lqr"]', '["eq28"]', "vnc.model_b", '["physical", "paper"]', False),
+        ('["lqr"]', '["eq28"]', "planner.v_ref", "[0.2, 0.3]", True),
+    ],
+)
+def test_an_axis_no_cell_reads_is_refused(controllers, experiments, field, values, refused):
+    text = (
+        f"[sweep]\ncontrollers = {controllers}\nexperiments = {experiments}\nseeds = [0]\ntrain_cycles = 4\n"
+        f'[[axis]]\nfield = "{field}"\nvalues = {values}\n'
+    )
+    if refused:
+        with pytest.raises(ConfigError, match=f"no cell of this sweep reads '{field}'"):
+            sweep_spec.parse_sweep(text)
+    else:
+        sweep_spec.parse_sweep(text)

@@ -352,6 +352,7 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
             f"defines {n_cells} cells ({n_points} points × {len(seeds)} seeds × {len(controllers)} controllers × "
             f"{len(experiments)} experiments), more than max_cells = {max_cells}; set [sweep] max_cells to run it",
         )
+    _check_axes_are_read(spec, where)
     for point in _points(spec):  # every cell's settings, checked now
         try:
             _cell_settings(spec, point, spec.seeds[0])
@@ -529,6 +530,37 @@ def controller_reads(name: str):
     return None if reads is None else (*EVERY_CELL_READS, *reads)
 
 
+def cell_reads(spec: SweepSpec, controller: str, experiment: str):
+    """The settings one (controller, experiment) cell of `spec` reads (None: every section but `_NOT_READ`)."""
+    used = controller_reads(controller)
+    if experiment in VELOCITY_EXPERIMENTS or used is None:
+        return used
+    posture = registry.entry(spec.posture).reads
+    return None if posture is None else (*used, *DRIVE_READS, *posture)
+
+
+def _is_read(field: str, reads) -> bool:
+    section = field.split(".", 1)[0]
+    if reads is None:
+        return section not in _NOT_READ
+    return field in reads or section in reads
+
+
+def _check_axes_are_read(spec: SweepSpec, where: str) -> None:
+    """Refuse an axis (or an axis's `with` setting) that no cell of the sweep reads: every row would be the same
+    and record the value as if it had been used (a drive setting in a sweep of velocity experiments, ...)."""
+    reads = [cell_reads(spec, c, e) for c in spec.controllers for e in spec.experiments]
+    for axis in spec.axes:
+        for fld in (axis.field, *(k for k, _ in axis.extra)):
+            if not any(_is_read(fld, r) for r in reads):
+                kinds = sorted({"velocity" if e in VELOCITY_EXPERIMENTS else "path" for e in spec.experiments})
+                raise _err(
+                    where,
+                    f"axis {axis.name!r}: no cell of this sweep reads {fld!r} (controllers {list(spec.controllers)}, "
+                    f"{' and '.join(kinds)} experiments {list(spec.experiments)}); every row would be the same",
+                )
+
+
 def code_version(name: str) -> str:
     return registry.code_version(name)
 
@@ -617,12 +649,11 @@ def cells(spec: SweepSpec, on_progress=None) -> list[Cell]:
 
     out = []
     per_controller = {ctrl: _controller_work(spec, ctrl) for ctrl in spec.controllers}
-    reads = {ctrl: controller_reads(ctrl) for ctrl in spec.controllers}
     code = {kind: code_hash((*CELL_CODE, *EXPERIMENT_CODE[kind])) for kind in EXPERIMENT_CODE}
     posture = {"posture": spec.posture, "posture_code": code_version(spec.posture)}
     if not registry.entry(spec.posture).builtin or spec.options.get(spec.posture):
         posture["posture_identity"] = _options_identity(spec.posture, spec.options.get(spec.posture))
-    posture_reads = registry.entry(spec.posture).reads
+    reads = {(c, e): cell_reads(spec, c, e) for c in spec.controllers for e in spec.experiments}
     trainings: dict[tuple[str, int, str], str] = {}
     total = count_cells(spec) if on_progress is not None else 0
 
@@ -641,15 +672,10 @@ def cells(spec: SweepSpec, on_progress=None) -> list[Cell]:
                 for exp in spec.experiments:
                     is_drive = exp not in VELOCITY_EXPERIMENTS
                     kind = "drive" if is_drive else "velocity"
-                    used = reads[ctrl]
-                    if used is not None and is_drive:
-                        used = (*used, *DRIVE_READS, *(posture_reads or ()))
-                    if is_drive and posture_reads is None:
-                        used = None
                     work = {
                         "controller": ctrl,
                         "experiment": exp,
-                        "settings": select(st, used),
+                        "settings": select(st, reads[ctrl, exp]),
                         "code": code[kind],
                         **per_controller[ctrl],
                     }
