@@ -53,9 +53,10 @@ def _weights(vnc) -> np.ndarray:
 
 def runs() -> dict[str, np.ndarray]:
     """Every golden run's arrays (``<run>.torque``, ``<run>.weights``)."""
+    from wmr_sim.controllers.vnc import VNCConfig
+
     from wmr_sim import commands as cmd
     from wmr_sim.batched import BatchedVNC, NominalBatch, supervised_drive_batch
-    from wmr_sim.controllers.vnc import VNCConfig
     from wmr_sim.episodes import run_velocity_episode
     from wmr_sim.nominal_plant import NominalPlant
     from wmr_sim.plant import Plant, PlantConfig
