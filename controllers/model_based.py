@@ -10,8 +10,8 @@ and the same velocity-loop interface as the VNC and the classic loops (``reset()
 - **LQR** (`LQRVelocityLoop`): the feedforward torque u_ff that holds R_d at the operating point,
   Ā R_d + B̄ u_ff + D̄ = R_d, plus the discrete LQR feedback on the augmented state x = [R − R_d, z], z the
   integral of the error (integral action: a constant disturbance — friction, a slope — leaves no steady
-  error): u = u_ff − K x, K from the discrete algebraic Riccati equation (`scipy.linalg.solve_discrete_are`)
-  of (A_aug, B_aug, Q, R) recomputed at each operating point. The integral is frozen while a motor saturates.
+  error): u = u_ff − K x, K from the discrete algebraic Riccati equation of (A_aug, B_aug, Q, R) solved again at
+  each operating point (from the last one's K, `lqr_gain`). The integral is frozen while a motor saturates.
 - **MPC** (`MPCVelocityLoop`): over a horizon of N steps with R_d held (by default no preview: the loop sees
   R_d(n) only, like the VNC; `MPCSettings.preview` uses the commands known ahead), minimise
   Σ_{k=1}^{N} (R(k) − R_d)ᵀ Q (R(k) − R_d) + Σ_{k=0}^{N−1} δu(k)ᵀ R_u δu(k) + Σ Δu(k)ᵀ S Δu(k)
@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.linalg import solve_discrete_are
 from wmr_sim.controllers.nominal import NominalModel
@@ -69,11 +70,70 @@ def feedforward(model: NominalModel, R, R_d, *, linearised=None) -> np.ndarray:
     return np.linalg.solve(B, R_d - A @ R_d - D)
 
 
-def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Discrete LQR: (K, P) with P the DARE solution and K = (R + BᵀPB)⁻¹ BᵀPA, u = −K x."""
+def lqr_gain(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, start: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete LQR: (K, P) with P the DARE solution and K = (R + BᵀPB)⁻¹ BᵀPA, u = −K x.
+
+    `start`: a stabilising gain near the answer (the previous operating point's): the DARE is then solved by
+    Newton–Kleinman iteration (Hewer 1971) from it — each step a Stein equation P = A_clᵀ P A_cl + Q + KᵀRK, 16
+    unknowns for the LQR's 4 states, converging quadratically — instead of `scipy.linalg.solve_discrete_are`'s
+    Schur method from scratch (~15× faster; the same P to ~1e-12, `tests/test_model_based.py`). Falls back to the
+    Schur method when the iteration does not converge (a start that does not stabilise)."""
+    if start is not None:
+        warm = _newton_kleinman(A, B, Q, R, start)
+        if warm is not None:
+            return warm
     P = solve_discrete_are(A, B, Q, R)
     K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
     return K, P
+
+
+NEWTON_TOL = 1e-13
+"""Relative change of K at which `_newton_kleinman` stops (a few ulps of K's entries)."""
+
+
+def _newton_kleinman(A, B, Q, R, K):
+    """(K, P) by Newton–Kleinman from `K`, or None where it does not converge (`lqr_gain` then uses the Schur
+    method): a start that does not stabilise makes the Stein equation singular or the iteration wander."""
+    c = np.ascontiguousarray
+    args = (c(A, dtype=float), c(B, dtype=float), c(Q, dtype=float), c(R, dtype=float), c(K, dtype=float))
+    if not np.isfinite(args[-1]).all():
+        return None
+    try:
+        K, P, ok = _newton_kleinman_kernel(*args)
+    except np.linalg.LinAlgError:
+        return None
+    return (K, P) if ok else None
+
+
+@numba.njit(cache=True)
+def _newton_kleinman_kernel(A, B, Q, R, K):  # pragma: no cover - compiled
+    n = A.shape[0]
+    eye = np.eye(n * n)
+    BT = np.ascontiguousarray(B.T)
+    P = np.zeros((n, n))
+    for _ in range(12):
+        Acl = A - B @ K
+        M = Q + np.ascontiguousarray(K.T) @ (R @ K)
+        # the Stein equation P = A_clᵀ P A_cl + M in row-major vec form: (I − A_clᵀ ⊗ A_clᵀ) vec(P) = vec(M)
+        AT = np.ascontiguousarray(Acl.T)
+        big = np.empty((n * n, n * n))
+        for i in range(n):
+            for j in range(n):
+                big[i * n : (i + 1) * n, j * n : (j + 1) * n] = AT[i, j] * AT
+        P = np.linalg.solve(eye - big, M.copy().reshape(n * n)).reshape(n, n)
+        P = 0.5 * (P + P.T)
+        PB = P @ B
+        K_new = np.ascontiguousarray(np.linalg.solve(R + BT @ PB, BT @ (P @ A)))
+        if not np.isfinite(K_new).all():
+            return K, P, False
+        if np.max(np.abs(K_new - K)) <= NEWTON_TOL * (1.0 + np.max(np.abs(K_new))):
+            # the stabilising solution only (from a start that does not stabilise, another DARE root can attract)
+            stable = np.max(np.abs(np.linalg.eigvals((A - B @ K_new).astype(np.complex128)))) < 1.0
+            return K_new, P, stable
+        K = K_new
+    return K, P, False
 
 
 class LQRVelocityLoop:
@@ -100,17 +160,26 @@ class LQRVelocityLoop:
 
     def reset(self) -> None:
         self._z = np.zeros(2)
+        self._K = None  # the last operating point's gain: where the next DARE solve starts
+        w = self.weights
+        self._Q = np.diag([w.q_v, w.q_w, w.q_int, w.q_int])
 
     def gain(self, R, *, linearised=None) -> np.ndarray:
         """K (2 × 4, or 2 × 2 without integral action) at the operating point R (`linearised`: as in
-        `feedforward`)."""
+        `feedforward`); solved from the previous call's K (`lqr_gain`'s `start`)."""
         w, dt = self.weights, self.model.dt
         A, B, _ = linearised if linearised is not None else self.model.discretize(R, (0.0, 0.0))
         if not self.integral:
-            return lqr_gain(A, B, np.diag([w.q_v, w.q_w]), w.r * np.eye(2))[0]
-        A_aug = np.block([[A, np.zeros((2, 2))], [dt * np.eye(2), np.eye(2)]])
-        B_aug = np.vstack([B, np.zeros((2, 2))])
-        return lqr_gain(A_aug, B_aug, np.diag([w.q_v, w.q_w, w.q_int, w.q_int]), w.r * np.eye(2))[0]
+            K = lqr_gain(A, B, np.diag([w.q_v, w.q_w]), w.r * np.eye(2), start=self._K)[0]
+        else:
+            A_aug = np.eye(4)  # [[A, 0], [Δ I, I]]
+            A_aug[:2, :2] = A
+            A_aug[2, 0] = A_aug[3, 1] = dt
+            B_aug = np.zeros((4, 2))
+            B_aug[:2] = B
+            K = lqr_gain(A_aug, B_aug, self._Q, w.r * np.eye(2), start=self._K)[0]
+        self._K = K
+        return K
 
     def act(self, R, R_d):
         R, R_d = np.asarray(R, dtype=float), np.asarray(R_d, dtype=float)

@@ -43,6 +43,38 @@ def test_lqr_gain_is_the_riccati_fixed_point():
     assert max(abs(np.linalg.eigvals(A_aug - B_aug @ K))) < 1.0  # the closed loop is stable
 
 
+def _augmented(R):
+    A, B, _ = MODEL.discretize(R, (0.0, 0.0))
+    A_aug = np.block([[A, np.zeros((2, 2))], [MODEL.dt * np.eye(2), np.eye(2)]])
+    return A_aug, np.vstack([B, np.zeros((2, 2))])
+
+
+@pytest.mark.parametrize(
+    ("here", "there"), [((0.0, 0.0), (0.5, 0.8)), ((0.6, -0.6), (0.62, -0.55)), ((1.0, 2.0), (0, 0))]
+)
+def test_lqr_from_the_last_gain_is_the_schur_solution(here, there):
+    """Newton–Kleinman from a neighbouring operating point's gain (what the loop does every step) gives the DARE's
+    stabilising solution to a few ulps of the Schur method's."""
+    Q, R = np.diag([1e4, 1e3, 1e7, 1e7]), np.eye(2)
+    K0, _ = lqr_gain(*_augmented(there), Q, R)
+    K, P = lqr_gain(*_augmented(here), Q, R, start=K0)
+    Ks, Ps = lqr_gain(*_augmented(here), Q, R)
+    np.testing.assert_allclose(K, Ks, rtol=1e-10, atol=1e-10 * np.abs(Ks).max())
+    np.testing.assert_allclose(P, Ps, rtol=1e-10, atol=1e-10 * np.abs(Ps).max())
+
+
+@pytest.mark.parametrize(
+    "start", [np.zeros((2, 4)), np.full((2, 4), 1e6), np.full((2, 4), np.nan), -100 * np.ones((2, 4))]
+)
+def test_lqr_from_a_start_that_does_not_stabilise_falls_back_to_schur(start):
+    A, B = _augmented((0.5, 0.8))
+    Q, R = np.diag([1e4, 1e3, 1e7, 1e7]), np.eye(2)
+    K, _ = lqr_gain(A, B, Q, R, start=start)
+    Ks, _ = lqr_gain(A, B, Q, R)
+    np.testing.assert_allclose(K, Ks, rtol=1e-10)
+    assert max(abs(np.linalg.eigvals(A - B @ K))) < 1.0
+
+
 def test_feedforward_holds_the_command():
     R, R_d = np.array([0.3, 0.2]), np.array([0.6, -0.5])
     u = feedforward(MODEL, R, R_d)
