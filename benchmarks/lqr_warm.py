@@ -5,9 +5,9 @@ episode of the nominal plant; and the largest difference of the torques. `python
 import time
 
 import numpy as np
+from wmr_sim.controllers import model_based
 
 from wmr_sim import commands as cmd
-from wmr_sim.controllers import model_based
 from wmr_sim.episodes import run_velocity_episode
 from wmr_sim.nominal_plant import NominalPlant
 
