@@ -48,3 +48,23 @@ for pattern in ("eq27", "eq28"):
     }
     worst = max(abs(rows["cold"][k] - rows["warm"][k]) / max(abs(rows["cold"][k]), 1e-300) for k in rows["cold"])
     print(f"{pattern} (MuJoCo): rms_v {rows['warm']['rms_v']:.6g}, largest relative metric difference {worst:.1e}")
+
+
+# the MPC's terminal weight (the Riccati P at each operating point) the same way
+class _ColdMPC(model_based.MPCVelocityLoop):
+    def qp(self, R, R_d):
+        self._K = None
+        return super().qp(R, R_d)
+
+
+for pattern in ("eq27", "eq28"):
+    rows, walls = {}, {}
+    for name, cls in (("cold", _ColdMPC), ("warm", model_based.MPCVelocityLoop)):
+        t0 = time.perf_counter()
+        rows[name] = velocity_row(make_plant(s), cls(), cmd.PATTERNS[pattern](), "encoder")
+        walls[name] = time.perf_counter() - t0
+    worst = max(abs(rows["cold"][k] - rows["warm"][k]) / max(abs(rows["cold"][k]), 1e-300) for k in rows["cold"])
+    print(
+        f"MPC {pattern} (MuJoCo): rms_v {rows['warm']['rms_v']:.6g}, largest relative metric difference {worst:.1e}; "
+        f"episode {walls['cold']:.2f} s → {walls['warm']:.2f} s"
+    )

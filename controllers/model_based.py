@@ -283,6 +283,7 @@ class MPCVelocityLoop:
         self._d_hat = np.zeros(2)  # the offset-free disturbance estimate
         self._predicted = None  # what the model predicted for this step's R (Ā R + B̄ u + D̄ of the last step)
         self._lin = None
+        self._K = None  # the terminal weight's Riccati gain at the last operating point (`lqr_gain`'s start)
 
     @property
     def wants_preview(self) -> bool:
@@ -334,7 +335,8 @@ class MPCVelocityLoop:
         # the feedforward that holds each target (Ā R_d + B̄ u_ff + D̄ = R_d): what δu = u − u_ff is measured from
         uff = np.linalg.solve(B, (targets - targets @ A.T - D).T).T.ravel()
         Q = np.diag([c.q_v, c.q_w])
-        _, P = lqr_gain(A, B, Q, c.r * np.eye(2))
+        K, P = lqr_gain(A, B, Q, c.r * np.eye(2), start=self._K)  # from the last step's gain
+        self._K = K
         Qbar = self._Qbar.copy()
         Qbar[-2:, -2:] = P  # the terminal weight: the infinite-horizon cost-to-go
         H = G.T @ Qbar @ G + c.r * np.eye(2 * n)

@@ -81,6 +81,9 @@ class PostureMPC:
         self._Q = np.kron(np.eye(n), np.diag([c.q_pos, c.q_pos, c.q_heading]))
         self._R = np.kron(np.eye(n), np.diag([c.r_v, c.r_w]))
         self._lo, self._hi = np.tile([0.0, -c.w_max], n), np.tile([c.v_max, c.w_max], n)
+        from scipy import sparse
+
+        self._A = sparse.eye(2 * n, format="csc")  # the bounds act on U itself
         self.reset(None)
 
     def reset(self, pose) -> None:
@@ -132,10 +135,10 @@ class PostureMPC:
         prev[:2] = self._u_prev
         H = GM.T @ Q @ GM + R + self._sDtD
         g = GM.T @ Q @ off - R @ Ur - c.s * self._D.T @ prev
-        solver = osqp.OSQP()
-        solver.setup(
-            sparse.csc_matrix(np.triu(H)), g, sparse.eye(2 * n, format="csc"), lo, hi, verbose=False, polishing=False
-        )
+        # a fresh solver each step, as always (its numbers); the algebra named, so OSQP does not look for its CUDA and
+        # MKL builds (a failed import each) on every call
+        solver = osqp.OSQP(algebra="builtin")
+        solver.setup(sparse.csc_matrix(np.triu(H)), g, self._A, lo, hi, verbose=False, polishing=False)
         res = solver.solve(raise_error=False)
         ok = res.x is not None and np.all(np.isfinite(res.x[:2]))
         u = np.clip(res.x[:2] if ok else np.linalg.solve(H, -g)[:2], lo[:2], hi[:2])
