@@ -307,16 +307,72 @@ class _Errors:
         import traceback
 
         self.count += 1
-        msg = f"{type(exc).__name__}: {exc}"
+        msg = f"{getattr(exc, 'remote_type', type(exc).__name__)}: {exc}"
         if self.out is not None:
             self.out.mkdir(parents=True, exist_ok=True)
+            tb = getattr(exc, "remote_traceback", None) or "".join(traceback.format_exception(exc))
             with open(self.out / "errors.log", "a", encoding="utf-8") as fh:
-                fh.write(f"--- {where}\n{''.join(traceback.format_exception(exc))}\n")
+                fh.write(f"--- {where}\n{tb}\n")
         return msg
 
 
 def _failed_row(metrics, msg: str) -> dict:
     return {**{k: float("nan") for k in metrics}, "failure": msg}
+
+
+_FORKED_JOB = None
+"""The drive function of `_drive_matrix`, inherited by its forked workers (closures cannot be pickled)."""
+
+
+class _RemoteError(Exception):
+    """A controller's exception in a forked worker, as its parent writes it (type, message, traceback)."""
+
+    def __init__(self, message: str, remote_type: str, remote_traceback: str) -> None:
+        super().__init__(message, remote_type, remote_traceback)  # args: what pickling rebuilds it from
+        self.remote_type, self.remote_traceback = remote_type, remote_traceback
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
+def _forked_drive(job):
+    import traceback
+
+    row, fault = _FORKED_JOB(job)
+    if fault is not None:  # tracebacks do not pickle: their text does
+        where, exc = fault
+        fault = (where, _RemoteError(str(exc), type(exc).__name__, "".join(traceback.format_exception(exc))))
+    return row, fault
+
+
+def _drive_matrix(fn, jobs: list, workers: int = 0) -> list:
+    """`fn(job)` for every job, in order; on up to `workers` (0: one per core) forked processes, which inherit the
+    trained controllers in memory. Each drive resets the plant and its fault streams (`wmr_sim.plant.Plant.reset`)
+    and makes its controllers afresh, so the rows are those of one process, in any order (tests/test_compare.py).
+    Where fork is not available, or for one job or one worker, in this process. An interrupt stops the workers."""
+    import multiprocessing as mp
+
+    workers = min(workers or (os.cpu_count() or 1), len(jobs))
+    if workers <= 1 or "fork" not in mp.get_all_start_methods():
+        return [fn(j) for j in jobs]
+    global _FORKED_JOB
+    from concurrent.futures import ProcessPoolExecutor
+
+    from wmr_sim.pool import _die_with_parent, stop_pool
+
+    _FORKED_JOB = fn
+    ex = ProcessPoolExecutor(
+        workers, mp_context=mp.get_context("fork"), initializer=_die_with_parent, initargs=(os.getpid(),)
+    )
+    try:
+        out = list(ex.map(_forked_drive, jobs))
+    except BaseException:
+        stop_pool(ex)
+        raise
+    finally:
+        _FORKED_JOB = None
+    ex.shutdown()
+    return out
 
 
 def run_comparison(
@@ -459,33 +515,45 @@ def run_comparison(
         drive_loops = [n for n in ("dhp", best, "lqr", "mpc") if n in contexts]
         drive_loops += [n for n in contexts if n not in defaults and n not in drive_loops]
     details["drive_loops"] = drive_loops
-    for exp, (path_name, gamma) in DRIVE_EXPERIMENTS.items():
-        if not postures or not drive_loops:
-            break
-        table[exp] = {}
-        for name, posture in postures.items():
-            for loop_name in drive_loops:
-                try:
-                    ep, ref = run_drive(
-                        settings,
-                        make_loop(loop_name),
-                        inverse,
-                        path_name=path_name,
-                        posture=posture() if callable(posture) else posture,
-                        arc_gamma=gamma,
-                        start_heading=None,
-                        plant=plant,
-                        trained=checkpoint,
-                    )
-                    row = drive_row(ep, ref, settings.constraints)
-                except Exception as exc:  # the controller's own fault: this row fails, the comparison goes on
-                    row = _failed_row(DRIVE_METRICS, errors(f"{exp} / {name}+{loop_name}", exc))
-                table[exp][f"{name}+{loop_name}"] = row
-        log(
-            "compare",
-            f"{exp}: " + ", ".join(f"{n} {r['rms_cross_track_m']:.4f} m" for n, r in table[exp].items()),
-            progress,
-        )
+    jobs = [
+        (exp, path_name, gamma, name, loop_name)
+        for exp, (path_name, gamma) in DRIVE_EXPERIMENTS.items()
+        for name in postures
+        for loop_name in drive_loops
+    ]
+
+    def drive_one(job) -> tuple[dict, tuple | None]:
+        """One drive's row; a controller's exception: a failed row and (where, exception) for errors.log."""
+        exp, path_name, gamma, name, loop_name = job
+        posture = postures[name]
+        try:
+            ep, ref = run_drive(
+                settings,
+                make_loop(loop_name),
+                inverse,
+                path_name=path_name,
+                posture=posture() if callable(posture) else posture,
+                arc_gamma=gamma,
+                start_heading=None,
+                plant=plant,
+                trained=checkpoint,
+            )
+            return drive_row(ep, ref, settings.constraints), None
+        except Exception as exc:  # the controller's own fault: this row fails, the comparison goes on
+            return None, (f"{exp} / {name}+{loop_name}", exc)
+
+    for job, (row, fault) in zip(jobs, _drive_matrix(drive_one, jobs, settings.compare.workers), strict=True):
+        exp, _, _, name, loop_name = job
+        if fault is not None:
+            row = _failed_row(DRIVE_METRICS, errors(*fault))
+        table.setdefault(exp, {})[f"{name}+{loop_name}"] = row
+    for exp in DRIVE_EXPERIMENTS:
+        if exp in table:
+            log(
+                "compare",
+                f"{exp}: " + ", ".join(f"{n} {r['rms_cross_track_m']:.4f} m" for n, r in table[exp].items()),
+                progress,
+            )
 
     metrics = flat_metrics(table)
     metrics["comparison.best_classic_velocity_loop"] = best
