@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import math
 
-import pytest
-
 from wmr_sim import compare
 from wmr_sim.classic import model_based_loop
 from wmr_sim.experiments import make_plant, run_drive
@@ -34,7 +32,8 @@ def _drive(job):
 
 def _same(a: dict, b: dict) -> bool:
     return a.keys() == b.keys() and all(
-        x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y)) for x, y in zip(a.values(), b.values())
+        x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y))
+        for x, y in zip(a.values(), b.values(), strict=True)
     )
 
 
