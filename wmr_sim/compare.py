@@ -320,10 +320,6 @@ def _failed_row(metrics, msg: str) -> dict:
     return {**{k: float("nan") for k in metrics}, "failure": msg}
 
 
-_FORKED_JOB = None
-"""The drive function of `_drive_matrix`, inherited by its forked workers (closures cannot be pickled)."""
-
-
 class _RemoteError(Exception):
     """A controller's exception in a forked worker, as its parent writes it (type, message, traceback)."""
 
@@ -335,44 +331,24 @@ class _RemoteError(Exception):
         return self.args[0]
 
 
-def _forked_drive(job):
+def _carry_fault(result):
+    """A (row, (where, exception)) result made picklable: the exception's traceback as text."""
     import traceback
 
-    row, fault = _FORKED_JOB(job)
-    if fault is not None:  # tracebacks do not pickle: their text does
+    row, fault = result
+    if fault is not None:
         where, exc = fault
         fault = (where, _RemoteError(str(exc), type(exc).__name__, "".join(traceback.format_exception(exc))))
     return row, fault
 
 
 def _drive_matrix(fn, jobs: list, workers: int = 0) -> list:
-    """`fn(job)` for every job, in order; on up to `workers` (0: one per core) forked processes, which inherit the
-    trained controllers in memory. Each drive resets the plant and its fault streams (`wmr_sim.plant.Plant.reset`)
-    and makes its controllers afresh, so the rows are those of one process, in any order (tests/test_compare.py).
-    Where fork is not available, or for one job or one worker, in this process. An interrupt stops the workers."""
-    import multiprocessing as mp
+    """`fn(job)` → (row, fault) for every job, in order, on forked workers (`wmr_sim.pool.fork_map`, which inherit the
+    trained controllers in memory). Each drive resets the plant and its fault streams (`wmr_sim.plant.Plant.reset`)
+    and makes its controllers afresh, so the rows are those of one process (tests/test_drive_matrix.py)."""
+    from wmr_sim.pool import fork_map
 
-    workers = min(workers or (os.cpu_count() or 1), len(jobs))
-    if workers <= 1 or "fork" not in mp.get_all_start_methods():
-        return [fn(j) for j in jobs]
-    global _FORKED_JOB
-    from concurrent.futures import ProcessPoolExecutor
-
-    from wmr_sim.pool import _die_with_parent, stop_pool
-
-    _FORKED_JOB = fn
-    ex = ProcessPoolExecutor(
-        workers, mp_context=mp.get_context("fork"), initializer=_die_with_parent, initargs=(os.getpid(),)
-    )
-    try:
-        out = list(ex.map(_forked_drive, jobs))
-    except BaseException:
-        stop_pool(ex)
-        raise
-    finally:
-        _FORKED_JOB = None
-    ex.shutdown()
-    return out
+    return fork_map(lambda j: _carry_fault(fn(j)), jobs, workers)
 
 
 def run_comparison(
@@ -434,16 +410,22 @@ def run_comparison(
             contexts[name] = base
     scores = {}
     gains = {}
-    for kind in [k for k in CLASSIC if k in sel.loops and not settings.controllers.get(k)]:
+    from wmr_sim.pool import fork_map
+
+    def tune(kind: str):
         t0 = time.perf_counter()
         g, tried = tune_velocity_baseline(settings, kind, plant=plant, **(QUICK_GRIDS if quick else {}))
+        return g, tried, time.perf_counter() - t0
+
+    kinds = [k for k in CLASSIC if k in sel.loops and not settings.controllers.get(k)]
+    for kind, (g, tried, wall) in zip(kinds, fork_map(tune, kinds, settings.compare.workers), strict=True):
         gains[kind], scores[kind] = g, min(s for _, s in tried)
         details["tuning"][kind] = {
             "kp": g.kp,
             "ki": g.ki,
             "score": scores[kind],
             "grid_points": len(tried),
-            "wall_s": time.perf_counter() - t0,
+            "wall_s": wall,
         }
         log("compare", f"{kind} tuned on eq. (27): Kp {g.kp:g}/s, Ki {g.ki:g}/s² (score {scores[kind]:.2f})", progress)
     contexts = {n: c.with_(gains=gains) for n, c in contexts.items()}
@@ -453,20 +435,28 @@ def run_comparison(
     def make_loop(name: str):
         return registry.make(name, contexts[name], kind="velocity")
 
-    for exp, pattern in VELOCITY_EXPERIMENTS.items():
-        commands = pattern()
-        table[exp] = {}
-        for name in contexts:
-            t0 = time.perf_counter()
-            try:
-                row = velocity_row(plant, make_loop(name), commands, feedback, settings.constraints)
-            except Exception as exc:  # the controller's own fault: this row fails, the comparison goes on
-                row = _failed_row(VELOCITY_METRICS, errors(f"{exp} / {name}", exc))
-            table[exp][name] = row
-            # the wall per control step, plant and loop together (the plant alone: `wmr bench`)
-            table[exp][name]["us_per_step"] = (time.perf_counter() - t0) / len(commands) * 1e6
-            if name in learned:
-                table[exp][name].update(training_steps=learned[name][0], training_wall_s=learned[name][1])
+    def velocity_one(job):
+        exp, name = job
+        commands = VELOCITY_EXPERIMENTS[exp]()
+        t0 = time.perf_counter()
+        try:
+            row, fault = velocity_row(plant, make_loop(name), commands, feedback, settings.constraints), None
+        except Exception as exc:  # the controller's own fault: this row fails, the comparison goes on
+            row, fault = None, (f"{exp} / {name}", exc)
+        # the wall per control step, plant and loop together (the plant alone: `wmr bench`)
+        return _carry_fault((row, fault)), (time.perf_counter() - t0) / len(commands) * 1e6
+
+    jobs = [(exp, name) for exp in VELOCITY_EXPERIMENTS for name in contexts]
+    done = fork_map(velocity_one, jobs, settings.compare.workers)
+    for (exp, name), ((row, fault), us) in zip(jobs, done, strict=True):
+        if fault is not None:
+            row = _failed_row(VELOCITY_METRICS, errors(*fault))
+        table.setdefault(exp, {})[name] = row
+        row["us_per_step"] = us
+        if name in learned:
+            row.update(training_steps=learned[name][0], training_wall_s=learned[name][1])
+    for exp in VELOCITY_EXPERIMENTS:
+        table.setdefault(exp, {})
         log("compare", f"{exp}: " + ", ".join(f"{n} v {r['rms_v']:.4f}" for n, r in table[exp].items()), progress)
 
     for algo, steps in (("sac", sac_steps), ("ppo", ppo_steps)):

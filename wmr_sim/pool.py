@@ -82,3 +82,40 @@ def run_tasks(fn, tasks: list, workers: int, on_done, *, tag: str | None = None)
         raise
     ex.shutdown(wait=True)
     return workers
+
+
+_FORKED = None
+"""The function of the running `fork_map`, inherited by its forked workers (closures cannot be pickled)."""
+
+
+def _call_forked(job):
+    return _FORKED(job)
+
+
+def fork_map(fn, jobs: list, workers: int = 0) -> list:
+    """``[fn(j) for j in jobs]`` on up to `workers` (0: one per core) forked processes, in order. Forked, not spawned:
+    the workers inherit what this process holds (trained controllers, closures), so `fn` may be any callable; the
+    results must pickle. For jobs that do not depend on one another's order (each an episode that resets its
+    plant). Where fork is not available, or for one job or one worker, in this process. An interrupt or an
+    exception stops the workers (the exception is raised here); workers end when this process dies."""
+    import multiprocessing as mp
+
+    workers = min(workers or (os.cpu_count() or 1), len(jobs))
+    if workers <= 1 or "fork" not in mp.get_all_start_methods():
+        return [fn(j) for j in jobs]
+    global _FORKED
+    from concurrent.futures import ProcessPoolExecutor
+
+    _FORKED = fn
+    ex = ProcessPoolExecutor(
+        workers, mp_context=mp.get_context("fork"), initializer=_die_with_parent, initargs=(os.getpid(),)
+    )
+    try:
+        out = list(ex.map(_call_forked, jobs))
+    except BaseException:
+        stop_pool(ex)
+        raise
+    finally:
+        _FORKED = None
+    ex.shutdown()
+    return out
