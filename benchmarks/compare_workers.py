@@ -22,7 +22,8 @@ tables = {}
 for w in workers:
     ss = dataclasses.replace(s, compare=dataclasses.replace(s.compare, workers=w))
     t0 = time.perf_counter()
-    cm, _ = compare.run_comparison(ss, vnc, inv, train_metrics=m, out=Path(tempfile.mkdtemp()), sac_steps=0, progress=False)
+    out = Path(tempfile.mkdtemp())
+    cm, _ = compare.run_comparison(ss, vnc, inv, train_metrics=m, out=out, sac_steps=0, progress=False)
     print(f"workers {w}: {time.perf_counter() - t0:.1f} s", flush=True)
     tables[w] = {k: v for k, v in cm.items() if "wall" not in k and "us_per_step" not in k}
 first = next(iter(tables.values()))
