@@ -29,6 +29,67 @@ if not (_os.environ.get("DISPLAY") or _os.environ.get("WAYLAND_DISPLAY")):
     _os.environ.setdefault("MUJOCO_GL", "egl")
 
 
+NUMBA_SOURCES = ("controllers", "metrics.py", "batched.py", "nominal_plant.py", "pool.py", "bench.py")
+"""The files (and the folder of controllers) whose compiled functions numba caches (`cache=True`)."""
+
+
+def numba_sources_tag(package, controllers) -> str:
+    """A hash of the `NUMBA_SOURCES` under `package` (wmr_sim's folder) and `controllers` (its controllers')."""
+    import hashlib
+    from pathlib import Path
+
+    h = hashlib.sha1()
+    for name in NUMBA_SOURCES:
+        for f in sorted(Path(controllers).glob("*.py")) if name == "controllers" else [Path(package) / name]:
+            if f.is_file():
+                h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def _numba_cache_dir() -> None:
+    """Put numba's cache in a folder named by a hash of every source file with compiled code.
+
+    numba keys a cached function on its own file's time stamp only: a kernel that inlines a compiled helper of
+    another module (the nominal model's ZOH of `wmr_sim.controllers.nominal` in the VNC's kernels) would load the
+    old machine code after the helper is edited. One folder per version of the sources cannot: an edit anywhere
+    compiles afresh (the last few versions are kept). The folder: ``$NUMBA_CACHE_DIR/wmr-<hash>`` when you set
+    NUMBA_CACHE_DIR, else ``<user cache>/wmr-dhp/numba/<hash>`` ($XDG_CACHE_HOME or ~/.cache)."""
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    tag = numba_sources_tag(
+        here, here / "controllers" if (here / "controllers").is_dir() else here.parent / "controllers"
+    )
+    env = _os.environ
+    given = env.get("NUMBA_CACHE_DIR")
+    if given and given == env.get("WMR_NUMBA_CACHE_DIR"):  # set by us in a parent process: its base, not a choice
+        given = env.get("WMR_NUMBA_CACHE_USER") or None
+    if given:
+        base, where = Path(given), Path(given) / f"wmr-{tag}"
+    else:
+        base = Path(env.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wmr-dhp" / "numba"
+        where = base / tag
+    env["NUMBA_CACHE_DIR"] = env["WMR_NUMBA_CACHE_DIR"] = str(where)
+    env["WMR_NUMBA_CACHE_USER"] = given or ""
+    if "numba" in sys.modules:  # imported before us: its config was read already
+        sys.modules["numba"].config.CACHE_DIR = str(where)
+    if not given:  # keep the newest few versions, and any used in the last day (another checkout may be running)
+        try:
+            import time
+
+            old = sorted((d for d in base.iterdir() if d.is_dir() and d != where), key=lambda d: d.stat().st_mtime)
+            for d in [d for d in old[:-3] if time.time() - d.stat().st_mtime > 86400]:
+                import shutil
+
+                shutil.rmtree(d, ignore_errors=True)
+        except OSError:
+            pass
+
+
+_numba_cache_dir()
+
+
 def _register_gym_envs() -> None:
     """`gymnasium.make("WMR-Velocity-v0")` and `("WMR-Path-v0")` after `import wmr_sim`, when the `rl` extra is
     installed. The entry
