@@ -210,7 +210,7 @@ class ADHDP(_ScalarCritic):
         jin = sc.input_jacobian(ybar_s)  # ∂Q̂/∂(u/τ_s) in columns 4, 5 = ∂Q̂/∂z of the action network
         dz0, dz1 = float(jin[0, 4]), float(jin[0, 5])
         self._descend_action(dz0, dz1, u0, u1, xbar_a, ybar_a)
-        self._finish(U + eta * Q1, Qn, xbar_s, ybar_s, lam=(dz0, dz1))
+        self._finish(U + eta * Q1, Qn, xbar_s, ybar_s, lam=(dz0 / ts, dz1 / ts))  # λ shown: ∂Q̂/∂u, as the plus
 
 
 class GDHP(_Compiled):

@@ -174,7 +174,7 @@ def _learn(design, Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, wJ, prev, diag, v, w, sync
         _forward(Ws1, Ws2, x, a, b, c, ys, zs)
         dz[0] = _input_jacobian(Ws1, Ws2, ys, a, b, c, 0, 4)  # ∂Q̂/∂(u/τ_s) = ∂Q̂/∂z of the action network
         dz[1] = _input_jacobian(Ws1, Ws2, ys, a, b, c, 0, 5)
-        l0, l1 = dz[0], dz[1]
+        l0, l1 = dz[0] / ts, dz[1] / ts  # the λ shown: ∂Q̂/∂u (as `controllers.vnc_plus`'s ADHDP)
         _unsaturated(dz, u0, u1, lim)
         _descend(Wa1, Wa2, xa, ybar_a, dz, a, b, c, prm[P_ALPHA])
         target = U + eta * Q1

@@ -16,8 +16,9 @@ default (then `make_vnc` builds the paper's `VNC`, bit for bit); `DHPPlus` takes
   exogenous (the simple choice: no input, no λ_p, no term at an episode's first step). With `effort_state` it is
   a state p(n) (u(−1) = 0): an input of the networks (÷ τ_s) and a λ component λ_p, with p(n+1) = u(n), so
   ∂J/∂u gains η λ_p°(n+1) (what u(n) costs in U(n+1)) and λ_p°(n) = −2 ρ_u Δu(n) + (∂u/∂p(n))ᵀ g; the critic
-  outputs λ_p in units of 2 ρ_u τ_s. (Measured on MuJoCo: as a state it diverged in the first cycles for 7 of 9
-  trainings, docs/results.md; exogenous it trains but does not smooth the torques.)
+  outputs λ_p in units of the nominal B̄'s largest entry (or 2 ρ_u τ_s if larger: `DHPPlus._cp`), so its targets are
+  of order one (in units of 2 ρ_u τ_s they were ~40 and the critic diverged; docs/results.md has what each variant
+  measured).
 
 One learning step, for the transition n → n+1 (s = [R, z], x the networks' inputs at n, g = ∂J/∂u, Q =
 diag(`utility_weights`), the identity in eq. (12)):

@@ -4,7 +4,8 @@ HDP, GDHP, ADHDP siblings, whose `_learn` is the reference: the same equations, 
 Buffers (float64), beside `controllers.vnc_kernel`'s ``prm`` (the settings and the nominal model's constants):
 
 - ``opt`` (`N_OPT`): ρ (memory_leak), q_z (memory_weight), ρ_u (effort), preview, memory, u(n−1) as a state
-  (1.0/0.0), the unit of the critic's λ_p outputs (2 ρ_u τ_s); [7] 1.0: Ā, B̄ from [8:16] (a11, a12, a21, a22, b11,
+  (1.0/0.0), the unit of the critic's λ_p outputs (`DHPPlus._cp`: the nominal B̄'s largest entry, or 2 ρ_u τ_s
+  if larger); [7] 1.0: Ā, B̄ from [8:16] (a11, a12, a21, a22, b11,
   … b22: IDHP's identified model); [16] the design's code (`CODES`), [17] GDHP's J weight, [18:20] (q_v, q_ω) of U;
 - ``xs`` (N_IN): the networks' input scales;
 - ``state`` (`N_STATE`): z(n) (2), u(n−1) (2, 0 at an episode's start), whether u(n−1) exists — the

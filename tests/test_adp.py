@@ -87,6 +87,15 @@ def test_adhdp_descends_its_critics_q_in_u_with_no_model():
 
     for W, new in ((W1, after.action.W1), (W2, after.action.W2)):
         np.testing.assert_allclose((W - new) / vnc.config.alpha, _fd(objective, W), rtol=1e-5, atol=1e-10)
+    # the λ it reports (Rerun's λ panel) is ∂Q̂/∂u in physical units, as ADHDP with the options reports it
+    u = np.array(vnc._prev[4:6])  # u(n) of the transition
+
+    def q_of(uu):
+        return float(vnc.shadow_critic.forward(np.array((*R, *RD, *(uu / ts))))[0][0])
+
+    h = 1e-6
+    dq = [(q_of(u + h * e) - q_of(u - h * e)) / (2 * h) for e in np.eye(2)]
+    np.testing.assert_allclose(after.last_lam, dq, rtol=1e-5, atol=1e-12)
     # nothing of the model is used: the same step with a model twice as heavy moves the weights identically
     heavy = copy.deepcopy(vnc)
     heavy.model = NominalModel(params=__import__("dataclasses").replace(vnc.model.params, mc=2 * vnc.model.params.mc))
