@@ -48,3 +48,13 @@ def test_numba_uses_the_folder_and_a_users_choice_is_kept_as_its_base(tmp_path):
         [sys.executable, "-c", "import wmr_sim; " + nested], env=env, capture_output=True, text=True, check=True
     ).stdout
     assert out.split() == [str(tmp_path / "mine" / f"wmr-{tag}")] * 2
+
+
+def test_an_unwritable_cache_folder_leaves_numba_its_own_choice(tmp_path):
+    blocker = tmp_path / "xdg"
+    blocker.write_text("a file where the cache folder would go")
+    env = {k: v for k, v in os.environ.items() if not k.endswith("NUMBA_CACHE_DIR") and not k.startswith("WMR_NUMBA")}
+    env["XDG_CACHE_HOME"] = str(blocker)
+    code = "import wmr_sim, os; print(os.environ.get('NUMBA_CACHE_DIR', 'unset'))"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["unset"]

@@ -70,6 +70,12 @@ def _numba_cache_dir() -> None:
     else:
         base = Path(env.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wmr-dhp" / "numba"
         where = base / tag
+    try:  # a folder numba cannot write to would make every cached function fail: then numba's own choice
+        where.mkdir(parents=True, exist_ok=True)
+        if not _os.access(where, _os.W_OK):
+            return
+    except OSError:
+        return
     env["NUMBA_CACHE_DIR"] = env["WMR_NUMBA_CACHE_DIR"] = str(where)
     env["WMR_NUMBA_CACHE_USER"] = given or ""
     if "numba" in sys.modules:  # imported before us: its config was read already
