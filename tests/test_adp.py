@@ -189,6 +189,7 @@ def test_bad_design_settings_name_the_field():
         VNCConfig(design="idhp", critic_input="predicted")
 
 
+@pytest.mark.slow  # trains and resumes whole runs (seconds each)
 def test_compare_designs_writes_the_table_with_cis_and_resumes(tmp_path):
     """`wmr compare --designs` (2 cycles, 2 seeds): every design's row and keys; --resume recomputes nothing."""
     import json

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from wmr_sim import compare
 from wmr_sim.classic import model_based_loop
 from wmr_sim.experiments import make_plant, run_drive
@@ -37,6 +39,7 @@ def _same(a: dict, b: dict) -> bool:
     )
 
 
+@pytest.mark.slow  # six drives, twice (seconds)
 def test_forked_drives_give_the_rows_of_one_process_in_order():
     one = compare._drive_matrix(_drive, JOBS, workers=1)
     two = compare._drive_matrix(_drive, JOBS, workers=2)

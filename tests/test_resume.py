@@ -49,6 +49,7 @@ def uninterrupted(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow  # trains and resumes whole runs (seconds each)
 def test_sigint_then_resume_is_bit_identical(tmp_path, uninterrupted):
     out = tmp_path / "part"
     rc, err = _interrupted_train(ARGS, out, f"2/{CYCLES}")
@@ -101,6 +102,7 @@ def test_sigterm_also_checkpoints(tmp_path):
     assert runs.load_checkpoint(out)[1]["cycles_done"] >= 1
 
 
+@pytest.mark.slow  # trains and resumes whole runs (seconds each)
 def test_dhp_plus_resumes_bit_identically(tmp_path):
     """The VNC with preview and memory (configs/dhp-plus.toml): interrupted after cycle 2, resumed, the same
     weights as an uninterrupted run (its memory and previous torque start afresh every cycle)."""

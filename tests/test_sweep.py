@@ -251,6 +251,7 @@ values = [1.0, 1.3]
         assert by[(ctrl, 1.0)]["torque_limit_violations"] == 0  # both clip their requests to the limits
 
 
+@pytest.mark.slow  # trains and resumes whole runs (seconds each)
 def test_designs_are_controllers_of_a_sweep_trained_once_per_seed(tmp_path):
     """The adaptive-critic designs in a sweep: each trained once per seed at its tuned rates in its own directory,
     tested learning on (``idhp_plus``: IDHP with preview and memory). IDHP identifies its model, so a wrong [model]
