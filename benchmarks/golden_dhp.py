@@ -1,4 +1,4 @@
-"""The golden runs of the paper's DHP (issue 25: the adaptive-critic core may be rewritten, DHP must stay bit for bit).
+"""The golden runs of the paper's DHP (however the adaptive-critic core is rewritten, DHP stays bit for bit).
 
 Four runs, each the torques of every step and the weights at the end:
 - ``nominal_eq27``: 4 cycles of eq. (27) on the nominal plant (seed 0, learning on);

@@ -1,4 +1,4 @@
-"""A sweep cell's key hashes exactly what the cell uses (issue 26): the settings its experiment and controller read,
+"""A sweep cell's key hashes exactly what the cell uses: the settings its experiment and controller read,
 the trainings and tunings it copies, and the code it runs (`wmr_sim.provenance`). A setting no cell reads reruns
 nothing; one that some cells read reruns those; an edit of one controller's code reruns that controller's cells;
 ``--resume`` says which finished cells run again and why."""

@@ -1,4 +1,4 @@
-"""The paper's DHP stays bit for bit (issue 25): torques and weights of four golden runs (`benchmarks/golden_dhp.py`:
+"""The paper's DHP stays bit for bit: torques and weights of four golden runs (`benchmarks/golden_dhp.py`:
 4 nominal eq. (27) cycles, 300 MuJoCo steps, a saturated eq. (28), a batch of three seeds) against the stored ones.
 
 Bit for bit on the kind of machine that stored them (CPU model, NumPy and MuJoCo versions); elsewhere to 1e-9

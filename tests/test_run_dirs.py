@@ -4,6 +4,7 @@ takes the next name (`default_out`). The races here are real: separate processes
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import subprocess
@@ -111,22 +112,29 @@ def test_a_claim_is_held_until_the_run_writes_and_the_directory_stays_free_of_ma
         runs.prepare_out_dir(f)
 
 
-def test_a_directory_another_process_holds_is_refused_and_is_not_ours(tmp_path):
-    d = tmp_path / "held"
+@contextlib.contextmanager
+def _held_by_another_process(d: Path):
+    """`d` claimed by a spawned process (`_holder`) until the block ends; yields the process."""
     ctx = mp.get_context("spawn")
     ready, done = ctx.Event(), ctx.Event()
     holder = ctx.Process(target=_holder, args=(str(d), ready, done))
     holder.start()
     try:
         assert ready.wait(60)
+        yield holder
+    finally:
+        done.set()
+        holder.join(60)
+
+
+def test_a_directory_another_process_holds_is_refused_and_is_not_ours(tmp_path):
+    d = tmp_path / "held"
+    with _held_by_another_process(d) as holder:
         runs.check_out_dir(d)  # empty: the early check passes, as it does for both racers
         assert not runs.claimed_by_this_process(d)
         with pytest.raises(runs.RunDirError, match="claimed by another run") as exc:
             runs.prepare_out_dir(d)
         assert repr(str(d)) in str(exc.value)
-    finally:
-        done.set()
-        holder.join(60)
     assert holder.exitcode == 0
     # once its claimer has gone (without writing), the empty directory can be claimed again
     assert runs.prepare_out_dir(d) == d and runs.claimed_by_this_process(d)
@@ -198,14 +206,6 @@ def test_the_refused_command_leaves_the_winners_directory_alone(tmp_path):
     from wmr_sim.cli import main
 
     d = tmp_path / "held"
-    ctx = mp.get_context("spawn")
-    ready, done = ctx.Event(), ctx.Event()
-    holder = ctx.Process(target=_holder, args=(str(d), ready, done))
-    holder.start()
-    try:
-        assert ready.wait(60)
+    with _held_by_another_process(d):
         assert main([*WMR_TRAIN, str(d)]) == 2  # refused at the claim, after the early check passed
         assert d.is_dir()  # the winner (the holder) has not written yet: its directory must still be there
-    finally:
-        done.set()
-        holder.join(60)

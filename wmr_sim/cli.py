@@ -66,6 +66,13 @@ def _discard_unfinished(args) -> list[Path]:
     return gone
 
 
+def _refuse_with_resume(args, options: tuple[str, ...]) -> None:
+    """--resume continues with the run's own settings: any of `options` given beside it is refused, named."""
+    given = [f"--{k.replace('_', '-')}" for k in options if getattr(args, k, None) is not None]
+    if given:
+        raise _Fail(EXIT_BAD_INPUT, f"--resume continues with the run's own settings; drop {', '.join(given)}")
+
+
 def _interrupted(args, out: Path, kept: str, resume: str) -> _Fail:
     """The exit of a resumable command stopped by Ctrl-C or SIGTERM: how to finish it, or — stopped before anything
     was finished, its directory removed — that the same command can simply run again."""
@@ -207,13 +214,7 @@ def _reproduce_seeds(args) -> int:
     if args.workers is not None and not 1 <= args.workers <= 64:
         raise _Fail(EXIT_BAD_INPUT, f"--workers must be an integer in [1, 64], got {args.workers}")
     if args.resume is not None:
-        given = [
-            f"--{k}"
-            for k in ("config", "seeds", "out", "plant", "model_b", "feedback", "cycles")
-            if getattr(args, k) is not None
-        ]
-        if given:
-            raise _Fail(EXIT_BAD_INPUT, f"--resume continues with the run's own settings; drop {', '.join(given)}")
+        _refuse_with_resume(args, ("config", "seeds", "out", "plant", "model_b", "feedback", "cycles"))
         out = Path(args.resume)
         settings, seed_list, workers = seeds.resume_settings(out)
     else:
@@ -314,9 +315,7 @@ def _cmd_train(args) -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops like Ctrl-C: checkpoint first
     if args.resume:
         out = Path(args.resume)
-        given = [f"--{k.replace('_', '-')}" for k in TRAIN_OPTIONS if getattr(args, k) is not None]
-        if given:
-            raise _Fail(EXIT_BAD_INPUT, f"--resume continues with the run's own settings; drop {', '.join(given)}")
+        _refuse_with_resume(args, TRAIN_OPTIONS)
         if not (out / "config.toml").is_file():
             raise _Fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a `wmr train` run directory")
         from wmr_sim.settings import build, load_toml
@@ -473,13 +472,9 @@ def _compare_designs(args) -> int:
     if args.workers is not None and not 1 <= args.workers <= 64:
         raise _Fail(EXIT_BAD_INPUT, f"--workers must be an integer in [1, 64], got {args.workers}")
     if args.resume is not None:
-        given = [
-            f"--{k.replace('_', '-')}"
-            for k in ("config", "designs", "seeds", "out", "plant", "model_b", "feedback", "cycles", "design_rates")
-            if getattr(args, k, None) is not None
-        ]
-        if given:
-            raise _Fail(EXIT_BAD_INPUT, f"--resume continues with the run's own settings; drop {', '.join(given)}")
+        _refuse_with_resume(
+            args, ("config", "designs", "seeds", "out", "plant", "model_b", "feedback", "cycles", "design_rates")
+        )
         out = Path(args.resume)
         cfg = out / "config.toml"
         if not cfg.is_file():
@@ -507,8 +502,7 @@ def _compare_designs(args) -> int:
         settings = _settings(args)
         out = _new_out(args, "designs")
         rates = args.design_rates or "tuned"
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
-    try:
+    try:  # SIGTERM stops it as Ctrl-C does (`main`)
         designs.compare_designs(
             settings,
             out,
