@@ -3,7 +3,7 @@
 
 Every built-in satisfies them (tests/test_registry.py checks each); a controller written outside this repo
 needs nothing from it — a class with these methods is enough. How to hand one to every command, table and
-sweep: `wmr_sim.registry` (README, "Bring your own controller").
+sweep: `wmr_sim.registry` (docs/guide.md, "Bring your own controller").
 
 Units and frames used throughout:
 
