@@ -166,18 +166,20 @@ def test_a_long_command_interrupted_anywhere_resumes_to_the_same_result(tmp_path
     assert ref.returncode == 0, ref.stderr
     rc, err, delay = _interrupt_at_a_random_point([*common, "--out", "cut"], tmp_path, ref_wall, sig)
     where = f"interrupted after {delay:.1f} s of {ref_wall:.1f} s"
-    if rc == 0:  # it finished first (a slow machine's start-up): nothing to resume
-        assert _metrics(tmp_path / "cut") == _metrics(tmp_path / "ref"), where
-        return
-    assert rc == 130, f"{where}: {err}"
-    assert "--resume" in err, f"{where}: {err}"
-    resumed = subprocess.run(
-        [sys.executable, "-m", "wmr_sim", command[0], "--resume", "cut", "--quiet"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-    )
-    assert resumed.returncode == 0, f"{where}: {resumed.stderr}"
+    # It finished first (the reference paid numba's first compile; a slow machine's start-up): nothing to resume.
+    # A signal that lands after the work, as the interpreter shuts down, meets the default action (Python restores
+    # it at finalisation: -sig) or an uncaught KeyboardInterrupt (-SIGINT), with every file already written.
+    finished_first = rc in (0, -sig, -signal.SIGINT) and (tmp_path / "cut" / "metrics.json").is_file()
+    if not finished_first:
+        assert rc == 130, f"{where}: {err}"
+        assert "--resume" in err, f"{where}: {err}"
+        resumed = subprocess.run(
+            [sys.executable, "-m", "wmr_sim", command[0], "--resume", "cut", "--quiet"],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+        )
+        assert resumed.returncode == 0, f"{where}: {resumed.stderr}"
     assert _metrics(tmp_path / "cut") == _metrics(tmp_path / "ref"), where
     per_job = sorted((tmp_path / "ref").glob("*/**/metrics.json"))  # each seed's, each design × seed's
     assert per_job
