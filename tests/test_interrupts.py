@@ -220,7 +220,7 @@ def test_a_sweep_interrupted_anywhere_resumes_to_the_same_rows(tmp_path):
     assert ref.returncode == 0, ref.stderr
     rc, err, delay = _interrupt_at_a_random_point([*common, "--out", "cut"], tmp_path, ref_wall, signal.SIGTERM)
     where = f"interrupted after {delay:.1f} s of {ref_wall:.1f} s"
-    if rc != 0:
+    if rc not in (0, -signal.SIGTERM, -signal.SIGINT):  # else it finished first (see above): every row is there
         assert rc == 130 and "wmr sweep --resume" in err, f"{where}: {err}"
         resumed = subprocess.run(
             [sys.executable, "-m", "wmr_sim", "sweep", "--resume", "cut", "--quiet"], cwd=tmp_path, capture_output=True
