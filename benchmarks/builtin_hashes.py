@@ -33,11 +33,9 @@ out = {}
 
 trained = {}
 try:
-    from controllers.adp import design_config
-    from controllers.vnc_plus import VARIANTS
+    from controllers.adp import VARIANTS, design_config
 except ImportError:
-    from wmr_sim.controllers.adp import design_config
-    from wmr_sim.controllers.vnc_plus import VARIANTS
+    from wmr_sim.controllers.adp import VARIANTS, design_config
 for name in ("dhp", "hdp", "idhp", "adhdp_plus", "plus"):
     d = tmp / name
     v = (

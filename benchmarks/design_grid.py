@@ -28,9 +28,8 @@ EXCITATION = {"adhdp": 1.0, "idhp": 1.0}
 
 def run_point(task: dict) -> dict:
     """Train one (design, α, β, seed) for `cycles` cycles; its score (inf: diverged)."""
-    from wmr_sim.controllers.adp import make_vnc
     from wmr_sim.controllers.nominal import NominalModel
-    from wmr_sim.controllers.vnc import DivergenceError, VNCConfig
+    from wmr_sim.controllers.vnc import DivergenceError, VNCConfig, make_vnc
 
     from wmr_sim import commands as cmd
     from wmr_sim.episodes import PlantFault, run_velocity_episode

@@ -1,4 +1,4 @@
-"""How the VNC's options (preview, memory, effort, utility weights; `controllers.vnc_plus`) were chosen for
+"""How the VNC's options (preview, memory, effort, utility weights; `controllers.vnc`) were chosen for
 configs/dhp-plus.toml and configs/dhp-smooth.toml, and each design's rates with them (`controllers.adp.PLUS_TUNED`):
 .venv/bin/python benchmarks/vnc_options.py [CYCLES] [SEED,...] [VARIANT,...] [WORKERS]
 

@@ -1,16 +1,17 @@
-"""The DHP adaptive-critic velocity neuro-controller (VNC) of the paper, section 3.1 and Fig. 3.
+"""The adaptive-critic velocity neuro-controller (VNC) of the paper, section 3.1 and Fig. 3, and its family: one
+implementation for every design (DHP, HDP, GDHP, ADHDP, IDHP) and every option set (preview, memory, effort).
 
 Three perceptrons (eqs. (2)-(6), `controllers.mlp`):
 
-- the **action network** [v(n), ω(n), v_d(n), ω_d(n)] → [τ_l(n), τ_r(n)] (outputs × `torque_scale`);
-- the **shadow critic** [v(n), ω(n), v_d(n), ω_d(n)] → λ(n) = ∂J(n)/∂R(n)                 (eq. (15));
-- the **critic**, a copy of the shadow critic refreshed every K steps, evaluated at
-  [v(n+1), ω(n+1), v_d(n), ω_d(n)] → λ°(n+1) = ∂J(n+1)/∂R(n+1)                              (eq. (16));
+- the **action network** x(n) → [τ_l(n), τ_r(n)] (outputs × `torque_scale`), x(n) = [v, ω, v_d, ω_d] in the paper;
+- the **shadow critic** at x(n), trained toward a target each step (eqs. (19), (20));
+- the **critic**, a copy of the shadow critic refreshed every K steps, evaluated at x(n+1) (eq. (16));
 
-and the **plant model**, the nominal Lagrange model of eqs. (7)-(11) (`controllers.nominal`), which
-supplies ∂R(n+1)/∂R(n) = Ā(n) and ∂R(n+1)/∂u(n) = B̄(n).
+and the **plant model**, ∂R(n+1)/∂R(n) = Ā(n) and ∂R(n+1)/∂u(n) = B̄(n): the nominal Lagrange model of eqs.
+(7)-(11) (`controllers.nominal`), or for IDHP one identified online (`IdentifiedModel`).
 
-One learning step, done when R(n+1) is known (at the next call of `act`):
+**A design is a row of `DESIGN_TABLE`**, not a class: what the critic estimates, where ∂J/∂u comes from, its target,
+its model, whether it excites. The paper's DHP, one learning step done when R(n+1) is known (at the next `act`):
 
     U(n)      = 0.25 (v − v_d)² + 0.25 (ω − ω_d)²                                         (12)
     ∂J/∂u(n)  = ∂U(n)/∂u(n) + η B̄ᵀ λ°(n+1) = η B̄ᵀ λ°(n+1)       (U does not depend on u)   (14)
@@ -20,40 +21,71 @@ One learning step, done when R(n+1) is known (at the next call of `act`):
     w_shadow ← w_shadow − β (λ − λ°) ∂λ/∂w_shadow                                           (20)
     every K steps: critic ← shadow critic
 
-Departures from the paper (docs/design.md §2 and §6):
-- the updates descend (w ← w − α ∂J/∂w): minimising J is the stated goal; the paper writes "+".
-- R(n+1) fed to the critic is, by default, the *measured* state after the plant has stepped
-  (`critic_input="measured"`); the model's one-step prediction is the option `"predicted"`. With the
-  measured state, learning sees the real plant (friction, slope) and acts as integral action.
-- the action net's outputs are torques in units of `torque_scale` N m (docs/design.md §2: ~3× faster learning);
-- the VNC knows its motors saturate at ±`torque_limit`: it clips its request, and an output already at
-  the limit is not pushed further by eq. (14) (no wind-up of the weights against a saturated motor).
+The other designs (Prokhorov & Wunsch 1997; Zhou, van Kampen & Chu 2018 for IDHP), in the same notation:
 
-Two implementations of the step (`VNCConfig.kernel`): by default the whole control step (this learning
-step, the action network's forward pass, the clip, the periodic weight check) is one call of a numba
-kernel, `controllers.vnc_kernel` (a few µs instead of ~65 µs); `_learn` below is the reference, in
-Python and numpy, which tests/test_vnc_kernel.py holds the kernel to (1e-12 over training runs).
+- **HDP**: the critic estimates J, Ĵ(x). ∂J/∂u = ∂U/∂u + η B̄ᵀ ∂Ĵ/∂R(n+1) (∂Ĵ/∂s through the critic, eq. (6));
+  target J°(n) = U(n) + η Ĵ(x(n+1)), error ½ (Ĵ(x(n)) − J°)².
+- **GDHP**: one critic with outputs [Ĵ, λ], trained on J° and DHP's λ°, error ½ w (Ĵ − J°)² + ½ (1 − w) ‖λ − λ°‖²
+  (w = `gdhp_weight`); ∂J/∂u as DHP's through the λ outputs.
+- **ADHDP**: the critic is action-dependent, Q̂(x, u/τ_s); ∂J/∂u = ∂Q̂(x(n), u(n))/∂u(n) from the shadow critic —
+  no plant model in the action update; target Q°(n) = U(n) + η Q̂(x(n+1), u⁺), u⁺ the action network's clipped
+  answer at x(n+1).
+- **IDHP**: DHP on Ā ≈ F, B̄ ≈ G of the incremental model R(n+1) − R(n) ≈ F (R(n) − R(n−1)) + G (u(n) − u(n−1)),
+  identified by recursive least squares (`IdentifiedModel`): no Table-1 parameter at all.
 
-The controller sees measurements and returns torques; it never imports MuJoCo.
+Every design but DHP adds the white torque `excitation` while learning (persistent excitation).
+
+**Options** (each off by default; then the step is the paper's, bit for bit):
+
+- **preview**: the networks also see R_d(n+1), exogenous like R_d(n); the critic at n+1 sees the augmented
+  state of n+1, [R(n+1), R_d(n+1), R_d(n+2)] (without preview, the paper's [R(n+1), R_d(n)]).
+- **memory**: the state gains the leaky error integral z(n+1) = ρ z(n) + (R(n) − R_d(n)), an input of the networks
+  and a λ component: ∂[R, z](n+1)/∂[R, z](n) = [[Ā, 0], [I, ρ I]], ∂[R, z](n+1)/∂u(n) = [B̄; 0]; U gains ½ q_z ‖z‖².
+- **effort**: U gains ρ_u ‖u(n) − u(n−1)‖², so ∂U/∂u ≠ 0: ∂J/∂u gains 2 ρ_u Δu(n) and the target is eq. (17), whose
+  (∂u/∂R)ᵀ ∂U/∂u term eq. (18) drops. u(n−1) exogenous by default (no term at an episode's first step); with
+  `effort_state` a state p(n) (u(−1) = 0): an input (÷ τ_s) and a λ component λ_p, p(n+1) = u(n), so ∂J/∂u gains
+  η λ_p(n+1); the critic outputs λ_p in units of `VNC._cp`.
+- **utility_weights** (q_v, q_ω): U = ¼ (q_v (v − v_d)² + q_ω (ω − ω_d)²).
+
+With s = [R, z, p], g = ∂J/∂u, Q = diag(q_v, q_ω):
+
+    U(n)     = ¼ (R − R_d)ᵀ Q (R − R_d) + ½ q_z ‖z(n)‖² + ρ_u ‖u(n) − u(n−1)‖²                (12) + options
+    g        = ∂U/∂u + η B̄ᵀ λ_R(n+1) [+ η λ_p(n+1)]                                          (14) + options
+    λ_R°(n)  = ½ Q (R(n) − R_d(n)) + η Āᵀ λ_R(n+1) + η λ_z(n+1) + (∂u/∂R(n))ᵀ g               (17)
+    λ_z°(n)  = q_z z(n) + η ρ λ_z(n+1) + (∂u/∂z(n))ᵀ g                                         (17), memory
+    λ_p°(n)  = −2 ρ_u (u(n) − p(n)) + (∂u/∂p(n))ᵀ g                                            (17), effort state
+
+Departures from the paper (docs/design.md §2 and §6): the updates descend (w ← w − α ∂J/∂w: minimising J is the
+stated goal; the paper writes "+"); R(n+1) fed to the critic is by default the *measured* state
+(`critic_input="measured"`; the model's prediction is "predicted"); the action's outputs are torques in units of
+`torque_scale`; the VNC clips its request at ±`torque_limit` and does not push an output already at the limit
+further (no wind-up against a saturated motor).
+
+Two implementations of the step (`VNCConfig.kernel`): by default one call of the numba kernel
+`controllers.vnc_kernel` (the learning step, the forward pass, the clip, the weight check); `VNC._learn` is the
+reference in numpy, which tests/test_vnc_core.py holds the kernel to for every design and option set. The
+controller sees measurements and returns torques; it never imports MuJoCo.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Literal, get_args
+from typing import Literal, NamedTuple, get_args
 
 import numpy as np
+from numba import njit
+from wmr_sim.controllers import vnc_kernel as K
 from wmr_sim.controllers.mlp import MLP
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.protocols import DivergenceError
 
 DesignName = Literal["dhp", "hdp", "gdhp", "adhdp", "idhp"]
 DESIGNS: tuple[str, ...] = get_args(DesignName)
-"""The adaptive-critic designs `VNCConfig.design` names (`controllers.adp`)."""
+"""The adaptive-critic designs `VNCConfig.design` names (`DESIGN_TABLE`)."""
 
 _WEIGHT_CHECK_EVERY = 25
-"""Learning steps between full weight checks (the torques and λ are checked every step)."""
+"""Learning steps between full weight checks (the torques and the critic's targets are checked every step)."""
 
 
 @dataclass(frozen=True)
@@ -99,7 +131,7 @@ class VNCConfig:
     max_weight: float = 1.0e3
     """A weight whose magnitude exceeds this stops learning with a DivergenceError."""
     design: DesignName = "dhp"
-    """The adaptive-critic design (`controllers.adp`): "dhp" (the paper's, this class), "hdp" (the critic estimates
+    """The adaptive-critic design (`DESIGN_TABLE`): "dhp" (the paper's), "hdp" (the critic estimates
     J), "gdhp" (J and λ), "adhdp" (the action-dependent critic Q(R, R_d, u): no model in the action update) or
     "idhp" (DHP with the model identified online by recursive least squares: no Table-1 parameters)."""
     gdhp_weight: float = 0.5
@@ -114,11 +146,11 @@ class VNCConfig:
     (persistent excitation: what lets IDHP identify G and ADHDP learn Q's dependence on u); seeded from the
     controller's generator. DHP ignores it (its step is the paper's)."""
     preview: bool = False
-    """Preview (`controllers.vnc_plus`): the action network and the critics also see the next command R_d(n+1) (the
+    """Preview (module docstring): the action network and the critics also see the next command R_d(n+1) (the
     supervised drive knows it; in the autonomous drive the PNC's dummy output, or R_d(n) held). Every design takes
     the options."""
     memory: bool = False
-    """Memory (`controllers.vnc_plus`): the leaky tracking-error integral z(n+1) = ρ z(n) + (R(n) − R_d(n)) is an
+    """Memory (module docstring): the leaky tracking-error integral z(n+1) = ρ z(n) + (R(n) − R_d(n)) is an
     extra input of the networks and an extra state of the critic's λ (integral action for the learned loop)."""
     memory_leak: float = 0.98
     """Memory: the leak ρ of the error integral, 0 ≤ ρ ≤ 1 (1: a pure sum)."""
@@ -128,10 +160,10 @@ class VNCConfig:
     memory_scale: float = 0.02
     """Memory: the networks see z × this (0.02 ≈ 1 − ρ: the leaky mean error, of the size of R − R_d)."""
     effort: float = 0.0
-    """Effort (`controllers.vnc_plus`): ρ_u [1/(N m)²] of the utility term ρ_u ‖u(n) − u(n−1)‖², for smooth
+    """Effort (module docstring): ρ_u [1/(N m)²] of the utility term ρ_u ‖u(n) − u(n−1)‖², for smooth
     torques (0: off, the paper's eq. (12))."""
     utility_weights: tuple[float, float] = (1.0, 1.0)
-    """(q_v, q_ω) of U(n) = ¼ (q_v (v − v_d)² + q_ω (ω − ω_d)²) (`controllers.vnc_plus`; (1, 1): eq. (12)). The v
+    """(q_v, q_ω) of U(n) = ¼ (q_v (v − v_d)² + q_ω (ω − ω_d)²) ((1, 1): eq. (12)). The v
     channel learns slowly through B̄ᵀλ (B̄'s common direction is ~11× weaker than its differential one); q_v > 1
     scales λ_v and with it the action's v gradient."""
     effort_state: bool = False
@@ -195,7 +227,7 @@ class VNCConfig:
 
     @property
     def has_options(self) -> bool:
-        """Whether any of the options preview, memory, effort, utility_weights is on (`controllers.vnc_plus`)."""
+        """Whether any of the options preview, memory, effort, utility_weights is on."""
         return self.preview or self.memory or self.effort > 0.0 or tuple(self.utility_weights) != (1.0, 1.0)
 
     def to_dict(self) -> dict:
@@ -215,6 +247,20 @@ def _in_range(name: str, value, lo: float, hi: float, *, lo_open: bool = False) 
         raise ValueError(f"VNCConfig.{name} = {value!r} is outside the allowed range {bracket}{lo}, {hi}]")
 
 
+def _positive_int(name: str, value, lo: int, hi: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise ValueError(f"VNCConfig.{name} must be an integer in [{lo}, {hi}], got {value!r}")
+
+
+def _in_range(name: str, value, lo: float, hi: float, *, lo_open: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"VNCConfig.{name} must be a finite number, got {value!r}")
+    if value < lo or value > hi or (lo_open and value == lo):
+        bracket = "(" if lo_open else "["
+        raise ValueError(f"VNCConfig.{name} = {value!r} is outside the allowed range {bracket}{lo}, {hi}]")
+
+
+# ------------------------------------------------------------------------- the paper's equations on arrays
 def utility(R, R_d) -> float:
     """Eq. (12): U(n) = 0.25 (v − v_d)² + 0.25 (ω − ω_d)²."""
     e0, e1 = R[0] - R_d[0], R[1] - R_d[1]
@@ -243,23 +289,81 @@ def critic_target(
     return 0.5 * e + eta * (Abar.T @ lam_next + du_dR.T @ (Bbar.T @ lam_next))
 
 
-_vk = None
-"""`controllers.vnc_kernel` once a compiled VNC exists (a module global, not an attribute: a VNC pickles)."""
+# --------------------------------------------------------------------------------------- the designs
+class Design(NamedTuple):
+    """One adaptive-critic design: a row of `DESIGN_TABLE`."""
+
+    code: int
+    """The kernel's branch (`controllers.vnc_kernel.DHP` …)."""
+    critic: str
+    """What the critic estimates."""
+    gradient: str
+    """Where the action's ∂J/∂u comes from."""
+    target: str
+    """The shadow critic's target."""
+    model: Literal["nominal", "identified", "none"]
+    """The plant model in the learning step: eqs. (7)-(11), identified online (`IdentifiedModel`), or none."""
+    excited: bool
+    """Whether it adds `VNCConfig.excitation` to its torques while learning."""
+    output_failure: str
+    """The quantity a non-finite critic output at n+1 is named by."""
+    target_failure: str
+    """The quantity a critic target beyond `max_weight` is named by."""
 
 
-def _load_kernel():
-    """`controllers.vnc_kernel` (imports numba; the step compiles, or loads from numba's cache, on first use)."""
-    global _vk
-    if _vk is None:
-        try:
-            from wmr_sim.controllers import vnc_kernel
-        except ImportError as exc:  # numba is a dependency; a broken install should say what to do
-            raise ImportError(
-                f"VNCConfig.kernel = 'compiled' needs numba ({exc}); install it (pip install numba) "
-                "or set kernel = 'reference' in the [vnc] settings"
-            ) from exc
-        _vk = vnc_kernel
-    return _vk
+DESIGN_TABLE: dict[str, Design] = {
+    "dhp": Design(
+        K.DHP,
+        "λ(s) = ∂J/∂s",
+        "∂U/∂u + η B̄ᵀ λ(n+1), eq. (14)",
+        "λ°(n), eq. (17) (eq. (18) when ∂U/∂u = 0)",
+        "nominal",
+        False,
+        "critic output lambda(n+1)",
+        "critic target lambda°(n)",
+    ),
+    "hdp": Design(
+        K.HDP,
+        "Ĵ(x)",
+        "∂U/∂u + η B̄ᵀ ∂Ĵ/∂R(n+1), through the critic (eq. (6))",
+        "J°(n) = U(n) + η Ĵ(x(n+1))",
+        "nominal",
+        True,
+        "critic output J(n+1)",
+        "critic target",
+    ),
+    "gdhp": Design(
+        K.GDHP,
+        "[Ĵ(x), λ(s)]",
+        "as DHP's, through the λ outputs",
+        "J° (weight gdhp_weight) and λ° (1 − it)",
+        "nominal",
+        True,
+        "critic output (J, lambda)(n+1)",
+        "critic target (J, lambda)°(n)",
+    ),
+    "adhdp": Design(
+        K.ADHDP,
+        "Q̂(x, u/τ_s)",
+        "∂Q̂(x(n), u(n))/∂u(n) from the shadow critic",
+        "Q°(n) = U(n) + η Q̂(x(n+1), u⁺)",
+        "none",
+        True,
+        "critic output Q(n+1)",
+        "critic target",
+    ),
+    "idhp": Design(
+        K.DHP,
+        "λ(s) = ∂J/∂s",
+        "as DHP's, on the identified B̄ ≈ G",
+        "as DHP's, on the identified Ā ≈ F",
+        "identified",
+        True,
+        "critic output lambda(n+1)",
+        "critic target lambda°(n)",
+    ),
+}
+"""`VNCConfig.design` → its row. The kernel's branch is `code`; IDHP is DHP's branch on an identified model."""
 
 
 def excite(noise: np.random.Generator, sd: float, lim: float, u0: float, u1: float) -> tuple[float, float]:
@@ -271,140 +375,393 @@ def excite(noise: np.random.Generator, sd: float, lim: float, u0: float, u1: flo
     return min(max(u0 + n0, -lim), lim), min(max(u1 + n1, -lim), lim)
 
 
+# ------------------------------------------------------------------------------- IDHP's identified model
+@njit(cache=True)
+def _rls_step(theta, P, d0, d1, du0, du1, y0, y1, gam, cap):
+    """One least-squares step with forgetting γ, in place: θ (4, 2), P (4, 4), φ = [ΔR; Δu], y = ΔR(n+1); the
+    trace of P capped at `cap`. Loops (numba): the numpy form cost more than the DHP step."""
+    phi = np.empty(4)
+    phi[0], phi[1], phi[2], phi[3] = d0, d1, du0, du1
+    Pphi = P @ phi
+    den = gam + phi @ Pphi
+    e0, e1 = y0, y1
+    for i in range(4):
+        e0 -= theta[i, 0] * phi[i]
+        e1 -= theta[i, 1] * phi[i]
+    for i in range(4):
+        ki = Pphi[i] / den
+        theta[i, 0] += ki * e0
+        theta[i, 1] += ki * e1
+    tr = 0.0
+    for i in range(4):
+        for j in range(4):
+            P[i, j] = (P[i, j] - Pphi[i] * Pphi[j] / den) / gam
+    for i in range(4):
+        for j in range(i + 1, 4):
+            m = 0.5 * (P[i, j] + P[j, i])
+            P[i, j], P[j, i] = m, m
+        tr += P[i, i]
+    if tr > cap:
+        f = cap / tr
+        for i in range(4):
+            for j in range(4):
+                P[i, j] *= f
+
+
+class IdentifiedModel:
+    """IDHP's plant model: ΔR(n+1) ≈ F ΔR(n) + G Δu(n), the first-order expansion of the plant about the previous
+    step, so Ā ≈ F, B̄ ≈ G. θ = [F G]ᵀ by recursive least squares with forgetting γ (`rls_forgetting`) from P(0) =
+    δ I (`rls_covariance`), θ(0) = [I 0]ᵀ, the trace of P capped at 4 δ: with forgetting and a settled loop (ΔR,
+    Δu → 0) P grows without bound (covariance wind-up; then θ is garbage)."""
+
+    WARMUP = 50
+    """Least-squares updates (1 s of excited driving) before the networks learn on the identified model: the first
+    estimates from a random action can have G's signs wrong."""
+
+    def __init__(self, forgetting: float, covariance: float) -> None:
+        self.forgetting, self.covariance = float(forgetting), float(covariance)
+        self.theta = np.vstack([np.eye(2), np.zeros((2, 2))])  # [F G]ᵀ: ΔR(n+1)ᵀ ≈ [ΔR(n)ᵀ Δu(n)ᵀ] θ
+        self.P = self.covariance * np.eye(4)
+        self.steps = 0
+        """Least-squares updates so far (the networks learn after `WARMUP` of them)."""
+        self.reset()
+
+    def reset(self) -> None:
+        """A new episode: the previous step's (R, u) is forgotten (θ, P kept)."""
+        self._last: tuple[float, float, float, float] | None = None
+
+    @property
+    def ready(self) -> bool:
+        """Whether the warm-up is over."""
+        return self.steps >= self.WARMUP
+
+    def update(self, dR, du, dR_next) -> None:
+        """One least-squares step for ΔR(n+1) ≈ F ΔR(n) + G Δu(n) (`_rls_step`)."""
+        _rls_step(
+            self.theta,
+            self.P,
+            float(dR[0]),
+            float(dR[1]),
+            float(du[0]),
+            float(du[1]),
+            float(dR_next[0]),
+            float(dR_next[1]),
+            self.forgetting,
+            4.0 * self.covariance,
+        )
+
+    def observe(self, v: float, w: float, u0: float, u1: float, v1: float, w1: float):
+        """The transition (R(n), u(n)) → R(n+1) = (v1, ω1): one least-squares step (after the first of an episode);
+        returns Ā ≈ F, B̄ ≈ G as float tuples (eq. (11)'s layout)."""
+        if self._last is not None:
+            vp, wp, up0, up1 = self._last
+            self.update((v - vp, w - wp), (u0 - up0, u1 - up1), (v1 - v, w1 - w))
+            self.steps += 1
+        self._last = (v, w, u0, u1)
+        t = self.theta  # F[i, j] = t[j, i], G[i, j] = t[2 + j, i]
+        out = (t[0, 0], t[1, 0], t[0, 1], t[1, 1]), (t[2, 0], t[3, 0], t[2, 1], t[3, 1])
+        if not (math.isfinite(sum(out[0])) and math.isfinite(sum(out[1])) and math.isfinite(self.P[0, 0])):
+            raise DivergenceError("IDHP incremental model (RLS)", "non-finite")
+        return out
+
+    @property
+    def F(self) -> np.ndarray:
+        """The identified ∂R(n+1)/∂R(n) (Ā)."""
+        return self.theta[:2].T
+
+    @property
+    def G(self) -> np.ndarray:
+        """The identified ∂R(n+1)/∂u(n) (B̄)."""
+        return self.theta[2:].T
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        return {
+            "idhp.theta": self.theta.copy(),
+            "idhp.P": self.P.copy(),
+            "idhp.rls_steps": np.array(self.steps, dtype=np.int64),
+        }
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        if "idhp.theta" in state:
+            self.theta = np.array(state["idhp.theta"], dtype=float).reshape(4, 2)
+            self.P = np.array(state["idhp.P"], dtype=float).reshape(4, 4)
+            self.steps = int(state.get("idhp.rls_steps", self.WARMUP))
+        self.reset()
+
+
+# ------------------------------------------------------------------------------------- the controller
+class Buffers(NamedTuple):
+    """The arrays the compiled step works on, in its argument order (`controllers.vnc_kernel` documents each)."""
+
+    Wa1: np.ndarray
+    Wa2: np.ndarray
+    Ws1: np.ndarray
+    Ws2: np.ndarray
+    Wc1: np.ndarray
+    Wc2: np.ndarray
+    prm: np.ndarray
+    mem: np.ndarray
+    diag: np.ndarray
+    work: np.ndarray
+
+
+class Transition(NamedTuple):
+    """The reference step's held transition n → n+1: what was seen and done at n."""
+
+    R: tuple[float, float]
+    Rd: tuple[float, float]
+    Rn: tuple[float, float]
+    """R_d(n+1) (preview; R_d(n) held without it)."""
+    z: np.ndarray
+    u: tuple[float, float]
+    """u(n) as applied (after the clip and any excitation)."""
+    u_prev: tuple[float, float] | None
+    """u(n−1); None at an episode's first step when it is exogenous."""
+    x: np.ndarray
+    """The networks' inputs at n (scaled)."""
+    xbar: np.ndarray
+    ybar: np.ndarray
+    """The action network's x̄, ȳ at n (eq. (2))."""
+
+
+def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.ndarray, cp: float) -> np.ndarray:
+    """The kernel's `prm` for a `VNCConfig`, its nominal model (eq. (7)'s constants and Δ), its design's code, the
+    networks' input scales and λ_p's unit."""
+    p = np.zeros(K.P_XS + len(xs))
+    p[K.P_TS], p[K.P_LIM], p[K.P_ETA] = config.torque_scale, config.torque_limit, config.eta
+    p[K.P_ALPHA], p[K.P_BETA], p[K.P_MAXW] = config.alpha, config.beta, config.max_weight
+    p[K.P_A], p[K.P_B], p[K.P_C] = config.a, config.b, config.c
+    p[K.P_PRED] = 1.0 if config.critic_input == "predicted" else 0.0
+    p[K.P_DT] = model.dt
+    p[K.P_CV], p[K.P_CW], p[K.P_BU], p[K.P_BW] = model.coefficients
+    p[K.P_K] = config.critic_sync_every
+    p[K.P_DESIGN], p[K.P_GDHP_WEIGHT] = code, config.gdhp_weight
+    p[K.P_QV], p[K.P_QW] = config.utility_weights
+    p[K.P_RHO], p[K.P_QZ], p[K.P_RHO_U] = config.memory_leak, config.memory_weight, config.effort
+    p[K.P_PREVIEW], p[K.P_MEMORY] = float(config.preview), float(config.memory)
+    p[K.P_EFFORT_STATE] = float(config.effort > 0.0 and config.effort_state)
+    p[K.P_CP] = cp
+    p[K.P_XS :] = xs
+    return p
+
+
 class VNC:
-    """The DHP velocity neuro-controller (Fig. 3). Call `act` once per sampling period.
+    """The adaptive-critic velocity neuro-controller (Fig. 3) of the design and options `config` names (module
+    docstring). Call `act` once per sampling period.
 
     Args:
         config: the settings.
         model: the nominal plant model (eqs. (7)-(11)) with Δ equal to the plant's sampling period.
-        rng: numpy Generator for the initial weights (action, shadow critic, in that order).
+        rng: numpy Generator for the initial weights (action, shadow critic, in that order), then the excitation's
+            generator (every design but DHP).
     """
 
-    N_IN = 4  # [v, ω, v_d, ω_d]
     N_OUT = 2
-    CRITIC_IN = 4
-    """Inputs of the critics (DHP: [R, R_d]; ADHDP also u)."""
-    CRITIC_OUT = 2
-    """Outputs of the critics (DHP: λ; HDP: J; GDHP: J and λ)."""
-    HAS_KERNEL = True
-    """Whether `VNCConfig.kernel = "compiled"` has a compiled step for this design (every design has one)."""
 
     def __init__(self, config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> None:
-        self.config = config
-        self.model = model
+        self.config, self.model = config, model
+        self.design = d = DESIGN_TABLE[config.design]
+        self._pv, self._mem = bool(config.preview), bool(config.memory)
+        self._eff = config.effort > 0.0 and config.effort_state  # u(n−1) a state: an input and a λ component
+        self.N_IN = 4 + 2 * self._pv + 2 * self._mem + 2 * self._eff
+        self._nst = 2 + 2 * self._mem + 2 * self._eff
+        """The state's size, s = [R, z, p]."""
+        self.CRITIC_IN = self.N_IN + 2 * (d.code == K.ADHDP)
+        self.CRITIC_OUT = {K.DHP: self._nst, K.HDP: 1, K.GDHP: 1 + self._nst, K.ADHDP: 1}[d.code]
         kw = dict(rng=rng, a=config.a, b=config.b, c=config.c, init=config.init_range)
         self.action = MLP(self.N_IN, config.hidden_action, self.N_OUT, **kw)
         self.shadow_critic = MLP(self.CRITIC_IN, config.hidden_critic, self.CRITIC_OUT, **kw)
-        self.critic = MLP(
-            self.CRITIC_IN, config.hidden_critic, self.CRITIC_OUT, rng=rng, a=config.a, b=config.b, c=config.c, init=0.0
-        )
+        self.critic = MLP(self.CRITIC_IN, config.hidden_critic, self.CRITIC_OUT, **{**kw, "init": 0.0})
         self.critic.copy_weights_from(self.shadow_critic)
+        self._noise = np.random.default_rng(rng.integers(2**63)) if d.excited else None
+        """The excitation's generator, drawn after the initial weights (seeds stay reproducible)."""
+        self.identified = (
+            IdentifiedModel(config.rls_forgetting, config.rls_covariance) if d.model == "identified" else None
+        )
+        """IDHP's `IdentifiedModel` (None for the other designs)."""
         self.learning = config.learning
-        self._xs = np.array(config.input_scale, dtype=float)
-        self._scaled = bool((self._xs != 1.0).any())
-        # plain-float copies of the settings the control step reads
-        self._ts, self._lim, self._eta = config.torque_scale, config.torque_limit, config.eta
-        self._alpha, self._beta, self._sync_every = config.alpha, config.beta, config.critic_sync_every
-        self._max_weight = config.max_weight
-        self._predicted = config.critic_input == "predicted"
         self.n_updates = 0
         """Learning steps taken so far (the critic syncs when it is a multiple of K)."""
-        self._compiled = config.kernel == "compiled" and self.HAS_KERNEL
-        if self._compiled:
-            k = _load_kernel()
-            self._prm = k.pack_params(config, model)
-            self._prev_buf = np.zeros(k.PREV_HEAD + self.action.W2.shape[1])
-            self._diag = np.zeros(k.N_DIAG)
-            self._out = np.zeros(2)
-            self._scratch = np.zeros((2, 1 + max(config.hidden_action, config.hidden_critic)))
-        else:
-            self._diag = np.zeros(9)  # the last_* values (the kernel's diag layout: U, λ, λ°(n), λ°(n+1))
+        # plain-float copies of the settings the reference step reads
+        self._ts, self._lim, self._eta = config.torque_scale, config.torque_limit, config.eta
+        self._alpha, self._beta, self._sync_every = config.alpha, config.beta, config.critic_sync_every
+        self._max_weight, self._predicted = config.max_weight, config.critic_input == "predicted"
+        self._rho, self._qz, self._rho_u = config.memory_leak, config.memory_weight, config.effort
+        self._q = np.array(config.utility_weights, dtype=float)
+        xs = np.array(config.input_scale, dtype=float)
+        scales = [*xs]
+        if self._pv:
+            scales += [xs[2], xs[3]]
+        if self._mem:
+            scales += [config.memory_scale] * 2
+        if self._eff:
+            scales += [1.0 / config.torque_scale] * 2
+        self._xs = np.array(scales)
+        """The networks' input scales: R and R_d as `input_scale`, R_d(n+1) as R_d, z × `memory_scale`, u(n−1) in
+        units of `torque_scale`."""
+        self._zcol = 4 + 2 * self._pv
+        self._pcol = self._zcol + 2 * self._mem
+        self._states = np.array(
+            [0, 1] + [self._zcol, self._zcol + 1] * self._mem + [self._pcol, self._pcol + 1] * self._eff
+        )
+        """The inputs that are the state s (the others, R_d(n) and R_d(n+1), are exogenous)."""
+        self._plam = 2 + 2 * self._mem  # λ_p's place in λ
+        _, b = model.jacobians_floats(0.0, 0.0)
+        self._cp = max(2.0 * config.effort * config.torque_scale, max(abs(x) for x in b))
+        """λ_p's unit: the critic outputs λ_p / this. λ_p°(n) = ∂U/∂p + (∂u/∂p)ᵀ g is of the size of g = ∂J/∂u ~
+        η B̄ᵀλ_R, so the unit is the nominal B̄'s largest entry (the torque's effect on R in one step; a scale only:
+        IDHP's learning never uses it), or ∂U/∂p's 2 ρ_u τ_s if larger. In units of 1 the critic's random initial
+        outputs would swamp η B̄ᵀλ_R in ∂J/∂u; in units of 2 ρ_u τ_s its targets were large and it diverged."""
+        self._lam_scale = np.ones(self._nst)
+        if self._eff and d.code in (K.DHP, K.GDHP):
+            self._lam_scale[self._plam : self._plam + 2] = self._cp
+        self._compiled = config.kernel == "compiled"
+        prm = pack_params(config, model, code=d.code, xs=self._xs, cp=self._cp)
+        width = K.work_shape(self.CRITIC_IN, max(config.hidden_action, config.hidden_critic), self.CRITIC_OUT)
+        a, s, c = self.action, self.shadow_critic, self.critic
+        self._bind(
+            Buffers(
+                a.W1,
+                a.W2,
+                s.W1,
+                s.W2,
+                c.W1,
+                c.W2,
+                prm,
+                np.zeros(K.T_YBAR + a.W2.shape[1]),
+                np.zeros(K.N_DIAG),
+                np.zeros(width),
+            )
+        )
         self.reset()
 
-    # the last learning step's signals (the Rerun recording reads them): views of one buffer, which
-    # the compiled step writes in place; reading one returns a copy, so a stored value never changes
+    def _bind(self, buf: Buffers) -> None:
+        """Work on these arrays from now on (a batch binds its members to rows of its own, `wmr_sim.batched`)."""
+        self._buf = buf
+        self.action.W1, self.action.W2 = buf.Wa1, buf.Wa2
+        self.shadow_critic.W1, self.shadow_critic.W2 = buf.Ws1, buf.Ws2
+        self.critic.W1, self.critic.W2 = buf.Wc1, buf.Wc2
+        self._prm, self._mem_buf, self._diag = buf.prm, buf.mem, buf.diag
+
+    def reset(self) -> None:
+        """Start a new episode: forget the previous transition and the controller's memory (the weights are kept)."""
+        self._held = False
+        """Whether a transition waits for its learning step."""
+        self._prev: Transition | None = None
+        self._next: tuple[float, float] | None = None
+        self._mem_buf[: K.T_R] = 0.0
+        self._z = np.zeros(2)
+        """z(n), the error integral (memory), of the reference step."""
+        self._u_prev = (0.0, 0.0) if self._eff else None
+        """u(n−1) of the reference step: 0 at an episode's start as a state, None (no term) when exogenous."""
+        if self.identified is not None:
+            self.identified.reset()
+
+    # the last learning step's signals (the Rerun recording reads them): views of one buffer, which the compiled
+    # step writes in place; reading one returns a copy, so a stored value never changes
     @property
     def last_utility(self) -> float:
         """U(n) of the last learning step, eq. (12)."""
-        return float(self._diag[0])
-
-    @last_utility.setter
-    def last_utility(self, value: float) -> None:
-        self._diag[0] = value
+        return float(self._diag[K.D_U])
 
     @property
     def last_lam(self) -> np.ndarray:
-        """λ(n): the shadow critic's output in the last learning step."""
-        return self._diag[1:3].copy()
-
-    @last_lam.setter
-    def last_lam(self, value) -> None:
-        self._diag[1:3] = value
+        """λ(n): the shadow critic's λ output in the last learning step (HDP: ∂Ĵ/∂R(n+1); ADHDP: ∂Q̂/∂u(n))."""
+        return self._diag[K.D_LAM : K.D_LAM + 2].copy()
 
     @property
     def last_lam_target(self) -> np.ndarray:
-        """λ°(n): the critic target of eq. (18) in the last learning step."""
-        return self._diag[3:5].copy()
-
-    @last_lam_target.setter
-    def last_lam_target(self, value) -> None:
-        self._diag[3:5] = value
+        """λ°(n): the critic target of eq. (17) in the last learning step (HDP, ADHDP: (J°, Ĵ))."""
+        return self._diag[K.D_TARGET : K.D_TARGET + 2].copy()
 
     @property
     def last_lam_next(self) -> np.ndarray:
-        """λ°(n+1): the critic's output at R(n+1) in the last learning step."""
-        return self._diag[5:7].copy()
+        """λ°(n+1): the critic's λ at the next state in the last learning step."""
+        return self._diag[K.D_LAM_NEXT : K.D_LAM_NEXT + 2].copy()
 
-    @last_lam_next.setter
-    def last_lam_next(self, value) -> None:
-        self._diag[5:7] = value
+    @property
+    def wants_preview(self) -> bool:
+        """Whether the episode should pass the coming commands (`set_preview`) before each `act`."""
+        return self._pv
 
-    def reset(self) -> None:
-        """Start a new episode: forget the previous transition (the weights are kept)."""
-        self._prev = None
+    def set_preview(self, commands) -> None:
+        """The commands known ahead, R_d(n+1), … (only the first is used); none: R_d(n) is held."""
+        c = np.asarray(commands, dtype=float).reshape(-1, 2)
+        self._next = (float(c[0, 0]), float(c[0, 1])) if len(c) else None
+
+    @property
+    def z(self) -> np.ndarray:
+        """The present error integral z(n) (memory)."""
+        if self._compiled:
+            return self._mem_buf[K.M_Z : K.M_Z + 2].copy()
+        return self._z.copy()
+
+    @property
+    def rls_steps(self) -> int:
+        """IDHP: the least-squares updates so far."""
+        return self.identified.steps if self.identified is not None else 0
 
     # -------------------------------------------------------------------------------------- acting
     def act(self, R, R_d) -> np.ndarray:
-        """Wheel torques (τ_l, τ_r) [N m] for the measured R(n) = (v, ω) and the command R_d(n) = (v_d, ω_d).
+        """Wheel torques (τ_l, τ_r) [N m] for the measured R(n) = (v, ω) and the command R_d(n) = (v_d, ω_d) (and
+        R_d(n+1) from `set_preview` with preview).
 
-        With learning on, first completes the learning step of the previous period (now that R(n) is
-        known, it is that step's R(n+1)).
+        With learning on, first completes the learning step of the previous period (now that R(n) is known, it is
+        that step's R(n+1)); every design but DHP then adds `excitation` (stored as the transition's u(n)).
         """
+        v, w, vd, wd = float(R[0]), float(R[1]), float(R_d[0]), float(R_d[1])
+        nxt = self._next if (self._pv and self._next is not None) else (vd, wd)
+        self._next = None
+        learn_prev = self.learning and self._held
+        if learn_prev and self.identified is not None:
+            learn_prev = self._identify(v, w)
         if self._compiled:
-            return self._act_compiled(float(R[0]), float(R[1]), float(R_d[0]), float(R_d[1]))
-        r = (float(R[0]), float(R[1]), float(R_d[0]), float(R_d[1]))
-        x = np.array(r)
-        if self._scaled:
-            x *= self._xs
-        if self.learning and self._prev is not None:
-            self._learn(r[0], r[1])
-        z, xbar, ybar = self.action.forward(x)
-        u0, u1 = self._torques(z)
-        if self.learning:
-            u0, u1 = self._excite(u0, u1)
-            if self.n_updates % _WEIGHT_CHECK_EVERY == 0:
-                self.check_weights()
-            self._prev = (r, x, xbar, ybar, u0, u1)
-        return np.array((u0, u1))
+            self._act_compiled(v, w, vd, wd, nxt, learn_prev)
+        else:
+            self._act_reference(v, w, vd, wd, nxt, learn_prev)
+        if self._noise is not None and self.learning and self.config.excitation > 0.0:
+            self._excite()
+        return self._diag[K.D_OUT : K.D_OUT + 2].copy()
 
-    def _torques(self, z) -> tuple[float, float]:
-        """The action network's outputs z as the torques requested: × torque_scale, checked, clipped at the limit."""
-        ts, lim = self._ts, self._lim
-        u0, u1 = ts * float(z[0]), ts * float(z[1])
-        if not (math.isfinite(u0) and math.isfinite(u1)):
-            raise DivergenceError("torque u(n)", [u0, u1])
-        return min(max(u0, -lim), lim), min(max(u1, -lim), lim)
+    def _identify(self, v: float, w: float) -> bool:
+        """IDHP: the least-squares step for the held transition, R(n+1) = (v, ω), and its F, G for this learning
+        step; returns whether the networks learn now (not during the warm-up, when the step only identifies)."""
+        warm = not self.identified.ready
+        if self._compiled:
+            m = self._mem_buf
+            jac = self.identified.observe(m[K.T_R], m[K.T_R + 1], m[K.T_U], m[K.T_U + 1], v, w)
+            self._prm[K.P_USE_JAC] = 1.0
+            self._prm[K.P_JAC : K.P_JAC + 8] = (*jac[0], *jac[1])
+        else:
+            p = self._prev
+            self._jac = self.identified.observe(p.R[0], p.R[1], p.u[0], p.u[1], v, w)
+        return not warm
 
-    def _act_compiled(self, v: float, w: float, vd: float, wd: float) -> np.ndarray:
-        """`act` (with `_learn`) as one call of the compiled kernel, `controllers.vnc_kernel.step`."""
+    def _excite(self) -> None:
+        """The excitation added to the torques just computed, stored as the held transition's u(n) and as u(n−1)."""
+        d = self._diag
+        u0, u1 = excite(self._noise, self.config.excitation, self._lim, float(d[K.D_OUT]), float(d[K.D_OUT + 1]))
+        d[K.D_OUT], d[K.D_OUT + 1] = u0, u1
+        if self._compiled:
+            m = self._mem_buf
+            m[K.T_U], m[K.T_U + 1] = u0, u1
+            m[K.M_UP], m[K.M_UP + 1] = u0, u1
+        else:
+            self._prev = self._prev._replace(u=(u0, u1))
+            self._u_prev = (u0, u1)
+
+    def _act_compiled(self, v, w, vd, wd, nxt, learn_prev: bool) -> None:
+        """`act` (with the learning step) as one call of `controllers.vnc_kernel.step`."""
         learning = self.learning
-        learn_prev = learning and self._prev is not None
         n1 = self.n_updates + 1 if learn_prev else self.n_updates
-        st = self._kernel_step(
+        st = K.step(
+            *self._buf,
             v,
             w,
             vd,
             wd,
+            nxt[0],
+            nxt[1],
             learn_prev,
             learning,
             learn_prev and n1 % self._sync_every == 0,
@@ -414,120 +771,186 @@ class VNC:
             self._raise(st, n1)
         self.n_updates = n1
         if learning:
-            self._prev = self._prev_buf
-        return self._out.copy()
+            self._held = True
 
-    def _kernel_step(self, v, w, vd, wd, learn_prev, learning, sync, check) -> int:
-        """One call of the compiled step (`controllers.vnc_kernel.step`); returns its status."""
-        a, s, c = self.action, self.shadow_critic, self.critic
-        return _vk.step(
-            a.W1,
-            a.W2,
-            s.W1,
-            s.W2,
-            c.W1,
-            c.W2,
-            self._prm,
-            self._prev_buf,
-            self._diag,
-            self._out,
-            self._scratch,
-            v,
-            w,
-            vd,
-            wd,
-            learn_prev,
-            learning,
-            sync,
-            check,
-        )
+    def divergence(self, status: int) -> DivergenceError:
+        """The `DivergenceError` a kernel status stands for (the failure's values from `diag`), as the reference
+        raises it; a failed weight check names the network and the quantity (`check_weights`)."""
+        d, fail = self.design, self._diag[K.D_FAIL :]
+        if status == K.BAD_LAMBDA_NEXT:
+            n = 1 + self._nst if d.code == K.HDP else self.CRITIC_OUT
+            return DivergenceError(d.output_failure, [float(x) for x in fail[:n]])
+        if status == K.BAD_TARGET:
+            name = f"{d.target_failure} (limit max_weight={self._max_weight})"
+            return DivergenceError(name, [float(x) for x in fail[: self.CRITIC_OUT]])
+        if status == K.BAD_TORQUE:
+            return DivergenceError("torque u(n)", [float(x) for x in fail[:2]])
+        try:
+            self.check_weights()
+        except DivergenceError as exc:
+            return exc
+        raise AssertionError(f"the compiled step returned status {status} but the weights check passes")
 
     def _raise(self, status: int, n1: int) -> None:
-        """The DivergenceError of the reference path for a kernel status (n_updates as the reference leaves it)."""
-        k = _vk
-        fail = [float(self._diag[k.D_FAIL]), float(self._diag[k.D_FAIL + 1])]
-        if status == k.BAD_LAMBDA_NEXT:
-            raise DivergenceError("critic output lambda(n+1)", fail)
-        self.n_updates = n1  # the learning step completed before the other failures
-        if status == k.BAD_TARGET:
-            raise DivergenceError(f"critic target lambda°(n) (limit max_weight={self._max_weight})", fail)
-        if status == k.BAD_TORQUE:
-            raise DivergenceError("torque u(n)", fail)
-        self.check_weights()  # BAD_WEIGHTS: raises, naming the network and the quantity
-        raise AssertionError(f"the compiled VNC step returned status {status} but the weights check passes")
+        """Raise the kernel status's `DivergenceError`, n_updates as the reference leaves it."""
+        if status != K.BAD_LAMBDA_NEXT:
+            self.n_updates = n1  # the learning step completed before the other failures
+        raise self.divergence(status)
 
-    # ------------------------------------------------------------------------------------ learning
-    def _learn(self, v1: float, w1: float) -> None:
-        """One DHP step for the transition (R(n), u(n)) → R(n+1) = (v1, w1) measured (eqs. (12)-(20)).
+    def _torques(self, z) -> tuple[float, float]:
+        """The action network's outputs z as the torques requested: × torque_scale, checked, clipped at the limit."""
+        ts, lim = self._ts, self._lim
+        u0, u1 = ts * float(z[0]), ts * float(z[1])
+        if not (math.isfinite(u0) and math.isfinite(u1)):
+            raise DivergenceError("torque u(n)", [u0, u1])
+        return min(max(u0, -lim), lim), min(max(u1, -lim), lim)
 
-        The two-element quantities (R, λ, Ā, B̄, ∂J/∂u) are plain floats: the step runs millions of times
-        and numpy's per-call cost dominates at this size. `action_gradient` and `critic_target` are the
-        same equations on arrays; tests check this step against them.
-        """
-        (v, w, vd, wd), x, xbar_a, ybar_a, u0, u1 = self._prev
-        eta, ts = self._eta, self._ts
-        (a11, a12, a21, a22), (b11, b12, b21, b22) = self._jacobians(v, w, v1, w1, u0, u1)  # eq. (11)
-        if self._predicted:  # the model's one-step prediction instead of the measurement (eq. (10))
+    # ---------------------------------------------------------------------------- the reference step
+    def _inputs(self, v, w, vd, wd, nxt, z, up=None) -> np.ndarray:
+        """The networks' inputs [v, ω, v_d, ω_d, (R_d(n+1)), (z), (u(n−1))], scaled."""
+        x = [v, w, vd, wd]
+        if self._pv:
+            x += [nxt[0], nxt[1]]
+        if self._mem:
+            x += [float(z[0]), float(z[1])]
+        if self._eff:
+            x += [float(up[0]), float(up[1])]
+        return np.array(x) * self._xs
+
+    def _act_reference(self, v, w, vd, wd, nxt, learn_prev: bool) -> None:
+        """`act` in numpy: the learning step (`_learn`), the forward pass, the clip, the periodic weight check."""
+        if learn_prev:
+            self._learn(v, w, vd, wd, nxt)
+        x = self._inputs(v, w, vd, wd, nxt, self._z, self._u_prev)
+        zo, xbar, ybar = self.action.forward(x)
+        u0, u1 = self._torques(zo)
+        if self.learning:
+            if self.n_updates % _WEIGHT_CHECK_EVERY == 0:
+                self.check_weights()
+            self._prev = Transition((v, w), (vd, wd), nxt, self._z.copy(), (u0, u1), self._u_prev, x, xbar, ybar)
+            self._held = True
+        if self._mem:  # z(n+1) = ρ z(n) + (R(n) − R_d(n))
+            self._z = self._rho * self._z + np.array((v - vd, w - wd))
+        self._u_prev = (u0, u1)
+        self._diag[K.D_OUT], self._diag[K.D_OUT + 1] = u0, u1
+
+    def _model_jacobians(self, v: float, w: float):
+        """Ā(n), B̄(n) of eq. (11) as float tuples: the nominal model's at R(n), IDHP's identified ones."""
+        if self.identified is not None:
+            return self._jac
+        return self.model.jacobians_floats(v, w)
+
+    def learning_signals(self, v1: float, w1: float, vd1: float, wd1: float, nxt1):
+        """For the held transition and R(n+1) = (v1, ω1), R_d(n+1), R_d(n+2): U(n), λ(n+1) (physical units: DHP's
+        critic outputs, GDHP's λ outputs, HDP's ∂Ĵ/∂s(n+1); ADHDP: ∂Q̂/∂u(n)), g = ∂J/∂u and the critic's target:
+        DHP [λ_R°, λ_z°, λ_p°] (eq. (17), the blocks its options have), HDP and ADHDP [J°(n)], GDHP [J°, λ°].
+        Nothing is updated."""
+        p = self._prev
+        (v, w), (vd, wd), z, (u0, u1) = p.R, p.Rd, p.z, p.u
+        eta, ts, code = self._eta, self._ts, self.design.code
+        if self._predicted:  # eq. (10) instead of the measurement
             (v1, w1), _, _ = self.model.predict_floats(v, w, u0, u1)
-        ev, ew = v - vd, w - wd
-        self.last_utility = 0.25 * (ev * ev + ew * ew)  # eq. (12)
+        e = np.array((v - vd, w - wd))
+        du = np.zeros(2) if p.u_prev is None else np.array((u0 - p.u_prev[0], u1 - p.u_prev[1]))
+        qe = self._q * e  # 2 ∂U/∂R
+        U = 0.25 * float(e @ qe) + 0.5 * self._qz * float(z @ z) * self._mem + self._rho_u * float(du @ du)
+        z1 = self._rho * z + e  # z(n+1)
+        if self._pv:  # the critic at the augmented state of n+1 (u(n) is u(n+1 − 1))
+            x_c = self._inputs(v1, w1, vd1, wd1, nxt1, z1, (u0, u1))
+        else:
+            x_c = self._inputs(v1, w1, vd, wd, None, z1, (u0, u1))
+        name_out = self.design.output_failure
+        if code == K.ADHDP:  # Q̂(n+1) at u⁺, the action network's (clipped) answer there; g from the shadow critic
+            za1, _, _ = self.action.forward(x_c)
+            up = np.clip(ts * za1, -self._lim, self._lim)
+            Q1 = float(self.critic.forward(np.concatenate([x_c, up / ts]))[0][0])
+            if not np.isfinite(Q1):
+                raise DivergenceError(name_out, [Q1])
+            _, _, ybar_s = self.shadow_critic.forward(np.concatenate([p.x, (u0 / ts, u1 / ts)]))
+            jin = self.shadow_critic.input_jacobian(ybar_s)  # ∂Q̂/∂(u/τ_s) in the last two columns
+            g = np.array((float(jin[0, self.N_IN]) / ts, float(jin[0, self.N_IN + 1]) / ts))
+            return U, g, g, np.array((U + eta * Q1,))
+        (a11, a12, a21, a22), (b11, b12, b21, b22) = self._model_jacobians(v, w)  # eq. (11)
+        A = np.array(((a11, a12), (a21, a22)))
+        B = np.array(((b11, b12), (b21, b22)))
+        out1, _, ybar_c = self.critic.forward(x_c)
+        J1 = float(out1[0])
+        if code == K.HDP:  # λ(n+1) = ∂Ĵ/∂s(n+1) through the critic (eq. (6)), per unscaled input
+            lam_next = self.critic.input_jacobian(ybar_c)[0, self._states] * self._xs[self._states]
+            if not (np.isfinite(J1) and np.isfinite(lam_next).all()):
+                raise DivergenceError(name_out, [J1, *(float(q) for q in lam_next)])
+        else:
+            if not np.isfinite(out1).all():
+                raise DivergenceError(name_out, [float(q) for q in out1])
+            lam_next = (out1[1:] if code == K.GDHP else out1) * self._lam_scale
+        lR = lam_next[:2]
+        g = 2.0 * self._rho_u * du + eta * (B.T @ lR)  # eq. (14) + effort
+        if self._eff:  # u(n) is the state p(n+1): ∂p(n+1)/∂u(n) = I
+            g = g + eta * lam_next[self._plam : self._plam + 2]
+        tJ = U + eta * J1  # HDP's and GDHP's J°(n)
+        if code == K.HDP:
+            return U, lam_next, g, np.array((tJ,))
+        D = ts * self.action.input_jacobian(p.ybar) * self._xs[None, :]  # ∂u/∂(unscaled inputs), eq. (6)
+        target = 0.5 * qe + eta * (A.T @ lR) + D[:, 0:2].T @ g  # eq. (17)
+        if self._mem:
+            lz = lam_next[2:4]
+            target = target + eta * lz
+            tz = self._qz * z + eta * self._rho * lz + D[:, self._zcol : self._zcol + 2].T @ g
+            target = np.concatenate([target, tz])
+        if self._eff:  # λ_p°(n) = ∂U/∂p(n) + (∂u/∂p(n))ᵀ g, ∂U/∂p = −2 ρ_u (u(n) − p(n))
+            tp = -2.0 * self._rho_u * du + D[:, self._pcol : self._pcol + 2].T @ g
+            target = np.concatenate([target, tp])
+        if code == K.GDHP:
+            target = np.concatenate([(tJ,), target])
+        return U, lam_next, g, target
 
-        # λ°(n+1) from the critic at [R(n+1), R_d(n)], eq. (16)
-        x_c = np.array((v1, w1, vd, wd))
-        if self._scaled:
-            x_c *= self._xs
-        lam_next, _, _ = self.critic.forward(x_c)
-        l1, l2 = float(lam_next[0]), float(lam_next[1])
-        if not (math.isfinite(l1) and math.isfinite(l2)):
-            raise DivergenceError("critic output lambda(n+1)", [l1, l2])
-
-        # eq. (14): ∂J/∂u = η B̄ᵀ λ°(n+1); through the output scale, ∂J/∂z = torque_scale ∂J/∂u
-        bl0, bl1 = b11 * l1 + b21 * l2, b12 * l1 + b22 * l2  # (B̄ᵀ λ°)_k
-        dz0, dz1 = ts * eta * bl0, ts * eta * bl1
-        lim = self._lim  # no push beyond a saturated motor (descent moves u by −dz)
-        if (u0 >= lim and dz0 < 0.0) or (u0 <= -lim and dz0 > 0.0):
-            dz0 = 0.0
-        if (u1 >= lim and dz1 < 0.0) or (u1 <= -lim and dz1 > 0.0):
-            dz1 = 0.0
-
-        # eq. (18), with ∂u/∂R(n) from the action network's Jacobian eq. (6) before its update
+    def _learn(self, v1: float, w1: float, vd1: float, wd1: float, nxt1) -> None:
+        """One learning step for the held transition (module docstring), R(n+1) = (v1, ω1) measured, R_d(n+1) =
+        (vd1, wd1) and R_d(n+2) = nxt1 known now: the action descends g (no push beyond a saturated motor), the
+        shadow critic its error (eq. (20)), the critic syncs every K steps."""
+        p = self._prev
+        u0, u1 = p.u
+        U, lam_next, g, target = self.learning_signals(v1, w1, vd1, wd1, nxt1)
+        dz = self._ts * g
+        lim = self._lim
+        if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
+            dz[0] = 0.0
+        if (u1 >= lim and dz[1] < 0.0) or (u1 <= -lim and dz[1] > 0.0):
+            dz[1] = 0.0
         act = self.action
-        jin = act.input_jacobian(ybar_a)  # ∂z_k/∂x_i, eq. (6); the inputs v, ω are its first two columns
-        sv, sw = float(self._xs[0]), float(self._xs[1])
-        d00, d01 = ts * sv * float(jin[0, 0]), ts * sw * float(jin[0, 1])  # ∂u_0/∂v, ∂u_0/∂ω
-        d10, d11 = ts * sv * float(jin[1, 0]), ts * sw * float(jin[1, 1])
-        t1 = 0.5 * ev + eta * (a11 * l1 + a21 * l2 + d00 * bl0 + d10 * bl1)
-        t2 = 0.5 * ew + eta * (a12 * l1 + a22 * l2 + d01 * bl0 + d11 * bl1)
-
-        # eq. (14) descent on the action network (eqs. (4), (5) weighted by ∂J/∂z)
-        dW1, dW2 = act.gradients(np.array((dz0, dz1)), xbar_a, ybar_a)
+        dW1, dW2 = act.gradients(dz, p.xbar, p.ybar)
         act.W1 -= self._alpha * dW1
         act.W2 -= self._alpha * dW2
-
-        # eqs. (19), (20): the shadow critic at [R(n), R_d(n)] tracks λ°(n)
-        sc = self.shadow_critic
-        lam, xbar_s, ybar_s = sc.forward(x)
-        dW1, dW2 = sc.gradients(lam - np.array((t1, t2)), xbar_s, ybar_s)  # eq. (20): (λ − λ°) ∂λ/∂w
+        sc, code = self.shadow_critic, self.design.code
+        x = np.concatenate([p.x, (u0 / self._ts, u1 / self._ts)]) if code == K.ADHDP else p.x
+        out, xbar_s, ybar_s = sc.forward(x)
+        if code == K.DHP:  # eq. (20), in output units
+            err = out - target / self._lam_scale
+        elif code == K.GDHP:
+            wJ = self.config.gdhp_weight
+            err = np.concatenate([(wJ * (out[0] - target[0]),), (1.0 - wJ) * (out[1:] - target[1:] / self._lam_scale)])
+        else:
+            err = out - target
+        dW1, dW2 = sc.gradients(err, xbar_s, ybar_s)
         sc.W1 -= self._beta * dW1
         sc.W2 -= self._beta * dW2
-
         self.n_updates += 1
         if self.n_updates % self._sync_every == 0:
             self.critic.copy_weights_from(sc)
-        self.last_lam, self.last_lam_next = lam, lam_next
-        self.last_lam_target = np.array((t1, t2))
+        d = self._diag
+        d[K.D_U] = U
+        if code == K.DHP:
+            d[K.D_LAM : K.D_LAM + 2], d[K.D_TARGET : K.D_TARGET + 2] = out[:2], target[:2]
+        elif code == K.GDHP:
+            d[K.D_LAM : K.D_LAM + 2], d[K.D_TARGET : K.D_TARGET + 2] = out[1:3], target[1:3]
+        else:  # the scalar critics: λ(n) = λ(n+1) = the action's gradient signal, "target" = (J°, Ĵ)
+            d[K.D_LAM : K.D_LAM + 2], d[K.D_TARGET : K.D_TARGET + 2] = lam_next[:2], (float(target[0]), float(out[0]))
+        d[K.D_LAM_NEXT : K.D_LAM_NEXT + 2] = lam_next[:2]
         mw = self._max_weight
-        if not (abs(t1) < mw and abs(t2) < mw):  # also catches NaN
-            raise DivergenceError(f"critic target lambda°(n) (limit max_weight={mw})", [t1, t2])
+        if not (np.abs(target) < mw).all():
+            raise DivergenceError(f"{self.design.target_failure} (limit max_weight={mw})", [float(t) for t in target])
 
-    def _excite(self, u0: float, u1: float) -> tuple[float, float]:
-        """The torque applied while learning: the request itself (the other designs add `excitation`)."""
-        return u0, u1
-
-    def _jacobians(self, v: float, w: float, v1: float, w1: float, u0: float, u1: float):
-        """Ā(n), B̄(n) of eq. (11) as float tuples: the nominal model's at R(n) (IDHP: identified online)."""
-        return self.model.jacobians_floats(v, w)
-
+    # ------------------------------------------------------------------------------------- checks
     def check_weights(self) -> None:
         """Raise DivergenceError if any weight is non-finite or larger than `max_weight`."""
         for name, net in (("action", self.action), ("shadow critic", self.shadow_critic)):
@@ -539,12 +962,14 @@ class VNC:
 
     # --------------------------------------------------------------------------------- persistence
     def state_dict(self) -> dict[str, np.ndarray]:
-        """Every array that defines the controller's learned state (weights and the sync phase)."""
+        """Every array that defines the controller's learned state (weights, the sync phase, IDHP's model)."""
         out = {}
         for name, net in (("action", self.action), ("shadow_critic", self.shadow_critic), ("critic", self.critic)):
             out[f"{name}.W1"] = net.W1.copy()
             out[f"{name}.W2"] = net.W2.copy()
         out["n_updates"] = np.array(self.n_updates, dtype=np.int64)
+        if self.identified is not None:
+            out.update(self.identified.state_dict())
         return out
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
@@ -559,8 +984,15 @@ class VNC:
                 if arr.shape != cur.shape:
                     raise ValueError(
                         f"VNC state {key!r} has shape {arr.shape}, this controller needs {cur.shape} "
-                        f"(hidden sizes differ?)"
+                        f"(hidden sizes or options differ?)"
                     )
                 np.copyto(cur, arr)
         self.n_updates = int(state.get("n_updates", 0))
+        if self.identified is not None:
+            self.identified.load_state_dict(state)
         self.reset()
+
+
+def make_vnc(config: VNCConfig, *, model: NominalModel, rng: np.random.Generator) -> VNC:
+    """The velocity neuro-controller of the design and options `config` names."""
+    return VNC(config, model=model, rng=rng)

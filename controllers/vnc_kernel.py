@@ -1,98 +1,196 @@
-"""The whole VNC control step compiled with numba: one call learns the previous transition and acts.
+"""The adaptive-critic control step compiled with numba: one call learns the previous transition and acts, for every
+design (`controllers.vnc.DESIGNS`: DHP, HDP, GDHP, ADHDP; IDHP is DHP's branch on an identified model) and every
+option set (preview, memory, effort, utility weights).
 
-`controllers.vnc.VNC._learn` is the reference: the same equations in Python and numpy, kept readable and
-checked against the array forms `action_gradient` (eq. (14)) and `critic_target` (eq. (18)). This module
-repeats them in scalar loops that numba compiles (``cache=True``: compiled once per machine and Python,
-then loaded from ``__pycache__``), operating in place on the networks' weight arrays (`controllers.mlp`
-layout: W1 (J, 1+I) with the bias in column 0, W2 (K, 1+J)). Products and sums run in the reference's
-order; only numpy's matrix products (BLAS) may order their sums differently, so the two paths agree to
-rounding (tests/test_vnc_kernel.py: 1e-12 over training runs), not bit for bit.
+`controllers.vnc.VNC._learn` is the reference: the same equations in numpy on the augmented state, kept readable.
+This module repeats them in scalar loops that numba compiles (``cache=True``), in place on the networks' weight
+arrays (`controllers.mlp` layout: W1 (J, 1+I) with the bias in column 0, W2 (K, 1+J)). With every option off and
+the design DHP, the arithmetic is the paper's DHP step in the order it was first compiled in, so the golden runs
+(tests/test_golden_dhp.py) stay bit for bit; the other branches add their terms after DHP's.
 
-`step` works on one controller; `step_batch` on N controllers stored along a leading axis (one call for
-N robots, `wmr_sim.batched`), through the same `_step_one`, so a batch member gives bit for bit what a
-single compiled VNC gives.
+`step` works on one controller; `step_batch` on N controllers stored along a leading axis (one call for N robots,
+`wmr_sim.batched`), through the same `_step_one`, so a batch member gives bit for bit what a single controller gives.
 
-Layouts (float64 arrays):
+Buffers (float64; `controllers.vnc.Buffers` names them on the Python side, these constants inside):
 
-- ``prm`` (`N_PRM`): the settings and the nominal model's constants, `pack_params`; with ``prm[P_USE_JAC]``
-  set, Ā and B̄ come from ``prm[P_JAC:P_JAC + 8]`` instead (IDHP's identified model, `controllers.adp.IDHP`);
-- ``prev`` (6 + 1 + J_action): the previous transition: v, ω, v_d, ω_d, u_l, u_r (after the clip) and the
-  action network's ȳ (eq. (2)) at that step;
-- ``diag`` (`N_DIAG`): U(n), λ(n), λ°(n), λ°(n+1) of the last learning step and two values of a failure;
-- ``out`` (2): the torques.
+- ``prm``: the settings, the nominal model's constants (eq. (7)), the design's code and the options; with
+  ``prm[P_USE_JAC]`` set, Ā and B̄ come from ``prm[P_JAC:P_JAC + 8]`` (IDHP's identified model), and the networks'
+  input scales from ``P_XS`` on (one per input);
+- ``mem``: the controller's memory — z(n), u(n−1) and whether it exists (`M_*`, kept whether or not it learns) —
+  then the held transition (`T_*`: R, R_d, R_d(n+1), u, z, u(n−1), the action network's ȳ);
+- ``diag``: U(n), λ(n), λ°(n), λ°(n+1) of the last learning step (two components each), up to seven values of a
+  failure, and the torques (`D_OUT`);
+- ``work``: scratch rows (`work_shape`).
 
-The return value is a status: `OK` or one of the failures, which `VNC` turns into the same
-`DivergenceError` the reference raises. This module never imports MuJoCo.
+The return value is a status: `OK` or a failure, which `controllers.vnc.divergence` names. Never imports MuJoCo.
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 from wmr_sim.controllers.nominal import discrete_jacobians, predict_next  # the reference model's eqs. (10), (11)
 
-# ---- status codes returned by the kernels
+# ---- status codes
 OK = 0
 BAD_TORQUE = 1
-"""u(n) not finite (the reference: "torque u(n)"); the learning step before it, if any, is complete."""
+"""u(n) not finite ("torque u(n)"); the learning step before it, if any, is complete."""
 BAD_LAMBDA_NEXT = 2
-"""λ°(n+1) not finite ("critic output lambda(n+1)"); nothing was updated."""
+"""The critic's output at n+1 not finite; nothing was updated."""
 BAD_TARGET = 3
-"""|λ°(n)| ≥ max_weight or NaN ("critic target lambda°(n)"); the weights were updated, the critic synced."""
+"""A critic target beyond max_weight or NaN; the weights were updated, the critic synced."""
 BAD_WEIGHTS = 4
-"""The periodic weight check failed (a weight non-finite or beyond max_weight); `VNC.check_weights` names it.
-The learning step, if any, is complete; the transition was not stored (as the reference)."""
+"""The periodic weight check failed (a weight non-finite or beyond max_weight); the learning step, if any, is
+complete; the transition was not stored."""
+
+# ---- design codes (prm[P_DESIGN])
+DHP, HDP, GDHP, ADHDP = 0, 1, 2, 3
 
 # ---- prm layout
 P_TS, P_LIM, P_ETA, P_ALPHA, P_BETA, P_MAXW, P_A, P_B, P_C = range(9)
-P_XS = 9  # four input scales, 9..12
-P_PRED = 13  # 1.0: critic_input = "predicted"
-P_DT, P_CV, P_CW, P_BU, P_BW = 14, 15, 16, 17, 18
-P_K = 19  # critic_sync_every (read by step_batch; the single step gets its sync flag from VNC)
-P_USE_JAC = 20  # 1.0: take Ā, B̄ from P_JAC instead of the nominal model (IDHP writes its identified F, G there)
-P_JAC = 21  # a11, a12, a21, a22, b11, b12, b21, b22: 21..28
-N_PRM = 29
+P_PRED = 9
+"""1.0: critic_input = "predicted" (eq. (10) instead of the measurement)."""
+P_DT, P_CV, P_CW, P_BU, P_BW = 10, 11, 12, 13, 14
+P_K = 15
+"""critic_sync_every (read by `step_batch`; the single step gets its sync flag from `VNC`)."""
+P_USE_JAC = 16
+P_JAC = 17
+"""a11, a12, a21, a22, b11, b12, b21, b22: 17..24."""
+P_DESIGN, P_GDHP_WEIGHT, P_QV, P_QW = 25, 26, 27, 28
+P_RHO, P_QZ, P_RHO_U, P_PREVIEW, P_MEMORY, P_EFFORT_STATE, P_CP = 29, 30, 31, 32, 33, 34, 35
+"""memory_leak ρ, memory_weight q_z, effort ρ_u, the three options' flags, and λ_p's unit (`VNC._cp`)."""
+P_XS = 36
+"""The networks' input scales, one per input."""
+
+# ---- mem layout
+M_Z, M_UP, M_HAS_UP = 0, 2, 4
+"""z(n), u(n−1) (0 at an episode's start), 1.0 once u(n−1) exists."""
+T_R, T_RD, T_RN, T_U, T_Z, T_UP, T_HAS_UP, T_YBAR = 5, 7, 9, 11, 13, 15, 17, 18
+"""The held transition: R(n), R_d(n), R_d(n+1), u(n), z(n), u(n−1), whether it existed, ȳ of the action network."""
 
 # ---- diag layout
-D_U, D_LAM, D_TARGET, D_LAM_NEXT, D_FAIL = 0, 1, 3, 5, 7
-N_DIAG = 9
+D_U, D_LAM, D_TARGET, D_LAM_NEXT, D_FAIL, D_OUT = 0, 1, 3, 5, 7, 14
+N_DIAG = 16
 
-PREV_HEAD = 6
-"""prev[0:6] = v, ω, v_d, ω_d, u_l, u_r; prev[6:] = ȳ of the action network."""
+# ---- work rows
+W_X, W_XC, W_YA, W_YC, W_YS, W_OUT1, W_ZS, W_ERR, W_LAM, W_T, W_YA1, W_ZA1, W_DZ = range(13)
+N_WORK = 13
 
 
-def pack_params(config, model) -> np.ndarray:
-    """The `prm` vector of a `VNCConfig` and a `NominalModel` (its constants of eq. (7) and Δ)."""
-    p = np.zeros(N_PRM)
-    p[P_TS], p[P_LIM], p[P_ETA] = config.torque_scale, config.torque_limit, config.eta
-    p[P_ALPHA], p[P_BETA], p[P_MAXW] = config.alpha, config.beta, config.max_weight
-    p[P_A], p[P_B], p[P_C] = config.a, config.b, config.c
-    p[P_XS : P_XS + 4] = config.input_scale
-    p[P_PRED] = 1.0 if config.critic_input == "predicted" else 0.0
-    p[P_DT] = model.dt
-    p[P_CV], p[P_CW], p[P_BU], p[P_BW] = model.coefficients
-    p[P_K] = config.critic_sync_every
-    return p
+def work_shape(n_in: int, hidden: int, n_out: int) -> tuple[int, int]:
+    """The scratch a step needs for networks of `n_in` inputs (the critic's +2), `hidden` units and `n_out`
+    critic outputs at most."""
+    return N_WORK, max(n_in + 2, hidden + 1, n_out, 2)
 
 
 @njit(cache=True)
-def _hidden(W1, x0, x1, x2, x3, a, b, ybar):
-    """Eq. (2): ȳ = [1, a tanh(b W1 x̄)] with x̄ = [1, x0..x3], written into `ybar`."""
+def _inputs(x, xs, v, w, vd, wd, nv, nw, z0, z1, p0, p1, pv, mem, eff):
+    """The networks' input vector [v, ω, v_d, ω_d, (R_d(n+1)), (z), (u(n−1))] × the scales, into `x`."""
+    x[0], x[1], x[2], x[3] = v * xs[0], w * xs[1], vd * xs[2], wd * xs[3]
+    i = 4
+    if pv:
+        x[4], x[5] = nv * xs[4], nw * xs[5]
+        i = 6
+    if mem:
+        x[i], x[i + 1] = z0 * xs[i], z1 * xs[i + 1]
+        i += 2
+    if eff:
+        x[i], x[i + 1] = p0 * xs[i], p1 * xs[i + 1]
+
+
+@njit(cache=True)
+def _forward(W1, W2, x, a, b, c, ybar, z):
+    """Eqs. (2), (3): ȳ = [1, a tanh(b W1 x̄)] into `ybar`, z̄ = c W2 ȳ into `z`."""
     ybar[0] = 1.0
     for j in range(W1.shape[0]):
-        s = W1[j, 0] + W1[j, 1] * x0 + W1[j, 2] * x1 + W1[j, 3] * x2 + W1[j, 4] * x3
+        s = W1[j, 0]
+        for i in range(x.shape[0]):
+            s += W1[j, i + 1] * x[i]
         ybar[j + 1] = a * math.tanh(b * s)
+    for k in range(W2.shape[0]):
+        s = 0.0
+        for j in range(W2.shape[1]):
+            s += W2[k, j] * ybar[j]
+        z[k] = c * s
 
 
 @njit(cache=True)
-def _output(W2, ybar, c, k):
-    """Eq. (3): z̄_k = c Σ_j w_kj ȳ_j."""
+def _input_jacobian(W1, W2, ybar, a, b, c, k, i):
+    """Eq. (6): ∂z̄_k/∂x_i (input i counted from 0, the bias left out)."""
+    ba = b / a
     s = 0.0
-    for j in range(W2.shape[1]):
-        s += W2[k, j] * ybar[j]
-    return c * s
+    for j in range(W1.shape[0]):
+        y = ybar[j + 1]
+        s += c * W2[k, j + 1] * (ba * (a - y) * (a + y)) * W1[j, i + 1]
+    return s
+
+
+@njit(cache=True)
+def _jacobian_pair(W1, W2, ybar, a, b, c, i):
+    """Eq. (6) of a two-output network for the inputs i, i + 1: (∂z̄_0/∂x_i, ∂z̄_0/∂x_i+1, ∂z̄_1/∂x_i, ∂z̄_1/∂x_i+1)."""
+    ba = b / a
+    j00, j01, j10, j11 = 0.0, 0.0, 0.0, 0.0
+    for j in range(W1.shape[0]):
+        y = ybar[j + 1]
+        slope = ba * (a - y) * (a + y)
+        g0 = c * W2[0, j + 1] * slope
+        g1 = c * W2[1, j + 1] * slope
+        j00 += g0 * W1[j, i + 1]
+        j01 += g0 * W1[j, i + 2]
+        j10 += g1 * W1[j, i + 1]
+        j11 += g1 * W1[j, i + 2]
+    return j00, j01, j10, j11
+
+
+@njit(cache=True)
+def _descend_action(W1, W2, x, ybar, dz, a, b, c, rate):
+    """The action network's step W ← W − rate Σ_k dz_k ∂z̄_k/∂W (eqs. (4), (5)); W1's step from W2 before it moves.
+    (The sum over outputs in the order the paper's DHP kernel first had it: the golden runs hold it.)"""
+    ba = b / a
+    for j in range(W1.shape[0]):
+        y = ybar[j + 1]
+        slope = ba * (a - y) * (a + y)
+        back = 0.0
+        for k in range(W2.shape[0]):
+            back += dz[k] * (c * W2[k, j + 1] * slope)
+        ab = rate * back
+        W1[j, 0] -= ab
+        for i in range(x.shape[0]):
+            W1[j, i + 1] -= ab * x[i]
+    ac = rate * c
+    for k in range(W2.shape[0]):
+        for j in range(W2.shape[1]):
+            W2[k, j] -= ac * dz[k] * ybar[j]
+
+
+@njit(cache=True)
+def _descend_critic(W1, W2, x, ybar, err, a, b, c, rate):
+    """The shadow critic's step W ← W − rate Σ_k err_k ∂z̄_k/∂W (eqs. (19), (20)); W1's step from W2 before it
+    moves."""
+    ba = b / a
+    for j in range(W1.shape[0]):
+        y = ybar[j + 1]
+        s = 0.0
+        for k in range(W2.shape[0]):
+            s += err[k] * W2[k, j + 1]
+        bb = rate * (c * s * (ba * (a - y) * (a + y)))
+        W1[j, 0] -= bb
+        for i in range(x.shape[0]):
+            W1[j, i + 1] -= bb * x[i]
+    bc = rate * c
+    for k in range(W2.shape[0]):
+        for j in range(W2.shape[1]):
+            W2[k, j] -= bc * err[k] * ybar[j]
+
+
+@njit(cache=True)
+def _unsaturated(dz, u0, u1, lim):
+    """No push beyond a saturated motor (descent moves u by −dz): eq. (14)'s gradient zeroed where it would."""
+    if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
+        dz[0] = 0.0
+    if (u1 >= lim and dz[1] < 0.0) or (u1 <= -lim and dz[1] > 0.0):
+        dz[1] = 0.0
 
 
 @njit(cache=True)
@@ -119,176 +217,279 @@ def _sync_critic(Ws1, Ws2, Wc1, Wc2):
 
 
 @njit(cache=True)
-def _step_one(
-    Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, prev, diag, out, yb, ys, v, w, vd, wd, learn_prev, learning, sync, check
-):
-    """One VNC control step (`VNC.act` with `VNC._learn`), in place. `yb`, `ys`: scratch of length 1 + J.
-
-    learn_prev: complete the learning step of the transition held in `prev`, R(n+1) = (v, ω) measured;
-    learning: store this step's transition in `prev`; sync: copy the shadow critic into the critic after
-    this learning step; check: run the weight check (the Python side counts n_updates and decides both).
-    Returns a status code.
-    """
+def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv, nw, sync):
+    """One learning step for the transition held in `mem`, R(n+1) = (v, ω) measured, R_d(n+1) = (v_d, ω_d) and
+    R_d(n+2) = (nv, nw) known now (module docstring; `controllers.vnc` for the equations). Returns a status."""
     ts, lim, eta = prm[P_TS], prm[P_LIM], prm[P_ETA]
     a, b, c = prm[P_A], prm[P_B], prm[P_C]
-    xs0, xs1, xs2, xs3 = prm[P_XS], prm[P_XS + 1], prm[P_XS + 2], prm[P_XS + 3]
-    if learn_prev:
-        v0, w0, vd0, wd0, u0, u1 = prev[0], prev[1], prev[2], prev[3], prev[4], prev[5]
-        ybar_a = prev[PREV_HEAD:]
-        # eq. (11): Ā = e^{AΔ}, B̄ = Γ M⁻¹B at R(n), A = ∂f/∂R of eq. (9)
-        cv, cw, bu, bw = prm[P_CV], prm[P_CW], prm[P_BU], prm[P_BW]
-        (a11, a12, a21, a22), gamma, (b11, b12, b21, b22) = discrete_jacobians(v0, w0, prm[P_DT], cv, cw, bu, bw)
-        if prm[P_USE_JAC] != 0.0:  # an identified model (IDHP, `controllers.adp`): Ā ≈ F, B̄ ≈ G
-            a11, a12, a21, a22 = prm[P_JAC], prm[P_JAC + 1], prm[P_JAC + 2], prm[P_JAC + 3]
-            b11, b12, b21, b22 = prm[P_JAC + 4], prm[P_JAC + 5], prm[P_JAC + 6], prm[P_JAC + 7]
-        v1, w1 = v, w
-        if prm[P_PRED] != 0.0:  # eq. (10): R(n+1) = R(n) + Γ f(R(n), u(n)) instead of the measurement
-            v1, w1 = predict_next(v0, w0, u0, u1, gamma, cv, cw, bu, bw)
-        ev, ew = v0 - vd0, w0 - wd0
-        diag[D_U] = 0.25 * (ev * ev + ew * ew)  # eq. (12)
+    design = int(prm[P_DESIGN])
+    pv, memo, eff = prm[P_PREVIEW] != 0.0, prm[P_MEMORY] != 0.0, prm[P_EFFORT_STATE] != 0.0
+    rho, qz, rho_u = prm[P_RHO], prm[P_QZ], prm[P_RHO_U]
+    xs = prm[P_XS:]
+    v0, w0, vd0, wd0 = mem[T_R], mem[T_R + 1], mem[T_RD], mem[T_RD + 1]
+    nv0, nw0, u0, u1 = mem[T_RN], mem[T_RN + 1], mem[T_U], mem[T_U + 1]
+    z0, z1, up0, up1, hasup = mem[T_Z], mem[T_Z + 1], mem[T_UP], mem[T_UP + 1], mem[T_HAS_UP]
+    ybar_a = mem[T_YBAR : T_YBAR + Wa2.shape[1]]
+    # eq. (11): Ā = e^{AΔ}, B̄ = Γ M⁻¹B at R(n), A = ∂f/∂R of eq. (9)
+    cv, cw, bu, bw = prm[P_CV], prm[P_CW], prm[P_BU], prm[P_BW]
+    (a11, a12, a21, a22), gamma, (b11, b12, b21, b22) = discrete_jacobians(v0, w0, prm[P_DT], cv, cw, bu, bw)
+    if prm[P_USE_JAC] != 0.0:  # an identified model (IDHP): Ā ≈ F, B̄ ≈ G
+        a11, a12, a21, a22 = prm[P_JAC], prm[P_JAC + 1], prm[P_JAC + 2], prm[P_JAC + 3]
+        b11, b12, b21, b22 = prm[P_JAC + 4], prm[P_JAC + 5], prm[P_JAC + 6], prm[P_JAC + 7]
+    v1, w1 = v, w
+    if prm[P_PRED] != 0.0:  # eq. (10): R(n+1) = R(n) + Γ f(R(n), u(n)) instead of the measurement
+        v1, w1 = predict_next(v0, w0, u0, u1, gamma, cv, cw, bu, bw)
+    ev, ew = v0 - vd0, w0 - wd0
+    du0, du1 = 0.0, 0.0
+    if hasup != 0.0 or eff:  # as a state, u(−1) = 0
+        du0, du1 = u0 - up0, u1 - up1
+    qv, qw = prm[P_QV], prm[P_QW]
+    U = 0.25 * (ev * (qv * ev) + ew * (qw * ew)) + rho_u * (du0 * du0 + du1 * du1)  # eq. (12) + options
+    if memo:
+        U += 0.5 * qz * (z0 * z0 + z1 * z1)
+    diag[D_U] = U
 
-        # λ°(n+1) from the critic at [R(n+1), R_d(n)], eq. (16)
-        _hidden(Wc1, v1 * xs0, w1 * xs1, vd0 * xs2, wd0 * xs3, a, b, ys)
-        l1, l2 = _output(Wc2, ys, c, 0), _output(Wc2, ys, c, 1)
-        if not (math.isfinite(l1) and math.isfinite(l2)):
-            diag[D_FAIL], diag[D_FAIL + 1] = l1, l2
+    n_in = Wa1.shape[1] - 1
+    zc = 6 if pv else 4  # z's and p's columns among the inputs
+    pc = zc + (2 if memo else 0)
+    pl = 4 if memo else 2  # λ_p's place in λ
+    nst = pl + (2 if eff else 0)  # the state's size, [R, z, p]
+    x = work[W_X, : Ws1.shape[1] - 1]  # the inputs at n (ADHDP's critic: and u(n)/τ_s)
+    _inputs(x, xs, v0, w0, vd0, wd0, nv0, nw0, z0, z1, up0, up1, pv, memo, eff)
+    xc = work[W_XC, : Wc1.shape[1] - 1]  # the critic's input at n+1 (ADHDP: and u⁺/τ_s)
+    zn0, zn1 = rho * z0 + ev, rho * z1 + ew  # z(n+1)
+    if pv:  # the augmented state at n+1, [R(n+1), R_d(n+1), R_d(n+2)] (its u(n+1 − 1) is u(n))
+        _inputs(xc, xs, v1, w1, vd, wd, nv, nw, zn0, zn1, u0, u1, pv, memo, eff)
+    else:  # the paper's [R(n+1), R_d(n)]
+        _inputs(xc, xs, v1, w1, vd0, wd0, 0.0, 0.0, zn0, zn1, u0, u1, pv, memo, eff)
+    if design == ADHDP:
+        ya1 = work[W_YA1, : Wa2.shape[1]]
+        za1 = work[W_ZA1, :2]
+        _forward(Wa1, Wa2, xc[:n_in], a, b, c, ya1, za1)  # u⁺: what the action network would do at n+1
+        xc[n_in] = min(max(ts * za1[0], -lim), lim) / ts
+        xc[n_in + 1] = min(max(ts * za1[1], -lim), lim) / ts
+        x[n_in], x[n_in + 1] = u0 / ts, u1 / ts
+
+    # the critic at n+1, eq. (16): λ°(n+1) (DHP), Ĵ(n+1) (HDP), both (GDHP), Q̂(n+1) (ADHDP)
+    ko = Wc2.shape[0]
+    yc = work[W_YC, : Wc2.shape[1]]
+    out1 = work[W_OUT1, :ko]
+    _forward(Wc1, Wc2, xc, a, b, c, yc, out1)
+    lam = work[W_LAM, :nst]  # λ(n+1) in physical units: DHP's outputs, GDHP's last ones, HDP's ∂Ĵ/∂s(n+1)
+    J1 = out1[0]
+    if design == HDP:
+        for q in range(nst):
+            col = q if q < 2 else (zc + q - 2 if q < pl else pc + q - pl)
+            lam[q] = _input_jacobian(Wc1, Wc2, yc, a, b, c, 0, col) * xs[col]
+        ok = math.isfinite(J1)
+        for q in range(nst):
+            ok = ok and math.isfinite(lam[q])
+        if not ok:
+            diag[D_FAIL] = J1
+            for q in range(nst):
+                diag[D_FAIL + 1 + q] = lam[q]
             return BAD_LAMBDA_NEXT
+    else:
+        for q in range(ko):
+            if not math.isfinite(out1[q]):
+                for r in range(ko):
+                    diag[D_FAIL + r] = out1[r]
+                return BAD_LAMBDA_NEXT
+        if design != ADHDP:
+            o = 1 if design == GDHP else 0
+            for q in range(nst):
+                lam[q] = out1[o + q]
+            if eff:  # the critic's λ_p outputs are in units of `VNC._cp`
+                lam[pl] *= prm[P_CP]
+                lam[pl + 1] *= prm[P_CP]
 
-        # eq. (14): ∂J/∂u = η B̄ᵀ λ°(n+1); ∂J/∂z = torque_scale ∂J/∂u; no push beyond a saturated motor
-        bl0, bl1 = b11 * l1 + b21 * l2, b12 * l1 + b22 * l2
-        dz0, dz1 = ts * eta * bl0, ts * eta * bl1
-        if (u0 >= lim and dz0 < 0.0) or (u0 <= -lim and dz0 > 0.0):
-            dz0 = 0.0
-        if (u1 >= lim and dz1 < 0.0) or (u1 <= -lim and dz1 > 0.0):
-            dz1 = 0.0
-
-        # eq. (18) with ∂u/∂R(n) from the action network's Jacobian, eq. (6), before its update
-        J = Wa1.shape[0]
-        ba = b / a
-        j00, j01, j10, j11 = 0.0, 0.0, 0.0, 0.0
-        for j in range(J):
-            y = ybar_a[j + 1]
-            slope = ba * (a - y) * (a + y)
-            g0 = c * Wa2[0, j + 1] * slope
-            g1 = c * Wa2[1, j + 1] * slope
-            j00 += g0 * Wa1[j, 1]
-            j01 += g0 * Wa1[j, 2]
-            j10 += g1 * Wa1[j, 1]
-            j11 += g1 * Wa1[j, 2]
-        d00, d01 = ts * xs0 * j00, ts * xs1 * j01  # ∂u_0/∂v, ∂u_0/∂ω
-        d10, d11 = ts * xs0 * j10, ts * xs1 * j11
-        t1 = 0.5 * ev + eta * (a11 * l1 + a21 * l2 + d00 * bl0 + d10 * bl1)
-        t2 = 0.5 * ew + eta * (a12 * l1 + a22 * l2 + d01 * bl0 + d11 * bl1)
-
-        # the action network descends on eq. (14) through eqs. (4), (5); x̄ = [1, scaled R(n), R_d(n)]
-        x0, x1, x2, x3 = v0 * xs0, w0 * xs1, vd0 * xs2, wd0 * xs3
-        alpha = prm[P_ALPHA]
-        for j in range(J):
-            y = ybar_a[j + 1]
-            slope = ba * (a - y) * (a + y)
-            back = dz0 * (c * Wa2[0, j + 1] * slope) + dz1 * (c * Wa2[1, j + 1] * slope)
-            ab = alpha * back
-            Wa1[j, 0] -= ab
-            Wa1[j, 1] -= ab * x0
-            Wa1[j, 2] -= ab * x1
-            Wa1[j, 3] -= ab * x2
-            Wa1[j, 4] -= ab * x3
-        ac = alpha * c
-        for j in range(J + 1):
-            Wa2[0, j] -= ac * dz0 * ybar_a[j]
-            Wa2[1, j] -= ac * dz1 * ybar_a[j]
-
-        # eqs. (19), (20): the shadow critic at [R(n), R_d(n)] descends on E(n) toward λ°(n)
-        _hidden(Ws1, x0, x1, x2, x3, a, b, ys)
-        lam0, lam1 = _output(Ws2, ys, c, 0), _output(Ws2, ys, c, 1)
-        e0, e1 = lam0 - t1, lam1 - t2
-        beta = prm[P_BETA]
-        for j in range(Ws1.shape[0]):
-            y = ys[j + 1]
-            back = c * (e0 * Ws2[0, j + 1] + e1 * Ws2[1, j + 1]) * (ba * (a - y) * (a + y))
-            bb = beta * back
-            Ws1[j, 0] -= bb
-            Ws1[j, 1] -= bb * x0
-            Ws1[j, 2] -= bb * x1
-            Ws1[j, 3] -= bb * x2
-            Ws1[j, 4] -= bb * x3
-        bc = beta * c
-        for j in range(Ws1.shape[0] + 1):
-            Ws2[0, j] -= bc * e0 * ys[j]
-            Ws2[1, j] -= bc * e1 * ys[j]
-        if sync:  # every K steps: critic ← shadow critic
+    ys = work[W_YS, : Ws2.shape[1]]
+    zs = work[W_ZS, : Ws2.shape[0]]
+    err = work[W_ERR, : Ws2.shape[0]]
+    dz = work[W_DZ, :2]
+    mw = prm[P_MAXW]
+    if design == ADHDP:  # ∂J/∂u = ∂Q̂(n)/∂u(n) from the shadow critic; Q°(n) = U(n) + η Q̂(n+1)
+        _forward(Ws1, Ws2, x, a, b, c, ys, zs)
+        dz[0] = _input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in)  # ∂Q̂/∂(u/τ_s) = ∂Q̂/∂z of the action network
+        dz[1] = _input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in + 1)
+        g0, g1 = dz[0] / ts, dz[1] / ts  # the λ shown: ∂Q̂/∂u
+        _unsaturated(dz, u0, u1, lim)
+        _descend_action(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA])
+        tJ = U + eta * J1
+        err[0] = zs[0] - tJ
+        _descend_critic(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA])
+        if sync:
             _sync_critic(Ws1, Ws2, Wc1, Wc2)
-        diag[D_LAM], diag[D_LAM + 1] = lam0, lam1
-        diag[D_TARGET], diag[D_TARGET + 1] = t1, t2
-        diag[D_LAM_NEXT], diag[D_LAM_NEXT + 1] = l1, l2
-        mw = prm[P_MAXW]
-        if not (abs(t1) < mw and abs(t2) < mw):  # also catches NaN
-            diag[D_FAIL], diag[D_FAIL + 1] = t1, t2
+        diag[D_LAM], diag[D_LAM + 1], diag[D_TARGET], diag[D_TARGET + 1] = g0, g1, tJ, zs[0]
+        diag[D_LAM_NEXT], diag[D_LAM_NEXT + 1] = g0, g1
+        if not abs(tJ) < mw:
+            diag[D_FAIL] = tJ
             return BAD_TARGET
+        return OK
 
-    # the action network at [R(n), R_d(n)], eqs. (2), (3); torques in units of torque_scale, clipped
-    _hidden(Wa1, v * xs0, w * xs1, vd * xs2, wd * xs3, a, b, yb)
-    u0 = ts * _output(Wa2, yb, c, 0)
-    u1 = ts * _output(Wa2, yb, c, 1)
+    # eq. (14): ∂J/∂u = ∂U/∂u + η B̄ᵀ λ_R(n+1) (+ η λ_p(n+1): u(n) is the state p(n+1)); ∂J/∂z = τ_s ∂J/∂u
+    l0, l1 = lam[0], lam[1]
+    bl0, bl1 = b11 * l0 + b21 * l1, b12 * l0 + b22 * l1
+    if eff:
+        bl0 += lam[pl]
+        bl1 += lam[pl + 1]
+    dz[0], dz[1] = ts * eta * bl0, ts * eta * bl1
+    gu0, gu1 = 2.0 * rho_u * du0, 2.0 * rho_u * du1  # ∂U/∂u (effort)
+    if rho_u != 0.0:
+        dz[0] += ts * gu0
+        dz[1] += ts * gu1
+    _unsaturated(dz, u0, u1, lim)
+
+    # eq. (17) (eq. (18) when ∂U/∂u = 0) with ∂u/∂s(n) from the action network's Jacobian, eq. (6), before its
+    # update, in torque units per unscaled input
+    t = work[W_T, :nst]
+    if design != HDP:
+        j00, j01, j10, j11 = _jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, 0)
+        d00, d01 = ts * xs[0] * j00, ts * xs[1] * j01  # ∂u_0/∂v, ∂u_0/∂ω
+        d10, d11 = ts * xs[0] * j10, ts * xs[1] * j11
+        t[0] = 0.5 * (qv * ev) + eta * (a11 * l0 + a21 * l1 + d00 * bl0 + d10 * bl1)
+        t[1] = 0.5 * (qw * ew) + eta * (a12 * l0 + a22 * l1 + d01 * bl0 + d11 * bl1)
+        if rho_u != 0.0:
+            t[0] += d00 * gu0 + d10 * gu1
+            t[1] += d01 * gu0 + d11 * gu1
+        if memo:  # λ_z°(n) = q_z z(n) + η ρ λ_z(n+1) + (∂u/∂z)ᵀ ∂J/∂u; λ_R° gains η λ_z(n+1)
+            t[0] += eta * lam[2]
+            t[1] += eta * lam[3]
+            j00, j01, j10, j11 = _jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, zc)
+            d00, d01 = ts * xs[zc] * j00, ts * xs[zc + 1] * j01
+            d10, d11 = ts * xs[zc] * j10, ts * xs[zc + 1] * j11
+            t[2] = qz * z0 + eta * (rho * lam[2] + d00 * bl0 + d10 * bl1) + (d00 * gu0 + d10 * gu1)
+            t[3] = qz * z1 + eta * (rho * lam[3] + d01 * bl0 + d11 * bl1) + (d01 * gu0 + d11 * gu1)
+        if eff:  # λ_p°(n) = −2 ρ_u (u(n) − p(n)) + (∂u/∂p(n))ᵀ ∂J/∂u
+            j00, j01, j10, j11 = _jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, pc)
+            d00, d01 = ts * xs[pc] * j00, ts * xs[pc + 1] * j01
+            d10, d11 = ts * xs[pc] * j10, ts * xs[pc + 1] * j11
+            t[pl] = -gu0 + eta * (d00 * bl0 + d10 * bl1) + (d00 * gu0 + d10 * gu1)
+            t[pl + 1] = -gu1 + eta * (d01 * bl0 + d11 * bl1) + (d01 * gu0 + d11 * gu1)
+    tJ = U + eta * J1  # HDP's and GDHP's J°(n)
+
+    # the action network descends on eq. (14) through eqs. (4), (5)
+    _descend_action(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA])
+
+    # eqs. (19), (20): the shadow critic at x(n) descends toward its target (λ_p in its output units)
+    _forward(Ws1, Ws2, x, a, b, c, ys, zs)
+    if design == DHP:
+        for q in range(nst):
+            err[q] = zs[q] - t[q]
+        if eff:
+            err[pl] = zs[pl] - t[pl] / prm[P_CP]
+            err[pl + 1] = zs[pl + 1] - t[pl + 1] / prm[P_CP]
+    elif design == GDHP:  # ½ w (Ĵ − J°)² + ½ (1 − w) ‖λ − λ°‖²
+        wJ = prm[P_GDHP_WEIGHT]
+        err[0] = wJ * (zs[0] - tJ)
+        for q in range(nst):
+            err[1 + q] = (1.0 - wJ) * (zs[1 + q] - t[q])
+        if eff:
+            err[1 + pl] = (1.0 - wJ) * (zs[1 + pl] - t[pl] / prm[P_CP])
+            err[2 + pl] = (1.0 - wJ) * (zs[2 + pl] - t[pl + 1] / prm[P_CP])
+    else:  # HDP: ½ (Ĵ − J°)²
+        err[0] = zs[0] - tJ
+    _descend_critic(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA])
+    if sync:  # every K steps: critic ← shadow critic
+        _sync_critic(Ws1, Ws2, Wc1, Wc2)
+
+    bad = False
+    if design == DHP:
+        diag[D_LAM], diag[D_LAM + 1], diag[D_TARGET], diag[D_TARGET + 1] = zs[0], zs[1], t[0], t[1]
+        for q in range(nst):
+            bad = bad or not abs(t[q]) < mw  # also catches NaN
+        if bad:
+            for q in range(nst):
+                diag[D_FAIL + q] = t[q]
+    elif design == GDHP:
+        diag[D_LAM], diag[D_LAM + 1], diag[D_TARGET], diag[D_TARGET + 1] = zs[1], zs[2], t[0], t[1]
+        bad = not abs(tJ) < mw
+        for q in range(nst):
+            bad = bad or not abs(t[q]) < mw
+        if bad:
+            diag[D_FAIL] = tJ
+            for q in range(nst):
+                diag[D_FAIL + 1 + q] = t[q]
+    else:
+        diag[D_LAM], diag[D_LAM + 1], diag[D_TARGET], diag[D_TARGET + 1] = l0, l1, tJ, zs[0]
+        bad = not abs(tJ) < mw
+        if bad:
+            diag[D_FAIL] = tJ
+    diag[D_LAM_NEXT], diag[D_LAM_NEXT + 1] = l0, l1
+    return BAD_TARGET if bad else OK
+
+
+@njit(cache=True)
+def _step_one(
+    Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv, nw, learn_prev, learning, sync, check
+):
+    """One control step (`VNC.act`), in place.
+
+    learn_prev: complete the learning step of the transition held in `mem` (`_learn`), R(n+1) = (v, ω) measured;
+    learning: store this step's transition; sync: copy the shadow critic into the critic after the learning step;
+    check: run the weight check (the caller counts the learning steps and decides both). Then the action network
+    acts at the inputs of n (eqs. (2), (3); torques in units of torque_scale, clipped at the limit) and the
+    controller's memory moves on (z(n+1) = ρ z(n) + (R(n) − R_d(n)), u(n−1) ← u(n)). Returns a status code.
+    """
+    if learn_prev:
+        st = _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv, nw, sync)
+        if st != OK:
+            return st
+    ts, lim = prm[P_TS], prm[P_LIM]
+    a, b, c = prm[P_A], prm[P_B], prm[P_C]
+    pv, memo, eff = prm[P_PREVIEW] != 0.0, prm[P_MEMORY] != 0.0, prm[P_EFFORT_STATE] != 0.0
+    x = work[W_X, : Wa1.shape[1] - 1]
+    _inputs(x, prm[P_XS:], v, w, vd, wd, nv, nw, mem[M_Z], mem[M_Z + 1], mem[M_UP], mem[M_UP + 1], pv, memo, eff)
+    yb = work[W_YA, : Wa2.shape[1]]
+    zo = work[W_ZA1, :2]
+    _forward(Wa1, Wa2, x, a, b, c, yb, zo)
+    u0, u1 = ts * zo[0], ts * zo[1]
     if not (math.isfinite(u0) and math.isfinite(u1)):
         diag[D_FAIL], diag[D_FAIL + 1] = u0, u1
         return BAD_TORQUE
     u0, u1 = min(max(u0, -lim), lim), min(max(u1, -lim), lim)
-    out[0], out[1] = u0, u1
+    diag[D_OUT], diag[D_OUT + 1] = u0, u1
     if learning:
         if check and (_weights_bad(Wa1, Wa2, prm[P_MAXW]) or _weights_bad(Ws1, Ws2, prm[P_MAXW])):
             return BAD_WEIGHTS
-        prev[0], prev[1], prev[2], prev[3], prev[4], prev[5] = v, w, vd, wd, u0, u1
+        mem[T_R], mem[T_R + 1], mem[T_RD], mem[T_RD + 1], mem[T_RN], mem[T_RN + 1] = v, w, vd, wd, nv, nw
+        mem[T_U], mem[T_U + 1], mem[T_Z], mem[T_Z + 1] = u0, u1, mem[M_Z], mem[M_Z + 1]
+        mem[T_UP], mem[T_UP + 1], mem[T_HAS_UP] = mem[M_UP], mem[M_UP + 1], mem[M_HAS_UP]
         for j in range(yb.shape[0]):
-            prev[PREV_HEAD + j] = yb[j]
+            mem[T_YBAR + j] = yb[j]
+    if memo:
+        rho = prm[P_RHO]
+        mem[M_Z] = rho * mem[M_Z] + (v - vd)
+        mem[M_Z + 1] = rho * mem[M_Z + 1] + (w - wd)
+    mem[M_UP], mem[M_UP + 1], mem[M_HAS_UP] = u0, u1, 1.0
     return OK
 
 
 @njit(cache=True)
-def step(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, prev, diag, out, scratch, v, w, vd, wd, learn_prev, learning, sync, check):
-    """One controller's step (see `_step_one`); `scratch` (2, 1 + max J)."""
+def step(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv, nw, learn_prev, learning, sync, check):
+    """One controller's step (`_step_one`)."""
     return _step_one(
-        Wa1,
-        Wa2,
-        Ws1,
-        Ws2,
-        Wc1,
-        Wc2,
-        prm,
-        prev,
-        diag,
-        out,
-        scratch[0, : Wa2.shape[1]],
-        scratch[1, : Ws2.shape[1]],
-        v,
-        w,
-        vd,
-        wd,
-        learn_prev,
-        learning,
-        sync,
-        check,
+        Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv, nw, learn_prev, learning, sync, check
     )
 
 
 @njit(cache=True)
 def step_batch(
-    Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, prev, diag, out, status, n_updates, R, Rd, active, learn_prev, learning, every
+    Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, R, Rd, Rn, active, learn, learning, every, status, n_updates
 ):
-    """N controllers' steps: every array has a leading batch axis (prm (N, N_PRM), R and R_d (N, 2)).
+    """N controllers' steps: the weights, prm, mem and diag have a leading batch axis; R, R_d, R_d(n+1) are (N, 2).
 
-    Member i is skipped unless `active[i]` (a diverged robot). As `VNC.act` does for one controller, the
-    kernel decides each member's critic sync (every K = prm[i, P_K] learning steps) and weight check (every
-    `every`), and counts its learning steps in `n_updates[i]`. Writes `status[i]`; returns the number of
+    Member i is skipped unless `active[i]`; it learns its held transition if `learn[i]`. As `VNC.act` does for one
+    controller, the kernel decides each member's critic sync (every K = prm[i, P_K] learning steps) and weight check
+    (every `every`), and counts its learning steps in `n_updates[i]`. Writes `status[i]`; returns the number of
     failures in this call.
     """
     n_fail = 0
-    ya = np.empty(Wa2.shape[2])
-    yc = np.empty(Ws2.shape[2])
     for i in range(Wa1.shape[0]):
         if not active[i]:
             continue
-        n1 = n_updates[i] + 1 if learn_prev else n_updates[i]
+        lp = learn[i]
+        n1 = n_updates[i] + 1 if lp else n_updates[i]
         st = _step_one(
             Wa1[i],
             Wa2[i],
@@ -297,22 +498,22 @@ def step_batch(
             Wc1[i],
             Wc2[i],
             prm[i],
-            prev[i],
+            mem[i],
             diag[i],
-            out[i],
-            ya,
-            yc,
+            work,
             R[i, 0],
             R[i, 1],
             Rd[i, 0],
             Rd[i, 1],
-            learn_prev,
+            Rn[i, 0],
+            Rn[i, 1],
+            lp,
             learning,
-            learn_prev and n1 % int(prm[i, P_K]) == 0,
+            lp and n1 % int(prm[i, P_K]) == 0,
             learning and n1 % every == 0,
         )
         status[i] = st
-        if st != BAD_LAMBDA_NEXT:  # every other outcome completed the learning step (as VNC._raise counts)
+        if st != BAD_LAMBDA_NEXT:  # every other outcome completed the learning step (as `VNC._raise` counts)
             n_updates[i] = n1
         if st != OK:
             n_fail += 1

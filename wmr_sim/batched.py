@@ -3,10 +3,11 @@
 For seeds and sweeps. Each robot is the paper's closed loop of section 4 (the VNC of section 3.1
 learning through eqs. (12)-(20) while it drives eq. (27)); the batch only changes how the loops are run:
 
-- `BatchedVNC`: the N controllers' weights in (N, ...) arrays, one compiled call
-  (`controllers.vnc_kernel.step_batch`) per control step for all of them. Each member runs the same
-  compiled `_step_one` as a single `VNC` (kernel "compiled"), so a member's weights and torques equal
-  that VNC's bit for bit; members may differ in seed and in any setting but the network sizes.
+- `BatchedVNC`: the N controllers' arrays in (N, ...) arrays, one compiled call
+  (`controllers.vnc_kernel.step_batch`) per control step for all of them, for every design and option set.
+  Each member runs the same compiled `_step_one` as a single `VNC` (kernel "compiled"), so a member's weights
+  and torques equal that VNC's bit for bit; members may differ in seed and in any setting but the networks'
+  shapes.
 - `NominalBatch`: N copies of `wmr_sim.nominal_plant.NominalPlant` (eq. (7) integrated by RK4 with the
   torques held over Δ), vectorised over the batch: numpy (``backend="numpy"``, `rk4_step_arrays`) or a
   compiled loop (``"numba"``, the default: at N ≤ 64 numpy's per-call cost outweighs the arithmetic; it
@@ -26,6 +27,8 @@ resolution, timed and random pushes, payload changes) are not supported in a bat
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -34,22 +37,22 @@ from numba import njit
 
 from wmr_sim.controllers import vnc_kernel as K
 from wmr_sim.controllers.nominal import NominalModel
-from wmr_sim.controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, DivergenceError, VNCConfig
+from wmr_sim.controllers.vnc import _WEIGHT_CHECK_EVERY, VNC, Buffers, DivergenceError, VNCConfig, make_vnc
 from wmr_sim.metrics import rms_tracking
 from wmr_sim.nominal_plant import rk4_step, rk4_step_arrays
 from wmr_sim.params import TABLE1, RobotParams
 
-_QUANTITY = {
-    K.BAD_TORQUE: "torque u(n)",
-    K.BAD_LAMBDA_NEXT: "critic output lambda(n+1)",
-}
-
 
 class BatchedVNC:
-    """N DHP velocity neuro-controllers (Fig. 3) stepped in one call; member i is `VNC(configs[i], seed=seeds[i])`.
+    """N velocity neuro-controllers (Fig. 3) stepped in one call; member i is `make_vnc(configs[i])` seeded
+    `seeds[i]`, of any design and option set (`controllers.vnc.DESIGN_TABLE`).
+
+    The members are `VNC`s whose arrays are rows of the batch's (`VNC._bind`): the kernel steps them together, and
+    what runs in Python for one controller runs for each member alike (IDHP's least squares before the step, the
+    excitation after it), so a member's weights and torques equal a single compiled `VNC`'s bit for bit.
 
     Args:
-        configs: one `VNCConfig` for all members or one per member (equal hidden sizes and `learning`).
+        configs: one `VNCConfig` for all members or one per member (equal network shapes and `learning`).
         seeds: the members' seeds (their initial weights are those of `VNC(..., rng=default_rng(seed))`).
         dt, params: Δ [s] and the Table 1 parameters of each member's nominal model (eqs. (7)-(11)), whose B
             follows its config's model_b.
@@ -69,157 +72,140 @@ class BatchedVNC:
         if isinstance(configs, VNCConfig):
             configs = [configs] * len(seeds)
         configs = list(configs)
-        if any(c.design != "dhp" for c in configs):
-            raise ValueError(
-                "BatchedVNC steps the compiled DHP kernel only; VNCConfig.design "
-                f"{sorted({c.design for c in configs})} runs one controller at a time"
-            )
-        if any(c.has_options for c in configs):
-            raise ValueError(
-                "BatchedVNC steps the paper's DHP only; VNCConfig.preview, memory and effort run one controller "
-                "at a time"
-            )
         if len(configs) != len(seeds):
             raise ValueError(f"BatchedVNC got {len(configs)} configs for {len(seeds)} seeds")
-        shape = {(c.hidden_action, c.hidden_critic, c.learning) for c in configs}
-        if len(shape) != 1:
-            raise ValueError(f"BatchedVNC members must share hidden_action, hidden_critic and learning, got {shape}")
         vncs = []
         for c, s in zip(configs, seeds, strict=True):
             model = NominalModel(params=params, dt=dt, b_convention=c.model_b)
-            vncs.append(VNC(c, model=model, rng=np.random.default_rng(s)))
+            vncs.append(make_vnc(dataclasses.replace(c, kernel="compiled"), model=model, rng=np.random.default_rng(s)))
         self._init_from(vncs)
         self.configs, self.seeds = configs, seeds
 
     @classmethod
     def from_vncs(cls, vncs: Sequence[VNC]) -> BatchedVNC:
-        """A batch holding copies of existing controllers' weights and learning-step counts."""
+        """A batch holding copies of existing (compiled) controllers' weights and learning-step counts."""
+        if any(not v._compiled for v in vncs):
+            raise ValueError("BatchedVNC.from_vncs takes compiled VNCs (VNCConfig.kernel = 'compiled')")
         self = cls.__new__(cls)
-        self._init_from(list(vncs))
+        self._init_from([copy.deepcopy(v) for v in vncs])
         self.configs, self.seeds = [v.config for v in vncs], [None] * len(vncs)
         return self
 
     def _init_from(self, vncs: list[VNC]) -> None:
+        shapes = {tuple(b.shape for b in v._buf) for v in vncs}
+        learning = {v.learning for v in vncs}
+        if len(shapes) != 1 or len(learning) != 1:
+            raise ValueError(
+                "BatchedVNC members must share their networks' shapes (hidden_action, hidden_critic, the design's "
+                f"critic, the options' inputs) and learning; got {len(shapes)} shapes, learning {sorted(learning)}"
+            )
         self.n = n = len(vncs)
+        self.members = vncs
+        """The members (their arrays are views of the batch's)."""
         self.learning = vncs[0].learning
+        work = vncs[0]._buf.work
+        self._buf = Buffers(*(np.stack([v._buf[f] for v in vncs]) for f in range(len(Buffers._fields) - 1)), work)
+        for i, v in enumerate(vncs):
+            v._bind(Buffers(*(b[i] for b in self._buf[:-1]), work))
         nets = ("action", "shadow_critic", "critic")
-        self.W = {
-            f"{net}.{L}": np.stack([getattr(getattr(v, net), L) for v in vncs]) for net in nets for L in "W1 W2".split()
-        }
-        self._Wa1, self._Wa2 = self.W["action.W1"], self.W["action.W2"]
-        self._Ws1, self._Ws2 = self.W["shadow_critic.W1"], self.W["shadow_critic.W2"]
-        self._Wc1, self._Wc2 = self.W["critic.W1"], self.W["critic.W2"]
-        self._prm = np.stack([K.pack_params(v.config, v.model) for v in vncs])
-        self._models = [v.model for v in vncs]
+        self.W = {f"{net}.{L}": self._buf[2 * k + j] for k, net in enumerate(nets) for j, L in enumerate(("W1", "W2"))}
         self.n_updates = np.array([v.n_updates for v in vncs], dtype=np.int64)
         """Learning steps taken by each member."""
-        self._prev = np.zeros((n, K.PREV_HEAD + self._Wa2.shape[2]))
-        self._diag = np.zeros((n, K.N_DIAG))
-        """Per member: U(n), λ(n), λ°(n), λ°(n+1) of its last learning step (`controllers.vnc_kernel` layout)."""
-        self._out = np.zeros((n, 2))
         self._status = np.zeros(n, dtype=np.int64)
+        self._learn = np.zeros(n, dtype=np.bool_)
         self.active = np.ones(n, dtype=np.bool_)
         """Members still running (False once a member has diverged)."""
         self.failures: dict[int, tuple[str, object]] = {}
         """Member → (quantity, value) of its DivergenceError, named as `VNC` names them."""
-        self._has_prev = False
+        self._identifying = [i for i, v in enumerate(vncs) if v.identified is not None]
+        self._exciting = [i for i, v in enumerate(vncs) if v._noise is not None and v.config.excitation > 0.0]
+        self.wants_preview = any(v.wants_preview for v in vncs)
+        """Whether `act` should be given R_d(n+1)."""
+        self._held = np.zeros(n, dtype=np.bool_)
 
     def reset(self) -> None:
         """Start a new episode for every member (weights kept)."""
-        self._has_prev = False
+        for v in self.members:
+            v.reset()
+        self._held[:] = False
 
-    def act(self, R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
-        """Torques (N, 2) [N m] for measurements R (N, 2) and commands R_d (N, 2): `VNC.act` for each member.
+    def act(self, R: np.ndarray, R_d: np.ndarray, R_next: np.ndarray | None = None) -> np.ndarray:
+        """Torques (N, 2) [N m] for measurements R (N, 2), commands R_d (N, 2) and, for members with preview, the
+        next commands R_d(n+1) (N, 2; R_d held when None): `VNC.act` for each member.
 
         A member that fails here is recorded in `failures`, set inactive, and gets zero torques.
         Returns an internal buffer, valid until the next call.
         """
         learning = self.learning
+        learn = self._learn
+        np.logical_and(self._held, self.active, out=learn)
+        learn &= learning
+        for i in self._identifying:
+            if learn[i]:
+                try:
+                    learn[i] = self.members[i]._identify(float(R[i, 0]), float(R[i, 1]))
+                except DivergenceError as exc:
+                    self._fail(i, exc)
+                    learn[i] = False
         n_fail = K.step_batch(
-            self._Wa1,
-            self._Wa2,
-            self._Ws1,
-            self._Ws2,
-            self._Wc1,
-            self._Wc2,
-            self._prm,
-            self._prev,
-            self._diag,
-            self._out,
-            self._status,
-            self.n_updates,
+            *self._buf,
             R,
             R_d,
+            R_d if R_next is None else R_next,
             self.active,
-            learning and self._has_prev,
+            learn,
             learning,
             _WEIGHT_CHECK_EVERY,
+            self._status,
+            self.n_updates,
         )
         if n_fail:
-            self._record_failures()
+            for i in np.flatnonzero(self.active & (self._status != K.OK)):
+                self._fail(int(i), self.members[i].divergence(int(self._status[i])))
         if learning:
-            self._has_prev = True
-        return self._out
+            self._held |= self.active
+            for i in self._exciting:
+                if self.active[i]:
+                    self.members[i]._excite()
+        return self._buf.diag[:, K.D_OUT : K.D_OUT + 2]
 
-    def _record_failures(self) -> None:
-        for i in np.flatnonzero(self.active & (self._status != K.OK)):
-            st = int(self._status[i])
-            fail = [float(self._diag[i, K.D_FAIL]), float(self._diag[i, K.D_FAIL + 1])]
-            if st == K.BAD_TARGET:
-                mw = self.configs[i].max_weight
-                self.failures[int(i)] = (f"critic target lambda°(n) (limit max_weight={mw})", fail)
-            elif st == K.BAD_WEIGHTS:
-                try:
-                    self.member(int(i)).check_weights()
-                    raise AssertionError(f"member {i}: weight check failed in the kernel but not in VNC")
-                except DivergenceError as exc:
-                    self.failures[int(i)] = (exc.quantity, exc.value)
-            else:
-                self.failures[int(i)] = (_QUANTITY[st], fail)
-            self.active[i] = False
-            self._out[i] = 0.0
+    def _fail(self, i: int, exc: DivergenceError) -> None:
+        self.failures[i] = (exc.quantity, exc.value)
+        self.active[i] = False
+        self._buf.diag[i, K.D_OUT : K.D_OUT + 2] = 0.0
 
     def check_weights(self) -> list[int]:
         """`VNC.check_weights` for every active member; those that fail are recorded and stopped (returned)."""
-        bad = np.zeros(self.n, dtype=np.bool_)
-        mw = np.array([c.max_weight for c in self.configs])
-        for W in self.W.values():
-            if W is self._Wc1 or W is self._Wc2:
-                continue  # VNC.check_weights looks at the action network and the shadow critic
-            flat = W.reshape(self.n, -1)
-            bad |= ~np.isfinite(flat).all(axis=1) | (np.abs(flat).max(axis=1) > mw)
         out = []
-        for i in np.flatnonzero(bad & self.active):
+        for i in np.flatnonzero(self.active):
             try:
-                self.member(int(i)).check_weights()
-                raise AssertionError(f"member {i}: the batch's weight check failed but VNC.check_weights passed")
+                self.members[i].check_weights()
             except DivergenceError as exc:
-                self.failures[int(i)] = (exc.quantity, exc.value)
-            self.active[i] = False
-            out.append(int(i))
+                self._fail(int(i), exc)
+                out.append(int(i))
         return out
 
     # ---------------------------------------------------------------------------------- members
     def state_dict(self, i: int) -> dict[str, np.ndarray]:
         """Member i's `VNC.state_dict`."""
-        out = {k: w[i].copy() for k, w in self.W.items()}
+        out = self.members[i].state_dict()
         out["n_updates"] = np.array(self.n_updates[i], dtype=np.int64)
         return out
 
     def member(self, i: int) -> VNC:
         """A `VNC` holding a copy of member i's state (to save, test or keep training alone)."""
-        vnc = VNC(self.configs[i], model=self._models[i], rng=np.random.default_rng(0))
+        vnc = make_vnc(self.members[i].config, model=self.members[i].model, rng=np.random.default_rng(0))
         vnc.load_state_dict(self.state_dict(i))
         return vnc
 
     def last_signals(self, i: int) -> dict[str, object]:
         """Member i's U(n), λ(n), λ°(n), λ°(n+1) of its last learning step (`VNC.last_*`)."""
-        d = self._diag[i]
+        v = self.members[i]
         return {
-            "last_utility": float(d[K.D_U]),
-            "last_lam": d[K.D_LAM : K.D_LAM + 2].copy(),
-            "last_lam_target": d[K.D_TARGET : K.D_TARGET + 2].copy(),
-            "last_lam_next": d[K.D_LAM_NEXT : K.D_LAM_NEXT + 2].copy(),
+            "last_utility": v.last_utility,
+            "last_lam": v.last_lam,
+            "last_lam_target": v.last_lam_target,
+            "last_lam_next": v.last_lam_next,
         }
 
 
@@ -451,6 +437,7 @@ def supervised_drive_batch(
     if plants.n != n:
         raise ValueError(f"{plants.n} plants for {n} controllers")
     Rd = np.ascontiguousarray(np.broadcast_to(commands[:, None, :], (T, n, 2)))
+    Rn = np.concatenate([Rd[1:], Rd[-1:]])  # R_d(n+1) for a member with preview; R_d(n) held at the end
     R_true = np.empty((T, n, 2))
     rms_v = np.full((cycles, n), np.nan)
     rms_w = np.full((cycles, n), np.nan)
@@ -461,7 +448,7 @@ def supervised_drive_batch(
         vnc.reset()
         for t in range(T):
             R_true[t] = plants.true_velocity()
-            u = vnc.act(measure(), Rd[t])
+            u = vnc.act(measure(), Rd[t], Rn[t])
             if len(vnc.failures) > len(failures):  # diverged in this step (TrainingDiverged's step: t + 1)
                 for i, (q, val) in vnc.failures.items():
                     failures.setdefault(i, (c, t + 1, q, val))

@@ -13,7 +13,7 @@ alone, fed a recorded drive without a plant (what learning itself costs: (a) dep
 robot is driven through, so (c) − (a) mixes the controller's cost with the plant's), and the same for each
 other adaptive-critic design (HDP, GDHP, ADHDP, IDHP, each in its compiled step at its tuned rates; and with
 preview + memory, `controllers.adp.design_config`: ``ratio_c_design_plus_over_a``, ``…_learning_alone…``); and (c)
-with each of the VNC's option sets (`controllers.vnc_plus.VARIANTS`, key ``ratio_c_variant_over_a``; their
+with each of the VNC's option sets (`controllers.adp.VARIANTS`, key ``ratio_c_variant_over_a``; their
 learning step alone ``ratio_variant_learning_alone_over_a``: (c) also moves with the states the untrained
 controller drives the plant through).
 
@@ -119,7 +119,8 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
         "vnc_learning_alone": lambda: _loop_vnc_alone(alone_fast, measured, commands, steps),
         "vnc_learning_alone_reference": lambda: _loop_vnc_alone(alone_ref, measured, commands, steps),
     }
-    from wmr_sim.controllers.adp import design_config, make_vnc, tuned_config
+    from wmr_sim.controllers.adp import design_config, tuned_config
+    from wmr_sim.controllers.vnc import make_vnc
 
     for design in ("hdp", "gdhp", "adhdp", "idhp"):  # the other adaptive-critic designs (`controllers.adp`)
         other = make_vnc(tuned_config(VNCConfig(), design), model=model, rng=np.random.default_rng(seed))
@@ -129,9 +130,9 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
         more[f"c_{design}_plus"] = lambda p=plus: _loop_vnc(plant, p, commands, steps)
         alone = make_vnc(cfg, model=model, rng=np.random.default_rng(seed))
         more[f"{design}_plus_learning_alone"] = lambda p=alone: _loop_vnc_alone(p, measured, commands, steps)
-    from wmr_sim.controllers.vnc_plus import VARIANTS
+    from wmr_sim.controllers.adp import VARIANTS
 
-    for name, opts in VARIANTS.items():  # the VNC's options (`controllers.vnc_plus`): (c) with each
+    for name, opts in VARIANTS.items():  # the VNC's options (`controllers.vnc`): (c) with each
         plus = make_vnc(VNCConfig(**opts), model=model, rng=np.random.default_rng(seed))
         more[f"c_dhp_{name}"] = lambda p=plus: _loop_vnc(plant, p, commands, steps)
         alone = make_vnc(VNCConfig(**opts), model=model, rng=np.random.default_rng(seed))

@@ -3,7 +3,7 @@
 Velocity loops (measurements and (v_d, ω_d) in, wheel torques out) × the velocity tests:
 
 - ``dhp``: the trained VNC, learning on (as in the paper's tests); ``dhp_frozen``: its weights frozen;
-- ``dhp_<variant>``: the VNC with its options (`controllers.vnc_plus.VARIANTS`, `compare.dhp_variants`), each
+- ``dhp_<variant>``: the VNC with its options (`controllers.adp.VARIANTS`, `compare.dhp_variants`), each
   trained as DHP is, learning on;
 - ``pi`` and ``computed_torque`` (`controllers.baselines`), each tuned automatically on eq. (27) only
   (`wmr_sim.classic.tune_velocity_baseline`);

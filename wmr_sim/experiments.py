@@ -16,10 +16,10 @@ import numpy as np
 
 from wmr_sim import commands as cmd
 from wmr_sim import runs
-from wmr_sim.controllers.adp import make_vnc as make_design
 from wmr_sim.controllers.inverse_model import InverseVelocityModel
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC
+from wmr_sim.controllers.vnc import make_vnc as make_design
 from wmr_sim.episodes import TrainingDiverged, VelocityEpisode, run_velocity_episode, supervised_drive
 from wmr_sim.metrics import drive_metrics, fault_metrics, one_step_lag_floor, prefixed, velocity_metrics
 from wmr_sim.progress import Progress

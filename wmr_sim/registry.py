@@ -389,9 +389,8 @@ def needs_checkpoint(name: str) -> bool:
 # ------------------------------------------------------------------------------------------ built-ins
 def learner_vnc(vnc, training: str):
     """A `VNCConfig` `vnc` as a training's controller learns with: a design's tuned rates (`controllers.adp.TUNED`),
-    a variant's options (`controllers.vnc_plus.VARIANTS`), DHP's as given."""
-    from wmr_sim.controllers.adp import PLUS_DESIGNS, TUNED, design_config
-    from wmr_sim.controllers.vnc_plus import VARIANTS
+    a variant's options (`controllers.adp.VARIANTS`), DHP's as given."""
+    from wmr_sim.controllers.adp import PLUS_DESIGNS, TUNED, VARIANTS, design_config
 
     if (training in TUNED or training in PLUS_DESIGNS) and training not in ("dhp", "dhp_plus"):
         return design_config(vnc, training)
@@ -452,8 +451,7 @@ _builtin("dhp_frozen", "velocity", "the trained DHP VNC, weights frozen", "dhp",
 
 
 def _register_learners() -> None:
-    from wmr_sim.controllers.adp import PLUS_DESIGNS, TUNED
-    from wmr_sim.controllers.vnc_plus import VARIANTS
+    from wmr_sim.controllers.adp import PLUS_DESIGNS, TUNED, VARIANTS
 
     for d in (*TUNED, *PLUS_DESIGNS):
         if d in ("dhp", "dhp_plus"):  # DHP's own and DHP with the options (a variant, below)

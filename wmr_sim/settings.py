@@ -192,7 +192,7 @@ class CompareSettings:
     ppo_eval_every: int = 10000
     """Steps between PPO's eq. (27) evaluations."""
     dhp_variants: tuple[str, ...] = ("plus",)
-    """The VNC's options trained and compared beside DHP, rows ``dhp_<name>`` (`controllers.vnc_plus.VARIANTS`:
+    """The VNC's options trained and compared beside DHP, rows ``dhp_<name>`` (`controllers.adp.VARIANTS`:
     "preview", "memory", "effort", "plus" — configs/dhp-plus.toml —, "fast"); () leaves them out."""
 
     def __post_init__(self) -> None:
@@ -207,7 +207,7 @@ class CompareSettings:
         for name in ("sac_setup", "ppo_setup"):
             if getattr(self, name) not in SAC_SETUPS:
                 raise ConfigError(f"compare.{name} must be one of {list(SAC_SETUPS)}, got {getattr(self, name)!r}")
-        from wmr_sim.controllers.vnc_plus import VARIANTS
+        from wmr_sim.controllers.adp import VARIANTS
 
         for name in self.dhp_variants:
             if name not in VARIANTS:

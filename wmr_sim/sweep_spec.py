@@ -32,7 +32,7 @@ settings (the robot the designer had) and then *tested* on the perturbed plant, 
 frozen (``dhp_frozen``); so is each other adaptive-critic design named as a controller (``hdp``, ``gdhp``,
 ``adhdp``, ``idhp``: at its tuned rates, `controllers.adp.TUNED`, tested learning on; ``<design>_plus`` with
 preview and memory, `controllers.adp.design_config`), and DHP with the VNC's
-options (``dhp_preview``, ``dhp_memory``, ``dhp_effort``, ``dhp_plus``: `controllers.vnc_plus.VARIANTS`);
+options (``dhp_preview``, ``dhp_memory``, ``dhp_effort``, ``dhp_plus``: `controllers.adp.VARIANTS`);
 PI and computed torque are tuned once on eq. (27) of the base plant
 (`wmr_sim.classic.tune_velocity_baseline`). Path experiments drive with the PNC of the same seed's
 training run in front of each velocity loop. Model perturbations (``model.mass_scale``, ``vnc.model_b``)
@@ -73,7 +73,7 @@ DESIGN_CONTROLLERS = ("hdp", "gdhp", "adhdp", "idhp", "hdp_plus", "gdhp_plus", "
 tuned rates (`controllers.adp.TUNED`) and tested learning on, without the training's excitation; ``<design>_plus``
 with preview and memory (`controllers.adp.design_config`; DHP's is ``dhp_plus``)."""
 VARIANT_CONTROLLERS = ("dhp_preview", "dhp_memory", "dhp_effort", "dhp_plus", "dhp_fast", "dhp_smooth")
-"""DHP with the VNC's options (`controllers.vnc_plus.VARIANTS`, "dhp_plus": configs/dhp-plus.toml), each trained
+"""DHP with the VNC's options (`controllers.adp.VARIANTS`, "dhp_plus": configs/dhp-plus.toml), each trained
 once per seed on the base settings and tested learning on."""
 CONTROLLERS = VELOCITY_LOOPS + DESIGN_CONTROLLERS + VARIANT_CONTROLLERS
 """Every velocity loop a sweep can test."""
@@ -633,7 +633,7 @@ def _controller_work(spec: SweepSpec, ctrl: str) -> dict:
 
         work["design_rates"] = design_overrides(ctrl)
     if ctrl in VARIANT_CONTROLLERS:
-        from wmr_sim.controllers.vnc_plus import VARIANTS
+        from wmr_sim.controllers.adp import VARIANTS
 
         work["variant_options"] = VARIANTS[ctrl.removeprefix("dhp_")]
     if ctrl in ("pi", "computed_torque") and not spec.options.get(ctrl):
