@@ -1,4 +1,4 @@
-"""The adaptive-critic family (controllers/adp.py): each design's learning step against finite differences of the
+"""The adaptive-critic family (`controllers.vnc.DESIGN_TABLE`): each design's learning step against finite differences of the
 objective it descends, the IDHP's least squares against a known incremental system, and the designs' plumbing
 (checkpoints, DHP unchanged, refusals)."""
 
@@ -6,9 +6,8 @@ import copy
 
 import numpy as np
 import pytest
-from wmr_sim.controllers.adp import ADHDP, GDHP, HDP, IDHP, make_vnc
 from wmr_sim.controllers.nominal import NominalModel
-from wmr_sim.controllers.vnc import VNC, VNCConfig
+from wmr_sim.controllers.vnc import DESIGN_TABLE, VNCConfig, make_vnc
 
 R, RD, R1 = (0.31, -0.12), (0.36, -0.05), (0.33, -0.10)
 H = 1e-6
@@ -40,7 +39,7 @@ def _fd(f, W: np.ndarray) -> np.ndarray:
 def _step(vnc):
     """The weight changes of one learning step for the transition to R1 (on a copy)."""
     after = copy.deepcopy(vnc)
-    after._learn(*R1)
+    after._learn(*R1, *RD, RD)
     return after
 
 
@@ -57,7 +56,7 @@ def test_hdp_descends_eta_J_of_the_next_state_through_the_model():
     after = _step(vnc)
     (b11, b12, b21, b22) = vnc.model.jacobians_floats(*R)[1]
     B = np.array([[b11, b12], [b21, b22]])
-    u0 = np.array(vnc._prev[4:6])
+    u0 = np.array(vnc._prev.u)
     W1, W2 = vnc.action.W1.copy(), vnc.action.W2.copy()
 
     def objective():  # U(n) does not depend on u; η Ĵ(R(n+1) + B̄ (u − u(n)), R_d(n)) with the critic held
@@ -88,7 +87,7 @@ def test_adhdp_descends_its_critics_q_in_u_with_no_model():
     for W, new in ((W1, after.action.W1), (W2, after.action.W2)):
         np.testing.assert_allclose((W - new) / vnc.config.alpha, _fd(objective, W), rtol=1e-5, atol=1e-10)
     # the λ it reports (Rerun's λ panel) is ∂Q̂/∂u in physical units, as ADHDP with the options reports it
-    u = np.array(vnc._prev[4:6])  # u(n) of the transition
+    u = np.array(vnc._prev.u)  # u(n) of the transition
 
     def q_of(uu):
         return float(vnc.shadow_critic.forward(np.array((*R, *RD, *(uu / ts))))[0][0])
@@ -136,9 +135,9 @@ def test_idhp_least_squares_recovers_a_known_incremental_model():
     rng = np.random.default_rng(1)
     for _ in range(40):
         dR, du = rng.normal(0, 0.05, 2), rng.normal(0, 5.0, 2)
-        vnc.rls_update(dR, du, F @ dR + G @ du)
-    np.testing.assert_allclose(vnc.F, F, atol=1e-6)
-    np.testing.assert_allclose(vnc.G, G, atol=1e-8)
+        vnc.identified.update(dR, du, F @ dR + G @ du)
+    np.testing.assert_allclose(vnc.identified.F, F, atol=1e-6)
+    np.testing.assert_allclose(vnc.identified.G, G, atol=1e-8)
 
 
 def test_idhp_identifies_the_nominal_models_input_matrix_on_the_nominal_plant():
@@ -154,19 +153,20 @@ def test_idhp_identifies_the_nominal_models_input_matrix_on_the_nominal_plant():
     run_velocity_episode(NominalPlant(), vnc, cmd.supervised_drive())
     B = np.array(vnc.model.jacobians_floats(0.5, 0.0)[1]).reshape(2, 2)
     common, differential = np.array([1.0, 1.0]), np.array([-1.0, 1.0])
-    assert (vnc.G @ common)[0] == pytest.approx((B @ common)[0], rel=0.3)  # v per common torque
-    assert (vnc.G @ differential)[1] == pytest.approx((B @ differential)[1], rel=0.3)  # ω per differential torque
+    G = vnc.identified.G
+    assert (G @ common)[0] == pytest.approx((B @ common)[0], rel=0.3)  # v per common torque
+    assert (G @ differential)[1] == pytest.approx((B @ differential)[1], rel=0.3)  # ω per differential torque
 
 
-@pytest.mark.parametrize("design,cls", [("dhp", VNC), ("hdp", HDP), ("gdhp", GDHP), ("adhdp", ADHDP), ("idhp", IDHP)])
-def test_every_design_round_trips_its_state(design, cls):
+@pytest.mark.parametrize("design", ["dhp", "hdp", "gdhp", "adhdp", "idhp"])
+def test_every_design_round_trips_its_state(design):
     from wmr_sim import commands as cmd
     from wmr_sim.episodes import run_velocity_episode
     from wmr_sim.nominal_plant import NominalPlant
 
     cfg = VNCConfig(design=design, alpha=0.01)
     vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(0))
-    assert type(vnc) is cls
+    assert vnc.design is DESIGN_TABLE[design]
     run_velocity_episode(NominalPlant(), vnc, cmd.supervised_drive()[:200])
     fresh = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(5))
     fresh.load_state_dict(vnc.state_dict())
@@ -236,73 +236,6 @@ def test_compare_designs_refuses_an_unknown_design(tmp_path, capsys):
     assert "qdhp" in err and "gdhp_plus" in err  # the designs with the options are named too
 
 
-@pytest.mark.parametrize(
-    "design, kw",
-    [
-        ("idhp", {}),
-        ("hdp", {}),
-        ("hdp", {"critic_input": "predicted", "input_scale": (2.0, 1.5, 2.0, 1.5)}),
-        ("gdhp", {}),
-        ("gdhp", {"gdhp_weight": 0.2, "critic_input": "predicted"}),
-        ("adhdp", {"alpha": 1e-4, "beta": 0.01}),
-    ],
-)
-def test_compiled_step_matches_its_reference_over_training(design, kw):
-    """Each design's compiled step (IDHP: DHP's kernel on its identified F, G; HDP, GDHP, ADHDP:
-    `controllers.adp_kernel`) against its Python reference: the same torques and weights to rounding over three
-    eq. (27) cycles with excitation (IDHP: warm-up included), and the same diagnostics."""
-    from wmr_sim import commands as cmd
-    from wmr_sim.episodes import run_velocity_episode
-    from wmr_sim.nominal_plant import NominalPlant
-
-    eps = {}
-    nets = {}
-    diags = {}
-    for kernel in ("compiled", "reference"):
-        cfg = VNCConfig(design=design, excitation=1.0, kernel=kernel, **kw)
-        vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(2))
-        assert vnc._compiled == (kernel == "compiled")
-        plant = NominalPlant()
-        eps[kernel] = [run_velocity_episode(plant, vnc, cmd.supervised_drive()).torque for _ in range(3)]
-        nets[kernel] = vnc.state_dict()
-        diags[kernel] = (vnc.last_utility, vnc.last_lam, vnc.last_lam_target, vnc.last_lam_next, vnc.n_updates)
-    assert nets["compiled"]["n_updates"] > 0
-    for a, b in zip(eps["compiled"], eps["reference"], strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9)
-    for a, b in zip(diags["compiled"], diags["reference"], strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9)
-    for key, val in nets["reference"].items():
-        # rounding grows with the weights (HDP's reach ~50 in three cycles): relative to rounding
-        np.testing.assert_allclose(nets["compiled"][key], val, rtol=1e-8, atol=1e-9, err_msg=key)
-
-
-@pytest.mark.parametrize("design, kw", [("adhdp", {"alpha": 0.01}), ("hdp", {"beta": 3.0}), ("gdhp", {"beta": 5.0})])
-def test_compiled_step_reports_a_divergence_as_its_reference(design, kw):
-    """Rates that diverge on the nominal plant: both steps stop at the same step, naming the same quantity with the
-    same values (to rounding), with the same count of completed learning steps."""
-    from wmr_sim.controllers.vnc import DivergenceError
-
-    from wmr_sim import commands as cmd
-    from wmr_sim.episodes import run_velocity_episode
-    from wmr_sim.nominal_plant import NominalPlant
-
-    errs = {}
-    for kernel in ("compiled", "reference"):
-        vnc = make_vnc(
-            VNCConfig(design=design, excitation=1.0, kernel=kernel, **kw),
-            model=NominalModel(),
-            rng=np.random.default_rng(2),
-        )
-        plant = NominalPlant()
-        with pytest.raises(DivergenceError) as exc:
-            for _ in range(20):
-                run_velocity_episode(plant, vnc, cmd.supervised_drive())
-        errs[kernel] = (exc.value.quantity, np.asarray(exc.value.value, dtype=float), vnc.n_updates)
-    assert errs["compiled"][0] == errs["reference"][0]
-    assert errs["compiled"][2] == errs["reference"][2]
-    np.testing.assert_allclose(errs["compiled"][1], errs["reference"][1], rtol=1e-6)
-
-
 def test_each_design_with_the_options_learns_at_its_plus_rates():
     """`design_config`: a design's tuned rates; ``<design>_plus`` that design with preview + memory at its
     `PLUS_TUNED` rates — ``dhp_plus`` is configs/dhp-plus.toml's VNC exactly."""
@@ -312,7 +245,6 @@ def test_each_design_with_the_options_learns_at_its_plus_rates():
 
     from wmr_sim.controllers.adp import PLUS_DESIGNS, PLUS_TUNED, TUNED, design_config
     from wmr_sim.controllers.nominal import NominalModel
-    from wmr_sim.controllers.vnc_plus import PLUS_CLASSES
 
     from wmr_sim.settings import Settings, build
 
@@ -325,7 +257,7 @@ def test_each_design_with_the_options_learns_at_its_plus_rates():
         assert cfg.design == d and cfg.preview and cfg.memory
         assert cfg == dataclasses.replace(base, design=d, preview=True, memory=True, **{**TUNED[d], **PLUS_TUNED[d]})
         vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(0))
-        assert type(vnc).__name__ == ("IDHPPlus" if d == "idhp" else PLUS_CLASSES[d].__name__)
+        assert vnc.design is DESIGN_TABLE[d] and vnc.N_IN == 8  # [R, R_d, R_d(n+1), z]
     assert design_config(base, "gdhp") == dataclasses.replace(base, design="gdhp", **TUNED["gdhp"])
     with pytest.raises(ValueError, match="gdhp_plus"):
         design_config(base, "qdhp")

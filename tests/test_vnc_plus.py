@@ -1,15 +1,13 @@
-"""DHP with preview, memory and effort (controllers/vnc_plus.py): the learning step against finite differences of
-the objectives it descends (eqs. (14) and (17) with the options), the compiled step against the reference, and the
+"""The VNC's options preview, memory and effort (`controllers.vnc`): the learning step against finite differences of
+the objectives it descends (eqs. (14) and (17) with the options) for each design, and the
 plumbing (the paper's VNC when every option is off, checkpoints, the drive's preview, bad settings)."""
 
 import copy
 
 import numpy as np
 import pytest
-from wmr_sim.controllers.adp import make_vnc
 from wmr_sim.controllers.nominal import NominalModel
-from wmr_sim.controllers.vnc import VNC, DivergenceError, VNCConfig
-from wmr_sim.controllers.vnc_plus import DHPPlus
+from wmr_sim.controllers.vnc import VNC, IdentifiedModel, VNCConfig, make_vnc
 
 H = 1e-6
 CMDS = np.array([(0.30, -0.10), (0.34, -0.06), (0.37, -0.02), (0.39, 0.01), (0.40, 0.03)])
@@ -19,11 +17,11 @@ ALL = dict(
 )
 
 
-def _primed(**kw) -> DHPPlus:
+def _primed(**kw) -> VNC:
     """A controller that has acted three times (so u(n−1) and z(n) exist), holding the third transition."""
     cfg = VNCConfig(kernel="reference", init_range=0.5, **{**ALL, **kw})
     vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(5))
-    assert isinstance(vnc, DHPPlus)
+    assert vnc.config.has_options
     vnc.learning = False
     for n in range(2):
         vnc.set_preview(CMDS[n + 1 :])
@@ -31,7 +29,7 @@ def _primed(**kw) -> DHPPlus:
     vnc.learning = True
     vnc.set_preview(CMDS[3:])
     u = vnc.act(MEAS[2], CMDS[2])
-    assert np.abs(u).max() < cfg.torque_limit and vnc._prev[7] is not None
+    assert np.abs(u).max() < cfg.torque_limit and vnc._prev.u_prev is not None
     return vnc
 
 
@@ -48,8 +46,9 @@ def _fd(f, x: np.ndarray) -> np.ndarray:
     return g
 
 
-def _parts(vnc: DHPPlus):
-    (v, w, vd, wd), z, x, _, _, u0, u1, u_prev = vnc._prev
+def _parts(vnc: VNC):
+    p = vnc._prev
+    (v, w), (vd, wd), z, (u0, u1), u_prev = p.R, p.Rd, p.z, p.u, p.u_prev
     A, B = (np.array(m).reshape(2, 2) for m in vnc.model.jacobians_floats(v, w))
     return np.array((v, w)), np.array((vd, wd)), z.copy(), np.array((u0, u1)), np.array(u_prev), A, B
 
@@ -123,7 +122,7 @@ def test_action_step_descends_utility_plus_eta_lambda_B_u(kw):
 
     after = copy.deepcopy(vnc)
     after._learn(0.38, 0.0, *CMDS[3], nxt)
-    x = vnc._prev[2]
+    x = vnc._prev.x
     net = copy.deepcopy(vnc.action)
 
     def through_weights():
@@ -146,7 +145,7 @@ def test_critic_target_is_the_gradient_of_the_one_step_objective_in_the_augmente
     vnc = _primed(**kw)
     R, Rd, z, u, u_prev, A, B = _parts(vnc)
     c = vnc.config
-    nxt_n = vnc._prev[2][4:6] / np.array(c.input_scale[2:4]) if c.preview else None
+    nxt_n = vnc._prev.x[4:6] / np.array(c.input_scale[2:4]) if c.preview else None
     U, lam_next, _, target = vnc.learning_signals(0.38, 0.0, *CMDS[3], (0.41, 0.04))
     lp = _lam_p(vnc, lam_next)
     if c.design == "gdhp":  # [J°(n), λ°(n)]: J° = U(n) + η Ĵ(n+1) beside DHP's λ°
@@ -174,40 +173,6 @@ def test_critic_target_is_the_gradient_of_the_one_step_objective_in_the_augmente
     assert len(target) == 2 + 2 * c.memory + 2 * vnc._eff
 
 
-@pytest.mark.parametrize(
-    "kw, steps",
-    [
-        ({"preview": True}, 3000),
-        ({"memory": True}, 3000),
-        ({"effort": 1e-5, "effort_state": True}, 3000),
-        ({"effort": 1e-4}, 3000),
-        ({"preview": True, "memory": True, "effort": 1e-5, "effort_state": True}, 3000),
-        ({"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.0, 2.0, 1.0)}, 3000),
-        ({"utility_weights": (4.0, 1.0)}, 2000),
-    ],
-)
-def test_compiled_step_matches_the_reference_over_training(kw, steps):
-    from wmr_sim import commands as cmd
-    from wmr_sim.episodes import run_velocity_episode
-    from wmr_sim.nominal_plant import NominalPlant
-
-    out = {}
-    for kernel in ("compiled", "reference"):
-        vnc = make_vnc(VNCConfig(kernel=kernel, **kw), model=NominalModel(), rng=np.random.default_rng(2))
-        plant = NominalPlant()
-        eq27 = cmd.supervised_drive()
-        eps = [run_velocity_episode(plant, vnc, eq27[: min(steps, len(eq27))]).torque for _ in range(-(-steps // 1000))]
-        out[kernel] = (eps, vnc.state_dict(), vnc.last_lam_target, vnc.z, vnc.n_updates)
-    assert out["compiled"][4] == out["reference"][4] > 0.99 * steps
-    rtol = 1e-8
-    for a, b in zip(out["compiled"][0], out["reference"][0], strict=True):
-        np.testing.assert_allclose(a, b, rtol=rtol, atol=1e-9)
-    for key, val in out["reference"][1].items():
-        np.testing.assert_allclose(out["compiled"][1][key], val, rtol=rtol, atol=1e-9, err_msg=key)
-    np.testing.assert_allclose(out["compiled"][2], out["reference"][2], rtol=rtol, atol=1e-9)
-    np.testing.assert_allclose(out["compiled"][3], out["reference"][3], rtol=rtol, atol=1e-9)
-
-
 def test_every_option_off_is_the_papers_vnc():
     vnc = make_vnc(VNCConfig(), model=NominalModel(), rng=np.random.default_rng(0))
     assert type(vnc) is VNC and not VNCConfig().has_options
@@ -230,29 +195,6 @@ def test_memory_integrates_the_error_whether_or_not_it_learns():
     np.testing.assert_allclose(vnc.z, 0.5 * np.array((-0.2, -0.2)) + np.array((-0.1, -0.1)))
     vnc.reset()
     np.testing.assert_array_equal(vnc.z, 0.0)
-
-
-@pytest.mark.parametrize(
-    "kw",
-    [
-        {"beta": 5.0},
-        *({"design": d, "alpha": 5.0, "beta": 5.0, "max_weight": 50.0} for d in ("hdp", "gdhp", "adhdp")),
-    ],
-)
-def test_divergence_is_reported_alike_by_both_steps(kw):
-    from wmr_sim import commands as cmd
-    from wmr_sim.episodes import run_velocity_episode
-    from wmr_sim.nominal_plant import NominalPlant
-
-    errs = {}
-    for kernel in ("compiled", "reference"):
-        cfg = VNCConfig(kernel=kernel, preview=True, memory=True, **kw)
-        vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(2))
-        with pytest.raises(DivergenceError) as exc:
-            for _ in range(20):
-                run_velocity_episode(NominalPlant(), vnc, cmd.supervised_drive())
-        errs[kernel] = (exc.value.quantity, vnc.n_updates)
-    assert errs["compiled"] == errs["reference"]
 
 
 @pytest.mark.parametrize(
@@ -283,7 +225,7 @@ def test_a_checkpoint_brings_its_options_and_the_drive_passes_the_pncs_preview(t
     s = build({"train": {"cycles": 4, "plant": "nominal"}, "vnc": {"preview": True, "memory": True}})
     train(s, tmp_path / "r", progress=False, sink=RerunSink("off"))
     vnc = load_trained(tmp_path / "r", dataclasses.replace(Settings(), train=s.train))
-    assert isinstance(vnc, DHPPlus) and vnc.config.preview and vnc.config.memory
+    assert vnc.config.preview and vnc.config.memory and vnc.wants_preview
 
     from wmr_sim.controllers.planner import Planner, PlannerConfig
     from wmr_sim.controllers.pnc import PNC
@@ -316,7 +258,7 @@ def test_the_settings_files_are_their_variants(file, variant):
     import tomllib
     from pathlib import Path
 
-    from wmr_sim.controllers.vnc_plus import VARIANTS
+    from wmr_sim.controllers.adp import VARIANTS
 
     from wmr_sim.settings import Settings, build
 
@@ -329,8 +271,6 @@ def test_idhp_takes_the_options_on_its_identified_model():
     """IDHP with preview and memory: the options' step on the incremental model it identifies (no Table-1
     parameter), compiled = reference over three cycles with excitation and the identification warm-up; G within
     10 % of the nominal model's B̄ on the nominal plant; its identification state round-trips."""
-    from wmr_sim.controllers.adp import IDHPPlus
-
     from wmr_sim import commands as cmd
     from wmr_sim.episodes import run_velocity_episode
     from wmr_sim.nominal_plant import NominalPlant
@@ -339,13 +279,13 @@ def test_idhp_takes_the_options_on_its_identified_model():
     for kernel in ("compiled", "reference"):
         cfg = VNCConfig(kernel=kernel, design="idhp", excitation=1.0, alpha=0.3, preview=True, memory=True)
         vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(2))
-        assert isinstance(vnc, IDHPPlus) and vnc.action.W1.shape == (10, 9)
+        assert vnc.identified is not None and vnc.action.W1.shape == (10, 9)
         plant = NominalPlant()
         eps = [run_velocity_episode(plant, vnc, cmd.supervised_drive()).torque for _ in range(3)]
         out[kernel] = (eps, vnc.state_dict(), vnc.n_updates, vnc.rls_steps)
     # 999 transitions a cycle; the least squares need the one before (998 a cycle); the first 51 only identify
     assert out["compiled"][3] == out["reference"][3] == 3 * 998
-    assert out["compiled"][2] == out["reference"][2] == 3 * 999 - (IDHPPlus.WARMUP + 1)
+    assert out["compiled"][2] == out["reference"][2] == 3 * 999 - (IdentifiedModel.WARMUP + 1)
     for a, b in zip(out["compiled"][0], out["reference"][0], strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9)
     for key, val in out["reference"][1].items():
@@ -355,7 +295,7 @@ def test_idhp_takes_the_options_on_its_identified_model():
     np.testing.assert_allclose(G, B, rtol=0.1)
     again = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(9))
     again.load_state_dict(out["reference"][1])
-    np.testing.assert_array_equal(again.theta, vnc.theta)
+    np.testing.assert_array_equal(again.identified.theta, vnc.identified.theta)
     assert again.rls_steps == vnc.rls_steps
 
 
@@ -386,7 +326,7 @@ def test_adhdp_with_the_options_descends_its_q_in_u_and_targets_u_plus_eta_q_nex
     ts = c.torque_scale
     nxt = (0.41, 0.04)
     U, _, g, target = vnc.learning_signals(0.38, 0.0, *CMDS[3], nxt)
-    x, u = vnc._prev[2], np.array(vnc._prev[5:7])
+    x, u = vnc._prev.x, np.array(vnc._prev.u)
     assert vnc.shadow_critic.W1.shape[1] == 1 + len(x) + 2
 
     def q(uu):
@@ -412,52 +352,12 @@ def test_adhdp_with_the_options_descends_its_q_in_u_and_targets_u_plus_eta_q_nex
         np.testing.assert_allclose(step, -c.alpha * grad, rtol=1e-5, atol=1e-10, err_msg=layer)
 
 
-@pytest.mark.parametrize(
-    "design, kw",
-    [
-        ("hdp", {"preview": True, "memory": True}),
-        ("hdp", {"memory": True, "effort": 1e-5, "effort_state": True}),
-        ("gdhp", {"preview": True, "memory": True, "effort": 1e-5}),
-        ("adhdp", {"preview": True, "memory": True, "effort": 1e-5, "effort_state": True}),
-    ],
-)
-def test_every_design_takes_the_options_compiled_as_its_reference(design, kw):
-    """HDP, GDHP and ADHDP with the options (at their tuned rates, with their excitation): networks over the augmented
-    inputs, and the compiled step = the reference to rounding over two training cycles."""
-    from wmr_sim.controllers.adp import TUNED
-    from wmr_sim.controllers.vnc_plus import PLUS_CLASSES
-
-    from wmr_sim import commands as cmd
-    from wmr_sim.episodes import run_velocity_episode
-    from wmr_sim.nominal_plant import NominalPlant
-
-    out = {}
-    for kernel in ("compiled", "reference"):
-        cfg = VNCConfig(kernel=kernel, design=design, **TUNED[design], **kw)
-        vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(2))
-        assert type(vnc) is PLUS_CLASSES[design]
-        n_in = 4 + 2 * cfg.preview + 2 * cfg.memory + 2 * cfg.effort_state
-        n_state = 2 + 2 * cfg.memory + 2 * cfg.effort_state
-        shapes = {"hdp": (n_in, 1), "gdhp": (n_in, 1 + n_state), "adhdp": (n_in + 2, 1)}[design]
-        assert vnc.action.W1.shape[1] == 1 + n_in
-        assert (vnc.critic.W1.shape[1] - 1, vnc.critic.W2.shape[0]) == shapes
-        eps = [run_velocity_episode(NominalPlant(), vnc, cmd.supervised_drive()).torque for _ in range(2)]
-        out[kernel] = (eps, vnc.state_dict(), vnc.n_updates, vnc.last_lam_target)
-    assert out["compiled"][2] == out["reference"][2] == 2 * 999
-    for a, b in zip(out["compiled"][0], out["reference"][0], strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9)
-        assert np.abs(a).max() > 0.01
-    for key, val in out["reference"][1].items():
-        np.testing.assert_allclose(out["compiled"][1][key], val, rtol=1e-8, atol=1e-9, err_msg=key)
-    np.testing.assert_allclose(out["compiled"][3], out["reference"][3], rtol=1e-8, atol=1e-9)
-
-
 def test_a_checkpoint_brings_what_defines_its_critic(tmp_path):
     """u(n−1) as a state shapes the networks' inputs and λ; effort, memory_weight and utility_weights define U, what
     the critic's outputs estimate: a run loads with its own, whatever the settings say, and continues bit for bit."""
     import dataclasses
 
-    from wmr_sim.controllers.vnc_plus import VARIANTS
+    from wmr_sim.controllers.adp import VARIANTS
 
     from wmr_sim import commands as cmd
     from wmr_sim.episodes import run_velocity_episode

@@ -70,7 +70,10 @@ def _loop_drive(plant: Plant, vnc: VNC, pnc: PNC, planner: Planner, steps: int) 
 
 
 def _loop_vnc_alone(vnc: VNC, measured: np.ndarray, commands: np.ndarray, steps: int) -> None:
-    vnc.reset()
+    """`steps` learning steps fed a recorded drive, each call from the controller's first weights (open loop, learning
+    on and on from one call to the next could diverge, and each repeat would time different work)."""
+    first = vnc.__dict__.setdefault("_bench_first_state", vnc.state_dict())
+    vnc.load_state_dict(first)
     preview = getattr(vnc, "wants_preview", False)
     for n in range(steps):
         if preview:

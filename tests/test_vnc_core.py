@@ -1,0 +1,135 @@
+"""One adaptive-critic core (`controllers.vnc`): for every design × option set, the compiled step
+(`controllers.vnc_kernel`) against the numpy reference (`VNC._learn`), one harness and one tolerance; the same
+divergence from both; and the batch (`wmr_sim.batched.BatchedVNC`) equal to single controllers bit for bit.
+
+The two paths order a few sums differently (numpy's matrix products against the kernel's loops), so they agree to
+rounding, which grows with the weights over training: 1e-8 relative, 1e-9 absolute after two eq. (27) cycles.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from wmr_sim.controllers.adp import PLUS_TUNED, TUNED
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import DESIGNS, DivergenceError, VNCConfig, make_vnc
+
+from wmr_sim import commands as cmd
+from wmr_sim.episodes import run_velocity_episode
+from wmr_sim.nominal_plant import NominalPlant
+
+RTOL, ATOL = 1e-8, 1e-9
+
+OPTION_SETS = {
+    "paper": {},
+    "plus": {"preview": True, "memory": True},
+    "effort_state": {"memory": True, "effort": 1e-5, "effort_state": True},
+    "effort": {"effort": 1e-4},
+    "predicted": {"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.5, 2.0, 1.5)},
+    "weights": {"utility_weights": (4.0, 1.0), "critic_sync_every": 3, "eta": 0.8},
+}
+CASES = [
+    (d, o)
+    for d in DESIGNS
+    for o in OPTION_SETS
+    if not (d == "idhp" and "critic_input" in OPTION_SETS[o])  # IDHP has no model to predict with
+]
+
+
+def _config(design: str, options: str, **kw) -> VNCConfig:
+    """`design` at its tuned rates (with options, `PLUS_TUNED`'s: at DHP's β 0.1 learning with them is chaotic, and
+    rounding grows past any tolerance), excited unless it is the paper's DHP, with the option set `options`."""
+    base = {**TUNED[design], **(PLUS_TUNED[design] if OPTION_SETS[options] else {})}
+    base.update({"excitation": 1.0} if design != "dhp" else {})
+    return VNCConfig(design=design, **{**base, **OPTION_SETS[options], **kw})
+
+
+def _vnc(cfg: VNCConfig, seed: int = 2):
+    return make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(seed))
+
+
+def _train(vnc, cycles: int = 2):
+    plant = NominalPlant()
+    return [run_velocity_episode(plant, vnc, cmd.supervised_drive()).torque for _ in range(cycles)]
+
+
+@pytest.mark.parametrize(("design", "options"), CASES, ids=[f"{d}-{o}" for d, o in CASES])
+def test_the_compiled_step_is_the_reference_for_every_design_and_option_set(design, options):
+    """Two eq. (27) cycles: the same torques every step, weights, learning-step count and last learning signals;
+    the networks over the inputs the options make (IDHP: the identification warm-up included)."""
+    out = {}
+    for kernel in ("compiled", "reference"):
+        vnc = _vnc(_config(design, options, kernel=kernel))
+        c = vnc.config
+        eff = c.effort > 0 and c.effort_state
+        n_in = 4 + 2 * c.preview + 2 * c.memory + 2 * eff
+        n_state = 2 + 2 * c.memory + 2 * eff
+        want = {"hdp": (n_in, 1), "gdhp": (n_in, 1 + n_state), "adhdp": (n_in + 2, 1)}.get(design, (n_in, n_state))
+        assert vnc.action.W1.shape[1] == 1 + n_in
+        assert (vnc.critic.W1.shape[1] - 1, vnc.critic.W2.shape[0]) == want
+        eps = _train(vnc)
+        signals = (vnc.last_utility, vnc.last_lam, vnc.last_lam_target, vnc.last_lam_next, vnc.z)
+        out[kernel] = (eps, vnc.state_dict(), vnc.n_updates, signals)
+    (eps_c, net_c, n_c, sig_c), (eps_r, net_r, n_r, sig_r) = out["compiled"], out["reference"]
+    assert n_c == n_r > (1500 if design == "idhp" else 1990)
+    for a, b in zip(eps_c, eps_r, strict=True):
+        np.testing.assert_allclose(a, b, rtol=RTOL, atol=ATOL)
+        assert np.abs(a).max() > 0.01
+    assert net_c.keys() == net_r.keys()
+    for key, val in net_r.items():
+        np.testing.assert_allclose(net_c[key], val, rtol=RTOL, atol=ATOL, err_msg=key)
+    for a, b in zip(sig_c, sig_r, strict=True):
+        np.testing.assert_allclose(a, b, rtol=RTOL, atol=ATOL)
+
+
+DIVERGING = [
+    ("dhp", "paper", {"alpha": 80.0, "beta": 5.0, "max_weight": 20.0}),
+    ("dhp", "plus", {"beta": 5.0}),
+    ("hdp", "paper", {"beta": 3.0}),
+    ("gdhp", "paper", {"beta": 5.0}),
+    ("adhdp", "paper", {"alpha": 0.01}),
+    *((d, "plus", {"alpha": 5.0, "beta": 5.0, "max_weight": 50.0}) for d in ("hdp", "gdhp", "adhdp")),
+]
+
+
+@pytest.mark.parametrize(("design", "options", "kw"), DIVERGING, ids=[f"{d}-{o}" for d, o, _ in DIVERGING])
+def test_both_steps_report_a_divergence_alike(design, options, kw):
+    """Rates that diverge on the nominal plant: both steps stop at the same step, naming the same quantity with the
+    same values (to rounding), with the same count of completed learning steps."""
+    errs = {}
+    for kernel in ("compiled", "reference"):
+        vnc = _vnc(_config(design, options, kernel=kernel, **kw))
+        with pytest.raises(DivergenceError) as exc:
+            _train(vnc, cycles=20)
+        errs[kernel] = (exc.value.quantity, exc.value.value, vnc.n_updates)
+    (qc, vc, nc), (qr, vr, nr) = errs["compiled"], errs["reference"]
+    assert (qc, nc) == (qr, nr)
+    if isinstance(vr, str):
+        assert vc == vr
+    else:
+        np.testing.assert_allclose(vc, vr, rtol=1e-6)
+
+
+BATCHED = [(d, o) for d in DESIGNS for o in ("paper", "effort_state")]
+
+
+@pytest.mark.parametrize(("design", "options"), BATCHED, ids=[f"{d}-{o}" for d, o in BATCHED])
+def test_a_batch_of_any_design_is_its_members_run_alone(design, options):
+    """`BatchedVNC` of seeds 0, 1 (different rates too) on `NominalBatch`: every member's weights and learning-step
+    count equal a single compiled controller's bit for bit after two eq. (27) cycles (IDHP's least squares and the
+    excitation run per member as they do alone)."""
+    from wmr_sim.batched import BatchedVNC, NominalBatch, supervised_drive_batch
+
+    configs = [_config(design, options), dataclasses.replace(_config(design, options), beta=0.02)]
+    batch = BatchedVNC(configs, seeds=[0, 1], dt=0.02)
+    res = supervised_drive_batch(NominalBatch(2, dt=0.02), batch, cmd.supervised_drive(), cycles=2)
+    assert not res.failures
+    for i, (c, seed) in enumerate(zip(configs, [0, 1], strict=True)):
+        alone = _vnc(c, seed)
+        _train(alone)
+        a, b = alone.state_dict(), batch.state_dict(i)
+        assert a.keys() == b.keys()
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=f"member {i}: {key}")
+        assert batch.n_updates[i] == alone.n_updates > 1000
+        assert batch.last_signals(i)["last_utility"] == alone.last_utility
