@@ -22,9 +22,9 @@ squaring), in plain floats: it agrees with `scipy.linalg.expm` of the augmented 
 costs a few microseconds instead of ~28 µs. This module never imports MuJoCo.
 
 Each formula is written once, as a scalar function marked ``register_jitable``: plain Python when
-`NominalModel` calls it, compiled into `controllers.vnc_kernel`'s step by numba. numba's cache does not
-follow this file: after editing one of them, delete ``controllers/__pycache__/*.nbi``/``*.nbc`` or
-tests/test_vnc_kernel.py will report the stale kernel.
+`NominalModel` calls it, compiled into `controllers.vnc_kernel`'s step by numba. numba's cache does not follow
+an edit here by itself; the cache folder is named by a hash of every file with compiled code (this one included:
+`wmr_sim.NUMBA_SOURCES`), so an edit compiles afresh.
 """
 
 from __future__ import annotations

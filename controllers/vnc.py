@@ -616,6 +616,8 @@ class VNC:
         if self._eff and d.code in (K.DHP, K.GDHP):
             self._lam_scale[self._plam : self._plam + 2] = self._cp
         self._compiled = config.kernel == "compiled"
+        self._plain = self._compiled and not self._pv and self.identified is None and self._noise is None
+        """The compiled step needs nothing of Python around it (no preview, identification or excitation)."""
         prm = pack_params(config, model, code=d.code, xs=self._xs, cp=self._cp)
         width = K.work_shape(self.CRITIC_IN, max(config.hidden_action, config.hidden_critic), self.CRITIC_OUT)
         a, s, c = self.action, self.shadow_critic, self.critic
@@ -642,6 +644,8 @@ class VNC:
         self.shadow_critic.W1, self.shadow_critic.W2 = buf.Ws1, buf.Ws2
         self.critic.W1, self.critic.W2 = buf.Wc1, buf.Wc2
         self._prm, self._mem_buf, self._diag = buf.prm, buf.mem, buf.diag
+        self._out = buf.diag[K.D_OUT : K.D_OUT + 2]
+        """The torques of the last step (a view of `diag`)."""
 
     def reset(self) -> None:
         """Start a new episode: forget the previous transition and the controller's memory (the weights are kept)."""
@@ -710,18 +714,21 @@ class VNC:
         that step's R(n+1)); every design but DHP then adds `excitation` (stored as the transition's u(n)).
         """
         v, w, vd, wd = float(R[0]), float(R[1]), float(R_d[0]), float(R_d[1])
-        nxt = self._next if (self._pv and self._next is not None) else (vd, wd)
+        if self._plain:  # the paper's DHP, compiled: the kernel alone (the control step runs millions of times)
+            self._act_compiled(v, w, vd, wd, vd, wd, self.learning and self._held)
+            return self._out.copy()
+        nv, nw = self._next if (self._pv and self._next is not None) else (vd, wd)
         self._next = None
         learn_prev = self.learning and self._held
         if learn_prev and self.identified is not None:
             learn_prev = self._identify(v, w)
         if self._compiled:
-            self._act_compiled(v, w, vd, wd, nxt, learn_prev)
+            self._act_compiled(v, w, vd, wd, nv, nw, learn_prev)
         else:
-            self._act_reference(v, w, vd, wd, nxt, learn_prev)
+            self._act_reference(v, w, vd, wd, (nv, nw), learn_prev)
         if self._noise is not None and self.learning and self.config.excitation > 0.0:
             self._excite()
-        return self._diag[K.D_OUT : K.D_OUT + 2].copy()
+        return self._out.copy()
 
     def _identify(self, v: float, w: float) -> bool:
         """IDHP: the least-squares step for the held transition, R(n+1) = (v, ω), and its F, G for this learning
@@ -750,7 +757,7 @@ class VNC:
             self._prev = self._prev._replace(u=(u0, u1))
             self._u_prev = (u0, u1)
 
-    def _act_compiled(self, v, w, vd, wd, nxt, learn_prev: bool) -> None:
+    def _act_compiled(self, v, w, vd, wd, nv, nw, learn_prev: bool) -> None:
         """`act` (with the learning step) as one call of `controllers.vnc_kernel.step`."""
         learning = self.learning
         n1 = self.n_updates + 1 if learn_prev else self.n_updates
@@ -760,8 +767,8 @@ class VNC:
             w,
             vd,
             wd,
-            nxt[0],
-            nxt[1],
+            nv,
+            nw,
             learn_prev,
             learning,
             learn_prev and n1 % self._sync_every == 0,

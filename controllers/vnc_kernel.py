@@ -84,7 +84,7 @@ def work_shape(n_in: int, hidden: int, n_out: int) -> tuple[int, int]:
     return N_WORK, max(n_in + 2, hidden + 1, n_out, 2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _inputs(x, xs, v, w, vd, wd, nv, nw, z0, z1, p0, p1, pv, mem, eff):
     """The networks' input vector [v, ω, v_d, ω_d, (R_d(n+1)), (z), (u(n−1))] × the scales, into `x`."""
     x[0], x[1], x[2], x[3] = v * xs[0], w * xs[1], vd * xs[2], wd * xs[3]
@@ -99,7 +99,7 @@ def _inputs(x, xs, v, w, vd, wd, nv, nw, z0, z1, p0, p1, pv, mem, eff):
         x[i], x[i + 1] = p0 * xs[i], p1 * xs[i + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _forward(W1, W2, x, a, b, c, ybar, z):
     """Eqs. (2), (3): ȳ = [1, a tanh(b W1 x̄)] into `ybar`, z̄ = c W2 ȳ into `z`."""
     ybar[0] = 1.0
@@ -115,7 +115,7 @@ def _forward(W1, W2, x, a, b, c, ybar, z):
         z[k] = c * s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _input_jacobian(W1, W2, ybar, a, b, c, k, i):
     """Eq. (6): ∂z̄_k/∂x_i (input i counted from 0, the bias left out)."""
     ba = b / a
@@ -126,7 +126,7 @@ def _input_jacobian(W1, W2, ybar, a, b, c, k, i):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _jacobian_pair(W1, W2, ybar, a, b, c, i):
     """Eq. (6) of a two-output network for the inputs i, i + 1: (∂z̄_0/∂x_i, ∂z̄_0/∂x_i+1, ∂z̄_1/∂x_i, ∂z̄_1/∂x_i+1)."""
     ba = b / a
@@ -143,7 +143,7 @@ def _jacobian_pair(W1, W2, ybar, a, b, c, i):
     return j00, j01, j10, j11
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _descend_action(W1, W2, x, ybar, dz, a, b, c, rate):
     """The action network's step W ← W − rate Σ_k dz_k ∂z̄_k/∂W (eqs. (4), (5)); W1's step from W2 before it moves.
     (The sum over outputs in the order the paper's DHP kernel first had it: the golden runs hold it.)"""
@@ -164,7 +164,7 @@ def _descend_action(W1, W2, x, ybar, dz, a, b, c, rate):
             W2[k, j] -= ac * dz[k] * ybar[j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _descend_critic(W1, W2, x, ybar, err, a, b, c, rate):
     """The shadow critic's step W ← W − rate Σ_k err_k ∂z̄_k/∂W (eqs. (19), (20)); W1's step from W2 before it
     moves."""
@@ -184,7 +184,7 @@ def _descend_critic(W1, W2, x, ybar, err, a, b, c, rate):
             W2[k, j] -= bc * err[k] * ybar[j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _unsaturated(dz, u0, u1, lim):
     """No push beyond a saturated motor (descent moves u by −dz): eq. (14)'s gradient zeroed where it would."""
     if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
