@@ -647,6 +647,11 @@ class VNC:
         self._out = buf.diag[K.D_OUT : K.D_OUT + 2]
         """The torques of the last step (a view of `diag`)."""
 
+    def __setstate__(self, state: dict) -> None:
+        """Unpickled or deep-copied: the views of the buffers (`_out`) made again on the copied arrays."""
+        self.__dict__.update(state)
+        self._bind(self._buf)
+
     def reset(self) -> None:
         """Start a new episode: forget the previous transition and the controller's memory (the weights are kept)."""
         self._held = False
