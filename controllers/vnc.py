@@ -491,18 +491,26 @@ class IdentifiedModel:
 
 # ------------------------------------------------------------------------------------- the controller
 class Buffers(NamedTuple):
-    """The arrays the compiled step works on, in its argument order (`controllers.vnc_kernel` documents each)."""
+    """A controller's two arrays, which the compiled step works on (`controllers.vnc_kernel` documents their blocks):
+    the networks' weights and everything else; the networks' matrices and `VNC`'s `_prm`, `_mem_buf`, `_diag` are
+    views of them."""
 
-    Wa1: np.ndarray
-    Wa2: np.ndarray
-    Ws1: np.ndarray
-    Ws2: np.ndarray
-    Wc1: np.ndarray
-    Wc2: np.ndarray
-    prm: np.ndarray
-    mem: np.ndarray
-    diag: np.ndarray
-    work: np.ndarray
+    W: np.ndarray
+    S: np.ndarray
+
+
+def views(W: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The views `controllers.vnc_kernel._unpack` makes, in numpy: (Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag,
+    work)."""
+    n_in, ja, cin, jc, cout = (int(S[i]) for i in (K.P_NIN, K.P_JA, K.P_CIN, K.P_JC, K.P_COUT))
+    shapes = [(ja, n_in + 1), (2, ja + 1), (jc, cin + 1), (cout, jc + 1), (jc, cin + 1), (cout, jc + 1)]
+    out, o = [], 0
+    for shape in shapes:
+        n = shape[0] * shape[1]
+        out.append(W[o : o + n].reshape(shape))
+        o += n
+    m, d, wk, width = (int(S[i]) for i in (K.P_MEM, K.P_DIAG, K.P_WORK, K.P_WIDTH))
+    return (*out, S[:m], S[m:d], S[d:wk], S[wk : wk + K.N_WORK * width].reshape(K.N_WORK, width))
 
 
 class Transition(NamedTuple):
@@ -524,10 +532,12 @@ class Transition(NamedTuple):
     """The action network's x̄, ȳ at n (eq. (2))."""
 
 
-def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.ndarray, cp: float) -> np.ndarray:
-    """The kernel's `prm` for a `VNCConfig`, its nominal model (eq. (7)'s constants and Δ), its design's code, the
-    networks' input scales and λ_p's unit."""
-    p = np.zeros(K.P_XS + len(xs))
+def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.ndarray, cp: float, shapes) -> np.ndarray:
+    """The kernel's S for a `VNCConfig`, its nominal model (eq. (7)'s constants and Δ), its design's code, the
+    networks' input scales, λ_p's unit and the networks' shapes (n_in, J_action, critic inputs, J_critic, critic
+    outputs): `prm` filled in, `mem`, `diag` and `work` zero."""
+    lay = K.layout(*shapes)
+    p = np.zeros(lay["S"])
     p[K.P_TS], p[K.P_LIM], p[K.P_ETA] = config.torque_scale, config.torque_limit, config.eta
     p[K.P_ALPHA], p[K.P_BETA], p[K.P_MAXW] = config.alpha, config.beta, config.max_weight
     p[K.P_A], p[K.P_B], p[K.P_C] = config.a, config.b, config.c
@@ -541,7 +551,9 @@ def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.nda
     p[K.P_PREVIEW], p[K.P_MEMORY] = float(config.preview), float(config.memory)
     p[K.P_EFFORT_STATE] = float(config.effort > 0.0 and config.effort_state)
     p[K.P_CP] = cp
-    p[K.P_XS :] = xs
+    p[K.P_NIN], p[K.P_JA], p[K.P_CIN], p[K.P_JC], p[K.P_COUT] = shapes
+    p[K.P_MEM], p[K.P_DIAG], p[K.P_WORK], p[K.P_WIDTH] = lay["mem"], lay["diag"], lay["work"], lay["width"]
+    p[K.P_XS : K.P_XS + len(xs)] = xs
     return p
 
 
@@ -618,37 +630,26 @@ class VNC:
         self._compiled = config.kernel == "compiled"
         self._plain = self._compiled and not self._pv and self.identified is None and self._noise is None
         """The compiled step needs nothing of Python around it (no preview, identification or excitation)."""
-        prm = pack_params(config, model, code=d.code, xs=self._xs, cp=self._cp)
-        width = K.work_shape(self.CRITIC_IN, max(config.hidden_action, config.hidden_critic), self.CRITIC_OUT)
-        a, s, c = self.action, self.shadow_critic, self.critic
-        self._bind(
-            Buffers(
-                a.W1,
-                a.W2,
-                s.W1,
-                s.W2,
-                c.W1,
-                c.W2,
-                prm,
-                np.zeros(K.T_YBAR + a.W2.shape[1]),
-                np.zeros(K.N_DIAG),
-                np.zeros(width),
-            )
-        )
+        shapes = (self.N_IN, config.hidden_action, self.CRITIC_IN, config.hidden_critic, self.CRITIC_OUT)
+        S = pack_params(config, model, code=d.code, xs=self._xs, cp=self._cp, shapes=shapes)
+        nets = (self.action, self.shadow_critic, self.critic)
+        W = np.concatenate([m.ravel() for net in nets for m in (net.W1, net.W2)])
+        self._bind(Buffers(W, S))
         self.reset()
 
     def _bind(self, buf: Buffers) -> None:
-        """Work on these arrays from now on (a batch binds its members to rows of its own, `wmr_sim.batched`)."""
+        """Work on these arrays from now on: the networks' matrices and the step's blocks become views of them (a
+        batch binds its members to rows of its own, `wmr_sim.batched`)."""
         self._buf = buf
-        self.action.W1, self.action.W2 = buf.Wa1, buf.Wa2
-        self.shadow_critic.W1, self.shadow_critic.W2 = buf.Ws1, buf.Ws2
-        self.critic.W1, self.critic.W2 = buf.Wc1, buf.Wc2
-        self._prm, self._mem_buf, self._diag = buf.prm, buf.mem, buf.diag
-        self._out = buf.diag[K.D_OUT : K.D_OUT + 2]
+        Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, self._prm, self._mem_buf, self._diag, _ = views(*buf)
+        self.action.W1, self.action.W2 = Wa1, Wa2
+        self.shadow_critic.W1, self.shadow_critic.W2 = Ws1, Ws2
+        self.critic.W1, self.critic.W2 = Wc1, Wc2
+        self._out = self._diag[K.D_OUT : K.D_OUT + 2]
         """The torques of the last step (a view of `diag`)."""
 
     def __setstate__(self, state: dict) -> None:
-        """Unpickled or deep-copied: the views of the buffers (`_out`) made again on the copied arrays."""
+        """Unpickled or deep-copied: the views made again on the copied arrays (numpy copies a view on its own)."""
         self.__dict__.update(state)
         self._bind(self._buf)
 
@@ -766,19 +767,13 @@ class VNC:
         """`act` (with the learning step) as one call of `controllers.vnc_kernel.step`."""
         learning = self.learning
         n1 = self.n_updates + 1 if learn_prev else self.n_updates
-        st = K.step(
-            *self._buf,
-            v,
-            w,
-            vd,
-            wd,
-            nv,
-            nw,
-            learn_prev,
-            learning,
-            learn_prev and n1 % self._sync_every == 0,
-            learning and n1 % _WEIGHT_CHECK_EVERY == 0,
-        )
+        flags = 0
+        if learn_prev:
+            flags = K.LEARN_PREV | K.SYNC if n1 % self._sync_every == 0 else K.LEARN_PREV
+        if learning:
+            flags |= K.LEARNING | K.CHECK if n1 % _WEIGHT_CHECK_EVERY == 0 else K.LEARNING
+        buf = self._buf
+        st = K.step(buf.W, buf.S, v, w, vd, wd, nv, nw, flags)
         if st:
             self._raise(st, n1)
         self.n_updates = n1

@@ -11,11 +11,13 @@ the design DHP, the arithmetic is the paper's DHP step in the order it was first
 `step` works on one controller; `step_batch` on N controllers stored along a leading axis (one call for N robots,
 `wmr_sim.batched`), through the same `_step_one`, so a batch member gives bit for bit what a single controller gives.
 
-Buffers (float64; `controllers.vnc.Buffers` names them on the Python side, these constants inside):
+Two buffers per controller (float64; `controllers.vnc.Buffers` on the Python side): **W**, the six weight matrices
+one after another (action W1, W2, shadow critic W1, W2, critic W1, W2: `controllers.mlp`'s arrays are views of it),
+and **S**, everything else, in four blocks (`layout`, `_unpack`; these constants name the offsets):
 
 - ``prm``: the settings, the nominal model's constants (eq. (7)), the design's code and the options; with
-  ``prm[P_USE_JAC]`` set, Ā and B̄ come from ``prm[P_JAC:P_JAC + 8]`` (IDHP's identified model), and the networks'
-  input scales from ``P_XS`` on (one per input);
+  ``prm[P_USE_JAC]`` set, Ā and B̄ come from ``prm[P_JAC:P_JAC + 8]`` (IDHP's identified model); the networks'
+  shapes and where the other blocks start; the input scales from ``P_XS`` on (one per input);
 - ``mem``: the controller's memory — z(n), u(n−1) and whether it exists (`M_*`, kept whether or not it learns) —
   then the held transition (`T_*`: R, R_d, R_d(n+1), u, z, u(n−1), the action network's ȳ);
 - ``diag``: U(n), λ(n), λ°(n), λ°(n+1) of the last learning step (two components each), up to seven values of a
@@ -60,7 +62,11 @@ P_JAC = 17
 P_DESIGN, P_GDHP_WEIGHT, P_QV, P_QW = 25, 26, 27, 28
 P_RHO, P_QZ, P_RHO_U, P_PREVIEW, P_MEMORY, P_EFFORT_STATE, P_CP = 29, 30, 31, 32, 33, 34, 35
 """memory_leak ρ, memory_weight q_z, effort ρ_u, the three options' flags, and λ_p's unit (`VNC._cp`)."""
-P_XS = 36
+P_NIN, P_JA, P_CIN, P_JC, P_COUT = 36, 37, 38, 39, 40
+"""The networks' shapes: the action's inputs and hidden units, the critics' inputs, hidden units and outputs."""
+P_MEM, P_DIAG, P_WORK, P_WIDTH = 41, 42, 43, 44
+"""Where `mem`, `diag` and `work` start in S, and the width of a `work` row."""
+P_XS = 45
 """The networks' input scales, one per input."""
 
 # ---- mem layout
@@ -77,11 +83,46 @@ N_DIAG = 16
 W_X, W_XC, W_YA, W_YC, W_YS, W_OUT1, W_ZS, W_ERR, W_LAM, W_T, W_YA1, W_ZA1, W_DZ = range(13)
 N_WORK = 13
 
+# ---- the flags of `step`
+LEARN_PREV, LEARNING, SYNC, CHECK = 1, 2, 4, 8
+"""Learn the held transition; store this step's; sync the critic after the learning step; check the weights."""
 
-def work_shape(n_in: int, hidden: int, n_out: int) -> tuple[int, int]:
-    """The scratch a step needs for networks of `n_in` inputs (the critic's +2), `hidden` units and `n_out`
-    critic outputs at most."""
-    return N_WORK, max(n_in + 2, hidden + 1, n_out, 2)
+
+def layout(n_in: int, ja: int, cin: int, jc: int, cout: int) -> dict[str, int]:
+    """The sizes of W and S, and where each block of S starts, for networks of these shapes (`_unpack`)."""
+    n_w = ja * (n_in + 1) + 2 * (ja + 1) + 2 * (jc * (cin + 1) + cout * (jc + 1))
+    mem = P_XS + n_in
+    diag = mem + T_YBAR + ja + 1
+    work = diag + N_DIAG
+    width = max(cin, ja + 1, jc + 1, cout, 2)
+    return {"W": n_w, "mem": mem, "diag": diag, "work": work, "width": width, "S": work + N_WORK * width}
+
+
+@njit(cache=True, inline="always")
+def _unpack(W, S):
+    """The views of one controller's two buffers: its six weight matrices (`controllers.mlp` layout) from W, its
+    `prm`, `mem`, `diag` and `work` from S (the shapes and offsets in `prm`, `layout`)."""
+    n_in, ja, cin = int(S[P_NIN]), int(S[P_JA]), int(S[P_CIN])
+    jc, cout = int(S[P_JC]), int(S[P_COUT])
+    o1 = ja * (n_in + 1)
+    o2 = o1 + 2 * (ja + 1)
+    o3 = o2 + jc * (cin + 1)
+    o4 = o3 + cout * (jc + 1)
+    o5 = o4 + jc * (cin + 1)
+    o6 = o5 + cout * (jc + 1)
+    m, d, wk, width = int(S[P_MEM]), int(S[P_DIAG]), int(S[P_WORK]), int(S[P_WIDTH])
+    return (
+        W[:o1].reshape((ja, n_in + 1)),
+        W[o1:o2].reshape((2, ja + 1)),
+        W[o2:o3].reshape((jc, cin + 1)),
+        W[o3:o4].reshape((cout, jc + 1)),
+        W[o4:o5].reshape((jc, cin + 1)),
+        W[o5:o6].reshape((cout, jc + 1)),
+        S[:m],
+        S[m:d],
+        S[d:wk],
+        S[wk : wk + N_WORK * width].reshape((N_WORK, width)),
+    )
 
 
 @njit(cache=True, inline="always")
@@ -466,40 +507,60 @@ def _step_one(
 
 
 @njit(cache=True)
-def step(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv, nw, learn_prev, learning, sync, check):
-    """One controller's step (`_step_one`)."""
+def step(W, S, v, w, vd, wd, nv, nw, flags):
+    """One controller's step (`_step_one`) on its weights W and the rest of its state S (`_unpack`); `flags` ORs
+    `LEARN_PREV`, `LEARNING`, `SYNC`, `CHECK` (two arrays and an int: numba's call costs per argument)."""
+    Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work = _unpack(W, S)
     return _step_one(
-        Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv, nw, learn_prev, learning, sync, check
+        Wa1,
+        Wa2,
+        Ws1,
+        Ws2,
+        Wc1,
+        Wc2,
+        prm,
+        mem,
+        diag,
+        work,
+        v,
+        w,
+        vd,
+        wd,
+        nv,
+        nw,
+        (flags & LEARN_PREV) != 0,
+        (flags & LEARNING) != 0,
+        (flags & SYNC) != 0,
+        (flags & CHECK) != 0,
     )
 
 
 @njit(cache=True)
-def step_batch(
-    Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, R, Rd, Rn, active, learn, learning, every, status, n_updates
-):
-    """N controllers' steps: the weights, prm, mem and diag have a leading batch axis; R, R_d, R_d(n+1) are (N, 2).
+def step_batch(W, S, R, Rd, Rn, active, learn, learning, every, status, n_updates):
+    """N controllers' steps: W and S have a leading batch axis (one row per member); R, R_d, R_d(n+1) are (N, 2).
 
     Member i is skipped unless `active[i]`; it learns its held transition if `learn[i]`. As `VNC.act` does for one
-    controller, the kernel decides each member's critic sync (every K = prm[i, P_K] learning steps) and weight check
+    controller, the kernel decides each member's critic sync (every K = prm[P_K] learning steps) and weight check
     (every `every`), and counts its learning steps in `n_updates[i]`. Writes `status[i]`; returns the number of
     failures in this call.
     """
     n_fail = 0
-    for i in range(Wa1.shape[0]):
+    for i in range(W.shape[0]):
         if not active[i]:
             continue
+        Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work = _unpack(W[i], S[i])
         lp = learn[i]
         n1 = n_updates[i] + 1 if lp else n_updates[i]
         st = _step_one(
-            Wa1[i],
-            Wa2[i],
-            Ws1[i],
-            Ws2[i],
-            Wc1[i],
-            Wc2[i],
-            prm[i],
-            mem[i],
-            diag[i],
+            Wa1,
+            Wa2,
+            Ws1,
+            Ws2,
+            Wc1,
+            Wc2,
+            prm,
+            mem,
+            diag,
             work,
             R[i, 0],
             R[i, 1],
@@ -509,7 +570,7 @@ def step_batch(
             Rn[i, 1],
             lp,
             learning,
-            lp and n1 % int(prm[i, P_K]) == 0,
+            lp and n1 % int(prm[P_K]) == 0,
             learning and n1 % every == 0,
         )
         status[i] = st

@@ -103,12 +103,11 @@ class BatchedVNC:
         self.members = vncs
         """The members (their arrays are views of the batch's)."""
         self.learning = vncs[0].learning
-        work = vncs[0]._buf.work
-        self._buf = Buffers(*(np.stack([v._buf[f] for v in vncs]) for f in range(len(Buffers._fields) - 1)), work)
+        self._buf = Buffers(np.stack([v._buf.W for v in vncs]), np.stack([v._buf.S for v in vncs]))
         for i, v in enumerate(vncs):
-            v._bind(Buffers(*(b[i] for b in self._buf[:-1]), work))
-        nets = ("action", "shadow_critic", "critic")
-        self.W = {f"{net}.{L}": self._buf[2 * k + j] for k, net in enumerate(nets) for j, L in enumerate(("W1", "W2"))}
+            v._bind(Buffers(self._buf.W[i], self._buf.S[i]))
+        d = int(self._buf.S[0, K.P_DIAG]) + K.D_OUT  # every member's torques: the same place in its S row
+        self._out = self._buf.S[:, d : d + 2]
         self.n_updates = np.array([v.n_updates for v in vncs], dtype=np.int64)
         """Learning steps taken by each member."""
         self._status = np.zeros(n, dtype=np.int64)
@@ -148,7 +147,8 @@ class BatchedVNC:
                     self._fail(i, exc)
                     learn[i] = False
         n_fail = K.step_batch(
-            *self._buf,
+            self._buf.W,
+            self._buf.S,
             R,
             R_d,
             R_d if R_next is None else R_next,
@@ -167,12 +167,12 @@ class BatchedVNC:
             for i in self._exciting:
                 if self.active[i]:
                     self.members[i]._excite()
-        return self._buf.diag[:, K.D_OUT : K.D_OUT + 2]
+        return self._out
 
     def _fail(self, i: int, exc: DivergenceError) -> None:
         self.failures[i] = (exc.quantity, exc.value)
         self.active[i] = False
-        self._buf.diag[i, K.D_OUT : K.D_OUT + 2] = 0.0
+        self._out[i] = 0.0
 
     def check_weights(self) -> list[int]:
         """`VNC.check_weights` for every active member; those that fail are recorded and stopped (returned)."""
