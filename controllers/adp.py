@@ -29,9 +29,9 @@ TUNED: dict[str, dict] = {
     "idhp": {"alpha": 0.3, "beta": 0.01, "excitation": 1.0},
 }
 """Each design's learning rates as `benchmarks/design_grid.py` chose them (α × β, 100 eq. (27) cycles on MuJoCo,
-seeds 0–2, the lowest mean score among the points where no seed diverged; scores in docs/results.md), for
-`wmr compare --designs` and the designs of a sweep. The same rule for DHP picks β 0.1 over its default 0.01 (mean
-score 4.34 against 4.66); `VNCConfig`'s defaults — what `wmr train` uses — stay the paper-tested ones."""
+seeds 0–2, the lowest mean score among the points where no seed diverged; the scores in docs/results.md), for
+`wmr compare --designs` and the designs of a sweep. The same rule for DHP picks β 0.1 over its default 0.01;
+`VNCConfig`'s defaults — what `wmr train` uses — stay the paper-tested ones."""
 
 
 def tuned_config(base: VNCConfig, design: str) -> VNCConfig:
@@ -49,11 +49,10 @@ PLUS_TUNED: dict[str, dict] = {
     "adhdp": {},
 }
 """Each design's rates with the options preview + memory, over its `TUNED` ones (benchmarks/vnc_options.py, seeds 0–2,
-500 cycles on MuJoCo; docs/results.md): DHP learns with the paper-tested β 0.01 ("dhp_plus" is then configs/dhp-
-plus.toml exactly); GDHP with β 0.01 and the J error weighed 0.2 (at its β 0.1 the J target passed `max_weight` in the
-first cycle for 2 of 3 seeds; β 0.01 at weight 0.5 settled eq. (28) at 0.0070 m/s, at 0.2 0.0010); HDP with β 0.01 (2
-of 3 seeds diverged at β 0.1, none at 0.01); ADHDP keeps its rates (with the options its Q target diverged for 2 of 3
-seeds, for 3 of 3 at β 0.001); IDHP its own."""
+500 cycles on MuJoCo; what each point measured is in docs/results.md): DHP learns with the paper-tested β 0.01
+("dhp_plus" is then configs/dhp-plus.toml exactly); GDHP with β 0.01 and the J error weighed 0.2 (at its β 0.1 the J
+target passed `max_weight`, and 0.2 settled eq. (28) better than 0.5); HDP with β 0.01 (at 0.1 seeds diverged);
+ADHDP and IDHP keep their rates."""
 
 PLUS_DESIGNS = tuple(f"{d}_plus" for d in TUNED)
 """The designs with the options, as `wmr compare --designs` and sweeps name them."""

@@ -97,8 +97,8 @@ class VNCConfig:
     hidden_critic: int = 10
     """Hidden units J of the critic and shadow critic."""
     alpha: float = 0.8
-    """Learning rate α of the action network, eq. (14). Measured on MuJoCo (docs/results.md): cycle-150 RMS v 0.0173 at
-    α = 0.3, 0.0143 at 0.6; with torque_scale 10, α = 0.6 and 0.8 learned without divergence for seeds 0-19."""
+    """Learning rate α of the action network, eq. (14): chosen on MuJoCo as the fastest rate that learned without
+    divergence over twenty seeds with torque_scale 10 (docs/results.md has the measurements)."""
     beta: float = 0.01
     """Learning rate β of the shadow critic, eq. (20)."""
     eta: float = 0.9
@@ -106,12 +106,11 @@ class VNCConfig:
     critic_sync_every: int = 5
     """K: the critic copies the shadow critic every K learning steps (the paper: "typically five")."""
     torque_scale: float = 10.0
-    """N m per unit of the action network's outputs (docs/design.md §2: without a scale learning was ~3× slower).
-    20 learned v faster (cycle-150 RMS v 0.0120 against 0.0143) but diverged in cycle 1 for 2 of 20 seeds."""
+    """N m per unit of the action network's outputs (docs/design.md §2: without a scale learning was slower; a larger
+    one learned v faster but diverged for some seeds: docs/results.md)."""
     input_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
-    """Each network sees [v, ω, v_d, ω_d] multiplied by these (the paper: unscaled, our default). Scaling
-    the speeds by 2.5 sped up training (cycle-150 RMS v 0.0081) but made the eq. (28) jump ring in ω
-    (RMS ω 0.0256 for seed 0), so it stays an option (docs/results.md)."""
+    """Each network sees [v, ω, v_d, ω_d] multiplied by these (the paper: unscaled, our default). Scaling the speeds
+    up sped up training but made the eq. (28) jump ring in ω, so it stays an option (docs/results.md)."""
     torque_limit: float = 40.0
     """The motors' saturation [N m]; the VNC clips its request to ±torque_limit."""
     a: float = 1.0
@@ -164,18 +163,17 @@ class VNCConfig:
     torques (0: off, the paper's eq. (12))."""
     utility_weights: tuple[float, float] = (1.0, 1.0)
     """(q_v, q_ω) of U(n) = ¼ (q_v (v − v_d)² + q_ω (ω − ω_d)²) ((1, 1): eq. (12)). The v
-    channel learns slowly through B̄ᵀλ (B̄'s common direction is ~11× weaker than its differential one); q_v > 1
-    scales λ_v and with it the action's v gradient."""
+    channel learns slowly through B̄ᵀλ (B̄'s common direction is the weaker one); q_v > 1 scales λ_v and with it the
+    action's v gradient."""
     effort_state: bool = False
     """Effort: u(n−1) exogenous, the simple choice, with no term at an episode's first step (false), or a state — an
-    input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true). Measured (docs/results.md):
-    exogenous, the memoryless action cannot represent "stay near u(n−1)" and the penalty fights the tracking gradient;
-    as a state the action learns smooth torques (eq. (28) torque rate 0.9–1.1 against 1.5) and halves the coarse
-    encoder's jitter, but settles eq. (28) 2–3× worse while learning (configs/dhp-smooth.toml)."""
+    input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true). Exogenous, the memoryless action
+    cannot represent "stay near u(n−1)" and the penalty fights the tracking gradient; as a state the action learns
+    smooth torques, at a cost in settling while it learns (configs/dhp-smooth.toml; docs/results.md)."""
     kernel: Literal["compiled", "reference"] = "compiled"
     """The implementation of the control step: "compiled" (`controllers.vnc_kernel`, numba, the default) or
-    "reference" (`VNC._learn` in Python and numpy, the readable one). They agree to rounding (1e-12 over a
-    training run, tests/test_vnc_kernel.py); the compiled one makes learning cost a few µs per step."""
+    "reference" (`VNC._learn` in Python and numpy, the readable one). They agree to rounding over training runs
+    (tests/test_vnc_core.py); the compiled one is what makes learning cheap beside the plant (`wmr bench`)."""
 
     def __post_init__(self) -> None:
         _positive_int("hidden_action", self.hidden_action, 1, 1000)
