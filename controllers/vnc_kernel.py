@@ -98,7 +98,7 @@ def layout(n_in: int, ja: int, cin: int, jc: int, cout: int) -> dict[str, int]:
     return {"W": n_w, "mem": mem, "diag": diag, "work": work, "width": width, "S": work + N_WORK * width}
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _unpack(W, S):
     """The views of one controller's two buffers: its six weight matrices (`controllers.mlp` layout) from W, its
     `prm`, `mem`, `diag` and `work` from S (the shapes and offsets in `prm`, `layout`)."""
@@ -125,7 +125,7 @@ def _unpack(W, S):
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _inputs(x, xs, v, w, vd, wd, nv, nw, z0, z1, p0, p1, pv, mem, eff):
     """The networks' input vector [v, ω, v_d, ω_d, (R_d(n+1)), (z), (u(n−1))] × the scales, into `x`."""
     x[0], x[1], x[2], x[3] = v * xs[0], w * xs[1], vd * xs[2], wd * xs[3]
@@ -140,7 +140,7 @@ def _inputs(x, xs, v, w, vd, wd, nv, nw, z0, z1, p0, p1, pv, mem, eff):
         x[i], x[i + 1] = p0 * xs[i], p1 * xs[i + 1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _forward(W1, W2, x, a, b, c, ybar, z):
     """Eqs. (2), (3): ȳ = [1, a tanh(b W1 x̄)] into `ybar`, z̄ = c W2 ȳ into `z`."""
     ybar[0] = 1.0
@@ -156,7 +156,7 @@ def _forward(W1, W2, x, a, b, c, ybar, z):
         z[k] = c * s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _input_jacobian(W1, W2, ybar, a, b, c, k, i):
     """Eq. (6): ∂z̄_k/∂x_i (input i counted from 0, the bias left out)."""
     ba = b / a
@@ -167,7 +167,7 @@ def _input_jacobian(W1, W2, ybar, a, b, c, k, i):
     return s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _jacobian_pair(W1, W2, ybar, a, b, c, i):
     """Eq. (6) of a two-output network for the inputs i, i + 1: (∂z̄_0/∂x_i, ∂z̄_0/∂x_i+1, ∂z̄_1/∂x_i, ∂z̄_1/∂x_i+1)."""
     ba = b / a
@@ -184,7 +184,7 @@ def _jacobian_pair(W1, W2, ybar, a, b, c, i):
     return j00, j01, j10, j11
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _descend_action(W1, W2, x, ybar, dz, a, b, c, rate):
     """The action network's step W ← W − rate Σ_k dz_k ∂z̄_k/∂W (eqs. (4), (5)); W1's step from W2 before it moves.
     (The sum over outputs in the order the paper's DHP kernel first had it: the golden runs hold it.)"""
@@ -205,7 +205,7 @@ def _descend_action(W1, W2, x, ybar, dz, a, b, c, rate):
             W2[k, j] -= ac * dz[k] * ybar[j]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _descend_critic(W1, W2, x, ybar, err, a, b, c, rate):
     """The shadow critic's step W ← W − rate Σ_k err_k ∂z̄_k/∂W (eqs. (19), (20)); W1's step from W2 before it
     moves."""
@@ -225,7 +225,7 @@ def _descend_critic(W1, W2, x, ybar, err, a, b, c, rate):
             W2[k, j] -= bc * err[k] * ybar[j]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _unsaturated(dz, u0, u1, lim):
     """No push beyond a saturated motor (descent moves u by −dz): eq. (14)'s gradient zeroed where it would."""
     if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
