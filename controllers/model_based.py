@@ -252,6 +252,8 @@ class MPCVelocityLoop:
         n = settings.horizon
         self._n = n
         self._Qbar = np.kron(np.eye(n), np.diag([settings.q_v, settings.q_w]))
+        self._rI = settings.r * np.eye(2 * n)
+        self._lower_i, self._lower_j = np.tril_indices(n)  # the blocks (i, j ≤ i) of the prediction matrix G
         # Δu(k) = u(k) − u(k−1): U ↦ D U − [u(−1), 0, ...]
         self._D = np.eye(2 * n) - np.eye(2 * n, k=-2)
         rows = [np.eye(2 * n)] + ([self._D] if settings.torque_rate_limit > 0 else [])
@@ -324,14 +326,16 @@ class MPCVelocityLoop:
         powers = [np.eye(2)]
         for _ in range(n):
             powers.append(A @ powers[-1])
-        G = np.zeros((2 * n, 2 * n))
         free = np.zeros((n, 2))  # R(k+1) with U = 0: A^{k+1} R + Σ_{j≤k} A^j D
         acc = np.zeros(2)
         for i in range(n):
             acc = acc + powers[i] @ D
             free[i] = powers[i + 1] @ R + acc
-            for j in range(i + 1):
-                G[2 * i : 2 * i + 2, 2 * j : 2 * j + 2] = powers[i - j] @ B
+        # G's block (i, j) = A^{i−j} B below the diagonal (block Toeplitz): n products placed by one index
+        G = np.zeros((n, 2, n, 2))
+        blocks = np.stack([powers[k] @ B for k in range(n)])
+        G[self._lower_i, :, self._lower_j, :] = blocks[self._lower_i - self._lower_j]
+        G = G.reshape(2 * n, 2 * n)
         # the feedforward that holds each target (Ā R_d + B̄ u_ff + D̄ = R_d): what δu = u − u_ff is measured from
         uff = np.linalg.solve(B, (targets - targets @ A.T - D).T).T.ravel()
         Q = np.diag([c.q_v, c.q_w])
@@ -339,7 +343,7 @@ class MPCVelocityLoop:
         self._K = K
         Qbar = self._Qbar.copy()
         Qbar[-2:, -2:] = P  # the terminal weight: the infinite-horizon cost-to-go
-        H = G.T @ Qbar @ G + c.r * np.eye(2 * n)
+        H = G.T @ Qbar @ G + self._rI
         g = G.T @ Qbar @ (free - targets).ravel() - c.r * uff
         if c.s > 0:
             prev = np.zeros(2 * n)

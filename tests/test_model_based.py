@@ -92,6 +92,33 @@ def test_mpc_first_move_is_the_lqr_move_when_no_constraint_is_active():
         np.testing.assert_allclose(u_mpc, u_lqr, atol=1e-4, rtol=1e-6)
 
 
+@pytest.mark.parametrize("horizon", [1, 4, 10])
+def test_the_condensed_qp_is_the_horizon_written_out(horizon):
+    """H = GᵀQ̄G + rI and g of the condensed QP, with G's blocks A^{i−j} B (i ≥ j) placed by one index, are the
+    one-step predictions stacked by hand: R(k+1) = A R(k) + B u(k) + D over the horizon, the terminal weight the
+    Riccati P — to the last digit (the same products)."""
+    mpc = MPCVelocityLoop(MPCSettings(horizon=horizon))
+    R, R_d = np.array((0.4, -0.2)), np.array((0.45, -0.1))
+    H, g = mpc.qp(R, R_d)
+    A, B, D = MODEL.discretize(R, (0.0, 0.0))
+    n = horizon
+    G = np.zeros((2 * n, 2 * n))
+    for i in range(n):
+        for j in range(i + 1):
+            G[2 * i : 2 * i + 2, 2 * j : 2 * j + 2] = np.linalg.matrix_power(A, i - j) @ B
+    Qbar = np.kron(np.eye(n), np.diag([mpc.cfg.q_v, mpc.cfg.q_w]))
+    _, P = lqr_gain(A, B, np.diag([mpc.cfg.q_v, mpc.cfg.q_w]), mpc.cfg.r * np.eye(2))
+    Qbar[-2:, -2:] = P
+    np.testing.assert_allclose(H, G.T @ Qbar @ G + mpc.cfg.r * np.eye(2 * n), rtol=1e-12)
+    free, acc, Ak = np.zeros((n, 2)), np.zeros(2), np.eye(2)
+    for i in range(n):
+        acc = acc + Ak @ D
+        Ak = A @ Ak
+        free[i] = Ak @ R + acc
+    uff = np.tile(np.linalg.solve(B, R_d - A @ R_d - D), n)
+    np.testing.assert_allclose(g, G.T @ Qbar @ (free - R_d).ravel() - mpc.cfg.r * uff, rtol=1e-10, atol=1e-9)
+
+
 def test_mpc_honours_the_torque_and_torque_rate_limits():
     ep = run_velocity_episode(NominalPlant(), MPCVelocityLoop(MPCSettings(torque_rate_limit=2.0)), cmd.velocity_test())
     tau = ep.torque
