@@ -1,6 +1,6 @@
-"""The adaptive-critic family (`controllers.vnc.DESIGN_TABLE`): each design's learning step against finite differences of the
-objective it descends, the IDHP's least squares against a known incremental system, and the designs' plumbing
-(checkpoints, DHP unchanged, refusals)."""
+"""The adaptive-critic family (`controllers.vnc.DESIGN_TABLE`): each design's learning step against finite
+differences of the objective it descends, the IDHP's least squares against a known incremental system, and the
+designs' plumbing (checkpoints, DHP unchanged, refusals)."""
 
 import copy
 
