@@ -58,3 +58,16 @@ def test_an_exception_in_a_forked_worker_fails_its_row_with_the_traceback(tmp_pa
         assert errors(*fault) == "_Boom: the user's controller failed"
     log = (tmp_path / "errors.log").read_text()
     assert log.count("--- ") == 2 and "in _drive" in log and "_Boom: the user's controller failed" in log
+
+
+def test_the_dearest_drives_run_first_and_the_rows_come_back_in_the_jobs_order():
+    jobs = [
+        (exp, "p", 0.0, posture, loop)
+        for exp in ("cosine", "right_turn")
+        for posture in ("pnc", "posture_mpc")
+        for loop in ("dhp", "lqr", "mpc")
+    ]
+    order = sorted(range(len(jobs)), key=lambda i: -compare._drive_cost(jobs[i]))
+    assert jobs[order[0]][3:] == ("posture_mpc", "mpc") and jobs[order[-1]][3:] == ("pnc", "dhp")
+    out = compare._drive_matrix(lambda job: ({"job": job}, None), jobs, workers=2)
+    assert [row["job"] for row, _ in out] == jobs

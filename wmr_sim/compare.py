@@ -348,7 +348,24 @@ def _drive_matrix(fn, jobs: list, workers: int = 0) -> list:
     and makes its controllers afresh, so the rows are those of one process (tests/test_drive_matrix.py)."""
     from wmr_sim.pool import fork_map
 
-    return fork_map(lambda j: _carry_fault(fn(j)), jobs, workers)
+    # the dearest drives first (the optimising posture controller and loops: a QP each step), so that no worker is
+    # left with one of them while the other idles at the end; the rows come back in the jobs' order
+    order = sorted(range(len(jobs)), key=lambda i: -_drive_cost(jobs[i]))
+    rows = fork_map(lambda i: _carry_fault(fn(jobs[i])), order, workers)
+    out: list = [None] * len(jobs)
+    for i, row in zip(order, rows, strict=True):
+        out[i] = row
+    return out
+
+
+_DEAR = {"posture_mpc": 3.0, "mpc": 3.0, "mpc_preview": 3.0, "lqr": 1.5}
+"""Rough per-step costs against a learned or classic controller's 1 (`_drive_matrix`'s order only)."""
+
+
+def _drive_cost(job) -> float:
+    """A drive job's (…, posture, loop) rough cost: its posture's and its loop's, `_DEAR`."""
+    *_, posture, loop = job
+    return _DEAR.get(posture, 1.0) + _DEAR.get(loop, 1.0)
 
 
 def run_comparison(

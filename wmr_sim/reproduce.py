@@ -35,6 +35,7 @@ from wmr_sim.experiments import (
     train,
 )
 from wmr_sim.metrics import drive_metrics, prefixed, rms, velocity_metrics
+from wmr_sim.pool import fork_map
 from wmr_sim.progress import log
 from wmr_sim.recording import Recording, RerunSink
 from wmr_sim.settings import Settings
@@ -53,6 +54,27 @@ def _plant_only_wall(settings: Settings, plant) -> float:
     t0 = time.perf_counter()
     run_velocity_episode(plant, Constant(), cmd.supervised_drive())
     return (time.perf_counter() - t0) * settings.train.cycles
+
+
+PAPER_EPISODES: dict[str, dict] = {
+    "velocity_test": {},
+    "cosine.pnc": {"path_name": "cosine", "posture": "pnc", "shadow": "fuzzy"},
+    "right_turn.no_arc_line": {"path_name": "right_turn", "posture": "pnc", "arc_gamma": 0.0},
+    "right_turn.arc_line": {"path_name": "right_turn", "posture": "pnc", "arc_gamma": ARC_GAMMA},
+    "decaying_sine.pnc": {"path_name": "decaying_sine", "posture": "pnc"},
+    "decaying_sine.fuzzy": {"path_name": "decaying_sine", "posture": "fuzzy"},
+    "decaying_sine.pnc_heading0": {"path_name": "decaying_sine", "posture": "pnc", "start_heading": 0.0},
+}
+"""The episodes of section 4 after training: eq. (28) with the VNC learning, and the drives (`run_drive`'s keywords)."""
+
+
+def _paper_episode(key: str, settings: Settings, trained, inverse, plant, *, detail: bool):
+    """One of `PAPER_EPISODES`: the velocity test's episode, or a drive's (episode, reference path)."""
+    if key == "velocity_test":
+        return run_velocity_episode(
+            plant, clone_vnc(trained), cmd.velocity_test(), feedback=settings.train.feedback, detail=detail
+        )
+    return run_drive(settings, clone_vnc(trained), inverse, plant=plant, detail=detail, **PAPER_EPISODES[key])
 
 
 def reproduce(
@@ -110,10 +132,22 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
     plant = make_plant(settings)
     metrics["timing.plant_only_wall_s"] = _plant_only_wall(settings, plant)
 
-    log("reproduce", "velocity test (eq. 28), learning on", progress)
-    ep = run_velocity_episode(
-        plant, clone_vnc(trained), cmd.velocity_test(), feedback=settings.train.feedback, detail=rec.enabled
+    # the section's seven episodes are independent (each resets the plant and starts from the trained VNC): they run
+    # on forked workers, then are recorded and reported here in the paper's order, as one after another would be
+    keys = list(PAPER_EPISODES)
+    episodes = dict(
+        zip(
+            keys,
+            fork_map(
+                lambda key: _paper_episode(key, settings, trained, inverse, plant, detail=rec.enabled),
+                keys,
+                settings.compare.workers,
+            ),
+            strict=True,
+        )
     )
+    log("reproduce", "velocity test (eq. 28), learning on", progress)
+    ep = episodes["velocity_test"]
     rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
     metrics.update(prefixed("velocity_test", velocity_metrics(ep)))
     traj.update(ep.arrays(prefix="velocity_test."))
@@ -124,9 +158,9 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
         ep.R_d, ep.R_true, figs / "fig9b_eq28_w.png", title="angular velocity tracking, eq. (28) (Fig. 9b)", channel=1
     )
 
-    def drive(key: str, **kw):
-        e, path = run_drive(settings, clone_vnc(trained), inverse, plant=plant, detail=rec.enabled, **kw)
-        record_drive(rec, e, path, settings, key, plant, arc_gamma=kw.get("arc_gamma"))
+    def drive(key: str):
+        e, path = episodes[key]
+        record_drive(rec, e, path, settings, key, plant, arc_gamma=PAPER_EPISODES[key].get("arc_gamma"))
         metrics.update(prefixed(key, drive_metrics(e, path)))
         for name, arr in vars(e).items():
             if isinstance(arr, np.ndarray):
@@ -137,7 +171,7 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
         return e, path
 
     log("reproduce", "eq. (29) with PNC, the fuzzy controller shadowing (Fig. 10)", progress)
-    e29, p29 = drive("cosine.pnc", path_name="cosine", posture="pnc", shadow="fuzzy")
+    e29, p29 = drive("cosine.pnc")
     d = e29.R_d - e29.R_d_shadow
     metrics["pnc_vs_fuzzy.rms_dv"] = rms(d[:, 0])
     metrics["pnc_vs_fuzzy.rms_dw"] = rms(d[:, 1])
@@ -162,8 +196,8 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
     )
 
     log("reproduce", "right turn without and with arc-line (Fig. 11)", progress)
-    e_no, p_rt = drive("right_turn.no_arc_line", path_name="right_turn", posture="pnc", arc_gamma=0.0)
-    e_arc, _ = drive("right_turn.arc_line", path_name="right_turn", posture="pnc", arc_gamma=ARC_GAMMA)
+    e_no, p_rt = drive("right_turn.no_arc_line")
+    e_arc, _ = drive("right_turn.arc_line")
     figures.drive_figure(
         {"without arc-line": e_no, f"arc-line γ = {ARC_GAMMA}": e_arc},
         p_rt,
@@ -172,9 +206,9 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
     )
 
     log("reproduce", "eq. (30) with PNC and with the fuzzy controller (Fig. 12)", progress)
-    e30, p30 = drive("decaying_sine.pnc", path_name="decaying_sine", posture="pnc")
-    e30f, _ = drive("decaying_sine.fuzzy", path_name="decaying_sine", posture="fuzzy")
-    drive("decaying_sine.pnc_heading0", path_name="decaying_sine", posture="pnc", start_heading=0.0)
+    e30, p30 = drive("decaying_sine.pnc")
+    e30f, _ = drive("decaying_sine.fuzzy")
+    drive("decaying_sine.pnc_heading0")
     figures.drive_figure(
         {"PNC": e30, "fuzzy": e30f},
         p30,
