@@ -245,19 +245,6 @@ def _in_range(name: str, value, lo: float, hi: float, *, lo_open: bool = False) 
         raise ValueError(f"VNCConfig.{name} = {value!r} is outside the allowed range {bracket}{lo}, {hi}]")
 
 
-def _positive_int(name: str, value, lo: int, hi: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-        raise ValueError(f"VNCConfig.{name} must be an integer in [{lo}, {hi}], got {value!r}")
-
-
-def _in_range(name: str, value, lo: float, hi: float, *, lo_open: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ValueError(f"VNCConfig.{name} must be a finite number, got {value!r}")
-    if value < lo or value > hi or (lo_open and value == lo):
-        bracket = "(" if lo_open else "["
-        raise ValueError(f"VNCConfig.{name} = {value!r} is outside the allowed range {bracket}{lo}, {hi}]")
-
-
 # ------------------------------------------------------------------------- the paper's equations on arrays
 def utility(R, R_d) -> float:
     """Eq. (12): U(n) = 0.25 (v − v_d)² + 0.25 (ω − ω_d)²."""
