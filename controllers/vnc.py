@@ -717,9 +717,15 @@ class VNC:
             self._act_compiled(v, w, vd, wd, nv, nw, learn_prev)
         else:
             self._act_reference(v, w, vd, wd, (nv, nw), learn_prev)
-        if self._noise is not None and self.learning and self.config.excitation > 0.0:
+        if self.learning and self.excites:
             self._excite()
         return self._out.copy()
+
+    @property
+    def excites(self) -> bool:
+        """Whether it adds `VNCConfig.excitation` to its torques while learning (its design excites, and the
+        excitation is not 0)."""
+        return self._noise is not None and self.config.excitation > 0.0
 
     def _identify(self, v: float, w: float) -> bool:
         """IDHP: the least-squares step for the held transition, R(n+1) = (v, ω), and its F, G for this learning

@@ -185,44 +185,30 @@ def _jacobian_pair(W1, W2, ybar, a, b, c, i):
 
 
 @njit(cache=True)
-def _descend_action(W1, W2, x, ybar, dz, a, b, c, rate):
-    """The action network's step W ← W − rate Σ_k dz_k ∂z̄_k/∂W (eqs. (4), (5)); W1's step from W2 before it moves.
-    (The sum over outputs in the order the paper's DHP kernel first had it: the golden runs hold it.)"""
+def _descend(W1, W2, x, ybar, g, a, b, c, rate, critic):
+    """W ← W − rate Σ_k g_k ∂z̄_k/∂W (eqs. (4), (5)) at the forward pass (x, ȳ); W1's step from W2 before it moves.
+    The action network (eq. (14)) and the shadow critic (eq. (20)) sum over their outputs in the orders the paper's
+    DHP kernel first had (`critic`), which the golden runs hold to the bit."""
     ba = b / a
     for j in range(W1.shape[0]):
         y = ybar[j + 1]
         slope = ba * (a - y) * (a + y)
-        back = 0.0
-        for k in range(W2.shape[0]):
-            back += dz[k] * (c * W2[k, j + 1] * slope)
-        ab = rate * back
-        W1[j, 0] -= ab
-        for i in range(x.shape[0]):
-            W1[j, i + 1] -= ab * x[i]
-    ac = rate * c
-    for k in range(W2.shape[0]):
-        for j in range(W2.shape[1]):
-            W2[k, j] -= ac * dz[k] * ybar[j]
-
-
-@njit(cache=True)
-def _descend_critic(W1, W2, x, ybar, err, a, b, c, rate):
-    """The shadow critic's step W ← W − rate Σ_k err_k ∂z̄_k/∂W (eqs. (19), (20)); W1's step from W2 before it
-    moves."""
-    ba = b / a
-    for j in range(W1.shape[0]):
-        y = ybar[j + 1]
         s = 0.0
-        for k in range(W2.shape[0]):
-            s += err[k] * W2[k, j + 1]
-        bb = rate * (c * s * (ba * (a - y) * (a + y)))
-        W1[j, 0] -= bb
+        if critic:
+            for k in range(W2.shape[0]):
+                s += g[k] * W2[k, j + 1]
+            step = rate * (c * s * slope)
+        else:
+            for k in range(W2.shape[0]):
+                s += g[k] * (c * W2[k, j + 1] * slope)
+            step = rate * s
+        W1[j, 0] -= step
         for i in range(x.shape[0]):
-            W1[j, i + 1] -= bb * x[i]
-    bc = rate * c
+            W1[j, i + 1] -= step * x[i]
+    rc = rate * c
     for k in range(W2.shape[0]):
         for j in range(W2.shape[1]):
-            W2[k, j] -= bc * err[k] * ybar[j]
+            W2[k, j] -= rc * g[k] * ybar[j]
 
 
 @njit(cache=True)
@@ -355,10 +341,10 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         dz[1] = _input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in + 1)
         g0, g1 = dz[0] / ts, dz[1] / ts  # the λ shown: ∂Q̂/∂u
         _unsaturated(dz, u0, u1, lim)
-        _descend_action(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA])
+        _descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA], False)
         tJ = U + eta * J1
         err[0] = zs[0] - tJ
-        _descend_critic(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA])
+        _descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA], True)
         if sync:
             _sync_critic(Ws1, Ws2, Wc1, Wc2)
         diag[D_LAM], diag[D_LAM + 1], diag[D_TARGET], diag[D_TARGET + 1] = g0, g1, tJ, zs[0]
@@ -410,7 +396,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     tJ = U + eta * J1  # HDP's and GDHP's J°(n)
 
     # the action network descends on eq. (14) through eqs. (4), (5)
-    _descend_action(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA])
+    _descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA], False)
 
     # eqs. (19), (20): the shadow critic at x(n) descends toward its target (λ_p in its output units)
     _forward(Ws1, Ws2, x, a, b, c, ys, zs)
@@ -430,7 +416,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
             err[2 + pl] = (1.0 - wJ) * (zs[2 + pl] - t[pl + 1] / prm[P_CP])
     else:  # HDP: ½ (Ĵ − J°)²
         err[0] = zs[0] - tJ
-    _descend_critic(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA])
+    _descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA], True)
     if sync:  # every K steps: critic ← shadow critic
         _sync_critic(Ws1, Ws2, Wc1, Wc2)
 

@@ -117,7 +117,7 @@ class BatchedVNC:
         self.failures: dict[int, tuple[str, object]] = {}
         """Member → (quantity, value) of its DivergenceError, named as `VNC` names them."""
         self._identifying = [i for i, v in enumerate(vncs) if v.identified is not None]
-        self._exciting = [i for i, v in enumerate(vncs) if v._noise is not None and v.config.excitation > 0.0]
+        self._exciting = [i for i, v in enumerate(vncs) if v.excites]
         self.wants_preview = any(v.wants_preview for v in vncs)
         """Whether `act` should be given R_d(n+1)."""
         self._held = np.zeros(n, dtype=np.bool_)

@@ -57,6 +57,12 @@ def _loop_vnc(plant: Plant, vnc: VNC, commands: np.ndarray, steps: int) -> None:
         plant.step(vnc.act(plant.encoder_velocity(), commands[n % len(commands)]))
 
 
+def _alone(vnc: VNC, measured: np.ndarray, commands: np.ndarray, steps: int):
+    """The timed loop `_loop_vnc_alone` of `vnc`, each call from the state it has now."""
+    first = vnc.state_dict()
+    return lambda: _loop_vnc_alone(vnc, first, measured, commands, steps)
+
+
 def _loop_drive(plant: Plant, vnc: VNC, pnc: PNC, planner: Planner, steps: int) -> None:
     plant.reset()
     vnc.reset()
@@ -69,10 +75,9 @@ def _loop_drive(plant: Plant, vnc: VNC, pnc: PNC, planner: Planner, steps: int) 
         plant.step(vnc.act(plant.encoder_velocity(), Rd))
 
 
-def _loop_vnc_alone(vnc: VNC, measured: np.ndarray, commands: np.ndarray, steps: int) -> None:
-    """`steps` learning steps fed a recorded drive, each call from the controller's first weights (open loop, learning
+def _loop_vnc_alone(vnc: VNC, first: dict, measured: np.ndarray, commands: np.ndarray, steps: int) -> None:
+    """`steps` learning steps fed a recorded drive, each call from the controller's state `first` (open loop, learning
     on and on from one call to the next could diverge, and each repeat would time different work)."""
-    first = vnc.__dict__.setdefault("_bench_first_state", vnc.state_dict())
     vnc.load_state_dict(first)
     preview = getattr(vnc, "wants_preview", False)
     for n in range(steps):
@@ -119,27 +124,27 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
     alone_ref = VNC(VNCConfig(kernel="reference"), model=model, rng=np.random.default_rng(seed))
     more = {
         "c_reference_kernel": lambda: _loop_vnc(plant, reference, commands, steps),
-        "vnc_learning_alone": lambda: _loop_vnc_alone(alone_fast, measured, commands, steps),
-        "vnc_learning_alone_reference": lambda: _loop_vnc_alone(alone_ref, measured, commands, steps),
+        "vnc_learning_alone": _alone(alone_fast, measured, commands, steps),
+        "vnc_learning_alone_reference": _alone(alone_ref, measured, commands, steps),
     }
     from wmr_sim.controllers.adp import design_config, tuned_config
     from wmr_sim.controllers.vnc import make_vnc
 
     for design in ("hdp", "gdhp", "adhdp", "idhp"):  # the other adaptive-critic designs (`controllers.adp`)
         other = make_vnc(tuned_config(VNCConfig(), design), model=model, rng=np.random.default_rng(seed))
-        more[f"{design}_learning_alone"] = lambda o=other: _loop_vnc_alone(o, measured, commands, steps)
+        more[f"{design}_learning_alone"] = _alone(other, measured, commands, steps)
         cfg = design_config(VNCConfig(), f"{design}_plus")  # with preview + memory, at its plus rates
         plus = make_vnc(cfg, model=model, rng=np.random.default_rng(seed))
         more[f"c_{design}_plus"] = lambda p=plus: _loop_vnc(plant, p, commands, steps)
         alone = make_vnc(cfg, model=model, rng=np.random.default_rng(seed))
-        more[f"{design}_plus_learning_alone"] = lambda p=alone: _loop_vnc_alone(p, measured, commands, steps)
+        more[f"{design}_plus_learning_alone"] = _alone(alone, measured, commands, steps)
     from wmr_sim.controllers.adp import VARIANTS
 
     for name, opts in VARIANTS.items():  # the VNC's options (`controllers.vnc`): (c) with each
         plus = make_vnc(VNCConfig(**opts), model=model, rng=np.random.default_rng(seed))
         more[f"c_dhp_{name}"] = lambda p=plus: _loop_vnc(plant, p, commands, steps)
         alone = make_vnc(VNCConfig(**opts), model=model, rng=np.random.default_rng(seed))
-        more[f"dhp_{name}_learning_alone"] = lambda p=alone: _loop_vnc_alone(p, measured, commands, steps)
+        more[f"dhp_{name}_learning_alone"] = _alone(alone, measured, commands, steps)
     loops.update(more)
     for fn in loops.values():  # warm-up
         fn()
