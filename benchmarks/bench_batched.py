@@ -1,17 +1,17 @@
-"""Throughput of N robots trained in one process (wmr_sim/batched.py) against the single-robot path.
+"""Throughput of N robots trained in one process (wmr_sim/tasks/batched.py) against the single-robot path.
 
     .venv/bin/python benchmarks/bench_batched.py [REPEATS] [--mujoco-steps S] [--no-numpy]
 
 Robot control steps per second for N = 1, 4, 16, 64 on the nominal plant (1000 steps of eq. (27); the
 compiled RK4 and, unless --no-numpy, the numpy one) and on MuJoCo (S steps, default 100), and the ratio
 to one VNC driving one plant (`supervised_drive`), all measured in one run, one thread: a per-core
-ratio. Prints a table, then the JSON of `wmr_sim.bench.run_batched`.
+ratio. Prints a table, then the JSON of `wmr_sim.studies.bench.run_batched`.
 """
 
 import json
 import sys
 
-from wmr_sim.bench import run_batched
+from wmr_sim.studies.bench import run_batched
 
 
 def _arg(name: str, default: int) -> int:

@@ -9,12 +9,12 @@ import time
 from wmr_sim.controllers.baselines import PIGains
 from wmr_sim.controllers.model_based import LQRVelocityLoop, MPCSettings, MPCVelocityLoop
 
-from wmr_sim import commands as cmd
-from wmr_sim.classic import classic_loop
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.experiments import make_plant
-from wmr_sim.metrics import torque_rate_rms, velocity_metrics
 from wmr_sim.settings import Settings
+from wmr_sim.studies.classic import classic_loop
+from wmr_sim.studies.experiments import make_plant
+from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks.episodes import run_velocity_episode
+from wmr_sim.tasks.metrics import torque_rate_rms, velocity_metrics
 
 st = Settings()
 plant = make_plant(st)

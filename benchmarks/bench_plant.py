@@ -20,8 +20,8 @@ import time
 
 import mujoco
 
-from wmr_sim import fidelity
-from wmr_sim.plant import Plant, PlantConfig
+from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
+from wmr_sim.studies import fidelity
 
 FRICTION_OFF = dict(wheel_damping=0.0, wheel_frictionloss=0.0, caster_swivel_damping=0.0, caster_wheel_damping=0.0)
 
@@ -62,7 +62,7 @@ def time_control_steps(steps: int, repeats: int, torques=(0.5, 0.5)) -> dict:
 
 
 def one_step_errors(config: PlantConfig) -> dict:
-    """The random-torque drive of tests/test_nominal.py (`wmr_sim.fidelity`), as JSON-ready numbers."""
+    """The random-torque drive of tests/test_nominal.py (`wmr_sim.studies.fidelity`), as JSON-ready numbers."""
     res = fidelity.one_step_errors(config)
     step = res["physical"][1]
     out = {"rms_step_v": float(step[0]), "rms_step_w": float(step[1])}

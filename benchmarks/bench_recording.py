@@ -16,10 +16,10 @@ import numpy as np
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC, VNCConfig
 
-from wmr_sim.commands import velocity_test
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.plant import Plant
-from wmr_sim.recording import RECORDING_FILE, Recording
+from wmr_sim.io.recording import RECORDING_FILE, Recording
+from wmr_sim.plant.mujoco_plant import Plant
+from wmr_sim.tasks.commands import velocity_test
+from wmr_sim.tasks.episodes import run_velocity_episode
 
 
 def once(plant: Plant, record: bool, folder: Path) -> tuple[float, int]:

@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_step.py [REPEATS] [--profile] [--no-batched]
 
-Prints `wmr_sim.bench.run` as JSON (1000 steps per measurement, REPEATS repeats, default 15). With
+Prints `wmr_sim.studies.bench.run` as JSON (1000 steps per measurement, REPEATS repeats, default 15). With
 --profile, also cProfile of loops (a) (the plant alone) and (c) (plant + VNC learning, the compiled step)
 over 5000 control steps: the functions by their own time, in µs per control step.
 """
@@ -16,9 +16,9 @@ import numpy as np
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC, VNCConfig
 
-from wmr_sim import bench
-from wmr_sim.commands import supervised_drive
-from wmr_sim.plant import Plant
+from wmr_sim.plant.mujoco_plant import Plant
+from wmr_sim.studies import bench
+from wmr_sim.tasks.commands import supervised_drive
 
 
 def profile(steps: int = 5000, top: int = 10) -> None:

@@ -13,7 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from wmr_sim import sweep, sweep_spec
+from wmr_sim.studies import sweep, sweep_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 

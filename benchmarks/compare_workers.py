@@ -9,9 +9,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from wmr_sim import compare
-from wmr_sim.experiments import load_inverse_model, load_trained
 from wmr_sim.settings import build, load_toml
+from wmr_sim.studies import compare
+from wmr_sim.studies.experiments import load_inverse_model, load_trained
 
 run = Path(sys.argv[1])
 workers = [int(a) for a in sys.argv[2:]] or [1, 2, 1, 2]

@@ -31,11 +31,11 @@ def run_point(task: dict) -> dict:
     from wmr_sim.controllers.nominal import NominalModel
     from wmr_sim.controllers.vnc import DivergenceError, VNCConfig, make_vnc
 
-    from wmr_sim import commands as cmd
-    from wmr_sim.episodes import PlantFault, run_velocity_episode
-    from wmr_sim.experiments import make_plant
-    from wmr_sim.metrics import one_step_lag_floor
     from wmr_sim.settings import Settings
+    from wmr_sim.studies.experiments import make_plant
+    from wmr_sim.tasks import commands as cmd
+    from wmr_sim.tasks.episodes import PlantFault, run_velocity_episode
+    from wmr_sim.tasks.metrics import one_step_lag_floor
 
     eq27 = cmd.supervised_drive()
     fv, fw = one_step_lag_floor(eq27)
@@ -67,7 +67,7 @@ def choose(points: list[dict]) -> dict:
 def main() -> None:
     from wmr_sim.controllers.vnc import DESIGNS
 
-    from wmr_sim.pool import run_tasks
+    from wmr_sim.io.pool import run_tasks
 
     cycles = int(sys.argv[1]) if len(sys.argv) > 1 else 100
     designs = sys.argv[2].split(",") if len(sys.argv) > 2 else DESIGNS

@@ -7,9 +7,9 @@ import time
 import numpy as np
 from wmr_sim.controllers import model_based
 
-from wmr_sim import commands as cmd
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.nominal_plant import NominalPlant
+from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks.episodes import run_velocity_episode
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 
 class _Cold(model_based.LQRVelocityLoop):
@@ -36,9 +36,9 @@ print(f"per step (episode, plant included): cold {cold * 1e6:.0f} µs, warm {war
 print(f"max |torque difference| {np.max(np.abs(torques['cold'] - torques['warm'])):.2e} N m")
 
 # the metrics `wmr compare` reports for the LQR, on the MuJoCo plant
-from wmr_sim.compare import velocity_row  # noqa: E402
-from wmr_sim.experiments import make_plant  # noqa: E402
 from wmr_sim.settings import build  # noqa: E402
+from wmr_sim.studies.experiments import make_plant  # noqa: E402
+from wmr_sim.tasks.rows import velocity_row  # noqa: E402
 
 s = build({})
 for pattern in ("eq27", "eq28"):

@@ -1,6 +1,6 @@
 """How the model-based loops' default weights were chosen: .venv/bin/python benchmarks/model_based_weights.py
 
-The same rule as the classic loops' automatic tuning (`wmr_sim.classic.tune_velocity_baseline`): one eq. (27)
+The same rule as the classic loops' automatic tuning (`wmr_sim.studies.classic.tune_velocity_baseline`): one eq. (27)
 pass on MuJoCo per grid point, scored RMS v / floor v + RMS ω / floor ω (never eq. (28)); the lowest score is
 the default (`controllers.model_based.LQRWeights`, `MPCSettings`). q_v = 1e4, q_w = 1e3 stay fixed: only the
 ratios matter, and the torque weight r sets them against the states.
@@ -26,11 +26,11 @@ from pathlib import Path
 from wmr_sim.controllers.model_based import LQRVelocityLoop, LQRWeights, MPCSettings, MPCVelocityLoop
 from wmr_sim.controllers.nominal import NominalModel
 
-from wmr_sim import commands as cmd
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.experiments import make_plant
-from wmr_sim.metrics import one_step_lag_floor, velocity_metrics
 from wmr_sim.settings import Settings
+from wmr_sim.studies.experiments import make_plant
+from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks.episodes import run_velocity_episode
+from wmr_sim.tasks.metrics import one_step_lag_floor, velocity_metrics
 
 R_GRID = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 QINT_GRID = (1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9)

@@ -19,12 +19,12 @@ from wmr_sim.controllers.inverse_model import InverseVelocityModel
 from wmr_sim.controllers.planner import Planner
 from wmr_sim.controllers.pnc import PNC
 
-from wmr_sim import paths
-from wmr_sim.commands import supervised_drive
-from wmr_sim.episodes import run_drive_episode, run_velocity_episode
-from wmr_sim.experiments import load_trained, make_plant
-from wmr_sim.metrics import cross_track, overshoot
 from wmr_sim.settings import build, load_toml
+from wmr_sim.studies.experiments import load_trained, make_plant
+from wmr_sim.tasks import paths
+from wmr_sim.tasks.commands import supervised_drive
+from wmr_sim.tasks.episodes import run_drive_episode, run_velocity_episode
+from wmr_sim.tasks.metrics import cross_track, overshoot
 
 
 def main(run: str) -> dict:

@@ -60,10 +60,10 @@ def _drive(st, vnc, model, path, *, gamma: float = 0.0, heading=None) -> tuple[b
     from wmr_sim.controllers.planner import Planner
     from wmr_sim.controllers.pnc import PNC
 
-    from wmr_sim import paths
-    from wmr_sim.episodes import run_drive_episode
-    from wmr_sim.experiments import clone_vnc, make_plant
-    from wmr_sim.metrics import cross_track, overshoot
+    from wmr_sim.studies.experiments import clone_vnc, make_plant
+    from wmr_sim.tasks import paths
+    from wmr_sim.tasks.episodes import run_drive_episode
+    from wmr_sim.tasks.metrics import cross_track, overshoot
 
     planner = Planner(path, dataclasses.replace(st.planner, arc_gamma=gamma), dt=st.plant.dt)
     ep = run_drive_episode(
@@ -128,9 +128,10 @@ def _diagnosis(model, train_drives, heldout) -> dict:
 
 
 def evaluate(task: tuple[str, float]) -> dict:
-    from wmr_sim import paths, runs
-    from wmr_sim.experiments import load_trained, make_inverse_model
+    from wmr_sim.io import runs
     from wmr_sim.settings import build, load_toml
+    from wmr_sim.studies.experiments import load_trained, make_inverse_model
+    from wmr_sim.tasks import paths
 
     run, lam = task
     st = build(load_toml(f"{run}/config.toml"))

@@ -20,10 +20,10 @@ from pnc_weight_decay import validation_paths  # noqa: E402
 from wmr_sim.controllers.baselines import PIGains  # noqa: E402
 from wmr_sim.controllers.posture_mpc import PostureMPC, PostureMPCSettings  # noqa: E402
 
-from wmr_sim.classic import classic_loop  # noqa: E402
-from wmr_sim.compare import drive_row  # noqa: E402
-from wmr_sim.experiments import make_plant, run_drive  # noqa: E402
 from wmr_sim.settings import Settings  # noqa: E402
+from wmr_sim.studies.classic import classic_loop  # noqa: E402
+from wmr_sim.studies.experiments import make_plant, run_drive  # noqa: E402
+from wmr_sim.tasks.rows import drive_row  # noqa: E402
 
 Q_HEADING = (1e2, 1e3, 1e4)
 S = (0.01, 0.1, 1.0)

@@ -4,7 +4,7 @@ ALGO is sac or ppo. One cumulative ladder of the changes a fair model-free basel
 same for both algorithms, each rung trained for STEPS environment steps (SAC 15000, PPO 100000 by default: PPO is
 on-policy and ~5× cheaper per step, so it gets ~7× the steps for a similar wall) on eq. (27) with one seed, scored
 like the classic loops (`tune_velocity_baseline`) on eq. (27) only: RMS v / floor v + RMS ω / floor ω, the
-mean of the last two evaluations (every STEPS/6 steps). The lowest score is `wmr_sim.rl_baseline.TUNED`
+mean of the last two evaluations (every STEPS/6 steps). The lowest score is `wmr_sim.envs.rl_baseline.TUNED`
 (SAC) / `PPO_TUNED`. Prints a line per rung and JSON (and writes runs/<algo>_tuning.json).
 """
 
@@ -14,9 +14,9 @@ import sys
 import time
 from pathlib import Path
 
-from wmr_sim.commands import supervised_drive
-from wmr_sim.metrics import one_step_lag_floor
-from wmr_sim.rl_baseline import ALGOS, train
+from wmr_sim.envs.rl_baseline import ALGOS, train
+from wmr_sim.tasks.commands import supervised_drive
+from wmr_sim.tasks.metrics import one_step_lag_floor
 
 RUNGS = [
     ("defaults", {}),

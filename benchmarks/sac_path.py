@@ -13,11 +13,11 @@ import time
 
 from wmr_sim.controllers.baselines import PIGains
 
-from wmr_sim.classic import classic_loop
-from wmr_sim.experiments import make_plant, run_drive
-from wmr_sim.metrics import drive_metrics
-from wmr_sim.rl_baseline import sac_posture_controller, train_path_sac
+from wmr_sim.envs.rl_baseline import sac_posture_controller, train_path_sac
 from wmr_sim.settings import Settings
+from wmr_sim.studies.classic import classic_loop
+from wmr_sim.studies.experiments import make_plant, run_drive
+from wmr_sim.tasks.metrics import drive_metrics
 
 PATHS = (("cosine", None), ("right_turn", 0.0), ("right_turn", 1.1), ("decaying_sine", None))
 

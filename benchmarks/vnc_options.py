@@ -108,11 +108,11 @@ def run(task: dict) -> dict:
 
     from wmr_sim.controllers.vnc import DivergenceError
 
-    from wmr_sim import commands as cmd
-    from wmr_sim.compare import velocity_row
-    from wmr_sim.episodes import PlantFault, run_velocity_episode
-    from wmr_sim.experiments import make_plant, make_vnc
     from wmr_sim.settings import Settings
+    from wmr_sim.studies.experiments import make_plant, make_vnc
+    from wmr_sim.tasks import commands as cmd
+    from wmr_sim.tasks.episodes import PlantFault, run_velocity_episode
+    from wmr_sim.tasks.rows import velocity_row
 
     s = Settings()
     s = dataclasses.replace(s, vnc=dataclasses.replace(s.vnc, **VARIANTS[task["variant"]]))
@@ -146,7 +146,7 @@ def run(task: dict) -> dict:
 
 
 def main() -> None:
-    from wmr_sim.pool import run_tasks
+    from wmr_sim.io.pool import run_tasks
 
     cycles = int(sys.argv[1]) if len(sys.argv) > 1 else 500
     seeds = [int(x) for x in sys.argv[2].split(",")] if len(sys.argv) > 2 else [0, 1, 2]

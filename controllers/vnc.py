@@ -624,7 +624,7 @@ class VNC:
 
     def _bind(self, buf: Buffers) -> None:
         """Work on these arrays from now on: the networks' matrices and the step's blocks become views of them (a
-        batch binds its members to rows of its own, `wmr_sim.batched`)."""
+        batch binds its members to rows of its own, `wmr_sim.tasks.batched`)."""
         self._buf = buf
         Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, self._prm, self._mem_buf, self._diag, _ = views(*buf)
         self.action.W1, self.action.W2 = Wa1, Wa2

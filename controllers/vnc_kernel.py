@@ -9,7 +9,8 @@ the design DHP, the arithmetic is the paper's DHP step in the order it was first
 (tests/test_golden_dhp.py) stay bit for bit; the other branches add their terms after DHP's.
 
 `step` works on one controller; `step_batch` on N controllers stored along a leading axis (one call for N robots,
-`wmr_sim.batched`), through the same `_step_one`, so a batch member gives bit for bit what a single controller gives.
+`wmr_sim.tasks.batched`), through the same `_step_one`, so a batch member gives bit for bit what a single controller
+gives.
 
 Two buffers per controller (float64; `controllers.vnc.Buffers` on the Python side): **W**, the six weight matrices
 one after another (action W1, W2, shadow critic W1, W2, critic W1, W2: `controllers.mlp`'s arrays are views of it),

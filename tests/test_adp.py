@@ -145,9 +145,9 @@ def test_idhp_identifies_the_nominal_models_input_matrix_on_the_nominal_plant():
     directions eq. (27) excites: both torques together (v) and against each other (ω). The wheels' torques move
     together through most of eq. (27), so G's columns one by one are poorly excited; their sum and difference
     are what the data show (within 30 %)."""
-    from wmr_sim import commands as cmd
-    from wmr_sim.episodes import run_velocity_episode
-    from wmr_sim.nominal_plant import NominalPlant
+    from wmr_sim.tasks import commands as cmd
+    from wmr_sim.tasks.episodes import run_velocity_episode
+    from wmr_sim.tasks.nominal_plant import NominalPlant
 
     vnc = make_vnc(VNCConfig(design="idhp"), model=NominalModel(), rng=np.random.default_rng(0))
     run_velocity_episode(NominalPlant(), vnc, cmd.supervised_drive())
@@ -160,9 +160,9 @@ def test_idhp_identifies_the_nominal_models_input_matrix_on_the_nominal_plant():
 
 @pytest.mark.parametrize("design", ["dhp", "hdp", "gdhp", "adhdp", "idhp"])
 def test_every_design_round_trips_its_state(design):
-    from wmr_sim import commands as cmd
-    from wmr_sim.episodes import run_velocity_episode
-    from wmr_sim.nominal_plant import NominalPlant
+    from wmr_sim.tasks import commands as cmd
+    from wmr_sim.tasks.episodes import run_velocity_episode
+    from wmr_sim.tasks.nominal_plant import NominalPlant
 
     cfg = VNCConfig(design=design, alpha=0.01)
     vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(0))
@@ -194,7 +194,7 @@ def test_compare_designs_writes_the_table_with_cis_and_resumes(tmp_path):
     """`wmr compare --designs` (2 cycles, 2 seeds): every design's row and keys; --resume recomputes nothing."""
     import json
 
-    from wmr_sim.cli import main
+    from wmr_sim.cli.main import main
 
     out = tmp_path / "d"
     args = ["compare", "--designs", "dhp,idhp,gdhp_plus", "--seeds", "0,1", "--cycles", "2", "--out", str(out)]
@@ -229,7 +229,7 @@ def test_compare_designs_writes_the_table_with_cis_and_resumes(tmp_path):
 
 
 def test_compare_designs_refuses_an_unknown_design(tmp_path, capsys):
-    from wmr_sim.cli import main
+    from wmr_sim.cli.main import main
 
     assert main(["compare", "--designs", "dhp,qdhp", "--out", str(tmp_path / "x"), "--quiet"]) == 2
     err = capsys.readouterr().err

@@ -6,8 +6,8 @@ import shutil
 import numpy as np
 import pytest
 
-from wmr_sim import runs
-from wmr_sim.cli import main
+from wmr_sim.cli.main import main
+from wmr_sim.io import runs
 
 
 def _run(args, capsys):
@@ -159,7 +159,7 @@ CONFIGS = {
 
 
 def test_every_command_and_every_settings_table_has_bad_input_cases():
-    from wmr_sim.cli import COMMANDS
+    from wmr_sim.cli.main import COMMANDS
     from wmr_sim.settings import SECTIONS
 
     assert {args[0] for args, _ in CASES} == set(COMMANDS) - {"bench"}  # bench's: tests/test_cli.py
@@ -195,7 +195,7 @@ def test_bad_input_is_refused_cleanly(args, needle, tmp_path, run_dir, capsys):
 
 
 def test_injected_nan_mid_training_stops_cleanly_keeping_the_last_checkpoint(tmp_path, capsys, monkeypatch):
-    from wmr_sim.nominal_plant import NominalPlant
+    from wmr_sim.tasks.nominal_plant import NominalPlant
 
     real = NominalPlant.encoder_velocity
     calls = {"n": 0}

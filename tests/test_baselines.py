@@ -7,13 +7,13 @@ import pytest
 from conftest import Deadbeat
 from wmr_sim.controllers.baselines import KI_RATIO_GRID, KP_GRID, ComputedTorqueLoop, PIGains, PIVelocityLoop
 
-from wmr_sim import commands as cmd
-from wmr_sim.classic import tune_velocity_baseline
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.metrics import one_step_lag_floor
-from wmr_sim.nominal_plant import NominalPlant
 from wmr_sim.params import TABLE1
 from wmr_sim.settings import Settings
+from wmr_sim.studies.classic import tune_velocity_baseline
+from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks.episodes import run_velocity_episode
+from wmr_sim.tasks.metrics import one_step_lag_floor
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 
 def test_pi_maps_force_and_yaw_torque_through_the_inverse_of_b():
@@ -61,9 +61,9 @@ def test_computed_torque_on_the_exact_model_beats_the_one_step_floor():
 from wmr_sim.controllers.baselines import Kanayama, PurePursuit  # noqa: E402
 from wmr_sim.controllers.planner import Planner, PlannerConfig  # noqa: E402
 
-from wmr_sim import paths  # noqa: E402
-from wmr_sim.episodes import run_drive_episode  # noqa: E402
-from wmr_sim.metrics import cross_track, overshoot  # noqa: E402
+from wmr_sim.tasks import paths  # noqa: E402
+from wmr_sim.tasks.episodes import run_drive_episode  # noqa: E402
+from wmr_sim.tasks.metrics import cross_track, overshoot  # noqa: E402
 
 
 @pytest.mark.parametrize("posture", [PurePursuit(), Kanayama()], ids=["pure_pursuit", "kanayama"])
@@ -90,7 +90,7 @@ def test_posture_baselines_reach_the_end_of_every_built_in_path(posture, name):
 def test_pi_removes_a_constant_velocity_error_that_p_alone_leaves():
     """Unmodelled wheel damping b on MuJoCo: a P loop settles where its force balances the damping,
     F = 2 b v / r² (both wheels, ω = 0), i.e. e = 2 b v / (r² M11 Kp); the integral removes it."""
-    from wmr_sim.plant import Plant, PlantConfig
+    from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
 
     b, v, kp = 0.5, 0.4, 20.0
     plant = Plant(PlantConfig(wheel_damping=b))

@@ -1,4 +1,4 @@
-"""N robots in one process (wmr_sim/batched.py) against N single VNCs run one after another.
+"""N robots in one process (wmr_sim/tasks/batched.py) against N single VNCs run one after another.
 
 A batch member runs the single compiled VNC step on the same plant arithmetic (NominalPlant's RK4,
 Plant's mj_step calls), so the weights are equal bit for bit; against the reference VNC to 1e-12.
@@ -11,10 +11,10 @@ import pytest
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC, VNCConfig
 
-from wmr_sim.batched import BatchedVNC, MujocoBatch, NominalBatch, supervised_drive_batch
-from wmr_sim.commands import supervised_drive as eq27
-from wmr_sim.episodes import TrainingDiverged, supervised_drive
-from wmr_sim.nominal_plant import NominalPlant
+from wmr_sim.tasks.batched import BatchedVNC, MujocoBatch, NominalBatch, supervised_drive_batch
+from wmr_sim.tasks.commands import supervised_drive as eq27
+from wmr_sim.tasks.episodes import TrainingDiverged, supervised_drive
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 
 def _single(config, seed, plant, commands, cycles):
@@ -74,7 +74,7 @@ def test_nominal_batch_integrates_like_nominal_plant():
 
 
 def test_batch_on_mujoco_equals_single_plant_runs():
-    from wmr_sim.plant import Plant
+    from wmr_sim.plant.mujoco_plant import Plant
 
     seeds = [0, 5]
     cmd = eq27()[:250]
@@ -124,7 +124,7 @@ def test_batch_settings_are_checked():
         BatchedVNC([VNCConfig()] * 3, seeds=[0, 1])
     with pytest.raises(ValueError, match="backend"):
         NominalBatch(2, backend="torch")
-    from wmr_sim.plant import PlantConfig
+    from wmr_sim.plant.mujoco_plant import PlantConfig
 
     with pytest.raises(ValueError, match="encoder_noise"):
         MujocoBatch(2, PlantConfig(encoder_noise=0.01))
@@ -134,7 +134,7 @@ def test_batch_settings_are_checked():
 
 def test_mujoco_batch_with_model_level_settings_equals_plant():
     """Friction, slope, payload and wheel-radius error live in the shared MjModel: supported, same physics."""
-    from wmr_sim.plant import Plant, PlantConfig
+    from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
 
     cfg = PlantConfig(floor_friction=0.6, slope=0.05, payload_mass=2.0, wheel_radius_error=0.02)
     cmd = eq27()[:150]

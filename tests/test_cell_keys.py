@@ -1,5 +1,5 @@
 """A sweep cell's key hashes exactly what the cell uses: the settings its experiment and controller read,
-the trainings and tunings it copies, and the code it runs (`wmr_sim.provenance`). A setting no cell reads reruns
+the trainings and tunings it copies, and the code it runs (`wmr_sim.io.provenance`). A setting no cell reads reruns
 nothing; one that some cells read reruns those; an edit of one controller's code reruns that controller's cells;
 ``--resume`` says which finished cells run again and why."""
 
@@ -10,8 +10,10 @@ import shutil
 
 import pytest
 
-from wmr_sim import provenance, registry, sweep, sweep_spec
+from wmr_sim import registry
+from wmr_sim.io import provenance
 from wmr_sim.settings import ConfigError
+from wmr_sim.studies import sweep, sweep_spec
 
 SWEEP = """
 [sweep]
@@ -75,7 +77,7 @@ def test_a_setting_reruns_exactly_the_cells_that_read_it(base, expected):
 
 
 def test_the_model_b_convention_reruns_the_loops_that_use_it_and_not_pi():
-    """PI reads the nominal model's parameters but not its B convention (`wmr_sim.classic.classic_loop`)."""
+    """PI reads the nominal model's parameters but not its B convention (`wmr_sim.studies.classic.classic_loop`)."""
     a = _keys()
     b = _keys("[base.vnc]\nmodel_b = 'paper'\n")
     changed = _changed(a, b)
@@ -143,8 +145,10 @@ def test_an_edit_of_the_adaptive_critic_reruns_its_trainings_and_cells(edited_co
 
 def test_the_closure_follows_imports_inside_functions_too():
     assert "wmr_sim.controllers.vnc_kernel" in provenance.closure("wmr_sim.controllers.vnc")
-    assert "wmr_sim.plant_config" in provenance.closure("wmr_sim.plant")
-    assert "wmr_sim.plant" not in provenance.closure("wmr_sim.controllers.vnc")  # controllers never import MuJoCo
+    assert "wmr_sim.plant.config" in provenance.closure("wmr_sim.plant.mujoco_plant")
+    assert "wmr_sim.plant.mujoco_plant" not in provenance.closure(
+        "wmr_sim.controllers.vnc"
+    )  # controllers never import MuJoCo
 
 
 def test_every_code_target_of_the_sweep_and_the_registry_exists():
@@ -164,7 +168,7 @@ def test_every_code_target_of_the_sweep_and_the_registry_exists():
         registry.code_version(name)
         registry._check_reads(e.reads, name)
     with pytest.raises(ValueError, match="no such definition"):
-        provenance.code_hash(["wmr_sim.sweep:no_such_function"])
+        provenance.code_hash(["wmr_sim.studies.sweep:no_such_function"])
 
 
 def test_register_refuses_reads_that_are_not_settings():

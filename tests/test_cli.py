@@ -8,8 +8,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from wmr_sim import runs
-from wmr_sim.cli import main
+from wmr_sim.cli.main import main
+from wmr_sim.io import runs
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +108,7 @@ def test_corrupt_checkpoint_is_refused(tmp_path, trained):
 
 
 def test_help_lists_exactly_the_commands_and_each_has_help():
-    from wmr_sim.cli import COMMANDS
+    from wmr_sim.cli.main import COMMANDS
 
     r = _run_cli("--help")
     assert r.returncode == 0

@@ -8,17 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from wmr_sim.cli import main
-from wmr_sim.compare import (
-    DRIVE_EXPERIMENTS,
-    DRIVE_METRICS,
-    LEARNED_METRICS,
-    POSTURES,
-    VELOCITY_EXPERIMENTS,
-    VELOCITY_METRICS,
-    levels_reached,
-)
-from wmr_sim.metrics import torque_rate_rms
+from wmr_sim.cli.main import main
+from wmr_sim.studies.compare import LEARNED_METRICS, POSTURES, levels_reached
+from wmr_sim.tasks.metrics import torque_rate_rms
+from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, DRIVE_METRICS, VELOCITY_EXPERIMENTS, VELOCITY_METRICS
 
 pytestmark = pytest.mark.slow  # a whole command per module (tens of seconds)
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -1,4 +1,4 @@
-"""Constraint metrics (`wmr_sim.metrics.constraint_metrics`): hand cases, and what the episodes record."""
+"""Constraint metrics (`wmr_sim.tasks.metrics.constraint_metrics`): hand cases, and what the episodes record."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from wmr_sim import commands as cmd
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.metrics import CONSTRAINT_METRICS, constraint_metrics
-from wmr_sim.nominal_plant import NominalPlant
 from wmr_sim.params import TABLE1
 from wmr_sim.settings import ConfigError, ConstraintSettings, build
+from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks.episodes import run_velocity_episode
+from wmr_sim.tasks.metrics import CONSTRAINT_METRICS, constraint_metrics
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 R_, B_ = TABLE1.r, TABLE1.b
 

@@ -1,4 +1,5 @@
-"""The comparison's drive matrix on forked workers (`wmr_sim.compare._drive_matrix`): the same rows as in one process,
+"""The comparison's drive matrix on forked workers (`wmr_sim.studies.compare._drive_matrix`): the same rows as in one
+process,
 bit for bit, in the jobs' order; a controller's exception comes back as a failed row with its traceback."""
 
 from __future__ import annotations
@@ -7,10 +8,11 @@ import math
 
 import pytest
 
-from wmr_sim import compare
-from wmr_sim.classic import model_based_loop
-from wmr_sim.experiments import make_plant, run_drive
 from wmr_sim.settings import build
+from wmr_sim.studies import compare
+from wmr_sim.studies.classic import model_based_loop
+from wmr_sim.studies.experiments import make_plant, run_drive
+from wmr_sim.tasks import rows
 
 SETTINGS = build({"train": {"plant": "nominal"}, "drive": {"time_limit_factor": 1.5}})
 JOBS = [(path, posture) for path in ("right_turn", "cosine") for posture in ("kanayama", "pure_pursuit", "fuzzy")]
@@ -29,7 +31,7 @@ def _drive(job):
             return None, (f"{path} / {posture}", exc)
     plant = make_plant(SETTINGS)
     ep, ref = run_drive(SETTINGS, model_based_loop(SETTINGS, "lqr"), None, path_name=path, posture=posture, plant=plant)
-    return compare.drive_row(ep, ref, SETTINGS.constraints), None
+    return rows.drive_row(ep, ref, SETTINGS.constraints), None
 
 
 def _same(a: dict, b: dict) -> bool:

@@ -1,4 +1,4 @@
-"""`wmr_sim.evaluate`: a Gym rollout scored with the testbed's metrics, equal to the testbed's own episodes."""
+"""`wmr_sim.envs.evaluate`: a Gym rollout scored with the testbed's metrics, equal to the testbed's own episodes."""
 
 import math
 
@@ -7,13 +7,13 @@ import pytest
 
 pytest.importorskip("gymnasium")
 
-from wmr_sim import paths  # noqa: E402
-from wmr_sim.compare import VELOCITY_METRICS, drive_row, velocity_row  # noqa: E402
-from wmr_sim.episodes import run_drive_episode, run_velocity_episode  # noqa: E402
-from wmr_sim.evaluate import evaluate  # noqa: E402
-from wmr_sim.gym_env import WMRVelocityEnv  # noqa: E402
-from wmr_sim.gym_path import PolicyPostureController, WMRPathEnv, default_velocity_loop  # noqa: E402
-from wmr_sim.plant import Plant  # noqa: E402
+from wmr_sim.envs.evaluate import evaluate  # noqa: E402
+from wmr_sim.envs.gym_env import WMRVelocityEnv  # noqa: E402
+from wmr_sim.envs.gym_path import PolicyPostureController, WMRPathEnv, default_velocity_loop  # noqa: E402
+from wmr_sim.plant.mujoco_plant import Plant  # noqa: E402
+from wmr_sim.tasks import paths  # noqa: E402
+from wmr_sim.tasks.episodes import run_drive_episode, run_velocity_episode  # noqa: E402
+from wmr_sim.tasks.rows import VELOCITY_METRICS, drive_row, velocity_row  # noqa: E402
 
 N = 150
 ACTION_SCALE = 40.0

@@ -5,12 +5,12 @@ import pytest
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC, VNCConfig
 
-from wmr_sim.commands import supervised_drive
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.episodes import supervised_drive as train
-from wmr_sim.metrics import recovery
-from wmr_sim.nominal_plant import NominalPlant
-from wmr_sim.plant import Plant, PlantConfig
+from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
+from wmr_sim.tasks.commands import supervised_drive
+from wmr_sim.tasks.episodes import run_velocity_episode
+from wmr_sim.tasks.episodes import supervised_drive as train
+from wmr_sim.tasks.metrics import recovery
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 T_FAULT = 8.0  # [s] into eq. (27): v_d ≈ 0.4 m/s, ω_d turning
 

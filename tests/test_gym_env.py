@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import wmr_sim.gym_env  # noqa: F401  (registers the id)
-from wmr_sim.commands import supervised_drive
+import wmr_sim.envs.gym_env  # noqa: F401  (registers the id)
+from wmr_sim.tasks.commands import supervised_drive
 
 
 def test_passes_gymnasiums_env_checker():
@@ -46,7 +46,7 @@ def test_make_after_import_wmr_sim_alone():
     code = (
         "import gymnasium, wmr_sim\ne = gymnasium.make('WMR-Velocity-v0')\nprint(e.spec.id, e.spec.max_episode_steps)"
     )
-    # (nothing imports wmr_sim.gym_env: `import wmr_sim` registers the id)
+    # (nothing imports wmr_sim.envs.gym_env: `import wmr_sim` registers the id)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["WMR-Velocity-v0", "1000"]
@@ -79,7 +79,7 @@ def test_bad_render_modes_are_refused():
 
 
 def test_reset_seed_seeds_the_plants_faults():
-    from wmr_sim.plant import PlantConfig
+    from wmr_sim.plant.mujoco_plant import PlantConfig
 
     def obs(seed, episodes=1):
         env = gym.make("WMR-Velocity-v0", plant_config=PlantConfig(encoder_noise=0.05, encoder_dropout=0.1))
@@ -117,7 +117,7 @@ def _steer(obs):
 
 
 def test_path_env_rewards_progress_and_a_sensible_policy_reaches_the_end():
-    from wmr_sim.evaluate import evaluate
+    from wmr_sim.envs.evaluate import evaluate
 
     env = gym.make("WMR-Path-v0", path="right_turn")
     obs, info = env.reset(seed=0)
@@ -141,13 +141,13 @@ def test_path_env_rewards_progress_and_a_sensible_policy_reaches_the_end():
 
 def test_a_path_policy_drives_the_same_as_a_posture_controller_in_a_drive_episode():
     """`PolicyPostureController` sees what the environment's observation shows: the same policy, the same loop
-    and plant give the same trajectory in the environment and in `wmr_sim.episodes.run_drive_episode`."""
+    and plant give the same trajectory in the environment and in `wmr_sim.tasks.episodes.run_drive_episode`."""
     from wmr_sim.controllers.planner import Planner, PlannerConfig
 
-    from wmr_sim import paths
-    from wmr_sim.episodes import run_drive_episode
-    from wmr_sim.gym_path import PolicyPostureController, WMRPathEnv, default_velocity_loop
-    from wmr_sim.plant import Plant
+    from wmr_sim.envs.gym_path import PolicyPostureController, WMRPathEnv, default_velocity_loop
+    from wmr_sim.plant.mujoco_plant import Plant
+    from wmr_sim.tasks import paths
+    from wmr_sim.tasks.episodes import run_drive_episode
 
     env = WMRPathEnv("right_turn")
     obs, _ = env.reset(seed=0)
@@ -173,7 +173,7 @@ TORQUE_KEYS = {"torque": (2,), "torque_requested": (2,)}
 
 
 def test_velocity_info_carries_the_ground_truth_of_the_row():
-    from wmr_sim.gym_env import WMRVelocityEnv
+    from wmr_sim.envs.gym_env import WMRVelocityEnv
 
     env = WMRVelocityEnv(action_scale=80.0)  # action 1 asks for 80 N m: beyond the motors' 40 N m
     obs, info = env.reset(seed=0)
@@ -202,7 +202,7 @@ def test_velocity_info_carries_the_ground_truth_of_the_row():
 
 
 def test_path_info_carries_the_ground_truth_of_the_row():
-    from wmr_sim.gym_path import WMRPathEnv
+    from wmr_sim.envs.gym_path import WMRPathEnv
 
     env = WMRPathEnv("right_turn")
     obs, info = env.reset(seed=0)
@@ -220,7 +220,7 @@ def test_path_info_carries_the_ground_truth_of_the_row():
 
 
 def paths_right_turn():
-    from wmr_sim import paths
+    from wmr_sim.tasks import paths
 
     return paths.right_turn()
 
@@ -254,7 +254,7 @@ def test_a_custom_pattern_array_drives_its_commands():
     ],
 )
 def test_a_bad_pattern_is_refused_naming_the_allowed_forms(bad):
-    from wmr_sim.gym_env import WMRVelocityEnv
+    from wmr_sim.envs.gym_env import WMRVelocityEnv
 
     with pytest.raises(ValueError, match=r"pattern must be one of \['eq27', 'eq28'\] or a finite \(N, 2\) array"):
         WMRVelocityEnv(pattern=bad)
@@ -263,8 +263,8 @@ def test_a_bad_pattern_is_refused_naming_the_allowed_forms(bad):
 # ------------------------------------------------------------------------------- bad input to `step`
 def _short_env(kind):
     """A fresh, short environment: WMR-Velocity-v0 over 3 commands, or WMR-Path-v0 with a 6-step time limit."""
-    from wmr_sim.gym_env import WMRVelocityEnv
-    from wmr_sim.gym_path import WMRPathEnv
+    from wmr_sim.envs.gym_env import WMRVelocityEnv
+    from wmr_sim.envs.gym_path import WMRPathEnv
 
     if kind == "velocity":
         return WMRVelocityEnv(pattern=np.full((3, 2), 0.1))
@@ -340,7 +340,7 @@ def test_a_step_after_the_episode_ended_or_before_reset_is_refused(kind):
 
 
 def test_a_path_array_is_checked_as_a_path_file_is():
-    from wmr_sim.gym_path import WMRPathEnv
+    from wmr_sim.envs.gym_path import WMRPathEnv
 
     for bad, needle in (([[0.0, 0.0], [1e12, 0.0]], "10000 m"), ([[0.0, 0.0], [0.001, 0.0]], "0.1 m"), ([[0.0]], "")):
         with pytest.raises(ValueError, match=needle):

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from wmr_sim import resources
-from wmr_sim.cli import main
+from wmr_sim.cli.main import main
+from wmr_sim.io import resources
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -32,7 +32,7 @@ def test_models_and_sweeps_are_found_as_package_data():
 
 
 def test_sweep_by_name_from_another_directory(tmp_path, monkeypatch):
-    from wmr_sim.sweep_spec import load_sweep
+    from wmr_sim.studies.sweep_spec import load_sweep
 
     monkeypatch.chdir(tmp_path)
     assert load_sweep("friction").name == "friction"
@@ -48,7 +48,7 @@ def test_version(capsys):
 
 
 def test_a_run_that_fails_before_a_result_leaves_nothing_behind(tmp_path, monkeypatch):
-    from wmr_sim import experiments
+    from wmr_sim.studies import experiments
 
     def broken(*_a, **_k):
         raise FileNotFoundError("MJCF model file not found: nowhere/scene.xml")
@@ -131,7 +131,7 @@ def test_the_wheel_runs_every_command_from_outside_the_checkout(tmp_path, instal
         return r
 
     where = subprocess.run(
-        [str(py), "-c", "import wmr_sim.plant as p; print(p.__file__); print(p.MODELS_DIR)"],
+        [str(py), "-c", "import wmr_sim.plant.mujoco_plant as p; print(p.__file__); print(p.MODELS_DIR)"],
         cwd=work,
         env=env,
         capture_output=True,

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from wmr_sim.cli import main
+from wmr_sim.cli.main import main
 
 pytestmark = pytest.mark.slow  # whole commands in subprocesses
 

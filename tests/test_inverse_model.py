@@ -27,10 +27,10 @@ from wmr_sim.controllers.inverse_model import (
 )
 from wmr_sim.controllers.mlp import MLP
 
-from wmr_sim.commands import supervised_drive as eq27
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.metrics import one_step_lag_floor
-from wmr_sim.nominal_plant import NominalPlant
+from wmr_sim.tasks.commands import supervised_drive as eq27
+from wmr_sim.tasks.episodes import run_velocity_episode
+from wmr_sim.tasks.metrics import one_step_lag_floor
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 DT = 0.02
 

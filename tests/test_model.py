@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from wmr_sim.params import TABLE1
-from wmr_sim.plant import DEFAULT_SCENE, Plant, PlantConfig
+from wmr_sim.plant.mujoco_plant import DEFAULT_SCENE, Plant, PlantConfig
 
 REL = 0.01  # 1 %: the promise of models/README.md for every Table 1 number
 

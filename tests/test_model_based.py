@@ -16,9 +16,9 @@ from wmr_sim.controllers.model_based import (
 )
 from wmr_sim.controllers.nominal import NominalModel
 
-from wmr_sim import commands as cmd
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.nominal_plant import NominalPlant
+from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks.episodes import run_velocity_episode
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 MODEL = NominalModel()
 
@@ -151,7 +151,7 @@ def test_integral_action_removes_the_steady_error_the_model_leaves_out():
 def test_mpc_with_preview_beats_the_one_step_lag_floor():
     """A loop that sees only R_d(n) cannot beat the floor (its torque at n first shows at n+1); with the coming
     commands known (the supervised drive's) the MPC acts ahead of them."""
-    from wmr_sim.metrics import one_step_lag_floor
+    from wmr_sim.tasks.metrics import one_step_lag_floor
 
     commands = cmd.supervised_drive()
     fv, fw = one_step_lag_floor(commands)

@@ -247,8 +247,8 @@ SEEDS = (0, 1, 2, 3)
 
 
 def one_step_errors(config, seeds=SEEDS, n_steps=500):
-    """The random-torque drive of `wmr_sim.fidelity.one_step_errors` (the MuJoCo user of this file)."""
-    from wmr_sim.fidelity import one_step_errors as drive
+    """The random-torque drive of `wmr_sim.studies.fidelity.one_step_errors` (the MuJoCo user of this file)."""
+    from wmr_sim.studies.fidelity import one_step_errors as drive
 
     return drive(config, seeds, n_steps)
 
@@ -266,7 +266,7 @@ def test_nominal_model_predicts_the_frictionless_plant_one_step_ahead():
     itself (measured ~100 % in v and ω). A torque τ on a wheel of radius r pushes the ground with τ/r,
     not 2τ/r, and the yaw moment of the two wheels is b(τ_r − τ_l)/r.
     """
-    from wmr_sim.plant import PlantConfig
+    from wmr_sim.plant.mujoco_plant import PlantConfig
 
     res = one_step_errors(PlantConfig(**FRICTION_OFF))
     err, step = res["physical"]
@@ -281,7 +281,7 @@ def test_nominal_model_with_default_friction_stays_well_below_the_step_and_the_p
     change (measured ~4 % in v and ~10 % in ω: the caster swivel damping resists turning) and under half of
     the paper's literal B's error — friction is a small term next to the factor 2 of that B.
     """
-    from wmr_sim.plant import PlantConfig
+    from wmr_sim.plant.mujoco_plant import PlantConfig
 
     res = one_step_errors(PlantConfig())
     err, step = res["physical"]

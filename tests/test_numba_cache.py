@@ -21,6 +21,7 @@ def test_an_edit_of_a_compiled_helper_changes_the_cache_folder(tmp_path):
     pkg.mkdir()
     for name in wmr_sim.NUMBA_SOURCES:
         if name != "controllers":
+            (pkg / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy(PKG / name, pkg / name)
     shutil.copytree(CTL, ctl, ignore=shutil.ignore_patterns("__pycache__"))
     before = wmr_sim.numba_sources_tag(pkg, ctl)
@@ -28,7 +29,8 @@ def test_an_edit_of_a_compiled_helper_changes_the_cache_folder(tmp_path):
     f = ctl / "nominal.py"
     f.write_text(f.read_text() + "\n# an edit of the helper the kernels inline\n")
     assert wmr_sim.numba_sources_tag(pkg, ctl) != before
-    (pkg / "metrics.py").write_text((pkg / "metrics.py").read_text() + "\n")
+    f = pkg / "tasks" / "metrics.py"
+    f.write_text(f.read_text() + "\n")
     assert len({before, wmr_sim.numba_sources_tag(pkg, ctl)}) == 2
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 from wmr_sim.controllers.planner import Polyline
 
-from wmr_sim import metrics
+from wmr_sim.tasks import metrics
 
 CROSSING = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 2.0], [2.0, 2.0], [2.0, -1.5]])
 """Three left turns; the last leg crosses the first 2 m after the start."""

@@ -1,4 +1,4 @@
-"""Path CSV files are read exactly or refused with a one-line ValueError (wmr_sim.paths.load_csv, check_points).
+"""Path CSV files are read exactly or refused with a one-line ValueError (wmr_sim.tasks.paths.load_csv, check_points).
 
 A table of file contents → the points read, or a fragment of the error; then property-based tests (hypothesis):
 any valid path written with repr floats reads back bit for bit, and arbitrary text never raises anything but
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from wmr_sim import paths
+from wmr_sim.tasks import paths
 
 BOM = b"\xef\xbb\xbf"
 

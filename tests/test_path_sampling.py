@@ -16,9 +16,9 @@ import pytest
 from wmr_sim.controllers.baselines import ComputedTorqueLoop, Kanayama, PIGains
 from wmr_sim.controllers.planner import Planner, PlannerConfig, Polyline, arc_line, find_corners
 
-from wmr_sim import metrics, paths
-from wmr_sim.episodes import run_drive_episode
-from wmr_sim.nominal_plant import NominalPlant
+from wmr_sim.tasks import metrics, paths
+from wmr_sim.tasks.episodes import run_drive_episode
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 DT = 0.02
 GAMMA = 1.1  # the paper's Fig. 11

@@ -1,4 +1,4 @@
-"""wmr_sim.paths (eqs. 29, 30, the right turn, CSV waypoints) and the path metrics of wmr_sim.metrics.
+"""wmr_sim.tasks.paths (eqs. 29, 30, the right turn, CSV waypoints) and the path metrics of wmr_sim.tasks.metrics.
 
 The built-ins are checked against the paper's formulas written out here with x(i) = 0.01 i (docs/design.md §2
 section 2); the metrics against hand cases whose answers are plain geometry.
@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from wmr_sim import metrics, paths
+from wmr_sim.tasks import metrics, paths
 
 X = 0.01 * np.arange(1, 1001)  # x(i) = 0.01 i [m], i = 1..1000
 

@@ -1,4 +1,4 @@
-"""wmr_sim.plant.Plant: drive directions, sensors, determinism, settings and input checking."""
+"""wmr_sim.plant.mujoco_plant.Plant: drive directions, sensors, determinism, settings and input checking."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from wmr_sim.params import TABLE1
-from wmr_sim.plant import Plant, PlantConfig
+from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
 
 FRICTIONLESS = dict(wheel_damping=0.0, wheel_frictionloss=0.0, caster_swivel_damping=0.0, caster_wheel_damping=0.0)
 G = 9.81

@@ -18,11 +18,11 @@ from wmr_sim.controllers.inverse_model import InverseModelConfig, InverseVelocit
 from wmr_sim.controllers.planner import Planner, PlannerConfig
 from wmr_sim.controllers.pnc import PNC
 
-from wmr_sim import paths
-from wmr_sim.commands import supervised_drive as eq27
-from wmr_sim.episodes import run_drive_episode, run_velocity_episode
-from wmr_sim.metrics import cross_track
-from wmr_sim.nominal_plant import NominalPlant
+from wmr_sim.tasks import paths
+from wmr_sim.tasks.commands import supervised_drive as eq27
+from wmr_sim.tasks.episodes import run_drive_episode, run_velocity_episode
+from wmr_sim.tasks.metrics import cross_track
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 DT = 0.02
 STEP = 0.5 * DT  # the planner's d_p = min(d_max, v_ref Δ) = 0.01 m with the defaults

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 
-from wmr_sim.progress import Progress, log
+from wmr_sim.io.progress import Progress, log
 
 
 class _Terminal(io.StringIO):

@@ -14,11 +14,11 @@ from conftest import free_port
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC, VNCConfig
 
-from wmr_sim.cli import main
-from wmr_sim.commands import supervised_drive
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.plant import Plant
-from wmr_sim.recording import RECORDING_FILE, Recording, RerunSink
+from wmr_sim.cli.main import main
+from wmr_sim.io.recording import RECORDING_FILE, Recording, RerunSink
+from wmr_sim.plant.mujoco_plant import Plant
+from wmr_sim.tasks.commands import supervised_drive
+from wmr_sim.tasks.episodes import run_velocity_episode
 
 N = 120  # steps of the short episode
 
@@ -243,7 +243,7 @@ def test_view_serves_the_recording_to_the_web_viewer(tmp_path):
         p.terminate()
         p.wait(timeout=30)
     # stopping `wmr view` stops the Rerun server it started: both ports are free again
-    from wmr_sim.recording import check_port_free
+    from wmr_sim.io.recording import check_port_free
 
     for _ in range(50):
         try:

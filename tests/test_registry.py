@@ -13,11 +13,11 @@ import pytest
 from wmr_sim.controllers.protocols import DriveContext, PostureController, VelocityLoop
 
 import wmr_sim
-from wmr_sim import commands as cmd
 from wmr_sim import registry
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.nominal_plant import NominalPlant
 from wmr_sim.settings import ConfigError, build
+from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks.episodes import run_velocity_episode
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 SMC = """
 class Loop:
@@ -79,7 +79,7 @@ def _ctx(**kw):
 
 
 def test_every_builtin_satisfies_its_protocol():
-    from wmr_sim.experiments import make_vnc
+    from wmr_sim.studies.experiments import make_vnc
 
     s = build({"train": {"plant": "nominal"}})
     for name in registry.names("velocity"):
@@ -102,7 +102,7 @@ def test_every_builtin_satisfies_its_protocol():
 
 def test_a_registry_made_builtin_drives_exactly_as_its_constructor():
     """The registry adds nothing to a built-in: the same torques, bit for bit, as the loop built directly."""
-    from wmr_sim.classic import model_based_loop
+    from wmr_sim.studies.classic import model_based_loop
 
     s = build({"train": {"plant": "nominal"}})
     commands = cmd.velocity_test()[:200]
@@ -192,7 +192,7 @@ def test_identity_changes_with_options_and_version(user_dir):
 
 
 def test_a_posture_controller_gets_the_planners_context(user_dir):
-    from wmr_sim.experiments import run_drive
+    from wmr_sim.studies.experiments import run_drive
 
     s = build({"train": {"plant": "nominal"}, "drive": {"time_limit_factor": 1.0}})
     post = registry.make("regmine:make_post", _ctx(path=np.zeros((2, 2))), kind="posture")
@@ -205,7 +205,7 @@ def test_a_posture_controller_gets_the_planners_context(user_dir):
 
 
 def test_a_loops_signals_are_recorded():
-    from wmr_sim.episodes import Detail
+    from wmr_sim.tasks.episodes import Detail
 
     class Sig(_Zero):
         k = 0
@@ -235,7 +235,7 @@ def test_the_public_api_is_lazy_and_listed():
 def test_a_sweep_runs_an_outside_loop_on_each_cells_model_and_keys_it_by_identity(user_dir):
     """A sweep names `regmine:make`: its factory sees each cell's perturbed [model]; options and version are in the
     cell key (a retuned loop reruns, an unchanged one is reused)."""
-    from wmr_sim import sweep, sweep_spec
+    from wmr_sim.studies import sweep, sweep_spec
 
     text = textwrap.dedent(
         """
@@ -272,7 +272,7 @@ def test_a_sweep_runs_an_outside_loop_on_each_cells_model_and_keys_it_by_identit
 
 
 def test_a_sweep_records_a_raising_controller_and_goes_on(user_dir):
-    from wmr_sim import sweep, sweep_spec
+    from wmr_sim.studies import sweep, sweep_spec
 
     (user_dir / "bad.py").write_text("def make(ctx):\n    raise RuntimeError('my bug')\n")
     text = '[sweep]\ncontrollers = ["bad:make", "lqr"]\nexperiments = ["eq28"]\ntrain_cycles = 4\n'
@@ -288,7 +288,7 @@ def test_a_sweep_records_a_raising_controller_and_goes_on(user_dir):
 def test_a_drive_in_detail_keeps_its_bodies_and_signals_for_the_recording():
     """A drive's per-step extras (the bodies' poses, the loop's signals) come back with the episode, one row per
     step driven (they were dropped before: a drive's recording showed no robot moving)."""
-    from wmr_sim.experiments import run_drive
+    from wmr_sim.studies.experiments import run_drive
 
     class Sig(_Zero):
         def act(self, R, R_d):

@@ -13,7 +13,7 @@ import re
 
 import pytest
 
-from wmr_sim.cli import main
+from wmr_sim.cli.main import main
 
 CYCLES = 5
 REPRODUCE_KEYS = [

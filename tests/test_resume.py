@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from wmr_sim import runs
-from wmr_sim.cli import main
+from wmr_sim.cli.main import main
+from wmr_sim.io import runs
 
 CYCLES = 6
 ARGS = ["--cycles", str(CYCLES), "--seed", "4", "--checkpoint-every", "100", "--no-rerun"]

@@ -3,11 +3,8 @@
 import numpy as np
 import pytest
 
-from wmr_sim.commands import velocity_test
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.gym_env import WMRVelocityEnv
-from wmr_sim.plant import Plant
-from wmr_sim.rl_baseline import (
+from wmr_sim.envs.gym_env import WMRVelocityEnv
+from wmr_sim.envs.rl_baseline import (
     PPO_TUNED,
     PPOSetup,
     RLVelocityLoop,
@@ -18,6 +15,9 @@ from wmr_sim.rl_baseline import (
     train_ppo,
     train_sac,
 )
+from wmr_sim.plant.mujoco_plant import Plant
+from wmr_sim.tasks.commands import velocity_test
+from wmr_sim.tasks.episodes import run_velocity_episode
 
 
 def test_sac_trains_acts_and_round_trips_its_actor(tmp_path):
@@ -64,7 +64,7 @@ def test_rl_setups_refuse_bad_values():
 def test_a_saved_actor_runs_through_the_registry_as_the_trained_model_does(tmp_path):
     """`[controllers.sac] actor = FILE`: the registry's SAC acts exactly as the model that was trained."""
     from wmr_sim import registry
-    from wmr_sim.rl_baseline import TUNED, train
+    from wmr_sim.envs.rl_baseline import TUNED, train
 
     setup = TUNED.small_budget(200)
     model = train(200, setup=setup, seed=0, eval_every=200)

@@ -1,4 +1,4 @@
-"""Claiming a run directory (wmr_sim/runs.py): of two runs started at the same moment with the same --out, or
+"""Claiming a run directory (wmr_sim/io/runs.py): of two runs started at the same moment with the same --out, or
 with default names from the same timestamp, exactly one gets each directory; the other is refused (--out) or
 takes the next name (`default_out`). The races here are real: separate processes released by one barrier."""
 
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from wmr_sim import runs
+from wmr_sim.io import runs
 
 ROUNDS = 50
 FROZEN = datetime(2026, 12, 14, 17, 30, 0, 123456, tzinfo=UTC)
@@ -161,13 +161,13 @@ def test_default_out_racing_processes_get_distinct_directories(tmp_path):
 WMR_TRAIN = ["train", "--plant", "nominal", "--cycles", "1", "--quiet", "--no-rerun", "--out"]
 LAUNCH = """
 import os, sys, time
-import wmr_sim.cli, wmr_sim.experiments  # the slow imports before the start, so both race at the claim
+import wmr_sim.cli.main, wmr_sim.studies.experiments  # the slow imports before the start, so both race at the claim
 ready, start = sys.argv[1:3]
 open(ready, "w").close()
 while not os.path.exists(start):
     time.sleep(0.0005)
 sys.argv = ["wmr", *sys.argv[3:]]
-sys.exit(wmr_sim.cli.main())
+sys.exit(wmr_sim.cli.main.main())
 """
 
 
@@ -203,7 +203,7 @@ def test_two_wmr_train_commands_with_the_same_out_one_runs_one_is_refused(tmp_pa
 
 @pytest.mark.slow
 def test_the_refused_command_leaves_the_winners_directory_alone(tmp_path):
-    from wmr_sim.cli import main
+    from wmr_sim.cli.main import main
 
     d = tmp_path / "held"
     with _held_by_another_process(d):

@@ -13,10 +13,10 @@ import shutil
 import numpy as np
 import pytest
 
-from wmr_sim import seeds
-from wmr_sim.cli import main
-from wmr_sim.reproduce import CLAIMS
+from wmr_sim.cli.main import main
 from wmr_sim.settings import ConfigError
+from wmr_sim.studies import seeds
+from wmr_sim.studies.reproduce import CLAIMS
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

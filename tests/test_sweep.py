@@ -7,9 +7,9 @@ import math
 import pyarrow.parquet as pq
 import pytest
 
-from wmr_sim import sweep, sweep_spec
-from wmr_sim.cli import main
+from wmr_sim.cli.main import main
 from wmr_sim.settings import ConfigError
+from wmr_sim.studies import sweep, sweep_spec
 
 TINY = """
 [sweep]
@@ -271,7 +271,7 @@ values = [1.0, 1.3]
 """
     from wmr_sim.controllers.adp import TUNED
 
-    from wmr_sim import runs
+    from wmr_sim.io import runs
 
     spec = sweep_spec.parse_sweep(text)
     summary = sweep.run_sweep(spec, tmp_path / "s", workers=1, progress=False)

@@ -7,9 +7,9 @@ import pytest
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC, DivergenceError, VNCConfig, action_gradient, critic_target, utility
 
-from wmr_sim.commands import supervised_drive as eq27
-from wmr_sim.episodes import TrainingDiverged, run_velocity_episode, supervised_drive
-from wmr_sim.nominal_plant import NominalPlant
+from wmr_sim.tasks.commands import supervised_drive as eq27
+from wmr_sim.tasks.episodes import TrainingDiverged, run_velocity_episode, supervised_drive
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 
 def _vnc(seed=0, **kw):
@@ -183,7 +183,7 @@ def test_velocity_episode_records_one_row_per_step():
 def test_defaults_survive_the_first_mujoco_cycles_for_ten_seeds():
     """Divergence strikes in cycle 1, when a random policy meets an untrained critic (with torque_scale 20,
     2 of 20 seeds diverged there). The defaults must learn through it for seeds 0-9, every seed."""
-    from wmr_sim.plant import Plant
+    from wmr_sim.plant.mujoco_plant import Plant
 
     plant = Plant()
     for seed in range(10):

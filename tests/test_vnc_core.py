@@ -1,6 +1,6 @@
 """One adaptive-critic core (`controllers.vnc`): for every design × option set, the compiled step
 (`controllers.vnc_kernel`) against the numpy reference (`VNC._learn`), one harness and one tolerance; the same
-divergence from both; and the batch (`wmr_sim.batched.BatchedVNC`) equal to single controllers bit for bit.
+divergence from both; and the batch (`wmr_sim.tasks.batched.BatchedVNC`) equal to single controllers bit for bit.
 
 The two paths order a few sums differently (numpy's matrix products against the kernel's loops), so they agree to
 rounding, which grows with the weights over training: 1e-8 relative, 1e-9 absolute after two eq. (27) cycles.
@@ -14,9 +14,9 @@ from wmr_sim.controllers.adp import PLUS_TUNED, TUNED
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import DESIGNS, DivergenceError, VNCConfig, make_vnc
 
-from wmr_sim import commands as cmd
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.nominal_plant import NominalPlant
+from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks.episodes import run_velocity_episode
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 RTOL, ATOL = 1e-8, 1e-9
 
@@ -118,7 +118,7 @@ def test_a_batch_of_any_design_is_its_members_run_alone(design, options):
     """`BatchedVNC` of seeds 0, 1 (different rates too) on `NominalBatch`: every member's weights and learning-step
     count equal a single compiled controller's bit for bit after two eq. (27) cycles (IDHP's least squares and the
     excitation run per member as they do alone)."""
-    from wmr_sim.batched import BatchedVNC, NominalBatch, supervised_drive_batch
+    from wmr_sim.tasks.batched import BatchedVNC, NominalBatch, supervised_drive_batch
 
     configs = [_config(design, options), dataclasses.replace(_config(design, options), beta=0.02)]
     batch = BatchedVNC(configs, seeds=[0, 1], dt=0.02)

@@ -10,10 +10,10 @@ import pytest
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC, DivergenceError, VNCConfig
 
-from wmr_sim.commands import supervised_drive as eq27
-from wmr_sim.commands import velocity_test as eq28
-from wmr_sim.episodes import run_velocity_episode
-from wmr_sim.nominal_plant import NominalPlant
+from wmr_sim.tasks.commands import supervised_drive as eq27
+from wmr_sim.tasks.commands import velocity_test as eq28
+from wmr_sim.tasks.episodes import run_velocity_episode
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 W_TOL = 1e-12
 U_TOL = 1e-10
@@ -90,7 +90,7 @@ def test_compiled_step_matches_reference_with_saturated_torques():
 
 
 def test_compiled_step_matches_reference_on_mujoco():
-    from wmr_sim.plant import Plant
+    from wmr_sim.plant.mujoco_plant import Plant
 
     fast, ref = _pair(seed=5)
     _lockstep(fast, ref, (Plant(), Plant()), eq27()[:300], cycles=1)

@@ -218,9 +218,9 @@ def test_a_checkpoint_brings_its_options_and_the_drive_passes_the_pncs_preview(t
     them), and in autonomous drive the VNC is given the PNC's dummy output R_d(n+1) before each step."""
     import dataclasses
 
-    from wmr_sim.experiments import load_trained, train
-    from wmr_sim.recording import RerunSink
+    from wmr_sim.io.recording import RerunSink
     from wmr_sim.settings import Settings, build
+    from wmr_sim.studies.experiments import load_trained, train
 
     s = build({"train": {"cycles": 4, "plant": "nominal"}, "vnc": {"preview": True, "memory": True}})
     train(s, tmp_path / "r", progress=False, sink=RerunSink("off"))
@@ -230,8 +230,8 @@ def test_a_checkpoint_brings_its_options_and_the_drive_passes_the_pncs_preview(t
     from wmr_sim.controllers.planner import Planner, PlannerConfig
     from wmr_sim.controllers.pnc import PNC
 
-    from wmr_sim.episodes import run_drive_episode
-    from wmr_sim.experiments import load_inverse_model, make_plant
+    from wmr_sim.studies.experiments import load_inverse_model, make_plant
+    from wmr_sim.tasks.episodes import run_drive_episode
 
     seen = []
     orig = vnc.set_preview
@@ -271,9 +271,9 @@ def test_idhp_takes_the_options_on_its_identified_model():
     """IDHP with preview and memory: the options' step on the incremental model it identifies (no Table-1
     parameter), compiled = reference over three cycles with excitation and the identification warm-up; G within
     10 % of the nominal model's B̄ on the nominal plant; its identification state round-trips."""
-    from wmr_sim import commands as cmd
-    from wmr_sim.episodes import run_velocity_episode
-    from wmr_sim.nominal_plant import NominalPlant
+    from wmr_sim.tasks import commands as cmd
+    from wmr_sim.tasks.episodes import run_velocity_episode
+    from wmr_sim.tasks.nominal_plant import NominalPlant
 
     out = {}
     for kernel in ("compiled", "reference"):
@@ -359,11 +359,11 @@ def test_a_checkpoint_brings_what_defines_its_critic(tmp_path):
 
     from wmr_sim.controllers.adp import VARIANTS
 
-    from wmr_sim import commands as cmd
-    from wmr_sim.episodes import run_velocity_episode
-    from wmr_sim.experiments import load_trained, make_plant, train
-    from wmr_sim.recording import RerunSink
+    from wmr_sim.io.recording import RerunSink
     from wmr_sim.settings import Settings, build
+    from wmr_sim.studies.experiments import load_trained, make_plant, train
+    from wmr_sim.tasks import commands as cmd
+    from wmr_sim.tasks.episodes import run_velocity_episode
 
     opts = {**VARIANTS["smooth"], "memory": True, "memory_weight": 3e-4}
     s = build(

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from conftest import free_port
 
-from wmr_sim.cli import main
+from wmr_sim.cli.main import main
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 pytestmark = [
@@ -24,7 +24,7 @@ pytestmark = [
     pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (.ci/run installs it when it can)"),
 ]
 TRAJECTORY_RGB = np.array([220, 60, 60])
-"""`world/trajectory/true`'s colour in the recording (wmr_sim/recording.py)."""
+"""`world/trajectory/true`'s colour in the recording (wmr_sim/io/recording.py)."""
 
 
 def _shows_the_recording(png: Path) -> tuple[bool, int, int]:

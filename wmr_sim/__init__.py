@@ -29,7 +29,14 @@ if not (_os.environ.get("DISPLAY") or _os.environ.get("WAYLAND_DISPLAY")):
     _os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-NUMBA_SOURCES = ("controllers", "metrics.py", "batched.py", "nominal_plant.py", "pool.py", "bench.py")
+NUMBA_SOURCES = (
+    "controllers",
+    "tasks/metrics.py",
+    "tasks/batched.py",
+    "tasks/nominal_plant.py",
+    "io/pool.py",
+    "studies/bench.py",
+)
 """The files (and the folder of controllers) whose compiled functions numba caches (`cache=True`)."""
 
 
@@ -107,9 +114,11 @@ def _register_gym_envs() -> None:
     import gymnasium
 
     if "WMR-Velocity-v0" not in gymnasium.registry:
-        gymnasium.register(id="WMR-Velocity-v0", entry_point="wmr_sim.gym_env:WMRVelocityEnv", max_episode_steps=1000)
+        gymnasium.register(
+            id="WMR-Velocity-v0", entry_point="wmr_sim.envs.gym_env:WMRVelocityEnv", max_episode_steps=1000
+        )
     if "WMR-Path-v0" not in gymnasium.registry:
-        gymnasium.register(id="WMR-Path-v0", entry_point="wmr_sim.gym_path:WMRPathEnv")
+        gymnasium.register(id="WMR-Path-v0", entry_point="wmr_sim.envs.gym_path:WMRPathEnv")
 
 
 _register_gym_envs()
@@ -126,9 +135,9 @@ _API = {
     "velocity": "wmr_sim.api",
     "drive": "wmr_sim.api",
     "record": "wmr_sim.api",
-    "velocity_row": "wmr_sim.compare",
-    "drive_row": "wmr_sim.compare",
-    "evaluate": "wmr_sim.evaluate",
+    "velocity_row": "wmr_sim.tasks.rows",
+    "drive_row": "wmr_sim.tasks.rows",
+    "evaluate": "wmr_sim.envs.evaluate",
     "Settings": "wmr_sim.settings",
     "ConfigError": "wmr_sim.settings",
 }

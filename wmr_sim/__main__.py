@@ -2,6 +2,6 @@
 
 import sys
 
-from wmr_sim.cli import main
+from wmr_sim.cli.main import main
 
 sys.exit(main())

@@ -30,8 +30,9 @@ def _settings(settings) -> Settings:
 
 
 def make_plant(settings: Settings | dict | None = None):
-    """The plant a run drives (`wmr_sim.plant.Plant`, MuJoCo; ``train.plant = "nominal"``: the nominal model)."""
-    from wmr_sim.experiments import make_plant as _make
+    """The plant a run drives (`wmr_sim.plant.mujoco_plant.Plant`, MuJoCo; ``train.plant = "nominal"``: the nominal
+    model)."""
+    from wmr_sim.studies.experiments import make_plant as _make
 
     return _make(_settings(settings))
 
@@ -60,11 +61,11 @@ def velocity(
     loop, pattern="eq28", *, settings: Settings | dict | None = None, checkpoint=None, plant=None, detail: bool = False
 ):
     """One velocity episode of `loop` (a name or a `VelocityLoop`) on `pattern` ("eq28", "eq27" or an (N, 2)
-    command array): (`wmr_sim.episodes.VelocityEpisode`, its row as `wmr compare` writes it). Raises the plant's
+    command array): (`wmr_sim.tasks.episodes.VelocityEpisode`, its row as `wmr compare` writes it). Raises the plant's
     `PlantFault` and the loop's exceptions (a table records them as a failed row instead)."""
-    from wmr_sim.episodes import run_velocity_episode
-    from wmr_sim.evaluate import velocity_episode_row
-    from wmr_sim.experiments import pattern_commands
+    from wmr_sim.envs.evaluate import velocity_episode_row
+    from wmr_sim.studies.experiments import pattern_commands
+    from wmr_sim.tasks.episodes import run_velocity_episode
 
     s = _settings(settings)
     ctl = _velocity_loop(loop, s, checkpoint)
@@ -86,10 +87,10 @@ def drive(
 ):
     """One autonomous drive of `posture` (a name or a `PostureController`) in front of `loop` along `path` (a
     built-in path or a CSV file; default ``drive.path``) with arc-line radius `arc_gamma` (default
-    ``planner.arc_gamma``): (`wmr_sim.episodes.DriveEpisode`, the reference path, its row as `wmr compare` writes
+    ``planner.arc_gamma``): (`wmr_sim.tasks.episodes.DriveEpisode`, the reference path, its row as `wmr compare` writes
     it). A drive that fails (time limit, tip-over) returns with ``episode.failure`` set."""
-    from wmr_sim.compare import drive_row
-    from wmr_sim.experiments import run_drive
+    from wmr_sim.studies.experiments import run_drive
+    from wmr_sim.tasks.rows import drive_row
 
     s = _settings(settings)
     ctl = _velocity_loop(loop, s, checkpoint)
@@ -117,8 +118,8 @@ def record(
     """Write episodes into a Rerun recording `file` (.rrd): `velocity` {name: VelocityEpisode}, `drives`
     {name: (DriveEpisode, reference path)}; each becomes a tab (episodes run with ``detail=True`` also show the
     robot's bodies and the loop's ``signals()``). Returns the file."""
-    from wmr_sim.experiments import record_drive
-    from wmr_sim.recording import Recording, RerunSink
+    from wmr_sim.io.recording import Recording, RerunSink
+    from wmr_sim.studies.experiments import record_drive
 
     s = _settings(settings)
     file = Path(file)

@@ -110,7 +110,7 @@ class Entry:
     """The settings its factory and the controller read ("section" or "section.key"; the plant, the constraints and
     the seed are every cell's anyway): a sweep cell's key hashes only these. None: every section (but ``compare``)."""
     code: tuple[str, ...] = ()
-    """A built-in's code (`wmr_sim.provenance` targets): a sweep cell's key carries its hash."""
+    """A built-in's code (`wmr_sim.io.provenance` targets): a sweep cell's key carries its hash."""
 
     @property
     def builtin(self) -> bool:
@@ -354,9 +354,9 @@ def identity(name: str, options: Mapping | None = None) -> dict:
 
 
 def code_version(name: str) -> str:
-    """A hash of the code a controller runs (`wmr_sim.provenance`): a built-in's modules, an outside controller's
+    """A hash of the code a controller runs (`wmr_sim.io.provenance`): a built-in's modules, an outside controller's
     module file (a package of several files: declare a ``version`` too)."""
-    from wmr_sim import provenance
+    from wmr_sim.io import provenance
 
     e = entry(name)
     if e.builtin:
@@ -411,42 +411,37 @@ def _kwargs(ctx: ControllerContext, allowed: tuple[str, ...]) -> dict:
     return dict(ctx.options)
 
 
-def _trained(ctx: ControllerContext, training: str, learning: bool):
-    """The VNC of a training: a copy of ``ctx.trained`` (a trained VNC) or loaded from the run directory it names
-    (the design's settings, tested without the training's excitation; DHP with its own)."""
-    _no_options(ctx)
-    from wmr_sim.experiments import clone_vnc, load_trained
+class _lazy:
+    """A built-in's factory that lives above the registry (`wmr_sim.studies.builtins`: it trains, tunes or loads),
+    named the way an entry point names yours and imported when first called; picklable, so spawned workers
+    resolve it themselves."""
 
-    if ctx.trained is None:
-        raise ConfigError(f"{ctx.name} copies a trained VNC: give a training run (--checkpoint RUN_DIR)")
-    if hasattr(ctx.trained, "state_dict"):
-        return clone_vnc(ctx.trained, learning=learning)
-    s = ctx.settings
-    if training == "dhp":
-        vnc_cfg = dataclasses.replace(s.vnc, learning=learning)
-    else:
-        vnc_cfg = dataclasses.replace(learner_vnc(s.vnc, training), learning=learning, excitation=0.0)
-    return load_trained(ctx.trained, dataclasses.replace(s, vnc=vnc_cfg))
+    def __init__(self, name: str, *args):
+        self.name, self.args = name, args
+        self.__doc__ = f"wmr_sim.studies.builtins:{name}{args}"
+
+    def __call__(self, ctx: ControllerContext):
+        return load_object(f"wmr_sim.studies.builtins:{self.name}")(ctx, *self.args)
 
 
 _LEARNER = {
     "reads": ("vnc", "model"),
     "code": (
         "wmr_sim.controllers.adp",
-        "wmr_sim.registry:_trained",
+        "wmr_sim.studies.builtins:trained",
         "wmr_sim.registry:learner_vnc",
-        "wmr_sim.experiments:load_trained",
-        "wmr_sim.experiments:clone_vnc",
-        "wmr_sim.experiments:make_vnc",
+        "wmr_sim.studies.experiments:load_trained",
+        "wmr_sim.studies.experiments:clone_vnc",
+        "wmr_sim.studies.experiments:make_vnc",
     ),
 }
 """What the VNC and every design read (beside the training they copy, which a sweep cell's key carries too)."""
 
 _builtin("dhp", "velocity", "the paper's DHP VNC of a training run, learning on", "dhp", **_LEARNER)(
-    lambda ctx: _trained(ctx, "dhp", True)
+    _lazy("trained", "dhp", True)
 )
 _builtin("dhp_frozen", "velocity", "the trained DHP VNC, weights frozen", "dhp", **_LEARNER)(
-    lambda ctx: _trained(ctx, "dhp", False)
+    _lazy("trained", "dhp", False)
 )
 
 
@@ -457,74 +452,51 @@ def _register_learners() -> None:
         if d in ("dhp", "dhp_plus"):  # DHP's own and DHP with the options (a variant, below)
             continue
         summary = f"the {d.upper()} design at its tuned rates, trained as DHP, learning on"
-        _builtin(d, "velocity", summary, d, **_LEARNER)(lambda ctx, d=d: _trained(ctx, d, True))
+        _builtin(d, "velocity", summary, d, **_LEARNER)(_lazy("trained", d, True))
     for v in VARIANTS:
         _builtin(f"dhp_{v}", "velocity", f"DHP with the VNC's option set {v!r}, learning on", f"dhp_{v}", **_LEARNER)(
-            lambda ctx, v=v: _trained(ctx, f"dhp_{v}", True)
+            _lazy("trained", f"dhp_{v}", True)
         )
 
 
 _register_learners()
 
 
-def _classic(ctx: ControllerContext, kind: str):
-    from wmr_sim.classic import classic_loop, tune_velocity_baseline
-    from wmr_sim.controllers.baselines import PIGains
-
-    opts = _kwargs(ctx, ("kp", "ki"))
-    if opts:
-        if set(opts) != {"kp", "ki"}:
-            raise ConfigError(f"[controllers.{ctx.name}]: give both kp and ki, got {sorted(opts)}")
-        gains = PIGains(float(opts["kp"]), float(opts["ki"]))
-    elif ctx.gains and kind in ctx.gains:
-        g = ctx.gains[kind]
-        gains = g if isinstance(g, PIGains) else PIGains(g["kp"], g["ki"])
-    else:  # tuned here, on eq. (27) only, as `wmr compare` tunes it
-        gains, _ = tune_velocity_baseline(ctx.settings, kind)
-    return classic_loop(ctx.settings, kind, gains)
-
-
 _CLASSIC = {
     "reads": ("model",),
     "code": (
-        "wmr_sim.registry:_classic",
-        "wmr_sim.classic:classic_loop",
-        "wmr_sim.classic:_classic_class",
+        "wmr_sim.studies.builtins:classic",
+        "wmr_sim.studies.classic:classic_loop",
+        "wmr_sim.studies.classic:_classic_class",
         "wmr_sim.controllers.baselines",
     ),
 }
-_builtin("pi", "velocity", "PI through the nominal B⁻¹, gains tuned on eq. (27)", **_CLASSIC)(
-    lambda ctx: _classic(ctx, "pi")
-)
+_builtin("pi", "velocity", "PI through the nominal B⁻¹, gains tuned on eq. (27)", **_CLASSIC)(_lazy("classic", "pi"))
 _builtin("computed_torque", "velocity", "computed torque on the nominal model, gains tuned on eq. (27)", **_CLASSIC)(
-    lambda ctx: _classic(ctx, "computed_torque")
+    _lazy("classic", "computed_torque")
 )
-
-
-def _model_based(ctx: ControllerContext, kind: str, preview: bool = False):
-    from wmr_sim.classic import model_based_loop
-
-    _no_options(ctx)
-    return model_based_loop(ctx.settings, kind, preview=preview)
 
 
 _MODEL_BASED = {
     "reads": ("model", "vnc.model_b"),
-    "code": ("wmr_sim.registry:_model_based", "wmr_sim.classic:model_based_loop", "wmr_sim.controllers.model_based"),
+    "code": (
+        "wmr_sim.studies.builtins:model_based",
+        "wmr_sim.studies.classic:model_based_loop",
+        "wmr_sim.controllers.model_based",
+    ),
 }
 _builtin("lqr", "velocity", "LQR on the nominal model (eq. (9)-(11) linearised)", **_MODEL_BASED)(
-    lambda ctx: _model_based(ctx, "lqr")
+    _lazy("model_based", "lqr")
 )
-_builtin("mpc", "velocity", "constrained MPC (OSQP) on the nominal model", **_MODEL_BASED)(
-    lambda ctx: _model_based(ctx, "mpc")
-)
+_builtin("mpc", "velocity", "constrained MPC (OSQP) on the nominal model", **_MODEL_BASED)(_lazy("model_based", "mpc"))
 _builtin("mpc_preview", "velocity", "constrained MPC that knows the coming commands", **_MODEL_BASED)(
-    lambda ctx: _model_based(ctx, "mpc", preview=True)
+    _lazy("model_based", "mpc", True)
 )
 
 
 def _rl(ctx: ControllerContext, algo: str):
-    """A trained SAC or PPO actor (`wmr_sim.rl_baseline.save_actor`'s file: ``actor``) as a velocity loop; its setup
+    """A trained SAC or PPO actor (`wmr_sim.envs.rl_baseline.save_actor`'s file: ``actor``) as a velocity loop; its
+    setup
     (``setup``: "tuned", the default, or "defaults") gives the network's size, the file its action scale and
     observation."""
     opts = _kwargs(ctx, ("actor", "setup"))
@@ -535,7 +507,7 @@ def _rl(ctx: ControllerContext, algo: str):
         )
     import numpy as np
 
-    from wmr_sim import rl_baseline as rl
+    from wmr_sim.envs import rl_baseline as rl
 
     setups = rl.ALGOS[algo][1]
     name = opts.get("setup", "tuned")
@@ -556,9 +528,9 @@ def _rl(ctx: ControllerContext, algo: str):
 _RL = {
     "code": (
         "wmr_sim.registry:_rl",
-        "wmr_sim.gym_env",
+        "wmr_sim.envs.gym_env",
         *(
-            f"wmr_sim.rl_baseline:{d}"
+            f"wmr_sim.envs.rl_baseline:{d}"
             for d in (
                 "EnvSetup",
                 "SACSetup",
@@ -584,25 +556,13 @@ _builtin("ppo", "velocity", "stable-baselines3 PPO on WMR-Velocity-v0 (trained b
 )
 
 
-@_builtin(
+_builtin(
     "pnc",
     "posture",
     "the paper's posture neuro-controller (the training run's inverse model, frozen)",
     reads=("inverse",),
-    code=("wmr_sim.registry:_pnc", "wmr_sim.controllers.pnc", "wmr_sim.experiments:load_inverse_model"),
-)
-def _pnc(ctx: ControllerContext):
-    from wmr_sim.controllers.pnc import PNC
-
-    _no_options(ctx)
-    inverse = ctx.inverse
-    if inverse is None and ctx.trained is not None and not hasattr(ctx.trained, "state_dict"):
-        from wmr_sim.experiments import load_inverse_model
-
-        inverse = load_inverse_model(ctx.trained, ctx.settings)
-    if inverse is None:
-        raise ConfigError("the PNC needs a trained inverse velocity model: give a training run (--checkpoint RUN_DIR)")
-    return PNC(inverse)
+    code=("wmr_sim.studies.builtins:pnc", "wmr_sim.controllers.pnc", "wmr_sim.studies.experiments:load_inverse_model"),
+)(_lazy("pnc"))
 
 
 @_builtin(

@@ -19,7 +19,8 @@ from wmr_sim.controllers import POSTURES
 from wmr_sim.controllers.inverse_model import InverseModelConfig
 from wmr_sim.controllers.planner import PlannerConfig
 from wmr_sim.controllers.vnc import VNCConfig
-from wmr_sim.plant_config import PlantConfig
+from wmr_sim.plant.config import PlantConfig
+from wmr_sim.tasks.metrics import ConstraintSettings
 
 
 class ConfigError(ValueError):
@@ -173,7 +174,7 @@ class CompareSettings:
     sac_seeds: int = 3
     """SAC seeds (train.seed, train.seed + 1, ...); the table reports their mean, the report each."""
     sac_setup: Literal["tuned", "defaults"] = "tuned"
-    """`wmr_sim.rl_baseline.TUNED` (the documented tuning) or stable-baselines3's defaults."""
+    """`wmr_sim.envs.rl_baseline.TUNED` (the documented tuning) or stable-baselines3's defaults."""
     sac_eval_every: int = 2500
     """Steps between SAC's eq. (27) evaluations (steps and wall time to reach each tracking level)."""
     workers: int = 0
@@ -188,7 +189,7 @@ class CompareSettings:
     ppo_seeds: int = 3
     """PPO seeds (train.seed, train.seed + 1, ...); the table reports their mean, the report each."""
     ppo_setup: Literal["tuned", "defaults"] = "tuned"
-    """`wmr_sim.rl_baseline.PPO_TUNED` (the same documented ladder as SAC's) or stable-baselines3's defaults."""
+    """`wmr_sim.envs.rl_baseline.PPO_TUNED` (the same documented ladder as SAC's) or stable-baselines3's defaults."""
     ppo_eval_every: int = 10000
     """Steps between PPO's eq. (27) evaluations."""
     dhp_variants: tuple[str, ...] = ("plus",)
@@ -215,25 +216,6 @@ class CompareSettings:
         repeated(self.dhp_variants, "compare.dhp_variants")
         if not self.levels or not all(isinstance(x, int | float) and math.isfinite(x) and x > 0 for x in self.levels):
             raise ConfigError(f"compare.levels must be positive numbers [m/s], got {self.levels!r}")
-
-
-@dataclass(frozen=True)
-class ConstraintSettings:
-    """Limits an episode is checked against (`wmr_sim.metrics.constraint_metrics`): violations are counted, never
-    enforced — how often a controller asks for more than the robot should give."""
-
-    torque_limit: float = 40.0
-    """|τ| a controller may request per wheel [N m] (the motors' saturation; a request beyond it is a violation)."""
-    wheel_speed_limit: float = 12.0
-    """|φ̇| per rear wheel [rad/s] (12 rad/s: 1.5 m/s at r = 0.125 m)."""
-    lateral_accel_limit: float = 1.0
-    """|v ω| [m/s²] (comfort and the tip-over margin in turns)."""
-
-    def __post_init__(self) -> None:
-        for name in ("torque_limit", "wheel_speed_limit", "lateral_accel_limit"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 0 < v <= 1e6:
-                raise ConfigError(f"constraints.{name} must be a number in (0, 1e6], got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -419,3 +401,16 @@ def _toml_value(v) -> str:
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def trained_with(run_dir: str | Path, settings_dict: dict) -> bool:
+    """Whether the training run in `run_dir` was made with these settings (its config.toml, as `wmr train` writes
+    it): what a resumed study checks before it reuses a run, since the code's defaults (a design's tuned rates,
+    say) may have changed since."""
+    try:
+        return (
+            build(tomllib.loads((Path(run_dir) / "config.toml").read_text())).to_dict()
+            == build(settings_dict).to_dict()
+        )
+    except (OSError, ValueError, ConfigError, tomllib.TOMLDecodeError):
+        return False

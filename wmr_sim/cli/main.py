@@ -1,0 +1,704 @@
+"""The `wmr` command (also `python -m wmr_sim`).
+
+    wmr train            supervised drive (eq. 27) → a run directory with the trained VNC and PNC
+    wmr velocity-test    eq. (28) with any velocity loop (--loop; default the trained VNC, learning on or --frozen)
+    wmr drive            autonomous drive: planner → posture controller (--posture) → loop (--loop) → plant
+    wmr reproduce        every experiment of the paper's section 4 → metrics, figures, report.md
+    wmr compare          every velocity loop and posture controller on the same tests → table, figures
+    wmr sweep            a mismatch study: every cell of a sweep file → results.parquet, figures, report.md
+    wmr bench            the per-control-step cost of the loops (plant, VNC acting/learning, drive)
+
+Settings: defaults reproduce the paper; `--config FILE.toml` overrides them ([train], [plant], [vnc]);
+command-line options override the file. Bad input exits with status 2 and a message naming the field.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from pathlib import Path
+
+from wmr_sim.cli.args import build_parser
+
+EXIT_BAD_INPUT = 2
+EXIT_FAILED = 1
+
+
+def _from_checkpoint(args):
+    """The training run named by --checkpoint and the settings it ran with (overridden by the options)."""
+    from wmr_sim.settings import ConfigError
+
+    ckpt = Path(args.checkpoint)
+    if not ckpt.is_dir():
+        raise ConfigError(f"--checkpoint {str(ckpt)!r} is not a run directory")
+    return ckpt, _settings(args, base_file=ckpt / "config.toml")
+
+
+def _new_out(args, command: str) -> Path:
+    """--out, or runs/<command>-<UTC time>; refused if it exists and is not empty. Remembered in `args`, so a
+    run that fails before it has a result leaves nothing behind (`_discard_unfinished`)."""
+    from wmr_sim.io import runs
+
+    out = Path(args.out) if args.out else runs.default_out(command)
+    runs.check_out_dir(out)
+    args.new_outs = [*getattr(args, "new_outs", []), out]
+    return out
+
+
+NO_RESULT = {"config.toml", "recording.rrd", ".recording.rrd.tmp"}
+"""What a run directory holds before it has any result: its settings and the start of its recording."""
+
+
+def _discard_unfinished(args) -> list[Path]:
+    """Remove the output directories this command created that hold no result yet (no metrics, no checkpoint,
+    no finished seed), so the same command can run again once the cause of the failure is fixed; returns them."""
+    import shutil
+
+    from wmr_sim.io import runs
+
+    gone = []
+    for out in getattr(args, "new_outs", []):
+        # only a directory this process claimed: a run that lost the claim to another leaves the winner's alone
+        if runs.claimed_by_this_process(out) and out.is_dir() and {p.name for p in out.iterdir()} <= NO_RESULT:
+            shutil.rmtree(out, ignore_errors=True)
+            gone.append(out)
+    return gone
+
+
+def _refuse_with_resume(args, options: tuple[str, ...]) -> None:
+    """--resume continues with the run's own settings: any of `options` given beside it is refused, named."""
+    given = [f"--{k.replace('_', '-')}" for k in options if getattr(args, k, None) is not None]
+    if given:
+        raise _Fail(EXIT_BAD_INPUT, f"--resume continues with the run's own settings; drop {', '.join(given)}")
+
+
+def _interrupted(args, out: Path, kept: str, resume: str) -> _Fail:
+    """The exit of a resumable command stopped by Ctrl-C or SIGTERM: how to finish it, or — stopped before anything
+    was finished, its directory removed — that the same command can simply run again."""
+    if out in _discard_unfinished(args) or not out.exists():
+        return _Fail(130, f"interrupted before anything finished: {out} is removed, so the same command can run again")
+    return _Fail(130, f"interrupted; {kept}: {resume}")
+
+
+def _sink(args):
+    from wmr_sim.io.recording import RerunSink
+
+    if args.no_rerun:
+        return RerunSink("off")
+    if args.rerun_connect is not None:
+        return RerunSink("connect", args.rerun_connect or None)
+    if args.rerun_serve is not None:
+        try:
+            return RerunSink("serve", port=args.rerun_serve)
+        except ValueError as exc:
+            raise _Fail(EXIT_BAD_INPUT, str(exc)) from None
+    return RerunSink("file")
+
+
+def _camera_args(args, settings) -> tuple[Path | None, int | None]:
+    """--video and --rerun-camera, checked before any work (the video extra, the file, the interval)."""
+    video, every = args.video, args.rerun_camera
+    if every is not None:
+        if every < 1:
+            raise _Fail(EXIT_BAD_INPUT, f"--rerun-camera K must be an integer >= 1 step, got {every}")
+        if args.no_rerun:
+            raise _Fail(EXIT_BAD_INPUT, "--rerun-camera streams into the recording: drop --no-rerun")
+    if settings.train.plant == "nominal" and (video is not None or every is not None):
+        raise _Fail(EXIT_BAD_INPUT, "a camera (--video, --rerun-camera) needs the MuJoCo plant, not --plant nominal")
+    if video is not None:
+        from wmr_sim.io.camera import check_video_extra
+
+        video = Path(video)
+        if video.suffix.lower() != ".mp4":
+            raise _Fail(EXIT_BAD_INPUT, f"--video must name an .mp4 file, got {str(video)!r}")
+        if not video.parent.is_dir():
+            raise _Fail(EXIT_BAD_INPUT, f"--video: folder {str(video.parent)!r} does not exist")
+        if video.exists() and not args.force:
+            raise _Fail(EXIT_BAD_INPUT, f"--video {str(video)!r} exists: give --force to replace it, or another name")
+        if video.is_dir():
+            raise _Fail(EXIT_BAD_INPUT, f"--video {str(video)!r} is a directory")
+        import tempfile
+
+        try:  # a folder that cannot be written is refused now, not after the episode ran
+            tempfile.NamedTemporaryFile(dir=video.parent, prefix=".wmr-write-check-").close()
+        except OSError as exc:
+            raise _Fail(EXIT_BAD_INPUT, f"--video: cannot write into {str(video.parent)!r}: {exc.strerror}") from None
+        try:
+            check_video_extra()
+        except ValueError as exc:
+            raise _Fail(EXIT_BAD_INPUT, str(exc)) from None
+    return video, every
+
+
+def _parse_offset(text: str):
+    parts = text.split(",")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 3:
+        from wmr_sim.settings import ConfigError
+
+        raise ConfigError(f"--start-offset must be three numbers DX,DY,DTHETA, got {text!r}")
+    return vals
+
+
+def _settings(args, *, base_file: Path | None = None):
+    from wmr_sim.settings import build, load_toml
+
+    overrides: dict[str, dict] = {}
+    if base_file is not None and base_file.is_file():
+        from wmr_sim.settings import SECTIONS
+
+        for k, v in load_toml(base_file).items():
+            if k in SECTIONS:  # the settings; a run's own tables (its checkpoint, pattern, ...) are not
+                overrides[k] = dict(v)
+    if args.config:
+        for k, v in load_toml(args.config).items():
+            overrides.setdefault(k, {}).update(v)
+    cli_train = {
+        "seed": args.seed,
+        "plant": args.plant,
+        "feedback": args.feedback,
+        "cycles": getattr(args, "cycles", None),
+        "checkpoint_every": getattr(args, "checkpoint_every", None),
+        "retries": getattr(args, "retries", None),
+    }
+    cli_vnc = {"model_b": args.model_b}
+    cli_drive = {"path": getattr(args, "path", None), "posture": getattr(args, "posture", None)}
+    if getattr(args, "start_offset", None) is not None:
+        cli_drive["start_offset"] = _parse_offset(args.start_offset)
+    cli_planner = {"arc_gamma": getattr(args, "arc_line", None)}
+    if getattr(args, "frozen", False):
+        cli_vnc["learning"] = False
+    cli_compare = {
+        k: getattr(args, k, None)
+        for k in (
+            "sac_steps",
+            "sac_seeds",
+            "sac_setup",
+            "workers",
+            "sac_path_steps",
+            "ppo_steps",
+            "ppo_seeds",
+            "ppo_setup",
+        )
+    }
+    if getattr(args, "dhp_variants", None) is not None:  # "preview,memory" → a list; "" → none
+        cli_compare["dhp_variants"] = [v for v in args.dhp_variants.split(",") if v]
+    sections = (
+        ("train", cli_train),
+        ("vnc", cli_vnc),
+        ("drive", cli_drive),
+        ("planner", cli_planner),
+        ("compare", cli_compare),
+    )
+    for section, vals in sections:
+        for k, v in vals.items():
+            if v is not None:
+                overrides.setdefault(section, {})[k] = v
+    if getattr(args, "command", None) in ("velocity-test", "drive") and not getattr(args, "frozen", False):
+        overrides.setdefault("vnc", {})["learning"] = True
+    return build(overrides)
+
+
+def _reproduce_seeds(args) -> int:
+    """`wmr reproduce --seeds LIST [--workers N]` or `--resume RUN_DIR` (`wmr_sim.studies.seeds`)."""
+    from wmr_sim.studies import seeds
+
+    if args.seed is not None:
+        raise _Fail(EXIT_BAD_INPUT, "give --seed or --seeds, not both")
+    if args.rerun_connect is not None or args.rerun_serve is not None:
+        raise _Fail(EXIT_BAD_INPUT, "--seeds writes one recording per seed: use the default file or --no-rerun")
+    if args.workers is not None and not 1 <= args.workers <= 64:
+        raise _Fail(EXIT_BAD_INPUT, f"--workers must be an integer in [1, 64], got {args.workers}")
+    if args.resume is not None:
+        _refuse_with_resume(args, ("config", "seeds", "out", "plant", "model_b", "feedback", "cycles"))
+        out = Path(args.resume)
+        settings, seed_list, workers = seeds.resume_settings(out)
+    else:
+        seed_list = seeds.parse_seeds(args.seeds)
+        settings = _settings(args)
+        out = _new_out(args, "reproduce")
+        workers = 2
+    workers = args.workers or workers
+    sink_mode = "off" if args.no_rerun else "file"
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        seeds.reproduce_seeds(
+            settings,
+            out,
+            seed_list,
+            workers=workers,
+            progress=not args.quiet,
+            sink_mode=sink_mode,
+            resume=args.resume is not None,
+        )
+    except KeyboardInterrupt:
+        raise _interrupted(args, out, "finished seeds are kept", f"wmr reproduce --resume {out}") from None
+    print((out / "report.md").read_text())
+    return 0
+
+
+class _Fail(Exception):
+    """A command's clean failure: exit `code` with `msg` on stderr (no traceback)."""
+
+    def __init__(self, code: int, msg: str) -> None:
+        super().__init__(msg)
+        self.code = code
+
+
+def _cmd_bench(args) -> int:
+    if args.steps < 10 or args.repeats < 1:
+        raise _Fail(EXIT_BAD_INPUT, f"--steps must be >= 10 and --repeats >= 1, got {args.steps}, {args.repeats}")
+    import json
+
+    from wmr_sim.studies.bench import run
+
+    print(json.dumps(run(steps=args.steps, repeats=args.repeats), indent=1))
+    return 0
+
+
+def _cmd_sweep(args) -> int:
+    from wmr_sim.io import runs
+    from wmr_sim.studies import sweep, sweep_spec
+
+    if args.workers is not None and args.workers < 1:
+        raise _Fail(EXIT_BAD_INPUT, f"--workers must be >= 1, got {args.workers}")
+    if args.resume:
+        if args.out:
+            raise _Fail(EXIT_BAD_INPUT, "--resume continues in its own directory; drop --out")
+        out = Path(args.resume)
+        f = out / sweep_spec.SWEEP_FILE
+        if not f.is_file():
+            raise _Fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a sweep directory (no sweep.toml)")
+        spec = sweep_spec.load_sweep(f)
+    else:
+        spec = sweep_spec.load_sweep(args.config)
+        out = Path(args.out) if args.out else runs.default_out(f"sweep-{spec.name}")
+        runs.check_out_dir(out)
+        args.new_outs = [out]  # removed if the sweep fails before its first file
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        m = sweep.run_sweep(
+            spec,
+            out,
+            workers=args.workers,
+            backend=args.backend,
+            ray_address=args.ray_address,
+            resume=bool(args.resume),
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt:
+        raise _interrupted(args, out, "finished cells are kept", f"wmr sweep --resume {out}") from None
+    print(
+        f"sweep {spec.name}: {m['sweep.cells']} cells ({m['sweep.failed_cells']} failed) in "
+        f"{m['timing.sweep_wall_s']:.0f} s → {out}/report.md"
+    )
+    if m.get("sweep.error_cells"):
+        raise _Fail(
+            EXIT_FAILED,
+            f"{m['sweep.error_cells']} cell(s) failed with an exception of their controller (tracebacks in "
+            f"{out}/errors.log); the other cells are in {out}/results.parquet",
+        )
+    return 0
+
+
+TRAIN_OPTIONS = ("config", "seed", "out", "plant", "model_b", "feedback", "cycles", "checkpoint_every", "retries")
+"""The `wmr train` options that --resume refuses (the run continues with its own settings)."""
+
+
+def _cmd_train(args) -> int:
+    from wmr_sim.io import runs
+    from wmr_sim.studies.experiments import train
+
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops like Ctrl-C: checkpoint first
+    if args.resume:
+        out = Path(args.resume)
+        _refuse_with_resume(args, TRAIN_OPTIONS)
+        if not (out / "config.toml").is_file():
+            raise _Fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a `wmr train` run directory")
+        from wmr_sim.settings import build, load_toml
+
+        settings = build(load_toml(out / "config.toml"))
+        if not (out / "checkpoint" / runs.CHECKPOINT_FILE).exists() and not (out / "metrics.json").exists():
+            # stopped (kill -9) before its first checkpoint: nothing to continue, so it starts over, same settings
+            import shutil
+
+            print(f"wmr train: {out} holds no checkpoint yet: training starts over with its settings", file=sys.stderr)
+            for p in out.iterdir():
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+            metrics = train(settings, out, progress=not args.quiet, sink=_sink(args))
+            return _trained_line(metrics, out)
+        runs.load_checkpoint(out)  # refuse a missing or corrupt checkpoint before anything runs
+    else:
+        settings = _settings(args)
+        out = _new_out(args, "train")
+    metrics = train(settings, out, progress=not args.quiet, sink=_sink(args), resume=bool(args.resume))
+    return _trained_line(metrics, out)
+
+
+def _trained_line(metrics: dict, out: Path) -> int:
+    n = metrics["train.cycles_done"]
+    print(
+        f"trained {n} cycles in {metrics['timing.train_wall_s']:.1f} s; last cycle RMS "
+        f"v {metrics['train.rms_v_by_cycle'][-1]:.4f} m/s, w {metrics['train.rms_w_by_cycle'][-1]:.4f} rad/s "
+        f"(floor {metrics['train.floor_rms_v']:.4f}, {metrics['train.floor_rms_w']:.4f}) → {out}"
+    )
+    return 0
+
+
+def _loop_and_checkpoint(args, default_posture_needs: bool = False):
+    """--loop (default dhp) and --checkpoint: the settings from the checkpoint's run when one is given (else the
+    defaults, --config and the options); a loop or posture that copies a training's weights needs one."""
+    from wmr_sim import registry
+
+    loop = args.loop or "dhp"
+    if getattr(args, "frozen", False) and loop not in ("dhp", "dhp_frozen"):
+        raise _Fail(EXIT_BAD_INPUT, f"--frozen freezes the VNC's weights; --loop {loop} is not the VNC")
+    try:
+        registry.entry(loop, "velocity")
+    except Exception as exc:
+        raise _Fail(EXIT_BAD_INPUT, f"--loop: {exc}") from None
+    if getattr(args, "posture", None):
+        try:
+            registry.entry(args.posture, "posture")
+        except Exception as exc:
+            raise _Fail(EXIT_BAD_INPUT, f"--posture: {exc}") from None
+    if args.checkpoint:
+        ckpt, settings = _from_checkpoint(args)
+    else:
+        ckpt, settings = None, _settings(args)
+    needs = [n for n in (loop, settings.drive.posture if default_posture_needs else None) if n]
+    missing = [n for n in needs if registry.needs_checkpoint(n)]
+    if missing and ckpt is None:
+        raise _Fail(
+            EXIT_BAD_INPUT,
+            f"{' and '.join(missing)} copies a trained run's weights: give --checkpoint RUN_DIR (a `wmr train` run)",
+        )
+    return loop, ckpt, settings
+
+
+def _pattern_arg(text: str):
+    """--pattern: a pattern's name, or a CSV / .npy file of (v_d, ω_d) rows."""
+    from wmr_sim.tasks import commands as cmd
+
+    if text in cmd.PATTERNS:
+        return text
+    p = Path(text)
+    if p.suffix.lower() not in (".csv", ".npy"):
+        raise _Fail(EXIT_BAD_INPUT, f"--pattern must be one of {list(cmd.PATTERNS)} or a .csv/.npy file, got {text!r}")
+    if not p.is_file():
+        raise _Fail(EXIT_BAD_INPUT, f"--pattern: no such file {text!r}")
+    import numpy as np
+
+    try:
+        arr = np.load(p, allow_pickle=False) if p.suffix.lower() == ".npy" else np.loadtxt(p, delimiter=",", ndmin=2)
+    except ValueError as exc:
+        raise _Fail(EXIT_BAD_INPUT, f"--pattern {text!r}: not numbers in two columns v_d,w_d: {exc}") from None
+    from wmr_sim.studies.experiments import pattern_commands
+
+    return pattern_commands(arr)
+
+
+def _cmd_velocity_test(args) -> int:
+    loop, ckpt, settings = _loop_and_checkpoint(args)
+    pattern = _pattern_arg(args.pattern)
+    out = _new_out(args, "velocity-test")
+    from wmr_sim.studies.experiments import velocity_test
+
+    video, every = _camera_args(args, settings)
+    m = velocity_test(
+        settings, ckpt, out, pattern=pattern, loop=loop, sink=_sink(args), video=video, rerun_camera=every
+    )
+    mode = "learning on" if m["velocity_test.learning"] else "frozen"
+    print(
+        f"velocity test {args.pattern} ({m['velocity_test.loop']}, {mode}): RMS v {m['velocity_test.rms_v']:.4f} m/s, "
+        f"w {m['velocity_test.rms_w']:.4f} rad/s; settled v {m['velocity_test.rms_v_settled']:.4f}, "
+        f"w {m['velocity_test.rms_w_settled']:.4f} → {out}"
+    )
+    return 0
+
+
+def _cmd_drive(args) -> int:
+    loop, ckpt, settings = _loop_and_checkpoint(args, default_posture_needs=True)
+    from wmr_sim.tasks import paths
+
+    try:
+        paths.get(settings.drive.path)
+    except (ValueError, FileNotFoundError) as exc:
+        raise _Fail(EXIT_BAD_INPUT, f"--path: {exc}") from None
+    out = _new_out(args, "drive")
+    from wmr_sim.studies.experiments import drive
+
+    video, every = _camera_args(args, settings)
+    m = drive(settings, ckpt, out, loop=loop, sink=_sink(args), video=video, rerun_camera=every)
+    if not m["drive.reached_end"]:
+        raise _Fail(
+            EXIT_FAILED,
+            f"the drive failed: {m.get('drive.failure', 'did not reach the end')} "
+            f"(metrics and trajectories are in {out})",
+        )
+    extra = f", overshoot {m['drive.overshoot_m']:.3f} m" if "drive.overshoot_m" in m else ""
+    print(
+        f"drive {settings.drive.path} ({settings.drive.posture} + {loop}): reached the end in "
+        f"{m['drive.completion_s']:.1f} s; RMS cross-track {m['drive.rms_cross_track_m']:.4f} m, "
+        f"max {m['drive.max_cross_track_m']:.4f} m{extra} → {out}"
+    )
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    if args.seeds is not None or args.resume is not None:
+        return _reproduce_seeds(args)
+    if args.workers is not None:
+        raise _Fail(EXIT_BAD_INPUT, "--workers runs seeds in parallel: it needs --seeds")
+    settings = _settings(args)
+    out = _new_out(args, "reproduce")
+    from wmr_sim.studies.reproduce import reproduce
+
+    reproduce(settings, out, progress=not args.quiet, sink=_sink(args))
+    print((out / "report.md").read_text())
+    return 0
+
+
+def _compare_designs(args) -> int:
+    """`wmr compare --designs [LIST] [--seeds LIST] [--workers N]` or `--resume RUN_DIR` (`wmr_sim.studies.designs`)."""
+    from wmr_sim.controllers.vnc import DESIGNS
+    from wmr_sim.studies import designs, seeds
+
+    if args.checkpoint or args.quick:
+        raise _Fail(EXIT_BAD_INPUT, "--designs trains every design itself: drop --checkpoint / --quick")
+    if args.workers is not None and not 1 <= args.workers <= 64:
+        raise _Fail(EXIT_BAD_INPUT, f"--workers must be an integer in [1, 64], got {args.workers}")
+    if args.resume is not None:
+        _refuse_with_resume(
+            args, ("config", "designs", "seeds", "out", "plant", "model_b", "feedback", "cycles", "design_rates")
+        )
+        out = Path(args.resume)
+        cfg = out / "config.toml"
+        if not cfg.is_file():
+            raise _Fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} holds no config.toml of a designs comparison")
+        from wmr_sim.settings import build, load_toml
+
+        raw = load_toml(cfg)
+        meta = raw.pop("designs", None)
+        if meta is None:
+            raise _Fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a designs comparison (no [designs] table)")
+        settings, names, seed_list = build(raw), list(meta["list"]), list(meta["seeds"])
+        rates = meta.get("rates", "tuned")
+    else:
+        from wmr_sim.controllers.adp import PLUS_DESIGNS
+
+        names = list(DESIGNS) if args.designs in (None, "all") else [d.strip() for d in args.designs.split(",")]
+        from wmr_sim.settings import repeated
+
+        repeated(names, "--designs")  # one design twice would count its seeds twice and train into one directory
+        known = (*DESIGNS, *PLUS_DESIGNS)
+        bad = [d for d in names if d not in known]
+        if bad or not names:
+            raise _Fail(EXIT_BAD_INPUT, f"--designs: unknown design(s) {bad}; choose from {', '.join(known)}")
+        seed_list = seeds.parse_seeds(args.seeds or "0-9")
+        settings = _settings(args)
+        out = _new_out(args, "designs")
+        rates = args.design_rates or "tuned"
+    try:  # SIGTERM stops it as Ctrl-C does (`main`)
+        designs.compare_designs(
+            settings,
+            out,
+            names,
+            seed_list,
+            workers=args.workers or 2,
+            progress=not args.quiet,
+            resume=args.resume is not None,
+            rates=rates,
+        )
+    except KeyboardInterrupt:
+        raise _interrupted(args, out, "finished design × seed jobs are kept", f"wmr compare --resume {out}") from None
+    print((out / "report.md").read_text())
+    return 0
+
+
+def _list_arg(text: str | None, flag: str) -> list[str] | None:
+    if text is None:
+        return None
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    if not names:
+        raise _Fail(EXIT_BAD_INPUT, f"{flag} needs at least one controller name, got {text!r}")
+    return names
+
+
+def _cmd_compare(args) -> int:
+    if args.merge:
+        keys = ("controllers", "add", "drive_loops", "checkpoint", "designs", "resume")
+        given = [f"--{k.replace('_', '-')}" for k in keys if getattr(args, k)]
+        if given:
+            raise _Fail(EXIT_BAD_INPUT, f"--merge joins finished comparisons; drop {', '.join(given)}")
+        from wmr_sim.studies import compare as cmp
+
+        out = _new_out(args, "compare-merged")
+        cmp.merge(args.merge, out)
+        print((out / "report.md").read_text())
+        return 0
+    if args.designs is not None or args.resume is not None:
+        if args.controllers or args.add or args.drive_loops:
+            raise _Fail(
+                EXIT_BAD_INPUT, "--controllers / --add / --drive-loops select a comparison's controllers; not --designs"
+            )
+        return _compare_designs(args)
+    if args.seeds is not None:
+        raise _Fail(EXIT_BAD_INPUT, "--seeds goes with --designs")
+    if args.controllers is not None and args.add is not None:
+        raise _Fail(EXIT_BAD_INPUT, "give --controllers (only these) or --add (the defaults plus these), not both")
+    controllers, add = _list_arg(args.controllers, "--controllers"), _list_arg(args.add, "--add") or []
+    drive_loops = _list_arg(args.drive_loops, "--drive-loops")
+    if args.checkpoint:
+        ckpt, settings = _from_checkpoint(args)
+    else:
+        ckpt, settings = None, _settings(args)
+    from wmr_sim.studies.compare import compare, select
+
+    c = settings.compare
+    # refuse bad names before any work
+    select(settings, controllers, add, sac=c.sac_steps > 0, ppo=c.ppo_steps > 0, drive_loops=drive_loops)
+    out = _new_out(args, "compare")
+    m = compare(
+        settings,
+        out,
+        checkpoint=ckpt,
+        quick=args.quick,
+        progress=not args.quiet,
+        sink=_sink(args),
+        controllers=controllers,
+        add=add,
+        drive_loops=drive_loops,
+    )
+    print((out / "report.md").read_text())
+    if m.get("comparison.controller_errors"):
+        raise _Fail(
+            EXIT_FAILED,
+            f"{m['comparison.controller_errors']} row(s) failed with an exception of their controller; the other "
+            f"rows are in {out}/report.md, the tracebacks in {out}/errors.log",
+        )
+    return 0
+
+
+def _cmd_view(args) -> int:
+    import time
+
+    from wmr_sim.io.recording import RECORDING_FILE, serve_web
+
+    path = Path(args.run)
+    rrd = path if path.suffix == ".rrd" else path / RECORDING_FILE
+    if not rrd.is_file():
+        raise _Fail(EXIT_BAD_INPUT, f"no recording at {str(rrd)!r} (a run directory with {RECORDING_FILE}, or an .rrd)")
+    if args.seconds is not None and not args.seconds > 0:
+        raise _Fail(EXIT_BAD_INPUT, f"--seconds must be > 0, got {args.seconds}")
+    try:
+        url, grpc_url, server = serve_web(rrd, web_port=args.port, grpc_port=args.grpc_port)
+    except ValueError as exc:
+        raise _Fail(EXIT_BAD_INPUT, str(exc)) from None
+    print(f"serving {rrd}\nopen {url}\n(gRPC {grpc_url}; Ctrl-C stops)", flush=True)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops like Ctrl-C: the server too
+    t_end = time.monotonic() + args.seconds if args.seconds else float("inf")
+    try:
+        while time.monotonic() < t_end and server.poll() is None:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        try:
+            os.killpg(server.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+        server.wait(timeout=30)
+    if server.returncode not in (0, -15) and time.monotonic() < t_end:
+        raise _Fail(EXIT_FAILED, f"the Rerun server stopped (exit {server.returncode})")
+    return 0
+
+
+COMMANDS = {
+    "bench": _cmd_bench,
+    "sweep": _cmd_sweep,
+    "train": _cmd_train,
+    "velocity-test": _cmd_velocity_test,
+    "drive": _cmd_drive,
+    "reproduce": _cmd_reproduce,
+    "compare": _cmd_compare,
+    "view": _cmd_view,
+}
+"""Each `wmr` command's function: parsed arguments in, exit status out (a clean failure raises `_Fail`)."""
+
+
+LIST_OPTIONS = ("--start-offset",)
+"""Options whose value may start with a minus (``--start-offset -0.5,0,0``), which argparse would take for an option."""
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    out = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in LIST_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-") and argv[i + 1][1:2].isdigit():
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
+    args = build_parser().parse_args(argv)
+    # SIGTERM stops every command as Ctrl-C does: what is finished is kept, the unfinished run directory removed
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, signal.default_int_handler)
+    # heavy imports after parsing, so `wmr --help` is instant
+    from wmr_sim.io import runs
+    from wmr_sim.registry import ControllerError
+    from wmr_sim.settings import ConfigError
+    from wmr_sim.studies.experiments import TrainingInterrupted
+    from wmr_sim.tasks.episodes import PlantFault, TrainingDiverged
+
+    def fail(code: int, msg: str) -> int:
+        print(f"wmr {args.command}: error: {msg}", file=sys.stderr)
+        return code
+
+    gone: list[Path] = []
+    try:
+        try:
+            return COMMANDS[args.command](args)
+        except BaseException:
+            gone = _discard_unfinished(args)
+            raise
+    except _Fail as exc:
+        return fail(exc.code, str(exc))
+    except (ConfigError, runs.RunDirError, runs.CheckpointError, ControllerError) as exc:
+        return fail(EXIT_BAD_INPUT, str(exc))
+    except (TrainingDiverged, PlantFault) as exc:
+        return fail(EXIT_FAILED, f"{exc} ({_kept(args, gone)})")
+    except TrainingInterrupted as exc:
+        return fail(130, str(exc))
+    except KeyboardInterrupt:
+        return fail(130, f"interrupted ({_kept(args, gone)})")
+
+
+def _kept(args, gone: list[Path]) -> str:
+    """What a failed or interrupted command left: its checkpoint, its unfinished directory removed, or nothing."""
+    from wmr_sim.io import runs
+
+    outs = [o for o in getattr(args, "new_outs", []) if o not in gone and o.is_dir()]
+    ckpt = [o for o in outs if (o / "checkpoint" / runs.CHECKPOINT_FILE).is_file()]
+    if ckpt:
+        return f"the last good checkpoint is kept in {ckpt[0]}; finished files are intact"
+    if gone:
+        return f"nothing was finished: {gone[0]} is removed, so the same command can run again"
+    if outs:
+        return f"no checkpoint had been written; what finished is in {outs[0]}"
+    return "no checkpoint had been written; finished files are intact"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

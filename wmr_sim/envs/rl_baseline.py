@@ -1,0 +1,328 @@
+"""Model-free RL velocity loops: SAC and PPO (stable-baselines3) on `WMR-Velocity-v0`.
+
+`train_sac` / `train_ppo` learn on the eq. (27) pattern; `RLVelocityLoop` wraps the learned policy in the VNC's
+interface (``reset()``, ``act(R, R_d)``) so the same episodes and metrics apply. The policy's weights are
+saved as a plain `.npz` (`save_actor` / `load_actor`, ``allow_pickle=False``): stable-baselines3's own
+`.zip` carries pickled objects, which this project never loads.
+
+Two setups per algorithm (`SACSetup`, `PPOSetup`):
+- ``DEFAULTS`` / ``PPO_DEFAULTS``: the plain environment (observation [v, ω, v_d, ω_d], reward −U,
+  actions ±40 N m) and the algorithm at stable-baselines3's defaults — what a user gets out of the box;
+- ``TUNED`` / ``PPO_TUNED``: what a reasonable user would try next, chosen by the same cumulative ladder
+  (`benchmarks/rl_tuning.py`) on eq. (27) evaluations only (never on eq. (28)): the tracking errors in the
+  observation, the bounded reward, a smaller action scale, smaller networks and a shorter horizon
+  (docs/results.md, "Model-free RL environment").
+
+Needs the optional extra ``rl`` (gymnasium, stable-baselines3).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+
+from wmr_sim.envs.gym_env import REWARDS, WMRVelocityEnv, observation
+from wmr_sim.io import runs
+from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
+from wmr_sim.tasks import commands as cmd
+
+
+@dataclass(frozen=True)
+class EnvSetup:
+    """The environment options and the hyper-parameters both algorithms share (the ladder's rungs)."""
+
+    algo: ClassVar[str] = ""
+    action_scale: float = 40.0
+    """N m of an action ±1."""
+    observe_error: bool = False
+    """Append v_d − v, ω_d − ω to the observation."""
+    reward: str = "utility"
+    """"utility" (−U of eq. (12)) or "bounded" (−(1 − exp(−U/U_REF)))."""
+    net: int = 256
+    """Hidden units per layer of actor and critics (two layers; SAC's default 256; PPO's 64)."""
+    gamma: float = 0.99
+    """Discount (stable-baselines3's default 0.99; the VNC's η is 0.9)."""
+    learning_rate: float = 3e-4
+    batch_size: int = 256
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        if not (np.isfinite(self.action_scale) and 0 < self.action_scale <= 1000):
+            raise ValueError(f"{name}.action_scale must be in (0, 1000] N m, got {self.action_scale!r}")
+        if self.reward not in REWARDS:
+            raise ValueError(f"{name}.reward must be one of {REWARDS}, got {self.reward!r}")
+        if not (isinstance(self.net, int) and 1 <= self.net <= 4096):
+            raise ValueError(f"{name}.net must be an integer in [1, 4096], got {self.net!r}")
+        if not 0 < self.gamma <= 1:
+            raise ValueError(f"{name}.gamma must be in (0, 1], got {self.gamma!r}")
+
+    def env(self, plant_config: PlantConfig | None = None, pattern: str = "eq27") -> WMRVelocityEnv:
+        return WMRVelocityEnv(
+            plant_config,
+            pattern=pattern,
+            action_scale=self.action_scale,
+            observe_error=self.observe_error,
+            reward=self.reward,
+        )
+
+    def kwargs(self) -> dict:
+        """The stable-baselines3 constructor's hyper-parameters."""
+        return dict(
+            gamma=self.gamma,
+            learning_rate=self.learning_rate,
+            batch_size=self.batch_size,
+            policy_kwargs=dict(net_arch=[self.net, self.net]),
+        )
+
+    def small_budget(self, steps: int) -> EnvSetup:
+        """The setup scaled so that a tiny budget (tests, --quick) still does some updates."""
+        return self
+
+
+@dataclass(frozen=True)
+class SACSetup(EnvSetup):
+    """SAC: off-policy, one gradient step per environment step."""
+
+    algo: ClassVar[str] = "sac"
+    learning_starts: int = 100
+
+    def kwargs(self) -> dict:
+        return {**super().kwargs(), "learning_starts": self.learning_starts}
+
+    def small_budget(self, steps: int) -> SACSetup:
+        if steps >= 4 * self.learning_starts:
+            return self
+        return dataclasses.replace(self, learning_starts=max(1, steps // 4), batch_size=min(self.batch_size, 64))
+
+
+@dataclass(frozen=True)
+class PPOSetup(EnvSetup):
+    """PPO: on-policy, `n_epochs` passes over each rollout of `n_steps` (stable-baselines3's defaults here)."""
+
+    algo: ClassVar[str] = "ppo"
+    net: int = 64
+    batch_size: int = 64
+    n_steps: int = 2048
+    """Environment steps per rollout (2048: two eq. (27) episodes)."""
+    n_epochs: int = 10
+    gae_lambda: float = 0.95
+    ent_coef: float = 0.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (isinstance(self.n_steps, int) and 2 <= self.n_steps <= 1_000_000):
+            raise ValueError(f"PPOSetup.n_steps must be an integer in [2, 1000000], got {self.n_steps!r}")
+
+    def kwargs(self) -> dict:
+        return {
+            **super().kwargs(),
+            "n_steps": self.n_steps,
+            "n_epochs": self.n_epochs,
+            "gae_lambda": self.gae_lambda,
+            "ent_coef": self.ent_coef,
+        }
+
+    def small_budget(self, steps: int) -> PPOSetup:
+        if steps >= 2 * self.n_steps:
+            return self
+        n = max(8, steps // 2)
+        return dataclasses.replace(self, n_steps=n, batch_size=n)  # one minibatch per epoch
+
+
+DEFAULTS = SACSetup()
+TUNED = SACSetup(action_scale=20.0, observe_error=True, reward="bounded", net=64, gamma=0.9, learning_starts=1000)
+"""Chosen by benchmarks/rl_tuning.py sac (eq. (27) evaluations; the grid and its scores are in docs/results.md)."""
+PPO_DEFAULTS = PPOSetup()
+PPO_TUNED = PPOSetup(action_scale=20.0, observe_error=True, reward="bounded", net=64, gamma=0.9)
+"""Chosen by benchmarks/rl_tuning.py ppo (the same ladder as SAC's; docs/results.md)."""
+SETUPS = {"defaults": DEFAULTS, "tuned": TUNED}
+PPO_SETUPS = {"defaults": PPO_DEFAULTS, "tuned": PPO_TUNED}
+ALGOS = {"sac": (SAC, SETUPS), "ppo": (PPO, PPO_SETUPS)}
+"""algorithm → (stable-baselines3 class, its setups by name)."""
+
+
+def make_model(algo: str, env, *, seed: int = 0, **kwargs) -> BaseAlgorithm:
+    """SAC or PPO (MlpPolicy), CPU, seeded; `kwargs` override stable-baselines3's defaults."""
+    from stable_baselines3.common.logger import Logger
+
+    opts = dict(seed=seed, device="cpu", verbose=0)
+    opts.update(kwargs)
+    model = ALGOS[algo][0]("MlpPolicy", env, **opts)
+    if not opts.get("verbose") and opts.get("tensorboard_log") is None:
+        # a logger with no outputs: stable-baselines3's default one makes an empty /tmp/SB3-<date> per training
+        model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
+
+
+def make_sac(env: WMRVelocityEnv, *, seed: int = 0, **kwargs) -> SAC:
+    """`make_model` for SAC."""
+    return make_model("sac", env, seed=seed, **kwargs)
+
+
+class _EvalCallback(BaseCallback):
+    """Every `every` steps: one deterministic eq. (27) episode → (steps, training wall s, RMS v, RMS ω)."""
+
+    def __init__(self, setup: EnvSetup, plant_config: PlantConfig | None, every: int, progress=None) -> None:
+        super().__init__()
+        self.setup, self.every, self.progress = setup, int(every), progress
+        self.plant = Plant(plant_config)
+        self.history: list[tuple[int, float, float, float]] = []
+        self._t0 = time.perf_counter()
+        self._eval_s = 0.0
+
+    def _on_step(self) -> bool:
+        if self.every > 0 and self.num_timesteps % self.every == 0:
+            t = time.perf_counter()
+            loop = RLVelocityLoop(self.model, setup=self.setup)
+            ev, ew = evaluate(self.plant, loop, "eq27")
+            self._eval_s += time.perf_counter() - t
+            self.history.append((self.num_timesteps, self.train_wall_s, ev, ew))
+            if self.progress is not None:
+                self.progress(self.num_timesteps, ev, ew)
+        return True
+
+    @property
+    def train_wall_s(self) -> float:
+        return time.perf_counter() - self._t0 - self._eval_s
+
+
+def evaluate(plant: Plant, loop, pattern: str) -> tuple[float, float]:
+    """RMS (v, ω) of one episode of `pattern` (inf for an episode the plant ends early)."""
+    from wmr_sim.tasks.episodes import run_velocity_episode
+
+    try:
+        return run_velocity_episode(plant, loop, cmd.PATTERNS[pattern]()).rms
+    except Exception:  # a runaway (tip-over, simulator warning) scores worst
+        return float("inf"), float("inf")
+
+
+def train(
+    steps: int,
+    *,
+    setup: EnvSetup = DEFAULTS,
+    seed: int = 0,
+    plant_config: PlantConfig | None = None,
+    eval_every: int = 0,
+    progress=None,
+    **kwargs,
+) -> BaseAlgorithm:
+    """Train the setup's algorithm (SAC or PPO) for `steps` environment steps on eq. (27) episodes.
+
+    Returns the model; with `eval_every` > 0 also records `model.wmr_history`, a list of
+    (steps, training wall s, eq. (27) RMS v, RMS ω) and `model.wmr_train_wall_s`.
+    `kwargs` override the setup's hyper-parameters.
+    """
+    env = setup.env(plant_config)
+    opts = setup.kwargs()
+    opts.update(kwargs)
+    model = make_model(setup.algo, env, seed=seed, **opts)
+    cb = _EvalCallback(setup, plant_config, eval_every, progress)
+    model.learn(total_timesteps=int(steps), callback=cb)
+    model.wmr_history = cb.history
+    model.wmr_train_wall_s = cb.train_wall_s
+    model.wmr_setup = setup
+    return model
+
+
+def train_sac(steps: int, *, setup: SACSetup = DEFAULTS, **kwargs) -> SAC:
+    """`train` with SAC (`setup` a `SACSetup`)."""
+    return train(steps, setup=setup, **kwargs)
+
+
+def train_ppo(steps: int, *, setup: PPOSetup = PPO_DEFAULTS, **kwargs) -> PPO:
+    """`train` with PPO (`setup` a `PPOSetup`)."""
+    return train(steps, setup=setup, **kwargs)
+
+
+def _policy_module(model: BaseAlgorithm) -> torch.nn.Module:
+    """What acts: SAC's actor, or PPO's whole policy (its action head shares the feature extractor)."""
+    return model.policy.actor if isinstance(model, SAC) else model.policy
+
+
+def save_actor(
+    model: BaseAlgorithm, path: str | Path, *, setup: EnvSetup | None = None, action_scale: float | None = None
+):
+    """The acting network's parameters as arrays (no pickle), with the setup's environment options."""
+    setup = setup or getattr(model, "wmr_setup", DEFAULTS)
+    if action_scale is not None:
+        setup = dataclasses.replace(setup, action_scale=float(action_scale))
+    arrays = {f"actor.{k}": v.detach().cpu().numpy() for k, v in _policy_module(model).state_dict().items()}
+    arrays["action_scale"] = np.array(float(setup.action_scale))
+    arrays["observe_error"] = np.array(bool(setup.observe_error))
+    runs.save_npz(path, arrays)
+
+
+def load_actor(model: BaseAlgorithm, path: str | Path) -> float:
+    """Load `save_actor` output into `model`'s actor; returns the action scale."""
+    with np.load(path, allow_pickle=False) as npz:
+        state = {k[len("actor.") :]: torch.from_numpy(npz[k]) for k in npz.files if k.startswith("actor.")}
+        scale = float(npz["action_scale"])
+    _policy_module(model).load_state_dict(state)
+    return scale
+
+
+class RLVelocityLoop:
+    """A learned policy (SAC or PPO) as a velocity loop: the environment's observation → deterministic action ×
+    action_scale."""
+
+    def __init__(
+        self, model: BaseAlgorithm, *, action_scale: float | None = None, setup: EnvSetup | None = None
+    ) -> None:
+        setup = setup or getattr(model, "wmr_setup", DEFAULTS)
+        self.model, self.name = model, setup.algo
+        self.action_scale = float(setup.action_scale if action_scale is None else action_scale)
+        self.observe_error = setup.observe_error
+
+    def reset(self) -> None:
+        """Stateless (the actor is a feed-forward net)."""
+
+    def act(self, R, R_d):
+        obs = observation(float(R[0]), float(R[1]), float(R_d[0]), float(R_d[1]), self.observe_error)
+        action, _ = self.model.predict(obs, deterministic=True)
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        return float(a[0] * self.action_scale), float(a[1] * self.action_scale)
+
+
+# ------------------------------------------------------------------------------------ the posture layer
+PATH_SAC = dict(
+    learning_rate=3e-4, gamma=0.98, batch_size=256, learning_starts=1000, policy_kwargs={"net_arch": [64, 64]}
+)
+"""SAC on `WMR-Path-v0`: the velocity task's tuned network size (64 × 64) with a horizon of ~50 steps (1 s)."""
+
+
+def train_path_sac(steps: int, *, seed: int = 0, plant_config: PlantConfig | None = None, progress=None, **kwargs):
+    """SAC on `WMR-Path-v0` with a random path each episode (`gym_path.random_path`: none of the paper's test
+    paths), for `steps` environment steps. Returns the model, with `model.wmr_train_wall_s`."""
+    from wmr_sim.envs.gym_path import WMRPathEnv
+
+    env = WMRPathEnv(plant_config=plant_config)
+    opts = dict(PATH_SAC)
+    opts.update(kwargs)
+    model = make_sac(env, seed=seed, **opts)
+
+    class _Progress(BaseCallback):
+        def _on_step(self) -> bool:
+            if progress is not None and self.num_timesteps % max(1, steps // 10) == 0:
+                progress(self.num_timesteps)
+            return True
+
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=int(steps), callback=_Progress())
+    model.wmr_train_wall_s = time.perf_counter() - t0
+    return model
+
+
+def sac_posture_controller(model: SAC, *, dt: float):
+    """The deterministic SAC policy of `train_path_sac` as a posture controller (like the PNC)."""
+    from wmr_sim.envs.gym_path import PolicyPostureController
+
+    return PolicyPostureController(lambda obs: model.predict(obs, deterministic=True)[0], dt=dt)

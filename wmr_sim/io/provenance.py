@@ -1,0 +1,134 @@
+"""What a result was computed with: a hash of the code a piece of work runs.
+
+A sweep cell's key (`wmr_sim.studies.sweep_spec.cells`) and a sweep's training (`wmr_sim.studies.sweep.pretrain`)
+carry the
+version of the code they run, so that ``wmr sweep --resume`` after an edit reruns the cells whose code changed
+and reuses the others. The version is read from the source files, never from a number someone must remember to
+bump, and never by importing anything (hashing costs a few ms, once per process):
+
+- ``"wmr_sim.tasks.episodes"``: a module and every module of this package it imports (anywhere in its body, also
+  inside functions: the closure of ``import`` statements over ``wmr_sim`` and ``wmr_sim.controllers``, less
+  ``wmr_sim/__init__.py``, the lazy public API that names every module);
+- ``"wmr_sim.tasks.rows:velocity_row"``: one function's (class's, constant's) source alone, for glue that lives
+in a large
+  module whose other contents a cell does not run;
+- ``"models"``: the MJCF files the plant loads, and the MuJoCo version that simulates them.
+
+A controller written outside the repo is versioned by its module's file (`wmr_sim.registry.code_version`) and
+its declared ``version``.
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+import hashlib
+from collections.abc import Iterable
+from pathlib import Path
+
+_PKG = Path(__file__).resolve().parents[1]  # wmr_sim/
+_ROOTS = {"wmr_sim.controllers": _PKG / "controllers", "wmr_sim": _PKG}
+if not _ROOTS["wmr_sim.controllers"].is_dir():  # the repository: controllers/ beside wmr_sim/ (pyproject package-dir)
+    _ROOTS["wmr_sim.controllers"] = _PKG.parent / "controllers"
+
+
+def module_file(name: str) -> Path | None:
+    """The source file of module `name` of this package (None for anything else: numpy, an attribute, ...)."""
+    for pkg, root in _ROOTS.items():  # wmr_sim.controllers before wmr_sim
+        if name == pkg or name.startswith(pkg + "."):
+            rel = name[len(pkg) :].lstrip(".").replace(".", "/")
+            for p in ((root / rel).with_suffix(".py") if rel else None, root / rel / "__init__.py"):
+                if p is not None and p.is_file():
+                    return p
+            return None
+    return None
+
+
+def _imports(name: str) -> set[str]:
+    out: set[str] = set()
+    tree = ast.parse(module_file(name).read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.add(node.module)
+            out.update(f"{node.module}.{a.name}" for a in node.names)  # `from wmr_sim import runs`
+    # not the package's own __init__: its lazy public API names every module, and its code computes nothing
+    return {m for m in out if m != "wmr_sim" and module_file(m) is not None}
+
+
+@functools.cache
+def closure(name: str) -> tuple[str, ...]:
+    """Module `name` and every module of this package it imports, transitively (sorted)."""
+    if module_file(name) is None:
+        raise ValueError(f"{name!r} is not a module of wmr_sim")
+    seen: set[str] = set()
+    todo = [name]
+    while todo:
+        m = todo.pop()
+        if m not in seen:
+            seen.add(m)
+            todo.extend(_imports(m) - seen)
+    return tuple(sorted(seen))
+
+
+def _names(node) -> tuple[str, ...]:
+    if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+        return (node.name,)
+    if isinstance(node, ast.Assign):
+        return tuple(t.id for t in node.targets if isinstance(t, ast.Name))
+    if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+        return (node.target.id,)
+    return ()
+
+
+def _definition(module: str, qualname: str) -> str:
+    """The source of a top-level function, class or assignment (``Class.method`` for a method) of `module`."""
+    p = module_file(module)
+    if p is None:
+        raise ValueError(f"{module!r} is not a module of wmr_sim")
+    text = p.read_text(encoding="utf-8")
+    body = ast.parse(text).body
+    node = None
+    for part in qualname.split("."):
+        node = next((n for n in body if part in _names(n)), None)
+        if node is None:
+            raise ValueError(f"{module}:{qualname}: no such definition")
+        body = getattr(node, "body", [])
+    return ast.get_source_segment(text, node)
+
+
+@functools.cache
+def _target_hash(target: str) -> str:
+    h = hashlib.sha1()
+    if target == "models":
+        from importlib.metadata import PackageNotFoundError, version
+
+        from wmr_sim.io.resources import models_dir
+
+        try:
+            h.update(version("mujoco").encode())
+        except PackageNotFoundError:  # pragma: no cover - mujoco is a dependency
+            pass
+        for f in sorted(p for p in models_dir().rglob("*") if p.is_file()):
+            h.update(f.name.encode() + b"\0" + f.read_bytes())
+    elif ":" in target:
+        module, qualname = target.split(":", 1)
+        h.update(_definition(module, qualname).encode())
+    else:
+        for m in closure(target):
+            h.update(m.encode() + b"\0" + module_file(m).read_bytes())
+    return h.hexdigest()[:12]
+
+
+def code_hash(targets: Iterable[str]) -> str:
+    """One hash of the code `targets` name (see the module docstring); the order of `targets` does not matter."""
+    h = hashlib.sha1()
+    for t in sorted(set(targets)):
+        h.update(t.encode() + b"=" + _target_hash(t).encode() + b";")
+    return h.hexdigest()[:12]
+
+
+def file_hash(path: str | Path) -> str:
+    """The hash of one file's bytes (a controller's module written outside this package, an actor file)."""
+    return hashlib.sha1(Path(path).read_bytes()).hexdigest()[:12]

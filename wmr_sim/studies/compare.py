@@ -1,0 +1,834 @@
+"""`wmr compare`: every controller on the same plant, commands, paths, seed and metrics.
+
+Velocity loops (measurements and (v_d, ω_d) in, wheel torques out) × the velocity tests:
+
+- ``dhp``: the trained VNC, learning on (as in the paper's tests); ``dhp_frozen``: its weights frozen;
+- ``dhp_<variant>``: the VNC with its options (`controllers.adp.VARIANTS`, `compare.dhp_variants`), each
+  trained as DHP is, learning on;
+- ``pi`` and ``computed_torque`` (`controllers.baselines`), each tuned automatically on eq. (27) only
+  (`wmr_sim.studies.classic.tune_velocity_baseline`);
+- ``lqr``, ``mpc``, ``mpc_preview``: the model-based loops on the controllers' nominal model
+  (`controllers.model_based`, weights from `benchmarks/model_based_weights.py`; ``mpc_preview`` knows the
+  coming commands);
+- ``sac``, ``ppo``: stable-baselines3 SAC and PPO (`wmr_sim.envs.rl_baseline`), `compare.sac_seeds` (`ppo_seeds`)
+  seeds of `compare.sac_steps` (`ppo_steps`) steps each on eq. (27); each row is the mean over seeds.
+
+on ``eq27`` (the training pattern; for DHP one more cycle after training) and ``eq28`` (the test).
+
+Posture controllers (pose, path and planner data in, (v_d, ω_d) out) — ``pnc``, ``fuzzy``,
+``pure_pursuit``, ``kanayama`` — each with the DHP velocity loop and with the best classic loop (the
+lower eq. (27) tuning score, so the choice never sees a test), × the paths ``cosine`` (eq. (29)),
+``right_turn`` (no arc-line), ``right_turn_arc_line`` (γ = 1.1) and ``decaying_sine`` (eq. (30)).
+A drive's controller is named ``<posture>+<velocity loop>``.
+
+metrics.json holds ``comparison.<experiment>.<controller>.<metric>``; report.md a table per experiment
+and the steps and wall time each learned controller needed to reach eq. (27) tracking levels;
+figures/compare_<experiment>.png a bar chart per experiment.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from wmr_sim.controllers import POSTURES
+from wmr_sim.controllers.planner import ARC_GAMMA_FIG11 as ARC_GAMMA
+from wmr_sim.io import runs
+from wmr_sim.io.pool import run_tasks
+from wmr_sim.io.progress import log
+from wmr_sim.settings import ConfigError, Settings, dump_toml
+from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks.rows import (
+    DRIVE_EXPERIMENTS,
+    DRIVE_METRICS,
+    VELOCITY_EXPERIMENTS,
+    VELOCITY_METRICS,
+    drive_row,
+    velocity_row,
+)
+
+CLASSIC = ("pi", "computed_torque")
+LEARNED_METRICS = ("training_steps", "training_wall_s")
+QUICK_GRIDS = dict(kp_grid=(20.0, 50.0), ratio_grid=(0.0, 10.0))
+"""`--quick`: a 2 × 2 tuning grid instead of 6 × 5 (checks the plumbing, not the gains)."""
+QUICK_SAC_STEPS = 300
+
+
+def _rl_job(job: tuple) -> dict:
+    """Train one seed of an RL baseline (SAC or PPO) and test it (a process-pool task: imports torch/SB3 only
+    here). `job`: (algo, seed, steps, setup name, plant config, eval every, feedback, actor file, progress)."""
+    import torch
+
+    from wmr_sim import registry
+    from wmr_sim.envs import rl_baseline as rl
+    from wmr_sim.plant.mujoco_plant import Plant
+
+    algo, seed, steps, setup_name, plant_cfg, eval_every, feedback, actor, progress = job
+    torch.set_num_threads(1)
+    setup = rl.ALGOS[algo][1][setup_name].small_budget(steps)  # a tiny budget (tests, --quick) still updates
+    label = algo.upper()
+
+    def tell(n: int, ev: float, ew: float) -> None:
+        log("compare", f"  {label} seed {seed}: {n}/{steps} steps, eq. (27) RMS v {ev:.4f} ω {ew:.4f}", progress)
+
+    model = rl.train(steps, setup=setup, seed=seed, plant_config=plant_cfg, eval_every=eval_every, progress=tell)
+    rl.save_actor(model, actor, setup=setup)
+    plant = Plant(plant_cfg)
+    # the saved actor through the registry, as any run names it ([controllers.sac] actor = ...)
+    ctx = registry.ControllerContext(settings=Settings(plant=plant_cfg), options={"actor": actor, "setup": setup_name})
+    rows = {
+        exp: velocity_row(plant, registry.make(algo, ctx, kind="velocity"), pattern(), feedback)
+        for exp, pattern in VELOCITY_EXPERIMENTS.items()
+    }
+    return {"seed": seed, "rows": rows, "history": model.wmr_history, "wall_s": model.wmr_train_wall_s}
+
+
+def _run_rl(algo: str, settings: Settings, out: Path, *, steps: int, seeds: int, progress: bool) -> list[dict]:
+    c = settings.compare
+    setup_name, eval_every = getattr(c, f"{algo}_setup"), getattr(c, f"{algo}_eval_every")
+    workers = c.workers or (os.cpu_count() or 1)
+    workers = max(1, min(workers, seeds))
+    (out / algo).mkdir(parents=True, exist_ok=True)
+    jobs = [
+        (
+            algo,
+            settings.train.seed + k,
+            steps,
+            setup_name,
+            settings.plant,
+            min(eval_every, steps),
+            settings.train.feedback,
+            str(out / algo / f"actor_seed{settings.train.seed + k}.npz"),
+            progress,
+        )
+        for k in range(seeds)
+    ]
+    label = algo.upper()
+    log("compare", f"{label} ({setup_name}): {seeds} seed(s) × {steps} steps on {workers} process(es)", progress)
+    results: list[dict] = []
+    run_tasks(_rl_job, jobs, workers, results.append)
+    results.sort(key=lambda r: r["seed"])  # they finish in any order
+    for r in results:
+        e = r["rows"]["eq28"]
+        log(
+            "compare",
+            f"  {label} seed {r['seed']}: {r['wall_s']:.0f} s, eq. (28) RMS v {e['rms_v']:.4f} ω {e['rms_w']:.4f}",
+            progress,
+        )
+    return results
+
+
+def _mean_rows(rows: list[dict]) -> dict:
+    out = {}
+    for k in VELOCITY_METRICS:
+        vals = np.array([r[k] for r in rows], dtype=float)
+        ok = vals[np.isfinite(vals)]
+        out[k] = float(ok.mean()) if len(ok) else float("nan")
+        if k in ("rms_v", "rms_w"):
+            out[k + "_std"] = float(ok.std()) if len(ok) else float("nan")
+    out["seeds"] = len(rows)
+    out["failed_seeds"] = sum(1 for r in rows if "failure" in r)
+    return out
+
+
+def levels_reached(history: list[tuple[int, float, float]], levels) -> list[dict]:
+    """For each RMS v level, the first (steps, wall s) of `history` [(steps, wall_s, rms_v), ...] at or below it."""
+    out = []
+    for level in levels:
+        hit = next(((s, w) for s, w, v in history if v <= level), None)
+        out.append({"level": float(level), "steps": hit[0] if hit else None, "wall_s": hit[1] if hit else None})
+    return out
+
+
+def dhp_history(train_metrics: dict, steps_per_cycle: int) -> list[tuple[int, float, float]]:
+    """DHP's learning curve as (steps, wall s, eq. (27) RMS v of that cycle); wall spread evenly over cycles."""
+    by_cycle = train_metrics.get("train.rms_v_by_cycle", [])
+    wall = float(train_metrics.get("timing.train_wall_s", float("nan")))
+    n = max(len(by_cycle), 1)
+    return [((c + 1) * steps_per_cycle, wall * (c + 1) / n, float(v)) for c, v in enumerate(by_cycle)]
+
+
+DRIVE_LOOPS = ("dhp", "<best classic>", "lqr", "mpc")
+"""The velocity loops behind every posture controller by default: the learned, the best classic, the model-based."""
+
+
+def default_velocity_loops(settings: Settings, *, sac: bool = False, ppo: bool = False) -> list[str]:
+    """The velocity rows of a comparison without --controllers."""
+    names = ["dhp", "dhp_frozen", *(f"dhp_{v}" for v in settings.compare.dhp_variants)]
+    names += [*CLASSIC, "lqr", "mpc", "mpc_preview"]
+    return names + (["sac"] if sac else []) + (["ppo"] if ppo else [])
+
+
+@dataclasses.dataclass
+class Selection:
+    """Which controllers a comparison runs: velocity loops (rows of the velocity tables), posture controllers and
+    the loops behind them (the drive tables' ``<posture>+<loop>`` rows). `select` builds it from --controllers
+    and --add; the default is every built-in (`default_velocity_loops`, `controllers.POSTURES`)."""
+
+    loops: list[str]
+    postures: list[str]
+    drive_loops: list[str] | None = None
+    """None: `DRIVE_LOOPS` (the best classic resolved after tuning) among `loops`, and every loop not built in."""
+    sac_path: bool = True
+    """SAC on WMR-Path-v0 as a posture controller (when compare.sac_path_steps > 0)."""
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _kind(name: str, settings: Settings) -> str:
+    """A controller's kind: the entry's, or what its factory makes (probed with the eq. (29) path's context)."""
+    from wmr_sim import registry
+    from wmr_sim.tasks import paths
+
+    e = registry.entry(name)
+    if e.kind is not None:
+        return e.kind
+    path = paths.get("cosine")
+    ctx = registry.ControllerContext(settings=settings, path=path, smoothed=path)
+    try:
+        k = registry.kind_of(e.factory(ctx.with_(name=name, options=dict(settings.controllers.get(name, {})))))
+    except Exception as exc:
+        raise ConfigError(
+            f"{name!r}: its factory raised {type(exc).__name__}: {exc} when asked what it makes; declare "
+            "`kind = 'velocity'` or `'posture'` on the factory"
+        ) from None
+    if k is None:
+        raise ConfigError(f"{name!r} makes neither a velocity loop (act) nor a posture controller (command)")
+    return k
+
+
+def select(
+    settings: Settings, controllers=None, add=(), *, sac: bool = False, ppo: bool = False, drive_loops=None
+) -> Selection:
+    """The `Selection` of --controllers LIST (only these) or --add LIST (the defaults plus these), and --drive-loops
+    LIST (the loops behind the posture controllers, among the selected loops). Each name is resolved now
+    (`wmr_sim.registry`): an unknown one is refused with the known ones, a repeated one too."""
+    sel = _select(settings, controllers, add, sac=sac, ppo=ppo)
+    if drive_loops is not None:
+        from wmr_sim import registry
+
+        registry.check_names(drive_loops, "--drive-loops", "velocity")
+        missing = [n for n in drive_loops if n not in sel.loops or n in ("sac", "ppo")]
+        if missing:
+            raise ConfigError(
+                f"--drive-loops: {missing} not among the comparison's velocity loops {sel.loops} (sac and ppo are "
+                "averaged over seeds and drive no paths)"
+            )
+        sel.drive_loops = list(drive_loops)
+    return sel
+
+
+def _select(settings: Settings, controllers=None, add=(), *, sac: bool = False, ppo: bool = False) -> Selection:
+    from wmr_sim import registry
+
+    if controllers is not None and add:
+        raise ConfigError("give --controllers (only these) or --add (the defaults plus these), not both")
+    given = list(controllers if controllers is not None else add)
+    where = "--controllers" if controllers is not None else "--add"
+    registry.check_names(given, where)
+    kinds = {n: _kind(n, settings) for n in given}
+    mine = [n for n in given if kinds[n] == "velocity"]
+    posts = [n for n in given if kinds[n] == "posture"]
+    if controllers is not None:
+        if "sac" in mine and not sac or "ppo" in mine and not ppo:
+            raise ConfigError(f"{where}: sac and ppo are trained here: set --sac-steps / --ppo-steps > 0")
+        return Selection(loops=mine, postures=posts, sac_path=False)
+    loops = default_velocity_loops(settings, sac=sac, ppo=ppo)
+    dup = [n for n in given if n in loops or n in POSTURES]
+    if dup:
+        raise ConfigError(f"--add: {dup} already among the defaults")
+    return Selection(loops=loops + mine, postures=[*POSTURES, *posts])
+
+
+class _Errors:
+    """Controllers' exceptions: each row it spoils is marked failed with the message; the traceback goes to
+    ``errors.log`` in the run directory."""
+
+    def __init__(self, out: Path | None) -> None:
+        self.out, self.count = out, 0
+
+    def __call__(self, where: str, exc: BaseException) -> str:
+        import traceback
+
+        self.count += 1
+        msg = f"{getattr(exc, 'remote_type', type(exc).__name__)}: {exc}"
+        if self.out is not None:
+            self.out.mkdir(parents=True, exist_ok=True)
+            tb = getattr(exc, "remote_traceback", None) or "".join(traceback.format_exception(exc))
+            with open(self.out / "errors.log", "a", encoding="utf-8") as fh:
+                fh.write(f"--- {where}\n{tb}\n")
+        return msg
+
+
+def _failed_row(metrics, msg: str) -> dict:
+    return {**{k: float("nan") for k in metrics}, "failure": msg}
+
+
+class _RemoteError(Exception):
+    """A controller's exception in a forked worker, as its parent writes it (type, message, traceback)."""
+
+    def __init__(self, message: str, remote_type: str, remote_traceback: str) -> None:
+        super().__init__(message, remote_type, remote_traceback)  # args: what pickling rebuilds it from
+        self.remote_type, self.remote_traceback = remote_type, remote_traceback
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
+def _carry_fault(result):
+    """A (row, (where, exception)) result made picklable: the exception's traceback as text."""
+    import traceback
+
+    row, fault = result
+    if fault is not None:
+        where, exc = fault
+        fault = (where, _RemoteError(str(exc), type(exc).__name__, "".join(traceback.format_exception(exc))))
+    return row, fault
+
+
+def _drive_matrix(fn, jobs: list, workers: int = 0) -> list:
+    """`fn(job)` → (row, fault) for every job, in order, on forked workers (`wmr_sim.io.pool.fork_map`, which inherit
+    the
+    trained controllers in memory). Each drive resets the plant and its fault streams
+    (`wmr_sim.plant.mujoco_plant.Plant.reset`)
+    and makes its controllers afresh, so the rows are those of one process (tests/test_drive_matrix.py)."""
+    from wmr_sim.io.pool import fork_map
+
+    # the dearest drives first (the optimising posture controller and loops: a QP each step), so that no worker is
+    # left with one of them while the other idles at the end; the rows come back in the jobs' order
+    order = sorted(range(len(jobs)), key=lambda i: -_drive_cost(jobs[i]))
+    rows = fork_map(lambda i: _carry_fault(fn(jobs[i])), order, workers)
+    out: list = [None] * len(jobs)
+    for i, row in zip(order, rows, strict=True):
+        out[i] = row
+    return out
+
+
+_DEAR = {"posture_mpc": 3.0, "mpc": 3.0, "mpc_preview": 3.0, "lqr": 1.5}
+"""Rough per-step costs against a learned or classic controller's 1 (`_drive_matrix`'s order only)."""
+
+
+def _drive_cost(job) -> float:
+    """A drive job's (…, posture, loop) rough cost: its posture's and its loop's, `_DEAR`."""
+    *_, posture, loop = job
+    return _DEAR.get(posture, 1.0) + _DEAR.get(loop, 1.0)
+
+
+def run_comparison(
+    settings: Settings,
+    vnc,
+    inverse,
+    *,
+    train_metrics: dict,
+    out: Path,
+    sac_steps: int,
+    sac_path_steps: int = 0,
+    ppo_steps: int = 0,
+    quick: bool = False,
+    progress: bool = True,
+    variants: dict | None = None,
+    selection: Selection | None = None,
+    checkpoint: Path | None = None,
+) -> tuple[dict, dict]:
+    """Run every selected controller × experiment; returns (metrics ``comparison.*``, details for the report).
+    Every controller is made through `wmr_sim.registry` (the trained VNC `vnc` and `inverse` in its context).
+    `sac_path_steps` > 0 trains SAC on `WMR-Path-v0` and adds it as a posture controller ("sac") to the paths;
+    `ppo_steps` > 0 adds PPO beside SAC on the velocity tests; `variants` (name → (trained VNC, its training's
+    metrics)) are the trained learners other than DHP (``dhp_<variant>``, the designs), by their loop's name (a
+    variant's bare name, as `compare.dhp_variants` gives it, also works). `selection`: which controllers (default:
+    every built-in). An exception from a controller fails its rows (``failure``; details["errors"] counts them)."""
+    from wmr_sim import registry
+    from wmr_sim.studies.classic import tune_velocity_baseline
+    from wmr_sim.studies.experiments import make_plant, run_drive
+
+    variants = {(k if k in registry.names("velocity") else f"dhp_{k}"): v for k, v in (variants or {}).items()}
+    sel = selection or Selection(default_velocity_loops(settings, sac=sac_steps > 0, ppo=ppo_steps > 0), list(POSTURES))
+    plant = make_plant(settings)
+    feedback = settings.train.feedback
+    table: dict[str, dict[str, dict]] = {}
+    details: dict = {"tuning": {}, "selection": sel.to_dict()}
+    errors = _Errors(out)
+    steps_per_cycle = len(cmd.supervised_drive())
+    dhp_steps = len(train_metrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle
+    dhp_wall = float(train_metrics.get("timing.train_wall_s", float("nan")))
+    base = registry.ControllerContext(settings=settings, inverse=inverse, trained=vnc)
+
+    learned = {"dhp": (dhp_steps, dhp_wall), "dhp_frozen": (dhp_steps, dhp_wall)}
+    histories = {"dhp": dhp_history(train_metrics, steps_per_cycle)} if "dhp" in sel.loops else {}
+    contexts = {}
+    for name in sel.loops:
+        if name in variants:  # the trained weights of its own training
+            vvnc, vmetrics = variants[name]
+            contexts[name] = base.with_(trained=vvnc)
+            learned[name] = (
+                len(vmetrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle,
+                float(vmetrics.get("timing.train_wall_s", float("nan"))),
+            )
+            histories[name] = dhp_history(vmetrics, steps_per_cycle)
+        elif name in ("sac", "ppo"):  # trained here, per seed (below)
+            continue
+        elif registry.entry(name).training not in (None, "dhp"):  # a learner whose training was not given
+            details.setdefault("untrained", []).append(name)
+        else:
+            contexts[name] = base
+    scores = {}
+    gains = {}
+    from wmr_sim.io.pool import fork_map
+
+    def tune(kind: str):
+        t0 = time.perf_counter()
+        g, tried = tune_velocity_baseline(settings, kind, plant=plant, **(QUICK_GRIDS if quick else {}))
+        return g, tried, time.perf_counter() - t0
+
+    kinds = [k for k in CLASSIC if k in sel.loops and not settings.controllers.get(k)]
+    for kind, (g, tried, wall) in zip(kinds, fork_map(tune, kinds, settings.compare.workers), strict=True):
+        gains[kind], scores[kind] = g, min(s for _, s in tried)
+        details["tuning"][kind] = {
+            "kp": g.kp,
+            "ki": g.ki,
+            "score": scores[kind],
+            "grid_points": len(tried),
+            "wall_s": wall,
+        }
+        log("compare", f"{kind} tuned on eq. (27): Kp {g.kp:g}/s, Ki {g.ki:g}/s² (score {scores[kind]:.2f})", progress)
+    contexts = {n: c.with_(gains=gains) for n, c in contexts.items()}
+    best = min(scores, key=lambda k: scores[k]) if scores else None
+    details["best_classic"] = best
+
+    def make_loop(name: str):
+        return registry.make(name, contexts[name], kind="velocity")
+
+    def velocity_one(job):
+        exp, name = job
+        commands = VELOCITY_EXPERIMENTS[exp]()
+        t0 = time.perf_counter()
+        try:
+            row, fault = velocity_row(plant, make_loop(name), commands, feedback, settings.constraints), None
+        except Exception as exc:  # the controller's own fault: this row fails, the comparison goes on
+            row, fault = None, (f"{exp} / {name}", exc)
+        # the wall per control step, plant and loop together (the plant alone: `wmr bench`)
+        return _carry_fault((row, fault)), (time.perf_counter() - t0) / len(commands) * 1e6
+
+    jobs = [(exp, name) for exp in VELOCITY_EXPERIMENTS for name in contexts]
+    done = fork_map(velocity_one, jobs, settings.compare.workers)
+    for (exp, name), ((row, fault), us) in zip(jobs, done, strict=True):
+        if fault is not None:
+            row = _failed_row(VELOCITY_METRICS, errors(*fault))
+        table.setdefault(exp, {})[name] = row
+        row["us_per_step"] = us
+        if name in learned:
+            row.update(training_steps=learned[name][0], training_wall_s=learned[name][1])
+    for exp in VELOCITY_EXPERIMENTS:
+        table.setdefault(exp, {})
+        log("compare", f"{exp}: " + ", ".join(f"{n} v {r['rms_v']:.4f}" for n, r in table[exp].items()), progress)
+
+    for algo, steps in (("sac", sac_steps), ("ppo", ppo_steps)):
+        if steps <= 0 or algo not in sel.loops:
+            continue
+        if settings.train.plant != "mujoco":
+            details[f"{algo}_skipped"] = f"{algo.upper()} trains on the MuJoCo plant only (train.plant is not 'mujoco')"
+            continue
+        seeds = 1 if quick else getattr(settings.compare, f"{algo}_seeds")
+        results = _run_rl(algo, settings, out, steps=steps, seeds=seeds, progress=progress)
+        details[algo] = [
+            {
+                "seed": r["seed"],
+                "wall_s": r["wall_s"],
+                **{f"{e}.{k}": v for e in r["rows"] for k, v in r["rows"][e].items()},
+            }
+            for r in results
+        ]
+        for exp in VELOCITY_EXPERIMENTS:
+            table[exp][algo] = _mean_rows([r["rows"][exp] for r in results])
+            table[exp][algo].update(
+                training_steps=steps, training_wall_s=float(np.mean([r["wall_s"] for r in results]))
+            )
+        for r in results:
+            histories[f"{algo}_seed{r['seed']}"] = [(s, w, v) for s, w, v, _ in r["history"]]
+        details[f"{algo}_setup"] = getattr(settings.compare, f"{algo}_setup")
+        details[f"{algo}_steps"] = steps
+    details["levels"] = {name: levels_reached(h, settings.compare.levels) for name, h in histories.items()}
+
+    postures: dict = {p: p for p in sel.postures}
+    if sac_path_steps > 0 and settings.train.plant == "mujoco" and sel.sac_path:
+        from wmr_sim.envs.rl_baseline import sac_posture_controller, train_path_sac
+
+        log(
+            "compare",
+            f"SAC on WMR-Path-v0: {sac_path_steps} steps on random paths (seed {settings.train.seed})",
+            progress,
+        )
+        path_model = train_path_sac(sac_path_steps, seed=settings.train.seed, plant_config=settings.plant)
+        postures["sac"] = lambda: sac_posture_controller(path_model, dt=settings.plant.dt)
+        details["sac_path"] = {"steps": sac_path_steps, "train_wall_s": path_model.wmr_train_wall_s}
+    if sel.drive_loops is not None:
+        drive_loops = [n for n in sel.drive_loops if n in contexts]
+    else:
+        defaults = set(default_velocity_loops(settings, sac=True, ppo=True))
+        drive_loops = [n for n in ("dhp", best, "lqr", "mpc") if n in contexts]
+        drive_loops += [n for n in contexts if n not in defaults and n not in drive_loops]
+    details["drive_loops"] = drive_loops
+    jobs = [
+        (exp, path_name, gamma, name, loop_name)
+        for exp, (path_name, gamma) in DRIVE_EXPERIMENTS.items()
+        for name in postures
+        for loop_name in drive_loops
+    ]
+
+    def drive_one(job) -> tuple[dict, tuple | None]:
+        """One drive's row; a controller's exception: a failed row and (where, exception) for errors.log."""
+        exp, path_name, gamma, name, loop_name = job
+        posture = postures[name]
+        try:
+            ep, ref = run_drive(
+                settings,
+                make_loop(loop_name),
+                inverse,
+                path_name=path_name,
+                posture=posture() if callable(posture) else posture,
+                arc_gamma=gamma,
+                start_heading=None,
+                plant=plant,
+                trained=checkpoint,
+            )
+            return drive_row(ep, ref, settings.constraints), None
+        except Exception as exc:  # the controller's own fault: this row fails, the comparison goes on
+            return None, (f"{exp} / {name}+{loop_name}", exc)
+
+    for job, (row, fault) in zip(jobs, _drive_matrix(drive_one, jobs, settings.compare.workers), strict=True):
+        exp, _, _, name, loop_name = job
+        if fault is not None:
+            row = _failed_row(DRIVE_METRICS, errors(*fault))
+        table.setdefault(exp, {})[f"{name}+{loop_name}"] = row
+    for exp in DRIVE_EXPERIMENTS:
+        if exp in table:
+            log(
+                "compare",
+                f"{exp}: " + ", ".join(f"{n} {r['rms_cross_track_m']:.4f} m" for n, r in table[exp].items()),
+                progress,
+            )
+
+    metrics = flat_metrics(table)
+    metrics["comparison.best_classic_velocity_loop"] = best
+    for name, rows in details["levels"].items():
+        metrics[f"comparison.levels.{name}"] = rows
+    details["errors"] = errors.count
+    metrics["comparison.controller_errors"] = errors.count
+    details["table"] = table
+    return metrics, details
+
+
+RL_PACKAGES = ("gymnasium", "stable_baselines3")
+"""What the SAC and PPO baselines need: the `rl` extra."""
+
+
+def check_rl_extra() -> None:
+    """Refuse, before any work, a comparison with SAC when the `rl` extra is not installed; say how to get it."""
+    import importlib.util
+
+    missing = [m for m in RL_PACKAGES if importlib.util.find_spec(m) is None]
+    if missing:
+        raise ConfigError(
+            f"wmr compare trains SAC and PPO (compare.sac_steps, sac_path_steps, ppo_steps > 0), which needs "
+            f"{', '.join(missing)}: install the rl extra with the project's torch pin, e.g. pip install "
+            "'wmr-dhp[rl]' (in a checkout: pip install -e '.[rl]'), or pass --sac-steps 0 --sac-path-steps 0 "
+            "--ppo-steps 0"
+        )
+
+
+def compare(
+    settings: Settings,
+    out: str | Path,
+    *,
+    checkpoint: str | Path | None = None,
+    quick: bool = False,
+    progress: bool = True,
+    sink=None,
+    controllers: list[str] | None = None,
+    add: list[str] = (),
+    drive_loops: list[str] | None = None,
+) -> dict:
+    """`wmr compare`: train DHP (or load `checkpoint`) and every other learner selected, then `run_comparison`;
+    writes the run directory (metrics.json, table.csv, report.md, figures/, errors.log when a controller raised).
+    `controllers` (only these) or `add` (the defaults plus these): names of `wmr_sim.registry`."""
+    from wmr_sim import registry
+    from wmr_sim.studies.experiments import load_inverse_model, load_trained, train
+
+    c = settings.compare
+    wants_rl = controllers is None or any(n in ("sac", "ppo") for n in controllers)
+    if wants_rl and (c.sac_steps or c.sac_path_steps or c.ppo_steps):
+        check_rl_extra()
+    sel = select(settings, controllers, add, sac=c.sac_steps > 0, ppo=c.ppo_steps > 0, drive_loops=drive_loops)
+    out = runs.prepare_out_dir(out)
+    if quick:
+        settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, cycles=5))
+    sac_steps = QUICK_SAC_STEPS if quick and c.sac_steps else c.sac_steps
+    sac_path_steps = QUICK_SAC_STEPS * 4 if quick and c.sac_path_steps else c.sac_path_steps
+    ppo_steps = QUICK_SAC_STEPS if quick and c.ppo_steps else c.ppo_steps
+    run_table = {"checkpoint": str(checkpoint or ""), "quick": quick, "loops": sel.loops, "postures": sel.postures}
+    runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "compare_run": run_table}))
+    t0 = time.perf_counter()
+    # DHP's training (its VNC, the PNC's inverse model) only when a selected controller copies it
+    needs_dhp = any(registry.entry(n).training == "dhp" for n in sel.loops) or "pnc" in sel.postures
+    vnc = inverse = None
+    train_metrics: dict = {}
+    if needs_dhp and checkpoint is None:
+        log("compare", f"training DHP: {settings.train.cycles} cycles of eq. (27) → {out / 'dhp'}", progress)
+        train_metrics = train(settings, out / "dhp", progress=progress, sink=sink)
+        checkpoint = out / "dhp"
+    elif checkpoint is not None:
+        mfile = Path(checkpoint) / "metrics.json"
+        train_metrics = json.loads(mfile.read_text()) if mfile.is_file() else {}
+    if checkpoint is not None:
+        vnc = load_trained(checkpoint, settings)
+        inverse = load_inverse_model(checkpoint, settings)
+    trained = {}
+    for name in sel.loops:  # the other learners (the VNC's options, the designs), each trained as DHP was
+        training = registry.entry(name).training
+        if training in (None, "dhp"):
+            continue
+        vs = dataclasses.replace(settings, vnc=registry.learner_vnc(settings.vnc, training))
+        log("compare", f"training {name} → {out / name}", progress)
+        vm = train(vs, out / name, progress=progress, sink=sink)
+        if not name.startswith("dhp_"):  # a design is tested without its training's excitation
+            vs = dataclasses.replace(vs, vnc=dataclasses.replace(vs.vnc, excitation=0.0))
+        trained[name] = (load_trained(out / name, vs), vm)
+    metrics, details = run_comparison(
+        settings,
+        vnc,
+        inverse,
+        train_metrics=train_metrics,
+        out=out,
+        sac_steps=sac_steps,
+        sac_path_steps=sac_path_steps,
+        ppo_steps=ppo_steps,
+        quick=quick,
+        progress=progress,
+        variants=trained,
+        selection=sel,
+        checkpoint=Path(checkpoint) if checkpoint is not None else None,
+    )
+    metrics["timing.compare_wall_s"] = time.perf_counter() - t0
+    write_outputs(out, metrics, details, settings)
+    log("compare", f"done in {metrics['timing.compare_wall_s']:.0f} s → {out}/report.md", progress)
+    return metrics
+
+
+def write_outputs(out: Path, metrics: dict, details: dict, settings: Settings | None) -> None:
+    """metrics.json, details.json, table.csv, figures/ and report.md of a comparison."""
+    runs.write_json(out / "metrics.json", metrics)
+    runs.write_json(out / "details.json", {k: v for k, v in details.items() if k != "table"})
+    write_table_csv(details["table"], out / TABLE_FILE)
+    figures(details["table"], out / "figures")
+    head = "# Controller comparison (`wmr compare`)\n\n"
+    runs.write_text(out / "report.md", head + (report(details, settings) if settings else tables_md(details["table"])))
+
+
+def flat_metrics(table: dict) -> dict:
+    """{experiment: {controller: row}} as metrics.json keys ``comparison.<experiment>.<controller>.<metric>``."""
+    return {
+        f"comparison.{e}.{c}.{k}": v for e, rows in table.items() for c, row in rows.items() for k, v in row.items()
+    }
+
+
+TABLE_FILE = "table.csv"
+"""The comparison as one machine-readable table: a row per (experiment, controller), a column per metric."""
+
+
+def write_table_csv(table: dict, path: Path) -> None:
+    import csv
+    import io
+
+    cols: list[str] = []
+    for rows in table.values():
+        for r in rows.values():
+            cols += [k for k in r if k not in cols]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, ["experiment", "controller", *cols], lineterminator="\n")
+    w.writeheader()
+    for exp, rows in table.items():
+        for name, r in rows.items():
+            w.writerow({"experiment": exp, "controller": name, **{k: _csv(r.get(k)) for k in cols}})
+    runs.write_text(path, buf.getvalue())
+
+
+def _csv(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)  # every digit: a merged report equals the original
+    return v
+
+
+def read_table_csv(path: Path) -> dict:
+    """A `write_table_csv` file back as {experiment: {controller: row}} (numbers as floats, exactly)."""
+    import csv
+
+    table: dict = {}
+    with open(path, newline="", encoding="utf-8") as fh:
+        for r in csv.DictReader(fh):
+            exp, name = r.pop("experiment"), r.pop("controller")
+            row = {}
+            for k, v in r.items():
+                if v == "":
+                    continue
+                try:
+                    row[k] = int(v) if v.lstrip("-").isdigit() else float(v)
+                except ValueError:
+                    row[k] = v
+            table.setdefault(exp, {})[name] = row
+    return table
+
+
+def merge(run_dirs: list[str | Path], out: str | Path) -> dict:
+    """`wmr compare --merge RUN_DIR…`: the tables of earlier comparisons joined into one report in `out`. A
+    controller in several runs keeps the first run's name and gets ``@<run folder>`` in the others."""
+    dirs = [Path(d) for d in run_dirs]
+    for d in dirs:
+        if not (d / TABLE_FILE).is_file():
+            raise ConfigError(f"--merge {str(d)!r} holds no {TABLE_FILE} (not a `wmr compare` run directory)")
+    if len({d.resolve() for d in dirs}) != len(dirs):
+        raise ConfigError("--merge: a run directory is given twice")
+    out = runs.prepare_out_dir(out)
+    table: dict = {}
+    for d in dirs:
+        for exp, rows in read_table_csv(d / TABLE_FILE).items():
+            merged = table.setdefault(exp, {})
+            for name, row in rows.items():
+                merged[name if name not in merged else f"{name}@{d.name}"] = row
+    order = [*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS]
+    table = {e: table[e] for e in sorted(table, key=lambda e: order.index(e) if e in order else len(order))}
+    metrics = flat_metrics(table)
+    metrics["comparison.merged_from"] = [str(d) for d in dirs]
+    write_outputs(out, metrics, {"table": table, "merged_from": [str(d) for d in dirs]}, None)
+    return metrics
+
+
+# ------------------------------------------------------------------------------------------- outputs
+def figures(table: dict, figs: Path) -> list[Path]:
+    """A bar chart per experiment: RMS v and ω (velocity tests) or RMS and max cross-track (drives)."""
+    from wmr_sim.io.figures import comparison_figure
+
+    made = []
+    for exp, rows in table.items():
+        if exp in VELOCITY_EXPERIMENTS:
+            metrics = ("rms_v", "rms_w", "rms_v_settled", "rms_w_settled")
+            ylabel = "RMS error [m/s, rad/s]"
+        else:
+            metrics = ("rms_cross_track_m", "max_cross_track_m") + (("overshoot_m",) if "right_turn" in exp else ())
+            ylabel = "cross-track error [m]"
+        made.append(comparison_figure(rows, metrics, figs / f"compare_{exp}.png", title=exp, ylabel=ylabel))
+    return made
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "—"
+        return f"{v:.4f}" if abs(v) < 100 else f"{v:.0f}"
+    return str(v)
+
+
+_TITLES = {
+    "eq27": "Eq. (27), the training pattern (DHP: one more cycle after training; classic loops: their tuning run)",
+    "eq28": "Eq. (28), the velocity test",
+    "cosine": "Eq. (29) cosine path",
+    "right_turn": "Right turn, no arc-line",
+    "right_turn_arc_line": f"Right turn, arc-line γ = {ARC_GAMMA}",
+    "decaying_sine": "Eq. (30) decaying sinusoid",
+}
+
+
+def report(details: dict, settings: Settings) -> str:
+    """The comparison as Markdown: tuned gains, a table per experiment, tracking levels reached."""
+    table = details["table"]
+    lines = []
+    t = details["tuning"]
+    if t:
+        lines.append(
+            "Classic loops tuned on eq. (27) only (grid of Kp × Ki/Kp, score RMS v/floor + RMS ω/floor): "
+            + "; ".join(f"{k} Kp {v['kp']:g}/s, Ki {v['ki']:g}/s² (score {v['score']:.2f})" for k, v in t.items())
+            + f". Best classic loop (used under the posture controllers): **{details['best_classic']}**."
+        )
+    sel = details.get("selection")
+    if sel:
+        behind = ", ".join(details.get("drive_loops", [])) or "—"
+        lines.append(
+            f"\nVelocity loops: {', '.join(sel['loops']) or 'none'}; posture controllers: "
+            f"{', '.join(sel['postures']) or 'none'}, each in front of {behind}."
+        )
+    for algo in ("sac", "ppo"):
+        label = algo.upper()
+        if algo in details:
+            seeds = ", ".join(
+                f"seed {r['seed']}: eq28 v {r['eq28.rms_v']:.4f} ω {r['eq28.rms_w']:.4f} ({r['wall_s']:.0f} s)"
+                for r in details[algo]
+            )
+            lines.append(
+                f"\n{label}: setup `{details[f'{algo}_setup']}` (`wmr_sim.envs.rl_baseline`), "
+                f"{details[f'{algo}_steps']} "
+                f"steps per seed; the row is the mean over {len(details[algo])} seed(s) ({seeds})."
+            )
+        elif f"{algo}_skipped" in details:
+            lines.append(f"\n{label} left out: {details[f'{algo}_skipped']}.")
+        else:
+            lines.append(f"\n{label} left out (compare.{algo}_steps = 0; `wmr compare` trains it).")
+    if "sac_path" in details:
+        sp = details["sac_path"]
+        lines.append(
+            f"\nSAC as a posture controller (rows `sac+…` of the path tables): {sp['steps']} steps on `WMR-Path-v0` "
+            f"with random paths (none of the test paths) over the computed-torque loop, {sp['train_wall_s']:.0f} s."
+        )
+    lines.append(tables_md(table))
+    if details.get("errors"):
+        lines.append(f"\n{details['errors']} row(s) failed with an exception of their controller (errors.log).")
+    lv = details.get("levels", {})
+    if lv:
+        lines.append(_levels_md(lv, settings))
+    return "\n".join(lines) + "\n"
+
+
+def tables_md(table: dict) -> str:
+    """A Markdown table per experiment."""
+    lines = []
+    for exp, rows in table.items():
+        cols = VELOCITY_METRICS if exp in VELOCITY_EXPERIMENTS else DRIVE_METRICS
+        # the constraint counts stay in metrics.json; the report shows their time fractions
+        cols = [c for c in cols if any(c in r for r in rows.values()) and not c.endswith("_violations")]
+        extra = [c for c in (*LEARNED_METRICS, "us_per_step") if any(c in r for r in rows.values())]
+        lines += ["", f"### {_TITLES.get(exp, exp)}", "", "| controller | " + " | ".join(cols + extra) + " |"]
+        lines.append("|" + " --- |" * (1 + len(cols) + len(extra)))
+        for name, r in rows.items():
+            cells = [_fmt(r.get(c, float("nan"))) for c in cols + extra]
+            note = f" ({r['failure']})" if r.get("failure") else ""
+            lines.append(f"| {name}{note} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _levels_md(lv: dict, settings: Settings) -> str:
+    lines = []
+    if lv:
+        levels = [x["level"] for x in next(iter(lv.values()))]
+        lines += ["", "### Steps (and training wall seconds) to reach an eq. (27) RMS v level", ""]
+        lines.append(
+            "DHP: the RMS of each training cycle (learning on); SAC, PPO: a deterministic eq. (27) episode every "
+            f"{settings.compare.sac_eval_every} / {settings.compare.ppo_eval_every} steps. — : not reached within "
+            "the budget."
+        )
+        lines += ["", "| controller | " + " | ".join(f"≤ {x:g} m/s" for x in levels) + " |"]
+        lines.append("|" + " --- |" * (1 + len(levels)))
+        for name, rows in lv.items():
+            cells = [f"{r['steps']} ({r['wall_s']:.0f} s)" if r["steps"] is not None else "—" for r in rows]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

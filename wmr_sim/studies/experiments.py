@@ -1,0 +1,524 @@
+"""Experiments that wire a plant and the VNC together and write run directories.
+
+- `train`: the supervised drive (eq. (27), 500 cycles) → config.toml, metrics.json, checkpoint/, trajectories.npz
+- `velocity_test`: eq. (28) with a trained VNC, learning on or frozen → metrics.json, trajectories.npz
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from wmr_sim.controllers.inverse_model import InverseVelocityModel
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC
+from wmr_sim.controllers.vnc import make_vnc as make_design
+from wmr_sim.io import runs
+from wmr_sim.io.progress import Progress
+from wmr_sim.io.recording import RECORDING_FILE, Recording, RerunSink
+from wmr_sim.settings import Settings, dump_toml
+from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks.episodes import TrainingDiverged, VelocityEpisode, run_velocity_episode, supervised_drive
+from wmr_sim.tasks.metrics import drive_metrics, fault_metrics, one_step_lag_floor, prefixed, velocity_metrics
+
+
+def make_plant(settings: Settings, kind: str | None = None):
+    """The plant a run drives: MuJoCo (default) or the nominal model itself."""
+    kind = kind or settings.train.plant
+    if kind == "nominal":
+        from wmr_sim.tasks.nominal_plant import NominalPlant
+
+        return NominalPlant(dt=settings.plant.dt, torque_limit=settings.plant.torque_limit)
+    from wmr_sim.plant.mujoco_plant import Plant
+
+    return Plant(settings.plant)
+
+
+def make_vnc(settings: Settings, *, seed: int | None = None) -> VNC:
+    seed = settings.train.seed if seed is None else seed
+    model = NominalModel(params=settings.model.params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
+    return make_design(settings.vnc, model=model, rng=np.random.default_rng(seed))
+
+
+def clone_vnc(vnc: VNC, *, learning: bool | None = None) -> VNC:
+    """A new VNC with `vnc`'s settings, model and learned state (each experiment starts from the trained weights)."""
+    new = type(vnc)(vnc.config, model=vnc.model, rng=np.random.default_rng(0))
+    new.load_state_dict(vnc.state_dict())
+    new.learning = vnc.learning if learning is None else learning
+    return new
+
+
+def open_recording(out: Path, sink: RerunSink | None, name: str) -> Recording:
+    return Recording(out, sink if sink is not None else RerunSink(), name=name)
+
+
+def train(
+    settings: Settings,
+    out: str | Path,
+    *,
+    progress: bool | str = True,
+    sink: RerunSink | None = None,
+    recording: Recording | None = None,
+    resume: bool = False,
+) -> dict:
+    """Run the supervised drive and write the run directory `out`. Returns the metrics.
+
+    `progress`: True for a progress line on stderr, a string for labelled plain lines (`Progress`), False for none.
+
+    On divergence the last good checkpoint stays in place, metrics.json records the failure, and
+    TrainingDiverged is raised. The Rerun recording (cycles 1, 50, the middle and the last in full, the
+    per-cycle RMS) goes to `recording` if given, else to a new one on `sink` that is closed on return.
+    """
+    own = recording is None  # a caller that passes its recording has prepared `out` already
+    out = Path(out) if (resume or not own) else runs.prepare_out_dir(out)
+    if resume and (out / RECORDING_FILE).exists():  # keep the first part's recording beside the new one
+        done = runs.load_checkpoint(out)[1].get("cycles_done", 0)
+        os.replace(out / RECORDING_FILE, out / f"recording-until-cycle{done}.rrd")
+    rec = open_recording(out, sink, "train") if own else recording
+    try:
+        attempt = 0
+        while True:
+            try:
+                metrics = _train(settings, out, progress, rec, resume=resume)
+                if attempt:
+                    metrics["train.retries_used"] = attempt
+                    runs.write_json(out / "metrics.json", metrics)
+                return metrics
+            except TrainingDiverged as exc:
+                if attempt >= settings.train.retries:
+                    raise
+                attempt += 1
+                vnc_cfg = dataclasses.replace(settings.vnc, alpha=settings.vnc.alpha / 2, beta=settings.vnc.beta / 2)
+                settings = dataclasses.replace(settings, vnc=vnc_cfg)
+                resume = (out / "checkpoint" / runs.CHECKPOINT_FILE).is_file()
+                where = f"cycle {runs.load_checkpoint(out)[1]['cycles_done'] + 1}" if resume else "the start"
+                print(
+                    f"wmr train: {exc}; retry {attempt}/{settings.train.retries} from {where} with "
+                    f"alpha = {vnc_cfg.alpha:g}, beta = {vnc_cfg.beta:g}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
+    finally:
+        if own:
+            rec.close()
+
+
+class TrainingInterrupted(RuntimeError):
+    """SIGINT or SIGTERM during training; the checkpoint holds the last completed cycle."""
+
+    def __init__(self, cycles_done: int, out: Path) -> None:
+        self.cycles_done, self.out = cycles_done, out
+        super().__init__(f"interrupted after cycle {cycles_done}; continue with: wmr train --resume {out}")
+
+
+def _train(settings: Settings, out: Path, progress: bool | str, rec: Recording, resume: bool = False) -> dict:
+    plant = make_plant(settings)
+    vnc = make_vnc(settings)
+    commands = cmd.supervised_drive()
+    cycles = settings.train.cycles
+    keep = {1, min(50, cycles), cycles}  # Fig. 8a (cycle 50) and 8b (the last) in full
+    inv_from = max(1, cycles - settings.train.inverse_cycles)  # these cycles feed the inverse model
+    rms_v: list[float] = []
+    rms_w: list[float] = []
+    kept: dict[str, np.ndarray] = {}
+    drives: list[tuple[np.ndarray, np.ndarray]] = []
+    start = 1
+    if resume:
+        state, meta = runs.load_checkpoint(out)
+        vnc.load_state_dict(state)
+        rms_v, rms_w, kept, drives = runs.restore_progress(state)
+        start = int(meta["cycles_done"]) + 1
+        if len(rms_v) != start - 1:
+            raise runs.CheckpointError(
+                f"checkpoint in {str(out)!r} holds {len(rms_v)} cycles of metrics but says {start - 1} were done"
+            )
+    else:
+        runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
+    bar = Progress(cycles, enabled=bool(progress), label=progress if isinstance(progress, str) else "")
+    floor_v, floor_w = one_step_lag_floor(commands)
+    snapshot = {"cycle": start - 1, "state": vnc.state_dict()}
+
+    def checkpoint(cycle: int, state: dict) -> None:
+        runs.save_checkpoint(
+            out,
+            {**state, **runs.progress_arrays(rms_v[:cycle], rms_w[:cycle], kept, drives)},
+            runs.checkpoint_meta(settings, cycle),
+        )
+
+    def on_cycle(cycle: int, ep: VelocityEpisode) -> None:
+        ev, ew = ep.rms
+        rms_v.append(ev)
+        rms_w.append(ew)
+        if cycle in keep:
+            kept.update(ep.arrays(prefix=f"cycle{cycle}."))
+        if ep.detail:
+            rec.velocity_episode(ep, f"train/cycle{cycle}", dt=plant.dt, model=getattr(plant, "model", None))
+        if cycle >= inv_from:
+            drives.append((ep.pose_odom if settings.train.feedback == "encoder" else ep.pose, ep.R_d))
+        snapshot["cycle"], snapshot["state"] = cycle, vnc.state_dict()
+        if cycle % settings.train.checkpoint_every == 0 or cycle == cycles:
+            checkpoint(cycle, snapshot["state"])
+        bar.update(cycle, f"cycle RMS v {ev:.4f} m/s, w {ew:.4f} rad/s")
+
+    t0 = time.perf_counter()
+    metrics: dict = {}
+    try:
+        detail = frozenset({1, min(50, cycles), max(1, cycles // 2), cycles}) if rec.enabled else frozenset()
+        if start <= cycles:
+            supervised_drive(
+                plant,
+                vnc,
+                commands,
+                cycles=cycles - start + 1,
+                start_cycle=start,
+                feedback=settings.train.feedback,
+                on_cycle=on_cycle,
+                detail_cycles=detail,
+            )
+    except TrainingDiverged as exc:
+        metrics["error"] = str(exc)
+        raise
+    except KeyboardInterrupt:
+        done = snapshot["cycle"]
+        if done >= start:  # keep what finished: the state at the end of the last whole cycle
+            checkpoint(done, snapshot["state"])
+        metrics["interrupted_after_cycle"] = done
+        raise TrainingInterrupted(done, out) from None
+    else:
+        metrics.update(fit_inverse_model(settings, out, drives))
+    finally:
+        wall = time.perf_counter() - t0
+        metrics.update(
+            {
+                "train.rms_v_by_cycle": rms_v[: snapshot["cycle"]],
+                "train.rms_w_by_cycle": rms_w[: snapshot["cycle"]],
+                "train.floor_rms_v": floor_v,
+                "train.floor_rms_w": floor_w,
+                "train.cycles_done": snapshot["cycle"],
+                "timing.train_wall_s": wall,
+                "timing.us_per_step": wall / max(1, (snapshot["cycle"] - start + 1) * len(commands)) * 1e6,
+            }
+        )
+        if resume:
+            metrics["train.resumed_at_cycle"] = start
+        runs.write_json(out / "metrics.json", metrics)
+        if kept:
+            runs.save_npz(out / "trajectories.npz", kept)
+        rec.training_curve(rms_v, rms_w)
+    return metrics
+
+
+def make_inverse_model(settings: Settings) -> InverseVelocityModel:
+    # its own stream, so the VNC's initial weights do not depend on the inverse model's settings
+    rng = np.random.default_rng([settings.train.seed, 1])
+    return InverseVelocityModel(settings.inverse, dt=settings.plant.dt, rng=rng)
+
+
+def fit_inverse_model(settings: Settings, out: Path, drives: list[tuple[np.ndarray, np.ndarray]]) -> dict:
+    """Levenberg–Marquardt on the last supervised cycles (eqs. (23)-(25)); the final cycle is held out.
+
+    Writes checkpoint/pnc.npz (the PNC copies these weights) and returns the fit metrics.
+    """
+    model = make_inverse_model(settings)
+    train_drives = drives[:-1] if len(drives) > 1 else drives
+    t0 = time.perf_counter()
+    results = model.fit(train_drives)
+    lm_wall = time.perf_counter() - t0
+    tv, tw = model.evaluate(*train_drives[-1])
+    hv, hw = model.evaluate(*drives[-1])
+    runs.save_checkpoint(
+        out, model.state_dict(), {"inverse": settings.inverse.to_dict(), "dt": settings.plant.dt}, name=runs.PNC_FILE
+    )
+    return {
+        "pnc.fit_rms_v": tv,
+        "pnc.fit_rms_w": tw,
+        "pnc.heldout_rms_v": hv,
+        "pnc.heldout_rms_w": hw,
+        "pnc.frame": settings.inverse.frame,
+        "pnc.lm_steps_accepted": int(sum(r.accepted for rs in results.values() for r in rs)),
+        "timing.lm_fit_s": lm_wall,
+    }
+
+
+def load_inverse_model(run_dir: str | Path, settings: Settings) -> InverseVelocityModel:
+    """The inverse velocity model a training run fitted (the PNC copies it)."""
+    arrays, meta = runs.load_checkpoint(run_dir, name=runs.PNC_FILE)
+    try:
+        shape = {"hidden": int(meta["inverse"]["hidden"]), "frame": meta["inverse"]["frame"]}
+        dt = float(meta["dt"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise runs.CheckpointError(f"PNC checkpoint metadata lacks the inverse model's settings: {exc}") from None
+    model = InverseVelocityModel(dataclasses.replace(settings.inverse, **shape), dt=dt, rng=np.random.default_rng(0))
+    try:
+        model.load_state_dict(arrays)
+    except ValueError as exc:
+        raise runs.CheckpointError(str(exc)) from None
+    return model
+
+
+def load_trained(run_dir: str | Path, settings: Settings) -> VNC:
+    """A VNC with the weights of a training run's checkpoint (its network shape from the checkpoint)."""
+    state, meta = runs.load_checkpoint(run_dir)
+    try:
+        # what defines the networks' meaning comes from the checkpoint, whatever the settings say
+        shape = {k: meta["vnc"][k] for k in ("hidden_action", "hidden_critic", "torque_scale", "a", "b", "c")}
+        shape["design"] = meta["vnc"].get("design", "dhp")  # checkpoints from before the designs are DHP
+        # the options that shape the inputs, and those that define U (what the critic's outputs estimate)
+        for key in ("preview", "memory", "memory_leak", "memory_scale", "effort", "effort_state", "memory_weight"):
+            if key in meta["vnc"]:
+                shape[key] = meta["vnc"][key]
+        if "utility_weights" in meta["vnc"]:
+            shape["utility_weights"] = tuple(float(x) for x in meta["vnc"]["utility_weights"])
+        shape["input_scale"] = tuple(float(x) for x in meta["vnc"]["input_scale"])
+        vnc_settings = dataclasses.replace(settings.vnc, **shape)
+    except (KeyError, TypeError) as exc:
+        raise runs.CheckpointError(f"checkpoint metadata lacks VNC settings: {exc}") from None
+    if abs(float(meta.get("dt", settings.plant.dt)) - settings.plant.dt) > 1e-12:
+        raise runs.CheckpointError(
+            f"checkpoint was trained with dt = {meta.get('dt')!r} s but this run uses plant.dt = {settings.plant.dt!r}"
+        )
+    vnc = make_vnc(dataclasses.replace(settings, vnc=vnc_settings))
+    try:
+        vnc.load_state_dict(state)
+    except ValueError as exc:
+        raise runs.CheckpointError(str(exc)) from None
+    return vnc
+
+
+def episode_camera(plant, rec: Recording, prefix: str, video: str | Path | None, rerun_camera: int | None):
+    """The chase camera an episode was asked for (`wmr_sim.io.camera.EpisodeCamera`): frames to `video` (.mp4)
+    and/or into the recording every `rerun_camera` steps; None when neither (nothing is rendered then)."""
+    if video is None and rerun_camera is None:
+        return None
+    if getattr(plant, "model", None) is None:
+        raise ValueError("a camera (--video, --rerun-camera) needs the MuJoCo plant, not --plant nominal")
+    from wmr_sim.io.camera import VIDEO_EVERY, EpisodeCamera
+
+    every = rerun_camera if rerun_camera is not None else VIDEO_EVERY
+    return EpisodeCamera(
+        plant, video=video, rerun=rec if rerun_camera is not None else None, prefix=prefix, every=every
+    )
+
+
+def velocity_test(
+    settings: Settings,
+    checkpoint: str | Path | None,
+    out: str | Path,
+    *,
+    pattern: str | np.ndarray = "eq28",
+    loop: str = "dhp",
+    sink: RerunSink | None = None,
+    video: str | Path | None = None,
+    rerun_camera: int | None = None,
+) -> dict:
+    """Eq. (28) (or another pattern, or an (N, 2) command array) with the velocity loop `loop` (`wmr_sim.registry`:
+    a built-in or yours); "dhp" is the trained VNC of `checkpoint`, `settings.vnc.learning` saying learning on or
+    frozen. `video` (.mp4) and `rerun_camera` (every k-th step into the recording) add the chase camera."""
+    from wmr_sim import registry
+
+    loop = vnc_loop_name(loop, settings)
+    commands = pattern_commands(pattern)
+    controller = registry.make(loop, registry.ControllerContext(settings=settings, trained=checkpoint), kind="velocity")
+    out = runs.prepare_out_dir(out)
+    name = pattern if isinstance(pattern, str) else f"array ({len(commands)} steps)"
+    run_table = {"checkpoint": str(checkpoint or ""), "pattern": name, "loop": loop}
+    runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "velocity_test": run_table}))
+    plant = make_plant(settings)
+    t0 = time.perf_counter()
+    with open_recording(out, sink, "velocity_test") as rec:
+        cam = episode_camera(plant, rec, "velocity_test", video, rerun_camera)
+        try:
+            ep = run_velocity_episode(
+                plant, controller, commands, feedback=settings.train.feedback, detail=rec.enabled, on_step=cam
+            )
+        except BaseException:
+            if cam is not None:
+                cam.close(finished=False)  # an interrupted video is dropped; a file already there is kept
+            raise
+        if cam is not None:
+            cam.close()
+        rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
+    metrics = prefixed("velocity_test", velocity_metrics(ep))
+    metrics.update(prefixed("velocity_test", fault_metrics(ep, settings.plant, settings.plant.dt)))
+    metrics["velocity_test.learning"] = bool(getattr(controller, "learning", False))
+    metrics["velocity_test.loop"] = loop
+    metrics["timing.velocity_test_wall_s"] = time.perf_counter() - t0
+    runs.write_json(out / "metrics.json", metrics)
+    runs.save_npz(out / "trajectories.npz", ep.arrays())
+    if loop == "dhp" and settings.vnc.learning:
+        runs.save_checkpoint(out, controller.state_dict(), runs.checkpoint_meta(settings, -1))
+    return metrics
+
+
+def vnc_loop_name(loop: str, settings: Settings) -> str:
+    """ "dhp" or "dhp_frozen" as ``vnc.learning`` says (``--frozen``: the checkpoint's VNC, weights fixed); any other
+    loop as given."""
+    if loop in ("dhp", "dhp_frozen"):
+        return "dhp" if settings.vnc.learning else "dhp_frozen"
+    return loop
+
+
+def pattern_commands(pattern: str | np.ndarray) -> np.ndarray:
+    """A command pattern by name (`wmr_sim.tasks.commands.PATTERNS`) or an (N, 2) array of (v_d, ω_d) as given."""
+    if isinstance(pattern, str):
+        if pattern not in cmd.PATTERNS:
+            from wmr_sim.settings import ConfigError
+
+            raise ConfigError(f"pattern must be one of {list(cmd.PATTERNS)} or an (N, 2) array, got {pattern!r}")
+        return cmd.PATTERNS[pattern]()
+    arr = np.asarray(pattern, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 1 or not np.isfinite(arr).all():
+        from wmr_sim.settings import ConfigError
+
+        raise ConfigError(f"pattern must be a finite (N, 2) array of (v_d, ω_d), got shape {arr.shape}")
+    return arr
+
+
+# ------------------------------------------------------------------------------------ autonomous drive
+def make_posture(kind: str, inverse: InverseVelocityModel | None, dt: float, phi_max: float | None = None):
+    """A built-in posture controller by name with the paper's settings (`wmr_sim.registry`; any registered or
+    entry-point name works too). Prefer `wmr_sim.registry.make` with a context."""
+    from wmr_sim import registry
+    from wmr_sim.settings import build
+
+    over = {"plant": {"dt": dt}} | ({"planner": {"phi_max": phi_max}} if phi_max is not None else {})
+    ctx = registry.ControllerContext(settings=build(over), inverse=inverse)
+    return registry.make(kind, ctx, kind="posture")
+
+
+def record_drive(
+    rec: Recording, ep, path: np.ndarray, settings: Settings, prefix: str, plant, arc_gamma: float | None = None
+) -> None:
+    """A drive into the Rerun recording, with its smoothed path and cross-track error."""
+    if not rec.enabled:
+        return
+    from wmr_sim.controllers.planner import arc_line
+    from wmr_sim.tasks.metrics import cross_track
+
+    gamma = settings.planner.arc_gamma if arc_gamma is None else arc_gamma
+    smoothed = arc_line(path, gamma, min_corner=settings.planner.min_corner) if gamma > 0 else None
+    rec.drive_episode(
+        ep,
+        prefix,
+        dt=plant.dt,
+        reference=path,
+        smoothed=smoothed,
+        cross_track=cross_track(ep.pose[:, :2], path),
+        model=getattr(plant, "model", None),
+    )
+
+
+def run_drive(
+    settings: Settings,
+    vnc,
+    inverse: InverseVelocityModel | None,
+    *,
+    path_name: str | None = None,
+    posture=None,
+    arc_gamma: float | None = None,
+    start_heading: float | None = None,
+    shadow: str | None = None,
+    plant=None,
+    detail: bool = False,
+    on_step=None,
+    trained=None,
+):
+    """One autonomous drive of the velocity loop `vnc` (any `VelocityLoop`) behind `posture` — a posture controller,
+    or a name (`wmr_sim.registry`: built-in, registered or an entry point; default ``drive.posture``) made here with
+    the planner's context (the path, its smoothing) and `inverse` / `trained` (the PNC's). Returns (episode,
+    reference path). `detail` records per-step extras for Rerun; `on_step(n)` runs after each plant step (a camera).
+    The time limit is ``drive.time_limit_factor`` × the smoothed path's length / ``planner.v_ref``."""
+    from wmr_sim import registry
+    from wmr_sim.controllers.planner import Planner
+    from wmr_sim.tasks import paths
+    from wmr_sim.tasks.episodes import run_drive_episode
+
+    drive = settings.drive
+    path = paths.get(path_name or drive.path)
+    pcfg = settings.planner if arc_gamma is None else dataclasses.replace(settings.planner, arc_gamma=arc_gamma)
+    planner = Planner(path, pcfg, dt=settings.plant.dt)
+    x0, y0, th0 = paths.start_pose(path, heading=start_heading)
+    dx, dy, dth = drive.start_offset
+    start = (x0 + dx, y0 + dy, th0 + dth)
+    ctx = registry.ControllerContext(
+        settings=settings, inverse=inverse, trained=trained, path=path, smoothed=planner.smoothed.points
+    )
+    post = posture if hasattr(posture, "command") else registry.make(posture or drive.posture, ctx, kind="posture")
+    shadow_ctl = registry.make(shadow, ctx, kind="posture") if shadow else None
+    limit = drive.time_limit_factor * planner.smoothed.length / pcfg.v_ref
+    plant = plant if plant is not None else make_plant(settings)
+    ep = run_drive_episode(
+        plant,
+        vnc,
+        post,
+        planner,
+        start=start,
+        time_limit_s=limit,
+        feedback=settings.train.feedback,
+        shadow=shadow_ctl,
+        detail=detail,
+        on_step=on_step,
+    )
+    return ep, path
+
+
+def drive(
+    settings: Settings,
+    checkpoint: str | Path | None,
+    out: str | Path,
+    *,
+    loop: str = "dhp",
+    sink: RerunSink | None = None,
+    video: str | Path | None = None,
+    rerun_camera: int | None = None,
+) -> dict:
+    """`wmr drive`: planner → posture controller (``drive.posture``: the frozen PNC, a baseline, yours) → velocity
+    loop `loop` (the trained VNC, learning on, by default; any registered or entry-point loop) → plant; `video` and
+    `rerun_camera` add the chase camera (`episode_camera`)."""
+    from wmr_sim import registry
+
+    loop = vnc_loop_name(loop, settings)
+    posture = settings.drive.posture
+    ctx = registry.ControllerContext(settings=settings, trained=checkpoint)
+    controller = registry.make(loop, ctx, kind="velocity")
+    out = runs.prepare_out_dir(out)
+    run_table = {"checkpoint": str(checkpoint or ""), "loop": loop, "posture": posture}
+    runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "drive_run": run_table}))
+    t0 = time.perf_counter()
+    with open_recording(out, sink, "drive") as rec:
+        plant = make_plant(settings)
+        cam = episode_camera(plant, rec, "drive", video, rerun_camera)
+        try:
+            # the PNC, when it is the posture controller, loads its inverse model from the checkpoint
+            ep, path = run_drive(
+                settings, controller, None, plant=plant, detail=rec.enabled, on_step=cam, trained=checkpoint
+            )
+        except BaseException:
+            if cam is not None:
+                cam.close(finished=False)  # an interrupted video is dropped; a file already there is kept
+            raise
+        if cam is not None:
+            cam.close()
+        record_drive(rec, ep, path, settings, "drive", plant)
+    metrics = prefixed("drive", drive_metrics(ep, path))
+    metrics["drive.loop"], metrics["drive.posture"] = loop, posture
+    metrics["timing.drive_wall_s"] = time.perf_counter() - t0
+    runs.write_json(out / "metrics.json", metrics)
+    runs.save_npz(
+        out / "trajectories.npz", {"path": path, **{k: v for k, v in vars(ep).items() if isinstance(v, np.ndarray)}}
+    )
+    from wmr_sim.io import figures
+
+    figures.drive_figure(
+        {posture: ep},
+        path,
+        out / "figures" / "drive.png",
+        title=f"{settings.drive.path} ({posture} + {loop})",
+    )
+    return metrics
