@@ -134,7 +134,20 @@ st = pytest.importorskip("hypothesis.strategies")
 given, settings, assume = hypothesis.given, hypothesis.settings, hypothesis.assume
 
 COORD = st.floats(-paths.MAX_COORD, paths.MAX_COORD, allow_nan=False, allow_infinity=False)
-POINTS = st.lists(st.tuples(COORD, COORD), min_size=2, max_size=50)
+
+
+def _within_length(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """Points drawn over ±MAX_COORD are mostly longer than MAX_LENGTH (filtering them out starves hypothesis):
+    such a path is shrunk towards its first point until it is not (a convex combination stays within ±MAX_COORD)."""
+    pts = np.array(points, dtype=float)
+    length = _length(pts)
+    if length > paths.MAX_LENGTH:
+        pts = pts[0] + (pts - pts[0]) * (0.99 * paths.MAX_LENGTH / length)
+        pts = np.clip(pts, -paths.MAX_COORD, paths.MAX_COORD)
+    return [tuple(map(float, p)) for p in pts]
+
+
+POINTS = st.lists(st.tuples(COORD, COORD), min_size=2, max_size=50).map(_within_length)
 FAST = settings(max_examples=100, deadline=None)
 
 

@@ -156,3 +156,59 @@ def test_drive_bad_input_exits_2(run, tmp_path, capsys):
         assert not out.exists()  # refused before anything is written
     rc = main(["drive", "--checkpoint", str(tmp_path / "nope"), "--path", "right_turn", "--out", str(tmp_path / "x")])
     assert rc == 2 and "--checkpoint" in capsys.readouterr().err
+
+
+def test_the_run_records_the_command_and_version_that_made_it(run):
+    from wmr_sim.io.provenance import read_run_info
+
+    _, out = run
+    info = read_run_info(out)
+    made = info["made_by"]
+    assert made["argv"] == ["reproduce", "--cycles", str(CYCLES), "--out", str(out), "--quiet"]
+    assert made["command"].startswith("wmr reproduce --cycles 5 --out ")
+    assert made["version"] and made["libraries"]["mujoco"] and made["machine"]["cpus"] >= 1
+    assert re.fullmatch(r"[0-9a-f]{12}", made["code"])
+    assert made["wall_s"] >= _metrics(out)["timing.reproduce_wall_s"] > 0  # the command's time holds the study's
+    assert info["resumed"] == []
+
+
+def test_report_writes_a_page_that_states_its_run_and_links_its_figures(run, tmp_path, capsys):
+    _, out = run
+    docs = tmp_path / "docs"
+    assert main(["report", str(out), "--into", str(docs)]) == 0
+    page = (docs / "reproduce.md").read_text()
+    assert page.startswith("# Reproduction of Lin & Yang")
+    assert "Made by `wmr reproduce --cycles 5 --out " in page and "do not edit" in page
+    assert (out / "report.md").read_text().split("\n", 1)[1].split("Figures:")[0].strip() in page  # the run's own
+    links = re.findall(r"\]\((reproduce/[\w.-]+\.png)\)", page)
+    assert len(links) == 9 and all((docs / rel).read_bytes()[:8] == PNG_MAGIC for rel in links)
+    assert "[Reproduction of Lin & Yang" in (docs / "README.md").read_text()  # the index
+    # the README's table: the claims of this run, under the statement of what made it
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- wmr report: reproduce -->\nSTALE-TABLE\n<!-- /wmr report -->\nrest\n")
+    assert main(["report", str(out), "--into", str(docs), "--readme", str(readme)]) == 0
+    text = readme.read_text()
+    assert text.startswith("intro\n<!-- wmr report: reproduce -->\nMade by `wmr reproduce") and "STALE-TABLE" not in text
+    assert text.endswith("<!-- /wmr report -->\nrest\n")
+    from wmr_sim.studies.reproduce import claims_table
+
+    assert claims_table(_metrics(out)) in text
+    capsys.readouterr()
+
+
+def test_report_refuses_what_it_cannot_state(run, tmp_path, capsys):
+    _, out = run
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    (bare / "report.md").write_text("# a report\n")
+    cases = [
+        ([], "give the run directories"),
+        ([str(tmp_path / "nope")], "is not a run directory"),
+        ([str(bare)], "does not record the command that made it"),
+        ([str(out), "--readme", str(tmp_path / "none.md")], "none.md"),
+        ([str(out), str(out)], "two runs fill the same page"),
+    ]
+    for args, needle in cases:
+        rc = main(["report", *args, "--into", str(tmp_path / "d")])
+        err = capsys.readouterr().err
+        assert rc == 2 and needle in err and "Traceback" not in err, (args, err)

@@ -296,4 +296,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     b.add_argument("--steps", type=int, default=1000, help="control steps per measurement (default 1000)")
     b.add_argument("--repeats", type=int, default=5, help="repeats; the median is reported (default 5)")
+    p = sub.add_parser(
+        "report",
+        help="results pages from run directories, each stating the command and version that made it",
+        description="Write one Markdown page per run directory (its report.md and figures, headed by the command, "
+        "wmr version, commit, machine and date of its run.json) into --into, with an index; --readme fills the "
+        "README's reproduction table from a `wmr reproduce` run.",
+    )
+    p.add_argument("runs", nargs="*", metavar="RUN_DIR", help="finished run directories (one per page)")
+    p.add_argument("--into", metavar="DIR", default="docs/results", help="the pages' folder (default docs/results)")
+    p.add_argument(
+        "--readme", metavar="FILE", help="fill FILE's reproduction table from the (one) `wmr reproduce` run given"
+    )
     return parser

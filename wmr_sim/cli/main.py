@@ -7,6 +7,7 @@
     wmr compare          every velocity loop and posture controller on the same tests → table, figures
     wmr sweep            a mismatch study: every cell of a sweep file → results.parquet, figures, report.md
     wmr bench            the per-control-step cost of the loops (plant, VNC acting/learning, drive)
+    wmr report           results pages (docs/results) and the README's table, generated from run directories
 
 Settings: defaults reproduce the paper; `--config FILE.toml` overrides them ([train], [plant], [vnc]);
 command-line options override the file. Bad input exits with status 2 and a message naming the field.
@@ -17,6 +18,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import time
 from pathlib import Path
 
 from wmr_sim.cli.args import build_parser
@@ -618,7 +620,29 @@ def _cmd_view(args) -> int:
     return 0
 
 
+def _cmd_report(args) -> int:
+    from wmr_sim.studies import report
+
+    if not args.runs:
+        raise _Fail(EXIT_BAD_INPUT, "give the run directories to report (wmr report RUN_DIR ... [--into DIR])")
+    for r in args.runs:
+        if not Path(r).is_dir():
+            raise _Fail(EXIT_BAD_INPUT, f"{r!r} is not a run directory")
+    if args.readme:
+        repro = [r for r in args.runs if report.kind(r) == "reproduce"]
+        if len(repro) != 1:
+            raise _Fail(
+                EXIT_BAD_INPUT, f"--readme needs exactly one `wmr reproduce` run among the runs, got {len(repro)}"
+            )
+        report.fill_readme(args.readme, repro[0])
+        print(f"{args.readme}: the reproduction table of {repro[0]}")
+    for p in report.write_pages(args.runs, args.into):
+        print(p)
+    return 0
+
+
 COMMANDS = {
+    "report": _cmd_report,
     "bench": _cmd_bench,
     "sweep": _cmd_sweep,
     "train": _cmd_train,
@@ -667,9 +691,13 @@ def main(argv: list[str] | None = None) -> int:
         return code
 
     gone: list[Path] = []
+    started = time.time()
     try:
         try:
-            return COMMANDS[args.command](args)
+            code = COMMANDS[args.command](args)
+            if code == 0:
+                _record_runs(args, argv, started)
+            return code
         except BaseException:
             gone = _discard_unfinished(args)
             raise
@@ -683,6 +711,19 @@ def main(argv: list[str] | None = None) -> int:
         return fail(130, str(exc))
     except KeyboardInterrupt:
         return fail(130, f"interrupted ({_kept(args, gone)})")
+
+
+def _record_runs(args, argv: list[str], started: float) -> None:
+    """Each run directory this command wrote (or resumed) records the command, version and machine that made it
+    (`wmr_sim.io.provenance.RUN_INFO`): what `wmr report` states above every table it generates."""
+    from wmr_sim.io import provenance
+
+    outs = [*getattr(args, "new_outs", []), *([Path(args.resume)] if getattr(args, "resume", None) else [])]
+    info = None
+    for out in dict.fromkeys(outs):
+        if out.is_dir() and {p.name for p in out.iterdir()} - NO_RESULT:
+            info = info or provenance.run_info(argv, started, time.time())
+            provenance.record_run(out, info)
 
 
 def _kept(args, gone: list[Path]) -> str:

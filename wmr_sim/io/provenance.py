@@ -132,3 +132,88 @@ def code_hash(targets: Iterable[str]) -> str:
 def file_hash(path: str | Path) -> str:
     """The hash of one file's bytes (a controller's module written outside this package, an actor file)."""
     return hashlib.sha1(Path(path).read_bytes()).hexdigest()[:12]
+
+
+RUN_INFO = "run.json"
+"""The file of a run directory that says which command made it, with which version of the code, where and when."""
+
+
+def _git(root: Path) -> dict | None:
+    """The checkout's commit and whether tracked files differ from it (None outside a git checkout)."""
+    import subprocess
+
+    if not (root / ".git").exists():
+        return None
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if head.returncode != 0:
+        return None
+    return {"commit": head.stdout.strip(), "dirty": bool(dirty.stdout.strip())}
+
+
+def run_info(argv: list[str], started: float, finished: float) -> dict:
+    """What a run directory records of the command that wrote it (`RUN_INFO`): the command line, the package's
+    version, its git commit where it runs from a checkout, a hash of its code (`code_hash` of the whole
+    command), the versions of the libraries that compute, the machine, and the start, end and wall time."""
+    import os
+    import platform
+    import shlex
+    import sys
+    from datetime import UTC, datetime
+    from importlib import metadata
+
+    def version(dist: str) -> str | None:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return None
+
+    def stamp(t: float) -> str:
+        return datetime.fromtimestamp(t, UTC).isoformat(timespec="seconds")
+
+    return {
+        "command": shlex.join(["wmr", *argv]),
+        "argv": list(argv),
+        "version": version("wmr-dhp"),
+        "git": _git(_PKG.parent),
+        "code": code_hash(["wmr_sim.cli.main", "models"]),
+        "python": platform.python_version(),
+        "libraries": {d: version(d) for d in ("numpy", "scipy", "mujoco", "numba", "torch", "osqp")},
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "executable": sys.executable},
+        "started": stamp(started),
+        "finished": stamp(finished),
+        "wall_s": round(finished - started, 3),
+    }
+
+
+def record_run(out: str | Path, info: dict) -> None:
+    """Write `info` into `out`/run.json: the run's maker the first time, a resumption's after it (``resumed``)."""
+
+    from wmr_sim.io.runs import write_json
+
+    p = Path(out) / RUN_INFO
+    old = read_run_info(out)
+    data = {"made_by": info, "resumed": []} if old is None else {**old, "resumed": [*old["resumed"], info]}
+    write_json(p, data)
+
+
+def read_run_info(out: str | Path) -> dict | None:
+    """`out`/run.json (None when the run was made before wmr recorded it, or the file is unreadable)."""
+    import json
+
+    try:
+        data = json.loads((Path(out) / RUN_INFO).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("made_by"), dict):
+        return None
+    data.setdefault("resumed", [])
+    return data

@@ -421,10 +421,16 @@ def _row(claim: str, ours: str, holds: bool | None) -> str:
     return f"| {claim} | {ours} | {verdict} |"
 
 
+def claims_table(m: dict) -> str:
+    """The Markdown table of each claim of the paper's section 4, our measurement of it in `m` (a reproduction's
+    metrics.json) and whether it holds: report.md's, and the README's (`wmr report --readme`)."""
+    rows = [_row(c.claim, c.ours(m), c.holds(m)) for c in CLAIMS]
+    return "\n".join(["| the paper's claim | our measurement | holds |", "| --- | --- | --- |", *rows])
+
+
 def report(m: dict, settings: Settings, comparison: dict | None = None) -> str:
     """report.md: each claim of the paper's section 4 beside our number, and whether it holds; then the
     comparison with the baselines (`wmr_sim.studies.compare.report`) when given."""
-    rows = [_row(c.claim, c.ours(m), c.holds(m)) for c in CLAIMS]
     failures = [k for k in m if k.endswith(".failure") and not k.startswith("comparison.")]
     lines = [
         "# Reproduction of Lin & Yang (Automatica 2008), section 4",
@@ -434,9 +440,7 @@ def report(m: dict, settings: Settings, comparison: dict | None = None) -> str:
         f"Wall time {m['timing.reproduce_wall_s']:.0f} s (training {m['timing.train_wall_s']:.0f} s; the plant alone "
         f"would take {m['timing.plant_only_wall_s']:.0f} s).",
         "",
-        "| the paper's claim | our measurement | holds |",
-        "| --- | --- | --- |",
-        *rows,
+        claims_table(m),
         "",
         f"Inverse velocity model ({m['pnc.frame']} frame), LM fit in {m['timing.lm_fit_s']:.1f} s; held-out supervised "
         f"cycle: RMS v {m['pnc.heldout_rms_v']:.4f} m/s, ω {m['pnc.heldout_rms_w']:.4f} rad/s.",

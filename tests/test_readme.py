@@ -1,0 +1,83 @@
+"""Every number of the README's reproduction table is what the command it names gives.
+
+The table between the README's ``<!-- wmr report: reproduce -->`` markers is generated (`wmr report --readme`)
+from a run of ``make run``'s command, and says so ("Made by `wmr reproduce`"). This test runs that command afresh
+(the whole reproduction, seed 0: a few minutes on 2 cores) and checks that the README shows exactly the claims
+table of the new run, each number within one unit of its last printed digit (the only latitude: a number that
+sits on a rounding edge may print either way on another CPU)."""
+
+from __future__ import annotations
+
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from wmr_sim.studies import report
+from wmr_sim.studies.reproduce import claims_table
+
+REPO = Path(__file__).resolve().parent.parent
+README = REPO / "README.md"
+NUMBER = re.compile(r"−?-?\d+(?:\.\d+)?")
+
+
+def _block() -> list[str]:
+    text = README.read_text(encoding="utf-8")
+    a, b = text.find(report.README_BEGIN), text.find(report.README_END)
+    assert 0 <= a < b, "the README has no generated reproduction table"
+    return text[a + len(report.README_BEGIN) : b].strip("\n").splitlines()
+
+
+def _command(block: list[str]) -> list[str]:
+    m = re.match(r"Made by `wmr ([^`]+)`", block[0])
+    assert m, f"the README's table does not name the command that made it: {block[0]!r}"
+    argv = shlex.split(m.group(1))
+    # --out and --quiet say where and how quietly, not what is computed
+    out = []
+    skip = False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--out":
+            skip = True
+        elif not (a.startswith("--out=") or a == "--quiet"):
+            out.append(a)
+    return out
+
+
+def _numbers(line: str) -> list[str]:
+    return NUMBER.findall(line.replace("−", "-"))
+
+
+def _close(a: str, b: str) -> bool:
+    if a == b:
+        return True
+    decimals = len(a.split(".")[1]) if "." in a else 0
+    return decimals == (len(b.split(".")[1]) if "." in b else 0) and abs(float(a) - float(b)) <= 1.01 * 10**-decimals
+
+
+def test_the_readme_names_make_runs_command():
+    block = _block()
+    assert _command(block) == ["reproduce"], "the README's table must come from `make run` (wmr reproduce)"
+    assert "$(VENV)/bin/wmr reproduce\n" in (REPO / "Makefile").read_text()
+    table = [ln for ln in block if ln.startswith("|")]
+    assert len(table) == 2 + 8  # header, rule, the eight claims of section 4
+
+
+@pytest.mark.slow
+def test_every_number_of_the_readme_table_is_what_its_command_gives(tmp_path):
+    from wmr_sim.cli.main import main
+
+    argv = _command(_block())
+    out = tmp_path / "run"
+    assert main([*argv, "--out", str(out), "--quiet"]) == 0
+    import json
+
+    fresh = claims_table(json.loads((out / "metrics.json").read_text())).splitlines()
+    shown = [ln for ln in _block() if ln.startswith("|")]
+    assert len(shown) == len(fresh)
+    for s, f in zip(shown, fresh, strict=True):
+        assert NUMBER.sub("#", s.replace("−", "-")) == NUMBER.sub("#", f.replace("−", "-")), (s, f)
+        ns, nf = _numbers(s), _numbers(f)
+        assert len(ns) == len(nf) and all(_close(a, b) for a, b in zip(ns, nf, strict=True)), (s, f)
