@@ -188,7 +188,8 @@ def test_report_writes_a_page_that_states_its_run_and_links_its_figures(run, tmp
     readme.write_text("intro\n<!-- wmr report: reproduce -->\nSTALE-TABLE\n<!-- /wmr report -->\nrest\n")
     assert main(["report", str(out), "--into", str(docs), "--readme", str(readme)]) == 0
     text = readme.read_text()
-    assert text.startswith("intro\n<!-- wmr report: reproduce -->\nMade by `wmr reproduce") and "STALE-TABLE" not in text
+    assert text.startswith("intro\n<!-- wmr report: reproduce -->\nMade by `wmr reproduce")
+    assert "STALE-TABLE" not in text
     assert text.endswith("<!-- /wmr report -->\nrest\n")
     from wmr_sim.studies.reproduce import claims_table
 

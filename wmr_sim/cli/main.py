@@ -692,11 +692,16 @@ def main(argv: list[str] | None = None) -> int:
 
     gone: list[Path] = []
     started = time.time()
+    source = None
+    if args.command not in ("bench", "view", "report"):  # the commands that write run directories
+        from wmr_sim.io.provenance import source_state
+
+        source = source_state()
     try:
         try:
             code = COMMANDS[args.command](args)
             if code == 0:
-                _record_runs(args, argv, started)
+                _record_runs(args, argv, started, source)
             return code
         except BaseException:
             gone = _discard_unfinished(args)
@@ -713,7 +718,7 @@ def main(argv: list[str] | None = None) -> int:
         return fail(130, f"interrupted ({_kept(args, gone)})")
 
 
-def _record_runs(args, argv: list[str], started: float) -> None:
+def _record_runs(args, argv: list[str], started: float, source: dict | None) -> None:
     """Each run directory this command wrote (or resumed) records the command, version and machine that made it
     (`wmr_sim.io.provenance.RUN_INFO`): what `wmr report` states above every table it generates."""
     from wmr_sim.io import provenance
@@ -722,7 +727,7 @@ def _record_runs(args, argv: list[str], started: float) -> None:
     info = None
     for out in dict.fromkeys(outs):
         if out.is_dir() and {p.name for p in out.iterdir()} - NO_RESULT:
-            info = info or provenance.run_info(argv, started, time.time())
+            info = info or provenance.run_info(argv, started, time.time(), source)
             provenance.record_run(out, info)
 
 

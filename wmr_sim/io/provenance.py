@@ -159,10 +159,16 @@ def _git(root: Path) -> dict | None:
     return {"commit": head.stdout.strip(), "dirty": bool(dirty.stdout.strip())}
 
 
-def run_info(argv: list[str], started: float, finished: float) -> dict:
+def source_state() -> dict:
+    """The code a command runs, read when it starts (an edit while it runs does not change what it ran): the git
+    commit of the checkout (None for an installed wheel) and a hash of every module of the command."""
+    return {"git": _git(_PKG.parent), "code": code_hash(["wmr_sim.cli.main", "models"])}
+
+
+def run_info(argv: list[str], started: float, finished: float, source: dict | None = None) -> dict:
     """What a run directory records of the command that wrote it (`RUN_INFO`): the command line, the package's
-    version, its git commit where it runs from a checkout, a hash of its code (`code_hash` of the whole
-    command), the versions of the libraries that compute, the machine, and the start, end and wall time."""
+    version, its git commit where it runs from a checkout and a hash of its code (`source_state`, as it was at
+    the start), the versions of the libraries that compute, the machine, and the start, end and wall time."""
     import os
     import platform
     import shlex
@@ -183,8 +189,7 @@ def run_info(argv: list[str], started: float, finished: float) -> dict:
         "command": shlex.join(["wmr", *argv]),
         "argv": list(argv),
         "version": version("wmr-dhp"),
-        "git": _git(_PKG.parent),
-        "code": code_hash(["wmr_sim.cli.main", "models"]),
+        **(source or source_state()),
         "python": platform.python_version(),
         "libraries": {d: version(d) for d in ("numpy", "scipy", "mujoco", "numba", "torch", "osqp")},
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "executable": sys.executable},
