@@ -78,7 +78,7 @@ def lqr_gain(
     `start`: a stabilising gain near the answer (the previous operating point's): the DARE is then solved by
     Newton–Kleinman iteration (Hewer 1971) from it — each step a Stein equation P = A_clᵀ P A_cl + Q + KᵀRK, 16
     unknowns for the LQR's 4 states, converging quadratically — instead of `scipy.linalg.solve_discrete_are`'s
-    Schur method from scratch (~15× faster; the same P to ~1e-12, `tests/test_model_based.py`). Falls back to the
+    Schur method from scratch (cheaper; the same P, `tests/test_model_based.py`). Falls back to the
     Schur method when the iteration does not converge (a start that does not stabilise)."""
     if start is not None:
         warm = _newton_kleinman(A, B, Q, R, start)

@@ -18,8 +18,8 @@ one-step prediction at the operating point is simply R(n+1) = R_n + Γ f(R_n, u_
 Jacobians ∂R(n+1)/∂R(n) = Ā and ∂R(n+1)/∂u(n) = B̄.
 
 The 2x2 exponential and Γ are computed in closed arithmetic (a Taylor series after scaling, then
-squaring), in plain floats: it agrees with `scipy.linalg.expm` of the augmented matrix to ~1e-15 and
-costs a few microseconds instead of ~28 µs. This module never imports MuJoCo.
+squaring), in plain floats: it agrees with `scipy.linalg.expm` of the augmented matrix to rounding
+(`tests/test_nominal.py`) at a fraction of its cost. This module never imports MuJoCo.
 
 Each formula is written once, as a scalar function marked ``register_jitable``: plain Python when
 `NominalModel` calls it, compiled into `controllers.vnc_kernel`'s step by numba. numba's cache does not follow

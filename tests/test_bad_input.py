@@ -110,6 +110,10 @@ CASES = [
     (["sweep", "--config", "{tmp}/nope.toml"], "sweep file not found"),
     (["sweep", "--config", "@notoml"], "not valid TOML"),
     (["view", "{tmp}/none"], "no recording at"),
+    (["report", "--into", "{tmp}/d"], "give the run directories"),
+    (["report", "{tmp}/none", "--into", "{tmp}/d"], "is not a run directory"),
+    (["report", "{run}", "--into", "{tmp}/d"], "is not a finished run directory (no report.md)"),
+    (["report", "{run}", "--into", "{tmp}/d", "--readme", "{tmp}/none.md"], "none.md"),
     (["train", "--config", "@latin1"], "not UTF-8 text (byte 13"),
     (["sweep", "--config", "@latin1"], "not UTF-8 text"),
     (["sweep", "--config", "@sweep_training_axis"], "'vnc.hidden_action' cannot be an axis"),
@@ -181,7 +185,7 @@ def test_bad_input_is_refused_cleanly(args, needle, tmp_path, run_dir, capsys):
             a = _bad_checkpoint(tmp_path, run_dir, a[1:])
         resolved.append(a.replace("{tmp}", str(tmp_path)).replace("{run}", str(run_dir)))
     out = tmp_path / "out"
-    writes = resolved[0] != "view"  # `wmr view` writes nothing and has no --out or --quiet
+    writes = resolved[0] not in ("view", "report")  # they write no run directory and have no --out or --quiet
     if writes and "--out" not in resolved and "--resume" not in resolved:
         resolved += ["--out", str(out)]
     listing = sorted(p.name for p in tmp_path.iterdir())

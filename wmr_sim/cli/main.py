@@ -625,6 +625,8 @@ def _cmd_report(args) -> int:
 
     if not args.runs:
         raise _Fail(EXIT_BAD_INPUT, "give the run directories to report (wmr report RUN_DIR ... [--into DIR])")
+    if args.readme and not Path(args.readme).is_file():
+        raise _Fail(EXIT_BAD_INPUT, f"--readme {args.readme!r}: no such file")
     for r in args.runs:
         if not Path(r).is_dir():
             raise _Fail(EXIT_BAD_INPUT, f"{r!r} is not a run directory")

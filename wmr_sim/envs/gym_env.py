@@ -8,8 +8,8 @@
 - an episode follows a command pattern (eq. (27) by default) from rest, 1000 steps; it terminates early
   if the robot tips over or the simulator warns.
 
-Options for a fair model-free baseline (at the defaults above SAC tracked 3–4× worse, docs/results.md; the
-±40 N m range is ~20× the torque tracking needs and the unbounded quadratic reward lets runaways
+Options for a fair model-free baseline (at the defaults above SAC tracked several times worse, docs/results.md:
+the ±40 N m range is far wider than tracking needs and the unbounded quadratic reward lets runaways
 dominate): ``observe_error=True`` appends the tracking errors (v_d − v, ω_d − ω) to the observation,
 ``reward="bounded"`` gives −(1 − exp(−U/U_REF)) ∈ (−1, 0] instead of −U, and a smaller ``action_scale``.
 The registered id keeps the plain defaults (observation [v, ω, v_d, ω_d], reward −U, ±40 N m).
