@@ -1,10 +1,9 @@
 """Every number of the README's reproduction table is what the command it names gives.
 
 The table between the README's ``<!-- wmr report: reproduce -->`` markers is generated (`wmr report --readme`)
-from a run of ``make run``'s command, and says so ("Made by `wmr reproduce`"). This test runs that command afresh
-(the whole reproduction, seed 0: a few minutes on 2 cores) and checks that the README shows exactly the claims
-table of the new run, each number within one unit of its last printed digit (the only latitude: a number that
-sits on a rounding edge may print either way on another CPU)."""
+from a run of ``make run``'s command, and says so ("Made by `wmr reproduce`"). Here: that it names that command;
+tests/test_reproduce.py runs it afresh (its one run for the module) and checks every number of the table against
+the new run (`test_every_number_of_the_readme_table_is_what_its_command_gives`, with the helpers of this file)."""
 
 from __future__ import annotations
 
@@ -12,14 +11,11 @@ import re
 import shlex
 from pathlib import Path
 
-import pytest
-
 from wmr_sim.studies import report
-from wmr_sim.studies.reproduce import claims_table
 
 REPO = Path(__file__).resolve().parent.parent
 README = REPO / "README.md"
-NUMBER = re.compile(r"−?-?\d+(?:\.\d+)?")
+NUMBER = re.compile(r"-?\d+(?:\.\d+)?")  # after "−" → "-"
 
 
 def _block() -> list[str]:
@@ -63,21 +59,3 @@ def test_the_readme_names_make_runs_command():
     assert "$(VENV)/bin/wmr reproduce\n" in (REPO / "Makefile").read_text()
     table = [ln for ln in block if ln.startswith("|")]
     assert len(table) == 2 + 8  # header, rule, the eight claims of section 4
-
-
-@pytest.mark.slow
-def test_every_number_of_the_readme_table_is_what_its_command_gives(tmp_path):
-    from wmr_sim.cli.main import main
-
-    argv = _command(_block())
-    out = tmp_path / "run"
-    assert main([*argv, "--out", str(out), "--quiet"]) == 0
-    import json
-
-    fresh = claims_table(json.loads((out / "metrics.json").read_text())).splitlines()
-    shown = [ln for ln in _block() if ln.startswith("|")]
-    assert len(shown) == len(fresh)
-    for s, f in zip(shown, fresh, strict=True):
-        assert NUMBER.sub("#", s.replace("−", "-")) == NUMBER.sub("#", f.replace("−", "-")), (s, f)
-        ns, nf = _numbers(s), _numbers(f)
-        assert len(ns) == len(nf) and all(_close(a, b) for a, b in zip(ns, nf, strict=True)), (s, f)

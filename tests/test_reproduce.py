@@ -1,9 +1,8 @@
-"""`wmr reproduce` smoke test (5 cycles on the default MuJoCo plant) and `wmr drive` from its run directory.
-
-Five cycles do not train a usable controller, so this checks the contracts (docs/design.md §5: the
-metrics.json keys other programs read, the figures, report.md's claims table, exit codes), not the
-paper's numbers.
-"""
+"""`wmr reproduce` as `make run` runs it (the command the README's table names: the whole reproduction, seed 0),
+its contracts (docs/design.md §5: the metrics.json keys other programs read, the figures, report.md's claims
+table, run.json, exit codes), `wmr report` on it, every number of the README's table against it, and `wmr drive`
+from its run directory. One run for the module: a few minutes on 2 cores, the cost of checking the paper's numbers
+rather than a smoke run's."""
 
 from __future__ import annotations
 
@@ -12,10 +11,13 @@ import math
 import re
 
 import pytest
+from test_readme import NUMBER, _block, _close, _command, _numbers
 
 from wmr_sim.cli.main import main
+from wmr_sim.settings import TrainSettings
+from wmr_sim.studies.reproduce import claims_table
 
-CYCLES = 5
+CYCLES = TrainSettings().cycles  # the paper's 500
 REPRODUCE_KEYS = [
     "train.rms_v_by_cycle",
     "train.rms_w_by_cycle",
@@ -43,8 +45,11 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce") / "r"
-    rc = main(["reproduce", "--cycles", str(CYCLES), "--out", str(out), "--quiet"])
+    rc = main([*README_COMMAND, "--out", str(out), "--quiet"])
     return rc, out
+
+
+README_COMMAND = _command(_block())
 
 
 def _metrics(out):
@@ -114,7 +119,7 @@ def test_drive_from_the_reproduce_run(run, tmp_path, capsys, args, overshoot):
     out = tmp_path / "drive"
     rc = main(["drive", "--checkpoint", str(ckpt), *args, "--out", str(out), "--quiet"])
     err = capsys.readouterr().err
-    # a 5-cycle model may fail to reach the end: that is exit 1 with a message, never a traceback
+    # a drive that fails to reach the end is exit 1 with a message, never a traceback
     m = _metrics(out)
     assert rc == (0 if m["drive.reached_end"] else 1), err
     assert ("the drive failed" in err) is (rc == 1) and "Traceback" not in err
@@ -164,8 +169,8 @@ def test_the_run_records_the_command_and_version_that_made_it(run):
     _, out = run
     info = read_run_info(out)
     made = info["made_by"]
-    assert made["argv"] == ["reproduce", "--cycles", str(CYCLES), "--out", str(out), "--quiet"]
-    assert made["command"].startswith("wmr reproduce --cycles 5 --out ")
+    assert made["argv"] == [*README_COMMAND, "--out", str(out), "--quiet"]
+    assert made["command"].startswith("wmr reproduce --out ")
     assert made["version"] and made["libraries"]["mujoco"] and made["machine"]["cpus"] >= 1
     assert re.fullmatch(r"[0-9a-f]{12}", made["code"])
     assert made["wall_s"] >= _metrics(out)["timing.reproduce_wall_s"] > 0  # the command's time holds the study's
@@ -178,7 +183,7 @@ def test_report_writes_a_page_that_states_its_run_and_links_its_figures(run, tmp
     assert main(["report", str(out), "--into", str(docs)]) == 0
     page = (docs / "reproduce.md").read_text()
     assert page.startswith("# Reproduction of Lin & Yang")
-    assert "Made by `wmr reproduce --cycles 5 --out " in page and "do not edit" in page
+    assert "Made by `wmr reproduce --out " in page and "do not edit" in page
     assert (out / "report.md").read_text().split("\n", 1)[1].split("Figures:")[0].strip() in page  # the run's own
     links = re.findall(r"\]\((reproduce/[\w.-]+\.png)\)", page)
     assert len(links) == 9 and all((docs / rel).read_bytes()[:8] == PNG_MAGIC for rel in links)
@@ -191,8 +196,6 @@ def test_report_writes_a_page_that_states_its_run_and_links_its_figures(run, tmp
     assert text.startswith("intro\n<!-- wmr report: reproduce -->\nMade by `wmr reproduce")
     assert "STALE-TABLE" not in text
     assert text.endswith("<!-- /wmr report -->\nrest\n")
-    from wmr_sim.studies.reproduce import claims_table
-
     assert claims_table(_metrics(out)) in text
     capsys.readouterr()
 
@@ -213,3 +216,16 @@ def test_report_refuses_what_it_cannot_state(run, tmp_path, capsys):
         rc = main(["report", *args, "--into", str(tmp_path / "d")])
         err = capsys.readouterr().err
         assert rc == 2 and needle in err and "Traceback" not in err, (args, err)
+
+
+def test_every_number_of_the_readme_table_is_what_its_command_gives(run):
+    """The README's table is the claims table of a fresh run of the command it names, each number within one unit
+    of its last printed digit (a number on a rounding edge may print either way on another CPU)."""
+    _, out = run
+    fresh = claims_table(_metrics(out)).splitlines()
+    shown = [ln for ln in _block() if ln.startswith("|")]
+    assert len(shown) == len(fresh)
+    for s, f in zip(shown, fresh, strict=True):
+        assert NUMBER.sub("#", s.replace("−", "-")) == NUMBER.sub("#", f.replace("−", "-")), (s, f)
+        ns, nf = _numbers(s), _numbers(f)
+        assert len(ns) == len(nf) and all(_close(a, b) for a, b in zip(ns, nf, strict=True)), (s, f)
