@@ -5,7 +5,7 @@ Four runs, each the torques of every step and the weights at the end:
 - ``mujoco``: 300 steps of eq. (27) on the MuJoCo plant with encoder feedback (seed 1);
 - ``saturated``: eq. (28) with the motors limited to 6 N m, so the request saturates and the no-push-past-the-limit
   rule of eq. (14) acts (nominal plant, seed 2);
-- ``batch``: `wmr_sim.tasks.batched.BatchedVNC` of seeds 0, 1, 2 on `NominalBatch`, 2 cycles of eq. (27).
+- ``batch``: `wmr_sim.controllers.vnc_batch.BatchedVNC` of seeds 0, 1, 2 on `NominalBatch`, 2 cycles of eq. (27).
 
 ``python benchmarks/golden_dhp.py --write`` stores them in ``tests/golden/dhp.npz`` (with the machine's CPU, so the
 test compares bit for bit on the same kind of machine and to 1e-9 elsewhere: BLAS kernels differ between CPUs);
@@ -54,10 +54,11 @@ def _weights(vnc) -> np.ndarray:
 def runs() -> dict[str, np.ndarray]:
     """Every golden run's arrays (``<run>.torque``, ``<run>.weights``)."""
     from wmr_sim.controllers.vnc import VNCConfig
+    from wmr_sim.controllers.vnc_batch import BatchedVNC
 
     from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
     from wmr_sim.tasks import commands as cmd
-    from wmr_sim.tasks.batched import BatchedVNC, NominalBatch, supervised_drive_batch
+    from wmr_sim.tasks.batched import NominalBatch, supervised_drive_batch
     from wmr_sim.tasks.episodes import run_velocity_episode
     from wmr_sim.tasks.nominal_plant import NominalPlant
 

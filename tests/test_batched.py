@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC, VNCConfig
+from wmr_sim.controllers.vnc_batch import BatchedVNC
 
-from wmr_sim.tasks.batched import BatchedVNC, MujocoBatch, NominalBatch, supervised_drive_batch
+from wmr_sim.tasks.batched import MujocoBatch, NominalBatch, supervised_drive_batch
 from wmr_sim.tasks.commands import supervised_drive as eq27
 from wmr_sim.tasks.episodes import TrainingDiverged, supervised_drive
 from wmr_sim.tasks.nominal_plant import NominalPlant

@@ -1,6 +1,6 @@
 """One adaptive-critic core (`controllers.vnc`): for every design × option set, the compiled step
 (`controllers.vnc_kernel`) against the numpy reference (`VNC._learn`), one harness and one tolerance; the same
-divergence from both; and the batch (`wmr_sim.tasks.batched.BatchedVNC`) equal to single controllers bit for bit.
+divergence from both; and the batch (`controllers.vnc_batch.BatchedVNC`) equal to single controllers bit for bit.
 
 The two paths order a few sums differently (numpy's matrix products against the kernel's loops), so they agree to
 rounding, which grows with the weights over training: 1e-8 relative, 1e-9 absolute after two eq. (27) cycles.
@@ -118,7 +118,9 @@ def test_a_batch_of_any_design_is_its_members_run_alone(design, options):
     """`BatchedVNC` of seeds 0, 1 (different rates too) on `NominalBatch`: every member's weights and learning-step
     count equal a single compiled controller's bit for bit after two eq. (27) cycles (IDHP's least squares and the
     excitation run per member as they do alone)."""
-    from wmr_sim.tasks.batched import BatchedVNC, NominalBatch, supervised_drive_batch
+    from wmr_sim.controllers.vnc_batch import BatchedVNC
+
+    from wmr_sim.tasks.batched import NominalBatch, supervised_drive_batch
 
     configs = [_config(design, options), dataclasses.replace(_config(design, options), beta=0.02)]
     batch = BatchedVNC(configs, seeds=[0, 1], dt=0.02)

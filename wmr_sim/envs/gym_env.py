@@ -55,9 +55,9 @@ import numpy as np
 from gymnasium import spaces
 
 from wmr_sim.io.camera import ChaseCamera
+from wmr_sim.plant.config import TIP_ANGLE
 from wmr_sim.plant.mujoco_plant import Plant, PlantConfig, PlantWarning
 from wmr_sim.tasks import commands as cmd
-from wmr_sim.tasks.episodes import TIP_ANGLE
 
 ENV_ID = "WMR-Velocity-v0"
 OBS_BOUND = 20.0

@@ -54,9 +54,9 @@ from gymnasium import spaces
 
 from wmr_sim.controllers.planner import Planner, PlannerConfig
 from wmr_sim.envs.gym_env import NOT_RESET, check_action, check_running, episode_end
+from wmr_sim.plant.config import TIP_ANGLE
 from wmr_sim.plant.mujoco_plant import Plant, PlantConfig, PlantWarning
 from wmr_sim.tasks import paths
-from wmr_sim.tasks.episodes import TIP_ANGLE
 
 ENV_ID = "WMR-Path-v0"
 V_SCALE = 1.0

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields
 
+TIP_ANGLE = 0.5
+"""A chassis tilted more than this [rad] from the floor normal has tipped over (every episode ends there)."""
 PHYSICS_TIMESTEP = 0.002
 """The MJCF's `<option timestep>` [s]; `Plant` checks Δ against the loaded model's own value as well."""
 

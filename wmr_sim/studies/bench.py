@@ -208,7 +208,8 @@ def run_batched(
     run `steps_*` control steps (one cycle of the eq. (27) commands, truncated), interleaved repeat by
     repeat; the median time is reported. ``per_core_ratio`` = batched / single throughput (one thread).
     """
-    from wmr_sim.tasks.batched import BatchedVNC, MujocoBatch, NominalBatch, supervised_drive_batch
+    from wmr_sim.controllers.vnc_batch import BatchedVNC
+    from wmr_sim.tasks.batched import MujocoBatch, NominalBatch, supervised_drive_batch
     from wmr_sim.tasks.episodes import supervised_drive as drive
     from wmr_sim.tasks.nominal_plant import NominalPlant
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wmr_sim.controllers.protocols import DivergenceError, DriveContext
+from wmr_sim.plant.config import TIP_ANGLE
 from wmr_sim.plant.mujoco_plant import PlantWarning
 from wmr_sim.tasks.metrics import rms_tracking
 
@@ -91,10 +92,6 @@ class Detail:
                 weight_norm_shadow_critic=self.w_critic,
             )
         return out
-
-
-TIP_ANGLE = 0.5
-"""A chassis tilted more than this [rad] from the floor normal has tipped over."""
 
 
 @dataclass
