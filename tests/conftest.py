@@ -36,3 +36,10 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def pytest_collection_modifyitems(config, items):
+    """Whole commands (``slow``) first: with the suite spread over workers one file each (pytest-xdist, loadfile),
+    a long file that starts last leaves the other workers idle at the end. A stable sort: the order within each
+    group, and so every file's own order, is kept."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

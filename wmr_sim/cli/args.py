@@ -296,6 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     b.add_argument("--steps", type=int, default=1000, help="control steps per measurement (default 1000)")
     b.add_argument("--repeats", type=int, default=5, help="repeats; the median is reported (default 5)")
+    b.add_argument("--out", metavar="DIR", help="also write metrics.json and report.md there (for `wmr report`)")
     p = sub.add_parser(
         "report",
         help="results pages from run directories, each stating the command and version that made it",

@@ -256,9 +256,18 @@ def _cmd_bench(args) -> int:
         raise _Fail(EXIT_BAD_INPUT, f"--steps must be >= 10 and --repeats >= 1, got {args.steps}, {args.repeats}")
     import json
 
-    from wmr_sim.studies.bench import run
+    from wmr_sim.studies.bench import report_md, run
 
-    print(json.dumps(run(steps=args.steps, repeats=args.repeats), indent=1))
+    out = _new_out(args, "bench") if args.out else None
+    if out is not None:
+        from wmr_sim.io import runs
+
+        runs.prepare_out_dir(out)
+    m = run(steps=args.steps, repeats=args.repeats)
+    print(json.dumps(m, indent=1))
+    if out is not None:  # a run directory `wmr report` can turn into a page
+        runs.write_json(out / "metrics.json", m)
+        runs.write_text(out / "report.md", report_md(m))
     return 0
 
 
@@ -695,7 +704,7 @@ def main(argv: list[str] | None = None) -> int:
     gone: list[Path] = []
     started = time.time()
     source = None
-    if args.command not in ("bench", "view", "report"):  # the commands that write run directories
+    if args.command not in ("view", "report"):  # the commands that write run directories
         from wmr_sim.io.provenance import source_state
 
         source = source_state()

@@ -258,3 +258,41 @@ def run_batched(
                 res[tag] = rows
         out[plant_name] = res
     return out
+
+
+def report_md(m: dict) -> str:
+    """report.md of `wmr bench --out`: µs per control step of (a)–(d), the ratios, and what learning alone costs
+    per design and option set (each over (a), the plant alone)."""
+    us = m["us_per_step"]
+    names = {
+        "a_plant": "(a) the MuJoCo plant alone",
+        "b_plant_vnc_acting": "(b) + VNC acting",
+        "c_plant_vnc_learning": "(c) + VNC learning (supervised drive, eq. (27))",
+        "d_autonomous_drive": "(d) the autonomous-drive step (planner, PNC, VNC learning, plant)",
+    }
+    lines = [
+        "# Control-step cost (`wmr bench`)",
+        "",
+        f"Median of {m['repeats']} repeats of {m['steps']} control steps each, (a)–(d) interleaved; compare ratios, "
+        "not microseconds, across machines.",
+        "",
+        "| loop | µs per control step | over (a) |",
+        "| --- | --- | --- |",
+        *(f"| {names[k]} | {us[k]:.1f} | {us[k] / us['a_plant']:.2f} |" for k in names),
+        "",
+        f"500 cycles of supervised drive at (c): {m['supervised_drive_500_cycles_s']:.0f} s; the VNC kernel's first "
+        f"call (compile or cache load): {m['vnc_kernel_first_call_s']:.1f} s.",
+        "",
+        "| learning alone, over (a) | plain | with preview + memory |",
+        "| --- | --- | --- |",
+        f"| dhp | {m['ratio_vnc_learning_alone_over_a']:.3f} | — |",
+        *(
+            f"| {d} | {m['ratio_design_learning_alone_over_a'][d]:.3f} | "
+            f"{m['ratio_design_plus_learning_alone_over_a'][d]:.3f} |"
+            for d in m["ratio_design_learning_alone_over_a"]
+        ),
+        *(f"| dhp_{v} | {r:.3f} | — |" for v, r in m["ratio_variant_learning_alone_over_a"].items()),
+        "",
+        f"The reference (numpy) step in (c): {m['ratio_c_reference_kernel_over_a']:.2f} × (a).",
+    ]
+    return "\n".join(lines) + "\n"
