@@ -3,9 +3,9 @@
     params → io → controllers → plant → tasks → envs → settings, registry → studies → api → cli
 
 A module imports only from its own package or one to its left — anywhere in its body, function-local imports
-included —, with two rules more: the controllers import nothing of the simulator but Table 1 (`wmr_sim.params`)
-and never MuJoCo, and the plant never imports a controller. ``wmr_sim/__init__.py`` (the lazy public API, which
-names every layer's exports) and ``__main__`` are the top and are not checked."""
+included —, with three rules more: `io` imports nothing of the simulator, the controllers nothing but Table 1
+(`wmr_sim.params`) and never MuJoCo, and the plant never imports a controller. ``wmr_sim/__init__.py`` (the lazy
+public API, which names every layer's exports) and ``__main__`` are the top and are not checked."""
 
 from __future__ import annotations
 
@@ -84,6 +84,8 @@ def test_imports_point_one_way(mod):
             bad.append(f"{target} (the {t} layer is above {own})")
         elif own == "controllers" and t != "params":
             bad.append(f"{target} (a controller reads only Table 1 of the simulator)")
+        elif own == "io" and t is not None:
+            bad.append(f"{target} (files and output import nothing of the simulator)")
         elif own == "plant" and t == "controllers":
             bad.append(f"{target} (the plant never imports a controller)")
     assert not bad, f"{mod} imports " + "; ".join(bad)
