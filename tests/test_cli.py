@@ -129,7 +129,7 @@ def test_bench_prints_the_four_costs_and_ratios(capsys, tmp_path):
     assert (run / "report.md").read_text().startswith("# Control-step cost")
     assert json.loads((run / "run.json").read_text())["made_by"]["argv"][0] == "bench"
     assert main(["report", str(run), "--into", str(tmp_path / "docs")]) == 0
-    assert "Made by `wmr bench --steps 20" in (tmp_path / "docs" / "bench.md").read_text()
+    assert "Made by `wmr bench --steps 20" in (tmp_path / "docs" / "bench-steps-20-repeats-1.md").read_text()
     assert set(out["us_per_step"]) == {"a_plant", "b_plant_vnc_acting", "c_plant_vnc_learning", "d_autonomous_drive"}
     assert all(v > 0 for v in out["us_per_step"].values())
     assert out["ratio_c_over_a"] > 0 and out["supervised_drive_500_cycles_s"] > 0

@@ -2,7 +2,7 @@
 
 A study's numbers are written by the run that measured them (its ``report.md``, ``metrics.json``); copying them
 into docs by hand lets the docs drift from the code. `write_pages` turns run directories into pages
-(``<into>/<kind>.md`` — ``reproduce``, ``reproduce-seeds``, ``compare``, ``designs``, ``sweep-<name>``, ... — with
+(``<into>/<kind>.md`` — ``reproduce``, ``reproduce-seeds-0-9``, ``compare``, ``sweep-<name>``, ... (`kind`) — with
 the run's figures beside them, and an index), each headed by the run's `wmr_sim.io.provenance.RUN_INFO`: the
 command line, wmr's version and commit, the code's hash, the machine, the date and the wall time. `fill_readme`
 replaces the README's reproduction table (between `README_BEGIN` and `README_END`) with the claims table of a
@@ -41,26 +41,46 @@ def _info(run_dir: Path) -> dict:
     return info
 
 
+WHERE_AND_HOW = ("--out", "--quiet", "--no-rerun", "--workers", "--resume", "--backend", "--address")
+"""Options that say where a run writes, how loudly and on how many processes — not what it computes: a page's name
+leaves them out (with their values)."""
+
+
+def _slug(argv: list[str]) -> str:
+    """The options of a command line that change what it computes, as a file name: ``--seeds 0-9`` → ``seeds-0-9``."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+            continue
+        name = a.split("=", 1)[0]
+        if name in WHERE_AND_HOW:
+            skip = "=" not in a and name not in ("--quiet", "--no-rerun")
+            continue
+        out.append(a.lstrip("-"))
+    slug = re.sub(r"[^a-z0-9.]+", "-", "-".join(out).lower()).strip("-.")
+    if len(slug) > 60:  # a long command line: its start and a hash of the whole
+        import hashlib
+
+        slug = f"{slug[:48].rstrip('-')}-{hashlib.sha1(slug.encode()).hexdigest()[:8]}"
+    return slug
+
+
 def kind(run_dir: str | Path) -> str:
-    """The page a run directory fills: the command that made it, and its variant (seeds, designs, a sweep's name)."""
+    """The page a run directory fills: the command that made it and the options that change what it computes
+    (``reproduce``, ``reproduce-seeds-0-9``, ``compare-designs-seeds-0-9``, ``bench-steps-200``; a sweep by its
+    name, ``sweep-<name>``), so runs of one command with other options fill pages of their own."""
     run_dir = Path(run_dir)
     argv = _info(run_dir)["made_by"]["argv"]
     command = argv[0] if argv else "run"
-    if command == "reproduce" and (run_dir / "seeds").is_dir():
-        return "reproduce-seeds"
-    if (
-        command == "compare"
-        and (run_dir / "config.toml").is_file()
-        and "[designs]" in (run_dir / "config.toml").read_text()
-    ):
-        return "designs"
     if command == "sweep":
         try:
             name = tomllib.loads((run_dir / "sweep.toml").read_text(encoding="utf-8")).get("name")
         except (OSError, tomllib.TOMLDecodeError):
             name = None
         return f"sweep-{name}" if isinstance(name, str) and name else "sweep"
-    return command
+    slug = _slug(argv[1:])
+    return f"{command}-{slug}" if slug else command
 
 
 def _short(commit: str | None) -> str:
