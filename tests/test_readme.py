@@ -28,18 +28,8 @@ def _block() -> list[str]:
 def _command(block: list[str]) -> list[str]:
     m = re.match(r"Made by `wmr ([^`]+)`", block[0])
     assert m, f"the README's table does not name the command that made it: {block[0]!r}"
-    argv = shlex.split(m.group(1))
     # --out and --quiet say where and how quietly, not what is computed
-    out = []
-    skip = False
-    for a in argv:
-        if skip:
-            skip = False
-        elif a == "--out":
-            skip = True
-        elif not (a.startswith("--out=") or a == "--quiet"):
-            out.append(a)
-    return out
+    return report.what_it_computes(shlex.split(m.group(1)))
 
 
 def _numbers(line: str) -> list[str]:

@@ -256,13 +256,10 @@ def _cmd_bench(args) -> int:
         raise _Fail(EXIT_BAD_INPUT, f"--steps must be >= 10 and --repeats >= 1, got {args.steps}, {args.repeats}")
     import json
 
+    from wmr_sim.io import runs
     from wmr_sim.studies.bench import report_md, run
 
-    out = _new_out(args, "bench") if args.out else None
-    if out is not None:
-        from wmr_sim.io import runs
-
-        runs.prepare_out_dir(out)
+    out = runs.prepare_out_dir(_new_out(args, "bench")) if args.out else None
     m = run(steps=args.steps, repeats=args.repeats)
     print(json.dumps(m, indent=1))
     if out is not None:  # a run directory `wmr report` can turn into a page

@@ -201,7 +201,6 @@ def run_info(argv: list[str], started: float, finished: float, source: dict | No
 
 def record_run(out: str | Path, info: dict) -> None:
     """Write `info` into `out`/run.json: the run's maker the first time, a resumption's after it (``resumed``)."""
-
     from wmr_sim.io.runs import write_json
 
     p = Path(out) / RUN_INFO

@@ -41,24 +41,31 @@ def _info(run_dir: Path) -> dict:
     return info
 
 
-WHERE_AND_HOW = ("--out", "--quiet", "--no-rerun", "--workers", "--resume", "--backend", "--address")
-"""Options that say where a run writes, how loudly and on how many processes — not what it computes: a page's name
-leaves them out (with their values)."""
+WHERE = ("--out", "--workers", "--resume", "--backend", "--address")
+"""Options (each with a value) that say where a run writes and on how many processes, not what it computes."""
+LOUDNESS = ("--quiet", "--no-rerun")
+"""Flags that say how loudly a run reports, not what it computes."""
+
+
+def what_it_computes(argv: list[str]) -> list[str]:
+    """A command line without `WHERE` (and their values) and `LOUDNESS`: what a run of it computes, e.g.
+    ``reproduce --out x --quiet`` → ``reproduce``."""
+    out, skip = [], False
+    for a in argv:
+        name = a.split("=", 1)[0]
+        if skip:
+            skip = False
+        elif name in WHERE:
+            skip = "=" not in a
+        elif name not in LOUDNESS:
+            out.append(a)
+    return out
 
 
 def _slug(argv: list[str]) -> str:
     """The options of a command line that change what it computes, as a file name: ``--seeds 0-9`` → ``seeds-0-9``."""
-    out, skip = [], False
-    for a in argv:
-        if skip:
-            skip = False
-            continue
-        name = a.split("=", 1)[0]
-        if name in WHERE_AND_HOW:
-            skip = "=" not in a and name not in ("--quiet", "--no-rerun")
-            continue
-        out.append(a.lstrip("-"))
-    slug = re.sub(r"[^a-z0-9.]+", "-", "-".join(out).lower()).strip("-.")
+    words = [a.lstrip("-") for a in what_it_computes(argv)]
+    slug = re.sub(r"[^a-z0-9.]+", "-", "-".join(words).lower()).strip("-.")
     if len(slug) > 60:  # a long command line: its start and a hash of the whole
         import hashlib
 
@@ -66,12 +73,12 @@ def _slug(argv: list[str]) -> str:
     return slug
 
 
-def kind(run_dir: str | Path) -> str:
+def kind(run_dir: str | Path, info: dict | None = None) -> str:
     """The page a run directory fills: the command that made it and the options that change what it computes
     (``reproduce``, ``reproduce-seeds-0-9``, ``compare-designs-seeds-0-9``, ``bench-steps-200``; a sweep by its
     name, ``sweep-<name>``), so runs of one command with other options fill pages of their own."""
     run_dir = Path(run_dir)
-    argv = _info(run_dir)["made_by"]["argv"]
+    argv = (info or _info(run_dir))["made_by"]["argv"]
     command = argv[0] if argv else "run"
     if command == "sweep":
         try:
@@ -81,10 +88,6 @@ def kind(run_dir: str | Path) -> str:
         return f"sweep-{name}" if isinstance(name, str) and name else "sweep"
     slug = _slug(argv[1:])
     return f"{command}-{slug}" if slug else command
-
-
-def _short(commit: str | None) -> str:
-    return commit[:10] if commit else "?"
 
 
 def _when(stamp: str | None) -> str:
@@ -99,7 +102,8 @@ def statement(info: dict) -> str:
         git = e.get("git")
         ver = f"wmr {e.get('version') or '?'}"
         if git:
-            ver += f" at commit `{_short(git.get('commit'))}`" + (" with local changes" if git.get("dirty") else "")
+            dirty = " with local changes" if git.get("dirty") else ""
+            ver += f" at commit `{(git.get('commit') or '?')[:10]}`{dirty}"
         lib = e.get("libraries", {})
         mach = e.get("machine", {})
         return (
@@ -114,8 +118,7 @@ def statement(info: dict) -> str:
     return text + "."
 
 
-def _page(run_dir: Path, name: str, into: Path) -> str:
-    info = _info(run_dir)
+def _page(run_dir: Path, info: dict, name: str, into: Path) -> str:
     body = (run_dir / "report.md").read_text(encoding="utf-8")
     lines = body.splitlines()
     title = lines[0] if lines and lines[0].startswith("# ") else f"# {name}"
@@ -150,15 +153,16 @@ def write_pages(run_dirs: list[str | Path], into: str | Path) -> list[Path]:
     index of every generated page there. Returns the pages written."""
     into = Path(into)
     dirs = [Path(d) for d in run_dirs]
-    names = [kind(d) for d in dirs]  # every run checked before anything is written
+    infos = [_info(d) for d in dirs]  # every run checked before anything is written
+    names = [kind(d, i) for d, i in zip(dirs, infos, strict=True)]
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise ConfigError(f"two runs fill the same page {twice}: give one run directory per page")
     into.mkdir(parents=True, exist_ok=True)
     out = []
-    for d, name in zip(dirs, names, strict=True):
+    for d, info, name in zip(dirs, infos, names, strict=True):
         p = into / f"{name}.md"
-        runs.write_text(p, _page(d, name, into))
+        runs.write_text(p, _page(d, info, name, into))
         out.append(p)
     _write_index(into)
     return out
@@ -200,13 +204,15 @@ def readme_block(run_dir: str | Path) -> str:
     from wmr_sim.studies.reproduce import claims_table
 
     run_dir = Path(run_dir)
-    if kind(run_dir) != "reproduce":
-        raise ConfigError(f"--readme takes a run of `wmr reproduce` (one seed), not {str(run_dir)!r} ({kind(run_dir)})")
+    info = _info(run_dir)
+    page = kind(run_dir, info)
+    if page != "reproduce":
+        raise ConfigError(f"--readme takes a run of `wmr reproduce` (one seed), not {str(run_dir)!r} ({page})")
     m = json.loads((run_dir / "metrics.json").read_text(encoding="utf-8"))
     return "\n".join(
         [
             README_BEGIN,
-            statement(_info(run_dir)),
+            statement(info),
             "",
             claims_table(m),
             README_END,
