@@ -1,11 +1,12 @@
-"""Shared test helpers: a deadbeat velocity loop on the nominal model, a free TCP port (import with
-`from conftest import ...`)."""
+"""Shared test helpers: a deadbeat velocity loop on the nominal model, a free TCP port, the drive keys a
+comparison must hold (import with `from conftest import ...`)."""
 
 from __future__ import annotations
 
 import socket
 
 from wmr_sim.params import TABLE1
+from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, DRIVE_METRICS
 
 
 class Deadbeat:
@@ -36,6 +37,18 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def drive_keys_missing(m: dict, pairs) -> list[str]:
+    """The ``comparison.<path>.<posture>+<loop>.<metric>`` keys of `pairs` on every drive path not in `m`."""
+    return [
+        f"comparison.{exp}.{posture}+{loop}.{k}"
+        for exp in DRIVE_EXPERIMENTS
+        for posture, loop in pairs
+        for k in DRIVE_METRICS
+        if (k != "overshoot_m" or "right_turn" in exp)  # only paths with a corner have an overshoot
+        and f"comparison.{exp}.{posture}+{loop}.{k}" not in m
+    ]
 
 
 def pytest_collection_modifyitems(config, items):

@@ -7,11 +7,12 @@ import math
 
 import numpy as np
 import pytest
+from conftest import drive_keys_missing
 
 from wmr_sim.cli.main import main
-from wmr_sim.studies.compare import LEARNED_METRICS, POSTURES, levels_reached
+from wmr_sim.studies.compare import LEARNED_METRICS, POSTURES, drive_pairs, levels_reached
 from wmr_sim.tasks.metrics import torque_rate_rms
-from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, DRIVE_METRICS, VELOCITY_EXPERIMENTS, VELOCITY_METRICS
+from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, VELOCITY_EXPERIMENTS, VELOCITY_METRICS
 
 pytestmark = pytest.mark.slow  # a whole command per module (tens of seconds)
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -47,16 +48,15 @@ def test_quick_compare_writes_every_key(run):
             learned = ctrl in ("dhp", "dhp_frozen", "dhp_plus", "sac", "ppo")
             keys = list(VELOCITY_METRICS) + (list(LEARNED_METRICS) if learned else [])
             missing += [f"comparison.{exp}.{ctrl}.{k}" for k in keys if f"comparison.{exp}.{ctrl}.{k}" not in m]
-    for exp in DRIVE_EXPERIMENTS:
-        for posture in (*POSTURES, "sac"):  # "sac": SAC on WMR-Path-v0 as a posture controller
-            for loop in ("dhp", best, "lqr", "mpc"):
-                for k in DRIVE_METRICS:
-                    if k == "overshoot_m" and "right_turn" not in exp:
-                        continue  # only paths with a corner have an overshoot
-                    key = f"comparison.{exp}.{posture}+{loop}.{k}"
-                    if key not in m:
-                        missing.append(key)
+    # --quick drives the cross of the drive matrix (every posture behind DHP, the PNC in front of every loop); the
+    # whole product is checked on the reproduction (tests/test_reproduce.py)
+    postures = (*POSTURES, "sac")  # "sac": SAC on WMR-Path-v0 as a posture controller
+    loops = ("dhp", best, "lqr", "mpc")
+    pairs = [(p, "dhp") for p in postures] + [("pnc", lp) for lp in loops[1:]]
+    assert drive_pairs(list(postures), list(loops), quick=True) == pairs
+    missing += drive_keys_missing(m, pairs)
     assert not missing, missing
+    assert not any(f"comparison.cosine.{p}+{lp}.rms_cross_track_m" in m for p in postures[1:] for lp in loops[1:])
     # the classic loops track the training pattern far below the one-step-lag floor (they see R_d's change)
     assert m["comparison.eq27.computed_torque.rms_v"] < 0.0044
     assert m["comparison.eq28.sac.training_steps"] == 300
@@ -78,6 +78,7 @@ def test_quick_compare_writes_the_report_and_a_figure_per_experiment(run):
         and "| ppo |" in text
         and "| kanayama+dhp |" in text
         and "| pnc+mpc |" in text
+        and "| posture_mpc+dhp |" in text
         and "Steps (and training wall seconds)" in text
     )
     for exp in (*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS):
@@ -86,6 +87,19 @@ def test_quick_compare_writes_the_report_and_a_figure_per_experiment(run):
     assert (out / "ppo" / "actor_seed0.npz").is_file()
     assert (out / "dhp" / "checkpoint" / "vnc.npz").is_file()
     assert (out / "dhp_plus" / "checkpoint" / "vnc.npz").is_file() and "| dhp_plus |" in text
+
+
+def test_drive_pairs_are_the_product_or_its_cross():
+    assert drive_pairs(["a", "b"], ["x", "y", "z"]) == [
+        ("a", "x"),
+        ("a", "y"),
+        ("a", "z"),
+        ("b", "x"),
+        ("b", "y"),
+        ("b", "z"),
+    ]
+    assert drive_pairs(["a", "b"], ["x", "y", "z"], quick=True) == [("a", "x"), ("b", "x"), ("a", "y"), ("a", "z")]
+    assert drive_pairs([], ["x"], quick=True) == [] and drive_pairs(["a"], [], quick=True) == []
 
 
 def test_levels_and_torque_rate():

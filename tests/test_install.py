@@ -180,9 +180,17 @@ import wmr_sim as wmr
 assert "/elsewhere/" not in wmr.__file__, wmr.__file__   # the wheel's, not the folder named wmr_sim beside us
 ep, row = wmr.velocity("my_controllers:make_smc")
 _, _, drow = wmr.drive("my_controllers:make_smc", "my_controllers:make_stanley", path="decaying_sine")
+_, _, krow = wmr.drive("my_controllers:make_smc", "kanayama", path="decaying_sine")
 ep28, lrow = wmr.velocity("lqr")
-print(json.dumps({"velocity": row, "drive": drow, "lqr": lrow}))
+print(json.dumps({"velocity": row, "drive": drow, "kanayama": krow, "lqr": lrow}))
 """
+
+
+def _same_cell(cell: str, v) -> bool:
+    """A table.csv cell is the API's value `v` to the last digit (a flag as True/False, NaN as nan)."""
+    if isinstance(v, bool) or v is None or isinstance(v, str):
+        return cell == ("" if v is None else str(v))
+    return float(cell) == v or (math.isnan(v) and cell == "nan")
 
 
 @pytest.mark.slow
@@ -265,7 +273,9 @@ def test_the_example_controllers_run_through_every_command_from_the_wheel(tmp_pa
     for ctrl, key in (("my_controllers:make_smc", "velocity"), ("lqr", "lqr")):
         row = table[("eq28", ctrl)]
         for k, v in api[key].items():  # every metric, every digit
-            assert float(row[k]) == v or (math.isnan(v) and row[k] == "nan"), (ctrl, k, row[k], v)
-    drive_row = table[("decaying_sine", "my_controllers:make_stanley+my_controllers:make_smc")]
-    assert float(drive_row["rms_cross_track_m"]) == api["drive"]["rms_cross_track_m"]
-    assert ("eq28", "dhp") in table and ("decaying_sine", "kanayama+my_controllers:make_smc") in table
+            assert _same_cell(row[k], v), (ctrl, k, row[k], v)
+    # --quick drives the cross: the user's posture controller behind DHP, Kanayama (the first) before every loop
+    drive_row = table[("decaying_sine", "kanayama+my_controllers:make_smc")]
+    for k, v in api["kanayama"].items():
+        assert _same_cell(drive_row[k], v), (k, drive_row[k], v)
+    assert ("eq28", "dhp") in table and ("decaying_sine", "my_controllers:make_stanley+dhp") in table

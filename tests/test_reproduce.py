@@ -11,11 +11,15 @@ import math
 import re
 
 import pytest
+from conftest import drive_keys_missing
 from test_readme import NUMBER, _block, _close, _command, _numbers
+from wmr_sim.controllers import POSTURES
 
 from wmr_sim.cli.main import main
 from wmr_sim.settings import TrainSettings
+from wmr_sim.studies.compare import drive_pairs
 from wmr_sim.studies.reproduce import claims_table
+from wmr_sim.tasks.rows import VELOCITY_EXPERIMENTS, VELOCITY_METRICS
 
 CYCLES = TrainSettings().cycles  # the paper's 500
 REPRODUCE_KEYS = [
@@ -76,6 +80,23 @@ def test_reproduce_exits_0_and_writes_every_contract_key(run):
     assert m["timing.train_wall_s"] > 0 and m["timing.plant_only_wall_s"] > 0
     for name in ("config.toml", "trajectories.npz", "report.md", "checkpoint"):
         assert (out / name).exists(), name
+
+
+def test_the_comparison_drives_every_pair_on_every_path(run):
+    """The baselines' comparison inside the reproduction (`wmr compare` without SAC): the whole drive matrix —
+    every posture controller over DHP, the best classic loop, LQR and MPC — where `--quick` drives only its cross."""
+    _, out = run
+    m = _metrics(out)
+    best = m["comparison.best_classic_velocity_loop"]
+    pairs = drive_pairs(list(POSTURES), ["dhp", best, "lqr", "mpc"])
+    assert len(pairs) == len(POSTURES) * 4
+    missing = drive_keys_missing(m, pairs)
+    for exp in VELOCITY_EXPERIMENTS:
+        for ctrl in ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc", "mpc_preview"):
+            missing += [
+                f"comparison.{exp}.{ctrl}.{k}" for k in VELOCITY_METRICS if f"comparison.{exp}.{ctrl}.{k}" not in m
+            ]
+    assert not missing, missing
 
 
 def test_report_figures_exist_and_are_png(run):

@@ -260,8 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument(
         "--quick",
         action="store_true",
-        help="a smoke run: 5 DHP cycles, a 2x2 tuning grid, one SAC and one PPO seed of 300 steps (checks the "
-        "plumbing)",
+        help="a smoke run: 5 DHP cycles, a 2x2 tuning grid, one SAC and one PPO seed of 300 steps, and on each "
+        "path every posture controller behind the first loop and the first posture controller in front of every "
+        "loop rather than every pair (checks the plumbing)",
     )
     s = sub.add_parser(
         "sweep",

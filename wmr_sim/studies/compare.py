@@ -56,7 +56,7 @@ from wmr_sim.tasks.rows import (
 CLASSIC = ("pi", "computed_torque")
 LEARNED_METRICS = ("training_steps", "training_wall_s")
 QUICK_GRIDS = dict(kp_grid=(20.0, 50.0), ratio_grid=(0.0, 10.0))
-"""`--quick`: a 2 × 2 tuning grid instead of 6 × 5 (checks the plumbing, not the gains)."""
+"""`--quick`: a 2 × 2 tuning grid instead of 6 × 5 (checks the plumbing, not the gains; the drives: `drive_pairs`)."""
 QUICK_SAC_STEPS = 300
 
 
@@ -321,6 +321,18 @@ def _drive_cost(job) -> float:
     return _DEAR.get(posture, 1.0) + _DEAR.get(loop, 1.0)
 
 
+def drive_pairs(postures: list[str], loops: list[str], *, quick: bool = False) -> list[tuple[str, str]]:
+    """The (posture controller, velocity loop) pairs that drive every path: all of them, or with `quick` a cross —
+    every posture controller behind the first loop and the first posture controller in front of every loop (by
+    default the paper's PNC + DHP at its centre), so that a smoke run still drives each controller on each path
+    at a fraction of the product's cost."""
+    if not quick:
+        return [(p, lp) for p in postures for lp in loops]
+    if not postures or not loops:
+        return []
+    return [(p, loops[0]) for p in postures] + [(postures[0], lp) for lp in loops[1:]]
+
+
 def run_comparison(
     settings: Settings,
     vnc,
@@ -478,8 +490,7 @@ def run_comparison(
     jobs = [
         (exp, path_name, gamma, name, loop_name)
         for exp, (path_name, gamma) in DRIVE_EXPERIMENTS.items()
-        for name in postures
-        for loop_name in drive_loops
+        for name, loop_name in drive_pairs(list(postures), drive_loops, quick=quick)
     ]
 
     def drive_one(job) -> tuple[dict, tuple | None]:
