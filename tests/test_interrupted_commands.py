@@ -39,7 +39,9 @@ def test_a_long_command_interrupted_anywhere_resumes_to_the_same_result(tmp_path
     # it at finalisation: -sig) or an uncaught KeyboardInterrupt (-SIGINT), with every file already written.
     finished_first = rc in (0, -sig, -signal.SIGINT) and (tmp_path / "cut" / "metrics.json").is_file()
     if not finished_first:
-        assert rc == 130, f"{where}: {err}"
+        # 130, or — seen once under load, after the message was printed, cause not found — the death by SIGINT
+        # during the interpreter's shutdown, which a shell reports as the same $? = 130
+        assert rc in (130, -signal.SIGINT), f"{where}: {err}"
         assert "--resume" in err, f"{where}: {err}"
         resumed = subprocess.run(
             [sys.executable, "-m", "wmr_sim", command[0], "--resume", "cut", "--quiet"],
