@@ -46,10 +46,12 @@ Every design but DHP adds the white torque `excitation` while learning (persiste
   `effort_state` a state p(n) (u(−1) = 0): an input (÷ τ_s) and a λ component λ_p, p(n+1) = u(n), so ∂J/∂u gains
   η λ_p(n+1); the critic outputs λ_p in units of `VNC._cp`.
 - **utility_weights** (q_v, q_ω): U = ¼ (q_v (v − v_d)² + q_ω (ω − ω_d)²).
+- **control_weight** ρ_c: U gains ρ_c ‖u(n)‖² (∂J/∂u gains 2 ρ_c u(n); eq. (17)'s (∂u/∂R)ᵀ ∂U/∂u term with it): near
+  an operating point the task is then a linear-quadratic regulator with a torque penalty (`wmr_sim.studies.lq`).
 
 With s = [R, z, p], g = ∂J/∂u, Q = diag(q_v, q_ω):
 
-    U(n)     = ¼ (R − R_d)ᵀ Q (R − R_d) + ½ q_z ‖z(n)‖² + ρ_u ‖u(n) − u(n−1)‖²                (12) + options
+    U(n)     = ¼ (R − R_d)ᵀ Q (R − R_d) + ½ q_z ‖z(n)‖² + ρ_u ‖u(n) − u(n−1)‖² + ρ_c ‖u(n)‖²  (12) + options
     g        = ∂U/∂u + η B̄ᵀ λ_R(n+1) [+ η λ_p(n+1)]                                          (14) + options
     λ_R°(n)  = ½ Q (R(n) − R_d(n)) + η Āᵀ λ_R(n+1) + η λ_z(n+1) + (∂u/∂R(n))ᵀ g               (17)
     λ_z°(n)  = q_z z(n) + η ρ λ_z(n+1) + (∂u/∂z(n))ᵀ g                                         (17), memory
@@ -120,7 +122,11 @@ class VNCConfig:
     c: float = 1.0
     """Output gain c of eq. (3) (the paper: 1)."""
     init_range: float = 0.1
-    """Initial weights are drawn from U[−init_range, init_range] (the paper: 0.1)."""
+    """The action network's initial weights are drawn from U[−init_range, init_range] (the paper: 0.1)."""
+    critic_init_range: float = 0.1
+    """The critics' initial weights from U[−this, this] (the paper: 0.1, as the action's). A critic that estimates a
+    cost (HDP's Ĵ, ADHDP's Q̂) must be curved where the cost is: from weights of ±0.1 a tanh perceptron is nearly
+    linear, and gradient steps grow its curvature only at second order (docs/results.md, the LQ check)."""
     critic_input: Literal["measured", "predicted"] = "measured"
     """R(n+1) given to the critic: the measured state ("measured") or the model's prediction."""
     model_b: Literal["physical", "paper"] = "physical"
@@ -165,6 +171,9 @@ class VNCConfig:
     """(q_v, q_ω) of U(n) = ¼ (q_v (v − v_d)² + q_ω (ω − ω_d)²) ((1, 1): eq. (12)). The v
     channel learns slowly through B̄ᵀλ (B̄'s common direction is the weaker one); q_v > 1 scales λ_v and with it the
     action's v gradient."""
+    control_weight: float = 0.0
+    """ρ_c [1/(N m)²] of the utility term ρ_c ‖u(n)‖² (0: off, the paper's eq. (12)): a penalty on the torque itself,
+    which makes the tracking task a linear-quadratic regulator near an operating point (`wmr_sim.studies.lq`)."""
     effort_state: bool = False
     """Effort: u(n−1) exogenous, the simple choice, with no term at an episode's first step (false), or a state — an
     input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true). Exogenous, the memoryless action
@@ -188,6 +197,7 @@ class VNCConfig:
         _in_range("b", self.b, 0.0, 100.0, lo_open=True)
         _in_range("c", self.c, 0.0, 100.0, lo_open=True)
         _in_range("init_range", self.init_range, 0.0, 10.0)
+        _in_range("critic_init_range", self.critic_init_range, 0.0, 10.0)
         _in_range("max_weight", self.max_weight, 0.0, 1e12, lo_open=True)
         if len(self.input_scale) != 4:
             raise ValueError(f"VNCConfig.input_scale must have 4 entries (v, ω, v_d, ω_d), got {self.input_scale!r}")
@@ -216,6 +226,7 @@ class VNCConfig:
         _in_range("memory_weight", self.memory_weight, 0.0, 1e6)
         _in_range("memory_scale", self.memory_scale, 0.0, 1e6, lo_open=True)
         _in_range("effort", self.effort, 0.0, 1e6)
+        _in_range("control_weight", self.control_weight, 0.0, 1e6)
         if len(self.utility_weights) != 2:
             raise ValueError(f"VNCConfig.utility_weights must have 2 entries (q_v, q_ω), got {self.utility_weights!r}")
         for i, val in enumerate(self.utility_weights):
@@ -225,8 +236,14 @@ class VNCConfig:
 
     @property
     def has_options(self) -> bool:
-        """Whether any of the options preview, memory, effort, utility_weights is on."""
-        return self.preview or self.memory or self.effort > 0.0 or tuple(self.utility_weights) != (1.0, 1.0)
+        """Whether any of the options preview, memory, effort, control_weight, utility_weights is on."""
+        return (
+            self.preview
+            or self.memory
+            or self.effort > 0.0
+            or self.control_weight > 0.0
+            or tuple(self.utility_weights) != (1.0, 1.0)
+        )
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -536,6 +553,7 @@ def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.nda
     p[K.P_PREVIEW], p[K.P_MEMORY] = float(config.preview), float(config.memory)
     p[K.P_EFFORT_STATE] = float(config.effort > 0.0 and config.effort_state)
     p[K.P_CP] = cp
+    p[K.P_RHO_C] = config.control_weight
     p[K.P_NIN], p[K.P_JA], p[K.P_CIN], p[K.P_JC], p[K.P_COUT] = shapes
     p[K.P_MEM], p[K.P_DIAG], p[K.P_WORK], p[K.P_WIDTH] = lay["mem"], lay["diag"], lay["work"], lay["width"]
     p[K.P_XS : K.P_XS + len(xs)] = xs
@@ -567,7 +585,8 @@ class VNC:
         self.CRITIC_OUT = {K.DHP: self._nst, K.HDP: 1, K.GDHP: 1 + self._nst, K.ADHDP: 1}[d.code]
         kw = dict(rng=rng, a=config.a, b=config.b, c=config.c, init=config.init_range)
         self.action = MLP(self.N_IN, config.hidden_action, self.N_OUT, **kw)
-        self.shadow_critic = MLP(self.CRITIC_IN, config.hidden_critic, self.CRITIC_OUT, **kw)
+        ci = config.critic_init_range
+        self.shadow_critic = MLP(self.CRITIC_IN, config.hidden_critic, self.CRITIC_OUT, **{**kw, "init": ci})
         self.critic = MLP(self.CRITIC_IN, config.hidden_critic, self.CRITIC_OUT, **{**kw, "init": 0.0})
         self.critic.copy_weights_from(self.shadow_critic)
         self._noise = np.random.default_rng(rng.integers(2**63)) if d.excited else None
@@ -584,6 +603,7 @@ class VNC:
         self._alpha, self._beta, self._sync_every = config.alpha, config.beta, config.critic_sync_every
         self._max_weight, self._predicted = config.max_weight, config.critic_input == "predicted"
         self._rho, self._qz, self._rho_u = config.memory_leak, config.memory_weight, config.effort
+        self._rho_c = config.control_weight
         self._q = np.array(config.utility_weights, dtype=float)
         xs = np.array(config.input_scale, dtype=float)
         scales = [*xs]
@@ -613,6 +633,8 @@ class VNC:
         if self._eff and d.code in (K.DHP, K.GDHP):
             self._lam_scale[self._plam : self._plam + 2] = self._cp
         self._compiled = config.kernel == "compiled"
+        self._linear = False
+        """Whether `use_linear_model` fixed Ā, B̄."""
         self._plain = self._compiled and not self._pv and self.identified is None and self._noise is None
         """The compiled step needs nothing of Python around it (no preview, identification or excitation)."""
         shapes = (self.N_IN, config.hidden_action, self.CRITIC_IN, config.hidden_critic, self.CRITIC_OUT)
@@ -833,10 +855,44 @@ class VNC:
         self._diag[K.D_OUT], self._diag[K.D_OUT + 1] = u0, u1
 
     def _model_jacobians(self, v: float, w: float):
-        """Ā(n), B̄(n) of eq. (11) as float tuples: the nominal model's at R(n), IDHP's identified ones."""
-        if self.identified is not None:
+        """Ā(n), B̄(n) of eq. (11) as float tuples: the nominal model's at R(n), IDHP's identified ones, or the
+        fixed ones of `use_linear_model`."""
+        if self.identified is not None or self._linear:
             return self._jac
         return self.model.jacobians_floats(v, w)
+
+    def critic_outputs(self, R, R_d, u=None) -> np.ndarray:
+        """The shadow critic at the state R = (v, ω) and command R_d, in physical units: DHP's and IDHP's λ = ∂J/∂R,
+        HDP's [Ĵ], GDHP's [Ĵ, λ], ADHDP's [Q̂(R, R_d, u)] (`u` the torques, N m: ADHDP only). For a controller
+        without preview, memory or the effort state (their inputs are the controller's memory)."""
+        if self._pv or self._mem or self._eff:
+            raise ValueError("critic_outputs: only without preview, memory or the effort state")
+        x = np.array((R[0], R[1], R_d[0], R_d[1]), dtype=float) * self._xs
+        code = self.design.code
+        if code == K.ADHDP:
+            if u is None:
+                raise ValueError("critic_outputs: ADHDP's critic Q̂(R, R_d, u) needs the torques u")
+            x = np.concatenate([x, np.asarray(u, dtype=float) / self._ts])
+        out = self.shadow_critic.forward(x)[0].copy()
+        if code == K.DHP:
+            out = out * self._lam_scale
+        elif code == K.GDHP:
+            out[1:] = out[1:] * self._lam_scale
+        return out
+
+    def use_linear_model(self, Abar, Bbar) -> None:
+        """Learn on the fixed linear model R(n+1) = Ā R(n) + B̄ u(n) (+ const) from now on — Ā, B̄ (2 × 2) in place of
+        eq. (11)'s Jacobians at R(n) — as when the plant is the nominal model linearised at one operating point
+        (the linear-quadratic check, `wmr_sim.studies.lq`). Not for IDHP, which identifies its own."""
+        if self.identified is not None:
+            raise ValueError("use_linear_model: IDHP identifies its model; give its plant instead")
+        A, B = np.asarray(Abar, dtype=float), np.asarray(Bbar, dtype=float)
+        if A.shape != (2, 2) or B.shape != (2, 2) or not (np.isfinite(A).all() and np.isfinite(B).all()):
+            raise ValueError(f"use_linear_model: Ā and B̄ must be finite 2 × 2 arrays, got {A!r}, {B!r}")
+        self._jac = (tuple(float(x) for x in A.ravel()), tuple(float(x) for x in B.ravel()))
+        self._linear = True
+        self._prm[K.P_USE_JAC] = 1.0
+        self._prm[K.P_JAC : K.P_JAC + 8] = (*self._jac[0], *self._jac[1])
 
     def learning_signals(self, v1: float, w1: float, vd1: float, wd1: float, nxt1):
         """For the held transition and R(n+1) = (v1, ω1), R_d(n+1), R_d(n+2): U(n), λ(n+1) (physical units: DHP's
@@ -852,6 +908,9 @@ class VNC:
         du = np.zeros(2) if p.u_prev is None else np.array((u0 - p.u_prev[0], u1 - p.u_prev[1]))
         qe = self._q * e  # 2 ∂U/∂R
         U = 0.25 * float(e @ qe) + 0.5 * self._qz * float(z @ z) * self._mem + self._rho_u * float(du @ du)
+        uu = np.array((u0, u1))
+        if self._rho_c:
+            U += self._rho_c * float(uu @ uu)
         z1 = self._rho * z + e  # z(n+1)
         if self._pv:  # the critic at the augmented state of n+1 (u(n) is u(n+1 − 1))
             x_c = self._inputs(v1, w1, vd1, wd1, nxt1, z1, (u0, u1))
@@ -883,6 +942,8 @@ class VNC:
             lam_next = (out1[1:] if code == K.GDHP else out1) * self._lam_scale
         lR = lam_next[:2]
         g = 2.0 * self._rho_u * du + eta * (B.T @ lR)  # eq. (14) + effort
+        if self._rho_c:  # + control weight
+            g = g + 2.0 * self._rho_c * uu
         if self._eff:  # u(n) is the state p(n+1): ∂p(n+1)/∂u(n) = I
             g = g + eta * lam_next[self._plam : self._plam + 2]
         tJ = U + eta * J1  # HDP's and GDHP's J°(n)

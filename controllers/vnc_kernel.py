@@ -67,7 +67,9 @@ P_NIN, P_JA, P_CIN, P_JC, P_COUT = 36, 37, 38, 39, 40
 """The networks' shapes: the action's inputs and hidden units, the critics' inputs, hidden units and outputs."""
 P_MEM, P_DIAG, P_WORK, P_WIDTH = 41, 42, 43, 44
 """Where `mem`, `diag` and `work` start in S, and the width of a `work` row."""
-P_XS = 45
+P_RHO_C = 45
+"""control_weight ρ_c of the utility term ρ_c ‖u(n)‖²."""
+P_XS = 46
 """The networks' input scales, one per input."""
 
 # ---- mem layout
@@ -252,7 +254,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     a, b, c = prm[P_A], prm[P_B], prm[P_C]
     design = int(prm[P_DESIGN])
     pv, memo, eff = prm[P_PREVIEW] != 0.0, prm[P_MEMORY] != 0.0, prm[P_EFFORT_STATE] != 0.0
-    rho, qz, rho_u = prm[P_RHO], prm[P_QZ], prm[P_RHO_U]
+    rho, qz, rho_u, rho_c = prm[P_RHO], prm[P_QZ], prm[P_RHO_U], prm[P_RHO_C]
     xs = prm[P_XS:]
     v0, w0, vd0, wd0 = mem[T_R], mem[T_R + 1], mem[T_RD], mem[T_RD + 1]
     nv0, nw0, u0, u1 = mem[T_RN], mem[T_RN + 1], mem[T_U], mem[T_U + 1]
@@ -273,6 +275,8 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         du0, du1 = u0 - up0, u1 - up1
     qv, qw = prm[P_QV], prm[P_QW]
     U = 0.25 * (ev * (qv * ev) + ew * (qw * ew)) + rho_u * (du0 * du0 + du1 * du1)  # eq. (12) + options
+    if rho_c != 0.0:
+        U += rho_c * (u0 * u0 + u1 * u1)
     if memo:
         U += 0.5 * qz * (z0 * z0 + z1 * z1)
     diag[D_U] = U
@@ -362,8 +366,13 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         bl0 += lam[pl]
         bl1 += lam[pl + 1]
     dz[0], dz[1] = ts * eta * bl0, ts * eta * bl1
-    gu0, gu1 = 2.0 * rho_u * du0, 2.0 * rho_u * du1  # ∂U/∂u (effort)
-    if rho_u != 0.0:
+    ge0, ge1 = 2.0 * rho_u * du0, 2.0 * rho_u * du1  # the effort's ∂U/∂u (= −∂U/∂p)
+    gu0, gu1 = ge0, ge1  # ∂U/∂u (effort, control weight)
+    dU_du = rho_u != 0.0 or rho_c != 0.0
+    if rho_c != 0.0:
+        gu0 += 2.0 * rho_c * u0
+        gu1 += 2.0 * rho_c * u1
+    if dU_du:
         dz[0] += ts * gu0
         dz[1] += ts * gu1
     _unsaturated(dz, u0, u1, lim)
@@ -377,7 +386,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         d10, d11 = ts * xs[0] * j10, ts * xs[1] * j11
         t[0] = 0.5 * (qv * ev) + eta * (a11 * l0 + a21 * l1 + d00 * bl0 + d10 * bl1)
         t[1] = 0.5 * (qw * ew) + eta * (a12 * l0 + a22 * l1 + d01 * bl0 + d11 * bl1)
-        if rho_u != 0.0:
+        if dU_du:
             t[0] += d00 * gu0 + d10 * gu1
             t[1] += d01 * gu0 + d11 * gu1
         if memo:  # λ_z°(n) = q_z z(n) + η ρ λ_z(n+1) + (∂u/∂z)ᵀ ∂J/∂u; λ_R° gains η λ_z(n+1)
@@ -392,8 +401,8 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
             j00, j01, j10, j11 = _jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, pc)
             d00, d01 = ts * xs[pc] * j00, ts * xs[pc + 1] * j01
             d10, d11 = ts * xs[pc] * j10, ts * xs[pc + 1] * j11
-            t[pl] = -gu0 + eta * (d00 * bl0 + d10 * bl1) + (d00 * gu0 + d10 * gu1)
-            t[pl + 1] = -gu1 + eta * (d01 * bl0 + d11 * bl1) + (d01 * gu0 + d11 * gu1)
+            t[pl] = -ge0 + eta * (d00 * bl0 + d10 * bl1) + (d00 * gu0 + d10 * gu1)
+            t[pl + 1] = -ge1 + eta * (d01 * bl0 + d11 * bl1) + (d01 * gu0 + d11 * gu1)
     tJ = U + eta * J1  # HDP's and GDHP's J°(n)
 
     # the action network descends on eq. (14) through eqs. (4), (5)

@@ -25,6 +25,8 @@ OPTION_SETS = {
     "plus": {"preview": True, "memory": True},
     "effort_state": {"memory": True, "effort": 1e-5, "effort_state": True},
     "effort": {"effort": 1e-4},
+    "control": {"control_weight": 1e-4},
+    "control_effort_state": {"control_weight": 1e-4, "effort": 1e-5, "effort_state": True},
     "predicted": {"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.5, 2.0, 1.5)},
     "weights": {"utility_weights": (4.0, 1.0), "critic_sync_every": 3, "eta": 0.8},
 }

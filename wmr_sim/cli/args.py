@@ -298,6 +298,18 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--steps", type=int, default=1000, help="control steps per measurement (default 1000)")
     b.add_argument("--repeats", type=int, default=5, help="repeats; the median is reported (default 5)")
     b.add_argument("--out", metavar="DIR", help="also write metrics.json and report.md there (for `wmr report`)")
+    q = sub.add_parser(
+        "lq-check",
+        help="every adaptive-critic design on the linear-quadratic task, against its Riccati solution",
+        description="Train each design on the nominal model linearised at an operating point with a quadratic "
+        "utility and a torque penalty, whose optimum (the Riccati solution) is known; report each critic's and "
+        "action's error beside its networks' floor (wmr_sim/studies/lq.py).",
+    )
+    q.add_argument("--designs", help="comma-separated designs (default: dhp,idhp,gdhp,hdp,adhdp)")
+    q.add_argument("--episodes", type=int, help="training episodes per design (default 2000)")
+    q.add_argument("--seed", type=int, help="seed (default 0)")
+    q.add_argument("--out", metavar="DIR", help="the run directory (default runs/lq-check-<time>)")
+    q.add_argument("--quiet", action="store_true", help="no progress lines")
     p = sub.add_parser(
         "report",
         help="results pages from run directories, each stating the command and version that made it",

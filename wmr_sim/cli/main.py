@@ -268,6 +268,30 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _cmd_lq_check(args) -> int:
+    import dataclasses
+
+    from wmr_sim.io import runs
+    from wmr_sim.studies import lq
+
+    designs = args.designs.split(",") if args.designs else list(lq.LQ_RATES)
+    unknown = [d for d in designs if d not in lq.LQ_RATES]
+    if unknown:
+        raise _Fail(EXIT_BAD_INPUT, f"--designs: unknown {unknown}; choose from {list(lq.LQ_RATES)}")
+    kw = {k: v for k, v in (("episodes", args.episodes), ("seed", args.seed)) if v is not None}
+    try:
+        settings = dataclasses.replace(lq.LQSettings(), **kw)
+    except ValueError as exc:
+        raise _Fail(EXIT_BAD_INPUT, f"--episodes/--seed: {exc}") from None
+    out = runs.prepare_out_dir(_new_out(args, "lq-check"))
+    m = lq.run(designs, settings, progress=not args.quiet)
+    runs.write_json(out / "metrics.json", m)
+    runs.write_text(out / "report.md", lq.report_md(m))
+    if not args.quiet:
+        print((out / "report.md").read_text())
+    return 0
+
+
 def _cmd_sweep(args) -> int:
     from wmr_sim.io import runs
     from wmr_sim.studies import sweep, sweep_spec
@@ -652,6 +676,7 @@ def _cmd_report(args) -> int:
 COMMANDS = {
     "report": _cmd_report,
     "bench": _cmd_bench,
+    "lq-check": _cmd_lq_check,
     "sweep": _cmd_sweep,
     "train": _cmd_train,
     "velocity-test": _cmd_velocity_test,

@@ -112,6 +112,7 @@ TRAINED_ONCE = {
             "b",
             "c",
             "init_range",
+            "critic_init_range",
             "preview",
             "memory",
             "memory_leak",

@@ -1,0 +1,128 @@
+"""The linear-quadratic check (`wmr_sim.studies.lq`): the problem is the nominal model linearised and its Riccati
+solution the optimum; every design learns what its networks allow (its errors at the floor of the same networks
+fitted to the known optimum), and the λ designs learn the optimum itself."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC, VNCConfig
+
+from wmr_sim.studies import lq
+
+SETTINGS = lq.LQSettings(episodes=1000)
+"""Half the default episodes: the λ designs are at their floor by then (`wmr lq-check` runs the default)."""
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return lq.lq_problem(lq.lq_config("dhp", SETTINGS), SETTINGS)
+
+
+def test_the_problem_is_the_nominal_model_linearised_at_the_operating_point(problem):
+    """A, B are ∂R(n+1)/∂R(n), ∂R(n+1)/∂u(n) of the nominal model's one-step prediction at (v₀, 0), u = 0 (central
+    differences; the prediction is quadratic in R, so they are exact to rounding), and u = 0 holds R₀."""
+    m = NominalModel(dt=SETTINGS.dt)
+    v0 = SETTINGS.v0
+
+    def step(v, w, u0, u1):
+        return np.array(m.predict_floats(v, w, u0, u1)[0])
+
+    assert np.allclose(step(v0, 0.0, 0.0, 0.0), (v0, 0.0), atol=1e-15)
+    h = 1e-4
+    A = np.column_stack(
+        [(step(v0 + h, 0, 0, 0) - step(v0 - h, 0, 0, 0)) / (2 * h), (step(v0, h, 0, 0) - step(v0, -h, 0, 0)) / (2 * h)]
+    )
+    B = np.column_stack(
+        [(step(v0, 0, h, 0) - step(v0, 0, -h, 0)) / (2 * h), (step(v0, 0, 0, h) - step(v0, 0, 0, -h)) / (2 * h)]
+    )
+    np.testing.assert_allclose(A, problem.A, rtol=1e-7, atol=1e-10)
+    np.testing.assert_allclose(B, problem.B, rtol=1e-7, atol=1e-12)
+    assert problem.A[1, 1] < 1.0  # at v₀ > 0 the Coriolis term of eq. (7) damps ω: a real operating point
+
+
+def test_the_riccati_solution_is_where_value_iteration_converges_and_minimises_q(problem):
+    """Value iteration P ← Q + η Aᵀ P A − η² Aᵀ P B (R + η Bᵀ P B)⁻¹ Bᵀ P A from P = 0 ends at the DARE's P; −K x
+    minimises Q*(x, ·) (its gradient there is 0, any other torque costs more); the optimal policy's cost is xᵀ P x."""
+    A, B, Q, R, eta = problem.A, problem.B, problem.Q, problem.R, problem.eta
+    P = np.zeros((2, 2))
+    for _ in range(5000):
+        G = np.linalg.solve(R + eta * B.T @ P @ B, B.T @ P @ A)
+        P = Q + eta * A.T @ P @ A - eta**2 * A.T @ P @ B @ G
+    np.testing.assert_allclose(P, problem.P, rtol=1e-9, atol=1e-12)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x = rng.uniform(-1, 1, 2) * SETTINGS.box
+        u = -problem.K @ x
+        grad = np.array(
+            [(problem.q_function(x, u + e) - problem.q_function(x, u - e)) / 2e-3 for e in 1e-3 * np.eye(2)]
+        )
+        assert np.abs(grad).max() < 1e-9
+        for _ in range(4):
+            assert problem.q_function(x, u + rng.normal(0, 1.0, 2)) > problem.q_function(x, u)
+        cost, xx = 0.0, x.copy()
+        for k in range(400):
+            uu = -problem.K @ xx
+            cost += eta**k * (xx @ Q @ xx + uu @ R @ uu)
+            xx = A @ xx + B @ uu
+        assert cost == pytest.approx(x @ problem.P @ x, rel=1e-12)
+
+
+@pytest.fixture(scope="module")
+def results():
+    """Each design's check and its approximator's floor, at the defaults (one run each)."""
+    return {d: (lq.check(d, SETTINGS), lq.approximator_floor(d, SETTINGS)) for d in lq.LQ_RATES}
+
+
+@pytest.mark.parametrize("design", ["dhp", "gdhp", "idhp"])
+def test_the_lambda_designs_learn_the_riccati_solution(results, design):
+    """λ → 2 P x and u → −K x: within a few per cent — the floor of the same networks fitted to the known optimum
+    by the same steps — and a cost within 2 % of the optimum (an action wrong by ε over the box costs ~ε² more:
+    ε ≤ 10 % here)."""
+    got, floor = results[design]
+    assert got["critic_error"] < 0.05, got
+    assert got["gain_error"] < 0.06 and got["action_error"] < 0.1, got
+    assert 1.0 - 1e-9 <= got["cost_ratio"] < 1.02, got
+    # no worse than what the networks allow: the floor (its own noise) and half of it again
+    for k in ("critic_error", "gain_error"):
+        assert got[k] <= 1.5 * floor[k] + 0.005, (k, got[k], floor[k])
+
+
+def test_every_design_learns_what_its_critic_allows(results):
+    """Each design's critic is at (or below) the floor of the same network fitted directly to its optimum: where a
+    design misses the optimum, its function approximator does, not its updates."""
+    for design, (got, floor) in results.items():
+        assert got["critic_error"] <= 1.5 * floor["critic_error"] + 0.05, (design, got, floor)
+        assert got["cost_ratio"] >= 1.0 - 1e-9, design  # nothing beats the Riccati optimum
+
+
+def test_lq_check_writes_the_table_of_every_design(tmp_path, capsys):
+    from wmr_sim.cli.main import main
+
+    out = tmp_path / "lq"
+    assert main(["lq-check", "--designs", "dhp,hdp", "--episodes", "20", "--out", str(out), "--quiet"]) == 0
+    text = (out / "report.md").read_text()
+    assert "| dhp |" in text and "| hdp |" in text and "Riccati" in text
+    assert main(["lq-check", "--designs", "dhp,xdhp", "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    assert "xdhp" in capsys.readouterr().err and not (tmp_path / "x").exists()
+    assert main(["lq-check", "--episodes", "0", "--out", str(tmp_path / "y"), "--quiet"]) == 2
+
+
+def test_bad_settings_and_misuse_are_refused():
+    with pytest.raises(ValueError, match="episodes"):
+        lq.LQSettings(episodes=0)
+    with pytest.raises(ValueError, match="box"):
+        lq.LQSettings(box=(0.3, -1.0))
+    with pytest.raises(ValueError, match="unknown design"):
+        lq.lq_config("xhdp", SETTINGS)
+    idhp = VNC(VNCConfig(design="idhp"), model=NominalModel(), rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="IDHP identifies"):
+        idhp.use_linear_model(np.eye(2), np.eye(2))
+    dhp = VNC(VNCConfig(), model=NominalModel(), rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="2 × 2"):
+        dhp.use_linear_model(np.eye(3), np.eye(2))
+    with pytest.raises(ValueError, match="only without preview"):
+        VNC(VNCConfig(preview=True), model=NominalModel(), rng=np.random.default_rng(0)).critic_outputs((0, 0), (0, 0))
+    with pytest.raises(ValueError, match="control_weight"):
+        VNCConfig(control_weight=-1.0)
