@@ -261,3 +261,25 @@ def test_each_design_with_the_options_learns_at_its_plus_rates():
     assert design_config(base, "gdhp") == dataclasses.replace(base, design="gdhp", **TUNED["gdhp"])
     with pytest.raises(ValueError, match="gdhp_plus"):
         design_config(base, "qdhp")
+
+
+@pytest.mark.parametrize("design", ["hdp", "adhdp", "idhp"])
+def test_a_design_named_in_a_settings_file_trains_at_its_tuned_rates(tmp_path, design):
+    """`[vnc] design = "hdp"` alone: that design's tuned α, β (and excitation), not DHP's (at which it diverged in
+    cycle 1); explicit rates still win; DHP keeps the paper-tested defaults; and `wmr train --config` with only that
+    line trains."""
+    from wmr_sim.cli.main import main
+    from wmr_sim.controllers.adp import TUNED
+    from wmr_sim.settings import Settings, build
+
+    got = build({"vnc": {"design": design}}).vnc
+    for k, v in TUNED[design].items():
+        assert getattr(got, k) == v, k
+    assert build({"vnc": {"design": design, "alpha": 0.05}}).vnc.alpha == 0.05
+    assert build({"vnc": {"design": "dhp"}}).vnc == Settings().vnc
+    cfg = tmp_path / "d.toml"
+    cfg.write_text(f'[vnc]\ndesign = "{design}"\n')
+    out = tmp_path / "t"
+    assert (
+        main(["train", "--config", str(cfg), "--plant", "nominal", "--cycles", "2", "--out", str(out), "--quiet"]) == 0
+    )

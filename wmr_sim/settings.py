@@ -337,6 +337,8 @@ def build(overrides: dict[str, dict[str, Any]] | None = None, base: Settings | N
                 f"allowed in [{section}]: {', '.join(sorted(names))}"
             )
         values = {k: _coerce(section, cls, k, v) for k, v in given.items()}
+        if section == "vnc":
+            values = _design_rates(values)
         try:
             parts[section] = dataclasses.replace(getattr(base, section), **values)
         except ConfigError:
@@ -350,6 +352,18 @@ def build(overrides: dict[str, dict[str, Any]] | None = None, base: Settings | N
     if extra:
         raise ConfigError(f"unknown settings table(s) {extra}; allowed: {sorted(SECTIONS) + [CONTROLLERS]}")
     return Settings(**parts, controllers=ctrl)
+
+
+def _design_rates(values: dict) -> dict:
+    """A [vnc] table that names a design other than the paper's DHP trains it at that design's tuned rates
+    (`controllers.adp.TUNED`: α, β and its excitation) unless it gives them itself: DHP's α and β make the other
+    designs diverge at once. DHP keeps the VNC's defaults."""
+    design = values.get("design")
+    if design in (None, "dhp"):
+        return values
+    from wmr_sim.controllers.adp import TUNED
+
+    return {**TUNED.get(design, {}), **values}
 
 
 def load_toml(path: str | Path) -> dict[str, dict[str, Any]]:
