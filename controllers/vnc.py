@@ -174,6 +174,11 @@ class VNCConfig:
     control_weight: float = 0.0
     """ρ_c [1/(N m)²] of the utility term ρ_c ‖u(n)‖² (0: off, the paper's eq. (12)): a penalty on the torque itself,
     which makes the tracking task a linear-quadratic regulator near an operating point (`wmr_sim.studies.lq`)."""
+    precondition: float = 0.0
+    """p: the action descends M ∂J/∂u, M = (σ_max² (B̄ᵀ B̄)⁻¹)^p of the model's input gain
+    (`controllers.vnc_kernel.input_gain_preconditioner`), instead of eq. (14)'s ∂J/∂u (0: off, the paper's). Through
+    B̄ᵀ λ the robot's v channel (B̄'s weak, common direction) learns ~1/120 as fast as ω; p = 1 brings it to ω's
+    rate, p = ½ halfway (×11). Not for ADHDP (no model in its action step)."""
     effort_state: bool = False
     """Effort: u(n−1) exogenous, the simple choice, with no term at an episode's first step (false), or a state — an
     input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true). Exogenous, the memoryless action
@@ -227,6 +232,7 @@ class VNCConfig:
         _in_range("memory_scale", self.memory_scale, 0.0, 1e6, lo_open=True)
         _in_range("effort", self.effort, 0.0, 1e6)
         _in_range("control_weight", self.control_weight, 0.0, 1e6)
+        _in_range("precondition", self.precondition, 0.0, 1.0)
         if len(self.utility_weights) != 2:
             raise ValueError(f"VNCConfig.utility_weights must have 2 entries (q_v, q_ω), got {self.utility_weights!r}")
         for i, val in enumerate(self.utility_weights):
@@ -242,6 +248,7 @@ class VNCConfig:
             or self.memory
             or self.effort > 0.0
             or self.control_weight > 0.0
+            or self.precondition > 0.0
             or tuple(self.utility_weights) != (1.0, 1.0)
         )
 
@@ -554,6 +561,7 @@ def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.nda
     p[K.P_EFFORT_STATE] = float(config.effort > 0.0 and config.effort_state)
     p[K.P_CP] = cp
     p[K.P_RHO_C] = config.control_weight
+    p[K.P_PRECOND] = config.precondition if config.design != "adhdp" else 0.0
     p[K.P_NIN], p[K.P_JA], p[K.P_CIN], p[K.P_JC], p[K.P_COUT] = shapes
     p[K.P_MEM], p[K.P_DIAG], p[K.P_WORK], p[K.P_WIDTH] = lay["mem"], lay["diag"], lay["work"], lay["width"]
     p[K.P_XS : K.P_XS + len(xs)] = xs
@@ -604,6 +612,7 @@ class VNC:
         self._max_weight, self._predicted = config.max_weight, config.critic_input == "predicted"
         self._rho, self._qz, self._rho_u = config.memory_leak, config.memory_weight, config.effort
         self._rho_c = config.control_weight
+        self._precondition = config.precondition if config.design != "adhdp" else 0.0
         self._q = np.array(config.utility_weights, dtype=float)
         xs = np.array(config.input_scale, dtype=float)
         scales = [*xs]
@@ -971,6 +980,10 @@ class VNC:
         u0, u1 = p.u
         U, lam_next, g, target = self.learning_signals(v1, w1, vd1, wd1, nxt1)
         dz = self._ts * g
+        if self._precondition:  # M ∂J/∂u (VNCConfig.precondition)
+            (_, _, _, _), (b11, b12, b21, b22) = self._model_jacobians(*p.R)
+            m11, m12, m21, m22 = K.input_gain_preconditioner(b11, b12, b21, b22, self._precondition)
+            dz = np.array((m11 * dz[0] + m12 * dz[1], m21 * dz[0] + m22 * dz[1]))
         lim = self._lim
         if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
             dz[0] = 0.0

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 
 from numba import njit
+from numba.extending import register_jitable
 from wmr_sim.controllers.nominal import discrete_jacobians, predict_next  # the reference model's eqs. (10), (11)
 
 # ---- status codes
@@ -69,7 +70,9 @@ P_MEM, P_DIAG, P_WORK, P_WIDTH = 41, 42, 43, 44
 """Where `mem`, `diag` and `work` start in S, and the width of a `work` row."""
 P_RHO_C = 45
 """control_weight ρ_c of the utility term ρ_c ‖u(n)‖²."""
-P_XS = 46
+P_PRECOND = 46
+"""precondition p: the action's step preconditioned by the model's input gain (`input_gain_preconditioner`)."""
+P_XS = 47
 """The networks' input scales, one per input."""
 
 # ---- mem layout
@@ -221,6 +224,27 @@ def _unsaturated(dz, u0, u1, lim):
         dz[0] = 0.0
     if (u1 >= lim and dz[1] < 0.0) or (u1 <= -lim and dz[1] > 0.0):
         dz[1] = 0.0
+
+
+@register_jitable  # plain Python from `controllers.vnc`'s reference step, compiled into this kernel's
+def input_gain_preconditioner(b11: float, b12: float, b21: float, b22: float, p: float):
+    """M = (σ_max² (B̄ᵀ B̄)⁻¹)^p as a row-major 4-tuple (σ_max B̄'s largest singular value, 0 ≤ p ≤ 1); the identity
+    when B̄ is singular. With G = B̄ᵀ B̄ = λ₊ P₊ + λ₋ P₋ (eigenvalues, projectors), M = P₊ + (λ₊/λ₋)^p P₋: descending
+    M ∂J/∂u instead of ∂J/∂u leaves B̄'s strongest direction at its rate and raises the weak one's (the robot's
+    common, v, direction, ~11× weaker than the differential one, learns ~λ₋/λ₊ ≈ 1/120 as fast through B̄ᵀ λ) by
+    (λ₊/λ₋)^p: p = 1 equalises them, p = ½ meets them halfway."""
+    g11 = b11 * b11 + b21 * b21
+    g12 = b11 * b12 + b21 * b22
+    g22 = b12 * b12 + b22 * b22
+    tr = g11 + g22
+    half = math.sqrt(0.25 * (g11 - g22) * (g11 - g22) + g12 * g12)
+    lp, lm = 0.5 * tr + half, 0.5 * tr - half
+    if not lm > 1e-12 * lp:
+        return 1.0, 0.0, 0.0, 1.0
+    k = (lp / lm) ** p
+    # P₊ = (G − λ₋ I)/(λ₊ − λ₋); M = P₊ + k (I − P₊) = k I + (1 − k) P₊
+    f = (1.0 - k) / (lp - lm)
+    return k + f * (g11 - lm), f * g12, f * g12, k + f * (g22 - lm)
 
 
 @njit(cache=True)
@@ -375,6 +399,9 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     if dU_du:
         dz[0] += ts * gu0
         dz[1] += ts * gu1
+    if prm[P_PRECOND] != 0.0:  # M ∂J/∂u: B̄'s weak direction raised toward the rate of its strongest
+        m11, m12, m21, m22 = input_gain_preconditioner(b11, b12, b21, b22, prm[P_PRECOND])
+        dz[0], dz[1] = m11 * dz[0] + m12 * dz[1], m21 * dz[0] + m22 * dz[1]
     _unsaturated(dz, u0, u1, lim)
 
     # eq. (17) (eq. (18) when ∂U/∂u = 0) with ∂u/∂s(n) from the action network's Jacobian, eq. (6), before its

@@ -268,8 +268,9 @@ def test_a_design_named_in_a_settings_file_trains_at_its_tuned_rates(tmp_path, d
     """`[vnc] design = "hdp"` alone: that design's tuned α, β (and excitation), not DHP's (at which it diverged in
     cycle 1); explicit rates still win; DHP keeps the paper-tested defaults; and `wmr train --config` with only that
     line trains."""
-    from wmr_sim.cli.main import main
     from wmr_sim.controllers.adp import TUNED
+
+    from wmr_sim.cli.main import main
     from wmr_sim.settings import Settings, build
 
     got = build({"vnc": {"design": design}}).vnc

@@ -26,6 +26,7 @@ OPTION_SETS = {
     "effort_state": {"memory": True, "effort": 1e-5, "effort_state": True},
     "effort": {"effort": 1e-4},
     "control": {"control_weight": 1e-4},
+    "precondition": {"precondition": 0.5},
     "control_effort_state": {"control_weight": 1e-4, "effort": 1e-5, "effort_state": True},
     "predicted": {"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.5, 2.0, 1.5)},
     "weights": {"utility_weights": (4.0, 1.0), "critic_sync_every": 3, "eta": 0.8},
@@ -43,6 +44,8 @@ def _config(design: str, options: str, **kw) -> VNCConfig:
     rounding grows past any tolerance), excited unless it is the paper's DHP, with the option set `options`."""
     base = {**TUNED[design], **(PLUS_TUNED[design] if OPTION_SETS[options] else {})}
     base.update({"excitation": 1.0} if design != "dhp" else {})
+    if OPTION_SETS[options].get("precondition"):  # v learns at ω's rate: at the tuned α chaotic (rounding grows)
+        base["alpha"] = 0.1 * base["alpha"]
     return VNCConfig(design=design, **{**base, **OPTION_SETS[options], **kw})
 
 
@@ -137,3 +140,20 @@ def test_a_batch_of_any_design_is_its_members_run_alone(design, options):
             np.testing.assert_array_equal(a[key], b[key], err_msg=f"member {i}: {key}")
         assert batch.n_updates[i] == alone.n_updates > 1000
         assert batch.last_signals(i)["last_utility"] == alone.last_utility
+
+
+def test_the_input_gain_preconditioner_is_the_power_of_the_gain_ratio():
+    """M = (σ_max² (B̄ᵀB̄)⁻¹)^p against numpy's eigendecomposition of the nominal B̄ and of a skewed one: the strong
+    direction keeps its rate (eigenvalue 1), the weak one is raised by (λ₊/λ₋)^p; the identity for p = 0 or a
+    singular B̄."""
+    from wmr_sim.controllers.vnc_kernel import input_gain_preconditioner
+
+    _, b = NominalModel().jacobians_floats(0.3, 0.1)
+    for B in (np.array(b).reshape(2, 2), np.array([[0.3, -0.1], [0.05, 0.02]])):
+        w, V = np.linalg.eigh(B.T @ B)
+        for p in (0.0, 0.5, 0.75, 1.0):
+            M = np.array(input_gain_preconditioner(*B.ravel(), p)).reshape(2, 2)
+            np.testing.assert_allclose(M, V @ np.diag((w.max() / w) ** p) @ V.T, rtol=1e-9, atol=1e-12)
+    assert input_gain_preconditioner(1.0, 1.0, 1.0, 1.0, 1.0) == (1.0, 0.0, 0.0, 1.0)
+    with pytest.raises(ValueError, match="precondition"):
+        VNCConfig(precondition=1.5)
