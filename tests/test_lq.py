@@ -75,6 +75,7 @@ def results():
     return {d: (lq.check(d, SETTINGS), lq.approximator_floor(d, SETTINGS)) for d in lq.LQ_RATES}
 
 
+@pytest.mark.slow  # the module's five trainings and floors: ~20 s
 @pytest.mark.parametrize("design", ["dhp", "gdhp", "idhp"])
 def test_the_lambda_designs_learn_the_riccati_solution(results, design):
     """λ → 2 P x and u → −K x: within a few per cent — the floor of the same networks fitted to the known optimum
@@ -89,6 +90,7 @@ def test_the_lambda_designs_learn_the_riccati_solution(results, design):
         assert got[k] <= 1.5 * floor[k] + 0.005, (k, got[k], floor[k])
 
 
+@pytest.mark.slow
 def test_every_design_learns_what_its_critic_allows(results):
     """Each design's critic is at (or below) the floor of the same network fitted directly to its optimum: where a
     design misses the optimum, its function approximator does, not its updates."""

@@ -65,7 +65,7 @@ class LQSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name, lo in (("episodes", 1), ("steps", 2)):
+        for name, lo in (("episodes", 1), ("steps", 2), ("seed", 0)):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, int) or val < lo:
                 raise ValueError(f"LQSettings.{name} must be an integer >= {lo}, got {val!r}")
