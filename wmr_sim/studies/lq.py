@@ -319,7 +319,7 @@ def run(designs=None, settings: LQSettings | None = None, *, progress: bool = Tr
                 out[f"lq.{d}.floor.{k}"] = floor[k]
         out[f"lq.{d}.gain"] = got["gain"]
         out[f"lq.{d}.rates"] = LQ_RATES[d]
-        out["lq.K"], out["lq.P"] = got["K"], got["P"]
+        out["lq.K"], out["lq.P"], out["lq.eta"] = got["K"], got["P"], lq_config(d, settings).eta
         log(
             "lq-check",
             f"{d}: critic {got['critic_error']:.4f} (floor {floor['critic_error']:.4f}), gain "
@@ -339,7 +339,7 @@ def report_md(m: dict) -> str:
         "# The linear-quadratic check (`wmr lq-check`)",
         "",
         f"The nominal model linearised at v₀ = {s['v0']} m/s, ω₀ = 0 (Δ = {s['dt']} s), U = ¼ ‖x‖² + "
-        f"{s['control_weight']:g} ‖u‖², η of the VNC; {s['episodes']} episodes of {s['steps']} steps from errors "
+        f"{s['control_weight']:g} ‖u‖², η = {m['lq.eta']}; {s['episodes']} episodes of {s['steps']} steps from errors "
         f"uniform in ±{tuple(s['box'])} (m/s, rad/s), seed {s['seed']}. The Riccati solution: "
         f"K = {np.round(K, 2).tolist()} N m per (m/s, rad/s), P = {np.round(P, 4).tolist()}.",
         "",
