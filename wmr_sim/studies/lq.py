@@ -230,6 +230,16 @@ def _optimal_states(problem: LQProblem, settings: LQSettings, rng: np.random.Gen
     return xs.reshape(-1, 2)
 
 
+def _setup(design: str, settings: LQSettings, overrides: dict):
+    """The design's config, its LQ problem, a fresh VNC (its initial weights from the seed) and the generator after
+    them."""
+    config = lq_config(design, settings, **overrides)
+    problem = lq_problem(config, settings)
+    rng = np.random.default_rng(settings.seed)
+    vnc = VNC(config, model=NominalModel(TABLE1, dt=settings.dt), rng=np.random.default_rng(rng.integers(2**63)))
+    return config, problem, vnc, rng
+
+
 def approximator_floor(design: str, settings: LQSettings | None = None, **overrides) -> dict:
     """What the design's networks allow: the same networks (the same initial weights) fitted by the same gradient
     steps (rates α, β), one per learning step the design takes, on the states of optimal episodes, but with the
@@ -238,11 +248,7 @@ def approximator_floor(design: str, settings: LQSettings | None = None, **overri
     measured as `evaluate` measures the design. A design whose errors reach this floor
     learns what its approximator can; one far above it has a fault of its own."""
     settings = settings or LQSettings()
-    config = lq_config(design, settings, **overrides)
-    problem = lq_problem(config, settings)
-    rng = np.random.default_rng(settings.seed)
-    model = NominalModel(TABLE1, dt=settings.dt)
-    vnc = VNC(config, model=model, rng=np.random.default_rng(rng.integers(2**63)))
+    config, problem, vnc, rng = _setup(design, settings, overrides)
     R0 = np.array((settings.v0, 0.0))
     P, K, ts = problem.P, problem.K, config.torque_scale
     xs = np.array(config.input_scale, dtype=float)
@@ -283,11 +289,7 @@ def check(design: str, settings: LQSettings | None = None, **overrides) -> dict:
     """Train `design` on the LQ task (`settings`, its `LQ_RATES` and `overrides` of its VNCConfig) and `evaluate` it;
     the problem's K and P come along."""
     settings = settings or LQSettings()
-    config = lq_config(design, settings, **overrides)
-    problem = lq_problem(config, settings)
-    rng = np.random.default_rng(settings.seed)
-    model = NominalModel(TABLE1, dt=settings.dt)
-    vnc = VNC(config, model=model, rng=np.random.default_rng(rng.integers(2**63)))
+    _, problem, vnc, rng = _setup(design, settings, overrides)
     if design != "idhp":
         vnc.use_linear_model(problem.A, problem.B)
     train(vnc, problem, settings, rng)
