@@ -174,6 +174,11 @@ class VNCConfig:
     control_weight: float = 0.0
     """ρ_c [1/(N m)²] of the utility term ρ_c ‖u(n)‖² (0: off, the paper's eq. (12)): a penalty on the torque itself,
     which makes the tracking task a linear-quadratic regulator near an operating point (`wmr_sim.studies.lq`)."""
+    critic_features: Literal["plain", "quadratic"] = "plain"
+    """What the critics see: the networks' inputs ("plain", the paper's), or those and the tracking error's products
+    e_v², e_ω², e_v e_ω ("quadratic"; e = R − R_d, the command the critic sees). A cost-to-go is quadratic in e,
+    which a small tanh perceptron of the plain inputs cannot learn to be (docs/results.md, the LQ check); of the
+    products it is linear. HDP's ∂Ĵ/∂R then runs through them too."""
     precondition: float = 0.0
     """p: the action descends M ∂J/∂u, M = (σ_max² (B̄ᵀ B̄)⁻¹)^p of the model's input gain
     (`controllers.vnc_kernel.input_gain_preconditioner`), instead of eq. (14)'s ∂J/∂u (0: off, the paper's). Through
@@ -237,6 +242,8 @@ class VNCConfig:
             raise ValueError(f"VNCConfig.utility_weights must have 2 entries (q_v, q_ω), got {self.utility_weights!r}")
         for i, val in enumerate(self.utility_weights):
             _in_range(f"utility_weights[{i}]", val, 0.0, 1e6, lo_open=True)
+        if self.critic_features not in ("plain", "quadratic"):
+            raise ValueError(f"VNCConfig.critic_features must be 'plain' or 'quadratic', got {self.critic_features!r}")
         if self.kernel not in ("compiled", "reference"):
             raise ValueError(f"VNCConfig.kernel must be 'compiled' or 'reference', got {self.kernel!r}")
 
@@ -249,6 +256,7 @@ class VNCConfig:
             or self.effort > 0.0
             or self.control_weight > 0.0
             or self.precondition > 0.0
+            or self.critic_features != "plain"
             or tuple(self.utility_weights) != (1.0, 1.0)
         )
 
@@ -562,6 +570,7 @@ def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.nda
     p[K.P_CP] = cp
     p[K.P_RHO_C] = config.control_weight
     p[K.P_PRECOND] = config.precondition if config.design != "adhdp" else 0.0
+    p[K.P_QUAD] = float(config.critic_features == "quadratic")
     p[K.P_NIN], p[K.P_JA], p[K.P_CIN], p[K.P_JC], p[K.P_COUT] = shapes
     p[K.P_MEM], p[K.P_DIAG], p[K.P_WORK], p[K.P_WIDTH] = lay["mem"], lay["diag"], lay["work"], lay["width"]
     p[K.P_XS : K.P_XS + len(xs)] = xs
@@ -589,7 +598,8 @@ class VNC:
         self.N_IN = 4 + 2 * self._pv + 2 * self._mem + 2 * self._eff
         self._nst = 2 + 2 * self._mem + 2 * self._eff
         """The state's size, s = [R, z, p]."""
-        self.CRITIC_IN = self.N_IN + 2 * (d.code == K.ADHDP)
+        self._quad = config.critic_features == "quadratic"
+        self.CRITIC_IN = self.N_IN + 2 * (d.code == K.ADHDP) + 3 * self._quad
         self.CRITIC_OUT = {K.DHP: self._nst, K.HDP: 1, K.GDHP: 1 + self._nst, K.ADHDP: 1}[d.code]
         kw = dict(rng=rng, a=config.a, b=config.b, c=config.c, init=config.init_range)
         self.action = MLP(self.N_IN, config.hidden_action, self.N_OUT, **kw)
@@ -846,6 +856,16 @@ class VNC:
             x += [float(up[0]), float(up[1])]
         return np.array(x) * self._xs
 
+    def _critic_in(self, x: np.ndarray, e, u=None) -> np.ndarray:
+        """The critics' inputs: the networks' `x`, ADHDP's u/τ_s, then the error e's products e_v², e_ω², e_v e_ω
+        (`critic_features` "quadratic")."""
+        parts = [x]
+        if self.design.code == K.ADHDP:
+            parts.append(np.asarray(u, dtype=float) / self._ts)
+        if self._quad:
+            parts.append(np.array((e[0] * e[0], e[1] * e[1], e[0] * e[1])))
+        return np.concatenate(parts) if len(parts) > 1 else x
+
     def _act_reference(self, v, w, vd, wd, nxt, learn_prev: bool) -> None:
         """`act` in numpy: the learning step (`_learn`), the forward pass, the clip, the periodic weight check."""
         if learn_prev:
@@ -878,10 +898,9 @@ class VNC:
             raise ValueError("critic_outputs: only without preview, memory or the effort state")
         x = np.array((R[0], R[1], R_d[0], R_d[1]), dtype=float) * self._xs
         code = self.design.code
-        if code == K.ADHDP:
-            if u is None:
-                raise ValueError("critic_outputs: ADHDP's critic Q̂(R, R_d, u) needs the torques u")
-            x = np.concatenate([x, np.asarray(u, dtype=float) / self._ts])
+        if code == K.ADHDP and u is None:
+            raise ValueError("critic_outputs: ADHDP's critic Q̂(R, R_d, u) needs the torques u")
+        x = self._critic_in(x, (R[0] - R_d[0], R[1] - R_d[1]), u)
         out = self.shadow_critic.forward(x)[0].copy()
         if code == K.DHP:
             out = out * self._lam_scale
@@ -925,24 +944,30 @@ class VNC:
             x_c = self._inputs(v1, w1, vd1, wd1, nxt1, z1, (u0, u1))
         else:
             x_c = self._inputs(v1, w1, vd, wd, None, z1, (u0, u1))
+        ec = (v1 - vd1, w1 - wd1) if self._pv else (v1 - vd, w1 - wd)  # the error the critic at n+1 sees
         name_out = self.design.output_failure
         if code == K.ADHDP:  # Q̂(n+1) at u⁺, the action network's (clipped) answer there; g from the shadow critic
             za1, _, _ = self.action.forward(x_c)
             up = np.clip(ts * za1, -self._lim, self._lim)
-            Q1 = float(self.critic.forward(np.concatenate([x_c, up / ts]))[0][0])
+            Q1 = float(self.critic.forward(self._critic_in(x_c, ec, up))[0][0])
             if not np.isfinite(Q1):
                 raise DivergenceError(name_out, [Q1])
-            _, _, ybar_s = self.shadow_critic.forward(np.concatenate([p.x, (u0 / ts, u1 / ts)]))
+            _, _, ybar_s = self.shadow_critic.forward(self._critic_in(p.x, e, (u0, u1)))
             jin = self.shadow_critic.input_jacobian(ybar_s)  # ∂Q̂/∂(u/τ_s) in the last two columns
             g = np.array((float(jin[0, self.N_IN]) / ts, float(jin[0, self.N_IN + 1]) / ts))
             return U, g, g, np.array((U + eta * Q1,))
         (a11, a12, a21, a22), (b11, b12, b21, b22) = self._model_jacobians(v, w)  # eq. (11)
         A = np.array(((a11, a12), (a21, a22)))
         B = np.array(((b11, b12), (b21, b22)))
-        out1, _, ybar_c = self.critic.forward(x_c)
+        out1, _, ybar_c = self.critic.forward(self._critic_in(x_c, ec))
         J1 = float(out1[0])
         if code == K.HDP:  # λ(n+1) = ∂Ĵ/∂s(n+1) through the critic (eq. (6)), per unscaled input
-            lam_next = self.critic.input_jacobian(ybar_c)[0, self._states] * self._xs[self._states]
+            jin = self.critic.input_jacobian(ybar_c)[0]
+            lam_next = jin[self._states] * self._xs[self._states]
+            if self._quad:  # and through the features: ∂(e_v², e_ω², e_v e_ω)/∂R
+                f = self.N_IN
+                lam_next[0] += 2.0 * ec[0] * jin[f] + ec[1] * jin[f + 2]
+                lam_next[1] += 2.0 * ec[1] * jin[f + 1] + ec[0] * jin[f + 2]
             if not (np.isfinite(J1) and np.isfinite(lam_next).all()):
                 raise DivergenceError(name_out, [J1, *(float(q) for q in lam_next)])
         else:
@@ -994,7 +1019,7 @@ class VNC:
         act.W1 -= self._alpha * dW1
         act.W2 -= self._alpha * dW2
         sc, code = self.shadow_critic, self.design.code
-        x = np.concatenate([p.x, (u0 / self._ts, u1 / self._ts)]) if code == K.ADHDP else p.x
+        x = self._critic_in(p.x, (p.R[0] - p.Rd[0], p.R[1] - p.Rd[1]), p.u)
         out, xbar_s, ybar_s = sc.forward(x)
         if code == K.DHP:  # eq. (20), in output units
             err = out - target / self._lam_scale

@@ -72,7 +72,9 @@ P_RHO_C = 45
 """control_weight ρ_c of the utility term ρ_c ‖u(n)‖²."""
 P_PRECOND = 46
 """precondition p: the action's step preconditioned by the model's input gain (`input_gain_preconditioner`)."""
-P_XS = 47
+P_QUAD = 47
+"""1.0: the critics also see the tracking error's products e_v², e_ω², e_v e_ω (critic_features "quadratic")."""
+P_XS = 48
 """The networks' input scales, one per input."""
 
 # ---- mem layout
@@ -325,6 +327,12 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         xc[n_in] = min(max(ts * za1[0], -lim), lim) / ts
         xc[n_in + 1] = min(max(ts * za1[1], -lim), lim) / ts
         x[n_in], x[n_in + 1] = u0 / ts, u1 / ts
+    quad = prm[P_QUAD] != 0.0
+    f0 = n_in + (2 if design == ADHDP else 0)  # the quadratic features' columns among the critics' inputs
+    ec0, ec1 = (v1 - vd, w1 - wd) if pv else (v1 - vd0, w1 - wd0)  # the error the critic at n+1 sees
+    if quad:
+        x[f0], x[f0 + 1], x[f0 + 2] = ev * ev, ew * ew, ev * ew
+        xc[f0], xc[f0 + 1], xc[f0 + 2] = ec0 * ec0, ec1 * ec1, ec0 * ec1
 
     # the critic at n+1, eq. (16): λ°(n+1) (DHP), Ĵ(n+1) (HDP), both (GDHP), Q̂(n+1) (ADHDP)
     ko = Wc2.shape[0]
@@ -337,6 +345,12 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         for q in range(nst):
             col = q if q < 2 else (zc + q - 2 if q < pl else pc + q - pl)
             lam[q] = _input_jacobian(Wc1, Wc2, yc, a, b, c, 0, col) * xs[col]
+        if quad:  # and through the features: ∂(e_v², e_ω², e_v e_ω)/∂R
+            j0 = _input_jacobian(Wc1, Wc2, yc, a, b, c, 0, f0)
+            j1 = _input_jacobian(Wc1, Wc2, yc, a, b, c, 0, f0 + 1)
+            j2 = _input_jacobian(Wc1, Wc2, yc, a, b, c, 0, f0 + 2)
+            lam[0] += 2.0 * ec0 * j0 + ec1 * j2
+            lam[1] += 2.0 * ec1 * j1 + ec0 * j2
         ok = math.isfinite(J1)
         for q in range(nst):
             ok = ok and math.isfinite(lam[q])

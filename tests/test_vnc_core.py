@@ -69,7 +69,8 @@ def test_the_compiled_step_is_the_reference_for_every_design_and_option_set(desi
         eff = c.effort > 0 and c.effort_state
         n_in = 4 + 2 * c.preview + 2 * c.memory + 2 * eff
         n_state = 2 + 2 * c.memory + 2 * eff
-        want = {"hdp": (n_in, 1), "gdhp": (n_in, 1 + n_state), "adhdp": (n_in + 2, 1)}.get(design, (n_in, n_state))
+        cin = n_in + 3 * (c.critic_features == "quadratic")  # the error's products, for the critics only
+        want = {"hdp": (cin, 1), "gdhp": (cin, 1 + n_state), "adhdp": (cin + 2, 1)}.get(design, (cin, n_state))
         assert vnc.action.W1.shape[1] == 1 + n_in
         assert (vnc.critic.W1.shape[1] - 1, vnc.critic.W2.shape[0]) == want
         eps = _train(vnc)
@@ -157,3 +158,20 @@ def test_the_input_gain_preconditioner_is_the_power_of_the_gain_ratio():
     assert input_gain_preconditioner(1.0, 1.0, 1.0, 1.0, 1.0) == (1.0, 0.0, 0.0, 1.0)
     with pytest.raises(ValueError, match="precondition"):
         VNCConfig(precondition=1.5)
+
+
+@pytest.mark.parametrize("design", DESIGNS)
+@pytest.mark.parametrize("extra", [{}, {"preview": True, "memory": True}], ids=["quadratic", "quadratic-plus"])
+def test_the_critics_quadratic_features_in_both_steps(design, extra):
+    """critic_features "quadratic" (the error's products as critic inputs; HDP's ∂Ĵ/∂R through them too): the
+    compiled step is the reference over the first 150 steps of eq. (27) — learning with the features is chaotic at
+    these rates, so the rounding grows past any tolerance later in the cycle — and the critics have 3 more inputs."""
+    out = {}
+    for kernel in ("compiled", "reference"):
+        cfg = _config(design, "paper", kernel=kernel, critic_features="quadratic", beta=0.01, **extra)
+        vnc = _vnc(cfg)
+        assert vnc.critic.W1.shape[1] - 1 == vnc.N_IN + 2 * (design == "adhdp") + 3
+        plant = NominalPlant()
+        out[kernel] = run_velocity_episode(plant, vnc, cmd.supervised_drive()[:150]).torque
+    np.testing.assert_allclose(out["compiled"], out["reference"], rtol=1e-9, atol=1e-10)
+    assert np.abs(out["compiled"]).max() > 0.01
