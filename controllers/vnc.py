@@ -856,7 +856,7 @@ class VNC:
             x += [float(up[0]), float(up[1])]
         return np.array(x) * self._xs
 
-    def _critic_in(self, x: np.ndarray, e, u=None) -> np.ndarray:
+    def critic_inputs(self, x: np.ndarray, e, u=None) -> np.ndarray:
         """The critics' inputs: the networks' `x`, ADHDP's u/τ_s, then the error e's products e_v², e_ω², e_v e_ω
         (`critic_features` "quadratic")."""
         parts = [x]
@@ -900,7 +900,7 @@ class VNC:
         code = self.design.code
         if code == K.ADHDP and u is None:
             raise ValueError("critic_outputs: ADHDP's critic Q̂(R, R_d, u) needs the torques u")
-        x = self._critic_in(x, (R[0] - R_d[0], R[1] - R_d[1]), u)
+        x = self.critic_inputs(x, (R[0] - R_d[0], R[1] - R_d[1]), u)
         out = self.shadow_critic.forward(x)[0].copy()
         if code == K.DHP:
             out = out * self._lam_scale
@@ -949,17 +949,17 @@ class VNC:
         if code == K.ADHDP:  # Q̂(n+1) at u⁺, the action network's (clipped) answer there; g from the shadow critic
             za1, _, _ = self.action.forward(x_c)
             up = np.clip(ts * za1, -self._lim, self._lim)
-            Q1 = float(self.critic.forward(self._critic_in(x_c, ec, up))[0][0])
+            Q1 = float(self.critic.forward(self.critic_inputs(x_c, ec, up))[0][0])
             if not np.isfinite(Q1):
                 raise DivergenceError(name_out, [Q1])
-            _, _, ybar_s = self.shadow_critic.forward(self._critic_in(p.x, e, (u0, u1)))
+            _, _, ybar_s = self.shadow_critic.forward(self.critic_inputs(p.x, e, (u0, u1)))
             jin = self.shadow_critic.input_jacobian(ybar_s)  # ∂Q̂/∂(u/τ_s) in the last two columns
             g = np.array((float(jin[0, self.N_IN]) / ts, float(jin[0, self.N_IN + 1]) / ts))
             return U, g, g, np.array((U + eta * Q1,))
         (a11, a12, a21, a22), (b11, b12, b21, b22) = self._model_jacobians(v, w)  # eq. (11)
         A = np.array(((a11, a12), (a21, a22)))
         B = np.array(((b11, b12), (b21, b22)))
-        out1, _, ybar_c = self.critic.forward(self._critic_in(x_c, ec))
+        out1, _, ybar_c = self.critic.forward(self.critic_inputs(x_c, ec))
         J1 = float(out1[0])
         if code == K.HDP:  # λ(n+1) = ∂Ĵ/∂s(n+1) through the critic (eq. (6)), per unscaled input
             jin = self.critic.input_jacobian(ybar_c)[0]
@@ -1019,7 +1019,7 @@ class VNC:
         act.W1 -= self._alpha * dW1
         act.W2 -= self._alpha * dW2
         sc, code = self.shadow_critic, self.design.code
-        x = self._critic_in(p.x, (p.R[0] - p.Rd[0], p.R[1] - p.Rd[1]), p.u)
+        x = self.critic_inputs(p.x, (p.R[0] - p.Rd[0], p.R[1] - p.Rd[1]), p.u)
         out, xbar_s, ybar_s = sc.forward(x)
         if code == K.DHP:  # eq. (20), in output units
             err = out - target / self._lam_scale

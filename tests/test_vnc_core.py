@@ -44,6 +44,8 @@ def _config(design: str, options: str, **kw) -> VNCConfig:
     rounding grows past any tolerance), excited unless it is the paper's DHP, with the option set `options`."""
     base = {**TUNED[design], **(PLUS_TUNED[design] if OPTION_SETS[options] else {})}
     base.update({"excitation": 1.0} if design != "dhp" else {})
+    if design == "hdp":  # the options' paths on HDP's plain critic (its quadratic features have a test of their own)
+        base.update(alpha=0.001, critic_features="plain")
     if OPTION_SETS[options].get("precondition"):  # v learns at ω's rate: at the tuned α chaotic (rounding grows)
         base["alpha"] = 0.1 * base["alpha"]
     return VNCConfig(design=design, **{**base, **OPTION_SETS[options], **kw})

@@ -355,9 +355,9 @@ def build(overrides: dict[str, dict[str, Any]] | None = None, base: Settings | N
 
 
 def _design_rates(values: dict) -> dict:
-    """A [vnc] table that names a design other than the paper's DHP trains it at that design's tuned rates
-    (`controllers.adp.TUNED`: α, β and its excitation) unless it gives them itself: DHP's α and β make the other
-    designs diverge at once. DHP keeps the VNC's defaults."""
+    """A [vnc] table that names a design other than the paper's DHP trains it at that design's tuned settings
+    (`controllers.adp.TUNED`: α, β, its excitation, HDP's critic features) unless it gives them itself: at DHP's
+    α and β the others diverge at once. DHP keeps the VNC's defaults."""
     design = values.get("design")
     if design in (None, "dhp"):
         return values

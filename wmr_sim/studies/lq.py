@@ -270,9 +270,8 @@ def approximator_floor(design: str, settings: LQSettings | None = None, **overri
             target = np.array((x @ P @ x,))
         else:  # ADHDP: Q*(x, u) at the torques it would apply
             u = -K @ x + noise.normal(0.0, config.excitation, 2)
-            inp = np.concatenate([inp, u / ts])
             target = np.array((problem.q_function(x, u),))
-        out, xbar, ybar = critic.forward(inp)
+        out, xbar, ybar = critic.forward(vnc.critic_inputs(inp, x, u))
         err = out - target
         if design == "gdhp":
             w = config.gdhp_weight
