@@ -127,10 +127,11 @@ LQ_RATES: dict[str, dict] = {
     "dhp": {"alpha": 0.8, "beta": 0.1},
     "idhp": {"alpha": 0.3, "beta": 0.05, "excitation": 1.0},
     "gdhp": {"alpha": 0.8, "beta": 0.1},
-    "hdp": {"alpha": 0.1, "beta": 0.1, "excitation": 1.0},
+    "hdp": {"alpha": 0.8, "beta": 0.1, "excitation": 1.0, "critic_features": "quadratic"},
     "adhdp": {"alpha": 0.01, "beta": 0.1, "excitation": 2.0},
 }
-"""Each design's rates on the LQ task (its own, not the robot's: the task is smaller and noiseless)."""
+"""Each design's rates on the LQ task (its own, not the robot's: the task is smaller and noiseless); HDP with the
+critic features it trains with on the robot (`controllers.adp.TUNED`)."""
 
 
 def train(vnc: VNC, problem: LQProblem, settings: LQSettings, rng: np.random.Generator) -> None:
@@ -363,7 +364,7 @@ def report_md(m: dict) -> str:
         critic = cell("critic_error")
         if f"lq.{d}.critic_error_J" in m:
             critic += f"; Ĵ {cell('critic_error_J')}"
-        rates = ", ".join(f"{k} {v:g}" for k, v in m[f"lq.{d}.rates"].items())
+        rates = ", ".join(f"{k} {v:g}" if not isinstance(v, str) else f"{k} {v}" for k, v in m[f"lq.{d}.rates"].items())
         lines.append(
             f"| {d} | {rates} | {critic} | {cell('gain_error')} | {cell('action_error')} | "
             f"{m[f'lq.{d}.cost_ratio']:.4f} |"
