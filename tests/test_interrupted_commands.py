@@ -42,12 +42,14 @@ def test_a_long_command_interrupted_anywhere_resumes_to_the_same_result(tmp_path
         # 130, or — seen once under load, after the message was printed, cause not found — the death by SIGINT
         # during the interpreter's shutdown, which a shell reports as the same $? = 130
         assert rc in (130, -signal.SIGINT), f"{where}: {err}"
-        assert "--resume" in err, f"{where}: {err}"
+        if "before anything finished" in err:  # stopped before its first job: removed, so the same command reruns
+            assert not (tmp_path / "cut").exists(), where
+            again = [*common, "--out", "cut"]
+        else:
+            assert "--resume" in err, f"{where}: {err}"
+            again = [command[0], "--resume", "cut", "--quiet"]
         resumed = subprocess.run(
-            [sys.executable, "-m", "wmr_sim", command[0], "--resume", "cut", "--quiet"],
-            cwd=tmp_path,
-            capture_output=True,
-            text=True,
+            [sys.executable, "-m", "wmr_sim", *again], cwd=tmp_path, capture_output=True, text=True
         )
         assert resumed.returncode == 0, f"{where}: {resumed.stderr}"
     assert _metrics(tmp_path / "cut") == _metrics(tmp_path / "ref"), where
