@@ -599,7 +599,7 @@ class VNC:
         self._nst = 2 + 2 * self._mem + 2 * self._eff
         """The state's size, s = [R, z, p]."""
         self._quad = config.critic_features == "quadratic"
-        self.CRITIC_IN = self.N_IN + 2 * (d.code == K.ADHDP) + 3 * self._quad
+        self.CRITIC_IN = self.N_IN + 2 * (d.code == K.ADHDP) + (3 + 7 * (d.code == K.ADHDP)) * self._quad
         self.CRITIC_OUT = {K.DHP: self._nst, K.HDP: 1, K.GDHP: 1 + self._nst, K.ADHDP: 1}[d.code]
         kw = dict(rng=rng, a=config.a, b=config.b, c=config.c, init=config.init_range)
         self.action = MLP(self.N_IN, config.hidden_action, self.N_OUT, **kw)
@@ -860,10 +860,16 @@ class VNC:
         """The critics' inputs: the networks' `x`, ADHDP's u/τ_s, then the error e's products e_v², e_ω², e_v e_ω
         (`critic_features` "quadratic")."""
         parts = [x]
-        if self.design.code == K.ADHDP:
-            parts.append(np.asarray(u, dtype=float) / self._ts)
+        adhdp = self.design.code == K.ADHDP
+        if adhdp:
+            a = np.asarray(u, dtype=float) / self._ts
+            parts.append(a)
         if self._quad:
             parts.append(np.array((e[0] * e[0], e[1] * e[1], e[0] * e[1])))
+            if adhdp:  # and the products with u/τ_s: Q is quadratic in (e, u)
+                parts.append(
+                    np.array((a[0] ** 2, a[1] ** 2, a[0] * a[1], e[0] * a[0], e[0] * a[1], e[1] * a[0], e[1] * a[1]))
+                )
         return np.concatenate(parts) if len(parts) > 1 else x
 
     def _act_reference(self, v, w, vd, wd, nxt, learn_prev: bool) -> None:
@@ -953,8 +959,17 @@ class VNC:
             if not np.isfinite(Q1):
                 raise DivergenceError(name_out, [Q1])
             _, _, ybar_s = self.shadow_critic.forward(self.critic_inputs(p.x, e, (u0, u1)))
-            jin = self.shadow_critic.input_jacobian(ybar_s)  # ∂Q̂/∂(u/τ_s) in the last two columns
-            g = np.array((float(jin[0, self.N_IN]) / ts, float(jin[0, self.N_IN + 1]) / ts))
+            jin = self.shadow_critic.input_jacobian(ybar_s)[0]  # ∂Q̂/∂(u/τ_s) in columns N_IN, N_IN + 1
+            dq = np.array((float(jin[self.N_IN]), float(jin[self.N_IN + 1])))
+            if self._quad:  # and through the products with u/τ_s
+                j, a0, a1 = jin[self.N_IN + 5 :], u0 / ts, u1 / ts
+                dq = dq + np.array(
+                    (
+                        2.0 * a0 * j[0] + a1 * j[2] + e[0] * j[3] + e[1] * j[5],
+                        2.0 * a1 * j[1] + a0 * j[2] + e[0] * j[4] + e[1] * j[6],
+                    )
+                )
+            g = dq / ts
             return U, g, g, np.array((U + eta * Q1,))
         (a11, a12, a21, a22), (b11, b12, b21, b22) = self._model_jacobians(v, w)  # eq. (11)
         A = np.array(((a11, a12), (a21, a22)))

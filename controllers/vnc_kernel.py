@@ -149,6 +149,13 @@ def _inputs(x, xs, v, w, vd, wd, nv, nw, z0, z1, p0, p1, pv, mem, eff):
 
 
 @njit(cache=True)
+def _u_products(x, k, e0, e1, a0, a1):
+    """ADHDP's quadratic features in u (a = u/τ_s) from column k: a₀², a₁², a₀a₁, e_v a₀, e_v a₁, e_ω a₀, e_ω a₁."""
+    x[k], x[k + 1], x[k + 2] = a0 * a0, a1 * a1, a0 * a1
+    x[k + 3], x[k + 4], x[k + 5], x[k + 6] = e0 * a0, e0 * a1, e1 * a0, e1 * a1
+
+
+@njit(cache=True)
 def _forward(W1, W2, x, a, b, c, ybar, z):
     """Eqs. (2), (3): ȳ = [1, a tanh(b W1 x̄)] into `ybar`, z̄ = c W2 ȳ into `z`."""
     ybar[0] = 1.0
@@ -333,6 +340,9 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     if quad:
         x[f0], x[f0 + 1], x[f0 + 2] = ev * ev, ew * ew, ev * ew
         xc[f0], xc[f0 + 1], xc[f0 + 2] = ec0 * ec0, ec1 * ec1, ec0 * ec1
+        if design == ADHDP:  # and the products with u/τ_s: Q is quadratic in (e, u)
+            _u_products(x, f0 + 3, ev, ew, x[n_in], x[n_in + 1])
+            _u_products(xc, f0 + 3, ec0, ec1, xc[n_in], xc[n_in + 1])
 
     # the critic at n+1, eq. (16): λ°(n+1) (DHP), Ĵ(n+1) (HDP), both (GDHP), Q̂(n+1) (ADHDP)
     ko = Wc2.shape[0]
@@ -382,6 +392,14 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         _forward(Ws1, Ws2, x, a, b, c, ys, zs)
         dz[0] = _input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in)  # ∂Q̂/∂(u/τ_s) = ∂Q̂/∂z of the action network
         dz[1] = _input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in + 1)
+        if quad:  # and through the products with u/τ_s
+            k = f0 + 3
+            a0, a1 = x[n_in], x[n_in + 1]
+            j = work[W_T, :7]
+            for q in range(7):
+                j[q] = _input_jacobian(Ws1, Ws2, ys, a, b, c, 0, k + q)
+            dz[0] += 2.0 * a0 * j[0] + a1 * j[2] + ev * j[3] + ew * j[5]
+            dz[1] += 2.0 * a1 * j[1] + a0 * j[2] + ev * j[4] + ew * j[6]
         g0, g1 = dz[0] / ts, dz[1] / ts  # the λ shown: ∂Q̂/∂u
         _unsaturated(dz, u0, u1, lim)
         _descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA], False)

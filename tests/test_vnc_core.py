@@ -44,8 +44,12 @@ def _config(design: str, options: str, **kw) -> VNCConfig:
     rounding grows past any tolerance), excited unless it is the paper's DHP, with the option set `options`."""
     base = {**TUNED[design], **(PLUS_TUNED[design] if OPTION_SETS[options] else {})}
     base.update({"excitation": 1.0} if design != "dhp" else {})
-    if design == "hdp":  # the options' paths on HDP's plain critic (its quadratic features have a test of their own)
+    # the options' paths on HDP's and ADHDP's plain critics, at the rates they had with them (their quadratic
+    # features have a test of their own: learning with them is chaotic on the nominal plant, and rounding grows)
+    if design == "hdp":
         base.update(alpha=0.001, critic_features="plain")
+    if design == "adhdp":
+        base.update(alpha=0.0001, beta=0.01, critic_features="plain")
     if OPTION_SETS[options].get("precondition"):  # v learns at ω's rate: at the tuned α chaotic (rounding grows)
         base["alpha"] = 0.1 * base["alpha"]
     return VNCConfig(design=design, **{**base, **OPTION_SETS[options], **kw})
@@ -71,7 +75,7 @@ def test_the_compiled_step_is_the_reference_for_every_design_and_option_set(desi
         eff = c.effort > 0 and c.effort_state
         n_in = 4 + 2 * c.preview + 2 * c.memory + 2 * eff
         n_state = 2 + 2 * c.memory + 2 * eff
-        cin = n_in + 3 * (c.critic_features == "quadratic")  # the error's products, for the critics only
+        cin = n_in + (3 + 7 * (design == "adhdp")) * (c.critic_features == "quadratic")  # the critics' products
         want = {"hdp": (cin, 1), "gdhp": (cin, 1 + n_state), "adhdp": (cin + 2, 1)}.get(design, (cin, n_state))
         assert vnc.action.W1.shape[1] == 1 + n_in
         assert (vnc.critic.W1.shape[1] - 1, vnc.critic.W2.shape[0]) == want
@@ -165,14 +169,15 @@ def test_the_input_gain_preconditioner_is_the_power_of_the_gain_ratio():
 @pytest.mark.parametrize("design", DESIGNS)
 @pytest.mark.parametrize("extra", [{}, {"preview": True, "memory": True}], ids=["quadratic", "quadratic-plus"])
 def test_the_critics_quadratic_features_in_both_steps(design, extra):
-    """critic_features "quadratic" (the error's products as critic inputs; HDP's ∂Ĵ/∂R through them too): the
+    """critic_features "quadratic" (the error's products as critic inputs, ADHDP's also those with u; HDP's ∂Ĵ/∂R and
+    ADHDP's ∂Q̂/∂u through them): the
     compiled step is the reference over the first 150 steps of eq. (27) — learning with the features is chaotic at
     these rates, so the rounding grows past any tolerance later in the cycle — and the critics have 3 more inputs."""
     out = {}
     for kernel in ("compiled", "reference"):
         cfg = _config(design, "paper", kernel=kernel, critic_features="quadratic", beta=0.01, **extra)
         vnc = _vnc(cfg)
-        assert vnc.critic.W1.shape[1] - 1 == vnc.N_IN + 2 * (design == "adhdp") + 3
+        assert vnc.critic.W1.shape[1] - 1 == vnc.N_IN + 2 * (design == "adhdp") + 3 + 7 * (design == "adhdp")
         plant = NominalPlant()
         out[kernel] = run_velocity_episode(plant, vnc, cmd.supervised_drive()[:150]).torque
     np.testing.assert_allclose(out["compiled"], out["reference"], rtol=1e-9, atol=1e-10)
