@@ -25,16 +25,17 @@ TUNED: dict[str, dict] = {
     "dhp": {"alpha": 0.8, "beta": 0.1},
     "hdp": {"alpha": 0.3, "beta": 0.1, "excitation": 1.0, "critic_features": "quadratic"},
     "gdhp": {"alpha": 0.8, "beta": 0.1},
-    "adhdp": {"alpha": 0.01, "beta": 0.1, "excitation": 1.0, "critic_features": "quadratic"},
+    "adhdp": {"alpha": 0.0001, "beta": 0.01, "excitation": 1.0},
     "idhp": {"alpha": 0.3, "beta": 0.01, "excitation": 1.0},
 }
 """Each design's learning rates as `benchmarks/design_grid.py` chose them (α × β, 100 eq. (27) cycles on MuJoCo,
 seeds 0–2, the lowest mean score among the points where no seed diverged; the scores in docs/results.md), for
 `wmr compare --designs` and the designs of a sweep. The same rule for DHP picks β 0.1 over its default 0.01;
-`VNCConfig`'s defaults — what `wmr train` uses — stay the paper-tested ones. HDP's and ADHDP's critics see the
-tracking error's products (ADHDP's also those with u; `critic_features` "quadratic"): with the plain inputs a
-scalar critic cannot be curved like the cost it estimates, and neither learned at any rate (the LQ check,
-`wmr lq-check`); their rates are from a screen on MuJoCo eq. (27) with the features (docs/results.md)."""
+`VNCConfig`'s defaults — what `wmr train` uses — stay the paper-tested ones. HDP's critic sees the tracking error's
+products (`critic_features` "quadratic"): with the plain inputs a scalar critic cannot be curved like the cost it
+estimates, and HDP learned nothing at any rate (the LQ check, `wmr lq-check`); its rates are from a screen on
+MuJoCo eq. (27) with the features (docs/results.md). ADHDP keeps its plain critic here: with the features (and
+u's products) it learned eq. (27) far better, but at the rate that did, some seeds diverged."""
 
 
 def tuned_config(base: VNCConfig, design: str) -> VNCConfig:

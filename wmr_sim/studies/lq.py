@@ -128,10 +128,10 @@ LQ_RATES: dict[str, dict] = {
     "idhp": {"alpha": 0.3, "beta": 0.05, "excitation": 1.0},
     "gdhp": {"alpha": 0.8, "beta": 0.1},
     "hdp": {"alpha": 0.8, "beta": 0.1, "excitation": 1.0, "critic_features": "quadratic"},
-    "adhdp": {"alpha": 0.01, "beta": 0.1, "excitation": 2.0, "critic_features": "quadratic"},
+    "adhdp": {"alpha": 0.01, "beta": 0.1, "excitation": 2.0},
 }
-"""Each design's rates on the LQ task (its own, not the robot's: the task is smaller and noiseless); HDP and ADHDP
-with the critic features they train with on the robot (`controllers.adp.TUNED`)."""
+"""Each design's rates on the LQ task (its own, not the robot's: the task is smaller and noiseless); HDP with the
+critic features it trains with on the robot (`controllers.adp.TUNED`)."""
 
 
 def train(vnc: VNC, problem: LQProblem, settings: LQSettings, rng: np.random.Generator) -> None:
