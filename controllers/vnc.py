@@ -249,7 +249,8 @@ class VNCConfig:
 
     @property
     def has_options(self) -> bool:
-        """Whether any of the options preview, memory, effort, control_weight, utility_weights is on."""
+        """Whether any option beyond the paper's VNC is on (preview, memory, effort, control_weight, precondition,
+        critic_features, utility_weights)."""
         return (
             self.preview
             or self.memory
@@ -652,8 +653,9 @@ class VNC:
         if self._eff and d.code in (K.DHP, K.GDHP):
             self._lam_scale[self._plam : self._plam + 2] = self._cp
         self._compiled = config.kernel == "compiled"
-        self._linear = False
-        """Whether `use_linear_model` fixed Ā, B̄."""
+        self._jac: tuple | None = None
+        """The reference step's fixed Ā, B̄ (IDHP's identified ones, or `use_linear_model`'s); None: the nominal
+        model's at R(n)."""
         self._plain = self._compiled and not self._pv and self.identified is None and self._noise is None
         """The compiled step needs nothing of Python around it (no preview, identification or excitation)."""
         shapes = (self.N_IN, config.hidden_action, self.CRITIC_IN, config.hidden_critic, self.CRITIC_OUT)
@@ -892,7 +894,7 @@ class VNC:
     def _model_jacobians(self, v: float, w: float):
         """Ā(n), B̄(n) of eq. (11) as float tuples: the nominal model's at R(n), IDHP's identified ones, or the
         fixed ones of `use_linear_model`."""
-        if self.identified is not None or self._linear:
+        if self._jac is not None:
             return self._jac
         return self.model.jacobians_floats(v, w)
 
@@ -924,7 +926,6 @@ class VNC:
         if A.shape != (2, 2) or B.shape != (2, 2) or not (np.isfinite(A).all() and np.isfinite(B).all()):
             raise ValueError(f"use_linear_model: Ā and B̄ must be finite 2 × 2 arrays, got {A!r}, {B!r}")
         self._jac = (tuple(float(x) for x in A.ravel()), tuple(float(x) for x in B.ravel()))
-        self._linear = True
         self._prm[K.P_USE_JAC] = 1.0
         self._prm[K.P_JAC : K.P_JAC + 8] = (*self._jac[0], *self._jac[1])
 

@@ -269,8 +269,6 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_lq_check(args) -> int:
-    import dataclasses
-
     from wmr_sim.io import runs
     from wmr_sim.studies import lq
 
@@ -280,7 +278,7 @@ def _cmd_lq_check(args) -> int:
         raise _Fail(EXIT_BAD_INPUT, f"--designs: unknown {unknown}; choose from {list(lq.LQ_RATES)}")
     kw = {k: v for k, v in (("episodes", args.episodes), ("seed", args.seed)) if v is not None}
     try:
-        settings = dataclasses.replace(lq.LQSettings(), **kw)
+        settings = lq.LQSettings(**kw)
     except ValueError as exc:
         raise _Fail(EXIT_BAD_INPUT, f"--episodes/--seed: {exc}") from None
     out = runs.prepare_out_dir(_new_out(args, "lq-check"))
