@@ -25,7 +25,7 @@ TUNED: dict[str, dict] = {
     "dhp": {"alpha": 0.8, "beta": 0.1},
     "hdp": {"alpha": 0.3, "beta": 0.1, "excitation": 1.0, "critic_features": "quadratic"},
     "gdhp": {"alpha": 0.8, "beta": 0.1},
-    "adhdp": {"alpha": 0.0001, "beta": 0.01, "excitation": 1.0},
+    "adhdp": {"alpha": 0.03, "beta": 0.1, "excitation": 2.0, "critic_features": "quadratic", "action_warmup": 20000},
     "idhp": {"alpha": 0.3, "beta": 0.01, "excitation": 1.0},
 }
 """Each design's learning rates as `benchmarks/design_grid.py` chose them (α × β, 100 eq. (27) cycles on MuJoCo,
@@ -34,8 +34,10 @@ seeds 0–2, the lowest mean score among the points where no seed diverged; the 
 `VNCConfig`'s defaults — what `wmr train` uses — stay the paper-tested ones. HDP's critic sees the tracking error's
 products (`critic_features` "quadratic"): with the plain inputs a scalar critic cannot be curved like the cost it
 estimates, and HDP learned nothing at any rate (the LQ check, `wmr lq-check`); its rates are from a screen on
-MuJoCo eq. (27) with the features (docs/results.md). ADHDP keeps its plain critic here: with the features (and
-u's products) it learned eq. (27) far better, but at the rate that did, some seeds diverged."""
+MuJoCo eq. (27) with the features (docs/results.md). ADHDP's critic sees them too, and u's products (Q is
+quadratic in (e, u)); its action's rate ramps up over the first 20 cycles (`action_warmup`) while the critic learns
+Q's dependence on u from an excitation of 2 N m: without the ramp, or at 1 N m, the action followed a critic that had
+not yet learnt it and drove the robot away on some seeds (docs/results.md)."""
 
 
 def tuned_config(base: VNCConfig, design: str) -> VNCConfig:

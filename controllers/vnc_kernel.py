@@ -74,7 +74,10 @@ P_PRECOND = 46
 """precondition p: the action's step preconditioned by the model's input gain (`input_gain_preconditioner`)."""
 P_QUAD = 47
 """1.0: the critics also see the tracking error's products e_v², e_ω², e_v e_ω (critic_features "quadratic")."""
-P_XS = 48
+P_WARMUP, P_ARATE = 48, 49
+"""action_warmup N (0: off), and the factor of α for this learning step (`warmup_gain`; 1.0 when off), written by
+whoever counts the learning steps (`VNC`, `step_batch`)."""
+P_XS = 50
 """The networks' input scales, one per input."""
 
 # ---- mem layout
@@ -233,6 +236,15 @@ def _unsaturated(dz, u0, u1, lim):
         dz[0] = 0.0
     if (u1 >= lim and dz[1] < 0.0) or (u1 <= -lim and dz[1] > 0.0):
         dz[1] = 0.0
+
+
+@register_jitable
+def warmup_gain(n: float, warmup: float) -> float:
+    """The factor of the action's rate α at the n-th learning step with `VNCConfig.action_warmup` = warmup steps:
+    n / warmup until it reaches 1 (a linear ramp from 0; warmup 0: 1 from the first step)."""
+    if warmup <= 0.0 or n >= warmup:
+        return 1.0
+    return n / warmup
 
 
 @register_jitable  # plain Python from `controllers.vnc`'s reference step, compiled into this kernel's
@@ -402,7 +414,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
             dz[1] += 2.0 * a1 * j[1] + a0 * j[2] + ev * j[4] + ew * j[6]
         g0, g1 = dz[0] / ts, dz[1] / ts  # the λ shown: ∂Q̂/∂u
         _unsaturated(dz, u0, u1, lim)
-        _descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA], False)
+        _descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE], False)
         tJ = U + eta * J1
         err[0] = zs[0] - tJ
         _descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA], True)
@@ -465,7 +477,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     tJ = U + eta * J1  # HDP's and GDHP's J°(n)
 
     # the action network descends on eq. (14) through eqs. (4), (5)
-    _descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA], False)
+    _descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE], False)
 
     # eqs. (19), (20): the shadow critic at x(n) descends toward its target (λ_p in its output units)
     _forward(Ws1, Ws2, x, a, b, c, ys, zs)
@@ -606,6 +618,8 @@ def step_batch(W, S, R, Rd, Rn, active, learn, learning, every, status, n_update
         Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work = _unpack(W[i], S[i])
         lp = learn[i]
         n1 = n_updates[i] + 1 if lp else n_updates[i]
+        if lp and prm[P_WARMUP] > 0.0:
+            prm[P_ARATE] = warmup_gain(n1, prm[P_WARMUP])
         st = _step_one(
             Wa1,
             Wa2,

@@ -30,6 +30,7 @@ OPTION_SETS = {
     "control_effort_state": {"control_weight": 1e-4, "effort": 1e-5, "effort_state": True},
     "predicted": {"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.5, 2.0, 1.5)},
     "weights": {"utility_weights": (4.0, 1.0), "critic_sync_every": 3, "eta": 0.8},
+    "warmup": {"action_warmup": 1500},
 }
 CASES = [
     (d, o)
@@ -122,7 +123,7 @@ def test_both_steps_report_a_divergence_alike(design, options, kw):
         np.testing.assert_allclose(vc, vr, rtol=1e-6)
 
 
-BATCHED = [(d, o) for d in DESIGNS for o in ("paper", "effort_state")]
+BATCHED = [(d, o) for d in DESIGNS for o in ("paper", "effort_state")] + [("dhp", "warmup"), ("adhdp", "warmup")]
 
 
 @pytest.mark.parametrize(("design", "options"), BATCHED, ids=[f"{d}-{o}" for d, o in BATCHED])
@@ -147,6 +148,44 @@ def test_a_batch_of_any_design_is_its_members_run_alone(design, options):
             np.testing.assert_array_equal(a[key], b[key], err_msg=f"member {i}: {key}")
         assert batch.n_updates[i] == alone.n_updates > 1000
         assert batch.last_signals(i)["last_utility"] == alone.last_utility
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "reference"])
+def test_the_action_warmup_ramps_the_actions_rate_from_zero(kernel):
+    """action_warmup N: at the n-th learning step the action moves n/N as far as it would without (from the same
+    weights, the same step), the critic as far; from step N on the two controllers are one."""
+    n_warm = 4
+    plain, warm = (_vnc(_config("dhp", "paper", kernel=kernel, action_warmup=n)) for n in (0, n_warm))
+    R, Rd = np.array((0.1, 0.0)), np.array((0.3, 0.1))
+    for n in range(1, n_warm + 3):
+        before = warm.state_dict()
+        plain.load_state_dict(before)
+        plain._held = warm._held = n > 1
+        if n > 1:  # the same held transition in both (its own parameters kept)
+            prm = plain._prm.copy()
+            plain._buf.S[:] = warm._buf.S
+            plain._prm[:] = prm
+            plain._prev, plain._u_prev = warm._prev, warm._u_prev
+            plain.n_updates = warm.n_updates
+        plain.act(R + 0.01 * n, Rd)
+        warm.act(R + 0.01 * n, Rd)
+        if n == 1:
+            continue  # nothing held yet: no learning step
+        k = warm.n_updates
+        assert k == n - 1
+        gain = min(1.0, k / n_warm)
+        a_plain, a_warm = plain.state_dict(), warm.state_dict()
+        for layer in ("W1", "W2"):
+            key = f"action.{layer}"
+            step_plain, step_warm = a_plain[key] - before[key], a_warm[key] - before[key]
+            assert np.abs(step_plain).max() > 0.0
+            np.testing.assert_allclose(step_warm, gain * step_plain, rtol=1e-9, atol=1e-15)
+            key = f"shadow_critic.{layer}"
+            np.testing.assert_allclose(a_warm[key], a_plain[key], rtol=1e-12, atol=1e-15)
+    with pytest.raises(ValueError, match="action_warmup"):
+        VNCConfig(action_warmup=-1)
+    with pytest.raises(ValueError, match="action_warmup"):
+        VNCConfig(action_warmup=2.5)
 
 
 def test_the_input_gain_preconditioner_is_the_power_of_the_gain_ratio():

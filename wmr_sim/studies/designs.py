@@ -4,7 +4,8 @@ Every design × seed trains on the supervised drive (eq. (27), `train.cycles` cy
 `controllers.adp.TUNED`) as `wmr train` does — its own run directory ``designs/<design>/seed<k>/`` with
 checkpoints — then runs eq. (27), eq. (28) and the eq. (30) path (Kanayama in front) with learning on (and
 without the training's excitation). Per design and seed: the steps until the training cycle's RMS v first
-reaches each `compare.levels` level, the last cycle's RMS, the eq. (28) total and settled RMS, the torque
+reaches each `compare.levels` level, the last training cycle's RMS (with the excitation), the eq. (27) test's
+(without), the eq. (28) total and settled RMS, the torque
 rate, the eq. (30) RMS cross-track, and whether training diverged. Per design: the mean over seeds with a
 Student t 95 % confidence interval (NaN-free seeds only; a diverged seed counts in ``diverged``, a drive that
 never reached the end in ``drives_failed``).
@@ -31,6 +32,8 @@ from wmr_sim.settings import Settings, build, dump_toml, trained_with
 MEASURES = (
     "final_rms_v",
     "final_rms_w",
+    "eq27_rms_v",
+    "eq27_rms_w",
     "eq28_rms_v",
     "eq28_rms_w",
     "eq28_rms_v_settled",
@@ -135,6 +138,8 @@ def _measures(r: dict, levels, steps_per_cycle: int) -> dict:
     out.update(
         final_rms_v=by[-1] if by else nan,
         final_rms_w=r["rms_w_by_cycle"][-1] if by else nan,
+        eq27_rms_v=r["eq27"]["rms_v"],
+        eq27_rms_w=r["eq27"]["rms_w"],
         eq28_rms_v=e28["rms_v"],
         eq28_rms_w=e28["rms_w"],
         eq28_rms_v_settled=e28["rms_v_settled"],
