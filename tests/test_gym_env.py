@@ -139,9 +139,11 @@ def test_path_env_rewards_progress_and_a_sensible_policy_reaches_the_end():
     assert abs(sum(rewards)) < 1.0
 
 
-def test_a_path_policy_drives_the_same_as_a_posture_controller_in_a_drive_episode():
+@pytest.mark.parametrize("observation", ["displacements", "path"])
+def test_a_path_policy_drives_the_same_as_a_posture_controller_in_a_drive_episode(observation):
     """`PolicyPostureController` sees what the environment's observation shows: the same policy, the same loop
-    and plant give the same trajectory in the environment and in `wmr_sim.tasks.episodes.run_drive_episode`."""
+    and plant give the same trajectory in the environment and in `wmr_sim.tasks.episodes.run_drive_episode` (with
+    the "path" observation too, the path frame from the drive's context; the policy reads the path features)."""
     from wmr_sim.controllers.planner import Planner, PlannerConfig
 
     from wmr_sim.envs.gym_path import PolicyPostureController, WMRPathEnv, default_velocity_loop
@@ -149,22 +151,69 @@ def test_a_path_policy_drives_the_same_as_a_posture_controller_in_a_drive_episod
     from wmr_sim.tasks import paths
     from wmr_sim.tasks.episodes import run_drive_episode
 
-    env = WMRPathEnv("right_turn")
+    def policy(obs):  # with the path features: steer back toward the path as well
+        a = _steer(obs)
+        if observation == "path":
+            assert obs.shape == (14,)
+            a[1] -= 0.2 * obs[9] + 0.5 * obs[10]
+        return a
+
+    env = WMRPathEnv("right_turn", observation=observation)
     obs, _ = env.reset(seed=0)
     poses = [env.plant.true_pose()]
     for _ in range(200):
-        obs, _, terminated, truncated, _ = env.step(_steer(obs))
+        obs, _, terminated, truncated, _ = env.step(policy(obs))
         poses.append(env.plant.true_pose())
     plant = Plant()
     ep = run_drive_episode(
         plant,
         default_velocity_loop(plant.dt),
-        PolicyPostureController(_steer, dt=plant.dt),
+        PolicyPostureController(policy, dt=plant.dt, observation=observation),
         Planner(paths.right_turn(), PlannerConfig(), dt=plant.dt),
         start=paths.start_pose(paths.right_turn()),
         time_limit_s=200 * plant.dt,
     )
     np.testing.assert_allclose(ep.pose[:200], np.array(poses)[:200], atol=1e-12)
+
+
+def test_path_features_are_the_robots_place_in_the_path_frame():
+    """Signed lateral offset (left positive, in CT_SCALE), heading error and the curvature ahead: on a straight line
+    and on a circle of radius 2 m turning left (κ = 0.5 /m; a polyline of 1 mm chords, so to 1e-3)."""
+    from wmr_sim.controllers.planner import Polyline
+    from wmr_sim.envs.gym_path import CT_SCALE, path_features
+
+    line = Polyline(np.array([[0.0, 0.0], [5.0, 0.0]]))
+    f = path_features(line, 1.0, (1.0, 0.05, 0.1))
+    np.testing.assert_allclose(f, [0.05 / CT_SCALE, 0.1, 0.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(path_features(line, 1.0, (1.0, -0.02, -0.3))[:2], [-0.02 / CT_SCALE, -0.3])
+    t = np.arange(0.0, 3.0, 0.0005)  # angle: arc length 2 t
+    circle = Polyline(np.column_stack([2.0 * np.sin(t), 2.0 - 2.0 * np.cos(t)]))
+    s = 1.0  # at angle 0.5, heading 0.5 rad
+    p = circle.point_at(s)
+    f = path_features(circle, s, (p[0], p[1], 0.5))
+    np.testing.assert_allclose(f[:2], [0.0, 0.0], atol=1e-3)
+    np.testing.assert_allclose(f[2:], [0.5, 0.5, 0.5], atol=1e-2)
+
+
+def test_the_plan_reward_is_one_at_the_planned_pose_and_halves_at_its_scales():
+    from wmr_sim.envs.gym_path import PLAN_SCALE, WMRPathEnv, plan_reward
+
+    planned = (1.0, 2.0, 0.3)
+    assert plan_reward(planned, planned) == 1.0
+    assert plan_reward((1.0 + PLAN_SCALE[0], 2.0, 0.3), planned) == pytest.approx(0.75)
+    assert plan_reward((1.0, 2.0, 0.3 - PLAN_SCALE[1]), planned) == pytest.approx(0.75)
+    assert plan_reward((1.5, 2.5, 0.3 + np.pi), planned) < 1e-6
+    env = WMRPathEnv("right_turn", reward="plan")
+    obs, _ = env.reset(seed=0)
+    rewards = []
+    for _ in range(100):
+        obs, r, *_ = env.step(_steer(obs))
+        rewards.append(r)
+    assert 0.0 < min(rewards) and max(rewards) <= 1.0
+    with pytest.raises(ValueError, match="reward must be one of"):
+        WMRPathEnv("right_turn", reward="speed")
+    with pytest.raises(ValueError, match="observation must be one of"):
+        WMRPathEnv("right_turn", observation="pixels")
 
 
 # ---------------------------------------------------------------------------- ground truth in `info`

@@ -77,3 +77,42 @@ def test_a_saved_actor_runs_through_the_registry_as_the_trained_model_does(tmp_p
     assert np.array_equal(a, b)
     with pytest.raises(Exception, match="give its actor"):
         registry.make("sac", registry.ControllerContext())
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_a_path_agent_trains_on_its_rung_and_drives_as_a_posture_controller(algo):
+    """`train_path` builds WMR-Path-v0 with the setup's observation and reward (the path frame: 14 inputs), and
+    `path_posture_controller` observes as it learnt: the trained policy drives a test path through `run_drive`."""
+    from wmr_sim.envs.rl_baseline import PATH_SETUPS, path_posture_controller, train_path
+    from wmr_sim.controllers.planner import Planner, PlannerConfig
+    from wmr_sim.envs.gym_path import default_velocity_loop
+    from wmr_sim.tasks import paths
+    from wmr_sim.tasks.episodes import run_drive_episode
+
+    setup = PATH_SETUPS[algo]
+    assert (setup.observation, setup.reward) == ("path", "plan")
+    extra = {"n_steps": 64, "batch_size": 64} if algo == "ppo" else {"learning_starts": 50, "batch_size": 32}
+    model = train_path(128, setup=setup, seed=0, **extra)
+    assert model.observation_space.shape == (14,) and model.wmr_setup is setup and model.wmr_train_wall_s > 0
+    plant = Plant()
+    post = path_posture_controller(model, dt=plant.dt)
+    assert post.name == algo and post.observation == "path"
+    path = paths.right_turn()
+    planner = Planner(path, PlannerConfig(), dt=plant.dt)
+    loop = default_velocity_loop(plant.dt)
+    ep = run_drive_episode(plant, loop, post, planner, start=paths.start_pose(path), time_limit_s=100 * plant.dt)
+    assert len(ep.pose) == 100 and np.isfinite(ep.pose).all()
+
+
+def test_path_setups_refuse_bad_values():
+    from wmr_sim.envs.rl_baseline import PathSetup
+
+    for kw, field in [
+        ({"algo": "ddpg"}, "algo"),
+        ({"observation": "pixels"}, "observation"),
+        ({"reward": "speed"}, "reward"),
+        ({"net": 0}, "net"),
+        ({"gamma": 1.5}, "gamma"),
+    ]:
+        with pytest.raises(ValueError, match=f"PathSetup.{field}"):
+            PathSetup(**kw)

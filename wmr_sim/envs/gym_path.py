@@ -52,7 +52,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from wmr_sim.controllers.planner import Planner, PlannerConfig
+from wmr_sim.controllers.planner import Planner, PlannerConfig, Polyline
 from wmr_sim.envs.gym_env import NOT_RESET, check_action, check_running, episode_end
 from wmr_sim.plant.config import TIP_ANGLE
 from wmr_sim.plant.mujoco_plant import Plant, PlantConfig, PlantWarning
@@ -89,6 +89,39 @@ class PathObservation:
         return np.clip(body[[1, 2, 0]].ravel() / self.dt, -OBS_BOUND, OBS_BOUND)
 
 
+OBSERVATIONS = ("displacements", "path")
+"""`WMRPathEnv`'s observations, the rungs of the path task's ladder (docs/results.md): the PNC's planned displacements
+(9), or those and the robot's place in the path's frame (`path_features`, 14)."""
+REWARDS = ("progress", "plan")
+"""`WMRPathEnv`'s rewards: progress along the path less the cross-track error ("progress"), or how near the robot
+came to the pose the planner had planned for it ("plan", `plan_reward`)."""
+LOOKAHEAD = (0.1, 0.25, 0.5)
+"""Arc lengths ahead of the robot's projection [m] at which `path_features` gives the path's mean curvature."""
+PLAN_SCALE = (0.002, 0.02)
+"""The position [m] and heading [rad] errors from the planned pose at n+1 that halve the "plan" reward (one step at
+the planner's speed is v_ref Δ = 10 mm)."""
+
+
+def path_features(polyline, s: float, pose) -> np.ndarray:
+    """The robot's place in the frame of the path (a `controllers.planner.Polyline`, the robot's projection at arc
+    length s): the signed lateral offset (left positive) in units of CT_SCALE, the heading error [rad], and the mean
+    curvature over each `LOOKAHEAD` distance ahead [1/m] (5 values)."""
+    h = polyline.heading_at(s)
+    q = polyline.point_at(s)
+    lateral = (-math.sin(h) * (pose[0] - q[0]) + math.cos(h) * (pose[1] - q[1])) / CT_SCALE
+    heading = (pose[2] - h + np.pi) % (2 * np.pi) - np.pi
+    curv = [((polyline.heading_at(s + d) - h + np.pi) % (2 * np.pi) - np.pi) / d for d in LOOKAHEAD]
+    return np.clip(np.array([lateral, heading, *curv]), -OBS_BOUND, OBS_BOUND)
+
+
+def plan_reward(pose, planned_pose) -> float:
+    """The "plan" reward of a step: 1 when the robot reached the pose planned for it (eq. (26)), falling with the
+    position and heading errors in units of `PLAN_SCALE`: ½ (2^{−(e_p/σ_p)²} + 2^{−(e_θ/σ_θ)²})."""
+    ep = math.hypot(pose[0] - planned_pose[0], pose[1] - planned_pose[1]) / PLAN_SCALE[0]
+    eth = ((pose[2] - planned_pose[2] + math.pi) % (2 * math.pi) - math.pi) / PLAN_SCALE[1]
+    return 0.5 * (2.0 ** (-ep * ep) + 2.0 ** (-eth * eth))
+
+
 def random_path(rng: np.random.Generator) -> np.ndarray:
     """A path for training: half the time a polyline of 2–4 legs (1.5–3 m) with corners of ±20–100°, half the
     time a sampled bend y = A sin(2π x / λ) e^{−x/L} (A ≤ 1 m, λ 4–10 m, 6–9 m long)."""
@@ -117,7 +150,8 @@ class WMRPathEnv(gym.Env):
 
     Args: path (a built-in name, an (N, 2) array, or None for a random path per episode), plant_config,
     planner (`PlannerConfig`, e.g. arc_gamma), velocity_loop (default `default_velocity_loop`),
-    time_limit_factor (the drive gives up after this × length / v_ref), render_mode ("rgb_array").
+    time_limit_factor (the drive gives up after this × length / v_ref), render_mode ("rgb_array"), and the task's
+    rungs: observation (`OBSERVATIONS`), reward (`REWARDS`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -131,9 +165,16 @@ class WMRPathEnv(gym.Env):
         velocity_loop=None,
         time_limit_factor: float = 2.0,
         render_mode: str | None = None,
+        observation: str = "displacements",
+        reward: str = "progress",
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        if reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+        self.observation, self.reward = observation, reward
         # an array is checked as a path file is (shape, finite, within the bounds, long enough to drive)
         self.fixed_path = (
             paths.get(path)
@@ -146,7 +187,8 @@ class WMRPathEnv(gym.Env):
         self.loop = velocity_loop if velocity_loop is not None else default_velocity_loop(self.plant.dt)
         self.time_limit_factor = float(time_limit_factor)
         self.observe = PathObservation(self.plant.dt)
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(9,), dtype=np.float64)
+        n_obs = 9 + (5 if observation == "path" else 0)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n_obs,), dtype=np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.render_mode = render_mode
         self._ended = NOT_RESET
@@ -172,7 +214,7 @@ class WMRPathEnv(gym.Env):
         self._pose = self.plant.odometry_pose()
         self._plan = self.planner.plan(self._pose)
         self._measure()
-        obs = self.observe(self._pose, self._plan.planned)
+        obs = self._observation()
         d, _, _ = self.planner.reference.project(self._truth[1][:2])
         nan = (float("nan"), float("nan"))
         info = self._info(0, self._pose, self._plan, nan, self._meas, self._truth, nan, nan)
@@ -230,7 +272,10 @@ class WMRPathEnv(gym.Env):
         progress = (self._plan.s_robot - self._s) / step_len
         self._s = self._plan.s_robot
         d, _, _ = self.planner.reference.project(self._truth[1][:2])
-        reward = float(progress - min(1.0, (d / CT_SCALE) ** 2))
+        if self.reward == "plan":
+            reward = plan_reward(pose, plan_n.planned[0])
+        else:
+            reward = float(progress - min(1.0, (d / CT_SCALE) ** 2))
         reached = self._plan.remaining < self.planner_config.goal_tolerance and (
             self._plan.s_robot > self.planner.smoothed.length - 2 * self.planner_config.target_distance
         )
@@ -244,7 +289,13 @@ class WMRPathEnv(gym.Env):
         self._ended = episode_end(self._n, terminated, truncated)
         info = self._info(n, pose_n, plan_n, R_d, meas, truth, self.plant.applied_torques, u, failure, warned)
         info.update(cross_track=d, reached_end=bool(reached))
-        return self.observe(pose, self._plan.planned), reward, terminated, truncated, info
+        return self._observation(), reward, terminated, truncated, info
+
+    def _observation(self) -> np.ndarray:
+        obs = self.observe(self._pose, self._plan.planned)
+        if self.observation == "path":
+            obs = np.concatenate([obs, path_features(self.planner.smoothed, self._plan.s_robot, self._pose)])
+        return obs
 
     def render(self):
         return self._camera.frame() if self._camera is not None else None
@@ -261,17 +312,30 @@ class PolicyPostureController:
 
     name = "sac"
 
-    def __init__(self, policy, *, dt: float) -> None:
+    def __init__(self, policy, *, dt: float, observation: str = "displacements") -> None:
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         self.policy = policy
+        self.observation = observation
         self.observe = PathObservation(dt)
+        self._smoothed = None
 
     def reset(self, pose) -> None:
         self.observe.reset(pose)
+        self._smoothed = None
 
     def command(self, pose, planned: np.ndarray, context=None) -> tuple[float, float]:
-        """(v_d, ω_d) of the policy; `context` (`controllers.protocols.DriveContext`) is not used: the environment's
-        observation is made of the poses alone."""
-        a = np.clip(np.asarray(self.policy(self.observe(pose, planned)), dtype=float), -1.0, 1.0)
+        """(v_d, ω_d) of the policy. With the "path" observation the drive's `context`
+        (`controllers.protocols.DriveContext`: its smoothed path and the robot's arc length on it) gives the path
+        frame, as the environment's planner does."""
+        obs = self.observe(pose, planned)
+        if self.observation == "path":
+            if context is None:
+                raise ValueError("the 'path' observation needs the drive's context (the smoothed path)")
+            if self._smoothed is None:
+                self._smoothed = Polyline(context.smoothed)
+            obs = np.concatenate([obs, path_features(self._smoothed, context.s_robot, pose)])
+        a = np.clip(np.asarray(self.policy(obs), dtype=float), -1.0, 1.0)
         return float(a[0]) * V_SCALE, float(a[1]) * W_SCALE
 
 

@@ -293,21 +293,90 @@ class RLVelocityLoop:
 
 
 # ------------------------------------------------------------------------------------ the posture layer
-PATH_SAC = dict(
-    learning_rate=3e-4, gamma=0.98, batch_size=256, learning_starts=1000, policy_kwargs={"net_arch": [64, 64]}
-)
-"""SAC on `WMR-Path-v0`: the velocity task's tuned network size (64 × 64) with a horizon of ~50 steps (1 s)."""
+PATH_ALGOS = ("sac", "ppo")
 
 
-def train_path_sac(steps: int, *, seed: int = 0, plant_config: PlantConfig | None = None, progress=None, **kwargs):
-    """SAC on `WMR-Path-v0` with a random path each episode (`gym_path.random_path`: none of the paper's test
-    paths), for `steps` environment steps. Returns the model, with `model.wmr_train_wall_s`."""
-    from wmr_sim.envs.gym_path import WMRPathEnv
+@dataclass(frozen=True)
+class PathSetup:
+    """A path-following agent on `WMR-Path-v0`: the task's rungs (the environment's observation and reward,
+    `gym_path.OBSERVATIONS`, `gym_path.REWARDS`) and the algorithm's hyper-parameters. The defaults are the first
+    rung: the PNC's planned displacements, progress less cross-track, SAC at a horizon of ~50 steps (1 s)."""
 
-    env = WMRPathEnv(plant_config=plant_config)
-    opts = dict(PATH_SAC)
+    algo: str = "sac"
+    observation: str = "displacements"
+    reward: str = "progress"
+    net: int = 64
+    """Hidden units per layer (two layers) of the actor and the critics."""
+    gamma: float = 0.98
+    learning_rate: float = 3e-4
+    batch_size: int = 256
+    learning_starts: int = 1000
+    """SAC: random steps before learning."""
+    n_steps: int = 2048
+    """PPO: environment steps per rollout."""
+    n_epochs: int = 10
+    """PPO: passes over each rollout."""
+    ent_coef: float = 0.0
+    """PPO: the entropy bonus."""
+
+    def __post_init__(self) -> None:
+        from wmr_sim.envs.gym_path import OBSERVATIONS, REWARDS
+
+        if self.algo not in PATH_ALGOS:
+            raise ValueError(f"PathSetup.algo must be one of {PATH_ALGOS}, got {self.algo!r}")
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(f"PathSetup.observation must be one of {OBSERVATIONS}, got {self.observation!r}")
+        if self.reward not in REWARDS:
+            raise ValueError(f"PathSetup.reward must be one of {REWARDS}, got {self.reward!r}")
+        if not (isinstance(self.net, int) and 1 <= self.net <= 4096):
+            raise ValueError(f"PathSetup.net must be an integer in [1, 4096], got {self.net!r}")
+        if not 0 < self.gamma <= 1:
+            raise ValueError(f"PathSetup.gamma must be in (0, 1], got {self.gamma!r}")
+
+    def env(self, plant_config: PlantConfig | None = None):
+        """`WMR-Path-v0` on random paths with this setup's observation and reward."""
+        from wmr_sim.envs.gym_path import WMRPathEnv
+
+        return WMRPathEnv(plant_config=plant_config, observation=self.observation, reward=self.reward)
+
+    def kwargs(self) -> dict:
+        """The stable-baselines3 constructor's hyper-parameters for `algo`."""
+        common = dict(
+            gamma=self.gamma,
+            learning_rate=self.learning_rate,
+            batch_size=self.batch_size,
+            policy_kwargs=dict(net_arch=[self.net, self.net]),
+        )
+        if self.algo == "sac":
+            return {**common, "learning_starts": self.learning_starts}
+        return {**common, "n_steps": self.n_steps, "n_epochs": self.n_epochs, "ent_coef": self.ent_coef}
+
+
+PATH_SETUPS: dict[str, PathSetup] = {
+    "first": PathSetup(),
+    "sac": PathSetup(algo="sac", observation="path", reward="plan"),
+    "ppo": PathSetup(algo="ppo", observation="path", reward="plan", batch_size=64),
+}
+"""The path agents: the first rung (what `wmr compare` trained before the ladder), and SAC's and PPO's tuned setups
+(`benchmarks/path_rl_ladder.py`, docs/results/path-rl-ladder.md)."""
+
+
+def train_path(
+    steps: int,
+    *,
+    setup: PathSetup = PATH_SETUPS["sac"],
+    seed: int = 0,
+    plant_config: PlantConfig | None = None,
+    progress=None,
+    **kwargs,
+) -> BaseAlgorithm:
+    """`setup`'s algorithm on `WMR-Path-v0` with a random path each episode (`gym_path.random_path`: none of the
+    paper's test paths), for `steps` environment steps; `kwargs` override its hyper-parameters. Returns the model,
+    with `model.wmr_train_wall_s` and `model.wmr_setup`; `progress(steps_done)` every tenth of the budget."""
+    env = setup.env(plant_config)
+    opts = setup.kwargs()
     opts.update(kwargs)
-    model = make_sac(env, seed=seed, **opts)
+    model = make_model(setup.algo, env, seed=seed, **opts)
 
     class _Progress(BaseCallback):
         def _on_step(self) -> bool:
@@ -318,11 +387,17 @@ def train_path_sac(steps: int, *, seed: int = 0, plant_config: PlantConfig | Non
     t0 = time.perf_counter()
     model.learn(total_timesteps=int(steps), callback=_Progress())
     model.wmr_train_wall_s = time.perf_counter() - t0
+    model.wmr_setup = setup
     return model
 
 
-def sac_posture_controller(model: SAC, *, dt: float):
-    """The deterministic SAC policy of `train_path_sac` as a posture controller (like the PNC)."""
+def path_posture_controller(model: BaseAlgorithm, *, dt: float):
+    """The deterministic policy of `train_path` as a posture controller (like the PNC), observing as it learnt."""
     from wmr_sim.envs.gym_path import PolicyPostureController
 
-    return PolicyPostureController(lambda obs: model.predict(obs, deterministic=True)[0], dt=dt)
+    setup = getattr(model, "wmr_setup", PATH_SETUPS["first"])
+    post = PolicyPostureController(
+        lambda obs: model.predict(obs, deterministic=True)[0], dt=dt, observation=setup.observation
+    )
+    post.name = setup.algo
+    return post

@@ -470,15 +470,17 @@ def run_comparison(
 
     postures: dict = {p: p for p in sel.postures}
     if sac_path_steps > 0 and settings.train.plant == "mujoco" and sel.sac_path:
-        from wmr_sim.envs.rl_baseline import sac_posture_controller, train_path_sac
+        from wmr_sim.envs.rl_baseline import PATH_SETUPS, path_posture_controller, train_path
 
         log(
             "compare",
             f"SAC on WMR-Path-v0: {sac_path_steps} steps on random paths (seed {settings.train.seed})",
             progress,
         )
-        path_model = train_path_sac(sac_path_steps, seed=settings.train.seed, plant_config=settings.plant)
-        postures["sac"] = lambda: sac_posture_controller(path_model, dt=settings.plant.dt)
+        path_model = train_path(
+            sac_path_steps, setup=PATH_SETUPS["sac"], seed=settings.train.seed, plant_config=settings.plant
+        )
+        postures["sac"] = lambda: path_posture_controller(path_model, dt=settings.plant.dt)
         details["sac_path"] = {"steps": sac_path_steps, "train_wall_s": path_model.wmr_train_wall_s}
     if sel.drive_loops is not None:
         drive_loops = [n for n in sel.drive_loops if n in contexts]
