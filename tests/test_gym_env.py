@@ -180,6 +180,7 @@ def test_path_features_are_the_robots_place_in_the_path_frame():
     """Signed lateral offset (left positive, in CT_SCALE), heading error and the curvature ahead: on a straight line
     and on a circle of radius 2 m turning left (κ = 0.5 /m; a polyline of 1 mm chords, so to 1e-3)."""
     from wmr_sim.controllers.planner import Polyline
+
     from wmr_sim.envs.gym_path import CT_SCALE, path_features
 
     line = Polyline(np.array([[0.0, 0.0], [5.0, 0.0]]))

@@ -83,9 +83,10 @@ def test_a_saved_actor_runs_through_the_registry_as_the_trained_model_does(tmp_p
 def test_a_path_agent_trains_on_its_rung_and_drives_as_a_posture_controller(algo):
     """`train_path` builds WMR-Path-v0 with the setup's observation and reward (the path frame: 14 inputs), and
     `path_posture_controller` observes as it learnt: the trained policy drives a test path through `run_drive`."""
-    from wmr_sim.envs.rl_baseline import PATH_SETUPS, path_posture_controller, train_path
     from wmr_sim.controllers.planner import Planner, PlannerConfig
+
     from wmr_sim.envs.gym_path import default_velocity_loop
+    from wmr_sim.envs.rl_baseline import PATH_SETUPS, path_posture_controller, train_path
     from wmr_sim.tasks import paths
     from wmr_sim.tasks.episodes import run_drive_episode
 
