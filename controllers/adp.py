@@ -25,7 +25,14 @@ TUNED: dict[str, dict] = {
     "dhp": {"alpha": 0.8, "beta": 0.1},
     "hdp": {"alpha": 0.3, "beta": 0.1, "excitation": 1.0, "critic_features": "quadratic"},
     "gdhp": {"alpha": 0.8, "beta": 0.1},
-    "adhdp": {"alpha": 0.03, "beta": 0.1, "excitation": 2.0, "critic_features": "quadratic", "action_warmup": 20000},
+    "adhdp": {
+        "alpha": 0.03,
+        "beta": 0.1,
+        "excitation": 2.0,
+        "critic_features": "quadratic",
+        "action_warmup": 20000,
+        "critic_sync_every": 25,
+    },
     "idhp": {"alpha": 0.3, "beta": 0.01, "excitation": 1.0},
 }
 """Each design's learning rates as `benchmarks/design_grid.py` chose them (α × β, 100 eq. (27) cycles on MuJoCo,
@@ -37,7 +44,8 @@ estimates, and HDP learned nothing at any rate (the LQ check, `wmr lq-check`); i
 MuJoCo eq. (27) with the features (docs/results.md). ADHDP's critic sees them too, and u's products (Q is
 quadratic in (e, u)); its action's rate ramps up over the first 20 cycles (`action_warmup`) while the critic learns
 Q's dependence on u from an excitation of 2 N m: without the ramp, or at 1 N m, the action followed a critic that had
-not yet learnt it and drove the robot away on some seeds (docs/results.md)."""
+not yet learnt it and drove the robot away on some seeds; its critic's target network syncs every 25 steps, not 5
+(with 5, a seed's critic target diverged late in training) (docs/results.md)."""
 
 
 def tuned_config(base: VNCConfig, design: str) -> VNCConfig:

@@ -50,7 +50,9 @@ def _config(design: str, options: str, **kw) -> VNCConfig:
     if design == "hdp":
         base.update(alpha=0.001, critic_features="plain")
     if design == "adhdp":
-        base.update(alpha=0.0001, beta=0.01, critic_features="plain")
+        base.update(
+            alpha=0.0001, beta=0.01, critic_features="plain", action_warmup=0, critic_sync_every=5, excitation=1.0
+        )
     if OPTION_SETS[options].get("precondition"):  # v learns at ω's rate: at the tuned α chaotic (rounding grows)
         base["alpha"] = 0.1 * base["alpha"]
     return VNCConfig(design=design, **{**base, **OPTION_SETS[options], **kw})

@@ -356,8 +356,9 @@ def build(overrides: dict[str, dict[str, Any]] | None = None, base: Settings | N
 
 def _design_rates(values: dict) -> dict:
     """A [vnc] table that names a design other than the paper's DHP trains it at that design's tuned settings
-    (`controllers.adp.TUNED`: α, β, its excitation, HDP's critic features) unless it gives them itself: at DHP's
-    α and β the others diverge at once. DHP keeps the VNC's defaults."""
+    (`controllers.adp.TUNED`: α, β, its excitation and whatever else the design learns with — critic features,
+    ADHDP's action warm-up and sync period) unless it gives them itself: at DHP's α and β the others diverge at
+    once. DHP keeps the VNC's defaults."""
     design = values.get("design")
     if design in (None, "dhp"):
         return values
