@@ -3,12 +3,13 @@
 Usage: .venv/bin/python benchmarks/path_rl_ladder.py [--algos ppo,sac] [--rungs first,plan,path] [--steps N]
        [--seeds 0-2] [--out DIR] [--page FILE.md]
 
-The rungs are cumulative (`RUNGS`): the first is what `wmr compare` trained before (the PNC's planned displacements,
-progress less cross-track); each adds one choice of the environment (`wmr_sim.envs.gym_path`). Every agent, after
+The rungs (`RUNGS`): the first is what `wmr compare` trained before (the PNC's planned displacements, progress less
+cross-track); "plan" and "path" each add one choice of the environment (`wmr_sim.envs.gym_path`); on "path", the
+last three try a shorter horizon (γ 0.9), less initial exploration noise (log σ₀ = −1), and both. Every agent, after
 `--steps` environment steps on random paths (none of the test paths), drives eq. (29), eq. (30) and the right turn
 with and without arc-line smoothing as a posture controller (`PolicyPostureController`) over the computed-torque
 loop it trained with (Kp 50/s, Ki 500/s², MuJoCo), as the PNC and the baselines do. Each algorithm × rung × seed is
-one job (its JSON in `--out`, reused when the command is run again); the table (`--page`, markdown) is made from the
+one job (its JSON in `--out`, reused when the command is run again with the same setup); the table (`--page`, markdown) is made from the
 jobs' files: per rung, the seeds whose every drive reached its end, the eq. (30) RMS cross-track, the right-turn
 overshoot (the worse of the two smoothings) and eq. (29)'s RMS cross-track (mean [min, max] over seeds), the training
 wall time, and whether the issue's targets hold for every seed (every drive ends, eq. (30) ≤ 0.01 m, overshoot
@@ -29,6 +30,9 @@ RUNGS = {
     "first": {},
     "plan": {"reward": "plan"},
     "path": {"reward": "plan", "observation": "path"},
+    "horizon": {"reward": "plan", "observation": "path", "gamma": 0.9},
+    "explore": {"reward": "plan", "observation": "path", "log_std_init": -1.0},
+    "both": {"reward": "plan", "observation": "path", "gamma": 0.9, "log_std_init": -1.0},
 }
 """Rung → the `PathSetup` fields it sets (cumulative: each includes the one before)."""
 DRIVES = (("eq29", "cosine", None), ("eq30", "decaying_sine", None), ("right_turn", "right_turn", 0.0))
@@ -69,9 +73,11 @@ def job(task: dict) -> dict:
     from wmr_sim.io import runs
 
     f = Path(task["file"])
+    setup = PathSetup(algo=task["algo"], **RUNGS[task["rung"]])
     if f.is_file():
-        return json.loads(f.read_text())
-    setup = PathSetup(algo=task["algo"], **RUNGS[task["rung"]], **task.get("extra", {}))
+        done = json.loads(f.read_text())
+        if done.get("setup") == json.loads(json.dumps(dataclasses.asdict(setup))):
+            return done  # the same setup: read back (a rung redefined since trains again)
     t0 = time.perf_counter()
     model = train_path(task["steps"], setup=setup, seed=task["seed"])
     result = {
@@ -145,8 +151,9 @@ def page(summ: dict, command: str, info: dict) -> str:
         "",
         "Each agent trains on random paths of `WMR-Path-v0` (none of",
         "the test paths), then drives eq. (29), eq. (30) and the right turn (without and with arc-line smoothing) as a",
-        "posture controller over the computed-torque loop it trained with, on MuJoCo. Rungs are cumulative",
-        f"(`RUNGS`: {', '.join(f'{k} {v}' for k, v in RUNGS.items())}). Mean [min, max] over the seeds whose drive",
+        "posture controller over the computed-torque loop it trained with, on MuJoCo. The rungs",
+        f"(`RUNGS`: {', '.join(f'{k} {RUNGS[k]}' for k in dict.fromkeys(x['rung'] for x in summ.values()))}). "
+        "Mean [min, max] over the seeds whose drive",
         "ended; targets: every drive ends, eq. (30) RMS cross-track ≤ 0.01 m, right-turn overshoot ≤ 0.1 m (the worse",
         "of the two smoothings).",
         "",

@@ -318,6 +318,9 @@ class PathSetup:
     """PPO: passes over each rollout."""
     ent_coef: float = 0.0
     """PPO: the entropy bonus."""
+    log_std_init: float | None = None
+    """The policy's initial log standard deviation (None: stable-baselines3's, PPO 0 — actions of ±1 noise at the
+    start — and SAC −3)."""
 
     def __post_init__(self) -> None:
         from wmr_sim.envs.gym_path import OBSERVATIONS, REWARDS
@@ -347,6 +350,8 @@ class PathSetup:
             batch_size=self.batch_size,
             policy_kwargs=dict(net_arch=[self.net, self.net]),
         )
+        if self.log_std_init is not None:
+            common["policy_kwargs"]["log_std_init"] = self.log_std_init
         if self.algo == "sac":
             return {**common, "learning_starts": self.learning_starts}
         return {**common, "n_steps": self.n_steps, "n_epochs": self.n_epochs, "ent_coef": self.ent_coef}
