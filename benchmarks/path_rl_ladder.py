@@ -9,11 +9,11 @@ last three try a shorter horizon (γ 0.9), less initial exploration noise (log �
 `--steps` environment steps on random paths (none of the test paths), drives eq. (29), eq. (30) and the right turn
 with and without arc-line smoothing as a posture controller (`PolicyPostureController`) over the computed-torque
 loop it trained with (Kp 50/s, Ki 500/s², MuJoCo), as the PNC and the baselines do. Each algorithm × rung × seed is
-one job (its JSON in `--out`, reused when the command is run again with the same setup); the table (`--page`, markdown) is made from the
-jobs' files: per rung, the seeds whose every drive reached its end, the eq. (30) RMS cross-track, the right-turn
-overshoot (the worse of the two smoothings) and eq. (29)'s RMS cross-track (mean [min, max] over seeds), the training
-wall time, and whether the issue's targets hold for every seed (every drive ends, eq. (30) ≤ 0.01 m, overshoot
-≤ 0.1 m).
+one job (its JSON in `--out`, reused when the command is run again with the same setup); the table (`--page`,
+markdown) is made from the jobs' files: per rung, the seeds whose every drive reached its end, the eq. (30) RMS
+cross-track, the right-turn overshoot (the worse of the two smoothings) and eq. (29)'s RMS cross-track (mean [min,
+max] over seeds), the training wall time, and for how many seeds the targets hold (every drive ends, eq. (30)
+≤ 0.01 m, overshoot ≤ 0.1 m).
 """
 
 from __future__ import annotations
