@@ -104,6 +104,7 @@ CASES = [
     (["compare", "--sac-setup", "best"], "--sac-setup"),
     (["compare", "--ppo-setup", "best"], "--ppo-setup"),
     (["compare", "--ppo-steps", "-1"], "compare.ppo_steps"),
+    (["compare", "--ppo-path-steps", "-1"], "compare.ppo_path_steps"),
     (["compare", "--designs", "dhp,qdhp"], "qdhp"),
     (["compare", "--designs", "--design-rates", "best"], "--design-rates"),
     (["compare", "--seeds", "0-2"], "--designs"),

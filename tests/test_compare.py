@@ -50,7 +50,7 @@ def test_quick_compare_writes_every_key(run):
             missing += [f"comparison.{exp}.{ctrl}.{k}" for k in keys if f"comparison.{exp}.{ctrl}.{k}" not in m]
     # --quick drives the cross of the drive matrix (every posture behind DHP, the PNC in front of every loop); the
     # whole product is checked on the reproduction (tests/test_reproduce.py)
-    postures = (*POSTURES, "sac")  # "sac": SAC on WMR-Path-v0 as a posture controller
+    postures = (*POSTURES, "sac", "ppo")  # SAC and PPO on WMR-Path-v0 as posture controllers
     loops = ("dhp", best, "lqr", "mpc")
     pairs = [(p, "dhp") for p in postures] + [("pnc", lp) for lp in loops[1:]]
     assert drive_pairs(list(postures), list(loops), quick=True) == pairs

@@ -39,7 +39,8 @@ def make_broken(ctx):
 
 make_broken.kind = "velocity"
 """
-QUICK = ["--quick", "--plant", "nominal", "--sac-steps", "0", "--ppo-steps", "0", "--sac-path-steps", "0"]
+QUICK = ["--quick", "--plant", "nominal", "--sac-steps", "0", "--ppo-steps", "0"]
+QUICK += ["--sac-path-steps", "0", "--ppo-path-steps", "0"]
 
 
 @pytest.fixture(scope="module")

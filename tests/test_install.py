@@ -240,6 +240,8 @@ def test_the_example_controllers_run_through_every_command_from_the_wheel(tmp_pa
         "0",
         "--sac-path-steps",
         "0",
+        "--ppo-path-steps",
+        "0",
         "--out",
         "c",
         "--quiet",

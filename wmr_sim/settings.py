@@ -182,8 +182,10 @@ class CompareSettings:
     levels: tuple[float, ...] = (0.05, 0.03, 0.02, 0.01)
     """Eq. (27) RMS v levels [m/s] for the steps-and-wall-time-to-reach table."""
     sac_path_steps: int = 30000
-    """Environment steps SAC trains for on `WMR-Path-v0` (random paths), one seed, as a posture controller beside
-    the PNC in the path tables (0: leave it out)."""
+    """Environment steps SAC trains for on `WMR-Path-v0` (random paths; `rl_baseline.PATH_SETUPS["sac"]`), one
+    seed, as a posture controller beside the PNC in the path tables (0: leave it out)."""
+    ppo_path_steps: int = 200000
+    """The same for PPO (`rl_baseline.PATH_SETUPS["ppo"]`; rows ``ppo+…`` of the path tables; 0: leave it out)."""
     ppo_steps: int = 150000
     """Environment steps PPO trains for, per seed (0: leave PPO out)."""
     ppo_seeds: int = 3
@@ -199,6 +201,7 @@ class CompareSettings:
     def __post_init__(self) -> None:
         _int_range("compare.sac_steps", self.sac_steps, 0, 100_000_000)
         _int_range("compare.sac_path_steps", self.sac_path_steps, 0, 100_000_000)
+        _int_range("compare.ppo_path_steps", self.ppo_path_steps, 0, 100_000_000)
         _int_range("compare.sac_seeds", self.sac_seeds, 1, 100)
         _int_range("compare.sac_eval_every", self.sac_eval_every, 1, 100_000_000)
         _int_range("compare.ppo_steps", self.ppo_steps, 0, 100_000_000)

@@ -201,6 +201,12 @@ def build_parser() -> argparse.ArgumentParser:
         dest="sac_path_steps",
         help="SAC steps on WMR-Path-v0 as a posture controller (default 30000; 0: leave it out)",
     )
+    c.add_argument(
+        "--ppo-path-steps",
+        type=int,
+        dest="ppo_path_steps",
+        help="PPO steps on WMR-Path-v0 as a posture controller (default 200000; 0: leave it out)",
+    )
     c.add_argument("--sac-seeds", type=int, dest="sac_seeds", help="SAC seeds (default 3)")
     c.add_argument("--sac-setup", choices=("tuned", "defaults"), dest="sac_setup", help="SAC setup (default tuned)")
     c.add_argument("--ppo-steps", type=int, dest="ppo_steps", help="PPO steps per seed (default 150000; 0: no PPO)")

@@ -182,6 +182,7 @@ def _settings(args, *, base_file: Path | None = None):
             "sac_setup",
             "workers",
             "sac_path_steps",
+            "ppo_path_steps",
             "ppo_steps",
             "ppo_seeds",
             "ppo_setup",

@@ -29,6 +29,7 @@ figures/compare_<experiment>.png a bar chart per experiment.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -176,7 +177,7 @@ class Selection:
     drive_loops: list[str] | None = None
     """None: `DRIVE_LOOPS` (the best classic resolved after tuning) among `loops`, and every loop not built in."""
     sac_path: bool = True
-    """SAC on WMR-Path-v0 as a posture controller (when compare.sac_path_steps > 0)."""
+    """SAC and PPO on WMR-Path-v0 as posture controllers (when compare.sac_path_steps, ppo_path_steps > 0)."""
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -343,6 +344,7 @@ def run_comparison(
     sac_steps: int,
     sac_path_steps: int = 0,
     ppo_steps: int = 0,
+    ppo_path_steps: int = 0,
     quick: bool = False,
     progress: bool = True,
     variants: dict | None = None,
@@ -351,7 +353,8 @@ def run_comparison(
 ) -> tuple[dict, dict]:
     """Run every selected controller × experiment; returns (metrics ``comparison.*``, details for the report).
     Every controller is made through `wmr_sim.registry` (the trained VNC `vnc` and `inverse` in its context).
-    `sac_path_steps` > 0 trains SAC on `WMR-Path-v0` and adds it as a posture controller ("sac") to the paths;
+    `sac_path_steps` (`ppo_path_steps`) > 0 trains SAC (PPO) on `WMR-Path-v0` and adds it as a posture controller
+    ("sac", "ppo") to the paths;
     `ppo_steps` > 0 adds PPO beside SAC on the velocity tests; `variants` (name → (trained VNC, its training's
     metrics)) are the trained learners other than DHP (``dhp_<variant>``, the designs), by their loop's name (a
     variant's bare name, as `compare.dhp_variants` gives it, also works). `selection`: which controllers (default:
@@ -469,19 +472,19 @@ def run_comparison(
     details["levels"] = {name: levels_reached(h, settings.compare.levels) for name, h in histories.items()}
 
     postures: dict = {p: p for p in sel.postures}
-    if sac_path_steps > 0 and settings.train.plant == "mujoco" and sel.sac_path:
+    for algo, steps in (("sac", sac_path_steps), ("ppo", ppo_path_steps)):
+        if steps <= 0 or settings.train.plant != "mujoco" or not sel.sac_path:
+            continue
         from wmr_sim.envs.rl_baseline import PATH_SETUPS, path_posture_controller, train_path
 
         log(
             "compare",
-            f"SAC on WMR-Path-v0: {sac_path_steps} steps on random paths (seed {settings.train.seed})",
+            f"{algo.upper()} on WMR-Path-v0: {steps} steps on random paths (seed {settings.train.seed})",
             progress,
         )
-        path_model = train_path(
-            sac_path_steps, setup=PATH_SETUPS["sac"], seed=settings.train.seed, plant_config=settings.plant
-        )
-        postures["sac"] = lambda: path_posture_controller(path_model, dt=settings.plant.dt)
-        details["sac_path"] = {"steps": sac_path_steps, "train_wall_s": path_model.wmr_train_wall_s}
+        model = train_path(steps, setup=PATH_SETUPS[algo], seed=settings.train.seed, plant_config=settings.plant)
+        postures[algo] = functools.partial(path_posture_controller, model, dt=settings.plant.dt)
+        details[f"{algo}_path"] = {"steps": steps, "train_wall_s": model.wmr_train_wall_s}
     if sel.drive_loops is not None:
         drive_loops = [n for n in sel.drive_loops if n in contexts]
     else:
@@ -549,10 +552,10 @@ def check_rl_extra() -> None:
     missing = [m for m in RL_PACKAGES if importlib.util.find_spec(m) is None]
     if missing:
         raise ConfigError(
-            f"wmr compare trains SAC and PPO (compare.sac_steps, sac_path_steps, ppo_steps > 0), which needs "
-            f"{', '.join(missing)}: install the rl extra with the project's torch pin, e.g. pip install "
+            "wmr compare trains SAC and PPO (compare.sac_steps, sac_path_steps, ppo_steps, ppo_path_steps > 0), which "
+            f"needs {', '.join(missing)}: install the rl extra with the project's torch pin, e.g. pip install "
             "'wmr-dhp[rl]' (in a checkout: pip install -e '.[rl]'), or pass --sac-steps 0 --sac-path-steps 0 "
-            "--ppo-steps 0"
+            "--ppo-steps 0 --ppo-path-steps 0"
         )
 
 
@@ -576,7 +579,7 @@ def compare(
 
     c = settings.compare
     wants_rl = controllers is None or any(n in ("sac", "ppo") for n in controllers)
-    if wants_rl and (c.sac_steps or c.sac_path_steps or c.ppo_steps):
+    if wants_rl and (c.sac_steps or c.sac_path_steps or c.ppo_steps or c.ppo_path_steps):
         check_rl_extra()
     sel = select(settings, controllers, add, sac=c.sac_steps > 0, ppo=c.ppo_steps > 0, drive_loops=drive_loops)
     out = runs.prepare_out_dir(out)
@@ -584,6 +587,7 @@ def compare(
         settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, cycles=5))
     sac_steps = QUICK_SAC_STEPS if quick and c.sac_steps else c.sac_steps
     sac_path_steps = QUICK_SAC_STEPS * 4 if quick and c.sac_path_steps else c.sac_path_steps
+    ppo_path_steps = QUICK_SAC_STEPS * 4 if quick and c.ppo_path_steps else c.ppo_path_steps
     ppo_steps = QUICK_SAC_STEPS if quick and c.ppo_steps else c.ppo_steps
     run_table = {"checkpoint": str(checkpoint or ""), "quick": quick, "loops": sel.loops, "postures": sel.postures}
     runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "compare_run": run_table}))
@@ -621,6 +625,7 @@ def compare(
         out=out,
         sac_steps=sac_steps,
         sac_path_steps=sac_path_steps,
+        ppo_path_steps=ppo_path_steps,
         ppo_steps=ppo_steps,
         quick=quick,
         progress=progress,
@@ -797,12 +802,14 @@ def report(details: dict, settings: Settings) -> str:
             lines.append(f"\n{label} left out: {details[f'{algo}_skipped']}.")
         else:
             lines.append(f"\n{label} left out (compare.{algo}_steps = 0; `wmr compare` trains it).")
-    if "sac_path" in details:
-        sp = details["sac_path"]
-        lines.append(
-            f"\nSAC as a posture controller (rows `sac+…` of the path tables): {sp['steps']} steps on `WMR-Path-v0` "
-            f"with random paths (none of the test paths) over the computed-torque loop, {sp['train_wall_s']:.0f} s."
-        )
+    for algo in ("sac", "ppo"):
+        if f"{algo}_path" in details:
+            sp = details[f"{algo}_path"]
+            lines.append(
+                f"\n{algo.upper()} as a posture controller (rows `{algo}+…` of the path tables): {sp['steps']} "
+                f"steps on `WMR-Path-v0` with random paths (none of the test paths) over the computed-torque loop, "
+                f'{sp["train_wall_s"]:.0f} s (`rl_baseline.PATH_SETUPS["{algo}"]`).'
+            )
     lines.append(tables_md(table))
     if details.get("errors"):
         lines.append(f"\n{details['errors']} row(s) failed with an exception of their controller (errors.log).")
