@@ -4,16 +4,17 @@ Usage: .venv/bin/python benchmarks/path_rl_ladder.py [--algos ppo,sac] [--rungs 
        [--seeds 0-2] [--out DIR] [--page FILE.md]
 
 The rungs (`RUNGS`): the first is what `wmr compare` trained before (the PNC's planned displacements, progress less
-cross-track); "plan" and "path" each add one choice of the environment (`wmr_sim.envs.gym_path`); on "path", the
-last three try a shorter horizon (γ 0.9), less initial exploration noise (log σ₀ = −1), and both. Every agent, after
-`--steps` environment steps on random paths (none of the test paths), drives eq. (29), eq. (30) and the right turn
-with and without arc-line smoothing as a posture controller (`PolicyPostureController`) over the computed-torque
+cross-track); "plan" and "path" each add one choice of the environment (`wmr_sim.envs.gym_path`); on "path", the next
+three try a shorter horizon (γ 0.9), less initial exploration noise (log σ₀ = −1), and both; "select" keeps, of the
+policies every 20k steps, the one that drives three validation paths best (`rl_baseline.train_path`). Every agent,
+after `--steps` environment steps on random paths (none of the test paths), drives eq. (29), eq. (30) and the right
+turn with and without arc-line smoothing as a posture controller (`PolicyPostureController`) over the computed-torque
 loop it trained with (Kp 50/s, Ki 500/s², MuJoCo), as the PNC and the baselines do. Each algorithm × rung × seed is
 one job (its JSON in `--out`, reused when the command is run again with the same setup); the table (`--page`,
-markdown) is made from the jobs' files: per rung, the seeds whose every drive reached its end, the eq. (30) RMS
-cross-track, the right-turn overshoot (the worse of the two smoothings) and eq. (29)'s RMS cross-track (mean [min,
-max] over seeds), the training wall time, and for how many seeds the targets hold (every drive ends, eq. (30)
-≤ 0.01 m, overshoot ≤ 0.1 m).
+markdown) is made from the jobs' files: per rung, the seeds whose every drive reached its end, the eq. (30) RMS cross-
+track, the right-turn overshoot (the worse of the two smoothings) and eq. (29)'s RMS cross-track (mean [min, max] over
+seeds), the training wall time, and for how many seeds the targets hold (every drive ends, eq. (30) ≤ 0.01 m,
+overshoot ≤ 0.1 m).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ RUNGS = {
     "horizon": {"reward": "plan", "observation": "path", "gamma": 0.9},
     "explore": {"reward": "plan", "observation": "path", "log_std_init": -1.0},
     "both": {"reward": "plan", "observation": "path", "gamma": 0.9, "log_std_init": -1.0},
+    "select": {"reward": "plan", "observation": "path", "gamma": 0.9, "log_std_init": -1.0, "validate_every": 20000},
 }
 """Rung → the `PathSetup` fields it sets (cumulative: each includes the one before)."""
 DRIVES = (("eq29", "cosine", None), ("eq30", "decaying_sine", None), ("right_turn", "right_turn", 0.0))
@@ -84,6 +86,8 @@ def job(task: dict) -> dict:
         **{k: task[k] for k in ("algo", "rung", "seed", "steps")},
         "setup": dataclasses.asdict(setup),
         "train_wall_s": model.wmr_train_wall_s,
+        "validation": model.wmr_validation,
+        "chosen_at": getattr(model, "wmr_chosen_at", task["steps"]),
         "drives": drives(model),
     }
     result["wall_s"] = time.perf_counter() - t0

@@ -117,3 +117,20 @@ def test_path_setups_refuse_bad_values():
     ]:
         with pytest.raises(ValueError, match=f"PathSetup.{field}"):
             PathSetup(**kw)
+
+
+@pytest.mark.slow
+def test_a_path_agent_keeps_the_policy_that_drives_the_validation_paths_best():
+    """validate_every: the policy is scored on the validation paths during and after training, and the model
+    returned carries the best-scoring one's weights (its score is the validation's on those weights)."""
+    import dataclasses
+
+    from wmr_sim.envs.rl_baseline import PATH_SETUPS, train_path, validate_path_policy
+
+    setup = dataclasses.replace(PATH_SETUPS["ppo"], validate_every=64)
+    model = train_path(192, setup=setup, seed=0, n_steps=64, batch_size=64)
+    steps = [n for n, _ in model.wmr_validation]
+    assert steps == [64, 128, 192]
+    best_steps, best = min(model.wmr_validation, key=lambda x: x[1])
+    assert model.wmr_chosen_at == best_steps
+    assert validate_path_policy(model, setup) == pytest.approx(best)

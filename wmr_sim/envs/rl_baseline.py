@@ -19,6 +19,7 @@ Needs the optional extra ``rl`` (gymnasium, stable-baselines3).
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -321,6 +322,8 @@ class PathSetup:
     log_std_init: float | None = None
     """The policy's initial log standard deviation (None: stable-baselines3's, PPO 0 — actions of ±1 noise at the
     start — and SAC −3)."""
+    validate_every: int = 0
+    """Steps between scores on the validation paths; > 0 keeps the best-scoring policy (`train_path`)."""
 
     def __post_init__(self) -> None:
         from wmr_sim.envs.gym_path import OBSERVATIONS, REWARDS
@@ -335,6 +338,10 @@ class PathSetup:
             raise ValueError(f"PathSetup.net must be an integer in [1, 4096], got {self.net!r}")
         if not 0 < self.gamma <= 1:
             raise ValueError(f"PathSetup.gamma must be in (0, 1], got {self.gamma!r}")
+        if not (isinstance(self.validate_every, int) and 0 <= self.validate_every <= 100_000_000):
+            raise ValueError(
+                f"PathSetup.validate_every must be an integer in [0, 100000000], got {self.validate_every!r}"
+            )
 
     def env(self, plant_config: PlantConfig | None = None):
         """`WMR-Path-v0` on random paths with this setup's observation and reward."""
@@ -366,6 +373,32 @@ PATH_SETUPS: dict[str, PathSetup] = {
 (`benchmarks/path_rl_ladder.py`, docs/results/path-rl-ladder.md)."""
 
 
+VALIDATION_SEED = 10_000
+"""The generator of the validation paths (`validate_path_policy`): random paths as in training, never the test
+paths, and the same for every seed and run."""
+
+
+def validate_path_policy(model: BaseAlgorithm, setup: PathSetup, *, paths: int = 3, plant_config=None) -> float:
+    """The deterministic policy on `paths` validation paths (`gym_path.random_path` from `VALIDATION_SEED`): the
+    score is the number of paths it did not finish plus the mean RMS cross-track over them in units of
+    `gym_path.CT_SCALE` (lower is better; finishing every path dominates)."""
+    from wmr_sim.envs.gym_path import CT_SCALE, WMRPathEnv, random_path
+
+    rng = np.random.default_rng(VALIDATION_SEED)
+    failed, rms = 0, []
+    for k in range(paths):
+        env = WMRPathEnv(random_path(rng), plant_config=plant_config, observation=setup.observation)
+        obs, _ = env.reset(seed=VALIDATION_SEED + k)
+        ct, done, info = [], False, {}
+        while not done:
+            obs, _, terminated, truncated, info = env.step(model.predict(obs, deterministic=True)[0])
+            ct.append(info["cross_track"])
+            done = terminated or truncated
+        failed += not info.get("reached_end", False)
+        rms.append(math.sqrt(float(np.mean(np.square(ct)))))
+    return failed + float(np.mean(rms)) / CT_SCALE
+
+
 def train_path(
     steps: int,
     *,
@@ -377,21 +410,49 @@ def train_path(
 ) -> BaseAlgorithm:
     """`setup`'s algorithm on `WMR-Path-v0` with a random path each episode (`gym_path.random_path`: none of the
     paper's test paths), for `steps` environment steps; `kwargs` override its hyper-parameters. Returns the model,
-    with `model.wmr_train_wall_s` and `model.wmr_setup`; `progress(steps_done)` every tenth of the budget."""
+    with `model.wmr_train_wall_s` and `model.wmr_setup`; `progress(steps_done)` every tenth of the budget.
+
+    `setup.validate_every` > 0: every so many steps (and at the end) the policy is scored on the validation paths
+    (`validate_path_policy`), and the model returned carries the best-scoring policy's weights — RL's returns are
+    not monotone in training, and the policy is chosen on paths no test uses. ``model.wmr_validation`` lists
+    (steps, score); ``model.wmr_chosen_at`` the steps of the policy kept."""
+    import copy
+
     env = setup.env(plant_config)
     opts = setup.kwargs()
     opts.update(kwargs)
     model = make_model(setup.algo, env, seed=seed, **opts)
+    validate_every = setup.validate_every
+    history: list[tuple[int, float]] = []
+    best: dict = {}
+    eval_s = 0.0
+
+    def validate(n: int) -> None:
+        nonlocal eval_s
+        t = time.perf_counter()
+        score = validate_path_policy(model, setup, plant_config=plant_config)
+        history.append((n, score))
+        if not best or score < best["score"]:
+            best.update(score=score, steps=n, state=copy.deepcopy(model.policy.state_dict()))
+        eval_s += time.perf_counter() - t
 
     class _Progress(BaseCallback):
         def _on_step(self) -> bool:
-            if progress is not None and self.num_timesteps % max(1, steps // 10) == 0:
-                progress(self.num_timesteps)
+            n = self.num_timesteps
+            if progress is not None and n % max(1, steps // 10) == 0:
+                progress(n)
+            if validate_every > 0 and n % validate_every == 0 and n < steps:
+                validate(n)
             return True
 
     t0 = time.perf_counter()
     model.learn(total_timesteps=int(steps), callback=_Progress())
-    model.wmr_train_wall_s = time.perf_counter() - t0
+    if validate_every > 0:
+        validate(int(steps))
+        model.policy.load_state_dict(best["state"])
+        model.wmr_chosen_at = best["steps"]
+    model.wmr_validation = history
+    model.wmr_train_wall_s = time.perf_counter() - t0 - eval_s
     model.wmr_setup = setup
     return model
 
