@@ -367,7 +367,7 @@ class PathSetup:
 PATH_SETUPS: dict[str, PathSetup] = {
     "first": PathSetup(),
     "sac": PathSetup(algo="sac", observation="path", reward="plan"),
-    "ppo": PathSetup(algo="ppo", observation="path", reward="plan", gamma=0.9, log_std_init=-1.0),
+    "ppo": PathSetup(algo="ppo", observation="path", reward="plan", gamma=0.9, log_std_init=-1.0, validate_every=20000),
 }
 """The path agents: the first rung (what `wmr compare` trained before the ladder), and SAC's and PPO's tuned setups
 (`benchmarks/path_rl_ladder.py`, docs/results/path-rl-ladder.md)."""
