@@ -189,6 +189,10 @@ class VNCConfig:
     the critic learns at β from the first (0: off, the paper's). A critic that has not yet learnt the cost's shape
     gives the action a gradient of the wrong sign and size; ADHDP's, which must learn Q's dependence on u from the
     excitation alone, drove the robot away in the first cycles at the rates at which it learns (docs/results.md)."""
+    action_decay: int = 0
+    """N_d: the action's rate decays as α N_d / (N_d + n) at the n-th learning step, after any warm-up (0: off, the
+    paper's constant α) — a fast start and a small late step; on a learning-on test after a long training the
+    action barely moves (`controllers.vnc_kernel.action_rate_gain`)."""
     effort_state: bool = False
     """Effort: u(n−1) exogenous, the simple choice, with no term at an episode's first step (false), or a state — an
     input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true). Exogenous, the memoryless action
@@ -204,6 +208,7 @@ class VNCConfig:
         _positive_int("hidden_critic", self.hidden_critic, 1, 1000)
         _positive_int("critic_sync_every", self.critic_sync_every, 1, 100000)
         _positive_int("action_warmup", self.action_warmup, 0, 100_000_000)
+        _positive_int("action_decay", self.action_decay, 0, 100_000_000)
         _in_range("alpha", self.alpha, 0.0, 100.0)
         _in_range("beta", self.beta, 0.0, 100.0)
         _in_range("eta", self.eta, 0.0, 1.0, lo_open=True)
@@ -265,6 +270,7 @@ class VNCConfig:
             or self.precondition > 0.0
             or self.critic_features != "plain"
             or self.action_warmup > 0
+            or self.action_decay > 0
             or tuple(self.utility_weights) != (1.0, 1.0)
         )
 
@@ -579,7 +585,7 @@ def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.nda
     p[K.P_RHO_C] = config.control_weight
     p[K.P_PRECOND] = config.precondition if config.design != "adhdp" else 0.0
     p[K.P_QUAD] = float(config.critic_features == "quadratic")
-    p[K.P_WARMUP], p[K.P_ARATE] = config.action_warmup, 1.0
+    p[K.P_WARMUP], p[K.P_ARATE], p[K.P_DECAY] = config.action_warmup, 1.0, config.action_decay
     p[K.P_NIN], p[K.P_JA], p[K.P_CIN], p[K.P_JC], p[K.P_COUT] = shapes
     p[K.P_MEM], p[K.P_DIAG], p[K.P_WORK], p[K.P_WIDTH] = lay["mem"], lay["diag"], lay["work"], lay["width"]
     p[K.P_XS : K.P_XS + len(xs)] = xs
@@ -628,7 +634,7 @@ class VNC:
         # plain-float copies of the settings the reference step reads
         self._ts, self._lim, self._eta = config.torque_scale, config.torque_limit, config.eta
         self._alpha, self._beta, self._sync_every = config.alpha, config.beta, config.critic_sync_every
-        self._warmup = config.action_warmup
+        self._warmup, self._decay = config.action_warmup, config.action_decay
         self._max_weight, self._predicted = config.max_weight, config.critic_input == "predicted"
         self._rho, self._qz, self._rho_u = config.memory_leak, config.memory_weight, config.effort
         self._rho_c = config.control_weight
@@ -813,8 +819,8 @@ class VNC:
         flags = 0
         if learn_prev:
             flags = K.LEARN_PREV | K.SYNC if n1 % self._sync_every == 0 else K.LEARN_PREV
-            if self._warmup:
-                self._prm[K.P_ARATE] = K.warmup_gain(n1, self._warmup)
+            if self._warmup or self._decay:
+                self._prm[K.P_ARATE] = K.action_rate_gain(n1, self._warmup, self._decay)
         if learning:
             flags |= K.LEARNING | K.CHECK if n1 % _WEIGHT_CHECK_EVERY == 0 else K.LEARNING
         buf = self._buf
@@ -1043,7 +1049,7 @@ class VNC:
             dz[1] = 0.0
         act = self.action
         dW1, dW2 = act.gradients(dz, p.xbar, p.ybar)
-        alpha = self._alpha * K.warmup_gain(self.n_updates + 1, self._warmup)
+        alpha = self._alpha * K.action_rate_gain(self.n_updates + 1, self._warmup, self._decay)
         act.W1 -= alpha * dW1
         act.W2 -= alpha * dW2
         sc, code = self.shadow_critic, self.design.code

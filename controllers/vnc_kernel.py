@@ -74,10 +74,10 @@ P_PRECOND = 46
 """precondition p: the action's step preconditioned by the model's input gain (`input_gain_preconditioner`)."""
 P_QUAD = 47
 """1.0: the critics also see the tracking error's products e_v², e_ω², e_v e_ω (critic_features "quadratic")."""
-P_WARMUP, P_ARATE = 48, 49
-"""action_warmup N (0: off), and the factor of α for this learning step (`warmup_gain`; 1.0 when off), written by
-whoever counts the learning steps (`VNC`, `step_batch`)."""
-P_XS = 50
+P_WARMUP, P_ARATE, P_DECAY = 48, 49, 50
+"""action_warmup, the factor of α for this learning step (`action_rate_gain`; 1.0 when both are off) — written by
+whoever counts the learning steps (`VNC`, `step_batch`) —, and action_decay."""
+P_XS = 51
 """The networks' input scales, one per input."""
 
 # ---- mem layout
@@ -239,12 +239,15 @@ def _unsaturated(dz, u0, u1, lim):
 
 
 @register_jitable
-def warmup_gain(n: float, warmup: float) -> float:
-    """The factor of the action's rate α at the n-th learning step with `VNCConfig.action_warmup` = warmup steps:
-    n / warmup until it reaches 1 (a linear ramp from 0; warmup 0: 1 from the first step)."""
-    if warmup <= 0.0 or n >= warmup:
-        return 1.0
-    return n / warmup
+def action_rate_gain(n: float, warmup: float, decay: float) -> float:
+    """The factor of the action's rate α at the n-th learning step: the warm-up's linear ramp n / warmup until it
+    reaches 1 (`VNCConfig.action_warmup`), times decay / (decay + n) (`VNCConfig.action_decay`); 1 with both 0."""
+    g = 1.0
+    if warmup > 0.0 and n < warmup:
+        g = n / warmup
+    if decay > 0.0:
+        g *= decay / (decay + n)
+    return g
 
 
 @register_jitable  # plain Python from `controllers.vnc`'s reference step, compiled into this kernel's
@@ -618,8 +621,8 @@ def step_batch(W, S, R, Rd, Rn, active, learn, learning, every, status, n_update
         Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work = _unpack(W[i], S[i])
         lp = learn[i]
         n1 = n_updates[i] + 1 if lp else n_updates[i]
-        if lp and prm[P_WARMUP] > 0.0:
-            prm[P_ARATE] = warmup_gain(n1, prm[P_WARMUP])
+        if lp and (prm[P_WARMUP] > 0.0 or prm[P_DECAY] > 0.0):
+            prm[P_ARATE] = action_rate_gain(n1, prm[P_WARMUP], prm[P_DECAY])
         st = _step_one(
             Wa1,
             Wa2,

@@ -30,7 +30,7 @@ OPTION_SETS = {
     "control_effort_state": {"control_weight": 1e-4, "effort": 1e-5, "effort_state": True},
     "predicted": {"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.5, 2.0, 1.5)},
     "weights": {"utility_weights": (4.0, 1.0), "critic_sync_every": 3, "eta": 0.8},
-    "warmup": {"action_warmup": 1500},
+    "warmup": {"action_warmup": 1500, "action_decay": 700},
 }
 CASES = [
     (d, o)
@@ -153,11 +153,13 @@ def test_a_batch_of_any_design_is_its_members_run_alone(design, options):
 
 
 @pytest.mark.parametrize("kernel", ["compiled", "reference"])
-def test_the_action_warmup_ramps_the_actions_rate_from_zero(kernel):
-    """action_warmup N: at the n-th learning step the action moves n/N as far as it would without (from the same
-    weights, the same step), the critic as far; from step N on the two controllers are one."""
+@pytest.mark.parametrize("decay", [0, 3])
+def test_the_action_warmup_ramps_the_actions_rate_from_zero(kernel, decay):
+    """action_warmup N (and action_decay D): at the n-th learning step the action moves min(1, n/N) D/(D + n) as far
+    as it would without (from the same weights, the same step), the critic as far."""
     n_warm = 4
-    plain, warm = (_vnc(_config("dhp", "paper", kernel=kernel, action_warmup=n)) for n in (0, n_warm))
+    plain = _vnc(_config("dhp", "paper", kernel=kernel))
+    warm = _vnc(_config("dhp", "paper", kernel=kernel, action_warmup=n_warm, action_decay=decay))
     R, Rd = np.array((0.1, 0.0)), np.array((0.3, 0.1))
     for n in range(1, n_warm + 3):
         before = warm.state_dict()
@@ -175,7 +177,7 @@ def test_the_action_warmup_ramps_the_actions_rate_from_zero(kernel):
             continue  # nothing held yet: no learning step
         k = warm.n_updates
         assert k == n - 1
-        gain = min(1.0, k / n_warm)
+        gain = min(1.0, k / n_warm) * (decay / (decay + k) if decay else 1.0)
         a_plain, a_warm = plain.state_dict(), warm.state_dict()
         for layer in ("W1", "W2"):
             key = f"action.{layer}"
@@ -188,6 +190,8 @@ def test_the_action_warmup_ramps_the_actions_rate_from_zero(kernel):
         VNCConfig(action_warmup=-1)
     with pytest.raises(ValueError, match="action_warmup"):
         VNCConfig(action_warmup=2.5)
+    with pytest.raises(ValueError, match="action_decay"):
+        VNCConfig(action_decay=-3)
 
 
 def test_the_input_gain_preconditioner_is_the_power_of_the_gain_ratio():
