@@ -78,7 +78,7 @@ def job(task: dict) -> dict:
     setup = PathSetup(algo=task["algo"], **RUNGS[task["rung"]])
     if f.is_file():
         done = json.loads(f.read_text())
-        if done.get("setup") == json.loads(json.dumps(dataclasses.asdict(setup))):
+        if _stored_setup(done) == setup:
             return done  # the same setup: read back (a rung redefined since trains again)
     t0 = time.perf_counter()
     model = train_path(task["steps"], setup=setup, seed=task["seed"])
@@ -95,17 +95,25 @@ def job(task: dict) -> dict:
     return result
 
 
+def _stored_setup(done: dict):
+    """The `PathSetup` a job ran (a field added since takes its default, which is what the job ran with)."""
+    from wmr_sim.envs.rl_baseline import PathSetup
+
+    stored = {k: v for k, v in done.get("setup", {}).items() if k in PathSetup.__dataclass_fields__}
+    return PathSetup(**stored)
+
+
 def _ct(drives_: dict, key: str) -> float:
     return drives_[key]["rms_cross_track_m"] if drives_[key]["reached_end"] else math.nan
 
 
 def summary(results: list[dict]) -> dict:
-    """Per (algo, rung): the seeds, how many ended every drive, and each measure over seeds."""
+    """Per (algo, rung, steps): the seeds, how many ended every drive, and each measure over seeds."""
     groups: dict = {}
     for r in results:
-        groups.setdefault((r["algo"], r["rung"]), []).append(r)
+        groups.setdefault((r["algo"], r["rung"], r["steps"]), []).append(r)
     out = {}
-    for (algo, rung), rs in groups.items():
+    for (algo, rung, steps), rs in groups.items():
         rs = sorted(rs, key=lambda r: r["seed"])
         d = [r["drives"] for r in rs]
         meas = {
@@ -121,7 +129,7 @@ def summary(results: list[dict]) -> dict:
         }
         all_end = [all(v["reached_end"] for v in x.values()) for x in d]
         met = [e and all(meas[k][i] <= lim for k, lim in TARGETS.items()) for i, e in enumerate(all_end)]
-        out[f"{algo}.{rung}"] = {
+        out[f"{algo}.{rung}.{steps}"] = {
             "algo": algo,
             "rung": rung,
             "steps": rs[0]["steps"],
@@ -198,6 +206,13 @@ def main(argv: list[str]) -> dict:
     ap.add_argument("--out", default="runs/path-rl-ladder")
     ap.add_argument("--page", default=None, help="write the table here too (markdown)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--include",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="also tabulate the finished jobs of this earlier --out (repeatable; nothing is trained for them)",
+    )
     a = ap.parse_args(argv)
     for r in a.rungs.split(","):
         if r not in RUNGS:
@@ -233,6 +248,14 @@ def main(argv: list[str]) -> dict:
         )
 
     run_tasks(job, tasks, a.workers, done, tag="path-rl-ladder")
+    mine = {Path(t["file"]).resolve() for t in tasks}
+    for d in a.include:
+        if not Path(d).is_dir():
+            ap.error(f"--include: {d!r} is not a directory")
+        for f in sorted(Path(d).glob("*-seed*.json")):
+            if f.resolve() not in mine:
+                results.append(json.loads(f.read_text()))
+    results.sort(key=lambda r: (r["algo"], list(RUNGS).index(r["rung"]) if r["rung"] in RUNGS else 99, r["steps"]))
     summ = summary(results)
     runs.write_json(out / "summary.json", summ)
     info = run_info(argv, started, time.time(), source)
