@@ -35,6 +35,14 @@ RUNGS = {
     "explore": {"reward": "plan", "observation": "path", "log_std_init": -1.0},
     "both": {"reward": "plan", "observation": "path", "gamma": 0.9, "log_std_init": -1.0},
     "select": {"reward": "plan", "observation": "path", "gamma": 0.9, "log_std_init": -1.0, "validate_every": 20000},
+    "calm": {
+        "reward": "plan",
+        "observation": "path",
+        "gamma": 0.9,
+        "log_std_init": -1.0,
+        "validate_every": 20000,
+        "learning_rate": 1e-4,
+    },
 }
 """Rung → the `PathSetup` fields it sets (cumulative: each includes the one before)."""
 DRIVES = (("eq29", "cosine", None), ("eq30", "decaying_sine", None), ("right_turn", "right_turn", 0.0))
