@@ -135,6 +135,7 @@ def summary(results: list[dict]) -> dict:
             "eq29_rms_cross_track_m": [_ct(x, "eq29") for x in d],
             "train_wall_s": [r["train_wall_s"] for r in rs],
         }
+        kept = [r.get("chosen_at", r["steps"]) for r in rs]
         all_end = [all(v["reached_end"] for v in x.values()) for x in d]
         met = [e and all(meas[k][i] <= lim for k, lim in TARGETS.items()) for i, e in enumerate(all_end)]
         out[f"{algo}.{rung}.{steps}"] = {
@@ -144,6 +145,7 @@ def summary(results: list[dict]) -> dict:
             "seeds": [r["seed"] for r in rs],
             "all_drives_ended": sum(all_end),
             "targets_met": sum(met),
+            "kept_at": kept,
             **meas,
         }
     return out
@@ -175,18 +177,20 @@ def page(summ: dict, command: str, info: dict) -> str:
         f"(`RUNGS`: {', '.join(f'{k} {RUNGS[k]}' for k in dict.fromkeys(x['rung'] for x in summ.values()))}). "
         "Mean [min, max] over the seeds whose drive",
         "ended; targets: every drive ends, eq. (30) RMS cross-track ≤ 0.01 m, right-turn overshoot ≤ 0.1 m (the worse",
-        "of the two smoothings).",
+        "of the two smoothings). Policy kept at: the steps of the policy that drove (with `validate_every`, the best",
+        "on the validation paths; per seed). Training wall: as measured, other jobs sharing the machine at times.",
         "",
         "| agent | rung | steps | seeds | all drives ended | targets met | eq. (30) RMS cross-track [m] "
-        "| right-turn overshoot [m] | eq. (29) RMS cross-track [m] | training wall [s] |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| right-turn overshoot [m] | eq. (29) RMS cross-track [m] | policy kept at | training wall [s] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for s in summ.values():
         n = len(s["seeds"])
         lines.append(
             f"| {s['algo']} | {s['rung']} | {s['steps']} | {n} | {s['all_drives_ended']}/{n} | {s['targets_met']}/{n} "
             f"| {_cell(s['eq30_rms_cross_track_m'])} | {_cell(s['right_turn_overshoot_m'])} "
-            f"| {_cell(s['eq29_rms_cross_track_m'])} | {_cell(s['train_wall_s'], 0)} |"
+            f"| {_cell(s['eq29_rms_cross_track_m'])} | {', '.join(f'{k // 1000}k' for k in s['kept_at'])} "
+            f"| {_cell(s['train_wall_s'], 0)} |"
         )
     return "\n".join(lines) + "\n"
 
