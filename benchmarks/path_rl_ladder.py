@@ -49,11 +49,22 @@ DRIVES = (("eq29", "cosine", None), ("eq30", "decaying_sine", None), ("right_tur
 TARGETS = {"eq30_rms_cross_track_m": 0.01, "right_turn_overshoot_m": 0.1}
 
 
+def plan_policy(obs):
+    """No learning: command the planned step's speed and turn (the observation's displacement n → n+1, ÷ Δ) — what a
+    policy that has learnt to drive the plan would answer, for scale."""
+    import numpy as np
+
+    from wmr_sim.envs.gym_path import V_SCALE, W_SCALE
+
+    return np.array([math.hypot(obs[0], obs[1]) / V_SCALE, obs[2] / W_SCALE])
+
+
 def drives(model, dt_settings=None) -> dict:
     """The agent's drives of the paper's paths (the right turn with and without arc-line): per drive, whether it
-    reached the end, the RMS cross-track and the overshoot [m]."""
+    reached the end, the RMS cross-track and the overshoot [m]. `model` None: `plan_policy`."""
     from wmr_sim.controllers.baselines import PIGains
 
+    from wmr_sim.envs.gym_path import PolicyPostureController
     from wmr_sim.envs.rl_baseline import path_posture_controller
     from wmr_sim.settings import Settings
     from wmr_sim.studies.classic import classic_loop
@@ -65,7 +76,10 @@ def drives(model, dt_settings=None) -> dict:
     out = {}
     for key, name, gamma in (*DRIVES, ("right_turn_arc_line", "right_turn", ARC_GAMMA)):
         loop = classic_loop(st, "computed_torque", PIGains(50.0, 500.0))
-        post = path_posture_controller(model, dt=st.plant.dt)
+        if model is None:
+            post = PolicyPostureController(plan_policy, dt=st.plant.dt)
+        else:
+            post = path_posture_controller(model, dt=st.plant.dt)
         ep, path = run_drive(st, loop, None, path_name=name, posture=post, arc_gamma=gamma, plant=make_plant(st))
         row = drive_row(ep, path)
         out[key] = {
@@ -161,6 +175,7 @@ def _cell(values: list[float], digits: int = 4) -> str:
 
 
 def page(summ: dict, command: str, info: dict) -> str:
+    used = [k for k in dict.fromkeys(x["rung"] for x in summ.values()) if k in RUNGS]
     git = info.get("git") or {}
     at = f"commit `{git['commit'][:10]}`{' with local changes' if git.get('dirty') else ''}" if git else "a wheel"
     lines = [
@@ -174,11 +189,11 @@ def page(summ: dict, command: str, info: dict) -> str:
         "Each agent trains on random paths of `WMR-Path-v0` (none of",
         "the test paths), then drives eq. (29), eq. (30) and the right turn (without and with arc-line smoothing) as a",
         "posture controller over the computed-torque loop it trained with, on MuJoCo. The rungs",
-        f"(`RUNGS`: {', '.join(f'{k} {RUNGS[k]}' for k in dict.fromkeys(x['rung'] for x in summ.values()))}). "
-        "Mean [min, max] over the seeds whose drive",
+        f"(`RUNGS`: {', '.join(f'{k} {RUNGS[k]}' for k in used)}). Mean [min, max] over the seeds whose drive",
         "ended; targets: every drive ends, eq. (30) RMS cross-track ≤ 0.01 m, right-turn overshoot ≤ 0.1 m (the worse",
         "of the two smoothings). Policy kept at: the steps of the policy that drove (with `validate_every`, the best",
-        "on the validation paths; per seed). Training wall: as measured, other jobs sharing the machine at times.",
+        "on the validation paths; per seed). Training wall: as measured, other jobs sharing the machine at times. The",
+        "last row learns nothing: it commands the planned step's speed and turn (`plan_policy`), for scale.",
         "",
         "| agent | rung | steps | seeds | all drives ended | targets met | eq. (30) RMS cross-track [m] "
         "| right-turn overshoot [m] | eq. (29) RMS cross-track [m] | policy kept at | training wall [s] |",
@@ -268,6 +283,8 @@ def main(argv: list[str]) -> dict:
             if f.resolve() not in mine:
                 results.append(json.loads(f.read_text()))
     results.sort(key=lambda r: (r["algo"], list(RUNGS).index(r["rung"]) if r["rung"] in RUNGS else 99, r["steps"]))
+    scripted = {"algo": "none (plan_policy)", "rung": "—", "seed": 0, "steps": 0, "train_wall_s": 0.0}
+    results.append({**scripted, "drives": drives(None)})
     summ = summary(results)
     runs.write_json(out / "summary.json", summ)
     info = run_info(argv, started, time.time(), source)
