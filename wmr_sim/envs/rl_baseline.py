@@ -37,6 +37,14 @@ from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
 from wmr_sim.tasks import commands as cmd
 
 
+def _check_net_gamma(name: str, net, gamma) -> None:
+    """A setup's network width and discount, the ranges every setup shares (`EnvSetup`, `PathSetup`)."""
+    if not (isinstance(net, int) and 1 <= net <= 4096):
+        raise ValueError(f"{name}.net must be an integer in [1, 4096], got {net!r}")
+    if not 0 < gamma <= 1:
+        raise ValueError(f"{name}.gamma must be in (0, 1], got {gamma!r}")
+
+
 @dataclass(frozen=True)
 class EnvSetup:
     """The environment options and the hyper-parameters both algorithms share (the ladder's rungs)."""
@@ -61,10 +69,7 @@ class EnvSetup:
             raise ValueError(f"{name}.action_scale must be in (0, 1000] N m, got {self.action_scale!r}")
         if self.reward not in REWARDS:
             raise ValueError(f"{name}.reward must be one of {REWARDS}, got {self.reward!r}")
-        if not (isinstance(self.net, int) and 1 <= self.net <= 4096):
-            raise ValueError(f"{name}.net must be an integer in [1, 4096], got {self.net!r}")
-        if not 0 < self.gamma <= 1:
-            raise ValueError(f"{name}.gamma must be in (0, 1], got {self.gamma!r}")
+        _check_net_gamma(name, self.net, self.gamma)
 
     def env(self, plant_config: PlantConfig | None = None, pattern: str = "eq27") -> WMRVelocityEnv:
         return WMRVelocityEnv(
@@ -334,10 +339,7 @@ class PathSetup:
             raise ValueError(f"PathSetup.observation must be one of {OBSERVATIONS}, got {self.observation!r}")
         if self.reward not in REWARDS:
             raise ValueError(f"PathSetup.reward must be one of {REWARDS}, got {self.reward!r}")
-        if not (isinstance(self.net, int) and 1 <= self.net <= 4096):
-            raise ValueError(f"PathSetup.net must be an integer in [1, 4096], got {self.net!r}")
-        if not 0 < self.gamma <= 1:
-            raise ValueError(f"PathSetup.gamma must be in (0, 1], got {self.gamma!r}")
+        _check_net_gamma("PathSetup", self.net, self.gamma)
         if not (isinstance(self.validate_every, int) and 0 <= self.validate_every <= 100_000_000):
             raise ValueError(
                 f"PathSetup.validate_every must be an integer in [0, 100000000], got {self.validate_every!r}"
