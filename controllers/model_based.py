@@ -100,38 +100,159 @@ def _newton_kleinman(A, B, Q, R, K):
     args = (c(A, dtype=float), c(B, dtype=float), c(Q, dtype=float), c(R, dtype=float), c(K, dtype=float))
     if not np.isfinite(args[-1]).all():
         return None
-    try:
-        K, P, ok = _newton_kleinman_kernel(*args)
-    except np.linalg.LinAlgError:
-        return None
+    K, P, ok = _newton_kleinman_kernel(*args)
     return (K, P) if ok else None
+
+
+# The kernel is written in scalar loops on purpose: numba's `np.linalg` and `@` compile into LAPACK/BLAS wrappers
+# that made this kernel the slowest thing to compile on a cold cache (the first `wmr compare` of a fresh install);
+# loops compile several times faster and run as fast on matrices of this size (4 states, 2 inputs).
+@numba.njit(cache=True)
+def _mm(X, Y):  # pragma: no cover - compiled
+    out = np.zeros((X.shape[0], Y.shape[1]))
+    for i in range(X.shape[0]):
+        for k in range(X.shape[1]):
+            x = X[i, k]
+            for j in range(Y.shape[1]):
+                out[i, j] += x * Y[k, j]
+    return out
+
+
+@numba.njit(cache=True)
+def _mtm(X, Y):  # pragma: no cover - compiled
+    """Xᵀ Y."""
+    out = np.zeros((X.shape[1], Y.shape[1]))
+    for k in range(X.shape[0]):
+        for i in range(X.shape[1]):
+            x = X[k, i]
+            for j in range(Y.shape[1]):
+                out[i, j] += x * Y[k, j]
+    return out
+
+
+@numba.njit(cache=True)
+def _closed_loop(A, B, K):  # pragma: no cover - compiled
+    """A − B K."""
+    out = A.copy()
+    for i in range(A.shape[0]):
+        for k in range(B.shape[1]):
+            b = B[i, k]
+            for j in range(A.shape[1]):
+                out[i, j] -= b * K[k, j]
+    return out
+
+
+@numba.njit(cache=True)
+def _solve(M, b):  # pragma: no cover - compiled
+    """M x = b (b: n × k) by Gaussian elimination with partial pivoting, on copies; (x, False) where M is singular."""
+    M, x = M.copy(), b.copy()
+    n = M.shape[0]
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > abs(M[p, c]):
+                p = r
+        if M[p, c] == 0.0 or not np.isfinite(M[p, c]):
+            return x, False
+        if p != c:
+            for j in range(n):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+            for j in range(x.shape[1]):
+                x[c, j], x[p, j] = x[p, j], x[c, j]
+        for r in range(c + 1, n):
+            f = M[r, c] / M[c, c]
+            if f != 0.0:
+                for j in range(c, n):
+                    M[r, j] -= f * M[c, j]
+                for j in range(x.shape[1]):
+                    x[r, j] -= f * x[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(x.shape[1]):
+            acc = x[c, j]
+            for k in range(c + 1, n):
+                acc -= M[c, k] * x[k, j]
+            x[c, j] = acc / M[c, c]
+    return x, True
+
+
+@numba.njit(cache=True)
+def _stein(Acl, M):  # pragma: no cover - compiled
+    """P with P = A_clᵀ P A_cl + M, in row-major vec form: (I − A_clᵀ ⊗ A_clᵀ) vec(P) = vec(M); (P, False) where that
+    system is singular."""
+    n = Acl.shape[0]
+    big = np.empty((n * n, n * n))
+    for i in range(n):
+        for j in range(n):
+            for k in range(n):
+                for m in range(n):
+                    big[i * n + k, j * n + m] = (1.0 if (i == j and k == m) else 0.0) - Acl[j, i] * Acl[m, k]
+    rhs = np.empty((n * n, 1))
+    for i in range(n):
+        for j in range(n):
+            rhs[i * n + j, 0] = M[i, j]
+    v, ok = _solve(big, rhs)
+    P = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = 0.5 * (v[i * n + j, 0] + v[j * n + i, 0])
+    return P, ok
+
+
+@numba.njit(cache=True)
+def _positive_definite(S):  # pragma: no cover - compiled
+    """Cholesky succeeds on the symmetric S."""
+    n = S.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = S[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, n):
+            a = S[i, j]
+            for k in range(j):
+                a -= L[i, k] * L[j, k]
+            L[i, j] = a / L[j, j]
+    return True
 
 
 @numba.njit(cache=True)
 def _newton_kleinman_kernel(A, B, Q, R, K):  # pragma: no cover - compiled
-    n = A.shape[0]
-    eye = np.eye(n * n)
-    BT = np.ascontiguousarray(B.T)
+    n, m = B.shape
     P = np.zeros((n, n))
+    eye = np.zeros((n, n))
+    for i in range(n):
+        eye[i, i] = 1.0
     for _ in range(12):
-        Acl = A - B @ K
-        M = Q + np.ascontiguousarray(K.T) @ (R @ K)
-        # the Stein equation P = A_clᵀ P A_cl + M in row-major vec form: (I − A_clᵀ ⊗ A_clᵀ) vec(P) = vec(M)
-        AT = np.ascontiguousarray(Acl.T)
-        big = np.empty((n * n, n * n))
+        Acl = _closed_loop(A, B, K)
+        M = _mtm(K, _mm(R, K))
         for i in range(n):
             for j in range(n):
-                big[i * n : (i + 1) * n, j * n : (j + 1) * n] = AT[i, j] * AT
-        P = np.linalg.solve(eye - big, M.copy().reshape(n * n)).reshape(n, n)
-        P = 0.5 * (P + P.T)
-        PB = P @ B
-        K_new = np.ascontiguousarray(np.linalg.solve(R + BT @ PB, BT @ (P @ A)))
-        if not np.isfinite(K_new).all():
+                M[i, j] += Q[i, j]
+        P, ok = _stein(Acl, M)
+        if not ok:
             return K, P, False
-        if np.max(np.abs(K_new - K)) <= NEWTON_TOL * (1.0 + np.max(np.abs(K_new))):
-            # the stabilising solution only (from a start that does not stabilise, another DARE root can attract)
-            stable = np.max(np.abs(np.linalg.eigvals((A - B @ K_new).astype(np.complex128)))) < 1.0
-            return K_new, P, stable
+        G = _mtm(B, _mm(P, B))
+        for i in range(m):
+            for j in range(m):
+                G[i, j] += R[i, j]
+        K_new, ok = _solve(G, _mtm(B, _mm(P, A)))
+        if not ok:
+            return K, P, False
+        step, size = 0.0, 0.0
+        for i in range(m):
+            for j in range(n):
+                if not np.isfinite(K_new[i, j]):
+                    return K, P, False
+                step = max(step, abs(K_new[i, j] - K[i, j]))
+                size = max(size, abs(K_new[i, j]))
+        if step <= NEWTON_TOL * (1.0 + size):
+            # the stabilising solution only (from a start that does not stabilise, another DARE root can attract):
+            # A − BK is stable iff X = (A − BK)ᵀ X (A − BK) + I has a positive definite solution (Lyapunov)
+            X, ok = _stein(_closed_loop(A, B, K_new), eye)
+            return K_new, P, ok and _positive_definite(X)
         K = K_new
     return K, P, False
 

@@ -51,8 +51,33 @@ def drive_keys_missing(m: dict, pairs) -> list[str]:
     ]
 
 
+LONGEST_FIRST = (
+    "test_reproduce.py",
+    "test_install.py",
+    "test_interrupted_commands.py",
+    "test_interrupts.py",
+    "test_compare.py",
+    "test_sweep.py",
+    "test_vnc_core.py",
+    "test_seeds.py",
+    "test_lq.py",
+    "test_rl_baseline.py",
+    "test_resume.py",
+    "test_adp.py",
+    "test_cli.py",
+)
+"""The files that take longest (``--durations``), longest first; then the other files with whole commands
+(``slow``), then the rest."""
+
+
 def pytest_collection_modifyitems(config, items):
-    """Whole commands (``slow``) first: with the suite spread over workers one file each (pytest-xdist, loadfile),
-    a long file that starts last leaves the other workers idle at the end. A stable sort: the order within each
-    group, and so every file's own order, is kept."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    """The longest files first: the workers take one file each (pytest-xdist's loadfile, with its reordering by
+    the number of tests turned off in pyproject.toml), so a long file that starts last leaves the other worker idle
+    at the end. A stable sort by file: each file's own order is kept."""
+    slow = {item.path.name for item in items if item.get_closest_marker("slow")}
+
+    def rank(item):
+        name = item.path.name
+        return (LONGEST_FIRST.index(name), 0) if name in LONGEST_FIRST else (len(LONGEST_FIRST), name not in slow)
+
+    items.sort(key=rank)

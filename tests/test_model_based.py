@@ -75,6 +75,34 @@ def test_lqr_from_a_start_that_does_not_stabilise_falls_back_to_schur(start):
     assert max(abs(np.linalg.eigvals(A - B @ K))) < 1.0
 
 
+def test_the_compiled_linear_algebra_is_numpys():
+    """The Newton–Kleinman kernel's own loops: the solve against numpy's (and a singular matrix refused), the Stein
+    equation against scipy's, and its Lyapunov test of stability against the eigenvalues, on random matrices."""
+    from scipy.linalg import solve_discrete_lyapunov
+    from wmr_sim.controllers.model_based import _positive_definite, _solve, _stein
+
+    rng = np.random.default_rng(0)
+    for n in (2, 4, 16):
+        M, b = rng.normal(size=(n, n)), rng.normal(size=(n, 3))
+        x, ok = _solve(M, b)
+        assert ok
+        np.testing.assert_allclose(x, np.linalg.solve(M, b), rtol=1e-9, atol=1e-12)
+    M[:, 1] = 0.0
+    assert not _solve(M, b)[1]
+    stable = 0
+    for _ in range(200):
+        A = rng.normal(size=(4, 4)) * rng.uniform(0.1, 0.6)
+        radius = max(abs(np.linalg.eigvals(A)))
+        if abs(radius - 1.0) < 1e-3:
+            continue  # too close to the boundary to tell in floating point
+        X, ok = _stein(A, np.eye(4))
+        assert (ok and _positive_definite(X)) == (radius < 1.0), radius
+        stable += radius < 1.0
+        if radius < 1.0:
+            np.testing.assert_allclose(X, solve_discrete_lyapunov(A.T, np.eye(4)), rtol=1e-8, atol=1e-10)
+    assert 20 < stable < 180  # both kinds were tried
+
+
 def test_feedforward_holds_the_command():
     R, R_d = np.array([0.3, 0.2]), np.array([0.6, -0.5])
     u = feedforward(MODEL, R, R_d)
