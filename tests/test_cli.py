@@ -70,44 +70,17 @@ def _run_cli(*args):
     return subprocess.run([sys.executable, "-m", "wmr_sim", *args], capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.parametrize(
-    "args, needle",
-    [
-        (["train", "--cycles", "0"], "train.cycles"),
-        (["train", "--seed", "-1"], "train.seed"),
-        (["train", "--plant", "moon"], "--plant"),
-        (["velocity-test", "--checkpoint", "/nonexistent/run"], "--checkpoint"),
-    ],
-)
-def test_bad_input_exits_2_with_a_message(args, needle, tmp_path):
-    r = _run_cli(*args, "--out", str(tmp_path / "o"))
+def test_bad_input_exits_2_from_the_process(tmp_path):
+    """The process's own exit status and message (`python -m wmr_sim`): every other bad-input case runs in-process,
+    through the same `main`, in tests/test_bad_input.py (unknown TOML keys, a non-empty --out left untouched, a
+    corrupt checkpoint, argparse's refusals)."""
+    r = _run_cli("train", "--cycles", "0", "--out", str(tmp_path / "o"))
     assert r.returncode == 2, r.stderr
-    assert needle in r.stderr and "Traceback" not in r.stderr
+    assert "train.cycles" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "o").exists()
 
 
-def test_unknown_toml_key_and_nonempty_out_are_refused(tmp_path, trained):
-    bad = tmp_path / "bad.toml"
-    bad.write_text("[vnc]\nalpah = 0.3\n")
-    r = _run_cli("train", "--config", str(bad), "--out", str(tmp_path / "o"))
-    assert r.returncode == 2 and "vnc.alpah" in r.stderr and "Traceback" not in r.stderr
-    r = _run_cli("train", "--plant", "nominal", "--cycles", "1", "--out", str(trained))
-    assert r.returncode == 2 and "not empty" in r.stderr
-    assert json.loads((trained / "metrics.json").read_text())["train.cycles_done"] == 4  # untouched
-
-
-def test_corrupt_checkpoint_is_refused(tmp_path, trained):
-    import shutil
-
-    broken = tmp_path / "broken"
-    shutil.copytree(trained, broken)
-    ck = broken / "checkpoint" / runs.CHECKPOINT_FILE
-    ck.write_bytes(ck.read_bytes()[:200])  # truncated
-    r = _run_cli("velocity-test", "--checkpoint", str(broken), "--out", str(tmp_path / "o"))
-    assert r.returncode == 2 and "corrupt or truncated" in r.stderr and "Traceback" not in r.stderr
-
-
-def test_help_lists_exactly_the_commands_and_each_has_help():
+def test_help_lists_exactly_the_commands_and_each_has_help(capsys):
     from wmr_sim.cli.main import COMMANDS
 
     r = _run_cli("--help")
@@ -116,9 +89,10 @@ def test_help_lists_exactly_the_commands_and_each_has_help():
     section = r.stdout.split("COMMAND\n", 1)[1]
     listed = [ln.split()[0] for ln in section.splitlines() if ln.startswith("    ") and not ln.startswith("     ")]
     assert sorted(listed) == sorted(COMMANDS)
-    for name in COMMANDS:
-        sub = _run_cli(name, "--help")
-        assert sub.returncode == 0 and f"usage: wmr {name}" in sub.stdout, name
+    for name in COMMANDS:  # in-process: the same parser
+        with pytest.raises(SystemExit) as exc:
+            main([name, "--help"])
+        assert exc.value.code == 0 and f"usage: wmr {name}" in capsys.readouterr().out, name
 
 
 def test_bench_prints_the_four_costs_and_ratios(capsys, tmp_path):

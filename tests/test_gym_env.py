@@ -197,7 +197,7 @@ def test_path_features_are_the_robots_place_in_the_path_frame():
 
 
 def test_the_plan_reward_is_one_at_the_planned_pose_and_halves_at_its_scales():
-    from wmr_sim.envs.gym_path import PLAN_SCALE, WMRPathEnv, plan_reward
+    from wmr_sim.envs.gym_path import CT_SCALE, PLAN_SCALE, WMRPathEnv, plan_reward
 
     planned = (1.0, 2.0, 0.3)
     assert plan_reward(planned, planned) == 1.0
@@ -211,6 +211,18 @@ def test_the_plan_reward_is_one_at_the_planned_pose_and_halves_at_its_scales():
         obs, r, *_ = env.step(_steer(obs))
         rewards.append(r)
     assert 0.0 < min(rewards) and max(rewards) <= 1.0
+    # "plan_track": the same plan reward, less the cross-track error in units of CT_SCALE (capped at 1); the same
+    # actions give the same drive, so the difference is that term alone
+    track = WMRPathEnv("right_turn", reward="plan_track")
+    obs, _ = track.reset(seed=0)
+    off = WMRPathEnv("right_turn", reward="plan")
+    off.reset(seed=0)
+    for k in range(100):
+        a = _steer(obs) + np.array([0.0, 0.5 if k < 30 else 0.0])  # turned off the path at first
+        obs, r, *_, info = track.step(a)
+        r_plan = off.step(a)[1]
+        assert r == pytest.approx(r_plan - min(1.0, info["cross_track"] / CT_SCALE), abs=1e-12)
+    assert info["cross_track"] > 0.01  # the term was felt
     with pytest.raises(ValueError, match="reward must be one of"):
         WMRPathEnv("right_turn", reward="speed")
     with pytest.raises(ValueError, match="observation must be one of"):
