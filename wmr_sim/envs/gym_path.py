@@ -92,11 +92,12 @@ class PathObservation:
 OBSERVATIONS = ("displacements", "path")
 """`WMRPathEnv`'s observations, the rungs of the path task's ladder (docs/results.md): the PNC's planned displacements
 (9), or those and the robot's place in the path's frame (`path_features`, 14)."""
-REWARDS = ("progress", "plan", "plan_track")
+REWARDS = ("progress", "plan", "plan_track", "plan_near")
 """`WMRPathEnv`'s rewards: progress along the path less the cross-track error ("progress"), how near the robot
-came to the pose the planner had planned for it ("plan", `plan_reward`), or that less the cross-track error d in
-units of CT_SCALE, |d| / CT_SCALE capped at 1 ("plan_track": the plan reward is flat once the robot is a few mm
-off its planned pose, so alone it does not say that 10 cm off the path is worse than 1 cm)."""
+came to the pose the planner had planned for it ("plan", `plan_reward`), or that and the cross-track error d —
+the plan reward is flat once the robot is a few mm off its planned pose, so alone it does not say that 10 cm off
+the path is worse than 1 cm: "plan_track" subtracts |d| / CT_SCALE capped at 1 (a step can cost, so ending an
+episode early can pay), "plan_near" adds 1 − that (never negative)."""
 LOOKAHEAD = (0.1, 0.25, 0.5)
 """Arc lengths ahead of the robot's projection [m] at which `path_features` gives the path's mean curvature."""
 PLAN_SCALE = (0.002, 0.02)
@@ -278,6 +279,8 @@ class WMRPathEnv(gym.Env):
             reward = plan_reward(pose, plan_n.planned[0])
         elif self.reward == "plan_track":
             reward = plan_reward(pose, plan_n.planned[0]) - min(1.0, abs(d) / CT_SCALE)
+        elif self.reward == "plan_near":
+            reward = plan_reward(pose, plan_n.planned[0]) + 1.0 - min(1.0, abs(d) / CT_SCALE)
         else:
             reward = float(progress - min(1.0, (d / CT_SCALE) ** 2))
         reached = self._plan.remaining < self.planner_config.goal_tolerance and (
