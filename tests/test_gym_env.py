@@ -213,15 +213,18 @@ def test_the_plan_reward_is_one_at_the_planned_pose_and_halves_at_its_scales():
     assert 0.0 < min(rewards) and max(rewards) <= 1.0
     # "plan_track": the same plan reward, less the cross-track error in units of CT_SCALE (capped at 1); the same
     # actions give the same drive, so the difference is that term alone
+    # ("plan_near": plus 1 − it instead)
     track = WMRPathEnv("right_turn", reward="plan_track")
     obs, _ = track.reset(seed=0)
-    off = WMRPathEnv("right_turn", reward="plan")
+    off, near = WMRPathEnv("right_turn", reward="plan"), WMRPathEnv("right_turn", reward="plan_near")
     off.reset(seed=0)
+    near.reset(seed=0)
     for k in range(100):
         a = _steer(obs) + np.array([0.0, 0.5 if k < 30 else 0.0])  # turned off the path at first
         obs, r, *_, info = track.step(a)
-        r_plan = off.step(a)[1]
+        r_plan, r_near = off.step(a)[1], near.step(a)[1]
         assert r == pytest.approx(r_plan - min(1.0, info["cross_track"] / CT_SCALE), abs=1e-12)
+        assert r_near == pytest.approx(r + 1.0, abs=1e-12) and r_near >= 0.0
     assert info["cross_track"] > 0.01  # the term was felt
     with pytest.raises(ValueError, match="reward must be one of"):
         WMRPathEnv("right_turn", reward="speed")
