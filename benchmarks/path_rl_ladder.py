@@ -8,7 +8,8 @@ cross-track); "plan" and "path" each add one choice of the environment (`wmr_sim
 three try a shorter horizon (γ 0.9), less initial exploration noise (log σ₀ = −1), and both; "select" keeps, of the
 policies every 20k steps, the one that drives three validation paths best (`rl_baseline.train_path`); from "select",
 "calm" lowers the learning rate, "track" subtracts the cross-track error from the reward ("plan_track") and "near"
-adds its complement instead ("plan_near"). Every agent,
+adds its complement instead ("plan_near"), and "choose" picks among twice as many policies (every 10k steps) on eight
+validation paths. Every agent,
 after `--steps` environment steps on random paths (none of the test paths), drives eq. (29), eq. (30) and the right
 turn with and without arc-line smoothing as a posture controller (`PolicyPostureController`) over the computed-torque
 loop it trained with (Kp 50/s, Ki 500/s², MuJoCo), as the PNC and the baselines do. Each algorithm × rung × seed is
@@ -52,6 +53,14 @@ RUNGS = {
         "log_std_init": -1.0,
         "validate_every": 20000,
     },
+    "choose": {
+        "reward": "plan",
+        "observation": "path",
+        "gamma": 0.9,
+        "log_std_init": -1.0,
+        "validate_every": 10000,
+        "validation_paths": 8,
+    },
     "near": {
         "reward": "plan_near",
         "observation": "path",
@@ -60,8 +69,8 @@ RUNGS = {
         "validate_every": 20000,
     },
 }
-"""Rung → the `PathSetup` fields it sets (cumulative up to "select"; "calm", "track" and "near" each change one thing
-of it)."""
+"""Rung → the `PathSetup` fields it sets (cumulative up to "select"; "calm", "track", "near" and "choose" each change
+one thing of it)."""
 DRIVES = (("eq29", "cosine", None), ("eq30", "decaying_sine", None), ("right_turn", "right_turn", 0.0))
 TARGETS = {"eq30_rms_cross_track_m": 0.01, "right_turn_overshoot_m": 0.1}
 

@@ -329,6 +329,8 @@ class PathSetup:
     start — and SAC −3)."""
     validate_every: int = 0
     """Steps between scores on the validation paths; > 0 keeps the best-scoring policy (`train_path`)."""
+    validation_paths: int = 3
+    """How many validation paths score a policy (`validate_path_policy`)."""
 
     def __post_init__(self) -> None:
         from wmr_sim.envs.gym_path import OBSERVATIONS, REWARDS
@@ -343,6 +345,10 @@ class PathSetup:
         if not (isinstance(self.validate_every, int) and 0 <= self.validate_every <= 100_000_000):
             raise ValueError(
                 f"PathSetup.validate_every must be an integer in [0, 100000000], got {self.validate_every!r}"
+            )
+        if not (isinstance(self.validation_paths, int) and 1 <= self.validation_paths <= 1000):
+            raise ValueError(
+                f"PathSetup.validation_paths must be an integer in [1, 1000], got {self.validation_paths!r}"
             )
 
     def env(self, plant_config: PlantConfig | None = None):
@@ -432,7 +438,7 @@ def train_path(
     def validate(n: int) -> None:
         nonlocal eval_s
         t = time.perf_counter()
-        score = validate_path_policy(model, setup, plant_config=plant_config)
+        score = validate_path_policy(model, setup, paths=setup.validation_paths, plant_config=plant_config)
         history.append((n, score))
         if not best or score < best["score"]:
             best.update(score=score, steps=n, state=copy.deepcopy(model.policy.state_dict()))
