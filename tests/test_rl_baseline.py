@@ -114,6 +114,9 @@ def test_path_setups_refuse_bad_values():
         ({"reward": "speed"}, "reward"),
         ({"net": 0}, "net"),
         ({"gamma": 1.5}, "gamma"),
+        ({"validate_every": -1}, "validate_every"),
+        ({"validation_paths": 0}, "validation_paths"),
+        ({"validation_paths": 2.5}, "validation_paths"),
     ]:
         with pytest.raises(ValueError, match=f"PathSetup.{field}"):
             PathSetup(**kw)
