@@ -9,7 +9,8 @@ three try a shorter horizon (γ 0.9), less initial exploration noise (log σ₀ 
 policies every 20k steps, the one that drives three validation paths best (`rl_baseline.train_path`); from "select",
 "calm" lowers the learning rate, "track" subtracts the cross-track error from the reward ("plan_track") and "near"
 adds its complement instead ("plan_near"), and "choose" picks among twice as many policies (every 10k steps) on eight
-validation paths. Every agent,
+validation paths, and "residual" makes the action a correction of the planned step's command (`gym_path.ACTIONS`).
+Every agent,
 after `--steps` environment steps on random paths (none of the test paths), drives eq. (29), eq. (30) and the right
 turn with and without arc-line smoothing as a posture controller (`PolicyPostureController`) over the computed-torque
 loop it trained with (Kp 50/s, Ki 500/s², MuJoCo), as the PNC and the baselines do. Each algorithm × rung × seed is
@@ -61,6 +62,14 @@ RUNGS = {
         "validate_every": 10000,
         "validation_paths": 8,
     },
+    "residual": {
+        "reward": "plan",
+        "observation": "path",
+        "gamma": 0.9,
+        "log_std_init": -1.0,
+        "validate_every": 20000,
+        "action": "residual",
+    },
     "near": {
         "reward": "plan_near",
         "observation": "path",
@@ -69,20 +78,18 @@ RUNGS = {
         "validate_every": 20000,
     },
 }
-"""Rung → the `PathSetup` fields it sets (cumulative up to "select"; "calm", "track", "near" and "choose" each change
-one thing of it)."""
+"""Rung → the `PathSetup` fields it sets (cumulative up to "select"; "calm", "track", "near", "choose" and "residual"
+each change one thing of it)."""
 DRIVES = (("eq29", "cosine", None), ("eq30", "decaying_sine", None), ("right_turn", "right_turn", 0.0))
 TARGETS = {"eq30_rms_cross_track_m": 0.01, "right_turn_overshoot_m": 0.1}
 
 
 def plan_policy(obs):
-    """No learning: command the planned step's speed and turn (the observation's displacement n → n+1, ÷ Δ) — what a
-    policy that has learnt to drive the plan would answer, for scale."""
-    import numpy as np
+    """No learning: command the planned step's speed and turn (`gym_path.planned_command`) — what a policy that has
+    learnt to drive the plan would answer, for scale."""
+    from wmr_sim.envs.gym_path import planned_command
 
-    from wmr_sim.envs.gym_path import V_SCALE, W_SCALE
-
-    return np.array([math.hypot(obs[0], obs[1]) / V_SCALE, obs[2] / W_SCALE])
+    return planned_command(obs)
 
 
 def drives(model, dt_settings=None) -> dict:

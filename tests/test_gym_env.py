@@ -139,8 +139,10 @@ def test_path_env_rewards_progress_and_a_sensible_policy_reaches_the_end():
     assert abs(sum(rewards)) < 1.0
 
 
-@pytest.mark.parametrize("observation", ["displacements", "path"])
-def test_a_path_policy_drives_the_same_as_a_posture_controller_in_a_drive_episode(observation):
+@pytest.mark.parametrize(
+    ("observation", "action"), [("displacements", "command"), ("path", "command"), ("path", "residual")]
+)
+def test_a_path_policy_drives_the_same_as_a_posture_controller_in_a_drive_episode(observation, action):
     """`PolicyPostureController` sees what the environment's observation shows: the same policy, the same loop
     and plant give the same trajectory in the environment and in `wmr_sim.tasks.episodes.run_drive_episode` (with
     the "path" observation too, the path frame from the drive's context; the policy reads the path features)."""
@@ -156,9 +158,9 @@ def test_a_path_policy_drives_the_same_as_a_posture_controller_in_a_drive_episod
         if observation == "path":
             assert obs.shape == (14,)
             a[1] -= 0.2 * obs[9] + 0.5 * obs[10]
-        return a
+        return a if action == "command" else 0.1 * a  # "residual": a correction of the planned command
 
-    env = WMRPathEnv("right_turn", observation=observation)
+    env = WMRPathEnv("right_turn", observation=observation, action=action)
     obs, _ = env.reset(seed=0)
     poses = [env.plant.true_pose()]
     for _ in range(200):
@@ -168,7 +170,7 @@ def test_a_path_policy_drives_the_same_as_a_posture_controller_in_a_drive_episod
     ep = run_drive_episode(
         plant,
         default_velocity_loop(plant.dt),
-        PolicyPostureController(policy, dt=plant.dt, observation=observation),
+        PolicyPostureController(policy, dt=plant.dt, observation=observation, action=action),
         Planner(paths.right_turn(), PlannerConfig(), dt=plant.dt),
         start=paths.start_pose(paths.right_turn()),
         time_limit_s=200 * plant.dt,
@@ -230,6 +232,26 @@ def test_the_plan_reward_is_one_at_the_planned_pose_and_halves_at_its_scales():
         WMRPathEnv("right_turn", reward="speed")
     with pytest.raises(ValueError, match="observation must be one of"):
         WMRPathEnv("right_turn", observation="pixels")
+
+
+def test_a_residual_action_corrects_the_planned_command():
+    """action "residual": a zero action drives the planned step's command (`planned_command`), step for step as the
+    plain action that commands it; an action is added to it, clipped; bad names are refused."""
+    from wmr_sim.envs.gym_path import V_SCALE, W_SCALE, WMRPathEnv, planned_command
+
+    res, plain = WMRPathEnv("right_turn", action="residual"), WMRPathEnv("right_turn")
+    obs_r, _ = res.reset(seed=0)
+    obs_p, _ = plain.reset(seed=0)
+    for _ in range(60):
+        obs_r, _, _, _, info_r = res.step(np.zeros(2))
+        obs_p, _, _, _, info_p = plain.step(planned_command(obs_p))
+        np.testing.assert_array_equal(info_r["R_d"], info_p["R_d"])
+        np.testing.assert_array_equal(obs_r, obs_p)
+    base = planned_command(obs_r)
+    _, _, _, _, info = res.step(np.array([0.1, -0.2]))
+    np.testing.assert_allclose(info["R_d"], np.clip(base + [0.1, -0.2], -1, 1) * [V_SCALE, W_SCALE], rtol=1e-12)
+    with pytest.raises(ValueError, match="action must be one of"):
+        WMRPathEnv("right_turn", action="torque")
 
 
 # ---------------------------------------------------------------------------- ground truth in `info`

@@ -98,6 +98,10 @@ came to the pose the planner had planned for it ("plan", `plan_reward`), or that
 the plan reward is flat once the robot is a few mm off its planned pose, so alone it does not say that 10 cm off
 the path is worse than 1 cm: "plan_track" subtracts |d| / CT_SCALE capped at 1 (a step can cost, so ending an
 episode early can pay), "plan_near" adds 1 − that (never negative)."""
+ACTIONS = ("command", "residual")
+"""What `WMRPathEnv`'s action is: the command (v_d, ω_d) itself, or a correction added to the planned step's command
+(`planned_command`; residual policy learning): the policy then starts from the planner's answer and learns what it
+misses."""
 LOOKAHEAD = (0.1, 0.25, 0.5)
 """Arc lengths ahead of the robot's projection [m] at which `path_features` gives the path's mean curvature."""
 PLAN_SCALE = (0.002, 0.02)
@@ -123,6 +127,12 @@ def plan_reward(pose, planned_pose) -> float:
     ep = math.hypot(pose[0] - planned_pose[0], pose[1] - planned_pose[1]) / PLAN_SCALE[0]
     eth = ((pose[2] - planned_pose[2] + math.pi) % (2 * math.pi) - math.pi) / PLAN_SCALE[1]
     return 0.5 * (2.0 ** (-ep * ep) + 2.0 ** (-eth * eth))
+
+
+def planned_command(obs) -> np.ndarray:
+    """The action that commands the planned step's speed and turn: the observation's displacement n → n+1 (÷ Δ
+    already), as (v_d / V_SCALE, ω_d / W_SCALE). No learning; the base of the "residual" action."""
+    return np.array([math.hypot(obs[0], obs[1]) / V_SCALE, obs[2] / W_SCALE])
 
 
 def random_path(rng: np.random.Generator) -> np.ndarray:
@@ -154,7 +164,7 @@ class WMRPathEnv(gym.Env):
     Args: path (a built-in name, an (N, 2) array, or None for a random path per episode), plant_config,
     planner (`PlannerConfig`, e.g. arc_gamma), velocity_loop (default `default_velocity_loop`),
     time_limit_factor (the drive gives up after this × length / v_ref), render_mode ("rgb_array"), and the task's
-    rungs: observation (`OBSERVATIONS`), reward (`REWARDS`).
+    rungs: observation (`OBSERVATIONS`), reward (`REWARDS`), action (`ACTIONS`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -170,6 +180,7 @@ class WMRPathEnv(gym.Env):
         render_mode: str | None = None,
         observation: str = "displacements",
         reward: str = "progress",
+        action: str = "command",
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -177,7 +188,9 @@ class WMRPathEnv(gym.Env):
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
-        self.observation, self.reward = observation, reward
+        if action not in ACTIONS:
+            raise ValueError(f"action must be one of {ACTIONS}, got {action!r}")
+        self.observation, self.reward, self.action = observation, reward, action
         # an array is checked as a path file is (shape, finite, within the bounds, long enough to drive)
         self.fixed_path = (
             paths.get(path)
@@ -217,7 +230,7 @@ class WMRPathEnv(gym.Env):
         self._pose = self.plant.odometry_pose()
         self._plan = self.planner.plan(self._pose)
         self._measure()
-        obs = self._observation()
+        obs = self._obs = self._observation()
         d, _, _ = self.planner.reference.project(self._truth[1][:2])
         nan = (float("nan"), float("nan"))
         info = self._info(0, self._pose, self._plan, nan, self._meas, self._truth, nan, nan)
@@ -259,6 +272,8 @@ class WMRPathEnv(gym.Env):
         (terminated or truncated) a RuntimeError."""
         check_running(self._ended)
         a = np.clip(check_action(action), -1.0, 1.0)
+        if self.action == "residual":
+            a = np.clip(a + planned_command(self._obs), -1.0, 1.0)
         R_d = (float(a[0]) * V_SCALE, float(a[1]) * W_SCALE)
         n, pose_n, plan_n, meas, truth = self._n, self._pose, self._plan, self._meas, self._truth  # instant n
         failure, warned = "", False
@@ -296,7 +311,8 @@ class WMRPathEnv(gym.Env):
         self._ended = episode_end(self._n, terminated, truncated)
         info = self._info(n, pose_n, plan_n, R_d, meas, truth, self.plant.applied_torques, u, failure, warned)
         info.update(cross_track=d, reached_end=bool(reached))
-        return self._observation(), reward, terminated, truncated, info
+        self._obs = self._observation()
+        return self._obs, reward, terminated, truncated, info
 
     def _observation(self) -> np.ndarray:
         obs = self.observe(self._pose, self._plan.planned)
@@ -319,11 +335,13 @@ class PolicyPostureController:
 
     name = "sac"
 
-    def __init__(self, policy, *, dt: float, observation: str = "displacements") -> None:
+    def __init__(self, policy, *, dt: float, observation: str = "displacements", action: str = "command") -> None:
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        if action not in ACTIONS:
+            raise ValueError(f"action must be one of {ACTIONS}, got {action!r}")
         self.policy = policy
-        self.observation = observation
+        self.observation, self.action = observation, action
         self.observe = PathObservation(dt)
         self._smoothed = None
 
@@ -343,6 +361,8 @@ class PolicyPostureController:
                 self._smoothed = Polyline(context.smoothed)
             obs = np.concatenate([obs, path_features(self._smoothed, context.s_robot, pose)])
         a = np.clip(np.asarray(self.policy(obs), dtype=float), -1.0, 1.0)
+        if self.action == "residual":
+            a = np.clip(a + planned_command(obs), -1.0, 1.0)
         return float(a[0]) * V_SCALE, float(a[1]) * W_SCALE
 
 

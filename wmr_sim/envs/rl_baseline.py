@@ -311,6 +311,8 @@ class PathSetup:
     algo: str = "sac"
     observation: str = "displacements"
     reward: str = "progress"
+    action: str = "command"
+    """`gym_path.ACTIONS`: the command itself, or a correction of the planned step's command."""
     net: int = 64
     """Hidden units per layer (two layers) of the actor and the critics."""
     gamma: float = 0.98
@@ -333,7 +335,7 @@ class PathSetup:
     """How many validation paths score a policy (`validate_path_policy`)."""
 
     def __post_init__(self) -> None:
-        from wmr_sim.envs.gym_path import OBSERVATIONS, REWARDS
+        from wmr_sim.envs.gym_path import ACTIONS, OBSERVATIONS, REWARDS
 
         if self.algo not in PATH_ALGOS:
             raise ValueError(f"PathSetup.algo must be one of {PATH_ALGOS}, got {self.algo!r}")
@@ -341,6 +343,8 @@ class PathSetup:
             raise ValueError(f"PathSetup.observation must be one of {OBSERVATIONS}, got {self.observation!r}")
         if self.reward not in REWARDS:
             raise ValueError(f"PathSetup.reward must be one of {REWARDS}, got {self.reward!r}")
+        if self.action not in ACTIONS:
+            raise ValueError(f"PathSetup.action must be one of {ACTIONS}, got {self.action!r}")
         _check_net_gamma("PathSetup", self.net, self.gamma)
         if not (isinstance(self.validate_every, int) and 0 <= self.validate_every <= 100_000_000):
             raise ValueError(
@@ -355,7 +359,9 @@ class PathSetup:
         """`WMR-Path-v0` on random paths with this setup's observation and reward."""
         from wmr_sim.envs.gym_path import WMRPathEnv
 
-        return WMRPathEnv(plant_config=plant_config, observation=self.observation, reward=self.reward)
+        return WMRPathEnv(
+            plant_config=plant_config, observation=self.observation, reward=self.reward, action=self.action
+        )
 
     def kwargs(self) -> dict:
         """The stable-baselines3 constructor's hyper-parameters for `algo`."""
@@ -395,7 +401,9 @@ def validate_path_policy(model: BaseAlgorithm, setup: PathSetup, *, paths: int =
     rng = np.random.default_rng(VALIDATION_SEED)
     failed, rms = 0, []
     for k in range(paths):
-        env = WMRPathEnv(random_path(rng), plant_config=plant_config, observation=setup.observation)
+        env = WMRPathEnv(
+            random_path(rng), plant_config=plant_config, observation=setup.observation, action=setup.action
+        )
         obs, _ = env.reset(seed=VALIDATION_SEED + k)
         ct, done, info = [], False, {}
         while not done:
@@ -471,7 +479,7 @@ def path_posture_controller(model: BaseAlgorithm, *, dt: float):
 
     setup = getattr(model, "wmr_setup", PATH_SETUPS["first"])
     post = PolicyPostureController(
-        lambda obs: model.predict(obs, deterministic=True)[0], dt=dt, observation=setup.observation
+        lambda obs: model.predict(obs, deterministic=True)[0], dt=dt, observation=setup.observation, action=setup.action
     )
     post.name = setup.algo
     return post
