@@ -10,7 +10,8 @@ policies every 20k steps, the one that drives three validation paths best (`rl_b
 "calm" lowers the learning rate, "track" subtracts the cross-track error from the reward ("plan_track") and "near"
 adds its complement instead ("plan_near"), and "choose" picks among twice as many policies (every 10k steps) on eight
 validation paths, and "residual" makes the action a correction of the planned step's command (`gym_path.ACTIONS`);
-"residual_fine" explores with a smaller correction (log σ₀ −2.5).
+"residual_fine" explores with a smaller correction (log σ₀ −2.5) and "residual_choose" chooses among its policies as
+"choose" does.
 Every agent,
 after `--steps` environment steps on random paths (none of the test paths), drives eq. (29), eq. (30) and the right
 turn with and without arc-line smoothing as a posture controller (`PolicyPostureController`) over the computed-torque
@@ -79,6 +80,15 @@ RUNGS = {
         "validate_every": 20000,
         "action": "residual",
     },
+    "residual_choose": {
+        "reward": "plan",
+        "observation": "path",
+        "gamma": 0.9,
+        "log_std_init": -2.5,
+        "validate_every": 10000,
+        "validation_paths": 8,
+        "action": "residual",
+    },
     "near": {
         "reward": "plan_near",
         "observation": "path",
@@ -88,7 +98,7 @@ RUNGS = {
     },
 }
 """Rung → the `PathSetup` fields it sets (cumulative up to "select"; "calm", "track", "near", "choose" and "residual"
-each change one thing of it; "residual_fine" explores less than "residual")."""
+each change one thing of it; "residual_fine" explores less than "residual", "residual_choose" chooses as "choose")."""
 DRIVES = (("eq29", "cosine", None), ("eq30", "decaying_sine", None), ("right_turn", "right_turn", 0.0))
 TARGETS = {"eq30_rms_cross_track_m": 0.01, "right_turn_overshoot_m": 0.1}
 
