@@ -130,7 +130,7 @@ def test_a_path_agent_keeps_the_policy_that_drives_the_validation_paths_best():
 
     from wmr_sim.envs.rl_baseline import PATH_SETUPS, train_path, validate_path_policy
 
-    setup = dataclasses.replace(PATH_SETUPS["ppo"], validate_every=64)
+    setup = dataclasses.replace(PATH_SETUPS["ppo"], validate_every=64, validation_paths=2)
     model = train_path(192, setup=setup, seed=0, n_steps=64, batch_size=64)
     steps = [n for n, _ in model.wmr_validation]
     assert steps == [64, 128, 192]

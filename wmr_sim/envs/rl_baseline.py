@@ -381,10 +381,19 @@ class PathSetup:
 PATH_SETUPS: dict[str, PathSetup] = {
     "first": PathSetup(),
     "sac": PathSetup(algo="sac", observation="path", reward="plan"),
-    "ppo": PathSetup(algo="ppo", observation="path", reward="plan", gamma=0.9, log_std_init=-1.0, validate_every=20000),
+    "ppo": PathSetup(
+        algo="ppo",
+        observation="path",
+        reward="plan",
+        action="residual",
+        gamma=0.9,
+        log_std_init=-2.5,
+        validate_every=10000,
+        validation_paths=8,
+    ),
 }
 """The path agents: the first rung (what `wmr compare` trained before the ladder), and SAC's and PPO's tuned setups
-(`benchmarks/path_rl_ladder.py`, docs/results/path-rl-ladder.md)."""
+(`benchmarks/path_rl_ladder.py`; PPO's is the rung "residual_choose", docs/results/path-rl-ladder-2.md)."""
 
 
 VALIDATION_SEED = 10_000
@@ -392,15 +401,18 @@ VALIDATION_SEED = 10_000
 paths, and the same for every seed and run."""
 
 
-def validate_path_policy(model: BaseAlgorithm, setup: PathSetup, *, paths: int = 3, plant_config=None) -> float:
-    """The deterministic policy on `paths` validation paths (`gym_path.random_path` from `VALIDATION_SEED`): the
+def validate_path_policy(
+    model: BaseAlgorithm, setup: PathSetup, *, paths: int | None = None, plant_config=None
+) -> float:
+    """The deterministic policy on `paths` (default `setup.validation_paths`) validation paths
+    (`gym_path.random_path` from `VALIDATION_SEED`): the
     score is the number of paths it did not finish plus the mean RMS cross-track over them in units of
     `gym_path.CT_SCALE` (lower is better; finishing every path dominates)."""
     from wmr_sim.envs.gym_path import CT_SCALE, WMRPathEnv, random_path
 
     rng = np.random.default_rng(VALIDATION_SEED)
     failed, rms = 0, []
-    for k in range(paths):
+    for k in range(setup.validation_paths if paths is None else paths):
         env = WMRPathEnv(
             random_path(rng), plant_config=plant_config, observation=setup.observation, action=setup.action
         )
@@ -428,7 +440,8 @@ def train_path(
     paper's test paths), for `steps` environment steps; `kwargs` override its hyper-parameters. Returns the model,
     with `model.wmr_train_wall_s` and `model.wmr_setup`; `progress(steps_done)` every tenth of the budget.
 
-    `setup.validate_every` > 0: every so many steps (and at the end) the policy is scored on the validation paths
+    `setup.validate_every` > 0 (and below `steps`): every so many steps and at the end the policy is scored on the
+    validation paths
     (`validate_path_policy`), and the model returned carries the best-scoring policy's weights — RL's returns are
     not monotone in training, and the policy is chosen on paths no test uses. ``model.wmr_validation`` lists
     (steps, score); ``model.wmr_chosen_at`` the steps of the policy kept."""
@@ -446,7 +459,7 @@ def train_path(
     def validate(n: int) -> None:
         nonlocal eval_s
         t = time.perf_counter()
-        score = validate_path_policy(model, setup, paths=setup.validation_paths, plant_config=plant_config)
+        score = validate_path_policy(model, setup, plant_config=plant_config)
         history.append((n, score))
         if not best or score < best["score"]:
             best.update(score=score, steps=n, state=copy.deepcopy(model.policy.state_dict()))
@@ -463,10 +476,10 @@ def train_path(
 
     t0 = time.perf_counter()
     model.learn(total_timesteps=int(steps), callback=_Progress())
-    if validate_every > 0:
+    if 0 < validate_every < steps:  # else there is one policy only, nothing to choose from
         validate(int(steps))
         model.policy.load_state_dict(best["state"])
-        model.wmr_chosen_at = best["steps"]
+    model.wmr_chosen_at = best.get("steps", int(steps))
     model.wmr_validation = history
     model.wmr_train_wall_s = time.perf_counter() - t0 - eval_s
     model.wmr_setup = setup
