@@ -119,18 +119,6 @@ def _mm(X, Y):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _mtm(X, Y):  # pragma: no cover - compiled
-    """Xᵀ Y."""
-    out = np.zeros((X.shape[1], Y.shape[1]))
-    for k in range(X.shape[0]):
-        for i in range(X.shape[1]):
-            x = X[k, i]
-            for j in range(Y.shape[1]):
-                out[i, j] += x * Y[k, j]
-    return out
-
-
-@numba.njit(cache=True)
 def _closed_loop(A, B, K):  # pragma: no cover - compiled
     """A − B K."""
     out = A.copy()
@@ -227,18 +215,18 @@ def _newton_kleinman_kernel(A, B, Q, R, K):  # pragma: no cover - compiled
         eye[i, i] = 1.0
     for _ in range(12):
         Acl = _closed_loop(A, B, K)
-        M = _mtm(K, _mm(R, K))
+        M = _mm(K.T, _mm(R, K))
         for i in range(n):
             for j in range(n):
                 M[i, j] += Q[i, j]
         P, ok = _stein(Acl, M)
         if not ok:
             return K, P, False
-        G = _mtm(B, _mm(P, B))
+        G = _mm(B.T, _mm(P, B))
         for i in range(m):
             for j in range(m):
                 G[i, j] += R[i, j]
-        K_new, ok = _solve(G, _mtm(B, _mm(P, A)))
+        K_new, ok = _solve(G, _mm(B.T, _mm(P, A)))
         if not ok:
             return K, P, False
         step, size = 0.0, 0.0
