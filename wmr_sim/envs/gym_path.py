@@ -10,9 +10,11 @@ e.g. a trained VNC) drives the MuJoCo plant.
   of, so the learned posture controller sees what the PNC sees (`PathObservation`);
 - action: (v_d, ω_d) = (a₀ · V_SCALE, a₁ · W_SCALE) for a ∈ [−1, 1]², the eq. (27) domain (a finite (2,)
   array, values beyond ±1 clipped; any other is a ValueError; a step after the end or before `reset`, a
-  RuntimeError);
+  RuntimeError); with ``action="residual"`` (`ACTIONS`), a is added to the planned step's command
+  (`planned_command`) first;
 - reward: the progress along the path in units of the planner's step (≈ 1 at v_ref), minus the squared
-  cross-track error in units of CT_SCALE (capped at 1), so each term is O(1);
+  cross-track error in units of CT_SCALE (capped at 1), so each term is O(1); or another of `REWARDS`
+  (the observation's and the reward's choices are the rungs of `benchmarks/path_rl_ladder.py`);
 - an episode ends when the path's end is reached (terminated), the robot tips or the simulator warns
   (terminated), or after the drive's time limit (truncated).
 
