@@ -33,6 +33,8 @@ import sys
 import time
 from pathlib import Path
 
+_SELECT = {"reward": "plan", "observation": "path", "gamma": 0.9, "log_std_init": -1.0, "validate_every": 20000}
+_CHOOSE = {"validate_every": 10000, "validation_paths": 8}
 RUNGS = {
     "first": {},
     "plan": {"reward": "plan"},
@@ -40,62 +42,14 @@ RUNGS = {
     "horizon": {"reward": "plan", "observation": "path", "gamma": 0.9},
     "explore": {"reward": "plan", "observation": "path", "log_std_init": -1.0},
     "both": {"reward": "plan", "observation": "path", "gamma": 0.9, "log_std_init": -1.0},
-    "select": {"reward": "plan", "observation": "path", "gamma": 0.9, "log_std_init": -1.0, "validate_every": 20000},
-    "calm": {
-        "reward": "plan",
-        "observation": "path",
-        "gamma": 0.9,
-        "log_std_init": -1.0,
-        "validate_every": 20000,
-        "learning_rate": 1e-4,
-    },
-    "track": {
-        "reward": "plan_track",
-        "observation": "path",
-        "gamma": 0.9,
-        "log_std_init": -1.0,
-        "validate_every": 20000,
-    },
-    "choose": {
-        "reward": "plan",
-        "observation": "path",
-        "gamma": 0.9,
-        "log_std_init": -1.0,
-        "validate_every": 10000,
-        "validation_paths": 8,
-    },
-    "residual": {
-        "reward": "plan",
-        "observation": "path",
-        "gamma": 0.9,
-        "log_std_init": -1.0,
-        "validate_every": 20000,
-        "action": "residual",
-    },
-    "residual_fine": {
-        "reward": "plan",
-        "observation": "path",
-        "gamma": 0.9,
-        "log_std_init": -2.5,
-        "validate_every": 20000,
-        "action": "residual",
-    },
-    "residual_choose": {
-        "reward": "plan",
-        "observation": "path",
-        "gamma": 0.9,
-        "log_std_init": -2.5,
-        "validate_every": 10000,
-        "validation_paths": 8,
-        "action": "residual",
-    },
-    "near": {
-        "reward": "plan_near",
-        "observation": "path",
-        "gamma": 0.9,
-        "log_std_init": -1.0,
-        "validate_every": 20000,
-    },
+    "select": _SELECT,
+    "calm": {**_SELECT, "learning_rate": 1e-4},
+    "track": {**_SELECT, "reward": "plan_track"},
+    "choose": {**_SELECT, **_CHOOSE},
+    "residual": {**_SELECT, "action": "residual"},
+    "residual_fine": {**_SELECT, "action": "residual", "log_std_init": -2.5},
+    "residual_choose": {**_SELECT, **_CHOOSE, "action": "residual", "log_std_init": -2.5},
+    "near": {**_SELECT, "reward": "plan_near"},
 }
 """Rung → the `PathSetup` fields it sets (cumulative up to "select"; "calm", "track", "near", "choose" and "residual"
 each change one thing of it; "residual_fine" explores less than "residual", "residual_choose" chooses as "choose")."""

@@ -292,14 +292,14 @@ class WMRPathEnv(gym.Env):
         progress = (self._plan.s_robot - self._s) / step_len
         self._s = self._plan.s_robot
         d, _, _ = self.planner.reference.project(self._truth[1][:2])
-        if self.reward == "plan":
-            reward = plan_reward(pose, plan_n.planned[0])
-        elif self.reward == "plan_track":
-            reward = plan_reward(pose, plan_n.planned[0]) - min(1.0, abs(d) / CT_SCALE)
-        elif self.reward == "plan_near":
-            reward = plan_reward(pose, plan_n.planned[0]) + 1.0 - min(1.0, abs(d) / CT_SCALE)
-        else:
+        if self.reward == "progress":
             reward = float(progress - min(1.0, (d / CT_SCALE) ** 2))
+        else:
+            reward = plan_reward(pose, plan_n.planned[0])
+            if self.reward == "plan_track":
+                reward -= min(1.0, abs(d) / CT_SCALE)
+            elif self.reward == "plan_near":
+                reward = reward + 1.0 - min(1.0, abs(d) / CT_SCALE)  # the order of the sums as the ladder ran it
         reached = self._plan.remaining < self.planner_config.goal_tolerance and (
             self._plan.s_robot > self.planner.smoothed.length - 2 * self.planner_config.target_distance
         )
