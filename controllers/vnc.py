@@ -184,6 +184,10 @@ class VNCConfig:
     (`controllers.vnc_kernel.input_gain_preconditioner`), instead of eq. (14)'s ∂J/∂u (0: off, the paper's). Through
     B̄ᵀ λ the robot's v channel (B̄'s weak, common direction) learns ~1/120 as fast as ω; p = 1 brings it to ω's
     rate, p = ½ halfway (×11). Not for ADHDP (no model in its action step)."""
+    precondition_decay: int = 0
+    """N_p: the preconditioner's power decays as p N_p / (N_p + n) at the n-th learning step (0: off, a constant p;
+    `controllers.vnc_kernel.precondition_power`) — v raised toward ω's rate while the action first learns, the
+    paper's step ∂J/∂u once it has."""
     action_warmup: int = 0
     """N: the action's rate ramps linearly from 0 to α over the first N learning steps (α n/N at the n-th), while
     the critic learns at β from the first (0: off, the paper's). A critic that has not yet learnt the cost's shape
@@ -209,6 +213,7 @@ class VNCConfig:
         _positive_int("critic_sync_every", self.critic_sync_every, 1, 100000)
         _positive_int("action_warmup", self.action_warmup, 0, 100_000_000)
         _positive_int("action_decay", self.action_decay, 0, 100_000_000)
+        _positive_int("precondition_decay", self.precondition_decay, 0, 100_000_000)
         _in_range("alpha", self.alpha, 0.0, 100.0)
         _in_range("beta", self.beta, 0.0, 100.0)
         _in_range("eta", self.eta, 0.0, 1.0, lo_open=True)
@@ -584,6 +589,7 @@ def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.nda
     p[K.P_CP] = cp
     p[K.P_RHO_C] = config.control_weight
     p[K.P_PRECOND] = config.precondition if config.design != "adhdp" else 0.0
+    p[K.P_PBASE], p[K.P_PDECAY] = p[K.P_PRECOND], config.precondition_decay
     p[K.P_QUAD] = float(config.critic_features == "quadratic")
     p[K.P_WARMUP], p[K.P_ARATE], p[K.P_DECAY] = config.action_warmup, 1.0, config.action_decay
     p[K.P_NIN], p[K.P_JA], p[K.P_CIN], p[K.P_JC], p[K.P_COUT] = shapes
@@ -639,6 +645,7 @@ class VNC:
         self._rho, self._qz, self._rho_u = config.memory_leak, config.memory_weight, config.effort
         self._rho_c = config.control_weight
         self._precondition = config.precondition if config.design != "adhdp" else 0.0
+        self._pdecay = config.precondition_decay
         self._q = np.array(config.utility_weights, dtype=float)
         xs = np.array(config.input_scale, dtype=float)
         scales = [*xs]
@@ -821,6 +828,8 @@ class VNC:
             flags = K.LEARN_PREV | K.SYNC if n1 % self._sync_every == 0 else K.LEARN_PREV
             if self._warmup or self._decay:
                 self._prm[K.P_ARATE] = K.action_rate_gain(n1, self._warmup, self._decay)
+            if self._pdecay:
+                self._prm[K.P_PRECOND] = K.precondition_power(n1, self._precondition, self._pdecay)
         if learning:
             flags |= K.LEARNING | K.CHECK if n1 % _WEIGHT_CHECK_EVERY == 0 else K.LEARNING
         buf = self._buf
@@ -1040,7 +1049,8 @@ class VNC:
         dz = self._ts * g
         if self._precondition:  # M ∂J/∂u (VNCConfig.precondition)
             (_, _, _, _), (b11, b12, b21, b22) = self._model_jacobians(*p.R)
-            m11, m12, m21, m22 = K.input_gain_preconditioner(b11, b12, b21, b22, self._precondition)
+            power = K.precondition_power(self.n_updates + 1, self._precondition, self._pdecay)
+            m11, m12, m21, m22 = K.input_gain_preconditioner(b11, b12, b21, b22, power)
             dz = np.array((m11 * dz[0] + m12 * dz[1], m21 * dz[0] + m22 * dz[1]))
         lim = self._lim
         if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):

@@ -71,13 +71,16 @@ P_MEM, P_DIAG, P_WORK, P_WIDTH = 41, 42, 43, 44
 P_RHO_C = 45
 """control_weight ρ_c of the utility term ρ_c ‖u(n)‖²."""
 P_PRECOND = 46
-"""precondition p: the action's step preconditioned by the model's input gain (`input_gain_preconditioner`)."""
+"""The power p of this learning step's preconditioner (`input_gain_preconditioner`; `precondition_power` of P_PBASE,
+P_PDECAY, written by whoever counts the learning steps when precondition_decay is on)."""
 P_QUAD = 47
 """1.0: the critics also see the tracking error's products e_v², e_ω², e_v e_ω (critic_features "quadratic")."""
 P_WARMUP, P_ARATE, P_DECAY = 48, 49, 50
 """action_warmup, the factor of α for this learning step (`action_rate_gain`; 1.0 when both are off) — written by
 whoever counts the learning steps (`VNC`, `step_batch`) —, and action_decay."""
-P_XS = 51
+P_PBASE, P_PDECAY = 51, 52
+"""precondition p and precondition_decay N_p (`precondition_power`)."""
+P_XS = 53
 """The networks' input scales, one per input."""
 
 # ---- mem layout
@@ -248,6 +251,15 @@ def action_rate_gain(n: float, warmup: float, decay: float) -> float:
     if decay > 0.0:
         g *= decay / (decay + n)
     return g
+
+
+@register_jitable
+def precondition_power(n: float, p: float, decay: float) -> float:
+    """The preconditioner's power at the n-th learning step: p N_p / (N_p + n) (`VNCConfig.precondition_decay` N_p;
+    p with it 0) — B̄'s weak direction raised early, the paper's step ∂J/∂u late."""
+    if decay > 0.0:
+        return p * decay / (decay + n)
+    return p
 
 
 @register_jitable  # plain Python from `controllers.vnc`'s reference step, compiled into this kernel's
@@ -623,6 +635,8 @@ def step_batch(W, S, R, Rd, Rn, active, learn, learning, every, status, n_update
         n1 = n_updates[i] + 1 if lp else n_updates[i]
         if lp and (prm[P_WARMUP] > 0.0 or prm[P_DECAY] > 0.0):
             prm[P_ARATE] = action_rate_gain(n1, prm[P_WARMUP], prm[P_DECAY])
+        if lp and prm[P_PDECAY] > 0.0:
+            prm[P_PRECOND] = precondition_power(n1, prm[P_PBASE], prm[P_PDECAY])
         st = _step_one(
             Wa1,
             Wa2,

@@ -27,6 +27,7 @@ OPTION_SETS = {
     "effort": {"effort": 1e-4},
     "control": {"control_weight": 1e-4},
     "precondition": {"precondition": 0.5},
+    "precondition_decay": {"precondition": 0.75, "precondition_decay": 400},
     "control_effort_state": {"control_weight": 1e-4, "effort": 1e-5, "effort_state": True},
     "predicted": {"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.5, 2.0, 1.5)},
     "weights": {"utility_weights": (4.0, 1.0), "critic_sync_every": 3, "eta": 0.8},
@@ -209,6 +210,41 @@ def test_the_input_gain_preconditioner_is_the_power_of_the_gain_ratio():
     assert input_gain_preconditioner(1.0, 1.0, 1.0, 1.0, 1.0) == (1.0, 0.0, 0.0, 1.0)
     with pytest.raises(ValueError, match="precondition"):
         VNCConfig(precondition=1.5)
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "reference"])
+def test_the_preconditioners_power_decays_with_the_learning_steps(kernel):
+    """precondition_decay N_p: the n-th learning step descends M(p N_p/(N_p + n)) ∂J/∂u — the same step as a
+    controller whose constant power is that value, from the same weights and held transition."""
+    from wmr_sim.controllers.vnc_kernel import precondition_power
+
+    p, n_p = 0.75, 3
+    assert precondition_power(0.0, p, n_p) == p and precondition_power(5.0, p, 0.0) == p
+    assert precondition_power(3.0, p, n_p) == pytest.approx(p / 2)
+    decaying = _vnc(_config("dhp", "paper", kernel=kernel, precondition=p, precondition_decay=n_p))
+    R, Rd = np.array((0.1, 0.0)), np.array((0.3, 0.1))
+    for n in range(1, 6):
+        before = decaying.state_dict()
+        if n > 1:  # a controller at the decayed power, holding the same transition
+            k = decaying.n_updates + 1
+            fixed = _vnc(_config("dhp", "paper", kernel=kernel, precondition=precondition_power(k, p, n_p)))
+            fixed.load_state_dict(before)
+            prm = fixed._prm.copy()
+            fixed._buf.S[:] = decaying._buf.S
+            fixed._prm[:] = prm
+            fixed._held = True
+            fixed._prev, fixed._u_prev = decaying._prev, decaying._u_prev
+            fixed.n_updates = decaying.n_updates
+            fixed.act(R + 0.01 * n, Rd)
+        decaying.act(R + 0.01 * n, Rd)
+        if n == 1:
+            continue
+        got, want = decaying.state_dict(), fixed.state_dict()
+        for key in ("action.W1", "action.W2"):
+            assert np.abs(got[key] - before[key]).max() > 0.0
+            np.testing.assert_allclose(got[key], want[key], rtol=1e-12, atol=1e-15, err_msg=f"step {n}: {key}")
+    with pytest.raises(ValueError, match="precondition_decay"):
+        VNCConfig(precondition_decay=-1)
 
 
 @pytest.mark.parametrize("design", DESIGNS)
