@@ -74,6 +74,10 @@ ADHDP and IDHP keep their rates."""
 PLUS_DESIGNS = tuple(f"{d}_plus" for d in TUNED)
 """The designs with the options, as `wmr compare --designs` and sweeps name them."""
 
+VARIANT_DESIGNS = tuple(f"dhp_{v}" for v in VARIANTS if f"dhp_{v}" not in PLUS_DESIGNS)
+"""DHP with each other option set of `VARIANTS`, as `wmr compare` rows and `wmr compare --designs` name them:
+the `[vnc]` settings with the variant's options over them (its rates, where it names them)."""
+
 
 def design_overrides(name: str) -> dict:
     """The settings the design `name` learns with over `[vnc]` (beside ``design``): a design of `TUNED`, its tuned
@@ -82,11 +86,19 @@ def design_overrides(name: str) -> dict:
     if name in PLUS_DESIGNS:
         design = name.removesuffix("_plus")
         return {**TUNED[design], **VARIANTS["plus"], **PLUS_TUNED[design]}
+    if name in VARIANT_DESIGNS:
+        return VARIANTS[name.removeprefix("dhp_")]
     if name not in TUNED:
-        raise ValueError(f"unknown design {name!r}; choose from {list(TUNED) + list(PLUS_DESIGNS)}")
+        raise ValueError(f"unknown design {name!r}; choose from {list(DESIGN_NAMES)}")
     return TUNED[name]
 
 
+DESIGN_NAMES = (*TUNED, *PLUS_DESIGNS, *VARIANT_DESIGNS)
+"""Every name `design_config` takes."""
+
+
 def design_config(base: VNCConfig, name: str) -> VNCConfig:
-    """`base` as the design `name` (a design of `TUNED` or ``<design>_plus``) learns: `design_overrides`."""
-    return dataclasses.replace(base, design=name.removesuffix("_plus"), **design_overrides(name))
+    """`base` as the design `name` (a design of `TUNED`, ``<design>_plus`` or ``dhp_<variant>``) learns:
+    `design_overrides`."""
+    design = "dhp" if name in VARIANT_DESIGNS else name.removesuffix("_plus")
+    return dataclasses.replace(base, design=design, **design_overrides(name))

@@ -263,6 +263,32 @@ def test_each_design_with_the_options_learns_at_its_plus_rates():
         design_config(base, "qdhp")
 
 
+def test_dhp_with_each_option_set_is_a_design_as_it_is_a_compare_row():
+    """``dhp_<variant>`` in `wmr compare --designs` is the `[vnc]` settings with the variant's options — the VNC the
+    compare row and the sweep controller of that name train (`registry.learner_vnc`) — and configs/dhp-quick.toml's
+    VNC for "quick"."""
+    import dataclasses
+    import tomllib
+    from pathlib import Path
+
+    from wmr_sim.controllers.adp import VARIANT_DESIGNS, VARIANTS, design_config
+
+    from wmr_sim.registry import learner_vnc
+    from wmr_sim.settings import Settings, build
+    from wmr_sim.studies.sweep_spec import VARIANT_CONTROLLERS
+
+    base = Settings().vnc
+    assert set(VARIANT_DESIGNS) == {f"dhp_{v}" for v in VARIANTS} - {"dhp_plus"}
+    assert set(VARIANT_CONTROLLERS) == {f"dhp_{v}" for v in VARIANTS}
+    for name in VARIANT_DESIGNS:
+        cfg = design_config(base, name)
+        assert cfg == dataclasses.replace(base, **VARIANTS[name.removeprefix("dhp_")]) == learner_vnc(base, name)
+    hdp_base = dataclasses.replace(base, design="hdp")
+    assert design_config(hdp_base, "dhp_quick").design == "dhp"  # the name says DHP
+    text = (Path(__file__).resolve().parent.parent / "configs" / "dhp-quick.toml").read_text()
+    assert design_config(base, "dhp_quick") == build(tomllib.loads(text)).vnc
+
+
 @pytest.mark.parametrize("design", ["hdp", "adhdp", "idhp"])
 def test_a_design_named_in_a_settings_file_trains_at_its_tuned_rates(tmp_path, design):
     """`[vnc] design = "hdp"` alone: that design's tuned α, β (and excitation), not DHP's (at which it diverged in

@@ -390,12 +390,12 @@ def needs_checkpoint(name: str) -> bool:
 def learner_vnc(vnc, training: str):
     """A `VNCConfig` `vnc` as a training's controller learns with: a design's tuned rates (`controllers.adp.TUNED`),
     a variant's options (`controllers.adp.VARIANTS`), DHP's as given."""
-    from wmr_sim.controllers.adp import PLUS_DESIGNS, TUNED, VARIANTS, design_config
+    from wmr_sim.controllers.adp import DESIGN_NAMES, VARIANTS, design_config
 
-    if (training in TUNED or training in PLUS_DESIGNS) and training not in ("dhp", "dhp_plus"):
+    if training in DESIGN_NAMES and training not in ("dhp", "dhp_plus"):
         return design_config(vnc, training)
-    if training.startswith("dhp_") and training.removeprefix("dhp_") in VARIANTS:
-        return dataclasses.replace(vnc, **VARIANTS[training.removeprefix("dhp_")])
+    if training == "dhp_plus":  # the variant over the [vnc] settings' rates (the designs' dhp_plus: PLUS_TUNED's)
+        return dataclasses.replace(vnc, **VARIANTS["plus"])
     return vnc
 
 

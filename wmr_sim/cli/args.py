@@ -252,7 +252,8 @@ def build_parser() -> argparse.ArgumentParser:
         const="all",
         metavar="LIST",
         help="instead: the adaptive-critic designs (dhp,hdp,gdhp,adhdp,idhp; default all; <design>_plus: with "
-        "preview and memory) × --seeds, each with its tuned rates: steps to each level, RMS and settled errors, "
+        "preview and memory; dhp_<variant>: DHP with a named option set, e.g. dhp_quick) × --seeds, each with its "
+        "tuned rates: steps to each level, RMS and settled errors, "
         "torque rate, divergences, 95%% CIs",
     )
     c.add_argument("--seeds", metavar="LIST", help="with --designs: the seeds ('0-9', '0,2,5'; default 0-9)")

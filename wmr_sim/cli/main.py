@@ -520,13 +520,13 @@ def _compare_designs(args) -> int:
         settings, names, seed_list = build(raw), list(meta["list"]), list(meta["seeds"])
         rates = meta.get("rates", "tuned")
     else:
-        from wmr_sim.controllers.adp import PLUS_DESIGNS
+        from wmr_sim.controllers.adp import DESIGN_NAMES
 
         names = list(DESIGNS) if args.designs in (None, "all") else [d.strip() for d in args.designs.split(",")]
         from wmr_sim.settings import repeated
 
         repeated(names, "--designs")  # one design twice would count its seeds twice and train into one directory
-        known = (*DESIGNS, *PLUS_DESIGNS)
+        known = DESIGN_NAMES
         bad = [d for d in names if d not in known]
         if bad or not names:
             raise _Fail(EXIT_BAD_INPUT, f"--designs: unknown design(s) {bad}; choose from {', '.join(known)}")

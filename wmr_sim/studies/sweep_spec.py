@@ -63,6 +63,7 @@ from typing import Any
 import numpy as np
 
 from wmr_sim import registry
+from wmr_sim.controllers.adp import VARIANTS
 from wmr_sim.settings import SECTIONS, ConfigError, Settings, build
 from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, DRIVE_METRICS, VELOCITY_EXPERIMENTS, VELOCITY_METRICS
 
@@ -72,7 +73,7 @@ DESIGN_CONTROLLERS = ("hdp", "gdhp", "adhdp", "idhp", "hdp_plus", "gdhp_plus", "
 """The other adaptive-critic designs (`controllers.adp`), each trained once per seed on the base settings at its
 tuned rates (`controllers.adp.TUNED`) and tested learning on, without the training's excitation; ``<design>_plus``
 with preview and memory (`controllers.adp.design_config`; DHP's is ``dhp_plus``)."""
-VARIANT_CONTROLLERS = ("dhp_preview", "dhp_memory", "dhp_effort", "dhp_plus", "dhp_fast", "dhp_smooth")
+VARIANT_CONTROLLERS = tuple(f"dhp_{v}" for v in VARIANTS)
 """DHP with the VNC's options (`controllers.adp.VARIANTS`, "dhp_plus": configs/dhp-plus.toml), each trained
 once per seed on the base settings and tested learning on."""
 CONTROLLERS = VELOCITY_LOOPS + DESIGN_CONTROLLERS + VARIANT_CONTROLLERS
@@ -639,8 +640,6 @@ def _controller_work(spec: SweepSpec, ctrl: str) -> dict:
 
         work["design_rates"] = design_overrides(ctrl)
     if ctrl in VARIANT_CONTROLLERS:
-        from wmr_sim.controllers.adp import VARIANTS
-
         work["variant_options"] = VARIANTS[ctrl.removeprefix("dhp_")]
     if ctrl in ("pi", "computed_torque") and not spec.options.get(ctrl):
         work["tuned_on"] = tuning_key(spec, ctrl)
