@@ -28,6 +28,7 @@ OPTION_SETS = {
     "control": {"control_weight": 1e-4},
     "precondition": {"precondition": 0.5},
     "precondition_decay": {"precondition": 0.75, "precondition_decay": 400},
+    "step_limit": {"preview": True, "memory": True, "action_step_limit": 2e-4},
     "control_effort_state": {"control_weight": 1e-4, "effort": 1e-5, "effort_state": True},
     "predicted": {"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.5, 2.0, 1.5)},
     "weights": {"utility_weights": (4.0, 1.0), "critic_sync_every": 3, "eta": 0.8},
@@ -245,6 +246,23 @@ def test_the_preconditioners_power_decays_with_the_learning_steps(kernel):
             np.testing.assert_allclose(got[key], want[key], rtol=1e-12, atol=1e-15, err_msg=f"step {n}: {key}")
     with pytest.raises(ValueError, match="precondition_decay"):
         VNCConfig(precondition_decay=-1)
+
+
+def test_the_action_step_limit_shortens_only_the_longer_gradients():
+    """action_step_limit: the action's output gradient keeps its direction and is cut to the limit's norm where it is
+    longer; with the limit 0, or shorter gradients, it is unchanged. Learning two cycles with a limit that binds on
+    some steps changes the weights, and the compiled step stays the reference (the matrix above)."""
+    from wmr_sim.controllers.vnc_kernel import clip_norm
+
+    assert clip_norm(3.0, -4.0, 1.0) == pytest.approx((0.6, -0.8))
+    assert clip_norm(3.0, -4.0, 5.0) == (3.0, -4.0) and clip_norm(3.0, -4.0, 0.0) == (3.0, -4.0)
+    free = _vnc(_config("dhp", "plus"))
+    limited = _vnc(_config("dhp", "plus", action_step_limit=2e-4))
+    _train(free), _train(limited)
+    a, b = free.state_dict()["action.W2"], limited.state_dict()["action.W2"]
+    assert np.abs(a - b).max() > 1e-6
+    with pytest.raises(ValueError, match="action_step_limit"):
+        VNCConfig(action_step_limit=-1.0)
 
 
 @pytest.mark.parametrize("design", DESIGNS)
