@@ -189,10 +189,12 @@ class VNCConfig:
     `controllers.vnc_kernel.precondition_power`) — v raised toward ω's rate while the action first learns, the
     paper's step ∂J/∂u once it has."""
     action_step_limit: float = 0.0
-    """The largest norm of the action's output gradient τ_s M ∂J/∂u (after any preconditioner; 0: no limit, the
-    paper's step): a large tracking error — a jump of the command — moves the action no further than an error near
-    it would. Learning on, the step after a jump kicks the action's weights hundreds of times harder than tracking
-    does, and the torque rings (docs/results.md)."""
+    """k: the action's output gradient τ_s M ∂J/∂u (after any preconditioner) is cut to k times its running RMS
+    where it is longer (0: no limit, the paper's step; `controllers.vnc_kernel.limit_step`). Learning on, the step
+    after a jump of the command kicks the action's weights hundreds of times harder than tracking does, and the
+    torque rings; a fixed limit slowed the first learning, whose gradients are large too (docs/results.md)."""
+    action_step_window: int = 1000
+    """T: the learning steps over which action_step_limit's running mean square averages."""
     action_warmup: int = 0
     """N: the action's rate ramps linearly from 0 to α over the first N learning steps (α n/N at the n-th), while
     the critic learns at β from the first (0: off, the paper's). A critic that has not yet learnt the cost's shape
@@ -220,6 +222,7 @@ class VNCConfig:
         _positive_int("action_decay", self.action_decay, 0, 100_000_000)
         _positive_int("precondition_decay", self.precondition_decay, 0, 100_000_000)
         _in_range("action_step_limit", self.action_step_limit, 0.0, 1.0e6)
+        _positive_int("action_step_window", self.action_step_window, 1, 100_000_000)
         _in_range("alpha", self.alpha, 0.0, 100.0)
         _in_range("beta", self.beta, 0.0, 100.0)
         _in_range("eta", self.eta, 0.0, 1.0, lo_open=True)
@@ -597,7 +600,7 @@ def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.nda
     p[K.P_RHO_C] = config.control_weight
     p[K.P_PRECOND] = config.precondition if config.design != "adhdp" else 0.0
     p[K.P_PBASE], p[K.P_PDECAY] = p[K.P_PRECOND], config.precondition_decay
-    p[K.P_STEP_LIMIT] = config.action_step_limit
+    p[K.P_STEP_LIMIT], p[K.P_STEP_WINDOW] = config.action_step_limit, config.action_step_window
     p[K.P_QUAD] = float(config.critic_features == "quadratic")
     p[K.P_WARMUP], p[K.P_ARATE], p[K.P_DECAY] = config.action_warmup, 1.0, config.action_decay
     p[K.P_NIN], p[K.P_JA], p[K.P_CIN], p[K.P_JC], p[K.P_COUT] = shapes
@@ -654,7 +657,6 @@ class VNC:
         self._rho_c = config.control_weight
         self._precondition = config.precondition if config.design != "adhdp" else 0.0
         self._pdecay = config.precondition_decay
-        self._step_limit = config.action_step_limit
         self._q = np.array(config.utility_weights, dtype=float)
         xs = np.array(config.input_scale, dtype=float)
         scales = [*xs]
@@ -1061,8 +1063,7 @@ class VNC:
             power = K.precondition_power(self.n_updates + 1, self._precondition, self._pdecay)
             m11, m12, m21, m22 = K.input_gain_preconditioner(b11, b12, b21, b22, power)
             dz = np.array((m11 * dz[0] + m12 * dz[1], m21 * dz[0] + m22 * dz[1]))
-        if self._step_limit:  # VNCConfig.action_step_limit
-            dz = np.array(K.clip_norm(float(dz[0]), float(dz[1]), self._step_limit))
+        dz = np.array(K.limit_step(float(dz[0]), float(dz[1]), self._prm))  # VNCConfig.action_step_limit
         lim = self._lim
         if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
             dz[0] = 0.0
@@ -1120,6 +1121,8 @@ class VNC:
             out[f"{name}.W1"] = net.W1.copy()
             out[f"{name}.W2"] = net.W2.copy()
         out["n_updates"] = np.array(self.n_updates, dtype=np.int64)
+        if self.config.action_step_limit:
+            out["action.step_ms"] = np.array(self._prm[K.P_STEP_MS])
         if self.identified is not None:
             out.update(self.identified.state_dict())
         return out
@@ -1140,6 +1143,7 @@ class VNC:
                     )
                 np.copyto(cur, arr)
         self.n_updates = int(state.get("n_updates", 0))
+        self._prm[K.P_STEP_MS] = float(state.get("action.step_ms", 0.0))  # 0: measured afresh
         if self.identified is not None:
             self.identified.load_state_dict(state)
         self.reset()

@@ -80,9 +80,10 @@ P_WARMUP, P_ARATE, P_DECAY = 48, 49, 50
 whoever counts the learning steps (`VNC`, `step_batch`) —, and action_decay."""
 P_PBASE, P_PDECAY = 51, 52
 """precondition p and precondition_decay N_p (`precondition_power`)."""
-P_STEP_LIMIT = 53
-"""action_step_limit: the largest norm of the action's output gradient (`clip_norm`; 0: no limit)."""
-P_XS = 54
+P_STEP_LIMIT, P_STEP_WINDOW, P_STEP_MS = 53, 54, 55
+"""action_step_limit k, action_step_window T, and the running mean square of the action's output gradient —
+learned state, carried across episodes (`limit_step`; 0 until the first learning step)."""
+P_XS = 56
 """The networks' input scales, one per input."""
 
 # ---- mem layout
@@ -256,12 +257,25 @@ def action_rate_gain(n: float, warmup: float, decay: float) -> float:
 
 
 @register_jitable
-def clip_norm(d0: float, d1: float, limit: float):
-    """(d0, d1) scaled down to the norm `limit` where it is longer (`VNCConfig.action_step_limit`; 0: unchanged)."""
-    if limit > 0.0:
-        n = math.sqrt(d0 * d0 + d1 * d1)
-        if n > limit:
-            return d0 * limit / n, d1 * limit / n
+def limit_step(d0: float, d1: float, prm):
+    """The action's output gradient (d0, d1) cut to k times its running RMS where it is longer
+    (`VNCConfig.action_step_limit` k = prm[P_STEP_LIMIT]; unchanged with k 0): m ← m + (‖d‖² − m)/T over the
+    gradients as cut (T = prm[P_STEP_WINDOW]; m = prm[P_STEP_MS], the first gradient's ‖d‖² at the start), so an
+    outlier — the step after a jump of the command — moves the action no more than k typical steps, while a scale
+    that changes steadily is followed (by up to (k² − 1)/T a step)."""
+    k = prm[P_STEP_LIMIT]
+    if k <= 0.0:
+        return d0, d1
+    n2 = d0 * d0 + d1 * d1
+    m = prm[P_STEP_MS]
+    if m > 0.0:
+        cap2 = k * k * m
+        if n2 > cap2:
+            f = math.sqrt(cap2 / n2)
+            d0, d1, n2 = d0 * f, d1 * f, cap2
+        prm[P_STEP_MS] = m + (n2 - m) / prm[P_STEP_WINDOW]
+    else:
+        prm[P_STEP_MS] = n2
     return d0, d1
 
 
@@ -440,7 +454,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
             dz[0] += 2.0 * a0 * j[0] + a1 * j[2] + ev * j[3] + ew * j[5]
             dz[1] += 2.0 * a1 * j[1] + a0 * j[2] + ev * j[4] + ew * j[6]
         g0, g1 = dz[0] / ts, dz[1] / ts  # the λ shown: ∂Q̂/∂u
-        dz[0], dz[1] = clip_norm(dz[0], dz[1], prm[P_STEP_LIMIT])
+        dz[0], dz[1] = limit_step(dz[0], dz[1], prm)
         _unsaturated(dz, u0, u1, lim)
         _descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE], False)
         tJ = U + eta * J1
@@ -474,7 +488,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     if prm[P_PRECOND] != 0.0:  # M ∂J/∂u: B̄'s weak direction raised toward the rate of its strongest
         m11, m12, m21, m22 = input_gain_preconditioner(b11, b12, b21, b22, prm[P_PRECOND])
         dz[0], dz[1] = m11 * dz[0] + m12 * dz[1], m21 * dz[0] + m22 * dz[1]
-    dz[0], dz[1] = clip_norm(dz[0], dz[1], prm[P_STEP_LIMIT])
+    dz[0], dz[1] = limit_step(dz[0], dz[1], prm)
     _unsaturated(dz, u0, u1, lim)
 
     # eq. (17) (eq. (18) when ∂U/∂u = 0) with ∂u/∂s(n) from the action network's Jacobian, eq. (6), before its

@@ -28,7 +28,7 @@ OPTION_SETS = {
     "control": {"control_weight": 1e-4},
     "precondition": {"precondition": 0.5},
     "precondition_decay": {"precondition": 0.75, "precondition_decay": 400},
-    "step_limit": {"preview": True, "memory": True, "action_step_limit": 2e-4},
+    "step_limit": {"preview": True, "memory": True, "action_step_limit": 1.5, "action_step_window": 50},
     "control_effort_state": {"control_weight": 1e-4, "effort": 1e-5, "effort_state": True},
     "predicted": {"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.5, 2.0, 1.5)},
     "weights": {"utility_weights": (4.0, 1.0), "critic_sync_every": 3, "eta": 0.8},
@@ -248,21 +248,36 @@ def test_the_preconditioners_power_decays_with_the_learning_steps(kernel):
         VNCConfig(precondition_decay=-1)
 
 
-def test_the_action_step_limit_shortens_only_the_longer_gradients():
-    """action_step_limit: the action's output gradient keeps its direction and is cut to the limit's norm where it is
-    longer; with the limit 0, or shorter gradients, it is unchanged. Learning two cycles with a limit that binds on
-    some steps changes the weights, and the compiled step stays the reference (the matrix above)."""
-    from wmr_sim.controllers.vnc_kernel import clip_norm
+def test_the_action_step_limit_cuts_outliers_to_k_times_the_running_rms():
+    """action_step_limit k: a gradient longer than k times the running RMS keeps its direction at that norm, and the
+    mean square follows the gradients as cut (window T); the first sets it; k 0 leaves everything alone. The running
+    mean square is learned state: saved, restored, and carried into a clone."""
+    from wmr_sim.controllers.vnc_kernel import P_STEP_LIMIT, P_STEP_MS, P_STEP_WINDOW, limit_step
 
-    assert clip_norm(3.0, -4.0, 1.0) == pytest.approx((0.6, -0.8))
-    assert clip_norm(3.0, -4.0, 5.0) == (3.0, -4.0) and clip_norm(3.0, -4.0, 0.0) == (3.0, -4.0)
+    prm = np.zeros(60)
+    prm[P_STEP_LIMIT], prm[P_STEP_WINDOW] = 2.0, 4.0
+    assert limit_step(3.0, 4.0, prm) == (3.0, 4.0) and prm[P_STEP_MS] == 25.0  # the first: no history to cut by
+    assert limit_step(0.3, 0.4, prm) == (0.3, 0.4) and prm[P_STEP_MS] == pytest.approx(25.0 + (0.25 - 25.0) / 4)
+    m = prm[P_STEP_MS]
+    d = limit_step(30.0, -40.0, prm)  # 50 > 2 √m: cut to 2 √m along (3, −4)
+    assert np.hypot(*d) == pytest.approx(2.0 * np.sqrt(m)) and d[0] / d[1] == pytest.approx(-0.75)
+    assert prm[P_STEP_MS] == pytest.approx(m + (4.0 * m - m) / 4)
+    prm[P_STEP_LIMIT] = 0.0
+    assert limit_step(30.0, -40.0, prm) == (30.0, -40.0)
+
     free = _vnc(_config("dhp", "plus"))
-    limited = _vnc(_config("dhp", "plus", action_step_limit=2e-4))
+    limited = _vnc(_config("dhp", "plus", action_step_limit=1.5, action_step_window=50))
     _train(free), _train(limited)
-    a, b = free.state_dict()["action.W2"], limited.state_dict()["action.W2"]
-    assert np.abs(a - b).max() > 1e-6
+    a, b = free.state_dict(), limited.state_dict()
+    assert "action.step_ms" not in a and b["action.step_ms"] > 0.0
+    assert np.abs(a["action.W2"] - b["action.W2"]).max() > 1e-6  # the limit bound on some steps
+    again = _vnc(_config("dhp", "plus", action_step_limit=1.5, action_step_window=50), seed=5)
+    again.load_state_dict(b)
+    assert again.state_dict()["action.step_ms"] == b["action.step_ms"]
     with pytest.raises(ValueError, match="action_step_limit"):
         VNCConfig(action_step_limit=-1.0)
+    with pytest.raises(ValueError, match="action_step_window"):
+        VNCConfig(action_step_window=0)
 
 
 @pytest.mark.parametrize("design", DESIGNS)
