@@ -193,6 +193,9 @@ class VNCConfig:
     where it is longer (0: no limit, the paper's step; `controllers.vnc_kernel.limit_step`). Learning on, the step
     after a jump of the command kicks the action's weights hundreds of times harder than tracking does, and the
     torque rings; a fixed limit slowed the first learning, whose gradients are large too (docs/results.md)."""
+    clipped_jacobian: bool = False
+    """Eq. (17)'s ∂u/∂s(n) as the clipped action's: zero in the row of a motor at torque_limit, whose torque no
+    longer follows the state (false: the action network's Jacobian, the paper's, which ignores the clip)."""
     action_step_window: int = 1000
     """T: the learning steps over which action_step_limit's running mean square averages."""
     action_warmup: int = 0
@@ -286,6 +289,7 @@ class VNCConfig:
             or self.action_warmup > 0
             or self.action_decay > 0
             or self.action_step_limit > 0.0
+            or self.clipped_jacobian
             or tuple(self.utility_weights) != (1.0, 1.0)
         )
 
@@ -601,6 +605,7 @@ def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.nda
     p[K.P_PRECOND] = config.precondition if config.design != "adhdp" else 0.0
     p[K.P_PBASE], p[K.P_PDECAY] = p[K.P_PRECOND], config.precondition_decay
     p[K.P_STEP_LIMIT], p[K.P_STEP_WINDOW] = config.action_step_limit, config.action_step_window
+    p[K.P_CLIP_JAC] = float(config.clipped_jacobian)
     p[K.P_QUAD] = float(config.critic_features == "quadratic")
     p[K.P_WARMUP], p[K.P_ARATE], p[K.P_DECAY] = config.action_warmup, 1.0, config.action_decay
     p[K.P_NIN], p[K.P_JA], p[K.P_CIN], p[K.P_JC], p[K.P_COUT] = shapes
@@ -1037,6 +1042,8 @@ class VNC:
         if code == K.HDP:
             return U, lam_next, g, np.array((tJ,))
         D = ts * self.action.input_jacobian(p.ybar) * self._xs[None, :]  # ∂u/∂(unscaled inputs), eq. (6)
+        if self.config.clipped_jacobian:  # a motor at its limit: its torque does not follow the state
+            D = D * (np.abs(np.asarray(p.u)) < self._lim)[:, None]
         target = 0.5 * qe + eta * (A.T @ lR) + D[:, 0:2].T @ g  # eq. (17)
         if self._mem:
             lz = lam_next[2:4]

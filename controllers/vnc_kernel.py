@@ -83,7 +83,9 @@ P_PBASE, P_PDECAY = 51, 52
 P_STEP_LIMIT, P_STEP_WINDOW, P_STEP_MS = 53, 54, 55
 """action_step_limit k, action_step_window T, and the running mean square of the action's output gradient —
 learned state, carried across episodes (`limit_step`; 0 until the first learning step)."""
-P_XS = 56
+P_CLIP_JAC = 56
+"""1.0: eq. (17)'s ∂u/∂s is the clipped action's — zero in the row of a motor at its limit (clipped_jacobian)."""
+P_XS = 57
 """The networks' input scales, one per input."""
 
 # ---- mem layout
@@ -495,9 +497,15 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     # update, in torque units per unscaled input
     t = work[W_T, :nst]
     if design != HDP:
+        s0, s1 = ts, ts  # torque units; 0 for a motor at its limit with clipped_jacobian
+        if prm[P_CLIP_JAC] != 0.0:
+            if u0 >= lim or u0 <= -lim:
+                s0 = 0.0
+            if u1 >= lim or u1 <= -lim:
+                s1 = 0.0
         j00, j01, j10, j11 = _jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, 0)
-        d00, d01 = ts * xs[0] * j00, ts * xs[1] * j01  # ∂u_0/∂v, ∂u_0/∂ω
-        d10, d11 = ts * xs[0] * j10, ts * xs[1] * j11
+        d00, d01 = s0 * xs[0] * j00, s0 * xs[1] * j01  # ∂u_0/∂v, ∂u_0/∂ω
+        d10, d11 = s1 * xs[0] * j10, s1 * xs[1] * j11
         t[0] = 0.5 * (qv * ev) + eta * (a11 * l0 + a21 * l1 + d00 * bl0 + d10 * bl1)
         t[1] = 0.5 * (qw * ew) + eta * (a12 * l0 + a22 * l1 + d01 * bl0 + d11 * bl1)
         if dU_du:
@@ -507,14 +515,14 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
             t[0] += eta * lam[2]
             t[1] += eta * lam[3]
             j00, j01, j10, j11 = _jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, zc)
-            d00, d01 = ts * xs[zc] * j00, ts * xs[zc + 1] * j01
-            d10, d11 = ts * xs[zc] * j10, ts * xs[zc + 1] * j11
+            d00, d01 = s0 * xs[zc] * j00, s0 * xs[zc + 1] * j01
+            d10, d11 = s1 * xs[zc] * j10, s1 * xs[zc + 1] * j11
             t[2] = qz * z0 + eta * (rho * lam[2] + d00 * bl0 + d10 * bl1) + (d00 * gu0 + d10 * gu1)
             t[3] = qz * z1 + eta * (rho * lam[3] + d01 * bl0 + d11 * bl1) + (d01 * gu0 + d11 * gu1)
         if eff:  # λ_p°(n) = −2 ρ_u (u(n) − p(n)) + (∂u/∂p(n))ᵀ ∂J/∂u
             j00, j01, j10, j11 = _jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, pc)
-            d00, d01 = ts * xs[pc] * j00, ts * xs[pc + 1] * j01
-            d10, d11 = ts * xs[pc] * j10, ts * xs[pc + 1] * j11
+            d00, d01 = s0 * xs[pc] * j00, s0 * xs[pc + 1] * j01
+            d10, d11 = s1 * xs[pc] * j10, s1 * xs[pc + 1] * j11
             t[pl] = -ge0 + eta * (d00 * bl0 + d10 * bl1) + (d00 * gu0 + d10 * gu1)
             t[pl + 1] = -ge1 + eta * (d01 * bl0 + d11 * bl1) + (d01 * gu0 + d11 * gu1)
     tJ = U + eta * J1  # HDP's and GDHP's J°(n)

@@ -29,6 +29,13 @@ OPTION_SETS = {
     "precondition": {"precondition": 0.5},
     "precondition_decay": {"precondition": 0.75, "precondition_decay": 400},
     "step_limit": {"preview": True, "memory": True, "action_step_limit": 1.5, "action_step_window": 50},
+    "clipped_jacobian": {
+        "memory": True,
+        "effort": 1e-5,
+        "effort_state": True,
+        "clipped_jacobian": True,
+        "torque_limit": 6.0,
+    },
     "control_effort_state": {"control_weight": 1e-4, "effort": 1e-5, "effort_state": True},
     "predicted": {"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.5, 2.0, 1.5)},
     "weights": {"utility_weights": (4.0, 1.0), "critic_sync_every": 3, "eta": 0.8},
@@ -39,6 +46,8 @@ CASES = [
     for d in DESIGNS
     for o in OPTION_SETS
     if not (d == "idhp" and "critic_input" in OPTION_SETS[o])  # IDHP has no model to predict with
+    # GDHP driven into its 6 N m limit is chaotic: a rounding difference where a torque meets the limit grows
+    and not (d == "gdhp" and o == "clipped_jacobian")
 ]
 
 

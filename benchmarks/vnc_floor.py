@@ -1,0 +1,219 @@
+"""DHP's option sets against the floor targets, rung by rung: steps to 0.01 m/s, eqs. (27), (28), torque rate.
+
+Usage: .venv/bin/python benchmarks/vnc_floor.py [--rungs quick,memory,...] [--seeds 0-4] [--out DIR] [--page FILE.md]
+       [--workers 2]
+
+Each rung (`RUNGS`) is the paper's VNC with the `[vnc]` settings it names, trained and tested as `wmr compare
+--designs dhp --design-rates settings` does (`wmr_sim.studies.designs`): 500 eq. (27) cycles on MuJoCo per seed, then
+eq. (27), eq. (28) and the eq. (30) path with learning on, no excitation. Each rung is one designs run in
+`--out/<rung>`, reused when the command runs again with the same settings and seeds. The table (`--page`, markdown) is
+made from the runs' files: per rung, how many seeds meet each target and the mean [min, max] over the seeds that did
+not diverge. Targets (`TARGETS`): eq. (27) RMS v ≤ 0.01 m/s within 30k learning steps; after training eq. (27)
+RMS v ≤ 0.002 m/s and ω ≤ 0.007 rad/s; eq. (28) settled RMS v and ω ≤ 0.001; eq. (28) torque rate ≤ PI's (1.60 N m per
+step on the comparison page, docs/results/compare.md).
+
+The rungs: "quick" is `controllers.adp.VARIANTS["quick"]` (preview, the preconditioned action step p 0.75, α 0.3,
+β 0.03, α decaying over N_d 150k); "plus" is `VARIANTS["plus"]` at the VNC's rates (α 0.8, β 0.01). From "quick",
+"memory" adds the error integral; the rungs after it each change one thing of "memory" (named in `RUNGS`), or of
+"memory_qz" (the integral weighed 3e-4), the best of those.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+_QUICK = {"preview": True, "precondition": 0.75, "alpha": 0.3, "beta": 0.03, "action_decay": 150000}
+_MEMORY = {**_QUICK, "memory": True}
+_QZ = {**_MEMORY, "memory_weight": 3e-4}
+RUNGS = {
+    "plus": {"preview": True, "memory": True},
+    "quick": _QUICK,
+    "memory": _MEMORY,
+    "memory_decay50k": {**_MEMORY, "action_decay": 50000},
+    "memory_nodecay": {**_MEMORY, "action_decay": 0},
+    "memory_decay500k_a05": {**_MEMORY, "alpha": 0.5, "action_decay": 500000},
+    "memory_a08_p06_nodecay": {**_MEMORY, "alpha": 0.8, "precondition": 0.6, "action_decay": 0},
+    "memory_a08_b01_p05": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "precondition": 0.5},
+    "memory_pdecay": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "action_decay": 0, "precondition_decay": 20000},
+    "memory_effort": {**_MEMORY, "action_decay": 0, "effort": 1e-5},
+    "memory_control": {**_MEMORY, "control_weight": 1e-5},
+    "memory_qw2": {**_MEMORY, "utility_weights": [1.0, 2.0]},
+    "memory_qz": _QZ,
+    "memory_qz1e-3": {**_MEMORY, "memory_weight": 1e-3},
+    "memory_nodecay_limit3": {**_MEMORY, "action_decay": 0, "action_step_limit": 3.0},
+    "memory_nodecay_limit5": {**_MEMORY, "action_decay": 0, "action_step_limit": 5.0},
+    "memory_qz_limit3": {**_QZ, "action_step_limit": 3.0},
+    "memory_qz_nodecay_limit3": {**_QZ, "action_decay": 0, "action_step_limit": 3.0},
+    "memory_a08_p06_nodecay_limit3": {
+        **_MEMORY,
+        "alpha": 0.8,
+        "precondition": 0.6,
+        "action_decay": 0,
+        "action_step_limit": 3.0,
+    },
+    "memory_a08_p06_limit3": {**_MEMORY, "alpha": 0.8, "precondition": 0.6, "action_step_limit": 3.0},
+}
+"""Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
+TARGETS = {
+    "steps_to_0.01": 30000,
+    "eq27_rms_v": 0.002,
+    "eq27_rms_w": 0.007,
+    "eq28_rms_v_settled": 0.001,
+    "eq28_rms_w_settled": 0.001,
+    "eq28_torque_rate": 1.60,
+}
+"""Measure → the most it may be (every seed's)."""
+STEPS_PER_CYCLE = 1000
+
+
+def _measures(job: dict) -> dict:
+    """One seed's measures from its `design_job.json`."""
+    curve = job["rms_v_by_cycle"]
+    reached = next((i + 1 for i, v in enumerate(curve) if v <= 0.01), None)
+    return {
+        "steps_to_0.01": math.inf if reached is None else reached * STEPS_PER_CYCLE,
+        "eq27_rms_v": job["eq27"]["rms_v"],
+        "eq27_rms_w": job["eq27"]["rms_w"],
+        "eq28_rms_v_settled": job["eq28"]["rms_v_settled"],
+        "eq28_rms_w_settled": job["eq28"]["rms_w_settled"],
+        "eq28_torque_rate": job["eq28"]["torque_rate_rms"],
+        "eq30_rms_cross_track_m": job["eq30_kanayama"]["rms_cross_track_m"],
+    }
+
+
+def summary(run_dir: Path) -> dict:
+    """Per measure, the values of the seeds that did not diverge and how many meet the target; seeds, divergences,
+    the commit the rung ran at."""
+    from wmr_sim.io.provenance import read_run_info
+
+    jobs = [json.loads(f.read_text()) for f in sorted(run_dir.glob("designs/dhp/seed*/design_job.json"))]
+    ok = [j for j in jobs if not j.get("diverged")]
+    per = [_measures(j) for j in ok]
+    out = {"seeds": [j["seed"] for j in jobs], "diverged": len(jobs) - len(ok), "measures": {}}
+    for key in (*TARGETS, "eq30_rms_cross_track_m"):
+        vals = [p[key] for p in per]
+        met = sum(v <= TARGETS[key] for v in vals) if key in TARGETS else None
+        out["measures"][key] = {"values": vals, "met": met}
+    out["all_met"] = sum(all(p[k] <= t for k, t in TARGETS.items()) for p in per)
+    git = ((read_run_info(run_dir) or {}).get("made_by") or {}).get("git") or {}
+    out["commit"] = f"`{git['commit'][:7]}`{'+' if git.get('dirty') else ''}" if git.get("commit") else "—"
+    return out
+
+
+def _cell(m: dict, digits: int) -> str:
+    vals = [v for v in m["values"] if math.isfinite(v)]
+    if not vals:
+        return "—"
+    text = f"{sum(vals) / len(vals):.{digits}f} [{min(vals):.{digits}f}, {max(vals):.{digits}f}]"
+    if len(vals) < len(m["values"]):
+        text += f" ({len(m['values']) - len(vals)} never)"
+    return text
+
+
+def page(summ: dict, command: str, info: dict) -> str:
+    git = info.get("git") or {}
+    at = f"commit `{git['commit'][:10]}`{' with local changes' if git.get('dirty') else ''}" if git else "a wheel"
+    cols = [
+        ("steps_to_0.01", "steps to 0.01 m/s", 0),
+        ("eq27_rms_v", "eq. (27) v", 4),
+        ("eq27_rms_w", "eq. (27) ω", 4),
+        ("eq28_rms_v_settled", "eq. (28) settled v", 4),
+        ("eq28_rms_w_settled", "eq. (28) settled ω", 4),
+        ("eq28_torque_rate", "eq. (28) torque rate", 2),
+    ]
+    lines = [
+        "# DHP's option sets against the floor targets (`benchmarks/vnc_floor.py`)",
+        "",
+        "<!-- generated by the command below: do not edit; rerun it -->",
+        "",
+        f"Made by `{command}` — wmr {info.get('version')} at {at}, Python {info.get('python')}, "
+        f"{info['machine']['cpus']} CPUs; {info['finished']}, {info['wall_s']:.0f} s (runs reused are not rerun).",
+        "",
+        "Each rung: 500 eq. (27) cycles on MuJoCo per seed, then eq. (27), eq. (28) and eq. (30) with learning on",
+        "(`wmr compare --designs dhp --design-rates settings` with the rung's `[vnc]`). Each cell: seeds meeting the",
+        'target / seeds, then mean [min, max] over the seeds that did not diverge (steps to 0.01: "never" for a',
+        "seed that did not get there in 500 cycles). The last column: seeds meeting every target at once. Rungs run",
+        "at an earlier commit are read back, not rerun: the commit column is each rung's own (its run.json).",
+        "",
+        "| rung | `[vnc]` | diverged | "
+        + " | ".join(f"{name} (≤ {TARGETS[k]})" for k, name, _ in cols)
+        + " | eq. (30) cross-track [m] | every target | commit |",
+        "| --- | --- | --- | " + " | ".join("---" for _ in cols) + " | --- | --- | --- |",
+    ]
+    for rung, s in summ.items():
+        n = len(s["seeds"]) - s["diverged"]
+        cells = [f"{s['measures'][k]['met']}/{n}: {_cell(s['measures'][k], d)}" for k, _, d in cols]
+        setting = ", ".join(f"{k} {v}" for k, v in RUNGS[rung].items())
+        lines.append(
+            f"| {rung} | {setting} | {s['diverged']}/{len(s['seeds'])} | "
+            + " | ".join(cells)
+            + f" | {_cell(s['measures']['eq30_rms_cross_track_m'], 4)} | {s['all_met']}/{n} | {s['commit']} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _done(run_dir: Path, vnc: dict, seeds: list[int]) -> bool:
+    """Whether `run_dir` is a finished designs run of DHP over `seeds` with these `[vnc]` settings."""
+    if not (run_dir / "metrics.json").is_file() or not (run_dir / "config.toml").is_file():
+        return False
+    stored = tomllib.loads((run_dir / "config.toml").read_text())
+    meta = stored.get("designs", {})
+    if meta.get("list") != ["dhp"] or meta.get("seeds") != seeds or meta.get("rates") != "settings":
+        return False
+    return all(stored["vnc"].get(k) == v for k, v in vnc.items())
+
+
+def main(argv: list[str]) -> dict:
+    from wmr_sim.io import runs
+    from wmr_sim.io.provenance import record_run, run_info, source_state
+    from wmr_sim.settings import build
+    from wmr_sim.studies import designs
+
+    started, source = time.time(), source_state()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rungs", default=",".join(RUNGS))
+    ap.add_argument("--seeds", default="0-4")
+    ap.add_argument("--out", default="runs/vnc-floor")
+    ap.add_argument("--page", default=None, help="write the table here too (markdown)")
+    ap.add_argument("--workers", type=int, default=2)
+    a = ap.parse_args(argv)
+    rungs = a.rungs.split(",")
+    for r in rungs:
+        if r not in RUNGS:
+            ap.error(f"--rungs: unknown rung {r!r}; choose from {list(RUNGS)}")
+    from wmr_sim.studies.seeds import parse_seeds
+
+    seeds = parse_seeds(a.seeds)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    summ = {}
+    for rung in rungs:
+        vnc = RUNGS[rung]
+        run_dir = out / rung
+        if not _done(run_dir, vnc, seeds):
+            if run_dir.exists():
+                ap.error(f"{run_dir} holds another run (other settings or seeds, or unfinished): move it away")
+            print(f"vnc-floor: {rung}: training seeds {a.seeds}", file=sys.stderr, flush=True)
+            t0 = time.time()
+            designs.compare_designs(
+                build({"vnc": vnc}), run_dir, ["dhp"], seeds, workers=a.workers, progress=False, rates="settings"
+            )
+            record_run(run_dir, run_info([*argv, f"(rung {rung})"], t0, time.time(), source))
+        summ[rung] = summary(run_dir)
+    runs.write_json(out / "summary.json", summ)
+    info = run_info(argv, started, time.time(), source)
+    text = page(summ, " ".join([".venv/bin/python benchmarks/vnc_floor.py", *argv]), info)
+    print(text)
+    if a.page:
+        runs.write_text(Path(a.page), text)
+    return summ
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
