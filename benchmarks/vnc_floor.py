@@ -14,8 +14,10 @@ step on the comparison page, docs/results/compare.md).
 
 The rungs: "quick" is `controllers.adp.VARIANTS["quick"]` (preview, the preconditioned action step p 0.75, α 0.3,
 β 0.03, α decaying over N_d 150k); "plus" is `VARIANTS["plus"]` at the VNC's rates (α 0.8, β 0.01). From "quick",
-"memory" adds the error integral; the rungs after it each change one thing of "memory" (named in `RUNGS`), or of
-"memory_qz" (the integral weighed 3e-4), the best of those.
+"memory" adds the error integral; each rung after it changes "memory" as its name says (`RUNGS`): the action's rate
+(a: α, decay), the critic's (b: β), the preconditioner's power (p), the integral's weight q_z (qz), ω's weight in U
+(qw2), an effort term, a limit on the action's step (`action_step_limit`), the clipped action's Jacobian
+(`clipped_jacobian`), a decaying preconditioner (`precondition_decay`).
 """
 
 from __future__ import annotations
@@ -38,26 +40,21 @@ RUNGS = {
     "memory_decay50k": {**_MEMORY, "action_decay": 50000},
     "memory_nodecay": {**_MEMORY, "action_decay": 0},
     "memory_decay500k_a05": {**_MEMORY, "alpha": 0.5, "action_decay": 500000},
-    "memory_a08_p06_nodecay": {**_MEMORY, "alpha": 0.8, "precondition": 0.6, "action_decay": 0},
-    "memory_a08_b01_p05": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "precondition": 0.5},
-    "memory_pdecay": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "action_decay": 0, "precondition_decay": 20000},
     "memory_effort": {**_MEMORY, "action_decay": 0, "effort": 1e-5},
-    "memory_control": {**_MEMORY, "control_weight": 1e-5},
     "memory_qw2": {**_MEMORY, "utility_weights": [1.0, 2.0]},
     "memory_qz": _QZ,
     "memory_qz1e-3": {**_MEMORY, "memory_weight": 1e-3},
     "memory_nodecay_limit3": {**_MEMORY, "action_decay": 0, "action_step_limit": 3.0},
-    "memory_nodecay_limit5": {**_MEMORY, "action_decay": 0, "action_step_limit": 5.0},
-    "memory_qz_limit3": {**_QZ, "action_step_limit": 3.0},
-    "memory_qz_nodecay_limit3": {**_QZ, "action_decay": 0, "action_step_limit": 3.0},
-    "memory_a08_p06_nodecay_limit3": {
-        **_MEMORY,
-        "alpha": 0.8,
-        "precondition": 0.6,
-        "action_decay": 0,
-        "action_step_limit": 3.0,
-    },
-    "memory_a08_p06_limit3": {**_MEMORY, "alpha": 0.8, "precondition": 0.6, "action_step_limit": 3.0},
+    "memory_nodecay_clipped": {**_MEMORY, "action_decay": 0, "clipped_jacobian": True},
+    "memory_a05_b02_p065": {**_MEMORY, "alpha": 0.5, "beta": 0.02, "precondition": 0.65},
+    "memory_a08_p05": {**_MEMORY, "alpha": 0.8, "precondition": 0.5},
+    "memory_a08_p05_qz": {**_MEMORY, "alpha": 0.8, "precondition": 0.5, "memory_weight": 3e-4},
+    "memory_a08_p06": {**_MEMORY, "alpha": 0.8, "precondition": 0.6},
+    "memory_a08_p06_nodecay": {**_MEMORY, "alpha": 0.8, "precondition": 0.6, "action_decay": 0},
+    "memory_a08_b01": {**_MEMORY, "alpha": 0.8, "beta": 0.01},
+    "memory_a08_b01_p06": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "precondition": 0.6},
+    "memory_a08_b01_p05": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "precondition": 0.5},
+    "memory_pdecay": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "action_decay": 0, "precondition_decay": 20000},
 }
 """Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
 TARGETS = {

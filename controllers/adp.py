@@ -16,13 +16,22 @@ VARIANTS: dict[str, dict] = {
     "fast": {"preview": True, "memory": True, "input_scale": (2.5, 1.0, 2.5, 1.0)},
     "smooth": {"preview": True, "effort": 1e-6, "effort_state": True, "utility_weights": (3.0, 1.0)},
     "quick": {"preview": True, "precondition": 0.75, "alpha": 0.3, "beta": 0.03, "action_decay": 150000},
+    "balanced": {
+        "preview": True,
+        "memory": True,
+        "precondition": 0.65,
+        "alpha": 0.5,
+        "beta": 0.02,
+        "action_decay": 150000,
+    },
 }
 """Named option sets (`wmr compare` rows ``dhp_<name>``, `compare.dhp_variants`), chosen by benchmarks/vnc_options.py
 (its measurements: docs/results.md): "plus" (configs/dhp-plus.toml) preview and memory; "fast" the same with v and
 v_d seen × 2.5 (the v channel learns far slower than ω through B̄ᵀλ: B̄'s common direction is the weaker); "smooth"
 (configs/dhp-smooth.toml) preview, u(n−1) as a state and the v error weighed 3 in U, for smooth torques; "quick"
 (configs/dhp-quick.toml) preview, the preconditioned action step and a decaying action rate, to learn eq. (27) in
-tens of thousands of steps."""
+tens of thousands of steps; "balanced" (configs/dhp-balanced.toml) "quick" with memory at the rates of the floor
+targets' screen (benchmarks/vnc_floor.py): as quick to learn, closer to the classic loops once learnt."""
 
 TUNED: dict[str, dict] = {
     "dhp": {"alpha": 0.8, "beta": 0.1},
