@@ -33,6 +33,8 @@ import sys
 import time
 from pathlib import Path
 
+from _pages import finish
+
 _SELECT = {"reward": "plan", "observation": "path", "gamma": 0.9, "log_std_init": -1.0, "validate_every": 20000}
 _CHOOSE = {"validate_every": 10000, "validation_paths": 8}
 RUNGS = {
@@ -225,9 +227,8 @@ def _seeds(text: str) -> list[int]:
 
 
 def main(argv: list[str]) -> dict:
-    from wmr_sim.io import runs
     from wmr_sim.io.pool import run_tasks
-    from wmr_sim.io.provenance import run_info, source_state
+    from wmr_sim.io.provenance import source_state
 
     started, source = time.time(), source_state()
 
@@ -292,12 +293,7 @@ def main(argv: list[str]) -> dict:
     scripted = {"algo": "none (plan_policy)", "rung": "—", "seed": 0, "steps": 0, "train_wall_s": 0.0}
     results.append({**scripted, "drives": drives(None)})
     summ = summary(results)
-    runs.write_json(out / "summary.json", summ)
-    info = run_info(argv, started, time.time(), source)
-    text = page(summ, " ".join([".venv/bin/python benchmarks/path_rl_ladder.py", *argv]), info)
-    print(text)
-    if a.page:
-        runs.write_text(Path(a.page), text)
+    finish(out, summ, argv, started, source, "path_rl_ladder.py", page, a.page)
     return summ
 
 

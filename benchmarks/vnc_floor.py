@@ -30,6 +30,8 @@ import time
 import tomllib
 from pathlib import Path
 
+from _pages import finish
+
 _QUICK = {"preview": True, "precondition": 0.75, "alpha": 0.3, "beta": 0.03, "action_decay": 150000}
 _MEMORY = {**_QUICK, "memory": True}
 _QZ = {**_MEMORY, "memory_weight": 3e-4}
@@ -167,7 +169,6 @@ def _done(run_dir: Path, vnc: dict, seeds: list[int]) -> bool:
 
 
 def main(argv: list[str]) -> dict:
-    from wmr_sim.io import runs
     from wmr_sim.io.provenance import record_run, run_info, source_state
     from wmr_sim.settings import build
     from wmr_sim.studies import designs
@@ -203,12 +204,7 @@ def main(argv: list[str]) -> dict:
             )
             record_run(run_dir, run_info([*argv, f"(rung {rung})"], t0, time.time(), source))
         summ[rung] = summary(run_dir)
-    runs.write_json(out / "summary.json", summ)
-    info = run_info(argv, started, time.time(), source)
-    text = page(summ, " ".join([".venv/bin/python benchmarks/vnc_floor.py", *argv]), info)
-    print(text)
-    if a.page:
-        runs.write_text(Path(a.page), text)
+    finish(out, summ, argv, started, source, "vnc_floor.py", page, a.page)
     return summ
 
 
