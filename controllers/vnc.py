@@ -191,13 +191,13 @@ class VNCConfig:
     action_step_limit: float = 0.0
     """k: the action's output gradient τ_s M ∂J/∂u (after any preconditioner) is cut to k times its running RMS
     where it is longer (0: no limit, the paper's step; `controllers.vnc_kernel.limit_step`). Learning on, the step
-    after a jump of the command kicks the action's weights hundreds of times harder than tracking does, and the
-    torque rings; a fixed limit slowed the first learning, whose gradients are large too (docs/results.md)."""
+    after a jump of the command kicks the action's weights far harder than tracking does, and the torque rings; a
+    fixed limit slowed the first learning, whose gradients are large too (docs/results.md)."""
+    action_step_window: int = 1000
+    """T: the learning steps over which action_step_limit's running mean square averages."""
     clipped_jacobian: bool = False
     """Eq. (17)'s ∂u/∂s(n) as the clipped action's: zero in the row of a motor at torque_limit, whose torque no
     longer follows the state (false: the action network's Jacobian, the paper's, which ignores the clip)."""
-    action_step_window: int = 1000
-    """T: the learning steps over which action_step_limit's running mean square averages."""
     action_warmup: int = 0
     """N: the action's rate ramps linearly from 0 to α over the first N learning steps (α n/N at the n-th), while
     the critic learns at β from the first (0: off, the paper's). A critic that has not yet learnt the cost's shape
