@@ -17,7 +17,8 @@ The rungs: "quick" is `controllers.adp.VARIANTS["quick"]` (preview, the precondi
 "memory" adds the error integral; each rung after it changes "memory" as its name says (`RUNGS`): the action's rate
 (a: α, decay), the critic's (b: β), the preconditioner's power (p), the integral's weight q_z (qz), ω's weight in U
 (qw2), an effort term, a limit on the action's step (`action_step_limit`), the clipped action's Jacobian
-(`clipped_jacobian`), a decaying preconditioner (`precondition_decay`).
+(`clipped_jacobian`), a decaying preconditioner (`precondition_decay`). The last two start from "fast"
+(`VARIANTS["fast"]`: plus with v seen × 2.5), with quick's decaying rate, and from "balanced" with fast's scaling.
 """
 
 from __future__ import annotations
@@ -57,6 +58,8 @@ RUNGS = {
     "memory_a08_b01_p06": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "precondition": 0.6},
     "memory_a08_b01_p05": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "precondition": 0.5},
     "memory_pdecay": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "action_decay": 0, "precondition_decay": 20000},
+    "fast_decay": {"preview": True, "memory": True, "input_scale": [2.5, 1.0, 2.5, 1.0], "action_decay": 150000},
+    "balanced_fast": {**_MEMORY, "alpha": 0.5, "beta": 0.02, "precondition": 0.65, "input_scale": [2.5, 1.0, 2.5, 1.0]},
 }
 """Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
 TARGETS = {
