@@ -175,6 +175,7 @@ def main(argv: list[str]) -> dict:
     from wmr_sim.io.provenance import record_run, run_info, source_state
     from wmr_sim.settings import build
     from wmr_sim.studies import designs
+    from wmr_sim.studies.seeds import parse_seeds
 
     started, source = time.time(), source_state()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -188,8 +189,6 @@ def main(argv: list[str]) -> dict:
     for r in rungs:
         if r not in RUNGS:
             ap.error(f"--rungs: unknown rung {r!r}; choose from {list(RUNGS)}")
-    from wmr_sim.studies.seeds import parse_seeds
-
     seeds = parse_seeds(a.seeds)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -1070,7 +1070,8 @@ class VNC:
             power = K.precondition_power(self.n_updates + 1, self._precondition, self._pdecay)
             m11, m12, m21, m22 = K.input_gain_preconditioner(b11, b12, b21, b22, power)
             dz = np.array((m11 * dz[0] + m12 * dz[1], m21 * dz[0] + m22 * dz[1]))
-        dz = np.array(K.limit_step(float(dz[0]), float(dz[1]), self._prm))  # VNCConfig.action_step_limit
+        if self.config.action_step_limit:
+            dz = np.array(K.limit_step(float(dz[0]), float(dz[1]), self._prm))
         lim = self._lim
         if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
             dz[0] = 0.0

@@ -163,6 +163,15 @@ def test_a_batch_of_any_design_is_its_members_run_alone(design, options):
         assert batch.last_signals(i)["last_utility"] == alone.last_utility
 
 
+def _hold_the_same_transition(dst, src) -> None:
+    """`dst` holds `src`'s transition and learning-step count, its own parameters kept."""
+    prm = dst._prm.copy()
+    dst._buf.S[:] = src._buf.S
+    dst._prm[:] = prm
+    dst._prev, dst._u_prev = src._prev, src._u_prev
+    dst.n_updates = src.n_updates
+
+
 @pytest.mark.parametrize("kernel", ["compiled", "reference"])
 @pytest.mark.parametrize("decay", [0, 3])
 def test_the_action_warmup_ramps_the_actions_rate_from_zero(kernel, decay):
@@ -176,12 +185,8 @@ def test_the_action_warmup_ramps_the_actions_rate_from_zero(kernel, decay):
         before = warm.state_dict()
         plain.load_state_dict(before)
         plain._held = warm._held = n > 1
-        if n > 1:  # the same held transition in both (its own parameters kept)
-            prm = plain._prm.copy()
-            plain._buf.S[:] = warm._buf.S
-            plain._prm[:] = prm
-            plain._prev, plain._u_prev = warm._prev, warm._u_prev
-            plain.n_updates = warm.n_updates
+        if n > 1:
+            _hold_the_same_transition(plain, warm)
         plain.act(R + 0.01 * n, Rd)
         warm.act(R + 0.01 * n, Rd)
         if n == 1:
@@ -239,12 +244,8 @@ def test_the_preconditioners_power_decays_with_the_learning_steps(kernel):
             k = decaying.n_updates + 1
             fixed = _vnc(_config("dhp", "paper", kernel=kernel, precondition=precondition_power(k, p, n_p)))
             fixed.load_state_dict(before)
-            prm = fixed._prm.copy()
-            fixed._buf.S[:] = decaying._buf.S
-            fixed._prm[:] = prm
             fixed._held = True
-            fixed._prev, fixed._u_prev = decaying._prev, decaying._u_prev
-            fixed.n_updates = decaying.n_updates
+            _hold_the_same_transition(fixed, decaying)
             fixed.act(R + 0.01 * n, Rd)
         decaying.act(R + 0.01 * n, Rd)
         if n == 1:
