@@ -36,6 +36,7 @@ from _pages import finish
 _QUICK = {"preview": True, "precondition": 0.75, "alpha": 0.3, "beta": 0.03, "action_decay": 150000}
 _MEMORY = {**_QUICK, "memory": True}
 _QZ = {**_MEMORY, "memory_weight": 3e-4}
+_BALANCED = {**_MEMORY, "alpha": 0.5, "beta": 0.02, "precondition": 0.65}
 RUNGS = {
     "plus": {"preview": True, "memory": True},
     "quick": _QUICK,
@@ -49,7 +50,7 @@ RUNGS = {
     "memory_qz1e-3": {**_MEMORY, "memory_weight": 1e-3},
     "memory_nodecay_limit3": {**_MEMORY, "action_decay": 0, "action_step_limit": 3.0},
     "memory_nodecay_clipped": {**_MEMORY, "action_decay": 0, "clipped_jacobian": True},
-    "memory_a05_b02_p065": {**_MEMORY, "alpha": 0.5, "beta": 0.02, "precondition": 0.65},
+    "memory_a05_b02_p065": _BALANCED,
     "memory_a08_p05": {**_MEMORY, "alpha": 0.8, "precondition": 0.5},
     "memory_a08_p05_qz": {**_MEMORY, "alpha": 0.8, "precondition": 0.5, "memory_weight": 3e-4},
     "memory_a08_p06": {**_MEMORY, "alpha": 0.8, "precondition": 0.6},
@@ -59,7 +60,10 @@ RUNGS = {
     "memory_a08_b01_p05": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "precondition": 0.5},
     "memory_pdecay": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "action_decay": 0, "precondition_decay": 20000},
     "fast_decay": {"preview": True, "memory": True, "input_scale": [2.5, 1.0, 2.5, 1.0], "action_decay": 150000},
-    "balanced_fast": {**_MEMORY, "alpha": 0.5, "beta": 0.02, "precondition": 0.65, "input_scale": [2.5, 1.0, 2.5, 1.0]},
+    "balanced_fast": {**_BALANCED, "input_scale": [2.5, 1.0, 2.5, 1.0]},
+    "balanced_limit3_T20k": {**_BALANCED, "action_step_limit": 3.0, "action_step_window": 20000},
+    "balanced_limit2_T20k": {**_BALANCED, "action_step_limit": 2.0, "action_step_window": 20000},
+    "balanced_limit3_T5k": {**_BALANCED, "action_step_limit": 3.0, "action_step_window": 5000},
 }
 """Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
 TARGETS = {
