@@ -100,7 +100,10 @@ def test_bench_prints_the_four_costs_and_ratios(capsys, tmp_path):
     assert main(["bench", "--steps", "20", "--repeats", "1", "--out", str(run)]) == 0
     out = json.loads(capsys.readouterr().out)
     assert json.loads((run / "metrics.json").read_text()) == out  # --out: the same numbers, and a report
-    assert (run / "report.md").read_text().startswith("# Control-step cost")
+    report = (run / "report.md").read_text()
+    assert report.startswith("# Control-step cost")
+    row = out["batched"]["mujoco"]["batched"]["64"]  # the batched table is the run's numbers
+    assert f"| {row['per_core_ratio']:.2f}× ({row['steps_per_s']:.0f}) |" in report.split("MuJoCo (one MjData each)")[1]
     assert json.loads((run / "run.json").read_text())["made_by"]["argv"][0] == "bench"
     assert main(["report", str(run), "--into", str(tmp_path / "docs")]) == 0
     assert "Made by `wmr bench --steps 20" in (tmp_path / "docs" / "bench-steps-20-repeats-1.md").read_text()

@@ -295,4 +295,43 @@ def report_md(m: dict) -> str:
         "",
         f"The reference (numpy) step in (c): {m['ratio_c_reference_kernel_over_a']:.2f} × (a).",
     ]
+    if "batched" in m:
+        lines += ["", *_batched_md(m["batched"])]
     return "\n".join(lines) + "\n"
+
+
+def _batched_md(b: dict) -> list[str]:
+    """The table of `run_batched`: per plant and path, robot control steps per second per core over one VNC on one
+    plant, for each N."""
+    ns = sorted(
+        {
+            int(n)
+            for plant in ("nominal", "mujoco")
+            for tag in ("batched", "batched_numpy")
+            for n in b[plant].get(tag, {})
+        }
+    )
+    paths = {
+        ("nominal", "batched"): "nominal model (eq. (7), compiled RK4)",
+        ("nominal", "batched_numpy"): "nominal model (numpy RK4)",
+        ("mujoco", "batched"): "MuJoCo (one MjData each)",
+    }
+    lines = [
+        f"Many robots in one process (`wmr_sim.tasks.batched`: N VNCs in one compiled call against N plants), eq. (27) "
+        f"training, {b['steps']['nominal']} steps on the nominal model and {b['steps']['mujoco']} on MuJoCo, median of "
+        f"{b['repeats']} repeats: robot control steps per second, each over one VNC driving one plant of the same kind "
+        "(one thread, so a per-core ratio).",
+        "",
+        "| plant | one robot [steps/s] | " + " | ".join(f"N = {n}" for n in ns) + " |",
+        "| --- | --- | " + " | ".join("---" for _ in ns) + " |",
+    ]
+    for (plant, tag), label in paths.items():
+        rows = b[plant].get(tag)
+        if not rows:
+            continue
+        cells = [
+            f"{rows[str(n)]['per_core_ratio']:.2f}× ({rows[str(n)]['steps_per_s']:.0f})" if str(n) in rows else "—"
+            for n in ns
+        ]
+        lines.append(f"| {label} | {b[plant]['single_steps_per_s']:.0f} | " + " | ".join(cells) + " |")
+    return lines
