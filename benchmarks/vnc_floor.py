@@ -36,6 +36,7 @@ from _pages import finish, header
 _QUICK = {"preview": True, "precondition": 0.75, "alpha": 0.3, "beta": 0.03, "action_decay": 150000}
 _MEMORY = {**_QUICK, "memory": True}
 _QZ = {**_MEMORY, "memory_weight": 3e-4}
+_FAST = {"preview": True, "memory": True, "input_scale": [2.5, 1.0, 2.5, 1.0]}
 _BALANCED = {**_MEMORY, "alpha": 0.5, "beta": 0.02, "precondition": 0.65}
 RUNGS = {
     "plus": {"preview": True, "memory": True},
@@ -59,13 +60,15 @@ RUNGS = {
     "memory_a08_b01_p06": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "precondition": 0.6},
     "memory_a08_b01_p05": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "precondition": 0.5},
     "memory_pdecay": {**_MEMORY, "alpha": 0.8, "beta": 0.01, "action_decay": 0, "precondition_decay": 20000},
-    "fast_decay": {"preview": True, "memory": True, "input_scale": [2.5, 1.0, 2.5, 1.0], "action_decay": 150000},
+    "fast_decay": {**_FAST, "action_decay": 150000},
     "balanced_fast": {**_BALANCED, "input_scale": [2.5, 1.0, 2.5, 1.0]},
     "balanced_limit3_T20k": {**_BALANCED, "action_step_limit": 3.0, "action_step_window": 20000},
     "balanced_limit2_T20k": {**_BALANCED, "action_step_limit": 2.0, "action_step_window": 20000},
     "balanced_limit3_T5k": {**_BALANCED, "action_step_limit": 3.0, "action_step_window": 5000},
     "balanced_quadratic": {**_BALANCED, "critic_features": "quadratic"},
     "plus_quadratic": {"preview": True, "memory": True, "critic_features": "quadratic"},
+    "fast_p03": {**_FAST, "precondition": 0.3},
+    "fast_p03_decay": {**_FAST, "precondition": 0.3, "action_decay": 150000},
 }
 """Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
 TARGETS = {
