@@ -1,5 +1,5 @@
 """How each adaptive-critic design's learning rates were chosen:
-.venv/bin/python benchmarks/design_grid.py [CYCLES] [DESIGN,...] [SEED,...] [WORKERS]
+.venv/bin/python benchmarks/design_grid.py [CYCLES] [DESIGN,...] [SEED,...] [WORKERS] [--page FILE.md]
 
 For each design of `controllers.adp` (DHP included, by the same rule), a grid of the action rate
 α ∈ {1e-4, 1e-3, 0.01, 0.1, 0.3, 0.8} × the critic rate β ∈ {0.001, 0.01, 0.1}, everything else at the defaults
@@ -10,8 +10,11 @@ initial action). Each point trains every seed (default 0, 1, 2) for CYCLES (100)
 The rule: the point with the lowest mean score among those where **no seed diverged**; if every point lost a
 seed, the fewest divergences, then the lowest mean over the seeds that survived. (One seed was the first rule,
 and it chose rates at which DHP lost 1 of 10 seeds and IDHP 7 of 10 in their first cycle: a point must survive
-several initial weight draws to be chosen.) The choice per design is `controllers.adp.TUNED`. Prints a line per
-point; writes runs/design_grid_<designs>.json.
+several initial weight draws to be chosen.) The choice per design is `controllers.adp.TUNED` (HDP's and ADHDP's
+entries there now add the quadratic critic features and, for ADHDP, a warm-up: the grid is of the plain critics).
+Prints a line per point; writes runs/design_grid_<designs>.json (and runs/design_grid_<designs>/summary.json); with
+--page, the table per design (the choice, its score, the score at DHP's defaults, the points that lost a seed) as
+markdown, generated from the points.
 """
 
 import json
@@ -20,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _pages import finish, header
 
 ALPHA = (1e-4, 1e-3, 0.01, 0.1, 0.3, 0.8)
 BETA = (0.001, 0.01, 0.1)
@@ -64,11 +68,53 @@ def choose(points: list[dict]) -> dict:
     return min(points, key=key)
 
 
+def page(summ: dict, command: str, info: dict) -> str:
+    """The table of the docstring, per design, from the points of one run."""
+
+    def cell(p: dict) -> str:
+        n = len(p["seeds"])
+        if p["diverged"] == n:
+            return "diverged"
+        lost = f", {p['diverged']} of {n} seeds diverged" if p["diverged"] else ""
+        return f"{p['mean_score']:.2f}{lost}"
+
+    lines = [
+        *header("How each design's rates were chosen (`benchmarks/design_grid.py`)", command, info),
+        "",
+        f"α ∈ {{{', '.join(f'{a:g}' for a in ALPHA)}}} × β ∈ {{{', '.join(f'{b:g}' for b in BETA)}}}, "
+        f"{summ['cycles']} eq. (27) cycles on MuJoCo per point and seed (seeds {', '.join(map(str, summ['seeds']))}); "
+        "score: RMS v/floor + RMS ω/floor over the last 10 cycles, mean over the seeds that did not diverge. Chosen:",
+        "the lowest mean score among the points where no seed diverged (else the fewest divergences). ADHDP and IDHP",
+        "with a 1 N m excitation; every design with the plain critic (HDP's and ADHDP's `TUNED` entries add features).",
+        "",
+        "| design | chosen α, β | mean score | at DHP's defaults (α 0.8, β 0.01) | grid points that lost a seed |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for d, b in summ["best"].items():
+        pts = [p for p in summ["points"] if p["design"] == d]
+        default = next((p for p in pts if (p["alpha"], p["beta"]) == (0.8, 0.01)), None)
+        lost = sum(p["diverged"] > 0 for p in pts)
+        lines.append(
+            f"| {d} | {b['alpha']:g}, {b['beta']:g} | {cell(b)} | {cell(default) if default else '—'} "
+            f"| {lost} / {len(pts)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     from wmr_sim.controllers.vnc import DESIGNS
 
     from wmr_sim.io.pool import run_tasks
+    from wmr_sim.io.provenance import source_state
 
+    started, source = time.time(), source_state()
+    argv = sys.argv[1:]
+    to = None
+    if "--page" in argv:
+        i = argv.index("--page")
+        to = argv[i + 1] if i + 1 < len(argv) else sys.exit("--page needs a file name")
+    pos = [a for i, a in enumerate(argv) if a != "--page" and (i == 0 or argv[i - 1] != "--page")]
+    sys.argv = [sys.argv[0], *pos]
     cycles = int(sys.argv[1]) if len(sys.argv) > 1 else 100
     designs = sys.argv[2].split(",") if len(sys.argv) > 2 else DESIGNS
     seeds = [int(s) for s in sys.argv[3].split(",")] if len(sys.argv) > 3 else [0, 1, 2]
@@ -121,6 +167,8 @@ def main() -> None:
             f"mean score {b['mean_score']:.2f}"
         )
     print(f"wrote {out}")
+    summ = {"cycles": cycles, "seeds": seeds, "points": points, "best": best}
+    finish(out.with_suffix(""), summ, argv, started, source, "design_grid.py", page, to)
 
 
 if __name__ == "__main__":
