@@ -43,6 +43,14 @@ def test_a_page_is_named_by_the_command_and_what_changes_its_numbers(tmp_path, a
     assert report.kind(_run(tmp_path, "r", argv)) == page
 
 
+def test_a_sweep_fills_the_page_of_its_name(tmp_path):
+    named = _run(tmp_path, "named", ["sweep", "--config", "sweeps/designs.toml"])
+    (named / "sweep.toml").write_text('[sweep]\nname = "designs"\ncontrollers = ["dhp"]\n')
+    unnamed = _run(tmp_path, "unnamed", ["sweep", "--config", "mine.toml"])
+    (unnamed / "sweep.toml").write_text('[sweep]\ncontrollers = ["dhp"]\n')
+    assert (report.kind(named), report.kind(unnamed)) == ("sweep-designs", "sweep")
+
+
 def test_a_long_command_line_gets_a_bounded_name_that_still_tells_runs_apart(tmp_path):
     a = report.kind(_run(tmp_path, "a", ["compare", "--controllers", ",".join(f"pkg.mod:f{i}" for i in range(30))]))
     b = report.kind(_run(tmp_path, "b", ["compare", "--controllers", ",".join(f"pkg.mod:g{i}" for i in range(30))]))

@@ -82,7 +82,8 @@ def kind(run_dir: str | Path, info: dict | None = None) -> str:
     command = argv[0] if argv else "run"
     if command == "sweep":
         try:
-            name = tomllib.loads((run_dir / "sweep.toml").read_text(encoding="utf-8")).get("name")
+            sweep = tomllib.loads((run_dir / "sweep.toml").read_text(encoding="utf-8")).get("sweep")
+            name = sweep.get("name") if isinstance(sweep, dict) else None  # a sweep file's [sweep] name
         except (OSError, tomllib.TOMLDecodeError):
             name = None
         return f"sweep-{name}" if isinstance(name, str) and name else "sweep"
