@@ -69,6 +69,8 @@ RUNGS = {
     "plus_quadratic": {"preview": True, "memory": True, "critic_features": "quadratic"},
     "fast_p03": {**_FAST, "precondition": 0.3},
     "fast_p03_decay": {**_FAST, "precondition": 0.3, "action_decay": 150000},
+    "balanced_zscale0.1": {**_BALANCED, "memory_scale": 0.1},
+    "balanced_leak0.995": {**_BALANCED, "memory_leak": 0.995, "memory_scale": 0.005},
 }
 """Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
 TARGETS = {
