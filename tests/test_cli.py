@@ -131,3 +131,29 @@ def test_train_with_the_dhp_plus_settings_then_velocity_test_shows_it(tmp_path):
     assert main(["velocity-test", "--checkpoint", str(run), "--plant", "nominal", "--out", str(out), "--quiet"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert np.isfinite(m["velocity_test.rms_v"]) and m["velocity_test.rms_v"] < 0.2
+
+
+def test_bench_times_a_learner_that_diverges_on_the_replay_to_the_end():
+    """The learning-alone replay does not answer the torques, so a fast learner can diverge in it (`wmr bench` at
+    its defaults stopped there): the loop puts it back to its first state and still times every step."""
+    import numpy as np
+    from wmr_sim.controllers.protocols import DivergenceError
+
+    from wmr_sim.studies.bench import _loop_vnc_alone
+
+    class Diverging:
+        def __init__(self):
+            self.acts, self.loads = 0, []
+
+        def load_state_dict(self, state):
+            self.loads.append(state)
+
+        def act(self, R, Rd):
+            self.acts += 1
+            if self.acts % 4 == 0:
+                raise DivergenceError("critic target", 1.0e4)
+            return (0.0, 0.0)
+
+    vnc = Diverging()
+    _loop_vnc_alone(vnc, {"first": True}, np.zeros((3, 2)), np.zeros((5, 2)), 10)
+    assert vnc.acts == 10 and vnc.loads == [{"first": True}] * 3  # the call's start, then after steps 4 and 8

@@ -35,6 +35,7 @@ from wmr_sim.controllers.inverse_model import InverseModelConfig, InverseVelocit
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.planner import Planner, PlannerConfig
 from wmr_sim.controllers.pnc import PNC
+from wmr_sim.controllers.protocols import DivergenceError
 from wmr_sim.controllers.vnc import VNC, VNCConfig
 from wmr_sim.plant.mujoco_plant import Plant
 from wmr_sim.tasks.commands import supervised_drive
@@ -77,13 +78,19 @@ def _loop_drive(plant: Plant, vnc: VNC, pnc: PNC, planner: Planner, steps: int) 
 
 def _loop_vnc_alone(vnc: VNC, first: dict, measured: np.ndarray, commands: np.ndarray, steps: int) -> None:
     """`steps` learning steps fed a recorded drive, each call from the controller's state `first` (open loop, learning
-    on and on from one call to the next could diverge, and each repeat would time different work)."""
+    on and on from one call to the next could diverge, and each repeat would time different work). The replay does not
+    answer the controller's torques, so a fast learner can still diverge within one call (the preconditioned
+    variants do): it is then put back to `first` and the count goes on — the timing is of the step's arithmetic,
+    which a divergence does not change."""
     vnc.load_state_dict(first)
     preview = getattr(vnc, "wants_preview", False)
     for n in range(steps):
         if preview:
             vnc.set_preview(commands[(n + 1) % len(commands) :])
-        vnc.act(measured[n % len(measured)], commands[n % len(commands)])
+        try:
+            vnc.act(measured[n % len(measured)], commands[n % len(commands)])
+        except DivergenceError:
+            vnc.load_state_dict(first)
 
 
 def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = True) -> dict:
