@@ -17,8 +17,11 @@ The rungs: "quick" is `controllers.adp.VARIANTS["quick"]` (preview, the precondi
 "memory" adds the error integral; each rung after it changes "memory" as its name says (`RUNGS`): the action's rate
 (a: α, decay), the critic's (b: β), the preconditioner's power (p), the integral's weight q_z (qz), ω's weight in U
 (qw2), an effort term, a limit on the action's step (`action_step_limit`), the clipped action's Jacobian
-(`clipped_jacobian`), a decaying preconditioner (`precondition_decay`). The last two start from "fast"
-(`VARIANTS["fast"]`: plus with v seen × 2.5), with quick's decaying rate, and from "balanced" with fast's scaling.
+(`clipped_jacobian`), a decaying preconditioner (`precondition_decay`). Then from "fast" (`VARIANTS["fast"]`: plus
+with v seen × 2.5): quick's decaying rate, a mild preconditioner (p 0.3) with and without it; and from "balanced"
+(`VARIANTS["balanced"]`, the rung memory_a05_b02_p065): fast's scaling, the relative step limit over a long window
+(k 2 or 3 over 5k or 20k steps), the critics' quadratic features (and on plus), and more integral action (the
+integral seen × 5; a slower leak).
 """
 
 from __future__ import annotations
