@@ -1,6 +1,7 @@
 """Why the PNC fails for some seeds, and the weight decay λ of its LM fit that cures it (docs/results.md "Departures").
 
 Usage: .venv/bin/python benchmarks/pnc_weight_decay.py RUN_DIR [RUN_DIR ...] [--lams 0,1e-4,...] [--workers 2]
+       [--out DIR] [--page FILE.md]
 (RUN_DIRs: `wmr train` runs on MuJoCo, one per seed; the supervised drives the inverse model learns from
 are in each run's checkpoint.)
 
@@ -17,7 +18,9 @@ data (the cycles `wmr train` used, the last held out), and measured:
 - **test** (reported, not used for the choice): eq. (29), the right turn without and with arc-line
   (γ = 1.1), eq. (30) from its start and from heading 0.
 
-Prints a table per λ and writes one JSON object to stdout's last line.
+Prints a line per run and λ, then a summary per λ; writes the results and the summary to `--out`/summary.json and,
+with --page, the table per λ (validation and test drives good, the worst held-out fit, the first command from rest
+over the seeds) as markdown, generated from them.
 """
 
 from __future__ import annotations
@@ -26,10 +29,13 @@ import argparse
 import dataclasses
 import json
 import math
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
+from _pages import finish, header
 
 GOOD_CROSS_TRACK = 0.05
 """A drive is good when it reaches the end with RMS cross-track below this [m]..."""
@@ -200,11 +206,43 @@ def _line(r: dict) -> str:
     )
 
 
+def page(summ: dict, command: str, info: dict) -> str:
+    """The table per λ of `summary`, over the runs' seeds."""
+    seeds = sorted({r["seed"] for r in summ["results"]})
+    lines = [
+        *header("The PNC's weight decay, screened (`benchmarks/pnc_weight_decay.py`)", command, info),
+        "",
+        f"Seeds {', '.join(map(str, seeds))}: each run's inverse velocity model refitted by LM with "
+        "ε = ½ EᵀE + ½ λ ‖W‖² on the run's own supervised drives (the last held out), then driven from rest on "
+        "four validation paths no test uses (a 45° left bend, a lane change, a 120° arc of radius 2.5 m, "
+        "a ±30° zigzag) and on the test paths "
+        "(eq. (29), the right turn without and with arc-line, eq. (30) from its start and from heading 0). Good: "
+        f"reaches the end with RMS cross-track below {GOOD_CROSS_TRACK} m, or on the right turn an overshoot below "
+        f"{GOOD_OVERSHOOT} m. λ is chosen on the validation drives; the test drives are reported, never used.",
+        "",
+        "| λ | validation drives good | test drives good | held-out RMS v (worst seed) [m/s] "
+        "| first command from rest (v [m/s], ω [rad/s]) over seeds |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for lam, row in summ["summary"].items():
+        (v0, v1), (w0, w1) = row["first_command_range"]
+        lines.append(
+            f"| {float(lam):g} | {row['validation_good']} | {row['test_good']} | {row['heldout_rms_v_max']:.4f} "
+            f"| {v0:.2f}–{v1:.2f}, {w0:+.2f}…{w1:+.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
+    from wmr_sim.io.provenance import source_state
+
+    started, source = time.time(), source_state()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+")
     ap.add_argument("--lams", default="0,1e-5,1e-4,1e-3,1e-2,1e-1")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="runs/pnc-weight-decay")
+    ap.add_argument("--page", default=None, help="write the table here too (markdown)")
     args = ap.parse_args()
     lams = [float(x) for x in args.lams.split(",")]
     tasks = [(run, lam) for lam in lams for run in args.runs]
@@ -216,7 +254,9 @@ def main() -> None:
     s = summary(results)
     for lam, row in s.items():
         print(f"λ={lam:g}: {row}")
-    print(json.dumps({"results": results, "summary": {str(k): v for k, v in s.items()}}))
+    summ = {"results": results, "summary": {str(k): v for k, v in s.items()}}
+    print(json.dumps(summ))
+    finish(Path(args.out), summ, sys.argv[1:], started, source, "pnc_weight_decay.py", page, args.page)
 
 
 if __name__ == "__main__":
