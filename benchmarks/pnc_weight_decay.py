@@ -230,6 +230,27 @@ def page(summ: dict, command: str, info: dict) -> str:
             f"| {float(lam):g} | {row['validation_good']} | {row['test_good']} | {row['heldout_rms_v_max']:.4f} "
             f"| {v0:.2f}–{v1:.2f}, {w0:+.2f}…{w1:+.2f} |"
         )
+    lam0 = min(float(lam) for lam in summ["summary"])
+    lines += [
+        "",
+        f"The diagnosis per seed at λ = {lam0:g}: principal components holding 99.8 % of the training inputs' "
+        "variance (linear net of 12 inputs / angular of 21), the first input of a drive from rest in Mahalanobis "
+        "units on the training inputs' principal axes, the first command it gives, the median norm of the angular "
+        "net's input Jacobian on the training data, the held-out cycle's RMS v, and the validation drives good.",
+        "",
+        "| seed | components | first input, Mahalanobis | first command (v, ω) | median ‖∂/∂x‖ angular "
+        "| held-out RMS v | validation good |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in sorted((r for r in summ["results"] if r["lam"] == lam0), key=lambda r: r["seed"]):
+        good = sum(_good(v) for v in r["validation"].values())
+        lines.append(
+            f"| {r['seed']} | {r['linear.components_99.8pct']} / {r['angular.components_99.8pct']} "
+            f"| {r['linear.mahalanobis_first_input']:.0f} / {r['angular.mahalanobis_first_input']:.0f} "
+            f"| ({r['first_command'][0]:.2f}, {r['first_command'][1]:+.2f}) "
+            f"| {r['angular.median_input_jacobian']:.1f} | {r['heldout_rms_v']:.4f} "
+            f"| {good}/{len(r['validation'])} |"
+        )
     return "\n".join(lines) + "\n"
 
 
