@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -19,6 +20,17 @@ def header(title: str, command: str, info: dict, note: str = "") -> list[str]:
         f"Made by `{command}` — wmr {info.get('version')} at {at}, Python {info.get('python')}, "
         f"{info['machine']['cpus']} CPUs; {info['finished']}, {info['wall_s']:.0f} s{note}.",
     ]
+
+
+def pop_page(argv: list[str]) -> tuple[list[str], str | None]:
+    """`argv` without its ``--page FILE`` (for the benchmarks that read positional arguments), and FILE (None when
+    absent); exits with a message when --page has no file name."""
+    if "--page" not in argv:
+        return argv, None
+    i = argv.index("--page")
+    if i + 1 >= len(argv):
+        sys.exit("--page needs a file name")
+    return [*argv[:i], *argv[i + 2 :]], argv[i + 1]
 
 
 def finish(out: Path, summ: dict, argv: list[str], started: float, source: dict, script: str, page, to) -> str:

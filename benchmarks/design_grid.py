@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _pages import finish, header
+from _pages import finish, header, pop_page
 
 ALPHA = (1e-4, 1e-3, 0.01, 0.1, 0.3, 0.8)
 BETA = (0.001, 0.01, 0.1)
@@ -109,11 +109,7 @@ def main() -> None:
 
     started, source = time.time(), source_state()
     argv = sys.argv[1:]
-    to = None
-    if "--page" in argv:
-        i = argv.index("--page")
-        to = argv[i + 1] if i + 1 < len(argv) else sys.exit("--page needs a file name")
-    pos = [a for i, a in enumerate(argv) if a != "--page" and (i == 0 or argv[i - 1] != "--page")]
+    pos, to = pop_page(argv)
     sys.argv = [sys.argv[0], *pos]
     cycles = int(sys.argv[1]) if len(sys.argv) > 1 else 100
     designs = sys.argv[2].split(",") if len(sys.argv) > 2 else DESIGNS

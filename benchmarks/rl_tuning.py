@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from _pages import finish, header
+from _pages import finish, header, pop_page
 
 from wmr_sim.envs.rl_baseline import ALGOS, train
 from wmr_sim.tasks.commands import supervised_drive
@@ -74,11 +74,8 @@ if __name__ == "__main__":
     from wmr_sim.io.provenance import source_state
 
     started, source, argv = time.time(), source_state(), sys.argv[1:]
-    to = None
-    if "--page" in argv:
-        i = argv.index("--page")
-        to = argv[i + 1] if i + 1 < len(argv) else sys.exit("--page needs a file name")
-        sys.argv = [sys.argv[0], *argv[:i], *argv[i + 2 :]]
+    pos, to = pop_page(argv)
+    sys.argv = [sys.argv[0], *pos]
     if len(sys.argv) < 2 or sys.argv[1] not in ALGOS:
         sys.exit(f"usage: rl_tuning.py {{{'|'.join(ALGOS)}}} [STEPS] [SEED]")
     algo = sys.argv[1]
