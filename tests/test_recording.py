@@ -160,6 +160,21 @@ def test_commands_leave_a_recording_and_no_rerun_turns_it_off(tmp_path):
     assert json.loads((off / "metrics.json").read_text())["velocity_test.rms_v"] > 0
 
 
+def test_a_run_without_a_recording_never_imports_rerun(tmp_path):
+    """rerun-sdk is the heaviest import of a command: a run with --no-rerun (and a sweep's or a pool's worker,
+    which records nothing) does not load it."""
+    code = (
+        "import sys; from wmr_sim.cli.main import main; "
+        f"assert main(['train', '--plant', 'nominal', '--cycles', '1', '--out', {str(tmp_path / 't')!r}, "
+        "'--quiet', '--no-rerun']) == 0; "
+        "print(sorted(m for m in sys.modules if m == 'rerun' or m.startswith('rerun.')))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip().splitlines()[-1] == "[]", r.stdout  # after the one-line summary
+    assert not (tmp_path / "t" / RECORDING_FILE).exists()
+
+
 def test_recording_in_detail_does_not_change_the_simulation():
     def run(detail):
         plant = Plant()

@@ -4,7 +4,7 @@ A sweep cell's key (`wmr_sim.studies.sweep_spec.cells`) and a sweep's training (
 carry the
 version of the code they run, so that ``wmr sweep --resume`` after an edit reruns the cells whose code changed
 and reuses the others. The version is read from the source files, never from a number someone must remember to
-bump, and never by importing anything (hashing costs a few ms, once per process):
+bump, and never by importing anything (the files are read and parsed once per process):
 
 - ``"wmr_sim.tasks.episodes"``: a module and every module of this package it imports (anywhere in its body, also
   inside functions: the closure of ``import`` statements over ``wmr_sim`` and ``wmr_sim.controllers``, less
@@ -44,10 +44,21 @@ def module_file(name: str) -> Path | None:
     return None
 
 
+def _statements(nodes: list):
+    """Every statement of `nodes` and of the blocks nested in them (an import is a statement: the expressions,
+    most of a module's nodes, are never visited)."""
+    for node in nodes:
+        yield node
+        for field in ("body", "orelse", "finalbody", "handlers", "cases"):
+            block = getattr(node, field, None)
+            if isinstance(block, list):
+                yield from _statements(block)
+
+
 def _imports(name: str) -> set[str]:
     out: set[str] = set()
     tree = ast.parse(module_file(name).read_text(encoding="utf-8"))
-    for node in ast.walk(tree):
+    for node in _statements(tree.body):
         if isinstance(node, ast.Import):
             out.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:

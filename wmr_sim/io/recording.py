@@ -27,8 +27,23 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import rerun as rr
-import rerun.blueprint as rrb
+
+
+class _Deferred:
+    """A module imported when first used: a run without a recording (``--no-rerun``, a sweep's or a pool's worker)
+    never loads rerun-sdk, the heaviest import of a command."""
+
+    def __init__(self, name: str) -> None:
+        self._name = name
+
+    def __getattr__(self, attr: str):
+        import importlib
+
+        return getattr(importlib.import_module(self._name), attr)
+
+
+rr = _Deferred("rerun")
+rrb = _Deferred("rerun.blueprint")
 
 RECORDING_FILE = "recording.rrd"
 

@@ -85,7 +85,7 @@ def _run_seed(task: dict) -> dict:
 
 def t_ci95(values) -> tuple[float, float, float]:
     """(mean, low, high): Student's t 95 % confidence interval of the mean (NaN bounds for one value)."""
-    from scipy import stats
+    from scipy.special import stdtrit  # t's quantile function (scipy.stats' t.ppf, without importing scipy.stats)
 
     x = np.asarray(values, dtype=float)
     x = x[np.isfinite(x)]
@@ -94,7 +94,7 @@ def t_ci95(values) -> tuple[float, float, float]:
     mean = float(x.mean())
     if len(x) < 2:
         return mean, float("nan"), float("nan")
-    half = float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
+    half = float(stdtrit(len(x) - 1, 0.975) * x.std(ddof=1) / math.sqrt(len(x)))
     return mean, mean - half, mean + half
 
 
