@@ -12,9 +12,10 @@ seed, the fewest divergences, then the lowest mean over the seeds that survived.
 and it chose rates at which DHP lost 1 of 10 seeds and IDHP 7 of 10 in their first cycle: a point must survive
 several initial weight draws to be chosen.) The choice per design is `controllers.adp.TUNED` (HDP's and ADHDP's
 entries there now add the quadratic critic features and, for ADHDP, a warm-up: the grid is of the plain critics).
-Prints a line per point; writes runs/design_grid_<designs>.json (and runs/design_grid_<designs>/summary.json); with
---page, the table per design (the choice, its score, the score at DHP's defaults, the points that lost a seed) as
-markdown, generated from the points.
+Prints a line per point and keeps each finished one (runs/design_grid_<designs>/points/: a stopped grid, run again,
+trains only the points it had not finished); writes runs/design_grid_<designs>.json (and
+runs/design_grid_<designs>/summary.json); with --page, the table per design (the choice, its score, the score at
+DHP's defaults, the points that lost a seed) as markdown, generated from the points.
 """
 
 import json
@@ -122,13 +123,27 @@ def main() -> None:
         for b in BETA
         for s in seeds
     ]
-    results: list[dict] = []
+    # each finished point is kept as it ends, so a stopped grid reruns only what it had not finished
+    kept = Path(f"runs/design_grid_{'_'.join(designs)}") / "points"
+    kept.mkdir(parents=True, exist_ok=True)
+
+    def point_file(t: dict) -> Path:
+        return kept / f"{t['design']}_a{t['alpha']:g}_b{t['beta']:g}_s{t['seed']}_c{t['cycles']}.json"
+
+    results: list[dict] = [json.loads(point_file(t).read_text()) for t in tasks if point_file(t).is_file()]
+    todo = [t for t in tasks if not point_file(t).is_file()]
+    if results:
+        print(f"grid: {len(results)} of {len(tasks)} points kept from an earlier run", file=sys.stderr)
 
     def done(r: dict) -> str:
         results.append(r)
+        tmp = point_file(r).with_suffix(".tmp")
+        tmp.write_text(json.dumps(r))
+        tmp.replace(point_file(r))
         return f"{r['design']:6s} α {r['alpha']:<6g} β {r['beta']:<6g} seed {r['seed']} score {r['score']:9.2f}"
 
-    run_tasks(run_point, tasks, workers, done, tag="grid")
+    if todo:
+        run_tasks(run_point, todo, workers, done, tag="grid")
     points = []
     for d in designs:
         for a in ALPHA:
