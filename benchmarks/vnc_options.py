@@ -7,6 +7,12 @@ Each variant trains every seed for CYCLES (500) eq. (27) cycles on MuJoCo as `wm
 and torque rate, and eq. (28) with the 256-count encoder of the atlas' sensing axis. Prints a line per variant
 and seed and the means; writes runs/vnc_options_<variants>.json. The targets it was run against: eq. (27) RMS v
 ≤ 0.002 m/s and ω ≤ 0.007 rad/s; eq. (28) settled v, ω ≤ 0.001 with a torque rate no higher than PI's.
+
+A VARIANT may also name a table of `TABLES` (options, weights, designs, idhp): its variants. Each finished
+(variant, seed) is kept as it ends (runs/vnc_options/points/, with the hash of the code it ran: a run after an
+edit trains it again), so a stopped screen, run again, trains only what it had not finished. With
+``--page FILE.md``, every table of `TABLES` whose variants have all finished for the seeds and cycles asked for,
+generated from the kept points (the others are named as not run).
 """
 
 import json
@@ -15,6 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _pages import finish, header, pop_page
 
 VARIANTS: dict[str, dict] = {
     "dhp": {},
@@ -103,6 +110,79 @@ VARIANTS["gdhp_plus_b0.02"] = {**VARIANTS["gdhp_plus"], "beta": 0.02}
 VARIANTS["gdhp_plus_w0.2"] = {**VARIANTS["gdhp_plus"], "beta": 0.01, "gdhp_weight": 0.2}
 
 
+TABLES: dict[str, tuple[str, list[tuple[str, str]]]] = {
+    "options": (
+        "The options one by one and together",
+        [
+            ("dhp", "DHP (the paper's)"),
+            ("preview", "preview"),
+            ("preview_a1.6", "preview, α 1.6"),
+            ("memory", "memory"),
+            ("preview_memory", "preview + memory (`plus`)"),
+            ("preview_memory_effort", "preview + memory + effort 1e-5"),
+            ("pm_e3e-5", "preview + memory + effort 3e-5"),
+            ("pm_e1e-4", "preview + memory + effort 1e-4"),
+            ("preview_memory_a1.6", "preview + memory, α 1.6"),
+            ("pm_xs2.5", "preview + memory, v seen × 2.5 (`fast`)"),
+            ("pm_xs2.5_a0.5", "the same, α 0.5"),
+            ("p_xs2.5", "preview, v seen × 2.5"),
+        ],
+    ),
+    "weights": (
+        "The v error weighed more in U, and u(n−1) as a state",
+        [
+            ("pm_qv2", "preview + memory, q_v 2"),
+            ("pm_qv3", "preview + memory, q_v 3"),
+            ("pm_qv3_a0.4", "preview + memory, q_v 3, α 0.4"),
+            ("pm_qw0.5", "preview + memory, q_ω 0.5"),
+            ("pm_qw2", "preview + memory, q_ω 2"),
+            ("pm_qw2_qv2", "preview + memory, q_v 2, q_ω 2"),
+            ("pm_es1e-6", "preview + memory + u(n−1) state, ρ_u 1e-6"),
+            ("pm_es1e-5", "the same, ρ_u 1e-5"),
+            ("pm_es3e-5", "the same, ρ_u 3e-5"),
+            ("pm_es1e-4", "the same, ρ_u 1e-4"),
+            ("pm_es1e-3", "the same, ρ_u 1e-3"),
+            ("es_xs2.5", "u(n−1) state, v seen × 2.5"),
+            ("es_xs2.5_a0.4", "the same, α 0.4"),
+            ("es_xs2.5_a0.2", "the same, α 0.2"),
+            ("es_xs2.5_b0.001", "the same, β 0.001"),
+            ("p_es", "preview + u(n−1) state (no memory)"),
+            ("p_es_qv3", "preview + u(n−1) state, q_v 3 (`smooth`)"),
+            ("es_qv3", "preview + memory + u(n−1) state, q_v 3"),
+            ("es_only", "u(n−1) state only (no preview)"),
+        ],
+    ),
+    "designs": (
+        "Every design with preview + memory (`controllers.adp.PLUS_TUNED`)",
+        [
+            ("gdhp", "GDHP (its tuned rates, no options)"),
+            ("gdhp_plus", "GDHP-plus at GDHP's tuned rates"),
+            ("gdhp_plus_b0.01", "GDHP-plus, β 0.01"),
+            ("gdhp_plus_b0.02", "GDHP-plus, β 0.02"),
+            ("gdhp_plus_w0.2", "GDHP-plus, β 0.01, J weight 0.2 (`gdhp_plus`)"),
+            ("hdp", "HDP (its tuned rates, no options)"),
+            ("hdp_plus", "HDP-plus at HDP's tuned rates"),
+            ("hdp_plus_b0.01", "HDP-plus, β 0.01 (`hdp_plus`)"),
+            ("adhdp", "ADHDP (its tuned rates, no options)"),
+            ("adhdp_plus", "ADHDP-plus at ADHDP's tuned rates (`adhdp_plus`)"),
+            ("adhdp_plus_b0.001", "ADHDP-plus, β 0.001"),
+        ],
+    ),
+    "idhp": (
+        "IDHP with the options (tested without the excitation)",
+        [("idhp", "IDHP (its tuned rates)"), ("idhp_plus", "IDHP with preview + memory")],
+    ),
+}
+"""The screening tables docs/results.md links: (title, [(variant, what it is)]) each, in the page's order."""
+
+
+def _code() -> str:
+    """The hash of the code a variant runs (`wmr_sim.io.provenance.code_hash`): the trainer, the rows, the MJCF."""
+    from wmr_sim.io.provenance import code_hash
+
+    return code_hash(["wmr_sim.studies.experiments", "wmr_sim.tasks.rows", "models"])
+
+
 def run(task: dict) -> dict:
     import dataclasses
 
@@ -145,18 +225,102 @@ def run(task: dict) -> dict:
     return out
 
 
+POINTS = Path("runs/vnc_options/points")
+
+
+def _point_file(t: dict) -> Path:
+    return POINTS / f"{t['variant']}_s{t['seed']}_c{t['cycles']}.json"
+
+
+def _kept(t: dict, code: str) -> dict | None:
+    """A finished (variant, seed) of an earlier run, if it ran these settings on this code."""
+    f = _point_file(t)
+    if not f.is_file():
+        return None
+    r = json.loads(f.read_text())
+    same = r.get("code") == code and r.get("settings") == json.loads(json.dumps(VARIANTS[t["variant"]]))
+    return r if same else None
+
+
+def _cell(s: dict, a: str, b: str, digits: int = 4) -> str:
+    x, y = s.get(a, np.nan), s.get(b, np.nan)
+    if not (np.isfinite(x) and np.isfinite(y)):
+        return "—"
+    return f"{x:.{digits}f} / {y:.{digits}f}"
+
+
+def page(summ: dict, command: str, info: dict) -> str:
+    """Every table of `TABLES` whose variants all finished (means over the seeds that did not diverge)."""
+    n = len(summ["seeds"])
+    seeds = ", ".join(map(str, summ["seeds"]))
+    lines = [
+        *header("How the VNC's options were chosen (`benchmarks/vnc_options.py`)", command, info),
+        "",
+        f"Each variant trains seeds {seeds} for {summ['cycles']} eq. (27) cycles on MuJoCo as `wmr train` does, then:",
+        "eq. (27)'s last training cycle; eq. (28) learning on (total, settled, torque rate); eq. (28) with the atlas'",
+        "256-count encoder. Means over the seeds that did not diverge. The settings of each variant are",
+        "`VARIANTS` in the script, over the VNC's defaults.",
+    ]
+    for title, rows in TABLES.values():
+        lines += ["", f"## {title}", ""]
+        missing = [v for v, _ in rows if v not in summ["summary"]]
+        if missing:
+            lines.append(f"Not run with these seeds and cycles: {', '.join(f'`{v}`' for v in missing)}.")
+            continue
+        lines += [
+            "| variant | diverged | eq. (27) RMS v / ω | eq. (28) RMS v / ω | eq. (28) settled v / ω "
+            "| eq. (28) torque rate | 256-count settled v / ω |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for v, what in rows:
+            s = summ["summary"][v]
+            rate = s.get("eq28_torque_rate_rms", np.nan)
+            lines.append(
+                f"| {what} (`{v}`) | {s['diverged']}/{n} | {_cell(s, 'eq27_rms_v', 'eq27_rms_w')} "
+                f"| {_cell(s, 'eq28_rms_v', 'eq28_rms_w')} | {_cell(s, 'eq28_rms_v_settled', 'eq28_rms_w_settled')} "
+                f"| {rate:.2f} | {_cell(s, 'eq28_256_rms_v_settled', 'eq28_256_rms_w_settled', 3)} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def _names(arg: str) -> list[str]:
+    """Variants and table names (`TABLES`), each table as its variants; a name of neither exits with a message."""
+    out: list[str] = []
+    for name in arg.split(","):
+        if name in TABLES:
+            out += [v for v, _ in TABLES[name][1]]
+        elif name in VARIANTS:
+            out.append(name)
+        else:
+            sys.exit(f"unknown variant or table {name!r}: tables {', '.join(TABLES)}; variants {', '.join(VARIANTS)}")
+    return list(dict.fromkeys(out))
+
+
 def main() -> None:
     from wmr_sim.io.pool import run_tasks
+    from wmr_sim.io.provenance import source_state
 
-    cycles = int(sys.argv[1]) if len(sys.argv) > 1 else 500
-    seeds = [int(x) for x in sys.argv[2].split(",")] if len(sys.argv) > 2 else [0, 1, 2]
-    names = sys.argv[3].split(",") if len(sys.argv) > 3 else list(VARIANTS)
-    workers = int(sys.argv[4]) if len(sys.argv) > 4 else 2
+    started, source = time.time(), source_state()
+    argv = sys.argv[1:]
+    pos, to = pop_page(argv)
+    cycles = int(pos[0]) if len(pos) > 0 else 500
+    seeds = [int(x) for x in pos[1].split(",")] if len(pos) > 1 else [0, 1, 2]
+    names = _names(pos[2]) if len(pos) > 2 else list(VARIANTS)
+    workers = int(pos[3]) if len(pos) > 3 else 2
     tasks = [dict(variant=v, seed=s, cycles=cycles) for v in names for s in seeds]
-    rows: list[dict] = []
+    code = _code()
+    POINTS.mkdir(parents=True, exist_ok=True)
+    rows: list[dict] = [r for t in tasks if (r := _kept(t, code)) is not None]
+    todo = [t for t in tasks if _kept(t, code) is None]
+    if rows:
+        print(f"options: {len(rows)} of {len(tasks)} trainings kept from an earlier run", file=sys.stderr)
 
     def done(r):
+        r = {**r, "code": code, "settings": json.loads(json.dumps(VARIANTS[r["variant"]]))}
         rows.append(r)
+        tmp = _point_file(r).with_suffix(".tmp")
+        tmp.write_text(json.dumps(r))
+        tmp.replace(_point_file(r))
         if "diverged" in r:
             return f"{r['variant']} seed {r['seed']}: DIVERGED {r['diverged'][:80]}"
         return (
@@ -165,8 +329,28 @@ def main() -> None:
             f"256: {r['eq28_256_rms_v_settled']:.4f}/{r['eq28_256_rms_w_settled']:.4f}"
         )
 
-    run_tasks(run, tasks, workers, done, tag="options")
-    keys = [k for k in rows[0] if k.startswith("eq")] if rows else []
+    if todo:
+        run_tasks(run, todo, workers, done, tag="options")
+    summary = _summary(rows, names, seeds)
+    out = Path(f"runs/vnc_options_{'_'.join(names)}.json")
+    if len(out.name) > 200:  # many variants: a name the file system takes
+        out = Path(f"runs/vnc_options_{len(names)}_variants_{_code()[:8]}.json")
+    out.write_text(json.dumps({"cycles": cycles, "seeds": seeds, "rows": rows, "summary": summary}, indent=1))
+    if to:  # the tables: every kept point of these seeds and cycles, not only this run's variants
+        everything = [r for t in _all_tasks(cycles, seeds) if (r := _kept(t, code)) is not None]
+        kept = {r["variant"] for r in everything}
+        complete = [v for v in VARIANTS if v in kept and sum(r["variant"] == v for r in everything) == len(seeds)]
+        summ = {"cycles": cycles, "seeds": seeds, "summary": _summary(everything, complete, seeds)}
+        finish(Path("runs/vnc_options"), summ, argv, started, source, "vnc_options.py", page, to)
+
+
+def _all_tasks(cycles: int, seeds: list[int]) -> list[dict]:
+    return [dict(variant=v, seed=s, cycles=cycles) for v in VARIANTS for s in seeds]
+
+
+def _summary(rows: list[dict], names: list[str], seeds: list[int]) -> dict:
+    """Per variant: the seeds that diverged, and the mean of every measure over the others (printed as a line)."""
+    keys = sorted({k for r in rows for k in r if k.startswith("eq")})
     summary = {}
     for v in names:
         ok = [r for r in rows if r["variant"] == v and "diverged" not in r]
@@ -182,10 +366,7 @@ def main() -> None:
             f"{g('eq28_rms_w_settled'):.4f}  rate {g('eq28_torque_rate_rms'):.2f}  256-count settled "
             f"{g('eq28_256_rms_v_settled'):.4f}/{g('eq28_256_rms_w_settled'):.4f}"
         )
-    Path("runs").mkdir(exist_ok=True)
-    Path(f"runs/vnc_options_{'_'.join(names)}.json").write_text(
-        json.dumps({"cycles": cycles, "seeds": seeds, "rows": rows, "summary": summary}, indent=1)
-    )
+    return summary
 
 
 if __name__ == "__main__":
