@@ -190,7 +190,7 @@ def test_bad_design_settings_name_the_field():
 
 
 @pytest.mark.slow  # trains and resumes whole runs (seconds each)
-def test_compare_designs_writes_the_table_with_cis_and_resumes(tmp_path):
+def test_compare_designs_writes_the_table_with_cis_and_resumes(tmp_path, capsys):
     """`wmr compare --designs` (2 cycles, 2 seeds): every design's row and keys; --resume recomputes nothing."""
     import json
 
@@ -221,6 +221,12 @@ def test_compare_designs_writes_the_table_with_cis_and_resumes(tmp_path):
     assert f"| idhp | {k}/2 |" in (out / "report.md").read_text()
     assert (out / "figures" / "designs_learning.png").is_file()
     assert (out / "designs" / "dhp" / "seed1" / "checkpoint" / "vnc.npz").is_file()
+    # a job tests the velocity loop only: it fits no PNC, and a drive with the PNC from it says so
+    assert not (out / "designs" / "dhp" / "seed1" / "checkpoint" / "pnc.npz").exists()
+    job = out / "designs" / "dhp" / "seed1"
+    args = ["drive", "--checkpoint", str(job), "--path", "cosine", "--out", str(tmp_path / "dr"), "--quiet"]
+    assert main([*args, "--no-rerun"]) == 2
+    assert "velocity loop only" in capsys.readouterr().err
     before = (out / "designs" / "dhp" / "seed0" / "design_job.json").stat().st_mtime_ns
     (out / "designs" / "dhp" / "seed1" / "design_job.json").unlink()  # as if interrupted in its tests
     assert main(["compare", "--resume", str(out), "--quiet", "--workers", "1"]) == 0

@@ -147,10 +147,17 @@ def levels_reached(history: list[tuple[int, float, float]], levels) -> list[dict
     return out
 
 
+def loop_training_wall(train_metrics: dict) -> float:
+    """The wall seconds a learned velocity loop's training took: the supervised drive, without the PNC's LM fit
+    (which DHP's training runs for the posture controller, and a variant's or a design's does not)."""
+    wall = float(train_metrics.get("timing.train_wall_s", float("nan")))
+    return wall - float(train_metrics.get("timing.lm_fit_s", 0.0))
+
+
 def dhp_history(train_metrics: dict, steps_per_cycle: int) -> list[tuple[int, float, float]]:
     """DHP's learning curve as (steps, wall s, eq. (27) RMS v of that cycle); wall spread evenly over cycles."""
     by_cycle = train_metrics.get("train.rms_v_by_cycle", [])
-    wall = float(train_metrics.get("timing.train_wall_s", float("nan")))
+    wall = loop_training_wall(train_metrics)
     n = max(len(by_cycle), 1)
     return [((c + 1) * steps_per_cycle, wall * (c + 1) / n, float(v)) for c, v in enumerate(by_cycle)]
 
@@ -372,7 +379,7 @@ def run_comparison(
     errors = _Errors(out)
     steps_per_cycle = len(cmd.supervised_drive())
     dhp_steps = len(train_metrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle
-    dhp_wall = float(train_metrics.get("timing.train_wall_s", float("nan")))
+    dhp_wall = loop_training_wall(train_metrics)
     base = registry.ControllerContext(settings=settings, inverse=inverse, trained=vnc)
 
     learned = {"dhp": (dhp_steps, dhp_wall), "dhp_frozen": (dhp_steps, dhp_wall)}
@@ -384,7 +391,7 @@ def run_comparison(
             contexts[name] = base.with_(trained=vvnc)
             learned[name] = (
                 len(vmetrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle,
-                float(vmetrics.get("timing.train_wall_s", float("nan"))),
+                loop_training_wall(vmetrics),
             )
             histories[name] = dhp_history(vmetrics, steps_per_cycle)
         elif name in ("sac", "ppo"):  # trained here, per seed (below)
@@ -613,7 +620,7 @@ def compare(
             continue
         vs = dataclasses.replace(settings, vnc=registry.learner_vnc(settings.vnc, training))
         log("compare", f"training {name} → {out / name}", progress)
-        vm = train(vs, out / name, progress=progress, sink=sink)
+        vm = train(vs, out / name, progress=progress, sink=sink, fit_pnc=False)  # the PNC in front is DHP's
         if not name.startswith("dhp_"):  # a design is tested without its training's excitation
             vs = dataclasses.replace(vs, vnc=dataclasses.replace(vs.vnc, excitation=0.0))
         trained[name] = (load_trained(out / name, vs), vm)

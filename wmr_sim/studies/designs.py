@@ -78,10 +78,10 @@ def _run_job(task: dict) -> dict:
         shutil.rmtree(d)
     result = {"design": task["design"], "seed": task["seed"]}
     try:
-        m = train(settings, d, progress=False, sink=RerunSink("off"))
+        m = train(settings, d, progress=False, sink=RerunSink("off"), fit_pnc=False)  # its tests drive no PNC
         result["rms_v_by_cycle"] = m["train.rms_v_by_cycle"]
         result["rms_w_by_cycle"] = m["train.rms_w_by_cycle"]
-        result["train_wall_s"] = m.get("timing.train_wall_s", float("nan"))
+        result["train_wall_s"] = m.get("timing.train_wall_s", float("nan"))  # no PNC fit in it (fit_pnc=False)
         quiet = _quiet(settings)
         vnc = load_trained(d, quiet)
         plant = make_plant(settings)

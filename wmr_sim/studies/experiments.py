@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import sys
 import time
@@ -65,8 +66,14 @@ def train(
     sink: RerunSink | None = None,
     recording: Recording | None = None,
     resume: bool = False,
+    fit_pnc: bool = True,
 ) -> dict:
     """Run the supervised drive and write the run directory `out`. Returns the metrics.
+
+    `fit_pnc`: fit the PNC's inverse velocity model on the last cycles (eqs. (23)-(25)), as the paper's protocol
+    does; False for a training whose caller tests only the velocity loop (a designs comparison's job, a compare
+    variant): the fit draws from a stream of its own, so the VNC is the same either way, and the run directory
+    then says that it has no PNC (`load_inverse_model`).
 
     `progress`: True for a progress line on stderr, a string for labelled plain lines (`Progress`), False for none.
 
@@ -84,7 +91,7 @@ def train(
         attempt = 0
         while True:
             try:
-                metrics = _train(settings, out, progress, rec, resume=resume)
+                metrics = _train(settings, out, progress, rec, resume=resume, fit_pnc=fit_pnc)
                 if attempt:
                     metrics["train.retries_used"] = attempt
                     runs.write_json(out / "metrics.json", metrics)
@@ -117,7 +124,9 @@ class TrainingInterrupted(RuntimeError):
         super().__init__(f"interrupted after cycle {cycles_done}; continue with: wmr train --resume {out}")
 
 
-def _train(settings: Settings, out: Path, progress: bool | str, rec: Recording, resume: bool = False) -> dict:
+def _train(
+    settings: Settings, out: Path, progress: bool | str, rec: Recording, resume: bool = False, fit_pnc: bool = True
+) -> dict:
     plant = make_plant(settings)
     vnc = make_vnc(settings)
     commands = cmd.supervised_drive()
@@ -191,7 +200,10 @@ def _train(settings: Settings, out: Path, progress: bool | str, rec: Recording, 
         metrics["interrupted_after_cycle"] = done
         raise TrainingInterrupted(done, out) from None
     else:
-        metrics.update(fit_inverse_model(settings, out, drives))
+        if fit_pnc:
+            metrics.update(fit_inverse_model(settings, out, drives))
+        else:
+            metrics["pnc.fitted"] = False
     finally:
         wall = time.perf_counter() - t0
         metrics.update(
@@ -248,6 +260,16 @@ def fit_inverse_model(settings: Settings, out: Path, drives: list[tuple[np.ndarr
 
 def load_inverse_model(run_dir: str | Path, settings: Settings) -> InverseVelocityModel:
     """The inverse velocity model a training run fitted (the PNC copies it)."""
+    if not (Path(run_dir) / "checkpoint" / runs.PNC_FILE).is_file():
+        try:
+            skipped = json.loads((Path(run_dir) / "metrics.json").read_text()).get("pnc.fitted") is False
+        except (OSError, ValueError):
+            skipped = False
+        if skipped:
+            raise runs.CheckpointError(
+                f"{str(run_dir)!r} trained the velocity loop only (a designs comparison's or a compare variant's "
+                "training fits no PNC); a posture drive with the PNC needs a run of `wmr train`"
+            )
     arrays, meta = runs.load_checkpoint(run_dir, name=runs.PNC_FILE)
     try:
         shape = {"hidden": int(meta["inverse"]["hidden"]), "frame": meta["inverse"]["frame"]}
