@@ -247,6 +247,9 @@ def test_the_example_controllers_run_through_every_command_from_the_wheel(tmp_pa
         "--quiet",
         "--no-rerun",
     )
+    # DHP was trained for its rows; no PNC drives here, so its inverse model was not fit
+    assert (work / "c" / "dhp" / "checkpoint" / "vnc.npz").is_file()
+    assert not (work / "c" / "dhp" / "checkpoint" / "pnc.npz").exists()
     run("sweep", "--config", "sweep.toml", "--workers", "2", "--out", "s", "--quiet")
     first = (work / "s" / "results.csv").read_text()
     cells = sorted((work / "s" / "cells").glob("*.json"))

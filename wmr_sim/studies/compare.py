@@ -605,14 +605,15 @@ def compare(
     train_metrics: dict = {}
     if needs_dhp and checkpoint is None:
         log("compare", f"training DHP: {settings.train.cycles} cycles of eq. (27) → {out / 'dhp'}", progress)
-        train_metrics = train(settings, out / "dhp", progress=progress, sink=sink)
+        # the PNC's LM fit only when the PNC drives (its inverse model is fit on DHP's last training cycles)
+        train_metrics = train(settings, out / "dhp", progress=progress, sink=sink, fit_pnc="pnc" in sel.postures)
         checkpoint = out / "dhp"
     elif checkpoint is not None:
         mfile = Path(checkpoint) / "metrics.json"
         train_metrics = json.loads(mfile.read_text()) if mfile.is_file() else {}
     if checkpoint is not None:
         vnc = load_trained(checkpoint, settings)
-        inverse = load_inverse_model(checkpoint, settings)
+        inverse = load_inverse_model(checkpoint, settings) if "pnc" in sel.postures else None
     trained = {}
     for name in sel.loops:  # the other learners (the VNC's options, the designs), each trained as DHP was
         training = registry.entry(name).training
