@@ -9,7 +9,7 @@ initial action). Each point trains every seed (default 0, 1, 2) for CYCLES (100)
 
 The rule: the point with the lowest mean score among those where **no seed diverged**; if every point lost a
 seed, the fewest divergences, then the lowest mean over the seeds that survived. (One seed was the first rule,
-and it chose rates at which DHP lost 1 of 10 seeds and IDHP 7 of 10 in their first cycle: a point must survive
+and it chose rates at which DHP and IDHP lost seeds in their first cycle over ten seeds: a point must survive
 several initial weight draws to be chosen.) The choice per design is `controllers.adp.TUNED` (HDP's and ADHDP's
 entries there now add the quadratic critic features and, for ADHDP, a warm-up: the grid is of the plain critics).
 Prints a line per point and keeps each finished one (runs/design_grid_<designs>/points/: a stopped grid, run again,
