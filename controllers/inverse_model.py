@@ -165,6 +165,25 @@ def output_jacobian(net: MLP, Xb: np.ndarray, Yb: np.ndarray) -> np.ndarray:
     return np.concatenate([d1.reshape(N, K, J * I1), d2.reshape(N, K, K * (J + 1))], axis=2)
 
 
+def _error_jacobian(net: MLP, Xb: np.ndarray, Yb: np.ndarray) -> np.ndarray:
+    """G = ∂E/∂W = −∂z/∂W of eq. (25), shape (N·K, P): `output_jacobian` negated and flattened, written into one
+    buffer. The same products with the sign taken into them ((−a)·b = −(a·b) exactly, and the zeros −0.0 as the
+    negated ones), so the same numbers to the last bit, without the copies that concatenating and negating make."""
+    N = len(Xb)
+    J, I1 = net.W1.shape
+    K = net.W2.shape[0]
+    P = J * I1 + K * (J + 1)
+    G = np.full((N, K, P), -0.0)
+    slope = net.hidden_slope(Yb[:, 1:])
+    g = net.c * net.W2[None, :, 1:] * slope[:, None, :]  # (N, K, J), as in `output_jacobian`
+    d1 = G[:, :, : J * I1]
+    d1.shape = (N, K, J, I1)  # a view (an error, never a silent copy, if it could not be one)
+    np.multiply(-g[:, :, :, None], Xb[:, None, None, :], out=d1)  # eq. (5)
+    for k in range(K):
+        G[:, k, J * I1 + k * (J + 1) : J * I1 + (k + 1) * (J + 1)] = -(net.c * Yb)  # eq. (4)
+    return G.reshape(N * K, P)
+
+
 @dataclass
 class LMResult:
     """What a Levenberg–Marquardt run did: ε after each accepted step, the final ξ, steps tried/accepted."""
@@ -206,7 +225,7 @@ def levenberg_marquardt(
     xi, tried, accepted = xi0, 0, 0
     P = w.size
     for _ in range(iterations):
-        G = -output_jacobian(net, Xb, Yb).reshape(-1, P)  # ∂E/∂W = −∂Z/∂W
+        G = _error_jacobian(net, Xb, Yb)  # ∂E/∂W = −∂Z/∂W
         GtG = G.T @ G + lam * np.eye(P)
         GtE = G.T @ E + lam * w
         improved = False

@@ -58,6 +58,7 @@ LONGEST_FIRST = (
     "test_interrupts.py",
     "test_compare.py",
     "test_sweep.py",
+    "test_web_viewer.py",
     "test_vnc_core.py",
     "test_seeds.py",
     "test_lq.py",

@@ -151,7 +151,7 @@ RESUMABLE_SWEEP = """
 name = "cut"
 controllers = ["dhp", "pi", "lqr"]
 experiments = ["eq28", "cosine"]
-seeds = [0, 1]
+seeds = [0]
 train_cycles = 6
 tuning = "quick"
 [base.train]

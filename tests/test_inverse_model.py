@@ -324,6 +324,20 @@ def _off_data_response(net, X: np.ndarray) -> float:
 
 
 @pytest.mark.slow
+def test_the_lm_step_jacobian_is_the_negated_output_jacobian_to_the_bit():
+    """Levenberg–Marquardt's G = ∂E/∂W (eq. (25)), built in one buffer, is −∂z/∂W of eqs. (4), (5) exactly: the same
+    bits, the signs of its zeros included (a fit is the same to the last digit as with the negated copy)."""
+    from wmr_sim.controllers.inverse_model import _error_jacobian, batch_forward, output_jacobian
+
+    rng = np.random.default_rng(3)
+    for inputs, hidden, outputs in ((21, 10, 2), (12, 10, 2), (3, 4, 3)):
+        net = MLP(inputs, hidden, outputs, rng=rng, init=0.5)
+        _, Xb, Yb = batch_forward(net, rng.normal(size=(57, inputs)))
+        old = -output_jacobian(net, Xb, Yb).reshape(57 * outputs, -1)
+        new = _error_jacobian(net, Xb, Yb)
+        assert new.shape == old.shape and new.tobytes() == old.tobytes()
+
+
 def test_weight_decay_pins_the_directions_the_data_never_excite():
     """The cause of the PNC's seed failures: eq. (27)'s drive excites a few of the 12 / 21 input directions,
     so ε = ½ EᵀE (eq. (24)) leaves the weights along the others at their random initial values, and what

@@ -73,6 +73,7 @@ def test_local_and_ray_backends_give_identical_rows(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     f = tmp_path / "tiny.toml"
     text = TINY.replace('controllers = ["dhp", "pi"]', 'controllers = ["dhp", "pi", "outside_loop:make"]')
+    text = text.replace("seeds = [0, 1]", "seeds = [0]")  # one seed: what differs between backends is per cell
     f.write_text(text + '\n[controllers."outside_loop:make"]\nk = 0.5\n')
     assert main(["sweep", "--config", str(f), "--out", str(tmp_path / "local"), "--workers", "2", "--quiet"]) == 0
     assert (
@@ -93,7 +94,7 @@ def test_local_and_ray_backends_give_identical_rows(tmp_path, monkeypatch):
         == 0
     )
     a, b = _rows(tmp_path / "local"), _rows(tmp_path / "ray")
-    assert len(a) == len(b) == 12
+    assert len(a) == len(b) == 6
     assert {r["controller"] for r in a} == {"dhp", "pi", "outside_loop:make"}
     for x, y in zip(a, b, strict=True):
         assert not _same(x, y), _same(x, y)
@@ -276,6 +277,7 @@ values = [1.0, 1.3]
     spec = sweep_spec.parse_sweep(text)
     summary = sweep.run_sweep(spec, tmp_path / "s", workers=1, progress=False)
     assert summary["sweep.cells"] == 10 and summary["sweep.failed_cells"] == 0
+    assert not list((tmp_path / "s" / "trained").rglob("pnc.npz"))  # no cell drives with the PNC: none was fit
     for design in ("idhp", "gdhp"):
         _, meta = runs.load_checkpoint(tmp_path / "s" / "trained" / design / "seed0")
         assert meta["vnc"]["design"] == design and meta["vnc"]["alpha"] == TUNED[design]["alpha"]

@@ -68,12 +68,12 @@ def test_the_served_viewer_shows_the_recording(tmp_path):
                 headless=True,
                 args=["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"],
             )
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page = browser.new_page(viewport={"width": 960, "height": 600})  # fewer pixels for the software rasteriser
             page.goto(url)
             page.wait_for_selector("canvas", timeout=180_000)
             deadline, ok, red, colours = time.monotonic() + 180, False, 0, 0
             while not ok and time.monotonic() < deadline:
-                time.sleep(3)
+                time.sleep(1)
                 page.screenshot(path=str(shot))
                 ok, red, colours = _shows_the_recording(shot)
             browser.close()

@@ -62,16 +62,18 @@ TRAINING_KEY_FILE = "sweep_training.json"
 code); a training whose key differs is trained again."""
 
 
-def pretrain(settings_dict: dict, out_dir: str, progress: bool = False, key: str = "") -> dict:
-    """A design's supervised drive (and the PNC's LM fit) on the base settings of one seed (a pool task); one that is
-    done with the same settings and code (`key`) is reused."""
+def pretrain(settings_dict: dict, out_dir: str, progress: bool = False, key: str = "", fit_pnc: bool = True) -> dict:
+    """A design's supervised drive (and, with `fit_pnc`, the PNC's LM fit: for the cells that drive with the PNC)
+    on the base settings of one seed (a pool task); one that is done with the same settings and code (`key`), and
+    has a PNC where one is asked for, is reused."""
     from wmr_sim.studies.experiments import train
 
     out = Path(out_dir)
     done = out / "metrics.json"
     if done.is_file() and _training_key(out) == key:  # the key is written once the training is whole
         m = json.loads(done.read_text())
-        if m.get("train.cycles_done") == settings_dict["train"]["cycles"]:
+        has_pnc = (out / "checkpoint" / runs.PNC_FILE).is_file()
+        if m.get("train.cycles_done") == settings_dict["train"]["cycles"] and (has_pnc or not fit_pnc):
             return {"ok": True, "reused": True}
     if out.exists():  # an interrupted training: start it again cleanly
         import shutil
@@ -85,7 +87,7 @@ def pretrain(settings_dict: dict, out_dir: str, progress: bool = False, key: str
             "+options" if v.get("preview") or v.get("memory") or v.get("effort") else ""
         )
         label = f"wmr sweep:   {who} seed {settings_dict['train']['seed']}" if progress else False
-        m = train(build(settings_dict), out, progress=label, sink=RerunSink("off"))
+        m = train(build(settings_dict), out, progress=label, sink=RerunSink("off"), fit_pnc=fit_pnc)
     except Exception as exc:  # a diverged training fails the cells that need it, not the sweep
         return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
     runs.write_json(out / TRAINING_KEY_FILE, {"key": key})
@@ -419,6 +421,8 @@ def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict
     """Train each design per seed and tune the classic loops, as needed by the cells still to run (kept on disk)."""
     todo = list(todo)
     jobs = sorted({(training_of(c.controller), c.seed) for c in todo if _trained(c.controller) or _needs_pnc(spec, c)})
+    # the PNC's LM fit only for a training whose cells drive with the PNC
+    with_pnc = {(training_of(c.controller), c.seed) for c in todo if _needs_pnc(spec, c)}
     gains_file = out / "tuned_gains.json"
     gains = json.loads(gains_file.read_text()) if gains_file.is_file() else {}
     # gains tuned on other base settings, another grid or other code (the sweep file's [base] edited before --resume,
@@ -433,7 +437,13 @@ def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict
         (
             "pretrain",
             (d, s),
-            (training_settings(spec, d, s).to_dict(), str(trained_dir(out, d, s)), progress, training_key(spec, d, s)),
+            (
+                training_settings(spec, d, s).to_dict(),
+                str(trained_dir(out, d, s)),
+                progress,
+                training_key(spec, d, s),
+                (d, s) in with_pnc,
+            ),
         )
         for d, s in jobs
     ]
