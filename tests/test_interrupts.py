@@ -185,3 +185,25 @@ def test_a_sweep_interrupted_anywhere_resumes_to_the_same_rows(tmp_path):
         )
         assert resumed.returncode == 0, f"{where}: {resumed.stderr}"
     assert _rows(tmp_path / "cut") == _rows(tmp_path / "ref"), where
+
+
+@pytest.mark.parametrize("where", ["_settings", "_new_out"])
+def test_an_interrupt_while_a_command_starts_up_says_it_can_simply_run_again(tmp_path, monkeypatch, capsys, where):
+    """Ctrl-C before the command's own handler is in place (reading its settings, claiming its directory): exit 130,
+    nothing left behind, and the words that say the same command can run again (not a checkpoint it never wrote)."""
+    import wmr_sim.cli.main as cli
+
+    real = getattr(cli, where)
+
+    def interrupted(*a, **k):
+        if where == "_new_out":
+            real(*a, **k)  # the directory is claimed, then the interrupt lands
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, where, interrupted)
+    out = tmp_path / "d"
+    args = ["compare", "--designs", "dhp", "--seeds", "0", "--cycles", "1", "--out", str(out), "--quiet"]
+    assert main(args) == 130
+    err = capsys.readouterr().err
+    assert "before anything finished" in err and "same command can run again" in err, err
+    assert not out.exists()

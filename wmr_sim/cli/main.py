@@ -747,6 +747,15 @@ def main(argv: list[str] | None = None) -> int:
     except TrainingInterrupted as exc:
         return fail(130, str(exc))
     except KeyboardInterrupt:
+        # stopped before the command's own handler could say so (while it started up): the same words as it would
+        if gone:
+            return fail(
+                130, f"interrupted before anything finished: {gone[0]} is removed, so the same command can run again"
+            )
+        if not getattr(args, "resume", None) and not any(o.exists() for o in getattr(args, "new_outs", [])):
+            return fail(
+                130, "interrupted before anything finished: nothing was written, so the same command can run again"
+            )
         return fail(130, f"interrupted ({_kept(args, gone)})")
 
 
