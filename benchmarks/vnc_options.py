@@ -159,12 +159,12 @@ TABLES: dict[str, tuple[str, list[tuple[str, str]]]] = {
             ("gdhp_plus", "GDHP-plus at GDHP's tuned rates"),
             ("gdhp_plus_b0.01", "GDHP-plus, β 0.01"),
             ("gdhp_plus_b0.02", "GDHP-plus, β 0.02"),
-            ("gdhp_plus_w0.2", "GDHP-plus, β 0.01, J weight 0.2 (`gdhp_plus`)"),
+            ("gdhp_plus_w0.2", "GDHP-plus, β 0.01, J weight 0.2 — the shipped `gdhp_plus`"),
             ("hdp", "HDP (its tuned rates, no options)"),
             ("hdp_plus", "HDP-plus at HDP's tuned rates"),
-            ("hdp_plus_b0.01", "HDP-plus, β 0.01 (`hdp_plus`)"),
+            ("hdp_plus_b0.01", "HDP-plus, β 0.01 — the shipped `hdp_plus`"),
             ("adhdp", "ADHDP (its tuned rates, no options)"),
-            ("adhdp_plus", "ADHDP-plus at ADHDP's tuned rates (`adhdp_plus`)"),
+            ("adhdp_plus", "ADHDP-plus at ADHDP's tuned rates — the shipped `adhdp_plus`"),
             ("adhdp_plus_b0.001", "ADHDP-plus, β 0.001"),
         ],
     ),
@@ -242,11 +242,14 @@ def _kept(t: dict, code: str) -> dict | None:
     return r if same else None
 
 
-def _cell(s: dict, a: str, b: str, digits: int = 4) -> str:
-    x, y = s.get(a, np.nan), s.get(b, np.nan)
-    if not (np.isfinite(x) and np.isfinite(y)):
+def _cell(s: dict, a: str, b: str | None = None, digits: int = 4) -> str:
+    """Mean(s) of measure `a` (and `b`), with how many seeds gave a number where one did not (a test that failed)."""
+    xs = [s.get(k, np.nan) for k in (a, b) if k]
+    if not all(np.isfinite(x) for x in xs):
         return "—"
-    return f"{x:.{digits}f} / {y:.{digits}f}"
+    n, of = s.get(f"{a}_n"), s.get("tested")
+    some = f" ({n} of {of} seeds)" if n is not None and of is not None and n < of else ""
+    return " / ".join(f"{x:.{digits}f}" for x in xs) + some
 
 
 def page(summ: dict, command: str, info: dict) -> str:
@@ -254,12 +257,19 @@ def page(summ: dict, command: str, info: dict) -> str:
     n = len(summ["seeds"])
     seeds = ", ".join(map(str, summ["seeds"]))
     lines = [
-        *header("How the VNC's options were chosen (`benchmarks/vnc_options.py`)", command, info),
+        *header(
+            "How the VNC's options were chosen (`benchmarks/vnc_options.py`)",
+            command,
+            info,
+            f"; the tables from every kept training of these seeds and cycles ({summ.get('trainings', 0)}, "
+            f"{summ.get('trained_now', 0)} trained by this command, the others by earlier runs of it at the same code)",
+        ),
         "",
         f"Each variant trains seeds {seeds} for {summ['cycles']} eq. (27) cycles on MuJoCo as `wmr train` does, then:",
         "eq. (27)'s last training cycle; eq. (28) learning on (total, settled, torque rate); eq. (28) with the atlas'",
-        "256-count encoder. Means over the seeds that did not diverge. The settings of each variant are",
-        "`VARIANTS` in the script, over the VNC's defaults.",
+        "256-count encoder. Means over the seeds that did not diverge and whose test gave a number (a test that",
+        "failed, e.g. a plant fault, is left out, and the cell says over how many seeds). The settings of each",
+        "variant are `VARIANTS` in the script, over the VNC's defaults.",
     ]
     for title, rows in TABLES.values():
         lines += ["", f"## {title}", ""]
@@ -274,11 +284,11 @@ def page(summ: dict, command: str, info: dict) -> str:
         ]
         for v, what in rows:
             s = summ["summary"][v]
-            rate = s.get("eq28_torque_rate_rms", np.nan)
             lines.append(
                 f"| {what} (`{v}`) | {s['diverged']}/{n} | {_cell(s, 'eq27_rms_v', 'eq27_rms_w')} "
                 f"| {_cell(s, 'eq28_rms_v', 'eq28_rms_w')} | {_cell(s, 'eq28_rms_v_settled', 'eq28_rms_w_settled')} "
-                f"| {rate:.2f} | {_cell(s, 'eq28_256_rms_v_settled', 'eq28_256_rms_w_settled', 3)} |"
+                f"| {_cell(s, 'eq28_torque_rate_rms', digits=2)} "
+                f"| {_cell(s, 'eq28_256_rms_v_settled', 'eq28_256_rms_w_settled', 3)} |"
             )
     return "\n".join(lines) + "\n"
 
@@ -341,6 +351,7 @@ def main() -> None:
         kept = {r["variant"] for r in everything}
         complete = [v for v in VARIANTS if v in kept and sum(r["variant"] == v for r in everything) == len(seeds)]
         summ = {"cycles": cycles, "seeds": seeds, "summary": _summary(everything, complete, seeds)}
+        summ.update(trainings=len(everything), trained_now=len(todo))
         finish(Path("runs/vnc_options"), summ, argv, started, source, "vnc_options.py", page, to)
 
 
@@ -354,10 +365,11 @@ def _summary(rows: list[dict], names: list[str], seeds: list[int]) -> dict:
     summary = {}
     for v in names:
         ok = [r for r in rows if r["variant"] == v and "diverged" not in r]
-        summary[v] = {"diverged": sum(1 for r in rows if r["variant"] == v and "diverged" in r)}
+        summary[v] = {"diverged": sum(1 for r in rows if r["variant"] == v and "diverged" in r), "tested": len(ok)}
         for k in keys:
-            vals = [r[k] for r in ok if k in r]
+            vals = [r[k] for r in ok if k in r and np.isfinite(r[k])]
             summary[v][k] = float(np.mean(vals)) if vals else float("nan")
+            summary[v][f"{k}_n"] = len(vals)
         s = summary[v]
         g = lambda k: s.get(k, np.nan)  # noqa: E731
         print(
