@@ -320,8 +320,9 @@ def main() -> None:
     tasks = [dict(variant=v, seed=s, cycles=cycles) for v in names for s in seeds]
     code = _code()
     POINTS.mkdir(parents=True, exist_ok=True)
-    rows: list[dict] = [r for t in tasks if (r := _kept(t, code)) is not None]
-    todo = [t for t in tasks if _kept(t, code) is None]
+    found = [(t, _kept(t, code)) for t in tasks]  # each kept file read once
+    rows: list[dict] = [r for _, r in found if r is not None]
+    todo = [t for t, r in found if r is None]
     if rows:
         print(f"options: {len(rows)} of {len(tasks)} trainings kept from an earlier run", file=sys.stderr)
 
@@ -344,7 +345,7 @@ def main() -> None:
     summary = _summary(rows, names, seeds)
     out = Path(f"runs/vnc_options_{'_'.join(names)}.json")
     if len(out.name) > 200:  # many variants: a name the file system takes
-        out = Path(f"runs/vnc_options_{len(names)}_variants_{_code()[:8]}.json")
+        out = Path(f"runs/vnc_options_{len(names)}_variants_{code[:8]}.json")
     out.write_text(json.dumps({"cycles": cycles, "seeds": seeds, "rows": rows, "summary": summary}, indent=1))
     if to:  # the tables: every kept point of these seeds and cycles, not only this run's variants
         everything = [r for t in _all_tasks(cycles, seeds) if (r := _kept(t, code)) is not None]

@@ -79,8 +79,13 @@ def _interrupted(args, out: Path, kept: str, resume: str) -> _Fail:
     """The exit of a resumable command stopped by Ctrl-C or SIGTERM: how to finish it, or — stopped before anything
     was finished, its directory removed — that the same command can simply run again."""
     if out in _discard_unfinished(args) or not out.exists():
-        return _Fail(130, f"interrupted before anything finished: {out} is removed, so the same command can run again")
+        return _Fail(130, _nothing_finished(f"{out} is removed"))
     return _Fail(130, f"interrupted; {kept}: {resume}")
+
+
+def _nothing_finished(what: str) -> str:
+    """The words of an interrupt that left nothing to finish (`what`: what became of the run directory)."""
+    return f"interrupted before anything finished: {what}, so the same command can run again"
 
 
 def _sink(args):
@@ -749,13 +754,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         # stopped before the command's own handler could say so (while it started up): the same words as it would
         if gone:
-            return fail(
-                130, f"interrupted before anything finished: {gone[0]} is removed, so the same command can run again"
-            )
+            return fail(130, _nothing_finished(f"{gone[0]} is removed"))
         if not getattr(args, "resume", None) and not any(o.exists() for o in getattr(args, "new_outs", [])):
-            return fail(
-                130, "interrupted before anything finished: nothing was written, so the same command can run again"
-            )
+            return fail(130, _nothing_finished("nothing was written"))
         return fail(130, f"interrupted ({_kept(args, gone)})")
 
 

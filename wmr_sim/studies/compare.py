@@ -600,20 +600,20 @@ def compare(
     runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "compare_run": run_table}))
     t0 = time.perf_counter()
     # DHP's training (its VNC, the PNC's inverse model) only when a selected controller copies it
-    needs_dhp = any(registry.entry(n).training == "dhp" for n in sel.loops) or "pnc" in sel.postures
+    drives_pnc = "pnc" in sel.postures  # the PNC needs DHP's training and its inverse model's LM fit
+    needs_dhp = any(registry.entry(n).training == "dhp" for n in sel.loops) or drives_pnc
     vnc = inverse = None
     train_metrics: dict = {}
     if needs_dhp and checkpoint is None:
         log("compare", f"training DHP: {settings.train.cycles} cycles of eq. (27) → {out / 'dhp'}", progress)
-        # the PNC's LM fit only when the PNC drives (its inverse model is fit on DHP's last training cycles)
-        train_metrics = train(settings, out / "dhp", progress=progress, sink=sink, fit_pnc="pnc" in sel.postures)
+        train_metrics = train(settings, out / "dhp", progress=progress, sink=sink, fit_pnc=drives_pnc)
         checkpoint = out / "dhp"
     elif checkpoint is not None:
         mfile = Path(checkpoint) / "metrics.json"
         train_metrics = json.loads(mfile.read_text()) if mfile.is_file() else {}
     if checkpoint is not None:
         vnc = load_trained(checkpoint, settings)
-        inverse = load_inverse_model(checkpoint, settings) if "pnc" in sel.postures else None
+        inverse = load_inverse_model(checkpoint, settings) if drives_pnc else None
     trained = {}
     for name in sel.loops:  # the other learners (the VNC's options, the designs), each trained as DHP was
         training = registry.entry(name).training

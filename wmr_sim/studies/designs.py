@@ -81,7 +81,7 @@ def _run_job(task: dict) -> dict:
         m = train(settings, d, progress=False, sink=RerunSink("off"), fit_pnc=False)  # its tests drive no PNC
         result["rms_v_by_cycle"] = m["train.rms_v_by_cycle"]
         result["rms_w_by_cycle"] = m["train.rms_w_by_cycle"]
-        result["train_wall_s"] = m.get("timing.train_wall_s", float("nan"))  # no PNC fit in it (fit_pnc=False)
+        result["train_wall_s"] = m.get("timing.train_wall_s", float("nan"))
         quiet = _quiet(settings)
         vnc = load_trained(d, quiet)
         plant = make_plant(settings)
