@@ -71,15 +71,15 @@ PLUS_TUNED: dict[str, dict] = {
     "dhp": {"beta": 0.01},
     "gdhp": {"beta": 0.01, "gdhp_weight": 0.2},
     "idhp": {},
-    "hdp": {"beta": 0.01},
+    "hdp": {},
     "adhdp": {},
 }
 """Each design's rates with the options preview + memory, over its `TUNED` ones (benchmarks/vnc_options.py, seeds 0–2,
 500 cycles on MuJoCo; what each point measured is in docs/results.md): DHP learns with the paper-tested β 0.01
 ("dhp_plus" is then configs/dhp-plus.toml exactly); GDHP with β 0.01 and the J error weighed 0.2 (at its β 0.1 the J
-target passed `max_weight`, and 0.2 settled eq. (28) better than 0.5); HDP with β 0.01 (chosen when its plain critic
-diverged at 0.1; with the quadratic features it no longer does: docs/results/vnc-options.md); ADHDP and IDHP keep
-their rates."""
+target passed `max_weight`, and 0.2 settled eq. (28) better than 0.5); HDP, ADHDP and IDHP keep their rates (HDP's
+β 0.1 had diverged with the options on its plain critic, so it had 0.01; with the quadratic features 0.1 lost no
+seed and tracked and settled better than 0.01: docs/results/vnc-options.md)."""
 
 PLUS_DESIGNS = tuple(f"{d}_plus" for d in TUNED)
 """The designs with the options, as `wmr compare --designs` and sweeps name them."""

@@ -59,7 +59,7 @@ def _config(design: str, options: str, **kw) -> VNCConfig:
     # the options' paths on HDP's and ADHDP's plain critics, at the rates they had with them (their quadratic
     # features have a test of their own: learning with them is chaotic on the nominal plant, and rounding grows)
     if design == "hdp":
-        base.update(alpha=0.001, critic_features="plain")
+        base.update(alpha=0.001, critic_features="plain", **({"beta": 0.01} if OPTION_SETS[options] else {}))
     if design == "adhdp":
         base.update(
             alpha=0.0001, beta=0.01, critic_features="plain", action_warmup=0, critic_sync_every=5, excitation=1.0
