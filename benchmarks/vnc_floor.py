@@ -13,7 +13,8 @@ RMS v ≤ 0.002 m/s and ω ≤ 0.007 rad/s; eq. (28) settled RMS v and ω ≤ 0.
 step on the comparison page, docs/results/compare.md).
 
 The rungs: "quick" is `controllers.adp.VARIANTS["quick"]` (preview, the preconditioned action step p 0.75, α 0.3,
-β 0.03, α decaying over N_d 150k); "plus" is `VARIANTS["plus"]` at the VNC's rates (α 0.8, β 0.01). From "quick",
+β 0.03, α decaying over N_d 150k); "plus" and "smooth" are `VARIANTS["plus"]` and `VARIANTS["smooth"]` (the shipped
+configs/dhp-plus.toml and configs/dhp-smooth.toml) at the VNC's rates (α 0.8, β 0.01). From "quick",
 "memory" adds the error integral; each rung after it changes "memory" as its name says (`RUNGS`): the action's rate
 (a: α, decay), the critic's (b: β), the preconditioner's power (p), the integral's weight q_z (qz), ω's weight in U
 (qw2), an effort term, a limit on the action's step (`action_step_limit`), the clipped action's Jacobian
@@ -43,6 +44,7 @@ _FAST = {"preview": True, "memory": True, "input_scale": [2.5, 1.0, 2.5, 1.0]}
 _BALANCED = {**_MEMORY, "alpha": 0.5, "beta": 0.02, "precondition": 0.65}
 RUNGS = {
     "plus": {"preview": True, "memory": True},
+    "smooth": {"preview": True, "effort": 1e-6, "effort_state": True, "utility_weights": [3.0, 1.0]},
     "quick": _QUICK,
     "memory": _MEMORY,
     "memory_decay50k": {**_MEMORY, "action_decay": 50000},

@@ -8,7 +8,7 @@ and torque rate, and eq. (28) with the 256-count encoder of the atlas' sensing a
 and seed and the means; writes runs/vnc_options_<variants>.json. The targets it was run against: eq. (27) RMS v
 ≤ 0.002 m/s and ω ≤ 0.007 rad/s; eq. (28) settled v, ω ≤ 0.001 with a torque rate no higher than PI's.
 
-A VARIANT may also name a table of `TABLES` (options, weights, designs, idhp): its variants. Each finished
+A VARIANT may also name a table of `TABLES` (options, weights, designs, shipped, idhp): its variants. Each finished
 (variant, seed) is kept as it ends (runs/vnc_options/points/, with the hash of the code it ran: a run after an
 edit trains it again), so a stopped screen, run again, trains only what it had not finished. With
 ``--page FILE.md``, every table of `TABLES` whose variants have all finished for the seeds and cycles asked for,
@@ -166,6 +166,13 @@ TABLES: dict[str, tuple[str, list[tuple[str, str]]]] = {
             ("adhdp", "ADHDP (its tuned rates, no options)"),
             ("adhdp_plus", "ADHDP-plus at ADHDP's tuned rates — the shipped `adhdp_plus`"),
             ("adhdp_plus_b0.001", "ADHDP-plus, β 0.001"),
+        ],
+    ),
+    "shipped": (
+        "The shipped option sets",
+        [
+            ("preview_memory", "DHP-plus (configs/dhp-plus.toml)"),
+            ("p_es_qv3", "DHP-smooth (configs/dhp-smooth.toml)"),
         ],
     ),
     "idhp": (
