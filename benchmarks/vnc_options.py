@@ -8,9 +8,9 @@ and torque rate, and eq. (28) with the 256-count encoder of the atlas' sensing a
 and seed and the means; writes runs/vnc_options_<variants>.json. The targets it was run against: eq. (27) RMS v
 ≤ 0.002 m/s and ω ≤ 0.007 rad/s; eq. (28) settled v, ω ≤ 0.001 with a torque rate no higher than PI's.
 
-A VARIANT may also name a table of `TABLES` (options, weights, designs, shipped, idhp): its variants. Each finished
-(variant, seed) is kept as it ends (runs/vnc_options/points/, with the hash of the code it ran: a run after an
-edit trains it again), so a stopped screen, run again, trains only what it had not finished. With
+A VARIANT may also name a table of `TABLES` (options, weights, designs, shipped, defaults, idhp): its variants.
+Each finished (variant, seed) is kept as it ends (runs/vnc_options/points/, with the hash of the code it ran: a run
+after an edit trains it again), so a stopped screen, run again, trains only what it had not finished. With
 ``--page FILE.md``, every table of `TABLES` whose variants have all finished for the seeds and cycles asked for,
 generated from the kept points (the others are named as not run).
 """
@@ -108,6 +108,12 @@ VARIANTS["pm_qw2_qv2"] = {"preview": True, "memory": True, "utility_weights": (2
 VARIANTS["pm_qv3_qw0.5"] = {"preview": True, "memory": True, "utility_weights": (3.0, 0.5)}
 VARIANTS["gdhp_plus_b0.02"] = {**VARIANTS["gdhp_plus"], "beta": 0.02}
 VARIANTS["gdhp_plus_w0.2"] = {**VARIANTS["gdhp_plus"], "beta": 0.01, "gdhp_weight": 0.2}
+# the paper's VNC about its defaults (docs/results.md's defaults table): the action's rate, its output scale (N m
+# per unit), the speeds seen scaled
+for _a in (0.3, 0.6, 1.6):
+    VARIANTS[f"a{_a:g}"] = {"alpha": _a}
+VARIANTS["ts20"] = {"torque_scale": 20.0}
+VARIANTS["xs2.5"] = {"input_scale": (2.5, 1.0, 2.5, 1.0)}
 
 
 TABLES: dict[str, tuple[str, list[tuple[str, str]]]] = {
@@ -175,6 +181,17 @@ TABLES: dict[str, tuple[str, list[tuple[str, str]]]] = {
             ("p_es_qv3", "DHP-smooth (configs/dhp-smooth.toml)"),
         ],
     ),
+    "defaults": (
+        "The paper's VNC about its defaults",
+        [
+            ("dhp", "DHP at the defaults: α 0.8, 10 N m per unit, inputs unscaled"),
+            ("a0.3", "α 0.3"),
+            ("a0.6", "α 0.6"),
+            ("a1.6", "α 1.6"),
+            ("ts20", "20 N m per unit (`torque_scale`)"),
+            ("xs2.5", "v and v_d seen × 2.5 (`input_scale`)"),
+        ],
+    ),
     "idhp": (
         "IDHP with the options (tested without the excitation)",
         [("idhp", "IDHP (its tuned rates)"), ("idhp_plus", "IDHP with preview + memory")],
@@ -207,13 +224,14 @@ def run(task: dict) -> dict:
     vnc = make_vnc(s, seed=task["seed"])
     eq27 = cmd.supervised_drive()
     t0 = time.perf_counter()
-    out = dict(task)
+    out, cycle = dict(task), 0
     try:
-        for _ in range(task["cycles"]):
+        while cycle < task["cycles"]:
+            cycle += 1
             ep = run_velocity_episode(plant, vnc, eq27)
         out["eq27_rms_v"], out["eq27_rms_w"] = (float(x) for x in ep.rms)
     except (DivergenceError, PlantFault) as exc:
-        return {**out, "diverged": str(exc)[:200], "wall_s": time.perf_counter() - t0}
+        return {**out, "diverged": str(exc)[:200], "diverged_cycle": cycle, "wall_s": time.perf_counter() - t0}
 
     def tester():  # the trained controller, learning on, without the training's excitation (IDHP's)
         import numpy as np
@@ -259,6 +277,12 @@ def _cell(s: dict, a: str, b: str | None = None, digits: int = 4) -> str:
     return " / ".join(f"{x:.{digits}f}" for x in xs) + some
 
 
+def _lost(s: dict, n: int) -> str:
+    """Seeds diverged of `n`, with the training cycles they diverged in where the points say."""
+    cycles = s.get("diverged_cycles") or []
+    return f"{s['diverged']}/{n}" + (f" (cycle {', '.join(map(str, cycles))})" if cycles else "")
+
+
 def page(summ: dict, command: str, info: dict) -> str:
     """Every table of `TABLES` whose variants all finished (means over the seeds that did not diverge)."""
     n = len(summ["seeds"])
@@ -278,7 +302,10 @@ def page(summ: dict, command: str, info: dict) -> str:
         "failed, e.g. a plant fault, is left out, and the cell says over how many seeds). The settings of each",
         "variant are `VARIANTS` in the script, over the VNC's defaults.",
     ]
-    for title, rows in TABLES.values():
+    unrun = [name for name, (_, rows) in TABLES.items() if not any(v in summ["summary"] for v, _ in rows)]
+    for name, (title, rows) in TABLES.items():
+        if name in unrun:
+            continue
         lines += ["", f"## {title}", ""]
         missing = [v for v, _ in rows if v not in summ["summary"]]
         if missing:
@@ -292,11 +319,13 @@ def page(summ: dict, command: str, info: dict) -> str:
         for v, what in rows:
             s = summ["summary"][v]
             lines.append(
-                f"| {what} (`{v}`) | {s['diverged']}/{n} | {_cell(s, 'eq27_rms_v', 'eq27_rms_w')} "
+                f"| {what} (`{v}`) | {_lost(s, n)} | {_cell(s, 'eq27_rms_v', 'eq27_rms_w')} "
                 f"| {_cell(s, 'eq28_rms_v', 'eq28_rms_w')} | {_cell(s, 'eq28_rms_v_settled', 'eq28_rms_w_settled')} "
                 f"| {_cell(s, 'eq28_torque_rate_rms', digits=2)} "
                 f"| {_cell(s, 'eq28_256_rms_v_settled', 'eq28_256_rms_w_settled', 3)} |"
             )
+    if unrun:
+        lines += ["", f"Tables with no variant run for these seeds and cycles: {', '.join(unrun)}."]
     return "\n".join(lines) + "\n"
 
 
@@ -373,7 +402,9 @@ def _summary(rows: list[dict], names: list[str], seeds: list[int]) -> dict:
     summary = {}
     for v in names:
         ok = [r for r in rows if r["variant"] == v and "diverged" not in r]
-        summary[v] = {"diverged": sum(1 for r in rows if r["variant"] == v and "diverged" in r), "tested": len(ok)}
+        lost = [r for r in rows if r["variant"] == v and "diverged" in r]
+        summary[v] = {"diverged": len(lost), "tested": len(ok)}
+        summary[v]["diverged_cycles"] = sorted(r["diverged_cycle"] for r in lost if "diverged_cycle" in r)
         for k in keys:
             vals = [r[k] for r in ok if k in r and np.isfinite(r[k])]
             summary[v][k] = float(np.mean(vals)) if vals else float("nan")
