@@ -14,16 +14,16 @@ from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
 CONVENTIONS = ("physical", "paper")
 
 
-def one_step_errors(config: PlantConfig, seeds=(0, 1, 2, 3), n_steps: int = 500) -> dict:
+def one_step_errors(config: PlantConfig, seeds=(0, 1, 2, 3), n_steps: int = 500, model_path=None) -> dict:
     """Drive the plant with random torques; compare NominalModel.predict(R(n), u(n)) with the encoder R(n+1).
 
     Torques: u ← 0.9 u + N(0, 2²) − 2 [v − bω, v + bω] (a random walk with a weak speed feedback so the
     speeds stay moderate, |v| ≲ 0.5 m/s, |ω| ≲ 2 rad/s), saturation as applied by the plant (a MuJoCo
     warning raises in `Plant.step`). Returns {convention: (rms_err[v, ω], rms_step[v, ω])}, pooled over
-    the seeds.
+    the seeds. `model_path`: another MJCF scene than the package's (e.g. other contact settings).
     """
     models = {c: NominalModel(dt=config.dt, b_convention=c) for c in CONVENTIONS}
-    plant = Plant(config)
+    plant = Plant(config, model_path=model_path)
     b = TABLE1.b
     errs = {c: [] for c in CONVENTIONS}
     steps = []
