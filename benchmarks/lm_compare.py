@@ -1,17 +1,20 @@
 """Our Levenberg–Marquardt (eq. 25, adaptive ξ) against scipy.optimize.least_squares(method="lm").
 
-Usage: .venv/bin/python benchmarks/lm_compare.py RUN_DIR   (a `wmr train` run: its last cycle's drive)
+Usage: .venv/bin/python benchmarks/lm_compare.py RUN_DIR [--page FILE.md]   (a `wmr train` run: its last cycle's drive)
 
 Both fit the linear and the angular net of the inverse velocity model from the same initial weights on
 the same window (the last supervised cycle), with the same analytic Jacobian (eqs. 4, 5). Prints JSON:
-final ε = ½EᵀE, wall time, and Jacobian evaluations for each.
+final ε = ½EᵀE, wall time, and Jacobian evaluations for each; with ``--page`` also a markdown page
+(runs/lm-compare/summary.json beside).
 """
 
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
+from _pages import finish, from_run, header, pop_page
 from scipy.optimize import least_squares
 from threadpoolctl import threadpool_limits
 from wmr_sim.controllers.inverse_model import (
@@ -67,6 +70,37 @@ def main(run: str) -> dict:
     return out
 
 
+def page(summ: dict, command: str, info: dict) -> str:
+    lines = [
+        *header("Our Levenberg–Marquardt against scipy's (`benchmarks/lm_compare.py`)", command, info),
+        "",
+        from_run(summ["run"]),
+        "",
+        "Each net of the inverse velocity model fitted from the same initial weights on the run's last supervised",
+        "cycle, with the same analytic Jacobian (eqs. 4, 5), one BLAS thread: ours is eq. (25) with ξ ÷10 / ×10, 60",
+        'iterations; scipy\'s is `least_squares(method="lm")` (MINPACK), at most 2000 evaluations.',
+        "",
+        "| net | method | final ε = ½EᵀE | RMS error of the net's first output | wall [s] | evaluations |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for name in ("linear", "angular"):
+        for method, what in (("ours", "ours (eq. (25))"), ("scipy_lm", "scipy least_squares, lm")):
+            r = summ[name][method]
+            lines.append(
+                f"| {name} | {what} | {r['eps']:.3g} | {r['rms_active']:.2e} | {r['wall_s']:.1f} | {r['evaluations']} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
 if __name__ == "__main__":
+    from wmr_sim.io.provenance import source_state
+
+    started, source = time.time(), source_state()
+    pos, to = pop_page(sys.argv[1:])
+    if len(pos) != 1:
+        sys.exit("usage: benchmarks/lm_compare.py RUN_DIR [--page FILE.md]")
     with threadpool_limits(limits=1, user_api="blas"):
-        print(json.dumps(main(sys.argv[1]), indent=1))
+        result = {"run": pos[0], **main(pos[0])}
+    print(json.dumps(result, indent=1))
+    if to:
+        finish(Path("runs/lm-compare"), result, sys.argv[1:], started, source, "lm_compare.py", page, to)

@@ -257,13 +257,12 @@ def test_nominal_model_predicts_the_frictionless_plant_one_step_ahead():
     """With the friction terms F of eq. (1) off, eq. (7)+(10) predicts MuJoCo's next encoder (v, ω).
 
     Physical B = (1/r)[[1, 1], [−b, b]]: RMS one-step error < 5 % of the RMS step change |R(n+1) − R(n)|
-    in each of v and ω (measured, pooled over seeds 0-3: ~3.5 % and ~3.7 %; single seeds range 2.5-5.3 %
-    in v). What remains is what eq. (7) leaves out even here: the casters (their wheels' spin inertia,
+    in each of v and ω (the measured fractions: docs/results/model-fidelity.md). What remains is what eq. (7) leaves out even here: the casters (their wheels' spin inertia,
     the scrub while a swivel realigns), contact creep, and the chassis' small pitch and roll.
 
     The paper's literal B = (2/r)[[1, 1], [−b, b]] has a factor 2 that MuJoCo contradicts: with it the
     model predicts twice the torque-driven change, so its error is about as large as the step change
-    itself (measured ~100 % in v and ω). A torque τ on a wheel of radius r pushes the ground with τ/r,
+    itself (the same page). A torque τ on a wheel of radius r pushes the ground with τ/r,
     not 2τ/r, and the yaw moment of the two wheels is b(τ_r − τ_l)/r.
     """
     from wmr_sim.plant.mujoco_plant import PlantConfig
@@ -278,8 +277,8 @@ def test_nominal_model_predicts_the_frictionless_plant_one_step_ahead():
 
 def test_nominal_model_with_default_friction_stays_well_below_the_step_and_the_papers_b():
     """Default friction on (F of eq. (1), unmodelled): the one-step error stays under a quarter of the step
-    change (measured ~4 % in v and ~10 % in ω: the caster swivel damping resists turning) and under half of
-    the paper's literal B's error — friction is a small term next to the factor 2 of that B.
+    change (the caster swivel damping resists turning, so ω's is the larger: docs/results/model-fidelity.md) and
+    under half of the paper's literal B's error — friction is a small term next to the factor 2 of that B.
     """
     from wmr_sim.plant.mujoco_plant import PlantConfig
 
