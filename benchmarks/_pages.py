@@ -50,7 +50,7 @@ def finish(out: Path, summ: dict, argv: list[str], started: float, source: dict,
 def from_run(run_dir: str | Path) -> str:
     """The sentence naming the command that made `run_dir` (its run.json), for a page made from a run's files; exits
     with a message when the directory records none."""
-    from wmr_sim.io.runs import read_run_info
+    from wmr_sim.io.provenance import read_run_info
     from wmr_sim.studies.report import statement
 
     info = read_run_info(Path(run_dir))
