@@ -11,8 +11,8 @@ and seed and the means; writes runs/vnc_options_<variants>.json. The targets it 
 A VARIANT may also name a table of `TABLES` (options, weights, designs, shipped, defaults, idhp): its variants.
 Each finished (variant, seed) is kept as it ends (runs/vnc_options/points/, with the hash of the code it ran: a run
 after an edit trains it again), so a stopped screen, run again, trains only what it had not finished. With
-``--page FILE.md``, every table of `TABLES` whose variants have all finished for the seeds and cycles asked for,
-generated from the kept points (the others are named as not run).
+``--page FILE.md``, the tables of `TABLES` with a variant the command names, and every other table whose variants
+have all finished for these seeds and cycles, generated from the kept points (what has not run is named).
 """
 
 import json
@@ -302,7 +302,10 @@ def page(summ: dict, command: str, info: dict) -> str:
         "failed, e.g. a plant fault, is left out, and the cell says over how many seeds). The settings of each",
         "variant are `VARIANTS` in the script, over the VNC's defaults.",
     ]
-    unrun = [name for name, (_, rows) in TABLES.items() if not any(v in summ["summary"] for v, _ in rows)]
+    # a table the command asked for (one of its variants named) is shown, with what of it has not run; another only
+    # when every variant of it has, at these seeds and cycles
+    asked = summ.get("tables", list(TABLES))
+    unrun = [t for t, (_, rows) in TABLES.items() if t not in asked and not all(v in summ["summary"] for v, _ in rows)]
     for name, (title, rows) in TABLES.items():
         if name in unrun:
             continue
@@ -388,7 +391,8 @@ def main() -> None:
         kept = {r["variant"] for r in everything}
         complete = [v for v in VARIANTS if v in kept and sum(r["variant"] == v for r in everything) == len(seeds)]
         summ = {"cycles": cycles, "seeds": seeds, "summary": _summary(everything, complete, seeds)}
-        summ.update(trainings=len(everything), trained_now=len(todo))
+        asked = [t for t, (_, rows) in TABLES.items() if any(v in names for v, _ in rows)]
+        summ.update(trainings=len(everything), trained_now=len(todo), tables=asked)
         finish(Path("runs/vnc_options"), summ, argv, started, source, "vnc_options.py", page, to)
 
 
