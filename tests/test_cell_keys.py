@@ -143,6 +143,27 @@ def test_an_edit_of_the_adaptive_critic_reruns_its_trainings_and_cells(edited_co
     assert _changed(before, _keys()) == {("dhp", "eq28"), ("dhp", "cosine"), ("pi", "cosine"), ("lqr", "cosine")}
 
 
+def test_the_models_hash_follows_the_mjcf_and_not_its_documentation(tmp_path, monkeypatch):
+    from wmr_sim.io import resources
+
+    copy = tmp_path / "models"
+    shutil.copytree(resources.models_dir(), copy)
+    monkeypatch.setattr(resources, "models_dir", lambda: copy)
+
+    def models_hash():
+        provenance._target_hash.cache_clear()
+        return provenance.code_hash(["models"])
+
+    try:
+        before = models_hash()
+        (copy / "README.md").write_text("an edit of the model's documentation\n")
+        assert models_hash() == before
+        (copy / "wmr.xml").write_text((copy / "wmr.xml").read_text() + "\n<!-- an edit -->\n")
+        assert models_hash() != before
+    finally:
+        provenance._target_hash.cache_clear()
+
+
 def test_the_closure_follows_imports_inside_functions_too():
     assert "wmr_sim.controllers.vnc_kernel" in provenance.closure("wmr_sim.controllers.vnc")
     assert "wmr_sim.plant.config" in provenance.closure("wmr_sim.plant.mujoco_plant")

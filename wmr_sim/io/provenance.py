@@ -12,7 +12,8 @@ bump, and never by importing anything (the files are read and parsed once per pr
 - ``"wmr_sim.tasks.rows:velocity_row"``: one function's (class's, constant's) source alone, for glue that lives
 in a large
   module whose other contents a cell does not run;
-- ``"models"``: the MJCF files the plant loads, and the MuJoCo version that simulates them.
+- ``"models"``: the MJCF files the plant loads (every file of models/ but its documentation), and the MuJoCo
+  version that simulates them.
 
 A controller written outside the repo is versioned by its module's file (`wmr_sim.registry.code_version`) and
 its declared ``version``.
@@ -109,6 +110,10 @@ def _definition(module: str, qualname: str) -> str:
     return ast.get_source_segment(text, node)
 
 
+_DOCS = (".md", ".txt", ".rst")
+"""Files of models/ that document the model and that the plant never loads: an edit of them changes no result."""
+
+
 @functools.cache
 def _target_hash(target: str) -> str:
     h = hashlib.sha1()
@@ -121,7 +126,7 @@ def _target_hash(target: str) -> str:
             h.update(version("mujoco").encode())
         except PackageNotFoundError:  # pragma: no cover - mujoco is a dependency
             pass
-        for f in sorted(p for p in models_dir().rglob("*") if p.is_file()):
+        for f in sorted(p for p in models_dir().rglob("*") if p.is_file() and p.suffix.lower() not in _DOCS):
             h.update(f.name.encode() + b"\0" + f.read_bytes())
     elif ":" in target:
         module, qualname = target.split(":", 1)
