@@ -66,8 +66,20 @@ def test_runs_with_other_options_fill_pages_of_their_own_with_their_figures(tmp_
     text = pages[0].read_text()
     assert "Made by `wmr compare` — wmr" in text and "[a.png](compare/a.png)" in text
     assert (docs / "compare" / "a.png").is_file()
+    (docs / "screen.md").write_text(
+        f"# A screen\n\n{report.SCRIPT_GENERATED}\n\nMade by `python b/s.py --page x` — wmr 0\n"
+    )
+    (docs / "notes.md").write_text("# Hand-written\n\nMade by `nobody`\n")
+    report.write_pages([one, two], docs)
     index = (docs / "README.md").read_text()
     assert "(compare.md) — `wmr compare`" in index and "(compare-dhp-variants-smooth.md)" in index
+    # a benchmark script's page is listed under the scripts, a hand-written page not at all
+    assert (
+        index.index("(compare.md)")
+        < index.index("Screens of")
+        < index.index("- [A screen](screen.md) — `python b/s.py")
+    )
+    assert "notes.md" not in index
     with pytest.raises(ConfigError, match="two runs fill the same page"):
         report.write_pages([one, _run(tmp_path, "three", ["compare", "--out", "elsewhere"])], docs)
     # a resumption is stated beside the run that made it
