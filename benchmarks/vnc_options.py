@@ -345,6 +345,16 @@ def _names(arg: str) -> list[str]:
     return list(dict.fromkeys(out))
 
 
+def _tables(arg: str) -> list[str]:
+    """The tables a command's VARIANT list asks for: those it names; when it names none, those holding a variant it
+    names (a screen of single variants)."""
+    named = [t for t in arg.split(",") if t in TABLES]
+    if named:
+        return named
+    wanted = set(arg.split(","))
+    return [t for t, (_, rows) in TABLES.items() if any(v in wanted for v, _ in rows)]
+
+
 def main() -> None:
     from wmr_sim.io.pool import run_tasks
     from wmr_sim.io.provenance import source_state
@@ -391,7 +401,7 @@ def main() -> None:
         kept = {r["variant"] for r in everything}
         complete = [v for v in VARIANTS if v in kept and sum(r["variant"] == v for r in everything) == len(seeds)]
         summ = {"cycles": cycles, "seeds": seeds, "summary": _summary(everything, complete, seeds)}
-        asked = [t for t, (_, rows) in TABLES.items() if any(v in names for v, _ in rows)]
+        asked = _tables(pos[2]) if len(pos) > 2 else list(TABLES)
         summ.update(trainings=len(everything), trained_now=len(todo), tables=asked)
         finish(Path("runs/vnc_options"), summ, argv, started, source, "vnc_options.py", page, to)
 

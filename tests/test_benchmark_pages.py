@@ -65,6 +65,14 @@ def test_the_options_page_means_the_seeds_that_learned_and_names_where_the_other
     assert "Not run with these seeds and cycles: `preview`," in vo.page(summ, "cmd", INFO)
 
 
+def test_a_page_shows_the_tables_the_command_names_and_those_of_its_single_variants():
+    vo = _load("vnc_options")
+    # "shipped" names variants the options' and the weights' tables hold too: those tables were not asked for
+    assert vo._tables("shipped") == ["shipped"]
+    assert vo._tables("defaults,pm_qv2") == ["defaults"]
+    assert vo._tables("pm_qv2,preview") == ["options", "weights"]
+
+
 def test_a_test_that_gave_no_number_is_left_out_of_the_mean_and_said():
     vo = _load("vnc_options")
     rows = [_point("a0.3", 0, 0.002), _point("a0.3", 1, 0.004, eq28_rms_v_settled=float("nan"))]
