@@ -328,7 +328,7 @@ def page(summ: dict, command: str, info: dict) -> str:
                 f"| {_cell(s, 'eq28_256_rms_v_settled', 'eq28_256_rms_w_settled', 3)} |"
             )
     if unrun:
-        lines += ["", f"Tables with no variant run for these seeds and cycles: {', '.join(unrun)}."]
+        lines += ["", f"Not shown (not asked for, and not all run at these seeds and cycles): {', '.join(unrun)}."]
     return "\n".join(lines) + "\n"
 
 
