@@ -100,7 +100,7 @@ class VNCConfig:
     """Hidden units J of the critic and shadow critic."""
     alpha: float = 0.8
     """Learning rate α of the action network, eq. (14): chosen on MuJoCo as the fastest rate that learned without
-    divergence over twenty seeds with torque_scale 10 (docs/results.md has the measurements)."""
+    divergence over ten seeds with torque_scale 10 (docs/results/vnc-defaults.md)."""
     beta: float = 0.01
     """Learning rate β of the shadow critic, eq. (20)."""
     eta: float = 0.9
@@ -109,10 +109,11 @@ class VNCConfig:
     """K: the critic copies the shadow critic every K learning steps (the paper: "typically five")."""
     torque_scale: float = 10.0
     """N m per unit of the action network's outputs (docs/design.md §2: without a scale learning was slower; a larger
-    one learned v faster but diverged for some seeds: docs/results.md)."""
+    one learned v faster but diverged for some seeds: docs/results/vnc-defaults.md)."""
     input_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     """Each network sees [v, ω, v_d, ω_d] multiplied by these (the paper: unscaled, our default). Scaling the speeds
-    up sped up training but made the eq. (28) jump ring in ω, so it stays an option (docs/results.md)."""
+    up sped up training but raised eq. (28)'s ω error and torque rate, so it stays an option
+    (docs/results/vnc-defaults.md)."""
     torque_limit: float = 40.0
     """The motors' saturation [N m]; the VNC clips its request to ±torque_limit."""
     a: float = 1.0
