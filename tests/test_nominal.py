@@ -257,8 +257,9 @@ def test_nominal_model_predicts_the_frictionless_plant_one_step_ahead():
     """With the friction terms F of eq. (1) off, eq. (7)+(10) predicts MuJoCo's next encoder (v, ω).
 
     Physical B = (1/r)[[1, 1], [−b, b]]: RMS one-step error < 5 % of the RMS step change |R(n+1) − R(n)|
-    in each of v and ω (the measured fractions: docs/results/model-fidelity.md). What remains is what eq. (7) leaves out even here: the casters (their wheels' spin inertia,
-    the scrub while a swivel realigns), contact creep, and the chassis' small pitch and roll.
+    in each of v and ω (the measured fractions: docs/results/model-fidelity.md). What remains is what eq. (7)
+    leaves out even here: the casters (their wheels' spin inertia, the scrub while a swivel realigns), contact
+    creep, and the chassis' small pitch and roll.
 
     The paper's literal B = (2/r)[[1, 1], [−b, b]] has a factor 2 that MuJoCo contradicts: with it the
     model predicts twice the torque-driven change, so its error is about as large as the step change
