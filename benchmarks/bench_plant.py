@@ -80,14 +80,17 @@ CONTACTS = {
 def _scene(where: Path, solref: str, impratio: str) -> Path:
     """A copy of the package's MJCF scene in `where` with the floor's and the caster patch's solref and the
     option impratio replaced (the copy must keep every other byte: checked by the counts)."""
+    swaps = {
+        "scene.xml": ('solref="0.004 1"', f'solref="{solref}"', 2),
+        "wmr.xml": ('impratio="10"', f'impratio="{impratio}"', 1),
+    }
     for f in DEFAULT_SCENE.parent.glob("*.xml"):
         text = f.read_text()
-        if f.name == "scene.xml":
-            assert text.count('solref="0.004 1"') == 2, 'models/scene.xml: expected two solref="0.004 1"'
-            text = text.replace('solref="0.004 1"', f'solref="{solref}"')
-        if f.name == "wmr.xml":
-            assert text.count('impratio="10"') == 1, 'models/wmr.xml: expected one impratio="10"'
-            text = text.replace('impratio="10"', f'impratio="{impratio}"')
+        if f.name in swaps:
+            old, new, count = swaps[f.name]
+            if text.count(old) != count:
+                raise ValueError(f"models/{f.name}: expected {old} {count} time(s), found {text.count(old)}")
+            text = text.replace(old, new)
         (where / f.name).write_text(text)
     return where / DEFAULT_SCENE.name
 
