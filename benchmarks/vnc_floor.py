@@ -21,8 +21,9 @@ configs/dhp-plus.toml and configs/dhp-smooth.toml) at the VNC's rates (α 0.8, �
 (`clipped_jacobian`), a decaying preconditioner (`precondition_decay`). Then from "fast" (`VARIANTS["fast"]`: plus
 with v seen × 2.5): quick's decaying rate, a mild preconditioner (p 0.3) with and without it; and from "balanced"
 (`VARIANTS["balanced"]`, the rung memory_a05_b02_p065): fast's scaling, the relative step limit over a long window
-(k 2 or 3 over 5k or 20k steps), the critics' quadratic features (and on plus), and more integral action (the
-integral seen × 5; a slower leak).
+(k 2 or 3 over 5k or 20k steps), the critics' quadratic features (and on plus), more integral action (the
+integral seen × 5; a slower leak), and its preconditioner decaying (over N_p 100k or 30k: strong while the action
+first learns, weak by the learning-on tests, whose jumps it would amplify).
 """
 
 from __future__ import annotations
@@ -76,6 +77,8 @@ RUNGS = {
     "fast_p03_decay": {**_FAST, "precondition": 0.3, "action_decay": 150000},
     "balanced_zscale0.1": {**_BALANCED, "memory_scale": 0.1},
     "balanced_leak0.995": {**_BALANCED, "memory_leak": 0.995, "memory_scale": 0.005},
+    "balanced_pdecay100k": {**_BALANCED, "precondition_decay": 100000},
+    "balanced_pdecay30k": {**_BALANCED, "precondition_decay": 30000},
 }
 """Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
 TARGETS = {
