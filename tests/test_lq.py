@@ -69,6 +69,37 @@ def test_the_riccati_solution_is_where_value_iteration_converges_and_minimises_q
         assert cost == pytest.approx(x @ problem.P @ x, rel=1e-12)
 
 
+class _LinearPolicy:
+    """The stand-in `lq.evaluate` reads a VNC through (acting, resetting, its critic's λ): u = −K x, λ = 2 P x."""
+
+    def __init__(self, K, P, R0):
+        self.K, self.P, self.R0 = np.asarray(K), np.asarray(P), np.asarray(R0)
+        self.config, self.learning = VNCConfig(design="dhp"), True
+
+    def reset(self):
+        pass
+
+    def act(self, R, R_d):
+        return -self.K @ (np.asarray(R) - np.asarray(R_d))
+
+    def critic_outputs(self, R, R_d):
+        return 2.0 * self.P @ (np.asarray(R) - np.asarray(R_d))
+
+
+@pytest.mark.parametrize("scale", [1.0, 1.3, 0.7])
+def test_the_check_measures_a_wrong_gain_as_wrong_and_the_optimum_as_optimal(problem, scale):
+    """The bounds of the designs' test can fail: the Riccati policy scores a cost ratio of 1 (to the horizon's
+    η^N < 1e-6) and no gain error; a gain 30 % off scores a 30 % gain error and a cost more than 2 % above the
+    optimum (a gain off by ε costs ~0.4 ε² more here: 3–4 %)."""
+    R0 = (SETTINGS.v0, 0.0)
+    got = lq.evaluate(_LinearPolicy(scale * problem.K, problem.P, R0), problem, SETTINGS)
+    assert got["gain_error"] == pytest.approx(abs(scale - 1.0), abs=1e-6)
+    if scale == 1.0:
+        assert got["cost_ratio"] == pytest.approx(1.0, abs=1e-5) and got["critic_error"] < 1e-12
+    else:
+        assert got["cost_ratio"] >= 1.02, got
+
+
 @pytest.fixture(scope="module")
 def results():
     """Each design's check and its approximator's floor, at the defaults (one run each)."""
@@ -79,8 +110,8 @@ def results():
 @pytest.mark.parametrize("design", ["dhp", "gdhp", "idhp"])
 def test_the_lambda_designs_learn_the_riccati_solution(results, design):
     """λ → 2 P x and u → −K x: within a few per cent — the floor of the same networks fitted to the known optimum
-    by the same steps — and a cost within 2 % of the optimum (an action wrong by ε over the box costs ~ε² more:
-    ε ≤ 10 % here)."""
+    by the same steps — and a cost within 2 % of the optimum (a gain wrong by ε costs ~0.4 ε² more, so the cost
+    bound alone catches ε above ~25 %, the gain bound the rest: the test above)."""
     got, floor = results[design]
     assert got["critic_error"] < 0.05, got
     assert got["gain_error"] < 0.06 and got["action_error"] < 0.1, got
