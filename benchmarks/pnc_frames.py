@@ -111,11 +111,9 @@ def page(summ: dict, command: str, info: dict) -> str:
 
 
 if __name__ == "__main__":
-    import time as _time
-
     from wmr_sim.io.provenance import source_state
 
-    started, source = _time.time(), source_state()
+    started, source = time.time(), source_state()
     pos, to = pop_page(sys.argv[1:])
     if len(pos) != 1:
         sys.exit("usage: benchmarks/pnc_frames.py RUN_DIR [--page FILE.md]")

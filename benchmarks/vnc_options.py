@@ -11,8 +11,9 @@ and seed and the means; writes runs/vnc_options_<variants>.json. The targets it 
 A VARIANT may also name a table of `TABLES` (options, weights, designs, shipped, defaults, idhp): its variants.
 Each finished (variant, seed) is kept as it ends (runs/vnc_options/points/, with the hash of the code it ran: a run
 after an edit trains it again), so a stopped screen, run again, trains only what it had not finished. With
-``--page FILE.md``, the tables of `TABLES` with a variant the command names, and every other table whose variants
-have all finished for these seeds and cycles, generated from the kept points (what has not run is named).
+``--page FILE.md``, the tables of `TABLES` the command names (or, naming none, those holding its variants), and
+every other table whose variants have all finished for these seeds and cycles, generated from the kept points (what
+has not run is named).
 """
 
 import json
@@ -302,8 +303,8 @@ def page(summ: dict, command: str, info: dict) -> str:
         "failed, e.g. a plant fault, is left out, and the cell says over how many seeds). The settings of each",
         "variant are `VARIANTS` in the script, over the VNC's defaults.",
     ]
-    # a table the command asked for (one of its variants named) is shown, with what of it has not run; another only
-    # when every variant of it has, at these seeds and cycles
+    # a table the command asked for (`_tables`) is shown, with what of it has not run; another only when every
+    # variant of it has, at these seeds and cycles
     asked = summ.get("tables", list(TABLES))
     unrun = [t for t, (_, rows) in TABLES.items() if t not in asked and not all(v in summ["summary"] for v, _ in rows)]
     for name, (title, rows) in TABLES.items():
@@ -397,7 +398,10 @@ def main() -> None:
         out = Path(f"runs/vnc_options_{len(names)}_variants_{code[:8]}.json")
     out.write_text(json.dumps({"cycles": cycles, "seeds": seeds, "rows": rows, "summary": summary}, indent=1))
     if to:  # the tables: every kept point of these seeds and cycles, not only this run's variants
-        everything = [r for t in _all_tasks(cycles, seeds) if (r := _kept(t, code)) is not None]
+        mine = {(r["variant"], r["seed"]): r for r in rows}  # this run's points, kept or just trained: not read again
+        everything = [
+            r for t in _all_tasks(cycles, seeds) if (r := mine.get((t["variant"], t["seed"])) or _kept(t, code))
+        ]
         kept = {r["variant"] for r in everything}
         complete = [v for v in VARIANTS if v in kept and sum(r["variant"] == v for r in everything) == len(seeds)]
         summ = {"cycles": cycles, "seeds": seeds, "summary": _summary(everything, complete, seeds)}
