@@ -79,6 +79,8 @@ RUNGS = {
     "balanced_leak0.995": {**_BALANCED, "memory_leak": 0.995, "memory_scale": 0.005},
     "balanced_pdecay100k": {**_BALANCED, "precondition_decay": 100000},
     "balanced_pdecay30k": {**_BALANCED, "precondition_decay": 30000},
+    "balanced_erl0.05": {**_BALANCED, "error_rate_limit": 0.05},
+    "balanced_erl0.1": {**_BALANCED, "error_rate_limit": 0.1},
 }
 """Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
 TARGETS = {

@@ -208,6 +208,10 @@ class VNCConfig:
     """N_d: the action's rate decays as α N_d / (N_d + n) at the n-th learning step, after any warm-up (0: off, the
     paper's constant α) — a fast start and a small late step; on a learning-on test after a long training the
     action barely moves (`controllers.vnc_kernel.action_rate_gain`)."""
+    huber: float = 0.0
+    """δ: the utility's tracking term is Huber's, ¼ q (2δ|e| − δ²) beyond |e| > δ (0: off, eq. (12)'s quadratic)."""
+    error_rate_limit: float = 0.0
+    """e_max: the step's rates α, β scaled by e_max / the transition's largest |R − R_d| where that is larger (0: off)."""
     effort_state: bool = False
     """Effort: u(n−1) exogenous, the simple choice, with no term at an episode's first step (false), or a state — an
     input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true). Exogenous, the memoryless action
@@ -226,6 +230,8 @@ class VNCConfig:
         _positive_int("action_decay", self.action_decay, 0, 100_000_000)
         _positive_int("precondition_decay", self.precondition_decay, 0, 100_000_000)
         _in_range("action_step_limit", self.action_step_limit, 0.0, 1.0e6)
+        _in_range("huber", self.huber, 0.0, 1.0e6)
+        _in_range("error_rate_limit", self.error_rate_limit, 0.0, 1.0e6)
         _positive_int("action_step_window", self.action_step_window, 1, 100_000_000)
         _in_range("alpha", self.alpha, 0.0, 100.0)
         _in_range("beta", self.beta, 0.0, 100.0)
@@ -291,6 +297,8 @@ class VNCConfig:
             or self.action_decay > 0
             or self.action_step_limit > 0.0
             or self.clipped_jacobian
+            or self.huber > 0.0
+            or self.error_rate_limit > 0.0
             or tuple(self.utility_weights) != (1.0, 1.0)
         )
 
@@ -607,6 +615,7 @@ def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.nda
     p[K.P_PBASE], p[K.P_PDECAY] = p[K.P_PRECOND], config.precondition_decay
     p[K.P_STEP_LIMIT], p[K.P_STEP_WINDOW] = config.action_step_limit, config.action_step_window
     p[K.P_CLIP_JAC] = float(config.clipped_jacobian)
+    p[K.P_HUBER], p[K.P_ERR_LIMIT] = config.huber, config.error_rate_limit
     p[K.P_QUAD] = float(config.critic_features == "quadratic")
     p[K.P_WARMUP], p[K.P_ARATE], p[K.P_DECAY] = config.action_warmup, 1.0, config.action_decay
     p[K.P_NIN], p[K.P_JA], p[K.P_CIN], p[K.P_JC], p[K.P_COUT] = shapes

@@ -85,7 +85,9 @@ P_STEP_LIMIT, P_STEP_WINDOW, P_STEP_MS = 53, 54, 55
 learned state, carried across episodes (`limit_step`; 0 until the first learning step)."""
 P_CLIP_JAC = 56
 """1.0: eq. (17)'s ∂u/∂s is the clipped action's — zero in the row of a motor at its limit (clipped_jacobian)."""
-P_XS = 57
+P_HUBER, P_ERR_LIMIT = 57, 58
+"""huber δ (0: eq. (12)'s quadratic U) and error_rate_limit e_max (0: off)."""
+P_XS = 59
 """The networks' input scales, one per input."""
 
 # ---- mem layout
@@ -362,7 +364,13 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     if hasup != 0.0 or eff:  # as a state, u(−1) = 0
         du0, du1 = u0 - up0, u1 - up1
     qv, qw = prm[P_QV], prm[P_QW]
-    U = 0.25 * (ev * (qv * ev) + ew * (qw * ew)) + rho_u * (du0 * du0 + du1 * du1)  # eq. (12) + options
+    hub = prm[P_HUBER]
+    gv, gw = ev, ew  # ½ ∂(e_v², e_ω²)/∂e: the error in eq. (17)'s ∂U/∂R
+    if hub > 0.0:  # the Huber utility: quadratic within ±δ, linear beyond
+        gv, gw = min(max(ev, -hub), hub), min(max(ew, -hub), hub)
+        U = 0.25 * (qv * gv * (2.0 * ev - gv) + qw * gw * (2.0 * ew - gw)) + rho_u * (du0 * du0 + du1 * du1)
+    else:
+        U = 0.25 * (ev * (qv * ev) + ew * (qw * ew)) + rho_u * (du0 * du0 + du1 * du1)  # eq. (12) + options
     if rho_c != 0.0:
         U += rho_c * (u0 * u0 + u1 * u1)
     if memo:
@@ -392,6 +400,11 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     quad = prm[P_QUAD] != 0.0
     f0 = n_in + (2 if design == ADHDP else 0)  # the quadratic features' columns among the critics' inputs
     ec0, ec1 = (v1 - vd, w1 - wd) if pv else (v1 - vd0, w1 - wd0)  # the error the critic at n+1 sees
+    rg = 1.0  # the rates' factor: error_rate_limit e_max over the transition's largest tracking error, at most 1
+    if prm[P_ERR_LIMIT] > 0.0:
+        em = max(max(abs(ev), abs(ew)), max(abs(ec0), abs(ec1)))
+        if em > prm[P_ERR_LIMIT]:
+            rg = prm[P_ERR_LIMIT] / em
     if quad:
         x[f0], x[f0 + 1], x[f0 + 2] = ev * ev, ew * ew, ev * ew
         xc[f0], xc[f0 + 1], xc[f0 + 2] = ec0 * ec0, ec1 * ec1, ec0 * ec1
@@ -458,10 +471,10 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         g0, g1 = dz[0] / ts, dz[1] / ts  # the λ shown: ∂Q̂/∂u
         dz[0], dz[1] = limit_step(dz[0], dz[1], prm)
         _unsaturated(dz, u0, u1, lim)
-        _descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE], False)
+        _descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE] * rg, False)
         tJ = U + eta * J1
         err[0] = zs[0] - tJ
-        _descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA], True)
+        _descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA] * rg, True)
         if sync:
             _sync_critic(Ws1, Ws2, Wc1, Wc2)
         diag[D_LAM], diag[D_LAM + 1], diag[D_TARGET], diag[D_TARGET + 1] = g0, g1, tJ, zs[0]
@@ -506,8 +519,8 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         j00, j01, j10, j11 = _jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, 0)
         d00, d01 = s0 * xs[0] * j00, s0 * xs[1] * j01  # ∂u_0/∂v, ∂u_0/∂ω
         d10, d11 = s1 * xs[0] * j10, s1 * xs[1] * j11
-        t[0] = 0.5 * (qv * ev) + eta * (a11 * l0 + a21 * l1 + d00 * bl0 + d10 * bl1)
-        t[1] = 0.5 * (qw * ew) + eta * (a12 * l0 + a22 * l1 + d01 * bl0 + d11 * bl1)
+        t[0] = 0.5 * (qv * gv) + eta * (a11 * l0 + a21 * l1 + d00 * bl0 + d10 * bl1)
+        t[1] = 0.5 * (qw * gw) + eta * (a12 * l0 + a22 * l1 + d01 * bl0 + d11 * bl1)
         if dU_du:
             t[0] += d00 * gu0 + d10 * gu1
             t[1] += d01 * gu0 + d11 * gu1
@@ -528,7 +541,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     tJ = U + eta * J1  # HDP's and GDHP's J°(n)
 
     # the action network descends on eq. (14) through eqs. (4), (5)
-    _descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE], False)
+    _descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE] * rg, False)
 
     # eqs. (19), (20): the shadow critic at x(n) descends toward its target (λ_p in its output units)
     _forward(Ws1, Ws2, x, a, b, c, ys, zs)
@@ -548,7 +561,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
             err[2 + pl] = (1.0 - wJ) * (zs[2 + pl] - t[pl + 1] / prm[P_CP])
     else:  # HDP: ½ (Ĵ − J°)²
         err[0] = zs[0] - tJ
-    _descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA], True)
+    _descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA] * rg, True)
     if sync:  # every K steps: critic ← shadow critic
         _sync_critic(Ws1, Ws2, Wc1, Wc2)
 
