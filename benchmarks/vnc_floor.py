@@ -81,6 +81,10 @@ RUNGS = {
     "balanced_pdecay30k": {**_BALANCED, "precondition_decay": 30000},
     "balanced_erl0.05": {**_BALANCED, "error_rate_limit": 0.05},
     "balanced_erl0.1": {**_BALANCED, "error_rate_limit": 0.1},
+    "balanced_err10": {**_BALANCED, "error_rate_relative": 10.0},
+    "balanced_err20": {**_BALANCED, "error_rate_relative": 20.0},
+    "balanced_fast_err10": {**_BALANCED, "input_scale": [2.5, 1.0, 2.5, 1.0], "error_rate_relative": 10.0},
+    "fast_p03_err10": {**_FAST, "precondition": 0.3, "error_rate_relative": 10.0},
 }
 """Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
 TARGETS = {

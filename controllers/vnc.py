@@ -208,10 +208,17 @@ class VNCConfig:
     """N_d: the action's rate decays as α N_d / (N_d + n) at the n-th learning step, after any warm-up (0: off, the
     paper's constant α) — a fast start and a small late step; on a learning-on test after a long training the
     action barely moves (`controllers.vnc_kernel.action_rate_gain`)."""
-    huber: float = 0.0
-    """δ: the utility's tracking term is Huber's, ¼ q (2δ|e| − δ²) beyond |e| > δ (0: off, eq. (12)'s quadratic)."""
     error_rate_limit: float = 0.0
-    """e_max: the step's rates α, β scaled by e_max / the transition's largest |R − R_d| where that is larger (0: off)."""
+    """e_max [m/s, rad/s]: a learning step whose largest tracking error e (|R(n) − R_d(n)|, or that of the state the
+    critic sees at n+1) is beyond e_max learns at e_max / e times α and β (0: off, the paper's rates;
+    `controllers.vnc_kernel.error_rate_factor`). Every gradient grows with the error, so learning on, the step after a
+    jump of the command kicks the weights by the jump's size and the loop rings while they come back; a fixed cap
+    also slows the first learning, whose errors are large too (docs/results/vnc-floor.md)."""
+    error_rate_relative: float = 0.0
+    """k: as error_rate_limit, with the cap k times the running RMS of those errors over error_rate_window steps (0:
+    off): an outlier against the errors of the moment, whatever their size while the controller learns."""
+    error_rate_window: int = 1000
+    """T: the learning steps over which error_rate_relative's running mean square averages."""
     effort_state: bool = False
     """Effort: u(n−1) exogenous, the simple choice, with no term at an episode's first step (false), or a state — an
     input of the networks (÷ torque_scale) and a λ component, u(−1) = 0 — (true). Exogenous, the memoryless action
@@ -230,8 +237,9 @@ class VNCConfig:
         _positive_int("action_decay", self.action_decay, 0, 100_000_000)
         _positive_int("precondition_decay", self.precondition_decay, 0, 100_000_000)
         _in_range("action_step_limit", self.action_step_limit, 0.0, 1.0e6)
-        _in_range("huber", self.huber, 0.0, 1.0e6)
         _in_range("error_rate_limit", self.error_rate_limit, 0.0, 1.0e6)
+        _in_range("error_rate_relative", self.error_rate_relative, 0.0, 1.0e6)
+        _positive_int("error_rate_window", self.error_rate_window, 1, 100_000_000)
         _positive_int("action_step_window", self.action_step_window, 1, 100_000_000)
         _in_range("alpha", self.alpha, 0.0, 100.0)
         _in_range("beta", self.beta, 0.0, 100.0)
@@ -297,8 +305,8 @@ class VNCConfig:
             or self.action_decay > 0
             or self.action_step_limit > 0.0
             or self.clipped_jacobian
-            or self.huber > 0.0
             or self.error_rate_limit > 0.0
+            or self.error_rate_relative > 0.0
             or tuple(self.utility_weights) != (1.0, 1.0)
         )
 
@@ -615,7 +623,8 @@ def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.nda
     p[K.P_PBASE], p[K.P_PDECAY] = p[K.P_PRECOND], config.precondition_decay
     p[K.P_STEP_LIMIT], p[K.P_STEP_WINDOW] = config.action_step_limit, config.action_step_window
     p[K.P_CLIP_JAC] = float(config.clipped_jacobian)
-    p[K.P_HUBER], p[K.P_ERR_LIMIT] = config.huber, config.error_rate_limit
+    p[K.P_ERR_LIMIT], p[K.P_ERR_REL] = config.error_rate_limit, config.error_rate_relative
+    p[K.P_ERR_WINDOW] = config.error_rate_window
     p[K.P_QUAD] = float(config.critic_features == "quadratic")
     p[K.P_WARMUP], p[K.P_ARATE], p[K.P_DECAY] = config.action_warmup, 1.0, config.action_decay
     p[K.P_NIN], p[K.P_JA], p[K.P_CIN], p[K.P_JC], p[K.P_COUT] = shapes
@@ -673,6 +682,7 @@ class VNC:
         self._precondition = config.precondition if config.design != "adhdp" else 0.0
         self._pdecay = config.precondition_decay
         self._q = np.array(config.utility_weights, dtype=float)
+        self._err_limit = config.error_rate_limit > 0.0 or config.error_rate_relative > 0.0
         xs = np.array(config.input_scale, dtype=float)
         scales = [*xs]
         if self._pv:
@@ -1089,7 +1099,12 @@ class VNC:
             dz[1] = 0.0
         act = self.action
         dW1, dW2 = act.gradients(dz, p.xbar, p.ybar)
-        alpha = self._alpha * K.action_rate_gain(self.n_updates + 1, self._warmup, self._decay)
+        rg = 1.0  # the factor of this step's α and β (error_rate_limit)
+        if self._err_limit:
+            vp, wp = self.model.predict_floats(*p.R, u0, u1)[0] if self._predicted else (v1, w1)
+            ec = (vp - vd1, wp - wd1) if self._pv else (vp - p.Rd[0], wp - p.Rd[1])
+            rg = K.error_rate_factor(p.R[0] - p.Rd[0], p.R[1] - p.Rd[1], *ec, self._prm)
+        alpha = rg * self._alpha * K.action_rate_gain(self.n_updates + 1, self._warmup, self._decay)
         act.W1 -= alpha * dW1
         act.W2 -= alpha * dW2
         sc, code = self.shadow_critic, self.design.code
@@ -1103,8 +1118,8 @@ class VNC:
         else:
             err = out - target
         dW1, dW2 = sc.gradients(err, xbar_s, ybar_s)
-        sc.W1 -= self._beta * dW1
-        sc.W2 -= self._beta * dW2
+        sc.W1 -= rg * self._beta * dW1
+        sc.W2 -= rg * self._beta * dW2
         self.n_updates += 1
         if self.n_updates % self._sync_every == 0:
             self.critic.copy_weights_from(sc)
@@ -1141,6 +1156,8 @@ class VNC:
         out["n_updates"] = np.array(self.n_updates, dtype=np.int64)
         if self.config.action_step_limit:
             out["action.step_ms"] = np.array(self._prm[K.P_STEP_MS])
+        if self.config.error_rate_relative:
+            out["error_ms"] = np.array(self._prm[K.P_ERR_MS])
         if self.identified is not None:
             out.update(self.identified.state_dict())
         return out
@@ -1162,6 +1179,7 @@ class VNC:
                 np.copyto(cur, arr)
         self.n_updates = int(state.get("n_updates", 0))
         self._prm[K.P_STEP_MS] = float(state.get("action.step_ms", 0.0))  # 0: measured afresh
+        self._prm[K.P_ERR_MS] = float(state.get("error_ms", 0.0))
         if self.identified is not None:
             self.identified.load_state_dict(state)
         self.reset()

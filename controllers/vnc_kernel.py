@@ -85,9 +85,10 @@ P_STEP_LIMIT, P_STEP_WINDOW, P_STEP_MS = 53, 54, 55
 learned state, carried across episodes (`limit_step`; 0 until the first learning step)."""
 P_CLIP_JAC = 56
 """1.0: eq. (17)'s ∂u/∂s is the clipped action's — zero in the row of a motor at its limit (clipped_jacobian)."""
-P_HUBER, P_ERR_LIMIT = 57, 58
-"""huber δ (0: eq. (12)'s quadratic U) and error_rate_limit e_max (0: off)."""
-P_XS = 59
+P_ERR_LIMIT, P_ERR_REL, P_ERR_WINDOW, P_ERR_MS = 57, 58, 59, 60
+"""error_rate_limit e_max, error_rate_relative k, error_rate_window T, and the running mean square of the
+transitions' largest tracking error — learned state, carried across episodes (`error_rate_factor`)."""
+P_XS = 61
 """The networks' input scales, one per input."""
 
 # ---- mem layout
@@ -261,6 +262,34 @@ def action_rate_gain(n: float, warmup: float, decay: float) -> float:
 
 
 @register_jitable
+def error_rate_factor(ev: float, ew: float, ec0: float, ec1: float, prm) -> float:
+    """The factor of this learning step's rates α and β: 1, or less where the transition's largest tracking error
+    e = max(|R(n) − R_d(n)|, |R(n+1) − R_d|), R_d that of the state the critic sees at n+1, is an outlier —
+    e_max / e beyond e_max = prm[P_ERR_LIMIT] (`VNCConfig.error_rate_limit`), k √m / e beyond k times its running
+    RMS (k = prm[P_ERR_REL], `VNCConfig.error_rate_relative`): m ← m + (e² − m)/T over the errors as cut
+    (T = prm[P_ERR_WINDOW], m = prm[P_ERR_MS], the first error's e² at the start), so a lasting error is followed by
+    up to (k² − 1)/T a step. Gradients grow with the error, so the step after a jump of the command would kick the
+    weights by the jump's size; scaled, no step moves them further than a step at the cap. 1 with both off."""
+    e = max(max(abs(ev), abs(ew)), max(abs(ec0), abs(ec1)))
+    f = 1.0
+    e_max = prm[P_ERR_LIMIT]
+    if e_max > 0.0 and e > e_max:
+        f = e_max / e
+    k = prm[P_ERR_REL]
+    if k > 0.0:
+        m = prm[P_ERR_MS]
+        if m > 0.0:
+            cap = k * math.sqrt(m)
+            if e > cap:
+                f = min(f, cap / e)
+                e = cap
+            prm[P_ERR_MS] = m + (e * e - m) / prm[P_ERR_WINDOW]
+        else:
+            prm[P_ERR_MS] = e * e
+    return f
+
+
+@register_jitable
 def limit_step(d0: float, d1: float, prm):
     """The action's output gradient (d0, d1) cut to k times its running RMS where it is longer
     (`VNCConfig.action_step_limit` k = prm[P_STEP_LIMIT]; unchanged with k 0): m ← m + (‖d‖² − m)/T over the
@@ -364,13 +393,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     if hasup != 0.0 or eff:  # as a state, u(−1) = 0
         du0, du1 = u0 - up0, u1 - up1
     qv, qw = prm[P_QV], prm[P_QW]
-    hub = prm[P_HUBER]
-    gv, gw = ev, ew  # ½ ∂(e_v², e_ω²)/∂e: the error in eq. (17)'s ∂U/∂R
-    if hub > 0.0:  # the Huber utility: quadratic within ±δ, linear beyond
-        gv, gw = min(max(ev, -hub), hub), min(max(ew, -hub), hub)
-        U = 0.25 * (qv * gv * (2.0 * ev - gv) + qw * gw * (2.0 * ew - gw)) + rho_u * (du0 * du0 + du1 * du1)
-    else:
-        U = 0.25 * (ev * (qv * ev) + ew * (qw * ew)) + rho_u * (du0 * du0 + du1 * du1)  # eq. (12) + options
+    U = 0.25 * (ev * (qv * ev) + ew * (qw * ew)) + rho_u * (du0 * du0 + du1 * du1)  # eq. (12) + options
     if rho_c != 0.0:
         U += rho_c * (u0 * u0 + u1 * u1)
     if memo:
@@ -400,11 +423,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     quad = prm[P_QUAD] != 0.0
     f0 = n_in + (2 if design == ADHDP else 0)  # the quadratic features' columns among the critics' inputs
     ec0, ec1 = (v1 - vd, w1 - wd) if pv else (v1 - vd0, w1 - wd0)  # the error the critic at n+1 sees
-    rg = 1.0  # the rates' factor: error_rate_limit e_max over the transition's largest tracking error, at most 1
-    if prm[P_ERR_LIMIT] > 0.0:
-        em = max(max(abs(ev), abs(ew)), max(abs(ec0), abs(ec1)))
-        if em > prm[P_ERR_LIMIT]:
-            rg = prm[P_ERR_LIMIT] / em
+    rg = error_rate_factor(ev, ew, ec0, ec1, prm)  # the factor of this step's α and β
     if quad:
         x[f0], x[f0 + 1], x[f0 + 2] = ev * ev, ew * ew, ev * ew
         xc[f0], xc[f0 + 1], xc[f0 + 2] = ec0 * ec0, ec1 * ec1, ec0 * ec1
@@ -519,8 +538,8 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         j00, j01, j10, j11 = _jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, 0)
         d00, d01 = s0 * xs[0] * j00, s0 * xs[1] * j01  # ∂u_0/∂v, ∂u_0/∂ω
         d10, d11 = s1 * xs[0] * j10, s1 * xs[1] * j11
-        t[0] = 0.5 * (qv * gv) + eta * (a11 * l0 + a21 * l1 + d00 * bl0 + d10 * bl1)
-        t[1] = 0.5 * (qw * gw) + eta * (a12 * l0 + a22 * l1 + d01 * bl0 + d11 * bl1)
+        t[0] = 0.5 * (qv * ev) + eta * (a11 * l0 + a21 * l1 + d00 * bl0 + d10 * bl1)
+        t[1] = 0.5 * (qw * ew) + eta * (a12 * l0 + a22 * l1 + d01 * bl0 + d11 * bl1)
         if dU_du:
             t[0] += d00 * gu0 + d10 * gu1
             t[1] += d01 * gu0 + d11 * gu1

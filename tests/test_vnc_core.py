@@ -40,6 +40,9 @@ OPTION_SETS = {
     "predicted": {"preview": True, "critic_input": "predicted", "input_scale": (2.0, 1.5, 2.0, 1.5)},
     "weights": {"utility_weights": (4.0, 1.0), "critic_sync_every": 3, "eta": 0.8},
     "warmup": {"action_warmup": 1500, "action_decay": 700},
+    "error_rate_limit": {"preview": True, "memory": True, "error_rate_limit": 0.03},
+    "error_rate_limit_predicted": {"critic_input": "predicted", "error_rate_limit": 0.03},
+    "error_rate_relative": {"preview": True, "memory": True, "error_rate_relative": 2.0, "error_rate_window": 50},
 }
 CASES = [
     (d, o)
@@ -288,6 +291,76 @@ def test_the_action_step_limit_cuts_outliers_to_k_times_the_running_rms():
         VNCConfig(action_step_limit=-1.0)
     with pytest.raises(ValueError, match="action_step_window"):
         VNCConfig(action_step_window=0)
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "reference"])
+@pytest.mark.parametrize("critic_input", ["measured", "predicted"])
+def test_the_error_rate_limit_scales_the_steps_rates_by_e_max_over_the_largest_error(kernel, critic_input):
+    """error_rate_limit e_max: a learning step whose largest tracking error, |R(n) − R_d(n)| or that of the state the
+    critic sees at n+1, is beyond e_max moves the action's and the shadow critic's weights e_max / that error as far
+    as without the limit (every gradient is linear in its rate), from the same weights and transition; a step within
+    e_max is the step without, bit for bit."""
+    e_max = 0.05
+    for R1, Rd1 in (((0.1, 0.05), (0.3, 0.1)), ((0.29, 0.09), (0.3, 0.1))):  # beyond e_max, then within
+        steps = {}
+        for name, kw in (("free", {}), ("limited", {"error_rate_limit": e_max})):
+            vnc = _vnc(_config("dhp", "plus", kernel=kernel, critic_input=critic_input, **kw))
+            R0, Rd0 = (R1[0] - 0.01, R1[1]), (0.3, 0.1)
+            vnc.set_preview([Rd1])
+            u0 = vnc.act(R0, Rd0)  # holds the transition
+            before = vnc.state_dict()
+            vnc.set_preview([Rd1])
+            vnc.act(R1, Rd1)  # learns it: R(n+1) = R1
+            after = vnc.state_dict()
+            steps[name] = {k: after[k] - before[k] for k in ("action.W1", "action.W2", "shadow_critic.W1")}
+        v1, w1 = vnc.model.predict_floats(*R0, *u0)[0] if critic_input == "predicted" else R1
+        rg = min(1.0, e_max / np.abs([R0[0] - Rd0[0], R0[1] - Rd0[1], v1 - Rd1[0], w1 - Rd1[1]]).max())
+        for key, free in steps["free"].items():
+            assert np.abs(free).max() > 1e-9, key
+            if rg == 1.0:
+                np.testing.assert_array_equal(steps["limited"][key], free, err_msg=key)
+            else:
+                np.testing.assert_allclose(steps["limited"][key], rg * free, rtol=1e-10, atol=1e-16, err_msg=key)
+    assert rg == 1.0  # the second transition's errors are within e_max
+    with pytest.raises(ValueError, match="error_rate_limit"):
+        VNCConfig(error_rate_limit=-0.1)
+
+
+def test_the_relative_error_rate_limit_cuts_outliers_against_the_running_rms():
+    """error_rate_relative k: an error beyond k times the running RMS of the transitions' largest errors scales the
+    rates by k √m / e, and the mean square follows the errors as cut (window T); the first sets it; an absolute
+    error_rate_limit beside it, the smaller factor; both 0, factor 1 and no state. The mean square is learned
+    state: saved, restored, and carried into a clone."""
+    from wmr_sim.controllers.vnc_kernel import P_ERR_LIMIT, P_ERR_MS, P_ERR_REL, P_ERR_WINDOW, error_rate_factor
+
+    prm = np.zeros(70)
+    assert error_rate_factor(-0.2, 0.1, 0.05, -0.4, prm) == 1.0 and prm[P_ERR_MS] == 0.0  # off
+    prm[P_ERR_LIMIT] = 0.1
+    assert error_rate_factor(-0.2, 0.1, 0.05, -0.4, prm) == pytest.approx(0.25)  # e_max / the largest, 0.4
+    prm[P_ERR_LIMIT], prm[P_ERR_REL], prm[P_ERR_WINDOW] = 0.0, 3.0, 4.0
+    assert error_rate_factor(0.02, -0.01, 0.0, 0.0, prm) == 1.0 and prm[P_ERR_MS] == pytest.approx(4e-4)  # the first
+    assert error_rate_factor(0.01, 0.0, 0.0, 0.0, prm) == 1.0
+    m = 4e-4 + (1e-4 - 4e-4) / 4
+    assert prm[P_ERR_MS] == pytest.approx(m)
+    assert error_rate_factor(0.0, 0.0, 0.0, -0.6, prm) == pytest.approx(3.0 * np.sqrt(m) / 0.6)  # an outlier
+    assert prm[P_ERR_MS] == pytest.approx(m + (9.0 * m - m) / 4)  # followed as cut, not by its 0.36
+    m = prm[P_ERR_MS]
+    prm[P_ERR_LIMIT] = 0.01
+    assert error_rate_factor(0.0, 0.0, 0.0, -0.6, prm) == pytest.approx(min(0.01, 3.0 * np.sqrt(m)) / 0.6)
+
+    free = _vnc(_config("dhp", "plus"))
+    limited = _vnc(_config("dhp", "plus", error_rate_relative=2.0, error_rate_window=50))
+    _train(free), _train(limited)
+    a, b = free.state_dict(), limited.state_dict()
+    assert "error_ms" not in a and b["error_ms"] > 0.0
+    assert np.abs(a["action.W2"] - b["action.W2"]).max() > 1e-6  # the limit bound on some steps
+    again = _vnc(_config("dhp", "plus", error_rate_relative=2.0, error_rate_window=50), seed=5)
+    again.load_state_dict(b)
+    assert again.state_dict()["error_ms"] == b["error_ms"]
+    with pytest.raises(ValueError, match="error_rate_relative"):
+        VNCConfig(error_rate_relative=-1.0)
+    with pytest.raises(ValueError, match="error_rate_window"):
+        VNCConfig(error_rate_window=0)
 
 
 @pytest.mark.parametrize("design", DESIGNS)
