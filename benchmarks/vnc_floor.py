@@ -22,8 +22,10 @@ configs/dhp-plus.toml and configs/dhp-smooth.toml) at the VNC's rates (α 0.8, �
 with v seen × 2.5): quick's decaying rate, a mild preconditioner (p 0.3) with and without it; and from "balanced"
 (`VARIANTS["balanced"]`, the rung memory_a05_b02_p065): fast's scaling, the relative step limit over a long window
 (k 2 or 3 over 5k or 20k steps), the critics' quadratic features (and on plus), more integral action (the
-integral seen × 5; a slower leak), and its preconditioner decaying (over N_p 100k or 30k: strong while the action
-first learns, weak by the learning-on tests, whose jumps it would amplify).
+integral seen × 5; a slower leak), its preconditioner decaying (over N_p 100k or 30k: strong while the action
+first learns, weak by the learning-on tests, whose jumps it would amplify), and the learning step's rates cut where
+the tracking error is an outlier (`error_rate_limit` e_max 0.05 or 0.1 m/s; `error_rate_relative` k 10 or 20 times
+its running RMS, "err"), which the last rungs also give fast (v seen × 2.5) and fast with p 0.3.
 """
 
 from __future__ import annotations
@@ -85,6 +87,10 @@ RUNGS = {
     "balanced_err20": {**_BALANCED, "error_rate_relative": 20.0},
     "balanced_fast_err10": {**_BALANCED, "input_scale": [2.5, 1.0, 2.5, 1.0], "error_rate_relative": 10.0},
     "fast_p03_err10": {**_FAST, "precondition": 0.3, "error_rate_relative": 10.0},
+    "balanced_fast_err20": {**_BALANCED, "input_scale": [2.5, 1.0, 2.5, 1.0], "error_rate_relative": 20.0},
+    "balanced_err20_nodecay": {**_BALANCED, "action_decay": 0, "error_rate_relative": 20.0},
+    "balanced_err20_decay500k": {**_BALANCED, "action_decay": 500000, "error_rate_relative": 20.0},
+    "balanced_err20_qz": {**_BALANCED, "memory_weight": 3e-4, "error_rate_relative": 20.0},
 }
 """Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
 TARGETS = {

@@ -48,6 +48,10 @@ Every design but DHP adds the white torque `excitation` while learning (persiste
 - **utility_weights** (q_v, q_ω): U = ¼ (q_v (v − v_d)² + q_ω (ω − ω_d)²).
 - **control_weight** ρ_c: U gains ρ_c ‖u(n)‖² (∂J/∂u gains 2 ρ_c u(n); eq. (17)'s (∂u/∂R)ᵀ ∂U/∂u term with it): near
   an operating point the task is then a linear-quadratic regulator with a torque penalty (`wmr_sim.studies.lq`).
+- **error_rate_limit** e_max, **error_rate_relative** k: a learning step whose largest tracking error
+  e = max(|R(n) − R_d(n)|, |R(n+1) − R_d|) is an outlier learns at f α and f β, f = min(1, e_max/e, k √m/e), m the
+  running mean square of e as cut (`controllers.vnc_kernel.error_rate_factor`): the step after a jump of the command
+  moves the weights no further than a step at the cap. The objective is eq. (12)'s; only the steps' sizes change.
 
 With s = [R, z, p], g = ∂J/∂u, Q = diag(q_v, q_ω):
 
@@ -293,7 +297,8 @@ class VNCConfig:
     @property
     def has_options(self) -> bool:
         """Whether any option beyond the paper's VNC is on (preview, memory, effort, control_weight, precondition,
-        critic_features, utility_weights)."""
+        critic_features, the action's rate schedules and step limit, the clipped Jacobian, the error rate limits,
+        utility_weights)."""
         return (
             self.preview
             or self.memory
