@@ -91,6 +91,9 @@ RUNGS = {
     "balanced_err20_nodecay": {**_BALANCED, "action_decay": 0, "error_rate_relative": 20.0},
     "balanced_err20_decay500k": {**_BALANCED, "action_decay": 500000, "error_rate_relative": 20.0},
     "balanced_err20_qz": {**_BALANCED, "memory_weight": 3e-4, "error_rate_relative": 20.0},
+    "balanced_xs1.5_err20": {**_BALANCED, "input_scale": [1.5, 1.0, 1.5, 1.0], "error_rate_relative": 20.0},
+    "balanced_xs2_err20": {**_BALANCED, "input_scale": [2.0, 1.0, 2.0, 1.0], "error_rate_relative": 20.0},
+    "balanced_xs1.5_err10": {**_BALANCED, "input_scale": [1.5, 1.0, 1.5, 1.0], "error_rate_relative": 10.0},
 }
 """Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
 TARGETS = {
