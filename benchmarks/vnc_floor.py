@@ -94,6 +94,13 @@ RUNGS = {
     "balanced_xs1.5_err20": {**_BALANCED, "input_scale": [1.5, 1.0, 1.5, 1.0], "error_rate_relative": 20.0},
     "balanced_xs2_err20": {**_BALANCED, "input_scale": [2.0, 1.0, 2.0, 1.0], "error_rate_relative": 20.0},
     "balanced_xs1.5_err10": {**_BALANCED, "input_scale": [1.5, 1.0, 1.5, 1.0], "error_rate_relative": 10.0},
+    "balanced_xs1.5_err20_qz": {
+        **_BALANCED,
+        "input_scale": [1.5, 1.0, 1.5, 1.0],
+        "memory_weight": 3e-4,
+        "error_rate_relative": 20.0,
+    },
+    "balanced_xs1.75_err20": {**_BALANCED, "input_scale": [1.75, 1.0, 1.75, 1.0], "error_rate_relative": 20.0},
 }
 """Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
 TARGETS = {
