@@ -24,6 +24,16 @@ VARIANTS: dict[str, dict] = {
         "beta": 0.02,
         "action_decay": 150000,
     },
+    "steady": {
+        "preview": True,
+        "memory": True,
+        "precondition": 0.65,
+        "alpha": 0.5,
+        "beta": 0.02,
+        "action_decay": 150000,
+        "input_scale": (1.5, 1.0, 1.5, 1.0),
+        "error_rate_relative": 20.0,
+    },
 }
 """Named option sets (`wmr compare` rows ``dhp_<name>``, `compare.dhp_variants`), chosen by benchmarks/vnc_options.py
 (its measurements: docs/results.md): "plus" (configs/dhp-plus.toml) preview and memory; "fast" the same with v and
@@ -31,7 +41,10 @@ v_d seen × 2.5 (the v channel learns far slower than ω through B̄ᵀλ: B̄'s
 (configs/dhp-smooth.toml) preview, u(n−1) as a state and the v error weighed 3 in U, for smooth torques; "quick"
 (configs/dhp-quick.toml) preview, the preconditioned action step and a decaying action rate, to learn eq. (27) in
 tens of thousands of steps; "balanced" (configs/dhp-balanced.toml) "quick" with memory at the rates of the floor
-targets' screen (benchmarks/vnc_floor.py): as quick to learn, closer to the classic loops once learnt."""
+targets' screen (benchmarks/vnc_floor.py): as quick to learn, closer to the classic loops once learnt; "steady"
+(configs/dhp-steady.toml) "balanced" with v and v_d seen × 1.5 and the learning step's rates cut where the tracking
+error is an outlier (`error_rate_relative` 20: the step after a jump of the command no longer kicks the weights),
+the rung of that screen closest to every floor target (docs/results/vnc-floor.md)."""
 
 TUNED: dict[str, dict] = {
     "dhp": {"alpha": 0.8, "beta": 0.1},

@@ -257,12 +257,13 @@ def test_a_checkpoint_brings_its_options_and_the_drive_passes_the_pncs_preview(t
         ("dhp-smooth.toml", "smooth"),
         ("dhp-quick.toml", "quick"),
         ("dhp-balanced.toml", "balanced"),
+        ("dhp-steady.toml", "steady"),
     ],
 )
 def test_the_settings_files_are_their_variants(file, variant):
     """configs/dhp-plus.toml (what `wmr train --config configs/dhp-plus.toml` trains) and the `wmr compare` row
     dhp_plus are the same option set; so are configs/dhp-smooth.toml and dhp_smooth, configs/dhp-quick.toml and
-    dhp_quick, configs/dhp-balanced.toml and dhp_balanced."""
+    dhp_quick, configs/dhp-balanced.toml and dhp_balanced, configs/dhp-steady.toml and dhp_steady."""
     import dataclasses
     import tomllib
     from pathlib import Path
