@@ -25,7 +25,8 @@ with v seen × 2.5): quick's decaying rate, a mild preconditioner (p 0.3) with a
 integral seen × 5; a slower leak), its preconditioner decaying (over N_p 100k or 30k: strong while the action
 first learns, weak by the learning-on tests, whose jumps it would amplify), and the learning step's rates cut where
 the tracking error is an outlier (`error_rate_limit` e_max 0.05 or 0.1 m/s; `error_rate_relative` k 10 or 20 times
-its running RMS, "err"), which the last rungs also give fast (v seen × 2.5) and fast with p 0.3.
+its running RMS, "err"), which the last rungs also give fast (v seen × 2.5), fast with p 0.3, and balanced with v seen × 1.5, 1.75 or 2
+(balanced_xs1.5 without the limit, the control of the shipped "steady", balanced_xs1.5_err20).
 """
 
 from __future__ import annotations
@@ -91,6 +92,7 @@ RUNGS = {
     "balanced_err20_nodecay": {**_BALANCED, "action_decay": 0, "error_rate_relative": 20.0},
     "balanced_err20_decay500k": {**_BALANCED, "action_decay": 500000, "error_rate_relative": 20.0},
     "balanced_err20_qz": {**_BALANCED, "memory_weight": 3e-4, "error_rate_relative": 20.0},
+    "balanced_xs1.5": {**_BALANCED, "input_scale": [1.5, 1.0, 1.5, 1.0]},
     "balanced_xs1.5_err20": {**_BALANCED, "input_scale": [1.5, 1.0, 1.5, 1.0], "error_rate_relative": 20.0},
     "balanced_xs2_err20": {**_BALANCED, "input_scale": [2.0, 1.0, 2.0, 1.0], "error_rate_relative": 20.0},
     "balanced_xs1.5_err10": {**_BALANCED, "input_scale": [1.5, 1.0, 1.5, 1.0], "error_rate_relative": 10.0},
