@@ -26,7 +26,8 @@ integral seen × 5; a slower leak), its preconditioner decaying (over N_p 100k o
 first learns, weak by the learning-on tests, whose jumps it would amplify), and the learning step's rates cut where
 the tracking error is an outlier (`error_rate_limit` e_max 0.05 or 0.1 m/s; `error_rate_relative` k 10 or 20 times
 its running RMS, "err"), which the last rungs also give fast (v seen × 2.5), fast with p 0.3, and balanced with v seen × 1.5, 1.75 or 2
-(balanced_xs1.5 without the limit, the control of the shipped "steady", balanced_xs1.5_err20).
+(balanced_xs1.5 without the limit, the control of the shipped "steady", balanced_xs1.5_err20), and around "steady"
+k 15 or 30, a window T of 5k steps, v seen × 1.25.
 """
 
 from __future__ import annotations
@@ -103,6 +104,15 @@ RUNGS = {
         "error_rate_relative": 20.0,
     },
     "balanced_xs1.75_err20": {**_BALANCED, "input_scale": [1.75, 1.0, 1.75, 1.0], "error_rate_relative": 20.0},
+    "balanced_xs1.5_err15": {**_BALANCED, "input_scale": [1.5, 1.0, 1.5, 1.0], "error_rate_relative": 15.0},
+    "balanced_xs1.5_err30": {**_BALANCED, "input_scale": [1.5, 1.0, 1.5, 1.0], "error_rate_relative": 30.0},
+    "balanced_xs1.5_err20_T5k": {
+        **_BALANCED,
+        "input_scale": [1.5, 1.0, 1.5, 1.0],
+        "error_rate_relative": 20.0,
+        "error_rate_window": 5000,
+    },
+    "balanced_xs1.25_err20": {**_BALANCED, "input_scale": [1.25, 1.0, 1.25, 1.0], "error_rate_relative": 20.0},
 }
 """Rung → the `[vnc]` settings it trains with (over `VNCConfig`'s defaults)."""
 TARGETS = {
