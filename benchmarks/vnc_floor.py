@@ -25,9 +25,9 @@ with v seen × 2.5): quick's decaying rate, a mild preconditioner (p 0.3) with a
 integral seen × 5; a slower leak), its preconditioner decaying (over N_p 100k or 30k: strong while the action
 first learns, weak by the learning-on tests, whose jumps it would amplify), and the learning step's rates cut where
 the tracking error is an outlier (`error_rate_limit` e_max 0.05 or 0.1 m/s; `error_rate_relative` k 10 or 20 times
-its running RMS, "err"), which the last rungs also give fast (v seen × 2.5), fast with p 0.3, and balanced with v seen × 1.5, 1.75 or 2
-(balanced_xs1.5 without the limit, the control of the shipped "steady", balanced_xs1.5_err20), and around "steady"
-k 15 or 30, a window T of 5k steps, v seen × 1.25.
+its running RMS, "err"), which the last rungs also give fast (v seen × 2.5), fast with p 0.3, and balanced with v
+seen × 1.5, 1.75 or 2 (balanced_xs1.5 without the limit, the control of the shipped "steady",
+balanced_xs1.5_err20), and around "steady" k 15 or 30, a window T of 5k steps, v seen × 1.25.
 """
 
 from __future__ import annotations
