@@ -8,6 +8,14 @@ import dataclasses
 
 from wmr_sim.controllers.vnc import VNCConfig
 
+_BALANCED = {
+    "preview": True,
+    "memory": True,
+    "precondition": 0.65,
+    "alpha": 0.5,
+    "beta": 0.02,
+    "action_decay": 150000,
+}
 VARIANTS: dict[str, dict] = {
     "preview": {"preview": True},
     "memory": {"memory": True},
@@ -16,24 +24,8 @@ VARIANTS: dict[str, dict] = {
     "fast": {"preview": True, "memory": True, "input_scale": (2.5, 1.0, 2.5, 1.0)},
     "smooth": {"preview": True, "effort": 1e-6, "effort_state": True, "utility_weights": (3.0, 1.0)},
     "quick": {"preview": True, "precondition": 0.75, "alpha": 0.3, "beta": 0.03, "action_decay": 150000},
-    "balanced": {
-        "preview": True,
-        "memory": True,
-        "precondition": 0.65,
-        "alpha": 0.5,
-        "beta": 0.02,
-        "action_decay": 150000,
-    },
-    "steady": {
-        "preview": True,
-        "memory": True,
-        "precondition": 0.65,
-        "alpha": 0.5,
-        "beta": 0.02,
-        "action_decay": 150000,
-        "input_scale": (1.5, 1.0, 1.5, 1.0),
-        "error_rate_relative": 20.0,
-    },
+    "balanced": _BALANCED,
+    "steady": {**_BALANCED, "input_scale": (1.5, 1.0, 1.5, 1.0), "error_rate_relative": 20.0},
 }
 """Named option sets (`wmr compare` rows ``dhp_<name>``, `compare.dhp_variants`), chosen by benchmarks/vnc_options.py
 (its measurements: docs/results.md): "plus" (configs/dhp-plus.toml) preview and memory; "fast" the same with v and

@@ -261,6 +261,19 @@ def test_the_preconditioners_power_decays_with_the_learning_steps(kernel):
         VNCConfig(precondition_decay=-1)
 
 
+def _check_the_limits_state(key: str, **limit) -> None:
+    """Two eq. (27) cycles of DHP-plus with and without a limit that keeps a running mean square (`limit`): the limit
+    bound on some steps, its mean square is in the state (`key`) only with it, and a clone restores it."""
+    free, limited = _vnc(_config("dhp", "plus")), _vnc(_config("dhp", "plus", **limit))
+    _train(free), _train(limited)
+    a, b = free.state_dict(), limited.state_dict()
+    assert key not in a and b[key] > 0.0
+    assert np.abs(a["action.W2"] - b["action.W2"]).max() > 1e-6  # the limit bound on some steps
+    again = _vnc(_config("dhp", "plus", **limit), seed=5)
+    again.load_state_dict(b)
+    assert again.state_dict()[key] == b[key]
+
+
 def test_the_action_step_limit_cuts_outliers_to_k_times_the_running_rms():
     """action_step_limit k: a gradient longer than k times the running RMS keeps its direction at that norm, and the
     mean square follows the gradients as cut (window T); the first sets it; k 0 leaves everything alone. The running
@@ -278,15 +291,7 @@ def test_the_action_step_limit_cuts_outliers_to_k_times_the_running_rms():
     prm[P_STEP_LIMIT] = 0.0
     assert limit_step(30.0, -40.0, prm) == (30.0, -40.0)
 
-    free = _vnc(_config("dhp", "plus"))
-    limited = _vnc(_config("dhp", "plus", action_step_limit=1.5, action_step_window=50))
-    _train(free), _train(limited)
-    a, b = free.state_dict(), limited.state_dict()
-    assert "action.step_ms" not in a and b["action.step_ms"] > 0.0
-    assert np.abs(a["action.W2"] - b["action.W2"]).max() > 1e-6  # the limit bound on some steps
-    again = _vnc(_config("dhp", "plus", action_step_limit=1.5, action_step_window=50), seed=5)
-    again.load_state_dict(b)
-    assert again.state_dict()["action.step_ms"] == b["action.step_ms"]
+    _check_the_limits_state("action.step_ms", action_step_limit=1.5, action_step_window=50)
     with pytest.raises(ValueError, match="action_step_limit"):
         VNCConfig(action_step_limit=-1.0)
     with pytest.raises(ValueError, match="action_step_window"):
@@ -348,15 +353,7 @@ def test_the_relative_error_rate_limit_cuts_outliers_against_the_running_rms():
     prm[P_ERR_LIMIT] = 0.01
     assert error_rate_factor(0.0, 0.0, 0.0, -0.6, prm) == pytest.approx(min(0.01, 3.0 * np.sqrt(m)) / 0.6)
 
-    free = _vnc(_config("dhp", "plus"))
-    limited = _vnc(_config("dhp", "plus", error_rate_relative=2.0, error_rate_window=50))
-    _train(free), _train(limited)
-    a, b = free.state_dict(), limited.state_dict()
-    assert "error_ms" not in a and b["error_ms"] > 0.0
-    assert np.abs(a["action.W2"] - b["action.W2"]).max() > 1e-6  # the limit bound on some steps
-    again = _vnc(_config("dhp", "plus", error_rate_relative=2.0, error_rate_window=50), seed=5)
-    again.load_state_dict(b)
-    assert again.state_dict()["error_ms"] == b["error_ms"]
+    _check_the_limits_state("error_ms", error_rate_relative=2.0, error_rate_window=50)
     with pytest.raises(ValueError, match="error_rate_relative"):
         VNCConfig(error_rate_relative=-1.0)
     with pytest.raises(ValueError, match="error_rate_window"):
