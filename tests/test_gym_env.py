@@ -429,6 +429,10 @@ def test_a_step_after_the_episode_ended_or_before_reset_is_refused(kind):
 def test_a_path_array_is_checked_as_a_path_file_is():
     from wmr_sim.envs.gym_path import WMRPathEnv
 
-    for bad, needle in (([[0.0, 0.0], [1e12, 0.0]], "10000 m"), ([[0.0, 0.0], [0.001, 0.0]], "0.1 m"), ([[0.0]], "")):
+    for bad, needle in (
+        ([[0.0, 0.0], [1e12, 0.0]], "10000 m"),
+        ([[0.0, 0.0], [0.001, 0.0]], "0.1 m"),
+        ([[0.0]], r"\(N, 2\) array .* shape \(1, 1\)"),  # the message names the shape it needs and got
+    ):
         with pytest.raises(ValueError, match=needle):
             WMRPathEnv(path=np.array(bad))
