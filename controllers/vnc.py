@@ -996,6 +996,16 @@ class VNC:
         self._prm[K.P_USE_JAC] = 1.0
         self._prm[K.P_JAC : K.P_JAC + 8] = (*self._jac[0], *self._jac[1])
 
+    def _next_and_its_error(self, v1: float, w1: float, vd1: float, wd1: float):
+        """For the held transition and R(n+1) = (v1, ω1) measured: the R(n+1) the critic sees (eq. (10)'s prediction
+        with critic_input "predicted") and its tracking error against the command the critic at n+1 sees (R_d(n+1)
+        with preview, R_d(n) without)."""
+        p = self._prev
+        if self._predicted:  # eq. (10) instead of the measurement
+            (v1, w1), _, _ = self.model.predict_floats(p.R[0], p.R[1], p.u[0], p.u[1])
+        vd, wd = (vd1, wd1) if self._pv else p.Rd
+        return v1, w1, (v1 - vd, w1 - wd)
+
     def learning_signals(self, v1: float, w1: float, vd1: float, wd1: float, nxt1):
         """For the held transition and R(n+1) = (v1, ω1), R_d(n+1), R_d(n+2): U(n), λ(n+1) (physical units: DHP's
         critic outputs, GDHP's λ outputs, HDP's ∂Ĵ/∂s(n+1); ADHDP: ∂Q̂/∂u(n)), g = ∂J/∂u and the critic's target:
@@ -1004,8 +1014,7 @@ class VNC:
         p = self._prev
         (v, w), (vd, wd), z, (u0, u1) = p.R, p.Rd, p.z, p.u
         eta, ts, code = self._eta, self._ts, self.design.code
-        if self._predicted:  # eq. (10) instead of the measurement
-            (v1, w1), _, _ = self.model.predict_floats(v, w, u0, u1)
+        v1, w1, ec = self._next_and_its_error(v1, w1, vd1, wd1)
         e = np.array((v - vd, w - wd))
         du = np.zeros(2) if p.u_prev is None else np.array((u0 - p.u_prev[0], u1 - p.u_prev[1]))
         qe = self._q * e  # 2 ∂U/∂R
@@ -1018,7 +1027,6 @@ class VNC:
             x_c = self._inputs(v1, w1, vd1, wd1, nxt1, z1, (u0, u1))
         else:
             x_c = self._inputs(v1, w1, vd, wd, None, z1, (u0, u1))
-        ec = (v1 - vd1, w1 - wd1) if self._pv else (v1 - vd, w1 - wd)  # the error the critic at n+1 sees
         name_out = self.design.output_failure
         if code == K.ADHDP:  # Q̂(n+1) at u⁺, the action network's (clipped) answer there; g from the shadow critic
             za1, _, _ = self.action.forward(x_c)
@@ -1104,10 +1112,9 @@ class VNC:
             dz[1] = 0.0
         act = self.action
         dW1, dW2 = act.gradients(dz, p.xbar, p.ybar)
-        rg = 1.0  # the factor of this step's α and β (error_rate_limit)
+        rg = 1.0  # the factor of this step's α and β (the error rate limits)
         if self._err_limit:
-            vp, wp = self.model.predict_floats(*p.R, u0, u1)[0] if self._predicted else (v1, w1)
-            ec = (vp - vd1, wp - wd1) if self._pv else (vp - p.Rd[0], wp - p.Rd[1])
+            _, _, ec = self._next_and_its_error(v1, w1, vd1, wd1)
             rg = K.error_rate_factor(p.R[0] - p.Rd[0], p.R[1] - p.Rd[1], *ec, self._prm)
         alpha = rg * self._alpha * K.action_rate_gain(self.n_updates + 1, self._warmup, self._decay)
         act.W1 -= alpha * dW1

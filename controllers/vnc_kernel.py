@@ -270,12 +270,13 @@ def error_rate_factor(ev: float, ew: float, ec0: float, ec1: float, prm) -> floa
     (T = prm[P_ERR_WINDOW], m = prm[P_ERR_MS], the first error's e² at the start), so a lasting error is followed by
     up to (k² − 1)/T a step. Gradients grow with the error, so the step after a jump of the command would kick the
     weights by the jump's size; scaled, no step moves them further than a step at the cap. 1 with both off."""
+    e_max, k = prm[P_ERR_LIMIT], prm[P_ERR_REL]
+    if e_max <= 0.0 and k <= 0.0:  # both off: nothing to compute in the control step
+        return 1.0
     e = max(max(abs(ev), abs(ew)), max(abs(ec0), abs(ec1)))
     f = 1.0
-    e_max = prm[P_ERR_LIMIT]
     if e_max > 0.0 and e > e_max:
         f = e_max / e
-    k = prm[P_ERR_REL]
     if k > 0.0:
         m = prm[P_ERR_MS]
         if m > 0.0:
