@@ -302,3 +302,49 @@ def test_a_drive_in_detail_keeps_its_bodies_and_signals_for_the_recording():
     n = len(ep.torque)
     assert n > 0 and ep.detail["body_pos"].shape[:2] == (n, 1) and np.isfinite(ep.detail["body_pos"]).all()
     assert np.array_equal(ep.detail["signals"]["one"], np.ones(n))
+
+
+SPELLINGS = [
+    "ctl/one.py:make",
+    "./ctl/one.py:make",
+    "ctl//one.py:make",
+    "ctl/../ctl/one.py:make",
+    "{abs}/ctl/one.py:make",
+    "link.py:make",  # a symbolic link to the same file
+]
+
+
+@pytest.mark.parametrize("other", SPELLINGS[1:])
+def test_a_controller_file_spelt_two_ways_is_one_controller(user_dir, other):
+    """A file entry point's path is resolved: another spelling of the same file is a repeat, and finds its options."""
+    (user_dir / "ctl").mkdir()
+    (user_dir / "ctl" / "one.py").write_text(SMC.replace("{version}", "1"))
+    (user_dir / "link.py").symlink_to(user_dir / "ctl" / "one.py")
+    other = other.replace("{abs}", str(user_dir))
+    assert registry.canonical(other) == registry.canonical("ctl/one.py:make") == f"{user_dir}/ctl/one.py:make"
+    with pytest.raises(ConfigError, match=r"--controllers: .* is given twice \(as 'ctl/one.py:make': the same file\)"):
+        registry.check_names(["ctl/one.py:make", other], "--controllers")
+    assert registry.entry(other).factory is registry.entry("ctl/one.py:make").factory  # one module
+    s = build({"train": {"plant": "nominal"}, "controllers": {"ctl/one.py:make": {"gain": 4.0}}})
+    assert registry.options_of(s, other) == {"gain": 4.0}
+    assert registry.make(other, registry.ControllerContext(settings=s)).gain == 4.0
+
+
+@pytest.mark.parametrize("other", ["ctl/two.py:make", "ctl/one.py:make_nothing", "regmine:make", "lqr"])
+def test_other_controllers_stay_apart(user_dir, other):
+    (user_dir / "ctl").mkdir()
+    for f in ("one", "two"):
+        (user_dir / "ctl" / f"{f}.py").write_text(SMC.replace("{version}", "1"))
+    assert registry.check_names(["ctl/one.py:make", other], "--add") == ["ctl/one.py:make", other]
+    s = build({"controllers": {"ctl/one.py:make": {"gain": 4.0}}})
+    assert registry.options_of(s, other) == {}
+    assert registry.canonical(other) != registry.canonical("ctl/one.py:make")
+
+
+def test_two_option_tables_for_one_file_are_refused(user_dir):
+    (user_dir / "ctl").mkdir()
+    (user_dir / "ctl" / "one.py").write_text(SMC.replace("{version}", "1"))
+    s = build({"controllers": {"./ctl/one.py:make": {"gain": 2.0}, "ctl//one.py:make": {"gain": 3.0}}})
+    with pytest.raises(ConfigError, match=r"\[controllers\]: .* name the same controller"):
+        registry.options_of(s, "ctl/one.py:make")
+    assert registry.options_of(s, "./ctl/one.py:make") == {"gain": 2.0}  # its own table first

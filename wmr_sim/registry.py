@@ -330,7 +330,7 @@ def make(name: str, ctx: ControllerContext | None = None, *, kind: str | None = 
     it has them, the options of ``ctx.settings.controllers[name]``."""
     e = entry(name, kind)
     ctx = ctx if ctx is not None else ControllerContext()
-    opts = ctx.options or ctx.settings.controllers.get(name, {})
+    opts = ctx.options or options_of(ctx.settings, name)
     obj = e.factory(ctx.with_(name=name, options=dict(opts)))
     want = kind or e.kind
     if want is not None:
@@ -366,18 +366,44 @@ def code_version(name: str) -> str:
     return provenance.file_hash(f) if f and Path(f).is_file() else "unknown"
 
 
+def canonical(name: str) -> str:
+    """The name that identifies a controller: a file entry point with its path resolved (``ctl/a.py:make``,
+    ``./ctl/a.py:make``, ``ctl//a.py:make`` and the absolute path are one controller: one module, one row); any other
+    name as it is."""
+    mod, sep, attr = name.rpartition(":")
+    if not sep or not mod.endswith(".py"):
+        return name
+    return f"{Path(mod).expanduser().resolve()}:{attr}"
+
+
 def check_names(values, where: str, kind: str | None = None) -> list[str]:
-    """Each name of a user's list resolved (refused with `ConfigError` naming `where`); repeats refused."""
-    out = []
+    """Each name of a user's list resolved (refused with `ConfigError` naming `where`); repeats refused, also a file
+    entry point spelt two ways (`canonical`)."""
+    seen: dict[str, str] = {}
     for v in values:
         try:
             entry(v, kind)
         except ConfigError as exc:
             raise ConfigError(f"{where}: {exc}") from None
-        if v in out:
-            raise ConfigError(f"{where}: {v!r} is given twice")
-        out.append(v)
-    return out
+        first = seen.get(canonical(v))
+        if first is not None:
+            same = "" if first == v else f" (as {first!r}: the same file)"
+            raise ConfigError(f"{where}: {v!r} is given twice{same}")
+        seen[canonical(v)] = v
+    return list(seen.values())
+
+
+def options_of(settings: Settings, name: str) -> dict:
+    """The ``[controllers.<name>]`` options of `name`: its own table, or the one table whose name spells the same
+    file entry point another way (`canonical`); two such tables are refused."""
+    table = settings.controllers
+    if name in table:
+        return dict(table[name])
+    key = canonical(name)
+    same = [k for k in table if canonical(k) == key]
+    if len(same) > 1:
+        raise ConfigError(f"[controllers]: {same} name the same controller {key!r}: keep one table")
+    return dict(table[same[0]]) if same else {}
 
 
 def needs_checkpoint(name: str) -> bool:

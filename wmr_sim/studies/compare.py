@@ -201,7 +201,7 @@ def _kind(name: str, settings: Settings) -> str:
     path = paths.get("cosine")
     ctx = registry.ControllerContext(settings=settings, path=path, smoothed=path)
     try:
-        k = registry.kind_of(e.factory(ctx.with_(name=name, options=dict(settings.controllers.get(name, {})))))
+        k = registry.kind_of(e.factory(ctx.with_(name=name, options=registry.options_of(settings, name))))
     except Exception as exc:
         raise ConfigError(
             f"{name!r}: its factory raised {type(exc).__name__}: {exc} when asked what it makes; declare "
@@ -223,13 +223,15 @@ def select(
         from wmr_sim import registry
 
         registry.check_names(drive_loops, "--drive-loops", "velocity")
-        missing = [n for n in drive_loops if n not in sel.loops or n in ("sac", "ppo")]
+        # a loop by the name the comparison gives it (a file entry point may be spelt another way here)
+        loops = {registry.canonical(n): n for n in sel.loops if n not in ("sac", "ppo")}
+        missing = [n for n in drive_loops if registry.canonical(n) not in loops]
         if missing:
             raise ConfigError(
                 f"--drive-loops: {missing} not among the comparison's velocity loops {sel.loops} (sac and ppo are "
                 "averaged over seeds and drive no paths)"
             )
-        sel.drive_loops = list(drive_loops)
+        sel.drive_loops = [loops[registry.canonical(n)] for n in drive_loops]
     return sel
 
 
