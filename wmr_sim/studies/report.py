@@ -79,18 +79,39 @@ def kind(run_dir: str | Path, info: dict | None = None) -> str:
     """The page a run directory fills: the command that made it and the options that change what it computes
     (``reproduce``, ``reproduce-seeds-0-9``, ``compare-designs-seeds-0-9``, ``bench-steps-200``; a sweep by its
     name, ``sweep-<name>``), so runs of one command with other options fill pages of their own."""
+    from wmr_sim.studies.sweep_spec import safe_component
+
     run_dir = Path(run_dir)
-    argv = (info or _info(run_dir))["made_by"]["argv"]
+    argv = (info or _info(run_dir))["made_by"].get("argv")
+    if not isinstance(argv, list) or not all(isinstance(a, str) for a in argv):
+        raise ConfigError(f"{str(run_dir / RUN_INFO)!r} is corrupt: made_by.argv must be a list of strings")
     command = argv[0] if argv else "run"
     if command == "sweep":
         try:
             sweep = tomllib.loads((run_dir / "sweep.toml").read_text(encoding="utf-8")).get("sweep")
             name = sweep.get("name") if isinstance(sweep, dict) else None  # a sweep file's [sweep] name
-        except (OSError, tomllib.TOMLDecodeError):
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
             name = None
-        return f"sweep-{name}" if isinstance(name, str) and name else "sweep"
+        if name is not None and not safe_component(name):  # a page's file name: one component inside --into
+            raise ConfigError(
+                f"{str(run_dir / 'sweep.toml')!r}: [sweep] name {name!r} cannot name a page (letters, digits, '.', "
+                "'_' or '-', not starting with '.')"
+            )
+        return f"sweep-{name}" if name else "sweep"
+    if not safe_component(command):
+        raise ConfigError(
+            f"{str(run_dir / RUN_INFO)!r}: made_by.argv[0] {command!r} is not a wmr command and cannot name a page"
+        )
     slug = _slug(argv[1:])
     return f"{command}-{slug}" if slug else command
+
+
+def _inside(into: Path, path: Path) -> Path:
+    """`path`, refused unless it lies inside `into` (after resolving links): `wmr report` never writes elsewhere."""
+    root = into.resolve()
+    if path.is_symlink() or not path.resolve().is_relative_to(root):
+        raise ConfigError(f"{str(path)!r} lies outside --into {str(into)!r} (or is a link): refusing to write it")
+    return path
 
 
 def _when(stamp: str | None) -> str:
@@ -128,9 +149,11 @@ def _page(run_dir: Path, info: dict, name: str, into: Path) -> str:
     rest = "\n".join(lines[1:] if lines and lines[0].startswith("# ") else lines).strip("\n")
     figs = sorted((run_dir / "figures").glob("*.png")) if (run_dir / "figures").is_dir() else []
     if figs:  # the run's figures beside the page, its mentions of them links
-        fig_dir = into / name
+        fig_dir = _inside(into, into / name)
         if fig_dir.is_dir():
             shutil.rmtree(fig_dir)
+        elif fig_dir.exists():
+            raise ConfigError(f"{str(fig_dir)!r} is not a directory: cannot put the figures of page {name!r} there")
         fig_dir.mkdir(parents=True)
         for f in figs:
             shutil.copy2(f, fig_dir / f.name)
@@ -161,10 +184,13 @@ def write_pages(run_dirs: list[str | Path], into: str | Path) -> list[Path]:
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise ConfigError(f"two runs fill the same page {twice}: give one run directory per page")
+    for name in names:  # every place a page writes, checked before anything is written
+        for target in (into / name, into / f"{name}.md", into / INDEX):
+            _inside(into, target)
     into.mkdir(parents=True, exist_ok=True)
     out = []
     for d, info, name in zip(dirs, infos, names, strict=True):
-        p = into / f"{name}.md"
+        p = _inside(into, into / f"{name}.md")
         runs.write_text(p, _page(d, info, name, into))
         out.append(p)
     _write_index(into)

@@ -174,6 +174,27 @@ class SweepSpec:
     """``[controllers.<name>]``: each controller's (or posture controller's) options."""
 
 
+NAME_MAX = 100
+"""The longest name that becomes a file or directory name (a sweep's, a page's)."""
+
+
+def safe_component(name) -> bool:
+    """Whether `name` may become one path component: 1-`NAME_MAX` ASCII letters, digits, ``.``, ``_`` or ``-``, not
+    starting with ``.`` (so never ``.``, ``..``, a hidden file or anything with a separator)."""
+    return (
+        isinstance(name, str)
+        and 0 < len(name) <= NAME_MAX
+        and not name.startswith(".")
+        and all(ch.isascii() and (ch.isalnum() or ch in "._-") for ch in name)
+    )
+
+
+def _default_name(where: str) -> str:
+    """A sweep's name when its file names none: the file's stem, made a safe path component."""
+    stem = "".join(ch if ch.isascii() and (ch.isalnum() or ch in "._-") else "_" for ch in Path(where).stem)
+    return stem.lstrip(".")[:NAME_MAX] or "sweep"
+
+
 def _err(where: str, msg: str) -> ConfigError:
     return ConfigError(f"sweep file {where}: {msg}")
 
@@ -316,9 +337,13 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
     max_cells = sw.get("max_cells", MAX_CELLS)
     if isinstance(max_cells, bool) or not isinstance(max_cells, int) or max_cells < 1:
         raise _err(where, f"[sweep] max_cells must be an integer >= 1, got {max_cells!r}")
-    name = sw.get("name", Path(where).stem)
-    if not isinstance(name, str) or not name:
-        raise _err(where, f"[sweep] name must be a non-empty string, got {name!r}")
+    name = sw.get("name", _default_name(where))
+    if not safe_component(name):
+        raise _err(
+            where,
+            f"[sweep] name becomes a directory name (runs/sweep-<name>, wmr report's page): it must be 1-{NAME_MAX} "
+            f"letters, digits, '.', '_' or '-', not starting with '.', got {name!r}",
+        )
     base = data.get("base", {})
     if not isinstance(base, dict) or not all(isinstance(v, dict) for v in base.values()):
         raise _err(where, "[base] must hold settings tables like [base.plant]")
