@@ -696,23 +696,51 @@ def _csv(v):
 
 
 def read_table_csv(path: Path) -> dict:
-    """A `write_table_csv` file back as {experiment: {controller: row}} (numbers as floats, exactly)."""
+    """A `write_table_csv` file back as {experiment: {controller: row}} (numbers as floats, exactly). A file that is
+    not one — not UTF-8, empty, header only, cut mid-row, a row of another width — is refused (`ConfigError`
+    naming it and the line)."""
     import csv
+    import io
 
+    try:
+        text = Path(path).read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{str(path)!r} is not UTF-8 text (byte {exc.start}): not a `wmr compare` table") from None
+    except OSError as exc:
+        raise ConfigError(f"{str(path)!r} cannot be read: {exc.strerror or exc}") from None
+    try:
+        lines = list(csv.reader(io.StringIO(text, newline=""), strict=True))
+    except csv.Error as exc:
+        raise ConfigError(f"{str(path)!r} is not a well-formed CSV table: {exc}") from None
+    if not text.strip():
+        raise ConfigError(f"{str(path)!r} is empty: not a `wmr compare` table")
+    if lines[0][:2] != ["experiment", "controller"]:
+        raise ConfigError(f"{str(path)!r} has no header 'experiment,controller,…': not a `wmr compare` table")
+    if len(lines) == 1:
+        raise ConfigError(f"{str(path)!r} holds a header and no rows: nothing to merge")
+    if not text.endswith("\n"):
+        raise ConfigError(f"{str(path)!r} ends mid-row (line {len(lines)} is cut short): the run did not finish it")
+    head = lines[0]
     table: dict = {}
-    with open(path, newline="", encoding="utf-8") as fh:
-        for r in csv.DictReader(fh):
-            exp, name = r.pop("experiment"), r.pop("controller")
-            row = {}
-            for k, v in r.items():
-                if v == "":
-                    continue
-                try:
-                    row[k] = int(v) if v.lstrip("-").isdigit() else float(v)
-                except ValueError:
-                    row[k] = v
-            table.setdefault(exp, {})[name] = row
+    for n, cells in enumerate(lines[1:], start=2):
+        if len(cells) != len(head):
+            raise ConfigError(
+                f"{str(path)!r} line {n}: {len(cells)} cells under {len(head)} columns: the table is damaged"
+            )
+        exp, name = cells[0], cells[1]
+        if not exp or not name:
+            raise ConfigError(f"{str(path)!r} line {n}: a row without its experiment or controller")
+        if name in table.get(exp, {}):
+            raise ConfigError(f"{str(path)!r} line {n}: a second row of {exp} / {name}")
+        table.setdefault(exp, {})[name] = {k: _cell(v) for k, v in zip(head[2:], cells[2:], strict=True) if v != ""}
     return table
+
+
+def _cell(v: str):
+    try:
+        return int(v) if v.lstrip("-").isdigit() else float(v)
+    except ValueError:
+        return v
 
 
 def merge(run_dirs: list[str | Path], out: str | Path) -> dict:
@@ -724,10 +752,16 @@ def merge(run_dirs: list[str | Path], out: str | Path) -> dict:
             raise ConfigError(f"--merge {str(d)!r} holds no {TABLE_FILE} (not a `wmr compare` run directory)")
     if len({d.resolve() for d in dirs}) != len(dirs):
         raise ConfigError("--merge: a run directory is given twice")
+    tables = []
+    for d in dirs:  # every table read (a damaged one refused) before anything is written
+        try:
+            tables.append(read_table_csv(d / TABLE_FILE))
+        except ConfigError as exc:
+            raise ConfigError(f"--merge {str(d)!r}: {exc}") from None
     out = runs.prepare_out_dir(out)
     table: dict = {}
-    for d in dirs:
-        for exp, rows in read_table_csv(d / TABLE_FILE).items():
+    for d, source in zip(dirs, tables, strict=True):
+        for exp, rows in source.items():
             merged = table.setdefault(exp, {})
             for name, row in rows.items():
                 merged[name if name not in merged else f"{name}@{d.name}"] = row
