@@ -60,17 +60,20 @@ def _velocity_loop(loop, settings: Settings, checkpoint):
 def velocity(
     loop, pattern="eq28", *, settings: Settings | dict | None = None, checkpoint=None, plant=None, detail: bool = False
 ):
-    """One velocity episode of `loop` (a name or a `VelocityLoop`) on `pattern` ("eq28", "eq27" or an (N, 2)
-    command array): (`wmr_sim.tasks.episodes.VelocityEpisode`, its row as `wmr compare` writes it). Raises the plant's
-    `PlantFault` and the loop's exceptions (a table records them as a failed row instead)."""
+    """One velocity episode of `loop` (a name or a `VelocityLoop`) on `pattern` ("eq28", "eq27", an (N, 2) command
+    array or a .csv/.npy pattern file as ``wmr velocity-test --pattern`` reads it, a time column held onto
+    ``plant.dt``): (`wmr_sim.tasks.episodes.VelocityEpisode`, its row as `wmr compare` writes it). A bad pattern is a
+    `ConfigError`; raises the plant's `PlantFault` and the loop's exceptions (a table records them as a failed row
+    instead)."""
     from wmr_sim.envs.evaluate import velocity_episode_row
     from wmr_sim.studies.experiments import pattern_commands
     from wmr_sim.tasks.episodes import run_velocity_episode
 
     s = _settings(settings)
+    commands = pattern_commands(pattern, dt=s.plant.dt)  # a bad pattern is refused before anything is built
     ctl = _velocity_loop(loop, s, checkpoint)
     plant = plant if plant is not None else make_plant(s)
-    ep = run_velocity_episode(plant, ctl, pattern_commands(pattern), feedback=s.train.feedback, detail=detail)
+    ep = run_velocity_episode(plant, ctl, commands, feedback=s.train.feedback, detail=detail)
     return ep, velocity_episode_row(ep, s.constraints)
 
 

@@ -132,7 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--pattern",
         default="eq28",
         metavar="PATTERN",
-        help="eq28 (default), eq27, or FILE.csv / FILE.npy of v_d,w_d rows (one per step)",
+        help="eq28 (default), eq27, FILE.npy of (N, 2) v_d,w_d rows (one per step), or FILE.csv: rows v_d,w_d "
+        "(one per step; optional header v_d,w_d) or, under the header t,v_d,w_d, rows at times t [s] held onto "
+        "the control period (zero-order hold); commands finite and within the robot's top speed",
     )
     d = sub.add_parser(
         "drive",

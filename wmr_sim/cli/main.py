@@ -416,8 +416,11 @@ def _loop_and_checkpoint(args, default_posture_needs: bool = False):
     return loop, ckpt, settings
 
 
-def _pattern_arg(text: str):
-    """--pattern: a pattern's name, or a CSV / .npy file of (v_d, ω_d) rows."""
+def _pattern_arg(text: str, dt: float):
+    """--pattern: a pattern's name, or a CSV / .npy file of (v_d, ω_d) rows (a CSV may have a header v_d,w_d, or
+    t,v_d,w_d with times held onto the control period `dt`: `wmr_sim.tasks.commands.load_pattern`)."""
+    from wmr_sim.settings import ConfigError
+    from wmr_sim.studies.experiments import pattern_commands
     from wmr_sim.tasks import commands as cmd
 
     if text in cmd.PATTERNS:
@@ -427,20 +430,28 @@ def _pattern_arg(text: str):
         raise _Fail(EXIT_BAD_INPUT, f"--pattern must be one of {list(cmd.PATTERNS)} or a .csv/.npy file, got {text!r}")
     if not p.is_file():
         raise _Fail(EXIT_BAD_INPUT, f"--pattern: no such file {text!r}")
-    import numpy as np
-
     try:
-        arr = np.load(p, allow_pickle=False) if p.suffix.lower() == ".npy" else np.loadtxt(p, delimiter=",", ndmin=2)
-    except ValueError as exc:
-        raise _Fail(EXIT_BAD_INPUT, f"--pattern {text!r}: not numbers in two columns v_d,w_d: {exc}") from None
-    from wmr_sim.studies.experiments import pattern_commands
+        return pattern_commands(p, dt=dt)
+    except ConfigError as exc:
+        raise _Fail(EXIT_BAD_INPUT, f"--pattern: {exc}") from None
 
-    return pattern_commands(arr)
+
+PRINTED_METRICS = ("rms_v", "rms_w", "rms_v_settled", "rms_w_settled")
+"""The velocity test's metrics its summary line prints."""
+
+
+def _finite_metrics(m: dict, out: Path) -> None:
+    """A velocity test whose printed metrics are not all finite failed (exit 1): never reported as a result."""
+    import math
+
+    bad = [f"{k} = {m[f'velocity_test.{k}']}" for k in PRINTED_METRICS if not math.isfinite(m[f"velocity_test.{k}"])]
+    if bad:
+        raise _Fail(EXIT_FAILED, f"the velocity test's metrics are not finite ({', '.join(bad)}); see {out}")
 
 
 def _cmd_velocity_test(args) -> int:
     loop, ckpt, settings = _loop_and_checkpoint(args)
-    pattern = _pattern_arg(args.pattern)
+    pattern = _pattern_arg(args.pattern, settings.plant.dt)
     out = _new_out(args, "velocity-test")
     from wmr_sim.studies.experiments import velocity_test
 
@@ -448,6 +459,7 @@ def _cmd_velocity_test(args) -> int:
     m = velocity_test(
         settings, ckpt, out, pattern=pattern, loop=loop, sink=_sink(args), video=video, rerun_camera=every
     )
+    _finite_metrics(m, out)
     mode = "learning on" if m["velocity_test.learning"] else "frozen"
     print(
         f"velocity test {args.pattern} ({m['velocity_test.loop']}, {mode}): RMS v {m['velocity_test.rms_v']:.4f} m/s, "

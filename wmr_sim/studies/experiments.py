@@ -386,20 +386,26 @@ def vnc_loop_name(loop: str, settings: Settings) -> str:
     return loop
 
 
-def pattern_commands(pattern: str | np.ndarray) -> np.ndarray:
-    """A command pattern by name (`wmr_sim.tasks.commands.PATTERNS`) or an (N, 2) array of (v_d, ω_d) as given."""
-    if isinstance(pattern, str):
-        if pattern not in cmd.PATTERNS:
-            from wmr_sim.settings import ConfigError
+def pattern_commands(pattern: str | Path | np.ndarray, *, dt: float | None = None) -> np.ndarray:
+    """A command pattern by name (`wmr_sim.tasks.commands.PATTERNS`), a pattern file (.csv or .npy,
+    `wmr_sim.tasks.commands.load_pattern`: a time column is held onto the control period `dt`, default
+    `PlantConfig.dt`) or an (N, 2) array of (v_d, ω_d), checked (`wmr_sim.tasks.commands.check_commands`); anything
+    else is a ConfigError naming the file, row and column and what is allowed."""
+    from wmr_sim.plant.config import PlantConfig
+    from wmr_sim.settings import ConfigError
 
-            raise ConfigError(f"pattern must be one of {list(cmd.PATTERNS)} or an (N, 2) array, got {pattern!r}")
+    if isinstance(pattern, str) and pattern in cmd.PATTERNS:
         return cmd.PATTERNS[pattern]()
-    arr = np.asarray(pattern, dtype=float)
-    if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 1 or not np.isfinite(arr).all():
-        from wmr_sim.settings import ConfigError
-
-        raise ConfigError(f"pattern must be a finite (N, 2) array of (v_d, ω_d), got shape {arr.shape}")
-    return arr
+    is_file = isinstance(pattern, str | Path)
+    if is_file and Path(pattern).suffix.lower() not in (".csv", ".npy"):
+        allowed = f"one of {list(cmd.PATTERNS)}, a .csv/.npy file or an (N, 2) array"
+        raise ConfigError(f"pattern must be {allowed}, got {str(pattern)!r}")
+    try:
+        if is_file:
+            return cmd.load_pattern(pattern, dt=PlantConfig().dt if dt is None else dt)
+        return cmd.check_commands(pattern)
+    except (ValueError, FileNotFoundError) as exc:
+        raise ConfigError(str(exc)) from None
 
 
 # ------------------------------------------------------------------------------------ autonomous drive
