@@ -293,11 +293,28 @@ def build_parser() -> argparse.ArgumentParser:
         "view",
         help="serve a run's recording in the Rerun web viewer and print the URL to open",
         description="Serve RUN_DIR/recording.rrd (or an .rrd file) to Rerun's web viewer over HTTP, with a gRPC "
-        "server holding the recording; prints the URL to open in a browser. Ports in use are refused.",
+        "server holding the recording; prints the URL to open in a browser. Both listen on 127.0.0.1 (this host "
+        "only) unless --bind says otherwise; ports in use are refused. The recording is verified first: one cut "
+        "short (a run killed while writing it, a partial copy) or otherwise damaged is refused with exit 2 unless "
+        "--allow-damaged. The server stops with `wmr view`, however that ends (Ctrl-C, SIGTERM, kill -9).",
     )
     w.add_argument("run", metavar="RUN_DIR", help="a run directory (its recording.rrd) or an .rrd file")
     w.add_argument("--port", type=int, default=9090, help="the web viewer's HTTP port (default 9090)")
     w.add_argument("--grpc-port", type=int, default=9876, dest="grpc_port", help="the gRPC port (default 9876)")
+    w.add_argument(
+        "--bind",
+        metavar="ADDR",
+        default="127.0.0.1",
+        help="the IP address both ports listen on (default 127.0.0.1: this host only; 0.0.0.0 or :: for every "
+        "interface, which lets anyone who can reach this host read the recording)",
+    )
+    w.add_argument(
+        "--allow-damaged",
+        action="store_true",
+        dest="allow_damaged",
+        help="serve a recording that fails verification (truncated or damaged) anyway, with a warning: the viewer "
+        "shows what can be read of it",
+    )
     w.add_argument("--seconds", type=float, help="serve this long, then exit (default: until Ctrl-C)")
     b = sub.add_parser(
         "bench",

@@ -15,7 +15,6 @@ command-line options override the file. Bad input exits with status 2 and a mess
 
 from __future__ import annotations
 
-import os
 import signal
 import sys
 import time
@@ -635,7 +634,7 @@ def _cmd_compare(args) -> int:
 def _cmd_view(args) -> int:
     import time
 
-    from wmr_sim.io.recording import RECORDING_FILE, serve_web
+    from wmr_sim.io.recording import RECORDING_FILE, check_recording, every_interface, serve_web, stop_server
 
     path = Path(args.run)
     rrd = path if path.suffix == ".rrd" else path / RECORDING_FILE
@@ -643,10 +642,22 @@ def _cmd_view(args) -> int:
         raise _Fail(EXIT_BAD_INPUT, f"no recording at {str(rrd)!r} (a run directory with {RECORDING_FILE}, or an .rrd)")
     if args.seconds is not None and not args.seconds > 0:
         raise _Fail(EXIT_BAD_INPUT, f"--seconds must be > 0, got {args.seconds}")
+    problem = check_recording(rrd)  # a recording cut short is refused (exit 2), or served with a warning
+    if problem and not args.allow_damaged:
+        raise _Fail(EXIT_BAD_INPUT, f"{rrd} is truncated or damaged ({problem}); --allow-damaged serves it anyway")
     try:
-        url, grpc_url, server = serve_web(rrd, web_port=args.port, grpc_port=args.grpc_port)
+        url, grpc_url, server = serve_web(rrd, web_port=args.port, grpc_port=args.grpc_port, bind=args.bind)
     except ValueError as exc:
         raise _Fail(EXIT_BAD_INPUT, str(exc)) from None
+    for warning in [f"{rrd} is truncated or damaged ({problem}); serving what can be read"] if problem else []:
+        print(f"wmr view: warning: {warning}", file=sys.stderr, flush=True)
+    if every_interface(args.bind):
+        print(
+            f"wmr view: warning: --bind {args.bind} serves the recording to every network this host is on; "
+            f"open the URL with this host's address in place of {args.bind}",
+            file=sys.stderr,
+            flush=True,
+        )
     print(f"serving {rrd}\nopen {url}\n(gRPC {grpc_url}; Ctrl-C stops)", flush=True)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops like Ctrl-C: the server too
     t_end = time.monotonic() + args.seconds if args.seconds else float("inf")
@@ -656,11 +667,7 @@ def _cmd_view(args) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        try:
-            os.killpg(server.pid, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-        server.wait(timeout=30)
+        stop_server(server)  # its whole process group; were `wmr view` killed outright, it dies with it
     if server.returncode not in (0, -15) and time.monotonic() < t_end:
         raise _Fail(EXIT_FAILED, f"the Rerun server stopped (exit {server.returncode})")
     return 0

@@ -16,6 +16,9 @@ Everything is buffered and sent whole with `send_columns` (per-step `log` calls 
 step). A blueprint (3D view beside grouped time series, one tab per episode) goes with the recording.
 Files are written to a temporary name and renamed once closed with their footer, so a crash never
 leaves a truncated `recording.rrd`.
+
+`wmr view` serves a recording with rerun-sdk's own server (`serve_web`), on 127.0.0.1 unless told otherwise; the
+server dies with the process that started it.
 """
 
 from __future__ import annotations
@@ -47,26 +50,47 @@ rrb = _Deferred("rerun.blueprint")
 
 RECORDING_FILE = "recording.rrd"
 
-
 DEFAULT_GRPC_PORT = 9876
 """Rerun's usual gRPC port."""
 DEFAULT_WEB_PORT = 9090
 """Rerun's usual web-viewer port."""
 
 
-def check_port_free(port: int, *, what: str) -> None:
-    """Raise ValueError naming `what` unless `port` is an integer in [1, 65535] that nothing listens on yet (so a
-    served run fails before any work, not after it)."""
+DEFAULT_BIND = "127.0.0.1"
+"""The address `wmr view` serves on unless told otherwise (--bind): this host only."""
+
+
+def parse_bind(addr: str, *, what: str = "--bind") -> str:
+    """`addr` as a normalised IP address, or ValueError naming `what` (a host name is not taken: Rerun binds IPs)."""
+    import ipaddress
+
+    try:
+        return str(ipaddress.ip_address(str(addr).strip("[]")))
+    except ValueError:
+        raise ValueError(
+            f"{what} must be an IP address (e.g. 127.0.0.1, or 0.0.0.0 for every interface), got {addr!r}"
+        ) from None
+
+
+def check_port_free(port: int, *, what: str, host: str = "0.0.0.0") -> None:
+    """Raise ValueError naming `what` unless `port` is an integer in [1, 65535] that nothing listens on yet at `host`
+    (the address the server will bind; a listener on every interface takes it too), so a served run fails before
+    any work, not after it. A `host` that is not an address of this machine is refused naming --bind."""
+    import errno
+    import ipaddress
     import socket
 
     if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
         raise ValueError(f"{what} port must be an integer in [1, 65535], got {port!r}")
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+    family = socket.AF_INET6 if ipaddress.ip_address(host).version == 6 else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
         # SO_REUSEADDR: a port a finished server left in TIME_WAIT is free; one something listens on is not
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
-            s.bind(("0.0.0.0", port))
-        except OSError:
+            s.bind((host, port))
+        except OSError as exc:
+            if exc.errno == errno.EADDRNOTAVAIL:
+                raise ValueError(f"--bind {host}: not an address of this machine ({exc.strerror})") from None
             raise ValueError(
                 f"{what}: port {port} is already in use; choose another (e.g. {what} {port + 1})"
             ) from None
@@ -83,17 +107,152 @@ def rerun_cli() -> str:
     return found
 
 
+def rerun_binary() -> tuple[str, bool]:
+    """The Rerun viewer/server binary and whether it is that binary itself: rerun-sdk's `rerun` on PATH is a Python
+    wrapper that starts the binary of the `rerun_cli` package as its child (a signal to the wrapper does not reach
+    it), so the binary is run directly where it is found; else the wrapper (False)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("rerun_cli")
+    for folder in (spec.submodule_search_locations or []) if spec else []:
+        exe = Path(folder) / ("rerun.exe" if sys.platform.startswith("win") else "rerun")
+        if exe.is_file() and os.access(exe, os.X_OK):
+            return str(exe), True
+    return rerun_cli(), False
+
+
+VERIFY_TIMEOUT_S = 60.0
+"""How long `check_recording` lets `rerun rrd verify` read a recording before it gives up (and says so)."""
+
+
+def check_recording(rrd: Path) -> str | None:
+    """None if `rrd` is a complete recording (`rerun rrd verify`: every chunk decodes, the footer is in place), else
+    what is wrong with it: a file cut short (a run killed while writing, a partial copy) or damaged."""
+    import subprocess
+
+    exe, _ = rerun_binary()
+    try:
+        r = subprocess.run(
+            [exe, "rrd", "verify", str(rrd)],
+            capture_output=True,
+            text=True,
+            errors="replace",
+            timeout=VERIFY_TIMEOUT_S,
+            env={**os.environ, "RERUN_ANALYTICS": "0"},
+        )
+    except subprocess.TimeoutExpired:
+        return f"`rerun rrd verify` did not finish in {VERIFY_TIMEOUT_S:g} s, so it could not be checked"
+    if r.returncode == 0:
+        return None
+    said = [ln.strip() for ln in (r.stderr + r.stdout).splitlines() if "rror" in ln or "issing" in ln]
+    found = [ln for ln in said if "Verification failed" not in ln] or said  # the errors, else their count
+    return "; ".join(found)[:400] or f"`rerun rrd verify` failed (exit {r.returncode})"
+
+
+def _pdeathsig():
+    """Linux: a `preexec_fn` that has the child killed when this process dies (prctl PR_SET_PDEATHSIG, so even a
+    `kill -9` of it takes the server along), or None where prctl is not to be had."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+    import ctypes.util
+
+    try:
+        prctl = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
+    parent, pr_set_pdeathsig = os.getpid(), 1
+
+    def die_with_parent() -> None:  # runs in the child between fork and exec: no imports, no allocation to speak of
+        if prctl(pr_set_pdeathsig, 9, 0, 0, 0) != 0:  # SIGKILL: the server holds nothing to save
+            os._exit(126)
+        if os.getppid() != parent:  # the parent died before prctl took effect
+            os._exit(126)
+
+    return die_with_parent
+
+
+WATCHDOG = """
+import os, signal, sys, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+pgid = int(sys.argv[1])
+sys.stdin.buffer.read()  # returns at end of file: the parent closed the pipe or died
+for sig in (signal.SIGTERM, signal.SIGKILL):
+    try:
+        os.killpg(pgid, sig)
+    except (ProcessLookupError, PermissionError):
+        break
+    time.sleep(2.0)
+"""
+"""Where prctl is not to be had: a small process that holds the reading end of a pipe from `wmr view` and stops the
+server's process group once the pipe closes, which it does when `wmr view` dies, however it dies."""
+
+
+def _spawn_server(cmd: list[str], *, direct: bool):
+    """Start the server in a process group of its own that dies with this process: by PR_SET_PDEATHSIG where it is
+    the binary itself on Linux, else through a watchdog process (`WATCHDOG`). Stop it with `stop_server`."""
+    import subprocess
+
+    die_with_parent = _pdeathsig() if direct else None
+    proc = subprocess.Popen(
+        cmd,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "RERUN_ANALYTICS": "0"},
+        start_new_session=True,  # its own process group: Ctrl-C reaches `wmr view`, which stops the whole group
+        preexec_fn=die_with_parent,
+    )
+    proc.watchdog = None
+    if die_with_parent is None:
+        proc.watchdog = subprocess.Popen(
+            [sys.executable, "-c", WATCHDOG, str(proc.pid)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+    return proc
+
+
+def stop_server(proc, *, timeout: float = 30.0) -> None:
+    """Stop a server `serve_web` started (its whole process group) and its watchdog, if it has one."""
+    import signal
+    import subprocess
+
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+    except (ProcessLookupError, PermissionError):
+        pass
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=timeout)
+    dog = getattr(proc, "watchdog", None)
+    if dog is not None:
+        dog.stdin.close()  # the watchdog finds the group gone and exits
+        dog.wait(timeout=timeout)
+
+
+def _url_host(addr: str) -> str:
+    return f"[{addr}]" if ":" in addr else addr
+
+
 RRD_MAGIC = b"RRF"
 """The first bytes of a Rerun recording file (``RRF2`` for rerun-sdk 0.46)."""
 
 
-def serve_web(rrd: Path, *, web_port: int = DEFAULT_WEB_PORT, grpc_port: int = DEFAULT_GRPC_PORT):
+def serve_web(
+    rrd: Path, *, web_port: int = DEFAULT_WEB_PORT, grpc_port: int = DEFAULT_GRPC_PORT, bind: str = DEFAULT_BIND
+):
     """Serve a recording file to Rerun's web viewer: rerun-sdk's own server (`rerun --serve-web`) holds the
-    recording on a gRPC port and hosts the viewer over HTTP. Returns (the URL to open in a browser, the gRPC URL,
-    the server process, to be terminated by the caller)."""
-    import subprocess
+    recording on a gRPC port and hosts the viewer over HTTP, both listening on `bind` only (default: this host).
+    Returns (the URL to open in a browser, the gRPC URL, the server process): the server dies with this process;
+    stop it sooner with `stop_server`."""
     from urllib.parse import quote
 
+    bind = parse_bind(bind)
     if web_port == grpc_port:
         raise ValueError(
             f"--port and --grpc-port must differ (both {web_port}): the viewer and the recording each need one"
@@ -104,17 +263,23 @@ def serve_web(rrd: Path, *, web_port: int = DEFAULT_WEB_PORT, grpc_port: int = D
         raise ValueError(
             f"{str(rrd)!r} is not a Rerun recording (an .rrd file starts with {RRD_MAGIC!r}, got {magic!r})"
         )
-    check_port_free(web_port, what="--port")
-    check_port_free(grpc_port, what="--grpc-port")
-    proc = subprocess.Popen(
-        [rerun_cli(), "--serve-web", "--web-viewer-port", str(web_port), "--port", str(grpc_port), str(rrd)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env={**os.environ, "RERUN_ANALYTICS": "0"},
-        start_new_session=True,  # its own process group: stopping it stops the viewer binary the wrapper starts
-    )
-    grpc_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
-    return f"http://127.0.0.1:{web_port}/?url={quote(grpc_url, safe='')}", grpc_url, proc
+    check_port_free(web_port, what="--port", host=bind)
+    check_port_free(grpc_port, what="--grpc-port", host=bind)
+    host = _url_host(bind)
+    # the viewer's page must be let to read the gRPC port: Rerun allows localhost origins only, unless told
+    origin = f"http://*:{web_port}" if every_interface(bind) else f"http://{host}:{web_port}"
+    exe, direct = rerun_binary()
+    cmd = [exe, "--serve-web", "--bind", bind, "--web-viewer-port", str(web_port), "--port", str(grpc_port)]
+    proc = _spawn_server([*cmd, "--cors-allow-origin", origin, str(rrd)], direct=direct)
+    grpc_url = f"rerun+http://{host}:{grpc_port}/proxy"
+    return f"http://{host}:{web_port}/?url={quote(grpc_url, safe='')}", grpc_url, proc
+
+
+def every_interface(addr: str) -> bool:
+    """True for 0.0.0.0 and :: (a server bound there is reachable from the network)."""
+    import ipaddress
+
+    return ipaddress.ip_address(parse_bind(addr)).is_unspecified
 
 
 @dataclass(frozen=True)
