@@ -15,7 +15,7 @@ from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC, VNCConfig
 
 from wmr_sim.cli.main import main
-from wmr_sim.io.recording import RECORDING_FILE, Recording, RerunSink
+from wmr_sim.io.recording import RECORDING_FILE, TEMPORARY_PATTERN, Recording, RerunSink
 from wmr_sim.plant.mujoco_plant import Plant
 from wmr_sim.tasks.commands import supervised_drive
 from wmr_sim.tasks.episodes import run_velocity_episode
@@ -129,6 +129,60 @@ def test_a_failed_run_leaves_a_complete_recording(tmp_path):
             raise RuntimeError("boom")
     _verify(tmp_path / RECORDING_FILE)
     assert not list(tmp_path.glob(".*.tmp"))  # no temporary left behind
+
+
+def test_ctrl_c_keeps_the_recording_until_then(tmp_path):
+    with pytest.raises(KeyboardInterrupt):
+        with Recording(tmp_path) as rec:
+            rec.training_curve([0.5, 0.2], [0.4, 0.1])
+            raise KeyboardInterrupt
+    _verify(tmp_path / RECORDING_FILE)
+    assert "training/rms_v" in _chunks(tmp_path / RECORDING_FILE)
+    assert not list(tmp_path.glob(TEMPORARY_PATTERN))
+
+
+def test_two_writers_of_one_run_write_files_of_their_own(tmp_path):
+    """Two recordings of one run directory at once (two processes on one run): each has its temporary file, so
+    neither writes into the other's; each closes into a complete recording."""
+    a, b = Recording(tmp_path, name="a"), Recording(tmp_path, name="b")
+    assert a._tmp != b._tmp and a._tmp.parent == b._tmp.parent == tmp_path
+    assert {p.name for p in tmp_path.glob(TEMPORARY_PATTERN)} == {a._tmp.name, b._tmp.name}
+    assert all(p.name.startswith(".recording.rrd.") and p.name.endswith(".tmp") for p in (a._tmp, b._tmp))
+    a.training_curve([0.5, 0.2], [0.4, 0.1])
+    b.training_curve([0.9, 0.8, 0.7], [0.6, 0.5, 0.4])
+    assert a.close() == tmp_path / RECORDING_FILE
+    _verify(tmp_path / RECORDING_FILE)
+    assert b.close() == tmp_path / RECORDING_FILE  # the later one replaces it, whole
+    _verify(tmp_path / RECORDING_FILE)
+    rows = sum(len(c.to_record_batch()) for c in _chunks(tmp_path / RECORDING_FILE)["training/rms_v"])
+    assert rows == 3  # b's, not a mixture of both
+    assert not list(tmp_path.glob(TEMPORARY_PATTERN))
+
+
+FULL_DISK = """
+import resource, signal, sys
+import numpy as np
+from wmr_sim.io.recording import Recording
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails (EFBIG), as on a full disk
+resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+with Recording(sys.argv[1]) as rec:
+    t = rec._times(20_000, 0.02)
+    for k in range(20):
+        rec._scalars(f"s{k}", np.random.default_rng(k).random(20_000), t)
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="RLIMIT_FSIZE is POSIX's")
+def test_a_recording_that_cannot_be_written_leaves_no_temporary(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-c", FULL_DISK, str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "RERUN_ANALYTICS": "0"},
+    )
+    assert r.returncode != 0 and "File-writer thread" in r.stderr, r.stderr[-2000:]  # the failure is not hidden
+    assert not list(tmp_path.glob(TEMPORARY_PATTERN)) and not (tmp_path / RECORDING_FILE).exists()
 
 
 def test_off_sink_writes_nothing(tmp_path):

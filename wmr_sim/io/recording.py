@@ -14,8 +14,9 @@ Every entity of an episode lives under ``episodes/<name>/``:
 
 Everything is buffered and sent whole with `send_columns` (per-step `log` calls cost more than a control
 step). A blueprint (3D view beside grouped time series, one tab per episode) goes with the recording.
-Files are written to a temporary name and renamed once closed with their footer, so a crash never
-leaves a truncated `recording.rrd`.
+Files are written to a temporary name of the writer's own (``.recording.rrd.<pid>-<8 hex>.tmp``) and renamed
+once closed with their footer, so a crash never leaves a truncated `recording.rrd`, and a failure to write the file
+(a full disk) leaves no temporary either.
 
 `wmr view` serves a recording with rerun-sdk's own server (`serve_web`), on 127.0.0.1 unless told otherwise; the
 server dies with the process that started it.
@@ -49,6 +50,17 @@ rr = _Deferred("rerun")
 rrb = _Deferred("rerun.blueprint")
 
 RECORDING_FILE = "recording.rrd"
+TEMPORARY_PATTERN = ".recording.rrd.*.tmp"
+"""The names of recordings being written (`temporary_name`), as a glob: a run directory's start, not a result."""
+
+
+def temporary_name(file_name: str = RECORDING_FILE) -> str:
+    """The name a recording `file_name` is written under until it is complete: ``.<file_name>.<pid>-<8 hex>.tmp``,
+    of this writer alone (the process and a random part, so neither two processes nor two writers in one collide)."""
+    import secrets
+
+    return f".{file_name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
+
 
 DEFAULT_GRPC_PORT = 9876
 """Rerun's usual gRPC port."""
@@ -316,7 +328,9 @@ class Recording:
         self.keep_serving = keep_serving
         """With the "serve" sink, `close()` keeps the server up until Ctrl-C so a remote viewer can read it all."""
         self.path = Path(run_dir) / file_name
-        self._tmp = self.path.with_name(f".{file_name}.tmp")
+        self._tmp = self.path.with_name(temporary_name(file_name))
+        """The file written until `close()` renames it: a name of this writer's own, so two writers of one run do
+        not write into one file."""
         self._tabs: list = []
         self._cameras: set[str] = set()
         self._loop_panels: set[str] = set()
@@ -327,7 +341,11 @@ class Recording:
         self.rec = rr.RecordingStream(f"wmr_dhp_{name}")
         if sink.mode == "file":
             self._tmp.parent.mkdir(parents=True, exist_ok=True)
-            self.rec.save(self._tmp)
+            try:
+                self.rec.save(self._tmp)
+            except BaseException:
+                self._tmp.unlink(missing_ok=True)
+                raise
         elif sink.mode == "connect":
             self.rec.connect_grpc(sink.url)
         else:
@@ -538,20 +556,29 @@ class Recording:
         return rrb.Blueprint(rrb.Tabs(*tabs) if tabs else rrb.Spatial3DView(origin="/"), collapse_panels=True)
 
     def close(self) -> Path | None:
-        """Send the blueprint, flush, write the footer and move the file into place. Safe to call twice."""
+        """Send the blueprint, flush, write the footer and move the file into place. Safe to call twice.
+
+        Called after a failure or a Ctrl-C in the run, it keeps what was recorded until then (a complete file). If
+        writing the file fails itself (a full disk: Rerun's file writer stops and `flush` raises), the temporary
+        file, cut short, is removed and the error raised: no stray temporary, no truncated recording."""
         if self.rec is None:
             return None
         rec, self.rec = self.rec, None
         try:
-            rec.send_blueprint(self.blueprint())
-            rec.flush()
-            if self.sink.mode == "serve" and self.keep_serving:
-                _serve_until_interrupted(self.serve_url)
-        finally:
-            rec.disconnect()
-        if self.sink.mode == "file" and self._tmp.exists():
-            os.replace(self._tmp, self.path)
-            return self.path
+            try:
+                rec.send_blueprint(self.blueprint())
+                rec.flush()
+                if self.sink.mode == "serve" and self.keep_serving:
+                    _serve_until_interrupted(self.serve_url)
+            finally:
+                rec.disconnect()
+            if self.sink.mode == "file" and self._tmp.exists():
+                os.replace(self._tmp, self.path)
+                return self.path
+        except Exception:
+            if self.sink.mode == "file":
+                self._tmp.unlink(missing_ok=True)
+            raise
         return None
 
 
