@@ -1,6 +1,7 @@
 """Bad input across the commands: exit status 2, a message naming the field, no traceback, nothing written."""
 
 import json
+import math
 import shutil
 
 import numpy as np
@@ -94,6 +95,14 @@ CASES = [
     (["drive", "--checkpoint", "{run}", "--path", "nosuchpath"], "unknown path"),
     (["drive", "--checkpoint", "{run}", "--path", "{tmp}/missing.csv"], "not found"),
     (["drive", "--checkpoint", "{run}", "--start-offset", "1,2"], "--start-offset"),
+    (["drive", "--checkpoint", "{run}", "--start-offset", "1e308,0,0"], "--start-offset: dx = 1e+308 m is outside"),
+    (["drive", "--checkpoint", "{run}", "--start-offset", "0,-inf,0"], "--start-offset: dy = -inf is not finite"),
+    (["drive", "--checkpoint", "{run}", "--start-offset", "0,0,nan"], "--start-offset: dtheta = nan is not finite"),
+    (["drive", "--checkpoint", "{run}", "--start-offset", "-0.5,0,7"], "dtheta = 7 rad is outside the allowed range"),
+    (["drive", "--checkpoint", "{run}", "--config", "@offset_far"], "drive.start_offset: dy = -20000 m is outside"),
+    (["drive", "--checkpoint", "{run}", "--config", "@offset_nan"], "drive.start_offset entries must be finite"),
+    (["drive", "--checkpoint", "{run}", "--config", "@offset_angle"], "drive.start_offset: dtheta = -4 rad"),
+    (["drive", "--checkpoint", "{run}", "--config", "@offset_four"], "drive.start_offset must be three numbers"),
     (["drive", "--checkpoint", "{run}", "--arc-line", "-1"], "arc_gamma"),
     (["drive", "--checkpoint", "{run}", "--posture", "joystick"], "--posture"),
     (["train", "--resume", "{run}", "--cycles", "9"], "--cycles"),
@@ -137,6 +146,9 @@ CASES = [
     (["velocity-test"], "give --checkpoint"),
     (["velocity-test", "--loop", "lqr", "--frozen"], "--frozen"),
     (["velocity-test", "--loop", "lqr", "--pattern", "{tmp}/none.csv"], "no such file"),
+    (["velocity-test", "--loop", "lqr", "--pattern", "@nan.csv"], "line 3, column w_d: nan is not finite"),
+    (["velocity-test", "--loop", "lqr", "--pattern", "@huge.csv"], "line 2, column v_d: 1e+308 m/s is outside"),
+    (["velocity-test", "--loop", "lqr", "--pattern", "@times.csv"], "line 3, column t: 0 s is not after line 2's"),
     (["velocity-test", "--loop", "lqr", "--video", "/proc/wmr-test.mp4"], "cannot write into '/proc'"),
     (["drive", "--loop", "lqr", "--posture", "pnc"], "give --checkpoint"),
     (["view", "@notrrd.rrd"], "not a Rerun recording"),
@@ -163,6 +175,13 @@ CONFIGS = {
     "count = 30000\n",
     "sweep_repeat": '[sweep]\ncontrollers = ["lqr", "lqr"]\n',
     "notrrd.rrd": "this is not a recording",
+    "offset_far": "[drive]\nstart_offset = [0.0, -20000.0, 0.0]\n",
+    "offset_nan": "[drive]\nstart_offset = [0.0, nan, 0.0]\n",
+    "offset_angle": "[drive]\nstart_offset = [0.0, 0.0, -4.0]\n",
+    "offset_four": "[drive]\nstart_offset = [0.0, 0.0, 0.0, 0.0]\n",
+    "nan.csv": "v_d,w_d\n0.1,0\n0.1,nan\n",
+    "huge.csv": "0.1,0\n1e308,0\n",
+    "times.csv": "t,v_d,w_d\n0,0.1,0\n0,0.2,0\n",
 }
 
 
@@ -183,7 +202,7 @@ def test_bad_input_is_refused_cleanly(args, needle, tmp_path, run_dir, capsys):
     resolved = []
     for a in args:
         if a.startswith("@"):
-            name = a[1:] if a.endswith(".rrd") else "bad.toml"
+            name = a[1:] if a.endswith((".rrd", ".csv")) else "bad.toml"
             a = _write(tmp_path, name, CONFIGS[a[1:]])
         elif a.startswith("!"):
             a = _bad_checkpoint(tmp_path, run_dir, a[1:])
@@ -270,3 +289,39 @@ def test_retries_halve_the_learning_rates_from_the_last_checkpoint(tmp_path, cap
         assert json.loads((out / "metrics.json").read_text())["train.retries_used"] == 2
     else:
         assert code == 1 and "diverged" in err
+
+
+# a start offset → the piece of the message refusing it (None: accepted)
+OFFSETS = [
+    ((1e4, -1e4, math.pi), None),  # the bounds themselves
+    ((-1e4, 1e4, -math.pi), None),
+    ((0.5, 0, 0), None),
+    ((1e4 + 0.01, 0, 0), "dx = 10000 m is outside the allowed range [-10000, 10000] m"),
+    ((0, -1e308, 0), "dy = -1e+308 m is outside the allowed range [-10000, 10000] m"),
+    ((0, 0, math.pi + 1e-9), "dtheta = 3.14159 rad is outside the allowed range [-3.14159, 3.14159] rad"),
+    ((0, 0, 2 * math.pi), "(6.28319 rad is 0 rad)"),
+    ((math.inf, 0, 0), "dx = inf is not finite"),
+    ((0, math.nan, 0), "dy = nan is not finite"),
+    ((True, 0, 0), "must be three numbers dx,dy,dtheta"),
+    ((0, 0), "must be three numbers dx,dy,dtheta (finite; dx, dy within ±10000 m, dtheta within [-pi, pi] rad)"),
+    (5, "must be three numbers"),
+    (("a", 0, 0), "must be three numbers"),
+]
+
+
+@pytest.mark.parametrize("offset, needle", OFFSETS, ids=[repr(o)[:40] for o, _ in OFFSETS])
+def test_a_start_offset_is_finite_and_within_the_extent_of_a_path(offset, needle):
+    """drive.start_offset (settings file, DriveSettings) and --start-offset share one check: finite, dx and dy
+    within a path's extent (`wmr_sim.tasks.paths.MAX_COORD`), dtheta within [-pi, pi]."""
+    from wmr_sim.settings import ConfigError, DriveSettings, check_start_offset
+
+    if needle is None:
+        assert DriveSettings(start_offset=offset).start_offset == offset
+        return
+    for name, make in (
+        ("drive.start_offset", lambda: DriveSettings(start_offset=offset)),
+        ("--start-offset", lambda: check_start_offset(offset, "--start-offset")),
+    ):
+        with pytest.raises(ConfigError) as exc:
+            make()
+        assert str(exc.value).startswith(name) and needle in str(exc.value), str(exc.value)

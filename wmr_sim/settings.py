@@ -95,6 +95,32 @@ def _int_range(name: str, value, lo: int, hi: int) -> None:
         raise ConfigError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
 
 
+def check_start_offset(value, name: str) -> tuple[float, float, float]:
+    """A start offset (dx, dy [m], dθ [rad]) as three floats, or a ConfigError naming `name` (``drive.start_offset``,
+    ``--start-offset``) and the allowed range: dx, dy within ± `wmr_sim.tasks.paths.MAX_COORD` (10 km, the extent a
+    path's waypoints may have: beyond it MuJoCo's positions lose their precision, and at 1e308 it is unstable),
+    dθ within [−π, π]."""
+    from wmr_sim.tasks.paths import MAX_COORD
+
+    form = f"three numbers dx,dy,dtheta (finite; dx, dy within ±{MAX_COORD:g} m, dtheta within [-pi, pi] rad)"
+    try:
+        vals = tuple(value)
+    except TypeError:
+        vals = ()
+    if len(vals) != 3 or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in vals):
+        raise ConfigError(f"{name} must be {form}, got {value!r}")
+    bounds = (("dx", MAX_COORD, "m"), ("dy", MAX_COORD, "m"), ("dtheta", math.pi, "rad"))
+    for x, (what, hi, unit) in zip(vals, bounds, strict=True):
+        if not math.isfinite(x):
+            raise ConfigError(f"{name}: {what} = {x} is not finite; it must be {form}")
+        if abs(x) > hi:
+            wrapped = f" ({x:g} rad is {math.remainder(x, 2 * math.pi):.6g} rad)" if what == "dtheta" else ""
+            raise ConfigError(
+                f"{name}: {what} = {x:g} {unit} is outside the allowed range [{-hi:g}, {hi:g}] {unit}{wrapped}"
+            )
+    return tuple(float(x) for x in vals)
+
+
 @dataclass(frozen=True)
 class DriveSettings:
     """Settings of an autonomous drive (paper sections 4.2, 4.3)."""
@@ -122,12 +148,7 @@ class DriveSettings:
         v = self.time_limit_factor
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 1.0 <= v <= 100.0:
             raise ConfigError(f"drive.time_limit_factor must be a number in [1, 100], got {v!r}")
-        if len(self.start_offset) != 3 or not all(
-            isinstance(x, int | float) and math.isfinite(x) for x in self.start_offset
-        ):
-            raise ConfigError(
-                f"drive.start_offset must be three finite numbers (dx, dy, dtheta), got {self.start_offset!r}"
-            )
+        check_start_offset(self.start_offset, "drive.start_offset")
 
 
 @dataclass(frozen=True)

@@ -138,16 +138,14 @@ def _camera_args(args, settings) -> tuple[Path | None, int | None]:
 
 
 def _parse_offset(text: str):
-    parts = text.split(",")
-    try:
-        vals = [float(p) for p in parts]
-    except ValueError:
-        vals = []
-    if len(vals) != 3:
-        from wmr_sim.settings import ConfigError
+    """--start-offset DX,DY,DTHETA: three numbers, checked as ``drive.start_offset`` is (`check_start_offset`)."""
+    from wmr_sim.settings import check_start_offset
 
-        raise ConfigError(f"--start-offset must be three numbers DX,DY,DTHETA, got {text!r}")
-    return vals
+    try:
+        vals = [float(p) for p in text.split(",")]
+    except ValueError:
+        vals = None
+    return list(check_start_offset(vals if vals is not None and len(vals) == 3 else text, "--start-offset"))
 
 
 def _settings(args, *, base_file: Path | None = None):
