@@ -1,12 +1,15 @@
 """The testbed from Python: run a velocity episode or a drive with any controller, score it with the rows
 `wmr compare` writes, and record it for Rerun. The `wmr` commands are built on the same functions, so a result
-from here equals the command's to the last digit (tests/test_example.py checks it).
+from here equals the command's to the last digit (tests/test_install.py checks it; tests/test_doc_examples.py runs
+this example).
 
     import wmr_sim as wmr
 
-    ep, row = wmr.velocity("my_pkg.loops:make_smc")                      # eq. (28) on MuJoCo
-    ep, row = wmr.drive("lqr", "kanayama", path="decaying_sine")          # eq. (30)
-    wmr.record("runs/mine.rrd", velocity={"smc": ep})                     # open with `wmr view runs/mine.rrd`
+    ep, row = wmr.velocity("my_controllers:make_smc")                   # eq. (28) on MuJoCo: episode, row
+    ep_d, ref, row_d = wmr.drive("lqr", "kanayama", path="decaying_sine")  # eq. (30): episode, path, row
+    wmr.record("runs/mine.rrd", velocity={"smc": ep}, drives={"decaying_sine": (ep_d, ref)})  # wmr view runs/mine.rrd
+
+(``my_controllers:make_smc`` is examples/my_controllers.py, run from that folder.)
 
 Controllers are names of `wmr_sim.registry` (built-in, registered, entry points) or objects with the protocol's
 methods (`wmr_sim.controllers.protocols`).
