@@ -138,3 +138,248 @@ def test_a_written_table_reads_back_exactly(tmp_path):
     got = compare.read_table_csv(_good(tmp_path) / compare.TABLE_FILE)
     assert got["eq27"]["lqr"] == {"rms_v": 0.012, "rms_w": 0.03} and got["eq27"]["mine"] == ROWS["eq27"]["mine"]
     assert got["eq28"] == ROWS["eq28"]
+
+
+# ------------------------------------------------------------- controllers that exit, kill or interrupt
+def _hostile(how: str, job: int):
+    """Job 2 ends the way `how` says; the others return job × 10."""
+    import os
+    import pickle
+    import signal
+    import sys
+
+    if job != 2:
+        return job * 10
+    if how == "raise":
+        raise ValueError("my loop's bug")
+    if how == "sys_exit":
+        sys.exit(3)
+    if how == "sys_exit_text":
+        sys.exit("bye")
+    if how == "keyboard_interrupt":
+        raise KeyboardInterrupt
+    if how == "unpicklable":
+        return lambda: None
+    if how == "pickle_error":
+        raise pickle.PicklingError("no")
+    if how.startswith("os_exit"):
+        os._exit(int(how[-1]))
+    import faulthandler
+
+    faulthandler.disable()  # pytest's would print this worker's stack first (a real crash's, too)
+    os.kill(os.getpid(), getattr(signal, how))
+    return None
+
+
+ENDINGS = {
+    "raise": ("ValueError", "my loop's bug"),
+    "sys_exit": ("SystemExit", "the controller called sys.exit(3)"),
+    "sys_exit_text": ("SystemExit", "the controller called sys.exit('bye')"),
+    "keyboard_interrupt": ("KeyboardInterrupt", ""),
+    "unpicklable": ("", ""),  # pickle's own error, whatever its type
+    "pickle_error": ("PicklingError", "no"),
+    "os_exit3": ("WorkerDied", "its process exited with status 3 (os._exit or a crash in native code)"),
+    "os_exit0": ("WorkerDied", "its process exited with status 0"),
+    "SIGKILL": ("WorkerDied", "its process was killed by SIGKILL"),
+    "SIGSEGV": ("WorkerDied", "its process was killed by SIGSEGV"),
+    "SIGTERM": ("WorkerDied", "its process was killed by SIGTERM"),
+}
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize("how", list(ENDINGS))
+def test_a_job_that_ends_its_worker_fails_alone_and_the_others_finish(how, workers):
+    import functools
+    import multiprocessing as mp
+
+    got: dict = {}
+    compare._guarded_map(
+        functools.partial(_hostile, how),
+        list(range(6)),
+        workers,
+        got.__setitem__,
+        lambda job, cause: ("died", job, cause),
+    )
+    assert {k: v for k, v in got.items() if k != 2} == {k: k * 10 for k in (0, 1, 3, 4, 5)}
+    tag, job, cause = got[2]
+    kind, text = ENDINGS[how]
+    assert tag == "died" and job == 2 and isinstance(cause, compare._RemoteError)
+    assert cause.remote_type == kind or not kind
+    assert text in str(cause) and cause.remote_traceback
+    assert not mp.active_children()  # every worker ended
+
+
+def test_an_interrupt_stops_every_worker_and_is_raised():
+    import multiprocessing as mp
+    import time
+
+    def slow(job):
+        time.sleep(0.05 if job == 0 else 30)
+        return job
+
+    def stop(k, result):
+        raise KeyboardInterrupt
+
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        compare._guarded_map(slow, [0, 1, 2], 3, stop, lambda job, cause: None)
+    assert time.perf_counter() - t0 < 10 and not mp.active_children()
+
+
+EXITS_AT_IMPORT = {
+    "sys_exit": "import sys\nsys.exit(4)\n",
+    "sys_exit_text": "import sys\nsys.exit('no thanks')\n",
+    "raise_system_exit": "raise SystemExit\n",
+}
+
+
+@pytest.mark.parametrize("spec", ["exits.py:make", "exits:make", "ctl/../exits.py:make"])
+@pytest.mark.parametrize("how", list(EXITS_AT_IMPORT))
+def test_a_module_that_exits_as_it_is_imported_is_refused_by_name(ctl, capsys, how, spec):
+    (ctl / "exits.py").write_text(EXITS_AT_IMPORT[how] + LOOP)
+    import sys
+
+    try:
+        rc = main(["compare", *QUICK, "--controllers", f"lqr,{spec}", "--out", str(ctl / "x")])
+    finally:
+        sys.modules.pop("exits", None)
+    err = capsys.readouterr().err
+    assert rc == 2 and f"--controllers: {spec!r}: importing its module called sys.exit(" in err
+    assert "Traceback" not in err and not (ctl / "x").exists()
+
+
+@pytest.mark.parametrize("code", ["sys.exit(6)", "sys.exit('x')", "raise SystemExit"])
+def test_a_factory_that_exits_when_asked_what_it_makes_is_refused_by_name(ctl, capsys, code):
+    (ctl / "ctl" / "fx.py").write_text(f"import sys\ndef make(ctx):\n    {code}\n")
+    rc = main(["compare", *QUICK, "--controllers", "lqr,ctl/fx.py:make", "--out", str(ctl / "x")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "'ctl/fx.py:make': its factory raised SystemExit" in err and "Traceback" not in err
+    assert not (ctl / "x").exists()
+
+
+def test_keep_finished_writes_the_rows_that_finished_and_says_why(tmp_path):
+    errors = compare._Errors(tmp_path)
+    errors("eq27 / bad", ValueError("oops"))
+    partial = {"table": {"eq27": {**ROWS["eq27"]}, "eq28": {}}, "errors": errors}
+    assert compare.keep_finished(tmp_path, partial, KeyboardInterrupt()) == 2
+    assert compare.read_table_csv(tmp_path / compare.TABLE_FILE) == {
+        "eq27": compare.read_table_csv(_good(tmp_path) / compare.TABLE_FILE)["eq27"]
+    }
+    import json
+
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m[compare.INCOMPLETE] == "interrupted by Ctrl-C or SIGTERM" and m["comparison.controller_errors"] == 1
+    assert m["comparison.controller_failures"] == [{"row": "eq27 / bad", "error": "ValueError: oops"}]
+    report = (tmp_path / "report.md").read_text()
+    assert "**Incomplete**" in report and "| mine |" in report
+    assert compare.keep_finished(tmp_path / "none", {"table": {"eq27": {}}}, KeyboardInterrupt()) == 0
+    assert not (tmp_path / "none").exists()
+
+
+def test_the_failure_summary_names_each_error_once():
+    f = [{"row": f"{e} / bad", "error": "SystemExit: x"} for e in ("eq27", "eq28")]
+    f += [{"row": f"r{k}", "error": f"E{k}: m"} for k in range(4)]
+    said = compare.failure_summary(f, most=3)
+    assert said == "eq27 / bad and 1 more row(s): SystemExit: x; r0: E0: m; r1: E1: m; 2 other error(s)"
+    assert compare.failure_summary(f).endswith("r3: E3: m") and compare.failure_summary([]) == ""
+
+
+HOSTILE = (
+    LOOP
+    + """
+import os, signal, sys, time
+
+MAIN = os.getpid()  # imported by the comparison's own process, before any worker forks
+
+
+class Hostile(Loop):
+    def __init__(self, ctx, how):
+        super().__init__(ctx)
+        self.how = how
+    def act(self, R, R_d):
+        self.n = getattr(self, "n", 0) + 1
+        if self.n == 20:
+            if self.how == "raise":
+                raise ValueError("my loop's bug")
+            if self.how == "exit":
+                sys.exit(3)
+            if self.how == "os_exit":
+                os._exit(3)
+            if self.how in ("SIGKILL", "SIGTERM", "SIGINT"):
+                os.kill(os.getpid() if self.how == "SIGKILL" else MAIN, getattr(signal, self.how))
+                time.sleep(30)
+        return super().act(R, R_d)
+    def reset(self):
+        self.n = 0
+
+
+def _maker(how):
+    def make(ctx):
+        return Hostile(ctx, how)
+    make.kind = "velocity"
+    return make
+
+
+for _how in ("raise", "exit", "os_exit", "SIGKILL", "SIGTERM", "SIGINT"):
+    globals()[_how] = _maker(_how)
+"""
+)
+CAUSES = {
+    "raise": "ValueError: my loop's bug",
+    "exit": "SystemExit: the controller called sys.exit(3)",
+    "os_exit": "WorkerDied: its process exited with status 3",
+    "SIGKILL": "WorkerDied: its process was killed by SIGKILL",
+}
+
+
+@pytest.mark.slow  # one quick comparison on the nominal plant: 2 loops' velocity tests and 4 drives (~15 s)
+def test_controllers_that_raise_exit_or_kill_their_process_fail_their_rows_and_the_rest_is_kept(ctl, capsys):
+    import json
+    import math
+
+    (ctl / "ctl" / "bad.py").write_text(HOSTILE)
+    names = ["ctl/one.py:make", *(f"ctl/bad.py:{h}" for h in CAUSES), "kanayama"]
+    rc = main(["compare", *QUICK, "--workers", "2", "--controllers", ",".join(names), "--out", str(ctl / "c")])
+    err = capsys.readouterr().err
+    assert rc == 1 and "Traceback" not in err
+    table = compare.read_table_csv(ctl / "c" / compare.TABLE_FILE)
+    log = (ctl / "c" / "errors.log").read_text()
+    for exp in ("eq27", "eq28", "cosine", "decaying_sine"):
+        rows = table[exp]
+        good = rows["ctl/one.py:make" if exp.startswith("eq") else "kanayama+ctl/one.py:make"]
+        assert math.isfinite(good.get("rms_v", good.get("rms_cross_track_m")))
+        for how, cause in CAUSES.items():
+            name = f"ctl/bad.py:{how}" if exp.startswith("eq") else f"kanayama+ctl/bad.py:{how}"
+            assert rows[name]["failure"].startswith(cause), (exp, how)
+            assert f"--- {exp} / {name}\n" in log
+    for how, cause in CAUSES.items():  # each named in the command's message
+        assert f"eq27 / ctl/bad.py:{how} and 5 more row(s): {cause}" in err
+    m = json.loads((ctl / "c" / "metrics.json").read_text())
+    assert m["comparison.controller_errors"] == len(CAUSES) * (2 + 4) and compare.INCOMPLETE not in m
+    assert "failed with an exception" in (ctl / "c" / "report.md").read_text()
+
+
+@pytest.mark.slow  # a `wmr compare` process, stopped after its first row (~5 s)
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_a_stopped_comparison_keeps_the_rows_that_finished_and_says_where(ctl, sig):
+    import json
+    import subprocess
+    import sys
+
+    (ctl / "ctl" / "bad.py").write_text(HOSTILE)
+    cmd = [sys.executable, "-m", "wmr_sim", "compare", *QUICK, "--workers", "1", "--out", "c"]
+    done = subprocess.run(
+        [*cmd, "--controllers", f"ctl/one.py:make,ctl/bad.py:{sig},kanayama"],
+        cwd=ctl,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 130, done.stderr
+    assert "interrupted; the rows that finished are kept in c/table.csv" in done.stderr
+    assert "Traceback" not in done.stderr
+    table = compare.read_table_csv(ctl / "c" / compare.TABLE_FILE)
+    assert list(table) == ["eq27"] and list(table["eq27"]) == ["ctl/one.py:make"]  # the one row before the signal
+    m = json.loads((ctl / "c" / "metrics.json").read_text())
+    assert m[compare.INCOMPLETE] == "interrupted by Ctrl-C or SIGTERM"
+    assert "**Incomplete**" in (ctl / "c" / "report.md").read_text()

@@ -608,23 +608,33 @@ def _cmd_compare(args) -> int:
     # refuse bad names before any work
     select(settings, controllers, add, sac=c.sac_steps > 0, ppo=c.ppo_steps > 0, drive_loops=drive_loops)
     out = _new_out(args, "compare")
-    m = compare(
-        settings,
-        out,
-        checkpoint=ckpt,
-        quick=args.quick,
-        progress=not args.quiet,
-        sink=_sink(args),
-        controllers=controllers,
-        add=add,
-        drive_loops=drive_loops,
-    )
+    try:
+        m = compare(
+            settings,
+            out,
+            checkpoint=ckpt,
+            quick=args.quick,
+            progress=not args.quiet,
+            sink=_sink(args),
+            controllers=controllers,
+            add=add,
+            drive_loops=drive_loops,
+        )
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: compare wrote the rows that finished
+        if not (out / "table.csv").is_file():
+            raise
+        raise _Fail(
+            130, f"interrupted; the rows that finished are kept in {out}/table.csv (and report.md, metrics.json)"
+        ) from None
     print((out / "report.md").read_text())
     if m.get("comparison.controller_errors"):
+        from wmr_sim.studies.compare import failure_summary
+
         raise _Fail(
             EXIT_FAILED,
-            f"{m['comparison.controller_errors']} row(s) failed with an exception of their controller; the other "
-            f"rows are in {out}/report.md, the tracebacks in {out}/errors.log",
+            f"{m['comparison.controller_errors']} row(s) failed with an exception of their controller or the death "
+            f"of its process ({failure_summary(m.get('comparison.controller_failures', []))}); the other rows are in "
+            f"{out}/report.md, the tracebacks in {out}/errors.log",
         )
     return 0
 

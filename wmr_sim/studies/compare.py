@@ -202,7 +202,7 @@ def _kind(name: str, settings: Settings) -> str:
     ctx = registry.ControllerContext(settings=settings, path=path, smoothed=path)
     try:
         k = registry.kind_of(e.factory(ctx.with_(name=name, options=registry.options_of(settings, name))))
-    except Exception as exc:
+    except (Exception, SystemExit) as exc:  # sys.exit in a factory is its fault, not the end of the comparison
         raise ConfigError(
             f"{name!r}: its factory raised {type(exc).__name__}: {exc} when asked what it makes; declare "
             "`kind = 'velocity'` or `'posture'` on the factory"
@@ -222,7 +222,7 @@ def select(
     if drive_loops is not None:
         from wmr_sim import registry
 
-        registry.check_names(drive_loops, "--drive-loops", "velocity")
+        _resolve(drive_loops, "--drive-loops", "velocity")
         # a loop by the name the comparison gives it (a file entry point may be spelt another way here)
         loops = {registry.canonical(n): n for n in sel.loops if n not in ("sac", "ppo")}
         missing = [n for n in drive_loops if registry.canonical(n) not in loops]
@@ -235,14 +235,31 @@ def select(
     return sel
 
 
-def _select(settings: Settings, controllers=None, add=(), *, sac: bool = False, ppo: bool = False) -> Selection:
+def _resolve(names: list[str], where: str, kind: str | None = None) -> None:
+    """`registry.check_names`, where a controller's module that calls ``sys.exit`` as it is imported is refused by
+    name (`ConfigError`) instead of ending the command with its status and no word."""
     from wmr_sim import registry
+
+    for name in names:
+        try:
+            registry.entry(name)
+        except SystemExit as exc:
+            raise ConfigError(
+                f"{where}: {name!r}: importing its module called sys.exit({exc.code!r}); a controller's module must "
+                "not exit"
+            ) from None
+        except ConfigError:
+            break  # check_names says so, naming `where`
+    registry.check_names(names, where, kind)
+
+
+def _select(settings: Settings, controllers=None, add=(), *, sac: bool = False, ppo: bool = False) -> Selection:
 
     if controllers is not None and add:
         raise ConfigError("give --controllers (only these) or --add (the defaults plus these), not both")
     given = list(controllers if controllers is not None else add)
     where = "--controllers" if controllers is not None else "--add"
-    registry.check_names(given, where)
+    _resolve(given, where)
     kinds = {n: _kind(n, settings) for n in given}
     mine = [n for n in given if kinds[n] == "velocity"]
     posts = [n for n in given if kinds[n] == "posture"]
@@ -263,12 +280,15 @@ class _Errors:
 
     def __init__(self, out: Path | None) -> None:
         self.out, self.count = out, 0
+        self.failures: list[dict] = []
+        """{"row": where, "error": "<type>: <message>"} of each failed row, in the order they failed."""
 
     def __call__(self, where: str, exc: BaseException) -> str:
         import traceback
 
         self.count += 1
         msg = f"{getattr(exc, 'remote_type', type(exc).__name__)}: {exc}"
+        self.failures.append({"row": where, "error": msg})
         if self.out is not None:
             self.out.mkdir(parents=True, exist_ok=True)
             tb = getattr(exc, "remote_traceback", None) or "".join(traceback.format_exception(exc))
@@ -292,33 +312,155 @@ class _RemoteError(Exception):
         return self.args[0]
 
 
-def _carry_fault(result):
-    """A (row, (where, exception)) result made picklable: the exception's traceback as text."""
+def _remote(exc: BaseException) -> _RemoteError:
+    """`exc` as a picklable `_RemoteError`: its type's name, message and traceback as text."""
     import traceback
 
+    if isinstance(exc, _RemoteError):
+        return exc
+    msg = f"the controller called sys.exit({exc.code!r})" if isinstance(exc, SystemExit) else str(exc)
+    return _RemoteError(msg, type(exc).__name__, "".join(traceback.format_exception(exc)))
+
+
+def _carry_fault(result):
+    """A (row, (where, exception)) result made picklable: the exception's traceback as text."""
     row, fault = result
     if fault is not None:
         where, exc = fault
-        fault = (where, _RemoteError(str(exc), type(exc).__name__, "".join(traceback.format_exception(exc))))
+        fault = (where, _remote(exc))
     return row, fault
 
 
-def _drive_matrix(fn, jobs: list, workers: int = 0) -> list:
-    """`fn(job)` → (row, fault) for every job, in order, on forked workers (`wmr_sim.io.pool.fork_map`, which inherit
-    the
-    trained controllers in memory). Each drive resets the plant and its fault streams
-    (`wmr_sim.plant.mujoco_plant.Plant.reset`)
-    and makes its controllers afresh, so the rows are those of one process (tests/test_drive_matrix.py)."""
-    from wmr_sim.io.pool import fork_map
-
+def _drive_matrix(fn, jobs: list, workers: int = 0, *, on_row=None, where=str) -> list:
+    """`fn(job)` → (row, fault) for every job, in order, on forked workers (`_guarded_map`: they inherit the trained
+    controllers in memory). Each drive resets the plant and its fault streams (`wmr_sim.plant.mujoco_plant.Plant.reset`)
+    and makes its controllers afresh, so the rows are those of one process (tests/test_drive_matrix.py). `on_row(i,
+    (row, fault))` as each finishes (a stopped run keeps them); a job whose process died gives (None, (where(job),
+    the cause))."""
     # the dearest drives first (the optimising posture controller and loops: a QP each step), so that no worker is
     # left with one of them while the other idles at the end; the rows come back in the jobs' order
     order = sorted(range(len(jobs)), key=lambda i: -_drive_cost(jobs[i]))
-    rows = fork_map(lambda i: _carry_fault(fn(jobs[i])), order, workers)
     out: list = [None] * len(jobs)
-    for i, row in zip(order, rows, strict=True):
-        out[i] = row
+
+    def done(k: int, result) -> None:
+        out[order[k]] = result
+        if on_row is not None:
+            on_row(order[k], result)
+
+    _guarded_map(
+        lambda job: _carry_fault(fn(job)),
+        [jobs[i] for i in order],
+        workers,
+        done,
+        lambda job, cause: (None, (where(job), cause)),
+    )
     return out
+
+
+def _guarded_map(fn, jobs: list, workers: int, on_result, on_death) -> None:
+    """`on_result(k, fn(jobs[k]))` for every job as it finishes, on up to `workers` (0: one per core) forked processes
+    that inherit this one (trained controllers, closures), taking the jobs in their order. A job that ends its
+    process (``os._exit``, a signal, a crash in native code) or lets an exception out of `fn` gives
+    ``on_result(k, on_death(job, cause))`` (`cause`: a `_RemoteError`) and a fresh process takes the next job, so one
+    controller cannot lose the others' rows. An interrupt here stops every worker and is raised. Without fork: in
+    this process."""
+    import multiprocessing as mp
+    from multiprocessing.connection import wait
+
+    if "fork" not in mp.get_all_start_methods():
+        for k, job in enumerate(jobs):
+            on_result(k, fn(job))
+        return
+    ctx = mp.get_context("fork")
+    todo = list(range(len(jobs)))[::-1]  # popped from the end: the jobs' order
+    n = max(1, min(workers or (os.cpu_count() or 1), len(jobs)))
+    busy: dict = {}  # connection → (process, job index)
+    idle: list = []
+    try:
+        while todo or busy:
+            while todo and len(busy) < n:
+                conn, proc = idle.pop() if idle else _fork_worker(ctx, fn, jobs)
+                k = todo.pop()
+                conn.send(k)
+                busy[conn] = (proc, k)
+            for conn in wait(list(busy)):
+                proc, k = busy.pop(conn)
+                try:
+                    kind, result = conn.recv()
+                except (EOFError, OSError):  # the process is gone: this job's controller ended it
+                    conn.close()
+                    proc.join()
+                    kind, result = "fault", _died(proc.exitcode)
+                else:
+                    idle.append((conn, proc))
+                on_result(k, on_death(jobs[k], result) if kind == "fault" else result)
+    finally:
+        _stop_workers([*idle, *((c, p) for c, (p, _) in busy.items())], gently=not busy)
+
+
+def _fork_worker(ctx, fn, jobs):
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_worker, args=(fn, jobs, child, os.getpid()), daemon=True, name="wmr-compare")
+    proc.start()
+    child.close()  # the worker's end lives in the worker only: its death is an end of file here
+    return parent, proc
+
+
+def _worker(fn, jobs: list, conn, parent: int) -> None:
+    """A forked worker of `_guarded_map`: the index of a job in, ("ok", its result) or ("fault", why) out, until
+    told to stop (None). Ctrl-C is the parent's to handle; SIGTERM (the parent stopping it) ends it at once."""
+    import signal
+
+    from wmr_sim.io.pool import _die_with_parent
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent(parent)
+    try:
+        while (k := conn.recv()) is not None:
+            try:
+                msg = ("ok", fn(jobs[k]))
+            except BaseException as exc:  # a controller's KeyboardInterrupt, or the row's own bug: this job fails
+                msg = ("fault", _remote(exc))
+            try:
+                conn.send(msg)
+            except Exception as exc:  # a result that does not pickle
+                conn.send(("fault", _remote(exc)))
+    except (EOFError, OSError):  # the parent is gone
+        pass
+
+
+def _died(code: int | None) -> _RemoteError:
+    """Why a worker's process ended without its row, from its exit code."""
+    import signal
+
+    if code is not None and code < 0:
+        try:
+            how = f"was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            how = f"was killed by signal {-code}"
+    else:
+        how = f"exited with status {code} (os._exit or a crash in native code)"
+    msg = f"its process {how}"
+    return _RemoteError(msg, "WorkerDied", f"WorkerDied: {msg} (no traceback: the process is gone)\n")
+
+
+def _stop_workers(workers: list, *, gently: bool) -> None:
+    """End `_guarded_map`'s workers: told to stop when all is done, else terminated (an interrupt, a failure)."""
+    for conn, proc in workers:
+        try:
+            if gently:
+                conn.send(None)
+            else:
+                proc.terminate()
+        except OSError:
+            pass
+    for conn, proc in workers:
+        proc.join(timeout=10)
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+        conn.close()
 
 
 _DEAR = {"posture_mpc": 3.0, "mpc": 3.0, "mpc_preview": 3.0, "lqr": 1.5}
@@ -359,6 +501,7 @@ def run_comparison(
     variants: dict | None = None,
     selection: Selection | None = None,
     checkpoint: Path | None = None,
+    partial: dict | None = None,
 ) -> tuple[dict, dict]:
     """Run every selected controller × experiment; returns (metrics ``comparison.*``, details for the report).
     Every controller is made through `wmr_sim.registry` (the trained VNC `vnc` and `inverse` in its context).
@@ -367,24 +510,58 @@ def run_comparison(
     `ppo_steps` > 0 adds PPO beside SAC on the velocity tests; `variants` (name → (trained VNC, its training's
     metrics)) are the trained learners other than DHP (``dhp_<variant>``, the designs), by their loop's name (a
     variant's bare name, as `compare.dhp_variants` gives it, also works). `selection`: which controllers (default:
-    every built-in). An exception from a controller fails its rows (``failure``; details["errors"] counts them)."""
+    every built-in). An exception from a controller fails its rows (``failure``; details["errors"] counts them).
+    `partial` (a dict) gets the "table", "details" and "errors" as they fill: what a stopped run finished."""
     from wmr_sim import registry
-    from wmr_sim.studies.classic import tune_velocity_baseline
-    from wmr_sim.studies.experiments import make_plant, run_drive
+    from wmr_sim.studies.experiments import make_plant
 
     variants = {(k if k in registry.names("velocity") else f"dhp_{k}"): v for k, v in (variants or {}).items()}
     sel = selection or Selection(default_velocity_loops(settings, sac=sac_steps > 0, ppo=ppo_steps > 0), list(POSTURES))
     plant = make_plant(settings)
-    feedback = settings.train.feedback
-    table: dict[str, dict[str, dict]] = {}
-    details: dict = {"tuning": {}, "selection": sel.to_dict()}
-    errors = _Errors(out)
-    steps_per_cycle = len(cmd.supervised_drive())
-    dhp_steps = len(train_metrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle
-    dhp_wall = loop_training_wall(train_metrics)
+    partial = {} if partial is None else partial
+    table: dict[str, dict[str, dict]] = partial.setdefault("table", {})
+    details: dict = partial.setdefault("details", {"tuning": {}, "selection": sel.to_dict()})
+    errors = partial.setdefault("errors", _Errors(out))
     base = registry.ControllerContext(settings=settings, inverse=inverse, trained=vnc)
+    contexts, learned, histories = _contexts(sel, base, variants, train_metrics, details)
+    gains, scores = _tune(settings, sel, plant, details, quick=quick, progress=progress)
+    contexts = {n: c.with_(gains=gains) for n, c in contexts.items()}
+    best = min(scores, key=lambda k: scores[k]) if scores else None
+    details["best_classic"] = best
 
-    learned = {"dhp": (dhp_steps, dhp_wall), "dhp_frozen": (dhp_steps, dhp_wall)}
+    def make_loop(name: str):
+        return registry.make(name, contexts[name], kind="velocity")
+
+    phase = _Phase(settings, plant, make_loop, table, errors, progress)
+    _velocity_rows(phase, list(contexts), learned)
+    for algo, steps in (("sac", sac_steps), ("ppo", ppo_steps)):
+        if steps > 0 and algo in sel.loops:
+            _rl_rows(phase, algo, steps, out, details, histories, quick=quick)
+    details["levels"] = {name: levels_reached(h, settings.compare.levels) for name, h in histories.items()}
+    postures = _path_postures(settings, sel, details, {"sac": sac_path_steps, "ppo": ppo_path_steps}, progress)
+    drive_loops = _drive_loops(settings, sel, contexts, best)
+    details["drive_loops"] = drive_loops
+    _drive_rows(phase, postures, drive_loops, inverse=inverse, checkpoint=checkpoint, quick=quick)
+
+    metrics = flat_metrics(table)
+    metrics["comparison.best_classic_velocity_loop"] = best
+    for name, rows in details["levels"].items():
+        metrics[f"comparison.levels.{name}"] = rows
+    details["errors"] = errors.count
+    metrics["comparison.controller_errors"] = errors.count
+    metrics["comparison.controller_failures"] = list(errors.failures)
+    details["table"] = table
+    return metrics, details
+
+
+def _contexts(sel: Selection, base, variants: dict, train_metrics: dict, details: dict):
+    """Each selected loop's context (a variant's own trained weights), the learned ones' (steps, wall s) of training
+    and their learning curves."""
+    from wmr_sim import registry
+
+    steps_per_cycle = len(cmd.supervised_drive())
+    dhp = (len(train_metrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle, loop_training_wall(train_metrics))
+    learned = {"dhp": dhp, "dhp_frozen": dhp}
     histories = {"dhp": dhp_history(train_metrics, steps_per_cycle)} if "dhp" in sel.loops else {}
     contexts = {}
     for name in sel.loops:
@@ -396,21 +573,26 @@ def run_comparison(
                 loop_training_wall(vmetrics),
             )
             histories[name] = dhp_history(vmetrics, steps_per_cycle)
-        elif name in ("sac", "ppo"):  # trained here, per seed (below)
+        elif name in ("sac", "ppo"):  # trained here, per seed (`_rl_rows`)
             continue
         elif registry.entry(name).training not in (None, "dhp"):  # a learner whose training was not given
             details.setdefault("untrained", []).append(name)
         else:
             contexts[name] = base
-    scores = {}
-    gains = {}
+    return contexts, learned, histories
+
+
+def _tune(settings: Settings, sel: Selection, plant, details: dict, *, quick: bool, progress: bool):
+    """The classic loops' gains tuned on eq. (27) (those without options of their own) and their scores."""
     from wmr_sim.io.pool import fork_map
+    from wmr_sim.studies.classic import tune_velocity_baseline
 
     def tune(kind: str):
         t0 = time.perf_counter()
         g, tried = tune_velocity_baseline(settings, kind, plant=plant, **(QUICK_GRIDS if quick else {}))
         return g, tried, time.perf_counter() - t0
 
+    gains, scores = {}, {}
     kinds = [k for k in CLASSIC if k in sel.loops and not settings.controllers.get(k)]
     for kind, (g, tried, wall) in zip(kinds, fork_map(tune, kinds, settings.compare.workers), strict=True):
         gains[kind], scores[kind] = g, min(s for _, s in tried)
@@ -422,66 +604,92 @@ def run_comparison(
             "wall_s": wall,
         }
         log("compare", f"{kind} tuned on eq. (27): Kp {g.kp:g}/s, Ki {g.ki:g}/s² (score {scores[kind]:.2f})", progress)
-    contexts = {n: c.with_(gains=gains) for n, c in contexts.items()}
-    best = min(scores, key=lambda k: scores[k]) if scores else None
-    details["best_classic"] = best
+    return gains, scores
 
-    def make_loop(name: str):
-        return registry.make(name, contexts[name], kind="velocity")
 
-    def velocity_one(job):
+@dataclasses.dataclass
+class _Phase:
+    """What the velocity tests and the drives share: the settings, the plant, how a loop is made, the table they fill
+    row by row (a stopped run keeps the rows that finished: `compare`) and the controllers' faults."""
+
+    settings: Settings
+    plant: object
+    make_loop: object
+    table: dict
+    errors: _Errors
+    progress: bool
+
+
+def _velocity_rows(ph: _Phase, names: list[str], learned: dict) -> None:
+    """Every loop of `names` × the velocity tests into the table, each row as it finishes, then in `names`' order.
+    A controller's exception (``sys.exit`` too) or the death of its process fails its row only."""
+    s = ph.settings
+
+    def one(job):
         exp, name = job
         commands = VELOCITY_EXPERIMENTS[exp]()
         t0 = time.perf_counter()
         try:
-            row, fault = velocity_row(plant, make_loop(name), commands, feedback, settings.constraints), None
-        except Exception as exc:  # the controller's own fault: this row fails, the comparison goes on
+            loop = ph.make_loop(name)
+            row = velocity_row(ph.plant, loop, commands, s.train.feedback, s.constraints, s.limits.episode_s)
+            fault = None
+        except (Exception, SystemExit) as exc:  # the controller's own fault: this row fails, the comparison goes on
             row, fault = None, (f"{exp} / {name}", exc)
         # the wall per control step, plant and loop together (the plant alone: `wmr bench`)
         return _carry_fault((row, fault)), (time.perf_counter() - t0) / len(commands) * 1e6
 
-    jobs = [(exp, name) for exp in VELOCITY_EXPERIMENTS for name in contexts]
-    done = fork_map(velocity_one, jobs, settings.compare.workers)
-    for (exp, name), ((row, fault), us) in zip(jobs, done, strict=True):
+    jobs = [(exp, name) for exp in VELOCITY_EXPERIMENTS for name in names]
+
+    def put(k: int, result) -> None:
+        (row, fault), us = result
+        exp, name = jobs[k]
         if fault is not None:
-            row = _failed_row(VELOCITY_METRICS, errors(*fault))
-        table.setdefault(exp, {})[name] = row
+            row = _failed_row(VELOCITY_METRICS, ph.errors(*fault))
         row["us_per_step"] = us
         if name in learned:
             row.update(training_steps=learned[name][0], training_wall_s=learned[name][1])
+        ph.table.setdefault(exp, {})[name] = row
+
+    def died(job, cause):
+        return (None, (f"{job[0]} / {job[1]}", cause)), float("nan")
+
+    _guarded_map(one, jobs, s.compare.workers, put, died)
+    for exp in VELOCITY_EXPERIMENTS:  # the experiments' and the loops' order (the rows finish in any)
+        got = ph.table.pop(exp, {})
+        ph.table[exp] = {n: got[n] for n in names if n in got}
+        log("compare", f"{exp}: " + ", ".join(f"{n} v {r['rms_v']:.4f}" for n, r in ph.table[exp].items()), ph.progress)
+
+
+def _rl_rows(ph: _Phase, algo: str, steps: int, out: Path, details: dict, histories: dict, *, quick: bool) -> None:
+    """SAC's or PPO's rows: the mean over its seeds (each trained `steps` steps), its learning curves."""
+    s = ph.settings
+    if s.train.plant != "mujoco":
+        details[f"{algo}_skipped"] = f"{algo.upper()} trains on the MuJoCo plant only (train.plant is not 'mujoco')"
+        return
+    seeds = 1 if quick else getattr(s.compare, f"{algo}_seeds")
+    results = _run_rl(algo, s, out, steps=steps, seeds=seeds, progress=ph.progress)
+    details[algo] = [
+        {
+            "seed": r["seed"],
+            "wall_s": r["wall_s"],
+            **{f"{e}.{k}": v for e in r["rows"] for k, v in r["rows"][e].items()},
+        }
+        for r in results
+    ]
     for exp in VELOCITY_EXPERIMENTS:
-        table.setdefault(exp, {})
-        log("compare", f"{exp}: " + ", ".join(f"{n} v {r['rms_v']:.4f}" for n, r in table[exp].items()), progress)
+        ph.table[exp][algo] = _mean_rows([r["rows"][exp] for r in results])
+        ph.table[exp][algo].update(training_steps=steps, training_wall_s=float(np.mean([r["wall_s"] for r in results])))
+    for r in results:
+        histories[f"{algo}_seed{r['seed']}"] = [(st, w, v) for st, w, v, _ in r["history"]]
+    details[f"{algo}_setup"] = getattr(s.compare, f"{algo}_setup")
+    details[f"{algo}_steps"] = steps
 
-    for algo, steps in (("sac", sac_steps), ("ppo", ppo_steps)):
-        if steps <= 0 or algo not in sel.loops:
-            continue
-        if settings.train.plant != "mujoco":
-            details[f"{algo}_skipped"] = f"{algo.upper()} trains on the MuJoCo plant only (train.plant is not 'mujoco')"
-            continue
-        seeds = 1 if quick else getattr(settings.compare, f"{algo}_seeds")
-        results = _run_rl(algo, settings, out, steps=steps, seeds=seeds, progress=progress)
-        details[algo] = [
-            {
-                "seed": r["seed"],
-                "wall_s": r["wall_s"],
-                **{f"{e}.{k}": v for e in r["rows"] for k, v in r["rows"][e].items()},
-            }
-            for r in results
-        ]
-        for exp in VELOCITY_EXPERIMENTS:
-            table[exp][algo] = _mean_rows([r["rows"][exp] for r in results])
-            table[exp][algo].update(
-                training_steps=steps, training_wall_s=float(np.mean([r["wall_s"] for r in results]))
-            )
-        for r in results:
-            histories[f"{algo}_seed{r['seed']}"] = [(s, w, v) for s, w, v, _ in r["history"]]
-        details[f"{algo}_setup"] = getattr(settings.compare, f"{algo}_setup")
-        details[f"{algo}_steps"] = steps
-    details["levels"] = {name: levels_reached(h, settings.compare.levels) for name, h in histories.items()}
 
+def _path_postures(settings: Settings, sel: Selection, details: dict, path_steps: dict, progress: bool) -> dict:
+    """The posture controllers of the drives: the selected ones by name, and SAC and PPO trained on WMR-Path-v0
+    (`path_steps[algo]` > 0, the MuJoCo plant)."""
     postures: dict = {p: p for p in sel.postures}
-    for algo, steps in (("sac", sac_path_steps), ("ppo", ppo_path_steps)):
+    for algo, steps in path_steps.items():
         if steps <= 0 or settings.train.plant != "mujoco" or not sel.sac_path:
             continue
         from wmr_sim.envs.rl_baseline import PATH_SETUPS, path_posture_controller, train_path
@@ -494,60 +702,69 @@ def run_comparison(
         model = train_path(steps, setup=PATH_SETUPS[algo], seed=settings.train.seed, plant_config=settings.plant)
         postures[algo] = functools.partial(path_posture_controller, model, dt=settings.plant.dt)
         details[f"{algo}_path"] = {"steps": steps, "train_wall_s": model.wmr_train_wall_s}
-    if sel.drive_loops is not None:
-        drive_loops = [n for n in sel.drive_loops if n in contexts]
-    else:
-        defaults = set(default_velocity_loops(settings, sac=True, ppo=True))
-        drive_loops = [n for n in ("dhp", best, "lqr", "mpc") if n in contexts]
-        drive_loops += [n for n in contexts if n not in defaults and n not in drive_loops]
-    details["drive_loops"] = drive_loops
-    jobs = [
-        (exp, path_name, gamma, name, loop_name)
-        for exp, (path_name, gamma) in DRIVE_EXPERIMENTS.items()
-        for name, loop_name in drive_pairs(list(postures), drive_loops, quick=quick)
-    ]
+    return postures
 
-    def drive_one(job) -> tuple[dict, tuple | None]:
-        """One drive's row; a controller's exception: a failed row and (where, exception) for errors.log."""
+
+def _drive_loops(settings: Settings, sel: Selection, contexts: dict, best: str | None) -> list[str]:
+    """The loops behind the posture controllers: --drive-loops, or `DRIVE_LOOPS` and every loop not built in."""
+    if sel.drive_loops is not None:
+        return [n for n in sel.drive_loops if n in contexts]
+    defaults = set(default_velocity_loops(settings, sac=True, ppo=True))
+    loops = [n for n in ("dhp", best, "lqr", "mpc") if n in contexts]
+    return loops + [n for n in contexts if n not in defaults and n not in loops]
+
+
+def _drive_where(job) -> str:
+    exp, *_, name, loop_name = job
+    return f"{exp} / {name}+{loop_name}"
+
+
+def _drive_rows(ph: _Phase, postures: dict, loops: list[str], *, inverse, checkpoint, quick: bool) -> None:
+    """Every (posture controller, loop) pair (`drive_pairs`) on every path into the table, each row as it finishes,
+    then in the pairs' order. An episode that could not go on (`EpisodeFailed`) fails its row; a controller's
+    exception (``sys.exit`` too) or the death of its process fails it with its traceback in errors.log."""
+    from wmr_sim.studies.experiments import run_drive
+    from wmr_sim.tasks.episodes import EpisodeFailed
+
+    s = ph.settings
+    pairs = drive_pairs(list(postures), loops, quick=quick)
+    jobs = [(exp, path, gamma, name, lp) for exp, (path, gamma) in DRIVE_EXPERIMENTS.items() for name, lp in pairs]
+
+    def one(job) -> tuple[dict | None, tuple | None]:
         exp, path_name, gamma, name, loop_name = job
         posture = postures[name]
         try:
             ep, ref = run_drive(
-                settings,
-                make_loop(loop_name),
+                s,
+                ph.make_loop(loop_name),
                 inverse,
                 path_name=path_name,
                 posture=posture() if callable(posture) else posture,
                 arc_gamma=gamma,
                 start_heading=None,
-                plant=plant,
+                plant=ph.plant,
                 trained=checkpoint,
             )
-            return drive_row(ep, ref, settings.constraints), None
-        except Exception as exc:  # the controller's own fault: this row fails, the comparison goes on
-            return None, (f"{exp} / {name}+{loop_name}", exc)
+            return drive_row(ep, ref, s.constraints), None
+        except EpisodeFailed as exc:  # the plant, the wall-clock limit, a controller's output: this row fails
+            return _failed_row(DRIVE_METRICS, str(exc)), None
+        except (Exception, SystemExit) as exc:  # the controller's own fault: this row fails, the comparison goes on
+            return None, (_drive_where(job), exc)
 
-    for job, (row, fault) in zip(jobs, _drive_matrix(drive_one, jobs, settings.compare.workers), strict=True):
-        exp, _, _, name, loop_name = job
+    def put(k: int, result) -> None:
+        row, fault = result
         if fault is not None:
-            row = _failed_row(DRIVE_METRICS, errors(*fault))
-        table.setdefault(exp, {})[f"{name}+{loop_name}"] = row
-    for exp in DRIVE_EXPERIMENTS:
-        if exp in table:
-            log(
-                "compare",
-                f"{exp}: " + ", ".join(f"{n} {r['rms_cross_track_m']:.4f} m" for n, r in table[exp].items()),
-                progress,
-            )
+            row = _failed_row(DRIVE_METRICS, ph.errors(*fault))
+        exp, *_, name, loop_name = jobs[k]
+        ph.table.setdefault(exp, {})[f"{name}+{loop_name}"] = row
 
-    metrics = flat_metrics(table)
-    metrics["comparison.best_classic_velocity_loop"] = best
-    for name, rows in details["levels"].items():
-        metrics[f"comparison.levels.{name}"] = rows
-    details["errors"] = errors.count
-    metrics["comparison.controller_errors"] = errors.count
-    details["table"] = table
-    return metrics, details
+    _drive_matrix(one, jobs, s.compare.workers, on_row=put, where=_drive_where)
+    for exp in DRIVE_EXPERIMENTS:  # the pairs' order (the rows finish in any)
+        if exp in ph.table:
+            got = ph.table.pop(exp)
+            ph.table[exp] = {f"{n}+{lp}": got[f"{n}+{lp}"] for n, lp in pairs if f"{n}+{lp}" in got}
+            rms = ", ".join(f"{n} {r['rms_cross_track_m']:.4f} m" for n, r in ph.table[exp].items())
+            log("compare", f"{exp}: {rms}", ph.progress)
 
 
 RL_PACKAGES = ("gymnasium", "stable_baselines3")
@@ -627,26 +844,70 @@ def compare(
         if not name.startswith("dhp_"):  # a design is tested without its training's excitation
             vs = dataclasses.replace(vs, vnc=dataclasses.replace(vs.vnc, excitation=0.0))
         trained[name] = (load_trained(out / name, vs), vm)
-    metrics, details = run_comparison(
-        settings,
-        vnc,
-        inverse,
-        train_metrics=train_metrics,
-        out=out,
-        sac_steps=sac_steps,
-        sac_path_steps=sac_path_steps,
-        ppo_path_steps=ppo_path_steps,
-        ppo_steps=ppo_steps,
-        quick=quick,
-        progress=progress,
-        variants=trained,
-        selection=sel,
-        checkpoint=Path(checkpoint) if checkpoint is not None else None,
-    )
+    partial: dict = {}
+    try:
+        metrics, details = run_comparison(
+            settings,
+            vnc,
+            inverse,
+            train_metrics=train_metrics,
+            out=out,
+            sac_steps=sac_steps,
+            sac_path_steps=sac_path_steps,
+            ppo_path_steps=ppo_path_steps,
+            ppo_steps=ppo_steps,
+            quick=quick,
+            progress=progress,
+            variants=trained,
+            selection=sel,
+            checkpoint=Path(checkpoint) if checkpoint is not None else None,
+            partial=partial,
+        )
+    except BaseException as exc:  # Ctrl-C, SIGTERM, a failure: the rows that finished are kept
+        keep_finished(out, partial, exc)
+        raise
     metrics["timing.compare_wall_s"] = time.perf_counter() - t0
     write_outputs(out, metrics, details, settings)
     log("compare", f"done in {metrics['timing.compare_wall_s']:.0f} s → {out}/report.md", progress)
     return metrics
+
+
+def failure_summary(failures: list[dict], most: int = 5) -> str:
+    """`_Errors.failures` in a line: each distinct error once, with the first row it failed and how many more."""
+    by_error: dict[str, list[str]] = {}
+    for f in failures:
+        by_error.setdefault(f["error"], []).append(f["row"])
+    said = [
+        f"{rows[0]}{f' and {len(rows) - 1} more row(s)' if len(rows) > 1 else ''}: {error}"
+        for error, rows in list(by_error.items())[:most]
+    ]
+    more = len(by_error) - most
+    return "; ".join(said) + (f"; {more} other error(s)" if more > 0 else "")
+
+
+INCOMPLETE = "comparison.incomplete"
+"""The metrics.json key of a comparison that stopped before its end: why (its table holds the rows that finished)."""
+
+
+def keep_finished(out: Path, partial: dict, exc: BaseException) -> int:
+    """A stopped comparison's finished rows (`run_comparison`'s `partial`) written to table.csv, metrics.json and
+    report.md, which say it stopped and why (``comparison.incomplete``); returns the number of rows (0: nothing
+    written). Writes the table first: a second interrupt while writing still leaves it."""
+    table = {e: rows for e, rows in partial.get("table", {}).items() if rows}
+    n = sum(len(rows) for rows in table.values())
+    if not n:
+        return 0
+    why = "interrupted by Ctrl-C or SIGTERM" if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
+    write_table_csv(table, out / TABLE_FILE)
+    errors = partial.get("errors")
+    metrics = {**flat_metrics(table), INCOMPLETE: why}
+    if errors is not None:
+        metrics["comparison.controller_errors"] = errors.count
+        metrics["comparison.controller_failures"] = list(errors.failures)
+    runs.write_json(out / "metrics.json", metrics)
+    note = f"**Incomplete**: the comparison stopped, {why}; the {n} row(s) below are those that finished.\n"
+    runs.write_text(out / "report.md", "# Controller comparison (`wmr compare`)\n\n" + note + tables_md(table) + "\n")
+    return n
 
 
 def write_outputs(out: Path, metrics: dict, details: dict, settings: Settings | None) -> None:
