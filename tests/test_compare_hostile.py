@@ -209,6 +209,31 @@ def test_a_job_that_ends_its_worker_fails_alone_and_the_others_finish(how, worke
     assert not mp.active_children()  # every worker ended
 
 
+def _starts_a_process(job):
+    import multiprocessing as mp
+
+    child = mp.get_context("fork").Process(target=int)
+    child.start()
+    child.join()
+    return job, child.exitcode
+
+
+def test_a_job_may_start_processes_of_its_own():
+    got: dict = {}
+    compare._guarded_map(_starts_a_process, [0, 1], 2, got.__setitem__, lambda job, cause: cause)
+    assert got == {0: (0, 0), 1: (1, 0)}
+
+
+def test_without_fork_the_jobs_run_here(monkeypatch):
+    import multiprocessing as mp
+    import os
+
+    monkeypatch.setattr(mp, "get_all_start_methods", lambda: ["spawn"])
+    got: dict = {}
+    compare._guarded_map(lambda job: (job, os.getpid()), [0, 1, 2], 2, got.__setitem__, lambda job, cause: cause)
+    assert got == {k: (k, os.getpid()) for k in range(3)}
+
+
 def test_an_interrupt_stops_every_worker_and_is_raised():
     import multiprocessing as mp
     import time

@@ -400,7 +400,8 @@ def _guarded_map(fn, jobs: list, workers: int, on_result, on_death) -> None:
 
 def _fork_worker(ctx, fn, jobs):
     parent, child = ctx.Pipe()
-    proc = ctx.Process(target=_worker, args=(fn, jobs, child, os.getpid()), daemon=True, name="wmr-compare")
+    # not a daemon: a controller may start processes of its own; `_stop_workers` and `_die_with_parent` end it
+    proc = ctx.Process(target=_worker, args=(fn, jobs, child, os.getpid()), name="wmr-compare")
     proc.start()
     child.close()  # the worker's end lives in the worker only: its death is an end of file here
     return parent, proc
@@ -833,17 +834,7 @@ def compare(
     if checkpoint is not None:
         vnc = load_trained(checkpoint, settings)
         inverse = load_inverse_model(checkpoint, settings) if drives_pnc else None
-    trained = {}
-    for name in sel.loops:  # the other learners (the VNC's options, the designs), each trained as DHP was
-        training = registry.entry(name).training
-        if training in (None, "dhp"):
-            continue
-        vs = dataclasses.replace(settings, vnc=registry.learner_vnc(settings.vnc, training))
-        log("compare", f"training {name} → {out / name}", progress)
-        vm = train(vs, out / name, progress=progress, sink=sink, fit_pnc=False)  # the PNC in front is DHP's
-        if not name.startswith("dhp_"):  # a design is tested without its training's excitation
-            vs = dataclasses.replace(vs, vnc=dataclasses.replace(vs.vnc, excitation=0.0))
-        trained[name] = (load_trained(out / name, vs), vm)
+    trained = _train_learners(settings, sel, out, progress=progress, sink=sink)
     partial: dict = {}
     try:
         metrics, details = run_comparison(
@@ -908,6 +899,26 @@ def keep_finished(out: Path, partial: dict, exc: BaseException) -> int:
     note = f"**Incomplete**: the comparison stopped, {why}; the {n} row(s) below are those that finished.\n"
     runs.write_text(out / "report.md", "# Controller comparison (`wmr compare`)\n\n" + note + tables_md(table) + "\n")
     return n
+
+
+def _train_learners(settings: Settings, sel: Selection, out: Path, *, progress: bool, sink) -> dict:
+    """The selected learners other than DHP (the VNC's options, the designs), each trained as DHP was into
+    ``out/<name>``: name → (its trained VNC, its training's metrics)."""
+    from wmr_sim import registry
+    from wmr_sim.studies.experiments import load_trained, train
+
+    trained = {}
+    for name in sel.loops:
+        training = registry.entry(name).training
+        if training in (None, "dhp"):
+            continue
+        vs = dataclasses.replace(settings, vnc=registry.learner_vnc(settings.vnc, training))
+        log("compare", f"training {name} → {out / name}", progress)
+        vm = train(vs, out / name, progress=progress, sink=sink, fit_pnc=False)  # the PNC in front is DHP's
+        if not name.startswith("dhp_"):  # a design is tested without its training's excitation
+            vs = dataclasses.replace(vs, vnc=dataclasses.replace(vs.vnc, excitation=0.0))
+        trained[name] = (load_trained(out / name, vs), vm)
+    return trained
 
 
 def write_outputs(out: Path, metrics: dict, details: dict, settings: Settings | None) -> None:
