@@ -347,6 +347,27 @@ def _maker(how):
 
 for _how in ("raise", "exit", "os_exit", "SIGKILL", "SIGTERM", "SIGINT"):
     globals()[_how] = _maker(_how)
+
+
+def factory_exit(ctx):
+    sys.exit(5)
+
+
+factory_exit.kind = "velocity"
+
+
+class Posture:
+    def reset(self, start):
+        pass
+    def command(self, pose, planned, ctx):
+        sys.exit(7)
+
+
+def posture_exit(ctx):
+    return Posture()
+
+
+posture_exit.kind = "posture"
 """
 )
 CAUSES = {
@@ -354,6 +375,7 @@ CAUSES = {
     "exit": "SystemExit: the controller called sys.exit(3)",
     "os_exit": "WorkerDied: its process exited with status 3",
     "SIGKILL": "WorkerDied: its process was killed by SIGKILL",
+    "factory_exit": "SystemExit: the controller called sys.exit(5)",
 }
 
 
@@ -363,7 +385,7 @@ def test_controllers_that_raise_exit_or_kill_their_process_fail_their_rows_and_t
     import math
 
     (ctl / "ctl" / "bad.py").write_text(HOSTILE)
-    names = ["ctl/one.py:make", *(f"ctl/bad.py:{h}" for h in CAUSES), "kanayama"]
+    names = ["ctl/one.py:make", *(f"ctl/bad.py:{h}" for h in CAUSES), "kanayama", "ctl/bad.py:posture_exit"]
     rc = main(["compare", *QUICK, "--workers", "2", "--controllers", ",".join(names), "--out", str(ctl / "c")])
     err = capsys.readouterr().err
     assert rc == 1 and "Traceback" not in err
@@ -377,10 +399,14 @@ def test_controllers_that_raise_exit_or_kill_their_process_fail_their_rows_and_t
             name = f"ctl/bad.py:{how}" if exp.startswith("eq") else f"kanayama+ctl/bad.py:{how}"
             assert rows[name]["failure"].startswith(cause), (exp, how)
             assert f"--- {exp} / {name}\n" in log
+        if not exp.startswith("eq"):  # a posture controller that exits (behind the first loop, --quick)
+            assert rows["ctl/bad.py:posture_exit+ctl/one.py:make"]["failure"] == (
+                "SystemExit: the controller called sys.exit(7)"
+            )
     for how, cause in CAUSES.items():  # each named in the command's message
         assert f"eq27 / ctl/bad.py:{how} and 5 more row(s): {cause}" in err
     m = json.loads((ctl / "c" / "metrics.json").read_text())
-    assert m["comparison.controller_errors"] == len(CAUSES) * (2 + 4) and compare.INCOMPLETE not in m
+    assert m["comparison.controller_errors"] == len(CAUSES) * (2 + 4) + 4 and compare.INCOMPLETE not in m
     assert "failed with an exception" in (ctl / "c" / "report.md").read_text()
 
 
