@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from wmr_sim.cli.main import main
+from wmr_sim.io import runs
 
 pytestmark = pytest.mark.slow  # whole commands in subprocesses
 
@@ -114,10 +115,14 @@ def test_a_training_killed_before_its_first_checkpoint_resumes(tmp_path):
     assert main(["train", "--plant", "nominal", "--cycles", "2", "--out", str(good), "--quiet", "--no-rerun"]) == 0
     killed = tmp_path / "killed"
     killed.mkdir()
+    shutil.copy(good / runs.MARKER, killed / runs.MARKER)  # what its claim wrote
     shutil.copy(good / "config.toml", killed / "config.toml")
     (killed / ".recording.rrd.tmp").write_bytes(b"RRF2")  # a recording cut short
+    (killed / "notes.txt").write_text("mine")  # a file of the user's, beside the run's
     assert main(["train", "--resume", str(killed), "--quiet", "--no-rerun"]) == 0
     assert (killed / "checkpoint").is_dir() and (killed / "metrics.json").is_file()
+    assert (killed / "notes.txt").read_text() == "mine"  # starting over removes the run's own files only
+    assert not (killed / ".recording.rrd.tmp").exists()
     import json
 
     a, b = (json.loads((d / "metrics.json").read_text())["train.rms_v_by_cycle"] for d in (good, killed))

@@ -95,13 +95,13 @@ def test_two_processes_claiming_an_existing_empty_directory_exactly_one_wins(tmp
     for p in paths:
         p.mkdir()
     _one_winner_each(paths, _race(_claimer, lambda i: ([str(p) for p in paths],), 2, 2 * ROUNDS))
-    assert all(not any(p.iterdir()) for p in paths)  # a claim leaves no file of its own
+    assert all([e.name for e in p.iterdir()] == [runs.MARKER] for p in paths)  # a claim leaves only its marker
 
 
-def test_a_claim_is_held_until_the_run_writes_and_the_directory_stays_free_of_markers(tmp_path):
+def test_a_claim_is_held_until_the_run_writes_and_leaves_only_its_marker(tmp_path):
     d = tmp_path / "out"
     assert runs.prepare_out_dir(d) == d and runs.claimed_by_this_process(d)
-    assert list(d.iterdir()) == []
+    assert [e.name for e in d.iterdir()] == [runs.MARKER] and runs.is_ours(d)
     assert runs.prepare_out_dir(d) == d  # this process's own claim, still empty: as before, no refusal
     runs.write_text(d / "config.toml", "")
     with pytest.raises(runs.RunDirError, match="not empty"):

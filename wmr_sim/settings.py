@@ -243,6 +243,21 @@ class CompareSettings:
 
 
 @dataclass(frozen=True)
+class LimitsSettings:
+    """Limits that keep a command from hanging on one controller."""
+
+    episode_s: float = 600.0
+    """Wall-clock seconds one test episode (a velocity test, a drive: a row of velocity-test, drive, compare or a
+    sweep) may take before its row fails "timed out" and the rest run; 0: no limit. An episode of the paper's
+    patterns takes a few seconds, so the default leaves a slow controller on a slow machine a wide margin."""
+
+    def __post_init__(self) -> None:
+        v = self.episode_s
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 0 <= v <= 1e6:
+            raise ConfigError(f"limits.episode_s must be a number of seconds in [0, 1e6] (0: no limit), got {v!r}")
+
+
+@dataclass(frozen=True)
 class Settings:
     """Everything a run needs; `config.toml` of a run directory holds exactly this."""
 
@@ -255,6 +270,7 @@ class Settings:
     compare: CompareSettings = CompareSettings()
     model: ModelSettings = ModelSettings()
     constraints: ConstraintSettings = ConstraintSettings()
+    limits: LimitsSettings = LimitsSettings()
     controllers: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Each controller's options, ``[controllers.<name>]`` tables (name → options), passed to its factory
     (`wmr_sim.registry.ControllerContext.options`); written to config.toml only when there are some."""
@@ -282,6 +298,7 @@ SECTIONS = {
     "compare": CompareSettings,
     "model": ModelSettings,
     "constraints": ConstraintSettings,
+    "limits": LimitsSettings,
 }
 
 
@@ -408,38 +425,14 @@ def load_toml(path: str | Path) -> dict[str, dict[str, Any]]:
 
 
 def dump_toml(data: dict[str, dict[str, Any]]) -> str:
-    """Write nested tables of scalars and lists as TOML (what `config.toml` holds)."""
-    lines = []
-    for section, table in data.items():
-        sub = {k: v for k, v in table.items() if isinstance(v, dict)}
-        lines.append(f"[{section}]")
-        for key, value in table.items():
-            if key not in sub:
-                lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
-        lines.append("")
-        for key, value in sub.items():  # [controllers."mine:make_smc"]
-            lines.append(f"[{section}.{_toml_key(key)}]")
-            lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()]
-            lines.append("")
-    return "\n".join(lines)
+    """Write nested tables of scalars and lists as TOML (what `config.toml` holds), with tomli-w: every string is
+    escaped as TOML requires (a newline or a control character in a setting reads back as itself)."""
+    import tomli_w
 
-
-def _toml_key(k: str) -> str:
-    return k if k and all(c.isalnum() or c in "_-" for c in k) else _toml_value(k)
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+    try:
+        return tomli_w.dumps(data)
+    except TypeError as exc:
+        raise TypeError(f"cannot write these settings to TOML: {exc}") from None
 
 
 def trained_with(run_dir: str | Path, settings_dict: dict) -> bool:

@@ -79,6 +79,14 @@ def _version() -> str:
         return "0+unknown (not installed)"
 
 
+def _add_partial(p) -> None:
+    p.add_argument(
+        "--partial",
+        action="store_true",
+        help="use a --checkpoint whose training stopped before its last cycle (refused without this)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="wmr",
@@ -120,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument(
         "--checkpoint", metavar="RUN_DIR", help="a `wmr train` run directory (needed by the VNC and the designs)"
     )
+    _add_partial(v)
     v.add_argument(
         "--loop",
         metavar="NAME",
@@ -146,6 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument(
         "--checkpoint", metavar="RUN_DIR", help="a `wmr train` run directory (needed by the VNC and the PNC)"
     )
+    _add_partial(d)
     d.add_argument(
         "--loop",
         metavar="NAME",
@@ -195,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_common(c)
     c.add_argument("--checkpoint", metavar="RUN_DIR", help="use this `wmr train` run's DHP (default: train one)")
+    _add_partial(c)
     c.add_argument("--cycles", type=int, help="DHP training cycles when no --checkpoint (default 500)")
     c.add_argument("--sac-steps", type=int, dest="sac_steps", help="SAC steps per seed (default 30000; 0: no SAC)")
     c.add_argument(

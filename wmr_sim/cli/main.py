@@ -33,7 +33,30 @@ def _from_checkpoint(args):
     ckpt = Path(args.checkpoint)
     if not ckpt.is_dir():
         raise ConfigError(f"--checkpoint {str(ckpt)!r} is not a run directory")
+    _refuse_partial(ckpt, getattr(args, "partial", False))
     return ckpt, _settings(args, base_file=ckpt / "config.toml")
+
+
+def _refuse_partial(ckpt: Path, partial: bool) -> None:
+    """A training that stopped before its last cycle (interrupted, diverged, a full disk) is refused as
+    --checkpoint unless `partial` (--partial) asks for it; then it is used, and said so."""
+    from wmr_sim.settings import build, load_toml
+    from wmr_sim.studies.experiments import training_progress
+
+    if not (ckpt / "config.toml").is_file():
+        return  # not a training's run directory: the checkpoint's own loader says what is missing
+    cycles = build({k: v for k, v in load_toml(ckpt / "config.toml").items() if k == "train"}).train.cycles
+    done, finished = training_progress(ckpt, cycles)
+    if finished or done is None:
+        return
+    what = f"its training stopped after cycle {done} of {cycles}"
+    if not partial:
+        raise _Fail(
+            EXIT_BAD_INPUT,
+            f"--checkpoint {str(ckpt)!r}: {what}; finish it with `wmr train --resume {ckpt}`, or give --partial to "
+            "use it as it is",
+        )
+    print(f"wmr: --partial: using {ckpt} although {what}", file=sys.stderr)
 
 
 def _new_out(args, command: str) -> Path:
@@ -47,8 +70,21 @@ def _new_out(args, command: str) -> Path:
     return out
 
 
-NO_RESULT = {"config.toml", "recording.rrd", ".recording.rrd.tmp"}
-"""What a run directory holds before it has any result: its settings and the start of its recording."""
+NO_RESULT = {"config.toml", "recording.rrd", ".recording.rrd.tmp", ".wmr-run"}
+"""What a run directory holds before it has any result: its marker, its settings and the start of its recording
+(and folders with nothing in them, `_holds_no_result`)."""
+
+
+def _holds_no_result(out: Path) -> bool:
+    """Whether the directory `out` holds nothing but `NO_RESULT` (a recording's temporary file among them) and
+    empty folders (a checkpoint/ that a full disk left empty)."""
+    for p in out.iterdir():
+        if p.is_dir() and not p.is_symlink():
+            if any(p.iterdir()):
+                return False
+        elif p.name not in NO_RESULT and not (p.name.startswith(".recording.rrd.") and p.name.endswith(".tmp")):
+            return False
+    return True
 
 
 def _discard_unfinished(args) -> list[Path]:
@@ -61,7 +97,7 @@ def _discard_unfinished(args) -> list[Path]:
     gone = []
     for out in getattr(args, "new_outs", []):
         # only a directory this process claimed: a run that lost the claim to another leaves the winner's alone
-        if runs.claimed_by_this_process(out) and out.is_dir() and {p.name for p in out.iterdir()} <= NO_RESULT:
+        if runs.claimed_by_this_process(out) and out.is_dir() and _holds_no_result(out):
             shutil.rmtree(out, ignore_errors=True)
             gone.append(out)
     return gone
@@ -347,32 +383,41 @@ def _cmd_train(args) -> int:
     from wmr_sim.studies.experiments import train
 
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops like Ctrl-C: checkpoint first
-    if args.resume:
-        out = Path(args.resume)
-        _refuse_with_resume(args, TRAIN_OPTIONS)
-        if not (out / "config.toml").is_file():
-            raise _Fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a `wmr train` run directory")
-        from wmr_sim.settings import build, load_toml
-
-        settings = build(load_toml(out / "config.toml"))
-        if not (out / "checkpoint" / runs.CHECKPOINT_FILE).exists() and not (out / "metrics.json").exists():
-            # stopped (kill -9) before its first checkpoint: nothing to continue, so it starts over, same settings
-            import shutil
-
-            print(f"wmr train: {out} holds no checkpoint yet: training starts over with its settings", file=sys.stderr)
-            for p in out.iterdir():
-                shutil.rmtree(p) if p.is_dir() else p.unlink()
-            metrics = train(settings, out, progress=not args.quiet, sink=_sink(args))
-            return _trained_line(metrics, out)
-        runs.load_checkpoint(out)  # refuse a missing or corrupt checkpoint before anything runs
-    else:
+    if not args.resume:
         settings = _settings(args)
         out = _new_out(args, "train")
-    metrics = train(settings, out, progress=not args.quiet, sink=_sink(args), resume=bool(args.resume))
+        return _trained_line(train(settings, out, progress=not args.quiet, sink=_sink(args)), out)
+    out = Path(args.resume)
+    _refuse_with_resume(args, TRAIN_OPTIONS)
+    if not (out / "config.toml").is_file():
+        raise _Fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a `wmr train` run directory")
+    runs.lock_run(out)  # a second resume of this run (or the run still training) is refused at once
+    from wmr_sim.settings import build, load_toml
+    from wmr_sim.studies.experiments import training_progress
+
+    settings = build(load_toml(out / "config.toml"))
+    done, finished = training_progress(out, settings.train.cycles)
+    if finished:  # nothing to continue: the run, its timings and its recording are left as they are
+        args.left_as_is = True
+        print(f"wmr train: {out} finished all {done} cycles already; it is left as it is", file=sys.stderr)
+        return 0
+    if done is None:  # stopped (kill -9) before its first checkpoint: it starts over, same settings
+        if not runs.is_ours(out):
+            raise _Fail(
+                EXIT_BAD_INPUT,
+                f"--resume {str(out)!r} holds no checkpoint, and it is not a directory wmr made (no {runs.MARKER}): "
+                "nothing in it is touched; train into a new --out instead",
+            )
+        print(f"wmr train: {out} holds no checkpoint yet: training starts over with its settings", file=sys.stderr)
+        runs.remove_run_files(out)
+        metrics = train(settings, out, progress=not args.quiet, sink=_sink(args), restart=True)
+        return _trained_line(metrics, out)
+    metrics = train(settings, out, progress=not args.quiet, sink=_sink(args), resume=True)
     return _trained_line(metrics, out)
 
 
 def _trained_line(metrics: dict, out: Path) -> int:
+    """The line `wmr train` ends with."""
     n = metrics["train.cycles_done"]
     print(
         f"trained {n} cycles in {metrics['timing.train_wall_s']:.1f} s; last cycle RMS "
@@ -650,7 +695,10 @@ def _cmd_view(args) -> int:
         raise _Fail(EXIT_BAD_INPUT, f"no recording at {str(rrd)!r} (a run directory with {RECORDING_FILE}, or an .rrd)")
     if args.seconds is not None and not args.seconds > 0:
         raise _Fail(EXIT_BAD_INPUT, f"--seconds must be > 0, got {args.seconds}")
-    problem = check_recording(rrd)  # a recording cut short is refused (exit 2), or served with a warning
+    try:
+        problem = check_recording(rrd)  # a recording cut short is refused (exit 2), or served with a warning
+    except ValueError as exc:  # not a recording at all
+        raise _Fail(EXIT_BAD_INPUT, str(exc)) from None
     if problem and not args.allow_damaged:
         raise _Fail(EXIT_BAD_INPUT, f"{rrd} is truncated or damaged ({problem}); --allow-damaged serves it anyway")
     try:
@@ -744,11 +792,12 @@ def main(argv: list[str] | None = None) -> int:
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
         signal.signal(signal.SIGTERM, signal.default_int_handler)
     # heavy imports after parsing, so `wmr --help` is instant
+    from wmr_sim.controllers.protocols import DivergenceError
     from wmr_sim.io import runs
     from wmr_sim.registry import ControllerError
     from wmr_sim.settings import ConfigError
-    from wmr_sim.studies.experiments import TrainingInterrupted
-    from wmr_sim.tasks.episodes import PlantFault, TrainingDiverged
+    from wmr_sim.studies.experiments import RunWriteError, TrainingInterrupted
+    from wmr_sim.tasks.episodes import EpisodeFailed, TrainingDiverged
 
     def fail(code: int, msg: str) -> int:
         print(f"wmr {args.command}: error: {msg}", file=sys.stderr)
@@ -763,6 +812,8 @@ def main(argv: list[str] | None = None) -> int:
         source = source_state()
     try:
         try:
+            if getattr(args, "resume", None) and Path(args.resume).is_dir():
+                runs.lock_run(args.resume)  # one process at a time resumes a run; a second is refused at once
             code = COMMANDS[args.command](args)
             if code == 0:
                 _record_runs(args, argv, started, source)
@@ -770,12 +821,17 @@ def main(argv: list[str] | None = None) -> int:
         except BaseException:
             gone = _discard_unfinished(args)
             raise
+        finally:
+            runs.release_locks()
     except _Fail as exc:
         return fail(exc.code, str(exc))
     except (ConfigError, runs.RunDirError, runs.CheckpointError, ControllerError) as exc:
         return fail(EXIT_BAD_INPUT, str(exc))
-    except (TrainingDiverged, PlantFault) as exc:
+    except (TrainingDiverged, EpisodeFailed, DivergenceError, RunWriteError) as exc:
         return fail(EXIT_FAILED, f"{exc} ({_kept(args, gone)})")
+    except OSError as exc:  # a file the command could not read or write: a full disk, a read-only folder
+        where = f" ({exc.filename})" if exc.filename else ""
+        return fail(EXIT_FAILED, f"could not read or write a file{where}: {exc.strerror or exc} ({_kept(args, gone)})")
     except TrainingInterrupted as exc:
         return fail(130, str(exc))
     except KeyboardInterrupt:
@@ -792,10 +848,11 @@ def _record_runs(args, argv: list[str], started: float, source: dict | None) -> 
     (`wmr_sim.io.provenance.RUN_INFO`): what `wmr report` states above every table it generates."""
     from wmr_sim.io import provenance
 
-    outs = [*getattr(args, "new_outs", []), *([Path(args.resume)] if getattr(args, "resume", None) else [])]
+    resumed = getattr(args, "resume", None) and not getattr(args, "left_as_is", False)
+    outs = [*getattr(args, "new_outs", []), *([Path(args.resume)] if resumed else [])]
     info = None
     for out in dict.fromkeys(outs):
-        if out.is_dir() and {p.name for p in out.iterdir()} - NO_RESULT:
+        if out.is_dir() and not _holds_no_result(out):
             info = info or provenance.run_info(argv, started, time.time(), source)
             provenance.record_run(out, info)
 

@@ -139,9 +139,11 @@ VERIFY_TIMEOUT_S = 60.0
 
 def check_recording(rrd: Path) -> str | None:
     """None if `rrd` is a complete recording (`rerun rrd verify`: every chunk decodes, the footer is in place), else
-    what is wrong with it: a file cut short (a run killed while writing, a partial copy) or damaged."""
+    what is wrong with it: a file cut short (a run killed while writing, a partial copy) or damaged. A file that is
+    no recording at all is a ValueError (`check_magic`)."""
     import subprocess
 
+    check_magic(rrd)
     exe, _ = rerun_binary()
     try:
         r = subprocess.run(
@@ -255,6 +257,16 @@ RRD_MAGIC = b"RRF"
 """The first bytes of a Rerun recording file (``RRF2`` for rerun-sdk 0.46)."""
 
 
+def check_magic(rrd: Path) -> None:
+    """ValueError unless the file `rrd` starts as a Rerun recording does."""
+    with open(rrd, "rb") as fh:
+        magic = fh.read(4)
+    if magic[:3] != RRD_MAGIC:
+        raise ValueError(
+            f"{str(rrd)!r} is not a Rerun recording (an .rrd file starts with {RRD_MAGIC!r}, got {magic!r})"
+        )
+
+
 def serve_web(
     rrd: Path, *, web_port: int = DEFAULT_WEB_PORT, grpc_port: int = DEFAULT_GRPC_PORT, bind: str = DEFAULT_BIND
 ):
@@ -269,12 +281,7 @@ def serve_web(
         raise ValueError(
             f"--port and --grpc-port must differ (both {web_port}): the viewer and the recording each need one"
         )
-    with open(rrd, "rb") as fh:
-        magic = fh.read(4)
-    if magic[:3] != RRD_MAGIC:
-        raise ValueError(
-            f"{str(rrd)!r} is not a Rerun recording (an .rrd file starts with {RRD_MAGIC!r}, got {magic!r})"
-        )
+    check_magic(rrd)
     check_port_free(web_port, what="--port", host=bind)
     check_port_free(grpc_port, what="--grpc-port", host=bind)
     host = _url_host(bind)

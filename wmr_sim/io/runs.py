@@ -32,6 +32,16 @@ class RunDirError(ValueError):
     """An output directory that cannot be used (exists and is not empty, or is a file)."""
 
 
+class RunInUseError(RunDirError):
+    """A run directory another wmr process is writing (a second `--resume` of one run, say)."""
+
+
+MARKER = ".wmr-run"
+"""The file that makes a directory one of ours: written when a run claims its directory (`prepare_out_dir`,
+`default_out`), it is what a command checks before it clears a directory (`clear_own_dir`), and the process
+writing the run holds a lock on it (`lock_run`), so that a second process cannot resume the run at the same time."""
+
+
 class CheckpointError(ValueError):
     """A checkpoint that is missing, corrupt, of another format version or of another network shape."""
 
@@ -51,14 +61,107 @@ def default_out(command: str, root: str | Path = "runs") -> Path:
 
 
 def check_out_dir(path: str | Path) -> Path:
-    """Refuse an existing non-empty directory (never overwrite a run) or a file; does not create it."""
+    """Refuse an existing non-empty directory (never overwrite a run) or a file; does not create it. A directory
+    that holds nothing but the `MARKER` of a run that never wrote a file counts as empty."""
     p = Path(path)
     if p.exists():
         if not p.is_dir():
             raise RunDirError(f"--out {str(p)!r} exists and is not a directory")
-        if any(p.iterdir()):
+        if _holds_files(p):
             raise RunDirError(f"--out {str(p)!r} exists and is not empty; choose another directory")
     return p
+
+
+def _holds_files(p: Path) -> bool:
+    """Whether the directory `p` holds anything besides our `MARKER` (or the temporary file it is written to)."""
+    try:
+        return any(e.name != MARKER and not e.name.startswith(f".{MARKER}.") for e in os.scandir(p))
+    except PermissionError:
+        raise RunDirError(f"--out {str(p)!r} cannot be read: permission denied") from None
+
+
+def is_ours(path: str | Path) -> bool:
+    """Whether `path` is a directory a wmr run claimed (it holds the `MARKER`)."""
+    return (Path(path) / MARKER).is_file()
+
+
+def clear_own_dir(path: str | Path) -> None:
+    """Remove the run directory `path` (an interrupted part of a study, to be made again): only one that is ours
+    (`is_ours`); any other directory is refused, named, and left as it is."""
+    import shutil
+
+    p = Path(path)
+    if not p.exists():
+        return
+    if not p.is_dir() or not is_ours(p):
+        raise RunDirError(
+            f"{str(p)!r} is not a directory a wmr run made (no {MARKER} in it), so it is not cleared: move it away "
+            "or remove it yourself"
+        )
+    shutil.rmtree(p)
+
+
+RUN_FILES = ("config.toml", "metrics.json", "trajectories.npz", "run.json", "errors.log", "checkpoint")
+"""What a run writes into its directory by name (besides its recordings, `recording*.rrd`, and their temporary
+files): all that `remove_run_files` removes."""
+
+
+def remove_run_files(path: str | Path) -> list[str]:
+    """Remove what a run wrote into its directory `path` (`RUN_FILES`, its recordings), for a run that starts over
+    in place; anything else (a user's file) is left where it is. Only in a directory that is ours (`is_ours`).
+    Returns the names removed."""
+    import shutil
+
+    p = Path(path)
+    if not is_ours(p):
+        raise RunDirError(f"{str(p)!r} is not a directory a wmr run made (no {MARKER} in it): nothing is removed")
+    gone = []
+    for e in p.iterdir():
+        name = e.name
+        recording = name.startswith("recording") and name.endswith(".rrd")
+        if name in RUN_FILES or recording or (name.startswith(".recording.rrd.") and name.endswith(".tmp")):
+            shutil.rmtree(e) if e.is_dir() and not e.is_symlink() else e.unlink()
+            gone.append(name)
+    return gone
+
+
+_locks: dict[str, int] = {}
+"""The run directories whose `MARKER` this process holds locked → the descriptor that holds the lock."""
+
+
+def lock_run(path: str | Path) -> None:
+    """Hold an exclusive lock on the run directory `path` for the rest of this process (on its `MARKER`, or on the
+    directory itself where a run made before the marker has none); RunInUseError at once when another process
+    holds it: two processes never write one run. Also refuses, named, a directory this process cannot write."""
+    p = Path(path)
+    key = str(p.resolve())
+    if key in _locks:
+        return
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise RunDirError(f"{str(p)!r} cannot be written (permission denied): nothing was changed in it")
+    target = p / MARKER
+    try:
+        fd = os.open(target if target.is_file() else p, os.O_RDONLY)
+    except OSError as exc:
+        raise RunDirError(f"{str(p)!r} cannot be opened: {exc.strerror}") from None
+    if _lock(fd) is False:
+        os.close(fd)
+        raise RunInUseError(
+            f"{str(p)!r} is in use by another wmr process (a run being written or resumed); wait for it to end"
+        )
+    _locks[key] = fd
+
+
+def release_locks() -> None:
+    """Let go of every run lock this process holds (`lock_run`): at the end of a command."""
+    for key in list(_locks):
+        os.close(_locks.pop(key))
+
+
+def _write_marker(p: Path) -> None:
+    """Write `MARKER` into the directory `p` just claimed, and hold its lock (`lock_run`)."""
+    write_text(p / MARKER, json.dumps({"wmr": "run directory", "claimed": datetime.now(UTC).isoformat()}) + "\n")
+    lock_run(p)
 
 
 def prepare_out_dir(path: str | Path) -> Path:
@@ -105,17 +208,19 @@ def _claim(p: Path, *, fresh: bool = False) -> Path:
     except FileNotFoundError:
         st = None
     if st is not None and (st.st_dev, st.st_ino) in _claims and not fresh:  # ours already (default_out)
-        if any(p.iterdir()):
+        if _holds_files(p):
             raise RunDirError(f"--out {str(p)!r} exists and is not empty; choose another directory")
         return p
-    p.parent.mkdir(parents=True, exist_ok=True)
     try:
+        p.parent.mkdir(parents=True, exist_ok=True)
         os.mkdir(p)
     except FileExistsError:
         if not p.is_dir():
             raise RunDirError(f"--out {str(p)!r} exists and is not a directory") from None
         if fresh or st is None:  # taken since we looked, by whoever made it
             raise _claimed_by_another(p) from None
+    except OSError as exc:  # a read-only or missing parent, a full disk, a name too long
+        raise RunDirError(f"--out {str(p)!r} cannot be made: {exc.strerror}") from None
     fd = _open_dir(p)
     try:
         locked = _lock(fd) if fd is not None else None
@@ -125,8 +230,10 @@ def _claim(p: Path, *, fresh: bool = False) -> Path:
         now = os.stat(p)
         if (now.st_dev, now.st_ino) != (ours.st_dev, ours.st_ino):  # removed and made again meanwhile
             raise _claimed_by_another(p)
-        if any(p.iterdir()):  # empty when checked: another run has written there since
+        if _holds_files(p):  # empty when checked: another run has written there since
             raise _claimed_by_another(p)
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise RunDirError(f"--out {str(p)!r} cannot be written (permission denied)")
     except BaseException:
         if fd is not None:
             os.close(fd)
@@ -135,6 +242,7 @@ def _claim(p: Path, *, fresh: bool = False) -> Path:
         os.close(fd)
         fd = None
     _claims[(ours.st_dev, ours.st_ino)] = (p, fd)
+    _write_marker(p)
     return p
 
 
@@ -169,7 +277,7 @@ def _release_settled() -> None:
         try:
             st = os.stat(p)
             gone = (st.st_dev, st.st_ino) != key
-            settled = gone or any(p.iterdir())
+            settled = gone or _holds_files(p)
         except OSError:
             gone = settled = True
         if settled:
@@ -254,10 +362,21 @@ def load_checkpoint(
         meta = json.loads(str(arrays.pop("__meta__")))
     except json.JSONDecodeError as exc:
         raise CheckpointError(f"checkpoint {str(path)!r} has unreadable metadata: {exc}") from None
-    if meta.get("format") != CHECKPOINT_FORMAT:
+    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
+        got = meta.get("format") if isinstance(meta, dict) else meta
         raise CheckpointError(
-            f"checkpoint {str(path)!r} has format version {meta.get('format')!r}; this wmr reads {CHECKPOINT_FORMAT}"
+            f"checkpoint {str(path)!r} has format version {got!r}; this wmr reads {CHECKPOINT_FORMAT}"
         )
+    for k, a in arrays.items():  # a weight that is inf or NaN would act or learn nonsense without a word
+        if a.dtype.kind not in "biufc":
+            raise CheckpointError(f"checkpoint {str(path)!r}: array {k!r} holds {a.dtype} values, not numbers")
+        if a.dtype.kind in "fc" and not np.isfinite(a).all():
+            bad = np.argwhere(~np.isfinite(a))[0]
+            where = f" at index {tuple(int(i) for i in bad)}" if a.ndim else ""
+            raise CheckpointError(
+                f"checkpoint {str(path)!r}: array {k!r} holds a non-finite value{where} ({a[tuple(bad)]!r}); "
+                "it cannot be used"
+            )
     return arrays, meta
 
 

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -17,6 +18,7 @@ import numpy as np
 
 from wmr_sim.controllers.inverse_model import InverseVelocityModel
 from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.protocols import DivergenceError
 from wmr_sim.controllers.vnc import VNC
 from wmr_sim.controllers.vnc import make_vnc as make_design
 from wmr_sim.io import runs
@@ -24,7 +26,13 @@ from wmr_sim.io.progress import Progress
 from wmr_sim.io.recording import RECORDING_FILE, Recording, RerunSink
 from wmr_sim.settings import Settings, dump_toml
 from wmr_sim.tasks import commands as cmd
-from wmr_sim.tasks.episodes import TrainingDiverged, VelocityEpisode, run_velocity_episode, supervised_drive
+from wmr_sim.tasks.episodes import (
+    EpisodeFailed,
+    TrainingDiverged,
+    VelocityEpisode,
+    run_velocity_episode,
+    supervised_drive,
+)
 from wmr_sim.tasks.metrics import drive_metrics, fault_metrics, one_step_lag_floor, prefixed, velocity_metrics
 
 
@@ -67,8 +75,12 @@ def train(
     recording: Recording | None = None,
     resume: bool = False,
     fit_pnc: bool = True,
+    restart: bool = False,
 ) -> dict:
     """Run the supervised drive and write the run directory `out`. Returns the metrics.
+
+    `resume`: continue the run in `out` from its checkpoint. `restart`: train `out` from cycle 1 again, in place
+    (a run stopped before its first checkpoint, whose files `runs.remove_run_files` has removed).
 
     `fit_pnc`: fit the PNC's inverse velocity model on the last cycles (eqs. (23)-(25)), as the paper's protocol
     does; False for a training whose caller tests only the velocity loop (a designs comparison's job, a compare
@@ -82,7 +94,9 @@ def train(
     per-cycle RMS) goes to `recording` if given, else to a new one on `sink` that is closed on return.
     """
     own = recording is None  # a caller that passes its recording has prepared `out` already
-    out = Path(out) if (resume or not own) else runs.prepare_out_dir(out)
+    out = Path(out) if (resume or restart or not own) else runs.prepare_out_dir(out)
+    if restart:
+        runs.lock_run(out)
     if resume and (out / RECORDING_FILE).exists():  # keep the first part's recording beside the new one
         done = runs.load_checkpoint(out)[1].get("cycles_done", 0)
         os.replace(out / RECORDING_FILE, out / f"recording-until-cycle{done}.rrd")
@@ -114,6 +128,26 @@ def train(
     finally:
         if own:
             rec.close()
+
+
+def training_progress(out: str | Path, cycles: int) -> tuple[int | None, bool]:
+    """How far the training run in `out` got: (the cycles its checkpoint holds, or None without one; whether it is
+    finished — all `cycles` checkpointed and metrics.json telling of no error and no interrupt)."""
+    out = Path(out)
+    if not (out / "checkpoint" / runs.CHECKPOINT_FILE).exists() and not (out / "metrics.json").exists():
+        return None, False
+    done = int(runs.load_checkpoint(out)[1].get("cycles_done", 0))  # refuses a missing or corrupt checkpoint
+    try:
+        m = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return done, False
+    ended = isinstance(m, dict) and not {"error", "interrupted_after_cycle", "write_error"} & set(m)
+    return done, bool(ended and done >= cycles and m.get("train.cycles_done") == done)
+
+
+class RunWriteError(RuntimeError):
+    """A run could not write its files (a full disk, a file-size limit, a folder made read-only): the run holds its
+    last whole checkpoint and nothing that claims more."""
 
 
 class TrainingInterrupted(RuntimeError):
@@ -153,12 +187,15 @@ def _train(
     floor_v, floor_w = one_step_lag_floor(commands)
     snapshot = {"cycle": start - 1, "state": vnc.state_dict()}
 
+    saved = {"cycle": start - 1}  # the last cycle a checkpoint holds
+
     def checkpoint(cycle: int, state: dict) -> None:
         runs.save_checkpoint(
             out,
             {**state, **runs.progress_arrays(rms_v[:cycle], rms_w[:cycle], kept, drives)},
             runs.checkpoint_meta(settings, cycle),
         )
+        saved["cycle"] = cycle
 
     def on_cycle(cycle: int, ep: VelocityEpisode) -> None:
         ev, ew = ep.rms
@@ -177,6 +214,7 @@ def _train(
 
     t0 = time.perf_counter()
     metrics: dict = {}
+    write_failed = False
     try:
         detail = frozenset({1, min(50, cycles), max(1, cycles // 2), cycles}) if rec.enabled else frozenset()
         if start <= cycles:
@@ -190,6 +228,10 @@ def _train(
                 on_cycle=on_cycle,
                 detail_cycles=detail,
             )
+        if fit_pnc:
+            metrics.update(fit_inverse_model(settings, out, drives))
+        else:
+            metrics["pnc.fitted"] = False
     except TrainingDiverged as exc:
         metrics["error"] = str(exc)
         raise
@@ -199,31 +241,42 @@ def _train(
             checkpoint(done, snapshot["state"])
         metrics["interrupted_after_cycle"] = done
         raise TrainingInterrupted(done, out) from None
-    else:
-        if fit_pnc:
-            metrics.update(fit_inverse_model(settings, out, drives))
-        else:
-            metrics["pnc.fitted"] = False
+    except OSError as exc:  # nothing more is written: the run keeps its last whole checkpoint, and claims no more
+        write_failed = True
+        raise RunWriteError(_write_error(out, exc, saved["cycle"])) from None
     finally:
-        wall = time.perf_counter() - t0
-        metrics.update(
-            {
-                "train.rms_v_by_cycle": rms_v[: snapshot["cycle"]],
-                "train.rms_w_by_cycle": rms_w[: snapshot["cycle"]],
-                "train.floor_rms_v": floor_v,
-                "train.floor_rms_w": floor_w,
-                "train.cycles_done": snapshot["cycle"],
-                "timing.train_wall_s": wall,
-                "timing.us_per_step": wall / max(1, (snapshot["cycle"] - start + 1) * len(commands)) * 1e6,
-            }
-        )
-        if resume:
-            metrics["train.resumed_at_cycle"] = start
-        runs.write_json(out / "metrics.json", metrics)
-        if kept:
-            runs.save_npz(out / "trajectories.npz", kept)
-        rec.training_curve(rms_v, rms_w)
+        if not write_failed:
+            wall = time.perf_counter() - t0
+            done = snapshot["cycle"]
+            metrics.update(
+                {
+                    "train.rms_v_by_cycle": rms_v[:done],
+                    "train.rms_w_by_cycle": rms_w[:done],
+                    "train.floor_rms_v": floor_v,
+                    "train.floor_rms_w": floor_w,
+                    "train.cycles_done": done,
+                    "timing.train_wall_s": wall,
+                    "timing.us_per_step": wall / max(1, (done - start + 1) * len(commands)) * 1e6,
+                }
+            )
+            if resume:
+                metrics["train.resumed_at_cycle"] = start
+            runs.write_json(out / "metrics.json", metrics)
+            if kept:
+                runs.save_npz(out / "trajectories.npz", kept)
+            rec.training_curve(rms_v, rms_w)
     return metrics
+
+
+def _write_error(out: Path, exc: OSError, saved: int) -> str:
+    """What a training stopped by a failed write says: the cause, and what to do with the run."""
+    cause = f"{exc.strerror or exc}" + (f" ({exc.filename})" if exc.filename else "")
+    if saved <= 0:
+        return f"could not write into {out}: {cause}; no checkpoint was written"
+    return (
+        f"could not write into {out}: {cause}; its checkpoint holds cycle {saved}: once there is room, continue "
+        f"with: wmr train --resume {out}"
+    )
 
 
 def make_inverse_model(settings: Settings) -> InverseVelocityModel:
@@ -356,9 +409,16 @@ def velocity_test(
     with open_recording(out, sink, "velocity_test") as rec:
         cam = episode_camera(plant, rec, "velocity_test", video, rerun_camera)
         try:
-            ep = run_velocity_episode(
-                plant, controller, commands, feedback=settings.train.feedback, detail=rec.enabled, on_step=cam
-            )
+            with controller_faults(out, f"the velocity loop {loop!r}"):
+                ep = run_velocity_episode(
+                    plant,
+                    controller,
+                    commands,
+                    feedback=settings.train.feedback,
+                    detail=rec.enabled,
+                    on_step=cam,
+                    wall_limit_s=settings.limits.episode_s,
+                )
         except BaseException:
             if cam is not None:
                 cam.close(finished=False)  # an interrupted video is dropped; a file already there is kept
@@ -376,6 +436,28 @@ def velocity_test(
     if loop == "dhp" and settings.vnc.learning:
         runs.save_checkpoint(out, controller.state_dict(), runs.checkpoint_meta(settings, -1))
     return metrics
+
+
+class ControllerRaised(EpisodeFailed):
+    """A controller raised an exception of its own during a velocity test or a drive; its traceback is in the run's
+    errors.log."""
+
+
+@contextlib.contextmanager
+def controller_faults(out: Path, who: str):
+    """Within the block, an exception that is not the testbed's own verdict (a divergence, a fault, the wall clock,
+    an interrupt) is the controller's: its traceback goes to `out`/errors.log and ControllerRaised names it."""
+    try:
+        yield
+    except (EpisodeFailed, DivergenceError, runs.CheckpointError):
+        raise
+    except Exception as exc:
+        import traceback
+
+        runs.write_text(out / "errors.log", "".join(traceback.format_exception(exc)))
+        raise ControllerRaised(
+            f"{who} raised {type(exc).__name__}: {exc} (the traceback is in {out / 'errors.log'})"
+        ) from None
 
 
 def vnc_loop_name(loop: str, settings: Settings) -> str:
@@ -492,6 +574,7 @@ def run_drive(
         shadow=shadow_ctl,
         detail=detail,
         on_step=on_step,
+        wall_limit_s=settings.limits.episode_s,
     )
     return ep, path
 
@@ -524,9 +607,10 @@ def drive(
         cam = episode_camera(plant, rec, "drive", video, rerun_camera)
         try:
             # the PNC, when it is the posture controller, loads its inverse model from the checkpoint
-            ep, path = run_drive(
-                settings, controller, None, plant=plant, detail=rec.enabled, on_step=cam, trained=checkpoint
-            )
+            with controller_faults(out, f"the posture controller {posture!r} or the velocity loop {loop!r}"):
+                ep, path = run_drive(
+                    settings, controller, None, plant=plant, detail=rec.enabled, on_step=cam, trained=checkpoint
+                )
         except BaseException:
             if cam is not None:
                 cam.close(finished=False)  # an interrupted video is dropped; a file already there is kept

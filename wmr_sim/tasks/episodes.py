@@ -10,9 +10,14 @@ A velocity controller is anything with ``reset()`` and ``act(R, R_d) -> (τ_l, �
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -22,8 +27,22 @@ from wmr_sim.plant.mujoco_plant import PlantWarning
 from wmr_sim.tasks.metrics import rms_tracking
 
 
-class PlantFault(RuntimeError):
+class EpisodeFailed(RuntimeError):
+    """An episode that could not go on: the row it would have given fails with this message (a study records it
+    and runs the rest). The subclasses say why."""
+
+
+class PlantFault(EpisodeFailed):
     """The simulator raised a warning (instability) or the robot tipped over."""
+
+
+class EpisodeTimedOut(EpisodeFailed):
+    """The episode ran past its wall-clock limit (`[limits] episode_s`): a controller that sleeps or loops for
+    ever fails its own row instead of blocking the command."""
+
+
+class ControllerOutputError(EpisodeFailed):
+    """A controller returned something other than what its protocol asks for (two finite numbers)."""
 
 
 class TrainingDiverged(RuntimeError):
@@ -32,6 +51,78 @@ class TrainingDiverged(RuntimeError):
     def __init__(self, cycle: int, step: int, quantity: str, value) -> None:
         self.cycle, self.step, self.quantity, self.value = cycle, step, quantity, value
         super().__init__(f"training diverged in cycle {cycle}, step {step}: {quantity} = {value!r}")
+
+
+def read_only(a) -> np.ndarray:
+    """A read-only copy of `a` as floats: what a controller is handed, so that it cannot write into the testbed's
+    own arrays (a loop that overwrote the R_d it was given would score its own error as zero)."""
+    out = np.array(a, dtype=float)
+    out.flags.writeable = False
+    return out
+
+
+def checked_pair(out, who: str, what: str, n: int) -> tuple[float, float]:
+    """A controller's output at step `n` as two finite floats, or ControllerOutputError naming `who` and what it
+    returned (None, a string, a short tuple, NaN, inf...). `what` names the pair, e.g. "torques (τ_l, τ_r)"."""
+    try:
+        if isinstance(out, str | bytes):
+            raise TypeError
+        a, b = out
+        a, b = float(a), float(b)
+    except (TypeError, ValueError):
+        raise ControllerOutputError(
+            f"{who} returned {_short(out)} at step {n + 1}; it must return two finite {what}"
+        ) from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ControllerOutputError(f"{who} returned {_short(out)} at step {n + 1}; it must return two finite {what}")
+    return a, b
+
+
+def _short(x) -> str:
+    r = repr(x)
+    return r if len(r) <= 80 else r[:77] + "..."
+
+
+class WallClock:
+    """The wall-clock limit of one episode (`[limits] episode_s`): `check()` after each step raises EpisodeTimedOut
+    once the time is up, and in the main thread an alarm (SIGALRM) raises it inside a call that never returns (a
+    controller that sleeps). None or 0: no limit."""
+
+    def __init__(self, seconds: float | None, what: str = "the episode") -> None:
+        self.seconds = seconds if seconds and math.isfinite(seconds) and seconds > 0 else None
+        self.what = what
+        self.deadline = math.inf if self.seconds is None else time.monotonic() + self.seconds
+
+    def message(self) -> str:
+        return f"timed out: {self.what} ran past its wall-clock limit of {self.seconds:g} s (limits.episode_s)"
+
+    def check(self) -> None:
+        if time.monotonic() > self.deadline:
+            raise EpisodeTimedOut(self.message())
+
+    @contextlib.contextmanager
+    def alarm(self) -> Iterator[WallClock]:
+        """Within the block, an alarm at the deadline (main thread, no alarm already set); elsewhere only `check`."""
+        use = (
+            self.seconds is not None
+            and hasattr(signal, "setitimer")
+            and threading.current_thread() is threading.main_thread()
+            and signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+        )
+        if not use:
+            yield self
+            return
+
+        def ring(signum, frame):
+            raise EpisodeTimedOut(self.message())
+
+        old = signal.signal(signal.SIGALRM, ring)
+        signal.setitimer(signal.ITIMER_REAL, self.seconds)
+        try:
+            yield self
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, old)
 
 
 class Detail:
@@ -142,19 +233,29 @@ def run_velocity_episode(
     feedback: str = "encoder",
     detail: bool = False,
     on_step: Callable[[int], None] | None = None,
+    wall_limit_s: float | None = None,
 ) -> VelocityEpisode:
     """Drive `plant` with `controller` through `commands` (N, 2) from rest at the origin.
 
     `detail=True` also records, per step, the bodies' poses and the controller's learning signals (for
     the Rerun recording; `VelocityEpisode.detail`). `on_step(n)` is called after each plant step (a camera,
-    `wmr_sim.io.camera.EpisodeCamera`). Raises DivergenceError (from the controller) or PlantFault (simulator
-    warning, tipping over).
+    `wmr_sim.io.camera.EpisodeCamera`). Raises DivergenceError (from the controller), PlantFault (simulator
+    warning, tipping over), ControllerOutputError (the controller returned no two finite torques) or
+    EpisodeTimedOut (past `wall_limit_s` seconds of wall-clock time, `WallClock`). The controller is handed
+    read-only copies: the episode's `commands` are the testbed's own.
     """
     if feedback not in ("encoder", "truth"):
         raise ValueError(f"feedback must be 'encoder' or 'truth', got {feedback!r}")
-    commands = np.asarray(commands, dtype=float)
+    commands = read_only(commands)
     if commands.ndim != 2 or commands.shape[1] != 2 or not np.isfinite(commands).all():
         raise ValueError(f"commands must be a finite (N, 2) array of (v_d, ω_d), got shape {commands.shape}")
+    clock = WallClock(wall_limit_s, "the velocity episode")
+    with clock.alarm():
+        return _velocity_steps(plant, controller, commands, feedback, detail, on_step, clock)
+
+
+def _velocity_steps(plant, controller, commands, feedback, detail, on_step, clock: WallClock) -> VelocityEpisode:
+    """The steps of `run_velocity_episode`."""
     n_steps = len(commands)
     plant.reset()
     controller.reset()
@@ -178,7 +279,7 @@ def run_velocity_episode(
             rec.bodies(n)
         if preview:  # a loop that uses the commands known ahead (`controllers.model_based.MPCVelocityLoop`)
             controller.set_preview(commands[n + 1 :])
-        u = controller.act(R, commands[n])
+        u = checked_pair(controller.act(R, commands[n]), "the velocity loop", "torques (τ_l, τ_r) [N m]", n)
         if rec is not None:
             rec.learning(n)
         try:
@@ -194,6 +295,7 @@ def run_velocity_episode(
             max_tilt = tilt
             if tilt > TIP_ANGLE:
                 raise PlantFault(f"the robot tipped over at step {n + 1} (tilt {tilt:.2f} rad)")
+        clock.check()
     warnings = plant.warnings()
     if warnings:
         raise PlantFault(f"MuJoCo warnings during the episode: {warnings}")
@@ -291,10 +393,13 @@ def run_drive_episode(
     shadow=None,
     detail: bool = False,
     on_step: Callable[[int], None] | None = None,
+    wall_limit_s: float | None = None,
 ) -> DriveEpisode:
     """Drive from `start` along the planner's path until its end (within the planner's goal tolerance),
-    the time limit, or a fault (tipping over, a simulator warning, divergence): those end the episode
-    with `failure` set instead of raising, so a study can record them.
+    the time limit, or a fault (tipping over, a simulator warning, divergence, a controller's output that is not
+    two finite numbers, `wall_limit_s` seconds of wall-clock time): those end the episode with `failure` set
+    instead of raising, so a study can record them. The controllers are handed read-only copies of the poses and
+    plans; what the episode records is the testbed's own.
 
     `shadow`, another posture controller, sees the same poses and plans at every step; its commands are
     recorded (`R_d_shadow`) but not used (the paper's Fig. 10 compares PNC with the fuzzy controller).
@@ -305,80 +410,104 @@ def run_drive_episode(
     planner.reset()
     if shadow is not None:
         shadow.reset(start)
-    measure = plant.encoder_velocity if feedback == "encoder" else plant.true_velocity
-    preview = bool(getattr(vnc, "wants_preview", False))
     dt = plant.dt
     n_max = int(round(time_limit_s / dt))
-    rows: dict[str, list] = {
-        k: []
-        for k in ("pose", "pose_odom", "R_d", "R_true", "torque", "torque_requested", "planned", "target", "R_d_shadow")
-    }
-    reached, failure = False, ""
-    goal = planner.config.goal_tolerance
+    rows: dict[str, list] = {k: [] for k in DRIVE_ROWS}
     rec = Detail(plant, vnc, n_max) if detail else None
     ctx = DriveContext(
         planner.reference.points, planner.smoothed.points, dt=dt, v_ref=planner.config.v_ref, time_limit_s=time_limit_s
     )
-    for n in range(n_max):
-        pose = plant.odometry_pose()
-        plan = planner.plan(pose)
-        true_pose = plant.true_pose()
-        if plan.remaining < goal and plan.s_robot > planner.smoothed.length - 2 * planner.config.target_distance:
-            reached = True
-            break
-        ctx.update(n, plan)
-        Rd = posture.command(pose, plan.planned, ctx)
-        rows["R_d_shadow"].append(shadow.command(pose, plan.planned, ctx) if shadow is not None else (np.nan, np.nan))
-        rows["pose"].append(true_pose)
-        rows["pose_odom"].append(pose)
-        rows["R_d"].append(Rd)
-        rows["R_true"].append(plant.true_velocity())
-        rows["planned"].append(plan.planned)
-        rows["target"].append(plan.target)
-        if rec is not None:
-            rec.bodies(n)
-        if preview:  # R_d(n+1) for a VNC with preview: the PNC's dummy output; other posture controllers: none
-            nxt = getattr(posture, "next_command", None)
-            vnc.set_preview(np.array([nxt]) if nxt is not None else np.zeros((0, 2)))
-        try:
-            u = vnc.act(measure(), Rd)
-        except DivergenceError as exc:
-            failure = f"VNC diverged at step {n + 1}: {exc}"
-            break
-        if rec is not None:
-            rec.learning(n)
-        try:
-            plant.step(u)
-        except PlantWarning as exc:
-            failure = str(exc)
-            break
-        rows["torque"].append(plant.applied_torques)
-        rows["torque_requested"].append(u)
-        if on_step is not None:
-            on_step(n)
-        if plant.tilt() > TIP_ANGLE:
-            failure = f"the robot tipped over at step {n + 1} (tilt {plant.tilt():.2f} rad)"
-            break
-    else:
+    loop = _DriveLoop(plant, vnc, posture, planner, shadow, feedback, rows, rec, on_step)
+    clock = WallClock(wall_limit_s, "the drive")
+    try:
+        with clock.alarm():
+            reached, failure = loop.run(ctx, n_max, clock)
+    except EpisodeFailed as exc:  # a controller's output, or the wall clock within a call that never returned
+        reached, failure = False, str(exc)
+    if not reached and not failure:
         failure = f"did not reach the end of the path within {time_limit_s:.1f} s"
     k = len(rows["torque"])
-    arr = {key: np.array(val[:k]) for key, val in rows.items()}
-    if k == 0:
-        arr = {
-            "pose": np.zeros((0, 3)),
-            "pose_odom": np.zeros((0, 3)),
-            "R_d": np.zeros((0, 2)),
-            "R_true": np.zeros((0, 2)),
-            "torque": np.zeros((0, 2)),
-            "torque_requested": np.zeros((0, 2)),
-            "planned": np.zeros((0, 2, 3)),
-            "target": np.zeros((0, 2)),
-            "R_d_shadow": np.zeros((0, 2)),
-        }
+    arr = {key: np.array(val[:k]) if k else np.zeros((0, *DRIVE_ROWS[key])) for key, val in rows.items()}
     extras = _trim(rec.arrays(), k) if rec is not None else {}
     return DriveEpisode(
         **arr, reached_end=reached, completion_s=k * dt if reached else float("nan"), failure=failure, detail=extras
     )
+
+
+DRIVE_ROWS = {
+    "pose": (3,),
+    "pose_odom": (3,),
+    "R_d": (2,),
+    "R_true": (2,),
+    "torque": (2,),
+    "torque_requested": (2,),
+    "planned": (2, 3),
+    "target": (2,),
+    "R_d_shadow": (2,),
+}
+"""The per-step rows of a drive (`DriveEpisode`) and the shape of each."""
+
+
+@dataclass
+class _DriveLoop:
+    """The steps of `run_drive_episode`: planner → posture controller → velocity loop → plant, into `rows`."""
+
+    plant: Any
+    vnc: Any
+    posture: Any
+    planner: Any
+    shadow: Any
+    feedback: str
+    rows: dict
+    rec: Detail | None
+    on_step: Callable[[int], None] | None
+
+    def run(self, ctx: DriveContext, n_max: int, clock: WallClock) -> tuple[bool, str]:
+        """(reached the end, why it failed or '')."""
+        plant, vnc, planner, rows, rec = self.plant, self.vnc, self.planner, self.rows, self.rec
+        measure = plant.encoder_velocity if self.feedback == "encoder" else plant.true_velocity
+        preview = bool(getattr(vnc, "wants_preview", False))
+        goal = planner.config.goal_tolerance
+        for n in range(n_max):
+            pose = read_only(plant.odometry_pose())
+            plan = planner.plan(pose)
+            true_pose = plant.true_pose()
+            if plan.remaining < goal and plan.s_robot > planner.smoothed.length - 2 * planner.config.target_distance:
+                return True, ""
+            ctx.update(n, plan)
+            planned = read_only(plan.planned)
+            Rd = checked_pair(self.posture.command(pose, planned, ctx), "the posture controller", "(v_d, ω_d)", n)
+            shadow = self.shadow.command(pose, planned, ctx) if self.shadow is not None else (np.nan, np.nan)
+            rows["R_d_shadow"].append(shadow)
+            rows["pose"].append(true_pose)
+            rows["pose_odom"].append(pose)
+            rows["R_d"].append(Rd)
+            rows["R_true"].append(plant.true_velocity())
+            rows["planned"].append(planned)
+            rows["target"].append(plan.target)
+            if rec is not None:
+                rec.bodies(n)
+            if preview:  # R_d(n+1) for a VNC with preview: the PNC's dummy output; other posture controllers: none
+                nxt = getattr(self.posture, "next_command", None)
+                vnc.set_preview(np.array([nxt]) if nxt is not None else np.zeros((0, 2)))
+            try:
+                u = checked_pair(vnc.act(measure(), read_only(Rd)), "the velocity loop", "torques (τ_l, τ_r)", n)
+            except DivergenceError as exc:
+                return False, f"VNC diverged at step {n + 1}: {exc}"
+            if rec is not None:
+                rec.learning(n)
+            try:
+                plant.step(u)
+            except PlantWarning as exc:
+                return False, str(exc)
+            rows["torque"].append(plant.applied_torques)
+            rows["torque_requested"].append(u)
+            if self.on_step is not None:
+                self.on_step(n)
+            if plant.tilt() > TIP_ANGLE:
+                return False, f"the robot tipped over at step {n + 1} (tilt {plant.tilt():.2f} rad)"
+            clock.check()
+        return False, ""
 
 
 def _trim(detail: dict, k: int) -> dict:
