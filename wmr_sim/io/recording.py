@@ -301,6 +301,11 @@ def every_interface(addr: str) -> bool:
     return ipaddress.ip_address(parse_bind(addr)).is_unspecified
 
 
+class RecordingWriteError(OSError):
+    """The recording file could not be written (a full disk: Rerun's file writer stopped); its temporary file is
+    removed."""
+
+
 @dataclass(frozen=True)
 class RerunSink:
     """Where a recording goes: a file in the run directory (default), a running viewer, a served stream, or nowhere."""
@@ -371,7 +376,18 @@ class Recording:
         return self
 
     def __exit__(self, *exc) -> None:
-        self.close()
+        self.close_after(exc[1])
+
+    def close_after(self, error: BaseException | None) -> None:
+        """`close()` at the end of a block that may be ending in `error`: a recording that cannot be written then
+        is only said (on stderr), so that the error that ended the block is the one raised."""
+        if error is None:
+            self.close()
+            return
+        try:
+            self.close()
+        except RecordingWriteError as exc:
+            print(f"wmr: {exc}", file=sys.stderr, flush=True)
 
     # ----------------------------------------------------------------------------------------- scene
     def robot_geometry(self, model, prefix: str) -> None:
@@ -582,10 +598,12 @@ class Recording:
             if self.sink.mode == "file" and self._tmp.exists():
                 os.replace(self._tmp, self.path)
                 return self.path
-        except Exception:
+        except Exception as exc:
             if self.sink.mode == "file":
                 self._tmp.unlink(missing_ok=True)
-            raise
+            if isinstance(exc, OSError):
+                raise
+            raise RecordingWriteError(f"the recording {self.path} could not be written: {exc}") from None
         return None
 
 

@@ -93,7 +93,7 @@ def clear_own_dir(path: str | Path) -> None:
     p = Path(path)
     if not p.exists():
         return
-    if not p.is_dir() or not is_ours(p):
+    if not p.is_dir() or not (is_ours(p) or not _holds_files(p)):  # an empty one: stopped before its marker
         raise RunDirError(
             f"{str(p)!r} is not a directory a wmr run made (no {MARKER} in it), so it is not cleared: move it away "
             "or remove it yourself"
@@ -205,7 +205,7 @@ def _claim(p: Path, *, fresh: bool = False) -> Path:
     _release_settled()
     try:
         st = os.stat(p)
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):
         st = None
     if st is not None and (st.st_dev, st.st_ino) in _claims and not fresh:  # ours already (default_out)
         if _holds_files(p):
@@ -213,6 +213,9 @@ def _claim(p: Path, *, fresh: bool = False) -> Path:
         return p
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # a file where a folder should be, a read-only parent, a full disk
+        raise RunDirError(f"--out {str(p)!r} cannot be made: {exc.strerror or exc} ({exc.filename})") from None
+    try:
         os.mkdir(p)
     except FileExistsError:
         if not p.is_dir():

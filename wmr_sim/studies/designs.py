@@ -72,10 +72,8 @@ def _run_job(task: dict) -> dict:
             done[DRIVE] = _drive(load_trained(d, _quiet(settings)), _quiet(settings), make_plant(settings))
             runs.write_json(d / JOB_FILE, done)
         return {**done, "reused": True}
-    if d.exists():  # an interrupted job, or one made with other settings: train it again from scratch
-        import shutil
-
-        shutil.rmtree(d)
+    if d.exists():  # an interrupted job, or one made with other settings: train it again (a directory of ours)
+        runs.clear_own_dir(d)
     result = {"design": task["design"], "seed": task["seed"]}
     try:
         m = train(settings, d, progress=False, sink=RerunSink("off"), fit_pnc=False)  # its tests drive no PNC
@@ -86,7 +84,13 @@ def _run_job(task: dict) -> dict:
         vnc = load_trained(d, quiet)
         plant = make_plant(settings)
         for exp in ("eq27", "eq28"):
-            row = velocity_row(plant, clone_vnc(vnc, learning=True), cmd.PATTERNS[exp](), settings.train.feedback)
+            row = velocity_row(
+                plant,
+                clone_vnc(vnc, learning=True),
+                cmd.PATTERNS[exp](),
+                settings.train.feedback,
+                wall_limit_s=settings.limits.episode_s,
+            )
             result[exp] = row
         result[DRIVE] = _drive(vnc, quiet, plant)
         result["diverged"] = False

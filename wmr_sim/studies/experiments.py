@@ -127,7 +127,7 @@ def train(
                 runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
     finally:
         if own:
-            rec.close()
+            rec.close_after(sys.exc_info()[1])
 
 
 def training_progress(out: str | Path, cycles: int) -> tuple[int | None, bool]:

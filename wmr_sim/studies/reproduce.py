@@ -14,6 +14,7 @@ Writes metrics.json (the keys of docs/design.md §5), figures/*.png, trajectorie
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -95,7 +96,7 @@ def reproduce(
     try:
         return _reproduce(settings, out, progress, rec, comparison)
     finally:
-        rec.close()
+        rec.close_after(sys.exc_info()[1])
 
 
 def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recording, comparison: bool) -> dict:

@@ -73,10 +73,8 @@ def _run_seed(task: dict) -> dict:
     d = Path(task["dir"])
     if (d / "report.md").is_file() and (d / "metrics.json").is_file():
         return {"seed": task["seed"], "metrics": json.loads((d / "metrics.json").read_text()), "reused": True}
-    if d.exists():  # an interrupted seed: start it again from scratch
-        import shutil
-
-        shutil.rmtree(d)
+    if d.exists():  # an interrupted seed: start it again from scratch (only a directory of ours)
+        runs.clear_own_dir(d)
     settings = build(task["settings"])
     label = f"seed {task['seed']}" if task["progress"] else False
     m = reproduce(settings, d, progress=label, sink=RerunSink(task["sink"]), comparison=False)
