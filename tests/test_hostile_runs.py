@@ -248,6 +248,12 @@ class Raises:
     def reset(self): pass
     def act(self, R, R_d): raise ZeroDivisionError("my bug")
 
+class Exits:
+    def reset(self): pass
+    def act(self, R, R_d):
+        import sys
+        sys.exit(3)
+
 class Diverges:
     def reset(self): pass
     def act(self, R, R_d):
@@ -272,6 +278,7 @@ def make_writes(ctx): return Writes()
 def make_sleeps(ctx): return Sleeps()
 def make_swallows(ctx): return SwallowsAndSleeps()
 def make_raises(ctx): return Raises()
+def make_exits(ctx): return Exits()
 def make_diverges(ctx): return Diverges()
 def make_returns(ctx): return Returns(OUTS[ctx.options["out"]])
 def make_posture_returns(ctx): return PostureReturns(OUTS[ctx.options["out"]])
@@ -330,13 +337,30 @@ def test_a_posture_controller_returning_no_two_finite_commands_fails_the_drive(t
 
 
 @pytest.mark.parametrize(
-    "factory,says", [("make_raises", "raised ZeroDivisionError: my bug"), ("make_diverges", "my weights")]
+    "factory,says",
+    [
+        ("make_raises", "raised ZeroDivisionError: my bug"),
+        ("make_exits", "raised SystemExit: 3"),
+        ("make_diverges", "my weights"),
+    ],
 )
 def test_a_loop_that_raises_or_diverges_fails_cleanly(tmp_path, loops, factory, says, capsys):
     argv = ["velocity-test", "--loop", f"{loops}:{factory}", "--out", str(tmp_path / "o"), *TINY]
     assert main(argv) == 1
     err = capsys.readouterr().err
     assert says in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("body", ["import sys\nsys.exit(3)\n", "raise SystemExit\n", "import os\n1/0\n"])
+@pytest.mark.parametrize("command", ["velocity-test", "drive"])
+def test_a_module_that_exits_or_fails_as_it_is_imported_is_refused_by_name(tmp_path, body, command, capsys):
+    f = tmp_path / "exits_at_import.py"
+    f.write_text(body)
+    argv = [command, "--loop", f"{f}:make", "--out", str(tmp_path / "o"), *TINY]
+    assert main([*argv, *(["--posture", "kanayama", "--path", "cosine"] if command == "drive" else [])]) == 2
+    err = capsys.readouterr().err
+    assert "importing" in err and "failed" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("factory", ["make_sleeps", "make_swallows"])
@@ -421,15 +445,16 @@ def test_a_full_disk_later_leaves_a_resumable_run(tmp_path):
     d = tmp_path / "run"
     argv = ["train", "--cycles", "4", "--checkpoint-every", "1", "--out", str(d), *TINY]
     ok = tmp_path / "ok"
-    assert main([*argv[:-len(TINY) - 2], "--out", str(ok), *TINY]) == 0
+    assert main([*argv[: -len(TINY) - 2], "--out", str(ok), *TINY]) == 0
     # the checkpoint grows a drive per cycle: the first ones fit, the last does not
     r = _train_with_file_limit((ok / "checkpoint" / runs.CHECKPOINT_FILE).stat().st_size - 1, argv)
     assert r.returncode == 1, r.stderr
     assert "Traceback" not in r.stderr and "its checkpoint holds cycle" in r.stderr
     done = runs.load_checkpoint(d)[1]["cycles_done"]
-    assert not (d / "metrics.json").exists() or json.loads((d / "metrics.json").read_text()).get(
-        "train.cycles_done", 0
-    ) <= done  # nothing claims a cycle the checkpoint lacks
+    assert (
+        not (d / "metrics.json").exists()
+        or json.loads((d / "metrics.json").read_text()).get("train.cycles_done", 0) <= done
+    )  # nothing claims a cycle the checkpoint lacks
     assert not [p for p in d.rglob("*.tmp")]
     assert main(["train", "--resume", str(d), "--quiet", "--no-rerun"]) == 0
     a, b = (json.loads((x / "metrics.json").read_text())["train.rms_v_by_cycle"] for x in (ok, d))
@@ -439,10 +464,16 @@ def test_a_full_disk_later_leaves_a_resumable_run(tmp_path):
 def test_the_file_size_limit_is_an_error_not_a_signal():
     """Python ignores SIGXFSZ, so a write past `ulimit -f` fails with EFBIG (what the tests above rely on)."""
     r = subprocess.run(
-        [sys.executable, "-c", "import resource;resource.setrlimit(resource.RLIMIT_FSIZE,(10,10));"
-         "open('/dev/null','w');import os,tempfile;f=tempfile.TemporaryFile();\ntry:\n f.write(b'x'*100);f.flush()\n"
-         "except OSError as e: print(e.errno)"],
-        capture_output=True, text=True, timeout=60,
+        [
+            sys.executable,
+            "-c",
+            "import resource;resource.setrlimit(resource.RLIMIT_FSIZE,(10,10));"
+            "open('/dev/null','w');import os,tempfile;f=tempfile.TemporaryFile();\ntry:\n f.write(b'x'*100);f.flush()\n"
+            "except OSError as e: print(e.errno)",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
     assert r.stdout.strip() == "27", (r.stdout, r.stderr)
     assert resource.RLIMIT_FSIZE

@@ -245,7 +245,7 @@ def load_object(spec: str):
         raise
     except ModuleNotFoundError as exc:
         raise ConfigError(f"controller entry point {spec!r}: cannot import {mod_part!r} ({exc})") from None
-    except Exception as exc:
+    except (Exception, SystemExit) as exc:  # sys.exit at import too: a clear refusal, not a silent exit
         raise ConfigError(
             f"controller entry point {spec!r}: importing {mod_part!r} failed: {type(exc).__name__}: {exc}"
         ) from None
@@ -283,7 +283,7 @@ def entry(name: str, kind: str | None = None) -> Entry:
             ep = eps[name]
             try:
                 obj = ep.load()
-            except Exception as exc:
+            except (Exception, SystemExit) as exc:
                 raise ConfigError(
                     f"controller {name!r} (entry point {ep.value}): {type(exc).__name__}: {exc}"
                 ) from None

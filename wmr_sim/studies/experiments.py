@@ -451,7 +451,7 @@ def controller_faults(out: Path, who: str):
         yield
     except (EpisodeFailed, DivergenceError, runs.CheckpointError):
         raise
-    except Exception as exc:
+    except (Exception, SystemExit) as exc:  # sys.exit in a controller ends its episode, not the command, unsaid
         import traceback
 
         runs.write_text(out / "errors.log", "".join(traceback.format_exception(exc)))
