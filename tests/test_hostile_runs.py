@@ -477,3 +477,17 @@ def test_the_file_size_limit_is_an_error_not_a_signal():
     )
     assert r.stdout.strip() == "27", (r.stdout, r.stderr)
     assert resource.RLIMIT_FSIZE
+
+
+@pytest.mark.slow
+def test_in_compare_a_hanging_loop_fails_its_rows_timed_out_and_the_rest_run(tmp_path, loops, capsys):
+    cfg = _settings_file(tmp_path, "[limits]\nepisode_s = 1.0\n")
+    d = tmp_path / "o"
+    argv = ["compare", "--quick", "--controllers", f"pi,{loops}:make_sleeps", "--config", str(cfg), "--out", str(d)]
+    assert main([*argv, *TINY]) == 0
+    import csv
+
+    rows = list(csv.DictReader((d / "table.csv").open(encoding="utf-8")))
+    hung = [r for r in rows if r["controller"].endswith("make_sleeps")]
+    assert hung and all(r["failure"].startswith("timed out") for r in hung)
+    assert all(r["failure"] == "" and float(r["rms_v"]) > 0 for r in rows if r["controller"] == "pi")
