@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import time
 
+import numpy as np
 import pytest
 
 from wmr_sim.cli.main import main
@@ -121,3 +122,215 @@ def test_report_refuses_a_figure_folder_that_is_a_link_out_of_into(tmp_path, cap
     assert main(["report", "--into", str(into), str(run)]) == 2
     assert "outside --into" in capsys.readouterr().err
     assert _tree(victim) == ["keep.txt"] and not (into / "compare.md").exists()
+
+
+# ------------------------------------------------------------------- axes a controller cannot act on
+def _velocity_builtins() -> list[str]:
+    from wmr_sim import registry
+
+    return [n for n in registry.names("velocity") if registry.entry(n).builtin and n not in ("sac", "ppo")]
+
+
+def _candidates(section: str, name: str, base) -> list:
+    """Other valid values of setting ``section.name`` than its value in `base` (a `Settings`): from its type, some
+    small, some large, so that a threshold or a clip is crossed."""
+    import dataclasses
+    import typing
+
+    from wmr_sim.settings import SECTIONS
+
+    cls = SECTIONS[section]
+    now = getattr(getattr(base, section), name)
+    hint = typing.get_type_hints(cls)[name]
+    if isinstance(now, bool):
+        raw = [not now]
+    elif typing.get_origin(hint) is typing.Literal:
+        raw = [a for a in typing.get_args(hint)]
+    elif isinstance(now, int):
+        raw = [1, 2, 50, now * 10, now + 1]
+    elif isinstance(now, float):
+        raw = [now * 1e-4, now * 3, 0.5] if now else [0.5, 0.05, 20.0]
+    elif isinstance(now, tuple) and all(isinstance(x, float) for x in now):
+        raw = [tuple(x * 2.5 + 0.1 for x in now)]
+    else:
+        return []
+    out = []
+    for v in raw:
+        if v == now or v in out:
+            continue
+        try:
+            dataclasses.replace(getattr(base, section), **{name: v})
+        except (ConfigError, ValueError, TypeError):
+            continue
+        out.append(v)
+    return out
+
+
+def _one_axis_sweep(controller: str, field: str, values: list, base_vnc: dict | None = None) -> str:
+    base = "".join(f"{k} = {json.dumps(v)}\n" for k, v in (base_vnc or {}).items())
+    values = [list(v) if isinstance(v, tuple) else v for v in values]
+    return (
+        f'[sweep]\nname = "audit"\ncontrollers = [{json.dumps(controller)}]\nexperiments = ["eq28"]\nseeds = [0]\n'
+        f'train_cycles = 4\ntuning = "quick"\n' + (f"[base.vnc]\n{base}" if base else "") + f"[[axis]]\n"
+        f"field = {json.dumps(field)}\nvalues = {json.dumps(values)}\n"
+    )
+
+
+@pytest.mark.parametrize("controller", _velocity_builtins())
+def test_every_setting_acts_on_the_cells_of_every_builtin_controller_or_is_refused_naming_both(controller):
+    """Every field of every settings table, as the one axis of a sweep of each built-in velocity loop: refused at
+    parse time (naming the axis, and the controller where it is the controller that ignores it), or its two values
+    give two cells of different keys (each computed)."""
+    import dataclasses
+
+    from wmr_sim.settings import SECTIONS, Settings
+
+    base = Settings()
+    n_refused = n_acting = 0
+    for section, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            field = f"{section}.{f.name}"
+            values = _candidates(section, f.name, base)[:1]
+            if not values:
+                continue
+            now = getattr(getattr(base, section), f.name)
+            try:
+                spec = sweep_spec.parse_sweep(_one_axis_sweep(controller, field, [now, values[0]]))
+            except ConfigError as exc:
+                msg = str(exc)
+                assert field in msg, msg
+                assert field in sweep_spec.TRAINED_ONCE or controller in msg, msg
+                n_refused += 1
+                continue
+            assert len({cell.key for cell in sweep_spec.cells(spec)}) == 2, field
+            n_acting += 1
+    assert n_refused and n_acting  # both kinds exist (the enumeration ran)
+
+
+@pytest.mark.parametrize("controller", [c for c in sweep_spec.CONTROLLERS if sweep_spec.tested_as(c)])
+def test_settings_a_trained_controller_takes_from_elsewhere_are_refused_as_its_axes(tmp_path, controller):
+    """For every trained built-in and every [vnc] setting: where the VNC the cell builds does not carry the axis's
+    value (the design's rates, the checkpoint's shape, learning as the name says, no excitation at test), a sweep of
+    that controller refuses the axis."""
+    import dataclasses
+
+    from wmr_sim import registry
+    from wmr_sim.io import runs
+    from wmr_sim.settings import Settings, build
+    from wmr_sim.studies.experiments import make_vnc
+
+    training, _ = sweep_spec.tested_as(controller)
+    plain = sweep_spec.parse_sweep(_one_axis_sweep(controller, "plant.slope", [0.0, 0.01]))
+    st = sweep_spec.training_settings(plain, training, 0)
+    runs.save_checkpoint(tmp_path, make_vnc(st).state_dict(), runs.checkpoint_meta(st, 0))
+    base = Settings()
+    for f in dataclasses.fields(base.vnc):
+        for v in _candidates("vnc", f.name, base):
+            cell = build({"vnc": {f.name: list(v) if isinstance(v, tuple) else v}})
+            ctx = registry.ControllerContext(settings=cell, trained=str(tmp_path))
+            try:
+                carried = getattr(registry.make(controller, ctx, kind="velocity").config, f.name) == v
+            except (runs.CheckpointError, ValueError):  # a shape the weights lack, a design refusing it
+                carried = False
+            text = _one_axis_sweep(controller, f"vnc.{f.name}", [getattr(base.vnc, f.name), v])
+            if not carried:
+                with pytest.raises(ConfigError, match=f"vnc.{f.name}"):
+                    sweep_spec.parse_sweep(text)
+
+
+def _make_probe(wander: int = 40, track: int = 30, jump: int = 10) -> np.ndarray:
+    rng = np.random.default_rng(1)
+    wandering = rng.uniform(-0.5, 0.5, size=(wander, 4))  # measured and commanded speeds apart
+    commands = rng.uniform(-0.5, 0.5, size=(track + jump, 2))
+    measured = commands + rng.normal(0.0, 0.02, size=commands.shape)  # then tracking within a few cm/s
+    commands[track:] += 2.0  # and a jump of the command: an error far beyond the running ones
+    return np.vstack([wandering, np.hstack([measured, commands])])
+
+
+_PROBE = _make_probe()
+"""Measured (v, ω) and commanded (v_d, ω_d) of a probe, what a loop is fed (the same for every loop): large errors,
+then errors of a few cm/s, then a jump of the command."""
+PROBE_CONTEXTS = (
+    {},
+    {"precondition": 0.5},
+    *({"action_step_limit": k} for k in (0.5, 2.0)),
+    {"error_rate_relative": 1.0},
+    *({"torque_limit": lim} for lim in (0.5, 1.0)),
+    {"critic_input": "predicted"},
+)
+"""[vnc] settings a probe runs under beside the defaults: each turns on what some other setting acts through (a
+preconditioner to decay, a step limit's window, a clip for the clipped Jacobian, a model the critic predicts with)."""
+
+
+def _probe(controller: str, settings, trained):
+    """The torques `controller` (made as a sweep cell makes it) answers `_PROBE` with, or the exception it raises."""
+    from wmr_sim import registry
+
+    gains = {k: {"kp": 1.0, "ki": 0.1} for k in ("pi", "computed_torque")}
+    try:
+        loop = registry.make(
+            controller, registry.ControllerContext(settings=settings, trained=trained, gains=gains), kind="velocity"
+        )
+        loop.reset()
+        out = []
+        for r in _PROBE:
+            if getattr(loop, "wants_preview", False):
+                loop.set_preview([r[2:]])
+            out.append(np.asarray(loop.act(r[:2], r[2:]), dtype=float))
+        return np.array(out)
+    except Exception as exc:  # noqa: BLE001 - a divergence is an answer too
+        return type(exc).__name__
+
+
+def _same(a, b) -> bool:
+    return type(a) is type(b) and (a == b if isinstance(a, str) else bool(np.array_equal(a, b)))
+
+
+def _probe_params():
+    """Every built-in velocity loop; seconds each (a parse and a probe per setting, value and context): dhp_frozen,
+    whose learning-only settings a sweep once took as axes, in the quick suite, the others in the slow one."""
+    return [c if c == "dhp_frozen" else pytest.param(c, marks=pytest.mark.slow) for c in _velocity_builtins()]
+
+
+@pytest.mark.parametrize("controller", _probe_params())
+def test_an_axis_a_sweep_accepts_changes_what_the_controller_does_and_one_it_refuses_does_not(tmp_path, controller):
+    """The controller as a cell makes it (its trained weights loaded as a sweep loads them), fed one fixed probe,
+    for every [vnc] and [model] setting and several contexts: an axis the sweep refuses as one this controller ignores
+    leaves its torques bit for bit the same (no refusal of a setting that acts; cells that share a key act alike), and
+    one it accepts changes them in some context (none is ignored silently: a frozen VNC's rates, a design's own)."""
+    import dataclasses
+
+    from wmr_sim.io import runs
+    from wmr_sim.settings import build
+    from wmr_sim.studies.experiments import make_vnc
+
+    trained = None
+    if sweep_spec.tested_as(controller):
+        plain = sweep_spec.parse_sweep(_one_axis_sweep(controller, "plant.slope", [0.0, 0.01]))
+        st = sweep_spec.training_settings(plain, sweep_spec.tested_as(controller)[0], 0)
+        runs.save_checkpoint(tmp_path, make_vnc(st).state_dict(), runs.checkpoint_meta(st, 0))
+        trained = str(tmp_path)
+    accepted, acted, wrongly_refused = set(), set(), []
+    for context in PROBE_CONTEXTS:
+        base = build({"vnc": context})
+        ref = _probe(controller, base, trained)
+        if isinstance(ref, str):
+            continue  # a context this controller cannot be made in (IDHP has no model to predict with)
+        for section in ("vnc", "model"):
+            for f in dataclasses.fields(getattr(base, section)):
+                field = f"{section}.{f.name}"
+                if field in sweep_spec.TRAINED_ONCE:
+                    continue  # refused for every controller: a training's setting (tests/test_sweep.py)
+                now = getattr(getattr(base, section), f.name)
+                for v in _candidates(section, f.name, base):
+                    cell = build({**base.to_dict(), section: {**dataclasses.asdict(getattr(base, section)), f.name: v}})
+                    try:
+                        sweep_spec.parse_sweep(_one_axis_sweep(controller, field, [now, v], context))
+                        accepted.add(field)
+                        acted.update({field} if not _same(_probe(controller, cell, trained), ref) else set())
+                    except ConfigError:
+                        answer = _probe(controller, cell, trained)
+                        if not isinstance(answer, str) and not _same(answer, ref):  # made, and acts otherwise
+                            wrongly_refused.append((field, v, context))
+    assert not wrongly_refused, f"refused, yet {controller} acts on them: {wrongly_refused}"
+    assert accepted <= acted, f"accepted, yet {controller} ignores them: {sorted(accepted - acted)}"

@@ -20,11 +20,87 @@ def trained(ctx: ControllerContext, training: str, learning: bool):
     if hasattr(ctx.trained, "state_dict"):
         return clone_vnc(ctx.trained, learning=learning)
     s = ctx.settings
+    return load_trained(ctx.trained, dataclasses.replace(s, vnc=tested_vnc(s.vnc, training, learning)))
+
+
+def tested_vnc(vnc, training: str, learning: bool):
+    """The `VNCConfig` a training's controller is tested with, before the checkpoint's shape goes over it
+    (`wmr_sim.studies.experiments.load_trained`): DHP's `[vnc]`; a design's or variant's rates and options over it
+    (`learner_vnc`), without the training's excitation; learning on or off as the controller's name says."""
     if training == "dhp":
-        vnc_cfg = dataclasses.replace(s.vnc, learning=learning)
-    else:
-        vnc_cfg = dataclasses.replace(learner_vnc(s.vnc, training), learning=learning, excitation=0.0)
-    return load_trained(ctx.trained, dataclasses.replace(s, vnc=vnc_cfg))
+        return dataclasses.replace(vnc, learning=learning)
+    return dataclasses.replace(learner_vnc(vnc, training), learning=learning, excitation=0.0)
+
+
+def learner_overrides(training: str) -> tuple[str, ...]:
+    """The `[vnc]` settings a training's controller takes from its design or variant, whatever `[vnc]` says (the
+    keys `learner_vnc` replaces)."""
+    from wmr_sim.controllers.adp import DESIGN_NAMES, VARIANTS, design_overrides
+
+    if training in DESIGN_NAMES and training not in ("dhp", "dhp_plus"):
+        return ("design", *design_overrides(training))
+    return tuple(VARIANTS["plus"]) if training == "dhp_plus" else ()
+
+
+CHECKPOINT_VNC = (
+    "hidden_action",
+    "hidden_critic",
+    "torque_scale",
+    "input_scale",
+    "a",
+    "b",
+    "c",
+    "init_range",
+    "critic_init_range",
+    "preview",
+    "memory",
+    "memory_leak",
+    "memory_scale",
+    "memory_weight",
+    "effort",
+    "effort_state",
+    "utility_weights",
+)
+"""The `[vnc]` settings a loaded VNC takes from its checkpoint (`load_trained`; the initial weights' ranges, which
+loaded weights replace), whatever a cell's settings say."""
+FROZEN_ACTS = ("torque_limit", "kernel")
+"""What a frozen VNC reads of `[vnc]` beside its checkpoint's shape: the clip and the implementation (every other
+setting is its learning step's, or its model's)."""
+
+
+def inert_vnc(vnc, training: str, learning: bool) -> dict[str, str]:
+    """The `[vnc]` settings (and ``"model"``, the `[model]` table) a training's controller does not act on when a cell
+    gives it `vnc`, each with why: taken from the checkpoint or the design, read only while learning, or of another
+    design or an option that is off."""
+    from wmr_sim.controllers.vnc import DESIGN_TABLE
+
+    cfg = tested_vnc(vnc, training, learning)
+    out = dict.fromkeys((*CHECKPOINT_VNC, "design", "critic_features"), "it comes from the training's checkpoint")
+    out.update(
+        excitation="it acts only while training",
+        learning="the controller's name says it: dhp learns, dhp_frozen does not",
+    )
+    out.update(dict.fromkeys(learner_overrides(training), f"{training} takes it from its design or variant"))
+    design = DESIGN_TABLE[cfg.design]
+    if not learning:
+        frozen = "it does not learn at test (frozen weights)"
+        out.update({f.name: frozen for f in dataclasses.fields(cfg) if f.name not in (*out, *FROZEN_ACTS)})
+        out["model"] = out["model_b"] = frozen
+        return out
+    conditional = {
+        "gdhp_weight": (cfg.design != "gdhp", "only GDHP reads it"),
+        "rls_forgetting": (design.model != "identified", "only IDHP identifies a model"),
+        "rls_covariance": (design.model != "identified", "only IDHP identifies a model"),
+        "precondition": (cfg.design == "adhdp", "ADHDP has no model in its action step"),
+        "precondition_decay": (cfg.design == "adhdp" or cfg.precondition == 0.0, "it decays a precondition of 0"),
+        "clipped_jacobian": (cfg.design in ("hdp", "adhdp"), "it shapes the λ° target, which HDP and ADHDP lack"),
+        "action_step_window": (cfg.action_step_limit == 0.0, "action_step_limit is 0"),
+        "error_rate_window": (cfg.error_rate_relative == 0.0, "error_rate_relative is 0"),
+    }
+    out.update({k: why for k, (inert, why) in conditional.items() if inert and k not in out})
+    if design.model == "identified" or (design.model == "none" and cfg.critic_input != "predicted"):
+        out["model"] = out["model_b"] = f"{cfg.design.upper()} learns without the nominal model"
+    return out
 
 
 def classic(ctx: ControllerContext, kind: str):

@@ -45,12 +45,16 @@ settings (its perturbed ``[model]`` in ``ctx.model_params``). Its cells' keys ho
 (`wmr_sim.registry.identity`: entry point, options, declared ``version``).
 
 A sweep file is checked whole before any cell runs: an unknown key, axis, controller or experiment, an
-empty range or an out-of-range value raises `ConfigError` naming it.
+empty range or an out-of-range value raises `ConfigError` naming it; so does an axis that no cell acts on — one no
+cell reads, or one every controller reading it ignores (`inert_settings`: a frozen VNC's learning rates, the rates a
+design takes from its tuning, a setting from the checkpoint), naming each controller and why. A cell's key hashes
+only what its controller acts on, so the cells of a controller that ignores an axis are computed once.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import itertools
 import json
@@ -65,6 +69,7 @@ import numpy as np
 from wmr_sim import registry
 from wmr_sim.controllers.adp import VARIANTS
 from wmr_sim.settings import SECTIONS, ConfigError, Settings, build
+from wmr_sim.studies.builtins import CHECKPOINT_VNC, inert_vnc
 from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, DRIVE_METRICS, VELOCITY_EXPERIMENTS, VELOCITY_METRICS
 
 VELOCITY_LOOPS = ("dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc")
@@ -102,28 +107,9 @@ TRAINED_ONCE = {
     "train.cycles": "the trainings' length is [sweep] train_cycles",
     "train.seed": "the seeds are [sweep] seeds",
     **{f"train.{k}": _TRAINING_ONLY for k in ("checkpoint_every", "retries", "inverse_cycles")},
-    **{
-        f"vnc.{k}": _FROM_CHECKPOINT
-        for k in (
-            "hidden_action",
-            "hidden_critic",
-            "torque_scale",
-            "input_scale",
-            "a",
-            "b",
-            "c",
-            "init_range",
-            "critic_init_range",
-            "preview",
-            "memory",
-            "memory_leak",
-            "memory_scale",
-            "memory_weight",
-            "effort",
-            "effort_state",
-            "utility_weights",
-        )
-    },
+    **{f"vnc.{k}": _FROM_CHECKPOINT for k in CHECKPOINT_VNC},
+    "vnc.critic_features": "it shapes the critics' inputs, which the seed's trained weights fix: " + _TRAINING_ONLY,
+    "vnc.excitation": "every cell tests without excitation: " + _TRAINING_ONLY,
     **{
         f"inverse.{k}": "the PNC copies the seed's trained inverse model: " + _TRAINING_ONLY
         for k in ("hidden", "frame", "xi0", "xi_down", "xi_up", "iterations", "window", "init_range", "weight_decay")
@@ -264,21 +250,8 @@ def _axis(i: int, raw: dict, where: str) -> Axis:
     return Axis(name=name, field=fld, values=tuple(values), template=template, extra=tuple(sorted(extra.items())))
 
 
-def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
-    """Parse and validate a sweep file; every cell's settings are built here, before anything runs."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise _err(where, f"is not valid TOML: {exc}") from None
-    unknown = sorted(set(data) - {"sweep", "base", "axis", OPTIONS_TABLE})
-    if unknown:
-        raise _err(where, f"unknown table(s) {unknown}; allowed: [sweep], [base.*], [[axis]], [controllers.<name>]")
-    sw = data.get("sweep")
-    if not isinstance(sw, dict):
-        raise _err(where, "needs a [sweep] table (name, controllers, experiments, seeds)")
-    bad = sorted(set(sw) - SWEEP_KEYS)
-    if bad:
-        raise _err(where, f"unknown [sweep] key(s) {bad}; allowed: {sorted(SWEEP_KEYS)}")
+def _controllers(sw: dict, where: str) -> list[str]:
+    """[sweep] controllers: velocity loops a sweep can test (not the RL baselines `wmr compare` trains), each once."""
     controllers = sw.get("controllers", list(DEFAULT_CONTROLLERS))
     if not isinstance(controllers, list) or not controllers:
         raise _err(where, f"[sweep] controllers must be a non-empty list, got {controllers!r}")
@@ -297,6 +270,10 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
             )
     if len(set(controllers)) != len(controllers):
         raise _err(where, f"[sweep] controllers repeat a name: {controllers!r}")
+    return controllers
+
+
+def _experiments_and_seeds(sw: dict, where: str) -> tuple[list[str], list[int]]:
     if isinstance(sw.get("experiments"), list) and len(set(map(str, sw["experiments"]))) != len(sw["experiments"]):
         raise _err(where, f"[sweep] experiments repeat a name: {sw['experiments']!r}")
     experiments = sw.get("experiments", ["eq28"])
@@ -314,6 +291,11 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
         or len(set(seeds)) != len(seeds)
     ):
         raise _err(where, f"[sweep] seeds must be a non-empty list of distinct integers >= 0, got {seeds!r}")
+    return experiments, seeds
+
+
+def _scalars(sw: dict, where: str) -> dict:
+    """[sweep] train_cycles, mode, posture, tuning, max_cells and name, checked."""
     cycles = sw.get("train_cycles", 500)
     if isinstance(cycles, bool) or not isinstance(cycles, int) or not 4 <= cycles <= 1_000_000:
         raise _err(where, f"[sweep] train_cycles must be an integer in [4, 1000000], got {cycles!r}")
@@ -325,12 +307,6 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
         registry.entry(posture, "posture")
     except ConfigError as exc:
         raise _err(where, f"[sweep] posture: {exc}") from None
-    options = data.get(OPTIONS_TABLE, {})
-    if not isinstance(options, dict) or not all(isinstance(v, dict) for v in options.values()):
-        raise _err(where, "[controllers] must hold one table per controller: [controllers.<name>] with its options")
-    stray = sorted(set(options) - set(controllers) - {posture})
-    if stray:
-        raise _err(where, f"[controllers.<name>] for {stray}, which the sweep does not run (controllers, posture)")
     tuning = sw.get("tuning", "grid")
     if tuning not in ("grid", "quick"):
         raise _err(where, f"[sweep] tuning must be 'grid' or 'quick', got {tuning!r}")
@@ -344,6 +320,34 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
             f"[sweep] name becomes a directory name (runs/sweep-<name>, wmr report's page): it must be 1-{NAME_MAX} "
             f"letters, digits, '.', '_' or '-', not starting with '.', got {name!r}",
         )
+    return dict(train_cycles=cycles, mode=mode, posture=posture, tuning=tuning, max_cells=max_cells, name=name)
+
+
+def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
+    """Parse and validate a sweep file; every cell's settings are built here, before anything runs."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise _err(where, f"is not valid TOML: {exc}") from None
+    unknown = sorted(set(data) - {"sweep", "base", "axis", OPTIONS_TABLE})
+    if unknown:
+        raise _err(where, f"unknown table(s) {unknown}; allowed: [sweep], [base.*], [[axis]], [controllers.<name>]")
+    sw = data.get("sweep")
+    if not isinstance(sw, dict):
+        raise _err(where, "needs a [sweep] table (name, controllers, experiments, seeds)")
+    bad = sorted(set(sw) - SWEEP_KEYS)
+    if bad:
+        raise _err(where, f"unknown [sweep] key(s) {bad}; allowed: {sorted(SWEEP_KEYS)}")
+    controllers = _controllers(sw, where)
+    experiments, seeds = _experiments_and_seeds(sw, where)
+    scalars = _scalars(sw, where)
+    max_cells = scalars.pop("max_cells")
+    options = data.get(OPTIONS_TABLE, {})
+    if not isinstance(options, dict) or not all(isinstance(v, dict) for v in options.values()):
+        raise _err(where, "[controllers] must hold one table per controller: [controllers.<name>] with its options")
+    stray = sorted(set(options) - set(controllers) - {scalars["posture"]})
+    if stray:
+        raise _err(where, f"[controllers.<name>] for {stray}, which the sweep does not run (controllers, posture)")
     base = data.get("base", {})
     if not isinstance(base, dict) or not all(isinstance(v, dict) for v in base.values()):
         raise _err(where, "[base] must hold settings tables like [base.plant]")
@@ -354,39 +358,49 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
     if len({a.name for a in axes}) != len(axes):
         raise _err(where, f"axis names repeat: {[a.name for a in axes]}")
     spec = SweepSpec(
-        name=name,
         controllers=tuple(controllers),
         experiments=tuple(experiments),
         seeds=tuple(seeds),
-        train_cycles=cycles,
-        mode=mode,
-        posture=posture,
-        tuning=tuning,
         base=base,
         axes=axes,
         source=text,
         options={k: dict(v) for k, v in options.items()},
+        **scalars,
     )
+    _check_cells(spec, where, max_cells)
+    return spec
+
+
+def _check_cells(spec: SweepSpec, where: str, max_cells: int) -> None:
+    """The sweep's size (counted before a single cell is built: a typo in a range must not run for hours), then
+    every cell's settings (first seed), what every controller is trained and tested with, and that each axis acts."""
     try:
-        base_settings(spec, spec.seeds[0])
-    except ConfigError as exc:
+        base = base_settings(spec, spec.seeds[0])
+        for c in spec.controllers:  # what each training learns with, and each trained controller is tested with
+            if registry.entry(c).training is not None:
+                training_settings(spec, training_of(c), spec.seeds[0])
+            inert_settings(c, base)
+    except ValueError as exc:  # ConfigError, or a design's VNCConfig refusing the [vnc] settings
         raise _err(where, f"[base]: {exc}") from None
     n_cells = count_cells(spec)
-    n_points = n_cells // (len(seeds) * len(controllers) * len(experiments))
-    if n_cells > max_cells:  # counted before a single cell is built: a typo in a range must not run for hours
+    per_point = len(spec.seeds) * len(spec.controllers) * len(spec.experiments)
+    if n_cells > max_cells:
         raise _err(
             where,
-            f"defines {n_cells} cells ({n_points} points × {len(seeds)} seeds × {len(controllers)} controllers × "
-            f"{len(experiments)} experiments), more than max_cells = {max_cells}; set [sweep] max_cells to run it",
+            f"defines {n_cells} cells ({n_cells // per_point} points × {len(spec.seeds)} seeds × "
+            f"{len(spec.controllers)} controllers × {len(spec.experiments)} experiments), more than max_cells = "
+            f"{max_cells}; set [sweep] max_cells to run it",
         )
-    _check_axes_are_read(spec, where)
+    built = []
     for point in _points(spec):  # every cell's settings, checked now
         try:
-            _cell_settings(spec, point, spec.seeds[0])
+            built.append((point, _cell_settings(spec, point, spec.seeds[0])))
+            for c in spec.controllers:
+                inert_settings(c, built[-1][1])
         except ConfigError as exc:
             label = ", ".join(f"{a.name} = {v!r}" for a, v in point)
             raise _err(where, f"axis value {label}: {exc}") from None
-    return spec
+    _check_axes_act(spec, where, built)
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
@@ -421,12 +435,15 @@ def _points(spec: SweepSpec) -> list[tuple[tuple[Axis, Any], ...]]:
     return [((a, v),) for a in spec.axes for v in a.values]
 
 
-def _overrides(spec: SweepSpec, seed: int, point=()) -> dict:
+def _overrides(spec: SweepSpec, seed: int, point=(), skip: str | None = None) -> dict:
+    """The settings overrides of one cell: the base, the seed, each axis's value and `with` settings (but `skip`)."""
     ov = {k: dict(v) for k, v in spec.base.items()}
     ov.setdefault("train", {}).update(seed=seed, cycles=spec.train_cycles)
     ov.setdefault("plant", {}).setdefault("fault_seed", seed)
     for axis, value in point:
         for k, v in axis.extra:
+            if k == skip:
+                continue
             sec, sk = k.split(".", 1)
             ov.setdefault(sec, {})[sk] = v
         section, key = axis.field.split(".")
@@ -561,6 +578,56 @@ def controller_reads(name: str):
     return None if reads is None else (*EVERY_CELL_READS, *reads)
 
 
+def tested_as(controller: str) -> tuple[str, bool] | None:
+    """(training, learning) of a built-in that loads a training's VNC (`wmr_sim.studies.builtins.trained`: the VNC,
+    the designs, the variants), None for any other controller."""
+    e = registry.entry(controller)
+    factory = e.factory
+    if not e.builtin or e.training is None or getattr(factory, "name", None) != "trained":
+        return None
+    training, learning = factory.args
+    return training, learning
+
+
+def inert_settings(controller: str, settings: Settings) -> dict[str, str]:
+    """The settings ("vnc.key", or "model" for the whole table) that `controller` reads but does not act on in a
+    cell of `settings`, each with why (`wmr_sim.studies.builtins.inert_vnc`); none for a controller that loads no
+    training (it acts on what it reads)."""
+    how = tested_as(controller)
+    if how is None:
+        return {}
+    try:
+        return _inert(settings.vnc, *how)
+    except ValueError as exc:  # a design that cannot take the cell's [vnc] (IDHP with a predicted critic input)
+        raise ConfigError(f"controller {controller!r}: {exc}") from None
+
+
+@functools.lru_cache(maxsize=4096)
+def _inert(vnc, training: str, learning: bool) -> dict[str, str]:
+    return {(k if k == "model" else f"vnc.{k}"): why for k, why in inert_vnc(vnc, training, learning).items()}
+
+
+@functools.cache
+def _defaults() -> dict:
+    return Settings().to_dict()
+
+
+def acting(controller: str, settings: Settings, selected: dict) -> dict:
+    """`selected` (`select` of the settings a cell reads) with every setting `controller` does not act on
+    (`inert_settings`) at its default: what its cell's key hashes, so that cells whose controller acts alike share
+    one key (and an axis no cell acts on is refused)."""
+    inert = inert_settings(controller, settings)
+    if not inert:
+        return selected
+    out = dict(selected)
+    defaults = _defaults()
+    if "model" in inert and "model" in out:
+        out["model"] = defaults["model"]
+    if "vnc" in out:
+        out["vnc"] = {k: defaults["vnc"][k] if f"vnc.{k}" in inert else v for k, v in out["vnc"].items()}
+    return out
+
+
 def cell_reads(spec: SweepSpec, controller: str, experiment: str):
     """The settings one (controller, experiment) cell of `spec` reads (None: every section but `_NOT_READ`)."""
     used = controller_reads(controller)
@@ -577,19 +644,48 @@ def _is_read(field: str, reads) -> bool:
     return field in reads or section in reads
 
 
-def _check_axes_are_read(spec: SweepSpec, where: str) -> None:
-    """Refuse an axis (or an axis's `with` setting) that no cell of the sweep reads: every row would be the same
-    and record the value as if it had been used (a drive setting in a sweep of velocity experiments, ...)."""
-    reads = [cell_reads(spec, c, e) for c in spec.controllers for e in spec.experiments]
+def _why_not(spec: SweepSpec, controller: str, experiment: str, fld: str, settings: Settings) -> str:
+    """Why no cell of (`controller`, `experiment`) acts on `fld`: it does not read it, or it ignores it
+    (`inert_settings`)."""
+    if not _is_read(fld, cell_reads(spec, controller, experiment)):
+        return f"{controller} does not read it"
+    inert = inert_settings(controller, settings)
+    why = inert.get(fld) or inert.get(fld.split(".", 1)[0])
+    return f"{controller} ignores it ({why})" if why else f"{controller} acts alike at every value"
+
+
+def _check_axes_act(spec: SweepSpec, where: str, built: list[tuple[tuple, Settings]]) -> None:
+    """Refuse an axis (or an axis's `with` setting) that no cell of the sweep acts on: one no cell reads (a drive
+    setting in a sweep of velocity experiments, ...), or one that every controller reading it ignores (a learning rate
+    of a frozen VNC, a rate a design takes from its tuning, ...): every row would be the same and record the value as
+    if it had been used. `built`: each point and its settings (first seed); a point's cells are compared with those
+    of the points that differ from it in this axis alone."""
+    pairs = [(c, e) for c in spec.controllers for e in spec.experiments]
+    reads = {ce: cell_reads(spec, *ce) for ce in pairs}
+
+    def work(settings: Settings, ce) -> str:
+        return json.dumps(acting(ce[0], settings, select(settings.to_dict(), reads[ce])), sort_keys=True, default=str)
+
     for axis in spec.axes:
-        for fld in (axis.field, *(k for k, _ in axis.extra)):
-            if not any(_is_read(fld, r) for r in reads):
-                kinds = sorted({"velocity" if e in VELOCITY_EXPERIMENTS else "path" for e in spec.experiments})
-                raise _err(
-                    where,
-                    f"axis {axis.name!r}: no cell of this sweep reads {fld!r} (controllers {list(spec.controllers)}, "
-                    f"{' and '.join(kinds)} experiments {list(spec.experiments)}); every row would be the same",
-                )
+        groups: dict[tuple, list[Settings]] = {}
+        for point, settings in built:
+            if any(a is axis for a, _ in point):
+                groups.setdefault(tuple((a.name, repr(v)) for a, v in point if a is not axis), []).append(settings)
+        checks = [(axis.field, list(groups.values()))]
+        one = ((axis, axis.values[0]),)
+        for k, _ in axis.extra:  # a `with` setting: the axis's first value with it and without it
+            without = build(_overrides(spec, spec.seeds[0], one, skip=k))
+            checks.append((k, [[_cell_settings(spec, one, spec.seeds[0]), without]]))
+        for fld, sets in checks:
+            if any(len({work(st, ce) for st in group}) > 1 for group in sets for ce in pairs):
+                continue
+            kinds = sorted({"velocity" if e in VELOCITY_EXPERIMENTS else "path" for e in spec.experiments})
+            why = "; ".join(dict.fromkeys(_why_not(spec, c, e, fld, sets[0][0]) for c, e in pairs))
+            raise _err(
+                where,
+                f"axis {axis.name!r}: no cell of this sweep reads {fld!r} where it acts ({why}; with "
+                f"{' and '.join(kinds)} experiments {list(spec.experiments)}); every row would be the same",
+            )
 
 
 def code_version(name: str) -> str:
@@ -696,7 +792,8 @@ def cells(spec: SweepSpec, on_progress=None) -> list[Cell]:
         axis = "+".join(a.name for a, _ in point) or "base"
         value = point[0][1] if len(point) == 1 else (json.dumps([v for _, v in point]) if point else "")
         for seed in spec.seeds:
-            st = _cell_settings(spec, point, seed).to_dict()
+            settings = _cell_settings(spec, point, seed)
+            st = settings.to_dict()
             for ctrl in spec.controllers:
                 copies = registry.entry(ctrl).training is not None
                 for exp in spec.experiments:
@@ -705,7 +802,7 @@ def cells(spec: SweepSpec, on_progress=None) -> list[Cell]:
                     work = {
                         "controller": ctrl,
                         "experiment": exp,
-                        "settings": select(st, reads[ctrl, exp]),
+                        "settings": acting(ctrl, settings, select(st, reads[ctrl, exp])),
                         "code": code[kind],
                         **per_controller[ctrl],
                     }
