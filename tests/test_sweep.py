@@ -315,3 +315,52 @@ def test_resume_after_the_base_changed_tunes_again_and_reruns_the_changed_cells(
     second = json.loads((out / "tuned_gains.json").read_text())["pi"]
     assert second["tuned_on"] != first["tuned_on"]  # tuned again, on the new base
     assert len(list((out / "cells").glob("*.json"))) == 2  # the cell of the new base ran; the old one is kept
+
+
+def _only(controllers: list[str], experiments=("eq28",), options: str = "", posture="pnc") -> sweep_spec.SweepSpec:
+    import json
+
+    text = (
+        f'[sweep]\nname = "what"\ncontrollers = {json.dumps(controllers)}\nposture = "{posture}"\n'
+        f'experiments = {json.dumps(list(experiments))}\nseeds = [0]\ntrain_cycles = 4\ntuning = "quick"\n{options}'
+        '[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.01]\n'
+    )
+    return sweep_spec.parse_sweep(text)
+
+
+@pytest.mark.parametrize("controller", [c for c in sweep_spec.CONTROLLERS])
+def test_the_report_says_only_what_the_sweep_did_to_each_controller(controller):
+    """Every built-in alone, on a velocity experiment: the report claims a training exactly when the controller
+    copies one (`sweep.run_sweep` trains exactly those: `_prerequisites`), a tuning exactly for the tuned loops, and
+    frozen or learning as the controller is tested."""
+    from wmr_sim import registry
+    from wmr_sim.studies.sweep_report import method
+
+    text = method(_only([controller]))
+    trains = registry.entry(controller).training is not None
+    assert ("Trained" in text) == trains, text
+    assert ("DHP" in text) == (sweep_spec.training_of(controller) == "dhp" and trains), text
+    assert ("tuned" in text) == (controller in ("pi", "computed_torque")), text
+    assert ("frozen" in text) == (controller == "dhp_frozen"), text
+    assert ("learning on" in text) == (trains and controller != "dhp_frozen"), text
+    # with path experiments behind the PNC, DHP is trained for its inverse model, whatever the velocity loop
+    assert "DHP" in method(_only([controller], ("eq28", "cosine")))
+    behind_fuzzy = method(_only([controller], ("eq28", "cosine"), posture="fuzzy"))
+    assert ("DHP" in behind_fuzzy) == ("DHP" in text) and "the `fuzzy` controller" in behind_fuzzy
+
+
+def test_a_sweep_of_a_model_based_loop_trains_nothing_and_says_so(tmp_path):
+    spec = _only(["lqr"])
+    sweep.run_sweep(spec, tmp_path / "s", workers=1, progress=False)
+    text = (tmp_path / "s" / "report.md").read_text()
+    assert not (tmp_path / "s" / "trained").exists() and not (tmp_path / "s" / "tuned_gains.json").exists()
+    assert "Trained" not in text and "tuned" not in text and "DHP" not in text
+    assert "`lqr` made from each cell's settings" in text
+
+
+def test_given_gains_are_not_tuned_and_the_report_says_they_were_given(tmp_path, monkeypatch):
+    monkeypatch.setattr(sweep, "tune_classic", lambda *a: pytest.fail("tuned gains it was given"))
+    spec = _only(["pi"], options="[controllers.pi]\nkp = 2.0\nki = 0.5\n")
+    sweep.run_sweep(spec, tmp_path / "s", workers=1, progress=False)
+    text = (tmp_path / "s" / "report.md").read_text()
+    assert "`pi` with the gains of its [controllers.pi] table" in text and "tuned" not in text

@@ -75,10 +75,8 @@ def pretrain(settings_dict: dict, out_dir: str, progress: bool = False, key: str
         has_pnc = (out / "checkpoint" / runs.PNC_FILE).is_file()
         if m.get("train.cycles_done") == settings_dict["train"]["cycles"] and (has_pnc or not fit_pnc):
             return {"ok": True, "reused": True}
-    if out.exists():  # an interrupted training: start it again cleanly
-        import shutil
-
-        shutil.rmtree(out)
+    if out.exists():  # an interrupted training: start it again cleanly (only a directory of ours)
+        runs.clear_own_dir(out)
     from wmr_sim.io.recording import RerunSink
 
     try:
@@ -158,7 +156,14 @@ def _run_cell(task: dict) -> dict:
         loop = registry.make(ctrl, ctx.with_(options=options.get(ctrl, {})), kind="velocity")
         plant = make_plant(settings)
         if exp in VELOCITY_EXPERIMENTS:
-            row = velocity_row(plant, loop, VELOCITY_EXPERIMENTS[exp](), settings.train.feedback, settings.constraints)
+            row = velocity_row(
+                plant,
+                loop,
+                VELOCITY_EXPERIMENTS[exp](),
+                settings.train.feedback,
+                settings.constraints,
+                settings.limits.episode_s,
+            )
             if "failure" in row:
                 return {**{k: v for k, v in row.items() if k != "failure"}, "status": "failed", "error": row["failure"]}
             return row
@@ -432,7 +437,9 @@ def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict
     if stale:
         log("sweep", f"  tuned gains of {stale} were tuned on other settings or code: tuning them again", progress)
     gains = {k: g for k, g in gains.items() if k not in stale}
-    kinds = sorted({c.controller for c in todo if c.controller in ("pi", "computed_torque")} - set(gains))
+    # PI and computed torque with gains of their own ([controllers.<name>] kp, ki) are not tuned
+    classic = {c.controller for c in todo if c.controller in ("pi", "computed_torque")}
+    kinds = sorted({k for k in classic if not spec.options.get(k)} - set(gains))
     items = [
         (
             "pretrain",

@@ -151,15 +151,50 @@ def _cell_text(rs: list[dict], metric: str) -> str:
     return txt + (f" ({nfail} failed)" if nfail else "")
 
 
+def method(spec: SweepSpec) -> str:
+    """What the sweep did to its controllers before testing them, for its controllers only: which trainings (the
+    designs', the variants', DHP's for the PNC of path cells), which tunings, which loops were made from the cells'
+    settings alone."""
+    from wmr_sim import registry
+    from wmr_sim.studies.sweep_spec import tested_as, training_of
+
+    drives = any(e not in VELOCITY_EXPERIMENTS for e in spec.experiments)
+    trainings = {training_of(c) for c in spec.controllers if registry.entry(c).training is not None}
+    out = []
+    if trainings or (drives and spec.posture == "pnc"):
+        names = [("DHP" if t == "dhp" else f"`{t}`") for t in sorted(trainings, key=lambda t: (t != "dhp", t))]
+        if "dhp" not in trainings and drives and spec.posture == "pnc":
+            names.append("DHP (for the PNC of the path cells)")
+        out.append(f"Trained {spec.train_cycles} cycles per seed on the base plant: {', '.join(names)}.")
+    tested = [(c, tested_as(c)) for c in spec.controllers]
+    on = [f"`{c}`" for c, how in tested if how and how[1]]
+    off = [f"`{c}`" for c, how in tested if how and not how[1]]
+    if on or off:
+        parts = [f"{', '.join(on)} learning on"] * bool(on) + [f"{', '.join(off)} frozen"] * bool(off)
+        out.append(f"Tested on each perturbed plant: {'; '.join(parts)}.")
+    for c in spec.controllers:
+        if c in ("pi", "computed_torque"):
+            how = (
+                "with the gains of its [controllers.{c}] table"
+                if spec.options.get(c)
+                else (f'tuned on eq. (27) of the base plant (tuning "{spec.tuning}")')
+            )
+            out.append(f"`{c}` {how.format(c=c)}.")
+        elif registry.entry(c).training is None:
+            out.append(f"`{c}` made from each cell's settings (its [model]), with no training or tuning.")
+    if drives:
+        by = "the PNC of each seed's DHP training" if spec.posture == "pnc" else f"the `{spec.posture}` controller"
+        out.append(f"Path experiments driven by {by}.")
+    return " ".join(out)
+
+
 def report(spec: SweepSpec, rows: list[dict], figs: list[Path]) -> str:
     """report.md: per effect and experiment, the mean ± std over seeds of the main metric per controller."""
     lines = [
         f"# Sweep `{spec.name}`",
         "",
         f"{len(rows)} cells: controllers {', '.join(spec.controllers)}; experiments {', '.join(spec.experiments)}; "
-        f"seeds {list(spec.seeds)}; DHP trained {spec.train_cycles} cycles per seed on the base plant, then "
-        "tested on each perturbed plant (dhp: learning on, dhp_frozen: weights fixed); PI and computed torque "
-        "tuned on eq. (27) of the base plant. Entries: mean ± std over seeds.",
+        f"seeds {list(spec.seeds)}. {method(spec)} Entries: mean ± std over seeds.",
     ]
     if len(spec.axes) > 1:
         for exp in spec.experiments:
