@@ -47,16 +47,24 @@ def test_version(capsys):
     assert capsys.readouterr().out.strip() == f"wmr {version('wmr-dhp')}"
 
 
-def test_a_run_that_fails_before_a_result_leaves_nothing_behind(tmp_path, monkeypatch):
+@pytest.mark.parametrize(
+    "error", [FileNotFoundError("MJCF model file not found: nowhere/scene.xml"), RuntimeError("a bug of ours")]
+)
+def test_a_run_that_fails_before_a_result_leaves_nothing_behind(tmp_path, monkeypatch, capsys, error):
     from wmr_sim.studies import experiments
 
     def broken(*_a, **_k):
-        raise FileNotFoundError("MJCF model file not found: nowhere/scene.xml")
+        raise error
 
     monkeypatch.setattr(experiments, "make_plant", broken)
     out = tmp_path / "train"
-    with pytest.raises(FileNotFoundError):
-        main(["train", "--cycles", "1", "--out", str(out), "--quiet"])  # the recording was already open
+    argv = ["train", "--cycles", "1", "--out", str(out), "--quiet"]  # the recording was already open
+    if isinstance(error, OSError):  # a file it could not read: said in one line, exit 1
+        assert main(argv) == 1
+        assert "MJCF model file not found" in capsys.readouterr().err
+    else:  # a bug of ours: its traceback, for the report
+        with pytest.raises(RuntimeError):
+            main(argv)
     assert not out.exists()
     monkeypatch.undo()
     # once the cause is fixed, the same command runs
