@@ -334,3 +334,242 @@ def test_an_axis_a_sweep_accepts_changes_what_the_controller_does_and_one_it_ref
                             wrongly_refused.append((field, v, context))
     assert not wrongly_refused, f"refused, yet {controller} acts on them: {wrongly_refused}"
     assert accepted <= acted, f"accepted, yet {controller} ignores them: {sorted(accepted - acted)}"
+
+
+# ------------------------------------------------------------------- a controller that ends its process
+DYING_LOOP = """
+import os, signal, sys, multiprocessing
+
+if os.environ.get("WMR_TEST_EXIT_AT_IMPORT") and multiprocessing.parent_process() is not None:
+    sys.exit(4)  # in a worker only: the parent imported it fine
+
+
+class Loop:
+    def __init__(self, ctx):
+        self.how = ctx.options["die"] if ctx.settings.plant.wheel_damping == 0.5 else ""
+        self.n = 0
+
+    def reset(self):
+        pass
+
+    def act(self, R, R_d):
+        self.n += 1
+        if self.how and self.n == 10:
+            if self.how == "exit":
+                os._exit(3)
+            if self.how == "kill":
+                os.kill(os.getpid(), signal.SIGKILL)
+            if self.how == "sysexit":
+                sys.exit(5)
+            if self.how == "interrupt":
+                raise KeyboardInterrupt
+        return 0.5 * (R_d[0] - R[0]), 0.5 * (R_d[0] - R[0])
+
+
+def make(ctx):
+    return Loop(ctx)
+"""
+
+DYING_SWEEP = """
+[sweep]
+name = "dying"
+controllers = ["loops.py:make"]
+experiments = ["eq28"]
+seeds = [0]
+train_cycles = 4
+
+[base.train]
+plant = "nominal"
+
+[controllers."loops.py:make"]
+die = "{how}"
+
+[[axis]]
+field = "plant.wheel_damping"
+values = [0.02, 0.5, 0.1]
+"""
+
+
+def _dying(tmp_path, monkeypatch, how: str):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "loops.py").write_text(DYING_LOOP)
+    (tmp_path / "dying.toml").write_text(DYING_SWEEP.format(how=how))
+    return tmp_path / "out"
+
+
+def _cells_on_disk(out) -> dict:
+    return {p.stem: json.loads(p.read_text()) for p in (out / "cells").glob("*.json")}
+
+
+@pytest.mark.parametrize(
+    ("how", "workers", "says"),
+    [
+        ("sysexit", 1, "SystemExit(5)"),
+        ("exit", 1, "exited with status 3"),  # a controller of yours runs in a worker even with --workers 1
+        pytest.param("sysexit", 2, "SystemExit(5)", marks=pytest.mark.slow),
+        pytest.param("exit", 2, "exited with status 3", marks=pytest.mark.slow),
+        pytest.param("kill", 2, "killed by SIGKILL", marks=pytest.mark.slow),
+        pytest.param("import", 2, "SystemExit: 4", marks=pytest.mark.slow),
+    ],
+)
+def test_a_controller_that_ends_its_process_fails_its_own_cell_and_the_sweep_says_which(
+    tmp_path, monkeypatch, capsys, how, workers, says
+):
+    """sys.exit in a loop or at the import of a controller (in a worker), os._exit, SIGKILL: the sweep finishes every
+    other cell (written, kept on --resume), records the culprit cell failed with what happened, and exits 1 naming
+    it — no traceback, nothing lost."""
+    out = _dying(tmp_path, monkeypatch, how)
+    if how == "import":
+        monkeypatch.setenv("WMR_TEST_EXIT_AT_IMPORT", "1")
+    argv = ["sweep", "--config", "dying.toml", "--out", str(out), "--workers", str(workers), "--quiet"]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert says in err and "Traceback" not in err, err
+    cells = list(_cells_on_disk(out).values())
+    assert len(cells) == 3  # every cell written
+    bad = [c for c in cells if c["status"] == "failed"]
+    if how == "import":  # every cell of the controller the workers cannot import
+        assert len(bad) == 3
+    else:
+        assert len(bad) == 1 and says in bad[0]["error"]
+        assert "plant.wheel_damping = 0.5" in err  # the cell, named
+        assert all(c["status"] == "ok" for c in cells if c not in bad)
+    assert (out / "errors.log").read_text().count("--- cell") == len(bad)
+    # resumed: nothing to run again (the culprit's cell is kept, failed, like any cell whose controller raised)
+    before = {p.name: p.stat().st_mtime_ns for p in (out / "cells").iterdir()}
+    assert main(["sweep", "--resume", str(out), "--workers", str(workers), "--quiet"]) == 1
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "cells").iterdir()} == before
+
+
+@pytest.mark.slow
+def test_an_interrupt_in_a_worker_still_stops_the_sweep(tmp_path, monkeypatch, capsys):
+    out = _dying(tmp_path, monkeypatch, "interrupt")
+    assert main(["sweep", "--config", "dying.toml", "--out", str(out), "--workers", "2", "--quiet"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+
+
+def _job(x: int) -> int:
+    import os
+    import time
+
+    if x == 3:
+        os._exit(7)
+    time.sleep(0.3)
+    return x * x
+
+
+def test_a_pool_tells_the_job_that_killed_its_worker_from_the_others_that_were_running():
+    from wmr_sim.io.pool import Pool, WorkerDied
+
+    pool = Pool(2)
+    try:
+        got = dict(pool.imap_unordered(_job, list(range(6))))
+    finally:
+        pool.close()
+    assert sorted(got) == list(range(6))
+    assert isinstance(got[3], WorkerDied) and "status 7" in str(got[3])
+    assert all(got[i] == i * i for i in got if i != 3)
+
+
+# ------------------------------------------------------------------- files cut short on --resume
+RESUMED = """
+[sweep]
+name = "resumed"
+controllers = ["dhp", "pi"]
+experiments = ["eq28"]
+seeds = [0]
+train_cycles = 4
+tuning = "quick"
+
+[base.train]
+plant = "nominal"
+
+[[axis]]
+field = "plant.wheel_damping"
+values = [0.02, 0.5]
+"""
+
+
+@pytest.fixture(scope="module")
+def finished_sweep(tmp_path_factory):
+    from wmr_sim.studies import sweep
+
+    out = tmp_path_factory.mktemp("finished") / "s"
+    sweep.run_sweep(sweep_spec.parse_sweep(RESUMED), out, workers=1, progress=False)
+    return out
+
+
+def _file_of(out, kind: str):
+    return {
+        "cell": sorted((out / "cells").glob("*.json"))[0],
+        "tuned_gains": out / "tuned_gains.json",
+        "trained_metrics": out / "trained" / "seed0" / "metrics.json",
+        "keys": out / "keys.json",
+        "checkpoint": out / "trained" / "seed0" / "checkpoint" / "vnc.npz",
+    }[kind]
+
+
+WRONG_FIELDS = {
+    "cell": {"status": 7, "rms_v": "small"},
+    "tuned_gains": {"pi": {"kp": "high", "ki": None, "tuned_on": "x"}},
+    "trained_metrics": {"train.cycles_done": "four"},
+    "keys": {"cells": [1, 2]},
+}
+
+
+def _corrupt(f, how: str, kind: str) -> None:
+    data = f.read_bytes()
+    f.write_bytes(
+        {
+            "truncated": data[: len(data) // 2],
+            "empty": b"",
+            "not JSON": b"\xff\xfe{ not json",
+            "wrong type": b"[1, 2, 3]\n",
+            "wrong fields": json.dumps(WRONG_FIELDS.get(kind)).encode(),
+        }[how]
+    )
+
+
+@pytest.mark.parametrize("how", ["truncated", "empty", "not JSON", "wrong type", "wrong fields"])
+@pytest.mark.parametrize("kind", ["cell", "tuned_gains", "trained_metrics", "keys", "checkpoint"])
+def test_a_file_cut_short_is_redone_on_resume_and_said(finished_sweep, tmp_path, capsys, kind, how):
+    """Each file `--resume` reads back (a cell's row, the tuned gains, a training's metrics and checkpoint, the keys
+    of the last run) in each way a file goes bad: treated as missing, its work done again, said on stderr; never a
+    traceback, every row whole at the end."""
+    import shutil
+
+    from wmr_sim.studies import sweep
+
+    if kind == "checkpoint" and how in ("wrong type", "wrong fields"):
+        pytest.skip("a checkpoint is an npz archive, not JSON")
+    out = tmp_path / "s"
+    shutil.copytree(finished_sweep, out)
+    rows_before = pq_rows(out)
+    f = _file_of(out, kind)
+    _corrupt(f, how, kind)
+    if kind != "cell":  # a tuning or training is read back by the cells that need it: they run again
+        for c in (out / "cells").glob("*.json"):
+            c.unlink()
+    capsys.readouterr()
+    assert main(["sweep", "--resume", str(out), "--workers", "1", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and str(f) in err and "corrupt" in err, err
+    rows = pq_rows(out)
+    assert len(rows) == len(rows_before) and all(r["status"] == "ok" for r in rows)
+    if kind == "cell":
+        assert sweep.valid_cell(json.loads(f.read_text()))  # computed again
+    elif kind == "tuned_gains":
+        assert sweep._valid_gains(json.loads(f.read_text())["pi"])  # tuned again
+    elif kind in ("trained_metrics", "checkpoint"):
+        from wmr_sim.io import runs
+
+        runs.load_checkpoint(out / "trained" / "seed0")  # trained again
+        assert json.loads((out / "trained" / "seed0" / "metrics.json").read_text())["train.cycles_done"] == 4
+    else:
+        assert isinstance(json.loads(f.read_text())["cells"], dict)
+
+
+def pq_rows(out) -> list[dict]:
+    import pyarrow.parquet as pq
+
+    return pq.read_table(out / "results.parquet").to_pylist()

@@ -366,10 +366,11 @@ def _cmd_sweep(args) -> int:
         f"{m['timing.sweep_wall_s']:.0f} s → {out}/report.md"
     )
     if m.get("sweep.error_cells"):
+        shown = "".join(f"\n  {e[:300]}" for e in m.get("sweep.errors", []))
         raise _Fail(
             EXIT_FAILED,
-            f"{m['sweep.error_cells']} cell(s) failed with an exception of their controller (tracebacks in "
-            f"{out}/errors.log); the other cells are in {out}/results.parquet",
+            f"{m['sweep.error_cells']} cell(s) failed with an exception of their controller or killed its worker "
+            f"(tracebacks in {out}/errors.log); the other cells are in {out}/results.parquet:{shown}",
         )
     return 0
 

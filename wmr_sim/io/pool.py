@@ -46,6 +46,117 @@ def stop_pool(ex) -> None:
         p.join(timeout=10)
 
 
+class WorkerDied(RuntimeError):
+    """A worker process ended while it ran a job (``os._exit``, a signal such as SIGKILL or the OOM killer's, a crash
+    in native code): the answer `Pool.imap_unordered` gives for that job."""
+
+
+def _death(procs) -> str:
+    """How the worker processes `procs` of a broken pool ended, in words (the first that did not end by the
+    SIGTERM the broken pool sent the others)."""
+    import signal
+
+    procs = list(procs)
+    for p in procs:  # a broken pool's workers end now (the dead one, the others terminated): their status, once reaped
+        p.join(timeout=2.0)
+    codes = [p.exitcode for p in procs if p.exitcode not in (None, 0)]
+    code = next((c for c in codes if c != -signal.SIGTERM), codes[0] if codes else None)
+    if code is None:
+        return "its worker process ended without an answer"
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        return f"its worker process was killed by {name}"
+    return f"its worker process exited with status {code} (os._exit or a crash)"
+
+
+class Pool:
+    """`workers` spawned processes (`spawn_pool`) that survive a job killing its worker: the pool is started again,
+    and the job is told apart from the others that were running (each run again alone) and answered with a
+    `WorkerDied`; kept between calls of `imap_unordered` (one start of the workers for a whole study)."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self._ex = None
+        self._procs: dict = {}
+
+    def _submit(self, fn, item):
+        if self._ex is None:
+            self._ex = spawn_pool(self.workers)
+        f = self._ex.submit(fn, item)
+        self._procs.update(getattr(self._ex, "_processes", None) or {})  # kept: a broken pool forgets them
+        return f
+
+    def imap_unordered(self, fn, items: list):
+        """Yield (index, fn(item)) as each job finishes, at most `workers` at a time; (index, `WorkerDied`) for a
+        job whose worker died. An exception `fn` raises is raised here, the workers stopped."""
+        from concurrent.futures import FIRST_COMPLETED, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        todo, running, alone = list(range(len(items)))[::-1], {}, []
+        try:
+            while todo or running or alone:
+                if alone:  # one of several jobs that were running when a worker died: run alone, it tells
+                    yield from self._alone(fn, items, alone.pop())
+                    continue
+                while todo and len(running) < self.workers:
+                    try:
+                        running[self._submit(fn, items[todo[-1]])] = todo[-1]
+                    except BrokenProcessPool:  # broke between two jobs: the running ones tell, or start again
+                        if not running:
+                            self.stop()
+                        break
+                    todo.pop()
+                if not running:
+                    continue
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                broken = []
+                for f in done:
+                    i = running.pop(f)
+                    if isinstance(f.exception(), BrokenProcessPool):
+                        broken.append(i)
+                    else:
+                        yield i, f.result()
+                if broken:  # the pool is unusable: each job that was running is a suspect
+                    suspects, why = broken + list(running.values()), _death(self._procs.values())
+                    running.clear()
+                    self.stop()
+                    if len(suspects) == 1:
+                        yield suspects[0], WorkerDied(why)
+                    else:
+                        alone.extend(suspects)
+        except BaseException:  # Ctrl-C, SIGTERM, fn's exception: the workers stop now, not after their jobs
+            self.stop()
+            raise
+
+    def _alone(self, fn, items: list, i: int):
+        from concurrent.futures.process import BrokenProcessPool
+
+        solo = Pool(1)
+        try:
+            f = solo._submit(fn, items[i])
+            try:
+                yield i, f.result()
+            except BrokenProcessPool:
+                yield i, WorkerDied(_death(solo._procs.values()))
+        finally:
+            solo.stop()
+
+    def stop(self) -> None:
+        """Stop now: pending jobs cancelled, running workers terminated (not waited for)."""
+        if self._ex is not None:
+            stop_pool(self._ex)
+        self._ex, self._procs = None, {}
+
+    def close(self) -> None:
+        """Shut down once every job is done (the workers end cleanly)."""
+        if self._ex is not None:
+            self._ex.shutdown(wait=True, cancel_futures=True)
+        self._ex, self._procs = None, {}
+
+
 def run_tasks(fn, tasks: list, workers: int, on_done, *, tag: str | None = None) -> int:
     """`on_done(fn(task))` for every task, on up to `workers` processes (1: in this process, in order); returns
     the number of processes used. `fn` must be a module-level function (it is pickled by name). With `tag`,

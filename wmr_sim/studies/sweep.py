@@ -56,7 +56,44 @@ from wmr_sim.studies.sweep_spec import (
 )
 from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, VELOCITY_EXPERIMENTS
 
+
 # ------------------------------------------------------------------------------------- running work
+def read_back(path: Path, valid, what: str):
+    """The JSON a sweep wrote to `path` earlier, or None — missing, or unreadable (truncated, empty, not JSON, not
+    UTF-8, or `valid(data)` false: a file a crash or a hand cut short): then its work is done again, and a line on
+    stderr says so."""
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if valid(data):
+            return data
+        why = "not what it should hold"
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        why = f"unreadable: {type(exc).__name__}"
+    log("sweep", f"{path} is corrupt ({why}): treated as missing, {what}", True)
+    return None
+
+
+def _number(x) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def valid_cell(row) -> bool:
+    """Whether `row` is a cell's result as `run_cell` writes it (its status and error, numbers for its metrics)."""
+    return (
+        isinstance(row, dict)
+        and row.get("status") in ("ok", "failed")
+        and isinstance(row.get("error", ""), str)
+        and isinstance(row.get("traceback", ""), str)
+        and all(_number(row[k]) for k in (*METRICS, "wall_s") if k in row)
+    )
+
+
+def _valid_gains(g) -> bool:
+    return isinstance(g, dict) and _number(g.get("kp")) and _number(g.get("ki")) and isinstance(g.get("tuned_on"), str)
+
+
 TRAINING_KEY_FILE = "sweep_training.json"
 """In a sweep's training directory: the `wmr_sim.studies.sweep_spec.training_key` it was trained for (its settings and
 code); a training whose key differs is trained again."""
@@ -71,10 +108,15 @@ def pretrain(settings_dict: dict, out_dir: str, progress: bool = False, key: str
     out = Path(out_dir)
     done = out / "metrics.json"
     if done.is_file() and _training_key(out) == key:  # the key is written once the training is whole
-        m = json.loads(done.read_text())
+        m = read_back(done, lambda m: isinstance(m, dict) and _number(m.get("train.cycles_done")), "it trains again")
         has_pnc = (out / "checkpoint" / runs.PNC_FILE).is_file()
-        if m.get("train.cycles_done") == settings_dict["train"]["cycles"] and (has_pnc or not fit_pnc):
-            return {"ok": True, "reused": True}
+        if (
+            m is not None
+            and m.get("train.cycles_done") == settings_dict["train"]["cycles"]
+            and (has_pnc or not fit_pnc)
+        ):
+            if _loads(out, fit_pnc):
+                return {"ok": True, "reused": True}
     if out.exists():  # an interrupted training: start it again cleanly (only a directory of ours)
         runs.clear_own_dir(out)
     from wmr_sim.io.recording import RerunSink
@@ -90,6 +132,18 @@ def pretrain(settings_dict: dict, out_dir: str, progress: bool = False, key: str
         return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
     runs.write_json(out / TRAINING_KEY_FILE, {"key": key})
     return {"ok": True, "reused": False, "wall_s": m.get("timing.train_wall_s")}
+
+
+def _loads(out: Path, fit_pnc: bool) -> bool:
+    """Whether a finished training's checkpoints (the VNC's, and the PNC's when one is needed) load whole; one cut
+    short is said on stderr, and the training runs again."""
+    for name in (runs.CHECKPOINT_FILE, *([runs.PNC_FILE] if fit_pnc else [])):
+        try:
+            runs.load_checkpoint(out, name=name)
+        except runs.CheckpointError as exc:
+            log("sweep", f"{exc}: the training runs again", True)
+            return False
+    return True
 
 
 def _training_key(out: Path) -> str | None:
@@ -109,7 +163,8 @@ def tune_classic(settings_dict: dict, kind: str, tuning: str = "grid") -> dict:
 
 
 class PretrainFailed(RuntimeError):
-    """The training a cell copies its weights from diverged (recorded in the cell; not a controller's bug)."""
+    """The training a cell copies its weights from diverged, or the tuning of its loop failed (recorded in the cell;
+    not a controller's bug)."""
 
 
 def run_cell(task: dict) -> dict:
@@ -122,16 +177,31 @@ def run_cell(task: dict) -> dict:
     row.update(status="ok", error="")
     try:
         row.update(_run_cell(task))
-    except Exception as exc:  # an unstable plant, a divergence, a bad checkpoint, a controller's exception: recorded
-        row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
+    except KeyboardInterrupt:  # Ctrl-C, SIGTERM: the sweep stops
+        raise
+    except BaseException as exc:  # an unstable plant, a divergence, a bad checkpoint, a controller's exception (its
+        # sys.exit too, in a loop or at import: one cell's failure, not the sweep's end): recorded
+        if isinstance(exc, SystemExit):
+            row.update(status="failed", error=f"SystemExit({exc.code!r}): the controller called sys.exit")
+        else:
+            row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
         from wmr_sim.controllers.protocols import DivergenceError
-        from wmr_sim.tasks.episodes import PlantFault
+        from wmr_sim.tasks.episodes import EpisodeFailed
 
-        if not isinstance(exc, PlantFault | DivergenceError | PretrainFailed | runs.CheckpointError):
+        if not isinstance(exc, EpisodeFailed | DivergenceError | PretrainFailed | runs.CheckpointError):
             import traceback  # a controller's (or the testbed's) own exception: the sweep says so at the end
 
             row["traceback"] = traceback.format_exc()
     row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def died_row(died: Exception) -> dict:
+    """The row of a cell whose worker process died while running it (`wmr_sim.io.pool.WorkerDied`): failed, and
+    counted with the cells whose controller raised (the sweep says so at the end)."""
+    row: dict[str, Any] = {k: float("nan") for k in METRICS}
+    msg = f"WorkerDied: {died} while running this cell (os._exit or a signal in the controller, or out of memory)"
+    row.update(status="failed", error=msg, traceback=msg + "\n", wall_s=float("nan"))
     return row
 
 
@@ -143,8 +213,7 @@ def _run_cell(task: dict) -> dict:
     from wmr_sim.tasks.rows import drive_row, velocity_row
 
     if task.get("pretrain_error"):
-        who = "DHP" if training_of(task["controller"]) == "dhp" else task["controller"].upper()
-        raise PretrainFailed(f"{who} pretraining for this seed failed: {task['pretrain_error']}")
+        raise PretrainFailed(task["pretrain_error"])
     settings = build(task["settings"])
     ctrl, exp = task["controller"], task["experiment"]
     options = task.get("options", {})
@@ -189,42 +258,33 @@ def _run_cell(task: dict) -> dict:
 
 
 class _Local:
-    """A pool of local processes (spawned: a clean interpreter each, no forked MuJoCo or torch state)."""
+    """A pool of local processes (spawned: a clean interpreter each, no forked MuJoCo or torch state) that survives
+    a job killing its worker (`wmr_sim.io.pool.Pool`); one worker: this process, unless `isolate` (a controller of
+    yours, which could end the process it runs in, runs in a worker of its own)."""
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, isolate: bool = False) -> None:
+        from wmr_sim.io.pool import Pool
+
         self.workers = workers
-        self.pool = None
-        if workers > 1:
-            from wmr_sim.io.pool import spawn_pool
-
-            self.pool = spawn_pool(workers)  # its workers die with this process (kill -9 leaves no orphans)
+        # its workers die with this process (kill -9 leaves no orphans)
+        self.pool = Pool(workers) if workers > 1 or isolate else None
 
     def map_unordered(self, fn, items):
-        """Yield (item index, result) as each finishes."""
+        """Yield (item index, result) as each finishes (a `wmr_sim.io.pool.WorkerDied` for a job that killed its
+        worker)."""
         if self.pool is None:
             for i, it in enumerate(items):
                 yield i, fn(it)
             return
-        from concurrent.futures import as_completed
-
-        futures = {self.pool.submit(fn, it): i for i, it in enumerate(items)}
-        try:
-            for f in as_completed(futures):
-                yield futures[f], f.result()
-        except BaseException:  # Ctrl-C, SIGTERM: the workers stop now, not after their trainings
-            self.stop()
-            raise
+        yield from self.pool.imap_unordered(fn, list(items))
 
     def stop(self) -> None:
-        from wmr_sim.io.pool import stop_pool
-
         if self.pool is not None:
-            stop_pool(self.pool)
-            self.pool = None
+            self.pool.stop()
 
     def close(self) -> None:
         if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool.close()
 
 
 class _Ray:
@@ -248,10 +308,15 @@ class _Ray:
         remote = self.ray.remote(num_cpus=1)(fn)
         refs = {remote.remote(it): i for i, it in enumerate(items)}
         pending = list(refs)
+        from wmr_sim.io.pool import WorkerDied
+
         while pending:
             done, pending = self.ray.wait(pending, num_returns=1)
             for r in done:
-                yield refs[r], self.ray.get(r)
+                try:
+                    yield refs[r], self.ray.get(r)
+                except (self.ray.exceptions.WorkerCrashedError, self.ray.exceptions.NodeDiedError) as exc:
+                    yield refs[r], WorkerDied(f"its Ray worker died ({type(exc).__name__})")
 
     def close(self) -> None:
         if self._own:
@@ -260,9 +325,9 @@ class _Ray:
     stop = close
 
 
-def make_backend(backend: str, workers: int, ray_address: str | None = None):
+def make_backend(backend: str, workers: int, ray_address: str | None = None, isolate: bool = False):
     if backend == "local":
-        return _Local(workers)
+        return _Local(workers, isolate)
     if backend == "ray":
         return _Ray(workers, ray_address)
     raise ConfigError(f"--backend must be 'local' or 'ray', got {backend!r}")
@@ -289,23 +354,14 @@ def run_sweep(
     workers = workers or (os.cpu_count() or 1)
     if not isinstance(workers, int) or workers < 1:
         raise ConfigError(f"--workers must be an integer >= 1, got {workers!r}")
-    n_points = count_cells(spec)
-    on_progress = None
-    if n_points > 2000:  # building and hashing each cell's settings takes ~0.2 ms: say so before a long wait
-        log("sweep", f"{spec.name}: preparing {n_points} cells ...", progress)
-        shown = [0]
-
-        def on_progress(done: int, total: int) -> None:
-            if done - shown[0] >= max(total // 10, 1) and done < total:
-                shown[0] = done
-                log("sweep", f"  {done}/{total} cells prepared", progress)
-
-    all_cells = cells(spec, on_progress)
+    all_cells = cells(spec, _preparing(spec, progress))
     _record_keys(spec, out, all_cells, progress)
     todo_keys: dict[str, Cell] = {}
-    for c in all_cells:
-        if not (out / "cells" / f"{c.key}.json").is_file():
-            todo_keys.setdefault(c.key, c)
+    checked: set[str] = set()
+    for c in all_cells:  # a cell is done when its file is whole (one cut short runs again)
+        if c.key not in checked and read_back(_cell_file(out, c), valid_cell, "its cell runs again") is None:
+            todo_keys[c.key] = c
+        checked.add(c.key)
     n_unique = len({c.key for c in all_cells})
     log(
         "sweep",
@@ -314,41 +370,13 @@ def run_sweep(
         progress,
     )
     t0 = time.perf_counter()
-    ex = make_backend(backend, workers, ray_address)
+    from wmr_sim import registry
+
+    yours = any(not registry.entry(c).builtin for c in (*spec.controllers, spec.posture))
+    ex = make_backend(backend, workers, ray_address, isolate=yours)
     try:
         prereq = _prerequisites(spec, out, ex, todo_keys.values(), progress)
-        tasks = [
-            {
-                "settings": c.settings,
-                "controller": c.controller,
-                "experiment": c.experiment,
-                "posture": spec.posture,
-                "trained": str(trained_dir(out, training_of(c.controller), c.seed)),
-                "pretrain_error": prereq["pretrain_errors"].get((training_of(c.controller), c.seed), ""),
-                "gains": prereq["gains"],
-                "options": spec.options,
-            }
-            for c in todo_keys.values()
-        ]
-        keys = list(todo_keys)
-        done = 0
-        t_cells = time.perf_counter()
-        for i, row in ex.map_unordered(run_cell, tasks):
-            runs.write_json(out / "cells" / f"{keys[i]}.json", row)
-            if row.get("traceback"):
-                c = todo_keys[keys[i]]
-                with open(out / "errors.log", "a", encoding="utf-8") as fh:
-                    fh.write(
-                        f"--- cell {keys[i]}: {c.controller} / {c.experiment} / seed {c.seed}\n{row['traceback']}\n"
-                    )
-            done += 1
-            if progress and (done == len(tasks) or done % max(1, len(tasks) // 20) == 0):
-                el = time.perf_counter() - t_cells
-                log(
-                    "sweep",
-                    f"{done}/{len(tasks)} cells ({el:.0f} s elapsed, ~{el / done * (len(tasks) - done):.0f} s left)",
-                    True,
-                )
+        _run_cells(spec, out, ex, todo_keys, prereq, progress)
     except BaseException:  # an interrupt, a failure: the workers stop now
         ex.stop()
         raise
@@ -357,10 +385,70 @@ def run_sweep(
     summary = write_outputs(spec, out, rows)
     summary["timing.sweep_wall_s"] = time.perf_counter() - t0
     summary["sweep.workers"], summary["sweep.backend"] = workers, backend
-    summary["sweep.error_cells"] = sum(1 for r in rows if r.get("raised"))
+    raised = [r for r in rows if r.get("raised")]
+    summary["sweep.error_cells"] = len(raised)
+    summary["sweep.errors"] = list(
+        dict.fromkeys(
+            f"{r['axis']} = {r['value_label']}, {r['controller']}, {r['experiment']}: {r['error']}" for r in raised
+        )
+    )[:5]
     runs.write_json(out / "metrics.json", summary)
     log("sweep", f"done in {summary['timing.sweep_wall_s']:.0f} s → {out}/report.md", progress)
     return summary
+
+
+def _preparing(spec: SweepSpec, progress: bool):
+    """`cells`' progress callback for a large sweep (building and hashing each cell's settings takes ~0.2 ms: say
+    so before a long wait), None for a small one."""
+    n_cells = count_cells(spec)
+    if n_cells <= 2000:
+        return None
+    log("sweep", f"{spec.name}: preparing {n_cells} cells ...", progress)
+    shown = [0]
+
+    def on_progress(done: int, total: int) -> None:
+        if done - shown[0] >= max(total // 10, 1) and done < total:
+            shown[0] = done
+            log("sweep", f"  {done}/{total} cells prepared", progress)
+
+    return on_progress
+
+
+def _run_cells(spec: SweepSpec, out: Path, ex, todo_keys: dict[str, Cell], prereq: dict, progress: bool) -> None:
+    """Run the cells still to do on backend `ex`, each written to ``cells/<key>.json`` as it finishes; a cell whose
+    controller raised (or killed its worker) is written failed, with its traceback in errors.log."""
+    from wmr_sim.io.pool import WorkerDied
+
+    tasks = [
+        {
+            "settings": c.settings,
+            "controller": c.controller,
+            "experiment": c.experiment,
+            "posture": spec.posture,
+            "trained": str(trained_dir(out, training_of(c.controller), c.seed)),
+            "pretrain_error": _prereq_of(spec, c, prereq["errors"]),
+            "gains": prereq["gains"],
+            "options": spec.options,
+        }
+        for c in todo_keys.values()
+    ]
+    keys = list(todo_keys)
+    done = 0
+    t_cells = time.perf_counter()
+    for i, row in ex.map_unordered(run_cell, tasks):
+        c = todo_keys[keys[i]]
+        if isinstance(row, WorkerDied):
+            row = died_row(row)
+            log("sweep", f"  cell {c.ident}: {row['error']}; recorded as failed, the sweep goes on", True)
+        runs.write_json(out / "cells" / f"{keys[i]}.json", row)
+        if row.get("traceback"):
+            with open(out / "errors.log", "a", encoding="utf-8") as fh:
+                fh.write(f"--- cell {keys[i]}: {c.ident}\n{row['traceback']}\n")
+        done += 1
+        if progress and (done == len(tasks) or done % max(1, len(tasks) // 20) == 0):
+            el = time.perf_counter() - t_cells
+            left = el / done * (len(tasks) - done)
+            log("sweep", f"{done}/{len(tasks)} cells ({el:.0f} s elapsed, ~{left:.0f} s left)", True)
 
 
 KEYS_FILE = "keys.json"
@@ -390,10 +478,11 @@ def _record_keys(spec: SweepSpec, out: Path, all_cells: list[Cell], progress: bo
     """Say which finished cells of an earlier run of this directory run again, and why (the settings or code that
     changed since); then record this run's keys (`KEYS_FILE`)."""
     f = out / KEYS_FILE
-    try:
-        old = json.loads(f.read_text()) if f.is_file() else None
-    except ValueError:
-        old = None
+    old = read_back(
+        f,
+        lambda d: isinstance(d, dict) and all(isinstance(d.get(k, {}), dict) for k in ("cells", "settings", "code")),
+        "which finished cells changed since the last run is not said",
+    )
     settings, code = _what_defines(spec)
     new = {"cells": {c.ident: c.key for c in all_cells}, "settings": settings, "code": code}
     if old:
@@ -423,13 +512,42 @@ def _record_keys(spec: SweepSpec, out: Path, all_cells: list[Cell], progress: bo
 
 
 def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict:
-    """Train each design per seed and tune the classic loops, as needed by the cells still to run (kept on disk)."""
-    todo = list(todo)
+    """Train each design per seed and tune the classic loops, as needed by the cells still to run (kept on disk).
+    Returns the gains and, by training (training, seed) or tuned loop, why it failed: its cells fail with it."""
+    from wmr_sim.io.pool import WorkerDied
+
+    items, gains, tuned_on = _prereq_items(spec, out, list(todo), progress)
+    errors: dict = {}
+    for i, res in ex.map_unordered(_prereq_item, items):
+        what, which, _ = items[i]
+        if isinstance(res, WorkerDied):
+            res = {"ok": False, "error": f"WorkerDied: {res}"}
+        label = f"{which[0].upper()} training for seed {which[1]}" if what == "pretrain" else f"{which} tuning"
+        if not res["ok"]:
+            errors[which] = f"{label} failed: {res['error']}"
+            log("sweep", f"  {label} FAILED: {res['error']}", progress)
+        elif what == "pretrain":
+            log("sweep", f"  {label}: trained" + (" (reused)" if res.get("reused") else ""), progress)
+        else:
+            gains[which] = {k: res[k] for k in ("kp", "ki", "score")} | {"tuned_on": tuned_on[which]}
+            log("sweep", f"  {which} tuned: Kp {res['kp']:g}, Ki {res['ki']:g}", progress)
+    if any(what == "tune" for what, _, _ in items):
+        runs.write_json(out / "tuned_gains.json", gains)
+    return {"errors": errors, "gains": gains}
+
+
+def _prereq_items(spec: SweepSpec, out: Path, todo: list[Cell], progress: bool) -> tuple[list, dict, dict]:
+    """The trainings and tunings the cells `todo` need that are not done: (items, the gains already tuned on these
+    settings, each classic loop's `tuning_key`)."""
     jobs = sorted({(training_of(c.controller), c.seed) for c in todo if _trained(c.controller) or _needs_pnc(spec, c)})
     # the PNC's LM fit only for a training whose cells drive with the PNC
     with_pnc = {(training_of(c.controller), c.seed) for c in todo if _needs_pnc(spec, c)}
-    gains_file = out / "tuned_gains.json"
-    gains = json.loads(gains_file.read_text()) if gains_file.is_file() else {}
+    every = "the loops are tuned again for the cells that need them"
+    gains = read_back(out / "tuned_gains.json", lambda g: isinstance(g, dict), every) or {}
+    bad = sorted(k for k, g in gains.items() if not _valid_gains(g))
+    if bad:
+        log("sweep", f"{out / 'tuned_gains.json'} is corrupt for {bad} (not numbers kp, ki): tuning them again", True)
+    gains = {k: g for k, g in gains.items() if k not in bad}
     # gains tuned on other base settings, another grid or other code (the sweep file's [base] edited before --resume,
     # the code updated) are tuned again
     tuned_on = {k: tuning_key(spec, k) for k in ("pi", "computed_torque")}
@@ -455,31 +573,18 @@ def _prerequisites(spec: SweepSpec, out: Path, ex, todo, progress: bool) -> dict
         for d, s in jobs
     ]
     items += [("tune", k, (base_settings(spec, spec.seeds[0]).to_dict(), k, spec.tuning)) for k in kinds]
-    errors: dict[tuple[str, int], str] = {}
     if items:
         what = ", ".join(
             f"{d.upper()} seed(s) {[s for dd, s in jobs if dd == d]}" for d in dict.fromkeys(d for d, _ in jobs)
         )
         log("sweep", f"prerequisites: training {what or 'none'} ({spec.train_cycles} cycles), tuning {kinds}", progress)
-    for i, res in ex.map_unordered(_prereq_item, items):
-        what, which, _ = items[i]
-        if what == "pretrain":
-            design, seed = which
-            if not res["ok"]:
-                errors[which] = res["error"]
-                log("sweep", f"  {design.upper()} training for seed {seed} FAILED: {res['error']}", progress)
-            else:
-                log(
-                    "sweep",
-                    f"  {design.upper()} seed {seed} trained" + (" (reused)" if res.get("reused") else ""),
-                    progress,
-                )
-        else:
-            gains[which] = {**res, "tuned_on": tuned_on[which]}
-            log("sweep", f"  {which} tuned: Kp {res['kp']:g}, Ki {res['ki']:g}", progress)
-    if kinds:
-        runs.write_json(gains_file, gains)
-    return {"pretrain_errors": errors, "gains": gains}
+    return items, gains, tuned_on
+
+
+def _prereq_of(spec: SweepSpec, c: Cell, errors: dict) -> str:
+    """Why a training or tuning that cell `c` needs failed ("" when none did)."""
+    needs = [(training_of(c.controller), c.seed)] if _trained(c.controller) or _needs_pnc(spec, c) else []
+    return next((errors[k] for k in (*needs, c.controller) if k in errors), "")
 
 
 def _trained(controller: str) -> bool:
@@ -490,7 +595,12 @@ def _trained(controller: str) -> bool:
 
 def _prereq_item(item):
     what, _, args = item
-    return pretrain(*args) if what == "pretrain" else tune_classic(*args)
+    if what == "pretrain":
+        return pretrain(*args)
+    try:
+        return {"ok": True, **tune_classic(*args)}
+    except Exception as exc:  # a tuning that fails fails the cells of its loop, not the sweep
+        return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
 
 
 def _needs_pnc(spec: SweepSpec, c: Cell) -> bool:
@@ -506,13 +616,16 @@ def _flat_settings(st: dict) -> dict:
     return out
 
 
+def _cell_file(out: Path, c: Cell) -> Path:
+    return out / "cells" / f"{c.key}.json"
+
+
 def collect(spec: SweepSpec, out: Path, cells_: list[Cell] | None = None) -> list[dict]:
     """One row per cell (finished ones): its identity, settings and the metrics of its work."""
     rows, results = [], {}
     for c in cells_ if cells_ is not None else cells(spec):
         if c.key not in results:  # cells with the same work share one file
-            f = out / "cells" / f"{c.key}.json"
-            results[c.key] = json.loads(f.read_text()) if f.is_file() else None
+            results[c.key] = read_back(_cell_file(out, c), valid_cell, "its cell is left out of the tables")
         res = results[c.key]
         if res is None:
             continue
