@@ -573,3 +573,50 @@ def pq_rows(out) -> list[dict]:
     import pyarrow.parquet as pq
 
     return pq.read_table(out / "results.parquet").to_pylist()
+
+
+# ------------------------------------------------------------------- runaway sizes
+@pytest.mark.parametrize(
+    ("axes", "needle"),
+    [
+        ('[[axis]]\nfield = "plant.slope"\nrange = [0.0, 0.1]\ncount = 3_000_000_000\n', "count must be"),
+        ('[[axis]]\nfield = "plant.slope"\nrange = [0.0, 0.1]\ncount = 3e9\n', "count must be"),
+        ('[[axis]]\nfield = "plant.slope"\nrange = [0.0, 0.1]\ncount = 20_001\n', "max_cells = 20000"),
+        (  # each axis small, their product a runaway
+            "".join(
+                f'[[axis]]\nfield = "plant.{f}"\nrange = [0.0, 0.01]\ncount = 1000\n'
+                for f in ("slope", "payload_mass", "encoder_noise", "wheel_radius_error")
+            ),
+            "more than max_cells",
+        ),
+    ],
+)
+def test_a_runaway_size_is_refused_before_anything_is_built(tmp_path, capsys, axes, needle):
+    import tracemalloc
+
+    mode = 'mode = "product"\n' if axes.count("[[axis]]") > 1 else ""
+    text = f'[sweep]\nname = "big"\ncontrollers = ["pi"]\nexperiments = ["eq28"]\n{mode}{axes}'
+    tracemalloc.start()
+    try:
+        with pytest.raises(ConfigError, match=needle):
+            sweep_spec.parse_sweep(text)
+        assert tracemalloc.get_traced_memory()[1] < 50e6  # nothing of its size was made on the way
+    finally:
+        tracemalloc.stop()
+    (tmp_path / "big.toml").write_text(text)
+    assert main(["sweep", "--config", str(tmp_path / "big.toml"), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert needle in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("workers", ["0", "-3", "65", "1000000"])
+def test_workers_beyond_the_range_are_refused_before_anything_is_made(tmp_path, capsys, monkeypatch, workers):
+    from wmr_sim.studies import sweep
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text(_sweep_text("w"))
+    assert main(["sweep", "--config", "s.toml", "--workers", workers, "--quiet"]) == 2
+    assert f"--workers must be an integer in [1, {sweep.MAX_WORKERS}], got {workers}" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+    with pytest.raises(ConfigError, match="--workers"):  # the API: the same check
+        sweep.run_sweep(sweep_spec.parse_sweep(_sweep_text("w")), tmp_path / "api", workers=int(workers))
+    assert not (tmp_path / "api").exists()

@@ -333,16 +333,12 @@ def _cmd_sweep(args) -> int:
     from wmr_sim.io import runs
     from wmr_sim.studies import sweep, sweep_spec
 
-    if args.workers is not None and args.workers < 1:
-        raise _Fail(EXIT_BAD_INPUT, f"--workers must be >= 1, got {args.workers}")
+    sweep.check_workers(args.workers)  # before a directory is made
     if args.resume:
         if args.out:
             raise _Fail(EXIT_BAD_INPUT, "--resume continues in its own directory; drop --out")
-        out = Path(args.resume)
-        f = out / sweep_spec.SWEEP_FILE
-        if not f.is_file():
-            raise _Fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a sweep directory (no sweep.toml)")
-        spec = sweep_spec.load_sweep(f)
+        out = sweep.check_resume_dir(args.resume)
+        spec = sweep_spec.load_sweep(out / sweep_spec.SWEEP_FILE)
     else:
         spec = sweep_spec.load_sweep(args.config)
         out = Path(args.out) if args.out else runs.default_out(f"sweep-{spec.name}")

@@ -333,6 +333,27 @@ def make_backend(backend: str, workers: int, ray_address: str | None = None, iso
     raise ConfigError(f"--backend must be 'local' or 'ray', got {backend!r}")
 
 
+MAX_WORKERS = 64
+"""The most worker processes a sweep starts (each a Python with MuJoCo and the networks: ~200 MB)."""
+
+
+def check_workers(workers: int | None) -> int:
+    """`--workers`, checked: an integer in [1, `MAX_WORKERS`]; None: one per core (at most `MAX_WORKERS`)."""
+    if workers is None:
+        return max(1, min(os.cpu_count() or 1, MAX_WORKERS))
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise ConfigError(f"--workers must be an integer in [1, {MAX_WORKERS}], got {workers!r}")
+    return workers
+
+
+def check_resume_dir(out: str | Path) -> Path:
+    """`--resume`'s directory, checked: one a sweep made (it holds the sweep file)."""
+    out = Path(out)
+    if not (out / SWEEP_FILE).is_file():
+        raise runs.RunDirError(f"--resume {str(out)!r} is not a sweep directory (no {SWEEP_FILE})")
+    return out
+
+
 def run_sweep(
     spec: SweepSpec,
     out: str | Path,
@@ -343,17 +364,12 @@ def run_sweep(
     resume: bool = False,
     progress: bool = True,
 ) -> dict:
-    """Run every cell of `spec` into `out` (new, or an earlier run of the same sweep with `resume`)."""
-    out = Path(out)
-    if resume:
-        if not (out / SWEEP_FILE).is_file():
-            raise runs.RunDirError(f"--resume {str(out)!r} holds no {SWEEP_FILE} (not a sweep directory)")
-    else:
-        out = runs.prepare_out_dir(out)
+    """Run every cell of `spec` into `out` (new, or an earlier run of the same sweep with `resume`) on `workers`
+    processes (`check_workers`; default one per core)."""
+    workers = check_workers(workers)
+    out = check_resume_dir(out) if resume else runs.prepare_out_dir(out)
+    if not resume:
         runs.write_text(out / SWEEP_FILE, spec.source)
-    workers = workers or (os.cpu_count() or 1)
-    if not isinstance(workers, int) or workers < 1:
-        raise ConfigError(f"--workers must be an integer >= 1, got {workers!r}")
     all_cells = cells(spec, _preparing(spec, progress))
     _record_keys(spec, out, all_cells, progress)
     todo_keys: dict[str, Cell] = {}
@@ -372,7 +388,8 @@ def run_sweep(
     t0 = time.perf_counter()
     from wmr_sim import registry
 
-    yours = any(not registry.entry(c).builtin for c in (*spec.controllers, spec.posture))
+    # an entry point of yours (not one `registry.register`ed in this process, which a worker would not know)
+    yours = any(registry.entry(c).source not in ("builtin", "register") for c in (*spec.controllers, spec.posture))
     ex = make_backend(backend, workers, ray_address, isolate=yours)
     try:
         prereq = _prerequisites(spec, out, ex, todo_keys.values(), progress)

@@ -185,7 +185,7 @@ def _err(where: str, msg: str) -> ConfigError:
     return ConfigError(f"sweep file {where}: {msg}")
 
 
-def _axis(i: int, raw: dict, where: str) -> Axis:
+def _axis(i: int, raw: dict, where: str, max_cells: int = MAX_CELLS) -> Axis:
     label = f"{where} [[axis]] #{i + 1}"
     if not isinstance(raw, dict):
         raise _err(label, "must be a table")
@@ -217,6 +217,8 @@ def _axis(i: int, raw: dict, where: str) -> Axis:
         values = raw["values"]
         if not isinstance(values, list) or not values:
             raise _err(label, f"axis {name!r} has an empty or invalid 'values' list: {values!r}")
+        if len(values) > max_cells:
+            raise _err(label, f"axis {name!r} has {len(values)} values, more than max_cells = {max_cells}")
     else:
         rng, count = raw["range"], raw.get("count")
         if (
@@ -226,8 +228,10 @@ def _axis(i: int, raw: dict, where: str) -> Axis:
             or rng[0] > rng[1]
         ):
             raise _err(label, f"axis {name!r}: range must be [low, high] with low <= high, got {rng!r}")
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise _err(label, f"axis {name!r}: count must be an integer >= 1 (empty range), got {count!r}")
+        if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= max_cells:
+            raise _err(  # counted before a value is made: each value is a cell at least
+                label, f"axis {name!r}: count must be an integer in [1, max_cells = {max_cells}], got {count!r}"
+            )
         if count > 1 and rng[0] == rng[1]:
             raise _err(label, f"axis {name!r}: an empty range {rng!r} cannot hold {count} values")
         values = [float(x) for x in np.linspace(rng[0], rng[1], count)] if count > 1 else [float(rng[0])]
@@ -354,7 +358,7 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
     raw_axes = data.get("axis", [])
     if not isinstance(raw_axes, list):
         raise _err(where, "axes are written [[axis]] (an array of tables)")
-    axes = tuple(_axis(i, a, where) for i, a in enumerate(raw_axes))
+    axes = tuple(_axis(i, a, where, max_cells) for i, a in enumerate(raw_axes))
     if len({a.name for a in axes}) != len(axes):
         raise _err(where, f"axis names repeat: {[a.name for a in axes]}")
     spec = SweepSpec(
