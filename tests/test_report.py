@@ -87,3 +87,135 @@ def test_runs_with_other_options_fill_pages_of_their_own_with_their_figures(tmp_
     record_run(two, run_info(["compare", "--resume", str(two)], t, t + 2.0, {"git": None, "code": "1" * 12}))
     assert json.loads((two / "run.json").read_text())["resumed"][0]["argv"][1] == "--resume"
     assert "; resumed by `wmr compare --resume" in report.write_pages([two], docs)[0].read_text()
+
+
+# --------------------------------------------------------------------------- what a report cannot read or write
+def _good_run(tmp_path):
+    return _run(tmp_path, "run", ["compare"], figures=("a.png",))
+
+
+def _corrupt_info(d, how: str) -> None:
+    f = d / "run.json"
+    info = json.loads(f.read_text())
+    made = info["made_by"]
+    bad = {
+        "truncated": f.read_bytes()[:40],
+        "empty": b"",
+        "not JSON": b"{made_by: ???",
+        "not UTF-8": b'{"made_by": "\xff"}',
+        "a list": b"[]",
+        "made_by a string": json.dumps({"made_by": "wmr compare"}).encode(),
+        "argv of numbers": json.dumps({"made_by": {**made, "argv": [1, 2]}}).encode(),
+        "no command": json.dumps({"made_by": {k: v for k, v in made.items() if k != "command"}}).encode(),
+        "wall_s a string": json.dumps({"made_by": {**made, "wall_s": "long"}}).encode(),
+        "git a string": json.dumps({"made_by": {**made, "git": "abc"}}).encode(),
+        "commit a number": json.dumps({"made_by": {**made, "git": {"commit": 7}}}).encode(),
+        "resumed a table": json.dumps({"made_by": made, "resumed": {}}).encode(),
+        "a resumption of nothing": json.dumps({"made_by": made, "resumed": [None]}).encode(),
+    }[how]
+    f.write_bytes(bad)
+
+
+CORRUPTIONS = [
+    "truncated",
+    "empty",
+    "not JSON",
+    "not UTF-8",
+    "a list",
+    "made_by a string",
+    "argv of numbers",
+    "no command",
+    "wall_s a string",
+    "git a string",
+    "commit a number",
+    "resumed a table",
+    "a resumption of nothing",
+]
+
+
+@pytest.mark.parametrize("how", CORRUPTIONS)
+def test_a_corrupt_run_json_is_named_corrupt_not_missing(tmp_path, capsys, how):
+    from wmr_sim.cli.main import main
+
+    run = _good_run(tmp_path)
+    _corrupt_info(run, how)
+    into = tmp_path / "docs"
+    assert main(["report", "--into", str(into), str(run)]) == 2
+    err = capsys.readouterr().err
+    assert str(run / "run.json") in err and "corrupt" in err and "does not record" not in err, err
+    assert "Traceback" not in err and not into.exists()
+
+
+def test_a_run_without_run_json_is_still_said_to_predate_it(tmp_path, capsys):
+    from wmr_sim.cli.main import main
+
+    run = _good_run(tmp_path)
+    (run / "run.json").unlink()
+    assert main(["report", "--into", str(tmp_path / "docs"), str(run)]) == 2
+    assert "does not record the command" in capsys.readouterr().err
+
+
+def test_a_report_md_that_is_not_utf8_is_refused_naming_it(tmp_path, capsys):
+    from wmr_sim.cli.main import main
+
+    good, bad = _good_run(tmp_path), _run(tmp_path, "bad", ["reproduce"])
+    (bad / "report.md").write_bytes(b"# bad\n\nlatin-1: \xe9t\xe9\n")
+    into = tmp_path / "docs"
+    assert main(["report", "--into", str(into), str(good), str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad / "report.md") in err and "UTF-8" in err and "Traceback" not in err
+    assert not into.exists()  # refused before the good run's page was written
+
+
+@pytest.mark.parametrize("where", ["mkdir", "page", "figures", "index"])
+def test_a_folder_report_cannot_write_into_is_refused_naming_it(tmp_path, capsys, monkeypatch, where):
+    """Whichever write fails (the folder, a page, a figure, the index: a read-only folder, a full disk), exit 2
+    naming --into; the pages there before are as they were (each page is written whole or not at all)."""
+    import shutil
+    from pathlib import Path
+
+    from wmr_sim.cli.main import main
+
+    run = _good_run(tmp_path)
+    into = tmp_path / "docs"
+    if where != "mkdir":
+        into.mkdir()
+        (into / "compare.md").write_text("the page before\n")
+
+    def denied(*a, **k):
+        raise PermissionError(13, "Permission denied", str(into))
+
+    real_write = report.runs.write_text
+    if where == "mkdir":
+        monkeypatch.setattr(Path, "mkdir", denied)
+    elif where == "page":
+        monkeypatch.setattr(report.runs, "write_text", denied)
+    elif where == "figures":
+        monkeypatch.setattr(shutil, "copy2", denied)
+    else:
+        monkeypatch.setattr(
+            report.runs, "write_text", lambda p, t: denied() if Path(p).name == report.INDEX else real_write(p, t)
+        )
+    assert main(["report", "--into", str(into), str(run)]) == 2
+    err = capsys.readouterr().err
+    assert f"--into {str(into)!r}" in err and "Permission denied" in err and "Traceback" not in err
+    if where in ("page", "figures"):
+        assert (into / "compare.md").read_text() == "the page before\n"
+
+
+def test_a_read_only_folder_is_refused_naming_it(tmp_path, capsys):
+    import os
+
+    from wmr_sim.cli.main import main
+
+    if os.geteuid() == 0:
+        pytest.skip("root writes into a read-only folder (the test above makes each write fail instead)")
+    run = _good_run(tmp_path)
+    into = tmp_path / "docs"
+    into.mkdir()
+    into.chmod(0o555)
+    try:
+        assert main(["report", "--into", str(into), str(run)]) == 2
+    finally:
+        into.chmod(0o755)
+    assert f"--into {str(into)!r}" in capsys.readouterr().err

@@ -225,15 +225,48 @@ def record_run(out: str | Path, info: dict) -> None:
     write_json(p, data)
 
 
-def read_run_info(out: str | Path) -> dict | None:
-    """`out`/run.json (None when the run was made before wmr recorded it, or the file is unreadable)."""
+def read_run_info(out: str | Path, *, strict: bool = False) -> dict | None:
+    """`out`/run.json: None when there is none (a run made before wmr recorded it). One that cannot be what
+    `run_info` wrote (truncated, not JSON or not UTF-8, a field of the wrong type) is None too, or with `strict` a
+    ValueError saying what is wrong with it."""
     import json
 
+    p = Path(out) / RUN_INFO
+
+    def wrong(entry, where: str) -> str | None:
+        if not isinstance(entry, dict):
+            return f"{where} is not a table"
+        kinds = {"command": str, "argv": list, "version": (str, type(None)), "code": str, "python": str}
+        kinds |= {"git": (dict, type(None)), "libraries": dict, "machine": dict, "started": str, "finished": str}
+        for key, kind in kinds.items():
+            if (key in entry and not isinstance(entry[key], kind)) or (key in ("command", "argv") and key not in entry):
+                name = " or ".join(k.__name__ for k in kind) if isinstance(kind, tuple) else kind.__name__
+                return f"{where}.{key} is missing or not a {name}"
+        if not all(isinstance(a, str) for a in entry["argv"]):
+            return f"{where}.argv holds something other than strings"
+        if not isinstance((entry.get("git") or {}).get("commit", ""), str | type(None)):
+            return f"{where}.git.commit is not a string"
+        if "wall_s" in entry and (isinstance(entry["wall_s"], bool) or not isinstance(entry["wall_s"], int | float)):
+            return f"{where}.wall_s is not a number"
+        return None
+
     try:
-        data = json.loads((Path(out) / RUN_INFO).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
         return None
-    if not isinstance(data, dict) or not isinstance(data.get("made_by"), dict):
-        return None
-    data.setdefault("resumed", [])
-    return data
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        problem = f"unreadable ({type(exc).__name__}: {exc})"
+    else:
+        if not isinstance(data, dict):
+            problem = "not a table"
+        elif not isinstance(data.setdefault("resumed", []), list):
+            problem = "resumed is not a list"
+        else:
+            problem = wrong(data.get("made_by"), "made_by") or next(
+                (w for i, e in enumerate(data["resumed"]) if (w := wrong(e, f"resumed[{i}]"))), None
+            )
+    if problem is None:
+        return data
+    if strict:
+        raise ValueError(f"{str(p)!r} is corrupt: {problem}")
+    return None

@@ -34,7 +34,10 @@ INDEX = "README.md"
 def _info(run_dir: Path) -> dict:
     if not (run_dir / "report.md").is_file():
         raise ConfigError(f"{str(run_dir)!r} is not a finished run directory (no report.md)")
-    info = read_run_info(run_dir)
+    try:
+        info = read_run_info(run_dir, strict=True)
+    except ValueError as exc:  # truncated, not JSON, a field of the wrong type: named, not taken for a missing one
+        raise ConfigError(f"{exc}; run the command again to report its results") from None
     if info is None:
         raise ConfigError(
             f"{str(run_dir)!r} does not record the command that made it (no {RUN_INFO}: made before wmr recorded "
@@ -82,9 +85,7 @@ def kind(run_dir: str | Path, info: dict | None = None) -> str:
     from wmr_sim.studies.sweep_spec import safe_component
 
     run_dir = Path(run_dir)
-    argv = (info or _info(run_dir))["made_by"].get("argv")
-    if not isinstance(argv, list) or not all(isinstance(a, str) for a in argv):
-        raise ConfigError(f"{str(run_dir / RUN_INFO)!r} is corrupt: made_by.argv must be a list of strings")
+    argv = (info or _info(run_dir))["made_by"]["argv"]
     command = argv[0] if argv else "run"
     if command == "sweep":
         try:
@@ -142,8 +143,14 @@ def statement(info: dict) -> str:
     return text + "."
 
 
-def _page(run_dir: Path, info: dict, name: str, into: Path) -> str:
-    body = (run_dir / "report.md").read_text(encoding="utf-8")
+def _report_text(run_dir: Path) -> str:
+    """A run's report.md (UTF-8; anything else refused, naming the file)."""
+    from wmr_sim.settings import read_text
+
+    return read_text(run_dir / "report.md", "report")
+
+
+def _page(run_dir: Path, info: dict, name: str, into: Path, body: str) -> str:
     lines = body.splitlines()
     title = lines[0] if lines and lines[0].startswith("# ") else f"# {name}"
     rest = "\n".join(lines[1:] if lines and lines[0].startswith("# ") else lines).strip("\n")
@@ -184,16 +191,21 @@ def write_pages(run_dirs: list[str | Path], into: str | Path) -> list[Path]:
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise ConfigError(f"two runs fill the same page {twice}: give one run directory per page")
+    bodies = [_report_text(d) for d in dirs]
     for name in names:  # every place a page writes, checked before anything is written
         for target in (into / name, into / f"{name}.md", into / INDEX):
             _inside(into, target)
-    into.mkdir(parents=True, exist_ok=True)
-    out = []
-    for d, info, name in zip(dirs, infos, names, strict=True):
-        p = _inside(into, into / f"{name}.md")
-        runs.write_text(p, _page(d, info, name, into))
-        out.append(p)
-    _write_index(into)
+    try:
+        into.mkdir(parents=True, exist_ok=True)
+        out = []
+        for d, info, name, body in zip(dirs, infos, names, bodies, strict=True):
+            p = _inside(into, into / f"{name}.md")
+            runs.write_text(p, _page(d, info, name, into, body))
+            out.append(p)
+        _write_index(into)
+    except OSError as exc:  # a read-only folder, a file in its place, a full disk: each page is whole or as it was
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        raise ConfigError(f"--into {str(into)!r}: cannot write the pages there{where}: {exc.strerror or exc}") from None
     return out
 
 
@@ -202,7 +214,10 @@ def _write_index(into: Path) -> None:
     for p in sorted(into.glob("*.md")):
         if p.name == INDEX:
             continue
-        text = p.read_text(encoding="utf-8")
+        try:
+            text = p.read_text(encoding="utf-8")
+        except UnicodeDecodeError:  # not a page of ours (they are UTF-8): not listed
+            continue
         mark = next((m for m in pages if m in text), None)
         if mark is None:
             continue
@@ -243,25 +258,27 @@ def readme_block(run_dir: str | Path) -> str:
     page = kind(run_dir, info)
     if page != "reproduce":
         raise ConfigError(f"--readme takes a run of `wmr reproduce` (one seed), not {str(run_dir)!r} ({page})")
-    m = json.loads((run_dir / "metrics.json").read_text(encoding="utf-8"))
-    return "\n".join(
-        [
-            README_BEGIN,
-            statement(info),
-            "",
-            claims_table(m),
-            README_END,
-        ]
-    )
+    f = run_dir / "metrics.json"
+    try:
+        table = claims_table(json.loads(f.read_text(encoding="utf-8")))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ConfigError(f"{str(f)!r} holds no reproduction's metrics ({type(exc).__name__}: {exc})") from None
+    return "\n".join([README_BEGIN, statement(info), "", table, README_END])
 
 
 def fill_readme(readme: str | Path, run_dir: str | Path) -> None:
     """Replace the block between `README_BEGIN` and `README_END` of `readme` with `readme_block(run_dir)`."""
+    from wmr_sim.settings import read_text
+
     readme = Path(readme)
     if not readme.is_file():
         raise ConfigError(f"--readme {str(readme)!r}: no such file")
-    text = readme.read_text(encoding="utf-8")
+    text = read_text(readme, "--readme")
     a, b = text.find(README_BEGIN), text.find(README_END)
     if a < 0 or b < a:
         raise ConfigError(f"{str(readme)!r} has no {README_BEGIN} … {README_END} block to fill")
-    runs.write_text(readme, text[:a] + readme_block(run_dir) + text[b + len(README_END) :])
+    block = readme_block(run_dir)
+    try:
+        runs.write_text(readme, text[:a] + block + text[b + len(README_END) :])
+    except OSError as exc:
+        raise ConfigError(f"--readme {str(readme)!r}: cannot write it: {exc.strerror or exc}") from None
