@@ -5,6 +5,7 @@ status 2 naming what is wrong, or recovered from, never a traceback, never a wri
 from __future__ import annotations
 
 import json
+import re
 import time
 
 import numpy as np
@@ -404,12 +405,12 @@ def _cells_on_disk(out) -> dict:
 @pytest.mark.parametrize(
     ("how", "workers", "says"),
     [
-        ("sysexit", 1, "SystemExit(5)"),
+        ("sysexit", 1, r"SystemExit\(5\)"),
         ("exit", 1, "exited with status 3"),  # a controller of yours runs in a worker even with --workers 1
-        pytest.param("sysexit", 2, "SystemExit(5)", marks=pytest.mark.slow),
+        pytest.param("sysexit", 2, r"SystemExit\(5\)", marks=pytest.mark.slow),
         pytest.param("exit", 2, "exited with status 3", marks=pytest.mark.slow),
         pytest.param("kill", 2, "killed by SIGKILL", marks=pytest.mark.slow),
-        pytest.param("import", 2, "SystemExit: 4", marks=pytest.mark.slow),
+        pytest.param("import", 2, r"SystemExit: 4|sys\.exit\(4\)", marks=pytest.mark.slow),
     ],
 )
 def test_a_controller_that_ends_its_process_fails_its_own_cell_and_the_sweep_says_which(
@@ -424,14 +425,14 @@ def test_a_controller_that_ends_its_process_fails_its_own_cell_and_the_sweep_say
     argv = ["sweep", "--config", "dying.toml", "--out", str(out), "--workers", str(workers), "--quiet"]
     assert main(argv) == 1
     err = capsys.readouterr().err
-    assert says in err and "Traceback" not in err, err
+    assert re.search(says, err) and "Traceback" not in err, err
     cells = list(_cells_on_disk(out).values())
     assert len(cells) == 3  # every cell written
     bad = [c for c in cells if c["status"] == "failed"]
     if how == "import":  # every cell of the controller the workers cannot import
         assert len(bad) == 3
     else:
-        assert len(bad) == 1 and says in bad[0]["error"]
+        assert len(bad) == 1 and re.search(says, bad[0]["error"])
         assert "plant.wheel_damping = 0.5" in err  # the cell, named
         assert all(c["status"] == "ok" for c in cells if c not in bad)
     assert (out / "errors.log").read_text().count("--- cell") == len(bad)

@@ -16,7 +16,10 @@ Each finished cell is written at once to ``cells/<key>.json`` (atomically); a sw
 resumes with ``wmr sweep --resume DIR`` and recomputes nothing already done. Cells with identical
 resolved settings (the base value of each axis) are computed once. A cell that fails (an unstable
 plant, a divergence, a drive that does not reach the end) is recorded with ``status = "failed"`` and
-its error; the sweep goes on.
+its error; the sweep goes on. So is a cell whose controller raised, called ``sys.exit`` or killed the worker
+process it ran in (``os._exit``, a signal: `wmr_sim.io.pool.Pool` starts the workers again); the sweep then
+ends with exit status 1, naming those cells. A file of an earlier run that is cut short or corrupt (a cell's,
+the tuned gains, a training's) is treated as missing on ``--resume``: its work is done again, and said.
 
 Outputs: ``results.parquet`` and ``results.csv`` (one row per cell: its axis and value, controller,
 experiment, seed, every resolved setting, every metric, status, error, wall seconds),
