@@ -257,3 +257,19 @@ def test_an_axis_no_cell_reads_is_refused(controllers, experiments, field, value
             sweep_spec.parse_sweep(text)
     else:
         sweep_spec.parse_sweep(text)
+
+
+def test_resume_does_not_say_a_cell_runs_again_when_its_new_work_is_done(tmp_path, capsys):
+    """A cell whose key changed to one whose file exists (its work now shared with a finished cell: a frozen VNC on a
+    model axis, whose cells are the base's) runs nothing again, so nothing is said."""
+    out = tmp_path / "sw"
+    (out / "cells").mkdir(parents=True)
+    spec = sweep_spec.parse_sweep(SWEEP.format(base=""))
+    edited = sweep_spec.parse_sweep(SWEEP.format(base="[base.drive]\ntime_limit_factor = 3.0\n"))
+    for s in (spec, edited):  # both runs' cells finished
+        for c in sweep_spec.cells(s):
+            (out / "cells" / f"{c.key}.json").write_text("{}")
+    sweep._record_keys(spec, out, sweep_spec.cells(spec), progress=True)
+    capsys.readouterr()
+    sweep._record_keys(edited, out, sweep_spec.cells(edited), progress=True)
+    assert "changed" not in capsys.readouterr().err

@@ -510,7 +510,10 @@ def _record_keys(spec: SweepSpec, out: Path, all_cells: list[Cell], progress: bo
         changed = [
             i
             for i, k in new["cells"].items()
-            if i in before and before[i] != k and (out / "cells" / f"{before[i]}.json").is_file()
+            if i in before
+            and before[i] != k
+            and (out / "cells" / f"{before[i]}.json").is_file()
+            and not (out / "cells" / f"{k}.json").is_file()  # its new work may be done already (a shared key)
         ]
         if changed:
             was = old.get("settings", {})
