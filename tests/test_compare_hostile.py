@@ -269,7 +269,7 @@ def test_a_module_that_exits_as_it_is_imported_is_refused_by_name(ctl, capsys, h
     finally:
         sys.modules.pop("exits", None)
     err = capsys.readouterr().err
-    assert rc == 2 and f"--controllers: {spec!r}: importing its module called sys.exit(" in err
+    assert rc == 2 and "--controllers" in err and f"{spec!r}: importing its module called sys.exit(" in err
     assert "Traceback" not in err and not (ctl / "x").exists()
 
 

@@ -245,7 +245,12 @@ def load_object(spec: str):
         raise
     except ModuleNotFoundError as exc:
         raise ConfigError(f"controller entry point {spec!r}: cannot import {mod_part!r} ({exc})") from None
-    except (Exception, SystemExit) as exc:  # sys.exit at import too: a clear refusal, not a silent exit
+    except SystemExit as exc:  # a clear refusal, not the command's silent exit with the module's status
+        raise ConfigError(
+            f"controller entry point {spec!r}: importing its module called sys.exit({exc.code!r}); a controller's "
+            "module must not exit"
+        ) from None
+    except Exception as exc:
         raise ConfigError(
             f"controller entry point {spec!r}: importing {mod_part!r} failed: {type(exc).__name__}: {exc}"
         ) from None

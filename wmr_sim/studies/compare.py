@@ -222,7 +222,7 @@ def select(
     if drive_loops is not None:
         from wmr_sim import registry
 
-        _resolve(drive_loops, "--drive-loops", "velocity")
+        registry.check_names(drive_loops, "--drive-loops", "velocity")
         # a loop by the name the comparison gives it (a file entry point may be spelt another way here)
         loops = {registry.canonical(n): n for n in sel.loops if n not in ("sac", "ppo")}
         missing = [n for n in drive_loops if registry.canonical(n) not in loops]
@@ -235,31 +235,15 @@ def select(
     return sel
 
 
-def _resolve(names: list[str], where: str, kind: str | None = None) -> None:
-    """`registry.check_names`, where a controller's module that calls ``sys.exit`` as it is imported is refused by
-    name (`ConfigError`) instead of ending the command with its status and no word."""
-    from wmr_sim import registry
-
-    for name in names:
-        try:
-            registry.entry(name)
-        except SystemExit as exc:
-            raise ConfigError(
-                f"{where}: {name!r}: importing its module called sys.exit({exc.code!r}); a controller's module must "
-                "not exit"
-            ) from None
-        except ConfigError:
-            break  # check_names says so, naming `where`
-    registry.check_names(names, where, kind)
-
-
 def _select(settings: Settings, controllers=None, add=(), *, sac: bool = False, ppo: bool = False) -> Selection:
 
     if controllers is not None and add:
         raise ConfigError("give --controllers (only these) or --add (the defaults plus these), not both")
     given = list(controllers if controllers is not None else add)
     where = "--controllers" if controllers is not None else "--add"
-    _resolve(given, where)
+    from wmr_sim import registry
+
+    registry.check_names(given, where)
     kinds = {n: _kind(n, settings) for n in given}
     mine = [n for n in given if kinds[n] == "velocity"]
     posts = [n for n in given if kinds[n] == "posture"]
