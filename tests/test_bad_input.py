@@ -131,7 +131,7 @@ CASES = [
     (["sweep", "--config", "@latin1"], "not UTF-8 text"),
     (["sweep", "--config", "@sweep_training_axis"], "'vnc.hidden_action' cannot be an axis"),
     (["sweep", "--config", "@sweep_cycles_axis"], "[sweep] train_cycles"),
-    (["sweep", "--config", "@sweep_too_many"], "more than max_cells"),
+    (["sweep", "--config", "@sweep_too_many"], "max_cells = 20000"),
     (["sweep", "--config", "@sweep_repeat"], "controllers repeat"),
     (["compare", "--designs", "dhp,dhp"], "--designs repeats 'dhp'"),
     (["compare", "--designs", "dhp", "--seeds", "0,1,0"], "repeats 0"),

@@ -359,7 +359,7 @@ def test_a_module_that_exits_or_fails_as_it_is_imported_is_refused_by_name(tmp_p
     argv = [command, "--loop", f"{f}:make", "--out", str(tmp_path / "o"), *TINY]
     assert main([*argv, *(["--posture", "kanayama", "--path", "cosine"] if command == "drive" else [])]) == 2
     err = capsys.readouterr().err
-    assert "importing" in err and "failed" in err and "Traceback" not in err
+    assert "importing" in err and ("failed" in err or "called sys.exit" in err) and "Traceback" not in err
     assert not (tmp_path / "o").exists()
 
 
