@@ -312,7 +312,8 @@ def test_an_axis_a_sweep_accepts_changes_what_the_controller_does_and_one_it_ref
         runs.save_checkpoint(tmp_path, make_vnc(st).state_dict(), runs.checkpoint_meta(st, 0))
         trained = str(tmp_path)
     accepted, acted, wrongly_refused = set(), set(), []
-    for context in PROBE_CONTEXTS:
+    # the [vnc] contexts matter to a VNC only; a loop that is none (PI, LQR, MPC, ...) is probed in the first alone
+    for context in PROBE_CONTEXTS if sweep_spec.tested_as(controller) else PROBE_CONTEXTS[:1]:
         base = build({"vnc": context})
         ref = _probe(controller, base, trained)
         if isinstance(ref, str):
