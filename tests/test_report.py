@@ -180,7 +180,8 @@ def test_a_folder_report_cannot_write_into_is_refused_naming_it(tmp_path, capsys
     into = tmp_path / "docs"
     if where != "mkdir":
         into.mkdir()
-        (into / "compare.md").write_text("the page before\n")
+        before = f"# compare\n\n{report.GENERATED}\n\nthe page before\n"  # a page of an earlier report
+        (into / "compare.md").write_text(before)
 
     def denied(*a, **k):
         raise PermissionError(13, "Permission denied", str(into))
@@ -200,7 +201,7 @@ def test_a_folder_report_cannot_write_into_is_refused_naming_it(tmp_path, capsys
     err = capsys.readouterr().err
     assert f"--into {str(into)!r}" in err and "Permission denied" in err and "Traceback" not in err
     if where in ("page", "figures"):
-        assert (into / "compare.md").read_text() == "the page before\n"
+        assert (into / "compare.md").read_text() == before
 
 
 def test_a_read_only_folder_is_refused_naming_it(tmp_path, capsys):
@@ -219,3 +220,68 @@ def test_a_read_only_folder_is_refused_naming_it(tmp_path, capsys):
     finally:
         into.chmod(0o755)
     assert f"--into {str(into)!r}" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- what a report must not replace
+def _users(into, case: str):
+    """A user's file in --into where `wmr report` would write page ``compare`` (the file the refusal names)."""
+    into.mkdir()
+    if case == "a hand-written README.md":
+        (into / "README.md").write_text("my own readme\n")
+        return into / "README.md"
+    if case == "a hand-written page":
+        (into / "compare.md").write_text("# compare\n\nmy own notes\n")
+        return into / "compare.md"
+    if case == "a benchmark script's page":
+        (into / "compare.md").write_text(f"# compare\n\n{report.SCRIPT_GENERATED}\n\nmine\n")
+        return into / "compare.md"
+    (into / "compare").mkdir()
+    (into / "compare" / "a.png").write_bytes(b"an old figure")
+    if case == "a user's file among the figures":
+        (into / "compare" / "mydata.txt").write_text("my data\n")
+        return into / "compare" / "mydata.txt"
+    assert case == "a subfolder among the figures"
+    (into / "compare" / "sub").mkdir()
+    (into / "compare" / "sub" / "keep.png").write_bytes(b"mine")
+    return into / "compare" / "sub"
+
+
+def _snapshot(into):
+    return {str(f.relative_to(into)): f.read_bytes() if f.is_file() else None for f in sorted(into.rglob("*"))}
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "a hand-written README.md",
+        "a hand-written page",
+        "a benchmark script's page",
+        "a user's file among the figures",
+        "a subfolder among the figures",
+    ],
+)
+def test_a_file_report_did_not_write_is_refused_naming_it_and_left_as_it_was(tmp_path, capsys, case):
+    from wmr_sim.cli.main import main
+
+    run = _good_run(tmp_path)
+    into = tmp_path / "docs"
+    users = _users(into, case)
+    before = _snapshot(into)
+    assert main(["report", "--into", str(into), str(run)]) == 2
+    err = capsys.readouterr().err
+    assert str(users) in err and "not written by `wmr report`" in err and "Traceback" not in err, err
+    assert _snapshot(into) == before  # nothing written or removed: no page, no index, no figure
+
+
+def test_a_report_replaces_its_own_earlier_pages_index_and_figures(tmp_path, capsys):
+    from wmr_sim.cli.main import main
+
+    run = _good_run(tmp_path)
+    into = tmp_path / "docs"
+    assert main(["report", "--into", str(into), str(run)]) == 0
+    (into / "compare.md").write_text((into / "compare.md").read_text() + "stale\n")
+    (into / "compare" / "old.png").write_bytes(b"a figure of an earlier run")
+    assert main(["report", "--into", str(into), str(run)]) == 0, capsys.readouterr().err
+    assert "stale" not in (into / "compare.md").read_text()
+    assert sorted(f.name for f in (into / "compare").iterdir()) == ["a.png"]
+    assert report.GENERATED in (into / "README.md").read_text() and "(compare.md)" in (into / "README.md").read_text()

@@ -9,6 +9,8 @@ replaces the README's reproduction table (between `README_BEGIN` and `README_END
 ``wmr reproduce`` run (`wmr_sim.studies.reproduce.claims_table`), under the same statement.
 
 A page is rewritten whole every time; nothing in it is meant to be edited by hand (`GENERATED` says so in it).
+A page, the index or a figure folder already in --into is replaced only if `wmr report` wrote it (`_ours`):
+a hand-written page or README.md, or a user's file among the figures, is refused before anything is written.
 """
 
 from __future__ import annotations
@@ -115,6 +117,33 @@ def _inside(into: Path, path: Path) -> Path:
     return path
 
 
+def _not_ours(path: Path) -> ConfigError:
+    return ConfigError(
+        f"{str(path)!r} exists and was not written by `wmr report` (no {GENERATED!r} mark, or not only the figures "
+        "it copies): refusing to replace it; move it away or choose another --into"
+    )
+
+
+def _ours(into: Path, name: str, has_figures: bool) -> None:
+    """Refused (`_not_ours`) unless each thing that writing page `name` (and the index) would replace is one
+    `wmr report` wrote: a page or index holding `GENERATED`, a figure folder holding nothing but ``*.png`` files."""
+    for f in (into / f"{name}.md", into / INDEX):
+        if f.exists() or f.is_symlink():
+            try:
+                ours = f.is_file() and GENERATED in f.read_bytes().decode("utf-8")
+            except (OSError, UnicodeDecodeError):
+                ours = False
+            if not ours:
+                raise _not_ours(f)
+    fig_dir = into / name
+    if has_figures and (fig_dir.exists() or fig_dir.is_symlink()):
+        if not fig_dir.is_dir():
+            raise ConfigError(f"{str(fig_dir)!r} is not a directory: cannot put the figures of page {name!r} there")
+        for f in fig_dir.iterdir():
+            if f.is_symlink() or not f.is_file() or f.suffix != ".png":
+                raise _not_ours(f)
+
+
 def _when(stamp: str | None) -> str:
     """An ISO time stamp of run.json as 2026-12-17 21:00 UTC."""
     return f"{stamp[:10]} {stamp[11:16]} UTC" if isinstance(stamp, str) and len(stamp) >= 16 else "?"
@@ -192,9 +221,10 @@ def write_pages(run_dirs: list[str | Path], into: str | Path) -> list[Path]:
     if twice:
         raise ConfigError(f"two runs fill the same page {twice}: give one run directory per page")
     bodies = [_report_text(d) for d in dirs]
-    for name in names:  # every place a page writes, checked before anything is written
+    for d, name in zip(dirs, names, strict=True):  # every place a page writes, checked before anything is written
         for target in (into / name, into / f"{name}.md", into / INDEX):
             _inside(into, target)
+        _ours(into, name, (d / "figures").is_dir() and any((d / "figures").glob("*.png")))
     try:
         into.mkdir(parents=True, exist_ok=True)
         out = []
