@@ -51,12 +51,19 @@ def _user_files(d: Path, kind: str) -> None:
         (d / "checkpoint" / "notes.txt").write_text("not a checkpoint")
 
 
-@pytest.mark.parametrize("kind", ["file", "folder", "named-like-ours"])
+@pytest.mark.parametrize("kind", ["file", "folder", "named-like-ours", "a-run-copied-without-its-marker"])
 def test_resume_of_a_folder_that_is_not_ours_deletes_nothing(tmp_path, trained, kind, capsys):
+    import shutil
+
     d = tmp_path / "users"
-    d.mkdir()
-    (d / "config.toml").write_bytes((trained / "config.toml").read_bytes())
-    _user_files(d, kind)
+    if kind == "a-run-copied-without-its-marker":  # a checkpoint, metrics and all: still not proven ours
+        shutil.copytree(trained, d)
+        (d / runs.MARKER).unlink()
+        _stopped_at_in_place(d, 5)
+    else:
+        d.mkdir()
+        (d / "config.toml").write_bytes((trained / "config.toml").read_bytes())
+        _user_files(d, kind)
     before = _tree(d)
     assert main(["train", "--resume", str(d), "--quiet", "--no-rerun"]) == 2
     assert _tree(d) == before
@@ -145,6 +152,10 @@ def _stopped_at(trained: Path, d: Path, cycles: int) -> None:
     import shutil
 
     shutil.copytree(trained, d)
+    _stopped_at_in_place(d, cycles)
+
+
+def _stopped_at_in_place(d: Path, cycles: int) -> None:
     raw = load_toml(d / "config.toml")
     raw["train"]["cycles"] = cycles
     (d / "config.toml").write_text(dump_toml(raw))
@@ -161,13 +172,16 @@ def _stopped_at(trained: Path, d: Path, cycles: int) -> None:
     ],
     ids=lambda a: a[0],
 )
-def test_a_partial_checkpoint_is_refused_unless_asked_for(tmp_path, trained, argv, capsys):
+@pytest.mark.parametrize("settings", ["with", "without"])
+def test_a_partial_checkpoint_is_refused_unless_asked_for(tmp_path, trained, argv, settings, capsys):
     d = tmp_path / "partial"
     _stopped_at(trained, d, 7)
+    if settings == "without":  # its config.toml lost: its metrics still tell that it stopped
+        (d / "config.toml").unlink()
     args = [a.format(d=d) for a in argv] + TINY
     assert main([*args, "--out", str(tmp_path / "a")]) == 2
     err = capsys.readouterr().err
-    assert "stopped after cycle 2 of 7" in err and "--partial" in err
+    assert "stopped after cycle 2" in err and "--partial" in err
     assert not (tmp_path / "a").exists()
     main([*args, "--out", str(tmp_path / "b"), "--partial"])
     assert "--partial: using" in capsys.readouterr().err
@@ -372,6 +386,22 @@ def test_a_loop_that_hangs_times_out_at_the_limit(tmp_path, loops, factory, caps
     assert time.monotonic() - t0 < 20
     err = capsys.readouterr().err
     assert "timed out" in err and "1.5 s" in err and "limits.episode_s" in err
+
+
+@pytest.mark.slow
+def test_a_loop_that_catches_every_timeout_ends_its_process(tmp_path):
+    f = tmp_path / "forever.py"
+    f.write_text(
+        "import time\nclass L:\n    def reset(self): pass\n    def act(self, R, R_d):\n        while True:\n"
+        "            try:\n                time.sleep(1000)\n            except BaseException:\n                pass\n"
+        "def make(ctx): return L()\n"
+    )
+    cfg = _settings_file(tmp_path, "[limits]\nepisode_s = 0.5\n")
+    argv = ["velocity-test", "--loop", f"{f}:make", "--config", str(cfg), "--out", str(tmp_path / "o"), *TINY]
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "wmr_sim", *argv], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 124 and time.monotonic() - t0 < 60, r.stderr
+    assert "caught every timeout" in r.stderr
 
 
 def test_a_drive_that_hangs_fails_timed_out_and_keeps_its_row(tmp_path, loops, capsys):

@@ -43,13 +43,13 @@ def _refuse_partial(ckpt: Path, partial: bool) -> None:
     from wmr_sim.settings import build, load_toml
     from wmr_sim.studies.experiments import training_progress
 
-    if not (ckpt / "config.toml").is_file():
-        return  # not a training's run directory: the checkpoint's own loader says what is missing
-    cycles = build({k: v for k, v in load_toml(ckpt / "config.toml").items() if k == "train"}).train.cycles
+    cycles = None  # without its settings, its metrics alone say whether it stopped early
+    if (ckpt / "config.toml").is_file():
+        cycles = build({k: v for k, v in load_toml(ckpt / "config.toml").items() if k == "train"}).train.cycles
     done, finished = training_progress(ckpt, cycles)
     if finished or done is None:
         return
-    what = f"its training stopped after cycle {done} of {cycles}"
+    what = f"its training stopped after cycle {done}" + (f" of {cycles}" if cycles is not None else "")
     if not partial:
         raise _Fail(
             EXIT_BAD_INPUT,
@@ -550,6 +550,33 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _designs_meta(meta, cfg: Path) -> tuple[list[str], list[int], str]:
+    """The ``[designs]`` table of a designs comparison's config.toml (`cfg`) as (designs, seeds, rates), or a
+    `_Fail` naming the file and the field: list, non-empty known design names, each once; seeds, non-empty
+    integers >= 0, each once; rates, "tuned" or "settings"."""
+    from wmr_sim.controllers.adp import DESIGN_NAMES
+
+    where = f"--resume: {str(cfg)!r} [designs]"
+    if not isinstance(meta, dict):
+        raise _Fail(EXIT_BAD_INPUT, f"{where} must be a table, got {type(meta).__name__}")
+    names, seed_list, rates = meta.get("list"), meta.get("seeds"), meta.get("rates", "tuned")
+    if not isinstance(names, list) or not names or not all(isinstance(d, str) for d in names):
+        raise _Fail(EXIT_BAD_INPUT, f"{where} list must be a non-empty list of design names, got {names!r}")
+    bad = [d for d in names if d not in DESIGN_NAMES]
+    if bad:
+        raise _Fail(EXIT_BAD_INPUT, f"{where} list: unknown design(s) {bad}; choose from {', '.join(DESIGN_NAMES)}")
+    if len(set(names)) != len(names):
+        raise _Fail(EXIT_BAD_INPUT, f"{where} list: a design is given twice in {names!r}")
+    ok = isinstance(seed_list, list) and seed_list
+    if not ok or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seed_list):
+        raise _Fail(EXIT_BAD_INPUT, f"{where} seeds must be a non-empty list of integers >= 0, got {seed_list!r}")
+    if len(set(seed_list)) != len(seed_list):
+        raise _Fail(EXIT_BAD_INPUT, f"{where} seeds: a seed is given twice in {seed_list!r}")
+    if rates not in ("tuned", "settings"):
+        raise _Fail(EXIT_BAD_INPUT, f"{where} rates must be 'tuned' or 'settings', got {rates!r}")
+    return list(names), list(seed_list), rates
+
+
 def _compare_designs(args) -> int:
     """`wmr compare --designs [LIST] [--seeds LIST] [--workers N]` or `--resume RUN_DIR` (`wmr_sim.studies.designs`)."""
     from wmr_sim.controllers.vnc import DESIGNS
@@ -573,8 +600,8 @@ def _compare_designs(args) -> int:
         meta = raw.pop("designs", None)
         if meta is None:
             raise _Fail(EXIT_BAD_INPUT, f"--resume {str(out)!r} is not a designs comparison (no [designs] table)")
-        settings, names, seed_list = build(raw), list(meta["list"]), list(meta["seeds"])
-        rates = meta.get("rates", "tuned")
+        names, seed_list, rates = _designs_meta(meta, cfg)
+        settings = build(raw)
     else:
         from wmr_sim.controllers.adp import DESIGN_NAMES
 
@@ -810,6 +837,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         try:
             if getattr(args, "resume", None) and Path(args.resume).is_dir():
+                _refuse_not_ours(Path(args.resume))
                 runs.lock_run(args.resume)  # one process at a time resumes a run; a second is refused at once
             code = COMMANDS[args.command](args)
             if code == 0:
@@ -838,6 +866,20 @@ def main(argv: list[str] | None = None) -> int:
         if not getattr(args, "resume", None) and not any(o.exists() for o in getattr(args, "new_outs", [])):
             return fail(130, _nothing_finished("nothing was written"))
         return fail(130, f"interrupted ({_kept(args, gone)})")
+
+
+def _refuse_not_ours(d: Path) -> None:
+    """A --resume writes into its directory: only one a wmr run made (its marker), never a folder of the user's that
+    merely holds a run's files. A directory without a run's settings is left to the command to name."""
+    from wmr_sim.io import runs
+
+    if runs.is_ours(d) or not any((d / f).is_file() for f in ("config.toml", "sweep.toml")):
+        return
+    raise _Fail(
+        EXIT_BAD_INPUT,
+        f"--resume {str(d)!r} is not a run directory wmr made (no {runs.MARKER} in it): nothing in it is touched. "
+        f"A run made by a wmr from before the marker can be adopted with: touch {d / runs.MARKER}",
+    )
 
 
 def _record_runs(args, argv: list[str], started: float, source: dict | None) -> None:

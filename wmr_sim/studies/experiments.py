@@ -130,9 +130,10 @@ def train(
             rec.close_after(sys.exc_info()[1])
 
 
-def training_progress(out: str | Path, cycles: int) -> tuple[int | None, bool]:
+def training_progress(out: str | Path, cycles: int | None) -> tuple[int | None, bool]:
     """How far the training run in `out` got: (the cycles its checkpoint holds, or None without one; whether it is
-    finished — all `cycles` checkpointed and metrics.json telling of no error and no interrupt)."""
+    finished — all `cycles` checkpointed (None: as many as its metrics say) and metrics.json telling of no error and
+    no interrupt)."""
     out = Path(out)
     if not (out / "checkpoint" / runs.CHECKPOINT_FILE).exists() and not (out / "metrics.json").exists():
         return None, False
@@ -142,7 +143,7 @@ def training_progress(out: str | Path, cycles: int) -> tuple[int | None, bool]:
     except (OSError, ValueError):
         return done, False
     ended = isinstance(m, dict) and not {"error", "interrupted_after_cycle", "write_error"} & set(m)
-    return done, bool(ended and done >= cycles and m.get("train.cycles_done") == done)
+    return done, bool(ended and (cycles is None or done >= cycles) and m.get("train.cycles_done") == done)
 
 
 class RunWriteError(RuntimeError):

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -86,7 +88,11 @@ def _short(x) -> str:
 class WallClock:
     """The wall-clock limit of one episode (`[limits] episode_s`): `check()` after each step raises EpisodeTimedOut
     once the time is up, and in the main thread an alarm (SIGALRM) raises it inside a call that never returns (a
-    controller that sleeps). None or 0: no limit."""
+    controller that sleeps), again every second; a controller that catches every one of `GRACE_RINGS` more ends the
+    process (exit 124, said on stderr), the one thing that still stops it. None or 0: no limit."""
+
+    GRACE_RINGS = 10
+    """Rings (one a second, past the deadline) a controller may swallow before the process is stopped."""
 
     def __init__(self, seconds: float | None, what: str = "the episode") -> None:
         self.seconds = seconds if seconds and math.isfinite(seconds) and seconds > 0 else None
@@ -113,11 +119,21 @@ class WallClock:
             yield self
             return
 
-        def ring(signum, frame):
+        rings = [0]
+
+        def ring(signum, frame):  # again every second past the deadline: a controller may swallow one
+            rings[0] += 1
+            if rings[0] > self.GRACE_RINGS:  # it swallows every one: nothing but the process's end stops it
+                sys.stderr.write(
+                    f"wmr: {self.message()}, and the controller caught every timeout for {self.GRACE_RINGS} s more: "
+                    "the process is stopped (exit 124)\n"
+                )
+                sys.stderr.flush()
+                os._exit(124)
             raise EpisodeTimedOut(self.message())
 
         old = signal.signal(signal.SIGALRM, ring)
-        signal.setitimer(signal.ITIMER_REAL, self.seconds)
+        signal.setitimer(signal.ITIMER_REAL, self.seconds, 1.0)
         try:
             yield self
         finally:
