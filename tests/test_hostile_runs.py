@@ -521,3 +521,12 @@ def test_in_compare_a_hanging_loop_fails_its_rows_timed_out_and_the_rest_run(tmp
     hung = [r for r in rows if r["controller"].endswith("make_sleeps")]
     assert hung and all(r["failure"].startswith("timed out") for r in hung)
     assert all(r["failure"] == "" and float(r["rms_v"]) > 0 for r in rows if r["controller"] == "pi")
+
+
+@pytest.mark.parametrize("limit", [4_000, 40_000])
+def test_a_velocity_test_on_a_full_disk_leaves_no_half_run(tmp_path, limit):
+    d = tmp_path / "v"
+    argv = ["velocity-test", "--loop", "pi", "--out", str(d), "--plant", "nominal", "--quiet", "--no-rerun"]
+    r = _train_with_file_limit(limit, argv)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert not d.exists()  # removed: the same command runs again once there is room

@@ -265,6 +265,15 @@ def test_a_recording_cut_in_half_is_refused_unless_allowed(run_dir, tmp_path, ca
     assert "warning" in err and "truncated or damaged" in err and f"open http://127.0.0.1:{web}/" in out, err
 
 
+@pytest.mark.parametrize("keep", [4, 8, 12, 16, 32, 100, 1000, -100, -9, -2, -1])
+def test_a_recording_cut_at_any_length_is_found_out(run_dir, tmp_path, keep):
+    """`rerun rrd verify` passes a file cut to its header, or within its footer: the footer check does not."""
+    full = (run_dir / RECORDING_FILE).read_bytes()
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(full[:keep])
+    assert check_recording(cut)
+
+
 def test_a_recording_damaged_inside_is_detected(run_dir, tmp_path):
     data = bytearray((run_dir / RECORDING_FILE).read_bytes())
     for i in range(len(data) // 3, len(data) // 3 + 2000):

@@ -157,7 +157,7 @@ def check_recording(rrd: Path) -> str | None:
     except subprocess.TimeoutExpired:
         return f"`rerun rrd verify` did not finish in {VERIFY_TIMEOUT_S:g} s, so it could not be checked"
     if r.returncode == 0:
-        return None
+        return _footer_problem(rrd)  # `rrd verify` passes a file cut to its first bytes: the footer tells
     said = [ln.strip() for ln in (r.stderr + r.stdout).splitlines() if "rror" in ln or "issing" in ln]
     found = [ln for ln in said if "Verification failed" not in ln] or said  # the errors, else their count
     return "; ".join(found)[:400] or f"`rerun rrd verify` failed (exit {r.returncode})"
@@ -255,6 +255,22 @@ def _url_host(addr: str) -> str:
 
 RRD_MAGIC = b"RRF"
 """The first bytes of a Rerun recording file (``RRF2`` for rerun-sdk 0.46)."""
+
+
+RRD_FOOTER = b"RRF2FOOT"
+"""What a whole recording of rerun-sdk 0.46 ends with (before its 4-byte version): the footer written last."""
+
+
+def _footer_problem(rrd: Path) -> str | None:
+    """None if `rrd` ends with `RRD_FOOTER` (and its version), else what is wrong."""
+    with open(rrd, "rb") as fh:
+        fh.seek(0, os.SEEK_END)
+        size = fh.tell()
+        fh.seek(max(0, size - 12))
+        tail = fh.read()
+    if len(tail) < 12 or tail[:8] != RRD_FOOTER:
+        return f"no footer at its end ({size} bytes): the file is cut short"
+    return None
 
 
 def check_magic(rrd: Path) -> None:
