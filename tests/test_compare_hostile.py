@@ -140,6 +140,117 @@ def test_a_written_table_reads_back_exactly(tmp_path):
     assert got["eq28"] == ROWS["eq28"]
 
 
+def _table(tmp_path, name: str, table: dict):
+    d = tmp_path / name
+    d.mkdir()
+    compare.write_table_csv(table, d / compare.TABLE_FILE)
+    return d
+
+
+@pytest.mark.parametrize("row", ["{s}", "lqr+{s}"])  # a velocity loop, a drive row's loop
+@pytest.mark.parametrize("other", SPELLINGS)
+def test_merge_joins_a_controller_file_spelt_two_ways_as_one_controller(ctl, capsys, other, row):
+    other = other.replace("{abs}", str(ctl))
+    first, second = row.format(s="ctl/one.py:make"), row.format(s=other)
+    c2 = _table(ctl, "c2", {"eq27": {"lqr": {"rms_v": 0.1}, first: {"rms_v": 0.2}}})
+    c3 = _table(ctl, "c3", {"eq27": {second: {"rms_v": 0.3}}})
+    rc = main(["compare", "--merge", str(c2), str(c3), "--out", str(ctl / "m"), "--quiet"])
+    assert rc == 0, capsys.readouterr().err
+    got = compare.read_table_csv(ctl / "m" / compare.TABLE_FILE)["eq27"]
+    assert got == {"lqr": {"rms_v": 0.1}, first: {"rms_v": 0.2}, f"{first}@c3": {"rms_v": 0.3}}
+
+
+@pytest.mark.parametrize("other", SPELLINGS)
+def test_merge_refuses_one_table_with_a_controller_file_spelt_two_ways(ctl, capsys, other):
+    other = other.replace("{abs}", str(ctl))
+    good = _table(ctl, "good", ROWS)
+    bad = _table(ctl, "bad", {"eq27": {"ctl/one.py:make": {"rms_v": 0.2}, other: {"rms_v": 0.3}}})
+    rc = main(["compare", "--merge", str(good), str(bad), "--out", str(ctl / "m"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and str(bad / compare.TABLE_FILE) in err and "line 3: a second row of eq27" in err, err
+    assert "(as 'ctl/one.py:make': the same file)" in err and not (ctl / "m").exists()
+
+
+@pytest.mark.parametrize(
+    "cell, column",
+    [("abc", "rms_v"), ("0.1.2", "rms_w"), ("True", "rms_v"), ("1e", "rms_w"), ("--1", "rms_v"), (" ", "rms_w")],
+)
+def test_merge_refuses_a_cell_that_is_not_a_number_naming_its_line_and_column(tmp_path, capsys, cell, column):
+    good = _good(tmp_path)
+    bad = _table(tmp_path, "bad", {"eq27": {"lqr": {"rms_v": 0.1, "rms_w": 0.2}, "mine": {"rms_v": 0.3, "rms_w": 0.4}}})
+    text = (bad / compare.TABLE_FILE).read_text()
+    (bad / compare.TABLE_FILE).write_text(text.replace("0.3" if column == "rms_v" else "0.4", cell))
+    rc = main(["compare", "--merge", str(good), str(bad), "--out", str(tmp_path / "m"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"'{bad / compare.TABLE_FILE}' line 3, column {column}: {cell!r} is not a number" in err, err
+    assert "Traceback" not in err and not (tmp_path / "m").exists()
+
+
+def test_a_table_reads_back_its_numbers_flags_and_failures(tmp_path):
+    rows = {"cosine": {"lqr+lqr": {"rms_cross_track_m": float("nan"), "reached_end": False, "failure": "tipped, 3"}}}
+    rows["cosine"]["a+b"] = {"rms_cross_track_m": float("inf"), "reached_end": True, "torque_limit_violations": 4}
+    got = compare.read_table_csv(_table(tmp_path, "c", rows) / compare.TABLE_FILE)["cosine"]
+    assert got["a+b"] == rows["cosine"]["a+b"] and got["lqr+lqr"]["failure"] == "tipped, 3"
+    assert got["lqr+lqr"]["reached_end"] is False and got["lqr+lqr"]["rms_cross_track_m"] != 0
+
+
+@pytest.mark.parametrize(
+    "header, words",
+    [
+        ("experiment,controller,rmsX,rms_w,failure", "unknown column(s) ['rmsX']"),
+        ("experiment,controller,rms_v,rms_w,notes", "unknown column(s) ['notes']"),
+        ("experiment,controller,failure,x,y", "unknown column(s) ['x', 'y']"),
+        ("experiment,controller,rms_v,rms_v,failure", "no metric column, or a column twice"),
+        ("experiment,controller,failure", "no metric column, or a column twice"),
+    ],
+)
+def test_merge_refuses_a_header_that_is_not_a_compare_tables_naming_the_columns(tmp_path, capsys, header, words):
+    good = _good(tmp_path)
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    width = header.count(",") + 1
+    (bad / compare.TABLE_FILE).write_text(header + "\neq27,lqr" + ",0.5" * (width - 2) + "\n")
+    rc = main(["compare", "--merge", str(good), str(bad), "--out", str(tmp_path / "m"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"'{bad / compare.TABLE_FILE}' line 1: {words}" in err, err
+    assert "Traceback" not in err and not (tmp_path / "m").exists()
+
+
+# ------------------------------------------------------------- --resume of a designs run with a bad [designs]
+@pytest.mark.parametrize(
+    "body, words",
+    [
+        ("seeds = [0]", "list must be a non-empty list of design names, got None"),
+        ('list = "dhp"\nseeds = [0]', "list must be a non-empty list of design names, got 'dhp'"),
+        ("list = []\nseeds = [0]", "list must be a non-empty list"),
+        ("list = [1]\nseeds = [0]", "list must be a non-empty list"),
+        ('list = ["../../../victim"]\nseeds = [0]', "list: unknown design(s) ['../../../victim']"),
+        ('list = ["dhp", "dhp"]\nseeds = [0]', "list: a design is given twice"),
+        ('list = ["dhp"]\nseeds = 3', "seeds must be a non-empty list of integers >= 0, got 3"),
+        ('list = ["dhp"]', "seeds must be a non-empty list of integers >= 0, got None"),
+        ('list = ["dhp"]\nseeds = []', "seeds must be a non-empty list"),
+        ('list = ["dhp"]\nseeds = [-1]', "seeds must be a non-empty list"),
+        ('list = ["dhp"]\nseeds = [true]', "seeds must be a non-empty list"),
+        ('list = ["dhp"]\nseeds = [0.5]', "seeds must be a non-empty list"),
+        ('list = ["dhp"]\nseeds = [1, 1]', "seeds: a seed is given twice"),
+        ('list = ["dhp"]\nseeds = [0]\nrates = "fast"', "rates must be 'tuned' or 'settings', got 'fast'"),
+        ('list = ["dhp"]\nseeds = [0]\nrates = 1', "rates must be 'tuned' or 'settings', got 1"),
+    ],
+)
+def test_resume_refuses_a_bad_designs_table_naming_the_file_and_field(tmp_path, capsys, body, words):
+    from wmr_sim.io import runs
+
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "config.toml").write_text("[designs]\n" + body + "\n")
+    if getattr(runs, "MARKER", None):
+        (d / runs.MARKER).touch()
+    rc = main(["compare", "--resume", str(d), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"'{d / 'config.toml'}' [designs] {words}" in err, err
+    assert "Traceback" not in err and not (d / "report.md").exists()
+
+
 # ------------------------------------------------------------- controllers that exit, kill or interrupt
 def _hostile(how: str, job: int):
     """Job 2 ends the way `how` says; the others return job × 10."""

@@ -118,10 +118,6 @@ BAD_TIMES = [
     (b"0,0,0\n1,0.1,0\n0.5,0,0\n", "line 4, column t: 0.5 s is not after line 3's 1 s"),
     (b"0,0,0\nnan,0.1,0\n", "line 3, column t: nan is not finite"),
     (b"0,0,0\ninf,0.1,0\n", "line 3, column t: inf is not finite"),
-    (
-        b"0,0,0\n1e9,0.1,0\n",
-        f"spans 1e+09 s, 50000000001 control steps of 0.02 s; a pattern may have at most {cmd.MAX_STEPS}",
-    ),
     (b"0,0,0\n1,0.1\n", "line 3: 2 column(s) in '1,0.1'; expected 3, t,v_d,w_d"),
 ]
 
@@ -170,6 +166,31 @@ def test_pattern_commands_refuses_anything_else_as_bad_input(pattern, tmp_path, 
     monkeypatch.chdir(tmp_path)
     with pytest.raises(ConfigError, match="pattern|array"):
         pattern_commands(pattern)
+
+
+SPAN = f"a pattern may span at most {(cmd.MAX_STEPS - 1) * DT:g} s ({cmd.MAX_STEPS} control steps of {DT:g} s)"
+FAR_TIMES = [
+    (b"0,0.1,0.1\n1e308,0.1,0.1\n", "line 3, column t: 1e+308 s"),  # rel / dt overflows to inf
+    (b"-1e308,0.1,0.1\n1e308,0.1,0.1\n", "line 3, column t: 1e+308 s is inf s after"),  # t - t0 overflows
+    (b"0,0,0\n1e9,0.1,0\n", "line 3, column t: 1e+09 s"),
+    (b"0,0,0\n1,0.1,0\n20000,0.1,0\n", "line 4, column t: 20000 s"),  # just past the bound
+]
+
+
+@pytest.mark.parametrize("rows, words", FAR_TIMES)
+def test_a_time_past_the_longest_pattern_is_refused_naming_its_line(rows, words, tmp_path, capsys):
+    p, out = _write(tmp_path, b"t,v_d,w_d\n" + rows), tmp_path / "out"
+    with pytest.raises(ValueError) as exc:
+        cmd.load_pattern(p, dt=DT)
+    assert words in str(exc.value) and SPAN in str(exc.value), str(exc.value)
+    code, stdout, err = _cli(["velocity-test", "--loop", "lqr", "--pattern", str(p), "--out", str(out)], capsys)
+    assert code == 2 and f"--pattern: '{p}' " in err and words in err, err
+    assert "Traceback" not in err and not out.exists()
+
+
+def test_a_pattern_of_the_longest_span_is_held():
+    t = [0.0, (cmd.MAX_STEPS - 1) * DT]
+    assert len(cmd.hold(t, [[0.1, 0.0], [0.2, 0.0]], DT)) == cmd.MAX_STEPS
 
 
 def _cli(args, capsys):

@@ -977,7 +977,15 @@ def read_table_csv(path: Path) -> dict:
     if not text.endswith("\n"):
         raise ConfigError(f"{str(path)!r} ends mid-row (line {len(lines)} is cut short): the run did not finish it")
     head = lines[0]
+    unknown = [c for c in head[2:] if c not in TABLE_COLUMNS]
+    if unknown or len(set(head)) != len(head) or not any(c in _NUMBER_COLUMNS for c in head[2:]):
+        what = f"unknown column(s) {unknown}" if unknown else "no metric column, or a column twice"
+        raise ConfigError(
+            f"{str(path)!r} line 1: {what} in the header {head}: not a `wmr compare` table (its columns are "
+            f"experiment, controller and metrics of {', '.join(TABLE_COLUMNS)})"
+        )
     table: dict = {}
+    seen: dict = {}
     for n, cells in enumerate(lines[1:], start=2):
         if len(cells) != len(head):
             raise ConfigError(
@@ -986,17 +994,52 @@ def read_table_csv(path: Path) -> dict:
         exp, name = cells[0], cells[1]
         if not exp or not name:
             raise ConfigError(f"{str(path)!r} line {n}: a row without its experiment or controller")
-        if name in table.get(exp, {}):
-            raise ConfigError(f"{str(path)!r} line {n}: a second row of {exp} / {name}")
-        table.setdefault(exp, {})[name] = {k: _cell(v) for k, v in zip(head[2:], cells[2:], strict=True) if v != ""}
+        first = seen.get((exp, _same(name)))
+        if first is not None:
+            same = "" if first == name else f" (as {first!r}: the same file)"
+            raise ConfigError(f"{str(path)!r} line {n}: a second row of {exp} / {name}{same}")
+        seen[(exp, _same(name))] = name
+        table.setdefault(exp, {})[name] = {
+            k: _cell(v, k, f"{str(path)!r} line {n}") for k, v in zip(head[2:], cells[2:], strict=True) if v != ""
+        }
     return table
 
 
-def _cell(v: str):
+def _same(name: str) -> tuple:
+    """What identifies a table's controller: each part of a drive row's ``posture+loop`` by
+    `wmr_sim.registry.canonical`, so a controller file spelt two ways (``ctl/a.py:make``, ``./ctl/a.py:make``) is one."""
+    from wmr_sim.registry import canonical
+
+    try:
+        return tuple(canonical(part) for part in name.split("+"))
+    except (OSError, RuntimeError, ValueError):  # a name no path resolves: only itself
+        return (name,)
+
+
+_TEXT_COLUMNS = ("failure",)
+_FLAG_COLUMNS = ("reached_end",)
+_NUMBER_COLUMNS = tuple(
+    dict.fromkeys(
+        (*VELOCITY_METRICS, "rms_v_std", "rms_w_std", "seeds", "failed_seeds", *DRIVE_METRICS, *LEARNED_METRICS)
+        + ("us_per_step",)
+    )
+)
+TABLE_COLUMNS = (*_NUMBER_COLUMNS, *_FLAG_COLUMNS, *_TEXT_COLUMNS)
+"""The metric columns a `write_table_csv` table may hold (after experiment, controller); `read_table_csv` refuses
+any other."""
+
+
+def _cell(v: str, column: str, where: str):
+    """One cell of `column` as written: a number (int or float, NaN and ±inf included), True/False of a flag, the
+    text of a failure; anything else a ConfigError naming `where` and the column."""
+    if column in _TEXT_COLUMNS:
+        return v
+    if column in _FLAG_COLUMNS and v in ("True", "False"):
+        return v == "True"
     try:
         return int(v) if v.lstrip("-").isdigit() else float(v)
     except ValueError:
-        return v
+        raise ConfigError(f"{where}, column {column}: {v!r} is not a number") from None
 
 
 def merge(run_dirs: list[str | Path], out: str | Path) -> dict:
@@ -1019,8 +1062,10 @@ def merge(run_dirs: list[str | Path], out: str | Path) -> dict:
     for d, source in zip(dirs, tables, strict=True):
         for exp, rows in source.items():
             merged = table.setdefault(exp, {})
+            spelt = {_same(k): k for k in merged}  # a controller file spelt two ways is one controller
             for name, row in rows.items():
-                merged[name if name not in merged else f"{name}@{d.name}"] = row
+                first = spelt.get(_same(name))
+                merged[name if first is None else f"{first}@{d.name}"] = row
     order = [*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS]
     table = {e: table[e] for e in sorted(table, key=lambda e: order.index(e) if e in order else len(order))}
     metrics = flat_metrics(table)

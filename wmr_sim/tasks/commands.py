@@ -195,14 +195,24 @@ def hold(times, commands, dt: float, *, source: str = "the pattern", lines=None)
     bad = np.flatnonzero(~np.isfinite(t))
     if len(bad):
         raise ValueError(f"{source} {where(bad[0])}, column t: {t[bad[0]]} is not finite")
-    back = np.flatnonzero(~(np.diff(t) > 0))
+    with np.errstate(over="ignore"):  # a difference past the largest float is inf: still an increase
+        back = np.flatnonzero(~(np.diff(t) > 0))
     if len(back):
         i = back[0] + 1
         raise ValueError(
             f"{source} {where(i)}, column t: {t[i]:g} s is not after {where(i - 1)}'s {t[i - 1]:g} s; times must "
             "increase"
         )
-    rel = t - t[0]
+    with np.errstate(over="ignore"):
+        rel = t - t[0]
+    span = (MAX_STEPS - 1) * dt  # the last control instant a pattern may reach
+    far = np.flatnonzero(~(rel <= span))  # an overflow to inf included: refused, not rounded to a step count
+    if len(far):
+        i = far[0]
+        raise ValueError(
+            f"{source} {where(i)}, column t: {t[i]:g} s is {rel[i]:g} s after the first row's {t[0]:g} s; a pattern "
+            f"may span at most {span:g} s ({MAX_STEPS} control steps of {dt:g} s)"
+        )
     n = math.ceil(rel[-1] / dt - 1e-9) + 1
     if n > MAX_STEPS:
         raise ValueError(
