@@ -843,7 +843,11 @@ def main(argv: list[str] | None = None) -> int:
             if code == 0:
                 _record_runs(args, argv, started, source)
             return code
-        except BaseException:
+        except BaseException as exc:
+            if isinstance(exc, OSError) and args.command in ONE_EPISODE:  # a full disk: no half result is kept
+                for out in getattr(args, "new_outs", []):
+                    if runs.claimed_by_this_process(out) and out.is_dir():
+                        runs.remove_run_files(out)
             gone = _discard_unfinished(args)
             raise
         finally:
@@ -866,6 +870,11 @@ def main(argv: list[str] | None = None) -> int:
         if not getattr(args, "resume", None) and not any(o.exists() for o in getattr(args, "new_outs", [])):
             return fail(130, _nothing_finished("nothing was written"))
         return fail(130, f"interrupted ({_kept(args, gone)})")
+
+
+ONE_EPISODE = ("velocity-test", "drive")
+"""The commands whose run is one episode: one that could not write all its files is removed (run it again), as
+there is nothing to resume."""
 
 
 def _refuse_not_ours(d: Path) -> None:

@@ -1007,7 +1007,8 @@ def read_table_csv(path: Path) -> dict:
 
 def _same(name: str) -> tuple:
     """What identifies a table's controller: each part of a drive row's ``posture+loop`` by
-    `wmr_sim.registry.canonical`, so a controller file spelt two ways (``ctl/a.py:make``, ``./ctl/a.py:make``) is one."""
+    `wmr_sim.registry.canonical`, so a controller file spelt two ways (``ctl/a.py:make``, ``./ctl/a.py:make``) is
+    one."""
     from wmr_sim.registry import canonical
 
     try:
