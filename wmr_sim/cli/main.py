@@ -852,6 +852,7 @@ def main(argv: list[str] | None = None) -> int:
             raise
         finally:
             runs.release_locks()
+            _end_children()
     except _Fail as exc:
         return fail(exc.code, str(exc))
     except (ConfigError, runs.RunDirError, runs.CheckpointError, ControllerError) as exc:
@@ -870,6 +871,17 @@ def main(argv: list[str] | None = None) -> int:
         if not getattr(args, "resume", None) and not any(o.exists() for o in getattr(args, "new_outs", [])):
             return fail(130, _nothing_finished("nothing was written"))
         return fail(130, f"interrupted ({_kept(args, gone)})")
+
+
+def _end_children() -> None:
+    """Kill any worker process the command leaves behind (one forked as an interrupt came, say): the interpreter
+    would otherwise wait for it at exit, and the command never end."""
+    import multiprocessing as mp
+
+    for proc in mp.active_children():
+        if proc.name.startswith("wmr-"):  # ours (`compare._fork_worker`); a caller's own processes are its own
+            proc.kill()
+            proc.join(10)
 
 
 ONE_EPISODE = ("velocity-test", "drive")

@@ -380,6 +380,10 @@ def _guarded_map(fn, jobs: list, workers: int, on_result, on_death) -> None:
                 on_result(k, on_death(jobs[k], result) if kind == "fault" else result)
     finally:
         _stop_workers([*idle, *((c, p) for c, (p, _) in busy.items())], gently=not busy)
+        for proc in mp.active_children():  # one forked as an interrupt came, in no list yet: not left to be joined
+            if proc.name == "wmr-compare":
+                proc.kill()
+                proc.join(10)
 
 
 def _fork_worker(ctx, fn, jobs):
