@@ -13,7 +13,6 @@ rows held onto the control period), checked by `check_commands`: finite, within 
 
 from __future__ import annotations
 
-import codecs
 import math
 from pathlib import Path
 
@@ -21,7 +20,7 @@ import numpy as np
 
 from wmr_sim.params import TABLE1
 from wmr_sim.plant.config import PlantConfig
-from wmr_sim.tasks.paths import _number, _numeric, _show
+from wmr_sim.tasks.paths import _number, _numeric, _show, text_lines
 
 N_STEPS = 1000
 
@@ -110,25 +109,6 @@ def check_commands(commands, *, source: str = "the pattern") -> np.ndarray:
     return arr
 
 
-def _text_lines(p: Path, src: str) -> list[str]:
-    """The lines of a UTF-8 text file (a byte-order mark allowed; LF, CRLF or CR), or a ValueError naming the line
-    of the first byte that is not UTF-8."""
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise ValueError(f"{src}: cannot read the file: {exc.strerror or exc}") from None
-    bom = len(codecs.BOM_UTF8) if data.startswith(codecs.BOM_UTF8) else 0
-    try:
-        text = data[bom:].decode("utf-8")
-    except UnicodeDecodeError as exc:
-        at = bom + exc.start
-        line_no = data[:at].count(b"\n") + 1
-        raise ValueError(
-            f"{src} line {line_no}: not UTF-8 text at byte offset {at} ({data[at : at + 1]!r}); save the file as UTF-8"
-        ) from None
-    return text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
-
-
 def _header(cells: list[str], src: str, k: int) -> tuple[str, ...]:
     """The columns a header line names: (v_d, w_d) or (t, v_d, w_d), each by any of its `COLUMNS` names."""
     names = [c.strip('"').strip().lower() for c in cells]
@@ -164,7 +144,7 @@ def _read_csv(p: Path, src: str) -> tuple[tuple[str, ...], np.ndarray, list[int]
     cols: tuple[str, ...] | None = None
     rows: list[list[float]] = []
     line_nos: list[int] = []
-    for k, raw in enumerate(_text_lines(p, src), start=1):
+    for k, raw in enumerate(text_lines(p, src), start=1):
         line = raw.strip()
         if not line or line.startswith("#"):
             continue

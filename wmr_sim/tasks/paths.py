@@ -128,6 +128,25 @@ def check_points(points, *, source: str = "the path") -> np.ndarray:
     return pts
 
 
+def text_lines(p: Path, src: str) -> list[str]:
+    """The lines of a UTF-8 text file (a byte-order mark allowed; LF, CRLF or CR), or a ValueError naming the line
+    of the first byte that is not UTF-8 (`src`: the file as a message names it). Path and pattern files alike."""
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ValueError(f"{src}: cannot read the file: {exc.strerror or exc}") from None
+    bom = len(codecs.BOM_UTF8) if data.startswith(codecs.BOM_UTF8) else 0
+    try:
+        text = data[bom:].decode("utf-8")
+    except UnicodeDecodeError as exc:
+        at = bom + exc.start
+        line_no = data[:at].count(b"\n") + 1
+        raise ValueError(
+            f"{src} line {line_no}: not UTF-8 text at byte offset {at} ({data[at : at + 1]!r}); save the file as UTF-8"
+        ) from None
+    return text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+
+
 def load_csv(path: str | Path) -> np.ndarray:
     """x,y waypoints from a CSV file, read exactly or refused with a ValueError naming the file and line.
 
@@ -142,23 +161,10 @@ def load_csv(path: str | Path) -> np.ndarray:
     src = repr(str(p))
     if not p.is_file():
         raise FileNotFoundError(f"path file not found: {src}")
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise ValueError(f"{src}: cannot read the file: {exc.strerror or exc}") from None
-    bom = len(codecs.BOM_UTF8) if data.startswith(codecs.BOM_UTF8) else 0
-    try:
-        text = data[bom:].decode("utf-8")
-    except UnicodeDecodeError as exc:
-        at = bom + exc.start
-        line_no = data[:at].count(b"\n") + 1
-        raise ValueError(
-            f"{src} line {line_no}: not UTF-8 text at byte offset {at} ({data[at : at + 1]!r}); save the file as UTF-8"
-        ) from None
     rows: list[list[float]] = []
     header = None
     first = True
-    for k, raw in enumerate(text.replace("\r\n", "\n").replace("\r", "\n").split("\n"), start=1):
+    for k, raw in enumerate(text_lines(p, src), start=1):
         line = raw.strip()
         if not line or line.startswith("#"):
             continue
