@@ -532,8 +532,16 @@ def _corrupt(f, how: str, kind: str) -> None:
     )
 
 
-@pytest.mark.parametrize("how", ["truncated", "empty", "not JSON", "wrong type", "wrong fields"])
-@pytest.mark.parametrize("kind", ["cell", "tuned_gains", "trained_metrics", "keys", "checkpoint"])
+_BAD = ["truncated", "empty", "not JSON", "wrong type", "wrong fields"]
+_BAD_FILES = [
+    (kind, how)
+    for kind in ("cell", "tuned_gains", "trained_metrics", "keys", "checkpoint")
+    for how in _BAD
+    if not (kind == "checkpoint" and how in ("wrong type", "wrong fields"))  # an npz archive: no JSON to mistype
+]
+
+
+@pytest.mark.parametrize("kind,how", _BAD_FILES)
 def test_a_file_cut_short_is_redone_on_resume_and_said(finished_sweep, tmp_path, capsys, kind, how):
     """Each file `--resume` reads back (a cell's row, the tuned gains, a training's metrics and checkpoint, the keys
     of the last run) in each way a file goes bad: treated as missing, its work done again, said on stderr; never a
@@ -542,8 +550,6 @@ def test_a_file_cut_short_is_redone_on_resume_and_said(finished_sweep, tmp_path,
 
     from wmr_sim.studies import sweep
 
-    if kind == "checkpoint" and how in ("wrong type", "wrong fields"):
-        pytest.skip("a checkpoint is an npz archive, not JSON")
     out = tmp_path / "s"
     shutil.copytree(finished_sweep, out)
     rows_before = pq_rows(out)

@@ -168,22 +168,7 @@ def _train(
     cycles = settings.train.cycles
     keep = {1, min(50, cycles), cycles}  # Fig. 8a (cycle 50) and 8b (the last) in full
     inv_from = max(1, cycles - settings.train.inverse_cycles)  # these cycles feed the inverse model
-    rms_v: list[float] = []
-    rms_w: list[float] = []
-    kept: dict[str, np.ndarray] = {}
-    drives: list[tuple[np.ndarray, np.ndarray]] = []
-    start = 1
-    if resume:
-        state, meta = runs.load_checkpoint(out)
-        vnc.load_state_dict(state)
-        rms_v, rms_w, kept, drives = runs.restore_progress(state)
-        start = int(meta["cycles_done"]) + 1
-        if len(rms_v) != start - 1:
-            raise runs.CheckpointError(
-                f"checkpoint in {str(out)!r} holds {len(rms_v)} cycles of metrics but says {start - 1} were done"
-            )
-    else:
-        runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
+    rms_v, rms_w, kept, drives, start = _start_training(settings, out, vnc, resume)
     bar = Progress(cycles, enabled=bool(progress), label=progress if isinstance(progress, str) else "")
     floor_v, floor_w = one_step_lag_floor(commands)
     snapshot = {"cycle": start - 1, "state": vnc.state_dict()}
@@ -260,13 +245,35 @@ def _train(
                     "timing.us_per_step": wall / max(1, (done - start + 1) * len(commands)) * 1e6,
                 }
             )
-            if resume:
-                metrics["train.resumed_at_cycle"] = start
-            runs.write_json(out / "metrics.json", metrics)
-            if kept:
-                runs.save_npz(out / "trajectories.npz", kept)
-            rec.training_curve(rms_v, rms_w)
+            _write_training(out, metrics, kept, rec, rms_v, rms_w, start if resume else None)
     return metrics
+
+
+def _start_training(settings: Settings, out: Path, vnc: VNC, resume: bool):
+    """Where a training starts: (rms_v, rms_w, kept, drives, first cycle) from the checkpoint into `vnc` when it
+    resumes, else nothing done and its config.toml written."""
+    if not resume:
+        runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
+        return [], [], {}, [], 1
+    state, meta = runs.load_checkpoint(out)
+    vnc.load_state_dict(state)
+    rms_v, rms_w, kept, drives = runs.restore_progress(state)
+    start = int(meta["cycles_done"]) + 1
+    if len(rms_v) != start - 1:
+        raise runs.CheckpointError(
+            f"checkpoint in {str(out)!r} holds {len(rms_v)} cycles of metrics but says {start - 1} were done"
+        )
+    return rms_v, rms_w, kept, drives, start
+
+
+def _write_training(out: Path, metrics: dict, kept: dict, rec: Recording, rms_v, rms_w, resumed_at) -> None:
+    """What a training that ended or stopped writes last: metrics.json, trajectories.npz, the training curve."""
+    if resumed_at is not None:
+        metrics["train.resumed_at_cycle"] = resumed_at
+    runs.write_json(out / "metrics.json", metrics)
+    if kept:
+        runs.save_npz(out / "trajectories.npz", kept)
+    rec.training_curve(rms_v, rms_w)
 
 
 def _write_error(out: Path, exc: OSError, saved: int) -> str:
