@@ -87,14 +87,8 @@ def _add_partial(p) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="wmr",
-        description="DHP adaptive-critic motion control of a wheeled mobile robot (Lin & Yang 2008) on MuJoCo.",
-    )
-    parser.add_argument("--version", action="version", version=f"wmr {_version()}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-
+def _train(sub) -> None:
+    """`wmr train`: supervised drive (eq. 27) into a run directory, or --resume one."""
     t = sub.add_parser(
         "train",
         help="supervised drive (eq. 27): train the VNC, write a run directory",
@@ -118,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
         "halved learning rates, at most this many times (default 0)",
     )
 
+
+def _velocity_test(sub) -> None:
+    """`wmr velocity-test`: the eq. (28) test (or another pattern) with any velocity loop."""
     v = sub.add_parser(
         "velocity-test",
         help="eq. (28) with a trained VNC (learning on, or --frozen)",
@@ -145,6 +142,10 @@ def build_parser() -> argparse.ArgumentParser:
         "(one per step; optional header v_d,w_d) or, under the header t,v_d,w_d, rows at times t [s] held onto "
         "the control period (zero-order hold); commands finite and within the robot's top speed",
     )
+
+
+def _drive(sub) -> None:
+    """`wmr drive`: planner → posture controller → velocity loop → plant along a path."""
     d = sub.add_parser(
         "drive",
         help="autonomous drive along a path: planner -> PNC/fuzzy -> VNC -> plant",
@@ -182,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="start pose offset from the path's start [m, m, rad]",
     )
 
+
+def _reproduce(sub) -> None:
+    """`wmr reproduce`: the paper's section 4 into one run directory, or over seeds."""
     r = sub.add_parser(
         "reproduce",
         help="the paper's section 4: train, then every experiment; report.md",
@@ -197,6 +201,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--workers", type=int, help="with --seeds: processes running seeds at once (default: 2)")
     r.add_argument("--resume", metavar="RUN_DIR", help="with --seeds: finish an interrupted multi-seed run in RUN_DIR")
+
+
+def _compare(sub) -> None:
+    """`wmr compare`: every controller on the same tests; its learners, its selection and its other modes (--merge,
+    --designs) in helpers of their own."""
     c = sub.add_parser(
         "compare",
         help="DHP against PI, computed torque, LQR, MPC, SAC, PPO, pure pursuit, Kanayama, fuzzy: one table",
@@ -207,6 +216,20 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--checkpoint", metavar="RUN_DIR", help="use this `wmr train` run's DHP (default: train one)")
     _add_partial(c)
     c.add_argument("--cycles", type=int, help="DHP training cycles when no --checkpoint (default 500)")
+    _compare_learners(c)
+    _compare_selection(c)
+    _compare_modes(c)
+    c.add_argument(
+        "--quick",
+        action="store_true",
+        help="a smoke run: 5 DHP cycles, a 2x2 tuning grid, one SAC and one PPO seed of 300 steps, and on each "
+        "path every posture controller behind the first loop and the first posture controller in front of every "
+        "loop rather than every pair (checks the plumbing)",
+    )
+
+
+def _compare_learners(c) -> None:
+    """`wmr compare`: the learners trained beside DHP (SAC, PPO, the VNC's option sets) and their processes."""
     c.add_argument("--sac-steps", type=int, dest="sac_steps", help="SAC steps per seed (default 30000; 0: no SAC)")
     c.add_argument(
         "--sac-path-steps",
@@ -233,6 +256,10 @@ def build_parser() -> argparse.ArgumentParser:
         "default plus; '' none)",
     )
     c.add_argument("--workers", type=int, help="processes for the SAC and PPO seeds (default: one per core)")
+
+
+def _compare_selection(c) -> None:
+    """`wmr compare`: which controllers it runs (--controllers, --add) and which loops drive the paths."""
     c.add_argument(
         "--controllers",
         metavar="LIST",
@@ -253,6 +280,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="the velocity loops behind the posture controllers in the drive tables (default: dhp, the best classic "
         "loop, lqr, mpc among the comparison's loops, and every loop not built in); each must be one of its loops",
     )
+
+
+def _compare_modes(c) -> None:
+    """`wmr compare`'s other modes: --merge finished comparisons, or the adaptive-critic designs × seeds."""
     c.add_argument(
         "--merge",
         nargs="+",
@@ -277,13 +308,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --designs: each design's tuned α, β (default) or the [vnc] settings' for all",
     )
     c.add_argument("--resume", metavar="RUN_DIR", help="with --designs: finish an interrupted designs comparison")
-    c.add_argument(
-        "--quick",
-        action="store_true",
-        help="a smoke run: 5 DHP cycles, a 2x2 tuning grid, one SAC and one PPO seed of 300 steps, and on each "
-        "path every posture controller behind the first loop and the first posture controller in front of every "
-        "loop rather than every pair (checks the plumbing)",
-    )
+
+
+def _sweep(sub) -> None:
+    """`wmr sweep`: a mismatch study's cells, locally or on Ray."""
     s = sub.add_parser(
         "sweep",
         help="sim-to-model mismatch study: every cell of a sweep file (sweeps/*.toml)",
@@ -300,6 +328,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--backend", choices=("local", "ray"), default="local", help="local processes or Ray tasks")
     s.add_argument("--ray-address", dest="ray_address", help="a Ray cluster to join (default: start a local Ray)")
     s.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def _view(sub) -> None:
+    """`wmr view`: serve a run's recording to the Rerun web viewer."""
     w = sub.add_parser(
         "view",
         help="serve a run's recording in the Rerun web viewer and print the URL to open",
@@ -327,6 +359,10 @@ def build_parser() -> argparse.ArgumentParser:
         "shows what can be read of it",
     )
     w.add_argument("--seconds", type=float, help="serve this long, then exit (default: until Ctrl-C)")
+
+
+def _bench(sub) -> None:
+    """`wmr bench`: the per-control-step cost of the loops."""
     b = sub.add_parser(
         "bench",
         help="per-control-step cost: plant, +VNC acting, +VNC learning, autonomous drive",
@@ -335,6 +371,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--steps", type=int, default=1000, help="control steps per measurement (default 1000)")
     b.add_argument("--repeats", type=int, default=5, help="repeats; the median is reported (default 5)")
     b.add_argument("--out", metavar="DIR", help="also write metrics.json and report.md there (for `wmr report`)")
+
+
+def _lq_check(sub) -> None:
+    """`wmr lq-check`: every design on the linear-quadratic task against its Riccati solution."""
     q = sub.add_parser(
         "lq-check",
         help="every adaptive-critic design on the linear-quadratic task, against its Riccati solution",
@@ -347,6 +387,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--seed", type=int, help="seed (default 0)")
     q.add_argument("--out", metavar="DIR", help="the run directory (default runs/lq-check-<time>)")
     q.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def _report(sub) -> None:
+    """`wmr report`: results pages from run directories."""
     p = sub.add_parser(
         "report",
         help="results pages from run directories, each stating the command and version that made it",
@@ -359,4 +403,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--readme", metavar="FILE", help="fill FILE's reproduction table from the (one) `wmr reproduce` run given"
     )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="wmr",
+        description="DHP adaptive-critic motion control of a wheeled mobile robot (Lin & Yang 2008) on MuJoCo.",
+    )
+    parser.add_argument("--version", action="version", version=f"wmr {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    _train(sub)
+    _velocity_test(sub)
+    _drive(sub)
+    _reproduce(sub)
+    _compare(sub)
+    _sweep(sub)
+    _view(sub)
+    _bench(sub)
+    _lq_check(sub)
+    _report(sub)
     return parser
