@@ -110,18 +110,16 @@ def edited_controllers(tmp_path, monkeypatch):
     copy = tmp_path / "controllers"
     shutil.copytree(src, copy, ignore=shutil.ignore_patterns("__pycache__"))
     monkeypatch.setitem(provenance._ROOTS, "wmr_sim.controllers", copy)
-    provenance.closure.cache_clear()
-    provenance._target_hash.cache_clear()
+    provenance.clear_caches()
     yield copy
-    provenance.closure.cache_clear()
-    provenance._target_hash.cache_clear()
+    provenance.clear_caches()
 
 
 def test_an_edit_of_one_controllers_code_reruns_its_cells_only(edited_controllers):
     before = _keys()
     f = edited_controllers / "model_based.py"
     f.write_text(f.read_text() + "\n# an edit\n")
-    provenance._target_hash.cache_clear()
+    provenance.clear_caches()
     assert _changed(before, _keys()) == {("lqr", "eq28"), ("lqr", "cosine")}
 
 
@@ -130,7 +128,7 @@ def test_an_edit_of_the_posture_controller_reruns_the_path_cells(edited_controll
     before = _keys(**fuzzy)
     f = edited_controllers / "fuzzy.py"
     f.write_text(f.read_text() + "\n# an edit\n")
-    provenance._target_hash.cache_clear()
+    provenance.clear_caches()
     assert _changed(before, _keys(**fuzzy)) == {(c, "cosine") for c in ("dhp", "pi", "lqr")}
 
 
@@ -138,7 +136,7 @@ def test_an_edit_of_the_adaptive_critic_reruns_its_trainings_and_cells(edited_co
     before = _keys()
     f = edited_controllers / "vnc.py"
     f.write_text(f.read_text() + "\n# an edit\n")
-    provenance._target_hash.cache_clear()
+    provenance.clear_caches()
     # DHP's own cells, and every path cell (the PNC comes from DHP's training); PI and LQR's velocity cells stay
     assert _changed(before, _keys()) == {("dhp", "eq28"), ("dhp", "cosine"), ("pi", "cosine"), ("lqr", "cosine")}
 
@@ -151,7 +149,7 @@ def test_the_models_hash_follows_the_mjcf_and_not_its_documentation(tmp_path, mo
     monkeypatch.setattr(resources, "models_dir", lambda: copy)
 
     def models_hash():
-        provenance._target_hash.cache_clear()
+        provenance.clear_caches()
         return provenance.code_hash(["models"])
 
     try:
@@ -161,15 +159,49 @@ def test_the_models_hash_follows_the_mjcf_and_not_its_documentation(tmp_path, mo
         (copy / "wmr.xml").write_text((copy / "wmr.xml").read_text() + "\n<!-- an edit -->\n")
         assert models_hash() != before
     finally:
-        provenance._target_hash.cache_clear()
+        provenance.clear_caches()
 
 
-def test_the_closure_follows_imports_inside_functions_too():
-    assert "wmr_sim.controllers.vnc_kernel" in provenance.closure("wmr_sim.controllers.vnc")
-    assert "wmr_sim.plant.config" in provenance.closure("wmr_sim.plant.mujoco_plant")
-    assert "wmr_sim.plant.mujoco_plant" not in provenance.closure(
-        "wmr_sim.controllers.vnc"
-    )  # controllers never import MuJoCo
+def test_the_walk_follows_imports_inside_functions_and_module_attributes():
+    """`provenance.reach`: a function-local import is followed (`experiments.make_plant` imports the plant inside
+    the function or at the top), a module's attribute leads to its module, and what a definition does not name is
+    left out (the VNC's learning step is no part of building the plant, MuJoCo's plant no part of a controller)."""
+    plant = provenance.reach(("wmr_sim.studies.experiments:make_plant",))
+    assert {"wmr_sim.plant.mujoco_plant", "wmr_sim.plant.config"} <= set(plant)
+    assert "wmr_sim.controllers.vnc_kernel" not in plant
+    assert "wmr_sim.controllers.vnc_kernel" in provenance.reach(("wmr_sim.controllers.vnc",))
+    assert "wmr_sim.plant.mujoco_plant" not in provenance.reach(("wmr_sim.controllers.vnc",))
+
+
+def test_the_walk_is_conservative_where_it_cannot_tell(tmp_path, monkeypatch):
+    """A module passed around whole, a star import, an attribute its module does not define, a function-local
+    import, an import-time registration: each reaches what it could run."""
+    pkg = tmp_path / "wmr_sim"
+    (pkg / "studies").mkdir(parents=True)
+    for rel, text in {
+        "studies/__init__.py": "",
+        "studies/a.py": "def used():\n    return 1\n\n\ndef unused():\n    return 2\n",
+        "studies/b.py": "from wmr_sim.studies import a\n\n\ndef f():\n    return a.used()\n\n\ndef g():\n"
+        "    return a\n",
+        "studies/c.py": "def f():\n    from wmr_sim.studies.d import h\n\n    return h()\n",
+        "studies/d.py": "from wmr_sim.studies.e import *\n\n\ndef h():\n    return 0\n",
+        "studies/e.py": "X = 1\n",
+        "studies/f.py": "from wmr_sim.studies import a\n\nREG = []\nREG.append(a.unused)\n\n\ndef k():\n    return 3\n",
+    }.items():
+        (pkg / rel).write_text(text)
+    monkeypatch.setitem(provenance._ROOTS, "wmr_sim", pkg)
+    provenance.clear_caches()
+    try:
+        assert provenance.reach(("wmr_sim.studies.b:f",)) == (
+            "wmr_sim.studies",
+            "wmr_sim.studies.a",
+            "wmr_sim.studies.b",
+        )
+        assert "wmr_sim.studies.a" in provenance.reach(("wmr_sim.studies.b:g",))
+        assert {"wmr_sim.studies.d", "wmr_sim.studies.e"} <= set(provenance.reach(("wmr_sim.studies.c:f",)))
+        assert "wmr_sim.studies.a" in provenance.reach(("wmr_sim.studies.f:k",))  # its import-time registration
+    finally:
+        provenance.clear_caches()
 
 
 def test_every_code_target_of_the_sweep_and_the_registry_exists():

@@ -1,22 +1,31 @@
 """What a result was computed with: a hash of the code a piece of work runs.
 
-A sweep cell's key (`wmr_sim.studies.sweep_spec.cells`) and a sweep's training (`wmr_sim.studies.sweep.pretrain`)
-carry the
-version of the code they run, so that ``wmr sweep --resume`` after an edit reruns the cells whose code changed
-and reuses the others. The version is read from the source files, never from a number someone must remember to
-bump, and never by importing anything (the files are read and parsed once per process):
+A sweep cell's key (`wmr_sim.studies.sweep_plan`) and a sweep's training (`wmr_sim.studies.sweep_cell.pretrain`)
+carry the version of the code they run, so that ``wmr sweep --resume`` after an edit reruns the cells whose code
+changed and reuses the others. The version is read from the source files, never from a number someone must remember
+to bump, and never by importing anything (each file is read and parsed once per process). It is the hash of the
+whole source of every module of this package (``wmr_sim`` and ``wmr_sim.controllers``) that the work *reaches*
+from a few roots (`reach`), a static walk over the syntax trees:
 
-- ``"wmr_sim.tasks.episodes"``: a module and every module of this package it imports (anywhere in its body, also
-  inside functions: the closure of ``import`` statements over ``wmr_sim`` and ``wmr_sim.controllers``, less
+- a root ``"wmr_sim.tasks.rows:velocity_row"`` is one definition (function, class, constant); ``"wmr_sim.tasks.rows"``
+  is every definition of the module;
+- a definition reaches what its body (decorators, bases, annotations and defaults included) names: a top-level
+  name of its module, a name its module imports (at the top or inside the function), a module's attribute
+  (``cmd.velocity_test``, ``wmr_sim.tasks.episodes.run``) — each followed through re-exports to where it is
+  defined, recursively;
+- a module one of whose definitions is reached is hashed whole (a name it only re-exports leads to the module
+  that defines it), with its import-time statements (those that are not definitions:
+  registrations, environment settings) followed too, and with its parent packages' ``__init__`` (less
   ``wmr_sim/__init__.py``, the lazy public API that names every module);
-- ``"wmr_sim.tasks.rows:velocity_row"``: one function's (class's, constant's) source alone, for glue that lives
-in a large
-  module whose other contents a cell does not run;
+- when a name cannot be told apart (``from m import *``, a module passed around as a value, an attribute that is
+  no definition of its module) the whole module is reached: when unsure, include;
 - ``"models"``: the MJCF files the plant loads (every file of models/ but its documentation), and the MuJoCo
   version that simulates them.
 
-A controller written outside the repo is versioned by its module's file (`wmr_sim.registry.code_version`) and
-its declared ``version``.
+What the walk cannot see is what the work looks up by data: a controller made by its registry name
+(`wmr_sim.registry.make`) runs the factory its entry names, so the controller's code is a root of its own
+(`wmr_sim.registry.Entry.code`); a controller written outside the package is versioned by its module's file
+(`wmr_sim.registry.code_version`) and its declared ``version``.
 """
 
 from __future__ import annotations
@@ -25,7 +34,11 @@ import ast
 import functools
 import hashlib
 from collections.abc import Iterable
+from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+
+from wmr_sim.io import resources
 
 _PKG = Path(__file__).resolve().parents[1]  # wmr_sim/
 _ROOTS = {"wmr_sim.controllers": _PKG / "controllers", "wmr_sim": _PKG}
@@ -45,69 +58,165 @@ def module_file(name: str) -> Path | None:
     return None
 
 
-def _statements(nodes: list):
-    """Every statement of `nodes` and of the blocks nested in them (an import is a statement: the expressions,
-    most of a module's nodes, are never visited)."""
-    for node in nodes:
-        yield node
-        for field in ("body", "orelse", "finalbody", "handlers", "cases"):
-            block = getattr(node, field, None)
-            if isinstance(block, list):
-                yield from _statements(block)
+@dataclass
+class _Module:
+    """One module's syntax, indexed for the walk: what each top-level name is defined by, what each imported name
+    stands for, and the statements that run at import."""
+
+    defs: dict[str, list[ast.AST]] = field(default_factory=dict)
+    binds: dict[str, str] = field(default_factory=dict)
+    """A name bound by an import → the dotted name it stands for (``cmd`` → ``wmr_sim.tasks.commands``)."""
+    init: list[ast.AST] = field(default_factory=list)
+    star: list[str] = field(default_factory=list)
+    """Modules imported with ``*``."""
 
 
-def _imports(name: str) -> set[str]:
-    out: set[str] = set()
-    tree = ast.parse(module_file(name).read_text(encoding="utf-8"))
-    for node in _statements(tree.body):
-        if isinstance(node, ast.Import):
-            out.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            out.add(node.module)
-            out.update(f"{node.module}.{a.name}" for a in node.names)  # `from wmr_sim import runs`
-    # not the package's own __init__: its lazy public API names every module, and its code computes nothing
-    return {m for m in out if m != "wmr_sim" and module_file(m) is not None}
+def _bind(node, binds: dict[str, str], star: list[str]) -> None:
+    """The names an import statement binds (``import a.b`` binds ``a``; ``from a import b as c`` binds ``c``)."""
+    if isinstance(node, ast.Import):
+        for a in node.names:
+            if a.asname:
+                binds[a.asname] = a.name
+            else:
+                top = a.name.split(".")[0]
+                binds[top] = top
+    elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+        for a in node.names:
+            if a.name == "*":
+                star.append(node.module)
+            else:
+                binds[a.asname or a.name] = f"{node.module}.{a.name}"
+
+
+def _targets(node) -> list[str]:
+    """The top-level names an assignment defines."""
+    if isinstance(node, ast.Assign):
+        return [n.id for t in node.targets for n in ast.walk(t) if isinstance(n, ast.Name)]
+    if isinstance(node, ast.AnnAssign | ast.AugAssign) and isinstance(node.target, ast.Name):
+        return [node.target.id]
+    return []
+
+
+def _index(stmts: list, mod: _Module) -> None:
+    for node in stmts:
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            _bind(node, mod.binds, mod.star)
+        elif isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+            mod.defs.setdefault(node.name, []).append(node)
+            mod.init.extend(node.decorator_list)  # a decorator runs at import (a registration)
+        elif _targets(node):
+            for name in _targets(node):
+                mod.defs.setdefault(name, []).append(node)
+        elif isinstance(node, ast.If | ast.Try | ast.With | ast.For | ast.While):
+            mod.init.append(node)  # its test runs at import; what its blocks define is indexed too
+            for block in ("body", "orelse", "finalbody"):
+                _index(getattr(node, block, []), mod)
+            for h in getattr(node, "handlers", []):
+                _index(h.body, mod)
+        elif not (isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)):  # not a docstring
+            mod.init.append(node)
 
 
 @functools.cache
-def closure(name: str) -> tuple[str, ...]:
-    """Module `name` and every module of this package it imports, transitively (sorted)."""
-    if module_file(name) is None:
-        raise ValueError(f"{name!r} is not a module of wmr_sim")
-    seen: set[str] = set()
-    todo = [name]
+def _module(name: str) -> _Module:
+    mod = _Module()
+    _index(ast.parse(module_file(name).read_text(encoding="utf-8")).body, mod)
+    return mod
+
+
+def _ours(dotted: str) -> tuple[str, str | None] | None:
+    """(module, attribute or None) of a dotted name: its longest prefix that is a module of ours (None: none is,
+    or only ``wmr_sim`` itself, the lazy public API)."""
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        mod = ".".join(parts[:i])
+        if module_file(mod) is not None:
+            return None if mod == "wmr_sim" else (mod, parts[i] if i < len(parts) else None)
+    return None
+
+
+def _chain(node) -> str | None:
+    """``a.b.c`` of an attribute chain on a name (None for one on anything else: a call, a subscript)."""
+    parts = []
+    while isinstance(node, ast.Attribute):
+        parts.append(node.attr)
+        node = node.value
+    return ".".join([node.id, *reversed(parts)]) if isinstance(node, ast.Name) else None
+
+
+def _uses(module: str, node) -> set[tuple[str, str | None]]:
+    """What one definition or statement of `module` names: (module, attribute) pairs, attribute None for a whole
+    module."""
+    mod = _module(module)
+    local: dict[str, str] = {}
+    star = list(mod.star)
+    for sub in ast.walk(node):  # function-local imports
+        _bind(sub, local, star)
+    out: set[tuple[str, str | None]] = {(m, None) for m in star if module_file(m) is not None}
+
+    def resolve(dotted: str) -> None:
+        head, _, rest = dotted.partition(".")
+        if head in local or head in mod.binds:
+            full = (local.get(head) or mod.binds[head]) + ("." + rest if rest else "")
+            hit = _ours(full)
+            if hit is not None:
+                out.add(hit)
+        elif head in mod.defs:
+            out.add((module, head))
+
+    todo = [node]
     while todo:
-        m = todo.pop()
-        if m not in seen:
-            seen.add(m)
-            todo.extend(_imports(m) - seen)
-    return tuple(sorted(seen))
+        n = todo.pop()
+        dotted = _chain(n) if isinstance(n, ast.Attribute | ast.Name) else None
+        if dotted is not None:
+            resolve(dotted)
+            continue
+        todo.extend(ast.iter_child_nodes(n))
+    return out
 
 
-def _names(node) -> tuple[str, ...]:
-    if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
-        return (node.name,)
-    if isinstance(node, ast.Assign):
-        return tuple(t.id for t in node.targets if isinstance(t, ast.Name))
-    if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-        return (node.target.id,)
-    return ()
+def _parents(module: str) -> list[str]:
+    parts = module.split(".")
+    return [p for p in (".".join(parts[:i]) for i in range(2, len(parts))) if module_file(p) is not None]
 
 
-def _definition(module: str, qualname: str) -> str:
-    """The source of a top-level function, class or assignment (``Class.method`` for a method) of `module`."""
-    p = module_file(module)
-    if p is None:
+def _start(target: str) -> tuple[str, str | None]:
+    module, _, attr = target.partition(":")
+    if module_file(module) is None:
         raise ValueError(f"{module!r} is not a module of wmr_sim")
-    text = p.read_text(encoding="utf-8")
-    body = ast.parse(text).body
-    node = None
-    for part in qualname.split("."):
-        node = next((n for n in body if part in _names(n)), None)
-        if node is None:
-            raise ValueError(f"{module}:{qualname}: no such definition")
-        body = getattr(node, "body", [])
-    return ast.get_source_segment(text, node)
+    if attr and attr.split(".")[0] not in _module(module).defs and attr.split(".")[0] not in _module(module).binds:
+        raise ValueError(f"{target}: no such definition")
+    return module, (attr.split(".")[0] or None)
+
+
+@functools.cache
+def reach(targets: tuple[str, ...]) -> tuple[str, ...]:
+    """The modules of this package the roots `targets` (``"module:attr"`` or ``"module"``) reach, sorted (see the
+    module docstring)."""
+    todo = [_start(t) for t in targets]
+    seen: set[tuple[str, str | None]] = set()
+    modules: set[str] = set()
+    while todo:
+        module, attr = todo.pop()
+        if (module, attr) in seen:
+            continue
+        seen.add((module, attr))
+        mod = _module(module)
+        if attr is not None and attr not in mod.defs:
+            if attr in mod.binds:  # a re-export: where it is defined
+                hit = _ours(mod.binds[attr])
+                todo += [hit] if hit is not None else []
+            else:  # a submodule (`from wmr_sim.tasks import commands`), or a name made at run time: the whole module
+                sub = f"{module}.{attr}"
+                todo.append((sub, None) if module_file(sub) is not None else (module, None))
+            continue
+        if module not in modules:  # its import-time statements, its packages
+            modules.add(module)
+            todo += [u for node in mod.init for u in _uses(module, node)]
+            todo += [(p, None) for p in _parents(module)]
+        names = list(mod.defs) if attr is None else [attr]
+        todo += [u for name in names for node in mod.defs[name] for u in _uses(module, node)]
+    return tuple(sorted(modules))
 
 
 _DOCS = (".md", ".txt", ".rst")
@@ -115,34 +224,39 @@ _DOCS = (".md", ".txt", ".rst")
 
 
 @functools.cache
-def _target_hash(target: str) -> str:
+def _models_hash() -> str:
     h = hashlib.sha1()
-    if target == "models":
-        from importlib.metadata import PackageNotFoundError, version
-
-        from wmr_sim.io.resources import models_dir
-
-        try:
-            h.update(version("mujoco").encode())
-        except PackageNotFoundError:  # pragma: no cover - mujoco is a dependency
-            pass
-        for f in sorted(p for p in models_dir().rglob("*") if p.is_file() and p.suffix.lower() not in _DOCS):
-            h.update(f.name.encode() + b"\0" + f.read_bytes())
-    elif ":" in target:
-        module, qualname = target.split(":", 1)
-        h.update(_definition(module, qualname).encode())
-    else:
-        for m in closure(target):
-            h.update(m.encode() + b"\0" + module_file(m).read_bytes())
+    try:
+        h.update(version("mujoco").encode())
+    except PackageNotFoundError:  # pragma: no cover - mujoco is a dependency
+        pass
+    for f in sorted(p for p in resources.models_dir().rglob("*") if p.is_file() and p.suffix.lower() not in _DOCS):
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
     return h.hexdigest()[:12]
 
 
-def code_hash(targets: Iterable[str]) -> str:
-    """One hash of the code `targets` name (see the module docstring); the order of `targets` does not matter."""
+@functools.cache
+def _file_hash(module: str) -> str:
+    return hashlib.sha1(module_file(module).read_bytes()).hexdigest()[:12]
+
+
+def code_hash(targets: Iterable[str] | str) -> str:
+    """One hash of the code the roots `targets` run: every module they reach (`reach`), and ``"models"`` (the MJCF
+    and MuJoCo's version) where named; the order of `targets` does not matter."""
+    targets = (targets,) if isinstance(targets, str) else tuple(targets)
+    roots = tuple(sorted({t for t in targets if t != "models"}))
     h = hashlib.sha1()
-    for t in sorted(set(targets)):
-        h.update(t.encode() + b"=" + _target_hash(t).encode() + b";")
+    if "models" in targets:
+        h.update(b"models=" + _models_hash().encode() + b";")
+    for m in reach(roots):
+        h.update(m.encode() + b"=" + _file_hash(m).encode() + b";")
     return h.hexdigest()[:12]
+
+
+def clear_caches() -> None:
+    """Forget every file read (a test that edits a copy of the sources, or points `_ROOTS` at one)."""
+    for f in (_module, reach, _models_hash, _file_hash):
+        f.cache_clear()
 
 
 def file_hash(path: str | Path) -> str:
