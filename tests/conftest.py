@@ -1,9 +1,12 @@
 """Shared test helpers: a deadbeat velocity loop on the nominal model, a free TCP port, the drive keys a
-comparison must hold (import with `from conftest import ...`)."""
+comparison must hold, a fresh interpreter's output (import with `from conftest import ...`)."""
 
 from __future__ import annotations
 
+import os
 import socket
+import subprocess
+import sys
 
 from wmr_sim.params import TABLE1
 from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, DRIVE_METRICS
@@ -37,6 +40,16 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def fresh_python(code: str, **env: str | None) -> str:
+    """The output of `code` run by a fresh interpreter, its environment changed by `env` (None removes a variable);
+    fails the test, with its stderr, when it fails."""
+    full = {k: v for k, v in os.environ.items() if k not in env}
+    full.update({k: v for k, v in env.items() if v is not None})
+    r = subprocess.run([sys.executable, "-c", code], env=full, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return r.stdout
 
 
 def drive_keys_missing(m: dict, pairs) -> list[str]:

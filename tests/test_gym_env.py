@@ -3,9 +3,10 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import fresh_python
 from gymnasium.utils.env_checker import check_env
 
-import wmr_sim.envs.gym_env  # noqa: F401  (registers the id)
+import wmr_sim.envs.gym_env  # noqa: F401  (imports gymnasium: the ids are registered then)
 from wmr_sim.tasks.commands import supervised_drive
 
 
@@ -40,16 +41,11 @@ def test_actions_are_scaled_torques():
 
 # ------------------------------------------------------------------------------ Gymnasium conventions
 def test_make_after_import_wmr_sim_alone():
-    import subprocess
-    import sys
-
-    code = (
-        "import gymnasium, wmr_sim\ne = gymnasium.make('WMR-Velocity-v0')\nprint(e.spec.id, e.spec.max_episode_steps)"
-    )
-    # (nothing imports wmr_sim.envs.gym_env: `import wmr_sim` registers the id)
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == ["WMR-Velocity-v0", "1000"]
+    """Nothing imports wmr_sim.envs.gym_env: `import wmr_sim`, before or after gymnasium, registers the ids."""
+    for order in ("gymnasium, wmr_sim", "wmr_sim, gymnasium"):
+        code = f"import {order}\nfor i in ('WMR-Velocity-v0', 'WMR-Path-v0'): print(gymnasium.make(i).spec.id)"
+        code += "\nprint(gymnasium.spec('WMR-Velocity-v0').max_episode_steps)"
+        assert fresh_python(code).split() == ["WMR-Velocity-v0", "WMR-Path-v0", "1000"], order
 
 
 def test_rgb_array_render_shows_the_robot_from_the_chase_camera():

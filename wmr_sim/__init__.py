@@ -14,7 +14,9 @@ Kept light: importing it does not import MuJoCo (controllers import `wmr_sim.par
 when first used.
 """
 
+import importlib as _importlib
 import os as _os
+import sys as _sys
 
 # Every matrix here is small (at most a few hundred columns, in the LM step of eq. (25)); a BLAS
 # thread pool only adds overhead, and with other processes on the cores its busy-waiting threads made
@@ -29,99 +31,60 @@ if not (_os.environ.get("DISPLAY") or _os.environ.get("WAYLAND_DISPLAY")):
     _os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-NUMBA_SOURCES = (
-    "controllers",
-    "tasks/metrics.py",
-    "tasks/batched.py",
-    "tasks/nominal_plant.py",
-    "io/pool.py",
-    "studies/bench.py",
-)
-"""The files (and the folder of controllers) whose compiled functions numba caches (`cache=True`)."""
-
-
-def numba_sources_tag(package, controllers) -> str:
-    """A hash of the `NUMBA_SOURCES` under `package` (wmr_sim's folder) and `controllers` (its controllers')."""
-    import hashlib
-    from pathlib import Path
-
-    h = hashlib.sha1()
-    for name in NUMBA_SOURCES:
-        for f in sorted(Path(controllers).glob("*.py")) if name == "controllers" else [Path(package) / name]:
-            if f.is_file():
-                h.update(f.name.encode() + b"\0" + f.read_bytes())
-    return h.hexdigest()[:12]
-
-
-def _numba_cache_dir() -> None:
-    """Put numba's cache in a folder named by a hash of every source file with compiled code.
-
-    numba keys a cached function on its own file's time stamp only: a kernel that inlines a compiled helper of
-    another module (the nominal model's ZOH of `wmr_sim.controllers.nominal` in the VNC's kernels) would load the
-    old machine code after the helper is edited. One folder per version of the sources cannot: an edit anywhere
-    compiles afresh (the last few versions are kept). The folder: ``$NUMBA_CACHE_DIR/wmr-<hash>`` when you set
-    NUMBA_CACHE_DIR, else ``<user cache>/wmr-dhp/numba/<hash>`` ($XDG_CACHE_HOME or ~/.cache)."""
-    import sys
-    from pathlib import Path
-
-    here = Path(__file__).resolve().parent
-    tag = numba_sources_tag(
-        here, here / "controllers" if (here / "controllers").is_dir() else here.parent / "controllers"
-    )
-    env = _os.environ
-    given = env.get("NUMBA_CACHE_DIR")
-    if given and given == env.get("WMR_NUMBA_CACHE_DIR"):  # set by us in a parent process: its base, not a choice
-        given = env.get("WMR_NUMBA_CACHE_USER") or None
-    if given:
-        base, where = Path(given), Path(given) / f"wmr-{tag}"
+def _after_import(name: str, then) -> None:
+    """Call `then()` once module `name` is imported: now if it is, else right after its first import (a finder at
+    the head of `sys.meta_path` that runs `then` when the module's own code has run). Nothing is imported here."""
+    if name in _sys.modules:
+        then()
     else:
-        base = Path(env.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wmr-dhp" / "numba"
-        where = base / tag
-    try:  # a folder numba cannot write to would make every cached function fail: then numba's own choice
-        where.mkdir(parents=True, exist_ok=True)
-        if not _os.access(where, _os.W_OK):
-            return
-    except OSError:
-        return
-    env["NUMBA_CACHE_DIR"] = env["WMR_NUMBA_CACHE_DIR"] = str(where)
-    env["WMR_NUMBA_CACHE_USER"] = given or ""
-    if "numba" in sys.modules:  # imported before us: its config was read already
-        sys.modules["numba"].config.CACHE_DIR = str(where)
-    if not given:  # keep the newest few versions, and any used in the last day (another checkout may be running)
-        try:
-            import time
-
-            old = sorted((d for d in base.iterdir() if d.is_dir() and d != where), key=lambda d: d.stat().st_mtime)
-            for d in [d for d in old[:-3] if time.time() - d.stat().st_mtime > 86400]:
-                import shutil
-
-                shutil.rmtree(d, ignore_errors=True)
-        except OSError:
-            pass
+        _sys.meta_path.insert(0, _AfterImport(name, then))
 
 
-_numba_cache_dir()
+class _AfterImport:
+    """The finder of `_after_import`: finds `name` with the other finders and wraps its loader's `exec_module`."""
+
+    def __init__(self, name: str, then) -> None:
+        self.name, self.then = name, then
+
+    def find_spec(self, name, path=None, target=None):
+        if name != self.name:
+            return None
+        for finder in _sys.meta_path:
+            spec = None if finder is self or not hasattr(finder, "find_spec") else finder.find_spec(name, path, target)
+            if spec is not None:
+                break
+        else:
+            return None
+        loader, hook = spec.loader, self
+        run = getattr(loader, "exec_module", None)
+        if run is None:
+            return spec
+
+        def exec_module(module):
+            run(module)
+            if hook in _sys.meta_path:
+                _sys.meta_path.remove(hook)
+                hook.then()
+
+        loader.exec_module = exec_module
+        return spec
 
 
-def _register_gym_envs() -> None:
-    """`gymnasium.make("WMR-Velocity-v0")` and `("WMR-Path-v0")` after `import wmr_sim`, when the `rl` extra is
-    installed. The entry
-    point is a string: nothing of the simulator is imported until an environment is made."""
-    import importlib.util
-
-    if importlib.util.find_spec("gymnasium") is None:
-        return
-    import gymnasium
-
-    if "WMR-Velocity-v0" not in gymnasium.registry:
-        gymnasium.register(
-            id="WMR-Velocity-v0", entry_point="wmr_sim.envs.gym_env:WMRVelocityEnv", max_episode_steps=1000
-        )
-    if "WMR-Path-v0" not in gymnasium.registry:
-        gymnasium.register(id="WMR-Path-v0", entry_point="wmr_sim.envs.gym_path:WMRPathEnv")
+def _numba_locator() -> None:
+    """numba's cache for our compiled functions keyed on all their sources (`wmr_sim.controllers.jit`), registered
+    before any of them is decorated (the module installs it at import, also when it is the one importing numba);
+    nothing is hashed until numba first needs a stamp."""
+    _importlib.import_module("wmr_sim.controllers.jit")
 
 
-_register_gym_envs()
+def _gym_envs() -> None:
+    """`gymnasium.make("WMR-Velocity-v0")` and `("WMR-Path-v0")` after `import wmr_sim` (`wmr_sim.envs`): the
+    entry points are strings, so nothing of the simulator is imported until an environment is made."""
+    _importlib.import_module("wmr_sim.envs").register_gym_envs()
+
+
+_after_import("numba", _numba_locator)
+_after_import("gymnasium", _gym_envs)
 
 
 _API = {
@@ -146,13 +109,11 @@ __all__ = sorted([*_API, *_RENAMED])
 
 
 def __getattr__(name: str):
-    import importlib
-
     if name in _API:
-        return getattr(importlib.import_module(_API[name]), name)
+        return getattr(_importlib.import_module(_API[name]), name)
     if name in _RENAMED:
         mod, attr = _RENAMED[name]
-        return getattr(importlib.import_module(mod), attr)
+        return getattr(_importlib.import_module(mod), attr)
     raise AttributeError(f"module 'wmr_sim' has no attribute {name!r}")
 
 

@@ -61,7 +61,7 @@ def _rk4_with(cos, sin):
 
 rk4_step = register_jitable(_rk4_with(math.cos, math.sin))
 """`_rk4_with`'s step on floats: called from Python by `NominalPlant`, compiled by numba into `wmr_sim.tasks.batched`
-(numba's cache does not follow this file: after editing it, delete ``wmr_sim/__pycache__/*.nbi``/``*.nbc``)."""
+(numba's cache of that loop is stamped with this file too: `wmr_sim.controllers.jit`)."""
 
 rk4_step_arrays = _rk4_with(np.cos, np.sin)
 """The same step on numpy arrays of N robots (elementwise; cos and sin from numpy)."""
