@@ -105,8 +105,7 @@ __all__ = [
     "views",
 ]
 
-_WEIGHT_CHECK_EVERY = 25
-"""Learning steps between full weight checks (the torques and the critic's targets are checked every step)."""
+_WEIGHT_CHECK_EVERY = K.WEIGHT_CHECK_EVERY
 
 
 # ------------------------------------------------------------------------- the paper's equations on arrays
@@ -448,19 +447,10 @@ class VNC:
 
     def _act_compiled(self, v, w, vd, wd, nv, nw, learn_prev: bool) -> None:
         """`act` (with the learning step) as one call of `controllers.vnc_kernel.step`."""
-        learning = self.learning
-        n1 = self.n_updates + 1 if learn_prev else self.n_updates
-        flags = 0
-        if learn_prev:
-            flags = K.LEARN_PREV | K.SYNC if n1 % self._sync_every == 0 else K.LEARN_PREV
-            if self._warmup or self._decay:
-                self._prm[K.P_ARATE] = K.action_rate_gain(n1, self._warmup, self._decay)
-            if self._pdecay:
-                self._prm[K.P_PRECOND] = K.precondition_power(n1, self._precondition, self._pdecay)
-        if learning:
-            flags |= K.LEARNING | K.CHECK if n1 % _WEIGHT_CHECK_EVERY == 0 else K.LEARNING
+        learning, n = self.learning, self.n_updates
         buf = self._buf
-        st = K.step(buf.W, buf.S, v, w, vd, wd, nv, nw, flags)
+        st = K.step(buf.W, buf.S, v, w, vd, wd, nv, nw, learn_prev | (learning << 1), n)  # LEARN_PREV | LEARNING
+        n1 = n + 1 if learn_prev else n
         if st:
             self._raise(st, n1)
         self.n_updates = n1
@@ -529,13 +519,14 @@ class VNC:
 
     def _act_reference(self, v, w, vd, wd, nxt, learn_prev: bool) -> None:
         """`act` in numpy: the learning step (`_learn`), the forward pass, the clip, the periodic weight check."""
+        _, sync, check = K.schedule(self._prm, self.n_updates, learn_prev, self.learning, _WEIGHT_CHECK_EVERY)
         if learn_prev:
-            self._learn(v, w, vd, wd, nxt)
+            self._learn(v, w, vd, wd, nxt, sync)
         x = self._inputs(v, w, vd, wd, nxt, self._z, self._u_prev)
         zo, xbar, ybar = self.action.forward(x)
         u0, u1 = self._torques(zo)
         if self.learning:
-            if self.n_updates % _WEIGHT_CHECK_EVERY == 0:
+            if check:
                 self.check_weights()
             self._prev = Transition((v, w), (vd, wd), nxt, self._z.copy(), (u0, u1), self._u_prev, x, xbar, ybar)
             self._held = True
@@ -676,7 +667,7 @@ class VNC:
             target = np.concatenate([(tJ,), target])
         return U, lam_next, g, target
 
-    def _learn(self, v1: float, w1: float, vd1: float, wd1: float, nxt1) -> None:
+    def _learn(self, v1: float, w1: float, vd1: float, wd1: float, nxt1, sync: bool) -> None:
         """One learning step for the held transition (module docstring), R(n+1) = (v1, ω1) measured, R_d(n+1) =
         (vd1, wd1) and R_d(n+2) = nxt1 known now: the action descends g (no push beyond a saturated motor), the
         shadow critic its error (eq. (20)), the critic syncs every K steps."""
@@ -686,8 +677,7 @@ class VNC:
         dz = self._ts * g
         if self._precondition:  # M ∂J/∂u (VNCConfig.precondition)
             (_, _, _, _), (b11, b12, b21, b22) = self._model_jacobians(*p.R)
-            power = K.precondition_power(self.n_updates + 1, self._precondition, self._pdecay)
-            m11, m12, m21, m22 = K.input_gain_preconditioner(b11, b12, b21, b22, power)
+            m11, m12, m21, m22 = K.input_gain_preconditioner(b11, b12, b21, b22, self._prm[K.P_PRECOND])
             dz = np.array((m11 * dz[0] + m12 * dz[1], m21 * dz[0] + m22 * dz[1]))
         if self.config.action_step_limit:
             dz = np.array(K.limit_step(float(dz[0]), float(dz[1]), self._prm))
@@ -702,7 +692,7 @@ class VNC:
         if self._err_limit:
             _, _, ec = self._next_and_its_error(v1, w1, vd1, wd1)
             rg = K.error_rate_factor(p.R[0] - p.Rd[0], p.R[1] - p.Rd[1], *ec, self._prm)
-        alpha = rg * self._alpha * K.action_rate_gain(self.n_updates + 1, self._warmup, self._decay)
+        alpha = rg * self._alpha * self._prm[K.P_ARATE]  # `controllers.vnc_kernel.schedule` wrote its factor
         act.W1 -= alpha * dW1
         act.W2 -= alpha * dW2
         sc, code = self.shadow_critic, self.design.code
@@ -719,7 +709,7 @@ class VNC:
         sc.W1 -= rg * self._beta * dW1
         sc.W2 -= rg * self._beta * dW2
         self.n_updates += 1
-        if self.n_updates % self._sync_every == 0:
+        if sync:
             self.critic.copy_weights_from(sc)
         d = self._diag
         d[K.D_U] = U

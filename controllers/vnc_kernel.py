@@ -106,8 +106,11 @@ W_X, W_XC, W_YA, W_YC, W_YS, W_OUT1, W_ZS, W_ERR, W_LAM, W_T, W_YA1, W_ZA1, W_DZ
 N_WORK = 13
 
 # ---- the flags of `step`
-LEARN_PREV, LEARNING, SYNC, CHECK = 1, 2, 4, 8
-"""Learn the held transition; store this step's; sync the critic after the learning step; check the weights."""
+LEARN_PREV, LEARNING = 1, 2
+"""Learn the held transition; store this step's."""
+WEIGHT_CHECK_EVERY = 25
+"""Learning steps between full weight checks (`schedule`; the torques and the critic's targets are checked every
+step)."""
 
 
 def layout(n_in: int, ja: int, cin: int, jc: int, cout: int) -> dict[str, int]:
@@ -320,6 +323,23 @@ def precondition_power(n: float, p: float, decay: float) -> float:
     if decay > 0.0:
         return p * decay / (decay + n)
     return p
+
+
+@register_jitable  # plain Python for `controllers.vnc.VNC`, compiled into `step_batch`
+def schedule(prm, n_updates, learn_prev, learning, every):
+    """The learning-step schedule, for one controller that has taken `n_updates` learning steps and now takes one
+    (`learn_prev`) or not: the count after this step n₁, whether the critic syncs after it (every K =
+    prm[P_K] learning steps, eq. (16)) and whether the weights are checked (`learning`, every `every`). For the
+    n₁-th learning step it writes the action's rate factor (`action_rate_gain`, only when a warm-up or decay is on)
+    and the preconditioner's power (`precondition_power`, only with precondition_decay) into `prm`, where the
+    compiled and the reference step read them. Returns (n₁, sync, check)."""
+    n1 = n_updates + 1 if learn_prev else n_updates
+    if learn_prev:
+        if prm[P_WARMUP] > 0.0 or prm[P_DECAY] > 0.0:
+            prm[P_ARATE] = action_rate_gain(n1, prm[P_WARMUP], prm[P_DECAY])
+        if prm[P_PDECAY] > 0.0:
+            prm[P_PRECOND] = precondition_power(n1, prm[P_PBASE], prm[P_PDECAY])
+    return n1, learn_prev and n1 % int(prm[P_K]) == 0, learning and n1 % every == 0
 
 
 @register_jitable  # plain Python from `controllers.vnc`'s reference step, compiled into this kernel's
@@ -658,10 +678,13 @@ def _step_one(
 
 
 @njit(cache=True)
-def step(W, S, v, w, vd, wd, nv, nw, flags):
-    """One controller's step (`_step_one`) on its weights W and the rest of its state S (`_unpack`); `flags` ORs
-    `LEARN_PREV`, `LEARNING`, `SYNC`, `CHECK` (two arrays and an int: numba's call costs per argument)."""
+def step(W, S, v, w, vd, wd, nv, nw, flags, n_updates):
+    """One controller's step (`_step_one`) on its weights W and the rest of its state S (`_unpack`), after
+    `n_updates` learning steps; `flags` ORs `LEARN_PREV` and `LEARNING` (two arrays and two ints: numba's call costs
+    per argument). The critic's sync and the weight check follow `schedule` (every `WEIGHT_CHECK_EVERY` steps)."""
     Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work = _unpack(W, S)
+    learn_prev, learning = (flags & LEARN_PREV) != 0, (flags & LEARNING) != 0
+    _, sync, check = schedule(prm, n_updates, learn_prev, learning, WEIGHT_CHECK_EVERY)
     return _step_one(
         Wa1,
         Wa2,
@@ -679,10 +702,10 @@ def step(W, S, v, w, vd, wd, nv, nw, flags):
         wd,
         nv,
         nw,
-        (flags & LEARN_PREV) != 0,
-        (flags & LEARNING) != 0,
-        (flags & SYNC) != 0,
-        (flags & CHECK) != 0,
+        learn_prev,
+        learning,
+        sync,
+        check,
     )
 
 
@@ -700,12 +723,7 @@ def step_batch(W, S, R, Rd, Rn, active, learn, learning, every, status, n_update
         if not active[i]:
             continue
         Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work = _unpack(W[i], S[i])
-        lp = learn[i]
-        n1 = n_updates[i] + 1 if lp else n_updates[i]
-        if lp and (prm[P_WARMUP] > 0.0 or prm[P_DECAY] > 0.0):
-            prm[P_ARATE] = action_rate_gain(n1, prm[P_WARMUP], prm[P_DECAY])
-        if lp and prm[P_PDECAY] > 0.0:
-            prm[P_PRECOND] = precondition_power(n1, prm[P_PBASE], prm[P_PDECAY])
+        n1, sync, check = schedule(prm, n_updates[i], learn[i], learning, every)
         st = _step_one(
             Wa1,
             Wa2,
@@ -723,10 +741,10 @@ def step_batch(W, S, R, Rd, Rn, active, learn, learning, every, status, n_update
             Rd[i, 1],
             Rn[i, 0],
             Rn[i, 1],
-            lp,
+            learn[i],
             learning,
-            lp and n1 % int(prm[P_K]) == 0,
-            learning and n1 % every == 0,
+            sync,
+            check,
         )
         status[i] = st
         if st != BAD_LAMBDA_NEXT:  # every other outcome completed the learning step (as `VNC._raise` counts)
