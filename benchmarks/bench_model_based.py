@@ -36,7 +36,7 @@ def _make(name: str, st):
     from wmr_sim.controllers.baselines import PIGains
     from wmr_sim.controllers.model_based import LQRVelocityLoop, MPCSettings, MPCVelocityLoop
 
-    from wmr_sim.studies.classic import classic_loop
+    from wmr_sim.catalogue.build import classic_loop
 
     return {
         "ct": lambda: classic_loop(st, "computed_torque", PIGains(50, 500)),

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
+from wmr_sim.catalogue.build import classic_loop, model_based_loop
 from wmr_sim.io.recording import RerunSink
 from wmr_sim.settings import build
-from wmr_sim.studies.classic import classic_loop, model_based_loop
 from wmr_sim.studies.experiments import load_inverse_model, load_trained, make_plant, run_drive, train
 from wmr_sim.tasks import commands as cmd
 from wmr_sim.tasks.episodes import run_velocity_episode

@@ -1,6 +1,6 @@
 """How the model-based loops' default weights were chosen: .venv/bin/python benchmarks/model_based_weights.py
 
-The same rule as the classic loops' automatic tuning (`wmr_sim.studies.classic.tune_velocity_baseline`): one eq. (27)
+The same rule as the classic loops' automatic tuning (`wmr_sim.catalogue.build.tune_velocity_baseline`): one eq. (27)
 pass on MuJoCo per grid point, scored RMS v / floor v + RMS ω / floor ω (never eq. (28)); the lowest score is
 the default (`controllers.model_based.LQRWeights`, `MPCSettings`). q_v = 1e4, q_w = 1e3 stay fixed: only the
 ratios matter, and the torque weight r sets them against the states.

@@ -72,10 +72,10 @@ def drives(model, dt_settings=None) -> dict:
     reached the end, the RMS cross-track and the overshoot [m]. `model` None: `plan_policy`."""
     from wmr_sim.controllers.baselines import PIGains
 
+    from wmr_sim.catalogue.build import classic_loop
     from wmr_sim.envs.gym_path import PolicyPostureController
     from wmr_sim.envs.rl_baseline import path_posture_controller
     from wmr_sim.settings import Settings
-    from wmr_sim.studies.classic import classic_loop
     from wmr_sim.studies.experiments import make_plant, run_drive
     from wmr_sim.studies.reproduce import ARC_GAMMA
     from wmr_sim.tasks.rows import drive_row

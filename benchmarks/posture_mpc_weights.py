@@ -20,8 +20,8 @@ from pnc_weight_decay import validation_paths  # noqa: E402
 from wmr_sim.controllers.baselines import PIGains  # noqa: E402
 from wmr_sim.controllers.posture_mpc import PostureMPC, PostureMPCSettings  # noqa: E402
 
+from wmr_sim.catalogue.build import classic_loop  # noqa: E402
 from wmr_sim.settings import Settings  # noqa: E402
-from wmr_sim.studies.classic import classic_loop  # noqa: E402
 from wmr_sim.studies.experiments import make_plant, run_drive  # noqa: E402
 from wmr_sim.tasks.rows import drive_row  # noqa: E402
 

@@ -112,8 +112,29 @@ DESIGN_NAMES = (*TUNED, *PLUS_DESIGNS, *VARIANT_DESIGNS)
 """Every name `design_config` takes."""
 
 
-def design_config(base: VNCConfig, name: str) -> VNCConfig:
-    """`base` as the design `name` (a design of `TUNED`, ``<design>_plus`` or ``dhp_<variant>``) learns:
-    `design_overrides`."""
+def learner_config(base: VNCConfig, name: str, *, tuned_dhp: bool = False) -> VNCConfig:
+    """The `VNCConfig` the training `name` learns with over `base` (the ``[vnc]`` settings): the one definition of
+    what each name of `DESIGN_NAMES` means.
+
+    - a design of `TUNED` other than DHP: that design at its tuned rates; ``<design>_plus``: with preview and memory
+      (`VARIANTS["plus"]`) at its `PLUS_TUNED` rates (`design_overrides`);
+    - ``dhp_<variant>`` (every variant but "plus"): DHP with the variant's options over `base`'s rates;
+    - ``dhp`` and ``dhp_plus``: `base` itself, and `base` with the "plus" options (its rates and design kept) — what
+      a training controller of that name (`wmr_sim.catalogue.learners.learner_vnc`: `wmr compare`'s rows, a sweep's
+      controllers, `wmr_sim.registry`) learns with; with `tuned_dhp` (`design_config`: ``wmr compare --designs``,
+      where every design is at its tuned rates) DHP at `TUNED["dhp"]` and ``dhp_plus`` as every ``<design>_plus``.
+      With ``[vnc]``'s default α 0.8 and β 0.01 the two ``dhp_plus`` are the same VNC (configs/dhp-plus.toml); they
+      differ only where ``[vnc]`` sets other rates (or a design).
+    """
+    if not tuned_dhp and name == "dhp":
+        return base
+    if not tuned_dhp and name == "dhp_plus":
+        return dataclasses.replace(base, **VARIANTS["plus"])
     design = "dhp" if name in VARIANT_DESIGNS else name.removesuffix("_plus")
     return dataclasses.replace(base, design=design, **design_overrides(name))
+
+
+def design_config(base: VNCConfig, name: str) -> VNCConfig:
+    """`base` as the design `name` (a design of `TUNED`, ``<design>_plus`` or ``dhp_<variant>``) learns in
+    ``wmr compare --designs``, every design at its tuned rates: `learner_config` with ``tuned_dhp``."""
+    return learner_config(base, name, tuned_dhp=True)

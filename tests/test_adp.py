@@ -271,15 +271,15 @@ def test_each_design_with_the_options_learns_at_its_plus_rates():
 
 def test_dhp_with_each_option_set_is_a_design_as_it_is_a_compare_row():
     """``dhp_<variant>`` in `wmr compare --designs` is the `[vnc]` settings with the variant's options — the VNC the
-    compare row and the sweep controller of that name train (`registry.learner_vnc`) — and configs/dhp-quick.toml's
-    VNC for "quick"."""
+    compare row and the sweep controller of that name train (`wmr_sim.catalogue.learners.learner_vnc`) — and
+    configs/dhp-quick.toml's VNC for "quick"."""
     import dataclasses
     import tomllib
     from pathlib import Path
 
     from wmr_sim.controllers.adp import VARIANT_DESIGNS, VARIANTS, design_config
 
-    from wmr_sim.registry import learner_vnc
+    from wmr_sim.catalogue.learners import learner_vnc
     from wmr_sim.settings import Settings, build
     from wmr_sim.studies.sweep_spec import VARIANT_CONTROLLERS
 

@@ -7,9 +7,9 @@ import pytest
 from conftest import Deadbeat
 from wmr_sim.controllers.baselines import KI_RATIO_GRID, KP_GRID, ComputedTorqueLoop, PIGains, PIVelocityLoop
 
+from wmr_sim.catalogue.build import tune_velocity_baseline
 from wmr_sim.params import TABLE1
 from wmr_sim.settings import Settings
-from wmr_sim.studies.classic import tune_velocity_baseline
 from wmr_sim.tasks import commands as cmd
 from wmr_sim.tasks.episodes import run_velocity_episode
 from wmr_sim.tasks.metrics import one_step_lag_floor

@@ -8,9 +8,9 @@ import math
 
 import pytest
 
+from wmr_sim.catalogue.build import model_based_loop
 from wmr_sim.settings import build
 from wmr_sim.studies import compare
-from wmr_sim.studies.classic import model_based_loop
 from wmr_sim.studies.experiments import make_plant, run_drive
 from wmr_sim.tasks import rows
 

@@ -13,7 +13,9 @@ import pytest
 from wmr_sim.controllers.protocols import DriveContext, PostureController, VelocityLoop
 
 import wmr_sim
-from wmr_sim import registry
+from wmr_sim import catalogue, registry
+from wmr_sim.catalogue.build import make_vnc, model_based_loop
+from wmr_sim.catalogue.learners import learner_vnc
 from wmr_sim.settings import ConfigError, build
 from wmr_sim.tasks import commands as cmd
 from wmr_sim.tasks.episodes import run_velocity_episode
@@ -79,8 +81,6 @@ def _ctx(**kw):
 
 
 def test_every_builtin_satisfies_its_protocol():
-    from wmr_sim.studies.experiments import make_vnc
-
     s = build({"train": {"plant": "nominal"}})
     for name in registry.names("velocity"):
         if name in ("sac", "ppo"):  # they need a trained actor (tests/test_rl_baseline.py)
@@ -88,7 +88,7 @@ def test_every_builtin_satisfies_its_protocol():
         e = registry.entry(name)
         trained = None
         if e.training is not None:
-            trained = make_vnc(dataclasses.replace(s, vnc=registry.learner_vnc(s.vnc, e.training)))
+            trained = make_vnc(dataclasses.replace(s, vnc=learner_vnc(s.vnc, e.training)))
         gains = {"pi": {"kp": 20.0, "ki": 200.0}, "computed_torque": {"kp": 20.0, "ki": 0.0}}
         loop = registry.make(name, registry.ControllerContext(settings=s, trained=trained, gains=gains))
         assert isinstance(loop, VelocityLoop), name
@@ -102,8 +102,6 @@ def test_every_builtin_satisfies_its_protocol():
 
 def test_a_registry_made_builtin_drives_exactly_as_its_constructor():
     """The registry adds nothing to a built-in: the same torques, bit for bit, as the loop built directly."""
-    from wmr_sim.studies.classic import model_based_loop
-
     s = build({"train": {"plant": "nominal"}})
     commands = cmd.velocity_test()[:200]
     direct = run_velocity_episode(NominalPlant(), model_based_loop(s, "mpc"), commands).torque
@@ -117,7 +115,7 @@ def test_unknown_names_are_refused_with_the_known_ones():
     with pytest.raises(ConfigError, match="'kanayama' is a posture controller, not a velocity loop"):
         registry.entry("kanayama", "velocity")
     with pytest.raises(ConfigError, match="drive.posture.*'stanley'"):  # never the fuzzy controller instead
-        build({"drive": {"posture": "stanley"}})
+        registry.check_settings(build({"drive": {"posture": "stanley"}}))
     with pytest.raises(ConfigError, match="cannot import 'no_such_module_xyz'"):
         registry.entry("no_such_module_xyz:make")
 
@@ -348,3 +346,48 @@ def test_two_option_tables_for_one_file_are_refused(user_dir):
     with pytest.raises(ConfigError, match=r"\[controllers\]: .* name the same controller"):
         registry.options_of(s, "ctl/one.py:make")
     assert registry.options_of(s, "./ctl/one.py:make") == {"gain": 2.0}  # its own table first
+
+
+def test_the_settings_name_controllers_and_the_registry_checks_them_where_they_meet():
+    """Settings hold a posture controller's name without resolving it (no settings → registry edge); the registry
+    resolves it where settings meet it (`check_settings`: the command line, the API, the studies)."""
+    s = build({"drive": {"posture": "stanley"}})  # built: the settings do not know the registry
+    assert s.drive.posture == "stanley"
+    with pytest.raises(ConfigError, match="drive.posture: unknown posture controller 'stanley'"):
+        registry.check_settings(s)
+    with pytest.raises(ConfigError, match="drive.posture: 'pi' is a velocity loop"):
+        registry.check_settings(build({"drive": {"posture": "pi"}}))
+    ok = build({"drive": {"posture": "kanayama"}})
+    assert registry.check_settings(ok) is ok
+
+
+def test_every_builtin_is_listed_once_in_the_catalogue_and_its_code_is_its_factory():
+    """One table (`wmr_sim.catalogue.BUILTINS`): each built-in's entry says what its row says; its code is its
+    factory's target in the catalogue, which resolves to a function defined in that module (the module a sweep's
+    code version starts from)."""
+    import importlib
+
+    rows = {b.name: b for b in catalogue.BUILTINS}
+    assert len(rows) == len(catalogue.BUILTINS)
+    assert [n for n in registry.names() if registry.entry(n).builtin] == list(rows)
+    for name, b in rows.items():
+        e = registry.entry(name)
+        assert (e.kind, e.summary, e.training, e.reads, e.needs) == (b.kind, b.summary, b.training, b.reads, b.needs)
+        mod, _, fn = b.target.partition(":")
+        assert e.code == (b.target,) and mod.startswith("wmr_sim.catalogue.")
+        assert importlib.import_module(mod).__dict__[fn].__module__ == mod, name
+    assert set(catalogue.DEFAULT_SWEEP) <= set(rows)
+    assert [n for n, b in rows.items() if b.needs] == ["sac", "ppo"]
+
+
+def test_dhp_plus_means_one_thing_with_the_vnc_defaults():
+    """``dhp_plus`` as a training controller learns (`learner_vnc`: the [vnc] settings with preview and memory) and as
+    `wmr compare --designs` trains it (`design_config`: every design at its tuned rates) are one VNC at [vnc]'s
+    defaults (configs/dhp-plus.toml); they part only where [vnc] sets other rates."""
+    from wmr_sim.controllers.adp import design_config, learner_config
+
+    base = build({}).vnc
+    assert learner_vnc(base, "dhp_plus") == design_config(base, "dhp_plus") == learner_config(base, "dhp_plus")
+    slow = dataclasses.replace(base, alpha=0.5)
+    assert learner_vnc(slow, "dhp_plus").alpha == 0.5 and design_config(slow, "dhp_plus").alpha == 0.8
+    assert learner_vnc(base, "dhp") is base and design_config(base, "dhp").beta == 0.1

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wmr_sim.registry import check_settings
 from wmr_sim.settings import Settings, build
 
 
@@ -28,8 +29,8 @@ def _settings(settings) -> Settings:
     if settings is None:
         return Settings()
     if isinstance(settings, Settings):
-        return settings
-    return build(settings)  # a dict of tables, as a settings file holds
+        return check_settings(settings)  # the names in them resolved: where settings meet the registry
+    return check_settings(build(settings))  # a dict of tables, as a settings file holds
 
 
 def make_plant(settings: Settings | dict | None = None):

@@ -34,7 +34,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from wmr_sim.settings import ConfigError, Settings
+from wmr_sim import catalogue
+from wmr_sim.controllers import POSTURES
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.io import provenance
+from wmr_sim.settings import CONTROLLERS, SECTIONS, ConfigError, Settings
 
 ENTRY_POINT_GROUP = "wmr_sim.controllers"
 KINDS = ("velocity", "posture")
@@ -84,8 +88,6 @@ class ControllerContext:
 
     def nominal_model(self):
         """The nominal Lagrange model (eq. (7), `wmr_sim.controllers.nominal.NominalModel`) on `model_params`."""
-        from wmr_sim.controllers.nominal import NominalModel
-
         s = self.settings
         return NominalModel(params=self.model_params, dt=s.plant.dt, b_convention=s.vnc.model_b)
 
@@ -110,7 +112,11 @@ class Entry:
     """The settings its factory and the controller read ("section" or "section.key"; the plant, the constraints and
     the seed are every cell's anyway): a sweep cell's key hashes only these. None: every section (but ``compare``)."""
     code: tuple[str, ...] = ()
-    """A built-in's code (`wmr_sim.io.provenance` targets): a sweep cell's key carries its hash."""
+    """A built-in's code (`wmr_sim.io.provenance` targets): its factory's target, ``"wmr_sim.catalogue.<mod>:<fn>"``;
+    a sweep cell's key carries its hash."""
+    needs: tuple[str, ...] = ()
+    """The options it cannot be made without (a built-in's `wmr_sim.catalogue.Builtin.needs`: sac's and ppo's
+    ``actor``)."""
 
     @property
     def builtin(self) -> bool:
@@ -161,8 +167,6 @@ def register(
 
 
 def _check_reads(reads, where: str) -> tuple[str, ...]:
-    from wmr_sim.settings import CONTROLLERS, SECTIONS
-
     if isinstance(reads, str) or not all(isinstance(r, str) for r in reads):
         raise ConfigError(f"{where} must be a tuple of setting names ('section' or 'section.key'), got {reads!r}")
     for r in reads:
@@ -173,20 +177,27 @@ def _check_reads(reads, where: str) -> tuple[str, ...]:
     return tuple(reads)
 
 
-def _builtin(
-    name: str,
-    kind: str,
-    summary: str,
-    training: str | None = None,
-    *,
-    reads: tuple[str, ...] = (),
-    code: tuple[str, ...] = (),
-):
-    def deco(fn):
-        _REGISTRY[name] = Entry(name, kind, fn, summary, training, reads=reads, code=code)
-        return fn
+class Target:
+    """A built-in's factory named by its target (``"wmr_sim.catalogue.<module>:<function>"``, called with the
+    context and `args`), imported when first called, as an entry point of yours is; picklable, so spawned workers
+    resolve it themselves."""
 
-    return deco
+    def __init__(self, target: str, args: tuple = ()) -> None:
+        self.target, self.args = target, tuple(args)
+        self.name = target.rpartition(":")[2]
+        self.__doc__ = f"{target}{self.args}"
+
+    def __call__(self, ctx: ControllerContext):
+        return load_object(self.target)(ctx, *self.args)
+
+
+def _builtins() -> None:
+    """Every row of the catalogue (`wmr_sim.catalogue.BUILTINS`) as an entry: its code is its factory's target."""
+    for b in catalogue.BUILTINS:
+        factory = Target(b.target, b.args)
+        _REGISTRY[b.name] = Entry(
+            b.name, b.kind, factory, b.summary, b.training, reads=b.reads, code=(b.target,), needs=b.needs
+        )
 
 
 def names(kind: str | None = None) -> list[str]:
@@ -361,8 +372,6 @@ def identity(name: str, options: Mapping | None = None) -> dict:
 def code_version(name: str) -> str:
     """A hash of the code a controller runs (`wmr_sim.io.provenance`): a built-in's modules, an outside controller's
     module file (a package of several files: declare a ``version`` too)."""
-    from wmr_sim.io import provenance
-
     e = entry(name)
     if e.builtin:
         return provenance.code_hash(e.code)
@@ -417,230 +426,17 @@ def needs_checkpoint(name: str) -> bool:
     return e.training is not None or name == "pnc"
 
 
-# ------------------------------------------------------------------------------------------ built-ins
-def learner_vnc(vnc, training: str):
-    """A `VNCConfig` `vnc` as a training's controller learns with: a design's tuned rates (`controllers.adp.TUNED`),
-    a variant's options (`controllers.adp.VARIANTS`), DHP's as given."""
-    from wmr_sim.controllers.adp import DESIGN_NAMES, VARIANTS, design_config
-
-    if training in DESIGN_NAMES and training not in ("dhp", "dhp_plus"):
-        return design_config(vnc, training)
-    if training == "dhp_plus":  # the variant over the [vnc] settings' rates (the designs' dhp_plus: PLUS_TUNED's)
-        return dataclasses.replace(vnc, **VARIANTS["plus"])
-    return vnc
-
-
-def _no_options(ctx: ControllerContext) -> None:
-    if ctx.options:
-        raise ConfigError(f"[controllers.{ctx.name}]: {ctx.name} takes no options, got {sorted(ctx.options)}")
+def check_settings(settings: Settings) -> Settings:
+    """`settings` with the controller names they hold resolved (``[drive] posture``: a built-in, registered or an
+    entry point; a bad name refused with `ConfigError` naming ``drive.posture``), so a bad name stops before any work.
+    Called where settings meet the registry: the command line, the API, the studies that make controllers from them."""
+    posture = settings.drive.posture
+    if posture not in POSTURES:
+        try:
+            entry(posture, "posture")
+        except ConfigError as exc:
+            raise ConfigError(f"drive.posture: {exc}") from None
+    return settings
 
 
-def _kwargs(ctx: ControllerContext, allowed: tuple[str, ...]) -> dict:
-    bad = sorted(set(ctx.options) - set(allowed))
-    if bad:
-        raise ConfigError(f"[controllers.{ctx.name}]: unknown option(s) {bad}; allowed: {list(allowed)}")
-    return dict(ctx.options)
-
-
-class _lazy:
-    """A built-in's factory that lives above the registry (`wmr_sim.studies.builtins`: it trains, tunes or loads),
-    named the way an entry point names yours and imported when first called; picklable, so spawned workers
-    resolve it themselves."""
-
-    def __init__(self, name: str, *args):
-        self.name, self.args = name, args
-        self.__doc__ = f"wmr_sim.studies.builtins:{name}{args}"
-
-    def __call__(self, ctx: ControllerContext):
-        return load_object(f"wmr_sim.studies.builtins:{self.name}")(ctx, *self.args)
-
-
-_LEARNER = {
-    "reads": ("vnc", "model"),
-    "code": (
-        "wmr_sim.controllers.adp",
-        "wmr_sim.studies.builtins:trained",
-        "wmr_sim.registry:learner_vnc",
-        "wmr_sim.studies.experiments:load_trained",
-        "wmr_sim.studies.experiments:clone_vnc",
-        "wmr_sim.studies.experiments:make_vnc",
-    ),
-}
-"""What the VNC and every design read (beside the training they copy, which a sweep cell's key carries too)."""
-
-_builtin("dhp", "velocity", "the paper's DHP VNC of a training run, learning on", "dhp", **_LEARNER)(
-    _lazy("trained", "dhp", True)
-)
-_builtin("dhp_frozen", "velocity", "the trained DHP VNC, weights frozen", "dhp", **_LEARNER)(
-    _lazy("trained", "dhp", False)
-)
-
-
-def _register_learners() -> None:
-    from wmr_sim.controllers.adp import PLUS_DESIGNS, TUNED, VARIANTS
-
-    for d in (*TUNED, *PLUS_DESIGNS):
-        if d in ("dhp", "dhp_plus"):  # DHP's own and DHP with the options (a variant, below)
-            continue
-        summary = f"the {d.upper()} design at its tuned rates, trained as DHP, learning on"
-        _builtin(d, "velocity", summary, d, **_LEARNER)(_lazy("trained", d, True))
-    for v in VARIANTS:
-        _builtin(f"dhp_{v}", "velocity", f"DHP with the VNC's option set {v!r}, learning on", f"dhp_{v}", **_LEARNER)(
-            _lazy("trained", f"dhp_{v}", True)
-        )
-
-
-_register_learners()
-
-
-_CLASSIC = {
-    "reads": ("model",),
-    "code": (
-        "wmr_sim.studies.builtins:classic",
-        "wmr_sim.studies.classic:classic_loop",
-        "wmr_sim.studies.classic:_classic_class",
-        "wmr_sim.controllers.baselines",
-    ),
-}
-_builtin("pi", "velocity", "PI through the nominal B⁻¹, gains tuned on eq. (27)", **_CLASSIC)(_lazy("classic", "pi"))
-_builtin("computed_torque", "velocity", "computed torque on the nominal model, gains tuned on eq. (27)", **_CLASSIC)(
-    _lazy("classic", "computed_torque")
-)
-
-
-_MODEL_BASED = {
-    "reads": ("model", "vnc.model_b"),
-    "code": (
-        "wmr_sim.studies.builtins:model_based",
-        "wmr_sim.studies.classic:model_based_loop",
-        "wmr_sim.controllers.model_based",
-    ),
-}
-_builtin("lqr", "velocity", "LQR on the nominal model (eq. (9)-(11) linearised)", **_MODEL_BASED)(
-    _lazy("model_based", "lqr")
-)
-_builtin("mpc", "velocity", "constrained MPC (OSQP) on the nominal model", **_MODEL_BASED)(_lazy("model_based", "mpc"))
-_builtin("mpc_preview", "velocity", "constrained MPC that knows the coming commands", **_MODEL_BASED)(
-    _lazy("model_based", "mpc", True)
-)
-
-
-def _rl(ctx: ControllerContext, algo: str):
-    """A trained SAC or PPO actor (`wmr_sim.envs.rl_baseline.save_actor`'s file: ``actor``) as a velocity loop; its
-    setup
-    (``setup``: "tuned", the default, or "defaults") gives the network's size, the file its action scale and
-    observation."""
-    opts = _kwargs(ctx, ("actor", "setup"))
-    if "actor" not in opts:
-        raise ConfigError(
-            f"{algo} is trained by `wmr compare` (compare.{algo}_steps); to run a trained one give its actor: "
-            f'[controllers.{ctx.name}] actor = "RUN_DIR/{algo}/actor_seed0.npz"'
-        )
-    import numpy as np
-
-    from wmr_sim.envs import rl_baseline as rl
-
-    setups = rl.ALGOS[algo][1]
-    name = opts.get("setup", "tuned")
-    if name not in setups:
-        raise ConfigError(f"[controllers.{ctx.name}] setup must be one of {list(setups)}, got {name!r}")
-    actor = Path(opts["actor"])
-    if not actor.is_file():
-        raise ConfigError(f"[controllers.{ctx.name}] actor: no such file {str(actor)!r}")
-    with np.load(actor, allow_pickle=False) as npz:
-        observe_error = bool(npz["observe_error"])
-        scale = float(npz["action_scale"])
-    setup = dataclasses.replace(setups[name], observe_error=observe_error, action_scale=scale)
-    model = rl.make_model(algo, setup.env(ctx.settings.plant), seed=ctx.seed, **setup.kwargs())
-    rl.load_actor(model, actor)
-    return rl.RLVelocityLoop(model, setup=setup)
-
-
-_RL = {
-    "code": (
-        "wmr_sim.registry:_rl",
-        "wmr_sim.envs.gym_env",
-        *(
-            f"wmr_sim.envs.rl_baseline:{d}"
-            for d in (
-                "EnvSetup",
-                "SACSetup",
-                "PPOSetup",
-                "DEFAULTS",
-                "TUNED",
-                "PPO_DEFAULTS",
-                "PPO_TUNED",
-                "make_model",
-                "load_actor",
-                "_policy_module",
-                "RLVelocityLoop",
-            )
-        ),
-    )
-}
-"""A trained actor's code (its file's content is part of its options' hash in a sweep cell's key)."""
-_builtin("sac", "velocity", "stable-baselines3 SAC on WMR-Velocity-v0 (trained by wmr compare)", **_RL)(
-    lambda ctx: _rl(ctx, "sac")
-)
-_builtin("ppo", "velocity", "stable-baselines3 PPO on WMR-Velocity-v0 (trained by wmr compare)", **_RL)(
-    lambda ctx: _rl(ctx, "ppo")
-)
-
-
-_builtin(
-    "pnc",
-    "posture",
-    "the paper's posture neuro-controller (the training run's inverse model, frozen)",
-    reads=("inverse",),
-    code=("wmr_sim.studies.builtins:pnc", "wmr_sim.controllers.pnc", "wmr_sim.studies.experiments:load_inverse_model"),
-)(_lazy("pnc"))
-
-
-@_builtin(
-    "fuzzy",
-    "posture",
-    "the fuzzy posture controller of the paper's comparison",
-    code=("wmr_sim.registry:_fuzzy", "wmr_sim.controllers.fuzzy"),
-)
-def _fuzzy(ctx: ControllerContext):
-    from wmr_sim.controllers.fuzzy import FuzzyPostureController
-
-    _no_options(ctx)
-    return FuzzyPostureController(dt=ctx.dt)
-
-
-@_builtin(
-    "pure_pursuit",
-    "posture",
-    "pure pursuit of the planner's target point",
-    code=("wmr_sim.registry:_pure_pursuit", "wmr_sim.controllers.baselines"),
-)
-def _pure_pursuit(ctx: ControllerContext):
-    from wmr_sim.controllers.baselines import PurePursuit
-
-    return PurePursuit(**_kwargs(ctx, ("v_ref", "lookahead", "w_max")))
-
-
-@_builtin(
-    "kanayama",
-    "posture",
-    "Kanayama's tracking law about the planned pose",
-    code=("wmr_sim.registry:_kanayama", "wmr_sim.controllers.baselines"),
-)
-def _kanayama(ctx: ControllerContext):
-    from wmr_sim.controllers.baselines import Kanayama
-
-    return Kanayama(dt=ctx.dt, **_kwargs(ctx, ("kx", "ky", "kth", "v_max", "w_max")))
-
-
-@_builtin(
-    "posture_mpc",
-    "posture",
-    "kinematic posture MPC over the planned poses",
-    code=("wmr_sim.registry:_posture_mpc", "wmr_sim.controllers.posture_mpc"),
-)
-def _posture_mpc(ctx: ControllerContext):
-    from wmr_sim.controllers.posture_mpc import PostureMPC
-
-    _no_options(ctx)
-    return PostureMPC(dt=ctx.dt, phi_max=ctx.settings.planner.phi_max)
+_builtins()

@@ -15,12 +15,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
-from wmr_sim.controllers import POSTURES
+from wmr_sim.controllers.adp import TUNED, VARIANTS
 from wmr_sim.controllers.inverse_model import InverseModelConfig
 from wmr_sim.controllers.planner import PlannerConfig
 from wmr_sim.controllers.vnc import VNCConfig
+from wmr_sim.params import TABLE1
 from wmr_sim.plant.config import PlantConfig
 from wmr_sim.tasks.metrics import ConstraintSettings
+from wmr_sim.tasks.paths import MAX_COORD
 
 
 class ConfigError(ValueError):
@@ -100,8 +102,6 @@ def check_start_offset(value, name: str) -> tuple[float, float, float]:
     ``--start-offset``) and the allowed range: dx, dy within ± `wmr_sim.tasks.paths.MAX_COORD` (10 km, the extent a
     path's waypoints may have: beyond it MuJoCo's positions lose their precision, and at 1e308 it is unstable),
     dθ within [−π, π]."""
-    from wmr_sim.tasks.paths import MAX_COORD
-
     form = f"three numbers dx,dy,dtheta (finite; dx, dy within ±{MAX_COORD:g} m, dtheta within [-pi, pi] rad)"
     try:
         vals = tuple(value)
@@ -129,7 +129,8 @@ class DriveSettings:
     """A built-in path (cosine/eq29, decaying_sine/eq30, right_turn) or a CSV file of x,y waypoints."""
     posture: str = "pnc"
     """The posture controller (`wmr_sim.registry`): the PNC (learned), a baseline (fuzzy, pure_pursuit, kanayama,
-    posture_mpc), or yours (a registered name or an entry point ``package.module:factory``)."""
+    posture_mpc), or yours (a registered name or an entry point ``package.module:factory``); the name is resolved
+    where the settings meet the registry (`wmr_sim.registry.check_settings`), not here."""
     time_limit_factor: float = 2.0
     """The drive gives up after this × (path length / v_ref) seconds."""
     start_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -138,13 +139,6 @@ class DriveSettings:
     def __post_init__(self) -> None:
         if not isinstance(self.path, str) or not self.path:
             raise ConfigError(f"drive.path must be a path name or a CSV file, got {self.path!r}")
-        if self.posture not in POSTURES:  # yours: resolved now, so a bad name stops before any work
-            from wmr_sim import registry
-
-            try:
-                registry.entry(self.posture, "posture")
-            except ConfigError as exc:
-                raise ConfigError(f"drive.posture: {exc}") from None
         v = self.time_limit_factor
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 1.0 <= v <= 100.0:
             raise ConfigError(f"drive.time_limit_factor must be a number in [1, 100], got {v!r}")
@@ -172,8 +166,6 @@ class ModelSettings:
 
     def params(self):
         """Table 1 with the scales applied (`wmr_sim.params.RobotParams`)."""
-        from wmr_sim.params import TABLE1
-
         if self.mass_scale == 1.0 and self.inertia_scale == 1.0:
             return TABLE1
         ms, js = self.mass_scale, self.inertia_scale
@@ -232,8 +224,6 @@ class CompareSettings:
         for name in ("sac_setup", "ppo_setup"):
             if getattr(self, name) not in SAC_SETUPS:
                 raise ConfigError(f"compare.{name} must be one of {list(SAC_SETUPS)}, got {getattr(self, name)!r}")
-        from wmr_sim.controllers.adp import VARIANTS
-
         for name in self.dhp_variants:
             if name not in VARIANTS:
                 raise ConfigError(f"compare.dhp_variants: unknown variant {name!r}; choose from {list(VARIANTS)}")
@@ -403,8 +393,6 @@ def _design_rates(values: dict) -> dict:
     design = values.get("design")
     if design in (None, "dhp"):
         return values
-    from wmr_sim.controllers.adp import TUNED
-
     return {**TUNED.get(design, {}), **values}
 
 

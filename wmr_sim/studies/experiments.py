@@ -16,50 +16,42 @@ from pathlib import Path
 
 import numpy as np
 
+from wmr_sim import registry
+from wmr_sim.catalogue.build import (  # the first three re-exported: studies and tests load a training from here
+    clone_vnc,  # noqa: F401
+    load_inverse_model,  # noqa: F401
+    load_trained,  # noqa: F401
+    make_inverse_model,
+    make_plant,
+    make_vnc,
+)
 from wmr_sim.controllers.inverse_model import InverseVelocityModel
-from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.planner import Planner, arc_line
 from wmr_sim.controllers.protocols import DivergenceError
 from wmr_sim.controllers.vnc import VNC
-from wmr_sim.controllers.vnc import make_vnc as make_design
 from wmr_sim.io import runs
 from wmr_sim.io.progress import Progress
 from wmr_sim.io.recording import RECORDING_FILE, Recording, RerunSink
-from wmr_sim.settings import Settings, dump_toml
+from wmr_sim.plant.config import PlantConfig
+from wmr_sim.settings import ConfigError, Settings, build, dump_toml
 from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks import paths
 from wmr_sim.tasks.episodes import (
     EpisodeFailed,
     TrainingDiverged,
     VelocityEpisode,
+    run_drive_episode,
     run_velocity_episode,
     supervised_drive,
 )
-from wmr_sim.tasks.metrics import drive_metrics, fault_metrics, one_step_lag_floor, prefixed, velocity_metrics
-
-
-def make_plant(settings: Settings, kind: str | None = None):
-    """The plant a run drives: MuJoCo (default) or the nominal model itself."""
-    kind = kind or settings.train.plant
-    if kind == "nominal":
-        from wmr_sim.tasks.nominal_plant import NominalPlant
-
-        return NominalPlant(dt=settings.plant.dt, torque_limit=settings.plant.torque_limit)
-    from wmr_sim.plant.mujoco_plant import Plant
-
-    return Plant(settings.plant)
-
-
-def make_vnc(settings: Settings, *, seed: int | None = None) -> VNC:
-    seed = settings.train.seed if seed is None else seed
-    model = NominalModel(params=settings.model.params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
-    return make_design(settings.vnc, model=model, rng=np.random.default_rng(seed))
-
-
-def clone_vnc(vnc: VNC, *, learning: bool | None = None) -> VNC:
-    """A new VNC with `vnc`'s settings, model and learned state (each experiment starts from the trained weights)."""
-    new = type(vnc)(vnc.config, model=vnc.model, rng=np.random.default_rng(0))
-    new.load_state_dict(vnc.state_dict())
-    new.learning = vnc.learning if learning is None else learning
-    return new
+from wmr_sim.tasks.metrics import (
+    cross_track,
+    drive_metrics,
+    fault_metrics,
+    one_step_lag_floor,
+    prefixed,
+    velocity_metrics,
+)
 
 
 def open_recording(out: Path, sink: RerunSink | None, name: str) -> Recording:
@@ -232,21 +224,25 @@ def _train(
         raise RunWriteError(_write_error(out, exc, saved["cycle"])) from None
     finally:
         if not write_failed:
-            wall = time.perf_counter() - t0
             done = snapshot["cycle"]
-            metrics.update(
-                {
-                    "train.rms_v_by_cycle": rms_v[:done],
-                    "train.rms_w_by_cycle": rms_w[:done],
-                    "train.floor_rms_v": floor_v,
-                    "train.floor_rms_w": floor_w,
-                    "train.cycles_done": done,
-                    "timing.train_wall_s": wall,
-                    "timing.us_per_step": wall / max(1, (done - start + 1) * len(commands)) * 1e6,
-                }
-            )
+            steps = (done - start + 1) * len(commands)
+            metrics.update(_curve_metrics(rms_v, rms_w, done, (floor_v, floor_w), time.perf_counter() - t0, steps))
             _write_training(out, metrics, kept, rec, rms_v, rms_w, start if resume else None)
     return metrics
+
+
+def _curve_metrics(rms_v: list, rms_w: list, done: int, floors: tuple, wall: float, steps: int) -> dict:
+    """A training's learning curve and timing as its metrics.json holds them: the per-cycle RMS v and ω up to cycle
+    `done`, the one-step-lag floors of eq. (27) (docs/design.md §4), the wall time and the µs per control step."""
+    return {
+        "train.rms_v_by_cycle": rms_v[:done],
+        "train.rms_w_by_cycle": rms_w[:done],
+        "train.floor_rms_v": floors[0],
+        "train.floor_rms_w": floors[1],
+        "train.cycles_done": done,
+        "timing.train_wall_s": wall,
+        "timing.us_per_step": wall / max(1, steps) * 1e6,
+    }
 
 
 def _start_training(settings: Settings, out: Path, vnc: VNC, resume: bool):
@@ -287,12 +283,6 @@ def _write_error(out: Path, exc: OSError, saved: int) -> str:
     )
 
 
-def make_inverse_model(settings: Settings) -> InverseVelocityModel:
-    # its own stream, so the VNC's initial weights do not depend on the inverse model's settings
-    rng = np.random.default_rng([settings.train.seed, 1])
-    return InverseVelocityModel(settings.inverse, dt=settings.plant.dt, rng=rng)
-
-
 def fit_inverse_model(settings: Settings, out: Path, drives: list[tuple[np.ndarray, np.ndarray]]) -> dict:
     """Levenberg–Marquardt on the last supervised cycles (eqs. (23)-(25)); the final cycle is held out.
 
@@ -317,61 +307,6 @@ def fit_inverse_model(settings: Settings, out: Path, drives: list[tuple[np.ndarr
         "pnc.lm_steps_accepted": int(sum(r.accepted for rs in results.values() for r in rs)),
         "timing.lm_fit_s": lm_wall,
     }
-
-
-def load_inverse_model(run_dir: str | Path, settings: Settings) -> InverseVelocityModel:
-    """The inverse velocity model a training run fitted (the PNC copies it)."""
-    if not (Path(run_dir) / "checkpoint" / runs.PNC_FILE).is_file():
-        try:
-            skipped = json.loads((Path(run_dir) / "metrics.json").read_text()).get("pnc.fitted") is False
-        except (OSError, ValueError):
-            skipped = False
-        if skipped:
-            raise runs.CheckpointError(
-                f"{str(run_dir)!r} trained the velocity loop only (a designs comparison's or a compare variant's "
-                "training fits no PNC); a posture drive with the PNC needs a run of `wmr train`"
-            )
-    arrays, meta = runs.load_checkpoint(run_dir, name=runs.PNC_FILE)
-    try:
-        shape = {"hidden": int(meta["inverse"]["hidden"]), "frame": meta["inverse"]["frame"]}
-        dt = float(meta["dt"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise runs.CheckpointError(f"PNC checkpoint metadata lacks the inverse model's settings: {exc}") from None
-    model = InverseVelocityModel(dataclasses.replace(settings.inverse, **shape), dt=dt, rng=np.random.default_rng(0))
-    try:
-        model.load_state_dict(arrays)
-    except ValueError as exc:
-        raise runs.CheckpointError(str(exc)) from None
-    return model
-
-
-def load_trained(run_dir: str | Path, settings: Settings) -> VNC:
-    """A VNC with the weights of a training run's checkpoint (its network shape from the checkpoint)."""
-    state, meta = runs.load_checkpoint(run_dir)
-    try:
-        # what defines the networks' meaning comes from the checkpoint, whatever the settings say
-        shape = {k: meta["vnc"][k] for k in ("hidden_action", "hidden_critic", "torque_scale", "a", "b", "c")}
-        shape["design"] = meta["vnc"].get("design", "dhp")  # checkpoints from before the designs are DHP
-        # the options that shape the inputs, and those that define U (what the critic's outputs estimate)
-        for key in ("preview", "memory", "memory_leak", "memory_scale", "effort", "effort_state", "memory_weight"):
-            if key in meta["vnc"]:
-                shape[key] = meta["vnc"][key]
-        if "utility_weights" in meta["vnc"]:
-            shape["utility_weights"] = tuple(float(x) for x in meta["vnc"]["utility_weights"])
-        shape["input_scale"] = tuple(float(x) for x in meta["vnc"]["input_scale"])
-        vnc_settings = dataclasses.replace(settings.vnc, **shape)
-    except (KeyError, TypeError) as exc:
-        raise runs.CheckpointError(f"checkpoint metadata lacks VNC settings: {exc}") from None
-    if abs(float(meta.get("dt", settings.plant.dt)) - settings.plant.dt) > 1e-12:
-        raise runs.CheckpointError(
-            f"checkpoint was trained with dt = {meta.get('dt')!r} s but this run uses plant.dt = {settings.plant.dt!r}"
-        )
-    vnc = make_vnc(dataclasses.replace(settings, vnc=vnc_settings))
-    try:
-        vnc.load_state_dict(state)
-    except ValueError as exc:
-        raise runs.CheckpointError(str(exc)) from None
-    return vnc
 
 
 def episode_camera(plant, rec: Recording, prefix: str, video: str | Path | None, rerun_camera: int | None):
@@ -403,8 +338,6 @@ def velocity_test(
     """Eq. (28) (or another pattern, or an (N, 2) command array) with the velocity loop `loop` (`wmr_sim.registry`:
     a built-in or yours); "dhp" is the trained VNC of `checkpoint`, `settings.vnc.learning` saying learning on or
     frozen. `video` (.mp4) and `rerun_camera` (every k-th step into the recording) add the chase camera."""
-    from wmr_sim import registry
-
     loop = vnc_loop_name(loop, settings)
     commands = pattern_commands(pattern)
     controller = registry.make(loop, registry.ControllerContext(settings=settings, trained=checkpoint), kind="velocity")
@@ -481,9 +414,6 @@ def pattern_commands(pattern: str | Path | np.ndarray, *, dt: float | None = Non
     `wmr_sim.tasks.commands.load_pattern`: a time column is held onto the control period `dt`, default
     `PlantConfig.dt`) or an (N, 2) array of (v_d, ω_d), checked (`wmr_sim.tasks.commands.check_commands`); anything
     else is a ConfigError naming the file, row and column and what is allowed."""
-    from wmr_sim.plant.config import PlantConfig
-    from wmr_sim.settings import ConfigError
-
     if isinstance(pattern, str) and pattern in cmd.PATTERNS:
         return cmd.PATTERNS[pattern]()
     is_file = isinstance(pattern, str | Path)
@@ -502,9 +432,6 @@ def pattern_commands(pattern: str | Path | np.ndarray, *, dt: float | None = Non
 def make_posture(kind: str, inverse: InverseVelocityModel | None, dt: float, phi_max: float | None = None):
     """A built-in posture controller by name with the paper's settings (`wmr_sim.registry`; any registered or
     entry-point name works too). Prefer `wmr_sim.registry.make` with a context."""
-    from wmr_sim import registry
-    from wmr_sim.settings import build
-
     over = {"plant": {"dt": dt}} | ({"planner": {"phi_max": phi_max}} if phi_max is not None else {})
     ctx = registry.ControllerContext(settings=build(over), inverse=inverse)
     return registry.make(kind, ctx, kind="posture")
@@ -516,9 +443,6 @@ def record_drive(
     """A drive into the Rerun recording, with its smoothed path and cross-track error."""
     if not rec.enabled:
         return
-    from wmr_sim.controllers.planner import arc_line
-    from wmr_sim.tasks.metrics import cross_track
-
     gamma = settings.planner.arc_gamma if arc_gamma is None else arc_gamma
     smoothed = arc_line(path, gamma, min_corner=settings.planner.min_corner) if gamma > 0 else None
     rec.drive_episode(
@@ -552,11 +476,6 @@ def run_drive(
     the planner's context (the path, its smoothing) and `inverse` / `trained` (the PNC's). Returns (episode,
     reference path). `detail` records per-step extras for Rerun; `on_step(n)` runs after each plant step (a camera).
     The time limit is ``drive.time_limit_factor`` × the smoothed path's length / ``planner.v_ref``."""
-    from wmr_sim import registry
-    from wmr_sim.controllers.planner import Planner
-    from wmr_sim.tasks import paths
-    from wmr_sim.tasks.episodes import run_drive_episode
-
     drive = settings.drive
     path = paths.get(path_name or drive.path)
     pcfg = settings.planner if arc_gamma is None else dataclasses.replace(settings.planner, arc_gamma=arc_gamma)
@@ -600,10 +519,8 @@ def drive(
     """`wmr drive`: planner → posture controller (``drive.posture``: the frozen PNC, a baseline, yours) → velocity
     loop `loop` (the trained VNC, learning on, by default; any registered or entry-point loop) → plant; `video` and
     `rerun_camera` add the chase camera (`episode_camera`)."""
-    from wmr_sim import registry
-
     loop = vnc_loop_name(loop, settings)
-    posture = settings.drive.posture
+    posture = registry.check_settings(settings).drive.posture  # a bad name stops before the run directory is made
     ctx = registry.ControllerContext(settings=settings, trained=checkpoint)
     controller = registry.make(loop, ctx, kind="velocity")
     out = runs.prepare_out_dir(out)

@@ -1,20 +1,27 @@
-"""The built-in controllers' factories that train, tune or load (`wmr_sim.registry` names them, with their
-summaries, settings read and code, and imports them when first made, as it imports an entry point of yours)."""
+"""The VNC and every adaptive-critic design and variant as built-in velocity loops: each copies the VNC a training
+of its name learnt (`wmr_sim.studies.experiments.train`), and this module says with which `VNCConfig` that training
+learns (`learner_vnc`, over `controllers.adp.learner_config`), with which it is tested (`tested_vnc`) and which
+``[vnc]`` settings the tested controller does not act on (`inert_vnc`: a sweep leaves them out of a cell's key)."""
 
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
-from wmr_sim.registry import ControllerContext, _kwargs, _no_options, learner_vnc
+from wmr_sim.catalogue.build import clone_vnc, load_trained
+from wmr_sim.catalogue.options import no_options
+from wmr_sim.controllers.adp import VARIANTS, design_overrides, learner_config
+from wmr_sim.controllers.vnc import DESIGN_TABLE
 from wmr_sim.settings import ConfigError
+
+if TYPE_CHECKING:
+    from wmr_sim.registry import ControllerContext
 
 
 def trained(ctx: ControllerContext, training: str, learning: bool):
     """The VNC of a training: a copy of ``ctx.trained`` (a trained VNC) or loaded from the run directory it names
     (the design's settings, tested without the training's excitation; DHP with its own)."""
-    _no_options(ctx)
-    from wmr_sim.studies.experiments import clone_vnc, load_trained
-
+    no_options(ctx)
     if ctx.trained is None:
         raise ConfigError(f"{ctx.name} copies a trained VNC: give a training run (--checkpoint RUN_DIR)")
     if hasattr(ctx.trained, "state_dict"):
@@ -23,9 +30,16 @@ def trained(ctx: ControllerContext, training: str, learning: bool):
     return load_trained(ctx.trained, dataclasses.replace(s, vnc=tested_vnc(s.vnc, training, learning)))
 
 
+def learner_vnc(vnc, training: str):
+    """A `VNCConfig` `vnc` as the training `training` learns with (`controllers.adp.learner_config`): a design's
+    tuned rates (`controllers.adp.TUNED`), a variant's options over `vnc` (`controllers.adp.VARIANTS`), DHP's as
+    given."""
+    return learner_config(vnc, training)
+
+
 def tested_vnc(vnc, training: str, learning: bool):
     """The `VNCConfig` a training's controller is tested with, before the checkpoint's shape goes over it
-    (`wmr_sim.studies.experiments.load_trained`): DHP's `[vnc]`; a design's or variant's rates and options over it
+    (`wmr_sim.catalogue.build.load_trained`): DHP's `[vnc]`; a design's or variant's rates and options over it
     (`learner_vnc`), without the training's excitation; learning on or off as the controller's name says."""
     if training == "dhp":
         return dataclasses.replace(vnc, learning=learning)
@@ -35,11 +49,11 @@ def tested_vnc(vnc, training: str, learning: bool):
 def learner_overrides(training: str) -> tuple[str, ...]:
     """The `[vnc]` settings a training's controller takes from its design or variant, whatever `[vnc]` says (the
     keys `learner_vnc` replaces)."""
-    from wmr_sim.controllers.adp import DESIGN_NAMES, VARIANTS, design_overrides
-
-    if training in DESIGN_NAMES and training not in ("dhp", "dhp_plus"):
-        return ("design", *design_overrides(training))
-    return tuple(VARIANTS["plus"]) if training == "dhp_plus" else ()
+    if training == "dhp":
+        return ()
+    if training == "dhp_plus":
+        return tuple(VARIANTS["plus"])
+    return ("design", *design_overrides(training))
 
 
 CHECKPOINT_VNC = (
@@ -72,8 +86,6 @@ def inert_vnc(vnc, training: str, learning: bool) -> dict[str, str]:
     """The `[vnc]` settings (and ``"model"``, the `[model]` table) a training's controller does not act on when a cell
     gives it `vnc`, each with why: taken from the checkpoint or the design, read only while learning, or of another
     design or an option that is off."""
-    from wmr_sim.controllers.vnc import DESIGN_TABLE
-
     cfg = tested_vnc(vnc, training, learning)
     out = dict.fromkeys((*CHECKPOINT_VNC, "design", "critic_features"), "it comes from the training's checkpoint")
     out.update(
@@ -101,41 +113,3 @@ def inert_vnc(vnc, training: str, learning: bool) -> dict[str, str]:
     if design.model == "identified" or (design.model == "none" and cfg.critic_input != "predicted"):
         out["model"] = out["model_b"] = f"{cfg.design.upper()} learns without the nominal model"
     return out
-
-
-def classic(ctx: ControllerContext, kind: str):
-    from wmr_sim.controllers.baselines import PIGains
-    from wmr_sim.studies.classic import classic_loop, tune_velocity_baseline
-
-    opts = _kwargs(ctx, ("kp", "ki"))
-    if opts:
-        if set(opts) != {"kp", "ki"}:
-            raise ConfigError(f"[controllers.{ctx.name}]: give both kp and ki, got {sorted(opts)}")
-        gains = PIGains(float(opts["kp"]), float(opts["ki"]))
-    elif ctx.gains and kind in ctx.gains:
-        g = ctx.gains[kind]
-        gains = g if isinstance(g, PIGains) else PIGains(g["kp"], g["ki"])
-    else:  # tuned here, on eq. (27) only, as `wmr compare` tunes it
-        gains, _ = tune_velocity_baseline(ctx.settings, kind)
-    return classic_loop(ctx.settings, kind, gains)
-
-
-def model_based(ctx: ControllerContext, kind: str, preview: bool = False):
-    from wmr_sim.studies.classic import model_based_loop
-
-    _no_options(ctx)
-    return model_based_loop(ctx.settings, kind, preview=preview)
-
-
-def pnc(ctx: ControllerContext):
-    from wmr_sim.controllers.pnc import PNC
-
-    _no_options(ctx)
-    inverse = ctx.inverse
-    if inverse is None and ctx.trained is not None and not hasattr(ctx.trained, "state_dict"):
-        from wmr_sim.studies.experiments import load_inverse_model
-
-        inverse = load_inverse_model(ctx.trained, ctx.settings)
-    if inverse is None:
-        raise ConfigError("the PNC needs a trained inverse velocity model: give a training run (--checkpoint RUN_DIR)")
-    return PNC(inverse)

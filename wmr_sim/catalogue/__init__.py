@@ -1,0 +1,145 @@
+"""The built-in controllers, listed once: `BUILTINS`, one `Builtin` row per name, which `wmr_sim.registry` reads.
+
+This package is the registry's layer (below the studies, above the settings): a row names its factory as a target
+string ``"wmr_sim.catalogue.<module>:<function>"`` (with the arguments it is called with after the
+`wmr_sim.registry.ControllerContext`), and the registry imports that module when the controller is first made, so
+``import wmr_sim.registry`` stays cheap and a spawned worker resolves the factory as it resolves an entry point of
+yours. The factories live here by family, with what they build from:
+
+- `learners`: the VNC (``dhp``, ``dhp_frozen``) and every adaptive-critic design and variant, copied from a training;
+- `classic`: PI through B⁻¹ and computed torque (gains tuned on eq. (27)); `model_based`: LQR, MPC, MPC with preview;
+- `rl`: a trained SAC or PPO actor; `posture`: the PNC and the posture baselines;
+- `build`: where settings meet the plant and the controllers (the plant, the VNC, a training's checkpoint, the
+  inverse model, the classic and model-based loops), shared with `wmr_sim.studies.experiments`;
+- `options`: checking a ``[controllers.<name>]`` table.
+
+Nothing here imports a study, the API or the command line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from wmr_sim.controllers.adp import PLUS_DESIGNS, TUNED, VARIANTS
+
+
+@dataclass(frozen=True)
+class Builtin:
+    """One built-in controller: what the registry's `wmr_sim.registry.Entry` of it says."""
+
+    name: str
+    kind: str
+    """"velocity" or "posture"."""
+    summary: str
+    target: str
+    """Its factory, ``"wmr_sim.catalogue.<module>:<function>"``: called as ``function(ctx, *args)``; also the code a
+    sweep cell's key hashes (`wmr_sim.registry.Entry.code`)."""
+    args: tuple = ()
+    training: str | None = None
+    """The supervised-drive training it copies its weights from ("dhp", a design, "dhp_<variant>"); None: none."""
+    reads: tuple[str, ...] = ()
+    """The settings its factory and the controller read ("section" or "section.key"), beside every cell's."""
+    needs: tuple[str, ...] = ()
+    """The options it cannot be made without (``("actor",)``: a trained actor's file, which `wmr compare` trains)."""
+
+
+_LEARNER = "wmr_sim.catalogue.learners:trained"
+_LEARNER_READS = ("vnc", "model")
+"""What the VNC and every design read (beside the training they copy, which a sweep cell's key carries too)."""
+
+
+def _learners() -> list[Builtin]:
+    """The VNC, every design (``<design>_plus``: with preview and memory) and every variant of DHP, each copying the
+    training of its name (DHP's for ``dhp`` and ``dhp_frozen``)."""
+    rows = [
+        Builtin(
+            "dhp", "velocity", "the paper's DHP VNC of a training run, learning on", _LEARNER, ("dhp", True), "dhp"
+        ),
+        Builtin("dhp_frozen", "velocity", "the trained DHP VNC, weights frozen", _LEARNER, ("dhp", False), "dhp"),
+    ]
+    for d in (*TUNED, *PLUS_DESIGNS):
+        if d not in ("dhp", "dhp_plus"):  # DHP's own, and DHP with the options (a variant, below)
+            summary = f"the {d.upper()} design at its tuned rates, trained as DHP, learning on"
+            rows.append(Builtin(d, "velocity", summary, _LEARNER, (d, True), d))
+    for v in VARIANTS:
+        summary = f"DHP with the VNC's option set {v!r}, learning on"
+        rows.append(Builtin(f"dhp_{v}", "velocity", summary, _LEARNER, (f"dhp_{v}", True), f"dhp_{v}"))
+    return [Builtin(**{**vars(r), "reads": _LEARNER_READS}) for r in rows]
+
+
+_CLASSIC = "wmr_sim.catalogue.classic:classic"
+_MODEL_BASED = "wmr_sim.catalogue.model_based:model_based"
+_RL = "wmr_sim.catalogue.rl:trained_actor"
+_MB_READS = ("model", "vnc.model_b")
+
+BUILTINS: tuple[Builtin, ...] = (
+    *_learners(),
+    Builtin(
+        "pi", "velocity", "PI through the nominal B⁻¹, gains tuned on eq. (27)", _CLASSIC, ("pi",), reads=("model",)
+    ),
+    Builtin(
+        "computed_torque",
+        "velocity",
+        "computed torque on the nominal model, gains tuned on eq. (27)",
+        _CLASSIC,
+        ("computed_torque",),
+        reads=("model",),
+    ),
+    Builtin(
+        "lqr", "velocity", "LQR on the nominal model (eq. (9)-(11) linearised)", _MODEL_BASED, ("lqr",), reads=_MB_READS
+    ),
+    Builtin("mpc", "velocity", "constrained MPC (OSQP) on the nominal model", _MODEL_BASED, ("mpc",), reads=_MB_READS),
+    Builtin(
+        "mpc_preview",
+        "velocity",
+        "constrained MPC that knows the coming commands",
+        _MODEL_BASED,
+        ("mpc", True),
+        reads=_MB_READS,
+    ),
+    Builtin(
+        "sac",
+        "velocity",
+        "stable-baselines3 SAC on WMR-Velocity-v0 (trained by wmr compare)",
+        _RL,
+        ("sac",),
+        needs=("actor",),
+    ),
+    Builtin(
+        "ppo",
+        "velocity",
+        "stable-baselines3 PPO on WMR-Velocity-v0 (trained by wmr compare)",
+        _RL,
+        ("ppo",),
+        needs=("actor",),
+    ),
+    Builtin(
+        "pnc",
+        "posture",
+        "the paper's posture neuro-controller (the training run's inverse model, frozen)",
+        "wmr_sim.catalogue.posture:pnc",
+        reads=("inverse",),
+    ),
+    Builtin(
+        "fuzzy", "posture", "the fuzzy posture controller of the paper's comparison", "wmr_sim.catalogue.posture:fuzzy"
+    ),
+    Builtin(
+        "pure_pursuit",
+        "posture",
+        "pure pursuit of the planner's target point",
+        "wmr_sim.catalogue.posture:pure_pursuit",
+    ),
+    Builtin(
+        "kanayama", "posture", "Kanayama's tracking law about the planned pose", "wmr_sim.catalogue.posture:kanayama"
+    ),
+    Builtin(
+        "posture_mpc",
+        "posture",
+        "kinematic posture MPC over the planned poses",
+        "wmr_sim.catalogue.posture:posture_mpc",
+    ),
+)
+"""Every built-in controller, in the order `wmr_sim.registry.names` lists them."""
+
+DEFAULT_SWEEP = ("dhp", "dhp_frozen", "pi", "computed_torque")
+"""The controllers of a sweep file that names none."""
