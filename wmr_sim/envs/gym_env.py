@@ -14,11 +14,12 @@ dominate): ``observe_error=True`` appends the tracking errors (v_d − v, ω_d �
 ``reward="bounded"`` gives −(1 − exp(−U/U_REF)) ∈ (−1, 0] instead of −U, and a smaller ``action_scale``.
 The registered id keeps the plain defaults (observation [v, ω, v_d, ω_d], reward −U, ±40 N m).
 
-Gymnasium conventions: ``gymnasium.make("WMR-Velocity-v0")`` after ``import wmr_sim`` (which registers the id
-when gymnasium is installed); ``render_mode="rgb_array"`` gives chase-camera frames (`wmr_sim.io.camera`, headless
-through EGL), ``"human"`` MuJoCo's viewer where a display exists; ``metadata["render_fps"]`` is 1/Δ;
-``reset(seed=…)`` seeds everything random in the episode (encoder noise and dropout, random pushes); a ``step``
-before the first ``reset`` or after the episode ended (terminated or truncated) is a RuntimeError.
+Gymnasium conventions: ``gymnasium.make("WMR-Velocity-v0")`` after ``import wmr_sim`` (the ids of
+`wmr_sim.envs.GYM_ENVS` are registered when gymnasium is imported); ``render_mode="rgb_array"`` gives chase-camera
+frames (`wmr_sim.io.camera`, headless through EGL), ``"human"`` MuJoCo's viewer where a display exists;
+``metadata["render_fps"]`` is 1/Δ; ``reset(seed=…)`` seeds everything random in the episode (encoder noise and
+dropout, random pushes); a ``step`` before the first ``reset`` or after the episode ended (terminated or truncated)
+is a RuntimeError.
 
 Ground truth in ``info`` (every step's and reset's; score a rollout with `wmr_sim.envs.evaluate.evaluate`). The step
 that takes the plant from control instant n to n+1 (n = 0, 1, …) returns the row n of the testbed's
@@ -59,7 +60,6 @@ from wmr_sim.plant.config import TIP_ANGLE
 from wmr_sim.plant.mujoco_plant import Plant, PlantConfig, PlantWarning
 from wmr_sim.tasks import commands as cmd
 
-ENV_ID = "WMR-Velocity-v0"
 OBS_BOUND = 20.0
 """Observations are clipped to ±20 (m/s, rad/s): far beyond anything the robot reaches on its wheels."""
 U_REF = 0.01
@@ -259,7 +259,3 @@ def observation(v: float, w: float, vd: float, wd: float, observe_error: bool) -
     """The environment's observation of (v, ω) measured and the command (v_d, ω_d), clipped to ±OBS_BOUND."""
     obs = [v, w, vd, wd, vd - v, wd - w] if observe_error else [v, w, vd, wd]
     return np.clip(np.array(obs, dtype=np.float64), -OBS_BOUND, OBS_BOUND)
-
-
-if ENV_ID not in gym.registry:  # registered by `import wmr_sim` already when gymnasium is installed
-    gym.register(id=ENV_ID, entry_point="wmr_sim.envs.gym_env:WMRVelocityEnv", max_episode_steps=1000)

@@ -54,13 +54,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from wmr_sim.controllers.baselines import ComputedTorqueLoop, PIGains
 from wmr_sim.controllers.planner import Planner, PlannerConfig, Polyline
 from wmr_sim.envs.gym_env import NOT_RESET, check_action, check_running, episode_end
+from wmr_sim.io.camera import ChaseCamera
 from wmr_sim.plant.config import TIP_ANGLE
 from wmr_sim.plant.mujoco_plant import Plant, PlantConfig, PlantWarning
 from wmr_sim.tasks import paths
 
-ENV_ID = "WMR-Path-v0"
 V_SCALE = 1.0
 """v_d of an action a₀ = 1 [m/s] (eq. (27) commands reach 1 m/s)."""
 W_SCALE = 2.0
@@ -155,8 +156,6 @@ def random_path(rng: np.random.Generator) -> np.ndarray:
 
 def default_velocity_loop(dt: float):
     """Computed torque through the nominal model with the gains `wmr compare` tunes (Kp 50/s, Ki 500/s²)."""
-    from wmr_sim.controllers.baselines import ComputedTorqueLoop, PIGains
-
     return ComputedTorqueLoop(PIGains(50.0, 500.0), dt=dt)
 
 
@@ -212,8 +211,6 @@ class WMRPathEnv(gym.Env):
         self._ended = NOT_RESET
         self._camera = None
         if render_mode:
-            from wmr_sim.io.camera import ChaseCamera
-
             self._camera = ChaseCamera(self.plant)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -366,7 +363,3 @@ class PolicyPostureController:
         if self.action == "residual":
             a = np.clip(a + planned_command(obs), -1.0, 1.0)
         return float(a[0]) * V_SCALE, float(a[1]) * W_SCALE
-
-
-if ENV_ID not in gym.registry:  # registered by `import wmr_sim` already when gymnasium is installed
-    gym.register(id=ENV_ID, entry_point="wmr_sim.envs.gym_path:WMRPathEnv")

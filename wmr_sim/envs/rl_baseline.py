@@ -31,10 +31,12 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
+from wmr_sim.envs import gym_path
 from wmr_sim.envs.gym_env import REWARDS, WMRVelocityEnv, observation
 from wmr_sim.io import runs
 from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
 from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks.episodes import run_velocity_episode
 
 
 def _check_net_gamma(name: str, net, gamma) -> None:
@@ -203,8 +205,6 @@ class _EvalCallback(BaseCallback):
 
 def evaluate(plant: Plant, loop, pattern: str) -> tuple[float, float]:
     """RMS (v, ω) of one episode of `pattern` (inf for an episode the plant ends early)."""
-    from wmr_sim.tasks.episodes import run_velocity_episode
-
     try:
         return run_velocity_episode(plant, loop, cmd.PATTERNS[pattern]()).rms
     except Exception:  # a runaway (tip-over, simulator warning) scores worst
@@ -335,16 +335,14 @@ class PathSetup:
     """How many validation paths score a policy (`validate_path_policy`)."""
 
     def __post_init__(self) -> None:
-        from wmr_sim.envs.gym_path import ACTIONS, OBSERVATIONS, REWARDS
-
         if self.algo not in PATH_ALGOS:
             raise ValueError(f"PathSetup.algo must be one of {PATH_ALGOS}, got {self.algo!r}")
-        if self.observation not in OBSERVATIONS:
-            raise ValueError(f"PathSetup.observation must be one of {OBSERVATIONS}, got {self.observation!r}")
-        if self.reward not in REWARDS:
-            raise ValueError(f"PathSetup.reward must be one of {REWARDS}, got {self.reward!r}")
-        if self.action not in ACTIONS:
-            raise ValueError(f"PathSetup.action must be one of {ACTIONS}, got {self.action!r}")
+        if self.observation not in gym_path.OBSERVATIONS:
+            raise ValueError(f"PathSetup.observation must be one of {gym_path.OBSERVATIONS}, got {self.observation!r}")
+        if self.reward not in gym_path.REWARDS:
+            raise ValueError(f"PathSetup.reward must be one of {gym_path.REWARDS}, got {self.reward!r}")
+        if self.action not in gym_path.ACTIONS:
+            raise ValueError(f"PathSetup.action must be one of {gym_path.ACTIONS}, got {self.action!r}")
         _check_net_gamma("PathSetup", self.net, self.gamma)
         if not (isinstance(self.validate_every, int) and 0 <= self.validate_every <= 100_000_000):
             raise ValueError(
@@ -357,9 +355,7 @@ class PathSetup:
 
     def env(self, plant_config: PlantConfig | None = None):
         """`WMR-Path-v0` on random paths with this setup's observation and reward."""
-        from wmr_sim.envs.gym_path import WMRPathEnv
-
-        return WMRPathEnv(
+        return gym_path.WMRPathEnv(
             plant_config=plant_config, observation=self.observation, reward=self.reward, action=self.action
         )
 
@@ -408,13 +404,11 @@ def validate_path_policy(
     (`gym_path.random_path` from `VALIDATION_SEED`): the
     score is the number of paths it did not finish plus the mean RMS cross-track over them in units of
     `gym_path.CT_SCALE` (lower is better; finishing every path dominates)."""
-    from wmr_sim.envs.gym_path import CT_SCALE, WMRPathEnv, random_path
-
     rng = np.random.default_rng(VALIDATION_SEED)
     failed, rms = 0, []
     for k in range(setup.validation_paths if paths is None else paths):
-        env = WMRPathEnv(
-            random_path(rng), plant_config=plant_config, observation=setup.observation, action=setup.action
+        env = gym_path.WMRPathEnv(
+            gym_path.random_path(rng), plant_config=plant_config, observation=setup.observation, action=setup.action
         )
         obs, _ = env.reset(seed=VALIDATION_SEED + k)
         ct, done, info = [], False, {}
@@ -424,7 +418,7 @@ def validate_path_policy(
             done = terminated or truncated
         failed += not info.get("reached_end", False)
         rms.append(math.sqrt(float(np.mean(np.square(ct)))))
-    return failed + float(np.mean(rms)) / CT_SCALE
+    return failed + float(np.mean(rms)) / gym_path.CT_SCALE
 
 
 def train_path(
@@ -488,10 +482,8 @@ def train_path(
 
 def path_posture_controller(model: BaseAlgorithm, *, dt: float):
     """The deterministic policy of `train_path` as a posture controller (like the PNC), observing as it learnt."""
-    from wmr_sim.envs.gym_path import PolicyPostureController
-
     setup = getattr(model, "wmr_setup", PATH_SETUPS["first"])
-    post = PolicyPostureController(
+    post = gym_path.PolicyPostureController(
         lambda obs: model.predict(obs, deterministic=True)[0], dt=dt, observation=setup.observation, action=setup.action
     )
     post.name = setup.algo

@@ -30,6 +30,7 @@ from numba import njit
 
 from wmr_sim.controllers.vnc_batch import BatchedVNC
 from wmr_sim.params import TABLE1, RobotParams
+from wmr_sim.plant.config import TIP_ANGLE, PlantConfig
 from wmr_sim.tasks.metrics import rms_tracking
 from wmr_sim.tasks.nominal_plant import rk4_step, rk4_step_arrays
 
@@ -151,9 +152,9 @@ class MujocoBatch:
     """
 
     def __init__(self, n: int, config=None, *, params: RobotParams = TABLE1, model_path=None) -> None:
-        import mujoco
+        import mujoco  # MuJoCo (and the plant's module, which imports it) only for a batch of MuJoCo robots
 
-        from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
+        from wmr_sim.plant import mujoco_plant
 
         config = config if config is not None else PlantConfig()
         default = PlantConfig()
@@ -165,8 +166,9 @@ class MujocoBatch:
                 f"MujocoBatch does not support these PlantConfig settings (encoder, timed or random faults, "
                 f"which act in Plant's Python step): {', '.join(per_step)}"
             )
-        self._mj = mujoco
-        self.plant = Plant(config, params=params, model_path=model_path)  # sets up the model, settles the robot
+        self._mj, self._plant = mujoco, mujoco_plant
+        # sets up the model, settles the robot
+        self.plant = mujoco_plant.Plant(config, params=params, model_path=model_path)
         self.n, self.config, self.params = n, config, params
         self.model = self.plant.model
         self.dt, self.n_substeps = self.plant.dt, self.plant.n_substeps
@@ -192,20 +194,15 @@ class MujocoBatch:
         self._read()
 
     def _read(self) -> None:
-        from wmr_sim.plant.mujoco_plant import read_true_velocity, read_wheel_rates, wheel_twist
-
-        ids, r, b = self.ids, self.params.r, self.params.b
+        mp, ids, r, b = self._plant, self.ids, self.params.r, self.params.b
         for i, d in enumerate(self.datas):
-            wl, wr = read_wheel_rates(d, ids)
-            self._R[i] = wheel_twist(wl, wr, r, b)
-            self._R_true[i] = read_true_velocity(d, ids)
+            wl, wr = mp.read_wheel_rates(d, ids)
+            self._R[i] = mp.wheel_twist(wl, wr, r, b)
+            self._R_true[i] = mp.read_true_velocity(d, ids)
 
     def step(self, torques: np.ndarray, active: np.ndarray | None = None) -> None:
         """Apply torques (N, 2) for one Δ to each active robot; a robot that warns or tips over is recorded in
         `faults()` and stops."""
-        from wmr_sim.plant.config import TIP_ANGLE
-        from wmr_sim.plant.mujoco_plant import read_tilt
-
         mj, m, k = self._mj, self.model, self.n_substeps
         lim = self.config.torque_limit
         ids = self.ids
@@ -221,7 +218,7 @@ class MujocoBatch:
             mj.mj_step(m, d, nstep=k)
             if d.warning.number.any():
                 self._faults[i] = f"MuJoCo warning in control step {self.n_steps + 1}"
-            elif read_tilt(d, ids) > TIP_ANGLE:
+            elif self._plant.read_tilt(d, ids) > TIP_ANGLE:
                 self._faults[i] = f"the robot tipped over at step {self.n_steps + 1}"
         self.n_steps += 1
         self._read()

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from wmr_sim.controllers.planner import Polyline, find_corners
+
 
 def rms(x) -> float:
     """Root mean square of an array (over all entries)."""
@@ -87,8 +89,6 @@ def corners(path: np.ndarray, *, min_angle: float = np.radians(30.0)):
     """The path's corners turning at least `min_angle` (`controllers.planner.Corner`: I, signed turn (left > 0),
     the legs' directions), found from its geometry, so a corner sampled every centimetre is the same corner
     as one given by three vertices (`controllers.planner.find_corners`)."""
-    from wmr_sim.controllers.planner import find_corners
-
     return find_corners(path, min_turn=float(min_angle))
 
 
@@ -210,8 +210,6 @@ overshoot: generous for a robot cutting or overshooting a corner, far less than 
 def progress(xy: np.ndarray, path: np.ndarray, *, window: float = 1.0) -> np.ndarray:
     """The arc length along `path` [m] of each point of a trajectory `xy` (N, 2), followed in time: each point is
     projected onto the path only from a little behind the last projection to `window` ahead of it."""
-    from wmr_sim.controllers.planner import Polyline
-
     pl = Polyline(path)
     out = np.empty(len(xy))
     last = 0.0
@@ -224,8 +222,6 @@ def progress(xy: np.ndarray, path: np.ndarray, *, window: float = 1.0) -> np.nda
 
 def _corner_arc_lengths(path: np.ndarray, found) -> np.ndarray:
     """Each corner's arc length along `path`, in order (each searched from the previous one on)."""
-    from wmr_sim.controllers.planner import Polyline
-
     pl = Polyline(path)
     out, last = [], 0.0
     for c in found:

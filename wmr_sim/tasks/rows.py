@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from wmr_sim.controllers.planner import ARC_GAMMA_FIG11 as ARC_GAMMA
+from wmr_sim.controllers.protocols import DivergenceError
 from wmr_sim.params import TABLE1
 from wmr_sim.tasks import commands as cmd
 from wmr_sim.tasks.episodes import EpisodeFailed, run_velocity_episode
@@ -54,8 +55,6 @@ DRIVE_METRICS = (
 def velocity_row(plant, loop, commands: np.ndarray, feedback: str, limits=None, wall_limit_s=None) -> dict:
     """The velocity metrics of one episode; a fault (divergence, tip-over, a controller's output that is not two
     finite torques, `wall_limit_s` seconds of wall-clock time) gives NaNs and `failure`."""
-    from wmr_sim.controllers.protocols import DivergenceError
-
     try:
         ep = run_velocity_episode(plant, loop, commands, feedback=feedback, wall_limit_s=wall_limit_s)
     except (EpisodeFailed, DivergenceError) as exc:
