@@ -84,6 +84,7 @@ from wmr_sim.controllers.identified import IdentifiedModel
 from wmr_sim.controllers.mlp import MLP
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.protocols import DivergenceError
+from wmr_sim.controllers.vnc_buffers import Buffers, pack_params, views
 from wmr_sim.controllers.vnc_config import DESIGN_TABLE, DESIGNS, Design, DesignName, VNCConfig
 
 __all__ = [
@@ -109,10 +110,11 @@ _WEIGHT_CHECK_EVERY = K.WEIGHT_CHECK_EVERY
 
 
 # ------------------------------------------------------------------------- the paper's equations on arrays
-def utility(R, R_d) -> float:
-    """Eq. (12): U(n) = 0.25 (v − v_d)² + 0.25 (ω − ω_d)²."""
+def utility(R, R_d, q=(1.0, 1.0)) -> float:
+    """Eq. (12): U(n) = 0.25 (v − v_d)² + 0.25 (ω − ω_d)²; with `VNCConfig.utility_weights` q = (q_v, q_ω),
+    ¼ (q_v (v − v_d)² + q_ω (ω − ω_d)²)."""
     e0, e1 = R[0] - R_d[0], R[1] - R_d[1]
-    return 0.25 * (e0 * e0 + e1 * e1)
+    return float(0.25 * (e0 * (q[0] * e0) + e1 * (q[1] * e1)))
 
 
 def action_gradient(lam_next: np.ndarray, Bbar: np.ndarray, eta: float) -> np.ndarray:
@@ -129,7 +131,7 @@ def critic_target(
     """Eq. (18): λ°_s(n) = ∂U/∂R_s + η Σ_s' λ°_s'(n+1) (Ā_s's + Σ_k B̄_s'k ∂u_k/∂R_s).
 
     Args:
-        e: R(n) − R_d(n), so that ∂U/∂R = 0.5 e (eq. (12)).
+        e: R(n) − R_d(n), so that ∂U/∂R = 0.5 e (eq. (12)); with utility weights Q (R(n) − R_d(n)).
         lam_next: λ°(n+1), the critic's output.
         Abar, Bbar: the model Jacobians of eq. (11).
         du_dR: (K, S) ∂u_k(n)/∂R_s(n), the action network's Jacobian (eq. (6)) in torque units.
@@ -147,29 +149,6 @@ def excite(noise: np.random.Generator, sd: float, lim: float, u0: float, u1: flo
 
 
 # ------------------------------------------------------------------------------------- the controller
-class Buffers(NamedTuple):
-    """A controller's two arrays, which the compiled step works on (`controllers.vnc_kernel` documents their blocks):
-    the networks' weights and everything else; the networks' matrices and `VNC`'s `_prm`, `_mem_buf`, `_diag` are
-    views of them."""
-
-    W: np.ndarray
-    S: np.ndarray
-
-
-def views(W: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The views `controllers.vnc_kernel._unpack` makes, in numpy: (Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag,
-    work)."""
-    n_in, ja, cin, jc, cout = (int(S[i]) for i in (K.P_NIN, K.P_JA, K.P_CIN, K.P_JC, K.P_COUT))
-    shapes = [(ja, n_in + 1), (2, ja + 1), (jc, cin + 1), (cout, jc + 1), (jc, cin + 1), (cout, jc + 1)]
-    out, o = [], 0
-    for shape in shapes:
-        n = shape[0] * shape[1]
-        out.append(W[o : o + n].reshape(shape))
-        o += n
-    m, d, wk, width = (int(S[i]) for i in (K.P_MEM, K.P_DIAG, K.P_WORK, K.P_WIDTH))
-    return (*out, S[:m], S[m:d], S[d:wk], S[wk : wk + K.N_WORK * width].reshape(K.N_WORK, width))
-
-
 class Transition(NamedTuple):
     """The reference step's held transition n → n+1: what was seen and done at n."""
 
@@ -187,40 +166,6 @@ class Transition(NamedTuple):
     xbar: np.ndarray
     ybar: np.ndarray
     """The action network's x̄, ȳ at n (eq. (2))."""
-
-
-def pack_params(config: VNCConfig, model: NominalModel, *, code: int, xs: np.ndarray, cp: float, shapes) -> np.ndarray:
-    """The kernel's S for a `VNCConfig`, its nominal model (eq. (7)'s constants and Δ), its design's code, the
-    networks' input scales, λ_p's unit and the networks' shapes (n_in, J_action, critic inputs, J_critic, critic
-    outputs): `prm` filled in, `mem`, `diag` and `work` zero."""
-    lay = K.layout(*shapes)
-    p = np.zeros(lay["S"])
-    p[K.P_TS], p[K.P_LIM], p[K.P_ETA] = config.torque_scale, config.torque_limit, config.eta
-    p[K.P_ALPHA], p[K.P_BETA], p[K.P_MAXW] = config.alpha, config.beta, config.max_weight
-    p[K.P_A], p[K.P_B], p[K.P_C] = config.a, config.b, config.c
-    p[K.P_PRED] = 1.0 if config.critic_input == "predicted" else 0.0
-    p[K.P_DT] = model.dt
-    p[K.P_CV], p[K.P_CW], p[K.P_BU], p[K.P_BW] = model.coefficients
-    p[K.P_K] = config.critic_sync_every
-    p[K.P_DESIGN], p[K.P_GDHP_WEIGHT] = code, config.gdhp_weight
-    p[K.P_QV], p[K.P_QW] = config.utility_weights
-    p[K.P_RHO], p[K.P_QZ], p[K.P_RHO_U] = config.memory_leak, config.memory_weight, config.effort
-    p[K.P_PREVIEW], p[K.P_MEMORY] = float(config.preview), float(config.memory)
-    p[K.P_EFFORT_STATE] = float(config.effort > 0.0 and config.effort_state)
-    p[K.P_CP] = cp
-    p[K.P_RHO_C] = config.control_weight
-    p[K.P_PRECOND] = config.precondition if config.design != "adhdp" else 0.0
-    p[K.P_PBASE], p[K.P_PDECAY] = p[K.P_PRECOND], config.precondition_decay
-    p[K.P_STEP_LIMIT], p[K.P_STEP_WINDOW] = config.action_step_limit, config.action_step_window
-    p[K.P_CLIP_JAC] = float(config.clipped_jacobian)
-    p[K.P_ERR_LIMIT], p[K.P_ERR_REL] = config.error_rate_limit, config.error_rate_relative
-    p[K.P_ERR_WINDOW] = config.error_rate_window
-    p[K.P_QUAD] = float(config.critic_features == "quadratic")
-    p[K.P_WARMUP], p[K.P_ARATE], p[K.P_DECAY] = config.action_warmup, 1.0, config.action_decay
-    p[K.P_NIN], p[K.P_JA], p[K.P_CIN], p[K.P_JC], p[K.P_COUT] = shapes
-    p[K.P_MEM], p[K.P_DIAG], p[K.P_WORK], p[K.P_WIDTH] = lay["mem"], lay["diag"], lay["work"], lay["width"]
-    p[K.P_XS : K.P_XS + len(xs)] = xs
-    return p
 
 
 class VNC:
@@ -587,105 +532,149 @@ class VNC:
         """For the held transition and R(n+1) = (v1, ω1), R_d(n+1), R_d(n+2): U(n), λ(n+1) (physical units: DHP's
         critic outputs, GDHP's λ outputs, HDP's ∂Ĵ/∂s(n+1); ADHDP: ∂Q̂/∂u(n)), g = ∂J/∂u and the critic's target:
         DHP [λ_R°, λ_z°, λ_p°] (eq. (17), the blocks its options have), HDP and ADHDP [J°(n)], GDHP [J°, λ°].
-        Nothing is updated."""
-        p = self._prev
-        (v, w), (vd, wd), z, (u0, u1) = p.R, p.Rd, p.z, p.u
-        eta, ts, code = self._eta, self._ts, self.design.code
+        Nothing is updated.
+
+        DHP reads top to bottom as the paper's step: eq. (12), the critic at n+1 (eq. (16)), eq. (14), eq. (18)
+        (eq. (17) when ∂U/∂u ≠ 0); the options' terms and the other designs' exits are helpers."""
+        p, eta, code = self._prev, self._eta, self.design.code
         v1, w1, ec = self._next_and_its_error(v1, w1, vd1, wd1)
-        e = np.array((v - vd, w - wd))
-        du = np.zeros(2) if p.u_prev is None else np.array((u0 - p.u_prev[0], u1 - p.u_prev[1]))
-        qe = self._q * e  # 2 ∂U/∂R
-        U = 0.25 * float(e @ qe) + 0.5 * self._qz * float(z @ z) * self._mem + self._rho_u * float(du @ du)
-        uu = np.array((u0, u1))
-        if self._rho_c:
-            U += self._rho_c * float(uu @ uu)
-        z1 = self._rho * z + e  # z(n+1)
-        if self._pv:  # the critic at the augmented state of n+1 (u(n) is u(n+1 − 1))
-            x_c = self._inputs(v1, w1, vd1, wd1, nxt1, z1, (u0, u1))
-        else:
-            x_c = self._inputs(v1, w1, vd, wd, None, z1, (u0, u1))
-        name_out = self.design.output_failure
-        if code == K.ADHDP:  # Q̂(n+1) at u⁺, the action network's (clipped) answer there; g from the shadow critic
-            za1, _, _ = self.action.forward(x_c)
-            up = np.clip(ts * za1, -self._lim, self._lim)
-            Q1 = float(self.critic.forward(self.critic_inputs(x_c, ec, up))[0][0])
-            if not np.isfinite(Q1):
-                raise DivergenceError(name_out, [Q1])
-            _, _, ybar_s = self.shadow_critic.forward(self.critic_inputs(p.x, e, (u0, u1)))
-            jin = self.shadow_critic.input_jacobian(ybar_s)[0]  # ∂Q̂/∂(u/τ_s) in columns N_IN, N_IN + 1
-            dq = np.array((float(jin[self.N_IN]), float(jin[self.N_IN + 1])))
-            if self._quad:  # and through the products with u/τ_s
-                j, a0, a1 = jin[self.N_IN + 5 :], u0 / ts, u1 / ts
-                dq = dq + np.array(
-                    (
-                        2.0 * a0 * j[0] + a1 * j[2] + e[0] * j[3] + e[1] * j[5],
-                        2.0 * a1 * j[1] + a0 * j[2] + e[0] * j[4] + e[1] * j[6],
-                    )
-                )
-            g = dq / ts
-            return U, g, g, np.array((U + eta * Q1,))
-        (a11, a12, a21, a22), (b11, b12, b21, b22) = self._model_jacobians(v, w)  # eq. (11)
-        A = np.array(((a11, a12), (a21, a22)))
-        B = np.array(((b11, b12), (b21, b22)))
-        out1, _, ybar_c = self.critic.forward(self.critic_inputs(x_c, ec))
-        J1 = float(out1[0])
-        if code == K.HDP:  # λ(n+1) = ∂Ĵ/∂s(n+1) through the critic (eq. (6)), per unscaled input
-            jin = self.critic.input_jacobian(ybar_c)[0]
-            lam_next = jin[self._states] * self._xs[self._states]
-            if self._quad:  # and through the features: ∂(e_v², e_ω², e_v e_ω)/∂R
-                f = self.N_IN
-                lam_next[0] += 2.0 * ec[0] * jin[f] + ec[1] * jin[f + 2]
-                lam_next[1] += 2.0 * ec[1] * jin[f + 1] + ec[0] * jin[f + 2]
-            if not (np.isfinite(J1) and np.isfinite(lam_next).all()):
-                raise DivergenceError(name_out, [J1, *(float(q) for q in lam_next)])
-        else:
-            if not np.isfinite(out1).all():
-                raise DivergenceError(name_out, [float(q) for q in out1])
-            lam_next = (out1[1:] if code == K.GDHP else out1) * self._lam_scale
+        e = np.array((p.R[0] - p.Rd[0], p.R[1] - p.Rd[1]))
+        du = np.zeros(2) if p.u_prev is None else np.array((p.u[0] - p.u_prev[0], p.u[1] - p.u_prev[1]))
+        U = self._utility(du)  # eq. (12) (+ the options' terms)
+        x_c = self._next_inputs(v1, w1, vd1, wd1, nxt1, e)  # x(n+1)
+        if code == K.ADHDP:  # no model: g = ∂Q̂(n)/∂u(n), target Q°(n)
+            return self._adhdp_signals(U, x_c, ec, e)
+        A, B = (np.array(m).reshape(2, 2) for m in self._model_jacobians(*p.R))  # Ā(n), B̄(n), eq. (11)
+        J1, lam_next = self._critic_at_next(x_c, ec)  # λ(n+1), eq. (16) (HDP, GDHP: and Ĵ(n+1))
         lR = lam_next[:2]
-        g = 2.0 * self._rho_u * du + eta * (B.T @ lR)  # eq. (14) + effort
-        if self._rho_c:  # + control weight
-            g = g + 2.0 * self._rho_c * uu
-        if self._eff:  # u(n) is the state p(n+1): ∂p(n+1)/∂u(n) = I
-            g = g + eta * lam_next[self._plam : self._plam + 2]
+        g_opt = self._option_gradient(du, lam_next)  # ∂U/∂u (+ η λ_p(n+1)); None without those options
+        g = action_gradient(lR, B, eta)  # eq. (14)
+        if g_opt is not None:
+            g = g + g_opt
         tJ = U + eta * J1  # HDP's and GDHP's J°(n)
         if code == K.HDP:
             return U, lam_next, g, np.array((tJ,))
-        D = ts * self.action.input_jacobian(p.ybar) * self._xs[None, :]  # ∂u/∂(unscaled inputs), eq. (6)
-        if self.config.clipped_jacobian:  # a motor at its limit: its torque does not follow the state
-            D = D * (np.abs(np.asarray(p.u)) < self._lim)[:, None]
-        target = 0.5 * qe + eta * (A.T @ lR) + D[:, 0:2].T @ g  # eq. (17)
-        if self._mem:
-            lz = lam_next[2:4]
-            target = target + eta * lz
-            tz = self._qz * z + eta * self._rho * lz + D[:, self._zcol : self._zcol + 2].T @ g
-            target = np.concatenate([target, tz])
-        if self._eff:  # λ_p°(n) = ∂U/∂p(n) + (∂u/∂p(n))ᵀ g, ∂U/∂p = −2 ρ_u (u(n) − p(n))
-            tp = -2.0 * self._rho_u * du + D[:, self._pcol : self._pcol + 2].T @ g
-            target = np.concatenate([target, tp])
+        D = self._action_jacobian()  # ∂u(n)/∂(unscaled inputs), eq. (6)
+        target = critic_target(self._q * e, lR, A, B, D[:, 0:2], eta)  # eq. (18)
+        if g_opt is not None:  # eq. (17): + (∂u/∂R)ᵀ (∂U/∂u + η λ_p(n+1))
+            target = target + D[:, 0:2].T @ g_opt
+        target = self._state_targets(target, lam_next, g, D, du)  # memory's λ_z°, the effort state's λ_p°
         if code == K.GDHP:
             target = np.concatenate([(tJ,), target])
         return U, lam_next, g, target
 
-    def _learn(self, v1: float, w1: float, vd1: float, wd1: float, nxt1, sync: bool) -> None:
-        """One learning step for the held transition (module docstring), R(n+1) = (v1, ω1) measured, R_d(n+1) =
-        (vd1, wd1) and R_d(n+2) = nxt1 known now: the action descends g (no push beyond a saturated motor), the
-        shadow critic its error (eq. (20)), the critic syncs every K steps."""
+    def _utility(self, du: np.ndarray) -> float:
+        """U(n) of the held transition, eq. (12) with `utility_weights`, and the options' terms: + ρ_u ‖u(n) − u(n−1)‖²
+        (Δu = `du`) + ρ_c ‖u(n)‖² + ½ q_z ‖z(n)‖² (module docstring)."""
         p = self._prev
-        u0, u1 = p.u
+        U = utility(p.R, p.Rd, self._q) + self._rho_u * float(du @ du)
+        if self._rho_c:
+            U += self._rho_c * (p.u[0] * p.u[0] + p.u[1] * p.u[1])
+        if self._mem:
+            U += 0.5 * self._qz * float(p.z @ p.z)
+        return U
+
+    def _next_inputs(self, v1: float, w1: float, vd1: float, wd1: float, nxt1, e: np.ndarray) -> np.ndarray:
+        """x(n+1), the networks' inputs at n+1 (the critic's, before `critic_inputs`): the augmented state [R(n+1),
+        R_d(n+1), R_d(n+2)] with preview, the paper's [R(n+1), R_d(n)] without; z(n+1) = ρ z(n) + e(n); u(n) is
+        the next step's u(n+1 − 1)."""
+        p = self._prev
+        z1 = self._rho * p.z + e
+        if self._pv:
+            return self._inputs(v1, w1, vd1, wd1, nxt1, z1, p.u)
+        return self._inputs(v1, w1, p.Rd[0], p.Rd[1], None, z1, p.u)
+
+    def _critic_at_next(self, x_c: np.ndarray, ec) -> tuple[float, np.ndarray]:
+        """The critic at n+1, eq. (16): (Ĵ(n+1), λ(n+1)) with λ in physical units — DHP's outputs, GDHP's last ones
+        (its first is Ĵ), HDP's ∂Ĵ/∂s(n+1) (`_hdp_lambda`); a non-finite one raises DivergenceError."""
+        code, name = self.design.code, self.design.output_failure
+        out1, _, ybar_c = self.critic.forward(self.critic_inputs(x_c, ec))
+        J1 = float(out1[0])
+        if code == K.HDP:
+            lam_next = self._hdp_lambda(ybar_c, ec)
+            if not (np.isfinite(J1) and np.isfinite(lam_next).all()):
+                raise DivergenceError(name, [J1, *(float(q) for q in lam_next)])
+            return J1, lam_next
+        if not np.isfinite(out1).all():
+            raise DivergenceError(name, [float(q) for q in out1])
+        return J1, (out1[1:] if code == K.GDHP else out1) * self._lam_scale
+
+    def _hdp_lambda(self, ybar_c: np.ndarray, ec) -> np.ndarray:
+        """HDP's λ(n+1) = ∂Ĵ/∂s(n+1) through the critic (eq. (6)) at its ȳ, per unscaled input, and through the
+        quadratic features ∂(e_v², e_ω², e_v e_ω)/∂R (`critic_features`)."""
+        jin = self.critic.input_jacobian(ybar_c)[0]
+        lam_next = jin[self._states] * self._xs[self._states]
+        if self._quad:
+            f = self.N_IN
+            lam_next[0] += 2.0 * ec[0] * jin[f] + ec[1] * jin[f + 2]
+            lam_next[1] += 2.0 * ec[1] * jin[f + 1] + ec[0] * jin[f + 2]
+        return lam_next
+
+    def _adhdp_signals(self, U: float, x_c: np.ndarray, ec, e: np.ndarray):
+        """ADHDP's `learning_signals`: Q̂(n+1) at u⁺, the action network's (clipped) answer at n+1; g = ∂Q̂(x(n),
+        u(n))/∂u(n) from the shadow critic (no model; through the products with u/τ_s too); target Q°(n) = U(n) +
+        η Q̂(n+1)."""
+        p, ts = self._prev, self._ts
+        za1, _, _ = self.action.forward(x_c)
+        up = np.clip(ts * za1, -self._lim, self._lim)
+        Q1 = float(self.critic.forward(self.critic_inputs(x_c, ec, up))[0][0])
+        if not np.isfinite(Q1):
+            raise DivergenceError(self.design.output_failure, [Q1])
+        _, _, ybar_s = self.shadow_critic.forward(self.critic_inputs(p.x, e, p.u))
+        jin = self.shadow_critic.input_jacobian(ybar_s)[0]  # ∂Q̂/∂(u/τ_s) in columns N_IN, N_IN + 1
+        dq = np.array((float(jin[self.N_IN]), float(jin[self.N_IN + 1])))
+        if self._quad:  # and through the products with u/τ_s
+            j, a0, a1 = jin[self.N_IN + 5 :], p.u[0] / ts, p.u[1] / ts
+            dq = dq + np.array(
+                (
+                    2.0 * a0 * j[0] + a1 * j[2] + e[0] * j[3] + e[1] * j[5],
+                    2.0 * a1 * j[1] + a0 * j[2] + e[0] * j[4] + e[1] * j[6],
+                )
+            )
+        g = dq / ts
+        return U, g, g, np.array((U + self._eta * Q1,))
+
+    def _option_gradient(self, du: np.ndarray, lam_next: np.ndarray) -> np.ndarray | None:
+        """The options' terms of eq. (14)'s ∂J/∂u: ∂U/∂u = 2 ρ_u Δu(n) + 2 ρ_c u(n) (effort, control weight) and,
+        with the effort state, η λ_p(n+1) (u(n) is the state p(n+1)); None when no option adds one."""
+        if not (self._rho_u or self._rho_c or self._eff):
+            return None
+        out = 2.0 * self._rho_u * du + 2.0 * self._rho_c * np.array(self._prev.u)
+        if self._eff:
+            out = out + self._eta * lam_next[self._plam : self._plam + 2]
+        return out
+
+    def _action_jacobian(self) -> np.ndarray:
+        """∂u(n)/∂(unscaled inputs), eq. (6) at the held ȳ, in torque units; with clipped_jacobian zero in the row of
+        a motor at its limit (its torque does not follow the state)."""
+        p = self._prev
+        D = self._ts * self.action.input_jacobian(p.ybar) * self._xs[None, :]
+        if self.config.clipped_jacobian:
+            D = D * (np.abs(np.asarray(p.u)) < self._lim)[:, None]
+        return D
+
+    def _state_targets(self, target: np.ndarray, lam_next: np.ndarray, g: np.ndarray, D: np.ndarray, du) -> np.ndarray:
+        """The options' blocks of eq. (17) after λ_R°: with memory λ_R° gains η λ_z(n+1) and λ_z°(n) = q_z z(n) +
+        η ρ λ_z(n+1) + (∂u/∂z)ᵀ g; with the effort state λ_p°(n) = −2 ρ_u (u(n) − p(n)) + (∂u/∂p)ᵀ g."""
+        eta = self._eta
+        if self._mem:
+            lz = lam_next[2:4]
+            target = target + eta * lz
+            tz = self._qz * self._prev.z + eta * self._rho * lz + D[:, self._zcol : self._zcol + 2].T @ g
+            target = np.concatenate([target, tz])
+        if self._eff:
+            tp = -2.0 * self._rho_u * du + D[:, self._pcol : self._pcol + 2].T @ g
+            target = np.concatenate([target, tp])
+        return target
+
+    def _learn(self, v1: float, w1: float, vd1: float, wd1: float, nxt1, sync: bool = False) -> None:
+        """One learning step for the held transition (module docstring), R(n+1) = (v1, ω1) measured, R_d(n+1) =
+        (vd1, wd1) and R_d(n+2) = nxt1 known now: the action descends g through eqs. (4), (5) (`_action_step`), the
+        shadow critic its error (eqs. (19), (20)), and the critic copies it when `sync` (every K steps,
+        `controllers.vnc_kernel.schedule`)."""
+        p = self._prev
         U, lam_next, g, target = self.learning_signals(v1, w1, vd1, wd1, nxt1)
-        dz = self._ts * g
-        if self._precondition:  # M ∂J/∂u (VNCConfig.precondition)
-            (_, _, _, _), (b11, b12, b21, b22) = self._model_jacobians(*p.R)
-            m11, m12, m21, m22 = K.input_gain_preconditioner(b11, b12, b21, b22, self._prm[K.P_PRECOND])
-            dz = np.array((m11 * dz[0] + m12 * dz[1], m21 * dz[0] + m22 * dz[1]))
-        if self.config.action_step_limit:
-            dz = np.array(K.limit_step(float(dz[0]), float(dz[1]), self._prm))
-        lim = self._lim
-        if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
-            dz[0] = 0.0
-        if (u1 >= lim and dz[1] < 0.0) or (u1 <= -lim and dz[1] > 0.0):
-            dz[1] = 0.0
+        dz = self._action_step(g)
         act = self.action
         dW1, dW2 = act.gradients(dz, p.xbar, p.ybar)
         rg = 1.0  # the factor of this step's α and β (the error rate limits)
@@ -695,34 +684,61 @@ class VNC:
         alpha = rg * self._alpha * self._prm[K.P_ARATE]  # `controllers.vnc_kernel.schedule` wrote its factor
         act.W1 -= alpha * dW1
         act.W2 -= alpha * dW2
-        sc, code = self.shadow_critic, self.design.code
+        sc = self.shadow_critic
         x = self.critic_inputs(p.x, (p.R[0] - p.Rd[0], p.R[1] - p.Rd[1]), p.u)
         out, xbar_s, ybar_s = sc.forward(x)
-        if code == K.DHP:  # eq. (20), in output units
-            err = out - target / self._lam_scale
-        elif code == K.GDHP:
-            wJ = self.config.gdhp_weight
-            err = np.concatenate([(wJ * (out[0] - target[0]),), (1.0 - wJ) * (out[1:] - target[1:] / self._lam_scale)])
-        else:
-            err = out - target
-        dW1, dW2 = sc.gradients(err, xbar_s, ybar_s)
+        dW1, dW2 = sc.gradients(self._critic_error(out, target), xbar_s, ybar_s)  # eq. (20)
         sc.W1 -= rg * self._beta * dW1
         sc.W2 -= rg * self._beta * dW2
         self.n_updates += 1
-        if sync:
+        if sync:  # critic ← shadow critic
             self.critic.copy_weights_from(sc)
-        d = self._diag
+        self._record(U, out, target, lam_next)
+        mw = self._max_weight
+        if not (np.abs(target) < mw).all():
+            raise DivergenceError(f"{self.design.target_failure} (limit max_weight={mw})", [float(t) for t in target])
+
+    def _action_step(self, g: np.ndarray) -> np.ndarray:
+        """The action network's output gradient τ_s g of eq. (14), with the options: the preconditioner M
+        (`precondition`, its power as `controllers.vnc_kernel.schedule` wrote it), the step limit
+        (`action_step_limit`); then no push beyond a saturated motor."""
+        p, dz = self._prev, self._ts * g
+        if self._precondition:  # M ∂J/∂u (VNCConfig.precondition)
+            (_, _, _, _), (b11, b12, b21, b22) = self._model_jacobians(*p.R)
+            m11, m12, m21, m22 = K.input_gain_preconditioner(b11, b12, b21, b22, self._prm[K.P_PRECOND])
+            dz = np.array((m11 * dz[0] + m12 * dz[1], m21 * dz[0] + m22 * dz[1]))
+        if self.config.action_step_limit:
+            dz = np.array(K.limit_step(float(dz[0]), float(dz[1]), self._prm))
+        (u0, u1), lim = p.u, self._lim
+        if (u0 >= lim and dz[0] < 0.0) or (u0 <= -lim and dz[0] > 0.0):
+            dz[0] = 0.0
+        if (u1 >= lim and dz[1] < 0.0) or (u1 <= -lim and dz[1] > 0.0):
+            dz[1] = 0.0
+        return dz
+
+    def _critic_error(self, out: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """∂E/∂(outputs) of eq. (19) at the shadow critic's outputs `out`, in output units (λ_p in units of `_cp`):
+        DHP's λ − λ°, GDHP's w (Ĵ − J°) and (1 − w) (λ − λ°), the scalar critics' Ĵ − J°."""
+        code = self.design.code
+        if code == K.DHP:
+            return out - target / self._lam_scale
+        if code == K.GDHP:
+            wJ = self.config.gdhp_weight
+            return np.concatenate([(wJ * (out[0] - target[0]),), (1.0 - wJ) * (out[1:] - target[1:] / self._lam_scale)])
+        return out - target
+
+    def _record(self, U: float, out: np.ndarray, target: np.ndarray, lam_next: np.ndarray) -> None:
+        """The learning step's signals into `diag` (`last_utility`, `last_lam`, …): U(n), λ(n), λ°(n), λ(n+1); the
+        scalar critics show the action's gradient signal as λ(n) and λ(n+1), and (J°, Ĵ) as the "target"."""
+        d, code = self._diag, self.design.code
         d[K.D_U] = U
         if code == K.DHP:
             d[K.D_LAM : K.D_LAM + 2], d[K.D_TARGET : K.D_TARGET + 2] = out[:2], target[:2]
         elif code == K.GDHP:
             d[K.D_LAM : K.D_LAM + 2], d[K.D_TARGET : K.D_TARGET + 2] = out[1:3], target[1:3]
-        else:  # the scalar critics: λ(n) = λ(n+1) = the action's gradient signal, "target" = (J°, Ĵ)
+        else:
             d[K.D_LAM : K.D_LAM + 2], d[K.D_TARGET : K.D_TARGET + 2] = lam_next[:2], (float(target[0]), float(out[0]))
         d[K.D_LAM_NEXT : K.D_LAM_NEXT + 2] = lam_next[:2]
-        mw = self._max_weight
-        if not (np.abs(target) < mw).all():
-            raise DivergenceError(f"{self.design.target_failure} (limit max_weight={mw})", [float(t) for t in target])
 
     # ------------------------------------------------------------------------------------- checks
     def check_weights(self) -> None:
