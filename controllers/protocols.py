@@ -20,6 +20,7 @@ from __future__ import annotations
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 
 class DivergenceError(RuntimeError):
@@ -27,7 +28,7 @@ class DivergenceError(RuntimeError):
     episode stops on it and reports a failure). Here, beside the protocols, so that the episode loops need not
     import any controller to catch it; `wmr_sim.controllers.vnc.DivergenceError` is this class."""
 
-    def __init__(self, quantity: str, value) -> None:
+    def __init__(self, quantity: str, value: object) -> None:
         self.quantity = quantity
         self.value = value
         super().__init__(f"VNC learning diverged: {quantity} = {value!r}")
@@ -71,7 +72,15 @@ class VelocityLoop(Protocol):
 
     def reset(self) -> None: ...
 
-    def act(self, R, R_d) -> tuple[float, float]: ...
+    def act(self, R: ArrayLike, R_d: ArrayLike) -> tuple[float, float]: ...
+
+
+class PlanView(Protocol):
+    """What `DriveContext.update` reads of the planner's output (`wmr_sim.controllers.planner.Plan`)."""
+
+    target: NDArray[np.float64]
+    s_robot: float
+    remaining: float
 
 
 class DriveContext:
@@ -88,14 +97,14 @@ class DriveContext:
 
     __slots__ = ("path", "smoothed", "target", "s_robot", "remaining", "step", "t", "dt", "v_ref", "time_limit_s")
 
-    def __init__(self, path, smoothed, *, dt: float, v_ref: float, time_limit_s: float) -> None:
+    def __init__(self, path: ArrayLike, smoothed: ArrayLike, *, dt: float, v_ref: float, time_limit_s: float) -> None:
         self.path, self.smoothed = np.asarray(path, float), np.asarray(smoothed, float)
         self.dt, self.v_ref, self.time_limit_s = float(dt), float(v_ref), float(time_limit_s)
-        self.target = np.full(2, np.nan)
+        self.target: NDArray[np.float64] = np.full(2, np.nan)
         self.s_robot = self.remaining = 0.0
         self.step, self.t = 0, 0.0
 
-    def update(self, step: int, plan) -> None:
+    def update(self, step: int, plan: PlanView) -> None:
         """The planner's output at `step` (a `wmr_sim.controllers.planner.Plan`)."""
         self.step, self.t = step, step * self.dt
         self.target, self.s_robot, self.remaining = plan.target, plan.s_robot, plan.remaining
@@ -120,6 +129,6 @@ class PostureController(Protocol):
     Optional: ``next_command`` (R_d(n+1), given to a velocity loop with ``wants_preview``).
     """
 
-    def reset(self, pose) -> None: ...
+    def reset(self, pose: ArrayLike) -> None: ...
 
-    def command(self, pose, planned, context) -> tuple[float, float]: ...
+    def command(self, pose: ArrayLike, planned: NDArray[np.float64], context: DriveContext) -> tuple[float, float]: ...
