@@ -281,11 +281,11 @@ def test_dhp_with_each_option_set_is_a_design_as_it_is_a_compare_row():
 
     from wmr_sim.catalogue.learners import learner_vnc
     from wmr_sim.settings import Settings, build
-    from wmr_sim.studies.sweep_spec import VARIANT_CONTROLLERS
+    from wmr_sim.studies.sweep_plan import sweepable
 
     base = Settings().vnc
     assert set(VARIANT_DESIGNS) == {f"dhp_{v}" for v in VARIANTS} - {"dhp_plus"}
-    assert set(VARIANT_CONTROLLERS) == {f"dhp_{v}" for v in VARIANTS}
+    assert {c for c in sweepable() if c.startswith("dhp_") and c != "dhp_frozen"} == {f"dhp_{v}" for v in VARIANTS}
     for name in VARIANT_DESIGNS:
         cfg = design_config(base, name)
         assert cfg == dataclasses.replace(base, **VARIANTS[name.removeprefix("dhp_")]) == learner_vnc(base, name)

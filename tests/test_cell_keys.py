@@ -13,7 +13,7 @@ import pytest
 from wmr_sim import registry
 from wmr_sim.io import provenance
 from wmr_sim.settings import ConfigError
-from wmr_sim.studies import sweep, sweep_spec
+from wmr_sim.studies import sweep, sweep_plan
 
 SWEEP = """
 [sweep]
@@ -35,7 +35,7 @@ def _keys(base: str = "", **replace) -> dict[str, str]:
     text = SWEEP.format(base=base)
     for a, b in replace.items():
         text = text.replace(a, b)
-    return {c.ident: c.key for c in sweep_spec.cells(sweep_spec.parse_sweep(text))}
+    return {c.ident: c.key for c in sweep_plan.parse(text).cells}
 
 
 def _changed(a: dict, b: dict) -> set[tuple[str, str]]:
@@ -77,7 +77,7 @@ def test_a_setting_reruns_exactly_the_cells_that_read_it(base, expected):
 
 
 def test_the_model_b_convention_reruns_the_loops_that_use_it_and_not_pi():
-    """PI reads the nominal model's parameters but not its B convention (`wmr_sim.studies.classic.classic_loop`)."""
+    """PI reads the nominal model's parameters but not its B convention (`wmr_sim.catalogue.build.classic_loop`)."""
     a = _keys()
     b = _keys("[base.vnc]\nmodel_b = 'paper'\n")
     changed = _changed(a, b)
@@ -204,15 +204,17 @@ def test_the_walk_is_conservative_where_it_cannot_tell(tmp_path, monkeypatch):
         provenance.clear_caches()
 
 
-def test_every_code_target_of_the_sweep_and_the_registry_exists():
-    """A renamed function would otherwise drop out of every key silently."""
-    for targets in (
-        sweep_spec.CELL_CODE,
-        sweep_spec.TRAINING_CODE,
-        sweep_spec.TUNING_CODE,
-        *sweep_spec.EXPERIMENT_CODE.values(),
-    ):
+def test_every_code_root_of_the_sweep_and_the_registry_exists():
+    """A renamed function would otherwise drop out of every key silently: each root the plan hashes from (a cell's
+    runner, a training's, a tuning's) and each built-in's factory (`registry.Entry.code`) is a definition, and reaches
+    the modules it runs."""
+    roots = [*sweep_plan.CELL_ROOTS.values(), (sweep_plan.TRAINING_ROOT, "models"), (sweep_plan.TUNING_ROOT, "models")]
+    for targets in roots:
         provenance.code_hash(targets)
+    assert "wmr_sim.tasks.rows" in provenance.reach((sweep_plan.CELL_RUNNERS["velocity"],))
+    assert "wmr_sim.tasks.paths" in provenance.reach((sweep_plan.CELL_RUNNERS["drive"],))
+    assert "wmr_sim.controllers.vnc" in provenance.reach((sweep_plan.TRAINING_ROOT,))
+    assert "wmr_sim.controllers.baselines" in provenance.reach((sweep_plan.TUNING_ROOT,))
     for name in registry.names():
         e = registry.entry(name)
         if not e.builtin:  # registered by another test
@@ -221,7 +223,15 @@ def test_every_code_target_of_the_sweep_and_the_registry_exists():
         registry.code_version(name)
         registry._check_reads(e.reads, name)
     with pytest.raises(ValueError, match="no such definition"):
-        provenance.code_hash(["wmr_sim.studies.sweep:no_such_function"])
+        provenance.code_hash(["wmr_sim.studies.sweep_cell:no_such_function"])
+
+
+def test_a_cell_runner_reaches_neither_the_other_experiment_nor_a_controller():
+    """What the registry makes by name is its controller's root alone: a velocity cell's runner reaches no controller
+    (LQR's, the VNC's learning step, a posture controller), so an edit of one controller reruns only its cells."""
+    velocity = set(provenance.reach((sweep_plan.RUN_CELL, sweep_plan.CELL_RUNNERS["velocity"])))
+    assert not velocity & {"wmr_sim.controllers.model_based", "wmr_sim.controllers.vnc", "wmr_sim.controllers.fuzzy"}
+    assert {"wmr_sim.studies.sweep_cell", "wmr_sim.tasks.rows", "wmr_sim.registry"} <= velocity
 
 
 def test_register_refuses_reads_that_are_not_settings():
@@ -235,10 +245,10 @@ def test_an_outside_controller_that_declares_what_it_reads_is_reused_when_other_
     registry.register("keys_test_mine", lambda ctx: None, kind="velocity", reads=("model",), replace=True)
     try:
         text = SWEEP.replace('controllers = ["dhp", "pi", "lqr"]', 'controllers = ["keys_test_mine"]')
-        spec_a = sweep_spec.parse_sweep(text.format(base=""))
-        spec_b = sweep_spec.parse_sweep(text.format(base="[base.vnc]\nalpha = 0.01\n"))
-        spec_c = sweep_spec.parse_sweep(text.format(base="[base.model]\nmass_scale = 1.2\n"))
-        a, b, c = ([x.key for x in sweep_spec.cells(s) if x.experiment == "eq28"] for s in (spec_a, spec_b, spec_c))
+        spec_a = sweep_plan.parse(text.format(base=""))
+        spec_b = sweep_plan.parse(text.format(base="[base.vnc]\nalpha = 0.01\n"))
+        spec_c = sweep_plan.parse(text.format(base="[base.model]\nmass_scale = 1.2\n"))
+        a, b, c = ([x.key for x in s.cells if x.experiment == "eq28"] for s in (spec_a, spec_b, spec_c))
         assert a == b and not set(a) & set(c)
     finally:
         registry._REGISTRY.pop("keys_test_mine", None)
@@ -248,14 +258,14 @@ def test_an_outside_controller_that_declares_what_it_reads_is_reused_when_other_
 def test_resume_says_which_finished_cells_run_again_and_why(tmp_path, capsys):
     out = tmp_path / "sw"
     (out / "cells").mkdir(parents=True)
-    spec = sweep_spec.parse_sweep(SWEEP.format(base=""))
-    cs = sweep_spec.cells(spec)
-    sweep._record_keys(spec, out, cs, progress=True)
+    spec = sweep_plan.parse(SWEEP.format(base=""))
+    cs = spec.cells
+    sweep._record_keys(spec, out, progress=True)
     for c in cs:  # every cell finished
         (out / "cells" / f"{c.key}.json").write_text("{}")
     assert "changed" not in capsys.readouterr().err
-    edited = sweep_spec.parse_sweep(SWEEP.format(base="[base.drive]\ntime_limit_factor = 3.0\n"))
-    sweep._record_keys(edited, out, sweep_spec.cells(edited), progress=True)
+    edited = sweep_plan.parse(SWEEP.format(base="[base.drive]\ntime_limit_factor = 3.0\n"))
+    sweep._record_keys(edited, out, progress=True)
     err = capsys.readouterr().err
     n_path = sum(1 for c in cs if c.experiment == "cosine")
     assert f"{n_path} finished cell(s) changed since the last run" in err
@@ -263,7 +273,7 @@ def test_resume_says_which_finished_cells_run_again_and_why(tmp_path, capsys):
     recorded = json.loads((out / sweep.KEYS_FILE).read_text())
     assert recorded["settings"]["drive.time_limit_factor"] == 3.0
     # nothing changed since: nothing said
-    sweep._record_keys(edited, out, sweep_spec.cells(edited), progress=True)
+    sweep._record_keys(edited, out, progress=True)
     assert "changed" not in capsys.readouterr().err
 
 
@@ -286,9 +296,9 @@ def test_an_axis_no_cell_reads_is_refused(controllers, experiments, field, value
     )
     if refused:
         with pytest.raises(ConfigError, match=f"no cell of this sweep reads '{field}'"):
-            sweep_spec.parse_sweep(text)
+            sweep_plan.parse(text)
     else:
-        sweep_spec.parse_sweep(text)
+        sweep_plan.parse(text)
 
 
 def test_resume_does_not_say_a_cell_runs_again_when_its_new_work_is_done(tmp_path, capsys):
@@ -296,12 +306,12 @@ def test_resume_does_not_say_a_cell_runs_again_when_its_new_work_is_done(tmp_pat
     model axis, whose cells are the base's) runs nothing again, so nothing is said."""
     out = tmp_path / "sw"
     (out / "cells").mkdir(parents=True)
-    spec = sweep_spec.parse_sweep(SWEEP.format(base=""))
-    edited = sweep_spec.parse_sweep(SWEEP.format(base="[base.drive]\ntime_limit_factor = 3.0\n"))
+    spec = sweep_plan.parse(SWEEP.format(base=""))
+    edited = sweep_plan.parse(SWEEP.format(base="[base.drive]\ntime_limit_factor = 3.0\n"))
     for s in (spec, edited):  # both runs' cells finished
-        for c in sweep_spec.cells(s):
+        for c in s.cells:
             (out / "cells" / f"{c.key}.json").write_text("{}")
-    sweep._record_keys(spec, out, sweep_spec.cells(spec), progress=True)
+    sweep._record_keys(spec, out, progress=True)
     capsys.readouterr()
-    sweep._record_keys(edited, out, sweep_spec.cells(edited), progress=True)
+    sweep._record_keys(edited, out, progress=True)
     assert "changed" not in capsys.readouterr().err

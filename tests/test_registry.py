@@ -233,7 +233,7 @@ def test_the_public_api_is_lazy_and_listed():
 def test_a_sweep_runs_an_outside_loop_on_each_cells_model_and_keys_it_by_identity(user_dir):
     """A sweep names `regmine:make`: its factory sees each cell's perturbed [model]; options and version are in the
     cell key (a retuned loop reruns, an unchanged one is reused)."""
-    from wmr_sim.studies import sweep, sweep_spec
+    from wmr_sim.studies import sweep, sweep_plan
 
     text = textwrap.dedent(
         """
@@ -250,7 +250,7 @@ def test_a_sweep_runs_an_outside_loop_on_each_cells_model_and_keys_it_by_identit
         values = [0.5, 1.0]
         """
     )
-    spec = sweep_spec.parse_sweep(text)
+    spec = sweep_plan.parse(text)
     summary = sweep.run_sweep(spec, user_dir / "s", workers=1, progress=False)
     assert summary["sweep.failed_cells"] == 0 and summary["sweep.error_cells"] == 0
     rows = {(r["controller"], r["value"]): r for r in sweep.collect(spec, user_dir / "s")}
@@ -262,22 +262,22 @@ def test_a_sweep_runs_an_outside_loop_on_each_cells_model_and_keys_it_by_identit
         {"train": {"plant": "nominal"}, "model": {"mass_scale": 0.5}, "controllers": {"regmine:make": {"gain": 0.05}}}
     )
     assert api.velocity("regmine:make", settings=s)[1]["rms_v"] == mine[0]  # the API's number, every digit
-    keys = {c.key for c in sweep_spec.cells(spec) if c.controller == "regmine:make"}
-    retuned = sweep_spec.parse_sweep(text.replace("gain = 0.05", "gain = 0.06"))
-    assert not keys & {c.key for c in sweep_spec.cells(retuned) if c.controller == "regmine:make"}
-    lqr = {c.key for c in sweep_spec.cells(spec) if c.controller == "lqr"}
-    assert lqr == {c.key for c in sweep_spec.cells(retuned) if c.controller == "lqr"}  # the others are reused
+    keys = {c.key for c in spec.cells if c.controller == "regmine:make"}
+    retuned = sweep_plan.parse(text.replace("gain = 0.05", "gain = 0.06"))
+    assert not keys & {c.key for c in retuned.cells if c.controller == "regmine:make"}
+    lqr = {c.key for c in spec.cells if c.controller == "lqr"}
+    assert lqr == {c.key for c in retuned.cells if c.controller == "lqr"}  # the others are reused
 
 
 def test_a_sweep_records_a_raising_controller_and_goes_on(user_dir):
-    from wmr_sim.studies import sweep, sweep_spec
+    from wmr_sim.studies import sweep, sweep_plan
 
     (user_dir / "bad.py").write_text("def make(ctx):\n    raise RuntimeError('my bug')\n")
     text = '[sweep]\ncontrollers = ["bad:make", "lqr"]\nexperiments = ["eq28"]\ntrain_cycles = 4\n'
     text += '[base.train]\nplant = "nominal"\n'
     with pytest.raises(ConfigError, match="'bad' has no 'nothing'"):  # refused before any cell runs
-        sweep_spec.parse_sweep(text.replace('"bad:make"', '"bad:nothing"'))
-    summary = sweep.run_sweep(sweep_spec.parse_sweep(text), user_dir / "s", workers=1, progress=False)
+        sweep_plan.parse(text.replace('"bad:make"', '"bad:nothing"'))
+    summary = sweep.run_sweep(sweep_plan.parse(text), user_dir / "s", workers=1, progress=False)
     assert summary["sweep.error_cells"] == 1 and summary["sweep.failed_cells"] == 1
     log = (user_dir / "s" / "errors.log").read_text()
     assert "RuntimeError: my bug" in log and "Traceback" in log

@@ -9,7 +9,7 @@ import pytest
 
 from wmr_sim.cli.main import main
 from wmr_sim.settings import ConfigError
-from wmr_sim.studies import sweep, sweep_spec
+from wmr_sim.studies import sweep, sweep_plan, sweep_spec
 
 TINY = """
 [sweep]
@@ -38,18 +38,18 @@ def _same(a, b) -> list[str]:
 
 
 def test_cells_dedupe_identical_settings_and_cover_every_combination():
-    spec = sweep_spec.parse_sweep(TINY)
-    cs = sweep_spec.cells(spec)
+    spec = sweep_plan.parse(TINY)
+    cs = spec.cells
     assert len(cs) == 2 * 2 * 2  # values × controllers × seeds
     assert len({c.key for c in cs}) == 8
-    two = sweep_spec.parse_sweep(TINY + '\n[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.05]\n')
-    cs2 = sweep_spec.cells(two)
+    two = sweep_plan.parse(TINY + '\n[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.05]\n')
+    cs2 = two.cells
     assert len(cs2) == 16 and len({c.key for c in cs2}) == 12  # slope 0.0 is the base: same work as damping 0.02
-    prod = sweep_spec.parse_sweep(
+    prod = sweep_plan.parse(
         TINY.replace('tuning = "quick"', 'tuning = "quick"\nmode = "product"')
         + '\n[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.05]\n'
     )
-    assert len(sweep_spec.cells(prod)) == 2 * 2 * 2 * 2
+    assert len(prod.cells) == 2 * 2 * 2 * 2
 
 
 OUTSIDE_LOOP = """
@@ -176,7 +176,7 @@ def test_malformed_sweep_files_are_refused_before_any_cell_runs(tmp_path, capsys
     text = TINY.replace(*change)
     assert text != TINY
     with pytest.raises(ConfigError, match=None) as info:
-        sweep_spec.parse_sweep(text)
+        sweep_plan.parse(text)
     assert needle in str(info.value), str(info.value)
     f = tmp_path / "bad.toml"
     f.write_text(text)
@@ -197,7 +197,7 @@ def test_every_sweep_file_in_the_repo_is_valid_and_the_atlas_covers_every_effect
     assert len(files) >= 7
     for f in files:
         spec = sweep_spec.load_sweep(f)
-        assert sweep_spec.cells(spec), f
+        assert sweep_plan.plan(spec).cells, f
     atlas = sweep_spec.load_sweep(files[0].parent / "atlas.toml")
     fields = {a.field for a in atlas.axes}
     for needed in (
@@ -218,9 +218,14 @@ def test_every_sweep_file_in_the_repo_is_valid_and_the_atlas_covers_every_effect
         "model.inertia_scale",
     ):
         assert needed in fields, needed
-    assert set(atlas.controllers) == {*sweep_spec.VELOCITY_LOOPS, "dhp_plus", "dhp_smooth"} and len(atlas.seeds) == 5
+    assert (
+        set(atlas.controllers) == {"dhp", "dhp_frozen", "pi", "computed_torque", "lqr", "mpc", "dhp_plus", "dhp_smooth"}
+        and len(atlas.seeds) == 5
+    )
     designs = sweep_spec.load_sweep("designs")  # the adaptive-critic family on the model-error axes
-    assert {"dhp", *sweep_spec.DESIGN_CONTROLLERS} <= set(designs.controllers)
+    assert {"dhp", "hdp", "gdhp", "adhdp", "idhp", "hdp_plus", "gdhp_plus", "adhdp_plus", "idhp_plus"} <= set(
+        designs.controllers
+    )
     assert {"vnc.model_b", "model.mass_scale", "model.inertia_scale", "plant.floor_friction", "plant.slope"} <= {
         a.field for a in designs.axes
     }
@@ -317,7 +322,7 @@ def test_resume_after_the_base_changed_tunes_again_and_reruns_the_changed_cells(
     assert len(list((out / "cells").glob("*.json"))) == 2  # the cell of the new base ran; the old one is kept
 
 
-def _only(controllers: list[str], experiments=("eq28",), options: str = "", posture="pnc") -> sweep_spec.SweepSpec:
+def _only(controllers: list[str], experiments=("eq28",), options: str = "", posture="pnc") -> sweep_plan.Plan:
     import json
 
     text = (
@@ -325,10 +330,10 @@ def _only(controllers: list[str], experiments=("eq28",), options: str = "", post
         f'experiments = {json.dumps(list(experiments))}\nseeds = [0]\ntrain_cycles = 4\ntuning = "quick"\n{options}'
         '[[axis]]\nfield = "plant.slope"\nvalues = [0.0, 0.01]\n'
     )
-    return sweep_spec.parse_sweep(text)
+    return sweep_plan.parse(text)
 
 
-@pytest.mark.parametrize("controller", [c for c in sweep_spec.CONTROLLERS])
+@pytest.mark.parametrize("controller", sweep_plan.sweepable())
 def test_the_report_says_only_what_the_sweep_did_to_each_controller(controller):
     """Every built-in alone, on a velocity experiment: the report claims a training exactly when the controller
     copies one (`sweep.run_sweep` trains exactly those: `_prerequisites`), a tuning exactly for the tuned loops, and
@@ -339,7 +344,7 @@ def test_the_report_says_only_what_the_sweep_did_to_each_controller(controller):
     text = method(_only([controller]))
     trains = registry.entry(controller).training is not None
     assert ("Trained" in text) == trains, text
-    assert ("DHP" in text) == (sweep_spec.training_of(controller) == "dhp" and trains), text
+    assert ("DHP" in text) == (sweep_plan.training_of(registry.entry(controller)) == "dhp" and trains), text
     assert ("tuned" in text) == (controller in ("pi", "computed_torque")), text
     assert ("frozen" in text) == (controller == "dhp_frozen"), text
     assert ("learning on" in text) == (trains and controller != "dhp_frozen"), text

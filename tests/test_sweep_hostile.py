@@ -14,7 +14,7 @@ import pytest
 from wmr_sim.cli.main import main
 from wmr_sim.io.provenance import record_run, run_info
 from wmr_sim.settings import ConfigError
-from wmr_sim.studies import report, sweep_spec
+from wmr_sim.studies import report, sweep_plan, sweep_spec
 
 HOSTILE_NAMES = [
     "x/../../victim",
@@ -196,19 +196,19 @@ def test_every_setting_acts_on_the_cells_of_every_builtin_controller_or_is_refus
                 continue
             now = getattr(getattr(base, section), f.name)
             try:
-                spec = sweep_spec.parse_sweep(_one_axis_sweep(controller, field, [now, values[0]]))
+                spec = sweep_plan.parse(_one_axis_sweep(controller, field, [now, values[0]]))
             except ConfigError as exc:
                 msg = str(exc)
                 assert field in msg, msg
                 assert field in sweep_spec.TRAINED_ONCE or controller in msg, msg
                 n_refused += 1
                 continue
-            assert len({cell.key for cell in sweep_spec.cells(spec)}) == 2, field
+            assert len({cell.key for cell in spec.cells}) == 2, field
             n_acting += 1
     assert n_refused and n_acting  # both kinds exist (the enumeration ran)
 
 
-@pytest.mark.parametrize("controller", [c for c in sweep_spec.CONTROLLERS if sweep_spec.tested_as(c)])
+@pytest.mark.parametrize("controller", [c for c in sweep_plan.sweepable() if sweep_plan.tested_as(c)])
 def test_settings_a_trained_controller_takes_from_elsewhere_are_refused_as_its_axes(tmp_path, controller):
     """For every trained built-in and every [vnc] setting: where the VNC the cell builds does not carry the axis's
     value (the design's rates, the checkpoint's shape, learning as the name says, no excitation at test), a sweep of
@@ -220,9 +220,9 @@ def test_settings_a_trained_controller_takes_from_elsewhere_are_refused_as_its_a
     from wmr_sim.settings import Settings, build
     from wmr_sim.studies.experiments import make_vnc
 
-    training, _ = sweep_spec.tested_as(controller)
+    training, _ = sweep_plan.tested_as(controller)
     plain = sweep_spec.parse_sweep(_one_axis_sweep(controller, "plant.slope", [0.0, 0.01]))
-    st = sweep_spec.training_settings(plain, training, 0)
+    st = sweep_plan.training_settings(plain, training, 0)
     runs.save_checkpoint(tmp_path, make_vnc(st).state_dict(), runs.checkpoint_meta(st, 0))
     base = Settings()
     for f in dataclasses.fields(base.vnc):
@@ -236,7 +236,7 @@ def test_settings_a_trained_controller_takes_from_elsewhere_are_refused_as_its_a
             text = _one_axis_sweep(controller, f"vnc.{f.name}", [getattr(base.vnc, f.name), v])
             if not carried:
                 with pytest.raises(ConfigError, match=f"vnc.{f.name}"):
-                    sweep_spec.parse_sweep(text)
+                    sweep_plan.parse(text)
 
 
 def _make_probe(wander: int = 40, track: int = 30, jump: int = 10) -> np.ndarray:
@@ -306,14 +306,14 @@ def test_an_axis_a_sweep_accepts_changes_what_the_controller_does_and_one_it_ref
     from wmr_sim.studies.experiments import make_vnc
 
     trained = None
-    if sweep_spec.tested_as(controller):
+    if sweep_plan.tested_as(controller):
         plain = sweep_spec.parse_sweep(_one_axis_sweep(controller, "plant.slope", [0.0, 0.01]))
-        st = sweep_spec.training_settings(plain, sweep_spec.tested_as(controller)[0], 0)
+        st = sweep_plan.training_settings(plain, sweep_plan.tested_as(controller)[0], 0)
         runs.save_checkpoint(tmp_path, make_vnc(st).state_dict(), runs.checkpoint_meta(st, 0))
         trained = str(tmp_path)
     accepted, acted, wrongly_refused = set(), set(), []
     # the [vnc] contexts matter to a VNC only; a loop that is none (PI, LQR, MPC, ...) is probed in the first alone
-    for context in PROBE_CONTEXTS if sweep_spec.tested_as(controller) else PROBE_CONTEXTS[:1]:
+    for context in PROBE_CONTEXTS if sweep_plan.tested_as(controller) else PROBE_CONTEXTS[:1]:
         base = build({"vnc": context})
         ref = _probe(controller, base, trained)
         if isinstance(ref, str):
@@ -327,7 +327,7 @@ def test_an_axis_a_sweep_accepts_changes_what_the_controller_does_and_one_it_ref
                 for v in _candidates(section, f.name, base):
                     cell = build({**base.to_dict(), section: {**dataclasses.asdict(getattr(base, section)), f.name: v}})
                     try:
-                        sweep_spec.parse_sweep(_one_axis_sweep(controller, field, [now, v], context))
+                        sweep_plan.parse(_one_axis_sweep(controller, field, [now, v], context))
                         accepted.add(field)
                         acted.update({field} if not _same(_probe(controller, cell, trained), ref) else set())
                     except ConfigError:
@@ -607,7 +607,7 @@ def test_a_runaway_size_is_refused_before_anything_is_built(tmp_path, capsys, ax
     tracemalloc.start()
     try:
         with pytest.raises(ConfigError, match=needle):
-            sweep_spec.parse_sweep(text)
+            sweep_plan.parse(text)
         assert tracemalloc.get_traced_memory()[1] < 50e6  # nothing of its size was made on the way
     finally:
         tracemalloc.stop()

@@ -1,5 +1,6 @@
 """The outputs of a sweep (`wmr_sim.studies.sweep`): results.parquet and results.csv (one row per cell),
-per-effect figures (`figures/<axis>__<experiment>.png`) and report.md."""
+per-effect figures (`figures/<axis>__<experiment>.png`) and report.md — read from the rows, with the plan
+(`wmr_sim.studies.sweep_plan.Plan`) for the labels and for what was done to each controller."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from wmr_sim.io import runs
+from wmr_sim.studies.sweep_plan import TUNED_BY, Plan
 from wmr_sim.studies.sweep_spec import SweepSpec
 from wmr_sim.tasks.rows import VELOCITY_EXPERIMENTS
 
@@ -17,7 +19,7 @@ MAIN_METRIC = {"velocity": ("rms_v_settled", "rms_w_settled", "rms_v", "rms_w"),
 is dominated by its saturated jumps, which no controller can shorten."""
 
 
-def write_outputs(spec: SweepSpec, out: Path, rows: list[dict]) -> dict:
+def write_outputs(p: Plan, out: Path, rows: list[dict]) -> dict:
     """results.parquet + results.csv, the per-effect figures and report.md; returns a summary."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
@@ -26,11 +28,11 @@ def write_outputs(spec: SweepSpec, out: Path, rows: list[dict]) -> dict:
     table = pa.Table.from_pylist(rows) if rows else pa.table({"sweep": pa.array([], pa.string())})
     runs.atomic_write(out / "results.parquet", lambda fh: pq.write_table(table, fh))
     runs.atomic_write(out / "results.csv", lambda fh: pacsv.write_csv(table, fh))
-    made = figures(spec, rows, out / "figures")
-    runs.write_text(out / "report.md", report(spec, rows, made))
+    made = figures(p.spec, rows, out / "figures")
+    runs.write_text(out / "report.md", report(p, rows, made))
     failed = [r for r in rows if r["status"] != "ok"]
     return {
-        "sweep.name": spec.name,
+        "sweep.name": p.name,
         "sweep.cells": len(rows),
         "sweep.failed_cells": len(failed),
         "sweep.figures": [str(p.relative_to(out)) for p in made],
@@ -151,36 +153,31 @@ def _cell_text(rs: list[dict], metric: str) -> str:
     return txt + (f" ({nfail} failed)" if nfail else "")
 
 
-def method(spec: SweepSpec) -> str:
+def method(p: Plan) -> str:
     """What the sweep did to its controllers before testing them, for its controllers only: which trainings (the
     designs', the variants', DHP's for the PNC of path cells), which tunings, which loops were made from the cells'
     settings alone."""
-    from wmr_sim import registry
-    from wmr_sim.studies.sweep_spec import tested_as, training_of
-
+    spec = p.spec
     drives = any(e not in VELOCITY_EXPERIMENTS for e in spec.experiments)
-    trainings = {training_of(c) for c in spec.controllers if registry.entry(c).training is not None}
+    behind_pnc = drives and spec.posture == "pnc"
+    trainings = {p.entries[c].training for c in spec.controllers} - {None}
     out = []
-    if trainings or (drives and spec.posture == "pnc"):
+    if trainings or behind_pnc:
         names = [("DHP" if t == "dhp" else f"`{t}`") for t in sorted(trainings, key=lambda t: (t != "dhp", t))]
-        if "dhp" not in trainings and drives and spec.posture == "pnc":
+        if "dhp" not in trainings and behind_pnc:
             names.append("DHP (for the PNC of the path cells)")
         out.append(f"Trained {spec.train_cycles} cycles per seed on the base plant: {', '.join(names)}.")
-    tested = [(c, tested_as(c)) for c in spec.controllers]
-    on = [f"`{c}`" for c, how in tested if how and how[1]]
-    off = [f"`{c}`" for c, how in tested if how and not how[1]]
+    on = [f"`{c}`" for c in spec.controllers if c in p.tested and p.tested[c][1]]
+    off = [f"`{c}`" for c in spec.controllers if c in p.tested and not p.tested[c][1]]
     if on or off:
         parts = [f"{', '.join(on)} learning on"] * bool(on) + [f"{', '.join(off)} frozen"] * bool(off)
         out.append(f"Tested on each perturbed plant: {'; '.join(parts)}.")
     for c in spec.controllers:
-        if c in ("pi", "computed_torque"):
-            how = (
-                "with the gains of its [controllers.{c}] table"
-                if spec.options.get(c)
-                else (f'tuned on eq. (27) of the base plant (tuning "{spec.tuning}")')
-            )
-            out.append(f"`{c}` {how.format(c=c)}.")
-        elif registry.entry(c).training is None:
+        if c in p.tunings:
+            out.append(f'`{c}` tuned on eq. (27) of the base plant (tuning "{spec.tuning}").')
+        elif p.entries[c].training is None and spec.options.get(c) and TUNED_BY in p.entries[c].code:
+            out.append(f"`{c}` with the gains of its [controllers.{c}] table.")
+        elif p.entries[c].training is None:
             out.append(f"`{c}` made from each cell's settings (its [model]), with no training or tuning.")
     if drives:
         by = "the PNC of each seed's DHP training" if spec.posture == "pnc" else f"the `{spec.posture}` controller"
@@ -188,13 +185,14 @@ def method(spec: SweepSpec) -> str:
     return " ".join(out)
 
 
-def report(spec: SweepSpec, rows: list[dict], figs: list[Path]) -> str:
+def report(p: Plan, rows: list[dict], figs: list[Path]) -> str:
     """report.md: per effect and experiment, the mean ± std over seeds of the main metric per controller."""
+    spec = p.spec
     lines = [
         f"# Sweep `{spec.name}`",
         "",
         f"{len(rows)} cells: controllers {', '.join(spec.controllers)}; experiments {', '.join(spec.experiments)}; "
-        f"seeds {list(spec.seeds)}. {method(spec)} Entries: mean ± std over seeds.",
+        f"seeds {list(spec.seeds)}. {method(p)} Entries: mean ± std over seeds.",
     ]
     if len(spec.axes) > 1:
         for exp in spec.experiments:
