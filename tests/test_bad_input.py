@@ -186,7 +186,7 @@ CONFIGS = {
 
 
 def test_every_command_and_every_settings_table_has_bad_input_cases():
-    from wmr_sim.cli.main import COMMANDS
+    from wmr_sim.cli.commands import COMMANDS
     from wmr_sim.settings import SECTIONS
 
     assert {args[0] for args, _ in CASES} == set(COMMANDS) - {"bench"}  # bench's: tests/test_cli.py

@@ -81,7 +81,7 @@ def test_bad_input_exits_2_from_the_process(tmp_path):
 
 
 def test_help_lists_exactly_the_commands_and_each_has_help(capsys):
-    from wmr_sim.cli.main import COMMANDS
+    from wmr_sim.cli.commands import COMMANDS
 
     r = _run_cli("--help")
     assert r.returncode == 0

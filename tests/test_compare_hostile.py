@@ -8,7 +8,7 @@ import pytest
 
 from wmr_sim.cli.main import main
 from wmr_sim.settings import build
-from wmr_sim.studies import compare
+from wmr_sim.studies import compare, compare_pool
 
 LOOP = """
 class Loop:
@@ -304,7 +304,7 @@ def test_a_job_that_ends_its_worker_fails_alone_and_the_others_finish(how, worke
     import multiprocessing as mp
 
     got: dict = {}
-    compare._guarded_map(
+    compare_pool.guarded_map(
         functools.partial(_hostile, how),
         list(range(6)),
         workers,
@@ -314,7 +314,7 @@ def test_a_job_that_ends_its_worker_fails_alone_and_the_others_finish(how, worke
     assert {k: v for k, v in got.items() if k != 2} == {k: k * 10 for k in (0, 1, 3, 4, 5)}
     tag, job, cause = got[2]
     kind, text = ENDINGS[how]
-    assert tag == "died" and job == 2 and isinstance(cause, compare._RemoteError)
+    assert tag == "died" and job == 2 and isinstance(cause, compare_pool.RemoteError)
     assert cause.remote_type == kind or not kind
     assert text in str(cause) and cause.remote_traceback
     assert not mp.active_children()  # every worker ended
@@ -331,7 +331,7 @@ def _starts_a_process(job):
 
 def test_a_job_may_start_processes_of_its_own():
     got: dict = {}
-    compare._guarded_map(_starts_a_process, [0, 1], 2, got.__setitem__, lambda job, cause: cause)
+    compare_pool.guarded_map(_starts_a_process, [0, 1], 2, got.__setitem__, lambda job, cause: cause)
     assert got == {0: (0, 0), 1: (1, 0)}
 
 
@@ -341,7 +341,7 @@ def test_without_fork_the_jobs_run_here(monkeypatch):
 
     monkeypatch.setattr(mp, "get_all_start_methods", lambda: ["spawn"])
     got: dict = {}
-    compare._guarded_map(lambda job: (job, os.getpid()), [0, 1, 2], 2, got.__setitem__, lambda job, cause: cause)
+    compare_pool.guarded_map(lambda job: (job, os.getpid()), [0, 1, 2], 2, got.__setitem__, lambda job, cause: cause)
     assert got == {k: (k, os.getpid()) for k in range(3)}
 
 
@@ -358,7 +358,7 @@ def test_an_interrupt_stops_every_worker_and_is_raised():
 
     t0 = time.perf_counter()
     with pytest.raises(KeyboardInterrupt):
-        compare._guarded_map(slow, [0, 1, 2], 3, stop, lambda job, cause: None)
+        compare_pool.guarded_map(slow, [0, 1, 2], 3, stop, lambda job, cause: None)
     assert time.perf_counter() - t0 < 10 and not mp.active_children()
 
 

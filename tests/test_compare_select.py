@@ -11,7 +11,7 @@ import math
 import pytest
 
 from wmr_sim.cli.main import main
-from wmr_sim.studies.compare import read_table_csv
+from wmr_sim.studies.compare_report import read_table_csv
 from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, VELOCITY_EXPERIMENTS
 
 pytestmark = pytest.mark.slow  # two quick comparisons on the nominal plant (~20 s)

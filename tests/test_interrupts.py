@@ -196,7 +196,7 @@ def test_a_sweep_interrupted_anywhere_resumes_to_the_same_rows(tmp_path):
 def test_an_interrupt_while_a_command_starts_up_says_it_can_simply_run_again(tmp_path, monkeypatch, capsys, where):
     """Ctrl-C before the command's own handler is in place (reading its settings, claiming its directory): exit 130,
     nothing left behind, and the words that say the same command can run again (not a checkpoint it never wrote)."""
-    import wmr_sim.cli.main as cli
+    import wmr_sim.cli.commands as cli
 
     real = getattr(cli, where)
 

@@ -6,7 +6,7 @@ Velocity loops (measurements and (v_d, ω_d) in, wheel torques out) × the veloc
 - ``dhp_<variant>``: the VNC with its options (`controllers.adp.VARIANTS`, `compare.dhp_variants`), each
   trained as DHP is, learning on;
 - ``pi`` and ``computed_torque`` (`controllers.baselines`), each tuned automatically on eq. (27) only
-  (`wmr_sim.studies.classic.tune_velocity_baseline`);
+  (`wmr_sim.catalogue.build.tune_velocity_baseline`);
 - ``lqr``, ``mpc``, ``mpc_preview``: the model-based loops on the controllers' nominal model
   (`controllers.model_based`, weights from `benchmarks/model_based_weights.py`; ``mpc_preview`` knows the
   coming commands);
@@ -30,21 +30,40 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import importlib.util
 import json
-import math
 import os
 import time
+import traceback
 from pathlib import Path
 
 import numpy as np
 
+from wmr_sim import registry
+from wmr_sim.catalogue.build import tune_velocity_baseline
+from wmr_sim.catalogue.learners import learner_vnc
 from wmr_sim.controllers import POSTURES
-from wmr_sim.controllers.planner import ARC_GAMMA_FIG11 as ARC_GAMMA
 from wmr_sim.io import runs
-from wmr_sim.io.pool import run_tasks
+from wmr_sim.io.pool import fork_map, run_tasks
 from wmr_sim.io.progress import log
+from wmr_sim.plant.mujoco_plant import Plant
 from wmr_sim.settings import ConfigError, Settings, dump_toml
+from wmr_sim.studies.compare_pool import carry_fault, guarded_map
+from wmr_sim.studies.compare_report import (  # noqa: F401 - the outputs' names that callers and tests read here
+    INCOMPLETE,
+    LEARNED_METRICS,
+    TABLE_FILE,
+    failure_summary,
+    flat_metrics,
+    keep_finished,
+    read_table_csv,
+    write_outputs,
+    write_table_csv,
+)
+from wmr_sim.studies.experiments import load_inverse_model, load_trained, make_plant, run_drive, train
 from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks import paths
+from wmr_sim.tasks.episodes import EpisodeFailed
 from wmr_sim.tasks.rows import (
     DRIVE_EXPERIMENTS,
     DRIVE_METRICS,
@@ -55,9 +74,12 @@ from wmr_sim.tasks.rows import (
 )
 
 CLASSIC = ("pi", "computed_torque")
-LEARNED_METRICS = ("training_steps", "training_wall_s")
+
+
 QUICK_GRIDS = dict(kp_grid=(20.0, 50.0), ratio_grid=(0.0, 10.0))
 """`--quick`: a 2 × 2 tuning grid instead of 6 × 5 (checks the plumbing, not the gains; the drives: `drive_pairs`)."""
+
+
 QUICK_SAC_STEPS = 300
 
 
@@ -66,9 +88,7 @@ def _rl_job(job: tuple) -> dict:
     here). `job`: (algo, seed, steps, setup name, plant config, eval every, feedback, actor file, progress)."""
     import torch
 
-    from wmr_sim import registry
     from wmr_sim.envs import rl_baseline as rl
-    from wmr_sim.plant.mujoco_plant import Plant
 
     algo, seed, steps, setup_name, plant_cfg, eval_every, feedback, actor, progress = job
     torch.set_num_threads(1)
@@ -192,9 +212,6 @@ class Selection:
 
 def _kind(name: str, settings: Settings) -> str:
     """A controller's kind: the entry's, or what its factory makes (probed with the eq. (29) path's context)."""
-    from wmr_sim import registry
-    from wmr_sim.tasks import paths
-
     e = registry.entry(name)
     if e.kind is not None:
         return e.kind
@@ -220,8 +237,6 @@ def select(
     (`wmr_sim.registry`): an unknown one is refused with the known ones, a repeated one too."""
     sel = _select(settings, controllers, add, sac=sac, ppo=ppo)
     if drive_loops is not None:
-        from wmr_sim import registry
-
         registry.check_names(drive_loops, "--drive-loops", "velocity")
         # a loop by the name the comparison gives it (a file entry point may be spelt another way here)
         loops = {registry.canonical(n): n for n in sel.loops if n not in ("sac", "ppo")}
@@ -241,7 +256,6 @@ def _select(settings: Settings, controllers=None, add=(), *, sac: bool = False, 
         raise ConfigError("give --controllers (only these) or --add (the defaults plus these), not both")
     given = list(controllers if controllers is not None else add)
     where = "--controllers" if controllers is not None else "--add"
-    from wmr_sim import registry
 
     registry.check_names(given, where)
     kinds = {n: _kind(n, settings) for n in given}
@@ -268,7 +282,6 @@ class _Errors:
         """{"row": where, "error": "<type>: <message>"} of each failed row, in the order they failed."""
 
     def __call__(self, where: str, exc: BaseException) -> str:
-        import traceback
 
         self.count += 1
         msg = f"{getattr(exc, 'remote_type', type(exc).__name__)}: {exc}"
@@ -285,38 +298,8 @@ def _failed_row(metrics, msg: str) -> dict:
     return {**{k: float("nan") for k in metrics}, "failure": msg}
 
 
-class _RemoteError(Exception):
-    """A controller's exception in a forked worker, as its parent writes it (type, message, traceback)."""
-
-    def __init__(self, message: str, remote_type: str, remote_traceback: str) -> None:
-        super().__init__(message, remote_type, remote_traceback)  # args: what pickling rebuilds it from
-        self.remote_type, self.remote_traceback = remote_type, remote_traceback
-
-    def __str__(self) -> str:
-        return self.args[0]
-
-
-def _remote(exc: BaseException) -> _RemoteError:
-    """`exc` as a picklable `_RemoteError`: its type's name, message and traceback as text."""
-    import traceback
-
-    if isinstance(exc, _RemoteError):
-        return exc
-    msg = f"the controller called sys.exit({exc.code!r})" if isinstance(exc, SystemExit) else str(exc)
-    return _RemoteError(msg, type(exc).__name__, "".join(traceback.format_exception(exc)))
-
-
-def _carry_fault(result):
-    """A (row, (where, exception)) result made picklable: the exception's traceback as text."""
-    row, fault = result
-    if fault is not None:
-        where, exc = fault
-        fault = (where, _remote(exc))
-    return row, fault
-
-
 def _drive_matrix(fn, jobs: list, workers: int = 0, *, on_row=None, where=str) -> list:
-    """`fn(job)` → (row, fault) for every job, in order, on forked workers (`_guarded_map`: they inherit the trained
+    """`fn(job)` → (row, fault) for every job, in order, on forked workers (`guarded_map`: they inherit the trained
     controllers in memory). Each drive resets the plant and its fault streams (`wmr_sim.plant.mujoco_plant.Plant.reset`)
     and makes its controllers afresh, so the rows are those of one process (tests/test_drive_matrix.py). `on_row(i,
     (row, fault))` as each finishes (a stopped run keeps them); a job whose process died gives (None, (where(job),
@@ -331,125 +314,14 @@ def _drive_matrix(fn, jobs: list, workers: int = 0, *, on_row=None, where=str) -
         if on_row is not None:
             on_row(order[k], result)
 
-    _guarded_map(
-        lambda job: _carry_fault(fn(job)),
+    guarded_map(
+        lambda job: carry_fault(fn(job)),
         [jobs[i] for i in order],
         workers,
         done,
         lambda job, cause: (None, (where(job), cause)),
     )
     return out
-
-
-def _guarded_map(fn, jobs: list, workers: int, on_result, on_death) -> None:
-    """`on_result(k, fn(jobs[k]))` for every job as it finishes, on up to `workers` (0: one per core) forked processes
-    that inherit this one (trained controllers, closures), taking the jobs in their order. A job that ends its
-    process (``os._exit``, a signal, a crash in native code) or lets an exception out of `fn` gives
-    ``on_result(k, on_death(job, cause))`` (`cause`: a `_RemoteError`) and a fresh process takes the next job, so one
-    controller cannot lose the others' rows. An interrupt here stops every worker and is raised. Without fork: in
-    this process."""
-    import multiprocessing as mp
-    from multiprocessing.connection import wait
-
-    if "fork" not in mp.get_all_start_methods():
-        for k, job in enumerate(jobs):
-            on_result(k, fn(job))
-        return
-    ctx = mp.get_context("fork")
-    todo = list(range(len(jobs)))[::-1]  # popped from the end: the jobs' order
-    n = max(1, min(workers or (os.cpu_count() or 1), len(jobs)))
-    busy: dict = {}  # connection → (process, job index)
-    idle: list = []
-    try:
-        while todo or busy:
-            while todo and len(busy) < n:
-                conn, proc = idle.pop() if idle else _fork_worker(ctx, fn, jobs)
-                k = todo.pop()
-                conn.send(k)
-                busy[conn] = (proc, k)
-            for conn in wait(list(busy)):
-                proc, k = busy.pop(conn)
-                try:
-                    kind, result = conn.recv()
-                except (EOFError, OSError):  # the process is gone: this job's controller ended it
-                    conn.close()
-                    proc.join()
-                    kind, result = "fault", _died(proc.exitcode)
-                else:
-                    idle.append((conn, proc))
-                on_result(k, on_death(jobs[k], result) if kind == "fault" else result)
-    finally:
-        _stop_workers([*idle, *((c, p) for c, (p, _) in busy.items())], gently=not busy)
-        for proc in mp.active_children():  # one forked as an interrupt came, in no list yet: not left to be joined
-            if proc.name == "wmr-compare":
-                proc.kill()
-                proc.join(10)
-
-
-def _fork_worker(ctx, fn, jobs):
-    parent, child = ctx.Pipe()
-    # not a daemon: a controller may start processes of its own; `_stop_workers` and `_die_with_parent` end it
-    proc = ctx.Process(target=_worker, args=(fn, jobs, child, os.getpid()), name="wmr-compare")
-    proc.start()
-    child.close()  # the worker's end lives in the worker only: its death is an end of file here
-    return parent, proc
-
-
-def _worker(fn, jobs: list, conn, parent: int) -> None:
-    """A forked worker of `_guarded_map`: the index of a job in, ("ok", its result) or ("fault", why) out, until
-    told to stop (None). Ctrl-C is the parent's to handle; SIGTERM (the parent stopping it) ends it at once."""
-    import signal
-
-    from wmr_sim.io.pool import _die_with_parent
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    _die_with_parent(parent)
-    try:
-        while (k := conn.recv()) is not None:
-            try:
-                msg = ("ok", fn(jobs[k]))
-            except BaseException as exc:  # a controller's KeyboardInterrupt, or the row's own bug: this job fails
-                msg = ("fault", _remote(exc))
-            try:
-                conn.send(msg)
-            except Exception as exc:  # a result that does not pickle
-                conn.send(("fault", _remote(exc)))
-    except (EOFError, OSError):  # the parent is gone
-        pass
-
-
-def _died(code: int | None) -> _RemoteError:
-    """Why a worker's process ended without its row, from its exit code."""
-    import signal
-
-    if code is not None and code < 0:
-        try:
-            how = f"was killed by {signal.Signals(-code).name}"
-        except ValueError:
-            how = f"was killed by signal {-code}"
-    else:
-        how = f"exited with status {code} (os._exit or a crash in native code)"
-    msg = f"its process {how}"
-    return _RemoteError(msg, "WorkerDied", f"WorkerDied: {msg} (no traceback: the process is gone)\n")
-
-
-def _stop_workers(workers: list, *, gently: bool) -> None:
-    """End `_guarded_map`'s workers: told to stop when all is done, else terminated (an interrupt, a failure)."""
-    for conn, proc in workers:
-        try:
-            if gently:
-                conn.send(None)
-            else:
-                proc.terminate()
-        except OSError:
-            pass
-    for conn, proc in workers:
-        proc.join(timeout=10)
-        if proc.is_alive():
-            proc.kill()
-            proc.join()
-        conn.close()
 
 
 _DEAR = {"posture_mpc": 3.0, "mpc": 3.0, "mpc_preview": 3.0, "lqr": 1.5}
@@ -501,9 +373,6 @@ def run_comparison(
     variant's bare name, as `compare.dhp_variants` gives it, also works). `selection`: which controllers (default:
     every built-in). An exception from a controller fails its rows (``failure``; details["errors"] counts them).
     `partial` (a dict) gets the "table", "details" and "errors" as they fill: what a stopped run finished."""
-    from wmr_sim import registry
-    from wmr_sim.studies.experiments import make_plant
-
     variants = {(k if k in registry.names("velocity") else f"dhp_{k}"): v for k, v in (variants or {}).items()}
     sel = selection or Selection(default_velocity_loops(settings, sac=sac_steps > 0, ppo=ppo_steps > 0), list(POSTURES))
     plant = make_plant(settings)
@@ -546,8 +415,6 @@ def run_comparison(
 def _contexts(sel: Selection, base, variants: dict, train_metrics: dict, details: dict):
     """Each selected loop's context (a variant's own trained weights), the learned ones' (steps, wall s) of training
     and their learning curves."""
-    from wmr_sim import registry
-
     steps_per_cycle = len(cmd.supervised_drive())
     dhp = (len(train_metrics.get("train.rms_v_by_cycle", [])) * steps_per_cycle, loop_training_wall(train_metrics))
     learned = {"dhp": dhp, "dhp_frozen": dhp}
@@ -573,8 +440,6 @@ def _contexts(sel: Selection, base, variants: dict, train_metrics: dict, details
 
 def _tune(settings: Settings, sel: Selection, plant, details: dict, *, quick: bool, progress: bool):
     """The classic loops' gains tuned on eq. (27) (those without options of their own) and their scores."""
-    from wmr_sim.io.pool import fork_map
-    from wmr_sim.studies.classic import tune_velocity_baseline
 
     def tune(kind: str):
         t0 = time.perf_counter()
@@ -625,7 +490,7 @@ def _velocity_rows(ph: _Phase, names: list[str], learned: dict) -> None:
         except (Exception, SystemExit) as exc:  # the controller's own fault: this row fails, the comparison goes on
             row, fault = None, (f"{exp} / {name}", exc)
         # the wall per control step, plant and loop together (the plant alone: `wmr bench`)
-        return _carry_fault((row, fault)), (time.perf_counter() - t0) / len(commands) * 1e6
+        return carry_fault((row, fault)), (time.perf_counter() - t0) / len(commands) * 1e6
 
     jobs = [(exp, name) for exp in VELOCITY_EXPERIMENTS for name in names]
 
@@ -642,7 +507,7 @@ def _velocity_rows(ph: _Phase, names: list[str], learned: dict) -> None:
     def died(job, cause):
         return (None, (f"{job[0]} / {job[1]}", cause)), float("nan")
 
-    _guarded_map(one, jobs, s.compare.workers, put, died)
+    guarded_map(one, jobs, s.compare.workers, put, died)
     for exp in VELOCITY_EXPERIMENTS:  # the experiments' and the loops' order (the rows finish in any)
         got = ph.table.pop(exp, {})
         ph.table[exp] = {n: got[n] for n in names if n in got}
@@ -712,9 +577,6 @@ def _drive_rows(ph: _Phase, postures: dict, loops: list[str], *, inverse, checkp
     """Every (posture controller, loop) pair (`drive_pairs`) on every path into the table, each row as it finishes,
     then in the pairs' order. An episode that could not go on (`EpisodeFailed`) fails its row; a controller's
     exception (``sys.exit`` too) or the death of its process fails it with its traceback in errors.log."""
-    from wmr_sim.studies.experiments import run_drive
-    from wmr_sim.tasks.episodes import EpisodeFailed
-
     s = ph.settings
     pairs = drive_pairs(list(postures), loops, quick=quick)
     jobs = [(exp, path, gamma, name, lp) for exp, (path, gamma) in DRIVE_EXPERIMENTS.items() for name, lp in pairs]
@@ -762,8 +624,6 @@ RL_PACKAGES = ("gymnasium", "stable_baselines3")
 
 def check_rl_extra() -> None:
     """Refuse, before any work, a comparison with SAC when the `rl` extra is not installed; say how to get it."""
-    import importlib.util
-
     missing = [m for m in RL_PACKAGES if importlib.util.find_spec(m) is None]
     if missing:
         raise ConfigError(
@@ -789,9 +649,6 @@ def compare(
     """`wmr compare`: train DHP (or load `checkpoint`) and every other learner selected, then `run_comparison`;
     writes the run directory (metrics.json, table.csv, report.md, figures/, errors.log when a controller raised).
     `controllers` (only these) or `add` (the defaults plus these): names of `wmr_sim.registry`."""
-    from wmr_sim import registry
-    from wmr_sim.studies.experiments import load_inverse_model, load_trained, train
-
     c = settings.compare
     wants_rl = controllers is None or any(n in ("sac", "ppo") for n in controllers)
     if wants_rl and (c.sac_steps or c.sac_path_steps or c.ppo_steps or c.ppo_path_steps):
@@ -851,354 +708,18 @@ def compare(
     return metrics
 
 
-def failure_summary(failures: list[dict], most: int = 5) -> str:
-    """`_Errors.failures` in a line: each distinct error once, with the first row it failed and how many more."""
-    by_error: dict[str, list[str]] = {}
-    for f in failures:
-        by_error.setdefault(f["error"], []).append(f["row"])
-    said = [
-        f"{rows[0]}{f' and {len(rows) - 1} more row(s)' if len(rows) > 1 else ''}: {error}"
-        for error, rows in list(by_error.items())[:most]
-    ]
-    more = len(by_error) - most
-    return "; ".join(said) + (f"; {more} other error(s)" if more > 0 else "")
-
-
-INCOMPLETE = "comparison.incomplete"
-"""The metrics.json key of a comparison that stopped before its end: why (its table holds the rows that finished)."""
-
-
-def keep_finished(out: Path, partial: dict, exc: BaseException) -> int:
-    """A stopped comparison's finished rows (`run_comparison`'s `partial`) written to table.csv, metrics.json and
-    report.md, which say it stopped and why (``comparison.incomplete``); returns the number of rows (0: nothing
-    written). Writes the table first: a second interrupt while writing still leaves it."""
-    table = {e: rows for e, rows in partial.get("table", {}).items() if rows}
-    n = sum(len(rows) for rows in table.values())
-    if not n:
-        return 0
-    why = "interrupted by Ctrl-C or SIGTERM" if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
-    write_table_csv(table, out / TABLE_FILE)
-    errors = partial.get("errors")
-    metrics = {**flat_metrics(table), INCOMPLETE: why}
-    if errors is not None:
-        metrics["comparison.controller_errors"] = errors.count
-        metrics["comparison.controller_failures"] = list(errors.failures)
-    runs.write_json(out / "metrics.json", metrics)
-    note = f"**Incomplete**: the comparison stopped, {why}; the {n} row(s) below are those that finished.\n"
-    runs.write_text(out / "report.md", "# Controller comparison (`wmr compare`)\n\n" + note + tables_md(table) + "\n")
-    return n
-
-
 def _train_learners(settings: Settings, sel: Selection, out: Path, *, progress: bool, sink) -> dict:
     """The selected learners other than DHP (the VNC's options, the designs), each trained as DHP was into
     ``out/<name>``: name → (its trained VNC, its training's metrics)."""
-    from wmr_sim import registry
-    from wmr_sim.studies.experiments import load_trained, train
-
     trained = {}
     for name in sel.loops:
         training = registry.entry(name).training
         if training in (None, "dhp"):
             continue
-        vs = dataclasses.replace(settings, vnc=registry.learner_vnc(settings.vnc, training))
+        vs = dataclasses.replace(settings, vnc=learner_vnc(settings.vnc, training))
         log("compare", f"training {name} → {out / name}", progress)
         vm = train(vs, out / name, progress=progress, sink=sink, fit_pnc=False)  # the PNC in front is DHP's
         if not name.startswith("dhp_"):  # a design is tested without its training's excitation
             vs = dataclasses.replace(vs, vnc=dataclasses.replace(vs.vnc, excitation=0.0))
         trained[name] = (load_trained(out / name, vs), vm)
     return trained
-
-
-def write_outputs(out: Path, metrics: dict, details: dict, settings: Settings | None) -> None:
-    """metrics.json, details.json, table.csv, figures/ and report.md of a comparison."""
-    runs.write_json(out / "metrics.json", metrics)
-    runs.write_json(out / "details.json", {k: v for k, v in details.items() if k != "table"})
-    write_table_csv(details["table"], out / TABLE_FILE)
-    figures(details["table"], out / "figures")
-    head = "# Controller comparison (`wmr compare`)\n\n"
-    runs.write_text(out / "report.md", head + (report(details, settings) if settings else tables_md(details["table"])))
-
-
-def flat_metrics(table: dict) -> dict:
-    """{experiment: {controller: row}} as metrics.json keys ``comparison.<experiment>.<controller>.<metric>``."""
-    return {
-        f"comparison.{e}.{c}.{k}": v for e, rows in table.items() for c, row in rows.items() for k, v in row.items()
-    }
-
-
-TABLE_FILE = "table.csv"
-"""The comparison as one machine-readable table: a row per (experiment, controller), a column per metric."""
-
-
-def write_table_csv(table: dict, path: Path) -> None:
-    import csv
-    import io
-
-    cols: list[str] = []
-    for rows in table.values():
-        for r in rows.values():
-            cols += [k for k in r if k not in cols]
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, ["experiment", "controller", *cols], lineterminator="\n")
-    w.writeheader()
-    for exp, rows in table.items():
-        for name, r in rows.items():
-            w.writerow({"experiment": exp, "controller": name, **{k: _csv(r.get(k)) for k in cols}})
-    runs.write_text(path, buf.getvalue())
-
-
-def _csv(v):
-    if v is None:
-        return ""
-    if isinstance(v, float):
-        return repr(v)  # every digit: a merged report equals the original
-    return v
-
-
-def read_table_csv(path: Path) -> dict:
-    """A `write_table_csv` file back as {experiment: {controller: row}} (numbers as floats, exactly). A file that is
-    not one — not UTF-8, empty, header only, cut mid-row, a row of another width — is refused (`ConfigError`
-    naming it and the line)."""
-    import csv
-    import io
-
-    try:
-        text = Path(path).read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{str(path)!r} is not UTF-8 text (byte {exc.start}): not a `wmr compare` table") from None
-    except OSError as exc:
-        raise ConfigError(f"{str(path)!r} cannot be read: {exc.strerror or exc}") from None
-    try:
-        lines = list(csv.reader(io.StringIO(text, newline=""), strict=True))
-    except csv.Error as exc:
-        raise ConfigError(f"{str(path)!r} is not a well-formed CSV table: {exc}") from None
-    if not text.strip():
-        raise ConfigError(f"{str(path)!r} is empty: not a `wmr compare` table")
-    if lines[0][:2] != ["experiment", "controller"]:
-        raise ConfigError(f"{str(path)!r} has no header 'experiment,controller,…': not a `wmr compare` table")
-    if len(lines) == 1:
-        raise ConfigError(f"{str(path)!r} holds a header and no rows: nothing to merge")
-    if not text.endswith("\n"):
-        raise ConfigError(f"{str(path)!r} ends mid-row (line {len(lines)} is cut short): the run did not finish it")
-    head = lines[0]
-    unknown = [c for c in head[2:] if c not in TABLE_COLUMNS]
-    if unknown or len(set(head)) != len(head) or not any(c in _NUMBER_COLUMNS for c in head[2:]):
-        what = f"unknown column(s) {unknown}" if unknown else "no metric column, or a column twice"
-        raise ConfigError(
-            f"{str(path)!r} line 1: {what} in the header {head}: not a `wmr compare` table (its columns are "
-            f"experiment, controller and metrics of {', '.join(TABLE_COLUMNS)})"
-        )
-    table: dict = {}
-    seen: dict = {}
-    for n, cells in enumerate(lines[1:], start=2):
-        if len(cells) != len(head):
-            raise ConfigError(
-                f"{str(path)!r} line {n}: {len(cells)} cells under {len(head)} columns: the table is damaged"
-            )
-        exp, name = cells[0], cells[1]
-        if not exp or not name:
-            raise ConfigError(f"{str(path)!r} line {n}: a row without its experiment or controller")
-        first = seen.get((exp, _same(name)))
-        if first is not None:
-            same = "" if first == name else f" (as {first!r}: the same file)"
-            raise ConfigError(f"{str(path)!r} line {n}: a second row of {exp} / {name}{same}")
-        seen[(exp, _same(name))] = name
-        table.setdefault(exp, {})[name] = {
-            k: _cell(v, k, f"{str(path)!r} line {n}") for k, v in zip(head[2:], cells[2:], strict=True) if v != ""
-        }
-    return table
-
-
-def _same(name: str) -> tuple:
-    """What identifies a table's controller: each part of a drive row's ``posture+loop`` by
-    `wmr_sim.registry.canonical`, so a controller file spelt two ways (``ctl/a.py:make``, ``./ctl/a.py:make``) is
-    one."""
-    from wmr_sim.registry import canonical
-
-    try:
-        return tuple(canonical(part) for part in name.split("+"))
-    except (OSError, RuntimeError, ValueError):  # a name no path resolves: only itself
-        return (name,)
-
-
-_TEXT_COLUMNS = ("failure",)
-_FLAG_COLUMNS = ("reached_end",)
-_NUMBER_COLUMNS = tuple(
-    dict.fromkeys(
-        (*VELOCITY_METRICS, "rms_v_std", "rms_w_std", "seeds", "failed_seeds", *DRIVE_METRICS, *LEARNED_METRICS)
-        + ("us_per_step",)
-    )
-)
-TABLE_COLUMNS = (*_NUMBER_COLUMNS, *_FLAG_COLUMNS, *_TEXT_COLUMNS)
-"""The metric columns a `write_table_csv` table may hold (after experiment, controller); `read_table_csv` refuses
-any other."""
-
-
-def _cell(v: str, column: str, where: str):
-    """One cell of `column` as written: a number (int or float, NaN and ±inf included), True/False of a flag, the
-    text of a failure; anything else a ConfigError naming `where` and the column."""
-    if column in _TEXT_COLUMNS:
-        return v
-    if column in _FLAG_COLUMNS and v in ("True", "False"):
-        return v == "True"
-    try:
-        return int(v) if v.lstrip("-").isdigit() else float(v)
-    except ValueError:
-        raise ConfigError(f"{where}, column {column}: {v!r} is not a number") from None
-
-
-def merge(run_dirs: list[str | Path], out: str | Path) -> dict:
-    """`wmr compare --merge RUN_DIR…`: the tables of earlier comparisons joined into one report in `out`. A
-    controller in several runs keeps the first run's name and gets ``@<run folder>`` in the others."""
-    dirs = [Path(d) for d in run_dirs]
-    for d in dirs:
-        if not (d / TABLE_FILE).is_file():
-            raise ConfigError(f"--merge {str(d)!r} holds no {TABLE_FILE} (not a `wmr compare` run directory)")
-    if len({d.resolve() for d in dirs}) != len(dirs):
-        raise ConfigError("--merge: a run directory is given twice")
-    tables = []
-    for d in dirs:  # every table read (a damaged one refused) before anything is written
-        try:
-            tables.append(read_table_csv(d / TABLE_FILE))
-        except ConfigError as exc:
-            raise ConfigError(f"--merge {str(d)!r}: {exc}") from None
-    out = runs.prepare_out_dir(out)
-    table: dict = {}
-    for d, source in zip(dirs, tables, strict=True):
-        for exp, rows in source.items():
-            merged = table.setdefault(exp, {})
-            spelt = {_same(k): k for k in merged}  # a controller file spelt two ways is one controller
-            for name, row in rows.items():
-                first = spelt.get(_same(name))
-                merged[name if first is None else f"{first}@{d.name}"] = row
-    order = [*VELOCITY_EXPERIMENTS, *DRIVE_EXPERIMENTS]
-    table = {e: table[e] for e in sorted(table, key=lambda e: order.index(e) if e in order else len(order))}
-    metrics = flat_metrics(table)
-    metrics["comparison.merged_from"] = [str(d) for d in dirs]
-    write_outputs(out, metrics, {"table": table, "merged_from": [str(d) for d in dirs]}, None)
-    return metrics
-
-
-# ------------------------------------------------------------------------------------------- outputs
-def figures(table: dict, figs: Path) -> list[Path]:
-    """A bar chart per experiment: RMS v and ω (velocity tests) or RMS and max cross-track (drives)."""
-    from wmr_sim.io.figures import comparison_figure
-
-    made = []
-    for exp, rows in table.items():
-        if exp in VELOCITY_EXPERIMENTS:
-            metrics = ("rms_v", "rms_w", "rms_v_settled", "rms_w_settled")
-            ylabel = "RMS error [m/s, rad/s]"
-        else:
-            metrics = ("rms_cross_track_m", "max_cross_track_m") + (("overshoot_m",) if "right_turn" in exp else ())
-            ylabel = "cross-track error [m]"
-        made.append(comparison_figure(rows, metrics, figs / f"compare_{exp}.png", title=exp, ylabel=ylabel))
-    return made
-
-
-def _fmt(v) -> str:
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "—"
-        return f"{v:.4f}" if abs(v) < 100 else f"{v:.0f}"
-    return str(v)
-
-
-_TITLES = {
-    "eq27": "Eq. (27), the training pattern (DHP: one more cycle after training; classic loops: their tuning run)",
-    "eq28": "Eq. (28), the velocity test",
-    "cosine": "Eq. (29) cosine path",
-    "right_turn": "Right turn, no arc-line",
-    "right_turn_arc_line": f"Right turn, arc-line γ = {ARC_GAMMA}",
-    "decaying_sine": "Eq. (30) decaying sinusoid",
-}
-
-
-def report(details: dict, settings: Settings) -> str:
-    """The comparison as Markdown: tuned gains, a table per experiment, tracking levels reached."""
-    table = details["table"]
-    lines = []
-    t = details["tuning"]
-    if t:
-        lines.append(
-            "Classic loops tuned on eq. (27) only (grid of Kp × Ki/Kp, score RMS v/floor + RMS ω/floor): "
-            + "; ".join(f"{k} Kp {v['kp']:g}/s, Ki {v['ki']:g}/s² (score {v['score']:.2f})" for k, v in t.items())
-            + f". Best classic loop (used under the posture controllers): **{details['best_classic']}**."
-        )
-    sel = details.get("selection")
-    if sel:
-        behind = ", ".join(details.get("drive_loops", [])) or "—"
-        lines.append(
-            f"\nVelocity loops: {', '.join(sel['loops']) or 'none'}; posture controllers: "
-            f"{', '.join(sel['postures']) or 'none'}, each in front of {behind}."
-        )
-    for algo in ("sac", "ppo"):
-        label = algo.upper()
-        if algo in details:
-            seeds = ", ".join(
-                f"seed {r['seed']}: eq28 v {r['eq28.rms_v']:.4f} ω {r['eq28.rms_w']:.4f} ({r['wall_s']:.0f} s)"
-                for r in details[algo]
-            )
-            lines.append(
-                f"\n{label}: setup `{details[f'{algo}_setup']}` (`wmr_sim.envs.rl_baseline`), "
-                f"{details[f'{algo}_steps']} "
-                f"steps per seed; the row is the mean over {len(details[algo])} seed(s) ({seeds})."
-            )
-        elif f"{algo}_skipped" in details:
-            lines.append(f"\n{label} left out: {details[f'{algo}_skipped']}.")
-        else:
-            lines.append(f"\n{label} left out (compare.{algo}_steps = 0; `wmr compare` trains it).")
-    for algo in ("sac", "ppo"):
-        if f"{algo}_path" in details:
-            sp = details[f"{algo}_path"]
-            lines.append(
-                f"\n{algo.upper()} as a posture controller (rows `{algo}+…` of the path tables): {sp['steps']} "
-                f"steps on `WMR-Path-v0` with random paths (none of the test paths) over the computed-torque loop, "
-                f'{sp["train_wall_s"]:.0f} s (`rl_baseline.PATH_SETUPS["{algo}"]`).'
-            )
-    lines.append(tables_md(table))
-    if details.get("errors"):
-        lines.append(f"\n{details['errors']} row(s) failed with an exception of their controller (errors.log).")
-    lv = details.get("levels", {})
-    if lv:
-        lines.append(_levels_md(lv, settings))
-    return "\n".join(lines) + "\n"
-
-
-def tables_md(table: dict) -> str:
-    """A Markdown table per experiment."""
-    lines = []
-    for exp, rows in table.items():
-        cols = VELOCITY_METRICS if exp in VELOCITY_EXPERIMENTS else DRIVE_METRICS
-        # the constraint counts stay in metrics.json; the report shows their time fractions
-        cols = [c for c in cols if any(c in r for r in rows.values()) and not c.endswith("_violations")]
-        extra = [c for c in (*LEARNED_METRICS, "us_per_step") if any(c in r for r in rows.values())]
-        lines += ["", f"### {_TITLES.get(exp, exp)}", "", "| controller | " + " | ".join(cols + extra) + " |"]
-        lines.append("|" + " --- |" * (1 + len(cols) + len(extra)))
-        for name, r in rows.items():
-            cells = [_fmt(r.get(c, float("nan"))) for c in cols + extra]
-            note = f" ({r['failure']})" if r.get("failure") else ""
-            lines.append(f"| {name}{note} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def _levels_md(lv: dict, settings: Settings) -> str:
-    lines = []
-    if lv:
-        levels = [x["level"] for x in next(iter(lv.values()))]
-        lines += ["", "### Steps (and training wall seconds) to reach an eq. (27) RMS v level", ""]
-        lines.append(
-            "DHP: the RMS of each training cycle (learning on); SAC, PPO: a deterministic eq. (27) episode every "
-            f"{settings.compare.sac_eval_every} / {settings.compare.ppo_eval_every} steps. — : not reached within "
-            "the budget."
-        )
-        lines += ["", "| controller | " + " | ".join(f"≤ {x:g} m/s" for x in levels) + " |"]
-        lines.append("|" + " --- |" * (1 + len(levels)))
-        for name, rows in lv.items():
-            cells = [f"{r['steps']} ({r['wall_s']:.0f} s)" if r["steps"] is not None else "—" for r in rows]
-            lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
