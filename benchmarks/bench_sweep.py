@@ -13,7 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from wmr_sim.studies import sweep, sweep_spec
+from wmr_sim.studies import sweep, sweep_plan
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -23,13 +23,13 @@ if __name__ == "__main__":
     else:
         text = (ROOT / "sweeps" / "slope.toml").read_text()
         text = text.replace("seeds = [0, 1, 2]", "seeds = [0, 1]").replace("train_cycles = 500", "train_cycles = 20")
-    spec = sweep_spec.parse_sweep(text)
-    out = {"cells": len(sweep_spec.cells(spec))}
+    plan = sweep_plan.parse(text)
+    out = {"cells": len(plan.cells)}
     with tempfile.TemporaryDirectory() as tmp:
         walls = {1: [], 2: []}
         for k, workers in enumerate((1, 2, 2, 1)):
             t0 = time.perf_counter()
-            sweep.run_sweep(spec, Path(tmp) / f"run{k}", workers=workers, progress=False)
+            sweep.run_sweep(plan, Path(tmp) / f"run{k}", workers=workers, progress=False)
             walls[workers].append(time.perf_counter() - t0)
     out["wall_s_1_worker"], out["wall_s_2_workers"] = walls[1], walls[2]
     out["speedup_2_over_1"] = sum(walls[1]) / sum(walls[2])

@@ -39,6 +39,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 from wmr_sim.io import resources
+from wmr_sim.io.runs import write_json
 
 _PKG = Path(__file__).resolve().parents[1]  # wmr_sim/
 _ROOTS = {"wmr_sim.controllers": _PKG / "controllers", "wmr_sim": _PKG}
@@ -291,8 +292,15 @@ def _git(root: Path) -> dict | None:
 
 def source_state() -> dict:
     """The code a command runs, read when it starts (an edit while it runs does not change what it ran): the git
-    commit of the checkout (None for an installed wheel) and a hash of every module of the command."""
-    return {"git": _git(_PKG.parent), "code": code_hash(["wmr_sim.cli.main", "models"])}
+    commit of the checkout (None for an installed wheel) and a hash of every module of the package (and the MJCF):
+    this layer names no module above it, and a command reaches most of them."""
+    h = hashlib.sha1(b"models=" + _models_hash().encode())
+    for pkg, root in _ROOTS.items():
+        for f in sorted(root.rglob("*.py")):
+            if pkg == "wmr_sim" and f.is_relative_to(_ROOTS["wmr_sim.controllers"]):
+                continue  # wmr_sim/controllers/ of an installed wheel: hashed once, as wmr_sim.controllers
+            h.update(f"{pkg}/{f.relative_to(root).as_posix()}".encode() + b"=" + file_hash(f).encode() + b";")
+    return {"git": _git(_PKG.parent), "code": h.hexdigest()[:12]}
 
 
 def run_info(argv: list[str], started: float, finished: float, source: dict | None = None) -> dict:
@@ -331,8 +339,6 @@ def run_info(argv: list[str], started: float, finished: float, source: dict | No
 
 def record_run(out: str | Path, info: dict) -> None:
     """Write `info` into `out`/run.json: the run's maker the first time, a resumption's after it (``resumed``)."""
-    from wmr_sim.io.runs import write_json
-
     p = Path(out) / RUN_INFO
     old = read_run_info(out)
     data = {"made_by": info, "resumed": []} if old is None else {**old, "resumed": [*old["resumed"], info]}
