@@ -1,12 +1,17 @@
 """Shared test helpers: a deadbeat velocity loop on the nominal model, a free TCP port, the drive keys a
-comparison must hold, a fresh interpreter's output (import with `from conftest import ...`)."""
+comparison must hold, a fresh interpreter's output, a served `wmr view` (import with `from conftest import ...`)."""
 
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
+import time
+import urllib.request
+from collections.abc import Callable
+from pathlib import Path
 
 from wmr_sim.params import TABLE1
 from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, DRIVE_METRICS
@@ -50,6 +55,55 @@ def fresh_python(code: str, **env: str | None) -> str:
     r = subprocess.run([sys.executable, "-c", code], env=full, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     return r.stdout
+
+
+def wait_for(cond: Callable[[], bool], seconds: float) -> bool:
+    """Whether `cond()` comes true within `seconds` (polled every 0.1 s)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.1)
+    return cond()
+
+
+def view_command(run: Path, web: int, grpc: int, *extra: str, seconds: float = 60) -> list[str]:
+    """`wmr view RUN` on web port `web` and gRPC port `grpc` for `seconds`, in a fresh interpreter."""
+    cmd = [sys.executable, "-m", "wmr_sim", "view", str(run), "--port", str(web), "--grpc-port", str(grpc)]
+    return [*cmd, "--seconds", str(seconds), *extra]
+
+
+def serving(
+    cmd: list[str], host: str, web: int, ready: Callable[[], bool] = lambda: True
+) -> tuple[subprocess.Popen, list[str]]:
+    """Start `cmd` (a `wmr view`, or a script that prints as it does: a line, then "open URL") and wait until its
+    web viewer answers on `host`:`web` and `ready()`; the process and its two lines. One that does not serve in
+    30 s is stopped and fails the test."""
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = [p.stdout.readline() for _ in range(2)]
+
+    def answers() -> bool:
+        try:
+            urllib.request.urlopen(f"http://{host}:{web}/", timeout=2).read()
+        except OSError:
+            return False
+        return ready()
+
+    if not lines[1].startswith("open ") or not wait_for(answers, 30):
+        stop(p)
+        raise AssertionError(f"`wmr view` did not serve: {lines}")
+    return p, lines
+
+
+def stop(p: subprocess.Popen, sig: int = signal.SIGINT) -> tuple[str, str]:
+    """Stop a `serving` process by `sig` (Ctrl-C's; killed if it does not end in 30 s); its remaining output."""
+    if p.poll() is None:
+        p.send_signal(sig)
+    try:
+        return p.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return p.communicate()
 
 
 def drive_keys_missing(m: dict, pairs) -> list[str]:

@@ -3,19 +3,21 @@
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
 import rerun.chunk as rrc
-from conftest import free_port
+from conftest import free_port, serving, stop, view_command, wait_for
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC, VNCConfig
 
 from wmr_sim.cli.main import main
-from wmr_sim.io.recording import RECORDING_FILE, TEMPORARY_PATTERN, Recording, RerunSink
+from wmr_sim.io.recording import RECORDING_FILE, TEMPORARY_PATTERN, Recording, RerunSink, check_port_free
 from wmr_sim.plant.mujoco_plant import Plant
 from wmr_sim.tasks.commands import supervised_drive
 from wmr_sim.tasks.episodes import run_velocity_episode
@@ -264,41 +266,13 @@ def test_a_serve_port_in_use_is_refused_before_any_work(tmp_path, capsys):
 
 
 def test_view_serves_the_recording_to_the_web_viewer(tmp_path):
-    import subprocess
-    import sys
-    import time
-    import urllib.request
-
     run = tmp_path / "r"
     assert main(["train", "--plant", "nominal", "--cycles", "1", "--out", str(run), "--quiet"]) == 0
     web, grpc = free_port(), free_port()
-    p = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wmr_sim",
-            "view",
-            str(run),
-            "--port",
-            str(web),
-            "--grpc-port",
-            str(grpc),
-            "--seconds",
-            "30",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    p, lines = serving(view_command(run, web, grpc, seconds=30), "127.0.0.1", web)
     try:
-        lines = [p.stdout.readline() for _ in range(2)]
         assert lines[1].startswith(f"open http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}"), lines
-        for _ in range(50):  # the HTTP server comes up within a moment
-            try:
-                html = urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=2).read().decode()
-                break
-            except OSError:
-                time.sleep(0.2)
+        html = urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=2).read().decode()
         assert "Rerun" in html and "<html" in html
         # the same ports again: a clear error, exit 2
         again = subprocess.run(
@@ -309,20 +283,18 @@ def test_view_serves_the_recording_to_the_web_viewer(tmp_path):
         )
         assert again.returncode == 2 and f"port {web} is already in use" in again.stderr
     finally:
-        p.terminate()
-        p.wait(timeout=30)
+        stop(p, signal.SIGTERM)
     # stopping `wmr view` stops the Rerun server it started: both ports are free again
-    from wmr_sim.io.recording import check_port_free
 
-    for _ in range(50):
+    def free() -> bool:
         try:
             check_port_free(web, what="--port")
             check_port_free(grpc, what="--grpc-port")
-            break
         except ValueError:
-            time.sleep(0.2)
-    else:
-        raise AssertionError("the Rerun server outlived `wmr view`")
+            return False
+        return True
+
+    assert wait_for(free, 10), "the Rerun server outlived `wmr view`"
     assert main(["view", str(tmp_path / "nothing")]) == 2
 
 

@@ -10,13 +10,12 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import free_port
+from conftest import free_port, serving, stop, view_command, wait_for
 
 from wmr_sim.cli.main import main
 from wmr_sim.io import recording
@@ -90,62 +89,28 @@ def _kill_all(pids: list[int]) -> None:
             os.kill(pid, signal.SIGKILL)
 
 
-def _wait_for(cond, seconds: float) -> bool:
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.1)
-    return cond()
-
-
 def _serving(cmd: list[str], web_host: str, web: int, grpc: int) -> tuple[subprocess.Popen, str]:
-    """Start `cmd` (a `wmr view`), wait until its web viewer answers on `web_host`:`web`; the process, its URL line."""
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lines = [p.stdout.readline() for _ in range(2)]
-    url = lines[1].split()[1] if lines[1].startswith("open ") else ""
-
-    def answers() -> bool:
-        try:
-            urllib.request.urlopen(f"http://{web_host}:{web}/", timeout=2).read()
-        except OSError:
-            return False
-        return bool(_listening(grpc)) if LINUX else True
-
-    if not url or not _wait_for(answers, 30):
-        _kill_all(_descendants(p.pid))
-        p.kill()
-        raise AssertionError(f"`wmr view` did not serve: {lines} {p.communicate(timeout=30)}")
-    return p, url
-
-
-def _view(run: Path, web: int, grpc: int, *extra: str) -> list[str]:
-    cmd = [sys.executable, "-m", "wmr_sim", "view", str(run), "--port", str(web), "--grpc-port", str(grpc)]
-    return [*cmd, "--seconds", "60", *extra]
-
-
-def _stop(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-    p.communicate(timeout=30)
+    """`conftest.serving` that also waits for the gRPC port to listen; the process and its URL."""
+    p, lines = serving(cmd, web_host, web, ready=lambda: bool(_listening(grpc)) if LINUX else True)
+    return p, lines[1].split()[1]
 
 
 # ----------------------------------------------------------------------------------------- the bound address
 @needs_proc
 def test_view_listens_on_loopback_only_by_default(run_dir):
     web, grpc = free_port(), free_port()
-    p, url = _serving(_view(run_dir, web, grpc), "127.0.0.1", web, grpc)
+    p, url = _serving(view_command(run_dir, web, grpc), "127.0.0.1", web, grpc)
     try:
         assert _listening(web) == {"127.0.0.1"} and _listening(grpc) == {"127.0.0.1"}
         assert url.startswith(f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}"), url
     finally:
-        _stop(p)
+        stop(p)
 
 
 @needs_proc
 def test_bind_chooses_the_address_and_the_urls_name_it(run_dir):
     web, grpc = free_port(), free_port()
-    p, url = _serving(_view(run_dir, web, grpc, "--bind", "127.0.0.2"), "127.0.0.2", web, grpc)
+    p, url = _serving(view_command(run_dir, web, grpc, "--bind", "127.0.0.2"), "127.0.0.2", web, grpc)
     try:
         assert _listening(web) == {"127.0.0.2"} and _listening(grpc) == {"127.0.0.2"}
         assert url.startswith(f"http://127.0.0.2:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.2%3A{grpc}"), url
@@ -160,7 +125,7 @@ def test_bind_chooses_the_address_and_the_urls_name_it(run_dir):
         allowed = urllib.request.urlopen(req, timeout=5).headers.get("access-control-allow-origin")
         assert allowed == f"http://127.0.0.2:{web}"
     finally:
-        _stop(p)
+        stop(p)
 
 
 @pytest.mark.parametrize(
@@ -202,13 +167,13 @@ def _killed_leaves_nothing(p: subprocess.Popen, web: int, grpc: int) -> None:
         assert below and all(_alive(pid) for pid in below), below
         p.kill()  # SIGKILL: no handler of `wmr view` runs
         p.communicate(timeout=30)
-        assert _wait_for(lambda: not any(_alive(pid) for pid in below), 5), (
+        assert wait_for(lambda: not any(_alive(pid) for pid in below), 5), (
             f"processes outlived the killed `wmr view`: {[pid for pid in below if _alive(pid)]}"
         )
     finally:  # whatever failed, this test leaves no process of its own behind
         p.kill()
         _kill_all(below)
-    assert _wait_for(lambda: not _listening(web) and not _listening(grpc), 5), "the ports are still held"
+    assert wait_for(lambda: not _listening(web) and not _listening(grpc), 5), "the ports are still held"
     check_port_free(web, what="--port", host="127.0.0.1")
     check_port_free(grpc, what="--grpc-port", host="127.0.0.1")
 
@@ -216,7 +181,7 @@ def _killed_leaves_nothing(p: subprocess.Popen, web: int, grpc: int) -> None:
 @needs_proc
 def test_a_killed_view_takes_its_server_along(run_dir):
     web, grpc = free_port(), free_port()
-    p, _ = _serving(_view(run_dir, web, grpc), "127.0.0.1", web, grpc)
+    p, _ = _serving(view_command(run_dir, web, grpc), "127.0.0.1", web, grpc)
     _killed_leaves_nothing(p, web, grpc)
 
 

@@ -7,14 +7,13 @@ its canvas and then for the recording to appear, up to a deadline, instead of a 
 from __future__ import annotations
 
 import shutil
-import subprocess
-import sys
+import signal
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import free_port
+from conftest import free_port, serving, stop, view_command
 
 from wmr_sim.cli.main import main
 
@@ -41,27 +40,10 @@ def test_the_served_viewer_shows_the_recording(tmp_path):
     run = tmp_path / "r"
     assert main(["train", "--plant", "nominal", "--cycles", "2", "--out", str(run), "--quiet"]) == 0
     web, grpc = free_port(), free_port()
-    server = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wmr_sim",
-            "view",
-            str(run),
-            "--port",
-            str(web),
-            "--grpc-port",
-            str(grpc),
-            "--seconds",
-            "300",
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
+    server, lines = serving(view_command(run, web, grpc, seconds=300), "127.0.0.1", web)
     shot = tmp_path / "viewer.png"
     try:
-        server.stdout.readline()
-        url = server.stdout.readline().split()[1]
+        url = lines[1].split()[1]
         with playwright.sync_playwright() as pw:
             browser = pw.chromium.launch(
                 executable_path=CHROMIUM,
@@ -78,6 +60,5 @@ def test_the_served_viewer_shows_the_recording(tmp_path):
                 ok, red, colours = _shows_the_recording(shot)
             browser.close()
     finally:
-        server.terminate()
-        server.wait(timeout=30)
+        stop(server, signal.SIGTERM)
     assert ok, f"the viewer did not show the recording: {red} trajectory pixels, {colours} colours ({shot})"
