@@ -2,9 +2,9 @@
 
 A name is one of
 
-- a built-in (``wmr_sim.registry.names()``): the VNC and every adaptive-critic design and variant (``dhp``,
-  ``dhp_frozen``, ``hdp`` … ``idhp_plus``, ``dhp_plus`` …), ``pi``, ``computed_torque``, ``lqr``, ``mpc``,
-  ``mpc_preview``, ``sac``, ``ppo``; the posture controllers ``pnc``, ``fuzzy``, ``pure_pursuit``,
+- a built-in (``wmr_sim.registry.names()``, listed once in `wmr_sim.catalogue`): the VNC and every adaptive-critic
+  design and variant (``dhp``, ``dhp_frozen``, ``hdp`` … ``idhp_plus``, ``dhp_plus`` …), ``pi``, ``computed_torque``,
+  ``lqr``, ``mpc``, ``mpc_preview``, ``sac``, ``ppo``; the posture controllers ``pnc``, ``fuzzy``, ``pure_pursuit``,
   ``kanayama``, ``posture_mpc``;
 - a name registered in this process with `register` (a script of yours, before it calls the API);
 - a name a distribution declares in the entry-point group ``wmr_sim.controllers``
