@@ -6,34 +6,17 @@ import copy
 
 import numpy as np
 import pytest
+from vnc_helpers import fd, primed
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import DESIGN_TABLE, VNCConfig, make_vnc
 
 R, RD, R1 = (0.31, -0.12), (0.36, -0.05), (0.33, -0.10)
-H = 1e-6
 
 
 def _primed(design: str, **kw):
-    """A controller of `design` with a stored transition (R(n), u(n)) at R, R_d, not saturated."""
-    cfg = VNCConfig(design=design, kernel="reference", init_range=0.5, **kw)
-    vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(3))
-    u = vnc.act(R, RD)
-    assert np.abs(u).max() < cfg.torque_limit
-    return vnc
-
-
-def _fd(f, W: np.ndarray) -> np.ndarray:
-    """Central differences of the scalar f() with respect to every entry of W (in place)."""
-    g = np.zeros_like(W)
-    for idx in np.ndindex(W.shape):
-        w0 = W[idx]
-        W[idx] = w0 + H
-        fp = f()
-        W[idx] = w0 - H
-        fm = f()
-        W[idx] = w0
-        g[idx] = (fp - fm) / (2 * H)
-    return g
+    """A controller of `design` with a stored transition (R(n), u(n)) at R, R_d, not saturated
+    (`vnc_helpers.primed`)."""
+    return primed([R], [RD], seed=3, design=design, **kw)
 
 
 def _step(vnc):
@@ -64,13 +47,13 @@ def test_hdp_descends_eta_J_of_the_next_state_through_the_model():
         return vnc.config.eta * float(vnc.critic.forward(np.array((*r1, *RD)))[0][0])
 
     for W, new in ((W1, after.action.W1), (W2, after.action.W2)):
-        np.testing.assert_allclose((W - new) / vnc.config.alpha, _fd(objective, W), rtol=1e-5, atol=1e-10)
+        np.testing.assert_allclose((W - new) / vnc.config.alpha, fd(objective, W), rtol=1e-5, atol=1e-10)
     # the critic: −β ∂/∂w ½ (Ĵ(x) − J°)², J° = U(n) + η Ĵ(x⁺) held
     U = 0.25 * ((R[0] - RD[0]) ** 2 + (R[1] - RD[1]) ** 2)
     target = U + vnc.config.eta * float(vnc.critic.forward(np.array((*R1, *RD)))[0][0])
     sc = vnc.shadow_critic
     for W, new in ((sc.W1, after.shadow_critic.W1), (sc.W2, after.shadow_critic.W2)):
-        g = _fd(lambda: 0.5 * (float(sc.forward(np.array((*R, *RD)))[0][0]) - target) ** 2, W)
+        g = fd(lambda: 0.5 * (float(sc.forward(np.array((*R, *RD)))[0][0]) - target) ** 2, W)
         np.testing.assert_allclose((W - new) / vnc.config.beta, g, rtol=1e-5, atol=1e-10)
 
 
@@ -85,7 +68,7 @@ def test_adhdp_descends_its_critics_q_in_u_with_no_model():
         return float(vnc.shadow_critic.forward(np.array((*R, *RD, *(u / ts))))[0][0])
 
     for W, new in ((W1, after.action.W1), (W2, after.action.W2)):
-        np.testing.assert_allclose((W - new) / vnc.config.alpha, _fd(objective, W), rtol=1e-5, atol=1e-10)
+        np.testing.assert_allclose((W - new) / vnc.config.alpha, fd(objective, W), rtol=1e-5, atol=1e-10)
     # the λ it reports (Rerun's λ panel) is ∂Q̂/∂u in physical units, as ADHDP with the options reports it
     u = np.array(vnc._prev.u)  # u(n) of the transition
 
@@ -115,14 +98,14 @@ def test_gdhp_trains_both_outputs_on_their_targets_and_acts_through_lambda():
         return 0.5 * 0.3 * (o[0] - tJ) ** 2 + 0.5 * 0.7 * ((o[1] - t_lam[0]) ** 2 + (o[2] - t_lam[1]) ** 2)
 
     for W, new in ((sc.W1, after.shadow_critic.W1), (sc.W2, after.shadow_critic.W2)):
-        np.testing.assert_allclose((W - new) / vnc.config.beta, _fd(err, W), rtol=1e-5, atol=1e-10)
+        np.testing.assert_allclose((W - new) / vnc.config.beta, fd(err, W), rtol=1e-5, atol=1e-10)
     # the action update is DHP's eq. (14) with λ°(n+1) = the critic's λ outputs: η λᵀ B̄ u, λ held
     (b11, b12, b21, b22) = vnc.model.jacobians_floats(*R)[1]
     B = np.array([[b11, b12], [b21, b22]])
     W1, W2 = vnc.action.W1.copy(), vnc.action.W2.copy()
     lam = np.array(out1[1:3])
     for W, new in ((W1, after.action.W1), (W2, after.action.W2)):
-        g = _fd(lambda: vnc.config.eta * float(lam @ B @ _u(vnc, W1, W2)), W)
+        g = fd(lambda: vnc.config.eta * float(lam @ B @ _u(vnc, W1, W2)), W)
         np.testing.assert_allclose((W - new) / vnc.config.alpha, g, rtol=1e-5, atol=1e-10)
 
 

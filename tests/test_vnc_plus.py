@@ -6,10 +6,10 @@ import copy
 
 import numpy as np
 import pytest
+from vnc_helpers import fd, primed
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC, IdentifiedModel, VNCConfig, make_vnc
 
-H = 1e-6
 CMDS = np.array([(0.30, -0.10), (0.34, -0.06), (0.37, -0.02), (0.39, 0.01), (0.40, 0.03)])
 MEAS = np.array([(0.28, -0.12), (0.31, -0.09), (0.33, -0.04), (0.36, -0.01)])
 ALL = dict(
@@ -18,32 +18,11 @@ ALL = dict(
 
 
 def _primed(**kw) -> VNC:
-    """A controller that has acted three times (so u(n−1) and z(n) exist), holding the third transition."""
-    cfg = VNCConfig(kernel="reference", init_range=0.5, **{**ALL, **kw})
-    vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(5))
-    assert vnc.config.has_options
-    vnc.learning = False
-    for n in range(2):
-        vnc.set_preview(CMDS[n + 1 :])
-        vnc.act(MEAS[n], CMDS[n])
-    vnc.learning = True
-    vnc.set_preview(CMDS[3:])
-    u = vnc.act(MEAS[2], CMDS[2])
-    assert np.abs(u).max() < cfg.torque_limit and vnc._prev.u_prev is not None
+    """A controller with the options `ALL` (`kw` over them) that has acted three times (so u(n−1) and z(n) exist),
+    holding the third transition (`vnc_helpers.primed`)."""
+    vnc = primed(MEAS[:3], CMDS, seed=5, **{**ALL, **kw})
+    assert vnc.config.has_options and vnc._prev.u_prev is not None
     return vnc
-
-
-def _fd(f, x: np.ndarray) -> np.ndarray:
-    g = np.zeros_like(x)
-    for idx in np.ndindex(x.shape):
-        x0 = x[idx]
-        x[idx] = x0 + H
-        fp = f()
-        x[idx] = x0 - H
-        fm = f()
-        x[idx] = x0
-        g[idx] = (fp - fm) / (2 * H)
-    return g
 
 
 def _parts(vnc: VNC):
@@ -117,7 +96,7 @@ def test_action_step_descends_utility_plus_eta_lambda_B_u(kw):
         return _utility(vnc, R, Rd, z, uu, u_prev) + eta * lR @ (B @ uu) + eta * lp @ uu
 
     uu = u.copy()
-    np.testing.assert_allclose(g, _fd(lambda: objective(uu), uu), rtol=1e-6, atol=1e-10)
+    np.testing.assert_allclose(g, fd(lambda: objective(uu), uu), rtol=1e-6, atol=1e-10)
     assert U == pytest.approx(_utility(vnc, R, Rd, z, u, u_prev), rel=1e-12)
 
     after = copy.deepcopy(vnc)
@@ -130,7 +109,7 @@ def test_action_step_descends_utility_plus_eta_lambda_B_u(kw):
         return objective(vnc.config.torque_scale * zz)
 
     for layer in ("W1", "W2"):
-        grad = _fd(through_weights, getattr(net, layer))
+        grad = fd(through_weights, getattr(net, layer))
         step = getattr(after.action, layer) - getattr(vnc.action, layer)
         np.testing.assert_allclose(step, -vnc.config.alpha * grad, rtol=1e-5, atol=1e-10, err_msg=layer)
 
@@ -167,7 +146,7 @@ def test_critic_target_is_the_gradient_of_the_one_step_objective_in_the_augmente
         return val
 
     s = np.concatenate([R, z, u_prev])
-    grad = _fd(lambda: objective(s), s)
+    grad = fd(lambda: objective(s), s)
     want = np.concatenate([grad[:2], grad[2:4] if c.memory else [], grad[4:6] if vnc._eff else []])
     np.testing.assert_allclose(target, want, rtol=1e-6, atol=1e-10)
     assert len(target) == 2 + 2 * c.memory + 2 * vnc._eff
@@ -319,7 +298,7 @@ def test_hdp_with_the_options_differentiates_its_critic_in_the_augmented_state(k
     U, lam_next, _, target = vnc.learning_signals(0.38, 0.0, *CMDS[3], nxt)
     R, Rd, z, u, _, _, _ = _parts(vnc)
     s1 = np.concatenate([(0.38, 0.0), c.memory_leak * z + (R - Rd), u])
-    grad = _fd(lambda: vnc.critic.forward(_next_inputs(vnc, 0, 0, nxt, s1))[0][0], s1)
+    grad = fd(lambda: vnc.critic.forward(_next_inputs(vnc, 0, 0, nxt, s1))[0][0], s1)
     want = np.concatenate([grad[:2], grad[2:4] if c.memory else [], grad[4:6] if vnc._eff else []])
     np.testing.assert_allclose(lam_next, want, rtol=1e-6, atol=1e-10)
     J1 = vnc.critic.forward(_next_inputs(vnc, 0.38, 0.0, nxt))[0][0]
@@ -343,7 +322,7 @@ def test_adhdp_with_the_options_descends_its_q_in_u_and_targets_u_plus_eta_q_nex
         return vnc.shadow_critic.forward(np.concatenate([x, uu / ts]))[0][0]
 
     uu = u.copy()
-    np.testing.assert_allclose(g, _fd(lambda: q(uu), uu), rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(g, fd(lambda: q(uu), uu), rtol=1e-6, atol=1e-12)
     x1 = _next_inputs(vnc, 0.38, 0.0, nxt)
     up = np.clip(ts * vnc.action.forward(x1)[0], -c.torque_limit, c.torque_limit)
     Q1 = vnc.critic.forward(np.concatenate([x1, up / ts]))[0][0]
@@ -357,7 +336,7 @@ def test_adhdp_with_the_options_descends_its_q_in_u_and_targets_u_plus_eta_q_nex
         return q(np.clip(ts * net.forward(x)[0], -c.torque_limit, c.torque_limit))
 
     for layer in ("W1", "W2"):
-        grad = _fd(through_weights, getattr(net, layer))
+        grad = fd(through_weights, getattr(net, layer))
         step = getattr(after.action, layer) - getattr(vnc.action, layer)
         np.testing.assert_allclose(step, -c.alpha * grad, rtol=1e-5, atol=1e-10, err_msg=layer)
 

@@ -1,0 +1,96 @@
+"""What the VNC's tests share: the compiled-vs-reference harness (`lockstep`), a controller primed to hold one
+transition (`primed`), and central differences (`fd`)."""
+
+from __future__ import annotations
+
+import numpy as np
+from wmr_sim.controllers.nominal import NominalModel
+from wmr_sim.controllers.vnc import VNC, VNCConfig, make_vnc
+
+H = 1e-6
+"""The step of `fd`."""
+
+RTOL, ATOL = 1e-10, 1e-11
+"""The compiled step against the reference (`lockstep`): the two order a few sums differently (numpy's matrix
+products against the kernel's loops), so they agree to rounding, which learning carries into the weights and grows
+with them over training; at the bound ``|compiled − reference| ≤ ATOL + RTOL |reference|`` on every torque, learning
+signal and weight after two eq. (27) cycles."""
+
+
+def fd(f, x: np.ndarray) -> np.ndarray:
+    """Central differences of the scalar f() with respect to every entry of x (moved in place and put back)."""
+    g = np.zeros_like(x)
+    for idx in np.ndindex(x.shape):
+        x0 = x[idx]
+        x[idx] = x0 + H
+        fp = f()
+        x[idx] = x0 - H
+        fm = f()
+        x[idx] = x0
+        g[idx] = (fp - fm) / (2 * H)
+    return g
+
+
+def primed(meas, cmds, *, seed: int, **kw) -> VNC:
+    """A reference-step controller (`init_range` 0.5, `kw` its other settings) that has acted at each R = meas[n],
+    R_d = cmds[n] (with preview, cmds[n + 1:] ahead), learning only at the last: it holds that transition, and with
+    more than one step u(n−1) and z(n) exist. Its torques there are inside the limit (unclipped)."""
+    cfg = VNCConfig(kernel="reference", init_range=0.5, **kw)
+    vnc = make_vnc(cfg, model=NominalModel(), rng=np.random.default_rng(seed))
+    vnc.learning = False
+    for n in range(len(meas)):
+        if n == len(meas) - 1:
+            vnc.learning = cfg.learning
+        if vnc.wants_preview:
+            vnc.set_preview(cmds[n + 1 :])
+        u = vnc.act(meas[n], cmds[n])
+    assert np.abs(u).max() < cfg.torque_limit
+    return vnc
+
+
+def pair(config: VNCConfig, *, seed: int, model: NominalModel | None = None) -> tuple[VNC, VNC]:
+    """The compiled and the reference controller of `config` from the same seed."""
+    model = model or NominalModel(dt=0.02, b_convention=config.model_b)
+    out = []
+    for kernel in ("compiled", "reference"):
+        cfg = VNCConfig(**{**config.to_dict(), "kernel": kernel})
+        out.append(make_vnc(cfg, model=model, rng=np.random.default_rng(seed)))
+    return out[0], out[1]
+
+
+def _differ(a, b) -> float:
+    """How far a is beyond the bound of b: max |a − b| / (ATOL + RTOL |b|) (≤ 1 within it)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return float((np.abs(a - b) / (ATOL + RTOL * np.abs(b))).max(initial=0.0))
+
+
+def lockstep(fast: VNC, ref: VNC, plants, commands, cycles: int, *, check: bool = True) -> dict:
+    """The compiled controller `fast` and the reference `ref` through `cycles` passes of `commands`, each against its
+    own plant (`plants`, a pair), compared at every step: the torques, the learning-step count, the last learning
+    signals (U, λ, λ°, λ(n+1), z); then every array of the learned state (`state_dict`). With `check`, asserts that
+    all are within the bound (`RTOL`, `ATOL`). Returns the worst ratio to the bound per quantity ("torque", "signals",
+    "state") and "saturated", the steps with a torque at the limit (so a test can see it exercised the clip)."""
+    pf, pr = plants
+    worst = {"torque": 0.0, "signals": 0.0, "state": 0.0}
+    n_sat = 0
+    for _ in range(cycles):
+        for x in (pf, pr, fast, ref):
+            x.reset()
+        for n in range(len(commands)):
+            uf = fast.act(pf.encoder_velocity(), commands[n])
+            ur = ref.act(pr.encoder_velocity(), commands[n])
+            worst["torque"] = max(worst["torque"], _differ(uf, ur))
+            assert fast.n_updates == ref.n_updates
+            if n > 0 and fast.learning:
+                for name in ("last_utility", "last_lam", "last_lam_target", "last_lam_next", "z"):
+                    worst["signals"] = max(worst["signals"], _differ(getattr(fast, name), getattr(ref, name)))
+            n_sat += int(max(abs(ur[0]), abs(ur[1])) >= ref.config.torque_limit)
+            pf.step(uf)
+            pr.step(ur)
+    a, b = fast.state_dict(), ref.state_dict()
+    assert a.keys() == b.keys()
+    for key in a:
+        worst["state"] = max(worst["state"], _differ(a[key], b[key]))
+    if check:
+        assert max(worst.values()) <= 1.0, worst
+    return {**worst, "saturated": n_sat}
