@@ -433,7 +433,8 @@ def _identity(name: str, options: dict | None) -> dict:
 
 def _code(entries: dict) -> dict:
     """The code versions the keys are made of (`wmr_sim.io.provenance.code_hash` of each root's modules)."""
-    code = {f"{kind} experiments": code_hash(roots) for kind, roots in CELL_ROOTS.items()}
+    code = {"every cell": code_hash((RUN_CELL, "models"))}  # a part of each kind's: what a reader sees changed
+    code.update({f"{kind} experiments": code_hash(roots) for kind, roots in CELL_ROOTS.items()})
     code["training"] = code_hash((TRAINING_ROOT, "models"))
     code["tuning"] = code_hash((TUNING_ROOT, "models"))
     code.update({f"controller {name}": registry.code_version(name) for name in entries})
