@@ -84,6 +84,16 @@ def check_resume_dir(out: str | Path) -> Path:
     return out
 
 
+def prepare(spec: SweepSpec | Plan, *, workers: int | None = None, resume: str | Path | None = None) -> Plan:
+    """Everything `run_sweep` checks before it makes a file, for a caller that makes the directory itself (the
+    command line's default ``runs/sweep-<name>-<stamp>``): `--workers` (`check_workers`), the `--resume` directory
+    (`check_resume_dir`) and the sweep's plan (`wmr_sim.studies.sweep_plan.plan`: names, size, axes)."""
+    check_workers(workers)
+    if resume is not None:
+        check_resume_dir(resume)
+    return spec if isinstance(spec, Plan) else plan(spec)
+
+
 def _valid_gains(g) -> bool:
     return isinstance(g, dict) and number(g.get("kp")) and number(g.get("ki")) and isinstance(g.get("tuned_on"), str)
 
