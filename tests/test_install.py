@@ -91,7 +91,8 @@ def test_compare_without_the_rl_extra_says_how_to_install_it_before_any_work(tmp
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     """Build the wheel, install it (no dependencies: those of this environment are put on the path, without its
-    editable install of wmr) into a fresh venv; (venv python, wmr, environment, site-packages)."""
+    editable install of wmr) into a fresh venv; (venv python, wmr, environment, site-packages). This environment's
+    pip installs it (``--python``) into a venv made without a pip of its own (ensurepip took ~15 s of the setup)."""
     tmp_path = tmp_path_factory.mktemp("wheel")
     dist = tmp_path / "dist"
     subprocess.run(
@@ -103,7 +104,7 @@ def installed(tmp_path_factory):
         assert f in names, f
     assert "wmr_sim/controllers/vnc.py" in names and not any(n.startswith("controllers/") for n in names)
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
     site = subprocess.run(
         [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
@@ -114,7 +115,8 @@ def installed(tmp_path_factory):
     # this environment's packages (mujoco, numpy, numba, ...) as a plain path: its .pth files, among them the
     # editable install that would point back at the checkout, are not processed
     Path(site, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "-q", str(wheel)], check=True, timeout=300)
+    pip = [sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "-q", str(wheel)]
+    subprocess.run(pip, check=True, timeout=300)
     # an install directory numba cannot write to (a *file* where its __pycache__ would go: as root, permissions
     # would not stop it): the compiled kernel must fall back to the user's cache directory
     for pkg in ("wmr_sim/controllers", "wmr_sim"):

@@ -266,8 +266,10 @@ def test_a_serve_port_in_use_is_refused_before_any_work(tmp_path, capsys):
 
 
 def test_view_serves_the_recording_to_the_web_viewer(tmp_path):
-    run = tmp_path / "r"
-    assert main(["train", "--plant", "nominal", "--cycles", "1", "--out", str(run), "--quiet"]) == 0
+    run = tmp_path / "r"  # a run directory with a small recording (commands write theirs: tests above)
+    run.mkdir()
+    with Recording(run) as rec:
+        rec.training_curve([0.2, 0.1], [0.3, 0.2])
     web, grpc = free_port(), free_port()
     p, lines = serving(view_command(run, web, grpc, seconds=30), "127.0.0.1", web)
     try:
