@@ -19,11 +19,10 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import sys
 from pathlib import Path
 
 from numba.core import caching, config
-
-import wmr_sim
 
 NUMBA_SOURCES = (
     "controllers",
@@ -48,8 +47,9 @@ def numba_sources_tag(package: str | Path, controllers: str | Path) -> str:
 
 
 def folders() -> tuple[Path, Path]:
-    """wmr_sim's folder and the controllers' (``controllers/`` beside it in a checkout, inside it when installed)."""
-    return Path(wmr_sim.__file__).resolve().parent, Path(__file__).resolve().parent
+    """wmr_sim's folder and the controllers' (``controllers/`` beside it in a checkout, inside it when installed).
+    wmr_sim is imported already (this module is `wmr_sim.controllers.jit`): read, not imported."""
+    return Path(sys.modules["wmr_sim"].__file__).resolve().parent, Path(__file__).resolve().parent
 
 
 @functools.cache

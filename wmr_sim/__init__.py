@@ -10,8 +10,9 @@
 - recording: `record` (episodes into a Rerun .rrd file);
 - settings: `Settings`, `build_settings` (a dict of tables, as a settings file holds), `ConfigError`.
 
-Kept light: importing it does not import MuJoCo (controllers import `wmr_sim.params`); each name is imported
-when first used.
+Kept light: importing it imports nothing of the simulator, no MuJoCo, Gymnasium or numba (controllers import
+`wmr_sim.params`), and reads no file; each name is imported when first used. Two hooks wait for imports instead:
+numba's gets our cache locator (`wmr_sim.controllers.jit`), Gymnasium's the ids of `wmr_sim.envs.GYM_ENVS`.
 """
 
 import importlib as _importlib
