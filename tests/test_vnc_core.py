@@ -1,16 +1,14 @@
 """One adaptive-critic core (`controllers.vnc`): for every design × option set, the compiled step
-(`controllers.vnc_kernel`) against the numpy reference (`VNC._learn`), one harness and one tolerance; the same
-divergence from both; and the batch (`controllers.vnc_batch.BatchedVNC`) equal to single controllers bit for bit.
-
-The two paths order a few sums differently (numpy's matrix products against the kernel's loops), so they agree to
-rounding, which grows with the weights over training: 1e-8 relative, 1e-9 absolute after two eq. (27) cycles.
-"""
+(`controllers.vnc_kernel`) against the numpy reference (`VNC._learn`), one harness (`vnc_helpers.lockstep`) and one
+tolerance; the same divergence from both; and the batch (`controllers.vnc_batch.BatchedVNC`) equal to single
+controllers bit for bit."""
 
 import dataclasses
 
 import numpy as np
 import pytest
-from wmr_sim.controllers.adp import PLUS_TUNED, TUNED
+from vnc_helpers import lockstep, pair
+from wmr_sim.controllers.adp import PLUS_TUNED, TUNED, VARIANTS
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import DESIGNS, DivergenceError, VNCConfig, make_vnc
 
@@ -18,13 +16,9 @@ from wmr_sim.tasks import commands as cmd
 from wmr_sim.tasks.episodes import run_velocity_episode
 from wmr_sim.tasks.nominal_plant import NominalPlant
 
-RTOL, ATOL = 1e-8, 1e-9
-
-OPTION_SETS = {
-    "paper": {},
-    "plus": {"preview": True, "memory": True},
+BRANCHES = {
     "effort_state": {"memory": True, "effort": 1e-5, "effort_state": True},
-    "effort": {"effort": 1e-4},
+    "effort_strong": {"effort": 1e-4},
     "control": {"control_weight": 1e-4},
     "precondition": {"precondition": 0.5},
     "precondition_decay": {"precondition": 0.75, "precondition_decay": 400},
@@ -44,32 +38,48 @@ OPTION_SETS = {
     "error_rate_limit_predicted": {"critic_input": "predicted", "error_rate_limit": 0.03},
     "error_rate_relative": {"preview": True, "memory": True, "error_rate_relative": 2.0, "error_rate_window": 50},
 }
+"""Option sets beyond the named ones that reach the kernel's other branches."""
+OPTION_SETS = {"paper": {}, **VARIANTS, **BRANCHES}
+"""The paper's VNC, the named option sets (`controllers.adp.VARIANTS`) and `BRANCHES`."""
+SETTINGS = {
+    "input_scale": {"input_scale": (2.5, 2.5, 1.0, 1.0)},
+    "predicted_plain": {"critic_input": "predicted"},
+    "paper_B_K3_sizes": {"model_b": "paper", "critic_sync_every": 3, "hidden_action": 7, "hidden_critic": 12},
+    "abc": {"a": 1.3, "b": 0.7, "c": 1.1, "eta": 0.8},
+}
+"""The paper's DHP at other settings than the defaults (the networks' sizes and constants, B̄'s convention, K)."""
 CASES = [
     (d, o)
     for d in DESIGNS
     for o in OPTION_SETS
     if not (d == "idhp" and "critic_input" in OPTION_SETS[o])  # IDHP has no model to predict with
-    # GDHP driven into its 6 N m limit is chaotic: a rounding difference where a torque meets the limit grows
-    and not (d == "gdhp" and o == "clipped_jacobian")
-]
+    # GDHP driven into its 6 N m limit, or at the balanced set's rates, is chaotic: a rounding difference grows
+    and not (d == "gdhp" and o in ("clipped_jacobian", "balanced"))
+] + [("dhp", s) for s in SETTINGS]
 
 
 def _config(design: str, options: str, **kw) -> VNCConfig:
     """`design` at its tuned rates (with options, `PLUS_TUNED`'s: at DHP's β 0.1 learning with them is chaotic, and
-    rounding grows past any tolerance), excited unless it is the paper's DHP, with the option set `options`."""
-    base = {**TUNED[design], **(PLUS_TUNED[design] if OPTION_SETS[options] else {})}
+    rounding grows past any tolerance), excited unless it is the paper's DHP, with the option set `options` (a named
+    set's rates for DHP only); or the paper's DHP at the `SETTINGS` of that name."""
+    if options in SETTINGS:  # at VNCConfig's defaults otherwise (β 0.01: at the tuned 0.1 rounding grows faster)
+        return VNCConfig(**{**SETTINGS[options], **kw})
+    opts = OPTION_SETS[options]
+    if design != "dhp":  # a named set's own rates are DHP's (`dhp_<variant>`); the others keep theirs
+        opts = {k: v for k, v in opts.items() if k not in ("alpha", "beta")}
+    base = {**TUNED[design], **(PLUS_TUNED[design] if opts else {})}
     base.update({"excitation": 1.0} if design != "dhp" else {})
     # the options' paths on HDP's and ADHDP's plain critics, at the rates they had with them (their quadratic
     # features have a test of their own: learning with them is chaotic on the nominal plant, and rounding grows)
     if design == "hdp":
-        base.update(alpha=0.001, critic_features="plain", **({"beta": 0.01} if OPTION_SETS[options] else {}))
+        base.update(alpha=0.001, critic_features="plain", **({"beta": 0.01} if opts else {}))
     if design == "adhdp":
         base.update(
             alpha=0.0001, beta=0.01, critic_features="plain", action_warmup=0, critic_sync_every=5, excitation=1.0
         )
-    if OPTION_SETS[options].get("precondition"):  # v learns at ω's rate: at the tuned α chaotic (rounding grows)
+    if opts.get("precondition"):  # v learns at ω's rate: at the tuned α chaotic (rounding grows)
         base["alpha"] = 0.1 * base["alpha"]
-    return VNCConfig(design=design, **{**base, **OPTION_SETS[options], **kw})
+    return VNCConfig(design=design, **{**base, **opts, **kw})
 
 
 def _vnc(cfg: VNCConfig, seed: int = 2):
@@ -83,11 +93,12 @@ def _train(vnc, cycles: int = 2):
 
 @pytest.mark.parametrize(("design", "options"), CASES, ids=[f"{d}-{o}" for d, o in CASES])
 def test_the_compiled_step_is_the_reference_for_every_design_and_option_set(design, options):
-    """Two eq. (27) cycles: the same torques every step, weights, learning-step count and last learning signals;
-    the networks over the inputs the options make (IDHP: the identification warm-up included)."""
-    out = {}
-    for kernel in ("compiled", "reference"):
-        vnc = _vnc(_config(design, options, kernel=kernel))
+    """Two eq. (27) cycles on the nominal plant, step by step (`lockstep`): the same torques, learning-step count and
+    learning signals every step, then the same learned state; the networks over the inputs the options make (IDHP:
+    the identification warm-up included)."""
+    cfg = _config(design, options)
+    fast, ref = pair(cfg, seed=2, model=NominalModel(b_convention=cfg.model_b))
+    for vnc in (fast, ref):
         c = vnc.config
         eff = c.effort > 0 and c.effort_state
         n_in = 4 + 2 * c.preview + 2 * c.memory + 2 * eff
@@ -96,19 +107,9 @@ def test_the_compiled_step_is_the_reference_for_every_design_and_option_set(desi
         want = {"hdp": (cin, 1), "gdhp": (cin, 1 + n_state), "adhdp": (cin + 2, 1)}.get(design, (cin, n_state))
         assert vnc.action.W1.shape[1] == 1 + n_in
         assert (vnc.critic.W1.shape[1] - 1, vnc.critic.W2.shape[0]) == want
-        eps = _train(vnc)
-        signals = (vnc.last_utility, vnc.last_lam, vnc.last_lam_target, vnc.last_lam_next, vnc.z)
-        out[kernel] = (eps, vnc.state_dict(), vnc.n_updates, signals)
-    (eps_c, net_c, n_c, sig_c), (eps_r, net_r, n_r, sig_r) = out["compiled"], out["reference"]
-    assert n_c == n_r > (1500 if design == "idhp" else 1990)
-    for a, b in zip(eps_c, eps_r, strict=True):
-        np.testing.assert_allclose(a, b, rtol=RTOL, atol=ATOL)
-        assert np.abs(a).max() > 0.01
-    assert net_c.keys() == net_r.keys()
-    for key, val in net_r.items():
-        np.testing.assert_allclose(net_c[key], val, rtol=RTOL, atol=ATOL, err_msg=key)
-    for a, b in zip(sig_c, sig_r, strict=True):
-        np.testing.assert_allclose(a, b, rtol=RTOL, atol=ATOL)
+    lockstep(fast, ref, (NominalPlant(), NominalPlant()), cmd.supervised_drive(), cycles=2)
+    assert fast.n_updates == ref.n_updates > (1500 if design == "idhp" else 1990)
+    assert np.abs(fast.action.W2).max() > 0.01
 
 
 DIVERGING = [

@@ -1,32 +1,23 @@
-"""The compiled VNC step (controllers/vnc_kernel.py) against the reference `VNC._learn`, over training runs.
-
-The two paths order a few sums differently (numpy's matrix products against the kernel's loops), so they
-agree to rounding, not bit for bit: here to 1e-12 in the weights and 1e-10 N m in the torques (the
-torques are ~10 N m: 1e-11 relative) after thousands of learning steps.
-"""
+"""The compiled VNC step (controllers/vnc_kernel.py) against the reference `VNC._learn` beyond the design × option
+set harness of tests/test_vnc_core.py (`vnc_helpers.lockstep`, its tolerance): saturated torques, MuJoCo, a frozen
+controller, the detail recording, state moved between the two, the same divergences, pickling."""
 
 import numpy as np
 import pytest
-from wmr_sim.controllers.nominal import NominalModel
-from wmr_sim.controllers.vnc import VNC, DivergenceError, VNCConfig
+from vnc_helpers import lockstep, pair
+from wmr_sim.controllers.vnc import DivergenceError, VNCConfig
 
 from wmr_sim.tasks.commands import supervised_drive as eq27
 from wmr_sim.tasks.commands import velocity_test as eq28
 from wmr_sim.tasks.episodes import run_velocity_episode
 from wmr_sim.tasks.nominal_plant import NominalPlant
 
-W_TOL = 1e-12
-U_TOL = 1e-10
-
 
 def _pair(seed=0, **kw):
-    model = NominalModel(dt=0.02, b_convention=kw.get("model_b", "physical"))
-    fast = VNC(VNCConfig(**kw), model=model, rng=np.random.default_rng(seed))
-    ref = VNC(VNCConfig(kernel="reference", **kw), model=model, rng=np.random.default_rng(seed))
-    return fast, ref
+    return pair(VNCConfig(**kw), seed=seed)
 
 
-def _assert_same_state(fast, ref, tol=W_TOL):
+def _assert_same_state(fast, ref, tol):
     a, b = fast.state_dict(), ref.state_dict()
     assert a.keys() == b.keys()
     for k in a:
@@ -34,72 +25,24 @@ def _assert_same_state(fast, ref, tol=W_TOL):
     assert fast.n_updates == ref.n_updates
 
 
-def _lockstep(fast, ref, plants, commands, cycles):
-    """Both controllers through `cycles` passes of `commands`, each against its own plant, compared per step.
-
-    Returns how many steps had a torque at the limit (so a test can make sure it exercised saturation)."""
-    pf, pr = plants
-    n_sat = 0
-    du = dsig = 0.0  # the largest torque and learning-signal differences
-    for _ in range(cycles):
-        pf.reset()
-        pr.reset()
-        fast.reset()
-        ref.reset()
-        for n in range(len(commands)):
-            uf = fast.act(pf.encoder_velocity(), commands[n])
-            ur = ref.act(pr.encoder_velocity(), commands[n])
-            du = max(du, abs(uf[0] - ur[0]), abs(uf[1] - ur[1]))
-            assert fast.n_updates == ref.n_updates
-            if n > 0:
-                dsig = max(dsig, abs(fast.last_utility - ref.last_utility))
-                for name in ("last_lam", "last_lam_target", "last_lam_next"):
-                    dsig = max(dsig, float(np.abs(getattr(fast, name) - getattr(ref, name)).max()))
-            n_sat += int(max(abs(ur[0]), abs(ur[1])) >= fast.config.torque_limit)
-            pf.step(uf)
-            pr.step(ur)
-    assert du < U_TOL and dsig < 1e-11, (du, dsig)
-    _assert_same_state(fast, ref)
-    return n_sat
-
-
-@pytest.mark.parametrize(
-    "kw",
-    [
-        {},
-        {"input_scale": (2.5, 2.5, 1.0, 1.0)},
-        {"critic_input": "predicted"},
-        {"model_b": "paper", "critic_sync_every": 3, "hidden_action": 7, "hidden_critic": 12},
-        {"a": 1.3, "b": 0.7, "c": 1.1, "eta": 0.8},
-    ],
-    ids=["defaults", "input_scale", "predicted", "paper_B_K3_sizes", "abc"],
-)
-def test_compiled_step_matches_reference_over_eq27_training_on_the_nominal_plant(kw):
-    fast, ref = _pair(seed=3, **kw)
-    _lockstep(fast, ref, (NominalPlant(), NominalPlant()), eq27(), cycles=4)
-    assert fast.n_updates == 4 * 999
-
-
 def test_compiled_step_matches_reference_with_saturated_torques():
     """A small torque limit keeps the motors saturated often: the clip and the no-push rule of eq. (14)."""
     fast, ref = _pair(seed=1, torque_limit=1.5, alpha=2.0)
-    n_sat = _lockstep(
-        fast, ref, (NominalPlant(torque_limit=1.5), NominalPlant(torque_limit=1.5)), eq27()[:500], cycles=3
-    )
-    assert n_sat > 100, n_sat
+    out = lockstep(fast, ref, (NominalPlant(torque_limit=1.5), NominalPlant(torque_limit=1.5)), eq27()[:500], cycles=3)
+    assert out["saturated"] > 100, out
 
 
 def test_compiled_step_matches_reference_on_mujoco():
     from wmr_sim.plant.mujoco_plant import Plant
 
     fast, ref = _pair(seed=5)
-    _lockstep(fast, ref, (Plant(), Plant()), eq27()[:300], cycles=1)
+    lockstep(fast, ref, (Plant(), Plant()), eq27()[:300], cycles=1)
 
 
 def test_frozen_compiled_vnc_acts_like_the_reference_and_keeps_its_weights():
     fast, ref = _pair(seed=2, learning=False)
     before = fast.state_dict()
-    _lockstep(fast, ref, (NominalPlant(), NominalPlant()), eq28()[:200], cycles=1)
+    lockstep(fast, ref, (NominalPlant(), NominalPlant()), eq28()[:200], cycles=1)
     after = fast.state_dict()
     assert all(np.array_equal(before[k], after[k]) for k in before)
 
@@ -115,13 +58,13 @@ def test_detail_recording_sees_the_same_learning_signals():
 
 def test_state_moves_between_the_two_paths():
     fast, ref = _pair(seed=6)
-    _lockstep(fast, ref, (NominalPlant(), NominalPlant()), eq27()[:300], cycles=1)
+    lockstep(fast, ref, (NominalPlant(), NominalPlant()), eq27()[:300], cycles=1)
     swapped_fast, swapped_ref = _pair(seed=99)
     swapped_fast.load_state_dict(ref.state_dict())
     swapped_ref.load_state_dict(fast.state_dict())
-    _lockstep(swapped_fast, swapped_ref, (NominalPlant(), NominalPlant()), eq27()[:300], cycles=1)
-    _lockstep(fast, ref, (NominalPlant(), NominalPlant()), eq27()[:300], cycles=1)
-    _assert_same_state(fast, swapped_fast)
+    lockstep(swapped_fast, swapped_ref, (NominalPlant(), NominalPlant()), eq27()[:300], cycles=1)
+    lockstep(fast, ref, (NominalPlant(), NominalPlant()), eq27()[:300], cycles=1)
+    _assert_same_state(fast, swapped_fast, tol=1e-12)
 
 
 def _divergence(vnc, script):
@@ -212,7 +155,7 @@ def test_a_compiled_vnc_pickles_and_deep_copies():
     import pickle
 
     fast, _ = _pair(seed=2)
-    _lockstep(fast, _pair(seed=2)[1], (NominalPlant(), NominalPlant()), eq27()[:50], cycles=1)
+    lockstep(fast, _pair(seed=2)[1], (NominalPlant(), NominalPlant()), eq27()[:50], cycles=1)
     for how in (copy.deepcopy, lambda v: pickle.loads(pickle.dumps(v))):
         clone = how(fast)
         _assert_same_state(clone, fast, tol=0.0)

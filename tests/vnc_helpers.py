@@ -10,11 +10,15 @@ from wmr_sim.controllers.vnc import VNC, VNCConfig, make_vnc
 H = 1e-6
 """The step of `fd`."""
 
-RTOL, ATOL = 1e-10, 1e-11
-"""The compiled step against the reference (`lockstep`): the two order a few sums differently (numpy's matrix
-products against the kernel's loops), so they agree to rounding, which learning carries into the weights and grows
-with them over training; at the bound ``|compiled − reference| ≤ ATOL + RTOL |reference|`` on every torque, learning
-signal and weight after two eq. (27) cycles."""
+RTOL, ATOL = 1e-9, 1e-10
+"""The compiled step against the reference (`lockstep`): ``|compiled − reference| ≤ ATOL + RTOL |reference|`` for
+every torque, learning signal and weight. The two order a few sums differently (numpy's matrix products and the
+reference's array forms of eqs. (14), (17) against the kernel's scalar loops), so a step differs in the last bits,
+and learning carries that round-off into the weights, where it grows with them; where a torque meets its limit
+or the effort term weighs Δu, a difference in the torque grows fastest. Over two eq. (27) cycles of every design ×
+option set (tests/test_vnc_core.py) the worst case is ~3e-10 relative in a torque (DHP with effort 1e-4) and
+~2e-12 in a weight: 1e-9 / 1e-10 holds with a margin of ~3, a decade tighter than it would (1e-8) and above that
+worst case (1e-10 would not)."""
 
 
 def fd(f, x: np.ndarray) -> np.ndarray:
