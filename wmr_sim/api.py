@@ -17,42 +17,57 @@ methods (`wmr_sim.controllers.protocols`).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from wmr_sim import registry
+from wmr_sim.catalogue.build import make_plant as _make_plant
+from wmr_sim.controllers.protocols import PostureController, VelocityLoop
+from wmr_sim.envs.evaluate import velocity_episode_row
+from wmr_sim.io.recording import Recording, RerunSink
 from wmr_sim.registry import check_settings
 from wmr_sim.settings import Settings, build
+from wmr_sim.studies.experiments import pattern_commands, record_drive, run_drive
+from wmr_sim.tasks.episodes import DriveEpisode, VelocityEpisode, run_velocity_episode
+from wmr_sim.tasks.rows import drive_row
+
+SettingsLike = Settings | Mapping[str, Any] | None
+"""Settings as the API takes them: `Settings`, a dict of tables as a settings file holds, or None (the paper's)."""
 
 
-def _settings(settings) -> Settings:
+def _settings(settings: SettingsLike) -> Settings:
+    """`settings` as `Settings` (None: the defaults), the controller names in them resolved."""
     if settings is None:
         return Settings()
     if isinstance(settings, Settings):
         return check_settings(settings)  # the names in them resolved: where settings meet the registry
-    return check_settings(build(settings))  # a dict of tables, as a settings file holds
+    return check_settings(build(dict(settings)))  # a dict of tables, as a settings file holds
 
 
-def make_plant(settings: Settings | dict | None = None):
+def make_plant(settings: SettingsLike = None) -> Any:
     """The plant a run drives (`wmr_sim.plant.mujoco_plant.Plant`, MuJoCo; ``train.plant = "nominal"``: the nominal
     model)."""
-    from wmr_sim.studies.experiments import make_plant as _make
-
-    return _make(_settings(settings))
+    return _make_plant(_settings(settings))
 
 
 def make_controller(
-    name: str, *, settings: Settings | dict | None = None, checkpoint=None, kind: str | None = None, **context
-):
+    name: str,
+    *,
+    settings: SettingsLike = None,
+    checkpoint: str | Path | None = None,
+    kind: str | None = None,
+    **context: Any,
+) -> Any:
     """A controller by name (`wmr_sim.registry.make`) with the context of `settings` and a training run
     `checkpoint` (the VNC's and the PNC's weights); more context fields (``path``, ``smoothed``, ...) as keywords."""
-    from wmr_sim import registry
-
     ctx = registry.ControllerContext(settings=_settings(settings), trained=checkpoint, **context)
     return registry.make(name, ctx, kind=kind)
 
 
-def _velocity_loop(loop, settings: Settings, checkpoint):
+def _velocity_loop(loop: str | VelocityLoop, settings: Settings, checkpoint: str | Path | None) -> Any:
     """`loop` itself, or the loop its name makes."""
     return (
         make_controller(loop, settings=settings, checkpoint=checkpoint, kind="velocity")
@@ -62,17 +77,19 @@ def _velocity_loop(loop, settings: Settings, checkpoint):
 
 
 def velocity(
-    loop, pattern="eq28", *, settings: Settings | dict | None = None, checkpoint=None, plant=None, detail: bool = False
-):
+    loop: str | VelocityLoop,
+    pattern: str | Path | np.ndarray = "eq28",
+    *,
+    settings: SettingsLike = None,
+    checkpoint: str | Path | None = None,
+    plant: Any = None,
+    detail: bool = False,
+) -> tuple[VelocityEpisode, dict[str, Any]]:
     """One velocity episode of `loop` (a name or a `VelocityLoop`) on `pattern` ("eq28", "eq27", an (N, 2) command
     array or a .csv/.npy pattern file as ``wmr velocity-test --pattern`` reads it, a time column held onto
     ``plant.dt``): (`wmr_sim.tasks.episodes.VelocityEpisode`, its row as `wmr compare` writes it). A bad pattern is a
     `ConfigError`; raises the plant's `PlantFault` and the loop's exceptions (a table records them as a failed row
     instead)."""
-    from wmr_sim.envs.evaluate import velocity_episode_row
-    from wmr_sim.studies.experiments import pattern_commands
-    from wmr_sim.tasks.episodes import run_velocity_episode
-
     s = _settings(settings)
     commands = pattern_commands(pattern, dt=s.plant.dt)  # a bad pattern is refused before anything is built
     ctl = _velocity_loop(loop, s, checkpoint)
@@ -82,23 +99,20 @@ def velocity(
 
 
 def drive(
-    loop,
-    posture,
+    loop: str | VelocityLoop,
+    posture: str | PostureController,
     *,
     path: str | None = None,
     arc_gamma: float | None = None,
-    settings: Settings | dict | None = None,
-    checkpoint=None,
-    plant=None,
+    settings: SettingsLike = None,
+    checkpoint: str | Path | None = None,
+    plant: Any = None,
     detail: bool = False,
-):
+) -> tuple[DriveEpisode, np.ndarray, dict[str, Any]]:
     """One autonomous drive of `posture` (a name or a `PostureController`) in front of `loop` along `path` (a
     built-in path or a CSV file; default ``drive.path``) with arc-line radius `arc_gamma` (default
     ``planner.arc_gamma``): (`wmr_sim.tasks.episodes.DriveEpisode`, the reference path, its row as `wmr compare` writes
     it). A drive that fails (time limit, tip-over) returns with ``episode.failure`` set."""
-    from wmr_sim.studies.experiments import run_drive
-    from wmr_sim.tasks.rows import drive_row
-
     s = _settings(settings)
     ctl = _velocity_loop(loop, s, checkpoint)
     ep, ref = run_drive(  # the PNC loads its inverse model from `checkpoint`
@@ -118,16 +132,13 @@ def drive(
 def record(
     file: str | Path,
     *,
-    velocity: dict | None = None,
-    drives: dict | None = None,
-    settings: Settings | dict | None = None,
+    velocity: Mapping[str, VelocityEpisode] | None = None,
+    drives: Mapping[str, tuple[DriveEpisode, np.ndarray]] | None = None,
+    settings: SettingsLike = None,
 ) -> Path:
     """Write episodes into a Rerun recording `file` (.rrd): `velocity` {name: VelocityEpisode}, `drives`
     {name: (DriveEpisode, reference path)}; each becomes a tab (episodes run with ``detail=True`` also show the
     robot's bodies and the loop's ``signals()``). Returns the file."""
-    from wmr_sim.io.recording import Recording, RerunSink
-    from wmr_sim.studies.experiments import record_drive
-
     s = _settings(settings)
     file = Path(file)
     if file.suffix != ".rrd":
@@ -137,6 +148,6 @@ def record(
     with Recording(file.parent, RerunSink(), name=file.stem, file_name=file.name) as rec:
         for name, ep in (velocity or {}).items():
             rec.velocity_episode(ep, name, dt=s.plant.dt, model=getattr(plant, "model", None))
-        for name, (ep, ref) in (drives or {}).items():
-            record_drive(rec, ep, np.asarray(ref), s, name, plant)
+        for name, (dep, ref) in (drives or {}).items():
+            record_drive(rec, dep, np.asarray(ref), s, name, plant)
     return file

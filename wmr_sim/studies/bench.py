@@ -31,14 +31,19 @@ import time
 
 import numpy as np
 
+from wmr_sim.controllers.adp import VARIANTS, design_config, tuned_config
 from wmr_sim.controllers.inverse_model import InverseModelConfig, InverseVelocityModel
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.planner import Planner, PlannerConfig
 from wmr_sim.controllers.pnc import PNC
 from wmr_sim.controllers.protocols import DivergenceError
-from wmr_sim.controllers.vnc import VNC, VNCConfig
+from wmr_sim.controllers.vnc import VNC, VNCConfig, make_vnc
+from wmr_sim.controllers.vnc_batch import BatchedVNC
 from wmr_sim.plant.mujoco_plant import Plant
+from wmr_sim.tasks import episodes
+from wmr_sim.tasks.batched import MujocoBatch, NominalBatch, supervised_drive_batch
 from wmr_sim.tasks.commands import supervised_drive
+from wmr_sim.tasks.nominal_plant import NominalPlant
 
 
 def _loop_plant(plant: Plant, steps: int) -> None:
@@ -120,7 +125,22 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
         "c_plant_vnc_learning": lambda: _loop_vnc(plant, learning, commands, steps),
         "d_autonomous_drive": lambda: _loop_drive(plant, driving, pnc, planner, steps),
     }
-    # the measurements the VNCs see in (c): replayed without a plant
+    more = _more_loops(plant, model, reference, commands, steps, seed)
+    loops.update(more)
+    med = _median_us(loops, steps, repeats)
+    out = _ratios({k: med[k] for k in loops if k not in more}, {k: med[k] for k in more}, len(commands))
+    out.update(vnc_kernel_first_call_s=first_call_s, steps=steps, repeats=repeats)
+    if batched:
+        out["batched"] = run_batched(
+            steps_nominal=steps, steps_mujoco=max(10, steps // 10), repeats=min(repeats, 3), seed=seed
+        )
+    return out
+
+
+def _more_loops(plant, model, reference, commands, steps: int, seed: int) -> dict:
+    """The measurements beside (a)-(d): (c) with the `reference` step, both VNC steps alone on the measurements the
+    VNCs see in (c) (replayed without a plant), each other design alone and with its plus options, and (c) and alone
+    for each of the VNC's named option sets (`controllers.adp.VARIANTS`)."""
     measured = np.empty((steps, 2))
     plant.reset()
     probe = VNC(VNCConfig(), model=model, rng=np.random.default_rng(seed))
@@ -134,10 +154,7 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
         "vnc_learning_alone": _alone(alone_fast, measured, commands, steps),
         "vnc_learning_alone_reference": _alone(alone_ref, measured, commands, steps),
     }
-    from wmr_sim.controllers.adp import design_config, tuned_config
-    from wmr_sim.controllers.vnc import make_vnc
-
-    for design in ("hdp", "gdhp", "adhdp", "idhp"):  # the other adaptive-critic designs (`controllers.adp`)
+    for design in DESIGNS_BESIDE_DHP:  # the other adaptive-critic designs (`controllers.adp`)
         other = make_vnc(tuned_config(VNCConfig(), design), model=model, rng=np.random.default_rng(seed))
         more[f"{design}_learning_alone"] = _alone(other, measured, commands, steps)
         cfg = design_config(VNCConfig(), f"{design}_plus")  # with preview + memory, at its plus rates
@@ -145,14 +162,20 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
         more[f"c_{design}_plus"] = lambda p=plus: _loop_vnc(plant, p, commands, steps)
         alone = make_vnc(cfg, model=model, rng=np.random.default_rng(seed))
         more[f"{design}_plus_learning_alone"] = _alone(alone, measured, commands, steps)
-    from wmr_sim.controllers.adp import VARIANTS
-
     for name, opts in VARIANTS.items():  # the VNC's options (`controllers.vnc`): (c) with each
         plus = make_vnc(VNCConfig(**opts), model=model, rng=np.random.default_rng(seed))
         more[f"c_dhp_{name}"] = lambda p=plus: _loop_vnc(plant, p, commands, steps)
         alone = make_vnc(VNCConfig(**opts), model=model, rng=np.random.default_rng(seed))
         more[f"dhp_{name}_learning_alone"] = _alone(alone, measured, commands, steps)
-    loops.update(more)
+    return more
+
+
+DESIGNS_BESIDE_DHP = ("hdp", "gdhp", "adhdp", "idhp")
+"""The adaptive-critic designs `run` times beside DHP."""
+
+
+def _median_us(loops: dict, steps: int, repeats: int) -> dict[str, float]:
+    """Each loop's median µs per control step over `repeats` (after one warm-up run of each), interleaved."""
     for fn in loops.values():  # warm-up
         fn()
     times: dict[str, list[float]] = {k: [] for k in loops}
@@ -161,36 +184,27 @@ def run(*, steps: int = 1000, repeats: int = 5, seed: int = 0, batched: bool = T
             t0 = time.perf_counter()
             fn()
             times[name].append((time.perf_counter() - t0) / steps * 1e6)
-    med = {k: statistics.median(v) for k, v in times.items()}
-    us = {k: med[k] for k in loops if k not in more}
-    extra = {k: med[k] for k in more}
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
+def _ratios(us: dict, extra: dict, cycle_steps: int) -> dict:
+    """`run`'s result from the medians of (a)-(d) (`us`) and of the other measurements (`extra`): each over (a)."""
     a = us["a_plant"]
-    out = {
+    d = DESIGNS_BESIDE_DHP
+    return {
         "us_per_step": us,
         "ratio_c_over_a": us["c_plant_vnc_learning"] / a,
         "ratio_d_over_a": us["d_autonomous_drive"] / a,
-        "supervised_drive_500_cycles_s": us["c_plant_vnc_learning"] * 500 * len(commands) / 1e6,
+        "supervised_drive_500_cycles_s": us["c_plant_vnc_learning"] * 500 * cycle_steps / 1e6,
         "more_us_per_step": extra,
         "ratio_c_reference_kernel_over_a": extra["c_reference_kernel"] / a,
         "ratio_vnc_learning_alone_over_a": extra["vnc_learning_alone"] / a,
-        "ratio_design_learning_alone_over_a": {
-            d: extra[f"{d}_learning_alone"] / a for d in ("hdp", "gdhp", "adhdp", "idhp")
-        },
-        "ratio_c_design_plus_over_a": {d: extra[f"c_{d}_plus"] / a for d in ("hdp", "gdhp", "adhdp", "idhp")},
-        "ratio_design_plus_learning_alone_over_a": {
-            d: extra[f"{d}_plus_learning_alone"] / a for d in ("hdp", "gdhp", "adhdp", "idhp")
-        },
+        "ratio_design_learning_alone_over_a": {x: extra[f"{x}_learning_alone"] / a for x in d},
+        "ratio_c_design_plus_over_a": {x: extra[f"c_{x}_plus"] / a for x in d},
+        "ratio_design_plus_learning_alone_over_a": {x: extra[f"{x}_plus_learning_alone"] / a for x in d},
         "ratio_c_variant_over_a": {name: extra[f"c_dhp_{name}"] / a for name in VARIANTS},
         "ratio_variant_learning_alone_over_a": {name: extra[f"dhp_{name}_learning_alone"] / a for name in VARIANTS},
-        "vnc_kernel_first_call_s": first_call_s,
-        "steps": steps,
-        "repeats": repeats,
     }
-    if batched:
-        out["batched"] = run_batched(
-            steps_nominal=steps, steps_mujoco=max(10, steps // 10), repeats=min(repeats, 3), seed=seed
-        )
-    return out
 
 
 def _time(fn) -> float:
@@ -215,10 +229,6 @@ def run_batched(
     run `steps_*` control steps (one cycle of the eq. (27) commands, truncated), interleaved repeat by
     repeat; the median time is reported. ``per_core_ratio`` = batched / single throughput (one thread).
     """
-    from wmr_sim.controllers.vnc_batch import BatchedVNC
-    from wmr_sim.tasks.batched import MujocoBatch, NominalBatch, supervised_drive_batch
-    from wmr_sim.tasks.episodes import supervised_drive as drive
-    from wmr_sim.tasks.nominal_plant import NominalPlant
 
     cfg = VNCConfig()
     model = NominalModel()
@@ -227,7 +237,11 @@ def run_batched(
         cmd = supervised_drive()[:steps]
         single_plant = NominalPlant() if plant_name == "nominal" else Plant()
         single_vnc = VNC(cfg, model=model, rng=np.random.default_rng(seed))
-        cases[f"{plant_name}/single"] = (1, steps, lambda p=single_plant, v=single_vnc, c=cmd: drive(p, v, c, cycles=1))
+        cases[f"{plant_name}/single"] = (
+            1,
+            steps,
+            lambda p=single_plant, v=single_vnc, c=cmd: episodes.supervised_drive(p, v, c, cycles=1),
+        )
         backends: tuple = ("numba", "numpy") if numpy_backend else ("numba",)
         if plant_name == "mujoco":
             backends = (None,)

@@ -25,9 +25,16 @@ from pathlib import Path
 
 import numpy as np
 
+from wmr_sim.controllers.adp import design_config
+from wmr_sim.controllers.vnc import DivergenceError
 from wmr_sim.io import runs
 from wmr_sim.io.pool import run_tasks
+from wmr_sim.io.recording import RerunSink
 from wmr_sim.settings import Settings, build, dump_toml, trained_with
+from wmr_sim.studies.experiments import clone_vnc, load_trained, make_plant, run_drive, train
+from wmr_sim.tasks import commands as cmd
+from wmr_sim.tasks.episodes import PlantFault, TrainingDiverged
+from wmr_sim.tasks.rows import drive_row, velocity_row
 
 MEASURES = (
     "final_rms_v",
@@ -57,13 +64,6 @@ def _quiet(settings: Settings) -> Settings:
 
 def _run_job(task: dict) -> dict:
     """Train one design for one seed and test it (a process-pool task); a finished job is read back."""
-    from wmr_sim.controllers.vnc import DivergenceError
-    from wmr_sim.io.recording import RerunSink
-    from wmr_sim.studies.experiments import clone_vnc, load_trained, make_plant, train
-    from wmr_sim.tasks import commands as cmd
-    from wmr_sim.tasks.episodes import TrainingDiverged
-    from wmr_sim.tasks.rows import velocity_row
-
     d = Path(task["dir"])
     settings = build(task["settings"])
     if (d / JOB_FILE).is_file() and trained_with(d, task["settings"]):  # settings changed: train again
@@ -107,11 +107,6 @@ def _run_job(task: dict) -> dict:
 
 def _drive(trained, quiet: Settings, plant) -> dict:
     """The eq. (30) drive with Kanayama in front of (a copy of) the trained loop, learning on, no excitation."""
-    from wmr_sim.controllers.vnc import DivergenceError
-    from wmr_sim.studies.experiments import clone_vnc, run_drive
-    from wmr_sim.tasks.episodes import PlantFault
-    from wmr_sim.tasks.rows import drive_row
-
     try:
         ep, ref = run_drive(
             quiet,
@@ -157,7 +152,7 @@ def _measures(r: dict, levels, steps_per_cycle: int) -> dict:
 
 def aggregate(results: list[dict], designs: list[str], levels, steps_per_cycle: int) -> dict:
     """metrics.json's ``designs.*`` keys: each measure's values over seeds, mean and t 95 % CI."""
-    from wmr_sim.studies.seeds import t_ci95
+    from wmr_sim.studies.seeds import t_ci95  # matplotlib (`reproduce`), which the designs' jobs do not need
 
     agg: dict = {}
     for design in designs:
@@ -229,7 +224,7 @@ def figure(results: list[dict], designs: list[str], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from wmr_sim.io.figures import save
+    from wmr_sim.io.figures import save  # matplotlib
 
     fig, ax = plt.subplots(figsize=(7, 3.4))
     for k, d in enumerate(designs):
@@ -271,9 +266,6 @@ def compare_designs(
     `controllers.adp.design_config`). `rates`: "tuned" (each design's `controllers.adp.TUNED`, `PLUS_TUNED` with the
     options) or "settings" (the `[vnc]` settings' α and β for every design; each design's tuned excitation kept) —
     how much a result owes to its tuning."""
-    from wmr_sim.controllers.adp import design_config
-    from wmr_sim.tasks import commands as cmd
-
     out = Path(out) if resume else runs.prepare_out_dir(out)
     t0 = time.perf_counter()
     base = settings.to_dict()

@@ -35,12 +35,14 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import DESIGNS, VNC, VNCConfig
+from wmr_sim.io.progress import log
 from wmr_sim.params import TABLE1
 
 
@@ -305,10 +307,6 @@ METRICS = ("critic_error", "critic_error_J", "gain_error", "action_error", "cost
 def run(designs=None, settings: LQSettings | None = None, *, progress: bool = True) -> dict:
     """`check` and `approximator_floor` for each design (default: every one): metrics.json's
     ``lq.<design>.<metric>`` and ``lq.<design>.floor.<metric>``, and the problem's P and K."""
-    import time
-
-    from wmr_sim.io.progress import log
-
     settings = settings or LQSettings()
     designs = list(designs or LQ_RATES)
     out: dict = {"lq.settings": dataclasses.asdict(settings)}

@@ -28,6 +28,7 @@ from wmr_sim.io.pool import fork_map
 from wmr_sim.io.progress import log
 from wmr_sim.io.recording import Recording, RerunSink
 from wmr_sim.settings import Settings
+from wmr_sim.studies import compare, compare_report
 from wmr_sim.studies.experiments import (
     clone_vnc,
     load_inverse_model,
@@ -100,8 +101,51 @@ def reproduce(
 
 
 def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recording, comparison: bool) -> dict:
+    """Steps 1-6 of the module docstring into `out`, in the paper's order (the metrics' keys in it too)."""
     out = Path(out)
     t_start = time.perf_counter()
+    metrics, traj = _supervised_drive(settings, out, progress, rec)
+    trained = load_trained(out, settings)
+    inverse = load_inverse_model(out, settings)
+    plant = make_plant(settings)
+    metrics["timing.plant_only_wall_s"] = _plant_only_wall(settings, plant)
+    # the section's seven episodes are independent (each resets the plant and starts from the trained VNC): they run
+    # on forked workers, then are recorded and reported here in the paper's order, as one after another would be
+    keys = list(PAPER_EPISODES)
+    episodes = dict(
+        zip(
+            keys,
+            fork_map(
+                lambda key: _paper_episode(key, settings, trained, inverse, plant, detail=rec.enabled),
+                keys,
+                settings.compare.workers,
+            ),
+            strict=True,
+        )
+    )
+    sec = _Section(settings, out / "figures", rec, plant, episodes, metrics, traj, progress)
+    _velocity_test(sec)
+    _fig10(sec)
+    _figs11_12(sec)
+    details = None
+    if comparison:
+        log("reproduce", "the baselines: wmr compare without SAC", progress)
+        cm, details = compare.run_comparison(
+            settings, trained, inverse, train_metrics=metrics, out=out, sac_steps=0, progress=bool(progress)
+        )
+        metrics.update(cm)
+        compare_report.figures(details["table"], sec.figs)
+    metrics["timing.reproduce_wall_s"] = time.perf_counter() - t_start
+    runs.write_json(out / "metrics.json", metrics)
+    runs.save_npz(out / "trajectories.npz", traj)
+    runs.write_text(out / "report.md", report(metrics, settings, comparison=details))
+    log("reproduce", f"done in {metrics['timing.reproduce_wall_s']:.0f} s → {out}/report.md", progress)
+    return metrics
+
+
+def _supervised_drive(settings: Settings, out: Path, progress: bool | str, rec: Recording) -> tuple[dict, dict]:
+    """Step 1: the supervised drive of eq. (27) (DHP's VNC and the LM fit of eqs. (23)-(25)) and Fig. 8a/8b and the
+    learning curve; its metrics and trajectories."""
     log(
         "reproduce",
         f"supervised drive: {settings.train.cycles} cycles of eq. (27) on the {settings.train.plant} plant",
@@ -127,113 +171,104 @@ def _reproduce(settings: Settings, out: Path, progress: bool | str, rec: Recordi
     )
     metrics["train.rms_v_cycle50"] = metrics["train.rms_v_by_cycle"][c50 - 1]
     metrics["train.rms_v_last"] = metrics["train.rms_v_by_cycle"][-1]
+    return metrics, traj
 
-    trained = load_trained(out, settings)
-    inverse = load_inverse_model(out, settings)
-    plant = make_plant(settings)
-    metrics["timing.plant_only_wall_s"] = _plant_only_wall(settings, plant)
 
-    # the section's seven episodes are independent (each resets the plant and starts from the trained VNC): they run
-    # on forked workers, then are recorded and reported here in the paper's order, as one after another would be
-    keys = list(PAPER_EPISODES)
-    episodes = dict(
-        zip(
-            keys,
-            fork_map(
-                lambda key: _paper_episode(key, settings, trained, inverse, plant, detail=rec.enabled),
-                keys,
-                settings.compare.workers,
-            ),
-            strict=True,
-        )
-    )
-    log("reproduce", "velocity test (eq. 28), learning on", progress)
-    ep = episodes["velocity_test"]
-    rec.velocity_episode(ep, "velocity_test", dt=plant.dt, model=getattr(plant, "model", None))
-    metrics.update(prefixed("velocity_test", velocity_metrics(ep)))
-    traj.update(ep.arrays(prefix="velocity_test."))
+@dataclass
+class _Section:
+    """What steps 2-5 share: the settings, the figures' folder, the recording, the plant, the `PAPER_EPISODES` run,
+    and the metrics and trajectories they add to."""
+
+    settings: Settings
+    figs: Path
+    rec: Recording
+    plant: object
+    episodes: dict
+    metrics: dict
+    traj: dict
+    progress: bool | str
+
+
+def _velocity_test(sec: _Section) -> None:
+    """Step 2: the velocity test of eq. (28), the VNC learning on → Fig. 9a/9b."""
+    log("reproduce", "velocity test (eq. 28), learning on", sec.progress)
+    ep = sec.episodes["velocity_test"]
+    sec.rec.velocity_episode(ep, "velocity_test", dt=sec.plant.dt, model=getattr(sec.plant, "model", None))
+    sec.metrics.update(prefixed("velocity_test", velocity_metrics(ep)))
+    sec.traj.update(ep.arrays(prefix="velocity_test."))
     figures.velocity_figure(
-        ep.R_d, ep.R_true, figs / "fig9a_eq28_v.png", title="linear velocity tracking, eq. (28) (Fig. 9a)"
+        ep.R_d, ep.R_true, sec.figs / "fig9a_eq28_v.png", title="linear velocity tracking, eq. (28) (Fig. 9a)"
     )
     figures.velocity_figure(
-        ep.R_d, ep.R_true, figs / "fig9b_eq28_w.png", title="angular velocity tracking, eq. (28) (Fig. 9b)", channel=1
-    )
-
-    def drive(key: str):
-        e, path = episodes[key]
-        record_drive(rec, e, path, settings, key, plant, arc_gamma=PAPER_EPISODES[key].get("arc_gamma"))
-        metrics.update(prefixed(key, drive_metrics(e, path)))
-        for name, arr in vars(e).items():
-            if isinstance(arr, np.ndarray):
-                traj[f"{key}.{name}"] = arr
-        traj[f"{key}.reference"] = path
-        status = "reached the end" if e.reached_end else f"FAILED: {e.failure}"
-        log("reproduce", f"  {key}: RMS cross-track {metrics[key + '.rms_cross_track_m']:.4f} m, {status}", progress)
-        return e, path
-
-    log("reproduce", "eq. (29) with PNC, the fuzzy controller shadowing (Fig. 10)", progress)
-    e29, p29 = drive("cosine.pnc")
-    d = e29.R_d - e29.R_d_shadow
-    metrics["pnc_vs_fuzzy.rms_dv"] = rms(d[:, 0])
-    metrics["pnc_vs_fuzzy.rms_dw"] = rms(d[:, 1])
-    metrics["pnc_vs_fuzzy.rms_v_d"] = rms(e29.R_d[:, 0])
-    metrics["pnc_vs_fuzzy.rms_w_d"] = rms(e29.R_d[:, 1])
-    t = np.arange(len(e29.R_d)) * settings.plant.dt
-    figures.commands_figure(
-        t,
-        e29.R_d,
-        e29.R_d_shadow,
-        figs / "fig10a_pnc_vs_fuzzy_v.png",
-        title="linear PNC output vs fuzzy posture controller, eq. (29) (Fig. 10a)",
-        channel=0,
-    )
-    figures.commands_figure(
-        t,
-        e29.R_d,
-        e29.R_d_shadow,
-        figs / "fig10b_pnc_vs_fuzzy_w.png",
-        title="angular PNC output vs fuzzy posture controller, eq. (29) (Fig. 10b)",
+        ep.R_d,
+        ep.R_true,
+        sec.figs / "fig9b_eq28_w.png",
+        title="angular velocity tracking, eq. (28) (Fig. 9b)",
         channel=1,
     )
 
-    log("reproduce", "right turn without and with arc-line (Fig. 11)", progress)
-    e_no, p_rt = drive("right_turn.no_arc_line")
-    e_arc, _ = drive("right_turn.arc_line")
+
+def _drive(sec: _Section, key: str):
+    """One drive of `PAPER_EPISODES` recorded, its metrics and trajectories kept: (episode, reference path)."""
+    e, path = sec.episodes[key]
+    record_drive(sec.rec, e, path, sec.settings, key, sec.plant, arc_gamma=PAPER_EPISODES[key].get("arc_gamma"))
+    sec.metrics.update(prefixed(key, drive_metrics(e, path)))
+    for name, arr in vars(e).items():
+        if isinstance(arr, np.ndarray):
+            sec.traj[f"{key}.{name}"] = arr
+    sec.traj[f"{key}.reference"] = path
+    status = "reached the end" if e.reached_end else f"FAILED: {e.failure}"
+    rms_ct = sec.metrics[key + ".rms_cross_track_m"]
+    log("reproduce", f"  {key}: RMS cross-track {rms_ct:.4f} m, {status}", sec.progress)
+    return e, path
+
+
+def _fig10(sec: _Section) -> None:
+    """Step 3: eq. (29) with the PNC (eqs. (21), (22)), the fuzzy controller shadowing it on the same inputs →
+    Fig. 10a/10b."""
+    log("reproduce", "eq. (29) with PNC, the fuzzy controller shadowing (Fig. 10)", sec.progress)
+    e29, _ = _drive(sec, "cosine.pnc")
+    d = e29.R_d - e29.R_d_shadow
+    sec.metrics["pnc_vs_fuzzy.rms_dv"] = rms(d[:, 0])
+    sec.metrics["pnc_vs_fuzzy.rms_dw"] = rms(d[:, 1])
+    sec.metrics["pnc_vs_fuzzy.rms_v_d"] = rms(e29.R_d[:, 0])
+    sec.metrics["pnc_vs_fuzzy.rms_w_d"] = rms(e29.R_d[:, 1])
+    t = np.arange(len(e29.R_d)) * sec.settings.plant.dt
+    for channel, (name, what) in enumerate(
+        (("fig10a_pnc_vs_fuzzy_v.png", "linear"), ("fig10b_pnc_vs_fuzzy_w.png", "angular"))
+    ):
+        figures.commands_figure(
+            t,
+            e29.R_d,
+            e29.R_d_shadow,
+            sec.figs / name,
+            title=f"{what} PNC output vs fuzzy posture controller, eq. (29) (Fig. 10{'ab'[channel]})",
+            channel=channel,
+        )
+
+
+def _figs11_12(sec: _Section) -> None:
+    """Steps 4 and 5: the right turn without and with arc-line (Fig. 11); eq. (30) with the PNC and with the fuzzy
+    controller, and the PNC from heading 0 (Fig. 12)."""
+    log("reproduce", "right turn without and with arc-line (Fig. 11)", sec.progress)
+    e_no, p_rt = _drive(sec, "right_turn.no_arc_line")
+    e_arc, _ = _drive(sec, "right_turn.arc_line")
     figures.drive_figure(
         {"without arc-line": e_no, f"arc-line γ = {ARC_GAMMA}": e_arc},
         p_rt,
-        figs / "fig11_right_turn.png",
+        sec.figs / "fig11_right_turn.png",
         title="right turn (Fig. 11)",
     )
-
-    log("reproduce", "eq. (30) with PNC and with the fuzzy controller (Fig. 12)", progress)
-    e30, p30 = drive("decaying_sine.pnc")
-    e30f, _ = drive("decaying_sine.fuzzy")
-    drive("decaying_sine.pnc_heading0")
+    log("reproduce", "eq. (30) with PNC and with the fuzzy controller (Fig. 12)", sec.progress)
+    e30, p30 = _drive(sec, "decaying_sine.pnc")
+    e30f, _ = _drive(sec, "decaying_sine.fuzzy")
+    _drive(sec, "decaying_sine.pnc_heading0")
     figures.drive_figure(
         {"PNC": e30, "fuzzy": e30f},
         p30,
-        figs / "fig12_decaying_sine.png",
+        sec.figs / "fig12_decaying_sine.png",
         title="decaying sinusoidal path, eq. (30) (Fig. 12)",
     )
-
-    details = None
-    if comparison:
-        log("reproduce", "the baselines: wmr compare without SAC", progress)
-        from wmr_sim.studies import compare
-
-        cm, details = compare.run_comparison(
-            settings, trained, inverse, train_metrics=metrics, out=out, sac_steps=0, progress=bool(progress)
-        )
-        metrics.update(cm)
-        compare.figures(details["table"], figs)
-
-    metrics["timing.reproduce_wall_s"] = time.perf_counter() - t_start
-    runs.write_json(out / "metrics.json", metrics)
-    runs.save_npz(out / "trajectories.npz", traj)
-    runs.write_text(out / "report.md", report(metrics, settings, comparison=details))
-    log("reproduce", f"done in {metrics['timing.reproduce_wall_s']:.0f} s → {out}/report.md", progress)
-    return metrics
 
 
 @dataclass(frozen=True)
@@ -431,7 +466,7 @@ def claims_table(m: dict) -> str:
 
 def report(m: dict, settings: Settings, comparison: dict | None = None) -> str:
     """report.md: each claim of the paper's section 4 beside our number, and whether it holds; then the
-    comparison with the baselines (`wmr_sim.studies.compare.report`) when given."""
+    comparison with the baselines (`wmr_sim.studies.compare_report.report`) when given."""
     failures = [k for k in m if k.endswith(".failure") and not k.startswith("comparison.")]
     lines = [
         "# Reproduction of Lin & Yang (Automatica 2008), section 4",
@@ -468,12 +503,10 @@ def report(m: dict, settings: Settings, comparison: dict | None = None) -> str:
     if failures:
         lines += ["", "Failed episodes:", *[f"- `{k}`: {m[k]}" for k in failures]]
     if comparison is not None:
-        from wmr_sim.studies.compare import report as compare_report
-
         lines += [
             "",
             "## The baselines (`wmr compare`, SAC left out; figures `figures/compare_*.png`)",
             "",
-            compare_report(comparison, settings),
+            compare_report.report(comparison, settings),
         ]
     return "\n".join(lines) + "\n"

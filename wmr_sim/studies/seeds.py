@@ -26,10 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from wmr_sim.io import runs
+from wmr_sim.io import figures, runs
 from wmr_sim.io.pool import run_tasks
-from wmr_sim.settings import ConfigError, Settings, build, dump_toml
-from wmr_sim.studies.reproduce import CLAIMS, PNC_DRIVES
+from wmr_sim.io.recording import RerunSink
+from wmr_sim.settings import ConfigError, Settings, build, dump_toml, load_toml, repeated
+from wmr_sim.studies.reproduce import CLAIMS, PNC_DRIVES, reproduce
 
 MAX_SEEDS = 1000
 
@@ -55,8 +56,6 @@ def parse_seeds(text: str) -> list[int]:
         raise ConfigError(f"--seeds must be non-negative integers like '0-9' or '0,2,5', got {text!r}")
     if len(seeds) > MAX_SEEDS:
         raise ConfigError(f"--seeds gives {len(seeds)} seeds; at most {MAX_SEEDS}")
-    from wmr_sim.settings import repeated
-
     repeated(seeds, f"--seeds {text!r}")  # a seed counted twice would narrow every confidence interval
     return sorted(seeds)
 
@@ -67,9 +66,6 @@ def seed_dir(out: Path, seed: int) -> Path:
 
 def _run_seed(task: dict) -> dict:
     """One seed's reproduction in a worker process; returns its metrics (read back if already complete)."""
-    from wmr_sim.io.recording import RerunSink
-    from wmr_sim.studies.reproduce import reproduce
-
     d = Path(task["dir"])
     if (d / "report.md").is_file() and (d / "metrics.json").is_file():
         return {"seed": task["seed"], "metrics": json.loads((d / "metrics.json").read_text()), "reused": True}
@@ -186,7 +182,6 @@ def _seed_text(seeds: list[int]) -> str:
 
 
 def seed_figures(out: Path, per_seed: dict[int, dict]) -> None:
-    from wmr_sim.io import figures
 
     seeds = sorted(per_seed)
     m0 = per_seed[seeds[0]]
@@ -251,8 +246,6 @@ def reproduce_seeds(
 
 def resume_settings(out: Path) -> tuple[Settings, list[int], int]:
     """The settings, seeds and workers of an interrupted multi-seed run directory."""
-    from wmr_sim.settings import load_toml
-
     f = Path(out) / "config.toml"
     if not f.is_file():
         raise ConfigError(f"--resume {str(out)!r} is not a `wmr reproduce --seeds` run directory (no config.toml)")
