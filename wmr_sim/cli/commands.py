@@ -393,9 +393,9 @@ def _compare_designs(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    """`wmr sweep`: a sweep file's cells into a new directory, or --resume of one. --workers and the --resume
-    directory are `run_sweep`'s to check (`sweep.check_workers`, `check_resume_dir`), before any directory is made
-    or any cell runs."""
+    """`wmr sweep`: a sweep file's cells into a new directory, or --resume of one. --workers, the --resume directory
+    and the plan are the sweep's to check (`sweep.prepare`, `run_sweep`), before any directory is made or any cell
+    runs."""
     if args.resume:
         if args.out:
             raise Fail(EXIT_BAD_INPUT, "--resume continues in its own directory; drop --out")
@@ -403,15 +403,17 @@ def _cmd_sweep(args) -> int:
         spec_file = out / sweep_spec.SWEEP_FILE
         # without its sweep file the directory is not a sweep's: `run_sweep` refuses it before it reads the spec
         spec = sweep_spec.load_sweep(spec_file) if spec_file.is_file() else None
+        todo = spec
     else:
         spec = sweep_spec.load_sweep(args.config)
+        todo = sweep.prepare(spec, workers=args.workers)  # before runs/sweep-<name>-<stamp> is claimed
         out = Path(args.out) if args.out else runs.default_out(f"sweep-{spec.name}")
         runs.check_out_dir(out)
         args.new_outs = [out]  # removed if the sweep fails before its first file
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         m = sweep.run_sweep(
-            spec,
+            todo,
             out,
             workers=args.workers,
             backend=args.backend,
