@@ -4,7 +4,8 @@ option set (preview, memory, effort, utility weights).
 
 `controllers.vnc.VNC._learn` is the reference: the same equations in numpy on the augmented state, kept readable.
 This module repeats them in scalar loops that numba compiles (``cache=True``), in place on the networks' weight
-arrays (`controllers.mlp` layout: W1 (J, 1+I) with the bias in column 0, W2 (K, 1+J)). With every option off and
+arrays (`controllers.mlp` layout: W1 (J, 1+I) with the bias in column 0, W2 (K, 1+J); the perceptron's own loops,
+eqs. (2)-(6), are `controllers.mlp_kernel`'s). With every option off and
 the design DHP, the arithmetic is the paper's DHP step in the order it was first compiled in, so the golden runs
 (tests/test_golden_dhp.py) stay bit for bit; the other branches add their terms after DHP's.
 
@@ -294,86 +295,88 @@ def input_gain_preconditioner(b11: float, b12: float, b21: float, b22: float, p:
 
 
 @njit(cache=True)
-def _model(prm, v0, w0, u0, u1, v, w):
-    """Eq. (11) at R(n): Ā = e^{AΔ}, B̄ = Γ M⁻¹B (A = ∂f/∂R of eq. (9)), or with ``prm[P_USE_JAC]`` the identified
-    Ā ≈ F, B̄ ≈ G (IDHP); and the R(n+1) the critic sees: the measured (v, ω), or eq. (10)'s R(n) + Γ f(R(n), u(n))
-    with critic_input "predicted". Returns ((a11, a12, a21, a22), (b11, b12, b21, b22), v1, w1)."""
+def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv, nw, sync):
+    """One learning step for the transition held in `mem`, R(n+1) = (v, ω) measured, R_d(n+1) = (v_d, ω_d) and
+    R_d(n+2) = (nv, nw) known now (module docstring; `controllers.vnc` for the equations, where the reference step
+    reads them one helper per equation). Returns a status.
+
+    One function on purpose: split into one compiled helper per equation (inlined or not) it stayed bit for bit but
+    each call took ~5 % longer (0.15-0.2 µs of ~3 µs, interleaved in one process), and this step runs millions of
+    times beside the plant."""
+    ts, lim, eta = prm[P_TS], prm[P_LIM], prm[P_ETA]
+    a, b, c = prm[P_A], prm[P_B], prm[P_C]
+    design = int(prm[P_DESIGN])
+    pv, memo, eff = prm[P_PREVIEW] != 0.0, prm[P_MEMORY] != 0.0, prm[P_EFFORT_STATE] != 0.0
+    rho, qz, rho_u, rho_c = prm[P_RHO], prm[P_QZ], prm[P_RHO_U], prm[P_RHO_C]
+    xs = prm[P_XS:]
+    v0, w0, vd0, wd0 = mem[T_R], mem[T_R + 1], mem[T_RD], mem[T_RD + 1]
+    nv0, nw0, u0, u1 = mem[T_RN], mem[T_RN + 1], mem[T_U], mem[T_U + 1]
+    z0, z1, up0, up1, hasup = mem[T_Z], mem[T_Z + 1], mem[T_UP], mem[T_UP + 1], mem[T_HAS_UP]
+    ybar_a = mem[T_YBAR : T_YBAR + Wa2.shape[1]]
+    # eq. (11): Ā = e^{AΔ}, B̄ = Γ M⁻¹B at R(n), A = ∂f/∂R of eq. (9)
     cv, cw, bu, bw = prm[P_CV], prm[P_CW], prm[P_BU], prm[P_BW]
-    A, gamma, B = discrete_jacobians(v0, w0, prm[P_DT], cv, cw, bu, bw)
+    (a11, a12, a21, a22), gamma, (b11, b12, b21, b22) = discrete_jacobians(v0, w0, prm[P_DT], cv, cw, bu, bw)
     if prm[P_USE_JAC] != 0.0:  # an identified model (IDHP): Ā ≈ F, B̄ ≈ G
-        A = (prm[P_JAC], prm[P_JAC + 1], prm[P_JAC + 2], prm[P_JAC + 3])
-        B = (prm[P_JAC + 4], prm[P_JAC + 5], prm[P_JAC + 6], prm[P_JAC + 7])
+        a11, a12, a21, a22 = prm[P_JAC], prm[P_JAC + 1], prm[P_JAC + 2], prm[P_JAC + 3]
+        b11, b12, b21, b22 = prm[P_JAC + 4], prm[P_JAC + 5], prm[P_JAC + 6], prm[P_JAC + 7]
     v1, w1 = v, w
     if prm[P_PRED] != 0.0:  # eq. (10): R(n+1) = R(n) + Γ f(R(n), u(n)) instead of the measurement
         v1, w1 = predict_next(v0, w0, u0, u1, gamma, cv, cw, bu, bw)
-    return A, B, v1, w1
-
-
-@njit(cache=True)
-def _utility(prm, ev, ew, du0, du1, u0, u1, z0, z1, memo):
-    """Eq. (12) with the utility weights, + ρ_u ‖Δu‖² (effort), + ρ_c ‖u‖² (control weight), + ½ q_z ‖z‖² (memory)."""
-    rho_u, rho_c = prm[P_RHO_U], prm[P_RHO_C]
+    ev, ew = v0 - vd0, w0 - wd0
+    du0, du1 = 0.0, 0.0
+    if hasup != 0.0 or eff:  # as a state, u(−1) = 0
+        du0, du1 = u0 - up0, u1 - up1
     qv, qw = prm[P_QV], prm[P_QW]
     U = 0.25 * (ev * (qv * ev) + ew * (qw * ew)) + rho_u * (du0 * du0 + du1 * du1)  # eq. (12) + options
     if rho_c != 0.0:
         U += rho_c * (u0 * u0 + u1 * u1)
     if memo:
-        U += 0.5 * prm[P_QZ] * (z0 * z0 + z1 * z1)
-    return U
+        U += 0.5 * qz * (z0 * z0 + z1 * z1)
+    diag[D_U] = U
 
-
-@njit(cache=True)
-def _critic_inputs(Wa1, Wa2, prm, mem, x, xc, design, v1, w1, vd, wd, nv, nw, ya1, za1):
-    """The critics' inputs into x (at n, the shadow critic's; ADHDP: and u(n)/τ_s) and xc (at n+1, the critic's: the
-    augmented state [R(n+1), R_d(n+1), R_d(n+2)] with preview, the paper's [R(n+1), R_d(n)] without; ADHDP: and
-    u⁺/τ_s, the action network's clipped answer there), each with the tracking error's products (critic_features
-    "quadratic"). Returns (f0, ec0, ec1): the products' first column and the error the critic at n+1 sees."""
-    ts, lim, a, b, c = prm[P_TS], prm[P_LIM], prm[P_A], prm[P_B], prm[P_C]
-    pv, memo, eff = prm[P_PREVIEW] != 0.0, prm[P_MEMORY] != 0.0, prm[P_EFFORT_STATE] != 0.0
-    rho, xs = prm[P_RHO], prm[P_XS:]
-    v0, w0, vd0, wd0 = mem[T_R], mem[T_R + 1], mem[T_RD], mem[T_RD + 1]
-    z0, z1, u0, u1 = mem[T_Z], mem[T_Z + 1], mem[T_U], mem[T_U + 1]
-    ev, ew = v0 - vd0, w0 - wd0
     n_in = Wa1.shape[1] - 1
-    _inputs(x, xs, v0, w0, vd0, wd0, mem[T_RN], mem[T_RN + 1], z0, z1, mem[T_UP], mem[T_UP + 1], pv, memo, eff)
+    zc = 6 if pv else 4  # z's and p's columns among the inputs
+    pc = zc + (2 if memo else 0)
+    pl = 4 if memo else 2  # λ_p's place in λ
+    nst = pl + (2 if eff else 0)  # the state's size, [R, z, p]
+    x = work[W_X, : Ws1.shape[1] - 1]  # the inputs at n (ADHDP's critic: and u(n)/τ_s)
+    _inputs(x, xs, v0, w0, vd0, wd0, nv0, nw0, z0, z1, up0, up1, pv, memo, eff)
+    xc = work[W_XC, : Wc1.shape[1] - 1]  # the critic's input at n+1 (ADHDP: and u⁺/τ_s)
     zn0, zn1 = rho * z0 + ev, rho * z1 + ew  # z(n+1)
     if pv:  # the augmented state at n+1, [R(n+1), R_d(n+1), R_d(n+2)] (its u(n+1 − 1) is u(n))
         _inputs(xc, xs, v1, w1, vd, wd, nv, nw, zn0, zn1, u0, u1, pv, memo, eff)
     else:  # the paper's [R(n+1), R_d(n)]
         _inputs(xc, xs, v1, w1, vd0, wd0, 0.0, 0.0, zn0, zn1, u0, u1, pv, memo, eff)
     if design == ADHDP:
+        ya1 = work[W_YA1, : Wa2.shape[1]]
+        za1 = work[W_ZA1, :2]
         forward(Wa1, Wa2, xc[:n_in], a, b, c, ya1, za1)  # u⁺: what the action network would do at n+1
         xc[n_in] = min(max(ts * za1[0], -lim), lim) / ts
         xc[n_in + 1] = min(max(ts * za1[1], -lim), lim) / ts
         x[n_in], x[n_in + 1] = u0 / ts, u1 / ts
+    quad = prm[P_QUAD] != 0.0
     f0 = n_in + (2 if design == ADHDP else 0)  # the quadratic features' columns among the critics' inputs
     ec0, ec1 = (v1 - vd, w1 - wd) if pv else (v1 - vd0, w1 - wd0)  # the error the critic at n+1 sees
-    if prm[P_QUAD] != 0.0:
+    rg = error_rate_factor(ev, ew, ec0, ec1, prm)  # the factor of this step's α and β
+    if quad:
         x[f0], x[f0 + 1], x[f0 + 2] = ev * ev, ew * ew, ev * ew
         xc[f0], xc[f0 + 1], xc[f0 + 2] = ec0 * ec0, ec1 * ec1, ec0 * ec1
         if design == ADHDP:  # and the products with u/τ_s: Q is quadratic in (e, u)
             _u_products(x, f0 + 3, ev, ew, x[n_in], x[n_in + 1])
             _u_products(xc, f0 + 3, ec0, ec1, xc[n_in], xc[n_in + 1])
-    return f0, ec0, ec1
 
-
-@njit(cache=True)
-def _critic_next(Wc1, Wc2, prm, work, diag, xc, lam, design, f0, ec0, ec1, zc, pc, pl):
-    """The critic at n+1, eq. (16): Ĵ(n+1) (HDP, GDHP; ADHDP's Q̂(n+1)) and λ(n+1) into `lam` in physical units —
-    DHP's outputs, GDHP's last ones, HDP's ∂Ĵ/∂s(n+1) through the critic (eq. (6), and through the quadratic
-    features); ADHDP leaves `lam`. Returns (Ĵ(n+1), status): BAD_LAMBDA_NEXT (the values in diag) if not finite."""
-    a, b, c, xs = prm[P_A], prm[P_B], prm[P_C], prm[P_XS:]
-    nst = lam.shape[0]
+    # the critic at n+1, eq. (16): λ°(n+1) (DHP), Ĵ(n+1) (HDP), both (GDHP), Q̂(n+1) (ADHDP)
     ko = Wc2.shape[0]
     yc = work[W_YC, : Wc2.shape[1]]
     out1 = work[W_OUT1, :ko]
     forward(Wc1, Wc2, xc, a, b, c, yc, out1)
+    lam = work[W_LAM, :nst]  # λ(n+1) in physical units: DHP's outputs, GDHP's last ones, HDP's ∂Ĵ/∂s(n+1)
     J1 = out1[0]
     if design == HDP:
         for q in range(nst):
             col = q if q < 2 else (zc + q - 2 if q < pl else pc + q - pl)
             lam[q] = input_jacobian(Wc1, Wc2, yc, a, b, c, 0, col) * xs[col]
-        if prm[P_QUAD] != 0.0:  # and through the features: ∂(e_v², e_ω², e_v e_ω)/∂R
+        if quad:  # and through the features: ∂(e_v², e_ω², e_v e_ω)/∂R
             j0 = input_jacobian(Wc1, Wc2, yc, a, b, c, 0, f0)
             j1 = input_jacobian(Wc1, Wc2, yc, a, b, c, 0, f0 + 1)
             j2 = input_jacobian(Wc1, Wc2, yc, a, b, c, 0, f0 + 2)
@@ -386,71 +389,55 @@ def _critic_next(Wc1, Wc2, prm, work, diag, xc, lam, design, f0, ec0, ec1, zc, p
             diag[D_FAIL] = J1
             for q in range(nst):
                 diag[D_FAIL + 1 + q] = lam[q]
-            return J1, BAD_LAMBDA_NEXT
-        return J1, OK
-    for q in range(ko):
-        if not math.isfinite(out1[q]):
-            for r in range(ko):
-                diag[D_FAIL + r] = out1[r]
-            return J1, BAD_LAMBDA_NEXT
-    if design != ADHDP:
-        o = 1 if design == GDHP else 0
-        for q in range(nst):
-            lam[q] = out1[o + q]
-        if prm[P_EFFORT_STATE] != 0.0:  # the critic's λ_p outputs are in units of `VNC._cp`
-            lam[pl] *= prm[P_CP]
-            lam[pl + 1] *= prm[P_CP]
-    return J1, OK
+            return BAD_LAMBDA_NEXT
+    else:
+        for q in range(ko):
+            if not math.isfinite(out1[q]):
+                for r in range(ko):
+                    diag[D_FAIL + r] = out1[r]
+                return BAD_LAMBDA_NEXT
+        if design != ADHDP:
+            o = 1 if design == GDHP else 0
+            for q in range(nst):
+                lam[q] = out1[o + q]
+            if eff:  # the critic's λ_p outputs are in units of `VNC._cp`
+                lam[pl] *= prm[P_CP]
+                lam[pl + 1] *= prm[P_CP]
 
-
-@njit(cache=True)
-def _learn_adhdp(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, work, diag, x, ybar_a, U, Q1, ev, ew, u0, u1, rg, f0, sync):
-    """ADHDP's learning step after the critic at n+1: ∂J/∂u = ∂Q̂(n)/∂u(n) from the shadow critic (no model; through
-    the products with u/τ_s too), the action's descent on it, the shadow critic's toward Q°(n) = U(n) + η Q̂(n+1).
-    Returns a status."""
-    ts, lim, eta, a, b, c = prm[P_TS], prm[P_LIM], prm[P_ETA], prm[P_A], prm[P_B], prm[P_C]
-    n_in = Wa1.shape[1] - 1
     ys = work[W_YS, : Ws2.shape[1]]
     zs = work[W_ZS, : Ws2.shape[0]]
     err = work[W_ERR, : Ws2.shape[0]]
     dz = work[W_DZ, :2]
-    forward(Ws1, Ws2, x, a, b, c, ys, zs)
-    dz[0] = input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in)  # ∂Q̂/∂(u/τ_s) = ∂Q̂/∂z of the action network
-    dz[1] = input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in + 1)
-    if prm[P_QUAD] != 0.0:  # and through the products with u/τ_s
-        k = f0 + 3
-        a0, a1 = x[n_in], x[n_in + 1]
-        j = work[W_T, :7]
-        for q in range(7):
-            j[q] = input_jacobian(Ws1, Ws2, ys, a, b, c, 0, k + q)
-        dz[0] += 2.0 * a0 * j[0] + a1 * j[2] + ev * j[3] + ew * j[5]
-        dz[1] += 2.0 * a1 * j[1] + a0 * j[2] + ev * j[4] + ew * j[6]
-    g0, g1 = dz[0] / ts, dz[1] / ts  # the λ shown: ∂Q̂/∂u
-    dz[0], dz[1] = limit_step(dz[0], dz[1], prm)
-    _unsaturated(dz, u0, u1, lim)
-    descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE] * rg, False)
-    tJ = U + eta * Q1
-    err[0] = zs[0] - tJ
-    descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA] * rg, True)
-    if sync:
-        copy_weights(Ws1, Ws2, Wc1, Wc2)
-    diag[D_LAM], diag[D_LAM + 1], diag[D_TARGET], diag[D_TARGET + 1] = g0, g1, tJ, zs[0]
-    diag[D_LAM_NEXT], diag[D_LAM_NEXT + 1] = g0, g1
-    if not abs(tJ) < prm[P_MAXW]:
-        diag[D_FAIL] = tJ
-        return BAD_TARGET
-    return OK
+    mw = prm[P_MAXW]
+    if design == ADHDP:  # ∂J/∂u = ∂Q̂(n)/∂u(n) from the shadow critic; Q°(n) = U(n) + η Q̂(n+1)
+        forward(Ws1, Ws2, x, a, b, c, ys, zs)
+        dz[0] = input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in)  # ∂Q̂/∂(u/τ_s) = ∂Q̂/∂z of the action network
+        dz[1] = input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in + 1)
+        if quad:  # and through the products with u/τ_s
+            k = f0 + 3
+            a0, a1 = x[n_in], x[n_in + 1]
+            j = work[W_T, :7]
+            for q in range(7):
+                j[q] = input_jacobian(Ws1, Ws2, ys, a, b, c, 0, k + q)
+            dz[0] += 2.0 * a0 * j[0] + a1 * j[2] + ev * j[3] + ew * j[5]
+            dz[1] += 2.0 * a1 * j[1] + a0 * j[2] + ev * j[4] + ew * j[6]
+        g0, g1 = dz[0] / ts, dz[1] / ts  # the λ shown: ∂Q̂/∂u
+        dz[0], dz[1] = limit_step(dz[0], dz[1], prm)
+        _unsaturated(dz, u0, u1, lim)
+        descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE] * rg, False)
+        tJ = U + eta * J1
+        err[0] = zs[0] - tJ
+        descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA] * rg, True)
+        if sync:
+            copy_weights(Ws1, Ws2, Wc1, Wc2)
+        diag[D_LAM], diag[D_LAM + 1], diag[D_TARGET], diag[D_TARGET + 1] = g0, g1, tJ, zs[0]
+        diag[D_LAM_NEXT], diag[D_LAM_NEXT + 1] = g0, g1
+        if not abs(tJ) < mw:
+            diag[D_FAIL] = tJ
+            return BAD_TARGET
+        return OK
 
-
-@njit(cache=True)
-def _action_gradient(prm, lam, dz, B, u0, u1, du0, du1, pl, eff):
-    """Eq. (14) into dz, in the action network's output units (∂J/∂z = τ_s ∂J/∂u): ∂U/∂u + η B̄ᵀ λ_R(n+1) (+ η
-    λ_p(n+1): u(n) is the state p(n+1)); then the preconditioner M, the step limit, and no push beyond a saturated
-    motor. Returns (B̄ᵀλ_R (+ λ_p) as bl0, bl1; ∂U/∂u as gu0, gu1; the effort's part of it ge0, ge1; whether ∂U/∂u ≠
-    0)."""
-    ts, lim, eta = prm[P_TS], prm[P_LIM], prm[P_ETA]
-    rho_u, rho_c = prm[P_RHO_U], prm[P_RHO_C]
-    b11, b12, b21, b22 = B
+    # eq. (14): ∂J/∂u = ∂U/∂u + η B̄ᵀ λ_R(n+1) (+ η λ_p(n+1): u(n) is the state p(n+1)); ∂J/∂z = τ_s ∂J/∂u
     l0, l1 = lam[0], lam[1]
     bl0, bl1 = b11 * l0 + b21 * l1, b12 * l0 + b22 * l1
     if eff:
@@ -471,55 +458,46 @@ def _action_gradient(prm, lam, dz, B, u0, u1, du0, du1, pl, eff):
         dz[0], dz[1] = m11 * dz[0] + m12 * dz[1], m21 * dz[0] + m22 * dz[1]
     dz[0], dz[1] = limit_step(dz[0], dz[1], prm)
     _unsaturated(dz, u0, u1, lim)
-    return bl0, bl1, gu0, gu1, ge0, ge1, dU_du
 
+    # eq. (17) (eq. (18) when ∂U/∂u = 0) with ∂u/∂s(n) from the action network's Jacobian, eq. (6), before its
+    # update, in torque units per unscaled input
+    t = work[W_T, :nst]
+    if design != HDP:
+        s0, s1 = ts, ts  # torque units; 0 for a motor at its limit with clipped_jacobian
+        if prm[P_CLIP_JAC] != 0.0:
+            if u0 >= lim or u0 <= -lim:
+                s0 = 0.0
+            if u1 >= lim or u1 <= -lim:
+                s1 = 0.0
+        j00, j01, j10, j11 = jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, 0)
+        d00, d01 = s0 * xs[0] * j00, s0 * xs[1] * j01  # ∂u_0/∂v, ∂u_0/∂ω
+        d10, d11 = s1 * xs[0] * j10, s1 * xs[1] * j11
+        t[0] = 0.5 * (qv * ev) + eta * (a11 * l0 + a21 * l1 + d00 * bl0 + d10 * bl1)
+        t[1] = 0.5 * (qw * ew) + eta * (a12 * l0 + a22 * l1 + d01 * bl0 + d11 * bl1)
+        if dU_du:
+            t[0] += d00 * gu0 + d10 * gu1
+            t[1] += d01 * gu0 + d11 * gu1
+        if memo:  # λ_z°(n) = q_z z(n) + η ρ λ_z(n+1) + (∂u/∂z)ᵀ ∂J/∂u; λ_R° gains η λ_z(n+1)
+            t[0] += eta * lam[2]
+            t[1] += eta * lam[3]
+            j00, j01, j10, j11 = jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, zc)
+            d00, d01 = s0 * xs[zc] * j00, s0 * xs[zc + 1] * j01
+            d10, d11 = s1 * xs[zc] * j10, s1 * xs[zc + 1] * j11
+            t[2] = qz * z0 + eta * (rho * lam[2] + d00 * bl0 + d10 * bl1) + (d00 * gu0 + d10 * gu1)
+            t[3] = qz * z1 + eta * (rho * lam[3] + d01 * bl0 + d11 * bl1) + (d01 * gu0 + d11 * gu1)
+        if eff:  # λ_p°(n) = −2 ρ_u (u(n) − p(n)) + (∂u/∂p(n))ᵀ ∂J/∂u
+            j00, j01, j10, j11 = jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, pc)
+            d00, d01 = s0 * xs[pc] * j00, s0 * xs[pc + 1] * j01
+            d10, d11 = s1 * xs[pc] * j10, s1 * xs[pc + 1] * j11
+            t[pl] = -ge0 + eta * (d00 * bl0 + d10 * bl1) + (d00 * gu0 + d10 * gu1)
+            t[pl + 1] = -ge1 + eta * (d01 * bl0 + d11 * bl1) + (d01 * gu0 + d11 * gu1)
+    tJ = U + eta * J1  # HDP's and GDHP's J°(n)
 
-@njit(cache=True)
-def _critic_target(Wa1, Wa2, ybar_a, prm, mem, t, lam, A, g, ev, ew, zc, pc, pl, memo, eff):
-    """Eq. (17) (eq. (18) when ∂U/∂u = 0) into t, with ∂u/∂s(n) from the action network's Jacobian, eq. (6), before
-    its update, in torque units per unscaled input (zero in the row of a motor at its limit with clipped_jacobian):
-    λ_R°, memory's λ_z°(n) = q_z z(n) + η ρ λ_z(n+1) + (∂u/∂z)ᵀ ∂J/∂u (λ_R° gaining η λ_z(n+1)), the effort state's
-    λ_p°(n) = −2 ρ_u (u(n) − p(n)) + (∂u/∂p(n))ᵀ ∂J/∂u. `g` is `_action_gradient`'s tuple."""
-    ts, lim, eta, a, b, c = prm[P_TS], prm[P_LIM], prm[P_ETA], prm[P_A], prm[P_B], prm[P_C]
-    rho, qz, qv, qw, xs = prm[P_RHO], prm[P_QZ], prm[P_QV], prm[P_QW], prm[P_XS:]
-    a11, a12, a21, a22 = A
-    bl0, bl1, gu0, gu1, ge0, ge1, dU_du = g
-    u0, u1, z0, z1 = mem[T_U], mem[T_U + 1], mem[T_Z], mem[T_Z + 1]
-    l0, l1 = lam[0], lam[1]
-    s0, s1 = ts, ts  # torque units; 0 for a motor at its limit with clipped_jacobian
-    if prm[P_CLIP_JAC] != 0.0:
-        if u0 >= lim or u0 <= -lim:
-            s0 = 0.0
-        if u1 >= lim or u1 <= -lim:
-            s1 = 0.0
-    j00, j01, j10, j11 = jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, 0)
-    d00, d01 = s0 * xs[0] * j00, s0 * xs[1] * j01  # ∂u_0/∂v, ∂u_0/∂ω
-    d10, d11 = s1 * xs[0] * j10, s1 * xs[1] * j11
-    t[0] = 0.5 * (qv * ev) + eta * (a11 * l0 + a21 * l1 + d00 * bl0 + d10 * bl1)
-    t[1] = 0.5 * (qw * ew) + eta * (a12 * l0 + a22 * l1 + d01 * bl0 + d11 * bl1)
-    if dU_du:
-        t[0] += d00 * gu0 + d10 * gu1
-        t[1] += d01 * gu0 + d11 * gu1
-    if memo:  # λ_z°(n) = q_z z(n) + η ρ λ_z(n+1) + (∂u/∂z)ᵀ ∂J/∂u; λ_R° gains η λ_z(n+1)
-        t[0] += eta * lam[2]
-        t[1] += eta * lam[3]
-        j00, j01, j10, j11 = jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, zc)
-        d00, d01 = s0 * xs[zc] * j00, s0 * xs[zc + 1] * j01
-        d10, d11 = s1 * xs[zc] * j10, s1 * xs[zc + 1] * j11
-        t[2] = qz * z0 + eta * (rho * lam[2] + d00 * bl0 + d10 * bl1) + (d00 * gu0 + d10 * gu1)
-        t[3] = qz * z1 + eta * (rho * lam[3] + d01 * bl0 + d11 * bl1) + (d01 * gu0 + d11 * gu1)
-    if eff:  # λ_p°(n) = −2 ρ_u (u(n) − p(n)) + (∂u/∂p(n))ᵀ ∂J/∂u
-        j00, j01, j10, j11 = jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, pc)
-        d00, d01 = s0 * xs[pc] * j00, s0 * xs[pc + 1] * j01
-        d10, d11 = s1 * xs[pc] * j10, s1 * xs[pc + 1] * j11
-        t[pl] = -ge0 + eta * (d00 * bl0 + d10 * bl1) + (d00 * gu0 + d10 * gu1)
-        t[pl + 1] = -ge1 + eta * (d01 * bl0 + d11 * bl1) + (d01 * gu0 + d11 * gu1)
+    # the action network descends on eq. (14) through eqs. (4), (5)
+    descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE] * rg, False)
 
-
-@njit(cache=True)
-def _critic_error(prm, err, zs, t, tJ, design, nst, pl, eff):
-    """Eq. (19)'s ∂E/∂(outputs) into err at the shadow critic's outputs zs (λ_p in its output units): DHP's λ − λ°,
-    GDHP's ½ w (Ĵ − J°)² + ½ (1 − w) ‖λ − λ°‖², HDP's ½ (Ĵ − J°)²."""
+    # eqs. (19), (20): the shadow critic at x(n) descends toward its target (λ_p in its output units)
+    forward(Ws1, Ws2, x, a, b, c, ys, zs)
     if design == DHP:
         for q in range(nst):
             err[q] = zs[q] - t[q]
@@ -536,12 +514,10 @@ def _critic_error(prm, err, zs, t, tJ, design, nst, pl, eff):
             err[2 + pl] = (1.0 - wJ) * (zs[2 + pl] - t[pl + 1] / prm[P_CP])
     else:  # HDP: ½ (Ĵ − J°)²
         err[0] = zs[0] - tJ
+    descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA] * rg, True)
+    if sync:  # every K steps: critic ← shadow critic
+        copy_weights(Ws1, Ws2, Wc1, Wc2)
 
-
-@njit(cache=True)
-def _record(diag, zs, t, tJ, l0, l1, mw, design, nst):
-    """The learning step's signals into diag — λ(n), λ°(n) (HDP: λ(n+1) and (J°, Ĵ)), λ(n+1) — and its status:
-    BAD_TARGET (the targets in diag) where a target is beyond max_weight or NaN."""
     bad = False
     if design == DHP:
         diag[D_LAM], diag[D_LAM + 1], diag[D_TARGET], diag[D_TARGET + 1] = zs[0], zs[1], t[0], t[1]
@@ -566,69 +542,6 @@ def _record(diag, zs, t, tJ, l0, l1, mw, design, nst):
             diag[D_FAIL] = tJ
     diag[D_LAM_NEXT], diag[D_LAM_NEXT + 1] = l0, l1
     return BAD_TARGET if bad else OK
-
-
-@njit(cache=True)
-def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv, nw, sync):
-    """One learning step for the transition held in `mem`, R(n+1) = (v, ω) measured, R_d(n+1) = (v_d, ω_d) and
-    R_d(n+2) = (nv, nw) known now (module docstring; `controllers.vnc` for the equations), one helper per equation.
-    Returns a status."""
-    a, b, c, eta = prm[P_A], prm[P_B], prm[P_C], prm[P_ETA]
-    design = int(prm[P_DESIGN])
-    pv, memo, eff = prm[P_PREVIEW] != 0.0, prm[P_MEMORY] != 0.0, prm[P_EFFORT_STATE] != 0.0
-    v0, w0, vd0, wd0 = mem[T_R], mem[T_R + 1], mem[T_RD], mem[T_RD + 1]
-    u0, u1, up0, up1 = mem[T_U], mem[T_U + 1], mem[T_UP], mem[T_UP + 1]
-    ybar_a = mem[T_YBAR : T_YBAR + Wa2.shape[1]]
-    A, B, v1, w1 = _model(prm, v0, w0, u0, u1, v, w)  # eqs. (11), (10)
-    ev, ew = v0 - vd0, w0 - wd0
-    du0, du1 = 0.0, 0.0
-    if mem[T_HAS_UP] != 0.0 or eff:  # as a state, u(−1) = 0
-        du0, du1 = u0 - up0, u1 - up1
-    U = _utility(prm, ev, ew, du0, du1, u0, u1, mem[T_Z], mem[T_Z + 1], memo)  # eq. (12) + options
-    diag[D_U] = U
-
-    zc = 6 if pv else 4  # z's and p's columns among the inputs
-    pc = zc + (2 if memo else 0)
-    pl = 4 if memo else 2  # λ_p's place in λ
-    nst = pl + (2 if eff else 0)  # the state's size, [R, z, p]
-    x = work[W_X, : Ws1.shape[1] - 1]  # the inputs at n (ADHDP's critic: and u(n)/τ_s)
-    xc = work[W_XC, : Wc1.shape[1] - 1]  # the critic's input at n+1 (ADHDP: and u⁺/τ_s)
-    ya1, za1 = work[W_YA1, : Wa2.shape[1]], work[W_ZA1, :2]
-    f0, ec0, ec1 = _critic_inputs(Wa1, Wa2, prm, mem, x, xc, design, v1, w1, vd, wd, nv, nw, ya1, za1)
-    rg = error_rate_factor(ev, ew, ec0, ec1, prm)  # the factor of this step's α and β
-
-    # the critic at n+1, eq. (16): λ°(n+1) (DHP), Ĵ(n+1) (HDP), both (GDHP), Q̂(n+1) (ADHDP)
-    lam = work[W_LAM, :nst]  # λ(n+1) in physical units: DHP's outputs, GDHP's last ones, HDP's ∂Ĵ/∂s(n+1)
-    J1, st = _critic_next(Wc1, Wc2, prm, work, diag, xc, lam, design, f0, ec0, ec1, zc, pc, pl)
-    if st != OK:
-        return st
-    if design == ADHDP:  # ∂J/∂u = ∂Q̂(n)/∂u(n) from the shadow critic; Q°(n) = U(n) + η Q̂(n+1)
-        return _learn_adhdp(
-            Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, work, diag, x, ybar_a, U, J1, ev, ew, u0, u1, rg, f0, sync
-        )
-
-    # eq. (14): ∂J/∂u = ∂U/∂u + η B̄ᵀ λ_R(n+1) (+ η λ_p(n+1)), as ∂J/∂z = τ_s ∂J/∂u
-    dz = work[W_DZ, :2]
-    g = _action_gradient(prm, lam, dz, B, u0, u1, du0, du1, pl, eff)
-    # eq. (17) (eq. (18) when ∂U/∂u = 0), from the action network before its update
-    t = work[W_T, :nst]
-    if design != HDP:
-        _critic_target(Wa1, Wa2, ybar_a, prm, mem, t, lam, A, g, ev, ew, zc, pc, pl, memo, eff)
-    tJ = U + eta * J1  # HDP's and GDHP's J°(n)
-
-    # the action network descends on eq. (14) through eqs. (4), (5)
-    descend(Wa1, Wa2, x[: Wa1.shape[1] - 1], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE] * rg, False)
-
-    # eqs. (19), (20): the shadow critic at x(n) descends toward its target (λ_p in its output units)
-    ys = work[W_YS, : Ws2.shape[1]]
-    zs = work[W_ZS, : Ws2.shape[0]]
-    err = work[W_ERR, : Ws2.shape[0]]
-    forward(Ws1, Ws2, x, a, b, c, ys, zs)
-    _critic_error(prm, err, zs, t, tJ, design, nst, pl, eff)
-    descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA] * rg, True)
-    if sync:  # every K steps: critic ← shadow critic
-        copy_weights(Ws1, Ws2, Wc1, Wc2)
-    return _record(diag, zs, t, tJ, lam[0], lam[1], prm[P_MAXW], design, nst)
 
 
 @njit(cache=True)
