@@ -1,5 +1,5 @@
-"""The `wmr` command line: every command's options (argparse). Imports nothing heavy, so `wmr --help` is instant;
-`wmr_sim.cli.main` runs the commands."""
+"""The `wmr` command line: every command's options (argparse), one function per command. Imports nothing heavy, so
+`wmr --help` is instant; `wmr_sim.cli.commands` runs the commands."""
 
 from __future__ import annotations
 
