@@ -209,13 +209,11 @@ class VNC:
         """Learning steps taken so far (the critic syncs when it is a multiple of K)."""
         # plain-float copies of the settings the reference step reads
         self._ts, self._lim, self._eta = config.torque_scale, config.torque_limit, config.eta
-        self._alpha, self._beta, self._sync_every = config.alpha, config.beta, config.critic_sync_every
-        self._warmup, self._decay = config.action_warmup, config.action_decay
+        self._alpha, self._beta = config.alpha, config.beta
         self._max_weight, self._predicted = config.max_weight, config.critic_input == "predicted"
         self._rho, self._qz, self._rho_u = config.memory_leak, config.memory_weight, config.effort
         self._rho_c = config.control_weight
         self._precondition = config.precondition if config.design != "adhdp" else 0.0
-        self._pdecay = config.precondition_decay
         self._q = np.array(config.utility_weights, dtype=float)
         self._err_limit = config.error_rate_limit > 0.0 or config.error_rate_relative > 0.0
         xs = np.array(config.input_scale, dtype=float)
