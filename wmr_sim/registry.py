@@ -29,15 +29,17 @@ import importlib
 import importlib.util
 import os
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 from wmr_sim import catalogue
 from wmr_sim.controllers import POSTURES
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.io import provenance
+from wmr_sim.params import RobotParams
 from wmr_sim.settings import CONTROLLERS, SECTIONS, ConfigError, Settings
 
 ENTRY_POINT_GROUP = "wmr_sim.controllers"
@@ -81,17 +83,17 @@ class ControllerContext:
         return self.settings.plant.torque_limit
 
     @property
-    def model_params(self):
+    def model_params(self) -> RobotParams:
         """The controllers' a-priori model parameters (`wmr_sim.params.WMRParams`: Table 1 scaled by ``[model]``;
         a sweep's model axes perturb these, while the plant keeps the truth)."""
         return self.settings.model.params()
 
-    def nominal_model(self):
+    def nominal_model(self) -> NominalModel:
         """The nominal Lagrange model (eq. (7), `wmr_sim.controllers.nominal.NominalModel`) on `model_params`."""
         s = self.settings
         return NominalModel(params=self.model_params, dt=s.plant.dt, b_convention=s.vnc.model_b)
 
-    def with_(self, **changes) -> ControllerContext:
+    def with_(self, **changes: Any) -> ControllerContext:
         return dataclasses.replace(self, **changes)
 
 
@@ -166,7 +168,7 @@ def register(
     return e
 
 
-def _check_reads(reads, where: str) -> tuple[str, ...]:
+def _check_reads(reads: Any, where: str) -> tuple[str, ...]:
     if isinstance(reads, str) or not all(isinstance(r, str) for r in reads):
         raise ConfigError(f"{where} must be a tuple of setting names ('section' or 'section.key'), got {reads!r}")
     for r in reads:
@@ -182,12 +184,12 @@ class Target:
     context and `args`), imported when first called, as an entry point of yours is; picklable, so spawned workers
     resolve it themselves."""
 
-    def __init__(self, target: str, args: tuple = ()) -> None:
+    def __init__(self, target: str, args: tuple[Any, ...] = ()) -> None:
         self.target, self.args = target, tuple(args)
         self.name = target.rpartition(":")[2]
         self.__doc__ = f"{target}{self.args}"
 
-    def __call__(self, ctx: ControllerContext):
+    def __call__(self, ctx: ControllerContext) -> Any:
         return load_object(self.target)(ctx, *self.args)
 
 
@@ -205,13 +207,13 @@ def names(kind: str | None = None) -> list[str]:
     return [n for n, e in _REGISTRY.items() if kind is None or e.kind == kind]
 
 
-def _distribution_entry_points() -> dict:
+def _distribution_entry_points() -> dict[str, Any]:
     from importlib.metadata import entry_points
 
     return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
-def _import_module(modname: str):
+def _import_module(modname: str) -> ModuleType:
     """Import `modname`; when it is not found, look in the current directory too — appended to the path, so a
     folder of yours named ``controllers`` or ``wmr_sim`` never shadows the project's packages."""
     try:
@@ -227,7 +229,7 @@ def _import_module(modname: str):
         return importlib.import_module(modname)
 
 
-def _load_file(file: str):
+def _load_file(file: str) -> ModuleType:
     p = Path(file).expanduser().resolve()
     if not p.is_file():
         raise ConfigError(f"controller entry point {file!r}: no such file")
@@ -235,6 +237,8 @@ def _load_file(file: str):
     if modname in sys.modules:
         return sys.modules[modname]
     spec = importlib.util.spec_from_file_location(modname, p)
+    if spec is None or spec.loader is None:
+        raise ConfigError(f"controller entry point {file!r}: not a Python file")
     mod = importlib.util.module_from_spec(spec)
     sys.modules[modname] = mod
     try:
@@ -245,7 +249,7 @@ def _load_file(file: str):
     return mod
 
 
-def load_object(spec: str):
+def load_object(spec: str) -> Any:
     """``pkg.mod:attr`` or ``file.py:attr`` (``attr`` may be dotted) → the object."""
     mod_part, _, attr = spec.rpartition(":")
     if not mod_part or not attr:
@@ -321,7 +325,7 @@ def entry(name: str, kind: str | None = None) -> Entry:
     return e
 
 
-def _doc(obj) -> str:
+def _doc(obj: object) -> str:
     return (getattr(obj, "__doc__", None) or "").strip().split("\n")[0]
 
 
@@ -332,7 +336,7 @@ class ControllerError(TypeError):
 REQUIRED = {"velocity": ("reset", "act"), "posture": ("reset", "command")}
 
 
-def kind_of(obj) -> str | None:
+def kind_of(obj: object) -> str | None:
     """ "velocity" for an object with ``act``, "posture" for one with ``command``, else None."""
     if callable(getattr(obj, "act", None)):
         return "velocity"
@@ -341,7 +345,7 @@ def kind_of(obj) -> str | None:
     return None
 
 
-def make(name: str, ctx: ControllerContext | None = None, *, kind: str | None = None):
+def make(name: str, ctx: ControllerContext | None = None, *, kind: str | None = None) -> Any:
     """A new controller `name` for one episode. `ctx` (default: the paper's settings) gets the name and, unless
     it has them, the options of ``ctx.settings.controllers[name]``."""
     e = entry(name, kind)
@@ -362,7 +366,7 @@ def make(name: str, ctx: ControllerContext | None = None, *, kind: str | None = 
     return obj
 
 
-def identity(name: str, options: Mapping | None = None) -> dict:
+def identity(name: str, options: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """What defines a controller's results beside the settings: its name, source, options and declared version
     (a sweep's cell key includes it: a retuned controller reruns, an unchanged one is reused)."""
     e = entry(name)
@@ -390,7 +394,7 @@ def canonical(name: str) -> str:
     return f"{Path(mod).expanduser().resolve()}:{attr}"
 
 
-def check_names(values, where: str, kind: str | None = None) -> list[str]:
+def check_names(values: Iterable[str], where: str, kind: str | None = None) -> list[str]:
     """Each name of a user's list resolved (refused with `ConfigError` naming `where`); repeats refused, also a file
     entry point spelt two ways (`canonical`)."""
     seen: dict[str, str] = {}
@@ -407,7 +411,7 @@ def check_names(values, where: str, kind: str | None = None) -> list[str]:
     return list(seen.values())
 
 
-def options_of(settings: Settings, name: str) -> dict:
+def options_of(settings: Settings, name: str) -> dict[str, Any]:
     """The ``[controllers.<name>]`` options of `name`: its own table, or the one table whose name spells the same
     file entry point another way (`canonical`); two such tables are refused."""
     table = settings.controllers

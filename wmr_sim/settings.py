@@ -19,7 +19,7 @@ from wmr_sim.controllers.adp import TUNED, VARIANTS
 from wmr_sim.controllers.inverse_model import InverseModelConfig
 from wmr_sim.controllers.planner import PlannerConfig
 from wmr_sim.controllers.vnc import VNCConfig
-from wmr_sim.params import TABLE1
+from wmr_sim.params import TABLE1, RobotParams
 from wmr_sim.plant.config import PlantConfig
 from wmr_sim.tasks.metrics import ConstraintSettings
 from wmr_sim.tasks.paths import MAX_COORD
@@ -164,7 +164,7 @@ class ModelSettings:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 0.1 <= v <= 10:
                 raise ConfigError(f"model.{name} must be a number in [0.1, 10], got {v!r}")
 
-    def params(self):
+    def params(self) -> RobotParams:
         """Table 1 with the scales applied (`wmr_sim.params.RobotParams`)."""
         if self.mass_scale == 1.0 and self.inertia_scale == 1.0:
             return TABLE1
