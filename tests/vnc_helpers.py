@@ -4,6 +4,7 @@ transition (`primed`), and central differences (`fd`)."""
 from __future__ import annotations
 
 import numpy as np
+from wmr_sim.controllers import vnc_kernel as K
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC, VNCConfig, make_vnc
 
@@ -68,6 +69,11 @@ def _differ(a, b) -> float:
     return float((np.abs(a - b) / (ATOL + RTOL * np.abs(b))).max(initial=0.0))
 
 
+def _signals(vnc: VNC) -> np.ndarray:
+    """The last learning step's U(n), λ(n), λ°(n), λ(n+1) (`VNC.last_utility` …, one slice of its diagnostics) and z."""
+    return np.concatenate([vnc._diag[K.D_U : K.D_LAM_NEXT + 2], vnc.z])
+
+
 def lockstep(fast: VNC, ref: VNC, plants, commands, cycles: int, *, check: bool = True) -> dict:
     """The compiled controller `fast` and the reference `ref` through `cycles` passes of `commands`, each against its
     own plant (`plants`, a pair), compared at every step: the torques, the learning-step count, the last learning
@@ -75,26 +81,29 @@ def lockstep(fast: VNC, ref: VNC, plants, commands, cycles: int, *, check: bool 
     all are within the bound (`RTOL`, `ATOL`). Returns the worst ratio to the bound per quantity ("torque", "signals",
     "state") and "saturated", the steps with a torque at the limit (so a test can see it exercised the clip)."""
     pf, pr = plants
-    worst = {"torque": 0.0, "signals": 0.0, "state": 0.0}
-    n_sat = 0
+    u, sig = ([], []), ([], [])
     for _ in range(cycles):
         for x in (pf, pr, fast, ref):
             x.reset()
         for n in range(len(commands)):
             uf = fast.act(pf.encoder_velocity(), commands[n])
             ur = ref.act(pr.encoder_velocity(), commands[n])
-            worst["torque"] = max(worst["torque"], _differ(uf, ur))
             assert fast.n_updates == ref.n_updates
+            u[0].append(uf)
+            u[1].append(ur)
             if n > 0 and fast.learning:
-                for name in ("last_utility", "last_lam", "last_lam_target", "last_lam_next", "z"):
-                    worst["signals"] = max(worst["signals"], _differ(getattr(fast, name), getattr(ref, name)))
-            n_sat += int(max(abs(ur[0]), abs(ur[1])) >= ref.config.torque_limit)
+                sig[0].append(_signals(fast))
+                sig[1].append(_signals(ref))
             pf.step(uf)
             pr.step(ur)
     a, b = fast.state_dict(), ref.state_dict()
     assert a.keys() == b.keys()
-    for key in a:
-        worst["state"] = max(worst["state"], _differ(a[key], b[key]))
+    worst = {
+        "torque": _differ(u[0], u[1]),
+        "signals": _differ(sig[0], sig[1]) if sig[0] else 0.0,
+        "state": max((_differ(a[key], b[key]) for key in a), default=0.0),
+    }
     if check:
         assert max(worst.values()) <= 1.0, worst
+    n_sat = int((np.abs(np.array(u[1])) >= ref.config.torque_limit).any(axis=1).sum())
     return {**worst, "saturated": n_sat}
