@@ -170,6 +170,7 @@ def _recording_errors(fn, task):
             ('field = "plant.wheel_damping"\nvalues = [0.02, 0.5]', 'field = "vnc.design"\nvalues = ["dhp", "hdp"]'),
             "compare --designs",
         ),
+        (("values = [0.02, 0.5]", 'values = [0.02, 0.5]\n\n[base.drive]\nposture = "nosuch"'), "drive.posture"),
     ],
 )
 def test_malformed_sweep_files_are_refused_before_any_cell_runs(tmp_path, capsys, change, needle):

@@ -349,7 +349,7 @@ def _check_base(spec: SweepSpec, entries: dict, tested: dict) -> Settings:
     """The first seed's base settings, what every training learns with and every trained controller is tested
     with."""
     try:
-        base = base_settings(spec, spec.seeds[0])
+        base = registry.check_settings(base_settings(spec, spec.seeds[0]))
         for c in spec.controllers:
             if entries[c].training is not None:
                 training_settings(spec, training_of(entries[c]), spec.seeds[0])
