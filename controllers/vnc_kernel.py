@@ -294,31 +294,33 @@ def input_gain_preconditioner(b11: float, b12: float, b21: float, b22: float, p:
     return k + f * (g11 - lm), f * g12, f * g12, k + f * (g22 - lm)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv, nw, sync):
     """One learning step for the transition held in `mem`, R(n+1) = (v, ω) measured, R_d(n+1) = (v_d, ω_d) and
     R_d(n+2) = (nv, nw) known now (module docstring; `controllers.vnc` for the equations, where the reference step
     reads them one helper per equation). Returns a status.
 
-    One function on purpose: split into one compiled helper per equation (inlined or not) it stayed bit for bit but
-    each call took ~5 % longer (0.15-0.2 µs of ~3 µs, interleaved in one process), and this step runs millions of
-    times beside the plant."""
-    ts, lim, eta = prm[P_TS], prm[P_LIM], prm[P_ETA]
-    a, b, c = prm[P_A], prm[P_B], prm[P_C]
-    design = int(prm[P_DESIGN])
-    pv, memo, eff = prm[P_PREVIEW] != 0.0, prm[P_MEMORY] != 0.0, prm[P_EFFORT_STATE] != 0.0
-    rho, qz, rho_u, rho_c = prm[P_RHO], prm[P_QZ], prm[P_RHO_U], prm[P_RHO_C]
-    xs = prm[P_XS:]
+    The model and the utility, eqs. (10)-(12), here; then the critics' inputs (`_critic_inputs`), the critic at n+1,
+    eq. (16) (`_critic_next`), and ADHDP's step (`_learn_adhdp`) or the action's, eqs. (14), (17), (18)
+    (`_action_step`), and the shadow critic's, eqs. (19), (20) (`_critic_step`): the operations and their order of
+    the one function this was, so the golden runs stay bit for bit. The pieces are inlined (``inline="always"``) and
+    `_learn` keeps no reference counts (``_nrt=False``: it allocates nothing — numba refuses to compile an
+    allocation here — and every array it sees is a view of the caller's, which outlives it): numba counts each
+    array a function takes or slices with an atomic incref/decref pair, so as plain calls these pieces made the step
+    ~9 % slower, inlined ~3 % (one call per equation, ~5 %); without the counts the step is ~4 % faster than the
+    one function's was, and the split costs nothing beside the one function without them (within ±1.5 %, six
+    designs and option sets interleaved in one process)."""
+    eta, eff = prm[P_ETA], prm[P_EFFORT_STATE] != 0.0
+    rho_u, rho_c = prm[P_RHO_U], prm[P_RHO_C]
     v0, w0, vd0, wd0 = mem[T_R], mem[T_R + 1], mem[T_RD], mem[T_RD + 1]
-    nv0, nw0, u0, u1 = mem[T_RN], mem[T_RN + 1], mem[T_U], mem[T_U + 1]
+    u0, u1 = mem[T_U], mem[T_U + 1]
     z0, z1, up0, up1, hasup = mem[T_Z], mem[T_Z + 1], mem[T_UP], mem[T_UP + 1], mem[T_HAS_UP]
-    ybar_a = mem[T_YBAR : T_YBAR + Wa2.shape[1]]
     # eq. (11): Ā = e^{AΔ}, B̄ = Γ M⁻¹B at R(n), A = ∂f/∂R of eq. (9)
     cv, cw, bu, bw = prm[P_CV], prm[P_CW], prm[P_BU], prm[P_BW]
-    (a11, a12, a21, a22), gamma, (b11, b12, b21, b22) = discrete_jacobians(v0, w0, prm[P_DT], cv, cw, bu, bw)
+    A, gamma, B = discrete_jacobians(v0, w0, prm[P_DT], cv, cw, bu, bw)
     if prm[P_USE_JAC] != 0.0:  # an identified model (IDHP): Ā ≈ F, B̄ ≈ G
-        a11, a12, a21, a22 = prm[P_JAC], prm[P_JAC + 1], prm[P_JAC + 2], prm[P_JAC + 3]
-        b11, b12, b21, b22 = prm[P_JAC + 4], prm[P_JAC + 5], prm[P_JAC + 6], prm[P_JAC + 7]
+        A = (prm[P_JAC], prm[P_JAC + 1], prm[P_JAC + 2], prm[P_JAC + 3])
+        B = (prm[P_JAC + 4], prm[P_JAC + 5], prm[P_JAC + 6], prm[P_JAC + 7])
     v1, w1 = v, w
     if prm[P_PRED] != 0.0:  # eq. (10): R(n+1) = R(n) + Γ f(R(n), u(n)) instead of the measurement
         v1, w1 = predict_next(v0, w0, u0, u1, gamma, cv, cw, bu, bw)
@@ -330,18 +332,40 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     U = 0.25 * (ev * (qv * ev) + ew * (qw * ew)) + rho_u * (du0 * du0 + du1 * du1)  # eq. (12) + options
     if rho_c != 0.0:
         U += rho_c * (u0 * u0 + u1 * u1)
-    if memo:
-        U += 0.5 * qz * (z0 * z0 + z1 * z1)
+    if prm[P_MEMORY] != 0.0:
+        U += 0.5 * prm[P_QZ] * (z0 * z0 + z1 * z1)
     diag[D_U] = U
 
+    xs, cin = prm[P_XS:], Ws1.shape[1] - 1
+    nst = (4 if prm[P_MEMORY] != 0.0 else 2) + (2 if eff else 0)  # the state's size, [R, z, p]
+    x, xc, lam, t = work[W_X, :cin], work[W_XC, :cin], work[W_LAM, :nst], work[W_T, :nst]
+    ec0, ec1, rg = _critic_inputs(Wa1, Wa2, prm, mem, work, x, xc, xs, v1, w1, vd, wd, nv, nw)
+    J1, st = _critic_next(Wc1, Wc2, prm, diag, work, xc, lam, xs, ec0, ec1)
+    if st != OK:
+        return st
+    dz = work[W_DZ, :2]
+    if int(prm[P_DESIGN]) == ADHDP:
+        return _learn_adhdp(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, x, dz, U, J1, rg, sync)
+    _action_step(Wa1, Wa2, prm, mem, x, lam, t, dz, xs, A, B, du0, du1, rg)
+    return _critic_step(Ws1, Ws2, Wc1, Wc2, prm, diag, work, x, lam, t, U + eta * J1, rg, sync)
+
+
+@njit(cache=True, inline="always")
+def _critic_inputs(Wa1, Wa2, prm, mem, work, x, xc, xs, v1, w1, vd, wd, nv, nw):
+    """The inputs of the critics' eqs. (16), (19): the shadow critic's at n into x (ADHDP: and u(n)/τ_s), the
+    critic's at n+1 into xc — the augmented state [R(n+1), R_d(n+1), R_d(n+2)] with preview, the paper's
+    [R(n+1), R_d(n)] without (ADHDP: and u⁺/τ_s, the action network's clipped answer there, eqs. (2), (3)) —, each
+    with the tracking error's products (critic_features "quadratic"). Returns (the error the critic at n+1 sees,
+    the factor of this step's α and β: `error_rate_factor`)."""
+    ts, lim, a, b, c = prm[P_TS], prm[P_LIM], prm[P_A], prm[P_B], prm[P_C]
+    design = int(prm[P_DESIGN])
+    pv, memo, eff = prm[P_PREVIEW] != 0.0, prm[P_MEMORY] != 0.0, prm[P_EFFORT_STATE] != 0.0
+    rho = prm[P_RHO]
+    v0, w0, vd0, wd0 = mem[T_R], mem[T_R + 1], mem[T_RD], mem[T_RD + 1]
+    u0, u1, z0, z1 = mem[T_U], mem[T_U + 1], mem[T_Z], mem[T_Z + 1]
+    ev, ew = v0 - vd0, w0 - wd0
     n_in = Wa1.shape[1] - 1
-    zc = 6 if pv else 4  # z's and p's columns among the inputs
-    pc = zc + (2 if memo else 0)
-    pl = 4 if memo else 2  # λ_p's place in λ
-    nst = pl + (2 if eff else 0)  # the state's size, [R, z, p]
-    x = work[W_X, : Ws1.shape[1] - 1]  # the inputs at n (ADHDP's critic: and u(n)/τ_s)
-    _inputs(x, xs, v0, w0, vd0, wd0, nv0, nw0, z0, z1, up0, up1, pv, memo, eff)
-    xc = work[W_XC, : Wc1.shape[1] - 1]  # the critic's input at n+1 (ADHDP: and u⁺/τ_s)
+    _inputs(x, xs, v0, w0, vd0, wd0, mem[T_RN], mem[T_RN + 1], z0, z1, mem[T_UP], mem[T_UP + 1], pv, memo, eff)
     zn0, zn1 = rho * z0 + ev, rho * z1 + ew  # z(n+1)
     if pv:  # the augmented state at n+1, [R(n+1), R_d(n+1), R_d(n+2)] (its u(n+1 − 1) is u(n))
         _inputs(xc, xs, v1, w1, vd, wd, nv, nw, zn0, zn1, u0, u1, pv, memo, eff)
@@ -354,29 +378,42 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         xc[n_in] = min(max(ts * za1[0], -lim), lim) / ts
         xc[n_in + 1] = min(max(ts * za1[1], -lim), lim) / ts
         x[n_in], x[n_in + 1] = u0 / ts, u1 / ts
-    quad = prm[P_QUAD] != 0.0
     f0 = n_in + (2 if design == ADHDP else 0)  # the quadratic features' columns among the critics' inputs
     ec0, ec1 = (v1 - vd, w1 - wd) if pv else (v1 - vd0, w1 - wd0)  # the error the critic at n+1 sees
     rg = error_rate_factor(ev, ew, ec0, ec1, prm)  # the factor of this step's α and β
-    if quad:
+    if prm[P_QUAD] != 0.0:
         x[f0], x[f0 + 1], x[f0 + 2] = ev * ev, ew * ew, ev * ew
         xc[f0], xc[f0 + 1], xc[f0 + 2] = ec0 * ec0, ec1 * ec1, ec0 * ec1
         if design == ADHDP:  # and the products with u/τ_s: Q is quadratic in (e, u)
             _u_products(x, f0 + 3, ev, ew, x[n_in], x[n_in + 1])
             _u_products(xc, f0 + 3, ec0, ec1, xc[n_in], xc[n_in + 1])
+    return ec0, ec1, rg
 
-    # the critic at n+1, eq. (16): λ°(n+1) (DHP), Ĵ(n+1) (HDP), both (GDHP), Q̂(n+1) (ADHDP)
+
+@njit(cache=True, inline="always")
+def _critic_next(Wc1, Wc2, prm, diag, work, xc, lam, xs, ec0, ec1):
+    """The critic at n+1, eq. (16), at xc: λ°(n+1) (DHP), Ĵ(n+1) (HDP), both (GDHP), Q̂(n+1) (ADHDP); λ(n+1) into
+    `lam` in physical units — DHP's outputs, GDHP's last ones, HDP's ∂Ĵ/∂s(n+1) through the critic (eq.
+    (6), and through the quadratic features). Returns (Ĵ(n+1), status): BAD_LAMBDA_NEXT (the values in diag) if
+    not finite."""
+    a, b, c = prm[P_A], prm[P_B], prm[P_C]
+    design = int(prm[P_DESIGN])
+    pv, memo, eff = prm[P_PREVIEW] != 0.0, prm[P_MEMORY] != 0.0, prm[P_EFFORT_STATE] != 0.0
+    zc = 6 if pv else 4  # z's and p's columns among the inputs
+    pc = zc + (2 if memo else 0)
+    pl = 4 if memo else 2  # λ_p's place in λ
+    nst = pl + (2 if eff else 0)  # the state's size, [R, z, p]
+    f0 = int(prm[P_NIN]) + (2 if design == ADHDP else 0)  # the quadratic features' first column
     ko = Wc2.shape[0]
     yc = work[W_YC, : Wc2.shape[1]]
     out1 = work[W_OUT1, :ko]
     forward(Wc1, Wc2, xc, a, b, c, yc, out1)
-    lam = work[W_LAM, :nst]  # λ(n+1) in physical units: DHP's outputs, GDHP's last ones, HDP's ∂Ĵ/∂s(n+1)
     J1 = out1[0]
     if design == HDP:
         for q in range(nst):
             col = q if q < 2 else (zc + q - 2 if q < pl else pc + q - pl)
             lam[q] = input_jacobian(Wc1, Wc2, yc, a, b, c, 0, col) * xs[col]
-        if quad:  # and through the features: ∂(e_v², e_ω², e_v e_ω)/∂R
+        if prm[P_QUAD] != 0.0:  # and through the features: ∂(e_v², e_ω², e_v e_ω)/∂R
             j0 = input_jacobian(Wc1, Wc2, yc, a, b, c, 0, f0)
             j1 = input_jacobian(Wc1, Wc2, yc, a, b, c, 0, f0 + 1)
             j2 = input_jacobian(Wc1, Wc2, yc, a, b, c, 0, f0 + 2)
@@ -389,54 +426,81 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
             diag[D_FAIL] = J1
             for q in range(nst):
                 diag[D_FAIL + 1 + q] = lam[q]
-            return BAD_LAMBDA_NEXT
-    else:
-        for q in range(ko):
-            if not math.isfinite(out1[q]):
-                for r in range(ko):
-                    diag[D_FAIL + r] = out1[r]
-                return BAD_LAMBDA_NEXT
-        if design != ADHDP:
-            o = 1 if design == GDHP else 0
-            for q in range(nst):
-                lam[q] = out1[o + q]
-            if eff:  # the critic's λ_p outputs are in units of `VNC._cp`
-                lam[pl] *= prm[P_CP]
-                lam[pl + 1] *= prm[P_CP]
+            return J1, BAD_LAMBDA_NEXT
+        return J1, OK
+    for q in range(ko):
+        if not math.isfinite(out1[q]):
+            for r in range(ko):
+                diag[D_FAIL + r] = out1[r]
+            return J1, BAD_LAMBDA_NEXT
+    if design != ADHDP:
+        o = 1 if design == GDHP else 0
+        for q in range(nst):
+            lam[q] = out1[o + q]
+        if eff:  # the critic's λ_p outputs are in units of `VNC._cp`
+            lam[pl] *= prm[P_CP]
+            lam[pl + 1] *= prm[P_CP]
+    return J1, OK
 
+
+@njit(cache=True, inline="always")
+def _learn_adhdp(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, x, dz, U, Q1, rg, sync):
+    """ADHDP's step after the critic at n+1 (no model): ∂J/∂u = ∂Q̂(n)/∂u(n) from the shadow critic at x (through
+    the products with u/τ_s too), the action's descent on it (eq. (14)'s step, through eqs. (4), (5)), the
+    shadow critic's toward Q°(n) = U(n) + η Q̂(n+1) (eqs. (19), (20)). Returns a status."""
+    ts, lim, eta, a, b, c = prm[P_TS], prm[P_LIM], prm[P_ETA], prm[P_A], prm[P_B], prm[P_C]
+    ev, ew = mem[T_R] - mem[T_RD], mem[T_R + 1] - mem[T_RD + 1]
+    n_in = Wa1.shape[1] - 1
+    f0 = n_in + 2  # the quadratic features' first column
     ys = work[W_YS, : Ws2.shape[1]]
     zs = work[W_ZS, : Ws2.shape[0]]
     err = work[W_ERR, : Ws2.shape[0]]
-    dz = work[W_DZ, :2]
-    mw = prm[P_MAXW]
-    if design == ADHDP:  # ∂J/∂u = ∂Q̂(n)/∂u(n) from the shadow critic; Q°(n) = U(n) + η Q̂(n+1)
-        forward(Ws1, Ws2, x, a, b, c, ys, zs)
-        dz[0] = input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in)  # ∂Q̂/∂(u/τ_s) = ∂Q̂/∂z of the action network
-        dz[1] = input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in + 1)
-        if quad:  # and through the products with u/τ_s
-            k = f0 + 3
-            a0, a1 = x[n_in], x[n_in + 1]
-            j = work[W_T, :7]
-            for q in range(7):
-                j[q] = input_jacobian(Ws1, Ws2, ys, a, b, c, 0, k + q)
-            dz[0] += 2.0 * a0 * j[0] + a1 * j[2] + ev * j[3] + ew * j[5]
-            dz[1] += 2.0 * a1 * j[1] + a0 * j[2] + ev * j[4] + ew * j[6]
-        g0, g1 = dz[0] / ts, dz[1] / ts  # the λ shown: ∂Q̂/∂u
-        dz[0], dz[1] = limit_step(dz[0], dz[1], prm)
-        _unsaturated(dz, u0, u1, lim)
-        descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE] * rg, False)
-        tJ = U + eta * J1
-        err[0] = zs[0] - tJ
-        descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA] * rg, True)
-        if sync:
-            copy_weights(Ws1, Ws2, Wc1, Wc2)
-        diag[D_LAM], diag[D_LAM + 1], diag[D_TARGET], diag[D_TARGET + 1] = g0, g1, tJ, zs[0]
-        diag[D_LAM_NEXT], diag[D_LAM_NEXT + 1] = g0, g1
-        if not abs(tJ) < mw:
-            diag[D_FAIL] = tJ
-            return BAD_TARGET
-        return OK
+    forward(Ws1, Ws2, x, a, b, c, ys, zs)
+    dz[0] = input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in)  # ∂Q̂/∂(u/τ_s) = ∂Q̂/∂z of the action network
+    dz[1] = input_jacobian(Ws1, Ws2, ys, a, b, c, 0, n_in + 1)
+    if prm[P_QUAD] != 0.0:  # and through the products with u/τ_s
+        k = f0 + 3
+        a0, a1 = x[n_in], x[n_in + 1]
+        j = work[W_T, :7]
+        for q in range(7):
+            j[q] = input_jacobian(Ws1, Ws2, ys, a, b, c, 0, k + q)
+        dz[0] += 2.0 * a0 * j[0] + a1 * j[2] + ev * j[3] + ew * j[5]
+        dz[1] += 2.0 * a1 * j[1] + a0 * j[2] + ev * j[4] + ew * j[6]
+    g0, g1 = dz[0] / ts, dz[1] / ts  # the λ shown: ∂Q̂/∂u
+    dz[0], dz[1] = limit_step(dz[0], dz[1], prm)
+    _unsaturated(dz, mem[T_U], mem[T_U + 1], lim)
+    ybar_a = mem[T_YBAR : T_YBAR + Wa2.shape[1]]
+    descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE] * rg, False)
+    tJ = U + eta * Q1
+    err[0] = zs[0] - tJ
+    descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA] * rg, True)
+    if sync:
+        copy_weights(Ws1, Ws2, Wc1, Wc2)
+    diag[D_LAM], diag[D_LAM + 1], diag[D_TARGET], diag[D_TARGET + 1] = g0, g1, tJ, zs[0]
+    diag[D_LAM_NEXT], diag[D_LAM_NEXT + 1] = g0, g1
+    if not abs(tJ) < prm[P_MAXW]:
+        diag[D_FAIL] = tJ
+        return BAD_TARGET
+    return OK
 
+
+@njit(cache=True, inline="always")
+def _action_step(Wa1, Wa2, prm, mem, x, lam, t, dz, xs, A, B, du0, du1, rg):
+    """The action's step: eq. (14)'s ∂J/∂u = ∂U/∂u + η B̄ᵀ λ_R(n+1) (+ η λ_p(n+1): u(n) is the state p(n+1)) from
+    λ(n+1) in `lam`, into dz as ∂J/∂z = τ_s ∂J/∂u (preconditioned, limited, no push beyond a
+    saturated motor); the critic's target λ°(n), eq. (17) (eq. (18) when ∂U/∂u = 0), into t with ∂u/∂s(n)
+    from the action network's Jacobian, eq. (6), before its update; then the action's descent, eqs. (4), (5)."""
+    ts, lim, eta, a, b, c = prm[P_TS], prm[P_LIM], prm[P_ETA], prm[P_A], prm[P_B], prm[P_C]
+    design = int(prm[P_DESIGN])
+    pv, memo, eff = prm[P_PREVIEW] != 0.0, prm[P_MEMORY] != 0.0, prm[P_EFFORT_STATE] != 0.0
+    rho, qz, rho_u, rho_c = prm[P_RHO], prm[P_QZ], prm[P_RHO_U], prm[P_RHO_C]
+    (a11, a12, a21, a22), (b11, b12, b21, b22) = A, B
+    ev, ew = mem[T_R] - mem[T_RD], mem[T_R + 1] - mem[T_RD + 1]
+    u0, u1, z0, z1 = mem[T_U], mem[T_U + 1], mem[T_Z], mem[T_Z + 1]
+    ybar_a = mem[T_YBAR : T_YBAR + Wa2.shape[1]]
+    zc = 6 if pv else 4  # z's and p's columns among the inputs
+    pc = zc + (2 if memo else 0)
+    pl = 4 if memo else 2  # λ_p's place in λ
     # eq. (14): ∂J/∂u = ∂U/∂u + η B̄ᵀ λ_R(n+1) (+ η λ_p(n+1): u(n) is the state p(n+1)); ∂J/∂z = τ_s ∂J/∂u
     l0, l1 = lam[0], lam[1]
     bl0, bl1 = b11 * l0 + b21 * l1, b12 * l0 + b22 * l1
@@ -458,10 +522,7 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         dz[0], dz[1] = m11 * dz[0] + m12 * dz[1], m21 * dz[0] + m22 * dz[1]
     dz[0], dz[1] = limit_step(dz[0], dz[1], prm)
     _unsaturated(dz, u0, u1, lim)
-
-    # eq. (17) (eq. (18) when ∂U/∂u = 0) with ∂u/∂s(n) from the action network's Jacobian, eq. (6), before its
-    # update, in torque units per unscaled input
-    t = work[W_T, :nst]
+    # eq. (17) (eq. (18) when ∂U/∂u = 0), ∂u/∂s(n) in torque units per unscaled input
     if design != HDP:
         s0, s1 = ts, ts  # torque units; 0 for a motor at its limit with clipped_jacobian
         if prm[P_CLIP_JAC] != 0.0:
@@ -472,8 +533,8 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
         j00, j01, j10, j11 = jacobian_pair(Wa1, Wa2, ybar_a, a, b, c, 0)
         d00, d01 = s0 * xs[0] * j00, s0 * xs[1] * j01  # ∂u_0/∂v, ∂u_0/∂ω
         d10, d11 = s1 * xs[0] * j10, s1 * xs[1] * j11
-        t[0] = 0.5 * (qv * ev) + eta * (a11 * l0 + a21 * l1 + d00 * bl0 + d10 * bl1)
-        t[1] = 0.5 * (qw * ew) + eta * (a12 * l0 + a22 * l1 + d01 * bl0 + d11 * bl1)
+        t[0] = 0.5 * (prm[P_QV] * ev) + eta * (a11 * l0 + a21 * l1 + d00 * bl0 + d10 * bl1)
+        t[1] = 0.5 * (prm[P_QW] * ew) + eta * (a12 * l0 + a22 * l1 + d01 * bl0 + d11 * bl1)
         if dU_du:
             t[0] += d00 * gu0 + d10 * gu1
             t[1] += d01 * gu0 + d11 * gu1
@@ -491,12 +552,23 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
             d10, d11 = s1 * xs[pc] * j10, s1 * xs[pc + 1] * j11
             t[pl] = -ge0 + eta * (d00 * bl0 + d10 * bl1) + (d00 * gu0 + d10 * gu1)
             t[pl + 1] = -ge1 + eta * (d01 * bl0 + d11 * bl1) + (d01 * gu0 + d11 * gu1)
-    tJ = U + eta * J1  # HDP's and GDHP's J°(n)
-
     # the action network descends on eq. (14) through eqs. (4), (5)
-    descend(Wa1, Wa2, x[:n_in], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE] * rg, False)
+    descend(Wa1, Wa2, x[: Wa1.shape[1] - 1], ybar_a, dz, a, b, c, prm[P_ALPHA] * prm[P_ARATE] * rg, False)
 
-    # eqs. (19), (20): the shadow critic at x(n) descends toward its target (λ_p in its output units)
+
+@njit(cache=True, inline="always")
+def _critic_step(Ws1, Ws2, Wc1, Wc2, prm, diag, work, x, lam, t, tJ, rg, sync):
+    """Eqs. (19), (20): the shadow critic at x descends toward its target — λ°(n) in t (λ_p in its output
+    units), J°(n) = tJ (HDP, GDHP); the critic copies it when `sync` (every K steps, eq. (16)); the signals
+    into diag. Returns BAD_TARGET if a target is beyond max_weight or NaN, else OK."""
+    a, b, c, mw = prm[P_A], prm[P_B], prm[P_C], prm[P_MAXW]
+    design = int(prm[P_DESIGN])
+    pl = 4 if prm[P_MEMORY] != 0.0 else 2  # λ_p's place in λ
+    eff = prm[P_EFFORT_STATE] != 0.0
+    nst = t.shape[0]
+    ys = work[W_YS, : Ws2.shape[1]]
+    zs = work[W_ZS, : Ws2.shape[0]]
+    err = work[W_ERR, : Ws2.shape[0]]
     forward(Ws1, Ws2, x, a, b, c, ys, zs)
     if design == DHP:
         for q in range(nst):
@@ -517,8 +589,8 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     descend(Ws1, Ws2, x, ys, err, a, b, c, prm[P_BETA] * rg, True)
     if sync:  # every K steps: critic ← shadow critic
         copy_weights(Ws1, Ws2, Wc1, Wc2)
-
     bad = False
+    l0, l1 = lam[0], lam[1]
     if design == DHP:
         diag[D_LAM], diag[D_LAM + 1], diag[D_TARGET], diag[D_TARGET + 1] = zs[0], zs[1], t[0], t[1]
         for q in range(nst):
