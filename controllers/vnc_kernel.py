@@ -294,7 +294,7 @@ def input_gain_preconditioner(b11: float, b12: float, b21: float, b22: float, p:
     return k + f * (g11 - lm), f * g12, f * g12, k + f * (g22 - lm)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True)
 def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv, nw, sync):
     """One learning step for the transition held in `mem`, R(n+1) = (v, ω) measured, R_d(n+1) = (v_d, ω_d) and
     R_d(n+2) = (nv, nw) known now (module docstring; `controllers.vnc` for the equations, where the reference step
@@ -303,13 +303,11 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     The model and the utility, eqs. (10)-(12), here; then the critics' inputs (`_critic_inputs`), the critic at n+1,
     eq. (16) (`_critic_next`), and ADHDP's step (`_learn_adhdp`) or the action's, eqs. (14), (17), (18)
     (`_action_step`), and the shadow critic's, eqs. (19), (20) (`_critic_step`): the operations and their order of
-    the one function this was, so the golden runs stay bit for bit. The pieces are inlined (``inline="always"``) and
-    `_learn` keeps no reference counts (``_nrt=False``: it allocates nothing — numba refuses to compile an
-    allocation here — and every array it sees is a view of the caller's, which outlives it): numba counts each
-    array a function takes or slices with an atomic incref/decref pair, so as plain calls these pieces made the step
-    ~9 % slower, inlined ~3 % (one call per equation, ~5 %); without the counts the step is ~4 % faster than the
-    one function's was, and the split costs nothing beside the one function without them (within ±1.5 %, six
-    designs and option sets interleaved in one process)."""
+    the one function this was, so the golden runs stay bit for bit. The pieces are inlined (``inline="always"``):
+    numba counts each array a function takes or slices with an atomic incref/decref pair, so as plain calls these
+    pieces made the step ~9 % slower, inlined ~3 % (six designs and option sets interleaved in one process; a step
+    is ~3 µs beside the plant's ~70 µs). numba's private ``_nrt=False`` would take the counts away (no cost at all),
+    but a flag numba does not document could vanish in an upgrade and stop every import: not used."""
     eta, eff = prm[P_ETA], prm[P_EFFORT_STATE] != 0.0
     rho_u, rho_c = prm[P_RHO_U], prm[P_RHO_C]
     v0, w0, vd0, wd0 = mem[T_R], mem[T_R + 1], mem[T_RD], mem[T_RD + 1]

@@ -51,6 +51,7 @@ def test_version(capsys):
     "error", [FileNotFoundError("MJCF model file not found: nowhere/scene.xml"), RuntimeError("a bug of ours")]
 )
 def test_a_run_that_fails_before_a_result_leaves_nothing_behind(tmp_path, monkeypatch, capsys, error):
+    import wmr_sim.cli.commands  # noqa: F401  (every command's modules imported first: none binds the broken one)
     from wmr_sim.studies import experiments
 
     def broken(*_a, **_k):
