@@ -294,7 +294,17 @@ def input_gain_preconditioner(b11: float, b12: float, b21: float, b22: float, p:
     return k + f * (g11 - lm), f * g12, f * g12, k + f * (g22 - lm)
 
 
-@njit(cache=True)
+def _without_refcounts() -> dict:
+    """numba's ``_nrt=False`` (no reference counts in the function it compiles) where this numba has the option: it
+    is private, so a numba without it compiles `_learn` with the counts (~3 % slower) instead of failing."""
+    try:
+        from numba.core.options import DefaultOptions
+    except ImportError:
+        return {}
+    return {"_nrt": False} if hasattr(DefaultOptions, "_nrt") else {}
+
+
+@njit(cache=True, **_without_refcounts())
 def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv, nw, sync):
     """One learning step for the transition held in `mem`, R(n+1) = (v, ω) measured, R_d(n+1) = (v_d, ω_d) and
     R_d(n+2) = (nv, nw) known now (module docstring; `controllers.vnc` for the equations, where the reference step
@@ -303,11 +313,12 @@ def _learn(Wa1, Wa2, Ws1, Ws2, Wc1, Wc2, prm, mem, diag, work, v, w, vd, wd, nv,
     The model and the utility, eqs. (10)-(12), here; then the critics' inputs (`_critic_inputs`), the critic at n+1,
     eq. (16) (`_critic_next`), and ADHDP's step (`_learn_adhdp`) or the action's, eqs. (14), (17), (18)
     (`_action_step`), and the shadow critic's, eqs. (19), (20) (`_critic_step`): the operations and their order of
-    the one function this was, so the golden runs stay bit for bit. The pieces are inlined (``inline="always"``):
-    numba counts each array a function takes or slices with an atomic incref/decref pair, so as plain calls these
-    pieces made the step ~9 % slower, inlined ~3 % (six designs and option sets interleaved in one process; a step
-    is ~3 µs beside the plant's ~70 µs). numba's private ``_nrt=False`` would take the counts away (no cost at all),
-    but a flag numba does not document could vanish in an upgrade and stop every import: not used."""
+    the one function this was, so the golden runs stay bit for bit. The pieces are inlined (``inline="always"``)
+    and `_learn` keeps no reference counts (`_without_refcounts`: it allocates nothing — numba refuses to compile an
+    allocation here — and every array it sees is a view of the caller's, which outlives it): numba counts each
+    array a function takes or slices with an atomic incref/decref pair, so as plain calls these pieces made the step
+    ~9 % slower, inlined ~3 %; without the counts the split costs nothing beside the one function (six designs and
+    option sets interleaved in one process, bits equal)."""
     eta, eff = prm[P_ETA], prm[P_EFFORT_STATE] != 0.0
     rho_u, rho_c = prm[P_RHO_U], prm[P_RHO_C]
     v0, w0, vd0, wd0 = mem[T_R], mem[T_R + 1], mem[T_RD], mem[T_RD + 1]

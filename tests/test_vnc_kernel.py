@@ -5,6 +5,7 @@ controller, the detail recording, state moved between the two, the same divergen
 import numpy as np
 import pytest
 from vnc_helpers import lockstep, pair
+from wmr_sim.controllers import vnc_kernel as K
 from wmr_sim.controllers.vnc import DivergenceError, VNCConfig
 
 from wmr_sim.tasks.commands import supervised_drive as eq27
@@ -161,3 +162,9 @@ def test_a_compiled_vnc_pickles_and_deep_copies():
         _assert_same_state(clone, fast, tol=0.0)
         np.testing.assert_array_equal(clone.act((0.1, 0.0), (0.2, 0.0)), fast.act((0.1, 0.0), (0.2, 0.0)))
         _assert_same_state(clone, fast, tol=0.0)
+
+
+def test_the_learning_step_compiles_without_reference_counts_on_this_numba():
+    """`_learn` allocates nothing, so it is compiled without numba's reference counts (its pieces cost ~3 % with
+    them); the option is private: a numba that drops it falls back to the counts, and this test says so."""
+    assert K._without_refcounts() == {"_nrt": False}
