@@ -127,8 +127,14 @@ def _died(code: int | None) -> RemoteError:
     return RemoteError(msg, "WorkerDied", f"WorkerDied: {msg} (no traceback: the process is gone)\n")
 
 
+TERM_GRACE_S = 2.0
+"""How long a terminated worker has to end before it is killed."""
+
+
 def _stop_workers(workers: list, *, gently: bool) -> None:
-    """End `guarded_map`'s workers: told to stop when all is done, else terminated (an interrupt, a failure)."""
+    """End `guarded_map`'s workers: told to stop when all is done, else terminated (an interrupt, a failure) and
+    killed after `TERM_GRACE_S` (a worker forked from a threaded process can be stuck where its SIGTERM handler
+    never runs: Ctrl-C must not wait for it)."""
     for conn, proc in workers:
         try:
             if gently:
@@ -138,7 +144,7 @@ def _stop_workers(workers: list, *, gently: bool) -> None:
         except OSError:
             pass
     for conn, proc in workers:
-        proc.join(timeout=10)
+        proc.join(timeout=10 if gently else TERM_GRACE_S)
         if proc.is_alive():
             proc.kill()
             proc.join()
