@@ -39,7 +39,7 @@ ALPHA_GRID = (0.0, 0.1, 0.3, 1.0)
 MARGIN = 4.0
 st = Settings()
 plant = make_plant(st)
-model = NominalModel(params=st.model.params(), dt=st.plant.dt)
+model = NominalModel(params=st.model_params(), dt=st.plant.dt)
 heavy = NominalModel(params=dataclasses.replace(st.model, mass_scale=2.0, inertia_scale=2.0).params(), dt=st.plant.dt)
 eq27 = cmd.supervised_drive()
 fv, fw = one_step_lag_floor(eq27)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from wmr_sim.params import TABLE1
+from wmr_sim.plant.model_file import ModelFileError
 from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
 
 FRICTIONLESS = dict(wheel_damping=0.0, wheel_frictionloss=0.0, caster_swivel_damping=0.0, caster_wheel_damping=0.0)
@@ -294,10 +295,10 @@ def test_dt_not_a_multiple_of_the_timestep_is_refused(dt):
 
 def test_missing_model_file_is_named(tmp_path):
     missing = tmp_path / "no_such_scene.xml"
-    with pytest.raises(FileNotFoundError, match="no_such_scene.xml") as info:
+    with pytest.raises(ModelFileError, match="no_such_scene.xml") as info:
         Plant(model_path=missing)
     assert str(missing) in str(info.value)
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(ModelFileError):
         Plant(model_path=Path(tmp_path))  # a folder is not a model file
 
 

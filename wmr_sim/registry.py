@@ -86,7 +86,7 @@ class ControllerContext:
     def model_params(self) -> RobotParams:
         """The controllers' a-priori model parameters (`wmr_sim.params.WMRParams`: Table 1 scaled by ``[model]``;
         a sweep's model axes perturb these, while the plant keeps the truth)."""
-        return self.settings.model.params()
+        return self.settings.model_params()
 
     def nominal_model(self) -> NominalModel:
         """The nominal Lagrange model (eq. (7), `wmr_sim.controllers.nominal.NominalModel`) on `model_params`."""

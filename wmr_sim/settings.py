@@ -264,20 +264,34 @@ class Settings:
     controllers: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Each controller's options, ``[controllers.<name>]`` tables (name → options), passed to its factory
     (`wmr_sim.registry.ControllerContext.options`); written to config.toml only when there are some."""
+    mismatches: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Each mismatch's options, ``[mismatches.<name>]`` tables (name → options), passed to its factory
+    (`wmr_sim.registry.MismatchContext.options`); the mismatches applied are ``[plant] mismatches``."""
+
+    def model_params(self) -> RobotParams:
+        """The controllers' nominal model parameters (eq. (7)): ``[model]`` (`ModelSettings.params`)."""
+        return self.model.params()
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         d = {name: _as_toml_table(getattr(self, name)) for name in SECTIONS}
         if self.controllers:
             d[CONTROLLERS] = {k: dict(v) for k, v in self.controllers.items()}
+        if self.mismatches:
+            d[MISMATCHES] = {k: dict(v) for k, v in self.mismatches.items()}
         return d
 
 
 def _as_toml_table(obj) -> dict[str, Any]:
+    if isinstance(obj, PlantConfig):
+        return obj.to_dict()
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(obj).items()}
 
 
 CONTROLLERS = "controllers"
 """The table of controller options, ``[controllers.<name>]`` (beside the `SECTIONS`)."""
+MISMATCHES = "mismatches"
+"""The table of mismatch options, ``[mismatches.<name>]`` (beside the `SECTIONS`)."""
+OPTION_TABLES = (CONTROLLERS, MISMATCHES)
 SECTIONS = {
     "train": TrainSettings,
     "plant": PlantConfig,
@@ -292,16 +306,16 @@ SECTIONS = {
 }
 
 
-def _controllers_table(given, base: dict) -> dict:
-    """``[controllers.<name>]`` tables over `base`'s: a table of tables, each of TOML values."""
+def _options_table(given, base: dict, table: str = CONTROLLERS) -> dict:
+    """``[controllers.<name>]`` (``[mismatches.<name>]``) tables over `base`'s: a table of tables, each of TOML
+    values."""
+    what = table[:-2] if table == MISMATCHES else table[:-1]
     if not isinstance(given, dict) or not all(isinstance(v, dict) for v in given.values()):
-        raise ConfigError(
-            f"[controllers] must hold one table per controller, [controllers.<name>] with its options, got {given!r}"
-        )
+        raise ConfigError(f"[{table}] must hold one table per {what}, [{table}.<name>] with its options, got {given!r}")
     out = {k: dict(v) for k, v in base.items()}
     for name, opts in given.items():
         if not name:
-            raise ConfigError("[controllers.<name>]: the name is empty")
+            raise ConfigError(f"[{table}.<name>]: the name is empty")
         out.setdefault(name, {}).update(opts)
     return out
 
@@ -336,6 +350,10 @@ def _coerce(section: str, cls, key: str, value):
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
             raise ConfigError(f"{where} must be a finite number, got {value!r}")
         return float(value)
+    if key == "names" and cls is PlantConfig:  # [plant.names]: a table of the file's names
+        if not isinstance(value, dict) or not all(isinstance(v, str) for v in value.values()):
+            raise ConfigError(f'{where} must be a table of part = "the file\'s name", got {value!r}')
+        return tuple(sorted(value.items()))
     if get_origin(hint) is tuple:
         if not isinstance(value, list | tuple):
             raise ConfigError(f"{where} must be a list, got {value!r}")
@@ -376,13 +394,14 @@ def build(overrides: dict[str, dict[str, Any]] | None = None, base: Settings | N
             raise
         except ValueError as exc:  # the dataclass's own range checks
             raise ConfigError(str(exc)) from None
-    ctrl = (
-        _controllers_table(overrides[CONTROLLERS], base.controllers) if CONTROLLERS in overrides else base.controllers
-    )
-    extra = sorted(set(overrides) - set(SECTIONS) - {CONTROLLERS})
+    tables = {
+        t: _options_table(overrides[t], getattr(base, t), t) if t in overrides else getattr(base, t)
+        for t in OPTION_TABLES
+    }
+    extra = sorted(set(overrides) - set(SECTIONS) - set(OPTION_TABLES))
     if extra:
-        raise ConfigError(f"unknown settings table(s) {extra}; allowed: {sorted(SECTIONS) + [CONTROLLERS]}")
-    return Settings(**parts, controllers=ctrl)
+        raise ConfigError(f"unknown settings table(s) {extra}; allowed: {sorted(SECTIONS) + list(OPTION_TABLES)}")
+    return Settings(**parts, **tables)
 
 
 def _design_rates(values: dict) -> dict:
@@ -409,7 +428,17 @@ def load_toml(path: str | Path) -> dict[str, dict[str, Any]]:
     for k, v in data.items():
         if not isinstance(v, dict):
             raise ConfigError(f"settings file {str(p)!r}: top-level key {k!r} must be a table like [{k}]")
-    return data
+    return resolve_model_path(data, p.parent)
+
+
+def resolve_model_path(tables: dict, folder: Path) -> dict:
+    """`tables` with a relative ``[plant] model`` read from `folder` (the settings file's), as an absolute path."""
+    model = tables.get("plant", {}).get("model")
+    if isinstance(model, str) and model and not Path(model).expanduser().is_absolute():
+        tables = {**tables, "plant": {**tables["plant"], "model": str((folder / model).resolve())}}
+    elif isinstance(model, str) and model:
+        tables = {**tables, "plant": {**tables["plant"], "model": str(Path(model).expanduser())}}
+    return tables
 
 
 def dump_toml(data: dict[str, dict[str, Any]]) -> str:

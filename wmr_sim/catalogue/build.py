@@ -38,7 +38,7 @@ def make_vnc(settings: Settings, *, seed: int | None = None) -> VNC:
     """A new VNC (`settings.vnc`'s design, eqs. (12)-(20)) on the controllers' nominal model (eq. (7), `[model]`),
     its initial weights drawn from `seed` (default ``train.seed``)."""
     seed = settings.train.seed if seed is None else seed
-    model = NominalModel(params=settings.model.params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
+    model = NominalModel(params=settings.model_params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
     return make_design(settings.vnc, model=model, rng=np.random.default_rng(seed))
 
 
@@ -144,7 +144,7 @@ def classic_loop(settings: Settings, kind: str, gains):
     """A PI ("pi") or computed-torque ("computed_torque") loop with `gains` (`PIGains`) for this plant's Δ and
     torque limit, through the controllers' nominal model (`settings.model`)."""
     return _classic_class(kind)(
-        gains, dt=settings.plant.dt, torque_limit=settings.plant.torque_limit, params=settings.model.params()
+        gains, dt=settings.plant.dt, torque_limit=settings.plant.torque_limit, params=settings.model_params()
     )
 
 
@@ -152,7 +152,7 @@ def model_based_loop(settings: Settings, kind: str, *, preview: bool = False):
     """An LQR ("lqr") or constrained MPC ("mpc") loop (`controllers.model_based`) on the controllers' nominal
     model as the settings define it (`settings.model`: a wrong mass or inertia is theirs too), with its
     documented default weights. `preview`: the MPC uses the commands known ahead."""
-    model = NominalModel(params=settings.model.params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
+    model = NominalModel(params=settings.model_params(), dt=settings.plant.dt, b_convention=settings.vnc.model_b)
     lim = settings.plant.torque_limit
     if kind == "lqr":
         return LQRVelocityLoop(model=model, torque_limit=lim)

@@ -68,6 +68,17 @@ class PlantConfig:
     wheel_radius_error: float = 0.0
     """Relative error of the physical rear-wheel radius: the collision spheres have radius r (1 + error) while
     the encoders, odometry and every controller's model assume r of Table 1."""
+    # ---- the robot file and the mismatches (wmr_sim.plant.model_file, wmr_sim.plant.mismatches) ----
+    model: str = ""
+    """The MJCF scene or robot file the plant loads ("": the shipped `models/scene.xml`). A settings file's relative
+    path is read from that file's folder; a robot file without a floor gets the shipped scene's floor."""
+    names: tuple[tuple[str, str], ...] = ()
+    """``[plant.names]``: the file's name of each part the plant looks up by ours (``left_wheel = "wheel_L"``), for a
+    file that names them otherwise (`wmr_sim.plant.model_file.PARTS`)."""
+    mismatches: tuple[str, ...] = ()
+    """The mismatches applied to the plant, in order (`wmr_sim.plant.mismatches`; built-ins ``delay``, ``deadband``,
+    ``motor_lag``, ``torque_gain``, ``wheel_radius``, ``wheel_base``, ``encoder_delay``, ``terrain``, or yours:
+    ``module:factory``, ``file.py:factory``, a registered or entry-point name); options in ``[mismatches.<name>]``."""
 
     def __post_init__(self) -> None:
         _check_finite_range("dt", self.dt, 1e-4, 1.0)
@@ -107,13 +118,53 @@ class PlantConfig:
             raise ValueError(f"PlantConfig.payload_pos must have 3 entries (x, y, z), got {self.payload_pos!r}")
         for i, value in enumerate(self.payload_pos):
             _check_finite_range(f"payload_pos[{i}]", value, -2.0, 2.0)
+        if not isinstance(self.model, str):
+            raise ValueError(f"PlantConfig.model must be the path of an MJCF file (a string), got {self.model!r}")
+        if not all(isinstance(m, str) and m for m in self.mismatches):
+            raise ValueError(f"PlantConfig.mismatches must be a list of mismatch names, got {self.mismatches!r}")
+        if len(set(self.mismatches)) != len(self.mismatches):
+            raise ValueError(f"PlantConfig.mismatches names one twice: {list(self.mismatches)!r}")
+        check_names(self.names)
 
     def to_dict(self) -> dict:
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+        d = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+        d["names"] = dict(self.names)
+        return d
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in fields(cls))
+
+
+PARTS = {
+    "root": "joint",
+    "left_wheel": "joint",
+    "right_wheel": "joint",
+    "left_motor": "actuator",
+    "right_motor": "actuator",
+    "chassis": "body",
+    "left_wheel_collision": "geom",
+    "right_wheel_collision": "geom",
+    "floor": "geom",
+    "payload": "body",
+    "slip_patch": "geom",
+}
+"""The parts the plant looks up by name (ours → what MuJoCo object they are). The first eight must be in the file
+(under their name or the one ``[plant.names]`` gives); ``floor``, ``payload`` and ``slip_patch`` are added as the
+shipped scene has them when the file has none. Casters are every hinge whose name has ``caster`` in it."""
+
+
+def check_names(names) -> None:
+    """``[plant.names]``: pairs (our part, the file's name), each part of `PARTS` at most once."""
+    seen = set()
+    for pair in names:
+        if len(pair) != 2 or not all(isinstance(x, str) and x for x in pair):
+            raise ValueError(f"PlantConfig.names must map part names to the file's names (strings), got {pair!r}")
+        if pair[0] not in PARTS:
+            raise ValueError(f"plant.names: {pair[0]!r} is not a part the plant looks up; parts: {sorted(PARTS)}")
+        if pair[0] in seen:
+            raise ValueError(f"plant.names: {pair[0]!r} is given twice")
+        seen.add(pair[0])
 
 
 def _check_finite_range(name: str, value: float, lo: float, hi: float) -> None:

@@ -13,20 +13,21 @@ State is read by name; ids are looked up once. It never imports a controller.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from wmr_sim.io.resources import models_dir
 from wmr_sim.params import TABLE1, RobotParams
+from wmr_sim.plant import model_file
 from wmr_sim.plant.config import PlantConfig, substeps_for
+from wmr_sim.plant.model_file import DEFAULT_SCENE, MismatchFailed
 
-MODELS_DIR = models_dir()
+MODELS_DIR = DEFAULT_SCENE.parent
 """The folder holding `wmr.xml` and `scene.xml` (the checkout's `models/`, or the installed package data)."""
-
-DEFAULT_SCENE = MODELS_DIR / "scene.xml"
 
 _TORQUE_LIMIT_NAME = ("left_motor", "right_motor")
 
@@ -108,13 +109,18 @@ class Plant:
         *,
         params: RobotParams = TABLE1,
         model_path: str | Path | None = None,
+        mismatches: Sequence[tuple[str, Any]] = (),
     ) -> None:
         self.config = config if config is not None else PlantConfig()
         self.params = params
-        path = Path(model_path) if model_path is not None else DEFAULT_SCENE
-        if not path.is_file():
-            raise FileNotFoundError(f"MJCF model file not found: {str(path)!r}")
-        self.model = mujoco.MjModel.from_xml_path(str(path))
+        self.mismatches = tuple(mismatches)
+        """(name, object) of each mismatch applied (`wmr_sim.plant.mismatches`), in order."""
+        edits = [(n, m.edit) for n, m in self.mismatches if callable(getattr(m, "edit", None))]
+        self.model_path = model_file.model_path(model_path if model_path is not None else self.config.model)
+        self.model, self.names = model_file.load(self.model_path, self.config.names, edits)
+        self._actuate = [(n, m.actuate) for n, m in self.mismatches if callable(getattr(m, "actuate", None))]
+        self._sense = [(n, m.sense) for n, m in self.mismatches if callable(getattr(m, "sense", None))]
+        self._resets = [(n, m.reset) for n, m in self.mismatches if callable(getattr(m, "reset", None))]
         self.data = mujoco.MjData(self.model)
         self._warning_counts = self.data.warning.number  # a live view: read each step without rebuilding it
         self.n_substeps = substeps_for(self.config.dt, self.model.opt.timestep)
@@ -128,32 +134,30 @@ class Plant:
     def _lookup_ids(self) -> None:
         m = self.model
         name = mujoco.mjtObj
+        names = self.names
 
         def jid(n: str) -> int:
-            i = mujoco.mj_name2id(m, name.mjOBJ_JOINT, n)
-            if i < 0:
-                raise ValueError(f"the MJCF model has no joint named {n!r}")
-            return i
+            return mujoco.mj_name2id(m, name.mjOBJ_JOINT, names[n])  # model_file.load checked it is there
 
         root = jid("root")
         wheel_joints = (jid("left_wheel"), jid("right_wheel"))
         self._wheel_qpos = np.array([m.jnt_qposadr[j] for j in wheel_joints])
         self._wql, self._wqr = (int(i) for i in self._wheel_qpos)
         self._wheel_dof = np.array([m.jnt_dofadr[j] for j in wheel_joints])
-        self._swivel_dof = np.array([m.jnt_dofadr[jid(f"{s}_caster_swivel")] for s in ("left", "right")])
-        self._caster_wheel_dof = np.array([m.jnt_dofadr[jid(f"{s}_caster_wheel")] for s in ("left", "right")])
-        actuators = []
-        for n in _TORQUE_LIMIT_NAME:
-            i = mujoco.mj_name2id(m, name.mjOBJ_ACTUATOR, n)
-            if i < 0:
-                raise ValueError(f"the MJCF model has no actuator named {n!r}")
-            actuators.append(i)
-        self._floor = mujoco.mj_name2id(m, name.mjOBJ_GEOM, "floor")
-        self._patch = mujoco.mj_name2id(m, name.mjOBJ_GEOM, "slip_patch")
-        self._payload = mujoco.mj_name2id(m, name.mjOBJ_BODY, "payload")
-        chassis = mujoco.mj_name2id(m, name.mjOBJ_BODY, "chassis")
-        if min(self._floor, self._payload, chassis) < 0:
-            raise ValueError("the MJCF model must name a geom 'floor' and bodies 'chassis' and 'payload'")
+        casters = [
+            j
+            for j in range(m.njnt)
+            if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
+            and "caster" in (mujoco.mj_id2name(m, name.mjOBJ_JOINT, j) or "")
+        ]
+        swivel = [j for j in casters if "swivel" in mujoco.mj_id2name(m, name.mjOBJ_JOINT, j)]
+        self._swivel_dof = np.array([m.jnt_dofadr[j] for j in swivel], dtype=int)
+        self._caster_wheel_dof = np.array([m.jnt_dofadr[j] for j in casters if j not in swivel], dtype=int)
+        actuators = [mujoco.mj_name2id(m, name.mjOBJ_ACTUATOR, names[n]) for n in _TORQUE_LIMIT_NAME]
+        self._floor = mujoco.mj_name2id(m, name.mjOBJ_GEOM, names["floor"])
+        self._patch = mujoco.mj_name2id(m, name.mjOBJ_GEOM, names["slip_patch"])
+        self._payload = mujoco.mj_name2id(m, name.mjOBJ_BODY, names["payload"])
+        chassis = mujoco.mj_name2id(m, name.mjOBJ_BODY, names["chassis"])
         self.ids = RobotIds(
             root_qpos=int(m.jnt_qposadr[root]),
             root_dof=int(m.jnt_dofadr[root]),
@@ -162,7 +166,9 @@ class Plant:
             chassis=chassis,
         )
         """The ids the readers (`read_true_velocity`, ...) and `wmr_sim.tasks.batched.MujocoBatch` use."""
-        self._wheel_geoms = [mujoco.mj_name2id(m, name.mjOBJ_GEOM, f"{s}_wheel_collision") for s in ("left", "right")]
+        self._wheel_geoms = [
+            mujoco.mj_name2id(m, name.mjOBJ_GEOM, names[f"{s}_wheel_collision"]) for s in ("left", "right")
+        ]
 
     def _apply_config(self) -> None:
         """Write the settings into model fields (no XML editing)."""
@@ -182,16 +188,12 @@ class Plant:
         g = float(np.linalg.norm(m.opt.gravity))
         m.opt.gravity[:] = (-g * math.sin(c.slope), 0.0, -g * math.cos(c.slope))
         if c.wheel_radius_error != 0.0:
-            if min(self._wheel_geoms) < 0:
-                raise ValueError("PlantConfig.wheel_radius_error needs geoms 'left/right_wheel_collision'")
             radius = self.params.r * (1.0 + c.wheel_radius_error)
             for g_id in self._wheel_geoms:
                 m.geom_size[g_id, 0] = radius
                 m.geom_rbound[g_id] = radius
         cx, cy, hx, hy, mu = c.slip_patch
         if hx > 0 and hy > 0:
-            if self._patch < 0:
-                raise ValueError("PlantConfig.slip_patch needs a geom named 'slip_patch' in the scene")
             half_h = float(m.geom_size[self._patch, 2])
             m.geom_pos[self._patch] = (cx, cy, 0.0005 - half_h)  # top 0.5 mm above the floor
             m.geom_size[self._patch, :2] = (hx, hy)
@@ -246,6 +248,10 @@ class Plant:
         self._timed_faults = c.payload_change[0] >= 0 or c.push[0] >= 0 or c.random_push[0] > 0
         self._set_payload(c.payload_mass)
         self.n_steps = 0
+        for i, (n, hook) in enumerate(self._resets):  # each its own stream: adding one never shifts another
+            _call(n, "reset", hook, np.random.default_rng([s, 2, i]))
+        if self._sense:
+            self._sensed = self._sensed_rates()
 
     def step(self, torques) -> None:
         """Apply wheel torques (τ_l, τ_r) [N m] for one sampling period Δ.
@@ -255,6 +261,8 @@ class Plant:
         tl, tr = float(torques[0]), float(torques[1])
         if not (math.isfinite(tl) and math.isfinite(tr)):
             raise ValueError(f"wheel torques must be finite, got (tau_l, tau_r) = ({tl!r}, {tr!r})")
+        if self._actuate:  # the mismatches between the controller's torques and the motors' (before saturation)
+            tl, tr = self._actuated(tl, tr)
         lim = self.config.torque_limit
         tl = min(max(tl, -lim), lim)
         tr = min(max(tr, -lim), lim)
@@ -270,6 +278,21 @@ class Plant:
         if self._warning_counts.any():  # detected within the step: an unstable simulation stops here
             raise PlantWarning(self.n_steps, self.warnings())
         self._update_odometry()
+        if self._sense:
+            self._sensed = self._sensed_rates()
+
+    def _actuated(self, tl: float, tr: float) -> tuple[float, float]:
+        t = np.array((tl, tr))
+        for n, hook in self._actuate:
+            t = _pair(n, "actuate", _call(n, "actuate", hook, t))
+        return float(t[0]), float(t[1])
+
+    def _sensed_rates(self) -> tuple[float, float]:
+        """The encoders' rates after each ``sense`` mismatch, once per control step (a delay line advances once)."""
+        r = np.array(read_wheel_rates(self.data, self.ids))
+        for n, hook in self._sense:
+            r = _pair(n, "sense", _call(n, "sense", hook, r))
+        return float(r[0]), float(r[1])
 
     def _set_payload(self, mass: float) -> None:
         m = self.model
@@ -325,7 +348,7 @@ class Plant:
 
     def wheel_rates(self) -> tuple[float, float]:
         """Encoder reading: (φ̇_l, φ̇_r) [rad/s], positive forward (with the configured encoder faults)."""
-        rates = read_wheel_rates(self.data, self.ids)
+        rates = self._sensed if self._sense else read_wheel_rates(self.data, self.ids)
         if self._faulty_encoders:
             c = self.config
             if c.encoder_resolution > 0:  # counts over the last period instead of the instantaneous rate
@@ -379,6 +402,26 @@ class Plant:
             if w.number:
                 out[mujoco.mjtWarning(i).name] = int(w.number)
         return out
+
+
+def _call(name: str, hook: str, fn, arg):
+    try:
+        return fn(arg)
+    except MismatchFailed:
+        raise
+    except Exception as exc:
+        raise MismatchFailed(name, hook, exc) from exc
+
+
+def _pair(name: str, hook: str, value) -> np.ndarray:
+    """A hook's (left, right) pair as floats, or `MismatchFailed` naming the mismatch and what it returned."""
+    try:
+        out = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        out = None
+    if out is None or out.shape != (2,) or not np.isfinite(out).all():
+        raise MismatchFailed(name, hook, f"must return two finite numbers (left, right), got {value!r}")
+    return out
 
 
 def _yaw(w: float, x: float, y: float, z: float) -> float:
