@@ -145,33 +145,100 @@ class DriveSettings:
         check_start_offset(self.start_offset, "drive.start_offset")
 
 
+MODEL_RANGES = {
+    "d": (-2.0, 2.0, "m"),
+    "r": (0.01, 2.0, "m"),
+    "b": (0.01, 5.0, "m"),
+    "l": (0.01, 20.0, "m"),
+    "mc": (0.1, 1e4, "kg"),
+    "mw": (0.01, 1e3, "kg"),
+    "Ic": (1e-4, 1e4, "kg m^2"),
+    "Iw": (1e-7, 1e3, "kg m^2"),
+    "Im": (1e-7, 1e3, "kg m^2"),
+}
+"""Each ``[model]`` parameter's allowed range (lo, hi, unit): a robot from a toy to a cart, every value physical."""
+
+
 @dataclass(frozen=True)
 class ModelSettings:
-    """The nominal model the controllers assume (eq. (7)): Table 1, or scaled to study a model that is wrong.
+    """The nominal model the controllers assume (eq. (7)): Table 1, another robot's numbers, or the robot file's own
+    (``from = "plant"``), and scale factors on top to study a model that is wrong.
 
     Used by the VNC's plant model (eqs. (9)-(11)) and the classic loops (B⁻¹, M11, M22, inverse dynamics);
-    the MuJoCo plant keeps the true values. 1.0 reproduces the paper.
+    the MuJoCo plant keeps its own values (`wmr model-card` sets the two side by side). The defaults reproduce the
+    paper: `params` is then `wmr_sim.params.TABLE1` itself. The TOML key of `source` is ``from`` (a Python keyword):
+    `build` reads ``from`` into `source` and `Settings.to_dict` writes it back as ``from``.
     """
 
+    source: Literal["table1", "plant"] = "table1"
+    """Where the parameters come from (TOML ``from``): "table1", the fields below (Table 1 by default); "plant", the
+    robot file ``[plant] model`` as MuJoCo computes it (`wmr_sim.plant.card.nominal_params_from_model`; the fields
+    below must then stay at their defaults)."""
+    d: float = TABLE1.d
+    """P to the body's CoM along X_c [m] (Table 1: 0.1)."""
+    r: float = TABLE1.r
+    """Rear-wheel radius [m] (Table 1: 0.125)."""
+    b: float = TABLE1.b
+    """Half the rear axle [m] (Table 1: 0.265)."""
+    l: float = TABLE1.l  # noqa: E741  (the paper's symbol)
+    """Length of the robot [m] (Table 1: 0.8; eq. (7) does not use it)."""
+    mc: float = TABLE1.mc
+    """Mass of the body without the rear wheels [kg] (Table 1: 110)."""
+    mw: float = TABLE1.mw
+    """Mass of one rear wheel and rotor [kg] (Table 1: 5)."""
+    Ic: float = TABLE1.Ic
+    """Yaw inertia of the body about its CoM [kg m^2] (Table 1: 1.057)."""
+    Iw: float = TABLE1.Iw
+    """A rear wheel's inertia about its axle [kg m^2] (Table 1: 0.004)."""
+    Im: float = TABLE1.Im
+    """A rear wheel's inertia about a diameter [kg m^2] (Table 1: 0.002)."""
     mass_scale: float = 1.0
     """The model's masses (m_c, m_w) × this."""
     inertia_scale: float = 1.0
     """The model's inertias (I_c, I_w, I_m) × this."""
 
     def __post_init__(self) -> None:
+        if self.source not in ("table1", "plant"):
+            raise ConfigError(f"model.from must be 'table1' or 'plant', got {self.source!r}")
         for name in ("mass_scale", "inertia_scale"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 0.1 <= v <= 10:
                 raise ConfigError(f"model.{name} must be a number in [0.1, 10], got {v!r}")
+        for name, (lo, hi, unit) in MODEL_RANGES.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not lo <= v <= hi:
+                raise ConfigError(f"model.{name} must be a number in [{lo:g}, {hi:g}] {unit}, got {v!r}")
+            if self.source == "plant" and v != getattr(TABLE1, name):
+                raise ConfigError(
+                    f"model.{name} = {v!r} is given, but model.from = 'plant' derives it from the robot file "
+                    "([plant] model); leave it out, or give from = 'table1' with every parameter"
+                )
 
-    def params(self) -> RobotParams:
-        """Table 1 with the scales applied (`wmr_sim.params.RobotParams`)."""
-        if self.mass_scale == 1.0 and self.inertia_scale == 1.0:
-            return TABLE1
+    def params(self, plant: PlantConfig | None = None) -> RobotParams:
+        """The parameters (`wmr_sim.params.RobotParams`): the fields, or with ``from = "plant"`` those of `plant`'s
+        robot file (default the shipped one; MuJoCo imported only then), with the scales applied. The defaults give
+        `TABLE1` itself, so the paper's numbers stay bit for bit."""
         ms, js = self.mass_scale, self.inertia_scale
+        if self.source == "plant":
+            from wmr_sim.plant.card import nominal_params_from_model  # MuJoCo: only for a model from the file
+
+            plant = plant if plant is not None else PlantConfig()
+            base = nominal_params_from_model(plant.model, plant.names)
+        else:
+            given = {name: getattr(self, name) for name in MODEL_RANGES}
+            if ms == 1.0 and js == 1.0 and all(v == getattr(TABLE1, k) for k, v in given.items()):
+                return TABLE1
+            base = RobotParams(**{k: float(v) for k, v in given.items()})
+        if ms == 1.0 and js == 1.0:
+            return base
         return dataclasses.replace(
-            TABLE1, mc=TABLE1.mc * ms, mw=TABLE1.mw * ms, Ic=TABLE1.Ic * js, Iw=TABLE1.Iw * js, Im=TABLE1.Im * js
+            base, mc=base.mc * ms, mw=base.mw * ms, Ic=base.Ic * js, Iw=base.Iw * js, Im=base.Im * js
         )
+
+
+TOML_KEYS = {("model", "source"): "from"}
+"""A field whose TOML key differs from its name (``from`` is a Python keyword): (section, field) → key."""
+FIELD_OF = {(sec, key): name for (sec, name), key in TOML_KEYS.items()}
 
 
 SAC_SETUPS = ("tuned", "defaults")
@@ -269,8 +336,9 @@ class Settings:
     (`wmr_sim.registry.MismatchContext.options`); the mismatches applied are ``[plant] mismatches``."""
 
     def model_params(self) -> RobotParams:
-        """The controllers' nominal model parameters (eq. (7)): ``[model]`` (`ModelSettings.params`)."""
-        return self.model.params()
+        """The controllers' nominal model parameters (eq. (7)): ``[model]`` (`ModelSettings.params`), from the robot
+        file ``[plant] model`` where ``[model] from = "plant"``."""
+        return self.model.params(self.plant)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         d = {name: _as_toml_table(getattr(self, name)) for name in SECTIONS}
@@ -284,7 +352,11 @@ class Settings:
 def _as_toml_table(obj) -> dict[str, Any]:
     if isinstance(obj, PlantConfig):
         return obj.to_dict()
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(obj).items()}
+    section = next((k for k, cls in SECTIONS.items() if cls is type(obj)), "")
+    return {
+        TOML_KEYS.get((section, k), k): (list(v) if isinstance(v, tuple) else v)
+        for k, v in dataclasses.asdict(obj).items()
+    }
 
 
 CONTROLLERS = "controllers"
@@ -328,7 +400,7 @@ def _hints(cls) -> dict:
 def _coerce(section: str, cls, key: str, value):
     """Check a TOML value against the field's annotation (ints stay ints; a float field accepts an int)."""
     hint = _hints(cls)[key]
-    where = f"{section}.{key}"
+    where = f"{section}.{TOML_KEYS.get((section, key), key)}"
     if get_origin(hint) is Literal:
         allowed = get_args(hint)
         if value not in allowed:
@@ -378,13 +450,14 @@ def build(overrides: dict[str, dict[str, Any]] | None = None, base: Settings | N
     parts = {}
     for section, cls in SECTIONS.items():
         given = dict(overrides.get(section, {}))
-        names = {f.name for f in dataclasses.fields(cls)}
+        names = {TOML_KEYS.get((section, f.name), f.name) for f in dataclasses.fields(cls)}  # as TOML spells them
         unknown = sorted(set(given) - names)
         if unknown:
             raise ConfigError(
                 f"unknown setting(s) {', '.join(section + '.' + k for k in unknown)}; "
                 f"allowed in [{section}]: {', '.join(sorted(names))}"
             )
+        given = {FIELD_OF.get((section, k), k): v for k, v in given.items()}
         values = {k: _coerce(section, cls, k, v) for k, v in given.items()}
         if section == "vnc":
             values = _design_rates(values)
