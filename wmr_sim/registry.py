@@ -43,6 +43,7 @@ from wmr_sim.params import RobotParams
 from wmr_sim.settings import CONTROLLERS, SECTIONS, ConfigError, Settings
 
 ENTRY_POINT_GROUP = "wmr_sim.controllers"
+MISMATCH_GROUP = "wmr_sim.mismatches"
 KINDS = ("velocity", "posture")
 
 
@@ -194,7 +195,10 @@ class Target:
 
 
 def _builtins() -> None:
-    """Every row of the catalogue (`wmr_sim.catalogue.BUILTINS`) as an entry: its code is its factory's target."""
+    """Every row of the catalogue (`wmr_sim.catalogue.BUILTINS`, `MISMATCHES`) as an entry: its code is its
+    factory's target."""
+    for mm in catalogue.MISMATCHES:
+        _MISMATCHES[mm.name] = Entry(mm.name, None, Target(mm.target), mm.models, code=(mm.target,))
     for b in catalogue.BUILTINS:
         factory = Target(b.target, b.args)
         _REGISTRY[b.name] = Entry(
@@ -207,10 +211,10 @@ def names(kind: str | None = None) -> list[str]:
     return [n for n, e in _REGISTRY.items() if kind is None or e.kind == kind]
 
 
-def _distribution_entry_points() -> dict[str, Any]:
+def _distribution_entry_points(group: str = ENTRY_POINT_GROUP) -> dict[str, Any]:
     from importlib.metadata import entry_points
 
-    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+    return {ep.name: ep for ep in entry_points(group=group)}
 
 
 def _import_module(modname: str) -> ModuleType:
@@ -229,16 +233,16 @@ def _import_module(modname: str) -> ModuleType:
         return importlib.import_module(modname)
 
 
-def _load_file(file: str) -> ModuleType:
+def _load_file(file: str, what: str = "controller") -> ModuleType:
     p = Path(file).expanduser().resolve()
     if not p.is_file():
-        raise ConfigError(f"controller entry point {file!r}: no such file")
+        raise ConfigError(f"{what} entry point {file!r}: no such file")
     modname = f"wmr_user_{p.stem}_{hashlib.sha1(str(p).encode()).hexdigest()[:8]}"
     if modname in sys.modules:
         return sys.modules[modname]
     spec = importlib.util.spec_from_file_location(modname, p)
     if spec is None or spec.loader is None:
-        raise ConfigError(f"controller entry point {file!r}: not a Python file")
+        raise ConfigError(f"{what} entry point {file!r}: not a Python file")
     mod = importlib.util.module_from_spec(spec)
     sys.modules[modname] = mod
     try:
@@ -249,34 +253,35 @@ def _load_file(file: str) -> ModuleType:
     return mod
 
 
-def load_object(spec: str) -> Any:
+def load_object(spec: str, what: str = "controller") -> Any:
     """``pkg.mod:attr`` or ``file.py:attr`` (``attr`` may be dotted) → the object."""
     mod_part, _, attr = spec.rpartition(":")
     if not mod_part or not attr:
-        raise ConfigError(f"controller entry point must be 'package.module:factory' or 'file.py:factory', got {spec!r}")
+        raise ConfigError(f"{what} entry point must be 'package.module:factory' or 'file.py:factory', got {spec!r}")
     try:
-        mod = _load_file(mod_part) if mod_part.endswith(".py") else _import_module(mod_part)
+        mod = _load_file(mod_part, what) if mod_part.endswith(".py") else _import_module(mod_part)
     except ConfigError:
         raise
     except ModuleNotFoundError as exc:
-        raise ConfigError(f"controller entry point {spec!r}: cannot import {mod_part!r} ({exc})") from None
+        raise ConfigError(f"{what} entry point {spec!r}: cannot import {mod_part!r} ({exc})") from None
     except SystemExit as exc:  # a clear refusal, not the command's silent exit with the module's status
         raise ConfigError(
-            f"controller entry point {spec!r}: importing its module called sys.exit({exc.code!r}); a controller's "
+            f"{what} entry point {spec!r}: importing its module called sys.exit({exc.code!r}); a {what}'s "
             "module must not exit"
         ) from None
     except Exception as exc:
         raise ConfigError(
-            f"controller entry point {spec!r}: importing {mod_part!r} failed: {type(exc).__name__}: {exc}"
+            f"{what} entry point {spec!r}: importing {mod_part!r} failed: {type(exc).__name__}: {exc}"
         ) from None
     obj = mod
     for part in attr.split("."):
         try:
             obj = getattr(obj, part)
         except AttributeError:
-            raise ConfigError(f"controller entry point {spec!r}: {mod_part!r} has no {attr!r}") from None
+            raise ConfigError(f"{what} entry point {spec!r}: {mod_part!r} has no {attr!r}") from None
     if not callable(obj):
-        raise ConfigError(f"controller entry point {spec!r} is not callable (a factory taking a ControllerContext)")
+        ctx = "ControllerContext" if what == "controller" else "MismatchContext"
+        raise ConfigError(f"{what} entry point {spec!r} is not callable (a factory taking a {ctx})")
     return obj
 
 
@@ -430,6 +435,123 @@ def needs_checkpoint(name: str) -> bool:
     return e.training is not None or name == "pnc"
 
 
+# ---------------------------------------------------------------------------------------------------------- mismatches
+@dataclass(frozen=True)
+class MismatchContext:
+    """What a mismatch's factory receives (`wmr_sim.plant.mismatches`): its name, its ``[mismatches.<name>]``
+    options, and the run's settings (Δ, the seed)."""
+
+    settings: Settings = field(default_factory=Settings)
+    name: str = ""
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def dt(self) -> float:
+        """The sampling period Δ [s] (each ``actuate`` and ``sense`` call is one)."""
+        return self.settings.plant.dt
+
+    @property
+    def seed(self) -> int:
+        """The run's seed (``train.seed``); a mismatch's own random numbers come from ``reset(rng)``."""
+        return self.settings.train.seed
+
+
+_MISMATCHES: dict[str, Entry] = {}
+_RESOLVED_MISMATCHES: dict[str, Entry] = {}
+
+
+def register_mismatch(
+    name: str, factory: Callable[[MismatchContext], Any], *, summary: str = "", replace: bool = False
+) -> Entry:
+    """Add a mismatch `factory` under `name` in this process (a built-in's name is refused unless `replace`).
+    Spawned workers do not see it: for sweeps and ``--resume`` use an entry point (``pkg.mod:factory``)."""
+    if not isinstance(name, str) or not name or ":" in name or "/" in name:
+        raise ConfigError(f"mismatch name must be a non-empty string without ':' or '/', got {name!r}")
+    if name in _MISMATCHES and not replace:
+        raise ConfigError(f"mismatch {name!r} is already registered ({_MISMATCHES[name].source}); pass replace=True")
+    e = Entry(name, None, factory, summary or _doc(factory), source="register")
+    _MISMATCHES[name] = e
+    _RESOLVED_MISMATCHES.pop(name, None)
+    return e
+
+
+def mismatch_names() -> list[str]:
+    """The built-in and registered mismatches."""
+    return list(_MISMATCHES)
+
+
+def mismatch_entry(name: str) -> Entry:
+    """The entry of mismatch `name` (built-in, registered, a distribution's ``wmr_sim.mismatches`` entry point,
+    ``mod:factory`` or ``file.py:factory``); an unknown name is a `ConfigError` listing the known ones."""
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"mismatch name must be a non-empty string, got {name!r}")
+    e = _MISMATCHES.get(name) or _RESOLVED_MISMATCHES.get(name)
+    if e is not None:
+        return e
+    eps = _distribution_entry_points(MISMATCH_GROUP) if ":" not in name else {}
+    if name in eps:
+        try:
+            obj = eps[name].load()
+        except (Exception, SystemExit) as exc:
+            raise ConfigError(
+                f"mismatch {name!r} (entry point {eps[name].value}): {type(exc).__name__}: {exc}"
+            ) from None
+        e = Entry(name, None, obj, _doc(obj), source=f"entry point: {eps[name].value}")
+    elif ":" in name:
+        e = Entry(name, None, load_object(name, "mismatch"), "", source=name)
+    else:
+        dist = sorted(eps)
+        more = f"; from installed distributions: {', '.join(dist)}" if dist else ""
+        raise ConfigError(
+            f"unknown mismatch {name!r}; known: {', '.join(_MISMATCHES)}{more}; or an entry point "
+            "'package.module:factory' or 'file.py:factory'"
+        )
+    _RESOLVED_MISMATCHES[name] = e
+    return e
+
+
+def mismatch_options(settings: Settings, name: str) -> dict[str, Any]:
+    """The ``[mismatches.<name>]`` options of `name` (a file entry point matched however it is spelt)."""
+    table = settings.mismatches
+    if name in table:
+        return dict(table[name])
+    same = [k for k in table if canonical(k) == canonical(name)]
+    return dict(table[same[0]]) if same else {}
+
+
+def make_mismatches(settings: Settings) -> list[tuple[str, Any]]:
+    """(name, object) of each mismatch of ``[plant] mismatches``, made by its factory with its options; a factory
+    that refuses its options (ValueError) or fails is a `ConfigError` naming it."""
+    out = []
+    for name in settings.plant.mismatches:
+        e = mismatch_entry(name)
+        ctx = MismatchContext(settings, name, mismatch_options(settings, name))
+        try:
+            obj = e.factory(ctx)
+        except ConfigError:
+            raise
+        except Exception as exc:
+            why = str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}"
+            raise ConfigError(f"plant.mismatches: {name!r}: {why}") from None
+        if not any(callable(getattr(obj, h, None)) for h in ("edit", "reset", "actuate", "sense")):
+            raise ControllerError(
+                f"mismatch {name!r} made a {type(obj).__name__} with none of edit(), reset(), actuate(), sense() "
+                "(wmr_sim.plant.mismatches)"
+            )
+        out.append((name, obj))
+    return out
+
+
+def mismatch_code_version(name: str) -> str:
+    """A hash of a mismatch's code: a built-in's module, an outside one's module file (`code_version`'s rule)."""
+    e = mismatch_entry(name)
+    if e.builtin:
+        return provenance.code_hash(e.code)
+    mod = sys.modules.get(getattr(e.factory, "__module__", "") or "")
+    f = getattr(mod, "__file__", None)
+    return provenance.file_hash(f) if f and Path(f).is_file() else "unknown"
+
+
 def check_settings(settings: Settings) -> Settings:
     """`settings` with the controller names they hold resolved (``[drive] posture``: a built-in, registered or an
     entry point; a bad name refused with `ConfigError` naming ``drive.posture``), so a bad name stops before any work.
@@ -440,6 +562,7 @@ def check_settings(settings: Settings) -> Settings:
             entry(posture, "posture")
         except ConfigError as exc:
             raise ConfigError(f"drive.posture: {exc}") from None
+    make_mismatches(settings)  # each name resolved and its options checked (no MuJoCo: the hooks run in the plant)
     return settings
 
 

@@ -143,3 +143,78 @@ BUILTINS: tuple[Builtin, ...] = (
 
 DEFAULT_SWEEP = ("dhp", "dhp_frozen", "pi", "computed_torque")
 """The controllers of a sweep file that names none."""
+
+
+@dataclass(frozen=True)
+class BuiltinMismatch:
+    """One built-in mismatch (`wmr_sim.plant.mismatches`): what it models, its options, the real-robot effect."""
+
+    name: str
+    target: str
+    """Its factory, ``"wmr_sim.plant.mismatches:<function>"``, called with a `wmr_sim.registry.MismatchContext`."""
+    models: str
+    options: str
+    effect: str
+
+
+_M = "wmr_sim.plant.mismatches:"
+MISMATCHES: tuple[BuiltinMismatch, ...] = (
+    BuiltinMismatch(
+        "delay",
+        _M + "delay",
+        "torques applied k control steps late",
+        "steps: integer 0-10 (default 1)",
+        "bus or computation latency between controller and motor driver",
+    ),
+    BuiltinMismatch(
+        "deadband",
+        _M + "deadband",
+        "|τ| below w does nothing; beyond, τ − sign(τ) w",
+        "torque [N m]: 0-20, one number or [left, right] (default 1)",
+        "gearbox stiction, a motor's breakaway torque",
+    ),
+    BuiltinMismatch(
+        "motor_lag",
+        _M + "motor_lag",
+        "first-order response of the torque, time constant T",
+        "tau [s]: 0-1 (default 0.05)",
+        "motor inductance, a slow current loop",
+    ),
+    BuiltinMismatch(
+        "torque_gain",
+        _M + "torque_gain",
+        "each wheel's torque × a gain",
+        "left, right: 0-2 (default 1)",
+        "unequal motor constants or amplifiers",
+    ),
+    BuiltinMismatch(
+        "wheel_radius",
+        _M + "wheel_radius",
+        "true rear radii r(1 + e_l), r(1 + e_r); encoders keep r",
+        "left, right: relative -0.2-0.2 (default 0)",
+        "worn or unequal tyres, a load-dependent rolling radius",
+    ),
+    BuiltinMismatch(
+        "wheel_base",
+        _M + "wheel_base",
+        "rear wheels (1 + e) b from P; encoders keep b",
+        "error: relative -0.3-0.3 (default 0.05)",
+        "a track width measured wrong, a wide tyre contact patch",
+    ),
+    BuiltinMismatch(
+        "encoder_delay",
+        _M + "encoder_delay",
+        "wheel rates reported k control steps late",
+        "steps: integer 0-10 (default 1)",
+        "filtered or buffered encoder readings",
+    ),
+    BuiltinMismatch(
+        "terrain",
+        _M + "terrain",
+        "ground that is not flat: seeded bumps, a ramp, a heightfield",
+        "kind: bumps (height, radius, count, area, seed) | ramp (angle, start, length, width) | heightfield "
+        "(file PNG/NPY, size, height, center)",
+        "uneven floors, thresholds, cables, slopes",
+    ),
+)
+"""Every built-in mismatch, in the order `wmr_sim.registry.mismatch_names` lists them (the guide's table)."""

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wmr_sim import registry
 from wmr_sim.controllers.baselines import ComputedTorqueLoop, PIVelocityLoop, tune
 from wmr_sim.controllers.inverse_model import InverseVelocityModel
 from wmr_sim.controllers.model_based import LQRVelocityLoop, MPCSettings, MPCVelocityLoop
@@ -18,20 +19,27 @@ from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import VNC
 from wmr_sim.controllers.vnc import make_vnc as make_design
 from wmr_sim.io import runs
-from wmr_sim.settings import Settings
+from wmr_sim.settings import ConfigError, Settings
 from wmr_sim.tasks import commands as cmd
 from wmr_sim.tasks.metrics import one_step_lag_floor
 from wmr_sim.tasks.nominal_plant import NominalPlant
 
 
 def make_plant(settings: Settings, kind: str | None = None):
-    """The plant a run drives: MuJoCo (default) or the nominal model itself (eq. (7), ``train.plant = "nominal"``)."""
+    """The plant a run drives: MuJoCo (default: ``[plant] model``, with ``[plant] mismatches`` made by their factories,
+    `wmr_sim.registry.make_mismatches`) or the nominal model itself (eq. (7), ``train.plant = "nominal"``: it takes
+    no robot file and no mismatch, refused with a `ConfigError` when some are set)."""
     kind = kind or settings.train.plant
     if kind == "nominal":
+        if settings.plant.mismatches:
+            raise ConfigError(
+                f"plant.mismatches {list(settings.plant.mismatches)} act on the MuJoCo plant; train.plant = "
+                "'nominal' has none (use train.plant = 'mujoco')"
+            )
         return NominalPlant(dt=settings.plant.dt, torque_limit=settings.plant.torque_limit)
     from wmr_sim.plant.mujoco_plant import Plant  # MuJoCo: only for a run on it
 
-    return Plant(settings.plant)
+    return Plant(settings.plant, params=settings.model_params(), mismatches=registry.make_mismatches(settings))
 
 
 def make_vnc(settings: Settings, *, seed: int | None = None) -> VNC:

@@ -128,12 +128,24 @@ class PlantConfig:
 
     def to_dict(self) -> dict:
         d = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
-        d["names"] = dict(self.names)
+        if self.names:
+            d["names"] = dict(self.names)
+        else:  # no mapping: nothing to write (a table with no keys is no column of a sweep's results)
+            del d["names"]
         return d
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in fields(cls))
+
+
+class MismatchFailed(RuntimeError):
+    """A mismatch's hook raised or returned what the plant cannot use; the message names the mismatch and the hook."""
+
+    def __init__(self, name: str, hook: str, exc: BaseException | str) -> None:
+        self.name, self.hook = name, hook
+        why = exc if isinstance(exc, str) else f"raised {type(exc).__name__}: {exc}"
+        super().__init__(f"mismatch {name!r}: {hook}() {why}")
 
 
 PARTS = {

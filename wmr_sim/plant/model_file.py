@@ -22,7 +22,7 @@ from pathlib import Path
 import mujoco
 
 from wmr_sim.io.resources import models_dir
-from wmr_sim.plant.config import PARTS
+from wmr_sim.plant.config import PARTS, MismatchFailed
 
 DEFAULT_SCENE = models_dir() / "scene.xml"
 REQUIRED = ("root", "left_wheel", "right_wheel", "left_motor", "right_motor", "chassis")
@@ -112,15 +112,6 @@ def load(
         raise ModelFileError(f"plant.model {str(path)!r} after the mismatches' edits: {_first_line(exc)}") from None
     _check_required(m, mapping, path)
     return m, mapping
-
-
-class MismatchFailed(RuntimeError):
-    """A mismatch's hook raised or returned what the plant cannot use; the message names the mismatch and the hook."""
-
-    def __init__(self, name: str, hook: str, exc: BaseException | str) -> None:
-        self.name, self.hook = name, hook
-        why = exc if isinstance(exc, str) else f"raised {type(exc).__name__}: {exc}"
-        super().__init__(f"mismatch {name!r}: {hook}() {why}")
 
 
 def _first_line(exc: BaseException) -> str:

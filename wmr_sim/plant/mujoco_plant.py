@@ -23,8 +23,8 @@ import numpy as np
 
 from wmr_sim.params import TABLE1, RobotParams
 from wmr_sim.plant import model_file
-from wmr_sim.plant.config import PlantConfig, substeps_for
-from wmr_sim.plant.model_file import DEFAULT_SCENE, MismatchFailed
+from wmr_sim.plant.config import MismatchFailed, PlantConfig, substeps_for
+from wmr_sim.plant.model_file import DEFAULT_SCENE
 
 MODELS_DIR = DEFAULT_SCENE.parent
 """The folder holding `wmr.xml` and `scene.xml` (the checkout's `models/`, or the installed package data)."""

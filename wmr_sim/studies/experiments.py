@@ -32,8 +32,9 @@ from wmr_sim.controllers.vnc import VNC
 from wmr_sim.io import runs
 from wmr_sim.io.progress import Progress
 from wmr_sim.io.recording import RECORDING_FILE, Recording, RerunSink
-from wmr_sim.plant.config import PlantConfig
+from wmr_sim.plant.config import MismatchFailed, PlantConfig
 from wmr_sim.settings import ConfigError, Settings, build, dump_toml
+from wmr_sim.studies import model_record
 from wmr_sim.tasks import commands as cmd
 from wmr_sim.tasks import paths
 from wmr_sim.tasks.episodes import (
@@ -250,6 +251,7 @@ def _start_training(settings: Settings, out: Path, vnc: VNC, resume: bool):
     resumes, else nothing done and its config.toml written."""
     if not resume:
         runs.write_text(out / "config.toml", dump_toml(settings.to_dict()))
+        model_record.record(out, settings)
         return [], [], {}, [], 1
     state, meta = runs.load_checkpoint(out)
     vnc.load_state_dict(state)
@@ -345,6 +347,7 @@ def velocity_test(
     name = pattern if isinstance(pattern, str) else f"array ({len(commands)} steps)"
     run_table = {"checkpoint": str(checkpoint or ""), "pattern": name, "loop": loop}
     runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "velocity_test": run_table}))
+    model_record.record(out, settings)
     plant = make_plant(settings)
     t0 = time.perf_counter()
     with open_recording(out, sink, "velocity_test") as rec:
@@ -396,9 +399,8 @@ def controller_faults(out: Path, who: str):
         import traceback
 
         runs.write_text(out / "errors.log", "".join(traceback.format_exception(exc)))
-        raise ControllerRaised(
-            f"{who} raised {type(exc).__name__}: {exc} (the traceback is in {out / 'errors.log'})"
-        ) from None
+        what = str(exc) if isinstance(exc, MismatchFailed) else f"{who} raised {type(exc).__name__}: {exc}"
+        raise ControllerRaised(f"{what} (the traceback is in {out / 'errors.log'})") from None
 
 
 def vnc_loop_name(loop: str, settings: Settings) -> str:
@@ -526,6 +528,7 @@ def drive(
     out = runs.prepare_out_dir(out)
     run_table = {"checkpoint": str(checkpoint or ""), "loop": loop, "posture": posture}
     runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "drive_run": run_table}))
+    model_record.record(out, settings)
     t0 = time.perf_counter()
     with open_recording(out, sink, "drive") as rec:
         plant = make_plant(settings)
