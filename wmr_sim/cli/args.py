@@ -405,6 +405,20 @@ def _report(sub) -> None:
     )
 
 
+def _model_card(sub) -> None:
+    """`wmr model-card`: the plant as MuJoCo computes it beside the controllers' nominal model."""
+    c = sub.add_parser(
+        "model-card",
+        help="the robot file's Table 1 parameters as MuJoCo computes them, beside the controllers' nominal model",
+        description="Compile [plant] model (default the shipped robot) with the [plant] settings and mismatches, and "
+        "print its model card: each Table 1 symbol (mc, mw, d, Ic, Iw, Im, r, b, l; m, I, M11, M22), the casters, "
+        "friction, torque limit and timestep as MuJoCo computes them, beside what the controllers assume ([model]) "
+        "and the difference in %. Writes no run directory (wmr_sim/plant/card.py).",
+    )
+    c.add_argument("--config", metavar="FILE.toml", help="settings file ([plant] model, [plant.names], [model])")
+    c.add_argument("--json", action="store_true", help='one JSON object {"plant": {...}, "nominal": {...}}')
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="wmr",
@@ -423,4 +437,5 @@ def build_parser() -> argparse.ArgumentParser:
     _bench(sub)
     _lq_check(sub)
     _report(sub)
+    _model_card(sub)
     return parser

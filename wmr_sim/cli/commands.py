@@ -4,6 +4,7 @@ run's own settings, the options), its new run directory claimed by `_new_out`.""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 import sys
@@ -26,7 +27,18 @@ from wmr_sim.controllers.vnc import DESIGNS
 from wmr_sim.io import runs
 from wmr_sim.io.recording import RECORDING_FILE, check_recording, every_interface, serve_web, stop_server
 from wmr_sim.settings import SECTIONS, ConfigError, build, load_toml, repeated
-from wmr_sim.studies import bench, compare, compare_report, designs, experiments, lq, report, sweep, sweep_spec
+from wmr_sim.studies import (
+    bench,
+    compare,
+    compare_report,
+    designs,
+    experiments,
+    lq,
+    model_record,
+    report,
+    sweep,
+    sweep_spec,
+)
 from wmr_sim.studies.experiments import training_progress
 from wmr_sim.tasks import paths
 
@@ -99,12 +111,21 @@ def _settings(args, *, base_file: Path | None = None):
 
 
 def _from_checkpoint(args):
-    """The training run named by --checkpoint and the settings it ran with (overridden by the options)."""
+    """The training run named by --checkpoint and the settings it ran with (overridden by the options). A robot file
+    (``[plant] model``) that is gone since is read from the run's copy (``RUN/model/``, `model_record.fallback`)."""
     ckpt = Path(args.checkpoint)
     if not ckpt.is_dir():
         raise ConfigError(f"--checkpoint {str(ckpt)!r} is not a run directory")
     refuse_partial(ckpt, getattr(args, "partial", False))
-    return ckpt, _settings(args, base_file=ckpt / "config.toml")
+    settings = _settings(args, base_file=ckpt / "config.toml")
+    copy = model_record.fallback(ckpt, settings.plant.model)
+    if copy is not None:
+        print(
+            f"wmr {args.command}: plant.model {settings.plant.model!r} is gone; using the run's copy {str(copy)!r}",
+            file=sys.stderr,
+        )
+        settings = dataclasses.replace(settings, plant=dataclasses.replace(settings.plant, model=str(copy.resolve())))
+    return ckpt, settings
 
 
 def _loop_and_checkpoint(args, default_posture_needs: bool = False):
@@ -534,7 +555,19 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _cmd_model_card(args) -> int:
+    """`wmr model-card`: the model card of --config's plant (default the shipped robot) beside the controllers' model;
+    writes no run directory."""
+    from wmr_sim.plant.card import card_text
+
+    settings = registry.check_settings(build(load_toml(args.config) if args.config else {}))
+    card_json, plant_card = model_record.model_card(settings)
+    print(json.dumps(card_json, indent=1) if args.json else card_text(plant_card, settings.model_params()))
+    return 0
+
+
 COMMANDS = {
+    "model-card": _cmd_model_card,
     "report": _cmd_report,
     "bench": _cmd_bench,
     "lq-check": _cmd_lq_check,

@@ -24,6 +24,7 @@ from wmr_sim.cli.guards import (
 from wmr_sim.controllers.protocols import DivergenceError
 from wmr_sim.io import runs
 from wmr_sim.io.provenance import source_state
+from wmr_sim.plant.model_file import ModelFileError
 from wmr_sim.registry import ControllerError
 from wmr_sim.settings import ConfigError
 from wmr_sim.studies.experiments import RunWriteError, TrainingInterrupted
@@ -45,7 +46,7 @@ def run(args, argv: list[str]) -> int:
     gone: list[Path] = []
     started = time.time()
     source = None
-    if args.command not in ("view", "report"):  # the commands that write run directories
+    if args.command not in ("view", "report", "model-card"):  # the commands that write run directories
         source = source_state()
     try:
         try:
@@ -68,7 +69,7 @@ def run(args, argv: list[str]) -> int:
             _end_children()
     except Fail as exc:
         return fail(exc.code, str(exc))
-    except (ConfigError, runs.RunDirError, runs.CheckpointError, ControllerError) as exc:
+    except (ConfigError, runs.RunDirError, runs.CheckpointError, ControllerError, ModelFileError) as exc:
         return fail(EXIT_BAD_INPUT, str(exc))
     except (TrainingDiverged, EpisodeFailed, DivergenceError, RunWriteError) as exc:
         return fail(EXIT_FAILED, f"{exc} ({kept(args, gone)})")

@@ -26,15 +26,26 @@ class Fail(Exception):
         self.code = code
 
 
-NO_RESULT = {"config.toml", "recording.rrd", ".recording.rrd.tmp", ".wmr-run"}
-"""What a run directory holds before it has any result: its marker, its settings and the start of its recording
-(and folders with nothing in them, `holds_no_result`)."""
+NO_RESULT = {
+    "config.toml",
+    "recording.rrd",
+    ".recording.rrd.tmp",
+    ".wmr-run",
+    "model_card.json",
+    "model_files.json",
+    "model",
+}
+"""What a run directory holds before it has any result: its marker, its settings, its robot's record
+(`wmr_sim.studies.model_record`: the model card, the files read and their copies in model/) and the start of its
+recording (and folders with nothing in them, `holds_no_result`)."""
 
 
 def holds_no_result(out: Path) -> bool:
     """Whether the directory `out` holds nothing but `NO_RESULT` (a recording's temporary file among them) and
     empty folders (a checkpoint/ that a full disk left empty)."""
     for p in out.iterdir():
+        if p.name in NO_RESULT:
+            continue
         if p.is_dir() and not p.is_symlink():
             if any(p.iterdir()):
                 return False

@@ -101,9 +101,19 @@ def clear_own_dir(path: str | Path) -> None:
     shutil.rmtree(p)
 
 
-RUN_FILES = ("config.toml", "metrics.json", "trajectories.npz", "run.json", "errors.log", "checkpoint")
-"""What a run writes into its directory by name (besides its recordings, `recording*.rrd`, and their temporary
-files): all that `remove_run_files` removes."""
+RUN_FILES = (
+    "config.toml",
+    "metrics.json",
+    "trajectories.npz",
+    "run.json",
+    "errors.log",
+    "checkpoint",
+    "model_card.json",
+    "model_files.json",
+    "model",
+)
+"""What a run writes into its directory by name (the last three: its robot's record, `wmr_sim.studies.model_record`;
+besides its recordings, `recording*.rrd`, and their temporary files): all that `remove_run_files` removes."""
 
 
 def remove_run_files(path: str | Path) -> list[str]:

@@ -48,6 +48,7 @@ from wmr_sim.io.pool import fork_map, run_tasks
 from wmr_sim.io.progress import log
 from wmr_sim.plant.mujoco_plant import Plant
 from wmr_sim.settings import ConfigError, Settings, dump_toml
+from wmr_sim.studies import model_record
 from wmr_sim.studies.compare_pool import carry_fault, guarded_map
 from wmr_sim.studies.compare_report import (  # noqa: F401 - the outputs' names that callers and tests read here
     INCOMPLETE,
@@ -663,6 +664,7 @@ def compare(
     ppo_steps = QUICK_SAC_STEPS if quick and c.ppo_steps else c.ppo_steps
     run_table = {"checkpoint": str(checkpoint or ""), "quick": quick, "loops": sel.loops, "postures": sel.postures}
     runs.write_text(out / "config.toml", dump_toml({**settings.to_dict(), "compare_run": run_table}))
+    model_record.record(out, settings)
     t0 = time.perf_counter()
     # DHP's training (its VNC, the PNC's inverse model) only when a selected controller copies it
     drives_pnc = "pnc" in sel.postures  # the PNC needs DHP's training and its inverse model's LM fit

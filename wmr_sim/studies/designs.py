@@ -31,6 +31,7 @@ from wmr_sim.io import runs
 from wmr_sim.io.pool import run_tasks
 from wmr_sim.io.recording import RerunSink
 from wmr_sim.settings import Settings, build, dump_toml, trained_with
+from wmr_sim.studies import model_record
 from wmr_sim.studies.experiments import clone_vnc, load_trained, make_plant, run_drive, train
 from wmr_sim.tasks import commands as cmd
 from wmr_sim.tasks.episodes import PlantFault, TrainingDiverged
@@ -274,6 +275,7 @@ def compare_designs(
     if not resume:
         meta = {"list": designs, "seeds": seeds, "rates": rates}
         runs.write_text(out / "config.toml", dump_toml({**base, "designs": meta}))
+        model_record.record(out, settings)
     tasks = []
     for design in designs:
         cfg = design_config(settings.vnc, design)

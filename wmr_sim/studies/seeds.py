@@ -30,6 +30,7 @@ from wmr_sim.io import figures, runs
 from wmr_sim.io.pool import run_tasks
 from wmr_sim.io.recording import RerunSink
 from wmr_sim.settings import ConfigError, Settings, build, dump_toml, load_toml, repeated
+from wmr_sim.studies import model_record
 from wmr_sim.studies.reproduce import CLAIMS, PNC_DRIVES, reproduce
 
 MAX_SEEDS = 1000
@@ -221,6 +222,7 @@ def reproduce_seeds(
     base = settings.to_dict()
     if not resume:
         runs.write_text(out / "config.toml", dump_toml({**base, "seeds": {"list": seeds, "workers": workers}}))
+        model_record.record(out, settings)
     tasks = []
     for s in seeds:
         d = dict(base)
