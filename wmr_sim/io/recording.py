@@ -6,10 +6,12 @@ Every entity of an episode lives under ``episodes/<name>/``:
   with its visual geoms from the MJCF as static children (boxes, cylinders, spheres);
 - ``world/floor``; for drives ``world/path/reference`` and ``world/path/smoothed`` (static),
   ``world/planned`` (the planned positions n+1, n+2), ``world/trajectory/true`` and ``.../odometry``;
-- ``signals/velocity/{v, v_d, w, w_d}``, ``signals/torque/{tau_l, tau_r}``,
-  ``signals/dhp/{U, lambda1, lambda2, lambda1_target, lambda2_target}``,
-  ``signals/dhp/weight_norm/{action, shadow_critic}``, ``signals/path/cross_track`` — on the
-  timelines ``step`` and ``sim_time``;
+- ``signals/velocity/{v, v_d, w, w_d}`` (v, ω the ground truth), ``signals/velocity/encoder/{v, w}`` (what the
+  velocity loop was handed: the encoders' (v, ω), or the truth with ``feedback = "truth"``),
+  ``signals/torque/{tau_l, tau_r}``, ``signals/dhp/{U, lambda1, lambda2, lambda1_target, lambda2_target}``,
+  ``signals/dhp/weight_norm/{action, shadow_critic}``; for drives ``signals/path/cross_track`` (of the true
+  position), ``signals/path/cross_track_odom`` (of the odometry pose) and ``signals/path/odometry_drift`` (the
+  distance between the two) — on the timelines ``step`` and ``sim_time``;
 - training: ``training/rms_v``, ``training/rms_w`` on the timeline ``cycle``.
 
 Everything is buffered and sent whole with `send_columns` (per-step `log` calls cost more than a control
@@ -486,10 +488,16 @@ class Recording:
         self._tracking(sig, ep, t)
         self._dhp(sig, ep.detail, t)
         self._loop_signals(sig, ep.detail, t, prefix)
-        self.rec.log(
-            f"{prefix}/world/trajectory/true", rr.LineStrips3D([_xyz(ep.pose)], colors=[[220, 60, 60]]), static=True
-        )
+        self._trajectories(f"{prefix}/world", ep)
         self._tabs.append((prefix, False))
+
+    def _trajectories(self, w: str, ep) -> None:
+        """The true trajectory of P and the odometry's, side by side (static line strips)."""
+        self.rec.log(f"{w}/trajectory/true", rr.LineStrips3D([_xyz(ep.pose)], colors=[[220, 60, 60]]), static=True)
+        odom = np.asarray(getattr(ep, "pose_odom", np.zeros((0, 3))), dtype=float)
+        if len(odom) and np.isfinite(odom).all():
+            strip = rr.LineStrips3D([_xyz(odom)], colors=[[240, 170, 40]])
+            self.rec.log(f"{w}/trajectory/odometry", strip, static=True)
 
     def drive_episode(
         self,
@@ -502,7 +510,10 @@ class Recording:
         cross_track: np.ndarray | None = None,
         model=None,
     ) -> None:
-        """One autonomous drive: the paths, planned positions, the driven and odometry trajectories, signals."""
+        """One autonomous drive: the paths, planned positions, the driven and odometry trajectories, signals.
+
+        `cross_track`: the true position's distance to the path at each step (`wmr_sim.tasks.metrics.cross_track`);
+        the odometry's and the distance between odometry and truth are logged beside it."""
         if not self.enabled:
             return
         t = self._episode_start(ep, prefix, dt, model)
@@ -512,10 +523,7 @@ class Recording:
         self.rec.log(f"{w}/path/reference", rr.LineStrips3D([_xyz(reference)], colors=[[20, 20, 20]]), static=True)
         if smoothed is not None:
             self.rec.log(f"{w}/path/smoothed", rr.LineStrips3D([_xyz(smoothed)], colors=[[40, 120, 220]]), static=True)
-        self.rec.log(f"{w}/trajectory/true", rr.LineStrips3D([_xyz(ep.pose)], colors=[[220, 60, 60]]), static=True)
-        self.rec.log(
-            f"{w}/trajectory/odometry", rr.LineStrips3D([_xyz(ep.pose_odom)], colors=[[240, 170, 40]]), static=True
-        )
+        self._trajectories(w, ep)
         if n:
             planned = np.concatenate([ep.planned[:, :, :2], np.zeros((n, 2, 1))], axis=2).reshape(-1, 3)
             self.rec.send_columns(
@@ -526,15 +534,30 @@ class Recording:
         self._tracking(sig, ep, t)
         if cross_track is not None:
             self._scalars(f"{sig}/path/cross_track", cross_track, t)
+        self._odometry(sig, ep, reference, t)
         self._dhp(sig, ep.detail, t)
         self._loop_signals(sig, ep.detail, t, prefix)
         self._tabs.append((prefix, True))
 
+    def _odometry(self, sig: str, ep, reference: np.ndarray, t) -> None:
+        """A drive's odometry beside its truth: the odometry pose's cross-track and its distance from the truth."""
+        from wmr_sim.tasks.metrics import cross_track  # here: `wmr view` imports this module and needs no numba
+
+        true, odom = (np.asarray(a, dtype=float).reshape(-1, 3) for a in (ep.pose, ep.pose_odom))
+        if not len(odom) or len(odom) != len(ep.R_d) or not np.isfinite(odom).all():
+            return
+        self._scalars(f"{sig}/path/cross_track_odom", cross_track(odom[:, :2], reference), t)
+        self._scalars(f"{sig}/path/odometry_drift", np.hypot(*(true[:, :2] - odom[:, :2]).T), t)
+
     def _tracking(self, sig: str, ep, t) -> None:
-        """v, ω against their commands, and the applied wheel torques."""
+        """v, ω (truth) against their commands and beside what the velocity loop measured (the encoders, by default),
+        and the applied wheel torques."""
+        meas = np.asarray(getattr(ep, "R_meas", np.zeros((0, 2))), dtype=float).reshape(-1, 2)
         for i, ch in enumerate(("v", "w")):
             self._scalars(f"{sig}/velocity/{ch}", ep.R_true[:, i], t)
             self._scalars(f"{sig}/velocity/{ch}_d", ep.R_d[:, i], t)
+            if len(meas) == len(ep.R_d) and len(meas):
+                self._scalars(f"{sig}/velocity/encoder/{ch}", meas[:, i], t)
         self._scalars(f"{sig}/torque/tau_l", ep.torque[:, 0], t)
         self._scalars(f"{sig}/torque/tau_r", ep.torque[:, 1], t)
 
@@ -580,7 +603,7 @@ class Recording:
             if prefix in self._loop_panels:
                 panels.append(rrb.TimeSeriesView(origin=f"{sig}/loop", name="the velocity loop's signals"))
             if is_drive:
-                panels.append(rrb.TimeSeriesView(origin=f"{sig}/path", name="cross-track error"))
+                panels.append(rrb.TimeSeriesView(origin=f"{sig}/path", name="cross-track, odometry's drift"))
             view = rrb.Spatial3DView(origin=f"{prefix}/world", name="robot")
             if prefix in self._cameras:
                 view = rrb.Vertical(view, rrb.Spatial2DView(origin=f"{prefix}/camera", name="chase camera"))

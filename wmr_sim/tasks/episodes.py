@@ -26,7 +26,7 @@ import numpy as np
 from wmr_sim.controllers.protocols import DivergenceError, DriveContext
 from wmr_sim.plant.config import TIP_ANGLE
 from wmr_sim.plant.mujoco_plant import PlantWarning
-from wmr_sim.tasks.metrics import rms_tracking
+from wmr_sim.tasks.metrics import TRUE_END_TOLERANCE, rms_tracking
 
 
 class EpisodeFailed(RuntimeError):
@@ -387,6 +387,9 @@ class DriveEpisode:
     R_d_shadow: np.ndarray
     """(N, 2) a shadow posture controller's commands for the same inputs (NaN without one)."""
     reached_end: bool
+    """Whether the TRUE position of P reached the end of the path: the robot's own end test (on odometry) stopped
+    the drive with the true position within `TRUE_END_TOLERANCE` goal tolerances of the path's end (docs/design.md
+    §4)."""
     completion_s: float
     """Time to reach the end [s] (NaN if it did not)."""
     failure: str
@@ -395,6 +398,17 @@ class DriveEpisode:
     """Per-step extras when recorded in detail (`Detail`)."""
     torque_requested: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     """(N, 2) the torques the velocity loop asked for, before the motors saturate [N m]."""
+    R_meas: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """(N, 2) the (v, ω) the velocity loop was handed at n (encoders by default; `feedback`)."""
+    end_pose: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    """(3,) ground-truth pose of P where the drive ended (after its last step; the rows stop one step before)."""
+    end_pose_odom: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    """(3,) odometry pose where the drive ended."""
+    end_error_m: float = float("nan")
+    """Distance of the true position of P from the path's end where the drive ended [m] (what `reached_end` judged)."""
+    odometry_reached_end: bool = False
+    """Whether the robot's own end test (the planner's, on odometry) stopped the drive: what the robot believed.
+    `reached_end` is the truth; the two differ when odometry drifted off by more than the goal tolerance."""
 
 
 def run_drive_episode(
@@ -419,6 +433,11 @@ def run_drive_episode(
 
     `shadow`, another posture controller, sees the same poses and plans at every step; its commands are
     recorded (`R_d_shadow`) but not used (the paper's Fig. 10 compares PNC with the fuzzy controller).
+
+    The controllers see what the robot measures (odometry, encoders), so the drive stops where the robot's own end
+    test, the planner's on the odometry pose, says the path ends (`odometry_reached_end`); whether it got there is
+    judged on the truth: `reached_end` only if the true position of P is then within `TRUE_END_TOLERANCE` goal
+    tolerances of the path's end, else `failure` says how far off it was (docs/design.md §4).
     """
     plant.reset(start)
     vnc.reset()
@@ -437,16 +456,43 @@ def run_drive_episode(
     clock = WallClock(wall_limit_s, "the drive")
     try:
         with clock.alarm():
-            reached, failure = loop.run(ctx, n_max, clock)
+            stopped, failure = loop.run(ctx, n_max, clock)
     except EpisodeFailed as exc:  # a controller's output, or the wall clock within a call that never returned
-        reached, failure = False, str(exc)
-    if not reached and not failure:
+        stopped, failure = False, str(exc)
+    end_pose, end_odom = np.array(plant.true_pose(), dtype=float), np.array(plant.odometry_pose(), dtype=float)
+    end = planner.smoothed.point_at(planner.smoothed.length)
+    end_error = math.hypot(end_pose[0] - end[0], end_pose[1] - end[1])
+    reached = False
+    if stopped:  # the robot's end test, on odometry: did the truth get there too?
+        reached, failure = _judged_on_truth(planner.config.goal_tolerance, end_error, end_pose, end_odom)
+    if not stopped and not failure:
         failure = f"did not reach the end of the path within {time_limit_s:.1f} s"
     k = len(rows["torque"])
     arr = {key: np.array(val[:k]) if k else np.zeros((0, *DRIVE_ROWS[key])) for key, val in rows.items()}
     extras = _trim(rec.arrays(), k) if rec is not None else {}
     return DriveEpisode(
-        **arr, reached_end=reached, completion_s=k * dt if reached else float("nan"), failure=failure, detail=extras
+        **arr,
+        reached_end=reached,
+        completion_s=k * dt if reached else float("nan"),
+        failure=failure,
+        detail=extras,
+        end_pose=end_pose,
+        end_pose_odom=end_odom,
+        end_error_m=end_error,
+        odometry_reached_end=stopped,
+    )
+
+
+def _judged_on_truth(goal: float, off: float, end_pose: np.ndarray, end_odom: np.ndarray) -> tuple[bool, str]:
+    """(reached the end, why not) of a drive the robot's end test stopped `off` metres from the path's end: the true
+    position of P within `TRUE_END_TOLERANCE` goal tolerances `goal` of the end (docs/design.md §4)."""
+    if off < TRUE_END_TOLERANCE * goal:
+        return True, ""
+    drift = math.hypot(end_pose[0] - end_odom[0], end_pose[1] - end_odom[1])
+    return False, (
+        f"stopped where its odometry put the end of the path, but the true position was {off:.3f} m from it "
+        f"(more than {TRUE_END_TOLERANCE:g} × the goal tolerance of {goal:g} m; odometry off the truth by "
+        f"{drift:.3f} m)"
     )
 
 
@@ -455,6 +501,7 @@ DRIVE_ROWS = {
     "pose_odom": (3,),
     "R_d": (2,),
     "R_true": (2,),
+    "R_meas": (2,),
     "torque": (2,),
     "torque_requested": (2,),
     "planned": (2, 3),
@@ -479,7 +526,8 @@ class _DriveLoop:
     on_step: Callable[[int], None] | None
 
     def run(self, ctx: DriveContext, n_max: int, clock: WallClock) -> tuple[bool, str]:
-        """(reached the end, why it failed or '')."""
+        """(the robot's end test stopped it, why it failed or ''). The end test is the planner's on the odometry
+        pose, what the robot knows; `run_drive_episode` then judges the truth."""
         plant, vnc, planner, rows, rec = self.plant, self.vnc, self.planner, self.rows, self.rec
         measure = plant.encoder_velocity if self.feedback == "encoder" else plant.true_velocity
         preview = bool(getattr(vnc, "wants_preview", False))
@@ -487,7 +535,7 @@ class _DriveLoop:
         for n in range(n_max):
             pose = read_only(plant.odometry_pose())
             plan = planner.plan(pose)
-            true_pose = plant.true_pose()
+            true_pose = plant.true_pose()  # recorded and judged, never shown to a controller
             if plan.remaining < goal and plan.s_robot > planner.smoothed.length - 2 * planner.config.target_distance:
                 return True, ""
             ctx.update(n, plan)
@@ -506,8 +554,10 @@ class _DriveLoop:
             if preview:  # R_d(n+1) for a VNC with preview: the PNC's dummy output; other posture controllers: none
                 nxt = getattr(self.posture, "next_command", None)
                 vnc.set_preview(np.array([nxt]) if nxt is not None else np.zeros((0, 2)))
+            R = measure()
+            rows["R_meas"].append(R)
             try:
-                u = checked_pair(vnc.act(measure(), read_only(Rd)), "the velocity loop", "torques (τ_l, τ_r)", n)
+                u = checked_pair(vnc.act(R, read_only(Rd)), "the velocity loop", "torques (τ_l, τ_r)", n)
             except DivergenceError as exc:
                 return False, f"VNC diverged at step {n + 1}: {exc}"
             if rec is not None:

@@ -231,17 +231,48 @@ def _corner_arc_lengths(path: np.ndarray, found) -> np.ndarray:
     return np.array(out)
 
 
+TRUE_END_TOLERANCE = 2.0
+"""A drive reached the end (`DriveEpisode.reached_end`) when the robot's own end test stopped it — its odometry
+within the planner's goal tolerance of the path's end — and the TRUE position of P was then within this many goal
+tolerances of the end: the stop's own tolerance, plus the same tolerance again for the odometry's error (odometry a
+millimetre off the truth must not decide a drive that stops at the edge of the goal; odometry far off must fail it)."""
+
+DRIVE_ODOMETRY_METRICS = ("rms_cross_track_odom_m", "odometry_drift_end_m", "odometry_drift_max_m")
+"""What `drive_metrics` reports beside the truth's numbers: the cross-track RMS of the odometry poses (the path the
+robot believes it drove), and the distance between odometry and truth at the drive's last row and its largest [m]."""
+
+
+def odometry_drift(ep) -> np.ndarray:
+    """Distance between the odometry and the true position of P [m] at each row of a drive (or velocity episode)."""
+    true = np.asarray(ep.pose, dtype=float).reshape(-1, 3)[:, :2]
+    odom = np.asarray(ep.pose_odom, dtype=float).reshape(-1, 3)[:, :2]
+    return np.hypot(true[:, 0] - odom[:, 0], true[:, 1] - odom[:, 1])
+
+
 def drive_metrics(ep, path: np.ndarray) -> dict:
     """Cross-track (RMS, max), overshoot after corners (only for a path with one), completion, peak torque
-    and the failure, if any, of a drive (`wmr_sim.tasks.episodes.DriveEpisode`) on the reference `path`."""
+    and the failure, if any, of a drive (`wmr_sim.tasks.episodes.DriveEpisode`) on the reference `path`.
+
+    Judged on the truth: cross-track and overshoot are measured on the TRUE positions of P (`DriveEpisode.pose`),
+    and ``reached_end`` is the episode's, which says whether the true position reached the path's end (the
+    controllers, which see odometry, decide where to stop: `TRUE_END_TOLERANCE`). Beside them, what odometry made of
+    it (`DRIVE_ODOMETRY_METRICS`): ``rms_cross_track_odom_m``, the cross-track RMS of the odometry poses, and
+    ``odometry_drift_end_m``, ``odometry_drift_max_m``, the distance between odometry and truth at the last row and
+    its largest (`odometry_drift`). All over the rows, the states the controllers acted on."""
     xy = ep.pose[:, :2]
     ct = cross_track(xy, path) if len(xy) else np.array([np.nan])
+    odom = np.asarray(ep.pose_odom, dtype=float).reshape(-1, 3)[:, :2]
+    ct_odom = cross_track(odom, path) if len(odom) and np.isfinite(odom).all() else np.array([np.nan])
+    drift = odometry_drift(ep) if len(xy) else np.array([np.nan])
     out = {
         "rms_cross_track_m": rms(ct),
         "max_cross_track_m": float(ct.max()),
         "completion_s": ep.completion_s,
         "reached_end": ep.reached_end,
         "peak_torque_nm": float(np.abs(ep.torque).max()) if len(ep.torque) else float("nan"),
+        "rms_cross_track_odom_m": rms(ct_odom),
+        "odometry_drift_end_m": float(drift[-1]),
+        "odometry_drift_max_m": float(drift.max()),
     }
     found = corners(path)
     if found:

@@ -16,6 +16,7 @@ from wmr_sim.tasks import commands as cmd
 from wmr_sim.tasks.episodes import EpisodeFailed, run_velocity_episode
 from wmr_sim.tasks.metrics import (
     CONSTRAINT_METRICS,
+    DRIVE_ODOMETRY_METRICS,
     ConstraintSettings,
     constraint_metrics,
     drive_metrics,
@@ -48,6 +49,7 @@ DRIVE_METRICS = (
     "completion_s",
     "peak_torque_nm",
     "torque_rate_rms",
+    *DRIVE_ODOMETRY_METRICS,
     *CONSTRAINT_METRICS,
 )
 
