@@ -58,7 +58,7 @@ from wmr_sim.studies.sweep_cell import (  # noqa: F401 - valid_cell, TRAINING_KE
 )
 from wmr_sim.studies.sweep_plan import CELL_RUNNERS, Cell, Plan, count_cells, flat_settings, plan
 from wmr_sim.studies.sweep_report import write_outputs
-from wmr_sim.studies.sweep_spec import SWEEP_FILE, SweepSpec
+from wmr_sim.studies.sweep_spec import ORIGIN_FILE, SWEEP_FILE, SweepSpec
 
 MAX_WORKERS = 64
 """The most worker processes a sweep starts (each a Python with MuJoCo and the networks: ~200 MB)."""
@@ -120,6 +120,8 @@ def run_sweep(
     if not resume:
         out = runs.prepare_out_dir(out)
         runs.write_text(out / SWEEP_FILE, p.spec.source)
+        if p.spec.folder:  # where --resume reads the copy's relative paths (plant.model) from
+            runs.write_json(out / ORIGIN_FILE, {"folder": p.spec.folder})
     _record_keys(p, out, progress)
     todo: dict[str, Cell] = {}
     checked: set[str] = set()
@@ -193,7 +195,7 @@ def _run_cells(p: Plan, out: Path, ex, todo: dict[str, Cell], prereq: dict, prog
                 (prereq["errors"][k] for k in (c.training, c.controller) if k in prereq["errors"]), ""
             ),
             "gains": prereq["gains"],
-            "options": p.spec.options,
+            "options": c.settings.get("controllers", {}),  # the cell's own (an option axis sets one of them)
         }
         for c in todo.values()
     ]
@@ -357,4 +359,5 @@ def collect(spec: SweepSpec | Plan, out: Path) -> list[dict]:
                 **flat_settings(c.settings),
             }
         )
-    return rows
+    columns = dict.fromkeys(k for r in rows for k in r)  # an option one axis sets: a column of every row
+    return [r if len(r) == len(columns) else {k: r.get(k) for k in columns} for r in rows]

@@ -21,9 +21,19 @@ the checkpoint), naming each controller and why.
 
 A cell's key hashes exactly its work: the settings its experiment and controller read (`EVERY_CELL_READS`,
 `wmr_sim.registry.Entry.reads`) less those its controller ignores, the keys of the training and tuning it copies,
-the controller's identity, and the version of the code it runs — the modules reached from the cell's runner
-(`CELL_ROOTS`), its controller's factory (`wmr_sim.registry.Entry.code`) and the MJCF (`wmr_sim.io.provenance`).
-Cells with the same key are computed once, and ``--resume`` reruns exactly the cells whose key changed.
+the controller's identity (with its cell's ``[controllers.<name>]`` options: an option axis of one controller changes
+no other's keys), and the version of the code it runs — the modules reached from the cell's runner (`CELL_ROOTS`,
+and the built-in mismatches, `MISMATCHES_MODULE`), its controller's factory (`wmr_sim.registry.Entry.code`) and the
+shipped MJCF (`wmr_sim.io.provenance`). The plant's robot file (``plant.model``) counts by its content and its
+includes' (`wmr_sim.plant.model_file.content_hash`), not by where it is; each mismatch the cell applies
+(``plant.mismatches``) by its ``[mismatches.<name>]`` options and its code (`wmr_sim.registry.mismatch_code_version`:
+a file of yours by its content). Cells with the same key are computed once, and ``--resume`` reruns exactly the
+cells whose key changed.
+
+An option axis (``controllers.<name>.<option>``, ``mismatches.<name>.<option>``) sets that key of the cell's
+``[controllers.<name>]`` / ``[mismatches.<name>]`` table; one of a mismatch the cell does not apply is refused (add it
+to ``[base.plant] mismatches``), as is a robot file MuJoCo cannot load or that lacks a part the plant needs
+(`wmr_sim.plant.model_file.load`), and a mismatch name the registry does not know.
 """
 
 from __future__ import annotations
@@ -40,9 +50,9 @@ from typing import Any
 
 from wmr_sim import registry
 from wmr_sim.catalogue.learners import inert_vnc, learner_vnc
-from wmr_sim.io.provenance import code_hash, file_hash
-from wmr_sim.settings import ConfigError, Settings, build
-from wmr_sim.studies.sweep_spec import Axis, SweepSpec, err, parse_sweep
+from wmr_sim.io.provenance import code_hash, file_hash, module_file
+from wmr_sim.settings import MISMATCHES, OPTION_TABLES, ConfigError, Settings, build
+from wmr_sim.studies.sweep_spec import OPTIONS_TABLE, Axis, SweepSpec, err, field_path, option_field, parse_sweep
 from wmr_sim.tasks.rows import VELOCITY_EXPERIMENTS
 
 EVERY_CELL_READS = ("plant", "constraints", "train.seed", "train.plant", "train.feedback")
@@ -55,8 +65,9 @@ DRIVE_READS = ("drive.time_limit_factor", "drive.start_offset", "planner")
 TRAINING_READS = ("train", "plant", "vnc", "inverse", "model")
 """What a training reads (`wmr_sim.studies.experiments.train`: the supervised drive on the plant, the VNC on the
 nominal model, the PNC's LM fit), less ``train.checkpoint_every`` (when it saves, not what it learns)."""
-_NOT_READ = ("compare", "controllers")
-"""Never part of a cell's settings: `wmr compare`'s, and the options (a controller's own are in its identity)."""
+_NOT_READ = ("compare", "controllers", "mismatches")
+"""Never part of a cell's settings as tables: `wmr compare`'s, and the options (a controller's own are in its
+identity, those of the mismatches its plant applies in its ``plant``: `plant_work`)."""
 
 RUN_CELL = "wmr_sim.studies.sweep_cell:run_cell"
 """What a worker runs for every cell (`wmr_sim.io.backends`): the row and its failures."""
@@ -69,6 +80,9 @@ TRAINING_ROOT = "wmr_sim.studies.sweep_cell:pretrain"
 TUNING_ROOT = "wmr_sim.studies.sweep_cell:tune_classic"
 CELL_ROOTS = {kind: (RUN_CELL, runner, "models") for kind, runner in CELL_RUNNERS.items()}
 """The roots of the code a cell runs beside its controller's (`wmr_sim.io.provenance.code_hash`)."""
+MISMATCHES_MODULE = "wmr_sim.plant.mismatches"
+"""The built-in mismatches, hashed with every cell's, training's and tuning's code (`code_roots`): the plant finds
+them by their names in the settings (`wmr_sim.registry.mismatch_entry`), which the walk does not follow."""
 LEARNER = "wmr_sim.catalogue.learners:trained"
 """The factory of the controllers that load a training's VNC (its arguments: the training, learning on or off)."""
 TUNED_BY = "wmr_sim.catalogue.classic:classic"
@@ -171,19 +185,28 @@ def points(spec: SweepSpec) -> list[tuple[tuple[Axis, Any], ...]]:
 
 
 def overrides(spec: SweepSpec, seed: int, point=(), skip: str | None = None) -> dict:
-    """The settings overrides of one cell: the base, the seed, each axis's value and `with` settings (but `skip`)."""
-    ov = {k: dict(v) for k, v in spec.base.items()}
+    """The settings overrides of one cell: the base, the options (``[controllers.<name>]``,
+    ``[mismatches.<name>]``), the seed, each axis's value and `with` settings (but `skip`)."""
+    ov = {k: ({n: dict(o) for n, o in v.items()} if k in OPTION_TABLES else dict(v)) for k, v in spec.base.items()}
+    for table, given in ((OPTIONS_TABLE, spec.options), (MISMATCHES, spec.mismatches)):
+        for name, opts in given.items():
+            ov.setdefault(table, {}).setdefault(name, {}).update(opts)
     ov.setdefault("train", {}).update(seed=seed, cycles=spec.train_cycles)
     ov.setdefault("plant", {}).setdefault("fault_seed", seed)
     for axis, value in point:
         for k, v in axis.extra:
-            if k == skip:
-                continue
-            sec, sk = k.split(".", 1)
-            ov.setdefault(sec, {})[sk] = v
-        section, key = axis.field.split(".")
-        ov.setdefault(section, {})[key] = axis.setting(value)
+            if k != skip:
+                _set(ov, field_path(k), v)
+        _set(ov, axis.path, axis.setting(value))
     return ov
+
+
+def _set(ov: dict, path: tuple[str, ...], value) -> None:
+    """Set a setting (section, key) or an option (table, name, option) in overrides `ov`."""
+    table = ov.setdefault(path[0], {})
+    if len(path) == 3:
+        table = table.setdefault(path[1], {})
+    table[path[-1]] = value
 
 
 def base_settings(spec: SweepSpec, seed: int) -> Settings:
@@ -207,8 +230,11 @@ def flat_settings(st: dict) -> dict:
     """A settings dict (`Settings.to_dict`) as "section.key" columns (lists as JSON)."""
     out = {}
     for section, table in st.items():
+        if section in OPTION_TABLES:  # [controllers.<name>], [mismatches.<name>]: "controllers.pi.kp" (as JSON)
+            out.update({f"{section}.{n}.{k}": json.dumps(v) for n, opts in table.items() for k, v in opts.items()})
+            continue
         for k, v in table.items():
-            out[f"{section}.{k}"] = json.dumps(v) if isinstance(v, list | tuple) else v
+            out[f"{section}.{k}"] = json.dumps(v, sort_keys=True) if isinstance(v, list | tuple | dict) else v
     return out
 
 
@@ -221,15 +247,60 @@ def select(settings: dict, reads) -> dict:
     """The part of a settings dict (`Settings.to_dict`) that `reads` names ("section" or "section.key"); None: every
     section but `wmr compare`'s and the controllers' options."""
     if reads is None:
-        return {k: v for k, v in settings.items() if k not in _NOT_READ}
-    out: dict = {}
-    for r in reads:
-        section, _, key = r.partition(".")
-        if key:
-            out.setdefault(section, {})[key] = settings[section][key]
-        else:
-            out[section] = settings[section]
+        out = {k: v for k, v in settings.items() if k not in _NOT_READ}
+    else:
+        out = {}
+        for r in reads:
+            section, _, key = r.partition(".")
+            if key:
+                out.setdefault(section, {})[key] = settings[section][key]
+            else:
+                out[section] = settings[section]
+    if out.get("plant") is settings.get("plant") and "plant" in out:
+        out["plant"] = plant_work(settings)
     return out
+
+
+_FILES: dict = {}
+"""The robot files' content hashes and the mismatches' code versions, read once per plan (`plan` clears it)."""
+
+
+def plant_work(settings: dict) -> dict:
+    """The ``[plant]`` table of a settings dict as a key hashes it: the robot file by its content (and its includes'),
+    not its path; each mismatch applied with its ``[mismatches.<name>]`` options and its code."""
+    plant = dict(settings["plant"])
+    if plant.get("model"):
+        plant["model"] = "sha256:" + _content(plant["model"])
+    names = plant.get("mismatches") or ()
+    if names:
+        options = settings.get(MISMATCHES, {})
+        plant["mismatch_work"] = [
+            {"name": n, "options": _options_of(options, n), "code": _mismatch_code(n)} for n in names
+        ]
+    return plant
+
+
+def _options_of(table: dict, name: str) -> dict:
+    """The ``[mismatches.<name>]`` options of `name` in `table`: its own, or the table of the same file spelt
+    otherwise (`wmr_sim.registry.canonical`, as the plant finds them)."""
+    if name in table:
+        return dict(table[name])
+    same = [k for k in table if registry.canonical(k) == registry.canonical(name)]
+    return dict(table[same[0]]) if same else {}
+
+
+def _content(model: str) -> str:
+    if ("model", model) not in _FILES:
+        from wmr_sim.plant import model_file  # MuJoCo: only for a sweep of a robot file
+
+        _FILES["model", model] = model_file.content_hash(model)
+    return _FILES["model", model]
+
+
+def _mismatch_code(name: str) -> str:
+    if ("mismatch", name) not in _FILES:
+        _FILES["mismatch", name] = registry.mismatch_code_version(name)
+    return _FILES["mismatch", name]
 
 
 def tested_as(controller) -> tuple[str, bool] | None:
@@ -295,11 +366,18 @@ def _cell_reads(entries: dict, posture: str, controller: str, experiment: str):
     return None if reads is None else (*used, *DRIVE_READS, *reads)
 
 
-def _is_read(fld: str, reads) -> bool:
-    section = fld.split(".", 1)[0]
+def _is_read(fld: str, reads, own: tuple[str, ...] = ()) -> bool:
+    """Whether a cell reading `reads` (`_cell_reads`) of controllers `own` (its loop and, on a path, its posture
+    controller) reads setting or option `fld`: a mismatch's option with the plant, a controller's its own."""
+    path = field_path(fld) or tuple(fld.split("."))
+    if option_field(path):
+        if path[0] == OPTIONS_TABLE:
+            return path[1] in own
+        fld, path = "plant", ("plant",)  # a mismatch's: part of the plant
+    section = path[0]
     if reads is None:
         return section not in _NOT_READ
-    return fld in reads or section in reads
+    return ".".join(path) in reads or section in reads
 
 
 # ------------------------------------------------------------------------------------------- the checks
@@ -345,11 +423,50 @@ def _check_size(spec: SweepSpec) -> None:
         )
 
 
+def _check_plant(settings: Settings, point: tuple, checked: set) -> None:
+    """The plant of one cell's settings, checked once per robot file and mismatch: the file loads with every part
+    the plant needs, each mismatch is one the registry knows, and an option axis of a mismatch is one it applies."""
+    plant = settings.plant
+    if (plant.model, plant.names) not in checked:
+        from wmr_sim.plant import model_file  # MuJoCo: only for a sweep of a robot file
+
+        checked.add((plant.model, plant.names))
+        if plant.model:
+            try:
+                model_file.load(plant.model, plant.names)
+            except model_file.ModelFileError as exc:
+                raise ConfigError(str(exc)) from None
+    for name in plant.mismatches:
+        if ("mismatch", name) not in checked:
+            try:
+                registry.mismatch_entry(name)
+            except ConfigError as exc:
+                raise ConfigError(f"plant.mismatches: {exc}") from None
+            checked.add(("mismatch", name))
+    make = getattr(registry, "make_mismatches", None)  # each factory takes its options (a bad one: refused now)
+    made = ("made", plant.mismatches, json.dumps(plant_work(settings.to_dict()), sort_keys=True, default=str))
+    if plant.mismatches and make is not None and made not in checked:
+        try:
+            make(settings)
+        except TypeError as exc:  # a factory that made no mismatch (registry.ControllerError)
+            raise ConfigError(f"plant.mismatches: {exc}") from None
+        checked.add(made)
+    applied = {registry.canonical(n) for n in plant.mismatches}
+    for axis, _ in point:
+        for path in [axis.path] + [field_path(k) for k, _ in axis.extra]:
+            if option_field(path) and path[0] == MISMATCHES and registry.canonical(path[1]) not in applied:
+                raise ConfigError(
+                    f"axis {axis.name!r} sets an option of mismatch {path[1]!r}, which this cell does not apply "
+                    f"(plant.mismatches = {list(plant.mismatches)!r}): add it to [base.plant] mismatches"
+                )
+
+
 def _check_base(spec: SweepSpec, entries: dict, tested: dict) -> Settings:
     """The first seed's base settings, what every training learns with and every trained controller is tested
     with."""
     try:
         base = registry.check_settings(base_settings(spec, spec.seeds[0]))
+        _check_plant(base, (), set())
         for c in spec.controllers:
             if entries[c].training is not None:
                 training_settings(spec, training_of(entries[c]), spec.seeds[0])
@@ -362,9 +479,11 @@ def _check_base(spec: SweepSpec, entries: dict, tested: dict) -> Settings:
 def _build_points(spec: SweepSpec, tested: dict) -> list[tuple[tuple, Settings]]:
     """Every point and its settings (first seed), each checked with what every controller is tested with."""
     built = []
+    checked: set = set()
     for point in points(spec):
         try:
             built.append((point, build(overrides(spec, spec.seeds[0], point))))
+            _check_plant(built[-1][1], point, checked)
             for c in spec.controllers:
                 inert_settings(tested.get(c), built[-1][1], c)
         except ConfigError as exc:
@@ -376,7 +495,7 @@ def _build_points(spec: SweepSpec, tested: dict) -> list[tuple[tuple, Settings]]
 def _why_not(entries: dict, spec: SweepSpec, tested: dict, ce: tuple, fld: str, settings: Settings) -> str:
     """Why no cell of (controller, experiment) `ce` acts on `fld`: it does not read it, or it ignores it."""
     controller = ce[0]
-    if not _is_read(fld, _cell_reads(entries, spec.posture, *ce)):
+    if not _is_read(fld, _cell_reads(entries, spec.posture, *ce), _own(spec, *ce)):
         return f"{controller} does not read it"
     inert = inert_settings(tested.get(controller), settings, controller)
     why = inert.get(fld) or inert.get(fld.split(".", 1)[0])
@@ -393,8 +512,9 @@ def _check_axes_act(spec: SweepSpec, entries: dict, tested: dict, built: list[tu
     reads = {ce: _cell_reads(entries, spec.posture, *ce) for ce in pairs}
 
     def work(settings: Settings, ce) -> str:
-        selected = select(settings.to_dict(), reads[ce])
-        return json.dumps(acting(inert_settings(tested.get(ce[0]), settings), selected), sort_keys=True, default=str)
+        selected = acting(inert_settings(tested.get(ce[0]), settings), select(settings.to_dict(), reads[ce]))
+        options = {c: registry.options_of(settings, c) for c in _own(spec, *ce)}  # its own [controllers.<name>]
+        return json.dumps({"settings": selected, "options": options}, sort_keys=True, default=str)
 
     for axis in spec.axes:
         groups: dict[tuple, list[Settings]] = {}
@@ -418,6 +538,11 @@ def _check_axes_act(spec: SweepSpec, entries: dict, tested: dict, built: list[tu
             )
 
 
+def _own(spec: SweepSpec, controller: str, experiment: str) -> tuple[str, ...]:
+    """The controllers a (controller, experiment) cell makes: its loop and, on a path, the posture controller."""
+    return (controller,) if experiment in VELOCITY_EXPERIMENTS else (controller, spec.posture)
+
+
 # ------------------------------------------------------------------------------------------- the keys
 def _identity(name: str, options: dict | None) -> dict:
     """A controller's identity (`wmr_sim.registry.identity`) and, for an option naming a file (an actor), the file's
@@ -431,13 +556,21 @@ def _identity(name: str, options: dict | None) -> dict:
     return {**ident, "files": files} if files else ident
 
 
-def _code(entries: dict) -> dict:
-    """The code versions the keys are made of (`wmr_sim.io.provenance.code_hash` of each root's modules)."""
-    code = {"every cell": code_hash((RUN_CELL, "models"))}  # a part of each kind's: what a reader sees changed
-    code.update({f"{kind} experiments": code_hash(roots) for kind, roots in CELL_ROOTS.items()})
-    code["training"] = code_hash((TRAINING_ROOT, "models"))
-    code["tuning"] = code_hash((TUNING_ROOT, "models"))
+def code_roots(roots: tuple[str, ...]) -> tuple[str, ...]:
+    """`roots` and the built-in mismatches' module (`MISMATCHES_MODULE`, where there is one): what the plant a piece
+    of work builds may run."""
+    return (*roots, MISMATCHES_MODULE) if module_file(MISMATCHES_MODULE) is not None else roots
+
+
+def _code(entries: dict, mismatches=()) -> dict:
+    """The code versions the keys are made of (`wmr_sim.io.provenance.code_hash` of each root's modules; each
+    mismatch a cell applies, `wmr_sim.registry.mismatch_code_version`)."""
+    code = {"every cell": code_hash(code_roots((RUN_CELL, "models")))}  # a part of each kind's: what a reader sees
+    code.update({f"{kind} experiments": code_hash(code_roots(roots)) for kind, roots in CELL_ROOTS.items()})
+    code["training"] = code_hash(code_roots((TRAINING_ROOT, "models")))
+    code["tuning"] = code_hash(code_roots((TUNING_ROOT, "models")))
     code.update({f"controller {name}": registry.code_version(name) for name in entries})
+    code.update({f"mismatch {name}": _mismatch_code(name) for name in mismatches})
     return code
 
 
@@ -481,13 +614,14 @@ class _Trainings:
         return Training(name, seed, self.settings[name, seed], trained_dir(name, seed), key)
 
 
-def _controller_work(spec: SweepSpec, entries: dict, code: dict, tunings: dict, name: str) -> dict:
-    """What a controller adds to its cells' keys (the same for every cell of it): its code, its identity and options
-    (an entry point's, or a built-in's given options), the key of its tuning."""
+def _controller_work(entries: dict, code: dict, tunings: dict, name: str, options: dict) -> dict:
+    """What a controller adds to the keys of its cells with `options` (the cell's ``[controllers.<name>]``): its
+    code, its identity and options (an entry point's, or a built-in's given options), the key of its tuning (used
+    where it is given no options)."""
     work = {"controller_code": code[f"controller {name}"]}
-    if not entries[name].builtin or spec.options.get(name):
-        work["controller_identity"] = _identity(name, spec.options.get(name))
-    if name in tunings:
+    if not entries[name].builtin or options:
+        work["controller_identity"] = _identity(name, options)
+    if name in tunings and not options:
         work["tuned_on"] = tunings[name].key
     return work
 
@@ -500,10 +634,22 @@ def _row_label(point: tuple) -> tuple[str, Any]:
 
 def _cells(spec: SweepSpec, entries: dict, tested: dict, built: list, code: dict, tunings: dict, on_progress=None):
     """Every cell, each with the key of its work, and the trainings they copy ((training, seed) → `Training`)."""
-    per_controller = {c: _controller_work(spec, entries, code, tunings, c) for c in spec.controllers}
-    posture = {"posture": spec.posture, "posture_code": code[f"controller {spec.posture}"]}
-    if not entries[spec.posture].builtin or spec.options.get(spec.posture):
-        posture["posture_identity"] = _identity(spec.posture, spec.options.get(spec.posture))
+    own: dict[tuple[str, str], dict] = {}  # (controller, its options as JSON) → what it adds to a key
+
+    def controller_work(name: str, settings: Settings) -> dict:
+        options = registry.options_of(settings, name)
+        k = (name, json.dumps(options, sort_keys=True, default=str))
+        if k not in own:
+            own[k] = _controller_work(entries, code, tunings, name, options)
+        return own[k]
+
+    def posture_work(settings: Settings) -> dict:
+        options = registry.options_of(settings, spec.posture)
+        work = {"posture": spec.posture, "posture_code": code[f"controller {spec.posture}"]}
+        if not entries[spec.posture].builtin or options:
+            work["posture_identity"] = _identity(spec.posture, options)
+        return work
+
     reads = {(c, e): _cell_reads(entries, spec.posture, c, e) for c in spec.controllers for e in spec.experiments}
     trainings, needed = _Trainings(spec, code["training"]), {}
     out: list[Cell] = []
@@ -524,14 +670,14 @@ def _cells(spec: SweepSpec, entries: dict, tested: dict, built: list, code: dict
                         "experiment": exp,
                         "settings": acting(inert, select(st, reads[ctrl, exp])),
                         "code": code[f"{kind} experiments"],
-                        **per_controller[ctrl],
+                        **controller_work(ctrl, settings),
                     }
                     needs = fit_pnc or e.training is not None
                     if needs:  # the VNC's weights (if it copies them), the PNC's
                         work["training"] = trainings.key(training_of(e), seed, "whole" if fit_pnc else "vnc")
                         needed[training_of(e), seed] = True
                     if kind == "drive":
-                        work.update(posture)
+                        work.update(posture_work(settings))
                     out.append(
                         Cell(
                             axis,
@@ -556,20 +702,18 @@ def _cells(spec: SweepSpec, entries: dict, tested: dict, built: list, code: dict
 def plan(spec: SweepSpec, on_progress=None) -> Plan:
     """What `spec` runs, resolved and checked once (see the module docstring); `on_progress(done, total)` is called
     as cells are made (~5 000 a second)."""
+    _FILES.clear()  # a robot file or a mismatch of yours edited since the last plan
     entries = _resolve(spec)
     tested = {c: how for c in spec.controllers if (how := tested_as(entries[c])) is not None}
     base = _check_base(spec, entries, tested)
     _check_size(spec)
     built = _build_points(spec, tested)
     _check_axes_act(spec, entries, tested, built)
-    code = _code(entries)
+    code = _code(entries, dict.fromkeys(n for st in (base, *(b for _, b in built)) for n in st.plant.mismatches))
     tunings = _tunings(spec, entries, base, code["tuning"])
     cells, trainings = _cells(spec, entries, tested, built, code, tunings, on_progress)
-    settings = flat_settings(base.to_dict())
+    settings = flat_settings(base.to_dict())  # with the controllers' and mismatches' options
     settings.update({"sweep.train_cycles": spec.train_cycles, "sweep.tuning": spec.tuning})
-    settings.update(
-        {f"controllers.{n}.{k}": json.dumps(v) for n, opts in spec.options.items() for k, v in dict(opts).items()}
-    )
     # an entry point of yours (not one `registry.register`ed in this process, which a worker would not know)
     isolate = any(e.source not in ("builtin", "register") for e in entries.values())
     return Plan(spec, entries, cells, trainings, tunings, tested, code, settings, isolate)

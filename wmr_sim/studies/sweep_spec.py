@@ -29,11 +29,30 @@ and the seeds:
 
 Controllers and the posture controller are names of `wmr_sim.registry` (a built-in, an entry point
 ``"my_pkg.loops:make_smc"``, a file ``"loops.py:make_smc"``, a distribution's entry-point name), with options in
-``[controllers."<name>"]`` tables.
+``[controllers."<name>"]`` tables; the plant's mismatches (``[base.plant] mismatches = ["delay"]``) take theirs from
+``[mismatches."<name>"]`` tables, as in a settings file.
+
+An axis may also vary one option (its field a TOML dotted key, a name with dots or a colon quoted):
+
+    [[axis]]
+    field = "mismatches.delay.steps"             # [mismatches.delay] steps; "delay" must be in plant.mismatches
+    values = [0, 1, 2]
+
+    [[axis]]
+    field = 'mismatches."my_mismatch.py:make".rate'
+    values = [0.1, 0.2]
+
+    [[axis]]
+    field = "controllers.pi.kp"                  # [controllers.pi] kp: only pi's cells change
+    values = [1.0, 2.0]
+
+and the plant's robot file and mismatches: ``field = "plant.model"`` (MJCF paths, a relative one read from the sweep
+file's folder, as ``[base.plant] model`` is) and ``field = "plant.mismatches"`` (lists of names).
 
 `parse_sweep` refuses, with `ConfigError` naming it, what the file itself gets wrong: an unknown table or key, a value
-of the wrong type or out of range, an axis that is no setting (or one that acts only in training, `TRAINED_ONCE`), an
-empty range, a repeated name or value, options for a controller the sweep does not run. What needs the registry or
+of the wrong type or out of range, an axis that is no setting or option (or one that acts only in training,
+`TRAINED_ONCE`), an empty range, a repeated name or value, options (or an option axis) for a controller the sweep does
+not run. What needs the registry or
 the settings (a controller's name, the sweep's size, an axis no cell acts on) is checked by
 `wmr_sim.studies.sweep_plan.plan`, once, before anything runs.
 """
@@ -41,6 +60,7 @@ the settings (a controller's name, the sweep's size, an axis no cell acts on) is
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -52,7 +72,7 @@ import numpy as np
 from wmr_sim.catalogue import DEFAULT_SWEEP
 from wmr_sim.catalogue.learners import CHECKPOINT_VNC
 from wmr_sim.io.resources import find_sweep
-from wmr_sim.settings import SECTIONS, ConfigError, read_text
+from wmr_sim.settings import OPTION_TABLES, SECTIONS, ConfigError, read_text, resolve_model_path
 from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, VELOCITY_EXPERIMENTS
 
 SWEEP_FILE = "sweep.toml"
@@ -63,6 +83,12 @@ MAX_CELLS = 20_000
 OPTIONS_TABLE = "controllers"
 """``[controllers.<name>]`` tables of a sweep file: the options of each controller (its factory's
 `wmr_sim.registry.ControllerContext.options`); part of the cell key of that controller's cells only."""
+MISMATCHES_TABLE = "mismatches"
+"""``[mismatches.<name>]`` tables of a sweep file: each mismatch's options (as in a settings file), part of the cell key
+where the mismatch is applied (``plant.mismatches``)."""
+ORIGIN_FILE = "sweep_origin.json"
+"""Beside the copy of a sweep file in its sweep directory: the folder of the file it was copied from, where its
+relative paths (``plant.model``) are read from on ``--resume``."""
 AXIS_KEYS = {"name", "field", "values", "range", "count", "template", "with"}
 _FROM_CHECKPOINT = (
     "the cells load the seed's trained weights, and this comes from the checkpoint; set it in [base.vnc] to train "
@@ -87,9 +113,36 @@ TRAINED_ONCE = {
 every cell would test the same weights and record the setting as if it had been used."""
 
 
+def field_path(fld) -> tuple[str, ...] | None:
+    """The parts of an axis's field, a TOML dotted key (``plant.slope``, ``mismatches."my.py:make".rate``): a
+    setting ``(section, key)`` or an option ``(table, name, option)``; None if it is neither."""
+    if not isinstance(fld, str) or not fld.strip() or any(ch in fld for ch in "\n\r="):
+        return None
+    try:
+        node = tomllib.loads(f"{fld} = 0")
+    except tomllib.TOMLDecodeError:
+        return None
+    parts: list[str] = []
+    while isinstance(node, dict) and len(node) == 1:
+        ((k, node),) = node.items()
+        parts.append(k)
+    if node != 0 or isinstance(node, bool) or not all(parts):
+        return None
+    if len(parts) == 2 or (len(parts) == 3 and parts[0] in OPTION_TABLES):
+        return tuple(parts)
+    return None
+
+
+def option_field(path: tuple[str, ...]) -> bool:
+    """Whether a field's parts (`field_path`) name an option (``controllers.<name>.<option>``,
+    ``mismatches.<name>.<option>``), not a setting."""
+    return len(path) == 3
+
+
 @dataclass(frozen=True)
 class Axis:
-    """One perturbation: a setting ``section.key`` and the values it takes (each through `template`)."""
+    """One perturbation: a setting ``section.key`` (or an option ``table.name.option``) and the values it takes (each
+    through `template`)."""
 
     name: str
     field: str
@@ -98,6 +151,16 @@ class Axis:
     extra: tuple = ()
     """("section.key", value) pairs set in every cell of this axis (its `with` table), e.g. a payload mass for a
     centre-of-mass axis."""
+
+    @property
+    def path(self) -> tuple[str, ...]:
+        """The field's parts: (section, key) of a setting, (table, name, option) of an option (`field_path`)."""
+        return field_path(self.field) or tuple(self.field.split("."))
+
+    @property
+    def option(self) -> bool:
+        """Whether it varies an option (``[controllers.<name>]``, ``[mismatches.<name>]``), not a setting."""
+        return option_field(self.path)
 
     def setting(self, value) -> Any:
         """The setting's value for one axis value (the template with "$" replaced, or the value itself)."""
@@ -128,6 +191,10 @@ class SweepSpec:
     max_cells: int = MAX_CELLS
     where: str = "<text>"
     """Where the file came from (its path), as every refusal names it."""
+    mismatches: dict = field(default_factory=dict)
+    """``[mismatches.<name>]``: each mismatch's options (those of a mismatch ``plant.mismatches`` lists act)."""
+    folder: str = ""
+    """Where its relative paths (``plant.model``) were read from ("": the working directory's)."""
 
 
 NAME_MAX = 100
@@ -164,19 +231,20 @@ def _axis(i: int, raw: dict, where: str, max_cells: int = MAX_CELLS) -> Axis:
     if unknown:
         raise err(label, f"unknown key(s) {unknown}; allowed: {sorted(AXIS_KEYS)}")
     fld = raw.get("field")
-    if not isinstance(fld, str) or fld.count(".") != 1:
-        raise err(label, f"field must be 'section.key' (e.g. 'plant.floor_friction'), got {fld!r}")
-    section, key = fld.split(".")
-    if section not in SECTIONS:
-        raise err(label, f"unknown axis {fld!r}: no settings table [{section}]; allowed: {sorted(SECTIONS)}")
-    names = {f.name for f in dataclasses.fields(SECTIONS[section])}
-    if key not in names:
-        raise err(label, f"unknown axis {fld!r}: [{section}] has no setting {key!r}; allowed: {sorted(names)}")
-    if fld in TRAINED_ONCE:
+    path = field_path(fld)
+    if path is None:
+        raise err(
+            label,
+            "field must be a setting 'section.key' (e.g. 'plant.floor_friction') or an option "
+            "'controllers.<name>.<option>' / 'mismatches.<name>.<option>' (a TOML dotted key: quote a name with dots, "
+            f"'mismatches.\"my.py:make\".rate'), got {fld!r}",
+        )
+    _check_field(label, fld, path, "unknown axis")
+    if ".".join(path) in TRAINED_ONCE:
         raise err(
             label,
             f"{fld!r} cannot be an axis: DHP is trained once per seed on the base settings and only tested on each "
-            f"cell; {TRAINED_ONCE[fld]}",
+            f"cell; {TRAINED_ONCE['.'.join(path)]}",
         )
     name = raw.get("name", fld)
     if not isinstance(name, str) or not name or "/" in name:
@@ -212,17 +280,58 @@ def _axis(i: int, raw: dict, where: str, max_cells: int = MAX_CELLS) -> Axis:
     if not isinstance(extra, dict):
         raise err(label, f"axis {name!r}: 'with' must be a table of \"section.key\" = value, got {extra!r}")
     for k in extra:
-        sec, _, sk = k.partition(".")
-        if sec not in SECTIONS or sk not in {f.name for f in dataclasses.fields(SECTIONS[sec])}:
+        p = field_path(k)
+        if p is None:
             raise err(label, f"axis {name!r}: unknown setting {k!r} in 'with'")
-        if k in TRAINED_ONCE:
-            raise err(label, f"axis {name!r}: {k!r} in 'with' changes nothing a cell runs: {TRAINED_ONCE[k]}")
+        _check_field(label, k, p, f"axis {name!r}: unknown setting in 'with'")
+        if ".".join(p) in TRAINED_ONCE:
+            why = TRAINED_ONCE[".".join(p)]
+            raise err(label, f"axis {name!r}: {k!r} in 'with' changes nothing a cell runs: {why}")
     template = raw.get("template")
     if template is not None:
         if not isinstance(template, list) or sum(1 for t in template if t == "$") != 1:
             raise err(label, f'axis {name!r}: template must be a list with exactly one "$", got {template!r}')
         template = tuple(template)
     return Axis(name=name, field=fld, values=tuple(values), template=template, extra=tuple(sorted(extra.items())))
+
+
+def _check_field(label: str, fld: str, path: tuple[str, ...], what: str) -> None:
+    """A field's parts name a setting of a settings table, or an option of ``[controllers.<name>]`` /
+    ``[mismatches.<name>]`` (which controllers and mismatches: `parse_sweep`, the plan)."""
+    if option_field(path):
+        return
+    section, key = path
+    if section in OPTION_TABLES:
+        raise err(label, f"{what} {fld!r}: an option is '{section}.<name>.<option>', e.g. '{section}.pi.kp'")
+    if section not in SECTIONS:
+        allowed = sorted(SECTIONS) + [f"{t}.<name>" for t in OPTION_TABLES]
+        raise err(label, f"{what} {fld!r}: no settings table [{section}]; allowed: {allowed}")
+    names = {f.name for f in dataclasses.fields(SECTIONS[section])}
+    if key not in names:
+        raise err(label, f"{what} {fld!r}: [{section}] has no setting {key!r}; allowed: {sorted(names)}")
+
+
+def _resolve_models(axes: tuple[Axis, ...], base: dict, folder: Path | None) -> tuple[tuple[Axis, ...], dict]:
+    """Relative MJCF paths (``[base.plant] model``, a ``plant.model`` axis's values and `with`) read from `folder`
+    (the sweep file's; None: the working directory), as a settings file's are
+    (`wmr_sim.settings.resolve_model_path`)."""
+    folder = Path.cwd() if folder is None else folder
+
+    def one(value):
+        if not isinstance(value, str) or not value:
+            return value
+        return resolve_model_path({"plant": {"model": value}}, folder)["plant"]["model"]
+
+    base = resolve_model_path(base, folder) if isinstance(base.get("plant"), dict) else base
+    out = []
+    for a in axes:
+        if a.path == ("plant", "model"):
+            template = None if a.template is None else tuple(one(t) if t != "$" else t for t in a.template)
+            a = dataclasses.replace(a, values=tuple(one(v) for v in a.values), template=template)
+        if any(k == "plant.model" for k, _ in a.extra):
+            a = dataclasses.replace(a, extra=tuple((k, one(v) if k == "plant.model" else v) for k, v in a.extra))
+        out.append(a)
+    return tuple(out), base
 
 
 def _controllers(sw: dict, where: str) -> list[str]:
@@ -286,33 +395,54 @@ def _scalars(sw: dict, where: str) -> dict:
     return dict(train_cycles=cycles, mode=mode, posture=posture, tuning=tuning, max_cells=max_cells, name=name)
 
 
-def _tables(data: dict, where: str, names: set[str]) -> tuple[dict, dict, list]:
-    """[controllers.<name>] (only of the controllers and posture in `names`), [base.*] and [[axis]], checked for
-    shape."""
+def _tables(data: dict, where: str, names: set[str]) -> tuple[dict, dict, list, dict]:
+    """[controllers.<name>] (only of the controllers and posture in `names`), [base.*], [[axis]] and
+    [mismatches.<name>], checked for shape."""
     options = data.get(OPTIONS_TABLE, {})
     if not isinstance(options, dict) or not all(isinstance(v, dict) for v in options.values()):
         raise err(where, "[controllers] must hold one table per controller: [controllers.<name>] with its options")
     stray = sorted(set(options) - names)
     if stray:
         raise err(where, f"[controllers.<name>] for {stray}, which the sweep does not run (controllers, posture)")
+    mismatches = data.get(MISMATCHES_TABLE, {})
+    if not isinstance(mismatches, dict) or not all(isinstance(v, dict) and k for k, v in mismatches.items()):
+        raise err(where, "[mismatches] must hold one table per mismatch: [mismatches.<name>] with its options")
     base = data.get("base", {})
     if not isinstance(base, dict) or not all(isinstance(v, dict) for v in base.values()):
         raise err(where, "[base] must hold settings tables like [base.plant]")
     raw_axes = data.get("axis", [])
     if not isinstance(raw_axes, list):
         raise err(where, "axes are written [[axis]] (an array of tables)")
-    return options, base, raw_axes
+    return options, base, raw_axes, mismatches
 
 
-def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
-    """Read and check a sweep file's text (its format: see the module docstring); nothing is resolved or built."""
+def _check_option_axes(axes: tuple[Axis, ...], where: str, names: set[str]) -> None:
+    """A controller-option axis names a controller the sweep runs (`names`: controllers, posture)."""
+    for i, a in enumerate(axes):
+        for path in [a.path] + [field_path(k) for k, _ in a.extra]:
+            if path is not None and option_field(path) and path[0] == OPTIONS_TABLE and path[1] not in names:
+                raise err(
+                    f"{where} [[axis]] #{i + 1}",
+                    f"axis {a.name!r}: {path[1]!r} is no controller of this sweep (controllers, posture: "
+                    f"{sorted(names)}); its option cannot be an axis",
+                )
+
+
+def parse_sweep(text: str, where: str = "<text>", folder: str | Path | None = None) -> SweepSpec:
+    """Read and check a sweep file's text (its format: see the module docstring); nothing is resolved or built but
+    relative MJCF paths, read from `folder` (default: the folder of the file `where` names, else the working
+    directory)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise err(where, f"is not valid TOML: {exc}") from None
-    unknown = sorted(set(data) - {"sweep", "base", "axis", OPTIONS_TABLE})
+    unknown = sorted(set(data) - {"sweep", "base", "axis", OPTIONS_TABLE, MISMATCHES_TABLE})
     if unknown:
-        raise err(where, f"unknown table(s) {unknown}; allowed: [sweep], [base.*], [[axis]], [controllers.<name>]")
+        raise err(
+            where,
+            f"unknown table(s) {unknown}; allowed: [sweep], [base.*], [[axis]], [controllers.<name>], "
+            "[mismatches.<name>]",
+        )
     sw = data.get("sweep")
     if not isinstance(sw, dict):
         raise err(where, "needs a [sweep] table (name, controllers, experiments, seeds)")
@@ -322,10 +452,16 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
     controllers = _controllers(sw, where)
     experiments, seeds = _experiments_and_seeds(sw, where)
     scalars = _scalars(sw, where)
-    options, base, raw_axes = _tables(data, where, {*controllers, scalars["posture"]})
+    names = {*controllers, scalars["posture"]}
+    options, base, raw_axes, mismatches = _tables(data, where, names)
     axes = tuple(_axis(i, a, where, scalars["max_cells"]) for i, a in enumerate(raw_axes))
     if len({a.name for a in axes}) != len(axes):
         raise err(where, f"axis names repeat: {[a.name for a in axes]}")
+    _check_option_axes(axes, where, names)
+    if folder is None and Path(where).is_file():
+        folder = Path(where).resolve().parent
+    axes, base = _resolve_models(axes, base, None if folder is None else Path(folder))
+    scalars["folder"] = "" if folder is None else str(folder)
     return SweepSpec(
         controllers=tuple(controllers),
         experiments=tuple(experiments),
@@ -334,15 +470,26 @@ def parse_sweep(text: str, where: str = "<text>") -> SweepSpec:
         axes=axes,
         source=text,
         options={k: dict(v) for k, v in options.items()},
+        mismatches={k: dict(v) for k, v in mismatches.items()},
         where=where,
         **scalars,
     )
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
-    """A sweep file by path, or one of the example sweeps by name (`wmr_sim.io.resources.find_sweep`)."""
+    """A sweep file by path, or one of the example sweeps by name (`wmr_sim.io.resources.find_sweep`); the copy in a
+    sweep directory reads its relative paths from the folder of the file it was copied from (`ORIGIN_FILE`)."""
     try:
         p = find_sweep(path)
     except FileNotFoundError as exc:
         raise ConfigError(str(exc)) from None
-    return parse_sweep(read_text(p, "sweep file"), str(p))
+    return parse_sweep(read_text(p, "sweep file"), str(p), origin(p.parent))
+
+
+def origin(directory: str | Path) -> Path | None:
+    """The folder a sweep directory's copy of its sweep file was copied from (`ORIGIN_FILE`), None if it says none."""
+    try:
+        folder = json.loads((Path(directory) / ORIGIN_FILE).read_text(encoding="utf-8")).get("folder")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return Path(folder) if isinstance(folder, str) and folder else None
