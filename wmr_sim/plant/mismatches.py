@@ -232,8 +232,8 @@ class Terrain:
     (up at `angle`, a plateau of `length`, down again), or a ``heightfield`` (a PNG or NPY image of heights). Every
     piece contacts the wheels as the floor does (its friction ``[plant] floor_friction``, condim 3, priority 1)."""
 
-    def __init__(self, o: dict[str, Any], friction: float, base: Path | None = None) -> None:
-        self.o, self.friction, self.base = o, friction, base
+    def __init__(self, o: dict[str, Any], friction: float) -> None:
+        self.o, self.friction = o, friction
 
     def edit(self, spec) -> None:
         getattr(self, "_" + self.o["kind"])(spec)
@@ -280,11 +280,7 @@ class Terrain:
 
     def _heightfield(self, spec) -> None:
         o = self.o
-        path = Path(o["file"]).expanduser()
-        if not path.is_absolute() and self.base is not None:
-            path = self.base / path
-        if not path.is_file():
-            raise ValueError(f"mismatches.terrain.file: no such file {str(path)!r}")
+        path = Path(o["file"])
         rx, ry = o["size"]
         hf = spec.add_hfield(name="terrain", size=[rx, ry, o["height"], 0.05])
         if path.suffix.lower() == ".npy":
@@ -336,7 +332,14 @@ def terrain(ctx) -> Terrain:
     o = options(ctx, {**common, **allowed})
     if kind == "bumps" and not (o["area"][0] < o["area"][1] and o["area"][2] < o["area"][3]):
         raise ValueError(f"mismatches.{ctx.name}.area must be [x0, x1, y0, y1] with x0 < x1, y0 < y1, got {o['area']}")
-    if kind == "heightfield" and not o["file"]:
-        raise ValueError(f"mismatches.{ctx.name}.file: a heightfield needs an image (PNG) or array (NPY) of heights")
+    if kind == "heightfield":
+        if not o["file"]:
+            raise ValueError(
+                f"mismatches.{ctx.name}.file: a heightfield needs an image (PNG) or array (NPY) of heights"
+            )
+        path = Path(o["file"]).expanduser().resolve()  # relative: from the folder the command runs in
+        if not path.is_file() or path.suffix.lower() not in (".png", ".npy"):
+            raise ValueError(f"mismatches.{ctx.name}.file: no PNG or NPY file {str(path)!r}")
+        o["file"] = str(path)
     plant = getattr(ctx.settings, "plant", None)
     return Terrain(o, float(getattr(plant, "floor_friction", 1.0)))
