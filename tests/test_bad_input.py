@@ -152,6 +152,8 @@ CASES = [
     (["velocity-test", "--loop", "lqr", "--video", "/proc/wmr-test.mp4"], "cannot write into '/proc'"),
     (["drive", "--loop", "lqr", "--posture", "pnc"], "give --checkpoint"),
     (["view", "@notrrd.rrd"], "not a Rerun recording"),
+    (["model-card", "--config", "@robot_missing"], "no_such_robot.xml"),
+    (["model-card", "--config", "@model_mass"], "model.mc must be a number in [0.1, 10000] kg"),
 ]
 
 CONFIGS = {
@@ -182,6 +184,8 @@ CONFIGS = {
     "nan.csv": "v_d,w_d\n0.1,0\n0.1,nan\n",
     "huge.csv": "0.1,0\n1e308,0\n",
     "times.csv": "t,v_d,w_d\n0,0.1,0\n0,0.2,0\n",
+    "robot_missing": '[plant]\nmodel = "no_such_robot.xml"\n',
+    "model_mass": "[model]\nmc = -1.0\n",
 }
 
 
@@ -208,7 +212,7 @@ def test_bad_input_is_refused_cleanly(args, needle, tmp_path, run_dir, capsys):
             a = _bad_checkpoint(tmp_path, run_dir, a[1:])
         resolved.append(a.replace("{tmp}", str(tmp_path)).replace("{run}", str(run_dir)))
     out = tmp_path / "out"
-    writes = resolved[0] not in ("view", "report")  # they write no run directory and have no --out or --quiet
+    writes = resolved[0] not in ("view", "report", "model-card")  # no run directory, no --out or --quiet
     if writes and "--out" not in resolved and "--resume" not in resolved:
         resolved += ["--out", str(out)]
     listing = sorted(p.name for p in tmp_path.iterdir())
