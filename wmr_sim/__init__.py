@@ -2,6 +2,7 @@
 (`__all__`) for running your own controllers beside the built-ins:
 
 - controllers: `register`, `make_controller`, `controller_names`, `ControllerContext` (what a factory receives),
+- mismatches: `register_mismatch`, `mismatch_names`, `MismatchContext` (`wmr_sim.plant.mismatches`: the protocol),
   the protocols `VelocityLoop`, `PostureController` and the drive's `DriveContext` (`wmr_sim.registry`,
   `wmr_sim.controllers.protocols`);
 - episodes: `make_plant`, `velocity` (one velocity episode and its table row), `drive` (one drive, its path and
@@ -91,6 +92,8 @@ _after_import("gymnasium", _gym_envs)
 _API = {
     "register": "wmr_sim.registry",
     "ControllerContext": "wmr_sim.registry",
+    "register_mismatch": "wmr_sim.registry",
+    "MismatchContext": "wmr_sim.registry",
     "make_controller": "wmr_sim.api",
     "VelocityLoop": "wmr_sim.controllers.protocols",
     "PostureController": "wmr_sim.controllers.protocols",
@@ -105,7 +108,11 @@ _API = {
     "Settings": "wmr_sim.settings",
     "ConfigError": "wmr_sim.settings",
 }
-_RENAMED = {"controller_names": ("wmr_sim.registry", "names"), "build_settings": ("wmr_sim.settings", "build")}
+_RENAMED = {
+    "controller_names": ("wmr_sim.registry", "names"),
+    "mismatch_names": ("wmr_sim.registry", "mismatch_names"),
+    "build_settings": ("wmr_sim.settings", "build"),
+}
 __all__ = sorted([*_API, *_RENAMED])
 
 

@@ -40,6 +40,7 @@ from wmr_sim.controllers import POSTURES
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.io import provenance
 from wmr_sim.params import RobotParams
+from wmr_sim.plant.protocol import HOOKS
 from wmr_sim.settings import CONTROLLERS, SECTIONS, ConfigError, Settings
 
 ENTRY_POINT_GROUP = "wmr_sim.controllers"
@@ -105,7 +106,8 @@ class Entry:
     name: str
     kind: str | None
     """"velocity", "posture", or None (an entry point that did not say: found out from what it makes)."""
-    factory: Callable[[ControllerContext], Any]
+    factory: Callable[[Any], Any]
+    """Called with a `ControllerContext` (a controller) or a `MismatchContext` (a mismatch)."""
     summary: str = ""
     training: str | None = None
     """The supervised-drive training it copies its weights from ("dhp", a design, "dhp_<variant>"); None: none."""
@@ -533,7 +535,7 @@ def make_mismatches(settings: Settings) -> list[tuple[str, Any]]:
         except Exception as exc:
             why = str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}"
             raise ConfigError(f"plant.mismatches: {name!r}: {why}") from None
-        if not any(callable(getattr(obj, h, None)) for h in ("edit", "reset", "actuate", "sense")):
+        if not any(callable(getattr(obj, h, None)) for h in HOOKS):
             raise ControllerError(
                 f"mismatch {name!r} made a {type(obj).__name__} with none of edit(), reset(), actuate(), sense() "
                 "(wmr_sim.plant.mismatches)"
