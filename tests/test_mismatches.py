@@ -264,3 +264,14 @@ def test_no_mismatch_is_the_plant_of_before_bit_for_bit():
         plain.step(t)
         routed.step(t)
     np.testing.assert_array_equal(plain.data.qpos, routed.data.qpos)
+
+
+def test_the_guide_lists_every_built_in_mismatch():
+    from pathlib import Path
+
+    from wmr_sim.catalogue import MISMATCHES
+
+    guide = (Path(__file__).resolve().parent.parent / "docs" / "guide.md").read_text(encoding="utf-8")
+    for m in MISMATCHES:
+        assert f"| `{m.name}` | {m.models} | {m.options} | {m.effect} |" in guide, m.name
+    assert set(registry.mismatch_names()) >= {m.name for m in MISMATCHES}
