@@ -71,7 +71,10 @@ def test_recording_verifies_and_has_the_entities(episode_recording):
         "ep/world/robot/chassis/chassis_visual",
         "ep/world/floor",
         "ep/world/trajectory/true",
+        "ep/world/trajectory/odometry",
         "ep/signals/velocity/v",
+        "ep/signals/velocity/encoder/v",
+        "ep/signals/velocity/encoder/w",
         "ep/signals/velocity/v_d",
         "ep/signals/velocity/w",
         "ep/signals/velocity/w_d",
@@ -89,7 +92,12 @@ def test_recording_verifies_and_has_the_entities(episode_recording):
 def test_each_time_series_has_one_row_per_step(episode_recording):
     path, ep = episode_recording
     chunks = _chunks(path)
-    for entity in ("ep/signals/velocity/v", "ep/signals/torque/tau_r", "ep/signals/dhp/lambda1"):
+    for entity in (
+        "ep/signals/velocity/v",
+        "ep/signals/velocity/encoder/w",
+        "ep/signals/torque/tau_r",
+        "ep/signals/dhp/lambda1",
+    ):
         rows = sum(ch.num_rows for ch in chunks[entity])
         assert rows == N, entity
         rb = chunks[entity][0].to_record_batch()
@@ -101,6 +109,13 @@ def test_each_time_series_has_one_row_per_step(episode_recording):
         ]
     )
     np.testing.assert_allclose(v, ep.R_true[:, 0], rtol=0, atol=1e-12)
+    w_enc = np.concatenate(  # what the loop was handed (the encoders), beside the truth
+        [
+            np.asarray(ch.to_record_batch().column("Scalars:scalars").to_pylist()).ravel()
+            for ch in chunks["ep/signals/velocity/encoder/w"]
+        ]
+    )
+    np.testing.assert_allclose(w_enc, ep.R_meas[:, 1], rtol=0, atol=1e-12)
 
 
 def test_poses_match_the_episode_and_quaternions_are_xyzw(episode_recording):
