@@ -184,13 +184,13 @@ def test_every_setting_acts_on_the_cells_of_every_builtin_controller_or_is_refus
     give two cells of different keys (each computed)."""
     import dataclasses
 
-    from wmr_sim.settings import SECTIONS, Settings
+    from wmr_sim.settings import SECTIONS, TOML_KEYS, Settings
 
     base = Settings()
     n_refused = n_acting = 0
     for section, cls in SECTIONS.items():
         for f in dataclasses.fields(cls):
-            field = f"{section}.{f.name}"
+            field = f"{section}.{TOML_KEYS.get((section, f.name), f.name)}"  # as a sweep file spells it
             values = _candidates(section, f.name, base)[:1]
             if not values:
                 continue
@@ -302,7 +302,7 @@ def test_an_axis_a_sweep_accepts_changes_what_the_controller_does_and_one_it_ref
     import dataclasses
 
     from wmr_sim.io import runs
-    from wmr_sim.settings import build
+    from wmr_sim.settings import TOML_KEYS, build
     from wmr_sim.studies.experiments import make_vnc
 
     trained = None
@@ -320,12 +320,13 @@ def test_an_axis_a_sweep_accepts_changes_what_the_controller_does_and_one_it_ref
             continue  # a context this controller cannot be made in (IDHP has no model to predict with)
         for section in ("vnc", "model"):
             for f in dataclasses.fields(getattr(base, section)):
-                field = f"{section}.{f.name}"
+                key = TOML_KEYS.get((section, f.name), f.name)  # as a sweep file spells it
+                field = f"{section}.{key}"
                 if field in sweep_spec.TRAINED_ONCE:
                     continue  # refused for every controller: a training's setting (tests/test_sweep.py)
                 now = getattr(getattr(base, section), f.name)
                 for v in _candidates(section, f.name, base):
-                    cell = build({**base.to_dict(), section: {**dataclasses.asdict(getattr(base, section)), f.name: v}})
+                    cell = build({**base.to_dict(), section: {**base.to_dict()[section], key: v}})
                     try:
                         sweep_plan.parse(_one_axis_sweep(controller, field, [now, v], context))
                         accepted.add(field)

@@ -149,8 +149,10 @@ def test_a_plant_model_axis_reads_its_paths_from_the_sweep_files_folder_and_resu
         )
     )
     spec = sweep_spec.load_sweep(f)
-    assert [a.values for a in spec.axes] == [
-        tuple(str((tmp_path / "robots" / r / "scene.xml").resolve()) for r in ("one", "two"))
+    cells = sweep_plan.plan(spec).cells
+    assert [c.value for c in cells] == ["../robots/one/scene.xml", "../robots/two/scene.xml"]  # as written
+    assert [c.settings["plant"]["model"] for c in cells] == [
+        str((tmp_path / "robots" / r / "scene.xml").resolve()) for r in ("one", "two")
     ]
     keys = _keys(sweep_plan.plan(spec))
     assert len(set(keys.values())) == 2

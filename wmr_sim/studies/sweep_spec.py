@@ -72,7 +72,7 @@ import numpy as np
 from wmr_sim.catalogue import DEFAULT_SWEEP
 from wmr_sim.catalogue.learners import CHECKPOINT_VNC
 from wmr_sim.io.resources import find_sweep
-from wmr_sim.settings import OPTION_TABLES, SECTIONS, ConfigError, read_text, resolve_model_path
+from wmr_sim.settings import OPTION_TABLES, SECTIONS, TOML_KEYS, ConfigError, read_text, resolve_model_path
 from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, VELOCITY_EXPERIMENTS
 
 SWEEP_FILE = "sweep.toml"
@@ -151,6 +151,9 @@ class Axis:
     extra: tuple = ()
     """("section.key", value) pairs set in every cell of this axis (its `with` table), e.g. a payload mass for a
     centre-of-mass axis."""
+    folder: str = ""
+    """Where a ``plant.model`` axis's relative paths are read from (the sweep file's folder; its values stay as
+    written, the labels of its rows)."""
 
     @property
     def path(self) -> tuple[str, ...]:
@@ -164,9 +167,10 @@ class Axis:
 
     def setting(self, value) -> Any:
         """The setting's value for one axis value (the template with "$" replaced, or the value itself)."""
-        if self.template is None:
-            return value
-        return [value if t == "$" else t for t in self.template]
+        out = value if self.template is None else [value if t == "$" else t for t in self.template]
+        if self.folder and self.path == ("plant", "model") and isinstance(out, str) and out:
+            return resolve_model_path({"plant": {"model": out}}, Path(self.folder))["plant"]["model"]
+        return out
 
 
 @dataclass(frozen=True)
@@ -306,7 +310,7 @@ def _check_field(label: str, fld: str, path: tuple[str, ...], what: str) -> None
     if section not in SECTIONS:
         allowed = sorted(SECTIONS) + [f"{t}.<name>" for t in OPTION_TABLES]
         raise err(label, f"{what} {fld!r}: no settings table [{section}]; allowed: {allowed}")
-    names = {f.name for f in dataclasses.fields(SECTIONS[section])}
+    names = {TOML_KEYS.get((section, f.name), f.name) for f in dataclasses.fields(SECTIONS[section])}  # as in TOML
     if key not in names:
         raise err(label, f"{what} {fld!r}: [{section}] has no setting {key!r}; allowed: {sorted(names)}")
 
@@ -326,8 +330,7 @@ def _resolve_models(axes: tuple[Axis, ...], base: dict, folder: Path | None) -> 
     out = []
     for a in axes:
         if a.path == ("plant", "model"):
-            template = None if a.template is None else tuple(one(t) if t != "$" else t for t in a.template)
-            a = dataclasses.replace(a, values=tuple(one(v) for v in a.values), template=template)
+            a = dataclasses.replace(a, folder=str(folder))
         if any(k == "plant.model" for k, _ in a.extra):
             a = dataclasses.replace(a, extra=tuple((k, one(v) if k == "plant.model" else v) for k, v in a.extra))
         out.append(a)
