@@ -36,7 +36,9 @@ def make_plant(settings: Settings, kind: str | None = None):
                 f"plant.mismatches {list(settings.plant.mismatches)} act on the MuJoCo plant; train.plant = "
                 "'nominal' has none (use train.plant = 'mujoco')"
             )
-        return NominalPlant(dt=settings.plant.dt, torque_limit=settings.plant.torque_limit)
+        return NominalPlant(
+            dt=settings.plant.dt, params=settings.model_params(), torque_limit=settings.plant.torque_limit
+        )
     from wmr_sim.plant.mujoco_plant import Plant  # MuJoCo: only for a run on it
 
     return Plant(settings.plant, params=settings.model_params(), mismatches=registry.make_mismatches(settings))
