@@ -6,6 +6,7 @@
     wmr reproduce        every experiment of the paper's section 4 → metrics, figures, report.md
     wmr compare          every velocity loop and posture controller on the same tests → table, figures
     wmr sweep            a mismatch study: every cell of a sweep file → results.parquet, figures, report.md
+    wmr model-card       the plant as MuJoCo computes it beside the controllers' nominal model
     wmr bench            the per-control-step cost of the loops (plant, VNC acting/learning, drive)
     wmr report           results pages (docs/results) and the README's table, generated from run directories
 
