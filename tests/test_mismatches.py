@@ -275,3 +275,25 @@ def test_the_guide_lists_every_built_in_mismatch():
     for m in MISMATCHES:
         assert f"| `{m.name}` | {m.models} | {m.options} | {m.effect} |" in guide, m.name
     assert set(registry.mismatch_names()) >= {m.name for m in MISMATCHES}
+
+
+def test_in_a_sweep_a_failing_mismatch_fails_its_own_rows_and_the_others_stay(tmp_path):
+    import csv
+
+    (tmp_path / "mine.py").write_text(USER)
+    (tmp_path / "s.toml").write_text(
+        '[sweep]\nname = "boom"\ncontrollers = ["lqr"]\nexperiments = ["eq28"]\nseeds = [0]\n'
+        '[[axis]]\nfield = "plant.mismatches"\nvalues = [[], ["mine.py:boom"], ["delay"]]\n'
+    )
+    out = subprocess.run(
+        [sys.executable, "-m", "wmr_sim", "sweep", "--config", "s.toml", "--workers", "1", "--out", "d", "--quiet"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode in (0, 1), out.stderr
+    rows = {r["value_label"]: r for r in csv.DictReader((tmp_path / "d" / "results.csv").open())}
+    assert rows["[]"]["status"] == rows['["delay"]']["status"] == "ok"
+    boom = rows['["mine.py:boom"]']
+    assert boom["status"] != "ok" and "mismatch 'mine.py:boom': actuate() raised RuntimeError: my bug" in boom["error"]
