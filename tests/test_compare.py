@@ -77,7 +77,7 @@ def test_quick_compare_writes_the_report_and_a_figure_per_experiment(run):
         "| sac |" in text
         and "| ppo |" in text
         and "| kanayama+dhp |" in text
-        and "| pnc+mpc |" in text
+        and "| pnc+mpc " in text  # quick mode's PNC may fail a row (judged on the truth): its note follows the name
         and "| posture_mpc+dhp |" in text
         and "Steps (and training wall seconds)" in text
     )

@@ -111,7 +111,14 @@ def test_the_recording_has_the_encoders_and_the_odometry_beside_the_truth(asymme
 
     ep, ref, _ = asymmetric_drive
     with Recording(tmp_path) as rec:
-        rec.drive_episode(ep, "drive", dt=0.02, reference=ref, cross_track=cross_track(ep.pose[:, :2], ref))
+        rec.drive_episode(
+            ep,
+            "drive",
+            dt=0.02,
+            reference=ref,
+            cross_track=cross_track(ep.pose[:, :2], ref),
+            cross_track_odom=cross_track(ep.pose_odom[:, :2], ref),
+        )
     chunks: dict[str, list] = {}
     for ch in rrc.RrdReader(str(tmp_path / RECORDING_FILE)).store().stream():
         chunks.setdefault(str(ch.entity_path).strip("/"), []).append(ch)

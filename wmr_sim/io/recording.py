@@ -508,12 +508,14 @@ class Recording:
         reference: np.ndarray,
         smoothed: np.ndarray | None = None,
         cross_track: np.ndarray | None = None,
+        cross_track_odom: np.ndarray | None = None,
         model=None,
     ) -> None:
         """One autonomous drive: the paths, planned positions, the driven and odometry trajectories, signals.
 
-        `cross_track`: the true position's distance to the path at each step (`wmr_sim.tasks.metrics.cross_track`);
-        the odometry's and the distance between odometry and truth are logged beside it."""
+        `cross_track`, `cross_track_odom`: the true position's and the odometry's distance to the path at each step
+        (`wmr_sim.tasks.metrics.cross_track`, computed by the caller: io imports no task); the distance between
+        odometry and truth is logged beside them."""
         if not self.enabled:
             return
         t = self._episode_start(ep, prefix, dt, model)
@@ -534,19 +536,18 @@ class Recording:
         self._tracking(sig, ep, t)
         if cross_track is not None:
             self._scalars(f"{sig}/path/cross_track", cross_track, t)
-        self._odometry(sig, ep, reference, t)
+        self._odometry(sig, ep, cross_track_odom, t)
         self._dhp(sig, ep.detail, t)
         self._loop_signals(sig, ep.detail, t, prefix)
         self._tabs.append((prefix, True))
 
-    def _odometry(self, sig: str, ep, reference: np.ndarray, t) -> None:
+    def _odometry(self, sig: str, ep, cross_track_odom: np.ndarray | None, t) -> None:
         """A drive's odometry beside its truth: the odometry pose's cross-track and its distance from the truth."""
-        from wmr_sim.tasks.metrics import cross_track  # here: `wmr view` imports this module and needs no numba
-
         true, odom = (np.asarray(a, dtype=float).reshape(-1, 3) for a in (ep.pose, ep.pose_odom))
         if not len(odom) or len(odom) != len(ep.R_d) or not np.isfinite(odom).all():
             return
-        self._scalars(f"{sig}/path/cross_track_odom", cross_track(odom[:, :2], reference), t)
+        if cross_track_odom is not None:
+            self._scalars(f"{sig}/path/cross_track_odom", cross_track_odom, t)
         self._scalars(f"{sig}/path/odometry_drift", np.hypot(*(true[:, :2] - odom[:, :2]).T), t)
 
     def _tracking(self, sig: str, ep, t) -> None:

@@ -454,6 +454,7 @@ def record_drive(
         reference=path,
         smoothed=smoothed,
         cross_track=cross_track(ep.pose[:, :2], path),
+        cross_track_odom=cross_track(ep.pose_odom[:, :2], path) if len(ep.pose_odom) else None,
         model=getattr(plant, "model", None),
     )
 
