@@ -297,3 +297,20 @@ def test_in_a_sweep_a_failing_mismatch_fails_its_own_rows_and_the_others_stay(tm
     assert rows["[]"]["status"] == rows['["delay"]']["status"] == "ok"
     boom = rows['["mine.py:boom"]']
     assert boom["status"] != "ok" and "mismatch 'mine.py:boom': actuate() raised RuntimeError: my bug" in boom["error"]
+
+
+def test_the_gym_environments_drive_a_plant_with_its_mismatches():
+    import functools
+
+    gym_env = pytest.importorskip("wmr_sim.envs.gym_env")
+    settings = build({"plant": {"mismatches": ["delay"]}, "mismatches": {"delay": {"steps": 2}}})
+    env = gym_env.WMRVelocityEnv(plant_config=functools.partial(make_plant, settings))
+    env.reset(seed=0)
+    assert [n for n, _ in env.plant.mismatches] == ["delay"]
+    seen = []
+    for _ in range(3):
+        env.step(np.array([0.5, 0.5], dtype=np.float32))
+        seen.append(env.plant.applied_torques)
+    assert seen[0] == seen[1] == (0.0, 0.0) and seen[2][0] > 0  # the action reaches the motors two steps late
+    with pytest.raises(TypeError, match="must make a MuJoCo Plant"):
+        gym_env.WMRVelocityEnv(plant_config=lambda: object())

@@ -50,6 +50,7 @@ Needs the optional extra ``rl`` (gymnasium); the core never imports this module.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -59,6 +60,21 @@ from wmr_sim.io.camera import ChaseCamera
 from wmr_sim.plant.config import TIP_ANGLE
 from wmr_sim.plant.mujoco_plant import Plant, PlantConfig, PlantWarning
 from wmr_sim.tasks import commands as cmd
+
+PlantSource = PlantConfig | Callable[[], Plant] | None
+"""What an environment drives: ``[plant]`` settings (the robot file they name, no mismatch), or a function making a
+plant (``functools.partial(wmr_sim.catalogue.build.make_plant, settings)``: with the settings' mismatches and model)."""
+
+
+def new_plant(source: PlantSource) -> Plant:
+    """The plant `source` describes (`PlantSource`)."""
+    if callable(source):
+        plant = source()
+        if not isinstance(plant, Plant):
+            raise TypeError(f"plant_config: a function must make a MuJoCo Plant, it made a {type(plant).__name__}")
+        return plant
+    return Plant(source)
+
 
 OBS_BOUND = 20.0
 """Observations are clipped to ±20 (m/s, rad/s): far beyond anything the robot reaches on its wheels."""
@@ -82,7 +98,7 @@ class WMRVelocityEnv(gym.Env):
 
     def __init__(
         self,
-        plant_config: PlantConfig | None = None,
+        plant_config: PlantSource = None,
         *,
         pattern: str | np.ndarray = "eq27",
         action_scale: float = 40.0,
@@ -101,7 +117,7 @@ class WMRVelocityEnv(gym.Env):
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
         commands = command_pattern(pattern)
-        self.plant = Plant(plant_config)
+        self.plant = new_plant(plant_config)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.plant.dt)}
         self.render_mode = render_mode
         self._camera = ChaseCamera(self.plant, width=width, height=height) if render_mode else None

@@ -56,11 +56,12 @@ from gymnasium import spaces
 
 from wmr_sim.controllers.baselines import ComputedTorqueLoop, PIGains
 from wmr_sim.controllers.planner import Planner, PlannerConfig, Polyline
-from wmr_sim.envs.gym_env import NOT_RESET, check_action, check_running, episode_end
+from wmr_sim.envs.gym_env import NOT_RESET, PlantSource, check_action, check_running, episode_end, new_plant
 from wmr_sim.io.camera import ChaseCamera
 from wmr_sim.plant.config import TIP_ANGLE
-from wmr_sim.plant.mujoco_plant import Plant, PlantConfig, PlantWarning
+from wmr_sim.plant.mujoco_plant import PlantWarning
 from wmr_sim.tasks import paths
+from wmr_sim.tasks.episodes import judged_on_truth
 
 V_SCALE = 1.0
 """v_d of an action a₀ = 1 [m/s] (eq. (27) commands reach 1 m/s)."""
@@ -174,7 +175,7 @@ class WMRPathEnv(gym.Env):
         self,
         path: str | np.ndarray | None = None,
         *,
-        plant_config: PlantConfig | None = None,
+        plant_config: PlantSource = None,
         planner: PlannerConfig | None = None,
         velocity_loop=None,
         time_limit_factor: float = 2.0,
@@ -198,7 +199,7 @@ class WMRPathEnv(gym.Env):
             if isinstance(path, str)
             else (None if path is None else paths.check_points(path, source="WMR-Path-v0 path"))
         )
-        self.plant = Plant(plant_config)
+        self.plant = new_plant(plant_config)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.plant.dt)}
         self.planner_config = planner or PlannerConfig()
         self.loop = velocity_loop if velocity_loop is not None else default_velocity_loop(self.plant.dt)
@@ -300,6 +301,14 @@ class WMRPathEnv(gym.Env):
         reached = self._plan.remaining < self.planner_config.goal_tolerance and (
             self._plan.s_robot > self.planner.smoothed.length - 2 * self.planner_config.target_distance
         )
+        reached_true = False
+        if reached:  # the robot's end test (on odometry) ends the episode; the truth says whether it got there
+            end = self.planner.smoothed.point_at(self.planner.smoothed.length)
+            true_pose = np.asarray(self._truth[1], dtype=float)
+            off = float(np.hypot(*(true_pose[:2] - end)))
+            goal = self.planner_config.goal_tolerance
+            reached_true, why = judged_on_truth(goal, off, true_pose, np.asarray(pose, dtype=float))
+            failure = failure or why
         tilt = self.plant.tilt()
         if not failure and tilt > TIP_ANGLE:
             failure = f"the robot tipped over at step {n + 1} (tilt {tilt:.2f} rad)"
@@ -309,7 +318,7 @@ class WMRPathEnv(gym.Env):
             failure = f"did not reach the end of the path within {self._time_limit_s:.1f} s"
         self._ended = episode_end(self._n, terminated, truncated)
         info = self._info(n, pose_n, plan_n, R_d, meas, truth, self.plant.applied_torques, u, failure, warned)
-        info.update(cross_track=d, reached_end=bool(reached))
+        info.update(cross_track=d, reached_end=bool(reached_true))
         self._obs = self._observation()
         return self._obs, reward, terminated, truncated, info
 

@@ -32,9 +32,9 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
 from wmr_sim.envs import gym_path
-from wmr_sim.envs.gym_env import REWARDS, WMRVelocityEnv, observation
+from wmr_sim.envs.gym_env import REWARDS, PlantSource, WMRVelocityEnv, new_plant, observation
 from wmr_sim.io import runs
-from wmr_sim.plant.mujoco_plant import Plant, PlantConfig
+from wmr_sim.plant.mujoco_plant import Plant
 from wmr_sim.tasks import commands as cmd
 from wmr_sim.tasks.episodes import run_velocity_episode
 
@@ -73,7 +73,7 @@ class EnvSetup:
             raise ValueError(f"{name}.reward must be one of {REWARDS}, got {self.reward!r}")
         _check_net_gamma(name, self.net, self.gamma)
 
-    def env(self, plant_config: PlantConfig | None = None, pattern: str = "eq27") -> WMRVelocityEnv:
+    def env(self, plant_config: PlantSource = None, pattern: str = "eq27") -> WMRVelocityEnv:
         return WMRVelocityEnv(
             plant_config,
             pattern=pattern,
@@ -179,10 +179,10 @@ def make_sac(env: WMRVelocityEnv, *, seed: int = 0, **kwargs) -> SAC:
 class _EvalCallback(BaseCallback):
     """Every `every` steps: one deterministic eq. (27) episode → (steps, training wall s, RMS v, RMS ω)."""
 
-    def __init__(self, setup: EnvSetup, plant_config: PlantConfig | None, every: int, progress=None) -> None:
+    def __init__(self, setup: EnvSetup, plant_config: PlantSource, every: int, progress=None) -> None:
         super().__init__()
         self.setup, self.every, self.progress = setup, int(every), progress
-        self.plant = Plant(plant_config)
+        self.plant = new_plant(plant_config)
         self.history: list[tuple[int, float, float, float]] = []
         self._t0 = time.perf_counter()
         self._eval_s = 0.0
@@ -216,7 +216,7 @@ def train(
     *,
     setup: EnvSetup = DEFAULTS,
     seed: int = 0,
-    plant_config: PlantConfig | None = None,
+    plant_config: PlantSource = None,
     eval_every: int = 0,
     progress=None,
     **kwargs,
@@ -353,7 +353,7 @@ class PathSetup:
                 f"PathSetup.validation_paths must be an integer in [1, 1000], got {self.validation_paths!r}"
             )
 
-    def env(self, plant_config: PlantConfig | None = None):
+    def env(self, plant_config: PlantSource = None):
         """`WMR-Path-v0` on random paths with this setup's observation and reward."""
         return gym_path.WMRPathEnv(
             plant_config=plant_config, observation=self.observation, reward=self.reward, action=self.action
@@ -426,7 +426,7 @@ def train_path(
     *,
     setup: PathSetup = PATH_SETUPS["sac"],
     seed: int = 0,
-    plant_config: PlantConfig | None = None,
+    plant_config: PlantSource = None,
     progress=None,
     **kwargs,
 ) -> BaseAlgorithm:

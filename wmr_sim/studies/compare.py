@@ -46,7 +46,6 @@ from wmr_sim.controllers import POSTURES
 from wmr_sim.io import runs
 from wmr_sim.io.pool import fork_map, run_tasks
 from wmr_sim.io.progress import log
-from wmr_sim.plant.mujoco_plant import Plant
 from wmr_sim.settings import ConfigError, Settings, dump_toml
 from wmr_sim.studies import model_record
 from wmr_sim.studies.compare_pool import carry_fault, guarded_map
@@ -86,12 +85,14 @@ QUICK_SAC_STEPS = 300
 
 def _rl_job(job: tuple) -> dict:
     """Train one seed of an RL baseline (SAC or PPO) and test it (a process-pool task: imports torch/SB3 only
-    here). `job`: (algo, seed, steps, setup name, plant config, eval every, feedback, actor file, progress)."""
+    here). `job`: (algo, seed, steps, setup name, settings, eval every, feedback, actor file, progress); it trains and
+    tests on the settings' MuJoCo plant, its robot file and mismatches (`make_plant`)."""
     import torch
 
     from wmr_sim.envs import rl_baseline as rl
 
-    algo, seed, steps, setup_name, plant_cfg, eval_every, feedback, actor, progress = job
+    algo, seed, steps, setup_name, settings, eval_every, feedback, actor, progress = job
+    plant_source = functools.partial(make_plant, settings, "mujoco")
     torch.set_num_threads(1)
     setup = rl.ALGOS[algo][1][setup_name].small_budget(steps)  # a tiny budget (tests, --quick) still updates
     label = algo.upper()
@@ -99,11 +100,11 @@ def _rl_job(job: tuple) -> dict:
     def tell(n: int, ev: float, ew: float) -> None:
         log("compare", f"  {label} seed {seed}: {n}/{steps} steps, eq. (27) RMS v {ev:.4f} ω {ew:.4f}", progress)
 
-    model = rl.train(steps, setup=setup, seed=seed, plant_config=plant_cfg, eval_every=eval_every, progress=tell)
+    model = rl.train(steps, setup=setup, seed=seed, plant_config=plant_source, eval_every=eval_every, progress=tell)
     rl.save_actor(model, actor, setup=setup)
-    plant = Plant(plant_cfg)
+    plant = plant_source()
     # the saved actor through the registry, as any run names it ([controllers.sac] actor = ...)
-    ctx = registry.ControllerContext(settings=Settings(plant=plant_cfg), options={"actor": actor, "setup": setup_name})
+    ctx = registry.ControllerContext(settings=settings, options={"actor": actor, "setup": setup_name})
     rows = {
         exp: velocity_row(plant, registry.make(algo, ctx, kind="velocity"), pattern(), feedback)
         for exp, pattern in VELOCITY_EXPERIMENTS.items()
@@ -123,7 +124,7 @@ def _run_rl(algo: str, settings: Settings, out: Path, *, steps: int, seeds: int,
             settings.train.seed + k,
             steps,
             setup_name,
-            settings.plant,
+            settings,
             min(eval_every, steps),
             settings.train.feedback,
             str(out / algo / f"actor_seed{settings.train.seed + k}.npz"),
@@ -554,7 +555,8 @@ def _path_postures(settings: Settings, sel: Selection, details: dict, path_steps
             f"{algo.upper()} on WMR-Path-v0: {steps} steps on random paths (seed {settings.train.seed})",
             progress,
         )
-        model = train_path(steps, setup=PATH_SETUPS[algo], seed=settings.train.seed, plant_config=settings.plant)
+        plant_source = functools.partial(make_plant, settings, "mujoco")
+        model = train_path(steps, setup=PATH_SETUPS[algo], seed=settings.train.seed, plant_config=plant_source)
         postures[algo] = functools.partial(path_posture_controller, model, dt=settings.plant.dt)
         details[f"{algo}_path"] = {"steps": steps, "train_wall_s": model.wmr_train_wall_s}
     return postures

@@ -464,7 +464,7 @@ def run_drive_episode(
     end_error = math.hypot(end_pose[0] - end[0], end_pose[1] - end[1])
     reached = False
     if stopped:  # the robot's end test, on odometry: did the truth get there too?
-        reached, failure = _judged_on_truth(planner.config.goal_tolerance, end_error, end_pose, end_odom)
+        reached, failure = judged_on_truth(planner.config.goal_tolerance, end_error, end_pose, end_odom)
     if not stopped and not failure:
         failure = f"did not reach the end of the path within {time_limit_s:.1f} s"
     k = len(rows["torque"])
@@ -483,7 +483,7 @@ def run_drive_episode(
     )
 
 
-def _judged_on_truth(goal: float, off: float, end_pose: np.ndarray, end_odom: np.ndarray) -> tuple[bool, str]:
+def judged_on_truth(goal: float, off: float, end_pose: np.ndarray, end_odom: np.ndarray) -> tuple[bool, str]:
     """(reached the end, why not) of a drive the robot's end test stopped `off` metres from the path's end: the true
     position of P within `TRUE_END_TOLERANCE` goal tolerances `goal` of the end (docs/design.md §4)."""
     if off < TRUE_END_TOLERANCE * goal:
