@@ -4,8 +4,10 @@ Every entity of an episode lives under ``episodes/<name>/``:
 
 - ``world/robot/<body>``: the MuJoCo bodies posed every step (Transform3D, quaternion x, y, z, w), each
   with its visual geoms from the MJCF as static children (boxes, cylinders, spheres);
-- ``world/floor``; for drives ``world/path/reference`` and ``world/path/smoothed`` (static),
-  ``world/planned`` (the planned positions n+1, n+2), ``world/trajectory/true`` and ``.../odometry``;
+- ``world/floor``, ``world/terrain/<name>`` (the plant's terrain mismatch: ``bumps``, ``ramp_up``, ``ramp_top``,
+  ``ramp_down``, ``heightfield``; static, `wmr_sim.io.recording_scene`); for drives ``world/path/reference`` and
+  ``world/path/smoothed`` (static), ``world/planned`` (the planned positions n+1, n+2), ``world/trajectory/true``
+  and ``.../odometry``;
 - ``signals/velocity/{v, v_d, w, w_d}`` (v, ω the ground truth), ``signals/velocity/encoder/{v, w}`` (what the
   velocity loop was handed: the encoders' (v, ω), or the truth with ``feedback = "truth"``),
   ``signals/torque/{tau_l, tau_r}``, ``signals/dhp/{U, lambda1, lambda2, lambda1_target, lambda2_target}``,
@@ -432,6 +434,15 @@ class Recording:
             elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
                 self.rec.log(path, rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[rgba]), static=True)
 
+    def terrain(self, model, prefix: str) -> None:
+        """The ground the plant ran on beyond the floor (the model's ``terrain_*`` geoms: bumps, a ramp, a
+        heightfield) as static geometry under ``<prefix>/world/terrain/`` (`wmr_sim.io.recording_scene`)."""
+        from wmr_sim.io.recording_scene import terrain_archetypes
+
+        if self.enabled:
+            for name, archetype in terrain_archetypes(model):
+                self.rec.log(f"{prefix}/world/terrain/{name}", archetype, static=True)
+
     def floor(self, prefix: str, extent: float = 6.0) -> None:
         if self.enabled:
             floor = rr.Boxes3D(
@@ -465,6 +476,7 @@ class Recording:
         t = self._times(len(ep.R_d), dt)
         if model is not None:
             self.robot_geometry(model, prefix)
+            self.terrain(model, prefix)
         return t
 
     def camera_frame(self, prefix: str, step: int, sim_time: float, image: np.ndarray) -> None:
