@@ -142,3 +142,98 @@ def seeds_drive_figure(
                 )
     ax.set_aspect("equal", adjustable="datalim")
     return _finish(fig, ax, path, xlabel="x [m]", ylabel="y [m]", title=title)
+
+
+def _shade(ax, t: np.ndarray, unsettled: np.ndarray | None, label: str | None) -> None:
+    """Grey bands over the steps where `unsettled` is True (the transients the settled RMS leaves out)."""
+    if unsettled is None or not unsettled.any():
+        return
+    edges = np.flatnonzero(np.diff(np.r_[0, unsettled.astype(np.int8), 0]))
+    dt = t[1] - t[0] if len(t) > 1 else 1.0
+    for k, (a, b) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
+        ax.axvspan(t[a], t[b - 1] + dt, color="0.85", lw=0, label=label if k == 0 else None)
+
+
+def tracking_figure(
+    t: np.ndarray,
+    R_d: np.ndarray,
+    R: np.ndarray,
+    torque: np.ndarray,
+    path: Path,
+    *,
+    title: str,
+    unsettled: np.ndarray | None = None,
+) -> Path:
+    """A velocity episode over time: v and ω against the reference, the wheel torques; the steps the settled RMS
+    leaves out (`unsettled`, the transients after each jump of the command) shaded grey."""
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6.4), sharex=True)
+    shaded = "left out of the settled RMS"
+    for ch, (ax, unit) in enumerate(zip(axes[:2], ("v [m/s]", "ω [rad/s]"), strict=True)):
+        _shade(ax, t, unsettled, shaded if ch == 0 else None)
+        ax.plot(t, R_d[:, ch], "-", color="k", lw=1.2, label="reference")
+        ax.plot(t, R[:, ch], "--", color="tab:red", lw=1.0, label="actual (truth)")
+        ax.set_ylabel(unit)
+    _shade(axes[2], t, unsettled, None)
+    axes[2].plot(t, torque[:, 0], color="tab:blue", lw=0.9, label="τ left")
+    axes[2].plot(t, torque[:, 1], color="tab:orange", lw=0.9, label="τ right")
+    axes[2].set_ylabel("torque [N m]")
+    axes[2].set_xlabel("time [s]")
+    axes[0].set_title(title)
+    for ax in axes:
+        ax.legend(loc="best", fontsize=7)
+        ax.grid(alpha=0.3)
+    return save(fig, path)
+
+
+def overlay_velocity(traces: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], path: Path, *, title: str) -> Path:
+    """Several velocity episodes over each other: label → (t, R_d, R); v above, ω below, each distinct reference
+    in black."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.2), sharex=True)
+    refs: list[np.ndarray] = []
+    for t, R_d, _ in traces.values():
+        if not any(r.shape == R_d.shape and np.array_equal(r, R_d) for r in refs):
+            refs.append(R_d)
+            for ch, ax in enumerate(axes):
+                ax.plot(t, R_d[:, ch], "-", color="k", lw=1.3, label="reference" if len(refs) == 1 else None)
+    for label, (t, _, R) in traces.items():
+        for ch, ax in enumerate(axes):
+            ax.plot(t, R[:, ch], lw=1.0, alpha=0.85, label=label)
+    axes[0].set_ylabel("v [m/s]")
+    axes[1].set_ylabel("ω [rad/s]")
+    axes[1].set_xlabel("time [s]")
+    axes[0].set_title(title)
+    for ax in axes:
+        ax.legend(loc="best", fontsize=7)
+        ax.grid(alpha=0.3)
+    return save(fig, path)
+
+
+def overlay_paths(drives: dict[str, tuple[np.ndarray, np.ndarray]], path: Path, *, title: str) -> Path:
+    """Several drives over each other: label → (reference path (M, 2), driven poses (N, ≥2)); each distinct
+    reference in black."""
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    refs: list[np.ndarray] = []
+    for ref, _ in drives.values():
+        if not any(r.shape == ref.shape and np.array_equal(r, ref) for r in refs):
+            refs.append(ref)
+            ax.plot(ref[:, 0], ref[:, 1], "-", color="k", lw=1.5, label="reference path" if len(refs) == 1 else None)
+    for label, (_, pose) in drives.items():
+        ax.plot(pose[:, 0], pose[:, 1], lw=1.2, alpha=0.85, label=label)
+    ax.set_aspect("equal", adjustable="datalim")
+    return _finish(fig, ax, path, xlabel="x [m]", ylabel="y [m]", title=title)
+
+
+def overlay_curves(curves: dict[str, tuple[list[float], list[float]]], path: Path, *, title: str) -> Path:
+    """Several trainings' learning curves over each other: label → (RMS v per cycle, RMS ω per cycle)."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.2), sharex=True)
+    for label, (rv, rw) in curves.items():
+        for ax, y in zip(axes, (rv, rw), strict=True):
+            ax.semilogy(np.arange(1, len(y) + 1), y, lw=1.1, label=label)
+    axes[0].set_ylabel("RMS v [m/s]")
+    axes[1].set_ylabel("RMS ω [rad/s]")
+    axes[1].set_xlabel("cycle")
+    axes[0].set_title(title)
+    for ax in axes:
+        ax.legend(loc="best", fontsize=7)
+        ax.grid(alpha=0.3, which="both")
+    return save(fig, path)

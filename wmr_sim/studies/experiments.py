@@ -2,6 +2,7 @@
 
 - `train`: the supervised drive (eq. (27), 500 cycles) → config.toml, metrics.json, checkpoint/, trajectories.npz
 - `velocity_test`: eq. (28) with a trained VNC, learning on or frozen → metrics.json, trajectories.npz
+- each writes its figures into ``figures/`` after its episode (`wmr_sim.studies.run_figures`)
 """
 
 from __future__ import annotations
@@ -121,6 +122,21 @@ def train(
     finally:
         if own:
             rec.close_after(sys.exc_info()[1])
+            _training_figures(out)
+
+
+def _training_figures(out: Path) -> None:
+    """A training run's own figures (`wmr_sim.studies.run_figures.train`), however it ended; one that cannot be
+    drawn is a warning, never the run's failure. A training whose caller passes its recording (`wmr reproduce`)
+    draws none: that study draws its own."""
+    if not (out / "metrics.json").is_file():
+        return
+    try:
+        from wmr_sim.studies import run_figures
+
+        run_figures.train(out)
+    except Exception as exc:  # a figure is a picture of the run, never a reason to lose it
+        print(f"wmr train: warning: the figures were not drawn ({type(exc).__name__}: {exc})", file=sys.stderr)
 
 
 def training_progress(out: str | Path, cycles: int | None) -> tuple[int | None, bool]:
@@ -377,6 +393,10 @@ def velocity_test(
     metrics["timing.velocity_test_wall_s"] = time.perf_counter() - t0
     runs.write_json(out / "metrics.json", metrics)
     runs.save_npz(out / "trajectories.npz", ep.arrays())
+    from wmr_sim.studies import run_figures  # matplotlib: after the episode, never in its loop
+
+    mode = "learning" if metrics["velocity_test.learning"] else "frozen"
+    run_figures.velocity_test(out / "figures", ep.arrays(), plant.dt, title=f"velocity test {name} ({loop}, {mode})")
     if loop == "dhp" and settings.vnc.learning:
         runs.save_checkpoint(out, controller.state_dict(), runs.checkpoint_meta(settings, -1))
     return metrics
