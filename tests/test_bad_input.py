@@ -127,6 +127,8 @@ CASES = [
     (["report", "{tmp}/none", "--into", "{tmp}/d"], "is not a run directory"),
     (["report", "{run}", "--into", "{tmp}/d"], "is not a finished run directory (no report.md)"),
     (["report", "{run}", "--into", "{tmp}/d", "--readme", "{tmp}/none.md"], "none.md"),
+    (["plot", "{run}", "{tmp}/none", "--out", "{tmp}/x.png"], "is not a run directory"),
+    (["plot", "{run}", "--out", "{tmp}/x.png"], "give two or more run directories"),
     (["train", "--config", "@latin1"], "not UTF-8 text (byte 13"),
     (["sweep", "--config", "@latin1"], "not UTF-8 text"),
     (["sweep", "--config", "@sweep_training_axis"], "'vnc.hidden_action' cannot be an axis"),
@@ -212,7 +214,7 @@ def test_bad_input_is_refused_cleanly(args, needle, tmp_path, run_dir, capsys):
             a = _bad_checkpoint(tmp_path, run_dir, a[1:])
         resolved.append(a.replace("{tmp}", str(tmp_path)).replace("{run}", str(run_dir)))
     out = tmp_path / "out"
-    writes = resolved[0] not in ("view", "report", "model-card")  # no run directory, no --out or --quiet
+    writes = resolved[0] not in ("view", "report", "plot", "model-card")  # no run directory, no --out or --quiet
     if writes and "--out" not in resolved and "--resume" not in resolved:
         resolved += ["--out", str(out)]
     listing = sorted(p.name for p in tmp_path.iterdir())

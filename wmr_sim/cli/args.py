@@ -331,17 +331,19 @@ def _sweep(sub) -> None:
 
 
 def _view(sub) -> None:
-    """`wmr view`: serve a run's recording to the Rerun web viewer."""
+    """`wmr view`: serve runs' recordings to the Rerun web viewer."""
     w = sub.add_parser(
         "view",
-        help="serve a run's recording in the Rerun web viewer and print the URL to open",
+        help="serve runs' recordings in the Rerun web viewer and print the URL to open",
         description="Serve RUN_DIR/recording.rrd (or an .rrd file) to Rerun's web viewer over HTTP, with a gRPC "
-        "server holding the recording; prints the URL to open in a browser. Both listen on 127.0.0.1 (this host "
+        "server holding the recording; prints the URL to open in a browser. Several runs are served as one "
+        "recording, each under its run directory's name, on the shared timelines (step, sim_time), with a first "
+        "tab that overlays them. Both listen on 127.0.0.1 (this host "
         "only) unless --bind says otherwise; ports in use are refused. The recording is verified first: one cut "
         "short (a run killed while writing it, a partial copy) or otherwise damaged is refused with exit 2 unless "
         "--allow-damaged. The server stops with `wmr view`, however that ends (Ctrl-C, SIGTERM, kill -9).",
     )
-    w.add_argument("run", metavar="RUN_DIR", help="a run directory (its recording.rrd) or an .rrd file")
+    w.add_argument("run", metavar="RUN_DIR", nargs="+", help="run directories (their recording.rrd) or .rrd files")
     w.add_argument("--port", type=int, default=9090, help="the web viewer's HTTP port (default 9090)")
     w.add_argument("--grpc-port", type=int, default=9876, dest="grpc_port", help="the gRPC port (default 9876)")
     w.add_argument(
@@ -405,6 +407,20 @@ def _report(sub) -> None:
     )
 
 
+def _plot(sub) -> None:
+    """`wmr plot`: runs of one kind drawn over each other."""
+    p = sub.add_parser(
+        "plot",
+        help="overlay runs of one kind (velocity-test, drive, train) in one PNG, labelled by what differs",
+        description="Draw runs of one kind over each other: velocity-test runs' v and ω with the reference, drive "
+        "runs' paths with the reference path, train runs' learning curves. Each run is labelled by the settings that "
+        "differ between the runs' config.toml (e.g. plant.mismatches=['delay']), its folder's name where none do. "
+        "Runs of different kinds are refused (exit 2) (wmr_sim/studies/plot.py).",
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="two or more run directories of one kind")
+    p.add_argument("--out", metavar="FILE.png", required=True, help="the PNG to write (replaced if it exists)")
+
+
 def _model_card(sub) -> None:
     """`wmr model-card`: the plant as MuJoCo computes it beside the controllers' nominal model."""
     c = sub.add_parser(
@@ -437,5 +453,6 @@ def build_parser() -> argparse.ArgumentParser:
     _bench(sub)
     _lq_check(sub)
     _report(sub)
+    _plot(sub)
     _model_card(sub)
     return parser

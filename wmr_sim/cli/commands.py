@@ -491,43 +491,69 @@ def _cmd_lq_check(args) -> int:
     return 0
 
 
-def _cmd_view(args) -> int:
-    """`wmr view`: serve a run's recording (verified first) to the Rerun web viewer until Ctrl-C or --seconds."""
-    path = Path(args.run)
+def _view_rrd(run: str, allow_damaged: bool) -> tuple[Path, str | None]:
+    """The recording `run` names (a run directory's or an .rrd file), verified: (its path, what is wrong with it,
+    or None). One that is missing, no recording, or damaged without `allow_damaged` is refused (exit 2)."""
+    path = Path(run)
     rrd = path if path.suffix == ".rrd" else path / RECORDING_FILE
     if not rrd.is_file():
         raise Fail(EXIT_BAD_INPUT, f"no recording at {str(rrd)!r} (a run directory with {RECORDING_FILE}, or an .rrd)")
-    if args.seconds is not None and not args.seconds > 0:
-        raise Fail(EXIT_BAD_INPUT, f"--seconds must be > 0, got {args.seconds}")
     try:
         problem = check_recording(rrd)  # a recording cut short is refused (exit 2), or served with a warning
     except ValueError as exc:  # not a recording at all
         raise Fail(EXIT_BAD_INPUT, str(exc)) from None
-    if problem and not args.allow_damaged:
+    if problem and not allow_damaged:
         raise Fail(EXIT_BAD_INPUT, f"{rrd} is truncated or damaged ({problem}); --allow-damaged serves it anyway")
+    return rrd, problem
+
+
+def _view_merged(rrds: list[Path], tmp: str) -> tuple[Path, str]:
+    """Several recordings as one in `tmp` (each run under its name: `wmr_sim.io.recording_merge`): (the file, what
+    to say of it)."""
+    from wmr_sim.io.recording_merge import merge_recordings, run_labels
+
+    labels = run_labels(rrds)
     try:
-        url, grpc_url, server = serve_web(rrd, web_port=args.port, grpc_port=args.grpc_port, bind=args.bind)
-    except ValueError as exc:
-        raise Fail(EXIT_BAD_INPUT, str(exc)) from None
-    for warning in [f"{rrd} is truncated or damaged ({problem}); serving what can be read"] if problem else []:
-        print(f"wmr view: warning: {warning}", file=sys.stderr, flush=True)
-    if every_interface(args.bind):
-        print(
-            f"wmr view: warning: --bind {args.bind} serves the recording to every network this host is on; "
-            f"open the URL with this host's address in place of {args.bind}",
-            file=sys.stderr,
-            flush=True,
-        )
-    print(f"serving {rrd}\nopen {url}\n(gRPC {grpc_url}; Ctrl-C stops)", flush=True)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops like Ctrl-C: the server too
-    t_end = time.monotonic() + args.seconds if args.seconds else float("inf")
-    try:
-        while time.monotonic() < t_end and server.poll() is None:
-            time.sleep(0.2)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        stop_server(server)  # its whole process group; were `wmr view` killed outright, it dies with it
+        merged = merge_recordings(rrds, Path(tmp), labels)
+    except Exception as exc:  # a damaged recording (--allow-damaged) that cannot be read whole
+        raise Fail(EXIT_BAD_INPUT, f"the recordings could not be merged: {exc}") from None
+    named = ", ".join(f"{r} as {label}/" for r, label in zip(rrds, labels, strict=True))
+    return merged, f"{len(rrds)} recordings as one ({named})"
+
+
+def _cmd_view(args) -> int:
+    """`wmr view`: serve runs' recordings (verified first; several merged into one, each run under its name) to the
+    Rerun web viewer until Ctrl-C or --seconds."""
+    import tempfile
+
+    if args.seconds is not None and not args.seconds > 0:
+        raise Fail(EXIT_BAD_INPUT, f"--seconds must be > 0, got {args.seconds}")
+    found = [_view_rrd(run, args.allow_damaged) for run in args.run]
+    with tempfile.TemporaryDirectory(prefix="wmr-view-") as tmp:
+        rrd, what = (found[0][0], str(found[0][0])) if len(found) == 1 else _view_merged([r for r, _ in found], tmp)
+        try:
+            url, grpc_url, server = serve_web(rrd, web_port=args.port, grpc_port=args.grpc_port, bind=args.bind)
+        except ValueError as exc:
+            raise Fail(EXIT_BAD_INPUT, str(exc)) from None
+        for bad, problem in [(r, p) for r, p in found if p]:
+            print(f"wmr view: warning: {bad} is truncated or damaged ({problem}); serving what can be read", file=sys.stderr, flush=True)
+        if every_interface(args.bind):
+            print(
+                f"wmr view: warning: --bind {args.bind} serves the recording to every network this host is on; "
+                f"open the URL with this host's address in place of {args.bind}",
+                file=sys.stderr,
+                flush=True,
+            )
+        print(f"serving {what}\nopen {url}\n(gRPC {grpc_url}; Ctrl-C stops)", flush=True)
+        signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops like Ctrl-C: the server too
+        t_end = time.monotonic() + args.seconds if args.seconds else float("inf")
+        try:
+            while time.monotonic() < t_end and server.poll() is None:
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            stop_server(server)  # its whole process group; were `wmr view` killed outright, it dies with it
     if server.returncode not in (0, -15) and time.monotonic() < t_end:
         raise Fail(EXIT_FAILED, f"the Rerun server stopped (exit {server.returncode})")
     return 0
@@ -555,6 +581,15 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _cmd_plot(args) -> int:
+    """`wmr plot`: runs of one kind overlaid in one PNG (`wmr_sim.studies.plot`); runs of different kinds exit 2."""
+    from wmr_sim.studies import plot  # matplotlib, which no other command needs at its start
+
+    out, labels = plot.plot(args.runs, args.out)
+    print(f"{out}: " + "; ".join(labels))
+    return 0
+
+
 def _cmd_model_card(args) -> int:
     """`wmr model-card`: the model card of --config's plant (default the shipped robot) beside the controllers' model;
     writes no run directory."""
@@ -569,6 +604,7 @@ def _cmd_model_card(args) -> int:
 COMMANDS = {
     "model-card": _cmd_model_card,
     "report": _cmd_report,
+    "plot": _cmd_plot,
     "bench": _cmd_bench,
     "lq-check": _cmd_lq_check,
     "sweep": _cmd_sweep,

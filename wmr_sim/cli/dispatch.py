@@ -46,7 +46,7 @@ def run(args, argv: list[str]) -> int:
     gone: list[Path] = []
     started = time.time()
     source = None
-    if args.command not in ("view", "report", "model-card"):  # the commands that write run directories
+    if args.command not in ("view", "report", "plot", "model-card"):  # the commands that write run directories
         source = source_state()
     try:
         try:
