@@ -536,7 +536,11 @@ def _cmd_view(args) -> int:
         except ValueError as exc:
             raise Fail(EXIT_BAD_INPUT, str(exc)) from None
         for bad, problem in [(r, p) for r, p in found if p]:
-            print(f"wmr view: warning: {bad} is truncated or damaged ({problem}); serving what can be read", file=sys.stderr, flush=True)
+            print(
+                f"wmr view: warning: {bad} is truncated or damaged ({problem}); serving what can be read",
+                file=sys.stderr,
+                flush=True,
+            )
         if every_interface(args.bind):
             print(
                 f"wmr view: warning: --bind {args.bind} serves the recording to every network this host is on; "

@@ -364,6 +364,8 @@ class Recording:
         """The file written until `close()` renames it: a name of this writer's own, so two writers of one run do
         not write into one file."""
         self._tabs: list = []
+        self._first_tabs: list = []
+        """Tabs of the caller's own, put before the episodes' (`wmr_sim.io.recording_merge`'s overlay of runs)."""
         self._cameras: set[str] = set()
         self._loop_panels: set[str] = set()
         self.rec = None
@@ -602,7 +604,7 @@ class Recording:
 
     # ------------------------------------------------------------------------------------- closing
     def blueprint(self) -> rrb.Blueprint:
-        tabs = []
+        tabs = list(self._first_tabs)
         for prefix, is_drive in self._tabs:
             if is_drive is None:
                 tabs.append(rrb.TimeSeriesView(origin=prefix, name="training: RMS per cycle"))
