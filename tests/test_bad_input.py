@@ -125,7 +125,7 @@ CASES = [
     (["lq-check", "--seed", "-1"], "LQSettings.seed must be an integer >= 0"),
     (["report", "--into", "{tmp}/d"], "give the run directories"),
     (["report", "{tmp}/none", "--into", "{tmp}/d"], "is not a run directory"),
-    (["report", "{run}", "--into", "{tmp}/d"], "is not a finished run directory (no report.md)"),
+    (["report", "{tmp}", "--into", "{tmp}/d"], "is not a finished run directory (no report.md, no metrics.json)"),
     (["report", "{run}", "--into", "{tmp}/d", "--readme", "{tmp}/none.md"], "none.md"),
     (["plot", "{run}", "{tmp}/none", "--out", "{tmp}/x.png"], "is not a run directory"),
     (["plot", "{run}", "--out", "{tmp}/x.png"], "give two or more run directories"),

@@ -190,7 +190,11 @@ UNITS = {
 def card_text(card_: ModelCard, nominal: RobotParams) -> str:
     """The card as a table: symbol, the plant's value (MuJoCo), the controllers' (nominal), their difference in % of
     the nominal."""
-    plant, nom = card_.to_dict(), nominal_dict(nominal)
+    return table_text(card_.to_dict(), nominal_dict(nominal), card_.file)
+
+
+def table_text(plant: Mapping[str, float | int], nom: Mapping[str, float], file: str) -> str:
+    """`card_text` from a card's dictionaries (``model_card.json``'s "plant" and "nominal") and its robot file."""
     rows = [("symbol", "unit", "plant (MuJoCo)", "nominal (controllers)", "difference")]
     for sym, value in plant.items():
         n = nom.get(NOMINAL_OF.get(sym, sym))
@@ -200,7 +204,7 @@ def card_text(card_: ModelCard, nominal: RobotParams) -> str:
         diff = "" if n is None or n == 0 else f"{100.0 * (value - n) / abs(n):+.2f} %".replace("-0.00", "+0.00")
         rows.append((sym, unit, _fmt(value), "" if n is None else _fmt(n), diff))
     widths = [max(len(r[i]) for r in rows) for i in range(5)]
-    lines = [f"model card of {card_.file}"]
+    lines = [f"model card of {file}"]
     for i, row in enumerate(rows):
         cells = zip(row, widths, strict=True)
         lines.append("  ".join(c.ljust(w) if j < 2 else c.rjust(w) for j, (c, w) in enumerate(cells)))

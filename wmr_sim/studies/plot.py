@@ -38,6 +38,11 @@ def flat_config(run_dir: str | Path) -> dict[str, object]:
         return {}
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"{str(f)!r} cannot be read as TOML: {exc}") from None
+    return flat_config_of(raw)
+
+
+def flat_config_of(raw: dict) -> dict[str, object]:
+    """Settings tables as ``{"table.key": value}`` (`flat_config`)."""
     out: dict[str, object] = {}
 
     def walk(prefix: str, table: dict) -> None:
@@ -51,10 +56,11 @@ def flat_config(run_dir: str | Path) -> dict[str, object]:
     return out
 
 
-def _show(value: object) -> str:
+def show(value: object) -> str:
+    """A setting's value in a label: a string as it is, anything else as Python writes it (``['delay']``)."""
     if value is None:
         return "unset"
-    return value if isinstance(value, str) else repr(value)
+    return value if isinstance(value, str) and value else repr(value)
 
 
 def differing(configs: list[dict[str, object]]) -> list[str]:
@@ -70,7 +76,7 @@ def labels(configs: list[dict[str, object]], names: list[str]) -> list[str]:
     keys = differing(configs)
     out = []
     for c, name in zip(configs, names, strict=True):
-        parts = [f"{k}={_show(c.get(k))}" for k in keys[:MAX_KEYS]]
+        parts = [f"{k}={show(c.get(k))}" for k in keys[:MAX_KEYS]]
         if len(keys) > MAX_KEYS:
             parts.append(f"+{len(keys) - MAX_KEYS} more")
         out.append(", ".join(parts) or name)
