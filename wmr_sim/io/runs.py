@@ -111,9 +111,11 @@ RUN_FILES = (
     "model_card.json",
     "model_files.json",
     "model",
+    "figures",
 )
-"""What a run writes into its directory by name (the last three: its robot's record, `wmr_sim.studies.model_record`;
-besides its recordings, `recording*.rrd`, and their temporary files): all that `remove_run_files` removes."""
+"""What a run writes into its directory by name (``model_card.json``, ``model_files.json``, ``model``: its robot's
+record, `wmr_sim.studies.model_record`; ``figures``: its pictures, `wmr_sim.studies.run_figures`; besides its
+recordings, `recording*.rrd`, and their temporary files): all that `remove_run_files` removes."""
 
 
 def remove_run_files(path: str | Path) -> list[str]:
