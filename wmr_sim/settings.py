@@ -149,7 +149,6 @@ MODEL_RANGES = {
     "d": (-2.0, 2.0, "m"),
     "r": (0.01, 2.0, "m"),
     "b": (0.01, 5.0, "m"),
-    "l": (0.01, 20.0, "m"),
     "mc": (0.1, 1e4, "kg"),
     "mw": (0.01, 1e3, "kg"),
     "Ic": (1e-4, 1e4, "kg m^2"),
@@ -162,7 +161,8 @@ MODEL_RANGES = {
 @dataclass(frozen=True)
 class ModelSettings:
     """The nominal model the controllers assume (eq. (7)): Table 1, another robot's numbers, or the robot file's own
-    (``from = "plant"``), and scale factors on top to study a model that is wrong.
+    (``from = "plant"``), and scale factors on top to study a model that is wrong. Every Table 1 parameter eq. (7)
+    uses; not the length l, which no controller reads (a sweep axis on it would change nothing).
 
     Used by the VNC's plant model (eqs. (9)-(11)) and the classic loops (B⁻¹, M11, M22, inverse dynamics);
     the MuJoCo plant keeps its own values (`wmr model-card` sets the two side by side). The defaults reproduce the
@@ -180,8 +180,6 @@ class ModelSettings:
     """Rear-wheel radius [m] (Table 1: 0.125)."""
     b: float = TABLE1.b
     """Half the rear axle [m] (Table 1: 0.265)."""
-    l: float = TABLE1.l  # noqa: E741  (the paper's symbol)
-    """Length of the robot [m] (Table 1: 0.8; eq. (7) does not use it)."""
     mc: float = TABLE1.mc
     """Mass of the body without the rear wheels [kg] (Table 1: 110)."""
     mw: float = TABLE1.mw

@@ -35,6 +35,7 @@ from wmr_sim.studies import model_record
 from wmr_sim.studies.experiments import clone_vnc, load_trained, make_plant, run_drive, train
 from wmr_sim.tasks import commands as cmd
 from wmr_sim.tasks.episodes import PlantFault, TrainingDiverged
+from wmr_sim.tasks.metrics import t_ci95
 from wmr_sim.tasks.rows import drive_row, velocity_row
 
 MEASURES = (
@@ -153,7 +154,6 @@ def _measures(r: dict, levels, steps_per_cycle: int) -> dict:
 
 def aggregate(results: list[dict], designs: list[str], levels, steps_per_cycle: int) -> dict:
     """metrics.json's ``designs.*`` keys: each measure's values over seeds, mean and t 95 % CI."""
-    from wmr_sim.studies.seeds import t_ci95  # matplotlib (`reproduce`), which the designs' jobs do not need
 
     agg: dict = {}
     for design in designs:

@@ -32,6 +32,7 @@ from wmr_sim.io.recording import RerunSink
 from wmr_sim.settings import ConfigError, Settings, build, dump_toml, load_toml, repeated
 from wmr_sim.studies import model_record
 from wmr_sim.studies.reproduce import CLAIMS, PNC_DRIVES, reproduce
+from wmr_sim.tasks.metrics import t_ci95
 
 MAX_SEEDS = 1000
 
@@ -76,21 +77,6 @@ def _run_seed(task: dict) -> dict:
     label = f"seed {task['seed']}" if task["progress"] else False
     m = reproduce(settings, d, progress=label, sink=RerunSink(task["sink"]), comparison=False)
     return {"seed": task["seed"], "metrics": m, "reused": False}
-
-
-def t_ci95(values) -> tuple[float, float, float]:
-    """(mean, low, high): Student's t 95 % confidence interval of the mean (NaN bounds for one value)."""
-    from scipy.special import stdtrit  # t's quantile function (scipy.stats' t.ppf, without importing scipy.stats)
-
-    x = np.asarray(values, dtype=float)
-    x = x[np.isfinite(x)]
-    if len(x) == 0:
-        return float("nan"), float("nan"), float("nan")
-    mean = float(x.mean())
-    if len(x) < 2:
-        return mean, float("nan"), float("nan")
-    half = float(stdtrit(len(x) - 1, 0.975) * x.std(ddof=1) / math.sqrt(len(x)))
-    return mean, mean - half, mean + half
 
 
 def _finite(v) -> float:

@@ -12,6 +12,21 @@ import numpy as np
 from wmr_sim.controllers.planner import Polyline, find_corners
 
 
+def t_ci95(values) -> tuple[float, float, float]:
+    """(mean, low, high): Student's t 95 % confidence interval of the mean (NaN bounds for one value)."""
+    from scipy.special import stdtrit  # t's quantile function (scipy.stats' t.ppf, without importing scipy.stats)
+
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return float("nan"), float("nan"), float("nan")
+    mean = float(x.mean())
+    if len(x) < 2:
+        return mean, float("nan"), float("nan")
+    half = float(stdtrit(len(x) - 1, 0.975) * x.std(ddof=1) / math.sqrt(len(x)))
+    return mean, mean - half, mean + half
+
+
 def rms(x) -> float:
     """Root mean square of an array (over all entries)."""
     x = np.asarray(x, dtype=float)
