@@ -12,6 +12,7 @@ import numpy as np
 from wmr_sim.io import runs
 from wmr_sim.studies.sweep_plan import TUNED_BY, Plan
 from wmr_sim.studies.sweep_spec import SweepSpec
+from wmr_sim.tasks.metrics import t_ci95
 from wmr_sim.tasks.rows import VELOCITY_EXPERIMENTS
 
 MAIN_METRIC = {"velocity": ("rms_v_settled", "rms_w_settled", "rms_v", "rms_w"), "drive": ("rms_cross_track_m",)}
@@ -46,6 +47,11 @@ def _groups(spec: SweepSpec, rows: list[dict]):
         g = out.setdefault((r["axis"], r["experiment"]), {})
         g.setdefault(r["controller"], {}).setdefault(r["value_label"], []).append(r)
     return out
+
+
+def figure_name(axis: str, experiment: str) -> str:
+    """The file of one effect's figure, ``<axis>__<experiment>.png`` in characters any file system takes."""
+    return "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in f"{axis}__{experiment}") + ".png"
 
 
 def _metric_names(experiment: str) -> tuple[str, ...]:
@@ -99,8 +105,7 @@ def figures(spec: SweepSpec, rows: list[dict], figs: Path) -> list[Path]:
             ax.set_ylabel(metric)
         axes[0][0].set_title(f"{spec.name}: {exp} (band: min-max over seeds; x: a failed cell)", fontsize=9)
         axes[0][-1].legend(fontsize=7)
-        safe = "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in f"{axis}__{exp}")
-        made.append(save(fig, figs / f"{safe}.png"))
+        made.append(save(fig, figs / figure_name(axis, exp)))
     for exp in spec.experiments:
         panels = [(axis, by_ctrl) for (axis, e), by_ctrl in groups.items() if e == exp]
         if len(panels) < 2:
@@ -144,13 +149,39 @@ def overview_table(spec: SweepSpec, rows: list[dict], experiment: str, metric: s
 
 
 def _cell_text(rs: list[dict], metric: str) -> str:
+    """The seeds' mean and Student's t 95 % interval of the mean (`t_ci95`), and how many seeds' cells failed."""
     vals = np.array([r[metric] for r in rs if r["status"] == "ok"], dtype=float)
     vals = vals[np.isfinite(vals)]
     nfail = sum(1 for r in rs if r["status"] != "ok")
     if len(vals) == 0:
         return f"failed ({nfail})"
-    txt = f"{vals.mean():.4f}" + (f" ± {vals.std():.4f}" if len(vals) > 1 else "")
+    mean, lo, hi = t_ci95(vals)
+    txt = f"{mean:.4f}" + (f" [{lo:.4f}, {hi:.4f}]" if len(vals) > 1 else "")
     return txt + (f" ({nfail} failed)" if nfail else "")
+
+
+def ranking(by_ctrl: dict[str, dict[str, list[dict]]], metric: str) -> list[tuple[str, int, float]]:
+    """The controllers of one effect, best first: (controller, failed cells, mean over the effect's values of the
+    seeds' mean `metric`), ordered by fewer failed cells, then the lower mean (a value where every seed failed counts
+    only as failures)."""
+    out = []
+    for ctrl, by_val in by_ctrl.items():
+        fails, means = 0, []
+        for rs in by_val.values():
+            fails += sum(1 for r in rs if r["status"] != "ok")
+            v = np.array([r[metric] for r in rs if r["status"] == "ok"], dtype=float)
+            if np.isfinite(v).any():
+                means.append(float(np.nanmean(v)))
+        out.append((ctrl, fails, float(np.mean(means)) if means else math.inf))
+    return sorted(out, key=lambda t: (t[1], t[2]))
+
+
+def _ranking_line(by_ctrl: dict, metric: str) -> str:
+    parts = [
+        f"{i}. `{c}` {m:.4f}" + (f" ({f} failed)" if f else "")
+        for i, (c, f, m) in enumerate(ranking(by_ctrl, metric), 1)
+    ]
+    return f"Ranking (fewest failed cells, then the lowest mean of {metric} over the values): " + "; ".join(parts)
 
 
 def method(p: Plan) -> str:
@@ -186,13 +217,15 @@ def method(p: Plan) -> str:
 
 
 def report(p: Plan, rows: list[dict], figs: list[Path]) -> str:
-    """report.md: per effect and experiment, the mean ± std over seeds of the main metric per controller."""
+    """report.md: per effect and experiment, the mean and 95 % interval over seeds of the main metrics per controller,
+    the failed cells, and each effect's ranking of the controllers (`ranking`), computed from those numbers."""
     spec = p.spec
     lines = [
         f"# Sweep `{spec.name}`",
         "",
         f"{len(rows)} cells: controllers {', '.join(spec.controllers)}; experiments {', '.join(spec.experiments)}; "
-        f"seeds {list(spec.seeds)}. {method(p)} Entries: mean ± std over seeds.",
+        f"seeds {list(spec.seeds)}. {method(p)} Entries: mean over seeds [Student's t 95 % interval of the mean] "
+        "(failed cells: how many seeds' cells failed).",
     ]
     if len(spec.axes) > 1:
         for exp in spec.experiments:
@@ -207,6 +240,11 @@ def report(p: Plan, rows: list[dict], figs: list[Path]) -> str:
             for lab in labels:
                 cells_ = [_cell_text(by_ctrl[c].get(lab, []), metric) for c in by_ctrl]
                 lines.append(f"| {lab} | " + " | ".join(cells_) + " |")
+            if metric == _metric_names(exp)[0]:
+                lines += ["", _ranking_line(by_ctrl, metric)]
+            fig = figure_name(axis, exp)
+            if metric == _metric_names(exp)[0] and any(f.name == fig for f in figs):
+                lines += ["", f"![{axis} — {exp}](figures/{fig})"]
     failed = [r for r in rows if r["status"] != "ok"]
     if failed:
         lines += ["", f"### Failed cells ({len(failed)})", ""]
