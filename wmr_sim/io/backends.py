@@ -4,7 +4,11 @@ maps a function its caller names over picklable tasks and yields (index, result)
 
 from __future__ import annotations
 
+import contextlib
 import os
+import socket
+import sys
+import tempfile
 from pathlib import Path
 
 from wmr_sim.io.pool import Pool, WorkerDied
@@ -42,7 +46,18 @@ class Local:
 
 
 class Ray:
-    """The same tasks as Ray remote functions (a cluster at `address`, or a local Ray with `workers` CPUs)."""
+    """The same tasks as Ray remote functions: on a cluster at `address` (``host:port`` of its head, ``auto``: the
+    one started on this machine), or a local Ray with `workers` CPUs.
+
+    A cluster's every node needs this checkout (or the installed package) and the Python environment at the same
+    path as here, and so the files the sweep names (your controllers and mismatches, robot files) and, for a sweep
+    that trains, its run directory: a shared filesystem, or the same clone on each machine. Each worker starts in
+    this process's directory where its node has it (so relative paths and your modules resolve as in a local
+    worker). One that cannot connect — no cluster at the address, no token or the wrong one (Ray's token
+    authentication: ``RAY_AUTH_TOKEN``, ``RAY_AUTH_TOKEN_PATH`` or ``~/.ray/auth_token``) — is a `BackendError`
+    saying what to do, as is a node without the checkout."""
+
+    CONNECT_TIMEOUT_S = 5.0
 
     def __init__(self, workers: int, address: str | None) -> None:
         try:
@@ -51,15 +66,67 @@ class Ray:
             raise BackendError("--backend ray needs the 'ray' extra: pip install -e '.[ray]'") from None
         self.ray = ray
         self._own = not ray.is_initialized()
+        self.root = str(Path(__file__).resolve().parents[2])
+        self.cwd = os.getcwd()
         if self._own:
-            root = str(Path(__file__).resolve().parents[2])
             # the current directory too: a controller named as an entry point in it resolves on the workers
-            env = {"env_vars": {"PYTHONPATH": os.pathsep.join([root, os.getcwd()]), "OMP_NUM_THREADS": "1"}}
-            kw = dict(address=address) if address else dict(num_cpus=workers, include_dashboard=False)
-            ray.init(runtime_env=env, log_to_driver=False, configure_logging=False, **kw)
+            env = {"env_vars": {"PYTHONPATH": os.pathsep.join([self.root, self.cwd]), "OMP_NUM_THREADS": "1"}}
+            if address:
+                _reachable(address, self.CONNECT_TIMEOUT_S)
+                kw = dict(address=address)
+            else:
+                kw = dict(num_cpus=workers, include_dashboard=False)
+            if not address:
+                ray.init(runtime_env=env, log_to_driver=False, configure_logging=False, **kw)
+            else:
+                with _stderr_held() as held:  # Ray's C++ warnings of a refused connection: our one line instead
+                    try:
+                        ray.init(runtime_env=env, log_to_driver=False, configure_logging=False, **kw)
+                    except Exception as exc:
+                        held.drop = True
+                        raise BackendError(_connect_error(address, exc)) from None
+            if address:
+                self._check_nodes(address)
+
+    def _check_nodes(self, address: str) -> None:
+        """Refuse a cluster with a node that lacks this checkout (each node answers a task pinned to it)."""
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+        root = self.root
+
+        def has_checkout():  # nested: sent by value, so it runs on a node without the package
+            import socket
+
+            return socket.gethostname(), os.path.isfile(os.path.join(root, "wmr_sim", "__init__.py"))
+
+        probe = self.ray.remote(num_cpus=0)(has_checkout)
+        nodes = [n for n in self.ray.nodes() if n.get("Alive")]
+        refs = [
+            probe.options(scheduling_strategy=NodeAffinitySchedulingStrategy(n["NodeID"], soft=False)).remote()
+            for n in nodes
+        ]
+        lacking = [
+            f"{host} ({n.get('NodeManagerAddress', '?')})"
+            for n, (host, ok) in zip(nodes, self.ray.get(refs), strict=True)
+            if not ok
+        ]
+        if lacking:
+            self.ray.shutdown()
+            raise BackendError(
+                f"--ray-address {address}: node(s) {', '.join(lacking)} have no {root}: every node of the cluster "
+                "needs this checkout and its Python environment at the same path (a shared filesystem or the same "
+                "clone)"
+            )
 
     def map_unordered(self, fn, items):
-        remote = self.ray.remote(num_cpus=1)(fn)
+        cwd = self.cwd
+
+        def in_dir(item):  # nested: sent by value (`fn` by reference), each task in the driver's directory
+            if os.path.isdir(cwd) and os.getcwd() != cwd:
+                os.chdir(cwd)
+            return fn(item)
+
+        remote = self.ray.remote(num_cpus=1)(in_dir).options(name=getattr(fn, "__name__", "task"))
         refs = {remote.remote(it): i for i, it in enumerate(items)}
         pending = list(refs)
         while pending:
@@ -75,6 +142,66 @@ class Ray:
             self.ray.shutdown()
 
     stop = close
+
+
+class _Held:
+    drop = False
+
+
+@contextlib.contextmanager
+def _stderr_held():
+    """File descriptor 2 into a temporary file for the block, written to stderr after it unless ``.drop`` is set
+    (only while this process starts nothing that inherits it: joining a cluster, not starting a local Ray)."""
+    held = _Held()
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no real stderr (a test's capture): nothing to hold
+        yield held
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield held
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            if not held.drop:
+                tmp.seek(0)
+                sys.stderr.write(tmp.read().decode("utf-8", "replace"))
+
+
+def _reachable(address: str, timeout: float) -> None:
+    """A `BackendError` unless something listens at `address` (``host:port``; other forms, ``auto`` or
+    ``ray://...``, are left to Ray): Ray itself waits minutes for a head that is not there."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "://" in address:
+        return
+    try:
+        socket.create_connection((host.strip("[]") or "127.0.0.1", int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise BackendError(
+            f"--ray-address {address}: no Ray cluster answers there ({exc.strerror or exc}); start its head with "
+            f"`ray start --head --port {port}` on that machine, or give the address `ray start --head` printed"
+        ) from None
+
+
+def _connect_error(address: str, exc: Exception) -> str:
+    """One line for a failed `ray.init(address=...)`: what to do."""
+    msg = str(exc)
+    fix = (
+        "copy the head's token (`ray get-auth-token` on the head) to ~/.ray/auth_token here, or export "
+        "RAY_AUTH_TOKEN=<token> (or RAY_AUTH_TOKEN_PATH=<file>)"
+    )
+    if "InvalidAuthToken" in msg or "missing or incorrect" in msg or "invalid or incorrect" in msg:
+        return f"--ray-address {address}: the cluster refused this machine's Ray authentication token; {fix}"
+    if "has no token" in msg:
+        return f"--ray-address {address}: the cluster wants a Ray authentication token and there is none here; {fix}"
+    if "RAY_AUTH_TOKEN_PATH" in msg:
+        return f"--ray-address {address}: RAY_AUTH_TOKEN_PATH names no readable token file; {fix}"
+    first = msg.strip().splitlines()[0] if msg.strip() else ""
+    return f"--ray-address {address}: Ray could not connect ({type(exc).__name__}: {first[:300]})"
 
 
 def make_backend(backend: str, workers: int, ray_address: str | None = None, isolate: bool = False):
