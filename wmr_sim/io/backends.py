@@ -55,7 +55,7 @@ class Ray:
     this process's directory where its node has it (so relative paths and your modules resolve as in a local
     worker). One that cannot connect — no cluster at the address, no token or the wrong one (Ray's token
     authentication: ``RAY_AUTH_TOKEN``, ``RAY_AUTH_TOKEN_PATH`` or ``~/.ray/auth_token``) — is a `BackendError`
-    saying what to do, as is a node without the checkout."""
+    saying what to do, as is a node that cannot import this package."""
 
     CONNECT_TIMEOUT_S = 5.0
 
@@ -89,33 +89,35 @@ class Ray:
                 self._check_nodes(address)
 
     def _check_nodes(self, address: str) -> None:
-        """Refuse a cluster with a node that lacks this checkout (each node answers a task pinned to it)."""
+        """Refuse a cluster with a node that cannot import this package (each node answers a task pinned to it)."""
         from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
-        root = self.root
-
-        def has_checkout():  # nested: sent by value, so it runs on a node without the package
+        def imports_wmr():  # nested: sent by value, so it runs on a node without the package
             import socket
 
-            return socket.gethostname(), os.path.isfile(os.path.join(root, "wmr_sim", "__init__.py"))
+            try:
+                import wmr_sim  # noqa: F401
+            except Exception as exc:
+                return socket.gethostname(), f"{type(exc).__name__}: {exc}"
+            return socket.gethostname(), ""
 
-        probe = self.ray.remote(num_cpus=0)(has_checkout)
+        probe = self.ray.remote(num_cpus=0)(imports_wmr)
         nodes = [n for n in self.ray.nodes() if n.get("Alive")]
         refs = [
             probe.options(scheduling_strategy=NodeAffinitySchedulingStrategy(n["NodeID"], soft=False)).remote()
             for n in nodes
         ]
         lacking = [
-            f"{host} ({n.get('NodeManagerAddress', '?')})"
-            for n, (host, ok) in zip(nodes, self.ray.get(refs), strict=True)
-            if not ok
+            f"{host} ({n.get('NodeManagerAddress', '?')}: {why})"
+            for n, (host, why) in zip(nodes, self.ray.get(refs), strict=True)
+            if why
         ]
         if lacking:
             self.ray.shutdown()
             raise BackendError(
-                f"--ray-address {address}: node(s) {', '.join(lacking)} have no {root}: every node of the cluster "
-                "needs this checkout and its Python environment at the same path (a shared filesystem or the same "
-                "clone)"
+                f"--ray-address {address}: node(s) {', '.join(lacking)} cannot import wmr_sim: every node of the "
+                f"cluster needs this checkout ({self.root}) and its Python environment at the same path as here "
+                "(a shared filesystem or the same clone)"
             )
 
     def map_unordered(self, fn, items):
