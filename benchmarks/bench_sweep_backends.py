@@ -7,8 +7,9 @@ The sweep: LQR and MPC (nothing to train or tune) on eq. (28) over floor frictio
 cluster of two Ray nodes on this machine (`LocalCluster`: a head and a second raylet, one CPU each, under a token
 of their own), in the order 1, 2, cluster, then reversed for each further repeat. Each run is timed whole (the
 backend's start included) and over its cells alone (from the first task sent to the last result back); the JSON
-printed gives cells/s of both, the ratios 2 workers / 1 and cluster / 2 workers, and whether the rows of every run
-are identical (wall seconds aside). The cluster is stopped at the end, whatever happens; nothing asserts.
+printed gives cells/s of both, the ratios 2 workers / 1 and cluster / 2 workers, how many cores the machine's
+other processes kept busy meanwhile (a shared machine: what was left for the workers), and whether the rows of
+every run are identical (wall seconds aside). The cluster is stopped at the end, whatever happens; nothing asserts.
 
 `LocalCluster` is also the fixture of tests/test_ray_cluster.py.
 """
@@ -171,19 +172,50 @@ class LocalCluster:
         shutil.rmtree(self.root, ignore_errors=True)
 
 
+def _busy_s() -> float:
+    """CPU seconds the machine has spent busy (every process), since boot."""
+    import psutil
+
+    t = psutil.cpu_times()
+    return sum(getattr(t, k, 0.0) for k in ("user", "nice", "system", "irq", "softirq", "steal"))
+
+
+def _ours() -> dict[int, float]:
+    """CPU seconds of each process of this benchmark: this one, its descendants (the local workers) and the
+    cluster's (`CLUSTER`), by id."""
+    import psutil
+
+    me = psutil.Process()
+    procs = [me, *me.children(recursive=True), *(CLUSTER.processes() if CLUSTER else ())]
+    out = {}
+    for p in procs:
+        try:
+            t = p.cpu_times()
+            out[p.pid] = t.user + t.system
+        except psutil.Error:
+            continue
+    return out
+
+
+CLUSTER: LocalCluster | None = None
+
+
 class _Timed:
-    """A backend whose cell phase is timed: from the first task of a non-empty map to its last result."""
+    """A backend whose cell phase is timed: from the first task of a non-empty map to its last result; with the CPU
+    seconds the rest of the machine (other users' processes) took meanwhile."""
 
     def __init__(self, inner) -> None:
-        self.inner, self.cells_s, self.n = inner, 0.0, 0
+        self.inner, self.cells_s, self.n, self.others_cpu_s = inner, 0.0, 0, 0.0
 
     def map_unordered(self, fn, items):
         items = list(items)
-        t0 = time.perf_counter()
+        t0, busy0, ours0 = time.perf_counter(), _busy_s(), _ours()
         yield from self.inner.map_unordered(fn, items)
         if items:
             self.cells_s += time.perf_counter() - t0
             self.n += len(items)
+            ours = sum(v - ours0.get(pid, 0.0) for pid, v in _ours().items())
+            self.others_cpu_s += max(0.0, _busy_s() - busy0 - ours)
 
     def stop(self) -> None:
         self.inner.stop()
@@ -211,7 +243,8 @@ def _run(plan, out: Path, **kw) -> dict:
     finally:
         sweep.make_backend = real
     rows = sweep.collect(plan, out)
-    return {"rows": rows, "wall_s": wall, "cells_s": made[0].cells_s, "cells": made[0].n}
+    t = made[0]
+    return {"rows": rows, "wall_s": wall, "cells_s": t.cells_s, "cells": t.n, "others_cpu_s": t.others_cpu_s}
 
 
 def _same(a: list[dict], b: list[dict]) -> bool:
@@ -233,6 +266,8 @@ def main() -> None:
     setups = ["local_1", "local_2", "cluster_2x1"]
     runs: dict[str, list[dict]] = {s: [] for s in setups}
     with tempfile.TemporaryDirectory() as tmp, LocalCluster(nodes=2, cpus=1) as cluster:
+        global CLUSTER
+        CLUSTER = cluster
         os.environ["RAY_AUTH_TOKEN_PATH"] = cluster.token_file  # this process is the cluster's driver
         warm = SWEEP.replace("seeds = [0, 1]", "seeds = [0]").split("[[axis]]")[:2]
         # imports and MuJoCo's first compile out of the timings: 6 cells in this process
@@ -253,6 +288,8 @@ def main() -> None:
             "cells_per_s_whole": n / sum(x["wall_s"] for x in runs[s]),
             "cells_s": [round(x["cells_s"], 2) for x in runs[s]],
             "wall_s": [round(x["wall_s"], 2) for x in runs[s]],
+            # cores the machine's other processes kept busy during the cells (0: it was all this benchmark's)
+            "other_cores_busy": sum(x["others_cpu_s"] for x in runs[s]) / sum(x["cells_s"] for x in runs[s]),
         }
     for k in ("cells_per_s", "cells_per_s_whole"):
         out[f"ratio_local_2_over_1.{k}"] = out["local_2"][k] / out["local_1"][k]
