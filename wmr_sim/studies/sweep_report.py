@@ -177,10 +177,12 @@ def ranking(by_ctrl: dict[str, dict[str, list[dict]]], metric: str) -> list[tupl
 
 
 def _ranking_line(by_ctrl: dict, metric: str) -> str:
-    parts = [
-        f"{i}. `{c}` {m:.4f}" + (f" ({f} failed)" if f else "")
-        for i, (c, f, m) in enumerate(ranking(by_ctrl, metric), 1)
-    ]
+    def text(c: str, f: int, m: float) -> str:
+        if not math.isfinite(m):
+            return f"`{c}` every cell failed ({f})"
+        return f"`{c}` {m:.4f}" + (f" ({f} failed)" if f else "")
+
+    parts = [f"{i}. {text(*r)}" for i, r in enumerate(ranking(by_ctrl, metric), 1)]
     return f"Ranking (fewest failed cells, then the lowest mean of {metric} over the values): " + "; ".join(parts)
 
 
