@@ -107,6 +107,7 @@ def test_no_cluster_no_token_and_a_wrong_token_each_exit_2_saying_what_to_do(clu
     r = _wmr([*base, "--out", str(tmp_path / "a"), "--ray-address", nowhere], cluster.env)
     _one_line_exit_2(r, "no Ray cluster answers there")
     assert "ray start --head" in r.stderr
+    assert not (tmp_path / "a").exists()  # nothing was run: the same command runs once the cluster is up
     wrong = tmp_path / "wrong_token"
     wrong.write_text("0" * 64)
     r = _wmr(
@@ -119,3 +120,4 @@ def test_no_cluster_no_token_and_a_wrong_token_each_exit_2_saying_what_to_do(clu
     r = _wmr([*base, "--out", str(tmp_path / "c"), "--ray-address", cluster.address], none)
     _one_line_exit_2(r, "there is none here")
     assert "ray get-auth-token" in r.stderr
+    assert not any((tmp_path / d).exists() for d in "abc")

@@ -629,3 +629,21 @@ def test_workers_beyond_the_range_are_refused_before_anything_is_made(tmp_path, 
     with pytest.raises(ConfigError, match="--workers"):  # the API: the same check
         sweep.run_sweep(sweep_spec.parse_sweep(_sweep_text("w")), tmp_path / "api", workers=int(workers))
     assert not (tmp_path / "api").exists()
+
+
+def test_a_ray_cluster_that_is_not_there_leaves_no_folder_so_the_command_runs_again(tmp_path, capsys):
+    pytest.importorskip("ray")
+    from conftest import free_port
+
+    from wmr_sim.cli.main import main
+
+    f = tmp_path / "s.toml"
+    f.write_text(
+        '[sweep]\nname = "r"\ncontrollers = ["lqr"]\nexperiments = ["eq28"]\nseeds = [0]\n'
+        '[[axis]]\nfield = "plant.floor_friction"\nvalues = [0.8, 1.0]\n'
+    )
+    args = ["sweep", "--config", str(f), "--backend", "ray", "--ray-address", f"127.0.0.1:{free_port()}"]
+    for _ in range(2):  # the second is refused for the same reason, not because the first left a folder
+        assert main([*args, "--out", str(tmp_path / "out"), "--quiet"]) == 2
+        assert "no Ray cluster answers there" in capsys.readouterr().err
+        assert not (tmp_path / "out").exists()

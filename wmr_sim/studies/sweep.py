@@ -139,6 +139,9 @@ def run_sweep(
     try:
         ex = make_backend(backend, workers, ray_address, isolate=p.isolate)
     except BackendError as exc:
+        if not resume:  # nothing ran: the new folder holds no result (the command removes it), so the same command
+            for f in (SWEEP_FILE, ORIGIN_FILE, KEYS_FILE):  # runs again once the cluster is up
+                (out / f).unlink(missing_ok=True)
         raise ConfigError(str(exc)) from None
     try:
         prereq = _prerequisites(p, out, ex, list(todo.values()), progress)
