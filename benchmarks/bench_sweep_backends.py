@@ -2,8 +2,9 @@
 
     .venv/bin/python benchmarks/bench_sweep_backends.py [--repeats N]
 
-The sweep: LQR and MPC (nothing to train or tune) on eq. (28) over floor friction, payload and slope, two seeds:
-36 cells of well under a second each. It runs on 1 local worker (this process), 2 local worker processes, and a
+The sweep: LQR and MPC (nothing to train or tune) on eq. (28) over floor friction, payload and slope, six seeds:
+108 cells of well under a second each (enough that a fresh Ray worker's imports, ~1-2 s once per node, do not
+decide the ratio). It runs on 1 local worker (this process), 2 local worker processes, and a
 cluster of two Ray nodes on this machine (`LocalCluster`: a head and a second raylet, one CPU each, under a token
 of their own), in the order 1, 2, cluster, then reversed for each further repeat. Each run is timed whole (the
 backend's start included) and over its cells alone (from the first task sent to the last result back); the JSON
@@ -37,7 +38,7 @@ SWEEP = """
 name = "backends"
 controllers = ["lqr", "mpc"]
 experiments = ["eq28"]
-seeds = [0, 1]
+seeds = [0, 1, 2, 3, 4, 5]
 
 [[axis]]
 field = "plant.floor_friction"
