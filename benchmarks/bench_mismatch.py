@@ -6,7 +6,7 @@ Side by side in one run (interleaved repeats, medians; ratios, as machine speed 
 no mismatch, then with each built-in mismatch of `wmr_sim.catalogue.MISMATCHES`, each as a ratio to the first.
 ``--base CHECKOUT`` (a `git worktree` of an earlier commit, with its own `wmr_sim` importable from it) also times
 that checkout's plant without mismatches in a child process between each of our repeats: the ratio new / base is
-what the mismatch route costs a default run (issue 40: within 3 %).
+what the mismatch route costs a default run (it should stay within 3 %).
 """
 
 from __future__ import annotations

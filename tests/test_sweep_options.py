@@ -10,15 +10,10 @@ import shutil
 
 import pytest
 
-from wmr_sim import registry
 from wmr_sim.cli.main import main
 from wmr_sim.io import provenance, resources
 from wmr_sim.settings import ConfigError
 from wmr_sim.studies import sweep, sweep_plan, sweep_spec
-
-needs_mismatches = pytest.mark.skipif(
-    not hasattr(registry, "mismatch_entry"), reason="the mismatch registry (wmr_sim.registry.mismatch_entry)"
-)
 
 BASE = """
 [sweep]
@@ -170,7 +165,6 @@ def test_a_robot_file_that_is_not_there_is_refused_naming_the_axis_value(tmp_pat
         sweep_plan.parse(text)
 
 
-@needs_mismatches
 def test_a_mismatch_option_axis_sets_its_table_and_needs_the_mismatch_applied(tmp_path, capsys):
     axis = "[[axis]]\nfield = 'mismatches.delay.steps'\nvalues = [0, 2]\n"
     applied = "[base.plant]\nmismatches = ['delay']\n"
@@ -189,7 +183,6 @@ def test_a_mismatch_option_axis_sets_its_table_and_needs_the_mismatch_applied(tm
     assert "add it to [base.plant] mismatches" in capsys.readouterr().err
 
 
-@needs_mismatches
 def test_a_plant_mismatches_axis_and_its_options(tmp_path):
     text = _text(
         "[[axis]]\nfield = 'plant.mismatches'\nvalues = [[], ['delay'], ['delay', 'deadband']]\n",
@@ -222,7 +215,6 @@ def make(ctx):
 """
 
 
-@needs_mismatches
 def test_a_mismatch_file_of_yours_is_keyed_by_its_content(tmp_path, monkeypatch):
     (tmp_path / "my.py").write_text(MY_MISMATCH)
     monkeypatch.chdir(tmp_path)
@@ -237,7 +229,6 @@ def test_a_mismatch_file_of_yours_is_keyed_by_its_content(tmp_path, monkeypatch)
     assert not set(_keys(sweep_plan.parse(text)).values()) & set(before.values())
 
 
-@needs_mismatches
 def test_spawned_workers_find_a_mismatch_of_yours_by_its_name(tmp_path, monkeypatch):
     (tmp_path / "my.py").write_text(MY_MISMATCH)
     monkeypatch.chdir(tmp_path)
@@ -255,8 +246,7 @@ def test_spawned_workers_find_a_mismatch_of_yours_by_its_name(tmp_path, monkeypa
 
 
 def test_the_built_in_mismatches_are_part_of_every_cells_code():
-    if provenance.module_file(sweep_plan.MISMATCHES_MODULE) is None:
-        pytest.skip("no wmr_sim.plant.mismatches yet")
+    assert provenance.module_file(sweep_plan.MISMATCHES_MODULE) is not None
     for roots in sweep_plan.CELL_ROOTS.values():
         assert sweep_plan.MISMATCHES_MODULE in provenance.reach(
             tuple(r for r in sweep_plan.code_roots(roots) if r != "models")

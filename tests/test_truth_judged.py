@@ -1,4 +1,4 @@
-"""A drive is judged on the truth (docs/design.md §4, issue 40): a left rear wheel 2 % smaller than the one odometry
+"""A drive is judged on the truth (docs/design.md §4): a left rear wheel 2 % smaller than the one odometry
 assumes keeps the odometry on the path while the true robot turns off it; cross-track, the end of the path and the
 odometry's drift say so. The controllers still see odometry and encoders only."""
 
