@@ -41,7 +41,7 @@ from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.io import provenance
 from wmr_sim.params import RobotParams
 from wmr_sim.plant.protocol import HOOKS
-from wmr_sim.settings import CONTROLLERS, SECTIONS, ConfigError, Settings
+from wmr_sim.settings import CONTROLLERS, MISMATCHES, SECTIONS, ConfigError, Settings
 
 ENTRY_POINT_GROUP = "wmr_sim.controllers"
 MISMATCH_GROUP = "wmr_sim.mismatches"
@@ -305,21 +305,8 @@ def entry(name: str, kind: str | None = None) -> Entry:
         raise ConfigError(f"controller name must be a non-empty string, got {name!r}")
     e = _REGISTRY.get(name) or _RESOLVED.get(name)
     if e is None:
-        eps = _distribution_entry_points() if ":" not in name else {}
-        if name in eps:
-            ep = eps[name]
-            try:
-                obj = ep.load()
-            except (Exception, SystemExit) as exc:
-                raise ConfigError(
-                    f"controller {name!r} (entry point {ep.value}): {type(exc).__name__}: {exc}"
-                ) from None
-            dist = getattr(getattr(ep, "dist", None), "name", "?")
-            e = Entry(name, getattr(obj, "kind", None), obj, _doc(obj), source=f"{dist}: {ep.value}")
-        elif ":" in name:
-            obj = load_object(name)
-            e = Entry(name, getattr(obj, "kind", None), obj, _doc(obj), source=name)
-        else:
+        e = _outside(name, ENTRY_POINT_GROUP, "controller")
+        if e is None:
             raise _unknown(name, kind)
         if e.kind is not None and e.kind not in KINDS:
             raise ConfigError(f"controller {name!r} declares kind = {e.kind!r}; allowed: {list(KINDS)}")
@@ -330,6 +317,25 @@ def entry(name: str, kind: str | None = None) -> Entry:
             f"{'velocity loop' if kind == 'velocity' else 'posture controller'}"
         )
     return e
+
+
+def _outside(name: str, group: str, what: str) -> Entry | None:
+    """The entry of a name from outside the process's tables: a distribution's entry point of `group`, or a written
+    out ``mod:factory`` / ``file.py:factory``; None for any other name. `what` ("controller", "mismatch") names it in
+    errors."""
+    eps = _distribution_entry_points(group) if ":" not in name else {}
+    if name in eps:
+        ep = eps[name]
+        try:
+            obj = ep.load()
+        except (Exception, SystemExit) as exc:
+            raise ConfigError(f"{what} {name!r} (entry point {ep.value}): {type(exc).__name__}: {exc}") from None
+        dist = getattr(getattr(ep, "dist", None), "name", "?")
+        return Entry(name, getattr(obj, "kind", None), obj, _doc(obj), source=f"{dist}: {ep.value}")
+    if ":" in name:
+        obj = load_object(name, what)
+        return Entry(name, getattr(obj, "kind", None), obj, _doc(obj), source=name)
+    return None
 
 
 def _doc(obj: object) -> str:
@@ -383,7 +389,10 @@ def identity(name: str, options: Mapping[str, Any] | None = None) -> dict[str, A
 def code_version(name: str) -> str:
     """A hash of the code a controller runs (`wmr_sim.io.provenance`): a built-in's modules, an outside controller's
     module file (a package of several files: declare a ``version`` too)."""
-    e = entry(name)
+    return _code_version(entry(name))
+
+
+def _code_version(e: Entry) -> str:
     if e.builtin:
         return provenance.code_hash(e.code)
     mod = sys.modules.get(getattr(e.factory, "__module__", "") or "")
@@ -421,14 +430,19 @@ def check_names(values: Iterable[str], where: str, kind: str | None = None) -> l
 def options_of(settings: Settings, name: str) -> dict[str, Any]:
     """The ``[controllers.<name>]`` options of `name`: its own table, or the one table whose name spells the same
     file entry point another way (`canonical`); two such tables are refused."""
-    table = settings.controllers
-    if name in table:
-        return dict(table[name])
+    return _own_table(settings.controllers, name, CONTROLLERS)
+
+
+def _own_table(tables: Mapping[str, Mapping[str, Any]], name: str, where: str) -> dict[str, Any]:
+    """`name`'s table of `tables` (``[controllers]``, ``[mismatches]``), matched however a file entry point is spelt."""
+    if name in tables:
+        return dict(tables[name])
     key = canonical(name)
-    same = [k for k in table if canonical(k) == key]
+    same = [k for k in tables if canonical(k) == key]
     if len(same) > 1:
-        raise ConfigError(f"[controllers]: {same} name the same controller {key!r}: keep one table")
-    return dict(table[same[0]]) if same else {}
+        noun = {CONTROLLERS: "controller", MISMATCHES: "mismatch"}[where]
+        raise ConfigError(f"[{where}]: {same} name the same {noun} {key!r}: keep one table")
+    return dict(tables[same[0]]) if same else {}
 
 
 def needs_checkpoint(name: str) -> bool:
@@ -487,22 +501,9 @@ def mismatch_entry(name: str) -> Entry:
     ``mod:factory`` or ``file.py:factory``); an unknown name is a `ConfigError` listing the known ones."""
     if not isinstance(name, str) or not name:
         raise ConfigError(f"mismatch name must be a non-empty string, got {name!r}")
-    e = _MISMATCHES.get(name) or _RESOLVED_MISMATCHES.get(name)
-    if e is not None:
-        return e
-    eps = _distribution_entry_points(MISMATCH_GROUP) if ":" not in name else {}
-    if name in eps:
-        try:
-            obj = eps[name].load()
-        except (Exception, SystemExit) as exc:
-            raise ConfigError(
-                f"mismatch {name!r} (entry point {eps[name].value}): {type(exc).__name__}: {exc}"
-            ) from None
-        e = Entry(name, None, obj, _doc(obj), source=f"entry point: {eps[name].value}")
-    elif ":" in name:
-        e = Entry(name, None, load_object(name, "mismatch"), "", source=name)
-    else:
-        dist = sorted(eps)
+    e = _MISMATCHES.get(name) or _RESOLVED_MISMATCHES.get(name) or _outside(name, MISMATCH_GROUP, "mismatch")
+    if e is None:
+        dist = sorted(_distribution_entry_points(MISMATCH_GROUP))
         more = f"; from installed distributions: {', '.join(dist)}" if dist else ""
         raise ConfigError(
             f"unknown mismatch {name!r}; known: {', '.join(_MISMATCHES)}{more}; or an entry point "
@@ -514,11 +515,7 @@ def mismatch_entry(name: str) -> Entry:
 
 def mismatch_options(settings: Settings, name: str) -> dict[str, Any]:
     """The ``[mismatches.<name>]`` options of `name` (a file entry point matched however it is spelt)."""
-    table = settings.mismatches
-    if name in table:
-        return dict(table[name])
-    same = [k for k in table if canonical(k) == canonical(name)]
-    return dict(table[same[0]]) if same else {}
+    return _own_table(settings.mismatches, name, MISMATCHES)
 
 
 def make_mismatches(settings: Settings) -> list[tuple[str, Any]]:
@@ -546,12 +543,7 @@ def make_mismatches(settings: Settings) -> list[tuple[str, Any]]:
 
 def mismatch_code_version(name: str) -> str:
     """A hash of a mismatch's code: a built-in's module, an outside one's module file (`code_version`'s rule)."""
-    e = mismatch_entry(name)
-    if e.builtin:
-        return provenance.code_hash(e.code)
-    mod = sys.modules.get(getattr(e.factory, "__module__", "") or "")
-    f = getattr(mod, "__file__", None)
-    return provenance.file_hash(f) if f and Path(f).is_file() else "unknown"
+    return _code_version(mismatch_entry(name))
 
 
 def check_settings(settings: Settings) -> Settings:
