@@ -12,6 +12,9 @@ import time
 PARENT_POLL_S = 0.5
 """How often a worker checks that the process that started it is alive."""
 
+DEATH_WAIT_S = 5.0
+"""How long a broken pool's workers are waited for, to say how the dead one ended."""
+
 
 def _die_with_parent(parent: int) -> None:
     """A worker's initializer: a daemon thread ends the worker when its parent is gone (no orphans)."""
@@ -56,9 +59,13 @@ def _death(procs) -> str:
     SIGTERM the broken pool sent the others)."""
     import signal
 
-    procs = list(procs)
+    procs, deadline = list(procs), time.monotonic() + DEATH_WAIT_S
     for p in procs:  # a broken pool's workers end now (the dead one, the others terminated): their status, once reaped
-        p.join(timeout=2.0)
+        # The pool's own thread reaps them too: a join that loses that race sees no status yet (waitpid: ECHILD), so
+        # ask again until that thread has recorded it.
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
+        while p.exitcode is None and time.monotonic() < deadline:
+            p.join(timeout=0.05)
     codes = [p.exitcode for p in procs if p.exitcode not in (None, 0)]
     code = next((c for c in codes if c != -signal.SIGTERM), codes[0] if codes else None)
     if code is None:
