@@ -44,6 +44,22 @@ def test_any_tables_are_taken_or_refused_with_a_config_error(tables):
         assert str(exc)  # a message, naming the table or field
         return
     assert build(_reread(dump_toml(s.to_dict()))) == s  # what config.toml holds reads back as the same
+    _immutable_and_copied(s)
+
+
+def _immutable_and_copied(s) -> None:
+    """Every field of every section of `s` is hashable (numbers, strings, tuples of them: `Settings.to_dict` reads
+    them without a deep copy on that ground), and its table is a copy: emptying each list of it changes nothing."""
+    for name in SECTIONS:
+        section = getattr(s, name)
+        for f in dataclasses.fields(section):
+            hash(getattr(section, f.name))
+    before, d = s.to_dict(), s.to_dict()
+    for table in d.values():
+        for v in table.values():
+            if isinstance(v, list | dict):
+                v.clear()
+    assert s.to_dict() == before
 
 
 def _reread(text: str) -> dict:

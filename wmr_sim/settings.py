@@ -348,13 +348,21 @@ class Settings:
 
 
 def _as_toml_table(obj) -> dict[str, Any]:
+    """A section as its TOML table. Its fields hold numbers, strings and tuples of them (frozen, and `build` makes a
+    list a tuple), so reading them copies them: `dataclasses.asdict`'s deep copy, without its cost (a sweep's plan
+    writes thousands of these)."""
     if isinstance(obj, PlantConfig):
         return obj.to_dict()
-    section = next((k for k, cls in SECTIONS.items() if cls is type(obj)), "")
     return {
-        TOML_KEYS.get((section, k), k): (list(v) if isinstance(v, tuple) else v)
-        for k, v in dataclasses.asdict(obj).items()
+        key: (list(v) if isinstance(v := getattr(obj, name), tuple | list) else v) for name, key in _keys(type(obj))
     }
+
+
+@functools.cache
+def _keys(cls: type) -> tuple[tuple[str, str], ...]:
+    """(field, TOML key) of each field of the section dataclass `cls`."""
+    section = next((k for k, c in SECTIONS.items() if c is cls), "")
+    return tuple((f.name, TOML_KEYS.get((section, f.name), f.name)) for f in dataclasses.fields(cls))
 
 
 CONTROLLERS = "controllers"

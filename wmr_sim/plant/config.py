@@ -7,7 +7,7 @@ The settings files (`wmr_sim.settings`) and anything else that only describes a 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 
 TIP_ANGLE = 0.5
 """A chassis tilted more than this [rad] from the floor normal has tipped over (every episode ends there)."""
@@ -127,7 +127,8 @@ class PlantConfig:
         check_names(self.names)
 
     def to_dict(self) -> dict:
-        d = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+        # numbers, strings and tuples of them (frozen): reading them copies them, as `asdict` would, for less
+        d = {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple | list) else v) for f in fields(self)}
         if self.names:
             d["names"] = dict(self.names)
         else:  # no mapping: nothing to write (a table with no keys is no column of a sweep's results)
