@@ -13,6 +13,8 @@ import urllib.request
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
+
 from wmr_sim.params import TABLE1
 from wmr_sim.tasks.rows import DRIVE_EXPERIMENTS, DRIVE_METRICS
 
@@ -104,6 +106,24 @@ def stop(p: subprocess.Popen, sig: int = signal.SIGINT) -> tuple[str, str]:
     except subprocess.TimeoutExpired:
         p.kill()
         return p.communicate()
+
+
+def one_of_each(cases: list[tuple], ids: list[str] | None = None) -> list:
+    """`cases` (tuples of parameters) as `pytest.param`s: the first case with each value at each position runs in the
+    quick loop (``-m "not slow"``), the others are marked slow; the whole suite runs the whole product."""
+    seen: set[tuple[int, str]] = set()
+    out = []
+    for k, case in enumerate(cases):
+        new = {(i, repr(v)) for i, v in enumerate(case)} - seen
+        seen |= new
+        out.append(pytest.param(*case, marks=() if new else (pytest.mark.slow,), id=ids[k] if ids else None))
+    return out
+
+
+def quick_only(values: list, quick: tuple) -> list:
+    """`values` as `pytest.param`s, those not in `quick` marked slow: a family the quick loop samples and the whole
+    suite runs whole."""
+    return [v if v in quick else pytest.param(v, marks=pytest.mark.slow) for v in values]
 
 
 def drive_keys_missing(m: dict, pairs) -> list[str]:

@@ -6,6 +6,7 @@ import copy
 
 import numpy as np
 import pytest
+from conftest import quick_only
 from vnc_helpers import fd, primed
 from wmr_sim.controllers.nominal import NominalModel
 from wmr_sim.controllers.vnc import DESIGN_TABLE, VNCConfig, make_vnc
@@ -278,7 +279,7 @@ def test_dhp_with_each_option_set_is_a_design_as_it_is_a_compare_row():
     assert design_config(base, "dhp_quick") == build(tomllib.loads(text)).vnc
 
 
-@pytest.mark.parametrize("design", ["hdp", "adhdp", "idhp"])
+@pytest.mark.parametrize("design", quick_only(["hdp", "adhdp", "idhp"], ("idhp",)))
 def test_a_design_named_in_a_settings_file_trains_at_its_tuned_rates(tmp_path, design):
     """`[vnc] design = "hdp"` alone: that design's tuned α, β (and excitation), not DHP's (at which it diverged in
     cycle 1); explicit rates still win; DHP keeps the paper-tested defaults; and `wmr train --config` with only that

@@ -115,6 +115,7 @@ def edited_controllers(tmp_path, monkeypatch):
     provenance.clear_caches()
 
 
+@pytest.mark.slow
 def test_an_edit_of_one_controllers_code_reruns_its_cells_only(edited_controllers):
     before = _keys()
     f = edited_controllers / "model_based.py"
@@ -123,6 +124,7 @@ def test_an_edit_of_one_controllers_code_reruns_its_cells_only(edited_controller
     assert _changed(before, _keys()) == {("lqr", "eq28"), ("lqr", "cosine")}
 
 
+@pytest.mark.slow
 def test_an_edit_of_the_posture_controller_reruns_the_path_cells(edited_controllers):
     fuzzy = {'posture = "pnc"': 'posture = "fuzzy"'}
     before = _keys(**fuzzy)
@@ -132,6 +134,7 @@ def test_an_edit_of_the_posture_controller_reruns_the_path_cells(edited_controll
     assert _changed(before, _keys(**fuzzy)) == {(c, "cosine") for c in ("dhp", "pi", "lqr")}
 
 
+@pytest.mark.slow
 def test_an_edit_of_the_adaptive_critic_reruns_its_trainings_and_cells(edited_controllers):
     before = _keys()
     f = edited_controllers / "vnc.py"

@@ -113,6 +113,7 @@ def test_bench_prints_the_four_costs_and_ratios(capsys, tmp_path):
     assert main(["bench", "--steps", "0"]) == 2
 
 
+@pytest.mark.slow
 def test_train_with_the_dhp_plus_settings_then_velocity_test_shows_it(tmp_path):
     """`wmr train --config configs/dhp-plus.toml` then `wmr velocity-test --checkpoint RUN`: the run trains DHP with
     preview and memory, and the test, with no settings file, runs that controller (its options from the

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import quick_only
 
 from wmr_sim.cli.main import main
 from wmr_sim.io import runs
@@ -339,7 +340,7 @@ def test_a_loop_returning_no_two_finite_torques_fails_cleanly(tmp_path, loops, o
     assert "Traceback" not in err
 
 
-@pytest.mark.parametrize("out", ["none", "string", "short", "nan", "inf"])
+@pytest.mark.parametrize("out", quick_only(["none", "string", "short", "nan", "inf"], ("nan",)))
 def test_a_posture_controller_returning_no_two_finite_commands_fails_the_drive(tmp_path, loops, out, capsys):
     cfg = _settings_file(tmp_path, f'[controllers."{loops}:make_posture_returns"]\nout = "{out}"\n')
     argv = ["drive", "--loop", "pi", "--posture", f"{loops}:make_posture_returns", "--path", "cosine"]
@@ -377,7 +378,7 @@ def test_a_module_that_exits_or_fails_as_it_is_imported_is_refused_by_name(tmp_p
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("factory", ["make_sleeps", "make_swallows"])
+@pytest.mark.parametrize("factory", quick_only(["make_sleeps", "make_swallows"], ("make_swallows",)))
 def test_a_loop_that_hangs_times_out_at_the_limit(tmp_path, loops, factory, capsys):
     cfg = _settings_file(tmp_path, "[limits]\nepisode_s = 1.5\n")
     argv = ["velocity-test", "--loop", f"{loops}:{factory}", "--config", str(cfg), "--out", str(tmp_path / "o")]
@@ -463,6 +464,7 @@ def _train_with_file_limit(limit: int, argv: list[str]) -> subprocess.CompletedP
     )
 
 
+@pytest.mark.slow
 def test_a_full_disk_before_the_first_checkpoint_leaves_nothing(tmp_path):
     d = tmp_path / "run"
     r = _train_with_file_limit(16_000, ["train", "--cycles", "2", "--out", str(d), "--plant", "nominal", "--quiet"])
@@ -471,6 +473,7 @@ def test_a_full_disk_before_the_first_checkpoint_leaves_nothing(tmp_path):
     assert not d.exists()  # nothing finished: removed, so the same command runs again
 
 
+@pytest.mark.slow
 def test_a_full_disk_later_leaves_a_resumable_run(tmp_path):
     d = tmp_path / "run"
     argv = ["train", "--cycles", "4", "--checkpoint-every", "1", "--out", str(d), *TINY]
@@ -523,7 +526,7 @@ def test_in_compare_a_hanging_loop_fails_its_rows_timed_out_and_the_rest_run(tmp
     assert all(r["failure"] == "" and float(r["rms_v"]) > 0 for r in rows if r["controller"] == "pi")
 
 
-@pytest.mark.parametrize("limit", [4_000, 40_000])
+@pytest.mark.parametrize("limit", quick_only([4_000, 40_000], (4_000,)))
 def test_a_velocity_test_on_a_full_disk_leaves_no_half_run(tmp_path, limit):
     d = tmp_path / "v"
     argv = ["velocity-test", "--loop", "pi", "--out", str(d), "--plant", "nominal", "--quiet", "--no-rerun"]

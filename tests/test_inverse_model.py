@@ -338,6 +338,7 @@ def test_the_lm_step_jacobian_is_the_negated_output_jacobian_to_the_bit():
         assert new.shape == old.shape and new.tobytes() == old.tobytes()
 
 
+@pytest.mark.slow
 def test_weight_decay_pins_the_directions_the_data_never_excite():
     """The cause of the PNC's seed failures: eq. (27)'s drive excites a few of the 12 / 21 input directions,
     so ε = ½ EᵀE (eq. (24)) leaves the weights along the others at their random initial values, and what

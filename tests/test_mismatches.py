@@ -235,6 +235,7 @@ def test_a_bad_hook_fails_naming_the_mismatch_and_the_hook(tmp_path, factory, ma
             plant.wheel_rates()
 
 
+@pytest.mark.slow
 def test_the_command_line_refuses_bad_options_and_names_a_failing_mismatch(tmp_path):
     (tmp_path / "mine.py").write_text(USER)
     (tmp_path / "bad.toml").write_text('[plant]\nmismatches = ["delay"]\n[mismatches.delay]\nsteps = -1\n')
@@ -277,6 +278,7 @@ def test_the_guide_lists_every_built_in_mismatch():
     assert set(registry.mismatch_names()) >= {m.name for m in MISMATCHES}
 
 
+@pytest.mark.slow
 def test_in_a_sweep_a_failing_mismatch_fails_its_own_rows_and_the_others_stay(tmp_path):
     import csv
 

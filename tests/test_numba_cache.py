@@ -8,6 +8,7 @@ import pickle
 import shutil
 from pathlib import Path
 
+import pytest
 from conftest import fresh_python
 from wmr_sim.controllers import jit
 
@@ -40,6 +41,7 @@ def test_an_edit_of_a_compiled_helper_changes_the_tag(tmp_path):
     assert len({before, jit.numba_sources_tag(pkg, ctl)}) == 2
 
 
+@pytest.mark.slow
 def test_a_compiled_function_is_cached_under_the_hash_of_every_compiled_source(tmp_path):
     """Its first call hashes the sources and saves the machine code stamped with that hash; the next process loads
     it; a process that sees other sources (a changed hash) compiles afresh."""

@@ -12,6 +12,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import one_of_each
 
 from wmr_sim.cli.main import main
 from wmr_sim.settings import ConfigError
@@ -235,8 +236,16 @@ def test_the_command_runs_the_commands_of_a_pattern_file(data, commands, tmp_pat
     assert "RMS v" in stdout
 
 
-@pytest.mark.parametrize("key", ["rms_v", "rms_w", "rms_v_settled", "rms_w_settled"])
-@pytest.mark.parametrize("value", [float("inf"), float("nan"), float("-inf")])
+@pytest.mark.parametrize(
+    ("key", "value"),
+    one_of_each(
+        [
+            (k, v)
+            for v in (float("inf"), float("nan"), float("-inf"))
+            for k in ("rms_v", "rms_w", "rms_v_settled", "rms_w_settled")
+        ]
+    ),
+)
 def test_a_velocity_test_with_non_finite_metrics_is_not_reported_as_a_result(key, value, tmp_path, capsys, monkeypatch):
     from wmr_sim.studies import experiments
 

@@ -211,6 +211,7 @@ def test_off_sink_writes_nothing(tmp_path):
         RerunSink("printer")
 
 
+@pytest.mark.slow
 def test_commands_leave_a_recording_and_no_rerun_turns_it_off(tmp_path):
     run = tmp_path / "train"
     assert main(["train", "--plant", "nominal", "--cycles", "2", "--out", str(run), "--quiet"]) == 0
@@ -231,6 +232,7 @@ def test_commands_leave_a_recording_and_no_rerun_turns_it_off(tmp_path):
     assert json.loads((off / "metrics.json").read_text())["velocity_test.rms_v"] > 0
 
 
+@pytest.mark.slow
 def test_a_run_without_a_recording_never_imports_rerun(tmp_path):
     """rerun-sdk is the heaviest import of a command: a run with --no-rerun (and a sweep's or a pool's worker,
     which records nothing) does not load it."""
@@ -280,6 +282,7 @@ def test_a_serve_port_in_use_is_refused_before_any_work(tmp_path, capsys):
     assert not out.exists()  # refused before the run directory was made
 
 
+@pytest.mark.slow
 def test_view_serves_the_recording_to_the_web_viewer(tmp_path):
     run = tmp_path / "r"  # a run directory with a small recording (commands write theirs: tests above)
     run.mkdir()
@@ -323,6 +326,7 @@ def mujoco_run(tmp_path_factory):
     return run
 
 
+@pytest.mark.slow
 def test_video_and_rerun_camera_of_a_velocity_test(mujoco_run, tmp_path):
     import imageio.v2 as imageio
 
@@ -381,6 +385,7 @@ def make(ctx):
 """
 
 
+@pytest.mark.slow
 def test_an_outside_loop_has_its_signals_video_and_camera_in_the_recording(tmp_path):
     """--video and --rerun-camera for any loop, and its signals() as panels of the recording."""
     (tmp_path / "sig.py").write_text(LOOP_WITH_SIGNALS)

@@ -230,6 +230,7 @@ def test_the_public_api_is_lazy_and_listed():
         assert getattr(wmr_sim, name) is not None
 
 
+@pytest.mark.slow
 def test_a_sweep_runs_an_outside_loop_on_each_cells_model_and_keys_it_by_identity(user_dir):
     """A sweep names `regmine:make`: its factory sees each cell's perturbed [model]; options and version are in the
     cell key (a retuned loop reruns, an unchanged one is reused)."""
@@ -269,6 +270,7 @@ def test_a_sweep_runs_an_outside_loop_on_each_cells_model_and_keys_it_by_identit
     assert lqr == {c.key for c in retuned.cells if c.controller == "lqr"}  # the others are reused
 
 
+@pytest.mark.slow
 def test_a_sweep_records_a_raising_controller_and_goes_on(user_dir):
     from wmr_sim.studies import sweep, sweep_plan
 

@@ -76,6 +76,7 @@ def test_sigint_then_resume_is_bit_identical(tmp_path, uninterrupted):
     assert all(np.array_equal(ta[k], tb[k]) for k in ta.files)
 
 
+@pytest.mark.slow
 def test_resume_refuses_changed_settings_and_non_runs(tmp_path, uninterrupted):
     r = subprocess.run(
         [sys.executable, "-m", "wmr_sim", "train", "--resume", str(uninterrupted), "--seed", "1"],
@@ -93,6 +94,7 @@ def test_resume_refuses_changed_settings_and_non_runs(tmp_path, uninterrupted):
     assert r.returncode == 2 and "not a `wmr train` run directory" in r.stderr
 
 
+@pytest.mark.slow
 def test_sigterm_also_checkpoints(tmp_path):
     out = tmp_path / "term"
     rc, err = _interrupted_train(

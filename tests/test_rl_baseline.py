@@ -20,6 +20,7 @@ from wmr_sim.tasks.commands import velocity_test
 from wmr_sim.tasks.episodes import run_velocity_episode
 
 
+@pytest.mark.slow
 def test_sac_trains_acts_and_round_trips_its_actor(tmp_path):
     model = train_sac(300, seed=0, learning_starts=100, batch_size=64, buffer_size=1000)
     loop = RLVelocityLoop(model)
@@ -36,6 +37,7 @@ def test_sac_trains_acts_and_round_trips_its_actor(tmp_path):
         assert all(npz[k].dtype != object for k in npz.files)
 
 
+@pytest.mark.slow
 def test_ppo_trains_acts_and_round_trips_its_policy(tmp_path):
     setup = PPO_TUNED.small_budget(256)
     assert setup.n_steps == 128  # a tiny budget still makes two rollouts (two updates)

@@ -190,6 +190,7 @@ def test_it_does_not_tip_at_its_torque_limit_and_does_above_the_tip_torque():
 
 
 # ------------------------------------------------------------------------------------ a velocity loop
+@pytest.mark.slow
 def test_the_pi_loop_tunes_itself_for_the_robot_and_tracks_eq28(settings):
     """``wmr velocity-test --config configs/p3dx.toml --loop pi`` (measured: RMS v 0.023 m/s, ω 0.041 rad/s)."""
     import wmr_sim as wmr

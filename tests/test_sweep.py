@@ -233,6 +233,7 @@ def test_every_sweep_file_in_the_repo_is_valid_and_the_atlas_covers_every_effect
     assert set(atlas.experiments) == {"eq28", "decaying_sine"}
 
 
+@pytest.mark.slow
 def test_model_based_loops_run_in_a_sweep_on_the_cells_model(tmp_path):
     """lqr and mpc cells need no training and no tuning; they use the cell's [model] (here a model 30 % too
     heavy), which is where a model-based loop and a learning one should differ."""

@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import one_of_each, quick_only
 
 from wmr_sim.cli.main import main
 from wmr_sim.io.provenance import record_run, run_info
@@ -132,6 +133,11 @@ def _velocity_builtins() -> list[str]:
     return [n for n in registry.names("velocity") if registry.entry(n).builtin and n not in ("sac", "ppo")]
 
 
+QUICK_CONTROLLERS = ("dhp", "dhp_frozen", "hdp_plus", "pi", "lqr")
+"""The controllers the quick loop audits (learning, frozen, another design with options, a classic loop and a
+model-based one); the whole suite audits every built-in."""
+
+
 def _candidates(section: str, name: str, base) -> list:
     """Other valid values of setting ``section.name`` than its value in `base` (a `Settings`): from its type, some
     small, some large, so that a threshold or a clip is crossed."""
@@ -177,7 +183,7 @@ def _one_axis_sweep(controller: str, field: str, values: list, base_vnc: dict | 
     )
 
 
-@pytest.mark.parametrize("controller", _velocity_builtins())
+@pytest.mark.parametrize("controller", quick_only(_velocity_builtins(), QUICK_CONTROLLERS))
 def test_every_setting_acts_on_the_cells_of_every_builtin_controller_or_is_refused_naming_both(controller):
     """Every field of every settings table, as the one axis of a sweep of each built-in velocity loop: refused at
     parse time (naming the axis, and the controller where it is the controller that ignores it), or its two values
@@ -208,7 +214,9 @@ def test_every_setting_acts_on_the_cells_of_every_builtin_controller_or_is_refus
     assert n_refused and n_acting  # both kinds exist (the enumeration ran)
 
 
-@pytest.mark.parametrize("controller", [c for c in sweep_plan.sweepable() if sweep_plan.tested_as(c)])
+@pytest.mark.parametrize(
+    "controller", quick_only([c for c in sweep_plan.sweepable() if sweep_plan.tested_as(c)], QUICK_CONTROLLERS)
+)
 def test_settings_a_trained_controller_takes_from_elsewhere_are_refused_as_its_axes(tmp_path, controller):
     """For every trained built-in and every [vnc] setting: where the VNC the cell builds does not carry the axis's
     value (the design's rates, the checkpoint's shape, learning as the name says, no excitation at test), a sweep of
@@ -408,7 +416,8 @@ def _cells_on_disk(out) -> dict:
     ("how", "workers", "says"),
     [
         ("sysexit", 1, r"SystemExit\(5\)"),
-        ("exit", 1, "exited with status 3"),  # a controller of yours runs in a worker even with --workers 1
+        # a controller of yours runs in a worker even with --workers 1
+        pytest.param("exit", 1, "exited with status 3", marks=pytest.mark.slow),
         pytest.param("sysexit", 2, r"SystemExit\(5\)", marks=pytest.mark.slow),
         pytest.param("exit", 2, "exited with status 3", marks=pytest.mark.slow),
         pytest.param("kill", 2, "killed by SIGKILL", marks=pytest.mark.slow),
@@ -461,6 +470,7 @@ def _job(x: int) -> int:
     return x * x
 
 
+@pytest.mark.slow
 def test_a_pool_tells_the_job_that_killed_its_worker_from_the_others_that_were_running():
     from wmr_sim.io.pool import Pool, WorkerDied
 
@@ -542,7 +552,7 @@ _BAD_FILES = [
 ]
 
 
-@pytest.mark.parametrize("kind,how", _BAD_FILES)
+@pytest.mark.parametrize("kind,how", one_of_each(_BAD_FILES))
 def test_a_file_cut_short_is_redone_on_resume_and_said(finished_sweep, tmp_path, capsys, kind, how):
     """Each file `--resume` reads back (a cell's row, the tuned gains, a training's metrics and checkpoint, the keys
     of the last run) in each way a file goes bad: treated as missing, its work done again, said on stderr; never a

@@ -229,6 +229,7 @@ def test_a_mismatch_file_of_yours_is_keyed_by_its_content(tmp_path, monkeypatch)
     assert not set(_keys(sweep_plan.parse(text)).values()) & set(before.values())
 
 
+@pytest.mark.slow
 def test_spawned_workers_find_a_mismatch_of_yours_by_its_name(tmp_path, monkeypatch):
     (tmp_path / "my.py").write_text(MY_MISMATCH)
     monkeypatch.chdir(tmp_path)

@@ -198,6 +198,7 @@ time.sleep(120)
 """
 
 
+@pytest.mark.slow
 @needs_proc
 def test_without_prctl_the_watchdog_stops_the_server(run_dir):
     web, grpc = free_port(), free_port()

@@ -180,6 +180,7 @@ def test_velocity_episode_records_one_row_per_step():
     assert np.abs(ep.torque).max() <= 40.0
 
 
+@pytest.mark.slow
 def test_defaults_survive_the_first_mujoco_cycles_for_ten_seeds():
     """Divergence strikes in cycle 1, when a random policy meets an untrained critic (with torque_scale 20,
     2 of 20 seeds diverged there). The defaults must learn through it for seeds 0-9, every seed."""

@@ -7,6 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import one_of_each
 from vnc_helpers import lockstep, pair
 from wmr_sim.controllers.adp import PLUS_TUNED, TUNED, VARIANTS
 from wmr_sim.controllers.nominal import NominalModel
@@ -91,7 +92,7 @@ def _train(vnc, cycles: int = 2):
     return [run_velocity_episode(plant, vnc, cmd.supervised_drive()).torque for _ in range(cycles)]
 
 
-@pytest.mark.parametrize(("design", "options"), CASES, ids=[f"{d}-{o}" for d, o in CASES])
+@pytest.mark.parametrize(("design", "options"), one_of_each(CASES, [f"{d}-{o}" for d, o in CASES]))
 def test_the_compiled_step_is_the_reference_for_every_design_and_option_set(design, options):
     """Two eq. (27) cycles on the nominal plant, step by step (`lockstep`): the same torques, learning-step count and
     learning signals every step, then the same learned state; the networks over the inputs the options make (IDHP:

@@ -192,6 +192,7 @@ def test_bad_option_settings_name_the_field(kw, needle):
         VNCConfig(**kw)
 
 
+@pytest.mark.slow
 def test_a_checkpoint_brings_its_options_and_the_drive_passes_the_pncs_preview(tmp_path):
     """A run trained with preview and memory loads as such whatever the settings say (its networks' inputs depend on
     them), and in autonomous drive the VNC is given the PNC's dummy output R_d(n+1) before each step."""
