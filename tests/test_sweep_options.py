@@ -6,6 +6,7 @@ in its own cells' keys)."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 import pytest
@@ -90,14 +91,41 @@ def test_a_controller_option_axis_sets_its_table_and_changes_only_its_cells_keys
 def test_a_posture_option_axis_changes_the_path_cells_only():
     p = sweep_plan.parse(
         _text(
-            "[[axis]]\nfield = 'controllers.fuzzy.k'\nvalues = [1.0, 2.0]\n",
+            "[[axis]]\nfield = 'controllers.kanayama.kx'\nvalues = [1.0, 2.0]\n",
             controllers='["lqr"]',
             experiments='["eq28", "cosine"]',
-        ).replace('tuning = "quick"', 'tuning = "quick"\nposture = "fuzzy"')
+        ).replace('tuning = "quick"', 'tuning = "quick"\nposture = "kanayama"')
     )
     by = {(c.experiment, c.value): c.key for c in p.cells}
     assert by["eq28", 1.0] == by["eq28", 2.0]
     assert by["cosine", 1.0] != by["cosine", 2.0]
+
+
+@pytest.mark.parametrize(
+    ("axis", "posture", "says"),
+    [
+        ("controllers.pi.kp", "pnc", r"\[controllers.pi\]: give all of \['kp', 'ki'\] or none, got \['kp'\]"),
+        ("controllers.pi.kpp", "pnc", r"\[controllers.pi\]: unknown option\(s\) \['kpp'\]; allowed: \['kp', 'ki'\]"),
+        ("controllers.dhp.eta", "pnc", r"\[controllers.dhp\]: dhp takes no options"),
+        ("controllers.fuzzy.k", "fuzzy", r"\[controllers.fuzzy\]: fuzzy takes no options"),
+        ("controllers.kanayama.kz", "kanayama", r"\[controllers.kanayama\]: unknown option\(s\) \['kz'\]"),
+    ],
+)
+def test_an_option_a_builtin_does_not_take_is_refused_before_anything_runs(tmp_path, capsys, axis, posture, says):
+    """An option axis a built-in refuses (a typo, one gain of two, any option of one that takes none; a posture
+    controller's too): the plan refuses it naming the axis value and the option, so the command exits 2 before it
+    trains or tunes anything (it used to run every training, then fail every cell)."""
+    text = _text(
+        f"[[axis]]\nfield = '{axis}'\nvalues = [1.0, 2.0]\n",
+        controllers='["dhp", "pi"]',
+        experiments='["eq28", "cosine"]',
+    ).replace('tuning = "quick"', f'tuning = "quick"\nposture = "{posture}"')
+    with pytest.raises(ConfigError, match=f"axis value {axis} = 1.0: {says}"):
+        sweep_plan.parse(text)
+    (tmp_path / "s.toml").write_text(text)
+    out = tmp_path / "out"
+    assert main(["sweep", "--config", str(tmp_path / "s.toml"), "--out", str(out), "--quiet"]) == 2
+    assert re.search(says, capsys.readouterr().err) and not out.exists()
 
 
 def _robot(folder, comment: str = ""):

@@ -122,6 +122,11 @@ class Entry:
     needs: tuple[str, ...] = ()
     """The options it cannot be made without (a built-in's `wmr_sim.catalogue.Builtin.needs`: sac's and ppo's
     ``actor``)."""
+    options: tuple[str, ...] | None = None
+    """The options it takes (a built-in's `wmr_sim.catalogue.Builtin.options`); None: not declared (a controller
+    of yours, whose factory checks its own)."""
+    all_or_none: bool = False
+    """Its `options` are given all together or not at all (`wmr_sim.catalogue.Builtin.all_or_none`)."""
 
     @property
     def builtin(self) -> bool:
@@ -204,7 +209,16 @@ def _builtins() -> None:
     for b in catalogue.BUILTINS:
         factory = Target(b.target, b.args)
         _REGISTRY[b.name] = Entry(
-            b.name, b.kind, factory, b.summary, b.training, reads=b.reads, code=(b.target,), needs=b.needs
+            b.name,
+            b.kind,
+            factory,
+            b.summary,
+            b.training,
+            reads=b.reads,
+            code=(b.target,),
+            needs=b.needs,
+            options=b.options,
+            all_or_none=b.all_or_none,
         )
 
 
@@ -425,6 +439,17 @@ def check_names(values: Iterable[str], where: str, kind: str | None = None) -> l
             raise ConfigError(f"{where}: {v!r} is given twice{same}")
         seen[canonical(v)] = v
     return list(seen.values())
+
+
+def check_options(settings: Settings, name: str) -> None:
+    """Refuse the ``[controllers.<name>]`` options of `settings` that the built-in `name` does not take
+    (`ConfigError`, as making it would), before anything is made; a controller of yours checks its own options when
+    it is made."""
+    e = entry(name)
+    if e.options is not None:
+        from wmr_sim.catalogue.options import check
+
+        check(name, options_of(settings, name), e.options, e.all_or_none)
 
 
 def options_of(settings: Settings, name: str) -> dict[str, Any]:

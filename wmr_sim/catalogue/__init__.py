@@ -41,6 +41,11 @@ class Builtin:
     """The settings its factory and the controller read ("section" or "section.key"), beside every cell's."""
     needs: tuple[str, ...] = ()
     """The options it cannot be made without (``("actor",)``: a trained actor's file, which `wmr compare` trains)."""
+    options: tuple[str, ...] = ()
+    """The options its ``[controllers.<name>]`` table may hold (none: it takes none), checked by
+    `wmr_sim.catalogue.options.check` when it is made and when a sweep is planned."""
+    all_or_none: bool = False
+    """Its `options` are given all together or not at all (a PI's two gains)."""
 
 
 _LEARNER = "wmr_sim.catalogue.learners:trained"
@@ -71,11 +76,22 @@ _CLASSIC = "wmr_sim.catalogue.classic:classic"
 _MODEL_BASED = "wmr_sim.catalogue.model_based:model_based"
 _RL = "wmr_sim.catalogue.rl:trained_actor"
 _MB_READS = ("model", "vnc.model_b")
+_GAINS = ("kp", "ki")
+"""A PI's or computed torque's gains (else tuned on eq. (27))."""
+_ACTOR = ("actor", "setup")
+"""A trained SAC or PPO actor's file, and its setup ("tuned" or "defaults")."""
 
 BUILTINS: tuple[Builtin, ...] = (
     *_learners(),
     Builtin(
-        "pi", "velocity", "PI through the nominal B⁻¹, gains tuned on eq. (27)", _CLASSIC, ("pi",), reads=("model",)
+        "pi",
+        "velocity",
+        "PI through the nominal B⁻¹, gains tuned on eq. (27)",
+        _CLASSIC,
+        ("pi",),
+        reads=("model",),
+        options=_GAINS,
+        all_or_none=True,
     ),
     Builtin(
         "computed_torque",
@@ -84,6 +100,8 @@ BUILTINS: tuple[Builtin, ...] = (
         _CLASSIC,
         ("computed_torque",),
         reads=("model",),
+        options=_GAINS,
+        all_or_none=True,
     ),
     Builtin(
         "lqr", "velocity", "LQR on the nominal model (eq. (9)-(11) linearised)", _MODEL_BASED, ("lqr",), reads=_MB_READS
@@ -104,6 +122,7 @@ BUILTINS: tuple[Builtin, ...] = (
         _RL,
         ("sac",),
         needs=("actor",),
+        options=_ACTOR,
     ),
     Builtin(
         "ppo",
@@ -112,6 +131,7 @@ BUILTINS: tuple[Builtin, ...] = (
         _RL,
         ("ppo",),
         needs=("actor",),
+        options=_ACTOR,
     ),
     Builtin(
         "pnc",
@@ -128,9 +148,14 @@ BUILTINS: tuple[Builtin, ...] = (
         "posture",
         "pure pursuit of the planner's target point",
         "wmr_sim.catalogue.posture:pure_pursuit",
+        options=("v_ref", "lookahead", "w_max"),
     ),
     Builtin(
-        "kanayama", "posture", "Kanayama's tracking law about the planned pose", "wmr_sim.catalogue.posture:kanayama"
+        "kanayama",
+        "posture",
+        "Kanayama's tracking law about the planned pose",
+        "wmr_sim.catalogue.posture:kanayama",
+        options=("kx", "ky", "kth", "v_max", "w_max"),
     ),
     Builtin(
         "posture_mpc",

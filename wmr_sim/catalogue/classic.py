@@ -7,7 +7,6 @@ from typing import TYPE_CHECKING
 from wmr_sim.catalogue.build import classic_loop, tune_velocity_baseline
 from wmr_sim.catalogue.options import kwargs
 from wmr_sim.controllers.baselines import PIGains
-from wmr_sim.settings import ConfigError
 
 if TYPE_CHECKING:
     from wmr_sim.registry import ControllerContext
@@ -16,10 +15,8 @@ if TYPE_CHECKING:
 def classic(ctx: ControllerContext, kind: str):
     """A PI ("pi") or computed-torque ("computed_torque") loop: its gains from the options (``kp`` and ``ki``), from
     ``ctx.gains`` (tuned by the study), or else tuned here on eq. (27) only, as `wmr compare` tunes them."""
-    opts = kwargs(ctx, ("kp", "ki"))
+    opts = kwargs(ctx)  # both or neither (the catalogue row)
     if opts:
-        if set(opts) != {"kp", "ki"}:
-            raise ConfigError(f"[controllers.{ctx.name}]: give both kp and ki, got {sorted(opts)}")
         gains = PIGains(float(opts["kp"]), float(opts["ki"]))
     elif ctx.gains and kind in ctx.gains:
         g = ctx.gains[kind]

@@ -9,7 +9,7 @@ import dataclasses
 from typing import TYPE_CHECKING
 
 from wmr_sim.catalogue.build import clone_vnc, load_trained
-from wmr_sim.catalogue.options import no_options
+from wmr_sim.catalogue.options import kwargs
 from wmr_sim.controllers.adp import VARIANTS, design_overrides, learner_config
 from wmr_sim.controllers.vnc import DESIGN_TABLE
 from wmr_sim.settings import ConfigError
@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 def trained(ctx: ControllerContext, training: str, learning: bool):
     """The VNC of a training: a copy of ``ctx.trained`` (a trained VNC) or loaded from the run directory it names
     (the design's settings, tested without the training's excitation; DHP with its own)."""
-    no_options(ctx)
+    kwargs(ctx)  # none
     if ctx.trained is None:
         raise ConfigError(f"{ctx.name} copies a trained VNC: give a training run (--checkpoint RUN_DIR)")
     if hasattr(ctx.trained, "state_dict"):

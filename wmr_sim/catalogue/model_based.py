@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from wmr_sim.catalogue.build import model_based_loop
-from wmr_sim.catalogue.options import no_options
+from wmr_sim.catalogue.options import kwargs
 
 if TYPE_CHECKING:
     from wmr_sim.registry import ControllerContext
@@ -13,5 +13,5 @@ if TYPE_CHECKING:
 
 def model_based(ctx: ControllerContext, kind: str, preview: bool = False):
     """An LQR ("lqr") or MPC ("mpc"; `preview`: knowing the coming commands) loop on the context's nominal model."""
-    no_options(ctx)
+    kwargs(ctx)  # none
     return model_based_loop(ctx.settings, kind, preview=preview)

@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from wmr_sim.catalogue.build import load_inverse_model
-from wmr_sim.catalogue.options import kwargs, no_options
+from wmr_sim.catalogue.options import kwargs
 from wmr_sim.controllers.baselines import Kanayama, PurePursuit
 from wmr_sim.controllers.fuzzy import FuzzyPostureController
 from wmr_sim.controllers.pnc import PNC
@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 
 def pnc(ctx: ControllerContext):
     """The PNC: a frozen copy of ``ctx.inverse``, or of the inverse model the training run ``ctx.trained`` fitted."""
-    no_options(ctx)
+    kwargs(ctx)  # none
     inverse = ctx.inverse
     if inverse is None and ctx.trained is not None and not hasattr(ctx.trained, "state_dict"):
         inverse = load_inverse_model(ctx.trained, ctx.settings)
@@ -30,21 +30,21 @@ def pnc(ctx: ControllerContext):
 
 def fuzzy(ctx: ControllerContext):
     """The fuzzy posture controller of the paper's comparison (our reconstruction, `controllers.fuzzy`)."""
-    no_options(ctx)
+    kwargs(ctx)  # none
     return FuzzyPostureController(dt=ctx.dt)
 
 
 def pure_pursuit(ctx: ControllerContext):
     """Pure pursuit of the planner's target point (options ``v_ref``, ``lookahead``, ``w_max``)."""
-    return PurePursuit(**kwargs(ctx, ("v_ref", "lookahead", "w_max")))
+    return PurePursuit(**kwargs(ctx))
 
 
 def kanayama(ctx: ControllerContext):
     """Kanayama's tracking law about the planned pose (options ``kx``, ``ky``, ``kth``, ``v_max``, ``w_max``)."""
-    return Kanayama(dt=ctx.dt, **kwargs(ctx, ("kx", "ky", "kth", "v_max", "w_max")))
+    return Kanayama(dt=ctx.dt, **kwargs(ctx))
 
 
 def posture_mpc(ctx: ControllerContext):
     """The kinematic posture MPC over the planned poses of eq. (26)."""
-    no_options(ctx)
+    kwargs(ctx)  # none
     return PostureMPC(dt=ctx.dt, phi_max=ctx.settings.planner.phi_max)

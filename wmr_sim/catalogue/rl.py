@@ -19,7 +19,7 @@ def trained_actor(ctx: ControllerContext, algo: str):
     """A trained SAC or PPO actor (`wmr_sim.envs.rl_baseline.save_actor`'s file: option ``actor``) as a velocity
     loop; its setup (option ``setup``: "tuned", the default, or "defaults") gives the network's size, the file its
     action scale and observation."""
-    opts = kwargs(ctx, ("actor", "setup"))
+    opts = kwargs(ctx)
     if "actor" not in opts:
         raise ConfigError(
             f"{algo} is trained by `wmr compare` (compare.{algo}_steps); to run a trained one give its actor: "

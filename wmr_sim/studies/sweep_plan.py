@@ -467,6 +467,7 @@ def _check_base(spec: SweepSpec, entries: dict, tested: dict) -> Settings:
     try:
         base = registry.check_settings(base_settings(spec, spec.seeds[0]))
         _check_plant(base, (), set())
+        _check_options(spec, base)
         for c in spec.controllers:
             if entries[c].training is not None:
                 training_settings(spec, training_of(entries[c]), spec.seeds[0])
@@ -474,6 +475,14 @@ def _check_base(spec: SweepSpec, entries: dict, tested: dict) -> Settings:
     except ValueError as exc:  # ConfigError, or a design's VNCConfig refusing the [vnc] settings
         raise err(spec.where, f"[base]: {exc}") from None
     return base
+
+
+def _check_options(spec: SweepSpec, settings: Settings) -> None:
+    """Refuse an option a built-in the sweep makes does not take (`wmr_sim.registry.check_options`): before any
+    training or tuning, not in every cell after them."""
+    made = (x for c in spec.controllers for e in spec.experiments for x in _own(spec, c, e))
+    for name in dict.fromkeys(made):
+        registry.check_options(settings, name)
 
 
 def _build_points(spec: SweepSpec, tested: dict) -> list[tuple[tuple, Settings]]:
@@ -484,6 +493,7 @@ def _build_points(spec: SweepSpec, tested: dict) -> list[tuple[tuple, Settings]]
         try:
             built.append((point, build(overrides(spec, spec.seeds[0], point))))
             _check_plant(built[-1][1], point, checked)
+            _check_options(spec, built[-1][1])
             for c in spec.controllers:
                 inert_settings(tested.get(c), built[-1][1], c)
         except ConfigError as exc:
