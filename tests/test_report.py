@@ -204,22 +204,52 @@ def test_a_folder_report_cannot_write_into_is_refused_naming_it(tmp_path, capsys
         assert (into / "compare.md").read_text() == before
 
 
+def _as_a_user() -> None:
+    """Run in a child before its exec: drop CAP_DAC_OVERRIDE and CAP_DAC_READ_SEARCH from the bounding set
+    (prctl PR_CAPBSET_DROP), so a root process meets file modes as any user does."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    for cap in (1, 2):  # CAP_DAC_OVERRIDE, CAP_DAC_READ_SEARCH
+        if libc.prctl(24, cap, 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), "prctl(PR_CAPBSET_DROP)")
+
+
 def test_a_read_only_folder_is_refused_naming_it(tmp_path, capsys):
+    """A read-only --into: exit 2 naming it. Root writes into any folder, so as root (CI) the command runs in a child
+    without the capability that lets it."""
     import os
+    import subprocess
+    import sys
 
     from wmr_sim.cli.main import main
 
-    if os.geteuid() == 0:
-        pytest.skip("root writes into a read-only folder (the test above makes each write fail instead)")
     run = _good_run(tmp_path)
     into = tmp_path / "docs"
     into.mkdir()
     into.chmod(0o555)
+    argv = ["report", "--into", str(into), str(run)]
     try:
-        assert main(["report", "--into", str(into), str(run)]) == 2
+        if os.geteuid() != 0:
+            assert main(argv) == 2
+            err = capsys.readouterr().err
+        else:
+            try:
+                r = subprocess.run(
+                    [sys.executable, "-m", "wmr_sim", *argv],
+                    preexec_fn=_as_a_user,
+                    capture_output=True,
+                    text=True,
+                    timeout=300,
+                )
+            except subprocess.SubprocessError as exc:  # no CAP_SETPCAP to drop the others with
+                pytest.skip(f"root cannot give up its file-mode override here: {exc}")
+            assert r.returncode == 2, r.stderr
+            err = r.stderr
     finally:
         into.chmod(0o755)
-    assert f"--into {str(into)!r}" in capsys.readouterr().err
+    assert f"--into {str(into)!r}" in err and "Traceback" not in err, err
+    assert not (into / "compare.md").exists()
 
 
 # --------------------------------------------------------------------------- what a report must not replace
