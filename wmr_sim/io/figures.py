@@ -11,6 +11,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def _titled(fig, axes, title: str, path: Path, which: str = "major") -> Path:
+    """The stacked panels `axes` of `fig` finished as every run figure is (the title above, a legend and a grid in
+    each panel), then saved."""
+    axes[0].set_title(title)
+    for ax in axes:
+        ax.legend(loc="best", fontsize=7)
+        ax.grid(alpha=0.3, which=which)
+    return save(fig, path)
+
+
 def save(fig, path: Path) -> Path:
     """Write a figure atomically (a temporary name, then renamed) and close it."""
     path = Path(path)
@@ -178,11 +188,7 @@ def tracking_figure(
     axes[2].plot(t, torque[:, 1], color="tab:orange", lw=0.9, label="τ right")
     axes[2].set_ylabel("torque [N m]")
     axes[2].set_xlabel("time [s]")
-    axes[0].set_title(title)
-    for ax in axes:
-        ax.legend(loc="best", fontsize=7)
-        ax.grid(alpha=0.3)
-    return save(fig, path)
+    return _titled(fig, axes, title, path)
 
 
 def overlay_velocity(traces: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], path: Path, *, title: str) -> Path:
@@ -201,11 +207,7 @@ def overlay_velocity(traces: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]
     axes[0].set_ylabel("v [m/s]")
     axes[1].set_ylabel("ω [rad/s]")
     axes[1].set_xlabel("time [s]")
-    axes[0].set_title(title)
-    for ax in axes:
-        ax.legend(loc="best", fontsize=7)
-        ax.grid(alpha=0.3)
-    return save(fig, path)
+    return _titled(fig, axes, title, path)
 
 
 def overlay_paths(drives: dict[str, tuple[np.ndarray, np.ndarray]], path: Path, *, title: str) -> Path:
@@ -232,8 +234,4 @@ def overlay_curves(curves: dict[str, tuple[list[float], list[float]]], path: Pat
     axes[0].set_ylabel("RMS v [m/s]")
     axes[1].set_ylabel("RMS ω [rad/s]")
     axes[1].set_xlabel("cycle")
-    axes[0].set_title(title)
-    for ax in axes:
-        ax.legend(loc="best", fontsize=7)
-        ax.grid(alpha=0.3, which="both")
-    return save(fig, path)
+    return _titled(fig, axes, title, path, which="both")
