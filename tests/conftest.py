@@ -108,6 +108,26 @@ def stop(p: subprocess.Popen, sig: int = signal.SIGINT) -> tuple[str, str]:
         return p.communicate()
 
 
+def refused_sweep(text: str, tmp_path: Path, capsys) -> tuple[str, str]:
+    """A sweep file's `text` that the plan refuses: (the plan's `ConfigError` message, what ``wmr sweep --config``
+    printed), the command having exited 2 and left no out folder."""
+    from wmr_sim.cli.main import main
+    from wmr_sim.settings import ConfigError
+    from wmr_sim.studies import sweep_plan
+
+    try:
+        sweep_plan.parse(text)
+    except ConfigError as exc:
+        said = str(exc)
+    else:
+        raise AssertionError("the plan took the sweep file")
+    f, out = tmp_path / "bad.toml", tmp_path / "out"
+    f.write_text(text)
+    assert main(["sweep", "--config", str(f), "--out", str(out), "--quiet"]) == 2
+    assert not out.exists()
+    return said, capsys.readouterr().err
+
+
 def one_of_each(cases: list[tuple], ids: list[str] | None = None) -> list:
     """`cases` (tuples of parameters) as `pytest.param`s: the first case with each value at each position runs in the
     quick loop (``-m "not slow"``), the others are marked slow; the whole suite runs the whole product."""

@@ -6,9 +6,9 @@ import math
 
 import pyarrow.parquet as pq
 import pytest
+from conftest import refused_sweep
 
 from wmr_sim.cli.main import main
-from wmr_sim.settings import ConfigError
 from wmr_sim.studies import sweep, sweep_plan, sweep_spec
 
 TINY = """
@@ -176,14 +176,8 @@ def _recording_errors(fn, task):
 def test_malformed_sweep_files_are_refused_before_any_cell_runs(tmp_path, capsys, change, needle):
     text = TINY.replace(*change)
     assert text != TINY
-    with pytest.raises(ConfigError, match=None) as info:
-        sweep_plan.parse(text)
-    assert needle in str(info.value), str(info.value)
-    f = tmp_path / "bad.toml"
-    f.write_text(text)
-    assert main(["sweep", "--config", str(f), "--out", str(tmp_path / "out"), "--quiet"]) == 2
-    assert needle in capsys.readouterr().err
-    assert not (tmp_path / "out").exists()
+    said, err = refused_sweep(text, tmp_path, capsys)
+    assert needle in said and needle in err, said
 
 
 def test_resume_needs_a_sweep_directory(tmp_path, capsys):

@@ -10,6 +10,7 @@ import re
 import shutil
 
 import pytest
+from conftest import refused_sweep
 
 from wmr_sim.cli.main import main
 from wmr_sim.io import provenance, resources
@@ -61,15 +62,8 @@ def test_a_field_is_a_toml_dotted_key(field, parts):
     ],
 )
 def test_a_bad_option_axis_is_refused_naming_it(tmp_path, capsys, field, needle):
-    text = _text(f"[[axis]]\nfield = '{field}'\nvalues = [1.0, 2.0]\n")
-    with pytest.raises(ConfigError) as info:
-        sweep_plan.parse(text)
-    assert needle in str(info.value), str(info.value)
-    f = tmp_path / "bad.toml"
-    f.write_text(text)
-    assert main(["sweep", "--config", str(f), "--out", str(tmp_path / "out"), "--quiet"]) == 2
-    assert needle in capsys.readouterr().err
-    assert not (tmp_path / "out").exists()
+    said, err = refused_sweep(_text(f"[[axis]]\nfield = '{field}'\nvalues = [1.0, 2.0]\n"), tmp_path, capsys)
+    assert needle in said and needle in err, said
 
 
 def test_a_controller_option_axis_sets_its_table_and_changes_only_its_cells_keys():
@@ -120,12 +114,8 @@ def test_an_option_a_builtin_does_not_take_is_refused_before_anything_runs(tmp_p
         controllers='["dhp", "pi"]',
         experiments='["eq28", "cosine"]',
     ).replace('tuning = "quick"', f'tuning = "quick"\nposture = "{posture}"')
-    with pytest.raises(ConfigError, match=f"axis value {axis} = 1.0: {says}"):
-        sweep_plan.parse(text)
-    (tmp_path / "s.toml").write_text(text)
-    out = tmp_path / "out"
-    assert main(["sweep", "--config", str(tmp_path / "s.toml"), "--out", str(out), "--quiet"]) == 2
-    assert re.search(says, capsys.readouterr().err) and not out.exists()
+    said, err = refused_sweep(text, tmp_path, capsys)
+    assert re.search(f"axis value {axis} = 1.0: {says}", said) and re.search(says, err), said
 
 
 def _robot(folder, comment: str = ""):
