@@ -108,6 +108,18 @@ def stop(p: subprocess.Popen, sig: int = signal.SIGINT) -> tuple[str, str]:
         return p.communicate()
 
 
+def cli(args: list[str], capsys) -> tuple[int | str | None, str, str]:
+    """``wmr ARGS`` run in this process: its exit code (argparse's own errors, a SystemExit, too), stdout, stderr."""
+    from wmr_sim.cli.main import main
+
+    try:
+        code = main(args)
+    except SystemExit as exc:  # argparse's own errors (an unknown choice, a missing value)
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
 def refused_sweep(text: str, tmp_path: Path, capsys) -> tuple[str, str]:
     """A sweep file's `text` that the plan refuses: (the plan's `ConfigError` message, what ``wmr sweep --config``
     printed), the command having exited 2 and left no out folder."""

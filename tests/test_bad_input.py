@@ -6,17 +6,14 @@ import shutil
 
 import numpy as np
 import pytest
+from conftest import cli
 
 from wmr_sim.cli.main import main
 from wmr_sim.io import runs
 
 
 def _run(args, capsys):
-    try:
-        code = main(args)
-    except SystemExit as exc:  # argparse's own errors (unknown choice, missing value)
-        code = exc.code
-    err = capsys.readouterr().err
+    code, _, err = cli(args, capsys)
     return code, err
 
 

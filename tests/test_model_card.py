@@ -7,9 +7,9 @@ import json
 import shutil
 
 import pytest
+from conftest import cli
 
 from wmr_sim import registry
-from wmr_sim.cli.main import main
 from wmr_sim.params import TABLE1
 from wmr_sim.plant import card
 from wmr_sim.plant.config import PlantConfig
@@ -129,24 +129,17 @@ def test_bad_model_settings_name_the_field(table, words):
 
 
 # ----------------------------------------------------------------------------------------------- the command
-def _wmr(args, capsys):
-    try:
-        code = main(args)
-    except SystemExit as exc:
-        code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def test_model_card_json_and_text(tmp_path, capsys):
-    code, out, _ = _wmr(["model-card", "--json"], capsys)
+    code, out, _ = cli(["model-card", "--json"], capsys)
     assert code == 0
     data = json.loads(out)
     assert set(data) == {"plant", "nominal"}
     assert set(data["nominal"]) == {"mc", "mw", "d", "Ic", "Iw", "Im", "r", "b", "l", "m", "I", "M11", "M22"}
     assert set(data["nominal"]) <= set(data["plant"])
     assert data["nominal"]["mc"] == TABLE1.mc
-    code, out, _ = _wmr(["model-card"], capsys)
+    code, out, _ = cli(["model-card"], capsys)
     assert code == 0 and "plant (MuJoCo)" in out and "nominal (controllers)" in out
     row = next(line for line in out.splitlines() if line.startswith("mc "))
     assert "+0.00 %" in row
@@ -156,14 +149,14 @@ def test_model_card_json_and_text(tmp_path, capsys):
 def test_model_card_bad_input_exits_2_naming_the_file_or_part(tmp_path, capsys):
     cfg = tmp_path / "missing.toml"
     cfg.write_text('[plant]\nmodel = "no_such_robot.xml"\n')
-    code, _, err = _wmr(["model-card", "--config", str(cfg)], capsys)
+    code, _, err = cli(["model-card", "--config", str(cfg)], capsys)
     assert code == 2 and "no_such_robot.xml" in err and len(err.strip().splitlines()) == 1
     scene = _heavier_copy(tmp_path)
     xml = scene.parent / "wmr.xml"
     xml.write_text(xml.read_text().replace('name="left_motor"', 'name="motor_L"'))
     cfg = tmp_path / "nomotor.toml"
     cfg.write_text(f'[plant]\nmodel = "{scene}"\n')
-    code, _, err = _wmr(["model-card", "--config", str(cfg)], capsys)
+    code, _, err = cli(["model-card", "--config", str(cfg)], capsys)
     assert code == 2 and "left_motor" in err and len(err.strip().splitlines()) == 1
 
 
@@ -176,7 +169,7 @@ def test_a_run_records_its_robot_and_a_checkpoint_falls_back_to_the_copy(tmp_pat
     cfg = scene.parent / cfg.name
     run = tmp_path / "train"
     args = ["train", "--plant", "nominal", "--cycles", "1", "--config", str(cfg), "--out", str(run)]
-    code, _, err = _wmr([*args, "--quiet", "--no-rerun"], capsys)
+    code, _, err = cli([*args, "--quiet", "--no-rerun"], capsys)
     assert code == 0, err
     files = json.loads((run / "model_files.json").read_text())
     assert files["main"] == "model/scene.xml"
@@ -189,7 +182,7 @@ def test_a_run_records_its_robot_and_a_checkpoint_falls_back_to_the_copy(tmp_pat
 
     shutil.rmtree(scene.parent)  # the robot file is gone: the run's copy stands in
     test = tmp_path / "test"
-    code, _, err = _wmr(
+    code, _, err = cli(
         ["velocity-test", "--checkpoint", str(run), "--frozen", "--out", str(test), "--quiet", "--no-rerun"], capsys
     )
     assert code == 0, err

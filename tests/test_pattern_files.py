@@ -12,9 +12,8 @@ import json
 
 import numpy as np
 import pytest
-from conftest import one_of_each
+from conftest import cli, one_of_each
 
-from wmr_sim.cli.main import main
 from wmr_sim.settings import ConfigError
 from wmr_sim.studies.experiments import pattern_commands
 from wmr_sim.tasks import commands as cmd
@@ -184,7 +183,7 @@ def test_a_time_past_the_longest_pattern_is_refused_naming_its_line(rows, words,
     with pytest.raises(ValueError) as exc:
         cmd.load_pattern(p, dt=DT)
     assert words in str(exc.value) and SPAN in str(exc.value), str(exc.value)
-    code, stdout, err = _cli(["velocity-test", "--loop", "lqr", "--pattern", str(p), "--out", str(out)], capsys)
+    code, stdout, err = cli(["velocity-test", "--loop", "lqr", "--pattern", str(p), "--out", str(out)], capsys)
     assert code == 2 and f"--pattern: '{p}' " in err and words in err, err
     assert "Traceback" not in err and not out.exists()
 
@@ -192,15 +191,6 @@ def test_a_time_past_the_longest_pattern_is_refused_naming_its_line(rows, words,
 def test_a_pattern_of_the_longest_span_is_held():
     t = [0.0, (cmd.MAX_STEPS - 1) * DT]
     assert len(cmd.hold(t, [[0.1, 0.0], [0.2, 0.0]], DT)) == cmd.MAX_STEPS
-
-
-def _cli(args, capsys):
-    try:
-        code = main(args)
-    except SystemExit as exc:
-        code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 @pytest.mark.parametrize(
@@ -214,7 +204,7 @@ def _cli(args, capsys):
 )
 def test_the_command_refuses_a_bad_pattern_file_before_any_work(data, words, tmp_path, capsys):
     p, out = _write(tmp_path, data), tmp_path / "out"
-    code, stdout, err = _cli(["velocity-test", "--loop", "lqr", "--pattern", str(p), "--out", str(out)], capsys)
+    code, stdout, err = cli(["velocity-test", "--loop", "lqr", "--pattern", str(p), "--out", str(out)], capsys)
     assert code == 2 and f"--pattern: '{p}' " in err and words in err, err
     assert "Traceback" not in err and not out.exists() and not stdout
 
@@ -228,7 +218,7 @@ def test_the_command_refuses_a_bad_pattern_file_before_any_work(data, words, tmp
 )
 def test_the_command_runs_the_commands_of_a_pattern_file(data, commands, tmp_path, capsys):
     p, out = _write(tmp_path, data), tmp_path / "out"
-    code, stdout, err = _cli(
+    code, stdout, err = cli(
         ["velocity-test", "--loop", "lqr", "--pattern", str(p), "--out", str(out), "--no-rerun", "--quiet"], capsys
     )
     assert code == 0, err
@@ -258,7 +248,7 @@ def test_a_velocity_test_with_non_finite_metrics_is_not_reported_as_a_result(key
 
     monkeypatch.setattr(experiments, "velocity_test", spoilt)
     p, out = _write(tmp_path, b"0.1,0\n0.1,0\n"), tmp_path / "out"
-    code, stdout, err = _cli(
+    code, stdout, err = cli(
         ["velocity-test", "--loop", "lqr", "--pattern", str(p), "--out", str(out), "--no-rerun"], capsys
     )
     assert code == 1, err
