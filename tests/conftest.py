@@ -108,6 +108,27 @@ def stop(p: subprocess.Popen, sig: int = signal.SIGINT) -> tuple[str, str]:
         return p.communicate()
 
 
+def encoder_vs_truth(plant, *, b: float, torque: float, seed: int = 3, n: int = 250) -> tuple[float, ...]:
+    """A torque random walk of `n` steps (noise and speed feedback of `torque` N m; speeds stay ~1 m/s on the
+    Table 1 robot at 2 N m) from the plant's reset: the largest |encoder − true| v and ω, and the largest |true| v
+    and ω reached."""
+    import numpy as np
+
+    plant.reset()
+    rng = np.random.default_rng(seed)
+    u = np.zeros(2)
+    err, speed = [], []
+    for _ in range(n):
+        v, w = plant.encoder_velocity()
+        u = 0.9 * u + rng.normal(0.0, torque, 2) - torque * np.array([v - b * w, v + b * w])
+        plant.step(u)
+        truth = np.asarray(plant.true_velocity())
+        err.append(np.asarray(plant.encoder_velocity()) - truth)
+        speed.append(truth)
+    e, sp = np.abs(err).max(axis=0), np.abs(speed).max(axis=0)
+    return float(e[0]), float(e[1]), float(sp[0]), float(sp[1])
+
+
 def cli(args: list[str], capsys) -> tuple[int | str | None, str, str]:
     """``wmr ARGS`` run in this process: its exit code (argparse's own errors, a SystemExit, too), stdout, stderr."""
     from wmr_sim.cli.main import main

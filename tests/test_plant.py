@@ -8,6 +8,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from conftest import encoder_vs_truth
 
 from wmr_sim.params import TABLE1
 from wmr_sim.plant.model_file import ModelFileError
@@ -25,18 +26,6 @@ def plant() -> Plant:
 def _drive(plant: Plant, torques, n: int) -> None:
     for _ in range(n):
         plant.step(torques)
-
-
-def _random_drive(plant: Plant, seed: int, n: int):
-    """A torque random walk with a weak speed feedback (speeds stay ~1 m/s); yields after each step."""
-    rng = np.random.default_rng(seed)
-    u = np.zeros(2)
-    b = TABLE1.b
-    for _ in range(n):
-        v, w = plant.encoder_velocity()
-        u = 0.9 * u + rng.normal(0.0, 2.0, 2) - 2.0 * np.array([v - b * w, v + b * w])
-        plant.step(u)
-        yield u
 
 
 def _wrap(a: float) -> float:
@@ -102,18 +91,10 @@ def test_encoder_velocity_matches_ground_truth(plant):
     wheel, i.e. 5e-4 m/s in v and ~2e-3 rad/s in ω (5e-4 / b, doubled for the two wheels slipping in
     opposite senses), 5-8x the measured worst case and 0.2 % of the speeds reached.
     """
-    plant.reset()
-    err_v, err_w, speed_v, speed_w = [], [], [], []
-    for _ in _random_drive(plant, seed=3, n=250):
-        ve, we = plant.encoder_velocity()
-        vt, wt = plant.true_velocity()
-        err_v.append(ve - vt)
-        err_w.append(we - wt)
-        speed_v.append(vt)
-        speed_w.append(wt)
-    assert max(np.abs(speed_v)) > 0.1 and max(np.abs(speed_w)) > 0.5  # it really drove and turned
-    assert max(np.abs(err_v)) < 5e-4
-    assert max(np.abs(err_w)) < 2e-3
+    err_v, err_w, speed_v, speed_w = encoder_vs_truth(plant, b=TABLE1.b, torque=2.0)
+    assert speed_v > 0.1 and speed_w > 0.5  # it really drove and turned
+    assert err_v < 5e-4
+    assert err_w < 2e-3
 
 
 def test_encoder_velocity_formula(plant):

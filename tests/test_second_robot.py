@@ -11,6 +11,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from conftest import encoder_vs_truth
 
 from wmr_sim.catalogue.build import make_plant
 from wmr_sim.params import RobotParams
@@ -143,25 +144,12 @@ def test_opposite_torques_turn_toward_the_slower_wheel(plant):
 
 def test_encoder_velocity_matches_ground_truth(plant):
     """The tolerances of tests/test_plant.py: 5e-4 m/s of rim-speed difference per wheel, so 5e-4 m/s in v and 5e-4 / b
-    = 3e-3 rad/s in ω (measured over this drive: 5e-5 m/s, 3.3e-4 rad/s). The random drive of test_plant.py with its
-    torques scaled by r M11 (0.93 vs 15.1 kg m: 2 N m → 0.12 N m)."""
-    plant.reset()
-    rng = np.random.default_rng(3)
-    u, b = np.zeros(2), P3DX.b
-    err_v, err_w, speed_v, speed_w = [], [], [], []
-    for _ in range(250):
-        v, w = plant.encoder_velocity()
-        u = 0.9 * u + rng.normal(0.0, 0.12, 2) - 0.12 * np.array([v - b * w, v + b * w])
-        plant.step(u)
-        ve, we = plant.encoder_velocity()
-        vt, wt = plant.true_velocity()
-        err_v.append(ve - vt)
-        err_w.append(we - wt)
-        speed_v.append(vt)
-        speed_w.append(wt)
-    assert max(np.abs(speed_v)) > 0.1 and max(np.abs(speed_w)) > 0.5  # it really drove and turned
-    assert max(np.abs(err_v)) < 5e-4
-    assert max(np.abs(err_w)) < 3e-3
+    = 3e-3 rad/s in ω (measured over this drive: 5e-5 m/s, 3.3e-4 rad/s). The random drive of test_plant.py
+    (`conftest.encoder_vs_truth`) with its torques scaled by r M11 (0.93 vs 15.1 kg m: 2 N m → 0.12 N m)."""
+    err_v, err_w, speed_v, speed_w = encoder_vs_truth(plant, b=P3DX.b, torque=0.12)
+    assert speed_v > 0.1 and speed_w > 0.5  # it really drove and turned
+    assert err_v < 5e-4
+    assert err_w < 3e-3
 
 
 # ------------------------------------------------------------------------------------------ tipping
